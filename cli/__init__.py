@@ -1,0 +1,1 @@
+"""The ``normaltools`` command line: thin wrappers that parse, call the public library, report."""

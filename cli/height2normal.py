@@ -1,0 +1,5 @@
+"""``normaltools height2normal``: placeholder, being written."""
+
+
+def add_parser(subparsers):
+    return None

@@ -1,0 +1,24 @@
+/* common.h — helpers shared by every normaltools kernel (included with -I by the runtime).
+ *
+ * Conventions (DESIGN.md): images are row-major, row 0 = top; OpenCL dimension 0 (x) is the
+ * column and dimension 1 (y) the row. Normals are range-compressed as rgb = n*0.5 + 0.5.
+ * Integer storage rounds to nearest with ties to even — the D3D/GL float-to-UNORM rule and
+ * NumPy's rint — so the flat normal 0 -> 127.5 -> 128 and (0,0,1) encodes as (128, 128, 255).
+ * These are macros so that they apply to scalars and to every vector width alike.
+ */
+#ifndef NORMALTOOLS_COMMON_H
+#define NORMALTOOLS_COMMON_H
+
+/* [-1, 1] <-> [0, 1]. The multiply by 0.5 is exact, so fused or not the result is one rounding. */
+#define RANGE_COMPRESS(v) ((v) * 0.5f + 0.5f)
+#define RANGE_EXPAND(c) ((c) * 2.0f - 1.0f)
+
+/* unorm quantization of a value in [0, 1]: multiply, round to nearest even, saturate.
+ * The scale is applied to the compressed value (not folded into 127.5*n + 127.5) so that
+ * kernel and NumPy reference round the same float32 products. */
+#define UNORM8_FROM_UNIT(c) convert_uchar_sat_rte((c) * 255.0f)
+#define UNORM16_FROM_UNIT(c) convert_ushort_sat_rte((c) * 65535.0f)
+#define UNIT_FROM_UNORM8(q) (convert_float(q) / 255.0f)
+#define UNIT_FROM_UNORM16(q) (convert_float(q) / 65535.0f)
+
+#endif

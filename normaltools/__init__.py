@@ -1,0 +1,49 @@
+"""normaltools: height fields to tangent-space normal maps, normal codecs, normalization cube maps
+and tangent frames, computed by OpenCL kernels (PoCL on the CPU) with NumPy references.
+
+The public functions are imported on first use, so ``import normaltools`` (and the command line's
+``--help``) stays fast.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+__version__ = "0.1.0"
+
+#: Public name → the module that defines it.
+_EXPORTS = {
+    "height_to_normal": "height",
+    "height_to_normal_map": "height",
+    "height_from_image": "height",
+    "FILTERS": "height",
+    "BORDERS": "height",
+    "encode_normals": "codec",
+    "decode_normals": "codec",
+    "ENCODINGS": "codec",
+    "read_image": "io",
+    "write_image": "io",
+    "atomic_output": "io",
+    "default_queue": "runtime",
+    "device_info": "runtime",
+    "NormaltoolsError": "errors",
+    "UsageError": "errors",
+    "InvalidDataError": "errors",
+    "ImageFileError": "errors",
+    "OpenCLUnavailableError": "errors",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'normaltools' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS))

@@ -1,0 +1,26 @@
+"""The exceptions normaltools raises.
+
+Every message says what is wrong and what to do about it; the command line prints the message as
+one line and maps the class to an exit status (``UsageError`` → 2, any other ``NormaltoolsError``
+→ 1).
+"""
+
+
+class NormaltoolsError(Exception):
+    """Base class: a failure the user can act on, reported without a traceback by the CLI."""
+
+
+class UsageError(NormaltoolsError, ValueError):
+    """An argument or option has a value the function cannot accept (exit status 2)."""
+
+
+class InvalidDataError(NormaltoolsError, ValueError):
+    """The data itself is unusable: empty, non-finite, missing a channel (exit status 1)."""
+
+
+class ImageFileError(NormaltoolsError, OSError):
+    """A file could not be read or written (exit status 1)."""
+
+
+class OpenCLUnavailableError(NormaltoolsError, RuntimeError):
+    """No OpenCL device could be created and the OpenCL backend was required."""

@@ -1,0 +1,23 @@
+"""Files in and out: the only library package that touches files.
+
+``images`` reads and writes pixels through OpenImageIO; the cube map containers and the mesh
+formats have modules of their own. Every writer goes through ``atomic_output``.
+"""
+
+from .images import (
+    READABLE_EXTENSIONS,
+    WRITABLE_DTYPES,
+    atomic_output,
+    check_output_path,
+    read_image,
+    write_image,
+)
+
+__all__ = [
+    "READABLE_EXTENSIONS",
+    "WRITABLE_DTYPES",
+    "atomic_output",
+    "check_output_path",
+    "read_image",
+    "write_image",
+]

@@ -1,0 +1,213 @@
+"""Image files through OpenImageIO: pixels in, pixels out, no colour conversion.
+
+Pixel data is linear: nothing is converted for sRGB or gamma on the way in or out, and PNGs are
+written with OpenImageIO's ``Raw`` colour space so that no ``sRGB``/``gAMA`` chunk invites a viewer
+or engine to convert them. Arrays are ``(H, W, C)``, channels last, row 0 = the top of the file.
+
+Every write is atomic: the pixels go to a temporary file in the target folder, which is renamed
+over the target only once it is complete, so a failure never leaves a partial file; an output that
+is one of the inputs is refused before anything is computed.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ImageFileError, InvalidDataError, UsageError
+
+#: What each extension can store, by NumPy dtype (first = the natural choice).
+WRITABLE_DTYPES = {
+    ".png": ("uint8", "uint16"),
+    ".tif": ("uint8", "uint16", "float32", "float16"),
+    ".tiff": ("uint8", "uint16", "float32", "float16"),
+    ".exr": ("float16", "float32"),
+    ".tga": ("uint8",),
+    ".ppm": ("uint8", "uint16"),
+    ".pgm": ("uint8", "uint16"),
+    ".pnm": ("uint8", "uint16"),
+    ".jpg": ("uint8",),
+    ".jpeg": ("uint8",),
+    ".hdr": ("float32",),
+}
+
+#: Extensions read through OpenImageIO (any format it knows is tried; these are the tested ones).
+READABLE_EXTENSIONS = (
+    ".png", ".tif", ".tiff", ".exr", ".tga", ".jpg", ".jpeg", ".hdr", ".dds", ".pnm", ".ppm", ".pgm",
+)
+
+_OIIO_TYPES = {"uint8": "uint8", "uint16": "uint16", "float16": "half", "float32": "float"}
+
+_umask = os.umask(0)
+os.umask(_umask)
+
+
+def _oiio():
+    import OpenImageIO
+
+    return OpenImageIO
+
+
+def read_image(path) -> np.ndarray:
+    """Read the first subimage of an image file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Any format OpenImageIO reads (PNG, TIFF, EXR, TGA, JPEG, HDR, DDS, PNM, ...).
+
+    Returns
+    -------
+    pixels : (H, W, C) ndarray
+        In the file's own type when it is uint8, uint16, float16 or float32 (other integer types
+        are read as float32 in [0, 1]); channels last, row 0 is the top row.
+
+    Raises
+    ------
+    ImageFileError
+        The file is missing, unreadable, not an image or truncated.
+    InvalidDataError
+        The image has no pixels.
+    """
+    oiio = _oiio()
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise ImageFileError(f"{path}: file not found")
+    if os.path.isdir(path):
+        raise ImageFileError(f"{path}: is a folder, not an image file")
+    if not os.access(path, os.R_OK):
+        raise ImageFileError(f"{path}: not readable (check its permissions)")
+    image_input = oiio.ImageInput.open(path)
+    if image_input is None:
+        message = oiio.geterror() or "unknown format"
+        raise ImageFileError(f"{path}: not a readable image ({_one_line(message)})")
+    try:
+        spec = image_input.spec()
+        if spec.width <= 0 or spec.height <= 0 or spec.nchannels <= 0:
+            raise InvalidDataError(f"{path}: the image has no pixels ({spec.width}x{spec.height})")
+        native = str(spec.format)
+        requested = native if native in _OIIO_TYPES.values() else "float"
+        pixels = image_input.read_image(0, 0, 0, spec.nchannels, requested)
+        error = image_input.geterror()
+        if pixels is None or error:
+            raise ImageFileError(
+                f"{path}: could not read the pixels ({_one_line(error) or 'truncated or corrupt'})"
+            )
+    finally:
+        image_input.close()
+        oiio.geterror()  # drain, so OpenImageIO does not print a pending message at exit
+    pixels = np.asarray(pixels)
+    if pixels.ndim == 2:
+        pixels = pixels[:, :, np.newaxis]
+    if pixels.ndim == 4:  # volume images: the first slice
+        pixels = pixels[0]
+    return pixels
+
+
+def check_output_path(path, *, inputs=(), dtype=None) -> Path:
+    """Refuse an output before any work is done: wrong extension for the data, missing folder,
+    a folder in the way, or the output being one of the inputs.
+    """
+    path = Path(path)
+    extension = path.suffix.lower()
+    if dtype is not None:
+        allowed = WRITABLE_DTYPES.get(extension)
+        if allowed is None:
+            known = ", ".join(sorted(WRITABLE_DTYPES))
+            raise UsageError(f"{path}: cannot write {extension or 'files without an extension'}; use one of {known}")
+        if np.dtype(dtype).name not in allowed:
+            raise UsageError(
+                f"{path}: {extension} cannot store {_describe_dtype(dtype)}; "
+                f"it stores {', '.join(_describe_dtype(d) for d in allowed)}"
+            )
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise ImageFileError(f"{path}: the output folder {folder} does not exist; create it first")
+    if path.is_dir():
+        raise ImageFileError(f"{path}: is a folder; give a file name for the output")
+    for source in inputs:
+        if _same_file(path, Path(source)):
+            raise UsageError(f"{path}: the output would overwrite the input; choose another name")
+    return path
+
+
+@contextlib.contextmanager
+def atomic_output(path, *, inputs=()):
+    """Yield a temporary path next to ``path``; on success it is renamed over ``path``.
+
+    On any exception the temporary file is removed and ``path`` is left as it was. Writers of
+    formats other than images (cube map containers, meshes) use this too.
+    """
+    path = check_output_path(path, inputs=inputs)
+    descriptor, temporary = tempfile.mkstemp(
+        dir=path.parent, prefix=f".{path.name}.", suffix=f".tmp{path.suffix}"
+    )
+    os.close(descriptor)
+    try:
+        yield Path(temporary)
+        os.chmod(temporary, 0o666 & ~_umask)
+        os.replace(temporary, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(temporary)
+        raise
+
+
+def write_image(path, pixels, *, inputs=(), attributes=None) -> Path:
+    """Write ``pixels`` atomically in the format named by ``path``'s extension.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The target; its extension chooses the format (see ``WRITABLE_DTYPES``).
+    pixels : (H, W) or (H, W, C) ndarray
+        uint8, uint16, float16 or float32, stored as they are (no colour conversion).
+    inputs : sequence of paths
+        Files the output must not overwrite.
+    attributes : dict, optional
+        Extra metadata, e.g. ``{"compression": "zip"}``.
+    """
+    oiio = _oiio()
+    pixels = np.asarray(pixels)
+    if pixels.ndim == 2:
+        pixels = pixels[:, :, np.newaxis]
+    if pixels.ndim != 3 or 0 in pixels.shape:
+        raise InvalidDataError(f"{path}: nothing to write (array shape {pixels.shape})")
+    path = check_output_path(path, inputs=inputs, dtype=pixels.dtype)
+    height, width, channels = pixels.shape
+    spec = oiio.ImageSpec(width, height, channels, _OIIO_TYPES[pixels.dtype.name])
+    spec.attribute("oiio:ColorSpace", "Raw")
+    for key, value in (attributes or {}).items():
+        spec.attribute(key, value)
+    with atomic_output(path, inputs=inputs) as temporary:
+        image_output = oiio.ImageOutput.create(str(path))
+        if image_output is None:
+            raise ImageFileError(f"{path}: no writer for this format ({_one_line(oiio.geterror())})")
+        ok = image_output.open(str(temporary), spec)
+        ok = ok and image_output.write_image(np.ascontiguousarray(pixels))
+        error = image_output.geterror()
+        ok = image_output.close() and ok
+        if not ok:
+            raise ImageFileError(f"{path}: writing failed ({_one_line(error or oiio.geterror())})")
+    return path
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def _describe_dtype(dtype) -> str:
+    return {"uint8": "8-bit", "uint16": "16-bit", "float16": "half", "float32": "float"}.get(
+        np.dtype(dtype).name, np.dtype(dtype).name
+    )
+
+
+def _one_line(message: str | None) -> str:
+    return " ".join((message or "").split())

@@ -1,0 +1,144 @@
+"""The one OpenCL runtime module: device choice, program cache, kernel loading, backend choice.
+
+Library functions never create a context per call: they take an optional ``queue`` and otherwise
+share the queue made here once. The device is chosen by ``pyopencl.create_some_context``, so
+``PYOPENCL_CTX`` is honoured. Kernels are the ``.cl`` files of the ``normaltools.kernels`` package,
+built with ``-I`` pointing at that folder (for the shared ``common.h``) plus ``-D`` options, and
+cached per (context, kernel file, options). PoCL keeps its own disk cache of compiled programs.
+"""
+
+from __future__ import annotations
+
+import importlib.resources
+import logging
+import os
+import threading
+
+from .errors import OpenCLUnavailableError, UsageError
+
+log = logging.getLogger("normaltools")
+
+BACKENDS = ("auto", "opencl", "numpy")
+#: Environment variable that sets the default backend (``auto`` when unset).
+BACKEND_ENV = "NORMALTOOLS_BACKEND"
+
+_lock = threading.Lock()
+_default_queue = None
+_default_queue_error: str | None = None
+_programs: dict = {}
+_warned_fallback = False
+
+
+def kernels_dir() -> str:
+    """The folder holding the installed ``.cl`` files and ``common.h``."""
+    return str(importlib.resources.files("normaltools.kernels"))
+
+
+def kernel_source(name: str) -> str:
+    """The text of ``kernels/<name>.cl``."""
+    path = importlib.resources.files("normaltools.kernels").joinpath(f"{name}.cl")
+    return path.read_text(encoding="utf-8")
+
+
+def default_queue():
+    """The shared command queue, created on first use; raises ``OpenCLUnavailableError``."""
+    global _default_queue, _default_queue_error
+    with _lock:
+        if _default_queue is not None:
+            return _default_queue
+        if _default_queue_error is not None:
+            raise OpenCLUnavailableError(_default_queue_error)
+        try:
+            import pyopencl as cl
+
+            context = cl.create_some_context(interactive=False)
+            _default_queue = cl.CommandQueue(context)
+        except Exception as exc:  # any failure to find a platform or device means "unavailable"
+            _default_queue_error = (
+                f"no OpenCL device could be created ({type(exc).__name__}: {exc}); "
+                "install pocl-binary-distribution or set PYOPENCL_CTX"
+            )
+            raise OpenCLUnavailableError(_default_queue_error) from exc
+        return _default_queue
+
+
+def opencl_available() -> bool:
+    """Whether the shared queue exists or can be created."""
+    try:
+        default_queue()
+    except OpenCLUnavailableError:
+        return False
+    return True
+
+
+def resolve_backend(backend: str | None, queue=None):
+    """Choose the backend: returns ``("opencl", queue)`` or ``("numpy", None)``.
+
+    ``None`` means the ``NORMALTOOLS_BACKEND`` environment variable, else ``"auto"``. ``"auto"``
+    uses OpenCL when a device exists and otherwise says so once and uses NumPy; ``"opencl"``
+    makes a missing device an error. Passing a ``queue`` implies OpenCL.
+    """
+    global _warned_fallback
+    if backend is None:
+        backend = os.environ.get(BACKEND_ENV, "auto") or "auto"
+    if backend not in BACKENDS:
+        raise UsageError(f"backend must be one of {', '.join(BACKENDS)}, not {backend!r}")
+    if backend == "numpy":
+        return "numpy", None
+    if queue is not None:
+        return "opencl", queue
+    try:
+        return "opencl", default_queue()
+    except OpenCLUnavailableError as exc:
+        if backend == "opencl":
+            raise
+        if not _warned_fallback:
+            log.warning("%s; using the NumPy reference instead", exc)
+            _warned_fallback = True
+        return "numpy", None
+
+
+def build_options(defines: dict | None = None) -> tuple[str, ...]:
+    """``-D`` options from a mapping, in a stable order (the order is part of the cache key)."""
+    options = []
+    for key in sorted(defines or {}):
+        value = defines[key]
+        options.append(f"-D{key}" if value is None else f"-D{key}={value}")
+    return tuple(options)
+
+
+def get_program(context, name: str, options: tuple[str, ...] = ()):
+    """The built program for ``kernels/<name>.cl`` with ``options``, cached per context."""
+    key = (context, name, tuple(options))
+    program = _programs.get(key)
+    if program is None:
+        import pyopencl as cl
+
+        include = kernels_dir()
+        include_option = f'-I"{include}"' if " " in include else f"-I{include}"
+        source = kernel_source(name)
+        program = cl.Program(context, source).build(
+            options=[include_option, "-cl-std=CL1.2", *options]
+        )
+        _programs[key] = program
+    return program
+
+
+def clear_program_cache() -> None:
+    """Forget every built program (tests use this to check rebuilds)."""
+    _programs.clear()
+
+
+def device_info(queue=None) -> dict:
+    """Platform, device and its compute units, for ``normaltools info`` and benchmark reports."""
+    queue = queue if queue is not None else default_queue()
+    device = queue.device
+    return {
+        "platform": device.platform.name,
+        "platform_version": device.platform.version,
+        "device": device.name,
+        "device_version": device.version,
+        "compute_units": device.max_compute_units,
+        "global_memory_bytes": device.global_mem_size,
+        "max_allocation_bytes": device.max_mem_alloc_size,
+    }
