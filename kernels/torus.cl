@@ -1,0 +1,75 @@
+/* torus.cl — the analytic torus of DESIGN.md ("Torus (the sample surface)"), one work-item per point.
+ *
+ *   P(s,t) = ((M + N cos 2πt) cos 2πs, (M + N cos 2πt) sin 2πs, N sin 2πt)      M > N > 0
+ *   P_s    = 2π (M + N cos 2πt) (−sin 2πs, cos 2πs, 0)
+ *   P_t    = 2π N (−sin 2πt cos 2πs, −sin 2πt sin 2πs, cos 2πt)
+ *            (the lecture notes print ∂y/∂t with cos 2πt: a typo, it is sin 2πt)
+ *   N      = (cos 2πs cos 2πt, sin 2πs cos 2πt, sin 2πt) = P_s × P_t / |P_s × P_t|
+ *   T      = P_s / |P_s| = (−sin 2πs, cos 2πs, 0)     B = N × T = P_t / |P_t|   (T, B, N right-handed)
+ *
+ * s and t are in turns. sinpi(2x) and cospi(2x) are exact at quarter turns (cospi(n + 1/2) = +0 and
+ * sinpi(n) = ±0 by the OpenCL spec), so N = (0, 0, ±1) exactly on the circles t = 1/4, 3/4, and
+ * s = 1 gives the bits of s = 0 (the seam). T and B use their closed forms instead of dividing P_s
+ * and P_t by their lengths: the same vectors without a division that M + N cos 2πt = 0 (horn torus)
+ * would turn into NaN — the host rejects M <= N before it gets here.
+ *
+ * REAL is float, or double when built with -DREAL_IS_DOUBLE. Arrays of 3-vectors are packed
+ * (x0 y0 z0 x1 ...), read and written with vload3/vstore3. Built with -DTORUS_HELPERS_ONLY the
+ * file provides only the inline helpers (displacement.cl includes it that way).
+ */
+#ifndef NORMALTOOLS_TORUS_CL
+#define NORMALTOOLS_TORUS_CL
+
+#ifdef REAL_IS_DOUBLE
+#pragma OPENCL EXTENSION cl_khr_fp64 : enable
+typedef double real;
+typedef double3 real3;
+#define REAL_PI M_PI
+#else
+typedef float real;
+typedef float3 real3;
+#define REAL_PI M_PI_F
+#endif
+
+typedef struct {
+    real3 position, partial_s, partial_t, normal, tangent, bitangent;
+    real ring; /* M + N cos 2πt, the distance from the z axis; |P_s| = 2π·ring */
+} torus_point;
+
+inline torus_point torus_at(const real s, const real t, const real major, const real minor)
+{
+    const real sin_s = sinpi((real)2 * s), cos_s = cospi((real)2 * s);
+    const real sin_t = sinpi((real)2 * t), cos_t = cospi((real)2 * t);
+    torus_point p;
+    p.ring = major + minor * cos_t;
+    p.position = (real3)(p.ring * cos_s, p.ring * sin_s, minor * sin_t);
+    p.tangent = (real3)(-sin_s, cos_s, (real)0);
+    p.bitangent = (real3)(-sin_t * cos_s, -sin_t * sin_s, cos_t);
+    p.normal = (real3)(cos_s * cos_t, sin_s * cos_t, sin_t);
+    p.partial_s = ((real)2 * REAL_PI * p.ring) * p.tangent;
+    p.partial_t = ((real)2 * REAL_PI * minor) * p.bitangent;
+    return p;
+}
+
+#ifndef TORUS_HELPERS_ONLY
+
+/* Every output is written for every point; the caller passes all six buffers. */
+__kernel void torus_surface(__global const real *s, __global const real *t, const real major,
+                            const real minor, const uint count, __global real *position,
+                            __global real *partial_s, __global real *partial_t,
+                            __global real *normal, __global real *tangent, __global real *bitangent)
+{
+    const uint i = get_global_id(0);
+    if (i >= count)
+        return;
+    const torus_point p = torus_at(s[i], t[i], major, minor);
+    vstore3(p.position, i, position);
+    vstore3(p.partial_s, i, partial_s);
+    vstore3(p.partial_t, i, partial_t);
+    vstore3(p.normal, i, normal);
+    vstore3(p.tangent, i, tangent);
+    vstore3(p.bitangent, i, bitangent);
+}
+
+#endif /* TORUS_HELPERS_ONLY */
+#endif /* NORMALTOOLS_TORUS_CL */

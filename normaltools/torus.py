@@ -1,0 +1,381 @@
+"""The analytic torus: surface points and tangent frames, tessellation to a tolerance, measured error.
+
+``P(s,t) = ((M + N cos 2πt) cos 2πs, (M + N cos 2πt) sin 2πs, N sin 2πt)`` with s, t in turns,
+M the distance from the centre of the hole to the centre of the tube and N the tube radius. The
+frame is ``T = P_s/|P_s|``, ``B = N × T = P_t/|P_t|``, right-handed. Only ring tori (M > N > 0)
+are accepted: the horn torus (M = N) has P_s = 0 on its inner circle, where no tangent exists, and
+the spindle torus (M < N) intersects itself and its normal flips there; both raise ``UsageError``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from . import runtime
+from .errors import InvalidDataError, UsageError
+from .frames import Mesh, opencl_real
+from .reference import torus as reference
+
+#: The most vertices ``tessellate_torus`` builds (≈ 4.8 GB of float32 attributes).
+MAX_VERTICES = 100_000_000
+#: Fewest segments around either direction.
+MIN_SEGMENTS = 3
+
+
+class TorusSurface(NamedTuple):
+    """Per-point torus geometry; every field is a ``(..., 3)`` array."""
+
+    position: np.ndarray
+    partial_s: np.ndarray
+    partial_t: np.ndarray
+    normal: np.ndarray
+    tangent: np.ndarray
+    bitangent: np.ndarray
+
+
+def check_torus_radii(major, minor) -> tuple[float, float]:
+    """The radii as floats, or ``UsageError`` unless they describe a ring torus (M > N > 0)."""
+    try:
+        major, minor = float(major), float(minor)
+    except (TypeError, ValueError):
+        raise UsageError(f"torus radii must be numbers, not {major!r} and {minor!r}") from None
+    if not (math.isfinite(major) and math.isfinite(minor)) or minor <= 0:
+        raise UsageError(
+            f"torus radii must be finite with minor radius N > 0 (got M={major:g}, N={minor:g})"
+        )
+    if major <= minor:
+        kind = "a horn torus (M = N)" if major == minor else "a spindle torus (M < N)"
+        raise UsageError(
+            f"major radius M={major:g} must exceed minor radius N={minor:g}: this is {kind}, "
+            "which has points without a tangent frame (P_s = 0 where the tube touches the axis) "
+            "and, for a spindle, a self-intersecting surface; choose M > N"
+        )
+    return major, minor
+
+
+def torus_surface(s, t, *, major, minor, backend=None, queue=None) -> TorusSurface:
+    """Position, partial derivatives, normal and tangent frame of the torus at (s, t).
+
+    Parameters
+    ----------
+    s, t : (...) array_like
+        Parameters in turns, broadcast together; [0, 1] covers the torus once.
+    major, minor : float
+        Radii M and N, M > N > 0.
+    backend : {None, "auto", "opencl", "numpy"}, optional
+    queue : pyopencl.CommandQueue, optional
+
+    Returns
+    -------
+    TorusSurface
+        ``position``, ``partial_s``, ``partial_t``, ``normal``, ``tangent``, ``bitangent``, each
+        ``(..., 3)``; float64 for float64 (or integer) parameters, float32 otherwise.
+
+    Notes
+    -----
+    ``P_s = 2π(M + N cos 2πt)(−sin 2πs, cos 2πs, 0)``,
+    ``P_t = 2πN(−sin 2πt cos 2πs, −sin 2πt sin 2πs, cos 2πt)``,
+    ``N = (cos 2πs cos 2πt, sin 2πs cos 2πt, sin 2πt)``, ``T = P_s/|P_s|``, ``B = N × T``.
+    Quarter turns are exact (t = 1/4 gives N = (0, 0, 1) bit for bit) and s = 1 repeats s = 0.
+    """
+    major, minor = check_torus_radii(major, minor)
+    s, t = np.asarray(s), np.asarray(t)
+    dtype = np.result_type(s.dtype, t.dtype, np.float32)
+    if dtype != np.float32:
+        dtype = np.dtype(np.float64)
+    s, t = np.broadcast_arrays(s.astype(dtype), t.astype(dtype))
+    if not (np.isfinite(s).all() and np.isfinite(t).all()):
+        raise InvalidDataError("torus parameters s and t must be finite")
+    kind, queue = runtime.resolve_backend(backend, queue)
+    if kind == "numpy":
+        return TorusSurface(*reference.torus_surface(s, t, major=major, minor=minor))
+    return _torus_surface_opencl(queue, s, t, major, minor)
+
+
+def _torus_surface_opencl(queue, s, t, major, minor) -> TorusSurface:
+    import pyopencl.array as cl_array
+
+    shape = s.shape
+    defines, real = opencl_real(queue, s.dtype)
+    count = s.size
+    outputs = [np.empty(shape + (3,), s.dtype) for _ in TorusSurface._fields]
+    if count == 0:
+        return TorusSurface(*outputs)
+    kernel = runtime.get_kernel(queue.context, "torus", "torus_surface", runtime.build_options(defines))
+    s_device = cl_array.to_device(queue, np.ascontiguousarray(s, real).ravel())
+    t_device = cl_array.to_device(queue, np.ascontiguousarray(t, real).ravel())
+    device_outputs = [cl_array.empty(queue, count * 3, real) for _ in TorusSurface._fields]
+    kernel(
+        queue, (count,), None, s_device.data, t_device.data, real.type(major), real.type(minor),
+        np.uint32(count), *(array.data for array in device_outputs),
+    )
+    for host, device in zip(outputs, device_outputs):
+        host[...] = device.get().reshape(shape + (3,))
+    return TorusSurface(*outputs)
+
+
+def torus_segments_for_tolerance(major, minor, tolerance) -> tuple[int, int]:
+    """The fewest segments (around the ring, around the tube) keeping a grid within ``tolerance``.
+
+    Each direction gets half the budget: a chord of a circle of radius r spanning 1/n of it sags
+    ``r (1 − cos(π/n))`` below the arc, so ``n = ceil(π / acos(1 − (ε/2)/r))`` with r = M + N
+    around the ring (the outer equator sags most) and r = N around the tube. Inside a quad the two
+    sags add up, to ≈ ε at most. Never fewer than ``MIN_SEGMENTS``.
+    """
+    major, minor = check_torus_radii(major, minor)
+    try:
+        tolerance = float(tolerance)
+    except (TypeError, ValueError):
+        raise UsageError(f"tolerance must be a number, not {tolerance!r}") from None
+    if not (math.isfinite(tolerance) and tolerance > 0):
+        raise UsageError(f"tolerance must be a positive distance, not {tolerance:g}")
+
+    def segments(radius):
+        cosine = 1 - 0.5 * tolerance / radius
+        if cosine <= math.cos(math.pi / MIN_SEGMENTS):
+            return MIN_SEGMENTS
+        # Guard ceil against a quotient that lands a rounding error above an integer.
+        return max(MIN_SEGMENTS, math.ceil(math.pi / math.acos(cosine) * (1 - 1e-12)))
+
+    return segments(major + minor), segments(minor)
+
+
+@dataclasses.dataclass(frozen=True, eq=False, kw_only=True)
+class TorusMesh(Mesh):
+    """A tessellated torus: a ``Mesh`` plus the grid it came from.
+
+    Vertex ``j·(n_s + 1) + i`` sits at (s, t) = (i/n_s, j/n_t), i = 0..n_s, j = 0..n_t: the seam
+    vertices i = n_s and j = n_t duplicate i = 0 and j = 0 with bit-identical positions, normals
+    and tangents, so uv can run 0..a and 0..b.
+
+    Attributes
+    ----------
+    major, minor : float
+    segments : (int, int)
+        (n_s, n_t), around the ring and around the tube.
+    uv_scale : (float, float)
+        (a, b): uv = (a·s, b·t); the tangent handedness is w = sign(a·b).
+    parameters : (V, 2) ndarray
+        (s, t) of each vertex, s = i/n_s and t = j/n_t (1 on the seam, not wrapped to 0).
+    """
+
+    major: float
+    minor: float
+    segments: tuple[int, int]
+    uv_scale: tuple[float, float]
+    parameters: np.ndarray
+
+    @property
+    def grid_shape(self) -> tuple[int, int]:
+        """(n_t + 1, n_s + 1): vertex rows of constant t, columns of constant s."""
+        return self.segments[1] + 1, self.segments[0] + 1
+
+    @property
+    def weld(self) -> np.ndarray:
+        """(V,) int: for each vertex the index of the vertex it duplicates (itself off the seam)."""
+        n_s, n_t = self.segments
+        j, i = np.indices(self.grid_shape)
+        return ((j % n_t) * (n_s + 1) + (i % n_s)).ravel().astype(np.int32)
+
+    @property
+    def seam(self) -> np.ndarray:
+        """(V,) bool: vertices on the seam circles s = 0 (= 1) or t = 0 (= 1)."""
+        n_s, n_t = self.segments
+        j, i = np.indices(self.grid_shape)
+        return ((i % n_s == 0) | (j % n_t == 0)).ravel()
+
+
+def _check_segments(segments) -> tuple[int, int]:
+    try:
+        n_s, n_t = (int(n) for n in segments)
+        if any(n != float(value) for n, value in zip((n_s, n_t), segments)):
+            raise ValueError
+    except (TypeError, ValueError):
+        raise UsageError(f"segments must be two whole numbers (n_s, n_t), not {segments!r}") from None
+    if min(n_s, n_t) < MIN_SEGMENTS:
+        raise UsageError(f"segments must be at least {MIN_SEGMENTS} each way, not ({n_s}, {n_t})")
+    if (n_s + 1) * (n_t + 1) > MAX_VERTICES:
+        raise UsageError(
+            f"segments ({n_s}, {n_t}) make {(n_s + 1) * (n_t + 1):,} vertices, more than "
+            f"{MAX_VERTICES:,}; use fewer segments or a larger tolerance"
+        )
+    return n_s, n_t
+
+
+def _check_uv_scale(uv_scale) -> tuple[float, float]:
+    try:
+        a, b = (float(value) for value in uv_scale)
+    except (TypeError, ValueError):
+        raise UsageError(f"uv_scale must be two numbers (a, b), not {uv_scale!r}") from None
+    if not (math.isfinite(a) and math.isfinite(b)) or a == 0 or b == 0:
+        raise UsageError(f"uv_scale must be two finite non-zero numbers, not ({a:g}, {b:g})")
+    return a, b
+
+
+def torus_grid_indices(segments) -> np.ndarray:
+    """(2·n_s·n_t, 3) int32 triangles of the (n_t + 1) × (n_s + 1) vertex grid, outward-facing.
+
+    Quad (i, j) with corners v00 = (i, j), v10 = (i+1, j), v01 = (i, j+1), v11 = (i+1, j+1)
+    becomes (v00, v10, v11) and (v00, v11, v01): counter-clockwise around N = P_s × P_t.
+    """
+    n_s, n_t = segments
+    j, i = np.indices((n_t, n_s))
+    v00 = j * (n_s + 1) + i
+    v10, v01, v11 = v00 + 1, v00 + (n_s + 1), v00 + (n_s + 2)
+    triangles = np.stack(
+        [np.stack([v00, v10, v11], axis=-1), np.stack([v00, v11, v01], axis=-1)], axis=2
+    )
+    return triangles.reshape(-1, 3).astype(np.int32)
+
+
+def tessellate_torus(
+    major,
+    minor,
+    *,
+    tolerance=None,
+    segments=None,
+    uv_scale=(1.0, 1.0),
+    dtype=np.float32,
+    backend=None,
+    queue=None,
+) -> TorusMesh:
+    """A grid mesh of the torus with duplicated seam vertices, normals, tangents and uv.
+
+    Parameters
+    ----------
+    major, minor : float
+        Radii M > N > 0.
+    tolerance : float, optional
+        Largest distance ε from the mesh to the true surface: the fewest segments that keep each
+        direction's chord sag within ε/2 (``torus_segments_for_tolerance``). Give this or
+        ``segments``.
+    segments : (int, int), optional
+        (n_s, n_t) segments around the ring and around the tube, at least 3 each.
+    uv_scale : (float, float)
+        (a, b): uv = (a·s, b·t), so uv runs 0..a and 0..b and the texture repeats a and b times.
+        Negative values mirror the texture; the handedness is w = sign(a·b).
+    dtype : {float32, float64}
+        Of positions, normals, tangents, uv and parameters.
+    backend, queue
+        Where the surface points are evaluated (``torus_surface``).
+
+    Returns
+    -------
+    TorusMesh
+        ``positions`` (V, 3), ``normals`` (V, 3), ``tangents`` (V, 4), ``uv`` (V, 2), ``indices``
+        (2·n_s·n_t, 3) int32, with V = (n_s + 1)(n_t + 1).
+
+    Notes
+    -----
+    The tangent points along +u: T = sign(a)·P_s/|P_s|, and B = w·cross(N, T) = sign(b)·P_t/|P_t|
+    points along +v. Seam duplicates are evaluated at the wrapped parameters, so they are
+    bit-identical to the vertices they duplicate (only uv differs).
+    """
+    major, minor = check_torus_radii(major, minor)
+    if (tolerance is None) == (segments is None):
+        raise UsageError("give exactly one of tolerance= (a distance) or segments=(n_s, n_t)")
+    if segments is None:
+        segments = torus_segments_for_tolerance(major, minor, tolerance)
+    n_s, n_t = _check_segments(segments)
+    a, b = _check_uv_scale(uv_scale)
+    dtype = np.dtype(dtype)
+    if dtype not in (np.float32, np.float64):
+        raise UsageError(f"dtype must be float32 or float64, not {dtype}")
+
+    # Evaluate the n_t × n_s distinct points only, then copy them onto the seam duplicates.
+    t_primary, s_primary = np.meshgrid(
+        np.arange(n_t) / n_t, np.arange(n_s) / n_s, indexing="ij"
+    )
+    surface = torus_surface(
+        s_primary.astype(dtype), t_primary.astype(dtype), major=major, minor=minor,
+        backend=backend, queue=queue,
+    )
+    j, i = np.indices((n_t + 1, n_s + 1))
+    primary = ((j % n_t) * n_s + (i % n_s)).ravel()
+    positions = surface.position.reshape(-1, 3)[primary]
+    normals = surface.normal.reshape(-1, 3)[primary]
+    tangents = np.empty((len(primary), 4), dtype)
+    tangents[:, :3] = math.copysign(1.0, a) * surface.tangent.reshape(-1, 3)[primary]
+    tangents[:, 3] = math.copysign(1.0, a * b)
+    parameters = np.stack([(i / n_s).ravel(), (j / n_t).ravel()], axis=-1)
+    uv = (parameters * np.array([a, b])).astype(dtype)
+    return TorusMesh(
+        positions=positions,
+        indices=torus_grid_indices((n_s, n_t)),
+        normals=normals,
+        tangents=tangents,
+        uv=uv,
+        major=major,
+        minor=minor,
+        segments=(n_s, n_t),
+        uv_scale=(a, b),
+        parameters=parameters.astype(dtype),
+    )
+
+
+class TorusMeshError(NamedTuple):
+    """Measured distances from a tessellated torus to the true surface."""
+
+    #: Largest distance of any point of any triangle.
+    max_distance: float
+    #: Largest distance along the edges around the ring (constant t): the s direction's share.
+    ring_edges: float
+    #: Largest distance along the edges around the tube (constant s): the t direction's share.
+    tube_edges: float
+
+
+def _barycentric_grid(samples_per_edge: int) -> np.ndarray:
+    """(K, 3) barycentric weights (i, j, k)/n with i + j + k = n: vertices, edges and interior."""
+    n = samples_per_edge
+    weights = [(i, j, n - i - j) for i in range(n + 1) for j in range(n + 1 - i)]
+    return np.array(weights, dtype=np.float64) / n
+
+
+def measure_torus_error(mesh: TorusMesh, *, samples_per_edge: int = 16) -> TorusMeshError:
+    """Measure how far a tessellated (undisplaced) torus lies from the true surface.
+
+    Every triangle is sampled on a barycentric grid of ``samples_per_edge`` steps per edge and
+    each sample's exact distance to the torus, ``|√((ρ − M)² + z²) − N|``, is taken. Only the
+    first column of quads (0 ≤ s ≤ 1/n_s) is sampled: the grid is invariant under rotation by
+    1/n_s of a turn about z, so every other column has the same distances.
+
+    Parameters
+    ----------
+    mesh : TorusMesh
+        As made by ``tessellate_torus`` (positions may be float32 or float64).
+    samples_per_edge : int
+
+    Returns
+    -------
+    TorusMeshError
+        ``max_distance``, ``ring_edges`` and ``tube_edges``, in the mesh's length unit.
+    """
+    if not isinstance(mesh, TorusMesh):
+        raise UsageError("measure_torus_error needs the TorusMesh that tessellate_torus returns")
+    if int(samples_per_edge) < 1:
+        raise UsageError(f"samples_per_edge must be at least 1, not {samples_per_edge!r}")
+    n_s, n_t = mesh.segments
+    positions = np.asarray(mesh.positions, dtype=np.float64)
+    column = np.arange(n_t) * (2 * n_s)  # quad (0, j) holds triangles 2·(j·n_s) and 2·(j·n_s) + 1
+    triangles = mesh.indices[np.concatenate([column, column + 1])]
+    corners = positions[triangles]  # (K, 3 corners, 3)
+    weights = _barycentric_grid(int(samples_per_edge))
+    samples = np.einsum("wc,kcx->kwx", weights, corners)
+    distance = functools.partial(reference.distance_to_torus, major=mesh.major, minor=mesh.minor)
+
+    rows = n_s + 1
+    steps = np.linspace(0.0, 1.0, int(samples_per_edge) + 1)[:, np.newaxis, np.newaxis]
+    start = positions[np.arange(n_t + 1) * rows]  # (0, j) for every row j
+    ring = start + steps * (positions[np.arange(n_t + 1) * rows + 1] - start)
+    start = positions[np.arange(n_t) * rows]
+    tube = start + steps * (positions[(np.arange(n_t) + 1) * rows] - start)
+    return TorusMeshError(
+        max_distance=float(distance(samples).max()),
+        ring_edges=float(distance(ring).max()),
+        tube_edges=float(distance(tube).max()),
+    )

@@ -1,0 +1,267 @@
+"""The analytic torus against finite differences and geometry; kernel against reference;
+tessellation to a tolerance against the exact distance to the surface."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from comparison import assert_angles_below, assert_close, assert_equal
+from normaltools.errors import UsageError
+from normaltools.reference import torus as reference
+from normaltools.torus import (
+    TorusMesh,
+    measure_torus_error,
+    tessellate_torus,
+    torus_segments_for_tolerance,
+    torus_surface,
+)
+
+TWO_PI = 2 * math.pi
+RADII = [(1.0, 0.25), (3.0, 2.9), (0.7, 0.1)]
+
+
+def central_difference(function, x, step):
+    return (function(x + step) - function(x - step)) / (2 * step)
+
+
+def random_parameters(rng, count=500):
+    return rng.uniform(-0.5, 1.5, count), rng.uniform(-0.5, 1.5, count)
+
+
+# --- the analytic surface -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("major,minor", RADII, ids=lambda v: f"{v:g}")
+def test_partials_match_central_differences(rng, major, minor):
+    s, t = random_parameters(rng)
+    surface = reference.torus_surface(s, t, major=major, minor=minor)
+    step = 1e-5
+    position_s = central_difference(lambda x: reference.torus_surface(x, t, major=major, minor=minor)[0], s, step)
+    position_t = central_difference(lambda x: reference.torus_surface(s, x, major=major, minor=minor)[0], t, step)
+    scale = TWO_PI * (major + minor)
+    assert surface[1].dtype == np.float64
+    assert_close(surface[1], position_s, atol=1e-8 * scale, what="P_s")
+    assert_close(surface[2], position_t, atol=1e-8 * scale, what="P_t")
+
+
+def test_finite_differences_catch_the_notes_typos(rng):
+    """The lecture notes print ∂y/∂t = −2Nπ cos 2πt sin 2πs and N = (cos s cos t, sin s cos t, sin t)."""
+    major, minor = 1.0, 0.25
+    s, t = random_parameters(rng)
+    position_t = central_difference(lambda x: reference.torus_surface(s, x, major=major, minor=minor)[0], t, 1e-5)
+    notes_dy_dt = -2 * minor * math.pi * np.cos(TWO_PI * t) * np.sin(TWO_PI * s)
+    ours_dy_dt = reference.torus_surface(s, t, major=major, minor=minor)[2][:, 1]
+    limit = 1e-8 * TWO_PI * (major + minor)
+    assert np.abs(ours_dy_dt - position_t[:, 1]).max() < limit
+    assert np.abs(notes_dy_dt - position_t[:, 1]).max() > 1e5 * limit
+
+    # The normal must be the unit cross product of the (finite-difference) partials.
+    position_s = central_difference(lambda x: reference.torus_surface(x, t, major=major, minor=minor)[0], s, 1e-5)
+    normal_fd = np.cross(position_s, position_t)
+    notes_normal = np.stack([np.cos(s) * np.cos(t), np.sin(s) * np.cos(t), np.sin(t)], axis=-1)
+    ours_normal = reference.torus_surface(s, t, major=major, minor=minor)[3]
+    assert_angles_below(ours_normal, normal_fd, 1e-5, what="normals")
+    assert np.degrees(np.arctan2(np.linalg.norm(np.cross(notes_normal, normal_fd), axis=-1),
+                                 np.sum(notes_normal * normal_fd, axis=-1))).max() > 10
+
+
+@pytest.mark.parametrize("major,minor", RADII, ids=lambda v: f"{v:g}")
+def test_frame_is_orthonormal_right_handed_and_follows_the_partials(rng, major, minor):
+    s, t = random_parameters(rng)
+    position, partial_s, partial_t, normal, tangent, bitangent = reference.torus_surface(
+        s, t, major=major, minor=minor
+    )
+    for vector in (normal, tangent, bitangent):
+        assert_close(np.linalg.norm(vector, axis=-1), np.ones(len(s)), atol=1e-14, what="lengths")
+    assert_close(np.linalg.det(np.stack([tangent, bitangent, normal], axis=-1)), np.ones(len(s)), atol=1e-14)
+    assert_close(np.cross(normal, tangent), bitangent, atol=1e-14, what="N × T")
+    assert_close(partial_s / np.linalg.norm(partial_s, axis=-1, keepdims=True), tangent, atol=1e-14)
+    assert_close(partial_t / np.linalg.norm(partial_t, axis=-1, keepdims=True), bitangent, atol=1e-14)
+    area = np.linalg.norm(np.cross(partial_s, partial_t), axis=-1)
+    ring = major + minor * np.cos(TWO_PI * t)
+    assert_close(area, 4 * math.pi**2 * minor * ring, rtol=1e-13, what="|P_s × P_t|")
+    # Points are on the surface: exact distance zero.
+    assert reference.distance_to_torus(position, major=major, minor=minor).max() < 1e-14 * (major + minor)
+
+
+def test_curvatures_match_the_derivative_of_the_normal(rng):
+    major, minor = 1.0, 0.25
+    s, t = random_parameters(rng)
+    _, partial_s, partial_t, *_ = reference.torus_surface(s, t, major=major, minor=minor)
+    normal_s = central_difference(lambda x: reference.torus_surface(x, t, major=major, minor=minor)[3], s, 1e-5)
+    normal_t = central_difference(lambda x: reference.torus_surface(s, x, major=major, minor=minor)[3], t, 1e-5)
+    kappa_s, kappa_t = reference.torus_curvatures(t, major=major, minor=minor)
+    assert kappa_s.dtype == np.float64
+    assert_close(normal_s, kappa_s[:, None] * partial_s, atol=1e-8, what="N_s = κ_s P_s")
+    assert_close(normal_t, kappa_t[:, None] * partial_t, atol=1e-8, what="N_t = κ_t P_t")
+
+
+def test_distance_to_torus_along_the_normal(rng):
+    major, minor = 1.0, 0.25
+    s, t = random_parameters(rng)
+    offset = rng.uniform(-0.2, 0.2, len(s))
+    position, *_, normal, _, _ = reference.torus_surface(s, t, major=major, minor=minor)
+    moved = position + offset[:, None] * normal
+    assert_close(reference.distance_to_torus(moved, major=major, minor=minor), np.abs(offset), atol=1e-14)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64], ids=["float32", "float64"])
+@pytest.mark.parametrize("major,minor", RADII, ids=lambda v: f"{v:g}")
+def test_kernel_matches_reference(queue, rng, dtype, major, minor):
+    s = np.concatenate([rng.uniform(-1, 2, 7 * 13 - 9), np.arange(9) / 8]).astype(dtype).reshape(7, 13)
+    t = np.concatenate([np.arange(9) / 8, rng.uniform(-1, 2, 7 * 13 - 9)]).astype(dtype).reshape(7, 13)
+    kernel = torus_surface(s, t, major=major, minor=minor, queue=queue)
+    expected = reference.torus_surface(s, t, major=major, minor=minor)
+    tolerance = 4e-6 if dtype == np.float32 else 1e-13
+    for name, actual, wanted in zip(kernel._fields, kernel, expected):
+        assert actual.dtype == dtype and actual.shape == (7, 13, 3), name
+        scale = np.abs(wanted).max()
+        assert_close(actual, wanted, atol=tolerance * scale, what=name)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+def test_quarter_turns_and_seam_are_exact(backend, queue):
+    t = np.array([0.0, 0.25, 0.5, 0.75, 1.0], np.float32)
+    s = np.full_like(t, 0.3)
+    surface = torus_surface(s, t, major=2.0, minor=0.5, backend=backend,
+                            queue=queue if backend == "opencl" else None)
+    assert surface.normal.dtype == np.float32
+    assert surface.normal[1].tolist() == [0.0, 0.0, 1.0]  # (-0.0 compares equal to 0.0)
+    assert surface.normal[3].tolist() == [0.0, 0.0, -1.0]
+    for field in surface:
+        assert_equal(field[4], field[0], what="t = 1 against t = 0")
+    seam = torus_surface(np.array([0.0, 1.0]), np.array([0.4, 0.4]), major=2.0, minor=0.5,
+                         backend=backend, queue=queue if backend == "opencl" else None)
+    for field in seam:
+        assert field.dtype == np.float64
+        assert_equal(field[1], field[0], what="s = 1 against s = 0")
+
+
+@pytest.mark.parametrize(
+    "major,minor,match",
+    [(1.0, 1.0, "horn"), (0.5, 1.0, "spindle"), (1.0, 0.0, "N > 0"), (1.0, -0.1, "N > 0"),
+     (float("nan"), 0.1, "finite"), ("one", 0.1, "numbers")],
+)
+def test_horn_spindle_and_bad_radii_are_rejected(major, minor, match):
+    with pytest.raises(UsageError, match=match):
+        torus_surface([0.1], [0.2], major=major, minor=minor, backend="numpy")
+    with pytest.raises(UsageError, match=match):
+        tessellate_torus(major, minor, segments=(8, 4), backend="numpy")
+
+
+def test_non_finite_parameters_are_rejected():
+    from normaltools.errors import InvalidDataError
+
+    with pytest.raises(InvalidDataError, match="finite"):
+        torus_surface([0.1, np.nan], [0.2, 0.3], major=1, minor=0.2, backend="numpy")
+
+
+# --- tessellation ---------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("uv_scale", [(1, 1), (3, 2), (-2, 1), (1, -1), (-1, -0.5)], ids=str)
+def test_tessellation_structure_and_frames(uv_scale):
+    n_s, n_t = 9, 5
+    mesh = tessellate_torus(1.5, 0.4, segments=(n_s, n_t), uv_scale=uv_scale, backend="numpy")
+    assert isinstance(mesh, TorusMesh)
+    vertices = (n_s + 1) * (n_t + 1)
+    assert mesh.positions.shape == (vertices, 3) and mesh.positions.dtype == np.float32
+    assert mesh.normals.dtype == mesh.tangents.dtype == mesh.uv.dtype == np.float32
+    assert mesh.tangents.shape == (vertices, 4) and mesh.uv.shape == (vertices, 2)
+    assert mesh.indices.shape == (2 * n_s * n_t, 3) and mesh.indices.dtype == np.int32
+    assert np.unique(mesh.indices).size == vertices  # every vertex is used
+    a, b = uv_scale
+    grid_uv = mesh.uv.reshape(n_t + 1, n_s + 1, 2)
+    assert grid_uv[0, -1, 0] == np.float32(a) and grid_uv[-1, 0, 1] == np.float32(b)
+    assert grid_uv[0, 0].tolist() == [0, 0]
+
+    # Seam duplicates: bit-identical geometry, different uv.
+    weld = mesh.weld
+    for field in (mesh.positions, mesh.normals, mesh.tangents):
+        assert_equal(field, field[weld], what="seam duplicates")
+    assert mesh.seam.sum() == 2 * (n_s + 1) + 2 * (n_t + 1) - 4
+
+    # Outward faces: the geometric normal of every triangle agrees with its vertex normals.
+    corners = mesh.positions[mesh.indices].astype(np.float64)
+    face = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    assert (np.einsum("fx,fcx->fc", face, mesh.normals[mesh.indices]) > 0).all()
+
+    # T along +u, B = w·cross(N, T) along +v, by differences of the mesh itself.
+    positions = mesh.positions.reshape(n_t + 1, n_s + 1, 3).astype(np.float64)
+    d_du = (positions[:, 1:] - positions[:, :-1]) / (grid_uv[:, 1:, :1] - grid_uv[:, :-1, :1])
+    d_dv = (positions[1:] - positions[:-1]) / (grid_uv[1:, :, 1:] - grid_uv[:-1, :, 1:])
+    tangent = mesh.tangents[:, :3].reshape(n_t + 1, n_s + 1, 3)
+    w = mesh.tangents[:, 3]
+    assert (w == math.copysign(1, a * b)).all()
+    bitangent = (w[:, None] * np.cross(mesh.normals, mesh.tangents[:, :3])).reshape(n_t + 1, n_s + 1, 3)
+    assert (np.sum(tangent[:, :-1] * d_du, axis=-1) > 0).all()
+    assert (np.sum(bitangent[:-1] * d_dv, axis=-1) > 0).all()
+    assert_close(np.linalg.norm(mesh.tangents[:, :3], axis=-1), np.ones(vertices), atol=1e-6)
+
+
+def test_tessellation_opencl_matches_numpy(queue):
+    numpy_mesh = tessellate_torus(1.0, 0.3, segments=(11, 7), uv_scale=(2, 1), backend="numpy")
+    opencl_mesh = tessellate_torus(1.0, 0.3, segments=(11, 7), uv_scale=(2, 1), queue=queue)
+    for name in ("positions", "normals", "tangents", "uv"):
+        actual, expected = getattr(opencl_mesh, name), getattr(numpy_mesh, name)
+        assert actual.dtype == np.float32
+        assert_close(actual, expected, atol=3e-6, what=name)
+    assert_equal(opencl_mesh.indices, numpy_mesh.indices)
+
+
+@pytest.mark.parametrize("major,minor", [(1.0, 0.25), (5.0, 1.0), (1.0, 0.9)], ids=lambda v: f"{v:g}")
+@pytest.mark.parametrize("tolerance", [0.05, 3e-3, 4e-4])
+def test_tolerance_gives_the_fewest_segments_within_budget(major, minor, tolerance):
+    """Measured: max distance ≤ ε and each direction's sag ≤ ε/2; one segment fewer breaks it."""
+    n_s, n_t = torus_segments_for_tolerance(major, minor, tolerance)
+    mesh = tessellate_torus(major, minor, tolerance=tolerance, dtype=np.float64, backend="numpy")
+    assert mesh.segments == (n_s, n_t) and mesh.positions.dtype == np.float64
+    error = measure_torus_error(mesh)
+    assert error.max_distance <= tolerance
+    assert error.ring_edges <= tolerance / 2 and error.tube_edges <= tolerance / 2
+    # The sag of a chord spanning 1/n of a circle of radius r is r(1 − cos(π/n)).
+    assert error.ring_edges == pytest.approx((major + minor) * (1 - math.cos(math.pi / n_s)), rel=1e-9)
+    assert error.tube_edges == pytest.approx(minor * (1 - math.cos(math.pi / n_t)), rel=1e-9)
+    if n_s > 3:
+        fewer = tessellate_torus(major, minor, segments=(n_s - 1, n_t), dtype=np.float64, backend="numpy")
+        assert measure_torus_error(fewer).ring_edges > tolerance / 2
+    if n_t > 3:
+        fewer = tessellate_torus(major, minor, segments=(n_s, n_t - 1), dtype=np.float64, backend="numpy")
+        assert measure_torus_error(fewer).tube_edges > tolerance / 2
+
+
+def test_huge_tolerance_gives_the_minimum_grid():
+    assert torus_segments_for_tolerance(1.0, 0.25, 10.0) == (3, 3)
+
+
+def test_measured_error_on_one_column_equals_the_whole_mesh():
+    mesh = tessellate_torus(1.0, 0.3, segments=(7, 5), dtype=np.float64, backend="numpy")
+    error = measure_torus_error(mesh, samples_per_edge=12)
+    from normaltools.torus import _barycentric_grid
+
+    samples = np.einsum("wc,kcx->kwx", _barycentric_grid(12), mesh.positions[mesh.indices])
+    full = reference.distance_to_torus(samples, major=1.0, minor=0.3).max()
+    assert error.max_distance == pytest.approx(full, rel=1e-9)
+
+
+@pytest.mark.parametrize(
+    "keywords,match",
+    [
+        ({}, "exactly one"),
+        ({"tolerance": 0.1, "segments": (8, 4)}, "exactly one"),
+        ({"segments": (2, 8)}, "at least 3"),
+        ({"segments": (8.5, 8)}, "whole numbers"),
+        ({"segments": (100_000, 100_000)}, "vertices"),
+        ({"tolerance": -1}, "positive"),
+        ({"tolerance": 1e-12}, "vertices"),
+        ({"segments": (8, 4), "uv_scale": (0, 1)}, "non-zero"),
+        ({"segments": (8, 4), "dtype": np.int32}, "float32 or float64"),
+    ],
+    ids=lambda v: str(v)[:30],
+)
+def test_tessellation_usage_errors(keywords, match):
+    with pytest.raises(UsageError, match=match):
+        tessellate_torus(1.0, 0.25, backend="numpy", **keywords)
