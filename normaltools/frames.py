@@ -1,0 +1,522 @@
+"""Tangent frames for triangle meshes: Lengyel's method, the fixed "tangent = up" rule, Duff et
+al.'s orthonormal basis, area-weighted vertex normals, and world ↔ tangent conversion.
+
+One contract everywhere (glTF, MikkTSpace): a tangent is ``(T, w)`` with ``w = ±1`` and
+``B = w · cross(N, T)``; tangent space is +X = +u, +Y = +v, +Z = N; world → tangent is
+``(x·T, x·B, x·N)`` and tangent → world ``x T + y B + z N``, exact inverses for orthonormal
+frames. Failures never emit NaN: they get a documented fallback frame and a ``FrameStatus`` flag
+(see ``normaltools.reference.frames`` for the rules, shared by kernel and reference).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import numpy as np
+
+from . import runtime
+from .errors import InvalidDataError, UsageError
+from .reference import frames as reference
+from .reference.frames import DETERMINANT_TOLERANCE, FALLBACK, PARALLEL_TOLERANCE, FrameStatus
+from .vectors import angle_degrees, unitize
+
+__all__ = [
+    "DETERMINANT_TOLERANCE",
+    "PARALLEL_TOLERANCE",
+    "FIXED_UP_METHODS",
+    "FrameStatus",
+    "Mesh",
+    "TangentFrames",
+    "FrameErrors",
+    "lengyel_tangents",
+    "fixed_up_tangents",
+    "orthonormal_basis",
+    "vertex_normals",
+    "vertex_triangle_adjacency",
+    "orthogonalize_tangents",
+    "world_to_tangent",
+    "tangent_to_world",
+    "frame_errors",
+]
+
+#: The two forms of the notes' fixed "tangent = up" rule; both give the same T.
+FIXED_UP_METHODS = {
+    "gram-schmidt": "T = normalize(up − (up·N) N)",
+    "cross": "B0 = normalize(cross(up, N)), T = cross(N, B0)",
+}
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Mesh:
+    """An indexed triangle mesh: arrays only, one row per vertex (or triangle).
+
+    Attributes
+    ----------
+    positions : (V, 3) ndarray, float
+    indices : (F, 3) ndarray, int32
+        Counter-clockwise seen from the side the normals point to.
+    normals : (V, 3) ndarray or None
+        Unit vertex normals.
+    tangents : (V, 4) ndarray or None
+        Unit tangent (along +u) and handedness w = ±1: ``B = w · cross(N, T)``.
+    uv : (V, 2) ndarray or None
+        Texture coordinates, v up (OpenGL convention; the glTF writer flips v).
+    """
+
+    positions: np.ndarray
+    indices: np.ndarray
+    normals: np.ndarray | None = None
+    tangents: np.ndarray | None = None
+    uv: np.ndarray | None = None
+
+    @property
+    def vertex_count(self) -> int:
+        return len(self.positions)
+
+    @property
+    def triangle_count(self) -> int:
+        return len(self.indices)
+
+    def replace(self, **changes):
+        """A copy with some arrays replaced (the other arrays are shared, not copied)."""
+        return dataclasses.replace(self, **changes)
+
+    def with_lengyel_tangents(self, *, backend=None, queue=None):
+        """This mesh with Lengyel tangents, and the frames' status: ``(mesh, TangentFrames)``."""
+        if self.normals is None or self.uv is None:
+            raise UsageError("Lengyel tangents need vertex normals and uv")
+        frames = lengyel_tangents(
+            self.positions, self.normals, self.uv, self.indices, backend=backend, queue=queue
+        )
+        return self.replace(tangents=frames.tangents), frames
+
+
+class TangentFrames(NamedTuple):
+    """Tangents and what happened at each vertex."""
+
+    #: (V, 4): unit T and w = ±1.
+    tangents: np.ndarray
+    #: (V,) uint8 ``FrameStatus`` flags; 0 where the method worked.
+    status: np.ndarray
+
+    @property
+    def fallback_count(self) -> int:
+        """Vertices that got the fallback frame (no contribution, T ∥ N, or N ∥ up)."""
+        return int(np.count_nonzero(self.status & FALLBACK))
+
+    @property
+    def mirrored_count(self) -> int:
+        """Vertices shared by triangles of opposite uv orientation (reported, not split)."""
+        return int(np.count_nonzero(self.status & FrameStatus.MIRRORED_UV))
+
+    def count(self, flag) -> int:
+        """How many vertices carry ``flag``."""
+        return int(np.count_nonzero(self.status & int(flag)))
+
+
+def opencl_real(queue, dtype):
+    """``-D`` defines and NumPy dtype of a kernel's ``real`` (see the ``.cl`` file headers).
+
+    float64 computes in double where the device has ``cl_khr_fp64``; everything else, and float64
+    on a device without it, computes in float (the caller converts the results back).
+    """
+    if np.dtype(dtype) == np.float64 and "cl_khr_fp64" in queue.device.extensions:
+        return {"REAL_IS_DOUBLE": None}, np.dtype(np.float64)
+    return {}, np.dtype(np.float32)
+
+
+def _float_array(name, values, columns):
+    array = np.asarray(values)
+    if array.ndim != 2 or array.shape[1] != columns:
+        raise UsageError(f"{name} must have shape (n, {columns}), not {array.shape}")
+    if not np.issubdtype(array.dtype, np.floating):
+        array = array.astype(np.float64)
+    if not np.isfinite(array).all():
+        raise InvalidDataError(f"{name} contains NaN or infinite values")
+    return array
+
+
+def _index_array(indices, vertex_count):
+    indices = np.asarray(indices)
+    if indices.ndim != 2 or indices.shape[1] != 3 or not np.issubdtype(indices.dtype, np.integer):
+        raise UsageError(f"indices must be an (F, 3) integer array, not {indices.dtype} {indices.shape}")
+    if indices.size and (indices.min() < 0 or indices.max() >= vertex_count):
+        raise InvalidDataError(
+            f"indices refer to vertices outside 0..{vertex_count - 1} "
+            f"(found {indices.min()}..{indices.max()})"
+        )
+    if vertex_count >= 2**31:
+        raise UsageError("meshes of 2**31 vertices or more are not supported")
+    return np.ascontiguousarray(indices, dtype=np.int32)
+
+
+def _unit_normals(normals, dtype):
+    unit, valid = unitize(np.asarray(normals, dtype))
+    if not valid.all():
+        first = int(np.argmin(valid))
+        raise InvalidDataError(
+            f"{np.count_nonzero(~valid)} vertex normals have zero length (the first at vertex "
+            f"{first}); compute normals first (vertex_normals)"
+        )
+    return unit
+
+
+def _compute_dtype(*arrays):
+    dtype = np.result_type(*arrays, np.float32)
+    return np.dtype(np.float64) if dtype != np.float32 else np.dtype(np.float32)
+
+
+def vertex_triangle_adjacency(indices, vertex_count, *, weld=None):
+    """Vertex → triangle adjacency in compressed sparse row form, for the gather kernels.
+
+    Parameters
+    ----------
+    indices : (F, 3) integer ndarray
+    vertex_count : int
+    weld : (V,) integer ndarray, optional
+        Vertex ids to use in place of each corner's own (seam duplicates → one vertex).
+
+    Returns
+    -------
+    offsets : (V + 1,) int32
+        The triangles of vertex v are ``triangles[offsets[v]:offsets[v + 1]]``.
+    triangles : (3F,) int32
+        Triangle ids, ascending within each vertex (a triangle using a vertex twice appears twice).
+    """
+    corners = np.asarray(indices).ravel()
+    if weld is not None:
+        corners = np.asarray(weld)[corners]
+    order = np.argsort(corners, kind="stable")
+    counts = np.bincount(corners, minlength=vertex_count)
+    offsets = np.zeros(vertex_count + 1, np.int32)
+    np.cumsum(counts, out=offsets[1:])
+    return offsets, (order // 3).astype(np.int32)
+
+
+def lengyel_tangents(positions, normals, uv, indices, *, backend=None, queue=None) -> TangentFrames:
+    """Per-vertex tangents with handedness by Lengyel's method, for any indexed triangle mesh.
+
+    Parameters
+    ----------
+    positions : (V, 3) array_like
+    normals : (V, 3) array_like
+        Vertex normals (normalized here; zero-length ones are an error).
+    uv : (V, 2) array_like
+        Texture coordinates, v up.
+    indices : (F, 3) integer array_like
+    backend : {None, "auto", "opencl", "numpy"}, optional
+    queue : pyopencl.CommandQueue, optional
+
+    Returns
+    -------
+    TangentFrames
+        ``tangents`` (V, 4) in the dtype of ``positions`` (float32 stays float32) and ``status``
+        (V,) uint8 flags: ``NO_CONTRIBUTION`` and ``TANGENT_PARALLEL`` vertices get the fallback
+        frame (Duff et al. basis vector, w = +1); ``MIRRORED_UV`` vertices are reported, not split.
+
+    Notes
+    -----
+    Per triangle ``[T; B] = 1/(s1 t2 − s2 t1) · [[t2, −t1], [−s2, s1]] · [Q1; Q2]``; per vertex the
+    unweighted sums, ``T' = normalize(T − (N·T)N)``, ``w = sign(dot(cross(N, T'), ΣB))``. Seam
+    vertices of a mesh with duplicated seams see the triangles of one side only.
+    """
+    positions = _float_array("positions", positions, 3)
+    dtype = _compute_dtype(positions)
+    positions = positions.astype(dtype, copy=False)
+    vertex_count = len(positions)
+    normals = _float_array("normals", normals, 3)
+    uv = _float_array("uv", uv, 2).astype(dtype, copy=False)
+    if len(normals) != vertex_count or len(uv) != vertex_count:
+        raise UsageError(
+            f"positions, normals and uv need one row per vertex ({vertex_count}), "
+            f"not {len(normals)} normals and {len(uv)} uv"
+        )
+    normals = _unit_normals(normals, dtype)
+    indices = _index_array(indices, vertex_count)
+    kind, queue = runtime.resolve_backend(backend, queue)
+    if kind == "numpy" or vertex_count == 0:
+        return TangentFrames(*reference.lengyel_tangents(positions, normals, uv, indices))
+    return _lengyel_opencl(queue, positions, normals, uv, indices)
+
+
+def _to_device(queue, array, dtype):
+    import pyopencl.array as cl_array
+
+    return cl_array.to_device(queue, np.ascontiguousarray(array, dtype=dtype).ravel())
+
+
+def _kernel(queue, name, defines):
+    return runtime.get_kernel(queue.context, "frames", name, runtime.build_options(defines))
+
+
+def _lengyel_opencl(queue, positions, normals, uv, indices) -> TangentFrames:
+    import pyopencl.array as cl_array
+
+    defines, real = opencl_real(queue, positions.dtype)
+    vertex_count, triangle_count = len(positions), len(indices)
+    offsets, triangles = vertex_triangle_adjacency(indices, vertex_count)
+    tangent = cl_array.zeros(queue, max(1, 3 * triangle_count), real)
+    bitangent = cl_array.zeros(queue, max(1, 3 * triangle_count), real)
+    orientation = cl_array.zeros(queue, max(1, triangle_count), np.int8)
+    if triangle_count:
+        _kernel(queue, "triangle_tangents", defines)(
+            queue, (triangle_count,), None,
+            _to_device(queue, positions, real).data, _to_device(queue, uv, real).data,
+            _to_device(queue, indices, np.int32).data, np.uint32(triangle_count),
+            tangent.data, bitangent.data, orientation.data,
+        )
+    tangents = cl_array.empty(queue, 4 * vertex_count, real)
+    status = cl_array.empty(queue, vertex_count, np.uint8)
+    _kernel(queue, "gather_tangents", defines)(
+        queue, (vertex_count,), None,
+        _to_device(queue, normals, real).data, _to_device(queue, offsets, np.int32).data,
+        _to_device(queue, triangles if triangles.size else np.zeros(1), np.int32).data,
+        tangent.data, bitangent.data, orientation.data, np.uint32(vertex_count),
+        tangents.data, status.data,
+    )
+    return TangentFrames(
+        tangents.get().reshape(vertex_count, 4).astype(positions.dtype, copy=False), status.get()
+    )
+
+
+def fixed_up_tangents(normals, *, up=(0.0, 1.0, 0.0), method="gram-schmidt", backend=None,
+                      queue=None) -> TangentFrames:
+    """The lecture notes' fixed "tangent = up" rule, with failure detection where N ∥ up.
+
+    Parameters
+    ----------
+    normals : (V, 3) array_like
+        Vertex normals (normalized here; zero-length ones are an error).
+    up : (3,) array_like
+        The chosen "up" (normalized here); the notes use (0, 1, 0).
+    method : {"gram-schmidt", "cross"}
+        The notes' two forms (``FIXED_UP_METHODS``); they give the same T.
+    backend, queue
+        As for every compute function.
+
+    Returns
+    -------
+    TangentFrames
+        ``tangents`` (V, 4), w = +1 (right-handed T, B = N × T, N), in the dtype of ``normals``;
+        ``status`` is ``UP_PARALLEL`` where ``|up × N| <= PARALLEL_TOLERANCE``: those vertices get
+        the Duff et al. 2017 frame instead.
+
+    Notes
+    -----
+    The rule ignores uv: it is a frame, not the texture's frame. On a textured surface its X and
+    Y are rotated against the normal map's (90° on the torus with up = +z), and so is the Duff
+    fallback; use it for shading without a normal map, or to see why Lengyel's method exists.
+    """
+    if method not in FIXED_UP_METHODS:
+        raise UsageError(f"method must be one of {', '.join(FIXED_UP_METHODS)}, not {method!r}")
+    normals = _float_array("normals", normals, 3)
+    dtype = _compute_dtype(normals)
+    normals = _unit_normals(normals, dtype)
+    up_unit, up_valid = unitize(np.asarray(up, np.float64).reshape(3))
+    if not up_valid or not np.isfinite(up_unit).all():
+        raise UsageError(f"up must be a finite non-zero 3-vector, not {up!r}")
+    up_unit = up_unit.astype(dtype)
+    kind, queue = runtime.resolve_backend(backend, queue)
+    if kind == "numpy" or len(normals) == 0:
+        return TangentFrames(*reference.fixed_up_tangents(normals, up=up_unit, method=method))
+    import pyopencl.array as cl_array
+
+    defines, real = opencl_real(queue, dtype)
+    if method == "cross":
+        defines["FIXED_UP_CROSS"] = None
+    count = len(normals)
+    tangents = cl_array.empty(queue, 4 * count, real)
+    status = cl_array.empty(queue, count, np.uint8)
+    _kernel(queue, "fixed_up_tangents", defines)(
+        queue, (count,), None, _to_device(queue, normals, real).data,
+        *(real.type(component) for component in up_unit), np.uint32(count),
+        tangents.data, status.data,
+    )
+    return TangentFrames(tangents.get().reshape(count, 4).astype(dtype, copy=False), status.get())
+
+
+def orthonormal_basis(normals):
+    """Duff et al. 2017's branchless orthonormal basis around each unit normal.
+
+    Parameters
+    ----------
+    normals : (..., 3) array_like
+        Unit vectors (normalized here; zero-length ones are an error).
+
+    Returns
+    -------
+    b1, b2 : (..., 3) ndarray, float32 for float32 input (float64 otherwise)
+        ``(b1, b2, n)`` is right-handed orthonormal: ``cross(n, b1) = b2``.
+    """
+    normals = np.asarray(normals)
+    dtype = _compute_dtype(normals)
+    flat = _unit_normals(normals.reshape(-1, 3), dtype)
+    b1, b2 = reference.orthonormal_basis(flat)
+    return b1.reshape(normals.shape), b2.reshape(normals.shape)
+
+
+def vertex_normals(positions, indices, *, weld=None, backend=None, queue=None):
+    """Area-weighted vertex normals (face normals summed around each vertex, then normalized).
+
+    Parameters
+    ----------
+    positions : (V, 3) array_like
+    indices : (F, 3) integer array_like
+    weld : (V,) integer array_like, optional
+        For each vertex, the vertex it duplicates (itself if none; e.g. ``TorusMesh.weld``).
+        Duplicates pool their triangles and get bit-identical normals, so a seam does not crack.
+    backend, queue
+        As for every compute function.
+
+    Returns
+    -------
+    normals : (V, 3) ndarray, the dtype of ``positions``; (0, 0, 1) where there is no area
+    valid : (V,) bool, False where there was no area (unused or degenerate-only vertices)
+    """
+    positions = _float_array("positions", positions, 3)
+    dtype = _compute_dtype(positions)
+    positions = positions.astype(dtype, copy=False)
+    vertex_count = len(positions)
+    indices = _index_array(indices, vertex_count)
+    if weld is not None:
+        weld = np.asarray(weld)
+        if weld.shape != (vertex_count,) or not np.issubdtype(weld.dtype, np.integer):
+            raise UsageError(f"weld must be ({vertex_count},) integers, not {weld.dtype} {weld.shape}")
+        if vertex_count and (weld.min() < 0 or weld.max() >= vertex_count):
+            raise InvalidDataError("weld refers to vertices outside the mesh")
+        if (weld[weld] != weld).any():
+            raise InvalidDataError("weld must map every vertex to a vertex that maps to itself")
+    kind, queue = runtime.resolve_backend(backend, queue)
+    if kind == "numpy" or vertex_count == 0:
+        return reference.vertex_normals(positions, indices, weld=weld)
+    import pyopencl.array as cl_array
+
+    defines, real = opencl_real(queue, dtype)
+    triangle_count = len(indices)
+    offsets, triangles = vertex_triangle_adjacency(indices, vertex_count, weld=weld)
+    face = cl_array.zeros(queue, max(1, 3 * triangle_count), real)
+    if triangle_count:
+        _kernel(queue, "face_normals", defines)(
+            queue, (triangle_count,), None, _to_device(queue, positions, real).data,
+            _to_device(queue, indices, np.int32).data, np.uint32(triangle_count), face.data,
+        )
+    normals = cl_array.empty(queue, 3 * vertex_count, real)
+    valid = cl_array.empty(queue, vertex_count, np.uint8)
+    _kernel(queue, "gather_normals", defines)(
+        queue, (vertex_count,), None, _to_device(queue, offsets, np.int32).data,
+        _to_device(queue, triangles if triangles.size else np.zeros(1), np.int32).data,
+        face.data, np.uint32(vertex_count), normals.data, valid.data,
+    )
+    normals = normals.get().reshape(vertex_count, 3).astype(dtype, copy=False)
+    valid = valid.get().astype(bool)
+    if weld is not None:
+        normals, valid = normals[weld], valid[weld]
+    return normals, valid
+
+
+def orthogonalize_tangents(tangents, normals):
+    """Gram–Schmidt tangents against new normals, keeping w: ``T' = normalize(T − (T·N) N)``.
+
+    A tangent left without length (T ∥ N) becomes the Duff et al. basis vector of N.
+
+    Parameters
+    ----------
+    tangents : (V, 4) array_like
+    normals : (V, 3) array_like, unit
+
+    Returns
+    -------
+    tangents : (V, 4) ndarray, the dtype of ``tangents``
+    replaced : (V,) bool, where the fallback was used
+    """
+    tangents = np.asarray(tangents)
+    normals = np.asarray(normals, tangents.dtype)
+    xyz = tangents[:, :3]
+    candidate = xyz - np.sum(xyz * normals, axis=-1, keepdims=True) * normals
+    unit, valid = unitize(candidate, threshold=PARALLEL_TOLERANCE)
+    fallback, _ = reference.orthonormal_basis(normals)
+    result = tangents.copy()
+    result[:, :3] = np.where(valid[:, None], unit, fallback)
+    return result, ~valid
+
+
+def _frame_arrays(tangents, normals):
+    tangents = np.asarray(tangents)
+    normals = np.asarray(normals)
+    if tangents.shape[-1] != 4 or normals.shape[-1] != 3:
+        raise UsageError(
+            f"tangents must be (..., 4) with w and normals (..., 3), not {tangents.shape} and {normals.shape}"
+        )
+    t = tangents[..., :3]
+    b = tangents[..., 3:4] * np.cross(normals, t)
+    return t, b, normals
+
+
+def world_to_tangent(vectors, tangents, normals):
+    """World vectors into tangent space: ``(x·T, x·B, x·N)`` with ``B = w·cross(N, T)``.
+
+    Parameters
+    ----------
+    vectors : (..., 3) array_like
+    tangents : (..., 4) array_like
+    normals : (..., 3) array_like
+
+    Returns
+    -------
+    (..., 3) ndarray (broadcast shape), in the inputs' floating dtype
+
+    Notes
+    -----
+    The matrix has rows T, B, N (the notes' "eye to surface local" matrix lists B, T, N: a typo).
+    For the notes' floor, N = (0, 1, 0), T = (1, 0, 0), w = +1 (B = (0, 0, −1)), a light L maps to
+    (L_x, −L_z, L_y).
+    """
+    t, b, n = _frame_arrays(tangents, normals)
+    x = np.asarray(vectors)
+    return np.stack([np.sum(x * t, -1), np.sum(x * b, -1), np.sum(x * n, -1)], axis=-1)
+
+
+def tangent_to_world(vectors, tangents, normals):
+    """Tangent-space vectors into world space: ``x T + y B + z N``, the inverse of ``world_to_tangent``.
+
+    Parameters
+    ----------
+    vectors : (..., 3) array_like
+    tangents : (..., 4) array_like
+    normals : (..., 3) array_like
+
+    Returns
+    -------
+    (..., 3) ndarray (broadcast shape)
+    """
+    t, b, n = _frame_arrays(tangents, normals)
+    x = np.asarray(vectors)
+    return x[..., 0:1] * t + x[..., 1:2] * b + x[..., 2:3] * n
+
+
+class FrameErrors(NamedTuple):
+    """Angles in degrees between computed and reference frames, per vertex."""
+
+    tangent: np.ndarray
+    bitangent: np.ndarray
+
+
+def frame_errors(tangents, expected_tangents, normals) -> FrameErrors:
+    """Angle errors of T and of B = w·cross(N, T) against a reference frame on the same normals.
+
+    A wrong handedness w shows as a bitangent error of 180°.
+
+    Parameters
+    ----------
+    tangents, expected_tangents : (V, 4) array_like
+    normals : (V, 3) array_like
+
+    Returns
+    -------
+    FrameErrors
+        ``tangent`` and ``bitangent``, (V,) float64 degrees (atan2 form).
+    """
+    t, b, _ = _frame_arrays(tangents, normals)
+    t_ref, b_ref, _ = _frame_arrays(expected_tangents, normals)
+    return FrameErrors(angle_degrees(t, t_ref), angle_degrees(b, b_ref))

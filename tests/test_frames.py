@@ -1,0 +1,368 @@
+"""Tangent frames: Lengyel's method, the fixed-up rule, Duff et al.'s basis, vertex normals and
+world ↔ tangent conversion, against closed forms and geometric invariants; kernels against
+references; every failure mode finite and flagged."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from comparison import assert_angles_below, assert_close, assert_equal
+from normaltools.errors import InvalidDataError, UsageError
+from normaltools.frames import (
+    FrameStatus,
+    Mesh,
+    fixed_up_tangents,
+    frame_errors,
+    lengyel_tangents,
+    orthogonalize_tangents,
+    orthonormal_basis,
+    tangent_to_world,
+    vertex_normals,
+    vertex_triangle_adjacency,
+    world_to_tangent,
+)
+from normaltools.reference import frames as reference
+from normaltools.torus import tessellate_torus
+from normaltools.vectors import angle_degrees
+
+DTYPES = [np.float32, np.float64]
+
+
+@pytest.fixture(params=["numpy", "opencl"])
+def backend(request, queue):
+    """Both backends; the OpenCL one on every device of the ``queue`` fixture."""
+    return {"backend": "numpy"} if request.param == "numpy" else {"queue": queue}
+
+
+def assert_frames_valid(tangents, normals, dtype):
+    assert tangents.dtype == dtype
+    assert np.isfinite(tangents).all()
+    limit = 2e-6 if dtype == np.float32 else 1e-12
+    assert_close(np.linalg.norm(tangents[:, :3], axis=-1), np.ones(len(tangents)), atol=limit, what="|T|")
+    assert_close(np.sum(tangents[:, :3] * normals, axis=-1), np.zeros(len(tangents)), atol=limit, what="T·N")
+    assert np.isin(tangents[:, 3], [-1, 1]).all()
+
+
+def jittered_grid(rng, rows=7, columns=9):
+    """A planar grid in z = 0 with jittered vertices and alternating diagonals (not symmetric)."""
+    y, x = np.mgrid[0:rows, 0:columns].astype(np.float64)
+    points = np.stack([x + rng.uniform(-0.3, 0.3, x.shape), y + rng.uniform(-0.3, 0.3, y.shape)], -1)
+    points = points.reshape(-1, 2)
+    triangles = []
+    for r in range(rows - 1):
+        for c in range(columns - 1):
+            v00 = r * columns + c
+            v10, v01, v11 = v00 + 1, v00 + columns, v00 + columns + 1
+            if (r + c) % 2:
+                triangles += [(v00, v10, v11), (v00, v11, v01)]
+            else:
+                triangles += [(v00, v10, v01), (v10, v11, v01)]
+    positions = np.concatenate([points, np.zeros((len(points), 1))], axis=1)
+    return positions, np.array(triangles, np.int32)
+
+
+# --- Lengyel ---------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("dtype", DTYPES, ids=["float32", "float64"])
+@pytest.mark.parametrize("uv_map", [[[1, 0], [0, 1]], [[2, 0.5], [-0.3, 1.2]], [[-1, 0.2], [0.1, 0.7]],
+                                    [[0.5, 2], [1, 0.1]]], ids=["identity", "sheared", "mirrored", "swapped"])
+def test_lengyel_is_exact_for_affine_uv_on_a_plane(rng, backend, dtype, uv_map):
+    """uv = L·(x, y): the exact T is ∂P/∂u = first column of L⁻¹, w = sign(det L), at every vertex."""
+    positions, indices = jittered_grid(rng)
+    uv_map = np.array(uv_map, np.float64)
+    uv = positions[:, :2] @ uv_map.T
+    normals = np.tile([0.0, 0.0, 1.0], (len(positions), 1))
+    frames = lengyel_tangents(positions.astype(dtype), normals.astype(dtype), uv.astype(dtype), indices, **backend)
+    assert_frames_valid(frames.tangents, normals, dtype)
+    inverse = np.linalg.inv(uv_map)
+    expected = np.tile(np.append(inverse[:, 0], 0.0), (len(positions), 1))
+    limit = 1e-4 if dtype == np.float32 else 1e-9
+    assert_angles_below(frames.tangents[:, :3], expected, limit, what="tangents")
+    assert (frames.tangents[:, 3] == np.sign(np.linalg.det(uv_map))).all()
+    assert frames.status.dtype == np.uint8 and (frames.status == 0).all()
+
+
+@pytest.mark.parametrize("dtype", DTYPES, ids=["float32", "float64"])
+def test_lengyel_kernel_matches_reference_on_random_meshes(queue, rng, dtype):
+    vertex_count, triangle_count = 301, 577
+    positions = rng.normal(size=(vertex_count, 3)).astype(dtype)
+    normals = rng.normal(size=(vertex_count, 3)).astype(dtype)
+    uv = rng.uniform(-2, 2, (vertex_count, 2)).astype(dtype)
+    indices = rng.integers(0, vertex_count - 20, (triangle_count, 3)).astype(np.int32)  # 20 unused
+    indices[:5, 1] = indices[:5, 0]  # repeated corners: degenerate uv
+    kernel = lengyel_tangents(positions, normals, uv, indices, queue=queue)
+    expected = lengyel_tangents(positions, normals, uv, indices, backend="numpy")
+    unit_normals = normals / np.linalg.norm(normals, axis=-1, keepdims=True)
+    assert_frames_valid(kernel.tangents, unit_normals, dtype)
+    assert_equal(kernel.status, expected.status, what="status")
+    assert kernel.count(FrameStatus.NO_CONTRIBUTION) >= 20 and kernel.mirrored_count > 0
+    limit = 1e-3 if dtype == np.float32 else 1e-9
+    assert_angles_below(kernel.tangents[:, :3], expected.tangents[:, :3], limit)
+    assert_equal(kernel.tangents[:, 3], expected.tangents[:, 3], what="w")
+
+
+def test_lengyel_on_the_torus_converges_inside_and_is_first_order_on_seams(backend):
+    """Interior vertices see a centrally symmetric ring: error O(h²). Seam vertices one side: O(h)."""
+    interior, seam = [], []
+    for n in (16, 32, 64):
+        mesh = tessellate_torus(1.0, 0.25, segments=(2 * n, n), uv_scale=(2, 1), **backend)
+        frames = lengyel_tangents(mesh.positions, mesh.normals, mesh.uv, mesh.indices, **backend)
+        assert_frames_valid(frames.tangents, mesh.normals, np.float32)
+        assert frames.fallback_count == 0 and frames.mirrored_count == 0
+        errors = frame_errors(frames.tangents, mesh.tangents, mesh.normals)
+        interior.append(errors.tangent[~mesh.seam].max())
+        seam.append(errors.tangent[mesh.seam].max())
+        # The seam tangent is the chord to the next column: it points half an angular step ahead.
+        assert seam[-1] == pytest.approx(360 / (2 * n) / 2, rel=1e-3)
+        assert (errors.bitangent < 90).all()  # handedness right everywhere
+    for coarse, fine in zip(interior, interior[1:]):
+        assert 3.5 < coarse / fine < 4.5
+    for coarse, fine in zip(seam, seam[1:]):
+        assert 1.9 < coarse / fine < 2.1
+
+
+def test_degenerate_uv_contributes_nothing_and_isolated_vertices_fall_back(backend):
+    # Triangle 1 has uv (1,0), (1,0), (0,1): determinant 0. Vertex 3 is only there; 4 nowhere.
+    positions = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [5, 5, 5]], np.float32)
+    normals = np.tile(np.float32([0, 0, 1]), (5, 1))
+    uv_degenerate = positions[:, :2].copy()
+    uv_degenerate[3] = uv_degenerate[1]
+    indices = np.array([[0, 1, 2], [1, 3, 2]], np.int32)
+    frames = lengyel_tangents(positions, normals, uv_degenerate, indices, **backend)
+    assert_frames_valid(frames.tangents, normals, np.float32)
+    assert frames.status[0] == frames.status[1] == frames.status[2] == 0
+    assert_angles_below(frames.tangents[:3, :3], np.tile([1.0, 0, 0], (3, 1)), 1e-5)
+    assert frames.status[3] == FrameStatus.NO_CONTRIBUTION  # only in the degenerate triangle
+    assert frames.status[4] == FrameStatus.NO_CONTRIBUTION  # in no triangle at all
+    b1, _ = reference.orthonormal_basis(normals[3:])
+    assert_equal(frames.tangents[3:, :3], b1, what="fallback = Duff b1")
+    assert (frames.tangents[3:, 3] == 1).all() and frames.fallback_count == 2
+
+
+def test_tangent_parallel_to_the_normal_falls_back(backend):
+    positions = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float64)
+    uv = positions[:, :2]  # T = +x exactly
+    normals = np.array([[1, 0, 0], [1, 0, 0], [0, 0, 1]], np.float64)  # two normals along T
+    frames = lengyel_tangents(positions, normals, uv, [[0, 1, 2]], **backend)
+    assert_frames_valid(frames.tangents, normals, np.float64)
+    assert frames.status.tolist() == [FrameStatus.TANGENT_PARALLEL] * 2 + [0]
+    assert frames.fallback_count == 2
+
+
+def test_mirrored_uv_at_shared_vertices_is_reported(backend):
+    """Two triangles mirrored in u across the edge A–B: T = +x on one side, −x on the other."""
+    positions = np.array([[0, 0, 0], [0, 1, 0], [1, 0, 0], [-1, 0, 0]], np.float32)  # A B C D
+    uv = np.array([[0, 0], [0, 1], [1, 0], [1, 0]], np.float32)  # D gets C's uv
+    normals = np.tile(np.float32([0, 0, 1]), (4, 1))
+    indices = np.array([[0, 2, 1], [0, 1, 3]], np.int32)
+    frames = lengyel_tangents(positions, normals, uv, indices, **backend)
+    assert_frames_valid(frames.tangents, normals, np.float32)
+    both = FrameStatus.MIRRORED_UV | FrameStatus.TANGENT_PARALLEL  # the two sides cancel at A, B
+    assert frames.status.tolist() == [both, both, 0, 0]
+    assert frames.mirrored_count == 2 and frames.fallback_count == 2
+    assert_angles_below(frames.tangents[2:, :3], np.float32([[1, 0, 0], [-1, 0, 0]]), 1e-5)
+    assert frames.tangents[2:, 3].tolist() == [1, -1]  # D's frame is mirrored: w = −1
+
+
+def test_mesh_object_adds_tangents():
+    mesh = tessellate_torus(1.0, 0.3, segments=(12, 6), backend="numpy")
+    plain = Mesh(positions=mesh.positions, indices=mesh.indices, normals=mesh.normals, uv=mesh.uv)
+    with_tangents, frames = plain.with_lengyel_tangents(backend="numpy")
+    assert with_tangents.tangents is frames.tangents and with_tangents.positions is mesh.positions
+    assert with_tangents.vertex_count == 13 * 7 and with_tangents.triangle_count == 144
+    with pytest.raises(UsageError, match="normals and uv"):
+        Mesh(positions=mesh.positions, indices=mesh.indices).with_lengyel_tangents()
+
+
+@pytest.mark.parametrize(
+    "change,error,match",
+    [
+        ({"normals": np.zeros((3, 3))}, InvalidDataError, "zero length"),
+        ({"positions": np.full((3, 3), np.nan)}, InvalidDataError, "NaN"),
+        ({"indices": [[0, 1, 3]]}, InvalidDataError, "outside"),
+        ({"indices": [[0.0, 1.0, 2.0]]}, UsageError, "integer"),
+        ({"uv": np.zeros((3, 3))}, UsageError, r"\(n, 2\)"),
+        ({"uv": np.zeros((2, 2))}, UsageError, "one row per vertex"),
+    ],
+    ids=["zero-normal", "nan", "index-range", "float-indices", "uv-shape", "uv-count"],
+)
+def test_lengyel_input_errors(change, error, match):
+    arguments = {"positions": np.eye(3), "normals": np.tile([0, 0, 1.0], (3, 1)), "uv": np.eye(3)[:, :2],
+                 "indices": [[0, 1, 2]]}
+    arguments.update(change)
+    with pytest.raises(error, match=match):
+        lengyel_tangents(arguments["positions"], arguments["normals"], arguments["uv"],
+                         arguments["indices"], backend="numpy")
+
+
+def test_adjacency_lists_every_corner_in_ascending_triangle_order():
+    indices = np.array([[0, 1, 2], [2, 1, 3], [3, 3, 0]])
+    offsets, triangles = vertex_triangle_adjacency(indices, 5)
+    assert offsets.dtype == triangles.dtype == np.int32
+    lists = [triangles[offsets[v]:offsets[v + 1]].tolist() for v in range(5)]
+    assert lists == [[0, 2], [0, 1], [0, 1], [1, 2, 2], []]
+
+
+# --- Duff et al. and the fixed-up rule -------------------------------------------------------------
+
+
+@pytest.mark.parametrize("dtype", DTYPES, ids=["float32", "float64"])
+def test_duff_basis_is_orthonormal_and_right_handed_everywhere(rng, dtype):
+    special = [[0, 0, 1], [0, 0, -1], [0, 0, 0.0], [1, 0, 0], [0, 1, 0], [-1, 0, 0],
+               [1e-4, 0, -1], [0, 1e-7, -1], [0.6, 0, -0.8]]
+    normals = np.concatenate([special, rng.normal(size=(200, 3))])
+    normals[2] = [1, 0, -0.0]  # n_z = −0: copysign gives −1, still a valid basis
+    normals = (normals / np.linalg.norm(normals, axis=-1, keepdims=True)).astype(dtype)
+    b1, b2 = orthonormal_basis(normals)
+    assert b1.dtype == b2.dtype == dtype and np.isfinite(b1).all() and np.isfinite(b2).all()
+    limit = 4e-6 if dtype == np.float32 else 1e-14
+    ones = np.ones(len(normals))
+    assert_close(np.linalg.norm(b1, axis=-1), ones, atol=limit)
+    assert_close(np.linalg.norm(b2, axis=-1), ones, atol=limit)
+    assert_close(np.sum(b1 * b2, -1), 0 * ones, atol=limit)
+    assert_close(np.sum(b1 * normals, -1), 0 * ones, atol=limit)
+    assert_close(np.cross(b1, b2), normals, atol=2 * limit, what="b1 × b2 = n")
+
+
+def test_sign_zero_would_break_duff():
+    """Why copysign: with sign(n_z) = 0 at n_z = 0 the basis divides by zero."""
+    n = np.array([[1.0, 0.0, 0.0]])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = -1 / (np.sign(n[:, 2]) + n[:, 2])
+    assert not np.isfinite(a).all()
+    assert np.isfinite(orthonormal_basis(n)[0]).all()
+
+
+@pytest.mark.parametrize("method", ["gram-schmidt", "cross"])
+def test_fixed_up_fails_exactly_on_the_circles_t_quarter_and_three_quarters(backend, method):
+    """Torus with up = +z: N ∥ up on the whole circles t = 1/4 and 3/4 (rows j = n_t/4, 3n_t/4)."""
+    n_s, n_t = 12, 8
+    mesh = tessellate_torus(1.0, 0.25, segments=(n_s, n_t), **backend)
+    frames = fixed_up_tangents(mesh.normals, up=(0, 0, 1), method=method, **backend)
+    assert_frames_valid(frames.tangents, mesh.normals, np.float32)
+    t = mesh.parameters[:, 1]
+    on_circles = (t == 0.25) | (t == 0.75)
+    assert on_circles.sum() == 2 * (n_s + 1)
+    assert_equal(frames.status, np.where(on_circles, FrameStatus.UP_PARALLEL, 0).astype(np.uint8))
+    assert frames.fallback_count == 2 * (n_s + 1)
+    b1, _ = reference.orthonormal_basis(mesh.normals[on_circles])
+    assert_angles_below(frames.tangents[on_circles, :3], b1, 1e-5, what="Duff fallback")
+    # Elsewhere the rule gives up − (up·N)N, which on this torus is sign(cos 2πt)·B_analytic.
+    analytic_b = np.cross(mesh.normals, mesh.tangents[:, :3])
+    expected = np.sign(np.cos(2 * np.pi * t.astype(np.float64)))[:, None] * analytic_b
+    assert_angles_below(frames.tangents[~on_circles, :3], expected[~on_circles], 1e-4)
+    errors = frame_errors(frames.tangents, mesh.tangents, mesh.normals)
+    assert_close(errors.tangent[~on_circles], np.full((~on_circles).sum(), 90.0), atol=1e-4)
+
+
+def test_fixed_up_forms_agree_and_kernels_match_reference(queue, rng):
+    normals = rng.normal(size=(500, 3)).astype(np.float32)
+    normals[:3] = [[0, 1, 0], [0, -1, 0], [0, 1e-5, 1]]  # ∥ up and not
+    unit = normals / np.linalg.norm(normals, axis=-1, keepdims=True)
+    results = {}
+    for method in ("gram-schmidt", "cross"):
+        for name, where in (("numpy", {"backend": "numpy"}), ("opencl", {"queue": queue})):
+            frames = fixed_up_tangents(normals, method=method, **where)
+            assert_frames_valid(frames.tangents, unit, np.float32)
+            results[method, name] = frames
+    first = results["gram-schmidt", "numpy"]
+    assert first.status[:3].tolist() == [FrameStatus.UP_PARALLEL] * 2 + [0]
+    for frames in results.values():
+        assert_equal(frames.status, first.status)
+        assert_angles_below(frames.tangents[:, :3], first.tangents[:, :3], 2e-3)
+
+
+def test_fixed_up_usage_errors():
+    with pytest.raises(UsageError, match="method"):
+        fixed_up_tangents([[0, 0, 1.0]], method="orthogonal", backend="numpy")
+    with pytest.raises(UsageError, match="up"):
+        fixed_up_tangents([[0, 0, 1.0]], up=(0, 0, 0), backend="numpy")
+
+
+def test_orthogonalize_tangents_keeps_w_and_falls_back():
+    normals = np.array([[0, 0, 1], [1, 0, 0]], np.float32)
+    tangents = np.array([[1, 0, 0.5, -1], [1, 0, 0, 1]], np.float32)  # second: T ∥ N
+    result, replaced = orthogonalize_tangents(tangents, normals)
+    assert result.dtype == np.float32 and replaced.tolist() == [False, True]
+    assert_close(result[0], np.float32([1, 0, 0, -1]), atol=1e-7)
+    assert_frames_valid(result, normals, np.float32)
+
+
+# --- vertex normals --------------------------------------------------------------------------------
+
+
+def test_vertex_normals_welded_across_seams_converge_to_the_torus_normal(backend):
+    errors = []
+    for n in (16, 32, 64):
+        mesh = tessellate_torus(1.0, 0.25, segments=(2 * n, n), **backend)
+        normals, valid = vertex_normals(mesh.positions, mesh.indices, weld=mesh.weld, **backend)
+        assert normals.dtype == np.float32 and valid.all()
+        assert_equal(normals, normals[mesh.weld], what="seam duplicates")
+        errors.append(angle_degrees(normals, mesh.normals).max())
+    for coarse, fine in zip(errors, errors[1:]):
+        assert 3.5 < coarse / fine < 4.5  # second order, seams included (welded)
+    unwelded, _ = vertex_normals(mesh.positions, mesh.indices, **backend)
+    assert angle_degrees(unwelded, mesh.normals)[mesh.seam].max() > 10 * errors[-1]
+
+
+def test_vertex_normals_kernel_matches_reference_and_flags_vertices_without_area(queue, rng):
+    positions = rng.normal(size=(101, 3)).astype(np.float32)
+    indices = rng.integers(0, 90, (150, 3)).astype(np.int32)
+    indices[0] = [95, 95, 96]  # degenerate: 95 and 96 have no area
+    kernel, kernel_valid = vertex_normals(positions, indices, queue=queue)
+    expected, expected_valid = vertex_normals(positions, indices, backend="numpy")
+    assert kernel.dtype == np.float32
+    assert_equal(kernel_valid, expected_valid)
+    assert not expected_valid[90:].any()
+    assert_equal(kernel[~kernel_valid], np.tile(np.float32([0, 0, 1]), ((~kernel_valid).sum(), 1)))
+    assert_angles_below(kernel, expected, 1e-3)
+
+
+def test_weld_must_point_at_representatives():
+    with pytest.raises(InvalidDataError, match="maps to itself"):
+        vertex_normals(np.eye(3), [[0, 1, 2]], weld=[1, 2, 2], backend="numpy")
+
+
+# --- world ↔ tangent -------------------------------------------------------------------------------
+
+
+def test_the_notes_floor_example():
+    """Floor: N = (0,1,0), T = (1,0,0), B = (0,0,−1) maps a light L to (L_x, −L_z, L_y)."""
+    normal = np.array([0.0, 1.0, 0.0])
+    tangent = np.array([1.0, 0.0, 0.0, 1.0])
+    assert_equal(np.cross(normal, tangent[:3]) * tangent[3], np.array([0.0, 0.0, -1.0]))
+    light = np.array([0.3, -0.5, 0.8])
+    assert_equal(world_to_tangent(light, tangent, normal), np.array([0.3, -0.8, -0.5]))
+    # The notes' matrix, applied as a row vector times it.
+    notes = np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0]])
+    assert_equal(world_to_tangent(light, tangent, normal), light @ notes)
+    assert_equal(world_to_tangent(normal, tangent, normal), np.array([0.0, 0.0, 1.0]))
+
+
+@pytest.mark.parametrize("dtype", DTYPES, ids=["float32", "float64"])
+def test_world_and_tangent_are_exact_inverses(rng, dtype):
+    normals = rng.normal(size=(300, 3))
+    normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
+    b1, _ = orthonormal_basis(normals)
+    w = rng.choice([-1.0, 1.0], 300)
+    tangents = np.c_[b1, w].astype(dtype)
+    normals = normals.astype(dtype)
+    vectors = rng.normal(size=(300, 3)).astype(dtype)
+    local = world_to_tangent(vectors, tangents, normals)
+    assert local.dtype == dtype
+    limit = 2e-6 if dtype == np.float32 else 1e-14
+    assert_close(tangent_to_world(local, tangents, normals), vectors, atol=limit * 4)
+    assert_close(world_to_tangent(tangent_to_world(vectors, tangents, normals), tangents, normals), vectors, atol=limit * 4)
+    # Lengths are kept (orthonormal frames), and N maps to +Z.
+    assert_close(np.linalg.norm(local, axis=-1), np.linalg.norm(vectors, axis=-1), atol=limit * 4)
+    assert_close(world_to_tangent(normals, tangents, normals), np.tile(np.eye(3, dtype=dtype)[2], (300, 1)), atol=limit)
+
+
+def test_frame_errors_show_a_wrong_handedness_as_180_degrees():
+    normals = np.array([[0.0, 0.0, 1.0]])
+    errors = frame_errors([[1.0, 0, 0, -1]], [[1.0, 0, 0, 1]], normals)
+    assert errors.tangent[0] == 0 and errors.bitangent[0] == 180
