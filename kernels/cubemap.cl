@@ -1,0 +1,355 @@
+/* cubemap.cl — normalization cube maps (Cg Tutorial, chapter 8): build one, and sample one the way
+ * a GPU samples a cube map.
+ *
+ * Math and conventions (DESIGN.md, "Normalization cubemap"):
+ *   Faces +X, -X, +Y, -Y, +Z, -Z (0..5). A cube is a (6, N, N, 3) buffer: face, row, column,
+ *   channel, row 0 first. Texel (column i, row j) has sc = 2(i + 0.5)/N - 1, tc = 2(j + 0.5)/N - 1
+ *   and direction FACE_AXES[f] * (sc, tc, 1):
+ *     +X (1, -tc, -sc)  -X (-1, -tc, sc)  +Y (sc, 1, tc)  -Y (sc, -1, -tc)
+ *     +Z (sc, -tc, 1)   -Z (-sc, -tc, -1)
+ *   Each matrix is a signed permutation, so its transpose is its inverse and gives the cube map
+ *   selection table of the GL/D3D specifications: (sc, tc, ma) = FACE_AXES[f]^T * r.
+ *   Face selection: major axis = largest |component|; ties go to the earlier axis in x, y, z order;
+ *   the sign of that component picks + or -. s = (sc/|ma| + 1)/2, t = (tc/|ma| + 1)/2.
+ *   A texel stores normalize(direction) range compressed (rgb = n/2 + 1/2), or signed for snorm8.
+ *
+ * Build options:
+ *   ENCODING = ENCODING_UNORM8 | ENCODING_CG | ENCODING_SNORM8 | ENCODING_UNORM16 | ENCODING_HALF
+ *              | ENCODING_FLOAT  (the texel storage; for lookups it only selects the decoding)
+ *   FILTER   = FILTER_NEAREST | FILTER_BILINEAR          (lookups)
+ *   SEAMLESS = 0 | 1                                      (bilinear lookups)
+ *   CHANNELS = 3 | 4   texel stride of the cube read by lookups (a fourth channel is ignored)
+ *
+ * Bit-identity with the NumPy reference (normaltools/reference/cubemap.py): every float32
+ * operation is written in the reference's order, sqrt and '/' are the IEEE operations on this
+ * device, and contraction into fma is switched off below — an fma in x*x + y*y + z*z changes the
+ * length by an ulp, which moves a unorm8 rounding now and then and would break the bit-for-bit test.
+ */
+#pragma OPENCL FP_CONTRACT OFF
+
+#include "common.h"
+
+#define ENCODING_UNORM8 1
+#define ENCODING_CG 2
+#define ENCODING_SNORM8 3
+#define ENCODING_UNORM16 4
+#define ENCODING_HALF 5
+#define ENCODING_FLOAT 6
+
+#define FILTER_NEAREST 1
+#define FILTER_BILINEAR 2
+
+#ifndef ENCODING
+#define ENCODING ENCODING_UNORM8
+#endif
+#ifndef FILTER
+#define FILTER FILTER_BILINEAR
+#endif
+#ifndef SEAMLESS
+#define SEAMLESS 1
+#endif
+#ifndef CHANNELS
+#define CHANNELS 3
+#endif
+
+#if ENCODING == ENCODING_UNORM8 || ENCODING == ENCODING_CG
+typedef uchar texel_t;
+typedef uchar3 texel3_t;
+#elif ENCODING == ENCODING_SNORM8
+typedef char texel_t;
+typedef char3 texel3_t;
+#elif ENCODING == ENCODING_UNORM16
+typedef ushort texel_t;
+typedef ushort3 texel3_t;
+#elif ENCODING == ENCODING_HALF
+typedef half texel_t; /* storage only: read and written with vload_half/vstore_half */
+#elif ENCODING == ENCODING_FLOAT
+typedef float texel_t;
+typedef float3 texel3_t;
+#else
+#error "unknown ENCODING"
+#endif
+
+/* The face table, written once: face f maps (sc, tc, 1) to its direction; rows x, y, z. */
+__constant float FACE_AXES[6][3][3] = {
+    {{0, 0, 1}, {0, -1, 0}, {-1, 0, 0}},  /* +X */
+    {{0, 0, -1}, {0, -1, 0}, {1, 0, 0}},  /* -X */
+    {{1, 0, 0}, {0, 0, 1}, {0, 1, 0}},    /* +Y */
+    {{1, 0, 0}, {0, 0, -1}, {0, -1, 0}},  /* -Y */
+    {{1, 0, 0}, {0, -1, 0}, {0, 0, 1}},   /* +Z */
+    {{-1, 0, 0}, {0, -1, 0}, {0, 0, -1}}, /* -Z */
+};
+
+/* Texel centre in [-1, 1]; one past the edge (index -1 or N) it lies just outside. */
+inline float texel_coordinate(int index, int size)
+{
+    return 2.0f * ((float)index + 0.5f) / (float)size - 1.0f;
+}
+
+/* The products with 0 and +-1 are exact, so each component is a signed copy of sc, tc or 1. */
+inline float3 face_direction(int face, float sc, float tc)
+{
+    return (float3)(FACE_AXES[face][0][0] * sc + FACE_AXES[face][0][1] * tc + FACE_AXES[face][0][2],
+                    FACE_AXES[face][1][0] * sc + FACE_AXES[face][1][1] * tc + FACE_AXES[face][1][2],
+                    FACE_AXES[face][2][0] * sc + FACE_AXES[face][2][1] * tc + FACE_AXES[face][2][2]);
+}
+
+/* Face selection with the tie rule x before y before z. Writes the face and (sc, tc) / |ma| in
+ * [-1, 1]; returns 0 for a direction with no direction (non-finite, or largest |component| below
+ * FLT_MIN, so that flushing denormals to zero cannot make the kernel and reference disagree). */
+inline int select_face(float3 r, int *face, float *sc, float *tc)
+{
+    const float ax = fabs(r.x), ay = fabs(r.y), az = fabs(r.z);
+    int axis;
+    float major;
+    if (ax >= ay && ax >= az) {
+        axis = 0;
+        major = r.x;
+    } else if (ay >= az) {
+        axis = 1;
+        major = r.y;
+    } else {
+        axis = 2;
+        major = r.z;
+    }
+    if (!(isfinite(r.x) && isfinite(r.y) && isfinite(r.z)) || fabs(major) < FLT_MIN)
+        return 0;
+    const int f = 2 * axis + (major < 0.0f ? 1 : 0);
+    const float magnitude = fabs(major);
+    /* Transpose of the face matrix: column 0 gives sc, column 1 gives tc. */
+    const float sc_major = FACE_AXES[f][0][0] * r.x + FACE_AXES[f][1][0] * r.y + FACE_AXES[f][2][0] * r.z;
+    const float tc_major = FACE_AXES[f][0][1] * r.x + FACE_AXES[f][1][1] * r.y + FACE_AXES[f][2][1] * r.z;
+    *face = f;
+    *sc = sc_major / magnitude;
+    *tc = tc_major / magnitude;
+    return 1;
+}
+
+/* ---- texel storage ------------------------------------------------------------------------- */
+
+inline void store_texel(__global texel_t *cube, size_t texel, float3 unit)
+{
+    const float3 compressed = RANGE_COMPRESS(unit);
+    /* common.h's UNORM*_FROM_UNIT expand to convert_<type>_sat_rte, which takes scalars only,
+     * so they are applied per component. */
+#if ENCODING == ENCODING_UNORM8
+    vstore3((uchar3)(UNORM8_FROM_UNIT(compressed.x), UNORM8_FROM_UNIT(compressed.y),
+                     UNORM8_FROM_UNIT(compressed.z)),
+            texel, cube);
+#elif ENCODING == ENCODING_CG
+    /* The Cg Tutorial's original: unsigned char = 128 + 127 v, truncated toward zero (C's
+     * float-to-integer conversion). 0 stores 128 (decodes to +1/255), +1 stores 255, -1 stores 1
+     * (decodes to -253/255): vectors come back 1/255 short on average with a one-step spread. */
+    vstore3(convert_uchar3_sat(128.0f + 127.0f * unit), texel, cube);
+#elif ENCODING == ENCODING_SNORM8
+    vstore3(convert_char3_sat_rte(unit * 127.0f), texel, cube);
+#elif ENCODING == ENCODING_UNORM16
+    vstore3((ushort3)(UNORM16_FROM_UNIT(compressed.x), UNORM16_FROM_UNIT(compressed.y),
+                      UNORM16_FROM_UNIT(compressed.z)),
+            texel, cube);
+#elif ENCODING == ENCODING_HALF
+    vstore_half3_rte(compressed, texel, cube);
+#else
+    vstore3(compressed, texel, cube);
+#endif
+}
+
+/* Texel (channel stride CHANNELS) back to a vector, as the reference's decode_texels does. */
+inline float3 load_texel(__global const texel_t *cube, size_t texel)
+{
+#if CHANNELS == 3
+    const size_t base = texel * 3;
+#else
+    const size_t base = texel * CHANNELS;
+#endif
+#if ENCODING == ENCODING_UNORM8 || ENCODING == ENCODING_CG
+    const float3 q = convert_float3((uchar3)(cube[base], cube[base + 1], cube[base + 2]));
+    return q / 255.0f * 2.0f - 1.0f;
+#elif ENCODING == ENCODING_SNORM8
+    const float3 q = convert_float3((char3)(cube[base], cube[base + 1], cube[base + 2]));
+    return fmax(q / 127.0f, -1.0f);
+#elif ENCODING == ENCODING_UNORM16
+    const float3 q = convert_float3((ushort3)(cube[base], cube[base + 1], cube[base + 2]));
+    return q / 65535.0f * 2.0f - 1.0f;
+#elif ENCODING == ENCODING_HALF
+    return (float3)(vload_half(base, cube), vload_half(base + 1, cube), vload_half(base + 2, cube))
+               * 2.0f - 1.0f;
+#else
+    return (float3)(cube[base], cube[base + 1], cube[base + 2]) * 2.0f - 1.0f;
+#endif
+}
+
+inline size_t texel_index(int face, int row, int column, int size)
+{
+    return ((size_t)face * size + row) * size + column;
+}
+
+/* ---- build ------------------------------------------------------------------------------- */
+
+/* One work item per texel: global size (N, N, 6) = (column, row, face). */
+__kernel void build_cubemap(__global texel_t *cube, const int size)
+{
+    const int column = get_global_id(0);
+    const int row = get_global_id(1);
+    const int face = get_global_id(2);
+    const float3 d = face_direction(face, texel_coordinate(column, size), texel_coordinate(row, size));
+    /* sqrt and '/' rather than rsqrt: rsqrt is not correctly rounded, and the reference must
+     * reproduce every bit. Left to right, (x*x + y*y) + z*z, as the reference sums. */
+    const float length = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
+    store_texel(cube, texel_index(face, row, column, size), d / length);
+}
+
+/* The default encoding's fast path: one work item builds 16 texels of a row, global size
+ * (N/16, N, 6), for N a multiple of 16 (other sizes use build_cubemap). Same math, same bits.
+ * Where a per-texel kernel spends its time on PoCL (measured, 1024^2 faces): not in sqrt and
+ * the divisions, but in convert_uchar_sat_rte and in scattering 3-byte texels, each several
+ * times the cost of the arithmetic. So the span computes in float16 lanes, rounds with the
+ * 1.5 * 2^23 trick (adding it leaves round-to-nearest-even(c) in the low mantissa bits, exact
+ * for 0 <= c < 2^22; here c is in [0, 255] because |d / length| <= 1), and packs the 48 bytes
+ * of 16 RGB texels into 12 words with shifts, written as three uint4 stores. */
+__kernel void build_cubemap_unorm8_span16(__global uchar *cube, const int size)
+{
+    const int column0 = get_global_id(0) * 16;
+    const int row = get_global_id(1);
+    const int face = get_global_id(2);
+    const float16 columns =
+        (float16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15) + (float)column0;
+    const float16 sc = 2.0f * (columns + 0.5f) / (float)size - 1.0f; /* texel_coordinate */
+    const float16 tc = (float16)(texel_coordinate(row, size));
+    const float16 dx = FACE_AXES[face][0][0] * sc + FACE_AXES[face][0][1] * tc + FACE_AXES[face][0][2];
+    const float16 dy = FACE_AXES[face][1][0] * sc + FACE_AXES[face][1][1] * tc + FACE_AXES[face][1][2];
+    const float16 dz = FACE_AXES[face][2][0] * sc + FACE_AXES[face][2][1] * tc + FACE_AXES[face][2][2];
+    const float16 length = sqrt(dx * dx + dy * dy + dz * dz);
+    const float16 round_to_even = (float16)(12582912.0f); /* 1.5 * 2^23 */
+    const uint16 x = as_uint16(RANGE_COMPRESS(dx / length) * 255.0f + round_to_even) & 0xffu;
+    const uint16 y = as_uint16(RANGE_COMPRESS(dy / length) * 255.0f + round_to_even) & 0xffu;
+    const uint16 z = as_uint16(RANGE_COMPRESS(dz / length) * 255.0f + round_to_even) & 0xffu;
+    /* Bytes x0 y0 z0 x1 | y1 z1 x2 y2 | z2 x3 y3 z3 repeat every 4 texels: lanes 0, 4, 8, 12
+     * (s048c) start a group, so each line below builds one word of all four groups at once. */
+    const uint4 w0 = x.s048c | (y.s048c << 8) | (z.s048c << 16) | (x.s159d << 24);
+    const uint4 w1 = y.s159d | (z.s159d << 8) | (x.s26ae << 16) | (y.s26ae << 24);
+    const uint4 w2 = z.s26ae | (x.s37bf << 8) | (y.s37bf << 16) | (z.s37bf << 24);
+    /* 48 bytes per span and the buffer is 4-byte aligned, so the word stores are aligned. */
+    __global uint *out = (__global uint *)(cube + texel_index(face, row, column0, size) * 3);
+    vstore4((uint4)(w0.x, w1.x, w2.x, w0.y), 0, out);
+    vstore4((uint4)(w1.y, w2.y, w0.z, w1.z), 1, out);
+    vstore4((uint4)(w2.z, w0.w, w1.w, w2.w), 2, out);
+}
+
+/* ---- lookups ----------------------------------------------------------------------------- */
+
+/* Texel (column, row) of face where either index may be one past the edge (-1 or N).
+ * Past one edge: continue the face plane to that texel's centre and take the texel of the cube
+ * that direction lands in (nearest). This is the adjacent texel of the neighbouring face without
+ * a table of edge adjacencies and orientations; the centre lies half a texel from any boundary
+ * of the texel it lands in, so rounding cannot move it. Past two edges (a cube corner) there is
+ * no texel: use the mean of the three texels meeting at the corner, as the GL specification
+ * recommends for seamless cube maps. Near corners the neighbour's texel is not where the
+ * extrapolated grid puts it (the faces meet at 90 degrees), which makes the seamless error there
+ * first order in 1/N, as on GPUs. */
+inline float3 across_one_edge(__global const texel_t *cube, int face, int column, int row, int size)
+{
+    const float3 d = face_direction(face, texel_coordinate(column, size), texel_coordinate(row, size));
+    int other;
+    float sc, tc;
+    select_face(d, &other, &sc, &tc); /* always a direction: |major| > 1 */
+    const int other_column = clamp((int)floor((sc + 1.0f) * 0.5f * (float)size), 0, size - 1);
+    const int other_row = clamp((int)floor((tc + 1.0f) * 0.5f * (float)size), 0, size - 1);
+    return load_texel(cube, texel_index(other, other_row, other_column, size));
+}
+
+inline float3 fetch(__global const texel_t *cube, int face, int column, int row, int size)
+{
+#if SEAMLESS
+    const int column_inside = column >= 0 && column < size;
+    const int row_inside = row >= 0 && row < size;
+    if (column_inside && row_inside)
+        return load_texel(cube, texel_index(face, row, column, size));
+    if (column_inside || row_inside)
+        return across_one_edge(cube, face, column, row, size);
+    const int clamped_column = clamp(column, 0, size - 1);
+    const int clamped_row = clamp(row, 0, size - 1);
+    const float3 inside = load_texel(cube, texel_index(face, clamped_row, clamped_column, size));
+    const float3 past_column = across_one_edge(cube, face, column, clamped_row, size);
+    const float3 past_row = across_one_edge(cube, face, clamped_column, row, size);
+    return (inside + past_column + past_row) / 3.0f;
+#else
+    /* GL_CLAMP_TO_EDGE on the face: the edge texel repeats, nothing comes from the neighbour. */
+    return load_texel(cube, texel_index(face, clamp(row, 0, size - 1), clamp(column, 0, size - 1), size));
+#endif
+}
+
+/* One work item per direction: directions and vectors are packed (M, 3) float32. A direction
+ * with no direction gives the zero vector. */
+__kernel void lookup_cubemap(__global const texel_t *cube, const int size,
+                             __global const float *directions, __global float *vectors,
+                             const int count)
+{
+    const int k = get_global_id(0);
+    if (k >= count)
+        return;
+    int face;
+    float sc, tc;
+    if (!select_face(vload3(k, directions), &face, &sc, &tc)) {
+        vstore3((float3)(0.0f), k, vectors);
+        return;
+    }
+    const float u = (sc + 1.0f) * 0.5f * (float)size; /* texel i covers [i, i + 1) */
+    const float v = (tc + 1.0f) * 0.5f * (float)size;
+#if FILTER == FILTER_NEAREST
+    const int column = clamp((int)floor(u), 0, size - 1);
+    const int row = clamp((int)floor(v), 0, size - 1);
+    vstore3(load_texel(cube, texel_index(face, row, column, size)), k, vectors);
+#else
+    const float x = u - 0.5f; /* texel centres at integer x, y */
+    const float y = v - 0.5f;
+    const float column0 = floor(x);
+    const float row0 = floor(y);
+    const float fx = x - column0;
+    const float fy = y - row0;
+    const int c = (int)column0;
+    const int r = (int)row0;
+    const float3 result = ((1.0f - fx) * (1.0f - fy)) * fetch(cube, face, c, r, size)
+                          + (fx * (1.0f - fy)) * fetch(cube, face, c + 1, r, size)
+                          + ((1.0f - fx) * fy) * fetch(cube, face, c, r + 1, size)
+                          + (fx * fy) * fetch(cube, face, c + 1, r + 1, size);
+    vstore3(result, k, vectors);
+#endif
+}
+
+/* ---- baselines for benchmarks/bench_cubemap.py ------------------------------------------- */
+
+/* Writes the same bytes as build_cubemap and computes nothing: the memory floor of a build. */
+__kernel void fill_cubemap(__global texel_t *cube, const int size)
+{
+    const int column = get_global_id(0);
+    const int row = get_global_id(1);
+    const int face = get_global_id(2);
+#if ENCODING == ENCODING_HALF
+    vstore_half3((float3)(0.5f), texel_index(face, row, column, size), cube);
+#else
+    vstore3((texel3_t)((texel_t)face), texel_index(face, row, column, size), cube);
+#endif
+}
+
+/* Writes the same bytes as build_cubemap_unorm8_span16 with the same stores (uchar cubes). */
+__kernel void fill_cubemap_span16(__global uchar *cube, const int size)
+{
+    const int column0 = get_global_id(0) * 16;
+    __global uint *out = (__global uint *)(cube + texel_index(get_global_id(2), get_global_id(1),
+                                                              column0, size) * 3);
+    const uint4 words = (uint4)(get_global_id(2));
+    vstore4(words, 0, out);
+    vstore4(words, 1, out);
+    vstore4(words, 2, out);
+}
+
+/* What a cube map lookup replaces: normalize() of each vector. */
+__kernel void normalize_vectors(__global const float *directions, __global float *vectors,
+                                const int count)
+{
+    const int k = get_global_id(0);
+    if (k >= count)
+        return;
+    vstore3(normalize(vload3(k, directions)), k, vectors);
+}

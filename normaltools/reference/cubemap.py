@@ -1,0 +1,274 @@
+"""NumPy reference for normalization cube maps: the ground truth for ``kernels/cubemap.cl``.
+
+This module favours clarity over speed. It implements the math of DESIGN.md ("Normalization
+cubemap") directly, and the OpenCL kernel is an independent implementation of the same math that
+the tests hold against it.
+
+Conventions
+-----------
+- Faces in the order +X, -X, +Y, -Y, +Z, -Z; a cube is a ``(6, N, N, C)`` array, row 0 first.
+- Texel (column i, row j) of face f has ``sc = 2(i + 0.5)/N - 1``, ``tc = 2(j + 0.5)/N - 1`` and
+  direction ``FACE_AXES[f] @ (sc, tc, 1)``. Each face matrix is a signed permutation, so its
+  transpose is its inverse: ``(sc, tc, ma) = FACE_AXES[f].T @ r`` is the lookup table of the
+  OpenGL/D3D cube map specification (+X: sc = -rz, tc = -ry, ...). The table is written once, here.
+- Face selection: the major axis is the largest ``|component|``; ties go to the earlier axis in
+  the order x, y, z (``|x| >= |y|`` and ``|x| >= |z|`` picks X, else ``|y| >= |z|`` picks Y, else
+  Z); the sign of that component picks + or -.
+- A direction with a non-finite component, or whose largest ``|component|`` is below the smallest
+  normal float32 (so flushing denormals to zero changes nothing), has no direction: its lookup
+  result is the zero vector.
+
+Everything is float32 with the operations in the kernel's order (and the kernel is built with
+floating-point contraction off), so the integer encodings agree bit for bit and the texel chosen
+for a lookup is the same in both.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Face ``f`` maps ``(sc, tc, 1)`` to its direction; the transpose maps a direction to
+#: ``(sc, tc, major)``. Rows are x, y, z.
+FACE_AXES = np.array(
+    [
+        [[0, 0, 1], [0, -1, 0], [-1, 0, 0]],  # +X: ( 1, -tc, -sc)
+        [[0, 0, -1], [0, -1, 0], [1, 0, 0]],  # -X: (-1, -tc,  sc)
+        [[1, 0, 0], [0, 0, 1], [0, 1, 0]],  # +Y: ( sc,  1,  tc)
+        [[1, 0, 0], [0, 0, -1], [0, -1, 0]],  # -Y: ( sc, -1, -tc)
+        [[1, 0, 0], [0, -1, 0], [0, 0, 1]],  # +Z: ( sc, -tc,  1)
+        [[-1, 0, 0], [0, -1, 0], [0, 0, -1]],  # -Z: (-sc, -tc, -1)
+    ],
+    dtype=np.float32,
+)
+
+_F = np.float32
+_SMALLEST_NORMAL = np.finfo(np.float32).tiny
+
+
+# --- the face table -------------------------------------------------------------------------------
+
+
+def texel_coordinate(index, size):
+    """``2(index + 0.5)/size - 1`` in float32: texel centres in [-1, 1] (outside for border texels)."""
+    index = np.asarray(index).astype(np.float32)
+    return _F(2) * (index + _F(0.5)) / _F(size) - _F(1)
+
+
+def face_direction(face, sc, tc):
+    """Direction (not normalized) through face coordinates ``(sc, tc)`` of ``face``; ``(..., 3)``."""
+    axes = FACE_AXES[np.asarray(face)]  # (..., 3, 3)
+    sc = np.asarray(sc, dtype=np.float32)
+    tc = np.asarray(tc, dtype=np.float32)
+    # Written as the kernel writes it: each row dotted with (sc, tc, 1), left to right. The
+    # products with 0 and +-1 are exact, so this is the table's signed copy of sc, tc or 1.
+    return axes[..., 0] * sc[..., None] + axes[..., 1] * tc[..., None] + axes[..., 2]
+
+
+def texel_directions(size):
+    """Directions through every texel centre, ``(6, N, N, 3)`` float32 (not normalized)."""
+    coordinate = texel_coordinate(np.arange(size), size)
+    tc, sc = np.meshgrid(coordinate, coordinate, indexing="ij")  # row j -> tc, column i -> sc
+    faces = np.arange(6)[:, None, None]
+    return face_direction(np.broadcast_to(faces, (6, size, size)), sc[None], tc[None])
+
+
+def select_face(directions):
+    """Cube map face selection with the fixed tie rule.
+
+    Parameters
+    ----------
+    directions : (..., 3) array_like, float32
+
+    Returns
+    -------
+    face : (...) int ndarray
+        0..5 (+X, -X, +Y, -Y, +Z, -Z); meaningless where ``valid`` is False.
+    sc, tc : (...) float32 ndarrays
+        Face coordinates in [-1, 1] (``sc / |ma|`` and ``tc / |ma|`` of the specification).
+    valid : (...) bool ndarray
+        False for non-finite directions and directions with no length.
+    """
+    r = np.asarray(directions, dtype=np.float32)
+    ax, ay, az = np.abs(r[..., 0]), np.abs(r[..., 1]), np.abs(r[..., 2])
+    with np.errstate(invalid="ignore"):
+        axis = np.where((ax >= ay) & (ax >= az), 0, np.where(ay >= az, 1, 2))
+    major = np.take_along_axis(r, axis[..., None], axis=-1)[..., 0]
+    face = 2 * axis + (major < 0)
+    valid = np.all(np.isfinite(r), axis=-1) & (np.abs(major) >= _SMALLEST_NORMAL)
+    face = np.where(valid, face, 4)
+    safe = np.where(valid[..., None], r, np.float32(1))
+    axes = FACE_AXES[face]  # rows x, y, z; (sc, tc, ma) = axes.T @ r
+    sc_major = axes[..., 0, 0] * safe[..., 0] + axes[..., 1, 0] * safe[..., 1] + axes[..., 2, 0] * safe[..., 2]
+    tc_major = axes[..., 0, 1] * safe[..., 0] + axes[..., 1, 1] * safe[..., 1] + axes[..., 2, 1] * safe[..., 2]
+    magnitude = np.abs(np.take_along_axis(safe, axis[..., None], axis=-1)[..., 0])
+    sc = sc_major / magnitude
+    tc = tc_major / magnitude
+    return face, sc, tc, valid
+
+
+# --- texel storage ----------------------------------------------------------------------------------
+
+#: Encoding name -> stored dtype.
+STORAGE_DTYPES = {
+    "unorm8": np.uint8,
+    "cg": np.uint8,
+    "snorm8": np.int8,
+    "unorm16": np.uint16,
+    "half": np.float16,
+    "float": np.float32,
+}
+
+
+def encode_texels(unit, encoding):
+    """Store unit vectors ``(..., 3)`` float32 as texels of ``encoding`` (see ``STORAGE_DTYPES``)."""
+    unit = np.asarray(unit, dtype=np.float32)
+    compressed = unit * _F(0.5) + _F(0.5)  # range compression, rgb = n/2 + 1/2
+    if encoding == "unorm8":
+        return np.clip(np.rint(compressed * _F(255)), 0, 255).astype(np.uint8)
+    if encoding == "cg":
+        # The Cg Tutorial's makeNormalizeVectorCubeMap: unsigned char = 128 + 127 * v, truncated.
+        return np.clip(_F(128) + _F(127) * unit, 0, 255).astype(np.uint8)
+    if encoding == "snorm8":
+        return np.clip(np.rint(unit * _F(127)), -127, 127).astype(np.int8)
+    if encoding == "unorm16":
+        return np.clip(np.rint(compressed * _F(65535)), 0, 65535).astype(np.uint16)
+    if encoding == "half":
+        return compressed.astype(np.float16)
+    if encoding == "float":
+        return compressed
+    raise ValueError(f"unknown encoding {encoding!r}")
+
+
+def decode_texels(texels):
+    """Stored texels back to vectors, float32; the decoding follows the dtype.
+
+    uint8 and uint16 are unorm (``2 q / max - 1``; the Cg encoding decodes the same way, as its
+    shader did), int8 is snorm (``max(q / 127, -1)``), float16 and float32 are range compressed
+    (``2 c - 1``).
+    """
+    texels = np.asarray(texels)
+    if texels.dtype == np.uint8:
+        return texels.astype(np.float32) / _F(255) * _F(2) - _F(1)
+    if texels.dtype == np.int8:
+        return np.maximum(texels.astype(np.float32) / _F(127), _F(-1))
+    if texels.dtype == np.uint16:
+        return texels.astype(np.float32) / _F(65535) * _F(2) - _F(1)
+    if texels.dtype in (np.float16, np.float32):
+        return texels.astype(np.float32) * _F(2) - _F(1)
+    raise ValueError(f"no decoding for texels of dtype {texels.dtype}")
+
+
+def normalize_directions(directions):
+    """``d / |d|`` in float32, with the length as ``sqrt((x*x + y*y) + z*z)`` like the kernel."""
+    d = np.asarray(directions, dtype=np.float32)
+    x, y, z = d[..., 0], d[..., 1], d[..., 2]
+    length = np.sqrt(x * x + y * y + z * z)
+    return d / length[..., None]
+
+
+def normalization_cubemap(size, encoding="unorm8"):
+    """The normalization cube map: ``(6, N, N, 3)`` texels of ``normalize(texel direction)``."""
+    return encode_texels(normalize_directions(texel_directions(size)), encoding)
+
+
+# --- lookups --------------------------------------------------------------------------------------
+
+
+def _texel_index(coordinate, size):
+    """Continuous texel coordinate ``s * N`` (texel i covers [i, i + 1))."""
+    return coordinate * _F(size)
+
+
+def _fetch_inside(vectors, face, column, row):
+    return vectors[face, row, column]
+
+
+def _fetch_seamless(vectors, face, column, row):
+    """Texel (column, row) of ``face`` where either may be one past the edge (-1 or N).
+
+    A texel past one edge is the texel of the neighbouring face that its centre's direction
+    lands in: continue the face plane to the border texel's centre and look that direction up
+    (nearest). A texel past two edges (the cube corner) does not exist; it is the mean of the
+    three texels that meet at the corner (the OpenGL specification's recommendation).
+    """
+    size = vectors.shape[1]
+    column_inside = (column >= 0) & (column < size)
+    row_inside = (row >= 0) & (row < size)
+    clamped_column = np.clip(column, 0, size - 1)
+    clamped_row = np.clip(row, 0, size - 1)
+
+    def across_one_edge(column, row):
+        direction = face_direction(face, texel_coordinate(column, size), texel_coordinate(row, size))
+        other_face, sc, tc, _ = select_face(direction)
+        other_column = np.clip(np.floor(_texel_index((sc + _F(1)) * _F(0.5), size)).astype(np.int64), 0, size - 1)
+        other_row = np.clip(np.floor(_texel_index((tc + _F(1)) * _F(0.5), size)).astype(np.int64), 0, size - 1)
+        return vectors[other_face, other_row, other_column]
+
+    inside = vectors[face, clamped_row, clamped_column]
+    past_column = across_one_edge(column, clamped_row)
+    past_row = across_one_edge(clamped_column, row)
+    corner = (inside + past_column + past_row) / _F(3)
+    return np.where(
+        (column_inside & row_inside)[..., None],
+        inside,
+        np.where(
+            row_inside[..., None],
+            past_column,
+            np.where(column_inside[..., None], past_row, corner),
+        ),
+    )
+
+
+def cubemap_lookup(cube, directions, filter="bilinear", seamless=True):
+    """Sample ``cube`` the way a GPU samples a cube map and decode to vectors.
+
+    Parameters
+    ----------
+    cube : (6, N, N, C) ndarray
+        Stored texels (C >= 3; channels past the third are ignored).
+    directions : (M, 3) array_like
+        Lookup directions, any length.
+    filter : {"nearest", "bilinear"}
+    seamless : bool
+        Bilinear only: blend across face edges and corners (True) or clamp to the face edge as
+        ``GL_CLAMP_TO_EDGE`` without seamless cube maps does (False).
+
+    Returns
+    -------
+    vectors : (M, 3) float32 ndarray
+        The filtered, decoded vector (not renormalized); zero where the direction has none.
+    """
+    vectors = decode_texels(np.asarray(cube)[..., :3])
+    size = vectors.shape[1]
+    face, sc, tc, valid = select_face(directions)
+    u = _texel_index((sc + _F(1)) * _F(0.5), size)
+    v = _texel_index((tc + _F(1)) * _F(0.5), size)
+    if filter == "nearest":
+        column = np.clip(np.floor(u).astype(np.int64), 0, size - 1)
+        row = np.clip(np.floor(v).astype(np.int64), 0, size - 1)
+        result = _fetch_inside(vectors, face, column, row)
+    elif filter == "bilinear":
+        x = u - _F(0.5)  # texel centres at integer x
+        y = v - _F(0.5)
+        column0 = np.floor(x)
+        row0 = np.floor(y)
+        fx = (x - column0)[..., None]
+        fy = (y - row0)[..., None]
+        column0 = column0.astype(np.int64)
+        row0 = row0.astype(np.int64)
+        if seamless:
+            fetch = lambda c, r: _fetch_seamless(vectors, face, c, r)  # noqa: E731
+        else:
+            fetch = lambda c, r: _fetch_inside(  # noqa: E731
+                vectors, face, np.clip(c, 0, size - 1), np.clip(r, 0, size - 1)
+            )
+        one = _F(1)
+        result = (
+            ((one - fx) * (one - fy)) * fetch(column0, row0)
+            + (fx * (one - fy)) * fetch(column0 + 1, row0)
+            + ((one - fx) * fy) * fetch(column0, row0 + 1)
+            + (fx * fy) * fetch(column0 + 1, row0 + 1)
+        )
+    else:
+        raise ValueError(f"unknown filter {filter!r}")
+    return np.where(valid[..., None], result, _F(0)).astype(np.float32)
