@@ -26,6 +26,7 @@ _lock = threading.Lock()
 _default_queue = None
 _default_queue_error: str | None = None
 _programs: dict = {}
+_kernels: dict = {}
 _warned_fallback = False
 
 
@@ -124,9 +125,26 @@ def get_program(context, name: str, options: tuple[str, ...] = ()):
     return program
 
 
+def get_kernel(context, name: str, kernel_name: str, options: tuple[str, ...] = ()):
+    """The kernel ``kernel_name`` of ``kernels/<name>.cl`` built with ``options``, cached.
+
+    Kernel objects carry their arguments, so one is shared per (context, file, options, name)
+    rather than retrieved anew on each call.
+    """
+    key = (context, name, tuple(options), kernel_name)
+    kernel = _kernels.get(key)
+    if kernel is None:
+        import pyopencl as cl
+
+        kernel = cl.Kernel(get_program(context, name, options), kernel_name)
+        _kernels[key] = kernel
+    return kernel
+
+
 def clear_program_cache() -> None:
-    """Forget every built program (tests use this to check rebuilds)."""
+    """Forget every built program and kernel (tests use this to check rebuilds)."""
     _programs.clear()
+    _kernels.clear()
 
 
 def device_info(queue=None) -> dict:

@@ -1,0 +1,253 @@
+/* height.cl — height field → tangent-space normal map (DESIGN.md, "Height → normal").
+ *
+ *   n = normalize(sx · ∂h/∂col, sy · ∂h/∂row, 1)
+ *
+ * The host folds everything that is a scalar into sx and sy: the strength, the integer-to-[0, 1]
+ * scale (1/255, 1/65535), the sign of invert_height and of the Y convention (OpenGL: n.x = −s·∂h/∂col,
+ * n.y = +s·∂h/∂row; DirectX negates n.y). This file owns the filter taps and their normalization:
+ * every filter is a separable pair (derivative taps D along the axis, smoothing taps S across it)
+ * scaled to unit ramp gain, so h = column gives ∂h/∂col = 1 whatever the filter.
+ *
+ * Borders are not computed here: the host passes index tables, row_table[r + R + j] = buffer row of
+ * output row r shifted by j, and col_table[c + R] = column of c (c from −R to W + VECTOR_WIDTH + R),
+ * built from the border rule (wrap, clamp, mirror, reflect). A band of rows can therefore be any
+ * subset of the image, which is how the host tiles images too large for one buffer.
+ *
+ * Layout of the work: one work item computes a strip of VECTOR_WIDTH adjacent columns for
+ * ROWS_PER_ITEM consecutive rows, with float vectors holding the strip, and slides a window of
+ * 2R+1 rows down it so that each input row is loaded once per strip (at the 2R+1 column shifts the
+ * taps read). Strips away from the left and right edges load with unaligned vloads (no index
+ * arithmetic, no modulo); only the first and last strips gather through col_table, and the two
+ * cases are separate specializations of one inline function so the fast loop has no branch.
+ *
+ * Measured on PoCL 3.0 (2 cores, AVX-512): rint + convert_int + shifts for the unorm packing cost
+ * ≈ 40% of the kernel; adding 2^23 instead rounds in one float add (below), which brought the
+ * RGBA8 kernel from ≈ 4.4× to ≈ 2.9× the time of a copy of the same bytes. rsqrt is cheap here.
+ *
+ * Build options:
+ *   FILTER_FORWARD | FILTER_CENTRAL | FILTER_SOBEL3 | FILTER_SCHARR | FILTER_PREWITT | FILTER_SOBEL5
+ *   HEIGHT_T        float | uchar | ushort (the input element type; the host folds its scale)
+ *   OUTPUT_FLOAT3   (H, W, 3) float32 unit normals, or
+ *   OUTPUT_UNORM8 / OUTPUT_UNORM16 with CHANNELS 3 or 4 (alpha = max): rgb = n·0.5 + 0.5 quantized
+ *   VECTOR_WIDTH    8 or 16;  ROWS_PER_ITEM  rows per work item
+ */
+#include "common.h"
+
+#if defined(FILTER_FORWARD)
+/* (h[c+1] − h[c]): one-sided, so the result sits half a texel right of (and below) the texel. */
+#define R 1
+#define NORM 1.0f
+__constant float D[3] = {0.0f, -1.0f, 1.0f};
+__constant float S[3] = {0.0f, 1.0f, 0.0f};
+#elif defined(FILTER_CENTRAL)
+#define R 1
+#define NORM 2.0f
+__constant float D[3] = {-1.0f, 0.0f, 1.0f};
+__constant float S[3] = {0.0f, 1.0f, 0.0f};
+#elif defined(FILTER_SOBEL3)
+#define R 1
+#define NORM 8.0f
+__constant float D[3] = {-1.0f, 0.0f, 1.0f};
+__constant float S[3] = {1.0f, 2.0f, 1.0f};
+#elif defined(FILTER_SCHARR)
+#define R 1
+#define NORM 32.0f
+__constant float D[3] = {-1.0f, 0.0f, 1.0f};
+__constant float S[3] = {3.0f, 10.0f, 3.0f};
+#elif defined(FILTER_PREWITT)
+#define R 1
+#define NORM 6.0f
+__constant float D[3] = {-1.0f, 0.0f, 1.0f};
+__constant float S[3] = {1.0f, 1.0f, 1.0f};
+#elif defined(FILTER_SOBEL5)
+#define R 2
+#define NORM 128.0f
+__constant float D[5] = {-1.0f, -2.0f, 0.0f, 2.0f, 1.0f};
+__constant float S[5] = {1.0f, 4.0f, 6.0f, 4.0f, 1.0f};
+#else
+#error "define one FILTER_*"
+#endif
+
+#define TAPS (2 * R + 1)
+
+#if VECTOR_WIDTH == 8
+#define floatV float8
+#define intV int8
+#define uintV uint8
+#define VLOAD vload8
+#define VSTORE vstore8
+#define CONVERT_FLOATV convert_float8
+#define as_uintV as_uint8
+#elif VECTOR_WIDTH == 16
+#define floatV float16
+#define intV int16
+#define uintV uint16
+#define VLOAD vload16
+#define VSTORE vstore16
+#define CONVERT_FLOATV convert_float16
+#define as_uintV as_uint16
+#else
+#error "VECTOR_WIDTH must be 8 or 16"
+#endif
+
+/* VECTOR_WIDTH heights from a row starting at column x: the fast, unaligned vector load. */
+inline floatV load_direct(__global const HEIGHT_T *row, int x)
+{
+    return CONVERT_FLOATV(VLOAD(0, row + x));
+}
+
+/* The same through the column table, for strips that touch the left or right edge. */
+inline floatV load_gathered(__global const HEIGHT_T *row, __global const int *col_table, int x)
+{
+    float lanes[VECTOR_WIDTH];
+    for (int lane = 0; lane < VECTOR_WIDTH; ++lane)
+        lanes[lane] = (float)row[col_table[x + lane + R]];
+    return VLOAD(0, lanes);
+}
+
+/* Row `table_row` of the row table (output row + j), at the column shifts the taps read. */
+inline void load_row(floatV *shifted, __global const HEIGHT_T *height, __global const int *row_table,
+                     __global const int *col_table, int width, int table_row, int x0, bool interior)
+{
+    __global const HEIGHT_T *row = height + (size_t)row_table[table_row] * width;
+    for (int k = 0; k < TAPS; ++k) {
+        if (D[k] == 0.0f && S[k] == 0.0f)
+            continue;          /* a shift no tap reads (forward, central) */
+        shifted[k] = interior ? load_direct(row, x0 + k - R) : load_gathered(row, col_table, x0 + k - R);
+    }
+}
+
+#if !defined(OUTPUT_FLOAT3)
+#if defined(OUTPUT_UNORM8)
+#define QMAX 255.0f
+#define QMASK 0xffu
+#else
+#define QMAX 65535.0f
+#define QMASK 0xffffu
+#endif
+/* unorm code of a normal component: clamp(c·QMAX) rounded to nearest, ties to even.
+ * For 0 ≤ x ≤ 2^23 the float sum x + 2^23 has an ulp of exactly 1, so the addition itself rounds
+ * x to an integer (in the default round-to-nearest-even mode) and leaves it in the low mantissa
+ * bits: the same result as convert_uint_sat_rte, in one add and one mask. */
+inline uintV quantize(floatV component)
+{
+    const floatV scaled = clamp(RANGE_COMPRESS(component) * QMAX, 0.0f, QMAX);
+    return as_uintV(scaled + 8388608.0f) & QMASK;
+}
+#endif
+
+/* Store one row of the strip: `lanes` ≤ VECTOR_WIDTH pixels starting at pixel `first`. */
+inline void store_pixels(__global void *output, size_t first, int lanes, floatV nx, floatV ny, floatV nz)
+{
+#if defined(OUTPUT_FLOAT3)
+    __global float *out = (__global float *)output + 3 * first;
+    float px[VECTOR_WIDTH], py[VECTOR_WIDTH], pz[VECTOR_WIDTH];
+    VSTORE(nx, 0, px); VSTORE(ny, 0, py); VSTORE(nz, 0, pz);
+    for (int lane = 0; lane < lanes; ++lane)
+        vstore3((float3)(px[lane], py[lane], pz[lane]), lane, out);
+#else
+    const uintV qx = quantize(nx), qy = quantize(ny), qz = quantize(nz);
+#if defined(OUTPUT_UNORM8) && CHANNELS == 4
+    /* Little-endian RGBA8 words: one 32-bit store per pixel. */
+    const uintV packed = qx | (qy << 8) | (qz << 16) | (uintV)(0xff000000u);
+    __global uint *out = (__global uint *)output + first;
+    if (lanes == VECTOR_WIDTH) {
+        VSTORE(packed, 0, out);
+    } else {
+        uint p[VECTOR_WIDTH];
+        VSTORE(packed, 0, p);
+        for (int lane = 0; lane < lanes; ++lane)
+            out[lane] = p[lane];
+    }
+#else
+#if defined(OUTPUT_UNORM8)
+    typedef uchar store_t;
+#else
+    typedef ushort store_t;
+#endif
+    __global store_t *out = (__global store_t *)output + CHANNELS * first;
+    uint px[VECTOR_WIDTH], py[VECTOR_WIDTH], pz[VECTOR_WIDTH];
+    VSTORE(qx, 0, px); VSTORE(qy, 0, py); VSTORE(qz, 0, pz);
+    for (int lane = 0; lane < lanes; ++lane) {
+        out[CHANNELS * lane + 0] = (store_t)px[lane];
+        out[CHANNELS * lane + 1] = (store_t)py[lane];
+        out[CHANNELS * lane + 2] = (store_t)pz[lane];
+#if CHANNELS == 4
+        out[CHANNELS * lane + 3] = (store_t)QMAX;
+#endif
+    }
+#endif
+#endif
+}
+
+/* Σ D[k]·h[k] over the taps h[0..TAPS−1] (given as first three and last two), written as
+ * differences: the forward difference is h[2] − h[1]; the others are antisymmetric,
+ * Σ_{k>R} D[k]·(h[k] − h[TAPS−1−k]). */
+inline floatV derivative(floatV h0, floatV h1, floatV h2, floatV h_second_last, floatV h_last)
+{
+#if defined(FILTER_FORWARD)
+    return h2 - h1;
+#elif R == 1
+    return D[2] * (h2 - h0);
+#else
+    return D[4] * (h_last - h0) + D[3] * (h_second_last - h1);
+#endif
+}
+
+/* One strip: `interior` is a constant at both call sites, so each gets its own loop. */
+inline void strip(__global const HEIGHT_T *height, __global const int *row_table,
+                  __global const int *col_table, int width, int x0, int r_begin, int r_end,
+                  float scale_x, float scale_y, __global void *output, bool interior)
+{
+    /* win[j][k]: row (r − R + j) of the strip shifted by (k − R) columns. Each step drops the
+     * top row and loads one new row. */
+    floatV win[TAPS][TAPS];
+    for (int j = 1; j < TAPS; ++j)
+        load_row(win[j], height, row_table, col_table, width, r_begin + j - 1, x0, interior);
+    const int lanes = min(VECTOR_WIDTH, width - x0);
+    for (int r = r_begin; r < r_end; ++r) {
+        for (int j = 0; j + 1 < TAPS; ++j)
+            for (int k = 0; k < TAPS; ++k)
+                win[j][k] = win[j + 1][k];
+        load_row(win[TAPS - 1], height, row_table, col_table, width, r + TAPS - 1, x0, interior);
+
+        /* Separable: derivative D along the axis, smoothing S across it. The derivative is a
+         * sum of differences of mirrored taps, so a flat field gives exactly 0 (a sum of signed
+         * products would leave rounding residue). Zero taps vanish at compile time: D and S are
+         * constants and the loops have constant bounds. */
+        floatV d_col = 0.0f, d_row = 0.0f;
+        for (int j = 0; j < TAPS; ++j) {
+            if (S[j] != 0.0f)
+                d_col += S[j] * derivative(win[j][0], win[j][1], win[j][2], win[j][TAPS - 2], win[j][TAPS - 1]);
+        }
+        for (int k = 0; k < TAPS; ++k) {
+            if (S[k] != 0.0f)
+                d_row += S[k] * derivative(win[0][k], win[1][k], win[2][k], win[TAPS - 2][k], win[TAPS - 1][k]);
+        }
+        const floatV nx = scale_x * d_col;
+        const floatV ny = scale_y * d_row;
+        const floatV inv_length = rsqrt(nx * nx + ny * ny + 1.0f);
+        store_pixels(output, (size_t)r * width + x0, lanes, nx * inv_length, ny * inv_length, inv_length);
+    }
+}
+
+__kernel void height_to_normal(
+    __global const HEIGHT_T *height,   /* band buffer, rows of `width` elements */
+    __global const int *row_table,     /* band_rows + 2R entries */
+    __global const int *col_table,     /* width + VECTOR_WIDTH + 2R entries */
+    const int width,
+    const int band_rows,
+    const float sx,
+    const float sy,
+    __global void *output)             /* rows of `width` pixels for this band */
+{
+    const int x0 = get_global_id(0) * VECTOR_WIDTH;
+    const int r_begin = get_global_id(1) * ROWS_PER_ITEM;
+    const int r_end = min(r_begin + ROWS_PER_ITEM, band_rows);
+    const float scale_x = sx * (1.0f / NORM);
+    const float scale_y = sy * (1.0f / NORM);
+    if (x0 >= R && x0 + VECTOR_WIDTH + R <= width)
+        strip(height, row_table, col_table, width, x0, r_begin, r_end, scale_x, scale_y, output, true);
+    else
+        strip(height, row_table, col_table, width, x0, r_begin, r_end, scale_x, scale_y, output, false);
+}

@@ -1,0 +1,149 @@
+"""Normals to and from their stored forms: RGB (the notes' ``n·0.5 + 0.5``), two-channel XY, and
+octahedral; at 8 or 16 bits (unorm, round to nearest) or as half or float.
+
+Encode and decode are an inverse pair: ``decode_normals(encode_normals(n))`` returns ``n`` within
+the storage's quantization (bounds in the tests and the README). A decoded vector with no
+direction (shorter than 0.01) becomes the flat normal (0, 0, 1) and is reported, never NaN.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import runtime
+from .errors import InvalidDataError, UsageError
+
+#: Encoding → (stored channels, what it is).
+ENCODINGS = {
+    "rgb": (3, "n·0.5 + 0.5 in three channels (the classic normal map)"),
+    "xy": (2, "x and y in two channels, z = sqrt(1 − x² − y²) on decode (BC5 style)"),
+    "oct": (2, "octahedral, two channels, evenly spread precision (Cigolle et al. 2014)"),
+}
+
+#: bits → (NumPy dtype, kernel define).
+STORAGE = {
+    8: (np.uint8, "STORAGE_UNORM8"),
+    16: (np.uint16, "STORAGE_UNORM16"),
+    "half": (np.float16, "STORAGE_HALF"),
+    "float": (np.float32, "STORAGE_FLOAT"),
+}
+_STORAGE_BY_DTYPE = {np.dtype(dtype).name: bits for bits, (dtype, _) in STORAGE.items()}
+
+
+def check_encoding(encoding: str, bits) -> None:
+    if encoding not in ENCODINGS:
+        raise UsageError(f"encoding must be one of {', '.join(ENCODINGS)}, not {encoding!r}")
+    if bits not in STORAGE:
+        raise UsageError(f"bits must be 8, 16, 'half' or 'float', not {bits!r}")
+
+
+def opaque_value(dtype):
+    """The alpha value of an opaque texel in this storage."""
+    dtype = np.dtype(dtype)
+    return np.iinfo(dtype).max if dtype.kind == "u" else dtype.type(1)
+
+
+def encode_normals(normals, *, encoding: str = "rgb", bits=8, backend: str | None = None,
+                   queue=None) -> np.ndarray:
+    """Store unit normals.
+
+    Parameters
+    ----------
+    normals : (..., 3) array_like
+        Unit vectors (rgb and xy store them as given; oct projects any non-zero vector).
+    encoding : {"rgb", "xy", "oct"}
+    bits : {8, 16, "half", "float"}
+        uint8 / uint16 unorm (round to nearest, ties to even: flat → (128, 128, 255)),
+        float16 or float32 holding the range-compressed values.
+
+    Returns
+    -------
+    encoded : (..., 3) for rgb, (..., 2) for xy and oct; dtype from ``bits``.
+    """
+    check_encoding(encoding, bits)
+    normals = np.asarray(normals)
+    if normals.ndim < 1 or normals.shape[-1] != 3:
+        raise InvalidDataError(f"normals are (..., 3) arrays; got shape {normals.shape}")
+    normals = np.ascontiguousarray(normals, dtype=np.float32)
+    finite = np.isfinite(normals).all(axis=-1)
+    if not finite.all():
+        raise InvalidDataError(f"{int(finite.size - finite.sum())} normals are NaN or infinite")
+    if encoding == "oct" and (np.abs(normals).sum(axis=-1) == 0).any():
+        raise InvalidDataError("octahedral encoding needs non-zero vectors; found zero-length normals")
+    kind, queue = runtime.resolve_backend(backend, queue)
+    if kind == "numpy" or normals.size == 0:
+        from .reference import codec as reference
+
+        return reference.encode_normals(normals, encoding=encoding, bits=bits)
+    return _opencl_encode(queue, normals, encoding, bits)
+
+
+def decode_normals(encoded, *, encoding: str = "rgb", renormalize: bool = True,
+                   return_invalid: bool = False, backend: str | None = None, queue=None):
+    """Expand stored normals back to vectors.
+
+    Parameters
+    ----------
+    encoded : (..., 3) for rgb or (..., 2) for xy and oct
+        uint8 or uint16 (unorm) or float16 / float32 (range-compressed values); the dtype says
+        which.
+    renormalize : bool
+        Rescale rgb and xy vectors to unit length (octahedral decodes are always unit).
+    return_invalid : bool
+        Also return the mask of texels that had no direction.
+
+    Returns
+    -------
+    normals : (..., 3) float32
+    invalid : (...) bool, only with ``return_invalid``
+        True where the stored vector was shorter than 0.01; those normals are (0, 0, 1).
+    """
+    if encoding not in ENCODINGS:
+        raise UsageError(f"encoding must be one of {', '.join(ENCODINGS)}, not {encoding!r}")
+    encoded = np.asarray(encoded)
+    channels = ENCODINGS[encoding][0]
+    if encoded.ndim < 1 or encoded.shape[-1] != channels:
+        raise InvalidDataError(f"{encoding} normals have {channels} channels; got shape {encoded.shape}")
+    bits = _STORAGE_BY_DTYPE.get(encoded.dtype.name)
+    if bits is None:
+        raise InvalidDataError(f"stored normals are uint8, uint16, float16 or float32, not {encoded.dtype}")
+    if encoded.dtype.kind == "f" and not np.isfinite(encoded).all():
+        raise InvalidDataError("stored normals contain NaN or infinite values")
+    kind, queue = runtime.resolve_backend(backend, queue)
+    if kind == "numpy" or encoded.size == 0:
+        from .reference import codec as reference
+
+        normals, invalid = reference.decode_normals(encoded, encoding=encoding, renormalize=renormalize)
+    else:
+        normals, invalid = _opencl_decode(queue, np.ascontiguousarray(encoded), encoding, bits, renormalize)
+    return (normals, invalid) if return_invalid else normals
+
+
+def _kernel(queue, encoding, bits, name):
+    options = {f"ENCODING_{encoding.upper()}": None, STORAGE[bits][1]: None}
+    return runtime.get_kernel(queue.context, "codec", name, runtime.build_options(options))
+
+
+def _opencl_encode(queue, normals, encoding, bits):
+    import pyopencl.array as cl_array
+
+    count = normals.size // 3
+    dtype = STORAGE[bits][0]
+    shape = normals.shape[:-1] + (ENCODINGS[encoding][0],)
+    source = cl_array.to_device(queue, normals.reshape(-1))
+    target = cl_array.empty(queue, int(np.prod(shape)), dtype)
+    _kernel(queue, encoding, bits, "encode_normals")(queue, (count,), None, source.data, np.int32(count), target.data)
+    return target.get().reshape(shape)
+
+
+def _opencl_decode(queue, encoded, encoding, bits, renormalize):
+    import pyopencl.array as cl_array
+
+    count = encoded.size // ENCODINGS[encoding][0]
+    source = cl_array.to_device(queue, encoded.reshape(-1))
+    normals = cl_array.empty(queue, count * 3, np.float32)
+    invalid = cl_array.empty(queue, count, np.uint8)
+    _kernel(queue, encoding, bits, "decode_normals")(queue, (count,), None, source.data, np.int32(count),
+                                                   np.int32(bool(renormalize)), normals.data, invalid.data)
+    shape = encoded.shape[:-1]
+    return normals.get().reshape(shape + (3,)), invalid.get().reshape(shape).astype(bool)

@@ -1,0 +1,333 @@
+"""Height field → tangent-space normal map.
+
+``n = normalize(−s·∂h/∂u, −s·∂h/∂v, 1)``: u is the column, v grows upward (v = −row), and the
+derivatives are in height units per texel, so in image terms ``n.x = −s·∂h/∂col`` and
+``n.y = +s·∂h/∂row`` in the OpenGL convention (green up, the default); DirectX negates ``n.y``.
+
+``strength`` has one meaning for every filter: it is the height of the full range [0, 1] measured
+in texels. With strength 8, white stands 8 texel widths above black; a ramp that rises 1/8 per
+texel makes a 45° slope. Every filter is normalized to unit ramp gain, so the same strength gives
+the same slope whichever filter smooths it.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+
+from . import runtime
+from .borders import BORDERS, border_index, check_border
+from .errors import InvalidDataError, UsageError
+
+log = logging.getLogger("normaltools")
+
+#: Filter name → what it is. All have unit gain on a ramp (h = column gives ∂h/∂col = 1).
+FILTERS = {
+    "forward": "forward difference h[c+1] − h[c]; cheapest, shifted half a texel",
+    "central": "central difference (h[c+1] − h[c−1]) / 2; no smoothing",
+    "sobel3": "Sobel 3×3: [−1 0 1] ⊗ [1 2 1] / 8 (the default)",
+    "scharr": "Scharr 3×3: [−1 0 1] ⊗ [3 10 3] / 32; the most rotation-invariant 3×3",
+    "prewitt": "Prewitt 3×3: [−1 0 1] ⊗ [1 1 1] / 6",
+    "sobel5": "Sobel 5×5: [−1 −2 0 2 1] ⊗ [1 4 6 4 1] / 128; smoothest",
+    "spectral": "FFT derivative, exact for band-limited periodic heights (wrap only; NumPy)",
+}
+
+#: Y conventions: which way green points.
+Y_CONVENTIONS = {"opengl": "green up (+v), as OpenGL, glTF, Blender", "directx": "green down, as DirectX, Unreal"}
+
+#: How an image with several channels becomes one height.
+CHANNELS = {
+    "luminance": "Rec. 709 luminance of R, G, B (0.2126, 0.7152, 0.0722), on the values as stored",
+    "average": "mean of R, G, B",
+    "max": "largest of R, G, B",
+    "r": "red", "g": "green", "b": "blue", "a": "alpha",
+}
+
+#: Default strength (texels of height for the full range): visible relief on typical maps.
+DEFAULT_STRENGTH = 8.0
+
+#: Largest size in bytes of one band (input + output) handed to the device; bigger images are
+#: processed in bands of rows with their halo, so no buffer exceeds the device's limits.
+MAX_BAND_BYTES = 512 * 2**20
+
+#: Beyond this, differences of heights times a strength can overflow float32.
+_LARGEST_HEIGHT = 1e30
+
+_LUMINANCE = np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)
+
+#: Integer dtypes the kernel reads directly, and the scale that maps them to [0, 1].
+_KERNEL_HEIGHT_TYPES = {"uint8": ("uchar", 1 / 255), "uint16": ("ushort", 1 / 65535), "float32": ("float", 1.0)}
+_OUTPUTS = {  # (encoding bits) → (kernel define, dtype)
+    "float": ("OUTPUT_FLOAT3", np.float32),
+    8: ("OUTPUT_UNORM8", np.uint8),
+    16: ("OUTPUT_UNORM16", np.uint16),
+}
+_VECTOR_WIDTH = 16
+_ROWS_PER_ITEM = 16
+
+
+def height_from_image(image, *, channel: str = "luminance") -> np.ndarray:
+    """One height channel from a 2-D array or an ``(H, W, C)`` image.
+
+    Parameters
+    ----------
+    image : (H, W) or (H, W, C) array_like
+        C = 1 (grey), 2 (grey, alpha), 3 (RGB) or 4 (RGBA).
+    channel : str
+        One of ``CHANNELS``. On grey images the colour choices all give the grey channel.
+
+    Returns
+    -------
+    height : (H, W) ndarray
+        A single stored channel keeps its dtype; combinations are float32 in [0, 1] for
+        integer images (uint8 / 255, uint16 / 65535).
+    """
+    image = np.asarray(image)
+    if channel not in CHANNELS:
+        raise UsageError(f"channel must be one of {', '.join(CHANNELS)}, not {channel!r}")
+    if image.ndim == 2:
+        if channel == "a":
+            raise InvalidDataError("the height has no alpha channel (it has one channel); choose another channel")
+        return image
+    if image.ndim != 3:
+        raise InvalidDataError(f"a height field is (H, W) or (H, W, C); got an array of shape {image.shape}")
+    count = image.shape[2]
+    color = [0] if count in (1, 2) else [0, 1, 2]
+    alpha = {2: 1, 4: 3}.get(count)
+    if channel == "a":
+        if alpha is None:
+            raise InvalidDataError(f"the image has no alpha channel ({count} channels); choose r, g, b or luminance")
+        return image[:, :, alpha]
+    if channel in ("r", "g", "b") or len(color) == 1:
+        index = color[min("rgb".index(channel), len(color) - 1)] if channel in "rgb" else color[0]
+        return image[:, :, index]
+    rgb = _to_unit_float(image[:, :, color])
+    if channel == "luminance":
+        return rgb @ _LUMINANCE
+    if channel == "average":
+        return rgb.mean(axis=2, dtype=np.float32)
+    return rgb.max(axis=2)
+
+
+def height_to_normal(height, *, strength: float = DEFAULT_STRENGTH, filter: str = "sobel3",
+                     border: str = "wrap", y: str = "opengl", invert_height: bool = False,
+                     channel: str = "luminance", replace_nonfinite: float | None = None,
+                     backend: str | None = None, queue=None) -> np.ndarray:
+    """Tangent-space unit normals of a height field.
+
+    Parameters
+    ----------
+    height : (H, W) or (H, W, C) array_like
+        Any real dtype: unsigned integers map to [0, 1] (uint8 / 255, uint16 / 65535), signed
+        integers from their minimum to their maximum; floats are used as they are.
+    strength : float
+        Height of the range [0, 1] in texels (see the module docstring); negative flips relief.
+    filter : str
+        One of ``FILTERS`` (default Sobel 3×3).
+    border : str
+        One of ``borders.BORDERS``: wrap (tileable, default), clamp, mirror, reflect.
+    y : {"opengl", "directx"}
+        Green up (OpenGL, default) or down (DirectX).
+    invert_height : bool
+        Treat dark as high.
+    channel : str
+        For multi-channel images, one of ``CHANNELS``.
+    replace_nonfinite : float, optional
+        Replace NaN and infinite heights by this value instead of failing.
+    backend : {"auto", "opencl", "numpy"}, optional
+    queue : pyopencl.CommandQueue, optional
+
+    Returns
+    -------
+    normals : (H, W, 3) float32
+        Unit vectors (x, y, z), z > 0.
+
+    Notes
+    -----
+    The spectral filter always runs in NumPy (an FFT); it needs ``border="wrap"``.
+    """
+    return _bake(height, bits="float", channels=3, strength=strength, filter=filter, border=border,
+                 y=y, invert_height=invert_height, channel=channel,
+                 replace_nonfinite=replace_nonfinite, backend=backend, queue=queue)
+
+
+def height_to_normal_map(height, *, encoding: str = "rgb", bits=8, alpha: bool = False,
+                         strength: float = DEFAULT_STRENGTH, filter: str = "sobel3",
+                         border: str = "wrap", y: str = "opengl", invert_height: bool = False,
+                         channel: str = "luminance", replace_nonfinite: float | None = None,
+                         backend: str | None = None, queue=None) -> np.ndarray:
+    """Height field → encoded normal map, ready to write: ``encode_normals(height_to_normal(...))``.
+
+    RGB at 8 or 16 bits runs as one fused OpenCL kernel (no float image in between); other
+    encodings compose the two steps. ``alpha=True`` adds an opaque alpha channel to RGB.
+
+    Returns
+    -------
+    encoded : (H, W, C) ndarray
+        uint8, uint16, float16 or float32 as ``bits`` says (see ``codec.encode_normals``).
+    """
+    from . import codec
+
+    codec.check_encoding(encoding, bits)
+    if alpha and encoding != "rgb":
+        raise UsageError("alpha is only added to rgb encodings")
+    kind, queue = runtime.resolve_backend(backend, queue)
+    options = dict(strength=strength, filter=filter, border=border, y=y, invert_height=invert_height,
+                   channel=channel, replace_nonfinite=replace_nonfinite)
+    if kind == "opencl" and encoding == "rgb" and bits in (8, 16) and filter != "spectral":
+        return _bake(height, bits=bits, channels=4 if alpha else 3, backend="opencl", queue=queue, **options)
+    normals = _bake(height, bits="float", channels=3, backend=kind, queue=queue, **options)
+    encoded = codec.encode_normals(normals, encoding=encoding, bits=bits, backend=kind, queue=queue)
+    if alpha:
+        opaque = np.full(encoded.shape[:2] + (1,), codec.opaque_value(encoded.dtype), encoded.dtype)
+        encoded = np.concatenate([encoded, opaque], axis=2)
+    return encoded
+
+
+def _bake(height, *, bits, channels, strength, filter, border, y, invert_height, channel,
+          replace_nonfinite, backend, queue):
+    if filter not in FILTERS:
+        raise UsageError(f"filter must be one of {', '.join(FILTERS)}, not {filter!r}")
+    check_border(border)
+    if y not in Y_CONVENTIONS:
+        raise UsageError(f"y must be 'opengl' or 'directx', not {y!r}")
+    if filter == "spectral" and border != "wrap":
+        raise UsageError("the spectral filter assumes a periodic height field; use border='wrap' "
+                         "or another filter")
+    try:
+        strength = float(strength)
+    except (TypeError, ValueError):
+        raise UsageError(f"strength must be a number, not {strength!r}") from None
+    if not math.isfinite(strength):
+        raise UsageError(f"strength must be finite, not {strength}")
+    values, scale = _height_values(height_from_image(height, channel=channel), replace_nonfinite)
+    s = -strength * scale if invert_height else strength * scale
+    sx, sy = -s, (s if y == "opengl" else -s)
+
+    kind, queue = runtime.resolve_backend(backend, queue)
+    if kind == "numpy" or filter == "spectral":
+        if kind == "opencl":
+            log.info("the spectral filter runs in NumPy (FFT)")
+        from .reference import height as reference
+
+        normals = reference.height_to_normal(values.astype(np.float64) * scale, strength=strength,
+                                             filter=filter, border=border, y=y,
+                                             invert_height=invert_height)
+        if bits == "float":
+            return normals
+        from .reference import codec as reference_codec
+
+        encoded = reference_codec.encode_normals(normals, encoding="rgb", bits=bits)
+        if channels == 4:
+            encoded = np.concatenate([encoded, np.full(encoded.shape[:2] + (1,), np.iinfo(encoded.dtype).max, encoded.dtype)], axis=2)
+        return encoded
+    return _opencl_height_to_normal(queue, values, filter=filter, border=border, sx=sx, sy=sy,
+                                    bits=bits, channels=channels)
+
+
+def _height_values(height, replace_nonfinite):
+    """(values the kernel can read, scale to [0, 1]): uint8/uint16 stay, the rest become float32."""
+    height = np.asarray(height)
+    if height.ndim != 2:
+        raise InvalidDataError(f"a height field is two-dimensional; got shape {height.shape}")
+    if height.size == 0:
+        raise InvalidDataError(f"the height field is empty ({height.shape[1]}x{height.shape[0]} pixels)")
+    kind = height.dtype.kind
+    if kind == "b":
+        height = height.astype(np.uint8)
+    if height.dtype.name in ("uint8", "uint16"):
+        return np.ascontiguousarray(height), _KERNEL_HEIGHT_TYPES[height.dtype.name][1]
+    if kind in "ui":
+        return _to_unit_float(height), 1.0
+    if kind != "f":
+        raise InvalidDataError(f"heights must be real numbers, not {height.dtype}")
+    values = np.ascontiguousarray(height, dtype=np.float32)
+    # min and max see every NaN and infinity (NaN propagates), in two fast passes; only a bad
+    # field pays for counting.
+    low, high = float(values.min()), float(values.max())
+    if not (math.isfinite(low) and math.isfinite(high)):
+        finite = np.isfinite(values)
+        bad = int(values.size - np.count_nonzero(finite))
+        if replace_nonfinite is None:
+            raise InvalidDataError(
+                f"{bad} of {values.size} heights are NaN or infinite; fix the input or ask to "
+                "replace them (replace_nonfinite=value, --replace-nonfinite VALUE)")
+        try:
+            replacement = np.float32(replace_nonfinite)
+        except (TypeError, ValueError):
+            raise UsageError(f"replace_nonfinite must be a number, not {replace_nonfinite!r}") from None
+        if not np.isfinite(replacement):
+            raise UsageError(f"replace_nonfinite must be finite, not {replace_nonfinite}")
+        values = np.where(finite, values, replacement)
+        log.warning("replaced %d non-finite heights by %s", bad, replacement)
+        low, high = float(values.min()), float(values.max())
+    if max(abs(low), abs(high)) > _LARGEST_HEIGHT:
+        raise InvalidDataError(f"heights up to {max(abs(low), abs(high)):.3g} overflow float32 "
+                               "slopes; rescale the field (and raise strength instead)")
+    return values, 1.0
+
+
+def _to_unit_float(array):
+    """Integers to float32 in [0, 1] (unsigned from 0, signed from their minimum); floats as float32."""
+    array = np.asarray(array)
+    if array.dtype.kind == "u":
+        return array.astype(np.float32) / np.float32(np.iinfo(array.dtype).max)
+    if array.dtype.kind == "i":
+        info = np.iinfo(array.dtype)
+        return ((array.astype(np.float64) - info.min) / (info.max - info.min)).astype(np.float32)
+    return array.astype(np.float32)
+
+
+def _local_size(global_size):
+    """Work groups of up to 64 strips along a row (measured best on PoCL); any width divides."""
+    return (math.gcd(global_size[0], 64), 1)
+
+
+def _opencl_height_to_normal(queue, values, *, filter, border, sx, sy, bits, channels):
+    """Dispatch: tables, bands, buffers and the launch of ``kernels/height.cl``."""
+    import pyopencl as cl
+
+    rows, width = values.shape
+    radius = 2 if filter == "sobel5" else 1
+    height_type, _ = _KERNEL_HEIGHT_TYPES[values.dtype.name]
+    define, dtype = _OUTPUTS[bits]
+    out_channels = 3 if bits == "float" else channels
+    output = np.empty((rows, width, out_channels), dtype=dtype)
+    options = {f"FILTER_{filter.upper()}": None, "HEIGHT_T": height_type, define: None,
+               "CHANNELS": out_channels, "VECTOR_WIDTH": _VECTOR_WIDTH, "ROWS_PER_ITEM": _ROWS_PER_ITEM}
+    kernel = runtime.get_kernel(queue.context, "height", "height_to_normal", runtime.build_options(options))
+
+    # Column table: every position a strip can read, −R .. W + VECTOR_WIDTH + R; positions past
+    # the halo belong to lanes that are never stored and only need to be valid indices.
+    positions = np.arange(-radius, width + _VECTOR_WIDTH + radius)
+    col_table = border_index(np.minimum(positions, width - 1 + radius), width, border).astype(np.int32)
+    mf = cl.mem_flags
+    col_buffer = cl.Buffer(queue.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=col_table)
+
+    bytes_per_row = width * (values.itemsize + output.itemsize * out_channels)
+    budget = min(MAX_BAND_BYTES, queue.device.max_mem_alloc_size // 2)
+    band = max(1, min(rows, budget // bytes_per_row))
+    for r0 in range(0, rows, band):
+        r1 = min(rows, r0 + band)
+        needed = border_index(np.arange(r0 - radius, r1 + radius), rows, border)
+        lo, hi = int(needed.min()), int(needed.max()) + 1
+        if hi - lo <= (r1 - r0) + 2 * radius:
+            source, row_table = values[lo:hi], needed - lo  # a view: no copy
+        else:  # wrap around a band edge: gather just the rows this band reads
+            source, row_table = np.ascontiguousarray(values[needed]), np.arange(len(needed))
+        source_buffer = cl.Buffer(queue.context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=source)
+        row_buffer = cl.Buffer(queue.context, mf.READ_ONLY | mf.COPY_HOST_PTR,
+                               hostbuf=row_table.astype(np.int32))
+        target = output[r0:r1]
+        output_buffer = cl.Buffer(queue.context, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=target)
+        global_size = (-(-width // _VECTOR_WIDTH), -(-(r1 - r0) // _ROWS_PER_ITEM))
+        kernel(queue, global_size, _local_size(global_size), source_buffer, row_buffer, col_buffer, np.int32(width),
+               np.int32(r1 - r0), np.float32(sx), np.float32(sy), output_buffer)
+        # Mapping makes the device's writes visible in the host array (a no-op on PoCL's CPU).
+        mapped, _ = cl.enqueue_map_buffer(queue, output_buffer, cl.map_flags.READ, 0, target.shape,
+                                          target.dtype)
+        mapped.base.release(queue)
+    queue.finish()
+    return output

@@ -1,0 +1,324 @@
+"""Height → normal: kernel against reference, and both against closed-form math."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pytest
+
+import normaltools.height as height_module
+from normaltools import decode_normals, encode_normals, height_to_normal, height_to_normal_map
+from normaltools.errors import InvalidDataError, UsageError
+from normaltools.vectors import angle_degrees
+
+from comparison import assert_angles_below, assert_close, assert_equal
+
+FILTERS = ["forward", "central", "sobel3", "scharr", "prewitt", "sobel5"]
+BORDERS = ["wrap", "clamp", "mirror", "reflect"]
+SHAPES = [(1, 1), (1, 9), (7, 1), (2, 2), (3, 5), (37, 53), (16, 48), (33, 17)]
+
+
+def _shape_id(shape):
+    return f"{shape[0]}x{shape[1]}"
+
+
+# --- kernel against reference ---------------------------------------------------------------
+
+@pytest.mark.parametrize("shape", SHAPES, ids=_shape_id)
+@pytest.mark.parametrize("border", BORDERS)
+@pytest.mark.parametrize("filter", FILTERS)
+def test_kernel_matches_reference_float(queue, rng, filter, border, shape):
+    heights = rng.random(shape, dtype=np.float32)
+    for y in ("opengl", "directx"):
+        options = dict(filter=filter, border=border, y=y, strength=5.0)
+        kernel = height_to_normal(heights, queue=queue, **options)
+        reference = height_to_normal(heights, backend="numpy", **options)
+        assert kernel.dtype == np.float32 and kernel.shape == shape + (3,)
+        assert_angles_below(kernel, reference, 0.01)
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (2, 2), (5, 3), (37, 53), (20, 33)], ids=_shape_id)
+@pytest.mark.parametrize("border", BORDERS)
+@pytest.mark.parametrize("filter", FILTERS)
+def test_kernel_matches_reference_unorm(queue, rng, filter, border, shape):
+    heights = rng.integers(0, 256, size=shape, dtype=np.uint8)
+    for bits, alpha, y in ((8, False, "opengl"), (8, True, "directx"), (16, False, "directx"), (16, True, "opengl")):
+        options = dict(filter=filter, border=border, bits=bits, alpha=alpha, y=y, strength=40.0)
+        kernel = height_to_normal_map(heights, queue=queue, **options)
+        reference = height_to_normal_map(heights, backend="numpy", **options)
+        assert kernel.dtype == reference.dtype == (np.uint8 if bits == 8 else np.uint16)
+        assert kernel.shape == shape + (4 if alpha else 3,)
+        assert_close(kernel, reference, atol=1, what="codes (1 LSB allowed)")
+
+
+@pytest.mark.parametrize("dtype", ["uint8", "uint16", "float32", "float64", "int16", "float16"])
+def test_every_input_dtype_maps_to_unit_range(queue, rng, dtype):
+    info = np.iinfo(dtype) if np.dtype(dtype).kind in "ui" else None
+    if info is not None:
+        raw = rng.integers(info.min, int(info.max) + 1, size=(19, 23)).astype(dtype)
+        unit = (raw.astype(np.float64) - info.min) / (float(info.max) - info.min)
+    else:
+        raw = rng.random((19, 23)).astype(dtype)
+        unit = raw.astype(np.float64)
+    expected = height_to_normal(unit, backend="numpy", strength=30.0)
+    for kwargs in (dict(queue=queue), dict(backend="numpy")):
+        normals = height_to_normal(raw, strength=30.0, **kwargs)
+        assert normals.dtype == np.float32
+        assert_angles_below(normals, expected, 0.01)
+
+
+@pytest.mark.parametrize("border", BORDERS)
+@pytest.mark.parametrize("filter", ["sobel3", "sobel5", "forward"])
+def test_bands_give_the_same_result_as_one_pass(queue, rng, monkeypatch, filter, border):
+    heights = rng.random((45, 29), dtype=np.float32)
+    whole = height_to_normal_map(heights, queue=queue, filter=filter, border=border, alpha=True)
+    normals = height_to_normal(heights, queue=queue, filter=filter, border=border)
+    bytes_per_row = 29 * (4 + 4)
+    monkeypatch.setattr(height_module, "MAX_BAND_BYTES", 4 * bytes_per_row)  # bands of 4 rows
+    assert_equal(height_to_normal_map(heights, queue=queue, filter=filter, border=border, alpha=True), whole)
+    assert_equal(height_to_normal(heights, queue=queue, filter=filter, border=border), normals)
+    monkeypatch.setattr(height_module, "MAX_BAND_BYTES", 1)  # one row per band
+    assert_equal(height_to_normal_map(heights, queue=queue, filter=filter, border=border, alpha=True), whole)
+
+
+@pytest.mark.parametrize("encoding,bits", [("rgb", 8), ("rgb", 16), ("rgb", "half"), ("xy", 8), ("oct", 16)])
+def test_normal_map_is_the_encoded_normals(queue, rng, encoding, bits):
+    heights = rng.random((21, 34), dtype=np.float32)
+    fused = height_to_normal_map(heights, encoding=encoding, bits=bits, queue=queue)
+    composed = encode_normals(height_to_normal(heights, queue=queue), encoding=encoding, bits=bits, queue=queue)
+    assert fused.dtype == composed.dtype
+    assert_close(fused, composed, atol=1 if fused.dtype.kind == "u" else 1e-3)
+
+
+# --- closed-form truths (both backends) -------------------------------------------------------
+
+BACKENDS = ["opencl", "numpy"]
+
+
+@pytest.fixture(params=BACKENDS)
+def run(request, queue):
+    """height_to_normal on one backend (the OpenCL one on the fixture's device)."""
+    if request.param == "opencl":
+        return lambda h, **kw: height_to_normal(h, queue=queue, **kw)
+    return lambda h, **kw: height_to_normal(h, backend="numpy", **kw)
+
+
+@pytest.mark.parametrize("filter,border", [(f, b) for f in FILTERS for b in BORDERS] + [("spectral", "wrap")])
+def test_flat_field_gives_the_flat_normal(queue, filter, border):
+    flat = np.full((9, 14), 0.37, dtype=np.float32)
+    normals = height_to_normal(flat, filter=filter, border=border, queue=queue, strength=100.0)
+    assert normals.dtype == np.float32
+    up = np.broadcast_to(np.float32([0, 0, 1]), (9, 14, 3)).copy()
+    if filter == "spectral":  # exact in arithmetic; the FFT's round-off is ~1e-15
+        assert_close(normals, up, atol=1e-12)
+    else:  # differences of equal heights are exactly zero
+        assert_equal(normals, up)
+    encoded = height_to_normal_map(flat, filter=filter, border=border, queue=queue)
+    assert_equal(encoded, np.broadcast_to(np.uint8([128, 128, 255]), (9, 14, 3)).copy())
+
+
+@pytest.mark.parametrize("filter", FILTERS)
+@pytest.mark.parametrize("strength", [0.5, 3.0, -2.0])
+def test_ramp_slope_is_exactly_the_strength(run, filter, strength):
+    """h = column/W·… : ∂h/∂col = a exactly, so n = normalize(−s·a, 0, 1) away from the border."""
+    a = 0.01
+    rows, cols = np.mgrid[0:12, 0:40].astype(np.float64)
+    for heights, expected_xy in ((a * cols, (-strength * a, 0.0)), (a * rows, (0.0, strength * a))):
+        normals = run(heights, filter=filter, border="clamp", strength=strength)
+        assert normals.dtype == np.float32
+        expected = np.array([expected_xy[0], expected_xy[1], 1.0])
+        expected /= np.linalg.norm(expected)
+        interior = normals[3:-3, 3:-3]
+        assert_close(interior, np.broadcast_to(expected, interior.shape), atol=2e-7)
+
+
+def _sinusoid(shape, periods, amplitude=0.2):
+    rows, cols = np.mgrid[0 : shape[0], 0 : shape[1]].astype(np.float64)
+    w_col = 2 * np.pi / periods[1]
+    w_row = 2 * np.pi / periods[0]
+    return amplitude, w_col, w_row, rows, cols
+
+
+def _filter_response(filter, w):
+    """(derivative gain of sin(w·x)'s cosine term, smoothing gain of a cosine/sine across)."""
+    derivative = {
+        "central": np.sin(w), "sobel3": np.sin(w), "scharr": np.sin(w), "prewitt": np.sin(w),
+        "sobel5": (np.sin(2 * w) + 2 * np.sin(w)) / 4, "spectral": w,
+    }[filter]
+    return derivative
+
+
+def _smoothing(filter, w):
+    return {
+        "central": 1.0, "spectral": 1.0, "sobel3": (1 + np.cos(w)) / 2, "scharr": (10 + 6 * np.cos(w)) / 16,
+        "prewitt": (1 + 2 * np.cos(w)) / 3, "sobel5": (6 + 8 * np.cos(w) + 2 * np.cos(2 * w)) / 16,
+    }[filter]
+
+
+@pytest.mark.parametrize("filter", ["central", "sobel3", "scharr", "prewitt", "sobel5", "spectral"])
+def test_sinusoid_response_matches_the_closed_form(run, filter):
+    """h = A sin(ωc·c) sin(ωr·r): a filter with derivative taps d and smoothing taps s measures
+    ∂h/∂col = A·D(ωc)·cos(ωc·c)·S(ωr)·sin(ωr·r) — sin ω for the central difference, times the
+    cross-axis smoothing (1 + cos ω)/2 for Sobel, ω itself for the spectral derivative."""
+    shape = (48, 60)
+    amplitude, w_col, w_row, rows, cols = _sinusoid(shape, periods=(16, 12))
+    heights = amplitude * np.sin(w_col * cols) * np.sin(w_row * rows)
+    d_col = amplitude * _filter_response(filter, w_col) * np.cos(w_col * cols) * _smoothing(filter, w_row) * np.sin(w_row * rows)
+    d_row = amplitude * _filter_response(filter, w_row) * np.cos(w_row * rows) * _smoothing(filter, w_col) * np.sin(w_col * cols)
+    strength = 4.0
+    expected = np.stack([-strength * d_col, strength * d_row, np.ones(shape)], axis=-1)
+    normals = run(heights, filter=filter, border="wrap", strength=strength)
+    assert normals.dtype == np.float32
+    tolerance = 2e-5 if filter != "spectral" else 1e-5  # float32 output; the spectral one is exact
+    assert_angles_below(normals, expected, tolerance)
+
+
+def test_spectral_is_exact_where_finite_differences_are_not(queue):
+    shape = (32, 40)
+    amplitude, w_col, w_row, rows, cols = _sinusoid(shape, periods=(8, 5))
+    heights = amplitude * np.sin(w_col * cols) * np.sin(w_row * rows)
+    exact = np.stack([-2 * amplitude * w_col * np.cos(w_col * cols) * np.sin(w_row * rows),
+                      2 * amplitude * w_row * np.cos(w_row * rows) * np.sin(w_col * cols), np.ones(shape)], axis=-1)
+    spectral = angle_degrees(height_to_normal(heights, filter="spectral", strength=2.0, queue=queue), exact)
+    central = angle_degrees(height_to_normal(heights, filter="central", strength=2.0, queue=queue), exact)
+    assert spectral.max() < 1e-4
+    assert central.max() > 1.0  # sin(ω)/ω at 5 texels per period is 0.94: degrees off
+
+
+@pytest.mark.parametrize("filter", FILTERS)
+def test_sign_convention_on_a_bump(run, filter):
+    """On a raised bump the left flank has n.x < 0 and the top flank n.y > 0 (OpenGL)."""
+    rows, cols = np.mgrid[0:31, 0:31].astype(np.float64)
+    bump = np.exp(-((rows - 15) ** 2 + (cols - 15) ** 2) / 30.0)
+    gl = run(bump, filter=filter, border="clamp", strength=10.0)
+    dx = run(bump, filter=filter, border="clamp", strength=10.0, y="directx")
+    left, right, top, bottom = gl[15, 10], gl[15, 20], gl[10, 15], gl[20, 15]
+    assert left[0] < 0 < right[0]
+    assert top[1] > 0 > bottom[1]
+    assert dx[10, 15, 1] < 0 < dx[20, 15, 1]
+    assert_equal(dx[..., 0], gl[..., 0])
+    assert_equal(dx[..., 1], -gl[..., 1])
+    inverted = run(bump, filter=filter, border="clamp", strength=10.0, invert_height=True)
+    assert inverted[15, 10, 0] > 0 and inverted[10, 15, 1] < 0
+
+
+@pytest.mark.parametrize("filter", FILTERS + ["spectral"])
+def test_wrap_is_seamless(run, rng, filter):
+    """Wrapping makes the result shift-equivariant: rolling the input rolls the output, so the
+    seam between the last and the first column (and row) is like any other pair."""
+    heights = rng.random((24, 30))
+    normals = run(heights, filter=filter, border="wrap", strength=3.0)
+    rolled = run(np.roll(heights, (11, 13), axis=(0, 1)), filter=filter, border="wrap", strength=3.0)
+    assert_close(np.roll(rolled, (-11, -13), axis=(0, 1)), normals, atol=1e-6)
+
+
+def test_strength_zero_is_flat_and_signs_flip(run, rng):
+    heights = rng.random((10, 12))
+    flat = run(heights, strength=0.0)
+    assert_equal(flat, np.broadcast_to(np.float32([0, 0, 1]), flat.shape).copy())
+    up = run(heights, strength=2.0)
+    down = run(heights, strength=-2.0)
+    assert_close(down[..., :2], -up[..., :2], atol=1e-7)
+    assert_close(run(heights, strength=2.0, invert_height=True), down, atol=1e-7)
+
+
+def test_normals_are_unit_length(run, rng):
+    normals = run(rng.random((40, 41)), strength=50.0, filter="sobel5")
+    assert_close(np.linalg.norm(normals.astype(np.float64), axis=-1), np.ones((40, 41)), atol=3e-7)
+    assert (normals[..., 2] > 0).all()
+
+
+# --- channels --------------------------------------------------------------------------------
+
+def test_channels_of_an_rgba_image(queue, rng):
+    image = rng.integers(0, 256, size=(8, 9, 4), dtype=np.uint8)
+    unit = image.astype(np.float64) / 255
+    expected_heights = {
+        "r": unit[..., 0], "g": unit[..., 1], "b": unit[..., 2], "a": unit[..., 3],
+        "luminance": unit[..., :3] @ np.array([0.2126, 0.7152, 0.0722]),
+        "average": unit[..., :3].mean(axis=2), "max": unit[..., :3].max(axis=2),
+    }
+    for channel, heights in expected_heights.items():
+        normals = height_to_normal(image, channel=channel, queue=queue, strength=20.0)
+        expected = height_to_normal(heights, backend="numpy", strength=20.0)
+        assert normals.dtype == np.float32
+        assert_angles_below(normals, expected, 0.01, what=f"normals from channel {channel}")
+
+
+def test_grey_and_alpha_image(queue, rng):
+    image = rng.integers(0, 65536, size=(6, 7, 2), dtype=np.uint16)
+    grey = height_to_normal(image[..., 0], queue=queue)
+    for channel in ("luminance", "r", "average"):
+        assert_equal(height_to_normal(image, channel=channel, queue=queue), grey)
+    assert_equal(height_to_normal(image, channel="a", queue=queue), height_to_normal(image[..., 1], queue=queue))
+
+
+@pytest.mark.parametrize("shape", [(5, 5), (5, 5, 1), (5, 5, 3)])
+def test_absent_alpha_is_an_error(shape):
+    with pytest.raises(InvalidDataError, match="no alpha"):
+        height_to_normal(np.zeros(shape, np.uint8), channel="a")
+
+
+# --- bad input -------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_non_finite_heights_are_counted(queue, backend):
+    heights = np.zeros((6, 6), np.float32)
+    heights[1, 2] = np.nan
+    heights[4, 4] = np.inf
+    heights[0, 0] = -np.inf
+    kwargs = dict(queue=queue) if backend == "opencl" else dict(backend="numpy")
+    with pytest.raises(InvalidDataError, match="3 of 36 heights are NaN or infinite"):
+        height_to_normal(heights, **kwargs)
+    replaced = height_to_normal(heights, replace_nonfinite=0.0, **kwargs)
+    assert replaced.dtype == np.float32 and np.isfinite(replaced).all()
+    assert_equal(replaced, height_to_normal(np.zeros((6, 6), np.float32), **kwargs))
+
+
+@pytest.mark.parametrize("kwargs,message", [
+    (dict(strength=float("nan")), "strength must be finite"),
+    (dict(strength=float("inf")), "strength must be finite"),
+    (dict(strength="strong"), "strength must be a number"),
+    (dict(filter="gauss"), "filter must be one of"),
+    (dict(border="repeat"), "border must be one of"),
+    (dict(y="up"), "y must be"),
+    (dict(filter="spectral", border="clamp"), "periodic"),
+    (dict(channel="red"), "channel must be one of"),
+    (dict(backend="cuda"), "backend must be one of"),
+    (dict(replace_nonfinite=float("nan")), None),
+])
+def test_bad_options_are_usage_errors(kwargs, message):
+    heights = np.zeros((4, 4), np.float32)
+    if message is None:  # a NaN replacement only matters when something needs replacing
+        heights[0, 0] = np.nan
+        message = "replace_nonfinite must be finite"
+    with pytest.raises(UsageError, match=message):
+        height_to_normal(heights, **kwargs)
+
+
+@pytest.mark.parametrize("heights,message", [
+    (np.zeros((0, 5), np.float32), "empty"),
+    (np.zeros((5, 0), np.uint8), "empty"),
+    (np.zeros((2, 3, 4, 5)), "shape"),
+    (np.zeros(7), "shape"),
+    (np.full((3, 3), 1e35, np.float32), "overflow"),
+    (np.array([["a", "b"]]), "real numbers"),
+])
+def test_unusable_height_fields(heights, message):
+    with pytest.raises(InvalidDataError, match=message):
+        height_to_normal(heights)
+
+
+def test_spectral_on_opencl_says_it_runs_in_numpy(queue, caplog):
+    with caplog.at_level(logging.INFO, logger="normaltools"):
+        height_to_normal(np.zeros((4, 4)), filter="spectral", queue=queue)
+    assert "NumPy" in caplog.text
+
+
+def test_decoding_a_baked_map_gives_back_the_normals(queue, rng):
+    heights = rng.random((30, 31), dtype=np.float32)
+    normals = height_to_normal(heights, queue=queue, strength=10.0)
+    decoded = decode_normals(height_to_normal_map(heights, queue=queue, strength=10.0, bits=16), queue=queue)
+    assert decoded.dtype == np.float32
+    assert_angles_below(decoded, normals, 0.003)
