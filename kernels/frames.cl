@@ -28,20 +28,29 @@
  * adjacency whose vertex ids may be welded (seam duplicates mapped to one vertex).
  *
  * The FrameStatus values below must match normaltools.reference.frames.FrameStatus.
- * REAL is float, or double with -DREAL_IS_DOUBLE.
+ * REAL is float, or double with -DREAL_IS_DOUBLE. Built with -DFRAMES_HELPERS_ONLY the file
+ * provides only the constants and duff_first_vector (displacement.cl includes it that way).
  */
 
+#ifndef NORMALTOOLS_FRAMES_CL
+#define NORMALTOOLS_FRAMES_CL
+
+#ifndef NORMALTOOLS_REAL_TYPES /* the same block opens torus.cl and frames.cl: either may come first */
+#define NORMALTOOLS_REAL_TYPES
 #ifdef REAL_IS_DOUBLE
 #pragma OPENCL EXTENSION cl_khr_fp64 : enable
 typedef double real;
 typedef double2 real2;
 typedef double3 real3;
 typedef double4 real4;
+#define REAL_PI M_PI
 #else
 typedef float real;
 typedef float2 real2;
 typedef float3 real3;
 typedef float4 real4;
+#define REAL_PI M_PI_F
+#endif
 #endif
 
 #define DETERMINANT_TOLERANCE ((real)9.5367431640625e-07) /* 2^-20 */
@@ -61,6 +70,8 @@ inline real3 duff_first_vector(const real3 n)
     const real b = n.x * n.y * a;
     return (real3)((real)1 + sign * n.x * n.x * a, sign * b, -sign * n.x);
 }
+
+#ifndef FRAMES_HELPERS_ONLY
 
 __kernel void triangle_tangents(__global const real *positions, __global const real *uv,
                                 __global const int *indices, const uint triangle_count,
@@ -192,3 +203,6 @@ __kernel void gather_normals(__global const int *offsets, __global const int *tr
     vstore3(ok ? sum / sum_length : (real3)(0, 0, 1), v, normals);
     valid[v] = ok;
 }
+
+#endif /* FRAMES_HELPERS_ONLY */
+#endif /* NORMALTOOLS_FRAMES_CL */

@@ -20,15 +20,22 @@
 #ifndef NORMALTOOLS_TORUS_CL
 #define NORMALTOOLS_TORUS_CL
 
+#ifndef NORMALTOOLS_REAL_TYPES /* the same block opens torus.cl and frames.cl: either may come first */
+#define NORMALTOOLS_REAL_TYPES
 #ifdef REAL_IS_DOUBLE
 #pragma OPENCL EXTENSION cl_khr_fp64 : enable
 typedef double real;
+typedef double2 real2;
 typedef double3 real3;
+typedef double4 real4;
 #define REAL_PI M_PI
 #else
 typedef float real;
+typedef float2 real2;
 typedef float3 real3;
+typedef float4 real4;
 #define REAL_PI M_PI_F
+#endif
 #endif
 
 typedef struct {
