@@ -1,5 +1,178 @@
-"""``normaltools height2normal``: placeholder, being written."""
+"""``normaltools height2normal``: height maps → tangent-space normal maps.
+
+One input and an optional output name, or a batch (several inputs, or folders) with ``--out-dir``;
+a folder contributes the images in it, except names ending in ``_normal`` (earlier outputs).
+Outputs default to ``<name>_normal.png`` (8/16 bits) or ``<name>_normal.exr`` (half/float) next to
+each input. Every failed file is reported on a line of its own and the rest still convert.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+SUFFIX = "_normal"
+_FILTERS = ("forward", "central", "sobel3", "scharr", "prewitt", "sobel5", "spectral")
+_BORDERS = ("wrap", "clamp", "mirror", "reflect")
+_CHANNELS = ("luminance", "average", "max", "r", "g", "b", "a")
+_BITS = {"8": 8, "16": 16, "half": "half", "float": "float"}
 
 
 def add_parser(subparsers):
-    return None
+    parser = subparsers.add_parser(
+        "height2normal",
+        help="convert height maps to tangent-space normal maps",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n"
+        "  normaltools height2normal brick.png                 # writes brick_normal.png\n"
+        "  normaltools height2normal rock.exr rock_n.png --strength 4 --filter sobel5\n"
+        "  normaltools height2normal heights/ --out-dir normals/ --y directx --bits 16",
+    )
+    parser.add_argument("paths", nargs="+", metavar="IN [OUT]",
+                        help="input height map(s) or folders; with one input, an optional output name")
+    parser.add_argument("--out-dir", metavar="DIR", help="write every output into DIR (batches)")
+    parser.add_argument("--strength", type=float, default=None, metavar="S",
+                        help="height of the full range [0, 1] in texels (default 8)")
+    parser.add_argument("--filter", choices=_FILTERS, default="sobel3", help="derivative filter (default sobel3)")
+    parser.add_argument("--border", choices=_BORDERS, default="wrap",
+                        help="what filters read past the edge (default wrap: tileable)")
+    parser.add_argument("--y", choices=("opengl", "directx"), default="opengl",
+                        help="green up (opengl, default) or down (directx)")
+    parser.add_argument("--bits", choices=tuple(_BITS), default="8", help="storage (default 8)")
+    parser.add_argument("--encoding", choices=("rgb", "xy", "oct"), default="rgb",
+                        help="rgb (default), xy (two channels, z rebuilt) or oct (octahedral); "
+                        "two-channel encodings are written as R, G with B = 0")
+    parser.add_argument("--channel", choices=_CHANNELS, default="luminance",
+                        help="which channel of a colour image is the height (default luminance)")
+    parser.add_argument("--invert-height", action="store_true", help="treat dark as high")
+    parser.add_argument("--replace-nonfinite", type=float, default=None, metavar="VALUE",
+                        help="replace NaN/infinite heights by VALUE instead of failing")
+    parser.add_argument("--backend", choices=("auto", "opencl", "numpy"), default=None,
+                        help="compute backend (default auto: OpenCL, else NumPy)")
+    parser.add_argument("-q", "--quiet", action="store_true", help="print only errors")
+    parser.set_defaults(run=run)
+    return parser
+
+
+def run(args) -> int:
+    bits = _BITS[args.bits]
+    jobs = _plan(args, bits)
+    if len(jobs) > 1 or args.out_dir:
+        return _run_batch(args, jobs, bits)
+    source, target = jobs[0]
+    started = time.perf_counter()
+    shape = _convert(source, target, args, bits)
+    if not args.quiet:
+        print(f"{source} → {target} ({shape[1]}×{shape[0]}, {_describe(args, bits)}, "
+              f"{time.perf_counter() - started:.2f} s)")
+    return 0
+
+
+def _run_batch(args, jobs, bits) -> int:
+    from normaltools.errors import NormaltoolsError
+
+    progress = None
+    if sys.stderr.isatty() and not args.quiet and len(jobs) > 1:
+        from tqdm import tqdm
+
+        progress = tqdm(total=len(jobs), unit="file", file=sys.stderr, leave=False)
+    failures = 0
+    started = time.perf_counter()
+    for source, target in jobs:
+        try:
+            _convert(source, target, args, bits)
+        except NormaltoolsError as error:
+            failures += 1
+            message = f"normaltools height2normal: error: {error}"
+            if progress is not None:
+                progress.write(message, file=sys.stderr)
+            else:
+                print(message, file=sys.stderr)
+        if progress is not None:
+            progress.update()
+    if progress is not None:
+        progress.close()
+    if not args.quiet or failures:
+        done = len(jobs) - failures
+        print(f"converted {done} of {len(jobs)} files" + (f" ({failures} failed)" if failures else "")
+              + f" in {time.perf_counter() - started:.1f} s ({_describe(args, bits)})",
+              file=sys.stderr if failures else sys.stdout)
+    return 1 if failures else 0
+
+
+def _plan(args, bits):
+    """(input, output) pairs, checked for usage errors before anything is read or written."""
+    from normaltools.errors import UsageError
+    from normaltools.io import READABLE_EXTENSIONS
+
+    paths = [Path(p) for p in args.paths]
+    explicit_output = None
+    if args.out_dir is None:
+        if len(paths) > 2 or any(p.is_dir() for p in paths):
+            raise UsageError("to convert several files or a folder, name the output folder with --out-dir DIR")
+        if len(paths) == 2:
+            explicit_output = paths.pop()
+            if explicit_output.suffix == "":
+                raise UsageError(f"{explicit_output}: give the output an extension (.png, .tif, .exr, ...)")
+    out_dir = Path(args.out_dir) if args.out_dir else None
+    if out_dir is not None and not out_dir.is_dir():
+        raise UsageError(f"--out-dir {out_dir}: no such folder; create it first")
+    inputs = []
+    for path in paths:
+        if path.is_dir():
+            found = sorted(p for p in path.iterdir() if p.is_file()
+                           and p.suffix.lower() in READABLE_EXTENSIONS and not p.stem.endswith(SUFFIX))
+            if not found:
+                raise UsageError(f"{path}: no height maps in this folder ({', '.join(READABLE_EXTENSIONS)})")
+            inputs.extend(found)
+        else:
+            inputs.append(path)
+    extension = ".png" if bits in (8, 16) else ".exr"
+    jobs = []
+    for source in inputs:
+        if explicit_output is not None:
+            target = explicit_output
+        else:
+            target = (out_dir or source.parent) / f"{source.stem}{SUFFIX}{extension}"
+        jobs.append((source, target))
+    targets = [target.resolve() for _, target in jobs]
+    if len(set(targets)) != len(targets):
+        raise UsageError("two inputs would write the same output name (same file name in different "
+                         "folders?); convert them into different --out-dir folders")
+    return jobs
+
+
+def _convert(source, target, args, bits):
+    import numpy as np
+
+    from normaltools import height_to_normal_map, read_image, write_image
+    from normaltools.codec import STORAGE
+    from normaltools.errors import NormaltoolsError
+    from normaltools.io import check_output_path
+
+    check_output_path(target, inputs=[source], dtype=STORAGE[bits][0])
+    image = read_image(source)
+    options = {} if args.strength is None else {"strength": args.strength}
+    try:
+        encoded = height_to_normal_map(
+            image, encoding=args.encoding, bits=bits, filter=args.filter, border=args.border, y=args.y,
+            channel=args.channel, invert_height=args.invert_height,
+            replace_nonfinite=args.replace_nonfinite, backend=args.backend, **options)
+    except NormaltoolsError as error:  # name the file the problem is in
+        raise type(error)(f"{source}: {error}") from None
+    if encoded.shape[2] == 2:  # two-channel encodings go in R and G, B = 0
+        encoded = np.concatenate([encoded, np.zeros_like(encoded[:, :, :1])], axis=2)
+    write_image(target, encoded, inputs=[source])
+    return encoded.shape
+
+
+def _describe(args, bits):
+    from normaltools.height import DEFAULT_STRENGTH
+
+    strength = DEFAULT_STRENGTH if args.strength is None else args.strength
+    storage = f"{bits}-bit" if bits in (8, 16) else bits
+    return f"{args.encoding} {storage}, {args.filter}, {args.border}, {args.y}, strength {strength:g}"
+

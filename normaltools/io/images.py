@@ -2,7 +2,8 @@
 
 Pixel data is linear: nothing is converted for sRGB or gamma on the way in or out, and PNGs are
 written with OpenImageIO's ``Raw`` colour space so that no ``sRGB``/``gAMA`` chunk invites a viewer
-or engine to convert them. Arrays are ``(H, W, C)``, channels last, row 0 = the top of the file.
+or engine to convert them. Alpha is data too: it is read and written unassociated, so colour
+channels are never multiplied or divided by it. Arrays are ``(H, W, C)``, channels last, row 0 = the top of the file.
 
 Every write is atomic: the pixels go to a temporary file in the target folder, which is renamed
 over the target only once it is complete, so a failure never leaves a partial file; an output that
@@ -23,8 +24,8 @@ from ..errors import ImageFileError, InvalidDataError, UsageError
 #: What each extension can store, by NumPy dtype (first = the natural choice).
 WRITABLE_DTYPES = {
     ".png": ("uint8", "uint16"),
-    ".tif": ("uint8", "uint16", "float32", "float16"),
-    ".tiff": ("uint8", "uint16", "float32", "float16"),
+    ".tif": ("uint8", "uint16", "float32"),
+    ".tiff": ("uint8", "uint16", "float32"),
     ".exr": ("float16", "float32"),
     ".tga": ("uint8",),
     ".ppm": ("uint8", "uint16"),
@@ -81,7 +82,11 @@ def read_image(path) -> np.ndarray:
         raise ImageFileError(f"{path}: is a folder, not an image file")
     if not os.access(path, os.R_OK):
         raise ImageFileError(f"{path}: not readable (check its permissions)")
-    image_input = oiio.ImageInput.open(path)
+    # Alpha is data here (a height, an opaque normal map's fourth channel): ask for it as
+    # stored, not premultiplied into the colour channels.
+    config = oiio.ImageSpec()
+    config.attribute("oiio:UnassociatedAlpha", 1)
+    image_input = oiio.ImageInput.open(path, config)
     if image_input is None:
         message = oiio.geterror() or "unknown format"
         raise ImageFileError(f"{path}: not a readable image ({_one_line(message)})")
@@ -181,6 +186,7 @@ def write_image(path, pixels, *, inputs=(), attributes=None) -> Path:
     height, width, channels = pixels.shape
     spec = oiio.ImageSpec(width, height, channels, _OIIO_TYPES[pixels.dtype.name])
     spec.attribute("oiio:ColorSpace", "Raw")
+    spec.attribute("oiio:UnassociatedAlpha", 1)  # alpha is stored as given, colour untouched
     for key, value in (attributes or {}).items():
         spec.attribute(key, value)
     with atomic_output(path, inputs=inputs) as temporary:

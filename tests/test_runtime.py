@@ -1,0 +1,86 @@
+"""The OpenCL runtime: device choice, program cache, backend fallback, packaging of kernels."""
+
+from __future__ import annotations
+
+import importlib.metadata
+import importlib.resources
+import logging
+
+import numpy as np
+import pyopencl as cl
+import pytest
+
+from normaltools import runtime
+from normaltools.errors import OpenCLUnavailableError, UsageError
+
+
+def test_program_cache_is_keyed_by_context_file_and_options(queue):
+    a = runtime.get_program(queue.context, "codec", runtime.build_options({"ENCODING_RGB": None, "STORAGE_FLOAT": None}))
+    b = runtime.get_program(queue.context, "codec", runtime.build_options({"STORAGE_FLOAT": None, "ENCODING_RGB": None}))
+    c = runtime.get_program(queue.context, "codec", runtime.build_options({"ENCODING_XY": None, "STORAGE_FLOAT": None}))
+    assert a is b and a is not c
+    other = cl.Context([queue.device])
+    assert runtime.get_program(other, "codec", runtime.build_options({"ENCODING_RGB": None, "STORAGE_FLOAT": None})) is not a
+    runtime.clear_program_cache()
+    assert runtime.get_program(queue.context, "codec", runtime.build_options({"ENCODING_RGB": None, "STORAGE_FLOAT": None})) is not a
+
+
+def test_build_options_are_stable():
+    assert runtime.build_options({"B": 2, "A": None}) == ("-DA", "-DB=2")
+
+
+def test_kernels_are_package_data():
+    folder = importlib.resources.files("normaltools.kernels")
+    for name in ("common.h", "height.cl", "codec.cl", "copy.cl"):
+        assert folder.joinpath(name).is_file()
+
+
+def test_no_top_level_cli_or_kernels_package_is_installed():
+    files = importlib.metadata.files("normaltools") or []
+    tops = {str(f).split("/")[0] for f in files if not str(f).startswith("..")}
+    assert "cli" not in tops and "kernels" not in tops
+
+
+def test_copy_kernel_moves_the_bytes(queue, rng):
+    """The benchmark's memory floor must really copy what it claims to."""
+    source = rng.random(16 * 37, dtype=np.float32)
+    mf = cl.mem_flags
+    src = cl.Buffer(queue.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=source)
+    dst = cl.Buffer(queue.context, mf.WRITE_ONLY, source.nbytes)
+    kernel = runtime.get_kernel(queue.context, "copy", "copy_words")
+    kernel(queue, (37,), None, src, dst, np.int32(37))
+    target = np.empty(source.size, np.uint32)
+    cl.enqueue_copy(queue, target, dst)
+    assert (target == source.view(np.uint32)).all()
+
+
+def test_backend_choice(queue, monkeypatch):
+    assert runtime.resolve_backend("numpy") == ("numpy", None)
+    assert runtime.resolve_backend("opencl", queue) == ("opencl", queue)
+    assert runtime.resolve_backend(None, queue)[0] == "opencl"
+    monkeypatch.setenv(runtime.BACKEND_ENV, "numpy")
+    assert runtime.resolve_backend(None) == ("numpy", None)
+    with pytest.raises(UsageError, match="backend must be one of"):
+        runtime.resolve_backend("cuda")
+
+
+def test_without_a_device_auto_falls_back_once_and_opencl_fails(monkeypatch, caplog):
+    monkeypatch.setattr(runtime, "_default_queue", None)
+    monkeypatch.setattr(runtime, "_default_queue_error", "no OpenCL device could be created (simulated)")
+    monkeypatch.setattr(runtime, "_warned_fallback", False)
+    with caplog.at_level(logging.WARNING, logger="normaltools"):
+        assert runtime.resolve_backend("auto") == ("numpy", None)
+        assert runtime.resolve_backend(None) == ("numpy", None)
+    assert caplog.text.count("using the NumPy reference") == 1
+    with pytest.raises(OpenCLUnavailableError, match="simulated"):
+        runtime.resolve_backend("opencl")
+    assert not runtime.opencl_available()
+    from normaltools import height_to_normal
+
+    normals = height_to_normal(np.zeros((3, 3), np.float32))  # still works, in NumPy
+    assert normals.dtype == np.float32
+
+
+def test_device_info(queue):
+    info = runtime.device_info(queue)
+    assert info["compute_units"] >= 1 and info["device"] and info["platform"]
