@@ -1,0 +1,161 @@
+"""Mesh files: every format written, read back, and its attributes compared."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from comparison import assert_close, assert_equal
+from normaltools.errors import InvalidDataError, UsageError
+from normaltools.frames import Mesh
+from normaltools.io import read_image, write_image
+from normaltools.io import mesh as mesh_io
+from normaltools.torus import tessellate_torus
+
+
+@pytest.fixture(scope="module")
+def torus():
+    return tessellate_torus(1.0, 0.3, segments=(9, 5), uv_scale=(2, -1), backend="numpy")
+
+
+@pytest.fixture
+def normal_png(tmp_path, rng):
+    pixels = rng.integers(0, 256, (8, 16, 3), dtype=np.uint8)
+    path = tmp_path / "normal.png"
+    write_image(path, pixels)
+    return path, pixels
+
+
+def assert_same_mesh(actual: Mesh, expected: Mesh, *, tangents=True, uv_atol=0.0):
+    for name in ("positions", "normals"):
+        values = getattr(actual, name)
+        assert values.dtype == np.float32
+        assert_equal(values, getattr(expected, name).astype(np.float32), what=name)
+    assert actual.indices.dtype == np.int32
+    assert_equal(actual.indices, expected.indices.astype(np.int32), what="indices")
+    assert_close(actual.uv, expected.uv, atol=uv_atol, what="uv")
+    assert actual.uv.dtype == np.float32
+    if tangents:
+        assert actual.tangents.dtype == np.float32
+        assert_equal(actual.tangents, expected.tangents.astype(np.float32), what="tangents")
+
+
+@pytest.mark.parametrize("extension", [".glb", ".gltf"])
+def test_gltf_round_trip_with_normal_texture(tmp_path, torus, normal_png, extension):
+    texture_path, pixels = normal_png
+    path = mesh_io.write_mesh(tmp_path / f"torus{extension}", torus, normal_texture=texture_path)
+    contents = mesh_io.read_mesh(path)
+    assert_same_mesh(contents.mesh, torus, uv_atol=1e-7)  # v → 1 − v → v in float32
+    assert contents.normal_texture == texture_path.read_bytes()
+    assert contents.normal_texture_mime == "image/png"
+    assert (contents.mesh.tangents[:, 3] == -1).all()  # uv_scale (2, −1): mirrored
+
+    document = mesh_io.gltf_json(path)
+    assert document["asset"]["version"] == "2.0"
+    primitive = document["meshes"][0]["primitives"][0]
+    assert set(primitive["attributes"]) == {"POSITION", "NORMAL", "TANGENT", "TEXCOORD_0"}
+    accessors = document["accessors"]
+    assert accessors[primitive["attributes"]["TANGENT"]]["type"] == "VEC4"
+    position = accessors[primitive["attributes"]["POSITION"]]
+    assert_close(np.array(position["min"]), torus.positions.min(axis=0), atol=0)
+    assert_close(np.array(position["max"]), torus.positions.max(axis=0), atol=0)
+    assert accessors[primitive["indices"]]["componentType"] == 5125
+    material = document["materials"][primitive["material"]]
+    assert material["normalTexture"]["index"] == 0
+    assert document["samplers"][0]["wrapS"] == document["samplers"][0]["wrapT"] == 10497
+    if extension == ".glb":
+        assert path.read_bytes()[:4] == b"glTF"
+    else:
+        assert document["buffers"][0]["uri"].startswith("data:application/octet-stream;base64,")
+
+
+def test_gltf_stores_texcoords_with_the_origin_at_the_top(tmp_path, torus):
+    """glTF's uv origin is the image's top-left: TEXCOORD_0 = (u, 1 − v)."""
+    import pygltflib
+
+    path = mesh_io.write_mesh(tmp_path / "torus.glb", torus)
+    document = pygltflib.GLTF2().load(str(path))
+    accessor = document.accessors[document.meshes[0].primitives[0].attributes.TEXCOORD_0]
+    view = document.bufferViews[accessor.bufferView]
+    raw = np.frombuffer(document.binary_blob(), np.float32, accessor.count * 2, view.byteOffset).reshape(-1, 2)
+    assert_equal(raw[:, 0], torus.uv[:, 0])
+    assert_close(raw[:, 1], 1 - torus.uv[:, 1].astype(np.float64), atol=1e-7)
+    assert mesh_io.read_mesh(path).normal_texture is None
+
+
+def test_gltf_embeds_an_encoded_array_as_png(tmp_path, torus, rng):
+    pixels = rng.integers(0, 256, (4, 6, 3), dtype=np.uint8)
+    contents = mesh_io.read_mesh(mesh_io.write_mesh(tmp_path / "t.gltf", torus, normal_texture=pixels))
+    png = tmp_path / "back.png"
+    png.write_bytes(contents.normal_texture)
+    assert_equal(read_image(png), pixels)
+
+
+def test_obj_round_trip(tmp_path, torus):
+    contents = mesh_io.read_mesh(mesh_io.write_mesh(tmp_path / "torus.obj", torus))
+    assert_same_mesh(contents.mesh, torus, tangents=False)
+    assert contents.mesh.tangents is None
+    text = (tmp_path / "torus.obj").read_text()
+    assert text.count("\nv ") == torus.vertex_count and text.count("\nf ") == torus.triangle_count
+
+
+def test_obj_without_uv_or_normals(tmp_path):
+    mesh = Mesh(positions=np.eye(3, dtype=np.float32), indices=np.array([[0, 1, 2]]))
+    back = mesh_io.read_mesh(mesh_io.write_mesh(tmp_path / "plain.obj", mesh)).mesh
+    assert_equal(back.positions, mesh.positions)
+    assert back.normals is None and back.uv is None
+
+
+def test_ply_round_trip(tmp_path, torus):
+    path = mesh_io.write_mesh(tmp_path / "torus.ply", torus)
+    assert path.read_bytes().startswith(b"ply\nformat binary_little_endian 1.0\n")
+    assert_same_mesh(mesh_io.read_mesh(path).mesh, torus)
+
+
+def test_float64_meshes_are_written_as_float32(tmp_path):
+    mesh = tessellate_torus(1.0, 0.3, segments=(5, 3), dtype=np.float64, backend="numpy")
+    back = mesh_io.read_mesh(mesh_io.write_mesh(tmp_path / "t.ply", mesh)).mesh
+    assert back.positions.dtype == np.float32
+    assert_close(back.positions, mesh.positions, atol=1e-7)
+
+
+def test_mesh_writer_errors_leave_nothing_behind(tmp_path, torus, normal_png):
+    texture_path, _ = normal_png
+    with pytest.raises(UsageError, match="use one of"):
+        mesh_io.write_mesh(tmp_path / "t.stl", torus)
+    with pytest.raises(UsageError, match="normal texture"):
+        mesh_io.write_mesh(tmp_path / "t.obj", torus, normal_texture=texture_path)
+    with pytest.raises(UsageError, match="PNG or JPEG"):
+        mesh_io.write_mesh(tmp_path / "t.glb", torus, normal_texture=tmp_path / "n.exr")
+    with pytest.raises(UsageError, match="encoded"):
+        mesh_io.write_mesh(tmp_path / "t.glb", torus, normal_texture=np.zeros((4, 4, 3), np.float32))
+    broken = torus.replace(positions=np.full_like(torus.positions, np.nan))
+    with pytest.raises(InvalidDataError, match="NaN"):
+        mesh_io.write_mesh(tmp_path / "t.glb", broken)
+    with pytest.raises(InvalidDataError, match="indices"):
+        mesh_io.write_mesh(tmp_path / "t.ply", torus.replace(indices=torus.indices + 1000))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["normal.png"]
+
+
+def test_a_failing_write_keeps_the_old_file(tmp_path, torus, monkeypatch):
+    path = mesh_io.write_mesh(tmp_path / "t.obj", torus)
+    before = path.read_bytes()
+
+    def fail(target, arrays):
+        target.write_text("partial")
+        raise OSError("disk full")
+
+    monkeypatch.setattr(mesh_io, "_write_obj", fail)
+    with pytest.raises(OSError, match="disk full"):
+        mesh_io.write_mesh(path, torus)
+    assert path.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["t.obj"]
+
+
+def test_reader_errors(tmp_path):
+    with pytest.raises(UsageError):
+        mesh_io.read_mesh(tmp_path / "x.stl")
+    bad = tmp_path / "bad.ply"
+    bad.write_bytes(b"ply\nformat ascii 1.0\nend_header\n")
+    with pytest.raises(InvalidDataError, match="binary little-endian"):
+        mesh_io.read_mesh(bad)
