@@ -1,7 +1,132 @@
-"""``normaltools cubemap``: placeholder until its issue lands."""
+"""``normaltools cubemap``: build a normalization cube map and write it as faces, a strip, a 3x2
+sheet, a cross, DDS or KTX.
+
+Give the face size, or the largest angular error the scene tolerates and let the command pick
+the smallest face size and storage that meet it for the filter the shader will use.
+"""
 
 from __future__ import annotations
 
+ENCODING_NAMES = ("unorm8", "cg", "snorm8", "unorm16", "half", "float")
+LAYOUT_NAMES = ("faces", "strip", "3x2", "cross", "dds", "ktx")
+DEFAULT_SIZE = 64
+
 
 def add_parser(subparsers):
-    return None
+    parser = subparsers.add_parser(
+        "cubemap",
+        help="build a normalization cube map (sized by --size or by --max-error)",
+        description=__doc__,
+    )
+    parser.add_argument(
+        "output", metavar="OUT",
+        help="output file; .dds, .ktx, .png (cross), .exr/.tif (strip) choose the layout, "
+        "and for --layout faces NAME.EXT becomes NAME_posx.EXT ... NAME_negz.EXT",
+    )
+    size = parser.add_mutually_exclusive_group()
+    size.add_argument("--size", type=int, metavar="N", help=f"face size in texels (default {DEFAULT_SIZE})")
+    size.add_argument(
+        "--max-error", type=float, metavar="DEG",
+        help="largest lookup error in degrees: picks the smallest face size and storage that meet it",
+    )
+    parser.add_argument(
+        "--encoding", choices=ENCODING_NAMES,
+        help="texel storage (default unorm8 with --size; with --max-error the smallest storage "
+        "that meets the target among those the layout can hold)",
+    )
+    parser.add_argument(
+        "--filter", choices=("nearest", "bilinear"), default="bilinear",
+        help="the filtering the shader will use, for --max-error and the reported error (default bilinear)",
+    )
+    parser.add_argument(
+        "--no-seamless", dest="seamless", action="store_false",
+        help="bilinear without seamless cube map filtering (clamped to each face's edge)",
+    )
+    parser.add_argument("--layout", choices=LAYOUT_NAMES, help="default: from OUT's extension")
+    parser.add_argument(
+        "--backend", choices=("auto", "opencl", "numpy"), default=None,
+        help="compute backend (default: $NORMALTOOLS_BACKEND or auto)",
+    )
+    parser.set_defaults(run=run)
+    return parser
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from normaltools import cubemap
+    from normaltools.io import cubemap as cubemap_files
+
+    layout = args.layout or cubemap_files.infer_layout(args.output)
+    storable = [
+        name for name in cubemap.ENCODINGS
+        if _storable(cubemap_files, args.output, layout, cubemap.storage_dtype(name))
+    ]
+    if args.encoding is not None and args.encoding not in storable:
+        # Let the check say, in its own words, why this format cannot hold this encoding.
+        cubemap_files.check_cubemap_output(
+            args.output, layout=layout, dtype=cubemap.storage_dtype(args.encoding), size=1
+        )
+
+    if args.max_error is not None:
+        if args.encoding is not None:
+            candidates = [args.encoding]
+        else:
+            candidates = [name for name in cubemap.CHOICE_ENCODINGS if name in storable]
+        if not candidates:
+            raise_usage(f"{args.output}: the {layout} layout stores none of {', '.join(cubemap.CHOICE_ENCODINGS)}; "
+                        "name an --encoding")
+        choice = cubemap.choose_cubemap(
+            args.max_error, filter=args.filter, seamless=args.seamless, encodings=candidates,
+            backend=args.backend,
+        )
+        size, encoding, error = choice.size, choice.encoding, choice.error
+        cubemap_files.check_cubemap_output(
+            args.output, layout=layout, dtype=cubemap.storage_dtype(encoding), size=size
+        )
+        cube = cubemap.normalization_cubemap(size, encoding=encoding, backend=args.backend)
+        verdict = f"the smallest that meets {args.max_error:g}°"
+    else:
+        size = DEFAULT_SIZE if args.size is None else args.size
+        encoding = args.encoding or "unorm8"
+        cubemap.check_face_size(size)
+        cubemap_files.check_cubemap_output(
+            args.output, layout=layout, dtype=cubemap.storage_dtype(encoding), size=size
+        )
+        cube = cubemap.normalization_cubemap(size, encoding=encoding, backend=args.backend)
+        # The lattice makes the maximum exact; above 1024 it would cost more than the build.
+        error = cubemap.cubemap_error(
+            cube, filter=args.filter, seamless=args.seamless, lattice=size <= 1024,
+            backend=args.backend,
+        )
+        verdict = "as asked"
+
+    paths = cubemap_files.write_cubemap(args.output, cube, layout=layout)
+    filtering = args.filter if args.filter == "nearest" else (
+        "seamless bilinear" if args.seamless else "clamped bilinear"
+    )
+    where = "" if error.lattice_points else f" over {error.samples:,} random directions"
+    written = paths[0] if len(paths) == 1 else f"{paths[0]} ... {paths[-1].name}"
+    print(
+        f"wrote {written} ({layout}): 6 faces of {size}x{size}, {encoding}, "
+        f"{np.dtype(cube.dtype).itemsize * 3 * 6 * size * size:,} bytes of texels ({verdict}); "
+        f"measured {filtering} lookup error: max {error.max:.3g}°{where}, "
+        f"p99 {error.p99:.3g}°, RMS {error.rms:.3g}°"
+    )
+    return 0
+
+
+def _storable(cubemap_files, output, layout, dtype) -> bool:
+    from normaltools.errors import UsageError
+
+    try:
+        cubemap_files.check_cubemap_output(output, layout=layout, dtype=dtype, size=1)
+    except UsageError:
+        return False
+    return True
+
+
+def raise_usage(message):
+    from normaltools.errors import UsageError
+
+    raise UsageError(message)

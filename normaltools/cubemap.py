@@ -107,7 +107,8 @@ class CubemapChoice(NamedTuple):
 # --- validation -----------------------------------------------------------------------------------
 
 
-def _check_size(size) -> int:
+def check_face_size(size) -> int:
+    """``size`` as an int if it is a usable face size (1 to ``MAX_FACE_SIZE``), else ``UsageError``."""
     if isinstance(size, bool) or not isinstance(size, (int, np.integer)):
         if isinstance(size, (float, np.floating)) and float(size).is_integer():
             size = int(size)
@@ -122,6 +123,11 @@ def _check_size(size) -> int:
             "a normalization cube map rarely needs more than 512"
         )
     return size
+
+
+def storage_dtype(encoding) -> np.dtype:
+    """The dtype an encoding's texels are stored in."""
+    return _STORAGE[_check_encoding(encoding)]
 
 
 def _check_encoding(encoding) -> str:
@@ -204,7 +210,7 @@ def normalization_cubemap(size, *, encoding="unorm8", backend=None, queue=None) 
     +1/255), -1 stores 1 (decoding to -253/255), so decoded vectors are 1/255 short on average
     and the worst error is a full step rather than half of one.
     """
-    size = _check_size(size)
+    size = check_face_size(size)
     encoding = _check_encoding(encoding)
     backend, queue = runtime.resolve_backend(backend, queue)
     if backend == "numpy":
@@ -397,7 +403,7 @@ def choose_cubemap(
         raise UsageError("no candidate encodings given")
     for encoding in candidates:
         _check_encoding(encoding)
-    max_size = _check_size(max_size)
+    max_size = check_face_size(max_size)
     backend, queue = runtime.resolve_backend(backend, queue)
 
     floors = {encoding: storage_floor(encoding, backend=backend, queue=queue) for encoding in candidates}
@@ -430,10 +436,16 @@ def choose_cubemap(
         if best is None or nbytes < best.nbytes:
             best = CubemapChoice(size=size, encoding=encoding, error=error, nbytes=nbytes)
     if best is None:
+        advice = {
+            "nearest": "bilinear filtering",
+            "clamped bilinear": "seamless filtering (the clamped edge band sets the error)",
+            "seamless bilinear": "a larger maximum size (the cells at the cube corners set the error, "
+            "about 13.4°/N)",
+        }[_describe_filter(filter, seamless)]
         raise UsageError(
             f"no face size up to {max_size} reaches a maximum error of {target:g}° with "
             f"{_describe_filter(filter, seamless)} filtering in {', '.join(reachable)}; "
-            "allow a larger error, a finer encoding, or bilinear filtering"
+            f"allow a larger error, or use {advice}"
         )
     return best
 
@@ -447,6 +459,8 @@ def _describe_filter(filter, seamless) -> str:
 def _smallest_size(measure, target, floor, filter, seamless, max_size):
     """Smallest size whose measured max error is within target, assuming it shrinks with size."""
     constant, power = _GEOMETRIC_ERROR[(filter, seamless)]
+    if constant / max_size**power > target:  # even the largest size misses: do not measure
+        return None
     budget = max(target - floor, target / 4)
     guess = min(max(1, math.ceil((constant / budget) ** (1 / power))), max_size)
     results = {}

@@ -1,0 +1,414 @@
+"""Cube map files: six face images, a 1x6 strip, a 3x2 sheet, a horizontal cross, DDS and KTX 1.1.
+
+A cube is a ``(6, N, N, C)`` array, faces +X, -X, +Y, -Y, +Z, -Z, each face in the orientation of
+the OpenGL/D3D cube map table (DESIGN.md): row 0 is the top of the face image, the same bytes
+that ``glTexImage2D(GL_TEXTURE_CUBE_MAP_POSITIVE_X + f, ...)`` and a D3D cube texture take. No
+layout rotates or flips a face.
+
+Layouts
+-------
+faces   six images, ``NAME_posx.EXT`` ... ``NAME_negz.EXT`` (or ``{face}`` in the name is replaced)
+strip   one image N wide and 6N high, faces top to bottom in the order above
+3x2     one image 3N wide and 2N high: +X -X +Y on the top row, -Y +Z -Z below
+cross   one image 4N wide and 3N high, the horizontal cross for looking at: +Y above +Z,
+        then -X +Z +X -Z across the middle, -Y below +Z; the empty cells are 0. Folded along its
+        edges it is the cube seen from inside, each face meeting its neighbours seamlessly.
+dds     DirectDraw Surface, legacy header (no DX10 extension), uncompressed RGBA8 (bytes R, G,
+        B, A), DDSCAPS2_CUBEMAP and all six face flags, one mip level; alpha 255 when the cube
+        has three channels. 8-bit unorm only.
+ktx     KTX 1.1, numberOfFaces 6, one mip level, uncompressed GL_RGB(A) with the sized internal
+        format of the storage (RGB8, RGB8_SNORM, RGB16, RGB16F, RGB32F), little endian, rows
+        padded to 4 bytes (GL_UNPACK_ALIGNMENT 4).
+
+The strip and the 3x2 sheet carry OpenImageIO's ``textureformat = "CubeFace Environment"``.
+Note: OpenEXR's writer turns that into its own ``envmap = cube`` attribute, and OpenEXR's
+ImfEnvmap orients faces differently from the GL table; a reader that follows ImfEnvmap sees
+rotated faces. Every write is atomic; the six face images are renamed into place only when all
+six have been written.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import struct
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ImageFileError, InvalidDataError, UsageError
+from .images import WRITABLE_DTYPES, atomic_output, check_output_path, write_image
+
+#: Face file suffixes, in face order.
+FACE_NAMES = ("posx", "negx", "posy", "negy", "posz", "negz")
+
+#: Layout name -> what it writes.
+LAYOUTS = {
+    "faces": "six face images NAME_posx ... NAME_negz",
+    "strip": "one image, faces stacked top to bottom (N x 6N)",
+    "3x2": "one image, +X -X +Y over -Y +Z -Z (3N x 2N)",
+    "cross": "one image, the horizontal cross (4N x 3N), for looking at",
+    "dds": "DirectDraw Surface cube map, legacy header, RGBA8",
+    "ktx": "KTX 1.1 cube map",
+}
+
+#: Extension -> layout chosen when none is given.
+LAYOUT_BY_EXTENSION = {
+    ".dds": "dds",
+    ".ktx": "ktx",
+    ".png": "cross",
+    ".exr": "strip",
+    ".tif": "strip",
+    ".tiff": "strip",
+}
+
+#: Image dimensions a format can hold (others: the 2^31 - 1 of OpenImageIO's int).
+_MAX_DIMENSION = {".tga": 65535, ".jpg": 65535, ".jpeg": 65535, ".hdr": 32767}
+
+#: Where each face goes in the 3x2 sheet and the cross, as (row, column) in face-size cells.
+_SHEET_CELLS = ((0, 0), (0, 1), (0, 2), (1, 0), (1, 1), (1, 2))
+_CROSS_CELLS = ((1, 2), (1, 0), (0, 1), (2, 1), (1, 1), (1, 3))
+
+_CUBE_ATTRIBUTES = {"textureformat": "CubeFace Environment"}
+
+# --- DDS (Microsoft's DDS_HEADER and DDS_PIXELFORMAT) --------------------------------------------
+_DDS_MAGIC = b"DDS "
+_DDSD_CAPS, _DDSD_HEIGHT, _DDSD_WIDTH, _DDSD_PITCH, _DDSD_PIXELFORMAT = 0x1, 0x2, 0x4, 0x8, 0x1000
+_DDPF_ALPHAPIXELS, _DDPF_RGB = 0x1, 0x40
+_DDSCAPS_COMPLEX, _DDSCAPS_TEXTURE = 0x8, 0x1000
+_DDSCAPS2_CUBEMAP = 0x200
+#: +X, -X, +Y, -Y, +Z, -Z face flags.
+DDS_FACE_FLAGS = (0x400, 0x800, 0x1000, 0x2000, 0x4000, 0x8000)
+
+# --- KTX 1.1 (Khronos) -------------------------------------------------------------------------
+KTX_IDENTIFIER = bytes([0xAB, 0x4B, 0x54, 0x58, 0x20, 0x31, 0x31, 0xBB, 0x0D, 0x0A, 0x1A, 0x0A])
+_KTX_ENDIANNESS = 0x04030201
+_GL_RGB, _GL_RGBA = 0x1907, 0x1908
+#: dtype -> (glType, glTypeSize, sized internal format for RGB, for RGBA).
+_KTX_TYPES = {
+    np.dtype(np.uint8): (0x1401, 1, 0x8051, 0x8058),  # GL_UNSIGNED_BYTE, GL_RGB8, GL_RGBA8
+    np.dtype(np.int8): (0x1400, 1, 0x8F96, 0x8F97),  # GL_BYTE, GL_RGB8_SNORM, GL_RGBA8_SNORM
+    np.dtype(np.uint16): (0x1403, 2, 0x8054, 0x805B),  # GL_UNSIGNED_SHORT, GL_RGB16, GL_RGBA16
+    np.dtype(np.float16): (0x140B, 2, 0x881B, 0x881A),  # GL_HALF_FLOAT, GL_RGB16F, GL_RGBA16F
+    np.dtype(np.float32): (0x1406, 4, 0x8815, 0x8814),  # GL_FLOAT, GL_RGB32F, GL_RGBA32F
+}
+_KTX_DTYPES = {gl_type: dtype for dtype, (gl_type, _, _, _) in _KTX_TYPES.items()}
+
+
+# --- arrangements (pure array functions) ------------------------------------------------------------
+
+
+def _check_cube(cube) -> np.ndarray:
+    cube = np.asarray(cube)
+    if cube.ndim != 4 or cube.shape[0] != 6 or cube.shape[1] != cube.shape[2] or cube.shape[1] == 0:
+        raise InvalidDataError(f"a cube map is an array of shape (6, N, N, C), not {cube.shape}")
+    return cube
+
+
+def cubemap_strip(cube) -> np.ndarray:
+    """The faces stacked top to bottom: ``(6, N, N, C)`` -> ``(6N, N, C)``."""
+    cube = _check_cube(cube)
+    return cube.reshape(6 * cube.shape[1], cube.shape[2], cube.shape[3])
+
+
+def cubemap_sheet(cube) -> np.ndarray:
+    """The 3x2 sheet: ``(6, N, N, C)`` -> ``(2N, 3N, C)``, +X -X +Y over -Y +Z -Z."""
+    return _arrange(_check_cube(cube), _SHEET_CELLS, rows=2, columns=3)
+
+
+def cubemap_cross(cube) -> np.ndarray:
+    """The horizontal cross: ``(6, N, N, C)`` -> ``(3N, 4N, C)``, empty cells 0."""
+    return _arrange(_check_cube(cube), _CROSS_CELLS, rows=3, columns=4)
+
+
+def cube_from_strip(strip) -> np.ndarray:
+    """Inverse of ``cubemap_strip``: ``(6N, N, C)`` -> ``(6, N, N, C)``."""
+    strip = np.asarray(strip)
+    size = strip.shape[1]
+    if strip.ndim != 3 or strip.shape[0] != 6 * size:
+        raise InvalidDataError(f"a cube map strip is an array of shape (6N, N, C), not {strip.shape}")
+    return strip.reshape(6, size, size, strip.shape[2])
+
+
+def cube_from_sheet(sheet) -> np.ndarray:
+    """Inverse of ``cubemap_sheet``."""
+    return _gather(np.asarray(sheet), _SHEET_CELLS, rows=2, columns=3)
+
+
+def cube_from_cross(cross) -> np.ndarray:
+    """Inverse of ``cubemap_cross``."""
+    return _gather(np.asarray(cross), _CROSS_CELLS, rows=3, columns=4)
+
+
+def _arrange(cube, cells, *, rows, columns):
+    size = cube.shape[1]
+    image = np.zeros((rows * size, columns * size, cube.shape[3]), dtype=cube.dtype)
+    for face, (row, column) in enumerate(cells):
+        image[row * size : (row + 1) * size, column * size : (column + 1) * size] = cube[face]
+    return image
+
+
+def _gather(image, cells, *, rows, columns):
+    if image.ndim != 3 or image.shape[0] * columns != image.shape[1] * rows or image.shape[0] % rows:
+        raise InvalidDataError(
+            f"a {columns}x{rows} cube map image is {columns}N wide and {rows}N high, not {image.shape[1]}x{image.shape[0]}"
+        )
+    size = image.shape[0] // rows
+    return np.stack(
+        [image[row * size : (row + 1) * size, column * size : (column + 1) * size] for row, column in cells]
+    )
+
+
+# --- choosing and checking a layout -------------------------------------------------------------------
+
+
+def infer_layout(path) -> str:
+    """The layout an output name implies (``.dds``, ``.ktx``, ``.png`` -> cross, ``.exr``/``.tif`` -> strip)."""
+    extension = Path(path).suffix.lower()
+    layout = LAYOUT_BY_EXTENSION.get(extension)
+    if layout is None:
+        known = ", ".join(f"{ext} ({name})" for ext, name in LAYOUT_BY_EXTENSION.items())
+        raise UsageError(
+            f"{path}: cannot tell the cube map layout from {extension or 'a name without an extension'}; "
+            f"give a layout ({', '.join(LAYOUTS)}) or use one of {known}"
+        )
+    return layout
+
+
+def check_cubemap_output(path, *, layout, dtype, size, channels=3, inputs=()) -> list[Path]:
+    """Refuse an output before the cube is built; returns the paths that will be written.
+
+    Raises ``UsageError`` for an unknown layout, a storage the format cannot hold, or a size whose
+    image would exceed the format's dimensions, and ``ImageFileError`` for a missing folder.
+    """
+    if layout not in LAYOUTS:
+        raise UsageError(f"layout must be one of {', '.join(LAYOUTS)}, not {layout!r}")
+    dtype = np.dtype(dtype)
+    path = Path(path)
+    if layout == "dds":
+        if path.suffix.lower() != ".dds":
+            raise UsageError(f"{path}: a DDS cube map needs the .dds extension")
+        if dtype != np.uint8:
+            raise UsageError(
+                f"{path}: the DDS cube map is written as legacy RGBA8, which cannot store "
+                f"{_describe(dtype)} texels; use the unorm8 or cg encoding, or the ktx layout"
+            )
+        return [check_output_path(path, inputs=inputs)]
+    if layout == "ktx":
+        if path.suffix.lower() != ".ktx":
+            raise UsageError(f"{path}: a KTX cube map needs the .ktx extension")
+        if dtype not in _KTX_TYPES:
+            raise UsageError(f"{path}: KTX cannot store {_describe(dtype)} texels here")
+        return [check_output_path(path, inputs=inputs)]
+    extension = path.suffix.lower()
+    allowed = WRITABLE_DTYPES.get(extension)
+    if allowed is None:
+        raise UsageError(
+            f"{path}: cannot write {extension or 'files without an extension'} images; "
+            f"use one of {', '.join(sorted(WRITABLE_DTYPES))}"
+        )
+    if dtype.name not in allowed:
+        hint = "; use the ktx layout for snorm8" if dtype == np.int8 else ""
+        raise UsageError(
+            f"{path}: {extension} images cannot store {_describe(dtype)} texels "
+            f"(it stores {', '.join(_describe(np.dtype(d)) for d in allowed)}){hint}"
+        )
+    width, height = {"faces": (1, 1), "strip": (1, 6), "3x2": (3, 2), "cross": (4, 3)}[layout]
+    largest = max(width, height) * size
+    limit = _MAX_DIMENSION.get(extension, 2**31 - 1)
+    if largest > limit:
+        raise UsageError(
+            f"{path}: a {layout} of {size}x{size} faces is {largest} texels across, more than "
+            f"{extension} holds ({limit}); use a smaller size or another format"
+        )
+    if layout == "faces":
+        return [check_output_path(face_path, inputs=inputs) for face_path in face_paths(path)]
+    return [check_output_path(path, inputs=inputs)]
+
+
+def face_paths(path) -> list[Path]:
+    """The six face file names for ``path``: ``{face}`` replaced, else ``_posx`` ... before the extension."""
+    path = Path(path)
+    if "{face}" in path.name:
+        return [path.with_name(path.name.replace("{face}", name)) for name in FACE_NAMES]
+    return [path.with_name(f"{path.stem}_{name}{path.suffix}") for name in FACE_NAMES]
+
+
+# --- writing --------------------------------------------------------------------------------------------
+
+
+def write_cubemap(path, cube, *, layout=None, inputs=()) -> list[Path]:
+    """Write ``cube`` in ``layout`` (default: from ``path``'s extension); returns the paths written.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    cube : (6, N, N, C) ndarray
+        C is 3 or 4; uint8, int8 (ktx only), uint16, float16 or float32.
+    layout : str, optional
+        One of ``LAYOUTS``.
+    inputs : sequence of paths
+        Files the output must not overwrite.
+    """
+    cube = _check_cube(cube)
+    if cube.shape[3] not in (3, 4):
+        raise InvalidDataError(f"a cube map has 3 or 4 channels, not {cube.shape[3]}")
+    layout = infer_layout(path) if layout is None else layout
+    paths = check_cubemap_output(
+        path, layout=layout, dtype=cube.dtype, size=cube.shape[1], channels=cube.shape[3], inputs=inputs
+    )
+    if layout == "dds":
+        write_dds_cubemap(paths[0], cube, inputs=inputs)
+    elif layout == "ktx":
+        write_ktx_cubemap(paths[0], cube, inputs=inputs)
+    elif layout == "faces":
+        with contextlib.ExitStack() as stack:
+            # Every face goes to its own temporary file; all six are renamed once all are written.
+            temporaries = [stack.enter_context(atomic_output(p, inputs=inputs)) for p in paths]
+            for temporary, face in zip(temporaries, cube):
+                write_image(temporary, face)
+    else:
+        arrange = {"strip": cubemap_strip, "3x2": cubemap_sheet, "cross": cubemap_cross}[layout]
+        attributes = None if layout == "cross" else _CUBE_ATTRIBUTES
+        write_image(paths[0], arrange(cube), inputs=inputs, attributes=attributes)
+    return paths
+
+
+def dds_cubemap_bytes(cube) -> bytes:
+    """The whole DDS file for a uint8 cube: 4 + 124 header bytes, then 6 faces of RGBA8 rows."""
+    cube = _check_cube(cube)
+    if cube.dtype != np.uint8 or cube.shape[3] not in (3, 4):
+        raise InvalidDataError(f"a DDS RGBA8 cube map needs uint8 texels with 3 or 4 channels, not {cube.dtype} x {cube.shape[3]}")
+    size = cube.shape[1]
+    if cube.shape[3] == 3:
+        cube = np.concatenate([cube, np.full(cube.shape[:3] + (1,), 255, np.uint8)], axis=3)
+    pixel_format = struct.pack(
+        "<8I", 32, _DDPF_RGB | _DDPF_ALPHAPIXELS, 0, 32, 0x000000FF, 0x0000FF00, 0x00FF0000, 0xFF000000
+    )
+    caps2 = _DDSCAPS2_CUBEMAP
+    for flag in DDS_FACE_FLAGS:
+        caps2 |= flag
+    header = struct.pack(
+        "<7I44x", 124, _DDSD_CAPS | _DDSD_HEIGHT | _DDSD_WIDTH | _DDSD_PITCH | _DDSD_PIXELFORMAT,
+        size, size, 4 * size, 0, 0,
+    )
+    header += pixel_format + struct.pack("<4I4x", _DDSCAPS_TEXTURE | _DDSCAPS_COMPLEX, caps2, 0, 0)
+    assert len(header) == 124
+    return _DDS_MAGIC + header + np.ascontiguousarray(cube).tobytes()
+
+
+def write_dds_cubemap(path, cube, *, inputs=()) -> Path:
+    """Write a uint8 cube as a DDS cube map (legacy header, RGBA8, all six faces)."""
+    data = dds_cubemap_bytes(cube)
+    return _write_bytes(path, data, inputs=inputs)
+
+
+def ktx_cubemap_bytes(cube) -> bytes:
+    """The whole KTX 1.1 file for a cube (one mip level, no key/value data)."""
+    cube = _check_cube(cube)
+    channels = cube.shape[3]
+    if cube.dtype not in _KTX_TYPES or channels not in (3, 4):
+        raise InvalidDataError(f"KTX cube maps here hold 3 or 4 channels of {', '.join(d.name for d in _KTX_TYPES)}")
+    gl_type, type_size, internal_rgb, internal_rgba = _KTX_TYPES[cube.dtype]
+    gl_format = _GL_RGB if channels == 3 else _GL_RGBA
+    size = cube.shape[1]
+    header = KTX_IDENTIFIER + struct.pack(
+        "<13I", _KTX_ENDIANNESS, gl_type, type_size, gl_format,
+        internal_rgb if channels == 3 else internal_rgba, gl_format,
+        size, size, 0, 0, 6, 1, 0,
+    )
+    row_bytes = size * channels * type_size
+    padded_row = -(-row_bytes // 4) * 4  # GL_UNPACK_ALIGNMENT 4
+    face_bytes = padded_row * size  # a multiple of 4: no cubePadding, no mipPadding
+    faces = np.zeros((6, size, padded_row), dtype=np.uint8)
+    faces[:, :, :row_bytes] = np.ascontiguousarray(cube.astype(cube.dtype.newbyteorder("<"))).view(np.uint8).reshape(6, size, row_bytes)
+    # imageSize of a non-array cube map is the size of one face (KTX 1.1 specification).
+    return header + struct.pack("<I", face_bytes) + faces.tobytes()
+
+
+def write_ktx_cubemap(path, cube, *, inputs=()) -> Path:
+    """Write a cube as a KTX 1.1 cube map."""
+    return _write_bytes(path, ktx_cubemap_bytes(cube), inputs=inputs)
+
+
+def _write_bytes(path, data: bytes, *, inputs=()) -> Path:
+    path = Path(path)
+    try:
+        with atomic_output(path, inputs=inputs) as temporary:
+            with open(temporary, "wb") as file:
+                file.write(data)
+                file.flush()
+                os.fsync(file.fileno())
+    except OSError as error:
+        raise ImageFileError(f"{path}: writing failed ({error.strerror or error})") from error
+    return path
+
+
+# --- reading --------------------------------------------------------------------------------------------
+
+
+def read_ktx_cubemap(path) -> np.ndarray:
+    """Read a KTX 1.1 cube map written by any tool (level 0, uncompressed, either endianness).
+
+    Returns
+    -------
+    cube : (6, N, N, C) ndarray
+        uint8, int8, uint16, float16 or float32, as stored.
+
+    Raises
+    ------
+    ImageFileError
+        Not a KTX 1.1 file, not a six-face cube map, compressed or truncated.
+    """
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except OSError as error:
+        raise ImageFileError(f"{path}: cannot read ({error.strerror or error})") from error
+    if len(data) < 64 or data[:12] != KTX_IDENTIFIER:
+        raise ImageFileError(f"{path}: not a KTX 1.1 file (wrong identifier)")
+    (endianness,) = struct.unpack_from("<I", data, 12)
+    if endianness == _KTX_ENDIANNESS:
+        order = "<"
+    elif endianness == 0x01020304:
+        order = ">"
+    else:
+        raise ImageFileError(f"{path}: corrupt KTX header (endianness field {endianness:#010x})")
+    (gl_type, type_size, gl_format, _internal, _base, width, height, depth, elements, faces, _levels,
+     key_value_bytes) = struct.unpack_from(order + "12I", data, 16)
+    if gl_type == 0:
+        raise ImageFileError(f"{path}: compressed KTX textures are not supported here")
+    if faces != 6 or elements != 0 or depth != 0 or width != height or width == 0:
+        raise ImageFileError(
+            f"{path}: not a cube map ({faces} faces, {elements} array elements, {width}x{height}x{depth})"
+        )
+    if gl_type not in _KTX_DTYPES or gl_format not in (_GL_RGB, _GL_RGBA):
+        raise ImageFileError(f"{path}: unsupported KTX pixel type {gl_type:#x} / format {gl_format:#x}")
+    dtype = _KTX_DTYPES[gl_type].newbyteorder(order)
+    if dtype.itemsize != type_size:
+        raise ImageFileError(f"{path}: glTypeSize {type_size} does not match glType {gl_type:#x}")
+    channels = 3 if gl_format == _GL_RGB else 4
+    offset = 64 + key_value_bytes
+    if offset + 4 > len(data):
+        raise ImageFileError(f"{path}: truncated KTX file")
+    (image_size,) = struct.unpack_from(order + "I", data, offset)
+    offset += 4
+    row_bytes = width * channels * type_size
+    padded_row = -(-row_bytes // 4) * 4
+    face_bytes = padded_row * height
+    if image_size != face_bytes:
+        raise ImageFileError(f"{path}: imageSize {image_size} is not one face of {face_bytes} bytes")
+    face_stride = -(-face_bytes // 4) * 4  # cubePadding
+    if offset + 6 * face_stride > len(data):
+        raise ImageFileError(f"{path}: truncated KTX file ({len(data)} bytes)")
+    raw = np.frombuffer(data, dtype=np.uint8, count=6 * face_stride, offset=offset)
+    rows = raw.reshape(6, face_stride)[:, :face_bytes].reshape(6, height, padded_row)[:, :, :row_bytes]
+    cube = np.ascontiguousarray(rows).view(dtype).reshape(6, height, width, channels)
+    return cube.astype(dtype.newbyteorder("="))
+
+
+def _describe(dtype) -> str:
+    return {
+        "uint8": "8-bit unorm", "int8": "8-bit snorm", "uint16": "16-bit",
+        "float16": "half", "float32": "float",
+    }.get(np.dtype(dtype).name, np.dtype(dtype).name)

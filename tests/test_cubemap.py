@@ -1,0 +1,392 @@
+"""Normalization cube maps: kernel against reference, reference against closed-form math."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from comparison import assert_close, assert_equal
+from normaltools import cubemap
+from normaltools.errors import InvalidDataError, UsageError
+from normaltools.reference import cubemap as reference
+from normaltools.vectors import angle_degrees
+
+ENCODINGS = tuple(cubemap.ENCODINGS)
+LOOKUP_MODES = [("nearest", True), ("bilinear", False), ("bilinear", True)]
+LOOKUP_IDS = ["nearest", "bilinear-clamped", "bilinear-seamless"]
+
+#: Largest per-component error of a stored texel, in units of the decoded vector.
+COMPONENT_ERROR = {
+    "unorm8": 1 / 255,  # half a step of 2/255
+    "cg": 2 / 255,  # truncation: up to a full step
+    "snorm8": 0.5 / 127,
+    "unorm16": 1 / 65535,
+    "half": 2.0**-11,  # half an ulp of float16 just below 1 (2^-11 / 2), times 2 for expansion
+    "float": 1e-6,
+}
+
+AXES = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], np.float32)
+
+
+def sign_combinations(vector):
+    return np.array(
+        [[sx * vector[0], sy * vector[1], sz * vector[2]] for sx in (1, -1) for sy in (1, -1) for sz in (1, -1)],
+        np.float32,
+    )
+
+
+def structured_directions():
+    """Ties (|x| = |y|, |x| = |y| = |z|), axes, edges, corners, zero, denormal and non-finite."""
+    return np.concatenate(
+        [
+            AXES,
+            sign_combinations([1, 1, 0]),
+            sign_combinations([1, 0, 1]),
+            sign_combinations([0, 1, 1]),
+            sign_combinations([1, 1, 1]),
+            sign_combinations([2.5, 2.5, 1]),
+            sign_combinations([3, 1.5, 0.9]),
+            sign_combinations([1, 1 - 1e-7, 0.3]),
+            np.array(
+                [
+                    [0, 0, 0], [-0.0, 0, -0.0], [1e-40, 0, 0], [1e-30, 0, 0], [3e38, 3e38, 1],
+                    [np.nan, 0, 0], [np.inf, 1, 1], [0, -np.inf, 0], [1, 1, np.nan],
+                ],
+                np.float32,
+            ),
+        ]
+    )
+
+
+def random_directions(rng, count):
+    directions = rng.standard_normal((count, 3))
+    directions *= rng.uniform(0.01, 100, (count, 1))  # any length
+    return directions.astype(np.float32)
+
+
+# --- build ---------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("encoding", ENCODINGS)
+@pytest.mark.parametrize("size", [1, 2, 7, 16, 33, 48])
+def test_build_kernel_matches_reference(queue, encoding, size):
+    actual = cubemap.normalization_cubemap(size, encoding=encoding, queue=queue)
+    expected = reference.normalization_cubemap(size, encoding)
+    assert actual.dtype == cubemap.storage_dtype(encoding)
+    assert actual.shape == (6, size, size, 3)
+    if encoding == "float":
+        assert_close(actual, expected, atol=1e-6)
+    else:  # integer storage and half: bit for bit
+        assert_equal(actual, expected)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+def test_backends_agree_through_the_public_function(backend):
+    cube = cubemap.normalization_cubemap(32, backend=backend)
+    assert cube.dtype == np.uint8
+    assert_equal(cube, reference.normalization_cubemap(32))
+
+
+def test_face_table_round_trip(rng):
+    directions = random_directions(rng, 20000)
+    face, sc, tc, valid = reference.select_face(directions)
+    assert valid.all()
+    assert (np.abs(sc) <= 1).all() and (np.abs(tc) <= 1).all()
+    back = reference.face_direction(face, sc, tc)
+    assert back.dtype == np.float32
+    assert angle_degrees(back, directions).max() < 1e-4
+    # the selected face's axis is the largest component, with its sign
+    axis, sign = face // 2, np.where(face % 2 == 0, 1, -1)
+    major = np.take_along_axis(directions, axis[:, None], axis=1)[:, 0]
+    assert (np.sign(major) == sign).all()
+    assert (np.abs(major) == np.abs(directions).max(axis=1)).all()
+
+
+def test_face_matrices_are_signed_permutations():
+    for axes in reference.FACE_AXES:
+        assert_equal(axes @ axes.T, np.eye(3, dtype=np.float32))
+
+
+@pytest.mark.parametrize("encoding", ENCODINGS)
+def test_texels_are_unit_length_within_their_quantization(queue, encoding):
+    cube = cubemap.normalization_cubemap(24, encoding=encoding, queue=queue)
+    length = np.linalg.norm(reference.decode_texels(cube).astype(np.float64), axis=-1)
+    bound = math.sqrt(3) * COMPONENT_ERROR[encoding]
+    assert np.abs(length - 1).max() <= bound
+
+
+@pytest.mark.parametrize("encoding", ["unorm8", "float"])
+def test_every_texels_major_axis_is_its_face(queue, encoding):
+    cube = cubemap.normalization_cubemap(16, encoding=encoding, queue=queue)
+    face, _, _, valid = reference.select_face(reference.decode_texels(cube))
+    assert valid.all()
+    assert_equal(face, np.broadcast_to(np.arange(6)[:, None, None], face.shape).astype(face.dtype))
+
+
+def unorm8(component):
+    """round(255 (v/2 + 1/2)), half to even, computed by hand in float64."""
+    return int(np.rint((component / 2 + 0.5) * 255))
+
+
+@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+def test_hand_computed_corner_texels(backend):
+    # N = 2: the top-left texel of +Z has sc = tc = -1/2, direction (-1/2, 1/2, 1).
+    cube = cubemap.normalization_cubemap(2, backend=backend)
+    length = math.sqrt(0.25 + 0.25 + 1)
+    expected = [unorm8(-0.5 / length), unorm8(0.5 / length), unorm8(1 / length)]
+    assert expected == [75, 180, 232]
+    assert cube[4, 0, 0].tolist() == expected
+    # N = 4, +X, row 0, column 0: sc = tc = -3/4, direction (1, 3/4, 3/4).
+    cube = cubemap.normalization_cubemap(4, backend=backend, encoding="float")
+    length = math.sqrt(1 + 2 * 0.5625)
+    assert_close(cube[0, 0, 0], np.array([1, 0.75, 0.75]) / length * 0.5 + 0.5, atol=1e-7)
+    # -Y, last row, last column: sc = tc = 3/4, direction (3/4, -1, -3/4).
+    assert_close(cube[3, 3, 3], np.array([0.75, -1, -0.75]) / length * 0.5 + 0.5, atol=1e-7)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+def test_cg_encoding_truncates_128_plus_127v(backend):
+    # N = 3: each face's centre texel is its axis exactly.
+    cg = cubemap.normalization_cubemap(3, encoding="cg", backend=backend)
+    rounded = cubemap.normalization_cubemap(3, encoding="unorm8", backend=backend)
+    assert cg.dtype == rounded.dtype == np.uint8
+    assert cg[0, 1, 1].tolist() == [255, 128, 128]  # 128 + 127 = 255; 0 -> 128
+    assert cg[1, 1, 1].tolist() == [1, 128, 128]  # 128 - 127 = 1, not 0
+    assert rounded[1, 1, 1].tolist() == [0, 128, 128]  # round(0) = 0, round(127.5) = 128 (even)
+    # the Cg bias: decoded vectors come back short, by about 1/255 on average
+    shortfall = 1 - np.linalg.norm(reference.decode_texels(cubemap.normalization_cubemap(32, encoding="cg", backend=backend)), axis=-1)
+    assert 0.5 / 255 < shortfall.mean() < 1.5 / 255
+
+
+def test_snorm8_stores_signed_vectors(queue):
+    cube = cubemap.normalization_cubemap(3, encoding="snorm8", queue=queue)
+    assert cube.dtype == np.int8
+    assert cube[1, 1, 1].tolist() == [-127, 0, 0]
+    assert cube[4, 1, 1].tolist() == [0, 0, 127]
+
+
+@pytest.mark.parametrize("size", [0, -3, 1.5, "8", True, cubemap.MAX_FACE_SIZE + 1])
+def test_bad_sizes_are_refused(size):
+    with pytest.raises(UsageError):
+        cubemap.normalization_cubemap(size, backend="numpy")
+
+
+def test_bad_options_are_refused():
+    with pytest.raises(UsageError, match="encoding"):
+        cubemap.normalization_cubemap(4, encoding="rgb10", backend="numpy")
+    cube = reference.normalization_cubemap(4)
+    with pytest.raises(UsageError, match="filter"):
+        cubemap.cubemap_lookup(cube, AXES, filter="trilinear", backend="numpy")
+    with pytest.raises(InvalidDataError):
+        cubemap.cubemap_lookup(cube[:5], AXES, backend="numpy")
+    with pytest.raises(InvalidDataError):
+        cubemap.cubemap_lookup(cube, AXES[:, :2], backend="numpy")
+    nan_cube = reference.normalization_cubemap(4, "float")
+    nan_cube[2, 1, 1, 0] = np.nan
+    with pytest.raises(InvalidDataError, match="non-finite"):
+        cubemap.cubemap_lookup(nan_cube, AXES, backend="numpy")
+
+
+# --- lookups ----------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("encoding", ENCODINGS)
+@pytest.mark.parametrize(("filter", "seamless"), LOOKUP_MODES, ids=LOOKUP_IDS)
+def test_lookup_kernel_matches_reference(queue, rng, encoding, filter, seamless):
+    cube = reference.normalization_cubemap(9, encoding)
+    directions = np.concatenate([structured_directions(), random_directions(rng, 3000)])
+    actual = cubemap.cubemap_lookup(cube, directions, filter=filter, seamless=seamless, queue=queue)
+    expected = reference.cubemap_lookup(cube, directions, filter, seamless)
+    assert actual.dtype == np.float32
+    assert_close(actual, expected, atol=1e-6)
+    assert np.isfinite(actual).all()
+
+
+@pytest.mark.parametrize(("filter", "seamless"), LOOKUP_MODES, ids=LOOKUP_IDS)
+def test_lookup_reads_four_channel_cubes_and_any_shape(queue, rng, filter, seamless):
+    cube = reference.normalization_cubemap(6, "unorm16")
+    rgba = np.concatenate([cube, np.full(cube.shape[:3] + (1,), 7, np.uint16)], axis=3)
+    directions = random_directions(rng, 60).reshape(3, 4, 5, 3)
+    actual = cubemap.cubemap_lookup(rgba, directions, filter=filter, seamless=seamless, queue=queue)
+    assert actual.shape == (3, 4, 5, 3) and actual.dtype == np.float32
+    expected = reference.cubemap_lookup(cube, directions.reshape(-1, 3), filter, seamless)
+    assert_close(actual.reshape(-1, 3), expected, atol=1e-6)
+
+
+def test_ties_follow_the_rule_x_then_y_then_z(queue):
+    ties = np.concatenate([sign_combinations([1, 1, 0]), sign_combinations([0, 1, 1]), sign_combinations([1, 1, 1])])
+    face, _, _, _ = reference.select_face(ties)
+    x_before_y = np.where(ties[:, 0] > 0, 0, 1)
+    y_before_z = np.where(ties[:, 1] > 0, 2, 3)
+    expected = np.where(ties[:, 0] != 0, x_before_y, y_before_z)
+    assert_equal(face, expected.astype(face.dtype))
+    # nearest lookups on a cube whose faces are told apart by their texels: the kernel picks
+    # the same face as the rule (each face is filled with its own index)
+    labelled = np.broadcast_to(np.arange(6, dtype=np.float32)[:, None, None, None] / 8, (6, 4, 4, 3)).copy()
+    looked_up = cubemap.cubemap_lookup(labelled, ties, filter="nearest", queue=queue)
+    assert_close((looked_up[:, 0] + 1) / 2 * 8, expected.astype(np.float32), atol=1e-5)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize(("filter", "seamless"), LOOKUP_MODES, ids=LOOKUP_IDS)
+def test_directions_without_direction_give_zero(backend, filter, seamless):
+    cube = reference.normalization_cubemap(5)
+    nothing = np.array(
+        [[0, 0, 0], [-0.0, -0.0, 0], [1e-40, -1e-39, 0], [np.nan, 1, 1], [1, np.inf, 0], [-np.inf, -np.inf, -np.inf]],
+        np.float32,
+    )
+    result = cubemap.cubemap_lookup(cube, nothing, filter=filter, seamless=seamless, backend=backend)
+    assert result.dtype == np.float32
+    assert_equal(result, np.zeros_like(nothing))
+
+
+@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("filter", ["nearest", "bilinear"])
+def test_axes_land_on_face_centres(backend, filter):
+    # Odd N: the axis goes through the centre texel, which stores the axis exactly.
+    cube = reference.normalization_cubemap(5, "float")
+    assert_close(cubemap.cubemap_lookup(cube, AXES * 3, filter=filter, backend=backend), AXES, atol=1e-7)
+    _, sc, tc, _ = reference.select_face(AXES)
+    assert_equal(sc, np.zeros(6, np.float32))
+    assert_equal(tc, np.zeros(6, np.float32))
+
+
+@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("size", [32, 64, 256])
+def test_the_notes_example(backend, size):
+    # (3, 1.5, 0.9) -> rgb (0.93, 0.72, 0.63) -> bias -0.5, scale 2 -> (0.86, 0.43, 0.26)
+    cube = cubemap.normalization_cubemap(size, backend=backend)
+    vector = cubemap.cubemap_lookup(cube, [3, 1.5, 0.9], backend=backend)
+    assert vector.shape == (3,) and vector.dtype == np.float32
+    rgb = (vector.astype(np.float64) + 1) / 2
+    assert np.round(rgb, 2).tolist() == [0.93, 0.72, 0.63]
+    assert np.round((rgb - 0.5) * 2, 2).tolist() == [0.86, 0.43, 0.26]
+
+
+
+
+@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+def test_seamless_bilinear_is_continuous_across_every_edge_and_corner(backend, rng):
+    size, step = 8, np.float32(1e-4)
+    cube = reference.normalization_cubemap(size, "float")
+    along = rng.uniform(-1, 1, 50).astype(np.float32)
+    jumps = {True: [], False: []}
+    for face in range(6):
+        for edge in range(4):  # sc = +1, sc = -1, tc = +1, tc = -1
+            edge_value = np.float32(1 if edge % 2 == 0 else -1)
+            inside, outside = edge_value * (1 - step), edge_value * (1 + step)
+            if edge < 2:
+                a = reference.face_direction(np.full(50, face), np.full(50, inside), along)
+                b = reference.face_direction(np.full(50, face), np.full(50, outside), along)
+            else:
+                a = reference.face_direction(np.full(50, face), along, np.full(50, inside))
+                b = reference.face_direction(np.full(50, face), along, np.full(50, outside))
+            assert (reference.select_face(b)[0] != face).all()  # b is on the neighbouring face
+            for seamless in (True, False):
+                va = cubemap.cubemap_lookup(cube, a, seamless=seamless, backend=backend)
+                vb = cubemap.cubemap_lookup(cube, b, seamless=seamless, backend=backend)
+                jumps[seamless].append(np.abs(va - vb).max())
+    assert max(jumps[True]) < 1e-3  # moving 2e-4 of a face changes the result by about that
+    assert max(jumps[False]) > 2e-2  # clamped filtering jumps at the edges (the test can tell)
+    # every cube corner, approached inside each of its three faces
+    for corner in sign_combinations([1, 1, 1]):
+        near = np.repeat(corner[None], 3, axis=0) * np.float32(1 - step)
+        near[np.arange(3), np.arange(3)] = corner  # the major axis of face k is axis k
+        values = cubemap.cubemap_lookup(cube, near, seamless=True, backend=backend)
+        assert np.abs(values - values[0]).max() < 1e-3
+
+
+# --- error against closed forms ------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def small_float_errors():
+    """Errors at N = 16 with float storage through the OpenCL path (NumPy cross-checked below)."""
+    size = 16
+    cube = reference.normalization_cubemap(size, "float")
+    return size, {
+        mode: cubemap.cubemap_error(cube, filter=mode[0], seamless=mode[1], samples=100_000, backend="opencl")
+        for mode in LOOKUP_MODES
+    }
+
+
+def test_nearest_error_is_half_a_texel_diagonal_at_the_face_centre(small_float_errors):
+    size, errors = small_float_errors
+    # The texel corner at the face centre is sqrt(2)/N (in the face plane) from the texel centre.
+    closed_form = math.degrees(math.atan(math.sqrt(2) / size))  # ~ 81.03 / N
+    assert errors[("nearest", True)].max == pytest.approx(closed_form, rel=0.01)
+    assert closed_form * size == pytest.approx(81.03, rel=0.005)
+
+
+def test_clamped_bilinear_error_is_half_a_texel_at_the_edge(small_float_errors):
+    size, errors = small_float_errors
+    # At an edge midpoint the clamped result is the edge texel, half a texel in: (1 - 1/N, 0, 1).
+    closed_form = 45 - math.degrees(math.atan(1 - 1 / size))  # ~ 28.65 / N
+    assert errors[("bilinear", False)].max == pytest.approx(closed_form, rel=0.02)
+
+
+def test_seamless_bilinear_error_inside_a_face_and_at_the_corners(small_float_errors, rng):
+    size, errors = small_float_errors
+    # Inside a face (away from the edge band) bilinear interpolation is second order: ~ 19°/N^2.
+    cube = reference.normalization_cubemap(size, "float")
+    directions = random_directions(rng, 200_000)
+    _, sc, tc, _ = reference.select_face(directions)
+    interior = (np.abs(sc) < 1 - 2 / size) & (np.abs(tc) < 1 - 2 / size)
+    angles = angle_degrees(cubemap.cubemap_lookup(cube, directions[interior], backend="opencl"), directions[interior])
+    assert angles.max() * size**2 == pytest.approx(19, rel=0.1)
+    # Near a cube corner the neighbour's texel is not where the extrapolated grid puts it; at
+    # the edge it has half the weight, so the error there is half that displacement (first order).
+    h = 1 / size
+    displacement = angle_degrees(np.array([-1 + h, -1, 1 - h]), np.array([-1 + h, -1 - h, 1]))
+    assert errors[("bilinear", True)].max == pytest.approx(displacement / 2, rel=0.05)
+    # and seamless still beats clamping, which beats nearest
+    assert errors[("bilinear", True)].max < errors[("bilinear", False)].max < errors[("nearest", True)].max
+
+
+def test_error_measurement_agrees_between_backends():
+    cube = reference.normalization_cubemap(8, "unorm8")
+    a = cubemap.cubemap_error(cube, filter="nearest", samples=20_000, backend="numpy")
+    b = cubemap.cubemap_error(cube, filter="nearest", samples=20_000, backend="opencl")
+    assert a == pytest.approx(b, rel=1e-6)
+    assert a.lattice_points == 6 * 17**2
+
+
+def test_8bit_storage_floor(queue):
+    # Per component the rounding error is uniform in +-1/255; the angle sees the two components
+    # perpendicular to the vector: RMS sqrt(2) * (2/255)/sqrt(12) rad, max below sqrt(3)/255 rad.
+    cube = cubemap.normalization_cubemap(64, queue=queue)
+    angles = angle_degrees(reference.decode_texels(cube), reference.texel_directions(64))
+    assert np.sqrt(np.mean(angles**2)) == pytest.approx(math.degrees(math.sqrt(2) * (2 / 255) / math.sqrt(12)), rel=0.05)
+    bound = math.degrees(math.sqrt(3) / 255)
+    assert 0.8 * bound < cubemap.storage_floor("unorm8", queue=queue) <= bound
+
+
+# --- choosing a size -------------------------------------------------------------------------------------
+
+
+def test_choose_finds_the_smallest_size_that_meets_the_target(queue):
+    choice = cubemap.choose_cubemap(2.0, filter="nearest", encodings=["float"], samples=20_000, queue=queue)
+    assert choice.encoding == "float" and choice.error.max <= 2.0
+    assert choice.nbytes == 6 * choice.size**2 * 12
+    # nearest: max ~ atan(sqrt(2)/N), so the answer is about 41 (not necessarily exactly: measured)
+    assert abs(choice.size - 81.03 / 2.0) <= 2
+    smaller = cubemap.normalization_cubemap(choice.size - 1, encoding="float", queue=queue)
+    assert cubemap.cubemap_error(smaller, filter="nearest", samples=20_000, queue=queue).max > 2.0
+
+
+def test_choose_prefers_fewer_bytes(queue):
+    choice = cubemap.choose_cubemap(1.0, filter="bilinear", seamless=True, samples=20_000, queue=queue)
+    assert choice.encoding == "unorm8"  # the 8-bit floor (0.39°) leaves room: 3 bytes a texel win
+    assert choice.error.max <= 1.0
+
+
+def test_choose_refuses_a_target_below_the_storage_floor(queue):
+    floor = cubemap.storage_floor("unorm8", queue=queue)
+    with pytest.raises(UsageError, match=f"storage floor of unorm8 \\({floor:.3g}°"):
+        cubemap.choose_cubemap(0.2, encodings=["unorm8"], queue=queue)
+    with pytest.raises(UsageError, match="positive"):
+        cubemap.choose_cubemap(0, queue=queue)
+    with pytest.raises(UsageError, match="no face size up to 64"):
+        cubemap.choose_cubemap(0.5, filter="nearest", encodings=["float"], max_size=64, queue=queue)
