@@ -265,3 +265,103 @@ def test_measured_error_on_one_column_equals_the_whole_mesh():
 def test_tessellation_usage_errors(keywords, match):
     with pytest.raises(UsageError, match=match):
         tessellate_torus(1.0, 0.25, backend="numpy", **keywords)
+
+
+# --- command line ---------------------------------------------------------------------------------
+
+
+def test_cli_writes_the_torus_it_reports(tmp_path, capsys):
+    from normaltools.cli.main import main
+    from normaltools.io.mesh import read_mesh
+
+    out = tmp_path / "torus.glb"
+    assert main(["torus", str(out), "--tolerance", "0.01", "--backend", "numpy"]) == 0
+    printed = capsys.readouterr().out
+    n_s, n_t = torus_segments_for_tolerance(1.0, 0.25, 0.01)
+    assert f"segments {n_s} × {n_t}" in printed and f"{(n_s + 1) * (n_t + 1):,} vertices" in printed
+    reported = float(printed.split("max distance to the torus ")[1].split()[0])
+    mesh = read_mesh(out).mesh
+    assert mesh.vertex_count == (n_s + 1) * (n_t + 1) and mesh.tangents.shape[1] == 4
+    assert 0.9 * 0.01 < reported <= 0.01
+    assert reference.distance_to_torus(mesh.positions, major=1.0, minor=0.25).max() < 1e-6
+
+
+def test_cli_displaces_and_writes_the_bump_twin(tmp_path, capsys):
+    from normaltools.cli.main import main
+    from normaltools.io import write_image
+    from normaltools.io.mesh import read_mesh
+
+    r, c = np.mgrid[0:32, 0:64]
+    height = (127.5 + 127.5 * np.sin(2 * np.pi * c / 64) * np.sin(2 * np.pi * r / 32)).astype(np.uint8)
+    write_image(tmp_path / "height.png", height)
+    out, bump = tmp_path / "displaced.gltf", tmp_path / "bump.glb"
+    status = main(["torus", str(out), "--segments", "48", "24", "--uv-scale", "2", "1",
+                   "--height", str(tmp_path / "height.png"), "--displace", "0.02",
+                   "--bump-out", str(bump), "--tangents", "lengyel"])
+    assert status == 0, capsys.readouterr().err
+    printed = capsys.readouterr().out
+    assert "0 folded vertices" in printed and "Lengyel tangents" in printed
+    displaced, twin = read_mesh(out), read_mesh(bump)
+    assert twin.normal_texture is not None and twin.normal_texture_mime == "image/png"
+    assert_equal(displaced.mesh.uv, twin.mesh.uv)
+    moved = np.linalg.norm(displaced.mesh.positions - twin.mesh.positions, axis=-1)
+    assert 0.005 < moved.max() <= 0.02 + 1e-6
+
+
+@pytest.mark.parametrize(
+    "arguments,message",
+    [
+        (["--height", "h.png"], "go together"),
+        (["--major", "1", "--minor", "1"], "horn"),
+        (["--tolerance", "0.1", "--segments", "8", "4"], "not allowed with"),
+        (["--bump-out", "b.glb"], "needs --height"),
+    ],
+    ids=["height-alone", "horn", "both-sizes", "bump-alone"],
+)
+def test_cli_usage_errors_exit_2(tmp_path, capsys, arguments, message):
+    from normaltools.cli.main import main
+
+    assert main(["torus", str(tmp_path / "t.glb"), *arguments]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "t.glb").exists()
+
+
+def test_cli_rejects_unknown_extensions(tmp_path, capsys):
+    from normaltools.cli.main import main
+
+    assert main(["torus", str(tmp_path / "t.stl")]) == 2
+    assert "must end in one of" in capsys.readouterr().err
+
+
+def test_installed_script_runs(tmp_path):
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(sys.executable).with_name("normaltools")
+    script = str(script) if script.exists() else shutil.which("normaltools")
+    if script is None:
+        pytest.skip("the normaltools script is not installed")
+    result = subprocess.run([script, "torus", str(tmp_path / "t.ply"), "--segments", "8", "4",
+                             "--backend", "numpy"], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert "segments 8 × 4" in result.stdout and (tmp_path / "t.ply").exists()
+
+
+def test_cli_attaches_a_normal_map_and_averaged_normals(tmp_path, capsys, rng):
+    from normaltools.cli.main import main
+    from normaltools.io import write_image
+    from normaltools.io.mesh import read_mesh
+
+    write_image(tmp_path / "nm.png", rng.integers(0, 256, (8, 8, 3), dtype=np.uint8))
+    write_image(tmp_path / "h.png", rng.integers(0, 256, (8, 8), dtype=np.uint8))
+    out = tmp_path / "t.glb"
+    assert main(["torus", str(out), "--segments", "16", "8", "--normal-map", str(tmp_path / "nm.png"),
+                 "--height", str(tmp_path / "h.png"), "--displace", "0.01", "--normals", "averaged"]) == 0
+    contents = read_mesh(out)
+    assert contents.normal_texture == (tmp_path / "nm.png").read_bytes()
+    tangents, normals = contents.mesh.tangents, contents.mesh.normals
+    assert np.abs(np.sum(tangents[:, :3] * normals, axis=-1)).max() < 1e-6
+    assert main(["torus", str(tmp_path / "t.obj"), "--normal-map", str(tmp_path / "nm.png")]) == 2
+    assert "only glTF" in capsys.readouterr().err
