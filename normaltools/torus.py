@@ -49,12 +49,11 @@ def check_torus_radii(major, minor) -> tuple[float, float]:
             f"torus radii must be finite with minor radius N > 0 (got M={major:g}, N={minor:g})"
         )
     if major <= minor:
-        kind = "a horn torus (M = N)" if major == minor else "a spindle torus (M < N)"
-        raise UsageError(
-            f"major radius M={major:g} must exceed minor radius N={minor:g}: this is {kind}, "
-            "which has points without a tangent frame (P_s = 0 where the tube touches the axis) "
-            "and, for a spindle, a self-intersecting surface; choose M > N"
-        )
+        if major == minor:
+            why = "a horn torus (M = N): P_s = 0 on its inner circle, where no tangent frame exists"
+        else:
+            why = "a spindle torus (M < N): it intersects itself and its normal flips"
+        raise UsageError(f"major radius M={major:g} must exceed minor radius N={minor:g}; this is {why}; choose M > N")
     return major, minor
 
 
