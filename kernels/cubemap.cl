@@ -11,7 +11,8 @@
  *   selection table of the GL/D3D specifications: (sc, tc, ma) = FACE_AXES[f]^T * r.
  *   Face selection: major axis = largest |component|; ties go to the earlier axis in x, y, z order;
  *   the sign of that component picks + or -. s = (sc/|ma| + 1)/2, t = (tc/|ma| + 1)/2.
- *   A texel stores normalize(direction) range compressed (rgb = n/2 + 1/2), or signed for snorm8.
+ *   A texel stores normalize(direction) range compressed (rgb = n/2 + 1/2), or signed for snorm8,
+ *   normalized in the face's frame: (sc, tc, 1) / sqrt(sc*sc + tc*tc + 1), then turned to the face.
  *
  * Build options:
  *   ENCODING = ENCODING_UNORM8 | ENCODING_CG | ENCODING_SNORM8 | ENCODING_UNORM16 | ENCODING_HALF
@@ -22,7 +23,7 @@
  *
  * Bit-identity with the NumPy reference (normaltools/reference/cubemap.py): every float32
  * operation is written in the reference's order, sqrt and '/' are the IEEE operations on this
- * device, and contraction into fma is switched off below — an fma in x*x + y*y + z*z changes the
+ * device, and contraction into fma is switched off below — an fma in sc*sc + tc*tc + 1 changes the
  * length by an ulp, which moves a unorm8 rounding now and then and would break the bit-for-bit test.
  */
 #pragma OPENCL FP_CONTRACT OFF
@@ -86,12 +87,18 @@ inline float texel_coordinate(int index, int size)
     return 2.0f * ((float)index + 0.5f) / (float)size - 1.0f;
 }
 
-/* The products with 0 and +-1 are exact, so each component is a signed copy of sc, tc or 1. */
+/* FACE_AXES[face] * (sc, tc, w); with w = 1 the direction through (sc, tc). The products with
+ * 0 and +-1 are exact, so each component is a signed copy of sc, tc or w. */
+inline float3 face_vector(int face, float sc, float tc, float w)
+{
+    return (float3)(FACE_AXES[face][0][0] * sc + FACE_AXES[face][0][1] * tc + FACE_AXES[face][0][2] * w,
+                    FACE_AXES[face][1][0] * sc + FACE_AXES[face][1][1] * tc + FACE_AXES[face][1][2] * w,
+                    FACE_AXES[face][2][0] * sc + FACE_AXES[face][2][1] * tc + FACE_AXES[face][2][2] * w);
+}
+
 inline float3 face_direction(int face, float sc, float tc)
 {
-    return (float3)(FACE_AXES[face][0][0] * sc + FACE_AXES[face][0][1] * tc + FACE_AXES[face][0][2],
-                    FACE_AXES[face][1][0] * sc + FACE_AXES[face][1][1] * tc + FACE_AXES[face][1][2],
-                    FACE_AXES[face][2][0] * sc + FACE_AXES[face][2][1] * tc + FACE_AXES[face][2][2]);
+    return face_vector(face, sc, tc, 1.0f);
 }
 
 /* Face selection with the tie rule x before y before z. Writes the face and (sc, tc) / |ma| in
@@ -192,48 +199,72 @@ __kernel void build_cubemap(__global texel_t *cube, const int size)
     const int column = get_global_id(0);
     const int row = get_global_id(1);
     const int face = get_global_id(2);
-    const float3 d = face_direction(face, texel_coordinate(column, size), texel_coordinate(row, size));
-    /* sqrt and '/' rather than rsqrt: rsqrt is not correctly rounded, and the reference must
-     * reproduce every bit. Left to right, (x*x + y*y) + z*z, as the reference sums. */
-    const float length = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
-    store_texel(cube, texel_index(face, row, column, size), d / length);
+    const float sc = texel_coordinate(column, size);
+    const float tc = texel_coordinate(row, size);
+    /* Normalized in the face's own frame, (sc, tc, 1) / |(sc, tc, 1)|, then turned to the face
+     * (exact): the same quotients for every face, as in the span kernel and the reference.
+     * sqrt and '/' rather than rsqrt: rsqrt is not correctly rounded, and the reference must
+     * reproduce every bit. */
+    const float length = sqrt(sc * sc + tc * tc + 1.0f);
+    store_texel(cube, texel_index(face, row, column, size),
+                face_vector(face, sc / length, tc / length, 1.0f / length));
 }
 
-/* The default encoding's fast path: one work item builds 16 texels of a row, global size
- * (N/16, N, 6), for N a multiple of 16 (other sizes use build_cubemap). Same math, same bits.
- * Where a per-texel kernel spends its time on PoCL (measured, 1024^2 faces): not in sqrt and
- * the divisions, but in convert_uchar_sat_rte and in scattering 3-byte texels, each several
- * times the cost of the arithmetic. So the span computes in float16 lanes, rounds with the
- * 1.5 * 2^23 trick (adding it leaves round-to-nearest-even(c) in the low mantissa bits, exact
- * for 0 <= c < 2^22; here c is in [0, 255] because |d / length| <= 1), and packs the 48 bytes
- * of 16 RGB texels into 12 words with shifts, written as three uint4 stores. */
+/* The default encoding's fast path: one work item builds 16 texels of a row on all six faces,
+ * global size (N/16, N), for N a multiple of 16 (other sizes use build_cubemap). Same bits.
+ * Where a per-texel kernel spends its time on PoCL (measured, 1024^2 faces): in sqrt and the
+ * divisions, in convert_uchar_sat_rte and in scattering 3-byte texels, each several times a
+ * store. So:
+ * - Every face's texel (i, j) is a signed permutation of the same (sc, tc, 1)/length: the
+ *   square root and the three divisions are done once for six faces, and each face takes
+ *   +-a, +-b or +-c, quantized once each (negation is exact, so this is the per-face result).
+ * - Rounding uses the 1.5 * 2^23 trick: adding it leaves round-to-nearest-even(v) in the low
+ *   mantissa bits, exact for 0 <= v < 2^22; here v is in [0, 255] since |a|, |b|, |c| <= 1.
+ *   It is UNORM8_FROM_UNIT's rounding rule, without PoCL's slow saturating conversion.
+ * - The 48 bytes of 16 RGB texels are packed into 12 words with shifts and written as three
+ *   aligned uint4 stores (48 bytes per span, buffer 4-byte aligned). */
+inline uint16 unorm8_lanes(float16 v)
+{
+    return as_uint16(RANGE_COMPRESS(v) * 255.0f + (float16)(12582912.0f)) & 0xffu;
+}
+
+/* Component `axis` of face `face` is FACE_AXES[face][axis] . (a, b, c): one of +-a, +-b, +-c.
+ * The face loop below is unrolled, so these tests on the constant table fold away. */
+inline uint16 face_component(int face, int axis, uint16 pa, uint16 na, uint16 pb, uint16 nb,
+                             uint16 pc, uint16 nc)
+{
+    const float m0 = FACE_AXES[face][axis][0], m1 = FACE_AXES[face][axis][1];
+    const float m2 = FACE_AXES[face][axis][2];
+    return m0 > 0 ? pa : m0 < 0 ? na : m1 > 0 ? pb : m1 < 0 ? nb : m2 > 0 ? pc : nc;
+}
+
 __kernel void build_cubemap_unorm8_span16(__global uchar *cube, const int size)
 {
     const int column0 = get_global_id(0) * 16;
     const int row = get_global_id(1);
-    const int face = get_global_id(2);
     const float16 columns =
         (float16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15) + (float)column0;
     const float16 sc = 2.0f * (columns + 0.5f) / (float)size - 1.0f; /* texel_coordinate */
     const float16 tc = (float16)(texel_coordinate(row, size));
-    const float16 dx = FACE_AXES[face][0][0] * sc + FACE_AXES[face][0][1] * tc + FACE_AXES[face][0][2];
-    const float16 dy = FACE_AXES[face][1][0] * sc + FACE_AXES[face][1][1] * tc + FACE_AXES[face][1][2];
-    const float16 dz = FACE_AXES[face][2][0] * sc + FACE_AXES[face][2][1] * tc + FACE_AXES[face][2][2];
-    const float16 length = sqrt(dx * dx + dy * dy + dz * dz);
-    const float16 round_to_even = (float16)(12582912.0f); /* 1.5 * 2^23 */
-    const uint16 x = as_uint16(RANGE_COMPRESS(dx / length) * 255.0f + round_to_even) & 0xffu;
-    const uint16 y = as_uint16(RANGE_COMPRESS(dy / length) * 255.0f + round_to_even) & 0xffu;
-    const uint16 z = as_uint16(RANGE_COMPRESS(dz / length) * 255.0f + round_to_even) & 0xffu;
-    /* Bytes x0 y0 z0 x1 | y1 z1 x2 y2 | z2 x3 y3 z3 repeat every 4 texels: lanes 0, 4, 8, 12
-     * (s048c) start a group, so each line below builds one word of all four groups at once. */
-    const uint4 w0 = x.s048c | (y.s048c << 8) | (z.s048c << 16) | (x.s159d << 24);
-    const uint4 w1 = y.s159d | (z.s159d << 8) | (x.s26ae << 16) | (y.s26ae << 24);
-    const uint4 w2 = z.s26ae | (x.s37bf << 8) | (y.s37bf << 16) | (z.s37bf << 24);
-    /* 48 bytes per span and the buffer is 4-byte aligned, so the word stores are aligned. */
-    __global uint *out = (__global uint *)(cube + texel_index(face, row, column0, size) * 3);
-    vstore4((uint4)(w0.x, w1.x, w2.x, w0.y), 0, out);
-    vstore4((uint4)(w1.y, w2.y, w0.z, w1.z), 1, out);
-    vstore4((uint4)(w2.z, w0.w, w1.w, w2.w), 2, out);
+    const float16 length = sqrt(sc * sc + tc * tc + 1.0f);
+    const float16 a = sc / length, b = tc / length, c = 1.0f / length;
+    const uint16 pa = unorm8_lanes(a), na = unorm8_lanes(-a), pb = unorm8_lanes(b);
+    const uint16 nb = unorm8_lanes(-b), pc = unorm8_lanes(c), nc = unorm8_lanes(-c);
+#pragma unroll
+    for (int face = 0; face < 6; ++face) {
+        const uint16 x = face_component(face, 0, pa, na, pb, nb, pc, nc);
+        const uint16 y = face_component(face, 1, pa, na, pb, nb, pc, nc);
+        const uint16 z = face_component(face, 2, pa, na, pb, nb, pc, nc);
+        /* Bytes x0 y0 z0 x1 | y1 z1 x2 y2 | z2 x3 y3 z3 repeat every 4 texels: lanes 0, 4, 8,
+         * 12 (s048c) start a group, so each line builds one word of all four groups at once. */
+        const uint4 w0 = x.s048c | (y.s048c << 8) | (z.s048c << 16) | (x.s159d << 24);
+        const uint4 w1 = y.s159d | (z.s159d << 8) | (x.s26ae << 16) | (y.s26ae << 24);
+        const uint4 w2 = z.s26ae | (x.s37bf << 8) | (y.s37bf << 16) | (z.s37bf << 24);
+        __global uint *out = (__global uint *)(cube + texel_index(face, row, column0, size) * 3);
+        vstore4((uint4)(w0.x, w1.x, w2.x, w0.y), 0, out);
+        vstore4((uint4)(w1.y, w2.y, w0.z, w1.z), 1, out);
+        vstore4((uint4)(w2.z, w0.w, w1.w, w2.w), 2, out);
+    }
 }
 
 /* ---- lookups ----------------------------------------------------------------------------- */

@@ -79,7 +79,7 @@ _GEOMETRIC_ERROR = {
     ("bilinear", True): (13.4, 1),  # seamless: set by the cells at the cube corners
 }
 
-_SPAN = 16  # texels per work item of the unorm8 build kernel
+_SPAN = 16  # texels of a row per work item of the unorm8 build kernel (on all six faces)
 _CHUNK = 1 << 22  # directions per lookup call while measuring (48 MB of float32 each way)
 _FLOOR_SIZE = 128
 _floors: dict = {}
@@ -519,10 +519,10 @@ def _build_opencl(queue, size, encoding):
     )
     cube = np.empty((6, size, size, 3), dtype=_STORAGE[encoding])
     buffer = cl.Buffer(queue.context, cl.mem_flags.WRITE_ONLY, cube.nbytes)
-    # (x, y, z) = (column, row, face); the unorm8 kernel builds spans of 16 texels of a row.
+    # (x, y, z) = (column, row, face); the unorm8 kernel builds 16 texels of a row on all faces.
     if encoding == "unorm8" and size % _SPAN == 0:
         kernel = cl.Kernel(program, "build_cubemap_unorm8_span16")
-        kernel(queue, (size // _SPAN, size, 6), None, buffer, np.int32(size))
+        kernel(queue, (size // _SPAN, size), None, buffer, np.int32(size))
     else:
         kernel = cl.Kernel(program, "build_cubemap")
         kernel(queue, (size, size, 6), None, buffer, np.int32(size))

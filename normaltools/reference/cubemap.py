@@ -54,14 +54,16 @@ def texel_coordinate(index, size):
     return _F(2) * (index + _F(0.5)) / _F(size) - _F(1)
 
 
-def face_direction(face, sc, tc):
-    """Direction (not normalized) through face coordinates ``(sc, tc)`` of ``face``; ``(..., 3)``."""
+def face_direction(face, sc, tc, w=1):
+    """``FACE_AXES[face] @ (sc, tc, w)``: with ``w = 1`` the direction (not normalized) through
+    face coordinates ``(sc, tc)`` of ``face``; ``(..., 3)`` float32."""
     axes = FACE_AXES[np.asarray(face)]  # (..., 3, 3)
     sc = np.asarray(sc, dtype=np.float32)
     tc = np.asarray(tc, dtype=np.float32)
-    # Written as the kernel writes it: each row dotted with (sc, tc, 1), left to right. The
-    # products with 0 and +-1 are exact, so this is the table's signed copy of sc, tc or 1.
-    return axes[..., 0] * sc[..., None] + axes[..., 1] * tc[..., None] + axes[..., 2]
+    w = np.asarray(w, dtype=np.float32)
+    # Written as the kernel writes it: each row dotted with (sc, tc, w), left to right. The
+    # products with 0 and +-1 are exact, so each component is a signed copy of sc, tc or w.
+    return axes[..., 0] * sc[..., None] + axes[..., 1] * tc[..., None] + axes[..., 2] * w[..., None]
 
 
 def texel_directions(size):
@@ -158,17 +160,24 @@ def decode_texels(texels):
     raise ValueError(f"no decoding for texels of dtype {texels.dtype}")
 
 
-def normalize_directions(directions):
-    """``d / |d|`` in float32, with the length as ``sqrt((x*x + y*y) + z*z)`` like the kernel."""
-    d = np.asarray(directions, dtype=np.float32)
-    x, y, z = d[..., 0], d[..., 1], d[..., 2]
-    length = np.sqrt(x * x + y * y + z * z)
-    return d / length[..., None]
+def texel_unit_vectors(size):
+    """``normalize(texel direction)`` for every texel, ``(6, N, N, 3)`` float32.
+
+    Normalized in the face's own frame, ``(sc, tc, 1) / sqrt(sc*sc + tc*tc + 1)``, then turned
+    to the face with ``FACE_AXES``: every face shares the three quotients of a texel position,
+    which is what lets the kernel compute them once for all six faces (the face matrices only
+    copy and negate, which is exact).
+    """
+    coordinate = texel_coordinate(np.arange(size), size)
+    tc, sc = np.meshgrid(coordinate, coordinate, indexing="ij")  # row j -> tc, column i -> sc
+    length = np.sqrt(sc * sc + tc * tc + _F(1))
+    faces = np.broadcast_to(np.arange(6)[:, None, None], (6, size, size))
+    return face_direction(faces, (sc / length)[None], (tc / length)[None], (_F(1) / length)[None])
 
 
 def normalization_cubemap(size, encoding="unorm8"):
     """The normalization cube map: ``(6, N, N, 3)`` texels of ``normalize(texel direction)``."""
-    return encode_texels(normalize_directions(texel_directions(size)), encoding)
+    return encode_texels(texel_unit_vectors(size), encoding)
 
 
 # --- lookups --------------------------------------------------------------------------------------
