@@ -45,12 +45,16 @@ def tessellation_table(backend):
 
 def frame_error_table(backend):
     print("| segments | vertices | Lengyel interior max / mean | Lengyel seam max / mean "
-          "| fixed-up +z: error (min–max) / fallbacks | fixed-up +y: max / mean / fallbacks |")
-    print("|---|---|---|---|---|---|")
+          "| Lengyel welded seam max | fixed-up +z: error (min–max) / fallbacks "
+          "| fixed-up +y: max / mean / fallbacks |")
+    print("|---|---|---|---|---|---|---|")
     for n in (8, 16, 32, 64, 128, 256):
         mesh = tessellate_torus(MAJOR, MINOR, segments=(2 * n, n), uv_scale=(2, 1), backend=backend)
         lengyel = lengyel_tangents(mesh.positions, mesh.normals, mesh.uv, mesh.indices, backend=backend)
         errors = frame_errors(lengyel.tangents, mesh.tangents, mesh.normals).tangent
+        welded = lengyel_tangents(mesh.positions, mesh.normals, mesh.uv, mesh.indices, weld=mesh.weld,
+                                  backend=backend)
+        welded_errors = frame_errors(welded.tangents, mesh.tangents, mesh.normals).tangent
         up_z = fixed_up_tangents(mesh.normals, up=(0, 0, 1), backend=backend)
         z_errors = frame_errors(up_z.tangents, mesh.tangents, mesh.normals).tangent[up_z.status == 0]
         up_y = fixed_up_tangents(mesh.normals, up=(0, 1, 0), backend=backend)
@@ -58,7 +62,7 @@ def frame_error_table(backend):
         interior, seam = ~mesh.seam, mesh.seam
         print(f"| {2 * n} × {n} | {mesh.vertex_count:,} "
               f"| {errors[interior].max():.4f}° / {errors[interior].mean():.4f}° "
-              f"| {errors[seam].max():.3f}° / {errors[seam].mean():.3f}° "
+              f"| {errors[seam].max():.3f}° / {errors[seam].mean():.3f}° | {welded_errors[seam].max():.4f}° "
               f"| {z_errors.min():.3f}°–{z_errors.max():.3f}° / {up_z.fallback_count} "
               f"| {y_errors.max():.1f}° / {y_errors.mean():.1f}° / {up_y.fallback_count} |")
 

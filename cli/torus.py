@@ -50,7 +50,7 @@ def add_parser(subparsers):
                         "(glTF; needs --height and --displace)")
     parser.add_argument("--tangents", choices=("analytic", "lengyel"), default="analytic",
                         help="analytic frame of the (displaced) torus (default), or Lengyel's method "
-                        "on the mesh")
+                        "on the mesh, welded across the seams")
     parser.add_argument("--backend", choices=("auto", "opencl", "numpy"), default=None,
                         help="compute backend (default auto: OpenCL, else NumPy)")
     parser.add_argument("-q", "--quiet", action="store_true", help="print only errors")
@@ -116,7 +116,7 @@ def run(args) -> int:
             f"{displaced.folded_count} folded vertices"
         )
     if args.tangents == "lengyel":
-        output_mesh, frames = output_mesh.with_lengyel_tangents(**compute)
+        output_mesh, frames = output_mesh.with_lengyel_tangents(weld=output_mesh.weld, **compute)
         report.append(f"Lengyel tangents: {frames.fallback_count} fallback frames, "
                       f"{frames.mirrored_count} mirrored-uv vertices")
 

@@ -82,12 +82,12 @@ class Mesh:
         """A copy with some arrays replaced (the other arrays are shared, not copied)."""
         return dataclasses.replace(self, **changes)
 
-    def with_lengyel_tangents(self, *, backend=None, queue=None):
+    def with_lengyel_tangents(self, *, weld=None, backend=None, queue=None):
         """This mesh with Lengyel tangents, and the frames' status: ``(mesh, TangentFrames)``."""
         if self.normals is None or self.uv is None:
             raise UsageError("Lengyel tangents need vertex normals and uv")
         frames = lengyel_tangents(
-            self.positions, self.normals, self.uv, self.indices, backend=backend, queue=queue
+            self.positions, self.normals, self.uv, self.indices, weld=weld, backend=backend, queue=queue
         )
         return self.replace(tangents=frames.tangents), frames
 
@@ -194,7 +194,7 @@ def vertex_triangle_adjacency(indices, vertex_count, *, weld=None):
     return offsets, (order // 3).astype(np.int32)
 
 
-def lengyel_tangents(positions, normals, uv, indices, *, backend=None, queue=None) -> TangentFrames:
+def lengyel_tangents(positions, normals, uv, indices, *, weld=None, backend=None, queue=None) -> TangentFrames:
     """Per-vertex tangents with handedness by Lengyel's method, for any indexed triangle mesh.
 
     Parameters
@@ -205,6 +205,10 @@ def lengyel_tangents(positions, normals, uv, indices, *, backend=None, queue=Non
     uv : (V, 2) array_like
         Texture coordinates, v up.
     indices : (F, 3) integer array_like
+    weld : (V,) integer array_like, optional
+        For each vertex, the vertex it duplicates (e.g. ``TorusMesh.weld``). Duplicates pool the
+        triangles of both sides of a seam (each solved with its own uv) and get the same frame;
+        without it a seam vertex sees one side only. Their normals should agree.
     backend : {None, "auto", "opencl", "numpy"}, optional
     queue : pyopencl.CommandQueue, optional
 
@@ -234,10 +238,25 @@ def lengyel_tangents(positions, normals, uv, indices, *, backend=None, queue=Non
         )
     normals = _unit_normals(normals, dtype)
     indices = _index_array(indices, vertex_count)
+    weld = _check_weld(weld, vertex_count)
     kind, queue = runtime.resolve_backend(backend, queue)
     if kind == "numpy" or vertex_count == 0:
-        return TangentFrames(*reference.lengyel_tangents(positions, normals, uv, indices))
-    return _lengyel_opencl(queue, positions, normals, uv, indices)
+        return TangentFrames(*reference.lengyel_tangents(positions, normals, uv, indices, weld=weld))
+    frames = _lengyel_opencl(queue, positions, normals, uv, indices, weld)
+    return frames if weld is None else TangentFrames(frames.tangents[weld], frames.status[weld])
+
+
+def _check_weld(weld, vertex_count):
+    if weld is None:
+        return None
+    weld = np.asarray(weld)
+    if weld.shape != (vertex_count,) or not np.issubdtype(weld.dtype, np.integer):
+        raise UsageError(f"weld must be ({vertex_count},) integers, not {weld.dtype} {weld.shape}")
+    if vertex_count and (weld.min() < 0 or weld.max() >= vertex_count):
+        raise InvalidDataError("weld refers to vertices outside the mesh")
+    if (weld[weld] != weld).any():
+        raise InvalidDataError("weld must map every vertex to a vertex that maps to itself")
+    return weld
 
 
 def _to_device(queue, array, dtype):
@@ -250,12 +269,13 @@ def _kernel(queue, name, defines):
     return runtime.get_kernel(queue.context, "frames", name, runtime.build_options(defines))
 
 
-def _lengyel_opencl(queue, positions, normals, uv, indices) -> TangentFrames:
+def _lengyel_opencl(queue, positions, normals, uv, indices, weld) -> TangentFrames:
+    """Both passes; with ``weld``, only the representatives' rows are meaningful."""
     import pyopencl.array as cl_array
 
     defines, real = opencl_real(queue, positions.dtype)
     vertex_count, triangle_count = len(positions), len(indices)
-    offsets, triangles = vertex_triangle_adjacency(indices, vertex_count)
+    offsets, triangles = vertex_triangle_adjacency(indices, vertex_count, weld=weld)
     tangent = cl_array.zeros(queue, max(1, 3 * triangle_count), real)
     bitangent = cl_array.zeros(queue, max(1, 3 * triangle_count), real)
     orientation = cl_array.zeros(queue, max(1, triangle_count), np.int8)
@@ -379,14 +399,7 @@ def vertex_normals(positions, indices, *, weld=None, backend=None, queue=None):
     positions = positions.astype(dtype, copy=False)
     vertex_count = len(positions)
     indices = _index_array(indices, vertex_count)
-    if weld is not None:
-        weld = np.asarray(weld)
-        if weld.shape != (vertex_count,) or not np.issubdtype(weld.dtype, np.integer):
-            raise UsageError(f"weld must be ({vertex_count},) integers, not {weld.dtype} {weld.shape}")
-        if vertex_count and (weld.min() < 0 or weld.max() >= vertex_count):
-            raise InvalidDataError("weld refers to vertices outside the mesh")
-        if (weld[weld] != weld).any():
-            raise InvalidDataError("weld must map every vertex to a vertex that maps to itself")
+    weld = _check_weld(weld, vertex_count)
     kind, queue = runtime.resolve_backend(backend, queue)
     if kind == "numpy" or vertex_count == 0:
         return reference.vertex_normals(positions, indices, weld=weld)

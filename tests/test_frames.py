@@ -125,6 +125,20 @@ def test_lengyel_on_the_torus_converges_inside_and_is_first_order_on_seams(backe
         assert 1.9 < coarse / fine < 2.1
 
 
+def test_welding_the_seams_gives_seam_vertices_the_interior_accuracy(backend):
+    mesh = tessellate_torus(1.0, 0.25, segments=(33, 16), uv_scale=(3, -1), **backend)
+    frames = lengyel_tangents(mesh.positions, mesh.normals, mesh.uv, mesh.indices, weld=mesh.weld, **backend)
+    assert_frames_valid(frames.tangents, mesh.normals, np.float32)
+    assert_equal(frames.tangents, frames.tangents[mesh.weld], what="seam duplicates")
+    assert frames.fallback_count == 0 and frames.mirrored_count == 0
+    errors = frame_errors(frames.tangents, mesh.tangents, mesh.normals)
+    assert errors.tangent[mesh.seam].max() <= 1.01 * errors.tangent[~mesh.seam].max() + 1e-4
+    assert (errors.bitangent < 90).all() and (frames.tangents[:, 3] == -1).all()
+    expected = lengyel_tangents(mesh.positions, mesh.normals, mesh.uv, mesh.indices, weld=mesh.weld, backend="numpy")
+    assert_angles_below(frames.tangents[:, :3], expected.tangents[:, :3], 1e-3)
+    assert_equal(frames.status, expected.status)
+
+
 def test_degenerate_uv_contributes_nothing_and_isolated_vertices_fall_back(backend):
     # Triangle 1 has uv (1,0), (1,0), (0,1): determinant 0. Vertex 3 is only there; 4 nowhere.
     positions = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [5, 5, 5]], np.float32)

@@ -124,17 +124,17 @@ def test_kernel_matches_reference(queue, rng, dtype, major, minor):
 
 @pytest.mark.parametrize("backend", ["numpy", "opencl"])
 def test_quarter_turns_and_seam_are_exact(backend, queue):
+    queue = queue if backend == "opencl" else None
     t = np.array([0.0, 0.25, 0.5, 0.75, 1.0], np.float32)
     s = np.full_like(t, 0.3)
-    surface = torus_surface(s, t, major=2.0, minor=0.5, backend=backend,
-                            queue=queue if backend == "opencl" else None)
+    surface = torus_surface(s, t, major=2.0, minor=0.5, backend=backend, queue=queue)
     assert surface.normal.dtype == np.float32
     assert surface.normal[1].tolist() == [0.0, 0.0, 1.0]  # (-0.0 compares equal to 0.0)
     assert surface.normal[3].tolist() == [0.0, 0.0, -1.0]
     for field in surface:
         assert_equal(field[4], field[0], what="t = 1 against t = 0")
     seam = torus_surface(np.array([0.0, 1.0]), np.array([0.4, 0.4]), major=2.0, minor=0.5,
-                         backend=backend, queue=queue if backend == "opencl" else None)
+                         backend=backend, queue=queue)
     for field in seam:
         assert field.dtype == np.float64
         assert_equal(field[1], field[0], what="s = 1 against s = 0")

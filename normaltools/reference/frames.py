@@ -117,7 +117,7 @@ def triangle_tangents(positions, uv, indices):
     return tangent, bitangent, orientation
 
 
-def lengyel_tangents(positions, normals, uv, indices):
+def lengyel_tangents(positions, normals, uv, indices, *, weld=None):
     """Lengyel's per-vertex tangents with handedness, and the status flags of each vertex.
 
     Parameters
@@ -126,6 +126,10 @@ def lengyel_tangents(positions, normals, uv, indices):
     normals : (V, 3) ndarray, unit vertex normals
     uv : (V, 2) ndarray
     indices : (F, 3) integer ndarray
+    weld : (V,) integer ndarray, optional
+        Vertex → the vertex it duplicates: duplicates pool their triangles' T and B (each
+        triangle solved with its own corners' uv) and share the representative's frame, so a
+        seam vertex sees both sides.
 
     Returns
     -------
@@ -135,12 +139,12 @@ def lengyel_tangents(positions, normals, uv, indices):
     dtype = positions.dtype
     vertex_count = len(positions)
     tangent, bitangent, orientation = triangle_tangents(positions, uv, indices)
-    corners = indices.ravel()
+    corners = indices.ravel() if weld is None else weld[indices.ravel()]
 
     def per_vertex(values):
         total = np.zeros((vertex_count,) + values.shape[1:], dtype=values.dtype)
         np.add.at(total, corners, np.repeat(values, 3, axis=0))
-        return total
+        return total if weld is None else total[weld]
 
     tangent_sum = per_vertex(tangent)
     bitangent_sum = per_vertex(bitangent)
