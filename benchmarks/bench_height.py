@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import resource
 import shutil
 import subprocess
 import sys
@@ -220,6 +219,16 @@ def filters_table(args):
         print(f"  {filter:10s} {times[filter]:8.2f} " + " ".join(f"{e:11.4f}" for e in errors))
 
 
+def peak_memory(command):
+    """Peak resident memory in bytes of one child process (its own rusage, from wait4)."""
+    child = subprocess.Popen(command)
+    _, status, usage = os.wait4(child.pid, 0)
+    child.returncode = os.waitstatus_to_exitcode(status)
+    if child.returncode != 0:
+        raise SystemExit(f"{command[0]} failed with status {child.returncode}")
+    return usage.ru_maxrss * 1024
+
+
 def end_to_end(args):
     """The CLI on a 16-bit PNG → 8-bit PNG against oiiotool's pure I/O; peak memory at 8192²."""
     import normaltools as nt
@@ -250,14 +259,12 @@ def end_to_end(args):
         print(f"  ratio: {best['normaltools height2normal'] / best['oiiotool in.png -o out.png']:.2f}× oiiotool")
     if args.memory_size:
         m = args.memory_size
-        big = nt.write_image(folder / "big.png", np.rint(gaussian_filter(rng.random((m, m)), 2, mode="wrap") * 0
-                                                          + np.linspace(0, 65535, m)[None, :]).astype(np.uint16))
-        before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-        subprocess.run([script, "height2normal", str(big), str(folder / "big_out.png"), "-q"], check=True)
-        peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024
+        tile = np.rint(heights * 65535).astype(np.uint16)
+        big = nt.write_image(folder / "big.png", np.tile(tile, (-(-m // n), -(-m // n)))[:m, :m])
+        peak = peak_memory([script, "height2normal", str(big), str(folder / "big_out.png"), "-q"])
         budget = 3 * 4 * m * m + 300 * 2**20
-        print(f"  peak memory, {m}×{m}: {peak / 2**20:.0f} MiB (budget 3·4 B·pixels + 300 MB = {budget / 2**20:.0f} MiB)"
-              + ("" if peak > before * 1024 else " (an earlier child was larger)"))
+        print(f"  peak memory, {m}×{m} 16-bit → 8-bit: {peak / 2**20:.0f} MiB "
+              f"(budget 3·4 B·pixels + 300 MB = {budget / 2**20:.0f} MiB)")
     shutil.rmtree(folder, ignore_errors=True)
 
 

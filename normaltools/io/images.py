@@ -41,6 +41,11 @@ READABLE_EXTENSIONS = (
     ".png", ".tif", ".tiff", ".exr", ".tga", ".jpg", ".jpeg", ".hdr", ".dds", ".pnm", ".ppm", ".pgm",
 )
 
+#: Writer settings per extension, before the caller's attributes. PNG: zlib level 4 with the Paeth
+#: filter writes a 4096² normal map in ≈ 1.3 s instead of ≈ 5.3 s at OpenImageIO's default (level
+#: 6, adaptive filters), for a file ≈ 4% larger (measured with benchmarks/bench_height.py's data).
+DEFAULT_ATTRIBUTES = {".png": {"png:compressionLevel": 4, "png:filter": 128}}
+
 _OIIO_TYPES = {"uint8": "uint8", "uint16": "uint16", "float16": "half", "float32": "float"}
 
 _umask = os.umask(0)
@@ -174,7 +179,8 @@ def write_image(path, pixels, *, inputs=(), attributes=None) -> Path:
     inputs : sequence of paths
         Files the output must not overwrite.
     attributes : dict, optional
-        Extra metadata, e.g. ``{"compression": "zip"}``.
+        Extra metadata and writer settings, e.g. ``{"compression": "zip"}`` or
+        ``{"png:compressionLevel": 9}``; they override ``DEFAULT_ATTRIBUTES``.
     """
     oiio = _oiio()
     pixels = np.asarray(pixels)
@@ -187,7 +193,8 @@ def write_image(path, pixels, *, inputs=(), attributes=None) -> Path:
     spec = oiio.ImageSpec(width, height, channels, _OIIO_TYPES[pixels.dtype.name])
     spec.attribute("oiio:ColorSpace", "Raw")
     spec.attribute("oiio:UnassociatedAlpha", 1)  # alpha is stored as given, colour untouched
-    for key, value in (attributes or {}).items():
+    settings = {**DEFAULT_ATTRIBUTES.get(path.suffix.lower(), {}), **(attributes or {})}
+    for key, value in settings.items():
         spec.attribute(key, value)
     with atomic_output(path, inputs=inputs) as temporary:
         image_output = oiio.ImageOutput.create(str(path))
