@@ -2,7 +2,7 @@
 
     python benchmarks/bench_height.py              # 4096² float32 → RGBA8, Sobel 3×3, wrap
     python benchmarks/bench_height.py --size 2048 --repeat 20
-    python benchmarks/bench_height.py --filters    # every filter: time and accuracy (the chart's data)
+    python benchmarks/bench_height.py --filters --chart docs/images/filters_speed_accuracy.svg
     python benchmarks/bench_height.py --end-to-end # CLI on a 16-bit PNG vs oiiotool; peak memory
 
 Each figure is the best of ``--repeat`` runs, and the runs of all contenders are interleaved, so a
@@ -192,31 +192,81 @@ def throughput(args):
           f"float normals max angle {angle_degrees(nt.height_to_normal(heights, queue=queue), nt.height_to_normal(heights, backend='numpy')).max():.2e}°")
 
 
+PERIODS = (4, 8, 16, 32, 64)
+
+
 def filters_table(args):
-    """Per filter: kernel time and the error on a sinusoid field against the exact normal."""
+    """Per filter: time at --size² and the error on sinusoid fields against the exact normal."""
     import normaltools as nt
     from normaltools import runtime
     from normaltools.vectors import angle_degrees
 
     queue = runtime.default_queue()
     n = args.size
-    rows, cols = np.mgrid[0:n, 0:n].astype(np.float64)
-    print(f"{n}×{n} float32 → float normals, wrap; error against the exact normal of "
-          "h = 0.1·sin(2πc/P)·sin(2πr/P), strength 8")
-    print(f"  {'filter':10s} {'ms':>8s} " + " ".join(f"{'P=' + str(p) + ' max°':>11s}" for p in (4, 8, 16, 64)))
     heights = np.random.default_rng(0).random((n, n), dtype=np.float32)
+    rows, cols = np.mgrid[0:256, 0:256].astype(np.float64)
+    print(f"time: {n}×{n} float32 → float normals, wrap (best of {max(1, args.repeat // 3)}); error: max angle "
+          "to the exact normal of h = 0.1·sin(2πc/P)·sin(2πr/P), strength 8, 256×256")
+    print(f"  {'filter':10s} {'ms':>9s} " + " ".join(f"{'P=' + str(p):>9s}" for p in PERIODS))
+    results = {}
     for filter in ("forward", "central", "sobel3", "scharr", "prewitt", "sobel5", "spectral"):
         times = interleaved_best({filter: lambda: nt.height_to_normal(heights, filter=filter, queue=queue)},
                                  max(1, args.repeat // 3))
         errors = []
-        for period in (4, 8, 16, 64):
+        for period in PERIODS:
             w = 2 * np.pi / period
             field = 0.1 * np.sin(w * cols) * np.sin(w * rows)
             exact = np.stack([-8 * 0.1 * w * np.cos(w * cols) * np.sin(w * rows),
                               8 * 0.1 * w * np.cos(w * rows) * np.sin(w * cols), np.ones_like(field)], axis=-1)
             normals = nt.height_to_normal(field.astype(np.float32), filter=filter, strength=8, queue=queue)
-            errors.append(angle_degrees(normals, exact).max())
-        print(f"  {filter:10s} {times[filter]:8.2f} " + " ".join(f"{e:11.4f}" for e in errors))
+            errors.append(float(angle_degrees(normals, exact).max()))
+        results[filter] = (times[filter], errors)
+        print(f"  {filter:10s} {times[filter]:9.2f} " + " ".join(f"{e:9.4f}" for e in errors))
+    if args.chart:
+        write_chart(args.chart, results, n)
+        print(f"wrote {args.chart}")
+
+
+def write_chart(path, results, size, periods=(8, 32)):
+    """An SVG scatter of time against error (both log scales), one marker per filter and period."""
+    width, height, margin = 640, 400, 70
+    times = [t for t, _ in results.values()]
+    errors = [max(e[PERIODS.index(p)], 1e-5) for _, e in results.values() for p in periods]
+    t_lo, t_hi = np.log10(min(times) / 1.5), np.log10(max(times) * 1.5)
+    e_lo, e_hi = np.log10(min(errors) / 3), np.log10(max(errors) * 3)
+
+    def x(t):
+        return margin + (np.log10(t) - t_lo) / (t_hi - t_lo) * (width - 2 * margin)
+
+    def y(e):
+        return height - margin - (np.log10(max(e, 1e-5)) - e_lo) / (e_hi - e_lo) * (height - 2 * margin)
+
+    colours = {periods[0]: "#d62728", periods[1]: "#1f77b4"}
+    parts = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" font-family="sans-serif" font-size="12">',
+             f'<rect width="{width}" height="{height}" fill="white"/>',
+             f'<line x1="{margin}" y1="{height - margin}" x2="{width - margin}" y2="{height - margin}" stroke="black"/>',
+             f'<line x1="{margin}" y1="{margin}" x2="{margin}" y2="{height - margin}" stroke="black"/>',
+             f'<text x="{width / 2}" y="{height - 25}" text-anchor="middle">time for {size}² → float normals (ms, log)</text>',
+             f'<text x="18" y="{height / 2}" transform="rotate(-90 18 {height / 2})" text-anchor="middle">'
+             'max error vs exact normal (degrees, log)</text>']
+    for decade in range(int(np.floor(e_lo)), int(np.ceil(e_hi)) + 1):
+        if e_lo <= decade <= e_hi:
+            parts.append(f'<text x="{margin - 6}" y="{y(10.0 ** decade) + 4}" text-anchor="end">1e{decade}</text>')
+    for decade in range(int(np.floor(t_lo)), int(np.ceil(t_hi)) + 1):
+        for step in (1, 2, 5):
+            t = step * 10.0 ** decade
+            if t_lo <= np.log10(t) <= t_hi:
+                parts.append(f'<text x="{x(t)}" y="{height - margin + 16}" text-anchor="middle">{t:g}</text>')
+    for name, (t, errors_) in results.items():
+        for period in periods:
+            e = errors_[PERIODS.index(period)]
+            parts.append(f'<circle cx="{x(t):.1f}" cy="{y(e):.1f}" r="4" fill="{colours[period]}"/>')
+        parts.append(f'<text x="{x(t) + 7:.1f}" y="{y(errors_[PERIODS.index(periods[0])]) - 6:.1f}">{name}</text>')
+    for i, period in enumerate(periods):
+        parts.append(f'<circle cx="{width - 150}" cy="{margin + 18 * i}" r="4" fill="{colours[period]}"/>')
+        parts.append(f'<text x="{width - 140}" y="{margin + 4 + 18 * i}">sinusoid period {period} texels</text>')
+    parts.append("</svg>")
+    Path(path).write_text("\n".join(parts) + "\n")
 
 
 def peak_memory(command):
@@ -274,6 +324,7 @@ def main(argv=None):
     parser.add_argument("--repeat", type=int, default=15)
     parser.add_argument("--filters", action="store_true", help="per-filter time and accuracy")
     parser.add_argument("--end-to-end", action="store_true", help="CLI vs oiiotool; peak memory")
+    parser.add_argument("--chart", metavar="SVG", help="with --filters: write the time/error chart here")
     parser.add_argument("--memory-size", type=int, default=8192, help="size of the peak-memory run (0: skip)")
     args = parser.parse_args(argv)
     if args.filters:
