@@ -21,4 +21,21 @@
 #define UNIT_FROM_UNORM8(q) (convert_float(q) / 255.0f)
 #define UNIT_FROM_UNORM16(q) (convert_float(q) / 65535.0f)
 
+/* `real`: float, or double when the host builds with -DREAL_IS_DOUBLE (it does so only for
+ * float64 input on a device with cl_khr_fp64; see runtime.real_type). */
+#ifdef REAL_IS_DOUBLE
+#pragma OPENCL EXTENSION cl_khr_fp64 : enable
+typedef double real;
+typedef double2 real2;
+typedef double3 real3;
+typedef double4 real4;
+#define REAL_PI M_PI
+#else
+typedef float real;
+typedef float2 real2;
+typedef float3 real3;
+typedef float4 real4;
+#define REAL_PI M_PI_F
+#endif
+
 #endif

@@ -35,23 +35,7 @@
 #ifndef NORMALTOOLS_FRAMES_CL
 #define NORMALTOOLS_FRAMES_CL
 
-#ifndef NORMALTOOLS_REAL_TYPES /* the same block opens torus.cl and frames.cl: either may come first */
-#define NORMALTOOLS_REAL_TYPES
-#ifdef REAL_IS_DOUBLE
-#pragma OPENCL EXTENSION cl_khr_fp64 : enable
-typedef double real;
-typedef double2 real2;
-typedef double3 real3;
-typedef double4 real4;
-#define REAL_PI M_PI
-#else
-typedef float real;
-typedef float2 real2;
-typedef float3 real3;
-typedef float4 real4;
-#define REAL_PI M_PI_F
-#endif
-#endif
+#include "common.h" /* real, real2, real3, real4, REAL_PI */
 
 #define DETERMINANT_TOLERANCE ((real)9.5367431640625e-07) /* 2^-20 */
 #define PARALLEL_TOLERANCE ((real)1e-3)

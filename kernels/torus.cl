@@ -13,30 +13,14 @@
  * and P_t by their lengths: the same vectors without a division that M + N cos 2πt = 0 (horn torus)
  * would turn into NaN — the host rejects M <= N before it gets here.
  *
- * REAL is float, or double when built with -DREAL_IS_DOUBLE. Arrays of 3-vectors are packed
+ * `real` (common.h) is float, or double when built with -DREAL_IS_DOUBLE. Arrays of 3-vectors are packed
  * (x0 y0 z0 x1 ...), read and written with vload3/vstore3. Built with -DTORUS_HELPERS_ONLY the
  * file provides only the inline helpers (displacement.cl includes it that way).
  */
 #ifndef NORMALTOOLS_TORUS_CL
 #define NORMALTOOLS_TORUS_CL
 
-#ifndef NORMALTOOLS_REAL_TYPES /* the same block opens torus.cl and frames.cl: either may come first */
-#define NORMALTOOLS_REAL_TYPES
-#ifdef REAL_IS_DOUBLE
-#pragma OPENCL EXTENSION cl_khr_fp64 : enable
-typedef double real;
-typedef double2 real2;
-typedef double3 real3;
-typedef double4 real4;
-#define REAL_PI M_PI
-#else
-typedef float real;
-typedef float2 real2;
-typedef float3 real3;
-typedef float4 real4;
-#define REAL_PI M_PI_F
-#endif
-#endif
+#include "common.h" /* real, real2, real3, real4, REAL_PI */
 
 typedef struct {
     real3 position, partial_s, partial_t, normal, tangent, bitangent;

@@ -18,14 +18,14 @@ import numpy as np
 
 from . import runtime
 from .errors import InvalidDataError, UsageError
-from .frames import opencl_real, vertex_normals
+from .frames import vertex_normals
+from .height import unit_heights
 from .reference import displacement as reference
 from .torus import TorusMesh
 
 log = logging.getLogger("normaltools")
 
 #: Integer height dtypes and the value that maps to 1.0 (DESIGN: uint8 / 255, uint16 / 65535).
-INTEGER_HEIGHT_RANGE = {np.dtype(np.uint8): 255.0, np.dtype(np.uint16): 65535.0}
 
 #: Bits of ``DisplacedTorus.flags``.
 FOLDED = 1
@@ -73,12 +73,9 @@ def height_values(height) -> np.ndarray:
             f"height must be an (H, W) map, not shape {height.shape}; for a colour image pick a "
             "channel first (normaltools.height_from_image)"
         )
-    if height.dtype in INTEGER_HEIGHT_RANGE:
-        height = (height / INTEGER_HEIGHT_RANGE[height.dtype]).astype(np.float32)
-    elif np.issubdtype(height.dtype, np.floating):
-        height = height.astype(np.float64 if height.dtype == np.float64 else np.float32)
-    else:
+    if not (height.dtype.kind == "f" or height.dtype in (np.uint8, np.uint16)):
         raise UsageError(f"height must be uint8, uint16 or floating point, not {height.dtype}")
+    height = unit_heights(height, keep_float64=True)
     if not np.isfinite(height).all():
         raise InvalidDataError("height contains NaN or infinite values")
     return height
@@ -179,7 +176,7 @@ def displace_torus(mesh: TorusMesh, height, *, scale, prefilter=True, backend=No
 def _displace_opencl(queue, parameters, values, mesh, scale):
     import pyopencl.array as cl_array
 
-    defines, real = opencl_real(queue, parameters.dtype)
+    defines, real = runtime.real_type(queue, parameters.dtype)
     count = len(parameters)
     rows, columns = values.shape
     a, b = mesh.uv_scale

@@ -115,17 +115,6 @@ class TangentFrames(NamedTuple):
         return int(np.count_nonzero(self.status & int(flag)))
 
 
-def opencl_real(queue, dtype):
-    """``-D`` defines and NumPy dtype of a kernel's ``real`` (see the ``.cl`` file headers).
-
-    float64 computes in double where the device has ``cl_khr_fp64``; everything else, and float64
-    on a device without it, computes in float (the caller converts the results back).
-    """
-    if np.dtype(dtype) == np.float64 and "cl_khr_fp64" in queue.device.extensions:
-        return {"REAL_IS_DOUBLE": None}, np.dtype(np.float64)
-    return {}, np.dtype(np.float32)
-
-
 def _float_array(name, values, columns):
     array = np.asarray(values)
     if array.ndim != 2 or array.shape[1] != columns:
@@ -273,7 +262,7 @@ def _lengyel_opencl(queue, positions, normals, uv, indices, weld) -> TangentFram
     """Both passes; with ``weld``, only the representatives' rows are meaningful."""
     import pyopencl.array as cl_array
 
-    defines, real = opencl_real(queue, positions.dtype)
+    defines, real = runtime.real_type(queue, positions.dtype)
     vertex_count, triangle_count = len(positions), len(indices)
     offsets, triangles = vertex_triangle_adjacency(indices, vertex_count, weld=weld)
     tangent = cl_array.zeros(queue, max(1, 3 * triangle_count), real)
@@ -342,7 +331,7 @@ def fixed_up_tangents(normals, *, up=(0.0, 1.0, 0.0), method="gram-schmidt", bac
         return TangentFrames(*reference.fixed_up_tangents(normals, up=up_unit, method=method))
     import pyopencl.array as cl_array
 
-    defines, real = opencl_real(queue, dtype)
+    defines, real = runtime.real_type(queue, dtype)
     if method == "cross":
         defines["FIXED_UP_CROSS"] = None
     count = len(normals)
@@ -405,7 +394,7 @@ def vertex_normals(positions, indices, *, weld=None, backend=None, queue=None):
         return reference.vertex_normals(positions, indices, weld=weld)
     import pyopencl.array as cl_array
 
-    defines, real = opencl_real(queue, dtype)
+    defines, real = runtime.real_type(queue, dtype)
     triangle_count = len(indices)
     offsets, triangles = vertex_triangle_adjacency(indices, vertex_count, weld=weld)
     face = cl_array.zeros(queue, max(1, 3 * triangle_count), real)

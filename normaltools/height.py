@@ -103,7 +103,7 @@ def height_from_image(image, *, channel: str = "luminance") -> np.ndarray:
     if channel in ("r", "g", "b") or len(color) == 1:
         index = color[min("rgb".index(channel), len(color) - 1)] if channel in "rgb" else color[0]
         return image[:, :, index]
-    rgb = _to_unit_float(image[:, :, color])
+    rgb = unit_heights(image[:, :, color])
     if channel == "luminance":
         return rgb @ _LUMINANCE
     if channel == "average":
@@ -240,7 +240,7 @@ def _height_values(height, replace_nonfinite):
     if height.dtype.name in ("uint8", "uint16"):
         return np.ascontiguousarray(height), _KERNEL_HEIGHT_TYPES[height.dtype.name][1]
     if kind in "ui":
-        return _to_unit_float(height), 1.0
+        return unit_heights(height), 1.0
     if kind != "f":
         raise InvalidDataError(f"heights must be real numbers, not {height.dtype}")
     values = np.ascontiguousarray(height, dtype=np.float32)
@@ -269,14 +269,23 @@ def _height_values(height, replace_nonfinite):
     return values, 1.0
 
 
-def _to_unit_float(array):
-    """Integers to float32 in [0, 1] (unsigned from 0, signed from their minimum); floats as float32."""
+def unit_heights(array, *, keep_float64: bool = False) -> np.ndarray:
+    """The dtype policy for heights, written once: integers map to [0, 1] as float32 (unsigned
+    from 0 to their maximum, uint8 / 255 and uint16 / 65535; signed from their minimum to their
+    maximum); floats are used as they are, in float32 (float64 too with ``keep_float64``).
+    """
     array = np.asarray(array)
+    if array.dtype.kind == "b":
+        return array.astype(np.float32)
     if array.dtype.kind == "u":
         return array.astype(np.float32) / np.float32(np.iinfo(array.dtype).max)
     if array.dtype.kind == "i":
         info = np.iinfo(array.dtype)
         return ((array.astype(np.float64) - info.min) / (info.max - info.min)).astype(np.float32)
+    if array.dtype.kind != "f":
+        raise InvalidDataError(f"heights must be real numbers, not {array.dtype}")
+    if keep_float64 and array.dtype == np.float64:
+        return array
     return array.astype(np.float32)
 
 

@@ -147,6 +147,19 @@ def clear_program_cache() -> None:
     _kernels.clear()
 
 
+def real_type(queue, dtype):
+    """``-D`` defines and NumPy dtype of a kernel's ``real`` (common.h).
+
+    float64 computes in double where the device has ``cl_khr_fp64``; everything else, and float64
+    on a device without it, computes in float (the caller converts the results back).
+    """
+    import numpy as np
+
+    if np.dtype(dtype) == np.float64 and "cl_khr_fp64" in queue.device.extensions:
+        return {"REAL_IS_DOUBLE": None}, np.dtype(np.float64)
+    return {}, np.dtype(np.float32)
+
+
 def device_info(queue=None) -> dict:
     """Platform, device and its compute units, for ``normaltools info`` and benchmark reports."""
     queue = queue if queue is not None else default_queue()

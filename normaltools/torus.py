@@ -18,7 +18,7 @@ import numpy as np
 
 from . import runtime
 from .errors import InvalidDataError, UsageError
-from .frames import Mesh, opencl_real
+from .frames import Mesh
 from .reference import torus as reference
 
 #: The most vertices ``tessellate_torus`` builds (≈ 4.8 GB of float32 attributes).
@@ -100,7 +100,7 @@ def _torus_surface_opencl(queue, s, t, major, minor) -> TorusSurface:
     import pyopencl.array as cl_array
 
     shape = s.shape
-    defines, real = opencl_real(queue, s.dtype)
+    defines, real = runtime.real_type(queue, s.dtype)
     count = s.size
     outputs = [np.empty(shape + (3,), s.dtype) for _ in TorusSurface._fields]
     if count == 0:

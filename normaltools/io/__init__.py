@@ -12,12 +12,16 @@ from .images import (
     read_image,
     write_image,
 )
+from .mesh import MESH_FORMATS, read_mesh, write_mesh
 
 __all__ = [
+    "MESH_FORMATS",
     "READABLE_EXTENSIONS",
     "WRITABLE_DTYPES",
     "atomic_output",
     "check_output_path",
     "read_image",
+    "read_mesh",
     "write_image",
+    "write_mesh",
 ]
