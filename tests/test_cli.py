@@ -159,5 +159,7 @@ def test_installed_script_and_module(height_png, tmp_path):
     assert_equal(read_image(out), height_to_normal_map(read_image(height_png)))
     bad = subprocess.run([script, "height2normal", str(tmp_path / "missing.png")], capture_output=True, text=True)
     assert bad.returncode == 1 and "file not found" in bad.stderr and "Traceback" not in bad.stderr
-    helped = subprocess.run([sys.executable, "-m", "normaltools", "--help"], capture_output=True, text=True)
+    # from a folder outside the checkout, so that ``-m`` finds the installed package
+    helped = subprocess.run([sys.executable, "-m", "normaltools", "--help"], capture_output=True, text=True,
+                            cwd=tmp_path)
     assert helped.returncode == 0 and "height2normal" in helped.stdout
