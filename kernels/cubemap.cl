@@ -145,8 +145,9 @@ inline void store_texel(__global texel_t *cube, size_t texel, float3 unit)
             texel, cube);
 #elif ENCODING == ENCODING_CG
     /* The Cg Tutorial's original: unsigned char = 128 + 127 v, truncated toward zero (C's
-     * float-to-integer conversion). 0 stores 128 (decodes to +1/255), +1 stores 255, -1 stores 1
-     * (decodes to -253/255): vectors come back 1/255 short on average with a one-step spread. */
+     * float-to-integer conversion). 0 stores 128, +1 stores 255, -1 stores 1 (decodes to
+     * -253/255). Decoded as unorm8 it is (254/255) v plus +-1/255 of rounding noise: vectors
+     * come back 0.4% short, not tilted. */
     vstore3(convert_uchar3_sat(128.0f + 127.0f * unit), texel, cube);
 #elif ENCODING == ENCODING_SNORM8
     vstore3(convert_char3_sat_rte(unit * 127.0f), texel, cube);

@@ -29,7 +29,7 @@ FACE_NAMES = ("posx", "negx", "posy", "negy", "posz", "negz")
 #: Texel encodings: name -> what a texel stores.
 ENCODINGS = {
     "unorm8": "uint8, round(255 (n/2 + 1/2)): round to nearest, the default",
-    "cg": "uint8, 128 + 127 n truncated: the Cg Tutorial's original (biased, see the docs)",
+    "cg": "uint8, 128 + 127 n truncated: the Cg Tutorial's original (vectors 0.4% short)",
     "snorm8": "int8, round(127 n): signed, not range compressed",
     "unorm16": "uint16, round(65535 (n/2 + 1/2))",
     "half": "float16, n/2 + 1/2",
@@ -206,9 +206,10 @@ def normalization_cubemap(size, *, encoding="unorm8", backend=None, queue=None) 
     Texel (column i, row j) has ``sc = 2(i + 0.5)/N - 1``, ``tc = 2(j + 0.5)/N - 1`` and the
     direction ``+X (1, -tc, -sc)``, ``-X (-1, -tc, sc)``, ``+Y (sc, 1, tc)``, ``-Y (sc, -1, -tc)``,
     ``+Z (sc, -tc, 1)``, ``-Z (-sc, -tc, -1)``. Integer encodings round to nearest except ``cg``,
-    which reproduces the Cg Tutorial's ``128 + 127 v`` truncated: zero stores 128 (decoding to
-    +1/255), -1 stores 1 (decoding to -253/255), so decoded vectors are 1/255 short on average
-    and the worst error is a full step rather than half of one.
+    which reproduces the Cg Tutorial's ``128 + 127 v`` truncated. Decoded as unorm8 that is
+    ``(254/255) v`` plus the same +-1/255 rounding noise as unorm8: zero stores 128, -1 stores 1
+    (decoding to -253/255). The bias is radial — vectors come back 0.4% short (N.L 0.4% dark)
+    but are not tilted, so its angular error equals unorm8's.
     """
     size = check_face_size(size)
     encoding = _check_encoding(encoding)

@@ -20,7 +20,7 @@ LOOKUP_IDS = ["nearest", "bilinear-clamped", "bilinear-seamless"]
 #: Largest per-component error of a stored texel, in units of the decoded vector.
 COMPONENT_ERROR = {
     "unorm8": 1 / 255,  # half a step of 2/255
-    "cg": 2 / 255,  # truncation: up to a full step
+    "cg": 2 / 255,  # (254/255) v plus rounding noise: up to a full step from v at the ends
     "snorm8": 0.5 / 127,
     "unorm16": 1 / 65535,
     "half": 2.0**-11,  # half an ulp of float16 just below 1 (2^-11 / 2), times 2 for expansion
