@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -14,6 +15,8 @@ from normaltools.reference import cubemap as reference
 from normaltools.vectors import angle_degrees
 
 ENCODINGS = tuple(cubemap.ENCODINGS)
+#: Backends for tests that run both through the public functions (OpenCL unless switched off).
+BACKENDS = ["numpy"] + ([] if os.environ.get("NORMALTOOLS_TEST_NO_OPENCL") == "1" else ["opencl"])
 LOOKUP_MODES = [("nearest", True), ("bilinear", False), ("bilinear", True)]
 LOOKUP_IDS = ["nearest", "bilinear-clamped", "bilinear-seamless"]
 
@@ -82,7 +85,7 @@ def test_build_kernel_matches_reference(queue, encoding, size):
         assert_equal(actual, expected)
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_backends_agree_through_the_public_function(backend):
     cube = cubemap.normalization_cubemap(32, backend=backend)
     assert cube.dtype == np.uint8
@@ -130,7 +133,7 @@ def unorm8(component):
     return int(np.rint((component / 2 + 0.5) * 255))
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_hand_computed_corner_texels(backend):
     # N = 2: the top-left texel of +Z has sc = tc = -1/2, direction (-1/2, 1/2, 1).
     cube = cubemap.normalization_cubemap(2, backend=backend)
@@ -146,7 +149,7 @@ def test_hand_computed_corner_texels(backend):
     assert_close(cube[3, 3, 3], np.array([0.75, -1, -0.75]) / length * 0.5 + 0.5, atol=1e-7)
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_cg_encoding_truncates_128_plus_127v(backend):
     # N = 3: each face's centre texel is its axis exactly.
     cg = cubemap.normalization_cubemap(3, encoding="cg", backend=backend)
@@ -229,7 +232,7 @@ def test_ties_follow_the_rule_x_then_y_then_z(queue):
     assert_close((looked_up[:, 0] + 1) / 2 * 8, expected.astype(np.float32), atol=1e-5)
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize(("filter", "seamless"), LOOKUP_MODES, ids=LOOKUP_IDS)
 def test_directions_without_direction_give_zero(backend, filter, seamless):
     cube = reference.normalization_cubemap(5)
@@ -242,7 +245,7 @@ def test_directions_without_direction_give_zero(backend, filter, seamless):
     assert_equal(result, np.zeros_like(nothing))
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("filter", ["nearest", "bilinear"])
 def test_axes_land_on_face_centres(backend, filter):
     # Odd N: the axis goes through the centre texel, which stores the axis exactly.
@@ -253,7 +256,7 @@ def test_axes_land_on_face_centres(backend, filter):
     assert_equal(tc, np.zeros(6, np.float32))
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("size", [32, 64, 256])
 def test_the_notes_example(backend, size):
     # (3, 1.5, 0.9) -> rgb (0.93, 0.72, 0.63) -> bias -0.5, scale 2 -> (0.86, 0.43, 0.26)
@@ -267,7 +270,7 @@ def test_the_notes_example(backend, size):
 
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_seamless_bilinear_is_continuous_across_every_edge_and_corner(backend, rng):
     size, step = 8, np.float32(1e-4)
     cube = reference.normalization_cubemap(size, "float")
@@ -302,12 +305,12 @@ def test_seamless_bilinear_is_continuous_across_every_edge_and_corner(backend, r
 
 
 @pytest.fixture(scope="module")
-def small_float_errors():
+def small_float_errors(queue):
     """Errors at N = 16 with float storage through the OpenCL path (NumPy cross-checked below)."""
     size = 16
     cube = reference.normalization_cubemap(size, "float")
     return size, {
-        mode: cubemap.cubemap_error(cube, filter=mode[0], seamless=mode[1], samples=100_000, backend="opencl")
+        mode: cubemap.cubemap_error(cube, filter=mode[0], seamless=mode[1], samples=100_000, queue=queue)
         for mode in LOOKUP_MODES
     }
 
@@ -327,14 +330,14 @@ def test_clamped_bilinear_error_is_half_a_texel_at_the_edge(small_float_errors):
     assert errors[("bilinear", False)].max == pytest.approx(closed_form, rel=0.02)
 
 
-def test_seamless_bilinear_error_inside_a_face_and_at_the_corners(small_float_errors, rng):
+def test_seamless_bilinear_error_inside_a_face_and_at_the_corners(small_float_errors, queue, rng):
     size, errors = small_float_errors
     # Inside a face (away from the edge band) bilinear interpolation is second order: ~ 19°/N^2.
     cube = reference.normalization_cubemap(size, "float")
     directions = random_directions(rng, 200_000)
     _, sc, tc, _ = reference.select_face(directions)
     interior = (np.abs(sc) < 1 - 2 / size) & (np.abs(tc) < 1 - 2 / size)
-    angles = angle_degrees(cubemap.cubemap_lookup(cube, directions[interior], backend="opencl"), directions[interior])
+    angles = angle_degrees(cubemap.cubemap_lookup(cube, directions[interior], queue=queue), directions[interior])
     assert angles.max() * size**2 == pytest.approx(19, rel=0.1)
     # Near a cube corner the neighbour's texel is not where the extrapolated grid puts it; at
     # the edge it has half the weight, so the error there is half that displacement (first order).
@@ -345,10 +348,10 @@ def test_seamless_bilinear_error_inside_a_face_and_at_the_corners(small_float_er
     assert errors[("bilinear", True)].max < errors[("bilinear", False)].max < errors[("nearest", True)].max
 
 
-def test_error_measurement_agrees_between_backends():
+def test_error_measurement_agrees_between_backends(queue):
     cube = reference.normalization_cubemap(8, "unorm8")
     a = cubemap.cubemap_error(cube, filter="nearest", samples=20_000, backend="numpy")
-    b = cubemap.cubemap_error(cube, filter="nearest", samples=20_000, backend="opencl")
+    b = cubemap.cubemap_error(cube, filter="nearest", samples=20_000, queue=queue)
     assert a == pytest.approx(b, rel=1e-6)
     assert a.lattice_points == 6 * 17**2
 
