@@ -81,6 +81,7 @@ def kernel_contenders(heights, queue, strength):
                           hostbuf=border_index(np.minimum(np.arange(-1, width + vw + 1), width), width, "wrap").astype(np.int32))
     global_size = (-(-width // vw), -(-rows // per_item))
     local_size = height_module._local_size(global_size)
+    flag = cl.Buffer(context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=np.zeros(1, np.int32))
 
     def run_copy():
         copy(queue, (vectors,), None, source, target, np.int32(vectors))
@@ -88,7 +89,7 @@ def kernel_contenders(heights, queue, strength):
 
     def run_kernel():
         kernel(queue, global_size, local_size, source, row_table, col_table, np.int32(width),
-               np.int32(rows), np.float32(-strength), np.float32(strength), target)
+               np.int32(rows), np.float32(-strength), np.float32(strength), target, flag)
         queue.finish()
 
     return run_copy, run_kernel

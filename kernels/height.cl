@@ -209,8 +209,10 @@ inline floatV derivative(floatV h0, floatV h1, floatV h2, floatV h_second_last, 
 /* One strip: `interior` is a constant at both call sites, so each gets its own loop. */
 inline void strip(__global const HEIGHT_T *height, __global const int *row_table,
                   __global const int *col_table, int width, int x0, int r_begin, int r_end,
-                  float scale_x, float scale_y, __global void *output, bool interior)
+                  float scale_x, float scale_y, __global void *output, __global int *nonfinite,
+                  bool interior)
 {
+    intV bad = 0;
     /* win[j][k]: row (r − R + j) of the strip shifted by (k − R) columns. Each step drops the
      * top row and loads one new row. */
     floatV win[TAPS][TAPS];
@@ -238,9 +240,13 @@ inline void strip(__global const HEIGHT_T *height, __global const int *row_table
         }
         const floatV nx = scale_x * d_col;
         const floatV ny = scale_y * d_row;
-        const floatV inv_length = rsqrt(nx * nx + ny * ny + 1.0f);
+        const floatV slope2 = nx * nx + ny * ny;
+        bad |= !isless(slope2, 1e36f);  /* NaN, or beyond the host's MAX_SLOPE = 1e18 */
+        const floatV inv_length = rsqrt(slope2 + 1.0f);
         store_pixels(output, (size_t)r * width + x0, lanes, nx * inv_length, ny * inv_length, inv_length);
     }
+    if (any(bad))
+        atomic_or(nonfinite, 1);
 }
 
 __kernel void height_to_normal(
@@ -251,7 +257,8 @@ __kernel void height_to_normal(
     const int band_rows,
     const float sx,
     const float sy,
-    __global void *output)             /* rows of `width` pixels for this band */
+    __global void *output,             /* rows of `width` pixels for this band */
+    __global int *nonfinite)           /* set to 1 where any slope is NaN or infinite */
 {
     const int x0 = get_global_id(0) * VECTOR_WIDTH;
     const int r_begin = get_global_id(1) * ROWS_PER_ITEM;
@@ -259,7 +266,7 @@ __kernel void height_to_normal(
     const float scale_x = sx * (1.0f / NORM);
     const float scale_y = sy * (1.0f / NORM);
     if (x0 >= R && x0 + VECTOR_WIDTH + R <= width)
-        strip(height, row_table, col_table, width, x0, r_begin, r_end, scale_x, scale_y, output, true);
+        strip(height, row_table, col_table, width, x0, r_begin, r_end, scale_x, scale_y, output, nonfinite, true);
     else
-        strip(height, row_table, col_table, width, x0, r_begin, r_end, scale_x, scale_y, output, false);
+        strip(height, row_table, col_table, width, x0, r_begin, r_end, scale_x, scale_y, output, nonfinite, false);
 }

@@ -52,8 +52,9 @@ DEFAULT_STRENGTH = 8.0
 #: processed in bands of rows with their halo, so no buffer exceeds the device's limits.
 MAX_BAND_BYTES = 512 * 2**20
 
-#: Beyond this, differences of heights times a strength can overflow float32.
-_LARGEST_HEIGHT = 1e30
+#: Largest slope (strength × height step per texel) either backend accepts: its square must fit
+#: float32 with room to spare, or the kernel's normalization would lose the normal.
+MAX_SLOPE = 1e18
 
 _LUMINANCE = np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)
 
@@ -202,11 +203,15 @@ def _bake(height, *, bits, channels, strength, filter, border, y, invert_height,
         raise UsageError(f"strength must be a number, not {strength!r}") from None
     if not math.isfinite(strength):
         raise UsageError(f"strength must be finite, not {strength}")
-    values, scale = _height_values(height_from_image(height, channel=channel), replace_nonfinite)
+    values, scale = _kernel_values(height_from_image(height, channel=channel))
+    if replace_nonfinite is not None:
+        _replacement(replace_nonfinite)  # a bad replacement is a usage error even on good data
     s = -strength * scale if invert_height else strength * scale
     sx, sy = -s, (s if y == "opengl" else -s)
 
     kind, queue = runtime.resolve_backend(backend, queue)
+    if kind == "numpy" or filter == "spectral" or replace_nonfinite is not None:
+        values = _checked_values(values, replace_nonfinite)
     if kind == "numpy" or filter == "spectral":
         if kind == "opencl":
             log.info("the spectral filter runs in NumPy (FFT)")
@@ -215,6 +220,8 @@ def _bake(height, *, bits, channels, strength, filter, border, y, invert_height,
         normals = reference.height_to_normal(values.astype(np.float64) * scale, strength=strength,
                                              filter=filter, border=border, y=y,
                                              invert_height=invert_height)
+        if float(normals[..., 2].min()) < 1 / MAX_SLOPE:  # n.z = 1/sqrt(1 + slope²)
+            raise _steep(strength)
         if bits == "float":
             return normals
         from .reference import codec as reference_codec
@@ -223,27 +230,37 @@ def _bake(height, *, bits, channels, strength, filter, border, y, invert_height,
         if channels == 4:
             encoded = np.concatenate([encoded, np.full(encoded.shape[:2] + (1,), np.iinfo(encoded.dtype).max, encoded.dtype)], axis=2)
         return encoded
-    return _opencl_height_to_normal(queue, values, filter=filter, border=border, sx=sx, sy=sy,
-                                    bits=bits, channels=channels)
+    result, finite = _opencl_height_to_normal(queue, values, filter=filter, border=border, sx=sx, sy=sy,
+                                              bits=bits, channels=channels)
+    if not finite:  # a slope was NaN or beyond MAX_SLOPE: count the non-finite heights, or say so
+        _checked_values(values, None)
+        raise _steep(strength)
+    return result
 
 
-def _height_values(height, replace_nonfinite):
+def _steep(strength):
+    return InvalidDataError(f"slopes exceed {MAX_SLOPE:g} (strength {strength:g} × the height step per "
+                            "texel); rescale the heights or lower the strength")
+
+
+def _kernel_values(height):
     """(values the kernel can read, scale to [0, 1]): uint8/uint16 stay, the rest become float32."""
     height = np.asarray(height)
     if height.ndim != 2:
         raise InvalidDataError(f"a height field is two-dimensional; got shape {height.shape}")
     if height.size == 0:
         raise InvalidDataError(f"the height field is empty ({height.shape[1]}x{height.shape[0]} pixels)")
-    kind = height.dtype.kind
-    if kind == "b":
+    if height.dtype.kind == "b":
         height = height.astype(np.uint8)
     if height.dtype.name in ("uint8", "uint16"):
         return np.ascontiguousarray(height), _KERNEL_HEIGHT_TYPES[height.dtype.name][1]
-    if kind in "ui":
-        return unit_heights(height), 1.0
-    if kind != "f":
-        raise InvalidDataError(f"heights must be real numbers, not {height.dtype}")
-    values = np.ascontiguousarray(height, dtype=np.float32)
+    return np.ascontiguousarray(unit_heights(height)), 1.0
+
+
+def _checked_values(values, replace_nonfinite):
+    """``values`` with non-finite heights counted (an error) or replaced, and huge ones refused."""
+    if values.dtype.kind != "f":
+        return values
     # min and max see every NaN and infinity (NaN propagates), in two fast passes; only a bad
     # field pays for counting.
     low, high = float(values.min()), float(values.max())
@@ -254,19 +271,20 @@ def _height_values(height, replace_nonfinite):
             raise InvalidDataError(
                 f"{bad} of {values.size} heights are NaN or infinite; fix the input or ask to "
                 "replace them (replace_nonfinite=value, --replace-nonfinite VALUE)")
-        try:
-            replacement = np.float32(replace_nonfinite)
-        except (TypeError, ValueError):
-            raise UsageError(f"replace_nonfinite must be a number, not {replace_nonfinite!r}") from None
-        if not np.isfinite(replacement):
-            raise UsageError(f"replace_nonfinite must be finite, not {replace_nonfinite}")
-        values = np.where(finite, values, replacement)
-        log.warning("replaced %d non-finite heights by %s", bad, replacement)
+        values = np.where(finite, values, _replacement(replace_nonfinite))
+        log.warning("replaced %d non-finite heights by %s", bad, replace_nonfinite)
         low, high = float(values.min()), float(values.max())
-    if max(abs(low), abs(high)) > _LARGEST_HEIGHT:
-        raise InvalidDataError(f"heights up to {max(abs(low), abs(high)):.3g} overflow float32 "
-                               "slopes; rescale the field (and raise strength instead)")
-    return values, 1.0
+    return values
+
+
+def _replacement(replace_nonfinite):
+    try:
+        replacement = np.float32(replace_nonfinite)
+    except (TypeError, ValueError):
+        raise UsageError(f"replace_nonfinite must be a number, not {replace_nonfinite!r}") from None
+    if not np.isfinite(replacement):
+        raise UsageError(f"replace_nonfinite must be finite, not {replace_nonfinite}")
+    return replacement
 
 
 def unit_heights(array, *, keep_float64: bool = False) -> np.ndarray:
@@ -295,7 +313,10 @@ def _local_size(global_size):
 
 
 def _opencl_height_to_normal(queue, values, *, filter, border, sx, sy, bits, channels):
-    """Dispatch: tables, bands, buffers and the launch of ``kernels/height.cl``."""
+    """Dispatch: tables, bands, buffers and the launch of ``kernels/height.cl``.
+
+    Returns the output and whether every slope was finite.
+    """
     import pyopencl as cl
 
     rows, width = values.shape
@@ -314,6 +335,10 @@ def _opencl_height_to_normal(queue, values, *, filter, border, sx, sy, bits, cha
     col_table = border_index(np.minimum(positions, width - 1 + radius), width, border).astype(np.int32)
     mf = cl.mem_flags
     col_buffer = cl.Buffer(queue.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=col_table)
+    # The kernel raises this flag where a slope is not finite (NaN or infinite heights, or an
+    # overflowing strength), which saves a pass over the heights on the host.
+    flag = np.zeros(1, np.int32)
+    flag_buffer = cl.Buffer(queue.context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=flag)
 
     bytes_per_row = width * (values.itemsize + output.itemsize * out_channels)
     budget = min(MAX_BAND_BYTES, queue.device.max_mem_alloc_size // 2)
@@ -333,10 +358,10 @@ def _opencl_height_to_normal(queue, values, *, filter, border, sx, sy, bits, cha
         output_buffer = cl.Buffer(queue.context, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=target)
         global_size = (-(-width // _VECTOR_WIDTH), -(-(r1 - r0) // _ROWS_PER_ITEM))
         kernel(queue, global_size, _local_size(global_size), source_buffer, row_buffer, col_buffer, np.int32(width),
-               np.int32(r1 - r0), np.float32(sx), np.float32(sy), output_buffer)
+               np.int32(r1 - r0), np.float32(sx), np.float32(sy), output_buffer, flag_buffer)
         # Mapping makes the device's writes visible in the host array (a no-op on PoCL's CPU).
         mapped, _ = cl.enqueue_map_buffer(queue, output_buffer, cl.map_flags.READ, 0, target.shape,
                                           target.dtype)
         mapped.base.release(queue)
-    queue.finish()
-    return output
+    cl.enqueue_copy(queue, flag, flag_buffer)
+    return output, not flag[0]

@@ -302,12 +302,24 @@ def test_bad_options_are_usage_errors(kwargs, message):
     (np.zeros((5, 0), np.uint8), "empty"),
     (np.zeros((2, 3, 4, 5)), "shape"),
     (np.zeros(7), "shape"),
-    (np.full((3, 3), 1e35, np.float32), "overflow"),
     (np.array([["a", "b"]]), "real numbers"),
 ])
 def test_unusable_height_fields(heights, message):
     with pytest.raises(InvalidDataError, match=message):
         height_to_normal(heights)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_slopes_beyond_float_range_are_refused_alike(queue, backend):
+    kwargs = dict(queue=queue) if backend == "opencl" else dict(backend="numpy")
+    columns = np.arange(8, dtype=np.float32)[np.newaxis, :].repeat(5, axis=0)
+    huge_but_flat = np.full((5, 8), 3e37, np.float32)
+    assert_equal(height_to_normal(huge_but_flat, **kwargs), np.broadcast_to(np.float32([0, 0, 1]), (5, 8, 3)).copy())
+    height_to_normal(columns * 1e17, strength=1.0, border="clamp", **kwargs)  # slope 1e17: fine
+    with pytest.raises(InvalidDataError, match="slopes exceed 1e\\+18"):
+        height_to_normal(columns * 1e19, strength=1.0, border="clamp", **kwargs)
+    with pytest.raises(InvalidDataError, match="slopes exceed"):
+        height_to_normal(columns, strength=1e20, border="clamp", **kwargs)
 
 
 def test_spectral_on_opencl_says_it_runs_in_numpy(queue, caplog):
