@@ -30,6 +30,10 @@ def add_parser(subparsers):
         help="largest lookup error in degrees: picks the smallest face size and storage that meet it",
     )
     parser.add_argument(
+        "--max-size", type=int, default=None, metavar="N",
+        help="with --max-error: the largest face size to consider (default 2048)",
+    )
+    parser.add_argument(
         "--encoding", choices=ENCODING_NAMES,
         help="texel storage (default unorm8 with --size; with --max-error the smallest storage "
         "that meets the target among those the layout can hold)",
@@ -76,9 +80,10 @@ def run(args) -> int:
         if not candidates:
             raise_usage(f"{args.output}: the {layout} layout stores none of {', '.join(cubemap.CHOICE_ENCODINGS)}; "
                         "name an --encoding")
+        limits = {} if args.max_size is None else {"max_size": cubemap.check_face_size(args.max_size)}
         choice = cubemap.choose_cubemap(
             args.max_error, filter=args.filter, seamless=args.seamless, encodings=candidates,
-            backend=args.backend,
+            backend=args.backend, **limits,
         )
         size, encoding, error = choice.size, choice.encoding, choice.error
         cubemap_files.check_cubemap_output(

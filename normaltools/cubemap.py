@@ -440,8 +440,8 @@ def choose_cubemap(
         advice = {
             "nearest": "bilinear filtering",
             "clamped bilinear": "seamless filtering (the clamped edge band sets the error)",
-            "seamless bilinear": "a larger maximum size (the cells at the cube corners set the error, "
-            "about 13.4°/N)",
+            "seamless bilinear": "a larger maximum size (max_size=, --max-size; the cells at the cube "
+            "corners set the error, about 13.4°/N)",
         }[_describe_filter(filter, seamless)]
         raise UsageError(
             f"no face size up to {max_size} reaches a maximum error of {target:g}° with "

@@ -317,6 +317,8 @@ def test_cli_max_error_picks_and_reports(tmp_path, capsys):
         (["--max-error", "0.1", "--encoding", "unorm8"], "storage floor of unorm8"),
         (["--max-error", "-1"], "positive"),
         (["--encoding", "half", "--layout", "dds"], "RGBA8"),
+        (["--max-error", "0.01", "--max-size", "64"], "--max-size"),
+        (["--max-error", "1", "--max-size", "0"], "at least 1 texel"),
     ],
 )
 def test_cli_usage_errors(tmp_path, capsys, arguments, message):

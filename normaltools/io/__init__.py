@@ -12,6 +12,7 @@ from .images import (
     read_image,
     write_image,
 )
+from .cubemap import read_ktx_cubemap, write_cubemap
 from .mesh import MESH_FORMATS, read_mesh, write_mesh
 
 __all__ = [
@@ -21,7 +22,9 @@ __all__ = [
     "atomic_output",
     "check_output_path",
     "read_image",
+    "read_ktx_cubemap",
     "read_mesh",
+    "write_cubemap",
     "write_image",
     "write_mesh",
 ]
