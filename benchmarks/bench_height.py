@@ -70,15 +70,16 @@ def kernel_contenders(heights, queue, strength):
     source = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=heights)
     target = cl.Buffer(context, mf.WRITE_ONLY, rows * width * 4)
     copy = runtime.get_kernel(context, "copy", "copy_words")
-    vectors = rows * width // 16
+    vectors = rows * width // 16  # copy.cl moves whole 16-lane vectors: 4096² is a multiple
     vw, per_item = height_module._VECTOR_WIDTH, height_module._ROWS_PER_ITEM
     options = {"FILTER_SOBEL3": None, "HEIGHT_T": "float", "OUTPUT_UNORM8": None, "CHANNELS": 4,
-               "VECTOR_WIDTH": vw, "ROWS_PER_ITEM": per_item}
+               "VECTOR_WIDTH": vw, "ROWS_PER_ITEM": per_item,
+               "MAX_SLOPE_SQUARED": f"{height_module.MAX_SLOPE ** 2:.9g}f"}
     kernel = runtime.get_kernel(context, "height", "height_to_normal", runtime.build_options(options))
     row_table = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR,
                           hostbuf=border_index(np.arange(-1, rows + 1), rows, "wrap").astype(np.int32))
     col_table = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR,
-                          hostbuf=border_index(np.minimum(np.arange(-1, width + vw + 1), width), width, "wrap").astype(np.int32))
+                          hostbuf=height_module.column_table(width, 1, "wrap"))
     global_size = (-(-width // vw), -(-rows // per_item))
     local_size = height_module._local_size(global_size)
     flag = cl.Buffer(context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=np.zeros(1, np.int32))
@@ -140,8 +141,10 @@ def native_c_contender(heights, strength):
     built = subprocess.run([compiler, "-O3", "-march=native", "-ffast-math", "-fopenmp", "-shared", "-fPIC",
                             str(folder / "bake.c"), "-o", str(library), "-lm"], capture_output=True)
     if built.returncode != 0:
+        shutil.rmtree(folder, ignore_errors=True)
         return None
     bake = ctypes.CDLL(str(library)).bake
+    shutil.rmtree(folder, ignore_errors=True)  # the library stays loaded
     out = np.empty(heights.shape, np.uint32)
     pointer = ctypes.c_void_p
     rows, cols = heights.shape

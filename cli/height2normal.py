@@ -13,11 +13,9 @@ import sys
 import time
 from pathlib import Path
 
+from normaltools.choices import BACKENDS, BITS, BORDERS, CHANNELS, ENCODINGS, FILTERS, Y_CONVENTIONS
+
 SUFFIX = "_normal"
-_FILTERS = ("forward", "central", "sobel3", "scharr", "prewitt", "sobel5", "spectral")
-_BORDERS = ("wrap", "clamp", "mirror", "reflect")
-_CHANNELS = ("luminance", "average", "max", "r", "g", "b", "a")
-_BITS = {"8": 8, "16": 16, "half": "half", "float": "float"}
 
 
 def add_parser(subparsers):
@@ -36,29 +34,40 @@ def add_parser(subparsers):
     parser.add_argument("--out-dir", metavar="DIR", help="write every output into DIR (batches)")
     parser.add_argument("--strength", type=float, default=None, metavar="S",
                         help="height of the full range [0, 1] in texels (default 8)")
-    parser.add_argument("--filter", choices=_FILTERS, default="sobel3", help="derivative filter (default sobel3)")
-    parser.add_argument("--border", choices=_BORDERS, default="wrap",
+    parser.add_argument("--filter", choices=tuple(FILTERS), default="sobel3", help="derivative filter (default sobel3)")
+    parser.add_argument("--border", choices=tuple(BORDERS), default="wrap",
                         help="what filters read past the edge (default wrap: tileable)")
-    parser.add_argument("--y", choices=("opengl", "directx"), default="opengl",
+    parser.add_argument("--y", choices=tuple(Y_CONVENTIONS), default="opengl",
                         help="green up (opengl, default) or down (directx)")
-    parser.add_argument("--bits", choices=tuple(_BITS), default="8", help="storage (default 8)")
-    parser.add_argument("--encoding", choices=("rgb", "xy", "oct"), default="rgb",
+    parser.add_argument("--bits", choices=tuple(BITS), default="8", help="storage (default 8)")
+    parser.add_argument("--encoding", choices=tuple(ENCODINGS), default="rgb",
                         help="rgb (default), xy (two channels, z rebuilt) or oct (octahedral); "
                         "two-channel encodings are written as R, G with B = 0")
-    parser.add_argument("--channel", choices=_CHANNELS, default="luminance",
+    parser.add_argument("--channel", choices=tuple(CHANNELS), default="luminance",
                         help="which channel of a colour image is the height (default luminance)")
     parser.add_argument("--invert-height", action="store_true", help="treat dark as high")
     parser.add_argument("--replace-nonfinite", type=float, default=None, metavar="VALUE",
                         help="replace NaN/infinite heights by VALUE instead of failing")
-    parser.add_argument("--backend", choices=("auto", "opencl", "numpy"), default=None,
+    parser.add_argument("--backend", choices=BACKENDS, default=None,
                         help="compute backend (default auto: OpenCL, else NumPy)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace an existing OUT named on the command line (default outputs, "
+                        "NAME_normal.*, are always replaced)")
     parser.add_argument("-q", "--quiet", action="store_true", help="print only errors")
     parser.set_defaults(run=run)
     return parser
 
 
 def run(args) -> int:
-    bits = _BITS[args.bits]
+    from normaltools.codec import check_encoding
+    from normaltools.height import check_options
+
+    bits = BITS[args.bits]
+    # Usage errors are found once, before the first file, not once per file of a batch.
+    check_encoding(args.encoding, bits)
+    check_options(filter=args.filter, border=args.border, y=args.y, channel=args.channel,
+                  replace_nonfinite=args.replace_nonfinite,
+                  **({} if args.strength is None else {"strength": args.strength}))
     jobs = _plan(args, bits)
     if len(jobs) > 1 or args.out_dir:
         return _run_batch(args, jobs, bits)
@@ -117,6 +126,9 @@ def _plan(args, bits):
             explicit_output = paths.pop()
             if explicit_output.suffix == "":
                 raise UsageError(f"{explicit_output}: give the output an extension (.png, .tif, .exr, ...)")
+            if explicit_output.is_file() and not args.overwrite and not _same(explicit_output, paths[0]):
+                raise UsageError(f"{explicit_output} exists; add --overwrite to replace it (to convert "
+                                 "both files, use --out-dir DIR)")
     out_dir = Path(args.out_dir) if args.out_dir else None
     if out_dir is not None and not out_dir.is_dir():
         raise UsageError(f"--out-dir {out_dir}: no such folder; create it first")
@@ -142,7 +154,20 @@ def _plan(args, bits):
     if len(set(targets)) != len(targets):
         raise UsageError("two inputs would write the same output name (same file name in different "
                          "folders?); convert them into different --out-dir folders")
+    sources = [source for source, _ in jobs]
+    for _, target in jobs:  # no output may replace any input of the run, not only its own
+        for source in sources:
+            if _same(target, source):
+                raise UsageError(f"{target}: the output would overwrite the input {source}; "
+                                 "choose another name or --out-dir")
     return jobs
+
+
+def _same(a: Path, b: Path) -> bool:
+    try:
+        return a.resolve() == b.resolve() or (a.exists() and b.exists() and a.samefile(b))
+    except OSError:
+        return False
 
 
 def _convert(source, target, args, bits):

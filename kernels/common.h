@@ -4,9 +4,10 @@
  * column and dimension 1 (y) the row. Normals are range-compressed as rgb = n*0.5 + 0.5.
  * Integer storage rounds to nearest with ties to even — the D3D/GL float-to-UNORM rule and
  * NumPy's rint — so the flat normal 0 -> 127.5 -> 128 and (0,0,1) encodes as (128, 128, 255).
- * RANGE_COMPRESS / RANGE_EXPAND are macros that apply to scalars and vectors alike; the
- * UNORM*_FROM_UNIT conversions take scalars (convert_*_sat_rte has no vector form in OpenCL C
- * 1.2 on PoCL), and fast vector paths round with the 2^23 trick instead (see height.cl).
+ * RANGE_COMPRESS / RANGE_EXPAND are macros that apply to scalars and vectors alike. The
+ * UNORM*_FROM_UNIT and UNIT_FROM_UNORM* macros are written for scalars (convert_uchar_sat_rte,
+ * convert_float); the vector hot paths round with the 2^23 trick instead, which PoCL runs faster
+ * than convert_*_sat_rte (see height.cl).
  */
 #ifndef NORMALTOOLS_COMMON_H
 #define NORMALTOOLS_COMMON_H

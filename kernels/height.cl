@@ -20,9 +20,10 @@
  * arithmetic, no modulo); only the first and last strips gather through col_table, and the two
  * cases are separate specializations of one inline function so the fast loop has no branch.
  *
- * Measured on PoCL 3.0 (2 cores, AVX-512): rint + convert_int + shifts for the unorm packing cost
- * ≈ 40% of the kernel; adding 2^23 instead rounds in one float add (below), which brought the
- * RGBA8 kernel from ≈ 4.4× to ≈ 2.9× the time of a copy of the same bytes. rsqrt is cheap here.
+ * Measured on PoCL 3.0 (2 cores; PoCL compiles for this CPU as "rocketlake"): rint + convert_int
+ * + shifts for the unorm packing cost ≈ 40% of the kernel; adding 2^23 instead rounds in one
+ * float add (below), which brought the RGBA8 kernel from ≈ 4.4× to ≈ 2.9× the time of a copy of
+ * the same bytes. Removing rsqrt altogether would save only ≈ 10% here.
  *
  * Build options:
  *   FILTER_FORWARD | FILTER_CENTRAL | FILTER_SOBEL3 | FILTER_SCHARR | FILTER_PREWITT | FILTER_SOBEL5
@@ -30,6 +31,7 @@
  *   OUTPUT_FLOAT3   (H, W, 3) float32 unit normals, or
  *   OUTPUT_UNORM8 / OUTPUT_UNORM16 with CHANNELS 3 or 4 (alpha = max): rgb = n·0.5 + 0.5 quantized
  *   VECTOR_WIDTH    8 or 16;  ROWS_PER_ITEM  rows per work item
+ *   MAX_SLOPE_SQUARED  slopes at or beyond its square root (or NaN) raise the `nonfinite` flag
  */
 #include "common.h"
 
@@ -241,7 +243,7 @@ inline void strip(__global const HEIGHT_T *height, __global const int *row_table
         const floatV nx = scale_x * d_col;
         const floatV ny = scale_y * d_row;
         const floatV slope2 = nx * nx + ny * ny;
-        bad |= !isless(slope2, 1e36f);  /* NaN, or beyond the host's MAX_SLOPE = 1e18 */
+        bad |= !isless(slope2, MAX_SLOPE_SQUARED);  /* NaN, or steeper than the host allows */
         const floatV inv_length = rsqrt(slope2 + 1.0f);
         store_pixels(output, (size_t)r * width + x0, lanes, nx * inv_length, ny * inv_length, inv_length);
     }

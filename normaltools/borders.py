@@ -9,18 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from .choices import BORDERS  # noqa: F401 (re-exported)
 from .errors import UsageError
 
-BORDERS = {
-    # tileable: position n is position 0 (numpy 'wrap', OpenCV BORDER_WRAP)
-    "wrap": "the image repeats (tileable textures)",
-    # the edge texel repeats (numpy 'edge', OpenCV BORDER_REPLICATE)
-    "clamp": "the edge texel repeats",
-    # reflect about the edge texel, without repeating it (numpy 'reflect', OpenCV BORDER_REFLECT_101)
-    "mirror": "reflect about the edge texel without repeating it: ... 2 1 | 0 1 2 ...",
-    # reflect about the edge, repeating the edge texel (numpy 'symmetric', OpenCV BORDER_REFLECT)
-    "reflect": "reflect about the edge, repeating the edge texel: ... 1 0 | 0 1 ...",
-}
 
 
 def check_border(border: str) -> str:

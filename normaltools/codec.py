@@ -8,17 +8,14 @@ direction (shorter than 0.01) becomes the flat normal (0, 0, 1) and is reported,
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from . import runtime
+from .choices import ENCODINGS  # noqa: F401 (re-exported)
 from .errors import InvalidDataError, UsageError
 
-#: Encoding → (stored channels, what it is).
-ENCODINGS = {
-    "rgb": (3, "n·0.5 + 0.5 in three channels (the classic normal map)"),
-    "xy": (2, "x and y in two channels, z = sqrt(1 − x² − y²) on decode (BC5 style)"),
-    "oct": (2, "octahedral, two channels, evenly spread precision (Cigolle et al. 2014)"),
-}
 
 #: bits → (NumPy dtype, kernel define).
 STORAGE = {
@@ -27,7 +24,18 @@ STORAGE = {
     "half": (np.float16, "STORAGE_HALF"),
     "float": (np.float32, "STORAGE_FLOAT"),
 }
+#: Stored float values a decode accepts: [0, 1] with room for filtering overshoot.
+STORED_FLOAT_RANGE = (-1.0, 2.0)
+#: The kernels index vectors with 32-bit ints.
+MAX_VECTORS = 2**31 - 1
+
 _STORAGE_BY_DTYPE = {np.dtype(dtype).name: bits for bits, (dtype, _) in STORAGE.items()}
+
+
+def _check_count(count):
+    if count > MAX_VECTORS:
+        raise UsageError(f"{count:,} normals in one call is more than the {MAX_VECTORS:,} the kernels "
+                         "index; split the array")
 
 
 def check_encoding(encoding: str, bits) -> None:
@@ -68,6 +76,7 @@ def encode_normals(normals, *, encoding: str = "rgb", bits=8, backend: str | Non
     finite = np.isfinite(normals).all(axis=-1)
     if not finite.all():
         raise InvalidDataError(f"{int(finite.size - finite.sum())} normals are NaN or infinite")
+    _check_count(normals.size // 3)
     if encoding == "oct" and (np.abs(normals).sum(axis=-1) == 0).any():
         raise InvalidDataError("octahedral encoding needs non-zero vectors; found zero-length normals")
     kind, queue = runtime.resolve_backend(backend, queue)
@@ -107,8 +116,17 @@ def decode_normals(encoded, *, encoding: str = "rgb", renormalize: bool = True,
     bits = _STORAGE_BY_DTYPE.get(encoded.dtype.name)
     if bits is None:
         raise InvalidDataError(f"stored normals are uint8, uint16, float16 or float32, not {encoded.dtype}")
-    if encoded.dtype.kind == "f" and not np.isfinite(encoded).all():
-        raise InvalidDataError("stored normals contain NaN or infinite values")
+    if not encoded.dtype.isnative:  # the kernel reads native byte order
+        encoded = encoded.astype(encoded.dtype.newbyteorder("="))
+    if encoded.dtype.kind == "f" and encoded.size:
+        low, high = float(encoded.min()), float(encoded.max())
+        if not (math.isfinite(low) and math.isfinite(high)):
+            raise InvalidDataError("stored normals contain NaN or infinite values")
+        if low < STORED_FLOAT_RANGE[0] or high > STORED_FLOAT_RANGE[1]:
+            raise InvalidDataError(
+                f"stored normals range from {low:.3g} to {high:.3g}; range-compressed normals lie in "
+                f"[0, 1] (values outside {list(STORED_FLOAT_RANGE)} are not normals)")
+    _check_count(encoded.size // channels)
     kind, queue = runtime.resolve_backend(backend, queue)
     if kind == "numpy" or encoded.size == 0:
         from .reference import codec as reference

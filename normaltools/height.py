@@ -18,32 +18,14 @@ import math
 import numpy as np
 
 from . import runtime
-from .borders import BORDERS, border_index, check_border
+from .borders import border_index, check_border
+from .choices import BORDERS, CHANNELS, FILTERS, Y_CONVENTIONS  # noqa: F401 (re-exported)
 from .errors import InvalidDataError, UsageError
 
 log = logging.getLogger("normaltools")
 
-#: Filter name → what it is. All have unit gain on a ramp (h = column gives ∂h/∂col = 1).
-FILTERS = {
-    "forward": "forward difference h[c+1] − h[c]; cheapest, shifted half a texel",
-    "central": "central difference (h[c+1] − h[c−1]) / 2; no smoothing",
-    "sobel3": "Sobel 3×3: [−1 0 1] ⊗ [1 2 1] / 8 (the default)",
-    "scharr": "Scharr 3×3: [−1 0 1] ⊗ [3 10 3] / 32; the most rotation-invariant 3×3",
-    "prewitt": "Prewitt 3×3: [−1 0 1] ⊗ [1 1 1] / 6",
-    "sobel5": "Sobel 5×5: [−1 −2 0 2 1] ⊗ [1 4 6 4 1] / 128; smoothest",
-    "spectral": "FFT derivative, exact for band-limited periodic heights (wrap only; NumPy)",
-}
 
-#: Y conventions: which way green points.
-Y_CONVENTIONS = {"opengl": "green up (+v), as OpenGL, glTF, Blender", "directx": "green down, as DirectX, Unreal"}
 
-#: How an image with several channels becomes one height.
-CHANNELS = {
-    "luminance": "Rec. 709 luminance of R, G, B (0.2126, 0.7152, 0.0722), on the values as stored",
-    "average": "mean of R, G, B",
-    "max": "largest of R, G, B",
-    "r": "red", "g": "green", "b": "blue", "a": "alpha",
-}
 
 #: Default strength (texels of height for the full range): visible relief on typical maps.
 DEFAULT_STRENGTH = 8.0
@@ -187,13 +169,17 @@ def height_to_normal_map(height, *, encoding: str = "rgb", bits=8, alpha: bool =
     return encoded
 
 
-def _bake(height, *, bits, channels, strength, filter, border, y, invert_height, channel,
-          replace_nonfinite, backend, queue):
+def check_options(*, strength=DEFAULT_STRENGTH, filter="sobel3", border="wrap", y="opengl",
+                  channel="luminance", replace_nonfinite=None) -> float:
+    """Validate height → normal options without any data (``UsageError`` on the first bad one);
+    returns the strength as a float. Batch front ends call it once before the first file."""
     if filter not in FILTERS:
         raise UsageError(f"filter must be one of {', '.join(FILTERS)}, not {filter!r}")
     check_border(border)
     if y not in Y_CONVENTIONS:
         raise UsageError(f"y must be 'opengl' or 'directx', not {y!r}")
+    if channel not in CHANNELS:
+        raise UsageError(f"channel must be one of {', '.join(CHANNELS)}, not {channel!r}")
     if filter == "spectral" and border != "wrap":
         raise UsageError("the spectral filter assumes a periodic height field; use border='wrap' "
                          "or another filter")
@@ -203,9 +189,17 @@ def _bake(height, *, bits, channels, strength, filter, border, y, invert_height,
         raise UsageError(f"strength must be a number, not {strength!r}") from None
     if not math.isfinite(strength):
         raise UsageError(f"strength must be finite, not {strength}")
-    values, scale = _kernel_values(height_from_image(height, channel=channel))
     if replace_nonfinite is not None:
-        _replacement(replace_nonfinite)  # a bad replacement is a usage error even on good data
+        _replacement(replace_nonfinite)
+    return strength
+
+
+def _bake(height, *, bits, channels, strength, filter, border, y, invert_height, channel,
+          replace_nonfinite, backend, queue):
+    """Float normals (``bits="float"``, either backend) or fused unorm RGB (OpenCL only)."""
+    strength = check_options(strength=strength, filter=filter, border=border, y=y, channel=channel,
+                             replace_nonfinite=replace_nonfinite)
+    values, scale = _kernel_values(height_from_image(height, channel=channel))
     s = -strength * scale if invert_height else strength * scale
     sx, sy = -s, (s if y == "opengl" else -s)
 
@@ -213,6 +207,7 @@ def _bake(height, *, bits, channels, strength, filter, border, y, invert_height,
     if kind == "numpy" or filter == "spectral" or replace_nonfinite is not None:
         values = _checked_values(values, replace_nonfinite)
     if kind == "numpy" or filter == "spectral":
+        assert bits == "float", "the fused unorm path is OpenCL only"
         if kind == "opencl":
             log.info("the spectral filter runs in NumPy (FFT)")
         from .reference import height as reference
@@ -222,14 +217,7 @@ def _bake(height, *, bits, channels, strength, filter, border, y, invert_height,
                                              invert_height=invert_height)
         if float(normals[..., 2].min()) < 1 / MAX_SLOPE:  # n.z = 1/sqrt(1 + slope²)
             raise _steep(strength)
-        if bits == "float":
-            return normals
-        from .reference import codec as reference_codec
-
-        encoded = reference_codec.encode_normals(normals, encoding="rgb", bits=bits)
-        if channels == 4:
-            encoded = np.concatenate([encoded, np.full(encoded.shape[:2] + (1,), np.iinfo(encoded.dtype).max, encoded.dtype)], axis=2)
-        return encoded
+        return normals
     result, finite = _opencl_height_to_normal(queue, values, filter=filter, border=border, sx=sx, sy=sy,
                                               bits=bits, channels=channels)
     if not finite:  # a slope was NaN or beyond MAX_SLOPE: count the non-finite heights, or say so
@@ -250,10 +238,15 @@ def _kernel_values(height):
         raise InvalidDataError(f"a height field is two-dimensional; got shape {height.shape}")
     if height.size == 0:
         raise InvalidDataError(f"the height field is empty ({height.shape[1]}x{height.shape[0]} pixels)")
-    if height.dtype.kind == "b":
-        height = height.astype(np.uint8)
+    if not height.dtype.isnative:  # the kernel reads native byte order
+        height = height.astype(height.dtype.newbyteorder("="))
     if height.dtype.name in ("uint8", "uint16"):
         return np.ascontiguousarray(height), _KERNEL_HEIGHT_TYPES[height.dtype.name][1]
+    if height.dtype.kind == "f" and height.dtype.itemsize > 4:
+        largest = float(np.max(np.where(np.isfinite(height), np.abs(height), 0.0)))
+        if largest > float(np.finfo(np.float32).max):
+            raise InvalidDataError(f"heights up to {largest:.3g} exceed the float32 range the "
+                                   "computation uses; rescale them (and raise strength instead)")
     return np.ascontiguousarray(unit_heights(height)), 1.0
 
 
@@ -307,6 +300,20 @@ def unit_heights(array, *, keep_float64: bool = False) -> np.ndarray:
     return array.astype(np.float32)
 
 
+def filter_radius(filter: str) -> int:
+    """How many texels past its own a filter reads (the halo of a band)."""
+    return 2 if filter == "sobel5" else 1
+
+
+def column_table(width: int, radius: int, border: str) -> np.ndarray:
+    """The kernel's column table: the column every strip position reads, −R .. W + VECTOR_WIDTH + R.
+
+    Positions past the halo belong to lanes that are never stored and only need valid indices.
+    """
+    positions = np.arange(-radius, width + _VECTOR_WIDTH + radius)
+    return border_index(np.minimum(positions, width - 1 + radius), width, border).astype(np.int32)
+
+
 def _local_size(global_size):
     """Work groups of up to 64 strips along a row (measured best on PoCL); any width divides."""
     return (math.gcd(global_size[0], 64), 1)
@@ -320,19 +327,17 @@ def _opencl_height_to_normal(queue, values, *, filter, border, sx, sy, bits, cha
     import pyopencl as cl
 
     rows, width = values.shape
-    radius = 2 if filter == "sobel5" else 1
+    radius = filter_radius(filter)
     height_type, _ = _KERNEL_HEIGHT_TYPES[values.dtype.name]
     define, dtype = _OUTPUTS[bits]
     out_channels = 3 if bits == "float" else channels
     output = np.empty((rows, width, out_channels), dtype=dtype)
     options = {f"FILTER_{filter.upper()}": None, "HEIGHT_T": height_type, define: None,
-               "CHANNELS": out_channels, "VECTOR_WIDTH": _VECTOR_WIDTH, "ROWS_PER_ITEM": _ROWS_PER_ITEM}
+               "CHANNELS": out_channels, "VECTOR_WIDTH": _VECTOR_WIDTH, "ROWS_PER_ITEM": _ROWS_PER_ITEM,
+               "MAX_SLOPE_SQUARED": f"{MAX_SLOPE ** 2:.9g}f"}
     kernel = runtime.get_kernel(queue.context, "height", "height_to_normal", runtime.build_options(options))
 
-    # Column table: every position a strip can read, −R .. W + VECTOR_WIDTH + R; positions past
-    # the halo belong to lanes that are never stored and only need to be valid indices.
-    positions = np.arange(-radius, width + _VECTOR_WIDTH + radius)
-    col_table = border_index(np.minimum(positions, width - 1 + radius), width, border).astype(np.int32)
+    col_table = column_table(width, radius, border)
     mf = cl.mem_flags
     col_buffer = cl.Buffer(queue.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=col_table)
     # The kernel raises this flag where a slope is not finite (NaN or infinite heights, or an

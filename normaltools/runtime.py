@@ -14,11 +14,11 @@ import logging
 import os
 import threading
 
+from .choices import BACKENDS
 from .errors import OpenCLUnavailableError, UsageError
 
 log = logging.getLogger("normaltools")
 
-BACKENDS = ("auto", "opencl", "numpy")
 #: Environment variable that sets the default backend (``auto`` when unset).
 BACKEND_ENV = "NORMALTOOLS_BACKEND"
 
@@ -26,7 +26,7 @@ _lock = threading.Lock()
 _default_queue = None
 _default_queue_error: str | None = None
 _programs: dict = {}
-_kernels: dict = {}
+_kernels = threading.local()  # kernel objects carry their arguments: one set per thread
 _warned_fallback = False
 
 
@@ -77,17 +77,22 @@ def resolve_backend(backend: str | None, queue=None):
 
     ``None`` means the ``NORMALTOOLS_BACKEND`` environment variable, else ``"auto"``. ``"auto"``
     uses OpenCL when a device exists and otherwise says so once and uses NumPy; ``"opencl"``
-    makes a missing device an error. Passing a ``queue`` implies OpenCL.
+    makes a missing device an error. Passing a ``queue`` implies OpenCL, whatever the environment
+    says (only an explicit ``backend="numpy"`` overrides it).
     """
     global _warned_fallback
-    if backend is None:
-        backend = os.environ.get(BACKEND_ENV, "auto") or "auto"
-    if backend not in BACKENDS:
+    if backend is not None and backend not in BACKENDS:
         raise UsageError(f"backend must be one of {', '.join(BACKENDS)}, not {backend!r}")
     if backend == "numpy":
         return "numpy", None
-    if queue is not None:
+    if queue is not None:  # an explicit queue wins over the environment
         return "opencl", queue
+    if backend is None:
+        backend = os.environ.get(BACKEND_ENV, "auto") or "auto"
+        if backend not in BACKENDS:
+            raise UsageError(f"{BACKEND_ENV} must be one of {', '.join(BACKENDS)}, not {backend!r}")
+    if backend == "numpy":
+        return "numpy", None
     try:
         return "opencl", default_queue()
     except OpenCLUnavailableError as exc:
@@ -128,23 +133,25 @@ def get_program(context, name: str, options: tuple[str, ...] = ()):
 def get_kernel(context, name: str, kernel_name: str, options: tuple[str, ...] = ()):
     """The kernel ``kernel_name`` of ``kernels/<name>.cl`` built with ``options``, cached.
 
-    Kernel objects carry their arguments, so one is shared per (context, file, options, name)
-    rather than retrieved anew on each call.
+    Kernel objects carry their arguments, so one is kept per (context, file, options, name) and
+    per thread (setting arguments on a shared kernel from two threads would race), rather than
+    retrieved anew on each call.
     """
+    cache = _kernels.__dict__.setdefault("cache", {})
     key = (context, name, tuple(options), kernel_name)
-    kernel = _kernels.get(key)
+    kernel = cache.get(key)
     if kernel is None:
         import pyopencl as cl
 
         kernel = cl.Kernel(get_program(context, name, options), kernel_name)
-        _kernels[key] = kernel
+        cache[key] = kernel
     return kernel
 
 
 def clear_program_cache() -> None:
     """Forget every built program and kernel (tests use this to check rebuilds)."""
     _programs.clear()
-    _kernels.clear()
+    _kernels.__dict__.pop("cache", None)
 
 
 def real_type(queue, dtype):

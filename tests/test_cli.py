@@ -106,6 +106,40 @@ def test_usage_errors_exit_2_and_write_nothing(tmp_path, height_png, capsys, arg
     assert sorted(p.name for p in tmp_path.iterdir()) == before
 
 
+def test_an_existing_output_needs_overwrite(tmp_path, height_png, capsys):
+    other = write_image(tmp_path / "other.png", np.zeros((4, 4), np.uint8))
+    before = _digest(other)
+    assert main(["height2normal", str(height_png), str(other)]) == 2  # other.png: a second input?
+    assert "--overwrite" in capsys.readouterr().err and _digest(other) == before
+    assert main(["height2normal", str(height_png), str(other), "--overwrite", "-q"]) == 0
+    assert read_image(other).shape == (40, 56, 3)
+
+
+def test_a_batch_never_writes_over_another_input(tmp_path, height_png, capsys):
+    earlier = write_image(tmp_path / "bump_normal.png", np.zeros((4, 4), np.uint16))  # an input too
+    before = _digest(earlier)
+    status = main(["height2normal", str(earlier), str(height_png), "--out-dir", str(tmp_path)])
+    assert status == 2
+    assert "would overwrite the input" in capsys.readouterr().err
+    assert _digest(earlier) == before
+
+
+def test_batch_usage_errors_are_reported_once_with_status_2(tmp_path, height_png, capsys):
+    write_image(tmp_path / "second.png", np.zeros((4, 4), np.uint8))
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    assert main(["height2normal", str(tmp_path), "--out-dir", str(out_dir), "--strength", "nan"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("strength must be finite") == 1 and len(err.strip().splitlines()) == 1
+    assert list(out_dir.iterdir()) == []
+
+
+def test_unwritable_output_is_a_failure_not_an_internal_error(height_png, capsys):
+    assert main(["height2normal", str(height_png), "/proc/normaltools-test.png"]) == 1
+    err = capsys.readouterr().err
+    assert "cannot write" in err and "internal error" not in err
+
+
 def test_argparse_errors_exit_2(height_png, capsys):
     assert main(["height2normal", str(height_png), "--filter", "gaussian"]) == 2
     assert main(["height2normal"]) == 2

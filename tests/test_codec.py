@@ -179,3 +179,21 @@ def test_bad_input():
         decode_normals(np.zeros((4, 3), np.int32))
     with pytest.raises(InvalidDataError, match="NaN"):
         decode_normals(np.float32([[np.nan, 0.5, 1]]))
+    for huge in (3e38, -5.0, 2.5):  # c·2 − 1 would overflow, or cannot be a compressed normal
+        with pytest.raises(InvalidDataError, match="range-compressed normals lie in"):
+            decode_normals(np.float32([[huge, 0.5, 1]]))
+
+
+@pytest.mark.parametrize("dtype", [">u2", ">f4", ">f2", "<u2"])
+@pytest.mark.parametrize("encoding", ["rgb", "oct"])
+def test_byte_order_of_stored_normals(queue, rng, encoding, dtype):
+    normals = _sphere(rng, 500)
+    native = np.dtype(dtype).newbyteorder("=")
+    bits = {"u2": 16, "f4": "float", "f2": "half"}[native.str[1:]]
+    stored = encode_normals(normals, encoding=encoding, bits=bits, queue=queue)
+    swapped = stored.astype(dtype)
+    for kwargs in (dict(queue=queue), dict(backend="numpy")):
+        decoded = decode_normals(swapped, encoding=encoding, **kwargs)
+        assert decoded.dtype == np.float32
+        assert_equal(decoded, decode_normals(stored, encoding=encoding, **kwargs))
+    assert_equal(encode_normals(normals.astype(">f4"), encoding=encoding, bits=bits, queue=queue), stored)

@@ -35,7 +35,8 @@ def test_kernel_matches_reference_float(queue, rng, filter, border, shape):
         kernel = height_to_normal(heights, queue=queue, **options)
         reference = height_to_normal(heights, backend="numpy", **options)
         assert kernel.dtype == np.float32 and kernel.shape == shape + (3,)
-        assert_angles_below(kernel, reference, 0.01)
+        # the issue asks for 0.01°; float32 against float64 measures ≈ 1e-5°
+        assert_angles_below(kernel, reference, 1e-3)
 
 
 @pytest.mark.parametrize("shape", [(1, 1), (2, 2), (5, 3), (37, 53), (20, 33)], ids=_shape_id)
@@ -80,6 +81,23 @@ def test_bands_give_the_same_result_as_one_pass(queue, rng, monkeypatch, filter,
     assert_equal(height_to_normal(heights, queue=queue, filter=filter, border=border), normals)
     monkeypatch.setattr(height_module, "MAX_BAND_BYTES", 1)  # one row per band
     assert_equal(height_to_normal_map(heights, queue=queue, filter=filter, border=border, alpha=True), whole)
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (3, 5), (37, 53), (64, 80)], ids=_shape_id)
+@pytest.mark.parametrize("bits,alpha", [(8, False), (8, True), (16, False), (16, True)])
+def test_fused_quantization_is_exactly_the_codec(queue, rng, bits, alpha, shape):
+    """The fused kernel's codes are the reference codec's rounding of the kernel's own float
+    normals, bit for bit: a wrong scale or rounding rule in the fused path cannot hide in 1 LSB."""
+    from normaltools.reference import codec as reference_codec
+
+    heights = rng.random(shape, dtype=np.float32)
+    for filter in FILTERS:
+        fused = height_to_normal_map(heights, bits=bits, alpha=alpha, filter=filter, queue=queue, strength=12.0)
+        normals = height_to_normal(heights, filter=filter, queue=queue, strength=12.0)
+        expected = reference_codec.encode_normals(normals, encoding="rgb", bits=bits)
+        assert_equal(fused[..., :3], expected, what=f"{filter} codes")
+        if alpha:
+            assert (fused[..., 3] == np.iinfo(fused.dtype).max).all()
 
 
 @pytest.mark.parametrize("encoding,bits", [("rgb", 8), ("rgb", 16), ("rgb", "half"), ("xy", 8), ("oct", 16)])
@@ -172,6 +190,39 @@ def test_sinusoid_response_matches_the_closed_form(run, filter):
     assert normals.dtype == np.float32
     tolerance = 2e-5 if filter != "spectral" else 1e-5  # float32 output; the spectral one is exact
     assert_angles_below(normals, expected, tolerance)
+
+
+def test_forward_difference_is_shifted_half_a_texel(run):
+    """h[c+1] − h[c] of sin(ω·c) is 2·sin(ω/2)·cos(ω·(c + ½)): the derivative half a texel on."""
+    shape = (40, 36)
+    amplitude, w_col, w_row, rows, cols = _sinusoid(shape, periods=(10, 12))
+    heights = amplitude * np.sin(w_col * cols) * np.sin(w_row * rows)
+    d_col = amplitude * 2 * np.sin(w_col / 2) * np.cos(w_col * (cols + 0.5)) * np.sin(w_row * rows)
+    d_row = amplitude * 2 * np.sin(w_row / 2) * np.cos(w_row * (rows + 0.5)) * np.sin(w_col * cols)
+    expected = np.stack([-3.0 * d_col, 3.0 * d_row, np.ones(shape)], axis=-1)
+    normals = run(heights, filter="forward", border="wrap", strength=3.0)
+    assert normals.dtype == np.float32
+    assert_angles_below(normals, expected, 2e-5)
+
+
+def test_boolean_and_byte_swapped_heights(queue, rng):
+    mask = rng.random((12, 15)) > 0.5
+    as_float = height_to_normal(mask.astype(np.float32), queue=queue)  # True is height 1.0
+    assert_equal(height_to_normal(mask, queue=queue), as_float)
+    assert_equal(height_to_normal(np.repeat(mask[..., None], 3, axis=2), queue=queue, channel="r"), as_float)
+    assert_equal(height_to_normal(mask, backend="numpy"), height_to_normal(mask.astype(np.float32), backend="numpy"))
+    for dtype in (">u2", ">f4", ">f8", ">i2"):
+        native = rng.integers(0, 1000, size=(9, 11)).astype(np.dtype(dtype).newbyteorder("="))
+        for kwargs in (dict(queue=queue), dict(backend="numpy")):
+            assert_equal(height_to_normal(native.astype(dtype), **kwargs), height_to_normal(native, **kwargs))
+        assert_equal(height_to_normal_map(native.astype(dtype), queue=queue), height_to_normal_map(native, queue=queue))
+
+
+def test_float64_beyond_float32_is_refused_with_its_reason():
+    heights = np.zeros((4, 4))
+    heights[1, 1] = 1e300
+    with pytest.raises(InvalidDataError, match="exceed the float32 range"):
+        height_to_normal(heights)
 
 
 def test_spectral_is_exact_where_finite_differences_are_not(queue):

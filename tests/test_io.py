@@ -153,6 +153,22 @@ def test_a_failed_write_leaves_the_old_file_and_no_temporary(tmp_path, rng, monk
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.png"]
 
 
+def test_operating_system_errors_are_reported_as_file_errors(tmp_path, rng, monkeypatch):
+    with pytest.raises(ImageFileError, match="cannot write"):
+        write_image("/proc/normaltools-test.png", _pixels(rng, "uint8", 3))
+    target = write_image(tmp_path / "kept.png", _pixels(rng, "uint8", 3))
+    before = target.read_bytes()
+
+    def no_space(*args):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(images.os, "replace", no_space)
+    with pytest.raises(ImageFileError, match="No space left on device"):
+        write_image(target, _pixels(rng, "uint8", 3))
+    assert target.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["kept.png"]
+
+
 def test_nothing_to_write(tmp_path):
     with pytest.raises(InvalidDataError, match="nothing to write"):
         write_image(tmp_path / "a.png", np.zeros((0, 4, 3), np.uint8))

@@ -60,6 +60,12 @@ def test_backend_choice(queue, monkeypatch):
     assert runtime.resolve_backend(None, queue)[0] == "opencl"
     monkeypatch.setenv(runtime.BACKEND_ENV, "numpy")
     assert runtime.resolve_backend(None) == ("numpy", None)
+    # an explicit queue wins over the environment: kernel tests cannot silently test NumPy
+    assert runtime.resolve_backend(None, queue) == ("opencl", queue)
+    assert runtime.resolve_backend("numpy", queue) == ("numpy", None)
+    monkeypatch.setenv(runtime.BACKEND_ENV, "gpu")
+    with pytest.raises(UsageError, match="NORMALTOOLS_BACKEND must be one of"):
+        runtime.resolve_backend(None)
     with pytest.raises(UsageError, match="backend must be one of"):
         runtime.resolve_backend("cuda")
 
@@ -79,6 +85,20 @@ def test_without_a_device_auto_falls_back_once_and_opencl_fails(monkeypatch, cap
 
     normals = height_to_normal(np.zeros((3, 3), np.float32))  # still works, in NumPy
     assert normals.dtype == np.float32
+
+
+def test_kernels_are_cached_per_thread(queue):
+    import threading
+
+    options = runtime.build_options({"ENCODING_RGB": None, "STORAGE_FLOAT": None})
+    here = runtime.get_kernel(queue.context, "codec", "encode_normals", options)
+    assert runtime.get_kernel(queue.context, "codec", "encode_normals", options) is here
+    elsewhere = []
+    thread = threading.Thread(target=lambda: elsewhere.append(
+        runtime.get_kernel(queue.context, "codec", "encode_normals", options)))
+    thread.start()
+    thread.join()
+    assert elsewhere[0] is not here
 
 
 def test_device_info(queue):

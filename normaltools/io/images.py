@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ImageFileError, InvalidDataError, UsageError
+from ..errors import ImageFileError, InvalidDataError, NormaltoolsError, UsageError
 
 #: What each extension can store, by NumPy dtype (first = the natural choice).
 WRITABLE_DTYPES = {
@@ -149,21 +149,27 @@ def check_output_path(path, *, inputs=(), dtype=None) -> Path:
 def atomic_output(path, *, inputs=()):
     """Yield a temporary path next to ``path``; on success it is renamed over ``path``.
 
-    On any exception the temporary file is removed and ``path`` is left as it was. Writers of
-    formats other than images (cube map containers, meshes) use this too.
+    On any exception the temporary file is removed and ``path`` is left as it was; operating
+    system errors (no space, no permission) become ``ImageFileError``. Writers of formats other
+    than images (cube map containers, meshes) use this too.
     """
     path = check_output_path(path, inputs=inputs)
-    descriptor, temporary = tempfile.mkstemp(
-        dir=path.parent, prefix=f".{path.name}.", suffix=f".tmp{path.suffix}"
-    )
-    os.close(descriptor)
+    try:
+        descriptor, temporary = tempfile.mkstemp(
+            dir=path.parent, prefix=f".{path.name}.", suffix=f".tmp{path.suffix}"
+        )
+        os.close(descriptor)
+    except OSError as error:  # read-only folder, no space, /proc ...: the user's to fix
+        raise ImageFileError(f"{path}: cannot write ({error.strerror or error})") from error
     try:
         yield Path(temporary)
         os.chmod(temporary, 0o666 & ~_umask)
         os.replace(temporary, path)
-    except BaseException:
+    except BaseException as error:
         with contextlib.suppress(OSError):
             os.unlink(temporary)
+        if isinstance(error, OSError) and not isinstance(error, NormaltoolsError):
+            raise ImageFileError(f"{path}: cannot write ({error.strerror or error})") from error
         raise
 
 

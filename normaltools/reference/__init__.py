@@ -2,6 +2,7 @@
 
 These modules are the ground truth the OpenCL kernels are tested against (and which are
 themselves tested against closed-form math). They import NumPy (and SciPy where it helps) and
-never the OpenCL runtime; each has the same signature as the public function it mirrors, without
-the ``backend``/``queue`` arguments.
+never the OpenCL runtime. They take data the public functions have already validated and
+normalized (heights in [0, 1] as float64, a chosen channel, unit normals), with the options of
+the public function they mirror, minus ``backend``/``queue`` and input handling.
 """
