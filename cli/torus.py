@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import argparse
 
+from normaltools.choices import BACKENDS, CHANNELS
+
 
 def add_parser(subparsers):
     parser = subparsers.add_parser(
@@ -38,7 +40,7 @@ def add_parser(subparsers):
     parser.add_argument("--height", metavar="H", help="height map to displace the surface with")
     parser.add_argument("--displace", type=float, default=None, metavar="K",
                         help="displacement of height 1 along the normal, in mesh units (needs --height)")
-    parser.add_argument("--channel", default="luminance",
+    parser.add_argument("--channel", choices=tuple(CHANNELS), default="luminance",
                         help="which channel of a colour height map is the height (default luminance)")
     parser.add_argument("--no-prefilter", action="store_true",
                         help="sample the height map without blurring it to the vertex spacing")
@@ -51,7 +53,7 @@ def add_parser(subparsers):
     parser.add_argument("--tangents", choices=("analytic", "lengyel"), default="analytic",
                         help="analytic frame of the (displaced) torus (default), or Lengyel's method "
                         "on the mesh, welded across the seams")
-    parser.add_argument("--backend", choices=("auto", "opencl", "numpy"), default=None,
+    parser.add_argument("--backend", choices=BACKENDS, default=None,
                         help="compute backend (default auto: OpenCL, else NumPy)")
     parser.add_argument("-q", "--quiet", action="store_true", help="print only errors")
     parser.set_defaults(run=run)
@@ -62,7 +64,7 @@ def run(args) -> int:
     from pathlib import Path
 
     from normaltools.errors import UsageError
-    from normaltools.io import read_image
+    from normaltools.io import check_output_path, read_image
     from normaltools.io.mesh import MESH_FORMATS, write_mesh
     from normaltools.torus import measure_torus_error, tessellate_torus
 
@@ -77,6 +79,13 @@ def run(args) -> int:
         if Path(args.bump_out).suffix.lower() not in (".glb", ".gltf"):
             raise UsageError(f"{args.bump_out}: --bump-out must be glTF (.glb or .gltf) to carry the normal map")
     inputs = [path for path in (args.height, args.normal_map) if path is not None]
+    # Both outputs are checked before any work, so that a command that fails writes nothing.
+    check_output_path(out, inputs=inputs)
+    if args.bump_out is not None:
+        if Path(args.bump_out).resolve() == out.resolve():
+            raise UsageError(f"{args.bump_out}: --bump-out is the same file as OUT; "
+                             "give the undisplaced twin another name")
+        check_output_path(args.bump_out, inputs=inputs + [out])
     tolerance = args.tolerance if args.segments is None and args.tolerance is not None else None
     if args.segments is None and tolerance is None:
         tolerance = 0.001

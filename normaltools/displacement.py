@@ -25,8 +25,6 @@ from .torus import TorusMesh
 
 log = logging.getLogger("normaltools")
 
-#: Integer height dtypes and the value that maps to 1.0 (DESIGN: uint8 / 255, uint16 / 65535).
-
 #: Bits of ``DisplacedTorus.flags``.
 FOLDED = 1
 DEGENERATE_NORMAL = 2
@@ -55,11 +53,13 @@ class DisplacedTorus(NamedTuple):
 
 
 def height_values(height) -> np.ndarray:
-    """A height map as a 2-D float array: uint8 / 255, uint16 / 65535, floats as they are.
+    """A height map as a 2-D float array, by the project's one dtype policy (``unit_heights``).
 
     Parameters
     ----------
     height : (H, W) or (H, W, 1) array_like
+        Bool (0, 1), unsigned integers from 0 to their maximum (uint8 / 255, uint16 / 65535),
+        signed integers from their minimum to their maximum, or floats as they are.
 
     Returns
     -------
@@ -73,8 +73,6 @@ def height_values(height) -> np.ndarray:
             f"height must be an (H, W) map, not shape {height.shape}; for a colour image pick a "
             "channel first (normaltools.height_from_image)"
         )
-    if not (height.dtype.kind == "f" or height.dtype in (np.uint8, np.uint16)):
-        raise UsageError(f"height must be uint8, uint16 or floating point, not {height.dtype}")
     height = unit_heights(height, keep_float64=True)
     if not np.isfinite(height).all():
         raise InvalidDataError("height contains NaN or infinite values")
@@ -100,8 +98,10 @@ def displace_torus(mesh: TorusMesh, height, *, scale, prefilter=True, backend=No
     mesh : TorusMesh
         From ``tessellate_torus``.
     height : (H, W) array_like
-        Height map in texture space (uint8 / 255, uint16 / 65535, floats as they are), repeating;
-        reconstructed as a periodic cubic B-spline through the texel centres.
+        Height map in texture space (integers and bool mapped to [0, 1] as ``height_values``
+        does, floats as they are), repeating; reconstructed as a periodic uniform cubic B-spline
+        with the texels as control points at the texel centres. It smooths rather than
+        interpolates: at a texel centre its value is ``[1 4 1]/6`` of the texels each way.
     scale : float
         k, the displacement of height 1 in the mesh's length unit (negative pushes inward).
     prefilter : bool

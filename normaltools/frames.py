@@ -196,8 +196,12 @@ def lengyel_tangents(positions, normals, uv, indices, *, weld=None, backend=None
     indices : (F, 3) integer array_like
     weld : (V,) integer array_like, optional
         For each vertex, the vertex it duplicates (e.g. ``TorusMesh.weld``). Duplicates pool the
-        triangles of both sides of a seam (each solved with its own uv) and get the same frame;
-        without it a seam vertex sees one side only. Their normals should agree.
+        triangles of both sides of a seam (each solved with its own uv); without it a seam vertex
+        sees one side only. The pooled sums (T, B, |T| and the orientation counts) are shared by
+        the welded group, and then each vertex is Gram–Schmidt orthogonalized against its *own*
+        normal, so ``T ⟂ N`` holds at every vertex. Duplicates with bit-identical normals get
+        bit-identical frames; duplicates whose normals differ get frames that differ as their
+        normals do (and may differ in status, e.g. only one of them ``TANGENT_PARALLEL``).
     backend : {None, "auto", "opencl", "numpy"}, optional
     queue : pyopencl.CommandQueue, optional
 
@@ -211,8 +215,9 @@ def lengyel_tangents(positions, normals, uv, indices, *, weld=None, backend=None
     Notes
     -----
     Per triangle ``[T; B] = 1/(s1 t2 − s2 t1) · [[t2, −t1], [−s2, s1]] · [Q1; Q2]``; per vertex the
-    unweighted sums, ``T' = normalize(T − (N·T)N)``, ``w = sign(dot(cross(N, T'), ΣB))``. Seam
-    vertices of a mesh with duplicated seams see the triangles of one side only.
+    unweighted sums (over the welded group with ``weld``), ``T' = normalize(T − (N·T)N)`` with the
+    vertex's own N, ``w = sign(dot(cross(N, T'), ΣB))``. Without ``weld``, seam vertices of a mesh
+    with duplicated seams see the triangles of one side only.
     """
     positions = _float_array("positions", positions, 3)
     dtype = _compute_dtype(positions)
@@ -231,8 +236,7 @@ def lengyel_tangents(positions, normals, uv, indices, *, weld=None, backend=None
     kind, queue = runtime.resolve_backend(backend, queue)
     if kind == "numpy" or vertex_count == 0:
         return TangentFrames(*reference.lengyel_tangents(positions, normals, uv, indices, weld=weld))
-    frames = _lengyel_opencl(queue, positions, normals, uv, indices, weld)
-    return frames if weld is None else TangentFrames(frames.tangents[weld], frames.status[weld])
+    return _lengyel_opencl(queue, positions, normals, uv, indices, weld)
 
 
 def _check_weld(weld, vertex_count):
@@ -258,13 +262,34 @@ def _kernel(queue, name, defines):
     return runtime.get_kernel(queue.context, "frames", name, runtime.build_options(defines))
 
 
+def _group_adjacency(indices, vertex_count, weld):
+    """Adjacency in which every vertex lists the triangles of its whole welded group.
+
+    ``vertex_triangle_adjacency(weld=)`` gives the pooled list to each representative and none to
+    its duplicates; here each duplicate gets a copy of its representative's list, so the gather
+    kernel sums the group's triangles (in the same ascending order) for every vertex and then
+    orthogonalizes against that vertex's own normal, as the reference does.
+    """
+    offsets, triangles = vertex_triangle_adjacency(indices, vertex_count, weld=weld)
+    if weld is None:
+        return offsets, triangles
+    starts = offsets[weld].astype(np.int64)
+    counts = offsets[weld + 1].astype(np.int64) - starts
+    if counts.sum() >= 2**31:
+        raise UsageError("welded groups list 2**31 or more triangle corners; weld fewer duplicates")
+    group_offsets = np.zeros(vertex_count + 1, np.int64)
+    np.cumsum(counts, out=group_offsets[1:])
+    source = np.repeat(starts - group_offsets[:-1], counts) + np.arange(group_offsets[-1])
+    return group_offsets.astype(np.int32), triangles[source]
+
+
 def _lengyel_opencl(queue, positions, normals, uv, indices, weld) -> TangentFrames:
-    """Both passes; with ``weld``, only the representatives' rows are meaningful."""
+    """Both passes: per-triangle T and B, then one gather per vertex over its (welded) group."""
     import pyopencl.array as cl_array
 
     defines, real = runtime.real_type(queue, positions.dtype)
     vertex_count, triangle_count = len(positions), len(indices)
-    offsets, triangles = vertex_triangle_adjacency(indices, vertex_count, weld=weld)
+    offsets, triangles = _group_adjacency(indices, vertex_count, weld)
     tangent = cl_array.zeros(queue, max(1, 3 * triangle_count), real)
     bitangent = cl_array.zeros(queue, max(1, 3 * triangle_count), real)
     orientation = cl_array.zeros(queue, max(1, triangle_count), np.int8)

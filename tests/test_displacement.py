@@ -13,12 +13,14 @@ from comparison import assert_angles_below, assert_close, assert_equal
 from normaltools.displacement import (
     DEGENERATE_NORMAL,
     FOLDED,
+    bump_and_displacement,
     bump_strength,
     displace_torus,
     height_values,
     vertex_spacing,
 )
 from normaltools.errors import InvalidDataError, UsageError
+from normaltools.frames import tangent_to_world
 from normaltools.reference import displacement as reference
 from normaltools.reference import torus as reference_torus
 from normaltools.torus import tessellate_torus
@@ -176,6 +178,19 @@ def test_prefilter_stops_geometry_aliasing():
     assert reference.prefilter_sigma([0.5, 8.0]).tolist() == [0.0, 4.0]
 
 
+def test_height_values_follow_the_one_dtype_policy_for_signed_and_bool_maps():
+    """unit_heights' policy: signed integers span their range (minimum → 0, maximum → 1), bool is 0 or 1."""
+    signed = height_values(np.array([[-32768, 32767], [0, -1]], np.int16))
+    assert signed.dtype == np.float32
+    assert signed.tolist() == [[0.0, 1.0], [np.float32(32768 / 65535), np.float32(32767 / 65535)]]
+    flags = height_values(np.array([[False, True]]))
+    assert flags.dtype == np.float32 and flags.tolist() == [[0.0, 1.0]]
+    mesh = tessellate_torus(1.0, 0.25, segments=(8, 4), backend="numpy")
+    for top in (np.full((4, 4), 32767, np.int16), np.ones((4, 4, 1), bool)):  # height 1 everywhere
+        displaced = displace_torus(mesh, top, scale=0.1, backend="numpy")
+        assert_close(displaced.displacement, np.full(mesh.vertex_count, 0.1), atol=1e-7)
+
+
 def test_height_values_and_usage_errors():
     assert height_values(np.array([[0, 255]], np.uint8)).tolist() == [[0.0, 1.0]]
     assert height_values(np.array([[65535]], np.uint16)).dtype == np.float32
@@ -183,8 +198,8 @@ def test_height_values_and_usage_errors():
     mesh = tessellate_torus(1.0, 0.25, segments=(8, 4), backend="numpy")
     with pytest.raises(UsageError, match="channel"):
         displace_torus(mesh, np.zeros((4, 4, 3)), scale=1, backend="numpy")
-    with pytest.raises(UsageError, match="uint8"):
-        displace_torus(mesh, np.zeros((4, 4), np.int32), scale=1, backend="numpy")
+    with pytest.raises(InvalidDataError, match="real numbers"):
+        displace_torus(mesh, np.zeros((4, 4), np.complex64), scale=1, backend="numpy")
     with pytest.raises(InvalidDataError, match="NaN"):
         displace_torus(mesh, np.full((4, 4), np.nan), scale=1, backend="numpy")
     with pytest.raises(UsageError, match="finite"):
@@ -195,25 +210,60 @@ def test_height_values_and_usage_errors():
 
 def test_bump_map_imitates_the_displacement_where_texels_are_square(backend):
     """The normal map, taken to world space by the undisplaced frame, matches the displaced normal
-    on the tube's centre line (t = 1/4, 3/4), where the strength is exact for square texels."""
-    pytest.importorskip("normaltools.height")
-    from normaltools.displacement import bump_and_displacement
-    from normaltools.frames import tangent_to_world
-
-    major, minor, size = 1.0, 0.25, 64
+    on the tube's centre line (t = 1/4, 3/4), where the strength is exact for square texels, up to
+    the two differences the math predicts, and no more."""
+    major, minor, size, scale = 1.0, 0.25, 66, 0.03
+    # Square texels on the centre line: |a| W / M = |b| H / N, so a = 4 for b = 1. With H = W = 66
+    # the centre line v = 1/4, 3/4 falls on texel-centre rows (y = (1 − v)·66 − 0.5 = 49, 16), and
+    # n_s = 2·a·W = 528 puts every odd vertex column on a texel centre (x = i/2 − 0.5).
     height = smooth_height(size, size)
-    mesh = tessellate_torus(major, minor, segments=(256, 64), uv_scale=(4, 1), **backend)
-    assert bump_strength(mesh, height.shape, 0.03) == pytest.approx(0.03 * 4 * size / (2 * math.pi))
-    pair = bump_and_displacement(mesh, height, scale=0.03, prefilter=False, **backend)
+    mesh = tessellate_torus(major, minor, segments=(2 * 4 * size, 64), uv_scale=(4, 1), **backend)
+    strength = bump_strength(mesh, height.shape, scale)
+    assert strength == pytest.approx(scale * 4 * size / (2 * math.pi))
+    pair = bump_and_displacement(mesh, height, scale=scale, prefilter=False, **backend)
     assert pair.normal_map.shape == (size, size, 3) and pair.normal_map.dtype == np.float32
     assert pair.bump_mesh is mesh
     assert_equal(pair.displaced.mesh.uv, pair.bump_mesh.uv)
-    centre_line = (mesh.parameters[:, 1] == 0.25) | (mesh.parameters[:, 1] == 0.75)
-    # Look the normal map up at each vertex (nearest texel) and take it to world space.
-    column = np.floor(np.mod(mesh.uv[:, 0], 1) * size).astype(int) % size
-    row = np.floor((1 - np.mod(mesh.uv[:, 1], 1)) * size).astype(int) % size
-    bumped = tangent_to_world(pair.normal_map[row, column], mesh.tangents, mesh.normals)
-    flat = angle_degrees(mesh.normals, pair.displaced.mesh.normals)[centre_line]
-    error = angle_degrees(bumped, pair.displaced.mesh.normals)[centre_line]
-    assert flat.max() > 3  # the relief is visible
-    assert error.max() < 0.25 * flat.max()
+
+    x = mesh.uv[:, 0].astype(np.float64) * size - 0.5
+    y = (1 - mesh.uv[:, 1].astype(np.float64)) * size - 0.5
+    at_centre = (np.abs(x - np.rint(x)) < 1e-3) & (np.abs(y - np.rint(y)) < 1e-3)
+    chosen = at_centre & ((mesh.parameters[:, 1] == 0.25) | (mesh.parameters[:, 1] == 0.75))
+    assert chosen.sum() == 2 * 4 * size  # both lines, every texel column a = 4 times
+    column = np.rint(x[chosen]).astype(int) % size
+    row = np.rint(y[chosen]).astype(int) % size
+    bumped = tangent_to_world(pair.normal_map[row, column], mesh.tangents[chosen], mesh.normals[chosen])
+    displaced = pair.displaced.mesh.normals[chosen]
+    flat = np.radians(angle_degrees(mesh.normals[chosen], displaced))
+    error = np.radians(angle_degrees(bumped, displaced))
+    assert flat.max() > np.radians(3)  # the relief is visible
+
+    # What each side is, in tangent-space slopes (n ∝ (p, 1)) at a texel centre, with D_x, D_y
+    # the central differences along the column and the row and s = strength:
+    #   bump (Sobel 3×3)        p = s·(−[1 2 1]/4 ⊗ D_x h,  [1 2 1]/4 ⊗ D_y h), the smoothing across;
+    #   displaced (B-spline)    q = s·(−[1 4 1]/6 ⊗ D_x h,  [1 4 1]/6 ⊗ D_y h / A_t),
+    # since a uniform cubic B-spline at a knot has the value [1 4 1]/6 and the derivative D of its
+    # samples, and on the centre line κ_s = 0, |P_s| = 2πM (one texel is k/s long both ways), and
+    # A_t = 1 + k h/N with h the spline's value there. So the two differ by the smoothing across,
+    # [1 2 1]/4 − [1 4 1]/6 = [1 −2 1]/12, and by A_t (up to 1 + k/N = 1.12 here: the bump map
+    # ignores that displacing outward widens the tube). The angle between (p, 1) and (q, 1) lies
+    # between |p − q|/(1 + r²) and |p − q| (the gnomonic map's Jacobian), r = max(|p|, |q|).
+    h = height.astype(np.float64)
+
+    def across(values, weights, axis):
+        return sum(w * np.roll(values, -offset, axis) for w, offset in zip(weights, (-1, 0, 1)))
+
+    d_column = (np.roll(h, -1, 1) - np.roll(h, 1, 1)) / 2
+    d_row = (np.roll(h, -1, 0) - np.roll(h, 1, 0)) / 2
+    sobel, spline = (1 / 4, 2 / 4, 1 / 4), (1 / 6, 4 / 6, 1 / 6)
+    value = across(across(h, spline, 0), spline, 1)[row, column]
+    a_t = 1 + scale * value / minor
+    p = strength * np.stack([-across(d_column, sobel, 0), across(d_row, sobel, 1)], -1)[row, column]
+    q = strength * np.stack([-across(d_column, spline, 0)[row, column],
+                             across(d_row, spline, 1)[row, column] / a_t], -1)
+    difference = np.linalg.norm(p - q, axis=-1)
+    r = np.maximum(np.linalg.norm(p, axis=-1), np.linalg.norm(q, axis=-1))
+    noise = 3e-6  # radians: float32 normals, frames and slopes
+    assert (error <= difference + noise).all(), (error - difference).max()
+    assert (error >= difference / (1 + r**2) - noise).all(), (difference / (1 + r**2) - error).max()
+    assert difference.max() < 0.15 * flat.max()  # so the match is close, and the test meaningful

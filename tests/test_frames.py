@@ -139,6 +139,58 @@ def test_welding_the_seams_gives_seam_vertices_the_interior_accuracy(backend):
     assert_equal(frames.status, expected.status)
 
 
+@pytest.mark.parametrize("dtype", DTYPES, ids=["float32", "float64"])
+def test_welded_duplicates_with_different_normals_are_orthogonalized_against_their_own(rng, backend, dtype):
+    """A planar grid cut along one column, the right side's copies of the cut welded to the left
+    side's vertices; uv = L·(x, y), shifted by one on the right (a wrapping seam). Every triangle
+    then has the exact T0 = ∂P/∂u and B0 = ∂P/∂v (columns of L⁻¹), so a welded group's sum is a
+    positive multiple of T0 whatever its triangles, and a vertex of normal n must get
+    T' = normalize(T0 − (n·T0) n), w = sign(cross(n, T')·B0) — with its own n, not its
+    representative's. The copies get tilted normals (up to ≈ 35°), one exactly along T0
+    (TANGENT_PARALLEL there only), and one extra copy is in no triangle (it pools its group's).
+    Both backends must give this closed form, so they agree with each other too."""
+    rows, columns, cut = 5, 7, 3
+    positions, indices = jittered_grid(rng, rows, columns)
+    uv_map = np.array([[2, 0.5], [-0.3, 1.2]])
+    column_of = np.arange(len(positions)) % columns
+    on_cut = np.flatnonzero(column_of == cut)
+    copies = len(positions) + np.arange(len(on_cut))
+    copy_of = dict(zip(on_cut.tolist(), copies.tolist()))
+    right = column_of[indices].min(axis=1) >= cut  # triangles right of the cut use the copies
+    indices = indices.copy()
+    indices[right] = np.vectorize(lambda v: copy_of.get(v, v))(indices[right])
+    isolated = len(positions) + len(on_cut)
+    positions = np.concatenate([positions, positions[on_cut], positions[on_cut[:1]]])
+    uv = positions[:, :2] @ uv_map.T
+    uv[np.concatenate([column_of > cut, np.ones(len(on_cut) + 1, bool)])] += (1.0, 0.0)
+    weld = np.concatenate([np.arange(len(column_of)), on_cut, on_cut[:1]])
+
+    inverse = np.linalg.inv(uv_map)
+    t0, b0 = np.append(inverse[:, 0], 0.0), np.append(inverse[:, 1], 0.0)
+    normals = np.tile([0.0, 0.0, 1.0], (len(positions), 1))
+    duplicates = weld != np.arange(len(weld))
+    normals[duplicates, :2] = rng.uniform(-0.5, 0.5, (duplicates.sum(), 2))
+    parallel = copies[1]
+    normals[parallel] = t0
+    normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
+
+    along = t0 - np.sum(normals * t0, axis=-1, keepdims=True) * normals
+    expected = along / np.maximum(np.linalg.norm(along, axis=-1, keepdims=True), 1e-300)
+    expected_w = np.sign(np.sum(np.cross(normals, expected) * b0, axis=-1))
+    expected[parallel], expected_w[parallel] = reference.orthonormal_basis(normals[parallel])[0], 1
+    expected_status = np.zeros(len(positions), np.uint8)
+    expected_status[parallel] = FrameStatus.TANGENT_PARALLEL
+
+    limit = 1e-4 if dtype == np.float32 else 1e-9
+    arrays = [a.astype(dtype) for a in (positions, normals, uv)]
+    frames = lengyel_tangents(*arrays, indices, weld=weld, **backend)
+    assert_frames_valid(frames.tangents, normals, dtype)  # T ⟂ N at every vertex, copies too
+    assert_equal(frames.status, expected_status, what="status")
+    assert_angles_below(frames.tangents[:, :3], expected, limit, what="tangents")
+    assert_equal(frames.tangents[:, 3], expected_w.astype(dtype), what="w")
+    assert isolated not in indices
+
+
 def test_degenerate_uv_contributes_nothing_and_isolated_vertices_fall_back(backend):
     # Triangle 1 has uv (1,0), (1,0), (0,1): determinant 0. Vertex 3 is only there; 4 nowhere.
     positions = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [5, 5, 5]], np.float32)

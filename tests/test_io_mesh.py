@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from comparison import assert_close, assert_equal
-from normaltools.errors import InvalidDataError, UsageError
+from normaltools.errors import ImageFileError, InvalidDataError, UsageError
 from normaltools.frames import Mesh
 from normaltools.io import read_image, write_image
 from normaltools.io import mesh as mesh_io
@@ -146,7 +146,7 @@ def test_a_failing_write_keeps_the_old_file(tmp_path, torus, monkeypatch):
         raise OSError("disk full")
 
     monkeypatch.setattr(mesh_io, "_write_obj", fail)
-    with pytest.raises(OSError, match="disk full"):
+    with pytest.raises(ImageFileError, match=r"t\.obj: cannot write \(.*disk full.*\)"):
         mesh_io.write_mesh(path, torus)
     assert path.read_bytes() == before
     assert [p.name for p in tmp_path.iterdir()] == ["t.obj"]

@@ -333,20 +333,64 @@ def test_cli_rejects_unknown_extensions(tmp_path, capsys):
     assert "must end in one of" in capsys.readouterr().err
 
 
+@pytest.fixture
+def height_png(tmp_path):
+    from normaltools.io import write_image
+
+    r, c = np.mgrid[0:16, 0:32]
+    path = tmp_path / "height.png"
+    write_image(path, (127.5 + 127.5 * np.sin(2 * np.pi * c / 32) * np.sin(2 * np.pi * r / 16)).astype(np.uint8))
+    return path
+
+
+@pytest.mark.parametrize(
+    "outputs,status,message",
+    [
+        (("t.glb", "t.glb"), 2, "same file as OUT"),
+        (("t.glb", "./t.glb"), 2, "same file as OUT"),
+        (("t.glb", "missing/b.glb"), 1, "does not exist"),
+        (("missing/t.glb", "b.glb"), 1, "does not exist"),
+    ],
+    ids=["bump-is-out", "bump-is-out-spelled-differently", "bump-folder-missing", "out-folder-missing"],
+)
+def test_cli_checks_both_outputs_before_writing_either(tmp_path, capsys, height_png, outputs, status, message):
+    from normaltools.cli.main import main
+
+    out, bump = (str(tmp_path / name) for name in outputs)
+    before = height_png.read_bytes()
+    assert main(["torus", out, "--segments", "8", "4", "--height", str(height_png), "--displace", "0.01",
+                 "--bump-out", bump, "--backend", "numpy"]) == status
+    error = capsys.readouterr().err
+    assert message in error and error.count("\n") == 1 and "Traceback" not in error
+    assert [path.name for path in tmp_path.iterdir()] == ["height.png"]  # nothing written
+    assert height_png.read_bytes() == before
+
+
+def test_cli_refuses_an_unknown_channel_before_any_work(tmp_path, capsys, height_png):
+    from normaltools.cli.main import main
+
+    assert main(["torus", str(tmp_path / "t.glb"), "--height", str(height_png), "--displace", "0.01",
+                 "--channel", "green"]) == 2
+    assert "invalid choice: 'green'" in capsys.readouterr().err
+    assert [path.name for path in tmp_path.iterdir()] == ["height.png"]
+
+
 def test_installed_script_runs(tmp_path):
     import shutil
     import subprocess
     import sys
     from pathlib import Path
 
-    script = Path(sys.executable).with_name("normaltools")
-    script = str(script) if script.exists() else shutil.which("normaltools")
-    if script is None:
-        pytest.skip("the normaltools script is not installed")
-    result = subprocess.run([script, "torus", str(tmp_path / "t.ply"), "--segments", "8", "4",
-                             "--backend", "numpy"], capture_output=True, text=True, timeout=60)
+    script = shutil.which("normaltools", path=str(Path(sys.executable).parent))
+    assert script is not None, "the console script is not installed beside this Python"
+    result = subprocess.run([script, "torus", "t.ply", "--segments", "8", "4", "--backend", "numpy"],
+                            capture_output=True, text=True, timeout=60, cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     assert "segments 8 × 4" in result.stdout and (tmp_path / "t.ply").exists()
+    refused = subprocess.run([script, "torus", "t.glb", "--height", "h.png", "--displace", "0.1", "--channel", "x"],
+                             capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert refused.returncode == 2 and "invalid choice" in refused.stderr and "Traceback" not in refused.stderr
+    assert not (tmp_path / "t.glb").exists()
 
 
 def test_cli_attaches_a_normal_map_and_averaged_normals(tmp_path, capsys, rng):

@@ -17,9 +17,11 @@ falls back to the undisplaced N (flagged). The new tangent is the displaced surf
 (which only removes round-off: P'_s ⟂ N'). Re-orthogonalizing the old T instead would tilt it
 towards B by a second-order g_s·g_t term, away from the uv direction a renderer expects.
 
-The height h is reconstructed from the texels as a periodic uniform cubic B-spline through the
-texel centres: C², so the closed-form normal exists everywhere (bilinear heights have kinks), and
-slightly smoothing ([1 4 1]/6 at the texels). Texel coordinates follow DESIGN: column
+The height h is reconstructed from the texels as a periodic uniform cubic B-spline whose control
+points are the texels, at the texel centres: C², so the closed-form normal exists everywhere
+(bilinear heights have kinks). It approximates rather than interpolates: at a texel centre its
+value is [1 4 1]/6 of the texels each way (slightly smoothing) and its derivative the central
+difference, smoothed across by [1 4 1]/6. Texel coordinates follow DESIGN: column
 x = u W − 0.5, row y = (1 − v) H − 0.5 (v up, row 0 at the top), indices wrap (repeat). So
 ∂h/∂u = W ∂h/∂x and ∂h/∂v = −H ∂h/∂y.
 

@@ -8,8 +8,10 @@ Lengyel's method, per triangle (P0, P1, P2) with uv (u_k, v_k)::
     Q1 = P1 − P0, Q2 = P2 − P0, (s1, t1) = uv1 − uv0, (s2, t2) = uv2 − uv0, d = s1 t2 − s2 t1
     T = (t2 Q1 − t1 Q2) / d,   B = (s1 Q2 − s2 Q1) / d
 
-summed (unweighted, as Lengyel does) over the triangles of each vertex, then
-``T' = normalize(T − (N·T) N)`` (the projection applied twice, for float32), and ``w = sign(dot(cross(N, T'), ΣB))`` (+1 when that is 0).
+summed (unweighted, as Lengyel does) over the triangles of each vertex — of its whole welded
+group when seam duplicates are welded — then ``T' = normalize(T − (N·T) N)`` with the vertex's
+own N (the projection applied twice, for float32), and ``w = sign(dot(cross(N, T'), ΣB))`` (+1
+when that is 0).
 
 Failure handling, the same in kernel and reference:
 
@@ -127,9 +129,10 @@ def lengyel_tangents(positions, normals, uv, indices, *, weld=None):
     uv : (V, 2) ndarray
     indices : (F, 3) integer ndarray
     weld : (V,) integer ndarray, optional
-        Vertex → the vertex it duplicates: duplicates pool their triangles' T and B (each
-        triangle solved with its own corners' uv) and share the representative's frame, so a
-        seam vertex sees both sides.
+        Vertex → the vertex it duplicates: duplicates pool their triangles' T, B, |T| and
+        orientation counts (each triangle solved with its own corners' uv), so a seam vertex sees
+        both sides; each vertex is then orthogonalized against its own normal (T ⟂ N at every
+        vertex; duplicates with equal normals get equal frames).
 
     Returns
     -------
