@@ -81,10 +81,12 @@ __constant float FACE_AXES[6][3][3] = {
     {{-1, 0, 0}, {0, -1, 0}, {0, 0, -1}}, /* -Z */
 };
 
-/* Texel centre in [-1, 1]; one past the edge (index -1 or N) it lies just outside. */
+/* Texel centre 2(index + 0.5)/N - 1 in (-1, 1); one past the edge (index -1 or N) it lies just
+ * outside. Evaluated as (2 index + 1 - N) / N: the integer numerator is exact, so there is one
+ * rounding and coordinate(N - 1 - i) = -coordinate(i) exactly (the unorm8 build needs that). */
 inline float texel_coordinate(int index, int size)
 {
-    return 2.0f * ((float)index + 0.5f) / (float)size - 1.0f;
+    return (float)(2 * index + 1 - size) / (float)size;
 }
 
 /* FACE_AXES[face] * (sc, tc, w); with w = 1 the direction through (sc, tc). The products with
@@ -99,6 +101,18 @@ inline float3 face_vector(int face, float sc, float tc, float w)
 inline float3 face_direction(int face, float sc, float tc)
 {
     return face_vector(face, sc, tc, 1.0f);
+}
+
+/* (sc, tc) / |ma| of direction r on face f: (sc, tc, ma) = FACE_AXES[f]^T * r (column 0 gives
+ * sc, column 1 tc, column 2 ma). ma must not be zero. */
+inline void face_coordinates(int f, float3 r, float *sc, float *tc)
+{
+    const float sc_major = FACE_AXES[f][0][0] * r.x + FACE_AXES[f][1][0] * r.y + FACE_AXES[f][2][0] * r.z;
+    const float tc_major = FACE_AXES[f][0][1] * r.x + FACE_AXES[f][1][1] * r.y + FACE_AXES[f][2][1] * r.z;
+    const float major = FACE_AXES[f][0][2] * r.x + FACE_AXES[f][1][2] * r.y + FACE_AXES[f][2][2] * r.z;
+    const float magnitude = fabs(major);
+    *sc = sc_major / magnitude;
+    *tc = tc_major / magnitude;
 }
 
 /* Face selection with the tie rule x before y before z. Writes the face and (sc, tc) / |ma| in
@@ -121,28 +135,22 @@ inline int select_face(float3 r, int *face, float *sc, float *tc)
     }
     if (!(isfinite(r.x) && isfinite(r.y) && isfinite(r.z)) || fabs(major) < FLT_MIN)
         return 0;
-    const int f = 2 * axis + (major < 0.0f ? 1 : 0);
-    const float magnitude = fabs(major);
-    /* Transpose of the face matrix: column 0 gives sc, column 1 gives tc. */
-    const float sc_major = FACE_AXES[f][0][0] * r.x + FACE_AXES[f][1][0] * r.y + FACE_AXES[f][2][0] * r.z;
-    const float tc_major = FACE_AXES[f][0][1] * r.x + FACE_AXES[f][1][1] * r.y + FACE_AXES[f][2][1] * r.z;
-    *face = f;
-    *sc = sc_major / magnitude;
-    *tc = tc_major / magnitude;
+    *face = 2 * axis + (major < 0.0f ? 1 : 0);
+    face_coordinates(*face, r, sc, tc);
     return 1;
 }
 
 /* ---- texel storage ------------------------------------------------------------------------- */
 
+/* Round to nearest even of |v| < 2^22 with the 1.5 * 2^23 trick (see unorm8_lanes below):
+ * UNORM*_FROM_UNIT's rule, several times faster than PoCL's convert_*_sat_rte. */
+#define ROUND_LOW_BITS(v, mask) (as_uint3((v) + (float3)(12582912.0f)) & (mask))
+
 inline void store_texel(__global texel_t *cube, size_t texel, float3 unit)
 {
-    const float3 compressed = RANGE_COMPRESS(unit);
-    /* common.h's UNORM*_FROM_UNIT expand to convert_<type>_sat_rte, which takes scalars only,
-     * so they are applied per component. */
+    const float3 compressed = RANGE_COMPRESS(unit); /* in [0, 1]: no saturation needed */
 #if ENCODING == ENCODING_UNORM8
-    vstore3((uchar3)(UNORM8_FROM_UNIT(compressed.x), UNORM8_FROM_UNIT(compressed.y),
-                     UNORM8_FROM_UNIT(compressed.z)),
-            texel, cube);
+    vstore3(convert_uchar3(ROUND_LOW_BITS(compressed * 255.0f, 0xffu)), texel, cube);
 #elif ENCODING == ENCODING_CG
     /* The Cg Tutorial's original: unsigned char = 128 + 127 v, truncated toward zero (C's
      * float-to-integer conversion). 0 stores 128, +1 stores 255, -1 stores 1 (decodes to
@@ -150,11 +158,11 @@ inline void store_texel(__global texel_t *cube, size_t texel, float3 unit)
      * come back 0.4% short, not tilted. */
     vstore3(convert_uchar3_sat(128.0f + 127.0f * unit), texel, cube);
 #elif ENCODING == ENCODING_SNORM8
-    vstore3(convert_char3_sat_rte(unit * 127.0f), texel, cube);
+    /* |127 v| <= 127: the trick works for negative values too, leaving round(127 v) in two's
+     * complement in the low byte. */
+    vstore3(as_char3(convert_uchar3(ROUND_LOW_BITS(unit * 127.0f, 0xffu))), texel, cube);
 #elif ENCODING == ENCODING_UNORM16
-    vstore3((ushort3)(UNORM16_FROM_UNIT(compressed.x), UNORM16_FROM_UNIT(compressed.y),
-                      UNORM16_FROM_UNIT(compressed.z)),
-            texel, cube);
+    vstore3(convert_ushort3(ROUND_LOW_BITS(compressed * 65535.0f, 0xffffu)), texel, cube);
 #elif ENCODING == ENCODING_HALF
     vstore_half3_rte(compressed, texel, cube);
 #else
@@ -194,36 +202,41 @@ inline size_t texel_index(int face, int row, int column, int size)
 
 /* ---- build ------------------------------------------------------------------------------- */
 
-/* One work item per texel: global size (N, N, 6) = (column, row, face). */
+/* One work item per texel position, all six faces: global size (N, N) = (column, row). Every
+ * face's texel (i, j) is a signed permutation of the same (sc, tc, 1) / length, so the square
+ * root and the three divisions are done once (the face matrices only copy and negate, which is
+ * exact). sqrt and '/' rather than rsqrt: rsqrt is not correctly rounded, and the reference must
+ * reproduce every bit. */
 __kernel void build_cubemap(__global texel_t *cube, const int size)
 {
     const int column = get_global_id(0);
     const int row = get_global_id(1);
-    const int face = get_global_id(2);
     const float sc = texel_coordinate(column, size);
     const float tc = texel_coordinate(row, size);
-    /* Normalized in the face's own frame, (sc, tc, 1) / |(sc, tc, 1)|, then turned to the face
-     * (exact): the same quotients for every face, as in the span kernel and the reference.
-     * sqrt and '/' rather than rsqrt: rsqrt is not correctly rounded, and the reference must
-     * reproduce every bit. */
     const float length = sqrt(sc * sc + tc * tc + 1.0f);
-    store_texel(cube, texel_index(face, row, column, size),
-                face_vector(face, sc / length, tc / length, 1.0f / length));
+    const float a = sc / length, b = tc / length, c = 1.0f / length;
+    for (int face = 0; face < 6; ++face)
+        store_texel(cube, texel_index(face, row, column, size), face_vector(face, a, b, c));
 }
 
-/* The default encoding's fast path: one work item builds 16 texels of a row on all six faces,
- * global size (N/16, N), for N a multiple of 16 (other sizes use build_cubemap). Same bits.
- * Where a per-texel kernel spends its time on PoCL (measured, 1024^2 faces): in sqrt and the
- * divisions, in convert_uchar_sat_rte and in scattering 3-byte texels, each several times a
- * store. So:
- * - Every face's texel (i, j) is a signed permutation of the same (sc, tc, 1)/length: the
- *   square root and the three divisions are done once for six faces, and each face takes
- *   +-a, +-b or +-c, quantized once each (negation is exact, so this is the per-face result).
+/* The default encoding's fast path, for N a multiple of 16 (other sizes use build_cubemap):
+ * one work item builds 16 texels of row j and the same 16 of row N - 1 - j, on all six faces;
+ * global size (N/16, N/2). Same bits as the reference. Where a per-texel kernel spends its time
+ * on PoCL (measured, 1024^2 faces): in sqrt and the divisions, in convert_uchar_sat_rte and in
+ * scattering 3-byte texels, each several times a store. So:
+ * - Six faces share one (a, b, c) = (sc, tc, 1) / length per position (as in build_cubemap),
+ *   quantized once each for +-a, +-b, +-c (negation is exact).
+ * - Row N - 1 - j has tc negated exactly (texel_coordinate is antisymmetric), hence the same
+ *   length, a and c and b negated: its texels are the same six quantized vectors with +b and -b
+ *   swapped. That halves the square roots, divisions and roundings.
  * - Rounding uses the 1.5 * 2^23 trick: adding it leaves round-to-nearest-even(v) in the low
  *   mantissa bits, exact for 0 <= v < 2^22; here v is in [0, 255] since |a|, |b|, |c| <= 1.
  *   It is UNORM8_FROM_UNIT's rounding rule, without PoCL's slow saturating conversion.
- * - The 48 bytes of 16 RGB texels are packed into 12 words with shifts and written as three
- *   aligned uint4 stores (48 bytes per span, buffer 4-byte aligned). */
+ * - Packing: each texel becomes one 24-bit word x | y << 8 | z << 16, lane by lane; the 48 bytes
+ *   of 16 texels are then 12 words, word 3g + k (group g of 4 texels, k = 0, 1, 2) being
+ *   t[4g + k] >> 8k | t[4g + k + 1] << (24 - 8k): two lane gathers, two per-lane shifts and an
+ *   or, stored as three uint4 (48 bytes per span, 4-byte aligned). Measured ~25% faster
+ *   than assembling each word from the x, y and z bytes with twelve gathers. */
 inline uint16 unorm8_lanes(float16 v)
 {
     return as_uint16(RANGE_COMPRESS(v) * 255.0f + (float16)(12582912.0f)) & 0xffu;
@@ -239,13 +252,34 @@ inline uint16 face_component(int face, int axis, uint16 pa, uint16 na, uint16 pb
     return m0 > 0 ? pa : m0 < 0 ? na : m1 > 0 ? pb : m1 < 0 ? nb : m2 > 0 ? pc : nc;
 }
 
+/* 16 texels (x, y, z bytes in the low 8 bits of each lane) to 48 bytes at texel `first`. */
+inline void store_span16(__global uchar *cube, size_t first, uint16 x, uint16 y, uint16 z)
+{
+    const uint16 t = x | (y << 8) | (z << 16);
+    const uint16 low = (uint16)(t.s0, t.s1, t.s2, t.s4, t.s5, t.s6, t.s8, t.s9,
+                                t.sa, t.sc, t.sd, t.se, 0, 0, 0, 0)
+                       >> (uint16)(0, 8, 16, 0, 8, 16, 0, 8, 16, 0, 8, 16, 0, 0, 0, 0);
+    const uint16 high = (uint16)(t.s1, t.s2, t.s3, t.s5, t.s6, t.s7, t.s9, t.sa,
+                                 t.sb, t.sd, t.se, t.sf, 0, 0, 0, 0)
+                        << (uint16)(24, 16, 8, 24, 16, 8, 24, 16, 8, 24, 16, 8, 0, 0, 0, 0);
+    const uint16 words = low | high;
+    __global uint *out = (__global uint *)(cube + first * 3);
+    vstore4(words.s0123, 0, out);
+    vstore4(words.s4567, 1, out);
+    vstore4(words.s89ab, 2, out);
+}
+
 __kernel void build_cubemap_unorm8_span16(__global uchar *cube, const int size)
 {
     const int column0 = get_global_id(0) * 16;
-    const int row = get_global_id(1);
-    const float16 columns =
-        (float16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15) + (float)column0;
-    const float16 sc = 2.0f * (columns + 0.5f) / (float)size - 1.0f; /* texel_coordinate */
+    const int row = get_global_id(1); /* < N/2; row N - 1 - row is built too */
+    const int mirror = size - 1 - row;
+    if (row >= mirror) /* a global size past (N/16, N/2) must not write twice or out of bounds */
+        return;
+    /* texel_coordinate of the 16 columns: exact even integers over N */
+    const float16 numerators = (float16)(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30)
+                               + (float)(2 * column0 + 1 - size);
+    const float16 sc = numerators / (float)size;
     const float16 tc = (float16)(texel_coordinate(row, size));
     const float16 length = sqrt(sc * sc + tc * tc + 1.0f);
     const float16 a = sc / length, b = tc / length, c = 1.0f / length;
@@ -253,40 +287,41 @@ __kernel void build_cubemap_unorm8_span16(__global uchar *cube, const int size)
     const uint16 nb = unorm8_lanes(-b), pc = unorm8_lanes(c), nc = unorm8_lanes(-c);
 #pragma unroll
     for (int face = 0; face < 6; ++face) {
-        const uint16 x = face_component(face, 0, pa, na, pb, nb, pc, nc);
-        const uint16 y = face_component(face, 1, pa, na, pb, nb, pc, nc);
-        const uint16 z = face_component(face, 2, pa, na, pb, nb, pc, nc);
-        /* Bytes x0 y0 z0 x1 | y1 z1 x2 y2 | z2 x3 y3 z3 repeat every 4 texels: lanes 0, 4, 8,
-         * 12 (s048c) start a group, so each line builds one word of all four groups at once. */
-        const uint4 w0 = x.s048c | (y.s048c << 8) | (z.s048c << 16) | (x.s159d << 24);
-        const uint4 w1 = y.s159d | (z.s159d << 8) | (x.s26ae << 16) | (y.s26ae << 24);
-        const uint4 w2 = z.s26ae | (x.s37bf << 8) | (y.s37bf << 16) | (z.s37bf << 24);
-        __global uint *out = (__global uint *)(cube + texel_index(face, row, column0, size) * 3);
-        vstore4((uint4)(w0.x, w1.x, w2.x, w0.y), 0, out);
-        vstore4((uint4)(w1.y, w2.y, w0.z, w1.z), 1, out);
-        vstore4((uint4)(w2.z, w0.w, w1.w, w2.w), 2, out);
+        store_span16(cube, texel_index(face, row, column0, size),
+                     face_component(face, 0, pa, na, pb, nb, pc, nc),
+                     face_component(face, 1, pa, na, pb, nb, pc, nc),
+                     face_component(face, 2, pa, na, pb, nb, pc, nc));
+        store_span16(cube, texel_index(face, mirror, column0, size), /* +b and -b swapped */
+                     face_component(face, 0, pa, na, nb, pb, pc, nc),
+                     face_component(face, 1, pa, na, nb, pb, pc, nc),
+                     face_component(face, 2, pa, na, nb, pb, pc, nc));
     }
 }
 
 /* ---- lookups ----------------------------------------------------------------------------- */
 
-/* Texel (column, row) of face where either index may be one past the edge (-1 or N).
- * Past one edge: continue the face plane to that texel's centre and take the texel of the cube
- * that direction lands in (nearest). This is the adjacent texel of the neighbouring face without
- * a table of edge adjacencies and orientations; the centre lies half a texel from any boundary
- * of the texel it lands in, so rounding cannot move it. Past two edges (a cube corner) there is
- * no texel: use the mean of the three texels meeting at the corner, as the GL specification
- * recommends for seamless cube maps. Near corners the neighbour's texel is not where the
- * extrapolated grid puts it (the faces meet at 90 degrees), which makes the seamless error there
- * first order in 1/N, as on GPUs. */
+/* Texel (column, row) of face where exactly one index is one past the edge (-1 or N): the
+ * adjacent texel of the neighbouring face, without a table of edge adjacencies and orientations
+ * (the reference's neighbour_texel, step for step). The neighbouring face is the one the border
+ * texel's centre, continued on the face's plane, lands in (major component 1 + 1/N against at
+ * most 1 - 1/N: no tie). The texel there is the one holding the point where the face edge
+ * crosses the border texel's row or column: that point lies on both faces, with |ma| = 1 and
+ * coordinates that are exact copies of -1, 1 and the texel centre, half a texel from any texel
+ * boundary, so rounding cannot move it at any N. (Projecting the border texel's centre itself
+ * lands only 1/(N + 1) of a texel from a boundary near the corners, which float32 misses above
+ * N ~ 4096.) Near corners the neighbour's texel is not where the extrapolated grid puts it (the
+ * faces meet at 90 degrees), which makes the seamless error there first order in 1/N, as on
+ * GPUs. */
 inline float3 across_one_edge(__global const texel_t *cube, int face, int column, int row, int size)
 {
-    const float3 d = face_direction(face, texel_coordinate(column, size), texel_coordinate(row, size));
+    const float sc = texel_coordinate(column, size), tc = texel_coordinate(row, size);
     int other;
-    float sc, tc;
-    select_face(d, &other, &sc, &tc); /* always a direction: |major| > 1 */
-    const int other_column = clamp((int)floor((sc + 1.0f) * 0.5f * (float)size), 0, size - 1);
-    const int other_row = clamp((int)floor((tc + 1.0f) * 0.5f * (float)size), 0, size - 1);
+    float other_sc, other_tc;
+    select_face(face_direction(face, sc, tc), &other, &other_sc, &other_tc); /* |major| > 1 */
+    face_coordinates(other, face_direction(face, clamp(sc, -1.0f, 1.0f), clamp(tc, -1.0f, 1.0f)),
+                     &other_sc, &other_tc);
+    const int other_column = clamp((int)floor((other_sc + 1.0f) * 0.5f * (float)size), 0, size - 1);
+    const int other_row = clamp((int)floor((other_tc + 1.0f) * 0.5f * (float)size), 0, size - 1);
     return load_texel(cube, texel_index(other, other_row, other_column, size));
 }
 
@@ -351,7 +386,8 @@ __kernel void lookup_cubemap(__global const texel_t *cube, const int size,
 
 /* ---- baselines for benchmarks/bench_cubemap.py ------------------------------------------- */
 
-/* Writes the same bytes as build_cubemap and computes nothing: the memory floor of a build. */
+/* Writes the bytes of a build, one texel per work item, global size (N, N, 6), and computes
+ * nothing. */
 __kernel void fill_cubemap(__global texel_t *cube, const int size)
 {
     const int column = get_global_id(0);
@@ -364,7 +400,8 @@ __kernel void fill_cubemap(__global texel_t *cube, const int size)
 #endif
 }
 
-/* Writes the same bytes as build_cubemap_unorm8_span16 with the same stores (uchar cubes). */
+/* Writes the same bytes as build_cubemap_unorm8_span16 with the same stores (uchar cubes):
+ * three uint4 per 16 texels. Global size (N/16, N, 6). */
 __kernel void fill_cubemap_span16(__global uchar *cube, const int size)
 {
     const int column0 = get_global_id(0) * 16;

@@ -79,7 +79,7 @@ _GEOMETRIC_ERROR = {
     ("bilinear", True): (13.4, 1),  # seamless: set by the cells at the cube corners
 }
 
-_SPAN = 16  # texels of a row per work item of the unorm8 build kernel (on all six faces)
+_SPAN = 16  # texels of a row per work item of the unorm8 build kernel (two rows, six faces)
 _CHUNK = 1 << 22  # directions per lookup call while measuring (48 MB of float32 each way)
 _FLOOR_SIZE = 128
 _floors: dict = {}
@@ -166,6 +166,15 @@ def _check_directions(directions) -> np.ndarray:
         raise InvalidDataError(f"directions must be an array of shape (..., 3), not {directions.shape}")
     if not (np.issubdtype(directions.dtype, np.floating) or np.issubdtype(directions.dtype, np.integer)):
         raise InvalidDataError(f"directions must be numbers, not {directions.dtype}")
+    if directions.dtype != np.float32:
+        # Scale each direction by a power of two (exact) so that its largest |component| is in
+        # [0.5, 1) before rounding to float32: a lookup depends only on the direction, and a
+        # float64 direction beyond float32's range must not overflow to infinity (or vanish).
+        directions = directions.astype(np.float64)
+        largest = np.max(np.abs(directions), axis=-1, keepdims=True)
+        usable = np.isfinite(largest) & (largest > 0)
+        _, exponent = np.frexp(np.where(usable, largest, 1.0))
+        directions = np.ldexp(directions, -exponent)
     return np.ascontiguousarray(directions, dtype=np.float32)
 
 
@@ -228,7 +237,8 @@ def cubemap_lookup(cube, directions, *, filter="bilinear", seamless=True, backen
         uint8 (unorm, also the cg encoding), int8 (snorm), uint16 (unorm), float16 or float32
         (range compressed); a fourth channel is ignored.
     directions : (..., 3) array_like
-        Lookup directions, any length (computed in float32).
+        Lookup directions, any length (computed in float32; other dtypes are first scaled by
+        a power of two, which is exact, so any finite nonzero float64 direction has one).
     filter : {"nearest", "bilinear"}
     seamless : bool
         Bilinear only. True blends across face edges (the neighbouring face's texels) and corners
@@ -241,9 +251,9 @@ def cubemap_lookup(cube, directions, *, filter="bilinear", seamless=True, backen
     -------
     vectors : (..., 3) float32 ndarray
         The filtered texels expanded to [-1, 1] (``2 c - 1``), not renormalized: a bilinear
-        result is slightly shorter than 1. A direction with no direction — zero, below the
-        smallest normal float32 in every component, or with a NaN or infinite component — gives
-        the zero vector, never NaN.
+        result is slightly shorter than 1. A direction with no direction — zero, (float32
+        input) below the smallest normal float32 in every component, or with a NaN or infinite
+        component — gives the zero vector, never NaN.
 
     Notes
     -----
@@ -520,13 +530,14 @@ def _build_opencl(queue, size, encoding):
     )
     cube = np.empty((6, size, size, 3), dtype=_STORAGE[encoding])
     buffer = cl.Buffer(queue.context, cl.mem_flags.WRITE_ONLY, cube.nbytes)
-    # (x, y, z) = (column, row, face); the unorm8 kernel builds 16 texels of a row on all faces.
+    # (x, y) = (column, row); every work item writes all six faces. The unorm8 kernel builds 16
+    # texels of row j and of row N - 1 - j.
     if encoding == "unorm8" and size % _SPAN == 0:
         kernel = cl.Kernel(program, "build_cubemap_unorm8_span16")
-        kernel(queue, (size // _SPAN, size), None, buffer, np.int32(size))
+        kernel(queue, (size // _SPAN, size // 2), None, buffer, np.int32(size))
     else:
         kernel = cl.Kernel(program, "build_cubemap")
-        kernel(queue, (size, size, 6), None, buffer, np.int32(size))
+        kernel(queue, (size, size), None, buffer, np.int32(size))
     cl.enqueue_copy(queue, cube, buffer)
     return cube
 

@@ -32,6 +32,48 @@ COMPONENT_ERROR = {
 
 AXES = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], np.float32)
 
+#: DESIGN.md's face table, written out literally (not from FACE_AXES): face -> direction(sc, tc).
+DESIGN_FACES = [
+    lambda sc, tc: (np.ones_like(sc), -tc, -sc),  # +X (1, -tc, -sc)
+    lambda sc, tc: (-np.ones_like(sc), -tc, sc),  # -X (-1, -tc, sc)
+    lambda sc, tc: (sc, np.ones_like(sc), tc),  # +Y (sc, 1, tc)
+    lambda sc, tc: (sc, -np.ones_like(sc), -tc),  # -Y (sc, -1, -tc)
+    lambda sc, tc: (sc, -tc, np.ones_like(sc)),  # +Z (sc, -tc, 1)
+    lambda sc, tc: (-sc, -tc, -np.ones_like(sc)),  # -Z (-sc, -tc, -1)
+]
+#: DESIGN.md's lookup table, literally: face -> (sc, tc, ma) of a direction (x, y, z).
+DESIGN_LOOKUP = [
+    lambda x, y, z: (-z, -y, x),  # +X sc = -rz, tc = -ry
+    lambda x, y, z: (z, -y, x),  # -X sc = +rz, tc = -ry
+    lambda x, y, z: (x, z, y),  # +Y sc = +rx, tc = +rz
+    lambda x, y, z: (x, -z, y),  # -Y sc = +rx, tc = -rz
+    lambda x, y, z: (x, -y, z),  # +Z sc = +rx, tc = -ry
+    lambda x, y, z: (-x, -y, z),  # -Z sc = -rx, tc = -ry
+]
+
+
+def design_texel_units(size):
+    """normalize(direction through every texel centre), (6, N, N, 3) float64, from DESIGN.md."""
+    centre = (2 * (np.arange(size) + 0.5) / size - 1).astype(np.float64)
+    tc, sc = np.meshgrid(centre, centre, indexing="ij")  # row j -> tc, column i -> sc
+    directions = np.stack([np.stack(DESIGN_FACES[face](sc, tc), axis=-1) for face in range(6)])
+    return directions / np.linalg.norm(directions, axis=-1, keepdims=True)
+
+
+def design_lookup(directions):
+    """Face (largest |component|, ties x before y before z), s and t, in float64, from DESIGN.md."""
+    r = np.asarray(directions, np.float64)
+    a = np.abs(r)
+    axis = np.where((a[:, 0] >= a[:, 1]) & (a[:, 0] >= a[:, 2]), 0, np.where(a[:, 1] >= a[:, 2], 1, 2))
+    face = 2 * axis + (r[np.arange(len(r)), axis] < 0)
+    s, t = np.empty(len(r)), np.empty(len(r))
+    for f in range(6):
+        mask = face == f
+        sc, tc, ma = DESIGN_LOOKUP[f](*r[mask].T)
+        s[mask] = (sc / np.abs(ma) + 1) / 2
+        t[mask] = (tc / np.abs(ma) + 1) / 2
+    return face, s, t
+
 
 def sign_combinations(vector):
     return np.array(
@@ -52,6 +94,9 @@ def structured_directions():
             sign_combinations([2.5, 2.5, 1]),
             sign_combinations([3, 1.5, 0.9]),
             sign_combinations([1, 1 - 1e-7, 0.3]),
+            sign_combinations([1, 0.25, 0.5]),  # s, t on texel boundaries of N = 8 (and 4, 2)
+            sign_combinations([1, 0.0625, 0.9375]),  # texel centres of N = 8: bilinear weights 0/1
+            sign_combinations([1, 1e-40, 3e-39]),  # denormal minor components of a normal major
             np.array(
                 [
                     [0, 0, 0], [-0.0, 0, -0.0], [1e-40, 0, 0], [1e-30, 0, 0], [3e38, 3e38, 1],
@@ -73,8 +118,10 @@ def random_directions(rng, count):
 
 
 @pytest.mark.parametrize("encoding", ENCODINGS)
-@pytest.mark.parametrize("size", [1, 2, 7, 16, 33, 48])
+@pytest.mark.parametrize("size", [1, 2, 7, 16, 33, 48, 100, 256])
 def test_build_kernel_matches_reference(queue, encoding, size):
+    # 16, 48 and 256 take the unorm8 span kernel (256: 16 spans, 128 row pairs); the others, and
+    # the other encodings, the per-position kernel. 256 also stores half denormals near 0.
     actual = cubemap.normalization_cubemap(size, encoding=encoding, queue=queue)
     expected = reference.normalization_cubemap(size, encoding)
     assert actual.dtype == cubemap.storage_dtype(encoding)
@@ -110,6 +157,56 @@ def test_face_table_round_trip(rng):
 def test_face_matrices_are_signed_permutations():
     for axes in reference.FACE_AXES:
         assert_equal(axes @ axes.T, np.eye(3, dtype=np.float32))
+
+
+def test_texel_directions_follow_the_design_table():
+    size = 6
+    unit = design_texel_units(size)
+    directions = reference.texel_directions(size).astype(np.float64)
+    assert_close(directions / np.linalg.norm(directions, axis=-1, keepdims=True), unit, atol=1e-7)
+    # texel centres: one rounding, exactly antisymmetric (the unorm8 kernel relies on it)
+    for n in (1, 7, 48, 1000, 8192):
+        centre = reference.texel_coordinate(np.arange(n), n)
+        assert centre.dtype == np.float32
+        assert_equal(centre[::-1], -centre)
+        assert_close(centre, 2 * (np.arange(n) + 0.5) / n - 1, atol=2.0**-24)
+
+
+#: The closed-form quantization of an exact value x (float64) and how close x may lie to a
+#: rounding boundary before float32 arithmetic may legitimately round the other way.
+CLOSED_FORM_STORAGE = {
+    "unorm8": (lambda u: (u / 2 + 0.5) * 255, np.rint, 1e-4),
+    "cg": (lambda u: 128 + 127 * u, np.floor, 1e-4),  # the Cg Tutorial's truncation
+    "snorm8": (lambda u: 127 * u, np.rint, 1e-4),
+    "unorm16": (lambda u: (u / 2 + 0.5) * 65535, np.rint, 1e-2),
+}
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("encoding", ENCODINGS)
+@pytest.mark.parametrize("size", [5, 32])
+def test_build_is_the_closed_form_quantization(backend, encoding, size):
+    # Truth: DESIGN.md's table and normalization in float64, then each encoding's formula.
+    unit = design_texel_units(size)
+    cube = cubemap.normalization_cubemap(size, encoding=encoding, backend=backend)
+    assert cube.dtype == cubemap.storage_dtype(encoding)
+    if encoding in CLOSED_FORM_STORAGE:
+        scale, quantize, margin = CLOSED_FORM_STORAGE[encoding]
+        exact = scale(unit)
+        boundary = 0.0 if quantize is np.floor else 0.5
+        distance = np.abs((exact - boundary) - np.round(exact - boundary))
+        # exactly on a boundary (0 -> 127.5 rounds to even, 128; 1 -> 255 for cg) is tested too
+        near_boundary = (distance < margin) & (distance > 0)
+        assert near_boundary.mean() < 0.01
+        expected = quantize(exact)
+        assert_equal(np.where(near_boundary, 0, cube.astype(np.float64)), np.where(near_boundary, 0, expected))
+        assert (np.abs(cube - expected) <= 1).all()
+    elif encoding == "half":
+        exact = unit / 2 + 0.5
+        half_ulp = np.spacing(np.abs(exact).astype(np.float16)).astype(np.float64) / 2
+        assert (np.abs(cube.astype(np.float64) - exact) <= half_ulp + 1e-7).all()
+    else:
+        assert_close(cube, unit / 2 + 0.5, atol=1e-6)
 
 
 @pytest.mark.parametrize("encoding", ENCODINGS)
@@ -195,16 +292,20 @@ def test_bad_options_are_refused():
 # --- lookups ----------------------------------------------------------------------------------------
 
 
+@pytest.mark.parametrize("size", [1, 8, 9])
 @pytest.mark.parametrize("encoding", ENCODINGS)
 @pytest.mark.parametrize(("filter", "seamless"), LOOKUP_MODES, ids=LOOKUP_IDS)
-def test_lookup_kernel_matches_reference(queue, rng, encoding, filter, seamless):
-    cube = reference.normalization_cubemap(9, encoding)
+def test_lookup_kernel_matches_reference(queue, rng, size, encoding, filter, seamless):
+    # Bit for bit, as docs/cubemap.md claims: the same float32 operations in the same order.
+    cube = reference.normalization_cubemap(size, encoding)
     directions = np.concatenate([structured_directions(), random_directions(rng, 3000)])
+    before = directions.copy()
     actual = cubemap.cubemap_lookup(cube, directions, filter=filter, seamless=seamless, queue=queue)
     expected = reference.cubemap_lookup(cube, directions, filter, seamless)
     assert actual.dtype == np.float32
-    assert_close(actual, expected, atol=1e-6)
+    assert_equal(actual, expected)
     assert np.isfinite(actual).all()
+    assert np.array_equal(directions, before, equal_nan=True)  # the input is not touched
 
 
 @pytest.mark.parametrize(("filter", "seamless"), LOOKUP_MODES, ids=LOOKUP_IDS)
@@ -230,6 +331,82 @@ def test_ties_follow_the_rule_x_then_y_then_z(queue):
     labelled = np.broadcast_to(np.arange(6, dtype=np.float32)[:, None, None, None] / 8, (6, 4, 4, 3)).copy()
     looked_up = cubemap.cubemap_lookup(labelled, ties, filter="nearest", queue=queue)
     assert_close((looked_up[:, 0] + 1) / 2 * 8, expected.astype(np.float32), atol=1e-5)
+
+
+def test_face_selection_follows_the_design_lookup_table(rng):
+    directions = np.concatenate([random_directions(rng, 20000), structured_directions()[:-9]])
+    face, sc, tc, valid = reference.select_face(directions)
+    expected_face, s, t = design_lookup(directions)
+    assert valid.all()
+    assert_equal(face, expected_face.astype(face.dtype))
+    assert_close((sc + 1) / 2, s, atol=1e-7)
+    assert_close((tc + 1) / 2, t, atol=1e-7)
+
+
+def labelled_cube(size):
+    """A float32 cube whose texel (face f, row j, column i) decodes to (f, i, j) / 8."""
+    face, row, column = np.meshgrid(np.arange(6), np.arange(size), np.arange(size), indexing="ij")
+    decoded = np.stack([face, column, row], axis=-1).astype(np.float32) / 8
+    return decoded / 2 + np.float32(0.5)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_nearest_takes_texel_floor_s_n(backend, rng):
+    size = 8
+    directions = random_directions(rng, 5000)
+    face, s, t = design_lookup(directions)
+    away = (np.abs(s * size - np.round(s * size)) > 1e-4) & (np.abs(t * size - np.round(t * size)) > 1e-4)
+    result = cubemap.cubemap_lookup(labelled_cube(size), directions[away], filter="nearest", backend=backend) * 8
+    expected = np.stack([face, np.floor(s * size), np.floor(t * size)], axis=-1)[away]
+    assert_close(result, expected, atol=1e-5)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("seamless", [False, True])
+def test_bilinear_interpolates_between_texel_centres(backend, seamless, rng):
+    # The labels are linear in (column, row), so inside a face bilinear filtering returns them
+    # at texel coordinates (s N - 1/2, t N - 1/2) exactly: texel centres sit at s = (i + 1/2)/N.
+    size = 8
+    directions = random_directions(rng, 5000)
+    face, s, t = design_lookup(directions)
+    inner = (np.minimum(s, t) > 0.5 / size) & (np.maximum(s, t) < 1 - 0.5 / size)
+    result = cubemap.cubemap_lookup(labelled_cube(size), directions[inner], seamless=seamless, backend=backend) * 8
+    expected = np.stack([face, s * size - 0.5, t * size - 0.5], axis=-1)[inner]
+    assert_close(result, expected, atol=1e-4)
+
+
+@pytest.mark.parametrize("size", [1, 2, 7, 8192])
+def test_seamless_neighbours_are_the_adjacent_texels(size):
+    # Truth: the point where the face edge crosses the border texel's row or column lies on
+    # both faces; the neighbour is the texel of the other face containing it (DESIGN.md's
+    # lookup table, float64). Above N ~ 4096 projecting the border texel's centre instead
+    # picks the wrong texel near the corners.
+    index = np.arange(size)
+    for face in range(6):
+        for column, row in [(np.full(size, -1), index), (np.full(size, size), index),
+                            (index, np.full(size, -1)), (index, np.full(size, size))]:
+            other, other_column, other_row = reference.neighbour_texel(np.full(size, face), column, row, size)
+            sc = np.clip(2 * (column + 0.5) / size - 1, -1, 1)
+            tc = np.clip(2 * (row + 0.5) / size - 1, -1, 1)
+            edge_point = np.stack(DESIGN_FACES[face](sc, tc), axis=-1)
+            for f in range(6):
+                mask = other == f
+                osc, otc, ma = DESIGN_LOOKUP[f](*edge_point[mask].T)
+                assert_close(np.abs(ma), np.ones_like(ma))  # the point is on face f's plane
+                assert_equal(other_column[mask], np.clip(np.floor((osc + 1) / 2 * size), 0, size - 1).astype(np.int64))
+                assert_equal(other_row[mask], np.clip(np.floor((otc + 1) / 2 * size), 0, size - 1).astype(np.int64))
+            assert (other != face).all() and (other // 2 != face // 2).all()  # an adjacent face
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_float64_directions_of_any_magnitude(backend):
+    cube = reference.normalization_cubemap(5, "float")
+    huge = np.array([[1e300, 0, 0], [0, -1e-300, 0], [3e38, 3e38, 1e30], [0, 0, 0], [np.nan, 1, 1]])
+    with np.errstate(all="raise"):
+        result = cubemap.cubemap_lookup(cube, huge, filter="nearest", backend=backend)
+    assert_close(result[:2], AXES[[0, 3]], atol=1e-6)  # not overflowed to inf, not flushed to 0
+    assert_equal(result[2], cubemap.cubemap_lookup(cube, np.float32([[1, 1, 1e-8]]), filter="nearest", backend=backend)[0])
+    assert_equal(result[3:], np.zeros((2, 3), np.float32))
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -266,8 +443,6 @@ def test_the_notes_example(backend, size):
     rgb = (vector.astype(np.float64) + 1) / 2
     assert np.round(rgb, 2).tolist() == [0.93, 0.72, 0.63]
     assert np.round((rgb - 0.5) * 2, 2).tolist() == [0.86, 0.43, 0.26]
-
-
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

@@ -49,9 +49,14 @@ _SMALLEST_NORMAL = np.finfo(np.float32).tiny
 
 
 def texel_coordinate(index, size):
-    """``2(index + 0.5)/size - 1`` in float32: texel centres in [-1, 1] (outside for border texels)."""
-    index = np.asarray(index).astype(np.float32)
-    return _F(2) * (index + _F(0.5)) / _F(size) - _F(1)
+    """Texel centre ``2(index + 0.5)/size - 1``, in float32, in (-1, 1) (outside for index -1 or N).
+
+    Evaluated as ``(2 index + 1 - size) / size``: the numerator is an exact integer, so the
+    result has one rounding and is exactly antisymmetric, ``coordinate(N - 1 - i) =
+    -coordinate(i)``. The kernel relies on that to build row ``N - 1 - j`` from row ``j``.
+    """
+    numerator = (2 * np.asarray(index, dtype=np.int64) + 1 - int(size)).astype(np.float32)
+    return numerator / _F(size)
 
 
 def face_direction(face, sc, tc, w=1):
@@ -98,14 +103,19 @@ def select_face(directions):
     face = 2 * axis + (major < 0)
     valid = np.all(np.isfinite(r), axis=-1) & (np.abs(major) >= _SMALLEST_NORMAL)
     face = np.where(valid, face, 4)
-    safe = np.where(valid[..., None], r, np.float32(1))
-    axes = FACE_AXES[face]  # rows x, y, z; (sc, tc, ma) = axes.T @ r
-    sc_major = axes[..., 0, 0] * safe[..., 0] + axes[..., 1, 0] * safe[..., 1] + axes[..., 2, 0] * safe[..., 2]
-    tc_major = axes[..., 0, 1] * safe[..., 0] + axes[..., 1, 1] * safe[..., 1] + axes[..., 2, 1] * safe[..., 2]
-    magnitude = np.abs(np.take_along_axis(safe, axis[..., None], axis=-1)[..., 0])
-    sc = sc_major / magnitude
-    tc = tc_major / magnitude
+    sc, tc = face_coordinates(face, np.where(valid[..., None], r, np.float32(1)))
     return face, sc, tc, valid
+
+
+def face_coordinates(face, r):
+    """``(sc, tc)`` of direction ``r`` on ``face``: ``(sc, tc, ma) = FACE_AXES[face].T @ r``,
+    then ``sc / |ma|`` and ``tc / |ma|``. ``ma`` must not be zero."""
+    axes = FACE_AXES[face]  # rows x, y, z
+    sc_major = axes[..., 0, 0] * r[..., 0] + axes[..., 1, 0] * r[..., 1] + axes[..., 2, 0] * r[..., 2]
+    tc_major = axes[..., 0, 1] * r[..., 0] + axes[..., 1, 1] * r[..., 1] + axes[..., 2, 1] * r[..., 2]
+    major = axes[..., 0, 2] * r[..., 0] + axes[..., 1, 2] * r[..., 1] + axes[..., 2, 2] * r[..., 2]
+    magnitude = np.abs(major)
+    return sc_major / magnitude, tc_major / magnitude
 
 
 # --- texel storage ----------------------------------------------------------------------------------
@@ -192,13 +202,33 @@ def _fetch_inside(vectors, face, column, row):
     return vectors[face, row, column]
 
 
+def neighbour_texel(face, column, row, size):
+    """The texel of the cube adjacent to texel ``(column, row)`` of ``face``, which lies one past
+    exactly one edge (column or row is -1 or N, the other inside): ``(face, column, row)`` arrays.
+
+    The neighbouring face is the one the centre of that border texel, continued on the face's
+    plane, lands in (its major component is 1 + 1/N, the others at most 1 - 1/N: no tie). The
+    texel there is the one containing the point where the face edge crosses the border texel's
+    row or column: that point lies on both faces (|ma| = 1, so its coordinates are exact copies
+    of -1, 1 and the texel centre) and half a texel from the nearest texel boundary, so no
+    rounding can move it, at any size.
+    """
+    sc = texel_coordinate(column, size)
+    tc = texel_coordinate(row, size)
+    other, _, _, _ = select_face(face_direction(face, sc, tc))
+    edge_point = face_direction(face, np.clip(sc, _F(-1), _F(1)), np.clip(tc, _F(-1), _F(1)))
+    other_sc, other_tc = face_coordinates(other, edge_point)
+    other_column = np.clip(np.floor(_texel_index((other_sc + _F(1)) * _F(0.5), size)).astype(np.int64), 0, size - 1)
+    other_row = np.clip(np.floor(_texel_index((other_tc + _F(1)) * _F(0.5), size)).astype(np.int64), 0, size - 1)
+    return other, other_column, other_row
+
+
 def _fetch_seamless(vectors, face, column, row):
     """Texel (column, row) of ``face`` where either may be one past the edge (-1 or N).
 
-    A texel past one edge is the texel of the neighbouring face that its centre's direction
-    lands in: continue the face plane to the border texel's centre and look that direction up
-    (nearest). A texel past two edges (the cube corner) does not exist; it is the mean of the
-    three texels that meet at the corner (the OpenGL specification's recommendation).
+    A texel past one edge is the adjacent texel of the neighbouring face (``neighbour_texel``).
+    A texel past two edges (the cube corner) does not exist; it is the mean of the three texels
+    that meet at the corner (the OpenGL specification's recommendation).
     """
     size = vectors.shape[1]
     column_inside = (column >= 0) & (column < size)
@@ -207,11 +237,8 @@ def _fetch_seamless(vectors, face, column, row):
     clamped_row = np.clip(row, 0, size - 1)
 
     def across_one_edge(column, row):
-        direction = face_direction(face, texel_coordinate(column, size), texel_coordinate(row, size))
-        other_face, sc, tc, _ = select_face(direction)
-        other_column = np.clip(np.floor(_texel_index((sc + _F(1)) * _F(0.5), size)).astype(np.int64), 0, size - 1)
-        other_row = np.clip(np.floor(_texel_index((tc + _F(1)) * _F(0.5), size)).astype(np.int64), 0, size - 1)
-        return vectors[other_face, other_row, other_column]
+        other, other_column, other_row = neighbour_texel(face, column, row, size)
+        return vectors[other, other_row, other_column]
 
     inside = vectors[face, clamped_row, clamped_column]
     past_column = across_one_edge(column, clamped_row)
