@@ -61,6 +61,8 @@ def run(args) -> int:
     from normaltools import cubemap
     from normaltools.io import cubemap as cubemap_files
 
+    if args.max_size is not None and args.max_error is None:
+        raise_usage("--max-size applies only with --max-error (it bounds the size search)")
     layout = args.layout or cubemap_files.infer_layout(args.output)
     storable = [
         name for name in cubemap.ENCODINGS

@@ -181,6 +181,14 @@ def test_dds_header_fields(tmp_path, size):
     caps, caps2 = struct.unpack_from("<2I", data, 4 + 104)
     assert caps == 0x1000 | 0x8  # TEXTURE | COMPLEX
     assert caps2 == 0x200 | 0x400 | 0x800 | 0x1000 | 0x2000 | 0x4000 | 0x8000  # CUBEMAP + six faces
+    assert caps2 == 0xFE00
+    assert fields[5:7] == (0, 0)  # depth, mip map count (no DDSD_DEPTH, DDSD_MIPMAPCOUNT)
+    assert data[4 + 28 : 4 + 72] == bytes(44)  # dwReserved1[11]
+    assert data[4 + 112 : 4 + 124] == bytes(12)  # caps3, caps4, reserved2
+    # the texels: faces +X ... -Z, rows top first, bytes R G B A with alpha 255
+    cube = labelled_cube(size)
+    expected = b"".join(bytes([*cube[f, r, c], 255]) for f in range(6) for r in range(size) for c in range(size))
+    assert data[128:] == expected
 
 
 def test_dds_is_read_back_by_openimageio(tmp_path):
@@ -228,6 +236,12 @@ def test_ktx_round_trip_and_header(tmp_path, dtype, size):
     (image_size,) = struct.unpack_from("<I", data, 64)
     assert image_size == padded * size  # one face, for a non-array cube map
     assert len(data) == 64 + 4 + 6 * image_size
+    # each row: its texels little endian, then zeros up to the 4-byte row alignment
+    little = np.dtype(dtype).newbyteorder("<")
+    rows = b"".join(
+        cube[f, r].astype(little).tobytes() + bytes(padded - row) for f in range(6) for r in range(size)
+    )
+    assert data[68:] == rows
 
 
 def test_ktx_four_channels(tmp_path):
@@ -319,6 +333,8 @@ def test_cli_max_error_picks_and_reports(tmp_path, capsys):
         (["--encoding", "half", "--layout", "dds"], "RGBA8"),
         (["--max-error", "0.01", "--max-size", "64"], "--max-size"),
         (["--max-error", "1", "--max-size", "0"], "at least 1 texel"),
+        (["--size", "8", "--max-size", "64"], "--max-size applies only with --max-error"),
+        (["--size", "8", "--encoding", "snorm8", "--layout", "dds"], "RGBA8"),
     ],
 )
 def test_cli_usage_errors(tmp_path, capsys, arguments, message):

@@ -124,8 +124,8 @@ def cubemap_cross(cube) -> np.ndarray:
 def cube_from_strip(strip) -> np.ndarray:
     """Inverse of ``cubemap_strip``: ``(6N, N, C)`` -> ``(6, N, N, C)``."""
     strip = np.asarray(strip)
-    size = strip.shape[1]
-    if strip.ndim != 3 or strip.shape[0] != 6 * size:
+    size = strip.shape[1] if strip.ndim == 3 else 0
+    if size == 0 or strip.shape[0] != 6 * size:
         raise InvalidDataError(f"a cube map strip is an array of shape (6N, N, C), not {strip.shape}")
     return strip.reshape(6, size, size, strip.shape[2])
 
@@ -149,7 +149,8 @@ def _arrange(cube, cells, *, rows, columns):
 
 
 def _gather(image, cells, *, rows, columns):
-    if image.ndim != 3 or image.shape[0] * columns != image.shape[1] * rows or image.shape[0] % rows:
+    if (image.ndim != 3 or image.shape[0] == 0 or image.shape[0] * columns != image.shape[1] * rows
+            or image.shape[0] % rows):
         raise InvalidDataError(
             f"a {columns}x{rows} cube map image is {columns}N wide and {rows}N high, not {image.shape[1]}x{image.shape[0]}"
         )
@@ -276,12 +277,22 @@ def write_cubemap(path, cube, *, layout=None, inputs=()) -> list[Path]:
 
 def dds_cubemap_bytes(cube) -> bytes:
     """The whole DDS file for a uint8 cube: 4 + 124 header bytes, then 6 faces of RGBA8 rows."""
+    header, faces = _dds_parts(cube)
+    return header + b"".join(faces)
+
+
+def write_dds_cubemap(path, cube, *, inputs=()) -> Path:
+    """Write a uint8 cube as a DDS cube map (legacy header, RGBA8, all six faces)."""
+    header, faces = _dds_parts(cube)
+    return _write_chunks(path, header, faces, inputs=inputs)
+
+
+def _dds_parts(cube):
+    """The DDS header and an iterator over the six faces' bytes (one face in memory at a time)."""
     cube = _check_cube(cube)
     if cube.dtype != np.uint8 or cube.shape[3] not in (3, 4):
         raise InvalidDataError(f"a DDS RGBA8 cube map needs uint8 texels with 3 or 4 channels, not {cube.dtype} x {cube.shape[3]}")
     size = cube.shape[1]
-    if cube.shape[3] == 3:
-        cube = np.concatenate([cube, np.full(cube.shape[:3] + (1,), 255, np.uint8)], axis=3)
     pixel_format = struct.pack(
         "<8I", 32, _DDPF_RGB | _DDPF_ALPHAPIXELS, 0, 32, 0x000000FF, 0x0000FF00, 0x00FF0000, 0xFF000000
     )
@@ -294,17 +305,30 @@ def dds_cubemap_bytes(cube) -> bytes:
     )
     header += pixel_format + struct.pack("<4I4x", _DDSCAPS_TEXTURE | _DDSCAPS_COMPLEX, caps2, 0, 0)
     assert len(header) == 124
-    return _DDS_MAGIC + header + np.ascontiguousarray(cube).tobytes()
 
+    def faces():
+        for face in cube:
+            if face.shape[2] == 3:
+                face = np.concatenate([face, np.full(face.shape[:2] + (1,), 255, np.uint8)], axis=2)
+            yield np.ascontiguousarray(face).tobytes()
 
-def write_dds_cubemap(path, cube, *, inputs=()) -> Path:
-    """Write a uint8 cube as a DDS cube map (legacy header, RGBA8, all six faces)."""
-    data = dds_cubemap_bytes(cube)
-    return _write_bytes(path, data, inputs=inputs)
+    return _DDS_MAGIC + header, faces()
 
 
 def ktx_cubemap_bytes(cube) -> bytes:
     """The whole KTX 1.1 file for a cube (one mip level, no key/value data)."""
+    header, faces = _ktx_parts(cube)
+    return header + b"".join(faces)
+
+
+def write_ktx_cubemap(path, cube, *, inputs=()) -> Path:
+    """Write a cube as a KTX 1.1 cube map."""
+    header, faces = _ktx_parts(cube)
+    return _write_chunks(path, header, faces, inputs=inputs)
+
+
+def _ktx_parts(cube):
+    """The KTX header with imageSize, and an iterator over the six faces' bytes."""
     cube = _check_cube(cube)
     channels = cube.shape[3]
     if cube.dtype not in _KTX_TYPES or channels not in (3, 4):
@@ -320,23 +344,29 @@ def ktx_cubemap_bytes(cube) -> bytes:
     row_bytes = size * channels * type_size
     padded_row = -(-row_bytes // 4) * 4  # GL_UNPACK_ALIGNMENT 4
     face_bytes = padded_row * size  # a multiple of 4: no cubePadding, no mipPadding
-    faces = np.zeros((6, size, padded_row), dtype=np.uint8)
-    faces[:, :, :row_bytes] = np.ascontiguousarray(cube.astype(cube.dtype.newbyteorder("<"))).view(np.uint8).reshape(6, size, row_bytes)
+    little = cube.dtype.newbyteorder("<")
+
+    def faces():
+        for face in cube:
+            rows = np.ascontiguousarray(face, dtype=little).view(np.uint8).reshape(size, row_bytes)
+            if padded_row != row_bytes:
+                padded = np.zeros((size, padded_row), dtype=np.uint8)
+                padded[:, :row_bytes] = rows
+                rows = padded
+            yield rows.tobytes()
+
     # imageSize of a non-array cube map is the size of one face (KTX 1.1 specification).
-    return header + struct.pack("<I", face_bytes) + faces.tobytes()
+    return header + struct.pack("<I", face_bytes), faces()
 
 
-def write_ktx_cubemap(path, cube, *, inputs=()) -> Path:
-    """Write a cube as a KTX 1.1 cube map."""
-    return _write_bytes(path, ktx_cubemap_bytes(cube), inputs=inputs)
-
-
-def _write_bytes(path, data: bytes, *, inputs=()) -> Path:
+def _write_chunks(path, header: bytes, chunks, *, inputs=()) -> Path:
     path = Path(path)
     try:
         with atomic_output(path, inputs=inputs) as temporary:
             with open(temporary, "wb") as file:
-                file.write(data)
+                file.write(header)
+                for chunk in chunks:
+                    file.write(chunk)
                 file.flush()
                 os.fsync(file.fileno())
     except OSError as error:
