@@ -5,7 +5,8 @@ measured in the same run on the same device, so it holds for that device; times 
 several runs of the kernel alone (buffers already on the device, queue drained).
 
 1. Build 6 x 1024^2 unorm8 against a kernel that only writes the same bytes (same stores), and
-   against a write-only kernel with one texel per work item.
+   against a write-only kernel with one texel per work item; the build and its floor take turns
+   (interleaved best of ``--repeats``), ``--build-only`` stops there.
 2. Lookups of 16M random directions per filter against an OpenCL kernel calling normalize().
 3. Error of lookups against exact normalization: max (random directions plus the half-texel
    lattice), p99 and RMS by face size, filter and encoding, beside the closed forms.
@@ -33,8 +34,25 @@ def best_time(queue, run, repeats):
     return best
 
 
-SPAN_BUILD = "build (16-texel spans on all faces, the library's path)"
+def best_times_interleaved(queue, runs, repeats):
+    """Best time of each of ``runs`` (label -> callable), taking turns so that a noisy neighbour
+    slows every kernel alike rather than one of them."""
+    for run in runs.values():
+        run()
+    queue.finish()
+    best = dict.fromkeys(runs, math.inf)
+    for _ in range(repeats):
+        for label, run in runs.items():
+            start = time.perf_counter()
+            run()
+            queue.finish()
+            best[label] = min(best[label], time.perf_counter() - start)
+    return best
+
+
+SPAN_BUILD = "build (16-texel spans, two rows, six faces: the library's path)"
 SPAN_FLOOR = "write-only, same stores as the span build"
+GENERIC_BUILD = "build (one texel position per work item, six faces: other encodings, N not 16k)"
 
 
 def bench_build(queue, size, repeats):
@@ -46,18 +64,26 @@ def bench_build(queue, size, repeats):
     buffer = cl.Buffer(queue.context, cl.mem_flags.WRITE_ONLY, 6 * size * size * 3)
     span = 16
     kernels = {
-        SPAN_BUILD: ("build_cubemap_unorm8_span16", (size // span, size)),
-        "build (one texel per work item)": ("build_cubemap", (size, size, 6)),
+        SPAN_BUILD: ("build_cubemap_unorm8_span16", (size // span, size // 2)),
         SPAN_FLOOR: ("fill_cubemap_span16", (size // span, size, 6)),
         "write-only, one texel per work item": ("fill_cubemap", (size, size, 6)),
+        GENERIC_BUILD: ("build_cubemap", (size, size)),
     }
-    times = {}
+    runs = {}
     for label, (name, global_size) in kernels.items():
         kernel = cl.Kernel(program, name)
-        times[label] = best_time(queue, lambda: kernel(queue, global_size, None, buffer, np.int32(size)), repeats)
+        runs[label] = lambda kernel=kernel, global_size=global_size: kernel(
+            queue, global_size, None, buffer, np.int32(size)
+        )
+    # The span build and its write-only floor take turns; the slower kernels are timed on their
+    # own afterwards: interleaved, a kernel of several ms slows the one that runs after it (by
+    # up to 2x measured), which would flatter the ratio.
+    times = best_times_interleaved(queue, {label: runs.pop(label) for label in (SPAN_BUILD, SPAN_FLOOR)}, repeats)
+    for label, run in runs.items():
+        times[label] = best_time(queue, run, max(3, repeats // 3))
     floor = times[SPAN_FLOOR]
     megabytes = 6 * size * size * 3 / 1e6
-    print(f"\n## Build: 6 x {size}^2 unorm8 ({megabytes:.1f} MB)\n")
+    print(f"\n## Build: 6 x {size}^2 unorm8 ({megabytes:.1f} MB), best of {repeats} interleaved runs\n")
     print("| kernel | ms | GB/s | x write-only (same stores) |")
     print("|---|---:|---:|---:|")
     for label, seconds in times.items():
@@ -168,6 +194,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer sizes, encodings and samples")
     parser.add_argument("--repeats", type=int, default=10)
+    parser.add_argument("--build-only", action="store_true", help="only the build against the write-only floor")
     args = parser.parse_args()
 
     from normaltools import cubemap, runtime
@@ -178,6 +205,10 @@ def main():
     print(f"Device: {info['device']} ({info['platform_version']}), {info['compute_units']} compute units")
 
     build = bench_build(queue, 1024, args.repeats)
+    if args.build_only:
+        floor, span_build = build[SPAN_FLOOR], build[SPAN_BUILD]
+        print(f"\nBuild 6 x 1024^2 unorm8: {span_build / floor:.2f}x the write-only kernel with the same stores")
+        return
     lookups = bench_lookups(queue, 1 << 24, 64, max(3, args.repeats // 3))
     if args.quick:
         bench_errors([16, 64, 256], ["unorm8", "float"], 200_000)

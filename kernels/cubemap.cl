@@ -103,14 +103,12 @@ inline float3 face_direction(int face, float sc, float tc)
     return face_vector(face, sc, tc, 1.0f);
 }
 
-/* (sc, tc) / |ma| of direction r on face f: (sc, tc, ma) = FACE_AXES[f]^T * r (column 0 gives
- * sc, column 1 tc, column 2 ma). ma must not be zero. */
-inline void face_coordinates(int f, float3 r, float *sc, float *tc)
+/* (sc, tc) / |ma| of direction r on face f, given magnitude = |ma| > 0: (sc, tc, ma) =
+ * FACE_AXES[f]^T * r (column 0 of the face matrix gives sc, column 1 tc, column 2 ma). */
+inline void face_coordinates(int f, float3 r, float magnitude, float *sc, float *tc)
 {
     const float sc_major = FACE_AXES[f][0][0] * r.x + FACE_AXES[f][1][0] * r.y + FACE_AXES[f][2][0] * r.z;
     const float tc_major = FACE_AXES[f][0][1] * r.x + FACE_AXES[f][1][1] * r.y + FACE_AXES[f][2][1] * r.z;
-    const float major = FACE_AXES[f][0][2] * r.x + FACE_AXES[f][1][2] * r.y + FACE_AXES[f][2][2] * r.z;
-    const float magnitude = fabs(major);
     *sc = sc_major / magnitude;
     *tc = tc_major / magnitude;
 }
@@ -136,7 +134,7 @@ inline int select_face(float3 r, int *face, float *sc, float *tc)
     if (!(isfinite(r.x) && isfinite(r.y) && isfinite(r.z)) || fabs(major) < FLT_MIN)
         return 0;
     *face = 2 * axis + (major < 0.0f ? 1 : 0);
-    face_coordinates(*face, r, sc, tc);
+    face_coordinates(*face, r, fabs(major), sc, tc);
     return 1;
 }
 
@@ -319,7 +317,7 @@ inline float3 across_one_edge(__global const texel_t *cube, int face, int column
     float other_sc, other_tc;
     select_face(face_direction(face, sc, tc), &other, &other_sc, &other_tc); /* |major| > 1 */
     face_coordinates(other, face_direction(face, clamp(sc, -1.0f, 1.0f), clamp(tc, -1.0f, 1.0f)),
-                     &other_sc, &other_tc);
+                     1.0f, &other_sc, &other_tc); /* on the edge, |ma| = 1 exactly */
     const int other_column = clamp((int)floor((other_sc + 1.0f) * 0.5f * (float)size), 0, size - 1);
     const int other_row = clamp((int)floor((other_tc + 1.0f) * 0.5f * (float)size), 0, size - 1);
     return load_texel(cube, texel_index(other, other_row, other_column, size));

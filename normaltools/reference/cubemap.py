@@ -103,18 +103,18 @@ def select_face(directions):
     face = 2 * axis + (major < 0)
     valid = np.all(np.isfinite(r), axis=-1) & (np.abs(major) >= _SMALLEST_NORMAL)
     face = np.where(valid, face, 4)
-    sc, tc = face_coordinates(face, np.where(valid[..., None], r, np.float32(1)))
+    safe = np.where(valid[..., None], r, np.float32(1))
+    magnitude = np.abs(np.take_along_axis(safe, axis[..., None], axis=-1)[..., 0])
+    sc, tc = face_coordinates(face, safe, magnitude)
     return face, sc, tc, valid
 
 
-def face_coordinates(face, r):
-    """``(sc, tc)`` of direction ``r`` on ``face``: ``(sc, tc, ma) = FACE_AXES[face].T @ r``,
-    then ``sc / |ma|`` and ``tc / |ma|``. ``ma`` must not be zero."""
+def face_coordinates(face, r, magnitude):
+    """``(sc / |ma|, tc / |ma|)`` of direction ``r`` on ``face``, given ``magnitude = |ma| > 0``,
+    where ``(sc, tc, ma) = FACE_AXES[face].T @ r``."""
     axes = FACE_AXES[face]  # rows x, y, z
     sc_major = axes[..., 0, 0] * r[..., 0] + axes[..., 1, 0] * r[..., 1] + axes[..., 2, 0] * r[..., 2]
     tc_major = axes[..., 0, 1] * r[..., 0] + axes[..., 1, 1] * r[..., 1] + axes[..., 2, 1] * r[..., 2]
-    major = axes[..., 0, 2] * r[..., 0] + axes[..., 1, 2] * r[..., 1] + axes[..., 2, 2] * r[..., 2]
-    magnitude = np.abs(major)
     return sc_major / magnitude, tc_major / magnitude
 
 
@@ -217,7 +217,7 @@ def neighbour_texel(face, column, row, size):
     tc = texel_coordinate(row, size)
     other, _, _, _ = select_face(face_direction(face, sc, tc))
     edge_point = face_direction(face, np.clip(sc, _F(-1), _F(1)), np.clip(tc, _F(-1), _F(1)))
-    other_sc, other_tc = face_coordinates(other, edge_point)
+    other_sc, other_tc = face_coordinates(other, edge_point, _F(1))  # on the edge, |ma| = 1 exactly
     other_column = np.clip(np.floor(_texel_index((other_sc + _F(1)) * _F(0.5), size)).astype(np.int64), 0, size - 1)
     other_row = np.clip(np.floor(_texel_index((other_tc + _F(1)) * _F(0.5), size)).astype(np.int64), 0, size - 1)
     return other, other_column, other_row
