@@ -6,6 +6,8 @@ import os
 import shutil
 import struct
 import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -350,9 +352,10 @@ def test_cli_size_and_max_error_exclude_each_other(tmp_path):
 
 
 def test_installed_script(tmp_path):
-    script = shutil.which("normaltools")
-    if script is None:
-        pytest.skip("the normaltools script is not on PATH")
+    # Beside this Python, as tests/test_cli.py looks: a missing script is a packaging failure,
+    # not a reason to skip.
+    script = shutil.which("normaltools", path=str(Path(sys.executable).parent))
+    assert script is not None, "the console script is not installed beside this Python"
     result = subprocess.run(
         [script, "cubemap", str(tmp_path / "x.ktx"), "--size", "4"], capture_output=True, text=True, timeout=120
     )
