@@ -37,10 +37,9 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ImageFileError, InvalidDataError, UsageError
+from ..cubemap import FACE_NAMES  # face file suffixes, in face order
 from .images import WRITABLE_DTYPES, atomic_output, check_output_path, write_image
 
-#: Face file suffixes, in face order.
-FACE_NAMES = ("posx", "negx", "posy", "negy", "posz", "negz")
 
 #: Layout name -> what it writes.
 LAYOUTS = {
