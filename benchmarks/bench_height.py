@@ -297,7 +297,8 @@ def end_to_end(args):
     source = nt.write_image(folder / "in.png", np.rint(heights * 65535).astype(np.uint16))
     script = shutil.which("normaltools", path=str(Path(sys.executable).parent)) or "normaltools"
     oiiotool = shutil.which("oiiotool", path=str(Path(sys.executable).parent)) or shutil.which("oiiotool")
-    commands = {"normaltools height2normal": [script, "height2normal", str(source), str(folder / "out.png"), "-q"]}
+    commands = {"normaltools height2normal": [script, "height2normal", str(source), str(folder / "out.png"), "-q",
+                                              "--overwrite"]}
     if oiiotool:
         commands["oiiotool in.png -o out.png"] = [oiiotool, str(source), "-o", str(folder / "copy.png")]
     best = {name: float("inf") for name in commands}
