@@ -48,7 +48,7 @@ _OUTPUTS = {  # (encoding bits) → (kernel define, dtype)
     16: ("OUTPUT_UNORM16", np.uint16),
 }
 _VECTOR_WIDTH = 16
-_ROWS_PER_ITEM = 16
+_ROWS_PER_ITEM = 8  # 8 beat 16 and 4 in every same-run A/B on PoCL (≈ 10–15%)
 
 
 def height_from_image(image, *, channel: str = "luminance") -> np.ndarray:
