@@ -24,9 +24,6 @@ from .errors import InvalidDataError, UsageError
 
 log = logging.getLogger("normaltools")
 
-
-
-
 #: Default strength (texels of height for the full range): visible relief on typical maps.
 DEFAULT_STRENGTH = 8.0
 
