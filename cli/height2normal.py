@@ -115,7 +115,7 @@ def _run_batch(args, jobs, bits) -> int:
 def _plan(args, bits):
     """(input, output) pairs, checked for usage errors before anything is read or written."""
     from normaltools.errors import UsageError
-    from normaltools.io import READABLE_EXTENSIONS
+    from normaltools.io import READABLE_EXTENSIONS, same_file
 
     paths = [Path(p) for p in args.paths]
     explicit_output = None
@@ -126,7 +126,7 @@ def _plan(args, bits):
             explicit_output = paths.pop()
             if explicit_output.suffix == "":
                 raise UsageError(f"{explicit_output}: give the output an extension (.png, .tif, .exr, ...)")
-            if explicit_output.is_file() and not args.overwrite and not _same(explicit_output, paths[0]):
+            if explicit_output.is_file() and not args.overwrite and not same_file(explicit_output, paths[0]):
                 raise UsageError(f"{explicit_output} exists; add --overwrite to replace it (to convert "
                                  "both files, use --out-dir DIR)")
     out_dir = Path(args.out_dir) if args.out_dir else None
@@ -157,17 +157,11 @@ def _plan(args, bits):
     sources = [source for source, _ in jobs]
     for _, target in jobs:  # no output may replace any input of the run, not only its own
         for source in sources:
-            if _same(target, source):
+            if same_file(target, source):
                 raise UsageError(f"{target}: the output would overwrite the input {source}; "
                                  "choose another name or --out-dir")
     return jobs
 
-
-def _same(a: Path, b: Path) -> bool:
-    try:
-        return a.resolve() == b.resolve() or (a.exists() and b.exists() and a.samefile(b))
-    except OSError:
-        return False
 
 
 def _convert(source, target, args, bits):

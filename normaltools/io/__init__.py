@@ -10,6 +10,7 @@ from .images import (
     atomic_output,
     check_output_path,
     read_image,
+    same_file,
     write_image,
 )
 from .cubemap import read_ktx_cubemap, write_cubemap
@@ -24,6 +25,7 @@ __all__ = [
     "read_image",
     "read_ktx_cubemap",
     "read_mesh",
+    "same_file",
     "write_cubemap",
     "write_image",
     "write_mesh",

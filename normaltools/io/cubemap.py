@@ -274,12 +274,6 @@ def write_cubemap(path, cube, *, layout=None, inputs=()) -> list[Path]:
     return paths
 
 
-def dds_cubemap_bytes(cube) -> bytes:
-    """The whole DDS file for a uint8 cube: 4 + 124 header bytes, then 6 faces of RGBA8 rows."""
-    header, faces = _dds_parts(cube)
-    return header + b"".join(faces)
-
-
 def write_dds_cubemap(path, cube, *, inputs=()) -> Path:
     """Write a uint8 cube as a DDS cube map (legacy header, RGBA8, all six faces)."""
     header, faces = _dds_parts(cube)

@@ -140,7 +140,7 @@ def check_output_path(path, *, inputs=(), dtype=None) -> Path:
     if path.is_dir():
         raise ImageFileError(f"{path}: is a folder; give a file name for the output")
     for source in inputs:
-        if _same_file(path, Path(source)):
+        if same_file(path, source):
             raise UsageError(f"{path}: the output would overwrite the input; choose another name")
     return path
 
@@ -215,9 +215,12 @@ def write_image(path, pixels, *, inputs=(), attributes=None) -> Path:
     return path
 
 
-def _same_file(a: Path, b: Path) -> bool:
+def same_file(a, b) -> bool:
+    """Whether two paths name the same file: the same resolved path (even if it does not exist
+    yet), or the same existing file by another name (a hard or symbolic link)."""
+    a, b = Path(a), Path(b)
     try:
-        return a.exists() and b.exists() and os.path.samefile(a, b)
+        return a.resolve() == b.resolve() or (a.exists() and b.exists() and os.path.samefile(a, b))
     except OSError:
         return False
 
