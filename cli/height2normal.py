@@ -50,6 +50,9 @@ def add_parser(subparsers):
                         help="replace NaN/infinite heights by VALUE instead of failing")
     parser.add_argument("--backend", choices=BACKENDS, default=None,
                         help="compute backend (default auto: OpenCL, else NumPy)")
+    parser.add_argument("--max-pixels", type=positive_int, default=None, metavar="N",
+                        help="refuse inputs of more than N pixels (default: what the memory "
+                        "available holds, or $NORMALTOOLS_MAX_PIXELS)")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace an existing OUT named on the command line (default outputs, "
                         "NAME_normal.*, are always replaced)")
@@ -61,9 +64,12 @@ def add_parser(subparsers):
 def run(args) -> int:
     from normaltools.codec import check_encoding
     from normaltools.height import check_options
+    from normaltools.io import max_image_pixels
 
     bits = BITS[args.bits]
     # Usage errors are found once, before the first file, not once per file of a batch.
+    if args.max_pixels is None:
+        max_image_pixels()  # a bad $NORMALTOOLS_MAX_PIXELS is refused here, once
     check_encoding(args.encoding, bits)
     check_options(filter=args.filter, border=args.border, y=args.y, channel=args.channel,
                   replace_nonfinite=args.replace_nonfinite,
@@ -91,11 +97,21 @@ def _run_batch(args, jobs, bits) -> int:
     failures = 0
     started = time.perf_counter()
     for source, target in jobs:
+        # One bad file never stops a batch: whatever goes wrong with one file becomes its line.
+        message = None
         try:
             _convert(source, target, args, bits)
         except NormaltoolsError as error:
-            failures += 1
             message = f"normaltools height2normal: error: {error}"
+        except (OSError, MemoryError) as error:
+            message = f"normaltools height2normal: error: {source}: {_one_line(error)}"
+        except Exception as error:  # a bug met on this file: say so, go on with the others
+            if getattr(args, "debug", False):
+                raise
+            message = (f"normaltools height2normal: internal error: {source}: {type(error).__name__}: "
+                       f"{_one_line(error)} (rerun with --debug for the traceback)")
+        if message is not None:
+            failures += 1
             if progress is not None:
                 progress.write(message, file=sys.stderr)
             else:
@@ -173,7 +189,7 @@ def _convert(source, target, args, bits):
     from normaltools.io import check_output_path
 
     check_output_path(target, inputs=[source], dtype=STORAGE[bits][0])
-    image = read_image(source)
+    image = read_image(source, max_pixels=args.max_pixels)
     options = {} if args.strength is None else {"strength": args.strength}
     try:
         encoded = height_to_normal_map(
@@ -186,6 +202,21 @@ def _convert(source, target, args, bits):
         encoded = np.concatenate([encoded, np.zeros_like(encoded[:, :, :1])], axis=2)
     write_image(target, encoded, inputs=[source])
     return encoded.shape
+
+
+def positive_int(text: str) -> int:
+    """argparse type: a whole number > 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"give a positive whole number, not {text!r}")
+    return value
+
+
+def _one_line(error) -> str:
+    return " ".join(str(error).split())
 
 
 def _describe(args, bits):

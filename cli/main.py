@@ -7,6 +7,8 @@ modules import their heavy dependencies inside ``run`` so that ``--help`` answer
 from __future__ import annotations
 
 import argparse
+import codecs
+import contextlib
 import importlib
 import sys
 
@@ -35,8 +37,27 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _print_file_names(error):
+    """Encoding error handler for printing: a file name that is not UTF-8 reaches Python as a
+    surrogate-escaped ``str`` (argv, folder listings) and is printed back as the bytes it was;
+    any other unencodable character is backslash-escaped. Printing never raises."""
+    if isinstance(error, UnicodeEncodeError):
+        chunk = error.object[error.start:error.end]
+        if all(0xDC80 <= ord(c) <= 0xDCFF for c in chunk):
+            return bytes(ord(c) - 0xDC00 for c in chunk), error.end
+    return codecs.backslashreplace_errors(error)
+
+
+def _tolerant_output():
+    codecs.register_error("normaltools-file-names", _print_file_names)
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(AttributeError, ValueError, OSError):
+            stream.reconfigure(errors="normaltools-file-names")
+
+
 def main(argv=None) -> int:
     """Run the command line with ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
+    _tolerant_output()
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv  # accepted before or after the command

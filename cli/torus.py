@@ -13,6 +13,8 @@ import argparse
 
 from normaltools.choices import BACKENDS, CHANNELS
 
+from .height2normal import positive_int
+
 
 def add_parser(subparsers):
     parser = subparsers.add_parser(
@@ -55,6 +57,9 @@ def add_parser(subparsers):
                         "on the mesh, welded across the seams")
     parser.add_argument("--backend", choices=BACKENDS, default=None,
                         help="compute backend (default auto: OpenCL, else NumPy)")
+    parser.add_argument("--max-pixels", type=positive_int, default=None, metavar="N",
+                        help="refuse a --height or --normal-map image of more than N pixels (default: "
+                        "what the memory available holds, or $NORMALTOOLS_MAX_PIXELS)")
     parser.add_argument("-q", "--quiet", action="store_true", help="print only errors")
     parser.set_defaults(run=run)
     return parser
@@ -106,7 +111,7 @@ def run(args) -> int:
         from normaltools.displacement import bump_and_displacement, displace_torus
         from normaltools.height import height_from_image
 
-        height = height_from_image(read_image(args.height), channel=args.channel)
+        height = height_from_image(read_image(args.height, max_pixels=args.max_pixels), channel=args.channel)
         if args.bump_out is not None:
             pair = bump_and_displacement(mesh, height, scale=args.displace,
                                          prefilter=not args.no_prefilter, **compute)
@@ -129,7 +134,8 @@ def run(args) -> int:
         report.append(f"Lengyel tangents: {frames.fallback_count} fallback frames, "
                       f"{frames.mirrored_count} mirrored-uv vertices")
 
-    write_mesh(out, output_mesh, normal_texture=args.normal_map, inputs=inputs)
+    write_mesh(out, output_mesh, normal_texture=args.normal_map, inputs=inputs,
+               max_pixels=args.max_pixels)
     written = [str(out)]
     if pair is not None:
         from normaltools.codec import encode_normals

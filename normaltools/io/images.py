@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ImageFileError, InvalidDataError, NormaltoolsError, UsageError
+from .native import captured_native_stderr, oiio_error
 
 #: What each extension can store, by NumPy dtype (first = the natural choice).
 WRITABLE_DTYPES = {
@@ -58,13 +59,19 @@ def _oiio():
     return OpenImageIO
 
 
-def read_image(path) -> np.ndarray:
+def read_image(path, *, max_pixels=None) -> np.ndarray:
     """Read the first subimage of an image file.
 
     Parameters
     ----------
     path : str or os.PathLike
-        Any format OpenImageIO reads (PNG, TIFF, EXR, TGA, JPEG, HDR, DDS, PNM, ...).
+        Any format OpenImageIO reads (PNG, TIFF, EXR, TGA, JPEG, HDR, DDS, PNM, ...). Names that
+        are not UTF-8 (bytes, or the surrogate-escaped ``str`` Python makes of them) are read too.
+    max_pixels : int, optional
+        Refuse, from the header and before any pixel is allocated, an image of more pixels than
+        this. Default: ``max_image_pixels()`` ($NORMALTOOLS_MAX_PIXELS, ``MAX_PIXELS``, else what
+        the whole-image conversion can hold in the memory available). A streaming reader of
+        tiles passes its own bound.
 
     Returns
     -------
@@ -75,47 +82,175 @@ def read_image(path) -> np.ndarray:
     Raises
     ------
     ImageFileError
-        The file is missing, unreadable, not an image or truncated.
+        The file is missing, unreadable, not an image, truncated or larger than ``max_pixels``.
     InvalidDataError
         The image has no pixels.
     """
     oiio = _oiio()
-    path = os.fspath(path)
+    path = os.fsdecode(os.fspath(path))
     if not os.path.exists(path):
         raise ImageFileError(f"{path}: file not found")
     if os.path.isdir(path):
         raise ImageFileError(f"{path}: is a folder, not an image file")
     if not os.access(path, os.R_OK):
         raise ImageFileError(f"{path}: not readable (check its permissions)")
+    limit = max_image_pixels() if max_pixels is None else int(max_pixels)
+    if limit <= 0:
+        raise UsageError(f"max_pixels must be a positive number of pixels, not {max_pixels!r}")
     # Alpha is data here (a height, an opaque normal map's fourth channel): ask for it as
     # stored, not premultiplied into the colour channels.
     config = oiio.ImageSpec()
     config.attribute("oiio:UnassociatedAlpha", 1)
-    image_input = oiio.ImageInput.open(path, config)
-    if image_input is None:
-        message = oiio.geterror() or "unknown format"
-        raise ImageFileError(f"{path}: not a readable image ({_one_line(message)})")
-    try:
-        spec = image_input.spec()
-        if spec.width <= 0 or spec.height <= 0 or spec.nchannels <= 0:
-            raise InvalidDataError(f"{path}: the image has no pixels ({spec.width}x{spec.height})")
-        native = str(spec.format)
-        requested = native if native in _OIIO_TYPES.values() else "float"
-        pixels = image_input.read_image(0, 0, 0, spec.nchannels, requested)
-        error = image_input.geterror()
-        if pixels is None or error:
-            raise ImageFileError(
-                f"{path}: could not read the pixels ({_one_line(error) or 'truncated or corrupt'})"
-            )
-    finally:
-        image_input.close()
-        oiio.geterror()  # drain, so OpenImageIO does not print a pending message at exit
+    with _openable_name(path) as name:
+        chatter = None
+        try:
+            with captured_native_stderr() as chatter:
+                image_input = oiio.ImageInput.open(name, config)
+                if image_input is None:
+                    message = _named(oiio_error(), name, path) or "unknown format"
+                    raise ImageFileError(f"{path}: not a readable image ({message})")
+                try:
+                    pixels = _read_pixels(image_input, path, limit, explicit=max_pixels is not None)
+                finally:
+                    image_input.close()
+                    oiio_error()  # drain, so OpenImageIO does not print a pending message at exit
+        except ImageFileError as error:
+            raise _with_chatter(error, _named(chatter.text, name, path) if chatter else "") from None
     pixels = np.asarray(pixels)
     if pixels.ndim == 2:
         pixels = pixels[:, :, np.newaxis]
     if pixels.ndim == 4:  # volume images: the first slice
         pixels = pixels[0]
     return pixels
+
+
+def _read_pixels(image_input, path, limit, *, explicit):
+    spec = image_input.spec()
+    if spec.width <= 0 or spec.height <= 0 or spec.nchannels <= 0:
+        raise InvalidDataError(f"{path}: the image has no pixels ({spec.width}x{spec.height})")
+    count = spec.width * spec.height * max(spec.depth, 1)
+    if count > limit:
+        raise ImageFileError(
+            f"{path}: {spec.width}x{spec.height} is {count:,} pixels, more than the {limit:,} "
+            f"this whole-image reader takes ({_limit_origin(explicit)}); raise the limit with "
+            f"--max-pixels N or ${MAX_PIXELS_VARIABLE}=N if the memory is there"
+        )
+    native = str(spec.format)
+    requested = native if native in _OIIO_TYPES.values() else "float"
+    try:
+        pixels = image_input.read_image(0, 0, 0, spec.nchannels, requested)
+    except MemoryError:
+        raise ImageFileError(f"{path}: not enough memory to read {count:,} pixels") from None
+    error = oiio_error(image_input)
+    if pixels is None or error:
+        raise ImageFileError(
+            f"{path}: could not read the pixels ({error or 'truncated or corrupt'})"
+        )
+    return pixels
+
+
+@contextlib.contextmanager
+def _openable_name(path: str):
+    """A name OpenImageIO can open for ``path``. OpenImageIO's Python API takes only UTF-8
+    ``str``; a name that is not UTF-8 is opened here with ``os.open`` and handed over as
+    ``/proc/self/fd/N`` (Linux), which OpenImageIO opens like any file, finding the format from
+    the content since that name has no extension."""
+    try:
+        path.encode("utf-8")
+    except UnicodeEncodeError:
+        pass
+    else:
+        yield path
+        return
+    if not os.path.isdir("/proc/self/fd"):
+        raise ImageFileError(f"{path}: the file name is not UTF-8, which OpenImageIO cannot open "
+                             "on this system; rename the file")
+    try:
+        descriptor = os.open(path, os.O_RDONLY | getattr(os, "O_CLOEXEC", 0))
+    except OSError as error:
+        raise ImageFileError(f"{path}: cannot read ({error.strerror or error})") from None
+    try:
+        yield f"/proc/self/fd/{descriptor}"
+    finally:
+        os.close(descriptor)
+
+
+def _named(message: str, name: str, path: str) -> str:
+    """A native message with the name handed to the library replaced by the user's."""
+    return message.replace(name, path) if name != path else message
+
+
+def _with_chatter(error, text: str):
+    """``error`` with what the native library printed appended, unless the message has it."""
+    message = str(error)
+    if text and text.partition(": ")[2] not in message and text not in message:
+        message = f"{message} [{text}]"
+    return type(error)(message)
+
+
+#: Pixels ``read_image`` takes by default; None: from the memory available (see
+#: ``max_image_pixels``). $NORMALTOOLS_MAX_PIXELS overrides it, the ``max_pixels`` argument both.
+MAX_PIXELS = None
+MAX_PIXELS_VARIABLE = "NORMALTOOLS_MAX_PIXELS"
+#: Bytes per pixel the whole-image conversion holds at its peak: the decoded image, its float32
+#: height, the normals and the encoded output. ``height2normal`` of a 3000² RGBA image (16-bit PNG
+#: or float EXR) to float output peaked ≈ 45-50 B per pixel above the interpreter on OpenCL and
+#: ≈ 103 B on the NumPy backend (``/usr/bin/time -f %M``); the default covers the NumPy peak.
+WHOLE_IMAGE_BYTES_PER_PIXEL = 112
+
+
+def max_image_pixels() -> int:
+    """The pixel count ``read_image`` accepts by default: $NORMALTOOLS_MAX_PIXELS if set, else
+    ``MAX_PIXELS`` if set, else the memory available (``available_memory``) divided by
+    ``WHOLE_IMAGE_BYTES_PER_PIXEL``."""
+    value = os.environ.get(MAX_PIXELS_VARIABLE)
+    if value:
+        try:
+            limit = int(value)
+        except ValueError:
+            limit = 0
+        if limit <= 0:
+            raise UsageError(f"${MAX_PIXELS_VARIABLE}={value!r}: give a positive whole number of pixels")
+        return limit
+    if MAX_PIXELS is not None:
+        return int(MAX_PIXELS)
+    return max(1, available_memory() // WHOLE_IMAGE_BYTES_PER_PIXEL)
+
+
+def _limit_origin(explicit: bool) -> str:
+    if explicit:
+        return "the limit asked for"
+    if os.environ.get(MAX_PIXELS_VARIABLE):
+        return f"${MAX_PIXELS_VARIABLE}"
+    if MAX_PIXELS is not None:
+        return "normaltools.io.images.MAX_PIXELS"
+    return (f"{available_memory() / 2**30:.1f} GiB of memory available at "
+            f"{WHOLE_IMAGE_BYTES_PER_PIXEL} bytes per pixel")
+
+
+def available_memory() -> int:
+    """Bytes this process can still allocate: MemAvailable of /proc/meminfo (else the free
+    physical pages), lowered to what a cgroup v2 memory limit leaves."""
+    available = None
+    with contextlib.suppress(OSError, ValueError):
+        with open("/proc/meminfo", encoding="ascii") as meminfo:
+            for line in meminfo:
+                if line.startswith("MemAvailable:"):
+                    available = int(line.split()[1]) * 1024
+                    break
+    if available is None:
+        try:
+            available = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        except (ValueError, OSError, AttributeError):
+            available = 8 * 2**30  # no way to ask (not Linux or macOS): assume a small machine
+    with contextlib.suppress(OSError, ValueError):
+        with open("/sys/fs/cgroup/memory.max", encoding="ascii") as limit_file:
+            limit = limit_file.read().strip()
+        with open("/sys/fs/cgroup/memory.current", encoding="ascii") as current_file:
+            current = int(current_file.read().strip())
+        if limit != "max":
+            available = min(available, max(0, int(limit) - current))
+    return available
 
 
 def check_output_path(path, *, inputs=(), dtype=None) -> Path:
@@ -205,13 +340,13 @@ def write_image(path, pixels, *, inputs=(), attributes=None) -> Path:
     with atomic_output(path, inputs=inputs) as temporary:
         image_output = oiio.ImageOutput.create(str(path))
         if image_output is None:
-            raise ImageFileError(f"{path}: no writer for this format ({_one_line(oiio.geterror())})")
+            raise ImageFileError(f"{path}: no writer for this format ({oiio_error()})")
         ok = image_output.open(str(temporary), spec)
         ok = ok and image_output.write_image(np.ascontiguousarray(pixels))
-        error = image_output.geterror()
+        error = oiio_error(image_output)
         ok = image_output.close() and ok
         if not ok:
-            raise ImageFileError(f"{path}: writing failed ({_one_line(error or oiio.geterror())})")
+            raise ImageFileError(f"{path}: writing failed ({error or oiio_error()})")
     return path
 
 
@@ -229,7 +364,3 @@ def _describe_dtype(dtype) -> str:
     return {"uint8": "8-bit", "uint16": "16-bit", "float16": "half", "float32": "float"}.get(
         np.dtype(dtype).name, np.dtype(dtype).name
     )
-
-
-def _one_line(message: str | None) -> str:
-    return " ".join((message or "").split())

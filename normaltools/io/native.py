@@ -1,0 +1,101 @@
+"""Native libraries' side channels: what they print on file descriptor 2, and their error strings.
+
+libpng, libjpeg, OpenEXR and others print their own lines (``libpng error: IDAT: ...``) on the
+process's standard error before OpenImageIO reports the failure, so a user would see two lines
+for one error, one of them not naming the file. ``captured_native_stderr`` redirects file
+descriptor 2 to a temporary file around a native call; the caller folds the captured text into
+its own message when the call fails and drops it when the call succeeds.
+
+OpenImageIO's ``geterror()`` decodes the library's message as UTF-8 and raises
+``UnicodeDecodeError`` when the message quotes bytes of a corrupt file; ``oiio_error`` returns
+the message with such bytes escaped instead.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import tempfile
+import threading
+
+# File descriptor 2 belongs to the whole process, so one capture at a time: a re-entrant lock
+# (a capture nested in the same thread reads its own part of the shared file), one temporary
+# file for the whole process, reused and emptied by the outermost capture.
+_lock = threading.RLock()
+_depth = 0
+_capture_file = None
+
+
+class CapturedText:
+    """What native code wrote to file descriptor 2 inside a ``captured_native_stderr`` block."""
+
+    text = ""
+
+    def __str__(self) -> str:
+        return self.text
+
+
+@contextlib.contextmanager
+def captured_native_stderr():
+    """Redirect file descriptor 2 to a temporary file for the block; yields a ``CapturedText``
+    whose ``text`` (one line, whitespace folded) is set when the block ends.
+
+    Thread-safe (captures are serialized); cheap (a few system calls, no thread, no pipe that
+    a chatty library could fill). If the redirection cannot be set up (no descriptor 2), the
+    block runs uncaptured.
+    """
+    global _depth, _capture_file
+    captured = CapturedText()
+    with _lock:
+        if _depth == 0:
+            try:
+                if _capture_file is None:
+                    _capture_file = tempfile.TemporaryFile(prefix="normaltools-stderr-")
+                with contextlib.suppress(Exception):
+                    sys.stderr.flush()  # Python's own buffered text goes out first, uncaptured
+                saved = os.dup(2)
+            except OSError:
+                yield captured
+                return
+            os.dup2(_capture_file.fileno(), 2)
+        descriptor = _capture_file.fileno()
+        start = os.lseek(descriptor, 0, os.SEEK_END)
+        _depth += 1
+        try:
+            yield captured
+        finally:
+            _depth -= 1
+            with contextlib.suppress(Exception):
+                sys.stderr.flush()
+            end = os.lseek(descriptor, 0, os.SEEK_END)
+            data = os.pread(descriptor, end - start, start) if end > start else b""
+            if _depth == 0:
+                os.dup2(saved, 2)
+                os.close(saved)
+                os.ftruncate(descriptor, 0)
+                os.lseek(descriptor, 0, os.SEEK_SET)
+            captured.text = one_line(data.decode("utf-8", "backslashreplace"))
+
+
+def oiio_error(source=None) -> str:
+    """OpenImageIO's pending error message, as one line, never raising.
+
+    ``source`` is an ``ImageInput`` or ``ImageOutput`` (its own message), or None for the global
+    one (``OpenImageIO.geterror``). Bytes that are not UTF-8 come back backslash-escaped.
+    """
+    try:
+        if source is None:
+            import OpenImageIO
+
+            message = OpenImageIO.geterror()
+        else:
+            message = source.geterror()
+    except UnicodeDecodeError as error:  # the message quotes a corrupt file's bytes
+        message = bytes(error.object).decode("utf-8", "backslashreplace")
+    return one_line(message)
+
+
+def one_line(message) -> str:
+    """``message`` with every run of whitespace (newlines included) folded to one space."""
+    return " ".join(str(message or "").split())
