@@ -381,9 +381,10 @@ def read_ktx_cubemap(path) -> np.ndarray:
     Raises
     ------
     ImageFileError
-        Not a KTX 1.1 file, not a six-face cube map, compressed or truncated.
+        Not a KTX 1.1 file, not a six-face cube map, compressed, truncated, inconsistent header
+        fields, or float texels that are NaN or infinite.
     """
-    path = Path(path)
+    path = Path(os.fsdecode(os.fspath(path)))
     try:
         data = path.read_bytes()
     except OSError as error:
@@ -397,7 +398,7 @@ def read_ktx_cubemap(path) -> np.ndarray:
         order = ">"
     else:
         raise ImageFileError(f"{path}: corrupt KTX header (endianness field {endianness:#010x})")
-    (gl_type, type_size, gl_format, _internal, _base, width, height, depth, elements, faces, _levels,
+    (gl_type, type_size, gl_format, _internal, base_format, width, height, depth, elements, faces, _levels,
      key_value_bytes) = struct.unpack_from(order + "12I", data, 16)
     if gl_type == 0:
         raise ImageFileError(f"{path}: compressed KTX textures are not supported here")
@@ -410,10 +411,12 @@ def read_ktx_cubemap(path) -> np.ndarray:
     dtype = _KTX_DTYPES[gl_type].newbyteorder(order)
     if dtype.itemsize != type_size:
         raise ImageFileError(f"{path}: glTypeSize {type_size} does not match glType {gl_type:#x}")
+    if base_format != gl_format:
+        raise ImageFileError(f"{path}: glBaseInternalFormat {base_format:#x} is not glFormat {gl_format:#x}")
     channels = 3 if gl_format == _GL_RGB else 4
     offset = 64 + key_value_bytes
-    if offset + 4 > len(data):
-        raise ImageFileError(f"{path}: truncated KTX file")
+    if key_value_bytes % 4 or offset + 4 > len(data):
+        raise ImageFileError(f"{path}: corrupt or truncated KTX file (bytesOfKeyValueData {key_value_bytes})")
     (image_size,) = struct.unpack_from(order + "I", data, offset)
     offset += 4
     row_bytes = width * channels * type_size
@@ -427,7 +430,11 @@ def read_ktx_cubemap(path) -> np.ndarray:
     raw = np.frombuffer(data, dtype=np.uint8, count=6 * face_stride, offset=offset)
     rows = raw.reshape(6, face_stride)[:, :face_bytes].reshape(6, height, padded_row)[:, :, :row_bytes]
     cube = np.ascontiguousarray(rows).view(dtype).reshape(6, height, width, channels)
-    return cube.astype(dtype.newbyteorder("="))
+    cube = cube.astype(dtype.newbyteorder("="))
+    if cube.dtype.kind == "f" and not np.isfinite(cube).all():
+        bad = int(np.count_nonzero(~np.isfinite(cube)))
+        raise ImageFileError(f"{path}: corrupt KTX file ({bad:,} texels are NaN or infinite)")
+    return cube
 
 
 def _describe(dtype) -> str:

@@ -23,9 +23,10 @@ from __future__ import annotations
 
 import base64
 import json
-import re
+import os
 import struct
 import tempfile
+import urllib.parse
 from pathlib import Path
 from typing import NamedTuple
 
@@ -33,7 +34,7 @@ import numpy as np
 
 from ..errors import ImageFileError, InvalidDataError, UsageError
 from ..frames import Mesh
-from .images import atomic_output, check_output_path, write_image
+from .images import atomic_output, check_output_path, read_image, write_image
 
 #: Extension → format name.
 MESH_FORMATS = {".glb": "glTF binary", ".gltf": "glTF JSON", ".obj": "Wavefront OBJ", ".ply": "PLY"}
@@ -57,7 +58,7 @@ class MeshFile(NamedTuple):
     normal_texture_mime: str | None = None
 
 
-def _checked_mesh(mesh) -> dict:
+def _checked_mesh(mesh, *, consequence="; nothing written") -> dict:
     """The mesh's arrays as float32 / int, validated; missing attributes are None."""
     positions = np.asarray(mesh.positions, dtype=np.float32)
     if positions.ndim != 2 or positions.shape[1] != 3 or len(positions) == 0:
@@ -77,21 +78,29 @@ def _checked_mesh(mesh) -> dict:
         arrays[name] = values
     for name, values in arrays.items():
         if values is not None and not np.isfinite(values).all():
-            raise InvalidDataError(f"mesh {name} contain NaN or infinite values; nothing written")
+            raise InvalidDataError(f"mesh {name} contain NaN or infinite values{consequence}")
     return arrays
 
 
-def _texture_bytes(normal_texture) -> tuple[bytes, str, tuple]:
-    """(bytes, MIME type, input paths) of a texture given as a PNG/JPEG path or a uint8/uint16 array."""
-    if isinstance(normal_texture, (str, Path)):
-        path = Path(normal_texture)
-        mime = TEXTURE_MIME_TYPES.get(path.suffix.lower())
-        if mime is None:
+def _texture_bytes(normal_texture, *, max_pixels=None) -> tuple[bytes, str, tuple]:
+    """(bytes, MIME type, input paths) of a texture given as a PNG/JPEG path or a uint8/uint16 array.
+
+    A file is decoded first (``read_image``): what is not a whole PNG or JPEG image is refused,
+    and the MIME type comes from the bytes' signature, not from the name.
+    """
+    if isinstance(normal_texture, (str, os.PathLike)):
+        path = Path(os.fsdecode(os.fspath(normal_texture)))
+        if path.suffix.lower() not in TEXTURE_MIME_TYPES:
             raise UsageError(f"{path}: glTF normal textures must be PNG or JPEG files")
         try:
-            return path.read_bytes(), mime, (path,)
+            data = path.read_bytes()
         except OSError as error:
             raise ImageFileError(f"{path}: cannot read the normal texture ({error.strerror})") from None
+        mime = _image_mime(data)
+        if mime is None:
+            raise ImageFileError(f"{path}: not a PNG or JPEG image (its bytes start with {data[:8]!r})")
+        read_image(path, max_pixels=max_pixels)  # the whole image decodes, or this raises
+        return data, mime, (path,)
     pixels = np.asarray(normal_texture)
     if pixels.dtype not in (np.uint8, np.uint16) or pixels.ndim != 3 or pixels.shape[2] not in (3, 4):
         raise UsageError(
@@ -104,7 +113,7 @@ def _texture_bytes(normal_texture) -> tuple[bytes, str, tuple]:
         return path.read_bytes(), "image/png", ()
 
 
-def write_mesh(path, mesh, *, normal_texture=None, inputs=()) -> Path:
+def write_mesh(path, mesh, *, normal_texture=None, inputs=(), max_pixels=None) -> Path:
     """Write a mesh in the format named by ``path``'s extension (``MESH_FORMATS``), atomically.
 
     Parameters
@@ -117,6 +126,8 @@ def write_mesh(path, mesh, *, normal_texture=None, inputs=()) -> Path:
         glTF only: a PNG/JPEG file or an encoded uint8/uint16 image, embedded as ``normalTexture``.
     inputs : sequence of paths
         Files the output must not overwrite.
+    max_pixels : int, optional
+        The largest normal texture file accepted (``read_image``'s limit).
 
     Returns
     -------
@@ -130,7 +141,7 @@ def write_mesh(path, mesh, *, normal_texture=None, inputs=()) -> Path:
     if normal_texture is not None and extension not in (".glb", ".gltf"):
         raise UsageError(f"{path}: only glTF (.glb, .gltf) stores a normal texture; {extension} cannot")
     arrays = _checked_mesh(mesh)
-    texture = _texture_bytes(normal_texture) if normal_texture is not None else None
+    texture = _texture_bytes(normal_texture, max_pixels=max_pixels) if normal_texture is not None else None
     inputs = tuple(inputs) + (texture[2] if texture else ())
     check_output_path(path, inputs=inputs)
     with atomic_output(path, inputs=inputs) as temporary:
@@ -144,15 +155,29 @@ def write_mesh(path, mesh, *, normal_texture=None, inputs=()) -> Path:
 
 
 def read_mesh(path) -> MeshFile:
-    """Read a mesh file written by ``write_mesh`` (glTF through pygltflib; OBJ and PLY as written).
+    """Read a glTF 2.0, OBJ or PLY mesh file, treating it as untrusted input.
+
+    Everything read is checked before it is returned: the container's structure, every
+    accessor's type, count, offset and stride against its buffer, finite values, indices within
+    the vertices, attributes as long as the positions. A ``.gltf`` may refer only to data URIs
+    and to files inside its own folder (``EXTERNAL_URI_POLICY``).
 
     Returns
     -------
     MeshFile
         The ``Mesh`` (float32 arrays, int32 indices, uv with v up) and, for glTF, the normal
-        texture's bytes.
+        texture's bytes and their MIME type (from the bytes' signature).
+
+    Raises
+    ------
+    UsageError
+        Not a mesh extension this reader knows.
+    ImageFileError
+        The file is missing or unreadable, or a ``.gltf`` refers to a file outside its folder.
+    InvalidDataError
+        The content is malformed, truncated, out of range or not finite.
     """
-    path = Path(path)
+    path = Path(os.fsdecode(os.fspath(path)))
     extension = path.suffix.lower()
     if extension not in MESH_FORMATS:
         raise UsageError(f"{path}: cannot read {extension or 'files without an extension'} meshes")
@@ -160,12 +185,28 @@ def read_mesh(path) -> MeshFile:
         raise ImageFileError(f"{path}: no such file")
     try:
         if extension in (".glb", ".gltf"):
-            return _read_gltf(path)
-        if extension == ".obj":
-            return MeshFile(_read_obj(path))
-        return MeshFile(_read_ply(path))
-    except (ValueError, KeyError, IndexError, struct.error) as error:
-        raise InvalidDataError(f"{path}: not a mesh this reader understands ({error})") from None
+            contents = _read_gltf(path)
+        elif extension == ".obj":
+            contents = MeshFile(_read_obj(path))
+        else:
+            contents = MeshFile(_read_ply(path))
+        with np.errstate(over="ignore", invalid="ignore"):  # beyond float32: refused as infinite
+            arrays = _checked_mesh(contents.mesh, consequence=" (or values beyond float32)")
+    except (InvalidDataError, ImageFileError) as error:
+        message = str(error)
+        raise type(error)(message if message.startswith(f"{path}:") else f"{path}: {message}") from None
+    except OSError as error:
+        raise ImageFileError(f"{path}: cannot read ({error.strerror or error})") from None
+    except (ValueError, KeyError, IndexError, TypeError, struct.error, RecursionError, MemoryError) as error:
+        # What the checks below do not name (e.g. json's own syntax errors): still the file's fault.
+        raise InvalidDataError(f"{path}: not a mesh this reader understands ({_one_line(error)})") from None
+    mesh = Mesh(positions=arrays["positions"], indices=arrays["indices"].astype(np.int32),
+                normals=arrays["normals"], tangents=arrays["tangents"], uv=arrays["uv"])
+    return contents._replace(mesh=mesh)
+
+
+def _one_line(error) -> str:
+    return " ".join(str(error).split())
 
 
 # --- glTF -----------------------------------------------------------------------------------------
@@ -239,49 +280,229 @@ def _write_gltf(target: Path, arrays, texture, *, binary: bool) -> None:
         document.save_json(str(target))
 
 
+#: How a ``.gltf`` may refer to other files: data URIs, and relative references that resolve
+#: (symbolic links included) inside the folder of the ``.gltf``. Anything else (absolute paths,
+#: ``../``, other schemes) is refused, so that reading an untrusted glTF reads no other file.
+EXTERNAL_URI_POLICY = "data URIs and relative paths inside the glTF file's folder"
+
+_GLB_MAGIC, _GLB_JSON, _GLB_BIN = b"glTF", 0x4E4F534A, 0x004E4942
+#: Accessor types and component types each attribute may have here.
+_ATTRIBUTE_LAYOUT = {"POSITION": "VEC3", "NORMAL": "VEC3", "TANGENT": "VEC4", "TEXCOORD_0": "VEC2"}
+_INDEX_COMPONENTS = (5121, 5123, 5125)
+_TRIANGLES = 4
+
+
 def _read_gltf(path: Path) -> MeshFile:
-    import pygltflib as gltf
+    """glTF JSON walked with every field checked (pygltflib writes; reading untrusted files needs
+    the checks more than an object model, so the JSON is read directly)."""
+    data = path.read_bytes()
+    binary_chunk = None
+    if data[:4] == _GLB_MAGIC:
+        document, binary_chunk = _glb_chunks(data)
+    else:
+        document = json.loads(data.decode("utf-8"))
+    if not isinstance(document, dict):
+        raise InvalidDataError("the glTF JSON is not an object")
+    version = _get(document, "asset", dict, "the document").get("version")
+    if not isinstance(version, str) or not version.startswith("2."):
+        raise InvalidDataError(f"not glTF 2 (asset.version {version!r})")
+    buffers = [_buffer_bytes(path, buffer, index, binary_chunk)
+               for index, buffer in enumerate(_list(document, "buffers"))]
+    views = _list(document, "bufferViews")
+    accessors = _list(document, "accessors")
 
-    document = gltf.GLTF2().load(str(path))
-    if document is None:
-        raise ValueError("pygltflib could not load it")
-    blob = document.get_data_from_buffer_uri(document.buffers[0].uri)
+    def view_bytes(index) -> tuple[memoryview, int | None]:
+        view = _item(views, index, "bufferView")
+        buffer = _item(buffers, _get(view, "buffer", int, "a bufferView"), "buffer")
+        offset = _get(view, "byteOffset", int, "a bufferView", default=0)
+        length = _get(view, "byteLength", int, "a bufferView")
+        stride = _get(view, "byteStride", int, "a bufferView", default=None)
+        if offset < 0 or length < 0 or offset + length > len(buffer):
+            raise InvalidDataError(f"bufferView {index} ({offset} + {length} bytes) is outside its "
+                                   f"buffer of {len(buffer)} bytes")
+        if stride is not None and not (4 <= stride <= 252 and stride % 4 == 0):
+            raise InvalidDataError(f"bufferView {index}: byteStride {stride} is not a multiple of 4 in 4..252")
+        return buffer[offset:offset + length], stride
 
-    def view_bytes(index: int) -> bytes:
-        view = document.bufferViews[index]
-        offset = view.byteOffset or 0
-        return blob[offset:offset + view.byteLength]
+    def accessor_values(index, name, kind, components):
+        accessor = _item(accessors, index, "accessor")
+        what = f"accessor {index} ({name})"
+        if "sparse" in accessor:
+            raise InvalidDataError(f"{what}: sparse accessors are not supported")
+        component = _get(accessor, "componentType", int, what)
+        if component not in components:
+            raise InvalidDataError(f"{what}: componentType {component} is not one of {components}")
+        if accessor.get("type") != kind:
+            raise InvalidDataError(f"{what}: type {accessor.get('type')!r}, expected {kind!r}")
+        count = _get(accessor, "count", int, what)
+        if count < 0:
+            raise InvalidDataError(f"{what}: count {count} is negative")
+        data, stride = view_bytes(_get(accessor, "bufferView", int, what))
+        offset = _get(accessor, "byteOffset", int, what, default=0)
+        dtype = np.dtype(_COMPONENT_DTYPES[component]).newbyteorder("<")
+        width = _TYPE_WIDTHS[kind]
+        element = dtype.itemsize * width
+        stride = element if stride is None else stride
+        if offset < 0 or offset % dtype.itemsize or stride < element:
+            raise InvalidDataError(f"{what}: byteOffset {offset} / byteStride {stride} do not fit "
+                                   f"{kind} of {dtype.itemsize}-byte components")
+        needed = offset + (stride * (count - 1) + element if count else 0)
+        if needed > len(data):
+            raise InvalidDataError(f"{what}: {count} elements need {needed} bytes of a "
+                                   f"{len(data)}-byte bufferView")
+        values = np.ndarray((count, width), dtype=dtype, buffer=data, offset=offset,
+                            strides=(stride, dtype.itemsize))
+        return values.astype(dtype.newbyteorder("="))
 
-    def accessor_values(index):
-        if index is None:
-            return None
-        accessor = document.accessors[index]
-        width = _TYPE_WIDTHS[accessor.type]
-        dtype = np.dtype(_COMPONENT_DTYPES[accessor.componentType]).newbyteorder("<")
-        data = view_bytes(accessor.bufferView)
-        offset = accessor.byteOffset or 0
-        values = np.frombuffer(data, dtype=dtype, count=accessor.count * width, offset=offset)
-        return values.reshape(accessor.count, width) if width > 1 else values.copy()
-
-    primitive = document.meshes[0].primitives[0]
-    attributes = primitive.attributes
-    uv = accessor_values(attributes.TEXCOORD_0)
+    meshes = _list(document, "meshes")
+    if not meshes:
+        raise InvalidDataError("the glTF has no mesh")
+    primitives = _get(_item(meshes, 0, "mesh"), "primitives", list, "mesh 0")
+    primitive = _item(primitives, 0, "primitive")
+    if _get(primitive, "mode", int, "primitive 0", default=_TRIANGLES) != _TRIANGLES:
+        raise InvalidDataError("only triangle primitives (mode 4) are supported")
+    attributes = _get(primitive, "attributes", dict, "primitive 0")
+    if "POSITION" not in attributes:
+        raise InvalidDataError("the primitive has no POSITION")
+    arrays = {}
+    for name, kind in _ATTRIBUTE_LAYOUT.items():
+        if name in attributes:
+            arrays[name] = accessor_values(_get(attributes, name, int, "attributes"), name, kind, (_FLOAT,))
+    if "indices" in primitive:
+        indices = accessor_values(_get(primitive, "indices", int, "primitive 0"), "indices", "SCALAR",
+                                  _INDEX_COMPONENTS).ravel()
+    else:  # non-indexed triangles: vertices 0, 1, 2, 3, ...
+        indices = np.arange(len(arrays["POSITION"]), dtype=np.int64)
+    if len(indices) % 3:
+        raise InvalidDataError(f"{len(indices)} indices are not whole triangles")
+    if len(indices) and int(indices.max()) >= len(arrays["POSITION"]):
+        raise InvalidDataError(f"index {int(indices.max())} refers to a vertex that does not exist "
+                               f"({len(arrays['POSITION'])} vertices)")
+    uv = arrays.get("TEXCOORD_0")
     if uv is not None:
         uv = uv.copy()
         uv[:, 1] = 1 - uv[:, 1]
-    mesh = Mesh(
-        positions=accessor_values(attributes.POSITION).copy(),
-        indices=accessor_values(primitive.indices).reshape(-1, 3).astype(np.int32),
-        normals=None if attributes.NORMAL is None else accessor_values(attributes.NORMAL).copy(),
-        tangents=None if attributes.TANGENT is None else accessor_values(attributes.TANGENT).copy(),
-        uv=uv,
-    )
+    mesh = Mesh(positions=arrays["POSITION"], indices=indices.reshape(-1, 3).astype(np.int32),
+                normals=arrays.get("NORMAL"), tangents=arrays.get("TANGENT"), uv=uv)
     texture = mime = None
-    material = document.materials[primitive.material] if primitive.material is not None else None
-    if material is not None and material.normalTexture is not None:
-        image = document.images[document.textures[material.normalTexture.index].source]
-        texture, mime = bytes(view_bytes(image.bufferView)), image.mimeType
+    material_index = _get(primitive, "material", int, "primitive 0", default=None)
+    if material_index is not None:
+        material = _item(_list(document, "materials"), material_index, "material")
+        normal_texture = _get(material, "normalTexture", dict, "material", default=None)
+        if normal_texture is not None:
+            texture_info = _item(_list(document, "textures"), _get(normal_texture, "index", int, "normalTexture"),
+                                 "texture")
+            image = _item(_list(document, "images"), _get(texture_info, "source", int, "texture"), "image")
+            if "bufferView" in image:
+                texture = bytes(view_bytes(_get(image, "bufferView", int, "image"))[0])
+            else:
+                texture = _uri_bytes(path, _get(image, "uri", str, "image"), "image")
+            mime = _image_mime(texture)
+            if mime is None:
+                raise InvalidDataError("the normal texture is neither PNG nor JPEG")
     return MeshFile(mesh, texture, mime)
+
+
+def _glb_chunks(data: bytes):
+    """The JSON document and the BIN chunk (or None) of a GLB container, checked."""
+    if len(data) < 20:
+        raise InvalidDataError("truncated GLB header")
+    _, version, length = struct.unpack_from("<4sII", data, 0)
+    if version != 2:
+        raise InvalidDataError(f"GLB version {version}, not 2")
+    if length > len(data) or length < 20:
+        raise InvalidDataError(f"the GLB header says {length} bytes, the file has {len(data)}")
+    json_length, json_type = struct.unpack_from("<II", data, 12)
+    if json_type != _GLB_JSON or 20 + json_length > length:
+        raise InvalidDataError("the first GLB chunk is not a complete JSON chunk")
+    document = json.loads(data[20:20 + json_length].decode("utf-8"))
+    offset = 20 + json_length + (-json_length % 4)
+    binary = None
+    if offset + 8 <= length:
+        binary_length, binary_type = struct.unpack_from("<II", data, offset)
+        if binary_type == _GLB_BIN:
+            if offset + 8 + binary_length > length:
+                raise InvalidDataError("the GLB binary chunk is truncated")
+            binary = memoryview(data)[offset + 8:offset + 8 + binary_length]
+    return document, binary
+
+
+def _buffer_bytes(path: Path, buffer, index: int, binary_chunk) -> memoryview:
+    if not isinstance(buffer, dict):
+        raise InvalidDataError(f"buffer {index} is not an object")
+    length = _get(buffer, "byteLength", int, f"buffer {index}")
+    if "uri" in buffer:
+        data = memoryview(_uri_bytes(path, _get(buffer, "uri", str, f"buffer {index}"), f"buffer {index}",
+                                     limit=length))
+    elif index == 0 and binary_chunk is not None:
+        data = binary_chunk
+    else:
+        raise InvalidDataError(f"buffer {index} has no uri and there is no GLB binary chunk")
+    if length < 0 or len(data) < length:
+        raise InvalidDataError(f"buffer {index} has {len(data)} bytes, fewer than its byteLength {length}")
+    return data[:length]
+
+
+def _uri_bytes(path: Path, uri: str, what: str, *, limit=None) -> bytes:
+    """The bytes a glTF URI refers to, under ``EXTERNAL_URI_POLICY``."""
+    if uri.startswith("data:"):
+        header, comma, payload = uri.partition(",")
+        if not comma or not header.endswith(";base64"):
+            raise InvalidDataError(f"{what}: only base64 data URIs are supported")
+        return base64.b64decode(payload, validate=True)
+    parsed = urllib.parse.urlsplit(uri)
+    relative = urllib.parse.unquote(parsed.path)
+    folder = path.resolve().parent
+    if parsed.scheme or parsed.netloc or not relative or os.path.isabs(relative) or "\0" in relative:
+        raise ImageFileError(f"{path}: {what} refers to {uri!r}; only {EXTERNAL_URI_POLICY} are read")
+    target = (folder / relative).resolve()
+    if not target.is_relative_to(folder) or target == folder:
+        raise ImageFileError(f"{path}: {what} refers to {uri!r}, outside the glTF's folder; only "
+                             f"{EXTERNAL_URI_POLICY} are read")
+    if not target.is_file():
+        raise ImageFileError(f"{path}: {what} refers to {uri!r}, which is not a file there")
+    with open(target, "rb") as stream:
+        return stream.read() if limit is None else stream.read(max(limit, 0))
+
+
+def _image_mime(data: bytes) -> str | None:
+    """The MIME type from an image's signature: PNG or JPEG, else None."""
+    if data.startswith(b"\x89PNG\r\n\x1a\n"):
+        return "image/png"
+    if data.startswith(b"\xff\xd8\xff"):
+        return "image/jpeg"
+    return None
+
+
+def _list(document: dict, key: str) -> list:
+    value = document.get(key, [])
+    if not isinstance(value, list):
+        raise InvalidDataError(f"glTF {key} is not an array")
+    return value
+
+
+def _item(items: list, index, what: str):
+    if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < len(items):
+        raise InvalidDataError(f"{what} {index!r} does not exist ({len(items)} in the file)")
+    item = items[index]
+    if not isinstance(item, (dict, memoryview)):
+        raise InvalidDataError(f"{what} {index} is not an object")
+    return item
+
+
+_MISSING = object()
+
+
+def _get(obj: dict, key: str, kind, what: str, default=_MISSING):
+    """``obj[key]`` if it is a ``kind`` (bool is no int here), else ``default`` when absent."""
+    if key not in obj:
+        if default is _MISSING:
+            raise InvalidDataError(f"{what} has no {key}")
+        return default
+    value = obj[key]
+    if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
+        raise InvalidDataError(f"{what}: {key} is {type(value).__name__}, not {kind.__name__}")
+    return value
 
 
 # --- OBJ ------------------------------------------------------------------------------------------
@@ -302,29 +523,58 @@ def _write_obj(target: Path, arrays) -> None:
         stream.writelines(pattern.format(*row) + "\n" for row in one_based.tolist())
 
 
+#: Values a record may have: v x y z [w] or x y z r g b (vertex colours), vt u [v [w]], vn x y z.
+_OBJ_WIDTHS = {"v": (3, 4, 6), "vt": (1, 2, 3), "vn": (3,)}
+
+
 def _read_obj(path: Path) -> Mesh:
     records = {"v": [], "vt": [], "vn": []}
     faces = []
-    with open(path, encoding="ascii") as stream:
-        for line in stream:
+    with open(path, encoding="utf-8") as stream:
+        for number, line in enumerate(stream, 1):
             fields = line.split()
             if not fields or fields[0].startswith("#"):
                 continue
             if fields[0] in records:
-                records[fields[0]].append([float(x) for x in fields[1:]])
+                if len(fields) - 1 not in _OBJ_WIDTHS[fields[0]]:
+                    raise InvalidDataError(f"line {number}: {fields[0]} with {len(fields) - 1} values")
+                values = [float(x) for x in fields[1:]]
+                records[fields[0]].append((values + [0.0, 0.0])[:{"v": 3, "vt": 2, "vn": 3}[fields[0]]])
             elif fields[0] == "f":
                 if len(fields) != 4:
-                    raise ValueError("only triangles are supported")
-                corners = [[int(x) for x in re.split("/+", field)] for field in fields[1:]]
-                if any(len(set(c)) != 1 for c in corners):
-                    raise ValueError("corners with different v/vt/vn indices are not supported")
-                faces.append([c[0] - 1 for c in corners])
-    return Mesh(
-        positions=np.array(records["v"], np.float32),
-        indices=np.array(faces, np.int32).reshape(-1, 3),
-        normals=np.array(records["vn"], np.float32) if records["vn"] else None,
-        uv=np.array(records["vt"], np.float32) if records["vt"] else None,
-    )
+                    raise InvalidDataError(f"line {number}: only triangles are supported")
+                faces.append([_obj_corner(field, records, number) for field in fields[1:]])
+    positions = np.array(records["v"], np.float64).reshape(-1, 3)
+    if len(positions) == 0:
+        raise InvalidDataError("no vertices")
+    arrays = {}
+    for key in ("vt", "vn"):
+        if records[key] and len(records[key]) != len(positions):
+            raise InvalidDataError(f"{len(records[key])} {key} records for {len(positions)} vertices "
+                                   "(corners must use one index for v, vt and vn)")
+        arrays[key] = np.array(records[key], np.float64) if records[key] else None
+    return Mesh(positions=positions, indices=np.array(faces, np.int64).reshape(-1, 3),
+                normals=arrays["vn"], uv=arrays["vt"])
+
+
+def _obj_corner(field: str, records, number: int) -> int:
+    """The 0-based vertex of one face corner ``v``, ``v/vt``, ``v//vn`` or ``v/vt/vn`` (1-based,
+    negative counting back from the last record read)."""
+    parts = field.split("/")
+    if len(parts) > 3 or parts[0] == "":
+        raise InvalidDataError(f"line {number}: bad face corner {field!r}")
+    resolved = set()
+    for key, part in zip(("v", "vt", "vn"), parts):
+        if part == "":
+            continue
+        index = int(part)
+        count = len(records[key])
+        if index == 0 or not -count <= index <= count:
+            raise InvalidDataError(f"line {number}: {key} index {index} refers to no record ({count} so far)")
+        resolved.add(index - 1 if index > 0 else count + index)
+    if len(resolved) != 1:
+        raise InvalidDataError(f"line {number}: corners with different v/vt/vn indices are not supported")
+    return resolved.pop()
 
 
 # --- PLY ------------------------------------------------------------------------------------------
@@ -357,41 +607,67 @@ def _write_ply(target: Path, arrays) -> None:
 
 def _read_ply(path: Path) -> Mesh:
     data = path.read_bytes()
-    end = data.index(b"end_header\n") + len(b"end_header\n")
+    end = data.find(b"end_header\n")
+    if not data.startswith(b"ply\n") or end < 0:
+        raise InvalidDataError("not a PLY file (no ply ... end_header)")
+    end += len(b"end_header\n")
     header = data[:end].decode("ascii").splitlines()
-    if header[0] != "ply" or header[1] != "format binary_little_endian 1.0":
-        raise ValueError("only binary little-endian PLY is supported")
+    if len(header) < 3 or header[1].split() not in (["format", "binary_little_endian", "1.0"],
+                                                    ["format", "binary_big_endian", "1.0"]):
+        raise InvalidDataError("only binary little-endian or big-endian PLY 1.0 is supported")
+    order = "<" if "little" in header[1] else ">"
     elements = []
-    for line in header[2:]:
+    for line in header[2:-1]:
         fields = line.split()
-        if fields[0] == "element":
+        if not fields or fields[0] in ("comment", "obj_info"):
+            continue
+        if fields[0] == "element" and len(fields) == 3 and fields[2].isdigit():
             elements.append((fields[1], int(fields[2]), []))
-        elif fields[0] == "property":
+        elif fields[0] == "property" and elements and len(fields) in (3, 5):
             elements[-1][2].append(fields[1:])
+        else:
+            raise InvalidDataError(f"bad PLY header line {line!r}")
     offset = end
     vertices = faces = None
     for name, count, properties in elements:
-        if name == "vertex":
-            dtype = np.dtype([(p[-1], _PLY_TYPES[p[0]]) for p in properties])
-            vertices = np.frombuffer(data, dtype=dtype, count=count, offset=offset)
-        elif name == "face":
-            (_, count_type, index_type, _), = properties
-            dtype = np.dtype([("count", _PLY_TYPES[count_type]), ("indices", _PLY_TYPES[index_type], (3,))])
-            faces = np.frombuffer(data, dtype=dtype, count=count, offset=offset)
-            if (faces["count"] != 3).any():
-                raise ValueError("only triangles are supported")
+        if name == "vertex" and vertices is None:
+            if any(len(p) != 2 or p[0] not in _PLY_TYPES for p in properties):
+                raise InvalidDataError("vertex properties must be scalars of PLY types")
+            dtype = np.dtype([(p[1], _PLY_TYPES[p[0]].replace("<", order)) for p in properties])
+        elif name == "face" and faces is None:
+            if (len(properties) != 1 or len(properties[0]) != 4 or properties[0][0] != "list"
+                    or _PLY_TYPES.get(properties[0][1], "f")[-2] not in "iu"
+                    or _PLY_TYPES.get(properties[0][2], "f")[-2] not in "iu"):
+                raise InvalidDataError("faces must be one list of integer vertex indices")
+            _, count_type, index_type, _ = properties[0]
+            dtype = np.dtype([("count", _PLY_TYPES[count_type].replace("<", order)),
+                              ("indices", _PLY_TYPES[index_type].replace("<", order), (3,))])
         else:
-            raise ValueError(f"unexpected element {name}")
+            raise InvalidDataError(f"unexpected element {name!r}")
+        if offset + dtype.itemsize * count > len(data):
+            raise InvalidDataError(f"truncated: {count} {name} records need "
+                                   f"{dtype.itemsize * count} bytes, {len(data) - offset} are left")
+        records = np.frombuffer(data, dtype=dtype, count=count, offset=offset)
+        if name == "vertex":
+            vertices = records
+        else:
+            if (records["count"] != 3).any():  # a fixed-size record layout holds only for triangles
+                raise InvalidDataError("only triangles are supported")
+            faces = records
         offset += dtype.itemsize * count
+    if vertices is None or faces is None:
+        raise InvalidDataError("a PLY mesh needs a vertex and a face element")
 
     def columns(names):
         if not all(n in vertices.dtype.names for n in names):
             return None
-        return np.stack([vertices[n] for n in names], axis=1).astype(np.float32)
+        return np.stack([vertices[n] for n in names], axis=1).astype(np.float64)
 
+    if columns(("x", "y", "z")) is None:
+        raise InvalidDataError("the vertices have no x, y, z")
     return Mesh(
         positions=columns(("x", "y", "z")),
-        indices=faces["indices"].astype(np.int32),
+        indices=faces["indices"].astype(np.int64),
         normals=columns(_PLY_PROPERTIES["normals"]),
         tangents=columns(_PLY_PROPERTIES["tangents"]),
         uv=columns(_PLY_PROPERTIES["uv"]),
