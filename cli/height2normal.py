@@ -103,8 +103,6 @@ def _run_batch(args, jobs, bits) -> int:
             _convert(source, target, args, bits)
         except NormaltoolsError as error:
             message = f"normaltools height2normal: error: {error}"
-        except (OSError, MemoryError) as error:
-            message = f"normaltools height2normal: error: {source}: {_one_line(error)}"
         except Exception as error:  # a bug met on this file: say so, go on with the others
             if getattr(args, "debug", False):
                 raise
@@ -181,6 +179,21 @@ def _plan(args, bits):
 
 
 def _convert(source, target, args, bits):
+    """Convert one file; what the system refuses (memory, a file operation) is the file's error."""
+    from normaltools.errors import ImageFileError, NormaltoolsError
+
+    try:
+        return _convert_file(source, target, args, bits)
+    except NormaltoolsError:
+        raise
+    except MemoryError:
+        raise ImageFileError(f"{source}: not enough memory to convert it (try --max-pixels to refuse "
+                             "such sizes up front)") from None
+    except OSError as error:
+        raise ImageFileError(f"{source}: {_one_line(error.strerror or error)}") from None
+
+
+def _convert_file(source, target, args, bits):
     import numpy as np
 
     from normaltools import height_to_normal_map, read_image, write_image

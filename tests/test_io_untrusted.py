@@ -95,6 +95,18 @@ def test_file_names_that_are_not_utf8_are_read(tmp_path, rng, kind):
     assert str(raised.value).startswith(os.fsdecode(raw))
 
 
+@pytest.mark.parametrize("extension", [".ply", ".ktx"])
+def test_meshes_and_cube_maps_with_names_that_are_not_utf8_are_read(tmp_path, extension):
+    name = os.fsdecode(os.fsencode(tmp_path) + b"/c\xff" + extension.encode())
+    if extension == ".ply":
+        Path(name).write_bytes(_ply(np.eye(3), [[0, 1, 2]])[1])
+        assert_equal(read_mesh(name).mesh.positions, np.eye(3, dtype=np.float32))
+    else:
+        cube = np.arange(6 * 2 * 2 * 3, dtype=np.uint8).reshape(6, 2, 2, 3)
+        Path(name).write_bytes(cube_files.ktx_cubemap_bytes(cube))
+        assert_equal(read_ktx_cubemap(name), cube)
+
+
 def _run(argv, capfd):
     status = main([str(a) for a in argv])
     out, err = capfd.readouterr()
@@ -118,21 +130,22 @@ def test_cli_reads_and_prints_a_name_that_is_not_utf8(tmp_path, good_png):
     assert done.stderr.count(b"\n") == 1
 
 
-def _failing_conversion(monkeypatch):
-    """A bug met on one file (not the file's fault, not the package's error)."""
+def _failing_conversion(monkeypatch, error):
+    """``error`` raised while converting the 3x3 image (a bug, or the memory running out)."""
     import normaltools
 
     real = normaltools.height_to_normal_map
 
     def convert(image, **options):
         if image.shape == (3, 3, 1):
-            raise RuntimeError("simulated bug")
+            raise error
         return real(image, **options)
 
     monkeypatch.setattr(normaltools, "height_to_normal_map", convert)
 
 
-BATCH_FAILURES = ["exr header not utf8", "folder name not utf8", "bug on one file", "libpng chatter"]
+BATCH_FAILURES = ["exr header not utf8", "folder name not utf8", "bug on one file", "memory on one file",
+                  "libpng chatter"]
 
 
 @pytest.mark.parametrize("case", BATCH_FAILURES)
@@ -147,8 +160,8 @@ def test_one_bad_file_never_stops_a_batch(tmp_path, rng, good_png, capfd, monkey
         os.rename(good_png, os.path.join(folder, "good.png"))
         (Path(folder) / "x.png").write_bytes(b"not an image")
         inputs, bad = [folder], "x.png"
-    elif case == "bug on one file":
-        _failing_conversion(monkeypatch)
+    elif case in ("bug on one file", "memory on one file"):
+        _failing_conversion(monkeypatch, RuntimeError("simulated bug") if case.startswith("bug") else MemoryError())
         small = write_image(tmp_path / "small.png", np.zeros((3, 3), np.uint8))
         inputs, bad = [small, good_png], "small.png"
     else:
@@ -162,6 +175,8 @@ def test_one_bad_file_never_stops_a_batch(tmp_path, rng, good_png, capfd, monkey
     assert bad in lines[0] and lines[0].startswith("normaltools height2normal: ")
     assert "libpng" not in err
     assert lines[1].startswith("converted 1 of 2 files (1 failed)")
+    if case == "memory on one file":
+        assert "not enough memory" in lines[0]
     assert [p.name for p in out_dir.iterdir()] == ["good_normal.png"]
 
 
@@ -202,6 +217,26 @@ def test_captured_stderr_is_folded_and_nests(capfd):
     assert capfd.readouterr().err == "after\n"
 
 
+def test_reads_in_threads_capture_their_own_chatter(tmp_path, good_png, capfd):
+    from concurrent.futures import ThreadPoolExecutor
+
+    broken = tmp_path / "broken.png"
+    broken.write_bytes(good_png.read_bytes()[:70])
+
+    def read(index):
+        path = broken if index % 2 else good_png
+        try:
+            return read_image(path).shape
+        except ImageFileError as error:
+            return str(error)
+
+    with ThreadPoolExecutor(4) as pool:
+        results = list(pool.map(read, range(40)))
+    assert results[0::2] == [(12, 10, 1)] * 20
+    assert all(r.startswith(f"{broken}: ") for r in results[1::2])
+    assert capfd.readouterr().err == ""
+
+
 # --- item 4: glTF references outside the file's folder -------------------------------------------
 
 
@@ -238,8 +273,8 @@ def test_relative_references_inside_the_folder_are_read(tmp_path, small_torus):
     assert contents.normal_texture_mime == "image/png"
 
 
-URI_ESCAPES = ["absolute buffer", "dot-dot buffer", "symlink out of the folder", "absolute image",
-               "file scheme"]
+URI_ESCAPES = ["absolute buffer", "dot-dot buffer", "percent-encoded dot-dot", "symlink out of the folder",
+               "absolute image", "file scheme"]
 
 
 @pytest.mark.parametrize("case", URI_ESCAPES)
@@ -253,6 +288,7 @@ def test_gltf_reads_no_file_outside_its_folder(tmp_path, small_torus, case):
     uris = {
         "absolute buffer": {"buffer_uri": str(secret)},
         "dot-dot buffer": {"buffer_uri": "../../secret/mesh.bin"},
+        "percent-encoded dot-dot": {"buffer_uri": "..%2F..%2Fsecret%2Fmesh.bin"},
         "symlink out of the folder": {"buffer_uri": "link.bin"},
         "absolute image": {"buffer_uri": "mesh.bin", "image_uri": str(secret_folder / "texture.png")},
         "file scheme": {"buffer_uri": f"file://{secret}"},
@@ -490,3 +526,10 @@ def test_the_pixel_limit_is_exact_and_can_be_raised(tmp_path, good_png, monkeypa
     assert status == 2 and err.count("\n") == 1 and "NORMALTOOLS_MAX_PIXELS" in err
     with pytest.raises(UsageError):
         read_image(good_png, max_pixels=0)
+
+
+def test_images_of_many_channels_count_once_per_four(tmp_path, rng):
+    path = write_image(tmp_path / "aovs.tif", rng.integers(0, 256, (4, 5, 9), dtype=np.uint8))
+    assert read_image(path, max_pixels=60).shape == (4, 5, 9)  # 20 pixels x ceil(9 / 4)
+    with pytest.raises(ImageFileError, match="20 pixels of 9 channels counts as 60, more than the 59"):
+        read_image(path, max_pixels=59)

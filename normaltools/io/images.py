@@ -69,7 +69,7 @@ def read_image(path, *, max_pixels=None) -> np.ndarray:
         are not UTF-8 (bytes, or the surrogate-escaped ``str`` Python makes of them) are read too.
     max_pixels : int, optional
         Refuse, from the header and before any pixel is allocated, an image of more pixels than
-        this. Default: ``max_image_pixels()`` ($NORMALTOOLS_MAX_PIXELS, ``MAX_PIXELS``, else what
+        this (an image of more than 4 channels counts once per 4 channels). Default: ``max_image_pixels()`` ($NORMALTOOLS_MAX_PIXELS, ``MAX_PIXELS``, else what
         the whole-image conversion can hold in the memory available). A streaming reader of
         tiles passes its own bound.
 
@@ -129,11 +129,15 @@ def _read_pixels(image_input, path, limit, *, explicit):
     if spec.width <= 0 or spec.height <= 0 or spec.nchannels <= 0:
         raise InvalidDataError(f"{path}: the image has no pixels ({spec.width}x{spec.height})")
     count = spec.width * spec.height * max(spec.depth, 1)
-    if count > limit:
+    # The per-pixel budget is for up to 4 channels; an image of more counts once per 4 of them.
+    weight = -(-spec.nchannels // 4)
+    if count * weight > limit:
+        size = f"{spec.width}x{spec.height}" + (f"x{spec.depth}" if spec.depth > 1 else "")
+        counted = f" of {spec.nchannels} channels counts as {count * weight:,}" if weight > 1 else ""
         raise ImageFileError(
-            f"{path}: {spec.width}x{spec.height} is {count:,} pixels, more than the {limit:,} "
-            f"this whole-image reader takes ({_limit_origin(explicit)}); raise the limit with "
-            f"--max-pixels N or ${MAX_PIXELS_VARIABLE}=N if the memory is there"
+            f"{path}: {size} is {count:,} pixels{counted}, more than the {limit:,} this whole-image "
+            f"reader takes ({_limit_origin(explicit)}); raise the limit with --max-pixels N or "
+            f"${MAX_PIXELS_VARIABLE}=N if the memory is there"
         )
     native = str(spec.format)
     requested = native if native in _OIIO_TYPES.values() else "float"
