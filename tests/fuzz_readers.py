@@ -1,5 +1,5 @@
 """A seeded mutation fuzzer for every reader of the package: images (PNG, TIFF, EXR, JPEG, TGA,
-DDS), KTX cube maps and meshes (GLB, glTF, OBJ, PLY).
+HDR, PGM, DDS), KTX cube maps and meshes (GLB, glTF, OBJ, PLY).
 
 Valid files of each format are made, then mutated (bytes flipped, inserted or deleted, the file
 truncated, header fields overwritten with edge values; in the text formats numbers replaced by
@@ -31,6 +31,7 @@ import re
 import struct
 import sys
 import tempfile
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -69,6 +70,8 @@ def seed_files(folder: Path) -> list[Path]:
     image("half.exr", rng.random((6, 5, 3)).astype(np.float16))
     image("float.exr", rng.random((5, 4, 1), dtype=np.float32))
     image("rgb.tga", rng.integers(0, 256, (4, 5, 3), dtype=np.uint8))
+    image("rgb.hdr", rng.random((5, 4, 3), dtype=np.float32))
+    image("grey16.pgm", rng.integers(0, 65536, (4, 6, 1), dtype=np.uint16))
     dds = folder / "rgba.dds"  # uncompressed RGBA8, legacy header (as tests/test_io.py makes it)
     header = struct.pack("<4s7I44x", b"DDS ", 124, 0x100F, 2, 4, 16, 0, 1)
     pixel_format = struct.pack("<2I4s5I", 32, 0x41, b"\0\0\0\0", 32, 0xFF, 0xFF00, 0xFF0000, 0xFF000000)
@@ -170,31 +173,35 @@ def _mutate_gltf(data: bytes, rng: random.Random) -> bytes | None:
 def read_and_check(path: Path) -> str:
     """Read ``path`` with the reader for its extension; returns "ok" or "refused", raises
     ``AssertionError`` describing a finding."""
-    from normaltools.io import read_image, read_ktx_cubemap, read_mesh
-
-    extension = path.suffix.lower()
     try:
-        if extension in (".glb", ".gltf", ".obj", ".ply"):
-            _check_mesh(read_mesh(path))
-        elif extension == ".ktx":
-            cube = read_ktx_cubemap(path)
-            assert cube.ndim == 4 and cube.shape[0] == 6 and cube.shape[1] == cube.shape[2] > 0, cube.shape
-            assert cube.dtype.kind != "f" or np.isfinite(cube).all(), "non-finite texels returned"
-        else:
-            pixels = read_image(path, max_pixels=MAX_PIXELS)
-            assert pixels.ndim == 3 and min(pixels.shape) > 0, f"image shape {pixels.shape}"
-            assert pixels.dtype in IMAGE_DTYPES, f"image dtype {pixels.dtype}"
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # a warning printed to the user is a finding too
+            _read_and_check(path)
     except NormaltoolsError as error:
         assert str(path) in str(error), f"the error does not name the file: {error}"
         assert "\n" not in str(error), f"the error is not one line: {error!r}"
         return "refused"
     except AssertionError:
         raise
-    except BaseException as error:  # noqa: B036 (a finding, whatever it is)
-        if isinstance(error, KeyboardInterrupt):
-            raise
+    except Exception as error:  # a finding, whatever it is
         raise AssertionError(f"{type(error).__name__}: {' '.join(str(error).split())}") from error
     return "ok"
+
+
+def _read_and_check(path: Path) -> None:
+    from normaltools.io import read_image, read_ktx_cubemap, read_mesh
+
+    extension = path.suffix.lower()
+    if extension in (".glb", ".gltf", ".obj", ".ply"):
+        _check_mesh(read_mesh(path))
+    elif extension == ".ktx":
+        cube = read_ktx_cubemap(path)
+        assert cube.ndim == 4 and cube.shape[0] == 6 and cube.shape[1] == cube.shape[2] > 0, cube.shape
+        assert cube.dtype.kind != "f" or np.isfinite(cube).all(), "non-finite texels returned"
+    else:
+        pixels = read_image(path, max_pixels=MAX_PIXELS)
+        assert pixels.ndim == 3 and min(pixels.shape) > 0, f"image shape {pixels.shape}"
+        assert pixels.dtype in IMAGE_DTYPES, f"image dtype {pixels.dtype}"
 
 
 def _check_mesh(contents):

@@ -184,13 +184,14 @@ def read_mesh(path) -> MeshFile:
     if not path.is_file():
         raise ImageFileError(f"{path}: no such file")
     try:
-        if extension in (".glb", ".gltf"):
-            contents = _read_gltf(path)
-        elif extension == ".obj":
-            contents = MeshFile(_read_obj(path))
-        else:
-            contents = MeshFile(_read_ply(path))
-        with np.errstate(over="ignore", invalid="ignore"):  # beyond float32: refused as infinite
+        # Casts of signalling NaNs and of values beyond float32 stay quiet: the check refuses them.
+        with np.errstate(over="ignore", invalid="ignore"):
+            if extension in (".glb", ".gltf"):
+                contents = _read_gltf(path)
+            elif extension == ".obj":
+                contents = MeshFile(_read_obj(path))
+            else:
+                contents = MeshFile(_read_ply(path))
             arrays = _checked_mesh(contents.mesh, consequence=" (or values beyond float32)")
     except (InvalidDataError, ImageFileError) as error:
         message = str(error)

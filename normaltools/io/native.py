@@ -24,7 +24,16 @@ import threading
 # file for the whole process, reused and emptied by the outermost capture.
 _lock = threading.RLock()
 _depth = 0
-_capture_file = None
+_capture_descriptor = None  # an unlinked temporary file, opened once
+
+
+def _forget_capture_file():  # a forked child opens its own (the offset is shared with the parent)
+    global _capture_descriptor, _depth
+    _capture_descriptor, _depth = None, 0
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_capture_file)
 
 
 class CapturedText:
@@ -45,21 +54,23 @@ def captured_native_stderr():
     a chatty library could fill). If the redirection cannot be set up (no descriptor 2), the
     block runs uncaptured.
     """
-    global _depth, _capture_file
+    global _depth, _capture_descriptor
     captured = CapturedText()
     with _lock:
         if _depth == 0:
             try:
-                if _capture_file is None:
-                    _capture_file = tempfile.TemporaryFile(prefix="normaltools-stderr-")
+                if _capture_descriptor is None:
+                    descriptor, name = tempfile.mkstemp(prefix="normaltools-stderr-")
+                    os.unlink(name)
+                    _capture_descriptor = descriptor
                 with contextlib.suppress(Exception):
                     sys.stderr.flush()  # Python's own buffered text goes out first, uncaptured
                 saved = os.dup(2)
             except OSError:
                 yield captured
                 return
-            os.dup2(_capture_file.fileno(), 2)
-        descriptor = _capture_file.fileno()
+            os.dup2(_capture_descriptor, 2)
+        descriptor = _capture_descriptor
         start = os.lseek(descriptor, 0, os.SEEK_END)
         _depth += 1
         try:
