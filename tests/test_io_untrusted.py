@@ -533,3 +533,19 @@ def test_images_of_many_channels_count_once_per_four(tmp_path, rng):
     assert read_image(path, max_pixels=60).shape == (4, 5, 9)  # 20 pixels x ceil(9 / 4)
     with pytest.raises(ImageFileError, match="20 pixels of 9 channels counts as 60, more than the 59"):
         read_image(path, max_pixels=59)
+
+
+def test_torus_takes_the_pixel_limit_for_its_height_map(tmp_path, good_png, capfd):
+    arguments = ["torus", tmp_path / "t.obj", "--segments", "4", "3", "--height", good_png, "--displace", "0.1"]
+    status, _, err = _run(arguments + ["--max-pixels", 119], capfd)
+    assert status == 1 and err.startswith(f"normaltools torus: error: {good_png}: 10x12 is 120 pixels")
+    assert not (tmp_path / "t.obj").exists()
+    status, _, err = _run(arguments + ["--max-pixels", 120], capfd)
+    assert status == 0, err
+
+
+def test_a_fifo_is_not_read(tmp_path):
+    fifo = tmp_path / "pipe.png"
+    os.mkfifo(fifo)
+    with pytest.raises(ImageFileError, match="not a regular file"):
+        read_image(fifo)

@@ -92,6 +92,8 @@ def read_image(path, *, max_pixels=None) -> np.ndarray:
         raise ImageFileError(f"{path}: file not found")
     if os.path.isdir(path):
         raise ImageFileError(f"{path}: is a folder, not an image file")
+    if not os.path.isfile(path):  # a FIFO or a device could block or never end
+        raise ImageFileError(f"{path}: not a regular file")
     if not os.access(path, os.R_OK):
         raise ImageFileError(f"{path}: not readable (check its permissions)")
     limit = max_image_pixels() if max_pixels is None else int(max_pixels)
