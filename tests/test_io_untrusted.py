@@ -305,6 +305,23 @@ def test_gltf_reads_no_file_outside_its_folder(tmp_path, small_torus, case):
     assert message.startswith(f"{gltf}: ") and "only data URIs and relative paths inside" in message
 
 
+def test_a_link_swapped_in_after_the_check_is_refused(tmp_path, small_torus, monkeypatch):
+    secret = _external_gltf(tmp_path, small_torus).with_name("mesh.bin")
+    folder = tmp_path / "upload"
+    folder.mkdir()
+    gltf = _external_gltf(folder, small_torus, buffer_uri="mesh.bin")
+
+    def swapping_open(name, *args, **kwargs):  # the race: the buffer becomes a link out
+        if Path(name).name == "mesh.bin" and Path(name).parent == folder:
+            Path(name).unlink()
+            Path(name).symlink_to(secret)
+        return open(name, *args, **kwargs)
+
+    monkeypatch.setattr(mesh_io, "open", swapping_open, raising=False)
+    with pytest.raises(ImageFileError, match="changed to a file outside the glTF's folder"):
+        read_mesh(gltf)
+
+
 # --- item 4: corrupt meshes: the package's errors, never invalid arrays ---------------------------
 
 

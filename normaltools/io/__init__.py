@@ -1,7 +1,8 @@
 """Files in and out: the only library package that touches files.
 
 ``images`` reads and writes pixels through OpenImageIO; the cube map containers and the mesh
-formats have modules of their own. Every writer goes through ``atomic_output``.
+formats have modules of their own. Every writer goes through ``atomic_output``; ``native`` keeps
+native libraries' stderr lines and undecodable error strings out of the user's way.
 """
 
 from .images import (

@@ -5,6 +5,10 @@ written with OpenImageIO's ``Raw`` colour space so that no ``sRGB``/``gAMA`` chu
 or engine to convert them. Alpha is data too: it is read and written unassociated, so colour
 channels are never multiplied or divided by it. Arrays are ``(H, W, C)``, channels last, row 0 = the top of the file.
 
+Reading treats the file as untrusted: its size is checked from the header against ``max_pixels``
+before any pixel is decoded, OpenImageIO's messages never raise, native libraries' own stderr
+lines are folded into the error, and names that are not UTF-8 are read (docs/untrusted.md).
+
 Every write is atomic: the pixels go to a temporary file in the target folder, which is renamed
 over the target only once it is complete, so a failure never leaves a partial file; an output that
 is one of the inputs is refused before anything is computed.
@@ -69,9 +73,10 @@ def read_image(path, *, max_pixels=None) -> np.ndarray:
         are not UTF-8 (bytes, or the surrogate-escaped ``str`` Python makes of them) are read too.
     max_pixels : int, optional
         Refuse, from the header and before any pixel is allocated, an image of more pixels than
-        this (an image of more than 4 channels counts once per 4 channels). Default: ``max_image_pixels()`` ($NORMALTOOLS_MAX_PIXELS, ``MAX_PIXELS``, else what
-        the whole-image conversion can hold in the memory available). A streaming reader of
-        tiles passes its own bound.
+        this (an image of more than 4 channels counts once per 4 channels). Default:
+        ``max_image_pixels()`` ($NORMALTOOLS_MAX_PIXELS, else ``MAX_PIXELS``, else what the
+        whole-image conversion can hold in the memory available). A streaming reader of tiles
+        passes its own bound.
 
     Returns
     -------

@@ -1,9 +1,12 @@
 """Mesh files: glTF 2.0 (``.glb``, ``.gltf``), Wavefront OBJ and PLY, written atomically, and
-readers for the same files (what the tests read back, and a way to inspect an export).
+readers for them that treat every file as untrusted: each field, count, offset and index is
+checked and a ``.gltf`` reads no file outside its folder (``read_mesh``, docs/untrusted.md). The
+readers are the project's own, small and checked, rather than trimesh (which merges and reorders
+vertices) or plyfile (PLY only): either would still need the same checks around it.
 
 What each format keeps:
 
-- glTF 2.0 (through pygltflib): POSITION, NORMAL, TANGENT (vec4, w = handedness, glTF's
+- glTF 2.0 (written through pygltflib, read by a checked walk of the JSON): POSITION, NORMAL, TANGENT (vec4, w = handedness, glTF's
   ``bitangent = cross(normal, tangent.xyz) · w``, the convention used here), TEXCOORD_0 and, when
   given, the normal map as the material's ``normalTexture`` (PNG or JPEG bytes embedded). glTF
   puts the uv origin at the image's top-left, so TEXCOORD_0 = (u, 1 − v) of our v-up uv; the
@@ -463,6 +466,13 @@ def _uri_bytes(path: Path, uri: str, what: str, *, limit=None) -> bytes:
     if not target.is_file():
         raise ImageFileError(f"{path}: {what} refers to {uri!r}, which is not a file there")
     with open(target, "rb") as stream:
+        # What was opened, checked again (Linux): a link swapped in since the check is refused.
+        try:
+            opened = Path(os.readlink(f"/proc/self/fd/{stream.fileno()}"))
+        except OSError:  # no /proc: the check above stands alone
+            opened = target
+        if not opened.is_relative_to(folder):
+            raise ImageFileError(f"{path}: {what} {uri!r} changed to a file outside the glTF's folder")
         return stream.read() if limit is None else stream.read(max(limit, 0))
 
 
