@@ -96,8 +96,7 @@ def run(args) -> int:
     error = measure_torus_error(mesh)
     report = [
         f"segments {mesh.segments[0]} × {mesh.segments[1]} (around the ring × around the tube)",
-        f"max distance to the torus {error.max_distance:.3g}"
-        + (f" (tolerance {tolerance:g})" if tolerance is not None else ""),
+        f"max distance to the torus {error.max_distance:.3g}" + _against(error.max_distance, tolerance),
         f"{mesh.vertex_count:,} vertices, {mesh.triangle_count:,} triangles",
     ]
     output_mesh = mesh
@@ -141,3 +140,12 @@ def run(args) -> int:
         print("; ".join(report))
         print("wrote " + ", ".join(written))
     return 0
+
+
+def _against(distance, tolerance) -> str:
+    """The tolerance beside the measured distance, saying honestly whether it was met."""
+    if tolerance is None:
+        return ""
+    if distance <= tolerance:
+        return f" (tolerance {tolerance:g})"
+    return f" (ABOVE the tolerance {tolerance:g}: float32 positions round by that much)"

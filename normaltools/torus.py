@@ -57,6 +57,19 @@ def check_torus_radii(major, minor) -> tuple[float, float]:
     return major, minor
 
 
+def _check_radii_range(major, minor, dtype) -> None:
+    """``UsageError`` unless ``dtype`` holds the torus: positions and partials (up to
+    2π(M + N)) finite, N a normal number with room below it, and N not lost against M."""
+    info = np.finfo(dtype)
+    name = np.dtype(dtype).name
+    if 8 * math.pi * (major + minor) > float(info.max):
+        raise UsageError(f"torus radii M={major:g}, N={minor:g} overflow {name} (its largest value is "
+                         f"{float(info.max):.3g}); scale the torus down" + (" or use float64" if name == "float32" else ""))
+    if minor < float(info.tiny) / float(info.eps) or minor < 4 * float(info.eps) * major:
+        raise UsageError(f"the tube radius N={minor:g} is below what {name} resolves at M={major:g}; "
+                         "scale the torus up or choose a larger N" + (" (or use float64)" if name == "float32" else ""))
+
+
 def torus_surface(s, t, *, major, minor, backend=None, queue=None) -> TorusSurface:
     """Position, partial derivatives, normal and tangent frame of the torus at (s, t).
 
@@ -87,6 +100,7 @@ def torus_surface(s, t, *, major, minor, backend=None, queue=None) -> TorusSurfa
     dtype = np.result_type(s.dtype, t.dtype, np.float32)
     if dtype != np.float32:
         dtype = np.dtype(np.float64)
+    _check_radii_range(major, minor, dtype)
     s, t = np.broadcast_arrays(s.astype(dtype), t.astype(dtype))
     if not (np.isfinite(s).all() and np.isfinite(t).all()):
         raise InvalidDataError("torus parameters s and t must be finite")
@@ -135,11 +149,20 @@ def torus_segments_for_tolerance(major, minor, tolerance) -> tuple[int, int]:
         raise UsageError(f"tolerance must be a positive distance, not {tolerance:g}")
 
     def segments(radius):
-        cosine = 1 - 0.5 * tolerance / radius
-        if cosine <= math.cos(math.pi / MIN_SEGMENTS):
+        sag = 0.5 * tolerance / radius  # the largest 1 − cos(π/n) allowed
+        if sag >= 1 - math.cos(math.pi / MIN_SEGMENTS):
             return MIN_SEGMENTS
+        # 1 − cos θ = 2 sin²(θ/2), so θ = 2 asin(√(sag/2)) without the cancellation of
+        # acos(1 − sag), which is acos(1.0) = 0 once sag is below float64's resolution.
+        angle = 2 * math.asin(math.sqrt(sag / 2))
+        count = math.pi / angle if angle > 0 else math.inf
+        if not count < MAX_VERTICES:
+            raise UsageError(
+                f"tolerance {tolerance:g} is too small for radius {radius:g}: it needs more than "
+                f"{MAX_VERTICES:,} segments (more than {MAX_VERTICES:,} vertices); "
+                "use a larger tolerance")
         # Guard ceil against a quotient that lands a rounding error above an integer.
-        return max(MIN_SEGMENTS, math.ceil(math.pi / math.acos(cosine) * (1 - 1e-12)))
+        return max(MIN_SEGMENTS, math.ceil(count * (1 - 1e-12)))
 
     return segments(major + minor), segments(minor)
 
@@ -206,14 +229,28 @@ def _check_segments(segments) -> tuple[int, int]:
     return n_s, n_t
 
 
-def _check_uv_scale(uv_scale) -> tuple[float, float]:
+def _check_uv_scale(uv_scale, dtype) -> tuple[float, float]:
     try:
         a, b = (float(value) for value in uv_scale)
     except (TypeError, ValueError):
         raise UsageError(f"uv_scale must be two numbers (a, b), not {uv_scale!r}") from None
     if not (math.isfinite(a) and math.isfinite(b)) or a == 0 or b == 0:
         raise UsageError(f"uv_scale must be two finite non-zero numbers, not ({a:g}, {b:g})")
+    info = np.finfo(dtype)
+    if max(abs(a), abs(b)) > float(info.max) or min(abs(a), abs(b)) < float(info.tiny):
+        raise UsageError(f"uv_scale ({a:g}, {b:g}) is outside the range {np.dtype(dtype).name} uv can "
+                         f"hold ({float(info.tiny):.3g} to {float(info.max):.3g} in magnitude)")
     return a, b
+
+
+def _check_tolerance_resolvable(tolerance, major, minor, dtype) -> None:
+    """A tolerance finer than the rounding of ``dtype`` positions cannot be met."""
+    rounding = 2 * float(np.finfo(dtype).eps) * (major + minor)
+    if tolerance < rounding:
+        raise UsageError(
+            f"tolerance {tolerance:g} is finer than {np.dtype(dtype).name} positions resolve on a torus "
+            f"of radius {major + minor:g} (rounding up to {rounding:.3g}); use a larger tolerance"
+            + (" or float64" if np.dtype(dtype) == np.float32 else ""))
 
 
 def torus_grid_indices(segments) -> np.ndarray:
@@ -278,13 +315,19 @@ def tessellate_torus(
     major, minor = check_torus_radii(major, minor)
     if (tolerance is None) == (segments is None):
         raise UsageError("give exactly one of tolerance= (a distance) or segments=(n_s, n_t)")
+    try:
+        dtype = np.dtype(dtype)
+    except TypeError:
+        raise UsageError(f"dtype must be float32 or float64, not {dtype!r}") from None
+    if dtype not in (np.float32, np.float64):
+        raise UsageError(f"dtype must be float32 or float64, not {dtype}")
+    _check_radii_range(major, minor, dtype)
     if segments is None:
         segments = torus_segments_for_tolerance(major, minor, tolerance)
     n_s, n_t = _check_segments(segments)
-    a, b = _check_uv_scale(uv_scale)
-    dtype = np.dtype(dtype)
-    if dtype not in (np.float32, np.float64):
-        raise UsageError(f"dtype must be float32 or float64, not {dtype}")
+    if tolerance is not None:
+        _check_tolerance_resolvable(float(tolerance), major, minor, dtype)
+    a, b = _check_uv_scale(uv_scale, dtype)
 
     # Evaluate the n_t × n_s distinct points only, then copy them onto the seam duplicates.
     t_primary, s_primary = np.meshgrid(

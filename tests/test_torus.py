@@ -4,6 +4,7 @@ tessellation to a tolerance against the exact distance to the surface."""
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -409,3 +410,71 @@ def test_cli_attaches_a_normal_map_and_averaged_normals(tmp_path, capsys, rng):
     assert np.abs(np.sum(tangents[:, :3] * normals, axis=-1)).max() < 1e-6
     assert main(["torus", str(tmp_path / "t.obj"), "--normal-map", str(tmp_path / "nm.png")]) == 2
     assert "only glTF" in capsys.readouterr().err
+
+
+# --- numbers the dtype cannot hold ----------------------------------------------------------------
+
+
+@pytest.mark.stability
+@pytest.mark.parametrize(
+    "call,match",
+    [
+        # acos(1 − ε/2r) == acos(1.0) == 0 once ε/r is below float64's resolution
+        (lambda: torus_segments_for_tolerance(1.0, 0.25, 1e-17), "too small"),
+        (lambda: torus_segments_for_tolerance(1e30, 1.0, 1e-3), "too small"),
+        (lambda: tessellate_torus(1.0, 0.25, tolerance=1e-17, backend="numpy"), "too small"),
+        (lambda: tessellate_torus(1e30, 1.0, tolerance=1e-3, dtype=np.float64, backend="numpy"), "below what float64"),
+        # float32 underflow: every position was 0
+        (lambda: tessellate_torus(1e-300, 1e-301, tolerance=1e-302, backend="numpy"), "below what float32"),
+        (lambda: torus_surface(np.float32([0.1]), np.float32([0.2]), major=1e-300, minor=1e-301, backend="numpy"),
+         "below what float32"),
+        # float32 overflow of the positions and partials
+        (lambda: tessellate_torus(3e38, 1e38, segments=(8, 8), backend="numpy"), "overflow float32"),
+        (lambda: tessellate_torus(1e308, 1e307, segments=(8, 8), dtype=np.float64, backend="numpy"),
+         "overflow float64"),
+        # the tube is lost against the ring in float32
+        (lambda: tessellate_torus(1e30, 1.0, segments=(8, 8), backend="numpy"), "below what float32"),
+        # uv beyond float32
+        (lambda: tessellate_torus(1.0, 0.25, segments=(8, 8), uv_scale=(1e39, 1), backend="numpy"), "uv_scale"),
+        # a tolerance finer than float32 positions round
+        (lambda: tessellate_torus(1.0, 0.1, tolerance=1e-7, backend="numpy"), "finer than float32"),
+    ],
+    ids=["tol-1e-17", "major-1e30", "tess-tol-1e-17", "tess-major-1e30", "underflow", "surface-underflow",
+         "overflow32", "overflow64", "tube-lost", "uv-1e39", "tol-below-rounding"],
+)
+def test_radii_and_tolerances_the_dtype_cannot_hold_are_refused(call, match):
+    with pytest.raises(UsageError, match=match):
+        call()
+
+
+@pytest.mark.stability
+@pytest.mark.parametrize(
+    "arguments,match",
+    [
+        (["--tolerance", "1e-17"], "too small"),
+        (["--major", "1e30", "--minor", "1"], "below what float32"),
+        (["--major", "1e-300", "--minor", "1e-301", "--tolerance", "1e-302"], "below what float32"),
+        (["--uv-scale", "1e39", "1"], "uv_scale"),
+        (["--major", "3e38", "--minor", "1e38", "--segments", "8", "8"], "overflow float32"),
+    ],
+    ids=["tol-1e-17", "major-1e30", "underflow", "uv-1e39", "overflow"],
+)
+def test_cli_numbers_beyond_float32_are_one_clean_line(tmp_path, capfd, arguments, match):
+    """Exit 2, one line naming the problem, no RuntimeWarning (or any other text) on stderr."""
+    from normaltools.cli.main import main
+
+    out = tmp_path / "t.glb"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a RuntimeWarning would become an internal error here
+        status = main(["torus", str(out), "--backend", "numpy", *arguments])
+    err = capfd.readouterr().err
+    assert status == 2, err
+    assert err.count("\n") == 1 and match in err and "Warning" not in err
+    assert not out.exists()
+
+
+def test_cli_does_not_call_a_missed_tolerance_met():
+    from normaltools.cli.torus import _against
+
+    assert _against(0.9e-3, 1e-3) == " (tolerance 0.001)"
+    assert "ABOVE" in _against(1.1e-3, 1e-3)
