@@ -40,16 +40,44 @@ def _device_id(device):
 
 
 @pytest.fixture(scope="session", params=_DEVICES or [None], ids=_device_id if _DEVICES else ["no-opencl"])
-def queue(request):
-    """A command queue on one OpenCL device, shared by the whole session."""
-    if request.param is None:
+def device(request):
+    """One OpenCL device per parametrization, or None with ``NORMALTOOLS_TEST_NO_OPENCL=1``."""
+    return request.param
+
+
+def _queue_on(device):
+    if device is None:
         pytest.skip("NORMALTOOLS_TEST_NO_OPENCL=1: OpenCL tests not run")
     import pyopencl as cl
 
-    device = request.param
     if device not in _QUEUES:
         _QUEUES[device] = cl.CommandQueue(cl.Context([device]))
     return _QUEUES[device]
+
+
+#: Parameters naming a test's backend; their "numpy" case needs no device.
+_BACKEND_PARAMETERS = ("backend", "run", "compute")
+
+
+@pytest.fixture
+def queue(request, device):
+    """A command queue on one OpenCL device, shared by the whole session.
+
+    The NumPy case of a test parametrized by backend (a ``backend``, ``run`` or ``compute``
+    parameter or fixture equal to "numpy") gets None instead of a skip, so every NumPy test runs
+    without a device.
+    """
+    callspec = getattr(request.node, "callspec", None)
+    params = callspec.params if callspec is not None else {}
+    if any(params.get(name) == "numpy" for name in _BACKEND_PARAMETERS):
+        return None
+    return _queue_on(device)
+
+
+@pytest.fixture(scope="session")
+def session_queue(device):
+    """The same queue for fixtures of a wider scope (skips without a device)."""
+    return _queue_on(device)
 
 
 @pytest.fixture
@@ -57,3 +85,12 @@ def rng(request):
     """A generator seeded from the test's name: reproducible, different per test."""
     seed = sum(ord(c) * (i + 1) for i, c in enumerate(request.node.nodeid)) % 2**32
     return np.random.default_rng(seed)
+
+
+@pytest.fixture(params=["numpy", "opencl"])
+def compute(request, device):
+    """Both backends as keyword arguments: ``{"backend": "numpy"}`` (no device needed) or
+    ``{"queue": queue}`` on every device, for closed-form tests that hold for either."""
+    if request.param == "numpy":
+        return {"backend": "numpy"}
+    return {"queue": _queue_on(device)}

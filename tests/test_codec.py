@@ -46,11 +46,11 @@ BOUNDS = {
 
 
 @pytest.mark.parametrize("encoding,bits", list(BOUNDS), ids=[f"{e}-{b}" for e, b in BOUNDS])
-def test_round_trip_error_bounds(queue, rng, encoding, bits):
+def test_round_trip_error_bounds(compute, rng, encoding, bits):
     normals = _sphere(rng, 200_000)
-    encoded = encode_normals(normals, encoding=encoding, bits=bits, queue=queue)
+    encoded = encode_normals(normals, encoding=encoding, bits=bits, **compute)
     assert encoded.dtype == DTYPES[bits] and encoded.shape == (200_000, 3 if encoding == "rgb" else 2)
-    decoded = decode_normals(encoded, encoding=encoding, queue=queue)
+    decoded = decode_normals(encoded, encoding=encoding, **compute)
     assert decoded.dtype == np.float32
     error = angle_degrees(normals, decoded)
     largest, mean = BOUNDS[(encoding, bits)]
@@ -60,9 +60,9 @@ def test_round_trip_error_bounds(queue, rng, encoding, bits):
 
 @pytest.mark.parametrize("bits,bounds", [(8, [(0.5, 0.7), (0.2, 1.7), (0.0, 6.5)]),
                                          (16, [(0.5, 0.003), (0.2, 0.01), (0.0, 0.4)])])
-def test_xy_error_grows_at_grazing_angles(queue, rng, bits, bounds):
+def test_xy_error_grows_at_grazing_angles(compute, rng, bits, bounds):
     normals = _sphere(rng, 200_000, hemisphere=True)
-    decoded = decode_normals(encode_normals(normals, encoding="xy", bits=bits, queue=queue), encoding="xy", queue=queue)
+    decoded = decode_normals(encode_normals(normals, encoding="xy", bits=bits, **compute), encoding="xy", **compute)
     error = angle_degrees(normals, decoded)
     for z_min, largest in bounds:
         band = normals[:, 2] >= z_min
@@ -94,11 +94,11 @@ def test_kernel_matches_reference(queue, rng, encoding, bits):
         assert_close(np.linalg.norm(decoded, axis=-1), np.linalg.norm(expected, axis=-1), atol=2e-6)
 
 
-def test_any_leading_shape(queue, rng):
+def test_any_leading_shape(compute, rng):
     normals = _sphere(rng, 6 * 5 * 7).reshape(6, 5, 7, 3)
-    encoded = encode_normals(normals, queue=queue)
+    encoded = encode_normals(normals, **compute)
     assert encoded.shape == (6, 5, 7, 3)
-    assert decode_normals(encoded, queue=queue).shape == (6, 5, 7, 3)
+    assert decode_normals(encoded, **compute).shape == (6, 5, 7, 3)
 
 
 @pytest.mark.parametrize("backend", ["opencl", "numpy"])
@@ -116,13 +116,13 @@ def test_flat_normal_codes(queue, backend):
     assert angle_degrees(decoded, np.float32([[0, 0, 1]]))[0] < 0.32
 
 
-def test_the_notes_encoding_of_a_direction(queue):
+def test_the_notes_encoding_of_a_direction(compute):
     """rgb = n·0.5 + 0.5: (3, 1.5, 0.9) normalized is (0.864, 0.432, 0.259) → (0.93, 0.72, 0.63)."""
     n = np.float32([3, 1.5, 0.9])
     n /= np.linalg.norm(n)
-    stored = encode_normals(n[np.newaxis], bits="float", queue=queue)[0]
+    stored = encode_normals(n[np.newaxis], bits="float", **compute)[0]
     assert_close(stored, np.float32([0.932, 0.716, 0.630]), atol=1e-3)
-    assert_close(decode_normals(stored[np.newaxis], queue=queue)[0], n, atol=1e-6)
+    assert_close(decode_normals(stored[np.newaxis], **compute)[0], n, atol=1e-6)
 
 
 @pytest.mark.parametrize("backend", ["opencl", "numpy"])

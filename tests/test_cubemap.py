@@ -210,16 +210,16 @@ def test_build_is_the_closed_form_quantization(backend, encoding, size):
 
 
 @pytest.mark.parametrize("encoding", ENCODINGS)
-def test_texels_are_unit_length_within_their_quantization(queue, encoding):
-    cube = cubemap.normalization_cubemap(24, encoding=encoding, queue=queue)
+def test_texels_are_unit_length_within_their_quantization(compute, encoding):
+    cube = cubemap.normalization_cubemap(24, encoding=encoding, **compute)
     length = np.linalg.norm(reference.decode_texels(cube).astype(np.float64), axis=-1)
     bound = math.sqrt(3) * COMPONENT_ERROR[encoding]
     assert np.abs(length - 1).max() <= bound
 
 
 @pytest.mark.parametrize("encoding", ["unorm8", "float"])
-def test_every_texels_major_axis_is_its_face(queue, encoding):
-    cube = cubemap.normalization_cubemap(16, encoding=encoding, queue=queue)
+def test_every_texels_major_axis_is_its_face(compute, encoding):
+    cube = cubemap.normalization_cubemap(16, encoding=encoding, **compute)
     face, _, _, valid = reference.select_face(reference.decode_texels(cube))
     assert valid.all()
     assert_equal(face, np.broadcast_to(np.arange(6)[:, None, None], face.shape).astype(face.dtype))
@@ -260,8 +260,8 @@ def test_cg_encoding_truncates_128_plus_127v(backend):
     assert 0.5 / 255 < shortfall.mean() < 1.5 / 255
 
 
-def test_snorm8_stores_signed_vectors(queue):
-    cube = cubemap.normalization_cubemap(3, encoding="snorm8", queue=queue)
+def test_snorm8_stores_signed_vectors(compute):
+    cube = cubemap.normalization_cubemap(3, encoding="snorm8", **compute)
     assert cube.dtype == np.int8
     assert cube[1, 1, 1].tolist() == [-127, 0, 0]
     assert cube[4, 1, 1].tolist() == [0, 0, 127]
@@ -319,7 +319,7 @@ def test_lookup_reads_four_channel_cubes_and_any_shape(queue, rng, filter, seaml
     assert_close(actual.reshape(-1, 3), expected, atol=1e-6)
 
 
-def test_ties_follow_the_rule_x_then_y_then_z(queue):
+def test_ties_follow_the_rule_x_then_y_then_z(compute):
     ties = np.concatenate([sign_combinations([1, 1, 0]), sign_combinations([0, 1, 1]), sign_combinations([1, 1, 1])])
     face, _, _, _ = reference.select_face(ties)
     x_before_y = np.where(ties[:, 0] > 0, 0, 1)
@@ -329,7 +329,7 @@ def test_ties_follow_the_rule_x_then_y_then_z(queue):
     # nearest lookups on a cube whose faces are told apart by their texels: the kernel picks
     # the same face as the rule (each face is filled with its own index)
     labelled = np.broadcast_to(np.arange(6, dtype=np.float32)[:, None, None, None] / 8, (6, 4, 4, 3)).copy()
-    looked_up = cubemap.cubemap_lookup(labelled, ties, filter="nearest", queue=queue)
+    looked_up = cubemap.cubemap_lookup(labelled, ties, filter="nearest", **compute)
     assert_close((looked_up[:, 0] + 1) / 2 * 8, expected.astype(np.float32), atol=1e-5)
 
 
@@ -480,12 +480,12 @@ def test_seamless_bilinear_is_continuous_across_every_edge_and_corner(backend, r
 
 
 @pytest.fixture(scope="module")
-def small_float_errors(queue):
+def small_float_errors(session_queue):
     """Errors at N = 16 with float storage through the OpenCL path (NumPy cross-checked below)."""
     size = 16
     cube = reference.normalization_cubemap(size, "float")
     return size, {
-        mode: cubemap.cubemap_error(cube, filter=mode[0], seamless=mode[1], samples=100_000, queue=queue)
+        mode: cubemap.cubemap_error(cube, filter=mode[0], seamless=mode[1], samples=100_000, queue=session_queue)
         for mode in LOOKUP_MODES
     }
 
@@ -531,40 +531,40 @@ def test_error_measurement_agrees_between_backends(queue):
     assert a.lattice_points == 6 * 17**2
 
 
-def test_8bit_storage_floor(queue):
+def test_8bit_storage_floor(compute):
     # Per component the rounding error is uniform in +-1/255; the angle sees the two components
     # perpendicular to the vector: RMS sqrt(2) * (2/255)/sqrt(12) rad, max below sqrt(3)/255 rad.
-    cube = cubemap.normalization_cubemap(64, queue=queue)
+    cube = cubemap.normalization_cubemap(64, **compute)
     angles = angle_degrees(reference.decode_texels(cube), reference.texel_directions(64))
     assert np.sqrt(np.mean(angles**2)) == pytest.approx(math.degrees(math.sqrt(2) * (2 / 255) / math.sqrt(12)), rel=0.05)
     bound = math.degrees(math.sqrt(3) / 255)
-    assert 0.8 * bound < cubemap.storage_floor("unorm8", queue=queue) <= bound
+    assert 0.8 * bound < cubemap.storage_floor("unorm8", **compute) <= bound
 
 
 # --- choosing a size -------------------------------------------------------------------------------------
 
 
-def test_choose_finds_the_smallest_size_that_meets_the_target(queue):
-    choice = cubemap.choose_cubemap(2.0, filter="nearest", encodings=["float"], samples=20_000, queue=queue)
+def test_choose_finds_the_smallest_size_that_meets_the_target(compute):
+    choice = cubemap.choose_cubemap(2.0, filter="nearest", encodings=["float"], samples=20_000, **compute)
     assert choice.encoding == "float" and choice.error.max <= 2.0
     assert choice.nbytes == 6 * choice.size**2 * 12
     # nearest: max ~ atan(sqrt(2)/N), so the answer is about 41 (not necessarily exactly: measured)
     assert abs(choice.size - 81.03 / 2.0) <= 2
-    smaller = cubemap.normalization_cubemap(choice.size - 1, encoding="float", queue=queue)
-    assert cubemap.cubemap_error(smaller, filter="nearest", samples=20_000, queue=queue).max > 2.0
+    smaller = cubemap.normalization_cubemap(choice.size - 1, encoding="float", **compute)
+    assert cubemap.cubemap_error(smaller, filter="nearest", samples=20_000, **compute).max > 2.0
 
 
-def test_choose_prefers_fewer_bytes(queue):
-    choice = cubemap.choose_cubemap(1.0, filter="bilinear", seamless=True, samples=20_000, queue=queue)
+def test_choose_prefers_fewer_bytes(compute):
+    choice = cubemap.choose_cubemap(1.0, filter="bilinear", seamless=True, samples=20_000, **compute)
     assert choice.encoding == "unorm8"  # the 8-bit floor (0.39°) leaves room: 3 bytes a texel win
     assert choice.error.max <= 1.0
 
 
-def test_choose_refuses_a_target_below_the_storage_floor(queue):
-    floor = cubemap.storage_floor("unorm8", queue=queue)
+def test_choose_refuses_a_target_below_the_storage_floor(compute):
+    floor = cubemap.storage_floor("unorm8", **compute)
     with pytest.raises(UsageError, match=f"storage floor of unorm8 \\({floor:.3g}°"):
-        cubemap.choose_cubemap(0.2, encodings=["unorm8"], queue=queue)
+        cubemap.choose_cubemap(0.2, encodings=["unorm8"], **compute)
     with pytest.raises(UsageError, match="positive"):
-        cubemap.choose_cubemap(0, queue=queue)
+        cubemap.choose_cubemap(0, **compute)
     with pytest.raises(UsageError, match="no face size up to 64"):
-        cubemap.choose_cubemap(0.5, filter="nearest", encodings=["float"], max_size=64, queue=queue)
+        cubemap.choose_cubemap(0.5, filter="nearest", encodings=["float"], max_size=64, **compute)

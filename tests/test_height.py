@@ -54,7 +54,7 @@ def test_kernel_matches_reference_unorm(queue, rng, filter, border, shape):
 
 
 @pytest.mark.parametrize("dtype", ["uint8", "uint16", "float32", "float64", "int16", "float16"])
-def test_every_input_dtype_maps_to_unit_range(queue, rng, dtype):
+def test_every_input_dtype_maps_to_unit_range(compute, rng, dtype):
     info = np.iinfo(dtype) if np.dtype(dtype).kind in "ui" else None
     if info is not None:
         raw = rng.integers(info.min, int(info.max) + 1, size=(19, 23)).astype(dtype)
@@ -63,7 +63,7 @@ def test_every_input_dtype_maps_to_unit_range(queue, rng, dtype):
         raw = rng.random((19, 23)).astype(dtype)
         unit = raw.astype(np.float64)
     expected = height_to_normal(unit, backend="numpy", strength=30.0)
-    for kwargs in (dict(queue=queue), dict(backend="numpy")):
+    for kwargs in (dict(**compute), dict(backend="numpy")):
         normals = height_to_normal(raw, strength=30.0, **kwargs)
         assert normals.dtype == np.float32
         assert_angles_below(normals, expected, 0.01)
@@ -123,16 +123,16 @@ def run(request, queue):
 
 
 @pytest.mark.parametrize("filter,border", [(f, b) for f in FILTERS for b in BORDERS] + [("spectral", "wrap")])
-def test_flat_field_gives_the_flat_normal(queue, filter, border):
+def test_flat_field_gives_the_flat_normal(compute, filter, border):
     flat = np.full((9, 14), 0.37, dtype=np.float32)
-    normals = height_to_normal(flat, filter=filter, border=border, queue=queue, strength=100.0)
+    normals = height_to_normal(flat, filter=filter, border=border, **compute, strength=100.0)
     assert normals.dtype == np.float32
     up = np.broadcast_to(np.float32([0, 0, 1]), (9, 14, 3)).copy()
     if filter == "spectral":  # exact in arithmetic; the FFT's round-off is ~1e-15
         assert_close(normals, up, atol=1e-12)
     else:  # differences of equal heights are exactly zero
         assert_equal(normals, up)
-    encoded = height_to_normal_map(flat, filter=filter, border=border, queue=queue)
+    encoded = height_to_normal_map(flat, filter=filter, border=border, **compute)
     assert_equal(encoded, np.broadcast_to(np.uint8([128, 128, 255]), (9, 14, 3)).copy())
 
 
@@ -205,17 +205,17 @@ def test_forward_difference_is_shifted_half_a_texel(run):
     assert_angles_below(normals, expected, 2e-5)
 
 
-def test_boolean_and_byte_swapped_heights(queue, rng):
+def test_boolean_and_byte_swapped_heights(compute, rng):
     mask = rng.random((12, 15)) > 0.5
-    as_float = height_to_normal(mask.astype(np.float32), queue=queue)  # True is height 1.0
-    assert_equal(height_to_normal(mask, queue=queue), as_float)
-    assert_equal(height_to_normal(np.repeat(mask[..., None], 3, axis=2), queue=queue, channel="r"), as_float)
+    as_float = height_to_normal(mask.astype(np.float32), **compute)  # True is height 1.0
+    assert_equal(height_to_normal(mask, **compute), as_float)
+    assert_equal(height_to_normal(np.repeat(mask[..., None], 3, axis=2), **compute, channel="r"), as_float)
     assert_equal(height_to_normal(mask, backend="numpy"), height_to_normal(mask.astype(np.float32), backend="numpy"))
     for dtype in (">u2", ">f4", ">f8", ">i2"):
         native = rng.integers(0, 1000, size=(9, 11)).astype(np.dtype(dtype).newbyteorder("="))
-        for kwargs in (dict(queue=queue), dict(backend="numpy")):
+        for kwargs in (dict(**compute), dict(backend="numpy")):
             assert_equal(height_to_normal(native.astype(dtype), **kwargs), height_to_normal(native, **kwargs))
-        assert_equal(height_to_normal_map(native.astype(dtype), queue=queue), height_to_normal_map(native, queue=queue))
+        assert_equal(height_to_normal_map(native.astype(dtype), **compute), height_to_normal_map(native, **compute))
 
 
 def test_float64_beyond_float32_is_refused_with_its_reason():
@@ -225,14 +225,14 @@ def test_float64_beyond_float32_is_refused_with_its_reason():
         height_to_normal(heights)
 
 
-def test_spectral_is_exact_where_finite_differences_are_not(queue):
+def test_spectral_is_exact_where_finite_differences_are_not(compute):
     shape = (32, 40)
     amplitude, w_col, w_row, rows, cols = _sinusoid(shape, periods=(8, 5))
     heights = amplitude * np.sin(w_col * cols) * np.sin(w_row * rows)
     exact = np.stack([-2 * amplitude * w_col * np.cos(w_col * cols) * np.sin(w_row * rows),
                       2 * amplitude * w_row * np.cos(w_row * rows) * np.sin(w_col * cols), np.ones(shape)], axis=-1)
-    spectral = angle_degrees(height_to_normal(heights, filter="spectral", strength=2.0, queue=queue), exact)
-    central = angle_degrees(height_to_normal(heights, filter="central", strength=2.0, queue=queue), exact)
+    spectral = angle_degrees(height_to_normal(heights, filter="spectral", strength=2.0, **compute), exact)
+    central = angle_degrees(height_to_normal(heights, filter="central", strength=2.0, **compute), exact)
     assert spectral.max() < 1e-4
     assert central.max() > 1.0  # sin(ω)/ω at 5 texels per period is 0.94: degrees off
 
@@ -282,7 +282,7 @@ def test_normals_are_unit_length(run, rng):
 
 # --- channels --------------------------------------------------------------------------------
 
-def test_channels_of_an_rgba_image(queue, rng):
+def test_channels_of_an_rgba_image(compute, rng):
     image = rng.integers(0, 256, size=(8, 9, 4), dtype=np.uint8)
     unit = image.astype(np.float64) / 255
     expected_heights = {
@@ -291,18 +291,18 @@ def test_channels_of_an_rgba_image(queue, rng):
         "average": unit[..., :3].mean(axis=2), "max": unit[..., :3].max(axis=2),
     }
     for channel, heights in expected_heights.items():
-        normals = height_to_normal(image, channel=channel, queue=queue, strength=20.0)
+        normals = height_to_normal(image, channel=channel, **compute, strength=20.0)
         expected = height_to_normal(heights, backend="numpy", strength=20.0)
         assert normals.dtype == np.float32
         assert_angles_below(normals, expected, 0.01, what=f"normals from channel {channel}")
 
 
-def test_grey_and_alpha_image(queue, rng):
+def test_grey_and_alpha_image(compute, rng):
     image = rng.integers(0, 65536, size=(6, 7, 2), dtype=np.uint16)
-    grey = height_to_normal(image[..., 0], queue=queue)
+    grey = height_to_normal(image[..., 0], **compute)
     for channel in ("luminance", "r", "average"):
-        assert_equal(height_to_normal(image, channel=channel, queue=queue), grey)
-    assert_equal(height_to_normal(image, channel="a", queue=queue), height_to_normal(image[..., 1], queue=queue))
+        assert_equal(height_to_normal(image, channel=channel, **compute), grey)
+    assert_equal(height_to_normal(image, channel="a", **compute), height_to_normal(image[..., 1], **compute))
 
 
 @pytest.mark.parametrize("shape", [(5, 5), (5, 5, 1), (5, 5, 3)])
@@ -379,9 +379,9 @@ def test_spectral_on_opencl_says_it_runs_in_numpy(queue, caplog):
     assert "NumPy" in caplog.text
 
 
-def test_decoding_a_baked_map_gives_back_the_normals(queue, rng):
+def test_decoding_a_baked_map_gives_back_the_normals(compute, rng):
     heights = rng.random((30, 31), dtype=np.float32)
-    normals = height_to_normal(heights, queue=queue, strength=10.0)
-    decoded = decode_normals(height_to_normal_map(heights, queue=queue, strength=10.0, bits=16), queue=queue)
+    normals = height_to_normal(heights, **compute, strength=10.0)
+    decoded = decode_normals(height_to_normal_map(heights, **compute, strength=10.0, bits=16), **compute)
     assert decoded.dtype == np.float32
     assert_angles_below(decoded, normals, 0.003)
