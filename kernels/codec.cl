@@ -88,7 +88,16 @@ __kernel void encode_normals(__global const float *normals, const int count, __g
     const int i = get_global_id(0);
     if (i >= count)
         return;
+#if defined(ENCODING_OCT)
+    /* Scale by a power of two (exact) so the largest |component| lies in [1, 2): the L1 norm
+     * of [3e38, −3e38, 0] would overflow, and unit vectors keep every bit. */
+    const float3 raw = vload3(i, normals);
+    int exponent;
+    frexp(fmax(fmax(fabs(raw.x), fabs(raw.y)), fabs(raw.z)), &exponent);
+    const float3 n = ldexp(raw, (int3)(1 - exponent));
+#else
     const float3 n = vload3(i, normals);
+#endif
     const size_t o = (size_t)i * STORED_CHANNELS;
 #if defined(ENCODING_RGB)
     put(out, o + 0, RANGE_COMPRESS(n.x));

@@ -26,6 +26,8 @@ STORAGE = {
 }
 #: Stored float values a decode accepts: [0, 1] with room for filtering overshoot.
 STORED_FLOAT_RANGE = (-1.0, 2.0)
+#: Largest |component| rgb and xy encode: unit vectors, with room for float rounding.
+MAX_UNIT_COMPONENT = 1.001
 #: The kernels index vectors with 32-bit ints.
 MAX_VECTORS = 2**31 - 1
 
@@ -58,7 +60,9 @@ def encode_normals(normals, *, encoding: str = "rgb", bits=8, backend: str | Non
     Parameters
     ----------
     normals : (..., 3) array_like
-        Unit vectors (rgb and xy store them as given; oct projects any non-zero vector).
+        Unit vectors: rgb and xy store them as given and refuse a component beyond
+        ``MAX_UNIT_COMPONENT`` (1.001) in magnitude, which is no normal; oct projects any
+        non-zero finite vector (scaled by a power of two first, so huge ones do not overflow).
     encoding : {"rgb", "xy", "oct"}
     bits : {8, 16, "half", "float"}
         uint8 / uint16 unorm (round to nearest, ties to even: flat → (128, 128, 255)),
@@ -77,8 +81,14 @@ def encode_normals(normals, *, encoding: str = "rgb", bits=8, backend: str | Non
     if not finite.all():
         raise InvalidDataError(f"{int(finite.size - finite.sum())} normals are NaN or infinite")
     _check_count(normals.size // 3)
-    if encoding == "oct" and (np.abs(normals).sum(axis=-1) == 0).any():
+    if encoding == "oct" and not np.abs(normals).max(axis=-1, initial=0).all():
         raise InvalidDataError("octahedral encoding needs non-zero vectors; found zero-length normals")
+    if encoding != "oct" and normals.size:
+        largest = float(np.abs(normals).max())
+        if largest > MAX_UNIT_COMPONENT:
+            raise InvalidDataError(
+                f"{encoding} stores unit normals as they are, but a component is {largest:.3g} (outside "
+                "[-1, 1]); normalize the normals first, or use the oct encoding, which takes any direction")
     kind, queue = runtime.resolve_backend(backend, queue)
     if kind == "numpy" or normals.size == 0:
         from .reference import codec as reference

@@ -197,3 +197,42 @@ def test_byte_order_of_stored_normals(queue, rng, encoding, dtype):
         assert decoded.dtype == np.float32
         assert_equal(decoded, decode_normals(stored, encoding=encoding, **kwargs))
     assert_equal(encode_normals(normals.astype(">f4"), encoding=encoding, bits=bits, queue=queue), stored)
+
+
+# --- inputs where a codec used to break --------------------------------------------------------
+
+
+@pytest.mark.stability
+@pytest.mark.parametrize(
+    "normals,encoding,bits",
+    [
+        ([[7e4, 0, 1]], "rgb", "half"),     # 7e4·0.5 + 0.5 stored as given; 1.4e5 overflows half
+        ([[1.4e5, 0, 1]], "rgb", "half"),
+        ([[1.4e5, 0, 1]], "xy", "half"),
+        ([[3e38, 0, 0]], "rgb", "float"),   # 3e38·0.5 + 0.5 fine, but not a normal
+        ([[2.0, 0, 0]], "xy", 8),           # no unit vector has a component of 2
+    ],
+    ids=["rgb-half-7e4", "rgb-half-1.4e5", "xy-half-1.4e5", "rgb-float-3e38", "xy-8-2"],
+)
+def test_non_unit_vectors_are_refused_by_rgb_and_xy(compute, normals, encoding, bits):
+    with pytest.raises(InvalidDataError, match="normalize the normals first"):
+        encode_normals(np.float32(normals), encoding=encoding, bits=bits, **compute)
+
+
+@pytest.mark.stability
+@pytest.mark.parametrize(
+    "vector",
+    [[3e38, -3e38, 0], [3e38, 3e38, -3e38], [-3.4e38, 1e38, 2e38], [1e-40, 0, -1e-41], [1e-45, 1e-45, 1e-45]],
+    ids=["overflowing-l1", "three-huge-lower", "mixed-huge", "subnormal-lower", "smallest-subnormal"],
+)
+def test_octahedral_encodes_the_direction_of_any_finite_vector(compute, vector):
+    """The L1 norm of [3e38, −3e38, 0] overflowed to inf, which mapped it to +Z; the direction
+    (closed form, float64) must come back within the storage's bound."""
+    v = np.float32([vector])
+    exact = v[0].astype(np.float64)  # the float32 input itself (subnormals are coarse)
+    direction = exact / np.linalg.norm(exact)
+    for bits, limit in ((8, 0.65), (16, 0.003), ("float", 1e-4)):
+        stored = encode_normals(v, encoding="oct", bits=bits, **compute)
+        decoded = decode_normals(stored, encoding="oct", **compute)
+        assert np.isfinite(decoded).all()
+        assert angle_degrees(decoded, direction[np.newaxis])[0] < limit, bits

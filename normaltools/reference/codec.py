@@ -45,9 +45,17 @@ def _sign_not_zero(v):
     return np.where(v >= 0, np.float32(1), np.float32(-1))
 
 
+def _scaled(n):
+    """``n`` times a power of two (exact) bringing its largest |component| into [1, 2): the L1
+    norm of [3e38, −3e38, 0] no longer overflows, and unit vectors keep every bit."""
+    largest = np.max(np.abs(n), axis=-1, keepdims=True)
+    _, exponent = np.frexp(np.where(largest > 0, largest, np.float32(1)))
+    return np.ldexp(n, 1 - exponent).astype(np.float32)
+
+
 def octahedral_project(normals):
     """(..., 3) unit vectors → (..., 2) octahedral coordinates in [−1, 1]²."""
-    n = np.asarray(normals, dtype=np.float32)
+    n = _scaled(np.asarray(normals, dtype=np.float32))
     l1 = np.abs(n[..., 0]) + np.abs(n[..., 1]) + np.abs(n[..., 2])
     px = n[..., 0] / l1
     py = n[..., 1] / l1
@@ -81,6 +89,7 @@ def encode_normals(normals, *, encoding="rgb", bits=8):
     elif encoding == "xy":
         coordinates = n[..., :2]
     else:
+        n = _scaled(n)
         coordinates = octahedral_project(n)
         if STORAGE[bits][1] is not None:
             return _octahedral_precise(n, coordinates, bits)
