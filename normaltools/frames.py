@@ -11,6 +11,7 @@ frames. Failures never emit NaN: they get a documented fallback frame and a ``Fr
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -347,8 +348,12 @@ def fixed_up_tangents(normals, *, up=(0.0, 1.0, 0.0), method="gram-schmidt", bac
     normals = _float_array("normals", normals, 3)
     dtype = _compute_dtype(normals)
     normals = _unit_normals(normals, dtype)
-    up_unit, up_valid = unitize(np.asarray(up, np.float64).reshape(3))
-    if not up_valid or not np.isfinite(up_unit).all():
+    try:
+        up_vector = np.asarray(up, np.float64).reshape(3)
+    except (TypeError, ValueError):
+        raise UsageError(f"up must be a 3-vector (x, y, z), not {up!r}") from None
+    up_unit, up_valid = unitize(up_vector)
+    if not up_valid or not np.isfinite(up_vector).all():
         raise UsageError(f"up must be a finite non-zero 3-vector, not {up!r}")
     up_unit = up_unit.astype(dtype)
     kind, queue = runtime.resolve_backend(backend, queue)
@@ -390,6 +395,22 @@ def orthonormal_basis(normals):
     return b1.reshape(normals.shape), b2.reshape(normals.shape)
 
 
+def _within_cross_product_range(positions):
+    """Positions scaled by a power of two (exact; area-weighted normals do not change with the
+    scale) so that no coordinate exceeds 2^(max exponent / 5): edge cross products, their sums
+    over a vertex's triangles and the squared length stay finite (at 1e20 in float32 the cross
+    product overflowed and the normals were NaN, marked valid). Smaller meshes are untouched."""
+    if not positions.size:
+        return positions
+    info = np.finfo(positions.dtype)
+    limit = info.maxexp // 5  # float32: 2^25, float64: 2^204
+    largest = float(np.abs(positions).max())
+    _, exponent = math.frexp(largest)
+    if exponent <= limit:
+        return positions
+    return np.ldexp(positions, limit - exponent).astype(positions.dtype)
+
+
 def vertex_normals(positions, indices, *, weld=None, backend=None, queue=None):
     """Area-weighted vertex normals (face normals summed around each vertex, then normalized).
 
@@ -410,7 +431,7 @@ def vertex_normals(positions, indices, *, weld=None, backend=None, queue=None):
     """
     positions = _float_array("positions", positions, 3)
     dtype = _compute_dtype(positions)
-    positions = positions.astype(dtype, copy=False)
+    positions = _within_cross_product_range(positions.astype(dtype, copy=False))
     vertex_count = len(positions)
     indices = _index_array(indices, vertex_count)
     weld = _check_weld(weld, vertex_count)
@@ -468,10 +489,23 @@ def orthogonalize_tangents(tangents, normals):
     return result, ~valid
 
 
+def _finite(name, values):
+    """``values`` as a real array, or ``InvalidDataError`` naming the NaN or infinite entries."""
+    array = np.asarray(values)
+    if not (np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)):
+        raise InvalidDataError(f"{name} must be real numbers, not {array.dtype}")
+    if np.issubdtype(array.dtype, np.floating):
+        finite = np.isfinite(array)
+        if not finite.all():
+            raise InvalidDataError(f"{name} contain {array.size - np.count_nonzero(finite)} NaN or "
+                                   "infinite values; fix or drop those vertices first")
+    return array
+
+
 def _frame_arrays(tangents, normals):
-    tangents = np.asarray(tangents)
-    normals = np.asarray(normals)
-    if tangents.shape[-1] != 4 or normals.shape[-1] != 3:
+    tangents = _finite("tangents", tangents)
+    normals = _finite("normals", normals)
+    if tangents.shape[-1:] != (4,) or normals.shape[-1:] != (3,):
         raise UsageError(
             f"tangents must be (..., 4) with w and normals (..., 3), not {tangents.shape} and {normals.shape}"
         )
@@ -500,7 +534,7 @@ def world_to_tangent(vectors, tangents, normals):
     (L_x, −L_z, L_y).
     """
     t, b, n = _frame_arrays(tangents, normals)
-    x = np.asarray(vectors)
+    x = _finite("vectors", vectors)
     return np.stack([np.sum(x * t, -1), np.sum(x * b, -1), np.sum(x * n, -1)], axis=-1)
 
 
@@ -518,7 +552,7 @@ def tangent_to_world(vectors, tangents, normals):
     (..., 3) ndarray (broadcast shape)
     """
     t, b, n = _frame_arrays(tangents, normals)
-    x = np.asarray(vectors)
+    x = _finite("vectors", vectors)
     return x[..., 0:1] * t + x[..., 1:2] * b + x[..., 2:3] * n
 
 

@@ -17,7 +17,9 @@ def unitize(vectors, *, threshold: float = 1e-12):
     vectors : (..., D) array_like
     threshold : float
         Vectors no longer than this have no direction; they come back as zeros with
-        ``valid`` False (the caller chooses what to put there), never NaN.
+        ``valid`` False (the caller chooses what to put there), never NaN. So do vectors with
+        a NaN or infinite component. Any finite length works: each vector is scaled by a power
+        of two before it is squared.
 
     Returns
     -------
@@ -27,10 +29,20 @@ def unitize(vectors, *, threshold: float = 1e-12):
     vectors = np.asarray(vectors)
     if not np.issubdtype(vectors.dtype, np.floating):
         vectors = vectors.astype(np.float64)
-    length = np.sqrt(np.sum(vectors * vectors, axis=-1))
-    valid = length > threshold
-    safe = np.where(valid, length, 1).astype(vectors.dtype)
-    unit = np.where(valid[..., np.newaxis], vectors / safe[..., np.newaxis], 0).astype(vectors.dtype)
+    dtype = vectors.dtype
+    # Scale each vector by a power of two (exact: the result keeps every bit) so its largest
+    # |component| is in [0.5, 1) before squaring: |(1e20, 0, 0)|² overflows float32 and
+    # |(1e-30, 0, 0)|² underflows it.
+    largest = np.max(np.abs(vectors), axis=-1, initial=0)
+    finite = np.isfinite(largest)
+    _, exponent = np.frexp(np.where(finite & (largest > 0), largest, 1))
+    scaled = np.ldexp(vectors, -exponent[..., np.newaxis]).astype(dtype)
+    scaled_length = np.sqrt(np.sum(scaled * scaled, axis=-1))
+    with np.errstate(over="ignore"):  # an overflowing true length is still a length
+        length = np.ldexp(scaled_length, exponent)
+    valid = finite & (length > threshold)
+    safe = np.where(valid, scaled_length, 1).astype(dtype)
+    unit = np.where(valid[..., np.newaxis], scaled / safe[..., np.newaxis], 0).astype(dtype)
     return unit, valid
 
 

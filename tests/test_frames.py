@@ -432,3 +432,62 @@ def test_frame_errors_show_a_wrong_handedness_as_180_degrees():
     normals = np.array([[0.0, 0.0, 1.0]])
     errors = frame_errors([[1.0, 0, 0, -1]], [[1.0, 0, 0, 1]], normals)
     assert errors.tangent[0] == 0 and errors.bitangent[0] == 180
+
+
+# --- inputs where a frame method used to break -----------------------------------------------------
+
+
+def _tetrahedron(dtype):
+    positions = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype)
+    indices = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]], np.int32)
+    return positions, indices
+
+
+@pytest.mark.stability
+@pytest.mark.parametrize(
+    "dtype,scale",
+    [(np.float32, 1e20), (np.float32, 3e37), (np.float64, 1e160), (np.float64, 1e300)],
+    ids=["f32-1e20", "f32-3e37", "f64-1e160", "f64-1e300"],
+)
+def test_vertex_normals_of_a_huge_mesh_are_those_of_the_mesh(backend, dtype, scale):
+    """Cross products of edges of 1e20 overflow float32: the normals were NaN, marked valid.
+    Area-weighted normals do not depend on the scale: compare with the unit mesh (closed form:
+    the tetrahedron's vertex normals are sums of its axis-aligned and diagonal faces)."""
+    positions, indices = _tetrahedron(dtype)
+    normals, valid = vertex_normals(positions * dtype(scale), indices, **backend)
+    assert normals.dtype == dtype and valid.all() and np.isfinite(normals).all()
+    diagonal = np.ones(3) / math.sqrt(3)
+    face = {0: -np.eye(3)[2], 1: -np.eye(3)[1], 2: -np.eye(3)[0], 3: diagonal}  # outward unit normals
+    area = {0: 0.5, 1: 0.5, 2: 0.5, 3: math.sqrt(3) / 2}
+    expected = np.zeros((4, 3))
+    for f, triangle in enumerate(indices):
+        expected[triangle] += area[f] * face[f]
+    expected /= np.linalg.norm(expected, axis=1, keepdims=True)
+    assert_angles_below(normals, expected, 1e-4 if dtype == np.float32 else 1e-10)
+
+
+@pytest.mark.stability
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda bad: world_to_tangent(bad, np.float32([[1, 0, 0, 1]]), np.float32([[0, 0, 1]])),
+        lambda bad: world_to_tangent(np.float32([[1, 0, 0]]), np.float32([[bad[0, 0], 0, 0, 1]]), np.float32([[0, 0, 1]])),
+        lambda bad: tangent_to_world(np.float32([[1, 0, 0]]), np.float32([[1, 0, 0, 1]]), bad),
+        lambda bad: tangent_to_world(bad, np.float32([[1, 0, 0, 1]]), np.float32([[0, 0, 1]])),
+        lambda bad: frame_errors(np.float32([[1, 0, 0, 1]]), np.float32([[bad[0, 0], 0, 0, 1]]), np.float32([[0, 0, 1]])),
+        lambda bad: frame_errors(np.float32([[1, 0, 0, 1]]), np.float32([[1, 0, 0, 1]]), bad),
+    ],
+    ids=["w2t-vectors", "w2t-tangents", "t2w-normals", "t2w-vectors", "errors-expected", "errors-normals"],
+)
+@pytest.mark.parametrize("value", [np.nan, np.inf], ids=["nan", "inf"])
+def test_frame_transforms_refuse_non_finite_input(call, value):
+    bad = np.float32([[value, 0, 1]])
+    with pytest.raises(InvalidDataError, match="NaN or infinite"):
+        call(bad)
+
+
+@pytest.mark.stability
+@pytest.mark.parametrize("up", [(0, 1), (0, 1, 0, 0), "up", [[0, 1, 0], [1, 0, 0]]], ids=["2", "4", "str", "2x3"])
+def test_fixed_up_refuses_an_up_that_is_no_3_vector(up):
+    with pytest.raises(UsageError, match="up must be a 3-vector"):
+        fixed_up_tangents(np.float32([[0, 0, 1]]), up=up, backend="numpy")
