@@ -35,8 +35,9 @@ def add_parser(subparsers):
     )
     parser.add_argument(
         "--encoding", choices=ENCODING_NAMES,
-        help="texel storage (default unorm8 with --size; with --max-error the smallest storage "
-        "that meets the target among those the layout can hold)",
+        help="texel storage (default with --size: unorm8, or the smallest the layout can hold, "
+        "half for EXR; with --max-error the smallest storage that meets the target among those "
+        "the layout can hold)",
     )
     parser.add_argument(
         "--filter", choices=("nearest", "bilinear"), default="bilinear",
@@ -95,7 +96,10 @@ def run(args) -> int:
         verdict = f"the smallest that meets {args.max_error:g}°"
     else:
         size = DEFAULT_SIZE if args.size is None else args.size
-        encoding = args.encoding or "unorm8"
+        # The default storage is unorm8 where the container holds it, else the smallest it holds
+        # (half for EXR), as --max-error chooses.
+        encoding = args.encoding or next(
+            (name for name in cubemap.CHOICE_ENCODINGS if name in storable), "unorm8")
         cubemap.check_face_size(size)
         cubemap_files.check_cubemap_output(
             args.output, layout=layout, dtype=cubemap.storage_dtype(encoding), size=size

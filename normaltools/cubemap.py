@@ -19,6 +19,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import runtime
+from .codec import STORED_FLOAT_RANGE
 from .errors import InvalidDataError, UsageError
 from .reference import cubemap as reference
 from .vectors import angle_degrees
@@ -155,8 +156,15 @@ def _check_cube(cube) -> np.ndarray:
     if cube.dtype not in _DECODING_DEFINES:
         known = ", ".join(dtype.name for dtype in _DECODING_DEFINES)
         raise InvalidDataError(f"cube map texels must be {known}, not {cube.dtype}")
-    if cube.dtype.kind == "f" and not np.isfinite(cube).all():
-        raise InvalidDataError("the cube map has non-finite texels (NaN or infinity)")
+    if cube.dtype.kind == "f":
+        if not np.isfinite(cube).all():
+            raise InvalidDataError("the cube map has non-finite texels (NaN or infinity)")
+        low, high = float(cube[..., :3].min()), float(cube[..., :3].max())
+        if low < STORED_FLOAT_RANGE[0] or high > STORED_FLOAT_RANGE[1]:
+            raise InvalidDataError(
+                f"float cube map texels range from {low:.3g} to {high:.3g}; range-compressed vectors "
+                f"lie in [0, 1] (values outside {list(STORED_FLOAT_RANGE)} are not normalization "
+                "cube map texels)")
     return np.ascontiguousarray(cube)
 
 
@@ -303,6 +311,7 @@ def cubemap_error(
         texel corners, the clamped one on face edges, bilinear interpolation at cell centres —
         so that ``max`` is the true maximum rather than a sample of it.
     seed : int
+        Whole number >= 0 (NumPy's ``default_rng``).
     backend, queue
         As for ``cubemap_lookup``.
 
@@ -316,6 +325,8 @@ def cubemap_error(
     filter, seamless = _check_filter(filter, seamless)
     if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
         raise UsageError(f"samples must be a positive whole number, not {samples!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise UsageError(f"seed must be a whole number >= 0, not {seed!r}")
     backend, queue = runtime.resolve_backend(backend, queue)
 
     def errors(directions):

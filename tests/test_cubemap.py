@@ -134,9 +134,17 @@ def test_build_kernel_matches_reference(queue, encoding, size):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_backends_agree_through_the_public_function(backend):
+    """The public function on this backend against DESIGN's closed form (float64, rounded), and
+    against the other backend's public function where there is one."""
     cube = cubemap.normalization_cubemap(32, backend=backend)
     assert cube.dtype == np.uint8
-    assert_equal(cube, reference.normalization_cubemap(32))
+    exact = (design_texel_units(32) / 2 + 0.5) * 255
+    on_a_boundary = np.abs(exact - np.floor(exact) - 0.5) < 1e-4
+    differs = (cube != np.rint(exact)) & ~on_a_boundary
+    assert not differs.any(), f"{int(differs.sum())} texels differ from round(255 (u/2 + 1/2))"
+    for other in BACKENDS:
+        if other != backend:
+            assert_equal(cube, cubemap.normalization_cubemap(32, backend=other))
 
 
 def test_face_table_round_trip(rng):
@@ -155,8 +163,18 @@ def test_face_table_round_trip(rng):
 
 
 def test_face_matrices_are_signed_permutations():
-    for axes in reference.FACE_AXES:
+    """Each matrix is a signed permutation (entries 0 and ±1, one non-zero per row and column),
+    and face f's is DESIGN's: it maps (sc, tc, 1) to DESIGN's direction of face f (a swapped
+    or re-signed table fails here)."""
+    assert reference.FACE_AXES.shape == (6, 3, 3)
+    sc, tc = np.meshgrid(np.float32([-0.75, 0.25, 0.5]), np.float32([-0.5, 0.125, 1]))
+    for face, axes in enumerate(reference.FACE_AXES):
+        assert set(np.unique(axes).tolist()) <= {-1.0, 0.0, 1.0}
+        assert_equal(np.abs(axes).sum(axis=0), np.ones(3, np.float32))
+        assert_equal(np.abs(axes).sum(axis=1), np.ones(3, np.float32))
         assert_equal(axes @ axes.T, np.eye(3, dtype=np.float32))
+        mapped = np.einsum("ij,...j->...i", axes, np.stack([sc, tc, np.ones_like(sc)], axis=-1))
+        assert_equal(mapped, np.stack(DESIGN_FACES[face](sc, tc), axis=-1).astype(np.float32))
 
 
 def test_texel_directions_follow_the_design_table():
@@ -255,6 +273,18 @@ def test_cg_encoding_truncates_128_plus_127v(backend):
     assert cg[0, 1, 1].tolist() == [255, 128, 128]  # 128 + 127 = 255; 0 -> 128
     assert cg[1, 1, 1].tolist() == [1, 128, 128]  # 128 - 127 = 1, not 0
     assert rounded[1, 1, 1].tolist() == [0, 128, 128]  # round(0) = 0, round(127.5) = 128 (even)
+    # Where truncation and rounding part: N = 2, +Z, texel (0, 0) is (-1/2, 1/2, 1)/sqrt(3/2);
+    # 128 + 127 v = (76.15, 179.85, 231.69) truncates to (76, 179, 231) (rounding: 76, 180, 232).
+    cg2 = cubemap.normalization_cubemap(2, encoding="cg", backend=backend)
+    v = np.array([-0.5, 0.5, 1]) / math.sqrt(1.5)
+    assert np.floor(128 + 127 * v).tolist() == [76, 179, 231] != np.rint(128 + 127 * v).tolist()
+    assert cg2[4, 0, 0].tolist() == [76, 179, 231]
+    # and over a whole cube, against the closed form away from integer boundaries
+    exact = 128 + 127 * design_texel_units(16)
+    cg16 = cubemap.normalization_cubemap(16, encoding="cg", backend=backend)
+    clear = np.abs(exact - np.rint(exact)) > 1e-4
+    assert_equal(cg16[clear], np.floor(exact[clear]).astype(np.uint8))
+    assert (np.floor(exact[clear]) != np.rint(exact[clear])).sum() > 1000  # the probe tells them apart
     # the Cg bias: decoded vectors come back short, by about 1/255 on average
     shortfall = 1 - np.linalg.norm(reference.decode_texels(cubemap.normalization_cubemap(32, encoding="cg", backend=backend)), axis=-1)
     assert 0.5 / 255 < shortfall.mean() < 1.5 / 255
@@ -568,3 +598,26 @@ def test_choose_refuses_a_target_below_the_storage_floor(compute):
         cubemap.choose_cubemap(0, **compute)
     with pytest.raises(UsageError, match="no face size up to 64"):
         cubemap.choose_cubemap(0.5, filter="nearest", encodings=["float"], max_size=64, **compute)
+
+
+# --- inputs where a cube map method used to break ----------------------------------------------------
+
+
+@pytest.mark.stability
+@pytest.mark.parametrize("value", [1e38, 3.4e38, -1e38, 2.5, -1.5], ids=["1e38", "3.4e38", "-1e38", "2.5", "-1.5"])
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_lookups_refuse_float_texels_that_are_no_compressed_vectors(backend, value):
+    """A cube of 1e38 texels looked up to inf (2c − 1 and the bilinear sums overflow) or NaN."""
+    cube = np.full((6, 4, 4, 3), value, np.float32)
+    with pytest.raises(InvalidDataError, match="range-compressed vectors lie in"):
+        cubemap.cubemap_lookup(cube, np.float32([[1, 0.2, 0.1]]), backend=backend)
+    with pytest.raises(InvalidDataError, match="range-compressed vectors lie in"):
+        cubemap.cubemap_error(cube, samples=10, lattice=False, backend=backend)
+
+
+@pytest.mark.stability
+@pytest.mark.parametrize("seed", [-1, 1.5, "0", True], ids=["-1", "1.5", "str", "bool"])
+def test_error_measurement_refuses_a_bad_seed(seed):
+    cube = reference.normalization_cubemap(4, "unorm8")
+    with pytest.raises(UsageError, match="seed must be a whole number"):
+        cubemap.cubemap_error(cube, samples=10, seed=seed, backend="numpy")
