@@ -15,7 +15,7 @@ from .errors import UsageError
 
 
 def check_border(border: str) -> str:
-    if border not in BORDERS:
+    if not isinstance(border, str) or border not in BORDERS:
         raise UsageError(f"border must be one of {', '.join(BORDERS)}, not {border!r}")
     return border
 

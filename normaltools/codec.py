@@ -41,9 +41,13 @@ def _check_count(count):
 
 
 def check_encoding(encoding: str, bits) -> None:
-    if encoding not in ENCODINGS:
+    if not isinstance(encoding, str) or encoding not in ENCODINGS:
         raise UsageError(f"encoding must be one of {', '.join(ENCODINGS)}, not {encoding!r}")
-    if bits not in STORAGE:
+    try:
+        known = bits in STORAGE and not isinstance(bits, bool)
+    except TypeError:  # unhashable: a list or a dict
+        known = False
+    if not known:
         raise UsageError(f"bits must be 8, 16, 'half' or 'float', not {bits!r}")
 
 
@@ -117,7 +121,7 @@ def decode_normals(encoded, *, encoding: str = "rgb", renormalize: bool = True,
     invalid : (...) bool, only with ``return_invalid``
         True where the stored vector was shorter than 0.01; those normals are (0, 0, 1).
     """
-    if encoding not in ENCODINGS:
+    if not isinstance(encoding, str) or encoding not in ENCODINGS:
         raise UsageError(f"encoding must be one of {', '.join(ENCODINGS)}, not {encoding!r}")
     encoded = np.asarray(encoded)
     channels = ENCODINGS[encoding][0]

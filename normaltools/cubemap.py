@@ -132,13 +132,13 @@ def storage_dtype(encoding) -> np.dtype:
 
 
 def _check_encoding(encoding) -> str:
-    if encoding not in ENCODINGS:
+    if not isinstance(encoding, str) or encoding not in ENCODINGS:
         raise UsageError(f"encoding must be one of {', '.join(ENCODINGS)}, not {encoding!r}")
     return encoding
 
 
 def _check_filter(filter, seamless) -> tuple[str, bool]:
-    if filter not in FILTERS:
+    if not isinstance(filter, str) or filter not in FILTERS:
         raise UsageError(f"filter must be one of {', '.join(FILTERS)}, not {filter!r}")
     if not isinstance(seamless, (bool, np.bool_)):
         raise UsageError(f"seamless must be True or False, not {seamless!r}")
@@ -367,7 +367,7 @@ def storage_floor(encoding, *, backend=None, queue=None) -> float:
     remembered per encoding. For unorm8 it is close to the bound ``sqrt(3)/255`` rad = 0.39°.
     """
     encoding = _check_encoding(encoding)
-    if encoding not in _floors:
+    if not isinstance(encoding, str) or encoding not in _floors:
         cube = normalization_cubemap(_FLOOR_SIZE, encoding=encoding, backend=backend, queue=queue)
         exact = reference.texel_directions(_FLOOR_SIZE)
         _floors[encoding] = float(angle_degrees(reference.decode_texels(cube), exact).max())

@@ -343,7 +343,7 @@ def fixed_up_tangents(normals, *, up=(0.0, 1.0, 0.0), method="gram-schmidt", bac
     Y are rotated against the normal map's (90° on the torus with up = +z), and so is the Duff
     fallback; use it for shading without a normal map, or to see why Lengyel's method exists.
     """
-    if method not in FIXED_UP_METHODS:
+    if not isinstance(method, str) or method not in FIXED_UP_METHODS:
         raise UsageError(f"method must be one of {', '.join(FIXED_UP_METHODS)}, not {method!r}")
     normals = _float_array("normals", normals, 3)
     dtype = _compute_dtype(normals)

@@ -35,6 +35,9 @@ MAX_BAND_BYTES = 512 * 2**20
 #: float32 with room to spare, or the kernel's normalization would lose the normal.
 MAX_SLOPE = 1e18
 
+#: Largest |height| (float32's largest value): heights are computed as float32.
+MAX_HEIGHT = float(np.finfo(np.float32).max)
+
 _LUMINANCE = np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)
 
 #: Integer dtypes the kernel reads directly, and the scale that maps them to [0, 1].
@@ -65,7 +68,7 @@ def height_from_image(image, *, channel: str = "luminance") -> np.ndarray:
         integer images (uint8 / 255, uint16 / 65535).
     """
     image = np.asarray(image)
-    if channel not in CHANNELS:
+    if not isinstance(channel, str) or channel not in CHANNELS:
         raise UsageError(f"channel must be one of {', '.join(CHANNELS)}, not {channel!r}")
     if image.ndim == 2:
         if channel == "a":
@@ -74,6 +77,9 @@ def height_from_image(image, *, channel: str = "luminance") -> np.ndarray:
     if image.ndim != 3:
         raise InvalidDataError(f"a height field is (H, W) or (H, W, C); got an array of shape {image.shape}")
     count = image.shape[2]
+    if count not in (1, 2, 3, 4):
+        raise InvalidDataError(f"a height image has 1 to 4 channels (grey, grey + alpha, RGB, RGBA); "
+                               f"this one has {count} (shape {image.shape})")
     color = [0] if count in (1, 2) else [0, 1, 2]
     alpha = {2: 1, 4: 3}.get(count)
     if channel == "a":
@@ -170,12 +176,12 @@ def check_options(*, strength=DEFAULT_STRENGTH, filter="sobel3", border="wrap", 
                   channel="luminance", replace_nonfinite=None) -> float:
     """Validate height → normal options without any data (``UsageError`` on the first bad one);
     returns the strength as a float. Batch front ends call it once before the first file."""
-    if filter not in FILTERS:
+    if not isinstance(filter, str) or filter not in FILTERS:
         raise UsageError(f"filter must be one of {', '.join(FILTERS)}, not {filter!r}")
     check_border(border)
-    if y not in Y_CONVENTIONS:
+    if not isinstance(y, str) or y not in Y_CONVENTIONS:
         raise UsageError(f"y must be 'opengl' or 'directx', not {y!r}")
-    if channel not in CHANNELS:
+    if not isinstance(channel, str) or channel not in CHANNELS:
         raise UsageError(f"channel must be one of {', '.join(CHANNELS)}, not {channel!r}")
     if filter == "spectral" and border != "wrap":
         raise UsageError("the spectral filter assumes a periodic height field; use border='wrap' "
@@ -207,20 +213,39 @@ def _bake(height, *, bits, channels, strength, filter, border, y, invert_height,
         assert bits == "float", "the fused unorm path is OpenCL only"
         if kind == "opencl":
             log.info("the spectral filter runs in NumPy (FFT)")
-        from .reference import height as reference
+        return _reference_normals(values, scale, strength, filter, border, y, invert_height)
+    result, finite = _opencl_height_to_normal(queue, values, filter=filter, border=border, sx=sx, sy=sy,
+                                              bits=bits, channels=channels)
+    if not finite:
+        # A slope was NaN or beyond MAX_SLOPE: NaN heights (counted here), a slope that is too
+        # steep, or float32 arithmetic that overflowed on heights or a strength the float64
+        # reference holds (±3.4e38 with strength 1e-30; a flat field with strength 1e300). The
+        # reference decides, so both backends accept and refuse the same inputs.
+        values = _checked_values(values, None)
+        normals = _reference_normals(values, scale, strength, filter, border, y, invert_height)
+        if bits == "float":
+            return normals
+        from . import codec
 
+        encoded = codec.encode_normals(normals, encoding="rgb", bits=bits, backend="numpy")
+        if channels == 4:
+            opaque = np.full(encoded.shape[:2] + (1,), codec.opaque_value(encoded.dtype), encoded.dtype)
+            encoded = np.concatenate([encoded, opaque], axis=2)
+        return encoded
+    return result
+
+
+def _reference_normals(values, scale, strength, filter, border, y, invert_height):
+    """The float64 reference's normals, or ``InvalidDataError`` where a slope exceeds MAX_SLOPE."""
+    from .reference import height as reference
+
+    with np.errstate(over="ignore", invalid="ignore"):  # judged below, never returned
         normals = reference.height_to_normal(values.astype(np.float64) * scale, strength=strength,
                                              filter=filter, border=border, y=y,
                                              invert_height=invert_height)
-        if float(normals[..., 2].min()) < 1 / MAX_SLOPE:  # n.z = 1/sqrt(1 + slope²)
-            raise _steep(strength)
-        return normals
-    result, finite = _opencl_height_to_normal(queue, values, filter=filter, border=border, sx=sx, sy=sy,
-                                              bits=bits, channels=channels)
-    if not finite:  # a slope was NaN or beyond MAX_SLOPE: count the non-finite heights, or say so
-        _checked_values(values, None)
+    if not float(normals[..., 2].min()) >= 1 / MAX_SLOPE:  # n.z = 1/sqrt(1 + slope²); NaN too
         raise _steep(strength)
-    return result
+    return normals
 
 
 def _steep(strength):
@@ -241,9 +266,9 @@ def _kernel_values(height):
         return np.ascontiguousarray(height), _KERNEL_HEIGHT_TYPES[height.dtype.name][1]
     if height.dtype.kind == "f" and height.dtype.itemsize > 4:
         largest = float(np.max(np.where(np.isfinite(height), np.abs(height), 0.0)))
-        if largest > float(np.finfo(np.float32).max):
-            raise InvalidDataError(f"heights up to {largest:.3g} exceed the float32 range the "
-                                   "computation uses; rescale them (and raise strength instead)")
+        if largest > MAX_HEIGHT:
+            beyond = np.isfinite(height) & (np.abs(height) > MAX_HEIGHT)
+            raise _beyond(largest, height.size, int(np.count_nonzero(beyond)))
     return np.ascontiguousarray(unit_heights(height)), 1.0
 
 
@@ -267,14 +292,23 @@ def _checked_values(values, replace_nonfinite):
     return values
 
 
+def _beyond(largest, size, count):
+    return InvalidDataError(
+        f"{count} of {size} heights are beyond float32 (up to {largest:.3g}; the computation is "
+        f"float32, whose largest value is {MAX_HEIGHT:.3g}); rescale them (and raise strength instead)")
+
+
 def _replacement(replace_nonfinite):
     try:
-        replacement = np.float32(replace_nonfinite)
+        replacement = float(replace_nonfinite)
     except (TypeError, ValueError):
         raise UsageError(f"replace_nonfinite must be a number, not {replace_nonfinite!r}") from None
-    if not np.isfinite(replacement):
+    if not math.isfinite(replacement):
         raise UsageError(f"replace_nonfinite must be finite, not {replace_nonfinite}")
-    return replacement
+    if abs(replacement) > MAX_HEIGHT:
+        raise UsageError(f"replace_nonfinite {replacement:g} is beyond float32 (the heights' type, "
+                         f"largest value {MAX_HEIGHT:.3g}); choose a smaller value")
+    return np.float32(replacement)
 
 
 def unit_heights(array, *, keep_float64: bool = False) -> np.ndarray:
@@ -359,8 +393,10 @@ def _opencl_height_to_normal(queue, values, *, filter, border, sx, sy, bits, cha
         target = output[r0:r1]
         output_buffer = cl.Buffer(queue.context, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=target)
         global_size = (-(-width // _VECTOR_WIDTH), -(-(r1 - r0) // _ROWS_PER_ITEM))
+        with np.errstate(over="ignore"):  # a scale beyond float32 is inf: the kernel flags it
+            scale_x, scale_y = np.float32(sx), np.float32(sy)
         kernel(queue, global_size, _local_size(global_size), source_buffer, row_buffer, col_buffer, np.int32(width),
-               np.int32(r1 - r0), np.float32(sx), np.float32(sy), output_buffer, flag_buffer)
+               np.int32(r1 - r0), scale_x, scale_y, output_buffer, flag_buffer)
         # Mapping makes the device's writes visible in the host array (a no-op on PoCL's CPU).
         mapped, _ = cl.enqueue_map_buffer(queue, output_buffer, cl.map_flags.READ, 0, target.shape,
                                           target.dtype)

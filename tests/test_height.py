@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import logging
+import math
+import warnings
 
 import numpy as np
 import pytest
@@ -221,7 +223,7 @@ def test_boolean_and_byte_swapped_heights(compute, rng):
 def test_float64_beyond_float32_is_refused_with_its_reason():
     heights = np.zeros((4, 4))
     heights[1, 1] = 1e300
-    with pytest.raises(InvalidDataError, match="exceed the float32 range"):
+    with pytest.raises(InvalidDataError, match="1 of 16 heights are beyond float32"):
         height_to_normal(heights)
 
 
@@ -385,3 +387,84 @@ def test_decoding_a_baked_map_gives_back_the_normals(compute, rng):
     decoded = decode_normals(height_to_normal_map(heights, **compute, strength=10.0, bits=16), **compute)
     assert decoded.dtype == np.float32
     assert_angles_below(decoded, normals, 0.003)
+
+
+# --- inputs where the two backends used to part ---------------------------------------------------
+
+
+def _ramp_beyond_float32_sums():
+    """Heights up to ±3.4e38 along the columns, 9.7e37 a texel: the float32 filter sum (4 × 1.94e38)
+    overflows, the float64 reference does not; with strength 1e-30 the slope is only 9.7e7."""
+    columns = (np.arange(8, dtype=np.float64) - 3.5) * 9.7e37
+    return np.broadcast_to(columns.astype(np.float32), (5, 8)).copy()
+
+
+@pytest.mark.stability
+@pytest.mark.parametrize(
+    "heights,strength,slope",
+    [
+        (np.zeros((6, 8), np.float32), 1e300, 0.0),   # OpenCL: float32(1e300) = inf, inf·0 = NaN
+        (np.full((6, 8), 3e37, np.float32), 1e300, 0.0),
+        (_ramp_beyond_float32_sums(), 1e-30, 9.7e7),  # OpenCL: the filter sum overflows
+        (_ramp_beyond_float32_sums(), -1e-30, -9.7e7),
+    ],
+    ids=["flat-1e300", "flat-3e37-1e300", "ramp-3.4e38-1e-30", "ramp-inverted"],
+)
+def test_both_backends_accept_what_the_float64_reference_holds(compute, heights, strength, slope):
+    """The backends must accept and refuse the same inputs: these have finite, small slopes in
+    exact arithmetic, so both give the closed-form normal normalize(−slope, 0, 1) inside."""
+    normals = height_to_normal(heights, strength=strength, border="clamp", **compute)
+    assert normals.dtype == np.float32 and np.isfinite(normals).all()
+    expected = np.array([-slope, 0.0, 1.0]) / math.hypot(slope, 1.0)
+    assert_close(normals[:, 1:-1], np.broadcast_to(expected, normals[:, 1:-1].shape), atol=1e-7)
+    fused = height_to_normal_map(heights, strength=strength, border="clamp", bits=16, alpha=True, **compute)
+    assert_equal(fused[..., :3], encode_normals(normals, bits=16, backend="numpy"))
+    assert (fused[..., 3] == 65535).all()
+
+
+@pytest.mark.stability
+def test_random_heights_of_plus_minus_float32_max_agree_between_backends(queue, rng):
+    """The issue's field: ±3.4e38 at random, strength 1e-30 (slopes up to ≈ 3.4e8)."""
+    heights = np.where(rng.random((9, 13)) < 0.5, np.float32(3.4e38), np.float32(-3.4e38))
+    numpy_normals = height_to_normal(heights, strength=1e-30, backend="numpy")
+    opencl_normals = height_to_normal(heights, strength=1e-30, queue=queue)
+    assert np.isfinite(numpy_normals).all()
+    assert_close(opencl_normals, numpy_normals, atol=1e-6)
+
+
+@pytest.mark.stability
+@pytest.mark.parametrize(
+    "call,error,match",
+    [
+        (lambda: height_to_normal(np.zeros((4, 4, 0))), InvalidDataError, "1 to 4 channels"),
+        (lambda: height_to_normal(np.zeros((4, 4, 5))), InvalidDataError, "1 to 4 channels"),
+        (lambda: height_to_normal(np.zeros((4, 4)), filter=["sobel3"]), UsageError, "filter must be one of"),
+        (lambda: height_to_normal(np.zeros((4, 4)), border=["wrap"]), UsageError, "border must be one of"),
+        (lambda: height_to_normal(np.zeros((4, 4, 3)), channel=["r"]), UsageError, "channel must be one of"),
+        (lambda: height_to_normal(np.zeros((4, 4)), y=["opengl"]), UsageError, "y must be"),
+        (lambda: height_to_normal_map(np.zeros((4, 4)), encoding=["rgb"]), UsageError, "encoding must be one of"),
+        (lambda: height_to_normal_map(np.zeros((4, 4)), bits=[8]), UsageError, "bits must be"),
+        (lambda: encode_normals(np.float32([[0, 0, 1]]), encoding={"rgb"}), UsageError, "encoding must be one of"),
+        (lambda: decode_normals(np.uint8([[0, 0, 1]]), encoding=["rgb"]), UsageError, "encoding must be one of"),
+        (lambda: height_to_normal(np.full((4, 4), np.nan, np.float32), replace_nonfinite=1e39), UsageError,
+         "beyond float32"),
+        (lambda: height_to_normal(np.zeros((4, 4)), replace_nonfinite=[0]), UsageError, "must be a number"),
+    ],
+    ids=["0-channels", "5-channels", "filter-list", "border-list", "channel-list", "y-list", "encoding-list",
+         "bits-list", "encode-set", "decode-list", "replace-1e39", "replace-list"],
+)
+def test_bad_arguments_raise_the_package_errors(call, error, match):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no RuntimeWarning on the way (1e39 overflowed float32)
+        with pytest.raises(error, match=match):
+            call()
+
+
+@pytest.mark.stability
+@pytest.mark.parametrize("replace", [None, 0.0], ids=["plain", "replace-nonfinite"])
+def test_finite_float64_beyond_float32_is_not_called_non_finite(replace):
+    """1e300 is finite: "beyond float32", never "NaN or infinite", and never replaced."""
+    heights = np.full((8, 8), 1e300)
+    heights[0, 0] = np.nan
+    with pytest.raises(InvalidDataError, match="63 of 64 heights are beyond float32"):
+        height_to_normal(heights, replace_nonfinite=replace, backend="numpy")

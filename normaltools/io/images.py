@@ -69,8 +69,8 @@ def read_image(path) -> np.ndarray:
     Returns
     -------
     pixels : (H, W, C) ndarray
-        In the file's own type when it is uint8, uint16, float16 or float32 (other integer types
-        are read as float32 in [0, 1]); channels last, row 0 is the top row.
+        In the file's own type when it is uint8, uint16, float16, float32 or float64 (other
+        integer types are read as float32 in [0, 1]); channels last, row 0 is the top row.
 
     Raises
     ------
@@ -100,7 +100,7 @@ def read_image(path) -> np.ndarray:
         if spec.width <= 0 or spec.height <= 0 or spec.nchannels <= 0:
             raise InvalidDataError(f"{path}: the image has no pixels ({spec.width}x{spec.height})")
         native = str(spec.format)
-        requested = native if native in _OIIO_TYPES.values() else "float"
+        requested = native if native in (*_OIIO_TYPES.values(), "double") else "float"  # float64 stays
         pixels = image_input.read_image(0, 0, 0, spec.nchannels, requested)
         error = image_input.geterror()
         if pixels is None or error:
