@@ -32,6 +32,9 @@ def add_parser(subparsers):
     parser.add_argument("paths", nargs="+", metavar="IN [OUT]",
                         help="input height map(s) or folders; with one input, an optional output name")
     parser.add_argument("--out-dir", metavar="DIR", help="write every output into DIR (batches)")
+    parser.add_argument("--keep-extension", action="store_true",
+                        help="put the input's extension in default output names (NAME_EXT_normal.*: "
+                        "good.png and good.jpg become good_png_normal.png and good_jpg_normal.png)")
     parser.add_argument("--strength", type=float, default=None, metavar="S",
                         help="height of the full range [0, 1] in texels (default 8)")
     parser.add_argument("--filter", choices=tuple(FILTERS), default="sobel3", help="derivative filter (default sobel3)")
@@ -59,11 +62,14 @@ def add_parser(subparsers):
 
 
 def run(args) -> int:
+    from normaltools import runtime
     from normaltools.codec import check_encoding
     from normaltools.height import check_options
 
     bits = BITS[args.bits]
-    # Usage errors are found once, before the first file, not once per file of a batch.
+    # Usage errors are found once, before the first file, not once per file of a batch:
+    # $NORMALTOOLS_BACKEND too (and a missing device for --backend opencl).
+    runtime.resolve_backend(args.backend)
     check_encoding(args.encoding, bits)
     check_options(filter=args.filter, border=args.border, y=args.y, channel=args.channel,
                   replace_nonfinite=args.replace_nonfinite,
@@ -148,12 +154,9 @@ def _plan(args, bits):
         if explicit_output is not None:
             target = explicit_output
         else:
-            target = (out_dir or source.parent) / f"{source.stem}{SUFFIX}{extension}"
+            target = (out_dir or source.parent) / _default_name(source, extension, args.keep_extension)
         jobs.append((source, target))
-    targets = [target.resolve() for _, target in jobs]
-    if len(set(targets)) != len(targets):
-        raise UsageError("two inputs would write the same output name (same file name in different "
-                         "folders?); convert them into different --out-dir folders")
+    _check_distinct(jobs, args.keep_extension)
     sources = [source for source, _ in jobs]
     for _, target in jobs:  # no output may replace any input of the run, not only its own
         for source in sources:
@@ -162,6 +165,34 @@ def _plan(args, bits):
                                  "choose another name or --out-dir")
     return jobs
 
+
+
+def _default_name(source, extension, keep_extension) -> str:
+    """NAME_normal.EXT, or NAME_SRCEXT_normal.EXT with --keep-extension."""
+    kept = f"_{source.suffix[1:].lower()}" if keep_extension and source.suffix else ""
+    return f"{source.stem}{kept}{SUFFIX}{extension}"
+
+
+def _check_distinct(jobs, keep_extension) -> None:
+    """Every input given once, and no two inputs writing one output: each message names both."""
+    import os
+
+    from normaltools.errors import UsageError
+
+    seen_sources, seen_targets = {}, {}
+    for source, target in jobs:
+        key = os.path.realpath(source)
+        if key in seen_sources:
+            raise UsageError(f"{source} is given twice (also as {seen_sources[key]}); name each input once")
+        seen_sources[key] = source
+        output = os.path.realpath(target)
+        if output in seen_targets:
+            other = seen_targets[output]
+            advice = ("convert them into different --out-dir folders" if keep_extension or
+                      other.suffix.lower() == source.suffix.lower() else
+                      "add --keep-extension (NAME_EXT_normal.*) or convert them into different --out-dir folders")
+            raise UsageError(f"{other} and {source} would both write {target}; {advice}")
+        seen_targets[output] = source
 
 
 def _convert(source, target, args, bits):

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import hashlib
+import os
 import shutil
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -197,3 +199,318 @@ def test_installed_script_and_module(height_png, tmp_path):
     helped = subprocess.run([sys.executable, "-m", "normaltools", "--help"], capture_output=True, text=True,
                             cwd=tmp_path)
     assert helped.returncode == 0 and "height2normal" in helped.stdout
+
+
+# --- every option's effect on what is written, against closed forms ----------------------------------
+#
+# The heights are float32 sinusoids, periodic on the image (wrap is exact everywhere):
+# h = A sin(w c) + B sin(v r). A filter of unit ramp gain differentiates sin(w c) to
+# g(w) cos(w c), with g the filter's response (below), and smooths nothing that is constant
+# across it, so n = normalize(−s ∂h/∂col, ±s ∂h/∂row, 1) is known in closed form. What the
+# command wrote is decoded here, by this file's own decoders, and compared with that truth.
+
+WIDTH, HEIGHT, A, B = 32, 24, 0.8, 0.5
+W, V = 2 * np.pi / WIDTH, 2 * np.pi / HEIGHT
+
+RESPONSE = {  # filter -> (derivative of sin(k x) at x) / cos(k x), except forward (shifted)
+    "central": lambda k: np.sin(k),
+    "sobel3": lambda k: np.sin(k),
+    "scharr": lambda k: np.sin(k),
+    "prewitt": lambda k: np.sin(k),
+    "sobel5": lambda k: np.sin(k) / 2 + np.sin(2 * k) / 4,
+    "spectral": lambda k: k,
+}
+
+
+def sinusoid_heights(a=A, b=B):
+    rows, cols = np.mgrid[0:HEIGHT, 0:WIDTH].astype(np.float64)
+    return (a * np.sin(W * cols) + b * np.sin(V * rows)).astype(np.float32)
+
+
+def expected_normals(*, strength=8.0, filter="sobel3", y="opengl", invert=False, a=A, b=B):
+    rows, cols = np.mgrid[0:HEIGHT, 0:WIDTH].astype(np.float64)
+    if filter == "forward":
+        d_col = a * (np.sin(W * (cols + 1)) - np.sin(W * cols))
+        d_row = b * (np.sin(V * (rows + 1)) - np.sin(V * rows))
+    else:
+        d_col = a * RESPONSE[filter](W) * np.cos(W * cols)
+        d_row = b * RESPONSE[filter](V) * np.cos(V * rows)
+    s = -strength if invert else strength
+    n = np.stack([-s * d_col, (s if y == "opengl" else -s) * d_row, np.ones_like(d_col)], axis=-1)
+    return n / np.linalg.norm(n, axis=-1, keepdims=True)
+
+
+def decode_written(stored, encoding):
+    """Independent decoders: unorm / 255 or / 65535, floats as stored; c → 2c − 1."""
+    stored = np.asarray(stored)
+    c = stored.astype(np.float64)
+    if stored.dtype.kind == "u":
+        c /= np.iinfo(stored.dtype).max
+    v = 2 * c - 1
+    if encoding == "rgb":
+        n = v[..., :3]
+    elif encoding == "xy":
+        x, y_ = v[..., 0], v[..., 1]
+        n = np.stack([x, y_, np.sqrt(np.maximum(0, 1 - x * x - y_ * y_))], axis=-1)
+    else:  # octahedral (Cigolle et al. 2014)
+        x, y_ = v[..., 0], v[..., 1]
+        z = 1 - np.abs(x) - np.abs(y_)
+        sign = lambda t: np.where(t >= 0, 1.0, -1.0)  # noqa: E731
+        fx, fy = (1 - np.abs(y_)) * sign(x), (1 - np.abs(x)) * sign(y_)
+        n = np.stack([np.where(z < 0, fx, x), np.where(z < 0, fy, y_), z], axis=-1)
+    return n / np.linalg.norm(n, axis=-1, keepdims=True)
+
+
+#: Angle bound (degrees) per storage: rounding of each component (rgb); xy and oct at these slopes.
+STORAGE_BOUND = {"8": 0.45, "16": 0.003, "half": 0.08, "float": 1e-4}
+
+
+@pytest.fixture
+def sinusoid_tif(tmp_path):
+    return write_image(tmp_path / "wave.tif", sinusoid_heights())
+
+
+def _angles(a, b):
+    from normaltools.vectors import angle_degrees
+
+    return angle_degrees(a, b)
+
+
+@pytest.mark.parametrize(
+    "arguments,truth,encoding,bits",
+    [
+        ([], {}, "rgb", "8"),
+        (["--strength", "2.5", "--bits", "16"], {"strength": 2.5}, "rgb", "16"),
+        (["--strength=-3", "--bits", "16"], {"strength": -3.0}, "rgb", "16"),
+        *[(["--filter", name, "--bits", "16"], {"filter": name}, "rgb", "16")
+          for name in ("forward", "central", "scharr", "prewitt", "sobel5", "spectral")],
+        (["--y", "directx", "--bits", "16"], {"y": "directx"}, "rgb", "16"),
+        (["--invert-height", "--bits", "16"], {"invert": True}, "rgb", "16"),
+        (["--bits", "half"], {}, "rgb", "half"),
+        (["--bits", "float"], {}, "rgb", "float"),
+        (["--encoding", "xy", "--bits", "16"], {}, "xy", "16"),
+        (["--encoding", "oct", "--bits", "16"], {}, "oct", "16"),
+        (["--encoding", "oct", "--bits", "8"], {}, "oct", "8"),
+        (["--encoding", "oct", "--bits", "float"], {}, "oct", "float"),
+        (["--encoding", "xy", "--bits", "half"], {}, "xy", "half"),
+        (["--backend", "numpy", "--bits", "16"], {}, "rgb", "16"),
+        (["--backend", "opencl", "--bits", "16", "--filter", "sobel5"], {"filter": "sobel5"}, "rgb", "16"),
+        (["--strength", "1", "--filter", "prewitt", "--y", "directx", "--invert-height", "--encoding", "oct",
+          "--bits", "float"], {"strength": 1.0, "filter": "prewitt", "y": "directx", "invert": True}, "oct", "float"),
+    ],
+    ids=lambda v: " ".join(v) if isinstance(v, list) else None,
+)
+def test_each_option_changes_the_output_as_documented(sinusoid_tif, tmp_path, arguments, truth, encoding, bits):
+    if "--backend" in arguments and "opencl" in arguments and os.environ.get("NORMALTOOLS_TEST_NO_OPENCL") == "1":
+        pytest.skip("NORMALTOOLS_TEST_NO_OPENCL=1: OpenCL tests not run")
+    out = tmp_path / ("n.png" if bits in ("8", "16") else "n.exr")
+    assert main(["height2normal", str(sinusoid_tif), str(out), "-q", *arguments]) == 0
+    written = read_image(out)
+    assert written.dtype == {"8": np.uint8, "16": np.uint16, "half": np.float16, "float": np.float32}[bits]
+    assert written.shape == (HEIGHT, WIDTH, 3)
+    if encoding != "rgb":
+        assert (written[..., 2] == 0).all()  # two channels in R, G; B = 0
+    angles = _angles(decode_written(written, encoding), expected_normals(**truth))
+    assert angles.max() < STORAGE_BOUND[bits] * (2 if encoding != "rgb" else 1), angles.max()
+
+
+@pytest.mark.parametrize(
+    "border,slope_at_column_0",
+    # sobel5 on the ramp h = k·c at column 0: (2/8)(h[1] − h[−1]) + (1/8)(h[2] − h[−2]) with
+    # h[−1], h[−2] = clamp (0, 0), mirror (k, 2k), reflect (0, k), wrap (31k, 30k)
+    [("clamp", 0.5), ("mirror", 0.0), ("reflect", 3 / 8), ("wrap", (2 * (1 - 31) + (2 - 30)) / 8)],
+)
+def test_border_option_decides_the_edge_texels(tmp_path, border, slope_at_column_0):
+    k = 1 / 64
+    ramp = np.broadcast_to((np.arange(WIDTH) * k).astype(np.float32), (HEIGHT, WIDTH)).copy()
+    source = write_image(tmp_path / "ramp.tif", ramp)
+    out = tmp_path / "n.exr"
+    assert main(["height2normal", str(source), str(out), "-q", "--filter", "sobel5", "--border", border,
+                 "--strength", "4", "--bits", "float"]) == 0
+    n = decode_written(read_image(out), "rgb")
+    def normal(slope):
+        v = np.array([-4 * slope, 0.0, 1.0])
+        return v / np.linalg.norm(v)
+    assert _angles(n[:, 0], np.broadcast_to(normal(slope_at_column_0 * k), (HEIGHT, 3))).max() < 1e-4
+    assert _angles(n[:, 2:-2], np.broadcast_to(normal(k), (HEIGHT, WIDTH - 4, 3))).max() < 1e-4
+
+
+@pytest.mark.parametrize(
+    "channel,a,b",
+    # R holds sin(w c) only, G sin(v r) only, B 0.25, alpha 0.5 sin(w c) + 0.5 sin(v r)
+    [("r", 1.0, 0.0), ("g", 0.0, 1.0), ("b", 0.0, 0.0), ("a", 0.5, 0.5),
+     ("luminance", 0.2126, 0.7152), ("average", 1 / 3, 1 / 3)],
+)
+def test_channel_option_picks_the_height(tmp_path, channel, a, b):
+    rows, cols = np.mgrid[0:HEIGHT, 0:WIDTH].astype(np.float64)
+    image = np.stack([np.sin(W * cols), np.sin(V * rows), np.full(cols.shape, 0.25),
+                      0.5 * np.sin(W * cols) + 0.5 * np.sin(V * rows)], axis=-1).astype(np.float32)
+    source = write_image(tmp_path / "rgba.tif", image)
+    out = tmp_path / "n.exr"
+    assert main(["height2normal", str(source), str(out), "-q", "--channel", channel, "--bits", "float",
+                 "--strength", "2"]) == 0
+    expected = expected_normals(strength=2.0, a=a, b=b)
+    assert _angles(decode_written(read_image(out), "rgb"), expected).max() < 1e-3
+
+
+def test_channel_max_takes_the_largest(tmp_path):
+    rows, cols = np.mgrid[0:HEIGHT, 0:WIDTH].astype(np.float64)
+    image = np.stack([2 + 0.3 * np.sin(W * cols), 0.2 * np.sin(V * rows), np.zeros(cols.shape)], axis=-1)
+    source = write_image(tmp_path / "rgb.tif", image.astype(np.float32))
+    out = tmp_path / "n.exr"
+    assert main(["height2normal", str(source), str(out), "-q", "--channel", "max", "--bits", "float"]) == 0
+    assert _angles(decode_written(read_image(out), "rgb"), expected_normals(a=0.3, b=0.0)).max() < 1e-3
+
+
+@pytest.mark.parametrize("value", [0.0, 0.25, -1.5])
+def test_replace_nonfinite_uses_the_value(tmp_path, value):
+    """A NaN in a flat field of zeros becomes a spike of ``value``: central differences put
+    slope ∓value/2 beside it (closed form), so the written normals show the value used."""
+    heights = np.zeros((HEIGHT, WIDTH), np.float32)
+    heights[10, 12] = np.nan
+    source = write_image(tmp_path / "hole.tif", heights)
+    out = tmp_path / "n.exr"
+    assert main(["height2normal", str(source), str(out), "-q", "--replace-nonfinite", str(value),
+                 "--filter", "central", "--strength", "1", "--bits", "float"]) == 0
+    n = decode_written(read_image(out), "rgb")
+    expected = np.zeros((HEIGHT, WIDTH, 3))
+    expected[..., 2] = 1
+    # n.x = −∂h/∂col: left of the spike +value/2 uphill → −value/2; right of it +value/2
+    for (r, c), (nx, ny) in {(10, 11): (-value / 2, 0), (10, 13): (value / 2, 0),
+                              (9, 12): (0, value / 2), (11, 12): (0, -value / 2)}.items():
+        v = np.array([nx, ny, 1.0])
+        expected[r, c] = v / np.linalg.norm(v)
+    assert _angles(n, expected).max() < 1e-4
+
+
+def test_version(capsys):
+    from normaltools import __version__
+
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"normaltools {__version__}"
+    assert __version__ == "0.1.0"
+
+
+def test_quiet_prints_nothing_and_keep_extension_names_outputs(tmp_path, capsys):
+    first = write_image(tmp_path / "good.png", (sinusoid_heights() * 100 + 128).astype(np.uint8))
+    second = write_image(tmp_path / "good.jpg", (sinusoid_heights() * 100 + 128).astype(np.uint8))
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    assert main(["height2normal", str(first), str(second), "--out-dir", str(out_dir), "--keep-extension",
+                 "-q"]) == 0
+    assert capsys.readouterr() == ("", "")
+    assert sorted(p.name for p in out_dir.iterdir()) == ["good_jpg_normal.png", "good_png_normal.png"]
+    assert_equal(read_image(out_dir / "good_png_normal.png"), height_to_normal_map(read_image(first)))
+
+
+@pytest.mark.parametrize(
+    "inputs,expected",
+    [
+        (["good.png", "good.jpg"], ["good.png and", "good.jpg would both write", "--keep-extension"]),
+        (["good.png", "good.png"], ["good.png is given twice", "name each input once"]),
+        (["folder"], ["good.jpg and", "good.png would both write", "--keep-extension"]),
+        (["good.png", "sub/good.png"], ["good.png and", "sub/good.png would both write", "different --out-dir"]),
+    ],
+    ids=["png-and-jpg", "twice", "folder", "two-folders"],
+)
+def test_colliding_outputs_name_both_inputs(tmp_path, capsys, inputs, expected):
+    folder = tmp_path / "folder"
+    (folder / "sub").mkdir(parents=True)
+    for name in ("good.png", "good.jpg", "sub/good.png"):
+        write_image(folder / name, np.zeros((4, 4), np.uint8))
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    paths = [str(folder) if name == "folder" else str(folder / name) for name in inputs]
+    assert main(["height2normal", *paths, "--out-dir", str(out_dir)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and all(part in err for part in expected), err
+    assert list(out_dir.iterdir()) == []
+
+
+def test_a_bad_backend_in_the_environment_is_reported_once(tmp_path, capsys, monkeypatch):
+    first = write_image(tmp_path / "a.png", np.zeros((4, 4), np.uint8))
+    second = write_image(tmp_path / "b.png", np.zeros((4, 4), np.uint8))
+    monkeypatch.setenv("NORMALTOOLS_BACKEND", "bogus")
+    assert main(["height2normal", str(first), str(second), "--out-dir", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "NORMALTOOLS_BACKEND" in err and "bogus" in err
+    assert not (tmp_path / "a_normal.png").exists()
+
+
+@pytest.mark.stability
+@pytest.mark.parametrize(
+    "arguments,match,status",
+    [
+        (["--replace-nonfinite", "1e39"], "beyond float32", 2),
+        (["--replace-nonfinite=-3.5e38"], "beyond float32", 2),
+        (["--strength", "1e39"], None, 0),  # a finite strength on a finite field: the reference decides
+    ],
+    ids=["replace-1e39", "replace--3.5e38", "strength-1e39-flat"],
+)
+def test_numbers_beyond_float32_give_one_clean_line(tmp_path, capfd, arguments, match, status):
+    source = write_image(tmp_path / "flat.tif", np.zeros((4, 4), np.float32))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a RuntimeWarning (float32 overflow) becomes a failure here
+        code = main(["height2normal", str(source), str(tmp_path / "n.png"), "-q", *arguments])
+    err = capfd.readouterr().err
+    assert code == status, err
+    assert "Warning" not in err
+    if match is not None:
+        assert err.count("\n") == 1 and match in err
+
+
+@pytest.mark.stability
+@pytest.mark.parametrize("extra", [[], ["--replace-nonfinite", "0"]], ids=["plain", "replace"])
+def test_a_float64_tiff_beyond_float32_is_not_called_non_finite(tmp_path, capsys, extra):
+    import OpenImageIO as oiio
+
+    path = str(tmp_path / "big.tif")
+    output = oiio.ImageOutput.create(path)
+    assert output.open(path, oiio.ImageSpec(8, 8, 1, "double"))
+    output.write_image(np.full((8, 8, 1), 1e300))
+    output.close()
+    assert main(["height2normal", path, *extra]) == 1
+    err = capsys.readouterr().err
+    assert "64 of 64 heights are beyond float32" in err and "NaN" not in err
+    assert not (tmp_path / "big_normal.png").exists()
+
+
+def test_progress_bar_on_a_terminal_only(tmp_path, height_png):
+    """tqdm draws on stderr when it is a TTY (a pty here), and never into a pipe."""
+    import fcntl
+    import pty
+    import struct
+    import termios
+
+    script = shutil.which("normaltools", path=str(Path(sys.executable).parent))
+    assert script is not None
+    second = write_image(tmp_path / "second.png", np.zeros((8, 8), np.uint8))
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    command = [script, "height2normal", str(height_png), str(second), "--out-dir", str(out_dir), "--overwrite"]
+    primary, secondary = pty.openpty()
+    # A terminal has a size (a fresh pty is 0 × 0, where tqdm draws nothing): 24 rows, 80 columns.
+    fcntl.ioctl(secondary, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 80, 0, 0))
+    try:
+        process = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                   stderr=secondary)
+        os.close(secondary)
+        secondary = None
+        drawn = b""
+        while True:
+            try:
+                chunk = os.read(primary, 65536)
+            except OSError:  # EIO: the child closed the terminal
+                break
+            if not chunk:
+                break
+            drawn += chunk
+        returncode = process.wait(timeout=120)
+    finally:
+        if secondary is not None:
+            os.close(secondary)
+        os.close(primary)
+    assert returncode == 0
+    assert b"0/2" in drawn and b"file/s" in drawn  # tqdm: "  0%|...| 0/2 [00:00<?, ?file/s]"
+    piped = subprocess.run(command, capture_output=True, text=True, timeout=120)
+    assert piped.returncode == 0 and "file/s" not in piped.stderr and "0/2" not in piped.stderr
