@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 import shutil
 import subprocess
@@ -16,7 +17,7 @@ import pytest
 from normaltools import decode_normals, height_to_normal_map, read_image, write_image
 from normaltools.cli.main import main
 
-from comparison import assert_equal
+from comparison import assert_angles_below, assert_close, assert_equal
 
 
 @pytest.fixture
@@ -514,3 +515,246 @@ def test_progress_bar_on_a_terminal_only(tmp_path, height_png):
     assert b"0/2" in drawn and b"file/s" in drawn  # tqdm: "  0%|...| 0/2 [00:00<?, ?file/s]"
     piped = subprocess.run(command, capture_output=True, text=True, timeout=120)
     assert piped.returncode == 0 and "file/s" not in piped.stderr and "0/2" not in piped.stderr
+
+
+# --- cubemap: each option's effect, against DESIGN's closed forms -----------------------------------
+
+#: DESIGN.md's face table, written here again: direction through (sc, tc) of each face.
+CUBE_FACES = [
+    lambda sc, tc: (np.ones_like(sc), -tc, -sc), lambda sc, tc: (-np.ones_like(sc), -tc, sc),
+    lambda sc, tc: (sc, np.ones_like(sc), tc), lambda sc, tc: (sc, -np.ones_like(sc), -tc),
+    lambda sc, tc: (sc, -tc, np.ones_like(sc)), lambda sc, tc: (-sc, -tc, -np.ones_like(sc)),
+]
+
+
+def cube_units(size):
+    centre = 2 * (np.arange(size) + 0.5) / size - 1
+    tc, sc = np.meshgrid(centre, centre, indexing="ij")
+    d = np.stack([np.stack(CUBE_FACES[f](sc, tc), axis=-1) for f in range(6)])
+    return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
+def _reported_max(printed):
+    return float(printed.split("lookup error: max ")[1].split("°")[0])
+
+
+@pytest.mark.parametrize(  # NumPy measures the reported error slowly (10^6 lookups): one case
+    "backend,encoding", [("numpy", "unorm8"), ("opencl", "unorm8"), ("opencl", "unorm16"), ("opencl", "float")])
+def test_cubemap_size_encoding_and_backend_give_the_closed_form_texels(tmp_path, capsys, backend, encoding):
+    if backend == "opencl" and os.environ.get("NORMALTOOLS_TEST_NO_OPENCL") == "1":
+        pytest.skip("NORMALTOOLS_TEST_NO_OPENCL=1: OpenCL tests not run")
+    from normaltools.io.cubemap import read_ktx_cubemap
+
+    out = tmp_path / "c.ktx"
+    assert main(["cubemap", str(out), "--size", "6", "--encoding", encoding, "--backend", backend]) == 0
+    cube = read_ktx_cubemap(out)
+    assert cube.shape == (6, 6, 6, 3)
+    exact = cube_units(6) / 2 + 0.5
+    if encoding == "float":
+        assert cube.dtype == np.float32
+        assert_close(cube, exact, atol=1e-6)
+    else:
+        dtype = np.uint8 if encoding == "unorm8" else np.uint16
+        assert cube.dtype == dtype
+        scaled = exact * np.iinfo(dtype).max
+        clear = np.abs(scaled - np.floor(scaled) - 0.5) > 1e-3
+        assert_equal(cube[clear], np.rint(scaled[clear]).astype(dtype))
+    assert "6 faces of 6x6" in capsys.readouterr().out
+
+
+def _cube_corner_error(size):
+    """Seamless bilinear at a cube corner: half the misplacement of the neighbour's texel."""
+    from normaltools.vectors import angle_degrees
+
+    h = 1 / size
+    return angle_degrees(np.array([-1 + h, -1, 1 - h]), np.array([-1 + h, -1 - h, 1])) / 2
+
+
+@pytest.mark.parametrize(
+    "arguments,closed_form,words",
+    [
+        # nearest: at the face centre the texel corner is sqrt(2)/N off the texel centre
+        (["--filter", "nearest"], lambda n: math.degrees(math.atan(math.sqrt(2) / n)), "nearest"),
+        # clamped bilinear: at an edge midpoint the result is the edge texel, half a texel in
+        (["--no-seamless"], lambda n: 45 - math.degrees(math.atan(1 - 1 / n)), "clamped bilinear"),
+        (["--filter", "bilinear"], _cube_corner_error, "seamless bilinear"),
+    ],
+    ids=["nearest", "no-seamless", "seamless"],
+)
+def test_cubemap_filter_and_seamless_change_the_reported_error(tmp_path, capsys, arguments, closed_form, words):
+    assert main(["cubemap", str(tmp_path / "c.ktx"), "--size", "16", "--encoding", "float", *arguments]) == 0
+    printed = capsys.readouterr().out
+    assert words in printed
+    assert _reported_max(printed) == pytest.approx(closed_form(16), rel=0.05)
+
+
+def test_cubemap_size_defaults_to_storage_the_container_holds(tmp_path, capsys):
+    """EXR holds no 8-bit texels: with --size the default is half there, as --max-error picks."""
+    out = tmp_path / "cube.exr"
+    assert main(["cubemap", str(out), "--size", "16"]) == 0
+    assert "half" in capsys.readouterr().out
+    strip = read_image(out)
+    assert strip.dtype == np.float16 and strip.size == 6 * 16 * 16 * 3
+    assert main(["cubemap", str(tmp_path / "cube.png"), "--size", "4"]) == 0  # PNG: unorm8, as before
+    assert "unorm8" in capsys.readouterr().out
+
+
+def test_cubemap_layout_option_arranges_the_faces(tmp_path):
+    from normaltools.io.cubemap import face_paths
+
+    out = tmp_path / "c.png"
+    assert main(["cubemap", str(out), "--size", "4", "--layout", "faces"]) == 0
+    units = (cube_units(4) / 2 + 0.5) * 255
+    for face, path in enumerate(face_paths(out)):
+        texels = read_image(path)
+        clear = np.abs(units[face] - np.floor(units[face]) - 0.5) > 1e-3
+        assert_equal(texels[..., :3][clear], np.rint(units[face][clear]).astype(np.uint8))
+
+
+def test_cubemap_max_error_and_max_size(tmp_path, capsys):
+    from normaltools.io.cubemap import read_ktx_cubemap
+
+    assert main(["cubemap", str(tmp_path / "a.ktx"), "--max-error", "4", "--filter", "nearest",
+                 "--encoding", "float"]) == 0
+    printed = capsys.readouterr().out
+    size = read_ktx_cubemap(tmp_path / "a.ktx").shape[1]
+    # nearest: max = atan(sqrt(2)/N) <= 4° first at N = ceil(sqrt(2)/tan 4°) = 21
+    assert size == math.ceil(math.sqrt(2) / math.tan(math.radians(4))) and _reported_max(printed) <= 4
+    assert main(["cubemap", str(tmp_path / "b.ktx"), "--max-error", "4", "--filter", "nearest",
+                 "--encoding", "float", "--max-size", str(size - 1)]) == 2
+    assert f"no face size up to {size - 1}" in capsys.readouterr().err
+
+
+# --- torus: each option's effect, against the closed-form torus -------------------------------------
+
+
+def _torus_distance(positions, major, minor):
+    p = np.asarray(positions, np.float64)
+    return np.abs(np.hypot(np.hypot(p[:, 0], p[:, 1]) - major, p[:, 2]) - minor)
+
+
+def _torus_frame(s, t):
+    """(normal, tangent) of the torus at (s, t) in turns: N = (cos s cos t, sin s cos t, sin t), T = P_s/|P_s|."""
+    s, t = 2 * np.pi * np.asarray(s, np.float64), 2 * np.pi * np.asarray(t, np.float64)
+    normal = np.stack([np.cos(s) * np.cos(t), np.sin(s) * np.cos(t), np.sin(t)], axis=-1)
+    tangent = np.stack([-np.sin(s), np.cos(s), np.zeros_like(s)], axis=-1)
+    return normal, tangent
+
+
+def _run_torus(tmp_path, *arguments, name="t.glb"):
+    from normaltools.io.mesh import read_mesh
+
+    out = tmp_path / name
+    status = main(["torus", str(out), *arguments])
+    assert status == 0
+    return read_mesh(out)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+def test_torus_radii_segments_uv_and_backend(tmp_path, capsys, backend):
+    if backend == "opencl" and os.environ.get("NORMALTOOLS_TEST_NO_OPENCL") == "1":
+        pytest.skip("NORMALTOOLS_TEST_NO_OPENCL=1: OpenCL tests not run")
+    mesh = _run_torus(tmp_path, "--major", "2", "--minor", "0.5", "--segments", "12", "6",
+                      "--uv-scale", "-3", "2", "--backend", backend, "-q").mesh
+    assert capsys.readouterr().out == ""  # -q
+    assert mesh.vertex_count == 13 * 7 and mesh.triangle_count == 2 * 12 * 6
+    assert _torus_distance(mesh.positions, 2.0, 0.5).max() < 1e-6
+    u, v = mesh.uv[:, 0].astype(np.float64), mesh.uv[:, 1].astype(np.float64)
+    assert u.min() == -3 and u.max() == 0 and v.min() == 0 and v.max() == 2
+    normal, tangent = _torus_frame(u / -3, v / 2)
+    assert_close(mesh.normals, normal, atol=1e-6)
+    assert_close(mesh.tangents[:, :3], -tangent, atol=1e-6)  # T points along +u: mirrored by a < 0
+    assert (mesh.tangents[:, 3] == -1).all()  # w = sign(a·b)
+
+
+def test_torus_tolerance_gives_the_closed_form_segments(tmp_path, capsys):
+    mesh = _run_torus(tmp_path, "--tolerance", "0.002").mesh
+    printed = capsys.readouterr().out
+    # n = ceil(π / acos(1 − (ε/2)/r)), r = M + N around the ring and N around the tube
+    n_s = math.ceil(math.pi / math.acos(1 - 0.001 / 1.25))
+    n_t = math.ceil(math.pi / math.acos(1 - 0.001 / 0.25))
+    assert f"segments {n_s} × {n_t}" in printed and mesh.vertex_count == (n_s + 1) * (n_t + 1)
+    reported = float(printed.split("max distance to the torus ")[1].split()[0])
+    assert 0.8 * 0.002 < reported <= 0.002 and "(tolerance 0.002)" in printed
+
+
+@pytest.mark.parametrize("channel,fraction", [("r", 1.0), ("g", 0.0), ("luminance", 0.2126), ("average", 1 / 3)])
+def test_torus_height_displace_and_channel(tmp_path, capsys, channel, fraction):
+    """A constant map displaces every vertex by K·h along the normal: the displaced surface is
+    the torus of minor radius N + K·h, whatever prefiltering does to a constant."""
+    image = np.zeros((16, 32, 3), np.uint8)
+    image[..., 0] = 255
+    height = write_image(tmp_path / "red.png", image)
+    mesh = _run_torus(tmp_path, "--segments", "16", "8", "--height", str(height), "--displace", "0.1",
+                      "--channel", channel, "-q").mesh
+    assert _torus_distance(mesh.positions, 1.0, 0.25 + 0.1 * fraction).max() < 2e-6
+    normal, _ = _torus_frame(mesh.uv[:, 0], mesh.uv[:, 1])
+    assert_close(mesh.normals, normal, atol=2e-6)  # --normals exact: the closed form
+
+
+def test_torus_no_prefilter_samples_what_prefiltering_blurs(tmp_path):
+    """A 64 × 32 texel checkerboard on a 16 × 8 grid with uv scale 0.625: vertices sit on texel
+    centres 2.5 texels apart. Prefiltered to that spacing (the default) the checkerboard
+    averages out to 1/2; sampled raw, the cubic B-spline at a texel centre weighs (1, 4, 1)/6
+    per axis, so the ±1/2 checkerboard keeps (1/3)² of its amplitude: 1/2 ± 1/18."""
+    rows, cols = np.mgrid[0:32, 0:64]
+    height = write_image(tmp_path / "checker.png", (((rows + cols) % 2) * 255).astype(np.uint8))
+    deviation = {}
+    for flag in ([], ["--no-prefilter"]):
+        mesh = _run_torus(tmp_path, "--segments", "16", "8", "--uv-scale", "0.625", "0.625", "--height",
+                          str(height), "--displace", "0.1", "-q", *flag, name=f"t{len(flag)}.glb").mesh
+        displacement = np.hypot(np.hypot(mesh.positions[:, 0], mesh.positions[:, 1]) - 1.0,
+                                mesh.positions[:, 2]) - 0.25
+        deviation[bool(flag)] = float(np.abs(displacement / 0.1 - 0.5).max())
+    assert deviation[False] < 0.01
+    assert deviation[True] == pytest.approx(1 / 18, rel=1e-3)
+
+
+def test_torus_averaged_normals_are_the_face_averages(tmp_path):
+    rows, cols = np.mgrid[0:32, 0:64]
+    bumps = 127.5 + 127.5 * np.sin(2 * np.pi * cols / 64) * np.sin(2 * np.pi * rows / 32)
+    height = write_image(tmp_path / "h.png", bumps.astype(np.uint8))
+    common = ["--segments", "48", "24", "--height", str(height), "--displace", "0.03", "-q"]
+    exact = _run_torus(tmp_path, *common, name="e.glb").mesh
+    averaged = _run_torus(tmp_path, *common, "--normals", "averaged", name="a.glb").mesh
+    assert_equal(averaged.positions, exact.positions)
+    # area-weighted face normals summed around each vertex, computed here (interior vertices:
+    # seam duplicates share their triangles with the vertex they duplicate)
+    p = averaged.positions.astype(np.float64)
+    corners = p[averaged.indices]
+    face = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    total = np.zeros_like(p)
+    np.add.at(total, averaged.indices.ravel(), np.repeat(face, 3, axis=0))
+    s, t = averaged.uv[:, 0], averaged.uv[:, 1]
+    interior = (s > 0) & (s < 1) & (t > 0) & (t < 1)
+    expected = total[interior] / np.linalg.norm(total[interior], axis=1, keepdims=True)
+    assert_angles_below(averaged.normals[interior], expected, 1e-3)
+    from normaltools.vectors import angle_degrees
+
+    assert angle_degrees(exact.normals[interior], expected).max() > 0.05  # the option changes them
+
+
+def test_torus_normal_map_bump_out_and_lengyel_tangents(tmp_path, capsys):
+    flat = write_image(tmp_path / "flat.png", np.full((8, 8), 200, np.uint8))
+    texture = write_image(tmp_path / "nm.png", np.full((8, 8, 3), (128, 128, 255), np.uint8))
+    bump = tmp_path / "bump.glb"
+    result = _run_torus(tmp_path, "--segments", "64", "32", "--height", str(flat), "--displace", "0.05",
+                        "--normal-map", str(texture), "--bump-out", str(bump), "--tangents", "lengyel")
+    printed = capsys.readouterr().out
+    assert "Lengyel tangents" in printed and str(bump) in printed
+    assert result.normal_texture == texture.read_bytes() and result.normal_texture_mime == "image/png"
+    from normaltools.io.mesh import read_mesh
+
+    twin = read_mesh(bump)
+    assert _torus_distance(twin.mesh.positions, 1.0, 0.25).max() < 1e-6  # undisplaced
+    assert twin.normal_texture_mime == "image/png"
+    twin_png = tmp_path / "twin.png"
+    twin_png.write_bytes(twin.normal_texture)
+    assert (read_image(twin_png)[..., :3] == (128, 128, 255)).all()  # a constant height: flat
+    # Lengyel's tangents on the displaced mesh approach the analytic T (first order in 1/n)
+    mesh = result.mesh
+    _, tangent = _torus_frame(mesh.uv[:, 0], mesh.uv[:, 1])
+    from normaltools.vectors import angle_degrees
+
+    angles = angle_degrees(mesh.tangents[:, :3], tangent)
+    assert 1e-4 < angles.max() < 6
