@@ -294,13 +294,30 @@ def test_duff_basis_is_orthonormal_and_right_handed_everywhere(rng, dtype):
     assert_close(np.cross(b1, b2), normals, atol=2 * limit, what="b1 × b2 = n")
 
 
-def test_sign_zero_would_break_duff():
-    """Why copysign: with sign(n_z) = 0 at n_z = 0 the basis divides by zero."""
-    n = np.array([[1.0, 0.0, 0.0]])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        a = -1 / (np.sign(n[:, 2]) + n[:, 2])
-    assert not np.isfinite(a).all()
-    assert np.isfinite(orthonormal_basis(n)[0]).all()
+@pytest.mark.stability
+@pytest.mark.parametrize("dtype", DTYPES, ids=["float32", "float64"])
+def test_sign_zero_would_break_duff(backend, dtype):
+    """Why copysign: with sign(n_z) = 0 at n_z = ±0 Duff's basis divides by zero (−1/(s + z)).
+    Every normal on the equator z = ±0 (and z = −1, where s + z cancels for the other sign)
+    must get a finite right-handed orthonormal basis, through the public function and the
+    fixed-up fallback (the kernel's Duff vector on OpenCL)."""
+    angles = np.linspace(0, 2 * np.pi, 13)[:-1]
+    equator = np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)], axis=-1)
+    negative_zero = equator.copy()
+    negative_zero[:, 2] = -0.0
+    normals = np.concatenate([equator, negative_zero, [[0, 0, -1], [0, 0, 1]]]).astype(dtype)
+    b1, b2 = orthonormal_basis(normals)
+    for vectors in (b1, b2):
+        assert np.isfinite(vectors).all()
+        assert_close(np.linalg.norm(vectors, axis=-1), np.ones(len(normals)), atol=1e-6)
+    assert_close(np.sum(b1 * normals, axis=-1), np.zeros(len(normals)), atol=1e-6)
+    assert_close(np.sum(b2 * normals, axis=-1), np.zeros(len(normals)), atol=1e-6)
+    assert_close(np.cross(normals, b1), b2, atol=1e-6)
+    # up = each normal itself: all parallel, so every frame is the Duff fallback
+    for normal, expected in zip(normals, b1):
+        frames = fixed_up_tangents(normal[np.newaxis], up=normal.astype(np.float64), **backend)
+        assert frames.status[0] == FrameStatus.UP_PARALLEL
+        assert_close(frames.tangents[0, :3], expected, atol=1e-6)
 
 
 @pytest.mark.parametrize("method", ["gram-schmidt", "cross"])
