@@ -136,6 +136,10 @@ def displace_torus(mesh: TorusMesh, height, *, scale, prefilter=True, backend=No
         raise UsageError(f"scale must be finite, not {scale}")
     dtype = np.dtype(mesh.positions.dtype)
     values = height_values(height).astype(dtype, copy=False)
+    reach = mesh.major + mesh.minor + abs(scale) * float(np.abs(values).max(initial=0))
+    if 8 * math.pi * reach > float(np.finfo(dtype).max):  # positions and partials must stay finite
+        raise UsageError(f"a displacement of {scale:g}·h moves vertices beyond what {dtype.name} holds "
+                         f"(up to {reach:.3g} from the centre); use a smaller scale")
     if any(float(x) != round(float(x)) for x in mesh.uv_scale):
         log.warning("uv_scale %s is not whole: the height map will not join at the torus seams", mesh.uv_scale)
     if prefilter:

@@ -478,3 +478,18 @@ def test_cli_does_not_call_a_missed_tolerance_met():
 
     assert _against(0.9e-3, 1e-3) == " (tolerance 0.001)"
     assert "ABOVE" in _against(1.1e-3, 1e-3)
+
+
+@pytest.mark.stability
+def test_cli_displacement_beyond_float32_is_one_clean_line(tmp_path, capfd):
+    from normaltools.cli.main import main
+    from normaltools.io import write_image
+
+    height = write_image(tmp_path / "h.png", np.full((4, 4), 255, np.uint8))
+    out = tmp_path / "d.glb"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        status = main(["torus", str(out), "--segments", "8", "4", "--height", str(height), "--displace", "1e39"])
+    err = capfd.readouterr().err
+    assert status == 2 and err.count("\n") == 1 and "smaller scale" in err and "Warning" not in err
+    assert not out.exists()
