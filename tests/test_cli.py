@@ -758,3 +758,14 @@ def test_torus_normal_map_bump_out_and_lengyel_tangents(tmp_path, capsys):
 
     angles = angle_degrees(mesh.tangents[:, :3], tangent)
     assert 1e-4 < angles.max() < 6
+
+
+def test_the_license_is_an_spdx_string():
+    """setuptools >= 77 warns on `project.license` as a table at every install; the SPDX string
+    form needs setuptools >= 77 to build."""
+    import tomllib
+
+    project = tomllib.loads((Path(__file__).parent.parent / "pyproject.toml").read_text())
+    assert project["project"]["license"] == "MIT"
+    requires = [r.replace(" ", "") for r in project["build-system"]["requires"]]
+    assert "setuptools>=77" in requires
