@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import hashlib
+import math
+import os
 import shutil
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +17,7 @@ import pytest
 from normaltools import decode_normals, height_to_normal_map, read_image, write_image
 from normaltools.cli.main import main
 
-from comparison import assert_equal
+from comparison import assert_angles_below, assert_close, assert_equal
 
 
 @pytest.fixture
@@ -197,3 +200,572 @@ def test_installed_script_and_module(height_png, tmp_path):
     helped = subprocess.run([sys.executable, "-m", "normaltools", "--help"], capture_output=True, text=True,
                             cwd=tmp_path)
     assert helped.returncode == 0 and "height2normal" in helped.stdout
+
+
+# --- every option's effect on what is written, against closed forms ----------------------------------
+#
+# The heights are float32 sinusoids, periodic on the image (wrap is exact everywhere):
+# h = A sin(w c) + B sin(v r). A filter of unit ramp gain differentiates sin(w c) to
+# g(w) cos(w c), with g the filter's response (below), and smooths nothing that is constant
+# across it, so n = normalize(−s ∂h/∂col, ±s ∂h/∂row, 1) is known in closed form. What the
+# command wrote is decoded here, by this file's own decoders, and compared with that truth.
+
+WIDTH, HEIGHT, A, B = 32, 24, 0.8, 0.5
+W, V = 2 * np.pi / WIDTH, 2 * np.pi / HEIGHT
+
+RESPONSE = {  # filter -> (derivative of sin(k x) at x) / cos(k x), except forward (shifted)
+    "central": lambda k: np.sin(k),
+    "sobel3": lambda k: np.sin(k),
+    "scharr": lambda k: np.sin(k),
+    "prewitt": lambda k: np.sin(k),
+    "sobel5": lambda k: np.sin(k) / 2 + np.sin(2 * k) / 4,
+    "spectral": lambda k: k,
+}
+
+
+def sinusoid_heights(a=A, b=B):
+    rows, cols = np.mgrid[0:HEIGHT, 0:WIDTH].astype(np.float64)
+    return (a * np.sin(W * cols) + b * np.sin(V * rows)).astype(np.float32)
+
+
+def expected_normals(*, strength=8.0, filter="sobel3", y="opengl", invert=False, a=A, b=B):
+    rows, cols = np.mgrid[0:HEIGHT, 0:WIDTH].astype(np.float64)
+    if filter == "forward":
+        d_col = a * (np.sin(W * (cols + 1)) - np.sin(W * cols))
+        d_row = b * (np.sin(V * (rows + 1)) - np.sin(V * rows))
+    else:
+        d_col = a * RESPONSE[filter](W) * np.cos(W * cols)
+        d_row = b * RESPONSE[filter](V) * np.cos(V * rows)
+    s = -strength if invert else strength
+    n = np.stack([-s * d_col, (s if y == "opengl" else -s) * d_row, np.ones_like(d_col)], axis=-1)
+    return n / np.linalg.norm(n, axis=-1, keepdims=True)
+
+
+def decode_written(stored, encoding):
+    """Independent decoders: unorm / 255 or / 65535, floats as stored; c → 2c − 1."""
+    stored = np.asarray(stored)
+    c = stored.astype(np.float64)
+    if stored.dtype.kind == "u":
+        c /= np.iinfo(stored.dtype).max
+    v = 2 * c - 1
+    if encoding == "rgb":
+        n = v[..., :3]
+    elif encoding == "xy":
+        x, y_ = v[..., 0], v[..., 1]
+        n = np.stack([x, y_, np.sqrt(np.maximum(0, 1 - x * x - y_ * y_))], axis=-1)
+    else:  # octahedral (Cigolle et al. 2014)
+        x, y_ = v[..., 0], v[..., 1]
+        z = 1 - np.abs(x) - np.abs(y_)
+        sign = lambda t: np.where(t >= 0, 1.0, -1.0)  # noqa: E731
+        fx, fy = (1 - np.abs(y_)) * sign(x), (1 - np.abs(x)) * sign(y_)
+        n = np.stack([np.where(z < 0, fx, x), np.where(z < 0, fy, y_), z], axis=-1)
+    return n / np.linalg.norm(n, axis=-1, keepdims=True)
+
+
+#: Angle bound (degrees) per storage: rounding of each component (rgb); xy and oct at these slopes.
+STORAGE_BOUND = {"8": 0.45, "16": 0.003, "half": 0.08, "float": 1e-4}
+
+
+@pytest.fixture
+def sinusoid_tif(tmp_path):
+    return write_image(tmp_path / "wave.tif", sinusoid_heights())
+
+
+def _angles(a, b):
+    from normaltools.vectors import angle_degrees
+
+    return angle_degrees(a, b)
+
+
+@pytest.mark.parametrize(
+    "arguments,truth,encoding,bits",
+    [
+        ([], {}, "rgb", "8"),
+        (["--strength", "2.5", "--bits", "16"], {"strength": 2.5}, "rgb", "16"),
+        (["--strength=-3", "--bits", "16"], {"strength": -3.0}, "rgb", "16"),
+        *[(["--filter", name, "--bits", "16"], {"filter": name}, "rgb", "16")
+          for name in ("forward", "central", "scharr", "prewitt", "sobel5", "spectral")],
+        (["--y", "directx", "--bits", "16"], {"y": "directx"}, "rgb", "16"),
+        (["--invert-height", "--bits", "16"], {"invert": True}, "rgb", "16"),
+        (["--bits", "half"], {}, "rgb", "half"),
+        (["--bits", "float"], {}, "rgb", "float"),
+        (["--encoding", "xy", "--bits", "16"], {}, "xy", "16"),
+        (["--encoding", "oct", "--bits", "16"], {}, "oct", "16"),
+        (["--encoding", "oct", "--bits", "8"], {}, "oct", "8"),
+        (["--encoding", "oct", "--bits", "float"], {}, "oct", "float"),
+        (["--encoding", "xy", "--bits", "half"], {}, "xy", "half"),
+        (["--backend", "numpy", "--bits", "16"], {}, "rgb", "16"),
+        (["--backend", "opencl", "--bits", "16", "--filter", "sobel5"], {"filter": "sobel5"}, "rgb", "16"),
+        (["--strength", "1", "--filter", "prewitt", "--y", "directx", "--invert-height", "--encoding", "oct",
+          "--bits", "float"], {"strength": 1.0, "filter": "prewitt", "y": "directx", "invert": True}, "oct", "float"),
+    ],
+    ids=lambda v: " ".join(v) if isinstance(v, list) else None,
+)
+def test_each_option_changes_the_output_as_documented(sinusoid_tif, tmp_path, arguments, truth, encoding, bits):
+    if "--backend" in arguments and "opencl" in arguments and os.environ.get("NORMALTOOLS_TEST_NO_OPENCL") == "1":
+        pytest.skip("NORMALTOOLS_TEST_NO_OPENCL=1: OpenCL tests not run")
+    out = tmp_path / ("n.png" if bits in ("8", "16") else "n.exr")
+    assert main(["height2normal", str(sinusoid_tif), str(out), "-q", *arguments]) == 0
+    written = read_image(out)
+    assert written.dtype == {"8": np.uint8, "16": np.uint16, "half": np.float16, "float": np.float32}[bits]
+    assert written.shape == (HEIGHT, WIDTH, 3)
+    if encoding != "rgb":
+        assert (written[..., 2] == 0).all()  # two channels in R, G; B = 0
+    angles = _angles(decode_written(written, encoding), expected_normals(**truth))
+    assert angles.max() < STORAGE_BOUND[bits] * (2 if encoding != "rgb" else 1), angles.max()
+
+
+@pytest.mark.parametrize(
+    "border,slope_at_column_0",
+    # sobel5 on the ramp h = k·c at column 0: (2/8)(h[1] − h[−1]) + (1/8)(h[2] − h[−2]) with
+    # h[−1], h[−2] = clamp (0, 0), mirror (k, 2k), reflect (0, k), wrap (31k, 30k)
+    [("clamp", 0.5), ("mirror", 0.0), ("reflect", 3 / 8), ("wrap", (2 * (1 - 31) + (2 - 30)) / 8)],
+)
+def test_border_option_decides_the_edge_texels(tmp_path, border, slope_at_column_0):
+    k = 1 / 64
+    ramp = np.broadcast_to((np.arange(WIDTH) * k).astype(np.float32), (HEIGHT, WIDTH)).copy()
+    source = write_image(tmp_path / "ramp.tif", ramp)
+    out = tmp_path / "n.exr"
+    assert main(["height2normal", str(source), str(out), "-q", "--filter", "sobel5", "--border", border,
+                 "--strength", "4", "--bits", "float"]) == 0
+    n = decode_written(read_image(out), "rgb")
+    def normal(slope):
+        v = np.array([-4 * slope, 0.0, 1.0])
+        return v / np.linalg.norm(v)
+    assert _angles(n[:, 0], np.broadcast_to(normal(slope_at_column_0 * k), (HEIGHT, 3))).max() < 1e-4
+    assert _angles(n[:, 2:-2], np.broadcast_to(normal(k), (HEIGHT, WIDTH - 4, 3))).max() < 1e-4
+
+
+@pytest.mark.parametrize(
+    "channel,a,b",
+    # R holds sin(w c) only, G sin(v r) only, B 0.25, alpha 0.5 sin(w c) + 0.5 sin(v r)
+    [("r", 1.0, 0.0), ("g", 0.0, 1.0), ("b", 0.0, 0.0), ("a", 0.5, 0.5),
+     ("luminance", 0.2126, 0.7152), ("average", 1 / 3, 1 / 3)],
+)
+def test_channel_option_picks_the_height(tmp_path, channel, a, b):
+    rows, cols = np.mgrid[0:HEIGHT, 0:WIDTH].astype(np.float64)
+    image = np.stack([np.sin(W * cols), np.sin(V * rows), np.full(cols.shape, 0.25),
+                      0.5 * np.sin(W * cols) + 0.5 * np.sin(V * rows)], axis=-1).astype(np.float32)
+    source = write_image(tmp_path / "rgba.tif", image)
+    out = tmp_path / "n.exr"
+    assert main(["height2normal", str(source), str(out), "-q", "--channel", channel, "--bits", "float",
+                 "--strength", "2"]) == 0
+    expected = expected_normals(strength=2.0, a=a, b=b)
+    assert _angles(decode_written(read_image(out), "rgb"), expected).max() < 1e-3
+
+
+def test_channel_max_takes_the_largest(tmp_path):
+    rows, cols = np.mgrid[0:HEIGHT, 0:WIDTH].astype(np.float64)
+    image = np.stack([2 + 0.3 * np.sin(W * cols), 0.2 * np.sin(V * rows), np.zeros(cols.shape)], axis=-1)
+    source = write_image(tmp_path / "rgb.tif", image.astype(np.float32))
+    out = tmp_path / "n.exr"
+    assert main(["height2normal", str(source), str(out), "-q", "--channel", "max", "--bits", "float"]) == 0
+    assert _angles(decode_written(read_image(out), "rgb"), expected_normals(a=0.3, b=0.0)).max() < 1e-3
+
+
+@pytest.mark.parametrize("value", [0.0, 0.25, -1.5])
+def test_replace_nonfinite_uses_the_value(tmp_path, value):
+    """A NaN in a flat field of zeros becomes a spike of ``value``: central differences put
+    slope ∓value/2 beside it (closed form), so the written normals show the value used."""
+    heights = np.zeros((HEIGHT, WIDTH), np.float32)
+    heights[10, 12] = np.nan
+    source = write_image(tmp_path / "hole.tif", heights)
+    out = tmp_path / "n.exr"
+    assert main(["height2normal", str(source), str(out), "-q", "--replace-nonfinite", str(value),
+                 "--filter", "central", "--strength", "1", "--bits", "float"]) == 0
+    n = decode_written(read_image(out), "rgb")
+    expected = np.zeros((HEIGHT, WIDTH, 3))
+    expected[..., 2] = 1
+    # n.x = −∂h/∂col: left of the spike +value/2 uphill → −value/2; right of it +value/2
+    for (r, c), (nx, ny) in {(10, 11): (-value / 2, 0), (10, 13): (value / 2, 0),
+                              (9, 12): (0, value / 2), (11, 12): (0, -value / 2)}.items():
+        v = np.array([nx, ny, 1.0])
+        expected[r, c] = v / np.linalg.norm(v)
+    assert _angles(n, expected).max() < 1e-4
+
+
+def test_version(capsys):
+    from normaltools import __version__
+
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"normaltools {__version__}"
+    assert __version__ == "0.1.0"
+
+
+def test_quiet_prints_nothing_and_keep_extension_names_outputs(tmp_path, capsys):
+    first = write_image(tmp_path / "good.png", (sinusoid_heights() * 100 + 128).astype(np.uint8))
+    second = write_image(tmp_path / "good.jpg", (sinusoid_heights() * 100 + 128).astype(np.uint8))
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    assert main(["height2normal", str(first), str(second), "--out-dir", str(out_dir), "--keep-extension",
+                 "-q"]) == 0
+    assert capsys.readouterr() == ("", "")
+    assert sorted(p.name for p in out_dir.iterdir()) == ["good_jpg_normal.png", "good_png_normal.png"]
+    assert_equal(read_image(out_dir / "good_png_normal.png"), height_to_normal_map(read_image(first)))
+
+
+@pytest.mark.parametrize(
+    "inputs,expected",
+    [
+        (["good.png", "good.jpg"], ["good.png and", "good.jpg would both write", "--keep-extension"]),
+        (["good.png", "good.png"], ["good.png is given twice", "name each input once"]),
+        (["folder"], ["good.jpg and", "good.png would both write", "--keep-extension"]),
+        (["good.png", "sub/good.png"], ["good.png and", "sub/good.png would both write", "different --out-dir"]),
+    ],
+    ids=["png-and-jpg", "twice", "folder", "two-folders"],
+)
+def test_colliding_outputs_name_both_inputs(tmp_path, capsys, inputs, expected):
+    folder = tmp_path / "folder"
+    (folder / "sub").mkdir(parents=True)
+    for name in ("good.png", "good.jpg", "sub/good.png"):
+        write_image(folder / name, np.zeros((4, 4), np.uint8))
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    paths = [str(folder) if name == "folder" else str(folder / name) for name in inputs]
+    assert main(["height2normal", *paths, "--out-dir", str(out_dir)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and all(part in err for part in expected), err
+    assert list(out_dir.iterdir()) == []
+
+
+def test_a_bad_backend_in_the_environment_is_reported_once(tmp_path, capsys, monkeypatch):
+    first = write_image(tmp_path / "a.png", np.zeros((4, 4), np.uint8))
+    second = write_image(tmp_path / "b.png", np.zeros((4, 4), np.uint8))
+    monkeypatch.setenv("NORMALTOOLS_BACKEND", "bogus")
+    assert main(["height2normal", str(first), str(second), "--out-dir", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "NORMALTOOLS_BACKEND" in err and "bogus" in err
+    assert not (tmp_path / "a_normal.png").exists()
+
+
+@pytest.mark.stability
+@pytest.mark.parametrize(
+    "arguments,match,status",
+    [
+        (["--replace-nonfinite", "1e39"], "beyond float32", 2),
+        (["--replace-nonfinite=-3.5e38"], "beyond float32", 2),
+        (["--strength", "1e39"], None, 0),  # a finite strength on a finite field: the reference decides
+    ],
+    ids=["replace-1e39", "replace--3.5e38", "strength-1e39-flat"],
+)
+def test_numbers_beyond_float32_give_one_clean_line(tmp_path, capfd, arguments, match, status):
+    source = write_image(tmp_path / "flat.tif", np.zeros((4, 4), np.float32))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a RuntimeWarning (float32 overflow) becomes a failure here
+        code = main(["height2normal", str(source), str(tmp_path / "n.png"), "-q", *arguments])
+    err = capfd.readouterr().err
+    assert code == status, err
+    assert "Warning" not in err
+    if match is not None:
+        assert err.count("\n") == 1 and match in err
+
+
+@pytest.mark.stability
+@pytest.mark.parametrize("extra", [[], ["--replace-nonfinite", "0"]], ids=["plain", "replace"])
+def test_a_float64_tiff_beyond_float32_is_not_called_non_finite(tmp_path, capsys, extra):
+    import OpenImageIO as oiio
+
+    path = str(tmp_path / "big.tif")
+    output = oiio.ImageOutput.create(path)
+    assert output.open(path, oiio.ImageSpec(8, 8, 1, "double"))
+    output.write_image(np.full((8, 8, 1), 1e300))
+    output.close()
+    assert main(["height2normal", path, *extra]) == 1
+    err = capsys.readouterr().err
+    assert "64 of 64 heights are beyond float32" in err and "NaN" not in err
+    assert not (tmp_path / "big_normal.png").exists()
+
+
+def test_progress_bar_on_a_terminal_only(tmp_path, height_png):
+    """tqdm draws on stderr when it is a TTY (a pty here), and never into a pipe."""
+    import fcntl
+    import pty
+    import struct
+    import termios
+
+    script = shutil.which("normaltools", path=str(Path(sys.executable).parent))
+    assert script is not None
+    second = write_image(tmp_path / "second.png", np.zeros((8, 8), np.uint8))
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    command = [script, "height2normal", str(height_png), str(second), "--out-dir", str(out_dir), "--overwrite"]
+    primary, secondary = pty.openpty()
+    # A terminal has a size (a fresh pty is 0 × 0, where tqdm draws nothing): 24 rows, 80 columns.
+    fcntl.ioctl(secondary, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 80, 0, 0))
+    try:
+        process = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                   stderr=secondary)
+        os.close(secondary)
+        secondary = None
+        drawn = b""
+        while True:
+            try:
+                chunk = os.read(primary, 65536)
+            except OSError:  # EIO: the child closed the terminal
+                break
+            if not chunk:
+                break
+            drawn += chunk
+        returncode = process.wait(timeout=120)
+    finally:
+        if secondary is not None:
+            os.close(secondary)
+        os.close(primary)
+    assert returncode == 0
+    assert b"0/2" in drawn and b"file/s" in drawn  # tqdm: "  0%|...| 0/2 [00:00<?, ?file/s]"
+    piped = subprocess.run(command, capture_output=True, text=True, timeout=120)
+    assert piped.returncode == 0 and "file/s" not in piped.stderr and "0/2" not in piped.stderr
+
+
+# --- cubemap: each option's effect, against DESIGN's closed forms -----------------------------------
+
+#: DESIGN.md's face table, written here again: direction through (sc, tc) of each face.
+CUBE_FACES = [
+    lambda sc, tc: (np.ones_like(sc), -tc, -sc), lambda sc, tc: (-np.ones_like(sc), -tc, sc),
+    lambda sc, tc: (sc, np.ones_like(sc), tc), lambda sc, tc: (sc, -np.ones_like(sc), -tc),
+    lambda sc, tc: (sc, -tc, np.ones_like(sc)), lambda sc, tc: (-sc, -tc, -np.ones_like(sc)),
+]
+
+
+def cube_units(size):
+    centre = 2 * (np.arange(size) + 0.5) / size - 1
+    tc, sc = np.meshgrid(centre, centre, indexing="ij")
+    d = np.stack([np.stack(CUBE_FACES[f](sc, tc), axis=-1) for f in range(6)])
+    return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
+def _reported_max(printed):
+    return float(printed.split("lookup error: max ")[1].split("°")[0])
+
+
+@pytest.mark.parametrize(  # NumPy measures the reported error slowly (10^6 lookups): one case
+    "backend,encoding", [("numpy", "unorm8"), ("opencl", "unorm8"), ("opencl", "unorm16"), ("opencl", "float")])
+def test_cubemap_size_encoding_and_backend_give_the_closed_form_texels(tmp_path, capsys, backend, encoding):
+    if backend == "opencl" and os.environ.get("NORMALTOOLS_TEST_NO_OPENCL") == "1":
+        pytest.skip("NORMALTOOLS_TEST_NO_OPENCL=1: OpenCL tests not run")
+    from normaltools.io.cubemap import read_ktx_cubemap
+
+    out = tmp_path / "c.ktx"
+    assert main(["cubemap", str(out), "--size", "6", "--encoding", encoding, "--backend", backend]) == 0
+    cube = read_ktx_cubemap(out)
+    assert cube.shape == (6, 6, 6, 3)
+    exact = cube_units(6) / 2 + 0.5
+    if encoding == "float":
+        assert cube.dtype == np.float32
+        assert_close(cube, exact, atol=1e-6)
+    else:
+        dtype = np.uint8 if encoding == "unorm8" else np.uint16
+        assert cube.dtype == dtype
+        scaled = exact * np.iinfo(dtype).max
+        clear = np.abs(scaled - np.floor(scaled) - 0.5) > 1e-3
+        assert_equal(cube[clear], np.rint(scaled[clear]).astype(dtype))
+    assert "6 faces of 6x6" in capsys.readouterr().out
+
+
+def _cube_corner_error(size):
+    """Seamless bilinear at a cube corner: half the misplacement of the neighbour's texel."""
+    from normaltools.vectors import angle_degrees
+
+    h = 1 / size
+    return angle_degrees(np.array([-1 + h, -1, 1 - h]), np.array([-1 + h, -1 - h, 1])) / 2
+
+
+@pytest.mark.parametrize(
+    "arguments,closed_form,words",
+    [
+        # nearest: at the face centre the texel corner is sqrt(2)/N off the texel centre
+        (["--filter", "nearest"], lambda n: math.degrees(math.atan(math.sqrt(2) / n)), "nearest"),
+        # clamped bilinear: at an edge midpoint the result is the edge texel, half a texel in
+        (["--no-seamless"], lambda n: 45 - math.degrees(math.atan(1 - 1 / n)), "clamped bilinear"),
+        (["--filter", "bilinear"], _cube_corner_error, "seamless bilinear"),
+    ],
+    ids=["nearest", "no-seamless", "seamless"],
+)
+def test_cubemap_filter_and_seamless_change_the_reported_error(tmp_path, capsys, arguments, closed_form, words):
+    assert main(["cubemap", str(tmp_path / "c.ktx"), "--size", "16", "--encoding", "float", *arguments]) == 0
+    printed = capsys.readouterr().out
+    assert words in printed
+    assert _reported_max(printed) == pytest.approx(closed_form(16), rel=0.05)
+
+
+def test_cubemap_size_defaults_to_storage_the_container_holds(tmp_path, capsys):
+    """EXR holds no 8-bit texels: with --size the default is half there, as --max-error picks."""
+    out = tmp_path / "cube.exr"
+    assert main(["cubemap", str(out), "--size", "16"]) == 0
+    assert "half" in capsys.readouterr().out
+    strip = read_image(out)
+    assert strip.dtype == np.float16 and strip.size == 6 * 16 * 16 * 3
+    assert main(["cubemap", str(tmp_path / "cube.png"), "--size", "4"]) == 0  # PNG: unorm8, as before
+    assert "unorm8" in capsys.readouterr().out
+
+
+def test_cubemap_layout_option_arranges_the_faces(tmp_path):
+    from normaltools.io.cubemap import face_paths
+
+    out = tmp_path / "c.png"
+    assert main(["cubemap", str(out), "--size", "4", "--layout", "faces"]) == 0
+    units = (cube_units(4) / 2 + 0.5) * 255
+    for face, path in enumerate(face_paths(out)):
+        texels = read_image(path)
+        clear = np.abs(units[face] - np.floor(units[face]) - 0.5) > 1e-3
+        assert_equal(texels[..., :3][clear], np.rint(units[face][clear]).astype(np.uint8))
+
+
+def test_cubemap_max_error_and_max_size(tmp_path, capsys):
+    from normaltools.io.cubemap import read_ktx_cubemap
+
+    assert main(["cubemap", str(tmp_path / "a.ktx"), "--max-error", "4", "--filter", "nearest",
+                 "--encoding", "float"]) == 0
+    printed = capsys.readouterr().out
+    size = read_ktx_cubemap(tmp_path / "a.ktx").shape[1]
+    # nearest: max = atan(sqrt(2)/N) <= 4° first at N = ceil(sqrt(2)/tan 4°) = 21
+    assert size == math.ceil(math.sqrt(2) / math.tan(math.radians(4))) and _reported_max(printed) <= 4
+    assert main(["cubemap", str(tmp_path / "b.ktx"), "--max-error", "4", "--filter", "nearest",
+                 "--encoding", "float", "--max-size", str(size - 1)]) == 2
+    assert f"no face size up to {size - 1}" in capsys.readouterr().err
+
+
+# --- torus: each option's effect, against the closed-form torus -------------------------------------
+
+
+def _torus_distance(positions, major, minor):
+    p = np.asarray(positions, np.float64)
+    return np.abs(np.hypot(np.hypot(p[:, 0], p[:, 1]) - major, p[:, 2]) - minor)
+
+
+def _torus_frame(s, t):
+    """(normal, tangent) of the torus at (s, t) in turns: N = (cos s cos t, sin s cos t, sin t), T = P_s/|P_s|."""
+    s, t = 2 * np.pi * np.asarray(s, np.float64), 2 * np.pi * np.asarray(t, np.float64)
+    normal = np.stack([np.cos(s) * np.cos(t), np.sin(s) * np.cos(t), np.sin(t)], axis=-1)
+    tangent = np.stack([-np.sin(s), np.cos(s), np.zeros_like(s)], axis=-1)
+    return normal, tangent
+
+
+def _run_torus(tmp_path, *arguments, name="t.glb"):
+    from normaltools.io.mesh import read_mesh
+
+    out = tmp_path / name
+    status = main(["torus", str(out), *arguments])
+    assert status == 0
+    return read_mesh(out)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+def test_torus_radii_segments_uv_and_backend(tmp_path, capsys, backend):
+    if backend == "opencl" and os.environ.get("NORMALTOOLS_TEST_NO_OPENCL") == "1":
+        pytest.skip("NORMALTOOLS_TEST_NO_OPENCL=1: OpenCL tests not run")
+    mesh = _run_torus(tmp_path, "--major", "2", "--minor", "0.5", "--segments", "12", "6",
+                      "--uv-scale", "-3", "2", "--backend", backend, "-q").mesh
+    assert capsys.readouterr().out == ""  # -q
+    assert mesh.vertex_count == 13 * 7 and mesh.triangle_count == 2 * 12 * 6
+    assert _torus_distance(mesh.positions, 2.0, 0.5).max() < 1e-6
+    u, v = mesh.uv[:, 0].astype(np.float64), mesh.uv[:, 1].astype(np.float64)
+    assert u.min() == -3 and u.max() == 0 and v.min() == 0 and v.max() == 2
+    normal, tangent = _torus_frame(u / -3, v / 2)
+    assert_close(mesh.normals, normal, atol=1e-6)
+    assert_close(mesh.tangents[:, :3], -tangent, atol=1e-6)  # T points along +u: mirrored by a < 0
+    assert (mesh.tangents[:, 3] == -1).all()  # w = sign(a·b)
+
+
+def test_torus_tolerance_gives_the_closed_form_segments(tmp_path, capsys):
+    mesh = _run_torus(tmp_path, "--tolerance", "0.002").mesh
+    printed = capsys.readouterr().out
+    # n = ceil(π / acos(1 − (ε/2)/r)), r = M + N around the ring and N around the tube
+    n_s = math.ceil(math.pi / math.acos(1 - 0.001 / 1.25))
+    n_t = math.ceil(math.pi / math.acos(1 - 0.001 / 0.25))
+    assert f"segments {n_s} × {n_t}" in printed and mesh.vertex_count == (n_s + 1) * (n_t + 1)
+    reported = float(printed.split("max distance to the torus ")[1].split()[0])
+    assert 0.8 * 0.002 < reported <= 0.002 and "(tolerance 0.002)" in printed
+
+
+@pytest.mark.parametrize("channel,fraction", [("r", 1.0), ("g", 0.0), ("luminance", 0.2126), ("average", 1 / 3)])
+def test_torus_height_displace_and_channel(tmp_path, capsys, channel, fraction):
+    """A constant map displaces every vertex by K·h along the normal: the displaced surface is
+    the torus of minor radius N + K·h, whatever prefiltering does to a constant."""
+    image = np.zeros((16, 32, 3), np.uint8)
+    image[..., 0] = 255
+    height = write_image(tmp_path / "red.png", image)
+    mesh = _run_torus(tmp_path, "--segments", "16", "8", "--height", str(height), "--displace", "0.1",
+                      "--channel", channel, "-q").mesh
+    assert _torus_distance(mesh.positions, 1.0, 0.25 + 0.1 * fraction).max() < 2e-6
+    normal, _ = _torus_frame(mesh.uv[:, 0], mesh.uv[:, 1])
+    assert_close(mesh.normals, normal, atol=2e-6)  # --normals exact: the closed form
+
+
+def test_torus_no_prefilter_samples_what_prefiltering_blurs(tmp_path):
+    """A 64 × 32 texel checkerboard on a 16 × 8 grid with uv scale 0.625: vertices sit on texel
+    centres 2.5 texels apart. Prefiltered to that spacing (the default) the checkerboard
+    averages out to 1/2; sampled raw, the cubic B-spline at a texel centre weighs (1, 4, 1)/6
+    per axis, so the ±1/2 checkerboard keeps (1/3)² of its amplitude: 1/2 ± 1/18."""
+    rows, cols = np.mgrid[0:32, 0:64]
+    height = write_image(tmp_path / "checker.png", (((rows + cols) % 2) * 255).astype(np.uint8))
+    deviation = {}
+    for flag in ([], ["--no-prefilter"]):
+        mesh = _run_torus(tmp_path, "--segments", "16", "8", "--uv-scale", "0.625", "0.625", "--height",
+                          str(height), "--displace", "0.1", "-q", *flag, name=f"t{len(flag)}.glb").mesh
+        displacement = np.hypot(np.hypot(mesh.positions[:, 0], mesh.positions[:, 1]) - 1.0,
+                                mesh.positions[:, 2]) - 0.25
+        deviation[bool(flag)] = float(np.abs(displacement / 0.1 - 0.5).max())
+    assert deviation[False] < 0.01
+    assert deviation[True] == pytest.approx(1 / 18, rel=1e-3)
+
+
+def test_torus_averaged_normals_are_the_face_averages(tmp_path):
+    rows, cols = np.mgrid[0:32, 0:64]
+    bumps = 127.5 + 127.5 * np.sin(2 * np.pi * cols / 64) * np.sin(2 * np.pi * rows / 32)
+    height = write_image(tmp_path / "h.png", bumps.astype(np.uint8))
+    common = ["--segments", "48", "24", "--height", str(height), "--displace", "0.03", "-q"]
+    exact = _run_torus(tmp_path, *common, name="e.glb").mesh
+    averaged = _run_torus(tmp_path, *common, "--normals", "averaged", name="a.glb").mesh
+    assert_equal(averaged.positions, exact.positions)
+    # area-weighted face normals summed around each vertex, computed here (interior vertices:
+    # seam duplicates share their triangles with the vertex they duplicate)
+    p = averaged.positions.astype(np.float64)
+    corners = p[averaged.indices]
+    face = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    total = np.zeros_like(p)
+    np.add.at(total, averaged.indices.ravel(), np.repeat(face, 3, axis=0))
+    s, t = averaged.uv[:, 0], averaged.uv[:, 1]
+    interior = (s > 0) & (s < 1) & (t > 0) & (t < 1)
+    expected = total[interior] / np.linalg.norm(total[interior], axis=1, keepdims=True)
+    assert_angles_below(averaged.normals[interior], expected, 1e-3)
+    from normaltools.vectors import angle_degrees
+
+    assert angle_degrees(exact.normals[interior], expected).max() > 0.05  # the option changes them
+
+
+def test_torus_normal_map_bump_out_and_lengyel_tangents(tmp_path, capsys):
+    flat = write_image(tmp_path / "flat.png", np.full((8, 8), 200, np.uint8))
+    texture = write_image(tmp_path / "nm.png", np.full((8, 8, 3), (128, 128, 255), np.uint8))
+    bump = tmp_path / "bump.glb"
+    result = _run_torus(tmp_path, "--segments", "64", "32", "--height", str(flat), "--displace", "0.05",
+                        "--normal-map", str(texture), "--bump-out", str(bump), "--tangents", "lengyel")
+    printed = capsys.readouterr().out
+    assert "Lengyel tangents" in printed and str(bump) in printed
+    assert result.normal_texture == texture.read_bytes() and result.normal_texture_mime == "image/png"
+    from normaltools.io.mesh import read_mesh
+
+    twin = read_mesh(bump)
+    assert _torus_distance(twin.mesh.positions, 1.0, 0.25).max() < 1e-6  # undisplaced
+    assert twin.normal_texture_mime == "image/png"
+    twin_png = tmp_path / "twin.png"
+    twin_png.write_bytes(twin.normal_texture)
+    assert (read_image(twin_png)[..., :3] == (128, 128, 255)).all()  # a constant height: flat
+    # Lengyel's tangents on the displaced mesh approach the analytic T (first order in 1/n)
+    mesh = result.mesh
+    _, tangent = _torus_frame(mesh.uv[:, 0], mesh.uv[:, 1])
+    from normaltools.vectors import angle_degrees
+
+    angles = angle_degrees(mesh.tangents[:, :3], tangent)
+    assert 1e-4 < angles.max() < 6
+
+
+def test_the_license_is_an_spdx_string():
+    """setuptools >= 77 warns on `project.license` as a table at every install; the SPDX string
+    form needs setuptools >= 77 to build."""
+    import tomllib
+
+    project = tomllib.loads((Path(__file__).parent.parent / "pyproject.toml").read_text())
+    assert project["project"]["license"] == "MIT"
+    requires = [r.replace(" ", "") for r in project["build-system"]["requires"]]
+    assert "setuptools>=77" in requires

@@ -134,9 +134,17 @@ def test_build_kernel_matches_reference(queue, encoding, size):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_backends_agree_through_the_public_function(backend):
+    """The public function on this backend against DESIGN's closed form (float64, rounded), and
+    against the other backend's public function where there is one."""
     cube = cubemap.normalization_cubemap(32, backend=backend)
     assert cube.dtype == np.uint8
-    assert_equal(cube, reference.normalization_cubemap(32))
+    exact = (design_texel_units(32) / 2 + 0.5) * 255
+    on_a_boundary = np.abs(exact - np.floor(exact) - 0.5) < 1e-4
+    differs = (cube != np.rint(exact)) & ~on_a_boundary
+    assert not differs.any(), f"{int(differs.sum())} texels differ from round(255 (u/2 + 1/2))"
+    for other in BACKENDS:
+        if other != backend:
+            assert_equal(cube, cubemap.normalization_cubemap(32, backend=other))
 
 
 def test_face_table_round_trip(rng):
@@ -155,8 +163,18 @@ def test_face_table_round_trip(rng):
 
 
 def test_face_matrices_are_signed_permutations():
-    for axes in reference.FACE_AXES:
+    """Each matrix is a signed permutation (entries 0 and ±1, one non-zero per row and column),
+    and face f's is DESIGN's: it maps (sc, tc, 1) to DESIGN's direction of face f (a swapped
+    or re-signed table fails here)."""
+    assert reference.FACE_AXES.shape == (6, 3, 3)
+    sc, tc = np.meshgrid(np.float32([-0.75, 0.25, 0.5]), np.float32([-0.5, 0.125, 1]))
+    for face, axes in enumerate(reference.FACE_AXES):
+        assert set(np.unique(axes).tolist()) <= {-1.0, 0.0, 1.0}
+        assert_equal(np.abs(axes).sum(axis=0), np.ones(3, np.float32))
+        assert_equal(np.abs(axes).sum(axis=1), np.ones(3, np.float32))
         assert_equal(axes @ axes.T, np.eye(3, dtype=np.float32))
+        mapped = np.einsum("ij,...j->...i", axes, np.stack([sc, tc, np.ones_like(sc)], axis=-1))
+        assert_equal(mapped, np.stack(DESIGN_FACES[face](sc, tc), axis=-1).astype(np.float32))
 
 
 def test_texel_directions_follow_the_design_table():
@@ -210,16 +228,16 @@ def test_build_is_the_closed_form_quantization(backend, encoding, size):
 
 
 @pytest.mark.parametrize("encoding", ENCODINGS)
-def test_texels_are_unit_length_within_their_quantization(queue, encoding):
-    cube = cubemap.normalization_cubemap(24, encoding=encoding, queue=queue)
+def test_texels_are_unit_length_within_their_quantization(compute, encoding):
+    cube = cubemap.normalization_cubemap(24, encoding=encoding, **compute)
     length = np.linalg.norm(reference.decode_texels(cube).astype(np.float64), axis=-1)
     bound = math.sqrt(3) * COMPONENT_ERROR[encoding]
     assert np.abs(length - 1).max() <= bound
 
 
 @pytest.mark.parametrize("encoding", ["unorm8", "float"])
-def test_every_texels_major_axis_is_its_face(queue, encoding):
-    cube = cubemap.normalization_cubemap(16, encoding=encoding, queue=queue)
+def test_every_texels_major_axis_is_its_face(compute, encoding):
+    cube = cubemap.normalization_cubemap(16, encoding=encoding, **compute)
     face, _, _, valid = reference.select_face(reference.decode_texels(cube))
     assert valid.all()
     assert_equal(face, np.broadcast_to(np.arange(6)[:, None, None], face.shape).astype(face.dtype))
@@ -255,13 +273,25 @@ def test_cg_encoding_truncates_128_plus_127v(backend):
     assert cg[0, 1, 1].tolist() == [255, 128, 128]  # 128 + 127 = 255; 0 -> 128
     assert cg[1, 1, 1].tolist() == [1, 128, 128]  # 128 - 127 = 1, not 0
     assert rounded[1, 1, 1].tolist() == [0, 128, 128]  # round(0) = 0, round(127.5) = 128 (even)
+    # Where truncation and rounding part: N = 2, +Z, texel (0, 0) is (-1/2, 1/2, 1)/sqrt(3/2);
+    # 128 + 127 v = (76.15, 179.85, 231.69) truncates to (76, 179, 231) (rounding: 76, 180, 232).
+    cg2 = cubemap.normalization_cubemap(2, encoding="cg", backend=backend)
+    v = np.array([-0.5, 0.5, 1]) / math.sqrt(1.5)
+    assert np.floor(128 + 127 * v).tolist() == [76, 179, 231] != np.rint(128 + 127 * v).tolist()
+    assert cg2[4, 0, 0].tolist() == [76, 179, 231]
+    # and over a whole cube, against the closed form away from integer boundaries
+    exact = 128 + 127 * design_texel_units(16)
+    cg16 = cubemap.normalization_cubemap(16, encoding="cg", backend=backend)
+    clear = np.abs(exact - np.rint(exact)) > 1e-4
+    assert_equal(cg16[clear], np.floor(exact[clear]).astype(np.uint8))
+    assert (np.floor(exact[clear]) != np.rint(exact[clear])).sum() > 1000  # the probe tells them apart
     # the Cg bias: decoded vectors come back short, by about 1/255 on average
     shortfall = 1 - np.linalg.norm(reference.decode_texels(cubemap.normalization_cubemap(32, encoding="cg", backend=backend)), axis=-1)
     assert 0.5 / 255 < shortfall.mean() < 1.5 / 255
 
 
-def test_snorm8_stores_signed_vectors(queue):
-    cube = cubemap.normalization_cubemap(3, encoding="snorm8", queue=queue)
+def test_snorm8_stores_signed_vectors(compute):
+    cube = cubemap.normalization_cubemap(3, encoding="snorm8", **compute)
     assert cube.dtype == np.int8
     assert cube[1, 1, 1].tolist() == [-127, 0, 0]
     assert cube[4, 1, 1].tolist() == [0, 0, 127]
@@ -319,7 +349,7 @@ def test_lookup_reads_four_channel_cubes_and_any_shape(queue, rng, filter, seaml
     assert_close(actual.reshape(-1, 3), expected, atol=1e-6)
 
 
-def test_ties_follow_the_rule_x_then_y_then_z(queue):
+def test_ties_follow_the_rule_x_then_y_then_z(compute):
     ties = np.concatenate([sign_combinations([1, 1, 0]), sign_combinations([0, 1, 1]), sign_combinations([1, 1, 1])])
     face, _, _, _ = reference.select_face(ties)
     x_before_y = np.where(ties[:, 0] > 0, 0, 1)
@@ -329,7 +359,7 @@ def test_ties_follow_the_rule_x_then_y_then_z(queue):
     # nearest lookups on a cube whose faces are told apart by their texels: the kernel picks
     # the same face as the rule (each face is filled with its own index)
     labelled = np.broadcast_to(np.arange(6, dtype=np.float32)[:, None, None, None] / 8, (6, 4, 4, 3)).copy()
-    looked_up = cubemap.cubemap_lookup(labelled, ties, filter="nearest", queue=queue)
+    looked_up = cubemap.cubemap_lookup(labelled, ties, filter="nearest", **compute)
     assert_close((looked_up[:, 0] + 1) / 2 * 8, expected.astype(np.float32), atol=1e-5)
 
 
@@ -480,12 +510,12 @@ def test_seamless_bilinear_is_continuous_across_every_edge_and_corner(backend, r
 
 
 @pytest.fixture(scope="module")
-def small_float_errors(queue):
+def small_float_errors(session_queue):
     """Errors at N = 16 with float storage through the OpenCL path (NumPy cross-checked below)."""
     size = 16
     cube = reference.normalization_cubemap(size, "float")
     return size, {
-        mode: cubemap.cubemap_error(cube, filter=mode[0], seamless=mode[1], samples=100_000, queue=queue)
+        mode: cubemap.cubemap_error(cube, filter=mode[0], seamless=mode[1], samples=100_000, queue=session_queue)
         for mode in LOOKUP_MODES
     }
 
@@ -531,40 +561,63 @@ def test_error_measurement_agrees_between_backends(queue):
     assert a.lattice_points == 6 * 17**2
 
 
-def test_8bit_storage_floor(queue):
+def test_8bit_storage_floor(compute):
     # Per component the rounding error is uniform in +-1/255; the angle sees the two components
     # perpendicular to the vector: RMS sqrt(2) * (2/255)/sqrt(12) rad, max below sqrt(3)/255 rad.
-    cube = cubemap.normalization_cubemap(64, queue=queue)
+    cube = cubemap.normalization_cubemap(64, **compute)
     angles = angle_degrees(reference.decode_texels(cube), reference.texel_directions(64))
     assert np.sqrt(np.mean(angles**2)) == pytest.approx(math.degrees(math.sqrt(2) * (2 / 255) / math.sqrt(12)), rel=0.05)
     bound = math.degrees(math.sqrt(3) / 255)
-    assert 0.8 * bound < cubemap.storage_floor("unorm8", queue=queue) <= bound
+    assert 0.8 * bound < cubemap.storage_floor("unorm8", **compute) <= bound
 
 
 # --- choosing a size -------------------------------------------------------------------------------------
 
 
-def test_choose_finds_the_smallest_size_that_meets_the_target(queue):
-    choice = cubemap.choose_cubemap(2.0, filter="nearest", encodings=["float"], samples=20_000, queue=queue)
+def test_choose_finds_the_smallest_size_that_meets_the_target(compute):
+    choice = cubemap.choose_cubemap(2.0, filter="nearest", encodings=["float"], samples=20_000, **compute)
     assert choice.encoding == "float" and choice.error.max <= 2.0
     assert choice.nbytes == 6 * choice.size**2 * 12
     # nearest: max ~ atan(sqrt(2)/N), so the answer is about 41 (not necessarily exactly: measured)
     assert abs(choice.size - 81.03 / 2.0) <= 2
-    smaller = cubemap.normalization_cubemap(choice.size - 1, encoding="float", queue=queue)
-    assert cubemap.cubemap_error(smaller, filter="nearest", samples=20_000, queue=queue).max > 2.0
+    smaller = cubemap.normalization_cubemap(choice.size - 1, encoding="float", **compute)
+    assert cubemap.cubemap_error(smaller, filter="nearest", samples=20_000, **compute).max > 2.0
 
 
-def test_choose_prefers_fewer_bytes(queue):
-    choice = cubemap.choose_cubemap(1.0, filter="bilinear", seamless=True, samples=20_000, queue=queue)
+def test_choose_prefers_fewer_bytes(compute):
+    choice = cubemap.choose_cubemap(1.0, filter="bilinear", seamless=True, samples=20_000, **compute)
     assert choice.encoding == "unorm8"  # the 8-bit floor (0.39°) leaves room: 3 bytes a texel win
     assert choice.error.max <= 1.0
 
 
-def test_choose_refuses_a_target_below_the_storage_floor(queue):
-    floor = cubemap.storage_floor("unorm8", queue=queue)
+def test_choose_refuses_a_target_below_the_storage_floor(compute):
+    floor = cubemap.storage_floor("unorm8", **compute)
     with pytest.raises(UsageError, match=f"storage floor of unorm8 \\({floor:.3g}°"):
-        cubemap.choose_cubemap(0.2, encodings=["unorm8"], queue=queue)
+        cubemap.choose_cubemap(0.2, encodings=["unorm8"], **compute)
     with pytest.raises(UsageError, match="positive"):
-        cubemap.choose_cubemap(0, queue=queue)
+        cubemap.choose_cubemap(0, **compute)
     with pytest.raises(UsageError, match="no face size up to 64"):
-        cubemap.choose_cubemap(0.5, filter="nearest", encodings=["float"], max_size=64, queue=queue)
+        cubemap.choose_cubemap(0.5, filter="nearest", encodings=["float"], max_size=64, **compute)
+
+
+# --- inputs where a cube map method used to break ----------------------------------------------------
+
+
+@pytest.mark.stability
+@pytest.mark.parametrize("value", [1e38, 3.4e38, -1e38, 2.5, -1.5], ids=["1e38", "3.4e38", "-1e38", "2.5", "-1.5"])
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_lookups_refuse_float_texels_that_are_no_compressed_vectors(backend, value):
+    """A cube of 1e38 texels looked up to inf (2c − 1 and the bilinear sums overflow) or NaN."""
+    cube = np.full((6, 4, 4, 3), value, np.float32)
+    with pytest.raises(InvalidDataError, match="range-compressed vectors lie in"):
+        cubemap.cubemap_lookup(cube, np.float32([[1, 0.2, 0.1]]), backend=backend)
+    with pytest.raises(InvalidDataError, match="range-compressed vectors lie in"):
+        cubemap.cubemap_error(cube, samples=10, lattice=False, backend=backend)
+
+
+@pytest.mark.stability
+@pytest.mark.parametrize("seed", [-1, 1.5, "0", True], ids=["-1", "1.5", "str", "bool"])
+def test_error_measurement_refuses_a_bad_seed(seed):
+    cube = reference.normalization_cubemap(4, "unorm8")
+    with pytest.raises(UsageError, match="seed must be a whole number"):
+        cubemap.cubemap_error(cube, samples=10, seed=seed, backend="numpy")

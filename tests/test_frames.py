@@ -294,13 +294,30 @@ def test_duff_basis_is_orthonormal_and_right_handed_everywhere(rng, dtype):
     assert_close(np.cross(b1, b2), normals, atol=2 * limit, what="b1 × b2 = n")
 
 
-def test_sign_zero_would_break_duff():
-    """Why copysign: with sign(n_z) = 0 at n_z = 0 the basis divides by zero."""
-    n = np.array([[1.0, 0.0, 0.0]])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        a = -1 / (np.sign(n[:, 2]) + n[:, 2])
-    assert not np.isfinite(a).all()
-    assert np.isfinite(orthonormal_basis(n)[0]).all()
+@pytest.mark.stability
+@pytest.mark.parametrize("dtype", DTYPES, ids=["float32", "float64"])
+def test_sign_zero_would_break_duff(backend, dtype):
+    """Why copysign: with sign(n_z) = 0 at n_z = ±0 Duff's basis divides by zero (−1/(s + z)).
+    Every normal on the equator z = ±0 (and z = −1, where s + z cancels for the other sign)
+    must get a finite right-handed orthonormal basis, through the public function and the
+    fixed-up fallback (the kernel's Duff vector on OpenCL)."""
+    angles = np.linspace(0, 2 * np.pi, 13)[:-1]
+    equator = np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)], axis=-1)
+    negative_zero = equator.copy()
+    negative_zero[:, 2] = -0.0
+    normals = np.concatenate([equator, negative_zero, [[0, 0, -1], [0, 0, 1]]]).astype(dtype)
+    b1, b2 = orthonormal_basis(normals)
+    for vectors in (b1, b2):
+        assert np.isfinite(vectors).all()
+        assert_close(np.linalg.norm(vectors, axis=-1), np.ones(len(normals)), atol=1e-6)
+    assert_close(np.sum(b1 * normals, axis=-1), np.zeros(len(normals)), atol=1e-6)
+    assert_close(np.sum(b2 * normals, axis=-1), np.zeros(len(normals)), atol=1e-6)
+    assert_close(np.cross(normals, b1), b2, atol=1e-6)
+    # up = each normal itself: all parallel, so every frame is the Duff fallback
+    for normal, expected in zip(normals, b1):
+        frames = fixed_up_tangents(normal[np.newaxis], up=normal.astype(np.float64), **backend)
+        assert frames.status[0] == FrameStatus.UP_PARALLEL
+        assert_close(frames.tangents[0, :3], expected, atol=1e-6)
 
 
 @pytest.mark.parametrize("method", ["gram-schmidt", "cross"])
@@ -432,3 +449,62 @@ def test_frame_errors_show_a_wrong_handedness_as_180_degrees():
     normals = np.array([[0.0, 0.0, 1.0]])
     errors = frame_errors([[1.0, 0, 0, -1]], [[1.0, 0, 0, 1]], normals)
     assert errors.tangent[0] == 0 and errors.bitangent[0] == 180
+
+
+# --- inputs where a frame method used to break -----------------------------------------------------
+
+
+def _tetrahedron(dtype):
+    positions = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype)
+    indices = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]], np.int32)
+    return positions, indices
+
+
+@pytest.mark.stability
+@pytest.mark.parametrize(
+    "dtype,scale",
+    [(np.float32, 1e20), (np.float32, 3e37), (np.float64, 1e160), (np.float64, 1e300)],
+    ids=["f32-1e20", "f32-3e37", "f64-1e160", "f64-1e300"],
+)
+def test_vertex_normals_of_a_huge_mesh_are_those_of_the_mesh(backend, dtype, scale):
+    """Cross products of edges of 1e20 overflow float32: the normals were NaN, marked valid.
+    Area-weighted normals do not depend on the scale: compare with the unit mesh (closed form:
+    the tetrahedron's vertex normals are sums of its axis-aligned and diagonal faces)."""
+    positions, indices = _tetrahedron(dtype)
+    normals, valid = vertex_normals(positions * dtype(scale), indices, **backend)
+    assert normals.dtype == dtype and valid.all() and np.isfinite(normals).all()
+    diagonal = np.ones(3) / math.sqrt(3)
+    face = {0: -np.eye(3)[2], 1: -np.eye(3)[1], 2: -np.eye(3)[0], 3: diagonal}  # outward unit normals
+    area = {0: 0.5, 1: 0.5, 2: 0.5, 3: math.sqrt(3) / 2}
+    expected = np.zeros((4, 3))
+    for f, triangle in enumerate(indices):
+        expected[triangle] += area[f] * face[f]
+    expected /= np.linalg.norm(expected, axis=1, keepdims=True)
+    assert_angles_below(normals, expected, 1e-4 if dtype == np.float32 else 1e-10)
+
+
+@pytest.mark.stability
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda bad: world_to_tangent(bad, np.float32([[1, 0, 0, 1]]), np.float32([[0, 0, 1]])),
+        lambda bad: world_to_tangent(np.float32([[1, 0, 0]]), np.float32([[bad[0, 0], 0, 0, 1]]), np.float32([[0, 0, 1]])),
+        lambda bad: tangent_to_world(np.float32([[1, 0, 0]]), np.float32([[1, 0, 0, 1]]), bad),
+        lambda bad: tangent_to_world(bad, np.float32([[1, 0, 0, 1]]), np.float32([[0, 0, 1]])),
+        lambda bad: frame_errors(np.float32([[1, 0, 0, 1]]), np.float32([[bad[0, 0], 0, 0, 1]]), np.float32([[0, 0, 1]])),
+        lambda bad: frame_errors(np.float32([[1, 0, 0, 1]]), np.float32([[1, 0, 0, 1]]), bad),
+    ],
+    ids=["w2t-vectors", "w2t-tangents", "t2w-normals", "t2w-vectors", "errors-expected", "errors-normals"],
+)
+@pytest.mark.parametrize("value", [np.nan, np.inf], ids=["nan", "inf"])
+def test_frame_transforms_refuse_non_finite_input(call, value):
+    bad = np.float32([[value, 0, 1]])
+    with pytest.raises(InvalidDataError, match="NaN or infinite"):
+        call(bad)
+
+
+@pytest.mark.stability
+@pytest.mark.parametrize("up", [(0, 1), (0, 1, 0, 0), "up", [[0, 1, 0], [1, 0, 0]]], ids=["2", "4", "str", "2x3"])
+def test_fixed_up_refuses_an_up_that_is_no_3_vector(up):
+    with pytest.raises(UsageError, match="up must be a 3-vector"):
+        fixed_up_tangents(np.float32([[0, 0, 1]]), up=up, backend="numpy")

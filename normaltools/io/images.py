@@ -81,8 +81,8 @@ def read_image(path, *, max_pixels=None) -> np.ndarray:
     Returns
     -------
     pixels : (H, W, C) ndarray
-        In the file's own type when it is uint8, uint16, float16 or float32 (other integer types
-        are read as float32 in [0, 1]); channels last, row 0 is the top row.
+        In the file's own type when it is uint8, uint16, float16, float32 or float64 (other
+        integer types are read as float32 in [0, 1]); channels last, row 0 is the top row.
 
     Raises
     ------
@@ -147,7 +147,7 @@ def _read_pixels(image_input, path, limit, *, explicit):
             f"${MAX_PIXELS_VARIABLE}=N if the memory is there"
         )
     native = str(spec.format)
-    requested = native if native in _OIIO_TYPES.values() else "float"
+    requested = native if native in (*_OIIO_TYPES.values(), "double") else "float"  # float64 stays
     try:
         pixels = image_input.read_image(0, 0, 0, spec.nchannels, requested)
     except MemoryError:
