@@ -159,7 +159,7 @@ def test_operating_system_errors_are_reported_as_file_errors(tmp_path, rng, monk
     target = write_image(tmp_path / "kept.png", _pixels(rng, "uint8", 3))
     before = target.read_bytes()
 
-    def no_space(*args):
+    def no_space(*args, **kwargs):
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(images.os, "replace", no_space)

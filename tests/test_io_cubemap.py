@@ -128,13 +128,13 @@ def test_six_face_images(tmp_path):
 
 def test_six_faces_are_all_or_nothing(tmp_path, monkeypatch):
     calls = []
+    real_write = files.write_image
 
-    def failing_write(path, pixels, **kwargs):
+    def failing_write(path, pixels, **kwargs):  # the fourth face fails, after three were staged
         calls.append(path)
         if len(calls) == 4:
             raise ImageFileError(f"{path}: disk full")
-        with open(path, "wb") as file:
-            file.write(b"partial")
+        return real_write(path, pixels, **kwargs)
 
     monkeypatch.setattr(files, "write_image", failing_write)
     with pytest.raises(ImageFileError, match="disk full"):
@@ -295,7 +295,7 @@ def test_writes_are_atomic(tmp_path, monkeypatch, writer):
     def failing_fsync(descriptor):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(files.os, "fsync", failing_fsync)  # fails after the bytes were written
+    monkeypatch.setattr(os, "fsync", failing_fsync)  # fails after the bytes were written
     with pytest.raises(ImageFileError, match="No space left"):
         writer(target, labelled_cube(4))
     assert target.read_bytes() == b"old"

@@ -23,14 +23,12 @@ ktx     KTX 1.1, numberOfFaces 6, one mip level, uncompressed GL_RGB(A) with the
 The strip and the 3x2 sheet carry OpenImageIO's ``textureformat = "CubeFace Environment"``.
 Note: OpenEXR's writer turns that into its own ``envmap = cube`` attribute, and OpenEXR's
 ImfEnvmap orients faces differently from the GL table; a reader that follows ImfEnvmap sees
-rotated faces. Every write is atomic; the six face images are renamed into place only when all
-six have been written.
+rotated faces. Every write is all or nothing (``normaltools.io.publish``); the six face images
+are one transaction, published only once all six have been written and verified.
 """
 
 from __future__ import annotations
 
-import contextlib
-import os
 import struct
 from pathlib import Path
 
@@ -38,7 +36,8 @@ import numpy as np
 
 from ..errors import ImageFileError, InvalidDataError, UsageError
 from ..cubemap import FACE_NAMES  # face file suffixes, in face order
-from .images import WRITABLE_DTYPES, atomic_output, check_output_path, write_image
+from .images import WRITABLE_DTYPES, check_output_path, write_image
+from .publish import publication
 
 
 #: Layout name -> what it writes.
@@ -183,7 +182,7 @@ def check_cubemap_output(path, *, layout, dtype, size, channels=3, inputs=()) ->
     """
     if layout not in LAYOUTS:
         raise UsageError(f"layout must be one of {', '.join(LAYOUTS)}, not {layout!r}")
-    dtype = np.dtype(dtype)
+    dtype = np.dtype(dtype).newbyteorder("=")  # any byte order: the writers convert
     path = Path(path)
     if layout == "dds":
         if path.suffix.lower() != ".dds":
@@ -237,47 +236,57 @@ def face_paths(path) -> list[Path]:
 # --- writing --------------------------------------------------------------------------------------------
 
 
-def write_cubemap(path, cube, *, layout=None, inputs=()) -> list[Path]:
+def write_cubemap(path, cube, *, layout=None, inputs=(), overwrite=True, transaction=None) -> list[Path]:
     """Write ``cube`` in ``layout`` (default: from ``path``'s extension); returns the paths written.
 
     Parameters
     ----------
     path : str or os.PathLike
     cube : (6, N, N, C) ndarray
-        C is 3 or 4; uint8, int8 (ktx only), uint16, float16 or float32.
+        C is 3 or 4; uint8, int8 (ktx only), uint16, float16 or float32; any byte order.
     layout : str, optional
         One of ``LAYOUTS``.
     inputs : sequence of paths
         Files the output must not overwrite.
+    overwrite : bool
+        Replace existing outputs (default); with False an existing output, even one that
+        appears while the cube is written, is left as it is and nothing is written.
+    transaction : normaltools.io.publish.Transaction, optional
+        Stage the files in this transaction, published when its owner commits it.
     """
-    cube = _check_cube(cube)
+    cube = _native(_check_cube(cube))
     if cube.shape[3] not in (3, 4):
         raise InvalidDataError(f"a cube map has 3 or 4 channels, not {cube.shape[3]}")
     layout = infer_layout(path) if layout is None else layout
     paths = check_cubemap_output(
         path, layout=layout, dtype=cube.dtype, size=cube.shape[1], channels=cube.shape[3], inputs=inputs
     )
+    options = {"inputs": inputs, "overwrite": overwrite, "transaction": transaction}
     if layout == "dds":
-        write_dds_cubemap(paths[0], cube, inputs=inputs)
+        write_dds_cubemap(paths[0], cube, **options)
     elif layout == "ktx":
-        write_ktx_cubemap(paths[0], cube, inputs=inputs)
+        write_ktx_cubemap(paths[0], cube, **options)
     elif layout == "faces":
-        with contextlib.ExitStack() as stack:
-            # Every face goes to its own temporary file; all six are renamed once all are written.
-            temporaries = [stack.enter_context(atomic_output(p, inputs=inputs)) for p in paths]
-            for temporary, face in zip(temporaries, cube):
-                write_image(temporary, face)
+        # One transaction: all six faces are staged and verified before the first is published.
+        with publication(transaction) as joined:
+            for face_path, face in zip(paths, cube):
+                write_image(face_path, face, inputs=inputs, overwrite=overwrite, transaction=joined)
     else:
         arrange = {"strip": cubemap_strip, "3x2": cubemap_sheet, "cross": cubemap_cross}[layout]
         attributes = None if layout == "cross" else _CUBE_ATTRIBUTES
-        write_image(paths[0], arrange(cube), inputs=inputs, attributes=attributes)
+        write_image(paths[0], arrange(cube), attributes=attributes, **options)
     return paths
 
 
-def write_dds_cubemap(path, cube, *, inputs=()) -> Path:
+def _native(cube: np.ndarray) -> np.ndarray:
+    """The cube in native byte order (files are written from native arrays)."""
+    return cube if cube.dtype.isnative else cube.astype(cube.dtype.newbyteorder("="))
+
+
+def write_dds_cubemap(path, cube, *, inputs=(), overwrite=True, transaction=None) -> Path:
     """Write a uint8 cube as a DDS cube map (legacy header, RGBA8, all six faces)."""
     header, faces = _dds_parts(cube)
-    return _write_chunks(path, header, faces, inputs=inputs)
+    return _write_chunks(path, header, faces, inputs=inputs, overwrite=overwrite, transaction=transaction)
 
 
 def _dds_parts(cube):
@@ -314,10 +323,10 @@ def ktx_cubemap_bytes(cube) -> bytes:
     return header + b"".join(faces)
 
 
-def write_ktx_cubemap(path, cube, *, inputs=()) -> Path:
-    """Write a cube as a KTX 1.1 cube map."""
-    header, faces = _ktx_parts(cube)
-    return _write_chunks(path, header, faces, inputs=inputs)
+def write_ktx_cubemap(path, cube, *, inputs=(), overwrite=True, transaction=None) -> Path:
+    """Write a cube as a KTX 1.1 cube map (any byte order in, little endian out)."""
+    header, faces = _ktx_parts(_native(_check_cube(cube)))
+    return _write_chunks(path, header, faces, inputs=inputs, overwrite=overwrite, transaction=transaction)
 
 
 def _ktx_parts(cube):
@@ -352,18 +361,19 @@ def _ktx_parts(cube):
     return header + struct.pack("<I", face_bytes), faces()
 
 
-def _write_chunks(path, header: bytes, chunks, *, inputs=()) -> Path:
-    path = Path(path)
-    try:
-        with atomic_output(path, inputs=inputs) as temporary:
-            with open(temporary, "wb") as file:
-                file.write(header)
-                for chunk in chunks:
-                    file.write(chunk)
-                file.flush()
-                os.fsync(file.fileno())
-    except OSError as error:
-        raise ImageFileError(f"{path}: writing failed ({error.strerror or error})") from error
+def _write_chunks(path, header: bytes, chunks, *, inputs=(), overwrite=True, transaction=None) -> Path:
+    """Stream ``header`` and ``chunks`` into a staged file, published all or nothing."""
+    path = check_output_path(path, inputs=inputs)
+    with publication(transaction) as joined:
+        staged = joined.stage(path, overwrite=overwrite)
+        try:
+            staged.write(header)
+            for chunk in chunks:
+                staged.write(chunk)
+        except ImageFileError:
+            raise
+        except OSError as error:
+            raise ImageFileError(f"{path}: writing failed ({error.strerror or error})") from error
     return path
 
 

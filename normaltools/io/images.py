@@ -5,21 +5,22 @@ written with OpenImageIO's ``Raw`` colour space so that no ``sRGB``/``gAMA`` chu
 or engine to convert them. Alpha is data too: it is read and written unassociated, so colour
 channels are never multiplied or divided by it. Arrays are ``(H, W, C)``, channels last, row 0 = the top of the file.
 
-Every write is atomic: the pixels go to a temporary file in the target folder, which is renamed
-over the target only once it is complete, so a failure never leaves a partial file; an output that
-is one of the inputs is refused before anything is computed.
+Every write is all or nothing (``normaltools.io.publish``): the pixels go to a temporary file in
+the target folder, which is verified (write results, size, the header and last scanline read back)
+and only then published, so a failure never leaves a partial file or replaces a good one; an
+output that is one of the inputs is refused before anything is computed.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import ImageFileError, InvalidDataError, NormaltoolsError, UsageError
+from ..errors import ImageFileError, InvalidDataError, UsageError
+from .publish import publication, quiet_stderr
 
 #: What each extension can store, by NumPy dtype (first = the natural choice).
 WRITABLE_DTYPES = {
@@ -47,10 +48,6 @@ READABLE_EXTENSIONS = (
 DEFAULT_ATTRIBUTES = {".png": {"png:compressionLevel": 4, "png:filter": 128}}
 
 _OIIO_TYPES = {"uint8": "uint8", "uint16": "uint16", "float16": "half", "float32": "float"}
-
-_umask = os.umask(0)
-os.umask(_umask)
-
 
 def _oiio():
     import OpenImageIO
@@ -146,73 +143,157 @@ def check_output_path(path, *, inputs=(), dtype=None) -> Path:
 
 
 @contextlib.contextmanager
-def atomic_output(path, *, inputs=()):
-    """Yield a temporary path next to ``path``; on success it is renamed over ``path``.
+def atomic_output(path, *, inputs=(), overwrite=True):
+    """Yield a temporary path for ``path``; once the block ends it is published (see
+    ``normaltools.io.publish``), and on any exception nothing is.
 
-    On any exception the temporary file is removed and ``path`` is left as it was; operating
-    system errors (no space, no permission) become ``ImageFileError``. Writers of formats other
-    than images (cube map containers, meshes) use this too.
+    For writers that open a file by name; the package's own writers stage through
+    ``publication`` directly so that their bytes are counted and verified. Operating system
+    errors (no space, no permission) become ``ImageFileError``.
     """
     path = check_output_path(path, inputs=inputs)
-    try:
-        descriptor, temporary = tempfile.mkstemp(
-            dir=path.parent, prefix=f".{path.name}.", suffix=f".tmp{path.suffix}"
-        )
-        os.close(descriptor)
-    except OSError as error:  # read-only folder, no space, /proc ...: the user's to fix
-        raise ImageFileError(f"{path}: cannot write ({error.strerror or error})") from error
-    try:
-        yield Path(temporary)
-        os.chmod(temporary, 0o666 & ~_umask)
-        os.replace(temporary, path)
-    except BaseException as error:
-        with contextlib.suppress(OSError):
-            os.unlink(temporary)
-        if isinstance(error, OSError) and not isinstance(error, NormaltoolsError):
-            raise ImageFileError(f"{path}: cannot write ({error.strerror or error})") from error
-        raise
+    with publication() as transaction:
+        staged = transaction.stage(path, overwrite=overwrite)
+        staged.written_by_name(None)
+        yield Path(staged.path)
 
 
-def write_image(path, pixels, *, inputs=(), attributes=None) -> Path:
-    """Write ``pixels`` atomically in the format named by ``path``'s extension.
+def write_image(path, pixels, *, inputs=(), attributes=None, overwrite=True, transaction=None) -> Path:
+    """Write ``pixels`` in the format named by ``path``'s extension, all or nothing.
+
+    The image is staged in ``path``'s folder, checked (write results, size on disk, and the
+    header and last scanline read back, since OpenImageIO's PNG writer does not report a full
+    disk) and only then published (``normaltools.io.publish``). JPEG is encoded in memory by
+    OpenCV, whose errors come back as values (libjpeg's default handler would end the process).
 
     Parameters
     ----------
     path : str or os.PathLike
         The target; its extension chooses the format (see ``WRITABLE_DTYPES``).
     pixels : (H, W) or (H, W, C) ndarray
-        uint8, uint16, float16 or float32, stored as they are (no colour conversion).
+        uint8, uint16, float16 or float32, stored as they are (no colour conversion); any byte
+        order.
     inputs : sequence of paths
         Files the output must not overwrite.
     attributes : dict, optional
         Extra metadata and writer settings, e.g. ``{"compression": "zip"}`` or
-        ``{"png:compressionLevel": 9}``; they override ``DEFAULT_ATTRIBUTES``.
+        ``{"png:compressionLevel": 9}``; they override ``DEFAULT_ATTRIBUTES``. JPEG takes only
+        ``CompressionQuality`` (default 98).
+    overwrite : bool
+        Replace an existing ``path`` (default); with False a file of that name, even one that
+        appears while the image is written, is left as it is and ``OutputExistsError`` raised.
+    transaction : normaltools.io.publish.Transaction, optional
+        Stage the image in this transaction, published when its owner commits it.
     """
-    oiio = _oiio()
     pixels = np.asarray(pixels)
     if pixels.ndim == 2:
         pixels = pixels[:, :, np.newaxis]
     if pixels.ndim != 3 or 0 in pixels.shape:
         raise InvalidDataError(f"{path}: nothing to write (array shape {pixels.shape})")
+    if not pixels.dtype.isnative:  # OpenImageIO and OpenCV take native byte order only
+        pixels = pixels.astype(pixels.dtype.newbyteorder("="))
     path = check_output_path(path, inputs=inputs, dtype=pixels.dtype)
+    with publication(transaction) as joined:
+        staged = joined.stage(path, overwrite=overwrite)
+        try:
+            stage_image(staged, pixels, attributes=attributes)
+        except ImageFileError:
+            raise
+        except OSError as error:
+            raise ImageFileError(f"{path}: writing failed ({error.strerror or error})") from error
+    return path
+
+
+def stage_image(staged, pixels, *, attributes=None) -> None:
+    """Write ``pixels`` (H, W, C, native order) into a staged file, in the format of its target.
+
+    Errors name ``staged.target``, the user's file, never the temporary.
+    """
+    path = staged.target
+    extension = path.suffix.lower()
+    if extension in (".jpg", ".jpeg"):
+        staged.write(_jpeg_bytes(path, pixels, attributes or {}))
+        return
+    oiio = _oiio()
     height, width, channels = pixels.shape
     spec = oiio.ImageSpec(width, height, channels, _OIIO_TYPES[pixels.dtype.name])
     spec.attribute("oiio:ColorSpace", "Raw")
     spec.attribute("oiio:UnassociatedAlpha", 1)  # alpha is stored as given, colour untouched
-    settings = {**DEFAULT_ATTRIBUTES.get(path.suffix.lower(), {}), **(attributes or {})}
+    settings = {**DEFAULT_ATTRIBUTES.get(extension, {}), **(attributes or {})}
     for key, value in settings.items():
         spec.attribute(key, value)
-    with atomic_output(path, inputs=inputs) as temporary:
-        image_output = oiio.ImageOutput.create(str(path))
-        if image_output is None:
-            raise ImageFileError(f"{path}: no writer for this format ({_one_line(oiio.geterror())})")
-        ok = image_output.open(str(temporary), spec)
-        ok = ok and image_output.write_image(np.ascontiguousarray(pixels))
-        error = image_output.geterror()
-        ok = image_output.close() and ok
-        if not ok:
-            raise ImageFileError(f"{path}: writing failed ({_one_line(error or oiio.geterror())})")
-    return path
+    image_output = oiio.ImageOutput.create(str(path))
+    if image_output is None:
+        raise ImageFileError(f"{path}: no writer for this format ({_one_line(oiio.geterror())})")
+    ok = image_output.open(staged.path, spec)
+    ok = ok and image_output.write_image(np.ascontiguousarray(pixels))
+    # OpenImageIO reports some write errors (a full disk) here while returning True. After
+    # close() its TIFF writer reports a spurious Exif error on good files, so only a failed
+    # close() counts there; the read-back catches what close() does not report.
+    error = image_output.geterror()
+    if not image_output.close():
+        ok = False
+        error = error or image_output.geterror()
+    error = error or (oiio.geterror() if not ok else "")
+    if not ok or error:
+        raise ImageFileError(f"{path}: writing failed ({_one_line(error) or 'the writer gave no reason'})")
+    lossless = extension not in (".hdr",) and "compression" not in {k.lower() for k in settings}
+    staged.written_by_name(lambda s: _read_back(s, pixels, compare=lossless))
+
+
+#: JPEG quality when the caller names none (OpenImageIO's own default).
+JPEG_QUALITY = 98
+
+
+def _jpeg_bytes(path, pixels, attributes) -> bytes:
+    import cv2
+
+    unknown = set(attributes) - {"CompressionQuality"}
+    if unknown:
+        raise UsageError(f"{path}: JPEG takes only the CompressionQuality attribute, not {', '.join(sorted(unknown))}")
+    channels = pixels.shape[2]
+    if channels == 3 or channels == 4:  # JPEG has no alpha: it is dropped, as OpenImageIO did
+        pixels = np.ascontiguousarray(pixels[:, :, 2::-1])  # OpenCV encodes BGR
+    elif channels != 1:
+        raise UsageError(f"{path}: JPEG stores 1 or 3 channels, not {channels}")
+    quality = int(attributes.get("CompressionQuality", JPEG_QUALITY))
+    try:
+        ok, encoded = cv2.imencode(".jpg", pixels, [cv2.IMWRITE_JPEG_QUALITY, quality])
+    except cv2.error as error:
+        raise ImageFileError(f"{path}: JPEG encoding failed ({_one_line(str(error))})") from None
+    if not ok:
+        raise ImageFileError(f"{path}: JPEG encoding failed")
+    return encoded
+
+
+def _read_back(staged, pixels, *, compare: bool) -> None:
+    """Reopen a staged image: the header must match and the last scanline decode (and, for
+    lossless formats, equal the last row given)."""
+    oiio = _oiio()
+    path = staged.target
+    height, width, channels = pixels.shape
+    with quiet_stderr():
+        config = oiio.ImageSpec()
+        config.attribute("oiio:UnassociatedAlpha", 1)  # as read_image reads it
+        image_input = oiio.ImageInput.open(staged.path, config)
+        if image_input is None:
+            oiio.geterror()
+            raise ImageFileError(f"{path}: writing failed (the file written cannot be read back)")
+        try:
+            spec = image_input.spec()
+            if (spec.width, spec.height, spec.nchannels) != (width, height, channels):
+                raise ImageFileError(
+                    f"{path}: writing failed (read back as {spec.width}x{spec.height}x{spec.nchannels})"
+                )
+            last = image_input.read_scanline(height - 1, 0, _OIIO_TYPES[pixels.dtype.name])
+            failed = last is None or bool(image_input.geterror())
+        finally:
+            image_input.close()
+            oiio.geterror()
+    if failed:
+        raise ImageFileError(f"{path}: writing failed (the file written is incomplete)")
+    if compare and not np.array_equal(np.asarray(last).reshape(width, channels), pixels[-1], equal_nan=True):
+        raise ImageFileError(f"{path}: writing failed (the last row read back differs)")
 
 
 def same_file(a, b) -> bool:
