@@ -141,12 +141,12 @@ def test_a_failing_write_keeps_the_old_file(tmp_path, torus, monkeypatch):
     path = mesh_io.write_mesh(tmp_path / "t.obj", torus)
     before = path.read_bytes()
 
-    def fail(target, arrays):
-        target.write_text("partial")
-        raise OSError("disk full")
+    def fail(staged, arrays):
+        staged.write(b"partial")
+        raise OSError(28, "disk full")
 
     monkeypatch.setattr(mesh_io, "_write_obj", fail)
-    with pytest.raises(ImageFileError, match=r"t\.obj: cannot write \(.*disk full.*\)"):
+    with pytest.raises(ImageFileError, match=r"t\.obj: writing failed \(.*disk full.*\)"):
         mesh_io.write_mesh(path, torus)
     assert path.read_bytes() == before
     assert [p.name for p in tmp_path.iterdir()] == ["t.obj"]

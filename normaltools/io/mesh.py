@@ -16,12 +16,15 @@ What each format keeps:
   as ``u v`` (v up), faces as ``vertex_indices`` lists.
 
 Floats are written as float32 (the formats' usual type) and indices as 32-bit unsigned (glTF) or
-signed (PLY) integers.
+signed (PLY) integers. Every writer streams from the arrays in blocks of ``CHUNK_ROWS`` rows into a
+staged file (``normaltools.io.publish``), so that memory beyond the mesh itself stays bounded (a
+few MB) whatever its size, and the file is published only once complete and verified.
 """
 
 from __future__ import annotations
 
 import base64
+import io
 import json
 import re
 import struct
@@ -33,7 +36,8 @@ import numpy as np
 
 from ..errors import ImageFileError, InvalidDataError, UsageError
 from ..frames import Mesh
-from .images import atomic_output, check_output_path, write_image
+from .images import check_output_path, write_image
+from .publish import publication
 
 #: Extension → format name.
 MESH_FORMATS = {".glb": "glTF binary", ".gltf": "glTF JSON", ".obj": "Wavefront OBJ", ".ply": "PLY"}
@@ -43,6 +47,8 @@ TEXTURE_MIME_TYPES = {".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image
 _FLOAT, _UNSIGNED_INT = 5126, 5125
 _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
 _REPEAT, _LINEAR, _LINEAR_MIPMAP_LINEAR = 10497, 9729, 9987
+#: Rows of an attribute or index array formatted or copied at a time by the writers.
+CHUNK_ROWS = 1 << 16
 _COMPONENT_DTYPES = {5126: np.float32, 5125: np.uint32, 5123: np.uint16, 5121: np.uint8}
 _TYPE_WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}
 
@@ -104,8 +110,8 @@ def _texture_bytes(normal_texture) -> tuple[bytes, str, tuple]:
         return path.read_bytes(), "image/png", ()
 
 
-def write_mesh(path, mesh, *, normal_texture=None, inputs=()) -> Path:
-    """Write a mesh in the format named by ``path``'s extension (``MESH_FORMATS``), atomically.
+def write_mesh(path, mesh, *, normal_texture=None, inputs=(), overwrite=True, transaction=None) -> Path:
+    """Write a mesh in the format named by ``path``'s extension (``MESH_FORMATS``), all or nothing.
 
     Parameters
     ----------
@@ -117,6 +123,11 @@ def write_mesh(path, mesh, *, normal_texture=None, inputs=()) -> Path:
         glTF only: a PNG/JPEG file or an encoded uint8/uint16 image, embedded as ``normalTexture``.
     inputs : sequence of paths
         Files the output must not overwrite.
+    overwrite : bool
+        Replace an existing ``path`` (default); with False a file of that name, even one that
+        appears while the mesh is written, is left as it is and ``OutputExistsError`` raised.
+    transaction : normaltools.io.publish.Transaction, optional
+        Stage the file in this transaction, published when its owner commits it.
 
     Returns
     -------
@@ -133,14 +144,25 @@ def write_mesh(path, mesh, *, normal_texture=None, inputs=()) -> Path:
     texture = _texture_bytes(normal_texture) if normal_texture is not None else None
     inputs = tuple(inputs) + (texture[2] if texture else ())
     check_output_path(path, inputs=inputs)
-    with atomic_output(path, inputs=inputs) as temporary:
-        if extension in (".glb", ".gltf"):
-            _write_gltf(temporary, arrays, texture, binary=extension == ".glb")
-        elif extension == ".obj":
-            _write_obj(temporary, arrays)
-        else:
-            _write_ply(temporary, arrays)
+    with publication(transaction) as joined:
+        staged = joined.stage(path, overwrite=overwrite)
+        try:
+            if extension in (".glb", ".gltf"):
+                _write_gltf(staged, arrays, texture, binary=extension == ".glb")
+            elif extension == ".obj":
+                _write_obj(staged, arrays)
+            else:
+                _write_ply(staged, arrays)
+        except ImageFileError:
+            raise
+        except OSError as error:
+            raise ImageFileError(f"{path}: writing failed ({error.strerror or error})") from error
     return path
+
+
+def _chunks(values: np.ndarray, rows: int = CHUNK_ROWS):
+    for start in range(0, len(values), rows):
+        yield values[start:start + rows]
 
 
 def read_mesh(path) -> MeshFile:
@@ -171,29 +193,46 @@ def read_mesh(path) -> MeshFile:
 # --- glTF -----------------------------------------------------------------------------------------
 
 
-def _write_gltf(target: Path, arrays, texture, *, binary: bool) -> None:
+def _write_gltf(staged, arrays, texture, *, binary: bool) -> None:
+    """The glTF document from pygltflib, the buffer streamed view by view (GLB: as its BIN
+    chunk; .gltf: base64-encoded into the data URI of the JSON text)."""
     import pygltflib as gltf
 
-    blob = bytearray()
     document = gltf.GLTF2(asset=gltf.Asset(generator="normaltools", version="2.0"))
+    views = []  # (byteOffset, byteLength, function yielding the view's bytes in blocks)
+    blob_length = 0
 
-    def add_view(data: bytes, target_kind=None) -> int:
-        while len(blob) % 4:
-            blob.append(0)
+    def add_view(length: int, blocks, target_kind=None) -> int:
+        nonlocal blob_length
+        offset = -(-blob_length // 4) * 4
         document.bufferViews.append(
-            gltf.BufferView(buffer=0, byteOffset=len(blob), byteLength=len(data), target=target_kind)
+            gltf.BufferView(buffer=0, byteOffset=offset, byteLength=length, target=target_kind)
         )
-        blob.extend(data)
+        views.append((offset, length, blocks))
+        blob_length = offset + length
         return len(document.bufferViews) - 1
 
-    def add_accessor(values: np.ndarray, kind: str, component: int, target_kind, bounds=False) -> int:
-        view = add_view(np.ascontiguousarray(values).tobytes(), target_kind)
-        accessor = gltf.Accessor(bufferView=view, componentType=component, count=len(values), type=kind)
+    def add_accessor(values, kind, component, target_kind, *, convert=None, bounds=False) -> int:
+        dtype = np.dtype("<u4" if component == _UNSIGNED_INT else "<f4")
+        count = values.size // _TYPE_WIDTHS[kind]
+
+        def blocks():
+            for block in _chunks(values):
+                block = block if convert is None else convert(block)
+                yield np.ascontiguousarray(block, dtype=dtype)
+
+        view = add_view(values.size * dtype.itemsize, blocks, target_kind)
+        accessor = gltf.Accessor(bufferView=view, componentType=component, count=count, type=kind)
         if bounds:
             accessor.min = values.min(axis=0).tolist()
             accessor.max = values.max(axis=0).tolist()
         document.accessors.append(accessor)
         return len(document.accessors) - 1
+
+    def flip_v(block):  # glTF: origin at the image's top-left
+        block = block.copy()
+        block[:, 1] = 1 - block[:, 1]
+        return block
 
     attributes = gltf.Attributes(
         POSITION=add_accessor(arrays["positions"], "VEC3", _FLOAT, _ARRAY_BUFFER, bounds=True)
@@ -203,11 +242,8 @@ def _write_gltf(target: Path, arrays, texture, *, binary: bool) -> None:
     if arrays["tangents"] is not None:
         attributes.TANGENT = add_accessor(arrays["tangents"], "VEC4", _FLOAT, _ARRAY_BUFFER)
     if arrays["uv"] is not None:
-        flipped = arrays["uv"].copy()
-        flipped[:, 1] = 1 - flipped[:, 1]  # glTF: origin at the image's top-left
-        attributes.TEXCOORD_0 = add_accessor(flipped, "VEC2", _FLOAT, _ARRAY_BUFFER)
-    indices = add_accessor(arrays["indices"].astype(np.uint32).ravel(), "SCALAR", _UNSIGNED_INT,
-                           _ELEMENT_ARRAY_BUFFER)
+        attributes.TEXCOORD_0 = add_accessor(arrays["uv"], "VEC2", _FLOAT, _ARRAY_BUFFER, convert=flip_v)
+    indices = add_accessor(arrays["indices"], "SCALAR", _UNSIGNED_INT, _ELEMENT_ARRAY_BUFFER)
 
     material = gltf.Material(
         name="normaltools",
@@ -215,7 +251,7 @@ def _write_gltf(target: Path, arrays, texture, *, binary: bool) -> None:
     )
     if texture is not None:
         data, mime, _ = texture
-        document.images.append(gltf.Image(bufferView=add_view(data), mimeType=mime))
+        document.images.append(gltf.Image(bufferView=add_view(len(data), lambda: iter((data,))), mimeType=mime))
         document.samplers.append(gltf.Sampler(magFilter=_LINEAR, minFilter=_LINEAR_MIPMAP_LINEAR,
                                               wrapS=_REPEAT, wrapT=_REPEAT))
         document.textures.append(gltf.Texture(sampler=0, source=0))
@@ -227,16 +263,41 @@ def _write_gltf(target: Path, arrays, texture, *, binary: bool) -> None:
     document.nodes.append(gltf.Node(mesh=0, name="torus"))
     document.scenes.append(gltf.Scene(nodes=[0]))
     document.scene = 0
-    while len(blob) % 4:
-        blob.append(0)
+    blob_length = -(-blob_length // 4) * 4
+
+    def blob():
+        position = 0
+        for offset, length, blocks in views:
+            if offset > position:
+                yield bytes(offset - position)
+            for block in blocks():
+                yield block
+            position = offset + length
+        if blob_length > position:
+            yield bytes(blob_length - position)
+
     if binary:
-        document.buffers.append(gltf.Buffer(byteLength=len(blob)))
-        document.set_binary_blob(bytes(blob))
-        document.save_binary(str(target))
+        document.buffers.append(gltf.Buffer(byteLength=blob_length))
+        text = document.gltf_to_json(separators=(",", ":"), indent=None).encode("utf-8")
+        text += b" " * (-len(text) % 4)
+        staged.write(struct.pack("<4sII", b"glTF", 2, 12 + 8 + len(text) + 8 + blob_length))
+        staged.write(struct.pack("<I4s", len(text), b"JSON") + text)
+        staged.write(struct.pack("<I4s", blob_length, b"BIN\x00"))
+        for block in blob():
+            staged.write(block)
     else:
-        uri = "data:application/octet-stream;base64," + base64.b64encode(bytes(blob)).decode("ascii")
-        document.buffers.append(gltf.Buffer(byteLength=len(blob), uri=uri))
-        document.save_json(str(target))
+        marker = "normaltools-buffer-data"
+        document.buffers.append(gltf.Buffer(byteLength=blob_length,
+                                            uri="data:application/octet-stream;base64," + marker))
+        before, after = document.gltf_to_json().split(marker)
+        staged.write(before.encode("utf-8"))
+        pending = b""
+        for block in blob():
+            pending += memoryview(block).cast("B").tobytes()
+            whole = len(pending) - len(pending) % 3
+            staged.write(base64.b64encode(pending[:whole]))
+            pending = pending[whole:]
+        staged.write(base64.b64encode(pending) + after.encode("utf-8"))
 
 
 def _read_gltf(path: Path) -> MeshFile:
@@ -287,19 +348,27 @@ def _read_gltf(path: Path) -> MeshFile:
 # --- OBJ ------------------------------------------------------------------------------------------
 
 
-def _write_obj(target: Path, arrays) -> None:
-    with open(target, "w", encoding="ascii", newline="\n") as stream:
-        stream.write("# written by normaltools; OBJ stores no tangents (use glTF for them)\n")
-        np.savetxt(stream, arrays["positions"], fmt="v %.9g %.9g %.9g")
-        if arrays["uv"] is not None:
-            np.savetxt(stream, arrays["uv"], fmt="vt %.9g %.9g")
-        if arrays["normals"] is not None:
-            np.savetxt(stream, arrays["normals"], fmt="vn %.9g %.9g %.9g")
-        corner = {(True, True): "{0}/{0}/{0}", (True, False): "{0}/{0}", (False, True): "{0}//{0}",
-                  (False, False): "{0}"}[arrays["uv"] is not None, arrays["normals"] is not None]
-        one_based = arrays["indices"].astype(np.int64) + 1
-        pattern = "f " + " ".join(corner.replace("0", str(k)) for k in range(3))
-        stream.writelines(pattern.format(*row) + "\n" for row in one_based.tolist())
+def _write_obj(staged, arrays) -> None:
+    def write_rows(values, fmt):
+        for block in _chunks(values):
+            text = io.StringIO()
+            np.savetxt(text, block, fmt=fmt)
+            staged.write(text.getvalue().encode("ascii"))
+
+    staged.write(b"# written by normaltools; OBJ stores no tangents (use glTF for them)\n")
+    write_rows(arrays["positions"], "v %.9g %.9g %.9g")
+    if arrays["uv"] is not None:
+        write_rows(arrays["uv"], "vt %.9g %.9g")
+    if arrays["normals"] is not None:
+        write_rows(arrays["normals"], "vn %.9g %.9g %.9g")
+    repeats = 1 + (arrays["uv"] is not None) + (arrays["normals"] is not None)
+    corner = {1: "%d", 2: "%d/%d" if arrays["uv"] is not None else "%d//%d", 3: "%d/%d/%d"}[repeats]
+    fmt = "f " + " ".join([corner] * 3)
+    for block in _chunks(arrays["indices"]):
+        one_based = np.repeat(block.astype(np.int64) + 1, repeats, axis=1)  # v[/vt][/vn] the same
+        text = io.StringIO()
+        np.savetxt(text, one_based, fmt=fmt)
+        staged.write(text.getvalue().encode("ascii"))
 
 
 def _read_obj(path: Path) -> Mesh:
@@ -335,24 +404,27 @@ _PLY_TYPES = {"char": "i1", "uchar": "u1", "short": "<i2", "ushort": "<u2", "int
               "uint32": "<u4", "float32": "<f4", "float64": "<f8"}
 
 
-def _write_ply(target: Path, arrays) -> None:
+def _write_ply(staged, arrays) -> None:
     names = ["x", "y", "z"]
     columns = [arrays["positions"]]
     for key, properties in _PLY_PROPERTIES.items():
         if arrays[key] is not None:
             names += properties
             columns.append(arrays[key])
-    vertices = np.ascontiguousarray(np.concatenate(columns, axis=1), dtype="<f4")
-    faces = np.zeros(len(arrays["indices"]), dtype=[("count", "u1"), ("indices", "<i4", (3,))])
-    faces["count"] = 3
-    faces["indices"] = arrays["indices"]
+    count = len(arrays["positions"])
     header = ["ply", "format binary_little_endian 1.0", "comment written by normaltools",
-              f"element vertex {len(vertices)}", *(f"property float {name}" for name in names),
-              f"element face {len(faces)}", "property list uchar int vertex_indices", "end_header"]
-    with open(target, "wb") as stream:
-        stream.write(("\n".join(header) + "\n").encode("ascii"))
-        stream.write(vertices.tobytes())
-        stream.write(faces.tobytes())
+              f"element vertex {count}", *(f"property float {name}" for name in names),
+              f"element face {len(arrays['indices'])}", "property list uchar int vertex_indices", "end_header"]
+    staged.write(("\n".join(header) + "\n").encode("ascii"))
+    for start in range(0, count, CHUNK_ROWS):
+        block = np.concatenate([c[start:start + CHUNK_ROWS] for c in columns], axis=1)
+        staged.write(np.ascontiguousarray(block, dtype="<f4"))
+    face_type = np.dtype([("count", "u1"), ("indices", "<i4", (3,))])
+    for block in _chunks(arrays["indices"]):
+        faces = np.empty(len(block), dtype=face_type)
+        faces["count"] = 3
+        faces["indices"] = block
+        staged.write(faces.view(np.uint8))
 
 
 def _read_ply(path: Path) -> Mesh:
