@@ -48,6 +48,10 @@ def add_parser(subparsers):
     )
     parser.add_argument("--layout", choices=LAYOUT_NAMES, help="default: from OUT's extension")
     parser.add_argument(
+        "--overwrite", action="store_true",
+        help="replace existing output files (without it an existing OUT, or face file, is an error)",
+    )
+    parser.add_argument(
         "--backend", choices=("auto", "opencl", "numpy"), default=None,
         help="compute backend (default: $NORMALTOOLS_BACKEND or auto)",
     )
@@ -64,6 +68,11 @@ def run(args) -> int:
     if args.max_size is not None and args.max_error is None:
         raise_usage("--max-size applies only with --max-error (it bounds the size search)")
     layout = args.layout or cubemap_files.infer_layout(args.output)
+    # An existing output is refused before any work (and again, atomically, when publishing).
+    from normaltools.io import check_output_path
+
+    for path in cubemap_files.face_paths(args.output) if layout == "faces" else [args.output]:
+        check_output_path(path, overwrite=args.overwrite)
     storable = [
         name for name in cubemap.ENCODINGS
         if _storable(cubemap_files, args.output, layout, cubemap.storage_dtype(name))
@@ -89,7 +98,8 @@ def run(args) -> int:
         )
         size, encoding, error = choice.size, choice.encoding, choice.error
         cubemap_files.check_cubemap_output(
-            args.output, layout=layout, dtype=cubemap.storage_dtype(encoding), size=size
+            args.output, layout=layout, dtype=cubemap.storage_dtype(encoding), size=size,
+            overwrite=args.overwrite,
         )
         cube = cubemap.normalization_cubemap(size, encoding=encoding, backend=args.backend)
         verdict = f"the smallest that meets {args.max_error:g}°"
@@ -98,7 +108,8 @@ def run(args) -> int:
         encoding = args.encoding or "unorm8"
         cubemap.check_face_size(size)
         cubemap_files.check_cubemap_output(
-            args.output, layout=layout, dtype=cubemap.storage_dtype(encoding), size=size
+            args.output, layout=layout, dtype=cubemap.storage_dtype(encoding), size=size,
+            overwrite=args.overwrite,
         )
         cube = cubemap.normalization_cubemap(size, encoding=encoding, backend=args.backend)
         # The lattice makes the maximum exact; above 1024 it would cost more than the build.
@@ -108,7 +119,7 @@ def run(args) -> int:
         )
         verdict = "as asked"
 
-    paths = cubemap_files.write_cubemap(args.output, cube, layout=layout)
+    paths = cubemap_files.write_cubemap(args.output, cube, layout=layout, overwrite=args.overwrite)
     filtering = args.filter if args.filter == "nearest" else (
         "seamless bilinear" if args.seamless else "clamped bilinear"
     )

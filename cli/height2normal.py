@@ -73,7 +73,8 @@ def run(args) -> int:
         return _run_batch(args, jobs, bits)
     source, target = jobs[0]
     started = time.perf_counter()
-    shape = _convert(source, target, args, bits)
+    explicit = len(args.paths) == 2  # OUT named on the command line, not NAME_normal.*
+    shape = _convert(source, target, args, bits, explicit=explicit)
     if not args.quiet:
         print(f"{source} → {target} ({shape[1]}×{shape[0]}, {_describe(args, bits)}, "
               f"{time.perf_counter() - started:.2f} s)")
@@ -115,7 +116,7 @@ def _run_batch(args, jobs, bits) -> int:
 def _plan(args, bits):
     """(input, output) pairs, checked for usage errors before anything is read or written."""
     from normaltools.errors import UsageError
-    from normaltools.io import READABLE_EXTENSIONS, same_file
+    from normaltools.io import READABLE_EXTENSIONS, is_temporary_name, same_file
 
     paths = [Path(p) for p in args.paths]
     explicit_output = None
@@ -135,7 +136,9 @@ def _plan(args, bits):
     inputs = []
     for path in paths:
         if path.is_dir():
-            found = sorted(p for p in path.iterdir() if p.is_file()
+            # Hidden files (and the temporaries of an interrupted write, hidden too) are not inputs.
+            found = sorted(p for p in path.iterdir() if p.is_file() and not p.name.startswith(".")
+                           and not is_temporary_name(p.name)
                            and p.suffix.lower() in READABLE_EXTENSIONS and not p.stem.endswith(SUFFIX))
             if not found:
                 raise UsageError(f"{path}: no height maps in this folder ({', '.join(READABLE_EXTENSIONS)})")
@@ -164,7 +167,7 @@ def _plan(args, bits):
 
 
 
-def _convert(source, target, args, bits):
+def _convert(source, target, args, bits, *, explicit=False):
     import numpy as np
 
     from normaltools import height_to_normal_map, read_image, write_image
@@ -184,7 +187,9 @@ def _convert(source, target, args, bits):
         raise type(error)(f"{source}: {error}") from None
     if encoded.shape[2] == 2:  # two-channel encodings go in R and G, B = 0
         encoded = np.concatenate([encoded, np.zeros_like(encoded[:, :, :1])], axis=2)
-    write_image(target, encoded, inputs=[source])
+    # A named OUT is replaced only with --overwrite, checked again when publishing (a file that
+    # appeared meanwhile is kept); default names (NAME_normal.*) are replaced, as documented.
+    write_image(target, encoded, inputs=[source], overwrite=args.overwrite or not explicit)
     return encoded.shape
 
 

@@ -7,8 +7,11 @@ modules import their heavy dependencies inside ``run`` so that ``--help`` answer
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import signal
 import sys
+import threading
 
 #: Command name → module in this package, in the order ``--help`` lists them.
 COMMANDS = ("height2normal", "cubemap", "torus", "info")
@@ -52,7 +55,11 @@ def main(argv=None) -> int:
     from normaltools.errors import NormaltoolsError, UsageError
 
     try:
-        return args.run(args)
+        with _terminate_as_exception():
+            return args.run(args)
+    except _Terminated:
+        print(f"normaltools {args.command}: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except NormaltoolsError as error:
         if args.debug:
             raise
@@ -71,6 +78,30 @@ def main(argv=None) -> int:
             file=sys.stderr,
         )
         return EXIT_FAILURE
+
+
+class _Terminated(BaseException):
+    """SIGTERM, raised where Python runs next so that cleanups (a staged output's temporary
+    file) run as they do for Ctrl-C."""
+
+
+def _raise_terminated(signum, frame):
+    raise _Terminated()
+
+
+@contextlib.contextmanager
+def _terminate_as_exception():
+    """Turn SIGTERM into ``_Terminated`` for the block, where this process still has the default
+    handler (an embedding program's own handler is left alone)."""
+    if threading.current_thread() is not threading.main_thread() or \
+            signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+        yield
+        return
+    signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 if __name__ == "__main__":

@@ -55,6 +55,8 @@ def add_parser(subparsers):
                         "on the mesh, welded across the seams")
     parser.add_argument("--backend", choices=BACKENDS, default=None,
                         help="compute backend (default auto: OpenCL, else NumPy)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace an existing OUT or BUMP (without it an existing file is an error)")
     parser.add_argument("-q", "--quiet", action="store_true", help="print only errors")
     parser.set_defaults(run=run)
     return parser
@@ -64,7 +66,7 @@ def run(args) -> int:
     from pathlib import Path
 
     from normaltools.errors import UsageError
-    from normaltools.io import check_output_path, read_image
+    from normaltools.io import check_output_path, publication, read_image
     from normaltools.io.mesh import MESH_FORMATS, write_mesh
     from normaltools.torus import measure_torus_error, tessellate_torus
 
@@ -80,12 +82,12 @@ def run(args) -> int:
             raise UsageError(f"{args.bump_out}: --bump-out must be glTF (.glb or .gltf) to carry the normal map")
     inputs = [path for path in (args.height, args.normal_map) if path is not None]
     # Both outputs are checked before any work, so that a command that fails writes nothing.
-    check_output_path(out, inputs=inputs)
+    check_output_path(out, inputs=inputs, overwrite=args.overwrite)
     if args.bump_out is not None:
         if Path(args.bump_out).resolve() == out.resolve():
             raise UsageError(f"{args.bump_out}: --bump-out is the same file as OUT; "
                              "give the undisplaced twin another name")
-        check_output_path(args.bump_out, inputs=inputs + [out])
+        check_output_path(args.bump_out, inputs=inputs + [out], overwrite=args.overwrite)
     tolerance = args.tolerance if args.segments is None and args.tolerance is not None else None
     if args.segments is None and tolerance is None:
         tolerance = 0.001
@@ -129,14 +131,18 @@ def run(args) -> int:
         report.append(f"Lengyel tangents: {frames.fallback_count} fallback frames, "
                       f"{frames.mirrored_count} mirrored-uv vertices")
 
-    write_mesh(out, output_mesh, normal_texture=args.normal_map, inputs=inputs)
     written = [str(out)]
-    if pair is not None:
-        from normaltools.codec import encode_normals
+    # Both outputs are one transaction: published together once both are written and verified.
+    with publication() as transaction:
+        write_mesh(out, output_mesh, normal_texture=args.normal_map, inputs=inputs,
+                   overwrite=args.overwrite, transaction=transaction)
+        if pair is not None:
+            from normaltools.codec import encode_normals
 
-        encoded = encode_normals(pair.normal_map, encoding="rgb", bits=8, **compute)
-        write_mesh(args.bump_out, pair.bump_mesh, normal_texture=encoded, inputs=inputs + [out])
-        written.append(f"{args.bump_out} (undisplaced, with the height map as its normal map)")
+            encoded = encode_normals(pair.normal_map, encoding="rgb", bits=8, **compute)
+            write_mesh(args.bump_out, pair.bump_mesh, normal_texture=encoded, inputs=inputs + [out],
+                       overwrite=args.overwrite, transaction=transaction)
+            written.append(f"{args.bump_out} (undisplaced, with the height map as its normal map)")
     if not args.quiet:
         print("; ".join(report))
         print("wrote " + ", ".join(written))

@@ -1,7 +1,8 @@
 """Files in and out: the only library package that touches files.
 
 ``images`` reads and writes pixels through OpenImageIO; the cube map containers and the mesh
-formats have modules of their own. Every writer goes through ``atomic_output``.
+formats have modules of their own. Every writer publishes through ``publish`` (staged in the
+target folder, verified, then linked or renamed into place; several outputs as one transaction).
 """
 
 from .images import (
@@ -13,15 +14,20 @@ from .images import (
     same_file,
     write_image,
 )
+from .publish import OutputExistsError, Transaction, is_temporary_name, publication
 from .cubemap import read_ktx_cubemap, write_cubemap
 from .mesh import MESH_FORMATS, read_mesh, write_mesh
 
 __all__ = [
     "MESH_FORMATS",
+    "OutputExistsError",
     "READABLE_EXTENSIONS",
+    "Transaction",
     "WRITABLE_DTYPES",
     "atomic_output",
     "check_output_path",
+    "is_temporary_name",
+    "publication",
     "read_image",
     "read_ktx_cubemap",
     "read_mesh",

@@ -174,11 +174,12 @@ def infer_layout(path) -> str:
     return layout
 
 
-def check_cubemap_output(path, *, layout, dtype, size, channels=3, inputs=()) -> list[Path]:
+def check_cubemap_output(path, *, layout, dtype, size, channels=3, inputs=(), overwrite=True) -> list[Path]:
     """Refuse an output before the cube is built; returns the paths that will be written.
 
     Raises ``UsageError`` for an unknown layout, a storage the format cannot hold, or a size whose
-    image would exceed the format's dimensions, and ``ImageFileError`` for a missing folder.
+    image would exceed the format's dimensions, or (``overwrite=False``) an output that exists,
+    and ``ImageFileError`` for a missing folder.
     """
     if layout not in LAYOUTS:
         raise UsageError(f"layout must be one of {', '.join(LAYOUTS)}, not {layout!r}")
@@ -192,13 +193,13 @@ def check_cubemap_output(path, *, layout, dtype, size, channels=3, inputs=()) ->
                 f"{path}: the DDS cube map is written as legacy RGBA8, which cannot store "
                 f"{_describe(dtype)} texels; use the unorm8 or cg encoding, or the ktx layout"
             )
-        return [check_output_path(path, inputs=inputs)]
+        return [check_output_path(path, inputs=inputs, overwrite=overwrite)]
     if layout == "ktx":
         if path.suffix.lower() != ".ktx":
             raise UsageError(f"{path}: a KTX cube map needs the .ktx extension")
         if dtype not in _KTX_TYPES:
             raise UsageError(f"{path}: KTX cannot store {_describe(dtype)} texels here")
-        return [check_output_path(path, inputs=inputs)]
+        return [check_output_path(path, inputs=inputs, overwrite=overwrite)]
     extension = path.suffix.lower()
     allowed = WRITABLE_DTYPES.get(extension)
     if allowed is None:
@@ -221,8 +222,8 @@ def check_cubemap_output(path, *, layout, dtype, size, channels=3, inputs=()) ->
             f"{extension} holds ({limit}); use a smaller size or another format"
         )
     if layout == "faces":
-        return [check_output_path(face_path, inputs=inputs) for face_path in face_paths(path)]
-    return [check_output_path(path, inputs=inputs)]
+        return [check_output_path(face_path, inputs=inputs, overwrite=overwrite) for face_path in face_paths(path)]
+    return [check_output_path(path, inputs=inputs, overwrite=overwrite)]
 
 
 def face_paths(path) -> list[Path]:

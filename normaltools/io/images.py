@@ -115,9 +115,10 @@ def read_image(path) -> np.ndarray:
     return pixels
 
 
-def check_output_path(path, *, inputs=(), dtype=None) -> Path:
+def check_output_path(path, *, inputs=(), dtype=None, overwrite=True) -> Path:
     """Refuse an output before any work is done: wrong extension for the data, missing folder,
-    a folder in the way, or the output being one of the inputs.
+    a folder in the way, the output being one of the inputs, or (with ``overwrite=False``) an
+    existing file. Publication checks existence again, atomically (``normaltools.io.publish``).
     """
     path = Path(path)
     extension = path.suffix.lower()
@@ -139,6 +140,8 @@ def check_output_path(path, *, inputs=(), dtype=None) -> Path:
     for source in inputs:
         if same_file(path, source):
             raise UsageError(f"{path}: the output would overwrite the input; choose another name")
+    if not overwrite and os.path.lexists(path):
+        raise UsageError(f"{path} exists; add --overwrite to replace it")
     return path
 
 
