@@ -25,6 +25,8 @@ from .reference import torus as reference
 MAX_VERTICES = 100_000_000
 #: Fewest segments around either direction.
 MIN_SEGMENTS = 3
+#: Surface points evaluated per call while tessellating (bounds the temporaries).
+_SURFACE_BLOCK_POINTS = 1 << 18
 
 
 class TorusSurface(NamedTuple):
@@ -223,13 +225,15 @@ def torus_grid_indices(segments) -> np.ndarray:
     becomes (v00, v10, v11) and (v00, v11, v01): counter-clockwise around N = P_s × P_t.
     """
     n_s, n_t = segments
-    j, i = np.indices((n_t, n_s))
-    v00 = j * (n_s + 1) + i
-    v10, v01, v11 = v00 + 1, v00 + (n_s + 1), v00 + (n_s + 2)
-    triangles = np.stack(
-        [np.stack([v00, v10, v11], axis=-1), np.stack([v00, v11, v01], axis=-1)], axis=2
-    )
-    return triangles.reshape(-1, 3).astype(np.int32)
+    width = n_s + 1
+    # Filled in int32 column by column: no int64 or stacked temporaries (≈ 30 B per quad).
+    v00 = (np.arange(n_t, dtype=np.int32)[:, None] * np.int32(width) + np.arange(n_s, dtype=np.int32)).ravel()
+    triangles = np.empty((n_t * n_s, 2, 3), np.int32)
+    triangles[:, :, 0] = v00[:, None]
+    triangles[:, 0, 1] = v00 + 1
+    triangles[:, 0, 2] = triangles[:, 1, 1] = v00 + (width + 1)
+    triangles[:, 1, 2] = v00 + width
+    return triangles.reshape(-1, 3)
 
 
 def tessellate_torus(
@@ -286,23 +290,33 @@ def tessellate_torus(
     if dtype not in (np.float32, np.float64):
         raise UsageError(f"dtype must be float32 or float64, not {dtype}")
 
-    # Evaluate the n_t × n_s distinct points only, then copy them onto the seam duplicates.
-    t_primary, s_primary = np.meshgrid(
-        np.arange(n_t) / n_t, np.arange(n_s) / n_s, indexing="ij"
-    )
-    surface = torus_surface(
-        s_primary.astype(dtype), t_primary.astype(dtype), major=major, minor=minor,
-        backend=backend, queue=queue,
-    )
-    j, i = np.indices((n_t + 1, n_s + 1))
-    primary = ((j % n_t) * n_s + (i % n_s)).ravel()
-    positions = surface.position.reshape(-1, 3)[primary]
-    normals = surface.normal.reshape(-1, 3)[primary]
-    tangents = np.empty((len(primary), 4), dtype)
-    tangents[:, :3] = math.copysign(1.0, a) * surface.tangent.reshape(-1, 3)[primary]
-    tangents[:, 3] = math.copysign(1.0, a * b)
-    parameters = np.stack([(i / n_s).ravel(), (j / n_t).ravel()], axis=-1)
-    uv = (parameters * np.array([a, b])).astype(dtype)
+    # Evaluate the n_t × n_s distinct points only, in blocks of rows (so that the surface's
+    # temporaries stay a few tens of MB), then copy them onto the seam duplicates.
+    rows, columns = n_t + 1, n_s + 1
+    positions = np.empty((rows, columns, 3), dtype)
+    normals = np.empty((rows, columns, 3), dtype)
+    tangents = np.empty((rows, columns, 4), dtype)
+    s_primary = (np.arange(n_s) / n_s).astype(dtype)
+    block = max(1, _SURFACE_BLOCK_POINTS // n_s)
+    for start in range(0, n_t, block):
+        stop = min(n_t, start + block)
+        t_grid, s_grid = np.meshgrid((np.arange(start, stop) / n_t).astype(dtype), s_primary, indexing="ij")
+        surface = torus_surface(s_grid, t_grid, major=major, minor=minor, backend=backend, queue=queue)
+        positions[start:stop, :n_s] = surface.position
+        normals[start:stop, :n_s] = surface.normal
+        tangents[start:stop, :n_s, :3] = math.copysign(1.0, a) * surface.tangent
+        del surface
+    for array in (positions, normals, tangents):
+        array[:, n_s] = array[:, 0]
+        array[n_t] = array[0]
+    tangents[:, :, 3] = math.copysign(1.0, a * b)
+    s_all, t_all = np.arange(columns) / n_s, np.arange(rows) / n_t  # float64, cast once below
+    parameters = np.empty((rows, columns, 2), dtype)
+    parameters[:, :, 0], parameters[:, :, 1] = s_all, t_all[:, None]
+    uv = np.empty((rows, columns, 2), dtype)
+    uv[:, :, 0], uv[:, :, 1] = s_all * a, (t_all * b)[:, None]
+    positions, normals, tangents = (x.reshape(-1, x.shape[-1]) for x in (positions, normals, tangents))
+    parameters, uv = parameters.reshape(-1, 2), uv.reshape(-1, 2)
     return TorusMesh(
         positions=positions,
         indices=torus_grid_indices((n_s, n_t)),
@@ -313,7 +327,7 @@ def tessellate_torus(
         minor=minor,
         segments=(n_s, n_t),
         uv_scale=(a, b),
-        parameters=parameters.astype(dtype),
+        parameters=parameters,
     )
 
 

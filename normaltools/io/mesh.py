@@ -349,11 +349,10 @@ def _read_gltf(path: Path) -> MeshFile:
 
 
 def _write_obj(staged, arrays) -> None:
-    def write_rows(values, fmt):
+    def write_rows(values, line):
+        # One %-format per block of rows: the Python numbers live only as long as their block.
         for block in _chunks(values):
-            text = io.StringIO()
-            np.savetxt(text, block, fmt=fmt)
-            staged.write(text.getvalue().encode("ascii"))
+            staged.write(((line + "\n") * len(block) % tuple(block.ravel().tolist())).encode("ascii"))
 
     staged.write(b"# written by normaltools; OBJ stores no tangents (use glTF for them)\n")
     write_rows(arrays["positions"], "v %.9g %.9g %.9g")
@@ -363,12 +362,9 @@ def _write_obj(staged, arrays) -> None:
         write_rows(arrays["normals"], "vn %.9g %.9g %.9g")
     repeats = 1 + (arrays["uv"] is not None) + (arrays["normals"] is not None)
     corner = {1: "%d", 2: "%d/%d" if arrays["uv"] is not None else "%d//%d", 3: "%d/%d/%d"}[repeats]
-    fmt = "f " + " ".join([corner] * 3)
-    for block in _chunks(arrays["indices"]):
-        one_based = np.repeat(block.astype(np.int64) + 1, repeats, axis=1)  # v[/vt][/vn] the same
-        text = io.StringIO()
-        np.savetxt(text, one_based, fmt=fmt)
-        staged.write(text.getvalue().encode("ascii"))
+    line = "f " + " ".join([corner] * 3)
+    for block in _chunks(arrays["indices"]):  # v[/vt][/vn] share one index, 1-based
+        write_rows(np.repeat(block.astype(np.int64) + 1, repeats, axis=1), line)
 
 
 def _read_obj(path: Path) -> Mesh:
