@@ -239,7 +239,7 @@ def stage_image(staged, pixels, *, attributes=None) -> None:
         error = error or image_output.geterror()
     error = error or (oiio.geterror() if not ok else "")
     if not ok or error:
-        raise ImageFileError(f"{path}: writing failed ({_one_line(error) or 'the writer gave no reason'})")
+        raise ImageFileError(f"{path}: writing failed ({staged.reason(error)})")
     lossless = extension not in (".hdr",) and "compression" not in {k.lower() for k in settings}
     staged.written_by_name(lambda s: _read_back(s, pixels, compare=lossless))
 
@@ -294,7 +294,7 @@ def _read_back(staged, pixels, *, compare: bool) -> None:
             image_input.close()
             oiio.geterror()
     if failed:
-        raise ImageFileError(f"{path}: writing failed (the file written is incomplete)")
+        raise ImageFileError(f"{path}: writing failed ({staged.reason('the file written is incomplete')})")
     if compare and not np.array_equal(np.asarray(last).reshape(width, channels), pixels[-1], equal_nan=True):
         raise ImageFileError(f"{path}: writing failed (the last row read back differs)")
 

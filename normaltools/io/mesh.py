@@ -49,6 +49,8 @@ _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
 _REPEAT, _LINEAR, _LINEAR_MIPMAP_LINEAR = 10497, 9729, 9987
 #: Rows of an attribute or index array formatted or copied at a time by the writers.
 CHUNK_ROWS = 1 << 16
+#: OBJ formats its lines through Python numbers, so it takes smaller blocks (≈ 7 MB of them).
+OBJ_CHUNK_ROWS = 1 << 14
 _COMPONENT_DTYPES = {5126: np.float32, 5125: np.uint32, 5123: np.uint16, 5121: np.uint8}
 _TYPE_WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}
 
@@ -351,7 +353,7 @@ def _read_gltf(path: Path) -> MeshFile:
 def _write_obj(staged, arrays) -> None:
     def write_rows(values, line):
         # One %-format per block of rows: the Python numbers live only as long as their block.
-        for block in _chunks(values):
+        for block in _chunks(values, OBJ_CHUNK_ROWS):
             staged.write(((line + "\n") * len(block) % tuple(block.ravel().tolist())).encode("ascii"))
 
     staged.write(b"# written by normaltools; OBJ stores no tangents (use glTF for them)\n")
@@ -363,7 +365,7 @@ def _write_obj(staged, arrays) -> None:
     repeats = 1 + (arrays["uv"] is not None) + (arrays["normals"] is not None)
     corner = {1: "%d", 2: "%d/%d" if arrays["uv"] is not None else "%d//%d", 3: "%d/%d/%d"}[repeats]
     line = "f " + " ".join([corner] * 3)
-    for block in _chunks(arrays["indices"]):  # v[/vt][/vn] share one index, 1-based
+    for block in _chunks(arrays["indices"], OBJ_CHUNK_ROWS):  # v[/vt][/vn] share one index, 1-based
         write_rows(np.repeat(block.astype(np.int64) + 1, repeats, axis=1), line)
 
 

@@ -84,6 +84,19 @@ class StagedFile:
             return f"/proc/self/fd/{self._fd}"
         return os.path.join(os.fspath(self.target.parent) or ".", self._name)
 
+    def reason(self, message: str | None) -> str:
+        """One line for a failure a library reported in its own words: "No space left on device"
+        when the file system is full (libraries repeat their write error once per block),
+        otherwise the first line of ``message``."""
+        try:
+            stats = os.fstatvfs(self._fd)
+            if stats.f_bavail * stats.f_frsize < 65536:
+                return os.strerror(errno.ENOSPC)
+        except OSError:
+            pass
+        lines = (message or "").strip().splitlines()
+        return " ".join(lines[0].split()) if lines else "the writer gave no reason"
+
     def written_by_name(self, verify) -> None:
         """Declare that a library wrote ``path`` itself; ``verify(staged)`` reads it back."""
         self.produced = None
@@ -242,13 +255,13 @@ def publication(transaction: Transaction | None = None):
     transaction = Transaction()
     try:
         yield transaction
-    except BaseException as error:
+        transaction.commit()
+    except BaseException as error:  # a signal may arrive anywhere, commit() included
         transaction.abort()
         if isinstance(error, OSError) and not isinstance(error, NormaltoolsError):
             target = transaction._staged[-1].target if transaction._staged else "output"
             raise ImageFileError(f"{target}: writing failed ({_message(error)})") from error
         raise
-    transaction.commit()
 
 
 @contextlib.contextmanager
