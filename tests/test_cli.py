@@ -197,3 +197,24 @@ def test_installed_script_and_module(height_png, tmp_path):
     helped = subprocess.run([sys.executable, "-m", "normaltools", "--help"], capture_output=True, text=True,
                             cwd=tmp_path)
     assert helped.returncode == 0 and "height2normal" in helped.stdout
+
+
+def test_torus_peak_memory_stays_within_three_meshes(tmp_path):
+    """``torus`` once peaked at ≈ 320 B per vertex (float64 tessellation temporaries, the writers'
+    copies) for a 72 B-per-vertex mesh; the budget is 3 × the mesh + 100 MB above the process's
+    own baseline (both measured with wait4 in fresh processes)."""
+    import os
+
+    child = "import sys; from normaltools.cli.main import main; sys.exit(main(sys.argv[1:]))"
+
+    def peak(segments):
+        run = subprocess.Popen([sys.executable, "-c", child, "torus", str(tmp_path / "t.ply"), "--overwrite",
+                                "--segments", *map(str, segments), "--backend", "numpy", "-q"])
+        _, status, usage = os.wait4(run.pid, 0)
+        assert os.waitstatus_to_exitcode(status) == 0
+        return usage.ru_maxrss * 1024
+
+    ns, nt = 2000, 1000
+    mesh_bytes = (ns + 1) * (nt + 1) * (12 + 12 + 16 + 8) + 2 * ns * nt * 3 * 4
+    extra = peak((ns, nt)) - peak((8, 8))
+    assert extra <= 3 * mesh_bytes + 100e6, f"{extra / 1e6:.0f} MB above baseline for a {mesh_bytes / 1e6:.0f} MB mesh"

@@ -203,3 +203,41 @@ def test_reading_leaves_the_file_untouched(tmp_path, rng):
     content = path.read_bytes()
     read_image(path)
     assert path.read_bytes() == content and os.stat(path).st_mtime_ns == stat.st_mtime_ns
+
+
+# --- arrays in any byte order, JPEG through OpenCV ---------------------------------------------------
+
+BIG_ENDIAN = [("png", ">u2", 3), ("png", ">u2", 1), ("tif", ">f4", 1), ("tif", ">u2", 4), ("exr", ">f2", 3),
+              ("ppm", ">u2", 3)]
+
+
+@pytest.mark.parametrize("extension,dtype,channels", BIG_ENDIAN, ids=[f"{e}-{d}-{c}" for e, d, c in BIG_ENDIAN])
+def test_big_endian_arrays_are_written_as_their_values(tmp_path, rng, extension, dtype, channels):
+    """Once "buffer is wrong size": the writer converts to native order at its door."""
+    values = _pixels(rng, np.dtype(dtype).newbyteorder("="), channels)
+    back = read_image(write_image(tmp_path / f"image.{extension}", values.astype(dtype)))
+    assert back.dtype == values.dtype
+    assert_equal(back, values)
+
+
+def test_jpeg_keeps_the_channel_order(tmp_path):
+    """OpenCV encodes BGR: the writer hands it the channels reversed, so red stays red."""
+    colour = np.array([200, 60, 10], np.uint8)
+    pixels = np.broadcast_to(colour, (16, 24, 3)).copy()
+    pixels[:, 12:] = colour[::-1]
+    back = read_image(write_image(tmp_path / "c.jpg", pixels)).astype(int)
+    assert back.shape == (16, 24, 3)
+    assert np.abs(back[4:12, 2:8] - colour).max() <= 3
+    assert np.abs(back[4:12, 16:22] - colour[::-1]).max() <= 3
+
+
+def test_jpeg_takes_the_quality_and_drops_alpha(tmp_path, rng):
+    pixels = rng.integers(0, 256, (64, 64, 4), dtype=np.uint8)
+    low = write_image(tmp_path / "low.jpg", pixels, attributes={"CompressionQuality": 20})
+    high = write_image(tmp_path / "high.jpg", pixels)
+    assert low.stat().st_size < high.stat().st_size
+    assert read_image(high).shape == (64, 64, 3)
+    with pytest.raises(UsageError, match="CompressionQuality"):
+        write_image(tmp_path / "x.jpg", pixels, attributes={"jpeg:subsampling": "4:4:4"})
+    with pytest.raises(UsageError, match="1 or 3 channels"):
+        write_image(tmp_path / "x.jpg", pixels[:, :, :2])

@@ -361,3 +361,22 @@ def test_installed_script(tmp_path):
     )
     assert result.returncode == 0, result.stderr
     assert files.read_ktx_cubemap(tmp_path / "x.ktx").shape == (6, 4, 4, 3)
+
+
+@pytest.mark.parametrize(
+    ("name", "layout", "dtype"),
+    [("c.ktx", "ktx", ">u2"), ("c.ktx", "ktx", ">f4"), ("c.ktx", "ktx", ">f2"), ("c.exr", "strip", ">f2"),
+     ("c.png", "faces", ">u2")],
+)
+def test_big_endian_cubes_are_written_as_their_values(tmp_path, name, layout, dtype):
+    """Once "KTX cannot store 16-bit texels": the writer converts to native order at its door."""
+    cube = labelled_cube(4, np.dtype(dtype).newbyteorder("="))
+    paths = files.write_cubemap(tmp_path / name, cube.astype(dtype), layout=layout)
+    if layout == "ktx":
+        back = files.read_ktx_cubemap(paths[0])
+    elif layout == "strip":
+        back = files.cube_from_strip(read_image(paths[0]))
+    else:
+        back = np.stack([read_image(p) for p in paths])
+    assert back.dtype == cube.dtype
+    assert_equal(back, cube)

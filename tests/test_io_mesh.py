@@ -159,3 +159,28 @@ def test_reader_errors(tmp_path):
     bad.write_bytes(b"ply\nformat ascii 1.0\nend_header\n")
     with pytest.raises(InvalidDataError, match="binary little-endian"):
         mesh_io.read_mesh(bad)
+
+
+@pytest.mark.parametrize(("extension", "segments", "blocks"), [
+    (".glb", (1000, 1000), 16e6), (".gltf", (1000, 1000), 16e6), (".ply", (1000, 1000), 16e6),
+    (".obj", (150, 80), 3e6),  # OBJ's blocks are smaller (Python numbers); tracemalloc slows it
+])
+def test_writers_stream_in_bounded_memory(tmp_path, extension, segments, blocks):
+    """The writers once copied the mesh two or three times (GLB, PLY) or built Python lists of
+    every face (OBJ, ≈ 250 B per vertex): what they allocate beyond the mesh must stay a few
+    blocks of rows (``CHUNK_ROWS``, ``OBJ_CHUNK_ROWS``), a small fraction of the mesh."""
+    import tracemalloc
+
+    mesh = tessellate_torus(1.0, 0.3, segments=segments, backend="numpy")
+    mesh_bytes = sum(getattr(mesh, name).nbytes for name in ("positions", "normals", "tangents", "uv", "indices"))
+    tracemalloc.start()
+    try:
+        before, _ = tracemalloc.get_traced_memory()
+        path = mesh_io.write_mesh(tmp_path / f"t{extension}", mesh)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak - before < 0.1 * mesh_bytes + blocks, f"{(peak - before) / 1e6:.0f} MB for a {mesh_bytes / 1e6:.0f} MB mesh"
+    back = mesh_io.read_mesh(path).mesh
+    assert_equal(back.positions[-1000:], mesh.positions[-1000:])
+    assert_equal(back.indices[-1000:], mesh.indices[-1000:])

@@ -69,8 +69,19 @@ def heights(tmp_path_factory):
     return paths
 
 
-def _run(capfd, argv):
-    """Exit status, stdout and stderr (file-descriptor level, so C libraries' chatter counts)."""
+CLI = "import sys; from normaltools.cli.main import main; sys.exit(main(sys.argv[1:]))"
+
+
+def _run(capfd, argv, *, isolated=False):
+    """Exit status, stdout and stderr (file-descriptor level, so C libraries' chatter counts).
+
+    ``isolated`` runs the command in a child process: for JPEG, whose libjpeg error handler
+    once ended the process, which would have ended the test run instead of failing one test.
+    """
+    if isolated:
+        capfd.readouterr()
+        result = subprocess.run([sys.executable, "-c", CLI, *argv], capture_output=True, text=True, timeout=300)
+        return result.returncode, result.stdout, result.stderr
     status = main(argv)
     out, err = capfd.readouterr()
     return status, out, err
@@ -126,13 +137,14 @@ FULL_DISK_CASES = {
 @pytest.mark.parametrize("case", list(FULL_DISK_CASES))
 def test_a_full_disk_publishes_nothing_and_keeps_the_old_file(case, small_disk, heights, capfd):
     command = FULL_DISK_CASES[case]
+    isolated = case == "jpeg"
     # A good file (six for the faces) where the output goes, then the same output too big to fit.
     status, _, err = _run(capfd, command(heights, small_disk, "small"))
     assert status == 0, err
     good = _contents(small_disk)
     assert good and not any(is_temporary_name(name) for name in good)
 
-    status, out, err = _run(capfd, command(heights, small_disk, "big") + ["--overwrite"])
+    status, out, err = _run(capfd, command(heights, small_disk, "big") + ["--overwrite"], isolated=isolated)
     assert status == 1
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "No space left on device" in lines[0], err
@@ -142,7 +154,7 @@ def test_a_full_disk_publishes_nothing_and_keeps_the_old_file(case, small_disk, 
 
     for name in good:
         (small_disk / name).unlink()
-    status, out, err = _run(capfd, command(heights, small_disk, "big"))
+    status, out, err = _run(capfd, command(heights, small_disk, "big"), isolated=isolated)
     assert status == 1 and len(err.strip().splitlines()) == 1, err
     assert "wrote" not in out and _listing(small_disk) == []
 
@@ -322,8 +334,7 @@ def test_default_output_names_are_replaced(tmp_path, heights, capfd):
 
 def test_two_concurrent_runs_to_one_output_one_fails(tmp_path, heights):
     target = tmp_path / "o.png"
-    command = [sys.executable, "-c", "import sys; from normaltools.cli.main import main; sys.exit(main(sys.argv[1:]))",
-               "height2normal", str(heights["big16"]), str(target), "--bits", "16", "--backend", "numpy"]
+    command = [sys.executable, "-c", CLI, "height2normal", str(heights["big16"]), str(target), "--bits", "16", "--backend", "numpy"]
     runs = [subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
     results = [run.communicate(timeout=300) + (run.returncode,) for run in runs]
     statuses = sorted(status for _, _, status in results)

@@ -49,8 +49,8 @@ _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
 _REPEAT, _LINEAR, _LINEAR_MIPMAP_LINEAR = 10497, 9729, 9987
 #: Rows of an attribute or index array formatted or copied at a time by the writers.
 CHUNK_ROWS = 1 << 16
-#: OBJ formats its lines through Python numbers, so it takes smaller blocks (≈ 7 MB of them).
-OBJ_CHUNK_ROWS = 1 << 14
+#: OBJ formats its lines through Python numbers, so it takes smaller blocks (≈ 2 MB of them).
+OBJ_CHUNK_ROWS = 1 << 12
 _COMPONENT_DTYPES = {5126: np.float32, 5125: np.uint32, 5123: np.uint16, 5121: np.uint8}
 _TYPE_WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}
 
