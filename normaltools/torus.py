@@ -21,7 +21,9 @@ from .errors import InvalidDataError, UsageError
 from .frames import Mesh
 from .reference import torus as reference
 
-#: The most vertices ``tessellate_torus`` builds (≈ 4.8 GB of float32 attributes).
+#: The most vertices ``tessellate_torus`` builds: ≈ 8 GB of mesh (float32 attributes 48 B, int32
+#: indices 24 B and parameters 8 B per vertex); the ``torus`` command peaks at ≈ 110-120 B per
+#: vertex above its baseline whatever the format (benchmarks/bench_torus_memory.py), ≈ 12 GB here.
 MAX_VERTICES = 100_000_000
 #: Fewest segments around either direction.
 MIN_SEGMENTS = 3
