@@ -21,7 +21,7 @@ import pytest
 
 from normaltools import read_image, write_image
 from normaltools.cli.main import main
-from normaltools.errors import ImageFileError
+from normaltools.errors import ImageFileError, UsageError
 from normaltools.io import publish
 from normaltools.io.mesh import read_mesh
 from normaltools.io.publish import TEMPORARY_PREFIX, OutputExistsError, Transaction, is_temporary_name
@@ -505,3 +505,19 @@ def test_folder_scans_skip_hidden_files_and_temporaries(tmp_path, heights, capfd
     assert status == 0, err
     assert "converted 1 of 1 files" in stdout
     assert _listing(out) == ["good_normal.png"]
+
+
+def test_atomic_output_publishes_what_a_library_wrote_by_name(tmp_path):
+    from normaltools.io import atomic_output
+
+    target = tmp_path / "a.txt"
+    with atomic_output(target) as temporary:
+        Path(temporary).write_text("complete")
+    assert target.read_text() == "complete"
+    with pytest.raises(RuntimeError), atomic_output(target) as temporary:
+        Path(temporary).write_text("partial")
+        raise RuntimeError("the writer failed")
+    assert target.read_text() == "complete" and _listing(tmp_path) == ["a.txt"]
+    with pytest.raises(UsageError, match="exists; add --overwrite"):
+        with atomic_output(target, overwrite=False):
+            pass

@@ -290,7 +290,8 @@ def quiet_stderr():
 
 def _open_temporary(folder: str, folder_fd: int) -> tuple[int, str | None]:
     flag = getattr(os, "O_TMPFILE", None)
-    if USE_O_TMPFILE and flag is not None and sys.platform.startswith("linux"):
+    # Libraries that open files by name reach an anonymous file through /proc/self/fd.
+    if USE_O_TMPFILE and flag is not None and sys.platform.startswith("linux") and os.path.isdir("/proc/self/fd"):
         try:
             return os.open(folder, flag | os.O_RDWR, 0o666), None
         except OSError as error:
