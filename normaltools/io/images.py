@@ -154,7 +154,7 @@ def atomic_output(path, *, inputs=(), overwrite=True):
     ``publication`` directly so that their bytes are counted and verified. Operating system
     errors (no space, no permission) become ``ImageFileError``.
     """
-    path = check_output_path(path, inputs=inputs)
+    path = check_output_path(path, inputs=inputs, overwrite=overwrite)
     with publication() as transaction:
         staged = transaction.stage(path, overwrite=overwrite)
         staged.written_by_name(None)

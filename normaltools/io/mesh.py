@@ -24,7 +24,6 @@ few MB) whatever its size, and the file is published only once complete and veri
 from __future__ import annotations
 
 import base64
-import io
 import json
 import re
 import struct
