@@ -128,13 +128,13 @@ def test_six_face_images(tmp_path):
 
 def test_six_faces_are_all_or_nothing(tmp_path, monkeypatch):
     calls = []
+    real_write = files.write_image
 
-    def failing_write(path, pixels, **kwargs):
+    def failing_write(path, pixels, **kwargs):  # the fourth face fails, after three were staged
         calls.append(path)
         if len(calls) == 4:
             raise ImageFileError(f"{path}: disk full")
-        with open(path, "wb") as file:
-            file.write(b"partial")
+        return real_write(path, pixels, **kwargs)
 
     monkeypatch.setattr(files, "write_image", failing_write)
     with pytest.raises(ImageFileError, match="disk full"):
@@ -295,7 +295,7 @@ def test_writes_are_atomic(tmp_path, monkeypatch, writer):
     def failing_fsync(descriptor):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(files.os, "fsync", failing_fsync)  # fails after the bytes were written
+    monkeypatch.setattr(os, "fsync", failing_fsync)  # fails after the bytes were written
     with pytest.raises(ImageFileError, match="No space left"):
         writer(target, labelled_cube(4))
     assert target.read_bytes() == b"old"
@@ -361,3 +361,22 @@ def test_installed_script(tmp_path):
     )
     assert result.returncode == 0, result.stderr
     assert files.read_ktx_cubemap(tmp_path / "x.ktx").shape == (6, 4, 4, 3)
+
+
+@pytest.mark.parametrize(
+    ("name", "layout", "dtype"),
+    [("c.ktx", "ktx", ">u2"), ("c.ktx", "ktx", ">f4"), ("c.ktx", "ktx", ">f2"), ("c.exr", "strip", ">f2"),
+     ("c.png", "faces", ">u2")],
+)
+def test_big_endian_cubes_are_written_as_their_values(tmp_path, name, layout, dtype):
+    """Once "KTX cannot store 16-bit texels": the writer converts to native order at its door."""
+    cube = labelled_cube(4, np.dtype(dtype).newbyteorder("="))
+    paths = files.write_cubemap(tmp_path / name, cube.astype(dtype), layout=layout)
+    if layout == "ktx":
+        back = files.read_ktx_cubemap(paths[0])
+    elif layout == "strip":
+        back = files.cube_from_strip(read_image(paths[0]))
+    else:
+        back = np.stack([read_image(p) for p in paths])
+    assert back.dtype == cube.dtype
+    assert_equal(back, cube)
