@@ -130,6 +130,37 @@ def test_cli_reads_and_prints_a_name_that_is_not_utf8(tmp_path, good_png):
     assert done.stderr.count(b"\n") == 1
 
 
+NOT_UTF8_OUTPUTS = {
+    "height2normal png": ["height2normal", "{good}", "{out}.png", "-q"],
+    "height2normal exr": ["height2normal", "{good}", "{out}.exr", "--bits", "half", "-q"],
+    "cubemap cross png": ["cubemap", "{out}.png", "--size", "8"],
+    "cubemap dds": ["cubemap", "{out}.dds", "--size", "8"],
+    "cubemap faces exr": ["cubemap", "{out}.exr", "--size", "8", "--layout", "faces"],
+    "torus glb": ["torus", "{out}.glb", "--segments", "8", "8", "-q"],
+    "torus obj": ["torus", "{out}.obj", "--segments", "8", "8", "-q"],
+}
+
+
+@pytest.mark.parametrize("command", NOT_UTF8_OUTPUTS.values(), ids=NOT_UTF8_OUTPUTS)
+@pytest.mark.parametrize("anonymous", [True, False], ids=["o_tmpfile", "named-temporary"])
+def test_outputs_whose_names_are_not_utf8_are_written(tmp_path, good_png, monkeypatch, command, anonymous):
+    """OpenImageIO's Python API takes only UTF-8 str names: outputs (and folders) named in other
+    bytes are written all the same, with their temporaries anonymous or named."""
+    from normaltools.io import publish
+
+    monkeypatch.setattr(publish, "USE_O_TMPFILE", anonymous)
+    folder = os.fsencode(tmp_path) + b"/d\xfe"
+    os.mkdir(folder)
+    out = os.fsdecode(folder + b"/o\xff")
+    argv = [part.format(good=good_png, out=out) for part in command]
+    assert main(argv) == 0
+    written = sorted(os.listdir(folder))
+    assert written and all(name.startswith(b"o\xff") for name in written), written
+    for name in written:
+        if name.endswith((b".png", b".exr")):
+            assert read_image(folder + b"/" + name).size > 0
+
+
 def _failing_conversion(monkeypatch, error):
     """``error`` raised while converting the 3x3 image (a bug, or the memory running out)."""
     import normaltools

@@ -372,7 +372,9 @@ def stage_image(staged, pixels, *, attributes=None) -> None:
     for key, value in settings.items():
         spec.attribute(key, value)
     with captured_native_stderr():  # libpng's and libtiff's own lines are not the user's
-        image_output = oiio.ImageOutput.create(str(path))
+        # The name only picks the format plugin: the extension says it, and any target name
+        # (one that is not UTF-8 too, which OpenImageIO's Python API cannot take) is written.
+        image_output = oiio.ImageOutput.create(f"output{extension}")
         if image_output is None:
             raise ImageFileError(f"{path}: no writer for this format ({oiio_error()})")
         ok = image_output.open(staged.path, spec)

@@ -82,7 +82,13 @@ class StagedFile:
         """A name by which other libraries can open the temporary for writing or reading."""
         if self._name is None:
             return f"/proc/self/fd/{self._fd}"
-        return os.path.join(os.fspath(self.target.parent) or ".", self._name)
+        joined = os.path.join(os.fspath(self.target.parent) or ".", self._name)
+        try:
+            joined.encode("utf-8")
+        except UnicodeEncodeError:  # a folder name that is not UTF-8: reach it by its descriptor
+            if os.path.isdir("/proc/self/fd"):
+                return f"/proc/self/fd/{self._folder_fd}/{self._name}"
+        return joined
 
     def reason(self, message: str | None) -> str:
         """One line for a failure a library reported in its own words: "No space left on device"
