@@ -1,0 +1,43 @@
+"""Checks shared by the operations on normal maps (blend, normal → height, curvature, inspect):
+a normal field is an ``(H, W, 3)`` array of finite real vectors; the library computes in float32.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .choices import Y_CONVENTIONS
+from .errors import InvalidDataError, UsageError
+
+
+def normal_field(normals, *, what: str = "normals") -> np.ndarray:
+    """``normals`` as a C-contiguous float32 (H, W, 3) array, or ``InvalidDataError``."""
+    normals = np.asarray(normals)
+    if normals.ndim != 3 or normals.shape[2] != 3:
+        raise InvalidDataError(f"{what} are (H, W, 3) arrays of vectors; got shape {normals.shape} "
+                               "(decode a stored map with decode_normals first)")
+    if 0 in normals.shape:
+        raise InvalidDataError(f"{what} are empty (shape {normals.shape})")
+    if normals.dtype.kind not in "fiu":
+        raise InvalidDataError(f"{what} must be real numbers, not {normals.dtype}")
+    normals = np.ascontiguousarray(normals, dtype=np.float32)
+    if not np.isfinite(normals).all():
+        bad = int(np.count_nonzero(~np.isfinite(normals).all(axis=2)))
+        raise InvalidDataError(f"{bad} of {normals.shape[0] * normals.shape[1]} {what} are NaN or infinite")
+    return normals
+
+
+def check_y(y: str, *, name: str = "y") -> str:
+    if y not in Y_CONVENTIONS:
+        raise UsageError(f"{name} must be 'opengl' or 'directx', not {y!r}")
+    return y
+
+
+def finite_number(value, *, name: str) -> float:
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise UsageError(f"{name} must be a number, not {value!r}") from None
+    if not np.isfinite(value):
+        raise UsageError(f"{name} must be finite, not {value}")
+    return value
