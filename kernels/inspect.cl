@@ -1,0 +1,42 @@
+/* inspect.cl — the per-texel step of `normaltools inspect`: the curl terms of the slope field
+ * (DESIGN.md, "Reading a normal map: convention and encoding").
+ *
+ * Read as OpenGL, p = −n.x/n.z and q = +n.y/n.z. With central differences a = ∂p/∂row and
+ * b = ∂q/∂col; the host sums (a − b)² (the curl under the OpenGL reading) and (a + b)² (DirectX:
+ * q flips sign). A height-derived map has ≈ zero curl under its own reading.
+ * A texel is used only when its four neighbours have n.z > MIN_Z·|n| (slope < 10) and opposite
+ * neighbours are less than 45° apart (JUMP_COSINE: no UV-island border between them); border
+ * texels and masked texels write a = b = 0, valid = 0.
+ */
+#define MIN_Z 0.1f
+#define JUMP_COSINE 0.70710678f
+
+inline float3 load(__global const float *normals, int row, int col, int width)
+{
+    return vload3(row * width + col, normals);
+}
+
+inline int steep(float3 n) { return !(n.z > MIN_Z * length(n)); }
+
+__kernel void curl_terms(__global const float *normals, const int width, const int height,
+                         __global float *a, __global float *b, __global uchar *valid)
+{
+    const int col = get_global_id(0), row = get_global_id(1);
+    if (col >= width || row >= height)
+        return;
+    const int i = row * width + col;
+    a[i] = 0.0f;
+    b[i] = 0.0f;
+    valid[i] = 0;
+    if (row == 0 || col == 0 || row == height - 1 || col == width - 1)
+        return;
+    const float3 up = load(normals, row - 1, col, width), down = load(normals, row + 1, col, width);
+    const float3 left = load(normals, row, col - 1, width), right = load(normals, row, col + 1, width);
+    if (steep(up) || steep(down) || steep(left) || steep(right))
+        return;
+    if (dot(normalize(up), normalize(down)) < JUMP_COSINE || dot(normalize(left), normalize(right)) < JUMP_COSINE)
+        return;
+    a[i] = 0.5f * (-down.x / down.z + up.x / up.z);
+    b[i] = 0.5f * (right.y / right.z - left.y / left.z);
+    valid[i] = 1;
+}
