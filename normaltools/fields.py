@@ -41,3 +41,27 @@ def finite_number(value, *, name: str) -> float:
     if not np.isfinite(value):
         raise UsageError(f"{name} must be finite, not {value}")
     return value
+
+
+def normals_from_image(image, *, encoding: str = "rgb", backend: str | None = None, queue=None) -> np.ndarray:
+    """Decoded (H, W, 3) float32 normals of a stored map as ``read_image`` returns it.
+
+    rgb takes the first three channels (alpha is ignored); xy and oct the first two (a third
+    channel, B = 0 as two-channel maps are written, is ignored).
+    """
+    from .choices import ENCODINGS
+    from .codec import decode_normals
+
+    if encoding not in ENCODINGS:
+        raise UsageError(f"encoding must be one of {', '.join(ENCODINGS)}, not {encoding!r}")
+    image = np.asarray(image)
+    if image.ndim == 2:
+        image = image[:, :, np.newaxis]
+    channels = ENCODINGS[encoding][0]
+    if image.ndim != 3 or image.shape[2] < channels:
+        raise InvalidDataError(f"an {encoding} normal map has at least {channels} channels; this image has "
+                               f"{image.shape[2] if image.ndim == 3 else 'no'} (is it a height map?)")
+    stored = np.ascontiguousarray(image[:, :, :channels])
+    if stored.dtype == np.float64:
+        stored = stored.astype(np.float32)
+    return decode_normals(stored, encoding=encoding, backend=backend, queue=queue)
