@@ -7,7 +7,8 @@ is the DFT; for a map that does not tile (``border="reflect"``, the height exten
 each edge) it is the DCT-II of h (p and q in mixed DST-II/DCT-II bases), the Poisson solution with
 Neumann borders. Passing the ``filter`` that made the map divides by that filter's own response,
 so ``height → normal → height`` returns the height up to its mean wherever the response is
-non-zero; frequencies where it vanishes (``|Dc|² + |Dr|² < 1e-12``) are set to 0 and counted.
+non-zero; frequencies where it vanishes (a gain below 10⁻³ of the ideal derivative's,
+``|Dc|² + |Dr|² < 1e-6·(ωc² + ωr²)``) are set to 0 and counted.
 
 The slopes are a per-texel OpenCL kernel (``kernels/integrate.cl``); the transforms are
 ``scipy.fft`` with worker threads, and the responses are written in closed form from each filter's
@@ -35,8 +36,9 @@ log = logging.getLogger("normaltools")
 DEFAULT_STRENGTH = 8.0
 #: A texel with n.z at most this fraction of its length has no finite slope (p = q = 0).
 MIN_Z = 1e-3
-#: Frequencies whose |Dc|² + |Dr|² is below this are not determined by the slopes.
-MIN_RESPONSE = 1e-12
+#: Frequencies whose |Dc|² + |Dr|² is below this fraction of ωc² + ωr² are not determined: a
+#: filter gain under 10⁻³ would amplify float32 normals' ≈ 1e-7 noise past 1e-4.
+MIN_GAIN_SQUARED = 1e-6
 
 
 @dataclass(frozen=True)
@@ -182,7 +184,7 @@ def _periodic(p, q, filter):
     P = scipy.fft.rfft2(p, workers=_workers())
     Q = scipy.fft.rfft2(q, workers=_workers())
     denominator = Dc.real ** 2 + Dc.imag ** 2 + Dr.real ** 2 + Dr.imag ** 2
-    determined = denominator >= MIN_RESPONSE
+    determined = (denominator >= MIN_GAIN_SQUARED * (w_col[None, :] ** 2 + w_row[:, None] ** 2)) & (denominator > 0)
     determined[0, 0] = False
     H = (np.conj(Dc) * P + np.conj(Dr) * Q) / np.where(determined, denominator, 1.0)
     H[~determined] = 0
@@ -230,7 +232,7 @@ def _cosine(p, q, filter):
     P[:, 1:] = p_hat[:, :-1]  # DST index j is frequency j + 1; the last (k = W) has no height term
     Q[1:, :] = q_hat[:-1, :]
     denominator = a * a + b * b
-    determined = denominator >= MIN_RESPONSE
+    determined = (denominator >= MIN_GAIN_SQUARED * (w_col[None, :] ** 2 + w_row[:, None] ** 2)) & (denominator > 0)
     determined[0, 0] = False
     A = np.where(determined, (a * P + b * Q) / np.where(determined, denominator, 1.0), 0.0)
     height = scipy.fft.idct(scipy.fft.idct(A, type=2, axis=0, norm="ortho", workers=workers),

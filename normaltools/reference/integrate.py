@@ -10,8 +10,10 @@ derivative, ``H = (conj(Dc)·P + conj(Dr)·Q) / (|Dc|² + |Dr|²)``, H(0) = 0. H
 a filter is measured, not written down: it is the DFT of the filter applied (by
 ``reference.height.gradient``, wrap border) to a unit impulse. ``filter=None`` is the ideal
 derivative of the band-limited interpolant, the same as the "spectral" filter (i·ω, 0 at an even
-length's Nyquist bin). Frequencies where ``|Dc|² + |Dr|² < 1e-12`` carry no slope: their height
-is not determined and is set to 0 (they are counted).
+length's Nyquist bin). A frequency where the filter's gain relative to the ideal derivative is
+below 10⁻³ (``|Dc|² + |Dr|² < 1e-6·(ωc² + ωr²)``) carries no slope that float32 normals could
+hold (their ≈ 1e-7 relative noise would be amplified past 1e-4): its height is not determined
+and is set to 0 (they are counted).
 
 ``border="reflect"`` extends h evenly across each edge (the edge texel repeated): the slope fields
 are extended to a (2H, 2W) periodic field, p odd across column edges and even across row edges,
@@ -29,8 +31,8 @@ from .height import gradient
 
 #: A texel with n.z at most this fraction of its length has no finite slope.
 MIN_Z = 1e-3
-#: Frequencies whose |Dc|² + |Dr|² is below this are not determined by the slopes.
-MIN_RESPONSE = 1e-12
+#: Frequencies whose |Dc|² + |Dr|² is below this fraction of ωc² + ωr² are not determined.
+MIN_GAIN_SQUARED = 1e-6
 
 
 def slopes(normals, *, strength=1.0, y="opengl"):
@@ -73,7 +75,10 @@ def normal_to_height(normals, *, strength=1.0, y="opengl", border="wrap", filter
     P, Q = np.fft.fft2(p), np.fft.fft2(q)
     Dc, Dr = derivative_response(p.shape, filter)
     denominator = np.abs(Dc) ** 2 + np.abs(Dr) ** 2
-    determined = denominator >= MIN_RESPONSE
+    w_row = 2 * np.pi * np.fft.fftfreq(p.shape[0])[:, None]
+    w_col = 2 * np.pi * np.fft.fftfreq(p.shape[1])[None, :]
+    determined = denominator >= MIN_GAIN_SQUARED * (w_col ** 2 + w_row ** 2)
+    determined &= denominator > 0
     determined[0, 0] = False  # the mean: H(0) = 0
     H = np.where(determined, (np.conj(Dc) * P + np.conj(Dr) * Q) / np.where(determined, denominator, 1.0), 0)
     height = np.fft.ifft2(H).real[:rows, :cols]
@@ -82,11 +87,11 @@ def normal_to_height(normals, *, strength=1.0, y="opengl", border="wrap", filter
     residual = float(np.sqrt(misfit / total)) if total > 0 else 0.0
     undetermined = int(np.count_nonzero(~determined)) - 1
     if border == "reflect":  # count frequencies of the (H, W) cosine basis, not of the extension
-        undetermined = _cosine_undetermined(denominator, rows, cols)
+        undetermined = _cosine_undetermined(determined, rows, cols)
     return height - height.mean(), residual, undetermined, int(np.count_nonzero(invalid))
 
 
-def _cosine_undetermined(denominator, rows, cols):
+def _cosine_undetermined(determined, rows, cols):
     """Undetermined cosine frequencies (k, l), 0 ≤ k < W, 0 ≤ l < H, except (0, 0)."""
-    block = denominator[:rows, :cols] < MIN_RESPONSE
+    block = ~determined[:rows, :cols]
     return int(np.count_nonzero(block)) - int(block[0, 0])

@@ -1,0 +1,94 @@
+"""Curvature from normal maps: kernel vs reference, sphere cap 1/R, sinusoid, the mask."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from normaltools import curvature_mask, height_to_normal, normal_curvature
+from normaltools.errors import InvalidDataError, UsageError
+
+from comparison import assert_close
+
+
+@pytest.mark.parametrize("shape", [(33, 45), (1, 1), (1, 9), (7, 1), (20, 64)],
+                         ids=["odd", "1x1", "1xN", "Nx1", "non-square"])
+@pytest.mark.parametrize("scales", [(0,), (1,), (0.7, 2.5)], ids=["none", "one", "two"])
+@pytest.mark.parametrize("border", ["wrap", "reflect"])
+@pytest.mark.parametrize("y", ["opengl", "directx"])
+def test_kernel_matches_reference(queue, rng, shape, scales, border, y):
+    normals = rng.normal(size=shape + (3,)).astype(np.float32)
+    normals[0, 0] = 0  # a zero-length texel counts as flat
+    got = normal_curvature(normals, scales=scales, y=y, border=border, queue=queue)
+    expected = normal_curvature(normals, scales=scales, y=y, border=border, backend="numpy")
+    assert got.dtype == np.float32 and expected.dtype == np.float32 and got.shape == shape
+    assert np.isfinite(got).all()
+    assert_close(got, expected, atol=2e-6)
+
+
+def _sphere_cap(radius, size=128, y="opengl"):
+    rows, cols = np.mgrid[0:size, 0:size].astype(np.float64)
+    x, v = cols - size / 2, -(rows - size / 2)
+    inside = x * x + v * v < 0.8 * radius * radius
+    z = np.sqrt(np.maximum(radius * radius - x * x - v * v, 0))
+    n = np.where(inside[..., None], np.stack([x, v, z], axis=-1) / radius, [0.0, 0.0, 1.0])
+    if y == "directx":
+        n[..., 1] = -n[..., 1]
+    return n, np.sqrt(x * x + v * v)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("y", ["opengl", "directx"])
+@pytest.mark.parametrize("scales", [(0,), (2,), (1, 3)])
+def test_sphere_cap_has_curvature_one_over_r(backend, y, scales):
+    radius = 40.0
+    normals, distance = _sphere_cap(radius, y=y)
+    got = normal_curvature(normals, scales=scales, y=y, backend=backend)
+    reach = int(4 * max(scales) + 0.5) + 1  # the Gaussian and the difference stay inside the cap
+    interior = distance < np.sqrt(0.8) * radius - reach - 1
+    assert_close(got[interior], np.full(int(interior.sum()), 1 / radius), atol=1e-6)
+    assert got[distance > np.sqrt(0.8) * radius + reach + 1].max() < 1e-7  # flat outside: 0
+    # a dish (concave) is negative
+    dish = normals * np.array([-1, -1, 1])
+    assert_close(normal_curvature(dish, scales=scales, y=y, backend=backend)[interior],
+                 np.full(int(interior.sum()), -1 / radius), atol=1e-6)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("sigma", [0.0, 1.5])
+def test_sinusoid_curvature_closed_form(backend, sigma):
+    """h = A·sin(ωc) with a small slope: κ ≈ ½·s·A·ω²·sin(ωc) times the central difference's
+    sin(ω)/ω and the Gaussian's exp(−σ²ω²/2)."""
+    period, amplitude, strength = 32, 1e-3, 2.0
+    cols = np.arange(96)
+    omega = 2 * np.pi / period
+    slope = strength * amplitude * omega * np.cos(omega * cols)
+    n = np.stack([-slope, np.zeros_like(slope), np.ones_like(slope)], axis=-1)
+    n = np.broadcast_to(n / np.linalg.norm(n, axis=-1, keepdims=True), (5, 96, 3))
+    got = normal_curvature(n, scales=(sigma,), backend=backend)
+    expected = (0.5 * strength * amplitude * omega ** 2 * np.sin(omega * cols)
+                * np.sin(omega) / omega * np.exp(-0.5 * (sigma * omega) ** 2))
+    peak = 0.5 * strength * amplitude * omega ** 2
+    assert_close(got, np.broadcast_to(expected, (5, 96)), atol=1e-4 * peak + 1e-9)
+
+
+def test_bump_top_is_convex():
+    rows, cols = np.mgrid[0:48, 0:48]
+    h = np.exp(-((rows - 24) ** 2 + (cols - 24) ** 2) / 50.0)
+    k = normal_curvature(height_to_normal(h, strength=4, backend="numpy"), backend="numpy")
+    assert k[24, 24] > 0 and k[24, 24] == k.max()
+
+
+def test_mask_maps_convex_light_concave_dark():
+    k = np.array([[-10.0, -0.1, 0.0, 0.1, 10.0]], np.float32)
+    assert_close(curvature_mask(k, gain=5), np.array([[0.0, 0.25, 0.5, 0.75, 1.0]]), atol=1e-7)
+    assert curvature_mask(k).dtype == np.float32
+
+
+def test_options_are_checked():
+    flat = np.dstack([np.zeros((4, 4)), np.zeros((4, 4)), np.ones((4, 4))])
+    for bad in ({"scales": ()}, {"scales": (-1,)}, {"border": "clamp"}, {"y": "up"}):
+        with pytest.raises(UsageError):
+            normal_curvature(flat, **bad)
+    with pytest.raises(InvalidDataError):
+        normal_curvature(flat[..., :2])

@@ -1,0 +1,128 @@
+"""Normal → height: kernel+scipy path vs the numpy.fft reference, round trips through every
+filter's own response, closed forms, degenerate texels."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from normaltools import height_to_normal, normal_to_height
+from normaltools.errors import InvalidDataError, UsageError
+from normaltools.reference import integrate as reference
+
+from comparison import assert_close
+
+FILTERS = ("central", "sobel3", "scharr", "prewitt", "sobel5", "forward", "spectral", None)
+SHAPES = [(33, 45), (32, 48), (1, 1), (1, 16), (9, 1), (20, 7)]
+SHAPE_IDS = ["odd", "even", "1x1", "1xN", "Nx1", "non-square"]
+#: (border, filter): every filter with wrap; with reflect, the symmetric ones height_to_normal
+#: offers there (forward is refused, tested below; the ideal reflect case is a closed form below).
+ROUND_TRIPS = [("wrap", f) for f in FILTERS] + [
+    ("reflect", f) for f in ("central", "sobel3", "scharr", "prewitt", "sobel5")]
+
+
+def _determined_height(rng, shape, filter, border):
+    """A random height field without the frequencies where the filter's response is below 0.1
+    (float32 normals carry ≈ 1e-7 relative noise; dividing by the response amplifies it by 1/|D|)."""
+    h = rng.normal(size=shape)
+    rows, cols = shape
+    if border == "reflect":
+        from scipy.fft import dctn, idctn
+
+        Dc, Dr = reference.derivative_response((2 * rows, 2 * cols), filter)
+        keep = (np.abs(Dc) ** 2 + np.abs(Dr) ** 2)[:rows, :cols] > 1e-2
+        return idctn(dctn(h, norm="ortho") * keep, norm="ortho")
+    Dc, Dr = reference.derivative_response(shape, filter)
+    keep = np.abs(Dc) ** 2 + np.abs(Dr) ** 2 > 1e-2
+    return np.fft.ifft2(np.fft.fft2(h) * keep).real
+
+
+def _normals(h, filter, border, strength=4.0):
+    return height_to_normal(h, strength=strength, filter=filter or "spectral", border=border, backend="numpy")
+
+
+@pytest.mark.parametrize("shape", SHAPES, ids=SHAPE_IDS)
+@pytest.mark.parametrize("border,filter", ROUND_TRIPS, ids=lambda v: str(v or "ideal"))
+def test_round_trip_and_backends_agree(queue, rng, shape, filter, border):
+    h = 0.05 * _determined_height(rng, shape, filter, border)
+    normals = _normals(h, filter, border)
+    for y in ("opengl", "directx"):
+        n = normals if y == "opengl" else normals * np.array([1, -1, 1], np.float32)
+        got, got_report = normal_to_height(n, strength=4.0, y=y, filter=filter, border=border,
+                                           return_report=True, queue=queue)
+        expected, expected_report = normal_to_height(n, strength=4.0, y=y, filter=filter, border=border,
+                                                     return_report=True, backend="numpy")
+        assert got.dtype == np.float32 and expected.dtype == np.float32 and got.shape == shape
+        assert_close(got, expected, atol=1e-6)
+        assert got_report.undetermined_frequencies == expected_report.undetermined_frequencies
+        assert abs(got_report.residual - expected_report.residual) < 1e-6
+        scale = max(1e-12, float(np.abs(h).max()))
+        assert_close(expected, h - h.mean(), atol=1e-4 * scale)  # float32 normals' noise over gains ≥ 1e-3
+        assert expected_report.residual < 1e-5
+
+
+@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+def test_ideal_derivative_recovers_a_band_limited_sinusoid(backend):
+    rows, cols = np.mgrid[0:48, 0:64]
+    h = 0.3 * np.sin(2 * np.pi * 3 * cols / 64) * np.cos(2 * np.pi * 2 * rows / 48)
+    # the exact normal of h: ∂h/∂col, ∂h/∂row in closed form
+    d_col = 0.3 * 2 * np.pi * 3 / 64 * np.cos(2 * np.pi * 3 * cols / 64) * np.cos(2 * np.pi * 2 * rows / 48)
+    d_row = -0.3 * 2 * np.pi * 2 / 48 * np.sin(2 * np.pi * 3 * cols / 64) * np.sin(2 * np.pi * 2 * rows / 48)
+    s = 5.0
+    n = np.stack([-s * d_col, s * d_row, np.ones_like(h)], axis=-1)
+    got = normal_to_height(n / np.linalg.norm(n, axis=-1, keepdims=True), strength=s, backend=backend)
+    assert_close(got, h, atol=2e-6)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+def test_reflect_ideal_recovers_a_cosine_field_that_does_not_tile(backend):
+    """h = cos(πk(c+½)/W)·cos(πl(r+½)/H) is a DCT-II basis function: exact under reflect."""
+    rows, cols = np.mgrid[0:30, 0:44].astype(np.float64)
+    wc, wr = np.pi * 3 / 44, np.pi * 5 / 30
+    h = 0.2 * np.cos(wc * (cols + 0.5)) * np.cos(wr * (rows + 0.5))
+    d_col = -0.2 * wc * np.sin(wc * (cols + 0.5)) * np.cos(wr * (rows + 0.5))
+    d_row = -0.2 * wr * np.cos(wc * (cols + 0.5)) * np.sin(wr * (rows + 0.5))
+    n = np.stack([-2 * d_col, 2 * d_row, np.ones_like(h)], axis=-1)
+    got, report = normal_to_height(n, strength=2, border="reflect", return_report=True, backend=backend)
+    assert_close(got, h, atol=2e-6)
+    assert report.residual < 1e-5
+
+
+@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+def test_residual_of_a_curl_field_is_large(rng, backend):
+    """p = −r, q = c (a rotation) is no height field: the least squares keep nothing of it."""
+    rows, cols = np.mgrid[0:32, 0:32].astype(np.float64)
+    p = np.sin(2 * np.pi * rows / 32)
+    q = -np.sin(2 * np.pi * cols / 32)  # ∂p/∂row − ∂q/∂col ≠ 0 everywhere
+    n = np.stack([-p, q, np.ones_like(p)], axis=-1)
+    height, report = normal_to_height(n, strength=1, return_report=True, backend=backend)
+    assert report.residual > 0.99
+    assert np.isfinite(height).all()
+
+
+@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("border", ["wrap", "reflect"])
+def test_degenerate_texels_give_slope_zero(backend, border):
+    n = np.zeros((5, 6, 3), np.float32)
+    n[..., 2] = 1
+    n[1, 2] = (0, 0, 0)
+    n[3, 4] = (0.5, 0, -1)
+    n[2, 2] = (1, 0, 0)
+    height, report = normal_to_height(n, border=border, return_report=True, backend=backend)
+    assert np.isfinite(height).all()
+    assert report.invalid_texels == 3
+    assert_close(height, np.zeros((5, 6)), atol=1e-7)  # every remaining slope is 0
+
+
+def test_options_are_checked():
+    flat = np.dstack([np.zeros((4, 4)), np.zeros((4, 4)), np.ones((4, 4))])
+    with pytest.raises(UsageError):
+        normal_to_height(flat, border="clamp")
+    with pytest.raises(UsageError):
+        normal_to_height(flat, filter="forward", border="reflect")
+    with pytest.raises(UsageError):
+        normal_to_height(flat, strength=0)
+    with pytest.raises(UsageError):
+        normal_to_height(flat, filter="gauss")
+    with pytest.raises(InvalidDataError):
+        normal_to_height(flat[..., :2])
