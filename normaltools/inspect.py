@@ -16,7 +16,7 @@ map: convention and encoding"; the JSON schema is in docs/normalmaps.md).
   |x| + |y| ≤ 1 but inside the disc, oct when codes lie outside the disc, and otherwise the
   decoding whose slope field is curl-free.
 - **tiling**: the wrap seam (last column against the first, last row against the first)
-  compared with the map's typical neighbour difference.
+  compared with the neighbour differences beside it (columns 0–1 and W−2 – W−1; rows alike).
 - **statistics**: length histogram, fraction with z < 0, steepest slope, bits in use.
 """
 
@@ -41,6 +41,9 @@ SRGB_VERDICTS = {
 }
 #: |d| below this (an energy ratio below 3) leaves the convention unknown.
 CONVENTION_THRESHOLD = 0.5
+#: The two-channel decodings' curl fractions must differ by this much (1 − smaller/larger) to
+#: decide: 8-bit quantization adds the same curl to both, so gentle maps differ by little.
+ENCODING_THRESHOLD = 0.1
 #: Seam ratios below this tile, above SEAM_BROKEN do not; between, unknown.
 SEAM_TILES, SEAM_BROKEN = 2.0, 3.0
 #: A reading whose median length error exceeds this is not a normal map.
@@ -243,7 +246,7 @@ def _encoding_finding(repaired, layout, srgb, backend, queue):
         return Finding("xy-or-oct", 0.0, figures), decoded["xy"]
     best, worst = sorted(fractions, key=fractions.get)
     confidence = 1.0 - fractions[best] / fractions[worst] if fractions[worst] > 0 else 0.0
-    if confidence < 0.5:
+    if confidence < ENCODING_THRESHOLD:
         figures["reason"] = "both decodings are about as curl-free"
         return Finding("xy-or-oct", float(confidence), figures), decoded[best]
     return Finding(best, float(confidence), figures), decoded[best]
@@ -300,10 +303,12 @@ def _tiling_finding(normals):
         if n < 3:
             figures[f"seam_ratio_{name}"] = 1.0
             continue
-        steps = np.diff(normals, axis=axis)
-        interior = float(np.sqrt(np.mean(np.sum(steps * steps, axis=-1))))
         first = np.take(normals, 0, axis=axis)
         last = np.take(normals, n - 1, axis=axis)
+        # the seam against the neighbour differences beside it, on either side
+        inside_first = np.take(normals, 1, axis=axis) - first
+        inside_last = last - np.take(normals, n - 2, axis=axis)
+        interior = float(np.sqrt(0.5 * np.mean(np.sum(inside_first ** 2 + inside_last ** 2, axis=-1))))
         seam = float(np.sqrt(np.mean(np.sum((first - last) ** 2, axis=-1))))
         ratio = seam / interior if interior > 0 else (1.0 if seam == 0 else math.inf)
         figures[f"seam_ratio_{name}"] = float(min(ratio, 1e300))

@@ -1,0 +1,105 @@
+"""inspect_normal_map: the curl kernel vs its reference, the detection sweep, special inputs,
+the JSON report and the repair."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from normaltools import height_to_normal_map, inspect_normal_map, repair_normal_map
+from normaltools.inspect import curl_terms, linear_to_srgb, srgb_to_linear
+
+from comparison import assert_close
+from inspect_sweep import height_fields, rates, sweep
+
+
+@pytest.mark.parametrize("shape", [(33, 45), (1, 1), (1, 9), (7, 1), (3, 3), (16, 40)])
+def test_curl_kernel_matches_reference(queue, rng, shape):
+    normals = rng.normal(size=shape + (3,)).astype(np.float32)
+    normals[..., 2] = np.abs(normals[..., 2]) + 0.3
+    normals.reshape(-1, 3)[:: 7] = (0.3, 0.1, -0.2)  # some steep texels, masked
+    a, b, valid = curl_terms(normals, queue=queue)
+    ra, rb, rvalid = curl_terms(normals, backend="numpy")
+    assert (valid == rvalid).all()
+    assert_close(a, ra, atol=1e-5, rtol=1e-5)
+    assert_close(b, rb, atol=1e-5, rtol=1e-5)
+
+
+def test_detection_sweep(capsys):
+    """Every finding on maps the project makes; a miss may only be "unknown", never wrong."""
+    results = sweep()
+    table, misses = rates(results)
+    with capsys.disabled():
+        print()
+        for key, (right, total) in table.items():
+            print(f"inspect sweep: {key:<11} {right}/{total} = {100 * right / total:.1f}%")
+    assert table["convention"][0] == table["convention"][1]
+    assert table["srgb"][0] == table["srgb"][1]
+    assert table["encoding"][0] >= 0.95 * table["encoding"][1]
+    assert table["tiling"][0] >= 0.85 * table["tiling"][1]
+    for result in results:
+        for key, found in result["found"].items():
+            if found not in result["expected"][key]:
+                assert found in ("unknown", "xy-or-oct"), (result["case"], key, found)
+
+
+def test_axis_aligned_map_is_unknown_convention():
+    name, h, _, mixed = [f for f in height_fields() if f[0] == "axis-aligned"][0]
+    report = inspect_normal_map(height_to_normal_map(h.astype(np.float32), strength=6))
+    assert report.convention.verdict == "unknown" and report.convention.confidence < 0.5
+
+
+def test_grey_and_noise_are_not_normal_maps(rng):
+    grey = rng.integers(0, 255, (20, 30), dtype=np.uint8)
+    assert inspect_normal_map(grey).encoding.verdict == "not a normal map"
+    noise = rng.integers(0, 255, (20, 30, 3), dtype=np.uint8)
+    report = inspect_normal_map(noise)
+    assert report.encoding.verdict == "not a normal map"
+    assert report.convention.verdict == "unknown"
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (1, 7), (5, 1), (2, 2)])
+def test_tiny_maps_give_finite_unknowns(shape):
+    flat = np.zeros(shape + (3,), np.uint8) + np.array([128, 128, 255], np.uint8)
+    report = inspect_normal_map(flat)
+    assert report.convention.verdict == "unknown"
+    text = report.to_json()
+    assert "NaN" not in text and "Infinity" not in text
+
+
+def test_statistics_and_json_schema(rng):
+    h = height_fields()[0][1].astype(np.float32)
+    eight = height_to_normal_map(h, strength=6)
+    sixteen = eight.astype(np.uint16) * 257  # 8-bit data in a 16-bit file
+    report = inspect_normal_map(sixteen)
+    assert report.statistics.figures["effective_bits"] == 8
+    assert inspect_normal_map(height_to_normal_map(h, strength=6, bits=16)).statistics.figures["effective_bits"] == 16
+    data = json.loads(report.to_json())
+    assert set(data) == {"convention", "srgb", "encoding", "tiling", "statistics"}
+    for finding in data.values():
+        assert set(finding) == {"verdict", "confidence", "figures"}
+        assert 0 <= finding["confidence"] <= 1
+    stats = data["statistics"]["figures"]
+    assert sum(stats["length_histogram"]["counts"]) == h.size
+    flipped = eight.copy()
+    flipped[:4, :, 2] = 60  # z < 0 in the first four rows
+    assert inspect_normal_map(flipped).statistics.figures["fraction_z_negative"] == pytest.approx(4 / h.shape[0])
+
+
+@pytest.mark.parametrize("srgb", ["none", "decoded", "encoded"])
+def test_repair_restores_the_opengl_map(srgb):
+    h = height_fields()[1][1].astype(np.float32)
+    truth = height_to_normal_map(h, strength=6)
+    damaged = height_to_normal_map(h, strength=6, y="directx").astype(np.float32) / 255
+    damaged = {"none": damaged, "decoded": srgb_to_linear(damaged), "encoded": linear_to_srgb(damaged)}[srgb]
+    damaged = np.rint(damaged * 255).astype(np.uint8)
+    report = inspect_normal_map(damaged)
+    assert (report.convention.verdict, report.srgb.verdict) == ("directx", srgb)
+    fixed = repair_normal_map(damaged, report)
+    assert fixed.dtype == np.uint8 and fixed.shape == truth.shape
+    # sRGB round trips lose low bits in 8 bits: the repaired codes are within a few steps
+    limit = 2 if srgb == "none" else 12  # renormalizing and mirroring green move codes by a step
+    assert np.abs(fixed.astype(int) - truth.astype(int)).max() <= limit
+    assert inspect_normal_map(fixed).convention.verdict == "opengl"
