@@ -30,7 +30,7 @@ def add_parser(subparsers):
     parser.add_argument("--border", choices=("wrap", "reflect"), default="wrap", help="wrap (default) or reflect")
     parser.add_argument("--encoding", choices=tuple(ENCODINGS), default="rgb", help="how the map is stored (default rgb)")
     parser.add_argument("--bits", choices=("8", "16", "float"), default=None,
-                        help="output storage (default: the format's first: 8 for .png, float for .exr)")
+                        help="output storage (default float where the format has it, else its first: 8 for .png)")
     parser.add_argument("--backend", choices=BACKENDS, default=None, help="compute backend (default auto)")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing OUT")
     parser.add_argument("-q", "--quiet", action="store_true", help="print only errors")
@@ -49,7 +49,9 @@ def run(args) -> int:
     check_curvature_options(scales=args.scales, y=args.y, border=args.border)
     finite_number(args.gain, name="gain")
     dtype = {"8": np.uint8, "16": np.uint16, "float": np.float32}.get(args.bits)
-    bits = output_bits(args.output, dtype, inputs=[args.input], overwrite=args.overwrite)
+    # by default float where the format has it (raw κ), else the format's first storage
+    bits = output_bits(args.output, np.float32 if dtype is None else dtype, inputs=[args.input],
+                       overwrite=args.overwrite)
     if dtype is not None and bits != {"8": 8, "16": 16, "float": "float"}[args.bits]:
         from normaltools.errors import UsageError
 
