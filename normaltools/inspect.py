@@ -44,8 +44,10 @@ CONVENTION_THRESHOLD = 0.5
 #: The two-channel decodings' curl fractions must differ by this much (1 − smaller/larger) to
 #: decide: 8-bit quantization adds the same curl to both, so gentle maps differ by little.
 ENCODING_THRESHOLD = 0.1
-#: Seam ratios below this tile, above SEAM_BROKEN do not; between, unknown.
-SEAM_TILES, SEAM_BROKEN = 2.0, 3.0
+#: Seam ratios below this tile, above SEAM_BROKEN do not; between, unknown. A tiling map's seam
+#: is one more neighbour difference (ratio ≈ 1); a cut through a smooth field is a jump (√2 times
+#: the spread of the normals over the neighbour difference: ≥ 2.2 in the sweep of the tests).
+SEAM_TILES, SEAM_BROKEN = 1.5, 2.0
 #: A reading whose median length error exceeds this is not a normal map.
 NOT_NORMAL_LENGTH_ERROR = 0.1
 #: The sRGB test reads at most this many texels per axis (strided).
@@ -321,7 +323,7 @@ def _tiling_finding(normals):
     if worst <= SEAM_TILES:
         return Finding("tiles", float(np.clip((SEAM_BROKEN - worst) / (SEAM_BROKEN - 1), 0, 1)), figures)
     if worst >= SEAM_BROKEN:
-        return Finding("does not tile", float(np.clip((worst - SEAM_TILES) / (2 * SEAM_BROKEN), 0, 1)), figures)
+        return Finding("does not tile", float(np.clip((worst - SEAM_TILES) / (4 * SEAM_BROKEN), 0, 1)), figures)
     return Finding("unknown", 0.0, figures)
 
 

@@ -13,6 +13,8 @@ from normaltools import height_to_normal_map, inspect_normal_map
 from normaltools.inspect import linear_to_srgb, srgb_to_linear
 
 SHAPE = (48, 64)
+#: The derivative filter of each field, in turn (every filter that works with both borders).
+FILTERS = ("sobel3", "central", "scharr", "prewitt", "sobel5")
 
 
 def _smooth(rng, shape, width):
@@ -58,14 +60,16 @@ def _damage(encoded, srgb):
     return np.rint(unit * 255).astype(np.uint8)
 
 
-def sweep(*, backend=None):
-    """Every case with its expected and found verdicts."""
+def sweep(*, seed=0, backend=None):
+    """Every case with its expected and found verdicts (the random fields drawn from ``seed``)."""
     results = []
+    fields = height_fields(seed)
+    filters = {name: FILTERS[i % len(FILTERS)] for i, (name, *_) in enumerate(fields)}
     for (name, h, tiles, mixed), y, srgb, encoding in itertools.product(
-            height_fields(), ("opengl", "directx"), ("none", "decoded", "encoded"), ("rgb", "xy", "oct")):
+            fields, ("opengl", "directx"), ("none", "decoded", "encoded"), ("rgb", "xy", "oct")):
         border = "wrap" if tiles else "reflect"
         encoded = height_to_normal_map(h.astype(np.float32), strength=6, encoding=encoding, y=y,
-                                       border=border, backend=backend)
+                                       border=border, filter=filters[name], backend=backend)
         if encoded.shape[2] == 2:  # written as R, G with B = 0
             encoded = np.concatenate([encoded, np.zeros_like(encoded[:, :, :1])], axis=2)
         report = inspect_normal_map(_damage(encoded, srgb), backend=backend)
@@ -76,7 +80,7 @@ def sweep(*, backend=None):
             "tiling": ("tiles",) if tiles else ("does not tile",),
         }
         found = {key: getattr(report, key).verdict for key in expected}
-        results.append({"case": f"{name}/{y}/{srgb}/{encoding}", "expected": expected, "found": found})
+        results.append({"case": f"{name}/{filters[name]}/{y}/{srgb}/{encoding}", "expected": expected, "found": found})
     return results
 
 
@@ -94,11 +98,14 @@ def rates(results):
 
 
 def main():
-    table, misses = rates(sweep())
-    for key, (right, total) in table.items():
-        print(f"{key:<11} {right}/{total} = {100 * right / total:.1f}%")
-    for miss in misses:
-        print("miss:", miss)
+    """Seed 0 is the sweep the thresholds were set on; seeds 1 and 2 are held out."""
+    for seed in (0, 1, 2):
+        table, misses = rates(sweep(seed=seed))
+        print(f"seed {seed}" + (" (thresholds set on this one)" if seed == 0 else " (held out)"))
+        for key, (right, total) in table.items():
+            print(f"  {key:<11} {right}/{total} = {100 * right / total:.1f}%")
+        for miss in misses:
+            print("  miss:", miss)
 
 
 if __name__ == "__main__":

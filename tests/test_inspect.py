@@ -27,18 +27,19 @@ def test_curl_kernel_matches_reference(queue, rng, shape):
     assert_close(b, rb, atol=1e-5, rtol=1e-5)
 
 
-def test_detection_sweep(capsys):
+@pytest.mark.parametrize("seed", [0, 1], ids=["tuning-seed", "held-out-seed"])
+def test_detection_sweep(capsys, seed):
     """Every finding on maps the project makes; a miss may only be "unknown", never wrong."""
-    results = sweep()
+    results = sweep(seed=seed)
     table, misses = rates(results)
     with capsys.disabled():
         print()
         for key, (right, total) in table.items():
-            print(f"inspect sweep: {key:<11} {right}/{total} = {100 * right / total:.1f}%")
+            print(f"inspect sweep, seed {seed}: {key:<11} {right}/{total} = {100 * right / total:.1f}%")
     assert table["convention"][0] == table["convention"][1]
     assert table["srgb"][0] == table["srgb"][1]
     assert table["encoding"][0] >= 0.95 * table["encoding"][1]
-    assert table["tiling"][0] >= 0.85 * table["tiling"][1]
+    assert table["tiling"][0] >= 0.95 * table["tiling"][1]
     for result in results:
         for key, found in result["found"].items():
             if found not in result["expected"][key]:
