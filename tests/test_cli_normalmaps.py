@@ -86,3 +86,30 @@ def test_installed_script_runs_inspect(maps):
     assert script.exists(), "the normaltools script is not installed beside this Python"
     result = subprocess.run([str(script), "inspect", str(base)], capture_output=True, text=True, cwd=folder)
     assert result.returncode == 0 and "convention  opengl" in result.stdout
+
+
+@pytest.mark.parametrize("encoding", ["rgb", "xy", "oct"])
+def test_commands_read_every_encoding(tmp_path, encoding):
+    rows, cols = np.mgrid[0:24, 0:30]
+    h = ((np.sin(2 * np.pi * cols / 15) * np.sin(2 * np.pi * rows / 12) + 1) / 2).astype(np.float32)
+    stored = height_to_normal_map(h, strength=4, encoding=encoding, bits=16)
+    if stored.shape[2] == 2:
+        stored = np.concatenate([stored, np.zeros_like(stored[:, :, :1])], axis=2)
+    path = write_image(tmp_path / "n.png", stored)
+    assert main(["normal2height", str(path), str(tmp_path / "h.exr"), "--encoding", encoding,
+                 "--strength", "4", "--filter", "sobel3", "-q"]) == 0
+    heights = read_image(tmp_path / "h.exr")[:, :, 0]
+    assert_close(heights, h - h.mean(), atol=2e-3)
+    assert main(["curvature", str(path), str(tmp_path / "k.exr"), "--encoding", encoding, "-q"]) == 0
+    assert main(["inspect", str(path), "--json"]) == 0
+
+
+def test_normal2height_metadata_in_the_file(maps):
+    import OpenImageIO as oiio
+
+    folder, base, _, _, _ = maps
+    for name in ("h.png", "h.tif"):
+        assert main(["normal2height", str(base), str(folder / name), "--bits", "16", "-q"]) == 0
+        spec = oiio.ImageInput.open(str(folder / name)).spec()
+        description = spec.getattribute("ImageDescription")
+        assert description.startswith("normaltools height: h = ")

@@ -104,3 +104,25 @@ def test_repair_restores_the_opengl_map(srgb):
     limit = 2 if srgb == "none" else 12  # renormalizing and mirroring green move codes by a step
     assert np.abs(fixed.astype(int) - truth.astype(int)).max() <= limit
     assert inspect_normal_map(fixed).convention.verdict == "opengl"
+
+
+def test_zero_length_and_negative_z_texels_stay_finite():
+    h = height_fields()[0][1].astype(np.float32)
+    stored = height_to_normal_map(h, strength=6)
+    stored[5:9, 5:9] = (128, 128, 128)  # no direction
+    stored[20:22, :] = (128, 128, 0)  # z = −1
+    report = inspect_normal_map(stored)
+    text = report.to_json()
+    assert "NaN" not in text and "Infinity" not in text
+    assert report.convention.verdict == "opengl"  # the masked texels do not hide the answer
+    assert report.statistics.figures["fraction_z_negative"] > 0
+    fixed = repair_normal_map(stored, report)
+    assert fixed.dtype == np.uint8 and fixed.shape == stored.shape
+
+
+def test_float_and_sixteen_bit_maps(rng):
+    h = height_fields()[2][1].astype(np.float32)
+    for bits in (16, "half", "float"):
+        for y in ("opengl", "directx"):
+            report = inspect_normal_map(height_to_normal_map(h, strength=6, bits=bits, y=y))
+            assert (report.convention.verdict, report.encoding.verdict, report.srgb.verdict) == (y, "rgb", "none")
