@@ -16,6 +16,9 @@
  * − ½) in detail texels, bilinearly with wrapping (scale = tile·detail size / base size), and the
  * mask (HAS_MASK) the same way with its own scale and clamping at its edges. The four detail taps
  * are each made unit before they are averaged, and the average is normalized again.
+ * DETAIL_ALIGNED (the host defines it when the detail repeats a whole number of times and exactly
+ * covers the base, scale = 1): every sample falls on a texel centre, where the bilinear weights
+ * are exactly 0, so the kernel reads that one texel (row % h, col % w) instead of four.
  */
 #include "common.h"
 
@@ -53,6 +56,9 @@ __kernel void blend_normals(__global const float *base, const int width, const i
     const int index = row * width + col;
     const float3 n1 = upper_hemisphere(vload3(index, base));
 
+#ifdef DETAIL_ALIGNED
+    float3 n2 = upper_hemisphere(vload3((row % detail_height) * detail_width + col % detail_width, detail));
+#else
     /* detail: bilinear, wrapping */
     const float dx = ((float)col + 0.5f) * detail_scale_x - 0.5f;
     const float dy = ((float)row + 0.5f) * detail_scale_y - 0.5f;
@@ -67,6 +73,7 @@ __kernel void blend_normals(__global const float *base, const int width, const i
     const float3 top = d00 * (1.0f - wx) + d01 * wx;
     const float3 bottom = d10 * (1.0f - wx) + d11 * wx;
     float3 n2 = unit_or_flat(top * (1.0f - wy) + bottom * wy);
+#endif
     n2.y *= detail_y_sign;
 
     float k = strength;

@@ -109,6 +109,9 @@ def _opencl_blend(queue, base, detail, *, method, strength, mask, tile, flip):
     options = {f"METHOD_{method.upper().replace('-', '_')}": None}
     if mask is not None:
         options["HAS_MASK"] = None
+    dh, dw = detail.shape[:2]
+    if tile[0] * dw == cols and tile[1] * dh == rows and float(tile[0]).is_integer() and float(tile[1]).is_integer():
+        options["DETAIL_ALIGNED"] = None  # every sample is a texel centre: one read, not four
     kernel = runtime.get_kernel(queue.context, "blend", "blend_normals", runtime.build_options(options))
     mf = cl.mem_flags
     base_buffer = cl.Buffer(queue.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=base)
@@ -117,7 +120,6 @@ def _opencl_blend(queue, base, detail, *, method, strength, mask, tile, flip):
     mask_buffer = cl.Buffer(queue.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=mask_array)
     output = np.empty((rows, cols, 3), np.float32)
     out_buffer = cl.Buffer(queue.context, mf.WRITE_ONLY, output.nbytes)
-    dh, dw = detail.shape[:2]
     mh, mw = mask_array.shape
     kernel(queue, (cols, rows), None, base_buffer, np.int32(cols), np.int32(rows),
            detail_buffer, np.int32(dw), np.int32(dh), np.float32(tile[0] * dw / cols),

@@ -31,8 +31,8 @@ def _flat(shape):
 @pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("shape,detail_shape,tile", [
     ((37, 53), (37, 53), (1, 1)), ((1, 1), (1, 1), (1, 1)), ((1, 9), (3, 2), (2, 1)),
-    ((8, 1), (5, 5), (1, 3)), ((24, 40), (7, 11), (2.5, 1.5)),
-], ids=["odd", "1x1", "1xN", "Nx1", "tiled-fractional"])
+    ((8, 1), (5, 5), (1, 3)), ((24, 40), (7, 11), (2.5, 1.5)), ((12, 20), (4, 5), (4, 3)),
+], ids=["odd", "1x1", "1xN", "Nx1", "tiled-fractional", "tiled-aligned"])
 def test_kernel_matches_reference(queue, rng, method, shape, detail_shape, tile):
     base = rng.normal(size=shape + (3,)).astype(np.float32)  # any vectors: z < 0, unnormalized
     detail = rng.normal(size=detail_shape + (3,)).astype(np.float32)
