@@ -10,9 +10,9 @@ so ``height → normal → height`` returns the height up to its mean wherever t
 non-zero; frequencies where it vanishes (a gain below 10⁻³ of the ideal derivative's,
 ``|Dc|² + |Dr|² < 1e-6·(ωc² + ωr²)``) are set to 0 and counted.
 
-The slopes are a per-texel OpenCL kernel (``kernels/integrate.cl``); the transforms are
-``scipy.fft`` with worker threads, and the responses are written in closed form from each filter's
-taps. The reference (``reference/integrate.py``) uses ``numpy.fft``, the (2H, 2W) even extension
+The slopes and the per-frequency division are OpenCL kernels (``kernels/integrate.cl``, which
+writes each filter's response in closed form from its taps); the transforms are ``scipy.fft``
+with worker threads. The reference (``reference/integrate.py``) uses ``numpy.fft``, the (2H, 2W) even extension
 for ``reflect``, and measures each response as the DFT of the filter applied to an impulse: the
 two share no code beyond the formulas.
 """
@@ -122,9 +122,9 @@ def normal_to_height(normals, *, strength: float = DEFAULT_STRENGTH, y: str = "o
     else:
         p, q, invalid = _opencl_slopes(queue, normals, strength=strength, y=y)
         if border == "wrap":
-            height, residual, undetermined = _periodic(p, q, filter)
+            height, residual, undetermined = _periodic(queue, p, q, filter)
         else:
-            height, residual, undetermined = _cosine(p, q, filter)
+            height, residual, undetermined = _cosine(queue, p, q, filter)
     if undetermined:
         log.info("%d frequencies are not determined by this derivative; their height is 0", undetermined)
     height = height.astype(np.float32)
@@ -137,91 +137,63 @@ def _workers():
     return max(1, os.cpu_count() or 1)
 
 
-def derivative_taps(filter):
-    """(d(ω), R(ω)): the 1-D derivative response along an axis and the smoothing across it.
+def _run_division(queue, name, P, Q, filter, width):
+    """``kernels/integrate.cl``'s ``name`` (periodic_division or cosine_division) on the spectra
+    P and Q: returns (the solved spectrum, which replaces P; Σ misfit; Σ total; undetermined)."""
+    import pyopencl as cl
 
-    Closed forms of the taps in ``FILTERS``: a difference h[c+j] − h[c−j] responds 2i·sin(jω),
-    a symmetric smoothing tap pair cos(jω); the forward difference e^{iω} − 1.
-    """
-    def ideal(w, n):
-        d = 1j * w
-        if n % 2 == 0:
-            d[n // 2] = 0  # the Nyquist bin of an even length carries no derivative
-        return d
+    defines, real = runtime.real_type(queue, np.float64)
+    defines[f"FILTER_{(filter or 'spectral').upper()}"] = None
+    defines["MIN_GAIN_SQUARED"] = repr(MIN_GAIN_SQUARED)
+    kernel = runtime.get_kernel(queue.context, "integrate", name, runtime.build_options(defines))
+    if P.dtype.kind == "c":
+        element = np.complex128 if real == np.float64 else np.complex64
+    else:
+        element = real
+    P = np.ascontiguousarray(P, dtype=element)
+    Q = np.ascontiguousarray(Q, dtype=element)
+    rows = P.shape[0]
+    mf = cl.mem_flags
+    p_buffer = cl.Buffer(queue.context, mf.READ_WRITE | mf.USE_HOST_PTR, hostbuf=P)
+    q_buffer = cl.Buffer(queue.context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=Q)
+    misfit = np.empty(rows, real)
+    total = np.empty(rows, real)
+    counts = np.empty(rows, np.int32)
+    outputs = [cl.Buffer(queue.context, mf.WRITE_ONLY, array.nbytes) for array in (misfit, total, counts)]
+    # the column responses once: ω = 2πk/W on the half spectrum, πk/W in the cosine basis
+    count, nyquist_n, step = ((width // 2 + 1, width, 2 * np.pi / width) if name == "periodic_division"
+                              else (width, 2 * width, np.pi / width))
+    columns = cl.Buffer(queue.context, mf.READ_WRITE, count * 4 * real.itemsize)
+    table_kernel = runtime.get_kernel(queue.context, "integrate", "axis_responses", runtime.build_options(defines))
+    table_kernel(queue, (count,), None, np.int32(count), np.int32(nyquist_n), real.type(step), columns)
+    kernel(queue, (rows,), None, p_buffer, q_buffer, np.int32(width), np.int32(rows), columns, *outputs)
+    # mapping makes the device's writes visible in the host array (a no-op on PoCL's CPU)
+    mapped, _ = cl.enqueue_map_buffer(queue, p_buffer, cl.map_flags.READ, 0, P.shape, P.dtype)
+    mapped.base.release(queue)
+    for host, device in zip((misfit, total, counts), outputs):
+        cl.enqueue_copy(queue, host, device)
+    return P, float(misfit.sum(dtype=np.float64)), float(total.sum(dtype=np.float64)), int(counts.sum())
 
-    def central(w):
-        return 1j * np.sin(w)
 
-    one = lambda w: np.ones_like(w)  # noqa: E731
-    return {
-        None: (ideal, one),
-        "spectral": (ideal, one),
-        "forward": (lambda w, n: np.exp(1j * w) - 1, one),
-        "central": (lambda w, n: central(w), one),
-        "sobel3": (lambda w, n: central(w), lambda w: (1 + np.cos(w)) / 2),
-        "scharr": (lambda w, n: central(w), lambda w: (10 + 6 * np.cos(w)) / 16),
-        "prewitt": (lambda w, n: central(w), lambda w: (1 + 2 * np.cos(w)) / 3),
-        "sobel5": (lambda w, n: 1j * (np.sin(w) / 2 + np.sin(2 * w) / 4),
-                   lambda w: (6 + 8 * np.cos(w) + 2 * np.cos(2 * w)) / 16),
-    }[filter]
-
-
-def _periodic(p, q, filter):
-    """Frankot–Chellappa on the real DFT grid (scipy.fft.rfft2)."""
+def _periodic(queue, p, q, filter):
+    """Frankot–Chellappa on the real DFT grid: scipy.fft.rfft2, the division on the device."""
     import scipy.fft
 
     rows, cols = p.shape
-    derivative, smoothing = derivative_taps(filter)
-    w_col = 2 * np.pi * np.fft.rfftfreq(cols)  # ω along columns, 0 … π
-    w_row = 2 * np.pi * np.fft.fftfreq(rows)  # ω along rows, −π … π
-    # the ideal derivative's Nyquist rule needs the full-length grid: rfftfreq ends at +Nyquist
-    d_col = derivative(2 * np.pi * np.fft.fftfreq(cols), cols)[: cols // 2 + 1]
-    if cols % 2 == 0 and filter in (None, "spectral"):
-        d_col[-1] = 0
-    d_row = derivative(w_row, rows)
-    Dc = d_col[None, :] * smoothing(w_row)[:, None]
-    Dr = d_row[:, None] * smoothing(w_col)[None, :]
     P = scipy.fft.rfft2(p, workers=_workers())
     Q = scipy.fft.rfft2(q, workers=_workers())
-    denominator = Dc.real ** 2 + Dc.imag ** 2 + Dr.real ** 2 + Dr.imag ** 2
-    determined = (denominator >= MIN_GAIN_SQUARED * (w_col[None, :] ** 2 + w_row[:, None] ** 2)) & (denominator > 0)
-    determined[0, 0] = False
-    H = (np.conj(Dc) * P + np.conj(Dr) * Q) / np.where(determined, denominator, 1.0)
-    H[~determined] = 0
-    height = scipy.fft.irfft2(H, s=(rows, cols), workers=_workers())
-    # Parseval on the half spectrum: interior columns stand for two bins each
-    weight = np.full(H.shape[1], 2.0)
-    weight[0] = 1.0
-    if cols % 2 == 0:
-        weight[-1] = 1.0
-    misfit = (np.abs(Dc * H - P) ** 2 + np.abs(Dr * H - Q) ** 2) @ weight
-    total = (np.abs(P) ** 2 + np.abs(Q) ** 2) @ weight
-    residual = _ratio(misfit.sum(), total.sum())
-    undetermined_bins = (~determined).astype(np.int64) @ weight.astype(np.int64)
-    undetermined = int(undetermined_bins.sum()) - 1
-    return height - height.mean(), residual, undetermined
+    H, misfit, total, undetermined = _run_division(queue, "periodic_division", P, Q, filter, cols)
+    height = scipy.fft.irfft2(H.astype(np.complex128, copy=False), s=(rows, cols), workers=_workers())
+    return height - height.mean(), _ratio(misfit, total), undetermined - 1
 
 
-def _cosine(p, q, filter):
-    """The even (reflect) extension in cosine bases: h = Σ A·C_k(c)·C_l(r), C_k(c) = cos(πk(c+½)/W).
-
-    A column derivative of C_k (antisymmetric taps) is −S(ω_k)·sin(ω_k(c+½)) and the smoothing
-    across it multiplies by R(ω_l), so p is a DST-II in columns × DCT-II in rows of
-    a·A with a = −S(ω_k)·R(ω_l), and q the transpose; orthonormal transforms make the least-squares
-    solution A = (a·P + b·Q) / (a² + b²) per frequency. Each S is the imaginary part of the
-    periodic response d(ω) = i·S(ω).
-    """
+def _cosine(queue, p, q, filter):
+    """The even (reflect) extension in cosine bases: h = Σ A·C_k(c)·C_l(r), C_k(c) = cos(πk(c+½)/W);
+    p is a DST-II in columns × DCT-II in rows, q the transpose (orthonormal scipy.fft transforms),
+    solved per frequency on the device (``cosine_division``)."""
     import scipy.fft
 
     rows, cols = p.shape
-    derivative, smoothing = derivative_taps(filter)
-    w_col = np.pi * np.arange(cols) / cols
-    w_row = np.pi * np.arange(rows) / rows
-    # the ideal derivative here is ω itself (frequency πk/W of the 2W-periodic extension)
-    s_col = w_col if filter in (None, "spectral") else derivative(w_col, 2 * cols).imag
-    s_row = w_row if filter in (None, "spectral") else derivative(w_row, 2 * rows).imag
-    a = -s_col[None, :] * smoothing(w_row)[:, None]
-    b = -s_row[:, None] * smoothing(w_col)[None, :]
     workers = _workers()
     p_hat = scipy.fft.dst(scipy.fft.dct(p, type=2, axis=0, norm="ortho", workers=workers),
                           type=2, axis=1, norm="ortho", workers=workers)
@@ -231,17 +203,11 @@ def _cosine(p, q, filter):
     Q = np.zeros((rows, cols))
     P[:, 1:] = p_hat[:, :-1]  # DST index j is frequency j + 1; the last (k = W) has no height term
     Q[1:, :] = q_hat[:-1, :]
-    denominator = a * a + b * b
-    determined = (denominator >= MIN_GAIN_SQUARED * (w_col[None, :] ** 2 + w_row[:, None] ** 2)) & (denominator > 0)
-    determined[0, 0] = False
-    A = np.where(determined, (a * P + b * Q) / np.where(determined, denominator, 1.0), 0.0)
-    height = scipy.fft.idct(scipy.fft.idct(A, type=2, axis=0, norm="ortho", workers=workers),
-                            type=2, axis=1, norm="ortho", workers=workers)
-    misfit = (np.sum((a * A - P) ** 2) + np.sum((b * A - Q) ** 2)
-              + np.sum(p_hat[:, -1] ** 2) + np.sum(q_hat[-1, :] ** 2))
-    total = np.sum(p_hat ** 2) + np.sum(q_hat ** 2)
-    undetermined = int(np.count_nonzero(~determined)) - 1
-    return height - height.mean(), _ratio(misfit, total), undetermined
+    A, misfit, total, undetermined = _run_division(queue, "cosine_division", P, Q, filter, cols)
+    height = scipy.fft.idct(scipy.fft.idct(A.astype(np.float64, copy=False), type=2, axis=0, norm="ortho",
+                                           workers=workers), type=2, axis=1, norm="ortho", workers=workers)
+    dropped = float(np.sum(p_hat[:, -1] ** 2) + np.sum(q_hat[-1, :] ** 2))
+    return height - height.mean(), _ratio(misfit + dropped, total + dropped), undetermined - 1
 
 
 def _ratio(misfit, total):
