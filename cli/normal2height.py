@@ -42,6 +42,8 @@ def add_parser(subparsers):
 
 
 def run(args) -> int:
+    from pathlib import Path
+
     import numpy as np
 
     from normaltools import normal_to_height, read_image, write_image
@@ -52,7 +54,7 @@ def run(args) -> int:
     from normaltools.io import WRITABLE_DTYPES
 
     check_integration_options(strength=args.strength, y=args.y, border=args.border, filter=args.filter)
-    allowed = WRITABLE_DTYPES.get(__import__("pathlib").Path(args.output).suffix.lower(), ())
+    allowed = WRITABLE_DTYPES.get(Path(args.output).suffix.lower(), ())
     bits = args.bits or ("float" if "float32" in allowed else "16")
     dtype = np.float32 if bits == "float" else np.uint16
     if np.dtype(dtype).name not in allowed and allowed:

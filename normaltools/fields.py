@@ -18,8 +18,9 @@ def normal_field(normals, *, what: str = "normals") -> np.ndarray:
                                "(decode a stored map with decode_normals first)")
     if 0 in normals.shape:
         raise InvalidDataError(f"{what} are empty (shape {normals.shape})")
-    if normals.dtype.kind not in "fiu":
-        raise InvalidDataError(f"{what} must be real numbers, not {normals.dtype}")
+    if normals.dtype.kind != "f":
+        raise InvalidDataError(f"{what} are float vectors, not {normals.dtype} (stored codes? decode them "
+                               "with decode_normals first)")
     normals = np.ascontiguousarray(normals, dtype=np.float32)
     if not np.isfinite(normals).all():
         bad = int(np.count_nonzero(~np.isfinite(normals).all(axis=2)))

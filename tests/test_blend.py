@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -10,6 +12,9 @@ from normaltools.errors import InvalidDataError, UsageError
 from normaltools.vectors import angle_degrees
 
 from comparison import assert_angles_below, assert_close
+
+#: Both backends, or NumPy alone when NORMALTOOLS_TEST_NO_OPENCL=1 (conftest.py).
+BACKENDS = ["numpy"] + ([] if os.environ.get("NORMALTOOLS_TEST_NO_OPENCL") == "1" else ["opencl"])
 
 METHODS = tuple(BLEND_METHODS)
 FLAT_DETAIL_KEEPS_BASE = ("rnm", "whiteout", "udn", "partial-derivative")
@@ -45,7 +50,7 @@ def test_kernel_matches_reference(queue, rng, method, shape, detail_shape, tile)
         assert_angles_below(got, expected, 0.01)
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("method", FLAT_DETAIL_KEEPS_BASE)
 def test_flat_detail_returns_base(rng, backend, method):
     base = _unit(rng, (17, 23))
@@ -53,7 +58,7 @@ def test_flat_detail_returns_base(rng, backend, method):
     assert_close(got, base, atol=2e-7 if backend == "numpy" else 1e-6)
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("method", FLAT_BASE_GIVES_DETAIL)
 def test_flat_base_returns_detail(rng, backend, method):
     detail = _unit(rng, (17, 23))
@@ -61,7 +66,7 @@ def test_flat_base_returns_detail(rng, backend, method):
     assert_close(got, detail, atol=1e-6)
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_udn_on_flat_base_keeps_base_z(rng, backend):
     """UDN keeps the base's z = 1: the result is normalize(n2.x, n2.y, 1), flatter than n2."""
     detail = _unit(rng, (9, 13))
@@ -72,7 +77,7 @@ def test_udn_on_flat_base_keeps_base_z(rng, backend):
     assert (angle_degrees(got, [0, 0, 1]) <= angle_degrees(detail, [0, 0, 1]) + 1e-4).all()
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("filter", ["sobel3", "central", "spectral"])
 def test_partial_derivative_equals_summed_heights(rng, backend, filter):
     rows, cols = np.mgrid[0:32, 0:48]
@@ -85,7 +90,7 @@ def test_partial_derivative_equals_summed_heights(rng, backend, filter):
     assert_angles_below(got, summed, 1e-4)
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_rnm_rotates_the_detail_exactly(rng, backend):
     base = _unit(rng, (21, 19))
     detail = _unit(rng, (21, 19))
@@ -97,7 +102,7 @@ def test_rnm_rotates_the_detail_exactly(rng, backend):
     assert_close(angle_degrees(got, got_other), angle_degrees(detail, other), atol=3e-3)
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("method", FLAT_DETAIL_KEEPS_BASE)
 def test_zero_strength_and_zero_mask_return_base(rng, backend, method):
     base = _unit(rng, (10, 14))
@@ -110,7 +115,7 @@ def test_zero_strength_and_zero_mask_return_base(rng, backend, method):
     assert_close(ones, full, atol=1e-6)
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_strength_scales_detail_slopes(rng, backend):
     detail = _unit(rng, (6, 7))
     got = blend_normals(_flat((6, 7)), detail, method="partial-derivative", strength=2.5, backend=backend)
@@ -118,7 +123,7 @@ def test_strength_scales_detail_slopes(rng, backend):
     assert_close(slopes, 2.5 * detail[..., :2] / detail[..., 2:], rtol=1e-4, atol=1e-5)
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_tile_repeats_the_detail(rng, backend):
     base = _unit(rng, (12, 20))
     detail = _unit(rng, (4, 5))
@@ -127,7 +132,7 @@ def test_tile_repeats_the_detail(rng, backend):
     assert_close(got, expected, atol=1e-6)
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_detail_y_flips_the_detail_green(rng, backend):
     base, detail = _unit(rng, (5, 6)), _unit(rng, (5, 6))
     flipped = detail * np.array([1, -1, 1], np.float32)
@@ -139,7 +144,7 @@ def test_detail_y_flips_the_detail_green(rng, backend):
     assert_close(dx * mirror, blend_normals(base, detail, backend=backend), atol=1e-6)
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("method", METHODS)
 def test_degenerate_texels_give_documented_results(backend, method):
     """z < 0 counts as z = 0, zero length as flat; (0, 0, −1) has no upper direction: flat."""
@@ -164,6 +169,8 @@ def test_bad_input_is_refused():
         blend_normals(flat, flat, strength=float("nan"))
     with pytest.raises(InvalidDataError):
         blend_normals(flat[..., :2], flat)
+    with pytest.raises(InvalidDataError, match="decode"):
+        blend_normals(np.full((4, 4, 3), 128, np.uint8), flat)  # stored codes, not vectors
     with pytest.raises(InvalidDataError):
         blend_normals(flat, np.full((2, 2, 3), np.nan, np.float32))
     with pytest.raises(InvalidDataError):

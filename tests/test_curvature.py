@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -9,6 +11,9 @@ from normaltools import curvature_mask, height_to_normal, normal_curvature
 from normaltools.errors import InvalidDataError, UsageError
 
 from comparison import assert_close
+
+#: Both backends, or NumPy alone when NORMALTOOLS_TEST_NO_OPENCL=1 (conftest.py).
+BACKENDS = ["numpy"] + ([] if os.environ.get("NORMALTOOLS_TEST_NO_OPENCL") == "1" else ["opencl"])
 
 
 @pytest.mark.parametrize("shape", [(33, 45), (1, 1), (1, 9), (7, 1), (20, 64)],
@@ -37,7 +42,7 @@ def _sphere_cap(radius, size=128, y="opengl"):
     return n, np.sqrt(x * x + v * v)
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("y", ["opengl", "directx"])
 @pytest.mark.parametrize("scales", [(0,), (2,), (1, 3)])
 def test_sphere_cap_has_curvature_one_over_r(backend, y, scales):
@@ -54,7 +59,7 @@ def test_sphere_cap_has_curvature_one_over_r(backend, y, scales):
                  np.full(int(interior.sum()), -1 / radius), atol=1e-6)
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("sigma", [0.0, 1.5])
 def test_sinusoid_curvature_closed_form(backend, sigma):
     """h = A·sin(ωc) with a small slope: κ ≈ ½·s·A·ω²·sin(ωc) times the central difference's

@@ -3,6 +3,8 @@ filter's own response, closed forms, degenerate texels."""
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -11,6 +13,9 @@ from normaltools.errors import InvalidDataError, UsageError
 from normaltools.reference import integrate as reference
 
 from comparison import assert_close
+
+#: Both backends, or NumPy alone when NORMALTOOLS_TEST_NO_OPENCL=1 (conftest.py).
+BACKENDS = ["numpy"] + ([] if os.environ.get("NORMALTOOLS_TEST_NO_OPENCL") == "1" else ["opencl"])
 
 FILTERS = ("central", "sobel3", "scharr", "prewitt", "sobel5", "forward", "spectral", None)
 SHAPES = [(33, 45), (32, 48), (1, 1), (1, 16), (9, 1), (20, 7)]
@@ -61,7 +66,7 @@ def test_round_trip_and_backends_agree(queue, rng, shape, filter, border):
         assert expected_report.residual < 1e-5
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_ideal_derivative_recovers_a_band_limited_sinusoid(backend):
     rows, cols = np.mgrid[0:48, 0:64]
     h = 0.3 * np.sin(2 * np.pi * 3 * cols / 64) * np.cos(2 * np.pi * 2 * rows / 48)
@@ -74,7 +79,7 @@ def test_ideal_derivative_recovers_a_band_limited_sinusoid(backend):
     assert_close(got, h, atol=2e-6)
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_reflect_ideal_recovers_a_cosine_field_that_does_not_tile(backend):
     """h = cos(πk(c+½)/W)·cos(πl(r+½)/H) is a DCT-II basis function: exact under reflect."""
     rows, cols = np.mgrid[0:30, 0:44].astype(np.float64)
@@ -88,7 +93,7 @@ def test_reflect_ideal_recovers_a_cosine_field_that_does_not_tile(backend):
     assert report.residual < 1e-5
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_residual_of_a_curl_field_is_large(rng, backend):
     """p = −r, q = c (a rotation) is no height field: the least squares keep nothing of it."""
     rows, cols = np.mgrid[0:32, 0:32].astype(np.float64)
@@ -100,7 +105,7 @@ def test_residual_of_a_curl_field_is_large(rng, backend):
     assert np.isfinite(height).all()
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("border", ["wrap", "reflect"])
 def test_degenerate_texels_give_slope_zero(backend, border):
     n = np.zeros((5, 6, 3), np.float32)
