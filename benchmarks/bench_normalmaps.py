@@ -28,6 +28,9 @@ from pathlib import Path
 import numpy as np
 
 
+OPERATIONS = ("blend", "peer", "height", "fft", "curvature", "inspect")
+
+
 def interleaved_best(contenders, repeat):
     best = {name: float("inf") for name in contenders}
     for run in contenders.values():
@@ -51,7 +54,10 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--size", type=int, default=4096)
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--only", nargs="+", choices=OPERATIONS, default=OPERATIONS,
+                        help="run only these operations")
     args = parser.parse_args(argv)
+    only = set(args.only)
 
     import scipy.fft
 
@@ -70,10 +76,43 @@ def main(argv=None):
     print(f"{n}×{n}, best of {args.repeat}; device {info['device']} ({info['compute_units']} units); "
           f"{os.cpu_count()} CPUs (shared machine: compare ratios, not milliseconds)")
 
-    report("blend, RNM, array → array", interleaved_best({
-        "opencl": lambda: blend_normals(base, detail, backend="opencl"),
-        "numpy reference": lambda: blend_normals(base, detail, backend="numpy"),
-    }, args.repeat))
+    if "blend" in only:
+        report("blend, RNM, array → array", interleaved_best({
+            "opencl": lambda: blend_normals(base, detail, backend="opencl"),
+            "numpy reference": lambda: blend_normals(base, detail, backend="numpy"),
+        }, args.repeat))
+    if "peer" in only:
+        blend_peer(base, detail, args.repeat)
+    if "height" in only:
+        for border in ("wrap", "reflect"):
+            report(f"normal → height, {border}, sobel3", interleaved_best({
+                "opencl (slopes, division) + scipy.fft": lambda: normal_to_height(
+                    base, border=border, filter="sobel3", backend="opencl"),
+                "numpy reference (numpy.fft)": lambda: normal_to_height(
+                    base, border=border, filter="sobel3", backend="numpy"),
+            }, args.repeat))
+    if "fft" in only:
+        p = rng.normal(size=(n, n))
+        report("the FFT alone: float64 rfft2 of one slope plane", interleaved_best({
+            f"scipy.fft, workers={os.cpu_count()}": lambda: scipy.fft.rfft2(p, workers=os.cpu_count()),
+            "scipy.fft, 1 worker": lambda: scipy.fft.rfft2(p),
+            "numpy.fft": lambda: np.fft.rfft2(p),
+        }, args.repeat))
+    if "curvature" in only:
+        report("curvature, scales (1, 2)", interleaved_best({
+            "opencl": lambda: normal_curvature(base, scales=(1, 2), backend="opencl"),
+            "numpy reference": lambda: normal_curvature(base, scales=(1, 2), backend="numpy"),
+        }, args.repeat))
+    if "inspect" in only:
+        stored = encode_normals(base)
+        report("inspect (8-bit rgb map)", interleaved_best({
+            "opencl": lambda: inspect_normal_map(stored, backend="opencl"),
+            "numpy reference": lambda: inspect_normal_map(stored, backend="numpy"),
+        }, args.repeat))
+
+
+def blend_peer(base, detail, repeat):
+    from normaltools import blend_normals, decode_normals, encode_normals, read_image, write_image
 
     peer = shutil.which("normal-blending")
     with tempfile.TemporaryDirectory() as folder:
@@ -93,7 +132,7 @@ def main(argv=None):
             contenders["filament normal-blending (peer)"] = lambda: subprocess.run(
                 [peer, str(folder / "base.png"), str(folder / "detail.png"), str(folder / "peer.png")],
                 check=True, capture_output=True)
-        report("blend, RNM, 8-bit PNG file → file", interleaved_best(contenders, args.repeat))
+        report("blend, RNM, 8-bit PNG file → file", interleaved_best(contenders, repeat))
         if not peer:
             print("  (peer skipped: normal-blending not installed; apt-get install libfilament-tools)")
         else:
@@ -109,27 +148,6 @@ def main(argv=None):
             print(f"  agreement with the peer (its sRGB write undone): median {np.median(angle):.3f}°, "
                   f"max {angle.max():.3f}°")
 
-    for border in ("wrap", "reflect"):
-        report(f"normal → height, {border}, sobel3", interleaved_best({
-            "opencl slopes + scipy.fft": lambda: normal_to_height(base, border=border, filter="sobel3", backend="opencl"),
-            "numpy reference (numpy.fft)": lambda: normal_to_height(base, border=border, filter="sobel3",
-                                                                    backend="numpy"),
-        }, args.repeat))
-    p = rng.normal(size=(n, n))
-    report("the FFT alone: float64 rfft2 of one slope plane", interleaved_best({
-        f"scipy.fft, workers={os.cpu_count()}": lambda: scipy.fft.rfft2(p, workers=os.cpu_count()),
-        "scipy.fft, 1 worker": lambda: scipy.fft.rfft2(p),
-        "numpy.fft": lambda: np.fft.rfft2(p),
-    }, args.repeat))
-    report("curvature, scales (1, 2)", interleaved_best({
-        "opencl": lambda: normal_curvature(base, scales=(1, 2), backend="opencl"),
-        "numpy reference": lambda: normal_curvature(base, scales=(1, 2), backend="numpy"),
-    }, args.repeat))
-    stored = encode_normals(base)
-    report("inspect (8-bit rgb map)", interleaved_best({
-        "opencl": lambda: inspect_normal_map(stored, backend="opencl"),
-        "numpy reference": lambda: inspect_normal_map(stored, backend="numpy"),
-    }, args.repeat))
 
 
 if __name__ == "__main__":

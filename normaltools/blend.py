@@ -114,17 +114,20 @@ def _opencl_blend(queue, base, detail, *, method, strength, mask, tile, flip):
         options["DETAIL_ALIGNED"] = None  # every sample is a texel centre: one read, not four
     kernel = runtime.get_kernel(queue.context, "blend", "blend_normals", runtime.build_options(options))
     mf = cl.mem_flags
-    base_buffer = cl.Buffer(queue.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=base)
-    detail_buffer = cl.Buffer(queue.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=detail)
+    # the host arrays are the buffers (no copies on PoCL's CPU device)
+    base_buffer = cl.Buffer(queue.context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=base)
+    detail_buffer = cl.Buffer(queue.context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=detail)
     mask_array = mask if mask is not None else np.ones((1, 1), np.float32)
-    mask_buffer = cl.Buffer(queue.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=mask_array)
+    mask_buffer = cl.Buffer(queue.context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=mask_array)
     output = np.empty((rows, cols, 3), np.float32)
-    out_buffer = cl.Buffer(queue.context, mf.WRITE_ONLY, output.nbytes)
+    out_buffer = cl.Buffer(queue.context, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=output)
     mh, mw = mask_array.shape
     kernel(queue, (cols, rows), None, base_buffer, np.int32(cols), np.int32(rows),
            detail_buffer, np.int32(dw), np.int32(dh), np.float32(tile[0] * dw / cols),
            np.float32(tile[1] * dh / rows), np.float32(-1.0 if flip else 1.0),
            mask_buffer, np.int32(mw), np.int32(mh), np.float32(mw / cols), np.float32(mh / rows),
            np.float32(strength), out_buffer)
-    cl.enqueue_copy(queue, output, out_buffer)
+    # mapping makes the device's writes visible in the host array (a no-op on PoCL's CPU)
+    mapped, _ = cl.enqueue_map_buffer(queue, out_buffer, cl.map_flags.READ, 0, output.shape, output.dtype)
+    mapped.base.release(queue)
     return output
