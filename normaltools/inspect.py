@@ -145,10 +145,15 @@ def _colour_channels(image):
     return image[:, :, :3], "three"
 
 
-def _decode(values, encoding, backend, queue):
+def _decode(values, encoding, backend, queue, stored=None):
     from .codec import decode_normals
 
-    values = np.clip(values, 0, 1).astype(np.float32)
+    if stored is not None:
+        values = np.ascontiguousarray(stored)
+        if values.dtype.kind == "f":
+            values = np.clip(values, 0, 1)
+    else:
+        values = np.clip(values, 0, 1).astype(np.float32)
     return decode_normals(values, encoding=encoding, renormalize=True, backend=backend, queue=queue)
 
 
@@ -184,7 +189,9 @@ def inspect_normal_map(image, *, backend: str | None = None, queue=None) -> Norm
     unit = _unit_values(values)
     srgb = _srgb_finding(unit, layout)
     repaired = _REPAIRS[srgb.verdict](unit)
-    encoding, normals = _encoding_finding(repaired, layout, srgb, backend, queue)
+    # without an sRGB repair the codec decodes the stored codes themselves (fewer bytes to read)
+    stored = values if srgb.verdict == "none" and values.dtype.name in ("uint8", "uint16", "float32") else None
+    encoding, normals = _encoding_finding(repaired, layout, srgb, backend, queue, stored=stored)
     convention = _convention_finding(normals, backend, queue) if normals is not None else \
         Finding("unknown", 0.0, {"reason": "not a normal map"})
     tiling = _tiling_finding(normals if normals is not None else repaired)
@@ -218,14 +225,15 @@ def _srgb_finding(unit, layout):
                    {"criterion": criterion, "scores": scores, "repair": SRGB_VERDICTS[best]})
 
 
-def _encoding_finding(repaired, layout, srgb, backend, queue):
+def _encoding_finding(repaired, layout, srgb, backend, queue, stored=None):
     if layout == "three":
         error = srgb.figures["scores"][srgb.verdict]
         if error > NOT_NORMAL_LENGTH_ERROR:
             return Finding("not a normal map", float(min(1.0, error / (2 * NOT_NORMAL_LENGTH_ERROR))),
                            {"median_length_error": error, "limit": NOT_NORMAL_LENGTH_ERROR}), None
         confidence = float(np.clip(1 - error / NOT_NORMAL_LENGTH_ERROR, 0, 1))
-        return Finding("rgb", confidence, {"median_length_error": error}), _decode(repaired, "rgb", backend, queue)
+        normals = _decode(repaired, "rgb", backend, queue, stored)
+        return Finding("rgb", confidence, {"median_length_error": error}), normals
     c = repaired * 2 - 1
     tolerance = 4.0 / 255  # two 8-bit steps per coordinate
     radius2 = c[..., 0] ** 2 + c[..., 1] ** 2
@@ -234,10 +242,12 @@ def _encoding_finding(repaired, layout, srgb, backend, queue):
                                     & (radius2 <= (1 + tolerance) ** 2)))
     figures = {"outside_disc": outside_disc, "outside_diamond_inside_disc": outside_diamond}
     if outside_disc > 1e-3:
-        return Finding("oct", float(min(1.0, outside_disc / 1e-2)), figures), _decode(repaired, "oct", backend, queue)
+        normals = _decode(repaired, "oct", backend, queue, stored)
+        return Finding("oct", float(min(1.0, outside_disc / 1e-2)), figures), normals
     if outside_diamond > 1e-3:
-        return Finding("xy", float(min(1.0, outside_diamond / 1e-2)), figures), _decode(repaired, "xy", backend, queue)
-    decoded = {name: _decode(repaired, name, backend, queue) for name in ("xy", "oct")}
+        normals = _decode(repaired, "xy", backend, queue, stored)
+        return Finding("xy", float(min(1.0, outside_diamond / 1e-2)), figures), normals
+    decoded = {name: _decode(repaired, name, backend, queue, stored) for name in ("xy", "oct")}
     fractions = {}
     for name, normals in decoded.items():
         e_gl, e_dx, total, _ = _curl_energies(normals, backend, queue)
@@ -271,13 +281,22 @@ def curl_terms(normals, *, backend=None, queue=None):
     return _opencl_curl_terms(queue, normals)
 
 
+def curl_energies(normals, *, backend=None, queue=None):
+    """Per-row sums of (a − b)², (a + b)², a² + b² and texels used: (H, 4) float64."""
+    from .fields import normal_field
+
+    normals = normal_field(normals)
+    kind, queue = runtime.resolve_backend(backend, queue)
+    if kind == "numpy":
+        from .reference import inspect as reference
+
+        return reference.curl_energies(normals)
+    return _opencl_curl_energies(queue, normals)
+
+
 def _curl_energies(normals, backend, queue):
-    a, b, valid = curl_terms(normals, backend=backend, queue=queue)
-    a = a.astype(np.float64)
-    b = b.astype(np.float64)
-    e_gl = float(np.sum((a - b) ** 2))
-    e_dx = float(np.sum((a + b) ** 2))
-    return e_gl, e_dx, float(np.sum(a * a + b * b)), int(np.count_nonzero(valid))
+    e_gl, e_dx, total, used = curl_energies(normals, backend=backend, queue=queue).sum(axis=0)
+    return float(e_gl), float(e_dx), float(total), int(round(used))
 
 
 def _convention_finding(normals, backend, queue):
@@ -351,21 +370,24 @@ def _statistics(image, values, layout):
         stats.update(verdict="not normalized", median_length_error=1.0, fraction_z_negative=0.0,
                      steepest_degrees=0.0, length_histogram={"edges": [], "counts": []})
         return stats
-    c = _unit_values(values).astype(np.float64) * 2 - 1
+    c = _unit_values(values) * np.float32(2) - np.float32(1)
+    x, y = c[..., 0], c[..., 1]
     if layout == "three":
-        length = np.linalg.norm(c, axis=-1)
         z = c[..., 2]
+        length = np.sqrt(x * x + y * y + z * z)
     else:
-        length = np.ones(c.shape[:2])
-        z = np.sqrt(np.maximum(0, 1 - c[..., 0] ** 2 - c[..., 1] ** 2))
-    edges = np.linspace(0, 2, 41)
-    counts, _ = np.histogram(np.clip(length, 0, 2), bins=edges)
-    xy = np.hypot(c[..., 0], c[..., 1])
+        length = np.ones(c.shape[:2], np.float32)
+        z = np.sqrt(np.maximum(0, 1 - x * x - y * y))
+    # 40 bins of 0.05 over [0, 2] (longer vectors in the last)
+    counts = np.bincount(np.minimum((length * 20).astype(np.int64), 39).ravel(), minlength=40)
+    # the steepest texel has the smallest cos = z / |v|; its angle in float64
+    steepest = int(np.argmin(z / np.maximum(length, np.float32(1e-12))))
+    sx, sy, sz = (float(v.flat[steepest]) for v in (x, y, z))
     stats.update(
         median_length_error=float(np.median(np.abs(length - 1))),
-        fraction_z_negative=float(np.mean(z < 0)),
-        steepest_degrees=float(np.degrees(np.max(np.arctan2(xy, z)))),
-        length_histogram={"edges": [float(e) for e in edges], "counts": [int(k) for k in counts]},
+        fraction_z_negative=float(np.count_nonzero(z < 0) / z.size),
+        steepest_degrees=float(np.degrees(np.arctan2(math.hypot(sx, sy), sz))),
+        length_histogram={"edges": [float(e) for e in np.linspace(0, 2, 41)], "counts": [int(k) for k in counts]},
     )
     stats["verdict"] = "normalized" if stats["median_length_error"] < 0.01 else "not normalized"
     return stats
@@ -398,6 +420,21 @@ def repair_normal_map(image, report: NormalMapReport, *, y: str = "opengl", back
     out = np.array(image, dtype=dtype, copy=True) if image.dtype != dtype else image.copy()
     out[:, :, : encoded.shape[2]] = encoded
     return out
+
+
+def _opencl_curl_energies(queue, normals):
+    import pyopencl as cl
+
+    rows, cols = normals.shape[:2]
+    defines, real = runtime.real_type(queue, np.float64)
+    kernel = runtime.get_kernel(queue.context, "inspect", "curl_energies", runtime.build_options(defines))
+    mf = cl.mem_flags
+    source = cl.Buffer(queue.context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=normals)
+    sums = np.empty((rows, 4), real)
+    sums_buffer = cl.Buffer(queue.context, mf.WRITE_ONLY, sums.nbytes)
+    kernel(queue, (rows,), None, source, np.int32(cols), np.int32(rows), sums_buffer)
+    cl.enqueue_copy(queue, sums, sums_buffer)
+    return sums.astype(np.float64)
 
 
 def _opencl_curl_terms(queue, normals):

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from normaltools import height_to_normal_map, inspect_normal_map, repair_normal_map
-from normaltools.inspect import curl_terms, linear_to_srgb, srgb_to_linear
+from normaltools.inspect import curl_energies, curl_terms, linear_to_srgb, srgb_to_linear
 
 from comparison import assert_close
 from inspect_sweep import height_fields, rates, sweep
@@ -25,6 +25,10 @@ def test_curl_kernel_matches_reference(queue, rng, shape):
     assert (valid == rvalid).all()
     assert_close(a, ra, atol=1e-5, rtol=1e-5)
     assert_close(b, rb, atol=1e-5, rtol=1e-5)
+    sums = curl_energies(normals, queue=queue)
+    expected = curl_energies(normals, backend="numpy")
+    assert sums.shape == (shape[0], 4) and sums.dtype == np.float64
+    assert_close(sums, expected, rtol=1e-4, atol=1e-6)
 
 
 @pytest.mark.parametrize("seed", [0, 1], ids=["tuning-seed", "held-out-seed"])
