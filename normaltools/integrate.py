@@ -1,0 +1,237 @@
+"""Normal map → height field: least-squares integration of the slope field.
+
+DESIGN.md ("Normal → height"): slopes ``p = −n.x/(s·n.z)``, ``q = +n.y/(s·n.z)`` (OpenGL), then
+Frankot–Chellappa ``H = (conj(Dc)·P + conj(Dr)·Q) / (|Dc|² + |Dr|²)`` with Dc, Dr the frequency
+responses of the derivative that made the map. For a tiling map (``border="wrap"``) the transform
+is the DFT; for a map that does not tile (``border="reflect"``, the height extended evenly across
+each edge) it is the DCT-II of h (p and q in mixed DST-II/DCT-II bases), the Poisson solution with
+Neumann borders. Passing the ``filter`` that made the map divides by that filter's own response,
+so ``height → normal → height`` returns the height up to its mean wherever the response is
+non-zero; frequencies where it vanishes (a gain below 10⁻³ of the ideal derivative's,
+``|Dc|² + |Dr|² < 1e-6·(ωc² + ωr²)``) are set to 0 and counted.
+
+The slopes and the per-frequency division are OpenCL kernels (``kernels/integrate.cl``, which
+writes each filter's response in closed form from its taps); the transforms are ``scipy.fft``
+with worker threads. The reference (``reference/integrate.py``) uses ``numpy.fft``, the (2H, 2W) even extension
+for ``reflect``, and measures each response as the DFT of the filter applied to an impulse: the
+two share no code beyond the formulas.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import runtime
+from .choices import FILTERS, INTEGRATION_BORDERS  # noqa: F401 (re-exported)
+from .errors import UsageError
+from .fields import check_y, finite_number, normal_field
+
+log = logging.getLogger("normaltools")
+
+#: Default strength: the same as height → normal's, so a round trip needs no option.
+DEFAULT_STRENGTH = 8.0
+#: A texel with n.z at most this fraction of its length has no finite slope (p = q = 0).
+MIN_Z = 1e-3
+#: Frequencies whose |Dc|² + |Dr|² is below this fraction of ωc² + ωr² are not determined: a
+#: filter gain under 10⁻³ would amplify float32 normals' ≈ 1e-7 noise past 1e-4.
+MIN_GAIN_SQUARED = 1e-6
+
+
+@dataclass(frozen=True)
+class IntegrationReport:
+    """What ``normal_to_height(..., return_report=True)`` says besides the height.
+
+    Attributes
+    ----------
+    residual : float
+        ``‖D·h − (p, q)‖ / ‖(p, q)‖``: 0 for a map made from a height field with this filter,
+        up to about 1 for slopes no height field has (0 when the slopes are all zero).
+    undetermined_frequencies : int
+        Frequencies (other than the mean) where the derivative's response vanishes; their height
+        is set to 0.
+    invalid_texels : int
+        Texels with n.z ≤ 0.001·|n| (z ≤ 0 or zero length), given slope 0.
+    """
+
+    residual: float
+    undetermined_frequencies: int
+    invalid_texels: int
+
+
+def check_integration_options(*, strength=DEFAULT_STRENGTH, y="opengl", border="wrap", filter=None):
+    """Validate the options without data; returns the strength as a float."""
+    strength = finite_number(strength, name="strength")
+    if strength == 0:
+        raise UsageError("strength must not be 0 (it divides the slopes)")
+    check_y(y)
+    if border not in INTEGRATION_BORDERS:
+        raise UsageError(f"border must be one of {', '.join(INTEGRATION_BORDERS)}, not {border!r}")
+    if filter is not None and filter not in FILTERS:
+        raise UsageError(f"filter must be None or one of {', '.join(FILTERS)}, not {filter!r}")
+    if filter == "forward" and border == "reflect":
+        raise UsageError("the forward difference is not symmetric, so the even (reflect) extension "
+                         "cannot invert it; use border='wrap' or another filter")
+    return strength
+
+
+def normal_to_height(normals, *, strength: float = DEFAULT_STRENGTH, y: str = "opengl",
+                     border: str = "wrap", filter: str | None = None, return_report: bool = False,
+                     backend: str | None = None, queue=None):
+    """Integrate a normal map back to the height field it describes.
+
+    Parameters
+    ----------
+    normals : (H, W, 3) array_like
+        Tangent-space normals (decoded; any length: only the direction is used).
+    strength : float
+        The height of one unit of the result in texels, as ``height_to_normal``'s strength.
+    y : {"opengl", "directx"}
+    border : {"wrap", "reflect"}
+        "wrap" for tiling maps (DFT), "reflect" for maps that do not tile (even extension, DCT).
+    filter : str, optional
+        The ``FILTERS`` name of the derivative that made the map: its response is inverted.
+        None (default): the ideal derivative (same as "spectral"). "forward" needs "wrap".
+    return_report : bool
+        Also return an ``IntegrationReport`` (residual, undetermined frequencies, invalid texels).
+    backend : {"auto", "opencl", "numpy"}, optional
+    queue : pyopencl.CommandQueue, optional
+
+    Returns
+    -------
+    height : (H, W) float32
+        Mean 0.
+    report : IntegrationReport, only with ``return_report``
+
+    Notes
+    -----
+    Texels with n.z ≤ 0.001·|n| (z ≤ 0, zero length) get slope 0 and are counted; the result is
+    always finite.
+    """
+    strength = check_integration_options(strength=strength, y=y, border=border, filter=filter)
+    normals = normal_field(normals)
+    kind, queue = runtime.resolve_backend(backend, queue)
+    if kind == "numpy":
+        from .reference import integrate as reference
+
+        height, residual, undetermined, invalid = reference.normal_to_height(
+            normals, strength=strength, y=y, border=border, filter=filter)
+    else:
+        p, q, invalid = _opencl_slopes(queue, normals, strength=strength, y=y)
+        if border == "wrap":
+            height, residual, undetermined = _periodic(queue, p, q, filter)
+        else:
+            height, residual, undetermined = _cosine(queue, p, q, filter)
+    if undetermined:
+        log.info("%d frequencies are not determined by this derivative; their height is 0", undetermined)
+    height = height.astype(np.float32)
+    if not return_report:
+        return height
+    return height, IntegrationReport(residual, undetermined, invalid)
+
+
+def _workers():
+    return max(1, os.cpu_count() or 1)
+
+
+def _run_division(queue, name, P, Q, filter, width):
+    """``kernels/integrate.cl``'s ``name`` (periodic_division or cosine_division) on the spectra
+    P and Q: returns (the solved spectrum, which replaces P; Σ misfit; Σ total; undetermined)."""
+    import pyopencl as cl
+
+    defines, real = runtime.real_type(queue, np.float64)
+    defines[f"FILTER_{(filter or 'spectral').upper()}"] = None
+    defines["MIN_GAIN_SQUARED"] = repr(MIN_GAIN_SQUARED)
+    kernel = runtime.get_kernel(queue.context, "integrate", name, runtime.build_options(defines))
+    if P.dtype.kind == "c":
+        element = np.complex128 if real == np.float64 else np.complex64
+    else:
+        element = real
+    P = np.ascontiguousarray(P, dtype=element)
+    Q = np.ascontiguousarray(Q, dtype=element)
+    rows = P.shape[0]
+    mf = cl.mem_flags
+    p_buffer = cl.Buffer(queue.context, mf.READ_WRITE | mf.USE_HOST_PTR, hostbuf=P)
+    q_buffer = cl.Buffer(queue.context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=Q)
+    misfit = np.empty(rows, real)
+    total = np.empty(rows, real)
+    counts = np.empty(rows, np.int32)
+    outputs = [cl.Buffer(queue.context, mf.WRITE_ONLY, array.nbytes) for array in (misfit, total, counts)]
+    # the column responses once: ω = 2πk/W on the half spectrum, πk/W in the cosine basis
+    count, nyquist_n, step = ((width // 2 + 1, width, 2 * np.pi / width) if name == "periodic_division"
+                              else (width, 2 * width, np.pi / width))
+    columns = cl.Buffer(queue.context, mf.READ_WRITE, count * 4 * real.itemsize)
+    table_kernel = runtime.get_kernel(queue.context, "integrate", "axis_responses", runtime.build_options(defines))
+    table_kernel(queue, (count,), None, np.int32(count), np.int32(nyquist_n), real.type(step), columns)
+    kernel(queue, (rows,), None, p_buffer, q_buffer, np.int32(width), np.int32(rows), columns, *outputs)
+    # mapping makes the device's writes visible in the host array (a no-op on PoCL's CPU)
+    mapped, _ = cl.enqueue_map_buffer(queue, p_buffer, cl.map_flags.READ, 0, P.shape, P.dtype)
+    mapped.base.release(queue)
+    for host, device in zip((misfit, total, counts), outputs):
+        cl.enqueue_copy(queue, host, device)
+    return P, float(misfit.sum(dtype=np.float64)), float(total.sum(dtype=np.float64)), int(counts.sum())
+
+
+def _periodic(queue, p, q, filter):
+    """Frankot–Chellappa on the real DFT grid: scipy.fft.rfft2, the division on the device."""
+    import scipy.fft
+
+    rows, cols = p.shape
+    P = scipy.fft.rfft2(p, workers=_workers())
+    Q = scipy.fft.rfft2(q, workers=_workers())
+    H, misfit, total, undetermined = _run_division(queue, "periodic_division", P, Q, filter, cols)
+    height = scipy.fft.irfft2(H.astype(np.complex128, copy=False), s=(rows, cols), workers=_workers())
+    return height - height.mean(), _ratio(misfit, total), undetermined - 1
+
+
+def _cosine(queue, p, q, filter):
+    """The even (reflect) extension in cosine bases: h = Σ A·C_k(c)·C_l(r), C_k(c) = cos(πk(c+½)/W);
+    p is a DST-II in columns × DCT-II in rows, q the transpose (orthonormal scipy.fft transforms),
+    solved per frequency on the device (``cosine_division``)."""
+    import scipy.fft
+
+    rows, cols = p.shape
+    workers = _workers()
+    p_hat = scipy.fft.dst(scipy.fft.dct(p, type=2, axis=0, norm="ortho", workers=workers),
+                          type=2, axis=1, norm="ortho", workers=workers)
+    q_hat = scipy.fft.dst(scipy.fft.dct(q, type=2, axis=1, norm="ortho", workers=workers),
+                          type=2, axis=0, norm="ortho", workers=workers)
+    P = np.zeros((rows, cols))
+    Q = np.zeros((rows, cols))
+    P[:, 1:] = p_hat[:, :-1]  # DST index j is frequency j + 1; the last (k = W) has no height term
+    Q[1:, :] = q_hat[:-1, :]
+    A, misfit, total, undetermined = _run_division(queue, "cosine_division", P, Q, filter, cols)
+    height = scipy.fft.idct(scipy.fft.idct(A.astype(np.float64, copy=False), type=2, axis=0, norm="ortho",
+                                           workers=workers), type=2, axis=1, norm="ortho", workers=workers)
+    dropped = float(np.sum(p_hat[:, -1] ** 2) + np.sum(q_hat[-1, :] ** 2))
+    return height - height.mean(), _ratio(misfit + dropped, total + dropped), undetermined - 1
+
+
+def _ratio(misfit, total):
+    return float(np.sqrt(max(misfit, 0.0) / total)) if total > 0 else 0.0
+
+
+def _opencl_slopes(queue, normals, *, strength, y):
+    import pyopencl as cl
+
+    defines, real = runtime.real_type(queue, np.float64)
+    kernel = runtime.get_kernel(queue.context, "integrate", "slopes", runtime.build_options(defines))
+    rows, cols = normals.shape[:2]
+    count = rows * cols
+    mf = cl.mem_flags
+    source = cl.Buffer(queue.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=normals)
+    p = np.empty((rows, cols), real)
+    q = np.empty((rows, cols), real)
+    invalid = np.empty((rows, cols), np.uint8)
+    p_buffer = cl.Buffer(queue.context, mf.WRITE_ONLY, p.nbytes)
+    q_buffer = cl.Buffer(queue.context, mf.WRITE_ONLY, q.nbytes)
+    invalid_buffer = cl.Buffer(queue.context, mf.WRITE_ONLY, invalid.nbytes)
+    kernel(queue, (count,), None, source, np.int32(count), real.type(1 / strength),
+           real.type(1 if y == "opengl" else -1), p_buffer, q_buffer, invalid_buffer)
+    cl.enqueue_copy(queue, p, p_buffer)
+    cl.enqueue_copy(queue, q, q_buffer)
+    cl.enqueue_copy(queue, invalid, invalid_buffer)
+    return p.astype(np.float64, copy=False), q.astype(np.float64, copy=False), int(np.count_nonzero(invalid))
