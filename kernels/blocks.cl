@@ -1,0 +1,290 @@
+/* blocks.cl — BC5 encoder for normal maps (UNORM, or SNORM with -DSIGNED), one 4x4 block per
+ * work item. The algorithm is normaltools/reference/blocks/encode.py, step for step, so that the
+ * two produce the same bytes (the tests check it):
+ *
+ *   targets t = (v + 1) * 127.5 in [0, 255] (SNORM: 127 v in [-127, 127]) per channel;
+ *   weights w = 1 + v^2 / max(z, 0.1)^2, the first-order growth of the rebuilt normal's error;
+ *   hi = ceil(max t), lo = floor(min t); endpoints a >= b (r0 = a, r1 = b: the 8-value palette
+ *   a, b, ((7-k) a + k b) / 7, or a constant when a = b);
+ *   RADIUS 0 (fast): (hi, lo) and one weighted least-squares refit; RADIUS r: every
+ *   (hi + i, lo + j), |i|, |j| <= r, by the separable weighted error;
+ *   JOINT: each texel's (x index, y index) pair minimizing d^2 = |n - rebuild(x, y)|^2 (64 pairs);
+ *   DESCENT (best): each channel's endpoints move by +-1 towards a lower total d^2 with the other
+ *   channel's indices fixed, at most 8 steps, two rounds.
+ *
+ * Ties go to the first candidate in loop order, as NumPy's argmin and the reference's strict <.
+ * Sums over a block's 16 texels use NumPy's pairwise order (8 partial sums, then a tree) and
+ * FP_CONTRACT is off, so the float32 results match the reference's to the bit on IEEE devices.
+ * Input: float normals, 3 per texel, row-major (H, W); texels past the image repeat the edge.
+ * Output: 16 bytes per block: the x BC4 block (r0, r1, 48 bits of indices, texel i = 4 row + col
+ * at bit 3i), then the y block. Dimension 0 is the block column, 1 the block row.
+ */
+#pragma OPENCL FP_CONTRACT OFF
+#include "common.h"
+
+#ifdef SIGNED
+#define CODE_LOW (-127.0f)
+#define CODE_HIGH 127.0f
+#define CODE_SCALE 127.0f
+#define CODE_OFFSET 0.0f
+#define DECODE(p) ((p) / 127.0f)
+#else
+#define CODE_LOW 0.0f
+#define CODE_HIGH 255.0f
+#define CODE_SCALE 127.5f
+#define CODE_OFFSET 127.5f
+#define DECODE(p) ((p) / 255.0f * 2.0f - 1.0f)
+#endif
+
+/* NumPy's pairwise sum of 16 floats: r[j] = a[j] + a[j + 8], then ((r0+r1)+(r2+r3))+((r4+r5)+(r6+r7)). */
+static float sum16(const float *a)
+{
+    float r[8];
+    for (int j = 0; j < 8; ++j)
+        r[j] = a[j] + a[j + 8];
+    return ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
+}
+
+static void palette(float a, float b, float *p)
+{
+    p[0] = a;
+    p[1] = b;
+    for (int k = 1; k <= 6; ++k)
+        p[k + 1] = ((7.0f - (float)k) * a + (float)k * b) / 7.0f;
+}
+
+static void decoded_palette(float a, float b, float *p)
+{
+    palette(a, b, p);
+    for (int k = 0; k < 8; ++k)
+        p[k] = DECODE(p[k]);
+}
+
+static int nearest(float t, const float *p, float *distance)
+{
+    int index = 0;
+    float best = (t - p[0]) * (t - p[0]);
+    for (int k = 1; k < 8; ++k) {
+        const float d = (t - p[k]) * (t - p[k]);
+        if (d < best) {
+            best = d;
+            index = k;
+        }
+    }
+    *distance = best;
+    return index;
+}
+
+static float weighted_error(const float *t, const float *w, float a, float b)
+{
+    float p[8], e[16], d;
+    palette(a, b, p);
+    for (int i = 0; i < 16; ++i) {
+        nearest(t[i], p, &d);
+        e[i] = w[i] * d;
+    }
+    return sum16(e);
+}
+
+/* |n - rebuild(X, Y)|^2, the rebuilt normal normalized where X^2 + Y^2 > 1. */
+static float distance2(float3 n, float X, float Y)
+{
+    const float s = X * X + Y * Y;
+    float dx, dy, dz;
+    if (s < 1.0f) {
+        const float Z = sqrt(fmax(1.0f - s, 0.0f));
+        dx = n.x - X;
+        dy = n.y - Y;
+        dz = n.z - Z;
+    } else {
+        const float r = 1.0f / sqrt(fmax(s, 1.0f));
+        dx = n.x - X * r;
+        dy = n.y - Y * r;
+        dz = n.z;
+    }
+    return dx * dx + dy * dy + dz * dz;
+}
+
+static void endpoints(const float *t, const float *w, float *a_out, float *b_out)
+{
+    float high = t[0], low = t[0];
+    for (int i = 1; i < 16; ++i) {
+        high = fmax(high, t[i]);
+        low = fmin(low, t[i]);
+    }
+    const float hi = clamp(ceil(high), CODE_LOW, CODE_HIGH);
+    const float lo = clamp(floor(low), CODE_LOW, CODE_HIGH);
+#if RADIUS == 0
+    /* One weighted least-squares refit of (a, b) for the nearest indices of (hi, lo). */
+    float p[8], d, saa[16], sab[16], sbb[16], sat[16], sbt[16];
+    palette(hi, lo, p);
+    for (int i = 0; i < 16; ++i) {
+        const int index = nearest(t[i], p, &d);
+        const float frac = index == 0 ? 0.0f : (index == 1 ? 1.0f : (float)(index - 1) / 7.0f);
+        const float alpha = 1.0f - frac, beta = frac;
+        saa[i] = w[i] * alpha * alpha;
+        sab[i] = w[i] * alpha * beta;
+        sbb[i] = w[i] * beta * beta;
+        sat[i] = w[i] * alpha * t[i];
+        sbt[i] = w[i] * beta * t[i];
+    }
+    const float Saa = sum16(saa), Sab = sum16(sab), Sbb = sum16(sbb), Sat = sum16(sat), Sbt = sum16(sbt);
+    const float det = Saa * Sbb - Sab * Sab;
+    bool ok = det > 1e-6f * (Saa * Sbb + 1e-30f);
+    const float safe = ok ? det : 1.0f;
+    const float fa = clamp(rint((Sbb * Sat - Sab * Sbt) / safe), CODE_LOW, CODE_HIGH);
+    const float fb = clamp(rint((Saa * Sbt - Sab * Sat) / safe), CODE_LOW, CODE_HIGH);
+    ok = ok && fa >= fb;
+    if (ok && weighted_error(t, w, fa, fb) < weighted_error(t, w, hi, lo)) {
+        *a_out = fa;
+        *b_out = fb;
+    } else {
+        *a_out = hi;
+        *b_out = lo;
+    }
+#else
+    float best = INFINITY, best_a = hi, best_b = lo;
+    for (int i = -RADIUS; i <= RADIUS; ++i)
+        for (int j = -RADIUS; j <= RADIUS; ++j) {
+            const float a = clamp(hi + (float)i, CODE_LOW, CODE_HIGH);
+            const float b = clamp(lo + (float)j, CODE_LOW, CODE_HIGH);
+            const float error = a >= b ? weighted_error(t, w, a, b) : INFINITY;
+            if (error < best) {
+                best = error;
+                best_a = a;
+                best_b = b;
+            }
+        }
+    *a_out = best_a;
+    *b_out = best_b;
+#endif
+}
+
+static void joint_indices(const float3 *n, const float *px, const float *py, int *ix, int *iy)
+{
+    for (int i = 0; i < 16; ++i) {
+        float best = INFINITY;
+        int bx = 0, by = 0;
+        for (int jx = 0; jx < 8; ++jx)
+            for (int jy = 0; jy < 8; ++jy) {
+                const float d = distance2(n[i], px[jx], py[jy]);
+                if (d < best) {
+                    best = d;
+                    bx = jx;
+                    by = jy;
+                }
+            }
+        ix[i] = bx;
+        iy[i] = by;
+    }
+}
+
+#ifdef DESCENT
+/* Σ_i min over the moving channel's entries of d^2, the other channel's values fixed per texel. */
+static float channel_cost(const float3 *n, float a, float b, const float *other, bool moving_is_x)
+{
+    float p[8], e[16];
+    decoded_palette(a, b, p);
+    for (int i = 0; i < 16; ++i) {
+        float best = INFINITY;
+        for (int k = 0; k < 8; ++k) {
+            const float d = moving_is_x ? distance2(n[i], p[k], other[i]) : distance2(n[i], other[i], p[k]);
+            best = fmin(best, d);
+        }
+        e[i] = best;
+    }
+    return sum16(e);
+}
+
+static void descend(const float3 *n, float *a, float *b, const float *other, bool moving_is_x)
+{
+    for (int step = 0; step < 8; ++step) {
+        float best = channel_cost(n, *a, *b, other, moving_is_x), best_a = *a, best_b = *b;
+        for (int i = -1; i <= 1; ++i)
+            for (int j = -1; j <= 1; ++j) {
+                if (i == 0 && j == 0)
+                    continue;
+                const float na = clamp(*a + (float)i, CODE_LOW, CODE_HIGH);
+                const float nb = clamp(*b + (float)j, CODE_LOW, CODE_HIGH);
+                const float cost = channel_cost(n, na, nb, other, moving_is_x);
+                if (na >= nb && cost < best) {
+                    best = cost;
+                    best_a = na;
+                    best_b = nb;
+                }
+            }
+        *a = best_a;
+        *b = best_b;
+    }
+}
+#endif
+
+static void store_bc4(__global uchar *out, float a, float b, const int *index)
+{
+#ifdef SIGNED
+    out[0] = as_uchar((char)(int)a);
+    out[1] = as_uchar((char)(int)b);
+#else
+    out[0] = (uchar)(int)a;
+    out[1] = (uchar)(int)b;
+#endif
+    ulong bits = 0;
+    for (int i = 0; i < 16; ++i)
+        bits |= (ulong)index[i] << (3 * i);
+    for (int k = 0; k < 6; ++k)
+        out[2 + k] = (uchar)(bits >> (8 * k));
+}
+
+__kernel void encode_bc5(__global const float *normals, int height, int width, __global uchar *blocks)
+{
+    const int bx = get_global_id(0), by = get_global_id(1);
+    const int blocks_wide = get_global_size(0);
+    float3 n[16];
+    float t[2][16], w[2][16], v[2][16];
+    for (int i = 0; i < 16; ++i) {
+        const int row = min(4 * by + i / 4, height - 1), col = min(4 * bx + i % 4, width - 1);
+        n[i] = vload3((size_t)row * width + col, normals);
+        float zz = fmax(n[i].z, 0.1f);
+        zz = zz * zz;
+        v[0][i] = clamp(n[i].x, -1.0f, 1.0f);
+        v[1][i] = clamp(n[i].y, -1.0f, 1.0f);
+        for (int c = 0; c < 2; ++c) {
+            t[c][i] = v[c][i] * CODE_SCALE + CODE_OFFSET;
+            w[c][i] = 1.0f + v[c][i] * v[c][i] / zz;
+        }
+    }
+    float ax, bx_, ay, by_;
+    endpoints(t[0], w[0], &ax, &bx_);
+    endpoints(t[1], w[1], &ay, &by_);
+    float px[8], py[8];
+    int ix[16], iy[16];
+    decoded_palette(ax, bx_, px);
+    decoded_palette(ay, by_, py);
+#ifdef JOINT
+    joint_indices(n, px, py, ix, iy);
+#ifdef DESCENT
+    float other[16];
+    for (int round = 0; round < 2; ++round) {
+        for (int i = 0; i < 16; ++i)
+            other[i] = py[iy[i]];
+        descend(n, &ax, &bx_, other, true);
+        decoded_palette(ax, bx_, px);
+        joint_indices(n, px, py, ix, iy);
+        for (int i = 0; i < 16; ++i)
+            other[i] = px[ix[i]];
+        descend(n, &ay, &by_, other, false);
+        decoded_palette(ay, by_, py);
+        joint_indices(n, px, py, ix, iy);
+    }
+#endif
+#else
+    float d;
+    for (int i = 0; i < 16; ++i) {
+        ix[i] = nearest(v[0][i], px, &d);
+        iy[i] = nearest(v[1][i], py, &d);
+    }
+#endif
+    __global uchar *out = blocks + ((size_t)by * blocks_wide + bx) * 16;
+    store_bc4(out, ax, bx_, ix);
+    store_bc4(out + 8, ay, by_, iy);
+}

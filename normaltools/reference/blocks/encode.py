@@ -1,0 +1,266 @@
+"""NumPy reference encoders for normal maps in BC5 (UNORM, SNORM), BC3n and BC1: written for
+clarity, not speed; the ground truth the OpenCL ``blocks.cl`` BC5 kernel is tested against.
+
+Two-channel formats (BC5, BC3n) store x and y; the shader rebuilds ``z = sqrt(max(0, 1 − x² −
+y²))``. The error that matters is the angle between the original unit normal n and the rebuilt
+one, so the encoder measures ``d² = |n − n̂|²`` (``2 − 2 cos θ``, computed as a difference so that
+it keeps its precision at small angles), with ``n̂`` the rebuilt normal, normalized where
+``x² + y² > 1``. Per block (4 × 4 texels, edge texels replicated past the image):
+
+1. Targets in code units, per channel: UNORM ``t = (v + 1)·127.5`` in [0, 255], SNORM ``t = 127·v``
+   in [−127, 127], BC1 green ``t = (v + 1)·31.5`` in [0, 63]; ``hi = ceil(max t)``,
+   ``lo = floor(min t)`` (so a constant block is bracketed by the codes either side of it).
+2. Endpoints (a ≥ b, written r0 = a, r1 = b: the 8-value palette, or a constant when a = b):
+   separable weighted error ``Σ w (t − p)²`` with the first-order angular weights
+   ``w = 1 + v²/max(z, 0.1)²`` (``|∂n̂/∂x|²``) and each texel's nearest palette entry.
+   - ``fast``: (hi, lo), then one weighted least-squares refit of the two endpoints for the
+     chosen indices (rounded, clamped; kept if better);
+   - ``normal``: every (hi + i, lo + j), ``|i|, |j| ≤ 2``;
+   - ``best``: ``|i|, |j| ≤ 4``, then coordinate descent on the true ``Σ d²``: each channel's
+     endpoints move by ±1 (8 neighbours, the best strict improvement, at most 8 steps) with the
+     other channel's indices fixed; two rounds.
+3. Indices: ``fast`` takes each channel's nearest entry; ``normal`` and ``best`` choose the pair
+   (x index, y index) of each texel that minimizes ``d²`` jointly (64 pairs for BC5).
+
+Ties go to the first candidate in the order written (i then j ascending; indices ascending): the
+kernel follows the same order. Arithmetic is float32 as in the kernel.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import bc4
+
+#: Channel kinds: (code of v: scale, offset), code range, palette entries, decode denominator.
+CHANNELS = {
+    "unorm8": dict(scale=127.5, offset=127.5, low=0, high=255, entries=8),
+    "snorm8": dict(scale=127.0, offset=0.0, low=-127, high=127, entries=8),
+    "unorm6": dict(scale=31.5, offset=31.5, low=0, high=63, entries=4),
+}
+#: Two-channel formats → (x channel, y channel).
+FORMAT_CHANNELS = {"bc5": ("unorm8", "unorm8"), "bc5s": ("snorm8", "snorm8"), "bc3n": ("unorm8", "unorm6")}
+#: Endpoint search radius per quality.
+SEARCH_RADIUS = {"fast": 0, "normal": 2, "best": 4}
+MIN_Z = np.float32(0.1)
+F32 = np.float32
+
+
+def blocks_of(image):
+    """(H, W, C) → (BH, BW, 16, C): 4×4 blocks, texel i = 4·row + col, edge texels replicated."""
+    h, w = image.shape[:2]
+    padded = np.pad(image, [(0, -h % 4), (0, -w % 4), (0, 0)], mode="edge")
+    bh, bw = padded.shape[0] // 4, padded.shape[1] // 4
+    return padded.reshape(bh, 4, bw, 4, -1).transpose(0, 2, 1, 3, 4).reshape(bh, bw, 16, -1)
+
+
+def image_of(blocks, height, width):
+    """(BH, BW, 16, C) → (height, width, C): the inverse of ``blocks_of`` (padding dropped)."""
+    bh, bw = blocks.shape[:2]
+    image = blocks.reshape(bh, bw, 4, 4, -1).transpose(0, 2, 1, 3, 4).reshape(bh * 4, bw * 4, -1)
+    return image[:height, :width]
+
+
+def palette_f32(a, b, entries):
+    """Encoder palette for endpoints a ≥ b (B,) float32 → (B, entries) float32, code units."""
+    a = a[:, None]
+    b = b[:, None]
+    if entries == 8:
+        k = np.arange(1, 7, dtype=F32)[None, :]
+        inner = ((F32(7) - k) * a + k * b) / F32(7)
+    else:
+        k = np.arange(1, 3, dtype=F32)[None, :]
+        inner = ((F32(3) - k) * a + k * b) / F32(3)
+    return np.concatenate([a, b, inner], axis=1).astype(F32)
+
+
+def decoded(p, kind):
+    """Palette values in code units → channel values in [−1, 1] (float32)."""
+    c = CHANNELS[kind]
+    if kind == "snorm8":
+        return (p / F32(127)).astype(F32)
+    return (p / F32(c["high"]) * F32(2) - F32(1)).astype(F32)
+
+
+def _nearest(t, pal):
+    """(B, 16) targets, (B, E) palette → indices (B, 16) and squared distances (B, 16)."""
+    d = (t[:, :, None] - pal[:, None, :]) ** 2
+    index = np.argmin(d, axis=2)
+    return index, np.take_along_axis(d, index[:, :, None], axis=2)[:, :, 0]
+
+
+def _weighted_error(t, w, a, b, entries):
+    _, d = _nearest(t, palette_f32(a, b, entries))
+    return np.sum(w * d, axis=1, dtype=F32)
+
+
+def _refit(t, w, a, b, kind):
+    """One weighted least-squares fit of (a, b) for the current nearest indices."""
+    c = CHANNELS[kind]
+    entries = c["entries"]
+    index, _ = _nearest(t, palette_f32(a, b, entries))
+    steps = F32(entries - 1)
+    frac = np.where(index == 0, F32(0), np.where(index == 1, F32(1), (index - 1).astype(F32) / steps))
+    alpha, beta = F32(1) - frac, frac  # p = alpha·a + beta·b
+    saa = np.sum(w * alpha * alpha, axis=1, dtype=F32)
+    sab = np.sum(w * alpha * beta, axis=1, dtype=F32)
+    sbb = np.sum(w * beta * beta, axis=1, dtype=F32)
+    sat = np.sum(w * alpha * t, axis=1, dtype=F32)
+    sbt = np.sum(w * beta * t, axis=1, dtype=F32)
+    det = saa * sbb - sab * sab
+    ok = det > F32(1e-6) * (saa * sbb + F32(1e-30))
+    safe = np.where(ok, det, F32(1))
+    fa = np.clip(np.rint((sbb * sat - sab * sbt) / safe), c["low"], c["high"]).astype(F32)
+    fb = np.clip(np.rint((saa * sbt - sab * sat) / safe), c["low"], c["high"]).astype(F32)
+    ok &= fa >= fb
+    better = ok & (_weighted_error(t, w, fa, fb, entries) < _weighted_error(t, w, a, b, entries))
+    return np.where(better, fa, a), np.where(better, fb, b)
+
+
+def _search(t, w, kind, radius):
+    c = CHANNELS[kind]
+    hi = np.clip(np.ceil(t.max(axis=1)), c["low"], c["high"]).astype(F32)
+    lo = np.clip(np.floor(t.min(axis=1)), c["low"], c["high"]).astype(F32)
+    if radius == 0:
+        return _refit(t, w, hi, lo, kind)
+    best_a, best_b = hi.copy(), lo.copy()
+    best = np.full(t.shape[0], np.inf, dtype=F32)
+    for i in range(-radius, radius + 1):
+        for j in range(-radius, radius + 1):
+            a = np.clip(hi + F32(i), c["low"], c["high"]).astype(F32)
+            b = np.clip(lo + F32(j), c["low"], c["high"]).astype(F32)
+            error = np.where(a >= b, _weighted_error(t, w, a, b, c["entries"]), F32(np.inf))
+            better = error < best
+            best = np.where(better, error, best)
+            best_a = np.where(better, a, best_a)
+            best_b = np.where(better, b, best_b)
+    return best_a, best_b
+
+
+def _distance2(n, X, Y):
+    """|n − rebuild(X, Y)|² for n (..., 3) broadcast against X, Y (float32)."""
+    x, y, z = n[..., 0], n[..., 1], n[..., 2]
+    s = X * X + Y * Y
+    inside = s < F32(1)
+    Z = np.sqrt(np.maximum(F32(1) - s, F32(0)))
+    r = F32(1) / np.sqrt(np.maximum(s, F32(1)))
+    dx = np.where(inside, x - X, x - X * r)
+    dy = np.where(inside, y - Y, y - Y * r)
+    dz = np.where(inside, z - Z, z)
+    return (dx * dx + dy * dy + dz * dz).astype(F32)
+
+
+def _joint_indices(n, px, py):
+    """Per texel the (x, y) index pair minimizing d²; n (B, 16, 3), px (B, Ex), py (B, Ey)."""
+    ex, ey = px.shape[1], py.shape[1]
+    d = _distance2(n[:, :, None, None, :], px[:, None, :, None], py[:, None, None, :])
+    flat = np.argmin(d.reshape(d.shape[0], 16, ex * ey), axis=2)
+    return flat // ey, flat % ey
+
+
+def _channel_cost(n, pal_moving, other_values, moving_is_x):
+    """Σ over texels of min over the moving channel's entries of d², the other channel fixed."""
+    if moving_is_x:
+        d = _distance2(n[:, :, None, :], pal_moving[:, None, :], other_values[:, :, None])
+    else:
+        d = _distance2(n[:, :, None, :], other_values[:, :, None], pal_moving[:, None, :])
+    return np.sum(d.min(axis=2), axis=1, dtype=F32)
+
+
+NEIGHBOURS = [(i, j) for i in (-1, 0, 1) for j in (-1, 0, 1) if (i, j) != (0, 0)]
+
+
+def _descend(n, a, b, kind, other_values, moving_is_x, steps=8):
+    c = CHANNELS[kind]
+    for _ in range(steps):
+        current = _channel_cost(n, decoded(palette_f32(a, b, c["entries"]), kind), other_values, moving_is_x)
+        best, best_a, best_b = current, a, b
+        for i, j in NEIGHBOURS:
+            na = np.clip(a + F32(i), c["low"], c["high"]).astype(F32)
+            nb = np.clip(b + F32(j), c["low"], c["high"]).astype(F32)
+            cost = _channel_cost(n, decoded(palette_f32(na, nb, c["entries"]), kind), other_values, moving_is_x)
+            better = (na >= nb) & (cost < best)
+            best = np.where(better, cost, best)
+            best_a = np.where(better, na, best_a)
+            best_b = np.where(better, nb, best_b)
+        a, b = best_a, best_b
+    return a, b
+
+
+def encode_two_channel(normals, *, format="bc5", quality="normal"):
+    """(H, W, 3) unit normals → (BH, BW, 16) uint8 blocks of ``format`` (bc5, bc5s, bc3n)."""
+    n = blocks_of(np.asarray(normals, dtype=F32))
+    bh, bw = n.shape[:2]
+    n = n.reshape(-1, 16, 3)
+    kinds = FORMAT_CHANNELS[format]
+    v = np.clip(n[:, :, :2], F32(-1), F32(1))
+    zz = np.maximum(n[:, :, 2], MIN_Z) ** 2
+    ends = []
+    for axis, kind in enumerate(kinds):
+        c = CHANNELS[kind]
+        t = (v[:, :, axis] * F32(c["scale"]) + F32(c["offset"])).astype(F32)
+        w = (F32(1) + v[:, :, axis] ** 2 / zz).astype(F32)
+        ends.append(_search(t, w, kind, SEARCH_RADIUS[quality]))
+    (ax, bx), (ay, by) = ends
+    px = lambda: decoded(palette_f32(ax, bx, CHANNELS[kinds[0]]["entries"]), kinds[0])  # noqa: E731
+    py = lambda: decoded(palette_f32(ay, by, CHANNELS[kinds[1]]["entries"]), kinds[1])  # noqa: E731
+    if quality == "fast":
+        ix, _ = _nearest(v[:, :, 0], px())
+        iy, _ = _nearest(v[:, :, 1], py())
+    else:
+        ix, iy = _joint_indices(n, px(), py())
+        if quality == "best":
+            for _ in range(2):
+                ax, bx = _descend(n, ax, bx, kinds[0], np.take_along_axis(py(), iy, axis=1), True)
+                ix, iy = _joint_indices(n, px(), py())
+                ay, by = _descend(n, ay, by, kinds[1], np.take_along_axis(px(), ix, axis=1), False)
+                ix, iy = _joint_indices(n, px(), py())
+    out = _pack(format, ax, bx, ix, ay, by, iy)
+    return out.reshape(bh, bw, 16)
+
+
+def _pack(format, ax, bx, ix, ay, by, iy):
+    ax, bx, ay, by = (np.asarray(e).astype(np.int64) for e in (ax, bx, ay, by))
+    if format in ("bc5", "bc5s"):
+        signed = format == "bc5s"
+        return np.concatenate([bc4.pack_bc4(ax, bx, ix, signed=signed), bc4.pack_bc4(ay, by, iy, signed=signed)],
+                              axis=1)
+    # BC3n: x in the alpha block, y in BC1 green (R = 31: Unity's a·r unpacking reads x), B = 0.
+    c0 = (31 << 11) | (ay << 5)
+    c1 = (31 << 11) | (by << 5)
+    return np.concatenate([bc4.pack_bc4(ax, bx, ix, signed=False), bc4.pack_bc1(c0, c1, iy)], axis=1)
+
+
+def encode_bc1(normals):
+    """(H, W, 3) unit normals → (BH, BW, 8) BC1 blocks of rgb = n·0.5 + 0.5 (four-colour mode).
+
+    Endpoints are the block's extremes along its principal axis (power iteration on the colour
+    covariance), quantized to 5:6:5; each texel takes the nearest of the four colours.
+    """
+    rgb = blocks_of((np.asarray(normals, dtype=np.float64) * 0.5 + 0.5).clip(0, 1))
+    bh, bw = rgb.shape[:2]
+    rgb = rgb.reshape(-1, 16, 3)
+    mean = rgb.mean(axis=1, keepdims=True)
+    centred = rgb - mean
+    cov = np.einsum("bic,bid->bcd", centred, centred)
+    axis = np.ones((rgb.shape[0], 3))
+    for _ in range(8):
+        axis = np.einsum("bcd,bd->bc", cov, axis)
+        axis /= np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-12)
+    proj = np.einsum("bic,bc->bi", centred, axis)
+    lo = mean[:, 0] + proj.min(axis=1)[:, None] * axis
+    hi = mean[:, 0] + proj.max(axis=1)[:, None] * axis
+    scale = np.array([31.0, 63.0, 31.0])
+
+    def pack565(c):
+        q = np.rint(np.clip(c, 0, 1) * scale).astype(np.int64)
+        return (q[:, 0] << 11) | (q[:, 1] << 5) | q[:, 2]
+
+    c0, c1 = pack565(hi), pack565(lo)
+    swap = c0 < c1
+    c0, c1 = np.where(swap, c1, c0), np.where(swap, c0, c1)
+    a, b = bc4.rgb565(c0), bc4.rgb565(c1)
+    pal = np.stack([a, b, (2 * a + b) / 3, (a + 2 * b) / 3], axis=1)
+    d = np.sum((rgb[:, :, None, :] - pal[:, None, :, :]) ** 2, axis=3)
+    index = np.where((c0 == c1)[:, None], 0, np.argmin(d, axis=2))
+    return bc4.pack_bc1(c0, c1, index).reshape(bh, bw, 8)
