@@ -7,7 +7,7 @@ and ``encode_mip_chain`` the normal-aware mips (``normaltools.mips``) for the DD
 """
 
 from .encoder import BLOCK_FORMATS, QUALITIES, block_grid, decode_blocks, encode_blocks
-from .textures import TEXTURE_FORMATS, decode_texture, encode_mip_chain, encode_texture, texture_format
+from .textures import NORMAL_FORMATS, TEXTURE_FORMATS, decode_texture, encode_mip_chain, encode_texture, texture_format
 
-__all__ = ["BLOCK_FORMATS", "QUALITIES", "TEXTURE_FORMATS", "block_grid", "decode_blocks", "decode_texture",
+__all__ = ["BLOCK_FORMATS", "NORMAL_FORMATS", "QUALITIES", "TEXTURE_FORMATS", "block_grid", "decode_blocks", "decode_texture",
            "encode_blocks", "encode_mip_chain", "encode_texture", "texture_format"]

@@ -39,7 +39,11 @@ TEXTURE_FORMATS = {
     "rg8": TextureFormat("rg8", False, 2, "xy", 2, "uint8", "x, y at 8 bits; z rebuilt"),
     "rg16": TextureFormat("rg16", False, 4, "xy", 2, "uint16", "x, y at 16 bits; z rebuilt"),
     "rgba16f": TextureFormat("rgba16f", False, 8, "rgb", 4, "float16", "rgb = n·0.5 + 0.5 as half floats, alpha 1"),
+    # not a normal format: the roughness chain written beside a normal map
+    "r8": TextureFormat("r8", False, 1, "scalar", 1, "uint8", "one channel at 8 bits (roughness)"),
 }
+#: The formats that store normals (the command line's --format choices).
+NORMAL_FORMATS = tuple(name for name, spec in TEXTURE_FORMATS.items() if spec.encoding != "scalar")
 _BITS = {"uint8": 8, "uint16": 16, "float16": "half"}
 
 
@@ -63,6 +67,8 @@ def encode_texture(normals, *, format: str, quality: str = "normal", backend: st
         One of ``TEXTURE_FORMATS``.
     """
     spec = texture_format(format)
+    if spec.encoding == "scalar":
+        raise UsageError(f"{format} stores one channel, not normals; use one of {', '.join(NORMAL_FORMATS)}")
     if spec.block:
         return encode_blocks(normals, format=format, quality=quality, backend=backend, queue=queue)
     from ..codec import encode_normals, opaque_value
@@ -80,6 +86,8 @@ def encode_texture(normals, *, format: str, quality: str = "normal", backend: st
 def decode_texture(data, *, format: str, height: int, width: int) -> np.ndarray:
     """The inverse of ``encode_texture``: (height, width, 3) float32 unit normals."""
     spec = texture_format(format)
+    if spec.encoding == "scalar":
+        raise UsageError(f"{format} stores one channel, not normals")
     if spec.block:
         return decode_blocks(data, format=format, height=height, width=width)
     from ..codec import decode_normals

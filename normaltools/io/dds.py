@@ -1,0 +1,178 @@
+"""DDS files: the project's one DDS writer (2-D textures and cube maps, full mip chains) and a
+reader for what it writes.
+
+Microsoft's layout: ``"DDS "``, DDS_HEADER (124 bytes) with DDS_PIXELFORMAT, then either the DX10
+extension header DDS_HEADER_DXT10 (FourCC ``DX10``: DXGI format, resource dimension
+TEXTURE2D = 3, misc flag TEXTURECUBE = 4 for cube maps, array size 1, alpha mode) or, for old
+readers, a legacy pixel format: FourCC ``ATI2`` (BC5 UNORM), ``DXT5`` (BC3n), ``DXT1`` (BC1), or
+RGBA8 bit masks. Data: for each face (one for a 2-D texture), every mip level, level 0 first.
+Compressed levels give DDSD_LINEARSIZE (level 0's bytes), others DDSD_PITCH (row bytes). A
+single-level texture has no DDSD_MIPMAPCOUNT and a mip count of 0. Written by hand because no
+maintained Python library here writes DX10 DDS files with mips (OpenImageIO reads DDS only).
+"""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+
+from ..blocks.textures import TEXTURE_FORMATS
+from ..errors import ImageFileError, UsageError
+from .textures import Texture, read_bytes, write_chunks
+
+MAGIC = b"DDS "
+HEADER_SIZE = 124
+PIXEL_FORMAT_SIZE = 32
+# dwFlags
+DDSD_CAPS, DDSD_HEIGHT, DDSD_WIDTH, DDSD_PITCH = 0x1, 0x2, 0x4, 0x8
+DDSD_PIXELFORMAT, DDSD_MIPMAPCOUNT, DDSD_LINEARSIZE = 0x1000, 0x20000, 0x80000
+# DDS_PIXELFORMAT.dwFlags
+DDPF_ALPHAPIXELS, DDPF_FOURCC, DDPF_RGB = 0x1, 0x4, 0x40
+# dwCaps, dwCaps2
+DDSCAPS_COMPLEX, DDSCAPS_TEXTURE, DDSCAPS_MIPMAP = 0x8, 0x1000, 0x400000
+DDSCAPS2_CUBEMAP = 0x200
+DDSCAPS2_CUBEMAP_ALLFACES = 0x400 | 0x800 | 0x1000 | 0x2000 | 0x4000 | 0x8000
+# DDS_HEADER_DXT10
+D3D10_RESOURCE_DIMENSION_TEXTURE2D = 3
+DDS_RESOURCE_MISC_TEXTURECUBE = 0x4
+DDS_ALPHA_MODE_UNKNOWN = 0
+
+#: Texture format → DXGI_FORMAT (dxgiformat.h).
+DXGI_FORMATS = {
+    "bc1": 71,  # DXGI_FORMAT_BC1_UNORM
+    "bc3n": 77,  # DXGI_FORMAT_BC3_UNORM
+    "bc5": 83,  # DXGI_FORMAT_BC5_UNORM
+    "bc5s": 84,  # DXGI_FORMAT_BC5_SNORM
+    "bc7": 98,  # DXGI_FORMAT_BC7_UNORM
+    "rgba8": 28,  # DXGI_FORMAT_R8G8B8A8_UNORM
+    "rg8": 49,  # DXGI_FORMAT_R8G8_UNORM
+    "rg16": 35,  # DXGI_FORMAT_R16G16_UNORM
+    "rgba16f": 10,  # DXGI_FORMAT_R16G16B16A16_FLOAT
+    "r8": 61,  # DXGI_FORMAT_R8_UNORM (roughness)
+}
+_FORMAT_BY_DXGI = {code: name for name, code in DXGI_FORMATS.items()}
+#: Texture format → legacy FourCC.
+FOURCC = {"bc5": b"ATI2", "bc3n": b"DXT5", "bc1": b"DXT1"}
+_FORMAT_BY_FOURCC = {code: name for name, code in FOURCC.items()}
+_FORMAT_BY_FOURCC[b"BC5U"] = "bc5"
+#: Legacy uncompressed forms: format → (flags, bit count, R, G, B, A masks).
+LEGACY_MASKS = {
+    "rgba8": (DDPF_RGB | DDPF_ALPHAPIXELS, 32, 0x000000FF, 0x0000FF00, 0x00FF0000, 0xFF000000),
+}
+
+
+def check_dds_format(path, format: str, *, legacy: bool) -> None:
+    if format not in DXGI_FORMATS:
+        raise UsageError(f"{path}: DDS has no DXGI format for {format}; write a .ktx2 file instead")
+    if legacy and format not in FOURCC and format not in LEGACY_MASKS:
+        raise UsageError(f"{path}: the legacy DDS header cannot hold {format} (it holds "
+                         f"{', '.join([*FOURCC, *LEGACY_MASKS])}); drop the legacy header")
+
+
+def dds_header(texture: Texture, *, legacy: bool = False) -> bytes:
+    """The magic, DDS_HEADER and (unless ``legacy``) DDS_HEADER_DXT10 of ``texture``."""
+    spec = TEXTURE_FORMATS[texture.format]
+    levels = len(texture.levels)
+    flags = DDSD_CAPS | DDSD_HEIGHT | DDSD_WIDTH | DDSD_PIXELFORMAT
+    if spec.block:
+        flags |= DDSD_LINEARSIZE
+        pitch_or_size = texture.face_bytes(0)
+    else:
+        flags |= DDSD_PITCH
+        pitch_or_size = texture.width * spec.unit_bytes
+    if levels > 1:
+        flags |= DDSD_MIPMAPCOUNT
+    caps = DDSCAPS_TEXTURE
+    if levels > 1:
+        caps |= DDSCAPS_COMPLEX | DDSCAPS_MIPMAP
+    caps2 = 0
+    if texture.cube:
+        caps |= DDSCAPS_COMPLEX
+        caps2 = DDSCAPS2_CUBEMAP | DDSCAPS2_CUBEMAP_ALLFACES
+    if legacy and texture.format in LEGACY_MASKS:
+        pf_flags, bits, *masks = LEGACY_MASKS[texture.format]
+        pixel_format = struct.pack("<8I", PIXEL_FORMAT_SIZE, pf_flags, 0, bits, *masks)
+    else:
+        fourcc = FOURCC[texture.format] if legacy else b"DX10"
+        pixel_format = struct.pack("<2I4s5I", PIXEL_FORMAT_SIZE, DDPF_FOURCC, fourcc, 0, 0, 0, 0, 0)
+    header = struct.pack("<7I44x", HEADER_SIZE, flags, texture.height, texture.width, pitch_or_size, 0,
+                         levels if levels > 1 else 0)
+    header += pixel_format + struct.pack("<4I4x", caps, caps2, 0, 0)
+    assert len(header) == HEADER_SIZE
+    if not legacy:
+        header += struct.pack("<5I", DXGI_FORMATS[texture.format], D3D10_RESOURCE_DIMENSION_TEXTURE2D,
+                              DDS_RESOURCE_MISC_TEXTURECUBE if texture.cube else 0, 1, DDS_ALPHA_MODE_UNKNOWN)
+    return MAGIC + header
+
+
+def write_dds(path, texture: Texture, *, legacy: bool = False, inputs=()):
+    """Write ``texture`` (2-D or cube, any number of levels) as a DDS file, atomically.
+
+    Parameters
+    ----------
+    legacy : bool
+        Legacy pixel format (FourCC ATI2/DXT5/DXT1, or RGBA8 masks) instead of the DX10 header.
+    """
+    texture.check()
+    check_dds_format(path, texture.format, legacy=legacy)
+
+    def chunks():
+        yield dds_header(texture, legacy=legacy)
+        for face in range(6 if texture.cube else 1):
+            for k in range(len(texture.levels)):
+                yield texture.face_level_bytes(k, face)
+
+    return write_chunks(path, chunks(), inputs=inputs)
+
+
+def read_dds(path) -> Texture:
+    """Read a DDS file in one of the forms ``write_dds`` writes (DX10 or legacy; 2-D or cube)."""
+    data = read_bytes(path)
+    if len(data) < 4 + HEADER_SIZE or data[:4] != MAGIC:
+        raise ImageFileError(f"{path}: not a DDS file")
+    size, flags, height, width, _pitch, _depth, mip_count = struct.unpack_from("<7I", data, 4)
+    pf_size, pf_flags, fourcc, bits, *masks = struct.unpack_from("<2I4s5I", data, 4 + 72)
+    caps, caps2 = struct.unpack_from("<2I", data, 4 + 104)
+    if size != HEADER_SIZE or pf_size != PIXEL_FORMAT_SIZE:
+        raise ImageFileError(f"{path}: corrupt DDS header (sizes {size}, {pf_size})")
+    offset = 4 + HEADER_SIZE
+    cube = bool(caps2 & DDSCAPS2_CUBEMAP)
+    if pf_flags & DDPF_FOURCC and fourcc == b"DX10":
+        if len(data) < offset + 20:
+            raise ImageFileError(f"{path}: truncated DDS file")
+        dxgi, dimension, misc, array_size, _alpha = struct.unpack_from("<5I", data, offset)
+        offset += 20
+        format = _FORMAT_BY_DXGI.get(dxgi)
+        if format is None or dimension != D3D10_RESOURCE_DIMENSION_TEXTURE2D or array_size != 1:
+            raise ImageFileError(f"{path}: unsupported DDS texture (DXGI format {dxgi}, dimension {dimension}, "
+                                 f"array size {array_size})")
+        cube = bool(misc & DDS_RESOURCE_MISC_TEXTURECUBE)
+    elif pf_flags & DDPF_FOURCC:
+        format = _FORMAT_BY_FOURCC.get(fourcc)
+        if format is None:
+            raise ImageFileError(f"{path}: unsupported DDS FourCC {fourcc!r}")
+    else:
+        format = next((name for name, (f, b, *m) in LEGACY_MASKS.items()
+                       if (pf_flags & f) == f and b == bits and list(m) == masks), None)
+        if format is None:
+            raise ImageFileError(f"{path}: unsupported uncompressed DDS pixel format")
+    levels = mip_count if (flags & DDSD_MIPMAPCOUNT) and mip_count > 0 else 1
+    if width < 1 or height < 1 or levels > max(width, height).bit_length():
+        raise ImageFileError(f"{path}: corrupt DDS header ({width}×{height}, {levels} levels)")
+    texture = Texture(format, height, width, [], cube)
+    faces = 6 if cube else 1
+    total = faces * sum(texture.face_bytes(k) for k in range(levels))
+    if len(data) < offset + total:
+        raise ImageFileError(f"{path}: truncated DDS file ({len(data)} bytes, needs {offset + total})")
+    per_face = [[None] * faces for _ in range(levels)]
+    for face in range(faces):
+        for k in range(levels):
+            count = texture.face_bytes(k)
+            shape = texture.level_shape(k)[1:] if cube else texture.level_shape(k)
+            dtype = texture.level_dtype().newbyteorder("<")
+            per_face[k][face] = np.frombuffer(data, dtype=dtype, count=count // dtype.itemsize,
+                                              offset=offset).reshape(shape).astype(dtype.newbyteorder("="))
+            offset += count
+    texture.levels = [np.stack(faces_k) if cube else faces_k[0] for faces_k in per_face]
+    return texture
