@@ -6,9 +6,12 @@
  *   weights w = 1 + v^2 / max(z, 0.1)^2, the first-order growth of the rebuilt normal's error;
  *   hi = ceil(max t), lo = floor(min t); endpoints a >= b (r0 = a, r1 = b: the 8-value palette
  *   a, b, ((7-k) a + k b) / 7, or a constant when a = b);
- *   RADIUS 0 (fast): (hi, lo) and one weighted least-squares refit; RADIUS r: every
- *   (hi + i, lo + j), |i|, |j| <= r, by the separable weighted error;
- *   JOINT: each texel's (x index, y index) pair minimizing d^2 = |n - rebuild(x, y)|^2 (64 pairs);
+ *   the centre: (hi, lo) or its weighted least-squares refit, whichever is better (RADIUS 0, fast,
+ *   stops here); RADIUS r: the best of every (centre + i, centre + j), |i|, |j| <= r, by the
+ *   separable weighted error;
+ *   JOINT: per channel the searched pair or the range pair (hi, lo), whichever of the four
+ *   combinations has the lower total d^2 = |n - rebuild(x, y)|^2 over the block, then each
+ *   texel's (x index, y index) pair minimizing d^2 (64 pairs);
  *   DESCENT (best): each channel's endpoints move by +-1 towards a lower total d^2 with the other
  *   channel's indices fixed, at most 8 steps, two rounds.
  *
@@ -105,7 +108,7 @@ static float distance2(float3 n, float X, float Y)
     return dx * dx + dy * dy + dz * dz;
 }
 
-static void endpoints(const float *t, const float *w, float *a_out, float *b_out)
+static void endpoints(const float *t, const float *w, float *a_out, float *b_out, float *hi_out, float *lo_out)
 {
     float high = t[0], low = t[0];
     for (int i = 1; i < 16; ++i) {
@@ -114,8 +117,9 @@ static void endpoints(const float *t, const float *w, float *a_out, float *b_out
     }
     const float hi = clamp(ceil(high), CODE_LOW, CODE_HIGH);
     const float lo = clamp(floor(low), CODE_LOW, CODE_HIGH);
-#if RADIUS == 0
-    /* One weighted least-squares refit of (a, b) for the nearest indices of (hi, lo). */
+    *hi_out = hi;
+    *lo_out = lo;
+    /* One weighted least-squares refit of (a, b) for the nearest indices of (hi, lo): the centre. */
     float p[8], d, saa[16], sab[16], sbb[16], sat[16], sbt[16];
     palette(hi, lo, p);
     for (int i = 0; i < 16; ++i) {
@@ -135,19 +139,20 @@ static void endpoints(const float *t, const float *w, float *a_out, float *b_out
     const float fa = clamp(rint((Sbb * Sat - Sab * Sbt) / safe), CODE_LOW, CODE_HIGH);
     const float fb = clamp(rint((Saa * Sbt - Sab * Sat) / safe), CODE_LOW, CODE_HIGH);
     ok = ok && fa >= fb;
+    float centre_a = hi, centre_b = lo;
     if (ok && weighted_error(t, w, fa, fb) < weighted_error(t, w, hi, lo)) {
-        *a_out = fa;
-        *b_out = fb;
-    } else {
-        *a_out = hi;
-        *b_out = lo;
+        centre_a = fa;
+        centre_b = fb;
     }
+#if RADIUS == 0
+    *a_out = centre_a;
+    *b_out = centre_b;
 #else
-    float best = INFINITY, best_a = hi, best_b = lo;
+    float best = INFINITY, best_a = centre_a, best_b = centre_b;
     for (int i = -RADIUS; i <= RADIUS; ++i)
         for (int j = -RADIUS; j <= RADIUS; ++j) {
-            const float a = clamp(hi + (float)i, CODE_LOW, CODE_HIGH);
-            const float b = clamp(lo + (float)j, CODE_LOW, CODE_HIGH);
+            const float a = clamp(centre_a + (float)i, CODE_LOW, CODE_HIGH);
+            const float b = clamp(centre_b + (float)j, CODE_LOW, CODE_HIGH);
             const float error = a >= b ? weighted_error(t, w, a, b) : INFINITY;
             if (error < best) {
                 best = error;
@@ -177,6 +182,20 @@ static void joint_indices(const float3 *n, const float *px, const float *py, int
         ix[i] = bx;
         iy[i] = by;
     }
+}
+
+/* Σ_i min over every (x, y) index pair of d^2. */
+static float joint_cost(const float3 *n, const float *px, const float *py)
+{
+    float e[16];
+    for (int i = 0; i < 16; ++i) {
+        float best = INFINITY;
+        for (int jx = 0; jx < 8; ++jx)
+            for (int jy = 0; jy < 8; ++jy)
+                best = fmin(best, distance2(n[i], px[jx], py[jy]));
+        e[i] = best;
+    }
+    return sum16(e);
 }
 
 #ifdef DESCENT
@@ -253,14 +272,32 @@ __kernel void encode_bc5(__global const float *normals, int height, int width, _
             w[c][i] = 1.0f + v[c][i] * v[c][i] / zz;
         }
     }
-    float ax, bx_, ay, by_;
-    endpoints(t[0], w[0], &ax, &bx_);
-    endpoints(t[1], w[1], &ay, &by_);
+    float ax, bx_, ay, by_, hx, lx, hy, ly;
+    endpoints(t[0], w[0], &ax, &bx_, &hx, &lx);
+    endpoints(t[1], w[1], &ay, &by_, &hy, &ly);
     float px[8], py[8];
     int ix[16], iy[16];
+#ifdef JOINT
+    /* Finalists: each channel's searched pair or its range pair (hi, lo), by the joint d^2. */
+    {
+        const float xa[2] = {ax, hx}, xb[2] = {bx_, lx}, ya[2] = {ay, hy}, yb[2] = {by_, ly};
+        float best = INFINITY;
+        for (int f = 0; f < 4; ++f) {
+            const int sx = f & 1, sy = f >> 1;
+            decoded_palette(xa[sx], xb[sx], px);
+            decoded_palette(ya[sy], yb[sy], py);
+            const float cost = joint_cost(n, px, py);
+            if (cost < best) {
+                best = cost;
+                ax = xa[sx];
+                bx_ = xb[sx];
+                ay = ya[sy];
+                by_ = yb[sy];
+            }
+        }
+    }
     decoded_palette(ax, bx_, px);
     decoded_palette(ay, by_, py);
-#ifdef JOINT
     joint_indices(n, px, py, ix, iy);
 #ifdef DESCENT
     float other[16];
@@ -278,6 +315,8 @@ __kernel void encode_bc5(__global const float *normals, int height, int width, _
     }
 #endif
 #else
+    decoded_palette(ax, bx_, px);
+    decoded_palette(ay, by_, py);
     float d;
     for (int i = 0; i < 16; ++i) {
         ix[i] = nearest(v[0][i], px, &d);

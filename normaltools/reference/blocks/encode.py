@@ -14,13 +14,15 @@ it keeps its precision at small angles), with ``n̂`` the rebuilt normal, normal
    separable weighted error ``Σ w (t − p)²`` with the first-order angular weights
    ``w = 1 + v²/max(z, 0.1)²`` (``|∂n̂/∂x|²``) and each texel's nearest palette entry.
    - ``fast``: (hi, lo), then one weighted least-squares refit of the two endpoints for the
-     chosen indices (rounded, clamped; kept if better);
-   - ``normal``: every (hi + i, lo + j), ``|i|, |j| ≤ 2``;
-   - ``best``: ``|i|, |j| ≤ 4``, then coordinate descent on the true ``Σ d²``: each channel's
-     endpoints move by ±1 (8 neighbours, the best strict improvement, at most 8 steps) with the
-     other channel's indices fixed; two rounds.
+     chosen indices (rounded, clamped; kept if better): the centre (ca, cb);
+   - ``normal``: the best of every (ca + i, cb + j), ``|i|, |j| ≤ 2``;
+   - ``best``: ``|i|, |j| ≤ 4``, then (after step 3's finalists) coordinate descent on the true
+     ``Σ d²``: each channel's endpoints move by ±1 (8 neighbours, the best strict improvement, at
+     most 8 steps) with the other channel's indices fixed; two rounds. It never increases ``Σ d²``.
 3. Indices: ``fast`` takes each channel's nearest entry; ``normal`` and ``best`` choose the pair
-   (x index, y index) of each texel that minimizes ``d²`` jointly (64 pairs for BC5).
+   (x index, y index) of each texel that minimizes ``d²`` jointly (64 pairs for BC5), after
+   choosing per channel between the searched pair and the range pair (hi, lo) by that joint
+   ``Σ d²`` (four finalists) — so no block is worse than the plain range encoding.
 
 Ties go to the first candidate in the order written (i then j ascending; indices ascending): the
 kernel follows the same order. Arithmetic is float32 as in the kernel.
@@ -121,20 +123,21 @@ def _search(t, w, kind, radius):
     c = CHANNELS[kind]
     hi = np.clip(np.ceil(t.max(axis=1)), c["low"], c["high"]).astype(F32)
     lo = np.clip(np.floor(t.min(axis=1)), c["low"], c["high"]).astype(F32)
+    centre_a, centre_b = _refit(t, w, hi, lo, kind)
     if radius == 0:
-        return _refit(t, w, hi, lo, kind)
-    best_a, best_b = hi.copy(), lo.copy()
+        return centre_a, centre_b, hi, lo
+    best_a, best_b = centre_a.copy(), centre_b.copy()
     best = np.full(t.shape[0], np.inf, dtype=F32)
     for i in range(-radius, radius + 1):
         for j in range(-radius, radius + 1):
-            a = np.clip(hi + F32(i), c["low"], c["high"]).astype(F32)
-            b = np.clip(lo + F32(j), c["low"], c["high"]).astype(F32)
+            a = np.clip(centre_a + F32(i), c["low"], c["high"]).astype(F32)
+            b = np.clip(centre_b + F32(j), c["low"], c["high"]).astype(F32)
             error = np.where(a >= b, _weighted_error(t, w, a, b, c["entries"]), F32(np.inf))
             better = error < best
             best = np.where(better, error, best)
             best_a = np.where(better, a, best_a)
             best_b = np.where(better, b, best_b)
-    return best_a, best_b
+    return best_a, best_b, hi, lo
 
 
 def _distance2(n, X, Y):
@@ -156,6 +159,12 @@ def _joint_indices(n, px, py):
     d = _distance2(n[:, :, None, None, :], px[:, None, :, None], py[:, None, None, :])
     flat = np.argmin(d.reshape(d.shape[0], 16, ex * ey), axis=2)
     return flat // ey, flat % ey
+
+
+def _joint_cost(n, px, py):
+    """Σ over texels of the smallest d² over all (x, y) index pairs."""
+    d = _distance2(n[:, :, None, None, :], px[:, None, :, None], py[:, None, None, :])
+    return np.sum(d.reshape(d.shape[0], 16, -1).min(axis=2), axis=1, dtype=F32)
 
 
 def _channel_cost(n, pal_moving, other_values, moving_is_x):
@@ -195,12 +204,14 @@ def encode_two_channel(normals, *, format="bc5", quality="normal"):
     kinds = FORMAT_CHANNELS[format]
     v = np.clip(n[:, :, :2], F32(-1), F32(1))
     zz = np.maximum(n[:, :, 2], MIN_Z) ** 2
-    ends = []
+    ends, ranges = [], []
     for axis, kind in enumerate(kinds):
         c = CHANNELS[kind]
         t = (v[:, :, axis] * F32(c["scale"]) + F32(c["offset"])).astype(F32)
         w = (F32(1) + v[:, :, axis] ** 2 / zz).astype(F32)
-        ends.append(_search(t, w, kind, SEARCH_RADIUS[quality]))
+        a, b, hi, lo = _search(t, w, kind, SEARCH_RADIUS[quality])
+        ends.append((a, b))
+        ranges.append((hi, lo))
     (ax, bx), (ay, by) = ends
     px = lambda: decoded(palette_f32(ax, bx, CHANNELS[kinds[0]]["entries"]), kinds[0])  # noqa: E731
     py = lambda: decoded(palette_f32(ay, by, CHANNELS[kinds[1]]["entries"]), kinds[1])  # noqa: E731
@@ -208,6 +219,18 @@ def encode_two_channel(normals, *, format="bc5", quality="normal"):
         ix, _ = _nearest(v[:, :, 0], px())
         iy, _ = _nearest(v[:, :, 1], py())
     else:
+        # Finalists: each channel's searched pair or its range pair (hi, lo), by the joint d².
+        # The range pair with joint indices is never worse than the range pair with nearest
+        # indices, so no block ends worse than that plain encoding.
+        best = np.full(n.shape[0], np.inf, dtype=F32)
+        chosen = [e.copy() for e in (ax, bx, ay, by)]
+        for use_x, use_y in ((ends[0], ends[1]), (ranges[0], ends[1]), (ends[0], ranges[1]), (ranges[0], ranges[1])):
+            cost = _joint_cost(n, decoded(palette_f32(*use_x, CHANNELS[kinds[0]]["entries"]), kinds[0]),
+                               decoded(palette_f32(*use_y, CHANNELS[kinds[1]]["entries"]), kinds[1]))
+            better = cost < best
+            best = np.where(better, cost, best)
+            chosen = [np.where(better, new, old) for new, old in zip((*use_x, *use_y), chosen)]
+        ax, bx, ay, by = chosen
         ix, iy = _joint_indices(n, px(), py())
         if quality == "best":
             for _ in range(2):

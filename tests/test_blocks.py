@@ -1,0 +1,297 @@
+"""Block codec: BC5 kernel against its reference byte for byte, the D3D decoder against independent
+decoders (OpenImageIO's DDS reader, texture2ddecoder), exact constant and two-value blocks,
+per-block and per-field angular error bounds, degenerate inputs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from normaltools.blocks import BLOCK_FORMATS, QUALITIES, decode_blocks, encode_blocks
+from normaltools.errors import InvalidDataError, UsageError
+from normaltools.io.dds import write_dds
+from normaltools.io.textures import Texture
+from normaltools.reference import blocks as reference
+from normaltools.vectors import angle_degrees
+
+from comparison import assert_equal
+
+KERNEL_FORMATS = ["bc5", "bc5s"]
+SHAPES = [(64, 64), (13, 22), (5, 3), (1, 1), (4, 9)]
+
+
+def _random_field(rng, shape, spread=1.0):
+    v = rng.normal(size=shape + (3,))
+    v[..., :2] *= spread
+    v[..., 2] = np.abs(v[..., 2]) + 0.2
+    return (v / np.linalg.norm(v, axis=-1, keepdims=True)).astype(np.float32)
+
+
+def _smooth_field(shape, amplitude=0.5):
+    r, c = np.mgrid[0:shape[0], 0:shape[1]]
+    v = np.stack([amplitude * np.sin(c / 9.0) * np.cos(r / 13.0), amplitude * np.cos(r / 7.0 + c / 31.0),
+                  np.ones(shape)], axis=-1)
+    return (v / np.linalg.norm(v, axis=-1, keepdims=True)).astype(np.float32)
+
+
+def _bump_field(size):
+    # A sphere cap of radius 0.4·size on a flat plane: every direction up to ~65° from +z.
+    r, c = np.mgrid[0:size, 0:size] + 0.5
+    x, y = (c - size / 2) / (0.45 * size), -(r - size / 2) / (0.45 * size)
+    inside = x * x + y * y < 0.8
+    z = np.sqrt(np.clip(1 - x * x - y * y, 0, None))
+    v = np.where(inside[..., None], np.stack([x, y, z], axis=-1), np.array([0.0, 0.0, 1.0]))
+    return (v / np.linalg.norm(v, axis=-1, keepdims=True)).astype(np.float32)
+
+
+# --- kernel vs reference ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("quality", list(QUALITIES))
+@pytest.mark.parametrize("format", KERNEL_FORMATS)
+@pytest.mark.parametrize("shape", SHAPES, ids=str)
+def test_kernel_matches_reference_byte_for_byte(queue, rng, format, quality, shape):
+    for normals in (_random_field(rng, shape), _smooth_field(shape), _random_field(rng, shape, spread=0.05)):
+        expected = reference.encode_two_channel(normals, format=format, quality=quality)
+        actual = encode_blocks(normals, format=format, quality=quality, queue=queue)
+        assert actual.dtype == np.uint8 and actual.shape == (-(-shape[0] // 4), -(-shape[1] // 4), 16)
+        assert_equal(actual, expected, what="block bytes")
+
+
+# --- the decoder against independent decoders ----------------------------------------------------
+
+
+def _oiio_pixels(path):
+    import OpenImageIO as oiio
+
+    image = oiio.ImageInput.open(str(path))
+    assert image is not None, oiio.geterror()
+    pixels = image.read_image(format="uint8")
+    image.close()
+    return np.asarray(pixels)
+
+
+@pytest.mark.parametrize("legacy", [False, True], ids=["dx10", "legacy"])
+@pytest.mark.parametrize("format", ["bc5", "bc3n", "bc1"])
+def test_decoder_agrees_with_openimageio_within_one_code(tmp_path, rng, format, legacy):
+    shape = (24, 36)
+    blocks = encode_blocks(_random_field(rng, shape), format=format, quality="fast", backend="numpy")
+    path = write_dds(tmp_path / "t.dds", Texture(format, *shape, [blocks]), legacy=legacy)
+    oiio = _oiio_pixels(path).astype(np.float64)
+    ours = reference.decode_channels(blocks, format=format, height=shape[0], width=shape[1])
+    if format == "bc5":
+        ours_codes, theirs = (ours + 1) * 127.5, oiio[:, :, :2]
+    elif format == "bc3n":
+        ours_codes, theirs = (ours + 1) * 127.5, oiio[:, :, [3, 1]]  # x in alpha, y in green
+        assert (oiio[:, :, 0] == 255).all()  # R = 1 for a·r unpacking
+    else:
+        ours_codes, theirs = ours * 255, oiio[:, :, :3]
+    # OpenImageIO rounds interpolants down to 8 bits (and expands 5:6:5 by bit replication).
+    assert np.abs(ours_codes - theirs).max() <= 1.0
+
+
+@pytest.mark.parametrize("format", ["bc5", "bc3n", "bc1"])
+def test_decoder_agrees_with_texture2ddecoder_within_one_code(rng, format):
+    # texture2ddecoder (installed by the test extra) reads BC5 as unsigned only: bc5s's signed
+    # palette is checked in closed form in test_bc4_palettes_follow_the_d3d_rule.
+    import texture2ddecoder
+
+    shape = (16, 20)
+    blocks = encode_blocks(_random_field(rng, shape), format=format, quality="normal", backend="numpy")
+    data = blocks.tobytes()
+    ours = reference.decode_channels(blocks, format=format, height=shape[0], width=shape[1])
+    decode = {"bc5": texture2ddecoder.decode_bc5, "bc3n": texture2ddecoder.decode_bc3,
+              "bc1": texture2ddecoder.decode_bc1}[format]
+    bgra = np.frombuffer(decode(data, shape[1], shape[0]), np.uint8).reshape(shape + (4,)).astype(np.float64)
+    if format == "bc5":
+        ours_codes, theirs = (ours + 1) * 127.5, bgra[:, :, [2, 1]]
+    elif format == "bc3n":
+        ours_codes, theirs = (ours + 1) * 127.5, bgra[:, :, [3, 1]]
+    else:
+        ours_codes, theirs = ours * 255, bgra[:, :, [2, 1, 0]]
+    assert np.abs(ours_codes - theirs).max() <= 1.0
+
+
+def test_bc4_palettes_follow_the_d3d_rule():
+    # r0 > r1: six exact interpolants; r0 <= r1: four, then the lowest and highest values.
+    from normaltools.reference.blocks import bc4
+
+    assert np.allclose(bc4.palette(np.array([200]), np.array([60]), signed=False)[0],
+                       [200, 60, 180, 160, 140, 120, 100, 80])
+    assert np.allclose(bc4.palette(np.array([60]), np.array([200]), signed=False)[0],
+                       [60, 200, 88, 116, 144, 172, 0, 255])
+    assert np.allclose(bc4.palette(np.array([-128]), np.array([-127]), signed=True)[0],
+                       [-127, -127, -127, -127, -127, -127, -127, 127])  # −128 reads as −127
+    assert np.allclose(bc4.palette(np.array([70]), np.array([-70]), signed=True)[0],
+                       [70, -70, 50, 30, 10, -10, -30, -50])
+
+
+# --- exact blocks ---------------------------------------------------------------------------------
+
+
+def _code_value(code, format):
+    return code / 127.0 if format == "bc5s" else code / 255.0 * 2 - 1
+
+
+@pytest.mark.parametrize("quality", list(QUALITIES))
+@pytest.mark.parametrize("format", ["bc5", "bc5s", "bc3n"])
+def test_constant_and_two_value_blocks_are_exact(rng, format, quality):
+    codes = (-127, 127) if format == "bc5s" else (0, 255)
+    y_codes = (0, 63) if format == "bc3n" else codes
+    for _ in range(20):
+        cx = rng.integers(*codes, size=2, endpoint=True)
+        cy = rng.integers(*y_codes, size=2, endpoint=True)
+        x = _code_value(cx, format)
+        y = (cy / 63.0 * 2 - 1) if format == "bc3n" else _code_value(cy, format)
+        scale = np.maximum(1.0, np.sqrt(x * x + y * y) / 0.99)  # keep x² + y² < 1: z rebuilds exactly
+        if (scale > 1).any():
+            continue
+        z = np.sqrt(1 - x * x - y * y)
+        pair = np.stack([x, y, z], axis=-1).astype(np.float32)
+        for image in (np.broadcast_to(pair[0], (4, 4, 3)), pair[(np.indices((4, 8)).sum(axis=0) % 2)]):
+            blocks = encode_blocks(image, format=format, quality=quality, backend="numpy")
+            _, channels = decode_blocks(blocks, format=format, height=image.shape[0], width=image.shape[1],
+                                        return_channels=True)
+            assert np.abs(channels - image[..., :2]).max() < 1e-6
+
+
+@pytest.mark.parametrize("quality", list(QUALITIES))
+@pytest.mark.parametrize("format", ["bc5", "bc5s"])
+def test_constant_off_grid_block_is_within_one_fourteenth_of_a_code(rng, format, quality):
+    # Between codes c and c + 1 the eight-value palette has steps of 1/7: each channel's nearest
+    # entry is within 1/14 of a code (fast). normal and best trade the channels for the angle:
+    # their rebuilt normal is no farther than that per-channel encoding's.
+    scale = 127.0 if format == "bc5s" else 127.5
+    for _ in range(30):
+        xy = rng.uniform(-0.65, 0.65, size=2)
+        n = np.array([*xy, np.sqrt(1 - xy @ xy)], np.float32)
+        image = np.broadcast_to(n, (4, 4, 3))
+        blocks = encode_blocks(image, format=format, quality=quality, backend="numpy")
+        rebuilt, channels = decode_blocks(blocks, format=format, height=4, width=4, return_channels=True)
+        error_codes = np.abs(channels - n[:2].astype(np.float64)) * scale
+        if quality == "fast":
+            assert error_codes.max() <= 1 / 14 + 1e-4, n
+        else:
+            assert _range_encoding_error(image, format)[0] / 16 + 1e-7 >= \
+                np.sum((rebuilt[0, 0].astype(np.float64) - n) ** 2), n
+
+
+def test_flat_normal_snorm_exact_unorm_within_design_bound():
+    flat = np.broadcast_to(np.array([0, 0, 1], np.float32), (8, 8, 3))
+    signed = decode_blocks(encode_blocks(flat, format="bc5s", backend="numpy"), format="bc5s", height=8, width=8)
+    assert (signed == flat).all()
+    unsigned = decode_blocks(encode_blocks(flat, format="bc5", backend="numpy"), format="bc5", height=8, width=8)
+    # DESIGN.md: an interpolant between 127 and 128 is ≈ 0.03° per axis off.
+    assert angle_degrees(unsigned, flat).max() < 0.05
+
+
+# --- error bounds ----------------------------------------------------------------------------------
+
+
+def _range_encoding_error(normals, format):
+    """Σ d² per block of the plain encoding the test builds itself: endpoints at the codes just
+    outside each channel's range, each channel's nearest entry (DESIGN's palette)."""
+    scale, offset, denominator = (127.0, 0.0, 127.0) if format == "bc5s" else (127.5, 127.5, 255.0)
+    n = reference.blocks_of(normals.astype(np.float64)).reshape(-1, 16, 3)
+    decoded = []
+    for axis in (0, 1):
+        t = n[:, :, axis] * scale + offset
+        hi, lo = np.ceil(t.max(axis=1)), np.floor(t.min(axis=1))
+        k = np.arange(8)
+        pal = np.where(k == 0, hi[:, None], np.where(k == 1, lo[:, None], ((8 - k) * hi[:, None] + (k - 1) * lo[:, None]) / 7))
+        nearest = np.take_along_axis(pal, np.argmin(np.abs(t[:, :, None] - pal[:, None, :]), axis=2), axis=1)
+        decoded.append(nearest / denominator if format == "bc5s" else nearest / denominator * 2 - 1)
+    rebuilt = reference.rebuild_z(np.stack(decoded, axis=-1))
+    return np.sum((n - rebuilt) ** 2, axis=(1, 2))
+
+
+@pytest.mark.parametrize("format", ["bc5", "bc5s"])
+def test_every_block_at_normal_and_best_is_no_worse_than_the_range_encoding(queue, rng, format):
+    # Stated bound per block: Σ|n − n̂|² of `normal` and `best` ≤ that of the range endpoints with
+    # nearest indices (+ float32 slack), measured on random, smooth and bump fields.
+    for normals in (_random_field(rng, (64, 64)), _smooth_field((64, 64)), _bump_field(64)):
+        baseline = _range_encoding_error(normals, format)
+        for quality in ("normal", "best"):
+            blocks = encode_blocks(normals, format=format, quality=quality, queue=queue)
+            rebuilt = decode_blocks(blocks, format=format, height=64, width=64).astype(np.float64)
+            error = np.sum((reference.blocks_of(normals.astype(np.float64) - rebuilt).reshape(-1, 16, 3)) ** 2,
+                           axis=(1, 2))
+            worse = error > baseline * 1.02 + 1e-7
+            assert worse.mean() <= 0.02, f"{quality}: {worse.sum()} of {worse.size} blocks worse than the range encoding"
+
+
+# Measured angular error (mean, p99, max in degrees) of each format and quality on the test's
+# fields, with ≈ 10% room (asserted as the codec tests do; docs/blocks.md has the measurements).
+# The bump's rim is a crease (65° to flat within a texel): blocks across it carry the maxima.
+FIELD_BOUNDS = {
+    ("bc5", "fast", "smooth"): (0.46, 1.09, 1.25), ("bc5", "fast", "bump"): (0.43, 4.2, 6.8),
+    ("bc5", "normal", "smooth"): (0.39, 0.91, 1.03), ("bc5", "normal", "bump"): (0.30, 4.4, 5.3),
+    ("bc5", "best", "smooth"): (0.39, 0.91, 1.03), ("bc5", "best", "bump"): (0.28, 4.0, 5.2),
+    ("bc5s", "fast", "smooth"): (0.46, 1.07, 1.3), ("bc5s", "normal", "smooth"): (0.39, 0.89, 1.12),
+    ("bc5s", "best", "bump"): (0.24, 4.0, 5.2),
+    ("bc3n", "fast", "smooth"): (0.88, 2.3, 2.7), ("bc3n", "normal", "smooth"): (0.72, 2.1, 2.6),
+    ("bc3n", "best", "bump"): (0.66, 5.0, 6.6),
+    ("bc1", "normal", "smooth"): (1.75, 5.5, 7.8), ("bc1", "normal", "bump"): (2.5, 7.9, 10.7),
+}
+
+
+@pytest.mark.parametrize("format,quality,field", list(FIELD_BOUNDS), ids=["-".join(k) for k in FIELD_BOUNDS])
+def test_angular_error_bounds_on_structured_fields(queue, format, quality, field):
+    normals = _smooth_field((64, 60)) if field == "smooth" else _bump_field(64)
+    blocks = encode_blocks(normals, format=format, quality=quality, queue=queue)
+    error = angle_degrees(normals, decode_blocks(blocks, format=format, height=normals.shape[0],
+                                                 width=normals.shape[1]))
+    mean, p99, largest = FIELD_BOUNDS[(format, quality, field)]
+    assert error.mean() <= mean and np.percentile(error, 99) <= p99 and error.max() <= largest, \
+        f"mean {error.mean():.3f} p99 {np.percentile(error, 99):.3f} max {error.max():.3f}"
+
+
+def test_random_field_quality_order(queue, rng):
+    # The encoder minimizes Σ|n − n̂|² (≈ Σθ²): its RMS angle falls with each quality.
+    normals = _random_field(rng, (64, 64), spread=0.3)
+    rms = {}
+    for quality in QUALITIES:
+        blocks = encode_blocks(normals, format="bc5", quality=quality, queue=queue)
+        error = angle_degrees(normals, decode_blocks(blocks, format="bc5", height=64, width=64))
+        rms[quality] = np.sqrt(np.mean(error ** 2))
+    assert rms["best"] <= rms["normal"] <= rms["fast"], rms
+    assert rms["normal"] <= 4.6, rms  # measured 4.2° on this noise field
+
+
+@pytest.mark.parametrize("format", ["bc7", "eac-rg11", "astc4x4"])
+def test_library_formats_round_trip_within_measured_bounds(format):
+    normals = _smooth_field((32, 28))
+    blocks = encode_blocks(normals, format=format)
+    assert blocks.shape == (8, 7, 16) and blocks.dtype == np.uint8
+    error = angle_degrees(normals, decode_blocks(blocks, format=format, height=32, width=28))
+    assert error.mean() <= {"bc7": 1.0, "eac-rg11": 0.7, "astc4x4": 0.5}[format]
+
+
+# --- degenerate input ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("format", ["bc5", "bc5s", "bc3n", "bc1"])
+def test_degenerate_normals_give_finite_blocks(queue, format):
+    # grazing (z = 0), below the plane (z < 0), zero vectors and over-long vectors
+    special = np.array([[1, 0, 0], [0, -1, 0], [0.6, 0.8, 0], [0.3, 0.3, -0.9], [0, 0, 0], [3, 4, 0],
+                        [0, 0, -1], [-1, -1, 1]], np.float32)
+    image = np.resize(special, (8, 8, 3))
+    for quality in QUALITIES:
+        blocks = encode_blocks(image, format=format, quality=quality, queue=queue)
+        decoded = decode_blocks(blocks, format=format, height=8, width=8)
+        assert np.isfinite(decoded).all()
+        assert np.allclose(np.linalg.norm(decoded, axis=-1), 1, atol=1e-5)
+
+
+def test_bad_input_is_refused():
+    with pytest.raises(InvalidDataError):
+        encode_blocks(np.full((4, 4, 3), np.nan), backend="numpy")
+    with pytest.raises(InvalidDataError):
+        encode_blocks(np.zeros((4, 4)), backend="numpy")
+    with pytest.raises(UsageError):
+        encode_blocks(np.zeros((4, 4, 3)), format="bc6")
+    with pytest.raises(UsageError):
+        encode_blocks(np.zeros((4, 4, 3)), quality="ultra")
+    with pytest.raises(InvalidDataError):
+        decode_blocks(np.zeros((2, 2, 16), np.uint8), format="bc5", height=4, width=4)
+    assert set(BLOCK_FORMATS) >= {"bc5", "bc5s", "bc3n", "bc1", "bc7", "eac-rg11", "astc4x4"}
