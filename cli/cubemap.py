@@ -8,7 +8,7 @@ the smallest face size and storage that meet it for the filter the shader will u
 from __future__ import annotations
 
 ENCODING_NAMES = ("unorm8", "cg", "snorm8", "unorm16", "half", "float")
-LAYOUT_NAMES = ("faces", "strip", "3x2", "cross", "dds", "ktx")
+LAYOUT_NAMES = ("faces", "strip", "3x2", "cross", "dds", "ktx", "ktx2")
 DEFAULT_SIZE = 64
 
 
@@ -20,7 +20,7 @@ def add_parser(subparsers):
     )
     parser.add_argument(
         "output", metavar="OUT",
-        help="output file; .dds, .ktx, .png (cross), .exr/.tif (strip) choose the layout, "
+        help="output file; .dds, .ktx, .ktx2, .png (cross), .exr/.tif (strip) choose the layout, "
         "and for --layout faces NAME.EXT becomes NAME_posx.EXT ... NAME_negz.EXT",
     )
     size = parser.add_mutually_exclusive_group()

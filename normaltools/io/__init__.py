@@ -15,6 +15,7 @@ from .images import (
 )
 from .cubemap import read_ktx_cubemap, write_cubemap
 from .mesh import MESH_FORMATS, read_mesh, write_mesh
+from .textures import Texture, check_texture_output, read_texture, write_texture
 
 __all__ = [
     "MESH_FORMATS",
@@ -25,8 +26,12 @@ __all__ = [
     "read_image",
     "read_ktx_cubemap",
     "read_mesh",
+    "Texture",
+    "check_texture_output",
+    "read_texture",
     "same_file",
     "write_cubemap",
     "write_image",
     "write_mesh",
+    "write_texture",
 ]

@@ -15,7 +15,10 @@ cross   one image 4N wide and 3N high, the horizontal cross for looking at: +Y a
         edges it is the cube seen from inside, each face meeting its neighbours seamlessly.
 dds     DirectDraw Surface, legacy header (no DX10 extension), uncompressed RGBA8 (bytes R, G,
         B, A), DDSCAPS2_CUBEMAP and all six face flags, one mip level; alpha 255 when the cube
-        has three channels. 8-bit unorm only.
+        has three channels. 8-bit unorm only. Written by ``normaltools.io.dds``, the project's one
+        DDS writer.
+ktx2    KTX 2.0 (``normaltools.io.ktx2``, the project's one KTX2 writer), faceCount 6, one level,
+        R8G8B8A8_UNORM (unorm8) or R16G16B16A16_SFLOAT (half), alpha opaque, linear transfer.
 ktx     KTX 1.1, numberOfFaces 6, one mip level, uncompressed GL_RGB(A) with the sized internal
         format of the storage (RGB8, RGB8_SNORM, RGB16, RGB16F, RGB32F), little endian, rows
         padded to 4 bytes (GL_UNPACK_ALIGNMENT 4).
@@ -49,12 +52,14 @@ LAYOUTS = {
     "cross": "one image, the horizontal cross (4N x 3N), for looking at",
     "dds": "DirectDraw Surface cube map, legacy header, RGBA8",
     "ktx": "KTX 1.1 cube map",
+    "ktx2": "KTX 2.0 cube map, RGBA8 or RGBA16F",
 }
 
 #: Extension -> layout chosen when none is given.
 LAYOUT_BY_EXTENSION = {
     ".dds": "dds",
     ".ktx": "ktx",
+    ".ktx2": "ktx2",
     ".png": "cross",
     ".exr": "strip",
     ".tif": "strip",
@@ -70,14 +75,8 @@ _CROSS_CELLS = ((1, 2), (1, 0), (0, 1), (2, 1), (1, 1), (1, 3))
 
 _CUBE_ATTRIBUTES = {"textureformat": "CubeFace Environment"}
 
-# --- DDS (Microsoft's DDS_HEADER and DDS_PIXELFORMAT) --------------------------------------------
-_DDS_MAGIC = b"DDS "
-_DDSD_CAPS, _DDSD_HEIGHT, _DDSD_WIDTH, _DDSD_PITCH, _DDSD_PIXELFORMAT = 0x1, 0x2, 0x4, 0x8, 0x1000
-_DDPF_ALPHAPIXELS, _DDPF_RGB = 0x1, 0x40
-_DDSCAPS_COMPLEX, _DDSCAPS_TEXTURE = 0x8, 0x1000
-_DDSCAPS2_CUBEMAP = 0x200
-#: +X, -X, +Y, -Y, +Z, -Z face flags.
-DDS_FACE_FLAGS = (0x400, 0x800, 0x1000, 0x2000, 0x4000, 0x8000)
+#: KTX2 cube maps: storage dtype -> texture format.
+_KTX2_FORMATS = {np.dtype(np.uint8): "rgba8", np.dtype(np.float16): "rgba16f"}
 
 # --- KTX 1.1 (Khronos) -------------------------------------------------------------------------
 KTX_IDENTIFIER = bytes([0xAB, 0x4B, 0x54, 0x58, 0x20, 0x31, 0x31, 0xBB, 0x0D, 0x0A, 0x1A, 0x0A])
@@ -194,6 +193,13 @@ def check_cubemap_output(path, *, layout, dtype, size, channels=3, inputs=()) ->
                 f"{_describe(dtype)} texels; use the unorm8 or cg encoding, or the ktx layout"
             )
         return [check_output_path(path, inputs=inputs)]
+    if layout == "ktx2":
+        if path.suffix.lower() != ".ktx2":
+            raise UsageError(f"{path}: a KTX2 cube map needs the .ktx2 extension")
+        if dtype not in _KTX2_FORMATS:
+            raise UsageError(f"{path}: the KTX2 cube map is written as RGBA8 or RGBA16F, which cannot store "
+                             f"{_describe(dtype)} texels; use the unorm8 or half encoding, or the ktx layout")
+        return [check_output_path(path, inputs=inputs)]
     if layout == "ktx":
         if path.suffix.lower() != ".ktx":
             raise UsageError(f"{path}: a KTX cube map needs the .ktx extension")
@@ -261,6 +267,8 @@ def write_cubemap(path, cube, *, layout=None, inputs=()) -> list[Path]:
         write_dds_cubemap(paths[0], cube, inputs=inputs)
     elif layout == "ktx":
         write_ktx_cubemap(paths[0], cube, inputs=inputs)
+    elif layout == "ktx2":
+        write_ktx2_cubemap(paths[0], cube, inputs=inputs)
     elif layout == "faces":
         with contextlib.ExitStack() as stack:
             # Every face goes to its own temporary file; all six are renamed once all are written.
@@ -276,36 +284,32 @@ def write_cubemap(path, cube, *, layout=None, inputs=()) -> list[Path]:
 
 def write_dds_cubemap(path, cube, *, inputs=()) -> Path:
     """Write a uint8 cube as a DDS cube map (legacy header, RGBA8, all six faces)."""
-    header, faces = _dds_parts(cube)
-    return _write_chunks(path, header, faces, inputs=inputs)
+    from .dds import write_dds
 
-
-def _dds_parts(cube):
-    """The DDS header and an iterator over the six faces' bytes (one face in memory at a time)."""
     cube = _check_cube(cube)
     if cube.dtype != np.uint8 or cube.shape[3] not in (3, 4):
         raise InvalidDataError(f"a DDS RGBA8 cube map needs uint8 texels with 3 or 4 channels, not {cube.dtype} x {cube.shape[3]}")
-    size = cube.shape[1]
-    pixel_format = struct.pack(
-        "<8I", 32, _DDPF_RGB | _DDPF_ALPHAPIXELS, 0, 32, 0x000000FF, 0x0000FF00, 0x00FF0000, 0xFF000000
-    )
-    caps2 = _DDSCAPS2_CUBEMAP
-    for flag in DDS_FACE_FLAGS:
-        caps2 |= flag
-    header = struct.pack(
-        "<7I44x", 124, _DDSD_CAPS | _DDSD_HEIGHT | _DDSD_WIDTH | _DDSD_PITCH | _DDSD_PIXELFORMAT,
-        size, size, 4 * size, 0, 0,
-    )
-    header += pixel_format + struct.pack("<4I4x", _DDSCAPS_TEXTURE | _DDSCAPS_COMPLEX, caps2, 0, 0)
-    assert len(header) == 124
+    return write_dds(path, _rgba_texture(cube, "rgba8"), legacy=True, inputs=inputs)
 
-    def faces():
-        for face in cube:
-            if face.shape[2] == 3:
-                face = np.concatenate([face, np.full(face.shape[:2] + (1,), 255, np.uint8)], axis=2)
-            yield np.ascontiguousarray(face).tobytes()
 
-    return _DDS_MAGIC + header, faces()
+def write_ktx2_cubemap(path, cube, *, inputs=()) -> Path:
+    """Write a uint8 or float16 cube as a KTX 2.0 cube map (RGBA8 or RGBA16F, one level)."""
+    from .ktx2 import write_ktx2
+
+    cube = _check_cube(cube)
+    if cube.dtype not in _KTX2_FORMATS or cube.shape[3] not in (3, 4):
+        raise InvalidDataError(f"a KTX2 cube map here holds 3 or 4 channels of uint8 or float16, not {cube.dtype}")
+    return write_ktx2(path, _rgba_texture(cube, _KTX2_FORMATS[cube.dtype]), inputs=inputs)
+
+
+def _rgba_texture(cube, format):
+    """A one-level cube ``Texture`` with an opaque fourth channel added where there are three."""
+    from .textures import Texture
+
+    if cube.shape[3] == 3:
+        opaque = 255 if cube.dtype == np.uint8 else 1
+        cube = np.concatenate([cube, np.full(cube.shape[:3] + (1,), opaque, cube.dtype)], axis=3)
+    return Texture(format, cube.shape[1], cube.shape[2], [np.ascontiguousarray(cube)], cube=True)
 
 
 def ktx_cubemap_bytes(cube) -> bytes:
