@@ -15,6 +15,8 @@ from pathlib import Path
 
 from normaltools.choices import BACKENDS, BITS, BORDERS, CHANNELS, ENCODINGS, FILTERS, Y_CONVENTIONS
 
+from .texture_output import add_texture_options, is_texture_path, resolve_texture_args, write_texture_output
+
 SUFFIX = "_normal"
 
 
@@ -27,7 +29,8 @@ def add_parser(subparsers):
         epilog="examples:\n"
         "  normaltools height2normal brick.png                 # writes brick_normal.png\n"
         "  normaltools height2normal rock.exr rock_n.png --strength 4 --filter sobel5\n"
-        "  normaltools height2normal heights/ --out-dir normals/ --y directx --bits 16",
+        "  normaltools height2normal heights/ --out-dir normals/ --y directx --bits 16\n"
+        "  normaltools height2normal brick.png brick.dds --mips          # BC5, full mip chain",
     )
     parser.add_argument("paths", nargs="+", metavar="IN [OUT]",
                         help="input height map(s) or folders; with one input, an optional output name")
@@ -39,8 +42,8 @@ def add_parser(subparsers):
                         help="what filters read past the edge (default wrap: tileable)")
     parser.add_argument("--y", choices=tuple(Y_CONVENTIONS), default="opengl",
                         help="green up (opengl, default) or down (directx)")
-    parser.add_argument("--bits", choices=tuple(BITS), default="8", help="storage (default 8)")
-    parser.add_argument("--encoding", choices=tuple(ENCODINGS), default="rgb",
+    parser.add_argument("--bits", choices=tuple(BITS), default=None, help="storage (default 8)")
+    parser.add_argument("--encoding", choices=tuple(ENCODINGS), default=None,
                         help="rgb (default), xy (two channels, z rebuilt) or oct (octahedral); "
                         "two-channel encodings are written as R, G with B = 0")
     parser.add_argument("--channel", choices=tuple(CHANNELS), default="luminance",
@@ -54,6 +57,7 @@ def add_parser(subparsers):
                         help="replace an existing OUT named on the command line (default outputs, "
                         "NAME_normal.*, are always replaced)")
     parser.add_argument("-q", "--quiet", action="store_true", help="print only errors")
+    add_texture_options(parser)  # OUT.dds / OUT.ktx2: --format, --mips, --quality, roughness
     parser.set_defaults(run=run)
     return parser
 
@@ -62,6 +66,8 @@ def run(args) -> int:
     from normaltools.codec import check_encoding
     from normaltools.height import check_options
 
+    typed_encoding, typed_bits = args.encoding, args.bits  # a texture format must agree with these
+    args.encoding, args.bits = args.encoding or "rgb", args.bits or "8"
     bits = BITS[args.bits]
     # Usage errors are found once, before the first file, not once per file of a batch.
     check_encoding(args.encoding, bits)
@@ -69,6 +75,8 @@ def run(args) -> int:
                   replace_nonfinite=args.replace_nonfinite,
                   **({} if args.strength is None else {"strength": args.strength}))
     jobs = _plan(args, bits)
+    resolve_texture_args(args, jobs[0][1], explicit_encoding=typed_encoding, explicit_bits=typed_bits,
+                         inputs=[source for source, _ in jobs])
     if len(jobs) > 1 or args.out_dir:
         return _run_batch(args, jobs, bits)
     source, target = jobs[0]
@@ -142,7 +150,7 @@ def _plan(args, bits):
             inputs.extend(found)
         else:
             inputs.append(path)
-    extension = ".png" if bits in (8, 16) else ".exr"
+    extension = ".dds" if args.format else (".png" if bits in (8, 16) else ".exr")
     jobs = []
     for source in inputs:
         if explicit_output is not None:
@@ -172,9 +180,21 @@ def _convert(source, target, args, bits):
     from normaltools.errors import NormaltoolsError
     from normaltools.io import check_output_path
 
-    check_output_path(target, inputs=[source], dtype=STORAGE[bits][0])
+    texture = is_texture_path(target)
+    check_output_path(target, inputs=[source], dtype=None if texture else STORAGE[bits][0])
     image = read_image(source)
     options = {} if args.strength is None else {"strength": args.strength}
+    if texture:  # GPU texture: float normals → mips → blocks (cli/texture_output.py)
+        from normaltools import height_to_normal
+
+        try:
+            normals = height_to_normal(image, filter=args.filter, border=args.border, y=args.y, channel=args.channel,
+                                       invert_height=args.invert_height, replace_nonfinite=args.replace_nonfinite,
+                                       backend=args.backend, **options)
+        except NormaltoolsError as error:
+            raise type(error)(f"{source}: {error}") from None
+        write_texture_output(normals, target, args, border=args.border, inputs=[source], backend=args.backend)
+        return normals.shape
     try:
         encoded = height_to_normal_map(
             image, encoding=args.encoding, bits=bits, filter=args.filter, border=args.border, y=args.y,
@@ -193,5 +213,7 @@ def _describe(args, bits):
 
     strength = DEFAULT_STRENGTH if args.strength is None else args.strength
     storage = f"{bits}-bit" if bits in (8, 16) else bits
+    if getattr(args, "format", None):
+        return f"{args.format}{', mips' if args.mips else ''}, {args.filter}, {args.border}, {args.y}, strength {strength:g}"
     return f"{args.encoding} {storage}, {args.filter}, {args.border}, {args.y}, strength {strength:g}"
 
