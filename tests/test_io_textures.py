@@ -1,0 +1,240 @@
+"""DDS and KTX2 files: headers field by field against the specifications' constants, level
+layout, round trips through the project's readers, OpenImageIO reading our DDS, refusals."""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+import pytest
+
+from normaltools.blocks import encode_mip_chain, encode_texture
+from normaltools.errors import ImageFileError, InvalidDataError, UsageError
+from normaltools.io import Texture, read_texture, write_texture
+from normaltools.io.textures import check_texture_output
+
+FORMATS = ["bc5", "bc5s", "bc3n", "bc1", "rgba8", "rg8", "rg16", "rgba16f", "bc7", "eac-rg11", "astc4x4"]
+DDS_FORMATS = ["bc5", "bc5s", "bc3n", "bc1", "rgba8", "rg8", "rg16", "rgba16f", "bc7"]
+
+
+def _normals(shape, seed=0):
+    rng = np.random.default_rng(seed)
+    v = rng.normal(size=shape + (3,))
+    v[..., 2] = np.abs(v[..., 2]) + 1
+    return (v / np.linalg.norm(v, axis=-1, keepdims=True)).astype(np.float32)
+
+
+def _texture(format, shape=(20, 12), mips=True):
+    levels, _ = encode_mip_chain(_normals(shape), format=format, mips=mips, backend="numpy")
+    return Texture(format, *shape, levels)
+
+
+def _cube(format, size=8):
+    faces = [encode_mip_chain(_normals((size, size), seed=f), format=format, backend="numpy")[0] for f in range(6)]
+    return Texture(format, size, size, [np.stack([face[k] for face in faces]) for k in range(len(faces[0]))], cube=True)
+
+
+# --- DDS ----------------------------------------------------------------------------------------
+
+
+# DXGI_FORMAT values from dxgiformat.h, written out here independently of normaltools.io.dds.
+DXGI = {"bc1": 71, "bc3n": 77, "bc5": 83, "bc5s": 84, "bc7": 98, "rgba8": 28, "rg8": 49, "rg16": 35, "rgba16f": 10}
+BLOCK_BYTES = {"bc1": 8, "bc3n": 16, "bc5": 16, "bc5s": 16, "bc7": 16}
+TEXEL_BYTES = {"rgba8": 4, "rg8": 2, "rg16": 4, "rgba16f": 8}
+
+
+def _level_bytes(format, h, w):
+    if format in BLOCK_BYTES:
+        return -(-h // 4) * -(-w // 4) * BLOCK_BYTES[format]
+    return h * w * TEXEL_BYTES[format]
+
+
+@pytest.mark.parametrize("format", DDS_FORMATS)
+def test_dds_dx10_header_fields(tmp_path, format):
+    texture = _texture(format)
+    data = write_texture(tmp_path / "t.dds", texture).read_bytes()
+    assert data[:4] == b"DDS "
+    size, flags, height, width, pitch, depth, mips = struct.unpack_from("<7I", data, 4)
+    assert (size, height, width, depth, mips) == (124, 20, 12, 0, 5)  # 20×12 → 10×6 → 5×3 → 2×1 → 1×1
+    compressed = format in BLOCK_BYTES
+    # CAPS | HEIGHT | WIDTH | PIXELFORMAT | MIPMAPCOUNT, and LINEARSIZE or PITCH
+    assert flags == 0x1 | 0x2 | 0x4 | 0x1000 | 0x20000 | (0x80000 if compressed else 0x8)
+    assert pitch == (_level_bytes(format, 20, 12) if compressed else 12 * TEXEL_BYTES[format])
+    assert data[4 + 28:4 + 72] == bytes(44)
+    pf = struct.unpack_from("<2I4s5I", data, 76)
+    assert pf == (32, 0x4, b"DX10", 0, 0, 0, 0, 0)
+    caps, caps2, caps3, caps4 = struct.unpack_from("<4I", data, 108)
+    assert (caps, caps2, caps3, caps4) == (0x1000 | 0x8 | 0x400000, 0, 0, 0)  # TEXTURE | COMPLEX | MIPMAP
+    dxgi, dimension, misc, array_size, misc2 = struct.unpack_from("<5I", data, 128)
+    assert (dxgi, dimension, misc, array_size, misc2) == (DXGI[format], 3, 0, 1, 0)
+    sizes = [(20, 12), (10, 6), (5, 3), (2, 1), (1, 1)]
+    assert len(data) == 148 + sum(_level_bytes(format, h, w) for h, w in sizes)
+    offset = 148
+    for level, (h, w) in zip(texture.levels, sizes):  # level 0 first, tightly packed
+        n = _level_bytes(format, h, w)
+        assert data[offset:offset + n] == np.ascontiguousarray(level).astype(level.dtype.newbyteorder("<")).tobytes()
+        offset += n
+
+
+@pytest.mark.parametrize("format,fourcc", [("bc5", b"ATI2"), ("bc3n", b"DXT5"), ("bc1", b"DXT1")])
+def test_dds_legacy_fourcc(tmp_path, format, fourcc):
+    data = write_texture(tmp_path / "t.dds", _texture(format, mips=False), legacy_dds=True).read_bytes()
+    size, flags, height, width, linear, depth, mips = struct.unpack_from("<7I", data, 4)
+    assert flags == 0x1 | 0x2 | 0x4 | 0x1000 | 0x80000 and mips == 0  # one level: no MIPMAPCOUNT
+    assert struct.unpack_from("<2I4s", data, 76) == (32, 0x4, fourcc)
+    assert len(data) == 128 + _level_bytes(format, 20, 12)
+
+
+def test_dds_cube_with_mips_face_major(tmp_path):
+    texture = _cube("bc5", 8)
+    data = write_texture(tmp_path / "c.dds", texture).read_bytes()
+    caps, caps2 = struct.unpack_from("<2I", data, 108)
+    assert caps == 0x1000 | 0x8 | 0x400000 and caps2 == 0x200 | 0xFC00
+    assert struct.unpack_from("<5I", data, 128) == (83, 3, 0x4, 1, 0)  # TEXTURECUBE, array size 1 (one cube)
+    # each face carries its whole chain (8×8: 4 blocks, 4×4, 2×2, 1×1: 1 block each) before the next face
+    per_face = (4 + 1 + 1 + 1) * 16
+    assert len(data) == 148 + 6 * per_face
+    face2 = data[148 + 2 * per_face:148 + 3 * per_face]
+    assert face2[:64] == texture.levels[0][2].tobytes() and face2[64:80] == texture.levels[1][2].tobytes()
+
+
+@pytest.mark.parametrize("legacy", [False, True])
+@pytest.mark.parametrize("format", ["bc5", "bc3n", "bc1", "rgba8"])
+def test_openimageio_reads_our_dds(tmp_path, format, legacy):
+    import OpenImageIO as oiio
+
+    path = write_texture(tmp_path / "t.dds", _texture(format), legacy_dds=legacy)
+    image = oiio.ImageInput.open(str(path))
+    assert image is not None, oiio.geterror()
+    levels = 0
+    while image.seek_subimage(0, levels):
+        spec = image.spec()
+        assert (spec.height, spec.width) == (max(1, 20 >> levels), max(1, 12 >> levels))
+        levels += 1
+    image.close()
+    assert levels == 5
+
+
+# --- KTX2 ----------------------------------------------------------------------------------------
+
+
+# VkFormat values from vulkan_core.h, written out independently of normaltools.io.ktx2.
+VK = {"bc1": 131, "bc3n": 137, "bc5": 141, "bc5s": 142, "bc7": 145, "eac-rg11": 155, "astc4x4": 157,
+      "rgba8": 37, "rg8": 16, "rg16": 77, "rgba16f": 97}
+# Khronos Data Format 1.3 colour models.
+MODEL = {"bc1": 128, "bc3n": 130, "bc5": 132, "bc5s": 132, "bc7": 134, "eac-rg11": 161, "astc4x4": 162,
+         "rgba8": 1, "rg8": 1, "rg16": 1, "rgba16f": 1}
+SAMPLES = {"bc1": 1, "bc3n": 2, "bc5": 2, "bc5s": 2, "bc7": 1, "eac-rg11": 2, "astc4x4": 1,
+           "rgba8": 4, "rg8": 2, "rg16": 2, "rgba16f": 4}
+KTX2_IDENTIFIER = b"\xabKTX 20\xbb\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("format", FORMATS)
+def test_ktx2_header_index_dfd_and_levels(tmp_path, format):
+    texture = _texture(format)
+    data = write_texture(tmp_path / "t.ktx2", texture).read_bytes()
+    assert data[:12] == KTX2_IDENTIFIER
+    vk, type_size, width, height, depth, layers, faces, levels, scheme = struct.unpack_from("<9I", data, 12)
+    assert (vk, width, height, depth, layers, faces, levels, scheme) == (VK[format], 12, 20, 0, 0, 1, 5, 0)
+    assert type_size == (2 if format in ("rg16", "rgba16f") else 1)
+    dfd_offset, dfd_length, kvd_offset, kvd_length, sgd_offset, sgd_length = struct.unpack_from("<4I2Q", data, 48)
+    assert dfd_offset == 80 + 24 * 5 and (sgd_offset, sgd_length) == (0, 0)
+    # DFD: total size, then one basic block
+    (total,) = struct.unpack_from("<I", data, dfd_offset)
+    assert total == dfd_length == 4 + 24 + 16 * SAMPLES[format]
+    w = struct.unpack_from(f"<{(total - 4) // 4}I", data, dfd_offset + 4)
+    assert w[0] == 0  # vendor Khronos, descriptor type basic
+    assert w[1] == 2 | ((24 + 16 * SAMPLES[format]) << 16)  # version 1.3, block size
+    assert w[2] & 0xFF == MODEL[format]
+    assert (w[2] >> 8) & 0xFF == 1  # BT.709 primaries
+    assert (w[2] >> 16) & 0xFF == 1  # KHR_DF_TRANSFER_LINEAR: normal maps are not sRGB
+    assert (w[2] >> 24) & 0xFF == 0  # straight alpha
+    block = format not in TEXEL_BYTES
+    assert w[3] == (0x0303 if block else 0)  # texel block 4×4 (stored minus one)
+    unit = BLOCK_BYTES.get(format, TEXEL_BYTES.get(format, 16))
+    assert w[4] == unit and w[5] == 0  # bytesPlane0
+    signed = format == "bc5s"
+    sample_bits = unit * 8 // SAMPLES[format]
+    for s in range(SAMPLES[format]):
+        bit_offset, bit_length = w[6 + 4 * s] & 0xFFFF, (w[6 + 4 * s] >> 16) & 0xFF
+        channel = w[6 + 4 * s] >> 24
+        assert (bit_offset, bit_length + 1) == (s * sample_bits, sample_bits)
+        assert bool(channel & 0x40) == (signed or format == "rgba16f")  # KHR_DF_SAMPLE_DATATYPE_SIGNED
+        lower, upper = w[8 + 4 * s], w[9 + 4 * s]
+        if signed:
+            assert (lower, upper) == (0x80000000, 0x7FFFFFFF)
+        elif format == "rgba16f":
+            assert (lower, upper) == (0xBF800000, 0x3F800000)  # -1.0f, 1.0f
+        else:
+            assert lower == 0 and upper == (0xFFFFFFFF if block else 2 ** sample_bits - 1)
+    # key/value data: KTXwriter
+    assert kvd_offset == dfd_offset + dfd_length and data[kvd_offset + 4:kvd_offset + 14] == b"KTXwriter\0"
+    # level index: level 0 first in the index, stored smallest first and aligned
+    index = [struct.unpack_from("<3Q", data, 80 + 24 * k) for k in range(5)]
+    sizes = [(20, 12), (10, 6), (5, 3), (2, 1), (1, 1)]
+    alignment = int(np.lcm(unit, 4))
+    for k, ((offset, length, uncompressed), (h, wd)) in enumerate(zip(index, sizes)):
+        expected = (-(-h // 4) * -(-wd // 4) * unit) if block else h * wd * unit
+        assert length == uncompressed == expected and offset % alignment == 0
+        level = np.ascontiguousarray(texture.levels[k])
+        assert data[offset:offset + length] == level.astype(level.dtype.newbyteorder("<")).tobytes()
+    offsets = [offset for offset, _, _ in index]
+    assert offsets == sorted(offsets, reverse=True)  # smallest level at the lowest offset
+    assert offsets[-1] >= kvd_offset + kvd_length
+    assert len(data) == index[0][0] + index[0][1]
+
+
+def test_ktx2_cube_has_six_faces_per_level(tmp_path):
+    texture = _cube("rgba8", 4)
+    data = write_texture(tmp_path / "c.ktx2", texture).read_bytes()
+    assert struct.unpack_from("<9I", data, 12)[6] == 6
+    offset, length, _ = struct.unpack_from("<3Q", data, 80)
+    assert length == 6 * 4 * 4 * 4
+    assert data[offset + 3 * 64:offset + 4 * 64] == texture.levels[0][3].tobytes()  # face −Y
+
+
+# --- round trips and refusals -----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("extension", [".dds", ".ktx2"])
+@pytest.mark.parametrize("format", FORMATS)
+def test_round_trip_through_the_readers(tmp_path, format, extension):
+    if extension == ".dds" and format not in DDS_FORMATS:
+        with pytest.raises(UsageError, match="ktx2"):
+            check_texture_output(tmp_path / "t.dds", format=format)
+        return
+    for texture in (_texture(format), _cube(format, 4)):
+        back = read_texture(write_texture(tmp_path / f"t{texture.cube}{extension}", texture))
+        assert (back.format, back.height, back.width, back.cube) == (format, texture.height, texture.width, texture.cube)
+        assert len(back.levels) == len(texture.levels)
+        for a, b in zip(back.levels, texture.levels):
+            assert a.dtype == b.dtype and np.array_equal(a, b)
+
+
+def test_truncated_and_foreign_files_are_refused(tmp_path):
+    path = write_texture(tmp_path / "t.ktx2", _texture("bc5"))
+    data = path.read_bytes()
+    (tmp_path / "cut.ktx2").write_bytes(data[:-10])
+    with pytest.raises(ImageFileError, match="level"):
+        read_texture(tmp_path / "cut.ktx2")
+    dds = write_texture(tmp_path / "t.dds", _texture("bc5")).read_bytes()
+    (tmp_path / "cut.dds").write_bytes(dds[:-1])
+    with pytest.raises(ImageFileError, match="truncated"):
+        read_texture(tmp_path / "cut.dds")
+    (tmp_path / "png.dds").write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(200))
+    with pytest.raises(ImageFileError, match="not a DDS"):
+        read_texture(tmp_path / "png.dds")
+
+
+def test_bad_textures_and_outputs_are_refused(tmp_path):
+    texture = _texture("bc5")
+    with pytest.raises(UsageError):
+        write_texture(tmp_path / "t.png", texture)
+    with pytest.raises(InvalidDataError):
+        write_texture(tmp_path / "t.dds", Texture("bc5", 20, 12, [texture.levels[1]]))
+    with pytest.raises(InvalidDataError):
+        Texture("bc5", 8, 4, [np.zeros((2, 1, 16), np.uint8)], cube=True).check()
+    with pytest.raises(UsageError, match="legacy"):
+        write_texture(tmp_path / "t.dds", _texture("bc5s"), legacy_dds=True)
+    assert not list(tmp_path.iterdir())  # nothing written by the refusals
+    assert encode_texture(_normals((4, 4)), format="rgba8", backend="numpy")[..., 3].min() == 255
