@@ -1,0 +1,157 @@
+"""``normaltools convert`` and the texture outputs of ``height2normal``: round trips through
+DDS and KTX2, mips unit and seamless, roughness beside the map, refusals before any work."""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+import pytest
+
+from normaltools import (decode_normals, decode_texture, encode_normals, height_to_normal, read_image,
+                         read_texture, write_image)
+from normaltools.blocks import NORMAL_FORMATS, QUALITIES
+from normaltools.cli import texture_output
+from normaltools.cli.main import main
+from normaltools.vectors import angle_degrees
+
+
+def _tiling_normals(shape=(48, 40)):
+    r, c = np.mgrid[0:shape[0], 0:shape[1]]
+    v = np.stack([0.4 * np.sin(2 * np.pi * c / shape[1]), 0.3 * np.cos(2 * np.pi * 2 * r / shape[0]),
+                  np.ones(shape)], axis=-1)
+    return (v / np.linalg.norm(v, axis=-1, keepdims=True)).astype(np.float32)
+
+
+@pytest.fixture
+def normal_png(tmp_path):
+    return write_image(tmp_path / "n.png", encode_normals(_tiling_normals(), bits=16))
+
+
+def _digest(path):
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def test_cli_names_agree_with_the_library():
+    assert texture_output.FORMAT_NAMES == NORMAL_FORMATS
+    assert texture_output.QUALITY_NAMES == tuple(QUALITIES)
+
+
+@pytest.mark.parametrize("extension", [".dds", ".ktx2"])
+@pytest.mark.parametrize("format,bound", [("bc5", 1.0), ("bc5s", 1.0), ("bc3n", 2.0), ("bc1", 6.0), ("rgba8", 0.5),
+                                          ("rg16", 0.01), ("rgba16f", 0.1)])
+def test_image_to_texture_to_image_round_trip(tmp_path, normal_png, format, bound, extension):
+    before = _digest(normal_png)
+    texture = tmp_path / f"t{extension}"
+    assert main(["convert", str(normal_png), str(texture), "--format", format, "--mips", "-q"]) == 0
+    assert _digest(normal_png) == before
+    back = tmp_path / "back.png"
+    assert main(["convert", str(texture), str(back), "--bits", "16", "-q"]) == 0
+    original = decode_normals(read_image(normal_png))
+    error = angle_degrees(original, decode_normals(read_image(back)))
+    assert error.max() <= bound, error.max()
+
+
+def test_mips_are_unit_seamless_and_renormalized(tmp_path, normal_png):
+    path = tmp_path / "t.ktx2"
+    assert main(["convert", str(normal_png), str(path), "--format", "rg16", "--mips", "-q"]) == 0
+    texture = read_texture(path)
+    assert len(texture.levels) == 6  # 48×40 → 24×20 → 12×10 → 6×5 → 3×2 → 1×1
+    original = decode_normals(read_image(normal_png))
+    from normaltools import normal_mip_chain
+
+    chain = normal_mip_chain(original, backend="numpy")
+    for k, (level, truth) in enumerate(zip(texture.levels, chain)):
+        h, w = level.shape[:2]
+        normals = decode_texture(level, format="rg16", height=h, width=w)
+        # every stored texel is unit within 16-bit quantization, along the renormalized average
+        assert np.allclose(np.linalg.norm(normals, axis=-1), 1, atol=1e-4)
+        assert angle_degrees(normals, truth).max() <= 0.01, k
+    # Seamless with wrap: the chain of the tile shifted by 8 columns is the shifted chain, code
+    # for code, at every level the shift divides (the seam is an ordinary place).
+    shifted_png = write_image(tmp_path / "shifted.png", np.roll(read_image(normal_png), 8, axis=1))
+    shifted_path = tmp_path / "s.ktx2"
+    assert main(["convert", str(shifted_png), str(shifted_path), "--format", "rg16", "--mips", "-q"]) == 0
+    for k, (level, moved) in enumerate(zip(texture.levels[:4], read_texture(shifted_path).levels)):
+        assert np.array_equal(moved, np.roll(level, 8 >> k, axis=1)), k
+
+
+def test_flip_y_and_input_encoding(tmp_path):
+    n = _tiling_normals((16, 12))
+    xy = write_image(tmp_path / "xy.png", np.concatenate([encode_normals(n, encoding="xy", bits=16),
+                                                          np.zeros((16, 12, 1), np.uint16)], axis=2))
+    out = tmp_path / "flipped.png"
+    assert main(["convert", str(xy), str(out), "--input-encoding", "xy", "--flip-y", "--bits", "16", "-q"]) == 0
+    flipped = decode_normals(read_image(out))
+    assert angle_degrees(flipped, n * np.array([1, -1, 1], np.float32)).max() < 0.01
+
+
+def test_block_texture_converts_back(tmp_path, normal_png):
+    dds = tmp_path / "t.dds"
+    assert main(["convert", str(normal_png), str(dds), "-q"]) == 0  # bc5 by default
+    assert read_texture(dds).format == "bc5"
+    ktx2 = tmp_path / "t.ktx2"
+    assert main(["convert", str(dds), str(ktx2), "--format", "bc5s", "-q"]) == 0
+    again = read_texture(ktx2)
+    normals = decode_texture(again.levels[0], format="bc5s", height=again.height, width=again.width)
+    assert angle_degrees(normals, decode_normals(read_image(normal_png))).max() < 1.5
+
+
+def test_height2normal_writes_textures_with_roughness(tmp_path):
+    rows, cols = np.mgrid[0:32, 0:32]
+    heights = write_image(tmp_path / "h.png", np.rint((np.sin(cols / 3.0) * 0.5 + 0.5) * 65535).astype(np.uint16))
+    out = tmp_path / "h.dds"
+    assert main(["height2normal", str(heights), str(out), "--mips", "--quality", "fast", "--roughness", "0.2",
+                 "--strength", "2", "-q"]) == 0
+    texture = read_texture(out)
+    assert texture.format == "bc5" and len(texture.levels) == 6
+    expected = height_to_normal(read_image(heights), strength=2)
+    level0 = decode_texture(texture.levels[0], format="bc5", height=32, width=32)
+    assert angle_degrees(level0, expected).mean() < 0.5
+    roughness = read_texture(tmp_path / "h_roughness.dds")
+    assert roughness.format == "r8" and len(roughness.levels) == 6
+    assert (roughness.levels[0] == round(0.2 * 255)).all()
+    assert roughness.levels[1].mean() > roughness.levels[0].mean() + 1  # the ripple's spread adds roughness
+    from normaltools import normal_mip_chain, spread_roughness
+    from normaltools.mips import spread_lengths
+
+    chain = normal_mip_chain(expected, backend="numpy")
+    for k in (1, 2, 3):  # the file carries the rule applied to the chain's spread, rounded to 8 bits
+        truth = np.rint(spread_roughness(spread_lengths(chain[k]), 0.2) * 255)
+        assert np.abs(roughness.levels[k][..., 0].astype(int) - truth).max() <= 1
+
+
+@pytest.mark.parametrize("arguments,message", [
+    (["--format", "bc5", "--encoding", "rgb"], "contradicts"),
+    (["--format", "rgba8", "--bits", "16"], "contradicts"),
+    (["--bits", "8"], "contradicts"),  # bc5 by default: a block format fixes its precision
+    (["--format", "astc4x4"], "ktx2"),
+    (["--roughness", "2"], "[0, 1]"),
+    (["--roughness-out", "x_r.dds"], "needs --roughness"),
+    (["--roughness", "0.3", "--roughness-out", "r.ktx2"], "same container"),
+])
+def test_texture_usage_errors_before_any_work(tmp_path, normal_png, capsys, arguments, message):
+    out = tmp_path / "o.dds"
+    assert main(["convert", str(normal_png), str(out), *arguments]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists() and not list(tmp_path.glob("*_r*"))
+
+
+def test_image_output_refuses_texture_options_and_existing_files(tmp_path, normal_png, capsys):
+    assert main(["convert", str(normal_png), str(tmp_path / "o.png"), "--mips"]) == 2
+    assert main(["convert", str(normal_png), str(normal_png)]) == 2
+    existing = write_image(tmp_path / "e.png", np.zeros((2, 2, 3), np.uint8))
+    assert main(["convert", str(normal_png), str(existing)]) == 2
+    assert main(["convert", str(normal_png), str(existing), "--overwrite", "-q"]) == 0
+    assert main(["convert", str(tmp_path / "missing.png"), str(tmp_path / "m.dds")]) == 1
+    capsys.readouterr()
+
+
+def test_cubemap_command_writes_ktx2(tmp_path):
+    path = tmp_path / "cube.ktx2"
+    assert main(["cubemap", str(path), "--size", "8"]) == 0
+    texture = read_texture(path)
+    assert texture.cube and texture.format == "rgba8" and texture.levels[0].shape == (6, 8, 8, 4)
+    from normaltools.reference.cubemap import normalization_cubemap
+
+    assert np.array_equal(texture.levels[0][..., :3], normalization_cubemap(8))
