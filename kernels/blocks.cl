@@ -11,7 +11,7 @@
  *   separable weighted error;
  *   JOINT: per channel the searched pair or the range pair (hi, lo), whichever of the four
  *   combinations has the lower total d^2 = |n - rebuild(x, y)|^2 over the block, then each
- *   texel's (x index, y index) pair minimizing d^2 (64 pairs);
+ *   texel's (x index, y index) pair minimizing d^2 among each channel's three nearest entries;
  *   DESCENT (best): each channel's endpoints move by +-1 towards a lower total d^2 with the other
  *   channel's indices fixed, at most 8 steps, two rounds.
  *
@@ -165,34 +165,47 @@ static void endpoints(const float *t, const float *w, float *a_out, float *b_out
 #endif
 }
 
-static void joint_indices(const float3 *n, const float *px, const float *py, int *ix, int *iy)
+/* The three nearest palette entries to v, nearest first, ties to the lower index (NumPy's stable
+ * argsort). The joint choice looks only at these per channel: 9 pairs instead of 64. */
+static void nearest3(float v, const float *p, int *c)
 {
+    for (int r = 0; r < 3; ++r) {
+        int best = 0;
+        float best_d = INFINITY;
+        for (int k = 0; k < 8; ++k) {
+            if ((r > 0 && k == c[0]) || (r > 1 && k == c[1]))
+                continue;
+            const float d = (v - p[k]) * (v - p[k]);
+            if (d < best_d) {
+                best_d = d;
+                best = k;
+            }
+        }
+        c[r] = best;
+    }
+}
+
+/* Per texel the (x index, y index) pair among the candidates minimizing d^2; returns Σ d^2. */
+static float joint_indices(const float3 *n, const float *px, const float *py, int *ix, int *iy)
+{
+    float e[16];
     for (int i = 0; i < 16; ++i) {
+        int cx[3], cy[3];
+        nearest3(clamp(n[i].x, -1.0f, 1.0f), px, cx);
+        nearest3(clamp(n[i].y, -1.0f, 1.0f), py, cy);
         float best = INFINITY;
-        int bx = 0, by = 0;
-        for (int jx = 0; jx < 8; ++jx)
-            for (int jy = 0; jy < 8; ++jy) {
-                const float d = distance2(n[i], px[jx], py[jy]);
+        int bx = cx[0], by = cy[0];
+        for (int a = 0; a < 3; ++a)
+            for (int b = 0; b < 3; ++b) {
+                const float d = distance2(n[i], px[cx[a]], py[cy[b]]);
                 if (d < best) {
                     best = d;
-                    bx = jx;
-                    by = jy;
+                    bx = cx[a];
+                    by = cy[b];
                 }
             }
         ix[i] = bx;
         iy[i] = by;
-    }
-}
-
-/* Σ_i min over every (x, y) index pair of d^2. */
-static float joint_cost(const float3 *n, const float *px, const float *py)
-{
-    float e[16];
-    for (int i = 0; i < 16; ++i) {
-        float best = INFINITY;
-        for (int jx = 0; jx < 8; ++jx)
-            for (int jy = 0; jy < 8; ++jy)
-                best = fmin(best, distance2(n[i], px[jx], py[jy]));
         e[i] = best;
     }
     return sum16(e);
@@ -286,7 +299,8 @@ __kernel void encode_bc5(__global const float *normals, int height, int width, _
             const int sx = f & 1, sy = f >> 1;
             decoded_palette(xa[sx], xb[sx], px);
             decoded_palette(ya[sy], yb[sy], py);
-            const float cost = joint_cost(n, px, py);
+            int jx[16], jy[16];
+            const float cost = joint_indices(n, px, py, jx, jy);
             if (cost < best) {
                 best = cost;
                 ax = xa[sx];

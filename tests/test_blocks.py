@@ -136,23 +136,23 @@ def _code_value(code, format):
 @pytest.mark.parametrize("quality", list(QUALITIES))
 @pytest.mark.parametrize("format", ["bc5", "bc5s", "bc3n"])
 def test_constant_and_two_value_blocks_are_exact(rng, format, quality):
+    # Values on the code grid: a constant block and a two-value (checkered) block decode exactly.
     codes = (-127, 127) if format == "bc5s" else (0, 255)
     y_codes = (0, 63) if format == "bc3n" else codes
-    for _ in range(20):
-        cx = rng.integers(*codes, size=2, endpoint=True)
+    pairs = []
+    while len(pairs) < 24:
+        x = _code_value(rng.integers(*codes, size=2, endpoint=True), format)
         cy = rng.integers(*y_codes, size=2, endpoint=True)
-        x = _code_value(cx, format)
         y = (cy / 63.0 * 2 - 1) if format == "bc3n" else _code_value(cy, format)
-        scale = np.maximum(1.0, np.sqrt(x * x + y * y) / 0.99)  # keep x² + y² < 1: z rebuilds exactly
-        if (scale > 1).any():
-            continue
-        z = np.sqrt(1 - x * x - y * y)
-        pair = np.stack([x, y, z], axis=-1).astype(np.float32)
-        for image in (np.broadcast_to(pair[0], (4, 4, 3)), pair[(np.indices((4, 8)).sum(axis=0) % 2)]):
-            blocks = encode_blocks(image, format=format, quality=quality, backend="numpy")
-            _, channels = decode_blocks(blocks, format=format, height=image.shape[0], width=image.shape[1],
-                                        return_channels=True)
-            assert np.abs(channels - image[..., :2]).max() < 1e-6
+        if (x * x + y * y < 0.98).all():  # z rebuilds from x, y without clamping
+            pairs.append(np.stack([x, y, np.sqrt(1 - x * x - y * y)], axis=-1))
+    checker = np.indices((4, 4)).sum(axis=0) % 2
+    constant = np.concatenate([np.broadcast_to(p[0], (4, 4, 3)) for p in pairs], axis=1).astype(np.float32)
+    two_value = np.concatenate([p[checker] for p in pairs], axis=1).astype(np.float32)
+    for image in (constant, two_value):
+        blocks = encode_blocks(image, format=format, quality=quality, backend="numpy")
+        _, channels = decode_blocks(blocks, format=format, height=4, width=image.shape[1], return_channels=True)
+        assert np.abs(channels - image[..., :2]).max() < 1e-6
 
 
 @pytest.mark.parametrize("quality", list(QUALITIES))
@@ -162,18 +162,17 @@ def test_constant_off_grid_block_is_within_one_fourteenth_of_a_code(rng, format,
     # entry is within 1/14 of a code (fast). normal and best trade the channels for the angle:
     # their rebuilt normal is no farther than that per-channel encoding's.
     scale = 127.0 if format == "bc5s" else 127.5
-    for _ in range(30):
-        xy = rng.uniform(-0.65, 0.65, size=2)
-        n = np.array([*xy, np.sqrt(1 - xy @ xy)], np.float32)
-        image = np.broadcast_to(n, (4, 4, 3))
-        blocks = encode_blocks(image, format=format, quality=quality, backend="numpy")
-        rebuilt, channels = decode_blocks(blocks, format=format, height=4, width=4, return_channels=True)
-        error_codes = np.abs(channels - n[:2].astype(np.float64)) * scale
-        if quality == "fast":
-            assert error_codes.max() <= 1 / 14 + 1e-4, n
-        else:
-            assert _range_encoding_error(image, format)[0] / 16 + 1e-7 >= \
-                np.sum((rebuilt[0, 0].astype(np.float64) - n) ** 2), n
+    xy = rng.uniform(-0.65, 0.65, size=(30, 2))
+    n = np.concatenate([xy, np.sqrt(1 - np.sum(xy * xy, axis=1, keepdims=True))], axis=1).astype(np.float32)
+    image = np.concatenate([np.broadcast_to(v, (4, 4, 3)) for v in n], axis=1)
+    blocks = encode_blocks(image, format=format, quality=quality, backend="numpy")
+    rebuilt, channels = decode_blocks(blocks, format=format, height=4, width=image.shape[1], return_channels=True)
+    if quality == "fast":
+        error_codes = np.abs(channels - image[..., :2].astype(np.float64)) * scale
+        assert error_codes.max() <= 1 / 14 + 1e-4
+    else:
+        ours = np.sum((reference.blocks_of(rebuilt.astype(np.float64) - image).reshape(-1, 16, 3)) ** 2, axis=(1, 2))
+        assert (ours <= _range_encoding_error(image, format) + 1e-6).all()
 
 
 def test_flat_normal_snorm_exact_unorm_within_design_bound():

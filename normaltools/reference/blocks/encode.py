@@ -20,7 +20,8 @@ it keeps its precision at small angles), with ``n̂`` the rebuilt normal, normal
      ``Σ d²``: each channel's endpoints move by ±1 (8 neighbours, the best strict improvement, at
      most 8 steps) with the other channel's indices fixed; two rounds. It never increases ``Σ d²``.
 3. Indices: ``fast`` takes each channel's nearest entry; ``normal`` and ``best`` choose the pair
-   (x index, y index) of each texel that minimizes ``d²`` jointly (64 pairs for BC5), after
+   (x index, y index) of each texel that minimizes ``d²`` jointly among each channel's three
+   nearest entries (9 pairs; the per-channel nearest pair is one of them), after
    choosing per channel between the searched pair and the range pair (hi, lo) by that joint
    ``Σ d²`` (four finalists) — so no block is worse than the plain range encoding.
 
@@ -153,18 +154,40 @@ def _distance2(n, X, Y):
     return (dx * dx + dy * dy + dz * dz).astype(F32)
 
 
+#: Joint index choice looks at each channel's three nearest entries (9 pairs, not 64).
+CANDIDATES = 3
+
+
+def _candidates(v, pal):
+    """(B, 16) values, (B, E) palette → (B, 16, K) indices of the K nearest entries, ties to the lower index."""
+    d = (v[:, :, None] - pal[:, None, :]) ** 2
+    return np.argsort(d, axis=2, kind="stable")[:, :, :min(CANDIDATES, pal.shape[1])]
+
+
+def _joint(n, px, py):
+    """Per texel the (x, y) index pair, among each channel's nearest entries, minimizing d²;
+    returns the indices and the block's Σ d²."""
+    cx = _candidates(np.clip(n[:, :, 0], F32(-1), F32(1)), px)
+    cy = _candidates(np.clip(n[:, :, 1], F32(-1), F32(1)), py)
+    X = np.take_along_axis(np.broadcast_to(px[:, None, :], (px.shape[0], 16, px.shape[1])), cx, axis=2)
+    Y = np.take_along_axis(np.broadcast_to(py[:, None, :], (py.shape[0], 16, py.shape[1])), cy, axis=2)
+    k = cy.shape[2]
+    d = _distance2(n[:, :, None, None, :], X[:, :, :, None], Y[:, :, None, :])
+    flat = d.reshape(d.shape[0], 16, -1)
+    choice = np.argmin(flat, axis=2)
+    ix = np.take_along_axis(cx, (choice // k)[:, :, None], axis=2)[:, :, 0]
+    iy = np.take_along_axis(cy, (choice % k)[:, :, None], axis=2)[:, :, 0]
+    cost = np.sum(np.take_along_axis(flat, choice[:, :, None], axis=2)[:, :, 0], axis=1, dtype=F32)
+    return ix, iy, cost
+
+
 def _joint_indices(n, px, py):
-    """Per texel the (x, y) index pair minimizing d²; n (B, 16, 3), px (B, Ex), py (B, Ey)."""
-    ex, ey = px.shape[1], py.shape[1]
-    d = _distance2(n[:, :, None, None, :], px[:, None, :, None], py[:, None, None, :])
-    flat = np.argmin(d.reshape(d.shape[0], 16, ex * ey), axis=2)
-    return flat // ey, flat % ey
+    ix, iy, _ = _joint(n, px, py)
+    return ix, iy
 
 
 def _joint_cost(n, px, py):
-    """Σ over texels of the smallest d² over all (x, y) index pairs."""
-    d = _distance2(n[:, :, None, None, :], px[:, None, :, None], py[:, None, None, :])
-    return np.sum(d.reshape(d.shape[0], 16, -1).min(axis=2), axis=1, dtype=F32)
+    return _joint(n, px, py)[2]
 
 
 def _channel_cost(n, pal_moving, other_values, moving_is_x):
