@@ -106,6 +106,7 @@ def main(argv=None):
     parser.add_argument("--qualities", default="fast,normal,best")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--no-mips", action="store_true", help="skip the mip chain measurement")
+    parser.add_argument("--no-peers", action="store_true", help="skip nvcompress, etcpak and quicktex")
     args = parser.parse_args(argv)
 
     from normaltools import decode_blocks, encode_blocks, encode_mip_chain
@@ -137,7 +138,7 @@ def main(argv=None):
             label = f"normaltools bc5 {quality}" + ("" if sample is normals else f" ({sample.shape[0]}²)")
             report(label, seconds, blocks, sample)
             results[quality] = seconds
-        for name, (seconds, blocks) in peers(normals, folder, args.repeats).items():
+        for name, (seconds, blocks) in ({} if args.no_peers else peers(normals, folder, args.repeats)).items():
             report(name, seconds, blocks)
     if not args.no_mips:
         quality = "fast" if "fast" in args.qualities else args.qualities.split(",")[0]

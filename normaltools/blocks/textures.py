@@ -109,11 +109,14 @@ def level_bytes(format: str, height: int, width: int) -> int:
 
 
 def renormalized(level) -> np.ndarray:
-    """Unit vectors of an unnormalized mip level; a texel with no direction becomes (0, 0, 1)."""
-    from ..vectors import unitize
-
-    unit, valid = unitize(np.asarray(level, dtype=np.float32), threshold=1e-6)
-    unit[~valid] = (0.0, 0.0, 1.0)
+    """Unit vectors of an unnormalized mip level; a texel with no direction (|n̄| ≤ 1e-6, the
+    average of opposite normals) becomes (0, 0, 1)."""
+    level = np.asarray(level, dtype=np.float32)
+    length = np.sqrt(np.einsum("...i,...i->...", level, level))
+    valid = length > 1e-6
+    unit = level / np.where(valid, length, np.float32(1))[..., None]
+    if not valid.all():
+        unit[~valid] = (0.0, 0.0, 1.0)
     return unit
 
 
