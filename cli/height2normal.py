@@ -76,7 +76,7 @@ def run(args) -> int:
                   **({} if args.strength is None else {"strength": args.strength}))
     jobs = _plan(args, bits)
     resolve_texture_args(args, jobs[0][1], explicit_encoding=typed_encoding, explicit_bits=typed_bits,
-                         inputs=[source for source, _ in jobs])
+                         inputs=[source for source, _ in jobs], batch=len(jobs) > 1)
     if len(jobs) > 1 or args.out_dir:
         return _run_batch(args, jobs, bits)
     source, target = jobs[0]

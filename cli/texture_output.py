@@ -49,7 +49,13 @@ def is_texture_path(path) -> bool:
     return Path(path).suffix.lower() in TEXTURE_EXTENSIONS
 
 
-def resolve_texture_args(args, output, *, explicit_encoding, explicit_bits, inputs=()) -> None:
+def roughness_path(args, output) -> Path:
+    """Where the roughness chain of ``output`` goes: --roughness-out, else OUT_roughness.EXT."""
+    out = Path(output)
+    return Path(args.roughness_out) if args.roughness_out else out.with_name(f"{out.stem}_roughness{out.suffix}")
+
+
+def resolve_texture_args(args, output, *, explicit_encoding, explicit_bits, inputs=(), batch=False) -> None:
     """Check the texture options against OUT before any work; set ``args.format``.
 
     ``explicit_encoding`` / ``explicit_bits`` are what the user typed (None when not given): with a
@@ -87,17 +93,17 @@ def resolve_texture_args(args, output, *, explicit_encoding, explicit_bits, inpu
     if args.roughness_out is not None and not roughness_wanted:
         raise UsageError("--roughness-out needs --roughness R or --roughness-map FILE")
     if roughness_wanted:
+        if batch and args.roughness_out is not None:
+            raise UsageError("--roughness-out names one file; a batch writes NAME_roughness.EXT beside each output")
         out = Path(output)
-        target = Path(args.roughness_out) if args.roughness_out else out.with_name(f"{out.stem}_roughness{out.suffix}")
+        target = roughness_path(args, output)
         if target.suffix.lower() != out.suffix.lower():
             raise UsageError(f"{target}: the roughness chain goes in the same container as {output} ({out.suffix})")
         check_texture_output(target, format="r8", legacy_dds=False)
         if target.resolve() == out.resolve():
             raise UsageError(f"{target}: the roughness chain cannot replace the normal map")
         check_output_path(target, inputs=[*inputs, *([args.roughness_map] if args.roughness_map else [])])
-        args.roughness_target = target
-    else:
-        args.roughness_target = None
+    args.roughness_wanted = roughness_wanted
 
 
 def write_texture_output(normals, output, args, *, border: str, inputs=(), backend=None) -> str:
@@ -122,7 +128,8 @@ def write_texture_output(normals, output, args, *, border: str, inputs=(), backe
     legacy = args.dds_header == "legacy"
     # The roughness chain is computed (and so validated) before anything is written.
     roughness = None
-    if args.roughness_target is not None:
+    target = roughness_path(args, output) if args.roughness_wanted else None
+    if target is not None:
         roughness = roughness_mip_chain(chain, roughness=args.roughness or 0.0, roughness_map=roughness_map,
                                         border=border, filter=args.mip_filter, backend=backend)
     write_texture(output, Texture(args.format, height, width, levels), legacy_dds=legacy and output.suffix.lower() == ".dds",
@@ -130,9 +137,8 @@ def write_texture_output(normals, output, args, *, border: str, inputs=(), backe
     summary = f"{args.format}, {len(levels)} level{'s' if len(levels) > 1 else ''}"
     if roughness is not None:
         inputs = [*inputs, *([args.roughness_map] if args.roughness_map else [])]
-        write_texture(args.roughness_target, Texture("r8", height, width, encode_roughness(roughness)),
-                      inputs=[*inputs, output])
-        summary += f"; roughness → {args.roughness_target}"
+        write_texture(target, Texture("r8", height, width, encode_roughness(roughness)), inputs=[*inputs, output])
+        summary += f"; roughness → {target}"
     return summary
 
 
