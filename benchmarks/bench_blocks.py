@@ -142,11 +142,17 @@ def main(argv=None):
             report(name, seconds, blocks)
     if not args.no_mips:
         quality = "fast" if "fast" in args.qualities else args.qualities.split(",")[0]
-        level0, _ = timed(lambda: encode_blocks(normals, format="bc5", quality=quality, queue=queue), args.repeats)
-        chain, (levels, _) = timed(lambda: encode_mip_chain(normals, format="bc5", quality=quality, queue=queue),
-                                   args.repeats)
+        # Interleaved: level 0 alone and the whole chain take turns, best of each.
+        level0 = chain = np.inf
+        for _ in range(max(2, args.repeats)):
+            start = time.perf_counter()
+            encode_blocks(normals, format="bc5", quality=quality, queue=queue)
+            level0 = min(level0, time.perf_counter() - start)
+            start = time.perf_counter()
+            levels, _ = encode_mip_chain(normals, format="bc5", quality=quality, queue=queue)
+            chain = min(chain, time.perf_counter() - start)
         print(f"full mip chain ({len(levels)} levels, quality {quality}): {chain:.2f} s = "
-              f"{chain / level0:.2f}× level 0 alone ({level0:.2f} s)")
+              f"{chain / level0:.2f}× level 0 alone ({level0:.2f} s), interleaved best of {max(2, args.repeats)}")
 
 
 if __name__ == "__main__":

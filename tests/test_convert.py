@@ -35,6 +35,9 @@ def _digest(path):
 def test_cli_names_agree_with_the_library():
     assert texture_output.FORMAT_NAMES == NORMAL_FORMATS
     assert texture_output.QUALITY_NAMES == tuple(QUALITIES)
+    from normaltools.mips import MIP_FILTERS
+
+    assert texture_output.MIP_FILTER_NAMES == tuple(MIP_FILTERS)
 
 
 @pytest.mark.parametrize("extension", [".dds", ".ktx2"])
