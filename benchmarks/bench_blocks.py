@@ -46,6 +46,14 @@ def angular_error(normals, decoded, chunk=512):
     return float(error.mean()), float(np.percentile(error, 99)), float(error.max())
 
 
+def xy8_normals(normals):
+    """The normals as an 8-bit x, y texture holds them (round to nearest), z rebuilt."""
+    from normaltools.reference.blocks import rebuild_z
+
+    xy = np.rint((normals[:, :, :2] * 0.5 + 0.5) * 255) / 255 * 2 - 1
+    return rebuild_z(xy).astype(np.float32)
+
+
 def timed(run, repeats):
     run()
     best = np.inf
@@ -138,6 +146,12 @@ def main(argv=None):
             label = f"normaltools bc5 {quality}" + ("" if sample is normals else f" ({sample.shape[0]}²)")
             report(label, seconds, blocks, sample)
             results[quality] = seconds
+            if sample is normals and not args.no_peers:
+                # The peers read 8-bit x, y (etcpak, quicktex) or 8-bit rgb (nvcompress): the same
+                # encoder fed 8-bit x, y shows how much of their error is that input's.
+                seconds, blocks = timed(lambda q=quality: encode_blocks(xy8_normals(normals), format="bc5",
+                                                                        quality=q, queue=queue), 1)
+                report(f"normaltools bc5 {quality}, 8-bit x,y in", seconds, blocks)
         for name, (seconds, blocks) in ({} if args.no_peers else peers(normals, folder, args.repeats)).items():
             report(name, seconds, blocks)
     if not args.no_mips:

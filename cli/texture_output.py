@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from normaltools.choices import BITS
+from normaltools.choices import BITS, BORDERS
 
 TEXTURE_EXTENSIONS = (".dds", ".ktx2")
 #: Mirrors normaltools.blocks (kept here so that --help needs no NumPy); test_cli checks they agree.
@@ -33,7 +33,7 @@ def add_texture_options(parser, *, border: bool = False) -> None:
                        help="block encoder effort (default normal; best takes minutes at 4096²)")
     group.add_argument("--mip-filter", choices=MIP_FILTER_NAMES, default="box", help="mip filter (default box)")
     if border:
-        group.add_argument("--border", choices=("wrap", "clamp", "mirror", "reflect"), default="wrap",
+        group.add_argument("--border", choices=tuple(BORDERS), default="wrap",
                            help="mip filter taps past the edge (default wrap: tileable)")
     group.add_argument("--dds-header", choices=("dx10", "legacy"), default="dx10",
                        help="DDS header: dx10 (default) or the legacy FourCC (ATI2, DXT5, DXT1) for old readers")

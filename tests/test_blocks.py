@@ -266,6 +266,18 @@ def test_library_formats_round_trip_within_measured_bounds(format):
     assert error.mean() <= {"bc7": 1.0, "eac-rg11": 0.7, "astc4x4": 0.5}[format]
 
 
+@pytest.mark.parametrize("format,module", [("bc7", "etcpak"), ("astc4x4", "astc_encoder"),
+                                           ("eac-rg11", "texture2ddecoder")])
+def test_a_missing_library_names_the_extra(monkeypatch, format, module):
+    import sys
+
+    from normaltools.blocks.external import FormatUnavailableError
+
+    monkeypatch.setitem(sys.modules, module, None)  # import fails as if not installed
+    with pytest.raises(FormatUnavailableError, match=r"pip install 'normaltools\[formats\]'"):
+        encode_blocks(_smooth_field((8, 8)), format=format)
+
+
 # --- degenerate input ------------------------------------------------------------------------------
 
 
