@@ -149,8 +149,9 @@ def main(argv=None):
             if sample is normals and not args.no_peers:
                 # The peers read 8-bit x, y (etcpak, quicktex) or 8-bit rgb (nvcompress): the same
                 # encoder fed 8-bit x, y shows how much of their error is that input's.
-                seconds, blocks = timed(lambda q=quality: encode_blocks(xy8_normals(normals), format="bc5",
-                                                                        quality=q, queue=queue), 1)
+                quantized = xy8_normals(normals)
+                seconds, blocks = timed(lambda q=quality: encode_blocks(quantized, format="bc5", quality=q,
+                                                                        queue=queue), 1)
                 report(f"normaltools bc5 {quality}, 8-bit x,y in", seconds, blocks)
         for name, (seconds, blocks) in ({} if args.no_peers else peers(normals, folder, args.repeats)).items():
             report(name, seconds, blocks)
