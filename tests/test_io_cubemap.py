@@ -332,7 +332,7 @@ def test_cli_max_error_picks_and_reports(tmp_path, capsys):
         (["--size", "99999"], "too large"),
         (["--max-error", "0.1", "--encoding", "unorm8"], "storage floor of unorm8"),
         (["--max-error", "-1"], "positive"),
-        (["--encoding", "half", "--layout", "dds"], "RGBA8"),
+        (["--encoding", "float", "--layout", "dds"], "RGBA8"),
         (["--max-error", "0.01", "--max-size", "64"], "--max-size"),
         (["--max-error", "1", "--max-size", "0"], "at least 1 texel"),
         (["--size", "8", "--max-size", "64"], "--max-size applies only with --max-error"),

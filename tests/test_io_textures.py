@@ -238,3 +238,18 @@ def test_bad_textures_and_outputs_are_refused(tmp_path):
         write_texture(tmp_path / "t.dds", _texture("bc5s"), legacy_dds=True)
     assert not list(tmp_path.iterdir())  # nothing written by the refusals
     assert encode_texture(_normals((4, 4)), format="rgba8", backend="numpy")[..., 3].min() == 255
+
+
+def test_half_cube_map_goes_to_a_dx10_dds(tmp_path):
+    from normaltools.io import cubemap as cubemap_files
+    from normaltools.reference.cubemap import normalization_cubemap
+
+    cube = normalization_cubemap(4, encoding="half")
+    (path,) = cubemap_files.write_cubemap(tmp_path / "c.dds", cube)
+    data = path.read_bytes()
+    assert struct.unpack_from("<2I4s", data, 76) == (32, 0x4, b"DX10")
+    assert struct.unpack_from("<2I", data, 108) == (0x1000 | 0x8, 0x200 | 0xFC00)  # TEXTURE | COMPLEX; cube
+    assert struct.unpack_from("<5I", data, 128) == (10, 3, 0x4, 1, 0)  # R16G16B16A16_FLOAT, TEXTURECUBE
+    back = read_texture(path)
+    assert back.cube and back.format == "rgba16f"
+    assert np.array_equal(back.levels[0][..., :3], cube) and (back.levels[0][..., 3] == 1).all()

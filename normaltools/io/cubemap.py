@@ -13,9 +13,10 @@ strip   one image N wide and 6N high, faces top to bottom in the order above
 cross   one image 4N wide and 3N high, the horizontal cross for looking at: +Y above +Z,
         then -X +Z +X -Z across the middle, -Y below +Z; the empty cells are 0. Folded along its
         edges it is the cube seen from inside, each face meeting its neighbours seamlessly.
-dds     DirectDraw Surface, legacy header (no DX10 extension), uncompressed RGBA8 (bytes R, G,
-        B, A), DDSCAPS2_CUBEMAP and all six face flags, one mip level; alpha 255 when the cube
-        has three channels. 8-bit unorm only. Written by ``normaltools.io.dds``, the project's one
+dds     DirectDraw Surface, DDSCAPS2_CUBEMAP and all six face flags, one mip level, alpha
+        opaque when the cube has three channels: unorm8 as the legacy header (no DX10 extension)
+        with uncompressed RGBA8 (bytes R, G, B, A), half as the DX10 header with
+        R16G16B16A16_FLOAT (TEXTURECUBE). Written by ``normaltools.io.dds``, the project's one
         DDS writer.
 ktx2    KTX 2.0 (``normaltools.io.ktx2``, the project's one KTX2 writer), faceCount 6, one level,
         R8G8B8A8_UNORM (unorm8) or R16G16B16A16_SFLOAT (half), alpha opaque, linear transfer.
@@ -50,7 +51,7 @@ LAYOUTS = {
     "strip": "one image, faces stacked top to bottom (N x 6N)",
     "3x2": "one image, +X -X +Y over -Y +Z -Z (3N x 2N)",
     "cross": "one image, the horizontal cross (4N x 3N), for looking at",
-    "dds": "DirectDraw Surface cube map, legacy header, RGBA8",
+    "dds": "DirectDraw Surface cube map: RGBA8 (legacy header) or RGBA16F (DX10 header)",
     "ktx": "KTX 1.1 cube map",
     "ktx2": "KTX 2.0 cube map, RGBA8 or RGBA16F",
 }
@@ -75,7 +76,7 @@ _CROSS_CELLS = ((1, 2), (1, 0), (0, 1), (2, 1), (1, 1), (1, 3))
 
 _CUBE_ATTRIBUTES = {"textureformat": "CubeFace Environment"}
 
-#: KTX2 cube maps: storage dtype -> texture format.
+#: KTX2 and DDS cube maps: storage dtype -> texture format.
 _KTX2_FORMATS = {np.dtype(np.uint8): "rgba8", np.dtype(np.float16): "rgba16f"}
 
 # --- KTX 1.1 (Khronos) -------------------------------------------------------------------------
@@ -187,10 +188,10 @@ def check_cubemap_output(path, *, layout, dtype, size, channels=3, inputs=()) ->
     if layout == "dds":
         if path.suffix.lower() != ".dds":
             raise UsageError(f"{path}: a DDS cube map needs the .dds extension")
-        if dtype != np.uint8:
+        if dtype not in _KTX2_FORMATS:
             raise UsageError(
-                f"{path}: the DDS cube map is written as legacy RGBA8, which cannot store "
-                f"{_describe(dtype)} texels; use the unorm8 or cg encoding, or the ktx layout"
+                f"{path}: the DDS cube map is written as legacy RGBA8 or DX10 RGBA16F, which cannot store "
+                f"{_describe(dtype)} texels; use the unorm8, cg or half encoding, or the ktx layout"
             )
         return [check_output_path(path, inputs=inputs)]
     if layout == "ktx2":
@@ -283,13 +284,14 @@ def write_cubemap(path, cube, *, layout=None, inputs=()) -> list[Path]:
 
 
 def write_dds_cubemap(path, cube, *, inputs=()) -> Path:
-    """Write a uint8 cube as a DDS cube map (legacy header, RGBA8, all six faces)."""
+    """Write a cube as a DDS cube map: uint8 as legacy RGBA8, float16 as DX10 RGBA16F (six faces)."""
     from .dds import write_dds
 
     cube = _check_cube(cube)
-    if cube.dtype != np.uint8 or cube.shape[3] not in (3, 4):
-        raise InvalidDataError(f"a DDS RGBA8 cube map needs uint8 texels with 3 or 4 channels, not {cube.dtype} x {cube.shape[3]}")
-    return write_dds(path, _rgba_texture(cube, "rgba8"), legacy=True, inputs=inputs)
+    if cube.dtype not in _KTX2_FORMATS or cube.shape[3] not in (3, 4):
+        raise InvalidDataError(f"a DDS cube map needs uint8 or float16 texels with 3 or 4 channels, not {cube.dtype} x {cube.shape[3]}")
+    legacy = cube.dtype == np.uint8  # the legacy RGBA8 form every DDS reader knows
+    return write_dds(path, _rgba_texture(cube, _KTX2_FORMATS[cube.dtype]), legacy=legacy, inputs=inputs)
 
 
 def write_ktx2_cubemap(path, cube, *, inputs=()) -> Path:
