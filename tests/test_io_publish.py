@@ -111,6 +111,13 @@ def _cube_case(name, *extra):
     return command
 
 
+def _texture_case(extension, *extra):
+    def command(heights, folder, size):
+        return ["height2normal", str(heights["big16" if size == "big" else "small16"]), str(folder / f"x{extension}"),
+                *extra, "--backend", "numpy"]
+    return command
+
+
 def _mesh_case(name):
     def command(heights, folder, size):
         segments = ["400", "200"] if size == "big" else ["8", "8"]
@@ -126,6 +133,9 @@ FULL_DISK_CASES = {
     "dds": _cube_case("c.dds"),
     "ktx": _cube_case("c.ktx", "--encoding", "unorm16"),
     "faces": _cube_case("c.png", "--layout", "faces", "--encoding", "unorm16"),
+    "dds texture": _texture_case(".dds", "--format", "rgba16f", "--mips"),
+    "ktx2 texture": _texture_case(".ktx2", "--format", "rgba8", "--mips"),
+    "ktx2 cube": _cube_case("c.ktx2", "--layout", "ktx2", "--encoding", "half"),
     "glb": _mesh_case("t.glb"),
     "gltf": _mesh_case("t.gltf"),
     "obj": _mesh_case("t.obj"),

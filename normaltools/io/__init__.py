@@ -19,6 +19,7 @@ from .images import (
 from .publish import OutputExistsError, Transaction, is_temporary_name, publication
 from .cubemap import read_ktx_cubemap, write_cubemap
 from .mesh import MESH_FORMATS, read_mesh, write_mesh
+from .textures import Texture, check_texture_output, read_texture, write_texture
 
 __all__ = [
     "MESH_FORMATS",
@@ -34,8 +35,12 @@ __all__ = [
     "read_image",
     "read_ktx_cubemap",
     "read_mesh",
+    "Texture",
+    "check_texture_output",
+    "read_texture",
     "same_file",
     "write_cubemap",
     "write_image",
     "write_mesh",
+    "write_texture",
 ]

@@ -13,9 +13,13 @@ strip   one image N wide and 6N high, faces top to bottom in the order above
 cross   one image 4N wide and 3N high, the horizontal cross for looking at: +Y above +Z,
         then -X +Z +X -Z across the middle, -Y below +Z; the empty cells are 0. Folded along its
         edges it is the cube seen from inside, each face meeting its neighbours seamlessly.
-dds     DirectDraw Surface, legacy header (no DX10 extension), uncompressed RGBA8 (bytes R, G,
-        B, A), DDSCAPS2_CUBEMAP and all six face flags, one mip level; alpha 255 when the cube
-        has three channels. 8-bit unorm only.
+dds     DirectDraw Surface, DDSCAPS2_CUBEMAP and all six face flags, one mip level, alpha
+        opaque when the cube has three channels: unorm8 as the legacy header (no DX10 extension)
+        with uncompressed RGBA8 (bytes R, G, B, A), half as the DX10 header with
+        R16G16B16A16_FLOAT (TEXTURECUBE). Written by ``normaltools.io.dds``, the project's one
+        DDS writer.
+ktx2    KTX 2.0 (``normaltools.io.ktx2``, the project's one KTX2 writer), faceCount 6, one level,
+        R8G8B8A8_UNORM (unorm8) or R16G16B16A16_SFLOAT (half), alpha opaque, linear transfer.
 ktx     KTX 1.1, numberOfFaces 6, one mip level, uncompressed GL_RGB(A) with the sized internal
         format of the storage (RGB8, RGB8_SNORM, RGB16, RGB16F, RGB32F), little endian, rows
         padded to 4 bytes (GL_UNPACK_ALIGNMENT 4).
@@ -29,6 +33,7 @@ are one transaction, published only once all six have been written and verified.
 
 from __future__ import annotations
 
+import itertools
 import os
 import struct
 from pathlib import Path
@@ -47,14 +52,16 @@ LAYOUTS = {
     "strip": "one image, faces stacked top to bottom (N x 6N)",
     "3x2": "one image, +X -X +Y over -Y +Z -Z (3N x 2N)",
     "cross": "one image, the horizontal cross (4N x 3N), for looking at",
-    "dds": "DirectDraw Surface cube map, legacy header, RGBA8",
+    "dds": "DirectDraw Surface cube map: RGBA8 (legacy header) or RGBA16F (DX10 header)",
     "ktx": "KTX 1.1 cube map",
+    "ktx2": "KTX 2.0 cube map, RGBA8 or RGBA16F",
 }
 
 #: Extension -> layout chosen when none is given.
 LAYOUT_BY_EXTENSION = {
     ".dds": "dds",
     ".ktx": "ktx",
+    ".ktx2": "ktx2",
     ".png": "cross",
     ".exr": "strip",
     ".tif": "strip",
@@ -70,14 +77,8 @@ _CROSS_CELLS = ((1, 2), (1, 0), (0, 1), (2, 1), (1, 1), (1, 3))
 
 _CUBE_ATTRIBUTES = {"textureformat": "CubeFace Environment"}
 
-# --- DDS (Microsoft's DDS_HEADER and DDS_PIXELFORMAT) --------------------------------------------
-_DDS_MAGIC = b"DDS "
-_DDSD_CAPS, _DDSD_HEIGHT, _DDSD_WIDTH, _DDSD_PITCH, _DDSD_PIXELFORMAT = 0x1, 0x2, 0x4, 0x8, 0x1000
-_DDPF_ALPHAPIXELS, _DDPF_RGB = 0x1, 0x40
-_DDSCAPS_COMPLEX, _DDSCAPS_TEXTURE = 0x8, 0x1000
-_DDSCAPS2_CUBEMAP = 0x200
-#: +X, -X, +Y, -Y, +Z, -Z face flags.
-DDS_FACE_FLAGS = (0x400, 0x800, 0x1000, 0x2000, 0x4000, 0x8000)
+#: KTX2 and DDS cube maps: storage dtype -> texture format.
+_KTX2_FORMATS = {np.dtype(np.uint8): "rgba8", np.dtype(np.float16): "rgba16f"}
 
 # --- KTX 1.1 (Khronos) -------------------------------------------------------------------------
 KTX_IDENTIFIER = bytes([0xAB, 0x4B, 0x54, 0x58, 0x20, 0x31, 0x31, 0xBB, 0x0D, 0x0A, 0x1A, 0x0A])
@@ -189,11 +190,18 @@ def check_cubemap_output(path, *, layout, dtype, size, channels=3, inputs=(), ov
     if layout == "dds":
         if path.suffix.lower() != ".dds":
             raise UsageError(f"{path}: a DDS cube map needs the .dds extension")
-        if dtype != np.uint8:
+        if dtype not in _KTX2_FORMATS:
             raise UsageError(
-                f"{path}: the DDS cube map is written as legacy RGBA8, which cannot store "
-                f"{_describe(dtype)} texels; use the unorm8 or cg encoding, or the ktx layout"
+                f"{path}: the DDS cube map is written as legacy RGBA8 or DX10 RGBA16F, which cannot store "
+                f"{_describe(dtype)} texels; use the unorm8, cg or half encoding, or the ktx layout"
             )
+        return [check_output_path(path, inputs=inputs, overwrite=overwrite)]
+    if layout == "ktx2":
+        if path.suffix.lower() != ".ktx2":
+            raise UsageError(f"{path}: a KTX2 cube map needs the .ktx2 extension")
+        if dtype not in _KTX2_FORMATS:
+            raise UsageError(f"{path}: the KTX2 cube map is written as RGBA8 or RGBA16F, which cannot store "
+                             f"{_describe(dtype)} texels; use the unorm8 or half encoding, or the ktx layout")
         return [check_output_path(path, inputs=inputs, overwrite=overwrite)]
     if layout == "ktx":
         if path.suffix.lower() != ".ktx":
@@ -268,6 +276,8 @@ def write_cubemap(path, cube, *, layout=None, inputs=(), overwrite=True, transac
         write_dds_cubemap(paths[0], cube, **options)
     elif layout == "ktx":
         write_ktx_cubemap(paths[0], cube, **options)
+    elif layout == "ktx2":
+        write_ktx2_cubemap(paths[0], cube, **options)
     elif layout == "faces":
         # One transaction: all six faces are staged and verified before the first is published.
         with publication(transaction) as joined:
@@ -286,37 +296,36 @@ def _native(cube: np.ndarray) -> np.ndarray:
 
 
 def write_dds_cubemap(path, cube, *, inputs=(), overwrite=True, transaction=None) -> Path:
-    """Write a uint8 cube as a DDS cube map (legacy header, RGBA8, all six faces)."""
-    header, faces = _dds_parts(cube)
-    return _write_chunks(path, header, faces, inputs=inputs, overwrite=overwrite, transaction=transaction)
+    """Write a cube as a DDS cube map: uint8 as legacy RGBA8, float16 as DX10 RGBA16F (six faces)."""
+    from .dds import write_dds
 
-
-def _dds_parts(cube):
-    """The DDS header and an iterator over the six faces' bytes (one face in memory at a time)."""
     cube = _check_cube(cube)
-    if cube.dtype != np.uint8 or cube.shape[3] not in (3, 4):
-        raise InvalidDataError(f"a DDS RGBA8 cube map needs uint8 texels with 3 or 4 channels, not {cube.dtype} x {cube.shape[3]}")
-    size = cube.shape[1]
-    pixel_format = struct.pack(
-        "<8I", 32, _DDPF_RGB | _DDPF_ALPHAPIXELS, 0, 32, 0x000000FF, 0x0000FF00, 0x00FF0000, 0xFF000000
-    )
-    caps2 = _DDSCAPS2_CUBEMAP
-    for flag in DDS_FACE_FLAGS:
-        caps2 |= flag
-    header = struct.pack(
-        "<7I44x", 124, _DDSD_CAPS | _DDSD_HEIGHT | _DDSD_WIDTH | _DDSD_PITCH | _DDSD_PIXELFORMAT,
-        size, size, 4 * size, 0, 0,
-    )
-    header += pixel_format + struct.pack("<4I4x", _DDSCAPS_TEXTURE | _DDSCAPS_COMPLEX, caps2, 0, 0)
-    assert len(header) == 124
+    if cube.dtype not in _KTX2_FORMATS or cube.shape[3] not in (3, 4):
+        raise InvalidDataError(f"a DDS cube map needs uint8 or float16 texels with 3 or 4 channels, not {cube.dtype} x {cube.shape[3]}")
+    legacy = cube.dtype == np.uint8  # the legacy RGBA8 form every DDS reader knows
+    return write_dds(path, _rgba_texture(cube, _KTX2_FORMATS[cube.dtype]), legacy=legacy, inputs=inputs,
+                     overwrite=overwrite, transaction=transaction)
 
-    def faces():
-        for face in cube:
-            if face.shape[2] == 3:
-                face = np.concatenate([face, np.full(face.shape[:2] + (1,), 255, np.uint8)], axis=2)
-            yield np.ascontiguousarray(face).tobytes()
 
-    return _DDS_MAGIC + header, faces()
+def write_ktx2_cubemap(path, cube, *, inputs=(), overwrite=True, transaction=None) -> Path:
+    """Write a uint8 or float16 cube as a KTX 2.0 cube map (RGBA8 or RGBA16F, one level)."""
+    from .ktx2 import write_ktx2
+
+    cube = _check_cube(cube)
+    if cube.dtype not in _KTX2_FORMATS or cube.shape[3] not in (3, 4):
+        raise InvalidDataError(f"a KTX2 cube map here holds 3 or 4 channels of uint8 or float16, not {cube.dtype}")
+    return write_ktx2(path, _rgba_texture(cube, _KTX2_FORMATS[cube.dtype]), inputs=inputs, overwrite=overwrite,
+                      transaction=transaction)
+
+
+def _rgba_texture(cube, format):
+    """A one-level cube ``Texture`` with an opaque fourth channel added where there are three."""
+    from .textures import Texture
+
+    if cube.shape[3] == 3:
+        opaque = 255 if cube.dtype == np.uint8 else 1
+        cube = np.concatenate([cube, np.full(cube.shape[:3] + (1,), opaque, cube.dtype)], axis=3)
+    return Texture(format, cube.shape[1], cube.shape[2], [np.ascontiguousarray(cube)], cube=True)
 
 
 def ktx_cubemap_bytes(cube) -> bytes:
@@ -327,8 +336,11 @@ def ktx_cubemap_bytes(cube) -> bytes:
 
 def write_ktx_cubemap(path, cube, *, inputs=(), overwrite=True, transaction=None) -> Path:
     """Write a cube as a KTX 1.1 cube map (any byte order in, little endian out)."""
+    from .textures import write_chunks
+
     header, faces = _ktx_parts(_native(_check_cube(cube)))
-    return _write_chunks(path, header, faces, inputs=inputs, overwrite=overwrite, transaction=transaction)
+    return write_chunks(path, itertools.chain((header,), faces), inputs=inputs, overwrite=overwrite,
+                        transaction=transaction)
 
 
 def _ktx_parts(cube):
@@ -361,22 +373,6 @@ def _ktx_parts(cube):
 
     # imageSize of a non-array cube map is the size of one face (KTX 1.1 specification).
     return header + struct.pack("<I", face_bytes), faces()
-
-
-def _write_chunks(path, header: bytes, chunks, *, inputs=(), overwrite=True, transaction=None) -> Path:
-    """Stream ``header`` and ``chunks`` into a staged file, published all or nothing."""
-    path = check_output_path(path, inputs=inputs)
-    with publication(transaction) as joined:
-        staged = joined.stage(path, overwrite=overwrite)
-        try:
-            staged.write(header)
-            for chunk in chunks:
-                staged.write(chunk)
-        except ImageFileError:
-            raise
-        except OSError as error:
-            raise ImageFileError(f"{path}: writing failed ({error.strerror or error})") from error
-    return path
 
 
 # --- reading --------------------------------------------------------------------------------------------
