@@ -1,0 +1,15 @@
+"""The one ray caster (STYLE §14), shared by the renderer and the baker.
+
+- ``build(positions, indices) -> BVH``: a binned-SAH bounding volume hierarchy (``bvh``);
+- ``cast(bvh, origins, directions, tmin=, tmax=) -> Hits``: nearest hits (t, triangle, barycentrics);
+- ``occluded(bvh, origins, directions, tmin=, tmax=)``: any-hit, for shadow rays;
+- ``Camera``: the pinhole camera and its primary rays (``camera``).
+
+The triangle test is watertight (Woop, Benthin and Wald 2013): see ``kernels/raycast.cl``.
+"""
+
+from .bvh import BVH, build
+from .camera import Camera
+from .cast import Hits, cast, occluded
+
+__all__ = ["BVH", "Camera", "Hits", "build", "cast", "occluded"]

@@ -1,0 +1,246 @@
+"""Bounding volume hierarchy over triangles: a binned-SAH build on the host, vectorized per level.
+
+The tree is built breadth first: every node still open at one depth is split in one pass of array
+operations (centroid bounds and bin statistics by ``reduceat``/``bincount`` over the contiguous
+triangle ranges of the nodes), so Python loops over depth (≈ log₂ F levels), never over nodes.
+Splits minimize the surface area heuristic over ``BINS`` bins per axis; a node whose centroids
+all coincide is cut at its middle position; a node becomes a leaf when it holds at most
+``LEAF_SIZE`` triangles or when no split beats testing its triangles directly.
+
+Flat layout, read by ``kernels/raycast.cl`` and the reference traversal alike: node ``i`` is 8
+float32 ``(min.x, min.y, min.z, a, max.x, max.y, max.z, count)`` where ``a`` and ``count`` are
+int32 bit patterns; an inner node has ``count = 0`` and its children at ``a`` and ``a + 1``; a leaf
+holds triangles ``a .. a + count − 1`` of the BVH order. Triangle ``k`` of that order is stored as
+its three vertices (9 float32) and its original index.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..errors import InvalidDataError, UsageError
+
+#: Bins per axis of the SAH split search.
+BINS = 16
+#: A node with at most this many triangles is a leaf.
+LEAF_SIZE = 4
+#: Largest leaf made when no split helps (beyond it, nodes are split whatever the SAH says).
+MAX_LEAF_SIZE = 16
+#: SAH costs of one node visit and one triangle test, relative.
+TRAVERSAL_COST, INTERSECTION_COST = 1.0, 1.0
+#: Deepest tree the traversal stack can walk (kernels/raycast.cl STACK_SIZE bounds it).
+MAX_DEPTH = 60
+
+
+@dataclasses.dataclass(eq=False)
+class BVH:
+    """A built hierarchy: host arrays, and device buffers once a queue has used them.
+
+    Attributes
+    ----------
+    nodes : (K, 8) float32 ndarray
+        The flat node layout of the module docstring.
+    triangles : (F, 9) float32 ndarray
+        Vertices of the triangles in BVH order.
+    triangle_ids : (F,) int32 ndarray
+        Original index of each triangle of the BVH order.
+    depth : int
+        Levels of the tree (the root alone is depth 1).
+    """
+
+    nodes: np.ndarray
+    triangles: np.ndarray
+    triangle_ids: np.ndarray
+    depth: int
+    _device: dict = dataclasses.field(default_factory=dict, repr=False)
+
+    @property
+    def node_count(self) -> int:
+        return len(self.nodes)
+
+    @property
+    def triangle_count(self) -> int:
+        return len(self.triangle_ids)
+
+    def node_fields(self):
+        """``(lower (K, 3), upper (K, 3), first_or_child (K,), count (K,))`` of the node array."""
+        ints = self.nodes.view(np.int32)
+        return self.nodes[:, 0:3], self.nodes[:, 4:7], ints[:, 3], ints[:, 7]
+
+    def device_buffers(self, queue):
+        """``(nodes, triangles, triangle_ids)`` as pyopencl buffers on ``queue``'s context, cached."""
+        buffers = self._device.get(queue.context)
+        if buffers is None:
+            import pyopencl as cl
+
+            flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
+            buffers = tuple(
+                cl.Buffer(queue.context, flags, hostbuf=np.ascontiguousarray(array))
+                for array in (self.nodes, self.triangles, self.triangle_ids)
+            )
+            self._device[queue.context] = buffers
+        return buffers
+
+
+def check_mesh_arrays(positions, indices):
+    """Positions as (V, 3) float32 and indices as (F, 3) int32, or a clear error."""
+    positions = np.asarray(positions)
+    indices = np.asarray(indices)
+    if positions.ndim != 2 or positions.shape[1] != 3 or len(positions) == 0:
+        raise UsageError(f"positions must be a non-empty (V, 3) array, not shape {positions.shape}")
+    if indices.ndim != 2 or indices.shape[1] != 3 or len(indices) == 0:
+        raise UsageError(f"indices must be a non-empty (F, 3) array, not shape {indices.shape}")
+    if not np.issubdtype(indices.dtype, np.integer):
+        raise UsageError(f"indices must be integers, not {indices.dtype}")
+    if indices.min() < 0 or indices.max() >= len(positions):
+        raise InvalidDataError(f"indices must lie in 0..{len(positions) - 1}")
+    positions = positions.astype(np.float32)
+    if not np.isfinite(positions).all():
+        raise InvalidDataError("positions must be finite (found NaN or infinity)")
+    if len(indices) >= 2**31 // 2:
+        raise UsageError(f"{len(indices):,} triangles are more than one BVH holds")
+    return positions, indices.astype(np.int32)
+
+
+def _surface_area(lower, upper):
+    extent = np.maximum(upper - lower, 0)
+    return 2 * (extent[..., 0] * extent[..., 1] + extent[..., 1] * extent[..., 2]
+                + extent[..., 2] * extent[..., 0])
+
+
+def _prefix_boxes(counts, lower, upper, reverse):
+    """Running counts and boxes over the bins (last axis but one), from the left or the right."""
+    if reverse:
+        counts, lower, upper = counts[..., ::-1], lower[..., ::-1, :], upper[..., ::-1, :]
+    counts = np.cumsum(counts, axis=-1)
+    lower = np.minimum.accumulate(lower, axis=-2)
+    upper = np.maximum.accumulate(upper, axis=-2)
+    if reverse:
+        counts, lower, upper = counts[..., ::-1], lower[..., ::-1, :], upper[..., ::-1, :]
+    return counts, lower, upper
+
+
+def build(positions, indices) -> BVH:
+    """A binned-SAH BVH over the triangles ``positions[indices]``.
+
+    Parameters
+    ----------
+    positions : (V, 3) array_like
+        Vertex positions (stored as float32).
+    indices : (F, 3) array_like of int
+        Triangles; degenerate ones are kept (no ray hits them).
+
+    Returns
+    -------
+    BVH
+    """
+    positions, indices = check_mesh_arrays(positions, indices)
+    corners = positions[indices]  # (F, 3, 3)
+    tri_lower = corners.min(axis=1)
+    tri_upper = corners.max(axis=1)
+    centroids = (tri_lower.astype(np.float64) + tri_upper) * 0.5
+    count_all = len(indices)
+    order = np.arange(count_all, dtype=np.int64)
+
+    capacity = 2 * count_all
+    lower = np.empty((capacity, 3), np.float32)
+    upper = np.empty((capacity, 3), np.float32)
+    first = np.zeros(capacity, np.int32)
+    count = np.zeros(capacity, np.int32)
+    node_total = 1
+    # Open nodes at the current depth: id, start into ``order``, triangle count.
+    open_ids = np.array([0])
+    open_start = np.array([0])
+    open_count = np.array([count_all])
+    depth = 0
+    while len(open_ids):
+        depth += 1
+        segment = np.repeat(np.arange(len(open_ids)), open_count)
+        positions_open = _ranges(open_start, open_count)
+        triangles = order[positions_open]
+        offsets = np.concatenate([[0], np.cumsum(open_count)[:-1]])
+        lower[open_ids] = np.minimum.reduceat(tri_lower[triangles], offsets, axis=0)
+        upper[open_ids] = np.maximum.reduceat(tri_upper[triangles], offsets, axis=0)
+        c = centroids[triangles]
+        c_low = np.minimum.reduceat(c, offsets, axis=0)
+        c_high = np.maximum.reduceat(c, offsets, axis=0)
+        extent = c_high - c_low
+
+        nodes = len(open_ids)
+        scale = np.where(extent > 0, BINS / np.where(extent > 0, extent, 1), 0)
+        bins = np.clip(((c - c_low[segment]) * scale[segment]).astype(np.int64), 0, BINS - 1)
+        costs = np.full((nodes, 3, BINS - 1), np.inf)
+        for axis in range(3):
+            key = segment * BINS + bins[:, axis]
+            bin_count = np.bincount(key, minlength=nodes * BINS).reshape(nodes, BINS)
+            bin_lower = np.full((nodes * BINS, 3), np.inf, np.float32)
+            bin_upper = np.full((nodes * BINS, 3), -np.inf, np.float32)
+            np.minimum.at(bin_lower, key, tri_lower[triangles])
+            np.maximum.at(bin_upper, key, tri_upper[triangles])
+            bin_lower = bin_lower.reshape(nodes, BINS, 3)
+            bin_upper = bin_upper.reshape(nodes, BINS, 3)
+            left_n, left_lo, left_hi = _prefix_boxes(bin_count, bin_lower, bin_upper, False)
+            right_n, right_lo, right_hi = _prefix_boxes(bin_count, bin_lower, bin_upper, True)
+            left_n, right_n = left_n[:, :-1], right_n[:, 1:]
+            cost = (_surface_area(left_lo[:, :-1], left_hi[:, :-1]) * left_n
+                    + _surface_area(right_lo[:, 1:], right_hi[:, 1:]) * right_n)
+            valid = (left_n > 0) & (right_n > 0) & (extent[:, axis:axis + 1] > 0)
+            costs[:, axis] = np.where(valid, cost, np.inf)
+        flat = costs.reshape(nodes, -1)
+        best = np.argmin(flat, axis=1)
+        best_cost = flat[np.arange(nodes), best]
+        best_axis, best_bin = best // (BINS - 1), best % (BINS - 1)
+        area = np.maximum(_surface_area(lower[open_ids], upper[open_ids]), 1e-30)
+        split_cost = TRAVERSAL_COST + INTERSECTION_COST * best_cost / area
+        leaf_cost = INTERSECTION_COST * open_count
+        has_split = np.isfinite(best_cost)
+        make_leaf = (open_count <= LEAF_SIZE) | (
+            (split_cost >= leaf_cost) & (open_count <= MAX_LEAF_SIZE)
+        )
+        if depth >= MAX_DEPTH - 1 and not make_leaf.all():
+            raise InvalidDataError("the BVH grew deeper than the traversal stack allows")
+        # Leaves keep their range.
+        first[open_ids[make_leaf]] = open_start[make_leaf]
+        count[open_ids[make_leaf]] = open_count[make_leaf]
+
+        # Partition the split nodes: SAH side, or the middle position where no SAH split exists.
+        split = ~make_leaf
+        local = np.arange(len(triangles)) - offsets[segment]
+        by_sah = bins[np.arange(len(triangles)), best_axis[segment]] > best_bin[segment]
+        by_middle = local >= open_count[segment] // 2
+        right_side = np.where(has_split[segment], by_sah, by_middle)
+        moving = split[segment]
+        key = segment * 2 + right_side
+        region = positions_open[moving]
+        order[region] = triangles[moving][np.argsort(key[moving], kind="stable")]
+
+        right_counts = np.bincount(segment[moving & right_side], minlength=nodes)
+        left_counts = open_count - right_counts
+        splitting = np.flatnonzero(split)
+        children = node_total + 2 * np.arange(len(splitting))
+        first[open_ids[splitting]] = children
+        count[open_ids[splitting]] = 0
+        node_total += 2 * len(splitting)
+        open_ids = np.stack([children, children + 1], axis=1).ravel()
+        open_start = np.stack(
+            [open_start[splitting], open_start[splitting] + left_counts[splitting]], axis=1
+        ).ravel()
+        open_count = np.stack([left_counts[splitting], right_counts[splitting]], axis=1).ravel()
+
+    nodes = np.empty((node_total, 8), np.float32)
+    nodes[:, 0:3] = lower[:node_total]
+    nodes[:, 4:7] = upper[:node_total]
+    ints = nodes.view(np.int32)
+    ints[:, 3] = first[:node_total]
+    ints[:, 7] = count[:node_total]
+    triangles = np.ascontiguousarray(corners[order].reshape(-1, 9))
+    return BVH(nodes=nodes, triangles=triangles, triangle_ids=order.astype(np.int32), depth=depth)
+
+
+def _ranges(starts, counts):
+    """Concatenated ``arange(s, s + c)`` for each pair, without a Python loop."""
+    total = int(np.sum(counts))
+    offsets = np.repeat(np.asarray(starts) - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
+    return np.arange(total) + offsets
