@@ -1,0 +1,200 @@
+"""The ray caster: BVH structure, kernel traversal against the brute-force float64 reference and
+against Embree (embreex, an independent caster), watertightness, the camera convention."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from normaltools.errors import InvalidDataError, UsageError
+from normaltools.raycast import Camera, build, cast, occluded
+from normaltools.torus import tessellate_torus
+
+
+def _torus(segments=(48, 24)):
+    return tessellate_torus(6.0, 2.0, segments=segments)
+
+
+def _random_rays(rng, count, target_radius=9.0):
+    """Rays from a sphere of radius 20 towards random points near the torus."""
+    origins = rng.normal(size=(count, 3))
+    origins *= 20 / np.linalg.norm(origins, axis=1, keepdims=True)
+    targets = rng.uniform(-target_radius, target_radius, size=(count, 3)) * [1, 1, 0.3]
+    return origins.astype(np.float32), (targets - origins).astype(np.float32)
+
+
+def _interior(mesh, hits, margin=1e-3):
+    """Hits not within ``margin`` (barycentric) of an edge, where two casters may pick either side."""
+    b1, b2 = hits.barycentric[..., 0], hits.barycentric[..., 1]
+    return hits.hit & (b1 > margin) & (b2 > margin) & (1 - b1 - b2 > margin)
+
+
+def test_bvh_structure_holds_every_triangle_once_inside_nested_boxes():
+    mesh = _torus((40, 17))
+    bvh = build(mesh.positions, mesh.indices)
+    lower, upper, first, count = bvh.node_fields()
+    assert sorted(bvh.triangle_ids.tolist()) == list(range(mesh.triangle_count))
+    corners = mesh.positions[mesh.indices].astype(np.float32)
+    assert np.array_equal(bvh.triangles.reshape(-1, 3, 3), corners[bvh.triangle_ids])
+    covered = np.zeros(mesh.triangle_count, int)
+    for node in range(bvh.node_count):
+        if count[node] > 0:
+            span = slice(first[node], first[node] + count[node])
+            covered[span] += 1
+            tri = bvh.triangles[span].reshape(-1, 3, 3)
+            assert (tri >= lower[node]).all() and (tri <= upper[node]).all()
+        else:
+            for child in (first[node], first[node] + 1):
+                assert (lower[child] >= lower[node]).all() and (upper[child] <= upper[node]).all()
+    assert (covered == 1).all()
+    assert bvh.depth < 60
+
+
+def test_kernel_matches_brute_force_reference(queue, rng):
+    mesh = _torus()
+    bvh = build(mesh.positions, mesh.indices)
+    origins, directions = _random_rays(rng, 3000)
+    kernel = cast(bvh, origins, directions, queue=queue)
+    expected = cast(bvh, origins, directions, backend="numpy")
+    assert kernel.t.dtype == np.float32 and kernel.triangle.dtype == np.int32
+    assert 0.3 < expected.hit.mean() < 0.9
+    sure = _interior(mesh, expected)
+    assert np.array_equal(kernel.triangle[sure], expected.triangle[sure])
+    assert np.array_equal(kernel.hit, expected.hit) or np.count_nonzero(kernel.hit != expected.hit) <= 1
+    both = kernel.hit & expected.hit & (kernel.triangle == expected.triangle)
+    np.testing.assert_allclose(kernel.t[both], expected.t[both], rtol=2e-5)
+    np.testing.assert_allclose(kernel.barycentric[both], expected.barycentric[both], atol=2e-5)
+    assert (kernel.t[~kernel.hit] == -1).all() and (kernel.barycentric[~kernel.hit] == 0).all()
+
+
+def test_kernel_matches_embree(queue, rng):
+    # embreex is a test dependency (the test extra): missing, this fails rather than skips.
+    from embreex import rtcore_scene
+    from embreex.mesh_construction import TriangleMesh
+
+    mesh = _torus((96, 40))
+    bvh = build(mesh.positions, mesh.indices)
+    origins, directions = _random_rays(rng, 20000)
+    kernel = cast(bvh, origins, directions, queue=queue)
+    scene = rtcore_scene.EmbreeScene()
+    TriangleMesh(scene, mesh.positions[mesh.indices].astype(np.float32))
+    result = scene.run(origins, directions, output=1)
+    embree_hit = result["primID"] >= 0
+    disagree = kernel.hit != embree_hit
+    assert np.count_nonzero(disagree) <= 2, f"{np.count_nonzero(disagree)} rays disagree on hit/miss"
+    same = kernel.hit & embree_hit & (kernel.triangle == result["primID"])
+    assert np.count_nonzero(same) > 0.99 * np.count_nonzero(kernel.hit & embree_hit)
+    np.testing.assert_allclose(kernel.t[same], result["tfar"][same], rtol=1e-5)
+    # Embree computes barycentrics its own way: float32 agreement relative to t ≈ 20 and edges ≈ 0.4.
+    np.testing.assert_allclose(kernel.barycentric[same, 0], result["u"][same], atol=5e-4)
+    np.testing.assert_allclose(kernel.barycentric[same, 1], result["v"][same], atol=5e-4)
+
+
+def _grid(columns, rows):
+    """A z = 0 grid of unit squares, vertices at whole coordinates, split on alternating diagonals."""
+    y, x = np.mgrid[0:rows + 1, 0:columns + 1]
+    positions = np.stack([x, y, np.zeros_like(x)], axis=-1).reshape(-1, 3).astype(np.float32)
+    triangles = []
+    for j in range(rows):
+        for i in range(columns):
+            a, b, c, d = j * (columns + 1) + i, j * (columns + 1) + i + 1, (j + 1) * (columns + 1) + i, (j + 1) * (columns + 1) + i + 1
+            triangles += [[a, b, d], [a, d, c]] if (i + j) % 2 else [[a, b, c], [b, d, c]]
+    return positions, np.array(triangles, np.int32)
+
+
+@pytest.mark.parametrize("backend", ["opencl", "numpy"])
+def test_rays_through_shared_edges_and_vertices_never_miss(queue, backend):
+    positions, indices = _grid(7, 5)
+    bvh = build(positions, indices)
+    # Interior vertices, edge midpoints (exact in float32) and diagonal midpoints.
+    y, x = np.mgrid[1:5, 1:7].reshape(2, -1).astype(np.float32)
+    points = np.concatenate([
+        np.stack([x, y], -1), np.stack([x + 0.5, y], -1), np.stack([x, y + 0.5], -1),
+        np.stack([x - 0.5, y - 0.5], -1),
+    ])
+    points = np.concatenate([points, np.zeros((len(points), 1), np.float32)], axis=1)
+    straight = np.tile([0, 0, -1], (len(points), 1)).astype(np.float32)
+    # Slanted rays whose direction is exact: start at a whole offset, aim at the point.
+    offsets = np.array([[1, 2, 3], [-2, 1, 4], [0.5, -0.25, 1]], np.float32)
+    origins = np.concatenate([points + [0, 0, 1]] + [points + o for o in offsets]).astype(np.float32)
+    directions = np.concatenate([straight] + [np.tile(-o, (len(points), 1)) for o in offsets]).astype(np.float32)
+    compute = {"queue": queue} if backend == "opencl" else {"backend": "numpy"}
+    hits = cast(bvh, origins, directions, **compute)
+    assert hits.hit.all(), f"{np.count_nonzero(~hits.hit)} of {len(origins)} rays slipped through"
+    # Every ray meets z = 0 at t = 1.
+    np.testing.assert_allclose(hits.t, 1.0, rtol=1e-6)
+
+
+def test_rays_from_inside_the_closed_torus_always_hit(queue, rng):
+    # From inside a closed mesh every ray must leave through some triangle: aim at every vertex
+    # (through the edges and corners that triangles share) and in random directions.
+    mesh = _torus((30, 14))
+    bvh = build(mesh.positions, mesh.indices)
+    targets = mesh.positions.astype(np.float32)
+    ring = np.arctan2(targets[:, 1], targets[:, 0])
+    origins = np.stack([6 * np.cos(ring), 6 * np.sin(ring), np.zeros_like(ring)], -1)
+    origins = (origins + rng.uniform(-0.5, 0.5, size=origins.shape)).astype(np.float32)
+    random_directions = rng.normal(size=origins.shape).astype(np.float32)
+    hits = cast(bvh, np.concatenate([origins, origins]),
+                np.concatenate([targets - origins, random_directions]), queue=queue)
+    assert hits.hit.all(), f"{np.count_nonzero(~hits.hit)} rays escaped the closed torus"
+
+
+def test_occluded_agrees_with_nearest_hit(queue, rng):
+    mesh = _torus((24, 12))
+    bvh = build(mesh.positions, mesh.indices)
+    origins, directions = _random_rays(rng, 2000)
+    tmax = rng.uniform(0.2, 1.2, size=len(origins)).astype(np.float32)
+    hits = cast(bvh, origins, directions, tmax=tmax, queue=queue)
+    blocked = occluded(bvh, origins, directions, tmax=tmax, queue=queue)
+    assert blocked.dtype == bool
+    assert np.array_equal(blocked, hits.hit)
+    assert np.array_equal(occluded(bvh, origins, directions, tmax=tmax, backend="numpy"), blocked)
+    # tmin excludes the hits before it.
+    later = cast(bvh, origins, directions, tmin=0.5, queue=queue)
+    assert (later.t[later.hit] > 0.5).all()
+
+
+def test_camera_convention_by_hand():
+    # Looking down -z with +y up: right is +x; fov 90° so k = tan 45° = 1; aspect 2.
+    camera = Camera(eye=(0, 0, 0), target=(0, 0, -1), up=(0, 1, 0), fov=90, width=4, height=2)
+    _, directions = camera.rays()
+    # Pixel (col 3, row 0): x = 3.5, y = 0.5 → k·(2·3.5/4 − 1)·2 = 1.5, k·(1 − 2·0.5/2) = 0.5.
+    expected = np.array([1.5, 0.5, -1.0]) / math.sqrt(1.5**2 + 0.5**2 + 1)
+    np.testing.assert_allclose(directions[0, 3, 0], expected, atol=1e-7)
+    # A point on that ray projects to the centre of pixel (3, 0).
+    xy, front = camera.project(np.array([[3.0, 1.0, -2.0]]))
+    np.testing.assert_allclose(xy[0], [3.5, 0.5], atol=1e-12)
+    assert front[0]
+    # The target projects to the image centre; a point behind is flagged.
+    xy, front = camera.project(np.array([[0, 0, -5.0], [0, 0, 5.0]]))
+    np.testing.assert_allclose(xy[0], [2, 1])
+    assert not front[1]
+
+
+def test_camera_supersamples_on_a_regular_grid():
+    camera = Camera(eye=(1, -7, 3), target=(0, 0, 0.5), up=(0, 0, 1), fov=35, width=5, height=3)
+    _, directions = camera.rays(supersample=3)
+    assert directions.shape == (3, 5, 9, 3)
+    # Sample j·3 + i of pixel (col 2, row 1) goes through (2 + (i + ½)/3, 1 + (j + ½)/3).
+    points = camera.eye + 10 * directions[1, 2].astype(np.float64)
+    xy, _ = camera.project(points)
+    j, i = np.divmod(np.arange(9), 3)
+    np.testing.assert_allclose(xy, np.stack([2 + (i + 0.5) / 3, 1 + (j + 0.5) / 3], -1), atol=1e-5)
+
+
+def test_bad_input_is_refused():
+    positions, indices = _grid(2, 2)
+    bvh = build(positions, indices)
+    with pytest.raises(InvalidDataError):
+        cast(bvh, [[np.nan, 0, 0]], [[0, 0, 1]], backend="numpy")
+    with pytest.raises(UsageError):
+        cast(bvh, [[0, 0, 0]], [[0, 0]], backend="numpy")
+    with pytest.raises(InvalidDataError):
+        build(positions, indices + 100)
+    with pytest.raises(InvalidDataError):
+        build(np.where(positions == 1, np.inf, positions), indices)
+    with pytest.raises(UsageError):
+        Camera(eye=(0, 0, 0), target=(0, 0, 1), up=(0, 0, 1), fov=45, width=4, height=4)
