@@ -1,0 +1,159 @@
+/* shading.cl — tangent-space shading of ray hits (DESIGN.md, "Shading (tangent space)").
+ *
+ * interpolate: attributes at a hit, weights (1 - b1 - b2, b1, b2) on the triangle's corners; the
+ *   normal and tangent are interpolated and NOT renormalized (MikkTSpace's per-pixel rule), w is
+ *   corner 0's.
+ * shade: per pixel
+ *   n_t  = the normal map at uv, bilinear with repeat wrapping (texel centres at
+ *          ((col + 1/2)/W, 1 - (row + 1/2)/H)), renormalized; (0, 0, 1) without a map;
+ *   B    = w * cross(vN, vT);  n_world = normalize(n_t.x vT + n_t.y B + n_t.z vN);
+ *   world lighting:   l = normalize(L), v = normalize(V), n = n_world;
+ *   tangent lighting: L, V rotated by the rows vT, B, vN (the notes' way), n = n_t;
+ *   h = normalize(l + v) (or l, h given, the cube map variant);
+ *   diffuse = max(n.l, 0); specular = n.h^shininess where n.l > 0 and n.h > 0, else 0 (pow is
+ *   never given a negative base: NaN in OpenCL);
+ *   colour = ambient albedo + (1 - shadow) light (kd diffuse albedo + ks specular spec_colour).
+ *   normalize(0) = 0: a light at the shaded point or l = -v adds nothing, never NaN.
+ *   The bilinear blend is a + (b - a) f, so a map of equal texels returns that texel exactly: a
+ *   flat float map reproduces the unmapped shading bit for bit.
+ *
+ * Build options: NORMAL_MAP, LIGHTING_TANGENT, DIRECTIONAL, GIVEN_LH (each 0 or 1).
+ * params (floats): eye xyz, light xyz (position, or direction towards the light), light colour,
+ *   albedo, specular colour, ambient, kd, ks, shininess, background rgb.
+ */
+
+#ifndef NORMAL_MAP
+#define NORMAL_MAP 0
+#endif
+#ifndef LIGHTING_TANGENT
+#define LIGHTING_TANGENT 0
+#endif
+#ifndef DIRECTIONAL
+#define DIRECTIONAL 0
+#endif
+#ifndef GIVEN_LH
+#define GIVEN_LH 0
+#endif
+
+static float3 safe_normalize(float3 x)
+{
+    float length2 = x.x * x.x + x.y * x.y + x.z * x.z;
+    return length2 > 0.0f ? x / sqrt(length2) : (float3)(0.0f);
+}
+
+__kernel void interpolate(__global const float *positions, __global const float *normals,
+                          __global const float *tangents, __global const float *uvs,
+                          __global const int *indices, __global const int *triangle,
+                          __global const float *barycentric, const int count,
+                          __global float *out_position, __global float *out_normal,
+                          __global float *out_tangent, __global float *out_uv)
+{
+    int i = get_global_id(0);
+    if (i >= count)
+        return;
+    int f = triangle[i];
+    if (f < 0) {
+        vstore3((float3)(0.0f), i, out_position);
+        vstore3((float3)(0.0f), i, out_normal);
+        vstore4((float4)(0.0f), i, out_tangent);
+        vstore2((float2)(0.0f), i, out_uv);
+        return;
+    }
+    int3 c = vload3(f, indices);
+    float2 b = vload2(i, barycentric);
+    float b0 = 1.0f - b.x - b.y;
+    vstore3(b0 * vload3(c.x, positions) + b.x * vload3(c.y, positions) + b.y * vload3(c.z, positions),
+            i, out_position);
+    vstore3(b0 * vload3(c.x, normals) + b.x * vload3(c.y, normals) + b.y * vload3(c.z, normals),
+            i, out_normal);
+    float4 t0 = vload4(c.x, tangents), t1 = vload4(c.y, tangents), t2 = vload4(c.z, tangents);
+    float3 t = b0 * t0.xyz + b.x * t1.xyz + b.y * t2.xyz;
+    vstore4((float4)(t, t0.w), i, out_tangent);
+    vstore2(b0 * vload2(c.x, uvs) + b.x * vload2(c.y, uvs) + b.y * vload2(c.z, uvs), i, out_uv);
+}
+
+#if NORMAL_MAP
+static float3 texel(__global const float *map, int width, int row, int col)
+{
+    return vload3(row * width + col, map);
+}
+
+static float3 sample_normal_map(__global const float *map, int width, int height, float2 uv)
+{
+    float x = uv.x * (float)width - 0.5f;
+    float y = (1.0f - uv.y) * (float)height - 0.5f;
+    float x0 = floor(x), y0 = floor(y);
+    float fx = x - x0, fy = y - y0;
+    /* repeat wrapping of possibly large or negative texel indices */
+    long c0 = (long)x0 % width, r0 = (long)y0 % height;
+    if (c0 < 0) c0 += width;
+    if (r0 < 0) r0 += height;
+    int c1 = (int)((c0 + 1) % width), r1 = (int)((r0 + 1) % height);
+    float3 a = texel(map, width, (int)r0, (int)c0), b = texel(map, width, (int)r0, c1);
+    float3 c = texel(map, width, r1, (int)c0), d = texel(map, width, r1, c1);
+    float3 top = a + (b - a) * fx;
+    float3 bottom = c + (d - c) * fx;
+    float3 n = safe_normalize(top + (bottom - top) * fy);
+    return (n.x == 0.0f && n.y == 0.0f && n.z == 0.0f) ? (float3)(0.0f, 0.0f, 1.0f) : n;
+}
+#endif
+
+__kernel void shade(__global const float *positions, __global const float *normals,
+                    __global const float *tangents, __global const float *uvs,
+                    __global const uchar *hit, __global const uchar *shadow,
+                    __global const float *map, const int map_width, const int map_height,
+                    __constant float *params, __global const float *given_lh, const int count,
+                    __global float *out_color, __global float *out_normal)
+{
+    int i = get_global_id(0);
+    if (i >= count)
+        return;
+    if (!hit[i]) {
+        vstore3((float3)(params[19], params[20], params[21]), i, out_color);
+        vstore3((float3)(0.0f), i, out_normal);
+        return;
+    }
+    float3 p = vload3(i, positions);
+    float3 vn = vload3(i, normals);
+    float4 tw = vload4(i, tangents);
+    float3 vt = tw.xyz;
+    float3 b = tw.w * cross(vn, vt);
+#if NORMAL_MAP
+    float3 nt = sample_normal_map(map, map_width, map_height, vload2(i, uvs));
+#else
+    float3 nt = (float3)(0.0f, 0.0f, 1.0f);
+#endif
+    float3 n_world = safe_normalize(nt.x * vt + nt.y * b + nt.z * vn);
+    float3 eye = (float3)(params[0], params[1], params[2]);
+    float3 light = (float3)(params[3], params[4], params[5]);
+#if DIRECTIONAL
+    float3 big_l = light;
+#else
+    float3 big_l = light - p;
+#endif
+    float3 big_v = eye - p;
+#if LIGHTING_TANGENT
+    big_l = (float3)(dot(big_l, vt), dot(big_l, b), dot(big_l, vn));
+    big_v = (float3)(dot(big_v, vt), dot(big_v, b), dot(big_v, vn));
+    float3 n = nt;
+#else
+    float3 n = n_world;
+#endif
+#if GIVEN_LH
+    float3 l = vload3(2 * i, given_lh), h = vload3(2 * i + 1, given_lh);
+#else
+    float3 l = safe_normalize(big_l);
+    float3 h = safe_normalize(l + safe_normalize(big_v));
+#endif
+    float n_dot_l = dot(n, l), n_dot_h = dot(n, h);
+    float diffuse = fmax(n_dot_l, 0.0f);
+    float specular = (n_dot_l > 0.0f && n_dot_h > 0.0f) ? pow(n_dot_h, params[18]) : 0.0f;
+    float lit = shadow[i] ? 0.0f : 1.0f;
+    float3 albedo = (float3)(params[9], params[10], params[11]);
+    float3 colour = params[15] * albedo
+        + lit * (float3)(params[6], params[7], params[8])
+              * (params[16] * diffuse * albedo
+                 + params[17] * specular * (float3)(params[12], params[13], params[14]));
+    vstore3(colour, i, out_color);
+    vstore3(n_world, i, out_normal);
+}
