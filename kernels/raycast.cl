@@ -23,7 +23,11 @@
  *
  * Traversal: a private stack of STACK_SIZE (node, entry distance) pairs; the nearer child first,
  * and popped nodes farther than the best hit so far are skipped. ANY_HIT stops at the first hit.
+ *
+ * Contraction into fma is off: fma(a, b, -c*d) is not the exact negative of fma(c, d, -a*b), and
+ * the shared-edge argument above needs the two triangles' edge functions to be exact negatives.
  */
+#pragma OPENCL FP_CONTRACT OFF
 
 #ifdef cl_khr_fp64
 #pragma OPENCL EXTENSION cl_khr_fp64 : enable

@@ -198,3 +198,16 @@ def test_bad_input_is_refused():
         build(np.where(positions == 1, np.inf, positions), indices)
     with pytest.raises(UsageError):
         Camera(eye=(0, 0, 0), target=(0, 0, 1), up=(0, 0, 1), fov=45, width=4, height=4)
+
+
+def test_rays_onto_a_diagonal_from_a_perspective_eye_never_miss(queue, rng):
+    # Regression: with fma contraction the two triangles' edge functions of the shared diagonal
+    # were not exact negatives, and rays landing on it slipped through both.
+    positions = np.float32([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]])
+    bvh = build(positions, np.int32([[0, 1, 2], [0, 2, 3]]))
+    a = rng.uniform(-0.99, 0.99, size=4000).astype(np.float32)
+    targets = np.stack([a, a, np.zeros_like(a)], -1)
+    origins = np.tile(np.float32([0, 0, 2.6]), (len(a), 1))
+    for compute in ({"queue": queue}, {"backend": "numpy"}):
+        hits = cast(bvh, origins, targets - origins, **compute)
+        assert hits.hit.all(), f"{np.count_nonzero(~hits.hit)} rays slipped through the diagonal"

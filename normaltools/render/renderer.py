@@ -1,0 +1,222 @@
+"""The renderer: a scene (one surface, a camera, a light, a material, a normal map) → a linear
+RGB image; primary rays through the shared ray caster (or the analytic torus), attributes at the
+hits, optional shadow rays, shading, N×N supersampling with a box filter. Pictures are encoded
+to sRGB only when written as PNG (``encode_srgb``); the image itself stays linear.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import NamedTuple
+
+import numpy as np
+
+from .. import raycast
+from ..errors import UsageError
+from ..frames import Mesh
+from ..raycast import Camera
+from ..shading import Light, Material, Surface, shade
+from .analytic import cast_torus, torus_parameters
+
+#: Shadow rays start this far off the surface, relative to the scene's size.
+SHADOW_OFFSET = 1e-4
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class AnalyticTorus:
+    """The exact torus of radii M > N in the z = 0 plane, uv = (a·s, b·t), with the analytic frame."""
+
+    major: float
+    minor: float
+    uv_scale: tuple = (1.0, 1.0)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Scene:
+    """What ``render`` draws.
+
+    Attributes
+    ----------
+    name : str
+    camera : Camera
+    surface : Mesh (with normals, tangents and uv) or AnalyticTorus
+    normal_map : (H, W, 3) float32 ndarray or None
+        Decoded tangent-space normals (OpenGL reading, v up).
+    light : Light
+    material : Material
+    background : (3,) linear colour where no surface is hit
+    """
+
+    name: str
+    camera: Camera
+    surface: object
+    normal_map: np.ndarray | None = None
+    light: Light = Light()
+    material: Material = Material()
+    background: tuple = (0.0, 0.0, 0.0)
+    _cache: dict = dataclasses.field(default_factory=dict, repr=False)
+
+    def replace(self, **changes):
+        return dataclasses.replace(self, _cache={} if "surface" in changes else self._cache, **changes)
+
+    @property
+    def triangle_count(self) -> int:
+        return self.surface.triangle_count if isinstance(self.surface, Mesh) else 0
+
+    def bvh(self):
+        """The BVH of a mesh surface, built once per scene."""
+        if "bvh" not in self._cache:
+            self._cache["bvh"] = raycast.build(self.surface.positions, self.surface.indices)
+        return self._cache["bvh"]
+
+
+class Render(NamedTuple):
+    #: (H, W, 3) float32 linear colour.
+    image: np.ndarray
+    #: (H, W) float32 fraction of each pixel's samples that hit the surface.
+    coverage: np.ndarray
+    #: Seconds per stage: "bvh", "primary", "surface", "shadows", "shading".
+    seconds: dict
+
+
+def _scale(scene):
+    surface = scene.surface
+    if isinstance(surface, AnalyticTorus):
+        return surface.major + surface.minor
+    extent = np.ptp(np.asarray(surface.positions, np.float64), axis=0)
+    return max(float(np.linalg.norm(extent)), 1e-30)
+
+
+def analytic_surface(torus: AnalyticTorus, origins, directions, t):
+    """``Surface`` of the exact torus at ray parameters t (−1 = miss), with the analytic frame."""
+    from ..torus import torus_surface
+
+    hit = t >= 0
+    points = origins.astype(np.float64) + np.where(hit, t, 0)[:, None] * directions.astype(np.float64)
+    s, tt = torus_parameters(points, major=torus.major)
+    geometry = torus_surface(s, tt, major=torus.major, minor=torus.minor, backend="numpy")
+    a, b = torus.uv_scale
+    tangent = np.empty((len(t), 4), np.float32)
+    tangent[:, :3] = math.copysign(1.0, a) * geometry.tangent
+    tangent[:, 3] = math.copysign(1.0, a * b)
+    uv = np.stack([a * s, b * tt], axis=-1)
+    mask = hit[:, None]
+    return Surface(np.where(mask, points, 0).astype(np.float32),
+                   np.where(mask, geometry.normal, 0).astype(np.float32),
+                   np.where(mask, tangent, 0).astype(np.float32),
+                   np.where(mask, uv, 0).astype(np.float32), hit)
+
+
+def _shadows(scene, surface, directions, occluded, scale):
+    """True where the light is blocked, for the hit pixels (secondary rays offset along ±N)."""
+    light = scene.light
+    hit = surface.hit
+    normal = surface.normal[hit].astype(np.float64)
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-30)
+    facing = np.sign(np.sum(normal * -directions[hit], axis=1))
+    facing[facing == 0] = 1
+    origins = surface.position[hit] + (SHADOW_OFFSET * scale) * facing[:, None] * normal
+    if light.directional:
+        towards = np.broadcast_to(np.asarray(light.position), origins.shape)
+        tmax = np.inf
+    else:
+        towards = np.asarray(light.position) - origins
+        tmax = 1.0
+    blocked = np.zeros(len(hit), bool)
+    live = np.any(towards != 0, axis=1)
+    index = np.flatnonzero(hit)[live]
+    blocked[index] = occluded(origins[live].astype(np.float32), np.asarray(towards)[live].astype(np.float32),
+                              SHADOW_OFFSET * 0.01, tmax)
+    return blocked
+
+
+def render(scene: Scene, *, supersample=1, lighting="world", normalize="math", cubemap=None,
+           cubemap_filter="bilinear", shadows=False, backend=None, queue=None) -> Render:
+    """Render a scene to a linear image.
+
+    Parameters
+    ----------
+    scene : Scene
+    supersample : int
+        N: N×N samples per pixel on a regular grid, averaged (box filter).
+    lighting, normalize, cubemap, cubemap_filter
+        As for ``shading.shade``; ``normalize="cubemap"`` without a cube map builds a 64² unorm8
+        ``normalization_cubemap``.
+    shadows : bool
+        Cast shadow rays towards the light.
+    backend, queue
+        Ray casting and shading; the analytic torus is always cast in NumPy (float64).
+
+    Returns
+    -------
+    Render
+    """
+    camera = scene.camera
+    seconds = {}
+    clock = time.perf_counter()
+    origins, directions = camera.rays(supersample)
+    height, width, samples = origins.shape[:3]
+    origins = origins.reshape(-1, 3)
+    directions = directions.reshape(-1, 3)
+    scale = _scale(scene)
+    compute = {"backend": backend, "queue": queue}
+    if isinstance(scene.surface, AnalyticTorus):
+        torus = scene.surface
+        seconds["bvh"] = 0.0
+        t = cast_torus(origins, directions, major=torus.major, minor=torus.minor)
+        seconds["primary"] = time.perf_counter() - clock
+        clock = time.perf_counter()
+        surface = analytic_surface(torus, origins, directions, t)
+
+        def occluded(o, d, tmin, tmax):
+            return cast_torus(o, d, major=torus.major, minor=torus.minor, tmin=tmin, tmax=tmax) >= 0
+    elif isinstance(scene.surface, Mesh):
+        from ..shading import interpolate_surface
+
+        bvh = scene.bvh()
+        seconds["bvh"] = time.perf_counter() - clock
+        clock = time.perf_counter()
+        hits = raycast.cast(bvh, origins, directions, **compute)
+        seconds["primary"] = time.perf_counter() - clock
+        clock = time.perf_counter()
+        surface = interpolate_surface(scene.surface, hits, **compute)
+
+        def occluded(o, d, tmin, tmax):
+            return raycast.occluded(bvh, o, d, tmin=tmin, tmax=tmax, **compute)
+    else:
+        raise UsageError(f"a scene's surface is a Mesh or an AnalyticTorus, not {type(scene.surface).__name__}")
+    seconds["surface"] = time.perf_counter() - clock
+    clock = time.perf_counter()
+    shadow = _shadows(scene, surface, directions, occluded, scale) if shadows else None
+    seconds["shadows"] = time.perf_counter() - clock
+    clock = time.perf_counter()
+    if normalize == "cubemap" and cubemap is None:
+        from ..cubemap import normalization_cubemap
+
+        cubemap = normalization_cubemap(64, **compute)
+    shaded = shade(surface, eye=camera.eye, light=scene.light, material=scene.material,
+                   normal_map=scene.normal_map, lighting=lighting, normalize=normalize, cubemap=cubemap,
+                   cubemap_filter=cubemap_filter, shadow=shadow, background=scene.background, **compute)
+    image = shaded.color.reshape(height, width, samples, 3).mean(axis=2, dtype=np.float32)
+    coverage = surface.hit.reshape(height, width, samples).mean(axis=2, dtype=np.float32)
+    seconds["shading"] = time.perf_counter() - clock
+    return Render(image.astype(np.float32), coverage, seconds)
+
+
+def encode_srgb(linear) -> np.ndarray:
+    """Linear RGB in [0, 1] (clipped) → 8-bit sRGB (IEC 61966-2-1 transfer), rounded to nearest."""
+    x = np.clip(np.nan_to_num(np.asarray(linear, np.float64), nan=0.0), 0.0, 1.0)
+    srgb = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+    return np.rint(srgb * 255).astype(np.uint8)
+
+
+def side_by_side(images, *, gap=0, fill=0.0) -> np.ndarray:
+    """Images of one height placed left to right with ``gap`` pixels of ``fill`` between them."""
+    parts = []
+    for index, image in enumerate(images):
+        if index and gap:
+            parts.append(np.full((image.shape[0], gap, image.shape[2]), fill, image.dtype))
+        parts.append(image)
+    return np.concatenate(parts, axis=1)

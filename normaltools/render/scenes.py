@@ -1,0 +1,304 @@
+"""The sample scenes: the notes' brick wall, wall and floor (right and wrong frames), the torus,
+bump mapping beside displacement, a mirrored-uv mesh, any mesh, and the preview objects.
+
+Every scene uses ambient 0.1, diffuse 0.8, specular 0.5, shininess 32 and a white light unless
+told otherwise (``Material()``, ``Light``). Each function returns ``Scene`` objects for
+``render``; scenes shown side by side come as a tuple, left to right.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import UsageError
+from ..frames import Mesh
+from ..raycast import Camera
+from ..shading import Light, Material
+from .renderer import AnalyticTorus, Scene
+
+#: The notes' torus scene: radii, uv repeats, camera and light.
+TORUS = {"major": 6.0, "minor": 2.0, "uv_scale": (6.0, 2.0), "eye": (0.0, -18.0, 10.0),
+         "target": (0.0, 0.0, 0.0), "up": (0.0, 0.0, 1.0), "fov": 45.0, "light": (10.0, -10.0, 15.0)}
+#: Scene names for ``normaltools render --list``.
+SCENES = {
+    "wall": "the notes' brick wall: the XY plane, +Z normal, brick normal map",
+    "two-planes": "wall and floor with correct per-surface frames (left) and with the map's normal "
+                  "used as the world normal (right): the floor comes out wrong",
+    "torus": "the notes' torus (M = 6, N = 2, brick map repeated 6 × 2)",
+    "bump-vs-displaced": "the bump-mapped torus (left) beside the displaced torus (right), one height map",
+    "mirrored": "a plane whose uv mirrors across x = 0: w honoured (left) and ignored (right)",
+    "MESH FILE": "any .glb/.gltf/.obj/.ply mesh, with an optional normal map",
+}
+
+
+def brick_height(size=256, brick=(32, 64), mortar=3, bevel=5):
+    """A tileable running-bond brick height field in [0, 1] (bricks ≈ 0.9, mortar 0.15), (size, size).
+
+    The same bricks as ``samples/brick.png`` without its grain, so the library needs no file.
+    """
+    rows, cols = np.mgrid[0:size, 0:size].astype(np.float64) * (256 / size)
+    course = rows // brick[0]
+    offset = np.where(course % 2 == 1, brick[1] / 2, 0.0)
+    local_r = rows % brick[0]
+    local_c = (cols + offset) % brick[1]
+    edge = np.minimum.reduce([local_r, brick[0] - 1 - local_r, local_c, brick[1] - 1 - local_c])
+    inside = np.clip((edge - mortar + 1) / bevel, 0.0, 1.0)
+    return (0.15 + 0.75 * inside * inside * (3 - 2 * inside)).astype(np.float32)
+
+
+def brick_normal_map(size=256, *, strength=3.0, backend=None, queue=None) -> np.ndarray:
+    """The brick height field as decoded tangent-space normals (Sobel, wrap, OpenGL), (size, size, 3)."""
+    from ..height import height_to_normal
+
+    return height_to_normal(brick_height(size), strength=strength * size / 256, filter="sobel3",
+                            border="wrap", backend=backend, queue=queue)
+
+
+def quad(corner, edge_u, edge_v, *, uv_scale=(1.0, 1.0), segments=(1, 1)) -> Mesh:
+    """A planar quad ``corner + a·edge_u + b·edge_v`` (a, b ∈ [0, 1]) with uv = (a·su, b·sv).
+
+    N = normalize(edge_u × edge_v), T = normalize(edge_u); the tangents' w makes B point along
+    +v (``w = sign((N × T)·edge_v)``), so any orientation is a correct frame.
+    """
+    corner, edge_u, edge_v = (np.asarray(x, np.float64) for x in (corner, edge_u, edge_v))
+    nu, nv = segments
+    b, a = np.meshgrid(np.linspace(0, 1, nv + 1), np.linspace(0, 1, nu + 1), indexing="ij")
+    positions = corner + a[..., None] * edge_u + b[..., None] * edge_v
+    normal = np.cross(edge_u, edge_v)
+    normal /= np.linalg.norm(normal)
+    tangent = edge_u / np.linalg.norm(edge_u)
+    w = math.copysign(1.0, float(np.dot(np.cross(normal, tangent), edge_v)))
+    count = (nu + 1) * (nv + 1)
+    j, i = np.mgrid[0:nv, 0:nu]
+    v00 = j * (nu + 1) + i
+    indices = np.stack([np.stack([v00, v00 + 1, v00 + nu + 2], -1),
+                        np.stack([v00, v00 + nu + 2, v00 + nu + 1], -1)], axis=2).reshape(-1, 3)
+    return Mesh(positions=positions.reshape(-1, 3).astype(np.float32), indices=indices.astype(np.int32),
+                normals=np.tile(normal, (count, 1)).astype(np.float32),
+                tangents=np.tile([*tangent, w], (count, 1)).astype(np.float32),
+                uv=(np.stack([a, b], -1).reshape(-1, 2) * uv_scale).astype(np.float32))
+
+
+def merge(meshes) -> Mesh:
+    """One mesh from several (indices offset)."""
+    offsets = np.cumsum([0] + [m.vertex_count for m in meshes[:-1]])
+    return Mesh(positions=np.concatenate([m.positions for m in meshes]),
+                indices=np.concatenate([m.indices + o for m, o in zip(meshes, offsets)]).astype(np.int32),
+                normals=np.concatenate([m.normals for m in meshes]),
+                tangents=np.concatenate([m.tangents for m in meshes]),
+                uv=np.concatenate([m.uv for m in meshes]))
+
+
+def _map(normal_map):
+    return brick_normal_map() if normal_map is None else normal_map
+
+
+def wall_scene(*, size=(256, 256), normal_map=None, light=None, material=Material()) -> Scene:
+    """The notes' brick wall: a 2 × 2 quad in the XY plane facing +Z, T = +X, B = +Y, map once."""
+    mesh = quad((-1, -1, 0), (2, 0, 0), (0, 2, 0))
+    camera = Camera(eye=(0, 0, 2.6), target=(0, 0, 0), up=(0, 1, 0), fov=45, width=size[0], height=size[1])
+    return Scene("wall", camera, mesh, _map(normal_map), light or Light((0.8, 0.9, 1.2)), material)
+
+
+def two_planes_meshes(*, correct=True):
+    """The wall (z = −1, facing +Z) and the floor (y = 0, facing +Y, T = +X, B = −Z, the DESIGN
+    floor); ``correct=False`` gives the floor the wall's frame (N = +Z, T = +X): the notes' mistake
+    of using the map's normal as the world normal."""
+    wall = quad((-1, 0, -1), (2, 0, 0), (0, 2, 0), uv_scale=(1, 1))
+    floor = quad((-1, 0, 1), (2, 0, 0), (0, 0, -2), uv_scale=(1, 1))
+    if not correct:
+        floor = floor.replace(normals=np.tile(np.float32([0, 0, 1]), (floor.vertex_count, 1)),
+                              tangents=np.tile(np.float32([1, 0, 0, 1]), (floor.vertex_count, 1)))
+    return merge([wall, floor])
+
+
+def two_planes_scenes(*, size=(256, 256), normal_map=None, light=None, material=Material()):
+    """(correct frames, the notes' mistake): wall and floor seen from the front and above."""
+    camera = Camera(eye=(0, 1.6, 3.2), target=(0, 0.55, -0.2), up=(0, 1, 0), fov=45,
+                    width=size[0], height=size[1])
+    light = light or Light((0.3, 1.4, 1.2))
+    normal_map = _map(normal_map)
+    return tuple(Scene(f"two-planes ({label})", camera, two_planes_meshes(correct=correct), normal_map,
+                       light, material) for label, correct in (("correct frames", True), ("map as world normal", False)))
+
+
+def torus_camera(size, *, eye=TORUS["eye"], target=TORUS["target"], up=TORUS["up"], fov=TORUS["fov"]):
+    return Camera(eye=eye, target=target, up=up, fov=fov, width=size[0], height=size[1])
+
+
+def torus_segments_for_camera(camera: Camera, major, minor, *, pixels=0.5):
+    """Segments whose chord error projects below ``pixels`` pixels from ``camera``, and that error.
+
+    The nearest a torus point gets to the eye is d = distance(eye, torus); a world length ε at
+    depth ≥ d·cos(α) (α the half diagonal field of view) covers at most ε / footprint pixels, so
+    ε = pixels · footprint(d·cos α), and ``torus_segments_for_tolerance`` keeps the mesh within ε.
+    """
+    from ..reference.torus import distance_to_torus
+    from ..torus import torus_segments_for_tolerance
+
+    eye = np.asarray(camera.eye)
+    distance = float(distance_to_torus(eye, major=major, minor=minor))
+    if distance <= 0:
+        raise UsageError("the eye is on the torus; move it")
+    half_height = math.tan(math.radians(camera.fov) / 2)
+    half_diagonal = math.atan(half_height * math.hypot(1, camera.width / camera.height))
+    epsilon = pixels * camera.pixel_footprint(distance * math.cos(half_diagonal))
+    return torus_segments_for_tolerance(major, minor, epsilon), epsilon
+
+
+def torus_mesh(segments, *, major=TORUS["major"], minor=TORUS["minor"], uv_scale=TORUS["uv_scale"],
+               tangents="analytic", backend=None, queue=None):
+    """The tessellated torus with analytic vertex frames, or Lengyel's welded across the seams."""
+    from ..torus import tessellate_torus
+
+    mesh = tessellate_torus(major, minor, segments=segments, uv_scale=uv_scale, backend=backend, queue=queue)
+    if tangents == "lengyel":
+        mesh, _ = mesh.with_lengyel_tangents(weld=mesh.weld, backend=backend, queue=queue)
+    elif tangents == "mikktspace":
+        raise UsageError("MikkTSpace tangents arrive with the baking issue; use analytic or lengyel")
+    elif tangents != "analytic":
+        raise UsageError(f"tangents must be analytic, lengyel or mikktspace, not {tangents!r}")
+    return mesh
+
+
+def torus_scene(*, size=(256, 256), segments="auto", tangents="analytic", normal_map=None, camera=None,
+                light=None, material=Material(), backend=None, queue=None) -> Scene:
+    """The notes' torus: M = 6, N = 2 in the z = 0 plane, the map repeated 6 × 2, eye (0, −18, 10),
+    up +z, fov 45°, point light (10, −10, 15).
+
+    ``segments``: ``"auto"`` (chord error below half a pixel, ``torus_segments_for_camera``),
+    ``(n_s, n_t)``, or ``"exact"`` for the analytically ray-cast torus with its analytic frame.
+    """
+    camera = camera or torus_camera(size)
+    light = light or Light(TORUS["light"])
+    major, minor, uv_scale = TORUS["major"], TORUS["minor"], TORUS["uv_scale"]
+    if isinstance(segments, str) and segments == "exact":
+        surface = AnalyticTorus(major, minor, uv_scale)
+    else:
+        if isinstance(segments, str) and segments == "auto":
+            segments, _ = torus_segments_for_camera(camera, major, minor)
+        elif isinstance(segments, str):
+            raise UsageError(f"segments must be 'auto', 'exact' or (n_s, n_t), not {segments!r}")
+        surface = torus_mesh(segments, tangents=tangents, backend=backend, queue=queue)
+    return Scene("torus", camera, surface, _map(normal_map), light, material)
+
+
+def bump_vs_displaced_scenes(*, size=(256, 256), height=None, scale=0.25, segments=(384, 128), camera=None,
+                             light=None, material=Material(), backend=None, queue=None):
+    """(bump-mapped torus, displaced torus) from one height map (``bump_and_displacement``).
+
+    The default height is ``brick_height(128)`` repeated 6 × 2, so 384 × 128 segments give one
+    vertex per texel; render with ``shadows=True`` to see self-shadowing only on the displaced one.
+    """
+    from ..displacement import bump_and_displacement
+    from ..torus import tessellate_torus
+
+    height = brick_height(128) if height is None else height
+    mesh = tessellate_torus(TORUS["major"], TORUS["minor"], segments=segments, uv_scale=TORUS["uv_scale"],
+                            backend=backend, queue=queue)
+    pair = bump_and_displacement(mesh, height, scale=scale, backend=backend, queue=queue)
+    camera = camera or torus_camera(size)
+    light = light or Light(TORUS["light"])
+    return (Scene("bump-mapped", camera, pair.bump_mesh, pair.normal_map, light, material),
+            Scene("displaced", camera, pair.displaced.mesh, None, light, material))
+
+
+def mirrored_mesh(*, honour_w=True) -> Mesh:
+    """A 2 × 2 plane (XY, +Z) whose uv runs 0 → 1 over x ∈ [−1, 0] and mirrors back 1 → 0 over
+    x ∈ [0, 1]: the right half has T = −X and w = −1 (split seam vertices). ``honour_w=False``
+    sets w = +1 there, which flips B and so the map's green axis on the mirrored half."""
+    left = quad((-1, -1, 0), (1, 0, 0), (0, 2, 0))
+    right = quad((1, -1, 0), (-1, 0, 0), (0, 2, 0))  # u grows towards −x
+    # The right quad was built facing −Z (edge_u × edge_v); turn it to face +Z keeping T = −X.
+    right = right.replace(normals=-right.normals, indices=right.indices[:, ::-1].copy())
+    w = -1.0 if honour_w else 1.0
+    tangents = right.tangents.copy()
+    tangents[:, 3] = w
+    return merge([left, right.replace(tangents=tangents)])
+
+
+def mirrored_scenes(*, size=(256, 256), normal_map=None, light=None, material=Material()):
+    """(w honoured, w ignored) renders of ``mirrored_mesh`` under the wall's camera."""
+    camera = Camera(eye=(0, 0, 2.6), target=(0, 0, 0), up=(0, 1, 0), fov=45, width=size[0], height=size[1])
+    light = light or Light((0.0, 1.2, 1.0))
+    normal_map = _map(normal_map)
+    return tuple(Scene(f"mirrored ({label})", camera, mirrored_mesh(honour_w=honour), normal_map, light, material)
+                 for label, honour in (("w honoured", True), ("w ignored", False)))
+
+
+def prepare_mesh(mesh: Mesh, *, backend=None, queue=None) -> Mesh:
+    """A mesh ready to shade: vertex normals if missing, Lengyel tangents if missing (uv needed),
+    otherwise zero uv and Duff's orthonormal frame (no map can be applied meaningfully)."""
+    from ..frames import lengyel_tangents, orthonormal_basis, vertex_normals
+
+    if mesh.normals is None:
+        mesh = mesh.replace(normals=vertex_normals(mesh.positions, mesh.indices, backend=backend, queue=queue))
+    if mesh.tangents is None:
+        if mesh.uv is not None:
+            frames = lengyel_tangents(mesh.positions, mesh.normals, mesh.uv, mesh.indices, backend=backend,
+                                      queue=queue)
+            mesh = mesh.replace(tangents=frames.tangents)
+        else:
+            b1, _ = orthonormal_basis(mesh.normals)
+            tangents = np.concatenate([b1, np.ones((len(b1), 1))], axis=1).astype(np.float32)
+            mesh = mesh.replace(tangents=tangents, uv=np.zeros((mesh.vertex_count, 2), np.float32))
+    return mesh
+
+
+def mesh_scene(mesh: Mesh, *, size=(256, 256), normal_map=None, camera=None, light=None,
+               material=Material(), backend=None, queue=None) -> Scene:
+    """Any mesh, framed from +Z (y up, glTF's front) unless a camera is given; no map by default."""
+    mesh = prepare_mesh(mesh, backend=backend, queue=queue)
+    low, high = mesh.positions.min(axis=0), mesh.positions.max(axis=0)
+    centre = (low + high) / 2
+    radius = max(float(np.linalg.norm(high - low)) / 2, 1e-6)
+    if camera is None:
+        distance = radius / math.sin(math.radians(45) / 2) * 1.05
+        camera = Camera(eye=centre + distance * np.array([0.25, 0.35, 0.9]) / np.linalg.norm([0.25, 0.35, 0.9]),
+                        target=centre, up=(0, 1, 0), fov=45, width=size[0], height=size[1])
+    light = light or Light(tuple(np.asarray(camera.eye) + radius * np.array([2.0, 2.0, 0.0])))
+    return Scene("mesh", camera, mesh, normal_map, light, material)
+
+
+def uv_sphere(segments=(64, 32), *, uv_scale=(2.0, 1.0)) -> Mesh:
+    """The unit sphere P = (sin θ cos φ, sin θ sin φ, −cos θ), φ = 2πs, θ = πt, with the analytic
+    frame T = ∂P/∂s/|…|, B = ∂P/∂t/|…| = N × T (w = +1), uv = (a·s, b·t); seam and poles duplicated."""
+    ns, nt = segments
+    t, s = np.meshgrid(np.linspace(0, 1, nt + 1), np.linspace(0, 1, ns + 1), indexing="ij")
+    phi, theta = 2 * np.pi * s, np.pi * t
+    normal = np.stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), -np.cos(theta)], -1)
+    tangent = np.stack([-np.sin(phi), np.cos(phi), np.zeros_like(phi)], -1)
+    count = (ns + 1) * (nt + 1)
+    j, i = np.mgrid[0:nt, 0:ns]
+    v00 = j * (ns + 1) + i
+    indices = np.stack([np.stack([v00, v00 + 1, v00 + ns + 2], -1),
+                        np.stack([v00, v00 + ns + 2, v00 + ns + 1], -1)], axis=2).reshape(-1, 3)
+    # Drop the zero-area triangles at the poles.
+    corners = normal.reshape(-1, 3)[indices]
+    area = np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
+    indices = indices[area > 1e-12]
+    return Mesh(positions=normal.reshape(-1, 3).astype(np.float32), indices=indices.astype(np.int32),
+                normals=normal.reshape(-1, 3).astype(np.float32),
+                tangents=np.concatenate([tangent.reshape(-1, 3), np.ones((count, 1))], 1).astype(np.float32),
+                uv=(np.stack([s, t], -1).reshape(-1, 2) * uv_scale).astype(np.float32))
+
+
+def preview_scenes(normal_map, *, size=192, light=None, material=Material()):
+    """(plane, sphere, torus) scenes carrying ``normal_map``, each ``size`` × ``size``."""
+    from ..torus import tessellate_torus
+
+    light = light or Light((2.5, -4.0, 3.0))
+    front = Camera(eye=(0, -3.4, 0), target=(0, 0, 0), up=(0, 0, 1), fov=40, width=size, height=size)
+    above = Camera(eye=(0, -3.0, 2.2), target=(0, 0, 0), up=(0, 0, 1), fov=40, width=size, height=size)
+    plane = quad((-1, 0, -1), (2, 0, 0), (0, 0, 2))
+    plane = plane.replace(normals=-plane.normals, indices=plane.indices[:, ::-1].copy())  # face −Y
+    tangents = plane.tangents.copy()
+    tangents[:, 3] = 1.0  # B = cross(−Y, +X) = +Z: v up on screen
+    plane = plane.replace(tangents=tangents)
+    sphere = uv_sphere()
+    torus = tessellate_torus(1.0, 0.42, segments=(96, 48), uv_scale=(3.0, 1.0))
+    return (Scene("plane", front, plane, normal_map, light, material),
+            Scene("sphere", front, sphere, normal_map, light, material),
+            Scene("torus", above, torus, normal_map, light, material))
