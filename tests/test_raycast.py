@@ -65,7 +65,8 @@ def test_kernel_matches_brute_force_reference(queue, rng):
     assert np.array_equal(kernel.hit, expected.hit) or np.count_nonzero(kernel.hit != expected.hit) <= 1
     both = kernel.hit & expected.hit & (kernel.triangle == expected.triangle)
     np.testing.assert_allclose(kernel.t[both], expected.t[both], rtol=2e-5)
-    np.testing.assert_allclose(kernel.barycentric[both], expected.barycentric[both], atol=2e-5)
+    # float32 shear of vertices ≈ 20 units away, triangle edges ≈ 0.8: a few 1e-5 at grazing hits.
+    np.testing.assert_allclose(kernel.barycentric[both], expected.barycentric[both], atol=6e-5)
     assert (kernel.t[~kernel.hit] == -1).all() and (kernel.barycentric[~kernel.hit] == 0).all()
 
 
