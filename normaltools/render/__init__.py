@@ -6,12 +6,12 @@ from .analytic import cast_torus, torus_parameters
 from .renderer import AnalyticTorus, Render, Scene, analytic_surface, encode_srgb, render, side_by_side
 from .scenes import (SCENES, TORUS, brick_height, brick_normal_map, bump_vs_displaced_scenes, mesh_scene,
                      mirrored_mesh, mirrored_scenes, preview_scenes, quad, torus_mesh, torus_scene,
-                     torus_segments_for_camera, two_planes_meshes, two_planes_scenes, uv_sphere, wall_scene)
+                     torus_segments_for_camera, two_planes_meshes, two_planes_scenes, uv_sphere, verify_torus_tessellation, wall_scene)
 
 __all__ = [
     "SCENES", "TORUS", "AnalyticTorus", "Render", "Scene", "analytic_surface", "brick_height",
     "brick_normal_map", "bump_vs_displaced_scenes", "cast_torus", "encode_srgb", "mesh_scene",
     "mirrored_mesh", "mirrored_scenes", "preview_scenes", "quad", "render", "side_by_side", "torus_mesh",
     "torus_parameters", "torus_scene", "torus_segments_for_camera", "two_planes_meshes", "two_planes_scenes",
-    "uv_sphere", "wall_scene",
+    "uv_sphere", "verify_torus_tessellation", "wall_scene",
 ]

@@ -18,7 +18,7 @@ import numpy as np
 #: Sphere tracing stops this close to the surface, relative to M + N.
 TRACE_TOLERANCE = 1e-7
 #: Most sphere-tracing steps per ray (grazing rays creep along the surface).
-MAX_STEPS = 400
+MAX_STEPS = 5000
 NEWTON_STEPS = 3
 
 
@@ -84,7 +84,7 @@ def cast_torus(origins, directions, *, major, minor, tmin=0.0, tmax=np.inf):
         s = s + np.where(done, 0, distance)
         keep = ~done & (s <= end[index])
         index, s = index[keep], s[keep]
-    # Still creeping along the surface after MAX_STEPS: a grazing ray, within tolerance·steps.
+    # A ray still creeping along the surface after MAX_STEPS (none in the scenes here) is a miss.
     hit = np.flatnonzero(result >= 0)
     s = result[hit]
     for _ in range(NEWTON_STEPS):

@@ -9,6 +9,7 @@ told otherwise (``Material()``, ``Light``). Each function returns ``Scene`` obje
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -292,13 +293,48 @@ def preview_scenes(normal_map, *, size=192, light=None, material=Material()):
     light = light or Light((2.5, -4.0, 3.0))
     front = Camera(eye=(0, -3.4, 0), target=(0, 0, 0), up=(0, 0, 1), fov=40, width=size, height=size)
     above = Camera(eye=(0, -3.0, 2.2), target=(0, 0, 0), up=(0, 0, 1), fov=40, width=size, height=size)
-    plane = quad((-1, 0, -1), (2, 0, 0), (0, 0, 2))
-    plane = plane.replace(normals=-plane.normals, indices=plane.indices[:, ::-1].copy())  # face −Y
-    tangents = plane.tangents.copy()
-    tangents[:, 3] = 1.0  # B = cross(−Y, +X) = +Z: v up on screen
-    plane = plane.replace(tangents=tangents)
+    plane = quad((-1, 0, -1), (2, 0, 0), (0, 0, 2))  # N = X × Z = −Y, towards the eye; B = +Z
     sphere = uv_sphere()
     torus = tessellate_torus(1.0, 0.42, segments=(96, 48), uv_scale=(3.0, 1.0))
     return (Scene("plane", front, plane, normal_map, light, material),
             Scene("sphere", front, sphere, normal_map, light, material),
             Scene("torus", above, torus, normal_map, light, material))
+
+
+class TessellationCheck(NamedTuple):
+    """How a tessellated torus render differs from the exact ray cast (``verify_torus_tessellation``)."""
+
+    #: Largest distance from a mesh hit to the true surface, in pixels at that depth.
+    max_pixels: float
+    #: Pixels hit by one and not the other.
+    mismatched: int
+    #: Of those, pixels farther than one pixel from the exact silhouette (should be 0).
+    off_silhouette: int
+
+
+def verify_torus_tessellation(mesh, camera: Camera, *, backend=None, queue=None) -> TessellationCheck:
+    """Cast the camera's pixel-centre rays at the mesh and at the exact torus and compare."""
+    from .. import raycast
+    from ..reference.torus import distance_to_torus
+    from .analytic import cast_torus
+
+    origins, directions = camera.rays()
+    origins, directions = origins.reshape(-1, 3), directions.reshape(-1, 3)
+    hits = raycast.cast(raycast.build(mesh.positions, mesh.indices), origins, directions,
+                        backend=backend, queue=queue)
+    exact = cast_torus(origins, directions, major=mesh.major, minor=mesh.minor) >= 0
+    points = origins[hits.hit].astype(np.float64) + hits.t[hits.hit, None] * directions[hits.hit]
+    forward = camera.basis()[0]
+    depth = (points - np.asarray(camera.eye)) @ forward
+    pixels = distance_to_torus(points, major=mesh.major, minor=mesh.minor) / camera.pixel_footprint(depth)
+    mismatch = (hits.hit != exact).reshape(camera.height, camera.width)
+    mask = exact.reshape(camera.height, camera.width)
+    padded = np.pad(mask, 1, mode="edge")
+    windows = [padded[1 + dy:1 + dy + camera.height, 1 + dx:1 + dx + camera.width]
+               for dy in (-1, 0, 1) for dx in (-1, 0, 1)]
+    band = np.any(windows, axis=0) & ~np.all(windows, axis=0)
+    # The silhouette may lie just outside the frame: border pixels count as on it.
+    band[[0, -1], :] = True
+    band[:, [0, -1]] = True
+    return TessellationCheck(float(pixels.max()) if len(pixels) else 0.0, int(mismatch.sum()),
+                             int((mismatch & ~band).sum()))

@@ -1,0 +1,131 @@
+"""``normaltools preview MAP [OUT]``: a normal map lit on a plane, a sphere and a torus, one picture.
+
+By default the picture has two columns, the map read as OpenGL (green up, left) and as DirectX
+(green down, right), each with the plane, the sphere and the torus from top to bottom: the
+reading whose bumps look raised under the light (upper right) is the map's convention.
+``--y`` shows one reading. A one-channel image is taken as a height map and converted on the fly
+(``--height`` forces that reading of any image). OUT defaults to MAP_preview.png (replaced if it
+exists). ``--light-orbit N`` writes N frames OUT_0000.png … with the light turning once around
+the view axis.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from normaltools.choices import BACKENDS
+
+
+def add_parser(subparsers):
+    parser = subparsers.add_parser(
+        "preview",
+        help="look at a normal map lit on a plane, a sphere and a torus (OpenGL and DirectX readings)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n"
+        "  normaltools preview brick_normal.png\n"
+        "  normaltools preview rock_normal.png rock_check.png --y directx\n"
+        "  normaltools preview samples/brick.png --height --strength 4 --light-orbit 24",
+    )
+    parser.add_argument("map", metavar="MAP", help="normal map (or height map) image")
+    parser.add_argument("out", metavar="OUT", nargs="?", help="output PNG (default MAP_preview.png)")
+    parser.add_argument("--y", choices=("both", "opengl", "directx"), default="both",
+                        help="which reading of the green channel to show (default both, side by side)")
+    parser.add_argument("--height", action="store_true", help="read MAP as a height map")
+    parser.add_argument("--strength", type=float, default=2.0,
+                        help="height-map strength for the conversion (default 2; see height2normal)")
+    parser.add_argument("--size", type=int, default=192, metavar="S", help="size of each object's panel (default 192)")
+    parser.add_argument("--light-orbit", type=int, default=0, metavar="N", help="write N frames, the light orbiting")
+    parser.add_argument("--overwrite", action="store_true", help="replace an existing OUT named on the command line")
+    parser.add_argument("--backend", choices=BACKENDS, default=None,
+                        help="compute backend (default auto: OpenCL, else NumPy)")
+    parser.add_argument("-q", "--quiet", action="store_true", help="print only errors")
+    parser.set_defaults(run=run)
+    return parser
+
+
+def preview_picture(normal_map, *, readings, size, light=None, **compute):
+    """The linear preview image: one column per reading, plane / sphere / torus from the top."""
+    import numpy as np
+
+    from normaltools.render import preview_scenes, render
+
+    columns = []
+    for reading in readings:
+        flipped = normal_map * np.float32([1, -1, 1]) if reading == "directx" else normal_map
+        scenes = preview_scenes(flipped, size=size, light=light)
+        columns.append(np.concatenate([render(s, **compute).image for s in scenes], axis=0))
+    gap = np.full((columns[0].shape[0], max(2, size // 48), 3), 0.25, np.float32)
+    parts = []
+    for index, column in enumerate(columns):
+        if index:
+            parts.append(gap)
+        parts.append(column)
+    return np.concatenate(parts, axis=1)
+
+
+def run(args) -> int:
+    import math
+    import sys
+    from pathlib import Path
+
+    import numpy as np
+
+    from normaltools.errors import UsageError
+    from normaltools.io import check_output_path, read_image
+
+    source = Path(args.map)
+    explicit = args.out is not None
+    out = Path(args.out) if explicit else source.with_name(f"{source.stem}_preview.png")
+    if out.suffix.lower() != ".png":
+        raise UsageError(f"{out}: the preview is a PNG picture")
+    if not 16 <= args.size <= 4096:
+        raise UsageError(f"--size must lie in 16..4096, not {args.size}")
+    if args.light_orbit < 0 or args.light_orbit > 3600:
+        raise UsageError(f"--light-orbit must lie in 0..3600, not {args.light_orbit}")
+    frames = ([out] if args.light_orbit == 0 else
+              [out.with_name(f"{out.stem}_{k:04d}{out.suffix}") for k in range(args.light_orbit)])
+    for frame in frames:
+        check_output_path(frame, inputs=[source])
+        if explicit and frame.is_file() and not args.overwrite:
+            raise UsageError(f"{frame} exists; add --overwrite to replace it")
+    compute = {"backend": args.backend}
+    pixels = read_image(source)
+    if args.height or pixels.shape[2] == 1:
+        from normaltools.height import height_from_image, height_to_normal
+
+        normal_map = height_to_normal(height_from_image(pixels), strength=args.strength, border="wrap", **compute)
+        what = "height map"
+    else:
+        from normaltools.cli.render import read_normal_map
+
+        normal_map = read_normal_map(source, **compute)
+        what = "normal map"
+    readings = ("opengl", "directx") if args.y == "both" else (args.y,)
+
+    from normaltools.cli.render import write_picture
+    from normaltools.shading import Light
+
+    progress = None
+    if sys.stderr.isatty() and not args.quiet and len(frames) > 1:
+        from tqdm import tqdm
+
+        progress = tqdm(total=len(frames), unit="frame", file=sys.stderr, leave=False)
+    base = np.array([2.5, -4.0, 3.0])
+    for k, frame in enumerate(frames):
+        light = None
+        if len(frames) > 1:  # turn the light about the view axis (-y) through the origin
+            angle = 2 * math.pi * k / len(frames)
+            c, s = math.cos(angle), math.sin(angle)
+            light = Light((base[0] * c - base[2] * s, base[1], base[0] * s + base[2] * c))
+        image = preview_picture(normal_map, readings=readings, size=args.size, light=light, **compute)
+        write_picture(frame, image, inputs=[source])
+        if progress is not None:
+            progress.update()
+    if progress is not None:
+        progress.close()
+    if not args.quiet:
+        shown = " and ".join(readings)
+        print(f"{source} read as a {what}, shown as {shown}; wrote "
+              + (str(out) if len(frames) == 1 else f"{len(frames)} frames {frames[0]} … {frames[-1]}"))
+    return 0
