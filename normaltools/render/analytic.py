@@ -6,8 +6,8 @@ exact distance function ``d(p) = √((ρ − M)² + z²) − N`` (ρ = √(x² +
 through the surface, so the first point found is the nearest hit. Tracing stops within
 ``TRACE_TOLERANCE`` of the surface, and Newton's method on the implicit function
 ``g(p) = (|p|² + M² − N²)² − 4M²(x² + y²)`` along the ray then lands on the root (the quartic
-itself is never solved: it is ill-conditioned at grazing hits). A refined step that leaves the
-traced point by more than a few tolerances is not taken. The frame is the analytic one of
+itself is never solved: it is ill-conditioned at grazing hits). Newton's point is kept only if it
+is nearer the surface than the traced one and within 10⁻³(M + N) of it. The frame is the analytic one of
 ``torus_surface`` at the hit's (s, t).
 """
 
@@ -86,13 +86,18 @@ def cast_torus(origins, directions, *, major, minor, tmin=0.0, tmax=np.inf):
         index, s = index[keep], s[keep]
     # A ray still creeping along the surface after MAX_STEPS (none in the scenes here) is a miss.
     hit = np.flatnonzero(result >= 0)
-    s = result[hit]
+    traced = result[hit]
+    s = traced.copy()
     for _ in range(NEWTON_STEPS):
         p = o[hit] + s[:, None] * unit[hit]
         g, slope = _implicit(p, unit[hit], major, minor)
-        step = np.where(np.abs(slope) > 0, g / np.where(slope != 0, slope, 1), 0)
-        step = np.where(np.abs(step) < 4 * tolerance, step, 0)
-        s = s - step
+        s = s - np.where(slope != 0, g / np.where(slope != 0, slope, 1), 0)
+    # Keep Newton's root only where it stayed near the traced point and got closer to the surface
+    # (at grazing hits the root along the ray lies up to tolerance/cos(angle) away).
+    before = np.abs(_distance(o[hit] + traced[:, None] * unit[hit], major, minor))
+    after = np.abs(_distance(o[hit] + s[:, None] * unit[hit], major, minor))
+    better = np.isfinite(s) & (np.abs(s - traced) < 1e-3 * radius) & (after <= before)
+    s = np.where(better, s, traced)
     ok = (s > tmin[hit]) & (s < tmax[hit])
     result[hit] = np.where(ok, s / length[hit], -1)
     return result
