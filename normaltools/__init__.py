@@ -44,6 +44,7 @@ _EXPORTS = {
     "choose_cubemap": "cubemap",
     "CubemapError": "cubemap",
     "CubemapChoice": "cubemap",
+    "normal_mip_chain": "mips",
     "write_cubemap": "io",
     "read_ktx_cubemap": "io",
     "read_mesh": "io",
