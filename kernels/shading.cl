@@ -17,7 +17,9 @@
  *   The bilinear blend is a + (b - a) f, so a map of equal texels returns that texel exactly: a
  *   flat float map reproduces the unmapped shading bit for bit.
  *
- * Build options: NORMAL_MAP, LIGHTING_TANGENT, DIRECTIONAL, GIVEN_LH (each 0 or 1).
+ *   With MIP_LEVELS > 1 the map is a mip chain sampled trilinearly at a per-pixel lod (below).
+ *
+ * Build options: NORMAL_MAP, LIGHTING_TANGENT, DIRECTIONAL, GIVEN_LH (each 0 or 1), MIP_LEVELS.
  * params (floats): eye xyz, light xyz (position, or direction towards the light), light colour,
  *   albedo, specular colour, ambient, kd, ks, shininess, background rgb.
  */
@@ -33,6 +35,9 @@
 #endif
 #ifndef GIVEN_LH
 #define GIVEN_LH 0
+#endif
+#ifndef MIP_LEVELS
+#define MIP_LEVELS 1
 #endif
 
 static float3 safe_normalize(float3 x)
@@ -73,12 +78,8 @@ __kernel void interpolate(__global const float *positions, __global const float 
 }
 
 #if NORMAL_MAP
-static float3 texel(__global const float *map, int width, int row, int col)
-{
-    return vload3(row * width + col, map);
-}
-
-static float3 sample_normal_map(__global const float *map, int width, int height, float2 uv)
+/* Bilinear, repeat-wrapped, not renormalized: level (offset, width, height) of the texel buffer. */
+static float3 bilinear(__global const float *map, int offset, int width, int height, float2 uv)
 {
     float x = uv.x * (float)width - 0.5f;
     float y = (1.0f - uv.y) * (float)height - 0.5f;
@@ -89,19 +90,43 @@ static float3 sample_normal_map(__global const float *map, int width, int height
     if (c0 < 0) c0 += width;
     if (r0 < 0) r0 += height;
     int c1 = (int)((c0 + 1) % width), r1 = (int)((r0 + 1) % height);
-    float3 a = texel(map, width, (int)r0, (int)c0), b = texel(map, width, (int)r0, c1);
-    float3 c = texel(map, width, r1, (int)c0), d = texel(map, width, r1, c1);
+    __global const float *level = map + 3 * (long)offset;
+    float3 a = vload3(r0 * width + c0, level), b = vload3(r0 * width + c1, level);
+    float3 c = vload3(r1 * width + c0, level), d = vload3(r1 * width + c1, level);
     float3 top = a + (b - a) * fx;
     float3 bottom = c + (d - c) * fx;
-    float3 n = safe_normalize(top + (bottom - top) * fy);
+    return top + (bottom - top) * fy;
+}
+
+static float3 unit_or_flat(float3 v)
+{
+    float3 n = safe_normalize(v);
     return (n.x == 0.0f && n.y == 0.0f && n.z == 0.0f) ? (float3)(0.0f, 0.0f, 1.0f) : n;
+}
+
+/* Level table: (offset in texels, width, height) per level, level 0 first. MIP_LEVELS > 1 samples
+ * trilinearly at lod (clamped to the chain): the unnormalized bilinear samples of levels floor(lod)
+ * and floor(lod) + 1 blended, then renormalized; lod <= 0 is exactly level 0's bilinear sample. */
+static float3 sample_normal_map(__global const float *map, __constant int *levels, float lod, float2 uv)
+{
+#if MIP_LEVELS > 1
+    lod = clamp(lod, 0.0f, (float)(MIP_LEVELS - 1));
+    int k0 = (int)floor(lod);
+    int k1 = min(k0 + 1, MIP_LEVELS - 1);
+    float f = lod - (float)k0;
+    float3 s0 = bilinear(map, levels[3 * k0], levels[3 * k0 + 1], levels[3 * k0 + 2], uv);
+    float3 s1 = bilinear(map, levels[3 * k1], levels[3 * k1 + 1], levels[3 * k1 + 2], uv);
+    return unit_or_flat(s0 + (s1 - s0) * f);
+#else
+    return unit_or_flat(bilinear(map, 0, levels[1], levels[2], uv));
+#endif
 }
 #endif
 
 __kernel void shade(__global const float *positions, __global const float *normals,
                     __global const float *tangents, __global const float *uvs,
                     __global const uchar *hit, __global const uchar *shadow,
-                    __global const float *map, const int map_width, const int map_height,
+                    __global const float *map, __constant int *levels, __global const float *lods,
                     __constant float *params, __global const float *given_lh, const int count,
                     __global float *out_color, __global float *out_normal)
 {
@@ -119,7 +144,7 @@ __kernel void shade(__global const float *positions, __global const float *norma
     float3 vt = tw.xyz;
     float3 b = tw.w * cross(vn, vt);
 #if NORMAL_MAP
-    float3 nt = sample_normal_map(map, map_width, map_height, vload2(i, uvs));
+    float3 nt = sample_normal_map(map, levels, MIP_LEVELS > 1 ? lods[i] : 0.0f, vload2(i, uvs));
 #else
     float3 nt = (float3)(0.0f, 0.0f, 1.0f);
 #endif

@@ -173,7 +173,7 @@ def _check_surface(surface):
 
 def shade(surface: Surface, *, eye, light: Light = Light(), material: Material = Material(),
           normal_map=None, lighting="world", normalize="math", cubemap=None, cubemap_filter="bilinear",
-          shadow=None, background=(0.0, 0.0, 0.0), backend=None, queue=None) -> Shaded:
+          shadow=None, background=(0.0, 0.0, 0.0), lod=None, backend=None, queue=None) -> Shaded:
     """Shade surface points.
 
     Parameters
@@ -184,9 +184,11 @@ def shade(surface: Surface, *, eye, light: Light = Light(), material: Material =
         The viewer (V points from the surface to it).
     light : Light
     material : Material
-    normal_map : (H, W, 3) array_like, optional
+    normal_map : (H, W, 3) array_like or list of them, optional
         Decoded tangent-space normals (``decode_normals``), row 0 at the top (v = 1); sampled
-        bilinearly with repeat wrapping and renormalized. None: the surface's own normal.
+        bilinearly with repeat wrapping and renormalized. A list is a mip chain (level 0 first,
+        ``mips.normal_mip_chain``'s unnormalized averages) sampled trilinearly at ``lod``.
+        None: the surface's own normal.
     lighting : {"world", "tangent"}
         See ``LIGHTING``.
     normalize : {"math", "cubemap"}
@@ -195,6 +197,8 @@ def shade(surface: Surface, *, eye, light: Light = Light(), material: Material =
     shadow : (P,) bool array_like, optional
         True where the light is blocked (diffuse and specular off).
     background : (3,) colour of pixels with no hit.
+    lod : (P,) array_like, optional
+        Mip level per pixel, log₂ of the texel footprint in level-0 texels (with a chain only).
     backend, queue
         As everywhere.
 
@@ -209,6 +213,20 @@ def shade(surface: Surface, *, eye, light: Light = Light(), material: Material =
     if not isinstance(light, Light) or not isinstance(material, Material):
         raise UsageError("light must be a Light and material a Material")
     surface = _check_surface(surface)
+    chain = None
+    if isinstance(normal_map, (list, tuple)):
+        chain = [_check_normal_map(level) for level in normal_map]
+        if not chain:
+            raise UsageError("an empty mip chain")
+        normal_map = chain[0]
+        if len(chain) > 1:
+            if lod is None:
+                raise UsageError("a mip chain needs lod= (the mip level per pixel)")
+            lod = np.ascontiguousarray(np.asarray(lod, np.float32).reshape(-1))
+            if len(lod) != len(surface.position) or not np.isfinite(lod).all():
+                raise UsageError("lod must hold one finite level per pixel")
+        else:
+            chain = None
     normal_map = _check_normal_map(normal_map)
     eye = _triple("eye", eye)
     background = _triple("background", background)
@@ -237,9 +255,10 @@ def shade(surface: Surface, *, eye, light: Light = Light(), material: Material =
         return Shaded(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32))
     if backend == "numpy":
         color, normal = reference.shade(*surface, **options, normal_map=normal_map, lighting=lighting,
-                                        shadow=shadow, given_lh=given_lh)
+                                        shadow=shadow, given_lh=given_lh, mip_chain=chain, lod=lod)
     else:
-        color, normal = _shade_opencl(queue, surface, options, normal_map, lighting, shadow, given_lh)
+        color, normal = _shade_opencl(queue, surface, options, chain or normal_map, lighting, shadow, given_lh,
+                                      lod)
     return Shaded(color, normal)
 
 
@@ -270,12 +289,14 @@ def _interpolate_opencl(queue, arrays, indices, triangle, barycentric):
     return outputs
 
 
-def _shade_opencl(queue, surface, options, normal_map, lighting, shadow, given_lh):
+def _shade_opencl(queue, surface, options, normal_map, lighting, shadow, given_lh, lod):
     import pyopencl as cl
 
     count = len(surface.position)
+    levels = normal_map if isinstance(normal_map, list) else [normal_map] if normal_map is not None else []
     defines = {
-        "NORMAL_MAP": int(normal_map is not None),
+        "NORMAL_MAP": int(bool(levels)),
+        "MIP_LEVELS": max(1, len(levels)),
         "LIGHTING_TANGENT": int(lighting == "tangent"),
         "DIRECTIONAL": int(options["directional"]),
         "GIVEN_LH": int(given_lh is not None),
@@ -285,16 +306,20 @@ def _shade_opencl(queue, surface, options, normal_map, lighting, shadow, given_l
                        options["specular"], options["shininess"], *options["background"]], np.float32)
     lh = (np.stack([np.asarray(given_lh[0], np.float32), np.asarray(given_lh[1], np.float32)], axis=1)
           if given_lh is not None else np.zeros(1, np.float32))
-    texture = normal_map if normal_map is not None else np.zeros((1, 1, 3), np.float32)
+    levels = levels or [np.zeros((1, 1, 3), np.float32)]
+    texture = np.concatenate([level.reshape(-1, 3) for level in levels])
+    offsets = np.cumsum([0] + [level.shape[0] * level.shape[1] for level in levels[:-1]])
+    table = np.array([[o, level.shape[1], level.shape[0]] for o, level in zip(offsets, levels)], np.int32)
+    lods = lod if len(levels) > 1 else np.zeros(1, np.float32)
     inputs = [_buffer(queue, a) for a in (surface.position, surface.normal, surface.tangent, surface.uv,
-                                          surface.hit.astype(np.uint8), shadow.astype(np.uint8), texture)]
+                                          surface.hit.astype(np.uint8), shadow.astype(np.uint8), texture, table,
+                                          lods)]
     extra = [_buffer(queue, params), _buffer(queue, lh)]
     color = np.empty((count, 3), np.float32)
     normal = np.empty((count, 3), np.float32)
     device = [cl.Buffer(queue.context, cl.mem_flags.WRITE_ONLY, a.nbytes) for a in (color, normal)]
     kernel = runtime.get_kernel(queue.context, "shading", "shade", runtime.build_options(defines))
-    kernel.set_args(*inputs, np.int32(texture.shape[1]), np.int32(texture.shape[0]), extra[0], extra[1],
-                    np.int32(count), *device)
+    kernel.set_args(*inputs, extra[0], extra[1], np.int32(count), *device)
     cl.enqueue_nd_range_kernel(queue, kernel, (_round_up(count),), None)
     cl.enqueue_copy(queue, color, device[0])
     cl.enqueue_copy(queue, normal, device[1])

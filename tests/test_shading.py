@@ -179,3 +179,34 @@ def test_bad_input_is_refused(rng):
         Material(shininess=-1)
     with pytest.raises(UsageError):
         Light((0, 0, 0), directional=True)
+
+
+def test_trilinear_mip_sampling_kernel_matches_reference(queue, rng):
+    from normaltools.mips import normal_mip_chain
+
+    surface = _random_surface(rng, 3000)
+    chain = normal_mip_chain(_random_map(rng, (16, 24)), backend="numpy")
+    lod = rng.uniform(-2, len(chain) + 1, size=3000).astype(np.float32)
+    lod[:100] = np.round(lod[:100])
+    kernel = shade(surface, eye=(0, -5, 2), normal_map=chain, lod=lod, queue=queue)
+    expected = shade(surface, eye=(0, -5, 2), normal_map=chain, lod=lod, backend="numpy")
+    assert_close(kernel.color, expected.color, atol=5e-5, what="colours")
+    assert_close(kernel.normal, expected.normal, atol=5e-6, what="normals")
+
+
+def test_trilinear_levels(rng):
+    from normaltools.mips import normal_mip_chain
+
+    normal_map = _random_map(rng, (16, 8))
+    chain = normal_mip_chain(normal_map, backend="numpy")
+    uv = rng.uniform(-1, 2, size=(500, 2)).astype(np.float32)
+    # λ <= 0 is level 0's bilinear sample exactly; a whole λ = k is level k's, renormalized.
+    assert np.array_equal(reference.sample_mip_chain(chain, uv, np.full(500, -3.0)),
+                          reference.sample_normal_map(normal_map, uv))
+    for k in range(1, len(chain)):
+        assert_close(reference.sample_mip_chain(chain, uv, np.full(500, float(k))),
+                     reference.sample_normal_map(chain[k], uv), atol=1e-6)
+    # The coarsest level is the renormalized mean of the whole map.
+    mean = normal_map.reshape(-1, 3).mean(axis=0)
+    assert_close(reference.sample_mip_chain(chain, uv[:3], np.full(3, 99.0)),
+                 np.tile(mean / np.linalg.norm(mean), (3, 1)), atol=1e-5)

@@ -5,6 +5,8 @@ vertex sign w:
 
 - the map's normal n_t: bilinear with repeat wrapping at uv (texel centres at
   ((col + ½)/W, 1 − (row + ½)/H)), renormalized; (0, 0, 1) where there is no map or no direction;
+  with a mip chain, trilinear: the unnormalized bilinear samples of levels ⌊λ⌋ and ⌊λ⌋ + 1 blended
+  by λ − ⌊λ⌋, then renormalized (λ = log₂ of the texel footprint, ≤ 0 = level 0);
 - the per-pixel frame ``B = w·cross(vN, vT)``; world lighting uses
   ``n = normalize(n_t.x·vT + n_t.y·B + n_t.z·vN)`` with ``l = normalize(L)``, ``v = normalize(V)``;
   tangent lighting (the notes' way) rotates L and V by the rows vT, B, vN and uses n_t;
@@ -53,9 +55,13 @@ def interpolate_surface(positions, normals, tangents, uv, indices, triangle, bar
             np.where(mask, coords, 0))
 
 
-def sample_normal_map(normal_map, uv):
-    """Bilinear, repeat-wrapped, renormalized samples of an (H, W, 3) float32 map at (P, 2) uv."""
-    rows, columns = normal_map.shape[:2]
+def bilinear(texture, uv):
+    """Bilinear, repeat-wrapped samples of an (H, W, 3) float32 texture at (P, 2) uv, not renormalized.
+
+    Texel (row, col) sits at uv ((col + ½)/W, 1 − (row + ½)/H); the blend is a + (b − a)·f, so
+    equal texels come back exactly.
+    """
+    rows, columns = texture.shape[:2]
     x = uv[:, 0].astype(np.float32) * np.float32(columns) - np.float32(0.5)
     y = (np.float32(1) - uv[:, 1].astype(np.float32)) * np.float32(rows) - np.float32(0.5)
     x0, y0 = np.floor(x), np.floor(y)
@@ -63,14 +69,39 @@ def sample_normal_map(normal_map, uv):
     c0 = np.mod(x0.astype(np.int64), columns)
     r0 = np.mod(y0.astype(np.int64), rows)
     c1, r1 = (c0 + 1) % columns, (r0 + 1) % rows
-    a, b = normal_map[r0, c0], normal_map[r0, c1]
-    c, d = normal_map[r1, c0], normal_map[r1, c1]
+    a, b = texture[r0, c0], texture[r0, c1]
+    c, d = texture[r1, c0], texture[r1, c1]
     top = a + (b - a) * fx
     bottom = c + (d - c) * fx
-    n = safe_normalize((top + (bottom - top) * fy).astype(np.float32))
-    flat = np.all(n == 0, axis=-1)
-    n[flat] = (0, 0, 1)
+    return (top + (bottom - top) * fy).astype(np.float32)
+
+
+def _unit_or_flat(n):
+    n = safe_normalize(n.astype(np.float32))
+    n[np.all(n == 0, axis=-1)] = (0, 0, 1)
     return n
+
+
+def sample_normal_map(normal_map, uv):
+    """Bilinear, repeat-wrapped, renormalized samples of an (H, W, 3) float32 map at (P, 2) uv."""
+    return _unit_or_flat(bilinear(normal_map, uv))
+
+
+def sample_mip_chain(chain, uv, lod):
+    """Trilinear samples: levels floor(λ) and floor(λ) + 1 (λ clamped to the chain) blended
+    linearly, then renormalized; λ ≤ 0 is level 0's bilinear sample exactly."""
+    top = len(chain) - 1
+    lod = np.clip(np.asarray(lod, np.float32), 0, top)
+    k0 = np.floor(lod).astype(np.int64)
+    k1 = np.minimum(k0 + 1, top)
+    f = (lod - k0).astype(np.float32)[:, None]
+    s0 = np.zeros((len(uv), 3), np.float32)
+    s1 = np.zeros((len(uv), 3), np.float32)
+    for k, level in enumerate(chain):
+        for pick, out in ((k0 == k, s0), (k1 == k, s1)):
+            if pick.any():
+                out[pick] = bilinear(level, uv[pick])
+    return _unit_or_flat(s0 + (s1 - s0) * f)
 
 
 def _dot(a, b):
@@ -79,17 +110,22 @@ def _dot(a, b):
 
 def shade(position, normal, tangent, uv, hit, *, eye, light, directional, light_color, albedo,
           specular_color, ambient, diffuse, specular, shininess, background, normal_map=None,
-          lighting="world", shadow=None, given_lh=None):
+          lighting="world", shadow=None, given_lh=None, mip_chain=None, lod=None):
     """Linear colours (P, 3) and world shading normals (P, 3) of the pixels; see the module notes.
 
     ``given_lh`` is an optional pair (l, h) of (P, 3) vectors that replaces ``normalize()`` (the
-    cube map variant), in the space ``lighting`` names.
+    cube map variant), in the space ``lighting`` names. ``mip_chain`` (levels, level 0 first) with
+    per-pixel ``lod`` samples trilinearly instead of ``normal_map``.
     """
     f32 = np.float32
     vn, vt, w = normal.astype(f32), tangent[:, :3].astype(f32), tangent[:, 3:4].astype(f32)
     b = w * np.cross(vn, vt)
-    n_t = (np.tile(np.array([0, 0, 1], f32), (len(position), 1)) if normal_map is None
-           else sample_normal_map(normal_map, uv))
+    if mip_chain is not None:
+        n_t = sample_mip_chain(mip_chain, uv, lod)
+    elif normal_map is not None:
+        n_t = sample_normal_map(normal_map, uv)
+    else:
+        n_t = np.tile(np.array([0, 0, 1], f32), (len(position), 1))
     n_world = safe_normalize(n_t[:, 0:1] * vt + n_t[:, 1:2] * b + n_t[:, 2:3] * vn)
     big_l = (np.broadcast_to(np.asarray(light, f32), position.shape) if directional
              else np.asarray(light, f32) - position)

@@ -59,7 +59,10 @@ class Scene:
     _cache: dict = dataclasses.field(default_factory=dict, repr=False)
 
     def replace(self, **changes):
-        return dataclasses.replace(self, _cache={} if "surface" in changes else self._cache, **changes)
+        """A copy with some fields changed; it keeps the BVH and mip chain that still apply."""
+        cache = {key: value for key, value in self._cache.items()
+                 if not (key == "bvh" and "surface" in changes) and not (key == "mips" and "normal_map" in changes)}
+        return dataclasses.replace(self, _cache=cache, **changes)
 
     @property
     def triangle_count(self) -> int:
@@ -132,8 +135,45 @@ def _shadows(scene, surface, directions, occluded, scale):
     return blocked
 
 
+#: How the normal map is filtered.
+TEXTURE_FILTERS = {
+    "trilinear": "bilinear within the two mip levels around the texel footprint, blended (default)",
+    "bilinear": "bilinear on level 0 only (aliases where a texel is smaller than a pixel)",
+}
+
+
+def mip_lod(uv, hit, texture_shape):
+    """log₂ of each sample's texel footprint: the longer of the uv steps to the next sample across
+    and down, in level-0 texels (the smaller of the forward and backward difference, so a uv seam
+    or a silhouette on one side does not count; 0 with no hit neighbour).
+
+    Parameters
+    ----------
+    uv : (h, w, 2) the uv of a grid of samples; hit : (h, w) bool; texture_shape : (H, W, ...).
+    """
+    scale = np.array([texture_shape[1], texture_shape[0]], np.float64)
+    texels = uv.astype(np.float64) * scale
+    steps = []
+    for axis in (0, 1):
+        forward = np.full(hit.shape, np.inf)
+        backward = np.full(hit.shape, np.inf)
+        difference = np.linalg.norm(np.diff(texels, axis=axis), axis=-1)
+        both = np.logical_and(np.take(hit, range(1, hit.shape[axis]), axis), np.take(hit, range(hit.shape[axis] - 1), axis))
+        difference = np.where(both, difference, np.inf)
+        index = [slice(None)] * 2
+        index[axis] = slice(0, -1)
+        forward[tuple(index)] = difference
+        index[axis] = slice(1, None)
+        backward[tuple(index)] = difference
+        step = np.minimum(forward, backward)
+        steps.append(np.where(np.isfinite(step), step, 0))
+    footprint = np.maximum(steps[0], steps[1])
+    return np.log2(np.maximum(footprint, 1e-30)).clip(-64, 64).astype(np.float32)
+
+
 def render(scene: Scene, *, supersample=1, lighting="world", normalize="math", cubemap=None,
-           cubemap_filter="bilinear", shadows=False, backend=None, queue=None) -> Render:
+           cubemap_filter="bilinear", shadows=False, texture_filter="trilinear", backend=None,
+           queue=None) -> Render:
     """Render a scene to a linear image.
 
     Parameters
@@ -146,6 +186,9 @@ def render(scene: Scene, *, supersample=1, lighting="world", normalize="math", c
         ``normalization_cubemap``.
     shadows : bool
         Cast shadow rays towards the light.
+    texture_filter : {"trilinear", "bilinear"}
+        See ``TEXTURE_FILTERS``; the mip chain is ``mips.normal_mip_chain`` (box, wrap), built once
+        per scene, and the footprint is measured between neighbouring samples (``mip_lod``).
     backend, queue
         Ray casting and shading; the analytic torus is always cast in NumPy (float64).
 
@@ -196,8 +239,22 @@ def render(scene: Scene, *, supersample=1, lighting="world", normalize="math", c
         from ..cubemap import normalization_cubemap
 
         cubemap = normalization_cubemap(64, **compute)
+    if texture_filter not in TEXTURE_FILTERS:
+        raise UsageError(f"texture_filter must be one of {', '.join(TEXTURE_FILTERS)}, not {texture_filter!r}")
+    normal_map, lod = scene.normal_map, None
+    if normal_map is not None and texture_filter == "trilinear":
+        if "mips" not in scene._cache:
+            from ..mips import normal_mip_chain
+
+            scene._cache["mips"] = normal_mip_chain(np.asarray(normal_map, np.float32), border="wrap",
+                                                    filter="box", **compute)
+        normal_map = scene._cache["mips"]
+        n = int(round(math.sqrt(samples)))
+        grid = lambda a: a.reshape(height, width, n, n, -1).transpose(0, 2, 1, 3, 4).reshape(height * n, width * n, -1)
+        lod = mip_lod(grid(surface.uv), grid(surface.hit[:, None])[..., 0], scene.normal_map.shape)
+        lod = lod.reshape(height, n, width, n).transpose(0, 2, 1, 3).reshape(-1)
     shaded = shade(surface, eye=camera.eye, light=scene.light, material=scene.material,
-                   normal_map=scene.normal_map, lighting=lighting, normalize=normalize, cubemap=cubemap,
+                   normal_map=normal_map, lod=lod, lighting=lighting, normalize=normalize, cubemap=cubemap,
                    cubemap_filter=cubemap_filter, shadow=shadow, background=scene.background, **compute)
     image = shaded.color.reshape(height, width, samples, 3).mean(axis=2, dtype=np.float32)
     coverage = surface.hit.reshape(height, width, samples).mean(axis=2, dtype=np.float32)
