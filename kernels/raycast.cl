@@ -2,9 +2,10 @@
  *
  * Math and conventions (DESIGN.md, "Ray casting"; normaltools/raycast/bvh.py for the layout):
  *   A ray is o + t·d with tmin < t < tmax (d need not be unit; t is in units of |d|).
- *   Node i: 8 floats (lower.xyz, a, upper.xyz, count), a and count int32 bit patterns; an inner
- *   node (count = 0) has children a and a + 1; a leaf holds BVH-order triangles a .. a+count-1,
- *   each three vertices (9 floats); triangle_ids maps them back to the caller's indices.
+ *   Wide node i: 32 floats, the boxes of its four children as float4 per coordinate (lower.x,
+ *   lower.y, lower.z, upper.x, upper.y, upper.z), then four int32 items: >= 0 a wide node,
+ *   EMPTY_SLOT unused, else a leaf -1 - (first*32 + count) of BVH-order triangles, each three
+ *   vertices (9 floats); triangle_ids maps them back to the caller's indices.
  *
  * Ray-triangle: the watertight test of Woop, Benthin and Wald (JCGT 2013). The ray's dominant
  * axis kz becomes z, the other two (kx, ky, swapped when d[kz] < 0 to keep the winding) x and y;
@@ -21,8 +22,8 @@
  * slab as (0, huge) or (-huge, huge), never 0·inf = NaN) and the far distance enlarged by
  * 1 + 2γ₃ (Ize 2013), so that rounding never culls a box whose triangles the ray hits.
  *
- * Traversal: a private stack of STACK_SIZE (node, entry distance) pairs; the nearer child first,
- * and popped nodes farther than the best hit so far are skipped. ANY_HIT stops at the first hit.
+ * Traversal: a private stack of STACK_SIZE (item, entry distance) pairs, nearest child first;
+ * popped entries farther than the best hit so far are skipped. Any-hit stops at the first hit.
  *
  * Contraction into fma is off: fma(a, b, -c*d) is not the exact negative of fma(c, d, -a*b), and
  * the shared-edge argument above needs the two triangles' edge functions to be exact negatives.
@@ -35,10 +36,11 @@
 #endif
 
 #ifndef STACK_SIZE
-#define STACK_SIZE 64
+#define STACK_SIZE 192 /* 3 pending siblings per level of a tree at most 60 deep, + 1 */
 #endif
 
 #define BOX_SLACK 1.00000036f /* 1 + 2·γ₃, γ₃ = 3ε/(1 − 3ε), ε = 2⁻²⁴ */
+#define EMPTY_SLOT (-2147483647 - 1) /* bvh.EMPTY: an unused child slot */
 
 typedef struct {
     float3 origin;
@@ -71,17 +73,6 @@ static ray_t make_ray(float3 origin, float3 direction)
     float3 d = permute(direction, ray.axes);
     ray.shear = (float3)(d.x / d.z, d.y / d.z, 1.0f / d.z);
     return ray;
-}
-
-/* Entry distance of the ray into the box, or +inf where it misses it within (tmin, tmax). */
-static float box_entry(const ray_t *ray, float3 lower, float3 upper, float tmin, float tmax)
-{
-    float3 t0 = (lower - ray->origin) * ray->inv_dir;
-    float3 t1 = (upper - ray->origin) * ray->inv_dir;
-    float3 near = fmin(t0, t1), far = fmax(t0, t1);
-    float enter = fmax(fmax(near.x, near.y), fmax(near.z, tmin));
-    float leave = fmin(fmin(far.x, far.y), far.z) * BOX_SLACK;
-    return enter <= fmin(leave, tmax) ? enter : INFINITY;
 }
 
 /* Woop-Benthin-Wald: on a hit with tmin < t < *best_t, update *best_t and the barycentrics. */
@@ -120,52 +111,71 @@ static bool hit_triangle(const ray_t *ray, __global const float *vertices, int k
     return true;
 }
 
-/* Walk the tree; returns the BVH-order index of the nearest (or, ANY, some) hit, or -1. */
+/* Walk the four-wide tree; returns the BVH-order index of the nearest (or, ANY, some) hit, or -1.
+ * A wide node holds its four children's boxes as float4 per coordinate, so one node visit is
+ * one float4 slab test; hit children are pushed farthest first, so the nearest is popped next,
+ * and popped entries farther than the best hit so far are skipped. Leaves go on the stack too
+ * (item < 0) and are tested when popped. */
 static int traverse(const ray_t *ray, __global const float *nodes, __global const float *vertices,
                     float tmin, float tmax, int any, float *t, float *b1, float *b2)
 {
-    int stack_node[STACK_SIZE];
+    int stack_item[STACK_SIZE];
     float stack_entry[STACK_SIZE];
     int sp = 0;
     int found = -1;
     float best = tmax;
-    int node = 0;
-    float8 root = vload8(0, nodes);
-    if (box_entry(ray, root.s012, root.s456, tmin, best) == INFINITY)
-        return -1;
-    for (;;) {
-        float8 n = vload8(node, nodes);
-        int a = as_int(n.s3), count = as_int(n.s7);
-        if (count > 0) {
-            for (int k = a; k < a + count; ++k) {
+    float4 ox = (float4)(ray->origin.x), oy = (float4)(ray->origin.y), oz = (float4)(ray->origin.z);
+    float4 ix = (float4)(ray->inv_dir.x), iy = (float4)(ray->inv_dir.y), iz = (float4)(ray->inv_dir.z);
+    stack_item[sp] = 0;
+    stack_entry[sp] = tmin;
+    ++sp;
+    while (sp > 0) {
+        --sp;
+        if (stack_entry[sp] > best)
+            continue;
+        int item = stack_item[sp];
+        if (item < 0) {
+            int code = -1 - item;
+            int first = code >> 5, count = code & 31;
+            for (int k = first; k < first + count; ++k) {
                 if (hit_triangle(ray, vertices, k, tmin, &best, b1, b2)) {
                     found = k;
                     if (any) { *t = best; return found; }
                 }
             }
-        } else {
-            float8 left = vload8(a, nodes), right = vload8(a + 1, nodes);
-            float el = box_entry(ray, left.s012, left.s456, tmin, best);
-            float er = box_entry(ray, right.s012, right.s456, tmin, best);
-            if (el != INFINITY && er != INFINITY) {
-                int near = el <= er ? a : a + 1;
-                stack_node[sp] = el <= er ? a + 1 : a;
-                stack_entry[sp] = fmax(el, er);
-                ++sp; /* depth is bounded by the builder (MAX_DEPTH < STACK_SIZE) */
-                node = near;
+            continue;
+        }
+        __global const float *node = nodes + 32 * item;
+        float4 tx0 = (vload4(0, node) - ox) * ix, tx1 = (vload4(3, node) - ox) * ix;
+        float4 ty0 = (vload4(1, node) - oy) * iy, ty1 = (vload4(4, node) - oy) * iy;
+        float4 tz0 = (vload4(2, node) - oz) * iz, tz1 = (vload4(5, node) - oz) * iz;
+        float4 enter = fmax(fmax(fmin(tx0, tx1), fmin(ty0, ty1)), fmax(fmin(tz0, tz1), (float4)(tmin)));
+        float4 leave = fmin(fmin(fmax(tx0, tx1), fmax(ty0, ty1)), fmax(tz0, tz1)) * BOX_SLACK;
+        int4 children = as_int4(vload4(6, node));
+        int4 hit = (enter <= fmin(leave, (float4)(best))) & (children != (int4)(EMPTY_SLOT));
+        /* insertion sort of the hit children by entry distance, farthest first */
+        float e[4];
+        int c[4];
+        int n = 0;
+        float ent[4] = {enter.x, enter.y, enter.z, enter.w};
+        int chi[4] = {children.x, children.y, children.z, children.w};
+        int hits[4] = {hit.x, hit.y, hit.z, hit.w};
+        for (int slot = 0; slot < 4; ++slot) {
+            if (!hits[slot])
                 continue;
-            }
-            if (el != INFINITY) { node = a; continue; }
-            if (er != INFINITY) { node = a + 1; continue; }
+            int j = n++;
+            while (j > 0 && e[j - 1] < ent[slot]) { e[j] = e[j - 1]; c[j] = c[j - 1]; --j; }
+            e[j] = ent[slot];
+            c[j] = chi[slot];
         }
-        /* pop the next node still nearer than the best hit */
-        for (;;) {
-            if (sp == 0) { *t = best; return found; }
-            --sp;
-            if (stack_entry[sp] <= best) break;
+        for (int j = 0; j < n; ++j) { /* at most 3 siblings wait per level: STACK_SIZE suffices */
+            stack_item[sp] = c[j];
+            stack_entry[sp] = e[j];
+            ++sp;
         }
-        node = stack_node[sp];
     }
+    *t = best;
+    return found;
 }
 
 /* Nearest hit per ray: t (-1 on a miss), caller's triangle index (-1), barycentrics (b1, b2). */

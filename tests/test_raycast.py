@@ -52,6 +52,38 @@ def test_bvh_structure_holds_every_triangle_once_inside_nested_boxes():
     assert bvh.depth < 60
 
 
+def test_wide_nodes_hold_every_triangle_once_inside_their_parents_boxes():
+    from normaltools.raycast.bvh import EMPTY
+
+    mesh = _torus((40, 17))
+    bvh = build(mesh.positions, mesh.indices)
+    wide = bvh.wide_nodes
+    items = wide[:, 24:28].view(np.int32)
+    lower = np.stack([wide[:, 0:4], wide[:, 4:8], wide[:, 8:12]], -1)   # (K, 4 slots, 3)
+    upper = np.stack([wide[:, 12:16], wide[:, 16:20], wide[:, 20:24]], -1)
+    covered = np.zeros(mesh.triangle_count, int)
+    referenced = np.zeros(len(wide), int)
+    for node in range(len(wide)):
+        for slot in range(4):
+            item = items[node, slot]
+            if item == EMPTY:
+                continue
+            if item >= 0:
+                referenced[item] += 1
+                child_lower = lower[item][items[item] != EMPTY]
+                child_upper = upper[item][items[item] != EMPTY]
+                assert (child_lower >= lower[node, slot]).all() and (child_upper <= upper[node, slot]).all()
+            else:
+                code = -1 - item
+                first, count = code >> 5, code & 31
+                covered[first:first + count] += 1
+                tri = bvh.triangles[first:first + count].reshape(-1, 3, 3)
+                assert (tri >= lower[node, slot]).all() and (tri <= upper[node, slot]).all()
+    assert (covered == 1).all()
+    assert referenced[0] == 0 and (referenced[1:] == 1).all()
+    assert len(wide) < bvh.node_count / 2
+
+
 def test_kernel_matches_brute_force_reference(queue, rng):
     mesh = _torus()
     bvh = build(mesh.positions, mesh.indices)

@@ -7,11 +7,19 @@ Splits minimize the surface area heuristic over ``BINS`` bins per axis; a node w
 all coincide is cut at its middle position; a node becomes a leaf when it holds at most
 ``LEAF_SIZE`` triangles or when no split beats testing its triangles directly.
 
-Flat layout, read by ``kernels/raycast.cl`` and the reference traversal alike: node ``i`` is 8
-float32 ``(min.x, min.y, min.z, a, max.x, max.y, max.z, count)`` where ``a`` and ``count`` are
-int32 bit patterns; an inner node has ``count = 0`` and its children at ``a`` and ``a + 1``; a leaf
-holds triangles ``a .. a + count − 1`` of the BVH order. Triangle ``k`` of that order is stored as
-its three vertices (9 float32) and its original index.
+Binary layout (``BVH.nodes``): node ``i`` is 8 float32 ``(min.x, min.y, min.z, a, max.x, max.y,
+max.z, count)`` where ``a`` and ``count`` are int32 bit patterns; an inner node has ``count = 0``
+and its children at ``a`` and ``a + 1``; a leaf holds triangles ``a .. a + count − 1`` of the BVH
+order. Triangle ``k`` of that order is stored as its three vertices (9 float32) and its original
+index.
+
+Four-wide layout (``BVH.wide_nodes``, what ``kernels/raycast.cl`` walks): the binary tree
+collapsed so that each node holds up to four children, found by opening the child of largest
+surface area until four remain or all are leaves (Wald et al. 2008). Node ``i`` is 32 float32:
+``lower.x[4], lower.y[4], lower.z[4], upper.x[4], upper.y[4], upper.z[4]`` of the children, then
+four int32 child items (bit patterns): ``≥ 0`` a wide node, ``EMPTY`` an unused slot, otherwise a
+leaf ``−1 − (first·32 + count)``. Wide node 0 is the root (a tree of one leaf is one root with a
+single leaf child), so a box test of four children costs a few float4 operations.
 """
 
 from __future__ import annotations
@@ -32,6 +40,8 @@ MAX_LEAF_SIZE = 16
 TRAVERSAL_COST, INTERSECTION_COST = 1.0, 1.0
 #: Deepest tree the traversal stack can walk (kernels/raycast.cl STACK_SIZE bounds it).
 MAX_DEPTH = 60
+#: An unused child slot of a wide node.
+EMPTY = -(2**31)
 
 
 @dataclasses.dataclass(eq=False)
@@ -54,7 +64,12 @@ class BVH:
     triangles: np.ndarray
     triangle_ids: np.ndarray
     depth: int
+    wide_nodes: np.ndarray = None
     _device: dict = dataclasses.field(default_factory=dict, repr=False)
+
+    def __post_init__(self):
+        if self.wide_nodes is None:
+            self.wide_nodes = collapse_to_wide(self.nodes)
 
     @property
     def node_count(self) -> int:
@@ -70,7 +85,7 @@ class BVH:
         return self.nodes[:, 0:3], self.nodes[:, 4:7], ints[:, 3], ints[:, 7]
 
     def device_buffers(self, queue):
-        """``(nodes, triangles, triangle_ids)`` as pyopencl buffers on ``queue``'s context, cached."""
+        """``(wide_nodes, triangles, triangle_ids)`` as pyopencl buffers on ``queue``'s context, cached."""
         buffers = self._device.get(queue.context)
         if buffers is None:
             import pyopencl as cl
@@ -78,7 +93,7 @@ class BVH:
             flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
             buffers = tuple(
                 cl.Buffer(queue.context, flags, hostbuf=np.ascontiguousarray(array))
-                for array in (self.nodes, self.triangles, self.triangle_ids)
+                for array in (self.wide_nodes, self.triangles, self.triangle_ids)
             )
             self._device[queue.context] = buffers
         return buffers
@@ -244,3 +259,48 @@ def _ranges(starts, counts):
     total = int(np.sum(counts))
     offsets = np.repeat(np.asarray(starts) - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
     return np.arange(total) + offsets
+
+
+def _leaf_item(first, count):
+    return -1 - (int(first) * 32 + int(count))
+
+
+def collapse_to_wide(nodes) -> np.ndarray:
+    """The four-wide node array of a binary node array (layout in the module docstring)."""
+    ints = nodes.view(np.int32)
+    first, count = ints[:, 3], ints[:, 7]
+    lower, upper = nodes[:, 0:3], nodes[:, 4:7]
+    area = _surface_area(lower.astype(np.float64), upper.astype(np.float64))
+    if first.max(initial=0) >= 2**26 or count.max(initial=0) >= 32:
+        raise InvalidDataError("too many triangles for the four-wide node encoding")
+    wide = []
+    queue = [0]  # binary nodes that become wide nodes, in wide-node order
+    index_of = {0: 0}
+    while len(wide) < len(queue):
+        binary = queue[len(wide)]
+        children = [binary] if count[binary] > 0 else [first[binary], first[binary] + 1]
+        while len(children) < 4:
+            inner = [c for c in children if count[c] == 0]
+            if not inner:
+                break
+            widest = max(inner, key=lambda c: area[c])
+            position = children.index(widest)
+            children[position:position + 1] = [first[widest], first[widest] + 1]
+        record = np.zeros(32, np.float32)
+        record_ints = record.view(np.int32)
+        record[0:24] = 0
+        items = []
+        for slot, child in enumerate(children):
+            for axis in range(3):
+                record[axis * 4 + slot] = lower[child, axis]
+                record[12 + axis * 4 + slot] = upper[child, axis]
+            if count[child] > 0:
+                items.append(_leaf_item(first[child], count[child]))
+            else:
+                index_of[child] = len(queue)
+                queue.append(child)
+                items.append(index_of[child])
+        for slot in range(4):
+            record_ints[24 + slot] = items[slot] if slot < len(items) else EMPTY
+        wide.append(record)
+    return np.stack(wide)
