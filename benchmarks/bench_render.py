@@ -34,7 +34,7 @@ def main(argv=None):
     parser.add_argument("--size", type=int, default=1024)
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--segments", type=int, nargs=2, default=(224, 112), help="torus tessellation (50,176 triangles)")
-    parser.add_argument("--reference-rays", type=int, default=2000, help="rays for the NumPy reference's rate")
+    parser.add_argument("--reference-rays", type=int, default=300, help="rays for the NumPy reference's rate")
     args = parser.parse_args(argv)
 
     from embreex import rtcore_scene

@@ -192,8 +192,13 @@ def build(positions, indices) -> BVH:
             bin_count = np.bincount(key, minlength=nodes * BINS).reshape(nodes, BINS)
             bin_lower = np.full((nodes * BINS, 3), np.inf, np.float32)
             bin_upper = np.full((nodes * BINS, 3), -np.inf, np.float32)
-            np.minimum.at(bin_lower, key, tri_lower[triangles])
-            np.maximum.at(bin_upper, key, tri_upper[triangles])
+            # Per-bin boxes: sort by bin, reduce each run (faster than ufunc.at).
+            by_bin = np.argsort(key, kind="stable")
+            sorted_key = key[by_bin]
+            starts = np.flatnonzero(np.concatenate([[True], sorted_key[1:] != sorted_key[:-1]]))
+            occupied = sorted_key[starts]
+            bin_lower[occupied] = np.minimum.reduceat(tri_lower[triangles[by_bin]], starts, axis=0)
+            bin_upper[occupied] = np.maximum.reduceat(tri_upper[triangles[by_bin]], starts, axis=0)
             bin_lower = bin_lower.reshape(nodes, BINS, 3)
             bin_upper = bin_upper.reshape(nodes, BINS, 3)
             left_n, left_lo, left_hi = _prefix_boxes(bin_count, bin_lower, bin_upper, False)
