@@ -22,7 +22,8 @@
  * slab as (0, huge) or (-huge, huge), never 0·inf = NaN) and the far distance enlarged by
  * 1 + 2γ₃ (Ize 2013), so that rounding never culls a box whose triangles the ray hits.
  *
- * Traversal: a private stack of STACK_SIZE (item, entry distance) pairs, nearest child first;
+ * Traversal: a private stack of STACK_SIZE (item, entry distance) pairs, nearest child first
+ * (a small stack is measurably faster on PoCL: the host sizes it to the tree);
  * popped entries farther than the best hit so far are skipped. Any-hit stops at the first hit.
  *
  * Contraction into fma is off: fma(a, b, -c*d) is not the exact negative of fma(c, d, -a*b), and
@@ -36,7 +37,8 @@
 #endif
 
 #ifndef STACK_SIZE
-#define STACK_SIZE 192 /* 3 pending siblings per level of a tree at most 60 deep, + 1 */
+#define STACK_SIZE 192 /* 3 waiting siblings per level of a tree at most 60 deep, + 1; the host
+                          passes 3·depth + 1 of the actual tree (BVH.stack_size) */
 #endif
 
 #define BOX_SLACK 1.00000036f /* 1 + 2·γ₃, γ₃ = 3ε/(1 − 3ε), ε = 2⁻²⁴ */
@@ -47,6 +49,7 @@ typedef struct {
     float3 inv_dir;
     uint4 axes;     /* (kx, ky, kz, 3): the permutation that makes the dominant axis z */
     float3 shear;   /* (Sx, Sy, Sz) */
+    float3 permuted_origin; /* (o[kx], o[ky], o[kz]) */
 } ray_t;
 
 /* (v[kx], v[ky], v[kz]); written with selects: PoCL miscompiles shuffle() with a run-time mask. */
@@ -72,6 +75,7 @@ static ray_t make_ray(float3 origin, float3 direction)
     ray.axes = (uint4)(kx, ky, kz, 3u);
     float3 d = permute(direction, ray.axes);
     ray.shear = (float3)(d.x / d.z, d.y / d.z, 1.0f / d.z);
+    ray.permuted_origin = permute(origin, ray.axes);
     return ray;
 }
 
@@ -79,9 +83,13 @@ static ray_t make_ray(float3 origin, float3 direction)
 static bool hit_triangle(const ray_t *ray, __global const float *vertices, int k, float tmin,
                          float *best_t, float *b1, float *b2)
 {
-    float3 A = permute(vload3(3 * k, vertices) - ray->origin, ray->axes);
-    float3 B = permute(vload3(3 * k + 1, vertices) - ray->origin, ray->axes);
-    float3 C = permute(vload3(3 * k + 2, vertices) - ray->origin, ray->axes);
+    /* the vertices' coordinates in the ray's permuted order, read straight from global memory */
+    __global const float *v = vertices + 9 * k;
+    uint4 a = ray->axes;
+    float3 o = ray->permuted_origin;
+    float3 A = (float3)(v[a.x], v[a.y], v[a.z]) - o;
+    float3 B = (float3)(v[3 + a.x], v[3 + a.y], v[3 + a.z]) - o;
+    float3 C = (float3)(v[6 + a.x], v[6 + a.y], v[6 + a.z]) - o;
     float3 S = ray->shear;
     float Ax = A.x - S.x * A.z, Ay = A.y - S.y * A.z;
     float Bx = B.x - S.x * B.z, By = B.y - S.y * B.z;
@@ -153,26 +161,20 @@ static int traverse(const ray_t *ray, __global const float *nodes, __global cons
         float4 leave = fmin(fmin(fmax(tx0, tx1), fmax(ty0, ty1)), fmax(tz0, tz1)) * BOX_SLACK;
         int4 children = as_int4(vload4(6, node));
         int4 hit = (enter <= fmin(leave, (float4)(best))) & (children != (int4)(EMPTY_SLOT));
-        /* insertion sort of the hit children by entry distance, farthest first */
-        float e[4];
-        int c[4];
-        int n = 0;
-        float ent[4] = {enter.x, enter.y, enter.z, enter.w};
-        int chi[4] = {children.x, children.y, children.z, children.w};
-        int hits[4] = {hit.x, hit.y, hit.z, hit.w};
-        for (int slot = 0; slot < 4; ++slot) {
-            if (!hits[slot])
-                continue;
-            int j = n++;
-            while (j > 0 && e[j - 1] < ent[slot]) { e[j] = e[j - 1]; c[j] = c[j - 1]; --j; }
-            e[j] = ent[slot];
-            c[j] = chi[slot];
-        }
-        for (int j = 0; j < n; ++j) { /* at most 3 siblings wait per level: STACK_SIZE suffices */
-            stack_item[sp] = c[j];
-            stack_entry[sp] = e[j];
-            ++sp;
-        }
+        /* Sort the four (entry, child) pairs by entry, misses as +inf, with a 5-comparator network
+         * in registers, then push the hits farthest first so that the nearest is popped next. */
+        float4 e = select((float4)(INFINITY), enter, hit);
+        float e0 = e.x, e1 = e.y, e2 = e.z, e3 = e.w;
+        int c0 = children.x, c1 = children.y, c2 = children.z, c3 = children.w;
+#define SORT2(ea, ca, eb, cb) if (eb < ea) { float te = ea; ea = eb; eb = te; int tc = ca; ca = cb; cb = tc; }
+        SORT2(e0, c0, e1, c1) SORT2(e2, c2, e3, c3) SORT2(e0, c0, e2, c2) SORT2(e1, c1, e3, c3)
+        SORT2(e1, c1, e2, c2)
+#undef SORT2
+        /* at most 3 siblings wait per level: STACK_SIZE suffices */
+        if (e3 != INFINITY) { stack_item[sp] = c3; stack_entry[sp] = e3; ++sp; }
+        if (e2 != INFINITY) { stack_item[sp] = c2; stack_entry[sp] = e2; ++sp; }
+        if (e1 != INFINITY) { stack_item[sp] = c1; stack_entry[sp] = e1; ++sp; }
+        if (e0 != INFINITY) { stack_item[sp] = c0; stack_entry[sp] = e0; ++sp; }
     }
     *t = best;
     return found;

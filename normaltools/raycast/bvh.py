@@ -65,11 +65,18 @@ class BVH:
     triangle_ids: np.ndarray
     depth: int
     wide_nodes: np.ndarray = None
+    wide_depth: int = 0
     _device: dict = dataclasses.field(default_factory=dict, repr=False)
 
     def __post_init__(self):
         if self.wide_nodes is None:
-            self.wide_nodes = collapse_to_wide(self.nodes)
+            self.wide_nodes, self.wide_depth = collapse_to_wide(self.nodes)
+
+    @property
+    def stack_size(self) -> int:
+        """Traversal stack entries this tree needs: 3 waiting siblings per wide level + 1, rounded
+        up to a multiple of 16 (a small private stack is measurably faster on PoCL)."""
+        return (3 * self.wide_depth + 1 + 15) // 16 * 16
 
     @property
     def node_count(self) -> int:
@@ -270,8 +277,9 @@ def _leaf_item(first, count):
     return -1 - (int(first) * 32 + int(count))
 
 
-def collapse_to_wide(nodes) -> np.ndarray:
-    """The four-wide node array of a binary node array (layout in the module docstring)."""
+def collapse_to_wide(nodes):
+    """The four-wide node array of a binary node array (layout in the module docstring) and the
+    wide tree's depth (levels of wide nodes)."""
     ints = nodes.view(np.int32)
     first, count = ints[:, 3], ints[:, 7]
     lower, upper = nodes[:, 0:3], nodes[:, 4:7]
@@ -280,6 +288,7 @@ def collapse_to_wide(nodes) -> np.ndarray:
         raise InvalidDataError("too many triangles for the four-wide node encoding")
     wide = []
     queue = [0]  # binary nodes that become wide nodes, in wide-node order
+    level = [1]  # depth of each wide node
     index_of = {0: 0}
     while len(wide) < len(queue):
         binary = queue[len(wide)]
@@ -304,8 +313,9 @@ def collapse_to_wide(nodes) -> np.ndarray:
             else:
                 index_of[child] = len(queue)
                 queue.append(child)
+                level.append(level[len(wide)] + 1)
                 items.append(index_of[child])
         for slot in range(4):
             record_ints[24 + slot] = items[slot] if slot < len(items) else EMPTY
         wide.append(record)
-    return np.stack(wide)
+    return np.stack(wide), max(level)

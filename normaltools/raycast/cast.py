@@ -128,7 +128,8 @@ def _cast_opencl(queue, bvh, origins, directions, tmin, tmax):
     barycentric = np.empty((count, 2), np.float32)
     flags = cl.mem_flags.WRITE_ONLY
     out = [cl.Buffer(queue.context, flags, a.nbytes) for a in (t, triangle, barycentric)]
-    kernel = runtime.get_kernel(queue.context, "raycast", "cast_nearest")
+    kernel = runtime.get_kernel(queue.context, "raycast", "cast_nearest",
+                                runtime.build_options({"STACK_SIZE": bvh.stack_size}))
     inputs = [_device(queue, a) for a in (origins, directions, tmax)]  # alive until finish()
     kernel.set_args(nodes, vertices, ids, *inputs, np.float32(tmin), np.int32(count), *out)
     cl.enqueue_nd_range_kernel(queue, kernel, (_round_up(count),), None)
@@ -145,7 +146,8 @@ def _occluded_opencl(queue, bvh, origins, directions, tmin, tmax):
     count = len(origins)
     result = np.empty(count, np.uint8)
     out = cl.Buffer(queue.context, cl.mem_flags.WRITE_ONLY, result.nbytes)
-    kernel = runtime.get_kernel(queue.context, "raycast", "cast_any")
+    kernel = runtime.get_kernel(queue.context, "raycast", "cast_any",
+                                runtime.build_options({"STACK_SIZE": bvh.stack_size}))
     inputs = [_device(queue, a) for a in (origins, directions, tmax)]  # alive until finish()
     kernel.set_args(nodes, vertices, *inputs, np.float32(tmin), np.int32(count), out)
     cl.enqueue_nd_range_kernel(queue, kernel, (_round_up(count),), None)
