@@ -166,7 +166,7 @@ def _check_surface(surface):
     if len(hit) != count:
         raise UsageError(f"surface hit has {len(hit)} rows, position {count}")
     for array in parts:
-        if not np.isfinite(array[hit]).all():
+        if not np.isfinite(array).all() and not np.isfinite(array[hit]).all():
             raise InvalidDataError("surface attributes must be finite where hit")
     return Surface(*parts, hit)
 

@@ -96,15 +96,20 @@ class Camera:
         if n != supersample or n < 1:
             raise UsageError(f"supersample must be a whole number >= 1, not {supersample}")
         offsets = (np.arange(n) + 0.5) / n
-        rows, cols = np.arange(self.height), np.arange(self.width)
-        y = rows[:, None, None, None] + offsets[None, None, :, None]
-        x = cols[None, :, None, None] + offsets[None, None, None, :]
-        y, x = np.broadcast_arrays(y, x)
-        directions = self.directions_at(x.reshape(self.height, self.width, n * n),
-                                        y.reshape(self.height, self.width, n * n))
-        directions /= np.linalg.norm(directions, axis=-1, keepdims=True)
+        forward, right, true_up = self.basis()
+        k = math.tan(math.radians(self.fov) / 2)
+        # The two screen coordinates separate: (H·n) row terms plus (W·n) column terms, summed.
+        y = (np.arange(self.height)[:, None] + offsets[None, :]).reshape(-1)
+        x = (np.arange(self.width)[:, None] + offsets[None, :]).reshape(-1)
+        sx = k * (2 * x / self.width - 1) * (self.width / self.height)
+        sy = k * (1 - 2 * y / self.height)
+        column_part = (forward + sx[:, None] * right).astype(np.float32)   # (W·n, 3)
+        row_part = (sy[:, None] * true_up).astype(np.float32)             # (H·n, 3)
+        directions = row_part.reshape(self.height, n, 1, 1, 3) + column_part.reshape(1, 1, self.width, n, 3)
+        directions = directions.transpose(0, 2, 1, 3, 4).reshape(self.height, self.width, n * n, 3)
+        directions /= np.sqrt(np.einsum("...i,...i->...", directions, directions))[..., None]
         origins = np.broadcast_to(np.array(self.eye, np.float32), directions.shape)
-        return origins, directions.astype(np.float32)
+        return origins, np.ascontiguousarray(directions, dtype=np.float32)
 
     def project(self, points):
         """Image coordinates (x, y) in pixel units of world points, and whether each is in front.

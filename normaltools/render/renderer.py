@@ -151,24 +151,25 @@ def mip_lod(uv, hit, texture_shape):
     ----------
     uv : (h, w, 2) the uv of a grid of samples; hit : (h, w) bool; texture_shape : (H, W, ...).
     """
-    scale = np.array([texture_shape[1], texture_shape[0]], np.float64)
-    texels = uv.astype(np.float64) * scale
+    scale = np.array([texture_shape[1], texture_shape[0]], np.float32)
+    texels = uv.astype(np.float32) * scale
     steps = []
     for axis in (0, 1):
-        forward = np.full(hit.shape, np.inf)
-        backward = np.full(hit.shape, np.inf)
-        difference = np.linalg.norm(np.diff(texels, axis=axis), axis=-1)
-        both = np.logical_and(np.take(hit, range(1, hit.shape[axis]), axis), np.take(hit, range(hit.shape[axis] - 1), axis))
-        difference = np.where(both, difference, np.inf)
-        index = [slice(None)] * 2
-        index[axis] = slice(0, -1)
-        forward[tuple(index)] = difference
-        index[axis] = slice(1, None)
-        backward[tuple(index)] = difference
+        difference = np.diff(texels, axis=axis)
+        length2 = np.einsum("...i,...i->...", difference, difference)
+        head = [slice(None)] * 2
+        tail = [slice(None)] * 2
+        head[axis], tail[axis] = slice(0, -1), slice(1, None)
+        length2 = np.where(hit[tuple(head)] & hit[tuple(tail)], length2, np.inf)
+        forward = np.full(hit.shape, np.inf, np.float32)
+        backward = np.full(hit.shape, np.inf, np.float32)
+        forward[tuple(head)] = length2
+        backward[tuple(tail)] = length2
         step = np.minimum(forward, backward)
         steps.append(np.where(np.isfinite(step), step, 0))
-    footprint = np.maximum(steps[0], steps[1])
-    return np.log2(np.maximum(footprint, 1e-30)).clip(-64, 64).astype(np.float32)
+    footprint2 = np.maximum(steps[0], steps[1])
+    # log2 of the footprint = ½ log2 of its square
+    return (0.5 * np.log2(np.maximum(footprint2, np.float32(1e-30)))).clip(-64, 64).astype(np.float32)
 
 
 def render(scene: Scene, *, supersample=1, lighting="world", normalize="math", cubemap=None,
