@@ -3,12 +3,14 @@
 The notes' torus scene (M = 6, N = 2, eye (0, −18, 10), fov 45°, light (10, −10, 15)) tessellated
 to ≈ 50k triangles, a W×W frame (default 1024²), one ray per pixel:
 
-- BVH build: ours (host binned SAH, NumPy) against Embree's (embreex, scene + mesh + first commit);
+- BVH build: ours (host binned SAH in NumPy; and the LBVH: Morton order, Karras hierarchy kernel)
+  against Embree's (embreex, scene + mesh + first commit), each including the four-wide collapse;
 - primary rays: ``raycast.cast`` (OpenCL traversal, transfers included) against Embree on the same
   rays, and the NumPy reference (brute force) on a sample of them, rates extrapolated;
 - shading: attribute interpolation + ``shade`` (kernel) and the NumPy reference;
 - shadow rays: ``raycast.occluded`` against Embree's occlusion query on the same rays;
-- the whole ``render`` of the frame without shadows (rays, cast, interpolation, trilinear shading).
+- the whole ``render`` of the frame without shadows (rays, cast, interpolation, trilinear shading),
+  the scene's BVH and mip chain already built (they are built once per scene).
 
 Every round runs all of them back to back (the machine is shared and noisy); ratios are taken
 within a round, and the table shows each figure's median over the rounds. Prints Markdown.
@@ -58,14 +60,18 @@ def main(argv=None):
     # Warm up: kernels compiled, caches filled.
     bvh = raycast.build(mesh.positions, mesh.indices)
     raycast.cast(bvh, origins[:1000], directions[:1000], queue=queue)
-    warm = scene.replace()
-    render(warm, queue=queue)
+    raycast.occluded(bvh, origins[:1000], directions[:1000], queue=queue)
+    render(scene, queue=queue)  # builds and keeps the scene's BVH and mip chain: frames reuse them
 
-    figures = {key: [] for key in ("build", "embree_build", "primary", "embree_primary", "reference_primary",
+    raycast.build(mesh.positions, mesh.indices, method="lbvh", queue=queue)
+    figures = {key: [] for key in ("build", "lbvh_build", "lbvh_primary", "embree_build", "primary",
+                                   "embree_primary", "reference_primary",
                                    "shading", "reference_shading", "shadow", "embree_shadow", "frame")}
     for _ in range(args.rounds):
         seconds, bvh = _timed(lambda: raycast.build(mesh.positions, mesh.indices))
         figures["build"].append(seconds)
+        seconds, lbvh = _timed(lambda: raycast.build(mesh.positions, mesh.indices, method="lbvh", queue=queue))
+        figures["lbvh_build"].append(seconds)
 
         def embree_build():
             embree = rtcore_scene.EmbreeScene()
@@ -79,6 +85,8 @@ def main(argv=None):
         figures["primary"].append(seconds)
         seconds, embree_hits = _timed(lambda: embree.run(origins, directions, output=1))
         figures["embree_primary"].append(seconds)
+        seconds, _ = _timed(lambda: raycast.cast(lbvh, origins, directions, queue=queue))
+        figures["lbvh_primary"].append(seconds)
         sample = slice(0, count, max(1, count // args.reference_rays))
         seconds, _ = _timed(lambda: reference_raycast.cast_nearest(corners, origins[sample], directions[sample]))
         figures["reference_primary"].append(seconds / len(origins[sample]) * count)
@@ -105,7 +113,7 @@ def main(argv=None):
         seconds, embree_blocked = _timed(lambda: embree.run(shadow_origins, towards, dists=np.ones(len(towards), np.float32),
                                                            query="OCCLUDED"))
         figures["embree_shadow"].append(seconds)
-        seconds, _ = _timed(lambda: render(scene.replace(), queue=queue))
+        seconds, _ = _timed(lambda: render(scene, queue=queue))
         figures["frame"].append(seconds)
     agree = np.count_nonzero(hits.hit == (embree_hits["primID"] >= 0)) / count
     shadow_agree = np.count_nonzero(blocked == (np.asarray(embree_blocked) >= 0)) / len(blocked) \
@@ -122,15 +130,21 @@ def main(argv=None):
           f"rounds (medians), {info['device']} ({info['compute_units']} compute units), machine shared.\n")
     print("| stage | ours | Embree (embreex) | ours / Embree | NumPy reference |")
     print("|---|---|---|---|---|")
-    print(f"| BVH build | {median('build') * 1e3:.0f} ms ({bvh.node_count:,} nodes, depth {bvh.depth}) "
-          f"| {median('embree_build') * 1e3:.0f} ms | {ratio('build', 'embree_build'):.1f}× the time | – |")
+    print(f"| BVH build, SAH (kept) | {median('build') * 1e3:.0f} ms ({len(bvh.wide_nodes):,} wide nodes, "
+          f"depth {bvh.wide_depth}) | {median('embree_build') * 1e3:.0f} ms | {ratio('build', 'embree_build'):.1f}× "
+          "the time | – |")
+    print(f"| BVH build, LBVH | {median('lbvh_build') * 1e3:.0f} ms ({len(lbvh.wide_nodes):,} wide nodes, depth "
+          f"{lbvh.wide_depth}) | | {ratio('lbvh_build', 'embree_build'):.1f}× the time | – |")
     rate = count / median("primary") / 1e6
     print(f"| primary rays | {median('primary') * 1e3:.0f} ms ({rate:.2f} M rays/s) | "
           f"{median('embree_primary') * 1e3:.0f} ms ({count / median('embree_primary') / 1e6:.2f} M rays/s) | "
           f"{1 / ratio('primary', 'embree_primary'):.2f}× Embree's rate | "
           f"{median('reference_primary'):.0f} s (brute force, extrapolated) |")
+    print(f"| primary rays, LBVH tree | {median('lbvh_primary') * 1e3:.0f} ms "
+          f"({count / median('lbvh_primary') / 1e6:.2f} M rays/s) | | {1 / ratio('lbvh_primary', 'embree_primary'):.2f}× "
+          f"Embree's rate ({ratio('lbvh_primary', 'primary'):.2f}× the SAH tree's time) | – |")
     print(f"| shading (interpolate + shade) | {median('shading') * 1e3:.0f} ms | – | – | "
-          f"{median('reference_shading') * 1e3:.0f} ms (extrapolated) |")
+          f"{median('reference_shading') * 1e3:.0f} ms (shade only, extrapolated) |")
     print(f"| shadow rays ({len(shadow_origins):,}) | {median('shadow') * 1e3:.0f} ms | "
           f"{median('embree_shadow') * 1e3:.0f} ms | {1 / ratio('shadow', 'embree_shadow'):.2f}× Embree's rate | – |")
     print(f"| whole frame, no shadows (`render`) | {median('frame') * 1e3:.0f} ms | – | – | – |")

@@ -212,3 +212,51 @@ __kernel void cast_any(__global const float *nodes, __global const float *vertic
     float t, b1, b2;
     out_occluded[i] = traverse(&ray, nodes, vertices, tmin, tmax_per_ray[i], 1, &t, &b1, &b2) >= 0;
 }
+
+/* lbvh_hierarchy — Karras (HPG 2012, section 4): the binary radix tree over n sorted distinct
+ * 64-bit keys (Morton code << 32 | triangle index), one work-item per internal node i = 0..n-2
+ * (node 0 is the root). delta(i, j) = clz(key_i ^ key_j), -1 outside 0..n-1. The direction d of
+ * node i's range is towards the neighbour sharing the longer prefix; its other end j is found by
+ * an exponential then a binary search for the farthest key sharing more than delta(i, i - d)
+ * bits; the split gamma by a binary search for the last key sharing more than delta(i, j) bits.
+ * Children: internal nodes (>= 0) or leaves (-1 - leaf index). Mirrors
+ * normaltools/reference/raycast.py karras_hierarchy. */
+static int prefix_delta(__global const ulong *keys, int n, int i, long j)
+{
+    if (j < 0 || j >= n)
+        return -1;
+    return (int)clz(keys[i] ^ keys[j]);
+}
+
+__kernel void lbvh_hierarchy(__global const ulong *keys, const int n, __global int *out_left,
+                             __global int *out_right, __global int *out_first, __global int *out_last)
+{
+    int i = get_global_id(0);
+    if (i >= n - 1)
+        return;
+    int d = prefix_delta(keys, n, i, i + 1) - prefix_delta(keys, n, i, i - 1) > 0 ? 1 : -1;
+    int delta_min = prefix_delta(keys, n, i, i - d);
+    long lmax = 2;
+    while (prefix_delta(keys, n, i, i + lmax * d) > delta_min)
+        lmax *= 2;
+    long length = 0;
+    for (long t = lmax / 2; t >= 1; t /= 2)
+        if (prefix_delta(keys, n, i, i + (length + t) * d) > delta_min)
+            length += t;
+    long j = i + length * d;
+    int delta_node = prefix_delta(keys, n, i, j);
+    long split = 0, t;
+    long divisor = 2;
+    do {
+        t = (length + divisor - 1) / divisor;
+        if (prefix_delta(keys, n, i, i + (split + t) * d) > delta_node)
+            split += t;
+        divisor *= 2;
+    } while (t > 1);
+    long gamma = i + split * d + min(d, 0);
+    long first = min((long)i, j), last = max((long)i, j);
+    out_left[i] = first == gamma ? (int)(-1 - gamma) : (int)gamma;
+    out_right[i] = last == gamma + 1 ? (int)(-1 - (gamma + 1)) : (int)(gamma + 1);
+    out_first[i] = (int)first;
+    out_last[i] = (int)last;
+}

@@ -52,11 +52,12 @@ def test_bvh_structure_holds_every_triangle_once_inside_nested_boxes():
     assert bvh.depth < 60
 
 
-def test_wide_nodes_hold_every_triangle_once_inside_their_parents_boxes():
+@pytest.mark.parametrize("method", ["sah", "lbvh"])
+def test_wide_nodes_hold_every_triangle_once_inside_their_parents_boxes(method):
     from normaltools.raycast.bvh import EMPTY
 
     mesh = _torus((40, 17))
-    bvh = build(mesh.positions, mesh.indices)
+    bvh = build(mesh.positions, mesh.indices, method=method, backend="numpy")
     wide = bvh.wide_nodes
     items = wide[:, 24:28].view(np.int32)
     lower = np.stack([wide[:, 0:4], wide[:, 4:8], wide[:, 8:12]], -1)   # (K, 4 slots, 3)
@@ -81,7 +82,38 @@ def test_wide_nodes_hold_every_triangle_once_inside_their_parents_boxes():
                 assert (tri >= lower[node, slot]).all() and (tri <= upper[node, slot]).all()
     assert (covered == 1).all()
     assert referenced[0] == 0 and (referenced[1:] == 1).all()
-    assert len(wide) < bvh.node_count / 2
+    assert len(wide) < mesh.triangle_count / 2
+    assert sorted(bvh.triangle_ids.tolist()) == list(range(mesh.triangle_count))
+
+
+def test_lbvh_hierarchy_kernel_matches_reference_and_karras_by_hand(queue, rng):
+    from normaltools.raycast.bvh import _karras_opencl
+    from normaltools.reference.raycast import karras_hierarchy
+
+    # Karras's figure 3: eight keys 00001, 00010, 00100, 00101, 10011, 11000, 11001, 11110.
+    keys = np.array([0b00001, 0b00010, 0b00100, 0b00101, 0b10011, 0b11000, 0b11001, 0b11110], np.uint64)
+    left, right, first, last = karras_hierarchy(keys)
+    # Root covers 0..7 and splits after leaf 3 (the first bit); node 3 covers 0..3, node 4 covers 4..7.
+    assert (first[0], last[0], left[0], right[0]) == (0, 7, 3, 4)
+    assert (first[3], last[3]) == (0, 3) and (first[4], last[4]) == (4, 7)
+    assert (left[1], right[1]) == (-1, -2)  # node 1 holds leaves 0 and 1
+    keys = np.sort(rng.integers(0, 2**62, size=5000, dtype=np.uint64))
+    keys = np.unique(keys)
+    expected = karras_hierarchy(keys)
+    for a, b in zip(_karras_opencl(queue, keys), expected):
+        assert np.array_equal(a, b)
+    # Every leaf and every internal node but the root is a child exactly once.
+    children = np.concatenate([expected[0], expected[1]])
+    assert sorted(children[children >= 0].tolist()) == list(range(1, len(keys) - 1))
+    assert sorted((-1 - children[children < 0]).tolist()) == list(range(len(keys)))
+
+
+def test_lbvh_and_sah_trees_give_the_same_hits(queue, rng):
+    mesh = _torus((64, 30))
+    origins, directions = _random_rays(rng, 20000)
+    sah = cast(build(mesh.positions, mesh.indices), origins, directions, queue=queue)
+    lbvh = cast(build(mesh.positions, mesh.indices, method="lbvh", queue=queue), origins, directions, queue=queue)
+    assert np.array_equal(sah.triangle, lbvh.triangle) and np.array_equal(sah.t, lbvh.t)
 
 
 def test_kernel_matches_brute_force_reference(queue, rng):

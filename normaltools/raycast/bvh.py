@@ -144,8 +144,15 @@ def _prefix_boxes(counts, lower, upper, reverse):
     return counts, lower, upper
 
 
-def build(positions, indices) -> BVH:
-    """A binned-SAH BVH over the triangles ``positions[indices]``.
+#: BVH builders.
+METHODS = {
+    "sah": "binned surface area heuristic, host (NumPy): slower to build, faster to traverse (default)",
+    "lbvh": "linear BVH (Karras 2012): Morton order, hierarchy kernel; faster to build, ≈ 1.3× slower to traverse",
+}
+
+
+def build(positions, indices, *, method="sah", backend=None, queue=None) -> BVH:
+    """A BVH over the triangles ``positions[indices]``, four-wide for the traversal kernel.
 
     Parameters
     ----------
@@ -153,11 +160,23 @@ def build(positions, indices) -> BVH:
         Vertex positions (stored as float32).
     indices : (F, 3) array_like of int
         Triangles; degenerate ones are kept (no ray hits them).
+    method : {"sah", "lbvh"}
+        See ``METHODS`` (measured in benchmarks/bench_render.py).
+    backend, queue
+        Where the LBVH hierarchy is built (the SAH build is NumPy).
 
     Returns
     -------
     BVH
     """
+    if method == "lbvh":
+        return build_lbvh(positions, indices, backend=backend, queue=queue)
+    if method != "sah":
+        raise UsageError(f"method must be one of {', '.join(METHODS)}, not {method!r}")
+    return _build_sah(positions, indices)
+
+
+def _build_sah(positions, indices) -> BVH:
     positions, indices = check_mesh_arrays(positions, indices)
     corners = positions[indices]  # (F, 3, 3)
     tri_lower = corners.min(axis=1)
@@ -282,27 +301,31 @@ def collapse_to_wide(nodes):
     wide tree's depth (levels of wide nodes)."""
     ints = nodes.view(np.int32)
     first, count = ints[:, 3], ints[:, 7]
-    lower, upper = nodes[:, 0:3], nodes[:, 4:7]
+    return collapse_tree(nodes[:, 0:3], nodes[:, 4:7], first, first + 1, first, count)
+
+
+def collapse_tree(lower, upper, left, right, first, count):
+    """Collapse any binary tree to the four-wide layout; node 0 is the root, node k is a leaf of
+    triangles ``first[k] .. first[k] + count[k] − 1`` where ``count[k] > 0``, else its children
+    are ``left[k]`` and ``right[k]``. Returns ``(wide_nodes, wide_depth)``."""
     area = _surface_area(lower.astype(np.float64), upper.astype(np.float64))
     if first.max(initial=0) >= 2**26 or count.max(initial=0) >= 32:
         raise InvalidDataError("too many triangles for the four-wide node encoding")
     wide = []
     queue = [0]  # binary nodes that become wide nodes, in wide-node order
     level = [1]  # depth of each wide node
-    index_of = {0: 0}
     while len(wide) < len(queue):
         binary = queue[len(wide)]
-        children = [binary] if count[binary] > 0 else [first[binary], first[binary] + 1]
+        children = [binary] if count[binary] > 0 else [left[binary], right[binary]]
         while len(children) < 4:
             inner = [c for c in children if count[c] == 0]
             if not inner:
                 break
             widest = max(inner, key=lambda c: area[c])
             position = children.index(widest)
-            children[position:position + 1] = [first[widest], first[widest] + 1]
+            children[position:position + 1] = [left[widest], right[widest]]
         record = np.zeros(32, np.float32)
         record_ints = record.view(np.int32)
-        record[0:24] = 0
         items = []
         for slot, child in enumerate(children):
             for axis in range(3):
@@ -311,11 +334,122 @@ def collapse_to_wide(nodes):
             if count[child] > 0:
                 items.append(_leaf_item(first[child], count[child]))
             else:
-                index_of[child] = len(queue)
+                items.append(len(queue))
                 queue.append(child)
                 level.append(level[len(wide)] + 1)
-                items.append(index_of[child])
         for slot in range(4):
             record_ints[24 + slot] = items[slot] if slot < len(items) else EMPTY
         wide.append(record)
     return np.stack(wide), max(level)
+
+
+# --- LBVH (Karras 2012) ---------------------------------------------------------------------------
+
+
+def morton_keys(centroids, lower, upper):
+    """64-bit sort keys: the 30-bit Morton code of each centroid in the scene box (10 bits per
+    axis), shifted up 32, plus the triangle index (so every key is distinct, as Karras needs)."""
+    extent = np.where(upper > lower, upper - lower, 1.0)
+    cells = np.clip(((centroids - lower) / extent * 1024).astype(np.int64), 0, 1023).astype(np.uint64)
+
+    def spread(x):  # 10 bits → every third bit of 30
+        x = (x | (x << np.uint64(16))) & np.uint64(0x030000FF)
+        x = (x | (x << np.uint64(8))) & np.uint64(0x0300F00F)
+        x = (x | (x << np.uint64(4))) & np.uint64(0x030C30C3)
+        x = (x | (x << np.uint64(2))) & np.uint64(0x09249249)
+        return x
+
+    code = (spread(cells[:, 0]) << np.uint64(2)) | (spread(cells[:, 1]) << np.uint64(1)) | spread(cells[:, 2])
+    return (code << np.uint64(32)) | np.arange(len(centroids), dtype=np.uint64)
+
+
+def _range_tables(values, reduce):
+    """Sparse table for range minimum/maximum queries over rows of ``values``."""
+    tables = [values]
+    width = 1
+    while 2 * width <= len(values):
+        previous = tables[-1]
+        tables.append(reduce(previous[:-width], previous[width:]))
+        width *= 2
+    return tables
+
+
+def _range_query(tables, reduce, first, last):
+    """reduce(values[first .. last]) per row pair (inclusive), by two overlapping power-of-two windows."""
+    length = last - first + 1
+    level = np.floor(np.log2(length)).astype(np.int64)
+    result = np.empty((len(first), tables[0].shape[1]), tables[0].dtype)
+    for k in np.unique(level):
+        pick = level == k
+        table = tables[k]
+        result[pick] = reduce(table[first[pick]], table[last[pick] - (1 << int(k)) + 1])
+    return result
+
+
+def build_lbvh(positions, indices, *, backend=None, queue=None) -> BVH:
+    """A linear BVH (Karras 2012): triangles sorted by the Morton code of their centroid, the
+    hierarchy from the sorted codes (``kernels/raycast.cl`` ``lbvh_hierarchy`` on OpenCL, the same
+    search in NumPy otherwise), subtrees of at most ``LEAF_SIZE`` triangles made leaves, boxes by
+    range-minimum tables over the sorted triangles, then collapsed four-wide like the SAH tree.
+    """
+    from .. import runtime
+    from ..reference.raycast import karras_hierarchy
+
+    positions, indices = check_mesh_arrays(positions, indices)
+    corners = positions[indices]
+    tri_lower = corners.min(axis=1)
+    tri_upper = corners.max(axis=1)
+    centroids = (tri_lower.astype(np.float64) + tri_upper) * 0.5
+    keys = morton_keys(centroids, centroids.min(axis=0), centroids.max(axis=0))
+    order = np.argsort(keys)
+    keys = np.ascontiguousarray(keys[order])
+    count_all = len(keys)
+    triangles = np.ascontiguousarray(corners[order].reshape(-1, 9))
+    if count_all == 1:
+        nodes = np.zeros((1, 8), np.float32)
+        nodes[0, 0:3], nodes[0, 4:7] = tri_lower[0], tri_upper[0]
+        nodes.view(np.int32)[0, 3], nodes.view(np.int32)[0, 7] = 0, 1
+        return BVH(nodes=nodes, triangles=triangles, triangle_ids=order.astype(np.int32), depth=1)
+    kind, queue = runtime.resolve_backend(backend, queue)
+    if kind == "numpy":
+        left, right, first, last = karras_hierarchy(keys)
+    else:
+        left, right, first, last = _karras_opencl(queue, keys)
+    # Generic nodes: internal 0 .. n−2, then leaves n−1 .. 2n−2 (one triangle each).
+    inner = count_all - 1
+    sorted_lower, sorted_upper = tri_lower[order], tri_upper[order]
+    child_left = np.where(left >= 0, left, inner + (-1 - left))
+    child_right = np.where(right >= 0, right, inner + (-1 - right))
+    node_first = np.concatenate([first, np.arange(count_all)])
+    size = np.concatenate([last - first + 1, np.ones(count_all, np.int64)])
+    node_count = np.where(size <= LEAF_SIZE, size, 0)
+    low_tables = _range_tables(sorted_lower, np.minimum)
+    high_tables = _range_tables(sorted_upper, np.maximum)
+    node_last = node_first + size - 1
+    lower = _range_query(low_tables, np.minimum, node_first, node_last)
+    upper = _range_query(high_tables, np.maximum, node_first, node_last)
+    wide, wide_depth = collapse_tree(lower, upper, np.concatenate([child_left, -np.ones(count_all, np.int64)]),
+                                     np.concatenate([child_right, -np.ones(count_all, np.int64)]),
+                                     node_first, node_count)
+    nodes = np.zeros((0, 8), np.float32)  # the binary layout is not kept for an LBVH
+    return BVH(nodes=nodes, triangles=triangles, triangle_ids=order.astype(np.int32), depth=wide_depth,
+               wide_nodes=wide, wide_depth=wide_depth)
+
+
+def _karras_opencl(queue, keys):
+    import pyopencl as cl
+
+    from .. import runtime
+
+    inner = len(keys) - 1
+    mf = cl.mem_flags
+    key_buffer = cl.Buffer(queue.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=keys)
+    outputs = [np.empty(inner, np.int32) for _ in range(4)]
+    buffers = [cl.Buffer(queue.context, mf.WRITE_ONLY, a.nbytes) for a in outputs]
+    kernel = runtime.get_kernel(queue.context, "raycast", "lbvh_hierarchy")
+    kernel.set_args(key_buffer, np.int32(len(keys)), *buffers)
+    cl.enqueue_nd_range_kernel(queue, kernel, ((inner + 63) // 64 * 64,), None)
+    for host, buffer in zip(outputs, buffers):
+        cl.enqueue_copy(queue, host, buffer)
+    queue.finish()
+    return tuple(a.astype(np.int64) for a in outputs)

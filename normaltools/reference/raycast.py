@@ -90,3 +90,61 @@ def cast_nearest(triangles, origins, directions, *, tmin=0.0, tmax=np.inf):
     hit = best_triangle >= 0
     return (np.where(hit, best_t, -1).astype(np.float32), best_triangle.astype(np.int32),
             np.where(hit[:, None], best_b, 0).astype(np.float32))
+
+
+def _clz64(x):
+    """Leading zero bits of uint64 values (64 for zero), exactly (no float rounding)."""
+    x = np.asarray(x, np.uint64).copy()
+    n = np.zeros(x.shape, np.int64)
+    for bits in (32, 16, 8, 4, 2, 1):
+        top_clear = (x >> np.uint64(64 - bits)) == 0
+        n += np.where(top_clear, bits, 0)
+        x = np.where(top_clear, x << np.uint64(bits), x)
+    return n + (x == 0)
+
+
+def karras_hierarchy(keys):
+    """The binary radix tree over sorted distinct 64-bit keys (Karras, HPG 2012, §4), every
+    internal node at once (the searches vectorized).
+
+    Internal node i (0 .. n−2; 0 is the root) covers sorted leaves first .. last; its children are
+    internal nodes (index ≥ 0) or leaves (−1 − leaf index). δ(i, j) is the common prefix length of
+    keys i and j (−1 outside 0 .. n−1). Returns ``(left, right, first, last)``, int64 arrays.
+    """
+    keys = np.asarray(keys, np.uint64)
+    n = len(keys)
+    i = np.arange(n - 1, dtype=np.int64)
+
+    def delta(a, b):
+        valid = (b >= 0) & (b < n)
+        return np.where(valid, _clz64(keys[a] ^ keys[np.clip(b, 0, n - 1)]), -1)
+
+    d = np.sign(delta(i, i + 1) - delta(i, i - 1))
+    delta_min = delta(i, i - d)
+    lmax = np.full(n - 1, 2, np.int64)
+    grow = delta(i, i + lmax * d) > delta_min
+    while grow.any():
+        lmax = np.where(grow, lmax * 2, lmax)
+        grow &= delta(i, i + lmax * d) > delta_min
+    length = np.zeros(n - 1, np.int64)
+    t = lmax // 2
+    while (t >= 1).any():
+        step = (t >= 1) & (delta(i, i + (length + t) * d) > delta_min)
+        length = np.where(step, length + t, length)
+        t //= 2
+    j = i + length * d
+    delta_node = delta(i, j)
+    split = np.zeros(n - 1, np.int64)
+    active = np.ones(n - 1, bool)
+    divisor = 2
+    while active.any():
+        t = (length + divisor - 1) // divisor
+        step = active & (delta(i, i + (split + t) * d) > delta_node)
+        split = np.where(step, split + t, split)
+        active &= t > 1
+        divisor *= 2
+    gamma = i + split * d + np.minimum(d, 0)
+    first, last = np.minimum(i, j), np.maximum(i, j)
+    left = np.where(first == gamma, -1 - gamma, gamma)
+    right = np.where(last == gamma + 1, -1 - (gamma + 1), gamma + 1)
+    return left, right, first, last
