@@ -15,7 +15,7 @@ import pytest
 from normaltools.cli.main import main
 from normaltools.height import height_to_normal
 from normaltools.raycast import Camera, Hits
-from normaltools.render import (AnalyticTorus, Scene, brick_height, cast_torus, encode_srgb, mirrored_mesh, quad,
+from normaltools.render import (Scene, brick_height, cast_torus, encode_srgb, mirrored_mesh, quad,
                                 render, torus_mesh, torus_scene, torus_segments_for_camera, two_planes_meshes,
                                 verify_torus_tessellation, wall_scene)
 from normaltools.render.scenes import torus_camera
@@ -298,3 +298,24 @@ def test_trilinear_filtering_removes_the_aliasing_of_a_distant_map(queue, rng):
     error_bilinear = np.abs(bilinear - reference_image)[inside, inside].mean()
     error_trilinear = np.abs(trilinear - reference_image)[inside, inside].mean()
     assert error_trilinear < 0.5 * error_bilinear
+
+
+def test_mip_level_is_the_log_of_the_texel_footprint():
+    from normaltools.render import mip_lod
+
+    # A 2 × 2 wall carrying a 256² map (128 texels per unit) seen head-on from 2.6 with fov 45° on
+    # 32 rows: one pixel spans 2·2.6·tan(22.5°)/32 units at the centre, i.e. ≈ 8.6 texels.
+    size = 32
+    camera = Camera((0, 0, 2.6), (0, 0, 0), (0, 1, 0), 45, size, size)
+    _, directions = camera.rays()
+    t = 2.6 / -directions[..., 0, 2].astype(np.float64)
+    points = camera.eye + t[..., None] * directions[..., 0, :]
+    uv = (points[..., :2] + 1) / 2
+    hit = (np.abs(points[..., :2]) <= 1).all(-1)
+    lod = mip_lod(uv, hit, (256, 256, 3))
+    expected = math.log2(2 * 2.6 * math.tan(math.radians(22.5)) / size * 128)
+    assert abs(lod[size // 2, size // 2] - expected) < 0.02
+    # A uv seam (a jump by a whole repeat) on one side does not count.
+    jumped = uv.copy()
+    jumped[:, size // 2:, 0] += 6
+    assert abs(mip_lod(jumped, hit, (256, 256, 3))[size // 2, size // 2] - expected) < 0.02

@@ -3,13 +3,14 @@ torus as ground truth, sRGB pictures. See docs/render.md for the camera and shad
 """
 
 from .analytic import cast_torus, torus_parameters
-from .renderer import AnalyticTorus, Render, Scene, analytic_surface, encode_srgb, render, side_by_side
+from .renderer import (TEXTURE_FILTERS, AnalyticTorus, Render, Scene, analytic_surface, encode_srgb, mip_lod, render,
+                       side_by_side)
 from .scenes import (SCENES, TORUS, brick_height, brick_normal_map, bump_vs_displaced_scenes, mesh_scene,
                      mirrored_mesh, mirrored_scenes, preview_scenes, quad, torus_mesh, torus_scene,
                      torus_segments_for_camera, two_planes_meshes, two_planes_scenes, uv_sphere, verify_torus_tessellation, wall_scene)
 
 __all__ = [
-    "SCENES", "TORUS", "AnalyticTorus", "Render", "Scene", "analytic_surface", "brick_height",
+    "SCENES", "TEXTURE_FILTERS", "TORUS", "AnalyticTorus", "mip_lod", "Render", "Scene", "analytic_surface", "brick_height",
     "brick_normal_map", "bump_vs_displaced_scenes", "cast_torus", "encode_srgb", "mesh_scene",
     "mirrored_mesh", "mirrored_scenes", "preview_scenes", "quad", "render", "side_by_side", "torus_mesh",
     "torus_parameters", "torus_scene", "torus_segments_for_camera", "two_planes_meshes", "two_planes_scenes",

@@ -251,7 +251,10 @@ def render(scene: Scene, *, supersample=1, lighting="world", normalize="math", c
                                                     filter="box", **compute)
         normal_map = scene._cache["mips"]
         n = int(round(math.sqrt(samples)))
-        grid = lambda a: a.reshape(height, width, n, n, -1).transpose(0, 2, 1, 3, 4).reshape(height * n, width * n, -1)
+
+        def grid(a):  # (H·W·n², C) samples → the (H·n, W·n, C) grid they were cast on
+            return a.reshape(height, width, n, n, -1).transpose(0, 2, 1, 3, 4).reshape(height * n, width * n, -1)
+
         lod = mip_lod(grid(surface.uv), grid(surface.hit[:, None])[..., 0], scene.normal_map.shape)
         lod = lod.reshape(height, n, width, n).transpose(0, 2, 1, 3).reshape(-1)
     shaded = shade(surface, eye=camera.eye, light=scene.light, material=scene.material,
