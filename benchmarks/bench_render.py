@@ -7,6 +7,7 @@ to ≈ 50k triangles, a W×W frame (default 1024²), one ray per pixel:
   against Embree's (embreex, scene + mesh + first commit), each including the four-wide collapse;
 - primary rays: ``raycast.cast`` (OpenCL traversal, transfers included) against Embree on the same
   rays, and the NumPy reference (brute force) on a sample of them, rates extrapolated;
+  (the rows below use the SAH tree unless they say LBVH; ``render`` uses the default, LBVH);
 - shading: attribute interpolation + ``shade`` (kernel) and the NumPy reference;
 - shadow rays: ``raycast.occluded`` against Embree's occlusion query on the same rays;
 - the whole ``render`` of the frame without shadows (rays, cast, interpolation, trilinear shading),
@@ -58,7 +59,7 @@ def main(argv=None):
     count = len(origins)
     corners = mesh.positions[mesh.indices].astype(np.float32)
     # Warm up: kernels compiled, caches filled.
-    bvh = raycast.build(mesh.positions, mesh.indices)
+    bvh = raycast.build(mesh.positions, mesh.indices, method="sah")
     raycast.cast(bvh, origins[:1000], directions[:1000], queue=queue)
     raycast.occluded(bvh, origins[:1000], directions[:1000], queue=queue)
     render(scene, queue=queue)  # builds and keeps the scene's BVH and mip chain: frames reuse them
@@ -68,7 +69,7 @@ def main(argv=None):
                                    "embree_primary", "reference_primary",
                                    "shading", "reference_shading", "shadow", "embree_shadow", "frame")}
     for _ in range(args.rounds):
-        seconds, bvh = _timed(lambda: raycast.build(mesh.positions, mesh.indices))
+        seconds, bvh = _timed(lambda: raycast.build(mesh.positions, mesh.indices, method="sah"))
         figures["build"].append(seconds)
         seconds, lbvh = _timed(lambda: raycast.build(mesh.positions, mesh.indices, method="lbvh", queue=queue))
         figures["lbvh_build"].append(seconds)
@@ -130,13 +131,13 @@ def main(argv=None):
           f"rounds (medians), {info['device']} ({info['compute_units']} compute units), machine shared.\n")
     print("| stage | ours | Embree (embreex) | ours / Embree | NumPy reference |")
     print("|---|---|---|---|---|")
-    print(f"| BVH build, SAH (kept) | {median('build') * 1e3:.0f} ms ({len(bvh.wide_nodes):,} wide nodes, "
+    print(f"| BVH build, SAH | {median('build') * 1e3:.0f} ms ({len(bvh.wide_nodes):,} wide nodes, "
           f"depth {bvh.wide_depth}) | {median('embree_build') * 1e3:.0f} ms | {ratio('build', 'embree_build'):.1f}× "
           "the time | – |")
-    print(f"| BVH build, LBVH | {median('lbvh_build') * 1e3:.0f} ms ({len(lbvh.wide_nodes):,} wide nodes, depth "
+    print(f"| BVH build, LBVH (the default) | {median('lbvh_build') * 1e3:.0f} ms ({len(lbvh.wide_nodes):,} wide nodes, depth "
           f"{lbvh.wide_depth}) | | {ratio('lbvh_build', 'embree_build'):.1f}× the time | – |")
     rate = count / median("primary") / 1e6
-    print(f"| primary rays | {median('primary') * 1e3:.0f} ms ({rate:.2f} M rays/s) | "
+    print(f"| primary rays, SAH tree | {median('primary') * 1e3:.0f} ms ({rate:.2f} M rays/s) | "
           f"{median('embree_primary') * 1e3:.0f} ms ({count / median('embree_primary') / 1e6:.2f} M rays/s) | "
           f"{1 / ratio('primary', 'embree_primary'):.2f}× Embree's rate | "
           f"{median('reference_primary'):.0f} s (brute force, extrapolated) |")

@@ -33,7 +33,7 @@ def _interior(mesh, hits, margin=1e-3):
 
 def test_bvh_structure_holds_every_triangle_once_inside_nested_boxes():
     mesh = _torus((40, 17))
-    bvh = build(mesh.positions, mesh.indices)
+    bvh = build(mesh.positions, mesh.indices, method="sah")
     lower, upper, first, count = bvh.node_fields()
     assert sorted(bvh.triangle_ids.tolist()) == list(range(mesh.triangle_count))
     corners = mesh.positions[mesh.indices].astype(np.float32)
@@ -111,7 +111,7 @@ def test_lbvh_hierarchy_kernel_matches_reference_and_karras_by_hand(queue, rng):
 def test_lbvh_and_sah_trees_give_the_same_hits(queue, rng):
     mesh = _torus((64, 30))
     origins, directions = _random_rays(rng, 20000)
-    sah = cast(build(mesh.positions, mesh.indices), origins, directions, queue=queue)
+    sah = cast(build(mesh.positions, mesh.indices, method="sah"), origins, directions, queue=queue)
     lbvh = cast(build(mesh.positions, mesh.indices, method="lbvh", queue=queue), origins, directions, queue=queue)
     assert np.array_equal(sah.triangle, lbvh.triangle) and np.array_equal(sah.t, lbvh.t)
 

@@ -1,7 +1,7 @@
 """The one ray caster (STYLE §14), shared by the renderer and the baker.
 
-- ``build(positions, indices, method="sah"|"lbvh") -> BVH``: a four-wide bounding volume
-  hierarchy from a binned-SAH build (default) or a linear BVH (``bvh``);
+- ``build(positions, indices, method="lbvh"|"sah") -> BVH``: a four-wide bounding volume
+  hierarchy from a linear BVH (default) or a binned-SAH build (``bvh``);
 - ``cast(bvh, origins, directions, tmin=, tmax=) -> Hits``: nearest hits (t, triangle, barycentrics);
 - ``occluded(bvh, origins, directions, tmin=, tmax=)``: any-hit, for shadow rays;
 - ``Camera``: the pinhole camera and its primary rays (``camera``).

@@ -146,12 +146,13 @@ def _prefix_boxes(counts, lower, upper, reverse):
 
 #: BVH builders.
 METHODS = {
-    "sah": "binned surface area heuristic, host (NumPy): slower to build, faster to traverse (default)",
-    "lbvh": "linear BVH (Karras 2012): Morton order, hierarchy kernel; faster to build, ≈ 1.3× slower to traverse",
+    "lbvh": "linear BVH (Karras 2012): Morton order, hierarchy kernel; ≈ 5× faster to build (default)",
+    "sah": "binned surface area heuristic on the host (NumPy): traversal as fast as the LBVH's on the "
+           "torus (measured), slower to build; may traverse faster on irregular meshes",
 }
 
 
-def build(positions, indices, *, method="sah", backend=None, queue=None) -> BVH:
+def build(positions, indices, *, method="lbvh", backend=None, queue=None) -> BVH:
     """A BVH over the triangles ``positions[indices]``, four-wide for the traversal kernel.
 
     Parameters
@@ -160,8 +161,9 @@ def build(positions, indices, *, method="sah", backend=None, queue=None) -> BVH:
         Vertex positions (stored as float32).
     indices : (F, 3) array_like of int
         Triangles; degenerate ones are kept (no ray hits them).
-    method : {"sah", "lbvh"}
-        See ``METHODS`` (measured in benchmarks/bench_render.py).
+    method : {"lbvh", "sah"}
+        See ``METHODS`` (measured in benchmarks/bench_render.py: on the 50k-triangle torus the
+        two trees trace 1024² rays equally fast within the noise, and the LBVH builds ≈ 5× faster).
     backend, queue
         Where the LBVH hierarchy is built (the SAH build is NumPy).
 

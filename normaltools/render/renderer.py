@@ -68,10 +68,11 @@ class Scene:
     def triangle_count(self) -> int:
         return self.surface.triangle_count if isinstance(self.surface, Mesh) else 0
 
-    def bvh(self):
-        """The BVH of a mesh surface, built once per scene."""
+    def bvh(self, *, backend=None, queue=None):
+        """The BVH of a mesh surface (``raycast.build``'s default), built once per scene."""
         if "bvh" not in self._cache:
-            self._cache["bvh"] = raycast.build(self.surface.positions, self.surface.indices)
+            self._cache["bvh"] = raycast.build(self.surface.positions, self.surface.indices,
+                                               backend=backend, queue=queue)
         return self._cache["bvh"]
 
 
@@ -219,7 +220,7 @@ def render(scene: Scene, *, supersample=1, lighting="world", normalize="math", c
     elif isinstance(scene.surface, Mesh):
         from ..shading import interpolate_surface
 
-        bvh = scene.bvh()
+        bvh = scene.bvh(**compute)
         seconds["bvh"] = time.perf_counter() - clock
         clock = time.perf_counter()
         hits = raycast.cast(bvh, origins, directions, **compute)
