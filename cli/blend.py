@@ -59,7 +59,8 @@ def run(args) -> int:
     blended = blend_normals(base, detail, method=args.method, strength=args.strength, mask=mask,
                             tile=args.tile, y=args.y, detail_y=args.detail_y, backend=args.backend)
     bits = output_bits(args.output, base_image.dtype, inputs=inputs, overwrite=True)
-    write_image(args.output, encode_normals(blended, bits=bits, backend=args.backend), inputs=inputs)
+    write_image(args.output, encode_normals(blended, bits=bits, backend=args.backend), inputs=inputs,
+                overwrite=args.overwrite)  # an OUT that appeared meanwhile is kept
     if not args.quiet:
         print(f"{args.base} + {args.detail} → {args.output} ({blended.shape[1]}×{blended.shape[0]}, "
               f"{args.method}, strength {args.strength:g}, {time.perf_counter() - started:.2f} s)")

@@ -63,7 +63,7 @@ def run(args) -> int:
     else:
         largest = 255 if bits == 8 else 65535
         pixels = np.rint(curvature_mask(curvature, gain=args.gain) * largest).astype(np.uint8 if bits == 8 else np.uint16)
-    write_image(args.output, pixels, inputs=[args.input])
+    write_image(args.output, pixels, inputs=[args.input], overwrite=args.overwrite)
     if not args.quiet:
         print(f"{args.input} → {args.output} ({curvature.shape[1]}×{curvature.shape[0]}, curvature "
               f"{float(curvature.min()):.4g} … {float(curvature.max()):.4g} per texel)")

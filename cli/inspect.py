@@ -45,7 +45,7 @@ def run(args) -> int:
 
         output_bits(args.fix, image.dtype, inputs=[args.map], overwrite=True)
         write_image(args.fix, repair_normal_map(image, report, y=args.fix_y, backend=args.backend),
-                    inputs=[args.map])
+                    inputs=[args.map], overwrite=args.overwrite)
     if args.json:
         print(report.to_json(indent=2))
     else:

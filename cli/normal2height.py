@@ -77,7 +77,7 @@ def run(args) -> int:
         attributes.update({"ImageDescription": description, "normaltools:height_offset": low,
                            "normaltools:height_scale": scale})
         note = f"; h = {low:.6g} + {scale:.6g} × code/65535"
-    write_image(args.output, pixels, inputs=[args.input], attributes=attributes)
+    write_image(args.output, pixels, inputs=[args.input], attributes=attributes, overwrite=args.overwrite)
     if not args.quiet:
         print(f"{args.input} → {args.output} ({height.shape[1]}×{height.shape[0]}, {args.border}, "
               f"residual {report.residual:.4f}, {report.invalid_texels} texels without a slope, "

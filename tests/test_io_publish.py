@@ -290,6 +290,30 @@ def _existing_face(tmp_path, monkeypatch, heights):
     return ["cubemap", str(tmp_path / "c.png"), "--size", "8", "--layout", "faces"], [target]
 
 
+def _appears_when_staged(command):
+    """The named OUT appears once the command has computed its output and staged it (the
+    latest moment before publication): for the commands whose compute function differs."""
+    def setup(tmp_path, monkeypatch, heights):
+        from normaltools.io import publish
+
+        (tmp_path / "in").mkdir()
+        normal_map = tmp_path / "in" / "n.png"
+        assert main(["height2normal", str(heights["small16"]), str(normal_map), "-q"]) == 0
+        argv = [part.format(normals=normal_map, heights=heights["small16"], out=tmp_path / "out") for part in command]
+        target = Path(next(part for part in argv if part.startswith(str(tmp_path / "out"))))
+        original = publish.Transaction.stage
+
+        def stage(self, path, **options):
+            staged = original(self, path, **options)
+            if Path(path) == target:
+                target.write_bytes(b"precious")
+            return staged
+
+        monkeypatch.setattr(publish.Transaction, "stage", stage)
+        return argv, [target]
+    return setup
+
+
 NAMED_OUTPUT_CASES = {
     # the file appears while the output is being computed (publication must check, not planning)
     "height2normal-race": (_race_height2normal, 1),
@@ -297,6 +321,13 @@ NAMED_OUTPUT_CASES = {
     "cubemap-faces-race": (_race_cubemap_faces, 1),
     "torus-race": (_race_torus, 1),
     "torus-bump-race": (_race_torus_bump, 1),
+    "convert-race": (_appears_when_staged(["convert", "{normals}", "{out}.dds", "-q"]), 1),
+    "blend-race": (_appears_when_staged(["blend", "{normals}", "{normals}", "{out}.png"]), 1),
+    "normal2height-race": (_appears_when_staged(["normal2height", "{normals}", "{out}.exr"]), 1),
+    "curvature-race": (_appears_when_staged(["curvature", "{normals}", "{out}.png"]), 1),
+    "inspect-fix-race": (_appears_when_staged(["inspect", "{normals}", "--fix", "{out}.png"]), 1),
+    "render-race": (_appears_when_staged(["render", "wall", "{out}.png", "--size", "16", "12"]), 1),
+    "preview-race": (_appears_when_staged(["preview", "{normals}", "{out}.png", "--size", "16"]), 1),
     # the file exists before the command starts (cubemap and torus had no --overwrite)
     "cubemap-existing": (_existing(["cubemap", "precious.png", "--size", "8"]), 2),
     "cubemap-existing-face": (_existing_face, 2),
@@ -315,7 +346,7 @@ def test_a_named_output_is_not_replaced_without_overwrite(case, tmp_path, monkey
     for path in kept:
         assert path.read_bytes() == b"precious"
     # Nothing else of the command was published (the other faces, OUT beside BUMP), no temporary.
-    assert sorted(p.name for p in tmp_path.iterdir() if p.suffix in (".png", ".ktx", ".glb", ".obj")) == \
+    assert sorted(p.name for p in tmp_path.iterdir() if p.suffix in (".png", ".ktx", ".glb", ".obj", ".exr", ".dds")) == \
         sorted(p.name for p in kept)
     assert not any(is_temporary_name(p) for p in os.listdir(tmp_path))
 

@@ -1,0 +1,457 @@
+"""Bounding volume hierarchy over triangles: a binned-SAH build on the host, vectorized per level.
+
+The tree is built breadth first: every node still open at one depth is split in one pass of array
+operations (centroid bounds and bin statistics by ``reduceat``/``bincount`` over the contiguous
+triangle ranges of the nodes), so Python loops over depth (≈ log₂ F levels), never over nodes.
+Splits minimize the surface area heuristic over ``BINS`` bins per axis; a node whose centroids
+all coincide is cut at its middle position; a node becomes a leaf when it holds at most
+``LEAF_SIZE`` triangles or when no split beats testing its triangles directly.
+
+Binary layout (``BVH.nodes``): node ``i`` is 8 float32 ``(min.x, min.y, min.z, a, max.x, max.y,
+max.z, count)`` where ``a`` and ``count`` are int32 bit patterns; an inner node has ``count = 0``
+and its children at ``a`` and ``a + 1``; a leaf holds triangles ``a .. a + count − 1`` of the BVH
+order. Triangle ``k`` of that order is stored as its three vertices (9 float32) and its original
+index.
+
+Four-wide layout (``BVH.wide_nodes``, what ``kernels/raycast.cl`` walks): the binary tree
+collapsed so that each node holds up to four children, found by opening the child of largest
+surface area until four remain or all are leaves (Wald et al. 2008). Node ``i`` is 32 float32:
+``lower.x[4], lower.y[4], lower.z[4], upper.x[4], upper.y[4], upper.z[4]`` of the children, then
+four int32 child items (bit patterns): ``≥ 0`` a wide node, ``EMPTY`` an unused slot, otherwise a
+leaf ``−1 − (first·32 + count)``. Wide node 0 is the root (a tree of one leaf is one root with a
+single leaf child), so a box test of four children costs a few float4 operations.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..errors import InvalidDataError, UsageError
+
+#: Bins per axis of the SAH split search.
+BINS = 16
+#: A node with at most this many triangles is a leaf.
+LEAF_SIZE = 4
+#: Largest leaf made when no split helps (beyond it, nodes are split whatever the SAH says).
+MAX_LEAF_SIZE = 16
+#: SAH costs of one node visit and one triangle test, relative.
+TRAVERSAL_COST, INTERSECTION_COST = 1.0, 1.0
+#: Deepest tree the traversal stack can walk (kernels/raycast.cl STACK_SIZE bounds it).
+MAX_DEPTH = 60
+#: An unused child slot of a wide node.
+EMPTY = -(2**31)
+
+
+@dataclasses.dataclass(eq=False)
+class BVH:
+    """A built hierarchy: host arrays, and device buffers once a queue has used them.
+
+    Attributes
+    ----------
+    nodes : (K, 8) float32 ndarray
+        The flat node layout of the module docstring.
+    triangles : (F, 9) float32 ndarray
+        Vertices of the triangles in BVH order.
+    triangle_ids : (F,) int32 ndarray
+        Original index of each triangle of the BVH order.
+    depth : int
+        Levels of the tree (the root alone is depth 1).
+    """
+
+    nodes: np.ndarray
+    triangles: np.ndarray
+    triangle_ids: np.ndarray
+    depth: int
+    wide_nodes: np.ndarray = None
+    wide_depth: int = 0
+    _device: dict = dataclasses.field(default_factory=dict, repr=False)
+
+    def __post_init__(self):
+        if self.wide_nodes is None:
+            self.wide_nodes, self.wide_depth = collapse_to_wide(self.nodes)
+
+    @property
+    def stack_size(self) -> int:
+        """Traversal stack entries this tree needs: 3 waiting siblings per wide level + 1, rounded
+        up to a multiple of 16 (a small private stack is measurably faster on PoCL)."""
+        return (3 * self.wide_depth + 1 + 15) // 16 * 16
+
+    @property
+    def node_count(self) -> int:
+        return len(self.nodes)
+
+    @property
+    def triangle_count(self) -> int:
+        return len(self.triangle_ids)
+
+    def node_fields(self):
+        """``(lower (K, 3), upper (K, 3), first_or_child (K,), count (K,))`` of the node array."""
+        ints = self.nodes.view(np.int32)
+        return self.nodes[:, 0:3], self.nodes[:, 4:7], ints[:, 3], ints[:, 7]
+
+    def device_buffers(self, queue):
+        """``(wide_nodes, triangles, triangle_ids)`` as pyopencl buffers on ``queue``'s context, cached."""
+        buffers = self._device.get(queue.context)
+        if buffers is None:
+            import pyopencl as cl
+
+            flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
+            buffers = tuple(
+                cl.Buffer(queue.context, flags, hostbuf=np.ascontiguousarray(array))
+                for array in (self.wide_nodes, self.triangles, self.triangle_ids)
+            )
+            self._device[queue.context] = buffers
+        return buffers
+
+
+def check_mesh_arrays(positions, indices):
+    """Positions as (V, 3) float32 and indices as (F, 3) int32, or a clear error."""
+    positions = np.asarray(positions)
+    indices = np.asarray(indices)
+    if positions.ndim != 2 or positions.shape[1] != 3 or len(positions) == 0:
+        raise UsageError(f"positions must be a non-empty (V, 3) array, not shape {positions.shape}")
+    if indices.ndim != 2 or indices.shape[1] != 3 or len(indices) == 0:
+        raise UsageError(f"indices must be a non-empty (F, 3) array, not shape {indices.shape}")
+    if not np.issubdtype(indices.dtype, np.integer):
+        raise UsageError(f"indices must be integers, not {indices.dtype}")
+    if indices.min() < 0 or indices.max() >= len(positions):
+        raise InvalidDataError(f"indices must lie in 0..{len(positions) - 1}")
+    positions = positions.astype(np.float32)
+    if not np.isfinite(positions).all():
+        raise InvalidDataError("positions must be finite (found NaN or infinity)")
+    if len(indices) >= 2**31 // 2:
+        raise UsageError(f"{len(indices):,} triangles are more than one BVH holds")
+    return positions, indices.astype(np.int32)
+
+
+def _surface_area(lower, upper):
+    extent = np.maximum(upper - lower, 0)
+    return 2 * (extent[..., 0] * extent[..., 1] + extent[..., 1] * extent[..., 2]
+                + extent[..., 2] * extent[..., 0])
+
+
+def _prefix_boxes(counts, lower, upper, reverse):
+    """Running counts and boxes over the bins (last axis but one), from the left or the right."""
+    if reverse:
+        counts, lower, upper = counts[..., ::-1], lower[..., ::-1, :], upper[..., ::-1, :]
+    counts = np.cumsum(counts, axis=-1)
+    lower = np.minimum.accumulate(lower, axis=-2)
+    upper = np.maximum.accumulate(upper, axis=-2)
+    if reverse:
+        counts, lower, upper = counts[..., ::-1], lower[..., ::-1, :], upper[..., ::-1, :]
+    return counts, lower, upper
+
+
+#: BVH builders.
+METHODS = {
+    "lbvh": "linear BVH (Karras 2012): Morton order, hierarchy kernel; ≈ 5× faster to build (default)",
+    "sah": "binned surface area heuristic on the host (NumPy): traversal as fast as the LBVH's on the "
+           "torus (measured), slower to build; may traverse faster on irregular meshes",
+}
+
+
+def build(positions, indices, *, method="lbvh", backend=None, queue=None) -> BVH:
+    """A BVH over the triangles ``positions[indices]``, four-wide for the traversal kernel.
+
+    Parameters
+    ----------
+    positions : (V, 3) array_like
+        Vertex positions (stored as float32).
+    indices : (F, 3) array_like of int
+        Triangles; degenerate ones are kept (no ray hits them).
+    method : {"lbvh", "sah"}
+        See ``METHODS`` (measured in benchmarks/bench_render.py: on the 50k-triangle torus the
+        two trees trace 1024² rays equally fast within the noise, and the LBVH builds ≈ 5× faster).
+    backend, queue
+        Where the LBVH hierarchy is built (the SAH build is NumPy).
+
+    Returns
+    -------
+    BVH
+    """
+    if method == "lbvh":
+        return build_lbvh(positions, indices, backend=backend, queue=queue)
+    if method != "sah":
+        raise UsageError(f"method must be one of {', '.join(METHODS)}, not {method!r}")
+    return _build_sah(positions, indices)
+
+
+def _build_sah(positions, indices) -> BVH:
+    positions, indices = check_mesh_arrays(positions, indices)
+    corners = positions[indices]  # (F, 3, 3)
+    tri_lower = corners.min(axis=1)
+    tri_upper = corners.max(axis=1)
+    centroids = (tri_lower.astype(np.float64) + tri_upper) * 0.5
+    count_all = len(indices)
+    order = np.arange(count_all, dtype=np.int64)
+
+    capacity = 2 * count_all
+    lower = np.empty((capacity, 3), np.float32)
+    upper = np.empty((capacity, 3), np.float32)
+    first = np.zeros(capacity, np.int32)
+    count = np.zeros(capacity, np.int32)
+    node_total = 1
+    # Open nodes at the current depth: id, start into ``order``, triangle count.
+    open_ids = np.array([0])
+    open_start = np.array([0])
+    open_count = np.array([count_all])
+    depth = 0
+    while len(open_ids):
+        depth += 1
+        segment = np.repeat(np.arange(len(open_ids)), open_count)
+        positions_open = _ranges(open_start, open_count)
+        triangles = order[positions_open]
+        offsets = np.concatenate([[0], np.cumsum(open_count)[:-1]])
+        lower[open_ids] = np.minimum.reduceat(tri_lower[triangles], offsets, axis=0)
+        upper[open_ids] = np.maximum.reduceat(tri_upper[triangles], offsets, axis=0)
+        c = centroids[triangles]
+        c_low = np.minimum.reduceat(c, offsets, axis=0)
+        c_high = np.maximum.reduceat(c, offsets, axis=0)
+        extent = c_high - c_low
+
+        nodes = len(open_ids)
+        scale = np.where(extent > 0, BINS / np.where(extent > 0, extent, 1), 0)
+        bins = np.clip(((c - c_low[segment]) * scale[segment]).astype(np.int64), 0, BINS - 1)
+        costs = np.full((nodes, 3, BINS - 1), np.inf)
+        for axis in range(3):
+            key = segment * BINS + bins[:, axis]
+            bin_count = np.bincount(key, minlength=nodes * BINS).reshape(nodes, BINS)
+            bin_lower = np.full((nodes * BINS, 3), np.inf, np.float32)
+            bin_upper = np.full((nodes * BINS, 3), -np.inf, np.float32)
+            # Per-bin boxes: sort by bin, reduce each run (faster than ufunc.at).
+            by_bin = np.argsort(key, kind="stable")
+            sorted_key = key[by_bin]
+            starts = np.flatnonzero(np.concatenate([[True], sorted_key[1:] != sorted_key[:-1]]))
+            occupied = sorted_key[starts]
+            bin_lower[occupied] = np.minimum.reduceat(tri_lower[triangles[by_bin]], starts, axis=0)
+            bin_upper[occupied] = np.maximum.reduceat(tri_upper[triangles[by_bin]], starts, axis=0)
+            bin_lower = bin_lower.reshape(nodes, BINS, 3)
+            bin_upper = bin_upper.reshape(nodes, BINS, 3)
+            left_n, left_lo, left_hi = _prefix_boxes(bin_count, bin_lower, bin_upper, False)
+            right_n, right_lo, right_hi = _prefix_boxes(bin_count, bin_lower, bin_upper, True)
+            left_n, right_n = left_n[:, :-1], right_n[:, 1:]
+            cost = (_surface_area(left_lo[:, :-1], left_hi[:, :-1]) * left_n
+                    + _surface_area(right_lo[:, 1:], right_hi[:, 1:]) * right_n)
+            valid = (left_n > 0) & (right_n > 0) & (extent[:, axis:axis + 1] > 0)
+            costs[:, axis] = np.where(valid, cost, np.inf)
+        flat = costs.reshape(nodes, -1)
+        best = np.argmin(flat, axis=1)
+        best_cost = flat[np.arange(nodes), best]
+        best_axis, best_bin = best // (BINS - 1), best % (BINS - 1)
+        area = np.maximum(_surface_area(lower[open_ids], upper[open_ids]), 1e-30)
+        split_cost = TRAVERSAL_COST + INTERSECTION_COST * best_cost / area
+        leaf_cost = INTERSECTION_COST * open_count
+        has_split = np.isfinite(best_cost)
+        make_leaf = (open_count <= LEAF_SIZE) | (
+            (split_cost >= leaf_cost) & (open_count <= MAX_LEAF_SIZE)
+        )
+        if depth >= MAX_DEPTH - 1 and not make_leaf.all():
+            raise InvalidDataError("the BVH grew deeper than the traversal stack allows")
+        # Leaves keep their range.
+        first[open_ids[make_leaf]] = open_start[make_leaf]
+        count[open_ids[make_leaf]] = open_count[make_leaf]
+
+        # Partition the split nodes: SAH side, or the middle position where no SAH split exists.
+        split = ~make_leaf
+        local = np.arange(len(triangles)) - offsets[segment]
+        by_sah = bins[np.arange(len(triangles)), best_axis[segment]] > best_bin[segment]
+        by_middle = local >= open_count[segment] // 2
+        right_side = np.where(has_split[segment], by_sah, by_middle)
+        moving = split[segment]
+        key = segment * 2 + right_side
+        region = positions_open[moving]
+        order[region] = triangles[moving][np.argsort(key[moving], kind="stable")]
+
+        right_counts = np.bincount(segment[moving & right_side], minlength=nodes)
+        left_counts = open_count - right_counts
+        splitting = np.flatnonzero(split)
+        children = node_total + 2 * np.arange(len(splitting))
+        first[open_ids[splitting]] = children
+        count[open_ids[splitting]] = 0
+        node_total += 2 * len(splitting)
+        open_ids = np.stack([children, children + 1], axis=1).ravel()
+        open_start = np.stack(
+            [open_start[splitting], open_start[splitting] + left_counts[splitting]], axis=1
+        ).ravel()
+        open_count = np.stack([left_counts[splitting], right_counts[splitting]], axis=1).ravel()
+
+    nodes = np.empty((node_total, 8), np.float32)
+    nodes[:, 0:3] = lower[:node_total]
+    nodes[:, 4:7] = upper[:node_total]
+    ints = nodes.view(np.int32)
+    ints[:, 3] = first[:node_total]
+    ints[:, 7] = count[:node_total]
+    triangles = np.ascontiguousarray(corners[order].reshape(-1, 9))
+    return BVH(nodes=nodes, triangles=triangles, triangle_ids=order.astype(np.int32), depth=depth)
+
+
+def _ranges(starts, counts):
+    """Concatenated ``arange(s, s + c)`` for each pair, without a Python loop."""
+    total = int(np.sum(counts))
+    offsets = np.repeat(np.asarray(starts) - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
+    return np.arange(total) + offsets
+
+
+def _leaf_item(first, count):
+    return -1 - (int(first) * 32 + int(count))
+
+
+def collapse_to_wide(nodes):
+    """The four-wide node array of a binary node array (layout in the module docstring) and the
+    wide tree's depth (levels of wide nodes)."""
+    ints = nodes.view(np.int32)
+    first, count = ints[:, 3], ints[:, 7]
+    return collapse_tree(nodes[:, 0:3], nodes[:, 4:7], first, first + 1, first, count)
+
+
+def collapse_tree(lower, upper, left, right, first, count):
+    """Collapse any binary tree to the four-wide layout; node 0 is the root, node k is a leaf of
+    triangles ``first[k] .. first[k] + count[k] − 1`` where ``count[k] > 0``, else its children
+    are ``left[k]`` and ``right[k]``. Returns ``(wide_nodes, wide_depth)``."""
+    area = _surface_area(lower.astype(np.float64), upper.astype(np.float64))
+    if first.max(initial=0) >= 2**26 or count.max(initial=0) >= 32:
+        raise InvalidDataError("too many triangles for the four-wide node encoding")
+    wide = []
+    queue = [0]  # binary nodes that become wide nodes, in wide-node order
+    level = [1]  # depth of each wide node
+    while len(wide) < len(queue):
+        binary = queue[len(wide)]
+        children = [binary] if count[binary] > 0 else [left[binary], right[binary]]
+        while len(children) < 4:
+            inner = [c for c in children if count[c] == 0]
+            if not inner:
+                break
+            widest = max(inner, key=lambda c: area[c])
+            position = children.index(widest)
+            children[position:position + 1] = [left[widest], right[widest]]
+        record = np.zeros(32, np.float32)
+        record_ints = record.view(np.int32)
+        items = []
+        for slot, child in enumerate(children):
+            for axis in range(3):
+                record[axis * 4 + slot] = lower[child, axis]
+                record[12 + axis * 4 + slot] = upper[child, axis]
+            if count[child] > 0:
+                items.append(_leaf_item(first[child], count[child]))
+            else:
+                items.append(len(queue))
+                queue.append(child)
+                level.append(level[len(wide)] + 1)
+        for slot in range(4):
+            record_ints[24 + slot] = items[slot] if slot < len(items) else EMPTY
+        wide.append(record)
+    return np.stack(wide), max(level)
+
+
+# --- LBVH (Karras 2012) ---------------------------------------------------------------------------
+
+
+def morton_keys(centroids, lower, upper):
+    """64-bit sort keys: the 30-bit Morton code of each centroid in the scene box (10 bits per
+    axis), shifted up 32, plus the triangle index (so every key is distinct, as Karras needs)."""
+    extent = np.where(upper > lower, upper - lower, 1.0)
+    cells = np.clip(((centroids - lower) / extent * 1024).astype(np.int64), 0, 1023).astype(np.uint64)
+
+    def spread(x):  # 10 bits → every third bit of 30
+        x = (x | (x << np.uint64(16))) & np.uint64(0x030000FF)
+        x = (x | (x << np.uint64(8))) & np.uint64(0x0300F00F)
+        x = (x | (x << np.uint64(4))) & np.uint64(0x030C30C3)
+        x = (x | (x << np.uint64(2))) & np.uint64(0x09249249)
+        return x
+
+    code = (spread(cells[:, 0]) << np.uint64(2)) | (spread(cells[:, 1]) << np.uint64(1)) | spread(cells[:, 2])
+    return (code << np.uint64(32)) | np.arange(len(centroids), dtype=np.uint64)
+
+
+def _range_tables(values, reduce):
+    """Sparse table for range minimum/maximum queries over rows of ``values``."""
+    tables = [values]
+    width = 1
+    while 2 * width <= len(values):
+        previous = tables[-1]
+        tables.append(reduce(previous[:-width], previous[width:]))
+        width *= 2
+    return tables
+
+
+def _range_query(tables, reduce, first, last):
+    """reduce(values[first .. last]) per row pair (inclusive), by two overlapping power-of-two windows."""
+    length = last - first + 1
+    level = np.floor(np.log2(length)).astype(np.int64)
+    result = np.empty((len(first), tables[0].shape[1]), tables[0].dtype)
+    for k in np.unique(level):
+        pick = level == k
+        table = tables[k]
+        result[pick] = reduce(table[first[pick]], table[last[pick] - (1 << int(k)) + 1])
+    return result
+
+
+def build_lbvh(positions, indices, *, backend=None, queue=None) -> BVH:
+    """A linear BVH (Karras 2012): triangles sorted by the Morton code of their centroid, the
+    hierarchy from the sorted codes (``kernels/raycast.cl`` ``lbvh_hierarchy`` on OpenCL, the same
+    search in NumPy otherwise), subtrees of at most ``LEAF_SIZE`` triangles made leaves, boxes by
+    range-minimum tables over the sorted triangles, then collapsed four-wide like the SAH tree.
+    """
+    from .. import runtime
+    from ..reference.raycast import karras_hierarchy
+
+    positions, indices = check_mesh_arrays(positions, indices)
+    corners = positions[indices]
+    tri_lower = corners.min(axis=1)
+    tri_upper = corners.max(axis=1)
+    centroids = (tri_lower.astype(np.float64) + tri_upper) * 0.5
+    keys = morton_keys(centroids, centroids.min(axis=0), centroids.max(axis=0))
+    order = np.argsort(keys)
+    keys = np.ascontiguousarray(keys[order])
+    count_all = len(keys)
+    triangles = np.ascontiguousarray(corners[order].reshape(-1, 9))
+    if count_all == 1:
+        nodes = np.zeros((1, 8), np.float32)
+        nodes[0, 0:3], nodes[0, 4:7] = tri_lower[0], tri_upper[0]
+        nodes.view(np.int32)[0, 3], nodes.view(np.int32)[0, 7] = 0, 1
+        return BVH(nodes=nodes, triangles=triangles, triangle_ids=order.astype(np.int32), depth=1)
+    kind, queue = runtime.resolve_backend(backend, queue)
+    if kind == "numpy":
+        left, right, first, last = karras_hierarchy(keys)
+    else:
+        left, right, first, last = _karras_opencl(queue, keys)
+    # Generic nodes: internal 0 .. n−2, then leaves n−1 .. 2n−2 (one triangle each).
+    inner = count_all - 1
+    sorted_lower, sorted_upper = tri_lower[order], tri_upper[order]
+    child_left = np.where(left >= 0, left, inner + (-1 - left))
+    child_right = np.where(right >= 0, right, inner + (-1 - right))
+    node_first = np.concatenate([first, np.arange(count_all)])
+    size = np.concatenate([last - first + 1, np.ones(count_all, np.int64)])
+    node_count = np.where(size <= LEAF_SIZE, size, 0)
+    low_tables = _range_tables(sorted_lower, np.minimum)
+    high_tables = _range_tables(sorted_upper, np.maximum)
+    node_last = node_first + size - 1
+    lower = _range_query(low_tables, np.minimum, node_first, node_last)
+    upper = _range_query(high_tables, np.maximum, node_first, node_last)
+    wide, wide_depth = collapse_tree(lower, upper, np.concatenate([child_left, -np.ones(count_all, np.int64)]),
+                                     np.concatenate([child_right, -np.ones(count_all, np.int64)]),
+                                     node_first, node_count)
+    nodes = np.zeros((0, 8), np.float32)  # the binary layout is not kept for an LBVH
+    return BVH(nodes=nodes, triangles=triangles, triangle_ids=order.astype(np.int32), depth=wide_depth,
+               wide_nodes=wide, wide_depth=wide_depth)
+
+
+def _karras_opencl(queue, keys):
+    import pyopencl as cl
+
+    from .. import runtime
+
+    inner = len(keys) - 1
+    mf = cl.mem_flags
+    key_buffer = cl.Buffer(queue.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=keys)
+    outputs = [np.empty(inner, np.int32) for _ in range(4)]
+    buffers = [cl.Buffer(queue.context, mf.WRITE_ONLY, a.nbytes) for a in outputs]
+    kernel = runtime.get_kernel(queue.context, "raycast", "lbvh_hierarchy")
+    kernel.set_args(key_buffer, np.int32(len(keys)), *buffers)
+    cl.enqueue_nd_range_kernel(queue, kernel, ((inner + 63) // 64 * 64,), None)
+    for host, buffer in zip(outputs, buffers):
+        cl.enqueue_copy(queue, host, buffer)
+    queue.finish()
+    return tuple(a.astype(np.int64) for a in outputs)
