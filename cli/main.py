@@ -11,7 +11,7 @@ import importlib
 import sys
 
 #: Command name → module in this package, in the order ``--help`` lists them.
-COMMANDS = ("height2normal", "cubemap", "torus", "info")
+COMMANDS = ("height2normal", "cubemap", "torus", "bench", "info")
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
 
