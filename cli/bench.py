@@ -34,6 +34,9 @@ def add_parser(subparsers):
     parser.add_argument("--out", metavar="DIR", default=DEFAULT_OUT,
                         help=f"folder for {DOCUMENT_NAME} and the charts (default ./{DEFAULT_OUT})")
     parser.add_argument("--compare", metavar="OLD.json", help="print what got faster or slower than OLD.json")
+    parser.add_argument("--set", action="append", default=[], metavar="NAME.KEY=VALUE",
+                        help="a workload's own setting, e.g. height.size=4096 or end_to_end.memory_size=0 "
+                        "(each workload module's docstring lists its keys)")
     parser.add_argument("--no-charts", dest="charts", action="store_false", help="write the JSON only")
     parser.add_argument("--backend", choices=("auto", "opencl", "numpy"), default="auto",
                         help="numpy: time the NumPy paths only (default auto: OpenCL when a device exists)")
@@ -98,12 +101,32 @@ def print_comparison(old, new, out=sys.stdout):
     return rows
 
 
+def parse_settings(settings) -> dict:
+    """``["height.size=4096", ...]`` → ``{"height": {"size": 4096}}`` (numbers where they parse)."""
+    from normaltools.errors import UsageError
+
+    options = {}
+    for setting in settings:
+        key, equals, value = setting.partition("=")
+        name, dot, option = key.partition(".")
+        if not (equals and dot and option) or name not in WORKLOAD_NAMES:
+            raise UsageError(f"--set {setting}: expected NAME.KEY=VALUE with NAME one of {', '.join(WORKLOAD_NAMES)}")
+        for convert in (int, float, str):
+            try:
+                options.setdefault(name, {})[option] = convert(value)
+                break
+            except ValueError:
+                continue
+    return options
+
+
 def run(args) -> int:
     from normaltools import runtime
     from normaltools.bench import charts, harness, run_suite
     from normaltools.errors import NormaltoolsError, OpenCLUnavailableError, UsageError
     from normaltools.io import check_output_path
 
+    options = parse_settings(args.set)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"{out}: --out must be a folder")
@@ -130,7 +153,8 @@ def run(args) -> int:
             print("no OpenCL device: timing the NumPy paths only", file=sys.stderr)
     out.mkdir(parents=True, exist_ok=True)
     target = check_output_path(out / DOCUMENT_NAME)
-    document = run_suite(args.only, quick=args.quick, queue=queue, progress=_progress_factory())
+    document = run_suite(args.only, quick=args.quick, queue=queue, progress=_progress_factory(),
+                         options=options)
     machine = document["machine"]
     opencl = machine["opencl"]
     print(f"# normaltools bench{' --quick' if args.quick else ''}: {machine['cpu']}, {machine['cores']} cores; "

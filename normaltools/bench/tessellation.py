@@ -42,8 +42,15 @@ def run(session) -> harness.Result:
         mesh = nt.tessellate_torus(MAJOR, MINOR, tolerance=tolerance, dtype=np.float64, backend="numpy")
         error = nt.measure_torus_error(mesh)
         n_s, n_t = mesh.segments
+        # The rule's budget, per direction: each sag within ε/2, and beyond it with one segment fewer.
+        fewer_s = nt.measure_torus_error(nt.tessellate_torus(MAJOR, MINOR, segments=(max(3, n_s - 1), n_t), dtype=np.float64,
+                                                             backend="numpy"))
+        fewer_t = nt.measure_torus_error(nt.tessellate_torus(MAJOR, MINOR, segments=(n_s, max(3, n_t - 1)), dtype=np.float64,
+                                                             backend="numpy"))
         chosen[f"{tolerance:g}"] = {"tolerance": tolerance, "segments": [n_s, n_t], "triangles": mesh.triangle_count,
-                                    "max_distance": error.max_distance}
+                                    "vertices": mesh.vertex_count, "max_distance": error.max_distance,
+                                    "ring_sag": error.ring_edges, "tube_sag": error.tube_edges,
+                                    "ring_sag_one_fewer": fewer_s.ring_edges, "tube_sag_one_fewer": fewer_t.tube_edges}
         for backend in (["opencl"] if queue is not None else []) + ["numpy"]:
             options = {"queue": queue} if backend == "opencl" else {"backend": "numpy"}
             name = f"tessellate ε={tolerance:g} {backend}"
