@@ -66,7 +66,8 @@ def _number(value, digits=3):
     return f"{value:.{digits}g}"
 
 
-def print_workload(name, workload, out=sys.stdout):
+def print_workload(name, workload, out=None):
+    out = out or sys.stdout
     print(f"\n## {name}: {workload['title']} ({workload['seconds']:.1f} s)", file=out)
     timings = workload["timings"]
     if timings:
@@ -84,7 +85,8 @@ def print_workload(name, workload, out=sys.stdout):
         print(f"  skipped {peer}: {why}", file=out)
 
 
-def print_comparison(old, new, out=sys.stdout):
+def print_comparison(old, new, out=None):
+    out = out or sys.stdout
     from normaltools.bench import harness
 
     rows = harness.compare(old, new)
