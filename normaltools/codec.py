@@ -77,14 +77,32 @@ def encode_normals(normals, *, encoding: str = "rgb", bits=8, backend: str | Non
     if not finite.all():
         raise InvalidDataError(f"{int(finite.size - finite.sum())} normals are NaN or infinite")
     _check_count(normals.size // 3)
-    if encoding == "oct" and (np.abs(normals).sum(axis=-1) == 0).any():
-        raise InvalidDataError("octahedral encoding needs non-zero vectors; found zero-length normals")
+    if encoding == "oct":
+        largest = np.abs(normals).max(axis=-1, keepdims=True) if normals.size else np.zeros(normals.shape[:-1] + (1,))
+        if (largest == 0).any():
+            raise InvalidDataError("octahedral encoding needs non-zero vectors; found zero-length normals")
+        normals = _octahedral_safe(normals, largest)
     kind, queue = runtime.resolve_backend(backend, queue)
     if kind == "numpy" or normals.size == 0:
         from .reference import codec as reference
 
         return reference.encode_normals(normals, encoding=encoding, bits=bits)
     return _opencl_encode(queue, normals, encoding, bits)
+
+
+#: Above this largest component the octahedral projection's |x| + |y| + |z| could overflow float32.
+_OCT_LARGEST_SAFE = np.float32(2.0**126)
+
+
+def _octahedral_safe(normals, largest):
+    """The octahedral projection keeps only a vector's direction, so vectors whose L1 norm would
+    overflow float32 are scaled by a power of two (exact) to a largest component in [0.5, 1)."""
+    huge = largest[..., 0] > _OCT_LARGEST_SAFE
+    if not huge.any():
+        return normals
+    scaled = normals.copy()
+    scaled[huge] = np.ldexp(normals[huge], -np.frexp(largest[huge])[1])
+    return scaled
 
 
 def decode_normals(encoded, *, encoding: str = "rgb", renormalize: bool = True,

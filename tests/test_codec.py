@@ -125,6 +125,7 @@ def test_the_notes_encoding_of_a_direction(queue):
     assert_close(decode_normals(stored[np.newaxis], queue=queue)[0], n, atol=1e-6)
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("backend", ["opencl", "numpy"])
 def test_zero_length_decodes_to_flat_and_is_counted(queue, backend):
     kwargs = dict(queue=queue) if backend == "opencl" else dict(backend="numpy")
@@ -141,6 +142,7 @@ def test_zero_length_decodes_to_flat_and_is_counted(queue, backend):
         assert invalid.tolist() == [True]
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("backend", ["opencl", "numpy"])
 def test_xy_outside_the_unit_disc_stays_finite(queue, backend):
     kwargs = dict(queue=queue) if backend == "opencl" else dict(backend="numpy")
@@ -151,6 +153,39 @@ def test_xy_outside_the_unit_disc_stays_finite(queue, backend):
     assert_close(np.linalg.norm(normals, axis=1), np.ones(3), atol=1e-6)
 
 
+@pytest.mark.stability
+@pytest.mark.parametrize("backend", ["opencl", "numpy"])
+def test_octahedral_encodes_vectors_near_the_float_limit(queue, backend):
+    """Octahedral encoding keeps only the direction; |x| + |y| + |z| of these overflows float32,
+    so they are scaled by a power of two first and encode like their unit directions."""
+    kwargs = dict(queue=queue) if backend == "opencl" else dict(backend="numpy")
+    huge = np.float32([[3e38, 3e38, 3e38], [-3e38, 1, -3e38], [0, -3.4e38, 1e30], [3e38, -2e38, -1e38]])
+    unit = (huge / np.linalg.norm(huge.astype(np.float64), axis=1, keepdims=True)).astype(np.float32)
+    for bits in (16, "float"):
+        codes = encode_normals(huge, encoding="oct", bits=bits, **kwargs)
+        assert np.isfinite(codes.astype(np.float64)).all()
+        assert_equal(codes, encode_normals(unit, encoding="oct", bits=bits, **kwargs))
+        assert angle_degrees(decode_normals(codes, encoding="oct", **kwargs), unit).max() < 0.003
+
+
+@pytest.mark.stability
+@pytest.mark.parametrize("backend", ["opencl", "numpy"])
+def test_texels_below_the_horizon_decode_as_stored(queue, backend):
+    """z ≤ 0 texels (blue ≤ 128 in rgb, the lower half of the octahedron) are directions, not
+    errors: they decode to the unit vector stored, unflagged and unclamped."""
+    kwargs = dict(queue=queue) if backend == "opencl" else dict(backend="numpy")
+    codes = np.uint8([[128, 128, 0], [255, 128, 64], [0, 128, 127]])  # z from −1 to just below 0
+    normals, invalid = decode_normals(codes, return_invalid=True, **kwargs)
+    expected = codes.astype(np.float64) / 255 * 2 - 1
+    expected /= np.linalg.norm(expected, axis=1, keepdims=True)
+    assert not invalid.any() and (normals[:, 2] <= 0).all()
+    assert_close(normals, expected.astype(np.float32), atol=1e-6)
+    below = np.float32([[0.6, 0.0, -0.8], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+    back = decode_normals(encode_normals(below, encoding="oct", bits="float", **kwargs), encoding="oct", **kwargs)
+    assert_close(back, below, atol=1e-6)
+
+
+@pytest.mark.stability
 @pytest.mark.parametrize("backend", ["opencl", "numpy"])
 def test_octahedral_folds_and_axes(queue, backend):
     kwargs = dict(queue=queue) if backend == "opencl" else dict(backend="numpy")

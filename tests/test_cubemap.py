@@ -319,6 +319,7 @@ def test_lookup_reads_four_channel_cubes_and_any_shape(queue, rng, filter, seaml
     assert_close(actual.reshape(-1, 3), expected, atol=1e-6)
 
 
+@pytest.mark.stability
 def test_ties_follow_the_rule_x_then_y_then_z(queue):
     ties = np.concatenate([sign_combinations([1, 1, 0]), sign_combinations([0, 1, 1]), sign_combinations([1, 1, 1])])
     face, _, _, _ = reference.select_face(ties)
@@ -375,6 +376,7 @@ def test_bilinear_interpolates_between_texel_centres(backend, seamless, rng):
     assert_close(result, expected, atol=1e-4)
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("size", [1, 2, 7, 8192])
 def test_seamless_neighbours_are_the_adjacent_texels(size):
     # Truth: the point where the face edge crosses the border texel's row or column lies on
@@ -398,6 +400,7 @@ def test_seamless_neighbours_are_the_adjacent_texels(size):
             assert (other != face).all() and (other // 2 != face // 2).all()  # an adjacent face
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_float64_directions_of_any_magnitude(backend):
     cube = reference.normalization_cubemap(5, "float")
@@ -409,6 +412,7 @@ def test_float64_directions_of_any_magnitude(backend):
     assert_equal(result[3:], np.zeros((2, 3), np.float32))
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize(("filter", "seamless"), LOOKUP_MODES, ids=LOOKUP_IDS)
 def test_directions_without_direction_give_zero(backend, filter, seamless):
@@ -445,6 +449,7 @@ def test_the_notes_example(backend, size):
     assert np.round((rgb - 0.5) * 2, 2).tolist() == [0.86, 0.43, 0.26]
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_seamless_bilinear_is_continuous_across_every_edge_and_corner(backend, rng):
     size, step = 8, np.float32(1e-4)
@@ -560,6 +565,7 @@ def test_choose_prefers_fewer_bytes(queue):
     assert choice.error.max <= 1.0
 
 
+@pytest.mark.stability
 def test_choose_refuses_a_target_below_the_storage_floor(queue):
     floor = cubemap.storage_floor("unorm8", queue=queue)
     with pytest.raises(UsageError, match=f"storage floor of unorm8 \\({floor:.3g}°"):

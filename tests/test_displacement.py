@@ -84,6 +84,7 @@ def test_averaged_normals_converge_to_the_exact_normal_at_second_order(backend):
     assert all(1.9 < order < 2.1 for order in orders), (errors, orders)
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("uv_scale", [(1, 1), (3, 2), (-2, 1)], ids=str)
 def test_seams_are_bit_identical_and_heights_repeat(backend, uv_scale):
     mesh = tessellate_torus(1.0, 0.3, segments=(13, 7), uv_scale=uv_scale, **backend)
@@ -137,6 +138,7 @@ def test_kernel_matches_reference(queue, rng, dtype, uv_scale, prefilter):
     assert_equal(kernel.flags, expected.flags)
 
 
+@pytest.mark.stability
 def test_folding_is_detected_where_the_closed_form_predicts(backend):
     """Constant height 1 with k = 1.1 (M − N): the inner side folds (1 + k κ_s <= 0 near t = 1/2)."""
     major, minor = 1.0, 0.3
@@ -154,6 +156,7 @@ def test_folding_is_detected_where_the_closed_form_predicts(backend):
         assert_close(np.linalg.norm(result.mesh.normals, axis=-1), np.ones(mesh.vertex_count), atol=2e-6)
 
 
+@pytest.mark.stability
 def test_a_normal_without_length_falls_back_to_the_undisplaced_normal(backend):
     """k h = −N on a constant map collapses the tube to its centre circle: A_t = 0, N' = 0."""
     mesh = tessellate_torus(1.0, 0.25, segments=(8, 4), **backend)
@@ -163,6 +166,7 @@ def test_a_normal_without_length_falls_back_to_the_undisplaced_normal(backend):
     assert np.isfinite(collapsed.mesh.tangents).all()
 
 
+@pytest.mark.stability
 def test_prefilter_stops_geometry_aliasing():
     """A texture at 33 cycles around, on 32 vertex columns, aliases to one false cycle of relief."""
     n_s, n_t, columns = 32, 8, 256

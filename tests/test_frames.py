@@ -191,6 +191,7 @@ def test_welded_duplicates_with_different_normals_are_orthogonalized_against_the
     assert isolated not in indices
 
 
+@pytest.mark.stability
 def test_degenerate_uv_contributes_nothing_and_isolated_vertices_fall_back(backend):
     # Triangle 1 has uv (1,0), (1,0), (0,1): determinant 0. Vertex 3 is only there; 4 nowhere.
     positions = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [5, 5, 5]], np.float32)
@@ -209,6 +210,7 @@ def test_degenerate_uv_contributes_nothing_and_isolated_vertices_fall_back(backe
     assert (frames.tangents[3:, 3] == 1).all() and frames.fallback_count == 2
 
 
+@pytest.mark.stability
 def test_tangent_parallel_to_the_normal_falls_back(backend):
     positions = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float64)
     uv = positions[:, :2]  # T = +x exactly
@@ -219,6 +221,7 @@ def test_tangent_parallel_to_the_normal_falls_back(backend):
     assert frames.fallback_count == 2
 
 
+@pytest.mark.stability
 def test_mirrored_uv_at_shared_vertices_is_reported(backend):
     """Two triangles mirrored in u across the edge A–B: T = +x on one side, −x on the other."""
     positions = np.array([[0, 0, 0], [0, 1, 0], [1, 0, 0], [-1, 0, 0]], np.float32)  # A B C D
@@ -294,6 +297,7 @@ def test_duff_basis_is_orthonormal_and_right_handed_everywhere(rng, dtype):
     assert_close(np.cross(b1, b2), normals, atol=2 * limit, what="b1 × b2 = n")
 
 
+@pytest.mark.stability
 def test_sign_zero_would_break_duff():
     """Why copysign: with sign(n_z) = 0 at n_z = 0 the basis divides by zero."""
     n = np.array([[1.0, 0.0, 0.0]])
@@ -303,6 +307,7 @@ def test_sign_zero_would_break_duff():
     assert np.isfinite(orthonormal_basis(n)[0]).all()
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("method", ["gram-schmidt", "cross"])
 def test_fixed_up_fails_exactly_on_the_circles_t_quarter_and_three_quarters(backend, method):
     """Torus with up = +z: N ∥ up on the whole circles t = 1/4 and 3/4 (rows j = n_t/4, 3n_t/4)."""
@@ -349,6 +354,7 @@ def test_fixed_up_usage_errors():
         fixed_up_tangents([[0, 0, 1.0]], up=(0, 0, 0), backend="numpy")
 
 
+@pytest.mark.stability
 def test_orthogonalize_tangents_keeps_w_and_falls_back():
     normals = np.array([[0, 0, 1], [1, 0, 0]], np.float32)
     tangents = np.array([[1, 0, 0.5, -1], [1, 0, 0, 1]], np.float32)  # second: T ∥ N
@@ -375,6 +381,7 @@ def test_vertex_normals_welded_across_seams_converge_to_the_torus_normal(backend
     assert angle_degrees(unwelded, mesh.normals)[mesh.seam].max() > 10 * errors[-1]
 
 
+@pytest.mark.stability
 def test_vertex_normals_kernel_matches_reference_and_flags_vertices_without_area(queue, rng):
     positions = rng.normal(size=(101, 3)).astype(np.float32)
     indices = rng.integers(0, 90, (150, 3)).astype(np.int32)

@@ -218,6 +218,7 @@ def test_boolean_and_byte_swapped_heights(queue, rng):
         assert_equal(height_to_normal_map(native.astype(dtype), queue=queue), height_to_normal_map(native, queue=queue))
 
 
+@pytest.mark.stability
 def test_float64_beyond_float32_is_refused_with_its_reason():
     heights = np.zeros((4, 4))
     heights[1, 1] = 1e300
@@ -311,8 +312,50 @@ def test_absent_alpha_is_an_error(shape):
         height_to_normal(np.zeros(shape, np.uint8), channel="a")
 
 
+@pytest.mark.stability
+@pytest.mark.parametrize("filter", FILTERS + ["spectral"])
+def test_one_texel_and_one_row_images(run, filter):
+    """A 1×1 image has no slope: the flat normal, for every filter and border. A 1×N row (and an
+    N×1 column) has no slope across it: n.y (n.x) is exactly 0 and the along-slope is the
+    filter's own (a ramp's slope exactly, away from a clamped border)."""
+    borders = ["wrap"] if filter == "spectral" else list(BORDERS)
+    a, strength = 0.05, 3.0
+    for border in borders:
+        one = run(np.float32([[0.4]]), filter=filter, border=border, strength=strength)
+        assert_equal(np.abs(one), np.float32([[[0, 0, 1]]]))
+        for shape, axis in (((1, 23), 1), ((23, 1), 0)):
+            ramp = (a * np.arange(23, dtype=np.float32)).reshape(shape)
+            normals = run(ramp, filter=filter, border=border, strength=strength)
+            assert normals.shape == shape + (3,) and np.isfinite(normals).all()
+            assert_close(np.linalg.norm(normals, axis=-1), np.ones(shape), atol=1e-6)
+            assert_equal(np.abs(normals[..., axis]), np.zeros(shape, np.float32))  # nothing across
+            if border == "clamp":
+                line = normals.reshape(23, 3)[3:-3]
+                expected = np.array([-strength * a, 0.0, 1.0]) if axis == 1 else np.array([0.0, strength * a, 1.0])
+                assert_close(line, np.broadcast_to(expected / np.linalg.norm(expected), line.shape), atol=2e-7)
+
+
+@pytest.mark.stability
+def test_spectral_derivative_of_non_periodic_input_rings_but_stays_finite(queue):
+    """The spectral filter assumes a periodic field; on a ramp (whose periodic extension jumps)
+    it returns finite unit normals that ring (Gibbs) — wrong slopes, by design documented — while a
+    finite difference with a clamped border recovers the ramp exactly. Other borders are refused."""
+    a = 0.01
+    ramp = np.tile(a * np.arange(64, dtype=np.float32), (8, 1))
+    spectral = height_to_normal(ramp, filter="spectral", strength=1.0, queue=queue)
+    assert np.isfinite(spectral).all()
+    assert_close(np.linalg.norm(spectral, axis=-1), np.ones(ramp.shape), atol=1e-6)
+    slope = -spectral[..., 0] / spectral[..., 2]  # the measured ∂h/∂col
+    assert np.abs(slope - a).max() > 0.5 * a  # ringing: far from the true slope somewhere
+    sobel = height_to_normal(ramp, filter="sobel3", border="clamp", strength=1.0, queue=queue)
+    assert_close(-sobel[:, 2:-2, 0] / sobel[:, 2:-2, 2], np.full((8, 60), a), atol=1e-7)
+    with pytest.raises(UsageError, match="periodic"):
+        height_to_normal(ramp, filter="spectral", border="clamp", queue=queue)
+
+
 # --- bad input -------------------------------------------------------------------------------
 
+@pytest.mark.stability
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_non_finite_heights_are_counted(queue, backend):
     heights = np.zeros((6, 6), np.float32)
@@ -348,6 +391,7 @@ def test_bad_options_are_usage_errors(kwargs, message):
         height_to_normal(heights, **kwargs)
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("heights,message", [
     (np.zeros((0, 5), np.float32), "empty"),
     (np.zeros((5, 0), np.uint8), "empty"),
@@ -360,6 +404,7 @@ def test_unusable_height_fields(heights, message):
         height_to_normal(heights)
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_slopes_beyond_float_range_are_refused_alike(queue, backend):
     kwargs = dict(queue=queue) if backend == "opencl" else dict(backend="numpy")

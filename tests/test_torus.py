@@ -140,6 +140,7 @@ def test_quarter_turns_and_seam_are_exact(backend, queue):
         assert_equal(field[1], field[0], what="s = 1 against s = 0")
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize(
     "major,minor,match",
     [(1.0, 1.0, "horn"), (0.5, 1.0, "spindle"), (1.0, 0.0, "N > 0"), (1.0, -0.1, "N > 0"),
@@ -152,6 +153,7 @@ def test_horn_spindle_and_bad_radii_are_rejected(major, minor, match):
         tessellate_torus(major, minor, segments=(8, 4), backend="numpy")
 
 
+@pytest.mark.stability
 def test_non_finite_parameters_are_rejected():
     from normaltools.errors import InvalidDataError
 
@@ -233,6 +235,7 @@ def test_tolerance_gives_the_fewest_segments_within_budget(major, minor, toleran
         assert measure_torus_error(fewer).tube_edges > tolerance / 2
 
 
+@pytest.mark.stability
 def test_huge_tolerance_gives_the_minimum_grid():
     assert torus_segments_for_tolerance(1.0, 0.25, 10.0) == (3, 3)
 
