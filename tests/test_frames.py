@@ -125,6 +125,7 @@ def test_lengyel_on_the_torus_converges_inside_and_is_first_order_on_seams(backe
         assert 1.9 < coarse / fine < 2.1
 
 
+@pytest.mark.stability
 def test_welding_the_seams_gives_seam_vertices_the_interior_accuracy(backend):
     mesh = tessellate_torus(1.0, 0.25, segments=(33, 16), uv_scale=(3, -1), **backend)
     frames = lengyel_tangents(mesh.positions, mesh.normals, mesh.uv, mesh.indices, weld=mesh.weld, **backend)
