@@ -1,7 +1,10 @@
-"""Make the pictures the README shows (run: ``python docs/make_figures.py``).
+"""Make every picture in docs/images (run: ``python docs/make_figures.py``; ``--no-bench`` for the
+brick picture alone).
 
 ``images/brick_before_after.png``: the brick sample's height field beside the normal map that
-``normaltools height2normal samples/brick.png`` makes of it (default options).
+``normaltools height2normal samples/brick.png`` makes of it (default options). Every chart, and
+``images/bench.json`` with their data: the full benchmark run, ``normaltools bench --out
+docs/images`` (several minutes; see docs/benchmarks.md).
 """
 
 from __future__ import annotations
@@ -25,13 +28,20 @@ def before_after(height_path, gap=8):
     return np.concatenate([grey, spacer, normals], axis=1)
 
 
-def main():
-    from normaltools import write_image
+def main(argv=None):
+    import sys
 
+    from normaltools import write_image
+    from normaltools.cli.main import main as normaltools
+
+    argv = sys.argv[1:] if argv is None else argv
     path = HERE / "images" / "brick_before_after.png"
     write_image(path, before_after(ROOT / "samples" / "brick.png"))
     print(f"wrote {path}")
+    if "--no-bench" not in argv:
+        return normaltools(["bench", "--out", str(HERE / "images")])
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -104,6 +104,16 @@ def _curves(ax, chart):
     ax.set_yscale(chart.get("y_scale", "log"))
 
 
+def _plain_ticks(ax):
+    """Log axes labelled 0.1, 1, 10 … at the decades only (no crowded 2×10⁰ minor labels)."""
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
+    for axis, scale in ((ax.xaxis, ax.get_xscale()), (ax.yaxis, ax.get_yscale())):
+        if scale == "log":
+            axis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:g}"))
+            axis.set_minor_formatter(NullFormatter())
+
+
 def figure(chart):
     """A matplotlib figure of one chart."""
     plt = _pyplot()
@@ -112,6 +122,7 @@ def figure(chart):
     ax.set_title(chart["title"], fontsize=9)
     ax.set_xlabel(chart["x_label"], fontsize=8)
     ax.set_ylabel(chart["y_label"], fontsize=8)
+    _plain_ticks(ax)
     ax.tick_params(labelsize=7)
     ax.grid(True, which="major", color="0.9", linewidth=0.6)
     handles, labels = ax.get_legend_handles_labels()

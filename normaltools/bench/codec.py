@@ -43,7 +43,7 @@ def run(session) -> harness.Result:
     result = harness.Result(TITLE)
     queue = session.queue
     backend = "opencl" if queue is not None else "numpy"
-    accuracy_normals = hemisphere(session.pick(200_000, 2_000_000))
+    accuracy_normals = hemisphere(session.pick(200_000, 1_000_000))
     errors = {}
     for encoding in ENCODINGS:
         for bits in BITS:
@@ -56,7 +56,7 @@ def run(session) -> harness.Result:
     result.figures["round_trip_error"] = errors
     result.figures["accuracy_samples"] = len(accuracy_normals)
 
-    count = session.pick(1 << 18, 1 << 22)
+    count = session.pick(1 << 18, 1 << 21)
     normals = hemisphere(count, seed=1)
     stored = {(encoding, bits): nt.encode_normals(normals, encoding=encoding, bits=bits, backend="numpy")
               for encoding in ENCODINGS for bits in BITS}
@@ -74,7 +74,7 @@ def run(session) -> harness.Result:
             name = f"{label(encoding, bits)} decode {kind}"
             contenders[name] = (lambda e=encoding, c=codes, o=options: nt.decode_normals(c, encoding=e, **o))
             nbytes[name] = moved_bytes + count  # and the invalid mask
-    seconds = harness.interleaved(contenders, repeats=session.pick(3, 7), step=session.tick)
+    seconds = harness.interleaved(contenders, repeats=session.pick(3, 5), step=session.tick)
     result.add_timings(seconds, work=count / 1e6, unit="M normals",
                        nbytes={name: value for name, value in nbytes.items() if name.endswith("opencl")})
     if queue is not None:
@@ -94,16 +94,15 @@ def run(session) -> harness.Result:
             f"million normals {direction}d per second (median)", "max round-trip angle, z ≥ 0 hemisphere (°)", points))
     series = []
     for encoding in ENCODINGS:
-        for statistic in ("max", "mean"):
-            xs = [errors[label(encoding, bits)]["bits_per_texel"] for bits in BITS]
-            ys = [errors[label(encoding, bits)][statistic] for bits in BITS]
-            order = np.argsort(xs, kind="stable")
-            series.append({"label": f"{encoding} {statistic}", "group": encoding,
-                           "style": "solid" if statistic == "max" else "dashed",
-                           "x": [xs[i] for i in order], "y": [ys[i] for i in order],
-                           "labels": [label(encoding, BITS[i]) for i in order]})
+        unorm = [errors[label(encoding, bits)] for bits in (8, 16)]
+        for statistic, style in (("max", "solid"), ("mean", "dashed")):
+            series.append({"label": f"{encoding} unorm 8 → 16 bits, {statistic}", "group": encoding, "style": style,
+                           "x": [row["bits_per_texel"] for row in unorm], "y": [row[statistic] for row in unorm]})
+        half = errors[label(encoding, "half")]
+        series.append({"label": f"{encoding} half, max", "group": encoding, "style": "markers",
+                       "x": [half["bits_per_texel"]], "y": [half["max"]], "labels": [f"{encoding} half"]})
     result.charts.append(harness.curves_chart(
-        "encodings_error_vs_bits", "Encodings: round-trip error against bits per texel (max solid, mean dashed)",
+        "encodings_error_vs_bits", "Encodings: round-trip error against bits per texel (unorm max solid, mean dashed; half ★)",
         "bits per texel", "angle (°)", series, x_scale="linear",
         note="16 bits per texel: xy/oct 8-bit; 32: xy/oct 16-bit and half; 24: rgb 8-bit; 48: rgb 16-bit and half"))
     oct16, rgb8 = errors["oct 16-bit"], errors["rgb 8-bit"]

@@ -122,18 +122,7 @@ def run(session) -> harness.Result:
     backend = "opencl" if queue is not None else "numpy"
     sizes = session.pick((16, 64, 256), (8, 16, 32, 64, 128, 256, 512))
     encodings = session.pick(("unorm8", "float"), ("unorm8", "unorm16", "half", "float"))
-    samples = session.pick(100_000, 1_000_000)
-    errors = {}
-    for size in sizes:
-        for encoding in encodings:
-            cube = cubemap.normalization_cubemap(size, encoding=encoding, backend=backend, queue=queue)
-            for name, (filter, seamless) in FILTERS.items():
-                error = cubemap.cubemap_error(cube, filter=filter, seamless=seamless, samples=samples,
-                                              backend=backend, queue=queue)
-                errors[f"{name} {encoding} {size}"] = {"size": size, "encoding": encoding, "filter": name,
-                                                       **error._asdict()}
-            session.tick()
-    result.figures["lookup_error"] = errors
+    samples = session.pick(100_000, 300_000)
     targets = session.pick((DEFAULT_TARGET,), (2.0, 1.0, DEFAULT_TARGET, 0.1))
     choices = {}
     for target in targets:
@@ -145,25 +134,37 @@ def run(session) -> harness.Result:
             choices[f"{target:g}"] = {"refused": str(error)}
         session.tick()
     result.figures["choose_cubemap_bilinear_seamless"] = choices
+    chosen = choices.get(f"{DEFAULT_TARGET:g}", {})
+    configurations = [(size, encoding) for size in sizes for encoding in encodings]
+    if "size" in chosen and (chosen["size"], chosen["encoding"]) not in configurations:
+        configurations.append((chosen["size"], chosen["encoding"]))  # the marked point is measured too
+    errors = {}
+    for size, encoding in configurations:
+        cube = cubemap.normalization_cubemap(size, encoding=encoding, backend=backend, queue=queue)
+        for name, (filter, seamless) in FILTERS.items():
+            error = cubemap.cubemap_error(cube, filter=filter, seamless=seamless, samples=samples,
+                                          backend=backend, queue=queue)
+            errors[f"{name} {encoding} {size}"] = {"size": size, "encoding": encoding, "filter": name,
+                                                   **error._asdict()}
+        session.tick()
+    result.figures["lookup_error"] = errors
     if queue is None:
         result.skipped["lookup and build timings"] = "no OpenCL device"
         return result
 
-    count = session.pick(1 << 20, 1 << 22)
+    count = 1 << 20
     directions = np.random.default_rng(0).standard_normal((count, 3)).astype(np.float32)
     contenders = {"normalize()": _normalize_run(queue, directions)}
     keep = []
-    for size in sizes:
-        for encoding in encodings:
-            cube = cubemap.normalization_cubemap(size, encoding=encoding, queue=queue)
-            runs, buffers = _lookup_runs(queue, cube, size, directions, FILTERS)
-            keep.append(buffers)
-            for name, run_lookup in runs.items():
-                contenders[f"{name} {encoding} {size}"] = run_lookup
-    seconds = harness.interleaved(contenders, repeats=session.pick(3, 5), step=session.tick)
+    for size, encoding in configurations:
+        cube = cubemap.normalization_cubemap(size, encoding=encoding, queue=queue)
+        runs, buffers = _lookup_runs(queue, cube, size, directions, FILTERS)
+        keep.append(buffers)
+        for name, run_lookup in runs.items():
+            contenders[f"{name} {encoding} {size}"] = run_lookup
+    seconds = harness.interleaved(contenders, repeats=session.pick(3, 4), step=session.tick)
     result.add_timings(seconds, work=count / 1e6, unit="M lookups")
     normalize = result.timings["normalize()"]
-    chosen = choices.get(f"{DEFAULT_TARGET:g}", {})
     points = []
     for name, error in errors.items():
         points.append({"label": name, "x": result.timings[name].per_second, "y": error["max"], "group": error["filter"],

@@ -70,14 +70,15 @@ def run(session) -> harness.Result:
         method_backend, level = name.rsplit(" ", 1)
         method, backend = method_backend.rsplit(" ", 1)
         error = errors[f"{method} {level}"]
-        points.append({"label": name, "x": timing.per_second, "y": max(error["max"], 1e-4),
+        points.append({"label": name, "x": timing.per_second, "y": max(error["max"], 1e-4), "on_front": method != "analytic",
                        "group": f"{method} ({backend})", "default": method == DEFAULT and backend == backends[0]
                        and level == f"{2 * levels[-1]}×{levels[-1]}"})
     result.charts.append(harness.tradeoff_chart(
         "frames_speed_accuracy", "Tangent frames on the torus: error against the analytic frame versus speed",
         "million vertices per second (median)", "max tangent angle to the analytic frame, seams included (°)",
         points, y_floor=1e-4,
-        note="analytic: exact (drawn at 1e-4°); fixed-up +z ignores uv (its frame is rotated against the map's)"))
+        note="analytic: exact, the torus only (drawn at 1e-4°, not on the front: meshes have no closed form); "
+        "fixed-up +z ignores uv (its frame is rotated against the map's)"))
     series = []
     for method in METHODS[1:]:
         rows = [errors[f"{method} {2 * n}×{n}"] for n in levels]

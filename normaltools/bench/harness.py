@@ -356,11 +356,14 @@ def tradeoff_chart(name, title, x_label, y_label, points, *, higher_x_is_better=
     """A chart of error (y) against throughput or cost (x) with its Pareto front.
 
     ``points``: dicts with ``label``, ``x``, ``y``, optional ``group`` (one colour each) and
-    ``default`` (marked). ``reference``: ``{"label", "x"}`` drawn as a vertical line. ``y_floor``:
+    ``default`` (marked) and ``on_front`` (False: drawn, but not a candidate for the front, e.g. a
+    closed form no real input has). ``reference``: ``{"label", "x"}`` drawn as a vertical line. ``y_floor``:
     errors below it (exact results) are drawn at it and say so.
     """
     points = [dict(point) for point in points if point["x"] is not None and point["y"] is not None]
-    front = pareto_front([p["x"] for p in points], [p["y"] for p in points], higher_x_is_better=higher_x_is_better)
+    candidates = [i for i, point in enumerate(points) if point.get("on_front", True)]
+    front = [candidates[i] for i in pareto_front([points[i]["x"] for i in candidates], [points[i]["y"] for i in candidates],
+                                                 higher_x_is_better=higher_x_is_better)]
     return {"name": name, "kind": "tradeoff", "title": title, "x_label": x_label, "y_label": y_label,
             "higher_x_is_better": higher_x_is_better, "points": points,
             "pareto": [points[i]["label"] for i in front], "reference": reference, "y_floor": y_floor,

@@ -298,7 +298,7 @@ def speed(session, result):
 
     queue = session.queue
     n = session.options.get("size", session.pick(1024, 2048))
-    repeats = session.pick(3, 7)
+    repeats = session.pick(3, 5)
     heights = np.random.default_rng(0).random((n, n), dtype=np.float32)
     megapixels = n * n / 1e6
     contenders, filter_of = {}, {}
@@ -331,7 +331,7 @@ def fused(session, result):
 
     queue = session.queue
     n = session.options.get("fused_size", session.pick(1024, 4096))
-    repeats = session.pick(3, 9)
+    repeats = session.pick(3, 7)
     heights = np.random.default_rng(1).random((n, n), dtype=np.float32)
     strength = STRENGTH
     contenders = {}
