@@ -32,7 +32,7 @@ def add_parser(subparsers):
     parser.add_argument("--only", nargs="+", choices=WORKLOAD_NAMES, metavar="NAME",
                         help=f"run only these workloads ({', '.join(WORKLOAD_NAMES)})")
     parser.add_argument("--out", metavar="DIR", default=DEFAULT_OUT,
-                        help=f"folder for {DOCUMENT_NAME} and the charts (default ./{DEFAULT_OUT})")
+                        help=f"folder for {DOCUMENT_NAME} and the charts, replaced on each run (default ./{DEFAULT_OUT})")
     parser.add_argument("--compare", metavar="OLD.json", help="print what got faster or slower than OLD.json")
     parser.add_argument("--set", action="append", default=[], metavar="NAME.KEY=VALUE",
                         help="a workload's own setting, e.g. height.size=4096 or end_to_end.memory_size=0 "

@@ -15,8 +15,10 @@ charts (``charts``, matplotlib, the optional ``[bench]`` extra). A workload modu
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import importlib
+import json
 import time
 
 from . import harness
@@ -60,8 +62,6 @@ def run_suite(names=None, *, quick=False, queue=None, progress=None, options=Non
     ``progress(name, title)`` is a context manager yielding a step callback (a progress bar), or
     None. ``options`` maps a workload name to its overrides (``Session.options``).
     """
-    import contextlib
-
     names = list(default_names() if names is None else names)
     document = harness.new_document(quick=quick, machine=harness.machine_info(queue))
     started = time.perf_counter()
@@ -74,4 +74,5 @@ def run_suite(names=None, *, quick=False, queue=None, progress=None, options=Non
             result = module.run(session)
             document["workloads"][name] = result.to_json(time.perf_counter() - begun)
     document["seconds"] = time.perf_counter() - started
-    return harness.check_document(harness.json.loads(harness.document_text(document)))
+    # Through its JSON text: what is returned is exactly what is written (plain numbers, no NaN).
+    return harness.check_document(json.loads(harness.document_text(document)))
