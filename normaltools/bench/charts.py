@@ -16,7 +16,7 @@ import io
 from pathlib import Path
 
 #: Modest sizes keep the committed images small.
-SIZE_INCHES = (7.5, 4.8)
+SIZE_INCHES = (9.0, 4.8)  # the legend sits right of the axes
 PNG_DPI = 80
 
 
@@ -127,7 +127,8 @@ def figure(chart):
     ax.grid(True, which="major", color="0.9", linewidth=0.6)
     handles, labels = ax.get_legend_handles_labels()
     if handles:
-        ax.legend(fontsize=6, loc="best", ncol=2 if len(handles) > 8 else 1, framealpha=0.85)
+        ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0,
+                  ncol=2 if len(handles) > 16 else 1, frameon=False)
     if chart.get("note"):
         ax.text(0.01, 0.99, chart["note"], transform=ax.transAxes, fontsize=6, color="0.3", va="top",
                 bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8, "pad": 1})

@@ -396,7 +396,8 @@ def run(session) -> harness.Result:
     result.charts.append(harness.curves_chart(
         "filters_error_vs_frequency", "Each stencil's error against frequency: measured (solid) and its closed "
         "form (dashed)", "frequency (cycles per texel)", "max angle to the exact normal (°)", series,
-        note="45°-steepest h = A sin(2πc/P) sin(2πr/P); theory: the stencil's response D(ω)·S(ω) on the exact gradient"))
+        note="45°-steepest h = A sin(2πc/P) sin(2πr/P); theory: the stencil's response D(ω)·S(ω) on the exact gradient; "
+        "errors below 1e-6° (spectral: exact) drawn at 1e-6°"))
     best = min(summary, key=lambda name: summary[name]["max"] if name in FILTERS and name != "spectral" else np.inf)
     result.headline_ratio(f"max error of {DEFAULT_FILTER} for periods ≥ {SUMMARY_PERIOD}", summary[DEFAULT_FILTER]["max"], "°")
     result.headline_ratio(f"most accurate finite difference: {best}", summary[best]["max"], "°")
