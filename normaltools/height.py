@@ -143,16 +143,28 @@ def height_to_normal_map(height, *, encoding: str = "rgb", bits=8, alpha: bool =
                          strength: float = DEFAULT_STRENGTH, filter: str = "sobel3",
                          border: str = "wrap", y: str = "opengl", invert_height: bool = False,
                          channel: str = "luminance", replace_nonfinite: float | None = None,
-                         backend: str | None = None, queue=None) -> np.ndarray:
+                         out: np.ndarray | None = None, backend: str | None = None,
+                         queue=None) -> np.ndarray:
     """Height field → encoded normal map, ready to write: ``encode_normals(height_to_normal(...))``.
 
     RGB at 8 or 16 bits runs as one fused OpenCL kernel (no float image in between); other
     encodings compose the two steps. ``alpha=True`` adds an opaque alpha channel to RGB.
 
+    Parameters
+    ----------
+    out : (H, W, C) ndarray, optional
+        Where to put the result: C-contiguous, writeable, of exactly the shape and dtype the call
+        returns (C = 2 for xy/oct, 3 or 4 for rgb; ``codec.STORAGE`` gives the dtype). On the
+        CPU device of the fused path the kernel writes into it directly, so a pipeline that
+        reuses its output arrays pays no allocation and no first touch (docs/scale.md).
+        Anything else is refused with ``UsageError``. The result is bit-identical to a call
+        without ``out``.
+
     Returns
     -------
     encoded : (H, W, C) ndarray
-        uint8, uint16, float16 or float32 as ``bits`` says (see ``codec.encode_normals``).
+        uint8, uint16, float16 or float32 as ``bits`` says (see ``codec.encode_normals``);
+        ``out`` itself when given.
     """
     from . import codec
 
@@ -162,14 +174,34 @@ def height_to_normal_map(height, *, encoding: str = "rgb", bits=8, alpha: bool =
     kind, queue = runtime.resolve_backend(backend, queue)
     options = dict(strength=strength, filter=filter, border=border, y=y, invert_height=invert_height,
                    channel=channel, replace_nonfinite=replace_nonfinite)
+    if out is not None:
+        _check_out(out, np.shape(height)[:2],
+                   (4 if alpha else 3) if encoding == "rgb" else 2, codec.STORAGE[bits][0])
     if kind == "opencl" and encoding == "rgb" and bits in (8, 16) and filter != "spectral":
-        return _bake(height, bits=bits, channels=4 if alpha else 3, backend="opencl", queue=queue, **options)
+        return _bake(height, bits=bits, channels=4 if alpha else 3, backend="opencl", queue=queue,
+                     out=out, **options)
     normals = _bake(height, bits="float", channels=3, backend=kind, queue=queue, **options)
     encoded = codec.encode_normals(normals, encoding=encoding, bits=bits, backend=kind, queue=queue)
     if alpha:
         opaque = np.full(encoded.shape[:2] + (1,), codec.opaque_value(encoded.dtype), encoded.dtype)
         encoded = np.concatenate([encoded, opaque], axis=2)
+    if out is not None:
+        out[...] = encoded
+        return out
     return encoded
+
+
+def _check_out(out, shape, channels, dtype) -> None:
+    """Refuse an ``out=`` array the call cannot write its result into as it is."""
+    if not isinstance(out, np.ndarray):
+        raise UsageError(f"out must be a NumPy array, not {type(out).__name__}")
+    expected = (*shape, channels)
+    if out.shape != expected:
+        raise UsageError(f"out has shape {out.shape}; this call writes {expected}")
+    if out.dtype != np.dtype(dtype):
+        raise UsageError(f"out has dtype {out.dtype}; this call writes {np.dtype(dtype)}")
+    if not out.flags.c_contiguous or not out.flags.writeable:
+        raise UsageError("out must be a C-contiguous, writeable array (np.empty of the shape and dtype)")
 
 
 def check_options(*, strength=DEFAULT_STRENGTH, filter="sobel3", border="wrap", y="opengl",
@@ -198,7 +230,7 @@ def check_options(*, strength=DEFAULT_STRENGTH, filter="sobel3", border="wrap", 
 
 
 def _bake(height, *, bits, channels, strength, filter, border, y, invert_height, channel,
-          replace_nonfinite, backend, queue):
+          replace_nonfinite, backend, queue, out=None):
     """Float normals (``bits="float"``, either backend) or fused unorm RGB (OpenCL only)."""
     strength = check_options(strength=strength, filter=filter, border=border, y=y, channel=channel,
                              replace_nonfinite=replace_nonfinite)
@@ -215,7 +247,7 @@ def _bake(height, *, bits, channels, strength, filter, border, y, invert_height,
             log.info("the spectral filter runs in NumPy (FFT)")
         return _reference_normals(values, scale, strength, filter, border, y, invert_height)
     result, finite = _opencl_height_to_normal(queue, values, filter=filter, border=border, sx=sx, sy=sy,
-                                              bits=bits, channels=channels)
+                                              bits=bits, channels=channels, out=out)
     if not finite:
         # A slope was NaN or beyond MAX_SLOPE: NaN heights (counted here), a slope that is too
         # steep, or float32 arithmetic that overflowed on heights or a strength the float64
@@ -231,6 +263,9 @@ def _bake(height, *, bits, channels, strength, filter, border, y, invert_height,
         if channels == 4:
             opaque = np.full(encoded.shape[:2] + (1,), codec.opaque_value(encoded.dtype), encoded.dtype)
             encoded = np.concatenate([encoded, opaque], axis=2)
+        if out is not None:
+            out[...] = encoded
+            return out
         return encoded
     return result
 
@@ -264,6 +299,8 @@ def _kernel_values(height):
         height = height.astype(height.dtype.newbyteorder("="))
     if height.dtype.name in ("uint8", "uint16"):
         return np.ascontiguousarray(height), _KERNEL_HEIGHT_TYPES[height.dtype.name][1]
+    if height.dtype == np.float32:  # already the kernel's type: no copy (unit_heights would make one)
+        return np.ascontiguousarray(height), 1.0
     if height.dtype.kind == "f" and height.dtype.itemsize > 4:
         largest = float(np.max(np.where(np.isfinite(height), np.abs(height), 0.0)))
         if largest > MAX_HEIGHT:
@@ -350,56 +387,110 @@ def _local_size(global_size):
     return (math.gcd(global_size[0], 64), 1)
 
 
-def _opencl_height_to_normal(queue, values, *, filter, border, sx, sy, bits, channels):
+def zero_copy_device(queue) -> bool:
+    """Whether the kernels use host arrays in place on ``queue``'s device (``USE_HOST_PTR``).
+
+    True on CPU devices (PoCL's among them), whose "device memory" is the host's: the kernel
+    reads the caller's heights and writes the output array directly, no transfer and no staging
+    copy. False on GPUs and accelerators, where a host pointer buffer would be read across the bus
+    by every work item: there the heights are copied to device buffers once and the result
+    copied back (the copying path). Decided by the device type, not by measurement.
+    """
+    import pyopencl as cl
+
+    return bool(queue.device.type & cl.device_type.CPU)
+
+
+_small_buffers: dict = {}  # (context, key) → read-only device buffer of a small table, reused
+
+
+def _table_buffer(context, key, make):
+    """A read-only buffer of a small table (column table), built once per context and key."""
+    import pyopencl as cl
+
+    buffer = _small_buffers.get((context, key))
+    if buffer is None:
+        if len(_small_buffers) > 64:
+            _small_buffers.clear()
+        buffer = cl.Buffer(context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=make())
+        _small_buffers[(context, key)] = buffer
+    return buffer
+
+
+def _opencl_height_to_normal(queue, values, *, filter, border, sx, sy, bits, channels, out=None,
+                             halo=0):
     """Dispatch: tables, bands, buffers and the launch of ``kernels/height.cl``.
 
+    ``halo`` > 0: ``values`` holds the output rows plus ``halo`` rows above and below, already
+    gathered by the caller (the streaming path); the border then applies to columns only.
     Returns the output and whether every slope was finite.
     """
     import pyopencl as cl
 
     rows, width = values.shape
+    rows -= 2 * halo
     radius = filter_radius(filter)
+    assert halo in (0, radius), "a band carries exactly the filter's halo"
     height_type, _ = _KERNEL_HEIGHT_TYPES[values.dtype.name]
     define, dtype = _OUTPUTS[bits]
     out_channels = 3 if bits == "float" else channels
-    output = np.empty((rows, width, out_channels), dtype=dtype)
+    output = np.empty((rows, width, out_channels), dtype=dtype) if out is None else out
     options = {f"FILTER_{filter.upper()}": None, "HEIGHT_T": height_type, define: None,
                "CHANNELS": out_channels, "VECTOR_WIDTH": _VECTOR_WIDTH, "ROWS_PER_ITEM": _ROWS_PER_ITEM,
                "MAX_SLOPE_SQUARED": f"{MAX_SLOPE ** 2:.9g}f"}
-    kernel = runtime.get_kernel(queue.context, "height", "height_to_normal", runtime.build_options(options))
+    context = queue.context
+    kernel = runtime.get_kernel(context, "height", "height_to_normal", runtime.build_options(options))
+    in_place = zero_copy_device(queue)
 
-    col_table = column_table(width, radius, border)
+    col_buffer = _table_buffer(context, ("columns", width, radius, border),
+                               lambda: column_table(width, radius, border))
     mf = cl.mem_flags
-    col_buffer = cl.Buffer(queue.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=col_table)
     # The kernel raises this flag where a slope is not finite (NaN or infinite heights, or an
     # overflowing strength), which saves a pass over the heights on the host.
     flag = np.zeros(1, np.int32)
-    flag_buffer = cl.Buffer(queue.context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=flag)
+    flag_buffer = cl.Buffer(context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=flag)
 
     bytes_per_row = width * (values.itemsize + output.itemsize * out_channels)
     budget = min(MAX_BAND_BYTES, queue.device.max_mem_alloc_size // 2)
     band = max(1, min(rows, budget // bytes_per_row))
+    pending = []
     for r0 in range(0, rows, band):
         r1 = min(rows, r0 + band)
-        needed = border_index(np.arange(r0 - radius, r1 + radius), rows, border)
+        if halo:
+            needed = np.arange(r0, r1 + 2 * halo)
+        else:
+            needed = border_index(np.arange(r0 - radius, r1 + radius), rows, border)
         lo, hi = int(needed.min()), int(needed.max()) + 1
         if hi - lo <= (r1 - r0) + 2 * radius:
             source, row_table = values[lo:hi], needed - lo  # a view: no copy
         else:  # wrap around a band edge: gather just the rows this band reads
             source, row_table = np.ascontiguousarray(values[needed]), np.arange(len(needed))
-        source_buffer = cl.Buffer(queue.context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=source)
-        row_buffer = cl.Buffer(queue.context, mf.READ_ONLY | mf.COPY_HOST_PTR,
-                               hostbuf=row_table.astype(np.int32))
+        row_buffer = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=row_table.astype(np.int32))
         target = output[r0:r1]
-        output_buffer = cl.Buffer(queue.context, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=target)
+        if in_place:  # CPU device: the arrays are the buffers (the kernel makes the first touch)
+            source_buffer = cl.Buffer(context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=source)
+            output_buffer = cl.Buffer(context, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=target)
+        else:  # a GPU: one transfer each way
+            source_buffer = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=source)
+            output_buffer = cl.Buffer(context, mf.WRITE_ONLY, target.nbytes)
         global_size = (-(-width // _VECTOR_WIDTH), -(-(r1 - r0) // _ROWS_PER_ITEM))
         with np.errstate(over="ignore"):  # a scale beyond float32 is inf: the kernel flags it
             scale_x, scale_y = np.float32(sx), np.float32(sy)
         kernel(queue, global_size, _local_size(global_size), source_buffer, row_buffer, col_buffer, np.int32(width),
                np.int32(r1 - r0), scale_x, scale_y, output_buffer, flag_buffer)
-        # Mapping makes the device's writes visible in the host array (a no-op on PoCL's CPU).
-        mapped, _ = cl.enqueue_map_buffer(queue, output_buffer, cl.map_flags.READ, 0, target.shape,
-                                          target.dtype)
-        mapped.base.release(queue)
-    cl.enqueue_copy(queue, flag, flag_buffer)
+        if in_place:
+            # Mapping makes the device's writes visible in the host array (a no-op on PoCL's
+            # CPU device); the map is released once every band is done.
+            mapped, _ = cl.enqueue_map_buffer(queue, output_buffer, cl.map_flags.READ, 0, target.shape,
+                                              target.dtype, is_blocking=False)
+        else:
+            mapped = None
+            cl.enqueue_copy(queue, target, output_buffer, is_blocking=False)
+        # The host arrays (a gathered band among them) must outlive the enqueued commands.
+        pending.append((mapped, source, source_buffer, output_buffer))
+    cl.enqueue_copy(queue, flag, flag_buffer)  # blocking: every band is done
+    for mapped, *_ in pending:
+        if mapped is not None:
+            mapped.base.release(queue)
+    queue.finish()
     return output, not flag[0]

@@ -468,3 +468,72 @@ def test_finite_float64_beyond_float32_is_not_called_non_finite(replace):
     heights[0, 0] = np.nan
     with pytest.raises(InvalidDataError, match="63 of 64 heights are beyond float32"):
         height_to_normal(heights, replace_nonfinite=replace, backend="numpy")
+
+
+# --- out=: the caller's array as the output ------------------------------------------------
+
+@pytest.mark.parametrize("options", [
+    dict(), dict(alpha=True), dict(bits=16, border="mirror", filter="sobel5"),
+    dict(encoding="oct", bits=16), dict(bits="float", filter="scharr"), dict(filter="spectral"),
+    dict(encoding="xy", bits=8, border="reflect"),
+], ids=lambda o: ",".join(f"{k}={v}" for k, v in o.items()) or "default")
+def test_out_gives_the_same_bits_as_a_fresh_output(compute, rng, monkeypatch, options):
+    heights = rng.random((37, 61), dtype=np.float32)
+    flipped = heights[::-1].copy()
+    expected = height_to_normal_map(heights, strength=12.0, **compute, **options)
+    expected_flipped = height_to_normal_map(flipped, strength=12.0, **compute, **options)
+    # OpenCL: the in-place path, then the copying path a GPU takes (device buffers, one transfer
+    # each way) forced on this CPU device.
+    for copying in (False, True) if "queue" in compute else (False,):
+        if copying:
+            monkeypatch.setattr(height_module, "zero_copy_device", lambda queue: False)
+        out = np.full_like(expected, 7)  # garbage that must all be overwritten
+        result = height_to_normal_map(heights, strength=12.0, out=out, **compute, **options)
+        assert result is out
+        assert_equal(out, expected)
+        again = height_to_normal_map(flipped, strength=12.0, out=out, **compute, **options)  # reused
+        assert_equal(again, expected_flipped)
+
+
+def test_copying_path_matches_the_reference(queue, rng, monkeypatch):
+    """The GPU path (copies, not host pointers) computes what the in-place one does, bands too."""
+    heights = rng.integers(0, 65536, size=(45, 29), dtype=np.uint16)
+    in_place = height_to_normal_map(heights, queue=queue, border="wrap", filter="sobel5", bits=16)
+    monkeypatch.setattr(height_module, "zero_copy_device", lambda queue: False)
+    monkeypatch.setattr(height_module, "MAX_BAND_BYTES", 4 * 29 * (2 + 6))  # bands of 4 rows
+    assert_equal(height_to_normal_map(heights, queue=queue, border="wrap", filter="sobel5", bits=16), in_place)
+
+
+def test_zero_copy_is_decided_by_the_device_type(queue):
+    import pyopencl as cl
+
+    assert height_module.zero_copy_device(queue) == bool(queue.device.type & cl.device_type.CPU)
+
+
+@pytest.mark.parametrize("bad, message", [
+    (lambda: np.empty((37, 61, 4), np.uint8), "shape"),          # alpha not asked for
+    (lambda: np.empty((61, 37, 3), np.uint8), "shape"),          # transposed
+    (lambda: np.empty((37, 61, 3), np.uint16), "dtype"),
+    (lambda: np.empty((37, 61, 6), np.uint8)[:, :, ::2], "C-contiguous"),
+    (lambda: np.empty((37, 122, 3), np.uint8)[:, ::2], "C-contiguous"),
+    (lambda: np.empty((37, 61, 3), np.uint8).tolist(), "NumPy array"),
+], ids=["channels", "transposed", "dtype", "strided-channels", "strided-columns", "list"])
+def test_out_of_the_wrong_kind_is_refused(compute, rng, bad, message):
+    heights = rng.random((37, 61), dtype=np.float32)
+    with pytest.raises(UsageError, match=message):
+        height_to_normal_map(heights, out=bad(), **compute)
+    frozen = np.empty((37, 61, 3), np.uint8)
+    frozen.flags.writeable = False
+    with pytest.raises(UsageError, match="writeable"):
+        height_to_normal_map(heights, out=frozen, **compute)
+
+
+def test_float32_heights_are_not_copied(queue, rng, monkeypatch):
+    """The zero-overhead path hands the caller's float32 array to the kernel as it is."""
+    heights = rng.random((16, 48), dtype=np.float32)
+    seen = []
+    real = height_module._opencl_height_to_normal
+    monkeypatch.setattr(height_module, "_opencl_height_to_normal",
+                        lambda queue, values, **kw: seen.append(values) or real(queue, values, **kw))
+    height_to_normal_map(heights, queue=queue)
+    assert seen and np.shares_memory(seen[0], heights)
