@@ -191,6 +191,46 @@ def height_to_normal_map(height, *, encoding: str = "rgb", bits=8, alpha: bool =
     return encoded
 
 
+def height_band_to_normal_map(band, *, halo: int, encoding: str = "rgb", bits=8, alpha: bool = False,
+                              strength: float = DEFAULT_STRENGTH, filter: str = "sobel3",
+                              border: str = "wrap", y: str = "opengl", invert_height: bool = False,
+                              channel: str = "luminance", replace_nonfinite: float | None = None,
+                              backend: str | None = None, queue=None) -> np.ndarray:
+    """``height_to_normal_map`` of a band of rows that carries its halo: the streaming step.
+
+    ``band`` holds the rows to convert plus ``halo`` (``filter_radius(filter)``) rows above and
+    below, already gathered by the border rule from the rows of the whole image (wrap: the last
+    rows above the first band). ``border`` then applies to the columns only. The result, of the
+    rows without their halo, is bit-identical to those rows of the whole image's result, on
+    either backend. The global spectral filter needs the whole image and is refused.
+    """
+    from . import codec
+
+    codec.check_encoding(encoding, bits)
+    if alpha and encoding != "rgb":
+        raise UsageError("alpha is only added to rgb encodings")
+    if filter == "spectral":
+        raise UsageError("the spectral filter is global (an FFT of the whole image); it cannot run by "
+                         "bands or chunks: choose a local filter")
+    if not isinstance(filter, str) or filter not in FILTERS:
+        raise UsageError(f"filter must be one of {', '.join(FILTERS)}, not {filter!r}")
+    if halo != filter_radius(filter):
+        raise UsageError(f"a band for the {filter} filter carries {filter_radius(filter)} halo rows, not {halo}")
+    if np.shape(band)[0] <= 2 * halo:
+        raise InvalidDataError(f"a band of {np.shape(band)[0]} rows has no rows inside its halo of {halo}")
+    kind, queue = runtime.resolve_backend(backend, queue)
+    options = dict(strength=strength, filter=filter, border=border, y=y, invert_height=invert_height,
+                   channel=channel, replace_nonfinite=replace_nonfinite, halo=halo)
+    if kind == "opencl" and encoding == "rgb" and bits in (8, 16):
+        return _bake(band, bits=bits, channels=4 if alpha else 3, backend="opencl", queue=queue, **options)
+    normals = _bake(band, bits="float", channels=3, backend=kind, queue=queue, **options)
+    encoded = codec.encode_normals(normals, encoding=encoding, bits=bits, backend=kind, queue=queue)
+    if alpha:
+        opaque = np.full(encoded.shape[:2] + (1,), codec.opaque_value(encoded.dtype), encoded.dtype)
+        encoded = np.concatenate([encoded, opaque], axis=2)
+    return encoded
+
+
 def _check_out(out, shape, channels, dtype) -> None:
     """Refuse an ``out=`` array the call cannot write its result into as it is."""
     if not isinstance(out, np.ndarray):
@@ -230,7 +270,7 @@ def check_options(*, strength=DEFAULT_STRENGTH, filter="sobel3", border="wrap", 
 
 
 def _bake(height, *, bits, channels, strength, filter, border, y, invert_height, channel,
-          replace_nonfinite, backend, queue, out=None):
+          replace_nonfinite, backend, queue, out=None, halo=0):
     """Float normals (``bits="float"``, either backend) or fused unorm RGB (OpenCL only)."""
     strength = check_options(strength=strength, filter=filter, border=border, y=y, channel=channel,
                              replace_nonfinite=replace_nonfinite)
@@ -245,16 +285,16 @@ def _bake(height, *, bits, channels, strength, filter, border, y, invert_height,
         assert bits == "float", "the fused unorm path is OpenCL only"
         if kind == "opencl":
             log.info("the spectral filter runs in NumPy (FFT)")
-        return _reference_normals(values, scale, strength, filter, border, y, invert_height)
+        return _reference_normals(values, scale, strength, filter, border, y, invert_height, halo)
     result, finite = _opencl_height_to_normal(queue, values, filter=filter, border=border, sx=sx, sy=sy,
-                                              bits=bits, channels=channels, out=out)
+                                              bits=bits, channels=channels, out=out, halo=halo)
     if not finite:
         # A slope was NaN or beyond MAX_SLOPE: NaN heights (counted here), a slope that is too
         # steep, or float32 arithmetic that overflowed on heights or a strength the float64
         # reference holds (±3.4e38 with strength 1e-30; a flat field with strength 1e300). The
         # reference decides, so both backends accept and refuse the same inputs.
         values = _checked_values(values, None)
-        normals = _reference_normals(values, scale, strength, filter, border, y, invert_height)
+        normals = _reference_normals(values, scale, strength, filter, border, y, invert_height, halo)
         if bits == "float":
             return normals
         from . import codec
@@ -270,14 +310,20 @@ def _bake(height, *, bits, channels, strength, filter, border, y, invert_height,
     return result
 
 
-def _reference_normals(values, scale, strength, filter, border, y, invert_height):
-    """The float64 reference's normals, or ``InvalidDataError`` where a slope exceeds MAX_SLOPE."""
+def _reference_normals(values, scale, strength, filter, border, y, invert_height, halo=0):
+    """The float64 reference's normals, or ``InvalidDataError`` where a slope exceeds MAX_SLOPE.
+
+    ``halo`` > 0: ``values`` carries that many gathered rows above and below; the rows inside
+    read only rows of the band, so the reference's own row padding never reaches them.
+    """
     from .reference import height as reference
 
     with np.errstate(over="ignore", invalid="ignore"):  # judged below, never returned
         normals = reference.height_to_normal(values.astype(np.float64) * scale, strength=strength,
                                              filter=filter, border=border, y=y,
                                              invert_height=invert_height)
+    if halo:
+        normals = np.ascontiguousarray(normals[halo:-halo])
     if not float(normals[..., 2].min()) >= 1 / MAX_SLOPE:  # n.z = 1/sqrt(1 + slope²); NaN too
         raise _steep(strength)
     return normals

@@ -1,0 +1,259 @@
+"""Images by bands of rows: read an image a few rows at a time, write one a few rows at a time.
+
+The streaming conversion (``normaltools.stream``) holds only a band of rows and its halo, never the
+whole image, so an image larger than memory converts in a bounded amount of it. ``BandReader``
+reads rows through OpenImageIO's scanline reads (striped TIFF, PNG, EXR, ...) or tile reads (tiled
+TIFF, EXR; a tile row is kept for the next band). ``write_bands`` writes an iterable of bands into
+the temporary file of ``atomic_output`` through OpenImageIO's scanline writes, or through
+tifffile's tiled writer for a TIFF that carries GeoTIFF tags (this OpenImageIO build neither
+reads nor writes them).
+
+Sequential formats (PNG, JPEG) have no random access: reading rows before the last ones read makes
+OpenImageIO start decoding again from the top. ``BandReader.sequential`` says so; the caller reads
+the rows it needs out of order first (wrap needs the last rows for the first band), at the cost
+of one extra decoding pass.
+
+GeoTIFF: the georeferencing tags (ModelPixelScale, ModelTiepoint, ModelTransformation, the GeoKey
+directory and its parameters, GDAL's metadata and nodata) are read with tifffile; ``nodata`` is
+the GDAL_NODATA value as a float, or None.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+from ..errors import ImageFileError, InvalidDataError
+from .images import DEFAULT_ATTRIBUTES, _OIIO_TYPES, _oiio, atomic_output, check_output_path
+from .native import captured_native_stderr, oiio_error
+
+#: Pixels the streaming reader accepts (its own bound, not ``max_image_pixels()``, since it never
+#: holds the image): 2^36, a 262144² heightfield. One band of rows must still fit in memory.
+MAX_STREAM_PIXELS = 2**36
+
+#: TIFF tags that georeference an image, by code: ModelPixelScale, ModelTiepoint,
+#: ModelTransformation, GeoKeyDirectory, GeoDoubleParams, GeoAsciiParams, GDAL_METADATA,
+#: GDAL_NODATA.
+GEOTIFF_TAGS = {33550: "ModelPixelScaleTag", 33922: "ModelTiepointTag", 34264: "ModelTransformationTag",
+                34735: "GeoKeyDirectoryTag", 34736: "GeoDoubleParamsTag", 34737: "GeoAsciiParamsTag",
+                42112: "GDAL_METADATA", 42113: "GDAL_NODATA"}
+
+_TIFF = (".tif", ".tiff")
+
+
+class BandReader:
+    """Rows of an image file, a band at a time.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    max_pixels : int, optional
+        Refuse an image of more pixels (default ``MAX_STREAM_PIXELS``).
+
+    Attributes
+    ----------
+    width, height, channels : int
+    dtype : numpy.dtype
+        What ``read_rows`` returns (the file's type when it is uint8, uint16, float16, float32 or
+        float64, else float32).
+    sequential : bool
+        Reading rows before the last ones read decodes the file again from the top (PNG, JPEG, …).
+    geotiff : dict
+        GeoTIFF tags by code (``GEOTIFF_TAGS``), for ``write_bands(..., geotiff=...)``; empty if none.
+    nodata : float or None
+        GDAL_NODATA, the value of missing heights.
+    """
+
+    def __init__(self, path, *, max_pixels=None):
+        oiio = _oiio()
+        path = os.fsdecode(os.fspath(path))
+        self.path = path
+        if not os.path.isfile(path):
+            raise ImageFileError(f"{path}: file not found" if not os.path.exists(path) else
+                                 f"{path}: not a regular file")
+        limit = MAX_STREAM_PIXELS if max_pixels is None else int(max_pixels)
+        config = oiio.ImageSpec()
+        config.attribute("oiio:UnassociatedAlpha", 1)
+        with captured_native_stderr() as chatter:
+            self._input = oiio.ImageInput.open(path, config)
+        if self._input is None:
+            raise ImageFileError(f"{path}: not a readable image ({oiio_error() or chatter.text or 'unknown format'})")
+        spec = self._input.spec()
+        self.width, self.height, self.channels = spec.width, spec.height, spec.nchannels
+        if self.width <= 0 or self.height <= 0 or self.channels <= 0:
+            self.close()
+            raise InvalidDataError(f"{path}: the image has no pixels ({spec.width}x{spec.height})")
+        if self.width * self.height > limit:
+            self.close()
+            raise ImageFileError(f"{path}: {self.width}x{self.height} is more than the {limit:,} pixels "
+                                 "the streaming reader takes")
+        native = str(spec.format)
+        self._format = native if native in (*_OIIO_TYPES.values(), "double") else "float"
+        self.dtype = np.dtype({"half": "float16", "float": "float32", "double": "float64"}.get(
+            self._format, self._format))
+        self._tile_height = spec.tile_height if spec.tile_width > 0 else 0
+        self._tiles = None  # (first row, rows) of the last tile row read
+        self.sequential = self._input.format_name() in ("png", "jpeg", "gif", "pnm", "targa", "hdr")
+        self.geotiff, self.nodata = ({}, None)
+        if os.path.splitext(path)[1].lower() in _TIFF:
+            self.geotiff = read_geotiff_tags(path)
+            self.nodata = _nodata(self.geotiff.get(42113))
+
+    def read_rows(self, begin: int, end: int) -> np.ndarray:
+        """Rows ``begin`` to ``end`` (exclusive) as an ``(end − begin, W, C)`` array."""
+        if not 0 <= begin < end <= self.height:
+            raise ValueError(f"rows {begin}..{end} outside 0..{self.height}")
+        if self._tile_height:
+            return self._read_tiled(begin, end)
+        with captured_native_stderr() as chatter:
+            pixels = self._input.read_scanlines(0, 0, begin, end, 0, 0, self.channels, self._format)
+        return self._checked(pixels, end - begin, chatter)
+
+    def _read_tiled(self, begin, end):
+        parts = []
+        row = begin
+        while row < end:
+            if self._tiles is None or not self._tiles[0] <= row < self._tiles[0] + len(self._tiles[1]):
+                first = row - row % self._tile_height
+                last = min(self.height, first + self._tile_height)
+                with captured_native_stderr() as chatter:
+                    pixels = self._input.read_tiles(0, 0, 0, self.width, first, last, 0, 1, 0, self.channels,
+                                                    self._format)
+                self._tiles = (first, self._checked(pixels, last - first, chatter))
+            first, block = self._tiles
+            stop = min(end, first + len(block))
+            parts.append(block[row - first:stop - first])
+            row = stop
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+    def _checked(self, pixels, rows, chatter):
+        error = oiio_error(self._input)
+        if pixels is None or error:
+            detail = error or chatter.text or "truncated or corrupt"
+            raise ImageFileError(f"{self.path}: could not read the pixels ({detail})")
+        pixels = np.asarray(pixels)
+        if pixels.ndim == 2:
+            pixels = pixels[:, :, np.newaxis]
+        if pixels.ndim == 4:
+            pixels = pixels[0]
+        return pixels.reshape(rows, self.width, self.channels)
+
+    def close(self):
+        if self._input is not None:
+            self._input.close()
+            oiio_error()
+            self._input = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def image_size(path):
+    """(width, height) from the header of an image file, or None if it cannot be opened."""
+    try:
+        with BandReader(path, max_pixels=2**62) as reader:
+            return reader.width, reader.height
+    except Exception:  # the whole-image reader reports the problem in its own words
+        return None
+
+
+def read_geotiff_tags(path) -> dict:
+    """GeoTIFF tags (``GEOTIFF_TAGS``) of a TIFF file by code, as (dtype code, count, value)."""
+    try:
+        import tifffile
+
+        with tifffile.TiffFile(path) as tiff:
+            tags = tiff.pages[0].tags
+            found = {}
+            for code in GEOTIFF_TAGS:
+                tag = tags.get(code)
+                if tag is not None:
+                    found[code] = (tag.dtype, tag.count, tag.value)
+            return found
+    except Exception:  # not a TIFF tifffile can parse: no georeferencing to keep
+        return {}
+
+
+def _nodata(entry):
+    if entry is None:
+        return None
+    try:
+        value = float(str(entry[2]).strip().strip("\x00"))
+    except ValueError:
+        return None
+    return value if math.isfinite(value) else None  # nan nodata is already non-finite
+
+
+def write_bands(path, bands, *, width: int, height: int, channels: int, dtype, inputs=(),
+                geotiff=None) -> None:
+    """Write ``bands`` (an iterable of ``(rows, width, channels)`` arrays, top to bottom) as one
+    image, atomically: into the temporary of ``atomic_output``, renamed over ``path`` once the
+    last row is written. ``geotiff`` (tags from ``BandReader.geotiff``) is kept in TIFF outputs,
+    ignored by formats that cannot hold it.
+    """
+    dtype = np.dtype(dtype)
+    path = check_output_path(path, inputs=inputs, dtype=dtype)
+    extension = path.suffix.lower()
+    with atomic_output(path, inputs=inputs) as temporary:
+        if geotiff and extension in _TIFF:
+            _write_tiff_bands(temporary, bands, width, height, channels, dtype, geotiff)
+            return
+        oiio = _oiio()
+        spec = oiio.ImageSpec(width, height, channels, _OIIO_TYPES[dtype.name])
+        spec.attribute("oiio:ColorSpace", "Raw")
+        spec.attribute("oiio:UnassociatedAlpha", 1)
+        for key, value in DEFAULT_ATTRIBUTES.get(extension, {}).items():
+            spec.attribute(key, value)
+        output = oiio.ImageOutput.create(str(path))
+        if output is None:
+            raise ImageFileError(f"{path}: no writer for this format ({oiio_error()})")
+        ok = output.open(str(temporary), spec)
+        row = 0
+        try:
+            for band in bands:
+                if not ok:
+                    break
+                band = np.ascontiguousarray(band)
+                ok = output.write_scanlines(row, row + len(band), 0, band)
+                row += len(band)
+        finally:
+            error = oiio_error(output)
+            ok = output.close() and ok
+        if not ok or row != height:
+            raise ImageFileError(f"{path}: writing failed ({error or oiio_error() or f'{row} of {height} rows'})")
+
+
+def _write_tiff_bands(temporary, bands, width, height, channels, dtype, geotiff):
+    """A tiled, deflate-compressed TIFF with the GeoTIFF tags, through tifffile."""
+    import tifffile
+
+    tile = 16  # tile rows; bands are cut into rows of tiles of 16 × TILE_WIDTH
+    tile_width = 256
+
+    def tiles():
+        pending = np.empty((0, width, channels), dtype)
+        for band in bands:
+            pending = np.concatenate([pending, band]) if len(pending) else np.asarray(band)
+            while len(pending) >= tile:
+                yield from _row_of_tiles(pending[:tile])
+                pending = pending[tile:]
+        if len(pending):
+            yield from _row_of_tiles(pending)
+
+    def _row_of_tiles(rows):
+        for x in range(0, width, tile_width):
+            yield rows[:, x:x + tile_width]
+
+    extratags = [(code, dtype_code, count, value, True) for code, (dtype_code, count, value) in sorted(geotiff.items())]
+    tifffile.imwrite(temporary, data=tiles(), shape=(height, width, channels), dtype=dtype,
+                     tile=(tile, tile_width), compression="zlib",
+                     photometric="rgb" if channels >= 3 else "minisblack", extratags=extratags,
+                     metadata=None)
+
+
+__all__ = ["BandReader", "GEOTIFF_TAGS", "MAX_STREAM_PIXELS", "image_size", "read_geotiff_tags", "write_bands"]
