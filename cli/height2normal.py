@@ -56,9 +56,20 @@ def add_parser(subparsers):
     parser.add_argument("--max-pixels", type=positive_int, default=None, metavar="N",
                         help="refuse inputs of more than N pixels (default: what the memory "
                         "available holds, or $NORMALTOOLS_MAX_PIXELS)")
+    parser.add_argument("--stream", action="store_true",
+                        help="convert by bands of rows, never holding the image (automatic for images "
+                        "above 8192² pixels or above what memory holds, and for GeoTIFFs, whose "
+                        "georeferencing a TIFF output keeps and whose nodata counts as non-finite)")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace an existing OUT named on the command line (default outputs, "
                         "NAME_normal.*, are always replaced)")
+    parser.add_argument("--jobs", "-j", type=positive_int, default=None, metavar="N",
+                        help="convert N files at a time (default: the number of cores); reading, "
+                        "computing and writing of different files overlap, and at most N images "
+                        "are in memory at once")
+    parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                        help="send the files to the workers of a dask.distributed scheduler "
+                        "(tcp://host:8786; the [dask] extra; the workers must see the same paths)")
     parser.add_argument("-q", "--quiet", action="store_true", help="print only errors")
     parser.set_defaults(run=run)
     return parser
@@ -77,9 +88,16 @@ def run(args) -> int:
     if args.max_pixels is None:
         max_image_pixels()
     check_encoding(args.encoding, bits)
+    if args.stream and args.filter == "spectral":
+        from normaltools.errors import UsageError
+
+        raise UsageError("--stream: the spectral filter is global (an FFT of the whole image) and "
+                         "cannot stream; choose a local filter")
     check_options(filter=args.filter, border=args.border, y=args.y, channel=args.channel,
                   replace_nonfinite=args.replace_nonfinite,
                   **({} if args.strength is None else {"strength": args.strength}))
+    if args.jobs is None:
+        args.jobs = _core_count()
     jobs = _plan(args, bits)
     if len(jobs) > 1 or args.out_dir:
         return _run_batch(args, jobs, bits)
@@ -93,8 +111,10 @@ def run(args) -> int:
 
 
 def _run_batch(args, jobs, bits) -> int:
-    from normaltools.errors import NormaltoolsError
-
+    """Convert every file; with --jobs N, N files at a time in threads (read, compute and write of
+    different files overlap; at most N images are in memory), with --scheduler on dask workers.
+    Per-file errors, the progress bar and the summary are the same whichever runs the files;
+    error lines come in the order of the inputs."""
     progress = None
     if sys.stderr.isatty() and not args.quiet and len(jobs) > 1:
         from tqdm import tqdm
@@ -102,18 +122,7 @@ def _run_batch(args, jobs, bits) -> int:
         progress = tqdm(total=len(jobs), unit="file", file=sys.stderr, leave=False)
     failures = 0
     started = time.perf_counter()
-    for source, target in jobs:
-        # One bad file never stops a batch: whatever goes wrong with one file becomes its line.
-        message = None
-        try:
-            _convert(source, target, args, bits)
-        except NormaltoolsError as error:
-            message = f"normaltools height2normal: error: {error}"
-        except Exception as error:  # a bug met on this file: say so, go on with the others
-            if getattr(args, "debug", False):
-                raise
-            message = (f"normaltools height2normal: internal error: {source}: {type(error).__name__}: "
-                       f"{_one_line(error)} (rerun with --debug for the traceback)")
+    for message in _results(args, jobs, bits):
         if message is not None:
             failures += 1
             if progress is not None:
@@ -130,6 +139,98 @@ def _run_batch(args, jobs, bits) -> int:
               + f" in {time.perf_counter() - started:.1f} s ({_describe(args, bits)})",
               file=sys.stderr if failures else sys.stdout)
     return 1 if failures else 0
+
+
+def _results(args, jobs, bits):
+    """Each file's error line (None: converted), in the order of ``jobs``, as soon as known."""
+    workers = getattr(args, "jobs", None) or 1
+    scheduler = getattr(args, "scheduler", None)
+    if scheduler is None and (workers == 1 or len(jobs) == 1):
+        for source, target in jobs:
+            yield _convert_one(source, target, args, bits)
+        return
+    import queue as queue_module
+
+    if scheduler is not None:
+        executor, release = _cluster(scheduler), None
+        workers = max(workers, len(jobs))  # the scheduler spreads them; its workers bound memory
+    else:
+        from concurrent.futures import ThreadPoolExecutor
+
+        executor = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="height2normal")
+        release = executor
+    finished = queue_module.Queue()
+    futures, reported, submitted = {}, 0, 0
+    try:
+        def submit():
+            nonlocal submitted
+            source, target = jobs[submitted]
+            future = executor.submit(_convert_one, source, target, args, bits, pure=False) \
+                if scheduler is not None else executor.submit(_convert_one, source, target, args, bits)
+            index = submitted
+            future.add_done_callback(lambda _, index=index: finished.put(index))
+            futures[index] = future
+            submitted += 1
+
+        while submitted < min(workers, len(jobs)):
+            submit()
+        while reported < len(jobs):
+            index = finished.get()
+            if submitted < len(jobs):
+                submit()  # a file done, the next one starts: at most `workers` in flight
+            while reported in futures and futures[reported].done():
+                future = futures.pop(reported)
+                yield _outcome(future, jobs[reported][0], args)
+                reported += 1
+    finally:
+        for future in futures.values():
+            future.cancel()
+        if release is not None:
+            release.shutdown(wait=True, cancel_futures=True)
+        elif scheduler is not None:
+            executor.close()
+
+
+def _outcome(future, source, args):
+    """The error line of a finished conversion (re-raising only with --debug)."""
+    error = future.exception()
+    if error is None:
+        return future.result()
+    if getattr(args, "debug", False):
+        raise error
+    return (f"normaltools height2normal: internal error: {source}: {type(error).__name__}: "
+            f"{_one_line(error)} (rerun with --debug for the traceback)")
+
+
+def _convert_one(source, target, args, bits):
+    """Convert one file of a batch: None, or its error line. One bad file never stops a batch:
+    whatever goes wrong with one file becomes its line (--debug: a bug's traceback instead)."""
+    from normaltools.errors import NormaltoolsError
+
+    try:
+        _convert(source, target, args, bits)
+    except NormaltoolsError as error:
+        return f"normaltools height2normal: error: {error}"
+    except Exception as error:  # a bug met on this file: say so, go on with the others
+        if getattr(args, "debug", False):
+            raise
+        return (f"normaltools height2normal: internal error: {source}: {type(error).__name__}: "
+                f"{_one_line(error)} (rerun with --debug for the traceback)")
+    return None
+
+
+def _cluster(address):
+    """A dask.distributed client of the scheduler at ``address`` (the [dask] extra)."""
+    from normaltools.errors import UsageError
+
+    try:
+        from distributed import Client
+    except ImportError:
+        raise UsageError("--scheduler needs dask.distributed: pip install 'normaltools[dask]'") from None
+    try:
+        return Client(address, timeout=10)
+    except (OSError, TimeoutError) as error:
+        raise UsageError(f"--scheduler {address}: cannot reach the scheduler ({_one_line(error)})") from None
 
 
 def _plan(args, bits):
@@ -214,6 +315,8 @@ def _convert(source, target, args, bits):
     from normaltools.errors import ImageFileError, NormaltoolsError
 
     try:
+        if _streams(source, args):
+            return _stream_file(source, target, args, bits)
         return _convert_file(source, target, args, bits)
     except NormaltoolsError:
         raise
@@ -246,6 +349,58 @@ def _convert_file(source, target, args, bits):
         encoded = np.concatenate([encoded, np.zeros_like(encoded[:, :, :1])], axis=2)
     write_image(target, encoded, inputs=[source])
     return encoded.shape
+
+
+#: Images of more pixels than this stream by bands unless --max-pixels is given (8192²: the
+#: whole-image path's peak memory passes ≈ 0.5 GB there).
+STREAM_ABOVE_PIXELS = 8192 * 8192
+
+
+def _streams(source, args) -> bool:
+    """Whether ``source`` converts by bands: --stream, a georeferenced TIFF, or (without an
+    explicit --max-pixels, which refuses larger images) more pixels than STREAM_ABOVE_PIXELS or
+    than the whole-image reader takes. The spectral filter never streams."""
+    if args.filter == "spectral":
+        return False
+    if getattr(args, "stream", False):
+        return True
+    from normaltools.io import max_image_pixels
+    from normaltools.io.bands import image_size, read_geotiff_tags
+
+    if Path(source).suffix.lower() in (".tif", ".tiff") and read_geotiff_tags(source):
+        return True
+    if args.max_pixels is not None:
+        return False
+    size = image_size(source)
+    return size is not None and size[0] * size[1] > min(STREAM_ABOVE_PIXELS, max_image_pixels())
+
+
+def _stream_file(source, target, args, bits):
+    from normaltools.codec import STORAGE
+    from normaltools.errors import NormaltoolsError
+    from normaltools.io import check_output_path
+    from normaltools.stream import stream_height_to_normal_map
+
+    check_output_path(target, inputs=[source], dtype=STORAGE[bits][0])
+    options = {} if args.strength is None else {"strength": args.strength}
+    try:
+        return stream_height_to_normal_map(
+            source, target, encoding=args.encoding, bits=bits, blue_channel=True, filter=args.filter,
+            border=args.border, y=args.y, channel=args.channel, invert_height=args.invert_height,
+            replace_nonfinite=args.replace_nonfinite, max_pixels=args.max_pixels, backend=args.backend,
+            **options)
+    except NormaltoolsError as error:  # name the file the problem is in
+        message = str(error)
+        raise type(error)(message if message.startswith(str(source)) else f"{source}: {message}") from None
+
+
+def _core_count() -> int:
+    import os
+
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
 
 
 def positive_int(text: str) -> int:

@@ -33,8 +33,8 @@ BAND_BYTES = 48 * 2**20
 
 
 def stream_height_to_normal_map(source, target, *, band_rows: int | None = None, encoding: str = "rgb",
-                                bits=8, alpha: bool = False, inputs=(), max_pixels=None,
-                                backend: str | None = None, queue=None, **options):
+                                bits=8, alpha: bool = False, blue_channel: bool = False, inputs=(),
+                                max_pixels=None, backend: str | None = None, queue=None, **options):
     """Convert the height file ``source`` into the normal map file ``target`` by bands of rows.
 
     Parameters
@@ -46,6 +46,8 @@ def stream_height_to_normal_map(source, target, *, band_rows: int | None = None,
     encoding, bits, alpha, **options
         As ``height_to_normal_map`` (strength, filter, border, y, invert_height, channel,
         replace_nonfinite); the spectral filter, global, is refused.
+    blue_channel : bool
+        Write two-channel encodings (xy, oct) as R, G with B = 0, as ``height2normal`` does.
     inputs : sequence of paths
         Files the output must not overwrite (``source`` is always one).
     max_pixels : int, optional
@@ -67,7 +69,7 @@ def stream_height_to_normal_map(source, target, *, band_rows: int | None = None,
     if band_rows is not None and (not isinstance(band_rows, int) or band_rows <= 0):
         raise UsageError(f"band_rows must be a positive whole number, not {band_rows!r}")
     radius = filter_radius(filter)
-    channels = (4 if alpha else 3) if encoding == "rgb" else 2
+    channels = (4 if alpha else 3) if encoding == "rgb" else (3 if blue_channel else 2)
     dtype = np.dtype(codec.STORAGE[bits][0])
     with BandReader(source, max_pixels=max_pixels) as reader:
         width, height = reader.width, reader.height
@@ -82,8 +84,11 @@ def stream_height_to_normal_map(source, target, *, band_rows: int | None = None,
                 block = rows.block(r0, r1)
                 if nodata is not None:
                     block = _nodata_to_nan(block, nodata)
-                yield height_band_to_normal_map(block, halo=radius, encoding=encoding, bits=bits, alpha=alpha,
-                                                backend=backend, queue=queue, **options)
+                band = height_band_to_normal_map(block, halo=radius, encoding=encoding, bits=bits, alpha=alpha,
+                                                 backend=backend, queue=queue, **options)
+                if band.shape[2] < channels:
+                    band = np.concatenate([band, np.zeros_like(band[:, :, :1])], axis=2)
+                yield band
 
         write_bands(target, bands(), width=width, height=height, channels=channels, dtype=dtype,
                     inputs=(source, *inputs), geotiff=reader.geotiff)
