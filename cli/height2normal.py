@@ -219,6 +219,10 @@ def _convert_one(source, target, args, bits):
     return None
 
 
+#: Seconds to wait for the scheduler of --scheduler before calling it unreachable.
+SCHEDULER_TIMEOUT_S = 10
+
+
 def _cluster(address):
     """A dask.distributed client of the scheduler at ``address`` (the [dask] extra)."""
     from normaltools.errors import UsageError
@@ -228,7 +232,7 @@ def _cluster(address):
     except ImportError:
         raise UsageError("--scheduler needs dask.distributed: pip install 'normaltools[dask]'") from None
     try:
-        return Client(address, timeout=10)
+        return Client(address, timeout=SCHEDULER_TIMEOUT_S)
     except (OSError, TimeoutError) as error:
         raise UsageError(f"--scheduler {address}: cannot reach the scheduler ({_one_line(error)})") from None
 

@@ -209,15 +209,7 @@ def height_band_to_normal_map(band, *, halo: int, encoding: str = "rgb", bits=8,
     codec.check_encoding(encoding, bits)
     if alpha and encoding != "rgb":
         raise UsageError("alpha is only added to rgb encodings")
-    if filter == "spectral":
-        raise UsageError("the spectral filter is global (an FFT of the whole image); it cannot run by "
-                         "bands or chunks: choose a local filter")
-    if not isinstance(filter, str) or filter not in FILTERS:
-        raise UsageError(f"filter must be one of {', '.join(FILTERS)}, not {filter!r}")
-    if halo != filter_radius(filter):
-        raise UsageError(f"a band for the {filter} filter carries {filter_radius(filter)} halo rows, not {halo}")
-    if np.shape(band)[0] <= 2 * halo:
-        raise InvalidDataError(f"a band of {np.shape(band)[0]} rows has no rows inside its halo of {halo}")
+    _check_band(band, halo, filter)
     kind, queue = runtime.resolve_backend(backend, queue)
     options = dict(strength=strength, filter=filter, border=border, y=y, invert_height=invert_height,
                    channel=channel, replace_nonfinite=replace_nonfinite, halo=halo)
@@ -229,6 +221,30 @@ def height_band_to_normal_map(band, *, halo: int, encoding: str = "rgb", bits=8,
         opaque = np.full(encoded.shape[:2] + (1,), codec.opaque_value(encoded.dtype), encoded.dtype)
         encoded = np.concatenate([encoded, opaque], axis=2)
     return encoded
+
+
+def height_band_to_normal(band, *, halo: int, strength: float = DEFAULT_STRENGTH, filter: str = "sobel3",
+                          border: str = "wrap", y: str = "opengl", invert_height: bool = False,
+                          channel: str = "luminance", replace_nonfinite: float | None = None,
+                          backend: str | None = None, queue=None) -> np.ndarray:
+    """``height_to_normal`` (float unit normals) of a band that carries its halo of rows; see
+    ``height_band_to_normal_map``."""
+    _check_band(band, halo, filter)
+    return _bake(band, bits="float", channels=3, strength=strength, filter=filter, border=border, y=y,
+                 invert_height=invert_height, channel=channel, replace_nonfinite=replace_nonfinite,
+                 backend=backend, queue=queue, halo=halo)
+
+
+def _check_band(band, halo, filter):
+    if filter == "spectral":
+        raise UsageError("the spectral filter is global (an FFT of the whole image); it cannot run by "
+                         "bands or chunks: choose a local filter")
+    if not isinstance(filter, str) or filter not in FILTERS:
+        raise UsageError(f"filter must be one of {', '.join(FILTERS)}, not {filter!r}")
+    if halo != filter_radius(filter):
+        raise UsageError(f"a band for the {filter} filter carries {filter_radius(filter)} halo rows, not {halo}")
+    if np.shape(band)[0] <= 2 * halo:
+        raise InvalidDataError(f"a band of {np.shape(band)[0]} rows has no rows inside its halo of {halo}")
 
 
 def _check_out(out, shape, channels, dtype) -> None:
