@@ -56,6 +56,9 @@ def add_parser(subparsers):
     parser.add_argument("--max-pixels", type=positive_int, default=None, metavar="N",
                         help="refuse inputs of more than N pixels (default: what the memory "
                         "available holds, or $NORMALTOOLS_MAX_PIXELS)")
+    parser.add_argument("--png-level", type=int, choices=range(10), default=None, metavar="0-9",
+                        help="zlib level of PNG outputs (default 4; 1 writes ≈ 1.7× faster for files "
+                        "≈ 3%% larger, 9 the smallest files, slowly; docs/scale.md)")
     parser.add_argument("--stream", action="store_true",
                         help="convert by bands of rows, never holding the image (automatic for images "
                         "above 8192² pixels or above what memory holds, and for GeoTIFFs, whose "
@@ -351,8 +354,16 @@ def _convert_file(source, target, args, bits):
         raise type(error)(f"{source}: {error}") from None
     if encoded.shape[2] == 2:  # two-channel encodings go in R and G, B = 0
         encoded = np.concatenate([encoded, np.zeros_like(encoded[:, :, :1])], axis=2)
-    write_image(target, encoded, inputs=[source])
+    write_image(target, encoded, inputs=[source], attributes=_writer_settings(args, target))
     return encoded.shape
+
+
+def _writer_settings(args, target):
+    """Writer attributes the options ask for (--png-level), or None."""
+    level = getattr(args, "png_level", None)
+    if level is None or Path(target).suffix.lower() != ".png":
+        return None
+    return {"png:compressionLevel": level}
 
 
 #: Images of more pixels than this stream by bands unless --max-pixels is given (8192²: the
@@ -392,7 +403,7 @@ def _stream_file(source, target, args, bits):
             source, target, encoding=args.encoding, bits=bits, blue_channel=True, filter=args.filter,
             border=args.border, y=args.y, channel=args.channel, invert_height=args.invert_height,
             replace_nonfinite=args.replace_nonfinite, max_pixels=args.max_pixels, backend=args.backend,
-            **options)
+            attributes=_writer_settings(args, target), **options)
     except NormaltoolsError as error:  # name the file the problem is in
         message = str(error)
         raise type(error)(message if message.startswith(str(source)) else f"{source}: {message}") from None

@@ -34,7 +34,8 @@ BAND_BYTES = 48 * 2**20
 
 def stream_height_to_normal_map(source, target, *, band_rows: int | None = None, encoding: str = "rgb",
                                 bits=8, alpha: bool = False, blue_channel: bool = False, inputs=(),
-                                max_pixels=None, backend: str | None = None, queue=None, **options):
+                                max_pixels=None, attributes=None, backend: str | None = None, queue=None,
+                                **options):
     """Convert the height file ``source`` into the normal map file ``target`` by bands of rows.
 
     Parameters
@@ -52,6 +53,8 @@ def stream_height_to_normal_map(source, target, *, band_rows: int | None = None,
         Files the output must not overwrite (``source`` is always one).
     max_pixels : int, optional
         Refuse larger images (default ``io.bands.MAX_STREAM_PIXELS``, not the whole-image limit).
+    attributes : dict, optional
+        Writer settings, as ``write_image`` takes them (``{"png:compressionLevel": 1}``).
 
     Returns
     -------
@@ -91,7 +94,7 @@ def stream_height_to_normal_map(source, target, *, band_rows: int | None = None,
                 yield band
 
         write_bands(target, bands(), width=width, height=height, channels=channels, dtype=dtype,
-                    inputs=(source, *inputs), geotiff=reader.geotiff)
+                    inputs=(source, *inputs), geotiff=reader.geotiff, attributes=attributes)
     return height, width, channels
 
 

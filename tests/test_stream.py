@@ -186,3 +186,47 @@ def test_geotiff_nodata_is_a_nonfinite_height_and_the_georeferencing_stays(compu
     stream_height_to_normal_map(path, tmp_path / "n.png", band_rows=16, strength=0.01, replace_nonfinite=0.0,
                                 bits=16, **compute)
     assert_equal(read_image(tmp_path / "n.png"), expected)
+
+
+# --- the command line -----------------------------------------------------------------------
+
+def test_stream_option_and_automatic_streaming_write_the_same_file(tmp_path, rng, monkeypatch, capsys):
+    from normaltools.cli import height2normal
+    from normaltools.cli.main import main
+
+    heights = _heights(rng, (70, 41))
+    path = write_image(tmp_path / "h.png", heights)
+    assert main(["height2normal", str(path), str(tmp_path / "whole.png"), "-q", "--encoding", "xy"]) == 0
+    calls = []
+    real = height2normal._stream_file
+    monkeypatch.setattr(height2normal, "_stream_file", lambda *a: calls.append(a[0]) or real(*a))
+    assert main(["height2normal", str(path), str(tmp_path / "s.png"), "--stream", "-q", "--encoding", "xy"]) == 0
+    assert_equal(read_image(tmp_path / "s.png"), read_image(tmp_path / "whole.png"))  # B = 0 as well
+    monkeypatch.setattr(height2normal, "STREAM_ABOVE_PIXELS", 70 * 41 - 1)  # automatic above the threshold
+    assert main(["height2normal", str(path), str(tmp_path / "a.png"), "-q", "--encoding", "xy"]) == 0
+    assert_equal(read_image(tmp_path / "a.png"), read_image(tmp_path / "whole.png"))
+    assert calls == [path, path]
+    # an explicit --max-pixels refuses instead of streaming
+    assert main(["height2normal", str(path), str(tmp_path / "r.png"), "--max-pixels", "100"]) == 1
+    assert "more than the 100" in capsys.readouterr().err and not (tmp_path / "r.png").exists()
+    assert main(["height2normal", str(path), str(tmp_path / "x.png"), "--stream", "--filter", "spectral"]) == 2
+    assert "cannot stream" in capsys.readouterr().err
+
+
+def test_cli_streams_a_geotiff_and_keeps_its_georeferencing(tmp_path, rng, capsys):
+    import tifffile
+
+    from normaltools.cli.main import main
+
+    heights = _heights(rng, (40, 50), np.float32) * 100.0
+    heights[5, 5] = -9999.0
+    path = tmp_path / "dem.tif"
+    _geotiff(path, heights)
+    assert main(["height2normal", str(path), str(tmp_path / "n.tif"), "-q"]) == 1
+    assert "dem.tif" in capsys.readouterr().err
+    assert main(["height2normal", str(path), str(tmp_path / "n.tif"), "-q", "--replace-nonfinite", "0",
+                 "--strength", "0.05"]) == 0
+    with tifffile.TiffFile(tmp_path / "n.tif") as written:
+        assert tuple(written.pages[0].tags[33922].value) == GEO_TAGS[1][3]
+    assert_equal(read_image(tmp_path / "n.tif"),
+                 height_to_normal_map(np.where(heights == -9999.0, 0, heights).astype(np.float32), strength=0.05))

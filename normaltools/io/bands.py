@@ -190,11 +190,12 @@ def _nodata(entry):
 
 
 def write_bands(path, bands, *, width: int, height: int, channels: int, dtype, inputs=(),
-                geotiff=None) -> None:
+                geotiff=None, attributes=None) -> None:
     """Write ``bands`` (an iterable of ``(rows, width, channels)`` arrays, top to bottom) as one
     image, atomically: into the temporary of ``atomic_output``, renamed over ``path`` once the
     last row is written. ``geotiff`` (tags from ``BandReader.geotiff``) is kept in TIFF outputs,
-    ignored by formats that cannot hold it.
+    ignored by formats that cannot hold it. ``attributes`` override the writer's settings, as in
+    ``write_image``.
     """
     dtype = np.dtype(dtype)
     path = check_output_path(path, inputs=inputs, dtype=dtype)
@@ -207,7 +208,7 @@ def write_bands(path, bands, *, width: int, height: int, channels: int, dtype, i
         spec = oiio.ImageSpec(width, height, channels, _OIIO_TYPES[dtype.name])
         spec.attribute("oiio:ColorSpace", "Raw")
         spec.attribute("oiio:UnassociatedAlpha", 1)
-        for key, value in DEFAULT_ATTRIBUTES.get(extension, {}).items():
+        for key, value in {**DEFAULT_ATTRIBUTES.get(extension, {}), **(attributes or {})}.items():
             spec.attribute(key, value)
         output = oiio.ImageOutput.create(str(path))
         if output is None:
