@@ -463,6 +463,21 @@ def zero_copy_device(queue) -> bool:
     return bool(queue.device.type & cl.device_type.CPU)
 
 
+#: Alignment of the outputs this module allocates: a page, so a host-pointer buffer starts on one
+#: (PoCL needs 128 bytes to use a host pointer in place; pages also let the kernel's first touch
+#: map whole pages).
+_ALIGNMENT = 4096
+
+
+def _aligned_empty(shape, dtype) -> np.ndarray:
+    """``np.empty(shape, dtype)`` whose data starts on an ``_ALIGNMENT`` boundary."""
+    dtype = np.dtype(dtype)
+    nbytes = math.prod(shape) * dtype.itemsize
+    raw = np.empty(nbytes + _ALIGNMENT, np.uint8)
+    offset = (-raw.ctypes.data) % _ALIGNMENT
+    return raw[offset:offset + nbytes].view(dtype).reshape(shape)
+
+
 _small_buffers: dict = {}  # (context, key) → read-only device buffer of a small table, reused
 
 
@@ -496,7 +511,7 @@ def _opencl_height_to_normal(queue, values, *, filter, border, sx, sy, bits, cha
     height_type, _ = _KERNEL_HEIGHT_TYPES[values.dtype.name]
     define, dtype = _OUTPUTS[bits]
     out_channels = 3 if bits == "float" else channels
-    output = np.empty((rows, width, out_channels), dtype=dtype) if out is None else out
+    output = _aligned_empty((rows, width, out_channels), dtype) if out is None else out
     options = {f"FILTER_{filter.upper()}": None, "HEIGHT_T": height_type, define: None,
                "CHANNELS": out_channels, "VECTOR_WIDTH": _VECTOR_WIDTH, "ROWS_PER_ITEM": _ROWS_PER_ITEM,
                "MAX_SLOPE_SQUARED": f"{MAX_SLOPE ** 2:.9g}f"}

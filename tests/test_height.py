@@ -537,3 +537,8 @@ def test_float32_heights_are_not_copied(queue, rng, monkeypatch):
                         lambda queue, values, **kw: seen.append(values) or real(queue, values, **kw))
     height_to_normal_map(heights, queue=queue)
     assert seen and np.shares_memory(seen[0], heights)
+
+
+def test_fresh_outputs_are_page_aligned(queue, rng):
+    encoded = height_to_normal_map(rng.random((37, 61), dtype=np.float32), queue=queue, alpha=True)
+    assert encoded.ctypes.data % 4096 == 0 and encoded.flags.c_contiguous and encoded.flags.writeable

@@ -1,0 +1,286 @@
+"""Throughput and scale (issue 13), measured against baselines in the same, interleaved run.
+
+    python benchmarks/bench_scale.py --library            # 4096² float32 → RGBA8: kernel, call, call with out=
+    python benchmarks/bench_scale.py --batch              # 6 × 2048² 16-bit PNG: --jobs 1, --jobs 2, xargs -P2
+    python benchmarks/bench_scale.py --png                # PNG encoders on a 4096² normal map: time and size
+    python benchmarks/bench_scale.py --end-to-end         # 4096² 16-bit PNG → 8-bit PNG vs oiiotool in.png -o out.png
+    python benchmarks/bench_scale.py --stream 32768       # SIZE² 16-bit TIFF and PNG, streamed: time, peak memory
+
+The machine these numbers come from is shared (two cores, other people's work running at once), so
+every comparison is a ratio of contenders run round-robin in one run, best of ``--repeat``; the
+milliseconds themselves move with the load. Peak memory is ``/usr/bin/time -f %M`` (maximum
+resident set size of the process).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_height import interleaved_best, kernel_contenders  # noqa: E402
+
+
+def _relief(rows, cols, rng, seed_row=0, noise=0.02):
+    """Smooth relief with some grain, as uint16: a stand-in for a terrain or a texture."""
+    r = np.arange(seed_row, seed_row + rows, dtype=np.float32)[:, None]
+    c = np.arange(cols, dtype=np.float32)[None, :]
+    h = 0.5 + 0.3 * np.sin(r / 40.0) * np.cos(c / 33.0)
+    if noise:
+        h = h + noise * rng.standard_normal((rows, cols)).astype(np.float32)
+    return np.clip(h * 65535, 0, 65535).astype(np.uint16)
+
+
+def _normaltools():
+    return shutil.which("normaltools") or str(Path(sys.executable).with_name("normaltools"))
+
+
+def _timed(command, **kwargs):
+    """(seconds, peak resident kilobytes) of a command."""
+    with tempfile.NamedTemporaryFile("r", suffix=".time") as report:
+        started = time.perf_counter()
+        subprocess.run(["/usr/bin/time", "-o", report.name, "-f", "%M", *command], check=True, **kwargs)
+        seconds = time.perf_counter() - started
+        return seconds, int(report.read().split()[-1])
+
+
+def library(args):
+    import normaltools as nt
+    from normaltools import runtime
+
+    queue = runtime.default_queue()
+    n = args.size or 4096
+    heights = np.random.default_rng(0).random((n, n), dtype=np.float32)
+    _, run_kernel = kernel_contenders(heights, queue, 8.0)
+    out = np.empty((n, n, 4), np.uint8)
+    times = interleaved_best({
+        "kernel alone": run_kernel,
+        "height_to_normal_map": lambda: nt.height_to_normal_map(heights, alpha=True, queue=queue),
+        "height_to_normal_map(out=)": lambda: nt.height_to_normal_map(heights, alpha=True, queue=queue, out=out),
+    }, args.repeat)
+    print(f"{n}² float32 → RGBA8, Sobel 3×3, wrap; best of {args.repeat} interleaved; {os.cpu_count()} cores (shared)")
+    for name, ms in times.items():
+        print(f"  {name:28s} {ms:8.2f} ms  {ms / times['kernel alone']:5.2f}× the kernel")
+
+
+def batch(args):
+    folder = Path(tempfile.mkdtemp(prefix="bench-scale-"))
+    try:
+        inputs, out = folder / "in", folder / "out"
+        inputs.mkdir()
+        out.mkdir()
+        rng = np.random.default_rng(1)
+        from normaltools import write_image
+
+        for i in range(6):
+            write_image(inputs / f"h{i}.png", _relief(2048, 2048, rng, seed_row=100 * i))
+        tool = _normaltools()
+        files = sorted(str(p) for p in inputs.iterdir())
+        commands = {
+            "--jobs 1": [tool, "height2normal", str(inputs), "--out-dir", str(out), "-q", "--jobs", "1"],
+            "--jobs 2": [tool, "height2normal", str(inputs), "--out-dir", str(out), "-q", "--jobs", "2"],
+            "xargs -P2": ["sh", "-c", f"printf '%s\\n' {' '.join(files)} | xargs -P2 -n1 {tool} height2normal -q "
+                          f"--out-dir {out}"],
+            "--jobs 2 --png-level 1": [tool, "height2normal", str(inputs), "--out-dir", str(out), "-q", "--jobs", "2",
+                                       "--png-level", "1"],
+        }
+        best = {name: (float("inf"), 0) for name in commands}
+        for _ in range(args.repeat):
+            for name, command in commands.items():
+                seconds, peak = _timed(command)
+                best[name] = min(best[name], (seconds, peak))
+        print(f"6 × 2048² 16-bit PNG → 8-bit PNG; best of {args.repeat} interleaved rounds; "
+              f"{os.cpu_count()} cores (shared)")
+        for name, (seconds, peak) in best.items():
+            print(f"  {name:24s} {seconds:6.2f} s  {best['--jobs 1'][0] / seconds:5.2f}× --jobs 1's throughput  "
+                  f"peak {peak / 1024:6.0f} MiB")
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def png_encoders(args):
+    """OpenImageIO's PNG writer at its settings against writers from PyPI, where installed."""
+    import zlib
+
+    from normaltools import height_to_normal_map, read_image, write_image
+
+    n = args.size or 4096
+    maps = {"grainy": height_to_normal_map(_relief(n, n, np.random.default_rng(3))),
+            "smooth": height_to_normal_map(_relief(n, n, None, noise=0))}
+    folder = Path(tempfile.mkdtemp(prefix="bench-png-"))
+    target = folder / "e.png"
+
+    def oiio(level, filter_code):
+        def run(pixels):
+            write_image(target, pixels, attributes={"png:compressionLevel": level, "png:filter": filter_code})
+            return target.read_bytes()
+        return run
+
+    contenders = {"OpenImageIO level 4 Paeth (default)": oiio(4, 128), "OpenImageIO level 1 Paeth": oiio(1, 128),
+                  "OpenImageIO level 6 adaptive": oiio(6, 0)}
+    try:
+        import deflate
+
+        def libdeflate_up(level):
+            def run(pixels):  # a PNG by hand: Up filter in NumPy, one libdeflate zlib stream
+                import struct
+
+                height, width, channels = pixels.shape
+                rows = pixels.reshape(height, width * channels)
+                raw = np.empty((height, width * channels + 1), np.uint8)
+                raw[:, 0] = 2
+                raw[0, 1:] = rows[0]
+                np.subtract(rows[1:], rows[:-1], out=raw[1:, 1:])
+
+                def chunk(kind, data):
+                    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+                header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+                return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header)
+                        + chunk(b"IDAT", deflate.zlib_compress(raw.tobytes(), level)) + chunk(b"IEND", b""))
+            return run
+
+        contenders["libdeflate level 1, Up filter"] = libdeflate_up(1)
+        contenders["libdeflate level 6, Up filter"] = libdeflate_up(6)
+    except ImportError:
+        print("  (pip install deflate to measure a libdeflate-based writer)")
+    try:
+        import fpng
+
+        contenders["fpng"] = lambda pixels: bytes(fpng.from_ndarray(pixels))
+    except ImportError:
+        print("  (pip install fpng to measure fpng)")
+    try:
+        import cv2
+
+        contenders["OpenCV level 4"] = lambda pixels: cv2.imencode(
+            ".png", pixels[:, :, ::-1], [cv2.IMWRITE_PNG_COMPRESSION, 4])[1].tobytes()
+    except ImportError:
+        pass
+    print(f"{n}² normal maps (8-bit RGB) to PNG; best of {args.repeat} interleaved; sizes relative to the default")
+    try:
+        for name, pixels in maps.items():
+            best = {key: float("inf") for key in contenders}
+            sizes = {}
+            for _ in range(args.repeat):
+                for key, run in contenders.items():
+                    started = time.perf_counter()
+                    data = run(pixels)
+                    best[key] = min(best[key], time.perf_counter() - started)
+                    sizes[key] = len(data)
+            for key in contenders:  # every contender writes a PNG that decodes to the same pixels
+                (folder / "check.png").write_bytes(contenders[key](pixels))
+                assert np.array_equal(read_image(folder / "check.png"), pixels), key
+            base_time, base_size = best["OpenImageIO level 4 Paeth (default)"], sizes["OpenImageIO level 4 Paeth (default)"]
+            print(f" {name} map:")
+            for key in contenders:
+                print(f"  {key:38s} {best[key] * 1e3:7.0f} ms {best[key] / base_time:5.2f}× time  "
+                      f"{sizes[key] / 1e6:7.2f} MB {sizes[key] / base_size:5.2f}× size")
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def end_to_end(args):
+    from normaltools import write_image
+
+    folder = Path(tempfile.mkdtemp(prefix="bench-e2e-"))
+    try:
+        n = args.size or 4096
+        source = write_image(folder / "in.png", _relief(n, n, np.random.default_rng(2)))
+        tool = _normaltools()
+        oiiotool = shutil.which("oiiotool") or str(Path(sys.executable).with_name("oiiotool"))
+        commands = {
+            "oiiotool in.png -o out.png": [oiiotool, str(source), "-o", str(folder / "o.png")],
+            "height2normal": [tool, "height2normal", str(source), str(folder / "n.png"), "-q", "--overwrite"],
+            "height2normal --png-level 1": [tool, "height2normal", str(source), str(folder / "n1.png"), "-q",
+                                            "--overwrite", "--png-level", "1"],
+            "height2normal --stream": [tool, "height2normal", str(source), str(folder / "s.png"), "-q",
+                                       "--overwrite", "--stream"],
+        }
+        best = {name: (float("inf"), 0) for name in commands}
+        for _ in range(args.repeat):
+            for name, command in commands.items():
+                best[name] = min(best[name], _timed(command))
+        print(f"{n}² 16-bit PNG → 8-bit PNG, best of {args.repeat} interleaved; {os.cpu_count()} cores (shared)")
+        for name, (seconds, peak) in best.items():
+            print(f"  {name:30s} {seconds:6.2f} s  {seconds / best['oiiotool in.png -o out.png'][0]:5.2f}× oiiotool  "
+                  f"peak {peak / 1024:6.0f} MiB")
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def stream(args):
+    """A SIZE² 16-bit heightfield, written by bands (it is never whole in memory here either),
+    streamed to an 8-bit PNG from a tiled TIFF, a striped TIFF and a PNG (wrap: two decoding
+    passes; clamp: one)."""
+    from normaltools.io.bands import write_bands
+
+    n = args.stream
+    folder = Path(args.folder or tempfile.mkdtemp(prefix="bench-stream-"))
+    folder.mkdir(parents=True, exist_ok=True)
+    try:
+        rng = np.random.default_rng(5)
+        band = 512
+
+        def bands():
+            for r0 in range(0, n, band):
+                yield _relief(min(band, n - r0), n, rng, seed_row=r0)[:, :, None]
+
+        started = time.perf_counter()
+        sources = {"png": folder / "h.png", "tif": folder / "h.tif"}
+        for path in sources.values():
+            write_bands(path, bands(), width=n, height=n, channels=1, dtype=np.uint16)
+        print(f"{n}² 16-bit heightfield ({n * n / 2**30:.2f} Gi pixels) written in {time.perf_counter() - started:.0f} s: "
+              + ", ".join(f"{p.name} {p.stat().st_size / 2**30:.2f} GiB" for p in sources.values()))
+        tool = _normaltools()
+        runs = {
+            "TIFF → 8-bit PNG, wrap": [str(sources["tif"]), "--border", "wrap"],
+            "PNG → 8-bit PNG, clamp (one decoding pass)": [str(sources["png"]), "--border", "clamp"],
+            "PNG → 8-bit PNG, wrap (two decoding passes)": [str(sources["png"]), "--border", "wrap"],
+            "TIFF → 16-bit PNG, wrap": [str(sources["tif"]), "--border", "wrap", "--bits", "16"],
+        }
+        if args.quick:
+            runs = dict(list(runs.items())[:3])
+        for name, arguments in runs.items():
+            out = folder / "n.png"
+            seconds, peak = _timed([tool, "height2normal", arguments[0], str(out), *arguments[1:], "--overwrite", "-q",
+                                    "--stream",
+                                    "--png-level", str(args.png_level)])
+            print(f"  {name:45s} {seconds:7.1f} s  peak {peak / 1024:6.0f} MiB  output {out.stat().st_size / 2**30:.2f} GiB")
+            out.unlink()
+    finally:
+        if not args.folder:
+            shutil.rmtree(folder, ignore_errors=True)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--library", action="store_true")
+    parser.add_argument("--batch", action="store_true")
+    parser.add_argument("--png", action="store_true")
+    parser.add_argument("--end-to-end", action="store_true")
+    parser.add_argument("--stream", type=int, metavar="SIZE", default=None)
+    parser.add_argument("--quick", action="store_true", help="with --stream: only the first three runs")
+    parser.add_argument("--png-level", type=int, default=1, help="with --stream (default 1)")
+    parser.add_argument("--folder", help="with --stream: where the big files go (kept)")
+    parser.add_argument("--size", type=int, default=None)
+    parser.add_argument("--repeat", type=int, default=5)
+    args = parser.parse_args()
+    if not (args.library or args.batch or args.png or args.end_to_end or args.stream):
+        args.library = True
+    for wanted, run in ((args.library, library), (args.batch, batch), (args.png, png_encoders),
+                        (args.end_to_end, end_to_end), (args.stream, stream)):
+        if wanted:
+            run(args)
+
+
+if __name__ == "__main__":
+    main()
