@@ -45,12 +45,13 @@ def _normaltools():
 
 
 def _timed(command, **kwargs):
-    """(seconds, peak resident kilobytes) of a command."""
+    """(seconds, peak resident kilobytes, CPU seconds: user + system) of a command."""
     with tempfile.NamedTemporaryFile("r", suffix=".time") as report:
         started = time.perf_counter()
-        subprocess.run(["/usr/bin/time", "-o", report.name, "-f", "%M", *command], check=True, **kwargs)
+        subprocess.run(["/usr/bin/time", "-o", report.name, "-f", "%M %U %S", *command], check=True, **kwargs)
         seconds = time.perf_counter() - started
-        return seconds, int(report.read().split()[-1])
+        peak, user, system = report.read().split()[-3:]
+        return seconds, int(peak), float(user) + float(system)
 
 
 def library(args):
@@ -93,16 +94,15 @@ def batch(args):
             "--jobs 2 --png-level 1": [tool, "height2normal", str(inputs), "--out-dir", str(out), "-q", "--jobs", "2",
                                        "--png-level", "1"],
         }
-        best = {name: (float("inf"), 0) for name in commands}
+        best = {name: (float("inf"), 0, 0) for name in commands}
         for _ in range(args.repeat):
             for name, command in commands.items():
-                seconds, peak = _timed(command)
-                best[name] = min(best[name], (seconds, peak))
+                best[name] = min(best[name], _timed(command))
         print(f"6 × 2048² 16-bit PNG → 8-bit PNG; best of {args.repeat} interleaved rounds; "
-              f"{os.cpu_count()} cores (shared)")
-        for name, (seconds, peak) in best.items():
+              f"{os.cpu_count()} cores (shared); load average {os.getloadavg()[0]:.1f}")
+        for name, (seconds, peak, cpu) in best.items():
             print(f"  {name:24s} {seconds:6.2f} s  {best['--jobs 1'][0] / seconds:5.2f}× --jobs 1's throughput  "
-                  f"peak {peak / 1024:6.0f} MiB")
+                  f"CPU {cpu:6.2f} s  peak {peak / 1024:6.0f} MiB (per process)")
     finally:
         shutil.rmtree(folder, ignore_errors=True)
 
@@ -205,14 +205,16 @@ def end_to_end(args):
             "height2normal --stream": [tool, "height2normal", str(source), str(folder / "s.png"), "-q",
                                        "--overwrite", "--stream"],
         }
-        best = {name: (float("inf"), 0) for name in commands}
+        best = {name: (float("inf"), 0, 0) for name in commands}
         for _ in range(args.repeat):
             for name, command in commands.items():
                 best[name] = min(best[name], _timed(command))
-        print(f"{n}² 16-bit PNG → 8-bit PNG, best of {args.repeat} interleaved; {os.cpu_count()} cores (shared)")
-        for name, (seconds, peak) in best.items():
-            print(f"  {name:30s} {seconds:6.2f} s  {seconds / best['oiiotool in.png -o out.png'][0]:5.2f}× oiiotool  "
-                  f"peak {peak / 1024:6.0f} MiB")
+        print(f"{n}² 16-bit PNG → 8-bit PNG, best of {args.repeat} interleaved; {os.cpu_count()} cores (shared); "
+              f"load average {os.getloadavg()[0]:.1f}")
+        base = best["oiiotool in.png -o out.png"]
+        for name, (seconds, peak, cpu) in best.items():
+            print(f"  {name:30s} {seconds:6.2f} s  {seconds / base[0]:5.2f}× oiiotool  CPU {cpu:6.2f} s "
+                  f"({cpu / base[2]:5.2f}×)  peak {peak / 1024:6.0f} MiB")
     finally:
         shutil.rmtree(folder, ignore_errors=True)
 
@@ -251,10 +253,11 @@ def stream(args):
             runs = dict(list(runs.items())[:3])
         for name, arguments in runs.items():
             out = folder / "n.png"
-            seconds, peak = _timed([tool, "height2normal", arguments[0], str(out), *arguments[1:], "--overwrite", "-q",
+            seconds, peak, cpu = _timed([tool, "height2normal", arguments[0], str(out), *arguments[1:], "--overwrite", "-q",
                                     "--stream",
                                     "--png-level", str(args.png_level)])
-            print(f"  {name:45s} {seconds:7.1f} s  peak {peak / 1024:6.0f} MiB  output {out.stat().st_size / 2**30:.2f} GiB")
+            print(f"  {name:45s} {seconds:7.1f} s  CPU {cpu:7.1f} s  peak {peak / 1024:6.0f} MiB  "
+                  f"output {out.stat().st_size / 2**30:.2f} GiB")
             out.unlink()
     finally:
         if not args.folder:

@@ -72,7 +72,8 @@ def add_parser(subparsers):
                         "are in memory at once")
     parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
                         help="send the files to the workers of a dask.distributed scheduler "
-                        "(tcp://host:8786; the [dask] extra; the workers must see the same paths)")
+                        "(tcp://host:8786; local:N starts N local worker processes; the [dask] "
+                        "extra; the workers must see the same paths)")
     parser.add_argument("-q", "--quiet", action="store_true", help="print only errors")
     parser.set_defaults(run=run)
     return parser
@@ -227,13 +228,25 @@ SCHEDULER_TIMEOUT_S = 10
 
 
 def _cluster(address):
-    """A dask.distributed client of the scheduler at ``address`` (the [dask] extra)."""
+    """A dask.distributed client of the scheduler at ``address``, or of a cluster of local worker
+    processes started here for ``local`` / ``local:N`` (the [dask] extra)."""
     from normaltools.errors import UsageError
 
     try:
-        from distributed import Client
+        from distributed import Client, LocalCluster
     except ImportError:
         raise UsageError("--scheduler needs dask.distributed: pip install 'normaltools[dask]'") from None
+    if address == "local" or address.startswith("local:"):
+        count = address.partition(":")[2] or str(_core_count())
+        if not count.isdigit() or int(count) <= 0:
+            raise UsageError(f"--scheduler {address}: give local or local:N with N workers (N > 0)")
+        # Worker processes (started by spawning, so no OpenCL state is forked), one thread each
+        # (the kernels use every core of the process), on the loopback interface only.
+        cluster = LocalCluster(n_workers=int(count), threads_per_worker=1, processes=True, host="127.0.0.1",
+                               dashboard_address=None)
+        client = Client(cluster)
+        client.close = lambda close=client.close: (close(), cluster.close())
+        return client
     try:
         return Client(address, timeout=SCHEDULER_TIMEOUT_S)
     except (OSError, TimeoutError) as error:

@@ -106,3 +106,18 @@ def test_an_unreachable_scheduler_is_a_usage_error(tmp_path, rng, capsys, monkey
     path = write_image(tmp_path / "h.png", np.zeros((4, 4), np.uint8))
     status = main(["height2normal", str(path), "--out-dir", str(tmp_path), "--scheduler", "tcp://127.0.0.1:9"])
     assert status == 2 and "cannot reach the scheduler" in capsys.readouterr().err
+
+
+def test_scheduler_local_starts_its_own_cluster(tmp_path, rng, capsys):
+    pytest.importorskip("distributed")
+    from normaltools import read_image, write_image
+    from normaltools.cli.main import main
+
+    paths = [write_image(tmp_path / f"h{i}.png", rng.integers(0, 256, size=(9, 13), dtype=np.uint8)) for i in range(2)]
+    out = tmp_path / "out"
+    out.mkdir()
+    assert main(["height2normal", *map(str, paths), "--out-dir", str(out), "--scheduler", "local:1"]) == 0
+    assert "converted 2 of 2 files" in capsys.readouterr().out
+    for path in paths:
+        assert_equal(read_image(out / f"{path.stem}_normal.png"), nt.height_to_normal_map(read_image(path)))
+    assert main(["height2normal", *map(str, paths), "--out-dir", str(out), "--scheduler", "local:x"]) == 2
