@@ -124,17 +124,23 @@ def _run_batch(args, jobs, bits) -> int:
         from tqdm import tqdm
 
         progress = tqdm(total=len(jobs), unit="file", file=sys.stderr, leave=False)
+    from normaltools.io.native import exclusive_stderr
+
     failures = 0
     started = time.perf_counter()
-    for message in _results(args, jobs, bits):
-        if message is not None:
-            failures += 1
-            if progress is not None:
-                progress.write(message, file=sys.stderr)
-            else:
-                print(message, file=sys.stderr)
-        if progress is not None:
-            progress.update()
+    with _log_records_uncaptured():
+        for message in _results(args, jobs, bits):
+            # other threads may be reading files, which captures standard error: print between
+            # their captures, not into them
+            with exclusive_stderr():
+                if message is not None:
+                    failures += 1
+                    if progress is not None:
+                        progress.write(message, file=sys.stderr)
+                    else:
+                        print(message, file=sys.stderr)
+                if progress is not None:
+                    progress.update()
     if progress is not None:
         progress.close()
     if not args.quiet or failures:
@@ -143,6 +149,36 @@ def _run_batch(args, jobs, bits) -> int:
               + f" in {time.perf_counter() - started:.1f} s ({_describe(args, bits)})",
               file=sys.stderr if failures else sys.stdout)
     return 1 if failures else 0
+
+
+def _log_records_uncaptured():
+    """For the batch: the library's log records (a warning about replaced heights) go to
+    standard error between other threads' captures of it, as ``exclusive_stderr`` lines do."""
+    import contextlib
+    import logging
+
+    from normaltools.io.native import exclusive_stderr
+
+    class Handler(logging.StreamHandler):
+        def emit(self, record):
+            with exclusive_stderr():
+                super().emit(record)
+
+    logger = logging.getLogger("normaltools")
+    if logger.handlers:  # the caller configured logging: leave it as it is
+        return contextlib.nullcontext()
+    handler = Handler(sys.stderr)
+    handler.setLevel(logging.WARNING)
+
+    @contextlib.contextmanager
+    def installed():
+        logger.addHandler(handler)
+        try:
+            yield
+        finally:
+            logger.removeHandler(handler)
+
+    return installed()
 
 
 def _results(args, jobs, bits):

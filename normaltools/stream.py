@@ -93,9 +93,58 @@ def stream_height_to_normal_map(source, target, *, band_rows: int | None = None,
                     band = np.concatenate([band, np.zeros_like(band[:, :, :1])], axis=2)
                 yield band
 
-        write_bands(target, bands(), width=width, height=height, channels=channels, dtype=dtype,
+        write_bands(target, _prefetched(bands()), width=width, height=height, channels=channels, dtype=dtype,
                     inputs=(source, *inputs), geotiff=reader.geotiff, attributes=attributes)
     return height, width, channels
+
+
+def _prefetched(iterator, depth: int = 1):
+    """``iterator``'s items, computed one ahead in a thread: the next band is read and converted
+    while the writer encodes this one (memory: ``depth`` more bands). Its exceptions are raised
+    here, in order; the thread stops when the consumer does."""
+    import queue
+    import threading
+
+    items = queue.Queue(maxsize=depth)
+    stop = threading.Event()
+    done = object()
+
+    def produce():
+        try:
+            for item in iterator:
+                if not _offer(items, stop, (item, None)):
+                    return
+        except BaseException as error:  # handed to the consumer
+            _offer(items, stop, (done, error))
+            return
+        _offer(items, stop, (done, None))
+
+    worker = threading.Thread(target=produce, name="normaltools-stream-read", daemon=True)
+    worker.start()
+    try:
+        while True:
+            item, error = items.get()
+            if item is done:
+                if error is not None:
+                    raise error
+                return
+            yield item
+    finally:
+        stop.set()  # the producer gives up within 0.1 s, even on a full queue
+        worker.join()
+
+
+def _offer(items, stop, entry) -> bool:
+    """Put ``entry`` unless the consumer stopped first; whether it was put."""
+    import queue
+
+    while not stop.is_set():
+        try:
+            items.put(entry, timeout=0.1)
+            return True
+        except queue.Full:
+            continue
+    return False
 
 
 def _nodata_to_nan(block, nodata):

@@ -230,3 +230,27 @@ def test_cli_streams_a_geotiff_and_keeps_its_georeferencing(tmp_path, rng, capsy
         assert tuple(written.pages[0].tags[33922].value) == GEO_TAGS[1][3]
     assert_equal(read_image(tmp_path / "n.tif"),
                  height_to_normal_map(np.where(heights == -9999.0, 0, heights).astype(np.float32), strength=0.05))
+
+
+def test_prefetching_keeps_order_raises_in_place_and_stops_with_the_consumer():
+    import threading
+
+    from normaltools.stream import _prefetched
+
+    def items(fail_at=None):
+        for i in range(6):
+            if i == fail_at:
+                raise ValueError(f"item {i}")
+            yield i
+
+    assert list(_prefetched(items())) == list(range(6))
+    seen = []
+    with pytest.raises(ValueError, match="item 3"):
+        for item in _prefetched(items(fail_at=3)):
+            seen.append(item)
+    assert seen == [0, 1, 2]
+    before = threading.active_count()
+    consumer = _prefetched(iter(range(10**9)))
+    assert next(consumer) == 0
+    consumer.close()  # the writer failed: the reading thread ends too
+    assert threading.active_count() == before

@@ -89,6 +89,18 @@ def captured_native_stderr():
             captured.text = one_line(data.decode("utf-8", "backslashreplace"))
 
 
+@contextlib.contextmanager
+def exclusive_stderr():
+    """Hold off every capture while the block writes to standard error.
+
+    A thread that prints while another thread's ``captured_native_stderr`` block runs would have
+    its line captured (and dropped) instead of shown; front ends that convert in threads print
+    their error lines, progress bars and log records inside this block.
+    """
+    with _lock:
+        yield
+
+
 def oiio_error(source=None) -> str:
     """OpenImageIO's pending error message, as one line, never raising.
 
