@@ -239,7 +239,8 @@ def stream(args):
         started = time.perf_counter()
         sources = {"png": folder / "h.png", "tif": folder / "h.tif"}
         for path in sources.values():
-            write_bands(path, bands(), width=n, height=n, channels=1, dtype=np.uint16)
+            if not (args.folder and path.exists()):  # --folder keeps them for the next run
+                write_bands(path, bands(), width=n, height=n, channels=1, dtype=np.uint16)
         print(f"{n}² 16-bit heightfield ({n * n / 2**30:.2f} Gi pixels) written in {time.perf_counter() - started:.0f} s: "
               + ", ".join(f"{p.name} {p.stat().st_size / 2**30:.2f} GiB" for p in sources.values()))
         tool = _normaltools()

@@ -57,8 +57,8 @@ def add_parser(subparsers):
                         help="refuse inputs of more than N pixels (default: what the memory "
                         "available holds, or $NORMALTOOLS_MAX_PIXELS)")
     parser.add_argument("--png-level", type=int, choices=range(10), default=None, metavar="0-9",
-                        help="zlib level of PNG outputs (default 4; 1 writes ≈ 1.7× faster for files "
-                        "≈ 3%% larger, 9 the smallest files, slowly; docs/scale.md)")
+                        help="zlib level of PNG outputs (default 4; 1 encodes ≈ 1.3-1.7× faster for "
+                        "files 3-40%% larger, 9 the smallest files, slowly; docs/scale.md)")
     parser.add_argument("--stream", action="store_true",
                         help="convert by bands of rows, never holding the image (automatic for images "
                         "above 8192² pixels or above what memory holds, and for GeoTIFFs, whose "

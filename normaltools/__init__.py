@@ -16,6 +16,7 @@ _EXPORTS = {
     "height_to_normal": "height",
     "height_to_normal_map": "height",
     "height_from_image": "height",
+    "stream_height_to_normal_map": "stream",
     "FILTERS": "height",
     "BORDERS": "height",
     "encode_normals": "codec",
