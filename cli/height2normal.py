@@ -60,9 +60,10 @@ def add_parser(subparsers):
                         help="zlib level of PNG outputs (default 4; 1 encodes ≈ 1.3-1.7× faster for "
                         "files 3-40%% larger, 9 the smallest files, slowly; docs/scale.md)")
     parser.add_argument("--stream", action="store_true",
-                        help="convert by bands of rows, never holding the image (automatic for images "
-                        "above 8192² pixels or above what memory holds, and for GeoTIFFs, whose "
-                        "georeferencing a TIFF output keeps and whose nodata counts as non-finite)")
+                        help="convert by bands of rows, never holding the image (automatic, unless "
+                        "--max-pixels or $NORMALTOOLS_MAX_PIXELS is set, for images above 8192² pixels "
+                        "or above what memory holds; always for GeoTIFFs, whose georeferencing a TIFF "
+                        "output keeps and whose nodata counts as non-finite)")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace an existing OUT named on the command line (default outputs, "
                         "NAME_normal.*, are always replaced)")
@@ -421,19 +422,22 @@ STREAM_ABOVE_PIXELS = 8192 * 8192
 
 
 def _streams(source, args) -> bool:
-    """Whether ``source`` converts by bands: --stream, a georeferenced TIFF, or (without an
-    explicit --max-pixels, which refuses larger images) more pixels than STREAM_ABOVE_PIXELS or
-    than the whole-image reader takes. The spectral filter never streams."""
+    """Whether ``source`` converts by bands: --stream, a georeferenced TIFF, or more pixels than
+    STREAM_ABOVE_PIXELS or than the whole-image reader takes in the memory available. An explicit
+    limit (--max-pixels, $NORMALTOOLS_MAX_PIXELS) keeps its meaning: larger images are refused
+    from their header, not streamed. The spectral filter never streams."""
+    import os
+
     if args.filter == "spectral":
         return False
     if getattr(args, "stream", False):
         return True
-    from normaltools.io import max_image_pixels
+    from normaltools.io import images, max_image_pixels
     from normaltools.io.bands import image_size, read_geotiff_tags
 
     if Path(source).suffix.lower() in (".tif", ".tiff") and read_geotiff_tags(source):
         return True
-    if args.max_pixels is not None:
+    if args.max_pixels is not None or os.environ.get(images.MAX_PIXELS_VARIABLE) or images.MAX_PIXELS is not None:
         return False
     size = image_size(source)
     return size is not None and size[0] * size[1] > min(STREAM_ABOVE_PIXELS, max_image_pixels())

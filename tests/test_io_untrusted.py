@@ -520,7 +520,10 @@ def test_an_image_too_big_for_the_memory_is_refused_from_its_header(huge_png, mo
     assert message.startswith(f"{huge_png}: 20000x20000 is 400,000,000 pixels, more than the "
                               f"{8 * 2**30 // images.WHOLE_IMAGE_BYTES_PER_PIXEL:,}")
     assert "--max-pixels" in message and "NORMALTOOLS_MAX_PIXELS" in message
-    status, _, err = _run(["height2normal", huge_png, huge_png.with_name("o.png")], capfd)
+    # The command line streams such an image by bands (issue 13, tests/test_stream.py) unless a
+    # limit is given, which then refuses it from its header as the library does.
+    limit = 8 * 2**30 // images.WHOLE_IMAGE_BYTES_PER_PIXEL
+    status, _, err = _run(["height2normal", huge_png, huge_png.with_name("o.png"), "--max-pixels", limit], capfd)
     assert status == 1 and err.count("\n") == 1 and "400,000,000 pixels" in err
 
 
