@@ -216,7 +216,7 @@ def _results(args, jobs, bits):
         while submitted < min(workers, len(jobs)):
             submit()
         while reported < len(jobs):
-            index = finished.get()
+            finished.get()  # one more file is done
             if submitted < len(jobs):
                 submit()  # a file done, the next one starts: at most `workers` in flight
             while reported in futures and futures[reported].done():
