@@ -390,7 +390,7 @@ def stage_image(staged, pixels, *, attributes=None) -> None:
     if not ok or error:
         raise ImageFileError(f"{path}: writing failed ({staged.reason(error)})")
     lossless = extension not in (".hdr",) and "compression" not in {k.lower() for k in settings}
-    staged.written_by_name(lambda s: _read_back(s, pixels, compare=lossless))
+    staged.written_by_name(lambda s: read_back(s, pixels.shape, pixels.dtype, pixels[-1] if lossless else None))
 
 
 #: JPEG quality when the caller names none (OpenImageIO's own default).
@@ -418,12 +418,13 @@ def _jpeg_bytes(path, pixels, attributes) -> bytes:
     return encoded
 
 
-def _read_back(staged, pixels, *, compare: bool) -> None:
-    """Reopen a staged image: the header must match and the last scanline decode (and, for
-    lossless formats, equal the last row given)."""
+def read_back(staged, shape, dtype, last_row=None) -> None:
+    """Reopen a staged image written by OpenImageIO (whose PNG writer reports no full disk): its
+    header must say ``shape`` (H, W, C) and its last scanline decode, and equal ``last_row``
+    when given (lossless formats). Used by ``write_image`` and the band writer."""
     oiio = _oiio()
     path = staged.target
-    height, width, channels = pixels.shape
+    height, width, channels = shape
     with captured_native_stderr():
         config = oiio.ImageSpec()
         config.attribute("oiio:UnassociatedAlpha", 1)  # as read_image reads it
@@ -437,14 +438,21 @@ def _read_back(staged, pixels, *, compare: bool) -> None:
                 raise ImageFileError(
                     f"{path}: writing failed (read back as {spec.width}x{spec.height}x{spec.nchannels})"
                 )
-            last = image_input.read_scanline(height - 1, 0, _OIIO_TYPES[pixels.dtype.name])
+            kind = _OIIO_TYPES[np.dtype(dtype).name]
+            if spec.tile_width > 0:  # tiled (a GeoTIFF of the band writer): the last row of tiles
+                first = (height - 1) // spec.tile_height * spec.tile_height
+                last = image_input.read_tiles(0, 0, 0, width, first, height, 0, 1, 0, channels, kind)
+                last = None if last is None else np.asarray(last)[-1]
+            else:
+                last = image_input.read_scanline(height - 1, 0, kind)
             failed = last is None or bool(oiio_error(image_input))
         finally:
             image_input.close()
             oiio_error()
     if failed:
         raise ImageFileError(f"{path}: writing failed ({staged.reason('the file written is incomplete')})")
-    if compare and not np.array_equal(np.asarray(last).reshape(width, channels), pixels[-1], equal_nan=True):
+    if last_row is not None and not np.array_equal(np.asarray(last).reshape(width, channels), last_row,
+                                                   equal_nan=True):
         raise ImageFileError(f"{path}: writing failed (the last row read back differs)")
 
 
