@@ -144,6 +144,7 @@ def test_detail_y_flips_the_detail_green(rng, backend):
     assert_close(dx * mirror, blend_normals(base, detail, backend=backend), atol=1e-6)
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("method", METHODS)
 def test_degenerate_texels_give_documented_results(backend, method):

@@ -175,6 +175,7 @@ def test_constant_off_grid_block_is_within_one_fourteenth_of_a_code(rng, format,
         assert (ours <= _range_encoding_error(image, format) + 1e-6).all()
 
 
+@pytest.mark.stability
 def test_flat_normal_snorm_exact_unorm_within_design_bound():
     flat = np.broadcast_to(np.array([0, 0, 1], np.float32), (8, 8, 3))
     signed = decode_blocks(encode_blocks(flat, format="bc5s", backend="numpy"), format="bc5s", height=8, width=8)
@@ -281,6 +282,7 @@ def test_a_missing_library_names_the_extra(monkeypatch, format, module):
 # --- degenerate input ------------------------------------------------------------------------------
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("format", ["bc5", "bc5s", "bc3n", "bc1"])
 def test_degenerate_normals_give_finite_blocks(queue, format):
     # grazing (z = 0), below the plane (z < 0), zero vectors and over-long vectors

@@ -90,6 +90,29 @@ def test_mask_maps_convex_light_concave_dark():
     assert curvature_mask(k).dtype == np.float32
 
 
+@pytest.mark.stability
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("shape", [(1, 1), (1, 5), (4, 1), (2, 2)], ids=["1x1", "1xN", "Nx1", "2x2"])
+def test_tiny_maps_and_texels_without_direction_stay_finite(rng, backend, shape):
+    """A 1×1 map has no neighbour (κ = 0); zero-length texels count as flat (0, 0, 1), exactly;
+    grazing (z = 0) and z < 0 texels are normalized like any other: finite curvature."""
+    normals = rng.normal(size=shape + (3,)).astype(np.float32)
+    normals.reshape(-1, 3)[0] = 0  # one texel without direction
+    flat_instead = normals.copy()
+    flat_instead.reshape(-1, 3)[0] = (0, 0, 1)
+    for border in ("wrap", "reflect"):
+        got = normal_curvature(normals, scales=(0, 1), border=border, backend=backend)
+        assert got.shape == shape and np.isfinite(got).all()
+        assert_close(got, normal_curvature(flat_instead, scales=(0, 1), border=border, backend=backend), atol=1e-7)
+        if shape == (1, 1):
+            assert (got == 0).all()
+    grazing = np.zeros((6, 7, 3), np.float32)
+    grazing[..., 2] = 1
+    grazing[1, 1] = (1, 0, 0)
+    grazing[4, 4] = (1, 0, -1)
+    assert np.isfinite(normal_curvature(grazing, backend=backend)).all()
+
+
 def test_options_are_checked():
     flat = np.dstack([np.zeros((4, 4)), np.zeros((4, 4)), np.ones((4, 4))])
     for bad in ({"scales": ()}, {"scales": (-1,)}, {"border": "clamp"}, {"y": "up"}):

@@ -4,6 +4,8 @@ package's errors naming it, and nothing reaches standard error."""
 
 from __future__ import annotations
 
+import pytest
+
 import fuzz_readers
 
 
@@ -16,6 +18,7 @@ def test_every_seed_file_is_read(tmp_path, capfd):
     assert capfd.readouterr().err == ""
 
 
+@pytest.mark.stability
 def test_fuzzed_files_are_read_or_refused_cleanly(tmp_path, capfd):
     counts, findings = fuzz_readers.fuzz(600, 2026, tmp_path)
     assert findings == []

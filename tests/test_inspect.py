@@ -65,6 +65,7 @@ def test_grey_and_noise_are_not_normal_maps(rng):
     assert report.convention.verdict == "unknown"
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("shape", [(1, 1), (1, 7), (5, 1), (2, 2)])
 def test_tiny_maps_give_finite_unknowns(shape):
     flat = np.zeros(shape + (3,), np.uint8) + np.array([128, 128, 255], np.uint8)
@@ -110,6 +111,7 @@ def test_repair_restores_the_opengl_map(srgb):
     assert inspect_normal_map(fixed).convention.verdict == "opengl"
 
 
+@pytest.mark.stability
 def test_zero_length_and_negative_z_texels_stay_finite():
     h = height_fields()[0][1].astype(np.float32)
     stored = height_to_normal_map(h, strength=6)

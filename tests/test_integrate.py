@@ -93,6 +93,7 @@ def test_reflect_ideal_recovers_a_cosine_field_that_does_not_tile(backend):
     assert report.residual < 1e-5
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_residual_of_a_curl_field_is_large(rng, backend):
     """p = −r, q = c (a rotation) is no height field: the least squares keep nothing of it."""
@@ -105,6 +106,7 @@ def test_residual_of_a_curl_field_is_large(rng, backend):
     assert np.isfinite(height).all()
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("border", ["wrap", "reflect"])
 def test_degenerate_texels_give_slope_zero(backend, border):
@@ -117,6 +119,24 @@ def test_degenerate_texels_give_slope_zero(backend, border):
     assert np.isfinite(height).all()
     assert report.invalid_texels == 3
     assert_close(height, np.zeros((5, 6)), atol=1e-7)  # every remaining slope is 0
+
+
+@pytest.mark.stability
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_undetermined_frequencies_get_height_zero_and_are_counted(backend):
+    """Central differences have no response at (0, W/2), (H/2, 0) and (H/2, W/2): the Nyquist
+    checkerboard has slope 0 everywhere, so its height cannot be recovered. It must come back as
+    0 (not a division by zero), the three frequencies counted, the rest of the field exact."""
+    rows, cols = np.mgrid[0:16, 0:20]
+    checkerboard = 0.3 * (-1.0) ** (rows + cols)
+    sine = 0.2 * np.sin(2 * np.pi * 3 * cols / 20) * np.cos(2 * np.pi * 2 * rows / 16)
+    normals = height_to_normal((checkerboard + sine).astype(np.float32), strength=2, filter="central",
+                               border="wrap", backend="numpy")
+    height, report = normal_to_height(normals, strength=2, filter="central", border="wrap", return_report=True,
+                                      backend=backend)
+    assert np.isfinite(height).all()
+    assert report.undetermined_frequencies == 3
+    assert_close(height, sine - sine.mean(), atol=1e-6)
 
 
 def test_options_are_checked():

@@ -143,6 +143,7 @@ FULL_DISK_CASES = {
 }
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("case", list(FULL_DISK_CASES))
 def test_a_full_disk_publishes_nothing_and_keeps_the_old_file(case, small_disk, heights, capfd):
     command = FULL_DISK_CASES[case]
@@ -176,6 +177,7 @@ def test_faces_on_a_full_disk_name_the_face_not_the_temporary(small_disk, capfd)
     assert _listing(small_disk) == []
 
 
+@pytest.mark.stability
 def test_a_batch_on_a_full_disk_counts_only_complete_files(small_disk, heights, tmp_path, capfd):
     batch = tmp_path / "batch"
     batch.mkdir()
@@ -372,6 +374,7 @@ def test_default_output_names_are_replaced(tmp_path, heights, capfd):
     assert read_image(tmp_path / "h_normal.png").shape == (32, 32, 3)
 
 
+@pytest.mark.stability
 def test_two_concurrent_runs_to_one_output_one_fails(tmp_path, heights):
     target = tmp_path / "o.png"
     command = [sys.executable, "-c", CLI, "height2normal", str(heights["big16"]), str(target), "--bits", "16", "--backend", "numpy"]
@@ -397,6 +400,7 @@ def test_two_transactions_to_one_name_the_second_fails(tmp_path):
 # --- class 3: several outputs are published together or not at all ------------------------------------
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("first_exists", [False, True], ids=["new-first", "replaced-first"])
 def test_a_failed_publication_rolls_back_the_outputs_already_published(tmp_path, first_exists):
     first, second = tmp_path / "a.bin", tmp_path / "b.bin"
@@ -514,6 +518,7 @@ def _signal_mid_write(tmp_path, heights, mode, signum):
     return child.returncode, err, target
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("mode", ["named", "anonymous"])
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_a_signal_during_a_write_removes_the_temporary(signum, mode, tmp_path, heights):
@@ -523,6 +528,7 @@ def test_a_signal_during_a_write_removes_the_temporary(signum, mode, tmp_path, h
     assert _listing(target.parent) == []
 
 
+@pytest.mark.stability
 def test_sigkill_during_a_write_leaves_nothing_with_anonymous_temporaries(tmp_path, heights):
     if not hasattr(os, "O_TMPFILE"):
         pytest.skip("O_TMPFILE is Linux only")

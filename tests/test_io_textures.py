@@ -211,6 +211,7 @@ def test_round_trip_through_the_readers(tmp_path, format, extension):
             assert a.dtype == b.dtype and np.array_equal(a, b)
 
 
+@pytest.mark.stability
 def test_truncated_and_foreign_files_are_refused(tmp_path):
     path = write_texture(tmp_path / "t.ktx2", _texture("bc5"))
     data = path.read_bytes()

@@ -179,6 +179,7 @@ BATCH_FAILURES = ["exr header not utf8", "folder name not utf8", "bug on one fil
                   "libpng chatter"]
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("case", BATCH_FAILURES)
 def test_one_bad_file_never_stops_a_batch(tmp_path, rng, good_png, capfd, monkeypatch, case):
     out_dir = tmp_path / "out"
@@ -308,6 +309,7 @@ URI_ESCAPES = ["absolute buffer", "dot-dot buffer", "percent-encoded dot-dot", "
                "absolute image", "file scheme"]
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("case", URI_ESCAPES)
 def test_gltf_reads_no_file_outside_its_folder(tmp_path, small_torus, case):
     """An absolute or ../ buffer uri was read: an arbitrary file read."""
@@ -336,6 +338,7 @@ def test_gltf_reads_no_file_outside_its_folder(tmp_path, small_torus, case):
     assert message.startswith(f"{gltf}: ") and "only data URIs and relative paths inside" in message
 
 
+@pytest.mark.stability
 def test_a_link_swapped_in_after_the_check_is_refused(tmp_path, small_torus, monkeypatch):
     secret = _external_gltf(tmp_path, small_torus).with_name("mesh.bin")
     folder = tmp_path / "upload"
@@ -426,6 +429,7 @@ CORRUPT_MESHES = {
 }
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("case", CORRUPT_MESHES)
 def test_corrupt_meshes_raise_the_package_errors_naming_the_file(tmp_path, case):
     """read_mesh raised OSError, AttributeError, TypeError, or returned NaN positions, indices out
@@ -473,6 +477,7 @@ CORRUPT_KTX = {
 }
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("case", CORRUPT_KTX)
 def test_corrupt_ktx_cube_maps_are_refused(tmp_path, case):
     """read_ktx_cubemap returned NaN texels."""
@@ -542,6 +547,7 @@ def huge_png(tmp_path_factory):
     return path
 
 
+@pytest.mark.stability
 def test_an_image_too_big_for_the_memory_is_refused_from_its_header(huge_png, monkeypatch, capfd):
     monkeypatch.delenv(images.MAX_PIXELS_VARIABLE, raising=False)
     monkeypatch.setattr(images, "available_memory", lambda: 8 * 2**30)  # what a small machine has
@@ -592,6 +598,7 @@ def test_torus_takes_the_pixel_limit_for_its_height_map(tmp_path, good_png, capf
     assert status == 0, err
 
 
+@pytest.mark.stability
 def test_a_fifo_is_not_read(tmp_path):
     fifo = tmp_path / "pipe.png"
     os.mkfifo(fifo)

@@ -48,6 +48,7 @@ def _backends(queue):
     return {"numpy": {"backend": "numpy"}, "opencl": {"queue": queue}}
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("backend", ["numpy", "opencl"])
 @pytest.mark.parametrize("shape", [(32, 32), (64, 16), (7, 5), (13, 22), (25, 9), (1, 11)], ids=str)
 def test_box_levels_are_exact_footprint_means(queue, rng, backend, shape):

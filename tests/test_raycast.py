@@ -169,6 +169,7 @@ def _grid(columns, rows):
     return positions, np.array(triangles, np.int32)
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("backend", ["opencl", "numpy"])
 def test_rays_through_shared_edges_and_vertices_never_miss(queue, backend):
     positions, indices = _grid(7, 5)
@@ -192,6 +193,7 @@ def test_rays_through_shared_edges_and_vertices_never_miss(queue, backend):
     np.testing.assert_allclose(hits.t, 1.0, rtol=1e-6)
 
 
+@pytest.mark.stability
 def test_rays_from_inside_the_closed_torus_always_hit(queue, rng):
     # From inside a closed mesh every ray must leave through some triangle: aim at every vertex
     # (through the edges and corners that triangles share) and in random directions.
@@ -265,6 +267,7 @@ def test_bad_input_is_refused():
         Camera(eye=(0, 0, 0), target=(0, 0, 1), up=(0, 0, 1), fov=45, width=4, height=4)
 
 
+@pytest.mark.stability
 def test_rays_onto_a_diagonal_from_a_perspective_eye_never_miss(queue, rng):
     # Regression: with fma contraction the two triangles' edge functions of the shared diagonal
     # were not exact negatives, and rays landing on it slipped through both.
@@ -276,3 +279,25 @@ def test_rays_onto_a_diagonal_from_a_perspective_eye_never_miss(queue, rng):
     for compute in ({"queue": queue}, {"backend": "numpy"}):
         hits = cast(bvh, origins, targets - origins, **compute)
         assert hits.hit.all(), f"{np.count_nonzero(~hits.hit)} rays slipped through the diagonal"
+
+
+@pytest.mark.stability
+@pytest.mark.parametrize("backend", ["opencl", "numpy"])
+def test_grazing_rays_hit_at_the_right_t_and_rays_in_the_plane_miss(queue, backend):
+    """Rays 1e-3 and 1e-6 off a triangle's plane hit it where the closed form says; a ray lying
+    in the plane (the watertight test's determinant is 0) is a miss (t = −1), never NaN."""
+    positions = np.float32([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]])
+    bvh = build(positions, np.int32([[0, 1, 2], [0, 2, 3]]))
+    slopes = np.float64([1e-3, 1e-6, 1e-3, 1e-6])
+    # From (−2, y, 2·slope) along (1, 0, −slope): z = 0 at t = 2, x = 0.
+    origins = np.stack([np.full(4, -2.0), [0.3, -0.2, 0.05, 0.7], 2 * slopes], -1).astype(np.float32)
+    directions = np.stack([np.ones(4), np.zeros(4), -slopes], -1).astype(np.float32)
+    in_plane_origins = np.float32([[-3, 0.1, 0], [-3, 0, 0], [0, -3, 0]])
+    in_plane_directions = np.float32([[1, 0, 0], [1, 0, 0], [0, 1, 0]])
+    compute = {"queue": queue} if backend == "opencl" else {"backend": "numpy"}
+    hits = cast(bvh, np.concatenate([origins, in_plane_origins]), np.concatenate([directions, in_plane_directions]),
+                **compute)
+    assert np.isfinite(hits.t).all() and np.isfinite(hits.barycentric).all()
+    assert hits.hit[:4].all()
+    np.testing.assert_allclose(hits.t[:4], 2.0, rtol=1e-5)
+    assert not hits.hit[4:].any() and (hits.t[4:] == -1).all()

@@ -167,6 +167,33 @@ def test_tessellated_torus_matches_the_exact_torus_away_from_silhouettes(queue):
     assert np.abs(exact.image - coarse.image).max(-1)[inside].mean() > 2 * difference.mean()
 
 
+@pytest.mark.stability
+def test_exact_torus_cast_near_and_at_grazing_hits():
+    """Rays straight down at ρ = M + N − δ meet the tube nearly (δ → 0: exactly) tangentially,
+    where the quartic is ill-conditioned: the sphere tracer + Newton land within 1e-6 of the closed
+    form t = 10 − √(N² − (ρ − M)²) for δ ≥ 1e-6, and within √(2·N·1e-7·(M + N)) ≈ 2e-3 at an exact
+    tangency (the trace stops 1e-7·(M + N) from the surface); δ < 0 misses. Rays skimming the
+    tube's top (z = N − 1e-6, horizontal) creep along the surface for more than MAX_STEPS steps:
+    they come back as misses (−1) or near the true entry, never NaN."""
+    major, minor = 6.0, 2.0
+    for rho in (8 - 1e-3, 8 - 1e-6, 4 + 1e-3, 4 + 1e-6):
+        t = cast_torus([[rho, 0, 10]], [[0, 0, -1]], major=major, minor=minor)
+        np.testing.assert_allclose(t, 10 - math.sqrt(minor ** 2 - (rho - major) ** 2), atol=1e-6)
+    bound = math.sqrt(2 * minor * 1e-7 * (major + minor))
+    for rho in (8.0, 4.0):  # exact tangency: a double root
+        t = cast_torus([[rho, 0, 10]], [[0, 0, -1]], major=major, minor=minor)
+        assert abs(t[0] - 10) <= bound
+    assert (cast_torus([[8 + 1e-6, 0, 10], [4 - 1e-6, 0, 10]], [[0, 0, -1]] * 2, major=major, minor=minor) == -1).all()
+    depth = np.float64([1e-6, 1e-4])
+    skimming = cast_torus(np.stack([np.full(2, -20.0), np.full(2, 6.0), minor - depth], -1), [[1, 0, 0]] * 2,
+                          major=major, minor=minor)
+    assert np.isfinite(skimming).all()
+    half_chord = np.sqrt(2 * major * np.sqrt(2 * minor * depth))  # where the ray is inside the tube
+    # (a trace that does stop there stops up to ≈ 0.03 early: within 1e-7·(M + N) of a skimmed surface)
+    assert ((skimming == -1) | (np.abs(skimming - (20 - half_chord)) < 0.05)).all()
+
+
+@pytest.mark.stability
 @pytest.mark.parametrize("segments", ["exact", (32, 16)])
 def test_no_nan_for_lights_behind_grazing_or_inside_the_torus(queue, segments):
     lights = [Light((6, 0, 0)), Light((0, 0, 0)), Light((0, 0, -15)), Light((1, 0, 0), directional=True),

@@ -48,6 +48,7 @@ def test_constant_map_keeps_its_roughness_and_map_levels_average_variance():
     assert np.allclose(levels[0], alpha) and np.allclose(levels[1], np.sqrt(0.18), atol=1e-6)
 
 
+@pytest.mark.stability
 def test_degenerate_spreads_stay_finite():
     r = np.array([0.0, 1e-9, 0.5, 1.0, 1.0 + 1e-6])
     alpha = spread_roughness(r, 0.1)

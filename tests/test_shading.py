@@ -129,6 +129,7 @@ def test_cube_map_normalization_costs_what_the_cube_map_is_worth(queue, rng):
     assert fine_error < 2e-3 < 0.05 < coarse_error
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("backend", ["opencl", "numpy"])
 def test_no_nan_at_the_edge_cases(queue, backend):
     compute = {"queue": queue} if backend == "opencl" else {"backend": "numpy"}
