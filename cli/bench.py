@@ -13,7 +13,8 @@ import sys
 from contextlib import contextmanager
 from pathlib import Path
 
-WORKLOAD_NAMES = ("height", "codec", "cubemap", "frames", "tessellation", "displacement", "end_to_end")
+WORKLOAD_NAMES = ("height", "codec", "blocks", "cubemap", "frames", "tessellation", "displacement", "normalmaps", "rendering",
+                  "end_to_end")
 DEFAULT_OUT = "normaltools-bench"
 DOCUMENT_NAME = "bench.json"
 

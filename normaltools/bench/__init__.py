@@ -24,7 +24,8 @@ import time
 from . import harness
 
 #: Workload modules of this package, in the order the suite runs them.
-WORKLOADS = ("height", "codec", "cubemap", "frames", "tessellation", "displacement", "end_to_end")
+WORKLOADS = ("height", "codec", "blocks", "cubemap", "frames", "tessellation", "displacement", "normalmaps", "rendering",
+             "end_to_end")
 
 
 def workload_module(name: str):

@@ -1,0 +1,207 @@
+"""GPU block formats: angular error against bits per texel, with encode and decode throughput.
+
+The map: heights of band-limited noise (seeded) through ``height_to_normal`` (Sobel), so it has
+flat areas, slopes and creases like a baked map (``benchmarks/bench_blocks.py`` used the same).
+Every block format of ``normaltools.blocks`` — BC5 (``fast`` and ``normal``; ``best`` only with
+``--set blocks.best=1``, it runs at ≈ 0.03 MP/s), BC5 SNORM, BC3n, BC1 and, where the
+``[formats]`` extra is installed, BC7 and EAC RG11 (etcpak) and ASTC 4×4 (astcenc) — is encoded,
+decoded by the project's D3D-rule decoder and measured as the angle to the float normals (mean,
+p99, max). The texel encodings of ``normaltools.codec`` on the same map (xy 8-bit: 16 bits per
+texel; rgb 8-bit: 24) are the uncompressed reference points. Peers: etcpak's and quicktex's BC5
+encoders (in-process, fed the 8-bit x, y they take), NVIDIA Texture Tools' ``nvcompress -bc5
+-normal -nomips`` (Debian libnvtt-bin, timed as a process: its PNG read and DDS write are included,
+so its time is an upper bound of its encoder's), each when installed; our encoder fed the same
+8-bit x, y (the figures); the NumPy reference of the BC5 encoder on a corner of the map; and the
+cost of a full mip chain (``encode_mip_chain``) against level 0 alone. Settings: ``size``
+(default 128 quick, 512 full; 4096 as docs/blocks.md measured), ``best``.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from . import harness
+
+NAME = "blocks"
+TITLE = "GPU block formats: error against bits per texel, encode/decode throughput"
+IN_FULL_RUN = True
+
+#: (label, format, quality) of the encoders measured; library formats join when installed.
+ENCODERS = (("bc5 fast", "bc5", "fast"), ("bc5 normal", "bc5", "normal"), ("bc5s normal", "bc5s", "normal"),
+            ("bc3n fast", "bc3n", "fast"), ("bc3n normal", "bc3n", "normal"), ("bc1", "bc1", "normal"))
+LIBRARY = (("bc7 (etcpak)", "bc7", "normal"), ("eac-rg11 (etcpak)", "eac-rg11", "normal"),
+           ("astc4x4 medium (astcenc)", "astc4x4", "normal"))
+DEFAULT = "bc5 normal"
+
+
+def test_map(size, seed=7):
+    """Normals of band-limited noise heights (float32, (size, size, 3))."""
+    from scipy import ndimage
+
+    from normaltools import height_to_normal
+
+    rng = np.random.default_rng(seed)
+    heights = np.zeros((size, size))
+    for sigma, weight in ((size / 64, 1.0), (size / 512, 0.25), (2.0, 0.05)):
+        heights += weight * ndimage.gaussian_filter(rng.normal(size=(size, size)), max(sigma, 0.5), mode="wrap") * sigma
+    heights = (heights - heights.min()) / np.ptp(heights)
+    return height_to_normal(heights.astype(np.float32), strength=size / 64, backend="numpy")
+
+
+def bits_per_texel(format):
+    from normaltools.blocks import BLOCK_FORMATS
+
+    return BLOCK_FORMATS[format][0] * 8 / 16
+
+
+def run(session) -> harness.Result:
+    import normaltools as nt
+    from normaltools.vectors import angle_degrees
+
+    result = harness.Result(TITLE)
+    queue = session.queue
+    size = int(session.options.get("size", session.pick(128, 512)))
+    normals = test_map(size)
+    compute = {"queue": queue} if queue is not None else {"backend": "numpy"}
+    encoders = list(ENCODERS)
+    if session.options.get("best"):
+        encoders.append(("bc5 best", "bc5", "best"))
+    for label, format, quality in LIBRARY:
+        try:
+            nt.encode_blocks(normals[:4, :4], format=format, quality=quality)
+            encoders.append((label, format, quality))
+        except Exception as error:  # the [formats] extra is missing: its error names it
+            result.skipped[label] = str(error).splitlines()[0]
+    errors, blocks = {}, {}
+    for label, format, quality in encoders:
+        blocks[label] = nt.encode_blocks(normals, format=format, quality=quality, **compute)
+        back = nt.decode_blocks(blocks[label], format=format, height=size, width=size)
+        errors[label] = dict(harness.error_stats(angle_degrees(back, normals)), bits_per_texel=bits_per_texel(format),
+                             format=format, quality=quality)
+        session.tick()
+    for label, encoding, bits, per_texel in (("xy 8-bit (uncompressed)", "xy", 8, 16),
+                                             ("rgb 8-bit (uncompressed)", "rgb", 8, 24)):
+        back = nt.decode_normals(nt.encode_normals(normals, encoding=encoding, bits=bits, backend="numpy"),
+                                 encoding=encoding, backend="numpy")
+        errors[label] = dict(harness.error_stats(angle_degrees(back, normals)), bits_per_texel=per_texel)
+    result.figures["error"] = errors
+    result.figures["size"] = size
+
+    # Peers take the 8-bit x, y (what a PNG holds); our encoder is fed the same for a fair error.
+    xy8 = np.rint((normals[:, :, :2] * 0.5 + 0.5) * 255).astype(np.uint8)
+    rgba = np.ascontiguousarray(np.concatenate(
+        [xy8, np.zeros((size, size, 1), np.uint8), np.full((size, size, 1), 255, np.uint8)], axis=2))
+    peers = {}
+    try:
+        import etcpak
+
+        peers["etcpak compress_bc5 (peer)"] = lambda: np.frombuffer(
+            etcpak.compress_bc5(rgba.tobytes(), size, size), np.uint8).reshape(size // 4, size // 4, 16)
+    except ImportError:
+        result.skipped["etcpak"] = "not installed (pip install etcpak)"
+    try:
+        from quicktex import RawTexture
+        from quicktex.s3tc.bc5 import BC5Encoder
+
+        encoder, raw = BC5Encoder(0, 1), RawTexture.frombytes(rgba.tobytes(), size, size)
+        peers["quicktex BC5Encoder (peer)"] = lambda: np.frombuffer(
+            encoder.encode(raw).tobytes(), np.uint8).reshape(size // 4, size // 4, 16)
+    except ImportError:
+        result.skipped["quicktex"] = "not installed (pip install quicktex)"
+    for label, encode in peers.items():
+        back = nt.decode_blocks(encode(), format="bc5", height=size, width=size)
+        errors[label] = dict(harness.error_stats(angle_degrees(back, normals)), bits_per_texel=8.0, format="bc5")
+
+    # Our encoder fed the same 8-bit x, y: how much of a peer's error is its input's.
+    quantized = xy8.astype(np.float32) / 255 * 2 - 1
+    quantized = np.concatenate([quantized, np.sqrt(np.maximum(0, 1 - np.sum(quantized ** 2, -1, keepdims=True)))], -1)
+    back = nt.decode_blocks(nt.encode_blocks(quantized, format="bc5", quality="normal", **compute), format="bc5",
+                            height=size, width=size)
+    result.figures["bc5 normal fed 8-bit x, y"] = harness.error_stats(angle_degrees(back, normals))
+    folder = None
+    if shutil.which("nvcompress"):
+        folder = Path(tempfile.mkdtemp(prefix="normaltools-bench-"))
+        png = nt.write_image(folder / "n.png", nt.encode_normals(normals))
+        for label, extra in (("nvcompress -bc5 -normal (peer, a process)", []),
+                             ("nvcompress -bc5 -normal -fast (peer, a process)", ["-fast"])):
+            def nvcompress(extra=extra, out=folder / f"nv{len(extra)}.dds"):
+                out.unlink(missing_ok=True)
+                subprocess.run(["nvcompress", "-bc5", "-normal", "-nomips", *extra, str(png), str(out)],
+                               check=True, capture_output=True)
+                return nt.read_texture(out).levels[0]
+            peers[label] = nvcompress
+            back = nt.decode_blocks(nvcompress(), format="bc5", height=size, width=size)
+            errors[label] = dict(harness.error_stats(angle_degrees(back, normals)), bits_per_texel=8.0, format="bc5")
+    else:
+        result.skipped["nvcompress"] = "not installed (apt-get install libnvtt-bin)"
+
+    megapixels = size * size / 1e6
+    contenders = {f"{label} encode": (lambda f=format, q=quality: nt.encode_blocks(normals, format=f, quality=q,
+                                                                                  **compute))
+                  for label, format, quality in encoders if quality != "best"}
+    contenders.update({f"{label} encode": run for label, run in peers.items()})
+    corner = normals[:32, :32]
+    contenders["bc5 fast encode, NumPy reference (32² corner)"] = lambda: nt.encode_blocks(
+        corner, format="bc5", quality="fast", backend="numpy")
+    contenders["bc5 fast mip chain (encode_mip_chain)"] = lambda: nt.encode_mip_chain(normals, format="bc5",
+                                                                                      quality="fast", **compute)
+    for label, format, quality in encoders:
+        contenders[f"{label} decode"] = (lambda b=blocks[label], f=format: nt.decode_blocks(b, format=f, height=size,
+                                                                                          width=size))
+    work = {name: (32 * 32 / 1e6 if "corner" in name else megapixels) for name in contenders}
+    try:
+        seconds = harness.interleaved(contenders, repeats=session.pick(3, 5), step=session.tick)
+    finally:
+        if folder is not None:
+            shutil.rmtree(folder, ignore_errors=True)
+    result.add_timings(seconds, work=work, unit="Mpx")
+
+    points = []
+    for label, row in errors.items():
+        timing = result.timings.get(f"{label} encode")
+        if timing is None:
+            continue
+        points.append({"label": label, "x": timing.per_second, "y": row["mean"], "group": row.get("format", label),
+                       "default": label == DEFAULT, "bits": row["bits_per_texel"]})
+    result.charts.append(harness.tradeoff_chart(
+        "blocks_encode", f"Block formats: mean angular error against encode throughput ({size}² map)",
+        "megapixels encoded per second (median)", "mean angle to the float normals (°)", points,
+        note="★: bc5 normal, the default; peers fed 8-bit x, y"))
+    points = [{"label": label, "x": result.timings[f"{label} decode"].per_second, "y": errors[label]["mean"],
+               "group": errors[label]["format"], "default": label == DEFAULT} for label, _, _ in encoders]
+    result.charts.append(harness.tradeoff_chart(
+        "blocks_decode", f"Block formats: mean angular error against decode throughput ({size}² map, NumPy decoder)",
+        "megapixels decoded per second (median)", "mean angle to the float normals (°)", points))
+    # The 8-bit formats share x = 8: spread apart by 0.12 each so that their labels can be read.
+    rows = sorted(errors.items(), key=lambda item: item[1]["bits_per_texel"])
+    spread, seen = [], {}
+    for _, row in rows:
+        bits = row["bits_per_texel"]
+        spread.append(bits + 0.12 * seen.get(bits, 0) - (0.36 if bits == 8 else 0))
+        seen[bits] = seen.get(bits, 0) + 1
+    series = [{"label": "mean", "group": "mean", "style": "markers", "x": spread, "y": [row["mean"] for _, row in rows],
+               "labels": [label for label, _ in rows]},
+              {"label": "p99", "group": "p99", "style": "markers", "x": spread, "y": [row["p99"] for _, row in rows]}]
+    result.charts.append(harness.curves_chart(
+        "blocks_error_vs_bits", f"Block formats and texel encodings: angular error against bits per texel ({size}² map)",
+        "bits per texel", "angle (°)", series, x_scale="linear",
+        note="4 bits: bc1; 8: bc5, bc3n, bc7, eac, astc 4×4 (spread apart around 8 to be read); "
+             "16: xy 8-bit; 24: rgb 8-bit (uncompressed)"))
+    result.headline_ratio("bc5 normal mean error", errors["bc5 normal"]["mean"], "°")
+    result.headline_ratio("bc5 normal p99 error", errors["bc5 normal"]["p99"], "°")
+    result.headline_ratio("bc5 fast / bc5 normal encode rate",
+                          result.timings["bc5 fast encode"].per_second / result.timings["bc5 normal encode"].per_second)
+    result.headline_ratio("bc5 fast: full mip chain / level 0 alone", result.timings[
+        "bc5 fast mip chain (encode_mip_chain)"].median / result.timings["bc5 fast encode"].median)
+    if "nvcompress -bc5 -normal (peer, a process) encode" in result.timings:
+        result.headline_ratio("nvcompress (a process) / bc5 normal encode time", result.timings[
+            "nvcompress -bc5 -normal (peer, a process) encode"].median / result.timings["bc5 normal encode"].median)
+    if "etcpak compress_bc5 (peer) encode" in result.timings:
+        result.headline_ratio("bc5 fast / etcpak BC5 encode time", result.timings["bc5 fast encode"].median
+                              / result.timings["etcpak compress_bc5 (peer) encode"].median)
+    return result
