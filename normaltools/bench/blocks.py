@@ -59,6 +59,23 @@ def bits_per_texel(format):
     return BLOCK_FORMATS[format][0] * 8 / 16
 
 
+def error_chart(errors, size):
+    """Mean and p99 against bits per texel. The formats at 8 bits per texel are drawn side by side
+    (0.3 apart, in order of mean error, centred on 8) so that their labels can be read."""
+    rows = sorted(errors.items(), key=lambda item: (item[1]["bits_per_texel"], item[1]["mean"]))
+    eight = [label for label, row in rows if row["bits_per_texel"] == 8]
+    x = [row["bits_per_texel"] + (0.3 * (eight.index(label) - (len(eight) - 1) / 2) if label in eight else 0)
+         for label, row in rows]
+    series = [{"label": "mean", "group": "mean", "style": "markers", "x": x, "y": [row["mean"] for _, row in rows],
+               "labels": [label for label, _ in rows]},
+              {"label": "p99", "group": "p99", "style": "markers", "x": x, "y": [row["p99"] for _, row in rows]}]
+    return harness.curves_chart(
+        "blocks_error_vs_bits", f"Block formats and texel encodings: angular error against bits per texel ({size}² map)",
+        "bits per texel", "angle (°)", series, x_scale="linear",
+        note="4 bits: bc1; 8: bc5, bc3n, bc7, eac, astc 4×4 and the peers, side by side around 8 in order of "
+             "mean error; 16: xy 8-bit; 24: rgb 8-bit (uncompressed)")
+
+
 def run(session) -> harness.Result:
     import normaltools as nt
     from normaltools.vectors import angle_degrees
@@ -177,21 +194,7 @@ def run(session) -> harness.Result:
     result.charts.append(harness.tradeoff_chart(
         "blocks_decode", f"Block formats: mean angular error against decode throughput ({size}² map, NumPy decoder)",
         "megapixels decoded per second (median)", "mean angle to the float normals (°)", points))
-    # The 8-bit formats share x = 8: spread apart by 0.12 each so that their labels can be read.
-    rows = sorted(errors.items(), key=lambda item: item[1]["bits_per_texel"])
-    spread, seen = [], {}
-    for _, row in rows:
-        bits = row["bits_per_texel"]
-        spread.append(bits + 0.12 * seen.get(bits, 0) - (0.36 if bits == 8 else 0))
-        seen[bits] = seen.get(bits, 0) + 1
-    series = [{"label": "mean", "group": "mean", "style": "markers", "x": spread, "y": [row["mean"] for _, row in rows],
-               "labels": [label for label, _ in rows]},
-              {"label": "p99", "group": "p99", "style": "markers", "x": spread, "y": [row["p99"] for _, row in rows]}]
-    result.charts.append(harness.curves_chart(
-        "blocks_error_vs_bits", f"Block formats and texel encodings: angular error against bits per texel ({size}² map)",
-        "bits per texel", "angle (°)", series, x_scale="linear",
-        note="4 bits: bc1; 8: bc5, bc3n, bc7, eac, astc 4×4 (spread apart around 8 to be read); "
-             "16: xy 8-bit; 24: rgb 8-bit (uncompressed)"))
+    result.charts.append(error_chart(errors, size))
     result.headline_ratio("bc5 normal mean error", errors["bc5 normal"]["mean"], "°")
     result.headline_ratio("bc5 normal p99 error", errors["bc5 normal"]["p99"], "°")
     result.headline_ratio("bc5 fast / bc5 normal encode rate",

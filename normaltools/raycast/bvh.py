@@ -162,8 +162,8 @@ def build(positions, indices, *, method="lbvh", backend=None, queue=None) -> BVH
     indices : (F, 3) array_like of int
         Triangles; degenerate ones are kept (no ray hits them).
     method : {"lbvh", "sah"}
-        See ``METHODS`` (measured by normaltools bench --only rendering; at the time, bench_render.py: on the 50k-triangle torus the
-        two trees trace 1024² rays equally fast within the noise, and the LBVH builds ≈ 5× faster).
+        See ``METHODS`` (measured by ``normaltools bench --only rendering``: on the 50k-triangle
+        torus the two trees trace 1024² rays equally fast within the noise, and the LBVH builds ≈ 5× faster).
     backend, queue
         Where the LBVH hierarchy is built (the SAH build is NumPy).
 
