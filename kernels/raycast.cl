@@ -199,6 +199,60 @@ __kernel void cast_nearest(__global const float *nodes, __global const float *ve
     vstore2(k >= 0 ? (float2)(b1, b2) : (float2)(0.0f, 0.0f), i, out_barycentric);
 }
 
+/* Primary rays generated on the device (docs/render.md "Camera"), bit for bit those of
+ * Camera.rays: with k = tan(fov/2) and the basis in double, the sample at image point (x, y)
+ * (x = col + (i + 1/2)/n, y = row + (j + 1/2)/n) has
+ *   column part float(forward + k(2x/W - 1)(W/H) right), row part float(k(1 - 2y/H) true_up),
+ * summed in float and divided by its float length sqrt((dx·dx + dy·dy) + dz·dz).
+ * camera (doubles): eye xyz, forward xyz, right xyz, true_up xyz, k. The work-items form the
+ * (W·n) × (H·n) grid of samples; sample (i, j) of pixel (col, row) is written at
+ * ((row·W + col)·n + j)·n + i, the order of Camera.rays. */
+#ifdef HAVE_DOUBLE
+typedef double camera_real;
+#define CAMERA_REAL3 double3
+#else
+typedef float camera_real;
+#define CAMERA_REAL3 float3
+#endif
+
+static float3 camera_direction(__constant camera_real *camera, int width, int height, int n, int gx, int gy)
+{
+    CAMERA_REAL3 forward = (CAMERA_REAL3)(camera[3], camera[4], camera[5]);
+    CAMERA_REAL3 right = (CAMERA_REAL3)(camera[6], camera[7], camera[8]);
+    CAMERA_REAL3 true_up = (CAMERA_REAL3)(camera[9], camera[10], camera[11]);
+    camera_real k = camera[12];
+    camera_real x = (camera_real)(gx / n) + ((camera_real)(gx % n) + (camera_real)0.5) / (camera_real)n;
+    camera_real y = (camera_real)(gy / n) + ((camera_real)(gy % n) + (camera_real)0.5) / (camera_real)n;
+    camera_real aspect = (camera_real)width / (camera_real)height;
+    camera_real sx = k * ((camera_real)2 * x / (camera_real)width - (camera_real)1) * aspect;
+    camera_real sy = k * ((camera_real)1 - (camera_real)2 * y / (camera_real)height);
+    CAMERA_REAL3 column = forward + sx * right;
+    CAMERA_REAL3 row = sy * true_up;
+    float3 d = (float3)((float)row.x, (float)row.y, (float)row.z)
+             + (float3)((float)column.x, (float)column.y, (float)column.z);
+    float length = sqrt((d.x * d.x + d.y * d.y) + d.z * d.z);
+    return d / length;
+}
+
+__kernel void cast_camera(__global const float *nodes, __global const float *vertices,
+                          __global const int *triangle_ids, __constant camera_real *camera,
+                          const int width, const int height, const int n,
+                          __global float *out_t, __global int *out_triangle,
+                          __global float *out_barycentric)
+{
+    int gx = get_global_id(0), gy = get_global_id(1);
+    if (gx >= width * n || gy >= height * n)
+        return;
+    int i = (((gy / n) * width + gx / n) * n + gy % n) * n + gx % n;
+    float3 origin = (float3)((float)camera[0], (float)camera[1], (float)camera[2]);
+    ray_t ray = make_ray(origin, camera_direction(camera, width, height, n, gx, gy));
+    float t = -1.0f, b1 = 0.0f, b2 = 0.0f;
+    int k = traverse(&ray, nodes, vertices, 0.0f, INFINITY, 0, &t, &b1, &b2);
+    out_t[i] = k >= 0 ? t : -1.0f;
+    out_triangle[i] = k >= 0 ? triangle_ids[k] : -1;
+    vstore2(k >= 0 ? (float2)(b1, b2) : (float2)(0.0f, 0.0f), i, out_barycentric);
+}
+
 /* Whether anything lies on each ray within (tmin, tmax): 1 occluded, 0 free. */
 __kernel void cast_any(__global const float *nodes, __global const float *vertices,
                        __global const float *origins, __global const float *directions,

@@ -247,10 +247,7 @@ def shade(surface: Surface, *, eye, light: Light = Light(), material: Material =
         l_unit = cubemap_lookup(cubemap, big_l, **compute)
         h = cubemap_lookup(cubemap, l_unit + cubemap_lookup(cubemap, big_v, **compute), **compute)
         given_lh = (l_unit, h)
-    options = dict(eye=eye, light=light.position, directional=light.directional, light_color=light.color,
-                   albedo=material.albedo, specular_color=material.specular_color, ambient=material.ambient,
-                   diffuse=material.diffuse, specular=material.specular, shininess=material.shininess,
-                   background=background)
+    options = shading_options(eye=eye, light=light, material=material, background=background)
     if count == 0:
         return Shaded(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32))
     if backend == "numpy":
@@ -293,23 +290,9 @@ def _shade_opencl(queue, surface, options, normal_map, lighting, shadow, given_l
     import pyopencl as cl
 
     count = len(surface.position)
-    levels = normal_map if isinstance(normal_map, list) else [normal_map] if normal_map is not None else []
-    defines = {
-        "NORMAL_MAP": int(bool(levels)),
-        "MIP_LEVELS": max(1, len(levels)),
-        "LIGHTING_TANGENT": int(lighting == "tangent"),
-        "DIRECTIONAL": int(options["directional"]),
-        "GIVEN_LH": int(given_lh is not None),
-    }
-    params = np.array([*options["eye"], *options["light"], *options["light_color"], *options["albedo"],
-                       *options["specular_color"], options["ambient"], options["diffuse"],
-                       options["specular"], options["shininess"], *options["background"]], np.float32)
+    defines, params, texture, table, levels = shade_kernel_inputs(options, normal_map, lighting, given_lh is not None)
     lh = (np.stack([np.asarray(given_lh[0], np.float32), np.asarray(given_lh[1], np.float32)], axis=1)
           if given_lh is not None else np.zeros(1, np.float32))
-    levels = levels or [np.zeros((1, 1, 3), np.float32)]
-    texture = np.concatenate([level.reshape(-1, 3) for level in levels])
-    offsets = np.cumsum([0] + [level.shape[0] * level.shape[1] for level in levels[:-1]])
-    table = np.array([[o, level.shape[1], level.shape[0]] for o, level in zip(offsets, levels)], np.int32)
     lods = lod if len(levels) > 1 else np.zeros(1, np.float32)
     inputs = [_buffer(queue, a) for a in (surface.position, surface.normal, surface.tangent, surface.uv,
                                           surface.hit.astype(np.uint8), shadow.astype(np.uint8), texture, table,
@@ -325,3 +308,33 @@ def _shade_opencl(queue, surface, options, normal_map, lighting, shadow, given_l
     cl.enqueue_copy(queue, normal, device[1])
     queue.finish()
     return color, normal
+
+
+def shading_options(*, eye, light: Light, material: Material, background):
+    """The ``shade`` kernel's scalar options (checked), as ``shade`` passes them."""
+    return dict(eye=_triple("eye", eye), light=light.position, directional=light.directional,
+                light_color=light.color, albedo=material.albedo, specular_color=material.specular_color,
+                ambient=material.ambient, diffuse=material.diffuse, specular=material.specular,
+                shininess=material.shininess, background=_triple("background", background))
+
+
+def shade_kernel_inputs(options, normal_map, lighting, given_lh=False):
+    """``(defines, params, texture, level_table, levels)`` of the ``shade`` kernel (shading.cl's layout)
+    for a normal map, a list of mip levels or None; the device-resident frame reuses them."""
+    levels = normal_map if isinstance(normal_map, list) else [normal_map] if normal_map is not None else []
+    defines = {
+        "NORMAL_MAP": int(bool(levels)),
+        "MIP_LEVELS": max(1, len(levels)),
+        "LIGHTING_TANGENT": int(lighting == "tangent"),
+        "DIRECTIONAL": int(options["directional"]),
+        "GIVEN_LH": int(bool(given_lh)),
+    }
+    params = np.array([*options["eye"], *options["light"], *options["light_color"], *options["albedo"],
+                       *options["specular_color"], options["ambient"], options["diffuse"],
+                       options["specular"], options["shininess"], *options["background"]], np.float32)
+    given = levels
+    levels = levels or [np.zeros((1, 1, 3), np.float32)]
+    texture = np.concatenate([level.reshape(-1, 3) for level in levels])
+    offsets = np.cumsum([0] + [level.shape[0] * level.shape[1] for level in levels[:-1]])
+    table = np.array([[o, level.shape[1], level.shape[0]] for o, level in zip(offsets, levels)], np.int32)
+    return defines, params, texture, table, given

@@ -104,6 +104,90 @@ def occluded(bvh: BVH, origins, directions, *, tmin=0.0, tmax=np.inf, backend=No
     return _occluded_opencl(queue, bvh, origins, directions, tmin, tmax).reshape(shape)
 
 
+def cast_camera(bvh: BVH, camera, *, supersample=1, backend=None, queue=None) -> Hits:
+    """Nearest hits of a camera's primary rays, the rays generated where they are cast.
+
+    The same hits as ``cast(bvh, *camera.rays(supersample))``: the OpenCL kernel computes each
+    ray from the camera's parameters, bit for bit as ``Camera.rays`` does, so no ray array is
+    made or transferred.
+
+    Parameters
+    ----------
+    bvh : BVH
+    camera : Camera
+    supersample : int
+        N: N×N samples per pixel (``Camera.rays``).
+    backend, queue
+        As for ``cast``.
+
+    Returns
+    -------
+    Hits
+        Arrays shaped (H, W, N², ...), sample ``j·N + i`` of a pixel as in ``Camera.rays``.
+    """
+    n = _supersample(supersample)
+    backend, queue = runtime.resolve_backend(backend, queue)
+    shape = (camera.height, camera.width, n * n)
+    if backend == "numpy":
+        return cast(bvh, *camera.rays(n), backend="numpy")
+    import pyopencl as cl
+
+    count = camera.height * camera.width * n * n
+    t = np.empty(count, np.float32)
+    triangle = np.empty(count, np.int32)
+    barycentric = np.empty((count, 2), np.float32)
+    out = [cl.Buffer(queue.context, cl.mem_flags.WRITE_ONLY, a.nbytes) for a in (t, triangle, barycentric)]
+    keep = enqueue_cast_camera(queue, bvh, camera, n, *out)
+    for host, buffer in zip((t, triangle, barycentric), out):
+        cl.enqueue_copy(queue, host, buffer)
+    queue.finish()
+    del keep
+    return Hits(t.reshape(shape), triangle.reshape(shape), barycentric.reshape(*shape, 2))
+
+
+def _supersample(supersample):
+    n = int(supersample)
+    if n != supersample or n < 1:
+        raise UsageError(f"supersample must be a whole number >= 1, not {supersample}")
+    return n
+
+
+#: Work-group shape of the camera cast (a tile of the sample grid; measured in
+#: benchmarks/bench_render.py).
+CAMERA_TILE = (8, 8)
+
+
+def camera_parameters(camera) -> np.ndarray:
+    """eye, forward, right, true_up and tan(fov/2) as 13 float64, the ``cast_camera`` kernel's."""
+    import math
+
+    forward, right, true_up = camera.basis()
+    k = math.tan(math.radians(camera.fov) / 2)
+    return np.array([*camera.eye, *forward, *right, *true_up, k], np.float64)
+
+
+def enqueue_cast_camera(queue, bvh, camera, supersample, out_t, out_triangle, out_barycentric,
+                        *, tile=None):
+    """Enqueue the camera cast into device buffers (t, triangle, barycentric), sample order of
+    ``Camera.rays``; nothing is waited for. Returns what must stay alive until the queue finishes."""
+    import pyopencl as cl
+
+    n = int(supersample)
+    nodes, vertices, ids = bvh.device_buffers(queue)
+    parameters = camera_parameters(camera)
+    if "cl_khr_fp64" not in queue.device.extensions:  # the kernel then computes the camera in float
+        parameters = parameters.astype(np.float32)
+    params = _device(queue, parameters)
+    kernel = runtime.get_kernel(queue.context, "raycast", "cast_camera",
+                                runtime.build_options({"STACK_SIZE": bvh.stack_size}))
+    kernel.set_args(nodes, vertices, ids, params, np.int32(camera.width), np.int32(camera.height), np.int32(n),
+                    out_t, out_triangle, out_barycentric)
+    tile = tuple(tile or CAMERA_TILE)
+    size = (_round_up(camera.width * n, tile[0]), _round_up(camera.height * n, tile[1]))
+    cl.enqueue_nd_range_kernel(queue, kernel, size, tile)
+    return params
+
+
 def _original_triangles(bvh: BVH) -> np.ndarray:
     """(F, 3, 3) vertices in the caller's triangle order."""
     triangles = np.empty_like(bvh.triangles)

@@ -13,11 +13,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .. import raycast
+from .. import raycast, runtime
 from ..errors import UsageError
 from ..frames import Mesh
 from ..raycast import Camera
-from ..shading import Light, Material, Surface, shade
+from ..shading import LIGHTING, Light, Material, Surface, shade
 from .analytic import cast_torus, torus_parameters
 
 #: Shadow rays start this far off the surface, relative to the scene's size.
@@ -174,8 +174,8 @@ def mip_lod(uv, hit, texture_shape):
 
 
 def render(scene: Scene, *, supersample=1, lighting="world", normalize="math", cubemap=None,
-           cubemap_filter="bilinear", shadows=False, texture_filter="trilinear", backend=None,
-           queue=None) -> Render:
+           cubemap_filter="bilinear", shadows=False, texture_filter="trilinear", resident=True,
+           backend=None, queue=None) -> Render:
     """Render a scene to a linear image.
 
     Parameters
@@ -191,6 +191,12 @@ def render(scene: Scene, *, supersample=1, lighting="world", normalize="math", c
     texture_filter : {"trilinear", "bilinear"}
         See ``TEXTURE_FILTERS``; the mip chain is ``mips.normal_mip_chain`` (box, wrap), built once
         per scene, and the footprint is measured between neighbouring samples (``mip_lod``).
+    resident : bool
+        On OpenCL, a mesh scene without shadows and with ``normalize="math"`` is rendered as one
+        device-resident frame (``render.frame``: rays made in the cast kernel, no host round trips
+        between the stages, buffers reused by the next frame, one read of the image); False takes
+        the step-by-step path (host arrays between the stages) that every other case takes. The
+        two give the same image.
     backend, queue
         Ray casting and shading; the analytic torus is always cast in NumPy (float64).
 
@@ -199,6 +205,22 @@ def render(scene: Scene, *, supersample=1, lighting="world", normalize="math", c
     Render
     """
     camera = scene.camera
+    if texture_filter not in TEXTURE_FILTERS:
+        raise UsageError(f"texture_filter must be one of {', '.join(TEXTURE_FILTERS)}, not {texture_filter!r}")
+    if lighting not in LIGHTING:
+        raise UsageError(f"lighting must be one of {', '.join(LIGHTING)}, not {lighting!r}")
+    n = int(supersample)
+    if n != supersample or n < 1:
+        raise UsageError(f"supersample must be a whole number >= 1, not {supersample}")
+    resolved, resolved_queue = runtime.resolve_backend(backend, queue)
+    surface = scene.surface
+    if (resident and resolved == "opencl" and isinstance(surface, Mesh) and not shadows and normalize == "math"
+            and surface.normals is not None and surface.tangents is not None and surface.uv is not None):
+        from .frame import render_frame
+
+        image, coverage, seconds = render_frame(scene, supersample=n, lighting=lighting,
+                                                texture_filter=texture_filter, queue=resolved_queue)
+        return Render(image, coverage, seconds)
     seconds = {}
     clock = time.perf_counter()
     origins, directions = camera.rays(supersample)
