@@ -276,3 +276,25 @@ def test_rays_onto_a_diagonal_from_a_perspective_eye_never_miss(queue, rng):
     for compute in ({"queue": queue}, {"backend": "numpy"}):
         hits = cast(bvh, origins, targets - origins, **compute)
         assert hits.hit.all(), f"{np.count_nonzero(~hits.hit)} rays slipped through the diagonal"
+
+
+@pytest.mark.parametrize("size, supersample", [((41, 29), 1), ((20, 15), 3), ((7, 33), 2)])
+def test_camera_cast_equals_casting_the_cameras_rays(queue, size, supersample):
+    """cast_camera makes the rays in the kernel: the same rays bit for bit, so the same hits."""
+    from normaltools.raycast import cast_camera
+
+    mesh = _torus((24, 12))
+    positions, indices = mesh.positions, mesh.indices
+    camera = Camera(eye=(0.3, -18, 10), target=(0, 0, 0), up=(0, 0, 1), fov=45, width=size[0], height=size[1])
+    bvh = build(positions, indices)
+    hits = cast_camera(bvh, camera, supersample=supersample, queue=queue)
+    expected = cast(bvh, *camera.rays(supersample), queue=queue)
+    assert hits.t.shape == (size[1], size[0], supersample**2) and hits.barycentric.shape[-1] == 2
+    assert 0.1 < hits.hit.mean() < 0.9
+    assert np.array_equal(hits.triangle, expected.triangle)
+    assert np.array_equal(hits.t, expected.t) and np.array_equal(hits.barycentric, expected.barycentric)
+    reference = cast_camera(bvh, camera, supersample=supersample, backend="numpy") if size == (7, 33) else None
+    if reference is not None:  # the brute-force reference on the host's rays
+        assert (reference.triangle == hits.triangle).mean() > 0.99
+        with pytest.raises(UsageError):
+            cast_camera(bvh, camera, supersample=0, queue=queue)

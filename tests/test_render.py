@@ -319,3 +319,41 @@ def test_mip_level_is_the_log_of_the_texel_footprint():
     jumped = uv.copy()
     jumped[:, size // 2:, 0] += 6
     assert abs(mip_lod(jumped, hit, (256, 256, 3))[size // 2, size // 2] - expected) < 0.02
+
+
+@pytest.mark.parametrize("size, supersample, texture_filter, lighting, mapped", [
+    ((41, 29), 1, "trilinear", "world", True), ((20, 15), 3, "trilinear", "tangent", True),
+    ((33, 17), 2, "bilinear", "world", True), ((16, 9), 1, "trilinear", "world", False)])
+def test_device_resident_frame_equals_the_step_by_step_render(queue, size, supersample, texture_filter, lighting,
+                                                              mapped):
+    """The frame chained on the device (rays made in the cast kernel, no host round trips) gives the
+    image of the step-by-step path (host arrays between the stages) and the reference's coverage."""
+    scene = torus_scene(size=size, segments=(24, 12), normal_map=_brick() if mapped else None)
+    options = dict(supersample=supersample, texture_filter=texture_filter, lighting=lighting)
+    resident = render(scene, **options, queue=queue)
+    steps = render(scene, **options, resident=False, queue=queue)
+    reference = render(scene, **options, backend="numpy")
+    assert "frame" in scene._cache and resident.image.shape == (size[1], size[0], 3)
+    assert np.abs(resident.image - steps.image).max() < 1e-5
+    assert np.array_equal(resident.coverage, steps.coverage)
+    assert np.array_equal(resident.coverage, reference.coverage)
+    assert np.abs(resident.image - reference.image).max() < 1e-3
+
+
+def test_device_frame_buffers_are_reused_and_follow_scene_changes(queue):
+    scene = torus_scene(size=(24, 18), segments=(24, 12), normal_map=_brick())
+    first = render(scene, queue=queue)
+    buffers = scene._cache["frame"][queue.context]
+    moved = scene.replace(light=Light(position=(-10, -5, 8)))
+    second = render(moved, queue=queue)
+    assert moved._cache["frame"][queue.context] is buffers  # the same device buffers, the next frame
+    assert np.abs(second.image - first.image).max() > 0.05  # the light really moved
+    fresh = torus_scene(size=(24, 18), segments=(24, 12), normal_map=_brick(), light=Light(position=(-10, -5, 8)))
+    assert np.array_equal(second.image, render(fresh, queue=queue).image)
+    # another frame size, another map, another surface: never a stale buffer
+    for changed in (moved.replace(camera=torus_camera((13, 11))), moved.replace(normal_map=_brick(32)[::-1].copy()),
+                    moved.replace(surface=torus_scene(size=(24, 18), segments=(30, 10)).surface)):
+        expected = render(changed, resident=False, queue=queue)
+        got = render(changed, queue=queue)
+        assert np.abs(got.image - expected.image).max() < 1e-5
+        assert np.array_equal(got.coverage, expected.coverage)

@@ -59,9 +59,10 @@ class Scene:
     _cache: dict = dataclasses.field(default_factory=dict, repr=False)
 
     def replace(self, **changes):
-        """A copy with some fields changed; it keeps the BVH and mip chain that still apply."""
+        """A copy with some fields changed; it keeps the BVH, mip chain and device buffers that still apply."""
         cache = {key: value for key, value in self._cache.items()
-                 if not (key == "bvh" and "surface" in changes) and not (key == "mips" and "normal_map" in changes)}
+                 if not (key == "bvh" and "surface" in changes) and not (key == "mips" and "normal_map" in changes)
+                 and not (key == "frame" and ("surface" in changes or "normal_map" in changes))}
         return dataclasses.replace(self, _cache=cache, **changes)
 
     @property
