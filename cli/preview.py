@@ -6,7 +6,8 @@ reading whose bumps look raised under the light (upper right) is the map's conve
 ``--y`` shows one reading. A one-channel image is taken as a height map and converted on the fly
 (``--height`` forces that reading of any image). OUT defaults to MAP_preview.png (replaced if it
 exists). ``--light-orbit N`` writes N frames OUT_0000.png … with the light turning once around
-the view axis.
+the view axis; with ``--apng`` the N frames go into OUT itself, one animated PNG (APNG, played
+in a loop, ``--frame-ms`` each).
 """
 
 from __future__ import annotations
@@ -25,7 +26,8 @@ def add_parser(subparsers):
         epilog="examples:\n"
         "  normaltools preview brick_normal.png\n"
         "  normaltools preview rock_normal.png rock_check.png --y directx\n"
-        "  normaltools preview samples/brick.png --height --strength 4 --light-orbit 24",
+        "  normaltools preview samples/brick.png --height --strength 4 --light-orbit 24\n"
+        "  normaltools preview brick_normal.png orbit.png --light-orbit 36 --apng",
     )
     parser.add_argument("map", metavar="MAP", help="normal map (or height map) image")
     parser.add_argument("out", metavar="OUT", nargs="?", help="output PNG (default MAP_preview.png)")
@@ -36,6 +38,10 @@ def add_parser(subparsers):
                         help="height-map strength for the conversion (default 2; see height2normal)")
     parser.add_argument("--size", type=int, default=192, metavar="S", help="size of each object's panel (default 192)")
     parser.add_argument("--light-orbit", type=int, default=0, metavar="N", help="write N frames, the light orbiting")
+    parser.add_argument("--apng", action="store_true",
+                        help="with --light-orbit: write the frames as one animated PNG OUT (not OUT_0000.png …)")
+    parser.add_argument("--frame-ms", type=int, default=80, metavar="MS",
+                        help="with --apng: how long each frame shows, in milliseconds (default 80)")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing OUT named on the command line")
     parser.add_argument("--backend", choices=BACKENDS, default=None,
                         help="compute backend (default auto: OpenCL, else NumPy)")
@@ -82,8 +88,13 @@ def run(args) -> int:
         raise UsageError(f"--size must lie in 16..4096, not {args.size}")
     if args.light_orbit < 0 or args.light_orbit > 3600:
         raise UsageError(f"--light-orbit must lie in 0..3600, not {args.light_orbit}")
-    frames = ([out] if args.light_orbit == 0 else
-              [out.with_name(f"{out.stem}_{k:04d}{out.suffix}") for k in range(args.light_orbit)])
+    if args.apng and args.light_orbit < 1:
+        raise UsageError("--apng animates --light-orbit N frames; give --light-orbit")
+    if not 1 <= args.frame_ms <= 65535:
+        raise UsageError(f"--frame-ms must lie in 1..65535, not {args.frame_ms}")
+    count = max(1, args.light_orbit)
+    frames = ([out] if args.light_orbit == 0 or args.apng else
+              [out.with_name(f"{out.stem}_{k:04d}{out.suffix}") for k in range(count)])
     for frame in frames:
         check_output_path(frame, inputs=[source])
         if explicit and frame.is_file() and not args.overwrite:
@@ -102,36 +113,64 @@ def run(args) -> int:
         what = "normal map"
     readings = ("opengl", "directx") if args.y == "both" else (args.y,)
     progress = None
-    if sys.stderr.isatty() and not args.quiet and len(frames) > 1:
+    if sys.stderr.isatty() and not args.quiet and count > 1:
         from tqdm import tqdm
 
-        progress = tqdm(total=len(frames), unit="frame", file=sys.stderr, leave=False)
+        progress = tqdm(total=count, unit="frame", file=sys.stderr, leave=False)
     base = np.array([2.5, -4.0, 3.0])
     # The frames are one transaction: all of them appear, or none (a full disk, Ctrl-C).
     with publication() as transaction:
-        _write_frames(frames, normal_map, readings, base, args, compute, source, explicit, transaction, progress)
+        if args.apng:
+            _write_animation(out, count, normal_map, readings, base, args, compute, source, explicit, transaction,
+                             progress)
+        else:
+            _write_frames(frames, normal_map, readings, base, args, compute, source, explicit, transaction,
+                          progress)
     if progress is not None:
         progress.close()
     if not args.quiet:
         shown = " and ".join(readings)
         print(f"{source} read as a {what}, shown as {shown}; wrote "
-              + (str(out) if len(frames) == 1 else f"{len(frames)} frames {frames[0]} … {frames[-1]}"))
+              + (f"{out} ({count} frames, animated PNG)" if args.apng else
+                 str(out) if len(frames) == 1 else f"{len(frames)} frames {frames[0]} … {frames[-1]}"))
     return 0
+
+
+def _orbit_light(base, k, count):
+    """The light of frame k of count, turned about the view axis (-y) through the origin; None for a still."""
+    import math
+
+    from normaltools.shading import Light
+
+    if count <= 1:
+        return None
+    angle = 2 * math.pi * k / count
+    c, s = math.cos(angle), math.sin(angle)
+    return Light((base[0] * c - base[2] * s, base[1], base[0] * s + base[2] * c))
+
+
+def _write_animation(out, count, normal_map, readings, base, args, compute, source, explicit, transaction, progress):
+    """Render the orbit's frames and stage them as one animated PNG."""
+    from normaltools.io import write_apng
+    from normaltools.render import encode_srgb
+
+    pictures = []
+    for k in range(count):
+        image = preview_picture(normal_map, readings=readings, size=args.size, light=_orbit_light(base, k, count),
+                                **compute)
+        pictures.append(encode_srgb(image))
+        if progress is not None:
+            progress.update()
+    write_apng(out, pictures, duration_ms=args.frame_ms, inputs=[source], overwrite=args.overwrite or not explicit,
+               transaction=transaction)
 
 
 def _write_frames(frames, normal_map, readings, base, args, compute, source, explicit, transaction, progress):
     """Render and stage each frame of the preview (the light turned about the view axis)."""
-    import math
-
     from normaltools.cli.render import write_picture
-    from normaltools.shading import Light
 
     for k, frame in enumerate(frames):
-        light = None
-        if len(frames) > 1:  # turn the light about the view axis (-y) through the origin
-            angle = 2 * math.pi * k / len(frames)
-            c, s = math.cos(angle), math.sin(angle)
-            light = Light((base[0] * c - base[2] * s, base[1], base[0] * s + base[2] * c))
+        light = _orbit_light(base, k, len(frames))
         image = preview_picture(normal_map, readings=readings, size=args.size, light=light, **compute)
         # A named OUT is replaced only with --overwrite (checked again when publishing); the
         # default name MAP_preview.png is replaced, as default outputs are.

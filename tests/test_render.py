@@ -357,3 +357,39 @@ def test_device_frame_buffers_are_reused_and_follow_scene_changes(queue):
         got = render(changed, queue=queue)
         assert np.abs(got.image - expected.image).max() < 1e-5
         assert np.array_equal(got.coverage, expected.coverage)
+
+
+def test_preview_light_orbit_as_animated_png(tmp_path, capsys):
+    from PIL import Image, ImageSequence
+
+    from normaltools.codec import encode_normals
+    from normaltools.io import read_image, write_image
+
+    source = tmp_path / "brick_normal.png"
+    write_image(source, encode_normals(_brick(32), bits=8, backend="numpy"))
+    common = ["--size", "16", "--light-orbit", "4", "--y", "opengl", "-q"]
+    assert main(["preview", str(source), str(tmp_path / "orbit.png"), *common]) == 0  # numbered frames
+    out = tmp_path / "anim.png"
+    assert main(["preview", str(source), str(out), *common, "--apng", "--frame-ms", "50"]) == 0
+    assert not list(tmp_path.glob("anim_*.png"))  # one file, no numbered frames
+    with Image.open(out) as image:
+        assert image.format == "PNG" and getattr(image, "is_animated", False) and image.n_frames == 4
+        assert image.info.get("loop") == 0
+        frames = []
+        for frame in ImageSequence.Iterator(image):
+            assert frame.info.get("duration") == 50
+            frames.append(np.asarray(frame.convert("RGB")))
+    assert all(f.shape == (3 * 16, 16, 3) for f in frames)
+    for k, frame in enumerate(frames):  # each frame is the numbered still of the same light
+        assert np.array_equal(frame, read_image(tmp_path / f"orbit_{k:04d}.png")[..., :3])
+    assert all(np.abs(frames[k].astype(int) - frames[k + 1]).mean() > 1 for k in range(3))  # the light moves
+    # the --overwrite policy: a named OUT is kept without it, replaced with it
+    before = out.read_bytes()
+    assert main(["preview", str(source), str(out), *common, "--apng"]) == 2
+    assert out.read_bytes() == before
+    assert main(["preview", str(source), str(out), "--size", "16", "--light-orbit", "2", "--apng", "--overwrite",
+                 "-q"]) == 0
+    with Image.open(out) as image:
+        assert image.n_frames == 2 and image.size == (16 + 2 + 16, 3 * 16)  # both readings, a 2-pixel gap
+    assert main(["preview", str(source), str(tmp_path / "still.png"), "--apng", "-q"]) == 2  # no orbit to animate
+    assert not (tmp_path / "still.png").exists()

@@ -1,8 +1,9 @@
 """Files in and out: the only library package that touches files.
 
-``images`` reads and writes pixels through OpenImageIO; the cube map containers and the mesh
-formats have modules of their own. Every writer publishes through ``publish`` (staged in the
-target folder, verified, then linked or renamed into place; several outputs as one transaction);
+``images`` reads and writes pixels through OpenImageIO; the cube map containers, the mesh
+formats and animated PNGs (``apng``, encoded by Pillow) have modules of their own. Every writer
+publishes through ``publish`` (staged in the target folder, verified, then linked or renamed into
+place; several outputs as one transaction);
 ``native`` keeps native libraries' stderr lines and undecodable error strings out of the user's way.
 """
 
@@ -17,6 +18,7 @@ from .images import (
     write_image,
 )
 from .publish import OutputExistsError, Transaction, is_temporary_name, publication
+from .apng import encode_apng, write_apng
 from .cubemap import read_ktx_cubemap, write_cubemap
 from .mesh import MESH_FORMATS, read_mesh, write_mesh
 from .textures import Texture, check_texture_output, read_texture, write_texture
@@ -37,8 +39,10 @@ __all__ = [
     "read_mesh",
     "Texture",
     "check_texture_output",
+    "encode_apng",
     "read_texture",
     "same_file",
+    "write_apng",
     "write_cubemap",
     "write_image",
     "write_mesh",
