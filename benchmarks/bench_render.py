@@ -7,11 +7,14 @@ to ≈ 50k triangles, a W×W frame (default 1024²), one ray per pixel:
   against Embree's (embreex, scene + mesh + first commit), each including the four-wide collapse;
 - primary rays: ``raycast.cast`` (OpenCL traversal, transfers included) against Embree on the same
   rays, and the NumPy reference (brute force) on a sample of them, rates extrapolated;
+  ``raycast.cast_camera`` (the rays made in the kernel, nothing transferred but the hits);
   (the rows below use the SAH tree unless they say LBVH; ``render`` uses the default, LBVH);
 - shading: attribute interpolation + ``shade`` (kernel) and the NumPy reference;
 - shadow rays: ``raycast.occluded`` against Embree's occlusion query on the same rays;
 - the whole ``render`` of the frame without shadows (rays, cast, interpolation, trilinear shading),
-  the scene's BVH and mip chain already built (they are built once per scene).
+  the scene's BVH and mip chain already built (they are built once per scene): the
+  device-resident frame (the default, ``render.frame``) and the step-by-step path
+  (``resident=False``: host arrays between the stages), interleaved.
 
 Every round runs all of them back to back (the machine is shared and noisy); ratios are taken
 within a round, and the table shows each figure's median over the rounds. Prints Markdown.
@@ -20,6 +23,7 @@ within a round, and the table shows each figure's median over the rounds. Prints
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 
@@ -67,7 +71,9 @@ def main(argv=None):
     raycast.build(mesh.positions, mesh.indices, method="lbvh", queue=queue)
     figures = {key: [] for key in ("build", "lbvh_build", "lbvh_primary", "embree_build", "primary",
                                    "embree_primary", "reference_primary",
-                                   "shading", "reference_shading", "shadow", "embree_shadow", "frame")}
+                                   "shading", "reference_shading", "shadow", "embree_shadow", "frame",
+                                   "camera_primary", "steps_frame")}
+    load_before = os.getloadavg()[0]
     for _ in range(args.rounds):
         seconds, bvh = _timed(lambda: raycast.build(mesh.positions, mesh.indices, method="sah"))
         figures["build"].append(seconds)
@@ -88,6 +94,8 @@ def main(argv=None):
         figures["embree_primary"].append(seconds)
         seconds, _ = _timed(lambda: raycast.cast(lbvh, origins, directions, queue=queue))
         figures["lbvh_primary"].append(seconds)
+        seconds, camera_hits = _timed(lambda: raycast.cast_camera(scene.bvh(queue=queue), camera, queue=queue))
+        figures["camera_primary"].append(seconds)
         sample = slice(0, count, max(1, count // args.reference_rays))
         seconds, _ = _timed(lambda: reference_raycast.cast_nearest(corners, origins[sample], directions[sample]))
         figures["reference_primary"].append(seconds / len(origins[sample]) * count)
@@ -116,7 +124,11 @@ def main(argv=None):
         figures["embree_shadow"].append(seconds)
         seconds, _ = _timed(lambda: render(scene, queue=queue))
         figures["frame"].append(seconds)
+        seconds, _ = _timed(lambda: render(scene, resident=False, queue=queue))
+        figures["steps_frame"].append(seconds)
+    load_after = os.getloadavg()[0]
     agree = np.count_nonzero(hits.hit == (embree_hits["primID"] >= 0)) / count
+    camera_agree = np.count_nonzero(camera_hits.hit.reshape(-1) == (embree_hits["primID"] >= 0)) / count
     shadow_agree = np.count_nonzero(blocked == (np.asarray(embree_blocked) >= 0)) / len(blocked) \
         if np.asarray(embree_blocked).dtype != bool else np.count_nonzero(blocked == embree_blocked) / len(blocked)
 
@@ -128,7 +140,8 @@ def main(argv=None):
 
     info = device_info(queue)
     print(f"Torus scene, {mesh.triangle_count:,} triangles, {args.size}² rays ({count:,}), {args.rounds} interleaved "
-          f"rounds (medians), {info['device']} ({info['compute_units']} compute units), machine shared.\n")
+          f"rounds (medians), {info['device']} ({info['compute_units']} compute units), machine shared "
+          f"(load average {load_before:.1f} before, {load_after:.1f} after).\n")
     print("| stage | ours | Embree (embreex) | ours / Embree | NumPy reference |")
     print("|---|---|---|---|---|")
     print(f"| BVH build, SAH | {median('build') * 1e3:.0f} ms ({len(bvh.wide_nodes):,} wide nodes, "
@@ -144,12 +157,21 @@ def main(argv=None):
     print(f"| primary rays, LBVH tree | {median('lbvh_primary') * 1e3:.0f} ms "
           f"({count / median('lbvh_primary') / 1e6:.2f} M rays/s) | | {1 / ratio('lbvh_primary', 'embree_primary'):.2f}× "
           f"Embree's rate ({ratio('lbvh_primary', 'primary'):.2f}× the SAH tree's time) | – |")
+    print(f"| primary rays, LBVH tree, rays made in the kernel (`cast_camera`) | {median('camera_primary') * 1e3:.0f} ms "
+          f"({count / median('camera_primary') / 1e6:.2f} M rays/s) | | "
+          f"**{1 / ratio('camera_primary', 'embree_primary'):.2f}× Embree's rate** | – |")
     print(f"| shading (interpolate + shade) | {median('shading') * 1e3:.0f} ms | – | – | "
           f"{median('reference_shading') * 1e3:.0f} ms (shade only, extrapolated) |")
     print(f"| shadow rays ({len(shadow_origins):,}) | {median('shadow') * 1e3:.0f} ms | "
           f"{median('embree_shadow') * 1e3:.0f} ms | {1 / ratio('shadow', 'embree_shadow'):.2f}× Embree's rate | – |")
-    print(f"| whole frame, no shadows (`render`) | {median('frame') * 1e3:.0f} ms | – | – | – |")
-    print(f"\nHit/miss agreement with Embree: primary {agree:.5f}, shadow {shadow_agree:.5f}.")
+    print(f"| whole frame, no shadows (`render`, device-resident) | **{median('frame') * 1e3:.0f} ms** | – | "
+          f"{ratio('frame', 'embree_primary'):.2f}× Embree's primary cast | – |")
+    print(f"| whole frame, no shadows, step by step (`resident=False`) | {median('steps_frame') * 1e3:.0f} ms | – | "
+          f"{ratio('steps_frame', 'embree_primary'):.2f}× Embree's primary cast; the resident frame takes "
+          f"{ratio('frame', 'steps_frame'):.2f}× its time | – |")
+    print(f"\nHit/miss agreement with Embree: primary {agree:.5f} (`cast_camera` {camera_agree:.5f}), "
+          f"shadow {shadow_agree:.5f}. Frames per round: " + ", ".join(f"{x * 1e3:.0f}" for x in figures["frame"])
+          + " ms; Embree's primary cast: " + ", ".join(f"{x * 1e3:.0f}" for x in figures["embree_primary"]) + " ms.")
 
 
 if __name__ == "__main__":

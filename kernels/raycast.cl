@@ -204,7 +204,8 @@ __kernel void cast_nearest(__global const float *nodes, __global const float *ve
  * (x = col + (i + 1/2)/n, y = row + (j + 1/2)/n) has
  *   column part float(forward + k(2x/W - 1)(W/H) right), row part float(k(1 - 2y/H) true_up),
  * summed in float and divided by its float length sqrt((dx·dx + dy·dy) + dz·dz).
- * camera (doubles): eye xyz, forward xyz, right xyz, true_up xyz, k. The work-items form the
+ * camera (doubles): eye xyz, forward xyz, right xyz, true_up xyz, k; n is the build option
+ * SUPERSAMPLE (a constant: the index arithmetic divides by a constant). The work-items form the
  * (W·n) × (H·n) grid of samples; sample (i, j) of pixel (col, row) is written at
  * ((row·W + col)·n + j)·n + i, the order of Camera.rays. */
 #ifdef HAVE_DOUBLE
@@ -215,8 +216,13 @@ typedef float camera_real;
 #define CAMERA_REAL3 float3
 #endif
 
-static float3 camera_direction(__constant camera_real *camera, int width, int height, int n, int gx, int gy)
+#ifndef SUPERSAMPLE
+#define SUPERSAMPLE 1
+#endif
+
+static float3 camera_direction(__constant camera_real *camera, int width, int height, int gx, int gy)
 {
+    const int n = SUPERSAMPLE;
     CAMERA_REAL3 forward = (CAMERA_REAL3)(camera[3], camera[4], camera[5]);
     CAMERA_REAL3 right = (CAMERA_REAL3)(camera[6], camera[7], camera[8]);
     CAMERA_REAL3 true_up = (CAMERA_REAL3)(camera[9], camera[10], camera[11]);
@@ -236,16 +242,17 @@ static float3 camera_direction(__constant camera_real *camera, int width, int he
 
 __kernel void cast_camera(__global const float *nodes, __global const float *vertices,
                           __global const int *triangle_ids, __constant camera_real *camera,
-                          const int width, const int height, const int n,
+                          const int width, const int height,
                           __global float *out_t, __global int *out_triangle,
                           __global float *out_barycentric)
 {
+    const int n = SUPERSAMPLE;
     int gx = get_global_id(0), gy = get_global_id(1);
     if (gx >= width * n || gy >= height * n)
         return;
     int i = (((gy / n) * width + gx / n) * n + gy % n) * n + gx % n;
     float3 origin = (float3)((float)camera[0], (float)camera[1], (float)camera[2]);
-    ray_t ray = make_ray(origin, camera_direction(camera, width, height, n, gx, gy));
+    ray_t ray = make_ray(origin, camera_direction(camera, width, height, gx, gy));
     float t = -1.0f, b1 = 0.0f, b2 = 0.0f;
     int k = traverse(&ray, nodes, vertices, 0.0f, INFINITY, 0, &t, &b1, &b2);
     out_t[i] = k >= 0 ? t : -1.0f;

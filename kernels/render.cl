@@ -3,6 +3,7 @@
  *
  * Samples are stored in Camera.rays order: sample (i, j) of pixel (col, row) at
  * ((row·W + col)·n + j)·n + i, n×n per pixel; the fine grid of samples is (W·n) × (H·n).
+ * n is the build option SUPERSAMPLE (a constant, so the index arithmetic divides by a constant).
  *
  * sample_lod: per sample, hit = triangle >= 0 (as uchar) and, with a mip chain, the mip level
  *   λ = ½·log₂(footprint²) clamped to [-64, 64], footprint² = max over the two grid axes of the
@@ -14,8 +15,13 @@
  */
 #pragma OPENCL FP_CONTRACT OFF
 
-static int sample_index(int gx, int gy, int width, int n)
+#ifndef SUPERSAMPLE
+#define SUPERSAMPLE 1
+#endif
+
+static int sample_index(int gx, int gy, int width)
 {
+    const int n = SUPERSAMPLE;
     return (((gy / n) * width + gx / n) * n + gy % n) * n + gx % n;
 }
 
@@ -29,23 +35,23 @@ static float step2(__global const float *uvs, __global const int *triangle, int 
 }
 
 __kernel void sample_lod(__global const int *triangle, __global const float *uvs, const int width,
-                         const int height, const int n, const float texture_width,
+                         const int height, const float texture_width,
                          const float texture_height, const int with_lod, __global uchar *out_hit,
                          __global float *out_lod)
 {
     int gx = get_global_id(0), gy = get_global_id(1);
-    int columns = width * n, rows = height * n;
+    int columns = width * SUPERSAMPLE, rows = height * SUPERSAMPLE;
     if (gx >= columns || gy >= rows)
         return;
-    int i = sample_index(gx, gy, width, n);
+    int i = sample_index(gx, gy, width);
     out_hit[i] = triangle[i] >= 0;
     if (!with_lod)
         return;
     float2 scale = (float2)(texture_width, texture_height);
-    float across = fmin(gx + 1 < columns ? step2(uvs, triangle, i, sample_index(gx + 1, gy, width, n), scale) : INFINITY,
-                        gx > 0 ? step2(uvs, triangle, sample_index(gx - 1, gy, width, n), i, scale) : INFINITY);
-    float down = fmin(gy + 1 < rows ? step2(uvs, triangle, i, sample_index(gx, gy + 1, width, n), scale) : INFINITY,
-                      gy > 0 ? step2(uvs, triangle, sample_index(gx, gy - 1, width, n), i, scale) : INFINITY);
+    float across = fmin(gx + 1 < columns ? step2(uvs, triangle, i, sample_index(gx + 1, gy, width), scale) : INFINITY,
+                        gx > 0 ? step2(uvs, triangle, sample_index(gx - 1, gy, width), i, scale) : INFINITY);
+    float down = fmin(gy + 1 < rows ? step2(uvs, triangle, i, sample_index(gx, gy + 1, width), scale) : INFINITY,
+                      gy > 0 ? step2(uvs, triangle, sample_index(gx, gy - 1, width), i, scale) : INFINITY);
     across = isfinite(across) ? across : 0.0f;
     down = isfinite(down) ? down : 0.0f;
     float footprint2 = fmax(across, down);

@@ -179,8 +179,8 @@ def enqueue_cast_camera(queue, bvh, camera, supersample, out_t, out_triangle, ou
         parameters = parameters.astype(np.float32)
     params = _device(queue, parameters)
     kernel = runtime.get_kernel(queue.context, "raycast", "cast_camera",
-                                runtime.build_options({"STACK_SIZE": bvh.stack_size}))
-    kernel.set_args(nodes, vertices, ids, params, np.int32(camera.width), np.int32(camera.height), np.int32(n),
+                                runtime.build_options({"STACK_SIZE": bvh.stack_size, "SUPERSAMPLE": n}))
+    kernel.set_args(nodes, vertices, ids, params, np.int32(camera.width), np.int32(camera.height),
                     out_t, out_triangle, out_barycentric)
     tile = tuple(tile or CAMERA_TILE)
     size = (_round_up(camera.width * n, tile[0]), _round_up(camera.height * n, tile[1]))

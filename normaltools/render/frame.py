@@ -124,8 +124,9 @@ def render_frame(scene, *, supersample, lighting, texture_filter, queue):
     with_lod = len(given) > 1
     texture_buffer, table_buffer = buffers.texture(key, texture, table)
     tile = _tile()
-    lod = runtime.get_kernel(queue.context, "render", "sample_lod")
-    lod.set_args(b["triangle"], b["uv"], np.int32(width), np.int32(height), np.int32(n),
+    per_axis = runtime.build_options({"SUPERSAMPLE": n})
+    lod = runtime.get_kernel(queue.context, "render", "sample_lod", per_axis)
+    lod.set_args(b["triangle"], b["uv"], np.int32(width), np.int32(height),
                  np.float32(normal_map.shape[1] if normal_map is not None else 1),
                  np.float32(normal_map.shape[0] if normal_map is not None else 1),
                  np.int32(with_lod), b["hit"], b["lod"])
@@ -140,7 +141,7 @@ def render_frame(scene, *, supersample, lighting, texture_filter, queue):
                    b["color"], b["shading_normal"])
     cl.enqueue_nd_range_kernel(queue, shade, (_round_up(count, 64),), None)
 
-    resolve = runtime.get_kernel(queue.context, "render", "resolve")
+    resolve = runtime.get_kernel(queue.context, "render", "resolve", per_axis)
     resolve.set_args(b["color"], b["hit"], np.int32(pixels), np.int32(samples), buffers.pixels)
     cl.enqueue_nd_range_kernel(queue, resolve, (_round_up(pixels, 64),), None)
     result = np.empty((height, width, 4), np.float32)
