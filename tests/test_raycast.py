@@ -298,3 +298,5 @@ def test_camera_cast_equals_casting_the_cameras_rays(queue, size, supersample):
         assert (reference.triangle == hits.triangle).mean() > 0.99
         with pytest.raises(UsageError):
             cast_camera(bvh, camera, supersample=0, queue=queue)
+        with pytest.raises(UsageError):
+            cast_camera(bvh, (0, 0, 0), queue=queue)

@@ -125,6 +125,10 @@ def cast_camera(bvh: BVH, camera, *, supersample=1, backend=None, queue=None) ->
     Hits
         Arrays shaped (H, W, N², ...), sample ``j·N + i`` of a pixel as in ``Camera.rays``.
     """
+    from .camera import Camera
+
+    if not isinstance(camera, Camera):
+        raise UsageError(f"camera must be a raycast.Camera, not {type(camera).__name__}")
     n = _supersample(supersample)
     backend, queue = runtime.resolve_backend(backend, queue)
     shape = (camera.height, camera.width, n * n)

@@ -18,14 +18,8 @@ import time
 import numpy as np
 
 from .. import runtime
-from ..raycast.cast import enqueue_cast_camera
+from ..raycast.cast import CAMERA_TILE, enqueue_cast_camera
 from ..shading import shade_kernel_inputs, shading_options
-
-
-def _tile():
-    from ..raycast.cast import CAMERA_TILE
-
-    return CAMERA_TILE
 
 
 def _round_up(count, multiple):
@@ -123,7 +117,7 @@ def render_frame(scene, *, supersample, lighting, texture_filter, queue):
     defines, params, texture, table, given = shade_kernel_inputs(options, levels, lighting)
     with_lod = len(given) > 1
     texture_buffer, table_buffer = buffers.texture(key, texture, table)
-    tile = _tile()
+    tile = CAMERA_TILE
     per_axis = runtime.build_options({"SUPERSAMPLE": n})
     lod = runtime.get_kernel(queue.context, "render", "sample_lod", per_axis)
     lod.set_args(b["triangle"], b["uv"], np.int32(width), np.int32(height),
