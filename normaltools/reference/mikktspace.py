@@ -1,0 +1,310 @@
+"""MikkTSpace (Mikkelsen 2008) in NumPy: the topology every backend shares, and the reference
+arithmetic that ``kernels/mikktspace.cl`` implements independently.
+
+Written from the description of the algorithm in DESIGN.md ("Tangent basis: MikkTSpace") and a
+reading of the zlib-licensed original; nothing of the original is copied. Everything is float32,
+as the original computes.
+
+The steps (``c`` is a face corner, ``3·f + i``):
+
+1. Weld: corners whose position, normal and uv are equal as floats (−0 = +0) are one vertex; its
+   id is the lowest corner index of its class (sort-based, vectorized).
+2. Degenerate triangles: two corners at equal positions. They take part in nothing and copy, per
+   corner, the result of the first good corner (lowest index) with the same welded vertex.
+3. Per good triangle (``triangle_terms``): with ``t21, t31`` the uv differences and ``d1, d2`` the
+   position differences from corner 0, ``A = t21x·t31y − t21y·t31x`` (twice the signed uv area),
+   ``Os = t31y·d1 − t21y·d2``, ``Ot = −t31x·d1 + t21x·d2``, orientation preserving iff ``A > 0``.
+   If ``|A| > FLT_MIN``: ``Os, Ot`` normalized (each only if its length ``> FLT_MIN``) and scaled
+   by the orientation sign; the triangle *contributes* iff both ``|Os|/|A|`` and ``|Ot|/|A|``
+   exceed ``FLT_MIN``. A non-contributing triangle ("group with any") adopts the orientation of the
+   first group that reaches it.
+4. Neighbours: across each directed edge, the good triangle holding the reversed edge between the
+   same welded vertices; where more than two triangles use an edge, each edge is paired, in
+   ascending triangle order, with the first later unpaired reversed edge (as the original does).
+5. Groups: around each welded vertex, corners of triangles adjacent across an edge that contains
+   the vertex join one group when their orientations agree (connected components). A mirrored uv
+   therefore splits the vertex. Contributing triangles seed groups.
+6. Per corner of a contributing triangle (``corner_terms``): ``Os`` projected onto the corner's
+   normal plane and normalized, weighted by the corner's angle measured in that plane
+   (``acos`` of the clamped cosine of the two projected, normalized edges).
+7. Per group: the weighted sum normalized (if not zero) is the tangent of every corner of the
+   group; ``w = +1`` where the group preserves orientation, ``−1`` where it flips.
+
+Corners that no group reaches (a non-contributing triangle whose neighbours disagree with it,
+a degenerate triangle with no good neighbour) get the original's default ``(1, 0, 0)`` and
+``w = −1``, flagged ``NO_CONTRIBUTION``; a group whose sum cancels (or is parallel to the normal)
+gets the zero tangent, as the original, flagged ``TANGENT_PARALLEL``. No NaN in any case.
+
+Not reproduced: the original's angular-threshold sub-groups (with its default of 180° they only
+split a group whose projected tangents are *exactly* opposite in float32), quads (this project's
+meshes are triangles), and the exact depth-first order in which chains of several adjacent
+non-contributing triangles adopt orientations (an isolated one adopts that of the adjacent group
+with the lowest seed corner, which is what the original's order gives).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .frames import FrameStatus
+
+#: The original's ``FLT_MIN`` test for "not zero".
+FLT_MIN = np.float32(np.finfo(np.float32).tiny)
+
+
+class Topology(NamedTuple):
+    """The host-side (NumPy, exact) part of MikkTSpace for a triangle list of ``F`` faces."""
+
+    #: (F·3, 3) float32 corner positions, normals and (F·3, 2) uv.
+    positions: np.ndarray
+    normals: np.ndarray
+    uv: np.ndarray
+    #: (F·3,) int64 welded vertex id: the lowest corner index of the class.
+    vertex: np.ndarray
+    #: (F,) bool: two corners at equal positions.
+    degenerate: np.ndarray
+
+
+def corner_arrays(positions, normals, uv, indices):
+    """The per-corner float32 arrays, −0 turned to +0 (the original compares floats with ``==``)."""
+    indices = np.asarray(indices).reshape(-1)
+    pick = lambda a: np.asarray(a, dtype=np.float32)[indices] + np.float32(0.0)  # noqa: E731
+    return pick(positions), pick(normals), pick(uv)
+
+
+def weld(positions, normals, uv):
+    """(C,) welded vertex id of every corner: the lowest corner index with equal p, n and uv."""
+    count = len(positions)
+    if count == 0:
+        return np.zeros(0, np.int64)
+    key = np.ascontiguousarray(np.concatenate([positions, normals, uv], axis=1)).view(np.uint32)
+    order = np.lexsort(key.T[::-1])
+    ordered = key[order]
+    starts = np.ones(count, bool)
+    starts[1:] = (ordered[1:] != ordered[:-1]).any(axis=1)
+    start_index = np.flatnonzero(starts)
+    representative = np.minimum.reduceat(order, start_index)
+    class_of = np.cumsum(starts) - 1
+    vertex = np.empty(count, np.int64)
+    vertex[order] = representative[class_of]
+    return vertex
+
+
+def topology(positions, normals, uv, indices) -> Topology:
+    """Corner arrays, welding and degenerate triangles (steps 1 and 2)."""
+    p, n, t = corner_arrays(positions, normals, uv, indices)
+    vertex = weld(p, n, t)
+    tri = p.reshape(-1, 3, 3)
+    degenerate = (
+        (tri[:, 0] == tri[:, 1]).all(axis=1)
+        | (tri[:, 0] == tri[:, 2]).all(axis=1)
+        | (tri[:, 1] == tri[:, 2]).all(axis=1)
+    )
+    return Topology(p, n, t, vertex, degenerate)
+
+
+def _normalize_if_nonzero(v):
+    """The original's ``if (VNotZero(v)) v = Normalize(v)``: v · (1/|v|) in float32."""
+    nonzero = (np.abs(v) > FLT_MIN).any(axis=-1)
+    length = np.sqrt((v * v).sum(axis=-1, dtype=np.float32)).astype(np.float32)
+    scale = np.where(nonzero, np.float32(1.0) / np.where(nonzero, length, np.float32(1.0)), np.float32(1.0))
+    return (v * scale[..., None].astype(np.float32)).astype(np.float32)
+
+
+def triangle_terms(positions, uv):
+    """Step 3 per triangle: (Os (F, 3), orientation preserving (F,) bool, contributes (F,) bool)."""
+    p = positions.reshape(-1, 3, 3)
+    t = uv.reshape(-1, 3, 2)
+    t21 = t[:, 1] - t[:, 0]
+    t31 = t[:, 2] - t[:, 0]
+    d1 = p[:, 1] - p[:, 0]
+    d2 = p[:, 2] - p[:, 0]
+    area = t21[:, 0] * t31[:, 1] - t21[:, 1] * t31[:, 0]
+    os_ = t31[:, 1, None] * d1 - t21[:, 1, None] * d2
+    ot = -t31[:, 0, None] * d1 + t21[:, 0, None] * d2
+    preserving = area > 0
+    usable = np.abs(area) > FLT_MIN
+    sign = np.where(preserving, np.float32(1.0), np.float32(-1.0))
+    length_s = np.sqrt((os_ * os_).sum(axis=1, dtype=np.float32)).astype(np.float32)
+    length_t = np.sqrt((ot * ot).sum(axis=1, dtype=np.float32)).astype(np.float32)
+    safe = lambda x: np.where(x > FLT_MIN, x, np.float32(1.0))  # noqa: E731
+    os_out = np.where((usable & (length_s > FLT_MIN))[:, None], (sign / safe(length_s))[:, None] * os_, 0)
+    abs_area = np.where(usable, np.abs(area), np.float32(1.0))
+    mag_s = length_s / abs_area
+    mag_t = length_t / abs_area
+    contributes = usable & (mag_s > FLT_MIN) & (mag_t > FLT_MIN)
+    return os_out.astype(np.float32), preserving, contributes
+
+
+def corner_terms(positions, normals, os_, contributes):
+    """Step 6 per corner: (C, 3) float32 angle · projected unit Os; zero for non-contributing."""
+    p = positions.reshape(-1, 3, 3)
+    n = normals.reshape(-1, 3, 3)
+    o = np.repeat(os_, 3, axis=0).reshape(-1, 3, 3)
+    dot = (n * o).sum(axis=2, dtype=np.float32)
+    tangent = _normalize_if_nonzero(o - dot[..., None] * n)
+    previous = np.roll(p, 1, axis=1)
+    following = np.roll(p, -1, axis=1)
+    v1 = previous - p
+    v2 = following - p
+    v1 = _normalize_if_nonzero(v1 - (n * v1).sum(axis=2, dtype=np.float32)[..., None] * n)
+    v2 = _normalize_if_nonzero(v2 - (n * v2).sum(axis=2, dtype=np.float32)[..., None] * n)
+    cosine = np.clip((v1 * v2).sum(axis=2, dtype=np.float32), np.float32(-1), np.float32(1))
+    angle = np.arccos(cosine.astype(np.float64)).astype(np.float32)
+    weighted = (tangent * angle[..., None]).astype(np.float32).reshape(-1, 3)
+    weighted[~np.repeat(contributes, 3)] = 0
+    return weighted
+
+
+def neighbours(vertex, good):
+    """Step 4: (F, 3) int64 neighbour across edge i (corner i → i+1) of each good triangle, or −1."""
+    face_count = len(good)
+    result = np.full((face_count, 3), -1, np.int64)
+    v = vertex.reshape(-1, 3)
+    faces = np.repeat(np.flatnonzero(good), 3)
+    edge = np.tile(np.arange(3), int(good.sum()))
+    a = v[faces, edge]
+    b = v[faces, (edge + 1) % 3]
+    low, high = np.minimum(a, b), np.maximum(a, b)
+    order = np.lexsort((faces, high, low))
+    low, high, a, faces, edge = low[order], high[order], a[order], faces[order], edge[order]
+    starts = np.ones(len(low), bool)
+    starts[1:] = (low[1:] != low[:-1]) | (high[1:] != high[:-1])
+    group = np.cumsum(starts) - 1
+    sizes = np.bincount(group) if len(group) else np.zeros(0, np.int64)
+    size = sizes[group] if len(group) else np.zeros(0, np.int64)
+    # the common case: an edge used by exactly two triangles in opposite directions
+    pair = np.flatnonzero(starts & (size == 2))
+    opposite = pair[a[pair] != a[pair + 1]]
+    result[faces[opposite], edge[opposite]] = faces[opposite + 1]
+    result[faces[opposite + 1], edge[opposite + 1]] = faces[opposite]
+    # butterflies: greedy pairing in ascending triangle order, as the original
+    for start in np.flatnonzero(starts & (size > 2)):
+        members = range(start, start + int(size[start]))
+        for i in members:
+            if result[faces[i], edge[i]] != -1:
+                continue
+            for j in members:
+                if j > i and a[j] != a[i] and result[faces[j], edge[j]] == -1:
+                    result[faces[i], edge[i]] = faces[j]
+                    result[faces[j], edge[j]] = faces[i]
+                    break
+    return result
+
+
+def _components(count, left, right):
+    """Connected components of ``count`` nodes joined by the pairs (left[k], right[k])."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    graph = coo_matrix((np.ones(len(left), np.int8), (left, right)), shape=(count, count))
+    return connected_components(graph, directed=False)[1]
+
+
+def groups(vertex, neighbour, preserving, contributes, good):
+    """Step 5: (C,) group id per corner (−1 for corners no group reaches) and the final per-triangle
+    orientation (non-contributing triangles adopt theirs)."""
+    face_count = len(good)
+    corner_count = 3 * face_count
+    v = vertex.reshape(-1, 3)
+    orientation = np.where(contributes, preserving.astype(np.int8), np.int8(-1))  # −1: not yet known
+    orientation[~good] = -1
+    # fan links: corner (f, i) to the corner of the neighbour across edge i and across edge i−1
+    f = np.repeat(np.arange(face_count), 3)
+    i = np.tile(np.arange(3), face_count)
+    links = []
+    for across in (i, (i + 2) % 3):
+        g = neighbour[f, across]
+        ok = good[f] & (g >= 0)
+        fo, io, go = f[ok], i[ok], g[ok]
+        match = v[go] == v[fo, io][:, None]
+        has = match.any(axis=1)
+        j = np.argmax(match, axis=1)
+        links.append((3 * fo[has] + io[has], 3 * go[has] + j[has]))
+    left = np.concatenate([link[0] for link in links])
+    right = np.concatenate([link[1] for link in links])
+    corner_face = left // 3
+    other_face = right // 3
+    while True:
+        same = (orientation[corner_face] >= 0) & (orientation[corner_face] == orientation[other_face])
+        label = _components(corner_count, left[same], right[same])
+        seeded = np.repeat(contributes & good, 3)
+        big = np.int64(corner_count)
+        seed = np.full(corner_count, big)
+        np.minimum.at(seed, label[seeded], np.flatnonzero(seeded))
+        # undecided triangles next to a seeded group adopt the orientation of the lowest seed
+        pending = (orientation[other_face] < 0) & (orientation[corner_face] >= 0) & (seed[label[left]] < big)
+        if not pending.any():
+            break
+        best = np.full(face_count, big)
+        np.minimum.at(best, other_face[pending], seed[label[left[pending]]])
+        decided = np.flatnonzero(best < big)
+        seed_face = best[decided] // 3
+        orientation[decided] = orientation[seed_face]
+    group = np.where(seed[label] < big, seed[label], -1)
+    group[~np.repeat(good, 3)] = -1
+    return group, orientation
+
+
+def assemble(topo, group, orientation, weighted, contributes, finish):
+    """Steps 7 and 2: group sums (``finish`` normalizes: reference or kernel), degenerate copies.
+
+    Returns ``(tangents (C, 4) float32, status (C,) uint8)``.
+    """
+    corner_count = len(topo.vertex)
+    member = (group >= 0) & np.repeat(contributes, 3)
+    sums = np.zeros((corner_count, 3), np.float32)
+    np.add.at(sums, group[member], weighted[member])
+    tangents = np.zeros((corner_count, 4), np.float32)
+    tangents[:, 0] = 1.0
+    tangents[:, 3] = -1.0
+    status = np.full(corner_count, int(FrameStatus.NO_CONTRIBUTION), np.uint8)
+    reached = group >= 0
+    unit, nonzero = finish(sums[group[reached]])
+    tangents[reached, :3] = unit
+    tangents[reached, 3] = np.where(np.repeat(orientation, 3)[reached] == 1, 1.0, -1.0)
+    status[reached] = np.where(nonzero, 0, int(FrameStatus.TANGENT_PARALLEL))
+    # degenerate triangles: copy from the first good corner with the same welded vertex
+    good_corner = np.repeat(~topo.degenerate, 3)
+    if not good_corner.all():
+        first = np.full(corner_count, -1, np.int64)
+        good_index = np.flatnonzero(good_corner)[::-1]
+        first[topo.vertex[good_index]] = good_index  # reversed: the lowest index is written last
+        bad = np.flatnonzero(~good_corner)
+        source = first[topo.vertex[bad]]
+        found = source >= 0
+        tangents[bad[found]] = tangents[source[found]]
+        status[bad[found]] = status[source[found]]
+        tangents[bad[~found]] = (1.0, 0.0, 0.0, -1.0)
+        status[bad[~found]] = int(FrameStatus.NO_CONTRIBUTION)
+    # mirrored uv: report the corners whose welded vertex carries both signs (they are split)
+    signs = np.zeros((corner_count, 2), bool)
+    signs[topo.vertex[tangents[:, 3] > 0], 0] = True
+    signs[topo.vertex[tangents[:, 3] < 0], 1] = True
+    mirrored = signs[topo.vertex].all(axis=1)
+    status[mirrored] |= int(FrameStatus.MIRRORED_UV)
+    return tangents, status
+
+
+def finish_groups(sums):
+    """Step 7's normalization in NumPy: (unit or zero tangents, nonzero mask)."""
+    nonzero = (np.abs(sums) > FLT_MIN).any(axis=1)
+    return _normalize_if_nonzero(sums), nonzero
+
+
+def mikktspace_tangents(positions, normals, uv, indices):
+    """Per-corner MikkTSpace tangents: ``(tangents (F·3, 4) float32, status (F·3,) uint8)``.
+
+    ``positions``, ``normals``, ``uv`` are per vertex, ``indices`` (F, 3); corner ``3·f + i`` is
+    vertex ``indices[f, i]``. Normals are used as given (the original does not normalize them).
+    """
+    topo = topology(positions, normals, uv, indices)
+    good = ~topo.degenerate
+    os_, preserving, contributes = triangle_terms(topo.positions, topo.uv)
+    contributes &= good
+    neighbour = neighbours(topo.vertex, good)
+    group, orientation = groups(topo.vertex, neighbour, preserving, contributes, good)
+    weighted = corner_terms(topo.positions, topo.normals, os_, contributes)
+    return assemble(topo, group, orientation, weighted, contributes, finish_groups)
