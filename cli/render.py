@@ -50,7 +50,7 @@ def add_parser(subparsers):
     parser.add_argument("--specular", type=float, default=0.5, help="specular weight (default 0.5)")
     parser.add_argument("--shininess", type=float, default=32.0, metavar="K", help="Blinn exponent (default 32)")
     parser.add_argument("--tangents", choices=("analytic", "lengyel", "mikktspace"), default="analytic",
-                        help="torus vertex frames (default analytic; mikktspace arrives with the baker)")
+                        help="torus vertex frames (default analytic)")
     parser.add_argument("--normalize", choices=("math", "cubemap"), default="math",
                         help="normalize l and h by normalize() (default) or a 64² normalization cube map")
     parser.add_argument("--lighting", choices=("world", "tangent"), default="world",

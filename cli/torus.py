@@ -52,9 +52,10 @@ def add_parser(subparsers):
     parser.add_argument("--bump-out", metavar="BUMP",
                         help="also write the undisplaced torus with the height map as a normal map "
                         "(glTF; needs --height and --displace)")
-    parser.add_argument("--tangents", choices=("analytic", "lengyel"), default="analytic",
-                        help="analytic frame of the (displaced) torus (default), or Lengyel's method "
-                        "on the mesh, welded across the seams")
+    parser.add_argument("--tangents", choices=("analytic", "lengyel", "mikktspace"), default="analytic",
+                        help="analytic frame of the (displaced) torus (default), Lengyel's method "
+                        "on the mesh, welded across the seams, or MikkTSpace (vertices split where "
+                        "corners get different tangents)")
     parser.add_argument("--backend", choices=BACKENDS, default=None,
                         help="compute backend (default auto: OpenCL, else NumPy)")
     parser.add_argument("--max-pixels", type=positive_int, default=None, metavar="N",
@@ -134,6 +135,13 @@ def run(args) -> int:
         output_mesh, frames = output_mesh.with_lengyel_tangents(weld=output_mesh.weld, **compute)
         report.append(f"Lengyel tangents: {frames.fallback_count} fallback frames, "
                       f"{frames.mirrored_count} mirrored-uv vertices")
+    elif args.tangents == "mikktspace":
+        from normaltools.mikktspace import mikktspace_mesh
+
+        before = output_mesh.vertex_count
+        output_mesh, _, frames = mikktspace_mesh(output_mesh, **compute)
+        report.append(f"MikkTSpace tangents: {output_mesh.vertex_count - before} vertices split, "
+                      f"{frames.count(1)} corners without contribution")
 
     written = [str(out)]
     # Both outputs are one transaction: published together once both are written and verified.

@@ -151,14 +151,22 @@ def torus_segments_for_camera(camera: Camera, major, minor, *, pixels=0.5):
 
 def torus_mesh(segments, *, major=TORUS["major"], minor=TORUS["minor"], uv_scale=TORUS["uv_scale"],
                tangents="analytic", backend=None, queue=None):
-    """The tessellated torus with analytic vertex frames, or Lengyel's welded across the seams."""
+    """The tessellated torus with analytic vertex frames, Lengyel's welded across the seams, or MikkTSpace's."""
     from ..torus import tessellate_torus
 
     mesh = tessellate_torus(major, minor, segments=segments, uv_scale=uv_scale, backend=backend, queue=queue)
     if tangents == "lengyel":
         mesh, _ = mesh.with_lengyel_tangents(weld=mesh.weld, backend=backend, queue=queue)
     elif tangents == "mikktspace":
-        raise UsageError("MikkTSpace tangents arrive with the baking issue; use analytic or lengyel")
+        from ..mikktspace import mikktspace_mesh
+
+        split, new_to_old, _ = mikktspace_mesh(mesh, backend=backend, queue=queue)
+        # the torus's corners agree at every vertex (its seams are duplicated), so nothing splits
+        # and the TorusMesh keeps its grid; any split returns the split Mesh
+        if split.vertex_count == mesh.vertex_count and (new_to_old == np.arange(mesh.vertex_count)).all():
+            mesh = mesh.replace(tangents=split.tangents)
+        else:
+            mesh = split
     elif tangents != "analytic":
         raise UsageError(f"tangents must be analytic, lengyel or mikktspace, not {tangents!r}")
     return mesh
