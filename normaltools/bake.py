@@ -1,0 +1,367 @@
+"""Baking a detailed mesh's normals into a normal map of a simpler one (high → low), and converting
+an existing map between object and tangent space for a mesh.
+
+The chain (DESIGN.md "Ray casting" bake rays, "Shading (tangent space)"):
+
+1. the low mesh gets its tangent basis (MikkTSpace by default, its vertices split where corners
+   differ; or Lengyel's) — the same basis the renderer must use to read the map back;
+2. the low mesh is rasterized in uv space with conservative coverage (``reference.bake``:
+   host NumPy, vectorized), one sample per texel (or ``supersample²``);
+3. at each sample the low surface's point P, interpolated normal vN and tangent vT (the shading's
+   own interpolation, ``shading.interpolate_surface``) give the ray from ``P + front·n̂`` along
+   ``−n̂`` to ``P − rear·n̂`` (n̂ = vN normalized), or from the cage point through P to ``rear``
+   beyond it; the one ray caster (``normaltools.raycast``) finds the first hit on the high mesh;
+4. the high normal interpolated at the hit is expressed in the low mesh's per-pixel frame by the
+   exact inverse of the shading rule (``kernels/bake.cl``, or the NumPy reference), or kept in
+   object space;
+5. padding: uncovered texels within ``padding`` texels (Chebyshev) of a covered one take its
+   value (host NumPy, SciPy's chessboard distance transform).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from . import runtime
+from .errors import InvalidDataError, UsageError
+from .frames import Mesh, vertex_normals
+from .reference import bake as reference
+
+__all__ = [
+    "BakeResult",
+    "BAKE_TANGENTS",
+    "BAKE_SPACES",
+    "bake_normals",
+    "mesh_with_tangents",
+    "object_to_tangent_map",
+    "tangent_to_object_map",
+]
+
+#: Tangent bases a bake (and the conversions) can use.
+BAKE_TANGENTS = ("mikktspace", "lengyel")
+#: Spaces a baked map can be in.
+BAKE_SPACES = ("tangent", "object")
+#: Default front and rear distances, as a fraction of the low mesh's bounding-box diagonal.
+DEFAULT_DISTANCE = 0.02
+#: Samples cast per batch (the progress callback is called after each).
+BATCH = 1 << 20
+
+
+class BakeResult(NamedTuple):
+    """What a bake returns; (size, size) maps, row 0 at the top, v up."""
+
+    #: (size, size, 3) float32 unit normals (tangent or object space).
+    normals: np.ndarray
+    #: (size, size) bool: texels inside the low mesh's uv islands.
+    covered: np.ndarray
+    #: (size, size) bool: covered texels whose rays hit nothing (flat normal in tangent space,
+    #: the low normal in object space).
+    missed: np.ndarray
+    #: (size, size) float32: the signed hit distance above the low surface along n̂ (front − t;
+    #: from a cage, |C − P| − t); 0 where missed or uncovered (and padded like the normals).
+    height: np.ndarray
+
+    @property
+    def missed_count(self) -> int:
+        return int(np.count_nonzero(self.missed))
+
+
+def _check_mesh(name, mesh, *, need_uv):
+    if not isinstance(mesh, Mesh):
+        raise UsageError(f"{name} must be a Mesh, not {type(mesh).__name__}")
+    positions = np.asarray(mesh.positions)
+    indices = np.asarray(mesh.indices)
+    if positions.ndim != 2 or positions.shape[1] != 3 or len(positions) == 0:
+        raise InvalidDataError(f"the {name} mesh needs (V, 3) positions")
+    if indices.ndim != 2 or indices.shape[1] != 3 or len(indices) == 0 or not np.issubdtype(indices.dtype, np.integer):
+        raise InvalidDataError(f"the {name} mesh needs (F, 3) integer indices and at least one triangle")
+    if indices.min() < 0 or indices.max() >= len(positions):
+        raise InvalidDataError(f"the {name} mesh's indices refer to vertices that do not exist")
+    if not np.isfinite(positions).all():
+        raise InvalidDataError(f"the {name} mesh's positions contain NaN or infinite values")
+    if need_uv and mesh.uv is None:
+        raise InvalidDataError(f"the {name} mesh has no uv: it cannot be baked into a texture")
+    for attribute in ("normals", "uv"):
+        values = getattr(mesh, attribute)
+        if values is not None and not np.isfinite(np.asarray(values, np.float64)).all():
+            raise InvalidDataError(f"the {name} mesh's {attribute} contain NaN or infinite values")
+
+
+def mesh_with_tangents(mesh: Mesh, tangents="mikktspace", *, backend=None, queue=None) -> tuple[Mesh, np.ndarray]:
+    """``mesh`` with the tangent basis a bake uses, and the map from its vertices to the input's.
+
+    MikkTSpace splits vertices whose corners get different tangents; Lengyel's keeps them.
+    Missing normals are computed (area-weighted).
+    """
+    if tangents not in BAKE_TANGENTS:
+        raise UsageError(f"tangents must be one of {', '.join(BAKE_TANGENTS)}, not {tangents!r}")
+    if mesh.normals is None:
+        mesh = mesh.replace(normals=vertex_normals(mesh.positions, mesh.indices, backend=backend, queue=queue)[0])
+    if mesh.uv is None:
+        raise InvalidDataError("tangents need uv")
+    if tangents == "mikktspace":
+        from .mikktspace import mikktspace_mesh
+
+        split, new_to_old, _ = mikktspace_mesh(mesh, backend=backend, queue=queue)
+        return split, new_to_old
+    with_frames, _ = mesh.with_lengyel_tangents(backend=backend, queue=queue)
+    return with_frames, np.arange(mesh.vertex_count)
+
+
+def _samples(mesh, size, supersample):
+    """Rasterize at ``size·supersample`` and interpolate the low surface (shading's rule)."""
+    from .raycast import Hits
+    from .shading import interpolate_surface
+
+    fine = size * supersample
+    triangle, barycentric = reference.rasterize_uv(mesh.uv, mesh.indices, fine, fine)
+    flat_triangle = triangle.reshape(-1)
+    hits = Hits(np.zeros(flat_triangle.shape, np.float32), flat_triangle,
+                barycentric.reshape(-1, 2).astype(np.float32))
+    return triangle, barycentric, hits
+
+
+def _per_texel(queue, low_normal, low_tangent, hits, high, object_space):
+    """Step 4 on the device: (R, 3) float32 normals and (R,) uint8 flags."""
+    import pyopencl.array as cl_array
+
+    count = len(low_normal)
+    if count == 0:
+        return np.zeros((0, 3), np.float32), np.zeros(0, np.uint8)
+    put = lambda a, dtype=np.float32: cl_array.to_device(queue, np.ascontiguousarray(a, dtype=dtype).ravel())  # noqa: E731
+    out = cl_array.empty(queue, 3 * count, np.float32)
+    flags = cl_array.empty(queue, count, np.uint8)
+    kernel = runtime.get_kernel(queue.context, "bake", "bake_texels", ())
+    kernel(queue, (count,), None, put(low_normal).data, put(low_tangent).data,
+           put(hits.triangle, np.int32).data, put(hits.barycentric).data,
+           put(high.normals).data, put(high.indices, np.int32).data, np.uint32(count),
+           np.int32(1 if object_space else 0), out.data, flags.data)
+    return out.get().reshape(-1, 3), flags.get()
+
+
+def _per_texel_reference(low_normal, low_tangent, hits, high, object_space):
+    count = len(low_normal)
+    hit = hits.triangle >= 0
+    vn = np.asarray(low_normal, np.float64)
+    unit_vn = vn / np.maximum(np.linalg.norm(vn, axis=1), 1e-300)[:, None]
+    nh, bad = reference.high_normals_at(high.normals, high.indices, hits.triangle, hits.barycentric)
+    nh[bad] = unit_vn[bad]
+    flags = np.where(hit, 0, 1).astype(np.uint8)
+    flags[hit & bad] |= 2
+    if object_space:
+        result = np.where(hit[:, None], nh, unit_vn).astype(np.float32)
+    else:
+        converted, singular = reference.object_to_tangent(nh, low_normal, low_tangent[:, :3], low_tangent[:, 3])
+        result = np.where(hit[:, None], converted, np.float32([0, 0, 1]))
+        flags[hit & singular] |= 2
+    return result.reshape(count, 3).astype(np.float32), flags
+
+
+def bake_normals(low: Mesh, high: Mesh, size, *, tangents="mikktspace", front=None, rear=None, cage=None,
+                 space="tangent", supersample=1, padding=4, progress=None, backend=None, queue=None) -> BakeResult:
+    """Bake ``high``'s normals into a ``size × size`` normal map of ``low``.
+
+    Parameters
+    ----------
+    low : Mesh
+        The mesh the map is for: positions, indices, uv (v up); normals (computed, area-weighted,
+        when missing). Its tangents are recomputed with ``tangents``.
+    high : Mesh
+        The detailed surface: positions, indices, normals (computed when missing); no uv needed.
+    size : int
+        Map width and height in texels.
+    tangents : {"mikktspace", "lengyel"}
+        The basis of the map; render it with the same one.
+    front, rear : float, optional
+        The ray runs from ``P + front·n̂`` to ``P − rear·n̂``; default 2 % of the low mesh's
+        bounding-box diagonal each. With ``cage``, ``rear`` is the distance beyond P.
+    cage : Mesh, optional
+        The low mesh pushed outward (same vertices and triangles as ``low``): rays start at the
+        cage point and run through P.
+    space : {"tangent", "object"}
+        Express the normal in the low mesh's per-pixel frame, or leave it in object space.
+    supersample : int
+        ``supersample²`` samples per texel, averaged and renormalized.
+    padding : int
+        Texels of dilation around the islands (Chebyshev distance); 0 for none.
+    progress : callable, optional
+        ``progress(done, total)`` after each batch of rays.
+    backend, queue
+        Where rays are cast and the per-texel frame change runs.
+
+    Returns
+    -------
+    BakeResult
+    """
+    _check_mesh("low", low, need_uv=True)
+    _check_mesh("high", high, need_uv=False)
+    if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or not 1 <= size <= 16384:
+        raise UsageError(f"size must be a whole number of texels in 1..16384, not {size!r}")
+    if isinstance(supersample, bool) or not isinstance(supersample, (int, np.integer)) or not 1 <= supersample <= 8:
+        raise UsageError(f"supersample must be a whole number in 1..8, not {supersample!r}")
+    if isinstance(padding, bool) or not isinstance(padding, (int, np.integer)) or padding < 0:
+        raise UsageError(f"padding must be a whole number >= 0, not {padding!r}")
+    if space not in BAKE_SPACES:
+        raise UsageError(f"space must be one of {', '.join(BAKE_SPACES)}, not {space!r}")
+    if cage is not None:
+        _check_mesh("cage", cage, need_uv=False)
+        if np.asarray(cage.positions).shape != np.asarray(low.positions).shape or not np.array_equal(
+                np.asarray(cage.indices), np.asarray(low.indices)):
+            raise InvalidDataError("the cage must have the low mesh's vertices and triangles")
+        if front is not None:
+            raise UsageError("give either a cage or front (rear applies to both)")
+    positions = np.asarray(low.positions, np.float64)
+    diagonal = float(np.linalg.norm(positions.max(axis=0) - positions.min(axis=0)))
+    default = DEFAULT_DISTANCE * diagonal
+    front = default if front is None else front
+    rear = default if rear is None else rear
+    for name, value in (("front", front), ("rear", rear)):
+        if not (isinstance(value, (int, float, np.floating)) and math.isfinite(value) and value >= 0):
+            raise UsageError(f"{name} must be a finite distance >= 0, not {value!r}")
+    if front + rear <= 0:
+        raise UsageError("front + rear must be positive: the rays would have no length")
+    kind, queue = runtime.resolve_backend(backend, queue)
+    compute = {"backend": kind, "queue": queue}
+
+    from .raycast import build, cast
+    from .shading import interpolate_surface
+
+    low_frames, new_to_old = mesh_with_tangents(low, tangents, **compute)
+    if high.normals is None:
+        high = high.replace(normals=vertex_normals(high.positions, high.indices, **compute)[0])
+    high = high.replace(normals=np.asarray(high.normals, np.float32), indices=np.asarray(high.indices, np.int32))
+    triangle, _, samples = _samples(low_frames, size, supersample)
+    selected = np.flatnonzero(samples.triangle >= 0)
+    surface = interpolate_surface(low_frames, samples._replace(
+        t=samples.t[selected], triangle=samples.triangle[selected], barycentric=samples.barycentric[selected]),
+        **compute)
+    normal = np.asarray(surface.normal, np.float32)
+    unit = normal / np.maximum(np.linalg.norm(normal, axis=1), 1e-30)[:, None]
+    point = np.asarray(surface.position, np.float32)
+    if cage is None:
+        origins = point + np.float32(front) * unit
+        directions = -unit
+        start = np.full(len(point), front, np.float32)
+    else:
+        cage_mesh = low_frames.replace(positions=np.asarray(cage.positions, np.float32)[new_to_old])
+        cage_point = np.asarray(interpolate_surface(cage_mesh.replace(normals=low_frames.normals), samples._replace(
+            triangle=samples.triangle[selected], barycentric=samples.barycentric[selected],
+            t=samples.t[selected]), **compute).position, np.float32)
+        inward = point - cage_point
+        start = np.linalg.norm(inward, axis=1).astype(np.float32)
+        directions = np.where((start > 0)[:, None], inward / np.maximum(start, 1e-30)[:, None], -unit)
+        origins = cage_point
+    tmax = start + np.float32(rear)
+    bvh = build(high.positions, high.indices, **compute)
+    count = len(selected)
+    values = np.zeros((count, 3), np.float32)
+    flags = np.zeros(count, np.uint8)
+    distance = np.zeros(count, np.float32)
+    for begin in range(0, max(count, 1), BATCH):
+        part = slice(begin, min(count, begin + BATCH))
+        hits = cast(bvh, origins[part], directions[part], tmax=tmax[part], **compute)
+        if kind == "numpy":
+            values[part], flags[part] = _per_texel_reference(
+                surface.normal[part], surface.tangent[part], hits, high, space == "object")
+        else:
+            values[part], flags[part] = _per_texel(
+                queue, surface.normal[part], surface.tangent[part], hits, high, space == "object")
+        distance[part] = np.where(hits.triangle >= 0, start[part] - hits.t, 0)
+        if progress is not None:
+            progress(part.stop, count)
+    fine = size * supersample
+    fine_normals = np.zeros((fine * fine, 3), np.float32)
+    fine_normals[selected] = values
+    fine_missed = np.zeros(fine * fine, bool)
+    fine_missed[selected] = (flags & 1) != 0
+    fine_height = np.zeros(fine * fine, np.float32)
+    fine_height[selected] = distance
+    fine_covered = (triangle >= 0).reshape(-1)
+    covered, normals, missed, height = _reduce(fine_covered, fine_normals, fine_missed, fine_height, size, supersample)
+    flat = np.float32([0, 0, 1])
+    normals, _ = reference.dilate(normals, covered, padding, flat)
+    height, _ = reference.dilate(height, covered, padding, np.float32(0))
+    return BakeResult(normals.astype(np.float32), covered, missed, height.astype(np.float32))
+
+
+def _reduce(covered, normals, missed, height, size, s):
+    """Average ``s × s`` blocks: covered where any sample is; normals renormalized."""
+    shape = (size, s, size, s)
+    c = covered.reshape(shape)
+    count = c.sum(axis=(1, 3))
+    covered_out = count > 0
+    n = (normals.reshape(*shape, 3) * c[..., None]).sum(axis=(1, 3))
+    length = np.linalg.norm(n, axis=-1)
+    n = np.where((length > 0)[..., None], n / np.maximum(length, 1e-30)[..., None], np.float32([0, 0, 1]))
+    hit = c & ~missed.reshape(shape)
+    hits = hit.sum(axis=(1, 3))
+    missed_out = covered_out & (hits == 0)
+    h = (height.reshape(shape) * hit).sum(axis=(1, 3)) / np.maximum(hits, 1)
+    n[~covered_out] = (0, 0, 1)
+    return covered_out, n.astype(np.float32), missed_out, h.astype(np.float32)
+
+
+def _map_frames(normal_map, mesh, tangents, backend, queue):
+    normal_map = np.asarray(normal_map, np.float32)
+    if normal_map.ndim != 3 or normal_map.shape[2] != 3:
+        raise UsageError(f"a normal map must be (H, W, 3) unit vectors, not {normal_map.shape}")
+    if not np.isfinite(normal_map).all():
+        raise InvalidDataError("the normal map contains NaN or infinite values")
+    _check_mesh("mesh", mesh, need_uv=True)
+    kind, queue = runtime.resolve_backend(backend, queue)
+    from .raycast import Hits
+    from .shading import interpolate_surface
+
+    framed, _ = mesh_with_tangents(mesh, tangents, backend=kind, queue=queue)
+    height, width = normal_map.shape[:2]
+    triangle, barycentric = reference.rasterize_uv(framed.uv, framed.indices, width, height)
+    selected = np.flatnonzero(triangle.reshape(-1) >= 0)
+    hits = Hits(np.zeros(len(selected), np.float32), triangle.reshape(-1)[selected],
+                barycentric.reshape(-1, 2)[selected].astype(np.float32))
+    surface = interpolate_surface(framed, hits, backend=kind, queue=queue)
+    return normal_map, triangle >= 0, selected, surface, kind, queue
+
+
+def _change_frame(normal_map, mesh, tangents, to_object, backend, queue):
+    normal_map, covered, selected, surface, kind, queue = _map_frames(normal_map, mesh, tangents, backend, queue)
+    values = normal_map.reshape(-1, 3)[selected]
+    if kind == "numpy":
+        convert = reference.tangent_to_object if to_object else reference.object_to_tangent
+        converted, _ = convert(values, surface.normal, surface.tangent[:, :3], surface.tangent[:, 3])
+    else:
+        import pyopencl.array as cl_array
+
+        count = len(values)
+        put = lambda a: cl_array.to_device(queue, np.ascontiguousarray(a, dtype=np.float32).ravel())  # noqa: E731
+        out = cl_array.empty(queue, max(1, 3 * count), np.float32)
+        flags = cl_array.empty(queue, max(1, count), np.uint8)
+        options = runtime.build_options({"TO_OBJECT": None} if to_object else {})
+        if count:
+            runtime.get_kernel(queue.context, "bake", "change_frame", options)(
+                queue, (count,), None, put(values).data, put(surface.normal).data, put(surface.tangent).data,
+                np.uint32(count), out.data, flags.data)
+        converted = out.get()[:3 * count].reshape(-1, 3)
+    result = normal_map.copy().reshape(-1, 3)
+    result[selected] = converted
+    return result.reshape(normal_map.shape), covered
+
+
+def object_to_tangent_map(normal_map, mesh: Mesh, *, tangents="mikktspace", backend=None, queue=None):
+    """An object-space normal map of ``mesh`` expressed in its per-pixel tangent frames.
+
+    Returns ``(map (H, W, 3) float32, covered (H, W) bool)``; uncovered texels are unchanged.
+    The exact inverse of ``tangent_to_object_map`` (a round trip returns the map within float32
+    rounding, well inside 8-bit quantization).
+    """
+    return _change_frame(normal_map, mesh, tangents, False, backend, queue)
+
+
+def tangent_to_object_map(normal_map, mesh: Mesh, *, tangents="mikktspace", backend=None, queue=None):
+    """A tangent-space normal map of ``mesh`` turned into object space by the shading rule.
+
+    Returns ``(map (H, W, 3) float32, covered (H, W) bool)``; uncovered texels are unchanged.
+    """
+    return _change_frame(normal_map, mesh, tangents, True, backend, queue)
