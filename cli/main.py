@@ -16,7 +16,7 @@ import threading
 
 #: Command name → module in this package, in the order ``--help`` lists them.
 COMMANDS = ("height2normal", "convert", "normal2height", "blend", "curvature", "inspect", "cubemap", "torus",
-            "render", "preview", "info")
+            "render", "preview", "bake", "bake_torus", "info")
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
 

@@ -348,3 +348,47 @@ def test_mirrored_uv_bakes_and_renders_without_a_seam():
     line = mirror & inside_l
     print("mirror line, Lengyel frames at render time: max", error_l[line].max(), "p95", np.percentile(error_l[line], 95))
     assert error_l[line].max() > 0.05
+
+
+def test_cli_bake_writes_the_map_and_height_in_one_transaction(tmp_path):
+    from normaltools.cli.main import main
+    from normaltools.io import read_image, write_mesh
+
+    low = tessellate_torus(M, N, segments=(16, 8))
+    high = displaced_torus((64, 32))
+    write_mesh(tmp_path / "low.glb", low)
+    write_mesh(tmp_path / "high.ply", high)
+    out, height = tmp_path / "n.png", tmp_path / "h.exr"
+    argv = ["bake", str(tmp_path / "low.glb"), str(tmp_path / "high.ply"), str(out), "--size", "32",
+            "--front", "0.06", "--rear", "0.06", "--height-out", str(height), "-q"]
+    assert main(argv) == 0
+    pixels = read_image(out)
+    assert pixels.shape[:2] == (32, 32) and pixels.dtype == np.uint8
+    assert read_image(height).dtype == np.float32
+    # the baked wave tilts the map: not flat
+    assert np.abs(pixels[..., 0].astype(int) - 128).max() > 5
+    before = out.read_bytes()
+    assert main(argv) == 2  # exists, no --overwrite: nothing written
+    assert out.read_bytes() == before
+    assert main(argv + ["--overwrite", "--y", "directx"]) == 0
+    flipped = read_image(out)
+    assert np.abs(flipped[..., 1].astype(int) + pixels[..., 1].astype(int) - 256).max() <= 1
+
+
+def test_cli_bake_torus_and_bad_input(tmp_path):
+    from normaltools.cli.main import main
+    from normaltools.io import read_image, write_image
+
+    rows, cols = np.mgrid[0:32, 0:64]
+    write_image(tmp_path / "h.png", (32768 + 20000 * np.sin(cols / 64 * 2 * np.pi * 2)).astype(np.uint16))
+    out = tmp_path / "n.png"
+    assert main(["bake-torus", str(out), "--height", str(tmp_path / "h.png"), "--displace", "0.02",
+                 "--size", "48", "--segments", "24", "12", "-q"]) == 0
+    assert read_image(out).shape[:2] == (48, 48)
+    bad = tmp_path / "bad.png"
+    assert main(["bake-torus", str(bad), "--height", str(tmp_path / "missing.png"), "--displace", "0.02"]) == 1
+    assert main(["bake-torus", str(bad), "--height", str(tmp_path / "h.png"), "--displace", "0.02",
+                 "--space", "object", "--y", "directx"]) == 2
+    assert main(["bake-torus", str(bad), "--height", str(tmp_path / "h.png"), "--displace", "0.02",
+                 "--height-out", str(tmp_path / "x.png")]) == 2
+    assert not bad.exists()
