@@ -7,7 +7,7 @@ sort-based, vectorized NumPy (``normaltools.reference.mikktspace``: ``topology``
 ``groups``; SciPy's connected components). The floating-point arithmetic — per-triangle tangent
 directions and orientation, per-corner projection and angle weight, per-group normalization — runs
 in ``kernels/mikktspace.cl`` on the OpenCL backend and in the NumPy reference otherwise; the group
-sums are added on the host (``np.add.at``, in corner order).
+sums are added on the host (``np.add.at`` in float32, in corner order, as the original adds).
 """
 
 from __future__ import annotations
@@ -103,8 +103,8 @@ def _mikktspace_opencl(queue, positions, normals, uv, indices) -> TangentFrames:
         cl_array.to_device(queue, np.ascontiguousarray(topo.normals).ravel()).data,
         d_os.data, d_flags.data, np.uint32(corner_count), d_weighted.data,
     )
-    neighbour = reference.neighbours(topo.vertex, good)
-    group, orientation = reference.groups(topo.vertex, neighbour, preserving, contributes, good)
+    group, orientation = reference.groups(topo.vertex, reference.neighbours(topo.vertex, good), preserving,
+                                          contributes, good)
     weighted = d_weighted.get().reshape(-1, 3)
 
     def finish(sums):

@@ -75,15 +75,31 @@ def corner_arrays(positions, normals, uv, indices):
 
 
 def weld(positions, normals, uv):
-    """(C,) welded vertex id of every corner: the lowest corner index with equal p, n and uv."""
+    """(C,) welded vertex id of every corner: the lowest corner index with equal p, n and uv.
+
+    Sort-based: the corners are ordered by a 64-bit hash of their 32 bytes (one argsort), and
+    equal keys checked bit for bit; should two different keys share a hash (never seen), the
+    exact lexicographic sort of all eight words is used instead.
+    """
     count = len(positions)
     if count == 0:
         return np.zeros(0, np.int64)
-    key = np.ascontiguousarray(np.concatenate([positions, normals, uv], axis=1)).view(np.uint32)
-    order = np.lexsort(key.T[::-1])
+    key = np.ascontiguousarray(np.concatenate([positions, normals, uv], axis=1)).view(np.uint64)  # (C, 4)
+    with np.errstate(over="ignore"):
+        mix = np.uint64(0x9E3779B97F4A7C15)
+        hashed = key[:, 0] * mix
+        for column in range(1, 4):
+            hashed = (hashed ^ (hashed >> np.uint64(29)) ^ key[:, column]) * mix
+    order = np.argsort(hashed, kind="stable")
     ordered = key[order]
+    same_hash = hashed[order][1:] == hashed[order][:-1]
+    same_key = (ordered[1:] == ordered[:-1]).all(axis=1)
+    if (same_hash & ~same_key).any():  # a collision: the exact sort
+        order = np.lexsort(key.T[::-1])
+        ordered = key[order]
+        same_key = (ordered[1:] == ordered[:-1]).all(axis=1)
     starts = np.ones(count, bool)
-    starts[1:] = (ordered[1:] != ordered[:-1]).any(axis=1)
+    starts[1:] = ~same_key
     start_index = np.flatnonzero(starts)
     representative = np.minimum.reduceat(order, start_index)
     class_of = np.cumsum(starts) - 1
@@ -159,9 +175,11 @@ def corner_terms(positions, normals, os_, contributes):
 
 
 def neighbours(vertex, good):
-    """Step 4: (F, 3) int64 neighbour across edge i (corner i → i+1) of each good triangle, or −1."""
+    """Step 4: (F, 3) int64 neighbour across edge i (corner i → i+1) of each good triangle, or −1,
+    and (F, 3) the number of that edge in the neighbour."""
     face_count = len(good)
     result = np.full((face_count, 3), -1, np.int64)
+    result_edge = np.full((face_count, 3), -1, np.int64)
     v = vertex.reshape(-1, 3)
     faces = np.repeat(np.flatnonzero(good), 3)
     edge = np.tile(np.arange(3), int(good.sum()))
@@ -180,6 +198,8 @@ def neighbours(vertex, good):
     opposite = pair[a[pair] != a[pair + 1]]
     result[faces[opposite], edge[opposite]] = faces[opposite + 1]
     result[faces[opposite + 1], edge[opposite + 1]] = faces[opposite]
+    result_edge[faces[opposite], edge[opposite]] = edge[opposite + 1]
+    result_edge[faces[opposite + 1], edge[opposite + 1]] = edge[opposite]
     # butterflies: greedy pairing in ascending triangle order, as the original
     for start in np.flatnonzero(starts & (size > 2)):
         members = range(start, start + int(size[start]))
@@ -190,8 +210,10 @@ def neighbours(vertex, good):
                 if j > i and a[j] != a[i] and result[faces[j], edge[j]] == -1:
                     result[faces[i], edge[i]] = faces[j]
                     result[faces[j], edge[j]] = faces[i]
+                    result_edge[faces[i], edge[i]] = edge[j]
+                    result_edge[faces[j], edge[j]] = edge[i]
                     break
-    return result
+    return result, result_edge
 
 
 def _components(count, left, right):
@@ -205,35 +227,34 @@ def _components(count, left, right):
 
 def groups(vertex, neighbour, preserving, contributes, good):
     """Step 5: (C,) group id per corner (−1 for corners no group reaches) and the final per-triangle
-    orientation (non-contributing triangles adopt theirs)."""
+    orientation (non-contributing triangles adopt theirs).
+
+    ``neighbour`` is ``neighbours``'s pair. Two triangles f, g sharing edge i of f (corners
+    i → i+1) and edge j of g (j → j+1, the reverse) link the corners at both ends: (f, i) with
+    (g, j+1) and (f, i+1) with (g, j); these are exactly the fan neighbours of the original's
+    traversal around each vertex.
+    """
+    neighbour, neighbour_edge = neighbour
     face_count = len(good)
     corner_count = 3 * face_count
-    v = vertex.reshape(-1, 3)
     orientation = np.where(contributes, preserving.astype(np.int8), np.int8(-1))  # −1: not yet known
     orientation[~good] = -1
-    # fan links: corner (f, i) to the corner of the neighbour across edge i and across edge i−1
-    f = np.repeat(np.arange(face_count), 3)
-    i = np.tile(np.arange(3), face_count)
-    links = []
-    for across in (i, (i + 2) % 3):
-        g = neighbour[f, across]
-        ok = good[f] & (g >= 0)
-        fo, io, go = f[ok], i[ok], g[ok]
-        match = v[go] == v[fo, io][:, None]
-        has = match.any(axis=1)
-        j = np.argmax(match, axis=1)
-        links.append((3 * fo[has] + io[has], 3 * go[has] + j[has]))
-    left = np.concatenate([link[0] for link in links])
-    right = np.concatenate([link[1] for link in links])
+    f, i = np.nonzero(neighbour >= 0)
+    g = neighbour[f, i]
+    once = f < g
+    f, i, g = f[once], i[once], g[once]
+    j = neighbour_edge[f, i]
+    left = np.concatenate([3 * f + i, 3 * f + (i + 1) % 3])
+    right = np.concatenate([3 * g + (j + 1) % 3, 3 * g + j])
     corner_face = left // 3
     other_face = right // 3
     while True:
         same = (orientation[corner_face] >= 0) & (orientation[corner_face] == orientation[other_face])
         label = _components(corner_count, left[same], right[same])
-        seeded = np.repeat(contributes & good, 3)
+        seeded = np.flatnonzero(np.repeat(contributes & good, 3))
         big = np.int64(corner_count)
         seed = np.full(corner_count, big)
-        np.minimum.at(seed, label[seeded], np.flatnonzero(seeded))
+        np.minimum.at(seed, label[seeded], seeded)
         # undecided triangles next to a seeded group adopt the orientation of the lowest seed
         pending = (orientation[other_face] < 0) & (orientation[corner_face] >= 0) & (seed[label[left]] < big)
         if not pending.any():
@@ -256,7 +277,7 @@ def assemble(topo, group, orientation, weighted, contributes, finish):
     corner_count = len(topo.vertex)
     member = (group >= 0) & np.repeat(contributes, 3)
     sums = np.zeros((corner_count, 3), np.float32)
-    np.add.at(sums, group[member], weighted[member])
+    np.add.at(sums, group[member], weighted[member])  # float32, in corner order, as the original
     tangents = np.zeros((corner_count, 4), np.float32)
     tangents[:, 0] = 1.0
     tangents[:, 3] = -1.0
@@ -269,9 +290,10 @@ def assemble(topo, group, orientation, weighted, contributes, finish):
     # degenerate triangles: copy from the first good corner with the same welded vertex
     good_corner = np.repeat(~topo.degenerate, 3)
     if not good_corner.all():
-        first = np.full(corner_count, -1, np.int64)
-        good_index = np.flatnonzero(good_corner)[::-1]
-        first[topo.vertex[good_index]] = good_index  # reversed: the lowest index is written last
+        first = np.full(corner_count, corner_count, np.int64)
+        good_index = np.flatnonzero(good_corner)
+        np.minimum.at(first, topo.vertex[good_index], good_index)
+        first[first == corner_count] = -1
         bad = np.flatnonzero(~good_corner)
         source = first[topo.vertex[bad]]
         found = source >= 0
@@ -304,7 +326,6 @@ def mikktspace_tangents(positions, normals, uv, indices):
     good = ~topo.degenerate
     os_, preserving, contributes = triangle_terms(topo.positions, topo.uv)
     contributes &= good
-    neighbour = neighbours(topo.vertex, good)
-    group, orientation = groups(topo.vertex, neighbour, preserving, contributes, good)
+    group, orientation = groups(topo.vertex, neighbours(topo.vertex, good), preserving, contributes, good)
     weighted = corner_terms(topo.positions, topo.normals, os_, contributes)
     return assemble(topo, group, orientation, weighted, contributes, finish_groups)
