@@ -392,3 +392,17 @@ def test_cli_bake_torus_and_bad_input(tmp_path):
     assert main(["bake-torus", str(bad), "--height", str(tmp_path / "h.png"), "--displace", "0.02",
                  "--height-out", str(tmp_path / "x.png")]) == 2
     assert not bad.exists()
+
+
+def test_raster_batches_agree(monkeypatch):
+    """The rasterizer's batches (pairs of triangle and texel) give the raster of one batch."""
+    from normaltools.reference import bake as reference
+
+    mesh = tessellate_torus(M, N, segments=(12, 6))
+    uv = np.asarray(mesh.uv) * 0.8 + 0.1
+    whole = reference.rasterize_uv(uv, mesh.indices, 50, 37)
+    monkeypatch.setattr(reference, "RASTER_CHUNK", 97)
+    batched = reference.rasterize_uv(uv, mesh.indices, 50, 37)
+    np.testing.assert_array_equal(whole[0], batched[0])
+    np.testing.assert_array_equal(whole[1], batched[1])
+    assert (whole[0] >= 0).mean() > 0.5

@@ -14,6 +14,8 @@ from scipy import ndimage
 
 #: |det| of the per-pixel frame below which it is singular: the texel gets the flat normal.
 SINGULAR_FRAME = 1e-12
+#: (triangle, texel) pairs tested per batch by the rasterizer.
+RASTER_CHUNK = 1 << 22
 #: Tangent-space components smaller than this (2^-19, float32 noise of the frame solve, far
 #: below one 16-bit step) are set to 0 before normalizing, so that a flat result encodes as
 #: (128, 128, 255) rather than flickering to 127 on the sign of the noise.
@@ -59,7 +61,7 @@ def rasterize_uv(uv, indices, width, height):
     total = int(counts.sum())
     if total == 0:
         return triangle_out, bary_out
-    chunk = 1 << 22
+    chunk = RASTER_CHUNK
     faces_all = np.repeat(np.arange(len(tri)), counts)
     offsets = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
     for start in range(0, total, chunk):
@@ -82,25 +84,23 @@ def rasterize_uv(uv, indices, width, height):
         center = np.stack([col + 0.5, row + 0.5], axis=1)
         b1, b2, distance = _closest_barycentric(p, center)
         key = row * width + col
-        # keep, per texel, the nearest triangle (lowest index on ties)
-        order = np.lexsort((f, distance, key))
-        key_s = key[order]
-        first = np.ones(len(order), bool)
-        first[1:] = key_s[1:] != key_s[:-1]
-        chosen = order[first]
+        # keep, per texel, the nearest triangle (lowest index on ties): the smallest distance,
+        # then the smallest triangle among the pairs at that distance (ufunc.at, no sort)
         flat_best = best.reshape(-1)
         flat_tri = triangle_out.reshape(-1)
         flat_bary = bary_out.reshape(-1, 2)
-        kk = key[chosen]
-        better = (distance[chosen] < flat_best[kk]) | (
-            (distance[chosen] == flat_best[kk]) & (f[chosen] < flat_tri[kk])
-        )
-        kk = kk[better]
-        chosen = chosen[better]
-        flat_best[kk] = distance[chosen]
-        flat_tri[kk] = f[chosen]
-        flat_bary[kk, 0] = b1[chosen]
-        flat_bary[kk, 1] = b2[chosen]
+        old_best = flat_best.copy()
+        np.minimum.at(flat_best, key, distance)
+        at_best = distance == flat_best[key]
+        # a texel keeps its owner from an earlier chunk only if no nearer triangle came now
+        candidate = np.where((flat_tri >= 0) & (flat_best == old_best), flat_tri, np.iinfo(np.int32).max).astype(np.int64)
+        previous = candidate.copy()
+        np.minimum.at(candidate, key[at_best], f[at_best])
+        winner = at_best & (f == candidate[key]) & (f < previous[key])
+        kk = key[winner]
+        flat_tri[kk] = f[winner]
+        flat_bary[kk, 0] = b1[winner]
+        flat_bary[kk, 1] = b2[winner]
     return triangle_out, bary_out
 
 
