@@ -190,3 +190,21 @@ def test_bad_input_is_refused():
         mikktspace_tangents(np.zeros((3, 3)), np.zeros((2, 3)), np.zeros((3, 2)), [[0, 1, 2]])
     with pytest.raises(InvalidDataError):
         mikktspace_tangents(np.full((3, 3), np.nan), np.zeros((3, 3)), np.zeros((3, 2)), [[0, 1, 2]])
+
+
+def test_torus_and_render_offer_mikktspace(tmp_path):
+    from normaltools.cli.main import main
+    from normaltools.io import read_image, read_mesh
+    from normaltools.render.scenes import torus_mesh
+
+    out = tmp_path / "t.glb"
+    assert main(["torus", str(out), "--segments", "12", "6", "--uv-scale", "-1", "1", "--tangents", "mikktspace", "-q"]) == 0
+    mesh = read_mesh(out).mesh
+    frames = mikktspace_tangents(mesh.positions, mesh.normals, mesh.uv, mesh.indices, backend="numpy")
+    written = np.asarray(mesh.tangents)[np.asarray(mesh.indices).ravel()]
+    assert angles(written, frames.tangents).max() < 1e-3 and (written[:, 3] == -1).all()
+    image = tmp_path / "r.png"
+    assert main(["render", "torus", str(image), "--size", "32", "24", "--tangents", "mikktspace", "-q"]) == 0
+    assert read_image(image).shape[:2] == (24, 32)
+    scene_mesh = torus_mesh((12, 6), tangents="mikktspace")
+    assert scene_mesh.tangents is not None and scene_mesh.vertex_count == torus_mesh((12, 6)).vertex_count
