@@ -186,7 +186,8 @@ def neighbours(vertex, good):
     a = v[faces, edge]
     b = v[faces, (edge + 1) % 3]
     low, high = np.minimum(a, b), np.maximum(a, b)
-    order = np.lexsort((faces, high, low))
+    # one int64 key (low, high); the stable sort keeps the faces ascending within a key
+    order = np.argsort(low * np.int64(len(vertex)) + high, kind="stable")
     low, high, a, faces, edge = low[order], high[order], a[order], faces[order], edge[order]
     starts = np.ones(len(low), bool)
     starts[1:] = (low[1:] != low[:-1]) | (high[1:] != high[:-1])
@@ -283,10 +284,17 @@ def assemble(topo, group, orientation, weighted, contributes, finish):
     tangents[:, 3] = -1.0
     status = np.full(corner_count, int(FrameStatus.NO_CONTRIBUTION), np.uint8)
     reached = group >= 0
-    unit, nonzero = finish(sums[group[reached]])
-    tangents[reached, :3] = unit
+    # normalize once per group (a group's id is its seed corner), then hand out to the corners
+    is_group = np.zeros(corner_count, bool)
+    is_group[group[reached]] = True
+    ids = np.flatnonzero(is_group)
+    unit, nonzero = finish(sums[ids])
+    slot = np.zeros(corner_count, np.int64)
+    slot[ids] = np.arange(len(ids))
+    which = slot[group[reached]]
+    tangents[reached, :3] = unit[which]
     tangents[reached, 3] = np.where(np.repeat(orientation, 3)[reached] == 1, 1.0, -1.0)
-    status[reached] = np.where(nonzero, 0, int(FrameStatus.TANGENT_PARALLEL))
+    status[reached] = np.where(nonzero[which], 0, int(FrameStatus.TANGENT_PARALLEL))
     # degenerate triangles: copy from the first good corner with the same welded vertex
     good_corner = np.repeat(~topo.degenerate, 3)
     if not good_corner.all():
