@@ -5,8 +5,9 @@ The chain (DESIGN.md "Ray casting" bake rays, "Shading (tangent space)"):
 
 1. the low mesh gets its tangent basis (MikkTSpace by default, its vertices split where corners
    differ; or Lengyel's) — the same basis the renderer must use to read the map back;
-2. the low mesh is rasterized in uv space with conservative coverage (``reference.bake``:
-   host NumPy, vectorized), one sample per texel (or ``supersample²``);
+2. the low mesh is rasterized in uv space with conservative coverage (``kernels/raster.cl`` on
+   devices with double precision and 64-bit atomics, else ``reference.bake``'s vectorized NumPy),
+   one sample per texel (or ``supersample²``);
 3. at each sample the low surface's point P, interpolated normal vN and tangent vT (the shading's
    own interpolation, ``shading.interpolate_surface``) give the ray from ``P + front·n̂`` along
    ``−n̂`` to ``P − rear·n̂`` (n̂ = vN normalized), or from the cage point through P to ``rear``
@@ -36,6 +37,7 @@ __all__ = [
     "BAKE_SPACES",
     "bake_normals",
     "mesh_with_tangents",
+    "rasterize_uv",
     "object_to_tangent_map",
     "tangent_to_object_map",
 ]
@@ -111,13 +113,45 @@ def mesh_with_tangents(mesh: Mesh, tangents="mikktspace", *, backend=None, queue
     return with_frames, np.arange(mesh.vertex_count)
 
 
-def _samples(mesh, size, supersample):
+def rasterize_uv(uv, indices, width, height, *, backend=None, queue=None):
+    """Which triangle each texel samples, with conservative coverage, and where.
+
+    The rules are ``reference.bake.rasterize_uv``'s; on OpenCL devices with double precision and
+    64-bit atomics ``kernels/raster.cl`` runs them (same decisions), else NumPy.
+
+    Returns ``(triangle (H, W) int32, −1 where uncovered; barycentric (H, W, 2) float64)``.
+    """
+    kind, queue = runtime.resolve_backend(backend, queue)
+    extensions = queue.device.extensions if kind == "opencl" else ""
+    if kind == "numpy" or "cl_khr_fp64" not in extensions or "cl_khr_int64_extended_atomics" not in extensions:
+        return reference.rasterize_uv(uv, indices, width, height)
+    import pyopencl.array as cl_array
+
+    tri = np.asarray(uv, np.float64)[np.asarray(indices)]
+    pixel = np.stack([tri[..., 0] * width, (1.0 - tri[..., 1]) * height], axis=-1)
+    count = len(pixel)
+    d_pixel = cl_array.to_device(queue, np.ascontiguousarray(pixel).ravel())
+    best = cl_array.to_device(queue, np.full(width * height, np.iinfo(np.uint64).max, np.uint64))
+    owner = cl_array.to_device(queue, np.full(width * height, np.iinfo(np.int32).max, np.int32))
+    kernel = lambda name: runtime.get_kernel(queue.context, "raster", name, ())  # noqa: E731
+    if count:
+        kernel("raster_distance")(queue, (count,), None, d_pixel.data, np.int32(count), np.int32(width),
+                                  np.int32(height), best.data)
+        kernel("raster_owner")(queue, (count,), None, d_pixel.data, np.int32(count), np.int32(width),
+                               np.int32(height), best.data, owner.data)
+    triangle = cl_array.empty(queue, width * height, np.int32)
+    barycentric = cl_array.empty(queue, 2 * width * height, np.float64)
+    kernel("raster_sample")(queue, (width, height), None, d_pixel.data, np.int32(width), np.int32(height),
+                            owner.data, triangle.data, barycentric.data)
+    return triangle.get().reshape(height, width), barycentric.get().reshape(height, width, 2)
+
+
+def _samples(mesh, size, supersample, backend, queue):
     """Rasterize at ``size·supersample`` and interpolate the low surface (shading's rule)."""
     from .raycast import Hits
-    from .shading import interpolate_surface
 
     fine = size * supersample
-    triangle, barycentric = reference.rasterize_uv(mesh.uv, mesh.indices, fine, fine)
+    triangle, barycentric = rasterize_uv(mesh.uv, mesh.indices, fine, fine, backend=backend, queue=queue)
     flat_triangle = triangle.reshape(-1)
     hits = Hits(np.zeros(flat_triangle.shape, np.float32), flat_triangle,
                 barycentric.reshape(-1, 2).astype(np.float32))
@@ -233,7 +267,7 @@ def bake_normals(low: Mesh, high: Mesh, size, *, tangents="mikktspace", front=No
     if high.normals is None:
         high = high.replace(normals=vertex_normals(high.positions, high.indices, **compute)[0])
     high = high.replace(normals=np.asarray(high.normals, np.float32), indices=np.asarray(high.indices, np.int32))
-    triangle, _, samples = _samples(low_frames, size, supersample)
+    triangle, _, samples = _samples(low_frames, size, supersample, kind, queue)
     selected = np.flatnonzero(samples.triangle >= 0)
     surface = interpolate_surface(low_frames, samples._replace(
         t=samples.t[selected], triangle=samples.triangle[selected], barycentric=samples.barycentric[selected]),
@@ -317,7 +351,7 @@ def _map_frames(normal_map, mesh, tangents, backend, queue):
 
     framed, _ = mesh_with_tangents(mesh, tangents, backend=kind, queue=queue)
     height, width = normal_map.shape[:2]
-    triangle, barycentric = reference.rasterize_uv(framed.uv, framed.indices, width, height)
+    triangle, barycentric = rasterize_uv(framed.uv, framed.indices, width, height, backend=kind, queue=queue)
     selected = np.flatnonzero(triangle.reshape(-1) >= 0)
     hits = Hits(np.zeros(len(selected), np.float32), triangle.reshape(-1)[selected],
                 barycentric.reshape(-1, 2)[selected].astype(np.float32))

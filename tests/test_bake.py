@@ -406,3 +406,22 @@ def test_raster_batches_agree(monkeypatch):
     np.testing.assert_array_equal(whole[0], batched[0])
     np.testing.assert_array_equal(whole[1], batched[1])
     assert (whole[0] >= 0).mean() > 0.5
+
+
+@pytest.mark.skipif(not OPENCL, reason="the raster kernel needs an OpenCL device")
+@pytest.mark.parametrize("size", [(50, 37), (64, 64)])
+def test_raster_kernel_matches_reference(size):
+    from normaltools.bake import rasterize_uv
+    from normaltools.reference import bake as reference
+
+    rng = np.random.default_rng(8)
+    mesh = tessellate_torus(M, N, segments=(12, 6))
+    cases = [np.asarray(mesh.uv) * 0.8 + 0.1,  # an island sharing edges
+             rng.random((60, 2)) * 1.2 - 0.1]   # random overlapping triangles, some off the map
+    faces = [np.asarray(mesh.indices), rng.integers(0, 60, (40, 3))]
+    for uv, indices in zip(cases, faces):
+        a = reference.rasterize_uv(uv, indices, *size)
+        b = rasterize_uv(uv, indices, *size, backend="opencl")
+        np.testing.assert_array_equal(a[0], b[0])
+        np.testing.assert_array_equal(a[1], b[1])
+        assert (a[0] >= 0).any()

@@ -126,7 +126,8 @@ def _closest_barycentric(p, center):
             d = e - s
             t = np.clip(((q - s) * d).sum(1) / np.maximum((d * d).sum(1), 1e-300), 0.0, 1.0)
             point = s + t[:, None] * d
-            dist = np.hypot(*(q - point).T)
+            delta = q - point
+            dist = np.sqrt(delta[:, 0] * delta[:, 0] + delta[:, 1] * delta[:, 1])
             weights = np.zeros((len(q), 3))
             weights[np.arange(len(q)), i] = 1.0 - t
             weights[np.arange(len(q)), (i + 1) % 3] += t
