@@ -84,10 +84,10 @@ def bench_mikktspace(rounds, skip_c):
 
 
 def bench_bake(rounds, size):
-    from normaltools.bake import bake_normals, mesh_with_tangents
+    from normaltools.bake import bake_normals, mesh_with_tangents, rasterize_uv
     from normaltools.displacement import displace_torus
     from normaltools.raycast import build
-    from normaltools.reference.bake import rasterize_uv
+    from normaltools.reference.bake import rasterize_uv as rasterize_uv_numpy
     from normaltools.torus import tessellate_torus
 
     rows, cols = np.mgrid[0:512, 0:1024]
@@ -99,13 +99,15 @@ def bench_bake(rounds, size):
     for round_ in range(rounds):
         build_seconds, _ = timed(build, high.positions, high.indices, backend="opencl")
         framed, _ = mesh_with_tangents(low, "mikktspace", backend="opencl")
-        raster_seconds, _ = timed(rasterize_uv, framed.uv, framed.indices, size, size)
+        raster_seconds, _ = timed(rasterize_uv, framed.uv, framed.indices, size, size, backend="opencl")
+        numpy_raster_seconds, _ = timed(rasterize_uv_numpy, framed.uv, framed.indices, size, size)
         total, result = timed(bake_normals, low, high, size, front=0.03, rear=0.01, backend="opencl")
         rays = int(result.covered.sum())
         rest = total - build_seconds - raster_seconds
         print(f"  round {round_ + 1}: total {total:.2f} s (BVH build ≈ {build_seconds:.2f} s, uv raster ≈ "
-              f"{raster_seconds:.2f} s, rays + per-texel + padding ≈ {rest:.2f} s: {rays / rest / 1e6:.2f} M rays/s "
-              f"for {rays:,} rays), missed {result.missed_count:,}")
+              f"{raster_seconds:.2f} s [NumPy {numpy_raster_seconds:.2f} s], the rest (tangents, rays, per-texel, "
+              f"padding) ≈ {rest:.2f} s: ≥ {rays / rest / 1e6:.2f} M rays/s for {rays:,} rays), "
+              f"missed {result.missed_count:,}")
 
 
 def main(argv=None):
