@@ -309,40 +309,69 @@ def collapse_to_wide(nodes):
 def collapse_tree(lower, upper, left, right, first, count):
     """Collapse any binary tree to the four-wide layout; node 0 is the root, node k is a leaf of
     triangles ``first[k] .. first[k] + count[k] − 1`` where ``count[k] > 0``, else its children
-    are ``left[k]`` and ``right[k]``. Returns ``(wide_nodes, wide_depth)``."""
+    are ``left[k]`` and ``right[k]``. Returns ``(wide_nodes, wide_depth)``.
+
+    Breadth first, one level of wide nodes at a time (vectorized): each wide node starts from its
+    binary node's children (or the leaf itself) and, while it has fewer than four, replaces its
+    inner child of largest surface area (the first on ties) by that child's two children; inner
+    children become the next level's wide nodes in slot order, so wide nodes are numbered in
+    breadth-first order.
+    """
     area = _surface_area(lower.astype(np.float64), upper.astype(np.float64))
     if first.max(initial=0) >= 2**26 or count.max(initial=0) >= 32:
         raise InvalidDataError("too many triangles for the four-wide node encoding")
-    wide = []
-    queue = [0]  # binary nodes that become wide nodes, in wide-node order
-    level = [1]  # depth of each wide node
-    while len(wide) < len(queue):
-        binary = queue[len(wide)]
-        children = [binary] if count[binary] > 0 else [left[binary], right[binary]]
-        while len(children) < 4:
-            inner = [c for c in children if count[c] == 0]
-            if not inner:
+    left = np.asarray(left, np.int64)
+    right = np.asarray(right, np.int64)
+    count = np.asarray(count)
+    first = np.asarray(first)
+    records = []
+    level_nodes = np.zeros(1, np.int64)  # binary nodes that become this level's wide nodes
+    next_index = 1  # wide index of the next level's first node
+    depth = 0
+    while len(level_nodes):
+        depth += 1
+        n = len(level_nodes)
+        children = np.full((n, 4), -1, np.int64)
+        leaf = count[level_nodes] > 0
+        children[leaf, 0] = level_nodes[leaf]
+        children[~leaf, 0] = left[level_nodes[~leaf]]
+        children[~leaf, 1] = right[level_nodes[~leaf]]
+        size = np.where(leaf, 1, 2)
+        for _ in range(2):
+            valid = children >= 0
+            inner = valid & (count[np.maximum(children, 0)] == 0)
+            grow = (size < 4) & inner.any(axis=1)
+            if not grow.any():
                 break
-            widest = max(inner, key=lambda c: area[c])
-            position = children.index(widest)
-            children[position:position + 1] = [left[widest], right[widest]]
-        record = np.zeros(32, np.float32)
-        record_ints = record.view(np.int32)
-        items = []
-        for slot, child in enumerate(children):
-            for axis in range(3):
-                record[axis * 4 + slot] = lower[child, axis]
-                record[12 + axis * 4 + slot] = upper[child, axis]
-            if count[child] > 0:
-                items.append(_leaf_item(first[child], count[child]))
-            else:
-                items.append(len(queue))
-                queue.append(child)
-                level.append(level[len(wide)] + 1)
-        for slot in range(4):
-            record_ints[24 + slot] = items[slot] if slot < len(items) else EMPTY
-        wide.append(record)
-    return np.stack(wide), max(level)
+            scores = np.where(inner, area[np.maximum(children, 0)], -np.inf)
+            position = np.argmax(scores, axis=1)
+            rows = np.flatnonzero(grow)
+            widest = children[rows, position[rows]]
+            expanded = children[rows].copy()
+            slots = np.arange(4)
+            pos = position[rows][:, None]
+            # [.. before, left, right, after ..]: entries after the position move right by one
+            shifted = np.where(slots[None, :] > pos + 1, expanded[:, np.maximum(slots - 1, 0)], expanded)
+            shifted[np.arange(len(rows)), position[rows]] = left[widest]
+            shifted[np.arange(len(rows)), position[rows] + 1] = right[widest]
+            children[rows] = shifted
+            size[rows] += 1
+        valid = children >= 0
+        safe = np.maximum(children, 0)
+        is_leaf = valid & (count[safe] > 0)
+        is_inner = valid & ~is_leaf
+        record = np.zeros((n, 32), np.float32)
+        for axis in range(3):
+            record[:, axis * 4:axis * 4 + 4] = np.where(valid, lower[safe, axis], 0)
+            record[:, 12 + axis * 4:12 + axis * 4 + 4] = np.where(valid, upper[safe, axis], 0)
+        inner_order = np.cumsum(is_inner.ravel()).reshape(n, 4) - 1 + next_index
+        leaf_item = -1 - (first[safe].astype(np.int64) * 32 + count[safe].astype(np.int64))
+        items = np.where(is_leaf, leaf_item, np.where(is_inner, inner_order, EMPTY)).astype(np.int32)
+        record.view(np.int32)[:, 24:28] = items
+        records.append(record)
+        level_nodes = children[is_inner]  # row-major: node order, then slot order
+        next_index += len(level_nodes)
+    return np.concatenate(records), depth
 
 
 # --- LBVH (Karras 2012) ---------------------------------------------------------------------------
