@@ -133,6 +133,7 @@ def flat_plane(n=4, *, uv_offset=0.0, uv_scale=1.0):
 BACKENDS = ["numpy"] + (["opencl"] if OPENCL else [])
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("tangents", ["mikktspace", "lengyel"])
 def test_flat_high_equal_low_encodes_flat_everywhere_covered(backend, tangents):
@@ -156,6 +157,7 @@ def test_object_space_flat_bake_is_the_low_normal(backend):
     assert angles(result.normals, exact).max() < 8
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_rays_that_miss_are_reported_flat_and_finite(backend):
     low = flat_plane(4, uv_offset=0.1, uv_scale=0.8)

@@ -85,6 +85,7 @@ def test_grid_matches_original_quads_split_either_way(backend, flip):
     check_against_original(*grid_mesh(9, 13, rng, flip=flip), backend, 0.005)
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_mirrored_uv_splits_like_original(backend):
     rng = np.random.default_rng(4)
@@ -123,6 +124,7 @@ def test_hard_edges_match_original(backend):
     check_against_original(positions, smooth, uv, np.array(faces, np.int32), backend, 0.005)
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_degenerate_triangles_and_slivers_match_original(backend):
     rng = np.random.default_rng(5)
@@ -140,6 +142,7 @@ def test_degenerate_triangles_and_slivers_match_original(backend):
     assert np.isfinite(frames.tangents).all()
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_isolated_degenerate_gets_original_default(backend):
     """A lone degenerate triangle: no good corner to copy from, the default (1, 0, 0), w = −1."""

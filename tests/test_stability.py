@@ -71,4 +71,5 @@ def test_the_consistency_check_sees_marks_and_rows():
     assert functions["test_world_and_tangent_are_exact_inverses"] is False
     cells = [cell for _, _, cell in catalogue_rows()]
     assert "`tests/test_codec.py::test_zero_length_decodes_to_flat_and_is_counted`" in cells
-    assert any(cell.startswith("pending") for cell in cells)
+    assert TEST_NAME.fullmatch("`tests/test_bake.py::test_rays_that_miss_are_reported_flat_and_finite`")
+    assert TEST_NAME.fullmatch("pending (issue 9)") is None  # a pending row names no test
