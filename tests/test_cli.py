@@ -781,7 +781,8 @@ def test_torus_peak_memory_stays_within_three_meshes(tmp_path):
 
     def peak(segments):
         run = subprocess.Popen([sys.executable, "-c", child, "torus", str(tmp_path / "t.ply"), "--overwrite",
-                                "--segments", *map(str, segments), "--backend", "numpy", "-q"])
+                                "--segments", *map(str, segments), "--backend", "numpy", "-q"],
+                               cwd=tmp_path)  # outside the checkout: the installed package
         _, status, usage = os.wait4(run.pid, 0)
         assert os.waitstatus_to_exitcode(status) == 0
         return usage.ru_maxrss * 1024

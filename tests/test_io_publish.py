@@ -12,6 +12,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import textwrap
 from pathlib import Path
 
@@ -69,6 +70,9 @@ def heights(tmp_path_factory):
 
 
 CLI = "import sys; from normaltools.cli.main import main; sys.exit(main(sys.argv[1:]))"
+#: Children run from outside the checkout, so that ``-c`` imports the installed package (the
+#: source folder, first on the path in the checkout, has no ``cli``).
+CHILD_FOLDER = tempfile.gettempdir()
 
 
 def _run(capfd, argv, *, isolated=False):
@@ -79,7 +83,8 @@ def _run(capfd, argv, *, isolated=False):
     """
     if isolated:
         capfd.readouterr()
-        result = subprocess.run([sys.executable, "-c", CLI, *argv], capture_output=True, text=True, timeout=300)
+        result = subprocess.run([sys.executable, "-c", CLI, *argv], capture_output=True, text=True, timeout=300,
+                                cwd=CHILD_FOLDER)
         return result.returncode, result.stdout, result.stderr
     status = main(argv)
     out, err = capfd.readouterr()
@@ -218,7 +223,8 @@ def test_jpeg_on_a_full_disk_raises_instead_of_ending_python(small_disk):
         finally:
             print("finally ran")
     """)
-    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120,
+                            cwd=CHILD_FOLDER)
     assert result.returncode == 0, result.stderr
     assert "raised:" in result.stdout and "finally ran" in result.stdout
     assert _listing(small_disk) == []
@@ -381,7 +387,8 @@ def test_default_output_names_are_replaced(tmp_path, heights, capfd):
 def test_two_concurrent_runs_to_one_output_one_fails(tmp_path, heights):
     target = tmp_path / "o.png"
     command = [sys.executable, "-c", CLI, "height2normal", str(heights["big16"]), str(target), "--bits", "16", "--backend", "numpy"]
-    runs = [subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    runs = [subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=CHILD_FOLDER)
+            for _ in range(2)]
     results = [run.communicate(timeout=300) + (run.returncode,) for run in runs]
     statuses = sorted(status for _, _, status in results)
     assert statuses[0] == 0 and statuses[1] != 0, results
@@ -506,7 +513,7 @@ def _signal_mid_write(tmp_path, heights, mode, signum):
     child = subprocess.Popen(
         [sys.executable, "-c", SIGNAL_CHILD, mode, "height2normal", str(heights["small16"]), str(target),
          "--backend", "numpy"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=CHILD_FOLDER,
     )
     try:
         assert child.stdout.readline() == "staged\n"
