@@ -3,9 +3,11 @@
 Methods: the analytic frame (``torus_surface`` on the distinct grid points: the truth, error 0),
 Lengyel's per-triangle frames with the seam duplicates apart or welded, and the notes' fixed
 "tangent = up" rule (up = +z) with the Duff et al. fallback where N ∥ up — on OpenCL and on the
-NumPy reference. Error: the largest and the mean tangent angle over every vertex, seams included
-(M = 1, N = 0.25, uv scale 2 × 1). Compute-bound: the NumPy reference is the peer (MikkTSpace
-joins once it exists).
+NumPy reference — and MikkTSpace (``mikktspace_tangents``, OpenCL and NumPy; its tangents are per
+face corner, each compared with the analytic frame at the corner's vertex). Error: the largest and
+the mean tangent angle over every vertex (every corner for MikkTSpace), seams included (M = 1,
+N = 0.25, uv scale 2 × 1). Throughput is mesh vertices per second for every method. Compute-bound:
+the NumPy reference is the peer; MikkTSpace is the standard the bakers use.
 """
 
 from __future__ import annotations
@@ -20,12 +22,13 @@ IN_FULL_RUN = True
 
 MAJOR, MINOR = 1.0, 0.25
 UV_SCALE = (2, 1)
-METHODS = ("analytic", "lengyel", "lengyel welded", "fixed-up +z")
+METHODS = ("analytic", "lengyel", "lengyel welded", "fixed-up +z", "mikktspace")
 DEFAULT = "lengyel welded"
 
 
 def run(session) -> harness.Result:
     import normaltools as nt
+    from normaltools.mikktspace import mikktspace_tangents
 
     result = harness.Result(TITLE)
     queue = session.queue
@@ -38,6 +41,7 @@ def run(session) -> harness.Result:
         t, s = np.meshgrid(np.arange(n, dtype=np.float32) / n, np.arange(2 * n, dtype=np.float32) / (2 * n),
                            indexing="ij")
         arguments = (mesh.positions, mesh.normals, mesh.uv, mesh.indices)
+        corners = np.asarray(mesh.indices).ravel()
         for backend in backends:
             options = {"queue": queue} if backend == "opencl" else {"backend": "numpy"}
             methods = {
@@ -45,6 +49,7 @@ def run(session) -> harness.Result:
                 "lengyel": lambda o=options, a=arguments: nt.lengyel_tangents(*a, **o),
                 "lengyel welded": lambda o=options, a=arguments, m=mesh: nt.lengyel_tangents(*a, weld=m.weld, **o),
                 "fixed-up +z": lambda o=options, m=mesh: nt.fixed_up_tangents(m.normals, up=(0, 0, 1), **o),
+                "mikktspace": lambda o=options, a=arguments: mikktspace_tangents(*a, **o),
             }
             for method, run_method in methods.items():
                 name = f"{method} {backend} {2 * n}×{n}"
@@ -54,6 +59,10 @@ def run(session) -> harness.Result:
                     if method == "analytic":
                         angles = np.zeros(1)
                         fallbacks = 0
+                    elif method == "mikktspace":  # per face corner: the analytic frame of the corner's vertex
+                        frames = run_method()
+                        angles = nt.frame_errors(frames.tangents, mesh.tangents[corners], mesh.normals[corners]).tangent
+                        fallbacks = frames.fallback_count
                     else:
                         frames = run_method()
                         angles = nt.frame_errors(frames.tangents, mesh.tangents, mesh.normals).tangent
@@ -90,6 +99,10 @@ def run(session) -> harness.Result:
     finest = f"{2 * levels[-1]}×{levels[-1]}"
     result.headline_ratio(f"Lengyel welded max error at {finest}", errors[f"lengyel welded {finest}"]["max"], "°")
     result.headline_ratio(f"Lengyel unwelded max error at {finest} (seams)", errors[f"lengyel {finest}"]["max"], "°")
+    result.headline_ratio(f"MikkTSpace max error at {finest}", errors[f"mikktspace {finest}"]["max"], "°")
+    result.headline_ratio(f"MikkTSpace / Lengyel welded time at {finest} ({backends[0]})",
+                          result.timings[f"mikktspace {backends[0]} {finest}"].median
+                          / result.timings[f"lengyel welded {backends[0]} {finest}"].median)
     if queue is not None:
         result.headline_ratio(f"Lengyel welded numpy / opencl at {finest}",
                               result.timings[f"lengyel welded numpy {finest}"].median

@@ -9,10 +9,14 @@ frame (512² full, 128² quick), as ``benchmarks/bench_render.py`` measured it:
 - primary rays: ``raycast.cast`` on both trees (OpenCL traversal, transfers included) against
   Embree on the same rays, and the NumPy reference (brute force, float64) on a sample of them;
   accuracy: the fraction of sampled rays whose hit/miss differs from that reference;
+- ``raycast.cast_camera`` on the scene's tree (LBVH): the rays made in the kernel from the
+  camera, nothing transferred but the hits, against Embree on the same rays (made on the host);
 - shading: ``interpolate_surface`` + ``shade`` (kernel) against the NumPy ``shade`` on a sample,
   accuracy the largest colour difference from it there;
 - shadow rays: ``raycast.occluded`` against Embree's occlusion query;
-- the whole ``render`` without shadows (BVH and mip chain already built, as for every later frame).
+- the whole ``render`` without shadows (BVH and mip chain already built, as for every later frame):
+  the device-resident frame (the default, ``render.frame``) and the step-by-step path
+  (``resident=False``: host arrays between the stages), interleaved in the same rounds.
 
 Embree is the compute-bound peer (skipped, and said so, without embreex). Settings: ``size``,
 ``segments`` (n_s, as "224"; n_t = n_s / 2), ``reference_rays``.
@@ -62,6 +66,8 @@ def run(session) -> harness.Result:
     accuracy = {"lbvh": float(np.mean(hits.hit[sample] != reference_hit)),
                 "sah": float(np.mean(raycast.cast(sah, origins, directions, queue=queue).hit[sample] != reference_hit)),
                 "reference": 0.0}
+    camera_hits = raycast.cast_camera(scene.bvh(queue=queue), camera, queue=queue)
+    accuracy["cast_camera"] = float(np.mean(camera_hits.hit.reshape(-1)[sample] != reference_hit))
 
     surface = interpolate_surface(mesh, hits, queue=queue)
     picked = np.flatnonzero(surface.hit)[:: max(1, int(surface.hit.sum()) // session.pick(2000, 20000))]
@@ -88,7 +94,10 @@ def run(session) -> harness.Result:
         "shade NumPy reference (sample)": lambda: shade(part, eye=camera.eye, light=scene.light,
                                                         normal_map=scene.normal_map, backend="numpy"),
         "shadow rays lbvh": lambda: raycast.occluded(lbvh, shadow_origins, towards, tmin=1e-6, tmax=1.0, queue=queue),
+        "primary rays lbvh cast_camera (rays made in the kernel)":
+            lambda: raycast.cast_camera(scene.bvh(queue=queue), camera, queue=queue),
         "frame (render, no shadows)": lambda: render(scene, queue=queue),
+        "frame step by step (render resident=False, no shadows)": lambda: render(scene, resident=False, queue=queue),
     }
     work = {name: count / 1e6 for name in contenders}
     work["primary rays NumPy reference (sample)"] = len(sample) / 1e6
@@ -132,6 +141,7 @@ def run(session) -> harness.Result:
     result.figures["hit_miss_disagreement_with_reference"] = accuracy
 
     labels = {"lbvh": "primary rays lbvh", "sah": "primary rays sah", "embree": "primary rays Embree (peer)",
+              "cast_camera": "primary rays lbvh cast_camera (rays made in the kernel)",
               "reference": "primary rays NumPy reference (sample)"}
     points = [{"label": name, "x": result.timings[labels[name]].per_second, "y": accuracy[name],
                "group": "peer" if name == "embree" else name, "default": name == "lbvh", "on_front": name != "reference"}
@@ -153,7 +163,15 @@ def run(session) -> harness.Result:
     if "primary rays Embree (peer)" in result.timings:
         result.headline_ratio("primary rays: ours (LBVH) / Embree rate",
                               result.timings["primary rays Embree (peer)"].median / result.timings["primary rays lbvh"].median)
+        result.headline_ratio("primary rays: ours (cast_camera, LBVH) / Embree rate",
+                              result.timings["primary rays Embree (peer)"].median
+                              / result.timings["primary rays lbvh cast_camera (rays made in the kernel)"].median)
         result.headline_ratio("shadow rays: ours / Embree rate",
                               result.timings["shadow rays Embree (peer)"].median / result.timings["shadow rays lbvh"].median)
     result.headline_ratio("frame time", result.timings["frame (render, no shadows)"].median * 1e3, "ms")
+    result.headline_ratio("frame time, step by step (resident=False)",
+                          result.timings["frame step by step (render resident=False, no shadows)"].median * 1e3, "ms")
+    result.headline_ratio("frame: device-resident / step-by-step time",
+                          result.timings["frame (render, no shadows)"].median
+                          / result.timings["frame step by step (render resident=False, no shadows)"].median)
     return result
