@@ -19,6 +19,7 @@ import numpy as np
 from . import runtime
 from .errors import InvalidDataError, UsageError
 from .frames import Mesh
+from .height import _aligned_empty as aligned_empty, zero_copy_device
 from .reference import torus as reference
 
 #: The most vertices ``tessellate_torus`` builds: ≈ 8 GB of mesh (float32 attributes 48 B, int32
@@ -115,25 +116,39 @@ def torus_surface(s, t, *, major, minor, backend=None, queue=None) -> TorusSurfa
 
 
 def _torus_surface_opencl(queue, s, t, major, minor) -> TorusSurface:
-    import pyopencl.array as cl_array
+    """One launch of ``kernels/torus.cl``. On a CPU device (``zero_copy_device``) the kernel
+    reads s and t and writes the six page-aligned outputs in place (``USE_HOST_PTR``): no
+    transfer and no staging copy; elsewhere one copy each way."""
+    import pyopencl as cl
 
     shape = s.shape
     defines, real = runtime.real_type(queue, s.dtype)
     count = s.size
-    outputs = [np.empty(shape + (3,), s.dtype) for _ in TorusSurface._fields]
+    in_place = zero_copy_device(queue)
+    outputs = [aligned_empty(shape + (3,), real) if in_place else np.empty(shape + (3,), real)
+               for _ in TorusSurface._fields]
     if count == 0:
         return TorusSurface(*outputs)
     kernel = runtime.get_kernel(queue.context, "torus", "torus_surface", runtime.build_options(defines))
-    s_device = cl_array.to_device(queue, np.ascontiguousarray(s, real).ravel())
-    t_device = cl_array.to_device(queue, np.ascontiguousarray(t, real).ravel())
-    device_outputs = [cl_array.empty(queue, count * 3, real) for _ in TorusSurface._fields]
-    kernel(
-        queue, (count,), None, s_device.data, t_device.data, real.type(major), real.type(minor),
-        np.uint32(count), *(array.data for array in device_outputs),
-    )
-    for host, device in zip(outputs, device_outputs):
-        host[...] = device.get().reshape(shape + (3,))
-    return TorusSurface(*outputs)
+    context, mf = queue.context, cl.mem_flags
+    inputs = [np.ascontiguousarray(x, real).ravel() for x in (s, t)]
+    if in_place:
+        input_buffers = [cl.Buffer(context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=x) for x in inputs]
+        output_buffers = [cl.Buffer(context, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=x) for x in outputs]
+    else:
+        input_buffers = [cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=x) for x in inputs]
+        output_buffers = [cl.Buffer(context, mf.WRITE_ONLY, x.nbytes) for x in outputs]
+    kernel(queue, (count,), None, *input_buffers, real.type(major), real.type(minor), np.uint32(count),
+           *output_buffers)
+    for host, buffer in zip(outputs, output_buffers):
+        if in_place:  # makes the kernel's writes visible in the host array (a no-op on PoCL)
+            mapped, _ = cl.enqueue_map_buffer(queue, buffer, cl.map_flags.READ, 0, host.shape, host.dtype)
+            mapped.base.release(queue)
+        else:
+            cl.enqueue_copy(queue, host, buffer)
+    queue.finish()
+    # float64 on a device without cl_khr_fp64 computed in float: converted back here.
+    return TorusSurface(*(x.astype(s.dtype, copy=False) for x in outputs))
 
 
 def torus_segments_for_tolerance(major, minor, tolerance) -> tuple[int, int]:
