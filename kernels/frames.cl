@@ -13,7 +13,9 @@
  *      |d| <= DETERMINANT_TOLERANCE·(|s1 t2| + |s2 t1|) is degenerate: T = B = 0, orientation 0.
  *   2. gather_tangents, one work-item per vertex: walks the vertex's triangles in the CSR
  *      adjacency built on the host (offsets[v] .. offsets[v+1] index into `triangles`, which
- *      lists them in ascending order, the order the reference adds them), sums T, B and |T|,
+ *      lists them in ascending order, the order the reference adds them; with -DWELDED vertex v
+ *      walks the list of group[v], its weld representative, which holds the whole group's
+ *      triangles), sums T, B and |T|,
  *      then T' = normalize(T − (N·T)N), w = sign(dot(cross(N, T'), ΣB)) (+1 for 0).
  * Failures never produce NaN: no contributing triangle (NO_CONTRIBUTION) or |T'| <=
  * PARALLEL_TOLERANCE·Σ|T| (TANGENT_PARALLEL) take the fallback frame — T = the first vector of
@@ -81,7 +83,8 @@ __kernel void triangle_tangents(__global const real *positions, __global const r
     orientation[f] = usable ? (determinant > 0 ? 1 : -1) : 0;
 }
 
-__kernel void gather_tangents(__global const real *normals, __global const int *offsets,
+__kernel void gather_tangents(__global const real *normals, __global const int *group,
+                              __global const int *offsets,
                               __global const int *triangles, __global const real *tangent,
                               __global const real *bitangent, __global const char *orientation,
                               const uint vertex_count, __global real *tangents,
@@ -93,7 +96,12 @@ __kernel void gather_tangents(__global const real *normals, __global const int *
     real3 tangent_sum = (real3)(0), bitangent_sum = (real3)(0);
     real magnitude_sum = 0;
     int positive = 0, negative = 0;
-    for (int k = offsets[v]; k < offsets[v + 1]; ++k) {
+#ifdef WELDED
+    const int g = group[v]; /* the welded group's representative lists the pooled triangles */
+#else
+    const int g = (int)v; /* `group` unused */
+#endif
+    for (int k = offsets[g]; k < offsets[g + 1]; ++k) {
         const int f = triangles[k];
         const char o = orientation[f];
         if (o == 0)

@@ -259,60 +259,71 @@ def _to_device(queue, array, dtype):
     return cl_array.to_device(queue, np.ascontiguousarray(array, dtype=dtype).ravel())
 
 
+def _input_buffer(queue, array, dtype):
+    """A read-only buffer of ``array``: the host array itself on a CPU device
+    (``height.zero_copy_device``, ``USE_HOST_PTR``, no copy), else one transfer. The caller keeps
+    the returned host array alive until the kernels are done."""
+    import pyopencl as cl
+
+    from .height import zero_copy_device
+
+    host = np.ascontiguousarray(array, dtype=dtype).ravel()
+    if not host.size:
+        host = np.zeros(1, dtype)
+    mf = cl.mem_flags
+    flags = mf.USE_HOST_PTR if zero_copy_device(queue) else mf.COPY_HOST_PTR
+    return host, cl.Buffer(queue.context, mf.READ_ONLY | flags, hostbuf=host)
+
+
 def _kernel(queue, name, defines):
     return runtime.get_kernel(queue.context, "frames", name, runtime.build_options(defines))
 
 
-def _group_adjacency(indices, vertex_count, weld):
-    """Adjacency in which every vertex lists the triangles of its whole welded group.
-
-    ``vertex_triangle_adjacency(weld=)`` gives the pooled list to each representative and none to
-    its duplicates; here each duplicate gets a copy of its representative's list, so the gather
-    kernel sums the group's triangles (in the same ascending order) for every vertex and then
-    orthogonalizes against that vertex's own normal, as the reference does.
-    """
-    offsets, triangles = vertex_triangle_adjacency(indices, vertex_count, weld=weld)
-    if weld is None:
-        return offsets, triangles
-    starts = offsets[weld].astype(np.int64)
-    counts = offsets[weld + 1].astype(np.int64) - starts
-    if counts.sum() >= 2**31:
-        raise UsageError("welded groups list 2**31 or more triangle corners; weld fewer duplicates")
-    group_offsets = np.zeros(vertex_count + 1, np.int64)
-    np.cumsum(counts, out=group_offsets[1:])
-    source = np.repeat(starts - group_offsets[:-1], counts) + np.arange(group_offsets[-1])
-    return group_offsets.astype(np.int32), triangles[source]
-
-
 def _lengyel_opencl(queue, positions, normals, uv, indices, weld) -> TangentFrames:
-    """Both passes: per-triangle T and B, then one gather per vertex over its (welded) group."""
+    """Both passes: per-triangle T and B, then one gather per vertex over its (welded) group.
+
+    The adjacency is ``vertex_triangle_adjacency(weld=)``: the representative of each welded
+    group lists the group's triangles and, built with ``-DWELDED``, the gather kernel walks the
+    list of ``weld[v]`` for every vertex v (then orthogonalizes against v's own normal, as the
+    reference does). Inputs are used in place on a CPU device (``_input_buffer``).
+    """
     import pyopencl.array as cl_array
 
     defines, real = runtime.real_type(queue, positions.dtype)
     vertex_count, triangle_count = len(positions), len(indices)
-    offsets, triangles = _group_adjacency(indices, vertex_count, weld)
+    offsets, triangles = vertex_triangle_adjacency(indices, vertex_count, weld=weld)
+    keep = []  # host arrays behind USE_HOST_PTR buffers, alive until the kernels finish
+
+    def buffer(array, dtype):
+        host, device = _input_buffer(queue, array, dtype)
+        keep.append(host)
+        return device
+
     tangent = cl_array.zeros(queue, max(1, 3 * triangle_count), real)
     bitangent = cl_array.zeros(queue, max(1, 3 * triangle_count), real)
     orientation = cl_array.zeros(queue, max(1, triangle_count), np.int8)
     if triangle_count:
         _kernel(queue, "triangle_tangents", defines)(
             queue, (triangle_count,), None,
-            _to_device(queue, positions, real).data, _to_device(queue, uv, real).data,
-            _to_device(queue, indices, np.int32).data, np.uint32(triangle_count),
+            buffer(positions, real), buffer(uv, real), buffer(indices, np.int32), np.uint32(triangle_count),
             tangent.data, bitangent.data, orientation.data,
         )
     tangents = cl_array.empty(queue, 4 * vertex_count, real)
     status = cl_array.empty(queue, vertex_count, np.uint8)
-    _kernel(queue, "gather_tangents", defines)(
+    gather_defines = dict(defines, WELDED=None) if weld is not None else defines
+    _kernel(queue, "gather_tangents", gather_defines)(
         queue, (vertex_count,), None,
-        _to_device(queue, normals, real).data, _to_device(queue, offsets, np.int32).data,
-        _to_device(queue, triangles if triangles.size else np.zeros(1), np.int32).data,
+        buffer(normals, real), buffer(weld if weld is not None else np.zeros(1), np.int32),
+        buffer(offsets, np.int32), buffer(triangles, np.int32),
         tangent.data, bitangent.data, orientation.data, np.uint32(vertex_count),
         tangents.data, status.data,
     )
-    return TangentFrames(
+    result = TangentFrames(
         tangents.get().reshape(vertex_count, 4).astype(positions.dtype, copy=False), status.get()
     )
+    queue.finish()
+    del keep
+    return result
 
 
 def fixed_up_tangents(normals, *, up=(0.0, 1.0, 0.0), method="gram-schmidt", backend=None,
