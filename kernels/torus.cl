@@ -62,5 +62,37 @@ __kernel void torus_surface(__global const real *s, __global const real *t, cons
     vstore3(p.bitangent, i, bitangent);
 }
 
+/* tessellate_torus's grid, one work-item per vertex (i, j), i = 0..n_s, j = 0..n_t, vertex
+ * j·(n_s + 1) + i: evaluated at s_values[i % n_s], t_values[j % n_t] (the host's i/n_s and
+ * j/n_t), so the seam duplicates get the bits of the vertices they duplicate. Writes position,
+ * normal and tangent (tangent_sign·T, w); the same torus_at as torus_surface, so the same bits. */
+__kernel void torus_grid(__global const real *s_values, __global const real *t_values, const real major,
+                         const real minor, const uint n_s, const uint n_t, const real tangent_sign,
+                         const real handedness, __global real *position, __global real *normal,
+                         __global real *tangent)
+{
+    const uint i = get_global_id(0), j = get_global_id(1);
+    if (i > n_s || j > n_t)
+        return;
+    const uint v = j * (n_s + 1) + i;
+    const torus_point p = torus_at(s_values[i % n_s], t_values[j % n_t], major, minor);
+    vstore3(p.position, v, position);
+    vstore3(p.normal, v, normal);
+    vstore4((real4)(tangent_sign * p.tangent, handedness), v, tangent);
+}
+
+/* torus_grid_indices: quad q = j·n_s + i → triangles 2q, 2q + 1 (see torus.py). */
+__kernel void torus_grid_indices(const uint n_s, const uint n_t, __global int *triangles)
+{
+    const uint i = get_global_id(0), j = get_global_id(1);
+    if (i >= n_s || j >= n_t)
+        return;
+    const int width = (int)n_s + 1;
+    const int v00 = (int)j * width + (int)i;
+    const uint q = j * n_s + i;
+    vstore3((int3)(v00, v00 + 1, v00 + width + 1), 2 * q, triangles);
+    vstore3((int3)(v00, v00 + width + 1, v00 + width), 2 * q + 1, triangles);
+}
+
 #endif /* TORUS_HELPERS_ONLY */
 #endif /* NORMALTOOLS_TORUS_CL */

@@ -290,6 +290,68 @@ def torus_grid_indices(segments) -> np.ndarray:
     return triangles.reshape(-1, 3)
 
 
+def _torus_grid_host(major, minor, n_s, n_t, a, b, dtype, backend, queue):
+    """Positions, normals and tangents of the grid through ``torus_surface``: the n_t × n_s
+    distinct points only, in blocks of rows (so that the surface's temporaries stay a few tens of
+    MB), then copied onto the seam duplicates."""
+    rows, columns = n_t + 1, n_s + 1
+    positions = np.empty((rows, columns, 3), dtype)
+    normals = np.empty((rows, columns, 3), dtype)
+    tangents = np.empty((rows, columns, 4), dtype)
+    s_primary = (np.arange(n_s) / n_s).astype(dtype)
+    block = max(1, _SURFACE_BLOCK_POINTS // n_s)
+    for start in range(0, n_t, block):
+        stop = min(n_t, start + block)
+        t_grid, s_grid = np.meshgrid((np.arange(start, stop) / n_t).astype(dtype), s_primary, indexing="ij")
+        surface = torus_surface(s_grid, t_grid, major=major, minor=minor, backend=backend, queue=queue)
+        positions[start:stop, :n_s] = surface.position
+        normals[start:stop, :n_s] = surface.normal
+        tangents[start:stop, :n_s, :3] = math.copysign(1.0, a) * surface.tangent
+        del surface
+    for array in (positions, normals, tangents):
+        array[:, n_s] = array[:, 0]
+        array[n_t] = array[0]
+    tangents[:, :, 3] = math.copysign(1.0, a * b)
+    return positions, normals, tangents
+
+
+def _torus_grid_opencl(queue, major, minor, n_s, n_t, a, b, dtype):
+    """The whole grid (seam duplicates included) and its triangles in two launches of
+    ``kernels/torus.cl`` (``torus_grid``, ``torus_grid_indices``), written in place on a CPU
+    device (``zero_copy_device``); the same ``torus_at`` as ``torus_surface`` at the same s and t,
+    so the same bits as the host path's. ``dtype`` is the kernel's real type."""
+    import pyopencl as cl
+
+    defines, real = runtime.real_type(queue, dtype)
+    rows, columns = n_t + 1, n_s + 1
+    in_place = zero_copy_device(queue)
+    empty = aligned_empty if in_place else np.empty
+    outputs = [empty((rows, columns, 3), real), empty((rows, columns, 3), real), empty((rows, columns, 4), real),
+               empty((2 * n_s * n_t, 3), np.int32)]
+    inputs = [(np.arange(n_s) / n_s).astype(real), (np.arange(n_t) / n_t).astype(real)]
+    context, mf = queue.context, cl.mem_flags
+    if in_place:
+        input_buffers = [cl.Buffer(context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=x) for x in inputs]
+        output_buffers = [cl.Buffer(context, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=x) for x in outputs]
+    else:
+        input_buffers = [cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=x) for x in inputs]
+        output_buffers = [cl.Buffer(context, mf.WRITE_ONLY, x.nbytes) for x in outputs]
+    options = runtime.build_options(defines)
+    runtime.get_kernel(context, "torus", "torus_grid", options)(
+        queue, (columns, rows), None, *input_buffers, real.type(major), real.type(minor), np.uint32(n_s),
+        np.uint32(n_t), real.type(math.copysign(1.0, a)), real.type(math.copysign(1.0, a * b)), *output_buffers[:3])
+    runtime.get_kernel(context, "torus", "torus_grid_indices", options)(
+        queue, (n_s, n_t), None, np.uint32(n_s), np.uint32(n_t), output_buffers[3])
+    for host, buffer in zip(outputs, output_buffers):
+        if in_place:  # makes the kernel's writes visible in the host array (a no-op on PoCL)
+            mapped, _ = cl.enqueue_map_buffer(queue, buffer, cl.map_flags.READ, 0, host.shape, host.dtype)
+            mapped.base.release(queue)
+        else:
+            cl.enqueue_copy(queue, host, buffer)
+    queue.finish()
+    return outputs
+
+
 def tessellate_torus(
     major,
     minor,
@@ -350,26 +412,13 @@ def tessellate_torus(
         _check_tolerance_resolvable(float(tolerance), major, minor, dtype)
     a, b = _check_uv_scale(uv_scale, dtype)
 
-    # Evaluate the n_t × n_s distinct points only, in blocks of rows (so that the surface's
-    # temporaries stay a few tens of MB), then copy them onto the seam duplicates.
     rows, columns = n_t + 1, n_s + 1
-    positions = np.empty((rows, columns, 3), dtype)
-    normals = np.empty((rows, columns, 3), dtype)
-    tangents = np.empty((rows, columns, 4), dtype)
-    s_primary = (np.arange(n_s) / n_s).astype(dtype)
-    block = max(1, _SURFACE_BLOCK_POINTS // n_s)
-    for start in range(0, n_t, block):
-        stop = min(n_t, start + block)
-        t_grid, s_grid = np.meshgrid((np.arange(start, stop) / n_t).astype(dtype), s_primary, indexing="ij")
-        surface = torus_surface(s_grid, t_grid, major=major, minor=minor, backend=backend, queue=queue)
-        positions[start:stop, :n_s] = surface.position
-        normals[start:stop, :n_s] = surface.normal
-        tangents[start:stop, :n_s, :3] = math.copysign(1.0, a) * surface.tangent
-        del surface
-    for array in (positions, normals, tangents):
-        array[:, n_s] = array[:, 0]
-        array[n_t] = array[0]
-    tangents[:, :, 3] = math.copysign(1.0, a * b)
+    kind, queue = runtime.resolve_backend(backend, queue)
+    if kind == "opencl" and (dtype == np.float32 or runtime.real_type(queue, dtype)[1] == dtype):
+        positions, normals, tangents, indices = _torus_grid_opencl(queue, major, minor, n_s, n_t, a, b, dtype)
+    else:
+        positions, normals, tangents = _torus_grid_host(major, minor, n_s, n_t, a, b, dtype, backend, queue)
+        indices = torus_grid_indices((n_s, n_t))
     s_all, t_all = np.arange(columns) / n_s, np.arange(rows) / n_t  # float64, cast once below
     parameters = np.empty((rows, columns, 2), dtype)
     parameters[:, :, 0], parameters[:, :, 1] = s_all, t_all[:, None]
@@ -379,7 +428,7 @@ def tessellate_torus(
     parameters, uv = parameters.reshape(-1, 2), uv.reshape(-1, 2)
     return TorusMesh(
         positions=positions,
-        indices=torus_grid_indices((n_s, n_t)),
+        indices=indices,
         normals=normals,
         tangents=tangents,
         uv=uv,

@@ -16,6 +16,7 @@ from normaltools.torus import (
     TorusMesh,
     measure_torus_error,
     tessellate_torus,
+    torus_grid_indices,
     torus_segments_for_tolerance,
     torus_surface,
 )
@@ -213,6 +214,27 @@ def test_tessellation_opencl_matches_numpy(queue):
         assert actual.dtype == np.float32
         assert_close(actual, expected, atol=3e-6, what=name)
     assert_equal(opencl_mesh.indices, numpy_mesh.indices)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("segments,uv_scale", [((11, 7), (2, 1)), ((3, 5), (-1, 3)), ((16, 3), (0.5, -2))])
+def test_tessellation_opencl_grid_kernel_matches_torus_surface_bit_for_bit(queue, dtype, segments, uv_scale):
+    # The OpenCL tessellation evaluates the whole grid in one kernel: it must give the bits of
+    # torus_surface (OpenCL) at the mesh's own parameters (the seam's 1 repeats 0 exactly).
+    mesh = tessellate_torus(1.0, 0.3, segments=segments, uv_scale=uv_scale, dtype=dtype, queue=queue)
+    surface = torus_surface(mesh.parameters[:, 0], mesh.parameters[:, 1], major=1.0, minor=0.3, queue=queue)
+    a, b = uv_scale
+    for array in (mesh.positions, mesh.normals, mesh.tangents, mesh.uv):
+        assert array.dtype == dtype
+    np.testing.assert_array_equal(mesh.positions, surface.position)
+    np.testing.assert_array_equal(mesh.normals, surface.normal)
+    np.testing.assert_array_equal(mesh.tangents[:, :3], math.copysign(1.0, a) * surface.tangent)
+    assert (np.signbit(mesh.tangents[:, :3]) == np.signbit(math.copysign(1.0, a) * surface.tangent)).all()
+    np.testing.assert_array_equal(mesh.tangents[:, 3], math.copysign(1.0, a * b))
+    np.testing.assert_array_equal(mesh.indices, torus_grid_indices(segments))
+    host = tessellate_torus(1.0, 0.3, segments=segments, uv_scale=uv_scale, dtype=dtype, backend="numpy")
+    np.testing.assert_array_equal(mesh.uv, host.uv)
+    np.testing.assert_array_equal(mesh.parameters, host.parameters)
 
 
 @pytest.mark.parametrize("major,minor", [(1.0, 0.25), (5.0, 1.0), (1.0, 0.9)], ids=lambda v: f"{v:g}")
