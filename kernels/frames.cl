@@ -83,6 +83,59 @@ __kernel void triangle_tangents(__global const real *positions, __global const r
     orientation[f] = usable ? (determinant > 0 ? 1 : -1) : 0;
 }
 
+/* The vertex → triangle adjacency of vertex_triangle_adjacency built on the device, in three
+ * launches over the 3F corners (corner k = 3f + slot, its vertex indices[k], or weld[indices[k]]
+ * with -DWELDED): count_corners counts each vertex's corners; the host turns the counts into
+ * offsets; fill_corners drops each corner id into its vertex's range (in whatever order the atomics
+ * give); sort_corners sorts each vertex's range ascending (insertion sort: the host uses it only
+ * when every vertex has at most a few dozen corners) and turns corner ids into triangle ids, k / 3.
+ * Ascending corner ids are exactly the host's stable argsort: the same list, bit for bit. */
+inline int corner_vertex(__global const int *indices, __global const int *weld, const uint k)
+{
+#ifdef WELDED
+    return weld[indices[k]];
+#else
+    return indices[k];
+#endif
+}
+
+__kernel void count_corners(__global const int *indices, __global const int *weld, const uint corner_count,
+                            __global int *counts)
+{
+    const uint k = get_global_id(0);
+    if (k < corner_count)
+        atomic_inc(&counts[corner_vertex(indices, weld, k)]);
+}
+
+__kernel void fill_corners(__global const int *indices, __global const int *weld, const uint corner_count,
+                           __global const int *offsets, __global int *cursor, __global int *slots)
+{
+    const uint k = get_global_id(0);
+    if (k >= corner_count)
+        return;
+    const int v = corner_vertex(indices, weld, k);
+    slots[offsets[v] + atomic_inc(&cursor[v])] = (int)k;
+}
+
+__kernel void sort_corners(__global const int *offsets, const uint vertex_count, __global int *slots)
+{
+    const uint v = get_global_id(0);
+    if (v >= vertex_count)
+        return;
+    const int start = offsets[v], stop = offsets[v + 1];
+    for (int a = start + 1; a < stop; ++a) {
+        const int key = slots[a];
+        int b = a - 1;
+        while (b >= start && slots[b] > key) {
+            slots[b + 1] = slots[b];
+            --b;
+        }
+        slots[b + 1] = key;
+    }
+    for (int a = start; a < stop; ++a)
+        slots[a] /= 3;
+}
+
 __kernel void gather_tangents(__global const real *normals, __global const int *group,
                               __global const int *offsets,
                               __global const int *triangles, __global const real *tangent,

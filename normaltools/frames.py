@@ -279,10 +279,51 @@ def _kernel(queue, name, defines):
     return runtime.get_kernel(queue.context, "frames", name, runtime.build_options(defines))
 
 
+#: The most corners one vertex (or welded group) may have for the device-built adjacency, whose
+#: per-vertex insertion sort is quadratic; a mesh with a busier vertex gets the host's argsort.
+_DEVICE_ADJACENCY_MAX_CORNERS = 64
+
+
+def _device_adjacency(queue, index_buffer, weld_buffer, triangle_count, vertex_count, weld):
+    """``vertex_triangle_adjacency(indices, vertex_count, weld=weld)`` as two device buffers
+    (offsets, triangles), built by the ``count_corners``/``fill_corners``/``sort_corners``
+    kernels; only the counts' prefix sum runs on the host. Falls back to the host function where
+    a vertex has more than ``_DEVICE_ADJACENCY_MAX_CORNERS`` corners."""
+    import pyopencl as cl
+    import pyopencl.array as cl_array
+
+    defines = {"WELDED": None} if weld is not None else {}
+    corner_count = 3 * triangle_count
+    counts = cl_array.zeros(queue, max(1, vertex_count), np.int32)
+    if corner_count:
+        _kernel(queue, "count_corners", defines)(
+            queue, (corner_count,), None, index_buffer, weld_buffer, np.uint32(corner_count), counts.data)
+    counts_host = counts.get()[:vertex_count]
+    if counts_host.size and counts_host.max() > _DEVICE_ADJACENCY_MAX_CORNERS:
+        index_host = np.empty((triangle_count, 3), np.int32)
+        cl.enqueue_copy(queue, index_host, index_buffer)
+        offsets, triangles = vertex_triangle_adjacency(index_host, vertex_count, weld=weld)
+        return (cl_array.to_device(queue, offsets).data,
+                cl_array.to_device(queue, triangles if triangles.size else np.zeros(1, np.int32)).data)
+    offsets = np.zeros(vertex_count + 1, np.int32)
+    np.cumsum(counts_host, out=offsets[1:])
+    offsets_device = cl_array.to_device(queue, offsets)
+    slots = cl_array.empty(queue, max(1, corner_count), np.int32)
+    if corner_count:
+        counts.fill(0)
+        _kernel(queue, "fill_corners", defines)(
+            queue, (corner_count,), None, index_buffer, weld_buffer, np.uint32(corner_count),
+            offsets_device.data, counts.data, slots.data)
+        _kernel(queue, "sort_corners", {})(queue, (vertex_count,), None, offsets_device.data,
+                                           np.uint32(vertex_count), slots.data)
+    return offsets_device.data, slots.data
+
+
 def _lengyel_opencl(queue, positions, normals, uv, indices, weld) -> TangentFrames:
     """Both passes: per-triangle T and B, then one gather per vertex over its (welded) group.
 
-    The adjacency is ``vertex_triangle_adjacency(weld=)``: the representative of each welded
+    The adjacency is ``vertex_triangle_adjacency(weld=)``, built on the device
+    (``_device_adjacency``): the representative of each welded
     group lists the group's triangles and, built with ``-DWELDED``, the gather kernel walks the
     list of ``weld[v]`` for every vertex v (then orthogonalizes against v's own normal, as the
     reference does). Inputs are used in place on a CPU device (``_input_buffer``).
@@ -291,7 +332,6 @@ def _lengyel_opencl(queue, positions, normals, uv, indices, weld) -> TangentFram
 
     defines, real = runtime.real_type(queue, positions.dtype)
     vertex_count, triangle_count = len(positions), len(indices)
-    offsets, triangles = vertex_triangle_adjacency(indices, vertex_count, weld=weld)
     keep = []  # host arrays behind USE_HOST_PTR buffers, alive until the kernels finish
 
     def buffer(array, dtype):
@@ -299,13 +339,16 @@ def _lengyel_opencl(queue, positions, normals, uv, indices, weld) -> TangentFram
         keep.append(host)
         return device
 
+    index_buffer, weld_buffer = buffer(indices, np.int32), buffer(weld if weld is not None else np.zeros(1), np.int32)
+    offsets, triangles = _device_adjacency(queue, index_buffer, weld_buffer, len(indices), vertex_count, weld)
+
     tangent = cl_array.zeros(queue, max(1, 3 * triangle_count), real)
     bitangent = cl_array.zeros(queue, max(1, 3 * triangle_count), real)
     orientation = cl_array.zeros(queue, max(1, triangle_count), np.int8)
     if triangle_count:
         _kernel(queue, "triangle_tangents", defines)(
             queue, (triangle_count,), None,
-            buffer(positions, real), buffer(uv, real), buffer(indices, np.int32), np.uint32(triangle_count),
+            buffer(positions, real), buffer(uv, real), index_buffer, np.uint32(triangle_count),
             tangent.data, bitangent.data, orientation.data,
         )
     tangents = cl_array.empty(queue, 4 * vertex_count, real)
@@ -313,8 +356,7 @@ def _lengyel_opencl(queue, positions, normals, uv, indices, weld) -> TangentFram
     gather_defines = dict(defines, WELDED=None) if weld is not None else defines
     _kernel(queue, "gather_tangents", gather_defines)(
         queue, (vertex_count,), None,
-        buffer(normals, real), buffer(weld if weld is not None else np.zeros(1), np.int32),
-        buffer(offsets, np.int32), buffer(triangles, np.int32),
+        buffer(normals, real), weld_buffer, offsets, triangles,
         tangent.data, bitangent.data, orientation.data, np.uint32(vertex_count),
         tangents.data, status.data,
     )

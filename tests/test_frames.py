@@ -515,3 +515,55 @@ def test_frame_transforms_refuse_non_finite_input(call, value):
 def test_fixed_up_refuses_an_up_that_is_no_3_vector(up):
     with pytest.raises(UsageError, match="up must be a 3-vector"):
         fixed_up_tangents(np.float32([[0, 0, 1]]), up=up, backend="numpy")
+
+
+def _device_adjacency_lists(queue, indices, vertex_count, weld):
+    import pyopencl as cl
+    import pyopencl.array as cl_array
+
+    from normaltools.frames import _device_adjacency
+
+    index_buffer = cl_array.to_device(queue, np.ascontiguousarray(indices, np.int32)).data
+    weld_buffer = cl_array.to_device(queue, np.asarray(weld if weld is not None else [0], np.int32)).data
+    offsets, triangles = _device_adjacency(queue, index_buffer, weld_buffer, len(indices), vertex_count, weld)
+    offsets_host = np.empty(vertex_count + 1, np.int32)
+    cl.enqueue_copy(queue, offsets_host, offsets)
+    triangles_host = np.empty(max(1, 3 * len(indices)), np.int32)
+    cl.enqueue_copy(queue, triangles_host, triangles)
+    return offsets_host, triangles_host[:3 * len(indices)]
+
+
+@pytest.mark.parametrize("mesh", ["random", "torus welded", "torus", "fan (host fallback)"])
+def test_device_adjacency_is_the_host_adjacency_exactly(queue, rng, mesh):
+    weld = None
+    if mesh == "random":
+        vertex_count = 301
+        indices = rng.integers(0, vertex_count - 20, (577, 3)).astype(np.int32)
+        indices[:5, 1] = indices[:5, 0]  # a triangle listed twice at one vertex
+    elif mesh.startswith("torus"):
+        torus = tessellate_torus(1.0, 0.25, segments=(13, 5), backend="numpy")
+        vertex_count, indices = torus.vertex_count, torus.indices
+        weld = torus.weld if mesh == "torus welded" else None
+    else:  # 100 triangles around vertex 0: more corners than the device sort takes
+        vertex_count = 101
+        ring = np.arange(1, 101)
+        indices = np.stack([np.zeros(100, int), ring, np.roll(ring, -1)], axis=1).astype(np.int32)
+    expected = vertex_triangle_adjacency(indices, vertex_count, weld=weld)
+    actual = _device_adjacency_lists(queue, indices, vertex_count, weld)
+    assert_equal(actual[0], expected[0], what="offsets")
+    assert_equal(actual[1], expected[1], what="triangles")
+
+
+def test_lengyel_kernel_matches_reference_around_a_busy_vertex(queue):
+    # A fan of 100 triangles around one vertex (the host-built adjacency) next to ordinary ones.
+    angle = np.linspace(0, 2 * np.pi, 100, endpoint=False)
+    positions = np.concatenate([[[0.0, 0.0, 0.0]], np.stack([np.cos(angle), np.sin(angle), 0 * angle], 1)])
+    normals = np.tile([0.0, 0.0, 1.0], (101, 1))
+    uv = positions[:, :2] * 0.5 + 0.5
+    ring = np.arange(1, 101)
+    indices = np.stack([np.zeros(100, int), ring, np.roll(ring - 1, -1) + 1], axis=1)
+    kernel = lengyel_tangents(positions, normals, uv, indices, queue=queue)
+    expected = lengyel_tangents(positions, normals, uv, indices, backend="numpy")
+    assert_equal(kernel.status, expected.status, what="status")
+    assert_angles_below(kernel.tangents[:, :3], expected.tangents[:, :3], 1e-9)
+    assert_close(kernel.tangents[:, :3], np.tile([1.0, 0.0, 0.0], (101, 1)), atol=1e-12)
