@@ -106,7 +106,7 @@ def torus_surface(s, t, *, major, minor, backend=None, queue=None) -> TorusSurfa
     if dtype != np.float32:
         dtype = np.dtype(np.float64)
     _check_radii_range(major, minor, dtype)
-    s, t = np.broadcast_arrays(s.astype(dtype), t.astype(dtype))
+    s, t = np.broadcast_arrays(s.astype(dtype, copy=False), t.astype(dtype, copy=False))
     if not (np.isfinite(s).all() and np.isfinite(t).all()):
         raise InvalidDataError("torus parameters s and t must be finite")
     kind, queue = runtime.resolve_backend(backend, queue)
