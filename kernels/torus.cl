@@ -27,10 +27,10 @@ typedef struct {
     real ring; /* M + N cos 2πt, the distance from the z axis; |P_s| = 2π·ring */
 } torus_point;
 
-inline torus_point torus_at(const real s, const real t, const real major, const real minor)
+/* The torus from sin and cos of 2πs and 2πt (torus_at; torus_grid passes tabulated ones). */
+inline torus_point torus_from_angles(const real sin_s, const real cos_s, const real sin_t, const real cos_t,
+                                     const real major, const real minor)
 {
-    const real sin_s = sinpi((real)2 * s), cos_s = cospi((real)2 * s);
-    const real sin_t = sinpi((real)2 * t), cos_t = cospi((real)2 * t);
     torus_point p;
     p.ring = major + minor * cos_t;
     p.position = (real3)(p.ring * cos_s, p.ring * sin_s, minor * sin_t);
@@ -40,6 +40,12 @@ inline torus_point torus_at(const real s, const real t, const real major, const 
     p.partial_s = ((real)2 * REAL_PI * p.ring) * p.tangent;
     p.partial_t = ((real)2 * REAL_PI * minor) * p.bitangent;
     return p;
+}
+
+inline torus_point torus_at(const real s, const real t, const real major, const real minor)
+{
+    return torus_from_angles(sinpi((real)2 * s), cospi((real)2 * s), sinpi((real)2 * t), cospi((real)2 * t),
+                             major, minor);
 }
 
 #ifndef TORUS_HELPERS_ONLY
@@ -62,11 +68,24 @@ __kernel void torus_surface(__global const real *s, __global const real *t, cons
     vstore3(p.bitangent, i, bitangent);
 }
 
+/* sin and cos of 2π·turns[k] for k < count, as torus_at computes them: torus_grid's tables. */
+__kernel void turn_angles(__global const real *turns, const uint count, __global real *sines,
+                          __global real *cosines)
+{
+    const uint k = get_global_id(0);
+    if (k >= count)
+        return;
+    sines[k] = sinpi((real)2 * turns[k]);
+    cosines[k] = cospi((real)2 * turns[k]);
+}
+
 /* tessellate_torus's grid, one work-item per vertex (i, j), i = 0..n_s, j = 0..n_t, vertex
- * j·(n_s + 1) + i: evaluated at s_values[i % n_s], t_values[j % n_t] (the host's i/n_s and
- * j/n_t), so the seam duplicates get the bits of the vertices they duplicate. Writes position,
- * normal and tangent (tangent_sign·T, w); the same torus_at as torus_surface, so the same bits. */
-__kernel void torus_grid(__global const real *s_values, __global const real *t_values, const real major,
+ * j·(n_s + 1) + i: evaluated at s[i % n_s], t[j % n_t] (the host's i/n_s and j/n_t) through
+ * their sines and cosines tabulated by turn_angles, so the seam duplicates get the bits of the
+ * vertices they duplicate and every point the bits of torus_surface's (the same sinpi, cospi and
+ * torus_from_angles). Writes position, normal and tangent (tangent_sign·T, w). */
+__kernel void torus_grid(__global const real *sin_s, __global const real *cos_s,
+                         __global const real *sin_t, __global const real *cos_t, const real major,
                          const real minor, const uint n_s, const uint n_t, const real tangent_sign,
                          const real handedness, __global real *position, __global real *normal,
                          __global real *tangent)
@@ -75,7 +94,8 @@ __kernel void torus_grid(__global const real *s_values, __global const real *t_v
     if (i > n_s || j > n_t)
         return;
     const uint v = j * (n_s + 1) + i;
-    const torus_point p = torus_at(s_values[i % n_s], t_values[j % n_t], major, minor);
+    const uint a = i % n_s, b = j % n_t;
+    const torus_point p = torus_from_angles(sin_s[a], cos_s[a], sin_t[b], cos_t[b], major, minor);
     vstore3(p.position, v, position);
     vstore3(p.normal, v, normal);
     vstore4((real4)(tangent_sign * p.tangent, handedness), v, tangent);

@@ -316,8 +316,9 @@ def _torus_grid_host(major, minor, n_s, n_t, a, b, dtype, backend, queue):
 
 
 def _torus_grid_opencl(queue, major, minor, n_s, n_t, a, b, dtype):
-    """The whole grid (seam duplicates included) and its triangles in two launches of
-    ``kernels/torus.cl`` (``torus_grid``, ``torus_grid_indices``), written in place on a CPU
+    """The whole grid (seam duplicates included) and its triangles in launches of
+    ``kernels/torus.cl`` (``turn_angles`` tabulates sin and cos of 2πs and 2πt once per column and
+    row, ``torus_grid``, ``torus_grid_indices``), written in place on a CPU
     device (``zero_copy_device``); the same ``torus_at`` as ``torus_surface`` at the same s and t,
     so the same bits as the host path's. ``dtype`` is the kernel's real type."""
     import pyopencl as cl
@@ -337,8 +338,14 @@ def _torus_grid_opencl(queue, major, minor, n_s, n_t, a, b, dtype):
         input_buffers = [cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=x) for x in inputs]
         output_buffers = [cl.Buffer(context, mf.WRITE_ONLY, x.nbytes) for x in outputs]
     options = runtime.build_options(defines)
+    angles = []  # sin, cos of 2πs (n_s), then of 2πt (n_t), on the device
+    for values, turns in zip(inputs, input_buffers):
+        table = [cl.Buffer(context, mf.READ_WRITE, values.nbytes) for _ in range(2)]
+        runtime.get_kernel(context, "torus", "turn_angles", options)(
+            queue, (values.size,), None, turns, np.uint32(values.size), *table)
+        angles += table
     runtime.get_kernel(context, "torus", "torus_grid", options)(
-        queue, (columns, rows), None, *input_buffers, real.type(major), real.type(minor), np.uint32(n_s),
+        queue, (columns, rows), None, *angles, real.type(major), real.type(minor), np.uint32(n_s),
         np.uint32(n_t), real.type(math.copysign(1.0, a)), real.type(math.copysign(1.0, a * b)), *output_buffers[:3])
     runtime.get_kernel(context, "torus", "torus_grid_indices", options)(
         queue, (n_s, n_t), None, np.uint32(n_s), np.uint32(n_t), output_buffers[3])
