@@ -19,6 +19,7 @@ import numpy as np
 from . import runtime
 from .errors import InvalidDataError, UsageError
 from .frames import Mesh
+from .height import _aligned_empty as aligned_empty, zero_copy_device
 from .reference import torus as reference
 
 #: The most vertices ``tessellate_torus`` builds: ≈ 8 GB of mesh (float32 attributes 48 B, int32
@@ -105,7 +106,7 @@ def torus_surface(s, t, *, major, minor, backend=None, queue=None) -> TorusSurfa
     if dtype != np.float32:
         dtype = np.dtype(np.float64)
     _check_radii_range(major, minor, dtype)
-    s, t = np.broadcast_arrays(s.astype(dtype), t.astype(dtype))
+    s, t = np.broadcast_arrays(s.astype(dtype, copy=False), t.astype(dtype, copy=False))
     if not (np.isfinite(s).all() and np.isfinite(t).all()):
         raise InvalidDataError("torus parameters s and t must be finite")
     kind, queue = runtime.resolve_backend(backend, queue)
@@ -115,25 +116,39 @@ def torus_surface(s, t, *, major, minor, backend=None, queue=None) -> TorusSurfa
 
 
 def _torus_surface_opencl(queue, s, t, major, minor) -> TorusSurface:
-    import pyopencl.array as cl_array
+    """One launch of ``kernels/torus.cl``. On a CPU device (``zero_copy_device``) the kernel
+    reads s and t and writes the six page-aligned outputs in place (``USE_HOST_PTR``): no
+    transfer and no staging copy; elsewhere one copy each way."""
+    import pyopencl as cl
 
     shape = s.shape
     defines, real = runtime.real_type(queue, s.dtype)
     count = s.size
-    outputs = [np.empty(shape + (3,), s.dtype) for _ in TorusSurface._fields]
+    in_place = zero_copy_device(queue)
+    outputs = [aligned_empty(shape + (3,), real) if in_place else np.empty(shape + (3,), real)
+               for _ in TorusSurface._fields]
     if count == 0:
         return TorusSurface(*outputs)
     kernel = runtime.get_kernel(queue.context, "torus", "torus_surface", runtime.build_options(defines))
-    s_device = cl_array.to_device(queue, np.ascontiguousarray(s, real).ravel())
-    t_device = cl_array.to_device(queue, np.ascontiguousarray(t, real).ravel())
-    device_outputs = [cl_array.empty(queue, count * 3, real) for _ in TorusSurface._fields]
-    kernel(
-        queue, (count,), None, s_device.data, t_device.data, real.type(major), real.type(minor),
-        np.uint32(count), *(array.data for array in device_outputs),
-    )
-    for host, device in zip(outputs, device_outputs):
-        host[...] = device.get().reshape(shape + (3,))
-    return TorusSurface(*outputs)
+    context, mf = queue.context, cl.mem_flags
+    inputs = [np.ascontiguousarray(x, real).ravel() for x in (s, t)]
+    if in_place:
+        input_buffers = [cl.Buffer(context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=x) for x in inputs]
+        output_buffers = [cl.Buffer(context, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=x) for x in outputs]
+    else:
+        input_buffers = [cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=x) for x in inputs]
+        output_buffers = [cl.Buffer(context, mf.WRITE_ONLY, x.nbytes) for x in outputs]
+    kernel(queue, (count,), None, *input_buffers, real.type(major), real.type(minor), np.uint32(count),
+           *output_buffers)
+    for host, buffer in zip(outputs, output_buffers):
+        if in_place:  # makes the kernel's writes visible in the host array (a no-op on PoCL)
+            mapped, _ = cl.enqueue_map_buffer(queue, buffer, cl.map_flags.READ, 0, host.shape, host.dtype)
+            mapped.base.release(queue)
+        else:
+            cl.enqueue_copy(queue, host, buffer)
+    queue.finish()
+    # float64 on a device without cl_khr_fp64 computed in float: converted back here.
+    return TorusSurface(*(x.astype(s.dtype, copy=False) for x in outputs))
 
 
 def torus_segments_for_tolerance(major, minor, tolerance) -> tuple[int, int]:
@@ -275,6 +290,75 @@ def torus_grid_indices(segments) -> np.ndarray:
     return triangles.reshape(-1, 3)
 
 
+def _torus_grid_host(major, minor, n_s, n_t, a, b, dtype, backend, queue):
+    """Positions, normals and tangents of the grid through ``torus_surface``: the n_t × n_s
+    distinct points only, in blocks of rows (so that the surface's temporaries stay a few tens of
+    MB), then copied onto the seam duplicates."""
+    rows, columns = n_t + 1, n_s + 1
+    positions = np.empty((rows, columns, 3), dtype)
+    normals = np.empty((rows, columns, 3), dtype)
+    tangents = np.empty((rows, columns, 4), dtype)
+    s_primary = (np.arange(n_s) / n_s).astype(dtype)
+    block = max(1, _SURFACE_BLOCK_POINTS // n_s)
+    for start in range(0, n_t, block):
+        stop = min(n_t, start + block)
+        t_grid, s_grid = np.meshgrid((np.arange(start, stop) / n_t).astype(dtype), s_primary, indexing="ij")
+        surface = torus_surface(s_grid, t_grid, major=major, minor=minor, backend=backend, queue=queue)
+        positions[start:stop, :n_s] = surface.position
+        normals[start:stop, :n_s] = surface.normal
+        tangents[start:stop, :n_s, :3] = math.copysign(1.0, a) * surface.tangent
+        del surface
+    for array in (positions, normals, tangents):
+        array[:, n_s] = array[:, 0]
+        array[n_t] = array[0]
+    tangents[:, :, 3] = math.copysign(1.0, a * b)
+    return positions, normals, tangents
+
+
+def _torus_grid_opencl(queue, major, minor, n_s, n_t, a, b, dtype):
+    """The whole grid (seam duplicates included) and its triangles in launches of
+    ``kernels/torus.cl`` (``turn_angles`` tabulates sin and cos of 2πs and 2πt once per column and
+    row, ``torus_grid``, ``torus_grid_indices``), written in place on a CPU
+    device (``zero_copy_device``); the same ``torus_at`` as ``torus_surface`` at the same s and t,
+    so the same bits as the host path's. ``dtype`` is the kernel's real type."""
+    import pyopencl as cl
+
+    defines, real = runtime.real_type(queue, dtype)
+    rows, columns = n_t + 1, n_s + 1
+    in_place = zero_copy_device(queue)
+    empty = aligned_empty if in_place else np.empty
+    outputs = [empty((rows, columns, 3), real), empty((rows, columns, 3), real), empty((rows, columns, 4), real),
+               empty((2 * n_s * n_t, 3), np.int32)]
+    inputs = [(np.arange(n_s) / n_s).astype(real), (np.arange(n_t) / n_t).astype(real)]
+    context, mf = queue.context, cl.mem_flags
+    if in_place:
+        input_buffers = [cl.Buffer(context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=x) for x in inputs]
+        output_buffers = [cl.Buffer(context, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=x) for x in outputs]
+    else:
+        input_buffers = [cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=x) for x in inputs]
+        output_buffers = [cl.Buffer(context, mf.WRITE_ONLY, x.nbytes) for x in outputs]
+    options = runtime.build_options(defines)
+    angles = []  # sin, cos of 2πs (n_s), then of 2πt (n_t), on the device
+    for values, turns in zip(inputs, input_buffers):
+        table = [cl.Buffer(context, mf.READ_WRITE, values.nbytes) for _ in range(2)]
+        runtime.get_kernel(context, "torus", "turn_angles", options)(
+            queue, (values.size,), None, turns, np.uint32(values.size), *table)
+        angles += table
+    runtime.get_kernel(context, "torus", "torus_grid", options)(
+        queue, (columns, rows), None, *angles, real.type(major), real.type(minor), np.uint32(n_s),
+        np.uint32(n_t), real.type(math.copysign(1.0, a)), real.type(math.copysign(1.0, a * b)), *output_buffers[:3])
+    runtime.get_kernel(context, "torus", "torus_grid_indices", options)(
+        queue, (n_s, n_t), None, np.uint32(n_s), np.uint32(n_t), output_buffers[3])
+    for host, buffer in zip(outputs, output_buffers):
+        if in_place:  # makes the kernel's writes visible in the host array (a no-op on PoCL)
+            mapped, _ = cl.enqueue_map_buffer(queue, buffer, cl.map_flags.READ, 0, host.shape, host.dtype)
+            mapped.base.release(queue)
+        else:
+            cl.enqueue_copy(queue, host, buffer)
+    queue.finish()
+    return outputs
+
+
 def tessellate_torus(
     major,
     minor,
@@ -335,26 +419,13 @@ def tessellate_torus(
         _check_tolerance_resolvable(float(tolerance), major, minor, dtype)
     a, b = _check_uv_scale(uv_scale, dtype)
 
-    # Evaluate the n_t × n_s distinct points only, in blocks of rows (so that the surface's
-    # temporaries stay a few tens of MB), then copy them onto the seam duplicates.
     rows, columns = n_t + 1, n_s + 1
-    positions = np.empty((rows, columns, 3), dtype)
-    normals = np.empty((rows, columns, 3), dtype)
-    tangents = np.empty((rows, columns, 4), dtype)
-    s_primary = (np.arange(n_s) / n_s).astype(dtype)
-    block = max(1, _SURFACE_BLOCK_POINTS // n_s)
-    for start in range(0, n_t, block):
-        stop = min(n_t, start + block)
-        t_grid, s_grid = np.meshgrid((np.arange(start, stop) / n_t).astype(dtype), s_primary, indexing="ij")
-        surface = torus_surface(s_grid, t_grid, major=major, minor=minor, backend=backend, queue=queue)
-        positions[start:stop, :n_s] = surface.position
-        normals[start:stop, :n_s] = surface.normal
-        tangents[start:stop, :n_s, :3] = math.copysign(1.0, a) * surface.tangent
-        del surface
-    for array in (positions, normals, tangents):
-        array[:, n_s] = array[:, 0]
-        array[n_t] = array[0]
-    tangents[:, :, 3] = math.copysign(1.0, a * b)
+    kind, queue = runtime.resolve_backend(backend, queue)
+    if kind == "opencl" and (dtype == np.float32 or runtime.real_type(queue, dtype)[1] == dtype):
+        positions, normals, tangents, indices = _torus_grid_opencl(queue, major, minor, n_s, n_t, a, b, dtype)
+    else:
+        positions, normals, tangents = _torus_grid_host(major, minor, n_s, n_t, a, b, dtype, backend, queue)
+        indices = torus_grid_indices((n_s, n_t))
     s_all, t_all = np.arange(columns) / n_s, np.arange(rows) / n_t  # float64, cast once below
     parameters = np.empty((rows, columns, 2), dtype)
     parameters[:, :, 0], parameters[:, :, 1] = s_all, t_all[:, None]
@@ -364,7 +435,7 @@ def tessellate_torus(
     parameters, uv = parameters.reshape(-1, 2), uv.reshape(-1, 2)
     return TorusMesh(
         positions=positions,
-        indices=torus_grid_indices((n_s, n_t)),
+        indices=indices,
         normals=normals,
         tangents=tangents,
         uv=uv,
