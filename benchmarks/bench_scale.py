@@ -25,9 +25,13 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+from normaltools.bench.harness import interleaved
+from normaltools.bench.height import kernel_alone
 
-from bench_height import interleaved_best, kernel_contenders  # noqa: E402
+
+def interleaved_best(contenders, repeat):
+    """Best time in ms of each callable, run round-robin ``repeat`` times (the suite's harness)."""
+    return {name: min(seconds) * 1e3 for name, seconds in interleaved(contenders, repeats=repeat).items()}
 
 
 def _relief(rows, cols, rng, seed_row=0, noise=0.02):
@@ -61,7 +65,7 @@ def library(args):
     queue = runtime.default_queue()
     n = args.size or 4096
     heights = np.random.default_rng(0).random((n, n), dtype=np.float32)
-    _, run_kernel = kernel_contenders(heights, queue, 8.0)
+    run_kernel = kernel_alone(heights, queue, 8.0)
     out = np.empty((n, n, 4), np.uint8)
     times = interleaved_best({
         "kernel alone": run_kernel,

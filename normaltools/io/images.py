@@ -371,22 +371,23 @@ def stage_image(staged, pixels, *, attributes=None) -> None:
     settings = {**DEFAULT_ATTRIBUTES.get(extension, {}), **(attributes or {})}
     for key, value in settings.items():
         spec.attribute(key, value)
-    with captured_native_stderr():  # libpng's and libtiff's own lines are not the user's
-        # The name only picks the format plugin: the extension says it, and any target name
-        # (one that is not UTF-8 too, which OpenImageIO's Python API cannot take) is written.
-        image_output = oiio.ImageOutput.create(f"output{extension}")
-        if image_output is None:
-            raise ImageFileError(f"{path}: no writer for this format ({oiio_error()})")
-        ok = image_output.open(staged.path, spec)
-        ok = ok and image_output.write_image(np.ascontiguousarray(pixels))
-        # OpenImageIO reports some write errors (a full disk) here while returning True. After
-        # close() its TIFF writer reports a spurious Exif error on good files, so only a failed
-        # close() counts there; the read-back catches what close() does not report.
-        error = oiio_error(image_output)
-        if not image_output.close():
-            ok = False
-            error = error or oiio_error(image_output)
-        error = error or (oiio_error() if not ok else "")
+    # Not inside captured_native_stderr: its lock would serialize the encodes of a threaded batch
+    # (--jobs); the writers report through OpenImageIO, and the read-back below is captured.
+    # The name only picks the format plugin: the extension says it, and any target name
+    # (one that is not UTF-8 too, which OpenImageIO's Python API cannot take) is written.
+    image_output = oiio.ImageOutput.create(f"output{extension}")
+    if image_output is None:
+        raise ImageFileError(f"{path}: no writer for this format ({oiio_error()})")
+    ok = image_output.open(staged.path, spec)
+    ok = ok and image_output.write_image(np.ascontiguousarray(pixels))
+    # OpenImageIO reports some write errors (a full disk) here while returning True. After
+    # close() its TIFF writer reports a spurious Exif error on good files, so only a failed
+    # close() counts there; the read-back catches what close() does not report.
+    error = oiio_error(image_output)
+    if not image_output.close():
+        ok = False
+        error = error or oiio_error(image_output)
+    error = error or (oiio_error() if not ok else "")
     if not ok or error:
         raise ImageFileError(f"{path}: writing failed ({staged.reason(error)})")
     lossless = extension not in (".hdr",) and "compression" not in {k.lower() for k in settings}
