@@ -26,8 +26,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     parser = argparse.ArgumentParser(
         prog="normaltools",
-        description="Height fields to tangent-space normal maps, normal codecs, normalization "
-        "cube maps and tangent frames, on OpenCL (PoCL) with NumPy references.",
+        description="Texture baking and conversion for normal maps: height fields to normal maps, "
+        "codecs and GPU block formats, cube maps, tangent frames, rendering, baking and normal-map "
+        "tools, on OpenCL (PoCL) with NumPy references.",
     )
     parser.add_argument("--version", action="version", version=f"normaltools {__version__}")
     parser.add_argument(
