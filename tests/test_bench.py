@@ -78,10 +78,10 @@ def test_timing_spread_is_min_median_and_p90_of_the_repeats():
 
 def test_interleaved_runs_contenders_round_robin_after_a_warm_up():
     calls = []
-    seconds = harness.interleaved({"a": lambda: calls.append("a"), "b": lambda: calls.append("b")},
-                                  repeats=3, warmup=1)
+    timed = harness.interleaved({"a": lambda: calls.append("a"), "b": lambda: calls.append("b")},
+                                repeats=3, warmup=1)
     assert calls == ["a", "b"] * 4
-    assert {name: len(samples) for name, samples in seconds.items()} == {"a": 3, "b": 3}
+    assert {name: len(samples) for name, samples in timed.items()} == {"a": 3, "b": 3}  # counts, not times
 
 
 def test_floor_ratio_is_time_over_a_copy_of_the_same_bytes():

@@ -66,6 +66,13 @@ def heights(tmp_path_factory):
                                ("big8", (1536, 1536), np.uint8), ("small8", (32, 32), np.uint8)):
         top = np.iinfo(dtype).max
         paths[name] = write_image(folder / f"{name}.png", rng.integers(0, top, shape, endpoint=True).astype(dtype))
+    # A noise normal map (8-bit rgb, outside any small disk) for the normal-map commands.
+    noise = rng.normal(size=(1024, 1024, 3))
+    noise[..., 2] = np.abs(noise[..., 2]) + 0.5
+    noise /= np.linalg.norm(noise, axis=-1, keepdims=True)
+    paths["normals"] = write_image(folder / "normals.png", np.rint((noise * 0.5 + 0.5) * 255).astype(np.uint8))
+    paths["small_normals"] = write_image(folder / "small_normals.png",
+                                         np.rint((noise[:16, :16] * 0.5 + 0.5) * 255).astype(np.uint8))
     return paths
 
 
@@ -123,6 +130,21 @@ def _texture_case(extension, *extra):
     return command
 
 
+def _normal_map_case(command, extension, *extra):
+    """A command of this session that reads a normal map: big input → big output, or small."""
+    def run(heights, folder, size):
+        source = str(heights["normals" if size == "big" else "small_normals"])
+        return [command, source, *([source] if command == "blend" else []), str(folder / f"o{extension}"), *extra]
+    return run
+
+
+def _render_case(extension):
+    def run(heights, folder, size):
+        side = "1024" if size == "big" else "16"
+        return ["render", "wall", str(folder / f"r{extension}"), "--size", side, side, "-q"]
+    return run
+
+
 def _mesh_case(name):
     def command(heights, folder, size):
         segments = ["400", "200"] if size == "big" else ["8", "8"]
@@ -143,6 +165,11 @@ FULL_DISK_CASES = {
     "dds texture": _texture_case(".dds", "--format", "rgba16f", "--mips"),
     "ktx2 texture": _texture_case(".ktx2", "--format", "rgba8", "--mips"),
     "ktx2 cube": _cube_case("c.ktx2", "--layout", "ktx2", "--encoding", "half"),
+    "convert dds": _normal_map_case("convert", ".dds", "--format", "rgba16f", "-q"),
+    "blend exr": _normal_map_case("blend", ".exr"),
+    "normal2height exr": _normal_map_case("normal2height", ".exr"),
+    "curvature exr": _normal_map_case("curvature", ".exr"),
+    "render exr": _render_case(".exr"),
     "glb": _mesh_case("t.glb"),
     "gltf": _mesh_case("t.gltf"),
     "obj": _mesh_case("t.obj"),

@@ -138,6 +138,8 @@ NOT_UTF8_OUTPUTS = {
     "cubemap faces exr": ["cubemap", "{out}.exr", "--size", "8", "--layout", "faces"],
     "torus glb": ["torus", "{out}.glb", "--segments", "8", "8", "-q"],
     "torus obj": ["torus", "{out}.obj", "--segments", "8", "8", "-q"],
+    "render png": ["render", "wall", "{out}.png", "--size", "16", "12", "-q"],
+    "render exr": ["render", "torus", "{out}.exr", "--size", "16", "12", "--segments", "12", "6", "-q"],
 }
 
 
