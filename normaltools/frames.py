@@ -261,11 +261,11 @@ def _to_device(queue, array, dtype):
 
 def _input_buffer(queue, array, dtype):
     """A read-only buffer of ``array``: the host array itself on a CPU device
-    (``height.zero_copy_device``, ``USE_HOST_PTR``, no copy), else one transfer. The caller keeps
+    (``runtime.zero_copy_device``, ``USE_HOST_PTR``, no copy), else one transfer. The caller keeps
     the returned host array alive until the kernels are done."""
     import pyopencl as cl
 
-    from .height import zero_copy_device
+    from .runtime import zero_copy_device
 
     host = np.ascontiguousarray(array, dtype=dtype).ravel()
     if not host.size:

@@ -18,6 +18,7 @@ import math
 import numpy as np
 
 from . import runtime
+from .runtime import aligned_empty, zero_copy_device  # noqa: F401 (zero_copy_device: tests patch it here)
 from .borders import border_index, check_border
 from .choices import BORDERS, CHANNELS, FILTERS, Y_CONVENTIONS  # noqa: F401 (re-exported)
 from .errors import InvalidDataError, UsageError
@@ -449,35 +450,6 @@ def _local_size(global_size):
     return (math.gcd(global_size[0], 64), 1)
 
 
-def zero_copy_device(queue) -> bool:
-    """Whether the kernels use host arrays in place on ``queue``'s device (``USE_HOST_PTR``).
-
-    True on CPU devices (PoCL's among them), whose "device memory" is the host's: the kernel
-    reads the caller's heights and writes the output array directly, no transfer and no staging
-    copy. False on GPUs and accelerators, where a host pointer buffer would be read across the bus
-    by every work item: there the heights are copied to device buffers once and the result
-    copied back (the copying path). Decided by the device type, not by measurement.
-    """
-    import pyopencl as cl
-
-    return bool(queue.device.type & cl.device_type.CPU)
-
-
-#: Alignment of the outputs this module allocates: a page, so a host-pointer buffer starts on one
-#: (PoCL needs 128 bytes to use a host pointer in place; pages also let the kernel's first touch
-#: map whole pages).
-_ALIGNMENT = 4096
-
-
-def _aligned_empty(shape, dtype) -> np.ndarray:
-    """``np.empty(shape, dtype)`` whose data starts on an ``_ALIGNMENT`` boundary."""
-    dtype = np.dtype(dtype)
-    nbytes = math.prod(shape) * dtype.itemsize
-    raw = np.empty(nbytes + _ALIGNMENT, np.uint8)
-    offset = (-raw.ctypes.data) % _ALIGNMENT
-    return raw[offset:offset + nbytes].view(dtype).reshape(shape)
-
-
 _small_buffers: dict = {}  # (context, key) → read-only device buffer of a small table, reused
 
 
@@ -511,7 +483,7 @@ def _opencl_height_to_normal(queue, values, *, filter, border, sx, sy, bits, cha
     height_type, _ = _KERNEL_HEIGHT_TYPES[values.dtype.name]
     define, dtype = _OUTPUTS[bits]
     out_channels = 3 if bits == "float" else channels
-    output = _aligned_empty((rows, width, out_channels), dtype) if out is None else out
+    output = aligned_empty((rows, width, out_channels), dtype) if out is None else out
     options = {f"FILTER_{filter.upper()}": None, "HEIGHT_T": height_type, define: None,
                "CHANNELS": out_channels, "VECTOR_WIDTH": _VECTOR_WIDTH, "ROWS_PER_ITEM": _ROWS_PER_ITEM,
                "MAX_SLOPE_SQUARED": f"{MAX_SLOPE ** 2:.9g}f"}

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib.resources
 import logging
+import math
 import os
 import threading
 
@@ -180,3 +181,48 @@ def device_info(queue=None) -> dict:
         "global_memory_bytes": device.global_mem_size,
         "max_allocation_bytes": device.max_mem_alloc_size,
     }
+
+
+def zero_copy_device(queue) -> bool:
+    """Whether the kernels use host arrays in place on ``queue``'s device (``USE_HOST_PTR``).
+
+    True on CPU devices (PoCL's among them), whose "device memory" is the host's: the kernel
+    reads the caller's heights and writes the output array directly, no transfer and no staging
+    copy. False on GPUs and accelerators, where a host pointer buffer would be read across the bus
+    by every work item: there the heights are copied to device buffers once and the result
+    copied back (the copying path). Decided by the device type, not by measurement.
+    """
+    import pyopencl as cl
+
+    return bool(queue.device.type & cl.device_type.CPU)
+
+
+#: Alignment of the outputs the dispatch layers allocate: a page, so a host-pointer buffer starts on one
+#: (PoCL needs 128 bytes to use a host pointer in place; pages also let the kernel's first touch
+#: map whole pages).
+_ALIGNMENT = 4096
+
+
+def aligned_empty(shape, dtype):
+    """``np.empty(shape, dtype)`` whose data starts on an ``_ALIGNMENT`` boundary."""
+    import numpy as np
+
+    dtype = np.dtype(dtype)
+    nbytes = math.prod(shape) * dtype.itemsize
+    raw = np.empty(nbytes + _ALIGNMENT, np.uint8)
+    offset = (-raw.ctypes.data) % _ALIGNMENT
+    return raw[offset:offset + nbytes].view(dtype).reshape(shape)
+
+
+def fetch_outputs(queue, hosts, buffers, *, in_place: bool) -> None:
+    """Make each kernel output visible in its host array and wait: with ``USE_HOST_PTR`` buffers
+    (``in_place``) a map (a no-op on PoCL's CPU device), otherwise a copy back."""
+    import pyopencl as cl
+
+    for host, buffer in zip(hosts, buffers):
+        if in_place:
+            mapped, _ = cl.enqueue_map_buffer(queue, buffer, cl.map_flags.READ, 0, host.shape, host.dtype)
+            mapped.base.release(queue)
+        else:
+            cl.enqueue_copy(queue, host, buffer)
+    queue.finish()

@@ -19,7 +19,7 @@ import numpy as np
 from . import runtime
 from .errors import InvalidDataError, UsageError
 from .frames import Mesh
-from .height import _aligned_empty as aligned_empty, zero_copy_device
+from .runtime import aligned_empty, fetch_outputs, zero_copy_device
 from .reference import torus as reference
 
 #: The most vertices ``tessellate_torus`` builds: ≈ 8 GB of mesh (float32 attributes 48 B, int32
@@ -140,13 +140,7 @@ def _torus_surface_opencl(queue, s, t, major, minor) -> TorusSurface:
         output_buffers = [cl.Buffer(context, mf.WRITE_ONLY, x.nbytes) for x in outputs]
     kernel(queue, (count,), None, *input_buffers, real.type(major), real.type(minor), np.uint32(count),
            *output_buffers)
-    for host, buffer in zip(outputs, output_buffers):
-        if in_place:  # makes the kernel's writes visible in the host array (a no-op on PoCL)
-            mapped, _ = cl.enqueue_map_buffer(queue, buffer, cl.map_flags.READ, 0, host.shape, host.dtype)
-            mapped.base.release(queue)
-        else:
-            cl.enqueue_copy(queue, host, buffer)
-    queue.finish()
+    fetch_outputs(queue, outputs, output_buffers, in_place=in_place)
     # float64 on a device without cl_khr_fp64 computed in float: converted back here.
     return TorusSurface(*(x.astype(s.dtype, copy=False) for x in outputs))
 
@@ -349,13 +343,7 @@ def _torus_grid_opencl(queue, major, minor, n_s, n_t, a, b, dtype):
         np.uint32(n_t), real.type(math.copysign(1.0, a)), real.type(math.copysign(1.0, a * b)), *output_buffers[:3])
     runtime.get_kernel(context, "torus", "torus_grid_indices", options)(
         queue, (n_s, n_t), None, np.uint32(n_s), np.uint32(n_t), output_buffers[3])
-    for host, buffer in zip(outputs, output_buffers):
-        if in_place:  # makes the kernel's writes visible in the host array (a no-op on PoCL)
-            mapped, _ = cl.enqueue_map_buffer(queue, buffer, cl.map_flags.READ, 0, host.shape, host.dtype)
-            mapped.base.release(queue)
-        else:
-            cl.enqueue_copy(queue, host, buffer)
-    queue.finish()
+    fetch_outputs(queue, outputs, output_buffers, in_place=in_place)
     return outputs
 
 
