@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import argparse
 
-from normaltools.choices import BACKENDS, Y_CONVENTIONS
+from normaltools.choices import Y_CONVENTIONS
 
 from .height2normal import positive_int
+from .options import add_common_options
 
 
 def add_options(parser):
@@ -34,10 +35,7 @@ def add_options(parser):
                         help="storage of OUT (default 8 for PNG/JPEG, else what the format holds)")
     parser.add_argument("--height-out", metavar="H", default=None,
                         help="also write the signed hit distance as a float image (.exr or .tif)")
-    parser.add_argument("--backend", choices=BACKENDS, default=None, help="compute backend (default auto)")
-    parser.add_argument("--overwrite", action="store_true",
-                        help="replace existing outputs (without it an existing file is an error)")
-    parser.add_argument("-q", "--quiet", action="store_true", help="print only errors")
+    add_common_options(parser, overwrite_help="replace existing outputs (without it an existing file is an error)")
 
 
 def add_parser(subparsers):

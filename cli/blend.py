@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import argparse
 
-from normaltools.choices import BACKENDS, BLEND_METHODS, Y_CONVENTIONS
+from normaltools.choices import BLEND_METHODS, Y_CONVENTIONS
+
+from .options import add_common_options
 
 
 def add_parser(subparsers):
@@ -33,9 +35,7 @@ def add_parser(subparsers):
                         help="green convention of the base and the output (default opengl)")
     parser.add_argument("--detail-y", choices=tuple(Y_CONVENTIONS), default=None,
                         help="the detail's convention when it differs from --y")
-    parser.add_argument("--backend", choices=BACKENDS, default=None, help="compute backend (default auto)")
-    parser.add_argument("--overwrite", action="store_true", help="replace an existing OUT")
-    parser.add_argument("-q", "--quiet", action="store_true", help="print only errors")
+    add_common_options(parser)
     parser.set_defaults(run=run)
     return parser
 

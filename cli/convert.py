@@ -13,8 +13,9 @@ from __future__ import annotations
 import argparse
 import time
 
-from normaltools.choices import BACKENDS, BITS, ENCODINGS
+from normaltools.choices import BITS, ENCODINGS
 
+from .options import add_common_options
 from .texture_output import add_texture_options, is_texture_path, resolve_texture_args, write_texture_output
 
 
@@ -41,10 +42,7 @@ def add_parser(subparsers):
     parser.add_argument("--renormalize", action="store_true",
                         help="rescale the decoded input vectors to unit length (texture outputs always do)")
     add_texture_options(parser, border=True)
-    parser.add_argument("--backend", choices=BACKENDS, default=None,
-                        help="compute backend (default auto: OpenCL, else NumPy)")
-    parser.add_argument("--overwrite", action="store_true", help="replace an existing OUT")
-    parser.add_argument("-q", "--quiet", action="store_true", help="print only errors")
+    add_common_options(parser)
     parser.set_defaults(run=run)
     return parser
 

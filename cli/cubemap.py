@@ -7,6 +7,8 @@ the smallest face size and storage that meet it for the filter the shader will u
 
 from __future__ import annotations
 
+from .options import add_common_options
+
 ENCODING_NAMES = ("unorm8", "cg", "snorm8", "unorm16", "half", "float")
 LAYOUT_NAMES = ("faces", "strip", "3x2", "cross", "dds", "ktx", "ktx2")
 DEFAULT_SIZE = 64
@@ -48,13 +50,9 @@ def add_parser(subparsers):
         help="bilinear without seamless cube map filtering (clamped to each face's edge)",
     )
     parser.add_argument("--layout", choices=LAYOUT_NAMES, help="default: from OUT's extension")
-    parser.add_argument(
-        "--overwrite", action="store_true",
-        help="replace existing output files (without it an existing OUT, or face file, is an error)",
-    )
-    parser.add_argument(
-        "--backend", choices=("auto", "opencl", "numpy"), default=None,
-        help="compute backend (default: $NORMALTOOLS_BACKEND or auto)",
+    add_common_options(
+        parser, quiet=False,
+        overwrite_help="replace existing output files (without it an existing OUT, or face file, is an error)",
     )
     parser.set_defaults(run=run)
     return parser

@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import argparse
 
-from normaltools.choices import BACKENDS, Y_CONVENTIONS
+from normaltools.choices import Y_CONVENTIONS
+
+from .options import add_common_options
 
 
 def add_parser(subparsers):
@@ -25,8 +27,7 @@ def add_parser(subparsers):
     parser.add_argument("--fix", metavar="OUT", help="write a repaired map to OUT")
     parser.add_argument("--fix-y", choices=tuple(Y_CONVENTIONS), default="opengl",
                         help="convention of the repaired map (default opengl)")
-    parser.add_argument("--backend", choices=BACKENDS, default=None, help="compute backend (default auto)")
-    parser.add_argument("--overwrite", action="store_true", help="replace an existing --fix OUT")
+    add_common_options(parser, overwrite_help="replace an existing --fix OUT", quiet=False)
     parser.set_defaults(run=run)
     return parser
 

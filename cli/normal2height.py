@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import argparse
 
-from normaltools.choices import BACKENDS, ENCODINGS, FILTERS, INTEGRATION_BORDERS, Y_CONVENTIONS
+from normaltools.choices import ENCODINGS, FILTERS, INTEGRATION_BORDERS, Y_CONVENTIONS
+
+from .options import add_common_options
 
 
 def add_parser(subparsers):
@@ -34,9 +36,7 @@ def add_parser(subparsers):
     parser.add_argument("--encoding", choices=tuple(ENCODINGS), default="rgb", help="how the map is stored (default rgb)")
     parser.add_argument("--bits", choices=("16", "float"), default=None,
                         help="output storage (default float where the format has it, else 16)")
-    parser.add_argument("--backend", choices=BACKENDS, default=None, help="compute backend (default auto)")
-    parser.add_argument("--overwrite", action="store_true", help="replace an existing OUT")
-    parser.add_argument("-q", "--quiet", action="store_true", help="print only errors")
+    add_common_options(parser)
     parser.set_defaults(run=run)
     return parser
 

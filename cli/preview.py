@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import argparse
 
-from normaltools.choices import BACKENDS
+from .options import add_common_options
 
 
 def add_parser(subparsers):
@@ -42,10 +42,7 @@ def add_parser(subparsers):
                         help="with --light-orbit: write the frames as one animated PNG OUT (not OUT_0000.png …)")
     parser.add_argument("--frame-ms", type=int, default=80, metavar="MS",
                         help="with --apng: how long each frame shows, in milliseconds (default 80)")
-    parser.add_argument("--overwrite", action="store_true", help="replace an existing OUT named on the command line")
-    parser.add_argument("--backend", choices=BACKENDS, default=None,
-                        help="compute backend (default auto: OpenCL, else NumPy)")
-    parser.add_argument("-q", "--quiet", action="store_true", help="print only errors")
+    add_common_options(parser, overwrite_help="replace an existing OUT named on the command line")
     parser.set_defaults(run=run)
     return parser
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import argparse
 
-from normaltools.choices import BACKENDS
+from .options import add_common_options
 
 SCENE_NAMES = ("wall", "two-planes", "torus", "bump-vs-displaced", "mirrored")
 RENDER_FORMATS = (".png", ".exr")
@@ -59,10 +59,7 @@ def add_parser(subparsers):
     parser.add_argument("--shadows", action="store_true", help="cast shadow rays")
     parser.add_argument("--segments", nargs="+", default=["auto"], metavar="auto|exact|NS NT",
                         help="torus tessellation: auto (default), exact (analytic ray cast) or NS NT")
-    parser.add_argument("--overwrite", action="store_true", help="replace an existing OUT")
-    parser.add_argument("--backend", choices=BACKENDS, default=None,
-                        help="compute backend (default auto: OpenCL, else NumPy)")
-    parser.add_argument("-q", "--quiet", action="store_true", help="print only errors")
+    add_common_options(parser)
     parser.set_defaults(run=run)
     return parser
 

@@ -11,9 +11,10 @@ from __future__ import annotations
 
 import argparse
 
-from normaltools.choices import BACKENDS, CHANNELS
+from normaltools.choices import CHANNELS
 
 from .height2normal import positive_int
+from .options import add_common_options
 
 
 def add_parser(subparsers):
@@ -56,14 +57,11 @@ def add_parser(subparsers):
                         help="analytic frame of the (displaced) torus (default), Lengyel's method "
                         "on the mesh, welded across the seams, or MikkTSpace (vertices split where "
                         "corners get different tangents)")
-    parser.add_argument("--backend", choices=BACKENDS, default=None,
-                        help="compute backend (default auto: OpenCL, else NumPy)")
     parser.add_argument("--max-pixels", type=positive_int, default=None, metavar="N",
                         help="refuse a --height or --normal-map image of more than N pixels (default: "
                         "what the memory available holds, or $NORMALTOOLS_MAX_PIXELS)")
-    parser.add_argument("--overwrite", action="store_true",
-                        help="replace an existing OUT or BUMP (without it an existing file is an error)")
-    parser.add_argument("-q", "--quiet", action="store_true", help="print only errors")
+    add_common_options(parser,
+                       overwrite_help="replace an existing OUT or BUMP (without it an existing file is an error)")
     parser.set_defaults(run=run)
     return parser
 

@@ -150,6 +150,29 @@ def test_argparse_errors_exit_2(height_png, capsys):
     assert main(["frobnicate"]) == 2
 
 
+def test_shared_options_mean_the_same_in_every_command():
+    """--backend, --overwrite and -q/--quiet: the same choices, defaults and actions wherever they are."""
+    from normaltools.choices import BACKENDS
+    from normaltools.cli.main import build_parser
+
+    subparsers = next(a for a in build_parser()._actions if a.dest == "command")
+    seen = {"--backend": 0, "--overwrite": 0, "--quiet": 0}
+    for name, parser in subparsers.choices.items():
+        if name == "bench":  # its --backend picks the paths to time (default both), not one to compute with
+            continue
+        actions = {option: action for action in parser._actions for option in action.option_strings}
+        if "--backend" in actions:
+            backend = actions["--backend"]
+            assert (tuple(backend.choices), backend.default, backend.dest) == (BACKENDS, None, "backend"), name
+        for option, short in (("--overwrite", None), ("--quiet", "-q")):
+            if option in actions:
+                action = actions[option]
+                assert action.nargs == 0 and action.const is True and action.default is False, name
+                assert short is None or actions[short] is action, name
+        seen.update({option: seen[option] + 1 for option in seen if option in actions})
+    assert min(seen.values()) >= 10, seen  # the check saw the commands that share them
+
+
 def test_failures_exit_1_with_one_line(tmp_path, capsys):
     nan_field = np.zeros((8, 8), np.float32)
     nan_field[2:4, 3] = np.nan
