@@ -18,7 +18,7 @@ import math
 import numpy as np
 
 from . import runtime
-from .runtime import aligned_empty, zero_copy_device  # noqa: F401 (zero_copy_device: tests patch it here)
+from .runtime import aligned_empty, fetch_outputs, zero_copy_device  # noqa: F401 (tests patch zero_copy_device)
 from .borders import border_index, check_border
 from .choices import BORDERS, CHANNELS, FILTERS, Y_CONVENTIONS  # noqa: F401 (re-exported)
 from .errors import InvalidDataError, UsageError
@@ -502,7 +502,8 @@ def _opencl_height_to_normal(queue, values, *, filter, border, sx, sy, bits, cha
     bytes_per_row = width * (values.itemsize + output.itemsize * out_channels)
     budget = min(MAX_BAND_BYTES, queue.device.max_mem_alloc_size // 2)
     band = max(1, min(rows, budget // bytes_per_row))
-    pending = []
+    targets, output_buffers = [], []
+    keep = []  # the bands' host arrays (a gathered band among them) must outlive the enqueued kernels
     for r0 in range(0, rows, band):
         r1 = min(rows, r0 + band)
         if halo:
@@ -527,19 +528,9 @@ def _opencl_height_to_normal(queue, values, *, filter, border, sx, sy, bits, cha
             scale_x, scale_y = np.float32(sx), np.float32(sy)
         kernel(queue, global_size, _local_size(global_size), source_buffer, row_buffer, col_buffer, np.int32(width),
                np.int32(r1 - r0), scale_x, scale_y, output_buffer, flag_buffer)
-        if in_place:
-            # Mapping makes the device's writes visible in the host array (a no-op on PoCL's
-            # CPU device); the map is released once every band is done.
-            mapped, _ = cl.enqueue_map_buffer(queue, output_buffer, cl.map_flags.READ, 0, target.shape,
-                                              target.dtype, is_blocking=False)
-        else:
-            mapped = None
-            cl.enqueue_copy(queue, target, output_buffer, is_blocking=False)
-        # The host arrays (a gathered band among them) must outlive the enqueued commands.
-        pending.append((mapped, source, source_buffer, output_buffer))
-    cl.enqueue_copy(queue, flag, flag_buffer)  # blocking: every band is done
-    for mapped, *_ in pending:
-        if mapped is not None:
-            mapped.base.release(queue)
-    queue.finish()
+        targets.append(target)
+        output_buffers.append(output_buffer)
+        keep.append((source, source_buffer))
+    fetch_outputs(queue, targets, output_buffers, in_place=in_place)
+    cl.enqueue_copy(queue, flag, flag_buffer)  # blocking
     return output, not flag[0]
