@@ -14,6 +14,7 @@ from . import runtime
 from .choices import BLEND_METHODS  # noqa: F401 (re-exported)
 from .errors import InvalidDataError, UsageError
 from .fields import check_y, finite_number, normal_field
+from .runtime import aligned_empty, fetch_outputs, zero_copy_device
 
 
 def check_blend_options(*, method="rnm", strength=1.0, tile=(1, 1), y="opengl", detail_y=None):
@@ -113,21 +114,24 @@ def _opencl_blend(queue, base, detail, *, method, strength, mask, tile, flip):
     if tile[0] * dw == cols and tile[1] * dh == rows and float(tile[0]).is_integer() and float(tile[1]).is_integer():
         options["DETAIL_ALIGNED"] = None  # every sample is a texel centre: one read, not four
     kernel = runtime.get_kernel(queue.context, "blend", "blend_normals", runtime.build_options(options))
-    mf = cl.mem_flags
-    # the host arrays are the buffers (no copies on PoCL's CPU device)
-    base_buffer = cl.Buffer(queue.context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=base)
-    detail_buffer = cl.Buffer(queue.context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=detail)
+    context, mf = queue.context, cl.mem_flags
+    # On a CPU device the host arrays are the buffers (USE_HOST_PTR); elsewhere one copy each way.
+    in_place = zero_copy_device(queue)
     mask_array = mask if mask is not None else np.ones((1, 1), np.float32)
-    mask_buffer = cl.Buffer(queue.context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=mask_array)
-    output = np.empty((rows, cols, 3), np.float32)
-    out_buffer = cl.Buffer(queue.context, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=output)
+    host_memory = mf.USE_HOST_PTR if in_place else mf.COPY_HOST_PTR
+    base_buffer, detail_buffer, mask_buffer = (cl.Buffer(context, mf.READ_ONLY | host_memory, hostbuf=x)
+                                               for x in (base, detail, mask_array))
+    if in_place:
+        output = aligned_empty((rows, cols, 3), np.float32)
+        out_buffer = cl.Buffer(context, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=output)
+    else:
+        output = np.empty((rows, cols, 3), np.float32)
+        out_buffer = cl.Buffer(context, mf.WRITE_ONLY, output.nbytes)
     mh, mw = mask_array.shape
     kernel(queue, (cols, rows), None, base_buffer, np.int32(cols), np.int32(rows),
            detail_buffer, np.int32(dw), np.int32(dh), np.float32(tile[0] * dw / cols),
            np.float32(tile[1] * dh / rows), np.float32(-1.0 if flip else 1.0),
            mask_buffer, np.int32(mw), np.int32(mh), np.float32(mw / cols), np.float32(mh / rows),
            np.float32(strength), out_buffer)
-    # mapping makes the device's writes visible in the host array (a no-op on PoCL's CPU)
-    mapped, _ = cl.enqueue_map_buffer(queue, out_buffer, cl.map_flags.READ, 0, output.shape, output.dtype)
-    mapped.base.release(queue)
+    fetch_outputs(queue, [output], [out_buffer], in_place=in_place)
     return output

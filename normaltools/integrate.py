@@ -29,6 +29,7 @@ from . import runtime
 from .choices import FILTERS, INTEGRATION_BORDERS  # noqa: F401 (re-exported)
 from .errors import UsageError
 from .fields import check_y, finite_number, normal_field
+from .runtime import aligned_empty, fetch_outputs, zero_copy_device
 
 log = logging.getLogger("normaltools")
 
@@ -154,24 +155,24 @@ def _run_division(queue, name, P, Q, filter, width):
     Q = np.ascontiguousarray(Q, dtype=element)
     rows = P.shape[0]
     mf = cl.mem_flags
-    p_buffer = cl.Buffer(queue.context, mf.READ_WRITE | mf.USE_HOST_PTR, hostbuf=P)
-    q_buffer = cl.Buffer(queue.context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=Q)
-    misfit = np.empty(rows, real)
-    total = np.empty(rows, real)
-    counts = np.empty(rows, np.int32)
-    outputs = [cl.Buffer(queue.context, mf.WRITE_ONLY, array.nbytes) for array in (misfit, total, counts)]
+    # On a CPU device P and Q are the buffers (USE_HOST_PTR; the solution overwrites P in place);
+    # elsewhere one copy each way.
+    in_place = zero_copy_device(queue)
+    host_memory = mf.USE_HOST_PTR if in_place else mf.COPY_HOST_PTR
+    p_buffer = cl.Buffer(queue.context, mf.READ_WRITE | host_memory, hostbuf=P)
+    q_buffer = cl.Buffer(queue.context, mf.READ_ONLY | host_memory, hostbuf=Q)
+    sums = [np.empty(rows, real), np.empty(rows, real), np.empty(rows, np.int32)]  # misfit, total, count
+    sum_buffers = [cl.Buffer(queue.context, mf.WRITE_ONLY, array.nbytes) for array in sums]
     # the column responses once: ω = 2πk/W on the half spectrum, πk/W in the cosine basis
     count, nyquist_n, step = ((width // 2 + 1, width, 2 * np.pi / width) if name == "periodic_division"
                               else (width, 2 * width, np.pi / width))
     columns = cl.Buffer(queue.context, mf.READ_WRITE, count * 4 * real.itemsize)
     table_kernel = runtime.get_kernel(queue.context, "integrate", "axis_responses", runtime.build_options(defines))
     table_kernel(queue, (count,), None, np.int32(count), np.int32(nyquist_n), real.type(step), columns)
-    kernel(queue, (rows,), None, p_buffer, q_buffer, np.int32(width), np.int32(rows), columns, *outputs)
-    # mapping makes the device's writes visible in the host array (a no-op on PoCL's CPU)
-    mapped, _ = cl.enqueue_map_buffer(queue, p_buffer, cl.map_flags.READ, 0, P.shape, P.dtype)
-    mapped.base.release(queue)
-    for host, device in zip((misfit, total, counts), outputs):
-        cl.enqueue_copy(queue, host, device)
+    kernel(queue, (rows,), None, p_buffer, q_buffer, np.int32(width), np.int32(rows), columns, *sum_buffers)
+    fetch_outputs(queue, [P], [p_buffer], in_place=in_place)
+    fetch_outputs(queue, sums, sum_buffers, in_place=False)  # one value a row: device buffers, copied
+    misfit, total, counts = sums
     return P, float(misfit.sum(dtype=np.float64)), float(total.sum(dtype=np.float64)), int(counts.sum())
 
 
@@ -221,17 +222,20 @@ def _opencl_slopes(queue, normals, *, strength, y):
     kernel = runtime.get_kernel(queue.context, "integrate", "slopes", runtime.build_options(defines))
     rows, cols = normals.shape[:2]
     count = rows * cols
-    mf = cl.mem_flags
-    source = cl.Buffer(queue.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=normals)
-    p = np.empty((rows, cols), real)
-    q = np.empty((rows, cols), real)
-    invalid = np.empty((rows, cols), np.uint8)
-    p_buffer = cl.Buffer(queue.context, mf.WRITE_ONLY, p.nbytes)
-    q_buffer = cl.Buffer(queue.context, mf.WRITE_ONLY, q.nbytes)
-    invalid_buffer = cl.Buffer(queue.context, mf.WRITE_ONLY, invalid.nbytes)
+    context, mf = queue.context, cl.mem_flags
+    # On a CPU device the kernel reads the normals and writes page-aligned p, q and the invalid
+    # flags in place (USE_HOST_PTR); elsewhere one copy each way.
+    in_place = zero_copy_device(queue)
+    empty = aligned_empty if in_place else np.empty
+    slopes = [empty((rows, cols), real), empty((rows, cols), real), empty((rows, cols), np.uint8)]
+    if in_place:
+        source = cl.Buffer(context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=normals)
+        slope_buffers = [cl.Buffer(context, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=x) for x in slopes]
+    else:
+        source = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=normals)
+        slope_buffers = [cl.Buffer(context, mf.WRITE_ONLY, x.nbytes) for x in slopes]
     kernel(queue, (count,), None, source, np.int32(count), real.type(1 / strength),
-           real.type(1 if y == "opengl" else -1), p_buffer, q_buffer, invalid_buffer)
-    cl.enqueue_copy(queue, p, p_buffer)
-    cl.enqueue_copy(queue, q, q_buffer)
-    cl.enqueue_copy(queue, invalid, invalid_buffer)
+           real.type(1 if y == "opengl" else -1), *slope_buffers)
+    fetch_outputs(queue, slopes, slope_buffers, in_place=in_place)
+    p, q, invalid = slopes
     return p.astype(np.float64, copy=False), q.astype(np.float64, copy=False), int(np.count_nonzero(invalid))

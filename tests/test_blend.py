@@ -7,11 +7,12 @@ import os
 import numpy as np
 import pytest
 
+import normaltools.blend as blend_module
 from normaltools import BLEND_METHODS, blend_normals, height_to_normal
 from normaltools.errors import InvalidDataError, UsageError
 from normaltools.vectors import angle_degrees
 
-from comparison import assert_angles_below, assert_close
+from comparison import assert_angles_below, assert_close, assert_equal
 
 #: Both backends, or NumPy alone when NORMALTOOLS_TEST_NO_OPENCL=1 (conftest.py).
 BACKENDS = ["numpy"] + ([] if os.environ.get("NORMALTOOLS_TEST_NO_OPENCL") == "1" else ["opencl"])
@@ -48,6 +49,25 @@ def test_kernel_matches_reference(queue, rng, method, shape, detail_shape, tile)
         assert got.dtype == np.float32 and expected.dtype == np.float32
         assert np.isfinite(got).all()
         assert_angles_below(got, expected, 0.01)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_copying_path_matches_the_reference(queue, rng, monkeypatch, method):
+    """The GPU path (device buffers, one copy each way), forced on this CPU device, blends what the
+    reference does and, bit for bit, what the in-place path does."""
+    from normaltools.runtime import zero_copy_device
+
+    base = rng.normal(size=(24, 40, 3)).astype(np.float32)
+    detail = rng.normal(size=(7, 11, 3)).astype(np.float32)
+    options = dict(method=method, tile=(2.5, 1.5), strength=1.7, mask=rng.random((5, 3)).astype(np.float32))
+    in_place = blend_normals(base, detail, queue=queue, **options)
+    if zero_copy_device(queue):
+        assert in_place.ctypes.data % 4096 == 0  # the kernel writes a page-aligned output in place
+    monkeypatch.setattr(blend_module, "zero_copy_device", lambda queue: False)
+    copied = blend_normals(base, detail, queue=queue, **options)
+    assert copied.dtype == np.float32
+    assert_angles_below(copied, blend_normals(base, detail, backend="numpy", **options), 0.01)
+    assert_equal(copied, in_place)
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

@@ -8,11 +8,12 @@ import os
 import numpy as np
 import pytest
 
+import normaltools.integrate as integrate_module
 from normaltools import height_to_normal, normal_to_height
 from normaltools.errors import InvalidDataError, UsageError
 from normaltools.reference import integrate as reference
 
-from comparison import assert_close
+from comparison import assert_close, assert_equal
 
 #: Both backends, or NumPy alone when NORMALTOOLS_TEST_NO_OPENCL=1 (conftest.py).
 BACKENDS = ["numpy"] + ([] if os.environ.get("NORMALTOOLS_TEST_NO_OPENCL") == "1" else ["opencl"])
@@ -64,6 +65,29 @@ def test_round_trip_and_backends_agree(queue, rng, shape, filter, border):
         scale = max(1e-12, float(np.abs(h).max()))
         assert_close(expected, h - h.mean(), atol=1e-4 * scale)  # float32 normals' noise over gains ≥ 1e-3
         assert expected_report.residual < 1e-5
+
+
+@pytest.mark.parametrize("border,filter", [("wrap", None), ("wrap", "sobel3"), ("reflect", "sobel5")],
+                         ids=lambda v: str(v or "ideal"))
+def test_copying_path_matches_the_reference(queue, rng, monkeypatch, border, filter):
+    """The GPU path (device buffers, one copy each way), forced on this CPU device: the slopes, the
+    invalid flags and the division come back as the reference computes them and, bit for bit, as
+    the in-place path does."""
+    h = 0.05 * _determined_height(rng, (33, 45), filter, border)
+    normals = _normals(h, filter, border)
+    normals[4, 7] = normals[20, 30] = (0, 0, -1)  # texels without a slope: counted
+    options = dict(strength=4.0, filter=filter, border=border, return_report=True)
+    in_place, in_place_report = normal_to_height(normals, queue=queue, **options)
+    monkeypatch.setattr(integrate_module, "zero_copy_device", lambda queue: False)
+    copied, report = normal_to_height(normals, queue=queue, **options)
+    expected, expected_report = normal_to_height(normals, backend="numpy", **options)
+    assert copied.dtype == np.float32
+    assert_close(copied, expected, atol=1e-6)
+    assert report.invalid_texels == expected_report.invalid_texels == 2
+    assert report.undetermined_frequencies == expected_report.undetermined_frequencies
+    assert abs(report.residual - expected_report.residual) < 1e-6
+    assert_equal(copied, in_place)
+    assert report == in_place_report
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
