@@ -117,7 +117,8 @@ def test_missing_folder_and_folder_in_the_way(tmp_path):
 
 
 def test_a_failed_write_leaves_the_old_file_and_no_temporary(tmp_path, rng, monkeypatch):
-    target = write_image(tmp_path / "out.png", _pixels(rng, "uint8", 3))
+    # A TIFF: OpenImageIO writes it (PNGs are the package's own writer, tests/test_png.py).
+    target = write_image(tmp_path / "out.tif", _pixels(rng, "uint8", 3))
     before = target.read_bytes()
     real = images._oiio()
 
@@ -150,7 +151,7 @@ def test_a_failed_write_leaves_the_old_file_and_no_temporary(tmp_path, rng, monk
     with pytest.raises(ImageFileError, match="disk full"):
         write_image(target, _pixels(rng, "uint8", 3))
     assert target.read_bytes() == before
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.tif"]
 
 
 def test_operating_system_errors_are_reported_as_file_errors(tmp_path, rng, monkeypatch):

@@ -4,9 +4,10 @@ The streaming conversion (``normaltools.stream``) holds only a band of rows and 
 whole image, so an image larger than memory converts in a bounded amount of it. ``BandReader``
 reads rows through OpenImageIO's scanline reads (striped TIFF, PNG, EXR, ...) or tile reads (tiled
 TIFF, EXR; a tile row is kept for the next band). ``write_bands`` writes an iterable of bands into
-the temporary file of ``atomic_output`` through OpenImageIO's scanline writes, or through
-tifffile's tiled writer for a TIFF that carries GeoTIFF tags (this OpenImageIO build neither
-reads nor writes them).
+a staged file (``normaltools.io.publish``): PNG through the package's PNG writer
+(``normaltools.io.png.PngWriter``, the one ``write_image`` uses, fed a band at a time), other
+formats through OpenImageIO's scanline writes, or through tifffile's tiled writer for a TIFF that
+carries GeoTIFF tags (this OpenImageIO build neither reads nor writes them).
 
 Sequential formats (PNG, JPEG) have no random access: reading rows before the last ones read makes
 OpenImageIO start decoding again from the top. ``BandReader.sequential`` says so; the caller reads
@@ -27,6 +28,7 @@ import numpy as np
 
 from ..errors import ImageFileError, InvalidDataError
 from .images import DEFAULT_ATTRIBUTES, _OIIO_TYPES, _oiio, check_output_path, read_back
+from .png import PngWriter, own_png_level
 from .publish import publication
 from .native import captured_native_stderr, oiio_error
 
@@ -193,17 +195,22 @@ def _nodata(entry):
 def write_bands(path, bands, *, width: int, height: int, channels: int, dtype, inputs=(),
                 geotiff=None, attributes=None, overwrite=True) -> None:
     """Write ``bands`` (an iterable of ``(rows, width, channels)`` arrays, top to bottom) as one
-    image, all or nothing: staged in ``path``'s folder, verified (the header and the last row read
-    back) and published once the last row is written (``normaltools.io.publish``; ``overwrite``
-    as for ``write_image``). ``geotiff`` (tags from ``BandReader.geotiff``) is kept in TIFF
-    outputs, ignored by formats that cannot hold it. ``attributes`` override the writer's
-    settings, as in ``write_image``.
+    image, all or nothing: staged in ``path``'s folder, verified (the size on disk; for files
+    written by a library, the header and the last row read back) and published once the last row
+    is written (``normaltools.io.publish``; ``overwrite`` as for ``write_image``). ``geotiff``
+    (tags from ``BandReader.geotiff``) is kept in TIFF outputs, ignored by formats that cannot
+    hold it. ``attributes`` override the writer's settings, as in ``write_image`` (a PNG is
+    written by OpenImageIO only when they ask for what the package's PNG writer does not do).
     """
     dtype = np.dtype(dtype)
     path = check_output_path(path, inputs=inputs, dtype=dtype)
     extension = path.suffix.lower()
+    level = own_png_level({**DEFAULT_ATTRIBUTES[".png"], **(attributes or {})}) if extension == ".png" else None
     with publication() as transaction:
         staged = transaction.stage(path, overwrite=overwrite)
+        if level is not None:
+            _write_png_bands(staged, bands, width, height, channels, dtype, level)
+            return
         if geotiff and extension in _TIFF:
             last_row = _write_tiff_bands(staged.path, bands, width, height, channels, dtype, geotiff)
         else:
@@ -211,6 +218,17 @@ def write_bands(path, bands, *, width: int, height: int, channels: int, dtype, i
         lossless = extension != ".hdr" and "compression" not in {k.lower() for k in (attributes or {})}
         staged.written_by_name(lambda s: read_back(s, (height, width, channels), dtype,
                                                    last_row if lossless else None))
+
+
+def _write_png_bands(staged, bands, width, height, channels, dtype, level):
+    """The package's PNG writer, fed band by band; every byte goes through ``staged.write``
+    (counted and size-checked on publication, a full disk raises), so nothing is read back."""
+    writer = PngWriter(width, height, channels, dtype, level=level)
+    for band in bands:
+        for data in writer.write(band):
+            staged.write(data)
+    if not writer.complete:
+        raise ImageFileError(f"{staged.target}: writing failed ({writer.rows_written} of {height} rows)")
 
 
 def _write_oiio_bands(staged, bands, width, height, channels, dtype, extension, attributes):

@@ -1,8 +1,9 @@
 """Image files through OpenImageIO: pixels in, pixels out, no colour conversion.
 
 Pixel data is linear: nothing is converted for sRGB or gamma on the way in or out, and PNGs are
-written with OpenImageIO's ``Raw`` colour space so that no ``sRGB``/``gAMA`` chunk invites a viewer
-or engine to convert them. Alpha is data too: it is read and written unassociated, so colour
+written with no ``sRGB``/``gAMA`` chunk that would invite a viewer or engine to convert them (by
+the package's own PNG writer, ``normaltools.io.png``, or by OpenImageIO with its ``Raw`` colour
+space when the attributes ask for what only OpenImageIO writes). Alpha is data too: it is read and written unassociated, so colour
 channels are never multiplied or divided by it. Arrays are ``(H, W, C)``, channels last, row 0 = the top of the file.
 
 Reading treats the file as untrusted: its size is checked from the header against ``max_pixels``
@@ -10,8 +11,8 @@ before any pixel is decoded, OpenImageIO's messages never raise, native librarie
 lines are folded into the error, and names that are not UTF-8 are read (docs/untrusted.md).
 
 Every write is all or nothing (``normaltools.io.publish``): the pixels go to a temporary file in
-the target folder, which is verified (write results, size, the header and last scanline read back)
-and only then published, so a failure never leaves a partial file or replaces a good one; an
+the target folder, which is verified (every write's result and the size on disk; for files that
+OpenImageIO writes by name, also the header and last scanline read back) and only then published, so a failure never leaves a partial file or replaces a good one; an
 output that is one of the inputs is refused before anything is computed.
 """
 
@@ -24,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ImageFileError, InvalidDataError, UsageError
+from . import png
 from .native import captured_native_stderr, oiio_error, one_line
 from .publish import publication
 
@@ -48,9 +50,9 @@ READABLE_EXTENSIONS = (
 )
 
 #: Writer settings per extension, before the caller's attributes. PNG: zlib level 4 with the Paeth
-#: filter writes a 4096² normal map in ≈ 1.3 s instead of ≈ 5.3 s at OpenImageIO's default (level
-#: 6, adaptive filters), for a file ≈ 4% larger (measured with benchmarks/bench_height.py's data).
-DEFAULT_ATTRIBUTES = {".png": {"png:compressionLevel": 4, "png:filter": 128}}
+#: filter on every row, what the package's writer (``normaltools.io.png``) does; OpenImageIO takes
+#: the same settings when it writes a PNG (attributes the package's writer does not follow).
+DEFAULT_ATTRIBUTES = {".png": {"png:compressionLevel": png.DEFAULT_LEVEL, "png:filter": png.PNG_FILTER_PAETH}}
 
 _OIIO_TYPES = {"uint8": "uint8", "uint16": "uint16", "float16": "half", "float32": "float"}
 
@@ -310,10 +312,13 @@ def atomic_output(path, *, inputs=(), overwrite=True):
 def write_image(path, pixels, *, inputs=(), attributes=None, overwrite=True, transaction=None) -> Path:
     """Write ``pixels`` in the format named by ``path``'s extension, all or nothing.
 
-    The image is staged in ``path``'s folder, checked (write results, size on disk, and the
-    header and last scanline read back, since OpenImageIO's PNG writer does not report a full
-    disk) and only then published (``normaltools.io.publish``). JPEG is encoded in memory by
-    OpenCV, whose errors come back as values (libjpeg's default handler would end the process).
+    The image is staged in ``path``'s folder, checked (write results, size on disk, and for
+    the files OpenImageIO writes the header and last scanline read back, since its PNG writer
+    does not report a full disk) and only then published (``normaltools.io.publish``). PNG is
+    encoded by the package (``normaltools.io.png``: the Paeth filter on the OpenCL device,
+    deflate on every core) unless ``attributes`` ask for something only OpenImageIO writes. JPEG
+    is encoded in memory by OpenCV, whose errors come back as values (libjpeg's default handler
+    would end the process).
 
     Parameters
     ----------
@@ -327,7 +332,10 @@ def write_image(path, pixels, *, inputs=(), attributes=None, overwrite=True, tra
     attributes : dict, optional
         Extra metadata and writer settings, e.g. ``{"compression": "zip"}`` or
         ``{"png:compressionLevel": 9}``; they override ``DEFAULT_ATTRIBUTES``. JPEG takes only
-        ``CompressionQuality`` (default 98).
+        ``CompressionQuality`` (default 98). PNG: the package's writer follows
+        ``png:compressionLevel`` (0 stored, to 9; default 4) and ``png:filter`` 128 (Paeth); any
+        other attribute (metadata, ``oiio:ColorSpace`` ``sRGB``, another filter) has OpenImageIO
+        write the file instead, slower, as it did before.
     overwrite : bool
         Replace an existing ``path`` (default); with False a file of that name, even one that
         appears while the image is written, is left as it is and ``OutputExistsError`` raised.
@@ -363,12 +371,17 @@ def stage_image(staged, pixels, *, attributes=None) -> None:
     if extension in (".jpg", ".jpeg"):
         staged.write(_jpeg_bytes(path, pixels, attributes or {}))
         return
+    settings = {**DEFAULT_ATTRIBUTES.get(extension, {}), **(attributes or {})}
+    level = png.own_png_level(settings) if extension == ".png" else None
+    if level is not None:  # every byte through staged.write: counted, and a full disk raises
+        for data in png.png_chunks(pixels, level=level):
+            staged.write(data)
+        return
     oiio = _oiio()
     height, width, channels = pixels.shape
     spec = oiio.ImageSpec(width, height, channels, _OIIO_TYPES[pixels.dtype.name])
     spec.attribute("oiio:ColorSpace", "Raw")
     spec.attribute("oiio:UnassociatedAlpha", 1)  # alpha is stored as given, colour untouched
-    settings = {**DEFAULT_ATTRIBUTES.get(extension, {}), **(attributes or {})}
     for key, value in settings.items():
         spec.attribute(key, value)
     # Not inside captured_native_stderr: its lock would serialize the encodes of a threaded batch
