@@ -2,7 +2,7 @@
 
     python benchmarks/bench_scale.py --library            # 4096² float32 → RGBA8: kernel, call, call with out=
     python benchmarks/bench_scale.py --batch              # 6 × 2048² 16-bit PNG: --jobs 1, --jobs 2, xargs -P2
-    python benchmarks/bench_scale.py --png                # PNG encoders on a 4096² normal map: time and size
+    python benchmarks/bench_scale.py --png                # PNG writers on grainy, smooth, brick maps: time, size
     python benchmarks/bench_scale.py --end-to-end         # 4096² 16-bit PNG → 8-bit PNG vs oiiotool in.png -o out.png
     python benchmarks/bench_scale.py --stream 32768       # SIZE² 16-bit TIFF and PNG, streamed: time, peak memory
 
@@ -111,45 +111,89 @@ def batch(args):
         shutil.rmtree(folder, ignore_errors=True)
 
 
-def png_encoders(args):
-    """OpenImageIO's PNG writer at its settings against writers from PyPI, where installed."""
-    import zlib
+def _oiio_png(path, pixels, level, filter_code):
+    """A PNG by OpenImageIO's writer (libpng) as ``write_image`` wrote them before the package's
+    own writer: Raw colour space, the given zlib level and filter."""
+    import OpenImageIO as oiio
 
-    from normaltools import height_to_normal_map, read_image, write_image
+    height, width, channels = pixels.shape
+    spec = oiio.ImageSpec(width, height, channels, {1: "uint8", 2: "uint16"}[pixels.itemsize])
+    spec.attribute("oiio:ColorSpace", "Raw")
+    spec.attribute("png:compressionLevel", level)
+    spec.attribute("png:filter", filter_code)
+    output = oiio.ImageOutput.create(str(path))
+    assert output.open(str(path), spec) and output.write_image(np.ascontiguousarray(pixels)) and output.close()
+
+
+def _png_maps(n):
+    """The three normal maps of the size checks (docs/scale.md): grain, smooth relief, and the
+    brick sample's normal map as ``normaltools height2normal samples/brick.png`` writes it."""
+    from normaltools import height_to_normal_map, read_image
+
+    folder = Path(tempfile.mkdtemp(prefix="bench-brick-"))
+    try:
+        subprocess.run([_normaltools(), "height2normal", str(Path(__file__).parents[1] / "samples" / "brick.png"),
+                        str(folder / "brick_normal.png"), "-q"], check=True)
+        brick = read_image(folder / "brick_normal.png")
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    return {"grainy": height_to_normal_map(_relief(n, n, np.random.default_rng(3))),
+            "smooth": height_to_normal_map(_relief(n, n, None, noise=0)), "brick (256²)": brick}
+
+
+def png_encoders(args):
+    """The package's PNG writer against OpenImageIO's (libpng) at the settings it had as the
+    default (level 4, Paeth), and against writers from PyPI where installed."""
+    import struct
+    from concurrent.futures import ThreadPoolExecutor
+
+    from normaltools import read_image
+    from normaltools.io import png
 
     n = args.size or 4096
-    maps = {"grainy": height_to_normal_map(_relief(n, n, np.random.default_rng(3))),
-            "smooth": height_to_normal_map(_relief(n, n, None, noise=0))}
+    maps = _png_maps(n)
     folder = Path(tempfile.mkdtemp(prefix="bench-png-"))
     target = folder / "e.png"
 
     def oiio(level, filter_code):
         def run(pixels):
-            write_image(target, pixels, attributes={"png:compressionLevel": level, "png:filter": filter_code})
+            _oiio_png(target, pixels, level, filter_code)
             return target.read_bytes()
         return run
 
-    contenders = {"OpenImageIO level 4 Paeth (default)": oiio(4, 128), "OpenImageIO level 1 Paeth": oiio(1, 128),
-                  "OpenImageIO level 6 adaptive": oiio(6, 0)}
+    def ours(level, threads=None):
+        def run(pixels):
+            if threads is None:
+                return b"".join(png.png_chunks(pixels, level=level))
+            shared, png._pool = png._pool, ThreadPoolExecutor(threads)
+            try:
+                return b"".join(png.png_chunks(pixels, level=level))
+            finally:
+                png._pool.shutdown()
+                png._pool = shared
+        return run
+
+    base = "OpenImageIO level 4 Paeth (before)"
+    cores = len(os.sched_getaffinity(0))
+    contenders = {base: oiio(4, 128), "OpenImageIO level 1 Paeth": oiio(1, 128),
+                  "OpenImageIO level 6 adaptive": oiio(6, 0),
+                  f"normaltools level 4 (default), {cores} threads": ours(4),
+                  "normaltools level 4, 1 thread": ours(4, 1),
+                  "normaltools level 1": ours(1), "normaltools level 2": ours(2), "normaltools level 9": ours(9)}
     try:
         import deflate
 
         def libdeflate_up(level):
             def run(pixels):  # a PNG by hand: Up filter in NumPy, one libdeflate zlib stream
-                import struct
-
                 height, width, channels = pixels.shape
                 rows = pixels.reshape(height, width * channels)
                 raw = np.empty((height, width * channels + 1), np.uint8)
                 raw[:, 0] = 2
                 raw[0, 1:] = rows[0]
                 np.subtract(rows[1:], rows[:-1], out=raw[1:, 1:])
-
-                def chunk(kind, data):
-                    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
                 header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
-                return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header)
-                        + chunk(b"IDAT", deflate.zlib_compress(raw.tobytes(), level)) + chunk(b"IEND", b""))
+                return (png.SIGNATURE + png.chunk(b"IHDR", header)
+                        + png.chunk(b"IDAT", deflate.zlib_compress(raw.tobytes(), level)) + png.chunk(b"IEND", b""))
             return run
 
         contenders["libdeflate level 1, Up filter"] = libdeflate_up(1)
@@ -169,7 +213,8 @@ def png_encoders(args):
             ".png", pixels[:, :, ::-1], [cv2.IMWRITE_PNG_COMPRESSION, 4])[1].tobytes()
     except ImportError:
         pass
-    print(f"{n}² normal maps (8-bit RGB) to PNG; best of {args.repeat} interleaved; sizes relative to the default")
+    print(f"{n}² normal maps (8-bit RGB) to PNG, in memory; best of {args.repeat} interleaved; {cores} cores "
+          f"(shared); load average {os.getloadavg()[0]:.1f}; time and size relative to {base}")
     try:
         for name, pixels in maps.items():
             best = {key: float("inf") for key in contenders}
@@ -183,17 +228,20 @@ def png_encoders(args):
             for key in contenders:  # every contender writes a PNG that decodes to the same pixels
                 (folder / "check.png").write_bytes(contenders[key](pixels))
                 assert np.array_equal(read_image(folder / "check.png"), pixels), key
-            base_time, base_size = best["OpenImageIO level 4 Paeth (default)"], sizes["OpenImageIO level 4 Paeth (default)"]
+            base_time, base_size = best[base], sizes[base]
             print(f" {name} map:")
             for key in contenders:
-                print(f"  {key:38s} {best[key] * 1e3:7.0f} ms {best[key] / base_time:5.2f}× time  "
-                      f"{sizes[key] / 1e6:7.2f} MB {sizes[key] / base_size:5.2f}× size")
+                print(f"  {key:42s} {best[key] * 1e3:7.0f} ms {best[key] / base_time:5.2f}× time  "
+                      f"{sizes[key] / 1e6:8.3f} MB {sizes[key] / base_size:6.3f}× size")
     finally:
         shutil.rmtree(folder, ignore_errors=True)
 
 
 def end_to_end(args):
-    from normaltools import write_image
+    """``height2normal in.png out.png`` against ``oiiotool in.png -o out.png`` (4096² 16-bit PNG
+    with grain → 8-bit PNG), as commands; then the same conversion's steps in one process, to
+    show where the time goes (the 16-bit decode by OpenImageIO, serial, is the largest)."""
+    from normaltools import height_to_normal_map, read_image, write_image
 
     folder = Path(tempfile.mkdtemp(prefix="bench-e2e-"))
     try:
@@ -210,15 +258,33 @@ def end_to_end(args):
                                        "--overwrite", "--stream"],
         }
         best = {name: (float("inf"), 0, 0) for name in commands}
+        steps = {"read_image (16-bit PNG decode)": float("inf"), "height_to_normal_map": float("inf"),
+                 "write_image (8-bit PNG encode)": float("inf")}
         for _ in range(args.repeat):
             for name, command in commands.items():
                 best[name] = min(best[name], _timed(command))
+            started = time.perf_counter()
+            heights = read_image(source)
+            read = time.perf_counter()
+            normals = height_to_normal_map(heights)
+            computed = time.perf_counter()
+            write_image(folder / "p.png", normals)
+            written = time.perf_counter()
+            for step, seconds in zip(steps, (read - started, computed - read, written - computed)):
+                steps[step] = min(steps[step], seconds)
         print(f"{n}² 16-bit PNG → 8-bit PNG, best of {args.repeat} interleaved; {os.cpu_count()} cores (shared); "
               f"load average {os.getloadavg()[0]:.1f}")
         base = best["oiiotool in.png -o out.png"]
         for name, (seconds, peak, cpu) in best.items():
             print(f"  {name:30s} {seconds:6.2f} s  {seconds / base[0]:5.2f}× oiiotool  CPU {cpu:6.2f} s "
                   f"({cpu / base[2]:5.2f}×)  peak {peak / 1024:6.0f} MiB")
+        sizes = {name: (folder / name).stat().st_size for name in ("o.png", "n.png", "n1.png")}
+        print(f"  files: oiiotool {sizes['o.png'] / 1e6:.2f} MB (16-bit), height2normal {sizes['n.png'] / 1e6:.2f} MB, "
+              f"--png-level 1 {sizes['n1.png'] / 1e6:.2f} MB")
+        total = sum(steps.values())
+        print(f" the conversion's steps in one process (best of {args.repeat}; share of their sum, of oiiotool's time):")
+        for step, seconds in steps.items():
+            print(f"  {step:32s} {seconds:6.2f} s  {seconds / total:5.1%}  {seconds / base[0]:5.2f}× oiiotool")
     finally:
         shutil.rmtree(folder, ignore_errors=True)
 

@@ -305,6 +305,28 @@ def test_writers_in_threads_share_the_pool(tmp_path, rng, monkeypatch):
         assert_equal(read_image(tmp_path / f"t{i}.png"), pixels)
 
 
+def _write_in_child(path, pixels):
+    with open(path, "wb") as file:
+        for data in png.png_chunks(pixels, backend="numpy"):  # no OpenCL in a forked child
+            file.write(data)
+
+
+def test_a_forked_child_deflates_with_threads_of_its_own(tmp_path, rng, monkeypatch):
+    import multiprocessing
+
+    monkeypatch.setattr(png, "SEGMENT_BYTES", 300)
+    pixels = rng.integers(0, 256, (30, 20, 3), dtype=np.uint8)
+    b"".join(png.png_chunks(pixels, backend="numpy"))  # the parent's pool exists and has run
+    child = multiprocessing.get_context("fork").Process(target=_write_in_child, args=(tmp_path / "f.png", pixels))
+    child.start()
+    child.join(30)
+    if child.is_alive():
+        child.kill()
+        pytest.fail("the forked child hung on the parent's deflate threads")
+    assert child.exitcode == 0
+    assert_equal(read_image(tmp_path / "f.png"), pixels)
+
+
 # --- which writer --------------------------------------------------------------------------------
 
 
@@ -312,6 +334,7 @@ def test_the_settings_this_writer_follows():
     assert png.own_png_level({}) == png.DEFAULT_LEVEL == 4
     assert png.own_png_level({"png:compressionLevel": 0, "png:filter": 128}) == 0
     assert png.own_png_level({"png:compressionLevel": np.int64(9)}) == 9
+    assert png.own_png_level({"oiio:ColorSpace": "Raw", "png:compressionLevel": 2}) == 2
     assert png.own_png_level({"png:filter": 0}) is None  # OpenImageIO's adaptive filters
     assert png.own_png_level({"oiio:ColorSpace": "sRGB"}) is None
     assert png.own_png_level({"ImageDescription": "a map"}) is None

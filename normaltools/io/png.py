@@ -64,14 +64,16 @@ _VECTOR_BYTES = 16  # bytes per work item (kernels/png.cl's VECTOR_BYTES)
 def own_png_level(settings) -> int | None:
     """The zlib level to write a PNG with, when this writer follows every one of ``settings``
     (OpenImageIO attribute names: ``png:compressionLevel``, ``png:filter`` = 128, the Paeth
-    filter it always uses); None when one of them is something only OpenImageIO writes
-    (metadata, an sRGB colour space, another filter), which then writes the file.
+    filter it always uses, ``oiio:ColorSpace`` = ``Raw``, what it always writes); None when one
+    of them is something only OpenImageIO writes (metadata, an sRGB colour space, another
+    filter), which then writes the file.
 
     Raises ``UsageError`` for a compression level outside 0-9.
     """
     settings = dict(settings or {})
     level = settings.pop("png:compressionLevel", DEFAULT_LEVEL)
-    if settings.pop("png:filter", PNG_FILTER_PAETH) != PNG_FILTER_PAETH or settings:
+    if (settings.pop("png:filter", PNG_FILTER_PAETH) != PNG_FILTER_PAETH
+            or settings.pop("oiio:ColorSpace", "Raw") != "Raw" or settings):
         return None
     if isinstance(level, bool) or not isinstance(level, (int, np.integer)) or not 0 <= level <= 9:
         raise UsageError(f"png:compressionLevel is a zlib level from 0 (stored) to 9, not {level!r}")
@@ -192,15 +194,18 @@ def chunk(kind: bytes, data: bytes) -> bytes:
 
 
 _pool = None
+_pool_pid = None
 _pool_lock = threading.Lock()
 
 
 def _deflate_pool():
     """The threads that deflate segments, one per core, shared by every writer of the process (a
-    threaded batch's images share the cores instead of each taking all of them)."""
-    global _pool
+    threaded batch's images share the cores instead of each taking all of them). A forked child
+    (a worker process) makes its own: the parent's threads do not exist there."""
+    global _pool, _pool_pid
     with _pool_lock:
-        if _pool is None:
+        if _pool is None or _pool_pid != os.getpid():
+            _pool_pid = os.getpid()
             from concurrent.futures import ThreadPoolExecutor
 
             cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
@@ -313,7 +318,7 @@ class PngWriter:
             for start in range(0, len(rows), rows_per_launch):
                 piece = rows[start:start + rows_per_launch]
                 lines = _filter(self._kind, self._queue, piece, self._previous).reshape(-1)
-                self._previous = piece[-1]
+                self._previous = piece[-1].copy()  # the caller may reuse its band's memory
                 for first in range(0, len(piece), rows_per_segment):
                     count = min(rows_per_segment, len(piece) - first)
                     begin, end = first * self._line_bytes, (first + count) * self._line_bytes
