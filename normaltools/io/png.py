@@ -311,7 +311,8 @@ class PngWriter:
             raise InvalidDataError(f"{self._rows_written + len(rows)} rows given for an image of {self.height}")
         pool = _deflate_pool()
         pending = collections.deque()
-        rows_per_launch = max(1, FILTER_BYTES // self._line_bytes)
+        launches = max(1, -(-len(rows) * self._line_bytes // FILTER_BYTES))
+        rows_per_launch = max(1, -(-len(rows) // launches))  # even launches, no short last one
         rows_per_segment = max(1, SEGMENT_BYTES // self._line_bytes)
         in_flight = rows_per_launch // rows_per_segment + 1  # about one launch, deflated while the next is filtered
         try:
