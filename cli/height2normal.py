@@ -60,8 +60,8 @@ def add_parser(subparsers):
                         help="refuse inputs of more than N pixels (default: what the memory "
                         "available holds, or $NORMALTOOLS_MAX_PIXELS)")
     parser.add_argument("--png-level", type=int, choices=range(10), default=None, metavar="0-9",
-                        help="zlib level of PNG outputs (default 4; 1 encodes ≈ 1.3-1.7× faster for "
-                        "files 3-40%% larger, 9 the smallest files, slowly; docs/scale.md)")
+                        help="zlib level of PNG outputs, 0 (stored) to 9 (default 4; 1 encodes ≈ 1.5-1.8× "
+                        "faster for files 1.4-1.8× as large, 9 the smallest files, slowly; docs/scale.md)")
     parser.add_argument("--stream", action="store_true",
                         help="convert by bands of rows, never holding the image (automatic, unless "
                         "--max-pixels or $NORMALTOOLS_MAX_PIXELS is set, for images above 8192² pixels "
