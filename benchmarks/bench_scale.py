@@ -282,7 +282,8 @@ def end_to_end(args):
         print(f"  files: oiiotool {sizes['o.png'] / 1e6:.2f} MB (16-bit), height2normal {sizes['n.png'] / 1e6:.2f} MB, "
               f"--png-level 1 {sizes['n1.png'] / 1e6:.2f} MB")
         total = sum(steps.values())
-        print(f" the conversion's steps in one process (best of {args.repeat}; share of their sum, of oiiotool's time):")
+        print(f" the conversion's steps in one process (best of {args.repeat}; share of their sum; "
+              "over oiiotool's time):")
         for step, seconds in steps.items():
             print(f"  {step:32s} {seconds:6.2f} s  {seconds / total:5.1%}  {seconds / base[0]:5.2f}× oiiotool")
     finally:

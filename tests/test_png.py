@@ -76,7 +76,8 @@ def test_kernel_filter_equals_reference(queue, rng, height, width, channels, dty
     previous, rows = (pixels[0], pixels[1:]) if with_previous else (None, pixels[1:])
     lines = png.paeth_filter(rows, previous=previous, queue=queue)
     bpp = channels * np.dtype(dtype).itemsize
-    expected = reference.paeth_filter(_file_order(rows), bpp, None if previous is None else _file_order(previous[None])[0])
+    above = None if previous is None else _file_order(previous[None])[0]
+    expected = reference.paeth_filter(_file_order(rows), bpp, above)
     assert lines.dtype == np.uint8
     assert_equal(lines, expected, what="filtered bytes")
 

@@ -163,8 +163,8 @@ def _opencl_filter(queue, rows, previous, bpp):
         raw_buffer = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=raw)
         output_buffer = cl.Buffer(context, mf.WRITE_ONLY, output.nbytes)
     above_buffer = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=above)
-    kernel(queue, (-(-row_bytes // _VECTOR_BYTES), height), None, raw_buffer, above_buffer, np.int32(previous is not None),
-           np.int32(row_bytes), np.int32(height), output_buffer)
+    kernel(queue, (-(-row_bytes // _VECTOR_BYTES), height), None, raw_buffer, above_buffer,
+           np.int32(previous is not None), np.int32(row_bytes), np.int32(height), output_buffer)
     runtime.fetch_outputs(queue, [output], [output_buffer], in_place=in_place)
     return output
 
