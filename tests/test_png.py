@@ -273,10 +273,12 @@ def test_streamed_png_with_missing_rows_publishes_nothing(tmp_path, rng):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_big_endian_and_strided_pixels_are_written_as_their_values(tmp_path, rng):
+def test_big_endian_strided_and_read_only_pixels_are_written_as_their_values(tmp_path, rng):
     pixels = rng.integers(0, 65536, (12, 10, 3), dtype=np.uint16)
     assert_equal(read_image(write_image(tmp_path / "b.png", pixels.astype(">u2"))), pixels)
     assert_equal(read_image(write_image(tmp_path / "s.png", pixels[::2, ::3, ::-1])), pixels[::2, ::3, ::-1])
+    read_only = np.frombuffer(pixels.tobytes(), np.uint16).reshape(pixels.shape)  # the kernel's buffer, in place
+    assert_equal(read_image(write_image(tmp_path / "r.png", read_only)), pixels)
 
 
 def test_numpy_backend_writes_the_same_file(tmp_path, rng):
