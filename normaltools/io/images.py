@@ -1,10 +1,12 @@
-"""Image files through OpenImageIO: pixels in, pixels out, no colour conversion.
+"""Image files through OpenImageIO (PNGs written by the package's own encoder): pixels in, pixels
+out, no colour conversion.
 
 Pixel data is linear: nothing is converted for sRGB or gamma on the way in or out, and PNGs are
 written with no ``sRGB``/``gAMA`` chunk that would invite a viewer or engine to convert them (by
 the package's own PNG writer, ``normaltools.io.png``, or by OpenImageIO with its ``Raw`` colour
-space when the attributes ask for what only OpenImageIO writes). Alpha is data too: it is read and written unassociated, so colour
-channels are never multiplied or divided by it. Arrays are ``(H, W, C)``, channels last, row 0 = the top of the file.
+space when the attributes ask for what only OpenImageIO writes). Alpha is data too: it is read
+and written unassociated, so colour channels are never multiplied or divided by it. Arrays are
+``(H, W, C)``, channels last, row 0 = the top of the file.
 
 Reading treats the file as untrusted: its size is checked from the header against ``max_pixels``
 before any pixel is decoded, OpenImageIO's messages never raise, native libraries' own stderr
@@ -12,8 +14,9 @@ lines are folded into the error, and names that are not UTF-8 are read (docs/unt
 
 Every write is all or nothing (``normaltools.io.publish``): the pixels go to a temporary file in
 the target folder, which is verified (every write's result and the size on disk; for files that
-OpenImageIO writes by name, also the header and last scanline read back) and only then published, so a failure never leaves a partial file or replaces a good one; an
-output that is one of the inputs is refused before anything is computed.
+OpenImageIO writes by name, also the header and last scanline read back) and only then published,
+so a failure never leaves a partial file or replaces a good one; an output that is one of the
+inputs is refused before anything is computed.
 """
 
 from __future__ import annotations
