@@ -14,6 +14,7 @@ import logging
 import math
 import os
 import threading
+import warnings
 
 from .choices import BACKENDS
 from .errors import OpenCLUnavailableError, UsageError
@@ -124,9 +125,21 @@ def get_program(context, name: str, options: tuple[str, ...] = ()):
         include = kernels_dir()
         include_option = f'-I"{include}"' if " " in include else f"-I{include}"
         source = kernel_source(name)
-        program = cl.Program(context, source).build(
-            options=[include_option, "-cl-std=CL1.2", *options]
-        )
+        # A successful build's log is no news for the user (PoCL's clang notes, e.g. AVX ABI
+        # remarks about float16 vectors on CPUs without AVX-512): logged at debug level, not
+        # shown as a warning on every command; a failed build still raises with its log.
+        with warnings.catch_warnings(record=True) as notes:
+            warnings.simplefilter("always", cl.CompilerWarning)
+            program = cl.Program(context, source).build(
+                options=[include_option, "-cl-std=CL1.2", *options]
+            )
+        for note in notes:
+            if not issubclass(note.category, cl.CompilerWarning):
+                warnings.warn_explicit(note.message, note.category, note.filename, note.lineno)
+        if notes and log.isEnabledFor(logging.DEBUG):
+            for device in context.devices:
+                build_log = program.get_build_info(device, cl.program_build_info.LOG).strip()
+                log.debug("building kernels/%s.cl on %s: %s", name, device.name, build_log)
         _programs[key] = program
     return program
 

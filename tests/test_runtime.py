@@ -104,3 +104,22 @@ def test_kernels_are_cached_per_thread(queue):
 def test_device_info(queue):
     info = runtime.device_info(queue)
     assert info["compute_units"] >= 1 and info["device"] and info["platform"]
+
+
+def test_a_build_log_of_a_good_build_is_logged_not_warned(queue, monkeypatch, caplog):
+    # PoCL's clang notes on good builds (AVX ABI remarks on CPUs without AVX-512) used to reach
+    # every command's stderr as pyopencl's CompilerWarning.
+    import warnings
+
+    source = '#warning "a note from the build"\n__kernel void k(__global float *x) { x[0] = 1.0f; }\n'
+    monkeypatch.setattr(runtime, "kernel_source", lambda name: source)
+    runtime.clear_program_cache()
+    try:
+        with warnings.catch_warnings(record=True) as shown, caplog.at_level(logging.DEBUG, logger="normaltools"):
+            warnings.simplefilter("always")
+            program = runtime.get_program(queue.context, "a_noted_build", ())
+    finally:
+        runtime.clear_program_cache()
+    assert program.k.num_args == 1
+    assert not [w for w in shown if issubclass(w.category, cl.CompilerWarning)]
+    assert any("a note from the build" in record.getMessage() for record in caplog.records)
