@@ -4,7 +4,8 @@ Library functions never create a context per call: they take an optional ``queue
 share the queue made here once. The device is chosen by ``pyopencl.create_some_context``, so
 ``PYOPENCL_CTX`` is honoured. Kernels are the ``.cl`` files of the ``normaltools.kernels`` package,
 built with ``-I`` pointing at that folder (for the shared ``common.h``) plus ``-D`` options, and
-cached per (context, kernel file, options). PoCL keeps its own disk cache of compiled programs.
+cached per (context, kernel file, options) in memory and, as binaries, on disk through pyopencl's
+cache (``_built_program``: PoCL's own cache costs a clang pass per program on every start).
 """
 
 from __future__ import annotations
@@ -130,9 +131,8 @@ def get_program(context, name: str, options: tuple[str, ...] = ()):
         # shown as a warning on every command; a failed build still raises with its log.
         with warnings.catch_warnings(record=True) as notes:
             warnings.simplefilter("always", cl.CompilerWarning)
-            program = cl.Program(context, source).build(
-                options=[include_option, "-cl-std=CL1.2", *options]
-            )
+            program = cl.Program(_built_program(context, source, [include_option, "-cl-std=CL1.2", *options],
+                                                include))
         for note in notes:
             if not issubclass(note.category, cl.CompilerWarning):
                 warnings.warn_explicit(note.message, note.category, note.filename, note.lineno)
@@ -141,6 +141,21 @@ def get_program(context, name: str, options: tuple[str, ...] = ()):
                 build_log = program.get_build_info(device, cl.program_build_info.LOG).strip()
                 log.debug("building kernels/%s.cl on %s: %s", name, device.name, build_log)
         _programs[key] = program
+    return program
+
+
+def _built_program(context, source: str, options: list[str], include: str):
+    """The program built through pyopencl's binary cache (keyed by source, options, device and
+    the included headers' contents). pyopencl leaves PoCL's programs to PoCL's own cache, but a
+    hit there still preprocesses and hashes the source with clang: ≈ 80-120 ms per program on
+    this kind of machine, against ≈ 3 ms to load the binary pyopencl kept, which is most of a
+    command's start-up. ``PYOPENCL_NO_CACHE`` turns it off, as it does for pyopencl."""
+    from pyopencl import _PYOPENCL_NO_CACHE
+    from pyopencl.cache import create_built_program_from_source_cached
+
+    program, _ = create_built_program_from_source_cached(
+        context, source, " ".join(options).encode(), cache_dir=False if _PYOPENCL_NO_CACHE else None,
+        include_path=[include])
     return program
 
 

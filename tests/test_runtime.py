@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib.metadata
 import importlib.resources
 import logging
+import uuid
 
 import numpy as np
 import pyopencl as cl
@@ -111,7 +112,9 @@ def test_a_build_log_of_a_good_build_is_logged_not_warned(queue, monkeypatch, ca
     # every command's stderr as pyopencl's CompilerWarning.
     import warnings
 
-    source = '#warning "a note from the build"\n__kernel void k(__global float *x) { x[0] = 1.0f; }\n'
+    # A source of its own each run: a build from a cached binary has nothing to say.
+    source = (f'#warning "a note from the build"\n// {uuid.uuid4()}\n'
+              '__kernel void k(__global float *x) { x[0] = 1.0f; }\n')
     monkeypatch.setattr(runtime, "kernel_source", lambda name: source)
     runtime.clear_program_cache()
     try:
@@ -123,3 +126,31 @@ def test_a_build_log_of_a_good_build_is_logged_not_warned(queue, monkeypatch, ca
     assert program.k.num_args == 1
     assert not [w for w in shown if issubclass(w.category, cl.CompilerWarning)]
     assert any("a note from the build" in record.getMessage() for record in caplog.records)
+
+
+def test_a_cached_program_follows_a_changed_header(queue, monkeypatch, tmp_path):
+    # Programs are kept as binaries on disk (pyopencl's cache): editing an included header (as
+    # common.h is included by every kernel) must rebuild, not load the old binary.
+    monkeypatch.setattr(runtime, "kernels_dir", lambda: str(tmp_path))
+    tag = uuid.uuid4().hex
+    monkeypatch.setattr(runtime, "kernel_source", lambda name: (
+        f'#include "value_{tag}.h"\n__kernel void k(__global float *x) {{ x[0] = VALUE; }}\n'))
+
+    def value_built():
+        runtime.clear_program_cache()
+        try:
+            program = runtime.get_program(queue.context, "header_test", ())
+        finally:
+            runtime.clear_program_cache()
+        out = cl.Buffer(queue.context, cl.mem_flags.WRITE_ONLY, 4)
+        program.k(queue, (1,), None, out)
+        result = np.empty(1, np.float32)
+        cl.enqueue_copy(queue, result, out)
+        return float(result[0])
+
+    header = tmp_path / f"value_{tag}.h"
+    header.write_text("#define VALUE 1.5f\n")
+    assert value_built() == 1.5
+    assert value_built() == 1.5  # from the cache
+    header.write_text("#define VALUE 2.5f\n")
+    assert value_built() == 2.5
