@@ -7,14 +7,14 @@
  *   N      = (cos 2πs cos 2πt, sin 2πs cos 2πt, sin 2πt) = P_s × P_t / |P_s × P_t|
  *   T      = P_s / |P_s| = (−sin 2πs, cos 2πs, 0)     B = N × T = P_t / |P_t|   (T, B, N right-handed)
  *
- * s and t are in turns. sinpi(2x) and cospi(2x) are exact at quarter turns (cospi(n + 1/2) = +0 and
- * sinpi(n) = ±0 by the OpenCL spec), so N = (0, 0, ±1) exactly on the circles t = 1/4, 3/4, and
- * s = 1 gives the bits of s = 0 (the seam). T and B use their closed forms instead of dividing P_s
+ * s and t are in turns. sin_cos_turns4 (below) is exact at quarter turns, so N = (0, 0, ±1)
+ * exactly on the circles t = 1/4, 3/4, and s = 1 gives the bits of s = 0 (the seam). T and B use their closed forms instead of dividing P_s
  * and P_t by their lengths: the same vectors without a division that M + N cos 2πt = 0 (horn torus)
  * would turn into NaN — the host rejects M <= N before it gets here.
  *
  * `real` (common.h) is float, or double when built with -DREAL_IS_DOUBLE. Arrays of 3-vectors are packed
- * (x0 y0 z0 x1 ...), read and written with vload3/vstore3. Built with -DTORUS_HELPERS_ONLY the
+ * (x0 y0 z0 x1 ...); torus_surface writes them four points at a time (store_points4), the grid
+ * kernels with vstore3. Built with -DTORUS_HELPERS_ONLY the
  * file provides only the inline helpers (displacement.cl includes it that way).
  */
 #ifndef NORMALTOOLS_TORUS_CL
@@ -22,68 +22,224 @@
 
 #include "common.h" /* real, real2, real3, real4, REAL_PI */
 
+/* sin and cos of 2π·turns, four values at a time: the one implementation every kernel here uses
+ * (torus_surface, turn_angles' tables for torus_grid, torus_at for displacement.cl), so one (s, t)
+ * gets the same bits whichever kernel evaluates it — lanes are independent, so packing does not
+ * change a value. Written out rather than sinpi/cospi because those reduce their argument again
+ * on every call (PoCL's SLEEF versions cost more than the whole rest of torus_surface), while here
+ * one reduction serves both sine and cosine:
+ *
+ *   q = rint(4x) quarter turns, r = x − q/4 ∈ [−1/8, 1/8]   (exact: q/4 is within 1/8 of x)
+ *   sin 2πx, cos 2πx = the rotation by q·π/2 (q mod 4) of (sin 2πr, cos 2πr)
+ *
+ * with sin 2πr, cos 2πr their Taylor series in r (coefficients (2π)^n/n!, to r^9 / r^10 in float,
+ * r^17 / r^16 in double: the first term left out is below 2^-30 resp. 2^-60 of the result at
+ * |r| = 1/8). Quarter turns give r = +0, so sin is ±0 and cos ±1 exactly there and x = 1 repeats
+ * x = 0 (q = 4 ≡ 0): the exactness torus.py documents. rint is the rounding-constant trick:
+ * 4x + 1.5·2^23 (2^52 in double) lands where the spacing of floats is 1, so the addition rounds
+ * 4x to the nearest integer (ties to even, as rint), and that integer sits in the low mantissa bits
+ * (q mod 4 = its two lowest bits). Valid for |4x| < 2^22 (2^51); a group with a larger |x| takes the
+ * rint path instead, with x set to 0 from 2^23 (2^52) up, where every value is a whole number of
+ * turns. Both paths give the same q and r where both are valid, so the bits do not depend on which
+ * group a value falls into. */
+#ifdef REAL_IS_DOUBLE
+typedef long4 quarter4;
+#define AS_QUARTER4 as_long4
+#define CONVERT_QUARTER4 convert_long4
+#define ROUNDING_SHIFT 6755399441055744.0 /* 1.5·2^52 */
+#define SHIFT_LIMIT 0x1p49                /* |x| below this: |4x| < 2^51 */
+#define WHOLE_TURNS 0x1p52                /* every double from here up is an integer */
+#else
+typedef int4 quarter4;
+#define AS_QUARTER4 as_int4
+#define CONVERT_QUARTER4 convert_int4
+#define ROUNDING_SHIFT 12582912.0f /* 1.5·2^23 */
+#define SHIFT_LIMIT 0x1p20f
+#define WHOLE_TURNS 0x1p23f
+#endif
+
+inline void sin_cos_turns4(const real4 turns, real4 *sine, real4 *cosine)
+{
+    real4 x = turns, quarters;
+    quarter4 q;
+    if (all(isless(fabs(turns), (real4)SHIFT_LIMIT))) {
+        const real4 shifted = (real)4 * x + (real4)ROUNDING_SHIFT;
+        quarters = shifted - (real4)ROUNDING_SHIFT;
+        q = AS_QUARTER4(shifted);
+    } else {
+        x = select(turns, (real4)0, isgreaterequal(fabs(turns), (real4)WHOLE_TURNS));
+        quarters = rint((real)4 * x);
+        q = CONVERT_QUARTER4(quarters);
+    }
+    const real4 r = x - quarters * (real)0.25;
+    const real4 r2 = r * r;
+#ifdef REAL_IS_DOUBLE
+    const real4 sin_r = r * (6.283185307179586476925 + r2 * (-41.34170224039976023397 + r2 * (81.60524927607505420340
+        + r2 * (-76.70585975306138584163 + r2 * (42.05869394489765314499 + r2 * (-15.09464257682299039183
+        + r2 * (3.819952584848282127734 + r2 * (-0.7181223017785005122317 + r2 * 0.1042291622081398411727))))))));
+    const real4 cos_r = 1.0 + r2 * (-19.73920880217871723767 + r2 * (64.93939402266829149096 + r2 * (-85.45681720669372773602
+        + r2 * (60.24464137187666036272 + r2 * (-26.42625678337439745290 + r2 * (7.903536371318468804212
+        + r2 * (-1.714390711088672065422 + r2 * 0.2820059684557912150703)))))));
+#else
+    const real4 sin_r = r * (6.283185307f + r2 * (-41.34170224f + r2 * (81.60524928f + r2 * (-76.70585975f
+        + r2 * 42.05869394f))));
+    const real4 cos_r = 1.0f + r2 * (-19.73920880f + r2 * (64.93939402f + r2 * (-85.45681721f
+        + r2 * (60.24464137f + r2 * -26.42625678f))));
+#endif
+    /* Rotate by (q mod 4) quarter turns: odd q swaps sine and cosine, then
+     * sin changes sign for q ≡ 2, 3 and cos for q ≡ 1, 2. */
+    const quarter4 odd = (q & 1) != 0;
+    const real4 a = select(sin_r, cos_r, odd), b = select(cos_r, sin_r, odd);
+    *sine = select(a, -a, (q & 2) != 0);
+    *cosine = select(b, -b, ((q + 1) & 2) != 0);
+}
+
+/* Four torus points, one per lane: each field is the x, y and z components of four points. */
+typedef struct {
+    real4 position[3], partial_s[3], partial_t[3], normal[3], tangent[3], bitangent[3];
+    real4 ring; /* M + N cos 2πt, the distance from the z axis; |P_s| = 2π·ring */
+} torus_points4;
+
+/* The torus from sin and cos of 2πs and 2πt, four points at a time: the formulas written once. */
+inline torus_points4 torus_from_angles4(const real4 sin_s, const real4 cos_s, const real4 sin_t,
+                                        const real4 cos_t, const real major, const real minor)
+{
+    torus_points4 p;
+    p.ring = major + minor * cos_t;
+    const real4 ring_speed = (real)2 * REAL_PI * p.ring, tube_speed = (real)2 * REAL_PI * minor;
+    p.tangent[0] = -sin_s;
+    p.tangent[1] = cos_s;
+    p.tangent[2] = (real4)0;
+    p.bitangent[0] = -sin_t * cos_s;
+    p.bitangent[1] = -sin_t * sin_s;
+    p.bitangent[2] = cos_t;
+    p.position[0] = p.ring * cos_s;
+    p.position[1] = p.ring * sin_s;
+    p.position[2] = minor * sin_t;
+    p.normal[0] = cos_s * cos_t;
+    p.normal[1] = sin_s * cos_t;
+    p.normal[2] = sin_t;
+    for (int c = 0; c < 3; ++c) {
+        p.partial_s[c] = ring_speed * p.tangent[c];
+        p.partial_t[c] = tube_speed * p.bitangent[c];
+    }
+    return p;
+}
+
+/* One point (torus_grid's vertices, displacement.cl): lane 0 of the four-point formulas. */
 typedef struct {
     real3 position, partial_s, partial_t, normal, tangent, bitangent;
-    real ring; /* M + N cos 2πt, the distance from the z axis; |P_s| = 2π·ring */
+    real ring;
 } torus_point;
 
-/* The torus from sin and cos of 2πs and 2πt (torus_at; torus_grid passes tabulated ones). */
 inline torus_point torus_from_angles(const real sin_s, const real cos_s, const real sin_t, const real cos_t,
                                      const real major, const real minor)
 {
+    const torus_points4 q = torus_from_angles4((real4)sin_s, (real4)cos_s, (real4)sin_t, (real4)cos_t, major, minor);
     torus_point p;
-    p.ring = major + minor * cos_t;
-    p.position = (real3)(p.ring * cos_s, p.ring * sin_s, minor * sin_t);
-    p.tangent = (real3)(-sin_s, cos_s, (real)0);
-    p.bitangent = (real3)(-sin_t * cos_s, -sin_t * sin_s, cos_t);
-    p.normal = (real3)(cos_s * cos_t, sin_s * cos_t, sin_t);
-    p.partial_s = ((real)2 * REAL_PI * p.ring) * p.tangent;
-    p.partial_t = ((real)2 * REAL_PI * minor) * p.bitangent;
+#define LANE0(field) (real3)(q.field[0].s0, q.field[1].s0, q.field[2].s0)
+    p.position = LANE0(position);
+    p.partial_s = LANE0(partial_s);
+    p.partial_t = LANE0(partial_t);
+    p.normal = LANE0(normal);
+    p.tangent = LANE0(tangent);
+    p.bitangent = LANE0(bitangent);
+#undef LANE0
+    p.ring = q.ring.s0;
     return p;
 }
 
 inline torus_point torus_at(const real s, const real t, const real major, const real minor)
 {
-    return torus_from_angles(sinpi((real)2 * s), cospi((real)2 * s), sinpi((real)2 * t), cospi((real)2 * t),
-                             major, minor);
+    real4 sine, cosine;
+    sin_cos_turns4((real4)(s, t, s, t), &sine, &cosine);
+    return torus_from_angles(sine.s0, cosine.s0, sine.s1, cosine.s1, major, minor);
 }
 
 #ifndef TORUS_HELPERS_ONLY
 
-/* Every output is written for every point; the caller passes all six buffers. */
+/* Points 4g .. 4g + 3 of (x, y, z) into a packed (count, 3) array: three aligned 4-vector stores
+ * (x0 y0 z0 x1 | y1 z1 x2 y2 | z2 x3 y3 z3) for a whole group, which PoCL runs about twice as fast
+ * as four vstore3; the last, partial group point by point. */
+inline void store_points4(const real4 *xyz, const uint g, const uint points, __global real *out)
+{
+    const real4 x = xyz[0], y = xyz[1], z = xyz[2];
+    if (points == 4) {
+        vstore4((real4)(x.s0, y.s0, z.s0, x.s1), 3 * g, out);
+        vstore4((real4)(y.s1, z.s1, x.s2, y.s2), 3 * g + 1, out);
+        vstore4((real4)(z.s2, x.s3, y.s3, z.s3), 3 * g + 2, out);
+        return;
+    }
+    real lanes[3][4];
+    vstore4(x, 0, lanes[0]);
+    vstore4(y, 0, lanes[1]);
+    vstore4(z, 0, lanes[2]);
+    for (uint k = 0; k < points; ++k)
+        vstore3((real3)(lanes[0][k], lanes[1][k], lanes[2][k]), 4 * g + k, out);
+}
+
+/* turns[4g .. 4g + 3] as a 4-vector; past count the last value is repeated (its lanes unused). */
+inline real4 load_turns4(__global const real *turns, const uint g, const uint count)
+{
+    if (4 * g + 4 <= count)
+        return vload4(g, turns);
+    const uint last = count - 1;
+    return (real4)(turns[min(4 * g, last)], turns[min(4 * g + 1, last)], turns[min(4 * g + 2, last)],
+                   turns[min(4 * g + 3, last)]);
+}
+
+/* Four points per work-item (global size ceil(count / 4)): sine and cosine four lanes wide and
+ * whole-vector stores. Every output is written for every point; the caller passes all six. */
 __kernel void torus_surface(__global const real *s, __global const real *t, const real major,
                             const real minor, const uint count, __global real *position,
                             __global real *partial_s, __global real *partial_t,
                             __global real *normal, __global real *tangent, __global real *bitangent)
 {
-    const uint i = get_global_id(0);
-    if (i >= count)
+    const uint g = get_global_id(0);
+    if (4 * g >= count)
         return;
-    const torus_point p = torus_at(s[i], t[i], major, minor);
-    vstore3(p.position, i, position);
-    vstore3(p.partial_s, i, partial_s);
-    vstore3(p.partial_t, i, partial_t);
-    vstore3(p.normal, i, normal);
-    vstore3(p.tangent, i, tangent);
-    vstore3(p.bitangent, i, bitangent);
+    const uint points = min(count - 4 * g, 4u);
+    real4 sin_s, cos_s, sin_t, cos_t;
+    sin_cos_turns4(load_turns4(s, g, count), &sin_s, &cos_s);
+    sin_cos_turns4(load_turns4(t, g, count), &sin_t, &cos_t);
+    const torus_points4 p = torus_from_angles4(sin_s, cos_s, sin_t, cos_t, major, minor);
+    store_points4(p.position, g, points, position);
+    store_points4(p.partial_s, g, points, partial_s);
+    store_points4(p.partial_t, g, points, partial_t);
+    store_points4(p.normal, g, points, normal);
+    store_points4(p.tangent, g, points, tangent);
+    store_points4(p.bitangent, g, points, bitangent);
 }
 
-/* sin and cos of 2π·turns[k] for k < count, as torus_at computes them: torus_grid's tables. */
+/* sin and cos of 2π·turns[k] for k < count, four per work-item (global size ceil(count / 4)),
+ * the same sin_cos_turns4 as torus_surface: torus_grid's tables. */
 __kernel void turn_angles(__global const real *turns, const uint count, __global real *sines,
                           __global real *cosines)
 {
-    const uint k = get_global_id(0);
-    if (k >= count)
+    const uint g = get_global_id(0);
+    if (4 * g >= count)
         return;
-    sines[k] = sinpi((real)2 * turns[k]);
-    cosines[k] = cospi((real)2 * turns[k]);
+    real4 sine, cosine;
+    sin_cos_turns4(load_turns4(turns, g, count), &sine, &cosine);
+    if (4 * g + 4 <= count) {
+        vstore4(sine, g, sines);
+        vstore4(cosine, g, cosines);
+        return;
+    }
+    real lanes[2][4];
+    vstore4(sine, 0, lanes[0]);
+    vstore4(cosine, 0, lanes[1]);
+    for (uint k = 0; 4 * g + k < count; ++k) {
+        sines[4 * g + k] = lanes[0][k];
+        cosines[4 * g + k] = lanes[1][k];
+    }
 }
 
 /* tessellate_torus's grid, one work-item per vertex (i, j), i = 0..n_s, j = 0..n_t, vertex
  * j·(n_s + 1) + i: evaluated at s[i % n_s], t[j % n_t] (the host's i/n_s and j/n_t) through
  * their sines and cosines tabulated by turn_angles, so the seam duplicates get the bits of the
- * vertices they duplicate and every point the bits of torus_surface's (the same sinpi, cospi and
- * torus_from_angles). Writes position, normal and tangent (tangent_sign·T, w). */
+ * vertices they duplicate and every point the bits of torus_surface's (the same sin_cos_turns4 and
+ * torus_from_angles4). Writes position, normal and tangent (tangent_sign·T, w). */
 __kernel void torus_grid(__global const real *sin_s, __global const real *cos_s,
                          __global const real *sin_t, __global const real *cos_t, const real major,
                          const real minor, const uint n_s, const uint n_t, const real tangent_sign,

@@ -138,7 +138,8 @@ def _torus_surface_opencl(queue, s, t, major, minor) -> TorusSurface:
     else:
         input_buffers = [cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=x) for x in inputs]
         output_buffers = [cl.Buffer(context, mf.WRITE_ONLY, x.nbytes) for x in outputs]
-    kernel(queue, (count,), None, *input_buffers, real.type(major), real.type(minor), np.uint32(count),
+    groups = -(-count // 4)  # four points per work-item
+    kernel(queue, (groups,), None, *input_buffers, real.type(major), real.type(minor), np.uint32(count),
            *output_buffers)
     fetch_outputs(queue, outputs, output_buffers, in_place=in_place)
     # float64 on a device without cl_khr_fp64 computed in float: converted back here.
@@ -336,7 +337,7 @@ def _torus_grid_opencl(queue, major, minor, n_s, n_t, a, b, dtype):
     for values, turns in zip(inputs, input_buffers):
         table = [cl.Buffer(context, mf.READ_WRITE, values.nbytes) for _ in range(2)]
         runtime.get_kernel(context, "torus", "turn_angles", options)(
-            queue, (values.size,), None, turns, np.uint32(values.size), *table)
+            queue, (-(-values.size // 4),), None, turns, np.uint32(values.size), *table)
         angles += table
     runtime.get_kernel(context, "torus", "torus_grid", options)(
         queue, (columns, rows), None, *angles, real.type(major), real.type(minor), np.uint32(n_s),
