@@ -1,7 +1,11 @@
 """Geometry at device speed (issue 13): ``torus_surface``, ``tessellate_torus`` and welded
 ``lengyel_tangents`` at 1M triangles (segments 1000 × 500, 501,501 vertices), OpenCL and NumPy
 interleaved in one run, medians; the kernel share is the OpenCL kernels' profiled time (queue
-with profiling) over the OpenCL call's wall time.
+with profiling) over the OpenCL call's wall time. ``torus_surface`` is also timed against its write
+floor, in the same interleaved loop: allocating its six (V, 3) float32 outputs (``aligned_empty``,
+as the OpenCL path does) and filling them with a constant, 72 bytes per point into fresh memory
+and nothing computed. NumPy's time over that floor is the most any writer of those outputs could
+gain over the reference here.
 
     python benchmarks/bench_geometry.py [--repeats N]
 """
@@ -10,9 +14,11 @@ import argparse
 import statistics
 import time
 
+import numpy as np
 
 import normaltools as nt
 from normaltools import runtime
+from normaltools.torus import TorusSurface
 
 SEGMENTS = (1000, 500)  # 2·1000·500 = 1,000,000 triangles
 
@@ -28,6 +34,10 @@ def main():
     mesh = nt.tessellate_torus(1.0, 0.25, segments=SEGMENTS, uv_scale=(4, 1), backend="numpy")
     s, t = mesh.parameters[:, 0], mesh.parameters[:, 1]
     weld = mesh.weld
+    def write_floor():
+        for _ in TorusSurface._fields:
+            runtime.aligned_empty((len(s), 3), np.float32).fill(1.0)
+
     cases = {
         "torus_surface": lambda **o: nt.torus_surface(s, t, major=1.0, minor=0.25, **o),
         "tessellate_torus": lambda **o: nt.tessellate_torus(1.0, 0.25, segments=SEGMENTS, uv_scale=(4, 1), **o),
@@ -46,9 +56,13 @@ def main():
     print(f"{'function':28s} {'opencl ms':>10s} {'numpy ms':>10s} {'speedup':>8s} {'kernel share':>13s}")
     for name, call in cases.items():
         call(backend="opencl", queue=profiling)  # build / warm up
-        times = {"opencl": [], "numpy": []}
+        times = {"opencl": [], "numpy": [], "floor": []}
         shares = []
         for _ in range(args.repeats):
+            if name == "torus_surface":
+                start = time.perf_counter()
+                write_floor()
+                times["floor"].append(time.perf_counter() - start)
             for backend in ("opencl", "numpy"):
                 options = {"backend": backend, "queue": profiling} if backend == "opencl" else {"backend": "numpy"}
                 events.clear()
@@ -65,6 +79,9 @@ def main():
                     shares.append(kernel / elapsed)
         o, n = statistics.median(times["opencl"]), statistics.median(times["numpy"])
         print(f"{name:28s} {o * 1e3:10.1f} {n * 1e3:10.1f} {n / o:7.2f}x {statistics.median(shares):12.0%}")
+        if times["floor"]:
+            f = statistics.median(times["floor"])
+            print(f"{'  write floor (72 B/point)':28s} {f * 1e3:10.1f} {'':10s} {n / f:7.2f}x")
 
 
 if __name__ == "__main__":

@@ -124,6 +124,62 @@ def test_kernel_matches_reference(queue, rng, dtype, major, minor):
         assert_close(actual, wanted, atol=tolerance * scale, what=name)
 
 
+@pytest.mark.parametrize("points", [1, 2, 3, 4, 5, 8, 9])
+def test_kernel_matches_reference_at_every_group_tail(queue, rng, points):
+    # The kernel evaluates four points per work-item; the last, partial group is written point by
+    # point and nothing past the end may be touched.
+    s, t = rng.uniform(-1, 2, (2, points)).astype(np.float32)
+    kernel = torus_surface(s, t, major=1.0, minor=0.25, queue=queue)
+    expected = reference.torus_surface(s, t, major=1.0, minor=0.25)
+    for name, actual, wanted in zip(kernel._fields, kernel, expected):
+        assert actual.dtype == np.float32 and actual.shape == (points, 3), name
+        assert_close(actual, wanted, atol=4e-6 * np.abs(wanted).max(), what=name)
+
+
+#: Turns beyond the kernel's fast rounding (|s| < 2^20 in float32, 2^49 in float64), down to
+#: multiples of 1/8 (float32 at 2^20) and up to where every value is whole turns.
+LARGE_TURNS = {
+    np.float32: [2.0**20 + 0.125, -(2.0**21 + 0.25), 2.0**22 + 0.5, -(2.0**22 + 0.5), 3e7, 1e30, -3e38],
+    np.float64: [2.0**49 + 0.375, -(2.0**50 + 0.25), 2.0**51 + 0.5, 2.0**52 + 1, 1e300, -1.7e308],
+}
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64], ids=["float32", "float64"])
+def test_kernel_handles_large_turns_and_keeps_the_bits_of_their_neighbours(queue, dtype):
+    large = np.array(LARGE_TURNS[dtype], dtype)
+    ordinary = np.array([0.3, 0.1, 0.7, -0.45, 0.25, 1.0, 0.6], dtype)[: len(large)]
+    # Interleaved, so that every group of four points holds both kinds.
+    s = np.empty(2 * len(large), dtype)
+    s[0::2], s[1::2] = large, ordinary
+    surface = torus_surface(s, np.zeros_like(s), major=2.0, minor=0.5, queue=queue)
+    # Closed form: s mod 1 is exact in float64, and at t = 0 N = (cos 2πs, sin 2πs, 0).
+    angle = TWO_PI * np.modf(s.astype(np.float64))[0]
+    expected = np.stack([np.cos(angle), np.sin(angle), np.zeros_like(angle)], axis=-1).astype(dtype)
+    assert_close(surface.normal, expected, atol=4e-7 if dtype == np.float32 else 1e-15, what="N at large s")
+    alone = torus_surface(ordinary, np.zeros_like(ordinary), major=2.0, minor=0.5, queue=queue)
+    for field, mixed, single in zip(surface._fields, surface, alone):
+        assert_equal(mixed[1::2], single, what=f"{field} of ordinary s next to large ones")
+
+
+def test_large_outputs_are_separate_aligned_and_right(queue, rng):
+    # Above 2 MiB per output the CPU path maps each output on its own (huge pages): every output
+    # must still be its own writable, page-aligned array holding the right values.
+    points = 200_003  # 2.4 MB per output, a partial huge page at the end
+    s, t = rng.uniform(0, 1, (2, points)).astype(np.float32)
+    surface = torus_surface(s, t, major=1.0, minor=0.25, queue=queue)
+    expected = reference.torus_surface(s, t, major=1.0, minor=0.25)
+    for name, actual, wanted in zip(surface._fields, surface, expected):
+        assert actual.dtype == np.float32 and actual.shape == (points, 3), name
+        assert actual.flags.c_contiguous and actual.flags.writeable, name
+        assert actual.ctypes.data % 4096 == 0, name
+        assert_close(actual, wanted, atol=4e-6 * np.abs(wanted).max(), what=name)
+    for index, array in enumerate(surface):
+        for other in surface[index + 1:]:
+            assert not np.shares_memory(array, other)
+    surface.normal[-1] = 7.0  # the last bytes belong to the array
+    assert (surface.tangent[-1] != 7.0).all()
+
+
 @pytest.mark.parametrize("backend", ["numpy", "opencl"])
 def test_quarter_turns_and_seam_are_exact(backend, queue):
     queue = queue if backend == "opencl" else None
