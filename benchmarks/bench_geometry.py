@@ -7,7 +7,7 @@ as the OpenCL path does) and filling them with a constant, 72 bytes per point in
 and nothing computed. NumPy's time over that floor is the most any writer of those outputs could
 gain over the reference here.
 
-    python benchmarks/bench_geometry.py [--repeats N]
+    python benchmarks/bench_geometry.py [--repeats N] [--only torus_surface]
 """
 
 import argparse
@@ -26,6 +26,7 @@ SEGMENTS = (1000, 500)  # 2·1000·500 = 1,000,000 triangles
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--only", help="run only the function of this name (e.g. torus_surface)")
     args = parser.parse_args()
     import pyopencl as cl
 
@@ -34,6 +35,7 @@ def main():
     mesh = nt.tessellate_torus(1.0, 0.25, segments=SEGMENTS, uv_scale=(4, 1), backend="numpy")
     s, t = mesh.parameters[:, 0], mesh.parameters[:, 1]
     weld = mesh.weld
+
     def write_floor():
         for _ in TorusSurface._fields:
             runtime.aligned_empty((len(s), 3), np.float32).fill(1.0)
@@ -55,6 +57,8 @@ def main():
     print(f"{mesh.triangle_count:,} triangles, {mesh.vertex_count:,} vertices; medians of {args.repeats}")
     print(f"{'function':28s} {'opencl ms':>10s} {'numpy ms':>10s} {'speedup':>8s} {'kernel share':>13s}")
     for name, call in cases.items():
+        if args.only and not name.startswith(args.only):
+            continue
         call(backend="opencl", queue=profiling)  # build / warm up
         times = {"opencl": [], "numpy": [], "floor": []}
         shares = []
