@@ -161,6 +161,23 @@ def test_kernel_handles_large_turns_and_keeps_the_bits_of_their_neighbours(queue
         assert_equal(mixed[1::2], single, what=f"{field} of ordinary s next to large ones")
 
 
+def test_copying_path_gives_the_bits_of_the_in_place_path(queue, rng, monkeypatch):
+    # A GPU gets device buffers and one copy each way instead of the host arrays in place: the
+    # same kernels, so the same bits (forced here on the CPU device).
+    import normaltools.torus as torus_module
+
+    s, t = rng.uniform(-1, 2, (2, 4 * 1000 + 3)).astype(np.float32)
+    in_place = torus_surface(s, t, major=1.0, minor=0.25, queue=queue)
+    mesh = tessellate_torus(1.0, 0.25, segments=(13, 6), queue=queue)
+    monkeypatch.setattr(torus_module, "zero_copy_device", lambda queue: False)
+    copied = torus_surface(s, t, major=1.0, minor=0.25, queue=queue)
+    for field, a, b in zip(in_place._fields, in_place, copied):
+        assert_equal(b, a, what=f"{field}, copying path")
+    copied_mesh = tessellate_torus(1.0, 0.25, segments=(13, 6), queue=queue)
+    for field in ("positions", "normals", "tangents", "indices"):
+        assert_equal(getattr(copied_mesh, field), getattr(mesh, field), what=f"{field}, copying path")
+
+
 def test_large_outputs_are_separate_aligned_and_right(queue, rng):
     # Above 2 MiB per output the CPU path maps each output on its own (huge pages): every output
     # must still be its own writable, page-aligned array holding the right values.
