@@ -38,38 +38,48 @@
  * x = 0 (q = 4 ≡ 0): the exactness torus.py documents. rint is the rounding-constant trick:
  * 4x + 1.5·2^23 (2^52 in double) lands where the spacing of floats is 1, so the addition rounds
  * 4x to the nearest integer (ties to even, as rint), and that integer sits in the low mantissa bits
- * (q mod 4 = its two lowest bits). Valid for |4x| < 2^22 (2^51); a group with a larger |x| takes the
- * rint path instead, with x set to 0 from 2^23 (2^52) up, where every value is a whole number of
- * turns. Both paths give the same q and r where both are valid, so the bits do not depend on which
- * group a value falls into. */
+ * (q mod 4 = its two lowest bits). Valid for |4x| < 2^22 (2^51), so for |x| < SHIFT_LIMIT; the host
+ * builds with -DTORUS_LARGE_TURNS when a parameter reaches it (torus_surface checks its inputs'
+ * extent; the grid's and displacement.cl's parameters lie in [0, 1]), and that build takes the rint
+ * path for a group with a larger |x|, with x set to 0 from 2^23 (2^52) up, where every value is a
+ * whole number of turns. Both paths give the same q and r where both are valid, so the bits of a
+ * value depend neither on the build nor on the group it falls into. (A branch for it in every build
+ * costs PoCL ≈ 20 % of torus_surface.) */
+/* The helpers below are always inlined: PoCL otherwise keeps some of them as calls, passing the
+ * four-point struct and the component arrays through memory (≈ 30 % of torus_surface's time). */
+#define TORUS_INLINE inline __attribute__((always_inline))
+
 #ifdef REAL_IS_DOUBLE
 typedef long4 quarter4;
 #define AS_QUARTER4 as_long4
 #define CONVERT_QUARTER4 convert_long4
 #define ROUNDING_SHIFT 6755399441055744.0 /* 1.5·2^52 */
-#define SHIFT_LIMIT 0x1p49                /* |x| below this: |4x| < 2^51 */
+#define SHIFT_LIMIT 0x1p49                /* |x| below this: |4x| < 2^51 (torus.py: _FAST_TURNS) */
 #define WHOLE_TURNS 0x1p52                /* every double from here up is an integer */
 #else
 typedef int4 quarter4;
 #define AS_QUARTER4 as_int4
 #define CONVERT_QUARTER4 convert_int4
 #define ROUNDING_SHIFT 12582912.0f /* 1.5·2^23 */
-#define SHIFT_LIMIT 0x1p20f
+#define SHIFT_LIMIT 0x1p20f /* |x| below this: |4x| < 2^22 (torus.py: _FAST_TURNS) */
 #define WHOLE_TURNS 0x1p23f
 #endif
 
-inline void sin_cos_turns4(const real4 turns, real4 *sine, real4 *cosine)
+TORUS_INLINE void sin_cos_turns4(const real4 turns, real4 *sine, real4 *cosine)
 {
     real4 x = turns, quarters;
     quarter4 q;
-    if (all(isless(fabs(turns), (real4)SHIFT_LIMIT))) {
-        const real4 shifted = (real)4 * x + (real4)ROUNDING_SHIFT;
-        quarters = shifted - (real4)ROUNDING_SHIFT;
-        q = AS_QUARTER4(shifted);
-    } else {
+#ifdef TORUS_LARGE_TURNS
+    if (!all(isless(fabs(turns), (real4)SHIFT_LIMIT))) {
         x = select(turns, (real4)0, isgreaterequal(fabs(turns), (real4)WHOLE_TURNS));
         quarters = rint((real)4 * x);
         q = CONVERT_QUARTER4(quarters);
+    } else
+#endif
+    {
+        const real4 shifted = (real)4 * x + (real4)ROUNDING_SHIFT;
+        quarters = shifted - (real4)ROUNDING_SHIFT;
+        q = AS_QUARTER4(shifted);
     }
     const real4 r = x - quarters * (real)0.25;
     const real4 r2 = r * r;
@@ -101,7 +111,7 @@ typedef struct {
 } torus_points4;
 
 /* The torus from sin and cos of 2πs and 2πt, four points at a time: the formulas written once. */
-inline torus_points4 torus_from_angles4(const real4 sin_s, const real4 cos_s, const real4 sin_t,
+TORUS_INLINE torus_points4 torus_from_angles4(const real4 sin_s, const real4 cos_s, const real4 sin_t,
                                         const real4 cos_t, const real major, const real minor)
 {
     torus_points4 p;
@@ -132,7 +142,7 @@ typedef struct {
     real ring;
 } torus_point;
 
-inline torus_point torus_from_angles(const real sin_s, const real cos_s, const real sin_t, const real cos_t,
+TORUS_INLINE torus_point torus_from_angles(const real sin_s, const real cos_s, const real sin_t, const real cos_t,
                                      const real major, const real minor)
 {
     const torus_points4 q = torus_from_angles4((real4)sin_s, (real4)cos_s, (real4)sin_t, (real4)cos_t, major, minor);
@@ -149,7 +159,7 @@ inline torus_point torus_from_angles(const real sin_s, const real cos_s, const r
     return p;
 }
 
-inline torus_point torus_at(const real s, const real t, const real major, const real minor)
+TORUS_INLINE torus_point torus_at(const real s, const real t, const real major, const real minor)
 {
     real4 sine, cosine;
     sin_cos_turns4((real4)(s, t, s, t), &sine, &cosine);
@@ -158,10 +168,11 @@ inline torus_point torus_at(const real s, const real t, const real major, const 
 
 #ifndef TORUS_HELPERS_ONLY
 
-/* Points 4g .. 4g + 3 of (x, y, z) into a packed (count, 3) array: three aligned 4-vector stores
+/* Points 4g .. 4g + 3 of (x, y, z) into a packed (count, 3) array: three 4-vector stores
  * (x0 y0 z0 x1 | y1 z1 x2 y2 | z2 x3 y3 z3) for a whole group, which PoCL runs about twice as fast
- * as four vstore3; the last, partial group point by point. */
-inline void store_points4(const real4 *xyz, const uint g, const uint points, __global real *out)
+ * as four vstore3; the last, partial group point by point. (Lanes are named, not indexed: a
+ * private array to index them doubles the kernel's time on PoCL.) */
+TORUS_INLINE void store_points4(const real4 *xyz, const uint g, const uint points, __global real *out)
 {
     const real4 x = xyz[0], y = xyz[1], z = xyz[2];
     if (points == 4) {
@@ -170,38 +181,29 @@ inline void store_points4(const real4 *xyz, const uint g, const uint points, __g
         vstore4((real4)(z.s2, x.s3, y.s3, z.s3), 3 * g + 2, out);
         return;
     }
-    real lanes[3][4];
-    vstore4(x, 0, lanes[0]);
-    vstore4(y, 0, lanes[1]);
-    vstore4(z, 0, lanes[2]);
-    for (uint k = 0; k < points; ++k)
-        vstore3((real3)(lanes[0][k], lanes[1][k], lanes[2][k]), 4 * g + k, out);
+    vstore3((real3)(x.s0, y.s0, z.s0), 4 * g, out);
+    if (points > 1)
+        vstore3((real3)(x.s1, y.s1, z.s1), 4 * g + 1, out);
+    if (points > 2)
+        vstore3((real3)(x.s2, y.s2, z.s2), 4 * g + 2, out);
 }
 
-/* turns[4g .. 4g + 3] as a 4-vector; past count the last value is repeated (its lanes unused). */
-inline real4 load_turns4(__global const real *turns, const uint g, const uint count)
+/* turns[4g .. 4g + points − 1] as a 4-vector, the last value repeated in the unused lanes. */
+TORUS_INLINE real4 load_tail4(__global const real *turns, const uint g, const uint points)
 {
-    if (4 * g + 4 <= count)
-        return vload4(g, turns);
-    const uint last = count - 1;
-    return (real4)(turns[min(4 * g, last)], turns[min(4 * g + 1, last)], turns[min(4 * g + 2, last)],
-                   turns[min(4 * g + 3, last)]);
+    const uint k = 4 * g, last = k + points - 1;
+    return (real4)(turns[k], turns[min(k + 1, last)], turns[min(k + 2, last)], turns[min(k + 3, last)]);
 }
 
-/* Four points per work-item (global size ceil(count / 4)): sine and cosine four lanes wide and
- * whole-vector stores. Every output is written for every point; the caller passes all six. */
-__kernel void torus_surface(__global const real *s, __global const real *t, const real major,
-                            const real minor, const uint count, __global real *position,
-                            __global real *partial_s, __global real *partial_t,
-                            __global real *normal, __global real *tangent, __global real *bitangent)
+/* Points 4g .. 4g + points − 1 from their parameters (points = 4 but in the last group). */
+TORUS_INLINE void torus_surface_group(const real4 s, const real4 t, const real major, const real minor,
+                                const uint g, const uint points, __global real *position,
+                                __global real *partial_s, __global real *partial_t,
+                                __global real *normal, __global real *tangent, __global real *bitangent)
 {
-    const uint g = get_global_id(0);
-    if (4 * g >= count)
-        return;
-    const uint points = min(count - 4 * g, 4u);
     real4 sin_s, cos_s, sin_t, cos_t;
-    sin_cos_turns4(load_turns4(s, g, count), &sin_s, &cos_s);
-    sin_cos_turns4(load_turns4(t, g, count), &sin_t, &cos_t);
+    sin_cos_turns4(s, &sin_s, &cos_s);
+    sin_cos_turns4(t, &sin_t, &cos_t);
     const torus_points4 p = torus_from_angles4(sin_s, cos_s, sin_t, cos_t, major, minor);
     store_points4(p.position, g, points, position);
     store_points4(p.partial_s, g, points, partial_s);
@@ -209,6 +211,25 @@ __kernel void torus_surface(__global const real *s, __global const real *t, cons
     store_points4(p.normal, g, points, normal);
     store_points4(p.tangent, g, points, tangent);
     store_points4(p.bitangent, g, points, bitangent);
+}
+
+/* Four points per work-item (global size ceil(count / 4)): sine and cosine four lanes wide and
+ * whole-vector stores. A whole group and the last, partial one are separate calls of
+ * torus_surface_group, so the whole groups' code has no tail tests in it (they cost PoCL ≈ 30 %).
+ * Every output is written for every point; the caller passes all six. */
+__kernel void torus_surface(__global const real *s, __global const real *t, const real major,
+                            const real minor, const uint count, __global real *position,
+                            __global real *partial_s, __global real *partial_t,
+                            __global real *normal, __global real *tangent, __global real *bitangent)
+{
+    const uint g = get_global_id(0);
+    if (4 * g + 4 <= count)
+        torus_surface_group(vload4(g, s), vload4(g, t), major, minor, g, 4, position, partial_s,
+                            partial_t, normal, tangent, bitangent);
+    else if (4 * g < count)
+        torus_surface_group(load_tail4(s, g, count - 4 * g), load_tail4(t, g, count - 4 * g), major,
+                            minor, g, count - 4 * g, position, partial_s, partial_t, normal, tangent,
+                            bitangent);
 }
 
 /* sin and cos of 2π·turns[k] for k < count, four per work-item (global size ceil(count / 4)),
@@ -220,18 +241,23 @@ __kernel void turn_angles(__global const real *turns, const uint count, __global
     if (4 * g >= count)
         return;
     real4 sine, cosine;
-    sin_cos_turns4(load_turns4(turns, g, count), &sine, &cosine);
     if (4 * g + 4 <= count) {
+        sin_cos_turns4(vload4(g, turns), &sine, &cosine);
         vstore4(sine, g, sines);
         vstore4(cosine, g, cosines);
         return;
     }
-    real lanes[2][4];
-    vstore4(sine, 0, lanes[0]);
-    vstore4(cosine, 0, lanes[1]);
-    for (uint k = 0; 4 * g + k < count; ++k) {
-        sines[4 * g + k] = lanes[0][k];
-        cosines[4 * g + k] = lanes[1][k];
+    const uint k = 4 * g, points = count - k;
+    sin_cos_turns4(load_tail4(turns, g, points), &sine, &cosine);
+    sines[k] = sine.s0;
+    cosines[k] = cosine.s0;
+    if (points > 1) {
+        sines[k + 1] = sine.s1;
+        cosines[k + 1] = cosine.s1;
+    }
+    if (points > 2) {
+        sines[k + 2] = sine.s2;
+        cosines[k + 2] = cosine.s2;
     }
 }
 

@@ -30,6 +30,9 @@ MAX_VERTICES = 100_000_000
 MIN_SEGMENTS = 3
 #: Surface points evaluated per call while tessellating (bounds the temporaries).
 _SURFACE_BLOCK_POINTS = 1 << 18
+#: Per kernel real type, the turns below which ``kernels/torus.cl`` rounds 4x to quarter turns with
+#: its rounding constant (SHIFT_LIMIT there); parameters this large need its TORUS_LARGE_TURNS build.
+_FAST_TURNS = {np.dtype(np.float32): 2.0**20, np.dtype(np.float64): 2.0**49}
 
 
 class TorusSurface(NamedTuple):
@@ -107,22 +110,27 @@ def torus_surface(s, t, *, major, minor, backend=None, queue=None) -> TorusSurfa
         dtype = np.dtype(np.float64)
     _check_radii_range(major, minor, dtype)
     s, t = np.broadcast_arrays(s.astype(dtype, copy=False), t.astype(dtype, copy=False))
-    if not (np.isfinite(s).all() and np.isfinite(t).all()):
+    # The extent checks finiteness (min and max propagate NaN) and tells the kernel its range.
+    largest = np.maximum(-np.minimum(s.min(), t.min()), np.maximum(s.max(), t.max())) if s.size else 0.0
+    if not np.isfinite(largest):
         raise InvalidDataError("torus parameters s and t must be finite")
     kind, queue = runtime.resolve_backend(backend, queue)
     if kind == "numpy":
         return TorusSurface(*reference.torus_surface(s, t, major=major, minor=minor))
-    return _torus_surface_opencl(queue, s, t, major, minor)
+    return _torus_surface_opencl(queue, s, t, major, minor, largest_turns=float(largest))
 
 
-def _torus_surface_opencl(queue, s, t, major, minor) -> TorusSurface:
+def _torus_surface_opencl(queue, s, t, major, minor, *, largest_turns) -> TorusSurface:
     """One launch of ``kernels/torus.cl``. On a CPU device (``zero_copy_device``) the kernel
     reads s and t and writes the six page-aligned outputs in place (``USE_HOST_PTR``): no
-    transfer and no staging copy; elsewhere one copy each way."""
+    transfer and no staging copy; elsewhere one copy each way. ``largest_turns`` (the largest
+    |s| or |t|) past ``_FAST_TURNS`` builds the kernel that also reduces such turns."""
     import pyopencl as cl
 
     shape = s.shape
     defines, real = runtime.real_type(queue, s.dtype)
+    if largest_turns >= _FAST_TURNS[real]:
+        defines = {**defines, "TORUS_LARGE_TURNS": None}
     count = s.size
     in_place = zero_copy_device(queue)
     outputs = [aligned_empty(shape + (3,), real) if in_place else np.empty(shape + (3,), real)

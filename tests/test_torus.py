@@ -229,11 +229,19 @@ def test_horn_spindle_and_bad_radii_are_rejected(major, minor, match):
 
 
 @pytest.mark.stability
-def test_non_finite_parameters_are_rejected():
+@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize(
+    "s,t",
+    [([0.1, np.nan], [0.2, 0.3]), ([np.nan, 0.1], [0.2, 0.3]), ([0.1, 0.2], [np.nan, 0.3]),
+     ([0.1, 0.2], [0.3, np.nan]), ([np.inf, 0.1], [0.2, 0.3]), ([0.1, 0.2], [0.3, -np.inf])],
+    ids=["nan-s-last", "nan-s-first", "nan-t-first", "nan-t-last", "inf-s", "minus-inf-t"],
+)
+def test_non_finite_parameters_are_rejected(backend, queue, s, t):
     from normaltools.errors import InvalidDataError
 
-    with pytest.raises(InvalidDataError, match="finite"):
-        torus_surface([0.1, np.nan], [0.2, 0.3], major=1, minor=0.2, backend="numpy")
+    for dtype in (np.float32, np.float64):
+        with pytest.raises(InvalidDataError, match="finite"):
+            torus_surface(np.array(s, dtype), np.array(t, dtype), major=1, minor=0.2, backend=backend, queue=queue)
 
 
 # --- tessellation ---------------------------------------------------------------------------------
