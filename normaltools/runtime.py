@@ -12,7 +12,6 @@ from __future__ import annotations
 import importlib.resources
 import logging
 import math
-import mmap
 import os
 import threading
 
@@ -202,53 +201,17 @@ def zero_copy_device(queue) -> bool:
 #: (PoCL needs 128 bytes to use a host pointer in place; pages also let the kernel's first touch
 #: map whole pages).
 _ALIGNMENT = 4096
-#: A transparent huge page (x86-64 and most Linux configurations): outputs of at least this many
-#: bytes are mapped on their own, aligned to it, and advised to use huge pages.
-_HUGE_PAGE = 2 << 20
 
 
 def aligned_empty(shape, dtype):
-    """``np.empty(shape, dtype)`` whose data starts on an ``_ALIGNMENT`` boundary.
-
-    An array of ``_HUGE_PAGE`` bytes or more is an anonymous private mapping of its own, started
-    on a huge-page boundary and advised ``madvise(MADV_HUGEPAGE)`` (``_huge_page_bytes``): where
-    transparent huge pages are enabled for advised memory (``madvise``, the usual default) the
-    first writes, the kernel's, fault once per 2 MiB instead of once per 4 KiB (4 faults instead
-    of ≈ 1,500 for one of torus_surface's 6 MB outputs at 500,000 points). Elsewhere, or where
-    the advice is refused, it is an ordinary mapping, faulted in page by page.
-    """
+    """``np.empty(shape, dtype)`` whose data starts on an ``_ALIGNMENT`` boundary."""
     import numpy as np
 
     dtype = np.dtype(dtype)
     nbytes = math.prod(shape) * dtype.itemsize
-    if nbytes >= _HUGE_PAGE and _HUGE_PAGE_ADVICE is not None:
-        return _huge_page_bytes(nbytes).view(dtype).reshape(shape)
     raw = np.empty(nbytes + _ALIGNMENT, np.uint8)
     offset = (-raw.ctypes.data) % _ALIGNMENT
     return raw[offset:offset + nbytes].view(dtype).reshape(shape)
-
-
-_HUGE_PAGE_ADVICE = getattr(mmap, "MADV_HUGEPAGE", None)
-
-
-def _huge_page_bytes(nbytes):
-    """``nbytes`` uint8 of a fresh private mapping, starting on a huge-page boundary and advised
-    to use huge pages. The advice covers the whole huge pages of the array, and the last, partial
-    one too when the array fills at least half of it (so at most 1 MiB is committed past the end);
-    the mapping is one huge page longer than that so that the aligned start fits (the untouched
-    slack costs no memory)."""
-    import numpy as np
-
-    pages, tail = divmod(nbytes, _HUGE_PAGE)
-    advised = (pages + (2 * tail >= _HUGE_PAGE)) * _HUGE_PAGE
-    mapping = mmap.mmap(-1, max(advised, nbytes) + _HUGE_PAGE, flags=mmap.MAP_PRIVATE)
-    whole = np.frombuffer(mapping, np.uint8)
-    offset = (-whole.ctypes.data) % _HUGE_PAGE
-    try:
-        mapping.madvise(_HUGE_PAGE_ADVICE, offset, advised)
-    except OSError:  # no transparent huge pages in this kernel: small pages, still correct
-        pass
-    return whole[offset:offset + nbytes]
 
 
 def fetch_outputs(queue, hosts, buffers, *, in_place: bool) -> None:

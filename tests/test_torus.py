@@ -179,9 +179,9 @@ def test_copying_path_gives_the_bits_of_the_in_place_path(queue, rng, monkeypatc
 
 
 def test_large_outputs_are_separate_aligned_and_right(queue, rng):
-    # Above 2 MiB per output the CPU path maps each output on its own (huge pages): every output
-    # must still be its own writable, page-aligned array holding the right values.
-    points = 200_003  # 2.4 MB per output, a partial huge page at the end
+    # The CPU path hands the kernel six page-aligned host arrays to write in place: each must be
+    # its own writable, page-aligned array holding the right values, up to its last bytes.
+    points = 200_003  # 2.4 MB per output, not a whole number of pages
     s, t = rng.uniform(0, 1, (2, points)).astype(np.float32)
     surface = torus_surface(s, t, major=1.0, minor=0.25, queue=queue)
     expected = reference.torus_surface(s, t, major=1.0, minor=0.25)
