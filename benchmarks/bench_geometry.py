@@ -2,15 +2,17 @@
 ``lengyel_tangents`` at 1M triangles (segments 1000 × 500, 501,501 vertices), OpenCL and NumPy
 interleaved in one run, medians; the kernel share is the OpenCL kernels' profiled time (queue
 with profiling) over the OpenCL call's wall time. ``torus_surface`` is also timed against its write
-floor, in the same interleaved loop: allocating its six (V, 3) float32 outputs (``aligned_empty``,
-as the OpenCL path does) and filling them with a constant, 72 bytes per point into fresh memory
-and nothing computed. NumPy's time over that floor is the most any writer of those outputs could
-gain over the reference here.
+floors, in the same interleaved loop: allocating its six (V, 3) float32 outputs and filling them
+with a constant, 72 bytes per point and nothing computed, once with ``aligned_empty`` (as the
+OpenCL path allocates: memory the allocator may recycle from the previous call) and once in a new
+anonymous mapping (fresh pages, each faulted in and zeroed by the kernel first). NumPy's time over
+a floor is the most any writer of those outputs could gain over the reference here.
 
     python benchmarks/bench_geometry.py [--repeats N] [--only torus_surface]
 """
 
 import argparse
+import mmap
 import statistics
 import time
 
@@ -40,6 +42,11 @@ def main():
         for _ in TorusSurface._fields:
             runtime.aligned_empty((len(s), 3), np.float32).fill(1.0)
 
+    def fresh_write_floor():
+        nbytes = len(s) * 3 * 4
+        for _ in TorusSurface._fields:
+            np.frombuffer(mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE), np.float32).fill(1.0)
+
     cases = {
         "torus_surface": lambda **o: nt.torus_surface(s, t, major=1.0, minor=0.25, **o),
         "tessellate_torus": lambda **o: nt.tessellate_torus(1.0, 0.25, segments=SEGMENTS, uv_scale=(4, 1), **o),
@@ -60,13 +67,14 @@ def main():
         if args.only and not name.startswith(args.only):
             continue
         call(backend="opencl", queue=profiling)  # build / warm up
-        times = {"opencl": [], "numpy": [], "floor": []}
+        times = {"opencl": [], "numpy": [], "floor": [], "fresh floor": []}
         shares = []
         for _ in range(args.repeats):
             if name == "torus_surface":
-                start = time.perf_counter()
-                write_floor()
-                times["floor"].append(time.perf_counter() - start)
+                for floor, write in (("floor", write_floor), ("fresh floor", fresh_write_floor)):
+                    start = time.perf_counter()
+                    write()
+                    times[floor].append(time.perf_counter() - start)
             for backend in ("opencl", "numpy"):
                 options = {"backend": backend, "queue": profiling} if backend == "opencl" else {"backend": "numpy"}
                 events.clear()
@@ -83,9 +91,10 @@ def main():
                     shares.append(kernel / elapsed)
         o, n = statistics.median(times["opencl"]), statistics.median(times["numpy"])
         print(f"{name:28s} {o * 1e3:10.1f} {n * 1e3:10.1f} {n / o:7.2f}x {statistics.median(shares):12.0%}")
-        if times["floor"]:
-            f = statistics.median(times["floor"])
-            print(f"{'  write floor (72 B/point)':28s} {f * 1e3:10.1f} {'':10s} {n / f:7.2f}x")
+        for floor, label in (("floor", "aligned_empty"), ("fresh floor", "fresh pages")):
+            if times[floor]:
+                f = statistics.median(times[floor])
+                print(f"{'  72 B/point, ' + label:28s} {f * 1e3:10.1f} {'':10s} {n / f:7.2f}x")
 
 
 if __name__ == "__main__":
