@@ -1,4 +1,4 @@
-/* torus.cl — the analytic torus of DESIGN.md ("Torus (the sample surface)"), one work-item per point.
+/* torus.cl — the analytic torus of DESIGN.md ("Torus (the sample surface)").
  *
  *   P(s,t) = ((M + N cos 2πt) cos 2πs, (M + N cos 2πt) sin 2πs, N sin 2πt)      M > N > 0
  *   P_s    = 2π (M + N cos 2πt) (−sin 2πs, cos 2πs, 0)
@@ -8,19 +8,24 @@
  *   T      = P_s / |P_s| = (−sin 2πs, cos 2πs, 0)     B = N × T = P_t / |P_t|   (T, B, N right-handed)
  *
  * s and t are in turns. sin_cos_turns4 (below) is exact at quarter turns, so N = (0, 0, ±1)
- * exactly on the circles t = 1/4, 3/4, and s = 1 gives the bits of s = 0 (the seam). T and B use their closed forms instead of dividing P_s
- * and P_t by their lengths: the same vectors without a division that M + N cos 2πt = 0 (horn torus)
- * would turn into NaN — the host rejects M <= N before it gets here.
+ * exactly on the circles t = 1/4, 3/4, and s = 1 gives the bits of s = 0 (the seam). T and B use
+ * their closed forms instead of dividing P_s and P_t by their lengths: the same vectors without a
+ * division that M + N cos 2πt = 0 (horn torus) would turn into NaN — the host rejects M <= N
+ * before it gets here.
  *
  * `real` (common.h) is float, or double when built with -DREAL_IS_DOUBLE. Arrays of 3-vectors are packed
- * (x0 y0 z0 x1 ...); torus_surface writes them four points at a time (store_points4), the grid
- * kernels with vstore3. Built with -DTORUS_HELPERS_ONLY the
- * file provides only the inline helpers (displacement.cl includes it that way).
+ * (x0 y0 z0 x1 ...); torus_surface writes them four points per work-item (store_points4), the
+ * grid kernels one vertex per work-item with vstore3. Built with -DTORUS_HELPERS_ONLY the file
+ * provides only the inline helpers (displacement.cl includes it that way).
  */
 #ifndef NORMALTOOLS_TORUS_CL
 #define NORMALTOOLS_TORUS_CL
 
 #include "common.h" /* real, real2, real3, real4, REAL_PI */
+
+/* The helpers below are always inlined: PoCL otherwise keeps some of them as calls, passing the
+ * four-point struct and the component arrays through memory (≈ 30 % of torus_surface's time). */
+#define TORUS_INLINE inline __attribute__((always_inline))
 
 /* sin and cos of 2π·turns, four values at a time: the one implementation every kernel here uses
  * (torus_surface, turn_angles' tables for torus_grid, torus_at for displacement.cl), so one (s, t)
@@ -33,9 +38,10 @@
  *   sin 2πx, cos 2πx = the rotation by q·π/2 (q mod 4) of (sin 2πr, cos 2πr)
  *
  * with sin 2πr, cos 2πr their Taylor series in r (coefficients (2π)^n/n!, to r^9 / r^10 in float,
- * r^17 / r^16 in double: the first term left out is below 2^-30 resp. 2^-60 of the result at
- * |r| = 1/8). Quarter turns give r = +0, so sin is ±0 and cos ±1 exactly there and x = 1 repeats
- * x = 0 (q = 4 ≡ 0): the exactness torus.py documents. rint is the rounding-constant trick:
+ * r^17 / r^16 in double: at |r| = 1/8 the first term left out is below 2^-28 of the result in
+ * float, whose precision is 2^-24, and below 2^-58 in double, 2^-53). Quarter turns give r = +0,
+ * so sin is ±0 and cos ±1 exactly there and x = 1 repeats x = 0 (q = 4 ≡ 0): the exactness
+ * torus.py documents. rint is the rounding-constant trick:
  * 4x + 1.5·2^23 (2^52 in double) lands where the spacing of floats is 1, so the addition rounds
  * 4x to the nearest integer (ties to even, as rint), and that integer sits in the low mantissa bits
  * (q mod 4 = its two lowest bits). Valid for |4x| < 2^22 (2^51), so for |x| < SHIFT_LIMIT; the host
@@ -45,9 +51,6 @@
  * whole number of turns. Both paths give the same q and r where both are valid, so the bits of a
  * value depend neither on the build nor on the group it falls into. (A branch for it in every build
  * costs PoCL ≈ 20 % of torus_surface.) */
-/* The helpers below are always inlined: PoCL otherwise keeps some of them as calls, passing the
- * four-point struct and the component arrays through memory (≈ 30 % of torus_surface's time). */
-#define TORUS_INLINE inline __attribute__((always_inline))
 
 #ifdef REAL_IS_DOUBLE
 typedef long4 quarter4;
@@ -84,12 +87,13 @@ TORUS_INLINE void sin_cos_turns4(const real4 turns, real4 *sine, real4 *cosine)
     const real4 r = x - quarters * (real)0.25;
     const real4 r2 = r * r;
 #ifdef REAL_IS_DOUBLE
-    const real4 sin_r = r * (6.283185307179586476925 + r2 * (-41.34170224039976023397 + r2 * (81.60524927607505420340
-        + r2 * (-76.70585975306138584163 + r2 * (42.05869394489765314499 + r2 * (-15.09464257682299039183
-        + r2 * (3.819952584848282127734 + r2 * (-0.7181223017785005122317 + r2 * 0.1042291622081398411727))))))));
-    const real4 cos_r = 1.0 + r2 * (-19.73920880217871723767 + r2 * (64.93939402266829149096 + r2 * (-85.45681720669372773602
-        + r2 * (60.24464137187666036272 + r2 * (-26.42625678337439745290 + r2 * (7.903536371318468804212
-        + r2 * (-1.714390711088672065422 + r2 * 0.2820059684557912150703)))))));
+    const real4 sin_r = r * (6.283185307179586476925 + r2 * (-41.34170224039976023397
+        + r2 * (81.60524927607505420340 + r2 * (-76.70585975306138584163 + r2 * (42.05869394489765314499
+        + r2 * (-15.09464257682299039183 + r2 * (3.819952584848282127734 + r2 * (-0.7181223017785005122317
+        + r2 * 0.1042291622081398411727))))))));
+    const real4 cos_r = 1.0 + r2 * (-19.73920880217871723767 + r2 * (64.93939402266829149096
+        + r2 * (-85.45681720669372773602 + r2 * (60.24464137187666036272 + r2 * (-26.42625678337439745290
+        + r2 * (7.903536371318468804212 + r2 * (-1.714390711088672065422 + r2 * 0.2820059684557912150703)))))));
 #else
     const real4 sin_r = r * (6.283185307f + r2 * (-41.34170224f + r2 * (81.60524928f + r2 * (-76.70585975f
         + r2 * 42.05869394f))));
@@ -112,7 +116,7 @@ typedef struct {
 
 /* The torus from sin and cos of 2πs and 2πt, four points at a time: the formulas written once. */
 TORUS_INLINE torus_points4 torus_from_angles4(const real4 sin_s, const real4 cos_s, const real4 sin_t,
-                                        const real4 cos_t, const real major, const real minor)
+                                              const real4 cos_t, const real major, const real minor)
 {
     torus_points4 p;
     p.ring = major + minor * cos_t;
@@ -142,10 +146,11 @@ typedef struct {
     real ring;
 } torus_point;
 
-TORUS_INLINE torus_point torus_from_angles(const real sin_s, const real cos_s, const real sin_t, const real cos_t,
-                                     const real major, const real minor)
+TORUS_INLINE torus_point torus_from_angles(const real sin_s, const real cos_s, const real sin_t,
+                                           const real cos_t, const real major, const real minor)
 {
-    const torus_points4 q = torus_from_angles4((real4)sin_s, (real4)cos_s, (real4)sin_t, (real4)cos_t, major, minor);
+    const torus_points4 q =
+        torus_from_angles4((real4)sin_s, (real4)cos_s, (real4)sin_t, (real4)cos_t, major, minor);
     torus_point p;
 #define LANE0(field) (real3)(q.field[0].s0, q.field[1].s0, q.field[2].s0)
     p.position = LANE0(position);
@@ -197,9 +202,10 @@ TORUS_INLINE real4 load_tail4(__global const real *turns, const uint g, const ui
 
 /* Points 4g .. 4g + points − 1 from their parameters (points = 4 but in the last group). */
 TORUS_INLINE void torus_surface_group(const real4 s, const real4 t, const real major, const real minor,
-                                const uint g, const uint points, __global real *position,
-                                __global real *partial_s, __global real *partial_t,
-                                __global real *normal, __global real *tangent, __global real *bitangent)
+                                      const uint g, const uint points, __global real *position,
+                                      __global real *partial_s, __global real *partial_t,
+                                      __global real *normal, __global real *tangent,
+                                      __global real *bitangent)
 {
     real4 sin_s, cos_s, sin_t, cos_t;
     sin_cos_turns4(s, &sin_s, &cos_s);
@@ -215,7 +221,7 @@ TORUS_INLINE void torus_surface_group(const real4 s, const real4 t, const real m
 
 /* Four points per work-item (global size ceil(count / 4)): sine and cosine four lanes wide and
  * whole-vector stores. A whole group and the last, partial one are separate calls of
- * torus_surface_group, so the whole groups' code has no tail tests in it (they cost PoCL ≈ 30 %).
+ * torus_surface_group, so the whole groups' code, with points = 4 known, has no tail tests in it.
  * Every output is written for every point; the caller passes all six. */
 __kernel void torus_surface(__global const real *s, __global const real *t, const real major,
                             const real minor, const uint count, __global real *position,
