@@ -124,6 +124,79 @@ def test_kernel_matches_reference(queue, rng, dtype, major, minor):
         assert_close(actual, wanted, atol=tolerance * scale, what=name)
 
 
+@pytest.mark.parametrize("points", [1, 2, 3, 4, 5, 8, 9])
+def test_kernel_matches_reference_at_every_group_tail(queue, rng, points):
+    # The kernel evaluates four points per work-item; the last, partial group is written point by
+    # point and nothing past the end may be touched.
+    s, t = rng.uniform(-1, 2, (2, points)).astype(np.float32)
+    kernel = torus_surface(s, t, major=1.0, minor=0.25, queue=queue)
+    expected = reference.torus_surface(s, t, major=1.0, minor=0.25)
+    for name, actual, wanted in zip(kernel._fields, kernel, expected):
+        assert actual.dtype == np.float32 and actual.shape == (points, 3), name
+        assert_close(actual, wanted, atol=4e-6 * np.abs(wanted).max(), what=name)
+
+
+#: Turns beyond the kernel's fast rounding (|s| < 2^20 in float32, 2^49 in float64), down to
+#: multiples of 1/8 (float32 at 2^20) and up to where every value is whole turns.
+LARGE_TURNS = {
+    np.float32: [2.0**20 + 0.125, -(2.0**21 + 0.25), 2.0**22 + 0.5, -(2.0**22 + 0.5), 3e7, 1e30, -3e38],
+    np.float64: [2.0**49 + 0.375, -(2.0**50 + 0.25), 2.0**51 + 0.5, 2.0**52 + 1, 1e300, -1.7e308],
+}
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64], ids=["float32", "float64"])
+def test_kernel_handles_large_turns_and_keeps_the_bits_of_their_neighbours(queue, dtype):
+    large = np.array(LARGE_TURNS[dtype], dtype)
+    ordinary = np.array([0.3, 0.1, 0.7, -0.45, 0.25, 1.0, 0.6], dtype)[: len(large)]
+    # Interleaved, so that every group of four points holds both kinds.
+    s = np.empty(2 * len(large), dtype)
+    s[0::2], s[1::2] = large, ordinary
+    surface = torus_surface(s, np.zeros_like(s), major=2.0, minor=0.5, queue=queue)
+    # Closed form: s mod 1 is exact in float64, and at t = 0 N = (cos 2πs, sin 2πs, 0).
+    angle = TWO_PI * np.modf(s.astype(np.float64))[0]
+    expected = np.stack([np.cos(angle), np.sin(angle), np.zeros_like(angle)], axis=-1).astype(dtype)
+    assert_close(surface.normal, expected, atol=4e-7 if dtype == np.float32 else 1e-15, what="N at large s")
+    alone = torus_surface(ordinary, np.zeros_like(ordinary), major=2.0, minor=0.5, queue=queue)
+    for field, mixed, single in zip(surface._fields, surface, alone):
+        assert_equal(mixed[1::2], single, what=f"{field} of ordinary s next to large ones")
+
+
+def test_copying_path_gives_the_bits_of_the_in_place_path(queue, rng, monkeypatch):
+    # A GPU gets device buffers and one copy each way instead of the host arrays in place: the
+    # same kernels, so the same bits (forced here on the CPU device).
+    import normaltools.torus as torus_module
+
+    s, t = rng.uniform(-1, 2, (2, 4 * 1000 + 3)).astype(np.float32)
+    in_place = torus_surface(s, t, major=1.0, minor=0.25, queue=queue)
+    mesh = tessellate_torus(1.0, 0.25, segments=(13, 6), queue=queue)
+    monkeypatch.setattr(torus_module, "zero_copy_device", lambda queue: False)
+    copied = torus_surface(s, t, major=1.0, minor=0.25, queue=queue)
+    for field, a, b in zip(in_place._fields, in_place, copied):
+        assert_equal(b, a, what=f"{field}, copying path")
+    copied_mesh = tessellate_torus(1.0, 0.25, segments=(13, 6), queue=queue)
+    for field in ("positions", "normals", "tangents", "indices"):
+        assert_equal(getattr(copied_mesh, field), getattr(mesh, field), what=f"{field}, copying path")
+
+
+def test_large_outputs_are_separate_aligned_and_right(queue, rng):
+    # The CPU path hands the kernel six page-aligned host arrays to write in place: each must be
+    # its own writable, page-aligned array holding the right values, up to its last bytes.
+    points = 200_003  # 2.4 MB per output, not a whole number of pages
+    s, t = rng.uniform(0, 1, (2, points)).astype(np.float32)
+    surface = torus_surface(s, t, major=1.0, minor=0.25, queue=queue)
+    expected = reference.torus_surface(s, t, major=1.0, minor=0.25)
+    for name, actual, wanted in zip(surface._fields, surface, expected):
+        assert actual.dtype == np.float32 and actual.shape == (points, 3), name
+        assert actual.flags.c_contiguous and actual.flags.writeable, name
+        assert actual.ctypes.data % 4096 == 0, name
+        assert_close(actual, wanted, atol=4e-6 * np.abs(wanted).max(), what=name)
+    for index, array in enumerate(surface):
+        for other in surface[index + 1:]:
+            assert not np.shares_memory(array, other)
+    surface.normal[-1] = 7.0  # the last bytes belong to the array
+    assert (surface.tangent[-1] != 7.0).all()
+
+
 @pytest.mark.parametrize("backend", ["numpy", "opencl"])
 def test_quarter_turns_and_seam_are_exact(backend, queue):
     queue = queue if backend == "opencl" else None
@@ -156,11 +229,19 @@ def test_horn_spindle_and_bad_radii_are_rejected(major, minor, match):
 
 
 @pytest.mark.stability
-def test_non_finite_parameters_are_rejected():
+@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize(
+    "s,t",
+    [([0.1, np.nan], [0.2, 0.3]), ([np.nan, 0.1], [0.2, 0.3]), ([0.1, 0.2], [np.nan, 0.3]),
+     ([0.1, 0.2], [0.3, np.nan]), ([np.inf, 0.1], [0.2, 0.3]), ([0.1, 0.2], [0.3, -np.inf])],
+    ids=["nan-s-last", "nan-s-first", "nan-t-first", "nan-t-last", "inf-s", "minus-inf-t"],
+)
+def test_non_finite_parameters_are_rejected(backend, queue, s, t):
     from normaltools.errors import InvalidDataError
 
-    with pytest.raises(InvalidDataError, match="finite"):
-        torus_surface([0.1, np.nan], [0.2, 0.3], major=1, minor=0.2, backend="numpy")
+    for dtype in (np.float32, np.float64):
+        with pytest.raises(InvalidDataError, match="finite"):
+            torus_surface(np.array(s, dtype), np.array(t, dtype), major=1, minor=0.2, backend=backend, queue=queue)
 
 
 # --- tessellation ---------------------------------------------------------------------------------
