@@ -95,7 +95,7 @@ def run(args) -> int:
     bits = BITS[args.bits]
     # Usage errors are found once, before the first file, not once per file of a batch:
     # $NORMALTOOLS_BACKEND too (and a missing device for --backend opencl), $NORMALTOOLS_MAX_PIXELS.
-    runtime.resolve_backend(args.backend)
+    backend = runtime.backend_name(args.backend)
     if args.max_pixels is None:
         max_image_pixels()
     check_encoding(args.encoding, bits)
@@ -112,6 +112,10 @@ def run(args) -> int:
     jobs = _plan(args, bits)
     resolve_texture_args(args, jobs[0][1], explicit_encoding=typed_encoding, explicit_bits=typed_bits,
                          inputs=[source for source, _ in jobs], batch=len(jobs) > 1)
+    if backend == "opencl" or len(jobs) > 1 or args.out_dir:
+        runtime.resolve_backend(args.backend)  # a missing device is a usage error, before any file
+    elif backend == "auto":  # one file: PoCL starts while its input decodes (or falls back then)
+        runtime.prepare_default_queue()
     if len(jobs) > 1 or args.out_dir:
         return _run_batch(args, jobs, bits)
     source, target = jobs[0]

@@ -28,6 +28,7 @@ BACKEND_ENV = "NORMALTOOLS_BACKEND"
 _lock = threading.Lock()
 _default_queue = None
 _default_queue_error: str | None = None
+_preparing = None  # the thread of prepare_default_queue, once started
 _programs: dict = {}
 _kernels = threading.local()  # kernel objects carry their arguments: one set per thread
 _warned_fallback = False
@@ -47,6 +48,9 @@ def kernel_source(name: str) -> str:
 def default_queue():
     """The shared command queue, created on first use; raises ``OpenCLUnavailableError``."""
     global _default_queue, _default_queue_error
+    preparing = _preparing
+    if preparing is not None and preparing is not threading.current_thread():
+        preparing.join()  # prepare_default_queue's thread makes it (or meets the error)
     with _lock:
         if _default_queue is not None:
             return _default_queue
@@ -66,6 +70,28 @@ def default_queue():
         return _default_queue
 
 
+def prepare_default_queue() -> None:
+    """Start creating the shared queue in a background thread and return at once.
+
+    Importing pyopencl and starting PoCL take a few tenths of a second; a command that first
+    decodes its input (which releases the GIL) calls this before reading, so the two overlap.
+    ``default_queue`` waits for the thread and returns its queue or raises what it met.
+    """
+    global _preparing
+    with _lock:
+        if _default_queue is not None or _default_queue_error is not None or _preparing is not None:
+            return
+        _preparing = threading.Thread(target=_create_quietly, name="normaltools-opencl-start", daemon=True)
+        _preparing.start()
+
+
+def _create_quietly() -> None:
+    try:
+        default_queue()
+    except OpenCLUnavailableError:
+        pass  # kept in _default_queue_error for the caller of default_queue
+
+
 def opencl_available() -> bool:
     """Whether the shared queue exists or can be created."""
     try:
@@ -73,6 +99,18 @@ def opencl_available() -> bool:
     except OpenCLUnavailableError:
         return False
     return True
+
+
+def backend_name(backend: str | None) -> str:
+    """``backend``, or for None the ``NORMALTOOLS_BACKEND`` environment variable, else ``"auto"``;
+    ``UsageError`` for a name that is not a backend. Looks for no device."""
+    if backend is None:
+        backend = os.environ.get(BACKEND_ENV, "auto") or "auto"
+        if backend not in BACKENDS:
+            raise UsageError(f"{BACKEND_ENV} must be one of {', '.join(BACKENDS)}, not {backend!r}")
+    elif backend not in BACKENDS:
+        raise UsageError(f"backend must be one of {', '.join(BACKENDS)}, not {backend!r}")
+    return backend
 
 
 def resolve_backend(backend: str | None, queue=None):
@@ -90,10 +128,7 @@ def resolve_backend(backend: str | None, queue=None):
         return "numpy", None
     if queue is not None:  # an explicit queue wins over the environment
         return "opencl", queue
-    if backend is None:
-        backend = os.environ.get(BACKEND_ENV, "auto") or "auto"
-        if backend not in BACKENDS:
-            raise UsageError(f"{BACKEND_ENV} must be one of {', '.join(BACKENDS)}, not {backend!r}")
+    backend = backend_name(backend)
     if backend == "numpy":
         return "numpy", None
     try:

@@ -154,3 +154,51 @@ def test_a_cached_program_follows_a_changed_header(queue, monkeypatch, tmp_path)
     assert value_built() == 1.5  # from the cache
     header.write_text("#define VALUE 2.5f\n")
     assert value_built() == 2.5
+
+
+@pytest.mark.parametrize("device", ["present", "missing"])
+def test_the_queue_prepared_in_the_background_is_the_one_used(monkeypatch, device):
+    # height2normal starts PoCL in a thread while its input decodes: default_queue() must wait
+    # for that thread and give its queue, or raise what it met, exactly as if made in place.
+    import threading
+
+    made = []
+    started = threading.Event()
+
+    def create_some_context(interactive=False):
+        started.wait(5)  # slow, as PoCL's start is
+        made.append(threading.current_thread().name)
+        if device == "missing":
+            raise RuntimeError("no platform (simulated)")
+        return real_context
+
+    real_context = cl.create_some_context(interactive=False)
+    monkeypatch.setattr(cl, "create_some_context", create_some_context)
+    monkeypatch.setattr(runtime, "_default_queue", None)
+    monkeypatch.setattr(runtime, "_default_queue_error", None)
+    monkeypatch.setattr(runtime, "_preparing", None)
+    monkeypatch.setattr(runtime, "_warned_fallback", False)
+    runtime.prepare_default_queue()  # returns before the context exists
+    assert made == []
+    runtime.prepare_default_queue()  # a second call starts nothing more
+    started.set()
+    if device == "present":
+        queue = runtime.default_queue()
+        assert queue.context == real_context
+        assert runtime.resolve_backend("auto") == ("opencl", queue)
+    else:
+        with pytest.raises(OpenCLUnavailableError, match="simulated"):
+            runtime.default_queue()
+        assert runtime.resolve_backend("auto") == ("numpy", None)
+    assert made == ["normaltools-opencl-start"]
+
+
+def test_backend_names_are_checked_without_a_device(monkeypatch):
+    monkeypatch.setenv(runtime.BACKEND_ENV, "cuda")
+    with pytest.raises(UsageError, match="NORMALTOOLS_BACKEND"):
+        runtime.backend_name(None)
+    with pytest.raises(UsageError, match="backend must be one of"):
+        runtime.backend_name("gpu")
+    monkeypatch.delenv(runtime.BACKEND_ENV)
+    assert runtime.backend_name(None) == "auto"
+    assert runtime.backend_name("numpy") == "numpy"
