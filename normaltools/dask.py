@@ -10,15 +10,21 @@ which dask's overlap has no boundary for), then overlapped with ``boundary="none
 is mapped exactly and the four take one code path. Chunks smaller than the halo are merged first
 (``ensure_minimum_chunksize``); arrays smaller than the halo are computed in one chunk.
 
+``convert_tiled`` converts one large image file on a cluster by tiles: each worker reads its own
+region of the file (``normaltools.io.tiles.read_tiles``), computes its tiles and writes them (a zarr
+store) or encodes them for the client to write in order (a tiled TIFF).
+
 The global spectral filter needs the whole array (an FFT) and is refused. Needs the ``[dask]``
 extra (``pip install 'normaltools[dask]'``).
 """
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
-from .errors import UsageError
+from .errors import ImageFileError, UsageError
 from .height import (DEFAULT_STRENGTH, filter_radius, height_band_to_normal, height_band_to_normal_map,
                      height_from_image)
 
@@ -66,6 +72,107 @@ def height_to_normal_map(array, *, encoding: str = "rgb", bits=8, alpha: bool = 
                    queue=queue)
     return _overlapped(array, chunks, filter, border, channel, channels, codec.STORAGE[bits][0],
                        lambda block, halo: height_band_to_normal_map(block, halo=halo, border="clamp", **options))
+
+
+def convert_tiled(source, target, *, client=None, tile=None, encoding: str = "rgb", bits=8,
+                  alpha: bool = False, blue_channel: bool = False, overwrite: bool = True, max_pixels=None,
+                  backend: str | None = None, **options):
+    """Convert the height file (or zarr store) ``source`` into the normal map ``target`` by tiles.
+
+    Every task runs in a worker: it reads its region of ``source`` (with the filter's halo, from
+    its neighbours' reads), computes its tile of the map and writes it (``.zarr``: a chunk of the
+    store) or encodes it (``.tif``/``.tiff``: deflate, the client writes the encoded tiles in
+    order). The map is bit-identical to ``normaltools.height_to_normal_map`` of the whole image.
+    ``docs/scale.md`` says which inputs read in parallel (tiled TIFF and EXR, striped TIFF and
+    scanline EXR by bands of rows, zarr; PNG and JPEG decode in one task).
+
+    Parameters
+    ----------
+    source : path
+        A file ``read_image`` reads, or a zarr store of an ``(H, W)`` or ``(H, W, C)`` array.
+    target : path
+        ``.tif``/``.tiff`` (8, 16 bits or float) or ``.zarr``.
+    client : distributed.Client, optional
+        Where the tasks run; default: this process's threads (dask's threaded scheduler).
+    tile : int or (int, int), optional
+        Output tiles and compute chunks, multiples of 16 (default ``io.tiles.DEFAULT_TILE``).
+    encoding, bits, alpha, **options
+        As ``height_to_normal_map`` (strength, filter, border, y, invert_height, channel,
+        replace_nonfinite); the spectral filter, global, is refused.
+    blue_channel : bool
+        Write two-channel encodings (xy, oct) as R, G with B = 0, as ``height2normal`` does.
+    overwrite : bool
+        Replace an existing ``target`` (default); with False a target that exists, or appears
+        while the map is computed, is kept and ``OutputExistsError`` raised.
+    max_pixels : int, optional
+        Refuse larger images (default ``io.bands.MAX_STREAM_PIXELS``).
+
+    Returns
+    -------
+    shape : (H, W, C) of the written map
+
+    Notes
+    -----
+    GeoTIFF inputs: GDAL_NODATA heights count as non-finite (an error, or ``replace_nonfinite``),
+    and a TIFF output keeps the georeferencing tags. Nothing is published at ``target`` unless
+    every tile was written; the input is only read.
+    """
+    from pathlib import Path
+
+    from . import codec
+    from .io import check_output_path, same_file
+    from .io.tiles import DEFAULT_TILE, check_tile, read_tiles, write_tiled_tiff, write_zarr
+
+    target = Path(target)
+    extension = target.suffix.lower()
+    codec.check_encoding(encoding, bits)
+    dtype = np.dtype(codec.STORAGE[bits][0])
+    tile = check_tile(DEFAULT_TILE if tile is None else tile)
+    if extension not in (".tif", ".tiff", ".zarr"):
+        raise UsageError(f"{target}: the tiled conversion writes .tif, .tiff or .zarr (PNG has no tiles; "
+                         "EXR tiles are compressed by the process that writes the file, so workers cannot "
+                         "encode them); for other formats convert on one machine (--stream)")
+    if extension == ".zarr":
+        folder = target.parent if str(target.parent) else Path(".")
+        if not folder.is_dir():
+            raise ImageFileError(f"{target}: the output folder {folder} does not exist; create it first")
+        if same_file(target, source):
+            raise UsageError(f"{target}: the output would overwrite the input; choose another name")
+        if not overwrite and os.path.lexists(target):
+            raise UsageError(f"{target} exists; add --overwrite to replace it")
+    else:
+        check_output_path(target, inputs=[source], dtype=dtype, overwrite=overwrite)
+    opened = read_tiles(source, tile=max(tile), max_pixels=max_pixels)
+    heights = opened.array
+    if opened.nodata is not None:
+        heights = _nodata_as_nan(heights, opened.nodata, options.get("channel", "luminance"))
+    normals = height_to_normal_map(heights, encoding=encoding, bits=bits, alpha=alpha, backend=backend, **options)
+    if blue_channel and normals.shape[2] == 2:
+        import dask.array as da
+
+        normals = da.concatenate([normals, da.zeros_like(normals[:, :, :1])], axis=2)
+    if extension == ".zarr":
+        write_zarr(target, normals, tile=tile, client=client, overwrite=overwrite,
+                   attributes={"normaltools": {"encoding": encoding, "bits": str(bits),
+                                               "y": options.get("y", "opengl")}})
+    else:
+        write_tiled_tiff(target, normals, tile=tile, client=client, geotiff=opened.geotiff, overwrite=overwrite)
+    return normals.shape
+
+
+def _nodata_as_nan(heights, nodata, channel):
+    """GDAL's nodata heights as NaN (non-finite: refused, or replaced by ``replace_nonfinite``); an
+    integer field is first mapped to float32 [0, 1] as ``height_from_image`` maps it downstream."""
+    def replace(block):
+        missing = block == nodata
+        if block.dtype.kind != "f":
+            block = np.asarray(block, np.float32) / np.float32(np.iinfo(block.dtype).max)
+        return np.where(missing, np.float32(np.nan), block).astype(np.float32 if block.dtype.kind != "f" else
+                                                                    block.dtype)
+
+    if heights.ndim != 2:  # georeferenced rasters are single-band; several bands keep their values
+        return heights
+    return heights.map_blocks(replace, dtype=heights.dtype if heights.dtype.kind == "f" else np.float32)
 
 
 def _overlapped(array, chunks, filter, border, channel, channels, dtype, compute):
@@ -119,4 +226,4 @@ def _overlapped(array, chunks, filter, border, channel, channels, dtype, compute
                                  dtype=dtype)
 
 
-__all__ = ["PAD_MODES", "height_to_normal", "height_to_normal_map"]
+__all__ = ["PAD_MODES", "convert_tiled", "height_to_normal", "height_to_normal_map"]

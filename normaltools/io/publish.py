@@ -21,6 +21,11 @@ A ``Transaction`` holds several staged files (the six faces of a cube map, a mes
 undisplaced twin): all are verified before the first is published, and if a later one cannot be
 published the ones already published are rolled back (a replaced file is restored from a hard
 link kept until the transaction ends), so a command writes all of its outputs or none.
+
+A folder output (a zarr store, whose chunks a cluster's workers write as files of their own) goes
+through ``staged_folder``: the same three steps on a hidden folder named like a temporary file,
+beside the target. It cannot be anonymous, so a process killed mid-way leaves that hidden folder
+(``is_temporary_name`` says so); the target name never shows a partial store.
 """
 
 from __future__ import annotations
@@ -338,6 +343,7 @@ def _hard_link_backup(name: str, folder_fd: int) -> str | None:
 
 
 _RENAME_NOREPLACE = 1
+_RENAME_EXCHANGE = 2
 
 
 def _rename_no_replace(source: str, target: str, folder_fd: int) -> None:
@@ -359,8 +365,9 @@ def _rename_no_replace(source: str, target: str, folder_fd: int) -> None:
     os.unlink(source, dir_fd=folder_fd)
 
 
-def _renameat2(source: str, target: str, folder_fd: int, cause: OSError) -> bool:
-    """``renameat2(RENAME_NOREPLACE)`` through libc; False where it does not exist."""
+def _renameat2(source: str, target: str, folder_fd: int, cause: OSError | None = None,
+               flags: int = _RENAME_NOREPLACE) -> bool:
+    """``renameat2(flags)`` through libc (RENAME_NOREPLACE by default); False where it does not exist."""
     if not sys.platform.startswith("linux"):
         return False
     try:
@@ -369,9 +376,122 @@ def _renameat2(source: str, target: str, folder_fd: int, cause: OSError) -> bool
     except (OSError, AttributeError):
         return False
     function.argtypes = (ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint)
-    if function(folder_fd, os.fsencode(source), folder_fd, os.fsencode(target), _RENAME_NOREPLACE) == 0:
+    if function(folder_fd, os.fsencode(source), folder_fd, os.fsencode(target), flags) == 0:
         return True
     code = ctypes.get_errno()
     if code in (errno.ENOSYS, errno.EINVAL, errno.EOPNOTSUPP):
         return False
     raise OSError(code, os.strerror(code), target)
+
+
+# --- folder outputs ------------------------------------------------------------------------------
+
+
+@contextlib.contextmanager
+def staged_folder(target, *, overwrite: bool = True):
+    """A folder output (a zarr store) written under a temporary name, published when complete.
+
+    Yields the path of an empty hidden folder beside ``target`` (``TEMPORARY_PREFIX`` + 8 hex
+    digits; other processes, a cluster's workers, may write into it by that path). When the block
+    ends without an error, every file and folder in it is ``fsync``-ed and it takes the target
+    name in one step: ``renameat2(RENAME_NOREPLACE)`` without ``overwrite`` (an existing target,
+    even one that appeared meanwhile, is kept and ``OutputExistsError`` raised); with
+    ``overwrite``, ``renameat2(RENAME_EXCHANGE)`` swaps it with an existing target, whose old
+    contents are then removed (where the system has no exchange: the old one is renamed aside
+    first, and put back if the second rename fails). If the block raises, the folder is removed
+    and the target is left as it was.
+    """
+    import shutil
+
+    target = Path(target)
+    parent = os.fspath(target.parent) or "."
+    try:
+        folder_fd = os.open(parent, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError as error:
+        raise ImageFileError(f"{target}: cannot write ({_message(error)})") from error
+    name = None
+    try:
+        try:
+            name = _make_folder(folder_fd)
+        except OSError as error:
+            raise ImageFileError(f"{target}: cannot write ({_message(error)})") from error
+        staged = Path(parent) / name
+        yield staged
+        try:
+            _fsync_tree(staged)
+            _publish_folder(name, target.name, folder_fd, overwrite)
+            name = None
+            with contextlib.suppress(OSError):
+                os.fsync(folder_fd)
+        except FileExistsError:
+            raise OutputExistsError(f"{target}: a file of this name appeared while the output was being "
+                                    "written; it was left as it is (add --overwrite to replace it)") from None
+        except OSError as error:
+            raise ImageFileError(f"{target}: writing failed ({_message(error)})") from error
+    finally:
+        if name is not None:
+            shutil.rmtree(name, dir_fd=folder_fd, ignore_errors=True)
+        os.close(folder_fd)
+
+
+def _make_folder(folder_fd: int) -> str:
+    for _ in range(100):
+        name = TEMPORARY_PREFIX + secrets.token_hex(4)
+        try:
+            os.mkdir(name, 0o777, dir_fd=folder_fd)
+            return name
+        except FileExistsError:
+            continue
+    raise OSError(errno.EEXIST, "no free temporary name")
+
+
+def _fsync_tree(folder: Path) -> None:
+    """``fsync`` every file under ``folder``, then every folder, deepest first."""
+    for root, _, files in os.walk(folder, topdown=False):
+        for file in files:
+            fd = os.open(os.path.join(root, file), os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+        fd = os.open(root, os.O_RDONLY)
+        try:
+            with contextlib.suppress(OSError):  # some file systems cannot fsync a folder
+                os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def _remove(name: str, folder_fd: int) -> None:
+    """Remove a replaced output, a folder or a file."""
+    import shutil
+    import stat
+
+    if stat.S_ISDIR(os.stat(name, dir_fd=folder_fd, follow_symlinks=False).st_mode):
+        shutil.rmtree(name, dir_fd=folder_fd)
+    else:
+        os.unlink(name, dir_fd=folder_fd)
+
+
+def _publish_folder(name: str, target: str, folder_fd: int, overwrite: bool) -> None:
+    if not overwrite:
+        _rename_no_replace(name, target, folder_fd)
+        return
+    try:
+        os.stat(target, dir_fd=folder_fd, follow_symlinks=False)
+    except FileNotFoundError:
+        _rename_no_replace(name, target, folder_fd)
+        return
+    if _renameat2(name, target, folder_fd, flags=_RENAME_EXCHANGE):  # name now holds the old one
+        with contextlib.suppress(OSError):
+            _remove(name, folder_fd)
+        return
+    aside = _free_name(folder_fd)
+    os.rename(target, aside, src_dir_fd=folder_fd, dst_dir_fd=folder_fd)
+    try:
+        os.rename(name, target, src_dir_fd=folder_fd, dst_dir_fd=folder_fd)
+    except BaseException:
+        os.rename(aside, target, src_dir_fd=folder_fd, dst_dir_fd=folder_fd)
+        raise
+    with contextlib.suppress(OSError):
+        _remove(aside, folder_fd)

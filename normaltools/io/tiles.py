@@ -1,0 +1,353 @@
+"""Images by tiles on a cluster: a file as a dask array read region by region in the workers, and a
+normal map written tile by tile from them.
+
+Reading (``read_tiles``): the dask array's tasks carry only the file's path and their region; each
+task opens the file in the process it runs in (a worker) and reads that region alone, through
+OpenImageIO's tile reads (tiled TIFF, tiled EXR: chunks are whole multiples of the file's tiles)
+or scanline reads (striped TIFF, scanline EXR: chunks are bands of whole rows, multiples of the
+rows per strip, since a strip holds whole rows), or ``dask.array.from_zarr`` for a zarr store.
+Nothing is read on the client but the header. Formats without random access (PNG, JPEG, TGA, …)
+decode from the top whatever region is asked: they are read in one task, whole, so they allow no
+read parallelism and must fit one worker's memory (``TileSource.parallelism`` says which case
+applies; ``normaltools.stream`` converts such files larger than memory by bands on one machine).
+
+Writing:
+
+* ``write_tiled_tiff``: each worker computes its tiles and encodes them as tifffile writes them
+  (deflate, the codec tifffile itself uses, of the tile zero-padded to the full tile shape); the
+  client receives the encoded tiles, in order, a few rows of tiles ahead, and hands them to
+  tifffile, which writes pre-encoded tiles from an iterator of bytes. The client's serial write
+  of bytes is the only serial step. Published as every file is (``publish``): staged, verified
+  (header and last row read back), put in place in one step. GeoTIFF tags are kept.
+* ``write_zarr``: each worker writes its own chunks (files) of a zarr store in a hidden temporary
+  folder beside the target; the folder is verified (every chunk present), ``fsync``-ed and renamed
+  to the target name in one step (``publish.staged_folder``), so a failure leaves nothing there.
+
+EXR is not written by tiles: OpenImageIO compresses inside ``ImageOutput.write_tile`` in the
+process that holds the file, so workers could not encode their tiles and the client would compress
+every tile itself. Write a zarr store or a float32 tiled TIFF instead.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ImageFileError, UsageError
+
+#: Edge of the tiles written and of the chunks computed, in pixels, unless asked otherwise
+#: (a multiple of 16, as TIFF tiles must be).
+DEFAULT_TILE = 512
+
+#: Formats whose decoders start from the top whatever region is asked.
+SEQUENTIAL_FORMATS = ("png", "jpeg", "gif", "pnm", "targa", "hdr", "bmp", "dds")
+
+_TIFF = (".tif", ".tiff")
+
+
+@dataclass
+class TileSource:
+    """An image file opened for reading by regions.
+
+    Attributes
+    ----------
+    array : dask.array.Array
+        ``(H, W)`` or ``(H, W, C)``, chunked along the file's own layout.
+    parallelism : str
+        ``"tiles"`` (tiled TIFF or EXR, a zarr store: any region reads only its tiles),
+        ``"rows"`` (striped TIFF, scanline EXR: regions are bands of whole rows) or ``"none"``
+        (PNG, JPEG, …: one task decodes the whole file).
+    geotiff : dict
+        GeoTIFF tags by code (``bands.GEOTIFF_TAGS``), empty if none.
+    nodata : float or None
+        GDAL_NODATA, the value of missing heights.
+    """
+
+    array: object
+    parallelism: str
+    geotiff: dict = field(default_factory=dict)
+    nodata: float | None = None
+
+
+def is_zarr_store(path) -> bool:
+    """Whether ``path`` is a zarr store (a folder with zarr v3 or v2 metadata)."""
+    path = Path(path)
+    return path.is_dir() and any((path / name).is_file() for name in ("zarr.json", ".zarray"))
+
+
+def read_tiles(path, *, tile: int = DEFAULT_TILE, max_pixels=None) -> TileSource:
+    """Open ``path`` (an image file or a zarr store) as a dask array read region by region.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    tile : int
+        The chunk edge wanted; rounded up to whole tiles (or strips) of the file.
+    max_pixels : int, optional
+        Refuse larger images (default ``bands.MAX_STREAM_PIXELS``).
+    """
+    import dask.array as da
+
+    from .bands import MAX_STREAM_PIXELS, read_geotiff_tags, _nodata
+    from .images import _oiio
+    from .native import captured_native_stderr, oiio_error
+
+    limit = MAX_STREAM_PIXELS if max_pixels is None else int(max_pixels)
+    path = os.fsdecode(os.fspath(path))
+    if is_zarr_store(path):
+        array = _open_zarr(path)
+        _check_size(path, array.shape[1], array.shape[0], limit)
+        return TileSource(array, "tiles")
+    if not os.path.isfile(path):
+        raise ImageFileError(f"{path}: file not found" if not os.path.exists(path) else
+                             f"{path}: not a regular file or zarr store")
+    oiio = _oiio()
+    with captured_native_stderr() as chatter:
+        image_input = oiio.ImageInput.open(path)
+    if image_input is None:
+        raise ImageFileError(f"{path}: not a readable image ({oiio_error() or chatter.text or 'unknown format'})")
+    try:
+        spec = image_input.spec()
+        format_name = image_input.format_name()
+    finally:
+        image_input.close()
+        oiio_error()
+    width, height, channels = spec.width, spec.height, spec.nchannels
+    if width <= 0 or height <= 0 or channels <= 0:
+        raise ImageFileError(f"{path}: the image has no pixels ({width}x{height})")
+    _check_size(path, width, height, limit)
+    native = str(spec.format)
+    kind = native if native in ("uint8", "uint16", "half", "float", "double") else "float"
+    dtype = np.dtype({"half": "float16", "float": "float32", "double": "float64"}.get(kind, kind))
+    if spec.tile_width > 0:
+        parallelism = "tiles"
+        rows = _multiple(tile, spec.tile_height, height)
+        cols = _multiple(tile, spec.tile_width, width)
+    elif format_name in SEQUENTIAL_FORMATS:
+        parallelism, rows, cols = "none", height, width
+    else:
+        parallelism = "rows"
+        strip = int(spec.getattribute("tiff:RowsPerStrip") or 0) or (16 if format_name == "openexr" else 1)
+        rows, cols = _multiple(tile, strip, height), width
+    lazy = _RegionReader(path, (height, width, channels), dtype, kind, spec.tile_width > 0)
+    chunks = (rows, cols) if channels == 1 else (rows, cols, channels)
+    array = da.from_array(lazy, chunks=chunks, lock=False, asarray=True, meta=np.empty((0,) * lazy.ndim, dtype),
+                          name=f"read-tiles-{_token(path)}")
+    geotiff, nodata = {}, None
+    if os.path.splitext(path)[1].lower() in _TIFF:
+        geotiff = read_geotiff_tags(path)
+        nodata = _nodata(geotiff.get(42113))
+    return TileSource(array, parallelism, geotiff, nodata)
+
+
+def _check_size(path, width, height, limit):
+    if width * height > limit:
+        raise ImageFileError(f"{path}: {width}x{height} is more than the {limit:,} pixels the tiled reader takes")
+
+
+def _multiple(wanted: int, unit: int, extent: int) -> int:
+    """``wanted`` rounded up to whole ``unit``s, at most the extent."""
+    return min(extent, max(1, math.ceil(wanted / unit)) * unit)
+
+
+def _token(path) -> str:
+    from dask.base import tokenize
+
+    stat = os.stat(path)
+    return tokenize(os.path.realpath(path), stat.st_mtime_ns, stat.st_size)
+
+
+def _open_zarr(path):
+    import dask.array as da
+
+    try:
+        array = da.from_zarr(path)
+    except ImportError:
+        raise UsageError("reading a zarr store needs zarr: pip install 'normaltools[dask]'") from None
+    except Exception as error:  # zarr reports a bad store in its own words
+        raise ImageFileError(f"{path}: not a readable zarr array ({' '.join(str(error).split())})") from None
+    if array.ndim not in (2, 3):
+        raise ImageFileError(f"{path}: a height field is (H, W) or (H, W, C); the zarr array is {array.shape}")
+    return array
+
+
+class _RegionReader:
+    """An array-like whose ``[rows, cols]`` opens the file where it runs and reads only that region:
+    what ``dask.array.from_array`` pickles into each task (a path and a shape, no pixels)."""
+
+    def __init__(self, path, shape, dtype, kind, tiled):
+        self.path, self.dtype, self.kind, self.tiled = path, np.dtype(dtype), kind, tiled
+        self.channels = shape[2]
+        self.shape = shape[:2] if self.channels == 1 else shape
+        self.ndim = len(self.shape)
+
+    def __getitem__(self, key):
+        from .images import _oiio
+        from .native import captured_native_stderr, oiio_error
+
+        key = key if isinstance(key, tuple) else (key,)
+        rows, cols = (k.indices(n) for k, n in zip(key[:2], self.shape[:2]))
+        (r0, r1, _), (c0, c1, _) = rows, cols
+        channels = self.channels
+        if r1 <= r0 or c1 <= c0:
+            return np.empty((max(0, r1 - r0), max(0, c1 - c0), channels)[:self.ndim], self.dtype)
+        oiio = _oiio()
+        config = oiio.ImageSpec()
+        config.attribute("oiio:UnassociatedAlpha", 1)
+        with captured_native_stderr() as chatter:
+            image_input = oiio.ImageInput.open(self.path, config)
+            if image_input is None:
+                raise ImageFileError(f"{self.path}: not a readable image ({oiio_error() or chatter.text})")
+            try:
+                if self.tiled:
+                    pixels = image_input.read_tiles(0, 0, c0, c1, r0, r1, 0, 1, 0, channels, self.kind)
+                else:
+                    pixels = image_input.read_scanlines(0, 0, r0, r1, 0, 0, channels, self.kind)
+                error = oiio_error(image_input)
+            finally:
+                image_input.close()
+                oiio_error()
+        if pixels is None or error:
+            raise ImageFileError(f"{self.path}: could not read rows {r0}..{r1}, columns {c0}..{c1} "
+                                 f"({error or chatter.text or 'truncated or corrupt'})")
+        pixels = np.asarray(pixels).reshape(r1 - r0, -1, channels)
+        if not self.tiled:
+            pixels = pixels[:, c0:c1]
+        pixels = pixels.astype(self.dtype, copy=False)
+        return pixels[:, :, 0] if self.ndim == 2 else pixels
+
+
+# --- writing -------------------------------------------------------------------------------------
+
+
+def check_tile(tile) -> tuple[int, int]:
+    """``tile`` (an int or a (rows, columns) pair) as a pair of positive multiples of 16."""
+    pair = (tile, tile) if isinstance(tile, (int, np.integer)) else tuple(tile)
+    if len(pair) != 2 or not all(isinstance(t, (int, np.integer)) and t > 0 and t % 16 == 0 for t in pair):
+        raise UsageError(f"tile must be a positive multiple of 16 (TIFF tiles are), or two of them; not {tile!r}")
+    return int(pair[0]), int(pair[1])
+
+
+def write_tiled_tiff(path, normals, *, tile, client=None, geotiff=None, overwrite=True, ahead=None) -> None:
+    """Write the ``(H, W, C)`` dask array ``normals`` as a deflate-compressed tiled TIFF, all or nothing.
+
+    The workers (``client``; the threaded scheduler without one) compute and encode each tile; the
+    client writes the encoded tiles in order, holding at most ``ahead`` rows of tiles (default:
+    enough to keep every worker thread busy twice over) in the cluster's memory at once.
+    """
+    import tifffile
+
+    from .images import read_back
+    from .publish import publication
+
+    rows, cols = tile
+    height, width, channels = normals.shape
+    dtype = np.dtype(normals.dtype)
+    normals = normals.rechunk((rows, cols, -1))
+    blocks = normals.to_delayed()[:, :, 0]
+    last = []
+    extratags = [(code, dtype_code, count, value, True)
+                 for code, (dtype_code, count, value) in sorted((geotiff or {}).items())]
+
+    def encoded():
+        for data, last_row in _in_order(blocks, rows, cols, client, ahead):
+            if last_row is not None:
+                last.append(last_row)
+            yield data
+
+    with publication() as transaction:
+        staged = transaction.stage(path, overwrite=overwrite)
+        # Through an open file: the staged file's /proc/self/fd name resolves to "#inode (deleted)".
+        with open(staged.path, "r+b") as file:
+            tifffile.imwrite(file, data=encoded(), shape=(height, width, channels), dtype=dtype,
+                             tile=(rows, cols), compression="zlib", planarconfig="contig",
+                             photometric="rgb" if channels >= 3 else "minisblack", extratags=extratags,
+                             metadata=None)
+        last_row = np.concatenate(last, axis=0) if len(last) == len(blocks[0]) else None
+        if last_row is None:
+            raise ImageFileError(f"{path}: writing failed (the last row of tiles was not written)")
+        staged.written_by_name(lambda s: read_back(s, (height, width, channels), dtype, last_row))
+
+
+def encode_tile(block, rows: int, cols: int, keep_last_row: bool):
+    """One tile as tifffile stores it: the block zero-padded to (rows, cols, C), little-endian,
+    compressed by tifffile's own deflate codec. Returns (bytes, the block's last row or None)."""
+    import tifffile
+
+    block = np.asarray(block)
+    if block.shape[:2] != (rows, cols):
+        padded = np.zeros((rows, cols, block.shape[2]), block.dtype)
+        padded[:block.shape[0], :block.shape[1]] = block
+    else:
+        padded = block
+    data = np.ascontiguousarray(padded, padded.dtype.newbyteorder("<")).tobytes()
+    compress = tifffile.TIFF.COMPRESSORS[tifffile.COMPRESSION.ADOBE_DEFLATE]
+    return compress(data), (block[-1].copy() if keep_last_row else None)
+
+
+def _in_order(blocks, rows, cols, client, ahead):
+    """(encoded tile, last row or None) of every block, row-major, computed a few tile rows ahead."""
+    import dask
+
+    count_rows, count_cols = blocks.shape
+    rows_of_tasks = [[dask.delayed(encode_tile, pure=True)(blocks[i, j], rows, cols, i == count_rows - 1)
+                      for j in range(count_cols)] for i in range(count_rows)]
+    if client is None:  # the threaded scheduler: one row of tiles at a time
+        for tasks in rows_of_tasks:
+            yield from dask.compute(*tasks)
+        return
+    if ahead is None:
+        threads = sum(client.nthreads().values()) or 1
+        ahead = max(2, math.ceil(2 * threads / count_cols))
+    pending = collections.deque()
+    submitted = 0
+    try:
+        while submitted < count_rows or pending:
+            while submitted < count_rows and len(pending) < ahead:
+                pending.append(client.compute(rows_of_tasks[submitted]))
+                submitted += 1
+            for future in pending.popleft():
+                yield future.result()
+    finally:
+        for futures in pending:
+            client.cancel(futures)
+
+
+def write_zarr(path, normals, *, tile, client=None, overwrite=True, attributes=None) -> None:
+    """Write the ``(H, W, C)`` dask array ``normals`` as a zarr store of (rows, cols, C) chunks:
+    each worker writes its own chunks into a hidden folder beside ``path``, published once every
+    chunk is there (``publish.staged_folder``)."""
+    import dask
+    import dask.array as da
+
+    from .publish import staged_folder
+
+    try:
+        import zarr
+    except ImportError:
+        raise UsageError("writing a zarr store needs zarr: pip install 'normaltools[dask]'") from None
+    rows, cols = tile
+    height, width, channels = normals.shape
+    normals = normals.rechunk((rows, cols, -1))
+    with staged_folder(path, overwrite=overwrite) as folder:
+        array = zarr.create_array(store=os.fspath(folder), shape=normals.shape, chunks=(rows, cols, channels),
+                                  dtype=normals.dtype, fill_value=0, config={"write_empty_chunks": True},
+                                  attributes=attributes or {})
+        stored = da.store(normals, array, lock=False, compute=False)
+        if client is None:
+            dask.compute(stored)
+        else:
+            client.compute(stored).result()
+        expected = math.ceil(height / rows) * math.ceil(width / cols)
+        found = sum(len(files) for _, _, files in os.walk(os.path.join(folder, "c")))
+        if found != expected:
+            raise ImageFileError(f"{path}: writing failed ({found} of {expected} chunks reached the disk)")
+
+
+__all__ = ["DEFAULT_TILE", "SEQUENTIAL_FORMATS", "TileSource", "check_tile", "encode_tile", "is_zarr_store",
+           "read_tiles", "write_tiled_tiff", "write_zarr"]
