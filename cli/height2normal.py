@@ -77,7 +77,8 @@ def add_parser(subparsers):
     parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
                         help="send the files to the workers of a dask.distributed scheduler "
                         "(tcp://host:8786; local:N starts N local worker processes; the [dask] "
-                        "extra; the workers must see the same paths)")
+                        "extra; the workers must see the same paths); one image with a .tif or "
+                        ".zarr OUT goes by tiles: each worker reads, computes and encodes its own")
     parser.add_argument("-q", "--quiet", action="store_true", help="print only errors")
     add_texture_options(parser)  # OUT.dds / OUT.ktx2: --format, --mips, --quality, roughness
     parser.set_defaults(run=run)
@@ -112,14 +113,64 @@ def run(args) -> int:
     jobs = _plan(args, bits)
     resolve_texture_args(args, jobs[0][1], explicit_encoding=typed_encoding, explicit_bits=typed_bits,
                          inputs=[source for source, _ in jobs], batch=len(jobs) > 1)
-    if len(jobs) > 1 or args.out_dir:
+    explicit = len(args.paths) == 2  # OUT named on the command line, not NAME_normal.*
+    if len(jobs) == 1 and _by_tiles(*jobs[0], args):
+        return _run_tiled(*jobs[0], args, bits, explicit=explicit)
+    if len(jobs) > 1 or args.out_dir or args.scheduler:
         return _run_batch(args, jobs, bits)
     source, target = jobs[0]
     started = time.perf_counter()
-    explicit = len(args.paths) == 2  # OUT named on the command line, not NAME_normal.*
     shape = _convert(source, target, args, bits, explicit=explicit)
     if not args.quiet:
         print(f"{source} → {target} ({shape[1]}×{shape[0]}, {_describe(args, bits)}, "
+              f"{time.perf_counter() - started:.2f} s)")
+    return 0
+
+
+def _by_tiles(source, target, args) -> bool:
+    """Whether one image converts by tiles (normaltools.dask.convert_tiled): --scheduler with a
+    .tif/.tiff/.zarr output, or a zarr store in or out; never the global spectral filter or a
+    GPU texture."""
+    from normaltools.io.tiles import is_zarr_store
+
+    if args.filter == "spectral" or is_texture_path(target):
+        return False
+    zarr = is_zarr_store(source) or Path(target).suffix.lower() == ".zarr"
+    return zarr or (args.scheduler is not None and Path(target).suffix.lower() in (".tif", ".tiff"))
+
+
+def _run_tiled(source, target, args, bits, *, explicit):
+    """One image by tiles, on the workers of --scheduler (or this process's threads)."""
+    import os
+
+    from normaltools.dask import convert_tiled
+    from normaltools.errors import ImageFileError, NormaltoolsError
+
+    started = time.perf_counter()
+    client = _cluster(args.scheduler) if args.scheduler is not None else None
+    options = {} if args.strength is None else {"strength": args.strength}
+    try:
+        shape = convert_tiled(source, target, client=client, encoding=args.encoding, bits=bits, blue_channel=True,
+                              filter=args.filter, border=args.border, y=args.y, channel=args.channel,
+                              invert_height=args.invert_height, replace_nonfinite=args.replace_nonfinite,
+                              max_pixels=args.max_pixels, backend=args.backend,
+                              overwrite=args.overwrite or not explicit, **options)
+    except NormaltoolsError as error:  # name the file the problem is in
+        message = str(error)
+        raise type(error)(message if message.startswith((str(source), str(target))) else
+                          f"{source}: {message}") from None
+    except MemoryError:
+        raise ImageFileError(f"{source}: not enough memory for a tile (give the workers more memory)") from None
+    except OSError as error:
+        raise ImageFileError(f"{source}: {_one_line(error.strerror or error)}") from None
+    finally:
+        if client is not None:
+            workers = len(client.nthreads())
+            client.close()
+    if not args.quiet:
+        where = f"by tiles on {workers} worker{'s' * (workers != 1)}" if client is not None else \
+            f"by tiles on {os.cpu_count() or 1} threads"
+        print(f"{source} → {target} ({shape[1]}×{shape[0]}, {_describe(args, bits)}, {where}, "
               f"{time.perf_counter() - started:.2f} s)")
     return 0
 
@@ -304,16 +355,18 @@ def _plan(args, bits):
     from normaltools.errors import UsageError
     from normaltools.io import READABLE_EXTENSIONS, is_temporary_name, same_file
 
+    from normaltools.io.tiles import is_zarr_store
+
     paths = [Path(p) for p in args.paths]
     explicit_output = None
     if args.out_dir is None:
-        if len(paths) > 2 or any(p.is_dir() for p in paths):
+        if len(paths) > 2 or any(p.is_dir() and not is_zarr_store(p) for p in paths):
             raise UsageError("to convert several files or a folder, name the output folder with --out-dir DIR")
         if len(paths) == 2:
             explicit_output = paths.pop()
             if explicit_output.suffix == "":
                 raise UsageError(f"{explicit_output}: give the output an extension (.png, .tif, .exr, ...)")
-            if explicit_output.is_file() and not args.overwrite and not same_file(explicit_output, paths[0]):
+            if (explicit_output.is_file() or is_zarr_store(explicit_output)) and not args.overwrite and not same_file(explicit_output, paths[0]):
                 raise UsageError(f"{explicit_output} exists; add --overwrite to replace it (to convert "
                                  "both files, use --out-dir DIR)")
     out_dir = Path(args.out_dir) if args.out_dir else None
@@ -321,7 +374,7 @@ def _plan(args, bits):
         raise UsageError(f"--out-dir {out_dir}: no such folder; create it first")
     inputs = []
     for path in paths:
-        if path.is_dir():
+        if path.is_dir() and not is_zarr_store(path):
             # Hidden files (and the temporaries of an interrupted write, hidden too) are not inputs.
             found = sorted(p for p in path.iterdir() if p.is_file() and not p.name.startswith(".")
                            and not is_temporary_name(p.name)
