@@ -129,6 +129,26 @@ def test_refusals_come_before_any_work(tmp_path, rng):
     assert _folder(tmp_path) == ["h.tif", "n.zarr"] and not os.listdir(tmp_path / "n.zarr")
 
 
+@pytest.mark.parametrize("exchange", [True, False], ids=["renameat2-exchange", "rename-aside"])
+def test_a_zarr_output_replaces_an_old_one_whole(tmp_path, rng, monkeypatch, exchange):
+    from normaltools.io import publish
+
+    if not exchange:  # a system without RENAME_EXCHANGE: the old store is renamed aside, then removed
+        real = publish._renameat2
+        monkeypatch.setattr(publish, "_renameat2", lambda *a, flags=publish._RENAME_NOREPLACE, **k:
+                            False if flags == publish._RENAME_EXCHANGE else real(*a, flags=flags, **k))
+    heights = rng.random((40, 33), dtype=np.float32)
+    source = _tiled_tiff(tmp_path / "h.tif", heights, tile=(16, 16))
+    old = tmp_path / "n.zarr"
+    zarr.create_array(store=str(old), shape=(50, 50), chunks=(5, 5), dtype="u1")[:] = 7  # more chunks than new
+    convert_tiled(source, old, tile=(32, 32), **NUMPY)
+    written = zarr.open_array(str(old), mode="r")
+    assert written.shape == (40, 33, 3) and written.chunks == (32, 32, 3)
+    assert_equal(written[:], nt.height_to_normal_map(heights, **NUMPY))
+    assert sum(len(files) for _, _, files in os.walk(old / "c")) == 4  # none of the old chunks is left
+    assert _folder(tmp_path) == ["h.tif", "n.zarr"]
+
+
 # --- on the cluster ---------------------------------------------------------------------------
 
 def test_the_read_tasks_carry_a_path_not_pixels(tmp_path, rng):
