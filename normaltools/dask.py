@@ -144,6 +144,10 @@ def convert_tiled(source, target, *, client=None, tile=None, encoding: str = "rg
         check_output_path(target, inputs=[source], dtype=dtype, overwrite=overwrite)
     opened = read_tiles(source, tile=max(tile), max_pixels=max_pixels)
     heights = opened.array
+    # compute in the output's tiles: the one chunk of a sequential file and the bands of a striped
+    # one spread over the workers, tiny store chunks merge; a tile smaller than the halo at the
+    # right or bottom edge is merged by the overlap and split again when written
+    heights = heights.rechunk(tile + ((-1,) if heights.ndim == 3 else ()))
     if opened.nodata is not None:
         heights = _nodata_as_nan(heights, opened.nodata, options.get("channel", "luminance"))
     normals = height_to_normal_map(heights, encoding=encoding, bits=bits, alpha=alpha, backend=backend, **options)

@@ -70,7 +70,7 @@ def test_tiled_tiff_output_is_bit_identical_for_every_tile_shape(tmp_path, rng, 
 @pytest.mark.parametrize("border, bits, encoding", [("wrap", 8, "rgb"), ("clamp", 16, "oct"), ("mirror", 16, "rgb"),
                                                     ("reflect", 8, "xy")])
 def test_zarr_in_chunks_smaller_than_the_halo_and_zarr_out(tmp_path, rng, border, bits, encoding):
-    heights = rng.random((26, 21), dtype=np.float32)
+    heights = rng.random((26, 17), dtype=np.float32)  # the last column of 16² tiles is 1 wide
     store = tmp_path / "h.zarr"
     zarr.create_array(store=str(store), shape=heights.shape, chunks=(1, 3), dtype=heights.dtype)[:] = heights
     source = read_tiles(store)
