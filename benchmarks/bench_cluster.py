@@ -9,11 +9,13 @@ Runs, round-robin in one run (the machine is shared: read the ratios), best of `
 the one-machine streaming conversion (``stream_height_to_normal_map``) of the same file as the
 baseline. Then the costs of one tile, measured alone in this process on a sample of tiles: read
 (open the file, read the region), compute (the kernel on the tile and its halo), encode (deflate,
-as the workers do), fetch (a worker's encoded tile to the client over loopback) and write (the
-client's tifffile write of encoded bytes). Read, compute and encode run in the workers, in
-parallel; fetch and write are the client's, serial: with W worker threads the conversion takes
-at least ``tiles × max((read + compute + encode) / W, fetch + write)``, so it stops scaling near
-``W = (read + compute + encode) / (fetch + write)``, which the last line prints.
+as the workers do), fetch (a worker's encoded tile to the client over loopback), write (the
+client's tifffile write of encoded bytes) and schedule (the scheduler thread's CPU time per tile
+over a 4 × 4-tile conversion). Read, compute and encode run in the workers, in parallel; fetch and
+write are the client's, serial: with W worker threads the conversion takes at least
+``tiles × max((read + compute + encode) / W, fetch + write, schedule)``, so it stops scaling near
+``W = (read + compute + encode) / (fetch + write)`` (or the scheduler's ratio, if smaller), which
+the last lines print.
 """
 
 from __future__ import annotations
@@ -58,6 +60,7 @@ def _per_tile(source, tile, backend, sample):
     import tifffile
     from distributed import Client, LocalCluster
 
+    from normaltools.dask import convert_tiled
     from normaltools.height import filter_radius, height_band_to_normal_map
     from normaltools.io.tiles import encode_tile, read_tiles
 
@@ -96,6 +99,15 @@ def _per_tile(source, tile, backend, sample):
         for future in futures:
             future.result()
         costs["fetch"] = [(time.perf_counter() - started) / len(futures)]
+        del futures
+        # the scheduler's share: its event loop's CPU time over a conversion of 4 × 4 tiles
+        with tempfile.TemporaryDirectory() as folder:
+            small = Path(folder) / "small.tif"
+            _write_input(small, 4 * tile, tile)
+            convert_tiled(small, Path(folder) / "warm.tif", client=client, tile=tile, backend=backend)
+            before = client.run_on_scheduler(time.thread_time)
+            convert_tiled(small, Path(folder) / "n.tif", client=client, tile=tile, backend=backend)
+            costs["schedule"] = [(client.run_on_scheduler(time.thread_time) - before) / 16]
     bytes_per_tile = np.mean([len(d) for d in encoded])
     return {name: float(np.median(values)) * 1e3 for name, values in costs.items()}, bytes_per_tile
 
@@ -157,7 +169,9 @@ def main():
               + f"; {encoded_bytes / 1024:.0f} KiB encoded")
         print(f"  workers' share (read + compute + encode) {parallel:.1f} ms, client's serial share (fetch + "
               f"write) {serial:.2f} ms: the client bounds the conversion from ≈ {parallel / serial:.0f} worker "
-              f"threads on, at ≈ {tiles * serial / 1e3:.1f} s for this image")
+              f"threads on, at ≈ {tiles * serial / 1e3:.1f} s for this image; the scheduler's "
+              f"{costs['schedule']:.2f} ms per tile (its own thread or machine) from ≈ "
+              f"{parallel / costs['schedule']:.0f} on")
         print(f"  load {os.getloadavg()[0]:.2f}")
 
 

@@ -143,13 +143,20 @@ def convert_tiled(source, target, *, client=None, tile=None, encoding: str = "rg
     else:
         check_output_path(target, inputs=[source], dtype=dtype, overwrite=overwrite)
     opened = read_tiles(source, tile=max(tile), max_pixels=max_pixels)
+    if opened.parallelism == "none":
+        import logging
+
+        logging.getLogger("normaltools").warning(
+            "%s: this format decodes from the top only, so one worker reads the whole image (no parallel "
+            "reads; compute and encoding still spread); larger than a worker's memory: --stream on one machine",
+            source)
     heights = opened.array
     # compute in the output's tiles: the one chunk of a sequential file and the bands of a striped
     # one spread over the workers, tiny store chunks merge; a tile smaller than the halo at the
     # right or bottom edge is merged by the overlap and split again when written
     heights = heights.rechunk(tile + ((-1,) if heights.ndim == 3 else ()))
     if opened.nodata is not None:
-        heights = _nodata_as_nan(heights, opened.nodata, options.get("channel", "luminance"))
+        heights = _nodata_as_nan(heights, opened.nodata)
     normals = height_to_normal_map(heights, encoding=encoding, bits=bits, alpha=alpha, backend=backend, **options)
     if blue_channel and normals.shape[2] == 2:
         import dask.array as da
@@ -160,23 +167,22 @@ def convert_tiled(source, target, *, client=None, tile=None, encoding: str = "rg
                    attributes={"normaltools": {"encoding": encoding, "bits": str(bits),
                                                "y": options.get("y", "opengl")}})
     else:
-        write_tiled_tiff(target, normals, tile=tile, client=client, geotiff=opened.geotiff, overwrite=overwrite)
+        write_tiled_tiff(target, normals, tile=tile, client=client, geotiff=opened.geotiff, overwrite=overwrite,
+                         sources=heights)
     return normals.shape
 
 
-def _nodata_as_nan(heights, nodata, channel):
+def _nodata_as_nan(heights, nodata):
     """GDAL's nodata heights as NaN (non-finite: refused, or replaced by ``replace_nonfinite``); an
-    integer field is first mapped to float32 [0, 1] as ``height_from_image`` maps it downstream."""
+    integer field becomes float32 first, by the heights' dtype policy (``height.unit_heights``)."""
+    from .height import unit_heights
+
     def replace(block):
-        missing = block == nodata
-        if block.dtype.kind != "f":
-            block = np.asarray(block, np.float32) / np.float32(np.iinfo(block.dtype).max)
-        return np.where(missing, np.float32(np.nan), block).astype(np.float32 if block.dtype.kind != "f" else
-                                                                    block.dtype)
+        return np.where(block == nodata, np.float32(np.nan), unit_heights(block, keep_float64=True))
 
     if heights.ndim != 2:  # georeferenced rasters are single-band; several bands keep their values
         return heights
-    return heights.map_blocks(replace, dtype=heights.dtype if heights.dtype.kind == "f" else np.float32)
+    return heights.map_blocks(replace, dtype=np.float64 if heights.dtype == np.float64 else np.float32)
 
 
 def _overlapped(array, chunks, filter, border, channel, channels, dtype, compute):

@@ -85,7 +85,7 @@ def test_zarr_in_chunks_smaller_than_the_halo_and_zarr_out(tmp_path, rng, border
     assert _folder(tmp_path) == ["h.zarr", "n.zarr"]  # no temporary left
 
 
-def test_exr_striped_tiff_and_png_inputs_and_the_parallelism_each_allows(tmp_path, rng):
+def test_exr_striped_tiff_and_png_inputs_and_the_parallelism_each_allows(tmp_path, rng, caplog):
     import OpenImageIO as oiio
 
     heights = rng.random((70, 53), dtype=np.float32)
@@ -109,7 +109,9 @@ def test_exr_striped_tiff_and_png_inputs_and_the_parallelism_each_allows(tmp_pat
         if parallelism == "none":
             assert source.array.numblocks == (1, 1)
         out = tmp_path / f"{path.stem}_{path.suffix[1:]}_n.tif"
+        caplog.clear()
         convert_tiled(path, out, tile=(32, 32), border="wrap", **NUMPY)
+        assert ("one worker reads the whole image" in caplog.text) == (parallelism == "none")
         assert_equal(tifffile.imread(out), nt.height_to_normal_map(nt.read_image(path), **NUMPY))
 
 
@@ -159,6 +161,29 @@ def test_the_read_tasks_carry_a_path_not_pixels(tmp_path, rng):
     graph = dict(source.array.__dask_graph__())
     assert len(graph) == 17  # the 16 tiles read, and the reader they share (a path and a shape)
     assert len(cloudpickle.dumps(graph)) < heights.nbytes / 50  # 128 KiB of pixels, no more than 2.6 KB
+
+
+def test_the_client_window_reads_each_tile_once(tmp_path, rng, monkeypatch):
+    """Rows of tiles are asked for two at a time; the rows of heights their halos need stay in the
+    cluster meanwhile (wrap: the first and last rows too), so no tile is read twice."""
+    import collections
+    import logging
+
+    from normaltools.dask import height_to_normal_map
+    from normaltools.io import tiles
+
+    reads = collections.Counter()
+    real = tiles._RegionReader.__getitem__
+    monkeypatch.setattr(tiles._RegionReader, "__getitem__",
+                        lambda self, key: reads.update([str(key)]) or real(self, key))
+    heights = rng.integers(0, 65536, size=(80, 64), dtype=np.uint16)
+    source = read_tiles(_tiled_tiff(tmp_path / "h.tif", heights, tile=(16, 16)), tile=16).array
+    normals = height_to_normal_map(source, **NUMPY)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None,
+                                  silence_logs=logging.ERROR) as cluster, distributed.Client(cluster) as client:
+        tiles.write_tiled_tiff(tmp_path / "n.tif", normals, tile=(16, 16), client=client, ahead=2, sources=source)
+    assert len(reads) == 20 and set(reads.values()) == {1}
+    assert_equal(tifffile.imread(tmp_path / "n.tif"), nt.height_to_normal_map(heights, **NUMPY))
 
 
 @pytest.mark.parametrize("border", ["wrap", "mirror"])

@@ -233,12 +233,17 @@ def check_tile(tile) -> tuple[int, int]:
     return int(pair[0]), int(pair[1])
 
 
-def write_tiled_tiff(path, normals, *, tile, client=None, geotiff=None, overwrite=True, ahead=None) -> None:
+def write_tiled_tiff(path, normals, *, tile, client=None, geotiff=None, overwrite=True, ahead=None,
+                     sources=None) -> None:
     """Write the ``(H, W, C)`` dask array ``normals`` as a deflate-compressed tiled TIFF, all or nothing.
 
-    The workers (``client``; the threaded scheduler without one) compute and encode each tile; the
-    client writes the encoded tiles in order, holding at most ``ahead`` rows of tiles (default:
-    enough to keep every worker thread busy twice over) in the cluster's memory at once.
+    The workers (``client``) compute and encode each tile; the client writes the encoded tiles in
+    order, holding at most ``ahead`` rows of tiles (default: enough to keep every worker thread
+    busy twice over) in the cluster's memory at once. Without a client, dask's threaded scheduler
+    computes one row of tiles at a time (each row reads the rows of tiles around it again for its
+    halo: a bounded memory for three reads of the input). ``sources``, the dask array ``normals``
+    is computed from, in the same tiles: each of its rows is kept in the cluster until the next
+    row of tiles has been asked for, so the halo of a row is never read twice.
     """
     import tifffile
 
@@ -249,13 +254,15 @@ def write_tiled_tiff(path, normals, *, tile, client=None, geotiff=None, overwrit
     height, width, channels = normals.shape
     dtype = np.dtype(normals.dtype)
     normals = normals.rechunk((rows, cols, -1))
-    blocks = normals.to_delayed()[:, :, 0]
+    # not optimized: the keys stay those of ``sources``, which the window below holds
+    blocks = normals.to_delayed(optimize_graph=False)[:, :, 0]
+    held = None if sources is None else sources.to_delayed(optimize_graph=False).reshape(blocks.shape[0], -1)
     last = []
     extratags = [(code, dtype_code, count, value, True)
                  for code, (dtype_code, count, value) in sorted((geotiff or {}).items())]
 
     def encoded():
-        for data, last_row in _in_order(blocks, rows, cols, client, ahead):
+        for data, last_row in _in_order(blocks, rows, cols, client, ahead, held):
             if last_row is not None:
                 last.append(last_row)
             yield data
@@ -290,8 +297,10 @@ def encode_tile(block, rows: int, cols: int, keep_last_row: bool):
     return compress(data), (block[-1].copy() if keep_last_row else None)
 
 
-def _in_order(blocks, rows, cols, client, ahead):
-    """(encoded tile, last row or None) of every block, row-major, computed a few tile rows ahead."""
+def _in_order(blocks, rows, cols, client, ahead, held=None):
+    """(encoded tile, last row or None) of every block, row-major, computed ``ahead`` tile rows
+    ahead; each row of ``held`` (the inputs' keys) stays in the cluster until the next row of
+    tiles is submitted, which needs it for its halo."""
     import dask
 
     count_rows, count_cols = blocks.shape
@@ -305,17 +314,26 @@ def _in_order(blocks, rows, cols, client, ahead):
         threads = sum(client.nthreads().values()) or 1
         ahead = max(2, math.ceil(2 * threads / count_cols))
     pending = collections.deque()
+    kept = {}
     submitted = 0
     try:
         while submitted < count_rows or pending:
             while submitted < count_rows and len(pending) < ahead:
-                pending.append(client.compute(rows_of_tasks[submitted]))
+                if held is not None:
+                    # the rows of inputs this row and the next read (the first and last rows, which
+                    # wrap reads at the other edge, all along), persisted under their own keys
+                    edges = (0, count_rows - 1)
+                    for row in {submitted, min(submitted + 1, count_rows - 1), *edges} - kept.keys():
+                        kept[row] = client.persist(list(held[row]), optimize_graph=False)
+                    for row in [row for row in kept if row < submitted - 1 and row not in edges]:
+                        del kept[row]
+                pending.append(client.compute(rows_of_tasks[submitted], optimize_graph=False))
                 submitted += 1
             for future in pending.popleft():
                 yield future.result()
-    finally:
+    finally:  # an error or an early stop: what is still running is of no use
         for futures in pending:
-            client.cancel(futures)
+            client.cancel([future for future in futures if not future.done()])
 
 
 def write_zarr(path, normals, *, tile, client=None, overwrite=True, attributes=None) -> None:
