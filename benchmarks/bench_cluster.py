@@ -11,7 +11,8 @@ baseline. Then the costs of one tile, measured alone in this process on a sample
 (open the file, read the region), compute (the kernel on the tile and its halo), encode (deflate,
 as the workers do), fetch (a worker's encoded tile to the client over loopback), write (the
 client's tifffile write of encoded bytes) and schedule (the scheduler thread's CPU time per tile
-over a 4 × 4-tile conversion). Read, compute and encode run in the workers, in parallel; fetch and
+over a 4 × 4-tile conversion: the client's submissions, the scheduler's transitions and the
+comms, all on the event loop of the client process in a LocalCluster). Read, compute and encode run in the workers, in parallel; fetch and
 write are the client's, serial: with W worker threads the conversion takes at least
 ``tiles × max((read + compute + encode) / W, fetch + write, schedule)``, so it stops scaling near
 ``W = (read + compute + encode) / (fetch + write)`` (or the scheduler's ratio, if smaller), which
@@ -108,6 +109,11 @@ def _per_tile(source, tile, backend, sample):
             before = client.run_on_scheduler(time.thread_time)
             convert_tiled(small, Path(folder) / "n.tif", client=client, tile=tile, backend=backend)
             costs["schedule"] = [(client.run_on_scheduler(time.thread_time) - before) / 16]
+    from normaltools.dask import height_to_normal_map
+
+    tasks = len(height_to_normal_map(read_tiles(source, tile=tile).array, backend=backend).__dask_graph__()) + \
+        rows * cols  # and one encode per tile
+    print(f"  {tasks / (rows * cols):.1f} tasks per tile")
     bytes_per_tile = np.mean([len(d) for d in encoded])
     return {name: float(np.median(values)) * 1e3 for name, values in costs.items()}, bytes_per_tile
 

@@ -254,15 +254,13 @@ def write_tiled_tiff(path, normals, *, tile, client=None, geotiff=None, overwrit
     height, width, channels = normals.shape
     dtype = np.dtype(normals.dtype)
     normals = normals.rechunk((rows, cols, -1))
-    # not optimized: the keys stay those of ``sources``, which the window below holds
-    blocks = normals.to_delayed(optimize_graph=False)[:, :, 0]
-    held = None if sources is None else sources.to_delayed(optimize_graph=False).reshape(blocks.shape[0], -1)
+    graph, keys, held = _tile_graph(normals, rows, cols, sources)
     last = []
     extratags = [(code, dtype_code, count, value, True)
                  for code, (dtype_code, count, value) in sorted((geotiff or {}).items())]
 
     def encoded():
-        for data, last_row in _in_order(blocks, rows, cols, client, ahead, held):
+        for data, last_row in _in_order(graph, keys, client, ahead, held):
             if last_row is not None:
                 last.append(last_row)
             yield data
@@ -275,7 +273,7 @@ def write_tiled_tiff(path, normals, *, tile, client=None, geotiff=None, overwrit
                              tile=(rows, cols), compression="zlib", planarconfig="contig",
                              photometric="rgb" if channels >= 3 else "minisblack", extratags=extratags,
                              metadata=None)
-        last_row = np.concatenate(last, axis=0) if len(last) == len(blocks[0]) else None
+        last_row = np.concatenate(last, axis=0) if len(last) == len(keys[0]) else None
         if last_row is None:
             raise ImageFileError(f"{path}: writing failed (the last row of tiles was not written)")
         staged.written_by_name(lambda s: read_back(s, (height, width, channels), dtype, last_row))
@@ -297,22 +295,51 @@ def encode_tile(block, rows: int, cols: int, keep_last_row: bool):
     return compress(data), (block[-1].copy() if keep_last_row else None)
 
 
-def _in_order(blocks, rows, cols, client, ahead, held=None):
-    """(encoded tile, last row or None) of every block, row-major, computed ``ahead`` tile rows
-    ahead; each row of ``held`` (the inputs' keys) stays in the cluster until the next row of
-    tiles is submitted, which needs it for its halo."""
-    import dask
+def _tile_graph(normals, rows, cols, sources):
+    """The task graph (a dict, built once) of every encoded tile: (graph, keys of the encoded tiles
+    by row of tiles, keys of ``sources`` by row or None). Each row is submitted culled from it, so
+    the scheduler receives each task once, under the keys of the dask arrays (which the window of
+    ``_in_order`` holds by name)."""
+    from dask.base import tokenize
 
-    count_rows, count_cols = blocks.shape
-    rows_of_tasks = [[dask.delayed(encode_tile, pure=True)(blocks[i, j], rows, cols, i == count_rows - 1)
-                      for j in range(count_cols)] for i in range(count_rows)]
+    graph = dict(normals.__dask_graph__())
+    count_rows, count_cols = normals.numblocks[:2]
+    name = "encode-tile-" + tokenize(normals.name, rows, cols)
+    keys = [[(name, i, j) for j in range(count_cols)] for i in range(count_rows)]
+    for i in range(count_rows):
+        for j in range(count_cols):
+            graph[(name, i, j)] = (encode_tile, (normals.name, i, j, 0), rows, cols, i == count_rows - 1)
+    held = None
+    if sources is not None and sources.numblocks[0] == count_rows:  # rows of the same tiles
+        graph.update(sources.__dask_graph__())
+        held = _keys_by_row(sources)
+    return graph, keys, held
+
+
+def _keys_by_row(array):
+    """The chunk keys of a dask array, one list per row of chunks."""
+    import itertools
+
+    counts = array.numblocks
+    return [[(array.name, i, *rest) for rest in itertools.product(*(range(n) for n in counts[1:]))]
+            for i in range(counts[0])]
+
+
+def _in_order(graph, keys, client, ahead, held=None):
+    """(encoded tile, last row or None) of every tile, row-major, computed ``ahead`` tile rows ahead;
+    the rows of ``held`` (the inputs' keys) that the next rows' halos read stay in the cluster
+    meanwhile (wrap: the first and last rows all along), so no input is read twice."""
+    import dask
+    from dask.optimization import cull
+
+    count_rows = len(keys)
     if client is None:  # the threaded scheduler: one row of tiles at a time
-        for tasks in rows_of_tasks:
-            yield from dask.compute(*tasks)
+        for row in keys:
+            yield from dask.threaded.get(cull(graph, row)[0], row)
         return
     if ahead is None:
         threads = sum(client.nthreads().values()) or 1
-        ahead = max(2, math.ceil(2 * threads / count_cols))
+        ahead = max(2, math.ceil(2 * threads / len(keys[0])))
     pending = collections.deque()
     kept = {}
     submitted = 0
@@ -320,14 +347,12 @@ def _in_order(blocks, rows, cols, client, ahead, held=None):
         while submitted < count_rows or pending:
             while submitted < count_rows and len(pending) < ahead:
                 if held is not None:
-                    # the rows of inputs this row and the next read (the first and last rows, which
-                    # wrap reads at the other edge, all along), persisted under their own keys
                     edges = (0, count_rows - 1)
                     for row in {submitted, min(submitted + 1, count_rows - 1), *edges} - kept.keys():
-                        kept[row] = client.persist(list(held[row]), optimize_graph=False)
+                        kept[row] = client.get(cull(graph, held[row])[0], held[row], sync=False)
                     for row in [row for row in kept if row < submitted - 1 and row not in edges]:
                         del kept[row]
-                pending.append(client.compute(rows_of_tasks[submitted], optimize_graph=False))
+                pending.append(client.get(cull(graph, keys[submitted])[0], keys[submitted], sync=False))
                 submitted += 1
             for future in pending.popleft():
                 yield future.result()
