@@ -45,7 +45,7 @@ from ..errors import ImageFileError, UsageError
 DEFAULT_TILE = 512
 
 #: Formats whose decoders start from the top whatever region is asked.
-SEQUENTIAL_FORMATS = ("png", "jpeg", "gif", "pnm", "targa", "hdr", "bmp", "dds")
+SEQUENTIAL_FORMATS = ("png", "jpeg", "gif", "pnm", "targa", "hdr")  # as io.bands.BandReader.sequential
 
 _TIFF = (".tif", ".tiff")
 
