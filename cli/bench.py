@@ -14,7 +14,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 WORKLOAD_NAMES = ("height", "codec", "blocks", "cubemap", "frames", "tessellation", "displacement", "normalmaps", "rendering", "bake",
-                  "end_to_end")
+                  "end_to_end", "scale", "cluster")
 DEFAULT_OUT = "normaltools-bench"
 DOCUMENT_NAME = "bench.json"
 

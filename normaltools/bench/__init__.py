@@ -25,7 +25,7 @@ from . import harness
 
 #: Workload modules of this package, in the order the suite runs them.
 WORKLOADS = ("height", "codec", "blocks", "cubemap", "frames", "tessellation", "displacement", "normalmaps", "rendering", "bake",
-             "end_to_end")
+             "end_to_end", "scale", "cluster")
 
 
 def workload_module(name: str):
