@@ -8,8 +8,8 @@ Not part of the default run (it writes tens of MB of PNGs and takes a while): na
 1024 with --quick), ``repeat`` (interleaved rounds, default 4, 2 with --quick) and
 ``memory_size`` (8192; 0 skips the peak-memory run).
 
-CPU time (user + system) and peak resident memory of a process come from the kernel's
-accounting of the child (``os.wait4``, as ``/usr/bin/time`` reads them).
+CPU time (user + system) and peak resident memory of a process are ``/usr/bin/time``'s
+(``process_usage``).
 """
 
 from __future__ import annotations
@@ -36,9 +36,23 @@ OIIOTOOL = "oiiotool in.png -o out.png"
 STEPS = ("step: read_image (16-bit PNG decode)", "step: height_to_normal_map", "step: write_image (8-bit PNG encode)")
 
 
+#: GNU time: it reports its child's rusage, not its own; a child of this process would carry this
+#: process's resident set (exec keeps the high-water mark of the memory it replaces).
+TIME = "/usr/bin/time"
+
+
 def process_usage(command):
-    """``(CPU seconds, peak resident bytes)`` of one child process, from its rusage (``wait4``):
-    user + system time of it and the children it waited for; the largest resident set among them."""
+    """``(CPU seconds, peak resident bytes)`` of one command: user + system time of it and the
+    processes it waited for; the largest resident set among them (per process, not summed).
+
+    Through ``/usr/bin/time`` where it exists; else from this process's ``wait4``, whose peak is
+    then at least this process's resident set when it started the command.
+    """
+    if os.path.exists(TIME):
+        with tempfile.NamedTemporaryFile("r", suffix=".time") as report:
+            subprocess.run([TIME, "-o", report.name, "-f", "%M %U %S", *command], check=True, stdout=subprocess.DEVNULL)
+            peak, user, system = report.read().split()[-3:]
+        return float(user) + float(system), int(peak) * 1024
     child = subprocess.Popen(command, stdout=subprocess.DEVNULL)
     _, status, usage = os.wait4(child.pid, 0)
     if os.waitstatus_to_exitcode(status) != 0:
@@ -47,7 +61,7 @@ def process_usage(command):
 
 
 def peak_memory(command):
-    """Peak resident memory in bytes of one child process (its own rusage, from wait4)."""
+    """Peak resident memory in bytes of one command (``process_usage``)."""
     return process_usage(command)[1]
 
 

@@ -24,9 +24,9 @@ Not part of the default run (it writes hundreds of MB of files): name it, ``norm
 ``folder``
     where the stream part's big inputs go, kept for the next run (default a temporary folder).
 
-Processes are timed with their CPU time (user + system) and peak resident memory, from the
-kernel's accounting of the child (``os.wait4``; for a process that starts others, the largest
-of them: *per process*).
+Processes are timed with their CPU time (user + system) and peak resident memory
+(``/usr/bin/time``, see ``end_to_end.process_usage``; for a process that starts others, the
+largest of them: *per process*).
 """
 
 from __future__ import annotations
