@@ -188,3 +188,23 @@ def test_settings_parse_numbers():
 def test_package_imports_without_matplotlib():
     for name in ("normaltools.bench", "normaltools.bench.harness", "normaltools.bench.charts"):
         importlib.import_module(name)
+
+
+def test_scale_parts_are_chosen_by_settings_and_the_png_writers_agree(tmp_path, capsys):
+    """``--set scale.parts`` picks the parts (an unknown one, or ``stream`` without its size, is a
+    usage error); the PNG part times every writer on each map, records its bytes, and has checked
+    that every writer's file decodes to the map's pixels."""
+    assert main(["bench", "--only", "scale", "--set", "scale.parts=library,nothing", "--out", str(tmp_path),
+                 "--no-charts", "--backend", "numpy"]) == 2
+    assert "unknown part nothing" in capsys.readouterr().err
+    assert main(["bench", "--only", "scale", "--set", "scale.parts=stream", "--out", str(tmp_path), "--no-charts",
+                 "--backend", "numpy"]) == 2
+    assert "scale.stream=SIZE" in capsys.readouterr().err
+    assert main(["bench", "--quick", "--only", "scale", "--set", "scale.parts=png", "--set", "scale.size=32",
+                 "--set", "scale.repeat=1", "--out", str(tmp_path), "--no-charts", "--backend", "numpy"]) == 0
+    workload = harness.read_document((tmp_path / "bench.json").read_text(encoding="utf-8"))["workloads"]["scale"]
+    maps = workload["figures"]["png"]["bytes"]
+    assert {"grainy", "smooth"} <= set(maps)
+    for name, sizes in maps.items():
+        assert sizes and all(size > 0 for size in sizes.values())
+        assert {f"png {name}: {writer}" for writer in sizes} <= set(workload["timings"])

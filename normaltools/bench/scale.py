@@ -318,7 +318,7 @@ def stream(session, result):
     n = int(session.options["stream"])
     level = int(session.options.get("stream_png_level", 1))
     keep = session.options.get("folder")
-    folder = Path(keep or tempfile.mkdtemp(prefix="normaltools-scale-stream-"))
+    folder = Path(str(keep) if keep else tempfile.mkdtemp(prefix="normaltools-scale-stream-"))
     folder.mkdir(parents=True, exist_ok=True)
     try:
         rng = np.random.default_rng(5)
