@@ -135,12 +135,12 @@ def batch(session, result):
         for i in range(count):
             nt.write_image(inputs / f"h{i}.png", relief(n, n, rng, seed_row=100 * i))
         files = sorted(str(p) for p in inputs.iterdir())
-        command = [tool, "height2normal", str(inputs), "--out-dir", str(out), "-q", "--overwrite"]
+        command = [tool, "height2normal", str(inputs), "--out-dir", str(out), "-q"]
         commands = {
             "batch: --jobs 1": [*command, "--jobs", "1"],
             "batch: --jobs 2": [*command, "--jobs", "2"],
             "batch: xargs -P2": ["sh", "-c", f"printf '%s\\n' {' '.join(files)} | xargs -P2 -n1 {tool} height2normal "
-                                 f"-q --overwrite --out-dir {out}"],
+                                 f"-q --out-dir {out}"],
             "batch: --jobs 2 --png-level 1": [*command, "--jobs", "2", "--png-level", "1"],
         }
         contenders, usage = process_contenders(commands)
@@ -180,7 +180,8 @@ def _png_maps(n, result):
             "smooth": height_to_normal_map(relief(n, n, None, noise=0))}
     brick, tool = Path(__file__).parents[2] / "samples" / "brick.png", normaltools_script()
     if not brick.exists() or tool is None:
-        result.skipped["png: brick map"] = "samples/brick.png or the normaltools script is not here (a source checkout has them)"
+        result.skipped["png: brick map"] = ("samples/brick.png or the normaltools script is not here "
+                                            "(a source checkout has them)")
         return maps
     folder = Path(tempfile.mkdtemp(prefix="normaltools-scale-brick-"))
     try:
@@ -286,8 +287,8 @@ def png_writers(session, result):
             def timed(key, write, pixels=pixels, sizes=sizes):
                 return lambda: sizes.__setitem__(key, len(write(pixels)))
 
-            seconds = harness.interleaved({f"png {map_name}: {key}": timed(key, write) for key, write in contenders.items()},
-                                          repeats=_repeats(session), step=session.tick)
+            timed_writers = {f"png {map_name}: {key}": timed(key, write) for key, write in contenders.items()}
+            seconds = harness.interleaved(timed_writers, repeats=_repeats(session), step=session.tick)
             result.add_timings(seconds, work=pixels.shape[0] * pixels.shape[1] / 1e6, unit="Mpx")
             for key, write in contenders.items():  # every writer's PNG decodes to the same pixels
                 (folder / "check.png").write_bytes(write(pixels))
