@@ -39,7 +39,7 @@ if __name__ == "__main__":
     settings, only = [], []
     if parts or args.stream:
         only.append("scale")
-        settings += [f"scale.parts={','.join(parts)}"]
+        settings.append(f"scale.parts={','.join(parts + ['stream'] * bool(args.stream))}")
         for key, value in (("stream", args.stream), ("stream_png_level", args.png_level), ("folder", args.folder),
                            ("size", args.size), ("repeat", args.repeat)):
             if value is not None:
