@@ -30,6 +30,7 @@ _default_queue = None
 _default_queue_error: str | None = None
 _preparing = None  # the thread of prepare_default_queue, once started
 _programs: dict = {}
+_build_lock = threading.Lock()
 _kernels = threading.local()  # kernel objects carry their arguments: one set per thread
 _warned_fallback = False
 
@@ -155,7 +156,14 @@ def get_program(context, name: str, options: tuple[str, ...] = ()):
     """The built program for ``kernels/<name>.cl`` with ``options``, cached per context."""
     key = (context, name, tuple(options))
     program = _programs.get(key)
-    if program is None:
+    if program is not None:
+        return program
+    # One build at a time: warnings.catch_warnings below swaps process-wide state, so two
+    # threads' builds (a threaded batch, dask's threads) must not overlap, or a note escapes.
+    with _build_lock:
+        program = _programs.get(key)
+        if program is not None:  # built by another thread meanwhile
+            return program
         import pyopencl as cl
 
         include = kernels_dir()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib.metadata
 import importlib.resources
 import logging
+import time
 import uuid
 
 import numpy as np
@@ -202,3 +203,46 @@ def test_backend_names_are_checked_without_a_device(monkeypatch):
     monkeypatch.delenv(runtime.BACKEND_ENV)
     assert runtime.backend_name(None) == "auto"
     assert runtime.backend_name("numpy") == "numpy"
+
+
+def test_builds_in_several_threads_keep_their_notes_to_the_log(queue, monkeypatch):
+    # catch_warnings is process-wide: overlapping builds in a threaded batch let a build note
+    # escape as a CompilerWarning (seen in tests of --jobs and dask's threads).
+    import threading
+    import warnings
+
+    run = uuid.uuid4().hex
+    monkeypatch.setattr(runtime, "kernel_source", lambda name: (
+        f'#warning "a note from {name}"\n// {run}\n__kernel void k(__global float *x) {{ x[0] = 1.0f; }}\n'))
+    built_program = runtime._built_program
+    inside, most = [], []
+
+    def slow_build(*args):  # a build as long as a cold one, with the GIL released meanwhile
+        inside.append(1)
+        most.append(len(inside))
+        time.sleep(0.05)
+        try:
+            return built_program(*args)
+        finally:
+            inside.pop()
+
+    monkeypatch.setattr(runtime, "_built_program", slow_build)
+    runtime.clear_program_cache()
+    barrier = threading.Barrier(4)
+
+    def build(k):
+        barrier.wait()
+        runtime.get_program(queue.context, f"threaded_{k}", ())
+
+    try:
+        with warnings.catch_warnings(record=True) as shown:
+            warnings.simplefilter("always")
+            threads = [threading.Thread(target=build, args=(k,)) for k in range(4)]
+            for thread in threads:
+                thread.start()
+            for thread in threads:
+                thread.join()
+    finally:
+        runtime.clear_program_cache()
+    assert not [w for w in shown if issubclass(w.category, cl.CompilerWarning)]
+    assert max(most) == 1  # one build at a time: their catch_warnings windows never overlap
