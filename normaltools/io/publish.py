@@ -198,10 +198,7 @@ class Transaction:
             raise RuntimeError("this transaction is already finished")
         target = Path(target)
         folder = os.fspath(target.parent) or "."
-        try:
-            folder_fd = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
-        except OSError as error:
-            raise ImageFileError(f"{target}: cannot write ({_message(error)})") from error
+        folder_fd = _open_folder(target)
         try:
             fd, name = _open_temporary(folder, folder_fd)
         except OSError as error:
@@ -276,6 +273,14 @@ def publication(transaction: Transaction | None = None):
 
 
 # --- operating system primitives ----------------------------------------------------------------
+
+
+def _open_folder(target: Path) -> int:
+    """A descriptor of ``target``'s folder, where its temporary is made and published."""
+    try:
+        return os.open(os.fspath(target.parent) or ".", os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError as error:
+        raise ImageFileError(f"{target}: cannot write ({_message(error)})") from error
 
 
 def _open_temporary(folder: str, folder_fd: int) -> tuple[int, str | None]:
@@ -404,18 +409,14 @@ def staged_folder(target, *, overwrite: bool = True):
     import shutil
 
     target = Path(target)
-    parent = os.fspath(target.parent) or "."
-    try:
-        folder_fd = os.open(parent, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
-    except OSError as error:
-        raise ImageFileError(f"{target}: cannot write ({_message(error)})") from error
+    folder_fd = _open_folder(target)
     name = None
     try:
         try:
             name = _make_folder(folder_fd)
         except OSError as error:
             raise ImageFileError(f"{target}: cannot write ({_message(error)})") from error
-        staged = Path(parent) / name
+        staged = target.parent / name
         yield staged
         try:
             _fsync_tree(staged)
