@@ -14,8 +14,7 @@ import argparse
 
 from normaltools.choices import Y_CONVENTIONS
 
-from .height2normal import positive_int
-from .options import add_common_options
+from .options import add_common_options, output_bits, positive_int
 
 
 def add_options(parser):
@@ -69,7 +68,6 @@ def check_outputs(args, inputs):
     from normaltools.errors import UsageError
     from normaltools.io import WRITABLE_DTYPES, check_output_path, same_file
 
-    from .blend import output_bits
 
     if args.padding < 0:
         raise UsageError(f"--padding must be 0 or more, not {args.padding}")

@@ -10,7 +10,7 @@ import argparse
 
 from normaltools.choices import BLEND_METHODS, Y_CONVENTIONS
 
-from .options import add_common_options
+from .options import add_common_options, output_bits
 
 
 def add_parser(subparsers):
@@ -67,32 +67,3 @@ def run(args) -> int:
     return 0
 
 
-_BITS_BY_DTYPE = {"uint8": 8, "uint16": 16, "float16": "half", "float32": "float"}
-
-
-def output_bits(path, like_dtype, *, inputs, overwrite):
-    """The storage to write ``path`` in: ``like_dtype``'s when the format stores it, else the
-    format's first; refuses an existing OUT without ``overwrite`` and an OUT that is an input."""
-    from pathlib import Path
-
-    import numpy as np
-
-    from normaltools.errors import UsageError
-    from normaltools.io import WRITABLE_DTYPES, check_output_path
-
-    path = Path(path)
-    allowed = WRITABLE_DTYPES.get(path.suffix.lower())
-    if allowed is None:
-        raise UsageError(f"{path}: cannot write {path.suffix or 'files without an extension'}; "
-                         f"use one of {', '.join(sorted(WRITABLE_DTYPES))}")
-    from normaltools.io import same_file
-
-    for source in inputs:
-        if same_file(path, source):
-            raise UsageError(f"{path}: the output would overwrite the input; choose another name")
-    if path.is_file() and not overwrite:
-        raise UsageError(f"{path} exists; add --overwrite to replace it")
-    name = np.dtype(like_dtype).name if like_dtype is not None else allowed[0]
-    name = name if name in allowed else allowed[0]
-    check_output_path(path, inputs=inputs, dtype=name)
-    return _BITS_BY_DTYPE[name]

@@ -11,7 +11,7 @@ import argparse
 
 from normaltools.choices import ENCODINGS, Y_CONVENTIONS
 
-from .options import add_common_options
+from .options import add_common_options, output_bits
 
 
 def add_parser(subparsers):
@@ -42,7 +42,6 @@ def run(args) -> int:
     import numpy as np
 
     from normaltools import curvature_mask, normal_curvature, read_image, write_image
-    from normaltools.cli.blend import output_bits
     from normaltools.curvature import check_curvature_options
     from normaltools.fields import finite_number, normals_from_image
 

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from normaltools.choices import BACKENDS, BITS, BORDERS, CHANNELS, ENCODINGS, FILTERS, Y_CONVENTIONS
 
+from .options import positive_int
 from .texture_output import add_texture_options, is_texture_path, resolve_texture_args, write_texture_output
 
 SUFFIX = "_normal"
@@ -554,17 +555,6 @@ def _core_count() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except (AttributeError, OSError):
         return os.cpu_count() or 1
-
-
-def positive_int(text: str) -> int:
-    """argparse type: a whole number > 0."""
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"give a positive whole number, not {text!r}")
-    return value
 
 
 def _one_line(error) -> str:

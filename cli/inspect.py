@@ -10,7 +10,7 @@ import argparse
 
 from normaltools.choices import Y_CONVENTIONS
 
-from .options import add_common_options
+from .options import add_common_options, output_bits
 
 
 def add_parser(subparsers):
@@ -36,13 +36,11 @@ def run(args) -> int:
     from normaltools import inspect_normal_map, read_image, repair_normal_map, write_image
 
     if args.fix:
-        from normaltools.cli.blend import output_bits
 
         output_bits(args.fix, None, inputs=[args.map], overwrite=args.overwrite)
     image = read_image(args.map)
     report = inspect_normal_map(image, backend=args.backend)
     if args.fix:
-        from normaltools.cli.blend import output_bits
 
         output_bits(args.fix, image.dtype, inputs=[args.map], overwrite=True)
         write_image(args.fix, repair_normal_map(image, report, y=args.fix_y, backend=args.backend),

@@ -13,7 +13,7 @@ import argparse
 
 from normaltools.choices import ENCODINGS, FILTERS, INTEGRATION_BORDERS, Y_CONVENTIONS
 
-from .options import add_common_options
+from .options import add_common_options, output_bits
 
 
 def add_parser(subparsers):
@@ -47,7 +47,6 @@ def run(args) -> int:
     import numpy as np
 
     from normaltools import normal_to_height, read_image, write_image
-    from normaltools.cli.blend import output_bits
     from normaltools.errors import UsageError
     from normaltools.fields import normals_from_image
     from normaltools.integrate import check_integration_options

@@ -1,4 +1,5 @@
-"""The options every command that computes and writes files shares, declared once.
+"""The options every command that computes and writes files shares, declared once, and the
+argument checks several commands share (``positive_int``, ``output_bits``).
 
 ``--backend`` (OpenCL or NumPy), ``--overwrite`` (replace existing outputs) and ``-q``/``--quiet``
 mean the same in every command; only what ``--overwrite`` replaces differs, so each command
@@ -6,6 +7,8 @@ says that in its own words.
 """
 
 from __future__ import annotations
+
+import argparse
 
 from normaltools.choices import BACKENDS
 
@@ -21,3 +24,45 @@ def add_common_options(parser, *, overwrite_help: str = "replace an existing OUT
     parser.add_argument("--overwrite", action="store_true", help=overwrite_help)
     if quiet:
         parser.add_argument("-q", "--quiet", action="store_true", help="print only errors")
+
+
+def positive_int(text: str) -> int:
+    """argparse type: a whole number > 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"give a positive whole number, not {text!r}")
+    return value
+
+
+_BITS_BY_DTYPE = {"uint8": 8, "uint16": 16, "float16": "half", "float32": "float"}
+
+
+def output_bits(path, like_dtype, *, inputs, overwrite):
+    """The storage to write ``path`` in: ``like_dtype``'s when the format stores it, else the
+    format's first; refuses an existing OUT without ``overwrite`` and an OUT that is an input."""
+    from pathlib import Path
+
+    import numpy as np
+
+    from normaltools.errors import UsageError
+    from normaltools.io import WRITABLE_DTYPES, check_output_path
+
+    path = Path(path)
+    allowed = WRITABLE_DTYPES.get(path.suffix.lower())
+    if allowed is None:
+        raise UsageError(f"{path}: cannot write {path.suffix or 'files without an extension'}; "
+                         f"use one of {', '.join(sorted(WRITABLE_DTYPES))}")
+    from normaltools.io import same_file
+
+    for source in inputs:
+        if same_file(path, source):
+            raise UsageError(f"{path}: the output would overwrite the input; choose another name")
+    if path.is_file() and not overwrite:
+        raise UsageError(f"{path} exists; add --overwrite to replace it")
+    name = np.dtype(like_dtype).name if like_dtype is not None else allowed[0]
+    name = name if name in allowed else allowed[0]
+    check_output_path(path, inputs=inputs, dtype=name)
+    return _BITS_BY_DTYPE[name]

@@ -13,8 +13,7 @@ import argparse
 
 from normaltools.choices import CHANNELS
 
-from .height2normal import positive_int
-from .options import add_common_options
+from .options import add_common_options, positive_int
 
 
 def add_parser(subparsers):
