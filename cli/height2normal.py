@@ -9,6 +9,7 @@ each input. Every failed file is reported on a line of its own and the rest stil
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 import time
 from pathlib import Path
@@ -222,7 +223,6 @@ def _log_records_uncaptured():
     """For the batch: the library's log records (a warning about replaced heights) go to
     standard error between other threads' captures of it, as ``exclusive_stderr`` lines do."""
     import contextlib
-    import logging
 
     from normaltools.io.native import exclusive_stderr
 
@@ -345,8 +345,10 @@ def _cluster(address):
             raise UsageError(f"--scheduler {address}: give local or local:N with N workers (N > 0)")
         # Worker processes (started by spawning, so no OpenCL state is forked), one thread each
         # (the kernels use every core of the process), on the loopback interface only.
+        # Their log lines stay below errors (a tile cancelled after another failed is no news:
+        # the failure is the one line the command prints).
         cluster = LocalCluster(n_workers=int(count), threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None)
+                               dashboard_address=None, silence_logs=logging.ERROR)
         client = Client(cluster)
         client.close = lambda close=client.close: (close(), cluster.close())
         return client

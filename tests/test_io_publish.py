@@ -9,6 +9,7 @@ saying why, where mounting is impossible).
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -103,7 +104,9 @@ def _listing(folder):
 
 
 def _contents(folder):
-    return {p.name: p.read_bytes() for p in sorted(Path(folder).iterdir())}
+    """Every file under ``folder`` by its relative path (a zarr store is a folder)."""
+    folder = Path(folder)
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
 # --- class 1: a write that did not complete is never published nor reported as done -----------------
@@ -161,6 +164,8 @@ FULL_DISK_CASES = {
     "ktx": _cube_case("c.ktx", "--encoding", "unorm16"),
     "faces": _cube_case("c.png", "--layout", "faces", "--encoding", "unorm16"),
     "png streamed": _texture_case(".png", "--stream", "--bits", "16"),
+    "zarr by tiles": _texture_case(".zarr", "--bits", "16"),
+    "tiff by tiles": _texture_case(".tif", "--scheduler", "local:1", "--bits", "16"),
     "tiff streamed": _texture_case(".tif", "--stream", "--bits", "16"),
     "dds texture": _texture_case(".dds", "--format", "rgba16f", "--mips"),
     "ktx2 texture": _texture_case(".ktx2", "--format", "rgba8", "--mips"),
@@ -196,8 +201,8 @@ def test_a_full_disk_publishes_nothing_and_keeps_the_old_file(case, small_disk, 
     assert "wrote" not in out and "→" not in out
     assert _contents(small_disk) == good  # the old file intact, no temporary left
 
-    for name in good:
-        (small_disk / name).unlink()
+    for entry in small_disk.iterdir():
+        shutil.rmtree(entry) if entry.is_dir() else entry.unlink()
     status, out, err = _run(capfd, command(heights, small_disk, "big"), isolated=isolated)
     assert status == 1 and len(err.strip().splitlines()) == 1, err
     assert "wrote" not in out and _listing(small_disk) == []

@@ -31,6 +31,7 @@ every tile itself. Write a zarr store or a float32 tiled TIFF instead.
 from __future__ import annotations
 
 import collections
+import contextlib
 import math
 import os
 from dataclasses import dataclass, field
@@ -260,16 +261,19 @@ def write_tiled_tiff(path, normals, *, tile, client=None, geotiff=None, overwrit
                  for code, (dtype_code, count, value) in sorted((geotiff or {}).items())]
 
     def encoded():
-        for data, last_row in _in_order(graph, keys, client, ahead, held):
-            if last_row is not None:
-                last.append(last_row)
-            yield data
+        # Closed here, not left to the garbage collector: after a failure its cancellations
+        # must reach the cluster while the client is still open.
+        with contextlib.closing(_in_order(graph, keys, client, ahead, held)) as tiles:
+            for data, last_row in tiles:
+                if last_row is not None:
+                    last.append(last_row)
+                yield data
 
     with publication() as transaction:
         staged = transaction.stage(path, overwrite=overwrite)
         # Through an open file: the staged file's /proc/self/fd name resolves to "#inode (deleted)".
-        with open(staged.path, "r+b") as file:
-            tifffile.imwrite(file, data=encoded(), shape=(height, width, channels), dtype=dtype,
+        with open(staged.path, "r+b") as file, contextlib.closing(encoded()) as tiles:
+            tifffile.imwrite(file, data=tiles, shape=(height, width, channels), dtype=dtype,
                              tile=(rows, cols), compression="zlib", planarconfig="contig",
                              photometric="rgb" if channels >= 3 else "minisblack", extratags=extratags,
                              metadata=None)
@@ -382,14 +386,40 @@ def write_zarr(path, normals, *, tile, client=None, overwrite=True, attributes=N
                                   dtype=normals.dtype, fill_value=0, config={"write_empty_chunks": True},
                                   attributes=attributes or {})
         stored = da.store(normals, array, lock=False, compute=False)
+        # On a failure every chunk write still running must end before the folder is removed,
+        # or it would make the folder again (zarr creates the folders it writes into).
         if client is None:
-            dask.compute(stored)
+            from concurrent.futures import ThreadPoolExecutor
+
+            pool = ThreadPoolExecutor(max(1, len(os.sched_getaffinity(0))))
+            try:
+                dask.compute(stored, scheduler="threads", pool=pool)
+            finally:
+                pool.shutdown(wait=True, cancel_futures=True)
         else:
-            client.compute(stored).result()
+            future = client.compute(stored)
+            try:
+                future.result()
+            except BaseException:
+                client.cancel(future)
+                _wait_until_idle(client, set(stored.__dask_graph__()))
+                raise
         expected = math.ceil(height / rows) * math.ceil(width / cols)
         found = sum(len(files) for _, _, files in os.walk(os.path.join(folder, "c")))
         if found != expected:
             raise ImageFileError(f"{path}: writing failed ({found} of {expected} chunks reached the disk)")
+
+
+def _wait_until_idle(client, keys, *, timeout: float = 60.0) -> None:
+    """Wait (up to ``timeout`` seconds) until no worker is running a task of ``keys``."""
+    import time
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        running = {key for tasks in client.processing().values() for key in tasks}
+        if not running & keys:
+            return
+        time.sleep(0.05)
 
 
 __all__ = ["DEFAULT_TILE", "SEQUENTIAL_FORMATS", "TileSource", "check_tile", "encode_tile", "is_zarr_store",
