@@ -609,3 +609,41 @@ def test_atomic_output_publishes_what_a_library_wrote_by_name(tmp_path):
     with pytest.raises(UsageError, match="exists; add --overwrite"):
         with atomic_output(target, overwrite=False):
             pass
+
+
+# A child that writes a zarr store through the CLI and stops with the store's chunks in its hidden
+# folder, just before publication.
+ZARR_SIGNAL_CHILD = textwrap.dedent("""
+    import sys, time
+    from normaltools.io import publish
+    fsync_tree = publish._fsync_tree
+
+    def slow_fsync_tree(folder):
+        print("staged", flush=True)
+        time.sleep(60)
+        fsync_tree(folder)
+
+    publish._fsync_tree = slow_fsync_tree
+    from normaltools.cli.main import main
+    sys.exit(main(sys.argv[1:]))
+""")
+
+
+@pytest.mark.stability
+def test_a_signal_during_a_zarr_write_removes_its_hidden_folder(tmp_path, heights):
+    target = tmp_path / "out" / "o.zarr"
+    target.parent.mkdir()
+    child = subprocess.Popen([sys.executable, "-c", ZARR_SIGNAL_CHILD, "height2normal", str(heights["small16"]),
+                              str(target), "--backend", "numpy"],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=CHILD_FOLDER)
+    try:
+        assert child.stdout.readline() == "staged\n"
+        assert any(is_temporary_name(n) for n in os.listdir(target.parent))  # the chunks are there
+        child.send_signal(signal.SIGTERM)
+        _, err = child.communicate(timeout=60)
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.wait()
+    assert child.returncode == 143 and "terminated" in err, err
+    assert _listing(target.parent) == []
