@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 
 import normaltools.io.images as images
+from normaltools import height_to_normal_map
 from normaltools.cli.main import main
 from normaltools.errors import ImageFileError, InvalidDataError, UsageError
 from normaltools.io import read_image, read_ktx_cubemap, read_mesh, write_image
@@ -609,3 +610,29 @@ def test_a_fifo_is_not_read(tmp_path):
     os.mkfifo(fifo)
     with pytest.raises(ImageFileError, match="not a regular file"):
         read_image(fifo)
+
+
+@pytest.mark.parametrize("case", ["stream png wrap", "stream tiff clamp", "tiles zarr"])
+def test_inputs_whose_names_are_not_utf8_stream_and_go_by_tiles(tmp_path, rng, case):
+    """The streaming reader (which reopens a PNG to decode it again for wrap) and the tiled
+    reader open names that are not UTF-8 as the whole-image reader does (they raised TypeError)."""
+    import tifffile
+
+    heights = rng.integers(0, 65536, size=(40, 37), dtype=np.uint16)
+    extension = ".png" if "png" in case else ".tif"
+    source = os.fsencode(tmp_path) + b"/h\xff" + extension.encode()
+    if extension == ".png":
+        write_image(os.fsdecode(source), heights)
+    else:
+        tifffile.imwrite(os.fsdecode(source), heights, tile=(16, 16))
+    border = "wrap" if "wrap" in case else "clamp"
+    target = os.fsencode(tmp_path) + (b"/n\xff.zarr" if "zarr" in case else b"/n\xff.png")
+    argv = ["height2normal", os.fsdecode(source), os.fsdecode(target), "--border", border, "-q"]
+    assert main(argv + (["--stream"] if "stream" in case else [])) == 0
+    if "zarr" in case:
+        import zarr
+
+        result = np.asarray(zarr.open_array(os.fsdecode(target), mode="r"))
+    else:
+        result = read_image(target)
+    assert_equal(result, height_to_normal_map(heights, border=border))

@@ -21,13 +21,14 @@ the GDAL_NODATA value as a float, or None.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 
 import numpy as np
 
 from ..errors import ImageFileError, InvalidDataError
-from .images import DEFAULT_ATTRIBUTES, _OIIO_TYPES, _oiio, check_output_path, read_back
+from .images import DEFAULT_ATTRIBUTES, _OIIO_TYPES, _oiio, _openable_name, check_output_path, read_back
 from .png import PngWriter, own_png_level
 from .publish import publication
 from .native import captured_native_stderr, oiio_error
@@ -79,9 +80,14 @@ class BandReader:
         limit = MAX_STREAM_PIXELS if max_pixels is None else int(max_pixels)
         config = oiio.ImageSpec()
         config.attribute("oiio:UnassociatedAlpha", 1)
+        # A name that is not UTF-8 is read through a descriptor held as long as the reader (a
+        # sequential format reopens it to decode again from the top).
+        self._name = contextlib.ExitStack()
+        name = self._name.enter_context(_openable_name(path))
         with captured_native_stderr() as chatter:
-            self._input = oiio.ImageInput.open(path, config)
+            self._input = oiio.ImageInput.open(name, config)
         if self._input is None:
+            self._name.close()
             raise ImageFileError(f"{path}: not a readable image ({oiio_error() or chatter.text or 'unknown format'})")
         spec = self._input.spec()
         self.width, self.height, self.channels = spec.width, spec.height, spec.nchannels
@@ -148,6 +154,7 @@ class BandReader:
             self._input.close()
             oiio_error()
             self._input = None
+        self._name.close()
 
     def __enter__(self):
         return self
