@@ -111,7 +111,7 @@ def run(args) -> int:
                   replace_nonfinite=args.replace_nonfinite,
                   **({} if args.strength is None else {"strength": args.strength}))
     if args.jobs is None:
-        args.jobs = _core_count()
+        args.jobs = runtime.core_count()
     jobs = _plan(args, bits)
     resolve_texture_args(args, jobs[0][1], explicit_encoding=typed_encoding, explicit_bits=typed_bits,
                          inputs=[source for source, _ in jobs], batch=len(jobs) > 1)
@@ -333,6 +333,7 @@ SCHEDULER_TIMEOUT_S = 10
 def _cluster(address):
     """A dask.distributed client of the scheduler at ``address``, or of a cluster of local worker
     processes started here for ``local`` / ``local:N`` (the [dask] extra)."""
+    from normaltools import runtime
     from normaltools.errors import UsageError
 
     try:
@@ -340,7 +341,7 @@ def _cluster(address):
     except ImportError:
         raise UsageError("--scheduler needs dask.distributed: pip install 'normaltools[dask]'") from None
     if address == "local" or address.startswith("local:"):
-        count = address.partition(":")[2] or str(_core_count())
+        count = address.partition(":")[2] or str(runtime.core_count())
         if not count.isdigit() or int(count) <= 0:
             raise UsageError(f"--scheduler {address}: give local or local:N with N workers (N > 0)")
         # Worker processes (started by spawning, so no OpenCL state is forked), one thread each
@@ -550,13 +551,6 @@ def _stream_file(source, target, args, bits, *, explicit=False):
         raise type(error)(message if message.startswith(str(source)) else f"{source}: {message}") from None
 
 
-def _core_count() -> int:
-    import os
-
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
 
 
 def _one_line(error) -> str:
@@ -571,4 +565,3 @@ def _describe(args, bits):
     if getattr(args, "format", None):
         return f"{args.format}{', mips' if args.mips else ''}, {args.filter}, {args.border}, {args.y}, strength {strength:g}"
     return f"{args.encoding} {storage}, {args.filter}, {args.border}, {args.y}, strength {strength:g}"
-

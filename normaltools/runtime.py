@@ -35,6 +35,15 @@ _kernels = threading.local()  # kernel objects carry their arguments: one set pe
 _warned_fallback = False
 
 
+def core_count() -> int:
+    """The cores this process may run on (its affinity), at least 1: the size of the thread pools
+    (PNG deflate, tiles on this machine) and the default of ``--jobs``."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
 def kernels_dir() -> str:
     """The folder holding the installed ``.cl`` files and ``common.h``."""
     return str(importlib.resources.files("normaltools.kernels"))

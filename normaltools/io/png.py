@@ -208,8 +208,7 @@ def _deflate_pool():
             _pool_pid = os.getpid()
             from concurrent.futures import ThreadPoolExecutor
 
-            cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-            _pool = ThreadPoolExecutor(max_workers=max(1, cores or 1), thread_name_prefix="normaltools-png")
+            _pool = ThreadPoolExecutor(max_workers=runtime.core_count(), thread_name_prefix="normaltools-png")
         return _pool
 
 

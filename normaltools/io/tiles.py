@@ -39,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import runtime
 from ..errors import ImageFileError, UsageError
 
 #: Edge of the tiles written and of the chunks computed, in pixels, unless asked otherwise
@@ -391,7 +392,7 @@ def write_zarr(path, normals, *, tile, client=None, overwrite=True, attributes=N
         if client is None:
             from concurrent.futures import ThreadPoolExecutor
 
-            pool = ThreadPoolExecutor(max(1, len(os.sched_getaffinity(0))))
+            pool = ThreadPoolExecutor(runtime.core_count())
             try:
                 dask.compute(stored, scheduler="threads", pool=pool)
             finally:
