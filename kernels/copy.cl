@@ -2,13 +2,21 @@
  *
  * A height → RGBA8 normal map reads 4 bytes and writes 4 bytes per texel; this kernel moves the
  * same bytes with no arithmetic, so its time is what the memory system alone costs. Each work
- * item moves a 16-wide vector; `vectors` whole vectors are moved (the benchmark's sizes are
- * multiples of 16 texels).
+ * item moves one VECTOR_WIDTH-wide vector (8 or 16 words, as the host chooses per device:
+ * runtime.vector_widths); `vectors` whole vectors are moved.
  */
+
+#if VECTOR_WIDTH == 8
+#define COPY_VECTOR(i, source, target) vstore8(as_uint8(vload8(i, source)), i, target)
+#elif VECTOR_WIDTH == 16
+#define COPY_VECTOR(i, source, target) vstore16(as_uint16(vload16(i, source)), i, target)
+#else
+#error "VECTOR_WIDTH must be 8 or 16"
+#endif
 
 __kernel void copy_words(__global const float *source, __global uint *target, const int vectors)
 {
     const int i = get_global_id(0);
     if (i < vectors)
-        vstore16(as_uint16(vload16(i, source)), i, target);
+        COPY_VECTOR(i, source, target);
 }

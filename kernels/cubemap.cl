@@ -20,6 +20,10 @@
  *   FILTER   = FILTER_NEAREST | FILTER_BILINEAR          (lookups)
  *   SEAMLESS = 0 | 1                                      (bilinear lookups)
  *   CHANNELS = 3 | 4   texel stride of the cube read by lookups (a fourth channel is ignored)
+ *   SPAN     = 16 | 0  whether the program holds the 16-lane unorm8 build and its floor (their
+ *                      float16 math is one 512-bit vector on AVX-512, which some device
+ *                      compilers cannot lower: the host leaves them out there, and for every
+ *                      program that does not launch them)
  *
  * Bit-identity with the NumPy reference (normaltools/reference/cubemap.py): every float32
  * operation is written in the reference's order, sqrt and '/' are the IEEE operations on this
@@ -51,6 +55,12 @@
 #endif
 #ifndef CHANNELS
 #define CHANNELS 3
+#endif
+#ifndef SPAN
+#define SPAN 0
+#endif
+#if SPAN != 0 && SPAN != 16
+#error "SPAN must be 16 or 0"
 #endif
 
 #if ENCODING == ENCODING_UNORM8 || ENCODING == ENCODING_CG
@@ -217,6 +227,7 @@ __kernel void build_cubemap(__global texel_t *cube, const int size)
         store_texel(cube, texel_index(face, row, column, size), face_vector(face, a, b, c));
 }
 
+#if SPAN == 16
 /* The default encoding's fast path, for N a multiple of 16 (other sizes use build_cubemap):
  * one work item builds 16 texels of row j and the same 16 of row N - 1 - j, on all six faces;
  * global size (N/16, N/2). Same bits as the reference. Where a per-texel kernel spends its time
@@ -295,6 +306,8 @@ __kernel void build_cubemap_unorm8_span16(__global uchar *cube, const int size)
                      face_component(face, 2, pa, na, nb, pb, pc, nc));
     }
 }
+
+#endif /* SPAN == 16 */
 
 /* ---- lookups ----------------------------------------------------------------------------- */
 
@@ -398,6 +411,7 @@ __kernel void fill_cubemap(__global texel_t *cube, const int size)
 #endif
 }
 
+#if SPAN == 16
 /* Writes the same bytes as build_cubemap_unorm8_span16 with the same stores (uchar cubes):
  * three uint4 per 16 texels. Global size (N/16, N, 6). */
 __kernel void fill_cubemap_span16(__global uchar *cube, const int size)
@@ -410,6 +424,8 @@ __kernel void fill_cubemap_span16(__global uchar *cube, const int size)
     vstore4(words, 1, out);
     vstore4(words, 2, out);
 }
+
+#endif /* SPAN == 16 */
 
 /* What a cube map lookup replaces: normalize() of each vector. */
 __kernel void normalize_vectors(__global const float *directions, __global float *vectors,

@@ -536,14 +536,13 @@ def _lattice_directions(size):
 def _build_opencl(queue, size, encoding):
     import pyopencl as cl
 
-    program = runtime.get_program(
-        queue.context, "cubemap", runtime.build_options({"ENCODING": _ENCODING_DEFINES[encoding]})
-    )
+    span, options = build_variant(queue, encoding, span=encoding == "unorm8" and size % _SPAN == 0)
+    program = runtime.get_program(queue.context, "cubemap", options)
     cube = np.empty((6, size, size, 3), dtype=_STORAGE[encoding])
     buffer = cl.Buffer(queue.context, cl.mem_flags.WRITE_ONLY, cube.nbytes)
     # (x, y) = (column, row); every work item writes all six faces. The unorm8 kernel builds 16
     # texels of row j and of row N - 1 - j.
-    if encoding == "unorm8" and size % _SPAN == 0:
+    if span:
         kernel = cl.Kernel(program, "build_cubemap_unorm8_span16")
         kernel(queue, (size // _SPAN, size // 2), None, buffer, np.int32(size))
     else:
@@ -551,6 +550,19 @@ def _build_opencl(queue, size, encoding):
         kernel(queue, (size, size), None, buffer, np.int32(size))
     cl.enqueue_copy(queue, cube, buffer)
     return cube
+
+
+def build_variant(queue, encoding: str, *, span: bool) -> tuple[int, tuple[str, ...]]:
+    """The span width (16 or 0) and build options of the cube-map build program on ``queue``'s
+    device. The 16-texel unorm8 kernel is compiled only where it is wanted (``span``), the device
+    takes 16-lane vectors (``runtime.vector_widths``) and its program is proven; otherwise the
+    program holds the per-texel kernel alone, which gives the same bits."""
+    base = {"ENCODING": _ENCODING_DEFINES[encoding]}
+    variants = {}
+    if span and 16 in runtime.vector_widths(queue.device):
+        variants[_SPAN] = runtime.build_options({**base, "SPAN": _SPAN})
+    variants[0] = runtime.build_options(base)
+    return runtime.choose_variant(queue.context, "cubemap", variants)
 
 
 def _lookup_opencl(queue, cube, directions, filter, seamless):

@@ -24,3 +24,14 @@ class ImageFileError(NormaltoolsError, OSError):
 
 class OpenCLUnavailableError(NormaltoolsError, RuntimeError):
     """No OpenCL device could be created and the OpenCL backend was required."""
+
+
+class KernelUnavailableError(NormaltoolsError, RuntimeError):
+    """A kernel program does not build or run on the device (its proof in a child process
+    failed: the device compiler crashed, ran too long or refused the program). ``auto`` backends
+    use the NumPy reference instead; an explicit ``backend="opencl"`` raises this."""
+
+    def __init__(self, message: str, *, program: str = "", reasons: tuple[str, ...] = ()):
+        super().__init__(message)
+        self.program = program
+        self.reasons = reasons

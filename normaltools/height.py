@@ -48,7 +48,6 @@ _OUTPUTS = {  # (encoding bits) → (kernel define, dtype)
     8: ("OUTPUT_UNORM8", np.uint8),
     16: ("OUTPUT_UNORM16", np.uint16),
 }
-_VECTOR_WIDTH = 16
 _ROWS_PER_ITEM = 8  # 8 beat 16 and 4 in every same-run A/B on PoCL (≈ 10–15%)
 
 
@@ -436,13 +435,20 @@ def filter_radius(filter: str) -> int:
     return 2 if filter == "sobel5" else 1
 
 
-def column_table(width: int, radius: int, border: str) -> np.ndarray:
+def column_table(width: int, radius: int, border: str, vector_width: int) -> np.ndarray:
     """The kernel's column table: the column every strip position reads, −R .. W + VECTOR_WIDTH + R.
 
     Positions past the halo belong to lanes that are never stored and only need valid indices.
     """
-    positions = np.arange(-radius, width + _VECTOR_WIDTH + radius)
+    positions = np.arange(-radius, width + vector_width + radius)
     return border_index(np.minimum(positions, width - 1 + radius), width, border).astype(np.int32)
+
+
+def kernel_build(queue, options: dict) -> tuple[int, tuple[str, ...]]:
+    """The vector width and build options of ``kernels/height.cl`` with the ``-D`` ``options``
+    (all but ``VECTOR_WIDTH``) on ``queue``'s device: the widest width whose program is proven
+    there (``runtime.choose_vector_width``)."""
+    return runtime.choose_vector_width(queue.context, "height", options)
 
 
 def _local_size(global_size):
@@ -485,14 +491,15 @@ def _opencl_height_to_normal(queue, values, *, filter, border, sx, sy, bits, cha
     out_channels = 3 if bits == "float" else channels
     output = aligned_empty((rows, width, out_channels), dtype) if out is None else out
     options = {f"FILTER_{filter.upper()}": None, "HEIGHT_T": height_type, define: None,
-               "CHANNELS": out_channels, "VECTOR_WIDTH": _VECTOR_WIDTH, "ROWS_PER_ITEM": _ROWS_PER_ITEM,
+               "CHANNELS": out_channels, "ROWS_PER_ITEM": _ROWS_PER_ITEM,
                "MAX_SLOPE_SQUARED": f"{MAX_SLOPE ** 2:.9g}f"}
     context = queue.context
-    kernel = runtime.get_kernel(context, "height", "height_to_normal", runtime.build_options(options))
+    vector_width, build = kernel_build(queue, options)
+    kernel = runtime.get_kernel(context, "height", "height_to_normal", build)
     in_place = zero_copy_device(queue)
 
-    col_buffer = _table_buffer(context, ("columns", width, radius, border),
-                               lambda: column_table(width, radius, border))
+    col_buffer = _table_buffer(context, ("columns", width, radius, border, vector_width),
+                               lambda: column_table(width, radius, border, vector_width))
     mf = cl.mem_flags
     # The kernel raises this flag where a slope is not finite (NaN or infinite heights, or an
     # overflowing strength), which saves a pass over the heights on the host.
@@ -523,7 +530,7 @@ def _opencl_height_to_normal(queue, values, *, filter, border, sx, sy, bits, cha
         else:  # a GPU: one transfer each way
             source_buffer = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=source)
             output_buffer = cl.Buffer(context, mf.WRITE_ONLY, target.nbytes)
-        global_size = (-(-width // _VECTOR_WIDTH), -(-(r1 - r0) // _ROWS_PER_ITEM))
+        global_size = (-(-width // vector_width), -(-(r1 - r0) // _ROWS_PER_ITEM))
         with np.errstate(over="ignore"):  # a scale beyond float32 is inf: the kernel flags it
             scale_x, scale_y = np.float32(sx), np.float32(sy)
         kernel(queue, global_size, _local_size(global_size), source_buffer, row_buffer, col_buffer, np.int32(width),

@@ -10,15 +10,27 @@ cache (``_built_program``: PoCL's own cache costs a clang pass per program on ev
 
 from __future__ import annotations
 
+import atexit
+import contextlib
+import hashlib
 import importlib.resources
+import json
 import logging
 import math
 import os
+import select
+import signal
+import subprocess
+import sys
+import tempfile
 import threading
+import time
 import warnings
+from pathlib import Path
+from typing import NamedTuple
 
 from .choices import BACKENDS
-from .errors import OpenCLUnavailableError, UsageError
+from .errors import KernelUnavailableError, OpenCLUnavailableError, UsageError
 
 log = logging.getLogger("normaltools")
 
@@ -162,38 +174,114 @@ def build_options(defines: dict | None = None) -> tuple[str, ...]:
 
 
 def get_program(context, name: str, options: tuple[str, ...] = ()):
-    """The built program for ``kernels/<name>.cl`` with ``options``, cached per context."""
+    """The built program for ``kernels/<name>.cl`` with ``options``, cached per context.
+
+    The program is first proven on each device of ``context`` (``prove_program``: built where a
+    device-compiler crash cannot end this process); ``KernelUnavailableError`` where a proof
+    failed. The build here then loads what the proof left in the caches.
+    """
     key = (context, name, tuple(options))
     program = _programs.get(key)
     if program is not None:
         return program
+    for device in context.devices:
+        verdict = prove_program(device, name, options)
+        if not verdict.ok:
+            raise KernelUnavailableError(
+                f"kernels/{name}.cl ({' '.join(options) or 'no options'}) does not run on "
+                f"{device.name.strip()}: {verdict.reason}", program=name, reasons=(verdict.reason,))
     # One build at a time: warnings.catch_warnings below swaps process-wide state, so two
     # threads' builds (a threaded batch, dask's threads) must not overlap, or a note escapes.
     with _build_lock:
         program = _programs.get(key)
         if program is not None:  # built by another thread meanwhile
             return program
-        import pyopencl as cl
-
-        include = kernels_dir()
-        include_option = f'-I"{include}"' if " " in include else f"-I{include}"
-        source = kernel_source(name)
-        # A successful build's log is no news for the user (PoCL's clang notes, e.g. AVX ABI
-        # remarks about float16 vectors on CPUs without AVX-512): logged at debug level, not
-        # shown as a warning on every command; a failed build still raises with its log.
-        with warnings.catch_warnings(record=True) as notes:
-            warnings.simplefilter("always", cl.CompilerWarning)
-            program = cl.Program(_built_program(context, source, [include_option, "-cl-std=CL1.2", *options],
-                                                include))
-        for note in notes:
-            if not issubclass(note.category, cl.CompilerWarning):
-                warnings.warn_explicit(note.message, note.category, note.filename, note.lineno)
-        if notes and log.isEnabledFor(logging.DEBUG):
-            for device in context.devices:
-                build_log = program.get_build_info(device, cl.program_build_info.LOG).strip()
-                log.debug("building kernels/%s.cl on %s: %s", name, device.name, build_log)
+        program = _build_quietly(context, name, options)
         _programs[key] = program
     return program
+
+
+def _build_quietly(context, name: str, options: tuple[str, ...]):
+    """Build ``kernels/<name>.cl``; the compiler's notes (its log, and what clang prints on
+    the process's standard error, such as "16 warnings generated.") go to the debug log."""
+    import pyopencl as cl
+
+    include = kernels_dir()
+    source = kernel_source(name)
+    # A successful build's log is no news for the user (PoCL's clang notes, e.g. AVX ABI
+    # remarks about float16 vectors on CPUs without AVX-512): logged at debug level, not
+    # shown as a warning on every command; a failed build still raises with its log.
+    with warnings.catch_warnings(record=True) as notes, _stderr_to_debug_log(f"building kernels/{name}.cl"):
+        warnings.simplefilter("always", cl.CompilerWarning)
+        program = cl.Program(_interruptible(
+            lambda: _built_program(context, source, _full_options(options), include)))
+    for note in notes:
+        if not issubclass(note.category, cl.CompilerWarning):
+            warnings.warn_explicit(note.message, note.category, note.filename, note.lineno)
+    if notes and log.isEnabledFor(logging.DEBUG):
+        for device in context.devices:
+            build_log = program.get_build_info(device, cl.program_build_info.LOG).strip()
+            log.debug("building kernels/%s.cl on %s: %s", name, device.name, build_log)
+    return program
+
+
+def _full_options(options) -> list[str]:
+    """The options every build gets before the caller's: the kernels' folder and OpenCL C 1.2."""
+    include = kernels_dir()
+    include_option = f'-I"{include}"' if " " in include else f"-I{include}"
+    return [include_option, "-cl-std=CL1.2", *options]
+
+
+def _interruptible(work):
+    """``work()`` in a helper thread while this one waits, so that a signal (SIGTERM, Ctrl-C)
+    arriving during a long device compile is acted on within a fraction of a second rather
+    than when the compile returns (Python runs signal handlers only between bytecodes of the
+    main thread). The helper is a daemon: an interrupted compile is abandoned with the process."""
+    if threading.current_thread() is not threading.main_thread():
+        return work()
+    outcome = {}
+
+    def run():
+        try:
+            outcome["value"] = work()
+        except BaseException as exc:  # handed to the waiting thread
+            outcome["error"] = exc
+
+    helper = threading.Thread(target=run, name="normaltools-build", daemon=True)
+    helper.start()
+    while helper.is_alive():
+        helper.join(0.1)
+    if "error" in outcome:
+        raise outcome["error"]
+    return outcome["value"]
+
+
+@contextlib.contextmanager
+def _stderr_to_debug_log(what: str):
+    """Send what native code writes to file descriptor 2 during the block to the debug log.
+
+    clang inside the OpenCL driver prints its diagnostics ("16 warnings generated.") straight
+    to the process's standard error, past Python. Builds hold ``_build_lock``, so at most one
+    block redirects at a time; Python-level writes to ``sys.stderr`` meanwhile land in the log
+    too, which is why the block covers the build call alone.
+    """
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):  # no usable descriptor 2: nothing to redirect
+        yield
+        return
+    with tempfile.TemporaryFile() as capture:
+        os.dup2(capture.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            capture.seek(0)
+            text = capture.read().decode("utf-8", "replace").strip()
+            if text:
+                log.debug("%s: %s", what, text)
 
 
 def _built_program(context, source: str, options: list[str], include: str):
@@ -209,6 +297,362 @@ def _built_program(context, source: str, options: list[str], include: str):
         context, source, " ".join(options).encode(), cache_dir=False if _PYOPENCL_NO_CACHE else None,
         include_path=[include])
     return program
+
+
+# --- proofs: each program variant built first in a child process ------------------------------
+#
+# A device compiler can crash (PoCL 3.0's LLVM 14 segfaults or aborts on 16-wide vectors for
+# AVX-512 CPUs) or run away; in this process that would end the user's command with a signal
+# and no message. So the first build of each program variant on a device happens in a child
+# process, the prover, whose verdict is kept on disk; the build in this process then loads
+# what the child left in pyopencl's and PoCL's caches. The cache holds verdicts only.
+
+#: Environment variable: the folder of normaltools' own cache (the verdicts live in
+#: ``kernel-verdicts/`` inside it); default ``$XDG_CACHE_HOME/normaltools`` or ``~/.cache/normaltools``.
+CACHE_ENV = "NORMALTOOLS_CACHE_DIR"
+#: Environment variable: seconds a proof may take before its compiler is called runaway.
+PROOF_TIMEOUT_ENV = "NORMALTOOLS_PROOF_TIMEOUT"
+DEFAULT_PROOF_TIMEOUT = 300.0
+#: Environment variable: ``off`` builds without proofs (an embedding application whose
+#: ``sys.executable`` is not a Python interpreter; a crash then ends the process).
+PROOF_ENV = "NORMALTOOLS_PROOF"
+#: Environment variable for tests: programs (``name`` or ``name:-DOPTION``, comma-separated)
+#: whose proof child kills itself with SIGSEGV, as a crashing compiler would.
+PROOF_CRASH_ENV = "NORMALTOOLS_PROOF_CRASH"
+
+_VERDICT_FORMAT = 1
+_verdicts: dict = {}  # verdict key → Verdict, for this process
+_prover = None
+_prover_lock = threading.Lock()
+
+
+class Verdict(NamedTuple):
+    """Whether a program variant builds on a device, why not, and how long its proof took."""
+
+    ok: bool
+    reason: str = ""
+    seconds: float = 0.0
+
+
+def cache_dir() -> Path:
+    """normaltools' own cache folder (``NORMALTOOLS_CACHE_DIR``, else the XDG cache home)."""
+    configured = os.environ.get(CACHE_ENV)
+    if configured:
+        return Path(configured)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "normaltools"
+
+
+def _device_identity(device) -> dict:
+    return {"platform": device.platform.name.strip(), "platform_version": device.platform.version.strip(),
+            "device": device.name.strip(), "device_version": device.version.strip(),
+            "driver": device.driver_version.strip()}
+
+
+def _headers_text() -> str:
+    folder = importlib.resources.files("normaltools.kernels")
+    return "".join(f"{entry.name}\n{entry.read_text(encoding='utf-8')}"
+                   for entry in sorted(folder.iterdir(), key=lambda e: e.name) if entry.name.endswith(".h"))
+
+
+def verdict_key(device, name: str, options) -> str:
+    """What a verdict depends on: the device and its driver version, the kernel source and the
+    headers it may include, the options (the install folder's ``-I`` aside), and the crash hook."""
+    identity = _device_identity(device)
+    material = json.dumps([_VERDICT_FORMAT, identity, name, list(options), os.environ.get(PROOF_CRASH_ENV, "")])
+    digest = hashlib.sha256(material.encode())
+    digest.update(kernel_source(name).encode())
+    digest.update(_headers_text().encode())
+    return digest.hexdigest()[:40]
+
+
+def _verdict_path(key: str) -> Path:
+    return cache_dir() / "kernel-verdicts" / f"{key}.json"
+
+
+def cached_verdict(device, name: str, options) -> Verdict | None:
+    """The verdict kept for this variant on ``device``, or None where it was not tried yet."""
+    key = verdict_key(device, name, options)
+    if key in _verdicts:
+        return _verdicts[key]
+    try:
+        record = json.loads(_verdict_path(key).read_text(encoding="utf-8"))
+        verdict = Verdict(bool(record["ok"]), str(record.get("reason", "")), float(record.get("seconds", 0.0)))
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    _verdicts[key] = verdict
+    return verdict
+
+
+def _store_verdict(device, name: str, options, verdict: Verdict) -> None:
+    key = verdict_key(device, name, options)
+    _verdicts[key] = verdict
+    path = _verdict_path(key)
+    record = {"ok": verdict.ok, "reason": verdict.reason, "seconds": round(verdict.seconds, 3),
+              "program": name, "options": list(options), **_device_identity(device),
+              "when": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+    try:  # written whole, then renamed: a reader sees a complete verdict or none
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile("w", dir=path.parent, prefix=".", suffix=".tmp", delete=False,
+                                         encoding="utf-8") as staged:
+            json.dump(record, staged)
+        os.replace(staged.name, path)
+    except OSError as exc:  # an unwritable cache costs a proof per process, nothing more
+        log.debug("could not keep the verdict for kernels/%s.cl: %s", name, exc)
+
+
+def prove_program(device, name: str, options=()) -> Verdict:
+    """The verdict for ``kernels/<name>.cl`` with ``options`` on ``device``: kept from an earlier
+    proof, or found now by building it (and so compiling every kernel in it) in the prover, a
+    child process. A crash, a compiler running past ``NORMALTOOLS_PROOF_TIMEOUT`` seconds or a
+    failed build is a failed verdict, kept like a good one."""
+    options = tuple(options)
+    verdict = cached_verdict(device, name, options)
+    if verdict is not None:
+        return verdict
+    if os.environ.get(PROOF_ENV, "").lower() == "off":
+        return Verdict(True, "not proven (NORMALTOOLS_PROOF=off)")
+    with _prover_lock:
+        verdict = cached_verdict(device, name, options)  # proven by another thread meanwhile
+        if verdict is not None:
+            return verdict
+        verdict = _get_prover().prove(device, name, options)
+        if verdict is None:  # no child could be started: build here, unproven, as before
+            return Verdict(True, "not proven (no prover process)")
+        _store_verdict(device, name, options, verdict)
+    if verdict.ok:
+        log.debug("proved kernels/%s.cl %s on %s in %.2f s", name, " ".join(options), device.name, verdict.seconds)
+    else:
+        log.debug("kernels/%s.cl %s fails on %s: %s", name, " ".join(options), device.name, verdict.reason)
+    return verdict
+
+
+def choose_variant(context, name: str, variants: dict):
+    """The first of ``variants`` (key → build options, best first) whose program is proven on
+    every device of ``context``: returns ``(key, options)``. A variant passed over is said once
+    in a warning; ``KernelUnavailableError`` when none is proven."""
+    reasons = []
+    for index, (key, options) in enumerate(variants.items()):
+        failures = [(device, prove_program(device, name, options)) for device in context.devices]
+        failures = [(device, verdict) for device, verdict in failures if not verdict.ok]
+        if not failures:
+            if reasons:
+                _warn_once(("variant", name, tuple(options)),
+                           "kernels/%s.cl: %s; using %s instead", name, "; ".join(reasons), _describe(options))
+            return key, options
+        device, verdict = failures[0]
+        reasons.append(f"{_describe(options)} does not run on {device.name.strip()} ({verdict.reason})")
+    raise KernelUnavailableError(f"kernels/{name}.cl does not run on this device: " + "; ".join(reasons),
+                                 program=name, reasons=tuple(reasons))
+
+
+def choose_vector_width(context, name: str, options: dict | None = None) -> tuple[int, tuple[str, ...]]:
+    """The vector width and build options of ``kernels/<name>.cl`` built with ``options`` plus
+    ``VECTOR_WIDTH``: the widest of ``vector_widths`` whose program is proven on every device
+    of ``context`` (``choose_variant``)."""
+    widths = [set(vector_widths(device)) for device in context.devices]
+    candidates = [width for width in VECTOR_WIDTHS if all(width in allowed for allowed in widths)]
+    return choose_variant(context, name, {width: build_options({**(options or {}), "VECTOR_WIDTH": width})
+                                          for width in candidates or [min(VECTOR_WIDTHS)]})
+
+
+def _describe(options) -> str:
+    return " ".join(option for option in options if option.startswith("-D")) or "the default build"
+
+
+_warned: set = set()
+
+
+def _warn_once(key, message, *args) -> None:
+    if key not in _warned:
+        _warned.add(key)
+        log.warning(message, *args)
+
+
+def _get_prover():
+    global _prover
+    if _prover is None:
+        _prover = _Prover()
+        atexit.register(_prover.close)
+    return _prover
+
+
+class _Prover:
+    """The child process that builds program variants on request (one JSON line each way).
+
+    Started at the first proof a process needs and kept for the next ones; started again after
+    a variant killed it. Its standard error (the compiler's chatter) goes to the debug log. This
+    process waits for each answer in short slices, so a signal is acted on at once; the child is
+    killed then, and when a proof runs past the timeout.
+    """
+
+    def __init__(self):
+        self._child = None
+        self._errors = None
+
+    def _start(self) -> bool:
+        if self._errors is None:
+            self._errors = tempfile.TemporaryFile()
+        environment = dict(os.environ, PYTHONUNBUFFERED="1")
+        try:
+            self._child = subprocess.Popen(
+                [sys.executable, "-m", "normaltools.runtime", "--prover"], stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE, stderr=self._errors, env=environment,
+                preexec_fn=_child_ignores_interrupts)
+        except OSError as exc:
+            log.debug("no prover process (%s): programs are built unproven", exc)
+            self._child = None
+            return False
+        return True
+
+    def prove(self, device, name: str, options) -> Verdict | None:
+        if self._child is None or self._child.poll() is not None:
+            if not self._start():
+                return None
+        request = {"device": _device_identity(device), "index": _device_index(device),
+                   "name": name, "options": list(options)}
+        started = time.monotonic()
+        timeout = float(os.environ.get(PROOF_TIMEOUT_ENV) or DEFAULT_PROOF_TIMEOUT)
+        try:
+            self._child.stdin.write((json.dumps(request) + "\n").encode())
+            self._child.stdin.flush()
+            line = self._answer(started + timeout)
+        except BaseException:  # Ctrl-C, SIGTERM: the compile must not outlive the command
+            self._kill()
+            raise
+        finally:
+            self._log_chatter(name)
+        seconds = time.monotonic() - started
+        if line is None:  # ran past the timeout
+            self._kill()
+            return Verdict(False, f"the device compiler ran past {timeout:g} s", seconds)
+        if not line:  # the child died
+            status = self._child.wait()
+            self._kill()  # closes its pipes
+            return Verdict(False, f"the device compiler crashed ({_status_name(status)})", seconds)
+        answer = json.loads(line)
+        if "internal" in answer:
+            raise RuntimeError(f"the kernel prover could not build kernels/{name}.cl: {answer['internal']}")
+        return Verdict(bool(answer["ok"]), str(answer.get("reason", "")), seconds)
+
+    def _answer(self, deadline: float):
+        """The child's answer line; b'' when it died, None past the deadline."""
+        pipe = self._child.stdout
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return None
+            ready, _, _ = select.select([pipe], [], [], min(remaining, 0.2))
+            if ready:
+                return pipe.readline()
+
+    def close(self):
+        """End the child (at exit): its input closes, so it leaves its loop."""
+        if self._child is not None:
+            with contextlib.suppress(OSError):
+                self._child.stdin.close()
+            try:
+                self._child.wait(2)
+            except subprocess.TimeoutExpired:
+                self._kill()
+            for pipe in (self._child.stdout,) if self._child is not None else ():
+                pipe.close()
+            self._child = None
+        if self._errors is not None:
+            self._errors.close()
+            self._errors = None
+
+    def _kill(self):
+        if self._child is not None:
+            with contextlib.suppress(OSError):
+                self._child.kill()
+            self._child.wait()
+            for pipe in (self._child.stdin, self._child.stdout):
+                with contextlib.suppress(OSError):
+                    pipe.close()
+            self._child = None
+
+    def _log_chatter(self, name: str):
+        if self._errors is None:
+            return
+        self._errors.seek(0)
+        text = self._errors.read().decode("utf-8", "replace").strip()
+        self._errors.seek(0)
+        self._errors.truncate()
+        if text:
+            log.debug("proving kernels/%s.cl: %s", name, text)
+
+
+def _child_ignores_interrupts():
+    """The prover ignores Ctrl-C (the terminal sends it to the whole process group); its parent
+    kills it instead, once the parent has been interrupted."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _status_name(status: int) -> str:
+    if status < 0:
+        try:
+            return signal.Signals(-status).name
+        except ValueError:
+            return f"signal {-status}"
+    return f"exit status {status}"
+
+
+def _device_index(device) -> list[int]:
+    import pyopencl as cl
+
+    for p, platform in enumerate(cl.get_platforms()):
+        for d, candidate in enumerate(platform.get_devices()):
+            if candidate == device:
+                return [p, d]
+    return [-1, -1]
+
+
+def _serve_proofs() -> int:
+    """The prover's loop (``python -m normaltools.runtime --prover``): one request per line,
+    a program built on the named device, one answer per line. A compiler crash ends this
+    process, which is the point."""
+    import pyopencl as cl
+
+    contexts = {}
+    crash = [entry.strip() for entry in os.environ.get(PROOF_CRASH_ENV, "").split(",") if entry.strip()]
+    for line in sys.stdin:
+        request = json.loads(line)
+        platform_index, device_index = request["index"]
+        try:
+            device = cl.get_platforms()[platform_index].get_devices()[device_index]
+            if _device_identity(device) != request["device"]:
+                raise LookupError("the device list differs in the prover")
+        except (IndexError, LookupError, cl.Error) as exc:
+            print(json.dumps({"ok": False, "reason": f"the prover cannot find the device ({exc})"}), flush=True)
+            continue
+        name, options = request["name"], tuple(request["options"])
+        if any(entry == name or entry == f"{name}:{option}" for entry in crash for option in ("", *options)):
+            os.kill(os.getpid(), signal.SIGSEGV)
+        context = contexts.get(device.int_ptr)
+        if context is None:
+            context = contexts[device.int_ptr] = cl.Context([device])
+        try:
+            program = _built_program(context, kernel_source(name), _full_options(options), kernels_dir())
+            program.get_info(cl.program_info.BINARIES)  # PoCL generates every kernel's code here
+            answer = {"ok": True}
+        except cl.Error as exc:
+            first = next((text for text in str(exc).splitlines() if "error" in text.lower()), str(exc))
+            answer = {"ok": False, "reason": f"the build failed: {' '.join(first.split())[:300]}"}
+        except Exception as exc:  # not the device's verdict (a missing source, say): not kept
+            answer = {"ok": False, "internal": f"{type(exc).__name__}: {exc}"}
+        print(json.dumps(answer), flush=True)
+    return 0
+
+
+def known_verdicts() -> list[dict]:
+    """Every verdict kept in the cache, as recorded (program, options, device, ok, reason)."""
+    folder = cache_dir() / "kernel-verdicts"
+    records = []
+    for path in sorted(folder.glob("*.json")) if folder.is_dir() else ():
+        with contextlib.suppress(OSError, ValueError):
+            records.append(json.loads(path.read_text(encoding="utf-8")))
+    return records
 
 
 def get_kernel(context, name: str, kernel_name: str, options: tuple[str, ...] = ()):
@@ -246,6 +690,40 @@ def real_type(queue, dtype):
     if np.dtype(dtype) == np.float64 and "cl_khr_fp64" in queue.device.extensions:
         return {"REAL_IS_DOUBLE": None}, np.dtype(np.float64)
     return {}, np.dtype(np.float32)
+
+
+#: Environment variable that fixes the lanes of the kernels' explicit float vectors (8 or 16).
+VECTOR_WIDTH_ENV = "NORMALTOOLS_VECTOR_WIDTH"
+VECTOR_WIDTHS = (16, 8)
+
+
+def vector_widths(device) -> tuple[int, ...]:
+    """The lanes of the kernels' explicit float vectors worth trying on ``device``, best first.
+
+    16 lanes are two registers on a CPU whose native float vector has 8 (AVX2), which measured
+    fastest there; on an AVX-512 CPU 16 lanes are one register, and PoCL's LLVM before 15 cannot
+    lower them (its AVX-512 code generation crashes on 16-wide sqrt, comparisons and lane
+    extraction), so 8 comes first there. ``NORMALTOOLS_VECTOR_WIDTH`` fixes the width. Every
+    width still has its program proven (``prove_program``), and the next one is used where a
+    proof fails.
+    """
+    forced = os.environ.get(VECTOR_WIDTH_ENV)
+    if forced:
+        if forced not in {str(w) for w in VECTOR_WIDTHS}:
+            raise UsageError(f"{VECTOR_WIDTH_ENV} must be one of {', '.join(map(str, VECTOR_WIDTHS))}, "
+                             f"not {forced!r}")
+        return (int(forced),)
+    if device.native_vector_width_float >= 16 and _llvm_major(device) in range(1, 15):
+        return (8,)
+    return VECTOR_WIDTHS
+
+
+def _llvm_major(device) -> int:
+    """The LLVM major version a PoCL platform names in its version string, else 0."""
+    import re
+
+    match = re.search(r"LLVM (\d+)", device.platform.version)
+    return int(match.group(1)) if match and "PoCL" in device.platform.version else 0
 
 
 def device_info(queue=None) -> dict:
@@ -306,3 +784,7 @@ def fetch_outputs(queue, hosts, buffers, *, in_place: bool) -> None:
         else:
             cl.enqueue_copy(queue, host, buffer)
     queue.finish()
+
+
+if __name__ == "__main__" and sys.argv[1:] == ["--prover"]:
+    sys.exit(_serve_proofs())

@@ -45,11 +45,12 @@ def test_no_top_level_cli_or_kernels_package_is_installed():
 
 def test_copy_kernel_moves_the_bytes(queue, rng):
     """The benchmark's memory floor must really copy what it claims to."""
-    source = rng.random(16 * 37, dtype=np.float32)
+    width, options = runtime.choose_vector_width(queue.context, "copy")
+    source = rng.random(width * 37, dtype=np.float32)
     mf = cl.mem_flags
     src = cl.Buffer(queue.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=source)
     dst = cl.Buffer(queue.context, mf.WRITE_ONLY, source.nbytes)
-    kernel = runtime.get_kernel(queue.context, "copy", "copy_words")
+    kernel = runtime.get_kernel(queue.context, "copy", "copy_words", options)
     kernel(queue, (37,), None, src, dst, np.int32(37))
     target = np.empty(source.size, np.uint32)
     cl.enqueue_copy(queue, target, dst)
@@ -117,6 +118,7 @@ def test_a_build_log_of_a_good_build_is_logged_not_warned(queue, monkeypatch, ca
     source = (f'#warning "a note from the build"\n// {uuid.uuid4()}\n'
               '__kernel void k(__global float *x) { x[0] = 1.0f; }\n')
     monkeypatch.setattr(runtime, "kernel_source", lambda name: source)
+    monkeypatch.setenv(runtime.PROOF_ENV, "off")  # the prover child reads the real kernels
     runtime.clear_program_cache()
     try:
         with warnings.catch_warnings(record=True) as shown, caplog.at_level(logging.DEBUG, logger="normaltools"):
@@ -133,6 +135,7 @@ def test_a_cached_program_follows_a_changed_header(queue, monkeypatch, tmp_path)
     # Programs are kept as binaries on disk (pyopencl's cache): editing an included header (as
     # common.h is included by every kernel) must rebuild, not load the old binary.
     monkeypatch.setattr(runtime, "kernels_dir", lambda: str(tmp_path))
+    monkeypatch.setenv(runtime.PROOF_ENV, "off")  # the prover child reads the real kernels
     tag = uuid.uuid4().hex
     monkeypatch.setattr(runtime, "kernel_source", lambda name: (
         f'#include "value_{tag}.h"\n__kernel void k(__global float *x) {{ x[0] = VALUE; }}\n'))
@@ -212,6 +215,7 @@ def test_builds_in_several_threads_keep_their_notes_to_the_log(queue, monkeypatc
     import warnings
 
     run = uuid.uuid4().hex
+    monkeypatch.setenv(runtime.PROOF_ENV, "off")  # the prover child reads the real kernels
     monkeypatch.setattr(runtime, "kernel_source", lambda name: (
         f'#warning "a note from {name}"\n// {run}\n__kernel void k(__global float *x) {{ x[0] = 1.0f; }}\n'))
     built_program = runtime._built_program

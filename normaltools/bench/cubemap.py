@@ -80,16 +80,21 @@ def build(session, result, size):
     """The unorm8 build against a kernel that only makes the same stores."""
     import pyopencl as cl
 
-    from normaltools import runtime
+    from normaltools import cubemap, runtime
     from normaltools.reference import cubemap as reference
 
     queue = session.queue
-    program = runtime.get_program(queue.context, "cubemap", runtime.build_options({"ENCODING": "ENCODING_UNORM8"}))
+    span, options = cubemap.build_variant(queue, "unorm8", span=True)
+    program = runtime.get_program(queue.context, "cubemap", options)
     buffer = cl.Buffer(queue.context, cl.mem_flags.WRITE_ONLY, 6 * size * size * 3)
     kernels = {SPAN_BUILD: ("build_cubemap_unorm8_span16", (size // 16, size // 2)),
-               SPAN_FLOOR: ("fill_cubemap_span16", (size // 16, size, 6)),
-               "write-only, one texel per work item": ("fill_cubemap", (size, size, 6)),
-               "build, one texel position per work item (other encodings)": ("build_cubemap", (size, size))}
+               SPAN_FLOOR: ("fill_cubemap_span16", (size // 16, size, 6))} if span else {}
+    texel_floor = "write-only, one texel per work item"
+    texel_build = "build, one texel position per work item (other encodings)"
+    kernels.update({texel_floor: ("fill_cubemap", (size, size, 6)), texel_build: ("build_cubemap", (size, size))})
+    # Where the device runs no 16-lane span build (runtime.vector_widths), the library builds
+    # per texel: that build and its floor are the pair.
+    build_label, floor_label = (SPAN_BUILD, SPAN_FLOOR) if span else (texel_build, texel_floor)
     runs = {}
     for label, (name, global_size) in kernels.items():
         kernel = cl.Kernel(program, name)
@@ -101,7 +106,7 @@ def build(session, result, size):
         runs[label] = run
     # The span build and its floor take turns; the others are timed apart: a kernel of several ms
     # slows the one after it (up to 2x measured), which would flatter a ratio.
-    pair = {label: runs.pop(label) for label in (SPAN_BUILD, SPAN_FLOOR)}
+    pair = {label: runs.pop(label) for label in (build_label, floor_label)}
     megatexels = 6 * size * size / 1e6
     result.add_timings(harness.interleaved(pair, repeats=session.pick(5, 10), step=session.tick),
                        work=megatexels, unit="M texels", nbytes=6 * size * size * 3)
@@ -110,8 +115,8 @@ def build(session, result, size):
     result.add_timings(harness.interleaved({"build: numpy reference": lambda: reference.normalization_cubemap(size)},
                                            repeats=session.pick(1, 3), warmup=0, step=session.tick),
                        work=megatexels, unit="M texels")
-    result.set_floor(SPAN_FLOOR, 6 * size * size * 3)
-    result.headline_ratio(f"build 6 × {size}² unorm8 / write-only floor", result.timings[SPAN_BUILD].floor_ratio)
+    result.set_floor(floor_label, 6 * size * size * 3)
+    result.headline_ratio(f"build 6 × {size}² unorm8 / write-only floor", result.timings[build_label].floor_ratio)
 
 
 def run(session) -> harness.Result:

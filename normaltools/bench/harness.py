@@ -113,25 +113,28 @@ def interleaved(contenders, *, repeats, warmup=1, step=None) -> dict:
 def copy_floor(queue, nbytes):
     """A callable running ``kernels/copy.cl`` over ``nbytes`` read and ``nbytes`` written.
 
-    ``nbytes`` is rounded up to whole 64-byte vectors. Returns ``(run, moved)`` where ``moved`` is
-    the bytes one run reads plus writes.
+    ``nbytes`` is rounded up to whole vectors (64 bytes, or 32 where the device takes 8-lane
+    vectors: ``runtime.choose_vector_width``). Returns ``(run, moved)`` where ``moved`` is the
+    bytes one run reads plus writes.
     """
     import pyopencl as cl
 
     from normaltools import runtime
 
-    vectors = max(1, -(-int(nbytes) // 64))
+    width, options = runtime.choose_vector_width(queue.context, "copy")
+    vector_bytes = 4 * width
+    vectors = max(1, -(-int(nbytes) // vector_bytes))
     flags = cl.mem_flags
-    source = cl.Buffer(queue.context, flags.READ_ONLY, vectors * 64)
-    target = cl.Buffer(queue.context, flags.WRITE_ONLY, vectors * 64)
-    cl.enqueue_fill_buffer(queue, source, np.float32(0.5), 0, vectors * 64)
-    kernel = runtime.get_kernel(queue.context, "copy", "copy_words")
+    source = cl.Buffer(queue.context, flags.READ_ONLY, vectors * vector_bytes)
+    target = cl.Buffer(queue.context, flags.WRITE_ONLY, vectors * vector_bytes)
+    cl.enqueue_fill_buffer(queue, source, np.float32(0.5), 0, vectors * vector_bytes)
+    kernel = runtime.get_kernel(queue.context, "copy", "copy_words", options)
 
     def run():
         kernel(queue, (vectors,), None, source, target, np.int32(vectors))
         queue.finish()
 
-    return run, 2 * vectors * 64
+    return run, 2 * vectors * vector_bytes
 
 
 # --- machine --------------------------------------------------------------------------------------

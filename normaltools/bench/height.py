@@ -235,15 +235,15 @@ def kernel_alone(heights, queue, strength):
     context = queue.context
     source = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=heights)
     target = cl.Buffer(context, mf.WRITE_ONLY, rows * width * 4)
-    vw, per_item = height_module._VECTOR_WIDTH, height_module._ROWS_PER_ITEM
+    per_item = height_module._ROWS_PER_ITEM
     options = {"FILTER_SOBEL3": None, "HEIGHT_T": "float", "OUTPUT_UNORM8": None, "CHANNELS": 4,
-               "VECTOR_WIDTH": vw, "ROWS_PER_ITEM": per_item,
-               "MAX_SLOPE_SQUARED": f"{height_module.MAX_SLOPE ** 2:.9g}f"}
-    kernel = runtime.get_kernel(context, "height", "height_to_normal", runtime.build_options(options))
+               "ROWS_PER_ITEM": per_item, "MAX_SLOPE_SQUARED": f"{height_module.MAX_SLOPE ** 2:.9g}f"}
+    vw, build = height_module.kernel_build(queue, options)
+    kernel = runtime.get_kernel(context, "height", "height_to_normal", build)
     row_table = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR,
                           hostbuf=border_index(np.arange(-1, rows + 1), rows, "wrap").astype(np.int32))
     col_table = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR,
-                          hostbuf=height_module.column_table(width, 1, "wrap"))
+                          hostbuf=height_module.column_table(width, 1, "wrap", vw))
     global_size = (-(-width // vw), -(-rows // per_item))
     local_size = height_module._local_size(global_size)
     flag = cl.Buffer(context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=np.zeros(1, np.int32))
