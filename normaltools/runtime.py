@@ -164,6 +164,26 @@ def resolve_backend(backend: str | None, queue=None):
         return "numpy", None
 
 
+def dispatch(backend: str | None, queue, *, opencl, numpy):
+    """Run a computation on the chosen backend: ``opencl(queue)`` or ``numpy()``.
+
+    The backend is chosen as ``resolve_backend`` chooses it. Where the OpenCL path meets a kernel
+    that does not run on the device (``KernelUnavailableError``: its proof failed), an ``auto``
+    backend says so in one warning per kernel and returns ``numpy()``; an explicit
+    ``backend="opencl"`` (argument or environment) raises it.
+    """
+    kind, queue = resolve_backend(backend, queue)
+    if kind == "numpy":
+        return numpy()
+    try:
+        return opencl(queue)
+    except KernelUnavailableError as exc:
+        if backend_name(backend) == "opencl":
+            raise
+        _warn_once(("numpy", exc.program, str(exc)), "%s; using the NumPy reference instead", exc)
+        return numpy()
+
+
 def build_options(defines: dict | None = None) -> tuple[str, ...]:
     """``-D`` options from a mapping, in a stable order (the order is part of the cache key)."""
     options = []
