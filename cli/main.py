@@ -77,7 +77,7 @@ def main(argv=None) -> int:
     from normaltools.errors import NormaltoolsError, UsageError
 
     try:
-        with _terminate_as_exception():
+        with _terminate_as_exception(), _log_to_stderr(debug):
             return args.run(args)
     except _Terminated:
         print(f"normaltools {args.command}: terminated", file=sys.stderr)
@@ -100,6 +100,37 @@ def main(argv=None) -> int:
             file=sys.stderr,
         )
         return EXIT_FAILURE
+
+
+@contextlib.contextmanager
+def _log_to_stderr(debug: bool):
+    """The library's log records on standard error: warnings, one line each, and with
+    ``--debug`` everything down to the device compiler's notes. Left alone where the caller
+    configured the ``normaltools`` logger."""
+    import logging
+
+    from normaltools.io.native import exclusive_stderr
+
+    class Handler(logging.StreamHandler):
+        def emit(self, record):
+            with exclusive_stderr():  # not captured by another thread's native-stderr capture
+                super().emit(record)
+
+    logger = logging.getLogger("normaltools")
+    if logger.handlers:
+        yield
+        return
+    handler = Handler(sys.stderr)
+    handler.setLevel(logging.DEBUG if debug else logging.WARNING)
+    level = logger.level
+    if debug:
+        logger.setLevel(logging.DEBUG)
+    logger.addHandler(handler)
+    try:
+        yield
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(level)
 
 
 class _Terminated(BaseException):

@@ -278,30 +278,15 @@ def _interruptible(work):
 
 @contextlib.contextmanager
 def _stderr_to_debug_log(what: str):
-    """Send what native code writes to file descriptor 2 during the block to the debug log.
+    """Send what native code writes to file descriptor 2 during the block to the debug log:
+    clang inside the OpenCL driver prints its diagnostics ("16 warnings generated.") straight to
+    the process's standard error, past Python (``io.native.captured_native_stderr``)."""
+    from .io.native import captured_native_stderr
 
-    clang inside the OpenCL driver prints its diagnostics ("16 warnings generated.") straight
-    to the process's standard error, past Python. Builds hold ``_build_lock``, so at most one
-    block redirects at a time; Python-level writes to ``sys.stderr`` meanwhile land in the log
-    too, which is why the block covers the build call alone.
-    """
-    try:
-        sys.stderr.flush()
-        saved = os.dup(2)
-    except (OSError, ValueError):  # no usable descriptor 2: nothing to redirect
+    with captured_native_stderr() as captured:
         yield
-        return
-    with tempfile.TemporaryFile() as capture:
-        os.dup2(capture.fileno(), 2)
-        try:
-            yield
-        finally:
-            os.dup2(saved, 2)
-            os.close(saved)
-            capture.seek(0)
-            text = capture.read().decode("utf-8", "replace").strip()
-            if text:
-                log.debug("%s: %s", what, text)
+    if captured.text:
+        log.debug("%s: %s", what, captured.text)
 
 
 def _built_program(context, source: str, options: list[str], include: str):
@@ -312,6 +297,10 @@ def _built_program(context, source: str, options: list[str], include: str):
     command's start-up. ``PYOPENCL_NO_CACHE`` turns it off, as it does for pyopencl."""
     from pyopencl import _PYOPENCL_NO_CACHE
     from pyopencl.cache import create_built_program_from_source_cached
+
+    # pyopencl reads os.environ["PYOPENCL_CACHE_FAILURE_FATAL"] where its cache fails (an
+    # unwritable folder, say): unset, that lookup raises KeyError instead of building uncached.
+    os.environ.setdefault("PYOPENCL_CACHE_FAILURE_FATAL", "")
 
     program, _ = create_built_program_from_source_cached(
         context, source, " ".join(options).encode(), cache_dir=False if _PYOPENCL_NO_CACHE else None,
@@ -336,9 +325,11 @@ DEFAULT_PROOF_TIMEOUT = 300.0
 #: Environment variable: ``off`` builds without proofs (an embedding application whose
 #: ``sys.executable`` is not a Python interpreter; a crash then ends the process).
 PROOF_ENV = "NORMALTOOLS_PROOF"
-#: Environment variable for tests: programs (``name`` or ``name:-DOPTION``, comma-separated)
-#: whose proof child kills itself with SIGSEGV, as a crashing compiler would.
+#: Environment variables for tests: programs (``name`` or ``name:-DOPTION``, comma-separated)
+#: whose proof child kills itself with SIGSEGV, as a crashing compiler would, or hangs, as a
+#: runaway one does.
 PROOF_CRASH_ENV = "NORMALTOOLS_PROOF_CRASH"
+PROOF_HANG_ENV = "NORMALTOOLS_PROOF_HANG"
 
 _VERDICT_FORMAT = 1
 _verdicts: dict = {}  # verdict key → Verdict, for this process
@@ -379,7 +370,8 @@ def verdict_key(device, name: str, options) -> str:
     """What a verdict depends on: the device and its driver version, the kernel source and the
     headers it may include, the options (the install folder's ``-I`` aside), and the crash hook."""
     identity = _device_identity(device)
-    material = json.dumps([_VERDICT_FORMAT, identity, name, list(options), os.environ.get(PROOF_CRASH_ENV, "")])
+    hooks = [os.environ.get(PROOF_CRASH_ENV, ""), os.environ.get(PROOF_HANG_ENV, "")]
+    material = json.dumps([_VERDICT_FORMAT, identity, name, list(options), hooks])
     digest = hashlib.sha256(material.encode())
     digest.update(kernel_source(name).encode())
     digest.update(_headers_text().encode())
@@ -516,7 +508,7 @@ class _Prover:
         environment = dict(os.environ, PYTHONUNBUFFERED="1")
         try:
             self._child = subprocess.Popen(
-                [sys.executable, "-m", "normaltools.runtime", "--prover"], stdin=subprocess.PIPE,
+                prover_command(), stdin=subprocess.PIPE,
                 stdout=subprocess.PIPE, stderr=self._errors, env=environment,
                 preexec_fn=_child_ignores_interrupts)
         except OSError as exc:
@@ -603,6 +595,11 @@ class _Prover:
             log.debug("proving kernels/%s.cl: %s", name, text)
 
 
+def prover_command() -> list[str]:
+    """The prover's command line: this interpreter running this module's ``_serve_proofs``."""
+    return [sys.executable, "-m", "normaltools.runtime", "--prover"]
+
+
 def _child_ignores_interrupts():
     """The prover ignores Ctrl-C (the terminal sends it to the whole process group); its parent
     kills it instead, once the parent has been interrupted."""
@@ -635,7 +632,11 @@ def _serve_proofs() -> int:
     import pyopencl as cl
 
     contexts = {}
-    crash = [entry.strip() for entry in os.environ.get(PROOF_CRASH_ENV, "").split(",") if entry.strip()]
+
+    def hooked(variable, name, options):
+        entries = [entry.strip() for entry in os.environ.get(variable, "").split(",") if entry.strip()]
+        return any(entry == name or entry in {f"{name}:{option}" for option in options} for entry in entries)
+
     for line in sys.stdin:
         request = json.loads(line)
         platform_index, device_index = request["index"]
@@ -647,8 +648,11 @@ def _serve_proofs() -> int:
             print(json.dumps({"ok": False, "reason": f"the prover cannot find the device ({exc})"}), flush=True)
             continue
         name, options = request["name"], tuple(request["options"])
-        if any(entry == name or entry == f"{name}:{option}" for entry in crash for option in ("", *options)):
+        if hooked(PROOF_CRASH_ENV, name, options):
+            signal.signal(signal.SIGSEGV, signal.SIG_DFL)  # the OpenCL driver may handle SIGSEGV
             os.kill(os.getpid(), signal.SIGSEGV)
+        while hooked(PROOF_HANG_ENV, name, options):
+            time.sleep(1)
         context = contexts.get(device.int_ptr)
         if context is None:
             context = contexts[device.int_ptr] = cl.Context([device])

@@ -4,16 +4,25 @@ from __future__ import annotations
 
 import importlib.metadata
 import importlib.resources
+import json
 import logging
+import os
+import shutil
+import signal
+import subprocess
+import sys
 import time
 import uuid
+from pathlib import Path
 
 import numpy as np
 import pyopencl as cl
 import pytest
 
 from normaltools import runtime
-from normaltools.errors import OpenCLUnavailableError, UsageError
+from normaltools.errors import KernelUnavailableError, OpenCLUnavailableError, UsageError
+
+_SAMPLES = Path(__file__).resolve().parent.parent / "samples"
 
 
 def test_program_cache_is_keyed_by_context_file_and_options(queue):
@@ -250,3 +259,202 @@ def test_builds_in_several_threads_keep_their_notes_to_the_log(queue, monkeypatc
         runtime.clear_program_cache()
     assert not [w for w in shown if issubclass(w.category, cl.CompilerWarning)]
     assert max(most) == 1  # one build at a time: their catch_warnings windows never overlap
+
+
+# --- proofs in a child process ---------------------------------------------------------------------
+
+
+@pytest.fixture
+def private_verdicts(monkeypatch, tmp_path):
+    """A verdict cache of the test's own (fake failures must not reach the user's cache), and a
+    fresh prover and program cache, so that every proof really runs."""
+    monkeypatch.setenv(runtime.CACHE_ENV, str(tmp_path / "cache"))
+    monkeypatch.delenv(runtime.PROOF_ENV, raising=False)
+    monkeypatch.setattr(runtime, "_verdicts", {})
+    monkeypatch.setattr(runtime, "_warned", set())
+    monkeypatch.setattr(runtime, "_prover", None)
+    runtime.clear_program_cache()
+    yield tmp_path / "cache" / "kernel-verdicts"
+    if runtime._prover is not None:
+        runtime._prover.close()
+    runtime.clear_program_cache()
+
+
+def test_a_good_program_is_proven_once_and_its_verdict_kept(queue, private_verdicts, monkeypatch):
+    width, options = runtime.choose_vector_width(queue.context, "copy")
+    verdict = runtime.cached_verdict(queue.device, "copy", options)
+    assert verdict is not None and verdict.ok
+    kept = [json.loads(path.read_text()) for path in private_verdicts.glob("*.json")]
+    assert [(record["program"], record["options"], record["ok"]) for record in kept] == [("copy", list(options), True)]
+    # Kept on disk: another process (here: a forgotten in-memory verdict) starts no prover.
+    monkeypatch.setattr(runtime, "_verdicts", {})
+    monkeypatch.setattr(runtime, "_get_prover", lambda: pytest.fail("a kept verdict was proven again"))
+    assert runtime.prove_program(queue.device, "copy", options).ok
+
+
+def test_a_compiler_crash_in_the_child_is_a_refused_program_not_a_dead_process(queue, private_verdicts, monkeypatch):
+    monkeypatch.setenv(runtime.PROOF_CRASH_ENV, "copy")
+    options = runtime.build_options({"VECTOR_WIDTH": 8})
+    with pytest.raises(KernelUnavailableError, match=r"kernels/copy.cl .* crashed \(SIGSEGV\)"):
+        runtime.get_program(queue.context, "copy", options)
+    [record] = [json.loads(path.read_text()) for path in private_verdicts.glob("*.json")]
+    assert record["ok"] is False and "SIGSEGV" in record["reason"]
+    # The prover is started again for the next proof, which succeeds.
+    monkeypatch.delenv(runtime.PROOF_CRASH_ENV)
+    assert runtime.get_program(queue.context, "copy", options).copy_words.num_args == 3
+
+
+def test_the_next_variant_replaces_one_that_fails_with_one_warning(queue, private_verdicts, monkeypatch, caplog):
+    monkeypatch.setenv(runtime.PROOF_CRASH_ENV, "copy:-DVECTOR_WIDTH=16")
+    monkeypatch.setattr(runtime, "vector_widths", lambda device: (16, 8))
+    with caplog.at_level(logging.WARNING, logger="normaltools"):
+        first = runtime.choose_vector_width(queue.context, "copy")
+        again = runtime.choose_vector_width(queue.context, "copy")
+    assert first == again == (8, ("-DVECTOR_WIDTH=8",))
+    [warning] = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert "kernels/copy.cl" in warning and "-DVECTOR_WIDTH=16" in warning and "crashed (SIGSEGV)" in warning
+    assert "using -DVECTOR_WIDTH=8 instead" in warning
+
+
+def test_when_every_variant_fails_the_error_names_each(queue, private_verdicts, monkeypatch):
+    monkeypatch.setenv(runtime.PROOF_CRASH_ENV, "copy")
+    monkeypatch.setattr(runtime, "vector_widths", lambda device: (16, 8))
+    with pytest.raises(KernelUnavailableError) as caught:
+        runtime.choose_vector_width(queue.context, "copy")
+    assert caught.value.program == "copy"
+    assert [reason.split(" does not run")[0] for reason in caught.value.reasons] == ["-DVECTOR_WIDTH=16",
+                                                                                    "-DVECTOR_WIDTH=8"]
+
+
+def test_a_runaway_compiler_is_stopped_at_the_timeout(queue, private_verdicts, monkeypatch):
+    monkeypatch.setenv(runtime.PROOF_HANG_ENV, "copy")
+    monkeypatch.setenv(runtime.PROOF_TIMEOUT_ENV, "1.5")
+    started = time.monotonic()
+    verdict = runtime.prove_program(queue.device, "copy", runtime.build_options({"VECTOR_WIDTH": 8}))
+    assert not verdict.ok and verdict.reason == "the device compiler ran past 1.5 s"
+    assert time.monotonic() - started < 10
+    assert runtime._prover._child is None  # killed, not left running
+
+
+def test_a_failed_build_is_a_verdict_with_the_compilers_first_error(queue, private_verdicts):
+    verdict = runtime.prove_program(queue.device, "copy", runtime.build_options({"VECTOR_WIDTH": 5}))
+    assert not verdict.ok and "VECTOR_WIDTH must be 8 or 16" in verdict.reason
+
+
+def test_the_verdict_follows_the_source_options_and_device_driver(queue, monkeypatch):
+    key = runtime.verdict_key(queue.device, "copy", ("-DVECTOR_WIDTH=8",))
+    assert key != runtime.verdict_key(queue.device, "copy", ("-DVECTOR_WIDTH=16",))
+    source = runtime.kernel_source("copy")
+    monkeypatch.setattr(runtime, "kernel_source", lambda name: source + "\n// edited\n")
+    assert key != runtime.verdict_key(queue.device, "copy", ("-DVECTOR_WIDTH=8",))
+
+
+def test_avx512_devices_under_llvm_14_get_8_lanes_and_others_16_first(monkeypatch):
+    class Platform:
+        def __init__(self, version):
+            self.version = version
+
+    class Device:
+        def __init__(self, native, version):
+            self.native_vector_width_float = native
+            self.platform = Platform(version)
+
+    pocl14 = "OpenCL 3.0 PoCL 3.0-rc2  Linux, Release, RELOC, LLVM 14.0.6, SLEEF, DISTRO, POCL_DEBUG"
+    pocl17 = "OpenCL 3.0 PoCL 5.0  Linux, Release, RELOC, LLVM 17.0.6, SLEEF, DISTRO"
+    monkeypatch.delenv(runtime.VECTOR_WIDTH_ENV, raising=False)
+    assert runtime.vector_widths(Device(16, pocl14)) == (8,)  # AVX-512, LLVM 14: 16 lanes crash
+    assert runtime.vector_widths(Device(8, pocl14)) == (16, 8)  # AVX2: two registers, measured best
+    assert runtime.vector_widths(Device(16, pocl17)) == (16, 8)
+    assert runtime.vector_widths(Device(16, "OpenCL 3.0 LINUX")) == (16, 8)  # not PoCL: proofs decide
+    monkeypatch.setenv(runtime.VECTOR_WIDTH_ENV, "16")
+    assert runtime.vector_widths(Device(16, pocl14)) == (16,)
+    monkeypatch.setenv(runtime.VECTOR_WIDTH_ENV, "12")
+    with pytest.raises(UsageError, match="NORMALTOOLS_VECTOR_WIDTH"):
+        runtime.vector_widths(Device(8, pocl14))
+
+
+def _prover_of(pid: int, within: float = 60.0) -> int:
+    """The pid of process ``pid``'s prover child, once it runs."""
+    deadline = time.monotonic() + within
+    while time.monotonic() < deadline:
+        for entry in os.listdir("/proc"):
+            if not entry.isdigit():
+                continue
+            try:
+                with open(f"/proc/{entry}/stat", encoding="utf-8") as stat:
+                    parent = int(stat.read().rsplit(")", 1)[1].split()[1])
+                with open(f"/proc/{entry}/cmdline", "rb") as cmdline:
+                    arguments = cmdline.read().split(b"\0")
+            except (OSError, ValueError, IndexError):
+                continue
+            if parent == pid and b"--prover" in arguments:
+                return int(entry)
+        time.sleep(0.05)
+    pytest.fail("the prover child never started")
+
+
+@pytest.mark.parametrize("signum, status, word", [(signal.SIGTERM, 143, "terminated"),
+                                                  (signal.SIGINT, 130, "interrupted")])
+def test_a_signal_during_a_kernel_proof_ends_the_command_at_once(tmp_path, signum, status, word):
+    # A compile that never ends (as PoCL's LLVM 14 runs away on some 16-lane code): the command
+    # must still end within a second or two of SIGTERM or Ctrl-C, with its one line, no output
+    # file and no compiler left running.
+    heights = tmp_path / "h.png"
+    output = tmp_path / "n.png"
+    shutil.copy(_SAMPLES / "brick.png", heights)
+    environment = dict(os.environ, NORMALTOOLS_CACHE_DIR=str(tmp_path / "cache"),
+                       NORMALTOOLS_PROOF_HANG="height", NORMALTOOLS_BACKEND="auto")
+    process = subprocess.Popen([sys.executable, "-m", "normaltools", "height2normal", str(heights), str(output)],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=environment)
+    try:
+        prover = _prover_of(process.pid)
+        time.sleep(0.5)  # inside the proof
+        sent = time.monotonic()
+        process.send_signal(signum)
+        _, stderr = process.communicate(timeout=30)
+        took = time.monotonic() - sent
+    finally:
+        process.kill()
+    assert process.returncode == status
+    assert took < 2.0, f"ended {took:.2f} s after the signal"
+    assert stderr.decode().strip() == f"normaltools height2normal: {word}"
+    assert not output.exists()
+    deadline = time.monotonic() + 5
+    while os.path.exists(f"/proc/{prover}") and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not os.path.exists(f"/proc/{prover}"), "the prover outlived its command"
+
+
+def test_the_compilers_chatter_on_a_first_build_goes_to_the_debug_log_only(tmp_path):
+    # clang inside PoCL prints "N warnings generated." on a cold build of height.cl, on the
+    # process's own file descriptor 2; a command must not show it, and --debug must.
+    shutil.copy(_SAMPLES / "brick.png", tmp_path / "h.png")
+
+    def first_run(*extra):
+        cold = tmp_path / f"cold{len(extra)}"  # every cache empty: PoCL's, pyopencl's, the verdicts
+        environment = dict(os.environ, NORMALTOOLS_CACHE_DIR=str(cold / "normaltools"),
+                           XDG_CACHE_HOME=str(cold), POCL_CACHE_DIR=str(cold / "pocl"))
+        environment.pop("NORMALTOOLS_BACKEND", None)
+        done = subprocess.run([sys.executable, "-m", "normaltools", *extra, "height2normal", str(tmp_path / "h.png"),
+                               str(tmp_path / f"n{len(extra)}.png")], capture_output=True, env=environment,
+                              timeout=300)
+        assert done.returncode == 0, done.stderr
+        return done.stderr.decode()
+
+    assert first_run() == ""
+    assert "proved kernels/height.cl" in first_run("--debug")
+
+
+def test_what_the_prover_prints_goes_to_the_debug_log(queue, private_verdicts, monkeypatch, tmp_path, caplog):
+    # The compiler's notes ("16 warnings generated.", on hosts whose builds have any) reach the
+    # prover's standard error; a stand-in prover prints such a line and answers.
+    stand_in = tmp_path / "prover.py"
+    stand_in.write_text("import json, sys\n"
+                        "for line in sys.stdin:\n"
+                        "    print('16 warnings generated.', file=sys.stderr, flush=True)\n"
+                        "    print(json.dumps({'ok': True}), flush=True)\n")
+    monkeypatch.setattr(runtime, "prover_command", lambda: [sys.executable, str(stand_in)])
+    with caplog.at_level(logging.DEBUG, logger="normaltools"):
+        assert runtime.prove_program(queue.device, "copy", ("-DVECTOR_WIDTH=8",)).ok
+    assert any(r.levelno == logging.DEBUG and "proving kernels/copy.cl: 16 warnings generated." in r.getMessage()
+               for r in caplog.records)
