@@ -146,7 +146,7 @@ def convert_tiled(source, target, *, client=None, tile=None, encoding: str = "rg
     if opened.parallelism == "none":
         import logging
 
-        logging.getLogger("normaltools").warning(
+        logging.getLogger("normaltools").info(  # a note, not a problem: shown with --debug
             "%s: this format decodes from the top only, so one worker reads the whole image (no parallel "
             "reads; compute and encoding still spread); larger than a worker's memory: --stream on one machine",
             source)

@@ -292,6 +292,7 @@ def test_a_good_program_is_proven_once_and_its_verdict_kept(queue, private_verdi
     assert runtime.prove_program(queue.device, "copy", options).ok
 
 
+@pytest.mark.stability
 def test_a_compiler_crash_in_the_child_is_a_refused_program_not_a_dead_process(queue, private_verdicts, monkeypatch):
     monkeypatch.setenv(runtime.PROOF_CRASH_ENV, "copy")
     options = runtime.build_options({"VECTOR_WIDTH": 8})
@@ -304,6 +305,7 @@ def test_a_compiler_crash_in_the_child_is_a_refused_program_not_a_dead_process(q
     assert runtime.get_program(queue.context, "copy", options).copy_words.num_args == 3
 
 
+@pytest.mark.stability
 def test_the_next_variant_replaces_one_that_fails_with_one_warning(queue, private_verdicts, monkeypatch, caplog):
     monkeypatch.setenv(runtime.PROOF_CRASH_ENV, "copy:-DVECTOR_WIDTH=16")
     monkeypatch.setattr(runtime, "vector_widths", lambda device: (16, 8))
@@ -316,6 +318,7 @@ def test_the_next_variant_replaces_one_that_fails_with_one_warning(queue, privat
     assert "using -DVECTOR_WIDTH=8 instead" in warning
 
 
+@pytest.mark.stability
 def test_when_every_variant_fails_the_error_names_each(queue, private_verdicts, monkeypatch):
     monkeypatch.setenv(runtime.PROOF_CRASH_ENV, "copy")
     monkeypatch.setattr(runtime, "vector_widths", lambda device: (16, 8))
@@ -326,6 +329,7 @@ def test_when_every_variant_fails_the_error_names_each(queue, private_verdicts, 
                                                                                     "-DVECTOR_WIDTH=8"]
 
 
+@pytest.mark.stability
 def test_a_runaway_compiler_is_stopped_at_the_timeout(queue, private_verdicts, monkeypatch):
     monkeypatch.setenv(runtime.PROOF_HANG_ENV, "copy")
     monkeypatch.setenv(runtime.PROOF_TIMEOUT_ENV, "1.5")
@@ -393,6 +397,7 @@ def _prover_of(pid: int, within: float = 60.0) -> int:
     pytest.fail("the prover child never started")
 
 
+@pytest.mark.stability
 @pytest.mark.parametrize("signum, status, word", [(signal.SIGTERM, 143, "terminated"),
                                                   (signal.SIGINT, 130, "interrupted")])
 def test_a_signal_during_a_kernel_proof_ends_the_command_at_once(tmp_path, signum, status, word):
