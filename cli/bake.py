@@ -49,7 +49,7 @@ def add_parser(subparsers):
     parser.add_argument("low", metavar="LOW", help="the mesh the map is for (needs uv)")
     parser.add_argument("high", metavar="HIGH", help="the detailed mesh")
     parser.add_argument("output", metavar="OUT", help="the normal map")
-    distance = parser.add_argument_group("ray distances (default: 2%% of LOW's bounding-box diagonal each)")
+    distance = parser.add_argument_group("ray distances (default: 2% of LOW's bounding-box diagonal each)")
     distance.add_argument("--front", type=float, default=None, metavar="D", help="rays start D above LOW")
     distance.add_argument("--rear", type=float, default=None, metavar="D", help="rays end D below LOW")
     distance.add_argument("--cage", metavar="CAGE", default=None,

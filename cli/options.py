@@ -1,5 +1,5 @@
 """The options every command that computes and writes files shares, declared once, and the
-argument checks several commands share (``positive_int``, ``output_bits``).
+argument checks several commands share (``positive_int``, ``field_of_view``, ``output_bits``).
 
 ``--backend`` (OpenCL or NumPy), ``--overwrite`` (replace existing outputs) and ``-q``/``--quiet``
 mean the same in every command; only what ``--overwrite`` replaces differs, so each command
@@ -34,6 +34,17 @@ def positive_int(text: str) -> int:
         value = 0
     if value <= 0:
         raise argparse.ArgumentTypeError(f"give a positive whole number, not {text!r}")
+    return value
+
+
+def field_of_view(text: str) -> float:
+    """argparse type: an angle in degrees strictly between 0 and 180 (a camera's field of view)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0.0 < value < 180.0:
+        raise argparse.ArgumentTypeError(f"give a field of view between 0 and 180 degrees (exclusive), not {text!r}")
     return value
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import argparse
 
-from .options import add_common_options
+from .options import add_common_options, field_of_view
 
 SCENE_NAMES = ("wall", "two-planes", "torus", "bump-vs-displaced", "mirrored")
 RENDER_FORMATS = (".png", ".exr")
@@ -38,7 +38,8 @@ def add_parser(subparsers):
     parser.add_argument("--eye", type=float, nargs=3, metavar=("X", "Y", "Z"), help="camera position")
     parser.add_argument("--target", type=float, nargs=3, metavar=("X", "Y", "Z"), help="point looked at")
     parser.add_argument("--up", type=float, nargs=3, metavar=("X", "Y", "Z"), help="up direction")
-    parser.add_argument("--fov", type=float, metavar="DEG", help="vertical field of view in degrees")
+    parser.add_argument("--fov", type=field_of_view, metavar="DEG",
+                        help="vertical field of view in degrees, between 0 and 180")
     parser.add_argument("--light", type=float, nargs=3, metavar=("X", "Y", "Z"),
                         help="point light position (or, with --directional, the direction towards the light)")
     parser.add_argument("--directional", action="store_true", help="the light is directional")
@@ -155,7 +156,7 @@ def run(args) -> int:
 
     def camera_for(default: Camera) -> Camera:
         return Camera(eye=args.eye or default.eye, target=args.target or default.target, up=args.up or default.up,
-                      fov=args.fov or default.fov, width=size[0], height=size[1])
+                      fov=default.fov if args.fov is None else args.fov, width=size[0], height=size[1])
 
     if args.scene == "wall":
         scenes = [library.wall_scene(normal_map=normal_map, **kwargs)]

@@ -71,7 +71,8 @@ def resolve_texture_args(args, output, *, explicit_encoding, explicit_bits, inpu
                                           ("--roughness", args.roughness), ("--roughness-map", args.roughness_map),
                                           ("--roughness-out", args.roughness_out)) if value is not None]
         if given:
-            raise UsageError(f"{output}: {', '.join(given)} apply to .dds and .ktx2 outputs only")
+            verb = "applies" if len(given) == 1 else "apply"
+            raise UsageError(f"{output}: {', '.join(given)} {verb} to .dds and .ktx2 outputs only")
         return
     args.format = args.format or DEFAULT_FORMAT
     spec = TEXTURE_FORMATS[args.format]

@@ -814,3 +814,25 @@ def test_torus_peak_memory_stays_within_three_meshes(tmp_path):
     mesh_bytes = (ns + 1) * (nt + 1) * (12 + 12 + 16 + 8) + 2 * ns * nt * 3 * 4
     extra = peak((ns, nt)) - peak((8, 8))
     assert extra <= 3 * mesh_bytes + 100e6, f"{extra / 1e6:.0f} MB above baseline for a {mesh_bytes / 1e6:.0f} MB mesh"
+
+
+@pytest.mark.parametrize("fov", ["0", "180", "-5", "nan", "wide"])
+def test_render_refuses_a_field_of_view_outside_0_to_180(tmp_path, capsys, fov):
+    # `--fov 0` used to render with the default (0 was read as "not given").
+    out = tmp_path / "w.png"
+    assert main(["render", "wall", str(out), "--fov", fov]) == 2
+    assert "between 0 and 180 degrees" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_help_texts_show_a_percent_sign_once(capsys):
+    assert main(["bake", "--help"]) == 0
+    text = capsys.readouterr().out
+    assert "2% of LOW's bounding-box diagonal" in text and "%%" not in text
+
+
+def test_a_texture_option_for_an_image_output_is_one_grammatical_line(tmp_path, height_png, capsys):
+    out = tmp_path / "n.png"
+    assert main(["convert", str(height_png), str(out), "--format", "bc5"]) == 2
+    assert f"{out}: --format applies to .dds and .ktx2 outputs only" in capsys.readouterr().err
+    assert not out.exists()
