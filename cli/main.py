@@ -38,7 +38,25 @@ def build_parser() -> argparse.ArgumentParser:
     for name in COMMANDS:
         module = importlib.import_module(f".{name}", __package__)
         module.add_parser(subparsers)
+    parser.set_defaults(command_parsers=subparsers.choices)
     return parser
+
+
+def _refuse_unknown(parser, args, unknown) -> None:
+    """A misspelt option is the command's usage error, with the nearest option suggested (the
+    top-level parser would print its own usage and suggest nothing)."""
+    import difflib
+
+    command = getattr(args, "command_parsers", {}).get(args.command) if args.command else None
+    target = command if command is not None else parser
+    known = [option for action in target._actions for option in action.option_strings]
+    hints = []
+    for word in unknown:
+        if word.startswith("-"):
+            close = difflib.get_close_matches(word.split("=", 1)[0], known, n=1, cutoff=0.6)
+            if close:
+                hints.append(f"did you mean {close[0]}?")
+    target.error(f"unrecognized arguments: {' '.join(unknown)}" + (f" ({'; '.join(hints)})" if hints else ""))
 
 
 def _print_file_names(error):
@@ -67,7 +85,9 @@ def main(argv=None) -> int:
     debug = "--debug" in argv  # accepted before or after the command
     argv = [a for a in argv if a != "--debug"]
     try:
-        args = parser.parse_args(argv)
+        args, unknown = parser.parse_known_args(argv)
+        if unknown:
+            _refuse_unknown(parser, args, unknown)
     except SystemExit as exit_:  # argparse exits 2 on usage errors, 0 on --help
         return int(exit_.code or 0)
     if args.command is None:

@@ -836,3 +836,12 @@ def test_a_texture_option_for_an_image_output_is_one_grammatical_line(tmp_path, 
     assert main(["convert", str(height_png), str(out), "--format", "bc5"]) == 2
     assert f"{out}: --format applies to .dds and .ktx2 outputs only" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_a_misspelt_option_gets_the_commands_usage_and_the_nearest_option(height_png, capsys):
+    assert main(["height2normal", str(height_png), "--strenght", "4"]) == 2
+    err = capsys.readouterr().err
+    assert "usage: normaltools height2normal" in err
+    assert "unrecognized arguments: --strenght 4 (did you mean --strength?)" in err
+    assert main(["render", "wall", "--fovv=30"]) == 2
+    assert "(did you mean --fov?)" in capsys.readouterr().err
