@@ -1,15 +1,14 @@
-"""MikkTSpace against the original C (pymikktspace, a test-only dependency installed by .ci/run),
-kernel against reference, and the vertex split."""
+"""MikkTSpace against the original C (pymikktspace, which the test run builds on first use: see
+``tests/oracles.py``), kernel against reference, and the vertex split."""
 
 import numpy as np
 import pytest
-
-import mikktspace as original  # the original mikktspace.c; must be installed (see .ci/run)
 
 from normaltools import runtime
 from normaltools.frames import FrameStatus, Mesh
 from normaltools.mikktspace import mikktspace_mesh, mikktspace_tangents, split_vertices
 from normaltools.torus import tessellate_torus
+from oracles import mikktspace_original
 
 BACKENDS = ["numpy"] + (["opencl"] if runtime.opencl_available() else [])
 
@@ -20,7 +19,7 @@ def original_tangents(positions, normals, uv, indices):
     p = np.ascontiguousarray(np.asarray(positions, np.float32)[corners]).ravel()
     n = np.ascontiguousarray(np.asarray(normals, np.float32)[corners]).ravel()
     t = np.ascontiguousarray(np.asarray(uv, np.float32)[corners]).ravel()
-    out = original.gen_default(list(range(len(corners))), p, n, t)
+    out = mikktspace_original().gen_default(list(range(len(corners))), p, n, t)
     assert out is not None
     return np.asarray(out, np.float32).reshape(-1, 4)
 
