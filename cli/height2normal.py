@@ -150,8 +150,12 @@ def _run_tiled(source, target, args, bits, *, explicit):
     """One image by tiles, on the workers of --scheduler (or this process's threads)."""
     import os
 
-    from normaltools.dask import convert_tiled
-    from normaltools.errors import ImageFileError, NormaltoolsError
+    from normaltools.errors import ImageFileError, NormaltoolsError, UsageError
+
+    try:
+        from normaltools.dask import convert_tiled
+    except ImportError as error:  # the [dask] extra, named in the message
+        raise UsageError(f"{source}: converting by tiles {error.msg.removeprefix('normaltools.dask ')}") from None
 
     started = time.perf_counter()
     client = _cluster(args.scheduler) if args.scheduler is not None else None

@@ -25,6 +25,12 @@ import os
 import numpy as np
 
 from .errors import ImageFileError, UsageError
+
+try:  # the [dask] extra: name it here rather than fail later on a bare import inside a function
+    import dask.array  # noqa: F401
+except ImportError as error:
+    raise ModuleNotFoundError(f"normaltools.dask needs the [dask] extra ({error}): pip install 'normaltools[dask]'",
+                              name=error.name) from None
 from .height import (DEFAULT_STRENGTH, filter_radius, height_band_to_normal, height_band_to_normal_map,
                      height_from_image)
 
