@@ -1,4 +1,4 @@
-/* bake.cl — the per-texel work of baking (DESIGN.md, "Shading (tangent space)": baking and
+/* bake.cl — the per-texel work of baking (docs/conventions.md, "Shading (tangent space)": baking and
  * shading are exact inverses; the NumPy reference is normaltools/reference/bake.py).
  *
  * The per-pixel frame of the low mesh, with vN and vT interpolated and not renormalized and w

@@ -1,4 +1,4 @@
-/* blend.cl — blend a detail normal map into a base normal map (DESIGN.md, "Blending normal
+/* blend.cl — blend a detail normal map into a base normal map (docs/conventions.md, "Blending normal
  * maps"). Base n1 and detail n2 are tangent-space normals, float3 per texel, row-major.
  *
  *   METHOD_LINEAR              r = n1 + n2

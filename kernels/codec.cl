@@ -1,4 +1,4 @@
-/* codec.cl — normals to and from their stored forms (DESIGN.md, "Encoding normals").
+/* codec.cl — normals to and from their stored forms (docs/conventions.md, "Encoding normals").
  *
  *   rgb   c = n·0.5 + 0.5, three channels (the lecture notes' encoding)
  *   xy    c = (n.x, n.y)·0.5 + 0.5, two channels; decode z = sqrt(max(0, 1 − x² − y²))

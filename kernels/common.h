@@ -1,6 +1,6 @@
 /* common.h — helpers shared by every normaltools kernel (included with -I by the runtime).
  *
- * Conventions (DESIGN.md): images are row-major, row 0 = top; OpenCL dimension 0 (x) is the
+ * Conventions (docs/conventions.md): images are row-major, row 0 = top; OpenCL dimension 0 (x) is the
  * column and dimension 1 (y) the row. Normals are range-compressed as rgb = n*0.5 + 0.5.
  * Integer storage rounds to nearest with ties to even — the D3D/GL float-to-UNORM rule and
  * NumPy's rint — so the flat normal 0 -> 127.5 -> 128 and (0,0,1) encodes as (128, 128, 255).

@@ -1,7 +1,7 @@
 /* cubemap.cl — normalization cube maps (Cg Tutorial, chapter 8): build one, and sample one the way
  * a GPU samples a cube map.
  *
- * Math and conventions (DESIGN.md, "Normalization cubemap"):
+ * Math and conventions (docs/conventions.md, "Normalization cube map"):
  *   Faces +X, -X, +Y, -Y, +Z, -Z (0..5). A cube is a (6, N, N, 3) buffer: face, row, column,
  *   channel, row 0 first. Texel (column i, row j) has sc = 2(i + 0.5)/N - 1, tc = 2(j + 0.5)/N - 1
  *   and direction FACE_AXES[f] * (sc, tc, 1):

@@ -1,4 +1,4 @@
-/* curvature.cl — mean curvature from a normal map (DESIGN.md, "Reading a normal map").
+/* curvature.cl — mean curvature from a normal map (docs/conventions.md, "Reading a normal map").
  *
  *   κ = ½·div(n.x, n.y) = ½·(∂n.x/∂col − Y_SIGN·∂n.y/∂row)   (v = −row; Y_SIGN = +1 OpenGL, −1 DirectX)
  *

@@ -1,5 +1,5 @@
 /* displacement.cl — displacement of the analytic torus along its normal, with the exact normal
- * (DESIGN.md, "Displacement"; the NumPy reference is normaltools/reference/displacement.py).
+ * (docs/conventions.md, "Displacement"; the NumPy reference is normaltools/reference/displacement.py).
  *
  * One work-item per distinct grid vertex (the host copies results onto the seam duplicates, so
  * they are bit-identical by construction and the mesh cannot crack). For (s, t), uv = (a s, b t):
@@ -9,7 +9,7 @@
  *   g_s = H_s / |P_s|, g_t = H_t / |P_t|   (H_s = k a ∂h/∂u, H_t = k b ∂h/∂v)
  *   N' = normalize(A_s A_t N − A_s g_t B − A_t g_s T)
  *
- * which is P'_s × P'_t / (|P_s||P_t|): DESIGN's N − g_s/A_s T − g_t/A_t B times A_s A_t, so it stays
+ * which is P'_s × P'_t / (|P_s||P_t|): N − g_s/A_s T − g_t/A_t B times A_s A_t, so it stays
  * the true geometric normal where the surface folds (A_s <= 0 or A_t <= 0, flagged FOLDED). A
  * normal of length <= COLLAPSE_TOLERANCE (collapsed surface) falls back to N (DEGENERATE_NORMAL). The tangent is the displaced
  * surface's +u direction sign(a)·P'_s/|P_s| = sign(a)(A_s T + g_s N), projected onto the plane of N'

@@ -1,4 +1,4 @@
-/* frames.cl — tangent frames and vertex normals for indexed triangle meshes (DESIGN.md,
+/* frames.cl — tangent frames and vertex normals for indexed triangle meshes (docs/conventions.md,
  * "Tangent frames on meshes"; the NumPy reference is normaltools/reference/frames.py).
  *
  * Conventions: a tangent is (T, w), w = ±1, B = w·cross(N, T); tangent space +X = +u, +Y = +v,

@@ -1,4 +1,4 @@
-/* height.cl — height field → tangent-space normal map (DESIGN.md, "Height → normal").
+/* height.cl — height field → tangent-space normal map (docs/conventions.md, "Height → normal").
  *
  *   n = normalize(sx · ∂h/∂col, sy · ∂h/∂row, 1)
  *

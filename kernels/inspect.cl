@@ -1,5 +1,5 @@
 /* inspect.cl — the per-texel step of `normaltools inspect`: the curl terms of the slope field
- * (DESIGN.md, "Reading a normal map: convention and encoding").
+ * (docs/conventions.md, "Reading a normal map").
  *
  * Read as OpenGL, p = −n.x/n.z and q = +n.y/n.z. With central differences a = ∂p/∂row and
  * b = ∂q/∂col; the host sums (a − b)² (the curl under the OpenGL reading) and (a + b)² (DirectX:

@@ -1,4 +1,5 @@
-/* integrate.cl — the per-texel step of normal → height (DESIGN.md, "Normal → height"): slopes.
+/* integrate.cl — the per-texel step of normal → height: slopes (docs/conventions.md,
+ * "Normal → height").
  *
  *   p = ∂h/∂col = −n.x / (s·n.z),   q = ∂h/∂row = +n.y / (s·n.z)   (OpenGL; Y_SIGN = −1: DirectX)
  *

@@ -1,4 +1,4 @@
-/* mikktspace.cl — the per-triangle and per-corner arithmetic of MikkTSpace (DESIGN.md, "Tangent
+/* mikktspace.cl — the per-triangle and per-corner arithmetic of MikkTSpace (docs/conventions.md, "Tangent
  * basis: MikkTSpace"; the NumPy reference and the description of every step are in
  * normaltools/reference/mikktspace.py). The welding, neighbours and groups are exact integer
  * work done on the host; these kernels do the floating-point part, in float32 as the original:

@@ -1,4 +1,4 @@
-/* mips.cl — one level of a normal map's mip chain (DESIGN.md, "Mipmaps of normal maps").
+/* mips.cl — one level of a normal map's mip chain (docs/conventions.md, "Mipmaps of normal maps").
  *
  * out[r][c] = sum_a sum_b row_weight[r][a] * column_weight[c][b] * in[row_index[r][a]][column_index[c][b]]
  *

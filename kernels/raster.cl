@@ -1,4 +1,4 @@
-/* raster.cl — the bake's uv rasterization with conservative coverage on the device (DESIGN.md
+/* raster.cl — the bake's uv rasterization with conservative coverage on the device (docs/conventions.md
  * "Ray casting", bake rays; the NumPy reference, with the rules, is
  * normaltools/reference/bake.py rasterize_uv). Double precision, no contraction, the same
  * expressions as the reference so that both decide every texel alike.

@@ -1,6 +1,6 @@
 /* raycast.cl — rays against a triangle BVH: nearest hit, and any hit (shadow rays).
  *
- * Math and conventions (DESIGN.md, "Ray casting"; normaltools/raycast/bvh.py for the layout):
+ * Math and conventions (docs/conventions.md, "Ray casting"; normaltools/raycast/bvh.py for the layout):
  *   A ray is o + t·d with tmin < t < tmax (d need not be unit; t is in units of |d|).
  *   Wide node i: 32 floats, the boxes of its four children as float4 per coordinate (lower.x,
  *   lower.y, lower.z, upper.x, upper.y, upper.z), then four int32 items: >= 0 a wide node,

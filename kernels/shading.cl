@@ -1,4 +1,4 @@
-/* shading.cl — tangent-space shading of ray hits (DESIGN.md, "Shading (tangent space)").
+/* shading.cl — tangent-space shading of ray hits (docs/conventions.md, "Shading (tangent space)").
  *
  * interpolate: attributes at a hit, weights (1 - b1 - b2, b1, b2) on the triangle's corners; the
  *   normal and tangent are interpolated and NOT renormalized (MikkTSpace's per-pixel rule), w is

@@ -1,4 +1,4 @@
-/* torus.cl — the analytic torus of DESIGN.md ("Torus (the sample surface)").
+/* torus.cl — the analytic torus of docs/conventions.md ("Torus").
  *
  *   P(s,t) = ((M + N cos 2πt) cos 2πs, (M + N cos 2πt) sin 2πs, N sin 2πt)      M > N > 0
  *   P_s    = 2π (M + N cos 2πt) (−sin 2πs, cos 2πs, 0)

@@ -1,7 +1,7 @@
 """Baking a detailed mesh's normals into a normal map of a simpler one (high → low), and converting
 an existing map between object and tangent space for a mesh.
 
-The chain (DESIGN.md "Ray casting" bake rays, "Shading (tangent space)"):
+The chain (docs/conventions.md "Ray casting" bake rays, "Shading (tangent space)"):
 
 1. the low mesh gets its tangent basis (MikkTSpace by default, its vertices split where corners
    differ; or Lengyel's) — the same basis the renderer must use to read the map back;

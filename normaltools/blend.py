@@ -1,6 +1,6 @@
 """Blend a detail normal map into a base: RNM, UDN, Whiteout, partial derivative, linear.
 
-The formulas are DESIGN.md's ("Blending normal maps"); ``normaltools/reference/blend.py`` states
+The formulas are docs/conventions.md's ("Blending normal maps"); ``normaltools/reference/blend.py`` states
 them in full and is the ground truth of ``kernels/blend.cl``. Inputs are decoded unit normals;
 texels with z < 0 are treated as grazing (z = 0) and zero-length texels as flat, so every result
 is a finite unit vector.

@@ -1,6 +1,6 @@
 """Border rules: where a filter reads when it reaches past the edge of an image.
 
-The names follow DESIGN.md; the comments give the NumPy/OpenCV equivalents. ``border_index`` turns
+The names follow docs/conventions.md; the comments give the NumPy/OpenCV equivalents. ``border_index`` turns
 any integer positions into valid indices; the OpenCL dispatch builds its row and column tables
 with it (the NumPy references use ``numpy.pad`` instead, an independent implementation).
 """

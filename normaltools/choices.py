@@ -57,7 +57,7 @@ BITS = {"8": 8, "16": 16, "half": "half", "float": "float"}
 #: Compute backends.
 BACKENDS = ("auto", "opencl", "numpy")
 
-#: Ways to blend a detail normal map into a base (DESIGN.md, "Blending normal maps").
+#: Ways to blend a detail normal map into a base (docs/conventions.md, "Blending normal maps").
 BLEND_METHODS = {
     "rnm": "Reoriented Normal Mapping (Barré-Brisebois & Hill 2012): the detail rotated onto the base",
     "udn": "UDN: normalize(n1.xy + n2.xy, n1.z); cheap, flattens the detail on steep bases",
@@ -66,7 +66,7 @@ BLEND_METHODS = {
     "linear": "normalize(n1 + n2); flattens both (for comparison only)",
 }
 
-#: Borders of normal → height integration (DESIGN.md, "Normal → height").
+#: Borders of normal → height integration (docs/conventions.md, "Normal → height").
 INTEGRATION_BORDERS = {
     "wrap": "the map tiles: Frankot–Chellappa in the Fourier domain",
     "reflect": "the map does not tile: the height is extended evenly across each edge (DCT-II Poisson)",

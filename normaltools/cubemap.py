@@ -4,7 +4,7 @@ allows.
 
 A normalization cube map stores, in each texel, the unit vector through that texel's centre; a
 shader looks a vector up instead of normalizing it. The faces, texel centres and lookup rules are
-those of DESIGN.md ("Normalization cubemap"). Every function runs as an OpenCL kernel
+those of docs/conventions.md ("Normalization cube map"). Every function runs as an OpenCL kernel
 (``kernels/cubemap.cl``) or as the NumPy reference (``normaltools.reference.cubemap``).
 
 Dtype policy: the cube's dtype is the encoding's storage (uint8, int8, uint16, float16, float32);

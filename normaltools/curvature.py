@@ -1,5 +1,5 @@
 """Curvature from a normal map: ``κ = ½·div(n.x, n.y)``, the mean curvature of the height surface
-(DESIGN.md), convex positive, in 1/texels; and the grey cavity / edge-wear mask made from it.
+(docs/conventions.md), convex positive, in 1/texels; and the grey cavity / edge-wear mask made from it.
 
 Each scale σ (texels) smooths n.x and n.y with a Gaussian before differentiating (central
 differences); several scales are averaged. ``kernels/curvature.cl`` does the work, the reference

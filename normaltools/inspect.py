@@ -1,6 +1,6 @@
 """What is this normal map? Green convention, sRGB damage, encoding, tiling and statistics, each
-with a verdict, a confidence in [0, 1] and the figures behind it (DESIGN.md, "Reading a normal
-map: convention and encoding"; the JSON schema is in docs/normalmaps.md).
+with a verdict, a confidence in [0, 1] and the figures behind it (docs/conventions.md, "Reading a
+normal map"; the JSON schema is in docs/normalmaps.md).
 
 - **convention**: the curl test. Read as OpenGL, ``p = −n.x/n.z``, ``q = +n.y/n.z``; with
   ``a = ∂p/∂row`` and ``b = ∂q/∂col`` (``kernels/inspect.cl``), a height-derived map has

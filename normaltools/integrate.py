@@ -1,8 +1,8 @@
 """Normal map → height field: least-squares integration of the slope field.
 
-DESIGN.md ("Normal → height"): slopes ``p = −n.x/(s·n.z)``, ``q = +n.y/(s·n.z)`` (OpenGL), then
-Frankot–Chellappa ``H = (conj(Dc)·P + conj(Dr)·Q) / (|Dc|² + |Dr|²)`` with Dc, Dr the frequency
-responses of the derivative that made the map. For a tiling map (``border="wrap"``) the transform
+docs/conventions.md ("Normal → height"): slopes ``p = −n.x/(s·n.z)``, ``q = +n.y/(s·n.z)``
+(OpenGL), then Frankot–Chellappa ``H = (conj(Dc)·P + conj(Dr)·Q) / (|Dc|² + |Dr|²)`` with Dc, Dr
+the frequency responses of the derivative that made the map. For a tiling map (``border="wrap"``) the transform
 is the DFT; for a map that does not tile (``border="reflect"``, the height extended evenly across
 each edge) it is the DCT-II of h (p and q in mixed DST-II/DCT-II bases), the Poisson solution with
 Neumann borders. Passing the ``filter`` that made the map divides by that filter's own response,

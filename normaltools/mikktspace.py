@@ -48,7 +48,7 @@ def mikktspace_tangents(positions, normals, uv, indices, *, backend=None, queue=
 
     Notes
     -----
-    The algorithm, step by step, is in ``normaltools.reference.mikktspace``; DESIGN.md "Tangent
+    The algorithm, step by step, is in ``normaltools.reference.mikktspace``; docs/conventions.md "Tangent
     basis: MikkTSpace" has the summary. Agreement with the original C (tests/test_mikktspace.py):
     identical w and splits, tangents within 0.005° on well-shaped meshes.
     """

@@ -1,4 +1,4 @@
-"""The project's one mip builder for normal maps (DESIGN.md, "Mipmaps of normal maps").
+"""The project's one mip builder for normal maps (docs/conventions.md, "Mipmaps of normal maps").
 
 Level k + 1 comes from level k, per axis to ``max(1, n // 2)`` texels: an even axis averages texel
 pairs (box over 2×2); an odd axis ``n = 2m + 1`` uses the 3-tap polyphase box whose weights
@@ -8,7 +8,7 @@ above, taken as constant over each of its texels: for power-of-two sizes exactly
 level-0 block of 2^k × 2^k texels, and in general a weighted mean of level-0 texels with
 non-negative weights (the product of the per-level area matrices). ``kaiser`` is a Kaiser-windowed sinc (radius 3 output texels, β = 4) sampled at the
 source texel centres and normalized to unit sum; only its taps reach past the edge, so ``border``
-(wrap, clamp, reflect, mirror; DESIGN.md's names) matters for it alone: the box footprints tile
+(wrap, clamp, reflect, mirror; docs/conventions.md's names) matters for it alone: the box footprints tile
 the image exactly.
 
 Each level holds the *unnormalized* averages carried down from level 0: callers renormalize what

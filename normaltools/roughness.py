@@ -1,4 +1,4 @@
-"""Roughness from the spread of a normal map's mips (DESIGN.md, "Mipmaps of normal maps").
+"""Roughness from the spread of a normal map's mips (docs/conventions.md, "Mipmaps of normal maps").
 
 The length ``r = |n̄|`` of a level's unnormalized average normal (``normal_mip_chain``) measures
 how spread the level-0 normals under its footprint are. Fitting a von Mises–Fisher distribution
@@ -22,7 +22,7 @@ import numpy as np
 from .errors import InvalidDataError, UsageError
 
 ROUGHNESS_RULES = {
-    "vmf": "α'² = α² + 2/κ, κ = (3r − r³)/(1 − r²) (DESIGN.md; moment matching)",
+    "vmf": "α'² = α² + 2/κ, κ = (3r − r³)/(1 − r²) (docs/conventions.md; moment matching)",
     "filament": "α'² = α² + min(1/(2κ), 0.04), as Filament's roughness-prefilter",
 }
 #: Filament's cap on the added variance.

@@ -2,11 +2,11 @@
 space through the per-pixel frame (exact for any frame) or, as the lecture notes do, with L and V
 rotated into tangent space; l and h normalized by ``normalize()`` or by a normalization cube map.
 
-The rules are DESIGN.md's "Shading (tangent space)", written out in ``normaltools.reference.shading``
-and ``kernels/shading.cl``. Lights: a point light (no distance attenuation, as in the notes) or a
-directional one; colour = ambient·albedo + (1 − shadow)·light·(kd·diffuse·albedo + ks·specular·
-specular colour). Nothing here returns NaN: zero-length vectors normalize to zero, and the
-specular power is only taken of a positive n·h where n·l > 0.
+The rules are docs/conventions.md's "Shading (tangent space)", written out in
+``normaltools.reference.shading`` and ``kernels/shading.cl``. Lights: a point light (no distance
+attenuation, as in the notes) or a directional one; colour = ambient·albedo + (1 − shadow)·light·
+(kd·diffuse·albedo + ks·specular·specular colour). Nothing here returns NaN: zero-length vectors
+normalize to zero, and the specular power is only taken of a positive n·h where n·l > 0.
 """
 
 from __future__ import annotations

@@ -27,7 +27,7 @@ def wave(s, t, mirrored=False):
 
 
 def displaced_torus(segments, mirrored=False):
-    """P' = P + k·h·N with the closed-form normal of DESIGN.md "Displacement" at every vertex."""
+    """P' = P + k·h·N with the closed-form normal of docs/conventions.md "Displacement" at every vertex."""
     mesh = tessellate_torus(M, N, segments=segments, dtype=np.float64)
     s, t = mesh.parameters.T
     positions, normals = closed_form(s, t, mirrored)

@@ -1,4 +1,4 @@
-"""Blending normal maps: kernel vs reference, and DESIGN's closed forms."""
+"""Blending normal maps: kernel vs reference, and the closed forms of docs/conventions.md."""
 
 from __future__ import annotations
 

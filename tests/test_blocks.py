@@ -181,7 +181,7 @@ def test_flat_normal_snorm_exact_unorm_within_design_bound():
     signed = decode_blocks(encode_blocks(flat, format="bc5s", backend="numpy"), format="bc5s", height=8, width=8)
     assert (signed == flat).all()
     unsigned = decode_blocks(encode_blocks(flat, format="bc5", backend="numpy"), format="bc5", height=8, width=8)
-    # DESIGN.md: an interpolant between 127 and 128 is ≈ 0.03° per axis off.
+    # docs/conventions.md: an interpolant between 127 and 128 is ≈ 0.03° per axis off.
     assert angle_degrees(unsigned, flat).max() < 0.05
 
 
@@ -190,7 +190,7 @@ def test_flat_normal_snorm_exact_unorm_within_design_bound():
 
 def _range_encoding_error(normals, format):
     """Σ d² per block of the plain encoding the test builds itself: endpoints at the codes just
-    outside each channel's range, each channel's nearest entry (DESIGN's palette)."""
+    outside each channel's range, each channel's nearest entry (the palette of docs/conventions.md)."""
     scale, offset, denominator = (127.0, 0.0, 127.0) if format == "bc5s" else (127.5, 127.5, 255.0)
     n = reference.blocks_of(normals.astype(np.float64)).reshape(-1, 16, 3)
     decoded = []

@@ -540,9 +540,9 @@ def test_progress_bar_on_a_terminal_only(tmp_path, height_png):
     assert piped.returncode == 0 and "file/s" not in piped.stderr and "0/2" not in piped.stderr
 
 
-# --- cubemap: each option's effect, against DESIGN's closed forms -----------------------------------
+# --- cubemap: each option's effect, against the closed forms of docs/conventions.md ---------------------
 
-#: DESIGN.md's face table, written here again: direction through (sc, tc) of each face.
+#: docs/conventions.md's face table, written here again: direction through (sc, tc) of each face.
 CUBE_FACES = [
     lambda sc, tc: (np.ones_like(sc), -tc, -sc), lambda sc, tc: (-np.ones_like(sc), -tc, sc),
     lambda sc, tc: (sc, np.ones_like(sc), tc), lambda sc, tc: (sc, -np.ones_like(sc), -tc),

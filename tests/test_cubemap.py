@@ -32,8 +32,8 @@ COMPONENT_ERROR = {
 
 AXES = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], np.float32)
 
-#: DESIGN.md's face table, written out literally (not from FACE_AXES): face -> direction(sc, tc).
-DESIGN_FACES = [
+#: docs/conventions.md's face table, written out literally (not from FACE_AXES): face -> direction(sc, tc).
+CONVENTION_FACES = [
     lambda sc, tc: (np.ones_like(sc), -tc, -sc),  # +X (1, -tc, -sc)
     lambda sc, tc: (-np.ones_like(sc), -tc, sc),  # -X (-1, -tc, sc)
     lambda sc, tc: (sc, np.ones_like(sc), tc),  # +Y (sc, 1, tc)
@@ -41,8 +41,8 @@ DESIGN_FACES = [
     lambda sc, tc: (sc, -tc, np.ones_like(sc)),  # +Z (sc, -tc, 1)
     lambda sc, tc: (-sc, -tc, -np.ones_like(sc)),  # -Z (-sc, -tc, -1)
 ]
-#: DESIGN.md's lookup table, literally: face -> (sc, tc, ma) of a direction (x, y, z).
-DESIGN_LOOKUP = [
+#: docs/conventions.md's lookup table, literally: face -> (sc, tc, ma) of a direction (x, y, z).
+CONVENTION_LOOKUP = [
     lambda x, y, z: (-z, -y, x),  # +X sc = -rz, tc = -ry
     lambda x, y, z: (z, -y, x),  # -X sc = +rz, tc = -ry
     lambda x, y, z: (x, z, y),  # +Y sc = +rx, tc = +rz
@@ -53,15 +53,15 @@ DESIGN_LOOKUP = [
 
 
 def design_texel_units(size):
-    """normalize(direction through every texel centre), (6, N, N, 3) float64, from DESIGN.md."""
+    """normalize(direction through every texel centre), (6, N, N, 3) float64, from docs/conventions.md."""
     centre = (2 * (np.arange(size) + 0.5) / size - 1).astype(np.float64)
     tc, sc = np.meshgrid(centre, centre, indexing="ij")  # row j -> tc, column i -> sc
-    directions = np.stack([np.stack(DESIGN_FACES[face](sc, tc), axis=-1) for face in range(6)])
+    directions = np.stack([np.stack(CONVENTION_FACES[face](sc, tc), axis=-1) for face in range(6)])
     return directions / np.linalg.norm(directions, axis=-1, keepdims=True)
 
 
 def design_lookup(directions):
-    """Face (largest |component|, ties x before y before z), s and t, in float64, from DESIGN.md."""
+    """Face (largest |component|, ties x before y before z), s and t, in float64, from docs/conventions.md."""
     r = np.asarray(directions, np.float64)
     a = np.abs(r)
     axis = np.where((a[:, 0] >= a[:, 1]) & (a[:, 0] >= a[:, 2]), 0, np.where(a[:, 1] >= a[:, 2], 1, 2))
@@ -69,7 +69,7 @@ def design_lookup(directions):
     s, t = np.empty(len(r)), np.empty(len(r))
     for f in range(6):
         mask = face == f
-        sc, tc, ma = DESIGN_LOOKUP[f](*r[mask].T)
+        sc, tc, ma = CONVENTION_LOOKUP[f](*r[mask].T)
         s[mask] = (sc / np.abs(ma) + 1) / 2
         t[mask] = (tc / np.abs(ma) + 1) / 2
     return face, s, t
@@ -134,7 +134,7 @@ def test_build_kernel_matches_reference(queue, encoding, size):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_backends_agree_through_the_public_function(backend):
-    """The public function on this backend against DESIGN's closed form (float64, rounded), and
+    """The public function on this backend against docs/conventions.md's closed form (float64, rounded), and
     against the other backend's public function where there is one."""
     cube = cubemap.normalization_cubemap(32, backend=backend)
     assert cube.dtype == np.uint8
@@ -164,7 +164,7 @@ def test_face_table_round_trip(rng):
 
 def test_face_matrices_are_signed_permutations():
     """Each matrix is a signed permutation (entries 0 and ±1, one non-zero per row and column),
-    and face f's is DESIGN's: it maps (sc, tc, 1) to DESIGN's direction of face f (a swapped
+    and face f's is the conventions': it maps (sc, tc, 1) to the conventions' direction of face f (a swapped
     or re-signed table fails here)."""
     assert reference.FACE_AXES.shape == (6, 3, 3)
     sc, tc = np.meshgrid(np.float32([-0.75, 0.25, 0.5]), np.float32([-0.5, 0.125, 1]))
@@ -174,7 +174,7 @@ def test_face_matrices_are_signed_permutations():
         assert_equal(np.abs(axes).sum(axis=1), np.ones(3, np.float32))
         assert_equal(axes @ axes.T, np.eye(3, dtype=np.float32))
         mapped = np.einsum("ij,...j->...i", axes, np.stack([sc, tc, np.ones_like(sc)], axis=-1))
-        assert_equal(mapped, np.stack(DESIGN_FACES[face](sc, tc), axis=-1).astype(np.float32))
+        assert_equal(mapped, np.stack(CONVENTION_FACES[face](sc, tc), axis=-1).astype(np.float32))
 
 
 def test_texel_directions_follow_the_design_table():
@@ -204,7 +204,7 @@ CLOSED_FORM_STORAGE = {
 @pytest.mark.parametrize("encoding", ENCODINGS)
 @pytest.mark.parametrize("size", [5, 32])
 def test_build_is_the_closed_form_quantization(backend, encoding, size):
-    # Truth: DESIGN.md's table and normalization in float64, then each encoding's formula.
+    # Truth: docs/conventions.md's table and normalization in float64, then each encoding's formula.
     unit = design_texel_units(size)
     cube = cubemap.normalization_cubemap(size, encoding=encoding, backend=backend)
     assert cube.dtype == cubemap.storage_dtype(encoding)
@@ -410,7 +410,7 @@ def test_bilinear_interpolates_between_texel_centres(backend, seamless, rng):
 @pytest.mark.parametrize("size", [1, 2, 7, 8192])
 def test_seamless_neighbours_are_the_adjacent_texels(size):
     # Truth: the point where the face edge crosses the border texel's row or column lies on
-    # both faces; the neighbour is the texel of the other face containing it (DESIGN.md's
+    # both faces; the neighbour is the texel of the other face containing it (docs/conventions.md's
     # lookup table, float64). Above N ~ 4096 projecting the border texel's centre instead
     # picks the wrong texel near the corners.
     index = np.arange(size)
@@ -420,10 +420,10 @@ def test_seamless_neighbours_are_the_adjacent_texels(size):
             other, other_column, other_row = reference.neighbour_texel(np.full(size, face), column, row, size)
             sc = np.clip(2 * (column + 0.5) / size - 1, -1, 1)
             tc = np.clip(2 * (row + 0.5) / size - 1, -1, 1)
-            edge_point = np.stack(DESIGN_FACES[face](sc, tc), axis=-1)
+            edge_point = np.stack(CONVENTION_FACES[face](sc, tc), axis=-1)
             for f in range(6):
                 mask = other == f
-                osc, otc, ma = DESIGN_LOOKUP[f](*edge_point[mask].T)
+                osc, otc, ma = CONVENTION_LOOKUP[f](*edge_point[mask].T)
                 assert_close(np.abs(ma), np.ones_like(ma))  # the point is on face f's plane
                 assert_equal(other_column[mask], np.clip(np.floor((osc + 1) / 2 * size), 0, size - 1).astype(np.int64))
                 assert_equal(other_row[mask], np.clip(np.floor((otc + 1) / 2 * size), 0, size - 1).astype(np.int64))

@@ -168,7 +168,7 @@ def test_kernel_matches_reference():
 
 
 def test_torus_is_close_to_analytic_frame():
-    """DESIGN.md: MikkTSpace ≈ 0.0000° at 16×8 (uv 4 × 1) against the analytic torus frame."""
+    """docs/conventions.md: MikkTSpace ≈ 0.0000° at 16×8 (uv 4 × 1) against the analytic torus frame."""
     m = tessellate_torus(1.0, 0.25, segments=(16, 8), uv_scale=(4, 1))
     frames = mikktspace_tangents(m.positions, m.normals, m.uv, m.indices, backend="numpy")
     corners = np.asarray(m.indices).ravel()

@@ -215,3 +215,53 @@ def test_dask_example_without_the_extra_names_it(monkeypatch):
     monkeypatch.delattr(normaltools, "dask", raising=False)
     with pytest.raises(ModuleNotFoundError, match=r"pip install 'normaltools\[dask\]'"):
         importlib.import_module("normaltools.dask")
+
+
+def _anchor(heading):
+    """GitHub's anchor of a Markdown heading."""
+    return re.sub(r"[^\w\- ]", "", heading.strip().lower()).replace(" ", "-")
+
+
+def _headings(path):
+    return [line.lstrip("#").strip() for line in path.read_text(encoding="utf-8").splitlines()
+            if re.match(r"#{1,6} ", line)]
+
+
+def test_links_between_pages_resolve():
+    """Every relative link of the README and docs names a file that exists, and a heading in it."""
+    broken = []
+    for page in PAGES:
+        text = (ROOT / page).read_text(encoding="utf-8")
+        text = re.sub(r"^```.*?^```", "", text, flags=re.S | re.M)
+        for target in re.findall(r"\]\(([^)\s]+)\)", text):
+            if re.match(r"[a-z]+:", target):
+                continue
+            path, _, anchor = target.partition("#")
+            file = (ROOT / page).parent / path if path else ROOT / page
+            if not file.exists():
+                broken.append(f"{page}: {target} (no such file)")
+            elif anchor and file.suffix == ".md" and anchor not in {_anchor(h) for h in _headings(file)}:
+                broken.append(f"{page}: {target} (no such heading)")
+    assert not broken, "\n".join(broken)
+
+
+def test_conventions_cited_by_the_source_exist():
+    """Docstrings and kernel comments cite docs/conventions.md by section: each section exists,
+    and nothing cites the internal design notes the repository does not ship."""
+    sections = set(_headings(ROOT / "docs" / "conventions.md"))
+    missing, design = [], []
+    for folder in ("normaltools", "kernels", "cli", "tests", "docs", "benchmarks", "samples"):
+        for path in sorted((ROOT / folder).rglob("*")):
+            if path.suffix not in (".py", ".cl", ".h", ".md") or path.name == "test_readme.py":
+                continue
+            text = path.read_text(encoding="utf-8")
+            if "DESIGN.md" in text:
+                design.append(str(path.relative_to(ROOT)))
+            flat = re.sub(r"\s*\n\s*(?:\*|#|//)?\s*", " ", text)
+            for name in re.findall(r"conventions\.md(?:'s)?,? \(?\"([^\"]+)\"", flat):
+                if name not in sections:
+                    missing.append(f"{path.relative_to(ROOT)}: {name!r}")
+    if "DESIGN.md" in (ROOT / "README.md").read_text(encoding="utf-8"):
+        design.append("README.md")
+    assert not design, f"cite docs/conventions.md, not DESIGN.md: {design}"
+    assert not missing, f"no such section in docs/conventions.md: {missing}"

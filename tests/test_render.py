@@ -62,7 +62,8 @@ def test_exact_torus_cast_against_closed_form():
 
 def test_floor_with_correct_frames_equals_the_wall_rotated_onto_it(queue):
     normal_map = _brick()
-    # R: −90° about x, (x, y, z) → (x, z, −y): +Z → +Y, +Y → −Z (the DESIGN floor: B = (0, 0, −1)).
+    # R: −90° about x, (x, y, z) → (x, z, −y): +Z → +Y, +Y → −Z (docs/conventions.md's floor:
+    # B = (0, 0, −1)).
     def rotate(v):
         v = np.asarray(v, np.float64)
         return np.stack([v[..., 0], v[..., 2], -v[..., 1]], -1)

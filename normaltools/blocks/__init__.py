@@ -1,4 +1,4 @@
-"""GPU block compression of normal maps (DESIGN.md, "GPU block formats").
+"""GPU block compression of normal maps (docs/conventions.md, "GPU block formats").
 
 ``encode_blocks`` / ``decode_blocks`` are the codec (BC5 UNORM and SNORM as an OpenCL kernel with
 a NumPy reference; BC3n, BC1; BC7, EAC RG11 and ASTC 4×4 through maintained libraries, the

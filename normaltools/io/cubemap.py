@@ -1,7 +1,7 @@
 """Cube map files: six face images, a 1x6 strip, a 3x2 sheet, a horizontal cross, DDS and KTX 1.1.
 
 A cube is a ``(6, N, N, C)`` array, faces +X, -X, +Y, -Y, +Z, -Z, each face in the orientation of
-the OpenGL/D3D cube map table (DESIGN.md): row 0 is the top of the face image, the same bytes
+the OpenGL/D3D cube map table (docs/conventions.md): row 0 is the top of the face image, the same bytes
 that ``glTexImage2D(GL_TEXTURE_CUBE_MAP_POSITIVE_X + f, ...)`` and a D3D cube texture take. No
 layout rotates or flips a face.
 

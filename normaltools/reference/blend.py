@@ -1,7 +1,7 @@
 """NumPy reference for blending normal maps: written for clarity, not speed; the ground truth the
 OpenCL kernel (``kernels/blend.cl``) is tested against. Computes in float64, returns float32.
 
-Base n1 and detail n2 are unit tangent-space normals (DESIGN.md, "Blending normal maps"):
+Base n1 and detail n2 are unit tangent-space normals (docs/conventions.md, "Blending normal maps"):
 
 - ``linear``: ``normalize(n1 + n2)``
 - ``partial-derivative``: ``normalize(n1.xy/n1.z + n2.xy/n2.z, 1)``, written multiplied through by

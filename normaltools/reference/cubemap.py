@@ -1,7 +1,7 @@
 """NumPy reference for normalization cube maps: the ground truth for ``kernels/cubemap.cl``.
 
-This module favours clarity over speed. It implements the math of DESIGN.md ("Normalization
-cubemap") directly, and the OpenCL kernel is an independent implementation of the same math that
+This module favours clarity over speed. It implements the math of docs/conventions.md ("Normalization
+cube map") directly, and the OpenCL kernel is an independent implementation of the same math that
 the tests hold against it.
 
 Conventions

@@ -2,7 +2,8 @@
 truth ``kernels/curvature.cl`` is tested against. It leans on ``scipy.ndimage.gaussian_filter1d``
 for the smoothing, an implementation independent of the kernel's.
 
-DESIGN.md: ``κ = ½·div(n.x, n.y)`` with derivatives in texels along u (column) and v (up = −row):
+docs/conventions.md ("Reading a normal map"): ``κ = ½·div(n.x, n.y)`` with derivatives in texels
+along u (column) and v (up = −row):
 ``κ = ½·(∂n.x/∂col − ∂n.y/∂row)`` in the OpenGL convention, ``½·(∂n.x/∂col + ∂n.y/∂row)`` in
 DirectX. Positive where convex (bump tops, ridges); 1/R on a sphere cap of radius R texels.
 Each scale σ (texels) smooths n.x and n.y with a Gaussian (truncated at 4σ, scipy's default)

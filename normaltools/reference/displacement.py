@@ -1,16 +1,16 @@
 """NumPy reference for torus displacement: the ground truth ``kernels/displacement.cl`` is tested against.
 
-Written for clarity, not speed (DESIGN.md, "Displacement"). A vertex at (s, t) with uv = (a s, b t)
-moves along the normal by ``H = k·h(u, v)``: ``P' = P + H N``. With A_s = 1 + H κ_s,
-A_t = 1 + H κ_t (κ_s = cos 2πt/(M + N cos 2πt), κ_t = 1/N) and g_s = H_s/|P_s|, g_t = H_t/|P_t|
-(H_s, H_t the parameter derivatives of H), the partials are P'_s = A_s P_s + H_s N and
+Written for clarity, not speed (docs/conventions.md, "Displacement"). A vertex at (s, t) with
+uv = (a s, b t) moves along the normal by ``H = k·h(u, v)``: ``P' = P + H N``. With
+A_s = 1 + H κ_s, A_t = 1 + H κ_t (κ_s = cos 2πt/(M + N cos 2πt), κ_t = 1/N) and g_s = H_s/|P_s|,
+g_t = H_t/|P_t| (H_s, H_t the parameter derivatives of H), the partials are P'_s = A_s P_s + H_s N and
 P'_t = A_t P_t + H_t N, so
 
     P'_s × P'_t / (|P_s| |P_t|) = A_s A_t N − A_s g_t B − A_t g_s T,
 
-DESIGN's ``N' ∝ N − g_s/A_s T − g_t/A_t B`` multiplied by A_s A_t. That product form is used: it is
-the same direction where the surface does not fold (A_s, A_t > 0), and where it does (A ≤ 0:
-flagged) it is still the true geometric normal of the folded surface. A normal of length at most
+the closed form ``N' ∝ N − g_s/A_s T − g_t/A_t B`` multiplied by A_s A_t. That product form is
+used: it is the same direction where the surface does not fold (A_s, A_t > 0), and where it does
+(A ≤ 0: flagged) it is still the true geometric normal of the folded surface. A normal of length at most
 ``COLLAPSE_TOLERANCE`` (the surface collapsed: 1 + H κ ≈ 0 with a flat height) is round-off and
 falls back to the undisplaced N (flagged). The new tangent is the displaced surface's own
 +u direction, sign(a)·P'_s/|P_s| = sign(a)(A_s T + g_s N), Gram–Schmidt re-orthogonalized to N'
@@ -21,7 +21,7 @@ The height h is reconstructed from the texels as a periodic uniform cubic B-spli
 points are the texels, at the texel centres: C², so the closed-form normal exists everywhere
 (bilinear heights have kinks). It approximates rather than interpolates: at a texel centre its
 value is [1 4 1]/6 of the texels each way (slightly smoothing) and its derivative the central
-difference, smoothed across by [1 4 1]/6. Texel coordinates follow DESIGN: column
+difference, smoothed across by [1 4 1]/6. Texel coordinates follow docs/conventions.md: column
 x = u W − 0.5, row y = (1 − v) H − 0.5 (v up, row 0 at the top), indices wrap (repeat). So
 ∂h/∂u = W ∂h/∂x and ∂h/∂v = −H ∂h/∂y.
 

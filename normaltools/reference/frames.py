@@ -1,6 +1,6 @@
 """NumPy reference for tangent frames on meshes: the ground truth ``kernels/frames.cl`` is tested against.
 
-Written for clarity, not speed. Conventions (DESIGN.md): a tangent is ``(T, w)`` with ``w = ±1``
+Written for clarity, not speed. Conventions (docs/conventions.md): a tangent is ``(T, w)`` with ``w = ±1``
 and ``B = w · cross(N, T)``; tangent space is +X = +u, +Y = +v, +Z = N.
 
 Lengyel's method, per triangle (P0, P1, P2) with uv (u_k, v_k)::

@@ -2,7 +2,7 @@
 slope field, written for clarity, not speed; the ground truth ``kernels/inspect.cl`` is tested
 against.
 
-Read as OpenGL, slopes are ``p = −n.x/n.z`` and ``q = +n.y/n.z`` (DESIGN.md, "Reading a normal
+Read as OpenGL, slopes are ``p = −n.x/n.z`` and ``q = +n.y/n.z`` (docs/conventions.md, "Reading a normal
 map"). With central differences, ``a = ∂p/∂row`` and ``b = ∂q/∂col``; the curl is ``a − b`` under
 the OpenGL reading and ``a + b`` under the DirectX one (q changes sign). A texel contributes only
 when its four neighbours have ``n.z > 0.1·|n|`` (slopes below 10) and the opposite neighbours

@@ -1,9 +1,10 @@
 """NumPy reference for normal → height (least-squares integration of the slope field): written
 for clarity, not speed; the ground truth ``normaltools/integrate.py`` is tested against.
 
-Slopes (DESIGN.md, "Normal → height"), strength s in texels: ``p = ∂h/∂col = −n.x/(s·n.z)``,
-``q = ∂h/∂row = +n.y/(s·n.z)`` (OpenGL; DirectX negates q). A texel with ``n.z ≤ 0.001·|n|``
-(beyond 89.94°, or of zero length) has no finite slope: its p and q are 0.
+Slopes (docs/conventions.md, "Normal → height"), strength s in texels:
+``p = ∂h/∂col = −n.x/(s·n.z)``, ``q = ∂h/∂row = +n.y/(s·n.z)`` (OpenGL; DirectX negates q).
+A texel with ``n.z ≤ 0.001·|n|`` (beyond 89.94°, or of zero length) has no finite slope: its p and
+q are 0.
 
 Frankot–Chellappa: with P, Q the DFTs of p and q and Dc, Dr the 2-D frequency responses of the
 derivative, ``H = (conj(Dc)·P + conj(Dr)·Q) / (|Dc|² + |Dr|²)``, H(0) = 0. Here the response of

@@ -1,7 +1,7 @@
 """MikkTSpace (Mikkelsen 2008) in NumPy: the topology every backend shares, and the reference
 arithmetic that ``kernels/mikktspace.cl`` implements independently.
 
-Written from the description of the algorithm in DESIGN.md ("Tangent basis: MikkTSpace") and a
+Written from the description of the algorithm in docs/conventions.md ("Tangent basis: MikkTSpace") and a
 reading of the zlib-licensed original; nothing of the original is copied. Everything is float32,
 as the original computes.
 

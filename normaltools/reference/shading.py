@@ -1,4 +1,4 @@
-"""NumPy reference of tangent-space shading (DESIGN.md, "Shading (tangent space)"), for clarity.
+"""NumPy reference of tangent-space shading (docs/conventions.md, "Shading (tangent space)"), for clarity.
 
 Per pixel, with the interpolated vertex normal vN and tangent vT (not renormalized) and the
 vertex sign w:

@@ -1,6 +1,6 @@
 """NumPy reference for the analytic torus: the ground truth ``kernels/torus.cl`` is tested against.
 
-Written for clarity, not speed, straight from DESIGN.md ("Torus (the sample surface)")::
+Written for clarity, not speed, straight from docs/conventions.md ("Torus")::
 
     P(s,t) = ((M + N cos 2πt) cos 2πs, (M + N cos 2πt) sin 2πs, N sin 2πt)     M > N > 0
     P_s    = 2π (M + N cos 2πt) (−sin 2πs, cos 2πs, 0)

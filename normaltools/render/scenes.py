@@ -104,7 +104,7 @@ def wall_scene(*, size=(256, 256), normal_map=None, light=None, material=Materia
 
 
 def two_planes_meshes(*, correct=True):
-    """The wall (z = −1, facing +Z) and the floor (y = 0, facing +Y, T = +X, B = −Z, the DESIGN
+    """The wall (z = −1, facing +Z) and the floor (y = 0, facing +Y, T = +X, B = −Z: docs/conventions.md's
     floor); ``correct=False`` gives the floor the wall's frame (N = +Z, T = +X): the notes' mistake
     of using the map's normal as the world normal."""
     wall = quad((-1, 0, -1), (2, 0, 0), (0, 2, 0), uv_scale=(1, 1))

@@ -1,7 +1,7 @@
 """BC4 and BC1 blocks in NumPy: palettes, index packing, and the decoders (the D3D rule).
 
 A BC4 block (8 bytes): endpoints r0 (byte 0), r1 (byte 1), then 16 three-bit indices, texel
-``i = 4·row + col`` at bit ``16 + 3i`` of the little-endian 64-bit word (DESIGN.md). Index 0 is
+``i = 4·row + col`` at bit ``16 + 3i`` of the little-endian 64-bit word (docs/conventions.md). Index 0 is
 r0, 1 is r1; when ``r0 > r1`` (signed for SNORM) indices 2..7 are ``((8 − j)·r0 + (j − 1)·r1)/7``;
 otherwise 2..5 are ``((6 − j)·r0 + (j − 1)·r1)/5``, 6 is the lowest value (0, SNORM −1) and 7 the
 highest (255, SNORM +1).
