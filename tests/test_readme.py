@@ -1,7 +1,7 @@
 """Every example of the README and of docs/ runs as written, in order, as a reader would paste it.
 
 One test per page. The page's blocks run in the order they appear, in one fresh folder holding
-``samples/`` (a link to the repository's) and the files a reader brings (``reader_files``: small
+``samples/`` (a copy of the repository's) and the files a reader brings (``reader_files``: small
 stand-ins with the names the examples use). ``python`` blocks run in one namespace per page;
 each line of a ``sh`` block runs as a command (``normaltools …`` through ``main`` in this process),
 as do the ``$ …`` lines of a transcript, whose printed output is compared too; commands that
@@ -12,6 +12,8 @@ listed in ``NOT_RUN``, each with its reason, and every entry must still match a 
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import re
 import shlex
 import shutil
@@ -109,7 +111,12 @@ def run_command(line, expected_output, where, capsys, monkeypatch):
         for name, value in environment.items():
             patch.setenv(name, value)
         capsys.readouterr()
-        got = main(smaller(words)[1:])
+        try:
+            got = main(smaller(words)[1:])
+        except Exception:  # noqa: BLE001 - with --debug the error propagates: the script's exit 1
+            if "--debug" not in words:
+                raise
+            got = 1
         out, err = capsys.readouterr()
     assert got == expected, f"{where}: `{line}` exited {got}, not {expected}:\n{out}{err}"
     if expected_output is not None:
@@ -175,10 +182,30 @@ def reader_files(tmp_path_factory):
 def test_examples_run_in_order(page, reader_files, tmp_path, monkeypatch, capsys):
     where_ = tmp_path / "reader"
     shutil.copytree(reader_files, where_, symlinks=True)
-    (where_ / "samples").symlink_to(ROOT / "samples")
+    shutil.copytree(ROOT / "samples", where_ / "samples")  # a copy: examples may write beside it
     monkeypatch.chdir(where_)
     monkeypatch.delenv("NORMALTOOLS_BACKEND", raising=False)
     namespace = {"__name__": "__main__"}
+    with _logging_restored():
+        ran = _run_page(page, namespace, capsys, monkeypatch)
+    if page == "README.md":
+        assert ran and (where_ / "brick_normal.png").is_file() and (where_ / "torus.glb").is_file()
+
+
+@contextlib.contextmanager
+def _logging_restored():
+    """A page may configure logging (docs/troubleshooting.md does): undo it for the next tests."""
+    loggers = [logging.getLogger(), logging.getLogger("normaltools")]
+    saved = [(logger, logger.level, list(logger.handlers)) for logger in loggers]
+    try:
+        yield
+    finally:
+        for logger, level, handlers in saved:
+            logger.setLevel(level)
+            logger.handlers[:] = handlers
+
+
+def _run_page(page, namespace, capsys, monkeypatch):
     ran = 0
     for language, text, line in blocks(page):
         where = f"{page}:{line}"
@@ -190,8 +217,7 @@ def test_examples_run_in_order(page, reader_files, tmp_path, monkeypatch, capsys
             if _not_run(command) is None:
                 run_command(command, expected_output, where, capsys, monkeypatch)
                 ran += 1
-    if page == "README.md":
-        assert ran and (where_ / "brick_normal.png").is_file() and (where_ / "torus.glb").is_file()
+    return ran
 
 
 def test_not_run_lines_exist():
