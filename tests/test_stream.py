@@ -90,6 +90,21 @@ def test_images_smaller_than_the_halo_stream_too(queue, tmp_path, rng, shape):
         assert_equal(read_image(tmp_path / "n.png"), expected)
 
 
+def test_a_lossy_output_streams_and_is_checked_without_comparing_bytes(compute, tmp_path, rng):
+    # JPEG changes the pixels by design: the read-back of the last row used to compare them byte
+    # for byte and failed every streamed JPEG ("the last row read back differs").
+    heights = _heights(rng, (61, 45), dtype=np.float32)
+    path = tmp_path / "h.tif"
+    _write_tiff(path, heights, tiled=False)
+    expected = height_to_normal_map(heights, border="mirror", **compute)
+    out = tmp_path / "n.jpg"
+    stream_height_to_normal_map(path, out, band_rows=8, border="mirror", **compute)
+    decoded = read_image(out).astype(np.int32)
+    assert decoded.shape == expected.shape
+    # JPEG's loss on random heights (chroma subsampled), far below the ≈ 60 of unrelated pixels
+    assert np.abs(decoded - expected).mean() < 12
+
+
 @pytest.mark.parametrize("encoding,bits,extension", [("oct", 16, ".png"), ("rgb", "half", ".exr"),
                                                      ("xy", 8, ".tif"), ("rgb", "float", ".tif")])
 def test_other_encodings_and_formats_stream(compute, tmp_path, rng, encoding, bits, extension):

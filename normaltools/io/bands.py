@@ -28,7 +28,8 @@ import os
 import numpy as np
 
 from ..errors import ImageFileError, InvalidDataError
-from .images import DEFAULT_ATTRIBUTES, _OIIO_TYPES, _oiio, _openable_name, check_output_path, read_back
+from .images import (DEFAULT_ATTRIBUTES, _OIIO_TYPES, _oiio, _openable_name, check_output_path, read_back,
+                     reads_back_exactly)
 from .png import PngWriter, own_png_level
 from .publish import publication
 from .native import captured_native_stderr, oiio_error
@@ -222,7 +223,7 @@ def write_bands(path, bands, *, width: int, height: int, channels: int, dtype, i
             last_row = _write_tiff_bands(staged.path, bands, width, height, channels, dtype, geotiff)
         else:
             last_row = _write_oiio_bands(staged, bands, width, height, channels, dtype, extension, attributes)
-        lossless = extension != ".hdr" and "compression" not in {k.lower() for k in (attributes or {})}
+        lossless = reads_back_exactly(extension, attributes)
         staged.written_by_name(lambda s: read_back(s, (height, width, channels), dtype,
                                                    last_row if lossless else None))
 

@@ -406,7 +406,7 @@ def stage_image(staged, pixels, *, attributes=None) -> None:
     error = error or (oiio_error() if not ok else "")
     if not ok or error:
         raise ImageFileError(f"{path}: writing failed ({staged.reason(error)})")
-    lossless = extension not in (".hdr",) and "compression" not in {k.lower() for k in settings}
+    lossless = reads_back_exactly(extension, settings)
     staged.written_by_name(lambda s: read_back(s, pixels.shape, pixels.dtype, pixels[-1] if lossless else None))
 
 
@@ -433,6 +433,17 @@ def _jpeg_bytes(path, pixels, attributes) -> bytes:
     if not ok:
         raise ImageFileError(f"{path}: JPEG encoding failed")
     return encoded
+
+
+#: Formats whose pixels come back changed by design (lossy coding, a shared exponent).
+_LOSSY = (".hdr", ".jpg", ".jpeg")
+
+
+def reads_back_exactly(extension: str, attributes=None) -> bool:
+    """Whether a file written as ``extension`` with ``attributes`` returns its pixels bit for bit,
+    so that the read-back can compare its last row: not JPEG or HDR, and not under a chosen
+    compression (some of OpenEXR's are lossy)."""
+    return extension.lower() not in _LOSSY and "compression" not in {k.lower() for k in (attributes or {})}
 
 
 def read_back(staged, shape, dtype, last_row=None) -> None:
