@@ -361,6 +361,9 @@ def _cluster(address):
         return Client(address, timeout=SCHEDULER_TIMEOUT_S)
     except (OSError, TimeoutError) as error:
         raise UsageError(f"--scheduler {address}: cannot reach the scheduler ({_one_line(error)})") from None
+    except ValueError as error:  # not an address at all ("missing port number")
+        raise UsageError(f"--scheduler {address}: not a scheduler address ({_one_line(error)}); give "
+                         "HOST:PORT, tcp://HOST:PORT, local or local:N") from None
 
 
 def _plan(args, bits):

@@ -108,6 +108,20 @@ def test_an_unreachable_scheduler_is_a_usage_error(tmp_path, rng, capsys, monkey
     assert status == 2 and "cannot reach the scheduler" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("address", ["junk", "tcp://"])
+def test_a_scheduler_address_that_is_no_address_is_a_usage_error(tmp_path, capsys, address):
+    pytest.importorskip("distributed")
+    from normaltools import write_image
+    from normaltools.cli.main import main
+
+    path = write_image(tmp_path / "h.png", np.zeros((4, 4), np.uint8))
+    (tmp_path / "out").mkdir()
+    status = main(["height2normal", str(path), "--out-dir", str(tmp_path / "out"), "--scheduler", address])
+    err = capsys.readouterr().err.strip()
+    assert status == 2 and err.startswith(f"normaltools height2normal: error: --scheduler {address}: ")
+    assert "\n" not in err and not list((tmp_path / "out").iterdir())
+
+
 def test_scheduler_local_starts_its_own_cluster(tmp_path, rng, capsys):
     pytest.importorskip("distributed")
     from normaltools import read_image, write_image
