@@ -110,6 +110,13 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"normaltools {args.command}: interrupted", file=sys.stderr)
         return 130
+    except OSError as error:  # the system refused (a name too long, no permission): not a bug
+        if args.debug:
+            raise
+        where = f"{error.filename}: " if error.filename is not None else ""
+        reason = error.strerror or " ".join(str(error).split())
+        print(f"normaltools {args.command}: error: {where}{reason[:1].lower()}{reason[1:]}", file=sys.stderr)
+        return EXIT_FAILURE
     except Exception as error:  # a bug: one line unless --debug
         if args.debug:
             raise

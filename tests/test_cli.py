@@ -845,3 +845,11 @@ def test_a_misspelt_option_gets_the_commands_usage_and_the_nearest_option(height
     assert "unrecognized arguments: --strenght 4 (did you mean --strength?)" in err
     assert main(["render", "wall", "--fovv=30"]) == 2
     assert "(did you mean --fov?)" in capsys.readouterr().err
+
+
+def test_an_output_name_too_long_for_the_file_system_is_one_line(tmp_path, height_png, capsys):
+    out = tmp_path / ("n" * 252 + ".png")  # 256 bytes: one past the usual limit of a name
+    assert main(["height2normal", str(height_png), str(out)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err == f"normaltools height2normal: error: {out}: file name too long"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bump.png"]
