@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 import time
 from pathlib import Path
@@ -36,7 +37,8 @@ def add_parser(subparsers):
     )
     parser.add_argument("paths", nargs="+", metavar="IN [OUT]",
                         help="input height map(s) or folders; with one input, an optional output name")
-    parser.add_argument("--out-dir", metavar="DIR", help="write every output into DIR (batches)")
+    parser.add_argument("--out-dir", metavar="DIR",
+                        help="write every output into DIR (batches); a missing DIR is created")
     parser.add_argument("--keep-extension", action="store_true",
                         help="put the input's extension in default output names (NAME_EXT_normal.*: "
                         "good.png and good.jpg become good_png_normal.png and good_jpg_normal.png)")
@@ -123,6 +125,10 @@ def run(args) -> int:
         runtime.prepare_default_queue()
     if tiled:
         return _run_tiled(*jobs[0], args, bits, explicit=explicit)
+    if args.out_dir and not os.path.isdir(args.out_dir):  # made once the whole run checked out
+        os.makedirs(args.out_dir)
+        if not args.quiet:
+            print(f"created the folder {args.out_dir}")
     if len(jobs) > 1 or args.out_dir or args.scheduler:
         return _run_batch(args, jobs, bits)
     source, target = jobs[0]
@@ -386,8 +392,8 @@ def _plan(args, bits):
                 raise UsageError(f"{explicit_output} exists; add --overwrite to replace it (to convert "
                                  "both files, use --out-dir DIR)")
     out_dir = Path(args.out_dir) if args.out_dir else None
-    if out_dir is not None and not out_dir.is_dir():
-        raise UsageError(f"--out-dir {out_dir}: no such folder; create it first")
+    if out_dir is not None and os.path.lexists(out_dir) and not out_dir.is_dir():
+        raise UsageError(f"--out-dir {out_dir}: not a folder")
     inputs = []
     for path in paths:
         if path.is_dir() and not is_zarr_store(path):

@@ -97,7 +97,8 @@ def test_folder_input_skips_earlier_outputs(tmp_path, height_png):
     (["{tmp}/out.png", "--bits", "half"], "cannot store half"),
     (["{input}"], "overwrite the input"),
     (["{tmp}/extra.png", "{tmp}/more.png"], "--out-dir"),
-    (["--out-dir", "{tmp}/nowhere"], "no such folder"),
+    (["--out-dir", "{input}"], "not a folder"),
+    (["--out-dir", "{tmp}/nowhere", "--bits", "half", "--format", "bc5"], "--bits"),
     (["{tmp}/out"], "give the output an extension"),
 ])
 def test_usage_errors_exit_2_and_write_nothing(tmp_path, height_png, capsys, arguments, message):
@@ -107,6 +108,14 @@ def test_usage_errors_exit_2_and_write_nothing(tmp_path, height_png, capsys, arg
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_a_missing_out_dir_is_created_and_said(tmp_path, height_png, capsys):
+    # It had to exist (a usage error), while a missing folder in an OUT path failed otherwise.
+    out_dir = tmp_path / "made" / "normals"
+    assert main(["height2normal", str(height_png), "--out-dir", str(out_dir)]) == 0
+    assert f"created the folder {out_dir}" in capsys.readouterr().out
+    assert sorted(p.name for p in out_dir.iterdir()) == ["bump_normal.png"]
 
 
 def test_an_existing_output_needs_overwrite(tmp_path, height_png, capsys):
