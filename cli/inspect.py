@@ -42,8 +42,8 @@ def run(args) -> int:
     report = inspect_normal_map(image, backend=args.backend)
     if args.fix:
 
-        output_bits(args.fix, image.dtype, inputs=[args.map], overwrite=True)
-        write_image(args.fix, repair_normal_map(image, report, y=args.fix_y, backend=args.backend),
+        bits = output_bits(args.fix, image.dtype, inputs=[args.map], overwrite=True)
+        write_image(args.fix, repair_normal_map(image, report, y=args.fix_y, bits=bits, backend=args.backend),
                     inputs=[args.map], overwrite=args.overwrite)
     if args.json:
         print(report.to_json(indent=2))

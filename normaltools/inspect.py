@@ -393,10 +393,12 @@ def _statistics(image, values, layout):
     return stats
 
 
-def repair_normal_map(image, report: NormalMapReport, *, y: str = "opengl", backend: str | None = None,
+def repair_normal_map(image, report: NormalMapReport, *, y: str = "opengl", bits=None, backend: str | None = None,
                       queue=None) -> np.ndarray:
     """The map with its findings repaired: sRGB undone, green flipped to ``y`` (when the report's
-    convention is the other one), vectors renormalized; same dtype and channel layout.
+    convention is the other one), vectors renormalized; same channel layout, stored as ``bits``
+    (8, 16, "half", "float"; default the input's storage; other channels such as alpha keep their
+    unit value).
 
     Raises ``InvalidDataError`` for a map the report calls not a normal map, or whose two-channel
     encoding it could not decide.
@@ -414,10 +416,18 @@ def repair_normal_map(image, report: NormalMapReport, *, y: str = "opengl", back
     normals = _decode(repaired, encoding, backend, queue)
     if report.convention.verdict in Y_CONVENTIONS and report.convention.verdict != y:
         normals[..., 1] = -normals[..., 1]
-    bits = {"uint8": 8, "uint16": 16, "float16": "half"}.get(image.dtype.name, "float")
+    if bits is None:
+        bits = {"uint8": 8, "uint16": 16, "float16": "half"}.get(image.dtype.name, "float")
+    elif bits not in STORAGE:
+        raise UsageError(f"bits must be one of {', '.join(map(str, STORAGE))}, not {bits!r}")
     encoded = encode_normals(normals, encoding=encoding, bits=bits, backend=backend, queue=queue)
-    dtype = STORAGE[bits][0]
-    out = np.array(image, dtype=dtype, copy=True) if image.dtype != dtype else image.copy()
+    dtype = np.dtype(STORAGE[bits][0])
+    if image.dtype == dtype:
+        out = image.copy()
+    elif dtype.kind == "u":  # the other channels (alpha) keep their unit value
+        out = np.rint(np.clip(_unit_values(image), 0, 1) * np.iinfo(dtype).max).astype(dtype)
+    else:
+        out = _unit_values(image).astype(dtype)
     out[:, :, : encoded.shape[2]] = encoded
     return out
 

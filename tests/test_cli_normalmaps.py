@@ -80,6 +80,20 @@ def test_inspect_json_and_fix(maps, capsys):
     assert main(["inspect", str(directx), "--fix", str(directx)]) == 2
 
 
+def test_inspect_fix_into_a_float_format_stores_what_the_format_holds(maps, capsys):
+    # --fix fixed.exr of an 8-bit map failed: "cannot store 8-bit; it stores half, float".
+    folder, _, _, directx, _ = maps
+    fixed = folder / "fixed.exr"
+    assert main(["inspect", str(directx), "--fix", str(fixed)]) == 0
+    stored = read_image(fixed)
+    assert stored.dtype == np.float16
+    in_png = folder / "fixed.png"
+    assert main(["inspect", str(directx), "--fix", str(in_png)]) == 0
+    capsys.readouterr()
+    # the same repaired vectors: the half-float map against the 8-bit one, within 8-bit rounding
+    assert_close(decode_normals(stored), decode_normals(read_image(in_png)), atol=2 / 255)
+
+
 def test_installed_script_runs_inspect(maps):
     folder, base, _, _, _ = maps
     script = Path(sys.executable).with_name("normaltools")
