@@ -57,12 +57,15 @@ inline float3 octahedral_direction(float x, float y)
                     : (float3)(x, y, z);
 }
 
-/* How far the code (cx, cy) of `largest` decodes from n: the squared sine of the angle. */
+/* How far the code (cx, cy) of `largest` decodes from n: the squared sine of the angle.
+ * Written out rather than with cross() and dot(): the cross product cancels (the sines are
+ * 1e-5 at 16 bits), and built-ins may fuse or reorder inside, as Intel's CPU runtime does, which
+ * moved a code's choice by one against the reference's separately rounded products and sums. */
 inline float closeness(float cx, float cy, float largest, float3 n)
 {
     const float3 d = octahedral_direction(RANGE_EXPAND(cx / largest), RANGE_EXPAND(cy / largest));
-    const float3 c = cross(d, n);
-    return dot(c, c) / dot(d, d);
+    const float3 c = (float3)(d.y * n.z - d.z * n.y, d.z * n.x - d.x * n.z, d.x * n.y - d.y * n.x);
+    return (c.x * c.x + c.y * c.y + c.z * c.z) / (d.x * d.x + d.y * d.y + d.z * d.z);
 }
 
 inline void put(__global void *out, size_t index, float value)

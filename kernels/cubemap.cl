@@ -336,6 +336,11 @@ inline float3 across_one_edge(__global const texel_t *cube, int face, int column
     return load_texel(cube, texel_index(other, other_row, other_column, size));
 }
 
+/* Texel (column, row) of face, or past an edge (seamless) the neighbouring face's texel; past a
+ * corner the average of the corner texel and its two neighbours across the edges, summed in the
+ * reference's order (inside + past column + past row). across_one_edge has one call site, in a
+ * loop: inlined at two (the edge's and the corner's), Intel's CPU compiler (2026.2) returned wrong
+ * vectors for every lookup, inside the faces too (right with -cl-opt-disable). */
 inline float3 fetch(__global const texel_t *cube, int face, int column, int row, int size)
 {
 #if SEAMLESS
@@ -343,14 +348,17 @@ inline float3 fetch(__global const texel_t *cube, int face, int column, int row,
     const int row_inside = row >= 0 && row < size;
     if (column_inside && row_inside)
         return load_texel(cube, texel_index(face, row, column, size));
-    if (column_inside || row_inside)
-        return across_one_edge(cube, face, column, row, size);
     const int clamped_column = clamp(column, 0, size - 1);
     const int clamped_row = clamp(row, 0, size - 1);
-    const float3 inside = load_texel(cube, texel_index(face, clamped_row, clamped_column, size));
-    const float3 past_column = across_one_edge(cube, face, column, clamped_row, size);
-    const float3 past_row = across_one_edge(cube, face, clamped_column, row, size);
-    return (inside + past_column + past_row) / 3.0f;
+    const int corner = !column_inside && !row_inside;
+    float3 sum = load_texel(cube, texel_index(face, clamped_row, clamped_column, size));
+    for (int k = 0; k < 1 + corner; ++k) { /* k = 0: the column's edge where it is past */
+        const int past_column = k == 0 && !column_inside;
+        const float3 across = across_one_edge(cube, face, past_column ? column : clamped_column,
+                                              past_column ? clamped_row : row, size);
+        sum = corner ? sum + across : across;
+    }
+    return corner ? sum / 3.0f : sum;
 #else
     /* GL_CLAMP_TO_EDGE on the face: the edge texel repeats, nothing comes from the neighbour. */
     return load_texel(cube, texel_index(face, clamp(row, 0, size - 1), clamp(column, 0, size - 1), size));

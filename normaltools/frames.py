@@ -310,7 +310,9 @@ def _device_adjacency(queue, index_buffer, weld_buffer, triangle_count, vertex_c
     offsets_device = cl_array.to_device(queue, offsets)
     slots = cl_array.empty(queue, max(1, corner_count), np.int32)
     if corner_count:
-        counts.fill(0)
+        # enqueue_fill_buffer, as zeros() does: Array.fill builds pyopencl's own elementwise
+        # kernel, outside the runtime (no proof; Intel's compiler output escaped as a warning)
+        cl.enqueue_fill_buffer(queue, counts.data, np.int32(0), 0, counts.nbytes)
         _kernel(queue, "fill_corners", defines)(
             queue, (corner_count,), None, index_buffer, weld_buffer, np.uint32(corner_count),
             offsets_device.data, counts.data, slots.data)
