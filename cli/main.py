@@ -10,6 +10,7 @@ import argparse
 import codecs
 import contextlib
 import importlib
+import os
 import signal
 import sys
 import threading
@@ -33,6 +34,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"normaltools {__version__}")
     parser.add_argument(
         "--debug", action="store_true", help="show the full traceback when something fails"
+    )
+    parser.add_argument(
+        "--device", metavar="NAME",
+        help="the OpenCL device: P:D as `normaltools info` lists them, or a platform's name (pocl, "
+        "intel), optionally :D; accepted before or after the command. Precedence: --device, then "
+        "the NORMALTOOLS_DEVICE environment variable, then pyopencl's PYOPENCL_CTX, then the first "
+        "device the OpenCL loader finds by itself",
     )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
@@ -66,7 +74,10 @@ def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv  # accepted before or after the command
     argv = [a for a in argv if a != "--debug"]
+    device, argv = _take_device(argv)  # accepted before or after the command, too
     try:
+        if device == "":
+            parser.error("argument --device: expected one argument")
         args = parser.parse_args(argv)
     except SystemExit as exit_:  # argparse exits 2 on usage errors, 0 on --help
         return int(exit_.code or 0)
@@ -74,6 +85,44 @@ def main(argv=None) -> int:
         parser.print_help(sys.stderr)
         return EXIT_USAGE
     args.debug = debug
+    with _device_named(device):
+        return _run(args)
+
+
+def _take_device(argv):
+    """``(NAME or None, argv without --device NAME / --device=NAME)``; NAME is "" when missing."""
+    device, rest, arguments = None, [], iter(argv)
+    for argument in arguments:
+        if argument == "--device":
+            device = next(arguments, "")
+        elif argument.startswith("--device="):
+            device = argument.partition("=")[2]
+        else:
+            rest.append(argument)
+    return device, rest
+
+
+@contextlib.contextmanager
+def _device_named(device):
+    """``--device`` for the command: the shared queue reads ``NORMALTOOLS_DEVICE`` (as a local
+    cluster's workers, started meanwhile, do); restored afterwards, for callers of ``main``."""
+    if device is None:
+        yield
+        return
+    from normaltools.runtime import DEVICE_ENV
+
+    saved = os.environ.get(DEVICE_ENV)
+    os.environ[DEVICE_ENV] = device
+    try:
+        yield
+    finally:
+        if saved is None:
+            os.environ.pop(DEVICE_ENV, None)
+        else:
+            os.environ[DEVICE_ENV] = saved
+
+
+def _run(args) -> int:
     from normaltools.errors import NormaltoolsError, UsageError
 
     try:

@@ -1,11 +1,13 @@
 """The one OpenCL runtime module: device choice, program cache, kernel loading, backend choice.
 
 Library functions never create a context per call: they take an optional ``queue`` and otherwise
-share the queue made here once. The device is chosen by ``pyopencl.create_some_context``, so
-``PYOPENCL_CTX`` is honoured. Kernels are the ``.cl`` files of the ``normaltools.kernels`` package,
-built with ``-I`` pointing at that folder (for the shared ``common.h``) plus ``-D`` options, and
-cached per (context, kernel file, options) in memory and, as binaries, on disk through pyopencl's
-cache (``_built_program``: PoCL's own cache costs a clang pass per program on every start).
+share the queue made here once, on the device ``NORMALTOOLS_DEVICE`` names (``--device`` on the
+command line), else the one ``PYOPENCL_CTX`` names, else the first device the OpenCL loader finds by
+itself (``default_device``). Importing this module registers Intel's CPU runtime (the ``[intel]``
+extra) with the loader, before pyopencl first lists platforms (``_register_intel_runtime``).
+Kernels are the ``.cl`` files of the ``normaltools.kernels`` package, built with ``-I`` pointing
+at that folder (for the shared ``common.h``) plus ``-D`` options, and cached per (context, kernel
+file, options) in memory and, as binaries, on disk through pyopencl's cache (``_built_program``: PoCL's own cache costs a clang pass per program on every start).
 """
 
 from __future__ import annotations
@@ -37,9 +39,15 @@ log = logging.getLogger("normaltools")
 #: Environment variable that sets the default backend (``auto`` when unset).
 BACKEND_ENV = "NORMALTOOLS_BACKEND"
 
+#: Environment variable naming the device of the shared queue (``--device`` sets it for a
+#: command): see ``find_device``. It takes precedence over pyopencl's ``PYOPENCL_CTX``.
+DEVICE_ENV = "NORMALTOOLS_DEVICE"
+
 _lock = threading.Lock()
-_default_queue = None
-_default_queue_error: str | None = None
+#: Device choice (NORMALTOOLS_DEVICE, PYOPENCL_CTX) → (context, queue), or the exception met
+#: making them. The context is held beside its queue: Intel's runtime does not count a queue's
+#: hold on its context, so the context's handle dies with the last Context object.
+_default_queues: dict = {}
 _preparing = None  # the thread of prepare_default_queue, once started
 _programs: dict = {}
 _build_lock = threading.Lock()
@@ -67,29 +75,185 @@ def kernel_source(name: str) -> str:
     return path.read_text(encoding="utf-8")
 
 
+# --- OpenCL implementations and the device choice ---------------------------------------------
+#
+# pyopencl's wheel bundles the ocl-icd loader, which reads the ICD files of its vendor folder
+# (OCL_ICD_VENDORS, else /etc/OpenCL/vendors) and then those beside itself, where PoCL's is.
+# Intel's CPU runtime (the [intel] extra: intel-opencl-rt) installs libintelocl.so in
+# <prefix>/lib with an ICD file naming a placeholder (/opt/anaconda1anaconda2anaconda3/lib/...),
+# which conda's post-link script rewrites and pip never does, so no loader finds it. The loader
+# also reads OCL_ICD_FILENAMES (as Khronos's does), once, at the first platform query: naming the
+# library there on import of this module registers it in this process and, through the
+# environment, in its children (the prover, a cluster's workers), which see the same platforms
+# in the same order. libintelocl.so's RUNPATH is $ORIGIN, where intel-cmplr-lib-rt and tbb put
+# their libraries, so nothing has to be preloaded.
+
+#: The ICD library names ocl-icd loads before its vendor folders' (``:``-separated).
+ICD_FILENAMES_ENV = "OCL_ICD_FILENAMES"
+#: ocl-icd's vendor folder (or a single ICD file to load alone).
+ICD_VENDORS_ENV = "OCL_ICD_VENDORS"
+INTEL_LIBRARY = "libintelocl.so"
+#: The platform name of Intel's CPU runtime.
+INTEL_PLATFORM = "Intel(R) OpenCL"
+
+
+def intel_library() -> Path | None:
+    """Intel's CPU runtime library as the [intel] extra installs it, or None: the wheel puts it
+    two folders above the ``site-packages`` it installs into (``<prefix>/lib``), whichever of
+    this Python's (a virtual environment, ``--user``, ``/usr/local``) that is."""
+    for entry in sys.path:
+        if entry.endswith(("site-packages", "dist-packages")):
+            candidate = Path(entry).parent.parent / INTEL_LIBRARY
+            if candidate.is_file():
+                return candidate
+    return None
+
+
+def _vendor_folder_names_intel() -> bool:
+    """Whether the loader's vendor folder already names Intel's runtime (a system install)."""
+    folder = Path(os.environ.get("OPENCL_VENDOR_PATH") or "/etc/OpenCL/vendors")
+    try:
+        return any(INTEL_LIBRARY in entry.read_text(errors="replace")
+                   for entry in folder.glob("*.icd"))
+    except OSError:
+        return False
+
+
+def _register_intel_runtime() -> None:
+    """Name Intel's CPU runtime in ``OCL_ICD_FILENAMES`` where it is installed and nobody chose
+    the ICDs: where ``OCL_ICD_FILENAMES`` or ``OCL_ICD_VENDORS`` is set (even empty), the user's
+    ICDs are kept exactly (add libintelocl.so to them to see Intel's runtime), and where the
+    vendor folder already names it, it is not named twice."""
+    if ICD_FILENAMES_ENV in os.environ or ICD_VENDORS_ENV in os.environ:
+        return
+    library = intel_library()
+    if library is not None and not _vendor_folder_names_intel():
+        os.environ[ICD_FILENAMES_ENV] = str(library)
+
+
+_register_intel_runtime()
+
+
+def registered_by_normaltools(platform) -> bool:
+    """Whether ``platform`` is Intel's CPU runtime as this module registered it (in this process
+    or its parent): such a platform is used only when named (``default_device``)."""
+    library = intel_library()
+    return (library is not None and os.environ.get(ICD_FILENAMES_ENV) == str(library)
+            and platform.name.strip() == INTEL_PLATFORM)
+
+
+def opencl_devices() -> list:
+    """Every OpenCL device as ``(platform index, device index, device)``, in the loader's order:
+    that of ``pyopencl.get_platforms()``, ``PYOPENCL_CTX`` and ``normaltools info``."""
+    import pyopencl as cl
+
+    found = []
+    for p, platform in enumerate(cl.get_platforms()):
+        try:
+            devices = platform.get_devices()
+        except cl.Error:  # a platform without devices
+            continue
+        found.extend((p, d, device) for d, device in enumerate(devices))
+    return found
+
+
+def device_label(p: int, d: int, device) -> str:
+    """``0:1 Portable Computing Language: pthread-AMD EPYC``, as lists of devices show it."""
+    return f"{p}:{d} {device.platform.name.strip()}: {device.name.strip()}"
+
+
+def find_device(spec: str):
+    """The device ``spec`` names: ``P:D`` (indices, as ``normaltools info`` lists them), ``P``
+    (that platform's first device), or a platform named by a part of its name, vendor or version
+    (any case: ``pocl``, ``intel``), optionally followed by ``:D``, a device index or a part of its
+    name. The first match in the loader's order wins. ``UsageError`` (listing every device) where
+    nothing matches."""
+    found = opencl_devices()
+    platform_part, _, device_part = spec.strip().partition(":")
+    platform_part, device_part = platform_part.strip().casefold(), device_part.strip().casefold()
+
+    def platform_matches(p, platform):
+        if platform_part.isdigit():
+            return p == int(platform_part)
+        text = " ".join((platform.name, platform.vendor, platform.version)).casefold()
+        return platform_part in text
+
+    def device_matches(d, device):
+        if not device_part:
+            return True
+        return d == int(device_part) if device_part.isdigit() else device_part in device.name.casefold()
+
+    for p, d, device in found:
+        if platform_part and platform_matches(p, device.platform) and device_matches(d, device):
+            return device
+    listing = ", ".join(device_label(*entry) for entry in found) or "none"
+    raise UsageError(f"no OpenCL device matches {spec!r} ({DEVICE_ENV} or --device); the devices are: {listing}")
+
+
+def default_device():
+    """The device used when none is named: the first the loader finds by itself, passing over
+    the platform this module registered (Intel's runtime is used when named, so installing the
+    extra changes no default); the first of all where there is no other."""
+    found = opencl_devices()
+    if not found:
+        raise LookupError("no OpenCL device found")
+    for _, _, device in found:
+        if not registered_by_normaltools(device.platform):
+            return device
+    return found[0][2]
+
+
+def chosen_device():
+    """The device of the shared queue: ``NORMALTOOLS_DEVICE``'s (``find_device``), else
+    ``default_device()``. (Where only ``PYOPENCL_CTX`` is set, pyopencl chooses; see
+    ``default_queue``.)"""
+    spec = os.environ.get(DEVICE_ENV, "").strip()
+    return find_device(spec) if spec else default_device()
+
+
 def default_queue():
-    """The shared command queue, created on first use; raises ``OpenCLUnavailableError``."""
-    global _default_queue, _default_queue_error
+    """The shared command queue, created on first use on the chosen device (``chosen_device``);
+    raises ``OpenCLUnavailableError``, or ``UsageError`` where ``NORMALTOOLS_DEVICE`` names no
+    device. One queue per choice: a changed ``NORMALTOOLS_DEVICE`` gets its own."""
     preparing = _preparing
     if preparing is not None and preparing is not threading.current_thread():
         preparing.join()  # prepare_default_queue's thread makes it (or meets the error)
+    choice = _device_choice()
     with _lock:
-        if _default_queue is not None:
-            return _default_queue
-        if _default_queue_error is not None:
-            raise OpenCLUnavailableError(_default_queue_error)
-        try:
-            import pyopencl as cl
+        made = _default_queues.get(choice)
+        if made is None:
+            made = _default_queues[choice] = _new_default_queue()
+        if isinstance(made, Exception):
+            raise type(made)(str(made))
+        return made[1]
 
-            context = cl.create_some_context(interactive=False)
-            _default_queue = cl.CommandQueue(context)
-        except Exception as exc:  # any failure to find a platform or device means "unavailable"
-            _default_queue_error = (
-                f"no OpenCL device could be created ({type(exc).__name__}: {exc}); "
-                "install pocl-binary-distribution or set PYOPENCL_CTX"
-            )
-            raise OpenCLUnavailableError(_default_queue_error) from exc
-        return _default_queue
+
+def _device_choice() -> tuple:
+    return os.environ.get(DEVICE_ENV, "").strip(), os.environ.get("PYOPENCL_CTX")
+
+
+def _new_default_queue():
+    """``(context, queue)`` on the chosen device, or the exception that stopped it."""
+    try:
+        import pyopencl as cl
+
+        context = _default_context()
+        return context, cl.CommandQueue(context)
+    except UsageError as exc:
+        return exc
+    except Exception as exc:  # any failure to find a platform or device means "unavailable"
+        return OpenCLUnavailableError(
+            f"no OpenCL device could be created ({type(exc).__name__}: {exc}); "
+            f"install pocl-binary-distribution, or name a device with {DEVICE_ENV}")
+
+
+def _default_context():
+    """A context on ``chosen_device()``, or pyopencl's choice where ``PYOPENCL_CTX`` alone is set."""
+    import pyopencl as cl
+
+    if not os.environ.get(DEVICE_ENV, "").strip() and os.environ.get("PYOPENCL_CTX") is not None:
+        return cl.create_some_context(interactive=False)
+    return cl.Context([chosen_device()])
 
 
 def prepare_default_queue() -> None:
@@ -101,7 +265,7 @@ def prepare_default_queue() -> None:
     """
     global _preparing
     with _lock:
-        if _default_queue is not None or _default_queue_error is not None or _preparing is not None:
+        if _preparing is not None or _device_choice() in _default_queues:
             return
         _preparing = threading.Thread(target=_create_quietly, name="normaltools-opencl-start", daemon=True)
         _preparing.start()
@@ -110,8 +274,8 @@ def prepare_default_queue() -> None:
 def _create_quietly() -> None:
     try:
         default_queue()
-    except OpenCLUnavailableError:
-        pass  # kept in _default_queue_error for the caller of default_queue
+    except (OpenCLUnavailableError, UsageError):
+        pass  # kept in _default_queues for the caller of default_queue
 
 
 def opencl_available() -> bool:
@@ -746,18 +910,23 @@ def _llvm_major(device) -> int:
     return int(match.group(1)) if match and "PoCL" in device.platform.version else 0
 
 
-def device_info(queue=None) -> dict:
-    """Platform, device and its compute units, for ``normaltools info`` and benchmark reports."""
-    queue = queue if queue is not None else default_queue()
-    device = queue.device
+def device_info(queue=None, *, device=None) -> dict:
+    """Platform, device, driver, compute units, memory and float vector widths of ``queue``'s
+    device (or ``device``; default the shared queue's), for ``normaltools info`` and benchmark
+    reports. ``vector_widths`` are those the kernels try, best first (``vector_widths``)."""
+    if device is None:
+        device = (queue if queue is not None else default_queue()).device
     return {
         "platform": device.platform.name,
         "platform_version": device.platform.version,
         "device": device.name,
         "device_version": device.version,
+        "driver_version": device.driver_version,
         "compute_units": device.max_compute_units,
         "global_memory_bytes": device.global_mem_size,
         "max_allocation_bytes": device.max_mem_alloc_size,
+        "native_vector_width_float": device.native_vector_width_float,
+        "vector_widths": list(vector_widths(device)),
     }
 
 

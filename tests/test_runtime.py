@@ -74,8 +74,8 @@ def test_backend_choice(queue, monkeypatch):
 
 
 def test_without_a_device_auto_falls_back_once_and_opencl_fails(monkeypatch, caplog):
-    monkeypatch.setattr(runtime, "_default_queue", None)
-    monkeypatch.setattr(runtime, "_default_queue_error", "no OpenCL device could be created (simulated)")
+    monkeypatch.setattr(runtime, "_default_queues", {
+        runtime._device_choice(): OpenCLUnavailableError("no OpenCL device could be created (simulated)")})
     monkeypatch.setattr(runtime, "_warned_fallback", False)
     with caplog.at_level(logging.WARNING, logger="normaltools"):
         assert runtime.resolve_backend("auto") == ("numpy", None)
@@ -169,17 +169,16 @@ def test_the_queue_prepared_in_the_background_is_the_one_used(monkeypatch, devic
     made = []
     started = threading.Event()
 
-    def create_some_context(interactive=False):
+    def default_context():
         started.wait(5)  # slow, as PoCL's start is
         made.append(threading.current_thread().name)
         if device == "missing":
             raise RuntimeError("no platform (simulated)")
         return real_context
 
-    real_context = cl.create_some_context(interactive=False)
-    monkeypatch.setattr(cl, "create_some_context", create_some_context)
-    monkeypatch.setattr(runtime, "_default_queue", None)
-    monkeypatch.setattr(runtime, "_default_queue_error", None)
+    real_context = cl.Context([runtime.chosen_device()])
+    monkeypatch.setattr(runtime, "_default_context", default_context)
+    monkeypatch.setattr(runtime, "_default_queues", {})
     monkeypatch.setattr(runtime, "_preparing", None)
     monkeypatch.setattr(runtime, "_warned_fallback", False)
     runtime.prepare_default_queue()  # returns before the context exists
