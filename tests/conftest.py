@@ -1,9 +1,18 @@
 """Shared fixtures: one command queue per OpenCL device, seeded random generators.
 
-Every kernel-vs-reference test takes the ``queue`` fixture and so runs once per device found
-(ids are the device names). Finding no OpenCL device is an error here, not a skip: the package
-installs PoCL, so a missing device means a broken install. Set ``NORMALTOOLS_TEST_NO_OPENCL=1``
-to run only the NumPy tests on a machine without one.
+Every test that takes the ``queue`` fixture (or ``compute``, ``session_queue``) is parametrized
+over the OpenCL devices found (ids are the platform's first word and the device's name). The
+device used when none is named (``runtime.default_device()``: PoCL, which the package installs)
+runs all of them; every other device (Intel's CPU runtime from the ``[intel]`` extra, a GPU) runs
+only the kernel-vs-reference tests, the modules marked ``kernels`` (``pytestmark``), which compare
+each kernel with its NumPy reference and closed forms: what a second implementation can get
+wrong. The rest (the CLI, streaming, dask, the runtime's caches) exercise host code that is the
+same on every device and would double the suite's time. ``NORMALTOOLS_TEST_DEVICES=all`` runs
+every test on every device.
+
+Finding no OpenCL device is an error here, not a skip: the package installs PoCL, so a missing
+device means a broken install. Set ``NORMALTOOLS_TEST_NO_OPENCL=1`` to run only the NumPy tests on
+a machine without one.
 """
 
 from __future__ import annotations
@@ -13,14 +22,19 @@ import os
 import numpy as np
 import pytest
 
+#: ``all``: every device runs every test (default: other devices run the ``kernels`` modules).
+DEVICES_ENV = "NORMALTOOLS_TEST_DEVICES"
+
 
 def _devices():
     if os.environ.get("NORMALTOOLS_TEST_NO_OPENCL") == "1":
-        return []
+        return [], None
     import pyopencl as cl
 
+    from normaltools import runtime  # first: it registers Intel's runtime before pyopencl looks
+
     try:
-        devices = [device for platform in cl.get_platforms() for device in platform.get_devices()]
+        devices = [device for _, _, device in runtime.opencl_devices()]
     except cl.Error as error:
         raise RuntimeError(
             f"no OpenCL platform ({error}); the install should provide PoCL "
@@ -28,15 +42,36 @@ def _devices():
         ) from error
     if not devices:
         raise RuntimeError("no OpenCL device found; the install should provide PoCL")
-    return devices
+    chosen = runtime.chosen_device()  # NORMALTOOLS_DEVICE's, else the default
+    return devices, next(device for device in devices if device == chosen)
 
 
-_DEVICES = _devices()
-_QUEUES = {}
+_DEVICES, _DEFAULT_DEVICE = _devices()
+_QUEUES = {}  # device → (context, queue): Intel's runtime ties a queue's context to its object
 
 
 def _device_id(device):
     return f"{device.platform.name.split()[0]}:{device.name.strip()}"
+
+
+def pytest_collection_modifyitems(config, items):
+    """Leave the tests of unmarked modules, and the NumPy cases of every module, to the default
+    device (module docstring)."""
+    if os.environ.get(DEVICES_ENV) == "all" or len(_DEVICES) < 2:
+        return
+    kept, left = [], []
+    for item in items:
+        params = item.callspec.params if hasattr(item, "callspec") else {}
+        device = params.get("device")
+        if not any(device is candidate for candidate in _DEVICES) or device is _DEFAULT_DEVICE:
+            kept.append(item)  # no device parameter (or a test's own parameter of that name)
+        elif item.get_closest_marker("kernels") and not _is_numpy_case(params):
+            kept.append(item)
+        else:
+            left.append(item)
+    if left:
+        config.hook.pytest_deselected(items=left)
+        items[:] = kept
 
 
 @pytest.fixture(scope="session", params=_DEVICES or [None], ids=_device_id if _DEVICES else ["no-opencl"])
@@ -51,12 +86,17 @@ def _queue_on(device):
     import pyopencl as cl
 
     if device not in _QUEUES:
-        _QUEUES[device] = cl.CommandQueue(cl.Context([device]))
-    return _QUEUES[device]
+        context = cl.Context([device])
+        _QUEUES[device] = context, cl.CommandQueue(context)
+    return _QUEUES[device][1]
 
 
 #: Parameters naming a test's backend; their "numpy" case needs no device.
 _BACKEND_PARAMETERS = ("backend", "run", "compute")
+
+
+def _is_numpy_case(params) -> bool:
+    return any(params.get(name) == "numpy" for name in _BACKEND_PARAMETERS)
 
 
 @pytest.fixture
@@ -69,7 +109,7 @@ def queue(request, device):
     """
     callspec = getattr(request.node, "callspec", None)
     params = callspec.params if callspec is not None else {}
-    if any(params.get(name) == "numpy" for name in _BACKEND_PARAMETERS):
+    if _is_numpy_case(params):
         return None
     return _queue_on(device)
 

@@ -14,6 +14,8 @@ from normaltools.vectors import angle_degrees
 
 from comparison import assert_angles_below, assert_close, assert_equal
 
+pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
+
 #: Both backends, or NumPy alone when NORMALTOOLS_TEST_NO_OPENCL=1 (conftest.py).
 BACKENDS = ["numpy"] + ([] if os.environ.get("NORMALTOOLS_TEST_NO_OPENCL") == "1" else ["opencl"])
 

@@ -16,6 +16,8 @@ from normaltools.vectors import angle_degrees
 
 from comparison import assert_equal
 
+pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
+
 KERNEL_FORMATS = ["bc5", "bc5s"]
 SHAPES = [(64, 64), (13, 22), (5, 3), (1, 1), (4, 9)]
 

@@ -11,6 +11,8 @@ from normaltools.vectors import angle_degrees
 
 from comparison import assert_angles_below, assert_close, assert_equal
 
+pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
+
 ALL_BITS = [8, 16, "half", "float"]
 DTYPES = {8: np.uint8, 16: np.uint16, "half": np.float16, "float": np.float32}
 

@@ -14,6 +14,8 @@ from normaltools.errors import InvalidDataError, UsageError
 from normaltools.reference import cubemap as reference
 from normaltools.vectors import angle_degrees
 
+pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
+
 ENCODINGS = tuple(cubemap.ENCODINGS)
 #: Backends for tests that run both through the public functions (OpenCL unless switched off).
 BACKENDS = ["numpy"] + ([] if os.environ.get("NORMALTOOLS_TEST_NO_OPENCL") == "1" else ["opencl"])

@@ -12,6 +12,8 @@ from normaltools.errors import InvalidDataError, UsageError
 
 from comparison import assert_close
 
+pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
+
 #: Both backends, or NumPy alone when NORMALTOOLS_TEST_NO_OPENCL=1 (conftest.py).
 BACKENDS = ["numpy"] + ([] if os.environ.get("NORMALTOOLS_TEST_NO_OPENCL") == "1" else ["opencl"])
 

@@ -26,6 +26,8 @@ from normaltools.reference import torus as reference_torus
 from normaltools.torus import tessellate_torus
 from normaltools.vectors import angle_degrees
 
+pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
+
 
 @pytest.fixture(params=["numpy", "opencl"])
 def backend(request, queue):

@@ -28,6 +28,8 @@ from normaltools.reference import frames as reference
 from normaltools.torus import tessellate_torus
 from normaltools.vectors import angle_degrees
 
+pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
+
 DTYPES = [np.float32, np.float64]
 
 

@@ -16,6 +16,8 @@ from normaltools.vectors import angle_degrees
 
 from comparison import assert_angles_below, assert_close, assert_equal
 
+pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
+
 FILTERS = ["forward", "central", "sobel3", "scharr", "prewitt", "sobel5"]
 BORDERS = ["wrap", "clamp", "mirror", "reflect"]
 SHAPES = [(1, 1), (1, 9), (7, 1), (2, 2), (3, 5), (37, 53), (16, 48), (33, 17)]

@@ -14,6 +14,8 @@ from normaltools.inspect import curl_energies, curl_terms, linear_to_srgb, srgb_
 from comparison import assert_close
 from inspect_sweep import height_fields, rates, sweep
 
+pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
+
 
 @pytest.mark.parametrize("shape", [(33, 45), (1, 1), (1, 9), (7, 1), (3, 3), (16, 40)])
 def test_curl_kernel_matches_reference(queue, rng, shape):

@@ -12,6 +12,8 @@ from normaltools.reference import mips as reference
 
 from comparison import assert_close
 
+pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
+
 SHAPES = [(16, 16), (64, 32), (7, 5), (13, 22), (1, 9), (9, 1), (3, 3), (1, 1)]
 
 

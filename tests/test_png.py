@@ -20,6 +20,8 @@ from normaltools.reference import png as reference
 
 from comparison import assert_equal
 
+pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
+
 CHANNELS = [1, 2, 3, 4]
 DTYPES = [np.uint8, np.uint16]
 

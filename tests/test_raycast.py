@@ -12,6 +12,8 @@ from normaltools.errors import InvalidDataError, UsageError
 from normaltools.raycast import Camera, build, cast, occluded
 from normaltools.torus import tessellate_torus
 
+pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
+
 
 def _torus(segments=(48, 24)):
     return tessellate_torus(6.0, 2.0, segments=segments)

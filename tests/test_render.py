@@ -21,6 +21,8 @@ from normaltools.render import (Scene, brick_height, cast_torus, encode_srgb, mi
 from normaltools.render.scenes import torus_camera
 from normaltools.shading import Light, Material, interpolate_surface, shade
 
+pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
+
 
 def _smooth_map(shape=(32, 48)):
     rows, cols = np.mgrid[0:shape[0], 0:shape[1]]

@@ -17,6 +17,8 @@ from normaltools.reference import shading as reference
 from normaltools.shading import Light, Material, Surface, shade
 from normaltools.vectors import angle_degrees
 
+pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
+
 
 def _random_surface(rng, count, *, orthonormal=False):
     position = rng.uniform(-2, 2, size=(count, 3)).astype(np.float32)

@@ -21,6 +21,8 @@ from normaltools.torus import (
     torus_surface,
 )
 
+pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
+
 TWO_PI = 2 * math.pi
 RADII = [(1.0, 0.25), (3.0, 2.9), (0.7, 0.1)]
 
