@@ -120,3 +120,28 @@ def test_options_are_checked():
             normal_curvature(flat, **bad)
     with pytest.raises(InvalidDataError):
         normal_curvature(flat[..., :2])
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("sigma", [1.0, 2.0])
+def test_impulse_response_is_the_truncated_gaussian_in_closed_form(queue, backend, sigma):
+    """One tilted texel (n.x = ε) in a flat map: the curvature is ½ of the central difference
+    along the columns of ε·g(row)·g(col), g the Gaussian exp(−t²/2σ²) over |t| ≤ round(4σ)
+    (scipy.ndimage's truncation), normalized; zero beyond that reach. A Gaussian truncated at 3σ
+    has another support and other weights."""
+    size, centre, epsilon = 41, 20, 0.1
+    normals = np.zeros((size, size, 3), np.float32)
+    normals[..., 2] = 1
+    normals[centre, centre, 0] = epsilon
+    compute = {"backend": "numpy"} if backend == "numpy" else {"queue": queue}
+    got = normal_curvature(normals, scales=(sigma,), border="wrap", **compute)
+    radius = int(4 * sigma + 0.5)
+    t = np.arange(size) - centre
+    g = np.where(np.abs(t) <= radius, np.exp(-0.5 * (t / sigma) ** 2), 0.0)
+    g /= g.sum()
+    nx = epsilon / np.sqrt(1 + epsilon ** 2)  # the tilted texel, normalized
+    smoothed = nx * np.outer(g, g)
+    expected = 0.5 * (np.roll(smoothed, -1, axis=1) - np.roll(smoothed, 1, axis=1)) / 2
+    assert got.dtype == np.float32
+    assert_close(got, expected, atol=1e-7)
+    assert (got[np.abs(t) > radius, :] == 0).all() and (got[:, np.abs(t) > radius + 1] == 0).all()

@@ -647,3 +647,92 @@ def test_a_signal_during_a_zarr_write_removes_its_hidden_folder(tmp_path, height
             child.wait()
     assert child.returncode == 143 and "terminated" in err, err
     assert _listing(target.parent) == []
+
+
+# --- the system calls of a publication ----------------------------------------------------------------
+
+
+def _observe_publication(monkeypatch):
+    """Record, in order, every name a publication gives (link, rename, replace, renameat2: the
+    destination's base name) and every fsync (of a folder or not, and its inode)."""
+    import stat
+
+    events = []
+    real = {name: getattr(os, name) for name in ("fsync", "link", "rename", "replace")}
+
+    def fsync(fd):
+        info = os.fstat(fd)
+        events.append(("fsync", stat.S_ISDIR(info.st_mode), info.st_ino))
+        return real["fsync"](fd)
+
+    def naming(name):
+        def call(source, destination, *args, **kwargs):
+            result = real[name](source, destination, *args, **kwargs)
+            events.append(("name", os.path.basename(os.fsdecode(destination))))
+            return result
+        return call
+
+    monkeypatch.setattr(os, "fsync", fsync)
+    for name in ("link", "rename", "replace"):
+        monkeypatch.setattr(os, name, naming(name))
+    renameat2 = publish._renameat2
+
+    def observed_renameat2(source, target, folder_fd, *args, **kwargs):
+        done = renameat2(source, target, folder_fd, *args, **kwargs)
+        if done:
+            events.append(("name", os.path.basename(os.fsdecode(target))))
+        return done
+
+    monkeypatch.setattr(publish, "_renameat2", observed_renameat2)
+    return events
+
+
+def _folder_synced_after_naming(events, target: Path) -> bool:
+    named = [i for i, event in enumerate(events) if event == ("name", target.name)]
+    assert named, f"{target.name} was never given its name: {events}"
+    folder = os.stat(target.parent).st_ino
+    return ("fsync", True, folder) in events[named[-1] + 1:]
+
+
+@pytest.mark.parametrize("overwrite", [False, True], ids=["new name (link)", "over a file (replace)"])
+def test_the_folder_is_fsynced_after_the_file_takes_its_name(tmp_path, monkeypatch, overwrite):
+    target = tmp_path / "out.png"
+    if overwrite:
+        target.write_bytes(b"old")
+    events = _observe_publication(monkeypatch)
+    write_image(target, np.zeros((4, 5, 3), np.uint8), overwrite=overwrite)
+    assert any(event[0] == "fsync" and not event[1] for event in events), "the file itself was not fsynced"
+    assert _folder_synced_after_naming(events, target)
+    assert read_image(target).shape == (4, 5, 3)
+
+
+def test_a_transaction_fsyncs_each_folder_after_the_last_name(tmp_path, monkeypatch):
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    targets = [tmp_path / "a" / "one.png", tmp_path / "a" / "two.png", tmp_path / "b" / "three.png"]
+    events = _observe_publication(monkeypatch)
+    with publish.publication() as transaction:
+        for target in targets:
+            write_image(target, np.zeros((2, 2), np.uint8), overwrite=False, transaction=transaction)
+    last_name = max(i for i, event in enumerate(events) if event[0] == "name")
+    for folder in (tmp_path / "a", tmp_path / "b"):
+        assert ("fsync", True, os.stat(folder).st_ino) in events[last_name + 1:], folder
+    for target in targets:
+        assert _folder_synced_after_naming(events, target)
+
+
+@pytest.mark.parametrize("overwrite", [False, True])
+def test_a_staged_folder_is_fsynced_inside_and_its_parent_after_its_name(tmp_path, monkeypatch, overwrite):
+    target = tmp_path / "store.zarr"
+    if overwrite:
+        target.mkdir()
+        (target / "old").write_bytes(b"old")
+    events = _observe_publication(monkeypatch)
+    with publish.staged_folder(target, overwrite=overwrite) as staged:
+        (staged / "chunk").write_bytes(b"data")
+    assert (target / "chunk").read_bytes() == b"data" and not (target / "old").exists()
+    named = max(i for i, event in enumerate(events) if event == ("name", target.name))
+    fsynced_before = [event for event in events[:named] if event[0] == "fsync"]
+    assert any(not is_folder for _, is_folder, _ in fsynced_before)  # the chunk, before the rename
+    assert any(is_folder for _, is_folder, _ in fsynced_before)  # the store's own folder
+    assert _folder_synced_after_naming(events, target)

@@ -254,3 +254,58 @@ def test_half_cube_map_goes_to_a_dx10_dds(tmp_path):
     back = read_texture(path)
     assert back.cube and back.format == "rgba16f"
     assert np.array_equal(back.levels[0][..., :3], cube) and (back.levels[0][..., 3] == 1).all()
+
+
+# --- the roughness chain beside a normal map --------------------------------------------------------
+
+
+def test_roughness_chains_headers_field_by_field(tmp_path):
+    """The r8 chain the command line writes: DXGI_FORMAT_R8_UNORM (61, not R8_UINT 62, which a
+    shader samples as integers) and VK_FORMAT_R8_UNORM (9), one linear unsigned channel."""
+    from normaltools import write_image
+    from normaltools.cli.main import main
+
+    rows, cols = np.mgrid[0:16, 0:24]
+    heights = write_image(tmp_path / "h.png", np.rint((np.sin(cols / 2.0) * 0.5 + 0.5) * 65535).astype(np.uint16))
+    sizes = [(16, 24), (8, 12), (4, 6), (2, 3), (1, 1)]
+    for extension in (".dds", ".ktx2"):
+        assert main(["height2normal", str(heights), str(tmp_path / f"n{extension}"), "--mips", "--quality", "fast",
+                     "--roughness", "0.25", "-q"]) == 0
+    data = (tmp_path / "n_roughness.dds").read_bytes()
+    assert data[:4] == b"DDS "
+    size, flags, height, width, pitch, depth, mips = struct.unpack_from("<7I", data, 4)
+    assert (size, height, width, pitch, depth, mips) == (124, 16, 24, 24, 0, 5)  # pitch: 24 one-byte texels
+    assert flags == 0x1 | 0x2 | 0x4 | 0x1000 | 0x20000 | 0x8  # CAPS HEIGHT WIDTH PIXELFORMAT MIPMAPCOUNT PITCH
+    assert struct.unpack_from("<2I4s5I", data, 76) == (32, 0x4, b"DX10", 0, 0, 0, 0, 0)
+    assert struct.unpack_from("<4I", data, 108) == (0x1000 | 0x8 | 0x400000, 0, 0, 0)
+    # DDS_HEADER_DXT10: DXGI_FORMAT_R8_UNORM = 61 (dxgiformat.h), TEXTURE2D = 3, misc 0, one array slice
+    assert struct.unpack_from("<5I", data, 128) == (61, 3, 0, 1, 0)
+    assert len(data) == 148 + sum(h * w for h, w in sizes)
+
+    data = (tmp_path / "n_roughness.ktx2").read_bytes()
+    vk, type_size, width, height, depth, layers, faces, levels, scheme = struct.unpack_from("<9I", data, 12)
+    # VK_FORMAT_R8_UNORM = 9 (vulkan_core.h; R8_UINT would be 13, R8_SRGB 15)
+    assert (vk, type_size, width, height, depth, layers, faces, levels, scheme) == (9, 1, 24, 16, 0, 0, 1, 5, 0)
+    dfd_offset, dfd_length = struct.unpack_from("<2I", data, 48)
+    w = struct.unpack_from(f"<{(dfd_length - 4) // 4}I", data, dfd_offset + 4)
+    assert dfd_length == 4 + 24 + 16 and w[0] == 0 and w[1] == 2 | (40 << 16)
+    assert (w[2] & 0xFF, (w[2] >> 8) & 0xFF, (w[2] >> 16) & 0xFF) == (1, 1, 1)  # RGBSDA, BT.709, linear
+    assert (w[3], w[4], w[5]) == (0, 1, 0)  # a 1×1×1 texel of one byte
+    assert w[6] == 7 << 16  # bit offset 0, 8 bits, channel R (0), unsigned, not float
+    assert (w[8], w[9]) == (0, 255)
+
+
+def test_roughness_quantization_rounds_to_nearest():
+    """``encode_roughness`` against the closed form: code k holds [(k − ½)/255, (k + ½)/255),
+    outside [0, 1] clamped; truncating (floor) would be off by one on the upper half of each step."""
+    from normaltools.roughness import encode_roughness
+
+    k = np.arange(256)
+    for fraction, step in ((0.0, 0), (0.3, 0), (0.49, 0), (0.51, 1), (0.7, 1)):
+        values = np.clip((k + fraction) / 255, 0, 1)
+        (codes,) = encode_roughness([values[None, :]])
+        expected = np.minimum(k + step, 255) if fraction else k
+        assert codes.dtype == np.uint8 and codes.shape == (1, 256, 1)
+        assert (codes[0, :, 0] == np.where(values >= 1, 255, expected)).all(), fraction
+    (codes,) = encode_roughness([np.array([[-0.5, 1.5, 0.2 + 0.5 / 255 + 1e-9]])])
+    assert codes[0, :, 0].tolist() == [0, 255, 52]

@@ -188,3 +188,34 @@ def test_bad_input_is_refused(bad, error):
     arguments.update(bad)
     with pytest.raises(error):
         normal_mip_chain(arguments.pop("normals"), backend="numpy", **arguments)
+
+
+def _kaiser_matrix(n):
+    """The Kaiser-windowed sinc of the docs, written out here: output texel i of m = n // 2 takes
+    source texel p (wrapped) with weight sinc(d)·I0(4·√(1 − (d/3)²)), d = (p + ½ − (i + ½)·n/m)/(n/m)
+    in output texels, |d| < 3 (radius 3, β = 4), each row normalized to unit sum."""
+    from scipy.special import i0
+
+    m = n // 2
+    scale = n / m
+    matrix = np.zeros((m, n))
+    for i in range(m):
+        centre = (i + 0.5) * scale
+        for p in range(int(np.floor(centre - 3 * scale)) - 1, int(np.ceil(centre + 3 * scale)) + 2):
+            d = (p + 0.5 - centre) / scale
+            if abs(d) < 3:
+                matrix[i, p % n] += np.sinc(d) * i0(4.0 * np.sqrt(1 - (d / 3) ** 2))
+    return matrix / matrix.sum(axis=1, keepdims=True)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("shape", [(24, 24), (23, 26)], ids=str)
+def test_kaiser_level_is_the_filter_in_closed_form(queue, rng, backend, shape):
+    """Level 1 of the Kaiser chain is the separable closed-form filter applied to level 0 (wrap):
+    a changed window shape (β), radius or normalization moves every texel."""
+    normals = _unit_field(rng, shape)
+    chain = normal_mip_chain(normals, filter="kaiser", border="wrap", levels=2, **_backends(queue)[backend])
+    rows, cols = _kaiser_matrix(shape[0]), _kaiser_matrix(shape[1])
+    expected = np.einsum("ij,jkc,lk->ilc", rows, normals.astype(np.float64), cols)
+    assert chain[1].dtype == np.float32
+    assert_close(chain[1], expected, atol=2e-6, what="level 1 texels")

@@ -397,3 +397,51 @@ def test_default_files_are_no_larger_than_openimageios(tmp_path, name):
                                                                     "ImageDescription": "a normal map"})
     assert_equal(read_image(theirs), read_image(tmp_path / "ours.png"))
     assert ours <= theirs.stat().st_size, (ours, theirs.stat().st_size)
+
+
+def _de_bruijn_pairs():
+    """A byte sequence of 65,537 in which every ordered pair (x, y) of bytes occurs once as
+    neighbours: the de Bruijn sequence B(256, 2), closed by repeating its first byte."""
+    sequence, a = [], [0, 0, 0]
+
+    def extend(t, p):
+        if t > 2:
+            if 2 % p == 0:
+                sequence.extend(a[1:p + 1])
+            return
+        a[t] = a[t - p]
+        extend(t + 1, p)
+        for j in range(a[t - p] + 1, 256):
+            a[t] = j
+            extend(t + 1, t)
+
+    extend(1, 1)
+    return np.array(sequence + sequence[:1], np.uint8)
+
+
+def _specified_predictor(a, b, c):
+    p = a + b - c
+    pa, pb, pc = np.abs(p - a), np.abs(p - b), np.abs(p - c)
+    return np.where((pa <= pb) & (pa <= pc), a, np.where(pb <= pc, b, c))
+
+
+def test_the_predictor_on_every_triple_is_the_specifications(queue):
+    """Every (left a, above b, above-left c) of bytes, 2²⁴ of them, through the kernel's filter:
+    odd rows are constant a under a row in which every pair (c, b) is adjacent, and the predictor
+    is read back from the filtered byte, (raw − filtered) mod 256. It must be the specification's:
+    of a, b, c the closest to a + b − c, ties to a, then b — as must the reference's predictor,
+    on the same triples. (A tie broken the other way between a and b alone cannot show:
+    |p − a| = |p − b| ≤ |p − c| holds only where a = b.)"""
+    pairs = _de_bruijn_pairs()
+    assert np.unique(pairs[:-1].astype(np.int64) * 256 + pairs[1:]).size == 65536
+    a = np.arange(256, dtype=np.int16)[:, None]
+    b, c = pairs[None, 1:].astype(np.int16), pairs[None, :-1].astype(np.int16)
+    expected = _specified_predictor(a, b, c)
+    assert_equal(reference.paeth_predictor(*np.broadcast_arrays(a, b, c)).astype(np.int16), expected,
+                 what="the reference's Paeth predictions")
+    rows = np.empty((512, pairs.size, 1), np.uint8)
+    rows[0::2, :, 0] = pairs
+    rows[1::2, :, 0] = np.arange(256, dtype=np.uint8)[:, None]
+    lines = png.paeth_filter(rows, queue=queue)
+    predictor = (rows[1::2, 1:, 0].astype(np.int16) - lines[1::2, 2:]) % 256
+    assert_equal(predictor, expected, what="the kernel's Paeth predictions")
