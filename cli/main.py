@@ -146,7 +146,7 @@ def _run(args) -> int:
     from normaltools.errors import NormaltoolsError, UsageError
 
     try:
-        with _terminate_as_exception(), _log_to_stderr(debug):
+        with _terminate_as_exception(), _log_to_stderr(args.debug):
             return args.run(args)
     except _Terminated:
         print(f"normaltools {args.command}: terminated", file=sys.stderr)
