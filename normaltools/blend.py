@@ -119,6 +119,8 @@ def _opencl_blend(queue, base, detail, *, method, strength, mask, tile, flip):
     in_place = zero_copy_device(queue)
     mask_array = mask if mask is not None else np.ones((1, 1), np.float32)
     host_memory = mf.USE_HOST_PTR if in_place else mf.COPY_HOST_PTR
+    if in_place:
+        base, detail, mask_array = (runtime.aligned_host_array(queue, x) for x in (base, detail, mask_array))
     base_buffer, detail_buffer, mask_buffer = (cl.Buffer(context, mf.READ_ONLY | host_memory, hostbuf=x)
                                                for x in (base, detail, mask_array))
     if in_place:

@@ -271,8 +271,10 @@ def _input_buffer(queue, array, dtype):
     if not host.size:
         host = np.zeros(1, dtype)
     mf = cl.mem_flags
-    flags = mf.USE_HOST_PTR if zero_copy_device(queue) else mf.COPY_HOST_PTR
-    return host, cl.Buffer(queue.context, mf.READ_ONLY | flags, hostbuf=host)
+    if zero_copy_device(queue):
+        host = runtime.aligned_host_array(queue, host)
+        return host, cl.Buffer(queue.context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=host)
+    return host, cl.Buffer(queue.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=host)
 
 
 def _kernel(queue, name, defines):

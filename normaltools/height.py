@@ -525,6 +525,7 @@ def _opencl_height_to_normal(queue, values, *, filter, border, sx, sy, bits, cha
         row_buffer = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=row_table.astype(np.int32))
         target = output[r0:r1]
         if in_place:  # CPU device: the arrays are the buffers (the kernel makes the first touch)
+            source = runtime.aligned_host_array(queue, source)
             source_buffer = cl.Buffer(context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=source)
             output_buffer = cl.Buffer(context, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=target)
         else:  # a GPU: one transfer each way

@@ -429,6 +429,7 @@ def _opencl_curl_energies(queue, normals):
     defines, real = runtime.real_type(queue, np.float64)
     kernel = runtime.get_kernel(queue.context, "inspect", "curl_energies", runtime.build_options(defines))
     mf = cl.mem_flags
+    normals = runtime.aligned_host_array(queue, normals)
     source = cl.Buffer(queue.context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=normals)
     sums = np.empty((rows, 4), real)
     sums_buffer = cl.Buffer(queue.context, mf.WRITE_ONLY, sums.nbytes)

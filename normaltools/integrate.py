@@ -159,6 +159,8 @@ def _run_division(queue, name, P, Q, filter, width):
     # elsewhere one copy each way.
     in_place = zero_copy_device(queue)
     host_memory = mf.USE_HOST_PTR if in_place else mf.COPY_HOST_PTR
+    if in_place:  # the solution is then in the copy, where one was made
+        P, Q = runtime.aligned_host_array(queue, P), runtime.aligned_host_array(queue, Q)
     p_buffer = cl.Buffer(queue.context, mf.READ_WRITE | host_memory, hostbuf=P)
     q_buffer = cl.Buffer(queue.context, mf.READ_ONLY | host_memory, hostbuf=Q)
     sums = [np.empty(rows, real), np.empty(rows, real), np.empty(rows, np.int32)]  # misfit, total, count
@@ -229,6 +231,7 @@ def _opencl_slopes(queue, normals, *, strength, y):
     empty = aligned_empty if in_place else np.empty
     slopes = [empty((rows, cols), real), empty((rows, cols), real), empty((rows, cols), np.uint8)]
     if in_place:
+        normals = runtime.aligned_host_array(queue, normals)
         source = cl.Buffer(context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=normals)
         slope_buffers = [cl.Buffer(context, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=x) for x in slopes]
     else:

@@ -961,6 +961,27 @@ def aligned_empty(shape, dtype):
     return raw[offset:offset + nbytes].view(dtype).reshape(shape)
 
 
+def aligned_host_array(queue, array):
+    """``array``, or an aligned copy of it, for a ``USE_HOST_PTR`` buffer on ``queue``'s device.
+
+    OpenCL lets a device copy a host-pointer buffer whose pointer is off its base address
+    alignment (``CL_DEVICE_MEM_BASE_ADDR_ALIGN``: 128 bytes on both CPU runtimes here), and
+    Intel's CPU runtime does, at the buffer's creation: a NumPy array of heights, 16 bytes past a
+    page, cost 200 ms there at 4096² against 73 ms aligned, and 102 ms with this copy made first.
+    PoCL uses any host pointer in place (measured: a kernel reads writes made after the buffer's
+    creation at every offset), so its arrays are never copied. A read-write array's results are
+    then in the copy this returns."""
+    import numpy as np
+
+    device = queue.device
+    alignment = max(1, device.mem_base_addr_align // 8)
+    if array.ctypes.data % alignment == 0 or "PoCL" in device.platform.version:
+        return array
+    copy = aligned_empty(array.shape, array.dtype)
+    np.copyto(copy, array)
+    return copy
+
+
 def fetch_outputs(queue, hosts, buffers, *, in_place: bool) -> None:
     """Make each kernel output visible in its host array and wait: with ``USE_HOST_PTR`` buffers
     (``in_place``) a map (a no-op on PoCL's CPU device), otherwise a copy back."""

@@ -141,6 +141,7 @@ def _torus_surface_opencl(queue, s, t, major, minor, *, largest_turns) -> TorusS
     context, mf = queue.context, cl.mem_flags
     inputs = [np.ascontiguousarray(x, real).ravel() for x in (s, t)]
     if in_place:
+        inputs = [runtime.aligned_host_array(queue, x) for x in inputs]
         input_buffers = [cl.Buffer(context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=x) for x in inputs]
         output_buffers = [cl.Buffer(context, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=x) for x in outputs]
     else:
@@ -335,6 +336,7 @@ def _torus_grid_opencl(queue, major, minor, n_s, n_t, a, b, dtype):
     inputs = [(np.arange(n_s) / n_s).astype(real), (np.arange(n_t) / n_t).astype(real)]
     context, mf = queue.context, cl.mem_flags
     if in_place:
+        inputs = [runtime.aligned_host_array(queue, x) for x in inputs]
         input_buffers = [cl.Buffer(context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=x) for x in inputs]
         output_buffers = [cl.Buffer(context, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=x) for x in outputs]
     else:

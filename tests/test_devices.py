@@ -211,3 +211,31 @@ def test_a_platform_without_devices_is_left_out(monkeypatch):
     monkeypatch.setattr(cl, "get_platforms", lambda: [Empty(), *real])
     assert [device for _, _, device in runtime.opencl_devices()] == [device for _, _, device in DEVICES]
     assert [p for p, _, _ in runtime.opencl_devices()] == [p + 1 for p, _, _ in DEVICES]
+
+
+@pytest.mark.parametrize("entry", DEVICES, ids=_spec)
+@pytest.mark.parametrize("offset", [0, 16, 64, 128])
+def test_host_arrays_are_used_in_place_where_the_device_would_not_copy_them(entry, offset):
+    # The buffer is the host array itself (writes made after its creation are in it) where the
+    # array is returned as it is, and an aligned copy is returned where the device would copy
+    # it (Intel's CPU runtime, off CL_DEVICE_MEM_BASE_ADDR_ALIGN).
+    import numpy as np
+
+    device = entry[2]
+    context = cl.Context([device])
+    queue = cl.CommandQueue(context)
+    raw = runtime.aligned_empty((1024 + 64,), np.float32)
+    array = raw[offset // 4:offset // 4 + 1024]
+    array[:] = np.arange(1024, dtype=np.float32)
+    used = runtime.aligned_host_array(queue, array)
+    np.testing.assert_array_equal(used, array)
+    mf = cl.mem_flags
+    buffer = cl.Buffer(context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=used)
+    used += 1  # after the buffer's creation: seen by the kernel only where it is used in place
+    seen = np.empty_like(used)
+    cl.enqueue_copy(queue, seen, buffer)
+    np.testing.assert_array_equal(seen, used)
+    if used is array:
+        assert offset % (device.mem_base_addr_align // 8) == 0 or "PoCL" in device.platform.version
+    else:
+        assert used.ctypes.data % 4096 == 0

@@ -157,6 +157,7 @@ def _opencl_filter(queue, rows, previous, bpp):
     above = np.zeros(row_bytes, np.uint8) if previous is None else np.ascontiguousarray(
         previous, dtype=rows.dtype).view(np.uint8).reshape(-1)
     if in_place:  # CPU device: the arrays are the buffers
+        raw = runtime.aligned_host_array(queue, raw)
         raw_buffer = cl.Buffer(context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=raw)
         output_buffer = cl.Buffer(context, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=output)
     else:  # a GPU: one transfer each way
