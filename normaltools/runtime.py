@@ -121,10 +121,11 @@ def _vendor_folder_names_intel() -> bool:
 
 def _register_intel_runtime() -> None:
     """Name Intel's CPU runtime in ``OCL_ICD_FILENAMES`` where it is installed and nobody chose
-    the ICDs: where ``OCL_ICD_FILENAMES`` or ``OCL_ICD_VENDORS`` is set (even empty), the user's
-    ICDs are kept exactly (add libintelocl.so to them to see Intel's runtime), and where the
-    vendor folder already names it, it is not named twice."""
-    if ICD_FILENAMES_ENV in os.environ or ICD_VENDORS_ENV in os.environ:
+    the ICDs: where ``OCL_ICD_FILENAMES`` or ``OCL_ICD_VENDORS`` is set, the user's ICDs are kept
+    exactly (add libintelocl.so to them to see Intel's runtime), and where the vendor folder
+    already names it, it is not named twice. (An empty ``OCL_ICD_FILENAMES`` counts as unset: the
+    wheel's loader then ends the process with SIGSEGV at exit, with or without normaltools.)"""
+    if os.environ.get(ICD_FILENAMES_ENV) or os.environ.get(ICD_VENDORS_ENV):
         return
     library = intel_library()
     if library is not None and not _vendor_folder_names_intel():

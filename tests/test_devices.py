@@ -171,7 +171,7 @@ def test_a_child_process_sees_the_same_devices_in_the_same_order():
     assert json.loads(child.stdout) == [runtime.device_label(*entry) for entry in DEVICES]
 
 
-@pytest.mark.parametrize("setting", [None, "OCL_ICD_FILENAMES", "OCL_ICD_VENDORS", "vendor folder"])
+@pytest.mark.parametrize("setting", [None, "empty", "OCL_ICD_FILENAMES", "OCL_ICD_VENDORS", "vendor folder"])
 def test_registration_keeps_the_user_s_icd_settings(setting, monkeypatch, tmp_path):
     library = tmp_path / "lib" / runtime.INTEL_LIBRARY
     monkeypatch.setattr(runtime, "intel_library", lambda: library)
@@ -181,10 +181,12 @@ def test_registration_keeps_the_user_s_icd_settings(setting, monkeypatch, tmp_pa
     if setting == "vendor folder":  # a system install already names it
         (tmp_path / "vendors").mkdir()
         (tmp_path / "vendors" / "intel.icd").write_text("/opt/intel/lib/libintelocl.so\n")
+    elif setting == "empty":  # as if unset (the loader would crash at exit on an empty list)
+        monkeypatch.setenv("OCL_ICD_FILENAMES", "")
     elif setting is not None:
         monkeypatch.setenv(setting, "/the/user/s/choice.so")
     runtime._register_intel_runtime()
-    expected = {None: str(library), "OCL_ICD_FILENAMES": "/the/user/s/choice.so"}.get(setting)
+    expected = {None: str(library), "empty": str(library), "OCL_ICD_FILENAMES": "/the/user/s/choice.so"}.get(setting)
     assert os.environ.get("OCL_ICD_FILENAMES") == expected
 
 
