@@ -13,7 +13,7 @@ import sys
 from contextlib import contextmanager
 from pathlib import Path
 
-WORKLOAD_NAMES = ("height", "codec", "blocks", "cubemap", "frames", "tessellation", "displacement", "normalmaps", "rendering", "bake",
+WORKLOAD_NAMES = ("height", "devices", "codec", "blocks", "cubemap", "frames", "tessellation", "displacement", "normalmaps", "rendering", "bake",
                   "end_to_end", "scale", "cluster")
 DEFAULT_OUT = "normaltools-bench"
 DOCUMENT_NAME = "bench.json"

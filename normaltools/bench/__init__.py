@@ -24,7 +24,7 @@ import time
 from . import harness
 
 #: Workload modules of this package, in the order the suite runs them.
-WORKLOADS = ("height", "codec", "blocks", "cubemap", "frames", "tessellation", "displacement", "normalmaps", "rendering", "bake",
+WORKLOADS = ("height", "devices", "codec", "blocks", "cubemap", "frames", "tessellation", "displacement", "normalmaps", "rendering", "bake",
              "end_to_end", "scale", "cluster")
 
 

@@ -43,7 +43,7 @@ import numpy as np
 SCHEMA = "normaltools-bench/1"
 
 #: Packages whose versions the machine record names (absent ones are recorded as absent).
-VERSIONED = ("normaltools", "numpy", "scipy", "pyopencl", "pocl-binary-distribution", "scikit-image",
+VERSIONED = ("normaltools", "numpy", "scipy", "pyopencl", "pocl-binary-distribution", "intel-opencl-rt", "scikit-image",
              "opencv-contrib-python-headless", "matplotlib", "OpenImageIO")
 
 #: Relative change below which ``compare`` calls two medians the same.
