@@ -967,8 +967,9 @@ def aligned_host_array(queue, array):
 
     OpenCL lets a device copy a host-pointer buffer whose pointer is off its base address
     alignment (``CL_DEVICE_MEM_BASE_ADDR_ALIGN``: 128 bytes on both CPU runtimes here), and
-    Intel's CPU runtime does, at the buffer's creation: a NumPy array of heights, 16 bytes past a
-    page, cost 200 ms there at 4096² against 73 ms aligned, and 102 ms with this copy made first.
+    Intel's CPU runtime does, at the buffer's creation (NumPy's large arrays start 16 bytes past
+    a page): 4096² heights 64 bytes off cost 200 ms there against 73 ms aligned, and 102 ms with
+    this copy made first.
     PoCL uses any host pointer in place (measured: a kernel reads writes made after the buffer's
     creation at every offset), so its arrays are never copied. A read-write array's results are
     then in the copy this returns."""
