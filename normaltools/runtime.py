@@ -121,10 +121,11 @@ def _vendor_folder_names_intel() -> bool:
 
 def _register_intel_runtime() -> None:
     """Name Intel's CPU runtime in ``OCL_ICD_FILENAMES`` where it is installed and nobody chose
-    the ICDs: where ``OCL_ICD_FILENAMES`` or ``OCL_ICD_VENDORS`` is set (even empty), the user's
-    ICDs are kept exactly (add libintelocl.so to them to see Intel's runtime), and where the
-    vendor folder already names it, it is not named twice."""
-    if ICD_FILENAMES_ENV in os.environ or ICD_VENDORS_ENV in os.environ:
+    the ICDs: where ``OCL_ICD_FILENAMES`` or ``OCL_ICD_VENDORS`` is set, the user's ICDs are kept
+    exactly (add libintelocl.so to them to see Intel's runtime), and where the vendor folder
+    already names it, it is not named twice. (An empty ``OCL_ICD_FILENAMES`` counts as unset: the
+    wheel's loader then ends the process with SIGSEGV at exit, with or without normaltools.)"""
+    if os.environ.get(ICD_FILENAMES_ENV) or os.environ.get(ICD_VENDORS_ENV):
         return
     library = intel_library()
     if library is not None and not _vendor_folder_names_intel():
@@ -963,6 +964,28 @@ def aligned_empty(shape, dtype):
     raw = np.empty(nbytes + _ALIGNMENT, np.uint8)
     offset = (-raw.ctypes.data) % _ALIGNMENT
     return raw[offset:offset + nbytes].view(dtype).reshape(shape)
+
+
+def aligned_host_array(queue, array):
+    """``array``, or an aligned copy of it, for a ``USE_HOST_PTR`` buffer on ``queue``'s device.
+
+    OpenCL lets a device copy a host-pointer buffer whose pointer is off its base address
+    alignment (``CL_DEVICE_MEM_BASE_ADDR_ALIGN``: 128 bytes on both CPU runtimes here), and
+    Intel's CPU runtime does, at the buffer's creation (NumPy's large arrays start 16 bytes past
+    a page): 4096² heights 64 bytes off cost 200 ms there against 73 ms aligned, and 102 ms with
+    this copy made first.
+    PoCL uses any host pointer in place (measured: a kernel reads writes made after the buffer's
+    creation at every offset), so its arrays are never copied. A read-write array's results are
+    then in the copy this returns."""
+    import numpy as np
+
+    device = queue.device
+    alignment = max(1, device.mem_base_addr_align // 8)
+    if array.ctypes.data % alignment == 0 or "PoCL" in device.platform.version:
+        return array
+    copy = aligned_empty(array.shape, array.dtype)
+    np.copyto(copy, array)
+    return copy
 
 
 def fetch_outputs(queue, hosts, buffers, *, in_place: bool) -> None:
