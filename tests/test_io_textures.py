@@ -3,7 +3,9 @@ layout, round trips through the project's readers, OpenImageIO reading our DDS, 
 
 from __future__ import annotations
 
+import shutil
 import struct
+import subprocess
 
 import numpy as np
 import pytest
@@ -309,3 +311,40 @@ def test_roughness_quantization_rounds_to_nearest():
         assert (codes[0, :, 0] == np.where(values >= 1, 255, expected)).all(), fraction
     (codes,) = encode_roughness([np.array([[-0.5, 1.5, 0.2 + 0.5 / 255 + 1e-9]])])
     assert codes[0, :, 0].tolist() == [0, 255, 52]
+
+
+# --- an independent validator ---------------------------------------------------------------------
+
+
+def _every_ktx2_we_write(folder):
+    """One file of each kind the project writes as KTX2: every format with its mips (a size that
+    is not a power of two), block and texel cube maps, the roughness chain, the cube map command's."""
+    from normaltools import write_image
+    from normaltools.cli.main import main
+
+    paths = []
+    for format in FORMATS:
+        paths.append(write_texture(folder / f"{format}.ktx2", _texture(format)))
+    paths.append(write_texture(folder / "bc5_cube.ktx2", _cube("bc5", 8)))
+    paths.append(write_texture(folder / "rgba16f_cube.ktx2", _cube("rgba16f", 4)))
+    heights = write_image(folder / "h.png", np.rint(np.random.default_rng(1).random((12, 20)) * 65535).astype(np.uint16))
+    assert main(["height2normal", str(heights), str(folder / "h.ktx2"), "--mips", "--roughness", "0.3", "-q"]) == 0
+    paths += [folder / "h.ktx2", folder / "h_roughness.ktx2"]
+    for encoding in ("unorm8", "half"):
+        assert main(["cubemap", str(folder / f"cube_{encoding}.ktx2"), "--size", "8", "--encoding", encoding]) == 0
+        paths.append(folder / f"cube_{encoding}.ktx2")
+    return paths
+
+
+@pytest.mark.skipif(shutil.which("ktx") is None,
+                    reason="KTX-Software's ktx tool is not installed (no package ships it: build it from "
+                           "https://github.com/KhronosGroup/KTX-Software with -DKTX_FEATURE_TOOLS=ON)")
+def test_ktx_validate_accepts_every_ktx2_we_write(tmp_path):
+    """Khronos' own validator (``ktx validate``, KTX-Software), warnings counted as errors."""
+    failures = []
+    for path in _every_ktx2_we_write(tmp_path):
+        result = subprocess.run(["ktx", "validate", "--warnings-as-errors", str(path)],
+                                capture_output=True, text=True, timeout=120)
+        if result.returncode != 0:
+            failures.append(f"{path.name}: {(result.stdout + result.stderr).strip()}")
+    assert not failures, "\n".join(failures)
