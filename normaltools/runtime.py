@@ -648,6 +648,9 @@ def _serve_proofs() -> int:
             continue
         name, options = request["name"], tuple(request["options"])
         if any(entry == name or entry == f"{name}:{option}" for entry in crash for option in ("", *options)):
+            # PoCL installs a SIGSEGV handler of its own, which returns from a signal that was
+            # sent rather than caused: the default action, as a compiler's fault would meet it.
+            signal.signal(signal.SIGSEGV, signal.SIG_DFL)
             os.kill(os.getpid(), signal.SIGSEGV)
         context = contexts.get(device.int_ptr)
         if context is None:
