@@ -708,9 +708,14 @@ def real_type(queue, dtype):
     float64 computes in double where the device has ``cl_khr_fp64``; everything else, and float64
     on a device without it, computes in float (the caller converts the results back).
     """
+    return device_real_type(queue.device, dtype)
+
+
+def device_real_type(device, dtype):
+    """``real_type`` on ``device``: the ``-D`` defines and NumPy dtype of a kernel's ``real``."""
     import numpy as np
 
-    if np.dtype(dtype) == np.float64 and "cl_khr_fp64" in queue.device.extensions:
+    if np.dtype(dtype) == np.float64 and "cl_khr_fp64" in device.extensions:
         return {"REAL_IS_DOUBLE": None}, np.dtype(np.float64)
     return {}, np.dtype(np.float32)
 
@@ -739,6 +744,13 @@ def vector_widths(device) -> tuple[int, ...]:
     if device.native_vector_width_float >= 16 and _llvm_major(device) in range(1, 15):
         return (8,)
     return VECTOR_WIDTHS
+
+
+def vector_width_variants(device, options: dict | None = None) -> dict[int, tuple[str, ...]]:
+    """The build options of a program with ``options`` plus each ``VECTOR_WIDTH`` that
+    ``choose_vector_width`` tries on ``device``, best first (width → options)."""
+    return {width: build_options({**(options or {}), "VECTOR_WIDTH": width})
+            for width in VECTOR_WIDTHS if width in vector_widths(device)}
 
 
 def _llvm_major(device) -> int:
