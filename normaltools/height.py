@@ -171,23 +171,35 @@ def height_to_normal_map(height, *, encoding: str = "rgb", bits=8, alpha: bool =
     codec.check_encoding(encoding, bits)
     if alpha and encoding != "rgb":
         raise UsageError("alpha is only added to rgb encodings")
-    kind, queue = runtime.resolve_backend(backend, queue)
     options = dict(strength=strength, filter=filter, border=border, y=y, invert_height=invert_height,
                    channel=channel, replace_nonfinite=replace_nonfinite)
     if out is not None:
         _check_out(out, np.shape(height)[:2],
                    (4 if alpha else 3) if encoding == "rgb" else 2, codec.STORAGE[bits][0])
-    if kind == "opencl" and encoding == "rgb" and bits in (8, 16) and filter != "spectral":
-        return _bake(height, bits=bits, channels=4 if alpha else 3, backend="opencl", queue=queue,
-                     out=out, **options)
-    normals = _bake(height, bits="float", channels=3, backend=kind, queue=queue, **options)
+
+    def compute(kind, queue):
+        if kind == "opencl" and encoding == "rgb" and bits in (8, 16) and filter != "spectral":
+            return _bake(height, bits=bits, channels=4 if alpha else 3, backend="opencl", queue=queue,
+                         out=out, **options)
+        normals = _bake(height, bits="float", channels=3, backend=kind, queue=queue, **options)
+        encoded = _encoded(normals, encoding, bits, alpha, kind, queue)
+        if out is not None:
+            out[...] = encoded
+            return out
+        return encoded
+
+    return runtime.dispatch(backend, queue, opencl=lambda queue: compute("opencl", queue),
+                            numpy=lambda: compute("numpy", None))
+
+
+def _encoded(normals, encoding, bits, alpha, kind, queue):
+    """``codec.encode_normals`` of float normals, with an opaque alpha channel when asked."""
+    from . import codec
+
     encoded = codec.encode_normals(normals, encoding=encoding, bits=bits, backend=kind, queue=queue)
     if alpha:
         opaque = np.full(encoded.shape[:2] + (1,), codec.opaque_value(encoded.dtype), encoded.dtype)
         encoded = np.concatenate([encoded, opaque], axis=2)
-    if out is not None:
-        out[...] = encoded
-        return out
     return encoded
 
 
@@ -210,17 +222,17 @@ def height_band_to_normal_map(band, *, halo: int, encoding: str = "rgb", bits=8,
     if alpha and encoding != "rgb":
         raise UsageError("alpha is only added to rgb encodings")
     _check_band(band, halo, filter)
-    kind, queue = runtime.resolve_backend(backend, queue)
     options = dict(strength=strength, filter=filter, border=border, y=y, invert_height=invert_height,
                    channel=channel, replace_nonfinite=replace_nonfinite, halo=halo)
-    if kind == "opencl" and encoding == "rgb" and bits in (8, 16):
-        return _bake(band, bits=bits, channels=4 if alpha else 3, backend="opencl", queue=queue, **options)
-    normals = _bake(band, bits="float", channels=3, backend=kind, queue=queue, **options)
-    encoded = codec.encode_normals(normals, encoding=encoding, bits=bits, backend=kind, queue=queue)
-    if alpha:
-        opaque = np.full(encoded.shape[:2] + (1,), codec.opaque_value(encoded.dtype), encoded.dtype)
-        encoded = np.concatenate([encoded, opaque], axis=2)
-    return encoded
+
+    def compute(kind, queue):
+        if kind == "opencl" and encoding == "rgb" and bits in (8, 16):
+            return _bake(band, bits=bits, channels=4 if alpha else 3, backend="opencl", queue=queue, **options)
+        normals = _bake(band, bits="float", channels=3, backend=kind, queue=queue, **options)
+        return _encoded(normals, encoding, bits, alpha, kind, queue)
+
+    return runtime.dispatch(backend, queue, opencl=lambda queue: compute("opencl", queue),
+                            numpy=lambda: compute("numpy", None))
 
 
 def height_band_to_normal(band, *, halo: int, strength: float = DEFAULT_STRENGTH, filter: str = "sobel3",
@@ -294,36 +306,45 @@ def _bake(height, *, bits, channels, strength, filter, border, y, invert_height,
     s = -strength * scale if invert_height else strength * scale
     sx, sy = -s, (s if y == "opengl" else -s)
 
-    kind, queue = runtime.resolve_backend(backend, queue)
-    if kind == "numpy" or filter == "spectral" or replace_nonfinite is not None:
-        values = _checked_values(values, replace_nonfinite)
-    if kind == "numpy" or filter == "spectral":
+    checked = []  # the heights checked (and replaced) once, whichever backends run
+
+    def checked_values():
+        if not checked:
+            checked.append(_checked_values(values, replace_nonfinite))
+        return checked[0]
+
+    def numpy():
         assert bits == "float", "the fused unorm path is OpenCL only"
-        if kind == "opencl":
+        return _reference_normals(checked_values(), scale, strength, filter, border, y, invert_height, halo)
+
+    def opencl(queue):
+        if filter == "spectral":
             log.info("the spectral filter runs in NumPy (FFT)")
-        return _reference_normals(values, scale, strength, filter, border, y, invert_height, halo)
-    result, finite = _opencl_height_to_normal(queue, values, filter=filter, border=border, sx=sx, sy=sy,
-                                              bits=bits, channels=channels, out=out, halo=halo)
-    if not finite:
+            return numpy()
+        if replace_nonfinite is None:
+            heights = values
+        else:  # the program first: one that does not run fails before the heights are replaced
+            kernel_build(queue, kernel_defines(filter, values.dtype.name, bits, channels))  # (and said so)
+            heights = checked_values()
+        result, finite = _opencl_height_to_normal(queue, heights, filter=filter, border=border, sx=sx,
+                                                  sy=sy, bits=bits, channels=channels, out=out, halo=halo)
+        if finite:
+            return result
         # A slope was NaN or beyond MAX_SLOPE: NaN heights (counted here), a slope that is too
         # steep, or float32 arithmetic that overflowed on heights or a strength the float64
         # reference holds (±3.4e38 with strength 1e-30; a flat field with strength 1e300). The
         # reference decides, so both backends accept and refuse the same inputs.
-        values = _checked_values(values, None)
-        normals = _reference_normals(values, scale, strength, filter, border, y, invert_height, halo)
+        normals = _reference_normals(_checked_values(heights, None), scale, strength, filter, border, y,
+                                     invert_height, halo)
         if bits == "float":
             return normals
-        from . import codec
-
-        encoded = codec.encode_normals(normals, encoding="rgb", bits=bits, backend="numpy")
-        if channels == 4:
-            opaque = np.full(encoded.shape[:2] + (1,), codec.opaque_value(encoded.dtype), encoded.dtype)
-            encoded = np.concatenate([encoded, opaque], axis=2)
+        encoded = _encoded(normals, "rgb", bits, channels == 4, "numpy", None)
         if out is not None:
             out[...] = encoded
             return out
         return encoded
-    return result
+
+    return runtime.dispatch(backend, queue, opencl=opencl, numpy=numpy)
 
 
 def _reference_normals(values, scale, strength, filter, border, y, invert_height, halo=0):
@@ -444,6 +465,32 @@ def column_table(width: int, radius: int, border: str, vector_width: int) -> np.
     return border_index(np.minimum(positions, width - 1 + radius), width, border).astype(np.int32)
 
 
+def kernel_defines(filter: str, height_type: str, bits, channels: int) -> dict:
+    """The ``-D`` defines of ``kernels/height.cl`` but ``VECTOR_WIDTH``: a filter of ``FILTERS``
+    (not spectral), the heights' dtype name (uint8, uint16, float32), the output (``bits``:
+    "float" normals or 8/16-bit unorm) and its channels (3, or 4 for unorm RGBA)."""
+    define, _ = _OUTPUTS[bits]
+    return {f"FILTER_{filter.upper()}": None, "HEIGHT_T": _KERNEL_HEIGHT_TYPES[height_type][0], define: None,
+            "CHANNELS": 3 if bits == "float" else channels, "ROWS_PER_ITEM": _ROWS_PER_ITEM,
+            "MAX_SLOPE_SQUARED": f"{MAX_SLOPE ** 2:.9g}f"}
+
+
+def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
+    """Every program variant this module can build on ``device``: filters × height types ×
+    outputs × channels × the vector widths tried there (``runtime.program_variants``)."""
+    variants = {}
+    for filter in FILTERS:
+        if filter == "spectral":  # NumPy's FFT
+            continue
+        for height_type in _KERNEL_HEIGHT_TYPES:
+            for bits in _OUTPUTS:
+                for channels in (3, 4):
+                    defines = kernel_defines(filter, height_type, bits, channels)
+                    for options in runtime.vector_width_variants(device, defines).values():
+                        variants[("height", options)] = None
+    return list(variants)
+
+
 def kernel_build(queue, options: dict) -> tuple[int, tuple[str, ...]]:
     """The vector width and build options of ``kernels/height.cl`` with the ``-D`` ``options``
     (all but ``VECTOR_WIDTH``) on ``queue``'s device: the widest width whose program is proven
@@ -486,15 +533,11 @@ def _opencl_height_to_normal(queue, values, *, filter, border, sx, sy, bits, cha
     rows -= 2 * halo
     radius = filter_radius(filter)
     assert halo in (0, radius), "a band carries exactly the filter's halo"
-    height_type, _ = _KERNEL_HEIGHT_TYPES[values.dtype.name]
-    define, dtype = _OUTPUTS[bits]
+    _, dtype = _OUTPUTS[bits]
     out_channels = 3 if bits == "float" else channels
     output = aligned_empty((rows, width, out_channels), dtype) if out is None else out
-    options = {f"FILTER_{filter.upper()}": None, "HEIGHT_T": height_type, define: None,
-               "CHANNELS": out_channels, "ROWS_PER_ITEM": _ROWS_PER_ITEM,
-               "MAX_SLOPE_SQUARED": f"{MAX_SLOPE ** 2:.9g}f"}
     context = queue.context
-    vector_width, build = kernel_build(queue, options)
+    vector_width, build = kernel_build(queue, kernel_defines(filter, values.dtype.name, bits, channels))
     kernel = runtime.get_kernel(context, "height", "height_to_normal", build)
     in_place = zero_copy_device(queue)
 

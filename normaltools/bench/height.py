@@ -236,9 +236,7 @@ def kernel_alone(heights, queue, strength):
     source = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=heights)
     target = cl.Buffer(context, mf.WRITE_ONLY, rows * width * 4)
     per_item = height_module._ROWS_PER_ITEM
-    options = {"FILTER_SOBEL3": None, "HEIGHT_T": "float", "OUTPUT_UNORM8": None, "CHANNELS": 4,
-               "ROWS_PER_ITEM": per_item, "MAX_SLOPE_SQUARED": f"{height_module.MAX_SLOPE ** 2:.9g}f"}
-    vw, build = height_module.kernel_build(queue, options)
+    vw, build = height_module.kernel_build(queue, height_module.kernel_defines("sobel3", "float32", 8, 4))
     kernel = runtime.get_kernel(context, "height", "height_to_normal", build)
     row_table = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR,
                           hostbuf=border_index(np.arange(-1, rows + 1), rows, "wrap").astype(np.int32))
