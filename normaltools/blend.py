@@ -79,14 +79,15 @@ def blend_normals(base, detail, *, method: str = "rnm", strength: float = 1.0, m
     if mask is not None:
         mask = _mask_field(mask)
     flip = detail_y is not None and detail_y != y
-    kind, queue = runtime.resolve_backend(backend, queue)
-    if kind == "numpy":
+
+    def numpy():
         from .reference import blend as reference
 
         return reference.blend_normals(base, detail, method=method, strength=strength, mask=mask,
                                        tile=tile, flip_detail_y=flip)
-    return _opencl_blend(queue, base, detail, method=method, strength=strength, mask=mask, tile=tile,
-                         flip=flip)
+
+    return runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: _opencl_blend(
+        queue, base, detail, method=method, strength=strength, mask=mask, tile=tile, flip=flip))
 
 
 def _mask_field(mask):
@@ -103,17 +104,32 @@ def _mask_field(mask):
     return mask
 
 
+def kernel_options(method: str, *, masked: bool, aligned: bool) -> tuple[str, ...]:
+    """The build options of ``kernels/blend.cl``: a method, with a mask, with the detail's texel
+    centres on the base's (``aligned``: one read per sample, not four)."""
+    options = {f"METHOD_{method.upper().replace('-', '_')}": None}
+    if masked:
+        options["HAS_MASK"] = None
+    if aligned:
+        options["DETAIL_ALIGNED"] = None
+    return runtime.build_options(options)
+
+
+def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
+    """Every program variant this module can build: methods × mask × aligned detail."""
+    return [("blend", kernel_options(method, masked=masked, aligned=aligned))
+            for method in BLEND_METHODS for masked in (False, True) for aligned in (False, True)]
+
+
 def _opencl_blend(queue, base, detail, *, method, strength, mask, tile, flip):
     import pyopencl as cl
 
     rows, cols = base.shape[:2]
-    options = {f"METHOD_{method.upper().replace('-', '_')}": None}
-    if mask is not None:
-        options["HAS_MASK"] = None
     dh, dw = detail.shape[:2]
-    if tile[0] * dw == cols and tile[1] * dh == rows and float(tile[0]).is_integer() and float(tile[1]).is_integer():
-        options["DETAIL_ALIGNED"] = None  # every sample is a texel centre: one read, not four
-    kernel = runtime.get_kernel(queue.context, "blend", "blend_normals", runtime.build_options(options))
+    aligned = (tile[0] * dw == cols and tile[1] * dh == rows and float(tile[0]).is_integer()
+               and float(tile[1]).is_integer())
+    kernel = runtime.get_kernel(queue.context, "blend", "blend_normals",
+                                kernel_options(method, masked=mask is not None, aligned=aligned))
     context, mf = queue.context, cl.mem_flags
     # On a CPU device the host arrays are the buffers (USE_HOST_PTR); elsewhere one copy each way.
     in_place = zero_copy_device(queue)

@@ -93,12 +93,15 @@ def encode_normals(normals, *, encoding: str = "rgb", bits=8, backend: str | Non
             raise InvalidDataError(
                 f"{encoding} stores unit normals as they are, but a component is {largest:.3g} (outside "
                 "[-1, 1]); normalize the normals first, or use the oct encoding, which takes any direction")
-    kind, queue = runtime.resolve_backend(backend, queue)
-    if kind == "numpy" or normals.size == 0:
+
+    def numpy():
         from .reference import codec as reference
 
         return reference.encode_normals(normals, encoding=encoding, bits=bits)
-    return _opencl_encode(queue, normals, encoding, bits)
+
+    return runtime.dispatch(
+        backend, queue, numpy=numpy,
+        opencl=lambda queue: _opencl_encode(queue, normals, encoding, bits) if normals.size else numpy())
 
 
 def decode_normals(encoded, *, encoding: str = "rgb", renormalize: bool = True,
@@ -141,19 +144,31 @@ def decode_normals(encoded, *, encoding: str = "rgb", renormalize: bool = True,
                 f"stored normals range from {low:.3g} to {high:.3g}; range-compressed normals lie in "
                 f"[0, 1] (values outside {list(STORED_FLOAT_RANGE)} are not normals)")
     _check_count(encoded.size // channels)
-    kind, queue = runtime.resolve_backend(backend, queue)
-    if kind == "numpy" or encoded.size == 0:
+
+    def numpy():
         from .reference import codec as reference
 
-        normals, invalid = reference.decode_normals(encoded, encoding=encoding, renormalize=renormalize)
-    else:
-        normals, invalid = _opencl_decode(queue, np.ascontiguousarray(encoded), encoding, bits, renormalize)
+        return reference.decode_normals(encoded, encoding=encoding, renormalize=renormalize)
+
+    normals, invalid = runtime.dispatch(
+        backend, queue, numpy=numpy,
+        opencl=lambda queue: (_opencl_decode(queue, np.ascontiguousarray(encoded), encoding, bits, renormalize)
+                              if encoded.size else numpy()))
     return (normals, invalid) if return_invalid else normals
 
 
+def kernel_options(encoding: str, bits) -> tuple[str, ...]:
+    """The build options of ``kernels/codec.cl`` for an encoding and a storage (``STORAGE``)."""
+    return runtime.build_options({f"ENCODING_{encoding.upper()}": None, STORAGE[bits][1]: None})
+
+
+def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
+    """Every program variant this module can build: encodings × storages."""
+    return [("codec", kernel_options(encoding, bits)) for encoding in ENCODINGS for bits in STORAGE]
+
+
 def _kernel(queue, encoding, bits, name):
-    options = {f"ENCODING_{encoding.upper()}": None, STORAGE[bits][1]: None}
-    return runtime.get_kernel(queue.context, "codec", name, runtime.build_options(options))
+    return runtime.get_kernel(queue.context, "codec", name, kernel_options(encoding, bits))
 
 
 def _opencl_encode(queue, normals, encoding, bits):

@@ -69,12 +69,14 @@ def normal_curvature(normals, *, scales=(1.0,), y: str = "opengl", border: str =
     """
     scales = check_curvature_options(scales=scales, y=y, border=border)
     normals = normal_field(normals)
-    kind, queue = runtime.resolve_backend(backend, queue)
-    if kind == "numpy":
+
+    def numpy():
         from .reference import curvature as reference
 
         return reference.normal_curvature(normals, scales=scales, y=y, border=border)
-    return _opencl_curvature(queue, normals, scales=scales, y=y, border=border)
+
+    return runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: _opencl_curvature(
+        queue, normals, scales=scales, y=y, border=border))
 
 
 def curvature_mask(curvature, *, gain: float = 1.0) -> np.ndarray:
@@ -87,6 +89,11 @@ def curvature_mask(curvature, *, gain: float = 1.0) -> np.ndarray:
     gain = finite_number(gain, name="gain")
     curvature = np.asarray(curvature, dtype=np.float32)
     return (0.5 + 0.5 * np.clip(np.float32(gain) * curvature, -1, 1)).astype(np.float32)
+
+
+def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
+    """The one program variant this module builds."""
+    return [("curvature", ())]
 
 
 def _opencl_curvature(queue, normals, *, scales, y, border):

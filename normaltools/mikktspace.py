@@ -66,12 +66,19 @@ def mikktspace_tangents(positions, normals, uv, indices, *, backend=None, queue=
         too_large = (np.abs(positions) > 1e18).any() or (np.abs(uv) > 1e18).any()
     if too_large:
         raise InvalidDataError("positions or uv beyond ±1e18 overflow MikkTSpace's float32 products")
-    kind, queue = runtime.resolve_backend(backend, queue)
-    if kind == "numpy" or len(indices) == 0:
+
+    def numpy():
         if len(indices) == 0:
             return TangentFrames(np.zeros((0, 4), np.float32), np.zeros(0, np.uint8))
         return TangentFrames(*reference.mikktspace_tangents(positions, normals, uv, indices))
-    return _mikktspace_opencl(queue, positions, normals, uv, indices)
+
+    return runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: (
+        _mikktspace_opencl(queue, positions, normals, uv, indices) if len(indices) else numpy()))
+
+
+def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
+    """The one program variant this module builds."""
+    return [("mikktspace", ())]
 
 
 def _kernel(queue, name):

@@ -92,12 +92,14 @@ def encode_blocks(normals, *, format: str = "bc5", quality: str = "normal", back
         if format == "bc1":
             return reference.encode_bc1(normals)
         return reference.encode_two_channel(normals, format=format, quality=quality)
-    kind, queue = runtime.resolve_backend(backend, queue)
-    if kind == "numpy":
+
+    def numpy():
         from ..reference import blocks as reference
 
         return reference.encode_two_channel(normals, format=format, quality=quality)
-    return _opencl_encode_bc5(queue, normals, _KERNEL_FORMATS[format], quality)
+
+    return runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: _opencl_encode_bc5(
+        queue, normals, _KERNEL_FORMATS[format], quality))
 
 
 def decode_blocks(blocks, *, format: str, height: int, width: int, return_channels: bool = False):
@@ -143,15 +145,26 @@ def decode_blocks(blocks, *, format: str, height: int, width: int, return_channe
     return (normals, channels) if return_channels else normals
 
 
+def kernel_options(signed: bool, quality: str) -> tuple[str, ...]:
+    """The build options of ``kernels/blocks.cl`` for bc5 (or bc5s, ``signed``) at ``quality``."""
+    defines = dict(_KERNEL_QUALITY[quality])
+    if signed:
+        defines["SIGNED"] = None
+    return runtime.build_options(defines)
+
+
+def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
+    """Every program variant this module can build: the kernel's formats × qualities."""
+    return [("blocks", kernel_options(signed, quality))
+            for signed in _KERNEL_FORMATS.values() for quality in _KERNEL_QUALITY]
+
+
 def _opencl_encode_bc5(queue, normals, signed, quality):
     import pyopencl.array as cl_array
 
     height, width = normals.shape[:2]
     rows, columns = block_grid(height, width)
-    defines = dict(_KERNEL_QUALITY[quality])
-    if signed:
-        defines["SIGNED"] = None
-    kernel = runtime.get_kernel(queue.context, "blocks", "encode_bc5", runtime.build_options(defines))
+    kernel = runtime.get_kernel(queue.context, "blocks", "encode_bc5", kernel_options(signed, quality))
     source = cl_array.to_device(queue, normals.reshape(-1))
     target = cl_array.empty(queue, rows * columns * 16, np.uint8)
     kernel(queue, (columns, rows), None, source.data, np.int32(height), np.int32(width), target.data)
