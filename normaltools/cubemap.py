@@ -230,10 +230,8 @@ def normalization_cubemap(size, *, encoding="unorm8", backend=None, queue=None) 
     """
     size = check_face_size(size)
     encoding = _check_encoding(encoding)
-    backend, queue = runtime.resolve_backend(backend, queue)
-    if backend == "numpy":
-        return reference.normalization_cubemap(size, encoding)
-    return _build_opencl(queue, size, encoding)
+    return runtime.dispatch(backend, queue, opencl=lambda queue: _build_opencl(queue, size, encoding),
+                            numpy=lambda: reference.normalization_cubemap(size, encoding))
 
 
 def cubemap_lookup(cube, directions, *, filter="bilinear", seamless=True, backend=None, queue=None):
@@ -276,11 +274,8 @@ def cubemap_lookup(cube, directions, *, filter="bilinear", seamless=True, backen
     filter, seamless = _check_filter(filter, seamless)
     shape = directions.shape
     flat = directions.reshape(-1, 3)
-    backend, queue = runtime.resolve_backend(backend, queue)
-    if backend == "numpy":
-        vectors = reference.cubemap_lookup(cube, flat, filter, seamless)
-    else:
-        vectors = _lookup_opencl(queue, cube, flat, filter, seamless)
+    vectors = runtime.dispatch(backend, queue, numpy=lambda: reference.cubemap_lookup(cube, flat, filter, seamless),
+                               opencl=lambda queue: _lookup_opencl(queue, cube, flat, filter, seamless))
     return vectors.reshape(shape)
 
 
@@ -327,10 +322,16 @@ def cubemap_error(
         raise UsageError(f"samples must be a positive whole number, not {samples!r}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise UsageError(f"seed must be a whole number >= 0, not {seed!r}")
-    backend, queue = runtime.resolve_backend(backend, queue)
+    return runtime.dispatch(
+        backend, queue, numpy=lambda: _cubemap_error(cube, filter, seamless, samples, lattice, seed, None),
+        opencl=lambda queue: _cubemap_error(cube, filter, seamless, samples, lattice, seed, queue))
+
+
+def _cubemap_error(cube, filter, seamless, samples, lattice, seed, queue) -> CubemapError:
+    """``cubemap_error`` with its lookups on ``queue``, or in NumPy for None."""
 
     def errors(directions):
-        if backend == "numpy":
+        if queue is None:
             vectors = reference.cubemap_lookup(cube, directions, filter, seamless)
         else:
             vectors = _lookup_opencl(queue, cube, directions, filter, seamless)
@@ -426,8 +427,16 @@ def choose_cubemap(
     for encoding in candidates:
         _check_encoding(encoding)
     max_size = check_face_size(max_size)
-    backend, queue = runtime.resolve_backend(backend, queue)
 
+    def choose(backend, queue):
+        return _choose(target, filter, seamless, candidates, max_size, samples, seed, backend, queue)
+
+    return runtime.dispatch(backend, queue, opencl=lambda queue: choose("opencl", queue),
+                            numpy=lambda: choose("numpy", None))
+
+
+def _choose(target, filter, seamless, candidates, max_size, samples, seed, backend, queue) -> CubemapChoice:
+    """``choose_cubemap`` with every build and lookup on ``backend``."""
     floors = {encoding: storage_floor(encoding, backend=backend, queue=queue) for encoding in candidates}
     reachable = [encoding for encoding in candidates if floors[encoding] < target]
     if not reachable:
@@ -557,12 +566,38 @@ def build_variant(queue, encoding: str, *, span: bool) -> tuple[int, tuple[str, 
     device. The 16-texel unorm8 kernel is compiled only where it is wanted (``span``), the device
     takes 16-lane vectors (``runtime.vector_widths``) and its program is proven; otherwise the
     program holds the per-texel kernel alone, which gives the same bits."""
+    return runtime.choose_variant(queue.context, "cubemap", build_variants(queue.device, encoding, span=span))
+
+
+def build_variants(device, encoding: str, *, span: bool) -> dict[int, tuple[str, ...]]:
+    """The build programs ``build_variant`` tries on ``device``, best first (span width → options)."""
     base = {"ENCODING": _ENCODING_DEFINES[encoding]}
     variants = {}
-    if span and 16 in runtime.vector_widths(queue.device):
+    if span and 16 in runtime.vector_widths(device):
         variants[_SPAN] = runtime.build_options({**base, "SPAN": _SPAN})
     variants[0] = runtime.build_options(base)
-    return runtime.choose_variant(queue.context, "cubemap", variants)
+    return variants
+
+
+def lookup_options(dtype, filter: str, seamless: bool, channels: int) -> tuple[str, ...]:
+    """The build options of the lookup program for a cube of ``dtype`` and ``channels``."""
+    return runtime.build_options({"ENCODING": _DECODING_DEFINES[np.dtype(dtype)], "FILTER": _FILTER_DEFINES[filter],
+                                  "SEAMLESS": int(seamless), "CHANNELS": channels})
+
+
+def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
+    """Every program variant this module can build: the builds of every encoding (with and
+    without the span kernel) and the lookups of every storage × filter × seams × channels."""
+    variants = {}
+    for encoding in ENCODINGS:
+        for span in (True, False):
+            variants.update(dict.fromkeys(build_variants(device, encoding, span=span).values()))
+    for dtype in _DECODING_DEFINES:
+        for filter in FILTERS:
+            for seamless in (False, True):
+                for channels in (3, 4):
+                    variants[lookup_options(dtype, filter, seamless, channels)] = None
+    return [("cubemap", options) for options in variants]
 
 
 def _lookup_opencl(queue, cube, directions, filter, seamless):
@@ -574,14 +609,7 @@ def _lookup_opencl(queue, cube, directions, filter, seamless):
         return vectors
     if count >= 2**31:
         raise UsageError(f"at most 2**31 - 1 directions per lookup, not {count}")
-    options = runtime.build_options(
-        {
-            "ENCODING": _DECODING_DEFINES[cube.dtype],
-            "FILTER": _FILTER_DEFINES[filter],
-            "SEAMLESS": int(seamless),
-            "CHANNELS": cube.shape[3],
-        }
-    )
+    options = lookup_options(cube.dtype, filter, seamless, cube.shape[3])
     program = runtime.get_program(queue.context, "cubemap", options)
     flags = cl.mem_flags
     cube_buffer = cl.Buffer(queue.context, flags.READ_ONLY | flags.COPY_HOST_PTR, hostbuf=cube)

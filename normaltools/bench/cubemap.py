@@ -39,9 +39,7 @@ def _lookup_runs(queue, cube, size, directions, filters):
     runs = {}
     for name in filters:
         filter, seamless = FILTERS[name]
-        options = runtime.build_options({"ENCODING": cubemap._DECODING_DEFINES[cube.dtype],
-                                         "FILTER": cubemap._FILTER_DEFINES[filter],
-                                         "SEAMLESS": int(seamless), "CHANNELS": 3})
+        options = cubemap.lookup_options(cube.dtype, filter, seamless, 3)
         kernel = runtime.get_kernel(queue.context, "cubemap", "lookup_cubemap", options)
 
         def lookup(kernel=kernel):
@@ -56,14 +54,15 @@ def _lookup_runs(queue, cube, size, directions, filters):
 def _normalize_run(queue, directions):
     import pyopencl as cl
 
-    from normaltools import runtime
+    from normaltools import cubemap, runtime
 
     flags = cl.mem_flags
     count = len(directions)
     source = cl.Buffer(queue.context, flags.READ_ONLY | flags.COPY_HOST_PTR, hostbuf=directions)
     target = cl.Buffer(queue.context, flags.WRITE_ONLY, directions.nbytes)
+    # the float build's program (its normalize_vectors kernel is the benchmark's reference point)
     kernel = runtime.get_kernel(queue.context, "cubemap", "normalize_vectors",
-                                runtime.build_options({"ENCODING": "ENCODING_FLOAT"}))
+                                cubemap.build_variants(queue.device, "float", span=False)[0])
 
     def run():
         kernel(queue, (count,), None, source, target, np.int32(count))
