@@ -177,8 +177,12 @@ def inspect_normal_map(image, *, backend: str | None = None, queue=None) -> Norm
         "not normalized"); each with a confidence and its figures (docs/normalmaps.md).
     """
     image = _stored_image(image)
-    kind, queue = runtime.resolve_backend(backend, queue)
-    backend = kind
+    return runtime.dispatch(backend, queue, opencl=lambda queue: _inspect(image, "opencl", queue),
+                            numpy=lambda: _inspect(image, "numpy", None))
+
+
+def _inspect(image, backend, queue) -> NormalMapReport:
+    """``inspect_normal_map`` with its decodes and curl energies on ``backend``."""
     values, layout = _colour_channels(image)
     statistics = _statistics(image, values, layout)
     if layout == "grey":
@@ -271,27 +275,21 @@ _MIXED_FLOOR = 1e-10
 def curl_terms(normals, *, backend=None, queue=None):
     """The per-texel curl terms (a, b, valid) of ``reference/inspect.py``, on either backend."""
     from .fields import normal_field
+    from .reference import inspect as reference
 
     normals = normal_field(normals)
-    kind, queue = runtime.resolve_backend(backend, queue)
-    if kind == "numpy":
-        from .reference import inspect as reference
-
-        return reference.curl_terms(normals)
-    return _opencl_curl_terms(queue, normals)
+    return runtime.dispatch(backend, queue, opencl=lambda queue: _opencl_curl_terms(queue, normals),
+                            numpy=lambda: reference.curl_terms(normals))
 
 
 def curl_energies(normals, *, backend=None, queue=None):
     """Per-row sums of (a − b)², (a + b)², a² + b² and texels used: (H, 4) float64."""
     from .fields import normal_field
+    from .reference import inspect as reference
 
     normals = normal_field(normals)
-    kind, queue = runtime.resolve_backend(backend, queue)
-    if kind == "numpy":
-        from .reference import inspect as reference
-
-        return reference.curl_energies(normals)
-    return _opencl_curl_energies(queue, normals)
+    return runtime.dispatch(backend, queue, opencl=lambda queue: _opencl_curl_energies(queue, normals),
+                            numpy=lambda: reference.curl_energies(normals))
 
 
 def _curl_energies(normals, backend, queue):
@@ -411,23 +409,39 @@ def repair_normal_map(image, report: NormalMapReport, *, y: str = "opengl", back
         raise InvalidDataError(f"cannot repair: the encoding is {encoding!r}")
     values, layout = _colour_channels(image)
     repaired = _REPAIRS[report.srgb.verdict](_unit_values(values))
-    normals = _decode(repaired, encoding, backend, queue)
-    if report.convention.verdict in Y_CONVENTIONS and report.convention.verdict != y:
-        normals[..., 1] = -normals[..., 1]
     bits = {"uint8": 8, "uint16": 16, "float16": "half"}.get(image.dtype.name, "float")
-    encoded = encode_normals(normals, encoding=encoding, bits=bits, backend=backend, queue=queue)
+
+    def recode(backend, queue):
+        normals = _decode(repaired, encoding, backend, queue)
+        if report.convention.verdict in Y_CONVENTIONS and report.convention.verdict != y:
+            normals[..., 1] = -normals[..., 1]
+        return encode_normals(normals, encoding=encoding, bits=bits, backend=backend, queue=queue)
+
+    encoded = runtime.dispatch(backend, queue, opencl=lambda queue: recode("opencl", queue),
+                               numpy=lambda: recode("numpy", None))
     dtype = STORAGE[bits][0]
     out = np.array(image, dtype=dtype, copy=True) if image.dtype != dtype else image.copy()
     out[:, :, : encoded.shape[2]] = encoded
     return out
 
 
+def energy_options(device) -> tuple[str, ...]:
+    """The build options of ``kernels/inspect.cl``'s curl energies on ``device`` (float64 sums
+    where it has doubles); the per-texel terms take none."""
+    return runtime.build_options(runtime.device_real_type(device, np.float64)[0])
+
+
+def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
+    """Every program variant this module can build."""
+    return [("inspect", options) for options in dict.fromkeys((energy_options(device), ()))]
+
+
 def _opencl_curl_energies(queue, normals):
     import pyopencl as cl
 
     rows, cols = normals.shape[:2]
-    defines, real = runtime.real_type(queue, np.float64)
-    kernel = runtime.get_kernel(queue.context, "inspect", "curl_energies", runtime.build_options(defines))
+    _, real = runtime.real_type(queue, np.float64)
+    kernel = runtime.get_kernel(queue.context, "inspect", "curl_energies", energy_options(queue.device))
     mf = cl.mem_flags
     source = cl.Buffer(queue.context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=normals)
     sums = np.empty((rows, 4), real)
@@ -441,7 +455,7 @@ def _opencl_curl_terms(queue, normals):
     import pyopencl as cl
 
     rows, cols = normals.shape[:2]
-    kernel = runtime.get_kernel(queue.context, "inspect", "curl_terms")
+    kernel = runtime.get_kernel(queue.context, "inspect", "curl_terms", ())
     mf = cl.mem_flags
     source = cl.Buffer(queue.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=normals)
     a = np.empty((rows, cols), np.float32)

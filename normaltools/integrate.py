@@ -114,18 +114,18 @@ def normal_to_height(normals, *, strength: float = DEFAULT_STRENGTH, y: str = "o
     """
     strength = check_integration_options(strength=strength, y=y, border=border, filter=filter)
     normals = normal_field(normals)
-    kind, queue = runtime.resolve_backend(backend, queue)
-    if kind == "numpy":
+
+    def numpy():
         from .reference import integrate as reference
 
-        height, residual, undetermined, invalid = reference.normal_to_height(
-            normals, strength=strength, y=y, border=border, filter=filter)
-    else:
+        return reference.normal_to_height(normals, strength=strength, y=y, border=border, filter=filter)
+
+    def opencl(queue):
         p, q, invalid = _opencl_slopes(queue, normals, strength=strength, y=y)
-        if border == "wrap":
-            height, residual, undetermined = _periodic(queue, p, q, filter)
-        else:
-            height, residual, undetermined = _cosine(queue, p, q, filter)
+        solve = _periodic if border == "wrap" else _cosine
+        return (*solve(queue, p, q, filter), invalid)
+
+    height, residual, undetermined, invalid = runtime.dispatch(backend, queue, opencl=opencl, numpy=numpy)
     if undetermined:
         log.info("%d frequencies are not determined by this derivative; their height is 0", undetermined)
     height = height.astype(np.float32)
@@ -138,15 +138,35 @@ def _workers():
     return max(1, os.cpu_count() or 1)
 
 
+def division_options(device, filter) -> tuple[str, ...]:
+    """The build options of ``kernels/integrate.cl``'s division (and its axis responses) on
+    ``device`` for ``filter`` (None: the ideal derivative, "spectral")."""
+    defines, _ = runtime.device_real_type(device, np.float64)
+    defines[f"FILTER_{(filter or 'spectral').upper()}"] = None
+    defines["MIN_GAIN_SQUARED"] = repr(MIN_GAIN_SQUARED)
+    return runtime.build_options(defines)
+
+
+def slope_options(device) -> tuple[str, ...]:
+    """The build options of ``kernels/integrate.cl``'s slopes on ``device``."""
+    defines, _ = runtime.device_real_type(device, np.float64)
+    return runtime.build_options(defines)
+
+
+def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
+    """Every program variant this module can build: the slopes' and each filter's division."""
+    return [("integrate", slope_options(device))] + [
+        ("integrate", division_options(device, filter)) for filter in (None, *FILTERS)]
+
+
 def _run_division(queue, name, P, Q, filter, width):
     """``kernels/integrate.cl``'s ``name`` (periodic_division or cosine_division) on the spectra
     P and Q: returns (the solved spectrum, which replaces P; Σ misfit; Σ total; undetermined)."""
     import pyopencl as cl
 
-    defines, real = runtime.real_type(queue, np.float64)
-    defines[f"FILTER_{(filter or 'spectral').upper()}"] = None
-    defines["MIN_GAIN_SQUARED"] = repr(MIN_GAIN_SQUARED)
-    kernel = runtime.get_kernel(queue.context, "integrate", name, runtime.build_options(defines))
+    _, real = runtime.real_type(queue, np.float64)
+    options = division_options(queue.device, filter)
+    kernel = runtime.get_kernel(queue.context, "integrate", name, options)
     if P.dtype.kind == "c":
         element = np.complex128 if real == np.float64 else np.complex64
     else:
@@ -167,7 +187,7 @@ def _run_division(queue, name, P, Q, filter, width):
     count, nyquist_n, step = ((width // 2 + 1, width, 2 * np.pi / width) if name == "periodic_division"
                               else (width, 2 * width, np.pi / width))
     columns = cl.Buffer(queue.context, mf.READ_WRITE, count * 4 * real.itemsize)
-    table_kernel = runtime.get_kernel(queue.context, "integrate", "axis_responses", runtime.build_options(defines))
+    table_kernel = runtime.get_kernel(queue.context, "integrate", "axis_responses", options)
     table_kernel(queue, (count,), None, np.int32(count), np.int32(nyquist_n), real.type(step), columns)
     kernel(queue, (rows,), None, p_buffer, q_buffer, np.int32(width), np.int32(rows), columns, *sum_buffers)
     fetch_outputs(queue, [P], [p_buffer], in_place=in_place)
@@ -218,8 +238,8 @@ def _ratio(misfit, total):
 def _opencl_slopes(queue, normals, *, strength, y):
     import pyopencl as cl
 
-    defines, real = runtime.real_type(queue, np.float64)
-    kernel = runtime.get_kernel(queue.context, "integrate", "slopes", runtime.build_options(defines))
+    _, real = runtime.real_type(queue, np.float64)
+    kernel = runtime.get_kernel(queue.context, "integrate", "slopes", slope_options(queue.device))
     rows, cols = normals.shape[:2]
     count = rows * cols
     context, mf = queue.context, cl.mem_flags
