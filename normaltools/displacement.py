@@ -152,23 +152,26 @@ def displace_torus(mesh: TorusMesh, height, *, scale, prefilter=True, backend=No
     slot = slot[weld]  # every vertex → its primary's row in the computed arrays
     parameters = np.ascontiguousarray(mesh.parameters[primary], dtype=dtype)
 
-    kind, queue = runtime.resolve_backend(backend, queue)
-    if kind == "numpy":
-        positions, normals, tangents, moved, folded, degenerate = reference.displace_torus_points(
-            parameters, values, major=mesh.major, minor=mesh.minor, scale=scale, uv_scale=mesh.uv_scale
-        )
-        flags = (folded * FOLDED | degenerate * DEGENERATE_NORMAL).astype(np.uint8)
-    else:
-        positions, normals, tangents, moved, flags = _displace_opencl(queue, parameters, values, mesh, scale)
+    def displace(backend, queue):
+        if backend == "numpy":
+            positions, normals, tangents, moved, folded, degenerate = reference.displace_torus_points(
+                parameters, values, major=mesh.major, minor=mesh.minor, scale=scale, uv_scale=mesh.uv_scale
+            )
+            flags = (folded * FOLDED | degenerate * DEGENERATE_NORMAL).astype(np.uint8)
+        else:
+            positions, normals, tangents, moved, flags = _displace_opencl(queue, parameters, values, mesh, scale)
 
-    full_tangents = np.empty((len(weld), 4), dtype)
-    full_tangents[:, :3] = tangents[slot]
-    full_tangents[:, 3] = mesh.tangents[:, 3]
-    displaced = dataclasses.replace(
-        mesh, positions=positions[slot], normals=normals[slot], tangents=full_tangents
-    )
-    averaged, _ = vertex_normals(displaced.positions, mesh.indices, weld=weld, backend=backend, queue=queue)
-    result = DisplacedTorus(displaced, averaged, moved[slot], flags[slot])
+        full_tangents = np.empty((len(weld), 4), dtype)
+        full_tangents[:, :3] = tangents[slot]
+        full_tangents[:, 3] = mesh.tangents[:, 3]
+        displaced = dataclasses.replace(
+            mesh, positions=positions[slot], normals=normals[slot], tangents=full_tangents
+        )
+        averaged, _ = vertex_normals(displaced.positions, mesh.indices, weld=weld, backend=backend, queue=queue)
+        return DisplacedTorus(displaced, averaged, moved[slot], flags[slot])
+
+    result = runtime.dispatch(backend, queue, opencl=lambda queue: displace("opencl", queue),
+                              numpy=lambda: displace("numpy", None))
     if result.folded_count:
         log.warning(
             "displacement folds the surface at %d vertices (1 + k h κ <= 0): keep |scale·h| below "
@@ -177,17 +180,29 @@ def displace_torus(mesh: TorusMesh, height, *, scale, prefilter=True, backend=No
     return result
 
 
+def kernel_options(device, dtype) -> tuple[str, ...]:
+    """The build options of ``kernels/displacement.cl`` on ``device`` for ``dtype``."""
+    return runtime.build_options(runtime.device_real_type(device, dtype)[0])
+
+
+def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
+    """Every program variant this module can build: float32 and float64 meshes."""
+    return [("displacement", options) for options in
+            dict.fromkeys(kernel_options(device, dtype) for dtype in (np.float32, np.float64))]
+
+
 def _displace_opencl(queue, parameters, values, mesh, scale):
     import pyopencl.array as cl_array
 
-    defines, real = runtime.real_type(queue, parameters.dtype)
+    _, real = runtime.real_type(queue, parameters.dtype)
     count = len(parameters)
     rows, columns = values.shape
     a, b = mesh.uv_scale
     outputs = [cl_array.empty(queue, 3 * count, real) for _ in range(3)]
     moved = cl_array.empty(queue, count, real)
     flags = cl_array.empty(queue, count, np.uint8)
-    kernel = runtime.get_kernel(queue.context, "displacement", "displace_torus", runtime.build_options(defines))
+    kernel = runtime.get_kernel(queue.context, "displacement", "displace_torus",
+                                kernel_options(queue.device, parameters.dtype))
     kernel(
         queue, (count,), None,
         cl_array.to_device(queue, np.ascontiguousarray(parameters, real).ravel()).data,

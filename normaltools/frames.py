@@ -234,10 +234,12 @@ def lengyel_tangents(positions, normals, uv, indices, *, weld=None, backend=None
     normals = _unit_normals(normals, dtype)
     indices = _index_array(indices, vertex_count)
     weld = _check_weld(weld, vertex_count)
-    kind, queue = runtime.resolve_backend(backend, queue)
-    if kind == "numpy" or vertex_count == 0:
+
+    def numpy():
         return TangentFrames(*reference.lengyel_tangents(positions, normals, uv, indices, weld=weld))
-    return _lengyel_opencl(queue, positions, normals, uv, indices, weld)
+
+    return runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: (
+        _lengyel_opencl(queue, positions, normals, uv, indices, weld) if vertex_count else numpy()))
 
 
 def _check_weld(weld, vertex_count):
@@ -275,8 +277,30 @@ def _input_buffer(queue, array, dtype):
     return host, cl.Buffer(queue.context, mf.READ_ONLY | flags, hostbuf=host)
 
 
-def _kernel(queue, name, defines):
-    return runtime.get_kernel(queue.context, "frames", name, runtime.build_options(defines))
+def kernel_options(device, dtype=None, *, welded: bool = False, cross: bool = False) -> tuple[str, ...]:
+    """The build options of ``kernels/frames.cl`` on ``device``: the real type of ``dtype``
+    (None: the adjacency kernels, which have none), for welded vertices, for the cross-product
+    form of the fixed-up rule."""
+    defines = {} if dtype is None else runtime.device_real_type(device, dtype)[0]
+    if welded:
+        defines["WELDED"] = None
+    if cross:
+        defines["FIXED_UP_CROSS"] = None
+    return runtime.build_options(defines)
+
+
+def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
+    """Every program variant this module can build: the adjacency's (welded or not) and, for
+    float32 and float64, the plain, welded and cross-product builds."""
+    variants = [kernel_options(device, welded=welded) for welded in (False, True)]
+    for dtype in (np.float32, np.float64):
+        variants += [kernel_options(device, dtype), kernel_options(device, dtype, welded=True),
+                     kernel_options(device, dtype, cross=True)]
+    return [("frames", options) for options in dict.fromkeys(variants)]
+
+
+def _kernel(queue, name, options):
+    return runtime.get_kernel(queue.context, "frames", name, options)
 
 
 #: The most corners one vertex (or welded group) may have for the device-built adjacency, whose
@@ -292,11 +316,11 @@ def _device_adjacency(queue, index_buffer, weld_buffer, triangle_count, vertex_c
     import pyopencl as cl
     import pyopencl.array as cl_array
 
-    defines = {"WELDED": None} if weld is not None else {}
+    options = kernel_options(queue.device, welded=weld is not None)
     corner_count = 3 * triangle_count
     counts = cl_array.zeros(queue, max(1, vertex_count), np.int32)
     if corner_count:
-        _kernel(queue, "count_corners", defines)(
+        _kernel(queue, "count_corners", options)(
             queue, (corner_count,), None, index_buffer, weld_buffer, np.uint32(corner_count), counts.data)
     counts_host = counts.get()[:vertex_count]
     if counts_host.size and counts_host.max() > _DEVICE_ADJACENCY_MAX_CORNERS:
@@ -311,10 +335,10 @@ def _device_adjacency(queue, index_buffer, weld_buffer, triangle_count, vertex_c
     slots = cl_array.empty(queue, max(1, corner_count), np.int32)
     if corner_count:
         counts.fill(0)
-        _kernel(queue, "fill_corners", defines)(
+        _kernel(queue, "fill_corners", options)(
             queue, (corner_count,), None, index_buffer, weld_buffer, np.uint32(corner_count),
             offsets_device.data, counts.data, slots.data)
-        _kernel(queue, "sort_corners", {})(queue, (vertex_count,), None, offsets_device.data,
+        _kernel(queue, "sort_corners", kernel_options(queue.device))(queue, (vertex_count,), None, offsets_device.data,
                                            np.uint32(vertex_count), slots.data)
     return offsets_device.data, slots.data
 
@@ -330,7 +354,7 @@ def _lengyel_opencl(queue, positions, normals, uv, indices, weld) -> TangentFram
     """
     import pyopencl.array as cl_array
 
-    defines, real = runtime.real_type(queue, positions.dtype)
+    _, real = runtime.real_type(queue, positions.dtype)
     vertex_count, triangle_count = len(positions), len(indices)
     keep = []  # host arrays behind USE_HOST_PTR buffers, alive until the kernels finish
 
@@ -346,15 +370,14 @@ def _lengyel_opencl(queue, positions, normals, uv, indices, weld) -> TangentFram
     bitangent = cl_array.zeros(queue, max(1, 3 * triangle_count), real)
     orientation = cl_array.zeros(queue, max(1, triangle_count), np.int8)
     if triangle_count:
-        _kernel(queue, "triangle_tangents", defines)(
+        _kernel(queue, "triangle_tangents", kernel_options(queue.device, positions.dtype))(
             queue, (triangle_count,), None,
             buffer(positions, real), buffer(uv, real), index_buffer, np.uint32(triangle_count),
             tangent.data, bitangent.data, orientation.data,
         )
     tangents = cl_array.empty(queue, 4 * vertex_count, real)
     status = cl_array.empty(queue, vertex_count, np.uint8)
-    gather_defines = dict(defines, WELDED=None) if weld is not None else defines
-    _kernel(queue, "gather_tangents", gather_defines)(
+    _kernel(queue, "gather_tangents", kernel_options(queue.device, positions.dtype, welded=weld is not None))(
         queue, (vertex_count,), None,
         buffer(normals, real), weld_buffer, offsets, triangles,
         tangent.data, bitangent.data, orientation.data, np.uint32(vertex_count),
@@ -409,18 +432,22 @@ def fixed_up_tangents(normals, *, up=(0.0, 1.0, 0.0), method="gram-schmidt", bac
     if not up_valid or not np.isfinite(up_vector).all():
         raise UsageError(f"up must be a finite non-zero 3-vector, not {up!r}")
     up_unit = up_unit.astype(dtype)
-    kind, queue = runtime.resolve_backend(backend, queue)
-    if kind == "numpy" or len(normals) == 0:
+
+    def numpy():
         return TangentFrames(*reference.fixed_up_tangents(normals, up=up_unit, method=method))
+
+    return runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: (
+        _fixed_up_opencl(queue, normals, up_unit, method, dtype) if len(normals) else numpy()))
+
+
+def _fixed_up_opencl(queue, normals, up_unit, method, dtype) -> TangentFrames:
     import pyopencl.array as cl_array
 
-    defines, real = runtime.real_type(queue, dtype)
-    if method == "cross":
-        defines["FIXED_UP_CROSS"] = None
+    _, real = runtime.real_type(queue, dtype)
     count = len(normals)
     tangents = cl_array.empty(queue, 4 * count, real)
     status = cl_array.empty(queue, count, np.uint8)
-    _kernel(queue, "fixed_up_tangents", defines)(
+    _kernel(queue, "fixed_up_tangents", kernel_options(queue.device, dtype, cross=method == "cross"))(
         queue, (count,), None, _to_device(queue, normals, real).data,
         *(real.type(component) for component in up_unit), np.uint32(count),
         tangents.data, status.data,
@@ -488,23 +515,31 @@ def vertex_normals(positions, indices, *, weld=None, backend=None, queue=None):
     vertex_count = len(positions)
     indices = _index_array(indices, vertex_count)
     weld = _check_weld(weld, vertex_count)
-    kind, queue = runtime.resolve_backend(backend, queue)
-    if kind == "numpy" or vertex_count == 0:
+
+    def numpy():
         return reference.vertex_normals(positions, indices, weld=weld)
+
+    return runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: (
+        _vertex_normals_opencl(queue, positions, indices, weld, dtype) if vertex_count else numpy()))
+
+
+def _vertex_normals_opencl(queue, positions, indices, weld, dtype):
     import pyopencl.array as cl_array
 
-    defines, real = runtime.real_type(queue, dtype)
+    vertex_count = len(positions)
+    options = kernel_options(queue.device, dtype)
+    _, real = runtime.real_type(queue, dtype)
     triangle_count = len(indices)
     offsets, triangles = vertex_triangle_adjacency(indices, vertex_count, weld=weld)
     face = cl_array.zeros(queue, max(1, 3 * triangle_count), real)
     if triangle_count:
-        _kernel(queue, "face_normals", defines)(
+        _kernel(queue, "face_normals", options)(
             queue, (triangle_count,), None, _to_device(queue, positions, real).data,
             _to_device(queue, indices, np.int32).data, np.uint32(triangle_count), face.data,
         )
     normals = cl_array.empty(queue, 3 * vertex_count, real)
     valid = cl_array.empty(queue, vertex_count, np.uint8)
-    _kernel(queue, "gather_normals", defines)(
+    _kernel(queue, "gather_normals", options)(
         queue, (vertex_count,), None, _to_device(queue, offsets, np.int32).data,
         _to_device(queue, triangles if triangles.size else np.zeros(1), np.int32).data,
         face.data, np.uint32(vertex_count), normals.data, valid.data,

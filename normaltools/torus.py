@@ -114,10 +114,33 @@ def torus_surface(s, t, *, major, minor, backend=None, queue=None) -> TorusSurfa
     largest = np.maximum(-np.minimum(s.min(), t.min()), np.maximum(s.max(), t.max())) if s.size else 0.0
     if not np.isfinite(largest):
         raise InvalidDataError("torus parameters s and t must be finite")
-    kind, queue = runtime.resolve_backend(backend, queue)
-    if kind == "numpy":
-        return TorusSurface(*reference.torus_surface(s, t, major=major, minor=minor))
-    return _torus_surface_opencl(queue, s, t, major, minor, largest_turns=float(largest))
+    return runtime.dispatch(
+        backend, queue, numpy=lambda: TorusSurface(*reference.torus_surface(s, t, major=major, minor=minor)),
+        opencl=lambda queue: _torus_surface_opencl(queue, s, t, major, minor, largest_turns=float(largest)))
+
+
+def surface_options(device, dtype, *, large_turns: bool) -> tuple[str, ...]:
+    """The build options of ``kernels/torus.cl``'s surface on ``device`` for ``dtype``, with the
+    reduction of large turns or without."""
+    defines, _ = runtime.device_real_type(device, dtype)
+    if large_turns:
+        defines["TORUS_LARGE_TURNS"] = None
+    return runtime.build_options(defines)
+
+
+def grid_options(device, dtype) -> tuple[str, ...]:
+    """The build options of ``kernels/torus.cl``'s grid on ``device`` for ``dtype``."""
+    return runtime.build_options(runtime.device_real_type(device, dtype)[0])
+
+
+def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
+    """Every program variant this module can build: float32 and float64, with the reduction of
+    large turns or without (the grid's are the surface's without it)."""
+    variants = []
+    for dtype in (np.float32, np.float64):
+        variants += [grid_options(device, dtype), surface_options(device, dtype, large_turns=False),
+                     surface_options(device, dtype, large_turns=True)]
+    return [("torus", options) for options in dict.fromkeys(variants)]
 
 
 def _torus_surface_opencl(queue, s, t, major, minor, *, largest_turns) -> TorusSurface:
@@ -128,16 +151,15 @@ def _torus_surface_opencl(queue, s, t, major, minor, *, largest_turns) -> TorusS
     import pyopencl as cl
 
     shape = s.shape
-    defines, real = runtime.real_type(queue, s.dtype)
-    if largest_turns >= _FAST_TURNS[real]:
-        defines = {**defines, "TORUS_LARGE_TURNS": None}
+    _, real = runtime.real_type(queue, s.dtype)
+    options = surface_options(queue.device, s.dtype, large_turns=largest_turns >= _FAST_TURNS[real])
     count = s.size
     in_place = zero_copy_device(queue)
     outputs = [aligned_empty(shape + (3,), real) if in_place else np.empty(shape + (3,), real)
                for _ in TorusSurface._fields]
     if count == 0:
         return TorusSurface(*outputs)
-    kernel = runtime.get_kernel(queue.context, "torus", "torus_surface", runtime.build_options(defines))
+    kernel = runtime.get_kernel(queue.context, "torus", "torus_surface", options)
     context, mf = queue.context, cl.mem_flags
     inputs = [np.ascontiguousarray(x, real).ravel() for x in (s, t)]
     if in_place:
@@ -326,7 +348,7 @@ def _torus_grid_opencl(queue, major, minor, n_s, n_t, a, b, dtype):
     so the same bits as the host path's. ``dtype`` is the kernel's real type."""
     import pyopencl as cl
 
-    defines, real = runtime.real_type(queue, dtype)
+    _, real = runtime.real_type(queue, dtype)
     rows, columns = n_t + 1, n_s + 1
     in_place = zero_copy_device(queue)
     empty = aligned_empty if in_place else np.empty
@@ -340,7 +362,7 @@ def _torus_grid_opencl(queue, major, minor, n_s, n_t, a, b, dtype):
     else:
         input_buffers = [cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=x) for x in inputs]
         output_buffers = [cl.Buffer(context, mf.WRITE_ONLY, x.nbytes) for x in outputs]
-    options = runtime.build_options(defines)
+    options = grid_options(queue.device, dtype)
     angles = []  # sin, cos of 2πs (n_s), then of 2πt (n_t), on the device
     for values, turns in zip(inputs, input_buffers):
         table = [cl.Buffer(context, mf.READ_WRITE, values.nbytes) for _ in range(2)]
@@ -417,12 +439,15 @@ def tessellate_torus(
     a, b = _check_uv_scale(uv_scale, dtype)
 
     rows, columns = n_t + 1, n_s + 1
-    kind, queue = runtime.resolve_backend(backend, queue)
-    if kind == "opencl" and (dtype == np.float32 or runtime.real_type(queue, dtype)[1] == dtype):
-        positions, normals, tangents, indices = _torus_grid_opencl(queue, major, minor, n_s, n_t, a, b, dtype)
-    else:
-        positions, normals, tangents = _torus_grid_host(major, minor, n_s, n_t, a, b, dtype, backend, queue)
-        indices = torus_grid_indices((n_s, n_t))
+
+    def grid(backend, queue):
+        if backend == "opencl" and (dtype == np.float32 or runtime.real_type(queue, dtype)[1] == dtype):
+            return _torus_grid_opencl(queue, major, minor, n_s, n_t, a, b, dtype)
+        return (*_torus_grid_host(major, minor, n_s, n_t, a, b, dtype, backend, queue),
+                torus_grid_indices((n_s, n_t)))
+
+    positions, normals, tangents, indices = runtime.dispatch(
+        backend, queue, opencl=lambda queue: grid("opencl", queue), numpy=lambda: grid("numpy", None))
     s_all, t_all = np.arange(columns) / n_s, np.arange(rows) / n_t  # float64, cast once below
     parameters = np.empty((rows, columns, 2), dtype)
     parameters[:, :, 0], parameters[:, :, 1] = s_all, t_all[:, None]
