@@ -53,6 +53,15 @@ def mip_sizes(height: int, width: int, levels: int | None = None) -> list[tuple[
     return sizes
 
 
+def tap_count(n: int, *, filter: str = "box") -> int:
+    """Taps per output texel of one axis of ``n`` texels (``downsample_taps``'s second axis)."""
+    if n == 1:
+        return 1
+    if filter == "box":
+        return 2 if n % 2 == 0 else 3
+    return int(np.ceil(2 * (KAISER_RADIUS * (n / (n // 2))))) + 1
+
+
 def downsample_taps(n: int, *, filter: str = "box", border: str = "wrap"):
     """Source indices and weights of each output texel of one axis of ``n`` texels.
 
@@ -77,7 +86,7 @@ def downsample_taps(n: int, *, filter: str = "box", border: str = "wrap"):
     centre = (i + 0.5) * scale  # output texel centres in source coordinates
     reach = KAISER_RADIUS * scale
     first = np.floor(centre - 0.5 - reach).astype(np.int64) + 1
-    taps = int(np.ceil(2 * reach)) + 1
+    taps = tap_count(n, filter=filter)
     positions = first[:, None] + np.arange(taps)[None, :]
     distance = (positions + 0.5 - centre[:, None]) / scale  # in output texels
     inside = np.abs(distance) < KAISER_RADIUS
@@ -126,18 +135,39 @@ def normal_mip_chain(normals, *, border: str = "wrap", filter: str = "box", leve
     if not np.isfinite(level0).all():
         raise InvalidDataError("the normal map contains NaN or infinite values")
     sizes = mip_sizes(*level0.shape[:2], levels)
-    kind, queue = runtime.resolve_backend(backend, queue)
-    if kind == "numpy" or len(sizes) == 1:
+
+    def numpy():
         from .reference import mips as reference
 
         return reference.normal_mip_chain(level0, border=border, filter=filter, levels=len(sizes))
-    return _opencl_chain(queue, level0, sizes, border, filter)
+
+    return runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: (
+        _opencl_chain(queue, level0, sizes, border, filter) if len(sizes) > 1 else numpy()))
 
 
 def spread_lengths(level) -> np.ndarray:
     """``|n̄|`` of each texel of an unnormalized level, clipped to [0, 1] (Kaiser can overshoot)."""
     level = np.asarray(level, dtype=np.float32)
     return np.clip(np.sqrt(np.sum(level * level, axis=-1)), 0, 1)
+
+
+def kernel_options(row_taps: int, column_taps: int) -> tuple[str, ...]:
+    """The build options of ``kernels/mips.cl`` for the taps of the rows and of the columns."""
+    return runtime.build_options({"ROW_TAPS": row_taps, "COLUMN_TAPS": column_taps})
+
+
+def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
+    """Every program variant this module can build: per filter, every pair of the tap counts its
+    axes can have (an axis of 1 texel has one tap). An axis of n texels has ``n / (n // 2)``
+    source texels per output, a value that is 2 or approaches 2 from above as odd n grows, so
+    the tap counts of n up to 1024 are all there are."""
+    variants = {}
+    for filter in MIP_FILTERS:
+        taps = sorted({tap_count(n, filter=filter) for n in range(1, 1025)})
+        for row_taps in taps:
+            for column_taps in taps:
+                variants[kernel_options(row_taps, column_taps)] = None
+    return [("mips", options) for options in variants]
 
 
 def _opencl_chain(queue, level0, sizes, border, filter):
@@ -148,8 +178,8 @@ def _opencl_chain(queue, level0, sizes, border, filter):
     for (h, w), (out_h, out_w) in zip(sizes, sizes[1:]):
         row_index, row_weight = downsample_taps(h, filter=filter, border=border)
         col_index, col_weight = downsample_taps(w, filter=filter, border=border)
-        defines = {"ROW_TAPS": row_index.shape[1], "COLUMN_TAPS": col_index.shape[1]}
-        kernel = runtime.get_kernel(queue.context, "mips", "downsample", runtime.build_options(defines))
+        kernel = runtime.get_kernel(queue.context, "mips", "downsample",
+                                    kernel_options(row_index.shape[1], col_index.shape[1]))
         tables = [cl_array.to_device(queue, np.ascontiguousarray(a, dtype))
                   for a, dtype in ((row_index, np.int32), (row_weight, np.float32),
                                    (col_index, np.int32), (col_weight, np.float32))]

@@ -115,11 +115,12 @@ def interpolate_surface(mesh, hits, *, backend=None, queue=None) -> Surface:
     arrays = [np.ascontiguousarray(np.asarray(a, np.float32))
               for a in (mesh.positions, mesh.normals, mesh.tangents, mesh.uv)]
     indices = np.ascontiguousarray(np.asarray(mesh.indices, np.int32))
-    backend, queue = runtime.resolve_backend(backend, queue)
-    if backend == "numpy" or len(triangle) == 0:
-        parts = reference.interpolate_surface(*arrays, indices, triangle, barycentric)
-    else:
-        parts = _interpolate_opencl(queue, arrays, indices, triangle, barycentric)
+
+    def numpy():
+        return reference.interpolate_surface(*arrays, indices, triangle, barycentric)
+
+    parts = runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: (
+        _interpolate_opencl(queue, arrays, indices, triangle, barycentric) if len(triangle) else numpy()))
     return Surface(*parts, triangle >= 0)
 
 
@@ -235,28 +236,32 @@ def shade(surface: Surface, *, eye, light: Light = Light(), material: Material =
               else np.asarray(shadow, bool).reshape(-1))
     if len(shadow) != count:
         raise UsageError(f"shadow has {len(shadow)} entries for {count} pixels")
-    backend, queue = runtime.resolve_backend(backend, queue)
-    given_lh = None
-    if normalize == "cubemap":
-        if cubemap is None:
-            raise UsageError("normalize='cubemap' needs cubemap= (a normalization_cubemap)")
-        from .cubemap import cubemap_lookup
+    if normalize == "cubemap" and cubemap is None:
+        raise UsageError("normalize='cubemap' needs cubemap= (a normalization_cubemap)")
 
-        big_l, big_v = light_vectors(surface, eye=eye, light=light, lighting=lighting)
-        compute = {"filter": cubemap_filter, "backend": backend, "queue": queue}
-        l_unit = cubemap_lookup(cubemap, big_l, **compute)
-        h = cubemap_lookup(cubemap, l_unit + cubemap_lookup(cubemap, big_v, **compute), **compute)
-        given_lh = (l_unit, h)
-    options = shading_options(eye=eye, light=light, material=material, background=background)
-    if count == 0:
-        return Shaded(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32))
-    if backend == "numpy":
-        color, normal = reference.shade(*surface, **options, normal_map=normal_map, lighting=lighting,
-                                        shadow=shadow, given_lh=given_lh, mip_chain=chain, lod=lod)
-    else:
-        color, normal = _shade_opencl(queue, surface, options, chain or normal_map, lighting, shadow, given_lh,
-                                      lod)
-    return Shaded(color, normal)
+    def compute(backend, queue):
+        given_lh = None
+        if normalize == "cubemap":
+            from .cubemap import cubemap_lookup
+
+            big_l, big_v = light_vectors(surface, eye=eye, light=light, lighting=lighting)
+            compute = {"filter": cubemap_filter, "backend": backend, "queue": queue}
+            l_unit = cubemap_lookup(cubemap, big_l, **compute)
+            h = cubemap_lookup(cubemap, l_unit + cubemap_lookup(cubemap, big_v, **compute), **compute)
+            given_lh = (l_unit, h)
+        options = shading_options(eye=eye, light=light, material=material, background=background)
+        if count == 0:
+            return Shaded(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32))
+        if backend == "numpy":
+            color, normal = reference.shade(*surface, **options, normal_map=normal_map, lighting=lighting,
+                                            shadow=shadow, given_lh=given_lh, mip_chain=chain, lod=lod)
+        else:
+            color, normal = _shade_opencl(queue, surface, options, chain or normal_map, lighting, shadow,
+                                          given_lh, lod)
+        return Shaded(color, normal)
+
+    return runtime.dispatch(backend, queue, opencl=lambda queue: compute("opencl", queue),
+                            numpy=lambda: compute("numpy", None))
 
 
 def _buffer(queue, array):
@@ -277,7 +282,7 @@ def _interpolate_opencl(queue, arrays, indices, triangle, barycentric):
     outputs = [np.empty((count, columns), np.float32) for columns in (3, 3, 4, 2)]
     inputs = [_buffer(queue, a) for a in (*arrays, indices, triangle, barycentric)]
     device = [cl.Buffer(queue.context, cl.mem_flags.WRITE_ONLY, a.nbytes) for a in outputs]
-    kernel = runtime.get_kernel(queue.context, "shading", "interpolate")
+    kernel = runtime.get_kernel(queue.context, "shading", "interpolate", interpolate_options())
     kernel.set_args(*inputs, np.int32(count), *device)
     cl.enqueue_nd_range_kernel(queue, kernel, (_round_up(count),), None)
     for host, buffer in zip(outputs, device):
@@ -301,13 +306,47 @@ def _shade_opencl(queue, surface, options, normal_map, lighting, shadow, given_l
     color = np.empty((count, 3), np.float32)
     normal = np.empty((count, 3), np.float32)
     device = [cl.Buffer(queue.context, cl.mem_flags.WRITE_ONLY, a.nbytes) for a in (color, normal)]
-    kernel = runtime.get_kernel(queue.context, "shading", "shade", runtime.build_options(defines))
+    kernel = runtime.get_kernel(queue.context, "shading", "shade", shade_options(defines))
     kernel.set_args(*inputs, extra[0], extra[1], np.int32(count), *device)
     cl.enqueue_nd_range_kernel(queue, kernel, (_round_up(count),), None)
     cl.enqueue_copy(queue, color, device[0])
     cl.enqueue_copy(queue, normal, device[1])
     queue.finish()
     return color, normal
+
+
+def interpolate_options() -> tuple[str, ...]:
+    """The build options of ``kernels/shading.cl``'s attribute interpolation: none."""
+    return ()
+
+
+def shade_options(defines: dict) -> tuple[str, ...]:
+    """The build options of ``kernels/shading.cl``'s ``shade`` for the defines of
+    ``shade_kernel_inputs``."""
+    return runtime.build_options(defines)
+
+
+#: The most mip levels a normal map of ``shade`` can have: the levels of one whose texels, all
+#: levels together, the kernel's int offsets still index (a 32768² map has 16 levels).
+MAX_MIP_LEVELS = 16
+
+
+def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
+    """Every program variant of ``kernels/shading.cl`` the library builds: interpolation's, and
+    ``shade``'s for no map or a chain of 1 to ``MAX_MIP_LEVELS`` levels × world or tangent
+    lighting × point or directional light × given l and h (cube-map normalization) or not."""
+    variants = [interpolate_options()]
+    texel = np.zeros((1, 1, 3), np.float32)
+    for levels in range(MAX_MIP_LEVELS + 1):
+        normal_map = [texel] * levels if levels else None
+        for lighting in LIGHTING:
+            for directional in (False, True):
+                options = shading_options(eye=(0, 0, 1), light=Light(directional=directional),
+                                          material=Material(), background=(0, 0, 0))
+                for given_lh in (False, True):
+                    defines = shade_kernel_inputs(options, normal_map, lighting, given_lh)[0]
+                    variants.append(shade_options(defines))
+    return [("shading", options) for options in dict.fromkeys(variants)]
 
 
 def shading_options(*, eye, light: Light, material: Material, background):

@@ -76,7 +76,7 @@ class BVH:
     def stack_size(self) -> int:
         """Traversal stack entries this tree needs: 3 waiting siblings per wide level + 1, rounded
         up to a multiple of 16 (a small private stack is measurably faster on PoCL)."""
-        return (3 * self.wide_depth + 1 + 15) // 16 * 16
+        return stack_size(self.wide_depth)
 
     @property
     def node_count(self) -> int:
@@ -104,6 +104,18 @@ class BVH:
             )
             self._device[queue.context] = buffers
         return buffers
+
+
+def stack_size(wide_depth: int) -> int:
+    """``BVH.stack_size`` of a tree of ``wide_depth`` levels of wide nodes."""
+    return (3 * wide_depth + 1 + 15) // 16 * 16
+
+
+def stack_sizes() -> list[int]:
+    """Every ``stack_size`` a tree can have, smallest first: a wide level holds at least one
+    binary level, the SAH build stops at ``MAX_DEPTH`` and an LBVH's hierarchy splits at a later
+    bit of its 62-bit keys on each level down, so no tree has more than 62 wide levels."""
+    return sorted({stack_size(depth) for depth in range(1, max(MAX_DEPTH, 62) + 1)})
 
 
 def check_mesh_arrays(positions, indices):
@@ -441,11 +453,8 @@ def build_lbvh(positions, indices, *, backend=None, queue=None) -> BVH:
         nodes[0, 0:3], nodes[0, 4:7] = tri_lower[0], tri_upper[0]
         nodes.view(np.int32)[0, 3], nodes.view(np.int32)[0, 7] = 0, 1
         return BVH(nodes=nodes, triangles=triangles, triangle_ids=order.astype(np.int32), depth=1)
-    kind, queue = runtime.resolve_backend(backend, queue)
-    if kind == "numpy":
-        left, right, first, last = karras_hierarchy(keys)
-    else:
-        left, right, first, last = _karras_opencl(queue, keys)
+    left, right, first, last = runtime.dispatch(backend, queue, opencl=lambda queue: _karras_opencl(queue, keys),
+                                                numpy=lambda: karras_hierarchy(keys))
     # Generic nodes: internal 0 .. n−2, then leaves n−1 .. 2n−2 (one triangle each).
     inner = count_all - 1
     sorted_lower, sorted_upper = tri_lower[order], tri_upper[order]

@@ -76,16 +76,14 @@ def cast(bvh: BVH, origins, directions, *, tmin=0.0, tmax=np.inf, backend=None, 
         Arrays shaped like the rays.
     """
     shape, origins, directions, tmin, tmax = _check_rays(origins, directions, tmin, tmax)
-    backend, queue = runtime.resolve_backend(backend, queue)
-    if len(origins) == 0:
-        t, triangle, barycentric = (np.zeros(0, np.float32), np.zeros(0, np.int32),
-                                    np.zeros((0, 2), np.float32))
-    elif backend == "numpy":
-        t, triangle, barycentric = reference.cast_nearest(
-            _original_triangles(bvh), origins, directions, tmin=tmin, tmax=tmax
-        )
-    else:
-        t, triangle, barycentric = _cast_opencl(queue, bvh, origins, directions, tmin, tmax)
+
+    def numpy():
+        if len(origins) == 0:
+            return np.zeros(0, np.float32), np.zeros(0, np.int32), np.zeros((0, 2), np.float32)
+        return reference.cast_nearest(_original_triangles(bvh), origins, directions, tmin=tmin, tmax=tmax)
+
+    t, triangle, barycentric = runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: (
+        _cast_opencl(queue, bvh, origins, directions, tmin, tmax) if len(origins) else numpy()))
     return Hits(t.reshape(shape), triangle.reshape(shape), barycentric.reshape(*shape, 2))
 
 
@@ -95,13 +93,16 @@ def occluded(bvh: BVH, origins, directions, *, tmin=0.0, tmax=np.inf, backend=No
     Parameters are those of ``cast``. Returns a bool array shaped like the rays.
     """
     shape, origins, directions, tmin, tmax = _check_rays(origins, directions, tmin, tmax)
-    backend, queue = runtime.resolve_backend(backend, queue)
-    if len(origins) == 0:
-        return np.zeros(shape, bool)
-    if backend == "numpy":
+
+    def numpy():
+        if len(origins) == 0:
+            return np.zeros(shape, bool)
         t, _, _ = reference.cast_nearest(_original_triangles(bvh), origins, directions, tmin=tmin, tmax=tmax)
         return (t >= 0).reshape(shape)
-    return _occluded_opencl(queue, bvh, origins, directions, tmin, tmax).reshape(shape)
+
+    return runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: (
+        _occluded_opencl(queue, bvh, origins, directions, tmin, tmax).reshape(shape) if len(origins)
+        else numpy()))
 
 
 def cast_camera(bvh: BVH, camera, *, supersample=1, backend=None, queue=None) -> Hits:
@@ -130,12 +131,14 @@ def cast_camera(bvh: BVH, camera, *, supersample=1, backend=None, queue=None) ->
     if not isinstance(camera, Camera):
         raise UsageError(f"camera must be a raycast.Camera, not {type(camera).__name__}")
     n = _supersample(supersample)
-    backend, queue = runtime.resolve_backend(backend, queue)
-    shape = (camera.height, camera.width, n * n)
-    if backend == "numpy":
-        return cast(bvh, *camera.rays(n), backend="numpy")
+    return runtime.dispatch(backend, queue, opencl=lambda queue: _cast_camera_opencl(queue, bvh, camera, n),
+                            numpy=lambda: cast(bvh, *camera.rays(n), backend="numpy"))
+
+
+def _cast_camera_opencl(queue, bvh, camera, n):
     import pyopencl as cl
 
+    shape = (camera.height, camera.width, n * n)
     count = camera.height * camera.width * n * n
     t = np.empty(count, np.float32)
     triangle = np.empty(count, np.int32)
@@ -182,14 +185,38 @@ def enqueue_cast_camera(queue, bvh, camera, supersample, out_t, out_triangle, ou
     if "cl_khr_fp64" not in queue.device.extensions:  # the kernel then computes the camera in float
         parameters = parameters.astype(np.float32)
     params = _device(queue, parameters)
-    kernel = runtime.get_kernel(queue.context, "raycast", "cast_camera",
-                                runtime.build_options({"STACK_SIZE": bvh.stack_size, "SUPERSAMPLE": n}))
+    kernel = runtime.get_kernel(queue.context, "raycast", "cast_camera", camera_options(bvh.stack_size, n))
     kernel.set_args(nodes, vertices, ids, params, np.int32(camera.width), np.int32(camera.height),
                     out_t, out_triangle, out_barycentric)
     tile = tuple(tile or CAMERA_TILE)
     size = (_round_up(camera.width * n, tile[0]), _round_up(camera.height * n, tile[1]))
     cl.enqueue_nd_range_kernel(queue, kernel, size, tile)
     return params
+
+
+def cast_options(stack_size: int) -> tuple[str, ...]:
+    """The build options of ``kernels/raycast.cl``'s casts of rays for a BVH's stack size."""
+    return runtime.build_options({"STACK_SIZE": stack_size})
+
+
+def camera_options(stack_size: int, supersample: int) -> tuple[str, ...]:
+    """The build options of ``kernels/raycast.cl``'s camera cast."""
+    return runtime.build_options({"STACK_SIZE": stack_size, "SUPERSAMPLE": supersample})
+
+
+#: The supersampling factors whose camera casts ``program_variants`` lists: the render command's
+#: ``--supersample`` range (the library takes any N >= 1; a larger one builds its own program).
+LISTED_SUPERSAMPLES = range(1, 17)
+
+
+def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
+    """Every program variant of ``kernels/raycast.cl`` the library builds: the LBVH hierarchy's
+    (no options), the casts' for every stack size a tree can have (``bvh.stack_sizes``), and the
+    camera cast's for those × ``LISTED_SUPERSAMPLES``."""
+    from .bvh import stack_sizes
+
+    return ([("raycast", ())] + [("raycast", cast_options(size)) for size in stack_sizes()]
+            + [("raycast", camera_options(size, n)) for size in stack_sizes() for n in LISTED_SUPERSAMPLES])
 
 
 def _original_triangles(bvh: BVH) -> np.ndarray:
@@ -216,8 +243,7 @@ def _cast_opencl(queue, bvh, origins, directions, tmin, tmax):
     barycentric = np.empty((count, 2), np.float32)
     flags = cl.mem_flags.WRITE_ONLY
     out = [cl.Buffer(queue.context, flags, a.nbytes) for a in (t, triangle, barycentric)]
-    kernel = runtime.get_kernel(queue.context, "raycast", "cast_nearest",
-                                runtime.build_options({"STACK_SIZE": bvh.stack_size}))
+    kernel = runtime.get_kernel(queue.context, "raycast", "cast_nearest", cast_options(bvh.stack_size))
     inputs = [_device(queue, a) for a in (origins, directions, tmax)]  # alive until finish()
     kernel.set_args(nodes, vertices, ids, *inputs, np.float32(tmin), np.int32(count), *out)
     cl.enqueue_nd_range_kernel(queue, kernel, (_round_up(count),), None)
@@ -234,8 +260,7 @@ def _occluded_opencl(queue, bvh, origins, directions, tmin, tmax):
     count = len(origins)
     result = np.empty(count, np.uint8)
     out = cl.Buffer(queue.context, cl.mem_flags.WRITE_ONLY, result.nbytes)
-    kernel = runtime.get_kernel(queue.context, "raycast", "cast_any",
-                                runtime.build_options({"STACK_SIZE": bvh.stack_size}))
+    kernel = runtime.get_kernel(queue.context, "raycast", "cast_any", cast_options(bvh.stack_size))
     inputs = [_device(queue, a) for a in (origins, directions, tmax)]  # alive until finish()
     kernel.set_args(nodes, vertices, *inputs, np.float32(tmin), np.int32(count), out)
     cl.enqueue_nd_range_kernel(queue, kernel, (_round_up(count),), None)

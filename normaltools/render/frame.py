@@ -18,8 +18,20 @@ import time
 import numpy as np
 
 from .. import runtime
-from ..raycast.cast import CAMERA_TILE, enqueue_cast_camera
-from ..shading import shade_kernel_inputs, shading_options
+from ..raycast.cast import CAMERA_TILE, LISTED_SUPERSAMPLES, enqueue_cast_camera
+from ..shading import interpolate_options, shade_kernel_inputs, shade_options, shading_options
+
+
+def kernel_options(supersample: int) -> tuple[str, ...]:
+    """The build options of ``kernels/render.cl`` for N×N samples per pixel."""
+    return runtime.build_options({"SUPERSAMPLE": supersample})
+
+
+def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
+    """Every program variant of ``kernels/render.cl`` the library builds: one per N of
+    ``raycast.cast.LISTED_SUPERSAMPLES`` (the frame's other kernels are the ray caster's and
+    shading's)."""
+    return [("render", kernel_options(n)) for n in LISTED_SUPERSAMPLES]
 
 
 def _round_up(count, multiple):
@@ -93,7 +105,7 @@ def render_frame(scene, *, supersample, lighting, texture_filter, queue):
     seconds["primary"] = time.perf_counter() - clock
     clock = time.perf_counter()
 
-    interpolate = runtime.get_kernel(queue.context, "shading", "interpolate")
+    interpolate = runtime.get_kernel(queue.context, "shading", "interpolate", interpolate_options())
     interpolate.set_args(*buffers.mesh, b["triangle"], b["barycentric"], np.int32(count),
                          b["position"], b["normal"], b["tangent"], b["uv"])
     cl.enqueue_nd_range_kernel(queue, interpolate, (_round_up(count, 64),), None)
@@ -118,7 +130,7 @@ def render_frame(scene, *, supersample, lighting, texture_filter, queue):
     with_lod = len(given) > 1
     texture_buffer, table_buffer = buffers.texture(key, texture, table)
     tile = CAMERA_TILE
-    per_axis = runtime.build_options({"SUPERSAMPLE": n})
+    per_axis = kernel_options(n)
     lod = runtime.get_kernel(queue.context, "render", "sample_lod", per_axis)
     lod.set_args(b["triangle"], b["uv"], np.int32(width), np.int32(height),
                  np.float32(normal_map.shape[1] if normal_map is not None else 1),
@@ -129,7 +141,7 @@ def render_frame(scene, *, supersample, lighting, texture_filter, queue):
     flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
     params_buffer = cl.Buffer(queue.context, flags, hostbuf=params)
     no_lh = cl.Buffer(queue.context, flags, hostbuf=np.zeros(1, np.float32))
-    shade = runtime.get_kernel(queue.context, "shading", "shade", runtime.build_options(defines))
+    shade = runtime.get_kernel(queue.context, "shading", "shade", shade_options(defines))
     shade.set_args(b["position"], b["normal"], b["tangent"], b["uv"], b["hit"], buffers.shadow,
                    texture_buffer, table_buffer, b["lod"], params_buffer, no_lh, np.int32(count),
                    b["color"], b["shading_normal"])

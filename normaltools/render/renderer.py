@@ -213,15 +213,33 @@ def render(scene: Scene, *, supersample=1, lighting="world", normalize="math", c
     n = int(supersample)
     if n != supersample or n < 1:
         raise UsageError(f"supersample must be a whole number >= 1, not {supersample}")
-    resolved, resolved_queue = runtime.resolve_backend(backend, queue)
     surface = scene.surface
-    if (resident and resolved == "opencl" and isinstance(surface, Mesh) and not shadows and normalize == "math"
-            and surface.normals is not None and surface.tangents is not None and surface.uv is not None):
-        from .frame import render_frame
+    steps = dict(supersample=supersample, lighting=lighting, normalize=normalize, cubemap=cubemap,
+                 cubemap_filter=cubemap_filter, shadows=shadows, texture_filter=texture_filter)
+    cached = set(scene._cache)
 
-        image, coverage, seconds = render_frame(scene, supersample=n, lighting=lighting,
-                                                texture_filter=texture_filter, queue=resolved_queue)
-        return Render(image, coverage, seconds)
+    def opencl(queue):
+        if (resident and isinstance(surface, Mesh) and not shadows and normalize == "math"
+                and surface.normals is not None and surface.tangents is not None and surface.uv is not None):
+            from .frame import render_frame
+
+            image, coverage, seconds = render_frame(scene, supersample=n, lighting=lighting,
+                                                    texture_filter=texture_filter, queue=queue)
+            return Render(image, coverage, seconds)
+        return _render_steps(scene, **steps, backend="opencl", queue=queue)
+
+    def numpy():
+        for key in set(scene._cache) - cached:  # what an OpenCL attempt that failed made
+            del scene._cache[key]
+        return _render_steps(scene, **steps, backend="numpy", queue=None)
+
+    return runtime.dispatch(backend, queue, opencl=opencl, numpy=numpy)
+
+
+def _render_steps(scene, *, supersample, lighting, normalize, cubemap, cubemap_filter, shadows, texture_filter,
+                  backend, queue) -> Render:
+    """``render`` step by step on ``backend``: host arrays between the stages."""
+    camera = scene.camera
     seconds = {}
     clock = time.perf_counter()
     origins, directions = camera.rays(supersample)
