@@ -121,10 +121,18 @@ def rasterize_uv(uv, indices, width, height, *, backend=None, queue=None):
 
     Returns ``(triangle (H, W) int32, −1 where uncovered; barycentric (H, W, 2) float64)``.
     """
-    kind, queue = runtime.resolve_backend(backend, queue)
-    extensions = queue.device.extensions if kind == "opencl" else ""
-    if kind == "numpy" or "cl_khr_fp64" not in extensions or "cl_khr_int64_extended_atomics" not in extensions:
-        return reference.rasterize_uv(uv, indices, width, height)
+
+    def opencl(queue):
+        extensions = queue.device.extensions
+        if "cl_khr_fp64" not in extensions or "cl_khr_int64_extended_atomics" not in extensions:
+            return reference.rasterize_uv(uv, indices, width, height)
+        return _rasterize_opencl(queue, uv, indices, width, height)
+
+    return runtime.dispatch(backend, queue, opencl=opencl,
+                            numpy=lambda: reference.rasterize_uv(uv, indices, width, height))
+
+
+def _rasterize_opencl(queue, uv, indices, width, height):
     import pyopencl.array as cl_array
 
     tri = np.asarray(uv, np.float64)[np.asarray(indices)]
@@ -257,68 +265,75 @@ def bake_normals(low: Mesh, high: Mesh, size, *, tangents="mikktspace", front=No
             raise UsageError(f"{name} must be a finite distance >= 0, not {value!r}")
     if front + rear <= 0:
         raise UsageError("front + rear must be positive: the rays would have no length")
-    kind, queue = runtime.resolve_backend(backend, queue)
-    compute = {"backend": kind, "queue": queue}
 
-    from .raycast import build, cast
-    from .shading import interpolate_surface
+    def bake(kind, queue):
+        from .raycast import build, cast
+        from .shading import interpolate_surface
 
-    low_frames, new_to_old = mesh_with_tangents(low, tangents, **compute)
-    if high.normals is None:
-        high = high.replace(normals=vertex_normals(high.positions, high.indices, **compute)[0])
-    high = high.replace(normals=np.asarray(high.normals, np.float32), indices=np.asarray(high.indices, np.int32))
-    triangle, _, samples = _samples(low_frames, size, supersample, kind, queue)
-    selected = np.flatnonzero(samples.triangle >= 0)
-    surface = interpolate_surface(low_frames, samples._replace(
-        t=samples.t[selected], triangle=samples.triangle[selected], barycentric=samples.barycentric[selected]),
-        **compute)
-    normal = np.asarray(surface.normal, np.float32)
-    unit = normal / np.maximum(np.linalg.norm(normal, axis=1), 1e-30)[:, None]
-    point = np.asarray(surface.position, np.float32)
-    if cage is None:
-        origins = point + np.float32(front) * unit
-        directions = -unit
-        start = np.full(len(point), front, np.float32)
-    else:
-        cage_mesh = low_frames.replace(positions=np.asarray(cage.positions, np.float32)[new_to_old])
-        cage_point = np.asarray(interpolate_surface(cage_mesh.replace(normals=low_frames.normals), samples._replace(
-            triangle=samples.triangle[selected], barycentric=samples.barycentric[selected],
-            t=samples.t[selected]), **compute).position, np.float32)
-        inward = point - cage_point
-        start = np.linalg.norm(inward, axis=1).astype(np.float32)
-        directions = np.where((start > 0)[:, None], inward / np.maximum(start, 1e-30)[:, None], -unit)
-        origins = cage_point
-    tmax = start + np.float32(rear)
-    bvh = build(high.positions, high.indices, **compute)
-    count = len(selected)
-    values = np.zeros((count, 3), np.float32)
-    flags = np.zeros(count, np.uint8)
-    distance = np.zeros(count, np.float32)
-    for begin in range(0, max(count, 1), BATCH):
-        part = slice(begin, min(count, begin + BATCH))
-        hits = cast(bvh, origins[part], directions[part], tmax=tmax[part], **compute)
-        if kind == "numpy":
-            values[part], flags[part] = _per_texel_reference(
-                surface.normal[part], surface.tangent[part], hits, high, space == "object")
+        compute = {"backend": kind, "queue": queue}
+        detailed = high
+        low_frames, new_to_old = mesh_with_tangents(low, tangents, **compute)
+        if detailed.normals is None:
+            detailed = detailed.replace(normals=vertex_normals(detailed.positions, detailed.indices, **compute)[0])
+        detailed = detailed.replace(normals=np.asarray(detailed.normals, np.float32),
+                                    indices=np.asarray(detailed.indices, np.int32))
+        triangle, _, samples = _samples(low_frames, size, supersample, kind, queue)
+        selected = np.flatnonzero(samples.triangle >= 0)
+        surface = interpolate_surface(low_frames, samples._replace(
+            t=samples.t[selected], triangle=samples.triangle[selected], barycentric=samples.barycentric[selected]),
+            **compute)
+        normal = np.asarray(surface.normal, np.float32)
+        unit = normal / np.maximum(np.linalg.norm(normal, axis=1), 1e-30)[:, None]
+        point = np.asarray(surface.position, np.float32)
+        if cage is None:
+            origins = point + np.float32(front) * unit
+            directions = -unit
+            start = np.full(len(point), front, np.float32)
         else:
-            values[part], flags[part] = _per_texel(
-                queue, surface.normal[part], surface.tangent[part], hits, high, space == "object")
-        distance[part] = np.where(hits.triangle >= 0, start[part] - hits.t, 0)
-        if progress is not None:
-            progress(part.stop, count)
-    fine = size * supersample
-    fine_normals = np.zeros((fine * fine, 3), np.float32)
-    fine_normals[selected] = values
-    fine_missed = np.zeros(fine * fine, bool)
-    fine_missed[selected] = (flags & 1) != 0
-    fine_height = np.zeros(fine * fine, np.float32)
-    fine_height[selected] = distance
-    fine_covered = (triangle >= 0).reshape(-1)
-    covered, normals, missed, height = _reduce(fine_covered, fine_normals, fine_missed, fine_height, size, supersample)
-    flat = np.float32([0, 0, 1])
-    normals, _ = reference.dilate(normals, covered, padding, flat)
-    height, _ = reference.dilate(height, covered, padding, np.float32(0))
-    return BakeResult(normals.astype(np.float32), covered, missed, height.astype(np.float32))
+            cage_mesh = low_frames.replace(positions=np.asarray(cage.positions, np.float32)[new_to_old])
+            cage_point = np.asarray(interpolate_surface(
+                cage_mesh.replace(normals=low_frames.normals), samples._replace(
+                    triangle=samples.triangle[selected], barycentric=samples.barycentric[selected],
+                    t=samples.t[selected]), **compute).position, np.float32)
+            inward = point - cage_point
+            start = np.linalg.norm(inward, axis=1).astype(np.float32)
+            directions = np.where((start > 0)[:, None], inward / np.maximum(start, 1e-30)[:, None], -unit)
+            origins = cage_point
+        tmax = start + np.float32(rear)
+        bvh = build(detailed.positions, detailed.indices, **compute)
+        count = len(selected)
+        values = np.zeros((count, 3), np.float32)
+        flags = np.zeros(count, np.uint8)
+        distance = np.zeros(count, np.float32)
+        for begin in range(0, max(count, 1), BATCH):
+            part = slice(begin, min(count, begin + BATCH))
+            hits = cast(bvh, origins[part], directions[part], tmax=tmax[part], **compute)
+            if kind == "numpy":
+                values[part], flags[part] = _per_texel_reference(
+                    surface.normal[part], surface.tangent[part], hits, detailed, space == "object")
+            else:
+                values[part], flags[part] = _per_texel(
+                    queue, surface.normal[part], surface.tangent[part], hits, detailed, space == "object")
+            distance[part] = np.where(hits.triangle >= 0, start[part] - hits.t, 0)
+            if progress is not None:
+                progress(part.stop, count)
+        fine = size * supersample
+        fine_normals = np.zeros((fine * fine, 3), np.float32)
+        fine_normals[selected] = values
+        fine_missed = np.zeros(fine * fine, bool)
+        fine_missed[selected] = (flags & 1) != 0
+        fine_height = np.zeros(fine * fine, np.float32)
+        fine_height[selected] = distance
+        fine_covered = (triangle >= 0).reshape(-1)
+        covered, normals, missed, height = _reduce(fine_covered, fine_normals, fine_missed, fine_height, size,
+                                                   supersample)
+        flat = np.float32([0, 0, 1])
+        normals, _ = reference.dilate(normals, covered, padding, flat)
+        height, _ = reference.dilate(height, covered, padding, np.float32(0))
+        return BakeResult(normals.astype(np.float32), covered, missed, height.astype(np.float32))
+
+    return runtime.dispatch(backend, queue, opencl=lambda queue: bake("opencl", queue),
+                            numpy=lambda: bake("numpy", None))
 
 
 def _reduce(covered, normals, missed, height, size, s):
@@ -338,14 +353,24 @@ def _reduce(covered, normals, missed, height, size, s):
     return covered_out, n.astype(np.float32), missed_out, h.astype(np.float32)
 
 
-def _map_frames(normal_map, mesh, tangents, backend, queue):
+def _checked_map(normal_map, mesh):
     normal_map = np.asarray(normal_map, np.float32)
     if normal_map.ndim != 3 or normal_map.shape[2] != 3:
         raise UsageError(f"a normal map must be (H, W, 3) unit vectors, not {normal_map.shape}")
     if not np.isfinite(normal_map).all():
         raise InvalidDataError("the normal map contains NaN or infinite values")
     _check_mesh("mesh", mesh, need_uv=True)
-    kind, queue = runtime.resolve_backend(backend, queue)
+    return normal_map
+
+
+def _change_frame(normal_map, mesh, tangents, to_object, backend, queue):
+    normal_map = _checked_map(normal_map, mesh)
+    return runtime.dispatch(
+        backend, queue, numpy=lambda: _changed_frame(normal_map, mesh, tangents, to_object, "numpy", None),
+        opencl=lambda queue: _changed_frame(normal_map, mesh, tangents, to_object, "opencl", queue))
+
+
+def _changed_frame(normal_map, mesh, tangents, to_object, kind, queue):
     from .raycast import Hits
     from .shading import interpolate_surface
 
@@ -356,11 +381,7 @@ def _map_frames(normal_map, mesh, tangents, backend, queue):
     hits = Hits(np.zeros(len(selected), np.float32), triangle.reshape(-1)[selected],
                 barycentric.reshape(-1, 2)[selected].astype(np.float32))
     surface = interpolate_surface(framed, hits, backend=kind, queue=queue)
-    return normal_map, triangle >= 0, selected, surface, kind, queue
-
-
-def _change_frame(normal_map, mesh, tangents, to_object, backend, queue):
-    normal_map, covered, selected, surface, kind, queue = _map_frames(normal_map, mesh, tangents, backend, queue)
+    covered = triangle >= 0
     values = normal_map.reshape(-1, 3)[selected]
     if kind == "numpy":
         convert = reference.tangent_to_object if to_object else reference.object_to_tangent
@@ -372,7 +393,7 @@ def _change_frame(normal_map, mesh, tangents, to_object, backend, queue):
         put = lambda a: cl_array.to_device(queue, np.ascontiguousarray(a, dtype=np.float32).ravel())  # noqa: E731
         out = cl_array.empty(queue, max(1, 3 * count), np.float32)
         flags = cl_array.empty(queue, max(1, count), np.uint8)
-        options = runtime.build_options({"TO_OBJECT": None} if to_object else {})
+        options = change_frame_options(to_object)
         if count:
             runtime.get_kernel(queue.context, "bake", "change_frame", options)(
                 queue, (count,), None, put(values).data, put(surface.normal).data, put(surface.tangent).data,
@@ -381,6 +402,18 @@ def _change_frame(normal_map, mesh, tangents, to_object, backend, queue):
     result = normal_map.copy().reshape(-1, 3)
     result[selected] = converted
     return result.reshape(normal_map.shape), covered
+
+
+def change_frame_options(to_object: bool) -> tuple[str, ...]:
+    """The build options of ``kernels/bake.cl`` for the frame change of a map, either way (the
+    bake's own kernel takes none)."""
+    return runtime.build_options({"TO_OBJECT": None} if to_object else {})
+
+
+def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
+    """Every program variant this module can build: the rasterizer's and the bake's."""
+    return [("raster", ())] + [("bake", options) for options in
+                               dict.fromkeys(change_frame_options(to_object) for to_object in (False, True))]
 
 
 def object_to_tangent_map(normal_map, mesh: Mesh, *, tangents="mikktspace", backend=None, queue=None):
