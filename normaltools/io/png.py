@@ -108,8 +108,7 @@ def paeth_filter(rows, *, previous=None, backend: str | None = None, queue=None)
         if previous.shape != rows.shape[1:] or previous.dtype != rows.dtype:
             raise InvalidDataError(f"the previous row must be {rows.shape[1:]} {rows.dtype}, "
                                    f"not {previous.shape} {previous.dtype}")
-    kind, queue = runtime.resolve_backend(backend, queue)
-    return _filter(kind, queue, rows, previous)
+    return _filter(backend, queue, rows, previous)
 
 
 def _checked_rows(rows) -> np.ndarray:
@@ -121,18 +120,21 @@ def _checked_rows(rows) -> np.ndarray:
     return rows
 
 
-def _filter(kind, queue, rows, previous):
+def _filter(backend, queue, rows, previous):
     """Dispatch: ``rows`` (R, W, C) → (R, 1 + N) filtered lines, N the bytes of a row."""
     height, width, channels = rows.shape
     bpp = channels * rows.dtype.itemsize
-    if kind == "numpy" or rows.size == 0:
+
+    def numpy():
         from ..reference import png as reference
 
         big = rows.dtype.newbyteorder(">")
         scanlines = np.ascontiguousarray(rows, dtype=big).view(np.uint8).reshape(height, width * bpp)
         above = None if previous is None else np.ascontiguousarray(previous, dtype=big).view(np.uint8).reshape(-1)
         return reference.paeth_filter(scanlines, bpp, above)
-    return _opencl_filter(queue, np.ascontiguousarray(rows), previous, bpp)
+
+    return runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: (
+        _opencl_filter(queue, np.ascontiguousarray(rows), previous, bpp) if rows.size else numpy()))
 
 
 def _little_endian(dtype) -> bool:
@@ -140,15 +142,28 @@ def _little_endian(dtype) -> bool:
     return dtype.itemsize == 2 and (order == "<" or (order in "=|" and sys.byteorder == "little"))
 
 
+def kernel_options(dtype, channels: int) -> tuple[str, ...]:
+    """The build options of ``kernels/png.cl`` for samples of ``dtype`` (either byte order)."""
+    dtype = np.dtype(dtype)
+    defines = {"BPP": channels * dtype.itemsize}
+    if _little_endian(dtype):
+        defines["SWAP_SAMPLE_BYTES"] = None
+    return runtime.build_options(defines)
+
+
+def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
+    """Every program variant this module can build: 8-bit and 16-bit samples of either byte
+    order × 1 to 4 channels."""
+    return [("png", options) for options in dict.fromkeys(
+        kernel_options(dtype, channels) for dtype in ("u1", "<u2", ">u2") for channels in _COLOUR_TYPES)]
+
+
 def _opencl_filter(queue, rows, previous, bpp):
     import pyopencl as cl
 
-    height, width, _ = rows.shape
+    height, width, channels = rows.shape
     row_bytes = width * bpp
-    defines = {"BPP": bpp}
-    if _little_endian(rows.dtype):
-        defines["SWAP_SAMPLE_BYTES"] = None
-    kernel = runtime.get_kernel(queue.context, "png", "paeth_filter", runtime.build_options(defines))
+    kernel = runtime.get_kernel(queue.context, "png", "paeth_filter", kernel_options(rows.dtype, channels))
     context = queue.context
     mf = cl.mem_flags
     in_place = runtime.zero_copy_device(queue)
@@ -270,7 +285,11 @@ class PngWriter:
             raise UsageError(f"the PNG compression level is 0 (stored) to 9, not {level!r}")
         self.width, self.height, self.channels, self.dtype = int(width), int(height), int(channels), dtype
         self.level = int(level)
-        self._kind, self._queue = runtime.resolve_backend(backend, queue)
+        # A missing device is an error now, not at the first band; each band's filter is then
+        # dispatched (runtime.dispatch) with this queue, so a filter that does not run there
+        # makes every band NumPy's, with one warning.
+        kind, queue = runtime.resolve_backend(backend, queue)
+        self._backend, self._queue = (backend, queue) if kind == "opencl" else ("numpy", None)
         self._line_bytes = 1 + self.width * self.channels * dtype.itemsize
         self._rows_written = 0
         self._previous = None  # the last row given, for the next band's first line
@@ -317,7 +336,7 @@ class PngWriter:
         try:
             for start in range(0, len(rows), rows_per_launch):
                 piece = rows[start:start + rows_per_launch]
-                lines = _filter(self._kind, self._queue, piece, self._previous).reshape(-1)
+                lines = _filter(self._backend, self._queue, piece, self._previous).reshape(-1)
                 self._previous = piece[-1].copy()  # the caller may reuse its band's memory
                 for first in range(0, len(piece), rows_per_segment):
                     count = min(rows_per_segment, len(piece) - first)
