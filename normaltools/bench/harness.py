@@ -110,6 +110,14 @@ def interleaved(contenders, *, repeats, warmup=1, step=None) -> dict:
 # --- the floor ------------------------------------------------------------------------------------
 
 
+def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
+    """The programs the benchmarks build beyond the library's: ``kernels/copy.cl`` at each
+    vector width tried on ``device`` (``copy_floor``)."""
+    from normaltools import runtime
+
+    return [("copy", options) for options in runtime.vector_width_variants(device).values()]
+
+
 def copy_floor(queue, nbytes):
     """A callable running ``kernels/copy.cl`` over ``nbytes`` read and ``nbytes`` written.
 
