@@ -814,7 +814,7 @@ def _serve_proofs() -> int:
             continue
         name, options = request["name"], tuple(request["options"])
         if hooked(PROOF_CRASH_ENV, name, options):
-            signal.signal(signal.SIGSEGV, signal.SIG_DFL)  # the OpenCL driver may handle SIGSEGV
+            signal.signal(signal.SIGSEGV, signal.SIG_DFL)  # PoCL handles SIGSEGV itself; a sent one returns
             os.kill(os.getpid(), signal.SIGSEGV)
         while hooked(PROOF_HANG_ENV, name, options):
             time.sleep(1)
@@ -874,9 +874,14 @@ def real_type(queue, dtype):
     float64 computes in double where the device has ``cl_khr_fp64``; everything else, and float64
     on a device without it, computes in float (the caller converts the results back).
     """
+    return device_real_type(queue.device, dtype)
+
+
+def device_real_type(device, dtype):
+    """``real_type`` on ``device``: the ``-D`` defines and NumPy dtype of a kernel's ``real``."""
     import numpy as np
 
-    if np.dtype(dtype) == np.float64 and "cl_khr_fp64" in queue.device.extensions:
+    if np.dtype(dtype) == np.float64 and "cl_khr_fp64" in device.extensions:
         return {"REAL_IS_DOUBLE": None}, np.dtype(np.float64)
     return {}, np.dtype(np.float32)
 
@@ -905,6 +910,13 @@ def vector_widths(device) -> tuple[int, ...]:
     if device.native_vector_width_float >= 16 and _llvm_major(device) in range(1, 15):
         return (8,)
     return VECTOR_WIDTHS
+
+
+def vector_width_variants(device, options: dict | None = None) -> dict[int, tuple[str, ...]]:
+    """The build options of a program with ``options`` plus each ``VECTOR_WIDTH`` that
+    ``choose_vector_width`` tries on ``device``, best first (width → options)."""
+    return {width: build_options({**(options or {}), "VECTOR_WIDTH": width})
+            for width in VECTOR_WIDTHS if width in vector_widths(device)}
 
 
 def _llvm_major(device) -> int:
