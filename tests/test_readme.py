@@ -173,7 +173,7 @@ def reader_files(tmp_path_factory):
     nt.write_mesh(folder / "low.obj", tessellate_torus(1.0, 0.25, segments=(24, 12)))
     nt.write_mesh(folder / "cage.obj", tessellate_torus(1.0, 0.28, segments=(24, 12)))
     nt.write_mesh(folder / "high.ply", tessellate_torus(1.0, 0.25, segments=(96, 48)))
-    # The out-dir of the batch examples.
+    # The out-dir of the batch examples: height2normal --out-dir still needs it to exist.
     (folder / "normals").mkdir()
     return folder
 
