@@ -753,6 +753,42 @@ def vector_width_variants(device, options: dict | None = None) -> dict[int, tupl
             for width in VECTOR_WIDTHS if width in vector_widths(device)}
 
 
+#: The modules whose kernels the library builds; each has ``program_variants(device)``, the
+#: (kernel file, build options) of every program it can ask ``get_program`` for on ``device``.
+#: Named here rather than imported (they import this module); tests/test_fallback.py checks that
+#: every program the library builds is among them.
+PROGRAM_MODULES = (
+    "normaltools.height", "normaltools.codec", "normaltools.blend", "normaltools.cubemap",
+    "normaltools.curvature", "normaltools.integrate", "normaltools.inspect", "normaltools.frames",
+    "normaltools.mikktspace", "normaltools.torus", "normaltools.displacement", "normaltools.mips",
+    "normaltools.bake", "normaltools.shading", "normaltools.raycast.cast", "normaltools.render.frame",
+    "normaltools.blocks.encoder", "normaltools.io.png", "normaltools.bench.harness",
+)
+
+
+def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
+    """Every program variant (kernel file, build options) the library can build on ``device``,
+    in ``PROGRAM_MODULES`` order, each once: what ``normaltools info --probe`` proves.
+
+    Options that follow the data (a BVH's stack, a mip chain's levels, a filter's taps) are
+    listed for every value the library can reach; each module's ``program_variants`` says how.
+    """
+    import importlib
+
+    variants = {}
+    for module in PROGRAM_MODULES:
+        for name, options in importlib.import_module(module).program_variants(device):
+            variants.setdefault((name, tuple(options)), None)
+    return list(variants)
+
+
+def prove_variants(device, variants=None) -> list[tuple[str, tuple[str, ...], Verdict]]:
+    """``prove_program`` of each of ``variants`` (default ``program_variants(device)``) on
+    ``device``: (kernel file, options, verdict) each, kept verdicts reused."""
+    variants = program_variants(device) if variants is None else variants
+    return [(name, tuple(options), prove_program(device, name, options)) for name, options in variants]
+
+
 def _llvm_major(device) -> int:
     """The LLVM major version a PoCL platform names in its version string, else 0."""
     import re
