@@ -13,6 +13,11 @@ def add_parser(subparsers):
     parser = subparsers.add_parser(
         "info", help="show the OpenCL platform and device, and every device found", description=__doc__
     )
+    parser.add_argument("--probe", action="store_true",
+                        help="prove every kernel variant on the device in use now (each in a child process, "
+                             "kept in the verdict cache), then list the verdicts")
+    parser.add_argument("--verdicts", action="store_true",
+                        help="list every kernel variant's verdict, not only the counts and the failures")
     parser.set_defaults(run=run)
     return parser
 
@@ -34,4 +39,38 @@ def run(args) -> int:
         print(f"{'*' if device == in_use else ' '} {runtime.device_label(p, d, device)} "
               f"(driver {found['driver_version']}; float vectors: native {found['native_vector_width_float']}, "
               f"kernels try {widths})")
+    _report_verdicts(runtime, in_use, probe=args.probe, every=args.verdicts or args.probe)
     return 0
+
+
+def _report_verdicts(runtime, device, *, probe: bool, every: bool) -> None:
+    """Each kernel variant the library can build on ``device`` and its kept verdict (proven,
+    failed and why, or not tried yet); ``probe`` proves the untried ones first."""
+    import sys
+    import time
+
+    variants = runtime.program_variants(device)
+    if probe:
+        from tqdm import tqdm
+
+        started = time.perf_counter()
+        for name, options in tqdm(variants, desc="proving kernel variants", unit="variant",
+                                  disable=not sys.stderr.isatty(), leave=False):
+            runtime.prove_program(device, name, options)
+        print(f"proved {len(variants)} kernel variants in {time.perf_counter() - started:.1f} s")
+    counts = {"proven": 0, "failed": 0, "not tried yet": 0}
+    lines = []
+    for name, options in variants:
+        verdict = runtime.cached_verdict(device, name, options)
+        state = "not tried yet" if verdict is None else "proven" if verdict.ok else "failed"
+        counts[state] += 1
+        label = f"kernels/{name}.cl {' '.join(options) or '(no options)'}"
+        if state == "failed":
+            lines.append(f"  FAILED  {label}: {verdict.reason}")
+        elif every:
+            lines.append(f"  {state:<13} {label}" + (f" ({verdict.seconds:.2f} s)" if verdict else ""))
+    print(f"kernel variants on this device: {counts['proven']} proven, {counts['failed']} failed, "
+          f"{counts['not tried yet']} not tried yet (verdicts in {runtime.cache_dir() / 'kernel-verdicts'}; "
+          "--probe proves them all)")
+    for line in lines:
+        print(line)
