@@ -619,7 +619,7 @@ def choose_variant(context, name: str, variants: dict):
             return key, options
         device, verdict = failures[0]
         reasons.append(f"{_describe(options)} does not run on {device.name.strip()} ({verdict.reason})")
-    raise KernelUnavailableError(f"kernels/{name}.cl does not run on this device: " + "; ".join(reasons),
+    raise KernelUnavailableError(f"kernels/{name}.cl: no variant runs here: " + "; ".join(reasons),
                                  program=name, reasons=tuple(reasons))
 
 
