@@ -670,7 +670,7 @@ class _Prover:
     def _start(self) -> bool:
         if self._errors is None:
             self._errors = tempfile.TemporaryFile()
-        environment = dict(os.environ, PYTHONUNBUFFERED="1")
+        environment = dict(os.environ, PYTHONUNBUFFERED="1", NORMALTOOLS_PROVER_KERNELS=kernels_dir())
         try:
             self._child = subprocess.Popen(
                 prover_command(), stdin=subprocess.PIPE,
@@ -761,8 +761,13 @@ class _Prover:
 
 
 def prover_command() -> list[str]:
-    """The prover's command line: this interpreter running this module's ``_serve_proofs``."""
-    return [sys.executable, "-m", "normaltools.runtime", "--prover"]
+    """The prover's command line: this interpreter running this module's ``_serve_proofs``.
+
+    ``-P`` keeps the working folder off ``sys.path``: run from a source checkout, ``-m`` would
+    otherwise import the checkout's ``normaltools/`` (which has no ``kernels`` package: setup
+    maps it in at install) instead of the installed package this process runs.
+    """
+    return [sys.executable, "-P", "-m", "normaltools.runtime", "--prover"]
 
 
 def _child_ignores_interrupts():
@@ -802,8 +807,13 @@ def _serve_proofs() -> int:
         entries = [entry.strip() for entry in os.environ.get(variable, "").split(",") if entry.strip()]
         return any(entry == name or entry in {f"{name}:{option}" for option in options} for entry in entries)
 
+    expected = os.environ.get("NORMALTOOLS_PROVER_KERNELS")
     for line in sys.stdin:
         request = json.loads(line)
+        if expected and os.path.realpath(kernels_dir()) != os.path.realpath(expected):
+            print(json.dumps({"internal": f"the prover reads the kernels of {kernels_dir()}, not {expected}"}),
+                  flush=True)
+            continue
         platform_index, device_index = request["index"]
         try:
             device = cl.get_platforms()[platform_index].get_devices()[device_index]

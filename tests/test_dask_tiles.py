@@ -7,6 +7,7 @@ processes for the module.
 
 from __future__ import annotations
 
+import logging
 import os
 
 import numpy as np
@@ -110,7 +111,8 @@ def test_exr_striped_tiff_and_png_inputs_and_the_parallelism_each_allows(tmp_pat
             assert source.array.numblocks == (1, 1)
         out = tmp_path / f"{path.stem}_{path.suffix[1:]}_n.tif"
         caplog.clear()
-        convert_tiled(path, out, tile=(32, 32), border="wrap", **NUMPY)
+        with caplog.at_level(logging.INFO, logger="normaltools"):  # a note (info), not a warning
+            convert_tiled(path, out, tile=(32, 32), border="wrap", **NUMPY)
         assert ("one worker reads the whole image" in caplog.text) == (parallelism == "none")
         assert_equal(tifffile.imread(out), nt.height_to_normal_map(nt.read_image(path), **NUMPY))
 

@@ -283,7 +283,7 @@ def test_installed_script_uses_numpy_with_one_warning_line(height_png, tmp_path)
     environment.pop(runtime.BACKEND_ENV, None)
     out = tmp_path / "out.png"
     done = subprocess.run([*command, "height2normal", str(height_png), str(out)], capture_output=True, text=True,
-                          env=environment, timeout=300)
+                          env=environment, timeout=300, cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     lines = done.stderr.splitlines()
     assert len(lines) == 1, lines

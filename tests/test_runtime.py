@@ -409,7 +409,8 @@ def test_a_signal_during_a_kernel_proof_ends_the_command_at_once(tmp_path, signu
     environment = dict(os.environ, NORMALTOOLS_CACHE_DIR=str(tmp_path / "cache"),
                        NORMALTOOLS_PROOF_HANG="height", NORMALTOOLS_BACKEND="auto")
     process = subprocess.Popen([sys.executable, "-m", "normaltools", "height2normal", str(heights), str(output)],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=environment)
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=environment,
+                               cwd=tmp_path)  # not the checkout, whose normaltools/ is not installed
     try:
         prover = _prover_of(process.pid)
         time.sleep(0.5)  # inside the proof
@@ -441,7 +442,7 @@ def test_the_compilers_chatter_on_a_first_build_goes_to_the_debug_log_only(tmp_p
         environment.pop("NORMALTOOLS_BACKEND", None)
         done = subprocess.run([sys.executable, "-m", "normaltools", *extra, "height2normal", str(tmp_path / "h.png"),
                                str(tmp_path / f"n{len(extra)}.png")], capture_output=True, env=environment,
-                              timeout=300)
+                              timeout=300, cwd=tmp_path)
         assert done.returncode == 0, done.stderr
         return done.stderr.decode()
 
