@@ -54,9 +54,8 @@ def _report_verdicts(runtime, device, *, probe: bool, every: bool) -> None:
         from tqdm import tqdm
 
         started = time.perf_counter()
-        for name, options in tqdm(variants, desc="proving kernel variants", unit="variant",
-                                  disable=not sys.stderr.isatty(), leave=False):
-            runtime.prove_program(device, name, options)
+        runtime.prove_variants(device, tqdm(variants, desc="proving kernel variants", unit="variant",
+                                            disable=not sys.stderr.isatty(), leave=False))
         print(f"proved {len(variants)} kernel variants in {time.perf_counter() - started:.1f} s")
     counts = {"proven": 0, "failed": 0, "not tried yet": 0}
     lines = []

@@ -627,10 +627,13 @@ def choose_vector_width(context, name: str, options: dict | None = None) -> tupl
     """The vector width and build options of ``kernels/<name>.cl`` built with ``options`` plus
     ``VECTOR_WIDTH``: the widest of ``vector_widths`` whose program is proven on every device
     of ``context`` (``choose_variant``)."""
-    widths = [set(vector_widths(device)) for device in context.devices]
-    candidates = [width for width in VECTOR_WIDTHS if all(width in allowed for allowed in widths)]
-    return choose_variant(context, name, {width: build_options({**(options or {}), "VECTOR_WIDTH": width})
-                                          for width in candidates or [min(VECTOR_WIDTHS)]})
+    variants = vector_width_variants(context.devices[0], options)
+    for device in context.devices[1:]:  # the widths every device tries
+        variants = {width: built for width, built in variants.items() if width in vector_widths(device)}
+    if not variants:
+        width = min(VECTOR_WIDTHS)
+        variants = {width: build_options({**(options or {}), "VECTOR_WIDTH": width})}
+    return choose_variant(context, name, variants)
 
 
 def _describe(options) -> str:
@@ -786,13 +789,8 @@ def _status_name(status: int) -> str:
 
 
 def _device_index(device) -> list[int]:
-    import pyopencl as cl
-
-    for p, platform in enumerate(cl.get_platforms()):
-        for d, candidate in enumerate(platform.get_devices()):
-            if candidate == device:
-                return [p, d]
-    return [-1, -1]
+    """``[platform index, device index]`` of ``device`` in the loader's order (``opencl_devices``)."""
+    return next(([p, d] for p, d, candidate in opencl_devices() if candidate == device), [-1, -1])
 
 
 def _serve_proofs() -> int:
