@@ -20,6 +20,7 @@ import contextlib
 import hashlib
 import io
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -91,8 +92,23 @@ CASES = [
 ]
 
 
+#: Containers whose bytes vary from run to run of the same code (a write time in the header,
+#: OpenEXR's threaded compression): digested by their pixels, dtype and shape instead.
+PIXEL_DIGESTS = (".exr", ".tif")
+
+
 def _digest(path: Path) -> str:
+    if path.suffix in PIXEL_DIGESTS:
+        from normaltools import read_image
+
+        pixels = read_image(path)
+        return "px:" + hashlib.sha256(f"{pixels.dtype}{pixels.shape}".encode() + pixels.tobytes()).hexdigest()[:16]
     return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+
+
+def _untimed(printed: str) -> str:
+    """What a command printed, its elapsed times ("1.23 s") masked: they vary from run to run."""
+    return re.sub(r"\b\d+(\.\d+)? s\b", "T s", printed)
 
 
 def _inputs(folder: Path) -> dict[str, str]:
@@ -134,7 +150,7 @@ def run_cases(only: str | None, backend: str | None) -> list[str]:
             with contextlib.redirect_stdout(out):
                 status = main(args)
             # the folder's own path varies from run to run: printed paths are made relative to it
-            printed = out.getvalue().replace(str(work) + os.sep, "").replace(str(root) + os.sep, "")
+            printed = _untimed(out.getvalue().replace(str(work) + os.sep, "").replace(str(root) + os.sep, ""))
             files = sorted(p for p in work.rglob("*") if p.is_file())
             digests = " ".join(f"{p.relative_to(work)}={_digest(p)}" for p in files)
             stdout = hashlib.sha256(printed.encode()).hexdigest()[:16]
