@@ -1,4 +1,6 @@
-"""The project's one mip builder for normal maps (docs/conventions.md, "Mipmaps of normal maps").
+"""The project's one mip builder (docs/conventions.md, "Mipmaps of normal maps"): ``mip_chain`` of
+any field — one scalar channel (heights, roughness, AO) or vectors — and ``normal_mip_chain``, its
+wrapper for normal maps.
 
 Level k + 1 comes from level k, per axis to ``max(1, n // 2)`` texels: an even axis averages texel
 pairs (box over 2×2); an odd axis ``n = 2m + 1`` uses the 3-tap polyphase box whose weights
@@ -11,8 +13,8 @@ source texel centres and normalized to unit sum; only its taps reach past the ed
 (wrap, clamp, reflect, mirror; docs/conventions.md's names) matters for it alone: the box footprints tile
 the image exactly.
 
-Each level holds the *unnormalized* averages carried down from level 0: callers renormalize what
-they store, and ``|n̄|`` is the spread of the level-0 normals under the footprint (≤ 1 for the box,
+Each level holds the plain averages carried down from level 0, each channel on its own. For
+normals they are *unnormalized*: callers renormalize what they store, and ``|n̄|`` is the spread of the level-0 normals under the footprint (≤ 1 for the box,
 a convex combination; the Kaiser filter's negative lobes can push it slightly past 1, see
 ``spread_lengths``).
 """
@@ -96,14 +98,14 @@ def downsample_taps(n: int, *, filter: str = "box", border: str = "wrap"):
     return border_index(positions, n, border).astype(np.int32), weights
 
 
-def normal_mip_chain(normals, *, border: str = "wrap", filter: str = "box", levels: int | None = None,
-                     backend: str | None = None, queue=None) -> list[np.ndarray]:
-    """The mip chain of a normal map, as unnormalized float vectors.
+def mip_chain(values, *, border: str = "wrap", filter: str = "box", levels: int | None = None,
+              backend: str | None = None, queue=None) -> list[np.ndarray]:
+    """The mip chain of any field of values: a scalar (H, W) or vectors (H, W, C).
 
     Parameters
     ----------
-    normals : (H, W, 3) array_like
-        Level 0: unit normals (floats; returned as float32, as given).
+    values : (H, W) or (H, W, C) array_like
+        Level 0 (floats or integers; computed and returned as float32).
     border : {"wrap", "clamp", "reflect", "mirror"}
         Where the taps that fall outside the image read (only the Kaiser filter's do).
     filter : {"box", "kaiser"}
@@ -112,37 +114,64 @@ def normal_mip_chain(normals, *, border: str = "wrap", filter: str = "box", leve
 
     Returns
     -------
-    chain : list of (H_k, W_k, 3) float32
-        ``H_{k+1} = max(1, H_k // 2)``, likewise W. Level k ≥ 1 holds the averages of the level-0
-        vectors, not renormalized: ``|n̄| < 1`` measures their spread. Renormalize what you store.
+    chain : list of (H_k, W_k) or (H_k, W_k, C) float32
+        ``H_{k+1} = max(1, H_k // 2)``, likewise W; each channel filtered on its own, nothing
+        renormalized: the plain weighted averages of level 0.
 
     Notes
     -----
     Per axis, ``out[i] = Σ_t w[i, t] · in[index[i, t]]`` with the taps of ``downsample_taps``;
     the 2-D filter is the product of the row and column filters.
     """
+    values = np.asarray(values)
+    if values.ndim not in (2, 3) or values.shape[0] < 1 or values.shape[1] < 1 or 0 in values.shape[2:]:
+        raise InvalidDataError(f"a mip chain is made of an (H, W) or (H, W, C) array; got shape {values.shape}")
+    return _chain(values, border, filter, levels, backend, queue, what="the field")
+
+
+def _chain(values, border, filter, levels, backend, queue, *, what):
     check_border(border)
     if filter not in MIP_FILTERS:
         raise UsageError(f"mip filter must be one of {', '.join(MIP_FILTERS)}, not {filter!r}")
-    normals = np.asarray(normals)
-    if normals.ndim != 3 or normals.shape[2] != 3 or normals.shape[0] < 1 or normals.shape[1] < 1:
-        raise InvalidDataError(f"a normal map is an (H, W, 3) array; got shape {normals.shape}")
-    if not (np.issubdtype(normals.dtype, np.floating) or np.issubdtype(normals.dtype, np.integer)):
-        raise InvalidDataError(f"normals are numbers, not {normals.dtype}")
+    if not (np.issubdtype(values.dtype, np.floating) or np.issubdtype(values.dtype, np.integer)):
+        raise InvalidDataError(f"{what} holds numbers, not {values.dtype}")
     if levels is not None and (isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or levels < 1):
         raise UsageError(f"levels must be a positive integer, not {levels!r}")
-    level0 = np.ascontiguousarray(normals, dtype=np.float32)
+    level0 = np.ascontiguousarray(values, dtype=np.float32)
     if not np.isfinite(level0).all():
-        raise InvalidDataError("the normal map contains NaN or infinite values")
+        raise InvalidDataError(f"{what} contains NaN or infinite values")
     sizes = mip_sizes(*level0.shape[:2], levels)
 
     def numpy():
         from .reference import mips as reference
 
-        return reference.normal_mip_chain(level0, border=border, filter=filter, levels=len(sizes))
+        return reference.mip_chain(level0, border=border, filter=filter, levels=len(sizes))
 
     return runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: (
         _opencl_chain(queue, level0, sizes, border, filter) if len(sizes) > 1 else numpy()))
+
+
+def normal_mip_chain(normals, *, border: str = "wrap", filter: str = "box", levels: int | None = None,
+                     backend: str | None = None, queue=None) -> list[np.ndarray]:
+    """The mip chain of a normal map, as unnormalized float vectors (``mip_chain`` of (H, W, 3)).
+
+    Parameters
+    ----------
+    normals : (H, W, 3) array_like
+        Level 0: unit normals (floats; returned as float32, as given).
+    border, filter, levels, backend, queue
+        As for ``mip_chain``.
+
+    Returns
+    -------
+    chain : list of (H_k, W_k, 3) float32
+        Level k ≥ 1 holds the averages of the level-0 vectors, not renormalized: ``|n̄| < 1``
+        measures their spread. Renormalize what you store.
+    """
+    normals = np.asarray(normals)
+    if normals.ndim != 3 or normals.shape[2] != 3 or normals.shape[0] < 1 or normals.shape[1] < 1:
+        raise InvalidDataError(f"a normal map is an (H, W, 3) array; got shape {normals.shape}")
+    return _chain(normals, border, filter, levels, backend, queue, what="the normal map")
 
 
 def spread_lengths(level) -> np.ndarray:
@@ -160,7 +189,7 @@ def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
     """Every program variant this module can build: per filter, every pair of the tap counts its
     axes can have (an axis of 1 texel has one tap). An axis of n texels has ``n / (n // 2)``
     source texels per output, a value that is 2 or approaches 2 from above as odd n grows, so
-    the tap counts of n up to 1024 are all there are."""
+    the tap counts of n up to 1024 are all there are. The channel count is a kernel argument."""
     variants = {}
     for filter in MIP_FILTERS:
         taps = sorted({tap_count(n, filter=filter) for n in range(1, 1025)})
@@ -174,21 +203,24 @@ def _opencl_chain(queue, level0, sizes, border, filter):
     import pyopencl.array as cl_array
 
     chain = [level0]
+    trailing = level0.shape[2:]
+    channels = int(np.prod(trailing, dtype=np.int64))
     source = cl_array.to_device(queue, level0.reshape(-1))
     for (h, w), (out_h, out_w) in zip(sizes, sizes[1:]):
         row_index, row_weight = downsample_taps(h, filter=filter, border=border)
         col_index, col_weight = downsample_taps(w, filter=filter, border=border)
-        kernel = runtime.get_kernel(queue.context, "mips", "downsample",
-                                    kernel_options(row_index.shape[1], col_index.shape[1]))
+        options = kernel_options(row_index.shape[1], col_index.shape[1])
         tables = [cl_array.to_device(queue, np.ascontiguousarray(a, dtype))
                   for a, dtype in ((row_index, np.int32), (row_weight, np.float32),
                                    (col_index, np.int32), (col_weight, np.float32))]
-        target = cl_array.empty(queue, out_h * out_w * 3, np.float32)
-        kernel(queue, (out_w, out_h), None, source.data, np.int32(w), *[t.data for t in tables], target.data)
-        chain.append(target.get().reshape(out_h, out_w, 3))
+        target = cl_array.empty(queue, out_h * out_w * channels, np.float32)
+        kernel = runtime.get_kernel(queue.context, "mips", "downsample", options)
+        kernel(queue, (out_w, out_h), None, source.data, np.int32(w), np.int32(channels), *[t.data for t in tables],
+               target.data)
+        chain.append(target.get().reshape((out_h, out_w) + trailing))
         source = target
     return chain
 
 
-__all__ = ["BORDERS", "MIP_FILTERS", "downsample_taps", "mip_level_count", "mip_sizes", "normal_mip_chain",
-           "spread_lengths"]
+__all__ = ["BORDERS", "MIP_FILTERS", "downsample_taps", "mip_chain", "mip_level_count", "mip_sizes",
+           "normal_mip_chain", "spread_lengths"]

@@ -89,14 +89,14 @@ def roughness_mip_chain(chain, *, roughness=0.0, roughness_map=None, rule: str =
     roughness : float
         Base GGX α where there is no map.
     roughness_map : (H, W) array_like, optional
-        Base α per level-0 texel; its levels average α² over the same footprints (the mip
-        builder on (α², 0, 0)), so variances add.
+        Base α per level-0 texel; its levels average α² over the same footprints (``mip_chain``
+        of the scalar α²), so variances add.
 
     Returns
     -------
     levels : list of (H_k, W_k) float32 in [0, 1]; level 0 is the base roughness itself.
     """
-    from .mips import normal_mip_chain, spread_lengths
+    from .mips import mip_chain, spread_lengths
 
     if roughness_map is None:
         base = [np.float64(roughness)] * len(chain)
@@ -109,10 +109,9 @@ def roughness_mip_chain(chain, *, roughness=0.0, roughness_map=None, rule: str =
                                    f"{chain[0].shape[1]}×{chain[0].shape[0]}")
         if not np.isfinite(alpha).all() or alpha.min() < 0 or alpha.max() > 1:
             raise InvalidDataError("roughness map values must lie in [0, 1]")
-        squared = np.stack([alpha * alpha, np.zeros_like(alpha), np.zeros_like(alpha)], axis=-1)
-        levels = normal_mip_chain(squared, border=border, filter=filter, levels=len(chain), backend=backend,
-                                  queue=queue)
-        base = [np.sqrt(np.clip(level[:, :, 0], 0, 1)) for level in levels]
+        levels = mip_chain(alpha * alpha, border=border, filter=filter, levels=len(chain), backend=backend,
+                           queue=queue)
+        base = [np.sqrt(np.clip(level, 0, 1)) for level in levels]
     out = []
     for k, (level, alpha) in enumerate(zip(chain, base)):
         lengths = np.ones(level.shape[:2]) if k == 0 else spread_lengths(level)

@@ -48,6 +48,9 @@ CASES = [
                                   "--border", "clamp"]),
     ("h2n-ktx2-bc5-roughness", ["height2normal", "{brick}", "o.ktx2", "--mips", "--roughness", "0.3"]),
     ("h2n-dds-roughness", ["height2normal", "{brick}", "o.dds", "--mips", "--roughness", "0.5"]),
+    ("h2n-dds-roughness-map", ["height2normal", "{bump}", "o.dds", "--mips", "--roughness-map", "{sinusoid}"]),
+    ("h2n-ktx2-roughness-map-kaiser", ["height2normal", "{sinusoid}", "o.ktx2", "--mips", "--mip-filter", "kaiser",
+                                       "--border", "mirror", "--roughness-map", "{bump}"]),
     *[(f"h2n-ktx2-{fmt}", ["height2normal", "{bump}", "o.ktx2", "--format", fmt, "--mips"])
       for fmt in ("bc5", "bc1", "rgba8", "rg16", "rgba16f")],
     ("convert-bc5-mips", ["convert", "{n}", "o.dds", "--mips"]),

@@ -1,4 +1,5 @@
-"""Normal-map mip chains: exact footprint averages, constants, seamless tiling, kernel vs reference."""
+"""Mip chains of normal maps and of scalar and C-channel fields: exact footprint averages,
+constants, seamless tiling, kernel vs reference."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import pytest
 
 from normaltools import normal_mip_chain
 from normaltools.errors import InvalidDataError, UsageError
-from normaltools.mips import BORDERS, MIP_FILTERS, downsample_taps, mip_sizes, spread_lengths
+from normaltools.mips import BORDERS, MIP_FILTERS, downsample_taps, mip_chain, mip_sizes, spread_lengths
 from normaltools.reference import mips as reference
 
 from comparison import assert_close
@@ -221,3 +222,61 @@ def test_kaiser_level_is_the_filter_in_closed_form(queue, rng, backend, shape):
     expected = np.einsum("ij,jkc,lk->ilc", rows, normals.astype(np.float64), cols)
     assert chain[1].dtype == np.float32
     assert_close(chain[1], expected, atol=2e-6, what="level 1 texels")
+
+
+# --- scalar and C-channel fields (heights, roughness, AO): mip_chain ----------------------------
+
+
+@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+@pytest.mark.parametrize("channels", [None, 1, 2, 4], ids=["scalar", "c1", "c2", "c4"])
+@pytest.mark.parametrize("shape", [(32, 32), (13, 22), (1, 11), (7, 5)], ids=str)
+def test_scalar_and_channel_box_levels_are_exact_footprint_means(queue, rng, backend, channels, shape):
+    # The same closed form as for normals: each channel is its own area average; nothing renormalized.
+    values = rng.random(shape + (() if channels is None else (channels,))).astype(np.float32)
+    chain = mip_chain(values, **_backends(queue)[backend])
+    rows = _footprint_weights([size[0] for size in mip_sizes(*shape)])
+    cols = _footprint_weights([size[1] for size in mip_sizes(*shape)])
+    field = values.reshape(shape + (-1,)).astype(np.float64)
+    for k, level in enumerate(chain):
+        assert level.dtype == np.float32 and level.shape == mip_sizes(*shape)[k] + values.shape[2:]
+        expected = np.einsum("ij,jkc,lk->ilc", rows[k], field, cols[k]).reshape(level.shape)
+        assert_close(level, expected, atol=2e-6, what=f"level {k} values")
+
+
+@pytest.mark.parametrize("filter", list(MIP_FILTERS))
+@pytest.mark.parametrize("border", list(BORDERS))
+@pytest.mark.parametrize("channels", [None, 2], ids=["scalar", "c2"])
+@pytest.mark.parametrize("shape", [(16, 16), (13, 22), (1, 9), (3, 3)], ids=str)
+def test_scalar_kernel_matches_reference(queue, rng, filter, border, channels, shape):
+    values = rng.random(shape + (() if channels is None else (channels,))).astype(np.float32)
+    expected = reference.mip_chain(values, border=border, filter=filter)
+    actual = mip_chain(values, border=border, filter=filter, queue=queue)
+    assert len(actual) == len(expected)
+    for level, truth in zip(actual, expected):
+        assert level.dtype == np.float32 and level.shape == truth.shape
+        assert_close(level, truth, atol=3e-6, what="values")
+
+
+@pytest.mark.parametrize("backend", ["numpy", "opencl"])
+def test_a_channel_filters_alone(queue, rng, backend):
+    # Each channel's levels do not depend on the other channels: the scalar chain of a normal
+    # map's x is the x of its vector chain, bit for bit (roughness was packed as (α², 0, 0) before).
+    normals = _unit_field(rng, (24, 20))
+    for filter in MIP_FILTERS:
+        vectors = normal_mip_chain(normals, filter=filter, border="clamp", **_backends(queue)[backend])
+        scalars = mip_chain(np.ascontiguousarray(normals[:, :, 0]), filter=filter, border="clamp",
+                            **_backends(queue)[backend])
+        packed = mip_chain(np.stack([normals[:, :, 0], 0 * normals[:, :, 0], 0 * normals[:, :, 0]], axis=-1),
+                           filter=filter, border="clamp", **_backends(queue)[backend])
+        for vector, scalar, pack in zip(vectors, scalars, packed):
+            assert np.array_equal(pack[:, :, 0], scalar)
+            assert_close(vector[:, :, 0], scalar, atol=1e-6, what="x")
+
+
+@pytest.mark.parametrize("bad,error", [
+    (np.zeros(4), InvalidDataError), (np.zeros((4, 4, 0)), InvalidDataError), (np.zeros((4, 4, 2, 2)), InvalidDataError),
+    (np.full((4, 4), np.inf), InvalidDataError), (np.zeros((4, 4), bool), InvalidDataError),
+], ids=["1d", "no-channels", "4d", "inf", "bool"])
+def test_bad_fields_are_refused(bad, error):
+    with pytest.raises(error):
+        mip_chain(bad, backend="numpy")

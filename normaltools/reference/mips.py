@@ -1,4 +1,4 @@
-"""NumPy reference for the normal-map mip chain: written for clarity, not speed; the ground truth
+"""NumPy reference for the mip chain of scalars and normal maps: written for clarity, not speed; the ground truth
 the OpenCL ``mips.cl`` kernel is tested against (and the library's path without OpenCL).
 
 One axis at a time, each level from the one above, with no renormalization:
@@ -56,9 +56,9 @@ def _downsample_axis(a, border, filter):
     return _box_axis(a) if filter == "box" else _kaiser_axis(a, border)
 
 
-def normal_mip_chain(normals, *, border="wrap", filter="box", levels=None):
-    """(H, W, 3) normals → list of levels, level 0 first, each ``max(1, n // 2)`` per axis."""
-    level = np.asarray(normals, dtype=np.float32)
+def mip_chain(values, *, border="wrap", filter="box", levels=None):
+    """(H, W) or (H, W, C) values → list of levels, level 0 first, each ``max(1, n // 2)`` per axis."""
+    level = np.asarray(values, dtype=np.float32)
     chain = [level]
     count = int(max(level.shape[:2])).bit_length() if levels is None else levels
     while len(chain) < count:
@@ -67,3 +67,8 @@ def normal_mip_chain(normals, *, border="wrap", filter="box", levels=None):
         both = np.swapaxes(_downsample_axis(np.swapaxes(rows, 0, 1), border, filter), 0, 1)
         chain.append(np.ascontiguousarray(both, dtype=np.float32))
     return chain
+
+
+def normal_mip_chain(normals, *, border="wrap", filter="box", levels=None):
+    """(H, W, 3) normals → ``mip_chain``: each component averaged, nothing renormalized."""
+    return mip_chain(normals, border=border, filter=filter, levels=levels)
