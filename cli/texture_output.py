@@ -1,5 +1,6 @@
-"""GPU texture outputs (.dds, .ktx2) for the commands that write normal maps: the options, their
-checks (before any work), and the write — mip chain, encode, container, roughness beside it.
+"""GPU texture outputs (.dds, .ktx2) of the commands: the options, their checks against the format
+registry (before any work), and the call of the library's writer (``write_normal_texture``,
+``write_scalar_texture``: mip chain, encode, container, roughness beside it).
 
 Not a command: ``height2normal`` and ``convert`` call it. Light at import (no NumPy).
 """
@@ -11,13 +12,15 @@ from pathlib import Path
 from normaltools.choices import BITS, BORDERS
 
 TEXTURE_EXTENSIONS = (".dds", ".ktx2")
-#: Mirrors normaltools.blocks (kept here so that --help needs no NumPy); test_cli checks they agree.
-FORMAT_NAMES = ("bc5", "bc5s", "bc3n", "bc1", "bc7", "eac-rg11", "astc4x4", "rgba8", "rg8", "rg16", "rgba16f")
+#: Mirrors the registry, normaltools.blocks.TEXTURE_FORMATS (kept here so that --help needs no
+#: NumPy); tests/test_convert.py checks they agree.
+FORMAT_NAMES = ("bc5", "bc5s", "bc3n", "bc1", "bc7", "eac-rg11", "astc4x4", "bc4", "bc4s", "rgba8", "rg8", "rg16",
+                "rgba16f", "r8")
 QUALITY_NAMES = ("fast", "normal", "best")
 MIP_FILTER_NAMES = ("box", "kaiser")
 DEFAULT_FORMAT = "bc5"
-#: What --encoding and --bits a texel format implies (block formats fix the precision themselves).
-_IMPLIED_BITS = {"rgba8": "8", "rg8": "8", "rg16": "16", "rgba16f": "half"}
+#: The --bits a texel format's dtype implies (block formats fix the precision themselves).
+_IMPLIED_BITS = {"uint8": "8", "uint16": "16", "float16": "half"}
 
 
 def add_texture_options(parser, *, border: bool = False) -> None:
@@ -25,7 +28,9 @@ def add_texture_options(parser, *, border: bool = False) -> None:
     group = parser.add_argument_group("GPU texture outputs (.dds, .ktx2)")
     group.add_argument("--format", choices=FORMAT_NAMES, default=None,
                        help=f"texture format of a .dds/.ktx2 output (default {DEFAULT_FORMAT}); bc5s is "
-                       "BC5 SNORM, bc3n DXT5nm; bc7, eac-rg11 and astc4x4 need the [formats] extra")
+                       "BC5 SNORM, bc3n DXT5nm; bc7, eac-rg11 and astc4x4 need the [formats] extra; "
+                       "bc4 (BC4 UNORM, [0, 1]), bc4s (SNORM, [-1, 1]) and r8 store one channel "
+                       "(heights, roughness, AO: convert only)")
     group.add_argument("--mips", action="store_true",
                        help="write the full mip chain (averages of the unnormalized normals, each level "
                        "renormalized and encoded)")
@@ -51,17 +56,20 @@ def is_texture_path(path) -> bool:
 
 def roughness_path(args, output) -> Path:
     """Where the roughness chain of ``output`` goes: --roughness-out, else OUT_roughness.EXT."""
-    out = Path(output)
-    return Path(args.roughness_out) if args.roughness_out else out.with_name(f"{out.stem}_roughness{out.suffix}")
+    from normaltools.io.textures import default_roughness_path
+
+    return Path(args.roughness_out) if args.roughness_out else default_roughness_path(output)
 
 
-def resolve_texture_args(args, output, *, explicit_encoding, explicit_bits, inputs=(), batch=False) -> None:
+def resolve_texture_args(args, output, *, explicit_encoding, explicit_bits, inputs=(), batch=False,
+                         scalar=False) -> None:
     """Check the texture options against OUT before any work; set ``args.format``.
 
     ``explicit_encoding`` / ``explicit_bits`` are what the user typed (None when not given): with a
-    texture output they must agree with the format, or it is a usage error.
+    texture output they must agree with the format, or it is a usage error. ``scalar``: the
+    command can write one-channel formats (convert); otherwise they are a usage error.
     """
-    from normaltools.blocks import TEXTURE_FORMATS
+    from normaltools.blocks import NORMAL_FORMATS, TEXTURE_FORMATS
     from normaltools.errors import UsageError
     from normaltools.io import check_output_path, check_texture_output
 
@@ -76,12 +84,23 @@ def resolve_texture_args(args, output, *, explicit_encoding, explicit_bits, inpu
         return
     args.format = args.format or DEFAULT_FORMAT
     spec = TEXTURE_FORMATS[args.format]
-    if explicit_encoding is not None and explicit_encoding != spec.encoding:
+    if not spec.normals:
+        if not scalar:
+            raise UsageError(f"--format {args.format} stores one channel, not normals; this command writes normal "
+                             f"maps ({', '.join(NORMAL_FORMATS)}). To store the heights themselves: "
+                             f"normaltools convert HEIGHT OUT --format {args.format}")
+        typed = [name for name, value in (("--encoding", explicit_encoding), ("--bits", explicit_bits),
+                                          ("--roughness", args.roughness), ("--roughness-map", args.roughness_map),
+                                          ("--roughness-out", args.roughness_out)) if value is not None]
+        if typed:
+            raise UsageError(f"--format {args.format} stores one channel (heights, roughness, AO), not normals; "
+                             f"{', '.join(typed)} {'applies' if len(typed) == 1 else 'apply'} to normal maps only")
+    elif explicit_encoding is not None and explicit_encoding != spec.encoding:
         raise UsageError(f"--format {args.format} stores the {spec.encoding} encoding; "
                          f"--encoding {explicit_encoding} contradicts it (drop --encoding)")
-    if explicit_bits is not None and explicit_bits != _IMPLIED_BITS.get(args.format):
-        fixed = (f"{_IMPLIED_BITS[args.format]} bits" if args.format in _IMPLIED_BITS
-                 else "its own precision (a block format)")
+    implied = None if spec.block else _IMPLIED_BITS[spec.dtype]
+    if spec.normals and explicit_bits is not None and explicit_bits != implied:
+        fixed = f"{implied} bits" if implied else "its own precision (a block format)"
         raise UsageError(f"--format {args.format} stores {fixed}; --bits {explicit_bits} contradicts it "
                          "(drop --bits)")
     legacy = args.dds_header == "legacy"
@@ -109,47 +128,47 @@ def resolve_texture_args(args, output, *, explicit_encoding, explicit_bits, inpu
     args.roughness_wanted = roughness_wanted
 
 
+def read_roughness_map(path):
+    """The --roughness-map image's first channel as GGX α (integers scaled to [0, 1])."""
+    import numpy as np
+
+    from normaltools import read_image
+
+    image = read_image(path)
+    roughness_map = image[:, :, 0].astype(np.float64)
+    if image.dtype.kind == "u":
+        roughness_map /= np.iinfo(image.dtype).max
+    return roughness_map
+
+
 def write_texture_output(normals, output, args, *, border: str, inputs=(), backend=None, overwrite=True) -> str:
-    """Encode ``normals`` (H, W, 3 unit vectors) to ``output`` (and the roughness chain, published
-    with it or not at all); a summary. ``overwrite``: whether a named OUT may be replaced (a
-    default-named roughness file may be, as default outputs are)."""
-    from normaltools import read_image, write_texture
-    from normaltools.io import publication
-    from normaltools.blocks import encode_mip_chain
-    from normaltools.io import Texture
-    from normaltools.roughness import encode_roughness, roughness_mip_chain
+    """Write ``normals`` (H, W, 3 unit vectors) to ``output`` as the texture options say (and the
+    roughness chain, published with it or not at all; ``write_normal_texture``); a summary.
+    ``overwrite``: whether a named OUT may be replaced (a default-named roughness file may be, as
+    default outputs are)."""
+    from normaltools.io import write_normal_texture
 
-    roughness_map = None
-    if args.roughness_map is not None:
-        image = read_image(args.roughness_map)
-        import numpy as np
-
-        roughness_map = image[:, :, 0].astype(np.float64)
-        if image.dtype.kind == "u":
-            roughness_map /= np.iinfo(image.dtype).max
-    levels, chain = encode_mip_chain(normals, format=args.format, quality=args.quality, mips=args.mips,
-                                     border=border, filter=args.mip_filter, backend=backend)
-    output = Path(output)
-    height, width = normals.shape[:2]
-    legacy = args.dds_header == "legacy"
-    # The roughness chain is computed (and so validated) before anything is written.
-    roughness = None
-    target = roughness_path(args, output) if args.roughness_wanted else None
-    if target is not None:
-        roughness = roughness_mip_chain(chain, roughness=args.roughness or 0.0, roughness_map=roughness_map,
-                                        border=border, filter=args.mip_filter, backend=backend)
-    summary = f"{args.format}, {len(levels)} level{'s' if len(levels) > 1 else ''}"
-    with publication() as transaction:
-        write_texture(output, Texture(args.format, height, width, levels),
-                      legacy_dds=legacy and output.suffix.lower() == ".dds", inputs=inputs, overwrite=overwrite,
-                      transaction=transaction)
-        if roughness is not None:
-            inputs = [*inputs, *([args.roughness_map] if args.roughness_map else [])]
-            write_texture(target, Texture("r8", height, width, encode_roughness(roughness)), inputs=[*inputs, output],
-                          overwrite=overwrite or args.roughness_out is None, transaction=transaction)
-            summary += f"; roughness → {target}"
-    return summary
+    roughness_map = read_roughness_map(args.roughness_map) if args.roughness_map is not None else None
+    if args.roughness_wanted:
+        inputs = [*inputs, *([args.roughness_map] if args.roughness_map else [])]
+    written = write_normal_texture(
+        output, normals, format=args.format, quality=args.quality, mips=args.mips, border=border,
+        filter=args.mip_filter, legacy_dds=args.dds_header == "legacy",
+        roughness=args.roughness, roughness_map=roughness_map,
+        roughness_path=args.roughness_out, inputs=inputs, overwrite=overwrite, backend=backend)
+    return written.summary()
 
 
-__all__ = ["BITS", "FORMAT_NAMES", "add_texture_options", "is_texture_path", "resolve_texture_args",
-           "write_texture_output"]
+def write_scalar_output(values, output, args, *, inputs=(), backend=None, overwrite=True) -> str:
+    """Write one channel ``values`` (H, W) to ``output`` (``write_scalar_texture``); a summary."""
+    from normaltools.io import write_scalar_texture
+
+    written = write_scalar_texture(output, values, format=args.format, quality=args.quality, mips=args.mips,
+                                   border=args.border, filter=args.mip_filter,
+                                   legacy_dds=args.dds_header == "legacy", inputs=inputs, overwrite=overwrite,
+                                   backend=backend)
+    return written.summary()
+
+
+__all__ = ["BITS", "FORMAT_NAMES", "add_texture_options", "is_texture_path", "read_roughness_map",
+           "resolve_texture_args", "write_scalar_output", "write_texture_output"]

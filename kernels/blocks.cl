@@ -1,6 +1,6 @@
-/* blocks.cl — BC5 encoder for normal maps (UNORM, or SNORM with -DSIGNED), one 4x4 block per
- * work item. The algorithm is normaltools/reference/blocks/encode.py, step for step, so that the
- * two produce the same bytes (the tests check it):
+/* blocks.cl — BC5 encoder for normal maps and BC4 encoder for one scalar channel (UNORM, or SNORM
+ * with -DSIGNED), one 4x4 block per work item. The algorithm is normaltools/reference/blocks/encode.py,
+ * step for step, so that the two produce the same bytes (the tests check it):
  *
  *   targets t = (v + 1) * 127.5 in [0, 255] (SNORM: 127 v in [-127, 127]) per channel;
  *   weights w = 1 + v^2 / max(z, 0.1)^2, the first-order growth of the rebuilt normal's error;
@@ -21,17 +21,26 @@
  * Input: float normals, 3 per texel, row-major (H, W); texels past the image repeat the edge.
  * Output: 16 bytes per block: the x BC4 block (r0, r1, 48 bits of indices, texel i = 4 row + col
  * at bit 3i), then the y block. Dimension 0 is the block column, 1 the block row.
+ *
+ * encode_bc4 is one such channel alone, for heights, roughness, AO (encode.py's encode_bc4): the
+ * value v (UNORM in [0, 1], SNORM in [-1, 1], clamped) has target t = 255 v (SNORM 127 v), every
+ * weight is 1 (the value's own error, no angle), endpoints() at RADIUS, each texel's nearest entry.
+ * Input: one float per texel, row-major; output: 8 bytes per block.
  */
 #pragma OPENCL FP_CONTRACT OFF
 #include "common.h"
 
 #ifdef SIGNED
+#define SCALAR_LOW (-1.0f)
+#define SCALAR_SCALE 127.0f
 #define CODE_LOW (-127.0f)
 #define CODE_HIGH 127.0f
 #define CODE_SCALE 127.0f
 #define CODE_OFFSET 0.0f
 #define DECODE(p) ((p) / 127.0f)
 #else
+#define SCALAR_LOW 0.0f
+#define SCALAR_SCALE 255.0f
 #define CODE_LOW 0.0f
 #define CODE_HIGH 255.0f
 #define CODE_SCALE 127.5f
@@ -340,4 +349,23 @@ __kernel void encode_bc5(__global const float *normals, int height, int width, _
     __global uchar *out = blocks + ((size_t)by * blocks_wide + bx) * 16;
     store_bc4(out, ax, bx_, ix);
     store_bc4(out + 8, ay, by_, iy);
+}
+
+__kernel void encode_bc4(__global const float *values, int height, int width, __global uchar *blocks)
+{
+    const int bx = get_global_id(0), by = get_global_id(1);
+    const int blocks_wide = get_global_size(0);
+    float t[16], w[16];
+    for (int i = 0; i < 16; ++i) {
+        const int row = min(4 * by + i / 4, height - 1), col = min(4 * bx + i % 4, width - 1);
+        t[i] = clamp(values[(size_t)row * width + col], SCALAR_LOW, 1.0f) * SCALAR_SCALE;
+        w[i] = 1.0f;
+    }
+    float a, b, hi, lo, p[8], d;
+    endpoints(t, w, &a, &b, &hi, &lo);
+    palette(a, b, p);
+    int index[16];
+    for (int i = 0; i < 16; ++i)
+        index[i] = nearest(t[i], p, &d);
+    store_bc4(blocks + ((size_t)by * blocks_wide + bx) * 8, a, b, index);
 }

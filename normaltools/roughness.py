@@ -121,5 +121,6 @@ def roughness_mip_chain(chain, *, roughness=0.0, roughness_map=None, rule: str =
 
 def encode_roughness(levels) -> list[np.ndarray]:
     """Roughness levels → (H_k, W_k, 1) uint8 (round to nearest), the ``r8`` texture format."""
-    return [np.rint(np.clip(np.asarray(level, np.float64), 0, 1) * 255).astype(np.uint8)[:, :, None]
-            for level in levels]
+    from .blocks import encode_texture
+
+    return [encode_texture(np.asarray(level, np.float64), format="r8") for level in levels]

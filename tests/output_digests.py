@@ -55,6 +55,13 @@ CASES = [
       for fmt in ("bc5", "bc1", "rgba8", "rg16", "rgba16f")],
     ("convert-bc5-mips", ["convert", "{n}", "o.dds", "--mips"]),
     ("convert-ktx2-flip", ["convert", "{n}", "o.ktx2", "--format", "bc5", "--mips", "--flip-y"]),
+    *[(f"convert-{fmt}-{ext}", ["convert", "{brick}", f"o.{ext}", "--format", fmt, "--mips"])
+      for fmt in ("bc4", "bc4s", "r8") for ext in ("dds", "ktx2")],
+    ("convert-bc4-best-legacy", ["convert", "{bump}", "o.dds", "--format", "bc4", "--quality", "best",
+                                 "--dds-header", "legacy"]),
+    ("convert-bc4-fast-kaiser", ["convert", "{sinusoid}", "o.ktx2", "--format", "bc4", "--quality", "fast", "--mips",
+                                 "--mip-filter", "kaiser", "--border", "mirror"]),
+    ("convert-bc4-back", ["convert", "{h_bc4}", "o.png"]),
     ("convert-xy16", ["convert", "{n}", "o.png", "--encoding", "xy", "--bits", "16"]),
     ("convert-renormalize-oct", ["convert", "{n}", "o.exr", "--encoding", "oct", "--bits", "float", "--renormalize"]),
     ("normal2height-wrap", ["normal2height", "{n}", "o.exr"]),
@@ -115,12 +122,13 @@ def _untimed(printed: str) -> str:
 
 
 def _inputs(folder: Path) -> dict[str, str]:
-    """The samples, plus a normal map and two meshes made with the installed code once per run."""
+    """The samples, plus a normal map, two meshes and a BC4 texture made with the installed code
+    once per run."""
     from normaltools.cli.main import main
 
     names = {"brick": str(SAMPLES / "brick.png"), "bump": str(SAMPLES / "bump.png"),
              "sinusoid": str(SAMPLES / "sinusoid.png"), "n": str(folder / "n.png"), "n2": str(folder / "n2.png"),
-             "mesh": str(folder / "low.obj"), "mesh_hi": str(folder / "high.glb")}
+             "mesh": str(folder / "low.obj"), "mesh_hi": str(folder / "high.glb"), "h_bc4": str(folder / "h.dds")}
     quiet = ["-q"]
     for argv in (["height2normal", names["brick"], names["n"]], ["height2normal", names["bump"], names["n2"]],
                  ["torus", names["mesh"], "--segments", "24", "12"],
@@ -129,6 +137,9 @@ def _inputs(folder: Path) -> dict[str, str]:
         with contextlib.redirect_stdout(io.StringIO()):
             if main(argv + quiet) != 0:
                 raise SystemExit(f"making the inputs failed: {' '.join(argv)}")
+    # a BC4 texture (made by the code under test; a commit before BC4 fails the one case using it)
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        main(["convert", names["bump"], names["h_bc4"], "--format", "bc4"] + quiet)
     return names
 
 

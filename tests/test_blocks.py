@@ -310,3 +310,176 @@ def test_bad_input_is_refused():
     with pytest.raises(InvalidDataError):
         decode_blocks(np.zeros((2, 2, 16), np.uint8), format="bc5", height=4, width=4)
     assert set(BLOCK_FORMATS) >= {"bc5", "bc5s", "bc3n", "bc1", "bc7", "eac-rg11", "astc4x4"}
+
+
+# --- BC4 (one scalar channel: heights, roughness, AO) ----------------------------------------------
+
+BC4_FORMATS = ["bc4", "bc4s"]
+
+
+def _scalar_fields(rng, shape, signed):
+    """Random, smooth and a near-constant field, in [0, 1] (UNORM) or [−1, 1] (SNORM)."""
+    r, c = np.mgrid[0:shape[0], 0:shape[1]]
+    smooth = 0.5 + 0.45 * np.sin(c / 5.0) * np.cos(r / 7.0)
+    fields = [rng.random(shape), smooth, 0.5 + 1e-3 * rng.standard_normal(shape)]
+    return [(2 * f - 1 if signed else f).astype(np.float32) for f in fields]
+
+
+def _bc4_codes(values, format):
+    """Values in code units: UNORM 255·v, SNORM 127·v."""
+    return np.asarray(values, np.float64) * (127.0 if format == "bc4s" else 255.0)
+
+
+@pytest.mark.parametrize("quality", list(QUALITIES))
+@pytest.mark.parametrize("format", BC4_FORMATS)
+@pytest.mark.parametrize("shape", SHAPES, ids=str)
+def test_bc4_kernel_matches_reference_byte_for_byte(queue, rng, format, quality, shape):
+    for values in _scalar_fields(rng, shape, format == "bc4s"):
+        expected = reference.encode_bc4(values, signed=format == "bc4s", quality=quality)
+        actual = encode_blocks(values, format=format, quality=quality, queue=queue)
+        assert actual.dtype == np.uint8 and actual.shape == (-(-shape[0] // 4), -(-shape[1] // 4), 8)
+        assert_equal(actual, expected, what="block bytes")
+
+
+def test_bc4_decoder_agrees_with_texture2ddecoder_within_one_code(rng):
+    # texture2ddecoder reads BC4 as unsigned only (bc4s: the closed-form palette test above and
+    # the exact ±1 blocks below); it rounds interpolants to 8 bits.
+    import texture2ddecoder
+
+    shape = (16, 20)
+    values = _scalar_fields(rng, shape, False)[0]
+    blocks = encode_blocks(values, format="bc4", quality="normal", backend="numpy")
+    bgra = np.frombuffer(texture2ddecoder.decode_bc4(blocks.tobytes(), shape[1], shape[0]), np.uint8)
+    theirs = bgra.reshape(shape + (4,))[:, :, 2].astype(np.float64)  # R
+    ours = decode_blocks(blocks, format="bc4", height=shape[0], width=shape[1])
+    assert ours.dtype == np.float32 and ours.shape == shape
+    assert np.abs(_bc4_codes(ours, "bc4") - theirs).max() <= 1.0
+
+
+@pytest.mark.parametrize("legacy", [False, True], ids=["dx10", "legacy-ati1"])
+def test_bc4_decoder_agrees_with_openimageio_within_one_code(tmp_path, rng, legacy):
+    # OpenImageIO reads BC4 UNORM from a DX10 (DXGI 80) or an ATI1 header; it has no BC4 SNORM (81).
+    shape = (24, 36)
+    blocks = encode_blocks(_scalar_fields(rng, shape, False)[1], format="bc4", quality="fast", backend="numpy")
+    path = write_dds(tmp_path / "t.dds", Texture("bc4", *shape, [blocks]), legacy=legacy)
+    pixels = _oiio_pixels(path).astype(np.float64)
+    assert pixels.shape == shape + (1,)
+    ours = decode_blocks(blocks, format="bc4", height=shape[0], width=shape[1])
+    assert np.abs(_bc4_codes(ours, "bc4") - pixels[:, :, 0]).max() <= 1.0
+
+
+@pytest.mark.stability
+@pytest.mark.parametrize("quality", list(QUALITIES))
+@pytest.mark.parametrize("format", BC4_FORMATS)
+def test_bc4_flat_two_value_and_extreme_blocks_are_exact(queue, rng, format, quality):
+    # Values on the code grid decode exactly: constant blocks (all equal), two-value blocks
+    # (checkered), and the extremes: UNORM 0 and 1, SNORM −1, 0 and +1 (−1 is code −127; the
+    # encoder never writes −128, which would read as −127 too).
+    signed = format == "bc4s"
+    low, high = (-127, 127) if signed else (0, 255)
+    codes = [(low, low), (high, high), (low, high), (0, 0)] + [tuple(rng.integers(low, high, 2, endpoint=True))
+                                                            for _ in range(20)]
+    checker = np.indices((4, 4)).sum(axis=0) % 2
+    scale = 127.0 if signed else 255.0
+    constant = np.concatenate([np.full((4, 4), a / scale) for a, _ in codes], axis=1).astype(np.float32)
+    two_value = np.concatenate([np.where(checker, a, b) / scale for a, b in codes], axis=1).astype(np.float32)
+    for values in (constant, two_value):
+        blocks = encode_blocks(values, format=format, quality=quality, queue=queue)
+        decoded = decode_blocks(blocks, format=format, height=4, width=values.shape[1])
+        assert np.array_equal(decoded, values), np.abs(decoded - values).max()
+        if signed:
+            assert (blocks[..., :2].view(np.int8) >= -127).all()
+
+
+@pytest.mark.parametrize("quality", list(QUALITIES))
+@pytest.mark.parametrize("format", BC4_FORMATS)
+def test_bc4_constant_off_grid_block_is_within_one_fourteenth_of_a_code(rng, format, quality):
+    # Between codes c and c + 1 the eight-value palette steps by 1/7 of a code: the nearest entry
+    # is within 1/14 (the encoder's error is the value's own, at every quality).
+    signed = format == "bc4s"
+    values = rng.uniform(-0.99 if signed else 0.01, 0.99, size=40)
+    image = np.concatenate([np.full((4, 4), v) for v in values], axis=1).astype(np.float32)
+    decoded = decode_blocks(encode_blocks(image, format=format, quality=quality, backend="numpy"), format=format,
+                            height=4, width=image.shape[1])
+    assert np.abs(_bc4_codes(decoded, format) - _bc4_codes(image, format)).max() <= 1 / 14 + 1e-4
+
+
+@pytest.mark.parametrize("quality", list(QUALITIES))
+@pytest.mark.parametrize("format", BC4_FORMATS)
+def test_bc4_block_of_palette_entries_is_reproduced(rng, format, quality):
+    # 16 values drawn from the eight entries of a palette with endpoints a > b on the code grid,
+    # both present: the range endpoints are (a, b) and every value is an entry, so the block
+    # decodes to its values (to float32 precision of the input).
+    low, high = (-127, 127) if format == "bc4s" else (0, 255)
+    scale = 127.0 if format == "bc4s" else 255.0
+    blocks = []
+    for _ in range(30):
+        a, b = sorted(rng.choice(np.arange(low, high + 1), 2, replace=False))[::-1]
+        entries = np.array([a, b] + [((7 - k) * a + k * b) / 7 for k in range(1, 7)])
+        picks = np.concatenate([[0, 1], rng.integers(0, 8, 14)])
+        blocks.append(entries[rng.permutation(picks)].reshape(4, 4) / scale)
+    image = np.concatenate(blocks, axis=1).astype(np.float32)
+    decoded = decode_blocks(encode_blocks(image, format=format, quality=quality, backend="numpy"), format=format,
+                            height=4, width=image.shape[1])
+    assert np.abs(decoded.astype(np.float64) - image).max() <= 2e-7
+
+
+def _bc4_range_encoding_error(values, format):
+    """Σ (v − v̂)² per block, in code units, of the plain encoding the test builds itself: endpoints
+    at the codes just outside the block's range, each texel's nearest entry (docs/conventions.md)."""
+    low, high = (-127, 127) if format == "bc4s" else (0, 255)
+    t = np.clip(_bc4_codes(reference.blocks_of(values[:, :, None].astype(np.float64)).reshape(-1, 16), format),
+                low, high)
+    hi, lo = np.ceil(t.max(axis=1)), np.floor(t.min(axis=1))
+    k = np.arange(8)
+    pal = np.where(k == 0, hi[:, None],
+                   np.where(k == 1, lo[:, None], ((8 - k) * hi[:, None] + (k - 1) * lo[:, None]) / 7))
+    nearest = np.take_along_axis(pal, np.argmin(np.abs(t[:, :, None] - pal[:, None, :]), axis=2), axis=1)
+    return np.sum((t - nearest) ** 2, axis=1)
+
+
+@pytest.mark.parametrize("format", BC4_FORMATS)
+def test_bc4_qualities_are_ordered_and_no_worse_than_the_range_encoding(queue, rng, format):
+    # Per block, in the value's squared error: best ≤ normal ≤ fast ≤ the range encoding (fast keeps
+    # its refit only when better; normal searches a window that holds fast's pair; best a larger one).
+    for values in _scalar_fields(rng, (64, 64), format == "bc4s"):
+        errors = {}
+        for quality in QUALITIES:
+            blocks = encode_blocks(values, format=format, quality=quality, queue=queue)
+            decoded = decode_blocks(blocks, format=format, height=64, width=64).astype(np.float64)
+            difference = _bc4_codes(reference.blocks_of((decoded - values)[:, :, None]).reshape(-1, 16), format)
+            errors[quality] = np.sum(difference ** 2, axis=1)
+        slack = 1e-3  # float32 code arithmetic
+        assert (errors["fast"] <= _bc4_range_encoding_error(values, format) + slack).all()
+        assert (errors["normal"] <= errors["fast"] + slack).all()
+        assert (errors["best"] <= errors["normal"] + slack).all()
+
+
+# Measured RMS error in codes (fast, normal, best) on the smooth field (up to ≈ 23 codes per texel,
+# so ≈ 70 across a block: palette steps of ≈ 10 codes), with ≈ 10% room (docs/blocks.md):
+# bc4 1.76, 1.63, 1.61; bc4s 1.75, 1.62, 1.60.
+BC4_SMOOTH_RMS = {"bc4": (1.94, 1.80, 1.77), "bc4s": (1.93, 1.79, 1.76)}
+
+
+@pytest.mark.parametrize("format", BC4_FORMATS)
+def test_bc4_error_on_a_smooth_field_within_measured_bounds(queue, rng, format):
+    values = _scalar_fields(rng, (64, 60), format == "bc4s")[1]
+    for quality, bound in zip(QUALITIES, BC4_SMOOTH_RMS[format]):
+        decoded = decode_blocks(encode_blocks(values, format=format, quality=quality, queue=queue), format=format,
+                                height=64, width=60)
+        rms = np.sqrt(np.mean((_bc4_codes(decoded, format) - _bc4_codes(values, format)) ** 2))
+        assert rms <= bound, f"{quality}: {rms:.3f} codes"
+
+
+def test_bc4_refuses_normals_nan_and_clamps_the_range():
+    with pytest.raises(InvalidDataError, match=r"\(H, W\)"):
+        encode_blocks(np.zeros((4, 4, 3)), format="bc4", backend="numpy")
+    with pytest.raises(InvalidDataError, match="NaN"):
+        encode_blocks(np.full((4, 4), np.nan), format="bc4s", backend="numpy")
+    high = decode_blocks(encode_blocks(np.full((4, 4), 3.0), format="bc4", backend="numpy"), format="bc4", height=4,
+                         width=4)
+    low = decode_blocks(encode_blocks(np.full((4, 4), -3.0), format="bc4s", backend="numpy"), format="bc4s",
+                        height=4, width=4)
+    assert (high == 1).all() and (low == -1).all()
+    with pytest.raises(InvalidDataError, match=r"\(H, W, 3\)"):
+        encode_blocks(np.zeros((4, 4)), format="bc5", backend="numpy")

@@ -10,7 +10,7 @@ import pytest
 
 from normaltools import (decode_normals, decode_texture, encode_normals, height_to_normal, read_image,
                          read_texture, write_image)
-from normaltools.blocks import NORMAL_FORMATS, QUALITIES
+from normaltools.blocks import QUALITIES, TEXTURE_FORMATS
 from normaltools.cli import texture_output
 from normaltools.cli.main import main
 from normaltools.vectors import angle_degrees
@@ -33,7 +33,7 @@ def _digest(path):
 
 
 def test_cli_names_agree_with_the_library():
-    assert texture_output.FORMAT_NAMES == NORMAL_FORMATS
+    assert texture_output.FORMAT_NAMES == tuple(TEXTURE_FORMATS)
     assert texture_output.QUALITY_NAMES == tuple(QUALITIES)
     from normaltools.mips import MIP_FILTERS
 
@@ -158,3 +158,106 @@ def test_cubemap_command_writes_ktx2(tmp_path):
     from normaltools.reference.cubemap import normalization_cubemap
 
     assert np.array_equal(texture.levels[0][..., :3], normalization_cubemap(8))
+
+
+# --- one channel (heights, roughness, AO): bc4, bc4s, r8 --------------------------------------------
+
+
+def _within_block_bound(decoded, truth, scale):
+    """Per 4×4 block (edge texels repeated), in codes (``scale``·v): the RMS error is at most
+    (ceil(max) − floor(min))/14, the largest error of the range encoding (its endpoints the codes
+    around the block's range, the eight-value palette's steps 1/7 of that), whose squared error
+    bounds the encoder's (tests/test_blocks.py)."""
+    from normaltools.reference.blocks import blocks_of
+
+    t = blocks_of(truth[:, :, None] * scale).reshape(-1, 16)
+    d = blocks_of(decoded.astype(np.float64)[:, :, None] * scale).reshape(-1, 16)
+    bound = (np.ceil(t.max(axis=1)) - np.floor(t.min(axis=1))) / 14 + 1e-3
+    return bool((np.sqrt(np.mean((d - t) ** 2, axis=1)) <= bound).all())
+
+
+def _smooth_heights(shape=(32, 32)):
+    r, c = np.mgrid[0:shape[0], 0:shape[1]]
+    return 0.5 + 0.3 * np.sin(2 * np.pi * c / shape[1]) * np.cos(2 * np.pi * r / shape[0])
+
+
+@pytest.mark.parametrize("extension", [".dds", ".ktx2"])
+@pytest.mark.parametrize("format", ["bc4", "bc4s", "r8"])
+def test_one_channel_image_to_texture_mips_are_plain_averages(tmp_path, format, extension):
+    # A 16-bit grey height: level k of the file holds the plain mean of each 2^k × 2^k block of the
+    # heights (closed form; nothing renormalized), within the format's precision.
+    heights = _smooth_heights()
+    png = write_image(tmp_path / "h.png", np.rint(heights * 65535).astype(np.uint16))
+    out = tmp_path / f"h{extension}"
+    assert main(["convert", str(png), str(out), "--format", format, "--mips", "-q"]) == 0
+    texture = read_texture(out)
+    assert texture.format == format and len(texture.levels) == 6
+    stored = np.rint(heights * 65535) / 65535
+    for k, level in enumerate(texture.levels):
+        size = 32 >> k
+        truth = stored.reshape(size, 1 << k, size, 1 << k).mean(axis=(1, 3))
+        decoded = decode_texture(level, format=format, height=size, width=size)
+        assert decoded.dtype == np.float32 and decoded.shape == (size, size)
+        if format == "r8":  # rounds to nearest
+            assert np.abs(decoded - truth).max() * 255 <= 0.5 + 1e-4, k
+        else:
+            assert _within_block_bound(decoded, truth, 127.0 if format == "bc4s" else 255.0), k
+
+
+def test_bc4_levels_agree_with_texture2ddecoder(tmp_path):
+    import texture2ddecoder
+
+    png = write_image(tmp_path / "h.png", np.rint(_smooth_heights((64, 48)) * 255).astype(np.uint8))
+    assert main(["convert", str(png), str(tmp_path / "h.dds"), "--format", "bc4", "--mips", "--quality", "best",
+                 "-q"]) == 0
+    texture = read_texture(tmp_path / "h.dds")
+    for k, level in enumerate(texture.levels[:4]):  # whole blocks: 64×48 … 8×6 (padded)
+        rows, columns = level.shape[:2]
+        bgra = np.frombuffer(texture2ddecoder.decode_bc4(level.tobytes(), columns * 4, rows * 4), np.uint8)
+        theirs = bgra.reshape(rows * 4, columns * 4, 4)[:, :, 2]
+        h, w = texture.level_size(k)
+        ours = decode_texture(level, format="bc4", height=h, width=w)
+        assert np.abs(ours * 255 - theirs[:h, :w]).max() <= 1.0
+
+
+def test_one_channel_round_trip_and_signed_values(tmp_path):
+    heights = _smooth_heights((20, 28))
+    png = write_image(tmp_path / "h.png", np.rint(heights * 65535).astype(np.uint16))
+    assert main(["convert", str(png), str(tmp_path / "h.ktx2"), "--format", "bc4", "-q"]) == 0
+    assert main(["convert", str(tmp_path / "h.ktx2"), str(tmp_path / "back.png"), "-q"]) == 0
+    back = read_image(tmp_path / "back.png")
+    assert back.dtype == np.uint16 and back.shape == (20, 28, 1)  # 16 bits by default: BC4 holds more than 8
+    stored = np.rint(heights * 65535) / 65535
+    assert _within_block_bound(back[:, :, 0] / 65535, stored, 255.0)
+    signed = write_image(tmp_path / "d.exr", (2 * heights - 1).astype(np.float32))
+    assert main(["convert", str(signed), str(tmp_path / "d.dds"), "--format", "bc4s", "--mips", "-q"]) == 0
+    texture = read_texture(tmp_path / "d.dds")
+    decoded = decode_texture(texture.levels[0], format="bc4s", height=20, width=28)
+    assert decoded.min() < -0.5 and _within_block_bound(decoded, (2 * heights - 1).astype(np.float32), 127.0)
+
+
+@pytest.mark.parametrize("command,message", [
+    (["height2normal", "{png}", "{out}", "--format", "bc4"], "stores one channel, not normals"),
+    (["height2normal", "{png}", "{out}", "--format", "bc4s", "--mips"], "convert HEIGHT OUT --format bc4s"),
+    (["convert", "{png}", "{out}", "--format", "bc4", "--flip-y"], "--flip-y applies to normal maps only"),
+    (["convert", "{png}", "{out}", "--format", "bc4", "--roughness", "0.3"], "--roughness applies"),
+    (["convert", "{png}", "{out}", "--format", "r8", "--encoding", "xy"], "--encoding applies"),
+    (["convert", "{png}", "{out}", "--format", "bc4", "--input-encoding", "rgb"], "--input-encoding applies"),
+])
+def test_one_channel_usage_errors_before_any_work(tmp_path, capsys, command, message):
+    png = write_image(tmp_path / "h.png", np.zeros((8, 8), np.uint8))
+    out = tmp_path / "o.dds"
+    assert main([a.format(png=png, out=out) for a in command]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_values_outside_the_formats_range_are_refused(tmp_path, capsys):
+    exr = write_image(tmp_path / "h.exr", np.full((8, 8), 3.5, np.float32))
+    assert main(["convert", str(exr), str(tmp_path / "o.dds"), "--format", "bc4"]) == 1
+    assert "rescale" in capsys.readouterr().err and not (tmp_path / "o.dds").exists()
+    normals = write_image(tmp_path / "n.png", encode_normals(_tiling_normals((8, 8))))
+    assert main(["convert", str(normals), str(tmp_path / "n.dds"), "-q"]) == 0
+    assert main(["convert", str(tmp_path / "n.dds"), str(tmp_path / "v.dds"), "--format", "bc4"]) == 1
+    assert "normal map, not one channel" in capsys.readouterr().err

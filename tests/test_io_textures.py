@@ -15,8 +15,9 @@ from normaltools.errors import ImageFileError, InvalidDataError, UsageError
 from normaltools.io import Texture, read_texture, write_texture
 from normaltools.io.textures import check_texture_output
 
-FORMATS = ["bc5", "bc5s", "bc3n", "bc1", "rgba8", "rg8", "rg16", "rgba16f", "bc7", "eac-rg11", "astc4x4"]
-DDS_FORMATS = ["bc5", "bc5s", "bc3n", "bc1", "rgba8", "rg8", "rg16", "rgba16f", "bc7"]
+FORMATS = ["bc5", "bc5s", "bc3n", "bc1", "rgba8", "rg8", "rg16", "rgba16f", "bc7", "eac-rg11", "astc4x4", "bc4", "bc4s"]
+DDS_FORMATS = ["bc5", "bc5s", "bc3n", "bc1", "rgba8", "rg8", "rg16", "rgba16f", "bc7", "bc4", "bc4s"]
+SCALAR = {"bc4": (0, 1), "bc4s": (-1, 1)}  # one-channel formats and the values they store
 
 
 def _normals(shape, seed=0):
@@ -26,13 +27,22 @@ def _normals(shape, seed=0):
     return (v / np.linalg.norm(v, axis=-1, keepdims=True)).astype(np.float32)
 
 
+def _values(format, shape, seed=0):
+    """Normals, or for a one-channel format values spread over its range."""
+    if format not in SCALAR:
+        return _normals(shape, seed)
+    low, high = SCALAR[format]
+    return np.random.default_rng(seed).uniform(low, high, shape).astype(np.float32)
+
+
 def _texture(format, shape=(20, 12), mips=True):
-    levels, _ = encode_mip_chain(_normals(shape), format=format, mips=mips, backend="numpy")
+    levels, _ = encode_mip_chain(_values(format, shape), format=format, mips=mips, backend="numpy")
     return Texture(format, *shape, levels)
 
 
 def _cube(format, size=8):
-    faces = [encode_mip_chain(_normals((size, size), seed=f), format=format, backend="numpy")[0] for f in range(6)]
+    faces = [encode_mip_chain(_values(format, (size, size), seed=f), format=format, backend="numpy")[0]
+             for f in range(6)]
     return Texture(format, size, size, [np.stack([face[k] for face in faces]) for k in range(len(faces[0]))], cube=True)
 
 
@@ -40,8 +50,9 @@ def _cube(format, size=8):
 
 
 # DXGI_FORMAT values from dxgiformat.h, written out here independently of normaltools.io.dds.
-DXGI = {"bc1": 71, "bc3n": 77, "bc5": 83, "bc5s": 84, "bc7": 98, "rgba8": 28, "rg8": 49, "rg16": 35, "rgba16f": 10}
-BLOCK_BYTES = {"bc1": 8, "bc3n": 16, "bc5": 16, "bc5s": 16, "bc7": 16}
+DXGI = {"bc1": 71, "bc3n": 77, "bc5": 83, "bc5s": 84, "bc7": 98, "rgba8": 28, "rg8": 49, "rg16": 35, "rgba16f": 10,
+        "bc4": 80, "bc4s": 81}  # DXGI_FORMAT_BC4_UNORM, DXGI_FORMAT_BC4_SNORM
+BLOCK_BYTES = {"bc1": 8, "bc3n": 16, "bc5": 16, "bc5s": 16, "bc7": 16, "bc4": 8, "bc4s": 8}
 TEXEL_BYTES = {"rgba8": 4, "rg8": 2, "rg16": 4, "rgba16f": 8}
 
 
@@ -78,13 +89,24 @@ def test_dds_dx10_header_fields(tmp_path, format):
         offset += n
 
 
-@pytest.mark.parametrize("format,fourcc", [("bc5", b"ATI2"), ("bc3n", b"DXT5"), ("bc1", b"DXT1")])
+@pytest.mark.parametrize("format,fourcc", [("bc5", b"ATI2"), ("bc3n", b"DXT5"), ("bc1", b"DXT1"), ("bc4", b"ATI1")])
 def test_dds_legacy_fourcc(tmp_path, format, fourcc):
     data = write_texture(tmp_path / "t.dds", _texture(format, mips=False), legacy_dds=True).read_bytes()
     size, flags, height, width, linear, depth, mips = struct.unpack_from("<7I", data, 4)
     assert flags == 0x1 | 0x2 | 0x4 | 0x1000 | 0x80000 and mips == 0  # one level: no MIPMAPCOUNT
     assert struct.unpack_from("<2I4s", data, 76) == (32, 0x4, fourcc)
     assert len(data) == 128 + _level_bytes(format, 20, 12)
+
+
+def test_dds_reader_takes_the_other_bc4_and_bc5_fourccs(tmp_path):
+    # Other writers spell the legacy FourCCs BC4U and BC5U (DirectXTex reads both pairs).
+    for format, ours, theirs in (("bc4", b"ATI1", b"BC4U"), ("bc5", b"ATI2", b"BC5U")):
+        texture = _texture(format, mips=False)
+        data = write_texture(tmp_path / f"{format}.dds", texture, legacy_dds=True).read_bytes()
+        assert data[84:88] == ours
+        (tmp_path / f"{format}_other.dds").write_bytes(data[:84] + theirs + data[88:])
+        back = read_texture(tmp_path / f"{format}_other.dds")
+        assert back.format == format and np.array_equal(back.levels[0], texture.levels[0])
 
 
 def test_dds_cube_with_mips_face_major(tmp_path):
@@ -101,7 +123,7 @@ def test_dds_cube_with_mips_face_major(tmp_path):
 
 
 @pytest.mark.parametrize("legacy", [False, True])
-@pytest.mark.parametrize("format", ["bc5", "bc3n", "bc1", "rgba8"])
+@pytest.mark.parametrize("format", ["bc5", "bc3n", "bc1", "rgba8", "bc4"])
 def test_openimageio_reads_our_dds(tmp_path, format, legacy):
     import OpenImageIO as oiio
 
@@ -122,12 +144,13 @@ def test_openimageio_reads_our_dds(tmp_path, format, legacy):
 
 # VkFormat values from vulkan_core.h, written out independently of normaltools.io.ktx2.
 VK = {"bc1": 131, "bc3n": 137, "bc5": 141, "bc5s": 142, "bc7": 145, "eac-rg11": 155, "astc4x4": 157,
-      "rgba8": 37, "rg8": 16, "rg16": 77, "rgba16f": 97}
-# Khronos Data Format 1.3 colour models.
+      "rgba8": 37, "rg8": 16, "rg16": 77, "rgba16f": 97,
+      "bc4": 139, "bc4s": 140}  # VK_FORMAT_BC4_UNORM_BLOCK, VK_FORMAT_BC4_SNORM_BLOCK
+# Khronos Data Format 1.3 colour models (KHR_DF_MODEL_BC4 = 131).
 MODEL = {"bc1": 128, "bc3n": 130, "bc5": 132, "bc5s": 132, "bc7": 134, "eac-rg11": 161, "astc4x4": 162,
-         "rgba8": 1, "rg8": 1, "rg16": 1, "rgba16f": 1}
+         "rgba8": 1, "rg8": 1, "rg16": 1, "rgba16f": 1, "bc4": 131, "bc4s": 131}
 SAMPLES = {"bc1": 1, "bc3n": 2, "bc5": 2, "bc5s": 2, "bc7": 1, "eac-rg11": 2, "astc4x4": 1,
-           "rgba8": 4, "rg8": 2, "rg16": 2, "rgba16f": 4}
+           "rgba8": 4, "rg8": 2, "rg16": 2, "rgba16f": 4, "bc4": 1, "bc4s": 1}
 KTX2_IDENTIFIER = b"\xabKTX 20\xbb\r\n\x1a\n"
 
 
@@ -155,13 +178,15 @@ def test_ktx2_header_index_dfd_and_levels(tmp_path, format):
     assert w[3] == (0x0303 if block else 0)  # texel block 4×4 (stored minus one)
     unit = BLOCK_BYTES.get(format, TEXEL_BYTES.get(format, 16))
     assert w[4] == unit and w[5] == 0  # bytesPlane0
-    signed = format == "bc5s"
+    signed = format in ("bc5s", "bc4s")
     sample_bits = unit * 8 // SAMPLES[format]
     for s in range(SAMPLES[format]):
         bit_offset, bit_length = w[6 + 4 * s] & 0xFFFF, (w[6 + 4 * s] >> 16) & 0xFF
         channel = w[6 + 4 * s] >> 24
         assert (bit_offset, bit_length + 1) == (s * sample_bits, sample_bits)
         assert bool(channel & 0x40) == (signed or format == "rgba16f")  # KHR_DF_SAMPLE_DATATYPE_SIGNED
+        if format in SCALAR:
+            assert channel & 0xF == 0  # KHR_DF_CHANNEL_BC4_DATA
         lower, upper = w[8 + 4 * s], w[9 + 4 * s]
         if signed:
             assert (lower, upper) == (0x80000000, 0x7FFFFFFF)

@@ -1,102 +1,324 @@
-"""Texture formats of a normal map as the containers store them, block or not, and mip chains.
+"""The texture-format registry: every format a DDS or KTX2 file of this project holds, one row each.
 
-A texture format names the bytes of one level: a block format (``BLOCK_FORMATS``) or an
-uncompressed one made by ``normaltools.codec`` (round to nearest). ``encode_mip_chain`` builds
-the chain with ``normaltools.mips`` (unnormalized averages carried down), renormalizes each level
-and encodes it: stored codes are never averaged.
+A row (``TextureFormat``) says everything about a format that any module needs — its bytes (4×4
+blocks or texels), what the values mean (normals as ``xy`` or ``rgb``, or one ``scalar`` channel:
+heights, roughness, AO), its DXGI code and legacy FourCC (DDS), its VkFormat and data format
+descriptor (KTX2), its encoder and its decoder — so that the codec, the containers and the command
+line look a format up here once and never test its name. Adding a format is one row (and its
+per-block functions in ``encoder``).
+
+``encode_texture`` / ``decode_texture`` are one level's stored form; ``encode_mip_chain`` builds
+the chain with ``normaltools.mips`` (unnormalized averages carried down; normals renormalized per
+level, scalars stored as their plain averages) and encodes each level: stored codes are never
+averaged. A ``Texture`` is what a container holds: a format, a size, 2-D or cube, and its levels.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
+from typing import Callable
 
 import numpy as np
 
 from ..errors import InvalidDataError, UsageError
-from .encoder import BLOCK_FORMATS, block_grid, decode_blocks, encode_blocks
+from . import encoder
+from .encoder import QUALITIES, block_grid, check_normals, check_quality, check_scalars
+
+# --- Khronos Data Format Specification 1.3 (khr_df.h): the KTX2 descriptor of each format -------
+
+KHR_DF_MODEL_RGBSDA, KHR_DF_MODEL_BC1A, KHR_DF_MODEL_BC3, KHR_DF_MODEL_BC4 = 1, 128, 130, 131
+KHR_DF_MODEL_BC5, KHR_DF_MODEL_BC7, KHR_DF_MODEL_ETC2, KHR_DF_MODEL_ASTC = 132, 134, 161, 162
+KHR_DF_SAMPLE_DATATYPE_SIGNED, KHR_DF_SAMPLE_DATATYPE_FLOAT = 0x40, 0x80
+CHANNEL_RED, CHANNEL_GREEN, CHANNEL_BLUE, CHANNEL_ALPHA = 0, 1, 2, 15  # also BC4/BC5/ETC2 red, green; BCn colour = 0
+UNORM_BLOCK = (0, 0xFFFFFFFF)
+SNORM_BLOCK = (0x80000000, 0x7FFFFFFF)
+FLOAT_RANGE = (0xBF800000, 0x3F800000)  # -1.0f, 1.0f
+_SIGNED = KHR_DF_SAMPLE_DATATYPE_SIGNED
+_RGBA = (CHANNEL_RED, CHANNEL_GREEN, CHANNEL_BLUE, CHANNEL_ALPHA)
 
 
 @dataclass(frozen=True)
 class TextureFormat:
-    """One level's storage: ``block`` formats hold 4×4 blocks of ``unit_bytes``, others texels."""
+    """One format's row. A sample is (bit offset, bit length, channel with qualifiers, lower, upper)."""
 
-    name: str
-    block: bool
-    unit_bytes: int
-    encoding: str  # the normal encoding it implies: "xy" or "rgb"
-    channels: int  # stored channels (texel formats)
-    dtype: str  # texel dtype (texel formats) or "uint8" (block bytes)
+    name: str  # the command line's --format name
     description: str
+    block: bool  # 4×4 blocks of unit_bytes, or texels of unit_bytes
+    unit_bytes: int
+    channels: int  # texel formats: stored channels; block formats: the values a block decodes to
+    encoding: str  # what the values are: "xy" or "rgb" normals, or one "scalar" channel
+    dtype: str  # texel dtype, or "uint8" (block bytes)
+    dxgi: int | None  # DXGI_FORMAT (dxgiformat.h); None: no DDS form
+    fourcc: bytes | None  # the legacy DDS FourCC, if it has one
+    vk_format: int  # VkFormat (vulkan_core.h)
+    dfd_model: int  # KHR_DF_MODEL_*
+    type_size: int  # KTX2 typeSize
+    samples: tuple
+    encode: Callable  # (values, *, quality, backend, queue) → stored level
+    decode: Callable  # (stored, *, height, width) → normals (H, W, 3) or values (H, W), float32
+    decode_channels: Callable | None = None  # block formats: (blocks, *, height, width) → channels, float64
+    signed: bool = False  # scalar formats: values in [−1, 1], else [0, 1]
+
+    @property
+    def normals(self) -> bool:
+        """Whether the format stores normals (else one scalar channel)."""
+        return self.encoding != "scalar"
+
+    @property
+    def value_range(self) -> tuple[float, float]:
+        """The values a scalar format stores (encoders clamp to it)."""
+        return (-1.0, 1.0) if self.signed else (0.0, 1.0)
 
 
-_ENCODING = {"bc5": "xy", "bc5s": "xy", "bc3n": "xy", "eac-rg11": "xy", "astc4x4": "xy", "bc1": "rgb", "bc7": "rgb"}
+# --- encoders and decoders of the texel formats, and of blocks as normals or values ----------------
 
-#: Every format a DDS or KTX2 output can hold, by the CLI's name.
-TEXTURE_FORMATS = {
-    **{name: TextureFormat(name, True, size, _ENCODING[name], 0, "uint8", text)
-       for name, (size, text) in BLOCK_FORMATS.items()},
-    "rgba8": TextureFormat("rgba8", False, 4, "rgb", 4, "uint8", "rgb = n·0.5 + 0.5 at 8 bits, alpha 255"),
-    "rg8": TextureFormat("rg8", False, 2, "xy", 2, "uint8", "x, y at 8 bits; z rebuilt"),
-    "rg16": TextureFormat("rg16", False, 4, "xy", 2, "uint16", "x, y at 16 bits; z rebuilt"),
-    "rgba16f": TextureFormat("rgba16f", False, 8, "rgb", 4, "float16", "rgb = n·0.5 + 0.5 as half floats, alpha 1"),
-    # not a normal format: the roughness chain written beside a normal map
-    "r8": TextureFormat("r8", False, 1, "scalar", 1, "uint8", "one channel at 8 bits (roughness)"),
-}
-#: The formats that store normals (the command line's --format choices).
-NORMAL_FORMATS = tuple(name for name, spec in TEXTURE_FORMATS.items() if spec.encoding != "scalar")
-_BITS = {"uint8": 8, "uint16": 16, "float16": "half"}
+
+def _encode_texels(normals, *, encoding, bits, alpha, quality="normal", backend=None, queue=None):
+    from ..codec import encode_normals, opaque_value
+
+    stored = encode_normals(normals, encoding=encoding, bits=bits, backend=backend, queue=queue)
+    if alpha:
+        stored = np.concatenate([stored, np.full(stored.shape[:2] + (1,), opaque_value(stored.dtype), stored.dtype)],
+                                axis=2)
+    return np.ascontiguousarray(stored)
+
+
+def _decode_texels(data, *, encoding, height, width):
+    from ..codec import decode_normals
+
+    return decode_normals(data[:, :, :3] if data.shape[2] == 4 else data, encoding=encoding, backend="numpy")
+
+
+def _encode_unorm8(values, *, quality="normal", backend=None, queue=None):
+    """Round to nearest: code k holds [(k − ½)/255, (k + ½)/255); outside [0, 1] clamped."""
+    return np.rint(np.clip(np.asarray(values, np.float64), 0, 1) * 255).astype(np.uint8)[:, :, None]
+
+
+def _decode_unorm8(data, *, height, width):
+    return (data[:, :, 0] / np.float32(255)).astype(np.float32)
+
+
+def _xy_normals(channels):
+    from ..reference.blocks import rebuild_z
+
+    return rebuild_z(channels)
+
+
+def _rgb_normals(channels):
+    n = channels * 2 - 1
+    length = np.linalg.norm(n, axis=-1, keepdims=True)
+    return np.where(length > 0.01, n / np.maximum(length, 1e-12), np.array([0.0, 0.0, 1.0]))
+
+
+#: What a block format's decoded channels mean, by encoding.
+_FROM_CHANNELS = {"xy": _xy_normals, "rgb": _rgb_normals, "scalar": lambda channels: channels[:, :, 0]}
+
+
+def _decode_block_format(blocks, *, channels, encoding, height, width):
+    return _FROM_CHANNELS[encoding](channels(blocks, height=height, width=width)).astype(np.float32)
+
+
+def _block_format(name, description, unit_bytes, channels, encoding, *, dxgi, fourcc, vk_format, dfd_model,
+                  samples, encode, decode_channels, signed=False):
+    return TextureFormat(name, description, True, unit_bytes, channels, encoding, "uint8", dxgi, fourcc, vk_format,
+                         dfd_model, 1, samples, encode,
+                         partial(_decode_block_format, channels=decode_channels, encoding=encoding),
+                         decode_channels, signed)
+
+
+def _reference(format):
+    return partial(encoder.decode_reference, format=format)
+
+
+def _external(format):
+    return partial(encoder.encode_external, format=format), partial(encoder.decode_external, format=format)
+
+
+def _bc4(name, signed):
+    return _block_format(
+        name, f"BC4 {'SNORM: one signed channel in [−1, 1]' if signed else 'UNORM: one channel in [0, 1]'} "
+        "(heights, roughness, AO)", 8, 1, "scalar", dxgi=81 if signed else 80, fourcc=None if signed else b"ATI1",
+        vk_format=140 if signed else 139, dfd_model=KHR_DF_MODEL_BC4,
+        samples=((0, 64, CHANNEL_RED | (_SIGNED if signed else 0), *(SNORM_BLOCK if signed else UNORM_BLOCK)),),
+        encode=partial(encoder.encode_bc4, signed=signed), decode_channels=_reference(name), signed=signed)
+
+
+_BC7, _EAC, _ASTC = _external("bc7"), _external("eac-rg11"), _external("astc4x4")
+
+#: Every format a DDS or KTX2 output can hold, by the command line's name. DXGI codes from
+#: dxgiformat.h, VkFormats from vulkan_core.h, models from khr_df.h.
+TEXTURE_FORMATS = {spec.name: spec for spec in (
+    _block_format("bc5", "BC5 UNORM: x in R, y in G (two BC4 blocks); z rebuilt", 16, 2, "xy",
+                  dxgi=83, fourcc=b"ATI2", vk_format=141, dfd_model=KHR_DF_MODEL_BC5,
+                  samples=((0, 64, CHANNEL_RED, *UNORM_BLOCK), (64, 64, CHANNEL_GREEN, *UNORM_BLOCK)),
+                  encode=partial(encoder.encode_bc5, signed=False), decode_channels=_reference("bc5")),
+    _block_format("bc5s", "BC5 SNORM: as bc5, signed (stores 0 exactly)", 16, 2, "xy",
+                  dxgi=84, fourcc=None, vk_format=142, dfd_model=KHR_DF_MODEL_BC5,
+                  samples=((0, 64, CHANNEL_RED | _SIGNED, *SNORM_BLOCK),
+                           (64, 64, CHANNEL_GREEN | _SIGNED, *SNORM_BLOCK)),
+                  encode=partial(encoder.encode_bc5, signed=True), decode_channels=_reference("bc5s")),
+    _block_format("bc3n", "BC3n / DXT5nm: x in alpha, y in the colour block's green (R = 1, B = 0)", 16, 2, "xy",
+                  dxgi=77, fourcc=b"DXT5", vk_format=137, dfd_model=KHR_DF_MODEL_BC3,
+                  samples=((0, 64, CHANNEL_ALPHA, *UNORM_BLOCK), (64, 64, 0, *UNORM_BLOCK)),
+                  encode=encoder.encode_bc3n, decode_channels=_reference("bc3n")),
+    _block_format("bc1", "BC1: rgb = n·0.5 + 0.5 at 5:6:5, for comparison and old targets", 8, 3, "rgb",
+                  dxgi=71, fourcc=b"DXT1", vk_format=131, dfd_model=KHR_DF_MODEL_BC1A,
+                  samples=((0, 64, 0, *UNORM_BLOCK),), encode=encoder.encode_bc1, decode_channels=_reference("bc1")),
+    _block_format("bc7", "BC7 (etcpak): rgb = n·0.5 + 0.5, alpha 1", 16, 3, "rgb",
+                  dxgi=98, fourcc=None, vk_format=145, dfd_model=KHR_DF_MODEL_BC7,
+                  samples=((0, 128, 0, *UNORM_BLOCK),), encode=_BC7[0], decode_channels=_BC7[1]),
+    _block_format("eac-rg11", "EAC RG11 (etcpak): x in R, y in G at 11 bits; z rebuilt", 16, 2, "xy",
+                  dxgi=None, fourcc=None, vk_format=155, dfd_model=KHR_DF_MODEL_ETC2,
+                  samples=((0, 64, CHANNEL_RED, *UNORM_BLOCK), (64, 64, CHANNEL_GREEN, *UNORM_BLOCK)),
+                  encode=_EAC[0], decode_channels=_EAC[1]),
+    _block_format("astc4x4", "ASTC 4×4 LDR (astcenc, normal mode): x in RGB, y in A; z rebuilt", 16, 2, "xy",
+                  dxgi=None, fourcc=None, vk_format=157, dfd_model=KHR_DF_MODEL_ASTC,
+                  samples=((0, 128, 0, *UNORM_BLOCK),), encode=_ASTC[0], decode_channels=_ASTC[1]),
+    _bc4("bc4", False),
+    _bc4("bc4s", True),
+    TextureFormat("rgba8", "rgb = n·0.5 + 0.5 at 8 bits, alpha 255", False, 4, 4, "rgb", "uint8", 28, None, 37,
+                  KHR_DF_MODEL_RGBSDA, 1, tuple((8 * i, 8, c, 0, 255) for i, c in enumerate(_RGBA)),
+                  partial(_encode_texels, encoding="rgb", bits=8, alpha=True),
+                  partial(_decode_texels, encoding="rgb")),
+    TextureFormat("rg8", "x, y at 8 bits; z rebuilt", False, 2, 2, "xy", "uint8", 49, None, 16,
+                  KHR_DF_MODEL_RGBSDA, 1, ((0, 8, CHANNEL_RED, 0, 255), (8, 8, CHANNEL_GREEN, 0, 255)),
+                  partial(_encode_texels, encoding="xy", bits=8, alpha=False), partial(_decode_texels, encoding="xy")),
+    TextureFormat("rg16", "x, y at 16 bits; z rebuilt", False, 4, 2, "xy", "uint16", 35, None, 77,
+                  KHR_DF_MODEL_RGBSDA, 2, ((0, 16, CHANNEL_RED, 0, 65535), (16, 16, CHANNEL_GREEN, 0, 65535)),
+                  partial(_encode_texels, encoding="xy", bits=16, alpha=False), partial(_decode_texels, encoding="xy")),
+    TextureFormat("rgba16f", "rgb = n·0.5 + 0.5 as half floats, alpha 1", False, 8, 4, "rgb", "float16", 10, None, 97,
+                  KHR_DF_MODEL_RGBSDA, 2,
+                  tuple((16 * i, 16, c | KHR_DF_SAMPLE_DATATYPE_FLOAT | _SIGNED, *FLOAT_RANGE)
+                        for i, c in enumerate(_RGBA)),
+                  partial(_encode_texels, encoding="rgb", bits="half", alpha=True),
+                  partial(_decode_texels, encoding="rgb")),
+    TextureFormat("r8", "one channel at 8 bits (roughness, heights)", False, 1, 1, "scalar", "uint8", 61, None, 9,
+                  KHR_DF_MODEL_RGBSDA, 1, ((0, 8, CHANNEL_RED, 0, 255),), _encode_unorm8, _decode_unorm8),
+)}
+#: The formats that store normals (height2normal's --format choices).
+NORMAL_FORMATS = tuple(name for name, spec in TEXTURE_FORMATS.items() if spec.normals)
+#: The formats that store one scalar channel (convert's other --format choices).
+SCALAR_FORMATS = tuple(name for name, spec in TEXTURE_FORMATS.items() if not spec.normals)
+#: The block formats → (bytes per 4×4 block, what is stored).
+BLOCK_FORMATS = {name: (spec.unit_bytes, spec.description) for name, spec in TEXTURE_FORMATS.items() if spec.block}
 
 
 def texture_format(name: str) -> TextureFormat:
     """The ``TextureFormat`` called ``name``; ``UsageError`` naming the choices otherwise."""
     try:
         return TEXTURE_FORMATS[name]
-    except KeyError:
+    except (KeyError, TypeError):
         raise UsageError(f"texture format must be one of {', '.join(TEXTURE_FORMATS)}, not {name!r}") from None
 
 
-def encode_texture(normals, *, format: str, quality: str = "normal", backend: str | None = None,
+def block_format(name: str) -> TextureFormat:
+    """The block format called ``name``; ``UsageError`` naming the choices otherwise."""
+    spec = TEXTURE_FORMATS.get(name) if isinstance(name, str) else None
+    if spec is None or not spec.block:
+        raise UsageError(f"block format must be one of {', '.join(BLOCK_FORMATS)}, not {name!r}")
+    return spec
+
+
+def _checked_values(values, spec):
+    return check_normals(values) if spec.normals else check_scalars(values)
+
+
+def encode_blocks(values, *, format: str = "bc5", quality: str = "normal", backend: str | None = None,
+                  queue=None) -> np.ndarray:
+    """Compress a normal map (or, for bc4 and bc4s, one scalar channel) into GPU blocks.
+
+    Parameters
+    ----------
+    values : (H, W, 3) array_like, or (H, W) for a scalar format
+        Unit normals (tangent space: z ≥ 0), or values in [0, 1] (bc4) / [−1, 1] (bc4s; clamped
+        to the range). Any size: blocks at the edge repeat the edge texels.
+    format : {"bc5", "bc5s", "bc3n", "bc1", "bc7", "eac-rg11", "astc4x4", "bc4", "bc4s"}
+    quality : {"fast", "normal", "best"}
+        For bc5, bc5s, bc3n, bc4 and bc4s (``QUALITIES``); the library formats map it to their own
+        presets.
+
+    Returns
+    -------
+    blocks : (ceil(H/4), ceil(W/4), B) uint8
+        B bytes per block (``BLOCK_FORMATS``), blocks in row-major order: the bytes a DDS or KTX2
+        level holds.
+
+    Notes
+    -----
+    For normals the error minimized is ``|n − n̂|² = 2 − 2 cos θ`` with
+    ``n̂ = (x, y, sqrt(max(0, 1 − x² − y²)))`` rebuilt from the decoded codes; for a scalar it is
+    the value's own squared error (``docs/blocks.md`` has the steps and the measured errors).
+    """
+    spec = block_format(format)
+    check_quality(quality)
+    return spec.encode(_checked_values(values, spec), quality=quality, backend=backend, queue=queue)
+
+
+def decode_blocks(blocks, *, format: str, height: int, width: int, return_channels: bool = False):
+    """Decompress blocks as a shader reads them.
+
+    Parameters
+    ----------
+    blocks : (ceil(height/4), ceil(width/4), B) uint8
+    format : str
+        One of ``BLOCK_FORMATS``.
+    return_channels : bool
+        Also return the decoded channel values (x, y in [−1, 1] for the two-channel formats, rgb
+        in [0, 1] for bc1 and bc7, the value for bc4 and bc4s), (height, width, C) float64.
+
+    Returns
+    -------
+    normals : (height, width, 3) float32, or values : (height, width) float32 for bc4 / bc4s
+        Two-channel formats rebuild ``z = sqrt(max(0, 1 − x² − y²))`` (normalized where
+        ``x² + y² > 1``); rgb formats are expanded and normalized (a texel with no direction
+        becomes (0, 0, 1)). The BC family follows the D3D rule: interpolants exact, not rounded.
+    """
+    spec = block_format(format)
+    blocks = np.asarray(blocks)
+    expected = block_grid(height, width) + (spec.unit_bytes,)
+    if blocks.dtype != np.uint8 or blocks.shape != expected:
+        raise InvalidDataError(f"{format} blocks of a {height}×{width} image are a {expected} uint8 array, "
+                               f"not {blocks.shape} {blocks.dtype}")
+    channels = spec.decode_channels(blocks, height=height, width=width)
+    decoded = _FROM_CHANNELS[spec.encoding](channels).astype(np.float32)
+    return (decoded, channels) if return_channels else decoded
+
+
+def encode_texture(values, *, format: str, quality: str = "normal", backend: str | None = None,
                    queue=None) -> np.ndarray:
     """One level's stored form: (BH, BW, bytes) uint8 blocks, or (H, W, C) texels.
 
     Parameters
     ----------
-    normals : (H, W, 3) array_like
-        Unit normals.
+    values : (H, W, 3) array_like, or (H, W) for a scalar format
+        Unit normals, or one channel (``TextureFormat.value_range``; clamped to it).
     format : str
         One of ``TEXTURE_FORMATS``.
     """
     spec = texture_format(format)
-    if spec.encoding == "scalar":
-        raise UsageError(f"{format} stores one channel, not normals; use one of {', '.join(NORMAL_FORMATS)}")
     if spec.block:
-        return encode_blocks(normals, format=format, quality=quality, backend=backend, queue=queue)
-    from ..codec import encode_normals, opaque_value
-
-    normals = np.asarray(normals)
-    if normals.ndim != 3 or normals.shape[2] != 3 or 0 in normals.shape:
-        raise InvalidDataError(f"a normal map is an (H, W, 3) array; got shape {normals.shape}")
-    stored = encode_normals(normals, encoding=spec.encoding, bits=_BITS[spec.dtype], backend=backend, queue=queue)
-    if spec.channels == 4:
-        alpha = np.full(stored.shape[:2] + (1,), opaque_value(stored.dtype), stored.dtype)
-        stored = np.concatenate([stored, alpha], axis=2)
-    return np.ascontiguousarray(stored)
+        return encode_blocks(values, format=format, quality=quality, backend=backend, queue=queue)
+    if spec.normals:
+        values = np.asarray(values)
+        if values.ndim != 3 or values.shape[2] != 3 or 0 in values.shape:
+            raise InvalidDataError(f"a normal map is an (H, W, 3) array; got shape {values.shape}")
+    else:
+        values = check_scalars(values)
+    return spec.encode(values, quality=quality, backend=backend, queue=queue)
 
 
 def decode_texture(data, *, format: str, height: int, width: int) -> np.ndarray:
-    """The inverse of ``encode_texture``: (height, width, 3) float32 unit normals."""
+    """The inverse of ``encode_texture``: (height, width, 3) float32 unit normals, or (height, width)
+    float32 values for a scalar format."""
     spec = texture_format(format)
-    if spec.encoding == "scalar":
-        raise UsageError(f"{format} stores one channel, not normals")
     if spec.block:
         return decode_blocks(data, format=format, height=height, width=width)
-    from ..codec import decode_normals
-
     data = np.asarray(data)
     if data.shape != (height, width, spec.channels) or data.dtype != np.dtype(spec.dtype):
         raise InvalidDataError(f"{format} texels of a {height}×{width} image are ({height}, {width}, "
                                f"{spec.channels}) {spec.dtype}, not {data.shape} {data.dtype}")
-    return decode_normals(data[:, :, :3] if spec.channels == 4 else data, encoding=spec.encoding, backend="numpy")
+    return spec.decode(data, height=height, width=width)
 
 
 def level_bytes(format: str, height: int, width: int) -> int:
@@ -120,22 +342,85 @@ def renormalized(level) -> np.ndarray:
     return unit
 
 
-def encode_mip_chain(normals, *, format: str, quality: str = "normal", mips: bool = True, border: str = "wrap",
+def encode_mip_chain(values, *, format: str, quality: str = "normal", mips: bool = True, border: str = "wrap",
                      filter: str = "box", levels: int | None = None, backend: str | None = None, queue=None):
-    """Encode a normal map and (with ``mips``) its full mip chain, level 0 first.
+    """Encode a normal map (or one scalar channel) and, with ``mips``, its full mip chain, level 0 first.
 
     Returns
     -------
     levels : list of ndarray
-        ``encode_texture`` of each renormalized level.
-    chain : list of (H_k, W_k, 3) float32
-        The unnormalized averages (``normal_mip_chain``), whose lengths are the spread.
+        ``encode_texture`` of each level: normals renormalized, scalars as averaged.
+    chain : list of (H_k, W_k, 3) float32, or (H_k, W_k) for a scalar format
+        The unnormalized averages (``mip_chain``), whose lengths are the normals' spread.
     """
-    from ..mips import normal_mip_chain
+    from ..mips import mip_chain, normal_mip_chain
 
-    texture_format(format)
-    chain = normal_mip_chain(normals, border=border, filter=filter, levels=levels if mips else 1,
-                             backend=backend, queue=queue)
-    encoded = [encode_texture(renormalized(level), format=format, quality=quality, backend=backend, queue=queue)
-               for level in chain]
+    spec = texture_format(format)
+    count = levels if mips else 1
+    if spec.normals:
+        chain = normal_mip_chain(values, border=border, filter=filter, levels=count, backend=backend, queue=queue)
+        stored = [renormalized(level) for level in chain]
+    else:
+        chain = mip_chain(check_scalars(values), border=border, filter=filter, levels=count, backend=backend,
+                          queue=queue)
+        stored = chain
+    encoded = [encode_texture(level, format=format, quality=quality, backend=backend, queue=queue)
+               for level in stored]
     return encoded, chain
+
+
+@dataclass
+class Texture:
+    """A texture ready for a container: one of ``TEXTURE_FORMATS``, a level-0 size, 2-D or a cube
+    map, and ``levels[k]``, level k's array as ``encode_texture`` returns it ((BH, BW, bytes) uint8
+    blocks or (H, W, C) texels), with a leading axis of 6 faces (+X, −X, +Y, −Y, +Z, −Z) for a cube."""
+
+    format: str
+    height: int
+    width: int
+    levels: list
+    cube: bool = False
+
+    def level_size(self, k: int) -> tuple[int, int]:
+        return max(1, self.height >> k), max(1, self.width >> k)
+
+    def level_shape(self, k: int) -> tuple[int, ...]:
+        spec = texture_format(self.format)
+        h, w = self.level_size(k)
+        shape = (block_grid(h, w) + (spec.unit_bytes,)) if spec.block else (h, w, spec.channels)
+        return ((6,) if self.cube else ()) + shape
+
+    def level_dtype(self) -> np.dtype:
+        return np.dtype(texture_format(self.format).dtype)
+
+    def face_bytes(self, k: int) -> int:
+        h, w = self.level_size(k)
+        return level_bytes(self.format, h, w)
+
+    def check(self) -> "Texture":
+        """Raise ``InvalidDataError`` unless every level has the shape and dtype its format needs."""
+        texture_format(self.format)
+        if self.height < 1 or self.width < 1:
+            raise InvalidDataError(f"a texture is at least 1×1, not {self.height}×{self.width}")
+        if self.cube and self.height != self.width:
+            raise InvalidDataError(f"cube map faces are square, not {self.height}×{self.width}")
+        if not 1 <= len(self.levels) <= max(self.height, self.width).bit_length():
+            raise InvalidDataError(f"a {self.height}×{self.width} texture has 1 to "
+                                   f"{max(self.height, self.width).bit_length()} levels, not {len(self.levels)}")
+        for k, level in enumerate(self.levels):
+            level = np.asarray(level)
+            if level.shape != self.level_shape(k) or level.dtype != self.level_dtype():
+                raise InvalidDataError(f"{self.format} level {k} must be a {self.level_shape(k)} "
+                                       f"{self.level_dtype()} array, not {level.shape} {level.dtype}")
+        return self
+
+    def face_level_bytes(self, k: int, face: int) -> bytes:
+        level = np.asarray(self.levels[k])
+        data = level[face] if self.cube else level
+        little = data.dtype.newbyteorder("<")
+        return np.ascontiguousarray(data, dtype=little).tobytes()
+
+
+__all__ = ["BLOCK_FORMATS", "NORMAL_FORMATS", "QUALITIES", "SCALAR_FORMATS", "TEXTURE_FORMATS", "Texture",
+           "TextureFormat", "block_format", "decode_blocks", "decode_texture", "encode_blocks", "encode_mip_chain",
+           "encode_texture", "level_bytes", "texture_format"]

@@ -21,7 +21,8 @@ from .publish import OutputExistsError, Transaction, is_temporary_name, publicat
 from .apng import encode_apng, write_apng
 from .cubemap import read_ktx_cubemap, write_cubemap
 from .mesh import MESH_FORMATS, read_mesh, write_mesh
-from .textures import Texture, check_texture_output, read_texture, write_texture
+from .textures import (Texture, TextureOutput, check_texture_output, default_roughness_path, read_texture,
+                       write_normal_texture, write_scalar_texture, write_texture)
 
 __all__ = [
     "MESH_FORMATS",
@@ -38,6 +39,8 @@ __all__ = [
     "read_ktx_cubemap",
     "read_mesh",
     "Texture",
+    "TextureOutput",
+    "default_roughness_path",
     "check_texture_output",
     "encode_apng",
     "read_texture",
@@ -46,5 +49,7 @@ __all__ = [
     "write_cubemap",
     "write_image",
     "write_mesh",
+    "write_normal_texture",
+    "write_scalar_texture",
     "write_texture",
 ]

@@ -4,8 +4,10 @@ reader for what it writes.
 Microsoft's layout: ``"DDS "``, DDS_HEADER (124 bytes) with DDS_PIXELFORMAT, then either the DX10
 extension header DDS_HEADER_DXT10 (FourCC ``DX10``: DXGI format, resource dimension
 TEXTURE2D = 3, misc flag TEXTURECUBE = 4 for cube maps, array size 1, alpha mode) or, for old
-readers, a legacy pixel format: FourCC ``ATI2`` (BC5 UNORM), ``DXT5`` (BC3n), ``DXT1`` (BC1), or
-RGBA8 bit masks. Data: for each face (one for a 2-D texture), every mip level, level 0 first.
+readers, a legacy pixel format: FourCC ``ATI2`` (BC5 UNORM), ``ATI1`` (BC4 UNORM), ``DXT5`` (BC3n),
+``DXT1`` (BC1), or RGBA8 bit masks. The codes come from the format registry
+(``normaltools.blocks.TEXTURE_FORMATS``: ``dxgi``, ``fourcc``). Data: for each face (one for a 2-D
+texture), every mip level, level 0 first.
 Compressed levels give DDSD_LINEARSIZE (level 0's bytes), others DDSD_PITCH (row bytes). A
 single-level texture has no DDSD_MIPMAPCOUNT and a mip count of 0. Written by hand because no
 maintained Python library here writes DX10 DDS files with mips (OpenImageIO reads DDS only).
@@ -17,9 +19,9 @@ import struct
 
 import numpy as np
 
-from ..blocks.textures import TEXTURE_FORMATS
+from ..blocks.textures import TEXTURE_FORMATS, Texture, texture_format
 from ..errors import ImageFileError, UsageError
-from .textures import Texture, read_bytes, write_chunks
+from .chunks import read_bytes, write_chunks
 
 MAGIC = b"DDS "
 HEADER_SIZE = 124
@@ -38,24 +40,10 @@ D3D10_RESOURCE_DIMENSION_TEXTURE2D = 3
 DDS_RESOURCE_MISC_TEXTURECUBE = 0x4
 DDS_ALPHA_MODE_UNKNOWN = 0
 
-#: Texture format → DXGI_FORMAT (dxgiformat.h).
-DXGI_FORMATS = {
-    "bc1": 71,  # DXGI_FORMAT_BC1_UNORM
-    "bc3n": 77,  # DXGI_FORMAT_BC3_UNORM
-    "bc5": 83,  # DXGI_FORMAT_BC5_UNORM
-    "bc5s": 84,  # DXGI_FORMAT_BC5_SNORM
-    "bc7": 98,  # DXGI_FORMAT_BC7_UNORM
-    "rgba8": 28,  # DXGI_FORMAT_R8G8B8A8_UNORM
-    "rg8": 49,  # DXGI_FORMAT_R8G8_UNORM
-    "rg16": 35,  # DXGI_FORMAT_R16G16_UNORM
-    "rgba16f": 10,  # DXGI_FORMAT_R16G16B16A16_FLOAT
-    "r8": 61,  # DXGI_FORMAT_R8_UNORM (roughness)
-}
-_FORMAT_BY_DXGI = {code: name for name, code in DXGI_FORMATS.items()}
-#: Texture format → legacy FourCC.
-FOURCC = {"bc5": b"ATI2", "bc3n": b"DXT5", "bc1": b"DXT1"}
-_FORMAT_BY_FOURCC = {code: name for name, code in FOURCC.items()}
-_FORMAT_BY_FOURCC[b"BC5U"] = "bc5"
+_FORMAT_BY_DXGI = {spec.dxgi: name for name, spec in TEXTURE_FORMATS.items() if spec.dxgi is not None}
+#: Legacy FourCC → format: the registry's, and what other writers use for the same formats.
+_FORMAT_BY_FOURCC = {**{spec.fourcc: name for name, spec in TEXTURE_FORMATS.items() if spec.fourcc is not None},
+                     b"BC5U": "bc5", b"BC4U": "bc4"}
 #: Legacy uncompressed forms: format → (flags, bit count, R, G, B, A masks).
 LEGACY_MASKS = {
     "rgba8": (DDPF_RGB | DDPF_ALPHAPIXELS, 32, 0x000000FF, 0x0000FF00, 0x00FF0000, 0xFF000000),
@@ -63,11 +51,12 @@ LEGACY_MASKS = {
 
 
 def check_dds_format(path, format: str, *, legacy: bool) -> None:
-    if format not in DXGI_FORMATS:
+    if texture_format(format).dxgi is None:
         raise UsageError(f"{path}: DDS has no DXGI format for {format}; write a .ktx2 file instead")
-    if legacy and format not in FOURCC and format not in LEGACY_MASKS:
+    if legacy and TEXTURE_FORMATS[format].fourcc is None and format not in LEGACY_MASKS:
+        legacy_formats = [name for name, spec in TEXTURE_FORMATS.items() if spec.fourcc is not None]
         raise UsageError(f"{path}: the legacy DDS header cannot hold {format} (it holds "
-                         f"{', '.join([*FOURCC, *LEGACY_MASKS])}); drop the legacy header")
+                         f"{', '.join([*legacy_formats, *LEGACY_MASKS])}); drop the legacy header")
 
 
 def dds_header(texture: Texture, *, legacy: bool = False) -> bytes:
@@ -94,14 +83,14 @@ def dds_header(texture: Texture, *, legacy: bool = False) -> bytes:
         pf_flags, bits, *masks = LEGACY_MASKS[texture.format]
         pixel_format = struct.pack("<8I", PIXEL_FORMAT_SIZE, pf_flags, 0, bits, *masks)
     else:
-        fourcc = FOURCC[texture.format] if legacy else b"DX10"
+        fourcc = spec.fourcc if legacy else b"DX10"
         pixel_format = struct.pack("<2I4s5I", PIXEL_FORMAT_SIZE, DDPF_FOURCC, fourcc, 0, 0, 0, 0, 0)
     header = struct.pack("<7I44x", HEADER_SIZE, flags, texture.height, texture.width, pitch_or_size, 0,
                          levels if levels > 1 else 0)
     header += pixel_format + struct.pack("<4I4x", caps, caps2, 0, 0)
     assert len(header) == HEADER_SIZE
     if not legacy:
-        header += struct.pack("<5I", DXGI_FORMATS[texture.format], D3D10_RESOURCE_DIMENSION_TEXTURE2D,
+        header += struct.pack("<5I", spec.dxgi, D3D10_RESOURCE_DIMENSION_TEXTURE2D,
                               DDS_RESOURCE_MISC_TEXTURECUBE if texture.cube else 0, 1, DDS_ALPHA_MODE_UNKNOWN)
     return MAGIC + header
 

@@ -6,7 +6,8 @@ pixel size, layerCount 0, faceCount 1 or 6, levelCount, supercompressionScheme 0
 index (DFD and key/value offsets; no supercompression global data), the level index (offset,
 length, uncompressed length of each level, level 0 first), the data format descriptor (one basic
 block, Khronos Data Format 1.3: the format's colour model, BT.709 primaries, a *linear* transfer
-function — normal maps are data, not sRGB colour — and one sample per channel or block half),
+function — normal maps are data, not sRGB colour — and one sample per channel or block half, as
+the format's registry row gives them),
 key/value data (``KTXwriter``), then the levels stored smallest first, each starting at a
 multiple of lcm(texel block bytes, 4). Within a level the six faces of a cube follow each other,
 +X first; rows are tightly packed, row 0 at the top (the default ``KTXorientation`` "rd").
@@ -24,79 +25,36 @@ import struct
 import numpy as np
 
 from .. import __version__
-from ..blocks.textures import TEXTURE_FORMATS
+from ..blocks.textures import TEXTURE_FORMATS, Texture, texture_format
 from ..errors import ImageFileError, UsageError
-from .textures import Texture, read_bytes, write_chunks
+from .chunks import read_bytes, write_chunks
 
 IDENTIFIER = bytes([0xAB, 0x4B, 0x54, 0x58, 0x20, 0x32, 0x30, 0xBB, 0x0D, 0x0A, 0x1A, 0x0A])
 SUPERCOMPRESSION_NONE = 0
+_FORMAT_BY_VK = {spec.vk_format: name for name, spec in TEXTURE_FORMATS.items()}
 
-#: Texture format → VkFormat (vulkan_core.h).
-VK_FORMATS = {
-    "r8": 9,  # VK_FORMAT_R8_UNORM
-    "rg8": 16,  # VK_FORMAT_R8G8_UNORM
-    "rgba8": 37,  # VK_FORMAT_R8G8B8A8_UNORM
-    "rg16": 77,  # VK_FORMAT_R16G16_UNORM
-    "rgba16f": 97,  # VK_FORMAT_R16G16B16A16_SFLOAT
-    "bc1": 131,  # VK_FORMAT_BC1_RGB_UNORM_BLOCK
-    "bc3n": 137,  # VK_FORMAT_BC3_UNORM_BLOCK
-    "bc5": 141,  # VK_FORMAT_BC5_UNORM_BLOCK
-    "bc5s": 142,  # VK_FORMAT_BC5_SNORM_BLOCK
-    "bc7": 145,  # VK_FORMAT_BC7_UNORM_BLOCK
-    "eac-rg11": 155,  # VK_FORMAT_EAC_R11G11_UNORM_BLOCK
-    "astc4x4": 157,  # VK_FORMAT_ASTC_4x4_UNORM_BLOCK
-}
-_FORMAT_BY_VK = {code: name for name, code in VK_FORMATS.items()}
-
-# Khronos Data Format Specification 1.3 (khr_df.h)
+# Khronos Data Format Specification 1.3 (khr_df.h); each format's model and samples are its
+# registry row's (dfd_model, samples: bit offset, bit length, channel with qualifiers, lower, upper).
 KHR_DF_VENDORID_KHRONOS = 0
 KHR_DF_KHR_DESCRIPTORTYPE_BASICFORMAT = 0
 KHR_DF_VERSIONNUMBER_1_3 = 2
-KHR_DF_MODEL_RGBSDA, KHR_DF_MODEL_BC1A, KHR_DF_MODEL_BC3 = 1, 128, 130
-KHR_DF_MODEL_BC5, KHR_DF_MODEL_BC7, KHR_DF_MODEL_ETC2, KHR_DF_MODEL_ASTC = 132, 134, 161, 162
 KHR_DF_PRIMARIES_BT709 = 1
 KHR_DF_TRANSFER_LINEAR = 1
 KHR_DF_FLAG_ALPHA_STRAIGHT = 0
-KHR_DF_SAMPLE_DATATYPE_SIGNED, KHR_DF_SAMPLE_DATATYPE_FLOAT = 0x40, 0x80
-CHANNEL_RED, CHANNEL_GREEN, CHANNEL_BLUE, CHANNEL_ALPHA = 0, 1, 2, 15  # also BC5/ETC2 red, green; BCn colour = 0
-UNORM_BLOCK = (0, 0xFFFFFFFF)
-SNORM_BLOCK = (0x80000000, 0x7FFFFFFF)
-FLOAT_RANGE = (0xBF800000, 0x3F800000)  # -1.0f, 1.0f
-
-#: Texture format → (colour model, texel block dimensions, typeSize, samples). A sample is
-#: (bit offset, bit length, channel type with qualifiers, sampleLower, sampleUpper).
-DESCRIPTORS = {
-    "r8": (KHR_DF_MODEL_RGBSDA, (1, 1), 1, [(0, 8, CHANNEL_RED, 0, 255)]),
-    "rg8": (KHR_DF_MODEL_RGBSDA, (1, 1), 1, [(0, 8, CHANNEL_RED, 0, 255), (8, 8, CHANNEL_GREEN, 0, 255)]),
-    "rgba8": (KHR_DF_MODEL_RGBSDA, (1, 1), 1, [(8 * i, 8, c, 0, 255) for i, c in
-                                               enumerate((CHANNEL_RED, CHANNEL_GREEN, CHANNEL_BLUE, CHANNEL_ALPHA))]),
-    "rg16": (KHR_DF_MODEL_RGBSDA, (1, 1), 2, [(0, 16, CHANNEL_RED, 0, 65535), (16, 16, CHANNEL_GREEN, 0, 65535)]),
-    "rgba16f": (KHR_DF_MODEL_RGBSDA, (1, 1), 2, [
-        (16 * i, 16, c | KHR_DF_SAMPLE_DATATYPE_FLOAT | KHR_DF_SAMPLE_DATATYPE_SIGNED, *FLOAT_RANGE)
-        for i, c in enumerate((CHANNEL_RED, CHANNEL_GREEN, CHANNEL_BLUE, CHANNEL_ALPHA))]),
-    "bc1": (KHR_DF_MODEL_BC1A, (4, 4), 1, [(0, 64, 0, *UNORM_BLOCK)]),
-    "bc3n": (KHR_DF_MODEL_BC3, (4, 4), 1, [(0, 64, CHANNEL_ALPHA, *UNORM_BLOCK), (64, 64, 0, *UNORM_BLOCK)]),
-    "bc5": (KHR_DF_MODEL_BC5, (4, 4), 1, [(0, 64, CHANNEL_RED, *UNORM_BLOCK), (64, 64, CHANNEL_GREEN, *UNORM_BLOCK)]),
-    "bc5s": (KHR_DF_MODEL_BC5, (4, 4), 1, [
-        (0, 64, CHANNEL_RED | KHR_DF_SAMPLE_DATATYPE_SIGNED, *SNORM_BLOCK),
-        (64, 64, CHANNEL_GREEN | KHR_DF_SAMPLE_DATATYPE_SIGNED, *SNORM_BLOCK)]),
-    "bc7": (KHR_DF_MODEL_BC7, (4, 4), 1, [(0, 128, 0, *UNORM_BLOCK)]),
-    "eac-rg11": (KHR_DF_MODEL_ETC2, (4, 4), 1, [(0, 64, CHANNEL_RED, *UNORM_BLOCK),
-                                                 (64, 64, CHANNEL_GREEN, *UNORM_BLOCK)]),
-    "astc4x4": (KHR_DF_MODEL_ASTC, (4, 4), 1, [(0, 128, 0, *UNORM_BLOCK)]),
-}
 
 
 def data_format_descriptor(format: str) -> bytes:
     """dfdTotalSize followed by the basic descriptor block of ``format``."""
-    model, (bw, bh), _, samples = DESCRIPTORS[format]
+    spec = texture_format(format)
+    model, samples = spec.dfd_model, spec.samples
+    bw, bh = (4, 4) if spec.block else (1, 1)
     block_size = 24 + 16 * len(samples)
     words = [
         KHR_DF_VENDORID_KHRONOS | (KHR_DF_KHR_DESCRIPTORTYPE_BASICFORMAT << 17),
         KHR_DF_VERSIONNUMBER_1_3 | (block_size << 16),
         model | (KHR_DF_PRIMARIES_BT709 << 8) | (KHR_DF_TRANSFER_LINEAR << 16) | (KHR_DF_FLAG_ALPHA_STRAIGHT << 24),
         (bw - 1) | ((bh - 1) << 8),  # texelBlockDimension0..3, each stored minus one
-        TEXTURE_FORMATS[format].unit_bytes,  # bytesPlane0 (one plane)
+        spec.unit_bytes,  # bytesPlane0 (one plane)
         0,
     ]
     for offset, length, channel, lower, upper in samples:
@@ -132,9 +90,9 @@ def ktx2_layout(texture: Texture):
         length = faces * texture.face_bytes(k)
         placed[k] = (end, length)
         end += length
-    _, _, type_size, _ = DESCRIPTORS[texture.format]
+    spec = texture_format(texture.format)
     header = IDENTIFIER + struct.pack(
-        "<9I", VK_FORMATS[texture.format], type_size, texture.width, texture.height, 0, 0, faces, levels,
+        "<9I", spec.vk_format, spec.type_size, texture.width, texture.height, 0, 0, faces, levels,
         SUPERCOMPRESSION_NONE)
     header += struct.pack("<4I2Q", dfd_offset, len(dfd), kvd_offset, len(kvd), 0, 0)
     for offset, length in placed:
@@ -143,8 +101,8 @@ def ktx2_layout(texture: Texture):
 
 
 def check_ktx2_format(path, format: str) -> None:
-    if format not in VK_FORMATS:
-        raise UsageError(f"{path}: KTX2 output holds {', '.join(VK_FORMATS)}, not {format}")
+    if format not in TEXTURE_FORMATS:
+        raise UsageError(f"{path}: KTX2 output holds {', '.join(TEXTURE_FORMATS)}, not {format}")
 
 
 def write_ktx2(path, texture: Texture, *, inputs=(), overwrite=True, transaction=None):

@@ -1,10 +1,10 @@
 """GPU texture files: what a DDS or KTX2 file holds, and the choice of container by extension.
 
-A ``Texture`` is one texture format (``normaltools.blocks.TEXTURE_FORMATS``), a level-0 size, 2-D
-or a cube map, and its mip levels, level 0 first; each level is the array ``encode_texture``
-returns ((BH, BW, bytes) uint8 blocks or (H, W, C) texels), with a leading axis of 6 faces
-(+X, −X, +Y, −Y, +Z, −Z) for a cube map. The writers stream it level by level (face by face for
-DDS) through ``write_chunks`` (``normaltools.io.publish``); the readers check every size against the file before slicing.
+A ``Texture`` (``normaltools.blocks.Texture``) is one texture format of the registry
+(``normaltools.blocks.TEXTURE_FORMATS``), a level-0 size, 2-D or a cube map, and its mip levels.
+The container modules ``dds`` and ``ktx2`` stream it level by level (face by face for DDS) through
+``chunks.write_chunks``; their readers check every size against the file before slicing. This
+module sits above both and imports them; neither imports it.
 """
 
 from __future__ import annotations
@@ -14,63 +14,15 @@ from pathlib import Path
 
 import numpy as np
 
-from ..blocks.textures import TEXTURE_FORMATS, level_bytes, texture_format
-from ..errors import ImageFileError, InvalidDataError, UsageError
-from .images import check_output_path
+from ..blocks.textures import SCALAR_FORMATS, Texture, encode_mip_chain, texture_format
+from ..errors import InvalidDataError, UsageError
 from .publish import publication
+from .chunks import read_bytes, write_chunks
+from .dds import check_dds_format, read_dds, write_dds
+from .ktx2 import check_ktx2_format, read_ktx2, write_ktx2
 
 #: Texture containers by extension.
 CONTAINERS = {".dds": "DirectDraw Surface (DX10 header, or legacy FourCC)", ".ktx2": "KTX 2.0 (Khronos)"}
-
-
-@dataclass
-class Texture:
-    """A texture ready for a container: ``levels[k]`` is level k's array (faces first for a cube)."""
-
-    format: str
-    height: int
-    width: int
-    levels: list
-    cube: bool = False
-
-    def level_size(self, k: int) -> tuple[int, int]:
-        return max(1, self.height >> k), max(1, self.width >> k)
-
-    def level_shape(self, k: int) -> tuple[int, ...]:
-        spec = TEXTURE_FORMATS[self.format]
-        h, w = self.level_size(k)
-        shape = ((-(-h // 4), -(-w // 4), spec.unit_bytes) if spec.block else (h, w, spec.channels))
-        return ((6,) if self.cube else ()) + shape
-
-    def level_dtype(self) -> np.dtype:
-        return np.dtype(TEXTURE_FORMATS[self.format].dtype)
-
-    def face_bytes(self, k: int) -> int:
-        h, w = self.level_size(k)
-        return level_bytes(self.format, h, w)
-
-    def check(self) -> "Texture":
-        """Raise ``InvalidDataError`` unless every level has the shape and dtype its format needs."""
-        texture_format(self.format)
-        if self.height < 1 or self.width < 1:
-            raise InvalidDataError(f"a texture is at least 1×1, not {self.height}×{self.width}")
-        if self.cube and self.height != self.width:
-            raise InvalidDataError(f"cube map faces are square, not {self.height}×{self.width}")
-        if not 1 <= len(self.levels) <= max(self.height, self.width).bit_length():
-            raise InvalidDataError(f"a {self.height}×{self.width} texture has 1 to "
-                                   f"{max(self.height, self.width).bit_length()} levels, not {len(self.levels)}")
-        for k, level in enumerate(self.levels):
-            level = np.asarray(level)
-            if level.shape != self.level_shape(k) or level.dtype != self.level_dtype():
-                raise InvalidDataError(f"{self.format} level {k} must be a {self.level_shape(k)} "
-                                       f"{self.level_dtype()} array, not {level.shape} {level.dtype}")
-        return self
-
-    def face_level_bytes(self, k: int, face: int) -> bytes:
-        level = np.asarray(self.levels[k])
-        data = level[face] if self.cube else level
-        little = data.dtype.newbyteorder("<")
-        return np.ascontiguousarray(data, dtype=little).tobytes()
 
 
 def container_of(path) -> str:
@@ -81,39 +33,16 @@ def container_of(path) -> str:
     return extension
 
 
-def write_chunks(path, chunks, *, inputs=(), overwrite=True, transaction=None) -> Path:
-    """Stream byte strings one after another into ``path``, published all or nothing (the one
-    writer of every container built from bytes: DDS, KTX2, KTX 1.1 cube maps)."""
-    path = check_output_path(path, inputs=inputs)  # an existing name: found when publishing
-    with publication(transaction) as joined:
-        staged = joined.stage(path, overwrite=overwrite)
-        try:
-            for chunk in chunks:
-                staged.write(chunk)
-        except ImageFileError:
-            raise
-        except OSError as error:
-            raise ImageFileError(f"{path}: writing failed ({error.strerror or error})") from error
-    return path
-
-
-def read_bytes(path) -> bytes:
-    try:
-        return Path(path).read_bytes()
-    except OSError as error:
-        raise ImageFileError(f"{path}: cannot read ({error.strerror or error})") from error
-
-
 def check_texture_output(path, *, format: str, cube: bool = False, legacy_dds: bool = False) -> str:
     """Refuse a texture output that its container cannot hold, before any work; returns the container."""
     container = container_of(path)
     texture_format(format)
     if container == ".dds":
-        from .dds import check_dds_format
-
         check_dds_format(path, format, legacy=legacy_dds)
     elif legacy_dds:
         raise UsageError(f"{path}: the legacy DDS header applies to .dds outputs only")
+    else:
+        check_ktx2_format(path, format)
     return container
 
 
@@ -123,22 +52,131 @@ def write_texture(path, texture: Texture, *, legacy_dds: bool = False, inputs=()
     as for ``write_image``)."""
     container = check_texture_output(path, format=texture.format, cube=texture.cube, legacy_dds=legacy_dds)
     if container == ".dds":
-        from .dds import write_dds
-
         return write_dds(path, texture, legacy=legacy_dds, inputs=inputs, overwrite=overwrite,
                          transaction=transaction)
-    from .ktx2 import write_ktx2
-
     return write_ktx2(path, texture, inputs=inputs, overwrite=overwrite, transaction=transaction)
 
 
 def read_texture(path) -> Texture:
     """Read a DDS or KTX2 file this project writes (the formats of ``TEXTURE_FORMATS``)."""
-    container = container_of(path)
-    if container == ".dds":
-        from .dds import read_dds
+    return read_dds(path) if container_of(path) == ".dds" else read_ktx2(path)
 
-        return read_dds(path)
-    from .ktx2 import read_ktx2
 
-    return read_ktx2(path)
+@dataclass(frozen=True)
+class TextureOutput:
+    """What ``write_normal_texture`` or ``write_scalar_texture`` wrote."""
+
+    path: Path
+    format: str
+    levels: int
+    roughness_path: Path | None = None
+
+    def summary(self) -> str:
+        """``bc5, 6 levels; roughness → OUT_roughness.dds``: the line the command line prints."""
+        text = f"{self.format}, {self.levels} level{'s' if self.levels > 1 else ''}"
+        return text + (f"; roughness → {self.roughness_path}" if self.roughness_path is not None else "")
+
+
+def default_roughness_path(path) -> Path:
+    """``NAME_roughness.EXT`` beside ``NAME.EXT``: where the roughness chain goes by default."""
+    path = Path(path)
+    return path.with_name(f"{path.stem}_roughness{path.suffix}")
+
+
+def write_normal_texture(path, normals, *, format: str = "bc5", quality: str = "normal", mips: bool = False,
+                         border: str = "wrap", filter: str = "box", legacy_dds: bool = False, roughness=None,
+                         roughness_map=None, roughness_path=None, inputs=(), overwrite=True, backend=None,
+                         queue=None) -> TextureOutput:
+    """Encode a normal map (and its mip chain) into ``path`` (.dds or .ktx2), with the roughness
+    chain of its spread beside it; both are published together or not at all.
+
+    Parameters
+    ----------
+    normals : (H, W, 3) array_like
+        Unit normals.
+    format : str
+        One of ``NORMAL_FORMATS`` (the registry's normal formats).
+    mips, border, filter, quality
+        The chain (``encode_mip_chain``): each level renormalized and encoded.
+    roughness : float, optional
+        Base GGX α: also write the roughness chain (``roughness_mip_chain``) as ``r8``.
+    roughness_map : (H, W) array_like, optional
+        Base α per texel, in [0, 1], instead of ``roughness``.
+    roughness_path : path, optional
+        Where the roughness chain goes; default ``NAME_roughness.EXT`` (``default_roughness_path``),
+        which may be replaced (a named one only with ``overwrite``).
+    inputs, overwrite
+        As for ``write_image``: the files that must not be replaced, and whether ``path`` may be.
+    """
+    from ..roughness import encode_roughness, roughness_mip_chain
+
+    spec = texture_format(format)
+    if not spec.normals:
+        raise UsageError(f"{format} stores one channel, not normals; write it with write_scalar_texture")
+    if roughness is not None and roughness_map is not None:
+        raise UsageError("give roughness or roughness_map, not both")
+    path = Path(path)
+    levels, chain = encode_mip_chain(normals, format=format, quality=quality, mips=mips, border=border,
+                                     filter=filter, backend=backend, queue=queue)
+    height, width = np.asarray(normals).shape[:2]
+    target = None
+    if roughness is not None or roughness_map is not None:
+        # computed (and so validated) before anything is written
+        named = roughness_path is not None
+        target = Path(roughness_path) if named else default_roughness_path(path)
+        alphas = roughness_mip_chain(chain, roughness=roughness or 0.0, roughness_map=roughness_map, border=border,
+                                     filter=filter, backend=backend, queue=queue)
+        rough = Texture("r8", height, width, encode_roughness(alphas))
+    with publication() as transaction:
+        write_texture(path, Texture(format, height, width, levels),
+                      legacy_dds=legacy_dds and container_of(path) == ".dds", inputs=inputs, overwrite=overwrite,
+                      transaction=transaction)
+        if target is not None:
+            write_texture(target, rough, inputs=[*inputs, path], overwrite=overwrite or not named,
+                          transaction=transaction)
+    return TextureOutput(path, format, len(levels), target)
+
+
+def write_scalar_texture(path, values, *, format: str = "bc4", quality: str = "normal", mips: bool = False,
+                         border: str = "wrap", filter: str = "box", legacy_dds: bool = False, inputs=(),
+                         overwrite=True, backend=None, queue=None) -> TextureOutput:
+    """Encode one scalar channel — heights, roughness, AO — (and its mip chain) into ``path``.
+
+    Parameters
+    ----------
+    values : (H, W) array_like
+        In [0, 1] (bc4, r8) or [−1, 1] (bc4s); values outside are refused (rescale them first).
+    format : str
+        One of ``SCALAR_FORMATS``.
+
+    Notes
+    -----
+    The values are not normals: nothing is renormalized, and each mip level holds the plain
+    (box or Kaiser) averages of level 0 (``mip_chain``).
+    """
+    spec = texture_format(format)
+    if spec.normals:
+        raise UsageError(f"{format} stores normals; write one channel as one of "
+                         f"{', '.join(SCALAR_FORMATS)}")
+    values = np.asarray(values)
+    if values.ndim == 3 and values.shape[2] == 1:
+        values = values[:, :, 0]
+    if values.ndim != 2 or 0 in values.shape:
+        raise InvalidDataError(f"a one-channel texture is an (H, W) array; got shape {values.shape}")
+    if values.dtype.kind in "fc" and not np.isfinite(values).all():
+        raise InvalidDataError("the values contain NaN or infinite values")
+    low, high = spec.value_range
+    if values.size and (values.min() < low or values.max() > high):
+        raise InvalidDataError(f"the values span [{values.min():g}, {values.max():g}]; {format} stores "
+                               f"[{low:g}, {high:g}]: rescale them first")
+    levels, _ = encode_mip_chain(values, format=format, quality=quality, mips=mips, border=border, filter=filter,
+                                 backend=backend, queue=queue)
+    height, width = values.shape
+    path = Path(path)
+    write_texture(path, Texture(format, height, width, levels), legacy_dds=legacy_dds, inputs=inputs,
+                  overwrite=overwrite)
+    return TextureOutput(path, format, len(levels))
+
+
+__all__ = ["CONTAINERS", "Texture", "TextureOutput", "check_texture_output", "container_of", "default_roughness_path",
+           "read_bytes", "read_texture", "write_chunks", "write_normal_texture", "write_scalar_texture", "write_texture"]

@@ -10,32 +10,53 @@ from . import bc4
 from .encode import image_of
 
 
-def decode_channels(blocks, *, format, height, width):
-    """(BH, BW, bytes) blocks → (height, width, C) float64 channel values.
+def bc4_channels(flat, *, signed):
+    """(B, 8) BC4 blocks → (B, 16, 1): UNORM ``c/255`` in [0, 1], SNORM ``max(c, −127)/127`` in [−1, 1]."""
+    return bc4.decode_bc4(flat, signed=signed)[:, :, None]
 
-    bc5 / bc3n: C = 2, x and y in [−1, 1] (UNORM read as ``2·c/255 − 1``, BC1 green ``2·g/63 − 1``);
-    bc5s: C = 2, ``max(c, −127)/127``; bc1: C = 3, rgb in [0, 1].
+
+def bc5_channels(flat, *, signed):
+    """(B, 16) BC5 blocks → (B, 16, 2) x, y in [−1, 1] (UNORM read as ``2·c/255 − 1``)."""
+    x = bc4.decode_bc4(flat[:, :8], signed=signed)
+    y = bc4.decode_bc4(flat[:, 8:], signed=signed)
+    if not signed:
+        x, y = 2 * x - 1, 2 * y - 1
+    return np.stack([x, y], axis=-1)
+
+
+def bc3n_channels(flat):
+    """(B, 16) BC3n blocks → (B, 16, 2): x from the alpha block, y from the colour's green (``2·g/63 − 1``)."""
+    x = 2 * bc4.decode_bc4(flat[:, :8], signed=False) - 1
+    # BC3's colour block is always read in four-colour mode (D3D); the writer keeps g0 > g1
+    # or a constant block, for which both modes agree.
+    colour = decode_bc1_four_colour(flat[:, 8:])
+    return np.stack([x, 2 * colour[:, :, 1] - 1], axis=-1)
+
+
+def bc1_channels(flat):
+    """(B, 8) BC1 blocks → (B, 16, 3) rgb in [0, 1]."""
+    return bc4.decode_bc1(flat)[:, :, :3]
+
+
+#: Format → its per-block decoder, (B, bytes) → (B, 16, C).
+CHANNEL_DECODERS = {
+    "bc4": lambda flat: bc4_channels(flat, signed=False), "bc4s": lambda flat: bc4_channels(flat, signed=True),
+    "bc5": lambda flat: bc5_channels(flat, signed=False), "bc5s": lambda flat: bc5_channels(flat, signed=True),
+    "bc3n": bc3n_channels, "bc1": bc1_channels,
+}
+
+
+def decode_channels(blocks, *, format, height, width):
+    """(BH, BW, bytes) blocks → (height, width, C) float64 channel values (``CHANNEL_DECODERS``).
+
+    bc4 / bc4s: C = 1, the value; bc5 / bc3n: C = 2, x and y in [−1, 1]; bc5s: C = 2,
+    ``max(c, −127)/127``; bc1: C = 3, rgb in [0, 1].
     """
+    if format not in CHANNEL_DECODERS:
+        raise ValueError(f"no reference decoder for {format!r}")
     blocks = np.asarray(blocks, dtype=np.uint8)
     bh, bw = blocks.shape[:2]
-    flat = blocks.reshape(bh * bw, -1)
-    if format in ("bc5", "bc5s"):
-        signed = format == "bc5s"
-        x = bc4.decode_bc4(flat[:, :8], signed=signed)
-        y = bc4.decode_bc4(flat[:, 8:], signed=signed)
-        if not signed:
-            x, y = 2 * x - 1, 2 * y - 1
-        values = np.stack([x, y], axis=-1)
-    elif format == "bc3n":
-        x = 2 * bc4.decode_bc4(flat[:, :8], signed=False) - 1
-        # BC3's colour block is always read in four-colour mode (D3D); the writer keeps g0 > g1
-        # or a constant block, for which both modes agree.
-        colour = decode_bc1_four_colour(flat[:, 8:])
-        values = np.stack([x, 2 * colour[:, :, 1] - 1], axis=-1)
-    elif format == "bc1":
-        values = bc4.decode_bc1(flat)[:, :, :3]
-    else:
-        raise ValueError(f"no reference decoder for {format!r}")
+    values = CHANNEL_DECODERS[format](blocks.reshape(bh * bw, -1))
     return image_of(values.reshape(bh, bw, 16, -1), height, width)
 
 

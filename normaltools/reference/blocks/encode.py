@@ -1,5 +1,6 @@
-"""NumPy reference encoders for normal maps in BC5 (UNORM, SNORM), BC3n and BC1: written for
-clarity, not speed; the ground truth the OpenCL ``blocks.cl`` BC5 kernel is tested against.
+"""NumPy reference encoders for normal maps in BC5 (UNORM, SNORM), BC3n and BC1, and for one
+scalar channel in BC4 (UNORM, SNORM): written for clarity, not speed; the ground truth the OpenCL
+``blocks.cl`` BC5 and BC4 kernels are tested against.
 
 Two-channel formats (BC5, BC3n) store x and y; the shader rebuilds ``z = sqrt(max(0, 1 − x² −
 y²))``. The error that matters is the angle between the original unit normal n and the rebuilt
@@ -25,6 +26,11 @@ it keeps its precision at small angles), with ``n̂`` the rebuilt normal, normal
    choosing per channel between the searched pair and the range pair (hi, lo) by that joint
    ``Σ d²`` (four finalists) — so no block is worse than the plain range encoding.
 
+BC4 (``encode_bc4``) is one such channel on its own, a scalar rather than a normal's component:
+targets UNORM ``t = 255·v`` for v in [0, 1], SNORM ``t = 127·v`` for v in [−1, 1] (clamped), unit
+weights (the error is the value's, not an angle's), step 2's search at the quality's radius, and
+each texel's nearest entry. ``best`` searches ±4 codes; there is no normal to descend on.
+
 Ties go to the first candidate in the order written (i then j ascending; indices ascending): the
 kernel follows the same order. Arithmetic is float32 as in the kernel.
 """
@@ -41,6 +47,8 @@ CHANNELS = {
     "snorm8": dict(scale=127.0, offset=0.0, low=-127, high=127, entries=8),
     "unorm6": dict(scale=31.5, offset=31.5, low=0, high=63, entries=4),
 }
+#: BC4's scalar channels: code of v = scale·v, v in [0, 1] (UNORM) or [−1, 1] (SNORM).
+SCALAR_CHANNELS = {False: dict(kind="unorm8", scale=255.0, low=0.0), True: dict(kind="snorm8", scale=127.0, low=-1.0)}
 #: Two-channel formats → (x channel, y channel).
 FORMAT_CHANNELS = {"bc5": ("unorm8", "unorm8"), "bc5s": ("snorm8", "snorm8"), "bc3n": ("unorm8", "unorm6")}
 #: Endpoint search radius per quality.
@@ -263,6 +271,19 @@ def encode_two_channel(normals, *, format="bc5", quality="normal"):
                 ix, iy = _joint_indices(n, px(), py())
     out = _pack(format, ax, bx, ix, ay, by, iy)
     return out.reshape(bh, bw, 16)
+
+
+def encode_bc4(values, *, signed=False, quality="normal"):
+    """(H, W) scalars → (BH, BW, 8) uint8 BC4 blocks (UNORM: v in [0, 1]; ``signed``: SNORM, [−1, 1])."""
+    scalar = SCALAR_CHANNELS[signed]
+    v = blocks_of(np.asarray(values, dtype=F32)[:, :, None])
+    bh, bw = v.shape[:2]
+    v = np.clip(v.reshape(-1, 16), F32(scalar["low"]), F32(1))
+    t = (v * F32(scalar["scale"])).astype(F32)
+    w = np.ones_like(t)
+    a, b, _, _ = _search(t, w, scalar["kind"], SEARCH_RADIUS[quality])
+    index, _ = _nearest(t, palette_f32(a, b, 8))
+    return bc4.pack_bc4(a.astype(np.int64), b.astype(np.int64), index, signed=signed).reshape(bh, bw, 8)
 
 
 def _pack(format, ax, bx, ix, ay, by, iy):
