@@ -261,3 +261,21 @@ def test_values_outside_the_formats_range_are_refused(tmp_path, capsys):
     assert main(["convert", str(normals), str(tmp_path / "n.dds"), "-q"]) == 0
     assert main(["convert", str(tmp_path / "n.dds"), str(tmp_path / "v.dds"), "--format", "bc4"]) == 1
     assert "normal map, not one channel" in capsys.readouterr().err
+
+
+def test_the_library_writes_what_the_command_line_writes(tmp_path, normal_png):
+    # A pipeline author gets the same files by importing the library: write_normal_texture
+    # (with the roughness chain beside it) and write_scalar_texture.
+    from normaltools import write_normal_texture, write_scalar_texture
+    from normaltools.height import unit_heights
+
+    assert main(["convert", str(normal_png), str(tmp_path / "cli.dds"), "--mips", "--roughness", "0.3", "-q"]) == 0
+    normals = np.array(decode_normals(read_image(normal_png)), dtype=np.float32)
+    written = write_normal_texture(tmp_path / "lib.dds", normals, mips=True, roughness=0.3)
+    assert written.roughness_path == tmp_path / "lib_roughness.dds" and written.levels == 6
+    assert _digest(tmp_path / "lib.dds") == _digest(tmp_path / "cli.dds")
+    assert _digest(tmp_path / "lib_roughness.dds") == _digest(tmp_path / "cli_roughness.dds")
+    heights = write_image(tmp_path / "h.png", np.rint(_smooth_heights((24, 20)) * 65535).astype(np.uint16))
+    assert main(["convert", str(heights), str(tmp_path / "cli.ktx2"), "--format", "bc4s", "--mips", "-q"]) == 0
+    write_scalar_texture(tmp_path / "lib.ktx2", unit_heights(read_image(heights)[:, :, 0]), format="bc4s", mips=True)
+    assert _digest(tmp_path / "lib.ktx2") == _digest(tmp_path / "cli.ktx2")
