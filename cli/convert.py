@@ -21,7 +21,7 @@ import time
 
 from normaltools.choices import BITS, ENCODINGS
 
-from .options import add_common_options
+from .options import add_common_options, positive_int
 from .texture_output import (add_texture_options, is_texture_path, resolve_texture_args, write_scalar_output,
                              write_texture_output)
 
@@ -47,6 +47,9 @@ def add_parser(subparsers):
     parser.add_argument("--input-encoding", choices=tuple(ENCODINGS), default=None,
                         help="how IN stores the normals when it is an image (default rgb)")
     parser.add_argument("--flip-y", action="store_true", help="negate y: OpenGL ↔ DirectX convention")
+    parser.add_argument("--max-pixels", type=positive_int, default=None, metavar="N",
+                        help="refuse inputs (images, or DDS/KTX2 by their header) of more than N pixels "
+                        "(default: what the memory available holds, or $NORMALTOOLS_MAX_PIXELS)")
     parser.add_argument("--renormalize", action="store_true",
                         help="rescale the decoded input vectors to unit length (texture outputs always do)")
     add_texture_options(parser, border=True)
@@ -72,7 +75,7 @@ def run(args) -> int:
     if texture_out and not _stores_normals(args.format):
         return _convert_scalar(source, target, args)
     if not texture_out and is_texture_path(source):
-        texture = _read_texture(source)
+        texture = _read_texture(source, args)
         if not _stores_normals(texture.format):
             return _convert_scalar(source, target, args, texture=texture)
     args.input_encoding = args.input_encoding or "rgb"
@@ -105,11 +108,11 @@ def _stores_normals(format: str) -> bool:
     return texture_format(format).normals
 
 
-def _read_texture(source):
+def _read_texture(source, args):
     from normaltools import read_texture
     from normaltools.errors import InvalidDataError
 
-    texture = read_texture(source)
+    texture = read_texture(source, max_pixels=args.max_pixels)
     if texture.cube:
         raise InvalidDataError(f"{source}: a cube map, not a normal map or one channel")
     return texture
@@ -135,7 +138,7 @@ def _convert_scalar(source, target, args, *, texture=None) -> int:
 
         check_output_path(target, inputs=[source], dtype=STORAGE[bits][0])
     started = time.perf_counter()
-    values = _read_scalar(source, texture)
+    values = _read_scalar(source, args, texture)
     if texture is None:
         summary = write_scalar_output(values, target, args, inputs=[source], backend=args.backend,
                                       overwrite=args.overwrite)
@@ -147,7 +150,7 @@ def _convert_scalar(source, target, args, *, texture=None) -> int:
     return 0
 
 
-def _read_scalar(source, texture=None):
+def _read_scalar(source, args, texture=None):
     import numpy as np
 
     from normaltools import read_image
@@ -156,12 +159,13 @@ def _read_scalar(source, texture=None):
     from normaltools.height import height_from_image, unit_heights
 
     if is_texture_path(source):
-        texture = texture or _read_texture(source)
+        texture = texture or _read_texture(source, args)
         if _stores_normals(texture.format):
             raise InvalidDataError(f"{source}: a {texture.format} normal map, not one channel")
         return decode_texture(texture.levels[0], format=texture.format, height=texture.height, width=texture.width)
     try:
-        return np.asarray(unit_heights(height_from_image(read_image(source))), dtype=np.float32)
+        return np.asarray(unit_heights(height_from_image(read_image(source, max_pixels=args.max_pixels))),
+                          dtype=np.float32)
     except InvalidDataError as error:
         raise InvalidDataError(f"{source}: {error}") from None
 
@@ -192,13 +196,13 @@ def _read_normals(source, args):
     from normaltools.errors import InvalidDataError
 
     if is_texture_path(source):
-        texture = _read_texture(source)
+        texture = _read_texture(source, args)
         if not _stores_normals(texture.format):
             raise InvalidDataError(f"{source}: a one-channel {texture.format} texture (heights, roughness?), "
                                    "not a normal map; convert it with --format bc4, bc4s or r8")
         normals = decode_texture(texture.levels[0], format=texture.format, height=texture.height, width=texture.width)
         return np.array(normals, dtype=np.float32)
-    image = read_image(source)
+    image = read_image(source, max_pixels=args.max_pixels)
     channels = ENCODINGS[args.input_encoding][0]
     if image.shape[2] < channels:
         raise InvalidDataError(f"{source}: {image.shape[2]} channel(s); the {args.input_encoding} encoding "

@@ -279,3 +279,16 @@ def test_the_library_writes_what_the_command_line_writes(tmp_path, normal_png):
     assert main(["convert", str(heights), str(tmp_path / "cli.ktx2"), "--format", "bc4s", "--mips", "-q"]) == 0
     write_scalar_texture(tmp_path / "lib.ktx2", unit_heights(read_image(heights)[:, :, 0]), format="bc4s", mips=True)
     assert _digest(tmp_path / "lib.ktx2") == _digest(tmp_path / "cli.ktx2")
+
+
+def test_a_texture_input_beyond_max_pixels_is_one_line(tmp_path, capsys):
+    from normaltools.io import Texture
+    from normaltools.io.dds import dds_header
+
+    path = tmp_path / "big.dds"
+    with open(path, "wb") as file:
+        file.write(dds_header(Texture("bc5", 32768, 32768, [np.zeros((1, 1, 16), np.uint8)])))
+        file.truncate(file.tell() + 32768 * 32768)
+    assert main(["convert", str(path), str(tmp_path / "o.png"), "--max-pixels", "16777216"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert "32768x32768" in err and "--max-pixels" in err and len(err.splitlines()) == 1

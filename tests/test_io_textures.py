@@ -373,3 +373,67 @@ def test_ktx_validate_accepts_every_ktx2_we_write(tmp_path):
         if result.returncode != 0:
             failures.append(f"{path.name}: {(result.stdout + result.stderr).strip()}")
     assert not failures, "\n".join(failures)
+
+
+# --- hostile and unusual files ------------------------------------------------------------------------
+
+
+def _sparse(path, header, data_bytes):
+    """A file of ``header`` then ``data_bytes`` zero bytes, sparse (no disk, no memory)."""
+    with open(path, "wb") as file:
+        file.write(header)
+        file.truncate(len(header) + data_bytes)
+    return path
+
+
+@pytest.mark.stability
+@pytest.mark.parametrize("extension", [".dds", ".ktx2"])
+def test_a_header_larger_than_the_pixel_limit_is_refused_before_reading(tmp_path, monkeypatch, extension):
+    # A sparse 1 GiB file whose header says 32768² BC5 (1 GiB of blocks, 16 GiB decoded): refused
+    # from the header, in one line, having allocated next to nothing (not a MemoryError).
+    import tracemalloc
+
+    from normaltools.io.dds import dds_header
+    from normaltools.io.ktx2 import ktx2_layout
+
+    big = Texture("bc5", 32768, 32768, [np.zeros((1, 1, 16), np.uint8)])
+    header = dds_header(big) if extension == ".dds" else ktx2_layout(big)[0]
+    path = _sparse(tmp_path / f"big{extension}", header, 32768 * 32768)
+    monkeypatch.setenv("NORMALTOOLS_MAX_PIXELS", str(8192 * 8192))
+    tracemalloc.start()
+    try:
+        with pytest.raises(ImageFileError) as refused:
+            read_texture(path)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    message = str(refused.value)
+    assert "32768x32768" in message and "NORMALTOOLS_MAX_PIXELS" in message and "\n" not in message
+    assert peak < 1 << 20, peak
+    with pytest.raises(ImageFileError, match="the limit asked for"):
+        read_texture(path, max_pixels=1000)
+    # a texture within the limit reads as before
+    small = write_texture(tmp_path / f"small{extension}", _texture("bc5"))
+    assert read_texture(small, max_pixels=20 * 12).height == 20
+    with pytest.raises(ImageFileError, match="more than the 239"):
+        read_texture(small, max_pixels=20 * 12 - 1)
+
+
+@pytest.mark.stability
+@pytest.mark.parametrize("extension", [".dds", ".ktx2"])
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf], ids=["nan", "inf", "-inf"])
+def test_nan_and_infinite_half_texels_are_refused_naming_the_file(tmp_path, extension, bad):
+    texture = _texture("rgba16f", mips=False)
+    texture.levels[0][3, 5, 1] = bad
+    with pytest.raises(InvalidDataError, match=r"t\.\w+: rgba16f level 0 holds NaN or infinite"):
+        write_texture(tmp_path / f"t{extension}", texture)
+    assert not list(tmp_path.iterdir())
+    # a file written by someone else: the reader refuses it, naming the file and the level
+    good = write_texture(tmp_path / f"good{extension}", _texture("rgba16f", mips=False))
+    data = bytearray(good.read_bytes())
+    one = np.float16(1.0).tobytes()
+    at = data.rfind(one)  # the last texel's alpha
+    data[at:at + 2] = np.float16(bad).tobytes()
+    (tmp_path / f"bad{extension}").write_bytes(bytes(data))
+    with pytest.raises(ImageFileError, match=r"bad\.\w+: level 0 of the rgba16f texture holds NaN or infinite"):
+        read_texture(tmp_path / f"bad{extension}")

@@ -397,8 +397,15 @@ class Texture:
         h, w = self.level_size(k)
         return level_bytes(self.format, h, w)
 
-    def check(self) -> "Texture":
-        """Raise ``InvalidDataError`` unless every level has the shape and dtype its format needs."""
+    def check(self, path=None) -> "Texture":
+        """Raise ``InvalidDataError`` unless every level has the shape and dtype its format needs
+        and float texels are finite (``path``, if given, begins the message)."""
+        try:
+            return self._check()
+        except InvalidDataError as error:
+            raise InvalidDataError(f"{path}: {error}" if path is not None else str(error)) from None
+
+    def _check(self) -> "Texture":
         texture_format(self.format)
         if self.height < 1 or self.width < 1:
             raise InvalidDataError(f"a texture is at least 1×1, not {self.height}×{self.width}")
@@ -412,6 +419,8 @@ class Texture:
             if level.shape != self.level_shape(k) or level.dtype != self.level_dtype():
                 raise InvalidDataError(f"{self.format} level {k} must be a {self.level_shape(k)} "
                                        f"{self.level_dtype()} array, not {level.shape} {level.dtype}")
+            if level.dtype.kind == "f" and not np.isfinite(level).all():
+                raise InvalidDataError(f"{self.format} level {k} holds NaN or infinite texels")
         return self
 
     def face_level_bytes(self, k: int, face: int) -> bytes:

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..blocks.textures import TEXTURE_FORMATS, Texture, texture_format
 from ..errors import ImageFileError, UsageError
-from .chunks import read_bytes, write_chunks
+from .chunks import check_finite_levels, check_texture_pixels, read_bytes, read_head, write_chunks
 
 MAGIC = b"DDS "
 HEADER_SIZE = 124
@@ -103,7 +103,7 @@ def write_dds(path, texture: Texture, *, legacy: bool = False, inputs=(), overwr
     legacy : bool
         Legacy pixel format (FourCC ATI2/DXT5/DXT1, or RGBA8 masks) instead of the DX10 header.
     """
-    texture.check()
+    texture.check(path)
     check_dds_format(path, texture.format, legacy=legacy)
 
     def chunks():
@@ -115,8 +115,19 @@ def write_dds(path, texture: Texture, *, legacy: bool = False, inputs=(), overwr
     return write_chunks(path, chunks(), inputs=inputs, overwrite=overwrite, transaction=transaction)
 
 
-def read_dds(path) -> Texture:
-    """Read a DDS file in one of the forms ``write_dds`` writes (DX10 or legacy; 2-D or cube)."""
+def read_dds(path, *, max_pixels=None) -> Texture:
+    """Read a DDS file in one of the forms ``write_dds`` writes (DX10 or legacy; 2-D or cube).
+
+    ``max_pixels``: refuse more level-0 texels (all faces) than this, from the header, before
+    reading the data (default ``max_image_pixels()``). Float texels must be finite."""
+    head = read_head(path, 4 + HEADER_SIZE + 20)
+    if len(head) < 4 + HEADER_SIZE or head[:4] != MAGIC:
+        raise ImageFileError(f"{path}: not a DDS file")
+    _, _, height, width = struct.unpack_from("<4I", head, 4)
+    cube = bool(struct.unpack_from("<I", head, 4 + 108)[0] & DDSCAPS2_CUBEMAP)
+    if len(head) >= 4 + HEADER_SIZE + 20 and head[4 + 84:4 + 88] == b"DX10":
+        cube = cube or bool(struct.unpack_from("<I", head, 4 + HEADER_SIZE + 8)[0] & DDS_RESOURCE_MISC_TEXTURECUBE)
+    check_texture_pixels(path, width, height, 6 if cube else 1, max_pixels=max_pixels)
     data = read_bytes(path)
     if len(data) < 4 + HEADER_SIZE or data[:4] != MAGIC:
         raise ImageFileError(f"{path}: not a DDS file")
@@ -164,4 +175,5 @@ def read_dds(path) -> Texture:
                                               offset=offset).reshape(shape).astype(dtype.newbyteorder("="))
             offset += count
     texture.levels = [np.stack(faces_k) if cube else faces_k[0] for faces_k in per_face]
+    check_finite_levels(path, texture)
     return texture

@@ -27,7 +27,7 @@ import numpy as np
 from .. import __version__
 from ..blocks.textures import TEXTURE_FORMATS, Texture, texture_format
 from ..errors import ImageFileError, UsageError
-from .chunks import read_bytes, write_chunks
+from .chunks import check_finite_levels, check_texture_pixels, read_bytes, read_head, write_chunks
 
 IDENTIFIER = bytes([0xAB, 0x4B, 0x54, 0x58, 0x20, 0x32, 0x30, 0xBB, 0x0D, 0x0A, 0x1A, 0x0A])
 SUPERCOMPRESSION_NONE = 0
@@ -107,7 +107,7 @@ def check_ktx2_format(path, format: str) -> None:
 
 def write_ktx2(path, texture: Texture, *, inputs=(), overwrite=True, transaction=None):
     """Write ``texture`` (2-D or cube, any number of levels) as a KTX 2.0 file, atomically."""
-    texture.check()
+    texture.check(path)
     check_ktx2_format(path, texture.format)
     header, placed = ktx2_layout(texture)
 
@@ -124,8 +124,16 @@ def write_ktx2(path, texture: Texture, *, inputs=(), overwrite=True, transaction
     return write_chunks(path, chunks(), inputs=inputs, overwrite=overwrite, transaction=transaction)
 
 
-def read_ktx2(path) -> Texture:
-    """Read a KTX 2.0 file of the kind ``write_ktx2`` writes (no supercompression, 2-D or cube)."""
+def read_ktx2(path, *, max_pixels=None) -> Texture:
+    """Read a KTX 2.0 file of the kind ``write_ktx2`` writes (no supercompression, 2-D or cube).
+
+    ``max_pixels``: refuse more level-0 texels (all faces) than this, from the header, before
+    reading the data (default ``max_image_pixels()``). Float texels must be finite."""
+    head = read_head(path, 48)
+    if len(head) < 48 or head[:12] != IDENTIFIER:
+        raise ImageFileError(f"{path}: not a KTX 2.0 file")
+    _, _, width, height, _, _, faces, _, _ = struct.unpack_from("<9I", head, 12)
+    check_texture_pixels(path, width, max(height, 1), faces if faces in (1, 6) else 1, max_pixels=max_pixels)
     data = read_bytes(path)
     if len(data) < 80 or data[:12] != IDENTIFIER:
         raise ImageFileError(f"{path}: not a KTX 2.0 file")
@@ -151,4 +159,5 @@ def read_ktx2(path) -> Texture:
         level = np.frombuffer(data, dtype=dtype, count=length // dtype.itemsize, offset=offset)
         arrays.append(level.reshape(texture.level_shape(k)).astype(dtype.newbyteorder("=")))
     texture.levels = arrays
+    check_finite_levels(path, texture)
     return texture

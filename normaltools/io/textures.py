@@ -57,9 +57,22 @@ def write_texture(path, texture: Texture, *, legacy_dds: bool = False, inputs=()
     return write_ktx2(path, texture, inputs=inputs, overwrite=overwrite, transaction=transaction)
 
 
-def read_texture(path) -> Texture:
-    """Read a DDS or KTX2 file this project writes (the formats of ``TEXTURE_FORMATS``)."""
-    return read_dds(path) if container_of(path) == ".dds" else read_ktx2(path)
+def read_texture(path, *, max_pixels=None) -> Texture:
+    """Read a DDS or KTX2 file this project writes (the formats of ``TEXTURE_FORMATS``).
+
+    Parameters
+    ----------
+    max_pixels : int, optional
+        Refuse a texture of more level-0 texels (all faces) than this, from its header, before
+        its data is read (default ``max_image_pixels()``, as for ``read_image``).
+
+    Raises
+    ------
+    ImageFileError
+        Not such a file, truncated, larger than ``max_pixels``, or float texels NaN or infinite.
+    """
+    reader = read_dds if container_of(path) == ".dds" else read_ktx2
+    return reader(path, max_pixels=max_pixels)
 
 
 @dataclass(frozen=True)
