@@ -22,8 +22,8 @@ import time
 from normaltools.choices import BITS, ENCODINGS
 
 from .options import add_common_options, positive_int
-from .texture_output import (add_texture_options, is_texture_path, resolve_texture_args, write_scalar_output,
-                             write_texture_output)
+from .texture_output import (add_texture_options, is_texture_path, resolve_texture_args, roughness_path,
+                             write_scalar_output, write_texture_output)
 
 
 def add_parser(subparsers):
@@ -72,6 +72,10 @@ def run(args) -> int:
     texture_out = is_texture_path(target)
     resolve_texture_args(args, target, explicit_encoding=args.encoding, explicit_bits=args.bits, inputs=[source],
                          scalar=True)
+    if texture_out and args.roughness_wanted and not args.overwrite:
+        beside = roughness_path(args, target)  # OUT_roughness.EXT is as much an output as OUT
+        if beside.exists():
+            raise UsageError(f"{beside} exists; add --overwrite to replace it")
     if texture_out and not _stores_normals(args.format):
         return _convert_scalar(source, target, args)
     if not texture_out and is_texture_path(source):

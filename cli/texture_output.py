@@ -144,8 +144,8 @@ def read_roughness_map(path):
 def write_texture_output(normals, output, args, *, border: str, inputs=(), backend=None, overwrite=True) -> str:
     """Write ``normals`` (H, W, 3 unit vectors) to ``output`` as the texture options say (and the
     roughness chain, published with it or not at all; ``write_normal_texture``); a summary.
-    ``overwrite``: whether a named OUT may be replaced (a default-named roughness file may be, as
-    default outputs are)."""
+    ``overwrite``: whether OUT and its roughness file may be replaced (the command's rule for OUT:
+    a named OUT only with --overwrite; the roughness file beside it follows it)."""
     from normaltools.io import write_normal_texture
 
     roughness_map = read_roughness_map(args.roughness_map) if args.roughness_map is not None else None

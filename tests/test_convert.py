@@ -281,6 +281,28 @@ def test_the_library_writes_what_the_command_line_writes(tmp_path, normal_png):
     assert _digest(tmp_path / "lib.ktx2") == _digest(tmp_path / "cli.ktx2")
 
 
+def test_an_existing_default_roughness_file_needs_overwrite(tmp_path, normal_png, capsys):
+    # OUT_roughness.EXT is an output like OUT: with a named OUT it is not replaced without
+    # --overwrite (convert: before any work; height2normal: before either file is written).
+    beside = write_image(tmp_path / "t_roughness.png", np.zeros((2, 2), np.uint8))  # any existing file
+    beside = beside.rename(tmp_path / "t_roughness.dds")
+    before = _digest(beside)
+    assert main(["convert", str(normal_png), str(tmp_path / "t.dds"), "--mips", "--roughness", "0.3"]) == 2
+    assert "t_roughness.dds exists; add --overwrite" in capsys.readouterr().err
+    assert not (tmp_path / "t.dds").exists() and _digest(beside) == before
+    heights = write_image(tmp_path / "h.png", np.rint(_smooth_heights((16, 16)) * 65535).astype(np.uint16))
+    assert main(["height2normal", str(heights), str(tmp_path / "t.dds"), "--roughness", "0.3"]) != 0
+    err = capsys.readouterr().err
+    assert "t_roughness.dds" in err and "--overwrite" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "t.dds").exists() and _digest(beside) == before
+    assert main(["convert", str(normal_png), str(tmp_path / "t.dds"), "--roughness", "0.3", "--overwrite", "-q"]) == 0
+    assert read_texture(beside).format == "r8"
+    # default outputs (NAME_normal.*) are always replaced, and so is their roughness file
+    for _ in range(2):
+        assert main(["height2normal", str(heights), "--format", "bc5", "--roughness", "0.3", "-q"]) == 0
+    assert (tmp_path / "h_normal_roughness.dds").exists()
+
+
 def test_a_texture_input_beyond_max_pixels_is_one_line(tmp_path, capsys):
     from normaltools.io import Texture
     from normaltools.io.dds import dds_header

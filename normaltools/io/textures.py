@@ -116,10 +116,10 @@ def write_normal_texture(path, normals, *, format: str = "bc5", quality: str = "
     roughness_map : (H, W) array_like, optional
         Base α per texel, in [0, 1], instead of ``roughness``.
     roughness_path : path, optional
-        Where the roughness chain goes; default ``NAME_roughness.EXT`` (``default_roughness_path``),
-        which may be replaced (a named one only with ``overwrite``).
+        Where the roughness chain goes; default ``NAME_roughness.EXT`` (``default_roughness_path``).
     inputs, overwrite
-        As for ``write_image``: the files that must not be replaced, and whether ``path`` may be.
+        As for ``write_image``: the files that must not be replaced, and whether ``path`` and the
+        roughness file (named or not) may be; an existing one is refused before either is written.
     """
     from ..roughness import encode_roughness, roughness_mip_chain
 
@@ -135,8 +135,7 @@ def write_normal_texture(path, normals, *, format: str = "bc5", quality: str = "
     target = None
     if roughness is not None or roughness_map is not None:
         # computed (and so validated) before anything is written
-        named = roughness_path is not None
-        target = Path(roughness_path) if named else default_roughness_path(path)
+        target = Path(roughness_path) if roughness_path is not None else default_roughness_path(path)
         alphas = roughness_mip_chain(chain, roughness=roughness or 0.0, roughness_map=roughness_map, border=border,
                                      filter=filter, backend=backend, queue=queue)
         rough = Texture("r8", height, width, encode_roughness(alphas))
@@ -145,8 +144,7 @@ def write_normal_texture(path, normals, *, format: str = "bc5", quality: str = "
                       legacy_dds=legacy_dds and container_of(path) == ".dds", inputs=inputs, overwrite=overwrite,
                       transaction=transaction)
         if target is not None:
-            write_texture(target, rough, inputs=[*inputs, path], overwrite=overwrite or not named,
-                          transaction=transaction)
+            write_texture(target, rough, inputs=[*inputs, path], overwrite=overwrite, transaction=transaction)
     return TextureOutput(path, format, len(levels), target)
 
 
