@@ -12,7 +12,9 @@
  * 0 is the column, 1 the row. Texels are `channels` floats, row-major; the sums run in float, each
  * step a fused multiply-add written out (the earlier float3 kernel's `along += w * v`, which the
  * compilers contracted to fma; explicit, every device rounds alike and each channel's result does
- * not depend on how many channels there are).
+ * not depend on how many channels there are). Three channels (normal maps) take the same fmas in
+ * float3 lanes: the scalar loop's results bit for bit, at the old kernel's speed (the per-channel
+ * loop re-reads each tap's index and weight, about 1.3x slower on the Kaiser filter).
  */
 #include "common.h"
 
@@ -24,6 +26,20 @@ __kernel void downsample(__global const float *source, int source_width, int cha
     const int c = get_global_id(0);
     const int r = get_global_id(1);
     const int width = get_global_size(0);
+    if (channels == 3) {  /* normal maps: the same sums, three lanes at a time */
+        float3 sum = (float3)(0.0f);
+        for (int a = 0; a < ROW_TAPS; ++a) {
+            const __global float *row = source + (size_t)row_index[r * ROW_TAPS + a] * source_width * 3;
+            float3 along = (float3)(0.0f);
+            for (int b = 0; b < COLUMN_TAPS; ++b) {
+                const int k = c * COLUMN_TAPS + b;
+                along = fma((float3)(column_weight[k]), vload3(column_index[k], row), along);
+            }
+            sum = fma((float3)(row_weight[r * ROW_TAPS + a]), along, sum);
+        }
+        vstore3(sum, (size_t)r * width + c, target);
+        return;
+    }
     for (int channel = 0; channel < channels; ++channel) {
         float sum = 0.0f;
         for (int a = 0; a < ROW_TAPS; ++a) {
