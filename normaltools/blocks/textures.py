@@ -280,9 +280,10 @@ def decode_blocks(blocks, *, format: str, height: int, width: int, return_channe
     if blocks.dtype != np.uint8 or blocks.shape != expected:
         raise InvalidDataError(f"{format} blocks of a {height}×{width} image are a {expected} uint8 array, "
                                f"not {blocks.shape} {blocks.dtype}")
+    if not return_channels:
+        return spec.decode(blocks, height=height, width=width)
     channels = spec.decode_channels(blocks, height=height, width=width)
-    decoded = _FROM_CHANNELS[spec.encoding](channels).astype(np.float32)
-    return (decoded, channels) if return_channels else decoded
+    return _FROM_CHANNELS[spec.encoding](channels).astype(np.float32), channels
 
 
 def encode_texture(values, *, format: str, quality: str = "normal", backend: str | None = None,

@@ -184,8 +184,8 @@ def write_scalar_texture(path, values, *, format: str = "bc4", quality: str = "n
                                  backend=backend, queue=queue)
     height, width = values.shape
     path = Path(path)
-    write_texture(path, Texture(format, height, width, levels), legacy_dds=legacy_dds, inputs=inputs,
-                  overwrite=overwrite)
+    write_texture(path, Texture(format, height, width, levels),
+                  legacy_dds=legacy_dds and container_of(path) == ".dds", inputs=inputs, overwrite=overwrite)
     return TextureOutput(path, format, len(levels))
 
 
