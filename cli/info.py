@@ -2,8 +2,8 @@
 
 The device in use is the one ``--device`` or ``NORMALTOOLS_DEVICE`` names (``P:D`` indices as
 listed below, or a platform's name: ``pocl``, ``intel``), else the one ``PYOPENCL_CTX`` names, else
-the first the OpenCL loader finds by itself (Intel's runtime, registered from the [intel] extra,
-is used only when named).
+the first whose compiler builds programs here, PoCL before Intel's CPU runtime (which is used by
+default only where PoCL's compiler builds nothing, as on CPUs newer than its LLVM 14).
 """
 
 from __future__ import annotations
@@ -36,9 +36,10 @@ def run(args) -> int:
     for p, d, device in runtime.opencl_devices():
         found = runtime.device_info(device=device)
         widths = ", ".join(map(str, found["vector_widths"]))
+        canary = runtime.compiler_works(device)
         print(f"{'*' if device == in_use else ' '} {runtime.device_label(p, d, device)} "
               f"(driver {found['driver_version']}; float vectors: native {found['native_vector_width_float']}, "
-              f"kernels try {widths})")
+              f"kernels try {widths})" + ("" if canary.ok else f"; builds nothing here: {canary.reason}"))
     _report_verdicts(runtime, in_use, probe=args.probe, every=args.verdicts or args.probe)
     return 0
 

@@ -2,9 +2,10 @@
 
 Library functions never create a context per call: they take an optional ``queue`` and otherwise
 share the queue made here once, on the device ``NORMALTOOLS_DEVICE`` names (``--device`` on the
-command line), else the one ``PYOPENCL_CTX`` names, else the first device the OpenCL loader finds by
-itself (``default_device``). Importing this module registers Intel's CPU runtime (the ``[intel]``
-extra) with the loader, before pyopencl first lists platforms (``_register_intel_runtime``).
+command line), else the one ``PYOPENCL_CTX`` names, else the first device whose compiler builds
+programs here, PoCL before Intel's CPU runtime (``default_device``). Importing this module
+registers Intel's runtime (a dependency on Linux x86-64) with the loader, before pyopencl first
+lists platforms (``_register_intel_runtime``).
 Kernels are the ``.cl`` files of the ``normaltools.kernels`` package, built with ``-I`` pointing
 at that folder (for the shared ``common.h``) plus ``-D`` options, and cached per (context, kernel
 file, options) in memory and, as binaries, on disk through pyopencl's cache (``_built_program``: PoCL's own cache costs a clang pass per program on every start).
@@ -79,7 +80,7 @@ def kernel_source(name: str) -> str:
 #
 # pyopencl's wheel bundles the ocl-icd loader, which reads the ICD files of its vendor folder
 # (OCL_ICD_VENDORS, else /etc/OpenCL/vendors) and then those beside itself, where PoCL's is.
-# Intel's CPU runtime (the [intel] extra: intel-opencl-rt) installs libintelocl.so in
+# Intel's CPU runtime (intel-opencl-rt, a dependency on Linux x86-64) installs libintelocl.so in
 # <prefix>/lib with an ICD file naming a placeholder (/opt/anaconda1anaconda2anaconda3/lib/...),
 # which conda's post-link script rewrites and pip never does, so no loader finds it. The loader
 # also reads OCL_ICD_FILENAMES (as Khronos's does), once, at the first platform query: naming the
@@ -98,7 +99,7 @@ INTEL_PLATFORM = "Intel(R) OpenCL"
 
 
 def intel_library() -> Path | None:
-    """Intel's CPU runtime library as the [intel] extra installs it, or None: the wheel puts it
+    """Intel's CPU runtime library as pip installs it, or None: the wheel puts it
     two folders above the ``site-packages`` it installs into (``<prefix>/lib``), whichever of
     this Python's (a virtual environment, ``--user``, ``/usr/local``) that is."""
     for entry in sys.path:
@@ -137,7 +138,7 @@ _register_intel_runtime()
 
 def registered_by_normaltools(platform) -> bool:
     """Whether ``platform`` is Intel's CPU runtime as this module registered it (in this process
-    or its parent): such a platform is used only when named (``default_device``)."""
+    or its parent): such a platform comes after the others in the default choice (``default_device``)."""
     library = intel_library()
     return (library is not None and os.environ.get(ICD_FILENAMES_ENV) == str(library)
             and platform.name.strip() == INTEL_PLATFORM)
@@ -192,16 +193,39 @@ def find_device(spec: str):
 
 
 def default_device():
-    """The device used when none is named: the first the loader finds by itself, passing over
-    the platform this module registered (Intel's runtime is used when named, so installing the
-    extra changes no default); the first of all where there is no other."""
+    """The device used when none is named: the first whose compiler builds programs here
+    (``compiler_works``), in the loader's order but with the platform this module registered
+    (Intel's runtime) last, so that PoCL, which the package installs everywhere, is the default
+    wherever it works. PoCL's LLVM 14 knows no CPU newer than it (AMD's family 26, Zen 5, gets
+    "unknown target CPU 'generic'" for every program): there, Intel's runtime is used. Where no
+    device builds, ``OpenCLUnavailableError`` (the ``auto`` backend then uses NumPy)."""
     found = opencl_devices()
     if not found:
         raise LookupError("no OpenCL device found")
-    for _, _, device in found:
-        if not registered_by_normaltools(device.platform):
+    ordered = sorted((entry[2] for entry in found), key=lambda device: registered_by_normaltools(device.platform))
+    reasons = []
+    for device in ordered:
+        verdict = compiler_works(device)
+        if verdict.ok:
+            if reasons:
+                log.debug("using %s: %s", device.name.strip(), "; ".join(reasons))
             return device
-    return found[0][2]
+        reasons.append(f"{device.platform.name.strip()} ({device.name.strip()}) cannot build programs here: "
+                       f"{verdict.reason}")
+    raise OpenCLUnavailableError("no OpenCL device builds programs here: " + "; ".join(reasons))
+
+
+#: The program every device must build before it is chosen by default (``compiler_works``).
+CANARY_PROGRAM = "copy"
+
+
+def compiler_works(device) -> Verdict:
+    """Whether ``device``'s compiler builds programs on this machine at all: the verdict of its
+    smallest program (``kernels/copy.cl`` at the narrowest vector width the device tries), proven
+    in the prover like every other and kept in the verdict cache, so it costs one child process
+    per machine and driver, then a file read."""
+    width = min(vector_widths(device))
+    return prove_program(device, CANARY_PROGRAM, build_options({"VECTOR_WIDTH": width}))
 
 
 def chosen_device():
@@ -240,7 +264,7 @@ def _new_default_queue():
 
         context = _default_context()
         return context, cl.CommandQueue(context)
-    except UsageError as exc:
+    except (UsageError, OpenCLUnavailableError) as exc:  # already says what to do
         return exc
     except Exception as exc:  # any failure to find a platform or device means "unavailable"
         return OpenCLUnavailableError(
@@ -335,7 +359,9 @@ def dispatch(backend: str | None, queue, *, opencl, numpy):
     The backend is chosen as ``resolve_backend`` chooses it. Where the OpenCL path meets a kernel
     that does not run on the device (``KernelUnavailableError``: its proof failed), an ``auto``
     backend says so in one warning per kernel and returns ``numpy()``; an explicit
-    ``backend="opencl"`` (argument or environment) raises it.
+    ``backend="opencl"`` (argument or environment) raises it, and so does any backend where
+    ``NORMALTOOLS_FALLBACK=error`` (the tests set it: a kernel test must never compare the
+    reference with itself because the kernel quietly did not run).
     """
     kind, queue = resolve_backend(backend, queue)
     if kind == "numpy":
@@ -343,10 +369,24 @@ def dispatch(backend: str | None, queue, *, opencl, numpy):
     try:
         return opencl(queue)
     except KernelUnavailableError as exc:
-        if backend_name(backend) == "opencl":
+        if backend_name(backend) == "opencl" or fallback_policy() == "error":
             raise
         _warn_once(("numpy", exc.program, str(exc)), "%s; using the NumPy reference instead", exc)
         return numpy()
+
+
+#: ``numpy`` (the default): a kernel that does not run on the device is replaced by its NumPy
+#: reference under the ``auto`` backend; ``error``: ``KernelUnavailableError`` instead.
+FALLBACK_ENV = "NORMALTOOLS_FALLBACK"
+FALLBACK_POLICIES = ("numpy", "error")
+
+
+def fallback_policy() -> str:
+    """``NORMALTOOLS_FALLBACK``'s value (``numpy`` when unset); ``UsageError`` for another."""
+    policy = os.environ.get(FALLBACK_ENV, "").strip() or "numpy"
+    if policy not in FALLBACK_POLICIES:
+        raise UsageError(f"{FALLBACK_ENV} must be one of {', '.join(FALLBACK_POLICIES)}, not {policy!r}")
+    return policy
 
 
 def build_options(defines: dict | None = None) -> tuple[str, ...]:

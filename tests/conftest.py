@@ -2,16 +2,22 @@
 
 Every test that takes the ``queue`` fixture (or ``compute``, ``session_queue``) is parametrized
 over the OpenCL devices found (ids are the platform's first word and the device's name). The
-device used when none is named (``runtime.default_device()``: PoCL, which the package installs)
-runs all of them; every other device (Intel's CPU runtime from the ``[intel]`` extra, a GPU) runs
+device used when none is named (``runtime.default_device()``: PoCL where its compiler builds, else Intel's)
+runs all of them; every other device (Intel's CPU runtime, a dependency on Linux x86-64; a GPU) runs
 only the kernel-vs-reference tests, the modules marked ``kernels`` (``pytestmark``), which compare
 each kernel with its NumPy reference and closed forms: what a second implementation can get
 wrong. The rest (the CLI, streaming, dask, the runtime's caches) exercise host code that is the
 same on every device and would double the suite's time. ``NORMALTOOLS_TEST_DEVICES=all`` runs
 every test on every device.
 
-Finding no OpenCL device is an error here, not a skip: the package installs PoCL, so a missing
-device means a broken install. Set ``NORMALTOOLS_TEST_NO_OPENCL=1`` to run only the NumPy tests on
+A device whose compiler builds nothing on this machine (``runtime.compiler_works``: PoCL's LLVM 14
+on a CPU newer than it, such as AMD's Zen 5) is left out, and the session's header says so and
+why; the library does not use it either. ``NORMALTOOLS_FALLBACK=error`` is set for the session:
+a kernel that does not run on the device under test fails its test instead of being replaced by
+its NumPy reference, so a kernel test never compares the reference with itself.
+
+Finding no OpenCL device that builds is an error here, not a skip: the package installs PoCL (and
+Intel's runtime on Linux x86-64), so a missing device means a broken install. Set ``NORMALTOOLS_TEST_NO_OPENCL=1`` to run only the NumPy tests on
 a machine without one.
 """
 
@@ -25,10 +31,13 @@ import pytest
 #: ``all``: every device runs every test (default: other devices run the ``kernels`` modules).
 DEVICES_ENV = "NORMALTOOLS_TEST_DEVICES"
 
+os.environ["NORMALTOOLS_FALLBACK"] = "error"  # module docstring; test_fallback.py sets it back
+
 
 def _devices():
+    """The devices under test, the default one, and (device, reason) for each one left out."""
     if os.environ.get("NORMALTOOLS_TEST_NO_OPENCL") == "1":
-        return [], None
+        return [], None, []
     import pyopencl as cl
 
     from normaltools import runtime  # first: it registers Intel's runtime before pyopencl looks
@@ -42,18 +51,32 @@ def _devices():
         ) from error
     if not devices:
         raise RuntimeError("no OpenCL device found; the install should provide PoCL")
+    verdicts = [(device, runtime.compiler_works(device)) for device in devices]
+    left_out = [(device, verdict.reason) for device, verdict in verdicts if not verdict.ok]
+    devices = [device for device, verdict in verdicts if verdict.ok]
+    if not devices:
+        raise RuntimeError("no OpenCL device builds programs here: " + "; ".join(
+            f"{_device_id(device)}: {reason}" for device, reason in left_out))
     chosen = runtime.chosen_device()  # NORMALTOOLS_DEVICE's, else the default
-    return devices, next(device for device in devices if device == chosen)
-
-
-_DEVICES, _DEFAULT_DEVICE = _devices()
-_QUEUES = {}  # device → (context, queue): Intel's runtime ties a queue's context to its object
+    if chosen not in devices:
+        raise RuntimeError(f"the chosen device {_device_id(chosen)} builds no program here")
+    return devices, next(device for device in devices if device == chosen), left_out
 
 
 def _device_id(device):
     return f"{device.platform.name.split()[0]}:{device.name.strip()}"
 
 
+_DEVICES, _DEFAULT_DEVICE, _LEFT_OUT = _devices()
+_QUEUES = {}  # device → (context, queue): Intel's runtime ties a queue's context to its object
+
+
+def pytest_report_header(config):
+    lines = [f"OpenCL devices under test: {', '.join(map(_device_id, _DEVICES)) or 'none'}"
+             + (f" (default {_device_id(_DEFAULT_DEVICE)})" if _DEFAULT_DEVICE is not None else "")]
+    lines += [f"left out: {_device_id(device)}: its compiler builds nothing here ({reason})"
+              for device, reason in _LEFT_OUT]
+    return lines
 def pytest_collection_modifyitems(config, items):
     """Leave the tests of unmarked modules, and the NumPy cases of every module, to the default
     device (module docstring)."""

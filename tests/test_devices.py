@@ -92,15 +92,18 @@ def test_without_a_choice_the_default_device_is_used(no_device_choice):
     default = runtime.default_device()
     assert runtime.chosen_device() == default
     assert runtime.default_queue().device == default
-    assert not runtime.registered_by_normaltools(default.platform) or len(
-        {device.platform.int_ptr for _, _, device in DEVICES}) == 1
+    # the registered platform (Intel's) only where no other device's compiler builds here
+    others = [device for _, _, device in DEVICES if not runtime.registered_by_normaltools(device.platform)]
+    assert not runtime.registered_by_normaltools(default.platform) or not any(
+        runtime.compiler_works(device).ok for device in others)
 
 
 def test_the_default_passes_over_the_registered_platform(monkeypatch):
     first = DEVICES[0][2]
     monkeypatch.setattr(runtime, "registered_by_normaltools", lambda platform: platform == first.platform)
-    others = [device for _, _, device in DEVICES if device.platform != first.platform]
-    assert runtime.default_device() == (others[0] if others else first)
+    ordered = [device for _, _, device in DEVICES if device.platform != first.platform] + [first]
+    # the first, in that order, whose compiler builds (a device that builds nothing is passed over)
+    assert runtime.default_device() == next(device for device in ordered if runtime.compiler_works(device).ok)
 
 
 def test_an_unknown_name_in_the_environment_is_a_usage_error_even_for_auto(no_device_choice, monkeypatch):

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from normaltools import runtime
-from normaltools.errors import KernelUnavailableError
+from normaltools.errors import KernelUnavailableError, OpenCLUnavailableError, UsageError
 
 from comparison import assert_equal
 
@@ -32,6 +32,7 @@ def crash(monkeypatch, tmp_path):
     crash. Verdicts go to a private cache, a new prover starts with the hook, and the programs,
     verdicts and warnings this process has seen are forgotten (so each program is proven again)."""
     monkeypatch.setenv(runtime.CACHE_ENV, str(tmp_path / "cache"))
+    monkeypatch.setenv(runtime.FALLBACK_ENV, "numpy")  # the library's default (conftest sets error)
     monkeypatch.setattr(runtime, "_prover", None)
     monkeypatch.setattr(runtime, "_verdicts", {})
     monkeypatch.setattr(runtime, "_warned", set())
@@ -212,6 +213,58 @@ def test_the_environment_asking_for_opencl_raises_too(queue, crash, monkeypatch)
         _encode(queue=queue)
 
 
+def test_the_error_policy_raises_where_auto_would_fall_back(queue, crash, monkeypatch):
+    from normaltools import height_to_normal
+
+    crash("height")
+    monkeypatch.setenv(runtime.FALLBACK_ENV, "error")
+    with pytest.raises(KernelUnavailableError, match="kernels/height.cl"):
+        height_to_normal(_heights(), queue=queue)
+    monkeypatch.setenv(runtime.FALLBACK_ENV, "sometimes")
+    with pytest.raises(UsageError, match="NORMALTOOLS_FALLBACK must be one of numpy, error"):
+        height_to_normal(_heights(), queue=queue)
+
+
+# --- the default device: the first whose compiler builds ---------------------------------------
+
+
+@pytest.fixture
+def no_device_named(monkeypatch):
+    for name in (runtime.DEVICE_ENV, "PYOPENCL_CTX", runtime.BACKEND_ENV):
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setattr(runtime, "_default_queues", {})
+    monkeypatch.setattr(runtime, "_warned_fallback", False)
+
+
+def test_a_device_whose_compiler_builds_nothing_is_passed_over(crash, no_device_named, monkeypatch):
+    devices = [device for _, _, device in runtime.opencl_devices()]
+    if len(devices) < 2:
+        pytest.fail("this test needs two OpenCL devices; the test extra installs PoCL and Intel's runtime")
+    first = sorted(devices, key=lambda device: runtime.registered_by_normaltools(device.platform))[0]
+    # The canary fails on the first device only: its proof is made to fail through the verdict cache.
+    real = runtime.compiler_works
+    monkeypatch.setattr(runtime, "compiler_works", lambda device: runtime.Verdict(False, "unknown target CPU")
+                        if device == first else real(device))
+    chosen = runtime.default_device()
+    assert chosen != first and runtime.compiler_works(chosen).ok
+    assert runtime.default_queue().device == chosen
+
+
+def test_where_no_compiler_builds_auto_uses_numpy_with_one_warning(crash, no_device_named, caplog):
+    from normaltools import height_to_normal
+
+    crash("copy")  # the canary crashes on every device: no device builds programs
+    with caplog.at_level(logging.WARNING, logger="normaltools"):
+        normals = height_to_normal(_heights())
+        height_to_normal(_heights())
+    warnings = [record.getMessage() for record in caplog.records if record.levelno == logging.WARNING]
+    assert len(warnings) == 1, warnings
+    assert "no OpenCL device builds programs here" in warnings[0] and "using the NumPy reference" in warnings[0]
+    assert_equal(normals, height_to_normal(_heights(), backend="numpy"))
+    with pytest.raises(OpenCLUnavailableError, match="no OpenCL device builds programs here"):
+        height_to_normal(_heights(), backend="opencl")
+
+
 def test_a_proof_that_crashed_is_kept_and_said_once(queue, crash, caplog):
     crash("blend")
     expected = _blend(backend="numpy")
@@ -281,6 +334,7 @@ def test_installed_script_uses_numpy_with_one_warning_line(height_png, tmp_path)
     command = [script] if script else [sys.executable, "-m", "normaltools"]
     environment = dict(os.environ, **{runtime.PROOF_CRASH_ENV: "height", runtime.CACHE_ENV: str(tmp_path / "cache")})
     environment.pop(runtime.BACKEND_ENV, None)
+    environment.pop(runtime.FALLBACK_ENV, None)
     out = tmp_path / "out.png"
     done = subprocess.run([*command, "height2normal", str(height_png), str(out)], capture_output=True, text=True,
                           env=environment, timeout=300, cwd=tmp_path)
