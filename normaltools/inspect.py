@@ -275,21 +275,27 @@ _MIXED_FLOOR = 1e-10
 def curl_terms(normals, *, backend=None, queue=None):
     """The per-texel curl terms (a, b, valid) of ``reference/inspect.py``, on either backend."""
     from .fields import normal_field
-    from .reference import inspect as reference
+
+    def numpy():
+        from .reference import inspect as reference
+
+        return reference.curl_terms(normals)
 
     normals = normal_field(normals)
-    return runtime.dispatch(backend, queue, opencl=lambda queue: _opencl_curl_terms(queue, normals),
-                            numpy=lambda: reference.curl_terms(normals))
+    return runtime.dispatch(backend, queue, opencl=lambda queue: _opencl_curl_terms(queue, normals), numpy=numpy)
 
 
 def curl_energies(normals, *, backend=None, queue=None):
     """Per-row sums of (a − b)², (a + b)², a² + b² and texels used: (H, 4) float64."""
     from .fields import normal_field
-    from .reference import inspect as reference
+
+    def numpy():
+        from .reference import inspect as reference
+
+        return reference.curl_energies(normals)
 
     normals = normal_field(normals)
-    return runtime.dispatch(backend, queue, opencl=lambda queue: _opencl_curl_energies(queue, normals),
-                            numpy=lambda: reference.curl_energies(normals))
+    return runtime.dispatch(backend, queue, opencl=lambda queue: _opencl_curl_energies(queue, normals), numpy=numpy)
 
 
 def _curl_energies(normals, backend, queue):

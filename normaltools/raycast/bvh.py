@@ -436,7 +436,11 @@ def build_lbvh(positions, indices, *, backend=None, queue=None) -> BVH:
     range-minimum tables over the sorted triangles, then collapsed four-wide like the SAH tree.
     """
     from .. import runtime
-    from ..reference.raycast import karras_hierarchy
+
+    def numpy():
+        from ..reference.raycast import karras_hierarchy
+
+        return karras_hierarchy(keys)
 
     positions, indices = check_mesh_arrays(positions, indices)
     corners = positions[indices]
@@ -454,7 +458,7 @@ def build_lbvh(positions, indices, *, backend=None, queue=None) -> BVH:
         nodes.view(np.int32)[0, 3], nodes.view(np.int32)[0, 7] = 0, 1
         return BVH(nodes=nodes, triangles=triangles, triangle_ids=order.astype(np.int32), depth=1)
     left, right, first, last = runtime.dispatch(backend, queue, opencl=lambda queue: _karras_opencl(queue, keys),
-                                                numpy=lambda: karras_hierarchy(keys))
+                                                numpy=numpy)
     # Generic nodes: internal 0 .. n−2, then leaves n−1 .. 2n−2 (one triangle each).
     inner = count_all - 1
     sorted_lower, sorted_upper = tri_lower[order], tri_upper[order]
