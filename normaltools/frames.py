@@ -5,7 +5,7 @@ One contract everywhere (glTF, MikkTSpace): a tangent is ``(T, w)`` with ``w = �
 ``B = w · cross(N, T)``; tangent space is +X = +u, +Y = +v, +Z = N; world → tangent is
 ``(x·T, x·B, x·N)`` and tangent → world ``x T + y B + z N``, exact inverses for orthonormal
 frames. Failures never emit NaN: they get a documented fallback frame and a ``FrameStatus`` flag
-(see ``normaltools.reference.frames`` for the rules, shared by kernel and reference).
+(``normaltools.frame_rules``: the rules kernel, host and reference share).
 """
 
 from __future__ import annotations
@@ -16,10 +16,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import runtime
+from . import frame_rules, runtime
 from .errors import InvalidDataError, UsageError
+from .frame_rules import DETERMINANT_TOLERANCE, FALLBACK, PARALLEL_TOLERANCE, FrameStatus
 from .reference import frames as reference
-from .reference.frames import DETERMINANT_TOLERANCE, FALLBACK, PARALLEL_TOLERANCE, FrameStatus
 from .vectors import angle_degrees, unitize
 
 __all__ = [
@@ -475,7 +475,7 @@ def orthonormal_basis(normals):
     normals = np.asarray(normals)
     dtype = _compute_dtype(normals)
     flat = _unit_normals(normals.reshape(-1, 3), dtype)
-    b1, b2 = reference.orthonormal_basis(flat)
+    b1, b2 = frame_rules.orthonormal_basis(flat)
     return b1.reshape(normals.shape), b2.reshape(normals.shape)
 
 
@@ -575,7 +575,7 @@ def orthogonalize_tangents(tangents, normals):
     xyz = tangents[:, :3]
     candidate = xyz - np.sum(xyz * normals, axis=-1, keepdims=True) * normals
     unit, valid = unitize(candidate, threshold=PARALLEL_TOLERANCE)
-    fallback, _ = reference.orthonormal_basis(normals)
+    fallback, _ = frame_rules.orthonormal_basis(normals)
     result = tangents.copy()
     result[:, :3] = np.where(valid[:, None], unit, fallback)
     return result, ~valid

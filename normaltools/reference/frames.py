@@ -33,60 +33,15 @@ with ``w = +1`` (the notes' snippets write ``B = cross(T, N)``, the opposite sig
 ``B = cross(N, T)``; the frame is right-handed here). Where ``|up × N| <= PARALLEL_TOLERANCE`` (N ∥
 up) the rule has no answer: the vertex is flagged ``UP_PARALLEL`` and gets the Duff frame.
 
-Duff, Burgess, Christensen, Hery, Kensler, Liani, Villemin, "Building an Orthonormal Basis,
-Revisited", JCGT 6(1), 2017: with ``σ = copysign(1, n_z)``, ``a = −1/(σ + n_z)``, ``b = n_x n_y a``,
-``b1 = (1 + σ n_x² a, σ b, −σ n_x)`` and ``b2 = (b, σ + n_y² a, −n_y)``; (b1, b2, n) is a
-right-handed orthonormal basis for every unit n (copysign, never sign: sign(0) = 0 breaks it).
+The fallback basis and the tolerances live in ``normaltools.frame_rules`` (shared with the
+kernel path, held against the closed form there).
 """
 
 from __future__ import annotations
 
-import enum
-
 import numpy as np
 
-#: A uv determinant this small relative to its two products leaves T and B undetermined.
-DETERMINANT_TOLERANCE = 2.0**-20
-#: A tangent (or up × N) this short relative to its inputs has no reliable direction.
-PARALLEL_TOLERANCE = 1e-3
-
-
-class FrameStatus(enum.IntFlag):
-    """Per-vertex flags of a tangent-frame computation (stored as uint8; 0 means all is well)."""
-
-    OK = 0
-    #: No triangle with a usable uv determinant touches the vertex: fallback frame.
-    NO_CONTRIBUTION = 1
-    #: The accumulated tangent is parallel to the normal (or cancelled out): fallback frame.
-    TANGENT_PARALLEL = 2
-    #: Triangles with opposite uv orientation share the vertex (mirrored uv): reported, not split.
-    MIRRORED_UV = 4
-    #: Fixed-up rule: the normal is parallel to ``up``: fallback frame.
-    UP_PARALLEL = 8
-
-
-FALLBACK = FrameStatus.NO_CONTRIBUTION | FrameStatus.TANGENT_PARALLEL | FrameStatus.UP_PARALLEL
-
-
-def orthonormal_basis(normals):
-    """Duff et al. 2017: two unit vectors completing each unit normal to a right-handed basis.
-
-    Parameters
-    ----------
-    normals : (..., 3) ndarray, unit vectors
-
-    Returns
-    -------
-    b1, b2 : (..., 3) ndarray, the dtype of ``normals``; ``cross(b1, b2) = n``, ``cross(n, b1) = b2``
-    """
-    n = np.asarray(normals)
-    x, y, z = n[..., 0], n[..., 1], n[..., 2]
-    sign = np.copysign(n.dtype.type(1), z)
-    a = -1 / (sign + z)
-    b = x * y * a
-    b1 = np.stack([1 + sign * x * x * a, sign * b, -sign * x], axis=-1)
-    b2 = np.stack([b, sign + y * y * a, -y], axis=-1)
-    return b1.astype(n.dtype), b2.astype(n.dtype)
+from ..frame_rules import DETERMINANT_TOLERANCE, FALLBACK, PARALLEL_TOLERANCE, FrameStatus, orthonormal_basis
 
 
 def triangle_tangents(positions, uv, indices):

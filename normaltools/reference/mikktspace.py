@@ -48,7 +48,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .frames import FrameStatus
+from ..frame_rules import FrameStatus
 
 #: The original's ``FLT_MIN`` test for "not zero".
 FLT_MIN = np.float32(np.finfo(np.float32).tiny)
