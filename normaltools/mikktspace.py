@@ -3,7 +3,7 @@ per face corner, in OpenCL and NumPy; and the vertex split that lets a mesh carr
 
 What runs where: the welding of corners by exact equality, the degenerate-triangle test, the
 edge neighbours and the groups around each vertex are exact integer work done on the host with
-sort-based, vectorized NumPy (``normaltools.reference.mikktspace``: ``topology``, ``neighbours``,
+sort-based, vectorized NumPy (``normaltools.mikktspace_topology``: ``topology``, ``neighbours``,
 ``groups``; SciPy's connected components). The floating-point arithmetic — per-triangle tangent
 directions and orientation, per-corner projection and angle weight, per-group normalization — runs
 in ``kernels/mikktspace.cl`` on the OpenCL backend and in the NumPy reference otherwise; the group
@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import runtime
+from . import mikktspace_topology, runtime
 from .errors import InvalidDataError, UsageError
 from .frames import Mesh, TangentFrames, _float_array, _index_array
 from .reference import mikktspace as reference
@@ -88,7 +88,7 @@ def _kernel(queue, name):
 def _mikktspace_opencl(queue, positions, normals, uv, indices) -> TangentFrames:
     import pyopencl.array as cl_array
 
-    topo = reference.topology(positions, normals, uv, indices)
+    topo = mikktspace_topology.topology(positions, normals, uv, indices)
     face_count = len(indices)
     corner_count = 3 * face_count
     d_positions = cl_array.to_device(queue, np.ascontiguousarray(topo.positions).ravel())
@@ -110,8 +110,8 @@ def _mikktspace_opencl(queue, positions, normals, uv, indices) -> TangentFrames:
         cl_array.to_device(queue, np.ascontiguousarray(topo.normals).ravel()).data,
         d_os.data, d_flags.data, np.uint32(corner_count), d_weighted.data,
     )
-    group, orientation = reference.groups(topo.vertex, reference.neighbours(topo.vertex, good), preserving,
-                                          contributes, good)
+    neighbour = mikktspace_topology.neighbours(topo.vertex, good)
+    group, orientation = mikktspace_topology.groups(topo.vertex, neighbour, preserving, contributes, good)
     weighted = d_weighted.get().reshape(-1, 3)
 
     def finish(sums):
@@ -126,7 +126,7 @@ def _mikktspace_opencl(queue, positions, normals, uv, indices) -> TangentFrames:
         )
         return d_unit.get().reshape(-1, 3), d_nonzero.get().astype(bool)
 
-    return TangentFrames(*reference.assemble(topo, group, orientation, weighted, contributes, finish))
+    return TangentFrames(*mikktspace_topology.assemble(topo, group, orientation, weighted, contributes, finish))
 
 
 def split_vertices(mesh: Mesh, corner_tangents) -> tuple[Mesh, np.ndarray]:
