@@ -20,6 +20,7 @@ import numpy as np
 
 from . import runtime
 from .codec import STORED_FLOAT_RANGE
+from .cube_texels import STORAGE_DTYPES, decode_texels, face_direction, texel_directions
 from .errors import InvalidDataError, UsageError
 from .reference import cubemap as reference
 from .vectors import angle_degrees
@@ -52,7 +53,7 @@ MAX_CHOSEN_SIZE = 2048
 #: The encodings ``choose_cubemap`` tries when none are named (cg and snorm8 only on request).
 CHOICE_ENCODINGS = ("unorm8", "unorm16", "half", "float")
 
-_STORAGE = {name: np.dtype(dtype) for name, dtype in reference.STORAGE_DTYPES.items()}
+_STORAGE = {name: np.dtype(dtype) for name, dtype in STORAGE_DTYPES.items()}
 _ENCODING_DEFINES = {
     "unorm8": "ENCODING_UNORM8",
     "cg": "ENCODING_CG",
@@ -370,8 +371,8 @@ def storage_floor(encoding, *, backend=None, queue=None) -> float:
     encoding = _check_encoding(encoding)
     if not isinstance(encoding, str) or encoding not in _floors:
         cube = normalization_cubemap(_FLOOR_SIZE, encoding=encoding, backend=backend, queue=queue)
-        exact = reference.texel_directions(_FLOOR_SIZE)
-        _floors[encoding] = float(angle_degrees(reference.decode_texels(cube), exact).max())
+        exact = texel_directions(_FLOOR_SIZE)
+        _floors[encoding] = float(angle_degrees(decode_texels(cube), exact).max())
     return _floors[encoding]
 
 
@@ -535,7 +536,7 @@ def _lattice_directions(size):
     for face in range(6):
         for start in range(0, len(coordinate), rows_per_chunk):
             tc, sc = np.meshgrid(coordinate[start : start + rows_per_chunk], coordinate, indexing="ij")
-            directions = reference.face_direction(np.full(sc.shape, face), sc, tc)
+            directions = face_direction(np.full(sc.shape, face), sc, tc)
             yield np.ascontiguousarray(directions.reshape(-1, 3))
 
 
