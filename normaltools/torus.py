@@ -21,6 +21,7 @@ from .errors import InvalidDataError, UsageError
 from .frames import Mesh
 from .runtime import aligned_empty, fetch_outputs, zero_copy_device
 from .reference import torus as reference
+from .torus_distance import distance_to_torus
 
 #: The most vertices ``tessellate_torus`` builds: ≈ 8 GB of mesh (float32 attributes 48 B, int32
 #: indices 24 B and parameters 8 B per vertex); the ``torus`` command peaks at ≈ 110-120 B per
@@ -519,7 +520,7 @@ def measure_torus_error(mesh: TorusMesh, *, samples_per_edge: int = 16) -> Torus
     corners = positions[triangles]  # (K, 3 corners, 3)
     weights = _barycentric_grid(int(samples_per_edge))
     samples = np.einsum("wc,kcx->kwx", weights, corners)
-    distance = functools.partial(reference.distance_to_torus, major=mesh.major, minor=mesh.minor)
+    distance = functools.partial(distance_to_torus, major=mesh.major, minor=mesh.minor)
 
     rows = n_s + 1
     steps = np.linspace(0.0, 1.0, int(samples_per_edge) + 1)[:, np.newaxis, np.newaxis]

@@ -12,6 +12,7 @@ import pytest
 from comparison import assert_angles_below, assert_close, assert_equal
 from normaltools.errors import UsageError
 from normaltools.reference import torus as reference
+from normaltools.torus_distance import distance_to_torus
 from normaltools.torus import (
     TorusMesh,
     measure_torus_error,
@@ -88,7 +89,7 @@ def test_frame_is_orthonormal_right_handed_and_follows_the_partials(rng, major, 
     ring = major + minor * np.cos(TWO_PI * t)
     assert_close(area, 4 * math.pi**2 * minor * ring, rtol=1e-13, what="|P_s × P_t|")
     # Points are on the surface: exact distance zero.
-    assert reference.distance_to_torus(position, major=major, minor=minor).max() < 1e-14 * (major + minor)
+    assert distance_to_torus(position, major=major, minor=minor).max() < 1e-14 * (major + minor)
 
 
 def test_curvatures_match_the_derivative_of_the_normal(rng):
@@ -109,7 +110,7 @@ def test_distance_to_torus_along_the_normal(rng):
     offset = rng.uniform(-0.2, 0.2, len(s))
     position, *_, normal, _, _ = reference.torus_surface(s, t, major=major, minor=minor)
     moved = position + offset[:, None] * normal
-    assert_close(reference.distance_to_torus(moved, major=major, minor=minor), np.abs(offset), atol=1e-14)
+    assert_close(distance_to_torus(moved, major=major, minor=minor), np.abs(offset), atol=1e-14)
 
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float64], ids=["float32", "float64"])
@@ -352,7 +353,7 @@ def test_measured_error_on_one_column_equals_the_whole_mesh():
     from normaltools.torus import _barycentric_grid
 
     samples = np.einsum("wc,kcx->kwx", _barycentric_grid(12), mesh.positions[mesh.indices])
-    full = reference.distance_to_torus(samples, major=1.0, minor=0.3).max()
+    full = distance_to_torus(samples, major=1.0, minor=0.3).max()
     assert error.max_distance == pytest.approx(full, rel=1e-9)
 
 
@@ -392,7 +393,7 @@ def test_cli_writes_the_torus_it_reports(tmp_path, capsys):
     mesh = read_mesh(out).mesh
     assert mesh.vertex_count == (n_s + 1) * (n_t + 1) and mesh.tangents.shape[1] == 4
     assert 0.9 * 0.01 < reported <= 0.01
-    assert reference.distance_to_torus(mesh.positions, major=1.0, minor=0.25).max() < 1e-6
+    assert distance_to_torus(mesh.positions, major=1.0, minor=0.25).max() < 1e-6
 
 
 def test_cli_displaces_and_writes_the_bump_twin(tmp_path, capsys):

@@ -95,22 +95,3 @@ def torus_curvatures(t, *, major, minor):
     kappa_s = cos_t / (M + N * cos_t)
     kappa_t = np.full_like(kappa_s, 1 / N)
     return kappa_s, kappa_t
-
-
-def distance_to_torus(points, *, major, minor):
-    """Unsigned distance from points to the torus surface: | √((ρ − M)² + z²) − N |, ρ = √(x² + y²).
-
-    Exact: the nearest point of the tube's centre circle is (M x/ρ, M y/ρ, 0) (any point of it
-    when ρ = 0), and the surface is the sphere of radius N swept along that circle.
-
-    Parameters
-    ----------
-    points : (..., 3) array_like
-
-    Returns
-    -------
-    (...) ndarray, float64
-    """
-    points = np.asarray(points, dtype=np.float64)
-    rho = np.hypot(points[..., 0], points[..., 1])
-    return np.abs(np.hypot(rho - major, points[..., 2]) - minor)

@@ -136,7 +136,7 @@ def torus_segments_for_camera(camera: Camera, major, minor, *, pixels=0.5):
     depth ≥ d·cos(α) (α the half diagonal field of view) covers at most ε / footprint pixels, so
     ε = pixels · footprint(d·cos α), and ``torus_segments_for_tolerance`` keeps the mesh within ε.
     """
-    from ..reference.torus import distance_to_torus
+    from ..torus_distance import distance_to_torus
     from ..torus import torus_segments_for_tolerance
 
     eye = np.asarray(camera.eye)
@@ -323,7 +323,7 @@ class TessellationCheck(NamedTuple):
 def verify_torus_tessellation(mesh, camera: Camera, *, backend=None, queue=None) -> TessellationCheck:
     """Cast the camera's pixel-centre rays at the mesh and at the exact torus and compare."""
     from .. import raycast
-    from ..reference.torus import distance_to_torus
+    from ..torus_distance import distance_to_torus
     from .analytic import cast_torus
 
     origins, directions = camera.rays()
