@@ -20,6 +20,7 @@ from . import runtime
 from .errors import InvalidDataError, UsageError
 from .frames import vertex_normals
 from .height import unit_heights
+from .height_prefilter import prefilter_height
 from .reference import displacement as reference
 from .torus import TorusMesh
 
@@ -143,7 +144,7 @@ def displace_torus(mesh: TorusMesh, height, *, scale, prefilter=True, backend=No
     if any(float(x) != round(float(x)) for x in mesh.uv_scale):
         log.warning("uv_scale %s is not whole: the height map will not join at the torus seams", mesh.uv_scale)
     if prefilter:
-        values = reference.prefilter_height(values, vertex_spacing(mesh, values.shape))
+        values = prefilter_height(values, vertex_spacing(mesh, values.shape))
 
     weld = mesh.weld
     primary = np.flatnonzero(weld == np.arange(len(weld)))  # one vertex per distinct grid point

@@ -21,6 +21,7 @@ from normaltools.displacement import (
 )
 from normaltools.errors import InvalidDataError, UsageError
 from normaltools.frames import tangent_to_world
+from normaltools.height_prefilter import prefilter_sigma
 from normaltools.reference import displacement as reference
 from normaltools.reference import torus as reference_torus
 from normaltools.torus import tessellate_torus
@@ -181,7 +182,7 @@ def test_prefilter_stops_geometry_aliasing():
     assert raw.dtype == filtered.dtype == np.float32
     assert np.ptp(raw) > 0.8  # nearly the full amplitude, at the wrong frequency
     assert np.ptp(filtered) < 0.02 * np.ptp(raw)
-    assert reference.prefilter_sigma([0.5, 8.0]).tolist() == [0.0, 4.0]
+    assert prefilter_sigma([0.5, 8.0]).tolist() == [0.0, 4.0]
 
 
 def test_height_values_follow_the_one_dtype_policy_for_signed_and_bool_maps():

@@ -25,16 +25,13 @@ difference, smoothed across by [1 4 1]/6. Texel coordinates follow docs/conventi
 x = u W − 0.5, row y = (1 − v) H − 0.5 (v up, row 0 at the top), indices wrap (repeat). So
 ∂h/∂u = W ∂h/∂x and ∂h/∂v = −H ∂h/∂y.
 
-Prefiltering: when one vertex step spans Δ > 1 texels (Δ = W |a| / n_s across, H |b| / n_t down),
-the map is blurred first with a periodic Gaussian of σ = Δ/2 texels along that axis — it passes
-29 % at the vertex grid's Nyquist frequency and 0.7 % at twice it, so detail the vertices cannot
-carry does not alias into false low-frequency relief.
+Prefiltering the height map to the vertex spacing is a host step of both backends:
+``normaltools.height_prefilter``.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy import ndimage
 
 from . import frames as reference_frames
 from . import torus as reference_torus
@@ -43,31 +40,6 @@ from . import torus as reference_torus
 #: The product form measures the displaced area element against the undisplaced one; below this
 #: the surface has collapsed (to a curve or a point) and N' is round-off: use N instead.
 COLLAPSE_TOLERANCE = 1e-6
-
-
-def prefilter_sigma(spacing):
-    """Gaussian σ in texels for a vertex spacing of ``spacing`` texels: Δ/2 above 1 texel, else 0."""
-    spacing = np.asarray(spacing, dtype=np.float64)
-    return np.where(spacing > 1, spacing / 2, 0.0)
-
-
-def prefilter_height(height, spacing):
-    """Blur a periodic height map to what a vertex grid of the given spacing can carry.
-
-    Parameters
-    ----------
-    height : (H, W) ndarray, float
-    spacing : (float, float)
-        Texels per vertex step (down the rows, across the columns).
-
-    Returns
-    -------
-    (H, W) ndarray, the dtype of ``height`` (a copy; unchanged values where no blur is needed)
-    """
-    sigma = prefilter_sigma(spacing)
-    if not (sigma > 0).any():
-        return height.copy()
-    return ndimage.gaussian_filter(height, sigma=tuple(sigma), mode="wrap").astype(height.dtype)
 
 
 def bspline_weights(fraction):
