@@ -94,14 +94,15 @@ def _scale(scene):
     return max(float(np.linalg.norm(extent)), 1e-30)
 
 
-def analytic_surface(torus: AnalyticTorus, origins, directions, t):
-    """``Surface`` of the exact torus at ray parameters t (−1 = miss), with the analytic frame."""
+def analytic_surface(torus: AnalyticTorus, origins, directions, t, *, backend=None, queue=None):
+    """``Surface`` of the exact torus at ray parameters t (−1 = miss), with the analytic frame
+    (``torus_surface`` on ``backend``, in float64 where the device has it)."""
     from ..torus import torus_surface
 
     hit = t >= 0
     points = origins.astype(np.float64) + np.where(hit, t, 0)[:, None] * directions.astype(np.float64)
     s, tt = torus_parameters(points, major=torus.major)
-    geometry = torus_surface(s, tt, major=torus.major, minor=torus.minor, backend="numpy")
+    geometry = torus_surface(s, tt, major=torus.major, minor=torus.minor, backend=backend, queue=queue)
     a, b = torus.uv_scale
     tangent = np.empty((len(t), 4), np.float32)
     tangent[:, :3] = math.copysign(1.0, a) * geometry.tangent
@@ -199,7 +200,8 @@ def render(scene: Scene, *, supersample=1, lighting="world", normalize="math", c
         the step-by-step path (host arrays between the stages) that every other case takes. The
         two give the same image.
     backend, queue
-        Ray casting and shading; the analytic torus is always cast in NumPy (float64).
+        Ray casting and shading; the analytic torus is always cast in NumPy (float64), its frame
+        at the hits evaluated on ``backend``.
 
     Returns
     -------
@@ -254,7 +256,7 @@ def _render_steps(scene, *, supersample, lighting, normalize, cubemap, cubemap_f
         t = cast_torus(origins, directions, major=torus.major, minor=torus.minor)
         seconds["primary"] = time.perf_counter() - clock
         clock = time.perf_counter()
-        surface = analytic_surface(torus, origins, directions, t)
+        surface = analytic_surface(torus, origins, directions, t, **compute)
 
         def occluded(o, d, tmin, tmax):
             return cast_torus(o, d, major=torus.major, minor=torus.minor, tmin=tmin, tmax=tmax) >= 0
