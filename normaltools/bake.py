@@ -16,7 +16,7 @@ The chain (docs/conventions.md "Ray casting" bake rays, "Shading (tangent space)
    exact inverse of the shading rule (``kernels/bake.cl``, or the NumPy reference), or kept in
    object space;
 5. padding: uncovered texels within ``padding`` texels (Chebyshev) of a covered one take its
-   value (host NumPy, SciPy's chessboard distance transform).
+   value (host NumPy, SciPy's chessboard distance transform: ``normaltools.dilation``).
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import runtime
+from .dilation import dilate
 from .errors import InvalidDataError, UsageError
 from .frames import Mesh, vertex_normals
 from .reference import bake as reference
@@ -328,8 +329,8 @@ def bake_normals(low: Mesh, high: Mesh, size, *, tangents="mikktspace", front=No
         covered, normals, missed, height = _reduce(fine_covered, fine_normals, fine_missed, fine_height, size,
                                                    supersample)
         flat = np.float32([0, 0, 1])
-        normals, _ = reference.dilate(normals, covered, padding, flat)
-        height, _ = reference.dilate(height, covered, padding, np.float32(0))
+        normals, _ = dilate(normals, covered, padding, flat)
+        height, _ = dilate(height, covered, padding, np.float32(0))
         return BakeResult(normals.astype(np.float32), covered, missed, height.astype(np.float32))
 
     return runtime.dispatch(backend, queue, opencl=lambda queue: bake("opencl", queue),

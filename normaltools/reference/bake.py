@@ -1,6 +1,7 @@
 """Baking in NumPy: the uv rasterizer with conservative coverage, the per-texel frame change (the
-exact inverse of the shading rule), the dilation; ``kernels/bake.cl`` implements the per-texel
-frame change independently.
+exact inverse of the shading rule); ``kernels/bake.cl`` implements the per-texel
+frame change independently. (The padding around the islands, a host step of both backends, is
+``normaltools.dilation``.)
 
 Texel (row, col) of a W × H map covers the square [col, col + 1] × [row, row + 1] in pixel
 coordinates ``x = u·W``, ``y = (1 − v)·H`` (row 0 at the top, v up) and its centre is uv
@@ -10,7 +11,6 @@ coordinates ``x = u·W``, ``y = (1 − v)·H`` (row 0 at the top, v up) and its 
 from __future__ import annotations
 
 import numpy as np
-from scipy import ndimage
 
 #: |det| of the per-pixel frame below which it is singular: the texel gets the flat normal.
 SINGULAR_FRAME = 1e-12
@@ -188,21 +188,3 @@ def high_normals_at(normals, indices, triangle, barycentric):
     n = (1 - b1 - b2) * v[:, 0] + b1 * v[:, 1] + b2 * v[:, 2]
     length = np.linalg.norm(n, axis=1)
     return n / np.where(length > 0, length, 1.0)[:, None], ~(length > 0)
-
-
-def dilate(values, covered, padding, fill):
-    """Padding: each uncovered texel within ``padding`` (Chebyshev distance) of a covered one takes
-    the value of its nearest covered texel (chessboard distance transform, SciPy's tie order);
-    farther texels get ``fill``. Returns ``(values, filled mask)``."""
-    values = values.copy()
-    if padding <= 0 or covered.all() or not covered.any():
-        if not covered.any():
-            values[...] = fill
-        else:
-            values[~covered] = fill
-        return values, np.zeros(covered.shape, bool)
-    distance, (rows, cols) = ndimage.distance_transform_cdt(~covered, metric="chessboard", return_indices=True)
-    filled = (~covered) & (distance <= padding)
-    values[filled] = values[rows[filled], cols[filled]]
-    values[~covered & ~filled] = fill
-    return values, filled
