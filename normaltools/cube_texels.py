@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["FACE_AXES", "STORAGE_DTYPES", "texel_coordinate", "face_direction", "texel_directions", "decode_texels"]
+__all__ = ["FACE_AXES", "STORAGE_DTYPES", "decode_texels", "face_direction", "texel_coordinate", "texel_directions"]
 
 _F = np.float32
 

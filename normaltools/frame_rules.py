@@ -19,7 +19,7 @@ import enum
 
 import numpy as np
 
-__all__ = ["DETERMINANT_TOLERANCE", "PARALLEL_TOLERANCE", "FrameStatus", "FALLBACK", "orthonormal_basis"]
+__all__ = ["DETERMINANT_TOLERANCE", "FALLBACK", "PARALLEL_TOLERANCE", "FrameStatus", "orthonormal_basis"]
 
 #: A uv determinant this small relative to its two products leaves T and B undetermined.
 DETERMINANT_TOLERANCE = 2.0**-20

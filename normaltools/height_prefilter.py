@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-__all__ = ["prefilter_sigma", "prefilter_height"]
+__all__ = ["prefilter_height", "prefilter_sigma"]
 
 
 def prefilter_sigma(spacing):

@@ -17,7 +17,7 @@ import numpy as np
 
 from .frame_rules import FrameStatus
 
-__all__ = ["Topology", "corner_arrays", "weld", "topology", "neighbours", "groups", "assemble"]
+__all__ = ["Topology", "assemble", "corner_arrays", "groups", "neighbours", "topology", "weld"]
 
 
 class Topology(NamedTuple):

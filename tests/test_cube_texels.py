@@ -7,10 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from comparison import assert_close, assert_equal
 
 from normaltools import cube_texels
-
-from comparison import assert_close, assert_equal
 
 #: docs/conventions.md: texel (column i, row j) of face f points along this (sc, tc) function.
 TABLE = {

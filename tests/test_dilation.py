@@ -6,10 +6,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from comparison import assert_equal
 
 from normaltools.dilation import dilate
-
-from comparison import assert_equal
 
 
 def _nearest_by_search(covered):
@@ -36,7 +35,8 @@ def test_uncovered_texels_take_their_nearest_covered_value(padding):
     assert result.dtype == np.float32 and result is not values
     assert_equal(result[covered], values[covered])
     assert_equal(filled, ~covered & (distance <= padding))
-    assert_equal(result[~covered & (distance > padding)], np.broadcast_to(fill, result[~covered & (distance > padding)].shape))
+    beyond = ~covered & (distance > padding)
+    assert_equal(result[beyond], np.broadcast_to(fill, result[beyond].shape))
     decided = filled & unique  # where two covered texels are equally near, either is right
     assert_equal(result[decided], values[row[decided], column[decided]])
 
@@ -46,7 +46,7 @@ def test_a_single_texel_pads_a_square():
     covered[4, 4] = True
     values = np.zeros((9, 9), np.float32)
     values[4, 4] = 7
-    result, filled = dilate(values, covered, 2, np.float32(-1))
+    result, _ = dilate(values, covered, 2, np.float32(-1))
     square = np.full((9, 9), -1, np.float32)
     square[2:7, 2:7] = 7
     assert_equal(result, square)

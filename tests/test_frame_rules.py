@@ -6,11 +6,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from comparison import assert_close
 
 from normaltools import frame_rules
 from normaltools.frame_rules import FALLBACK, FrameStatus
-
-from comparison import assert_close
 
 #: (n, b1, b2) by hand from σ = copysign(1, n_z), a = −1/(σ + n_z), b = n_x n_y a:
 #: b1 = (1 + σ n_x² a, σ b, −σ n_x), b2 = (b, σ + n_y² a, −n_y).

@@ -6,10 +6,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from comparison import assert_close, assert_equal
 
 from normaltools.height_prefilter import prefilter_height, prefilter_sigma
-
-from comparison import assert_close, assert_equal
 
 
 def test_sigma_is_half_the_spacing_above_one_texel():

@@ -11,17 +11,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_mikktspace import grid_mesh, original_tangents
 
 from normaltools import mikktspace_topology
-
-from test_mikktspace import grid_mesh, original_tangents
 
 
 def _host_steps(positions, normals, uv, indices):
     topo = mikktspace_topology.topology(positions, normals, uv, indices)
     good = ~topo.degenerate
     t = topo.uv.reshape(-1, 3, 2).astype(np.float64)
-    area = (t[:, 1, 0] - t[:, 0, 0]) * (t[:, 2, 1] - t[:, 0, 1]) - (t[:, 1, 1] - t[:, 0, 1]) * (t[:, 2, 0] - t[:, 0, 0])
+    t21, t31 = t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]
+    area = t21[:, 0] * t31[:, 1] - t21[:, 1] * t31[:, 0]  # twice the signed uv area
     preserving = area > 0
     contributes = (area != 0) & good
     neighbour = mikktspace_topology.neighbours(topo.vertex, good)
@@ -57,7 +57,8 @@ def test_groups_are_the_originals(name, mesh):
 
 
 def test_welding_is_exact_equality_with_signed_zeros_equal():
-    positions = np.array([[0, 0, 0], [-0.0, 0, 0], [1, 0, 0], [0, 1, 0], [np.nextafter(np.float32(1), np.float32(2)), 0, 0]], np.float32)
+    one_ulp_more = np.nextafter(np.float32(1), np.float32(2))
+    positions = np.array([[0, 0, 0], [-0.0, 0, 0], [1, 0, 0], [0, 1, 0], [one_ulp_more, 0, 0]], np.float32)
     normals = np.tile(np.float32([0, 0, 1]), (5, 1))
     uv = positions[:, :2].copy()
     indices = np.array([[0, 2, 3], [1, 4, 3]], np.int32)

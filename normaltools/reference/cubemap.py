@@ -28,7 +28,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..cube_texels import FACE_AXES, STORAGE_DTYPES, decode_texels, face_direction, texel_coordinate, texel_directions
+from ..cube_texels import FACE_AXES, decode_texels, face_direction, texel_coordinate
+from ..cube_texels import texel_directions  # noqa: F401  (the reference's face table, as tests read it)
 
 _F = np.float32
 _SMALLEST_NORMAL = np.finfo(np.float32).tiny
