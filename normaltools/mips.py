@@ -142,7 +142,7 @@ def normal_mip_chain(normals, *, border: str = "wrap", filter: str = "box", leve
         return reference.normal_mip_chain(level0, border=border, filter=filter, levels=len(sizes))
 
     return runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: (
-        _opencl_chain(queue, level0, sizes, border, filter) if len(sizes) > 1 else numpy()))
+        _opencl_chain(queue, level0, sizes, border, filter) if len(sizes) > 1 else [level0]))
 
 
 def spread_lengths(level) -> np.ndarray:
