@@ -148,7 +148,7 @@ def _chain(values, border, filter, levels, backend, queue, *, what):
         return reference.mip_chain(level0, border=border, filter=filter, levels=len(sizes))
 
     return runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: (
-        _opencl_chain(queue, level0, sizes, border, filter) if len(sizes) > 1 else numpy()))
+        _opencl_chain(queue, level0, sizes, border, filter) if len(sizes) > 1 else [level0]))
 
 
 def normal_mip_chain(normals, *, border: str = "wrap", filter: str = "box", levels: int | None = None,
