@@ -159,7 +159,7 @@ def _run(queue, name):
         shading,
         torus,
     )
-    from normaltools.blocks import encoder, textures
+    from normaltools.blocks import textures
     from normaltools.io import png
 
     mesh = _grid_mesh()
@@ -187,9 +187,15 @@ def _run(queue, name):
     if name == "normal_mip_chain_one_level":
         return mips.normal_mip_chain(_normals(), levels=1, **compute)
     if name == "encode_blocks":
-        return encoder.encode_blocks(_normals(), format="bc5", **compute)
+        return textures.encode_blocks(_normals(), format="bc5", **compute)
     if name == "encode_blocks_bc5s":
-        return encoder.encode_blocks(_normals(), format="bc5s", quality="best", **compute)
+        return textures.encode_blocks(_normals(), format="bc5s", quality="best", **compute)
+    if name == "encode_blocks_bc4":
+        return textures.encode_blocks(_normals()[:, :, 0] * 0.5 + 0.5, format="bc4", **compute)
+    if name == "encode_blocks_bc4s":
+        return textures.encode_blocks(_normals()[:, :, 1], format="bc4s", quality="best", **compute)
+    if name == "mip_chain_scalar":
+        return mips.mip_chain(_normals()[:, :, 2].copy(), filter="kaiser", **compute)
     if name == "encode_texture_rgba8":
         return textures.encode_texture(_normals(), format="rgba8", **compute)
     if name == "roughness_mip_chain":
@@ -311,7 +317,8 @@ def _run(queue, name):
 CASES = [
     "height_to_normal", "height_to_normal_map", "encode_normals", "decode_normals", "normals_from_image",
     "blend_normals", "normal_curvature", "normal_to_height", "normal_to_height_reflect", "normal_mip_chain",
-    "normal_mip_chain_one_level", "encode_blocks", "encode_blocks_bc5s", "encode_texture_rgba8",
+    "normal_mip_chain_one_level", "encode_blocks", "encode_blocks_bc5s", "encode_blocks_bc4", "encode_blocks_bc4s",
+    "mip_chain_scalar", "encode_texture_rgba8",
     "roughness_mip_chain", "encode_mip_chain", "normalization_cubemap", "cubemap_lookup", "cubemap_error",
     "storage_floor", "choose_cubemap", "lengyel_tangents", "fixed_up_tangents", "vertex_normals",
     "orthonormal_basis", "orthogonalize_tangents", "mikktspace_tangents", "mikktspace_mesh", "torus_surface",
