@@ -26,7 +26,9 @@
  * the same bytes. Removing rsqrt altogether would save only ≈ 10% here.
  *
  * Build options:
- *   FILTER_FORWARD | FILTER_CENTRAL | FILTER_SOBEL3 | FILTER_SCHARR | FILTER_PREWITT | FILTER_SOBEL5
+ *   FILTER_RADIUS, FILTER_DERIVATIVE, FILTER_DIFFERENCES, FILTER_WEIGHTS, FILTER_AHEAD, FILTER_BEHIND,
+ *   FILTER_DERIVATIVE_DIVISOR, FILTER_SMOOTHING, FILTER_SMOOTHING_DIVISOR: the filter, from its row
+ *                   of normaltools/height_filters.py (a build without them is an #error)
  *   HEIGHT_T        float | uchar | ushort (the input element type; the host folds its scale)
  *   OUTPUT_FLOAT3   (H, W, 3) float32 unit normals, or
  *   OUTPUT_UNORM8 / OUTPUT_UNORM16 with CHANNELS 3 or 4 (alpha = max): rgb = n·0.5 + 0.5 quantized
@@ -35,40 +37,24 @@
  */
 #include "common.h"
 
-#if defined(FILTER_FORWARD)
-/* (h[c+1] − h[c]): one-sided, so the result sits half a texel right of (and below) the texel. */
-#define R 1
-#define NORM 1.0f
-__constant float D[3] = {0.0f, -1.0f, 1.0f};
-__constant float S[3] = {0.0f, 1.0f, 0.0f};
-#elif defined(FILTER_CENTRAL)
-#define R 1
-#define NORM 2.0f
-__constant float D[3] = {-1.0f, 0.0f, 1.0f};
-__constant float S[3] = {0.0f, 1.0f, 0.0f};
-#elif defined(FILTER_SOBEL3)
-#define R 1
-#define NORM 8.0f
-__constant float D[3] = {-1.0f, 0.0f, 1.0f};
-__constant float S[3] = {1.0f, 2.0f, 1.0f};
-#elif defined(FILTER_SCHARR)
-#define R 1
-#define NORM 32.0f
-__constant float D[3] = {-1.0f, 0.0f, 1.0f};
-__constant float S[3] = {3.0f, 10.0f, 3.0f};
-#elif defined(FILTER_PREWITT)
-#define R 1
-#define NORM 6.0f
-__constant float D[3] = {-1.0f, 0.0f, 1.0f};
-__constant float S[3] = {1.0f, 1.0f, 1.0f};
-#elif defined(FILTER_SOBEL5)
-#define R 2
-#define NORM 128.0f
-__constant float D[5] = {-1.0f, -2.0f, 0.0f, 2.0f, 1.0f};
-__constant float S[5] = {1.0f, 4.0f, 6.0f, 4.0f, 1.0f};
-#else
-#error "define one FILTER_*"
+/* The filter comes from normaltools/height_filters.py (one row per filter, turned into these
+ * defines by HeightFilter.kernel_defines): D the derivative's integer taps at offsets −R..R, the
+ * same derivative as FILTER_DIFFERENCES differences WEIGHTS[i]·(h[+AHEAD[i]] − h[−BEHIND[i]]),
+ * S the smoothing taps across it (also at offsets −R..R, zero-padded), and NORM the product of the two divisors (unit ramp gain). */
+#if !defined(FILTER_RADIUS) || !defined(FILTER_DERIVATIVE) || !defined(FILTER_DIFFERENCES) || \
+    !defined(FILTER_SMOOTHING) || !defined(FILTER_DERIVATIVE_DIVISOR) || !defined(FILTER_SMOOTHING_DIVISOR)
+#error "define a filter's taps (normaltools/height_filters.py, HeightFilter.kernel_defines)"
 #endif
+#if FILTER_RADIUS < 1 || FILTER_RADIUS > 2
+#error "FILTER_RADIUS must be 1 or 2 (derivative() reads five taps at most)"
+#endif
+#define R FILTER_RADIUS
+#define NORM ((float)(FILTER_DERIVATIVE_DIVISOR * FILTER_SMOOTHING_DIVISOR))
+__constant float D[2 * R + 1] = {FILTER_DERIVATIVE};
+__constant float WEIGHTS[FILTER_DIFFERENCES] = {FILTER_WEIGHTS};
+__constant int AHEAD[FILTER_DIFFERENCES] = {FILTER_AHEAD};
+__constant int BEHIND[FILTER_DIFFERENCES] = {FILTER_BEHIND};
+__constant float S[2 * R + 1] = {FILTER_SMOOTHING};
 
 #define TAPS (2 * R + 1)
 
@@ -194,19 +180,19 @@ inline void store_pixels(__global void *output, size_t first, int lanes, floatV 
 #endif
 }
 
-/* Σ D[k]·h[k] over the taps h[0..TAPS−1] (given as first three and last two), written as
- * differences: the forward difference is h[2] − h[1]; the others are antisymmetric,
- * Σ_{k>R} D[k]·(h[k] − h[TAPS−1−k]). */
+/* Σ D[k]·h[k] over the taps h[0..TAPS−1] (given as first three and last two; R ≤ 2), written as
+ * the filter's differences Σ WEIGHTS[i]·(h[R + AHEAD[i]] − h[R − BEHIND[i]]): forward is
+ * h[2] − h[1], the antisymmetric ones pair mirrored taps. The loop and the tap choice fold at
+ * compile time (constant tables, constant bounds). */
+#define TAP(i) ((i) == 0 ? h0 : (i) == 1 ? h1 : (i) == 2 ? h2 : (i) == TAPS - 2 ? h_second_last : h_last)
 inline floatV derivative(floatV h0, floatV h1, floatV h2, floatV h_second_last, floatV h_last)
 {
-#if defined(FILTER_FORWARD)
-    return h2 - h1;
-#elif R == 1
-    return D[2] * (h2 - h0);
-#else
-    return D[4] * (h_last - h0) + D[3] * (h_second_last - h1);
-#endif
+    floatV sum = WEIGHTS[0] * (TAP(R + AHEAD[0]) - TAP(R - BEHIND[0]));
+    for (int i = 1; i < FILTER_DIFFERENCES; ++i)
+        sum += WEIGHTS[i] * (TAP(R + AHEAD[i]) - TAP(R - BEHIND[i]));
+    return sum;
 }
+#undef TAP
 
 /* One strip: `interior` is a constant at both call sites, so each gets its own loop. */
 inline void strip(__global const HEIGHT_T *height, __global const int *row_table,

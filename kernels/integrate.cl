@@ -7,6 +7,11 @@
  * has no finite slope: p = q = 0 there and its flag in `invalid` is set. The FFT and the
  * spectral division run on the host (scipy.fft); this kernel writes the float64 slope planes
  * they read when the device has doubles, float otherwise (REAL_IS_DOUBLE, common.h).
+ *
+ * Build options: SLOPES_ONLY (the slopes kernel alone), or the divisions' filter —
+ * FILTER_IDEAL, or FILTER_RADIUS, FILTER_DIFFERENCES, FILTER_WEIGHTS, FILTER_AHEAD, FILTER_BEHIND,
+ * FILTER_DERIVATIVE_DIVISOR, FILTER_SMOOTHING, FILTER_SMOOTHING_DIVISOR from its row of
+ * normaltools/height_filters.py — and MIN_GAIN_SQUARED.
  */
 #include "common.h"
 
@@ -30,17 +35,28 @@ __kernel void slopes(__global const float *normals, const int count, const real 
 
 /* ---- the spectral division, one work item per row of frequencies ----------------------------
  *
- * The frequency responses are written in closed form from each filter's taps (FILTER_* define):
- * along an axis the derivative responds d(ω) — a difference h[c+j] − h[c−j] gives 2i·sin(jω),
- * the forward difference e^{iω} − 1, the ideal derivative iω (0 at an even length's Nyquist
- * bin) — and the smoothing across it R(ω) (a symmetric tap pair gives 2cos(jω)). So
+ * The frequency responses are evaluated in closed form from the filter's taps, which come from
+ * its row of normaltools/height_filters.py as defines (HeightFilter.kernel_defines): along an
+ * axis the derivative Σ w·(h[c + ahead] − h[c − behind]) / divisor responds
+ * d(ω) = Σ w·(e^{i·ahead·ω} − e^{−i·behind·ω}) / divisor — a difference h[c+j] − h[c−j] gives
+ * 2i·sin(jω), the forward difference e^{iω} − 1 — and FILTER_IDEAL's derivative iω (0 at an even
+ * length's Nyquist bin); the smoothing across it R(ω) = (s_0 + 2 Σ_j s_j cos(jω)) / Σ s. So
  * Dc = d(ωc)·R(ωr) and Dr = d(ωr)·R(ωc). A frequency is determined where
  * |Dc|² + |Dr|² ≥ MIN_GAIN_SQUARED·(ωc² + ωr²) (and > 0), the mean never.
  * The reference measures the responses instead (DFT of the filter applied to an impulse).
+ * A build without a filter is an error, never a silent fallback to the ideal derivative; the
+ * slopes' own build (SLOPES_ONLY) leaves this part out.
  */
-#if !defined(FILTER_SPECTRAL) && !defined(FILTER_FORWARD) && !defined(FILTER_CENTRAL) && \
-    !defined(FILTER_SOBEL3) && !defined(FILTER_SCHARR) && !defined(FILTER_PREWITT) && !defined(FILTER_SOBEL5)
-#define FILTER_SPECTRAL
+#if !defined(SLOPES_ONLY)
+#if defined(FILTER_IDEAL)
+#elif defined(FILTER_RADIUS) && defined(FILTER_DIFFERENCES) && defined(FILTER_DERIVATIVE_DIVISOR) && \
+    defined(FILTER_SMOOTHING) && defined(FILTER_SMOOTHING_DIVISOR)
+__constant real WEIGHTS[FILTER_DIFFERENCES] = {FILTER_WEIGHTS};
+__constant int AHEAD[FILTER_DIFFERENCES] = {FILTER_AHEAD};
+__constant int BEHIND[FILTER_DIFFERENCES] = {FILTER_BEHIND};
+__constant real SMOOTHING[2 * FILTER_RADIUS + 1] = {FILTER_SMOOTHING}; /* offsets −R..R */
+#else
+#error "define FILTER_IDEAL or a filter's taps (normaltools/height_filters.py, HeightFilter.kernel_defines)"
 #endif
 #ifndef MIN_GAIN_SQUARED
 #define MIN_GAIN_SQUARED 1e-6
@@ -49,29 +65,40 @@ __kernel void slopes(__global const float *normals, const int count, const real 
 /* d(ω) as (real, imaginary); `index` of `n` bins tells the ideal derivative's Nyquist bin */
 inline real2 derivative(real w, int index, int n)
 {
-#if defined(FILTER_SPECTRAL)
+#if defined(FILTER_IDEAL)
     return (real2)(0, 2 * index == n ? (real)0 : w);
-#elif defined(FILTER_FORWARD)
-    return (real2)(cos(w) - 1, sin(w));
-#elif defined(FILTER_SOBEL5)
-    return (real2)(0, sin(w) / 2 + sin(2 * w) / 4);
 #else
-    return (real2)(0, sin(w));
+    /* Each form calls only the sines and cosines it needs: a compiler may merge a sin and a cos
+     * of one argument into a sincos, whose last bit can differ from sin's alone. */
+    real re = 0, im = 0;
+    for (int i = 0; i < FILTER_DIFFERENCES; ++i) {
+        const real ahead = AHEAD[i] * w, behind = BEHIND[i] * w;
+        if (AHEAD[i] == BEHIND[i]) {           /* h[c+j] − h[c−j]: 2i·sin(jω) */
+            im += 2 * WEIGHTS[i] * sin(ahead);
+        } else if (BEHIND[i] == 0) {           /* h[c+j] − h[c]: e^{ijω} − 1 */
+            re += WEIGHTS[i] * (cos(ahead) - 1);
+            im += WEIGHTS[i] * sin(ahead);
+        } else {
+            re += WEIGHTS[i] * (cos(ahead) - cos(behind));
+            im += WEIGHTS[i] * (sin(ahead) + sin(behind));
+        }
+    }
+    const real2 sum = (real2)(re, im);
+    return sum / (real)FILTER_DERIVATIVE_DIVISOR;
 #endif
 }
 
 inline real smoothing(real w)
 {
-#if defined(FILTER_SOBEL3)
-    return (1 + cos(w)) / 2;
-#elif defined(FILTER_SCHARR)
-    return (10 + 6 * cos(w)) / 16;
-#elif defined(FILTER_PREWITT)
-    return (1 + 2 * cos(w)) / 3;
-#elif defined(FILTER_SOBEL5)
-    return (6 + 8 * cos(w) + 2 * cos(2 * w)) / 16;
-#else
+#if defined(FILTER_IDEAL)
     return 1;
+#else
+    real sum = SMOOTHING[FILTER_RADIUS];
+    for (int j = 1; j <= FILTER_RADIUS; ++j) {
+        if (SMOOTHING[FILTER_RADIUS + j] != 0)
+            sum += 2 * SMOOTHING[FILTER_RADIUS + j] * cos(j * w);
+    }
+    return sum / (real)FILTER_SMOOTHING_DIVISOR;
 #endif
 }
 
@@ -170,3 +197,4 @@ __kernel void cosine_division(__global real *P, __global const real *Q, const in
     total[l] = row_total;
     undetermined[l] = row_undetermined;
 }
+#endif /* !SLOPES_ONLY */

@@ -4,16 +4,11 @@ Each mapping is name → what it means; the library validates against them and t
 builds its ``choices`` and help from them, so a new filter or border appears in both at once.
 """
 
-#: Height → normal filters. All have unit gain on a ramp (h = column gives ∂h/∂col = 1).
-FILTERS = {
-    "forward": "forward difference h[c+1] − h[c]; cheapest, shifted half a texel",
-    "central": "central difference (h[c+1] − h[c−1]) / 2; no smoothing",
-    "sobel3": "Sobel 3×3: [−1 0 1] ⊗ [1 2 1] / 8 (the default)",
-    "scharr": "Scharr 3×3: [−1 0 1] ⊗ [3 10 3] / 32; the most rotation-invariant 3×3",
-    "prewitt": "Prewitt 3×3: [−1 0 1] ⊗ [1 1 1] / 6",
-    "sobel5": "Sobel 5×5: [−1 −2 0 2 1] ⊗ [1 4 6 4 1] / 128; smoothest",
-    "spectral": "FFT derivative, exact for band-limited periodic heights (wrap only; NumPy)",
-}
+from .height_filters import HEIGHT_FILTERS
+
+#: Height → normal filters: name → what it is. The taps, radius and response of each are rows of
+#: ``height_filters.HEIGHT_FILTERS``; all have unit gain on a ramp (h = column gives ∂h/∂col = 1).
+FILTERS = {name: row.description for name, row in HEIGHT_FILTERS.items()}
 
 #: Border rules: where a filter reads past the edge.
 BORDERS = {

@@ -22,6 +22,7 @@ from .runtime import aligned_empty, fetch_outputs, zero_copy_device  # noqa: F40
 from .borders import border_index, check_border
 from .choices import BORDERS, CHANNELS, FILTERS, Y_CONVENTIONS  # noqa: F401 (re-exported)
 from .errors import InvalidDataError, UsageError
+from .height_filters import HEIGHT_FILTERS, LOCAL_FILTERS, height_filter
 
 log = logging.getLogger("normaltools")
 
@@ -452,8 +453,8 @@ def unit_heights(array, *, keep_float64: bool = False) -> np.ndarray:
 
 
 def filter_radius(filter: str) -> int:
-    """How many texels past its own a filter reads (the halo of a band)."""
-    return 2 if filter == "sobel5" else 1
+    """How many texels past its own a local filter reads (the halo of a band)."""
+    return height_filter(filter).radius
 
 
 def column_table(width: int, radius: int, border: str, vector_width: int) -> np.ndarray:
@@ -470,8 +471,8 @@ def kernel_defines(filter: str, height_type: str, bits, channels: int) -> dict:
     (not spectral), the heights' dtype name (uint8, uint16, float32), the output (``bits``:
     "float" normals or 8/16-bit unorm) and its channels (3, or 4 for unorm RGBA)."""
     define, _ = _OUTPUTS[bits]
-    return {f"FILTER_{filter.upper()}": None, "HEIGHT_T": _KERNEL_HEIGHT_TYPES[height_type][0], define: None,
-            "CHANNELS": 3 if bits == "float" else channels, "ROWS_PER_ITEM": _ROWS_PER_ITEM,
+    return {**HEIGHT_FILTERS[filter].kernel_defines(), "HEIGHT_T": _KERNEL_HEIGHT_TYPES[height_type][0],
+            define: None, "CHANNELS": 3 if bits == "float" else channels, "ROWS_PER_ITEM": _ROWS_PER_ITEM,
             "MAX_SLOPE_SQUARED": f"{MAX_SLOPE ** 2:.9g}f"}
 
 
@@ -479,9 +480,7 @@ def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
     """Every program variant this module can build on ``device``: filters × height types ×
     outputs × channels × the vector widths tried there (``runtime.program_variants``)."""
     variants = {}
-    for filter in FILTERS:
-        if filter == "spectral":  # NumPy's FFT
-            continue
+    for filter in LOCAL_FILTERS:  # (not spectral: NumPy's FFT)
         for height_type in _KERNEL_HEIGHT_TYPES:
             for bits in _OUTPUTS:
                 for channels in (3, 4):

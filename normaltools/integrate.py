@@ -11,7 +11,7 @@ non-zero; frequencies where it vanishes (a gain below 10⁻³ of the ideal deriv
 ``|Dc|² + |Dr|² < 1e-6·(ωc² + ωr²)``) are set to 0 and counted.
 
 The slopes and the per-frequency division are OpenCL kernels (``kernels/integrate.cl``, which
-writes each filter's response in closed form from its taps); the transforms are ``scipy.fft``
+evaluates each filter's response in closed form from the taps of its ``height_filters`` row); the transforms are ``scipy.fft``
 with worker threads. The reference (``reference/integrate.py``) uses ``numpy.fft``, the (2H, 2W) even extension
 for ``reflect``, and measures each response as the DFT of the filter applied to an impulse: the
 two share no code beyond the formulas.
@@ -29,6 +29,7 @@ from . import runtime
 from .choices import FILTERS, INTEGRATION_BORDERS  # noqa: F401 (re-exported)
 from .errors import UsageError
 from .fields import check_y, finite_number, normal_field
+from .height_filters import HEIGHT_FILTERS
 from .runtime import aligned_empty, fetch_outputs, zero_copy_device
 
 log = logging.getLogger("normaltools")
@@ -142,14 +143,16 @@ def division_options(device, filter) -> tuple[str, ...]:
     """The build options of ``kernels/integrate.cl``'s division (and its axis responses) on
     ``device`` for ``filter`` (None: the ideal derivative, "spectral")."""
     defines, _ = runtime.device_real_type(device, np.float64)
-    defines[f"FILTER_{(filter or 'spectral').upper()}"] = None
+    defines.update(HEIGHT_FILTERS[filter or "spectral"].kernel_defines())
     defines["MIN_GAIN_SQUARED"] = repr(MIN_GAIN_SQUARED)
     return runtime.build_options(defines)
 
 
 def slope_options(device) -> tuple[str, ...]:
-    """The build options of ``kernels/integrate.cl``'s slopes on ``device``."""
+    """The build options of ``kernels/integrate.cl``'s slopes on ``device`` (without the
+    divisions, which need a filter)."""
     defines, _ = runtime.device_real_type(device, np.float64)
+    defines["SLOPES_ONLY"] = None
     return runtime.build_options(defines)
 
 

@@ -10,10 +10,11 @@ da = pytest.importorskip("dask.array", reason="the [dask] extra (part of [test])
 import normaltools as nt  # noqa: E402
 import normaltools.dask as ndask  # noqa: E402
 from normaltools.errors import UsageError  # noqa: E402
+from normaltools.height_filters import LOCAL_FILTERS  # noqa: E402
 
 from comparison import assert_equal  # noqa: E402
 
-FILTERS = ["forward", "central", "sobel3", "scharr", "prewitt", "sobel5"]
+FILTERS = list(LOCAL_FILTERS)
 BORDERS = ["wrap", "clamp", "mirror", "reflect"]
 # one chunk; even chunks; chunks of 1 and 3 (smaller than sobel5's halo of 2); uneven ones
 CHUNKINGS = [(23, 19), (6, 5), (1, 3), ((10, 1, 12), (2, 17))]

@@ -12,13 +12,14 @@ import pytest
 import normaltools.height as height_module
 from normaltools import decode_normals, encode_normals, height_to_normal, height_to_normal_map
 from normaltools.errors import InvalidDataError, UsageError
+from normaltools.height_filters import LOCAL_FILTERS
 from normaltools.vectors import angle_degrees
 
 from comparison import assert_angles_below, assert_close, assert_equal
 
 pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
 
-FILTERS = ["forward", "central", "sobel3", "scharr", "prewitt", "sobel5"]
+FILTERS = list(LOCAL_FILTERS)  # every filter the kernel runs (the table's rows but spectral)
 BORDERS = ["wrap", "clamp", "mirror", "reflect"]
 SHAPES = [(1, 1), (1, 9), (7, 1), (2, 2), (3, 5), (37, 53), (16, 48), (33, 17)]
 

@@ -11,6 +11,7 @@ import pytest
 import normaltools.integrate as integrate_module
 from normaltools import height_to_normal, normal_to_height
 from normaltools.errors import InvalidDataError, UsageError
+from normaltools.height_filters import HEIGHT_FILTERS, LOCAL_FILTERS
 from normaltools.reference import integrate as reference
 
 from comparison import assert_close, assert_equal
@@ -20,13 +21,13 @@ pytestmark = pytest.mark.kernels  # kernels against references: run on every dev
 #: Both backends, or NumPy alone when NORMALTOOLS_TEST_NO_OPENCL=1 (conftest.py).
 BACKENDS = ["numpy"] + ([] if os.environ.get("NORMALTOOLS_TEST_NO_OPENCL") == "1" else ["opencl"])
 
-FILTERS = ("central", "sobel3", "scharr", "prewitt", "sobel5", "forward", "spectral", None)
+FILTERS = (*HEIGHT_FILTERS, None)  # every row of the table, and None (the ideal derivative)
 SHAPES = [(33, 45), (32, 48), (1, 1), (1, 16), (9, 1), (20, 7)]
 SHAPE_IDS = ["odd", "even", "1x1", "1xN", "Nx1", "non-square"]
 #: (border, filter): every filter with wrap; with reflect, the symmetric ones height_to_normal
 #: offers there (forward is refused, tested below; the ideal reflect case is a closed form below).
 ROUND_TRIPS = [("wrap", f) for f in FILTERS] + [
-    ("reflect", f) for f in ("central", "sobel3", "scharr", "prewitt", "sobel5")]
+    ("reflect", f) for f in LOCAL_FILTERS if f != "forward"]
 
 
 def _determined_height(rng, shape, filter, border):

@@ -13,22 +13,23 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..height_filters import HEIGHT_FILTERS
+
 #: Filter → (derivative as differences (weight, ahead, behind): Σ weight·(h[+ahead] − h[−behind]),
-#: smoothing taps across the derivative, centred). Each is normalized so that h = column gives
-#: ∂h/∂col = 1 exactly; written as differences, a flat field gives exactly zero.
+#: smoothing taps across the derivative, centred), from the rows of ``height_filters`` (the
+#: table's taps; their closed-form responses and ramp gains are tested against the literature's).
+#: Each is normalized so that h = column gives ∂h/∂col = 1 exactly; written as differences, a flat
+#: field gives exactly zero.
 FILTER_TAPS = {
-    "forward": ([(1.0, 1, 0)], np.array([1.0])),
-    "central": ([(0.5, 1, 1)], np.array([1.0])),
-    "sobel3": ([(0.5, 1, 1)], np.array([1.0, 2.0, 1.0]) / 4),
-    "scharr": ([(0.5, 1, 1)], np.array([3.0, 10.0, 3.0]) / 16),
-    "prewitt": ([(0.5, 1, 1)], np.array([1.0, 1.0, 1.0]) / 3),
-    "sobel5": ([(2 / 8, 1, 1), (1 / 8, 2, 2)], np.array([1.0, 4.0, 6.0, 4.0, 1.0]) / 16),
+    name: ([(weight / row.derivative_divisor, ahead, behind) for weight, ahead, behind in row.differences],
+           np.array(row.smoothing, dtype=np.float64) / row.smoothing_divisor)
+    for name, row in HEIGHT_FILTERS.items() if not row.is_global
 }
 
 #: Our border names → numpy.pad modes.
 PAD_MODES = {"wrap": "wrap", "clamp": "edge", "mirror": "reflect", "reflect": "symmetric"}
 
-PAD = 2  # enough for every filter above
+PAD = max(row.radius for row in HEIGHT_FILTERS.values())  # enough for every filter above
 
 
 def _shifted(padded, row_offset, col_offset, shape):
