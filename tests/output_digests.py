@@ -9,6 +9,9 @@ of every file it wrote and of what it printed on stdout.
     python tests/output_digests.py > after.txt       # on the new one
     diff before.txt after.txt                        # nothing: bit-identical
 
+What varies between runs of the same code is left out: the date OpenEXR and TIFF headers record
+(blanked in the bytes hashed), and in printed lines durations and the checkout's own path.
+
 ``--only SUBSTRING`` runs the cases whose name holds it; ``--backend numpy`` runs them all on the
 NumPy references as well (by default: the default device's OpenCL kernels).
 """
@@ -20,6 +23,7 @@ import contextlib
 import hashlib
 import io
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -56,6 +60,9 @@ CASES = [
     ("normal2height-wrap", ["normal2height", "{n}", "o.exr"]),
     ("normal2height-reflect", ["normal2height", "{n}", "o.exr", "--border", "reflect", "--strength", "4"]),
     ("normal2height-png16", ["normal2height", "{n}", "o.png", "--filter", "sobel3"]),
+    *[(f"normal2height-{f}-{b}", ["normal2height", "{n}", "o.exr", "--filter", f, "--border", b])
+      for f in ("forward", "central", "sobel3", "scharr", "prewitt", "sobel5", "spectral")
+      for b in ("wrap", "reflect") if (f, b) != ("forward", "reflect")],
     *[(f"blend-{m}", ["blend", "{n}", "{n2}", "o.png", "--method", m, "--tile", "2", "2"])
       for m in ("rnm", "udn", "whiteout", "partial-derivative", "linear")],
     ("curvature", ["curvature", "{n}", "o.png"]),
@@ -91,8 +98,17 @@ CASES = [
 ]
 
 
+#: The date and time OpenEXR (capDate) and TIFF (DateTime) headers record: blanked, byte for byte.
+_TIMESTAMP = re.compile(rb"\d{4}:\d\d:\d\d \d\d:\d\d:\d\d")
+#: What varies from run to run in printed lines: durations, and where the checkout is.
+_DURATION = re.compile(r"\d+(\.\d+)? s\b")
+
+
 def _digest(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+    data = path.read_bytes()
+    if path.suffix.lower() in (".exr", ".tif", ".tiff"):
+        data = _TIMESTAMP.sub(b"0000:00:00 00:00:00", data)
+    return hashlib.sha256(data).hexdigest()[:16]
 
 
 def _inputs(folder: Path) -> dict[str, str]:
@@ -135,6 +151,7 @@ def run_cases(only: str | None, backend: str | None) -> list[str]:
                 status = main(args)
             # the folder's own path varies from run to run: printed paths are made relative to it
             printed = out.getvalue().replace(str(work) + os.sep, "").replace(str(root) + os.sep, "")
+            printed = _DURATION.sub("T s", printed.replace(str(SAMPLES), "samples"))
             files = sorted(p for p in work.rglob("*") if p.is_file())
             digests = " ".join(f"{p.relative_to(work)}={_digest(p)}" for p in files)
             stdout = hashlib.sha256(printed.encode()).hexdigest()[:16]
