@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import argparse
 
-from normaltools.choices import Y_CONVENTIONS
+from normaltools.choices import BAKE_SPACES, BAKE_TANGENTS, BITS, Y_CONVENTIONS
 
 from .options import add_common_options, output_bits, positive_int
 
@@ -20,9 +20,9 @@ from .options import add_common_options, output_bits, positive_int
 def add_options(parser):
     """The options ``bake`` and ``bake-torus`` share."""
     parser.add_argument("--size", type=positive_int, default=1024, metavar="N", help="map width and height (default 1024)")
-    parser.add_argument("--tangents", choices=("mikktspace", "lengyel"), default="mikktspace",
+    parser.add_argument("--tangents", choices=tuple(BAKE_TANGENTS), default="mikktspace",
                         help="tangent basis of the map (default mikktspace; render with the same)")
-    parser.add_argument("--space", choices=("tangent", "object"), default="tangent",
+    parser.add_argument("--space", choices=tuple(BAKE_SPACES), default="tangent",
                         help="tangent-space (default) or object-space normals")
     parser.add_argument("--supersample", type=positive_int, default=1, metavar="N",
                         help="N×N rays per texel, averaged (default 1)")
@@ -30,7 +30,7 @@ def add_options(parser):
                         help="texels of dilation around the uv islands (default 4; 0 for none)")
     parser.add_argument("--y", choices=tuple(Y_CONVENTIONS), default="opengl",
                         help="green convention of a tangent-space map (default opengl)")
-    parser.add_argument("--bits", choices=("8", "16", "half", "float"), default=None,
+    parser.add_argument("--bits", choices=tuple(BITS), default=None,
                         help="storage of OUT (default 8 for PNG/JPEG, else what the format holds)")
     parser.add_argument("--height-out", metavar="H", default=None,
                         help="also write the signed hit distance as a float image (.exr or .tif)")

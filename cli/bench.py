@@ -13,6 +13,8 @@ import sys
 from contextlib import contextmanager
 from pathlib import Path
 
+from normaltools.choices import BACKENDS
+
 WORKLOAD_NAMES = ("height", "devices", "codec", "blocks", "cubemap", "frames", "tessellation", "displacement", "normalmaps", "rendering", "bake",
                   "end_to_end", "scale", "cluster")
 DEFAULT_OUT = "normaltools-bench"
@@ -39,7 +41,7 @@ def add_parser(subparsers):
                         help="a workload's own setting, e.g. height.size=4096 or end_to_end.memory_size=0 "
                         "(each workload module's docstring lists its keys)")
     parser.add_argument("--no-charts", dest="charts", action="store_false", help="write the JSON only")
-    parser.add_argument("--backend", choices=("auto", "opencl", "numpy"), default="auto",
+    parser.add_argument("--backend", choices=BACKENDS, default="auto",
                         help="numpy: time the NumPy paths only (default auto: OpenCL when a device exists)")
     parser.set_defaults(run=run)
     return parser

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 
-from normaltools.choices import ENCODINGS, Y_CONVENTIONS
+from normaltools.choices import CURVATURE_BITS, CURVATURE_BORDERS, ENCODINGS, Y_CONVENTIONS
 
 from .options import add_common_options, output_bits
 
@@ -29,9 +29,9 @@ def add_parser(subparsers):
     parser.add_argument("--gain", type=float, default=4.0, metavar="G",
                         help="mask contrast: 0.5 + 0.5·clip(G·κ, −1, 1) (default 4)")
     parser.add_argument("--y", choices=tuple(Y_CONVENTIONS), default="opengl", help="green convention (default opengl)")
-    parser.add_argument("--border", choices=("wrap", "reflect"), default="wrap", help="wrap (default) or reflect")
+    parser.add_argument("--border", choices=tuple(CURVATURE_BORDERS), default="wrap", help="wrap (default) or reflect")
     parser.add_argument("--encoding", choices=tuple(ENCODINGS), default="rgb", help="how the map is stored (default rgb)")
-    parser.add_argument("--bits", choices=("8", "16", "float"), default=None,
+    parser.add_argument("--bits", choices=tuple(CURVATURE_BITS), default=None,
                         help="output storage (default float where the format has it, else its first: 8 for .png)")
     add_common_options(parser)
     parser.set_defaults(run=run)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import argparse
 
-from normaltools.choices import ENCODINGS, FILTERS, INTEGRATION_BORDERS, Y_CONVENTIONS
+from normaltools.choices import ENCODINGS, FILTERS, HEIGHT_BITS, INTEGRATION_BORDERS, Y_CONVENTIONS
 
 from .options import add_common_options, output_bits
 
@@ -34,7 +34,7 @@ def add_parser(subparsers):
     parser.add_argument("--filter", choices=tuple(FILTERS), default=None,
                         help="the derivative filter that made the map (default: the ideal derivative)")
     parser.add_argument("--encoding", choices=tuple(ENCODINGS), default="rgb", help="how the map is stored (default rgb)")
-    parser.add_argument("--bits", choices=("16", "float"), default=None,
+    parser.add_argument("--bits", choices=tuple(HEIGHT_BITS), default=None,
                         help="output storage (default float where the format has it, else 16)")
     add_common_options(parser)
     parser.set_defaults(run=run)

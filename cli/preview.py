@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import argparse
 
+from normaltools.choices import PREVIEW_READINGS
+
 from .options import add_common_options
 
 
@@ -31,7 +33,7 @@ def add_parser(subparsers):
     )
     parser.add_argument("map", metavar="MAP", help="normal map (or height map) image")
     parser.add_argument("out", metavar="OUT", nargs="?", help="output PNG (default MAP_preview.png)")
-    parser.add_argument("--y", choices=("both", "opengl", "directx"), default="both",
+    parser.add_argument("--y", choices=tuple(PREVIEW_READINGS), default="both",
                         help="which reading of the green channel to show (default both, side by side)")
     parser.add_argument("--height", action="store_true", help="read MAP as a height map")
     parser.add_argument("--strength", type=float, default=2.0,

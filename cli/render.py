@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import argparse
 
+from normaltools.choices import LIGHTING_SPACES, NORMALIZATIONS, SCENES, TANGENT_FRAMES
+
 from .options import add_common_options, field_of_view
 
-SCENE_NAMES = ("wall", "two-planes", "torus", "bump-vs-displaced", "mirrored")
 RENDER_FORMATS = (".png", ".exr")
 
 
@@ -50,11 +51,11 @@ def add_parser(subparsers):
     parser.add_argument("--diffuse", type=float, default=0.8, help="diffuse weight (default 0.8)")
     parser.add_argument("--specular", type=float, default=0.5, help="specular weight (default 0.5)")
     parser.add_argument("--shininess", type=float, default=32.0, metavar="K", help="Blinn exponent (default 32)")
-    parser.add_argument("--tangents", choices=("analytic", "lengyel", "mikktspace"), default="analytic",
+    parser.add_argument("--tangents", choices=tuple(TANGENT_FRAMES), default="analytic",
                         help="torus vertex frames (default analytic)")
-    parser.add_argument("--normalize", choices=("math", "cubemap"), default="math",
+    parser.add_argument("--normalize", choices=tuple(NORMALIZATIONS), default="math",
                         help="normalize l and h by normalize() (default) or a 64² normalization cube map")
-    parser.add_argument("--lighting", choices=("world", "tangent"), default="world",
+    parser.add_argument("--lighting", choices=tuple(LIGHTING_SPACES), default="world",
                         help="light in world space (default, exact) or in tangent space (the notes' way)")
     parser.add_argument("--supersample", type=int, default=1, metavar="N", help="N×N samples per pixel")
     parser.add_argument("--shadows", action="store_true", help="cast shadow rays")
@@ -112,9 +113,9 @@ def run(args) -> int:
     from normaltools.errors import UsageError
 
     if args.list:
-        from normaltools.render import SCENES
+        from normaltools.render import SCENES as listed  # with the line for mesh files
 
-        for name, text in SCENES.items():
+        for name, text in listed.items():
             print(f"{name:20s} {text}")
         return 0
     if args.scene is None or args.out is None:
@@ -125,8 +126,8 @@ def run(args) -> int:
     from normaltools.io.mesh import MESH_FORMATS
 
     mesh_file = Path(args.scene).suffix.lower() in MESH_FORMATS
-    if not mesh_file and args.scene not in SCENE_NAMES:
-        raise UsageError(f"unknown scene {args.scene!r}; choose one of {', '.join(SCENE_NAMES)} or a mesh file "
+    if not mesh_file and args.scene not in SCENES:
+        raise UsageError(f"unknown scene {args.scene!r}; choose one of {', '.join(SCENES)} or a mesh file "
                          "(--list describes them)")
     if (args.height is None) != (args.displace is None):
         raise UsageError("--height and --displace go together: give both, or neither")

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import argparse
 
-from normaltools.choices import CHANNELS
+from normaltools.choices import CHANNELS, TANGENT_FRAMES, TORUS_NORMALS
 
 from .options import add_common_options, positive_int
 
@@ -46,13 +46,13 @@ def add_parser(subparsers):
                         help="which channel of a colour height map is the height (default luminance)")
     parser.add_argument("--no-prefilter", action="store_true",
                         help="sample the height map without blurring it to the vertex spacing")
-    parser.add_argument("--normals", choices=("exact", "averaged"), default="exact",
+    parser.add_argument("--normals", choices=tuple(TORUS_NORMALS), default="exact",
                         help="displaced normals: the closed form (default) or face averages")
     parser.add_argument("--normal-map", metavar="NM", help="PNG/JPEG normal map to attach (glTF normalTexture)")
     parser.add_argument("--bump-out", metavar="BUMP",
                         help="also write the undisplaced torus with the height map as a normal map "
                         "(glTF; needs --height and --displace)")
-    parser.add_argument("--tangents", choices=("analytic", "lengyel", "mikktspace"), default="analytic",
+    parser.add_argument("--tangents", choices=tuple(TANGENT_FRAMES), default="analytic",
                         help="analytic frame of the (displaced) torus (default), Lengyel's method "
                         "on the mesh, welded across the seams, or MikkTSpace (vertices split where "
                         "corners get different tangents)")

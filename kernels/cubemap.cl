@@ -15,8 +15,8 @@
  *   normalized in the face's frame: (sc, tc, 1) / sqrt(sc*sc + tc*tc + 1), then turned to the face.
  *
  * Build options:
- *   ENCODING = ENCODING_UNORM8 | ENCODING_CG | ENCODING_SNORM8 | ENCODING_UNORM16 | ENCODING_HALF
- *              | ENCODING_FLOAT  (the texel storage; for lookups it only selects the decoding)
+ *   STORAGE  = STORAGE_UNORM8 | STORAGE_CG | STORAGE_SNORM8 | STORAGE_UNORM16 | STORAGE_HALF
+ *              | STORAGE_FLOAT  (the texel storage; for lookups it only selects the decoding)
  *   FILTER   = FILTER_NEAREST | FILTER_BILINEAR          (lookups)
  *   SEAMLESS = 0 | 1                                      (bilinear lookups)
  *   CHANNELS = 3 | 4   texel stride of the cube read by lookups (a fourth channel is ignored)
@@ -34,18 +34,18 @@
 
 #include "common.h"
 
-#define ENCODING_UNORM8 1
-#define ENCODING_CG 2
-#define ENCODING_SNORM8 3
-#define ENCODING_UNORM16 4
-#define ENCODING_HALF 5
-#define ENCODING_FLOAT 6
+#define STORAGE_UNORM8 1
+#define STORAGE_CG 2
+#define STORAGE_SNORM8 3
+#define STORAGE_UNORM16 4
+#define STORAGE_HALF 5
+#define STORAGE_FLOAT 6
 
 #define FILTER_NEAREST 1
 #define FILTER_BILINEAR 2
 
-#ifndef ENCODING
-#define ENCODING ENCODING_UNORM8
+#ifndef STORAGE
+#error "define STORAGE (normaltools/cubemap.py names it for each storage)"
 #endif
 #ifndef FILTER
 #define FILTER FILTER_BILINEAR
@@ -63,22 +63,22 @@
 #error "SPAN must be 16 or 0"
 #endif
 
-#if ENCODING == ENCODING_UNORM8 || ENCODING == ENCODING_CG
+#if STORAGE == STORAGE_UNORM8 || STORAGE == STORAGE_CG
 typedef uchar texel_t;
 typedef uchar3 texel3_t;
-#elif ENCODING == ENCODING_SNORM8
+#elif STORAGE == STORAGE_SNORM8
 typedef char texel_t;
 typedef char3 texel3_t;
-#elif ENCODING == ENCODING_UNORM16
+#elif STORAGE == STORAGE_UNORM16
 typedef ushort texel_t;
 typedef ushort3 texel3_t;
-#elif ENCODING == ENCODING_HALF
+#elif STORAGE == STORAGE_HALF
 typedef half texel_t; /* storage only: read and written with vload_half/vstore_half */
-#elif ENCODING == ENCODING_FLOAT
+#elif STORAGE == STORAGE_FLOAT
 typedef float texel_t;
 typedef float3 texel3_t;
 #else
-#error "unknown ENCODING"
+#error "unknown STORAGE"
 #endif
 
 /* The face table, written once: face f maps (sc, tc, 1) to its direction; rows x, y, z. */
@@ -157,21 +157,21 @@ inline int select_face(float3 r, int *face, float *sc, float *tc)
 inline void store_texel(__global texel_t *cube, size_t texel, float3 unit)
 {
     const float3 compressed = RANGE_COMPRESS(unit); /* in [0, 1]: no saturation needed */
-#if ENCODING == ENCODING_UNORM8
+#if STORAGE == STORAGE_UNORM8
     vstore3(convert_uchar3(ROUND_LOW_BITS(compressed * 255.0f, 0xffu)), texel, cube);
-#elif ENCODING == ENCODING_CG
+#elif STORAGE == STORAGE_CG
     /* The Cg Tutorial's original: unsigned char = 128 + 127 v, truncated toward zero (C's
      * float-to-integer conversion). 0 stores 128, +1 stores 255, -1 stores 1 (decodes to
      * -253/255). Decoded as unorm8 it is (254/255) v plus +-1/255 of rounding noise: vectors
      * come back 0.4% short, not tilted. */
     vstore3(convert_uchar3_sat(128.0f + 127.0f * unit), texel, cube);
-#elif ENCODING == ENCODING_SNORM8
+#elif STORAGE == STORAGE_SNORM8
     /* |127 v| <= 127: the trick works for negative values too, leaving round(127 v) in two's
      * complement in the low byte. */
     vstore3(as_char3(convert_uchar3(ROUND_LOW_BITS(unit * 127.0f, 0xffu))), texel, cube);
-#elif ENCODING == ENCODING_UNORM16
+#elif STORAGE == STORAGE_UNORM16
     vstore3(convert_ushort3(ROUND_LOW_BITS(compressed * 65535.0f, 0xffffu)), texel, cube);
-#elif ENCODING == ENCODING_HALF
+#elif STORAGE == STORAGE_HALF
     vstore_half3_rte(compressed, texel, cube);
 #else
     vstore3(compressed, texel, cube);
@@ -186,16 +186,16 @@ inline float3 load_texel(__global const texel_t *cube, size_t texel)
 #else
     const size_t base = texel * CHANNELS;
 #endif
-#if ENCODING == ENCODING_UNORM8 || ENCODING == ENCODING_CG
+#if STORAGE == STORAGE_UNORM8 || STORAGE == STORAGE_CG
     const float3 q = convert_float3((uchar3)(cube[base], cube[base + 1], cube[base + 2]));
     return q / 255.0f * 2.0f - 1.0f;
-#elif ENCODING == ENCODING_SNORM8
+#elif STORAGE == STORAGE_SNORM8
     const float3 q = convert_float3((char3)(cube[base], cube[base + 1], cube[base + 2]));
     return fmax(q / 127.0f, -1.0f);
-#elif ENCODING == ENCODING_UNORM16
+#elif STORAGE == STORAGE_UNORM16
     const float3 q = convert_float3((ushort3)(cube[base], cube[base + 1], cube[base + 2]));
     return q / 65535.0f * 2.0f - 1.0f;
-#elif ENCODING == ENCODING_HALF
+#elif STORAGE == STORAGE_HALF
     return (float3)(vload_half(base, cube), vload_half(base + 1, cube), vload_half(base + 2, cube))
                * 2.0f - 1.0f;
 #else
@@ -228,7 +228,7 @@ __kernel void build_cubemap(__global texel_t *cube, const int size)
 }
 
 #if SPAN == 16
-/* The default encoding's fast path, for N a multiple of 16 (other sizes use build_cubemap):
+/* The default storage's fast path, for N a multiple of 16 (other sizes use build_cubemap):
  * one work item builds 16 texels of row j and the same 16 of row N - 1 - j, on all six faces;
  * global size (N/16, N/2). Same bits as the reference. Where a per-texel kernel spends its time
  * on PoCL (measured, 1024^2 faces): in sqrt and the divisions, in convert_uchar_sat_rte and in
@@ -412,7 +412,7 @@ __kernel void fill_cubemap(__global texel_t *cube, const int size)
     const int column = get_global_id(0);
     const int row = get_global_id(1);
     const int face = get_global_id(2);
-#if ENCODING == ENCODING_HALF
+#if STORAGE == STORAGE_HALF
     vstore_half3((float3)(0.5f), texel_index(face, row, column, size), cube);
 #else
     vstore3((texel3_t)((texel_t)face), texel_index(face, row, column, size), cube);

@@ -27,6 +27,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import runtime
+from .choices import BAKE_SPACES, BAKE_TANGENTS  # the bases and spaces a bake offers (re-exported)
 from .errors import InvalidDataError, UsageError
 from .frames import Mesh, vertex_normals
 from .reference import bake as reference
@@ -42,10 +43,6 @@ __all__ = [
     "tangent_to_object_map",
 ]
 
-#: Tangent bases a bake (and the conversions) can use.
-BAKE_TANGENTS = ("mikktspace", "lengyel")
-#: Spaces a baked map can be in.
-BAKE_SPACES = ("tangent", "object")
 #: Default front and rear distances, as a fraction of the low mesh's bounding-box diagonal.
 DEFAULT_DISTANCE = 0.02
 #: Samples cast per batch (the progress callback is called after each).

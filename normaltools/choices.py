@@ -66,3 +66,116 @@ INTEGRATION_BORDERS = {
     "wrap": "the map tiles: Frankot–Chellappa in the Fourier domain",
     "reflect": "the map does not tile: the height is extended evenly across each edge (DCT-II Poisson)",
 }
+
+#: Curvature borders (docs/conventions.md, "Reading a normal map").
+CURVATURE_BORDERS = {
+    "wrap": "the map tiles",
+    "reflect": "the map does not tile: the slopes are extended evenly across each edge",
+}
+
+#: Storages of integrated heights (normal2height --bits; 8 bits are not offered: they band).
+HEIGHT_BITS = {"16": 16, "float": "float"}
+
+#: Storages of a curvature map (curvature --bits).
+CURVATURE_BITS = {"8": 8, "16": 16, "float": "float"}
+
+#: Tangent frames of a mesh (render and torus --tangents), as docs/conventions.md describes them:
+#: "Tangent frames on meshes", "Tangent basis: MikkTSpace".
+TANGENT_FRAMES = {
+    "analytic": "the surface's exact frame (the torus's parameter derivatives)",
+    "lengyel": "Lengyel's per-triangle uv solve, accumulated per vertex",
+    "mikktspace": "Mikkelsen's MikkTSpace, as bakers and engines compute it",
+}
+
+#: Tangent bases a bake can use (a mesh file has no analytic frame).
+BAKE_TANGENTS = {name: TANGENT_FRAMES[name] for name in ("mikktspace", "lengyel")}
+
+#: Spaces a baked normal map can be in.
+BAKE_SPACES = {
+    "tangent": "tangent space of the low mesh's frames (the usual normal map)",
+    "object": "the high mesh's normals in object space",
+}
+
+#: Normals of a tessellated torus.
+TORUS_NORMALS = {
+    "exact": "the analytic normal at each vertex",
+    "averaged": "area-weighted averages of the faces' normals (what a mesh tool computes)",
+}
+
+#: Where a render lights (docs/conventions.md, "Shading (tangent space)").
+LIGHTING_SPACES = {
+    "world": "n taken out of the per-pixel frame into world space (exact for any frame; default)",
+    "tangent": "L and V rotated into tangent space by the rows T, B, N (the notes' way; equal for "
+               "orthonormal frames only)",
+}
+
+#: How a render normalizes l and h.
+NORMALIZATIONS = {
+    "math": "normalize()",
+    "cubemap": "a normalization cube map lookup (the notes' Cg variant)",
+}
+
+#: The sample scenes of ``normaltools render`` (any mesh file is a scene too).
+SCENES = {
+    "wall": "the notes' brick wall: the XY plane, +Z normal, brick normal map",
+    "two-planes": "wall and floor with correct per-surface frames (left) and with the map's normal "
+                  "used as the world normal (right): the floor comes out wrong",
+    "torus": "the notes' torus (M = 6, N = 2, brick map repeated 6 × 2)",
+    "bump-vs-displaced": "the bump-mapped torus (left) beside the displaced torus (right), one height map",
+    "mirrored": "a plane whose uv mirrors across x = 0: w honoured (left) and ignored (right)",
+}
+
+#: Which readings ``preview --y`` shows.
+PREVIEW_READINGS = {"both": "the OpenGL and the DirectX reading side by side", **Y_CONVENTIONS}
+
+#: Texel storages of a normalization cube map: name → what a texel stores.
+CUBEMAP_STORAGES = {
+    "unorm8": "uint8, round(255 (n/2 + 1/2)): round to nearest, the default",
+    "cg": "uint8, 128 + 127 n truncated: the Cg Tutorial's original (vectors 0.4% short)",
+    "snorm8": "int8, round(127 n): signed, not range compressed",
+    "unorm16": "uint16, round(65535 (n/2 + 1/2))",
+    "half": "float16, n/2 + 1/2",
+    "float": "float32, n/2 + 1/2",
+}
+
+#: The storages ``choose_cubemap`` tries when none are named (cg and snorm8 only on request).
+CUBEMAP_CHOICE_STORAGES = ("unorm8", "unorm16", "half", "float")
+
+#: Cube map lookup filters: name → what a lookup returns.
+CUBEMAP_FILTERS = {
+    "nearest": "the texel the direction lands in",
+    "bilinear": "the four nearest texels blended; across face edges and corners when seamless",
+}
+
+#: Cube map layouts: name → what it writes.
+CUBEMAP_LAYOUTS = {
+    "faces": "six face images NAME_posx ... NAME_negz",
+    "strip": "one image, faces stacked top to bottom (N x 6N)",
+    "3x2": "one image, +X -X +Y over -Y +Z -Z (3N x 2N)",
+    "cross": "one image, the horizontal cross (4N x 3N), for looking at",
+    "dds": "DirectDraw Surface cube map: RGBA8 (legacy header) or RGBA16F (DX10 header)",
+    "ktx": "KTX 1.1 cube map",
+    "ktx2": "KTX 2.0 cube map, RGBA8 or RGBA16F",
+}
+
+#: Block encoder efforts (--quality). The encoder (normaltools.blocks.encoder.QUALITIES) and the
+#: texture options (cli/texture_output.py) name the same three; tests/test_choices.py checks it.
+BLOCK_QUALITIES = {
+    "fast": "range endpoints and one weighted least-squares refit; each channel's nearest indices",
+    "normal": "endpoints searched within ±2 codes of the range; indices chosen jointly for the angle",
+    "best": "±4 codes, then descent on the rebuilt normal's error; minutes at 4096² on 2 cores",
+}
+
+#: Mip filters (--mip-filter), as normaltools.mips.MIP_FILTERS names them (tests/test_choices.py).
+MIP_FILTERS = {
+    # area average: exact footprint means, lengths ≤ 1 (the spread), the default
+    "box": "box over 2×2 (3-tap polyphase box on odd sizes): exact footprint averages",
+    # sharper, less blur; negative lobes can make |n̄| slightly exceed 1
+    "kaiser": "Kaiser-windowed sinc, radius 3 output texels, beta 4: sharper than box",
+}
+
+#: DDS headers (--dds-header; normaltools.io.dds writes both).
+DDS_HEADERS = {
+    "dx10": "the DX10 extension header with its DXGI format (the default)",
+    "legacy": "the legacy FourCC header (ATI2, DXT5, DXT1) for old readers",
+}

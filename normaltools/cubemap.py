@@ -7,7 +7,7 @@ shader looks a vector up instead of normalizing it. The faces, texel centres and
 those of docs/conventions.md ("Normalization cube map"). Every function runs as an OpenCL kernel
 (``kernels/cubemap.cl``) or as the NumPy reference (``normaltools.reference.cubemap``).
 
-Dtype policy: the cube's dtype is the encoding's storage (uint8, int8, uint16, float16, float32);
+Dtype policy: the cube's dtype is its storage's (uint8, int8, uint16, float16, float32);
 lookups decode by dtype and return float32; error figures are degrees, as Python floats.
 """
 
@@ -20,6 +20,7 @@ import numpy as np
 
 from . import runtime
 from .codec import STORED_FLOAT_RANGE
+from .choices import CUBEMAP_CHOICE_STORAGES, CUBEMAP_FILTERS, CUBEMAP_STORAGES
 from .errors import InvalidDataError, UsageError
 from .reference import cubemap as reference
 from .vectors import angle_degrees
@@ -27,21 +28,9 @@ from .vectors import angle_degrees
 #: Face order of every cube in normaltools, and the names of the face files.
 FACE_NAMES = ("posx", "negx", "posy", "negy", "posz", "negz")
 
-#: Texel encodings: name -> what a texel stores.
-ENCODINGS = {
-    "unorm8": "uint8, round(255 (n/2 + 1/2)): round to nearest, the default",
-    "cg": "uint8, 128 + 127 n truncated: the Cg Tutorial's original (vectors 0.4% short)",
-    "snorm8": "int8, round(127 n): signed, not range compressed",
-    "unorm16": "uint16, round(65535 (n/2 + 1/2))",
-    "half": "float16, n/2 + 1/2",
-    "float": "float32, n/2 + 1/2",
-}
-
-#: Lookup filters: name -> what a lookup returns.
-FILTERS = {
-    "nearest": "the texel the direction lands in",
-    "bilinear": "the four nearest texels blended; across face edges and corners when seamless",
-}
+#: Texel storages: name -> what a texel stores; lookup filters: name -> what a lookup returns.
+STORAGES = CUBEMAP_STORAGES
+FILTERS = CUBEMAP_FILTERS
 
 #: Largest face size accepted (6 x 8192^2 texels is 1.2 GB as unorm8, 4.8 GB as float).
 MAX_FACE_SIZE = 8192
@@ -49,25 +38,25 @@ MAX_FACE_SIZE = 8192
 #: Largest face size ``choose_cubemap`` considers by default.
 MAX_CHOSEN_SIZE = 2048
 
-#: The encodings ``choose_cubemap`` tries when none are named (cg and snorm8 only on request).
-CHOICE_ENCODINGS = ("unorm8", "unorm16", "half", "float")
+#: The storages ``choose_cubemap`` tries when none are named (cg and snorm8 only on request).
+CHOICE_STORAGES = CUBEMAP_CHOICE_STORAGES
 
 _STORAGE = {name: np.dtype(dtype) for name, dtype in reference.STORAGE_DTYPES.items()}
-_ENCODING_DEFINES = {
-    "unorm8": "ENCODING_UNORM8",
-    "cg": "ENCODING_CG",
-    "snorm8": "ENCODING_SNORM8",
-    "unorm16": "ENCODING_UNORM16",
-    "half": "ENCODING_HALF",
-    "float": "ENCODING_FLOAT",
+_STORAGE_DEFINES = {
+    "unorm8": "STORAGE_UNORM8",
+    "cg": "STORAGE_CG",
+    "snorm8": "STORAGE_SNORM8",
+    "unorm16": "STORAGE_UNORM16",
+    "half": "STORAGE_HALF",
+    "float": "STORAGE_FLOAT",
 }
-#: How a lookup decodes a cube, by its dtype (the Cg encoding decodes as unorm8).
+#: How a lookup decodes a cube, by its dtype (the Cg storage decodes as unorm8).
 _DECODING_DEFINES = {
-    np.dtype(np.uint8): "ENCODING_UNORM8",
-    np.dtype(np.int8): "ENCODING_SNORM8",
-    np.dtype(np.uint16): "ENCODING_UNORM16",
-    np.dtype(np.float16): "ENCODING_HALF",
-    np.dtype(np.float32): "ENCODING_FLOAT",
+    np.dtype(np.uint8): "STORAGE_UNORM8",
+    np.dtype(np.int8): "STORAGE_SNORM8",
+    np.dtype(np.uint16): "STORAGE_UNORM16",
+    np.dtype(np.float16): "STORAGE_HALF",
+    np.dtype(np.float32): "STORAGE_FLOAT",
 }
 _FILTER_DEFINES = {"nearest": "FILTER_NEAREST", "bilinear": "FILTER_BILINEAR"}
 
@@ -100,12 +89,36 @@ class CubemapChoice(NamedTuple):
     """The smallest cube map meeting an error target, with its measured error."""
 
     size: int
-    encoding: str
+    storage: str
     error: CubemapError
     nbytes: int  #: 6 * size**2 * 3 * bytes per channel
 
+    @property
+    def encoding(self) -> str:
+        """Deprecated name of ``storage`` (kept for one release)."""
+        _deprecated("CubemapChoice.encoding", "storage")
+        return self.storage
+
 
 # --- validation -----------------------------------------------------------------------------------
+
+
+def _deprecated(old: str, new: str) -> None:
+    import warnings
+
+    warnings.warn(f"{old} is deprecated (a cube map's texel format is its storage, not an encoding, "
+                  f"which is the codec's word); use {new}", DeprecationWarning, stacklevel=3)
+
+
+def _renamed(old_keywords: dict, function: str, old: str, new: str, value):
+    """``value``, or the one deprecated keyword ``old`` of ``old_keywords`` (with a warning)."""
+    unknown = set(old_keywords) - {old}
+    if unknown:
+        raise TypeError(f"{function}() got an unexpected keyword argument {sorted(unknown)[0]!r}")
+    if old in old_keywords:
+        _deprecated(f"{function}({old}=...)", f"{new}=")
+        return old_keywords[old]
+    return value
 
 
 def check_face_size(size) -> int:
@@ -126,15 +139,15 @@ def check_face_size(size) -> int:
     return size
 
 
-def storage_dtype(encoding) -> np.dtype:
-    """The dtype an encoding's texels are stored in."""
-    return _STORAGE[_check_encoding(encoding)]
+def storage_dtype(storage) -> np.dtype:
+    """The dtype a storage's texels are stored in."""
+    return _STORAGE[_check_storage(storage)]
 
 
-def _check_encoding(encoding) -> str:
-    if not isinstance(encoding, str) or encoding not in ENCODINGS:
-        raise UsageError(f"encoding must be one of {', '.join(ENCODINGS)}, not {encoding!r}")
-    return encoding
+def _check_storage(storage) -> str:
+    if not isinstance(storage, str) or storage not in STORAGES:
+        raise UsageError(f"storage must be one of {', '.join(STORAGES)}, not {storage!r}")
+    return storage
 
 
 def _check_filter(filter, seamless) -> tuple[str, bool]:
@@ -199,15 +212,16 @@ def _check_degrees(value, what) -> float:
 # --- public functions -----------------------------------------------------------------------------
 
 
-def normalization_cubemap(size, *, encoding="unorm8", backend=None, queue=None) -> np.ndarray:
+def normalization_cubemap(size, *, storage="unorm8", backend=None, queue=None, **deprecated) -> np.ndarray:
     """Build a normalization cube map.
 
     Parameters
     ----------
     size : int
         Face size N in texels, 1 to ``MAX_FACE_SIZE``.
-    encoding : str
-        Texel storage, one of ``ENCODINGS``.
+    storage : str
+        Texel storage, one of ``STORAGES``. (``encoding=`` is its deprecated name, accepted
+        with a ``DeprecationWarning`` for one release.)
     backend : {None, "auto", "opencl", "numpy"}
     queue : pyopencl.CommandQueue, optional
 
@@ -222,16 +236,16 @@ def normalization_cubemap(size, *, encoding="unorm8", backend=None, queue=None) 
     -----
     Texel (column i, row j) has ``sc = 2(i + 0.5)/N - 1``, ``tc = 2(j + 0.5)/N - 1`` and the
     direction ``+X (1, -tc, -sc)``, ``-X (-1, -tc, sc)``, ``+Y (sc, 1, tc)``, ``-Y (sc, -1, -tc)``,
-    ``+Z (sc, -tc, 1)``, ``-Z (-sc, -tc, -1)``. Integer encodings round to nearest except ``cg``,
+    ``+Z (sc, -tc, 1)``, ``-Z (-sc, -tc, -1)``. Integer storages round to nearest except ``cg``,
     which reproduces the Cg Tutorial's ``128 + 127 v`` truncated. Decoded as unorm8 that is
     ``(254/255) v`` plus the same +-1/255 rounding noise as unorm8: zero stores 128, -1 stores 1
     (decoding to -253/255). The bias is radial — vectors come back 0.4% short (N.L 0.4% dark)
     but are not tilted, so its angular error equals unorm8's.
     """
     size = check_face_size(size)
-    encoding = _check_encoding(encoding)
-    return runtime.dispatch(backend, queue, opencl=lambda queue: _build_opencl(queue, size, encoding),
-                            numpy=lambda: reference.normalization_cubemap(size, encoding))
+    storage = _check_storage(_renamed(deprecated, "normalization_cubemap", "encoding", "storage", storage))
+    return runtime.dispatch(backend, queue, opencl=lambda queue: _build_opencl(queue, size, storage),
+                            numpy=lambda: reference.normalization_cubemap(size, storage))
 
 
 def cubemap_lookup(cube, directions, *, filter="bilinear", seamless=True, backend=None, queue=None):
@@ -240,7 +254,7 @@ def cubemap_lookup(cube, directions, *, filter="bilinear", seamless=True, backen
     Parameters
     ----------
     cube : (6, N, N, 3) or (6, N, N, 4) ndarray
-        uint8 (unorm, also the cg encoding), int8 (snorm), uint16 (unorm), float16 or float32
+        uint8 (unorm, also the cg storage), int8 (snorm), uint16 (unorm), float16 or float32
         (range compressed); a fourth channel is ignored.
     directions : (..., 3) array_like
         Lookup directions, any length (computed in float32; other dtypes are first scaled by
@@ -360,19 +374,19 @@ def _cubemap_error(cube, filter, seamless, samples, lattice, seed, queue) -> Cub
     )
 
 
-def storage_floor(encoding, *, backend=None, queue=None) -> float:
-    """The error of an encoding's texels themselves, in degrees: no face size gets below it.
+def storage_floor(storage, *, backend=None, queue=None) -> float:
+    """The error of a storage's texels themselves, in degrees: no face size gets below it.
 
     Measured as the largest angle between a stored texel (decoded) and the exact direction
     through its centre, over every texel of a cube of size 128 (about 98,000 texels), and
-    remembered per encoding. For unorm8 it is close to the bound ``sqrt(3)/255`` rad = 0.39°.
+    remembered per storage. For unorm8 it is close to the bound ``sqrt(3)/255`` rad = 0.39°.
     """
-    encoding = _check_encoding(encoding)
-    if not isinstance(encoding, str) or encoding not in _floors:
-        cube = normalization_cubemap(_FLOOR_SIZE, encoding=encoding, backend=backend, queue=queue)
+    storage = _check_storage(storage)
+    if not isinstance(storage, str) or storage not in _floors:
+        cube = normalization_cubemap(_FLOOR_SIZE, storage=storage, backend=backend, queue=queue)
         exact = reference.texel_directions(_FLOOR_SIZE)
-        _floors[encoding] = float(angle_degrees(reference.decode_texels(cube), exact).max())
-    return _floors[encoding]
+        _floors[storage] = float(angle_degrees(reference.decode_texels(cube), exact).max())
+    return _floors[storage]
 
 
 def choose_cubemap(
@@ -380,19 +394,20 @@ def choose_cubemap(
     *,
     filter="bilinear",
     seamless=True,
-    encodings=None,
+    storages=None,
     max_size=MAX_CHOSEN_SIZE,
     samples=200_000,
     seed=0,
     backend=None,
     queue=None,
+    **deprecated,
 ) -> CubemapChoice:
     """The smallest cube map whose measured maximum error meets ``max_error`` for a filter.
 
-    "Model no more than a scene needs": for each candidate encoding, the smallest face size whose
+    "Model no more than a scene needs": for each candidate storage, the smallest face size whose
     measured maximum error (``cubemap_error`` with the lattice) is at most ``max_error``, found by
     growing a first guess from the error's closed form and then bisecting; of those, the one with
-    the fewest bytes (ties: the earlier encoding).
+    the fewest bytes (ties: the earlier storage).
 
     Parameters
     ----------
@@ -400,8 +415,9 @@ def choose_cubemap(
         Degrees.
     filter, seamless
         The filtering the shader will use (as for ``cubemap_lookup``).
-    encodings : sequence of str, optional
-        Candidates; default ``CHOICE_ENCODINGS`` (unorm8, unorm16, half, float).
+    storages : sequence of str, optional
+        Candidates; default ``CHOICE_STORAGES`` (unorm8, unorm16, half, float). (``encodings=``
+        is its deprecated name, for one release.)
     max_size : int
         Largest face size to consider.
     samples, seed
@@ -421,11 +437,12 @@ def choose_cubemap(
     """
     target = _check_degrees(max_error, "the maximum error")
     filter, seamless = _check_filter(filter, seamless)
-    candidates = tuple(CHOICE_ENCODINGS if encodings is None else encodings)
+    storages = _renamed(deprecated, "choose_cubemap", "encodings", "storages", storages)
+    candidates = tuple(CHOICE_STORAGES if storages is None else storages)
     if not candidates:
-        raise UsageError("no candidate encodings given")
-    for encoding in candidates:
-        _check_encoding(encoding)
+        raise UsageError("no candidate storages given")
+    for storage in candidates:
+        _check_storage(storage)
     max_size = check_face_size(max_size)
 
     def choose(backend, queue):
@@ -437,35 +454,35 @@ def choose_cubemap(
 
 def _choose(target, filter, seamless, candidates, max_size, samples, seed, backend, queue) -> CubemapChoice:
     """``choose_cubemap`` with every build and lookup on ``backend``."""
-    floors = {encoding: storage_floor(encoding, backend=backend, queue=queue) for encoding in candidates}
-    reachable = [encoding for encoding in candidates if floors[encoding] < target]
+    floors = {storage: storage_floor(storage, backend=backend, queue=queue) for storage in candidates}
+    reachable = [storage for storage in candidates if floors[storage] < target]
     if not reachable:
         finest = min(candidates, key=floors.get)
-        finer = [name for name in CHOICE_ENCODINGS if storage_floor(name, backend=backend, queue=queue) < target]
-        advice = f"; choose a finer encoding ({', '.join(finer)})" if finer else ""
+        finer = [name for name in CHOICE_STORAGES if storage_floor(name, backend=backend, queue=queue) < target]
+        advice = f"; choose a finer storage ({', '.join(finer)})" if finer else ""
         raise UsageError(
             f"a maximum error of {target:g}° is below the storage floor of {finest} "
             f"({floors[finest]:.3g}°: its texels alone are off by that much){advice}"
         )
 
-    def measure(size, encoding):
-        cube = normalization_cubemap(size, encoding=encoding, backend=backend, queue=queue)
+    def measure(size, storage):
+        cube = normalization_cubemap(size, storage=storage, backend=backend, queue=queue)
         return cubemap_error(
             cube, filter=filter, seamless=seamless, samples=samples, seed=seed,
             backend=backend, queue=queue,
         )
 
     best = None
-    for encoding in reachable:
+    for storage in reachable:
         found = _smallest_size(
-            lambda size: measure(size, encoding), target, floors[encoding], filter, seamless, max_size
+            lambda size: measure(size, storage), target, floors[storage], filter, seamless, max_size
         )
         if found is None:
             continue
         size, error = found
-        nbytes = 6 * size * size * 3 * _STORAGE[encoding].itemsize
+        nbytes = 6 * size * size * 3 * _STORAGE[storage].itemsize
         if best is None or nbytes < best.nbytes:
-            best = CubemapChoice(size=size, encoding=encoding, error=error, nbytes=nbytes)
+            best = CubemapChoice(size=size, storage=storage, error=error, nbytes=nbytes)
     if best is None:
         advice = {
             "nearest": "bilinear filtering",
@@ -542,12 +559,12 @@ def _lattice_directions(size):
 # --- OpenCL dispatch --------------------------------------------------------------------------------
 
 
-def _build_opencl(queue, size, encoding):
+def _build_opencl(queue, size, storage):
     import pyopencl as cl
 
-    span, options = build_variant(queue, encoding, span=encoding == "unorm8" and size % _SPAN == 0)
+    span, options = build_variant(queue, storage, span=storage == "unorm8" and size % _SPAN == 0)
     program = runtime.get_program(queue.context, "cubemap", options)
-    cube = np.empty((6, size, size, 3), dtype=_STORAGE[encoding])
+    cube = np.empty((6, size, size, 3), dtype=_STORAGE[storage])
     buffer = cl.Buffer(queue.context, cl.mem_flags.WRITE_ONLY, cube.nbytes)
     # (x, y) = (column, row); every work item writes all six faces. The unorm8 kernel builds 16
     # texels of row j and of row N - 1 - j.
@@ -561,17 +578,17 @@ def _build_opencl(queue, size, encoding):
     return cube
 
 
-def build_variant(queue, encoding: str, *, span: bool) -> tuple[int, tuple[str, ...]]:
+def build_variant(queue, storage: str, *, span: bool) -> tuple[int, tuple[str, ...]]:
     """The span width (16 or 0) and build options of the cube-map build program on ``queue``'s
     device. The 16-texel unorm8 kernel is compiled only where it is wanted (``span``), the device
     takes 16-lane vectors (``runtime.vector_widths``) and its program is proven; otherwise the
     program holds the per-texel kernel alone, which gives the same bits."""
-    return runtime.choose_variant(queue.context, "cubemap", build_variants(queue.device, encoding, span=span))
+    return runtime.choose_variant(queue.context, "cubemap", build_variants(queue.device, storage, span=span))
 
 
-def build_variants(device, encoding: str, *, span: bool) -> dict[int, tuple[str, ...]]:
+def build_variants(device, storage: str, *, span: bool) -> dict[int, tuple[str, ...]]:
     """The build programs ``build_variant`` tries on ``device``, best first (span width → options)."""
-    base = {"ENCODING": _ENCODING_DEFINES[encoding]}
+    base = {"STORAGE": _STORAGE_DEFINES[storage]}
     variants = {}
     if span and 16 in runtime.vector_widths(device):
         variants[_SPAN] = runtime.build_options({**base, "SPAN": _SPAN})
@@ -581,17 +598,17 @@ def build_variants(device, encoding: str, *, span: bool) -> dict[int, tuple[str,
 
 def lookup_options(dtype, filter: str, seamless: bool, channels: int) -> tuple[str, ...]:
     """The build options of the lookup program for a cube of ``dtype`` and ``channels``."""
-    return runtime.build_options({"ENCODING": _DECODING_DEFINES[np.dtype(dtype)], "FILTER": _FILTER_DEFINES[filter],
+    return runtime.build_options({"STORAGE": _DECODING_DEFINES[np.dtype(dtype)], "FILTER": _FILTER_DEFINES[filter],
                                   "SEAMLESS": int(seamless), "CHANNELS": channels})
 
 
 def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
-    """Every program variant this module can build: the builds of every encoding (with and
+    """Every program variant this module can build: the builds of every storage (with and
     without the span kernel) and the lookups of every storage × filter × seams × channels."""
     variants = {}
-    for encoding in ENCODINGS:
+    for storage in STORAGES:
         for span in (True, False):
-            variants.update(dict.fromkeys(build_variants(device, encoding, span=span).values()))
+            variants.update(dict.fromkeys(build_variants(device, storage, span=span).values()))
     for dtype in _DECODING_DEFINES:
         for filter in FILTERS:
             for seamless in (False, True):

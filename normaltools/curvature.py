@@ -13,11 +13,9 @@ import numpy as np
 
 from . import runtime
 from .borders import border_index
+from .choices import CURVATURE_BORDERS  # noqa: F401 (re-exported): where the Gaussian and the differences read past the edge
 from .errors import UsageError
 from .fields import check_y, finite_number, normal_field
-
-#: Borders the curvature accepts (where the Gaussian and the differences read past the edge).
-CURVATURE_BORDERS = ("wrap", "reflect")
 
 
 def check_curvature_options(*, scales=(1.0,), y="opengl", border="wrap"):

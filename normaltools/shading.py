@@ -18,23 +18,16 @@ from typing import NamedTuple
 import numpy as np
 
 from . import runtime
+from .choices import LIGHTING_SPACES, NORMALIZATIONS
 from .errors import InvalidDataError, UsageError
 from .reference import shading as reference
 
 __all__ = ["LIGHTING", "NORMALIZE", "Light", "Material", "Surface", "Shaded", "interpolate_surface",
            "shade", "light_vectors"]
 
-#: Where the lighting is computed.
-LIGHTING = {
-    "world": "n taken out of the per-pixel frame into world space (exact for any frame; default)",
-    "tangent": "L and V rotated into tangent space by the rows T, B, N (the notes' way; equal for "
-               "orthonormal frames only)",
-}
-#: How l and h are normalized.
-NORMALIZE = {
-    "math": "normalize()",
-    "cubemap": "a normalization cube map lookup (the notes' Cg variant)",
-}
+#: Where the lighting is computed, and how l and h are normalized (names in ``choices``).
+LIGHTING = LIGHTING_SPACES
+NORMALIZE = NORMALIZATIONS
 
 
 def _triple(name, value):

@@ -76,6 +76,11 @@ CASES = [
     ("cubemap-ktx-snorm8", ["cubemap", "o.ktx", "--size", "8", "--encoding", "snorm8", "--filter", "nearest"]),
     ("cubemap-strip-float", ["cubemap", "o.exr", "--size", "8", "--layout", "strip", "--encoding", "float"]),
     ("cubemap-ktx2-half", ["cubemap", "o.ktx2", "--size", "8", "--encoding", "half"]),
+    # --storage is --encoding's new name (the old one stays for a release): the same bytes either way
+    ("cubemap-faces-half-storage", ["cubemap", "o.exr", "--size", "8", "--layout", "faces", "--storage", "half"]),
+    ("cubemap-ktx-snorm8-storage", ["cubemap", "o.ktx", "--size", "8", "--storage", "snorm8", "--filter", "nearest"]),
+    ("cubemap-strip-float-storage", ["cubemap", "o.exr", "--size", "8", "--layout", "strip", "--storage", "float"]),
+    ("cubemap-ktx2-half-storage", ["cubemap", "o.ktx2", "--size", "8", "--storage", "half"]),
     ("torus-glb", ["torus", "o.glb", "--segments", "24", "12"]),
     ("torus-obj-lengyel", ["torus", "o.obj", "--segments", "20", "10", "--tangents", "lengyel"]),
     ("torus-ply-averaged", ["torus", "o.ply", "--segments", "16", "8", "--normals", "averaged"]),

@@ -571,27 +571,58 @@ def _reported_max(printed):
 
 
 @pytest.mark.parametrize(  # NumPy measures the reported error slowly (10^6 lookups): one case
-    "backend,encoding", [("numpy", "unorm8"), ("opencl", "unorm8"), ("opencl", "unorm16"), ("opencl", "float")])
-def test_cubemap_size_encoding_and_backend_give_the_closed_form_texels(tmp_path, capsys, backend, encoding):
+    "backend,storage", [("numpy", "unorm8"), ("opencl", "unorm8"), ("opencl", "unorm16"), ("opencl", "float")])
+def test_cubemap_size_storage_and_backend_give_the_closed_form_texels(tmp_path, capsys, backend, storage):
     if backend == "opencl" and os.environ.get("NORMALTOOLS_TEST_NO_OPENCL") == "1":
         pytest.skip("NORMALTOOLS_TEST_NO_OPENCL=1: OpenCL tests not run")
     from normaltools.io.cubemap import read_ktx_cubemap
 
     out = tmp_path / "c.ktx"
-    assert main(["cubemap", str(out), "--size", "6", "--encoding", encoding, "--backend", backend]) == 0
+    assert main(["cubemap", str(out), "--size", "6", "--storage", storage, "--backend", backend]) == 0
     cube = read_ktx_cubemap(out)
     assert cube.shape == (6, 6, 6, 3)
     exact = cube_units(6) / 2 + 0.5
-    if encoding == "float":
+    if storage == "float":
         assert cube.dtype == np.float32
         assert_close(cube, exact, atol=1e-6)
     else:
-        dtype = np.uint8 if encoding == "unorm8" else np.uint16
+        dtype = np.uint8 if storage == "unorm8" else np.uint16
         assert cube.dtype == dtype
         scaled = exact * np.iinfo(dtype).max
         clear = np.abs(scaled - np.floor(scaled) - 0.5) > 1e-3
         assert_equal(cube[clear], np.rint(scaled[clear]).astype(dtype))
     assert "6 faces of 6x6" in capsys.readouterr().out
+
+
+def test_cubemap_encoding_is_a_deprecated_alias_of_storage(tmp_path, capsys):
+    """--encoding (the old name, kept for one release) writes the same bytes as --storage and says
+    once, on standard error, that it is deprecated; the two names together are refused."""
+    new, old = tmp_path / "new.ktx", tmp_path / "old.ktx"
+    assert main(["cubemap", str(new), "--size", "4", "--storage", "half", "--backend", "numpy"]) == 0
+    assert "deprecated" not in capsys.readouterr().err
+    assert main(["cubemap", str(old), "--size", "4", "--encoding", "snorm8", "--encoding", "half",
+                 "--backend", "numpy"]) == 0
+    printed = capsys.readouterr()
+    assert old.read_bytes() == new.read_bytes()
+    assert printed.err.count("--encoding is deprecated") == 1 and "use --storage" in printed.err
+    assert ", half, " in printed.out
+    assert main(["cubemap", str(tmp_path / "both.ktx"), "--storage", "half", "--encoding", "half"]) == 2
+    assert "not allowed with" in capsys.readouterr().err
+
+
+def test_cubemap_library_keeps_encoding_as_a_deprecated_keyword():
+    from normaltools import cubemap
+
+    with pytest.warns(DeprecationWarning, match=r"normalization_cubemap\(encoding=...\) is deprecated"):
+        old = cubemap.normalization_cubemap(3, encoding="snorm8", backend="numpy")
+    assert_equal(old, cubemap.normalization_cubemap(3, storage="snorm8", backend="numpy"))
+    with pytest.raises(TypeError, match="unexpected keyword argument 'encodng'"):
+        cubemap.normalization_cubemap(3, encodng="snorm8", backend="numpy")
+    with pytest.warns(DeprecationWarning, match=r"choose_cubemap\(encodings=...\)"):
+        choice = cubemap.choose_cubemap(20.0, filter="nearest", encodings=["float"], samples=2000, backend="numpy")
+    assert choice.storage == "float"
+    with pytest.warns(DeprecationWarning, match="CubemapChoice.encoding"):
+        assert choice.encoding == "float"
 
 
 def _cube_corner_error(size):
@@ -614,7 +645,7 @@ def _cube_corner_error(size):
     ids=["nearest", "no-seamless", "seamless"],
 )
 def test_cubemap_filter_and_seamless_change_the_reported_error(tmp_path, capsys, arguments, closed_form, words):
-    assert main(["cubemap", str(tmp_path / "c.ktx"), "--size", "16", "--encoding", "float", *arguments]) == 0
+    assert main(["cubemap", str(tmp_path / "c.ktx"), "--size", "16", "--storage", "float", *arguments]) == 0
     printed = capsys.readouterr().out
     assert words in printed
     assert _reported_max(printed) == pytest.approx(closed_form(16), rel=0.05)

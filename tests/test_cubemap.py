@@ -16,7 +16,7 @@ from normaltools.vectors import angle_degrees
 
 pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
 
-ENCODINGS = tuple(cubemap.ENCODINGS)
+STORAGES = tuple(cubemap.STORAGES)
 #: Backends for tests that run both through the public functions (OpenCL unless switched off).
 BACKENDS = ["numpy"] + ([] if os.environ.get("NORMALTOOLS_TEST_NO_OPENCL") == "1" else ["opencl"])
 LOOKUP_MODES = [("nearest", True), ("bilinear", False), ("bilinear", True)]
@@ -119,16 +119,16 @@ def random_directions(rng, count):
 # --- build ---------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("encoding", ENCODINGS)
+@pytest.mark.parametrize("storage", STORAGES)
 @pytest.mark.parametrize("size", [1, 2, 7, 16, 33, 48, 100, 256])
-def test_build_kernel_matches_reference(queue, encoding, size):
+def test_build_kernel_matches_reference(queue, storage, size):
     # 16, 48 and 256 take the unorm8 span kernel (256: 16 spans, 128 row pairs); the others, and
-    # the other encodings, the per-position kernel. 256 also stores half denormals near 0.
-    actual = cubemap.normalization_cubemap(size, encoding=encoding, queue=queue)
-    expected = reference.normalization_cubemap(size, encoding)
-    assert actual.dtype == cubemap.storage_dtype(encoding)
+    # the other storages, the per-position kernel. 256 also stores half denormals near 0.
+    actual = cubemap.normalization_cubemap(size, storage=storage, queue=queue)
+    expected = reference.normalization_cubemap(size, storage)
+    assert actual.dtype == cubemap.storage_dtype(storage)
     assert actual.shape == (6, size, size, 3)
-    if encoding == "float":
+    if storage == "float":
         assert_close(actual, expected, atol=1e-6)
     else:  # integer storage and half: bit for bit
         assert_equal(actual, expected)
@@ -203,15 +203,15 @@ CLOSED_FORM_STORAGE = {
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-@pytest.mark.parametrize("encoding", ENCODINGS)
+@pytest.mark.parametrize("storage", STORAGES)
 @pytest.mark.parametrize("size", [5, 32])
-def test_build_is_the_closed_form_quantization(backend, encoding, size):
-    # Truth: docs/conventions.md's table and normalization in float64, then each encoding's formula.
+def test_build_is_the_closed_form_quantization(backend, storage, size):
+    # Truth: docs/conventions.md's table and normalization in float64, then each storage's formula.
     unit = design_texel_units(size)
-    cube = cubemap.normalization_cubemap(size, encoding=encoding, backend=backend)
-    assert cube.dtype == cubemap.storage_dtype(encoding)
-    if encoding in CLOSED_FORM_STORAGE:
-        scale, quantize, margin = CLOSED_FORM_STORAGE[encoding]
+    cube = cubemap.normalization_cubemap(size, storage=storage, backend=backend)
+    assert cube.dtype == cubemap.storage_dtype(storage)
+    if storage in CLOSED_FORM_STORAGE:
+        scale, quantize, margin = CLOSED_FORM_STORAGE[storage]
         exact = scale(unit)
         boundary = 0.0 if quantize is np.floor else 0.5
         distance = np.abs((exact - boundary) - np.round(exact - boundary))
@@ -221,7 +221,7 @@ def test_build_is_the_closed_form_quantization(backend, encoding, size):
         expected = quantize(exact)
         assert_equal(np.where(near_boundary, 0, cube.astype(np.float64)), np.where(near_boundary, 0, expected))
         assert (np.abs(cube - expected) <= 1).all()
-    elif encoding == "half":
+    elif storage == "half":
         exact = unit / 2 + 0.5
         half_ulp = np.spacing(np.abs(exact).astype(np.float16)).astype(np.float64) / 2
         assert (np.abs(cube.astype(np.float64) - exact) <= half_ulp + 1e-7).all()
@@ -229,17 +229,17 @@ def test_build_is_the_closed_form_quantization(backend, encoding, size):
         assert_close(cube, unit / 2 + 0.5, atol=1e-6)
 
 
-@pytest.mark.parametrize("encoding", ENCODINGS)
-def test_texels_are_unit_length_within_their_quantization(compute, encoding):
-    cube = cubemap.normalization_cubemap(24, encoding=encoding, **compute)
+@pytest.mark.parametrize("storage", STORAGES)
+def test_texels_are_unit_length_within_their_quantization(compute, storage):
+    cube = cubemap.normalization_cubemap(24, storage=storage, **compute)
     length = np.linalg.norm(reference.decode_texels(cube).astype(np.float64), axis=-1)
-    bound = math.sqrt(3) * COMPONENT_ERROR[encoding]
+    bound = math.sqrt(3) * COMPONENT_ERROR[storage]
     assert np.abs(length - 1).max() <= bound
 
 
-@pytest.mark.parametrize("encoding", ["unorm8", "float"])
-def test_every_texels_major_axis_is_its_face(compute, encoding):
-    cube = cubemap.normalization_cubemap(16, encoding=encoding, **compute)
+@pytest.mark.parametrize("storage", ["unorm8", "float"])
+def test_every_texels_major_axis_is_its_face(compute, storage):
+    cube = cubemap.normalization_cubemap(16, storage=storage, **compute)
     face, _, _, valid = reference.select_face(reference.decode_texels(cube))
     assert valid.all()
     assert_equal(face, np.broadcast_to(np.arange(6)[:, None, None], face.shape).astype(face.dtype))
@@ -259,7 +259,7 @@ def test_hand_computed_corner_texels(backend):
     assert expected == [75, 180, 232]
     assert cube[4, 0, 0].tolist() == expected
     # N = 4, +X, row 0, column 0: sc = tc = -3/4, direction (1, 3/4, 3/4).
-    cube = cubemap.normalization_cubemap(4, backend=backend, encoding="float")
+    cube = cubemap.normalization_cubemap(4, backend=backend, storage="float")
     length = math.sqrt(1 + 2 * 0.5625)
     assert_close(cube[0, 0, 0], np.array([1, 0.75, 0.75]) / length * 0.5 + 0.5, atol=1e-7)
     # -Y, last row, last column: sc = tc = 3/4, direction (3/4, -1, -3/4).
@@ -269,31 +269,31 @@ def test_hand_computed_corner_texels(backend):
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_cg_encoding_truncates_128_plus_127v(backend):
     # N = 3: each face's centre texel is its axis exactly.
-    cg = cubemap.normalization_cubemap(3, encoding="cg", backend=backend)
-    rounded = cubemap.normalization_cubemap(3, encoding="unorm8", backend=backend)
+    cg = cubemap.normalization_cubemap(3, storage="cg", backend=backend)
+    rounded = cubemap.normalization_cubemap(3, storage="unorm8", backend=backend)
     assert cg.dtype == rounded.dtype == np.uint8
     assert cg[0, 1, 1].tolist() == [255, 128, 128]  # 128 + 127 = 255; 0 -> 128
     assert cg[1, 1, 1].tolist() == [1, 128, 128]  # 128 - 127 = 1, not 0
     assert rounded[1, 1, 1].tolist() == [0, 128, 128]  # round(0) = 0, round(127.5) = 128 (even)
     # Where truncation and rounding part: N = 2, +Z, texel (0, 0) is (-1/2, 1/2, 1)/sqrt(3/2);
     # 128 + 127 v = (76.15, 179.85, 231.69) truncates to (76, 179, 231) (rounding: 76, 180, 232).
-    cg2 = cubemap.normalization_cubemap(2, encoding="cg", backend=backend)
+    cg2 = cubemap.normalization_cubemap(2, storage="cg", backend=backend)
     v = np.array([-0.5, 0.5, 1]) / math.sqrt(1.5)
     assert np.floor(128 + 127 * v).tolist() == [76, 179, 231] != np.rint(128 + 127 * v).tolist()
     assert cg2[4, 0, 0].tolist() == [76, 179, 231]
     # and over a whole cube, against the closed form away from integer boundaries
     exact = 128 + 127 * design_texel_units(16)
-    cg16 = cubemap.normalization_cubemap(16, encoding="cg", backend=backend)
+    cg16 = cubemap.normalization_cubemap(16, storage="cg", backend=backend)
     clear = np.abs(exact - np.rint(exact)) > 1e-4
     assert_equal(cg16[clear], np.floor(exact[clear]).astype(np.uint8))
     assert (np.floor(exact[clear]) != np.rint(exact[clear])).sum() > 1000  # the probe tells them apart
     # the Cg bias: decoded vectors come back short, by about 1/255 on average
-    shortfall = 1 - np.linalg.norm(reference.decode_texels(cubemap.normalization_cubemap(32, encoding="cg", backend=backend)), axis=-1)
+    shortfall = 1 - np.linalg.norm(reference.decode_texels(cubemap.normalization_cubemap(32, storage="cg", backend=backend)), axis=-1)
     assert 0.5 / 255 < shortfall.mean() < 1.5 / 255
 
 
 def test_snorm8_stores_signed_vectors(compute):
-    cube = cubemap.normalization_cubemap(3, encoding="snorm8", **compute)
+    cube = cubemap.normalization_cubemap(3, storage="snorm8", **compute)
     assert cube.dtype == np.int8
     assert cube[1, 1, 1].tolist() == [-127, 0, 0]
     assert cube[4, 1, 1].tolist() == [0, 0, 127]
@@ -306,8 +306,8 @@ def test_bad_sizes_are_refused(size):
 
 
 def test_bad_options_are_refused():
-    with pytest.raises(UsageError, match="encoding"):
-        cubemap.normalization_cubemap(4, encoding="rgb10", backend="numpy")
+    with pytest.raises(UsageError, match="storage"):
+        cubemap.normalization_cubemap(4, storage="rgb10", backend="numpy")
     cube = reference.normalization_cubemap(4)
     with pytest.raises(UsageError, match="filter"):
         cubemap.cubemap_lookup(cube, AXES, filter="trilinear", backend="numpy")
@@ -325,11 +325,11 @@ def test_bad_options_are_refused():
 
 
 @pytest.mark.parametrize("size", [1, 8, 9])
-@pytest.mark.parametrize("encoding", ENCODINGS)
+@pytest.mark.parametrize("storage", STORAGES)
 @pytest.mark.parametrize(("filter", "seamless"), LOOKUP_MODES, ids=LOOKUP_IDS)
-def test_lookup_kernel_matches_reference(queue, rng, size, encoding, filter, seamless):
+def test_lookup_kernel_matches_reference(queue, rng, size, storage, filter, seamless):
     # Bit for bit, as docs/cubemap.md claims: the same float32 operations in the same order.
-    cube = reference.normalization_cubemap(size, encoding)
+    cube = reference.normalization_cubemap(size, storage)
     directions = np.concatenate([structured_directions(), random_directions(rng, 3000)])
     before = directions.copy()
     actual = cubemap.cubemap_lookup(cube, directions, filter=filter, seamless=seamless, queue=queue)
@@ -582,18 +582,18 @@ def test_8bit_storage_floor(compute):
 
 
 def test_choose_finds_the_smallest_size_that_meets_the_target(compute):
-    choice = cubemap.choose_cubemap(2.0, filter="nearest", encodings=["float"], samples=20_000, **compute)
-    assert choice.encoding == "float" and choice.error.max <= 2.0
+    choice = cubemap.choose_cubemap(2.0, filter="nearest", storages=["float"], samples=20_000, **compute)
+    assert choice.storage == "float" and choice.error.max <= 2.0
     assert choice.nbytes == 6 * choice.size**2 * 12
     # nearest: max ~ atan(sqrt(2)/N), so the answer is about 41 (not necessarily exactly: measured)
     assert abs(choice.size - 81.03 / 2.0) <= 2
-    smaller = cubemap.normalization_cubemap(choice.size - 1, encoding="float", **compute)
+    smaller = cubemap.normalization_cubemap(choice.size - 1, storage="float", **compute)
     assert cubemap.cubemap_error(smaller, filter="nearest", samples=20_000, **compute).max > 2.0
 
 
 def test_choose_prefers_fewer_bytes(compute):
     choice = cubemap.choose_cubemap(1.0, filter="bilinear", seamless=True, samples=20_000, **compute)
-    assert choice.encoding == "unorm8"  # the 8-bit floor (0.39°) leaves room: 3 bytes a texel win
+    assert choice.storage == "unorm8"  # the 8-bit floor (0.39°) leaves room: 3 bytes a texel win
     assert choice.error.max <= 1.0
 
 
@@ -601,11 +601,11 @@ def test_choose_prefers_fewer_bytes(compute):
 def test_choose_refuses_a_target_below_the_storage_floor(compute):
     floor = cubemap.storage_floor("unorm8", **compute)
     with pytest.raises(UsageError, match=f"storage floor of unorm8 \\({floor:.3g}°"):
-        cubemap.choose_cubemap(0.2, encodings=["unorm8"], **compute)
+        cubemap.choose_cubemap(0.2, storages=["unorm8"], **compute)
     with pytest.raises(UsageError, match="positive"):
         cubemap.choose_cubemap(0, **compute)
     with pytest.raises(UsageError, match="no face size up to 64"):
-        cubemap.choose_cubemap(0.5, filter="nearest", encodings=["float"], max_size=64, **compute)
+        cubemap.choose_cubemap(0.5, filter="nearest", storages=["float"], max_size=64, **compute)
 
 
 # --- inputs where a cube map method used to break ----------------------------------------------------

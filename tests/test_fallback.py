@@ -101,7 +101,7 @@ def _decode(**compute):
 def _cubemap(**compute):
     from normaltools.cubemap import normalization_cubemap
 
-    return normalization_cubemap(16, encoding="unorm16", **compute)
+    return normalization_cubemap(16, storage="unorm16", **compute)
 
 
 def _blend(**compute):
@@ -324,7 +324,7 @@ def _sweep(queue):
     from normaltools.bench.harness import copy_floor
     from normaltools.blend import BLEND_METHODS, blend_normals
     from normaltools.codec import ENCODINGS, STORAGE
-    from normaltools.cubemap import ENCODINGS as CUBE_ENCODINGS, FILTERS as CUBE_FILTERS
+    from normaltools.cubemap import FILTERS as CUBE_FILTERS, STORAGES as CUBE_STORAGES
     from normaltools.cubemap import cubemap_lookup, normalization_cubemap
     from normaltools.curvature import normal_curvature
     from normaltools.displacement import displace_torus
@@ -360,8 +360,8 @@ def _sweep(queue):
     blend_normals(normals, normals, mask=np.ones((3, 3)), **compute)  # masked, aligned detail
 
     directions = _normals(3, (40,))
-    for encoding in CUBE_ENCODINGS:
-        cube = normalization_cubemap(16, encoding=encoding, **compute)
+    for storage in CUBE_STORAGES:
+        cube = normalization_cubemap(16, storage=storage, **compute)
         for filter in CUBE_FILTERS:
             for seamless in (False, True):
                 cubemap_lookup(cube, directions, filter=filter, seamless=seamless, **compute)
@@ -434,11 +434,14 @@ def test_every_program_the_library_builds_is_among_program_variants(queue, built
 
 
 def test_program_variants_follow_the_device(queue, monkeypatch):
+    from normaltools.height_filters import LOCAL_FILTERS
+
     listed = runtime.program_variants(queue.device)
     heights = [options for name, options in listed if name == "height"]
-    assert len(heights) == 6 * 3 * 5 * len(runtime.vector_widths(queue.device))  # filters, types, outputs
+    filters = len(LOCAL_FILTERS)
+    assert len(heights) == filters * 3 * 5 * len(runtime.vector_widths(queue.device))  # filters, types, outputs
     monkeypatch.setattr(runtime, "vector_widths", lambda device: (16, 8))
     wider = runtime.program_variants(queue.device)
-    assert len([1 for name, _ in wider if name == "height"]) == 2 * 6 * 3 * 5
-    assert ("cubemap", ("-DENCODING=ENCODING_UNORM8", "-DSPAN=16")) in wider
+    assert len([1 for name, _ in wider if name == "height"]) == 2 * filters * 3 * 5
+    assert ("cubemap", ("-DSPAN=16", "-DSTORAGE=STORAGE_UNORM8")) in wider
     assert set(listed) <= set(wider)

@@ -309,16 +309,16 @@ def test_cli_writes_each_layout(tmp_path, capsys):
     assert main(["cubemap", str(tmp_path / "a.dds"), "--size", "8"]) == 0
     assert "6 faces of 8x8, unorm8" in capsys.readouterr().out
     assert read_image(tmp_path / "a.dds").shape == (48, 8, 4)
-    assert main(["cubemap", str(tmp_path / "b.ktx"), "--size", "4", "--encoding", "snorm8"]) == 0
+    assert main(["cubemap", str(tmp_path / "b.ktx"), "--size", "4", "--storage", "snorm8"]) == 0
     assert files.read_ktx_cubemap(tmp_path / "b.ktx").dtype == np.int8
     assert main(["cubemap", str(tmp_path / "c.png"), "--size", "4", "--layout", "faces"]) == 0
     assert (tmp_path / "c_negz.png").exists()
-    assert main(["cubemap", str(tmp_path / "d.exr"), "--size", "4", "--encoding", "half", "--layout", "3x2"]) == 0
+    assert main(["cubemap", str(tmp_path / "d.exr"), "--size", "4", "--storage", "half", "--layout", "3x2"]) == 0
     assert read_image(tmp_path / "d.exr").shape == (8, 12, 3)
 
 
 def test_cli_max_error_picks_and_reports(tmp_path, capsys):
-    assert main(["cubemap", str(tmp_path / "a.ktx"), "--max-error", "3", "--filter", "nearest", "--encoding", "float"]) == 0
+    assert main(["cubemap", str(tmp_path / "a.ktx"), "--max-error", "3", "--filter", "nearest", "--storage", "float"]) == 0
     out = capsys.readouterr().out
     assert "the smallest that meets 3°" in out and "nearest" in out
     size = files.read_ktx_cubemap(tmp_path / "a.ktx").shape[1]
@@ -330,13 +330,13 @@ def test_cli_max_error_picks_and_reports(tmp_path, capsys):
     [
         (["--size", "0"], "at least 1 texel"),
         (["--size", "99999"], "too large"),
-        (["--max-error", "0.1", "--encoding", "unorm8"], "storage floor of unorm8"),
+        (["--max-error", "0.1", "--storage", "unorm8"], "storage floor of unorm8"),
         (["--max-error", "-1"], "positive"),
-        (["--encoding", "float", "--layout", "dds"], "RGBA8"),
+        (["--storage", "float", "--layout", "dds"], "RGBA8"),
         (["--max-error", "0.01", "--max-size", "64"], "--max-size"),
         (["--max-error", "1", "--max-size", "0"], "at least 1 texel"),
         (["--size", "8", "--max-size", "64"], "--max-size applies only with --max-error"),
-        (["--size", "8", "--encoding", "snorm8", "--layout", "dds"], "RGBA8"),
+        (["--size", "8", "--storage", "snorm8", "--layout", "dds"], "RGBA8"),
     ],
 )
 def test_cli_usage_errors(tmp_path, capsys, arguments, message):

@@ -161,15 +161,15 @@ FULL_DISK_CASES = {
     "tiff": _image_case(".tif", "16", "big16", "small16"),
     "exr": _image_case(".exr", "half", "big16", "small16"),
     "dds": _cube_case("c.dds"),
-    "ktx": _cube_case("c.ktx", "--encoding", "unorm16"),
-    "faces": _cube_case("c.png", "--layout", "faces", "--encoding", "unorm16"),
+    "ktx": _cube_case("c.ktx", "--storage", "unorm16"),
+    "faces": _cube_case("c.png", "--layout", "faces", "--storage", "unorm16"),
     "png streamed": _texture_case(".png", "--stream", "--bits", "16"),
     "zarr by tiles": _texture_case(".zarr", "--bits", "16"),
     "tiff by tiles": _texture_case(".tif", "--scheduler", "local:1", "--bits", "16"),
     "tiff streamed": _texture_case(".tif", "--stream", "--bits", "16"),
     "dds texture": _texture_case(".dds", "--format", "rgba16f", "--mips"),
     "ktx2 texture": _texture_case(".ktx2", "--format", "rgba8", "--mips"),
-    "ktx2 cube": _cube_case("c.ktx2", "--layout", "ktx2", "--encoding", "half"),
+    "ktx2 cube": _cube_case("c.ktx2", "--layout", "ktx2", "--storage", "half"),
     "convert dds": _normal_map_case("convert", ".dds", "--format", "rgba16f", "-q"),
     "blend exr": _normal_map_case("blend", ".exr"),
     "normal2height exr": _normal_map_case("normal2height", ".exr"),
@@ -210,7 +210,7 @@ def test_a_full_disk_publishes_nothing_and_keeps_the_old_file(case, small_disk, 
 
 def test_faces_on_a_full_disk_name_the_face_not_the_temporary(small_disk, capfd):
     status, out, err = _run(capfd, ["cubemap", str(small_disk / "c.png"), "--size", "512", "--layout", "faces",
-                                    "--encoding", "unorm16", "--backend", "numpy"])
+                                    "--storage", "unorm16", "--backend", "numpy"])
     assert status == 1 and "wrote" not in out
     assert str(small_disk / "c_") in err and TEMPORARY_PREFIX not in err and "/proc/self" not in err
     assert _listing(small_disk) == []

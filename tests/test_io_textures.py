@@ -247,7 +247,7 @@ def test_half_cube_map_goes_to_a_dx10_dds(tmp_path):
     from normaltools.io import cubemap as cubemap_files
     from normaltools.reference.cubemap import normalization_cubemap
 
-    cube = normalization_cubemap(4, encoding="half")
+    cube = normalization_cubemap(4, storage="half")
     (path,) = cubemap_files.write_cubemap(tmp_path / "c.dds", cube)
     data = path.read_bytes()
     assert struct.unpack_from("<2I4s", data, 76) == (32, 0x4, b"DX10")

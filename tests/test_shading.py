@@ -123,7 +123,7 @@ def test_cube_map_normalization_costs_what_the_cube_map_is_worth(queue, rng):
     surface = _random_surface(rng, 2000, orthonormal=True)
     exact = shade(surface, eye=(0, -5, 2), queue=queue)
     fine = shade(surface, eye=(0, -5, 2), normalize="cubemap",
-                 cubemap=normalization_cubemap(256, encoding="float", queue=queue), queue=queue)
+                 cubemap=normalization_cubemap(256, storage="float", queue=queue), queue=queue)
     coarse = shade(surface, eye=(0, -5, 2), normalize="cubemap", cubemap_filter="nearest",
                    cubemap=normalization_cubemap(8, queue=queue), queue=queue)
     fine_error = np.abs(fine.color - exact.color).max()

@@ -89,7 +89,7 @@ def build(session, result, size):
     kernels = {SPAN_BUILD: ("build_cubemap_unorm8_span16", (size // 16, size // 2)),
                SPAN_FLOOR: ("fill_cubemap_span16", (size // 16, size, 6))} if span else {}
     texel_floor = "write-only, one texel per work item"
-    texel_build = "build, one texel position per work item (other encodings)"
+    texel_build = "build, one texel position per work item (other storages)"
     kernels.update({texel_floor: ("fill_cubemap", (size, size, 6)), texel_build: ("build_cubemap", (size, size))})
     # Where the device runs no 16-lane span build (runtime.vector_widths), the library builds
     # per texel: that build and its floor are the pair.
@@ -125,30 +125,30 @@ def run(session) -> harness.Result:
     queue = session.queue
     backend = "opencl" if queue is not None else "numpy"
     sizes = session.pick((16, 64, 256), (8, 16, 32, 64, 128, 256, 512))
-    encodings = session.pick(("unorm8", "float"), ("unorm8", "unorm16", "half", "float"))
+    storages = session.pick(("unorm8", "float"), ("unorm8", "unorm16", "half", "float"))
     samples = session.pick(100_000, 300_000)
     targets = session.pick((DEFAULT_TARGET,), (2.0, 1.0, DEFAULT_TARGET, 0.1))
     choices = {}
     for target in targets:
         try:
             choice = cubemap.choose_cubemap(target, filter="bilinear", seamless=True, backend=backend, queue=queue)
-            choices[f"{target:g}"] = {"size": choice.size, "encoding": choice.encoding, "nbytes": choice.nbytes,
+            choices[f"{target:g}"] = {"size": choice.size, "storage": choice.storage, "nbytes": choice.nbytes,
                                       "max": choice.error.max}
         except Exception as error:  # a refusal is an answer too  # noqa: BLE001
             choices[f"{target:g}"] = {"refused": str(error)}
         session.tick()
     result.figures["choose_cubemap_bilinear_seamless"] = choices
     chosen = choices.get(f"{DEFAULT_TARGET:g}", {})
-    configurations = [(size, encoding) for size in sizes for encoding in encodings]
-    if "size" in chosen and (chosen["size"], chosen["encoding"]) not in configurations:
-        configurations.append((chosen["size"], chosen["encoding"]))  # the marked point is measured too
+    configurations = [(size, storage) for size in sizes for storage in storages]
+    if "size" in chosen and (chosen["size"], chosen["storage"]) not in configurations:
+        configurations.append((chosen["size"], chosen["storage"]))  # the marked point is measured too
     errors = {}
-    for size, encoding in configurations:
-        cube = cubemap.normalization_cubemap(size, encoding=encoding, backend=backend, queue=queue)
+    for size, storage in configurations:
+        cube = cubemap.normalization_cubemap(size, storage=storage, backend=backend, queue=queue)
         for name, (filter, seamless) in FILTERS.items():
             error = cubemap.cubemap_error(cube, filter=filter, seamless=seamless, samples=samples,
                                           backend=backend, queue=queue)
-            errors[f"{name} {encoding} {size}"] = {"size": size, "encoding": encoding, "filter": name,
+            errors[f"{name} {storage} {size}"] = {"size": size, "storage": storage, "filter": name,
                                                    **error._asdict()}
         session.tick()
     result.figures["lookup_error"] = errors
@@ -160,12 +160,12 @@ def run(session) -> harness.Result:
     directions = np.random.default_rng(0).standard_normal((count, 3)).astype(np.float32)
     contenders = {"normalize()": _normalize_run(queue, directions)}
     keep = []
-    for size, encoding in configurations:
-        cube = cubemap.normalization_cubemap(size, encoding=encoding, queue=queue)
+    for size, storage in configurations:
+        cube = cubemap.normalization_cubemap(size, storage=storage, queue=queue)
         runs, buffers = _lookup_runs(queue, cube, size, directions, FILTERS)
         keep.append(buffers)
         for name, run_lookup in runs.items():
-            contenders[f"{name} {encoding} {size}"] = run_lookup
+            contenders[f"{name} {storage} {size}"] = run_lookup
     seconds = harness.interleaved(contenders, repeats=session.pick(3, 4), step=session.tick)
     result.add_timings(seconds, work=count / 1e6, unit="M lookups")
     normalize = result.timings["normalize()"]
@@ -173,7 +173,7 @@ def run(session) -> harness.Result:
     for name, error in errors.items():
         points.append({"label": name, "x": result.timings[name].per_second, "y": error["max"], "group": error["filter"],
                        "default": (error["filter"] == "bilinear seamless" and error["size"] == chosen.get("size")
-                                   and error["encoding"] == chosen.get("encoding"))})
+                                   and error["storage"] == chosen.get("storage"))})
     result.charts.append(harness.tradeoff_chart(
         "cubemap_speed_accuracy", "Normalization cube map: lookup error against lookups per second",
         "million lookups per second (kernel alone, median)", "max angle to normalize(v) (°)", points,

@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..choices import CUBEMAP_LAYOUTS
 from ..errors import ImageFileError, InvalidDataError, UsageError
 from ..cubemap import FACE_NAMES  # face file suffixes, in face order
 from .images import WRITABLE_DTYPES, check_output_path, write_image
@@ -47,15 +48,7 @@ from .publish import publication
 
 
 #: Layout name -> what it writes.
-LAYOUTS = {
-    "faces": "six face images NAME_posx ... NAME_negz",
-    "strip": "one image, faces stacked top to bottom (N x 6N)",
-    "3x2": "one image, +X -X +Y over -Y +Z -Z (3N x 2N)",
-    "cross": "one image, the horizontal cross (4N x 3N), for looking at",
-    "dds": "DirectDraw Surface cube map: RGBA8 (legacy header) or RGBA16F (DX10 header)",
-    "ktx": "KTX 1.1 cube map",
-    "ktx2": "KTX 2.0 cube map, RGBA8 or RGBA16F",
-}
+LAYOUTS = CUBEMAP_LAYOUTS
 
 #: Extension -> layout chosen when none is given.
 LAYOUT_BY_EXTENSION = {
@@ -193,7 +186,7 @@ def check_cubemap_output(path, *, layout, dtype, size, channels=3, inputs=(), ov
         if dtype not in _KTX2_FORMATS:
             raise UsageError(
                 f"{path}: the DDS cube map is written as legacy RGBA8 or DX10 RGBA16F, which cannot store "
-                f"{_describe(dtype)} texels; use the unorm8, cg or half encoding, or the ktx layout"
+                f"{_describe(dtype)} texels; use the unorm8, cg or half storage, or the ktx layout"
             )
         return [check_output_path(path, inputs=inputs, overwrite=overwrite)]
     if layout == "ktx2":
@@ -201,7 +194,7 @@ def check_cubemap_output(path, *, layout, dtype, size, channels=3, inputs=(), ov
             raise UsageError(f"{path}: a KTX2 cube map needs the .ktx2 extension")
         if dtype not in _KTX2_FORMATS:
             raise UsageError(f"{path}: the KTX2 cube map is written as RGBA8 or RGBA16F, which cannot store "
-                             f"{_describe(dtype)} texels; use the unorm8 or half encoding, or the ktx layout")
+                             f"{_describe(dtype)} texels; use the unorm8 or half storage, or the ktx layout")
         return [check_output_path(path, inputs=inputs, overwrite=overwrite)]
     if layout == "ktx":
         if path.suffix.lower() != ".ktx":

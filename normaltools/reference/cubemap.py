@@ -19,7 +19,7 @@ Conventions
   result is the zero vector.
 
 Everything is float32 with the operations in the kernel's order (and the kernel is built with
-floating-point contraction off), so the integer encodings agree bit for bit and the texel chosen
+floating-point contraction off), so the integer storages agree bit for bit and the texel chosen
 for a lookup is the same in both.
 """
 
@@ -120,7 +120,7 @@ def face_coordinates(face, r, magnitude):
 
 # --- texel storage ----------------------------------------------------------------------------------
 
-#: Encoding name -> stored dtype.
+#: Storage name -> stored dtype.
 STORAGE_DTYPES = {
     "unorm8": np.uint8,
     "cg": np.uint8,
@@ -131,30 +131,30 @@ STORAGE_DTYPES = {
 }
 
 
-def encode_texels(unit, encoding):
-    """Store unit vectors ``(..., 3)`` float32 as texels of ``encoding`` (see ``STORAGE_DTYPES``)."""
+def encode_texels(unit, storage):
+    """Store unit vectors ``(..., 3)`` float32 as texels of ``storage`` (see ``STORAGE_DTYPES``)."""
     unit = np.asarray(unit, dtype=np.float32)
     compressed = unit * _F(0.5) + _F(0.5)  # range compression, rgb = n/2 + 1/2
-    if encoding == "unorm8":
+    if storage == "unorm8":
         return np.clip(np.rint(compressed * _F(255)), 0, 255).astype(np.uint8)
-    if encoding == "cg":
+    if storage == "cg":
         # The Cg Tutorial's makeNormalizeVectorCubeMap: unsigned char = 128 + 127 * v, truncated.
         return np.clip(_F(128) + _F(127) * unit, 0, 255).astype(np.uint8)
-    if encoding == "snorm8":
+    if storage == "snorm8":
         return np.clip(np.rint(unit * _F(127)), -127, 127).astype(np.int8)
-    if encoding == "unorm16":
+    if storage == "unorm16":
         return np.clip(np.rint(compressed * _F(65535)), 0, 65535).astype(np.uint16)
-    if encoding == "half":
+    if storage == "half":
         return compressed.astype(np.float16)
-    if encoding == "float":
+    if storage == "float":
         return compressed
-    raise ValueError(f"unknown encoding {encoding!r}")
+    raise ValueError(f"unknown storage {storage!r}")
 
 
 def decode_texels(texels):
     """Stored texels back to vectors, float32; the decoding follows the dtype.
 
-    uint8 and uint16 are unorm (``2 q / max - 1``; the Cg encoding decodes the same way, as its
+    uint8 and uint16 are unorm (``2 q / max - 1``; the Cg storage decodes the same way, as its
     shader did), int8 is snorm (``max(q / 127, -1)``), float16 and float32 are range compressed
     (``2 c - 1``).
     """
@@ -185,9 +185,9 @@ def texel_unit_vectors(size):
     return face_direction(faces, (sc / length)[None], (tc / length)[None], (_F(1) / length)[None])
 
 
-def normalization_cubemap(size, encoding="unorm8"):
+def normalization_cubemap(size, storage="unorm8"):
     """The normalization cube map: ``(6, N, N, 3)`` texels of ``normalize(texel direction)``."""
-    return encode_texels(texel_unit_vectors(size), encoding)
+    return encode_texels(texel_unit_vectors(size), storage)
 
 
 # --- lookups --------------------------------------------------------------------------------------

@@ -13,6 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..choices import SCENES as SCENE_NAMES
 from ..errors import UsageError
 from ..frames import Mesh
 from ..raycast import Camera
@@ -22,16 +23,8 @@ from .renderer import AnalyticTorus, Scene
 #: The notes' torus scene: radii, uv repeats, camera and light.
 TORUS = {"major": 6.0, "minor": 2.0, "uv_scale": (6.0, 2.0), "eye": (0.0, -18.0, 10.0),
          "target": (0.0, 0.0, 0.0), "up": (0.0, 0.0, 1.0), "fov": 45.0, "light": (10.0, -10.0, 15.0)}
-#: Scene names for ``normaltools render --list``.
-SCENES = {
-    "wall": "the notes' brick wall: the XY plane, +Z normal, brick normal map",
-    "two-planes": "wall and floor with correct per-surface frames (left) and with the map's normal "
-                  "used as the world normal (right): the floor comes out wrong",
-    "torus": "the notes' torus (M = 6, N = 2, brick map repeated 6 × 2)",
-    "bump-vs-displaced": "the bump-mapped torus (left) beside the displaced torus (right), one height map",
-    "mirrored": "a plane whose uv mirrors across x = 0: w honoured (left) and ignored (right)",
-    "MESH FILE": "any .glb/.gltf/.obj/.ply mesh, with an optional normal map",
-}
+#: What ``normaltools render --list`` prints: the scene names (``choices.SCENES``) and mesh files.
+SCENES = {**SCENE_NAMES, "MESH FILE": "any .glb/.gltf/.obj/.ply mesh, with an optional normal map"}
 
 
 def brick_height(size=256, brick=(32, 64), mortar=3, bevel=5):
