@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import logging
 import math
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -22,7 +23,7 @@ from .runtime import aligned_empty, fetch_outputs, zero_copy_device  # noqa: F40
 from .borders import border_index, check_border
 from .choices import BORDERS, CHANNELS, FILTERS, Y_CONVENTIONS  # noqa: F401 (re-exported)
 from .errors import InvalidDataError, UsageError
-from .height_filters import HEIGHT_FILTERS, LOCAL_FILTERS, height_filter
+from .height_filters import DEFAULT_FILTER, HEIGHT_FILTERS, LOCAL_FILTERS, height_filter
 
 log = logging.getLogger("normaltools")
 
@@ -50,6 +51,47 @@ _OUTPUTS = {  # (encoding bits) → (kernel define, dtype)
     16: ("OUTPUT_UNORM16", np.uint16),
 }
 _ROWS_PER_ITEM = 8  # 8 beat 16 and 4 in every same-run A/B on PoCL (≈ 10–15%)
+
+
+@dataclass(frozen=True)
+class HeightOptions:
+    """The options of height → normal, checked together once (a ``UsageError`` names the first
+    bad one) and passed as a whole: ``height_to_normal(h, **options.keywords())``.
+
+    Attributes
+    ----------
+    strength : float
+        Height of the range [0, 1] in texels (a float once checked).
+    filter : str
+        One of ``FILTERS`` (``height_filters.HEIGHT_FILTERS``).
+    border : str
+        One of ``BORDERS``.
+    y : {"opengl", "directx"}
+    channel : str
+        One of ``CHANNELS``, for images with several channels.
+    invert_height : bool
+        Treat dark as high.
+    replace_nonfinite : float, optional
+        Replace NaN and infinite heights by this value instead of failing.
+    """
+
+    strength: float = DEFAULT_STRENGTH
+    filter: str = DEFAULT_FILTER
+    border: str = "wrap"
+    y: str = "opengl"
+    channel: str = "luminance"
+    invert_height: bool = False
+    replace_nonfinite: float | None = None
+
+    def __post_init__(self):
+        strength = check_options(strength=self.strength, filter=self.filter, border=self.border, y=self.y,
+                                 channel=self.channel, replace_nonfinite=self.replace_nonfinite)
+        object.__setattr__(self, "strength", strength)
+        object.__setattr__(self, "invert_height", bool(self.invert_height))
+
+    def keywords(self) -> dict:
+        """The options as the keyword arguments of ``height_to_normal`` and its relatives."""
+        return {field.name: getattr(self, field.name) for field in fields(self)}
 
 
 def height_from_image(image, *, channel: str = "luminance") -> np.ndarray:

@@ -1,0 +1,136 @@
+"""One height file → one normal map file, whole, by bands or by tiles (normaltools.height_files):
+the maps against closed-form normals, the three modes byte for byte against each other and the
+command line, and the policy that picks the mode."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from normaltools import height_files
+from normaltools.errors import InvalidDataError, UsageError
+from normaltools.height import HeightOptions
+from normaltools.height_files import conversion_mode, convert_height_file
+from normaltools.io import read_image, write_image
+
+from comparison import assert_angles_below
+
+NUMPY = {"backend": "numpy"}
+WIDTH, HEIGHT = 48, 40
+
+
+def _sinusoid():
+    """h = A sin(2πc/W) + B sin(2πr/H): periodic, so wrap borders see no edge."""
+    rows, cols = np.mgrid[0:HEIGHT, 0:WIDTH].astype(np.float64)
+    return (0.3 * np.sin(2 * np.pi * cols / WIDTH) + 0.2 * np.sin(2 * np.pi * rows / HEIGHT)).astype(np.float32)
+
+
+def _closed_form(strength):
+    """The central difference of sin(ωx) is sin(ω)·cos(ωx): n = normalize(−s ∂h/∂col, s ∂h/∂row, 1)."""
+    rows, cols = np.mgrid[0:HEIGHT, 0:WIDTH].astype(np.float64)
+    w, v = 2 * np.pi / WIDTH, 2 * np.pi / HEIGHT
+    d_col = 0.3 * np.sin(w) * np.cos(w * cols)
+    d_row = 0.2 * np.sin(v) * np.cos(v * rows)
+    return np.stack([-strength * d_col, strength * d_row, np.ones(d_col.shape)], axis=-1)
+
+
+def _decoded(path):
+    codes = read_image(path).astype(np.float64)
+    return codes[:, :, :3] / 65535 * 2 - 1
+
+
+@pytest.fixture
+def source(tmp_path):
+    return write_image(tmp_path / "h.tif", _sinusoid())
+
+
+@pytest.mark.parametrize("mode", list(height_files.CONVERSION_MODES))
+def test_every_mode_writes_the_closed_form_map(tmp_path, source, mode):
+    options = HeightOptions(strength=3.0, filter="central")
+    target = tmp_path / f"{mode}.tif"
+    result = convert_height_file(source, target, options=options, bits=16, mode=mode, **NUMPY)
+    assert result == ((HEIGHT, WIDTH, 3), mode)
+    written = read_image(target)
+    assert written.dtype == np.uint16 and written.shape == (HEIGHT, WIDTH, 3)
+    # 16-bit codes: each component within half a code, about 0.002° of the direction
+    assert_angles_below(_decoded(target), _closed_form(3.0), 0.005)
+
+
+@pytest.mark.parametrize("encoding,bits", [("rgb", 8), ("xy", 16), ("oct", "float")])
+def test_the_modes_agree_byte_for_byte_with_each_other_and_the_command(tmp_path, source, encoding, bits):
+    from normaltools.cli.main import main
+
+    options = HeightOptions(strength=5.0, filter="sobel5", border="mirror", y="directx", invert_height=True)
+    outputs = {}
+    for mode in height_files.CONVERSION_MODES:
+        outputs[mode] = tmp_path / f"{mode}.tif"
+        convert_height_file(source, outputs[mode], options=options, encoding=encoding, bits=bits, mode=mode,
+                            **NUMPY)
+    command = tmp_path / "command.tif"
+    bits_option = {8: "8", 16: "16", "float": "float"}[bits]
+    assert main(["height2normal", str(source), str(command), "-q", "--strength", "5", "--filter", "sobel5",
+                 "--border", "mirror", "--y", "directx", "--invert-height", "--encoding", encoding,
+                 "--bits", bits_option, "--backend", "numpy"]) == 0
+    expected = read_image(command)
+    assert expected.shape[2] == 3  # two-channel encodings get B = 0, as the command writes them
+    for mode, path in outputs.items():
+        np.testing.assert_array_equal(read_image(path), expected, err_msg=mode)
+
+
+def test_conversion_mode_is_the_documented_policy(tmp_path, source, monkeypatch):
+    zarr = tmp_path / "o.zarr"
+    assert conversion_mode(source, tmp_path / "o.png") == "whole"
+    assert conversion_mode(source, tmp_path / "o.png", stream=True) == "bands"
+    assert conversion_mode(source, tmp_path / "o.png", stream=True, filter="spectral") == "whole"
+    assert conversion_mode(source, zarr) == "tiles"
+    assert conversion_mode(source, zarr, tiles=False) == "whole"
+    assert conversion_mode(source, zarr, filter="spectral") == "whole"
+    assert conversion_mode(source, tmp_path / "o.tif") == "whole"
+    assert conversion_mode(source, tmp_path / "o.tif", distributed=True) == "tiles"
+    assert conversion_mode(source, tmp_path / "o.dds", distributed=True, stream=True) == "bands"
+    # larger than STREAM_ABOVE_PIXELS: bands, unless a pixel limit says to refuse instead
+    monkeypatch.setattr(height_files, "STREAM_ABOVE_PIXELS", WIDTH * HEIGHT - 1)
+    assert conversion_mode(source, tmp_path / "o.png") == "bands"
+    assert conversion_mode(source, tmp_path / "o.png", max_pixels=10**9) == "whole"
+    with pytest.raises(UsageError, match="filter must be one of"):
+        conversion_mode(source, tmp_path / "o.png", filter="sobel")
+
+
+def test_options_are_checked_once_and_named(tmp_path, source):
+    options = HeightOptions(strength=2, filter="scharr")
+    assert options.strength == 2.0 and isinstance(options.strength, float)
+    assert options.keywords() == {"strength": 2.0, "filter": "scharr", "border": "wrap", "y": "opengl",
+                                  "channel": "luminance", "invert_height": False, "replace_nonfinite": None}
+    for bad, word in [({"filter": "sobel"}, "filter"), ({"border": "tile"}, "border"), ({"y": "up"}, "y"),
+                      ({"channel": "z"}, "channel"), ({"strength": float("nan")}, "strength"),
+                      ({"filter": "spectral", "border": "clamp"}, "periodic")]:
+        with pytest.raises(UsageError, match=word):
+            HeightOptions(**bad)
+    with pytest.raises(UsageError, match="HeightOptions"):
+        convert_height_file(source, tmp_path / "o.png", options={"strength": 2})
+    with pytest.raises(UsageError, match="texture writer"):
+        convert_height_file(source, tmp_path / "o.dds")
+    with pytest.raises(UsageError, match="mode must be one of"):
+        convert_height_file(source, tmp_path / "o.png", mode="rows")
+
+
+@pytest.mark.parametrize("mode", ["whole", "bands"])
+def test_errors_name_the_source_and_replace_nonfinite_applies(tmp_path, mode):
+    heights = _sinusoid()
+    heights[3, 4] = np.nan
+    source = write_image(tmp_path / "nan.tif", heights)
+    with pytest.raises(InvalidDataError, match=r"^.*nan\.tif: .*NaN or infinite"):
+        convert_height_file(source, tmp_path / "o.png", mode=mode, **NUMPY)
+    assert not (tmp_path / "o.png").exists()
+    options = HeightOptions(replace_nonfinite=0.0)
+    assert convert_height_file(source, tmp_path / "o.png", options=options, mode=mode, **NUMPY).mode == mode
+    assert read_image(tmp_path / "o.png").shape == (HEIGHT, WIDTH, 3)
+
+
+def test_an_existing_target_is_kept_without_overwrite(tmp_path, source):
+    target = write_image(tmp_path / "o.png", np.zeros((2, 2, 3), np.uint8))
+    with pytest.raises(UsageError, match="exists"):
+        convert_height_file(source, target, **NUMPY)
+    assert read_image(target).shape == (2, 2, 3)
+    convert_height_file(source, target, overwrite=True, **NUMPY)
+    assert read_image(target).shape == (HEIGHT, WIDTH, 3)
