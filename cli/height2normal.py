@@ -92,7 +92,8 @@ def add_parser(subparsers):
 def run(args) -> int:
     from normaltools import runtime
     from normaltools.codec import check_encoding
-    from normaltools.height import check_options
+    from normaltools.height import HeightOptions
+    from normaltools.height_files import conversion_mode
     from normaltools.io import max_image_pixels
 
     typed_encoding, typed_bits = args.encoding, args.bits  # a texture format must agree with these
@@ -109,16 +110,17 @@ def run(args) -> int:
 
         raise UsageError("--stream: the spectral filter is global (an FFT of the whole image) and "
                          "cannot stream; choose a local filter")
-    check_options(filter=args.filter, border=args.border, y=args.y, channel=args.channel,
-                  replace_nonfinite=args.replace_nonfinite,
-                  **({} if args.strength is None else {"strength": args.strength}))
+    args.height_options = HeightOptions(
+        filter=args.filter, border=args.border, y=args.y, channel=args.channel, invert_height=args.invert_height,
+        replace_nonfinite=args.replace_nonfinite, **({} if args.strength is None else {"strength": args.strength}))
     if args.jobs is None:
         args.jobs = runtime.core_count()
     jobs = _plan(args, bits)
     resolve_texture_args(args, jobs[0][1], explicit_encoding=typed_encoding, explicit_bits=typed_bits,
                          inputs=[source for source, _ in jobs], batch=len(jobs) > 1)
     explicit = len(args.paths) == 2  # OUT named on the command line, not NAME_normal.*
-    tiled = len(jobs) == 1 and _by_tiles(*jobs[0], args)
+    tiled = len(jobs) == 1 and conversion_mode(
+        *jobs[0], filter=args.filter, distributed=args.scheduler is not None) == "tiles"
     if backend == "opencl" or tiled or len(jobs) > 1 or args.out_dir or args.scheduler:
         runtime.resolve_backend(args.backend)  # a missing device is a usage error, before any file
     elif backend == "auto":  # one file: PoCL starts while its input decodes (or falls back then)
@@ -140,46 +142,18 @@ def run(args) -> int:
     return 0
 
 
-def _by_tiles(source, target, args) -> bool:
-    """Whether one image converts by tiles (normaltools.dask.convert_tiled): --scheduler with a
-    .tif/.tiff/.zarr output, or a zarr store in or out; never the global spectral filter or a
-    GPU texture."""
-    from normaltools.io.tiles import is_zarr_store
-
-    if args.filter == "spectral" or is_texture_path(target):
-        return False
-    zarr = is_zarr_store(source) or Path(target).suffix.lower() == ".zarr"
-    return zarr or (args.scheduler is not None and Path(target).suffix.lower() in (".tif", ".tiff"))
-
-
 def _run_tiled(source, target, args, bits, *, explicit):
     """One image by tiles, on the workers of --scheduler (or this process's threads)."""
     import os
 
-    from normaltools.errors import ImageFileError, NormaltoolsError, UsageError
-
-    try:
-        from normaltools.dask import convert_tiled
-    except ImportError as error:  # the [dask] extra, named in the message
-        raise UsageError(f"{source}: converting by tiles {error.msg.removeprefix('normaltools.dask ')}") from None
+    from normaltools.height_files import convert_height_file
 
     started = time.perf_counter()
     client = _cluster(args.scheduler) if args.scheduler is not None else None
-    options = {} if args.strength is None else {"strength": args.strength}
     try:
-        shape = convert_tiled(source, target, client=client, encoding=args.encoding, bits=bits, blue_channel=True,
-                              filter=args.filter, border=args.border, y=args.y, channel=args.channel,
-                              invert_height=args.invert_height, replace_nonfinite=args.replace_nonfinite,
-                              max_pixels=args.max_pixels, backend=args.backend,
-                              overwrite=args.overwrite or not explicit, **options)
-    except NormaltoolsError as error:  # name the file the problem is in
-        message = str(error)
-        raise type(error)(message if message.startswith((str(source), str(target))) else
-                          f"{source}: {message}") from None
-    except MemoryError:
-        raise ImageFileError(f"{source}: not enough memory for a tile (give the workers more memory)") from None
-    except OSError as error:
-        raise ImageFileError(f"{source}: {_one_line(error.strerror or error)}") from None
+        shape = convert_height_file(source, target, options=args.height_options, encoding=args.encoding, bits=bits,
+                                    mode="tiles", client=client, max_pixels=args.max_pixels, backend=args.backend,
+                                    overwrite=args.overwrite or not explicit).shape
     finally:
         if client is not None:
             workers = len(client.nthreads())
@@ -454,60 +428,38 @@ def _check_distinct(jobs, keep_extension) -> None:
 
 
 def _convert(source, target, args, bits, *, explicit=False):
-    """Convert one file; what the system refuses (memory, a file operation) is the file's error."""
-    from normaltools.errors import ImageFileError, NormaltoolsError
+    """Convert one file, whole or by bands as the library decides (a batch's files never go by
+    tiles); a GPU texture is written from the float normals."""
+    from normaltools.height_files import conversion_mode, convert_height_file, file_errors
 
-    try:
-        if _streams(source, args):
-            return _stream_file(source, target, args, bits, explicit=explicit)
-        return _convert_file(source, target, args, bits, explicit=explicit)
-    except NormaltoolsError:
-        raise
-    except MemoryError:
-        raise ImageFileError(f"{source}: not enough memory to convert it (try --max-pixels to refuse "
-                             "such sizes up front)") from None
-    except OSError as error:
-        raise ImageFileError(f"{source}: {_one_line(error.strerror or error)}") from None
+    mode = conversion_mode(source, target, filter=args.filter, stream=getattr(args, "stream", False),
+                           max_pixels=args.max_pixels, tiles=False)
+    # A named OUT is replaced only with --overwrite, checked again when publishing (a file that
+    # appeared meanwhile is kept); default names (NAME_normal.*) are replaced, as documented.
+    overwrite = args.overwrite or not explicit
+    if mode == "whole" and is_texture_path(target):
+        with file_errors(source):
+            return _write_texture(source, target, args, overwrite=overwrite)
+    return convert_height_file(source, target, options=args.height_options, encoding=args.encoding, bits=bits,
+                               mode=mode, max_pixels=args.max_pixels, attributes=_writer_settings(args, target),
+                               overwrite=overwrite, backend=args.backend).shape
 
 
-def _convert_file(source, target, args, bits, *, explicit=False):
-    import numpy as np
-
-    from normaltools import height_to_normal_map, read_image, write_image
-    from normaltools.codec import STORAGE
+def _write_texture(source, target, args, *, overwrite):
+    """GPU texture: float normals → mips → blocks (cli/texture_output.py)."""
+    from normaltools import height_to_normal, read_image
     from normaltools.errors import NormaltoolsError
     from normaltools.io import check_output_path
 
-    texture = is_texture_path(target)
-    check_output_path(target, inputs=[source], dtype=None if texture else STORAGE[bits][0])
+    check_output_path(target, inputs=[source], dtype=None)
     image = read_image(source, max_pixels=args.max_pixels)
-    options = {} if args.strength is None else {"strength": args.strength}
-    if texture:  # GPU texture: float normals → mips → blocks (cli/texture_output.py)
-        from normaltools import height_to_normal
-
-        try:
-            normals = height_to_normal(image, filter=args.filter, border=args.border, y=args.y, channel=args.channel,
-                                       invert_height=args.invert_height, replace_nonfinite=args.replace_nonfinite,
-                                       backend=args.backend, **options)
-        except NormaltoolsError as error:
-            raise type(error)(f"{source}: {error}") from None
-        write_texture_output(normals, target, args, border=args.border, inputs=[source], backend=args.backend,
-                             overwrite=args.overwrite or not explicit)
-        return normals.shape
     try:
-        encoded = height_to_normal_map(
-            image, encoding=args.encoding, bits=bits, filter=args.filter, border=args.border, y=args.y,
-            channel=args.channel, invert_height=args.invert_height,
-            replace_nonfinite=args.replace_nonfinite, backend=args.backend, **options)
-    except NormaltoolsError as error:  # name the file the problem is in
+        normals = height_to_normal(image, backend=args.backend, **args.height_options.keywords())
+    except NormaltoolsError as error:
         raise type(error)(f"{source}: {error}") from None
-    if encoded.shape[2] == 2:  # two-channel encodings go in R and G, B = 0
-        encoded = np.concatenate([encoded, np.zeros_like(encoded[:, :, :1])], axis=2)
-    # A named OUT is replaced only with --overwrite, checked again when publishing (a file that
-    # appeared meanwhile is kept); default names (NAME_normal.*) are replaced, as documented.
-    write_image(target, encoded, inputs=[source], attributes=_writer_settings(args, target),
-                overwrite=args.overwrite or not explicit)
-    return encoded.shape
+    write_texture_output(normals, target, args, border=args.border, inputs=[source], backend=args.backend,
+                         overwrite=overwrite)
+    return normals.shape
 
 
 def _writer_settings(args, target):
@@ -516,54 +468,6 @@ def _writer_settings(args, target):
     if level is None or Path(target).suffix.lower() != ".png":
         return None
     return {"png:compressionLevel": level}
-
-
-#: Images of more pixels than this stream by bands unless --max-pixels is given (8192²: the
-#: whole-image path's peak memory passes ≈ 0.5 GB there).
-STREAM_ABOVE_PIXELS = 8192 * 8192
-
-
-def _streams(source, args) -> bool:
-    """Whether ``source`` converts by bands: --stream, a georeferenced TIFF, or more pixels than
-    STREAM_ABOVE_PIXELS or than the whole-image reader takes in the memory available. An explicit
-    limit (--max-pixels, $NORMALTOOLS_MAX_PIXELS) keeps its meaning: larger images are refused
-    from their header, not streamed. The spectral filter never streams."""
-    import os
-
-    if args.filter == "spectral":
-        return False
-    if getattr(args, "stream", False):
-        return True
-    from normaltools.io import images, max_image_pixels
-    from normaltools.io.bands import image_size, read_geotiff_tags
-
-    if Path(source).suffix.lower() in (".tif", ".tiff") and read_geotiff_tags(source):
-        return True
-    if args.max_pixels is not None or os.environ.get(images.MAX_PIXELS_VARIABLE) or images.MAX_PIXELS is not None:
-        return False
-    size = image_size(source)
-    return size is not None and size[0] * size[1] > min(STREAM_ABOVE_PIXELS, max_image_pixels())
-
-
-def _stream_file(source, target, args, bits, *, explicit=False):
-    from normaltools.codec import STORAGE
-    from normaltools.errors import NormaltoolsError
-    from normaltools.io import check_output_path
-    from normaltools.stream import stream_height_to_normal_map
-
-    check_output_path(target, inputs=[source], dtype=STORAGE[bits][0])
-    options = {} if args.strength is None else {"strength": args.strength}
-    try:
-        return stream_height_to_normal_map(
-            source, target, encoding=args.encoding, bits=bits, blue_channel=True, filter=args.filter,
-            border=args.border, y=args.y, channel=args.channel, invert_height=args.invert_height,
-            replace_nonfinite=args.replace_nonfinite, max_pixels=args.max_pixels, backend=args.backend,
-            attributes=_writer_settings(args, target), overwrite=args.overwrite or not explicit, **options)
-    except NormaltoolsError as error:  # name the file the problem is in
-        message = str(error)
-        raise type(error)(message if message.startswith(str(source)) else f"{source}: {message}") from None
-
-
 
 
 def _one_line(error) -> str:

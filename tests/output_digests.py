@@ -44,6 +44,8 @@ CASES = [
     ("h2n-invert-max", ["height2normal", "{brick}", "o.png", "--invert-height", "--channel", "max"]),
     ("h2n-stream", ["height2normal", "{brick}", "o.png", "--stream"]),
     ("h2n-tiff", ["height2normal", "{brick}", "o.tif", "--bits", "16"]),
+    ("h2n-tiles-zarr", ["height2normal", "{brick}", "o.zarr", "--filter", "sobel5", "--border", "mirror"]),
+    ("h2n-tiles-zarr-xy", ["height2normal", "{bump}", "o.zarr", "--encoding", "xy", "--bits", "16"]),
     *[(f"h2n-dds-{fmt}", ["height2normal", "{brick}", "o.dds", "--format", fmt, "--mips"])
       for fmt in ("bc5", "bc5s", "bc3n", "bc1", "rgba8", "rg8", "rg16", "rgba16f")],
     ("h2n-dds-bc5-fast-legacy", ["height2normal", "{brick}", "o.dds", "--quality", "fast", "--dds-header", "legacy"]),
@@ -148,7 +150,7 @@ def run_cases(only: str | None, backend: str | None) -> list[str]:
             work.mkdir()
             args = [a.format(**names) for a in argv]
             args = [str(work / a) if a in ("o.png", "o.exr", "o.tif", "o.dds", "o.ktx2", "o.ktx", "o.glb",
-                                             "o.obj", "o.ply", "b.glb", "h.exr") else a for a in args]
+                                             "o.obj", "o.ply", "b.glb", "h.exr", "o.zarr") else a for a in args]
             if backend and args[0] not in ("torus", "render", "preview", "bake-torus"):
                 args += ["--backend", backend]
             out = io.StringIO()

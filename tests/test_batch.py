@@ -43,16 +43,16 @@ def test_jobs_must_be_positive(folder, tmp_path, capsys):
 
 
 def test_a_bug_in_one_file_is_that_file_s_line_with_jobs(folder, tmp_path, capsys, monkeypatch):
-    from normaltools.cli import height2normal
+    from normaltools import height_files
 
-    real = height2normal._convert_file
+    real = height_files.convert_height_file
 
-    def convert(source, target, args, bits, **options):
+    def convert(source, target, **options):
         if source.name == "h1.png":
             raise ZeroDivisionError("a bug")
-        return real(source, target, args, bits, **options)
+        return real(source, target, **options)
 
-    monkeypatch.setattr(height2normal, "_convert_file", convert)
+    monkeypatch.setattr(height_files, "convert_height_file", convert)
     out = tmp_path / "out"
     out.mkdir()
     assert main(["height2normal", str(folder), "--out-dir", str(out), "--jobs", "2"]) == 1

@@ -278,10 +278,10 @@ def _appear_while_computing(monkeypatch, module, name, target):
 
 
 def _race_height2normal(tmp_path, monkeypatch, heights):
-    import normaltools
+    from normaltools import height
 
     target = tmp_path / "o.png"
-    _appear_while_computing(monkeypatch, normaltools, "height_to_normal_map", target)
+    _appear_while_computing(monkeypatch, height, "height_to_normal_map", target)  # what height_files calls
     return ["height2normal", str(heights["small16"]), str(target), "--backend", "numpy"], [target]
 
 

@@ -166,16 +166,16 @@ def test_outputs_whose_names_are_not_utf8_are_written(tmp_path, good_png, monkey
 
 def _failing_conversion(monkeypatch, error):
     """``error`` raised while converting the 3x3 image (a bug, or the memory running out)."""
-    import normaltools
+    from normaltools import height
 
-    real = normaltools.height_to_normal_map
+    real = height.height_to_normal_map
 
     def convert(image, **options):
         if image.shape == (3, 3, 1):
             raise error
         return real(image, **options)
 
-    monkeypatch.setattr(normaltools, "height_to_normal_map", convert)
+    monkeypatch.setattr(height, "height_to_normal_map", convert)  # what normaltools.height_files calls
 
 
 BATCH_FAILURES = ["exr header not utf8", "folder name not utf8", "bug on one file", "memory on one file",

@@ -206,18 +206,18 @@ def test_geotiff_nodata_is_a_nonfinite_height_and_the_georeferencing_stays(compu
 # --- the command line -----------------------------------------------------------------------
 
 def test_stream_option_and_automatic_streaming_write_the_same_file(tmp_path, rng, monkeypatch, capsys):
-    from normaltools.cli import height2normal
+    from normaltools import height_files, stream
     from normaltools.cli.main import main
 
     heights = _heights(rng, (70, 41))
     path = write_image(tmp_path / "h.png", heights)
     assert main(["height2normal", str(path), str(tmp_path / "whole.png"), "-q", "--encoding", "xy"]) == 0
     calls = []
-    real = height2normal._stream_file
-    monkeypatch.setattr(height2normal, "_stream_file", lambda *a, **k: calls.append(a[0]) or real(*a, **k))
+    real = stream.stream_height_to_normal_map
+    monkeypatch.setattr(stream, "stream_height_to_normal_map", lambda *a, **k: calls.append(a[0]) or real(*a, **k))
     assert main(["height2normal", str(path), str(tmp_path / "s.png"), "--stream", "-q", "--encoding", "xy"]) == 0
     assert_equal(read_image(tmp_path / "s.png"), read_image(tmp_path / "whole.png"))  # B = 0 as well
-    monkeypatch.setattr(height2normal, "STREAM_ABOVE_PIXELS", 70 * 41 - 1)  # automatic above the threshold
+    monkeypatch.setattr(height_files, "STREAM_ABOVE_PIXELS", 70 * 41 - 1)  # automatic above the threshold
     assert main(["height2normal", str(path), str(tmp_path / "a.png"), "-q", "--encoding", "xy"]) == 0
     assert_equal(read_image(tmp_path / "a.png"), read_image(tmp_path / "whole.png"))
     assert calls == [path, path]
