@@ -49,7 +49,7 @@ def run(args) -> int:
     from normaltools import normal_to_height, read_image, write_image
     from normaltools.errors import UsageError
     from normaltools.fields import normals_from_image
-    from normaltools.integrate import check_integration_options
+    from normaltools.integrate import check_integration_options, quantize_height
     from normaltools.io import WRITABLE_DTYPES
 
     check_integration_options(strength=args.strength, y=args.y, border=args.border, filter=args.filter)
@@ -68,14 +68,10 @@ def run(args) -> int:
     if bits == "float":
         pixels = height
     else:
-        low, high = float(height.min()), float(height.max())
-        scale = high - low
-        pixels = np.rint((height - low) / scale * 65535).astype(np.uint16) if scale > 0 else \
-            np.zeros(height.shape, np.uint16)
-        description = f"normaltools height: h = {low!r} + {scale!r} * code / 65535"
-        attributes.update({"ImageDescription": description, "normaltools:height_offset": low,
-                           "normaltools:height_scale": scale})
-        note = f"; h = {low:.6g} + {scale:.6g} × code/65535"
+        quantized = quantize_height(height)
+        pixels = quantized.codes
+        attributes.update(quantized.attributes())
+        note = f"; h = {quantized.offset:.6g} + {quantized.scale:.6g} × code/65535"
     write_image(args.output, pixels, inputs=[args.input], attributes=attributes, overwrite=args.overwrite)
     if not args.quiet:
         print(f"{args.input} → {args.output} ({height.shape[1]}×{height.shape[0]}, {args.border}, "

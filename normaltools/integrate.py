@@ -22,12 +22,13 @@ from __future__ import annotations
 import logging
 import os
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from . import runtime
 from .choices import FILTERS, INTEGRATION_BORDERS  # noqa: F401 (re-exported)
-from .errors import UsageError
+from .errors import InvalidDataError, UsageError
 from .fields import check_y, finite_number, normal_field
 from .height_filters import HEIGHT_FILTERS
 from .runtime import aligned_empty, fetch_outputs, zero_copy_device
@@ -62,6 +63,56 @@ class IntegrationReport:
     residual: float
     undetermined_frequencies: int
     invalid_texels: int
+
+
+#: The largest code of a quantized height (16-bit storage).
+HEIGHT_CODE_MAX = 65535
+
+
+class QuantizedHeight(NamedTuple):
+    """A height field stored as 16-bit codes: ``h = offset + scale · code / 65535``
+    (``quantize_height``; ``dequantized`` inverts it within half a code)."""
+
+    codes: np.ndarray  #: (H, W) uint16; the minimum height is 0, the maximum 65535
+    offset: float  #: the height of code 0
+    scale: float  #: the height of code 65535 minus the offset (0 for a flat field)
+
+    def dequantized(self) -> np.ndarray:
+        """The heights the codes stand for, (H, W) float64."""
+        return self.offset + self.scale * (self.codes.astype(np.float64) / HEIGHT_CODE_MAX)
+
+    def attributes(self) -> dict:
+        """The metadata that lets a reader restore the heights: a TIFF ImageDescription (PNG
+        text) in words, and the offset and scale as numbers."""
+        return {"ImageDescription": f"normaltools height: h = {self.offset!r} + {self.scale!r} * code / "
+                                    f"{HEIGHT_CODE_MAX}",
+                "normaltools:height_offset": self.offset, "normaltools:height_scale": self.scale}
+
+
+def quantize_height(height) -> QuantizedHeight:
+    """Heights → 16-bit codes spanning their range: the minimum is code 0, the maximum 65535,
+    rounded to nearest (``np.rint``: ties to even). A flat field is all 0 with scale 0.
+
+    Parameters
+    ----------
+    height : (H, W) array_like
+        Finite heights (``normal_to_height``'s result).
+
+    Returns
+    -------
+    QuantizedHeight
+        Codes, offset and scale; ``dequantized()`` is within ``scale / 131070`` of ``height``.
+    """
+    height = np.asarray(height)
+    if height.ndim != 2 or height.size == 0:
+        raise InvalidDataError(f"a height field is a non-empty (H, W) array, not shape {height.shape}")
+    low, high = float(height.min()), float(height.max())
+    if not (np.isfinite(low) and np.isfinite(high)):
+        raise InvalidDataError("the heights are not all finite; they cannot be quantized")
+    scale = high - low
+    codes = np.rint((height - low) / scale * HEIGHT_CODE_MAX).astype(np.uint16) if scale > 0 else \
+        np.zeros(height.shape, np.uint16)
+    return QuantizedHeight(codes, low, scale)
 
 
 def check_integration_options(*, strength=DEFAULT_STRENGTH, y="opengl", border="wrap", filter=None):

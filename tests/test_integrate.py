@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import normaltools.integrate as integrate_module
-from normaltools import height_to_normal, normal_to_height
+from normaltools import height_to_normal, height_to_normal_map, normal_to_height
 from normaltools.errors import InvalidDataError, UsageError
 from normaltools.height_filters import HEIGHT_FILTERS, LOCAL_FILTERS
 from normaltools.reference import integrate as reference
@@ -178,3 +178,54 @@ def test_options_are_checked():
         normal_to_height(flat, filter="gauss")
     with pytest.raises(InvalidDataError):
         normal_to_height(flat[..., :2])
+
+
+# --- 16-bit storage of integrated heights ------------------------------------------------------
+
+def test_quantized_heights_span_the_codes_and_dequantize_within_half_a_code(rng):
+    from normaltools.integrate import QuantizedHeight, quantize_height
+
+    height = rng.normal(size=(23, 31)).astype(np.float32)
+    quantized = quantize_height(height)
+    assert isinstance(quantized, QuantizedHeight) and quantized.codes.dtype == np.uint16
+    low, high = float(height.min()), float(height.max())
+    assert quantized.offset == low and quantized.scale == high - low
+    assert quantized.codes.min() == 0 and quantized.codes.max() == 65535
+    # truth: the code nearest (h − min)/(max − min)·65535, computed in float64
+    exact = (height.astype(np.float64) - low) / (high - low) * 65535
+    assert np.abs(quantized.codes - exact).max() <= 0.5 + 1e-3
+    back = quantized.dequantized()
+    assert back.dtype == np.float64
+    assert np.abs(back - height).max() <= (high - low) / 65535 / 2 * (1 + 1e-3)
+    described = quantized.attributes()["ImageDescription"]
+    offset, scale = (float(word) for word in described.split("h = ")[1].replace("* code / 65535", "").split(" + "))
+    assert (offset, scale) == (quantized.offset, quantized.scale)
+
+
+def test_a_flat_height_quantizes_to_zero_and_bad_fields_are_refused():
+    from normaltools.integrate import quantize_height
+
+    flat = quantize_height(np.full((4, 5), 0.25, np.float32))
+    assert (flat.codes == 0).all() and flat.scale == 0 and flat.offset == 0.25
+    assert_equal(flat.dequantized(), np.full((4, 5), 0.25))
+    for bad in (np.zeros((0, 3)), np.zeros(5), np.array([[0.0, np.nan]])):
+        with pytest.raises(InvalidDataError):
+            quantize_height(bad)
+
+
+def test_normal2height_writes_the_library_quantization(tmp_path):
+    from normaltools.cli.main import main
+    from normaltools.fields import normals_from_image
+    from normaltools.integrate import quantize_height
+    from normaltools.io import read_image, write_image
+
+    rows, cols = np.mgrid[0:24, 0:32]
+    h = 0.1 * np.sin(2 * np.pi * cols / 32) * np.cos(2 * np.pi * rows / 24)
+    source = write_image(tmp_path / "n.png", height_to_normal_map(h.astype(np.float32), bits=16, backend="numpy"))
+    out = tmp_path / "h.png"
+    assert main(["normal2height", str(source), str(out), "--bits", "16", "-q", "--backend", "numpy"]) == 0
+    normals = normals_from_image(read_image(source), backend="numpy")
+    expected = quantize_height(normal_to_height(normals, backend="numpy")).codes
+    written = read_image(out)
+    assert written.dtype == np.uint16
+    assert_equal(written.reshape(expected.shape), expected)
