@@ -143,79 +143,35 @@ def run(args) -> int:
     if out.is_file() and not args.overwrite:
         raise UsageError(f"{out} exists; add --overwrite to replace it")
 
-    from normaltools.raycast import Camera
-    from normaltools.render import scenes as library
-    from normaltools.render import render, side_by_side
-    from normaltools.shading import Light, Material
+    from normaltools.render import build_scene, render, side_by_side
+    from normaltools.shading import Material
 
     compute = {"backend": args.backend}
-    size = tuple(args.size)
+    if segments == "exact" and args.height is not None and args.scene == "torus":
+        raise UsageError("--segments exact draws the undisplaced analytic torus; give NS NT or auto")
     material = Material(ambient=args.ambient, diffuse=args.diffuse, specular=args.specular, shininess=args.shininess)
     normal_map = read_normal_map(args.normal_map, **compute) if args.normal_map else None
+    height = None
+    if args.height is not None:
+        from normaltools.height import height_from_image
+        from normaltools.io import read_image
+
+        height = height_from_image(read_image(args.height))
+    built = build_scene(args.scene, size=tuple(args.size), material=material, normal_map=normal_map,
+                        eye=args.eye, target=args.target, up=args.up, fov=args.fov, light=args.light,
+                        directional=args.directional, tangents=args.tangents, segments=segments, height=height,
+                        displace=args.displace, **compute)
+    scenes = built.scenes
     report = []
-    kwargs = {"size": size, "material": material}
-
-    def camera_for(default: Camera) -> Camera:
-        return Camera(eye=args.eye or default.eye, target=args.target or default.target, up=args.up or default.up,
-                      fov=default.fov if args.fov is None else args.fov, width=size[0], height=size[1])
-
-    if args.scene == "wall":
-        scenes = [library.wall_scene(normal_map=normal_map, **kwargs)]
-    elif args.scene == "two-planes":
-        scenes = list(library.two_planes_scenes(normal_map=normal_map, **kwargs))
-    elif args.scene == "mirrored":
-        scenes = list(library.mirrored_scenes(normal_map=normal_map, **kwargs))
-    elif args.scene == "torus":
-        camera = camera_for(library.torus_camera(size))
-        scene = library.torus_scene(segments=segments, tangents=args.tangents, normal_map=normal_map,
-                                    camera=camera, **kwargs, **compute)
-        if args.height is not None:
-            from normaltools.displacement import displace_torus
-            from normaltools.height import height_from_image
-            from normaltools.io import read_image
-
-            if segments == "exact":
-                raise UsageError("--segments exact draws the undisplaced analytic torus; give NS NT or auto")
-            displaced = displace_torus(scene.surface, height_from_image(read_image(args.height)),
-                                       scale=args.displace, **compute)
-            scene = scene.replace(surface=displaced.mesh)
-            report.append(f"displaced by {args.displace:g}·h ({displaced.folded_count} folded vertices)")
-        if segments == "auto":
-            from normaltools.torus import torus_segments_for_tolerance
-
-            chosen, epsilon = library.torus_segments_for_camera(camera, library.TORUS["major"], library.TORUS["minor"])
-            fine = torus_segments_for_tolerance(library.TORUS["major"], library.TORUS["minor"], 0.001)
-            check = library.verify_torus_tessellation(library.torus_mesh(chosen, **compute), camera, **compute)
-            report.append(
-                f"segments auto: {chosen[0]} × {chosen[1]} ({2 * chosen[0] * chosen[1]:,} triangles, chord error "
-                f"≤ {epsilon:.3g} = ½ pixel; {2 * fine[0] * fine[1] / (2 * chosen[0] * chosen[1]):.0f}× fewer than "
-                f"{2 * fine[0] * fine[1]:,} at tolerance 0.001); checked against the exact torus: "
-                f"≤ {check.max_pixels:.2f} px off, {check.off_silhouette} pixels differ away from the silhouette")
-        scenes = [scene]
-    elif args.scene == "bump-vs-displaced":
-        height = None
-        if args.height is not None:
-            from normaltools.height import height_from_image
-            from normaltools.io import read_image
-
-            height = height_from_image(read_image(args.height))
-        extra = {} if segments in ("auto", "exact") else {"segments": segments}
-        scenes = list(library.bump_vs_displaced_scenes(height=height, scale=args.displace or 0.25,
-                                                       camera=camera_for(library.torus_camera(size)),
-                                                       **extra, **kwargs, **compute))
-    else:
-        from normaltools.io import read_mesh
-
-        mesh = read_mesh(args.scene).mesh
-        scene = library.mesh_scene(mesh, normal_map=normal_map, **kwargs, **compute)
-        scenes = [scene.replace(camera=camera_for(scene.camera))]
-    if args.light is not None:
-        light = Light(tuple(args.light), directional=args.directional)
-        scenes = [s.replace(light=light) for s in scenes]
-    elif args.directional:
-        scenes = [s.replace(light=Light(s.light.position, directional=True)) for s in scenes]
-    if args.scene != "torus" and not mesh_file and args.scene != "bump-vs-displaced":
-        scenes = [s.replace(camera=camera_for(s.camera)) for s in scenes]
+    if built.folded_vertices is not None:
+        report.append(f"displaced by {args.displace:g}·h ({built.folded_vertices} folded vertices)")
+    if built.tessellation is not None:
+        chosen, epsilon, fine, check = built.tessellation
+        report.append(
+            f"segments auto: {chosen[0]} × {chosen[1]} ({2 * chosen[0] * chosen[1]:,} triangles, chord error "
+            f"≤ {epsilon:.3g} = ½ pixel; {2 * fine[0] * fine[1] / (2 * chosen[0] * chosen[1]):.0f}× fewer than "
+            f"{2 * fine[0] * fine[1]:,} at tolerance 0.001); checked against the exact torus: "
+            f"≤ {check.max_pixels:.2f} px off, {check.off_silhouette} pixels differ away from the silhouette")
 
     renders = [render(s, supersample=args.supersample, lighting=args.lighting, normalize=args.normalize,
                       shadows=args.shadows, **compute) for s in scenes]

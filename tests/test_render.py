@@ -423,3 +423,60 @@ def test_preview_light_orbit_as_animated_png(tmp_path, capsys):
         assert image.n_frames == 2 and image.size == (16 + 2 + 16, 3 * 16)  # both readings, a 2-pixel gap
     assert main(["preview", str(source), str(tmp_path / "still.png"), "--apng", "-q"]) == 2  # no orbit to animate
     assert not (tmp_path / "still.png").exists()
+
+
+# --- build_scene: what `render SCENE` draws, from the library ------------------------------------
+
+@pytest.mark.parametrize("name,count", [("wall", 1), ("two-planes", 2), ("torus", 1), ("bump-vs-displaced", 2),
+                                        ("mirrored", 2)])
+def test_build_scene_gives_the_scenes_of_each_name_with_the_camera_and_light_asked(name, count):
+    from normaltools.render import build_scene
+
+    segments = (24, 8) if name in ("torus", "bump-vs-displaced") else "auto"
+    built = build_scene(name, size=(40, 30), eye=(1.0, 2.0, 9.0), fov=33.0, light=(0.0, 0.0, 1.0),
+                        directional=True, segments=segments, backend="numpy")
+    assert len(built.scenes) == count and built.folded_vertices is None and built.tessellation is None
+    for scene in built.scenes:
+        assert tuple(scene.camera.eye) == (1.0, 2.0, 9.0) and scene.camera.fov == 33.0
+        assert (scene.camera.width, scene.camera.height) == (40, 30)
+        assert scene.light.directional and tuple(scene.light.position) == (0.0, 0.0, 1.0)
+
+
+def test_build_scene_displaces_the_torus_and_reports_its_automatic_tessellation():
+    from normaltools.render import TORUS, build_scene
+
+    flat = np.zeros((8, 8), np.float32)
+    built = build_scene("torus", size=(48, 32), height=flat + 0.5, displace=0.2, backend="numpy")
+    (scene,) = built.scenes
+    assert built.folded_vertices == 0
+    chosen, epsilon, fine, check = built.tessellation
+    assert scene.surface.vertex_count == (chosen[0] + 1) * (chosen[1] + 1)
+    # a constant height moves every vertex 0.1 along its normal: the tube radius grows by 0.1
+    x, y, z = np.asarray(scene.surface.positions, np.float64).T
+    tube = np.hypot(np.hypot(x, y) - TORUS["major"], z)
+    assert np.abs(tube - (TORUS["minor"] + 0.1)).max() < 1e-5
+    assert epsilon > 0 and fine[0] * fine[1] > chosen[0] * chosen[1] and check.off_silhouette == 0
+
+
+def test_build_scene_refuses_what_it_cannot_draw(tmp_path):
+    from normaltools.errors import UsageError
+    from normaltools.render import build_scene
+
+    flat = np.zeros((4, 4), np.float32)
+    for kwargs, words in [({"name": "cube"}, "unknown scene"), ({"name": "torus", "height": flat}, "go together"),
+                          ({"name": "wall", "height": flat, "displace": 0.1}, "apply to the torus"),
+                          ({"name": "torus", "height": flat, "displace": 0.1, "segments": "exact"}, "undisplaced")]:
+        with pytest.raises(UsageError, match=words):
+            build_scene(**kwargs, size=(8, 8), backend="numpy")
+
+
+def test_the_command_draws_build_scenes_scenes(tmp_path):
+    from normaltools.io import read_image
+    from normaltools.render import build_scene, render, side_by_side
+
+    out = tmp_path / "planes.exr"
+    assert main(["render", "two-planes", str(out), "--size", "32", "24", "--light", "1", "2", "3", "-q",
+                 "--backend", "numpy"]) == 0
+    built = build_scene("two-planes", size=(32, 24), light=(1.0, 2.0, 3.0), backend="numpy")
+    expected = side_by_side([render(scene, backend="numpy").image for scene in built.scenes])
+    np.testing.assert_array_equal(read_image(out)[:, :, :3], np.asarray(expected, np.float32))

@@ -339,3 +339,115 @@ def verify_torus_tessellation(mesh, camera: Camera, *, backend=None, queue=None)
     band[:, [0, -1]] = True
     return TessellationCheck(float(pixels.max()) if len(pixels) else 0.0, int(mismatch.sum()),
                              int((mismatch & ~band).sum()))
+
+
+class AutoTessellation(NamedTuple):
+    """What ``segments="auto"`` chose for the torus and how it was checked (``build_scene``)."""
+
+    segments: tuple  #: (n_s, n_t) chosen: chord error below half a pixel
+    chord_error: float  #: the largest distance that keeps, in the scene's units
+    fine_segments: tuple  #: (n_s, n_t) at tolerance 0.001, for comparison
+    check: TessellationCheck  #: the chosen mesh's render against the exact ray cast
+
+
+class BuiltScene(NamedTuple):
+    """A sample scene (or a mesh file's) ready for ``render``: ``build_scene``'s result."""
+
+    scenes: tuple  #: the ``Scene`` objects, left to right (``side_by_side`` of their renders)
+    folded_vertices: int | None  #: where a displaced torus folds (None: not displaced)
+    tessellation: AutoTessellation | None  #: the torus's automatic tessellation (None: not chosen)
+
+
+def build_scene(name, *, size=(256, 256), normal_map=None, material=Material(), eye=None, target=None, up=None,
+                fov=None, light=None, directional=False, tangents="analytic", segments="auto", height=None,
+                displace=None, backend=None, queue=None) -> BuiltScene:
+    """The scene ``normaltools render NAME`` draws: a name of ``choices.SCENES`` or a mesh file.
+
+    Parameters
+    ----------
+    name : str or path
+        wall, two-planes, torus, bump-vs-displaced, mirrored, or a .glb/.gltf/.obj/.ply file.
+    size : (int, int)
+        Width and height of each picture in pixels.
+    normal_map : (H, W, 3) array_like, optional
+        Decoded tangent-space normals; default: each scene's own (the brick map; none on a mesh).
+    material : Material
+    eye, target, up : 3 floats, optional; fov : float, optional
+        Override the scene's camera (vertical field of view in degrees).
+    light : 3 floats, optional
+        A point light there (with ``directional``, the direction towards the light).
+    directional : bool
+        The light is directional (the scene's own light's position becomes its direction).
+    tangents : {"analytic", "lengyel", "mikktspace"}
+        The torus's vertex frames (``choices.TANGENT_FRAMES``).
+    segments : "auto", "exact" or (n_s, n_t)
+        The torus's tessellation: half a pixel of chord error (checked against the exact ray
+        cast), the analytic ray-cast torus, or fixed.
+    height : (H, W) array_like, optional; displace : float, optional
+        Torus and bump-vs-displaced: the height map, displaced by ``displace`` (given together).
+    backend, queue
+        As everywhere.
+    """
+    from pathlib import Path
+
+    from ..io.mesh import MESH_FORMATS
+
+    mesh_file = Path(str(name)).suffix.lower() in MESH_FORMATS
+    if not mesh_file and name not in SCENE_NAMES:
+        raise UsageError(f"unknown scene {name!r}; choose one of {', '.join(SCENE_NAMES)} or a mesh file")
+    if (height is None) != (displace is None):
+        raise UsageError("height and displace go together: give both, or neither")
+    if height is not None and name not in ("torus", "bump-vs-displaced"):
+        raise UsageError("height and displace apply to the torus and bump-vs-displaced scenes")
+    compute = {"backend": backend, "queue": queue}
+    size = tuple(size)
+    kwargs = {"size": size, "material": material}
+    folded, tessellation = None, None
+
+    def camera_for(default: Camera) -> Camera:
+        return Camera(eye=default.eye if eye is None else eye, target=default.target if target is None else target,
+                      up=default.up if up is None else up, fov=default.fov if fov is None else fov,
+                      width=size[0], height=size[1])
+
+    if name == "wall":
+        scenes = [wall_scene(normal_map=normal_map, **kwargs)]
+    elif name == "two-planes":
+        scenes = list(two_planes_scenes(normal_map=normal_map, **kwargs))
+    elif name == "mirrored":
+        scenes = list(mirrored_scenes(normal_map=normal_map, **kwargs))
+    elif name == "torus":
+        camera = camera_for(torus_camera(size))
+        scene = torus_scene(segments=segments, tangents=tangents, normal_map=normal_map, camera=camera, **kwargs,
+                            **compute)
+        if height is not None:
+            from ..displacement import displace_torus
+
+            if isinstance(segments, str) and segments == "exact":
+                raise UsageError("segments 'exact' draws the undisplaced analytic torus; give (n_s, n_t) or 'auto'")
+            displaced = displace_torus(scene.surface, height, scale=displace, **compute)
+            scene = scene.replace(surface=displaced.mesh)
+            folded = displaced.folded_count
+        if isinstance(segments, str) and segments == "auto":
+            from ..torus import torus_segments_for_tolerance
+
+            chosen, epsilon = torus_segments_for_camera(camera, TORUS["major"], TORUS["minor"])
+            fine = torus_segments_for_tolerance(TORUS["major"], TORUS["minor"], 0.001)
+            check = verify_torus_tessellation(torus_mesh(chosen, **compute), camera, **compute)
+            tessellation = AutoTessellation(tuple(chosen), epsilon, tuple(fine), check)
+        scenes = [scene]
+    elif name == "bump-vs-displaced":
+        extra = {} if isinstance(segments, str) and segments in ("auto", "exact") else {"segments": segments}
+        scenes = list(bump_vs_displaced_scenes(height=height, scale=displace or 0.25,
+                                               camera=camera_for(torus_camera(size)), **extra, **kwargs, **compute))
+    else:
+        from ..io import read_mesh
+
+        scene = mesh_scene(read_mesh(name).mesh, normal_map=normal_map, **kwargs, **compute)
+        scenes = [scene.replace(camera=camera_for(scene.camera))]
+    if light is not None:
+        scenes = [s.replace(light=Light(tuple(light), directional=directional)) for s in scenes]
+    elif directional:
+        scenes = [s.replace(light=Light(s.light.position, directional=True)) for s in scenes]
+    if name in ("wall", "two-planes", "mirrored"):
+        scenes = [s.replace(camera=camera_for(s.camera)) for s in scenes]
+    return BuiltScene(tuple(scenes), folded, tessellation)
