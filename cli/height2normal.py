@@ -93,7 +93,7 @@ def run(args) -> int:
     from normaltools import runtime
     from normaltools.codec import check_encoding
     from normaltools.height import HeightOptions
-    from normaltools.height_files import conversion_mode
+    from normaltools.height_files import converts_by_tiles
     from normaltools.io import max_image_pixels
 
     typed_encoding, typed_bits = args.encoding, args.bits  # a texture format must agree with these
@@ -119,8 +119,8 @@ def run(args) -> int:
     resolve_texture_args(args, jobs[0][1], explicit_encoding=typed_encoding, explicit_bits=typed_bits,
                          inputs=[source for source, _ in jobs], batch=len(jobs) > 1)
     explicit = len(args.paths) == 2  # OUT named on the command line, not NAME_normal.*
-    tiled = len(jobs) == 1 and conversion_mode(
-        *jobs[0], filter=args.filter, distributed=args.scheduler is not None) == "tiles"
+    tiled = len(jobs) == 1 and converts_by_tiles(*jobs[0], filter=args.filter,
+                                                  distributed=args.scheduler is not None)
     if backend == "opencl" or tiled or len(jobs) > 1 or args.out_dir or args.scheduler:
         runtime.resolve_backend(args.backend)  # a missing device is a usage error, before any file
     elif backend == "auto":  # one file: PoCL starts while its input decodes (or falls back then)

@@ -66,15 +66,22 @@ def conversion_mode(source, target, *, filter: str = "sobel3", stream: bool = Fa
     tiles : bool
         False: never by tiles (the files of a batch each convert in one task).
     """
-    from .io.tiles import is_zarr_store
-
     if height_filter(filter).is_global:
         return "whole"
-    suffix = Path(target).suffix.lower()
-    if tiles and suffix not in TEXTURE_EXTENSIONS and (
-            is_zarr_store(source) or suffix == ".zarr" or (distributed and suffix in (".tif", ".tiff"))):
+    if tiles and converts_by_tiles(source, target, filter=filter, distributed=distributed):
         return "tiles"
     return "bands" if stream or _large_or_georeferenced(source, max_pixels) else "whole"
+
+
+def converts_by_tiles(source, target, *, filter: str = "sobel3", distributed: bool = False) -> bool:
+    """Whether ``conversion_mode`` says "tiles": a local filter, not a GPU texture, and a zarr
+    store in or out or (``distributed``) a TIFF output. Reads no image."""
+    from .io.tiles import is_zarr_store
+
+    suffix = Path(target).suffix.lower()
+    if height_filter(filter).is_global or suffix in TEXTURE_EXTENSIONS:
+        return False
+    return is_zarr_store(source) or suffix == ".zarr" or (distributed and suffix in (".tif", ".tiff"))
 
 
 def _large_or_georeferenced(source, max_pixels) -> bool:

@@ -88,6 +88,8 @@ def test_conversion_mode_is_the_documented_policy(tmp_path, source, monkeypatch)
     assert conversion_mode(source, tmp_path / "o.tif") == "whole"
     assert conversion_mode(source, tmp_path / "o.tif", distributed=True) == "tiles"
     assert conversion_mode(source, tmp_path / "o.dds", distributed=True, stream=True) == "bands"
+    assert height_files.converts_by_tiles(tmp_path / "missing.png", zarr)  # reads no image
+    assert not height_files.converts_by_tiles(tmp_path / "missing.png", tmp_path / "o.tif")
     # larger than STREAM_ABOVE_PIXELS: bands, unless a pixel limit says to refuse instead
     monkeypatch.setattr(height_files, "STREAM_ABOVE_PIXELS", WIDTH * HEIGHT - 1)
     assert conversion_mode(source, tmp_path / "o.png") == "bands"
