@@ -13,10 +13,9 @@ import sys
 from contextlib import contextmanager
 from pathlib import Path
 
-from normaltools.choices import BACKENDS
+from normaltools.choices import BACKENDS, BENCH_WORKLOADS
 
-WORKLOAD_NAMES = ("height", "devices", "codec", "blocks", "cubemap", "frames", "tessellation", "displacement", "normalmaps", "rendering", "bake",
-                  "end_to_end", "scale", "cluster")
+WORKLOAD_NAMES = BENCH_WORKLOADS
 DEFAULT_OUT = "normaltools-bench"
 DOCUMENT_NAME = "bench.json"
 

@@ -94,6 +94,7 @@ def run(args) -> int:
     from normaltools.codec import check_encoding
     from normaltools.height import HeightOptions
     from normaltools.height_files import converts_by_tiles
+    from normaltools.height_filters import is_global_filter
     from normaltools.io import max_image_pixels
 
     typed_encoding, typed_bits = args.encoding, args.bits  # a texture format must agree with these
@@ -105,7 +106,7 @@ def run(args) -> int:
     if args.max_pixels is None:
         max_image_pixels()
     check_encoding(args.encoding, bits)
-    if args.stream and args.filter == "spectral":
+    if args.stream and is_global_filter(args.filter):
         from normaltools.errors import UsageError
 
         raise UsageError("--stream: the spectral filter is global (an FFT of the whole image) and "

@@ -52,6 +52,10 @@ BITS = {"8": 8, "16": 16, "half": "half", "float": "float"}
 #: Compute backends.
 BACKENDS = ("auto", "opencl", "numpy")
 
+#: Benchmark workloads (normaltools.bench, one module each), in the order the suite runs them.
+BENCH_WORKLOADS = ("height", "devices", "codec", "blocks", "cubemap", "frames", "tessellation", "displacement",
+                   "normalmaps", "rendering", "bake", "end_to_end", "scale", "cluster")
+
 #: Ways to blend a detail normal map into a base (docs/conventions.md, "Blending normal maps").
 BLEND_METHODS = {
     "rnm": "Reoriented Normal Mapping (Barré-Brisebois & Hill 2012): the detail rotated onto the base",

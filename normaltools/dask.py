@@ -198,8 +198,9 @@ def _overlapped(array, chunks, filter, border, channel, channels, dtype, compute
 
     from .borders import check_border
     from .height import check_options
+    from .height_filters import is_global_filter
 
-    if filter == "spectral":
+    if is_global_filter(filter):
         raise UsageError("the spectral filter is global (an FFT of the whole array) and cannot run on "
                          "dask chunks; choose a local filter")
     check_options(filter=filter, border=border, channel=channel)

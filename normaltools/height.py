@@ -23,7 +23,7 @@ from .runtime import aligned_empty, fetch_outputs, zero_copy_device  # noqa: F40
 from .borders import border_index, check_border
 from .choices import BORDERS, CHANNELS, FILTERS, Y_CONVENTIONS  # noqa: F401 (re-exported)
 from .errors import InvalidDataError, UsageError
-from .height_filters import DEFAULT_FILTER, HEIGHT_FILTERS, LOCAL_FILTERS, height_filter
+from .height_filters import DEFAULT_FILTER, HEIGHT_FILTERS, LOCAL_FILTERS, height_filter, is_global_filter
 
 log = logging.getLogger("normaltools")
 
@@ -221,7 +221,7 @@ def height_to_normal_map(height, *, encoding: str = "rgb", bits=8, alpha: bool =
                    (4 if alpha else 3) if encoding == "rgb" else 2, codec.STORAGE[bits][0])
 
     def compute(kind, queue):
-        if kind == "opencl" and encoding == "rgb" and bits in (8, 16) and filter != "spectral":
+        if kind == "opencl" and encoding == "rgb" and bits in (8, 16) and not is_global_filter(filter):
             return _bake(height, bits=bits, channels=4 if alpha else 3, backend="opencl", queue=queue,
                          out=out, **options)
         normals = _bake(height, bits="float", channels=3, backend=kind, queue=queue, **options)
@@ -291,7 +291,7 @@ def height_band_to_normal(band, *, halo: int, strength: float = DEFAULT_STRENGTH
 
 
 def _check_band(band, halo, filter):
-    if filter == "spectral":
+    if is_global_filter(filter):
         raise UsageError("the spectral filter is global (an FFT of the whole image); it cannot run by "
                          "bands or chunks: choose a local filter")
     if not isinstance(filter, str) or filter not in FILTERS:
@@ -326,7 +326,7 @@ def check_options(*, strength=DEFAULT_STRENGTH, filter="sobel3", border="wrap", 
         raise UsageError(f"y must be 'opengl' or 'directx', not {y!r}")
     if not isinstance(channel, str) or channel not in CHANNELS:
         raise UsageError(f"channel must be one of {', '.join(CHANNELS)}, not {channel!r}")
-    if filter == "spectral" and border != "wrap":
+    if is_global_filter(filter) and border != "wrap":
         raise UsageError("the spectral filter assumes a periodic height field; use border='wrap' "
                          "or another filter")
     try:
@@ -361,7 +361,7 @@ def _bake(height, *, bits, channels, strength, filter, border, y, invert_height,
         return _reference_normals(checked_values(), scale, strength, filter, border, y, invert_height, halo)
 
     def opencl(queue):
-        if filter == "spectral":
+        if is_global_filter(filter):
             log.info("the spectral filter runs in NumPy (FFT)")
             return numpy()
         if replace_nonfinite is None:

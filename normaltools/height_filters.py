@@ -159,6 +159,13 @@ DEFAULT_FILTER = "sobel3"
 LOCAL_FILTERS = tuple(name for name, row in HEIGHT_FILTERS.items() if not row.is_global)
 
 
+def is_global_filter(name) -> bool:
+    """True for a filter that reads the whole image (spectral): no bands, tiles, chunks or
+    OpenCL; False for the local ones and for names that are not filters (checked elsewhere)."""
+    row = HEIGHT_FILTERS.get(name) if isinstance(name, str) else None
+    return row is not None and row.is_global
+
+
 def height_filter(name) -> HeightFilter:
     """The table row of ``name``; ``UsageError`` naming the choices for anything else."""
     row = HEIGHT_FILTERS.get(name) if isinstance(name, str) else None

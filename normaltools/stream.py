@@ -24,6 +24,7 @@ import numpy as np
 from .borders import border_index
 from .errors import UsageError
 from .height import filter_radius, height_band_to_normal_map
+from .height_filters import is_global_filter
 
 log = logging.getLogger("normaltools")
 
@@ -69,7 +70,7 @@ def stream_height_to_normal_map(source, target, *, band_rows: int | None = None,
 
     filter = options.get("filter", "sobel3")
     border = options.get("border", "wrap")
-    if filter == "spectral":
+    if is_global_filter(filter):
         raise UsageError("the spectral filter is global (an FFT of the whole image) and cannot stream; "
                          "choose a local filter")
     codec.check_encoding(encoding, bits)

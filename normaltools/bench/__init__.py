@@ -21,11 +21,11 @@ import importlib
 import json
 import time
 
+from ..choices import BENCH_WORKLOADS
 from . import harness
 
-#: Workload modules of this package, in the order the suite runs them.
-WORKLOADS = ("height", "devices", "codec", "blocks", "cubemap", "frames", "tessellation", "displacement", "normalmaps", "rendering", "bake",
-             "end_to_end", "scale", "cluster")
+#: Workload modules of this package, in the order the suite runs them (named in ``choices``).
+WORKLOADS = BENCH_WORKLOADS
 
 
 def workload_module(name: str):
