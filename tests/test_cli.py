@@ -16,6 +16,7 @@ import pytest
 
 from normaltools import decode_normals, height_to_normal_map, read_image, write_image
 from normaltools.cli.main import main
+from normaltools.height_filters import HEIGHT_FILTERS
 
 from comparison import assert_angles_below, assert_close, assert_equal
 
@@ -316,7 +317,7 @@ def _angles(a, b):
         (["--strength", "2.5", "--bits", "16"], {"strength": 2.5}, "rgb", "16"),
         (["--strength=-3", "--bits", "16"], {"strength": -3.0}, "rgb", "16"),
         *[(["--filter", name, "--bits", "16"], {"filter": name}, "rgb", "16")
-          for name in ("forward", "central", "scharr", "prewitt", "sobel5", "spectral")],
+          for name in HEIGHT_FILTERS if name != "sobel3"],  # sobel3: the default, the first case
         (["--y", "directx", "--bits", "16"], {"y": "directx"}, "rgb", "16"),
         (["--invert-height", "--bits", "16"], {"invert": True}, "rgb", "16"),
         (["--bits", "half"], {}, "rgb", "half"),

@@ -12,7 +12,7 @@ import pytest
 import normaltools.height as height_module
 from normaltools import decode_normals, encode_normals, height_to_normal, height_to_normal_map
 from normaltools.errors import InvalidDataError, UsageError
-from normaltools.height_filters import LOCAL_FILTERS
+from normaltools.height_filters import HEIGHT_FILTERS, LOCAL_FILTERS
 from normaltools.vectors import angle_degrees
 
 from comparison import assert_angles_below, assert_close, assert_equal
@@ -179,7 +179,9 @@ def _smoothing(filter, w):
     }[filter]
 
 
-@pytest.mark.parametrize("filter", ["central", "sobel3", "scharr", "prewitt", "sobel5", "spectral"])
+# every filter of the table but forward (shifted half a texel: its own test below); a new row fails
+# here until its closed form joins _filter_response and _smoothing
+@pytest.mark.parametrize("filter", [name for name in HEIGHT_FILTERS if name != "forward"])
 def test_sinusoid_response_matches_the_closed_form(run, filter):
     """h = A sin(ωc·c) sin(ωr·r): a filter with derivative taps d and smoothing taps s measures
     ∂h/∂col = A·D(ωc)·cos(ωc·c)·S(ωr)·sin(ωr·r) — sin ω for the central difference, times the
