@@ -53,7 +53,8 @@ def add_parser(subparsers):
         "half for EXR; with --max-error the smallest storage that meets the target among those "
         "the layout can hold)",
     )
-    storage.add_argument("--encoding", dest="storage", choices=tuple(CUBEMAP_STORAGES), action=_DeprecatedEncoding,
+    storage.add_argument("--encoding", dest="storage", choices=tuple(CUBEMAP_STORAGES), metavar="STORAGE",
+                         action=_DeprecatedEncoding,
                          help="deprecated name of --storage (removed in the next release)")
     parser.add_argument(
         "--filter", choices=tuple(CUBEMAP_FILTERS), default="bilinear",
