@@ -139,3 +139,32 @@ def test_a_build_without_a_known_filter_is_an_error(queue, kernel):
     for wrong in ({}, {"FILTER_SOBEL3": None}, {"FILTER_SOBLE3": None}):
         with pytest.raises(cl.RuntimeError, match="define (FILTER_IDEAL or )?a filter's taps"):
             _build(queue, kernel, {**other, **wrong})
+
+
+@pytest.mark.kernels
+@pytest.mark.parametrize("name", [*HEIGHT_FILTERS, None])
+def test_the_kernel_evaluates_the_tables_response(queue, name):
+    """kernels/integrate.cl's axis_responses (what normal_to_height divides by) against the
+    row's derivative_response and smoothing_response, at ω = k·π/16."""
+    import pyopencl as cl
+
+    from normaltools import integrate
+
+    _, real = runtime.device_real_type(queue.device, np.float64)
+    options = integrate.division_options(queue.device, name)
+    try:
+        kernel = runtime.get_kernel(queue.context, "integrate", "axis_responses", options)
+    except Exception as error:  # noqa: BLE001 - a device that builds nothing here (PoCL on a CPU its LLVM lacks)
+        pytest.skip(f"{queue.device.name.strip()} does not build kernels/integrate.cl: {str(error)[:200]}")
+    count, bins = 17, 32  # ω from 0 to π; the ideal derivative's Nyquist bin is k = 16 of 32
+    table = np.empty((count, 4), real)
+    buffer = cl.Buffer(queue.context, cl.mem_flags.WRITE_ONLY, table.nbytes)
+    kernel(queue, (count,), None, np.int32(count), np.int32(bins), real.type(np.pi / 16), buffer)
+    cl.enqueue_copy(queue, table, buffer)
+    row = HEIGHT_FILTERS[name or "spectral"]
+    omega = np.arange(count) * np.pi / 16
+    derivative = row.derivative_response(omega)
+    tolerance = 1e-14 if real == np.float64 else 1e-6
+    np.testing.assert_allclose(table[:, 0], derivative.real, atol=tolerance)
+    np.testing.assert_allclose(table[:, 1], derivative.imag, atol=tolerance)
+    np.testing.assert_allclose(table[:, 2], row.smoothing_response(omega), atol=tolerance)
