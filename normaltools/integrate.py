@@ -11,7 +11,7 @@ non-zero; frequencies where it vanishes (a gain below 10⁻³ of the ideal deriv
 ``|Dc|² + |Dr|² < 1e-6·(ωc² + ωr²)``) are set to 0 and counted.
 
 The slopes and the per-frequency division are OpenCL kernels (``kernels/integrate.cl``, which
-writes each filter's response in closed form from its taps); the transforms are ``scipy.fft``
+evaluates each filter's response in closed form from the taps of its ``height_filters`` row); the transforms are ``scipy.fft``
 with worker threads. The reference (``reference/integrate.py``) uses ``numpy.fft``, the (2H, 2W) even extension
 for ``reflect``, and measures each response as the DFT of the filter applied to an impulse: the
 two share no code beyond the formulas.
@@ -22,13 +22,15 @@ from __future__ import annotations
 import logging
 import os
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from . import runtime
 from .choices import FILTERS, INTEGRATION_BORDERS  # noqa: F401 (re-exported)
-from .errors import UsageError
+from .errors import InvalidDataError, UsageError
 from .fields import check_y, finite_number, normal_field
+from .height_filters import HEIGHT_FILTERS
 from .runtime import aligned_empty, fetch_outputs, zero_copy_device
 
 log = logging.getLogger("normaltools")
@@ -61,6 +63,56 @@ class IntegrationReport:
     residual: float
     undetermined_frequencies: int
     invalid_texels: int
+
+
+#: The largest code of a quantized height (16-bit storage).
+HEIGHT_CODE_MAX = 65535
+
+
+class QuantizedHeight(NamedTuple):
+    """A height field stored as 16-bit codes: ``h = offset + scale · code / 65535``
+    (``quantize_height``; ``dequantized`` inverts it within half a code)."""
+
+    codes: np.ndarray  #: (H, W) uint16; the minimum height is 0, the maximum 65535
+    offset: float  #: the height of code 0
+    scale: float  #: the height of code 65535 minus the offset (0 for a flat field)
+
+    def dequantized(self) -> np.ndarray:
+        """The heights the codes stand for, (H, W) float64."""
+        return self.offset + self.scale * (self.codes.astype(np.float64) / HEIGHT_CODE_MAX)
+
+    def attributes(self) -> dict:
+        """The metadata that lets a reader restore the heights: a TIFF ImageDescription (PNG
+        text) in words, and the offset and scale as numbers."""
+        return {"ImageDescription": f"normaltools height: h = {self.offset!r} + {self.scale!r} * code / "
+                                    f"{HEIGHT_CODE_MAX}",
+                "normaltools:height_offset": self.offset, "normaltools:height_scale": self.scale}
+
+
+def quantize_height(height) -> QuantizedHeight:
+    """Heights → 16-bit codes spanning their range: the minimum is code 0, the maximum 65535,
+    rounded to nearest (``np.rint``: ties to even). A flat field is all 0 with scale 0.
+
+    Parameters
+    ----------
+    height : (H, W) array_like
+        Finite heights (``normal_to_height``'s result).
+
+    Returns
+    -------
+    QuantizedHeight
+        Codes, offset and scale; ``dequantized()`` is within ``scale / 131070`` of ``height``.
+    """
+    height = np.asarray(height)
+    if height.ndim != 2 or height.size == 0:
+        raise InvalidDataError(f"a height field is a non-empty (H, W) array, not shape {height.shape}")
+    low, high = float(height.min()), float(height.max())
+    if not (np.isfinite(low) and np.isfinite(high)):
+        raise InvalidDataError("the heights are not all finite; they cannot be quantized")
+    scale = high - low
+    codes = np.rint((height - low) / scale * HEIGHT_CODE_MAX).astype(np.uint16) if scale > 0 else \
+        np.zeros(height.shape, np.uint16)
+    return QuantizedHeight(codes, low, scale)
 
 
 def check_integration_options(*, strength=DEFAULT_STRENGTH, y="opengl", border="wrap", filter=None):
@@ -142,14 +194,16 @@ def division_options(device, filter) -> tuple[str, ...]:
     """The build options of ``kernels/integrate.cl``'s division (and its axis responses) on
     ``device`` for ``filter`` (None: the ideal derivative, "spectral")."""
     defines, _ = runtime.device_real_type(device, np.float64)
-    defines[f"FILTER_{(filter or 'spectral').upper()}"] = None
+    defines.update(HEIGHT_FILTERS[filter or "spectral"].kernel_defines())
     defines["MIN_GAIN_SQUARED"] = repr(MIN_GAIN_SQUARED)
     return runtime.build_options(defines)
 
 
 def slope_options(device) -> tuple[str, ...]:
-    """The build options of ``kernels/integrate.cl``'s slopes on ``device``."""
+    """The build options of ``kernels/integrate.cl``'s slopes on ``device`` (without the
+    divisions, which need a filter)."""
     defines, _ = runtime.device_real_type(device, np.float64)
+    defines["SLOPES_ONLY"] = None
     return runtime.build_options(defines)
 
 
