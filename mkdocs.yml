@@ -16,6 +16,7 @@ validation:
 nav:
   - Home: index.md
   - Getting started: getting-started.md
+  - The commands from Python: library.md
   - Conventions: conventions.md
   - Guides:
       - Choosing options: choosing.md
