@@ -30,7 +30,26 @@ import threading
 import time
 import warnings
 from pathlib import Path
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple, cast
+
+if TYPE_CHECKING:
+    import numpy as np
+    import pyopencl as cl
+    from pyopencl.typing import WaitList
+
+    class _Kernel(cl.Kernel):
+        """``get_kernel``'s ``pyopencl.Kernel``, whose call takes any argument (for the checker only).
+
+        pyopencl's annotations disagree with themselves: ``Array.data`` is typed
+        ``MemoryObjectHolder | SVMPointer | None``, which ``Kernel.__call__``'s ``KernelArg`` does
+        not accept (it names ``Buffer``), so its documented ``kernel(queue, shape, None,
+        array.data)`` fails them. Which arguments a kernel takes is its ``.cl`` file's to say.
+        """
+
+        def __call__(self, queue: cl.CommandQueue, global_work_size: tuple[int, ...],
+                     local_work_size: tuple[int, ...] | None, *args: object, wait_for: WaitList = None,
+                     g_times_l: bool = False, allow_empty_ndrange: bool = False,
+                     global_offset: tuple[int, ...] | None = None) -> cl.Event: ...
 
 from .choices import BACKENDS
 from .errors import KernelUnavailableError, OpenCLUnavailableError, UsageError
@@ -392,7 +411,8 @@ def fallback_policy() -> str:
 def build_options(defines: dict | None = None) -> tuple[str, ...]:
     """``-D`` options from a mapping, in a stable order (the order is part of the cache key)."""
     options = []
-    for key in sorted(defines or {}):
+    defines = defines or {}
+    for key in sorted(defines):
         value = defines[key]
         options.append(f"-D{key}" if value is None else f"-D{key}={value}")
     return tuple(options)
@@ -445,7 +465,7 @@ def _build_quietly(context, name: str, options: tuple[str, ...]):
             warnings.warn_explicit(note.message, note.category, note.filename, note.lineno)
     if notes and log.isEnabledFor(logging.DEBUG):
         for device in context.devices:
-            build_log = program.get_build_info(device, cl.program_build_info.LOG).strip()
+            build_log = str(program.get_build_info(device, cl.program_build_info.LOG)).strip()
             log.debug("building kernels/%s.cl on %s: %s", name, device.name, build_log)
     return program
 
@@ -733,6 +753,7 @@ class _Prover:
                    "name": name, "options": list(options)}
         started = time.monotonic()
         timeout = float(os.environ.get(PROOF_TIMEOUT_ENV) or DEFAULT_PROOF_TIMEOUT)
+        assert self._child is not None and self._child.stdin is not None  # started, with pipes
         try:
             self._child.stdin.write((json.dumps(request) + "\n").encode())
             self._child.stdin.flush()
@@ -757,6 +778,7 @@ class _Prover:
 
     def _answer(self, deadline: float):
         """The child's answer line; b'' when it died, None past the deadline."""
+        assert self._child is not None and self._child.stdout is not None  # started, with pipes
         pipe = self._child.stdout
         while True:
             remaining = deadline - time.monotonic()
@@ -769,6 +791,7 @@ class _Prover:
     def close(self):
         """End the child (at exit): its input closes, so it leaves its loop."""
         if self._child is not None:
+            assert self._child.stdin is not None and self._child.stdout is not None  # started with pipes
             with contextlib.suppress(OSError):
                 self._child.stdin.close()
             try:
@@ -787,6 +810,7 @@ class _Prover:
             with contextlib.suppress(OSError):
                 self._child.kill()
             self._child.wait()
+            assert self._child.stdin is not None and self._child.stdout is not None  # started with pipes
             for pipe in (self._child.stdin, self._child.stdout):
                 with contextlib.suppress(OSError):
                     pipe.close()
@@ -892,7 +916,7 @@ def known_verdicts() -> list[dict]:
     return records
 
 
-def get_kernel(context, name: str, kernel_name: str, options: tuple[str, ...] = ()):
+def get_kernel(context, name: str, kernel_name: str, options: tuple[str, ...] = ()) -> _Kernel:
     """The kernel ``kernel_name`` of ``kernels/<name>.cl`` built with ``options``, cached.
 
     Kernel objects carry their arguments, so one is kept per (context, file, options, name) and
@@ -907,7 +931,7 @@ def get_kernel(context, name: str, kernel_name: str, options: tuple[str, ...] = 
 
         kernel = cl.Kernel(get_program(context, name, options), kernel_name)
         cache[key] = kernel
-    return kernel
+    return cast("_Kernel", kernel)
 
 
 def clear_program_cache() -> None:
@@ -925,7 +949,7 @@ def real_type(queue, dtype):
     return device_real_type(queue.device, dtype)
 
 
-def device_real_type(device, dtype):
+def device_real_type(device, dtype) -> tuple[dict[str, str | None], np.dtype]:
     """``real_type`` on ``device``: the ``-D`` defines and NumPy dtype of a kernel's ``real``."""
     import numpy as np
 
