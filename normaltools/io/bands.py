@@ -117,11 +117,13 @@ class BandReader:
             raise ValueError(f"rows {begin}..{end} outside 0..{self.height}")
         if self._tile_height:
             return self._read_tiled(begin, end)
+        assert self._input is not None, "read after close"
         with captured_native_stderr() as chatter:
             pixels = self._input.read_scanlines(0, 0, begin, end, 0, 0, self.channels, self._format)
         return self._checked(pixels, end - begin, chatter)
 
     def _read_tiled(self, begin, end):
+        assert self._input is not None, "read after close"
         parts = []
         row = begin
         while row < end:
@@ -179,7 +181,8 @@ def read_geotiff_tags(path) -> dict:
         import tifffile
 
         with tifffile.TiffFile(path) as tiff:
-            tags = tiff.pages[0].tags
+            # the first page is a TiffPage, never a TiffFrame (typed as either)
+            tags = tiff.pages[0].tags  # pyright: ignore[reportAttributeAccessIssue]
             found = {}
             for code in GEOTIFF_TAGS:
                 tag = tags.get(code)

@@ -16,6 +16,7 @@ maintained Python library here writes DX10 DDS files with mips (OpenImageIO read
 from __future__ import annotations
 
 import struct
+from typing import Any
 
 import numpy as np
 
@@ -165,7 +166,7 @@ def read_dds(path, *, max_pixels=None) -> Texture:
     total = faces * sum(texture.face_bytes(k) for k in range(levels))
     if len(data) < offset + total:
         raise ImageFileError(f"{path}: truncated DDS file ({len(data)} bytes, needs {offset + total})")
-    per_face = [[None] * faces for _ in range(levels)]
+    per_face: list[list[Any]] = [[None] * faces for _ in range(levels)]
     for face in range(faces):
         for k in range(levels):
             count = texture.face_bytes(k)

@@ -414,7 +414,7 @@ def stage_image(staged, pixels, *, attributes=None) -> None:
 JPEG_QUALITY = 98
 
 
-def _jpeg_bytes(path, pixels, attributes) -> bytes:
+def _jpeg_bytes(path, pixels, attributes) -> np.ndarray:  # uint8, the file's bytes
     import cv2
 
     unknown = set(attributes) - {"CompressionQuality"}

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import struct
+from typing import Any
 
 import numpy as np
 
@@ -84,7 +85,7 @@ def ktx2_layout(texture: Texture):
     kvd_offset = dfd_offset + len(dfd)
     end = kvd_offset + len(kvd)
     alignment = level_alignment(texture.format)
-    placed = [None] * levels
+    placed: list[Any] = [None] * levels  # (offset, length) per level
     for k in reversed(range(levels)):  # smallest level first
         end += -end % alignment
         length = faces * texture.face_bytes(k)

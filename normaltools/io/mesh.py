@@ -33,7 +33,7 @@ import struct
 import tempfile
 import urllib.parse
 from pathlib import Path
-from typing import NamedTuple
+from typing import NamedTuple, TypeVar, overload
 
 import numpy as np
 
@@ -325,7 +325,8 @@ def _write_gltf(staged, arrays, texture, *, binary: bool) -> None:
 
     if binary:
         document.buffers.append(gltf.Buffer(byteLength=blob_length))
-        text = document.gltf_to_json(separators=(",", ":"), indent=None).encode("utf-8")
+        # pygltflib types indent as str; json.dumps takes None (no newlines)
+        text = document.gltf_to_json(separators=(",", ":"), indent=None).encode("utf-8")  # pyright: ignore[reportArgumentType]
         text += b" " * (-len(text) % 4)
         staged.write(struct.pack("<4sII", b"glTF", 2, 12 + 8 + len(text) + 8 + blob_length))
         staged.write(struct.pack("<I4s", len(text), b"JSON") + text)
@@ -555,7 +556,11 @@ def _list(document: dict, key: str) -> list:
     return value
 
 
-def _item(items: list, index, what: str):
+_T = TypeVar("_T")
+_D = TypeVar("_D")
+
+
+def _item(items: list[_T], index, what: str) -> _T:
     if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < len(items):
         raise InvalidDataError(f"{what} {index!r} does not exist ({len(items)} in the file)")
     item = items[index]
@@ -567,6 +572,10 @@ def _item(items: list, index, what: str):
 _MISSING = object()
 
 
+@overload
+def _get(obj: dict, key: str, kind: type[_T], what: str) -> _T: ...
+@overload
+def _get(obj: dict, key: str, kind: type[_T], what: str, default: _D) -> _T | _D: ...
 def _get(obj: dict, key: str, kind, what: str, default=_MISSING):
     """``obj[key]`` if it is a ``kind`` (bool is no int here), else ``default`` when absent."""
     if key not in obj:
@@ -744,10 +753,11 @@ def _read_ply(path: Path) -> Mesh:
             return None
         return np.stack([vertices[n] for n in names], axis=1).astype(np.float64)
 
-    if columns(("x", "y", "z")) is None:
+    positions = columns(("x", "y", "z"))
+    if positions is None:
         raise InvalidDataError("the vertices have no x, y, z")
     return Mesh(
-        positions=columns(("x", "y", "z")),
+        positions=positions,
         indices=faces["indices"].astype(np.int64),
         normals=columns(_PLY_PROPERTIES["normals"]),
         tangents=columns(_PLY_PROPERTIES["tangents"]),

@@ -57,6 +57,7 @@ def captured_native_stderr():
     global _depth, _capture_descriptor
     captured = CapturedText()
     with _lock:
+        saved = -1  # fd 2's copy, made and restored by the outermost capture
         if _depth == 0:
             try:
                 if _capture_descriptor is None:
@@ -71,6 +72,7 @@ def captured_native_stderr():
                 return
             os.dup2(_capture_descriptor, 2)
         descriptor = _capture_descriptor
+        assert descriptor is not None  # made by the outermost capture
         start = os.lseek(descriptor, 0, os.SEEK_END)
         _depth += 1
         try:

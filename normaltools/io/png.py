@@ -145,7 +145,7 @@ def _little_endian(dtype) -> bool:
 def kernel_options(dtype, channels: int) -> tuple[str, ...]:
     """The build options of ``kernels/png.cl`` for samples of ``dtype`` (either byte order)."""
     dtype = np.dtype(dtype)
-    defines = {"BPP": channels * dtype.itemsize}
+    defines: dict[str, int | None] = {"BPP": channels * dtype.itemsize}
     if _little_endian(dtype):
         defines["SWAP_SAMPLE_BYTES"] = None
     return runtime.build_options(defines)

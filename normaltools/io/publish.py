@@ -116,6 +116,7 @@ class StagedFile:
     def write(self, data) -> None:
         """Write all of ``data`` (bytes-like), continuing short writes; OS errors propagate."""
         view = memoryview(data).cast("B")
+        assert self.produced is not None, "write() after written_by_name()"
         while len(view):
             count = os.write(self._fd, view)
             if count <= 0:  # no progress without an error: treat as a full disk

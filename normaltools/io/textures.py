@@ -132,7 +132,7 @@ def write_normal_texture(path, normals, *, format: str = "bc5", quality: str = "
     levels, chain = encode_mip_chain(normals, format=format, quality=quality, mips=mips, border=border,
                                      filter=filter, backend=backend, queue=queue)
     height, width = np.asarray(normals).shape[:2]
-    target = None
+    target, rough = None, None
     if roughness is not None or roughness_map is not None:
         # computed (and so validated) before anything is written
         target = Path(roughness_path) if roughness_path is not None else default_roughness_path(path)
@@ -143,7 +143,7 @@ def write_normal_texture(path, normals, *, format: str = "bc5", quality: str = "
         write_texture(path, Texture(format, height, width, levels),
                       legacy_dds=legacy_dds and container_of(path) == ".dds", inputs=inputs, overwrite=overwrite,
                       transaction=transaction)
-        if target is not None:
+        if target is not None and rough is not None:  # both or neither
             write_texture(target, rough, inputs=[*inputs, path], overwrite=overwrite, transaction=transaction)
     return TextureOutput(path, format, len(levels), target)
 

@@ -36,11 +36,15 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .. import runtime
 from ..errors import ImageFileError, UsageError
+
+if TYPE_CHECKING:
+    import dask.array
 
 #: Edge of the tiles written and of the chunks computed, in pixels, unless asked otherwise
 #: (a multiple of 16, as TIFF tiles must be).
@@ -70,7 +74,7 @@ class TileSource:
         GDAL_NODATA, the value of missing heights.
     """
 
-    array: object
+    array: dask.array.Array
     parallelism: str
     geotiff: dict = field(default_factory=dict)
     nodata: float | None = None
@@ -138,7 +142,9 @@ def read_tiles(path, *, tile: int = DEFAULT_TILE, max_pixels=None) -> TileSource
         rows, cols = _multiple(tile, strip, height), width
     lazy = _RegionReader(path, (height, width, channels), dtype, kind, spec.tile_width > 0)
     chunks = (rows, cols) if channels == 1 else (rows, cols, channels)
-    array = da.from_array(lazy, chunks=chunks, lock=False, asarray=True, meta=np.empty((0,) * lazy.ndim, dtype),
+    # dask's from_array is unannotated: the checker takes its default, "auto", for chunks' type
+    array = da.from_array(lazy, lock=False, asarray=True, meta=np.empty((0,) * lazy.ndim, dtype),
+                          chunks=chunks,  # pyright: ignore[reportArgumentType]
                           name=f"read-tiles-{_token(path)}")
     geotiff, nodata = {}, None
     if os.path.splitext(path)[1].lower() in _TIFF:
@@ -334,7 +340,7 @@ def _in_order(graph, keys, client, ahead, held=None):
     """(encoded tile, last row or None) of every tile, row-major, computed ``ahead`` tile rows ahead;
     the rows of ``held`` (the inputs' keys) that the next rows' halos read stay in the cluster
     meanwhile (wrap: the first and last rows all along), so no input is read twice."""
-    import dask
+    import dask.threaded
     from dask.optimization import cull
 
     count_rows = len(keys)
@@ -394,7 +400,8 @@ def write_zarr(path, normals, *, tile, client=None, overwrite=True, attributes=N
 
             pool = ThreadPoolExecutor(runtime.core_count())
             try:
-                dask.compute(stored, scheduler="threads", pool=pool)
+                # dask's __init__ imports compute from dask.base without marking it re-exported
+                dask.compute(stored, scheduler="threads", pool=pool)  # pyright: ignore[reportPrivateImportUsage]
             finally:
                 pool.shutdown(wait=True, cancel_futures=True)
         else:
