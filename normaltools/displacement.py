@@ -18,7 +18,7 @@ import numpy as np
 
 from . import runtime
 from .errors import InvalidDataError, UsageError
-from .frames import vertex_normals
+from .frames import Mesh, vertex_normals
 from .height import unit_heights
 from .height_prefilter import prefilter_height
 from .reference import displacement as reference
@@ -91,7 +91,7 @@ def vertex_spacing(mesh: TorusMesh, height_shape) -> tuple[float, float]:
     return rows * abs(b) / n_t, columns * abs(a) / n_s
 
 
-def displace_torus(mesh: TorusMesh, height, *, scale, prefilter=True, backend=None, queue=None) -> DisplacedTorus:
+def displace_torus(mesh: Mesh, height, *, scale, prefilter: bool = True, backend=None, queue=None) -> DisplacedTorus:
     """Move each vertex along its normal by ``scale·h(u, v)`` and recompute normals and tangents.
 
     Parameters
@@ -164,6 +164,7 @@ def displace_torus(mesh: TorusMesh, height, *, scale, prefilter=True, backend=No
 
         full_tangents = np.empty((len(weld), 4), dtype)
         full_tangents[:, :3] = tangents[slot]
+        assert mesh.tangents is not None  # tessellate_torus makes them
         full_tangents[:, 3] = mesh.tangents[:, 3]
         displaced = dataclasses.replace(
             mesh, positions=positions[slot], normals=normals[slot], tangents=full_tangents

@@ -110,11 +110,11 @@ def interpolate_surface(mesh, hits, *, backend=None, queue=None) -> Surface:
     indices = np.ascontiguousarray(np.asarray(mesh.indices, np.int32))
 
     def numpy():
-        return reference.interpolate_surface(*arrays, indices, triangle, barycentric)
+        return reference.interpolate_surface(*arrays, indices=indices, triangle=triangle, barycentric=barycentric)
 
     parts = runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: (
         _interpolate_opencl(queue, arrays, indices, triangle, barycentric) if len(triangle) else numpy()))
-    return Surface(*parts, triangle >= 0)
+    return Surface(*parts, hit=triangle >= 0)
 
 
 def light_vectors(surface: Surface, *, eye, light: Light, lighting="world"):
@@ -162,7 +162,7 @@ def _check_surface(surface):
     for array in parts:
         if not np.isfinite(array).all() and not np.isfinite(array[hit]).all():
             raise InvalidDataError("surface attributes must be finite where hit")
-    return Surface(*parts, hit)
+    return Surface(*parts, hit=hit)
 
 
 def shade(surface: Surface, *, eye, light: Light = Light(), material: Material = Material(),

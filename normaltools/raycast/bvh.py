@@ -64,7 +64,7 @@ class BVH:
     triangles: np.ndarray
     triangle_ids: np.ndarray
     depth: int
-    wide_nodes: np.ndarray = None
+    wide_nodes: np.ndarray | None = None  # collapse_to_wide(nodes) when not given
     wide_depth: int = 0
     _device: dict = dataclasses.field(default_factory=dict, repr=False)
 

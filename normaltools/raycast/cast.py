@@ -54,7 +54,8 @@ def _check_rays(origins, directions, tmin, tmax):
     return shape, origins, directions, tmin, np.ascontiguousarray(tmax)
 
 
-def cast(bvh: BVH, origins, directions, *, tmin=0.0, tmax=np.inf, backend=None, queue=None) -> Hits:
+def cast(bvh: BVH, origins, directions, *, tmin=0.0, tmax: float | np.ndarray = np.inf, backend=None,
+         queue=None) -> Hits:
     """Nearest hit of each ray ``origin + t·direction``, ``tmin < t < tmax``.
 
     Parameters
@@ -87,7 +88,8 @@ def cast(bvh: BVH, origins, directions, *, tmin=0.0, tmax=np.inf, backend=None, 
     return Hits(t.reshape(shape), triangle.reshape(shape), barycentric.reshape(*shape, 2))
 
 
-def occluded(bvh: BVH, origins, directions, *, tmin=0.0, tmax=np.inf, backend=None, queue=None) -> np.ndarray:
+def occluded(bvh: BVH, origins, directions, *, tmin=0.0, tmax: float | np.ndarray = np.inf, backend=None,
+             queue=None) -> np.ndarray:
     """Whether any triangle lies on each ray within ``tmin < t < tmax`` (shadow rays).
 
     Parameters are those of ``cast``. Returns a bool array shaped like the rays.
@@ -215,8 +217,8 @@ def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
     camera cast's for those × ``LISTED_SUPERSAMPLES``."""
     from .bvh import stack_sizes
 
-    return ([("raycast", ())] + [("raycast", cast_options(size)) for size in stack_sizes()]
-            + [("raycast", camera_options(size, n)) for size in stack_sizes() for n in LISTED_SUPERSAMPLES])
+    return [("raycast", ()), *[("raycast", cast_options(size)) for size in stack_sizes()],
+            *[("raycast", camera_options(size, n)) for size in stack_sizes() for n in LISTED_SUPERSAMPLES]]
 
 
 def _original_triangles(bvh: BVH) -> np.ndarray:

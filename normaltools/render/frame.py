@@ -47,8 +47,8 @@ class _Buffers:
 
         self.context = queue.context
         flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
-        arrays = [np.ascontiguousarray(np.asarray(a, np.float32))
-                  for a in (mesh.positions, mesh.normals, mesh.tangents, mesh.uv)]
+        arrays: list[np.ndarray] = [np.ascontiguousarray(np.asarray(a, np.float32))
+                                    for a in (mesh.positions, mesh.normals, mesh.tangents, mesh.uv)]
         arrays.append(np.ascontiguousarray(np.asarray(mesh.indices, np.int32)))
         self.mesh = [cl.Buffer(self.context, flags, hostbuf=a) for a in arrays]
         self.count = None

@@ -51,7 +51,7 @@ class Scene:
 
     name: str
     camera: Camera
-    surface: object
+    surface: Mesh | AnalyticTorus
     normal_map: np.ndarray | None = None
     light: Light = Light()
     material: Material = Material()
@@ -72,6 +72,7 @@ class Scene:
     def bvh(self, *, backend=None, queue=None):
         """The BVH of a mesh surface (``raycast.build``'s default), built once per scene."""
         if "bvh" not in self._cache:
+            assert isinstance(self.surface, Mesh), "an analytic torus has no BVH"
             self._cache["bvh"] = raycast.build(self.surface.positions, self.surface.indices,
                                                backend=backend, queue=queue)
         return self._cache["bvh"]
@@ -258,7 +259,7 @@ def _render_steps(scene, *, supersample, lighting, normalize, cubemap, cubemap_f
         clock = time.perf_counter()
         surface = analytic_surface(torus, origins, directions, t, **compute)
 
-        def occluded(o, d, tmin, tmax):
+        def occluded(o, d, tmin, tmax) -> np.ndarray:
             return cast_torus(o, d, major=torus.major, minor=torus.minor, tmin=tmin, tmax=tmax) >= 0
     elif isinstance(scene.surface, Mesh):
         from ..shading import interpolate_surface
@@ -271,7 +272,7 @@ def _render_steps(scene, *, supersample, lighting, normalize, cubemap, cubemap_f
         clock = time.perf_counter()
         surface = interpolate_surface(scene.surface, hits, **compute)
 
-        def occluded(o, d, tmin, tmax):
+        def occluded(o, d, tmin, tmax) -> np.ndarray:
             return raycast.occluded(bvh, o, d, tmin=tmin, tmax=tmax, **compute)
     else:
         raise UsageError(f"a scene's surface is a Mesh or an AnalyticTorus, not {type(scene.surface).__name__}")

@@ -9,7 +9,7 @@ told otherwise (``Material()``, ``Light``). Each function returns ``Scene`` obje
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -103,8 +103,8 @@ def two_planes_meshes(*, correct=True):
     wall = quad((-1, 0, -1), (2, 0, 0), (0, 2, 0), uv_scale=(1, 1))
     floor = quad((-1, 0, 1), (2, 0, 0), (0, 0, -2), uv_scale=(1, 1))
     if not correct:
-        floor = floor.replace(normals=np.tile(np.float32([0, 0, 1]), (floor.vertex_count, 1)),
-                              tangents=np.tile(np.float32([1, 0, 0, 1]), (floor.vertex_count, 1)))
+        floor = floor.replace(normals=np.tile(np.array([0, 0, 1], np.float32), (floor.vertex_count, 1)),
+                              tangents=np.tile(np.array([1, 0, 0, 1], np.float32), (floor.vertex_count, 1)))
     return merge([wall, floor])
 
 
@@ -165,8 +165,8 @@ def torus_mesh(segments, *, major=TORUS["major"], minor=TORUS["minor"], uv_scale
     return mesh
 
 
-def torus_scene(*, size=(256, 256), segments="auto", tangents="analytic", normal_map=None, camera=None,
-                light=None, material=Material(), backend=None, queue=None) -> Scene:
+def torus_scene(*, size=(256, 256), segments: str | tuple[int, ...] = "auto", tangents="analytic", normal_map=None,
+                camera=None, light=None, material=Material(), backend=None, queue=None) -> Scene:
     """The notes' torus: M = 6, N = 2 in the z = 0 plane, the map repeated 6 × 2, eye (0, −18, 10),
     up +z, fov 45°, point light (10, −10, 15).
 
@@ -214,7 +214,9 @@ def mirrored_mesh(*, honour_w=True) -> Mesh:
     left = quad((-1, -1, 0), (1, 0, 0), (0, 2, 0))
     right = quad((1, -1, 0), (-1, 0, 0), (0, 2, 0))  # u grows towards −x
     # The right quad was built facing −Z (edge_u × edge_v); turn it to face +Z keeping T = −X.
+    assert right.normals is not None  # quad() makes normals and tangents
     right = right.replace(normals=-right.normals, indices=right.indices[:, ::-1].copy())
+    assert right.tangents is not None
     w = -1.0 if honour_w else 1.0
     tangents = right.tangents.copy()
     tangents[:, 3] = w
@@ -359,8 +361,8 @@ class BuiltScene(NamedTuple):
 
 
 def build_scene(name, *, size=(256, 256), normal_map=None, material=Material(), eye=None, target=None, up=None,
-                fov=None, light=None, directional=False, tangents="analytic", segments="auto", height=None,
-                displace=None, backend=None, queue=None) -> BuiltScene:
+                fov=None, light=None, directional=False, tangents="analytic", segments: str | tuple[int, ...] = "auto",
+                height=None, displace=None, backend=None, queue=None) -> BuiltScene:
     """The scene ``normaltools render NAME`` draws: a name of ``choices.SCENES`` or a mesh file.
 
     Parameters
@@ -399,9 +401,9 @@ def build_scene(name, *, size=(256, 256), normal_map=None, material=Material(), 
         raise UsageError("height and displace go together: give both, or neither")
     if height is not None and name not in ("torus", "bump-vs-displaced"):
         raise UsageError("height and displace apply to the torus and bump-vs-displaced scenes")
-    compute = {"backend": backend, "queue": queue}
+    compute: dict[str, Any] = {"backend": backend, "queue": queue}
     size = tuple(size)
-    kwargs = {"size": size, "material": material}
+    kwargs: dict[str, Any] = {"size": size, "material": material}
     folded, tessellation = None, None
 
     def camera_for(default: Camera) -> Camera:
@@ -424,6 +426,7 @@ def build_scene(name, *, size=(256, 256), normal_map=None, material=Material(), 
 
             if isinstance(segments, str) and segments == "exact":
                 raise UsageError("segments 'exact' draws the undisplaced analytic torus; give (n_s, n_t) or 'auto'")
+            assert isinstance(scene.surface, Mesh)  # tessellated: "exact" is refused above
             displaced = displace_torus(scene.surface, height, scale=displace, **compute)
             scene = scene.replace(surface=displaced.mesh)
             folded = displaced.folded_count
