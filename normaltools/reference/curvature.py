@@ -13,11 +13,14 @@ Normals are normalized first; zero-length ones count as flat.
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
 #: Our border names → scipy.ndimage / numpy.pad modes.
-MODES = {"wrap": ("wrap", "wrap"), "reflect": ("reflect", "symmetric")}
+MODES: dict[str, tuple[str, Literal["wrap", "symmetric"]]] = {
+    "wrap": ("wrap", "wrap"), "reflect": ("reflect", "symmetric")}
 
 
 def normal_curvature(normals, *, scales=(1.0,), y="opengl", border="wrap"):

@@ -11,6 +11,8 @@ float64 before rounding the result to float32.
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 
 from ..height_filters import HEIGHT_FILTERS
@@ -21,13 +23,14 @@ from ..height_filters import HEIGHT_FILTERS
 #: Each is normalized so that h = column gives ∂h/∂col = 1 exactly; written as differences, a flat
 #: field gives exactly zero.
 FILTER_TAPS = {
-    name: ([(weight / row.derivative_divisor, ahead, behind) for weight, ahead, behind in row.differences],
+    name: ([(weight / row.derivative_divisor, ahead, behind) for weight, ahead, behind in row.differences or ()],
            np.array(row.smoothing, dtype=np.float64) / row.smoothing_divisor)
     for name, row in HEIGHT_FILTERS.items() if not row.is_global
 }
 
 #: Our border names → numpy.pad modes.
-PAD_MODES = {"wrap": "wrap", "clamp": "edge", "mirror": "reflect", "reflect": "symmetric"}
+PAD_MODES: dict[str, Literal["wrap", "edge", "reflect", "symmetric"]] = {
+    "wrap": "wrap", "clamp": "edge", "mirror": "reflect", "reflect": "symmetric"}
 
 PAD = max(row.radius for row in HEIGHT_FILTERS.values())  # enough for every filter above
 

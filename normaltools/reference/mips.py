@@ -14,13 +14,16 @@ One axis at a time, each level from the one above, with no renormalization:
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 
 KAISER_RADIUS = 3.0
 KAISER_BETA = 4.0
 
 #: The project's border names → numpy.pad modes.
-PAD_MODES = {"wrap": "wrap", "clamp": "edge", "reflect": "symmetric", "mirror": "reflect"}
+PAD_MODES: dict[str, Literal["wrap", "edge", "reflect", "symmetric"]] = {
+    "wrap": "wrap", "clamp": "edge", "reflect": "symmetric", "mirror": "reflect"}
 
 
 def _box_axis(a):

@@ -29,7 +29,7 @@ def _shear(directions):
     return axes, shear
 
 
-def cast_nearest(triangles, origins, directions, *, tmin=0.0, tmax=np.inf):
+def cast_nearest(triangles, origins, directions, *, tmin=0.0, tmax: float | np.ndarray = np.inf):
     """Nearest hit of each ray among all triangles.
 
     Parameters

@@ -256,8 +256,8 @@ def encode_two_channel(normals, *, format="bc5", quality="normal"):
         best = np.full(n.shape[0], np.inf, dtype=F32)
         chosen = [e.copy() for e in (ax, bx, ay, by)]
         for use_x, use_y in ((ends[0], ends[1]), (ranges[0], ends[1]), (ends[0], ranges[1]), (ranges[0], ranges[1])):
-            cost = _joint_cost(n, decoded(palette_f32(*use_x, CHANNELS[kinds[0]]["entries"]), kinds[0]),
-                               decoded(palette_f32(*use_y, CHANNELS[kinds[1]]["entries"]), kinds[1]))
+            cost = _joint_cost(n, decoded(palette_f32(*use_x, entries=CHANNELS[kinds[0]]["entries"]), kinds[0]),
+                               decoded(palette_f32(*use_y, entries=CHANNELS[kinds[1]]["entries"]), kinds[1]))
             better = cost < best
             best = np.where(better, cost, best)
             chosen = [np.where(better, new, old) for new, old in zip((*use_x, *use_y), chosen)]
