@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import partial
-from typing import Callable
+from typing import Callable, Literal, overload
 
 import numpy as np
 
@@ -255,6 +255,12 @@ def encode_blocks(values, *, format: str = "bc5", quality: str = "normal", backe
     return spec.encode(_checked_values(values, spec), quality=quality, backend=backend, queue=queue)
 
 
+@overload
+def decode_blocks(blocks, *, format: str, height: int, width: int,
+                  return_channels: Literal[False] = ...) -> np.ndarray: ...
+@overload
+def decode_blocks(blocks, *, format: str, height: int, width: int,
+                  return_channels: Literal[True]) -> tuple[np.ndarray, np.ndarray]: ...
 def decode_blocks(blocks, *, format: str, height: int, width: int, return_channels: bool = False):
     """Decompress blocks as a shader reads them.
 
@@ -282,6 +288,7 @@ def decode_blocks(blocks, *, format: str, height: int, width: int, return_channe
                                f"not {blocks.shape} {blocks.dtype}")
     if not return_channels:
         return spec.decode(blocks, height=height, width=width)
+    assert spec.decode_channels is not None  # every block format has one
     channels = spec.decode_channels(blocks, height=height, width=width)
     return _FROM_CHANNELS[spec.encoding](channels).astype(np.float32), channels
 
