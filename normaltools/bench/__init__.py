@@ -20,6 +20,7 @@ import dataclasses
 import importlib
 import json
 import time
+from collections.abc import Callable
 
 from ..choices import BENCH_WORKLOADS
 from . import harness
@@ -41,7 +42,7 @@ class Session:
 
     quick: bool
     queue: object = None
-    step: object = None
+    step: Callable[[int], object] | None = None
     options: dict = dataclasses.field(default_factory=dict)  #: workload-specific overrides
 
     def pick(self, quick, full):

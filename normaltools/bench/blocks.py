@@ -21,6 +21,7 @@ from __future__ import annotations
 import shutil
 import subprocess
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -122,8 +123,9 @@ def run(session) -> harness.Result:
     except ImportError:
         result.skipped["etcpak"] = "not installed (pip install etcpak)"
     try:
-        from quicktex import RawTexture
-        from quicktex.s3tc.bc5 import BC5Encoder
+        # an optional peer, in no extra: measured where installed
+        from quicktex import RawTexture  # pyright: ignore[reportMissingImports]
+        from quicktex.s3tc.bc5 import BC5Encoder  # pyright: ignore[reportMissingImports]
 
         encoder, raw = BC5Encoder(0, 1), RawTexture.frombytes(rgba.tobytes(), size, size)
         peers["quicktex BC5Encoder (peer)"] = lambda: np.frombuffer(
@@ -158,6 +160,7 @@ def run(session) -> harness.Result:
         result.skipped["nvcompress"] = "not installed (apt-get install libnvtt-bin)"
 
     megapixels = size * size / 1e6
+    contenders: dict[str, Callable[[], object]]
     contenders = {f"{label} encode": (lambda f=format, q=quality: nt.encode_blocks(normals, format=f, quality=q,
                                                                                   **compute))
                   for label, format, quality in encoders if quality != "best"}

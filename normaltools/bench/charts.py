@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import io
 from pathlib import Path
+from typing import Any
 
 #: Modest sizes keep the committed images small.
 SIZE_INCHES = (9.0, 4.8)  # the legend sits right of the axes
@@ -41,7 +42,8 @@ def _pyplot():
 def _colours(names):
     import matplotlib
 
-    palette = matplotlib.colormaps["tab10"].colors
+    # tab10 is a ListedColormap (typed as any Colormap)
+    palette = matplotlib.colormaps["tab10"].colors  # pyright: ignore[reportAttributeAccessIssue]
     return {name: palette[i % len(palette)] for i, name in enumerate(dict.fromkeys(names))}
 
 
@@ -141,7 +143,9 @@ def render(chart) -> dict:
     fig = figure(chart)
     out = {}
     try:
-        for suffix, options in ((".png", {"dpi": PNG_DPI}), (".svg", {"metadata": {"Date": None}})):
+        formats: tuple[tuple[str, dict[str, Any]], ...] = ((".png", {"dpi": PNG_DPI}),
+                                                          (".svg", {"metadata": {"Date": None}}))
+        for suffix, options in formats:
             buffer = io.BytesIO()
             fig.savefig(buffer, format=suffix[1:], **options)
             out[suffix] = buffer.getvalue()

@@ -30,6 +30,7 @@ import os
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -41,8 +42,8 @@ TITLE = "one image by tiles on a LocalCluster: 1 and 2 workers against streaming
 IN_FULL_RUN = False
 
 #: Worker processes of one thread on the loopback interface, without dashboards or INFO logs.
-CLUSTER = dict(threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None,
-               worker_dashboard_address=None, silence_logs=logging.ERROR)
+CLUSTER: dict[str, Any] = dict(threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None,
+                               worker_dashboard_address=None, silence_logs=logging.ERROR)
 
 
 def write_input(path, size, tile):
@@ -79,7 +80,8 @@ def per_tile(source, tile, backend, sample):
     encoded = []
     for i, j in picks:
         started = time.perf_counter()
-        block = array.blocks[i, j].compute(scheduler="synchronous")
+        # pyright finds no Array.blocks in dask (a property there, reported unknown)
+        block = array.blocks[i, j].compute(scheduler="synchronous")  # pyright: ignore[reportAttributeAccessIssue]
         costs["read"].append(time.perf_counter() - started)
         padded = np.pad(block, radius, mode="wrap")  # a halo of the tile's size, not its neighbours'
         started = time.perf_counter()
@@ -99,13 +101,15 @@ def per_tile(source, tile, backend, sample):
             file.flush()
             os.fsync(file.fileno())
         costs["write"] = [(time.perf_counter() - started) / count]
+    # distributed types Client's calls as maybe an asynchronous client's coroutines; this one is
+    # synchronous (the four ignores below)
     with LocalCluster(n_workers=1, **CLUSTER) as cluster, Client(cluster) as client:
         futures = client.scatter(encoded * 4)
-        client.gather(futures[:2])  # connections open
+        client.gather(futures[:2])  # connections open  # pyright: ignore[reportIndexIssue]
         started = time.perf_counter()
-        for future in futures:
+        for future in futures:  # pyright: ignore[reportGeneralTypeIssues]
             future.result()
-        costs["fetch"] = [(time.perf_counter() - started) / len(futures)]
+        costs["fetch"] = [(time.perf_counter() - started) / len(futures)]  # pyright: ignore[reportArgumentType]
         del futures
         # the scheduler's share: its event loop's CPU time over a conversion of 4 × 4 tiles
         with tempfile.TemporaryDirectory() as folder:
@@ -114,7 +118,7 @@ def per_tile(source, tile, backend, sample):
             nt_dask.convert_tiled(small, Path(folder) / "warm.tif", client=client, tile=tile, backend=backend)
             before = client.run_on_scheduler(time.thread_time)
             nt_dask.convert_tiled(small, Path(folder) / "n.tif", client=client, tile=tile, backend=backend)
-            costs["schedule"] = [(client.run_on_scheduler(time.thread_time) - before) / 16]
+            costs["schedule"] = [(client.run_on_scheduler(time.thread_time) - before) / 16]  # pyright: ignore[reportOperatorIssue]
     graph = nt_dask.height_to_normal_map(read_tiles(source, tile=tile).array, backend=backend).__dask_graph__()
     tasks = (len(graph) + rows * cols) / (rows * cols)  # and one encode per tile
     return ({name: float(np.median(values)) * 1e3 for name, values in costs.items()}, tasks,

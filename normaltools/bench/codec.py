@@ -61,6 +61,7 @@ def run(session) -> harness.Result:
     stored = {(encoding, bits): nt.encode_normals(normals, encoding=encoding, bits=bits, backend="numpy")
               for encoding in ENCODINGS for bits in BITS}
     contenders, nbytes = {}, {}
+    moved = 0  # the copy floor's bytes, with a device
     if queue is not None:
         floor, moved = harness.copy_floor(queue, count * (12 + 3) // 2)
         contenders["copy floor"] = floor

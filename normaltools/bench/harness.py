@@ -135,7 +135,8 @@ def copy_floor(queue, nbytes):
     flags = cl.mem_flags
     source = cl.Buffer(queue.context, flags.READ_ONLY, vectors * vector_bytes)
     target = cl.Buffer(queue.context, flags.WRITE_ONLY, vectors * vector_bytes)
-    cl.enqueue_fill_buffer(queue, source, np.float32(0.5), 0, vectors * vector_bytes)
+    # NumPy's scalars have the buffer protocol (pyopencl's pattern); their stubs do not say so
+    cl.enqueue_fill_buffer(queue, source, np.float32(0.5), 0, vectors * vector_bytes)  # pyright: ignore[reportArgumentType]
     kernel = runtime.get_kernel(queue.context, "copy", "copy_words", options)
 
     def run():
@@ -316,7 +317,7 @@ class Result:
     charts: list = dataclasses.field(default_factory=list)
     headline: list = dataclasses.field(default_factory=list)
 
-    def add_timings(self, seconds, *, work=1.0, unit="call", nbytes=None):
+    def add_timings(self, seconds, *, work: float | dict[str, float] = 1.0, unit="call", nbytes=None):
         """Record ``interleaved``'s output; ``work`` and ``nbytes`` may be per-contender dicts."""
         for name, samples in seconds.items():
             self.timings[name] = Timing(

@@ -300,6 +300,7 @@ def speed(session, result):
     heights = np.random.default_rng(0).random((n, n), dtype=np.float32)
     megapixels = n * n / 1e6
     contenders, filter_of = {}, {}
+    moved = 0  # the copy floor's bytes, with a device
     if queue is not None:
         floor, moved = harness.copy_floor(queue, n * n * 8)  # 4 B read + 12 B written per texel
         contenders["copy floor"] = floor
@@ -333,6 +334,7 @@ def fused(session, result):
     heights = np.random.default_rng(1).random((n, n), dtype=np.float32)
     strength = STRENGTH
     contenders = {}
+    moved = 0  # the copy floor's bytes, with a device
     if queue is not None:
         floor, moved = harness.copy_floor(queue, n * n * 4)
         contenders["rgba8: copy floor"] = floor

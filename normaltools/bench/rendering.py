@@ -36,6 +36,7 @@ IN_FULL_RUN = True
 def run(session) -> harness.Result:
     from normaltools import raycast
     from normaltools.reference import raycast as reference_raycast
+    from normaltools.frames import Mesh
     from normaltools.render import brick_normal_map, render, torus_scene
     from normaltools.render.scenes import torus_camera
     from normaltools.shading import interpolate_surface, shade
@@ -50,6 +51,7 @@ def run(session) -> harness.Result:
     camera = torus_camera((size, size))
     scene = torus_scene(segments=(n_s, n_s // 2), camera=camera, normal_map=brick_normal_map(), queue=queue)
     mesh = scene.surface
+    assert isinstance(mesh, Mesh)  # segments given: tessellated
     origins, directions = camera.rays()
     origins, directions = origins.reshape(-1, 3).copy(), directions.reshape(-1, 3).copy()
     count = len(origins)
@@ -109,7 +111,7 @@ def run(session) -> harness.Result:
         from embreex.mesh_construction import TriangleMesh
 
         def embree_build():
-            embree = rtcore_scene.EmbreeScene()
+            embree = rtcore_scene.EmbreeScene()  # pyright: ignore[reportAttributeAccessIssue] (compiled, no stubs)
             TriangleMesh(embree, corners)
             embree.run(origins[:1], directions[:1], output=1)  # the first query commits the scene
             return embree

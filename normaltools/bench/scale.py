@@ -167,6 +167,8 @@ def _oiio_png(path, pixels, level, filter_code):
     spec.attribute("png:compressionLevel", level)
     spec.attribute("png:filter", filter_code)
     output = oiio.ImageOutput.create(str(path))
+    if output is None:
+        raise RuntimeError(f"OpenImageIO could not write {path}: {oiio.geterror()}")
     if not (output.open(str(path), spec) and output.write_image(np.ascontiguousarray(pixels)) and output.close()):
         raise RuntimeError(f"OpenImageIO could not write {path}: {oiio.geterror()}")
 
@@ -232,7 +234,7 @@ def _png_contenders(folder, result):
                        "normaltools level 4, 1 thread": ours(4, 1), "normaltools level 1": ours(1),
                        "normaltools level 2": ours(2), "normaltools level 9": ours(9)})
     try:
-        import deflate
+        import deflate  # pyright: ignore[reportMissingImports] (an optional peer, in no extra)
 
         def libdeflate_up(level):
             def run(pixels):  # a PNG by hand: Up filter in NumPy, one libdeflate zlib stream
@@ -252,7 +254,7 @@ def _png_contenders(folder, result):
     except ImportError:
         result.skipped["png: libdeflate"] = "pip install deflate to measure a libdeflate-based writer"
     try:
-        import fpng
+        import fpng  # pyright: ignore[reportMissingImports] (an optional peer, in no extra)
 
         contenders["fpng"] = lambda pixels: bytes(fpng.from_ndarray(pixels))
     except ImportError:

@@ -103,6 +103,7 @@ def run(session) -> harness.Result:
 
 def _render_sweep(session, result):
     """Frame time against screen-space error for a sweep of grids and the ``--segments auto`` pick."""
+    from normaltools.frames import Mesh
     from normaltools.render import brick_normal_map, render, torus_scene, torus_segments_for_camera, verify_torus_tessellation
     from normaltools.render.scenes import TORUS, torus_camera
 
@@ -111,12 +112,14 @@ def _render_sweep(session, result):
     camera = torus_camera((size, size))
     normal_map = brick_normal_map(128)
     auto, epsilon = torus_segments_for_camera(camera, TORUS["major"], TORUS["minor"])
+    grids: list[tuple[int, ...]]
     grids = [(n, n // 2) for n in session.pick((16, 32, 64, 224), (16, 32, 48, 64, 96, 128, 224, 384))]
     grids.append(tuple(auto))
     rows, contenders = {}, {}
     for segments in grids:
         label = f"{segments[0]}×{segments[1]}" + (" (auto)" if segments == tuple(auto) else "")
         scene = torus_scene(segments=segments, camera=camera, normal_map=normal_map, queue=queue)
+        assert isinstance(scene.surface, Mesh)  # segments given: tessellated
         check = verify_torus_tessellation(scene.surface, camera, queue=queue)
         rows[label] = {"segments": list(segments), "triangles": scene.surface.triangle_count,
                        "max_pixels": check.max_pixels, "off_silhouette": check.off_silhouette,
