@@ -124,7 +124,7 @@ def bake_and_write(args, low, high, *, cage=None, front=None, rear=None, inputs,
             bar.close()
     normals = result.normals
     if args.space == "tangent" and args.y == "directx":
-        normals = normals * np.float32([1, -1, 1])
+        normals = normals * np.array([1, -1, 1], np.float32)
     pixels = encode_normals(normals, encoding="rgb", bits=bits, backend=args.backend)
     written = [str(args.output)]
     with publication() as transaction:

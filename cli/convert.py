@@ -135,6 +135,7 @@ def _convert_scalar(source, target, args, *, texture=None) -> int:
     if typed:
         raise UsageError(f"{what} stores one channel, not normals; {', '.join(typed)} "
                          f"{'applies' if len(typed) == 1 else 'apply'} to normal maps only")
+    bits = None  # an image's, when the source is a texture
     if texture is not None:
         bits = BITS[args.bits or "16"]
         from normaltools.codec import STORAGE

@@ -13,6 +13,7 @@ import logging
 import os
 import sys
 import time
+from typing import Any
 from pathlib import Path
 
 from normaltools.choices import BACKENDS, BITS, BORDERS, CHANNELS, ENCODINGS, FILTERS, Y_CONVENTIONS
@@ -127,7 +128,7 @@ def run(args) -> int:
     elif backend == "auto":  # one file: PoCL starts while its input decodes (or falls back then)
         runtime.prepare_default_queue()
     if tiled:
-        return _run_tiled(*jobs[0], args, bits, explicit=explicit)
+        return _run_tiled(*jobs[0], args=args, bits=bits, explicit=explicit)
     if args.out_dir and not os.path.isdir(args.out_dir):  # made once the whole run checked out
         os.makedirs(args.out_dir)
         if not args.quiet:
@@ -151,13 +152,15 @@ def _run_tiled(source, target, args, bits, *, explicit):
 
     started = time.perf_counter()
     client = _cluster(args.scheduler) if args.scheduler is not None else None
+    workers = 0  # counted before the client closes
     try:
         shape = convert_height_file(source, target, options=args.height_options, encoding=args.encoding, bits=bits,
                                     mode="tiles", client=client, max_pixels=args.max_pixels, backend=args.backend,
                                     overwrite=args.overwrite or not explicit).shape
     finally:
         if client is not None:
-            workers = len(client.nthreads())
+            # typed as an asynchronous client's coroutine too; this client is synchronous
+            workers = len(client.nthreads())  # pyright: ignore[reportArgumentType]
             client.close()
     if not args.quiet:
         where = f"by tiles on {workers} worker{'s' * (workers != 1)}" if client is not None else \
@@ -243,6 +246,7 @@ def _results(args, jobs, bits):
         return
     import queue as queue_module
 
+    executor: Any  # a distributed Client (submit(pure=), close()) or a ThreadPoolExecutor
     if scheduler is not None:
         executor, release = _cluster(scheduler), None
         workers = max(workers, len(jobs))  # the scheduler spreads them; its workers bound memory
@@ -334,9 +338,11 @@ def _cluster(address):
         # Their log lines stay below errors (a tile cancelled after another failed is no news:
         # the failure is the one line the command prints).
         cluster = LocalCluster(n_workers=int(count), threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None, silence_logs=logging.ERROR)
+                               dashboard_address=None,  # pyright: ignore[reportArgumentType] (None: no dashboard)
+                               silence_logs=logging.ERROR)
         client = Client(cluster)
-        client.close = lambda close=client.close: (close(), cluster.close())
+        # closing the client closes its local cluster too
+        client.close = lambda close=client.close: (close(), cluster.close())  # pyright: ignore[reportAttributeAccessIssue, reportCallIssue]
         return client
     try:
         return Client(address, timeout=SCHEDULER_TIMEOUT_S)

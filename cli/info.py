@@ -66,6 +66,7 @@ def _report_verdicts(runtime, device, *, probe: bool, every: bool) -> None:
         counts[state] += 1
         label = f"kernels/{name}.cl {' '.join(options) or '(no options)'}"
         if state == "failed":
+            assert verdict is not None
             lines.append(f"  FAILED  {label}: {verdict.reason}")
         elif every:
             lines.append(f"  {state:<13} {label}" + (f" ({verdict.seconds:.2f} s)" if verdict else ""))

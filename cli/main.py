@@ -82,7 +82,8 @@ def _tolerant_output():
     codecs.register_error("normaltools-file-names", _print_file_names)
     for stream in (sys.stdout, sys.stderr):
         with contextlib.suppress(AttributeError, ValueError, OSError):
-            stream.reconfigure(errors="normaltools-file-names")
+            # a TextIOWrapper's (typed TextIO); a stream without it (replaced: AttributeError) keeps its errors
+            stream.reconfigure(errors="normaltools-file-names")  # pyright: ignore[reportAttributeAccessIssue]
 
 
 def main(argv=None) -> int:

@@ -57,7 +57,7 @@ def preview_picture(normal_map, *, readings, size, light=None, **compute):
 
     columns = []
     for reading in readings:
-        flipped = normal_map * np.float32([1, -1, 1]) if reading == "directx" else normal_map
+        flipped = normal_map * np.array([1, -1, 1], np.float32) if reading == "directx" else normal_map
         scenes = preview_scenes(flipped, size=size, light=light)
         columns.append(np.concatenate([render(s, **compute).image for s in scenes], axis=0))
     gap = np.full((columns[0].shape[0], max(2, size // 48), 3), 0.25, np.float32)
@@ -106,7 +106,7 @@ def run(args) -> int:
         normal_map = height_to_normal(height_from_image(pixels), strength=args.strength, border="wrap", **compute)
         what = "height map"
     else:
-        from normaltools.cli.render import read_normal_map
+        from .render import read_normal_map
 
         normal_map = read_normal_map(source, **compute)
         what = "normal map"
@@ -166,7 +166,7 @@ def _write_animation(out, count, normal_map, readings, base, args, compute, sour
 
 def _write_frames(frames, normal_map, readings, base, args, compute, source, explicit, transaction, progress):
     """Render and stage each frame of the preview (the light turned about the view axis)."""
-    from normaltools.cli.render import write_picture
+    from .render import write_picture
 
     for k, frame in enumerate(frames):
         light = _orbit_light(base, k, len(frames))

@@ -2,6 +2,8 @@
 
 import sys
 
-from .cli.main import main
+# cli/ installs as normaltools.cli (pyproject.toml package-dir), which the checker of the source tree
+# does not see
+from .cli.main import main  # pyright: ignore[reportMissingImports]
 
 sys.exit(main())
