@@ -391,7 +391,7 @@ def _lengyel_opencl(queue, positions, normals, uv, indices, weld) -> TangentFram
         tangents.get().reshape(vertex_count, 4).astype(positions.dtype, copy=False), status.get()
     )
     queue.finish()
-    del keep
+    keep.clear()
     return result
 
 
