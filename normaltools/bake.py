@@ -171,7 +171,9 @@ def _per_texel(queue, low_normal, low_tangent, hits, high, object_space):
     count = len(low_normal)
     if count == 0:
         return np.zeros((0, 3), np.float32), np.zeros(0, np.uint8)
-    put = lambda a, dtype=np.float32: cl_array.to_device(queue, np.ascontiguousarray(a, dtype=dtype).ravel())  # noqa: E731
+    def put(a, dtype: type = np.float32):
+        return cl_array.to_device(queue, np.ascontiguousarray(a, dtype=dtype).ravel())
+
     out = cl_array.empty(queue, 3 * count, np.float32)
     flags = cl_array.empty(queue, count, np.uint8)
     kernel = runtime.get_kernel(queue.context, "bake", "bake_texels", ())
@@ -195,7 +197,7 @@ def _per_texel_reference(low_normal, low_tangent, hits, high, object_space):
         result = np.where(hit[:, None], nh, unit_vn).astype(np.float32)
     else:
         converted, singular = reference.object_to_tangent(nh, low_normal, low_tangent[:, :3], low_tangent[:, 3])
-        result = np.where(hit[:, None], converted, np.float32([0, 0, 1]))
+        result = np.where(hit[:, None], converted, np.array([0, 0, 1], np.float32))
         flags[hit & singular] |= 2
     return result.reshape(count, 3).astype(np.float32), flags
 
@@ -325,7 +327,7 @@ def bake_normals(low: Mesh, high: Mesh, size, *, tangents="mikktspace", front=No
         fine_covered = (triangle >= 0).reshape(-1)
         covered, normals, missed, height = _reduce(fine_covered, fine_normals, fine_missed, fine_height, size,
                                                    supersample)
-        flat = np.float32([0, 0, 1])
+        flat = np.array([0, 0, 1], np.float32)
         normals, _ = dilate(normals, covered, padding, flat)
         height, _ = dilate(height, covered, padding, np.float32(0))
         return BakeResult(normals.astype(np.float32), covered, missed, height.astype(np.float32))
@@ -342,7 +344,7 @@ def _reduce(covered, normals, missed, height, size, s):
     covered_out = count > 0
     n = (normals.reshape(*shape, 3) * c[..., None]).sum(axis=(1, 3))
     length = np.linalg.norm(n, axis=-1)
-    n = np.where((length > 0)[..., None], n / np.maximum(length, 1e-30)[..., None], np.float32([0, 0, 1]))
+    n = np.where((length > 0)[..., None], n / np.maximum(length, 1e-30)[..., None], np.array([0, 0, 1], np.float32))
     hit = c & ~missed.reshape(shape)
     hits = hit.sum(axis=(1, 3))
     missed_out = covered_out & (hits == 0)
@@ -410,8 +412,8 @@ def change_frame_options(to_object: bool) -> tuple[str, ...]:
 
 def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
     """Every program variant this module can build: the rasterizer's and the bake's."""
-    return [("raster", ())] + [("bake", options) for options in
-                               dict.fromkeys(change_frame_options(to_object) for to_object in (False, True))]
+    return [("raster", ()), *[("bake", options) for options in
+                              dict.fromkeys(change_frame_options(to_object) for to_object in (False, True))]]
 
 
 def object_to_tangent_map(normal_map, mesh: Mesh, *, tangents="mikktspace", backend=None, queue=None):

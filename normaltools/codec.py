@@ -9,6 +9,7 @@ direction (shorter than 0.01) becomes the flat normal (0, 0, 1) and is reported,
 from __future__ import annotations
 
 import math
+from typing import Literal, overload
 
 import numpy as np
 
@@ -104,6 +105,12 @@ def encode_normals(normals, *, encoding: str = "rgb", bits=8, backend: str | Non
         opencl=lambda queue: _opencl_encode(queue, normals, encoding, bits) if normals.size else numpy())
 
 
+@overload
+def decode_normals(encoded, *, encoding: str = ..., renormalize: bool = ..., return_invalid: Literal[False] = ...,
+                   backend: str | None = ..., queue=...) -> np.ndarray: ...
+@overload
+def decode_normals(encoded, *, encoding: str = ..., renormalize: bool = ..., return_invalid: Literal[True],
+                   backend: str | None = ..., queue=...) -> tuple[np.ndarray, np.ndarray]: ...
 def decode_normals(encoded, *, encoding: str = "rgb", renormalize: bool = True,
                    return_invalid: bool = False, backend: str | None = None, queue=None):
     """Expand stored normals back to vectors.

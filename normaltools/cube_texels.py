@@ -49,7 +49,7 @@ def texel_coordinate(index, size):
     return numerator / _F(size)
 
 
-def face_direction(face, sc, tc, w=1):
+def face_direction(face, sc, tc, w: float | np.ndarray = 1):
     """``FACE_AXES[face] @ (sc, tc, w)``: with ``w = 1`` the direction (not normalized) through
     face coordinates ``(sc, tc)`` of ``face``; ``(..., 3)`` float32."""
     axes = FACE_AXES[np.asarray(face)]  # (..., 3, 3)

@@ -458,7 +458,7 @@ def _choose(target, filter, seamless, candidates, max_size, samples, seed, backe
     floors = {storage: storage_floor(storage, backend=backend, queue=queue) for storage in candidates}
     reachable = [storage for storage in candidates if floors[storage] < target]
     if not reachable:
-        finest = min(candidates, key=floors.get)
+        finest = min(candidates, key=floors.__getitem__)
         finer = [name for name in CHOICE_STORAGES if storage_floor(name, backend=backend, queue=queue) < target]
         advice = f"; choose a finer storage ({', '.join(finer)})" if finer else ""
         raise UsageError(

@@ -21,6 +21,7 @@ extra (``pip install 'normaltools[dask]'``).
 from __future__ import annotations
 
 import os
+from typing import Any, Literal
 
 import numpy as np
 
@@ -35,7 +36,8 @@ from .height import (DEFAULT_STRENGTH, filter_radius, height_band_to_normal, hei
                      height_from_image)
 
 #: Border rule → numpy.pad mode (what dask.array.pad implements).
-PAD_MODES = {"wrap": "wrap", "clamp": "edge", "reflect": "symmetric", "mirror": "reflect"}
+PAD_MODES: dict[str, Literal["wrap", "edge", "reflect", "symmetric"]] = {
+    "wrap": "wrap", "clamp": "edge", "reflect": "symmetric", "mirror": "reflect"}
 
 
 def height_to_normal(array, *, strength: float = DEFAULT_STRENGTH, filter: str = "sobel3",
@@ -73,9 +75,9 @@ def height_to_normal_map(array, *, encoding: str = "rgb", bits=8, alpha: bool = 
     if alpha and encoding != "rgb":
         raise UsageError("alpha is only added to rgb encodings")
     channels = (4 if alpha else 3) if encoding == "rgb" else 2
-    options = dict(encoding=encoding, bits=bits, alpha=alpha, strength=strength, filter=filter, y=y,
-                   invert_height=invert_height, replace_nonfinite=replace_nonfinite, backend=backend,
-                   queue=queue)
+    options: dict[str, Any] = dict(encoding=encoding, bits=bits, alpha=alpha, strength=strength, filter=filter,
+                                   y=y, invert_height=invert_height, replace_nonfinite=replace_nonfinite,
+                                   backend=backend, queue=queue)
     return _overlapped(array, chunks, filter, border, channel, channels, codec.STORAGE[bits][0],
                        lambda block, halo: height_band_to_normal_map(block, halo=halo, border="clamp", **options))
 
@@ -160,7 +162,8 @@ def convert_tiled(source, target, *, client=None, tile=None, encoding: str = "rg
     # compute in the output's tiles: the one chunk of a sequential file and the bands of a striped
     # one spread over the workers, tiny store chunks merge; a tile smaller than the halo at the
     # right or bottom edge is merged by the overlap and split again when written
-    heights = heights.rechunk(tile + ((-1,) if heights.ndim == 3 else ()))
+    # dask's rechunk is unannotated: the checker takes its default, "auto", for chunks' type
+    heights = heights.rechunk(tile + ((-1,) if heights.ndim == 3 else ()))  # pyright: ignore[reportArgumentType]
     if opened.nodata is not None:
         heights = _nodata_as_nan(heights, opened.nodata)
     normals = height_to_normal_map(heights, encoding=encoding, bits=bits, alpha=alpha, backend=backend, **options)
@@ -209,8 +212,10 @@ def _overlapped(array, chunks, filter, border, channel, channels, dtype, compute
     if chunks is not None and isinstance(array, da.Array):
         x = x.rechunk(chunks)
     if x.ndim == 3:  # the height channel first, per pixel, on chunks that hold every channel
-        x = x.rechunk({2: -1}).map_blocks(lambda b: height_from_image(b, channel=channel), drop_axis=2,
-                                          dtype=np.float32 if x.shape[2] > 2 and channel not in "rgba" else x.dtype)
+        # dask's rechunk is unannotated: the checker takes its default, "auto", for chunks' type
+        x = x.rechunk({2: -1}).map_blocks(  # pyright: ignore[reportArgumentType]
+            lambda b: height_from_image(b, channel=channel), drop_axis=2,
+            dtype=np.float32 if x.shape[2] > 2 and channel not in "rgba" else x.dtype)
     elif x.ndim != 2:
         raise UsageError(f"a height field is (H, W) or (H, W, C); got a dask array of shape {x.shape}")
     else:

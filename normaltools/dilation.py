@@ -25,7 +25,9 @@ def dilate(values, covered, padding, fill):
         else:
             values[~covered] = fill
         return values, np.zeros(covered.shape, bool)
-    distance, (rows, cols) = ndimage.distance_transform_cdt(~covered, metric="chessboard", return_indices=True)
+    # scipy's return type adds the None it returns when every output was given to fill (not here)
+    distance, (rows, cols) = ndimage.distance_transform_cdt(  # pyright: ignore[reportGeneralTypeIssues]
+        ~covered, metric="chessboard", return_indices=True)
     filled = (~covered) & (distance <= padding)
     values[filled] = values[rows[filled], cols[filled]]
     values[~covered & ~filled] = fill

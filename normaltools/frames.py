@@ -338,7 +338,9 @@ def _device_adjacency(queue, index_buffer, weld_buffer, triangle_count, vertex_c
     if corner_count:
         # enqueue_fill_buffer, as zeros() does: Array.fill builds pyopencl's own elementwise
         # kernel, outside the runtime (no proof; Intel's compiler output escaped as a warning)
-        cl.enqueue_fill_buffer(queue, counts.data, np.int32(0), 0, counts.nbytes)
+        # pyopencl types Array.data as maybe SVM or None (runtime._Kernel), and NumPy's scalars
+        # have the buffer protocol, which their stubs do not say
+        cl.enqueue_fill_buffer(queue, counts.data, np.int32(0), 0, counts.nbytes)  # pyright: ignore[reportArgumentType]
         _kernel(queue, "fill_corners", options)(
             queue, (corner_count,), None, index_buffer, weld_buffer, np.uint32(corner_count),
             offsets_device.data, counts.data, slots.data)

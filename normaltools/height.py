@@ -15,6 +15,7 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 
@@ -214,8 +215,8 @@ def height_to_normal_map(height, *, encoding: str = "rgb", bits=8, alpha: bool =
     codec.check_encoding(encoding, bits)
     if alpha and encoding != "rgb":
         raise UsageError("alpha is only added to rgb encodings")
-    options = dict(strength=strength, filter=filter, border=border, y=y, invert_height=invert_height,
-                   channel=channel, replace_nonfinite=replace_nonfinite)
+    options: dict[str, Any] = dict(strength=strength, filter=filter, border=border, y=y,
+                                   invert_height=invert_height, channel=channel, replace_nonfinite=replace_nonfinite)
     if out is not None:
         _check_out(out, np.shape(height)[:2],
                    (4 if alpha else 3) if encoding == "rgb" else 2, codec.STORAGE[bits][0])
@@ -265,8 +266,9 @@ def height_band_to_normal_map(band, *, halo: int, encoding: str = "rgb", bits=8,
     if alpha and encoding != "rgb":
         raise UsageError("alpha is only added to rgb encodings")
     _check_band(band, halo, filter)
-    options = dict(strength=strength, filter=filter, border=border, y=y, invert_height=invert_height,
-                   channel=channel, replace_nonfinite=replace_nonfinite, halo=halo)
+    options: dict[str, Any] = dict(strength=strength, filter=filter, border=border, y=y,
+                                   invert_height=invert_height, channel=channel, replace_nonfinite=replace_nonfinite,
+                                   halo=halo)
 
     def compute(kind, queue):
         if kind == "opencl" and encoding == "rgb" and bits in (8, 16):

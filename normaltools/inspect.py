@@ -190,6 +190,7 @@ def _inspect(image, backend, queue) -> NormalMapReport:
         return NormalMapReport(nothing, Finding("unknown", 0.0, {"reason": "one channel"}),
                                Finding("not a normal map", 1.0, {"channels": 1}), nothing,
                                Finding(statistics.pop("verdict"), 1.0, statistics))
+    assert values is not None  # only a grey image has none (returned above)
     unit = _unit_values(values)
     srgb = _srgb_finding(unit, layout)
     repaired = _REPAIRS[srgb.verdict](unit)
@@ -221,7 +222,7 @@ def _srgb_scores(unit, layout):
 
 def _srgb_finding(unit, layout):
     scores = _srgb_scores(unit, layout)
-    ranked = sorted(scores, key=scores.get)
+    ranked = sorted(scores, key=scores.__getitem__)
     best, second = ranked[0], ranked[1]
     confidence = 1.0 - scores[best] / scores[second] if scores[second] > 0 else 0.0
     criterion = "median |length − 1|" if layout == "three" else "|median x| + |median y|"
@@ -244,7 +245,7 @@ def _encoding_finding(repaired, layout, srgb, backend, queue, stored=None):
     outside_disc = float(np.mean(radius2 > (1 + tolerance) ** 2))
     outside_diamond = float(np.mean((np.abs(c[..., 0]) + np.abs(c[..., 1]) > 1 + tolerance)
                                     & (radius2 <= (1 + tolerance) ** 2)))
-    figures = {"outside_disc": outside_disc, "outside_diamond_inside_disc": outside_diamond}
+    figures: dict[str, object] = {"outside_disc": outside_disc, "outside_diamond_inside_disc": outside_diamond}
     if outside_disc > 1e-3:
         normals = _decode(repaired, "oct", backend, queue, stored)
         return Finding("oct", float(min(1.0, outside_disc / 1e-2)), figures), normals
@@ -260,7 +261,7 @@ def _encoding_finding(repaired, layout, srgb, backend, queue, stored=None):
     if fractions["xy"] is None or fractions["oct"] is None:
         figures["reason"] = "every code is inside the diamond and the map has no mixed-derivative content"
         return Finding("xy-or-oct", 0.0, figures), decoded["xy"]
-    best, worst = sorted(fractions, key=fractions.get)
+    best, worst = sorted(fractions, key=fractions.__getitem__)
     confidence = 1.0 - fractions[best] / fractions[worst] if fractions[worst] > 0 else 0.0
     if confidence < ENCODING_THRESHOLD:
         figures["reason"] = "both decodings are about as curl-free"

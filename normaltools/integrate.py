@@ -260,7 +260,9 @@ def _periodic(queue, p, q, filter):
     P = scipy.fft.rfft2(p, workers=_workers())
     Q = scipy.fft.rfft2(q, workers=_workers())
     H, misfit, total, undetermined = _run_division(queue, "periodic_division", P, Q, filter, cols)
-    height = scipy.fft.irfft2(H.astype(np.complex128, copy=False), s=(rows, cols), workers=_workers())
+    # np.asarray (no copy) because the checker reads scipy.fft's uarray dispatchers as returning
+    # their dispatch tuple
+    height = np.asarray(scipy.fft.irfft2(H.astype(np.complex128, copy=False), s=(rows, cols), workers=_workers()))
     return height - height.mean(), _ratio(misfit, total), undetermined - 1
 
 
@@ -272,17 +274,19 @@ def _cosine(queue, p, q, filter):
 
     rows, cols = p.shape
     workers = _workers()
-    p_hat = scipy.fft.dst(scipy.fft.dct(p, type=2, axis=0, norm="ortho", workers=workers),
-                          type=2, axis=1, norm="ortho", workers=workers)
-    q_hat = scipy.fft.dst(scipy.fft.dct(q, type=2, axis=1, norm="ortho", workers=workers),
-                          type=2, axis=0, norm="ortho", workers=workers)
+    # np.asarray (no copy): as in _periodic
+    p_hat = np.asarray(scipy.fft.dst(scipy.fft.dct(p, type=2, axis=0, norm="ortho", workers=workers),
+                                     type=2, axis=1, norm="ortho", workers=workers))
+    q_hat = np.asarray(scipy.fft.dst(scipy.fft.dct(q, type=2, axis=1, norm="ortho", workers=workers),
+                                     type=2, axis=0, norm="ortho", workers=workers))
     P = np.zeros((rows, cols))
     Q = np.zeros((rows, cols))
     P[:, 1:] = p_hat[:, :-1]  # DST index j is frequency j + 1; the last (k = W) has no height term
     Q[1:, :] = q_hat[:-1, :]
     A, misfit, total, undetermined = _run_division(queue, "cosine_division", P, Q, filter, cols)
-    height = scipy.fft.idct(scipy.fft.idct(A.astype(np.float64, copy=False), type=2, axis=0, norm="ortho",
-                                           workers=workers), type=2, axis=1, norm="ortho", workers=workers)
+    height = np.asarray(scipy.fft.idct(scipy.fft.idct(A.astype(np.float64, copy=False), type=2, axis=0,
+                                                      norm="ortho", workers=workers),
+                                       type=2, axis=1, norm="ortho", workers=workers))
     dropped = float(np.sum(p_hat[:, -1] ** 2) + np.sum(q_hat[-1, :] ** 2))
     return height - height.mean(), _ratio(misfit + dropped, total + dropped), undetermined - 1
 

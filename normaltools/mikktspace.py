@@ -161,7 +161,7 @@ def split_vertices(mesh: Mesh, corner_tangents) -> tuple[Mesh, np.ndarray]:
     tangents = corner_tangents[np.unique(inverse, return_index=True)[1]]
     if unused.size:
         new_to_old = np.concatenate([new_to_old, unused])
-        tangents = np.concatenate([tangents, np.tile(np.float32([0, 0, 0, 1]), (unused.size, 1))])
+        tangents = np.concatenate([tangents, np.tile(np.array([0, 0, 0, 1], np.float32), (unused.size, 1))])
     order = np.argsort(new_to_old, kind="stable")
     rank = np.empty_like(order)
     rank[order] = np.arange(len(order))
@@ -173,7 +173,7 @@ def split_vertices(mesh: Mesh, corner_tangents) -> tuple[Mesh, np.ndarray]:
         return None if values is None else np.asarray(values)[new_to_old]
 
     split = Mesh(
-        positions=pick(mesh.positions), indices=new_indices, normals=pick(mesh.normals),
+        positions=np.asarray(mesh.positions)[new_to_old], indices=new_indices, normals=pick(mesh.normals),
         tangents=tangents, uv=pick(mesh.uv),
     )
     return split, new_to_old

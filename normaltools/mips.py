@@ -45,7 +45,7 @@ def mip_level_count(height: int, width: int) -> int:
     return int(max(height, width)).bit_length()
 
 
-def mip_sizes(height: int, width: int, levels: int | None = None) -> list[tuple[int, int]]:
+def mip_sizes(height: int, width: int, levels: int | np.integer | None = None) -> list[tuple[int, int]]:
     """``(height, width)`` of each level, level 0 first."""
     count = mip_level_count(height, width) if levels is None else min(levels, mip_level_count(height, width))
     sizes = [(int(height), int(width))]
@@ -140,7 +140,7 @@ def _chain(values, border, filter, levels, backend, queue, *, what):
     level0 = np.ascontiguousarray(values, dtype=np.float32)
     if not np.isfinite(level0).all():
         raise InvalidDataError(f"{what} contains NaN or infinite values")
-    sizes = mip_sizes(*level0.shape[:2], levels)
+    sizes = mip_sizes(*level0.shape[:2], levels=levels)
 
     def numpy():
         from .reference import mips as reference

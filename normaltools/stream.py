@@ -187,6 +187,7 @@ class _HaloRows:
             self.window = new if self.window is None else np.concatenate([self.window, new])
             if self.top is None:
                 self.top = self.window[:min(len(self.window), 2 * self.radius + 1)].copy()
+        assert self.window is not None  # the first band read it
         # keep only what a later band can still read
         drop = begin - self.window_start
         if drop > 0:
