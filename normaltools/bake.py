@@ -41,6 +41,10 @@ __all__ = [
     "rasterize_uv",
     "object_to_tangent_map",
     "tangent_to_object_map",
+    "DEFAULT_DISTANCE",
+    "BATCH",
+    "change_frame_options",
+    "program_variants",
 ]
 
 #: Tangent bases a bake (and the conversions) can use.

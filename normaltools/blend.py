@@ -16,6 +16,13 @@ from .errors import InvalidDataError, UsageError
 from .fields import check_y, finite_number, normal_field
 from .runtime import aligned_empty, fetch_outputs, zero_copy_device
 
+__all__ = [
+    "check_blend_options",
+    "blend_normals",
+    "kernel_options",
+    "program_variants",
+]
+
 
 def check_blend_options(*, method="rnm", strength=1.0, tile=(1, 1), y="opengl", detail_y=None):
     """Validate blend options without data; returns (strength, (tile_x, tile_y))."""

@@ -12,6 +12,11 @@ import numpy as np
 from .choices import BORDERS  # noqa: F401 (re-exported)
 from .errors import UsageError
 
+__all__ = [
+    "check_border",
+    "border_index",
+]
+
 
 
 def check_border(border: str) -> str:

@@ -4,6 +4,18 @@ Each mapping is name → what it means; the library validates against them and t
 builds its ``choices`` and help from them, so a new filter or border appears in both at once.
 """
 
+__all__ = [
+    "FILTERS",
+    "BORDERS",
+    "Y_CONVENTIONS",
+    "CHANNELS",
+    "ENCODINGS",
+    "BITS",
+    "BACKENDS",
+    "BLEND_METHODS",
+    "INTEGRATION_BORDERS",
+]
+
 #: Height → normal filters. All have unit gain on a ramp (h = column gives ∂h/∂col = 1).
 FILTERS = {
     "forward": "forward difference h[c+1] − h[c]; cheapest, shifted half a texel",

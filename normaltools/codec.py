@@ -16,6 +16,19 @@ from . import runtime
 from .choices import ENCODINGS  # noqa: F401 (re-exported)
 from .errors import InvalidDataError, UsageError
 
+__all__ = [
+    "STORAGE",
+    "STORED_FLOAT_RANGE",
+    "MAX_UNIT_COMPONENT",
+    "MAX_VECTORS",
+    "check_encoding",
+    "opaque_value",
+    "encode_normals",
+    "decode_normals",
+    "kernel_options",
+    "program_variants",
+]
+
 
 #: bits → (NumPy dtype, kernel define).
 STORAGE = {

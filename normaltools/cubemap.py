@@ -25,6 +25,28 @@ from .errors import InvalidDataError, UsageError
 from .reference import cubemap as reference
 from .vectors import angle_degrees
 
+__all__ = [
+    "FACE_NAMES",
+    "ENCODINGS",
+    "FILTERS",
+    "MAX_FACE_SIZE",
+    "MAX_CHOSEN_SIZE",
+    "CHOICE_ENCODINGS",
+    "CubemapError",
+    "CubemapChoice",
+    "check_face_size",
+    "storage_dtype",
+    "normalization_cubemap",
+    "cubemap_lookup",
+    "cubemap_error",
+    "storage_floor",
+    "choose_cubemap",
+    "build_variant",
+    "build_variants",
+    "lookup_options",
+    "program_variants",
+]
+
 #: Face order of every cube in normaltools, and the names of the face files.
 FACE_NAMES = ("posx", "negx", "posy", "negy", "posz", "negz")
 

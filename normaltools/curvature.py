@@ -16,6 +16,15 @@ from .borders import border_index
 from .errors import UsageError
 from .fields import check_y, finite_number, normal_field
 
+__all__ = [
+    "CURVATURE_BORDERS",
+    "check_curvature_options",
+    "gaussian_taps",
+    "normal_curvature",
+    "curvature_mask",
+    "program_variants",
+]
+
 #: Borders the curvature accepts (where the Gaussian and the differences read past the edge).
 CURVATURE_BORDERS = ("wrap", "reflect")
 

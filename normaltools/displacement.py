@@ -24,6 +24,20 @@ from .height_prefilter import prefilter_height
 from .reference import displacement as reference
 from .torus import TorusMesh
 
+__all__ = [
+    "FOLDED",
+    "DEGENERATE_NORMAL",
+    "DisplacedTorus",
+    "height_values",
+    "vertex_spacing",
+    "displace_torus",
+    "kernel_options",
+    "program_variants",
+    "bump_strength",
+    "BumpDisplacementPair",
+    "bump_and_displacement",
+]
+
 log = logging.getLogger("normaltools")
 
 #: Bits of ``DisplacedTorus.flags``.

@@ -5,6 +5,15 @@ one line and maps the class to an exit status (``UsageError`` → 2, any other `
 → 1).
 """
 
+__all__ = [
+    "NormaltoolsError",
+    "UsageError",
+    "InvalidDataError",
+    "ImageFileError",
+    "OpenCLUnavailableError",
+    "KernelUnavailableError",
+]
+
 
 class NormaltoolsError(Exception):
     """Base class: a failure the user can act on, reported without a traceback by the CLI."""

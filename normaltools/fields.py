@@ -9,6 +9,13 @@ import numpy as np
 from .choices import Y_CONVENTIONS
 from .errors import InvalidDataError, UsageError
 
+__all__ = [
+    "normal_field",
+    "check_y",
+    "finite_number",
+    "normals_from_image",
+]
+
 
 def normal_field(normals, *, what: str = "normals") -> np.ndarray:
     """``normals`` as a C-contiguous float32 (H, W, 3) array, or ``InvalidDataError``."""

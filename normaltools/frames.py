@@ -39,6 +39,8 @@ __all__ = [
     "world_to_tangent",
     "tangent_to_world",
     "frame_errors",
+    "kernel_options",
+    "program_variants",
 ]
 
 #: The two forms of the notes' fixed "tangent = up" rule; both give the same T.

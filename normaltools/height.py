@@ -23,6 +23,25 @@ from .borders import border_index, check_border
 from .choices import BORDERS, CHANNELS, FILTERS, Y_CONVENTIONS  # noqa: F401 (re-exported)
 from .errors import InvalidDataError, UsageError
 
+__all__ = [
+    "DEFAULT_STRENGTH",
+    "MAX_BAND_BYTES",
+    "MAX_SLOPE",
+    "MAX_HEIGHT",
+    "height_from_image",
+    "height_to_normal",
+    "height_to_normal_map",
+    "height_band_to_normal_map",
+    "height_band_to_normal",
+    "check_options",
+    "unit_heights",
+    "filter_radius",
+    "column_table",
+    "kernel_defines",
+    "program_variants",
+    "kernel_build",
+]
+
 log = logging.getLogger("normaltools")
 
 #: Default strength (texels of height for the full range): visible relief on typical maps.

@@ -33,6 +33,26 @@ from . import runtime
 from .choices import Y_CONVENTIONS
 from .errors import InvalidDataError, UsageError
 
+__all__ = [
+    "SRGB_VERDICTS",
+    "CONVENTION_THRESHOLD",
+    "ENCODING_THRESHOLD",
+    "SEAM_TILES",
+    "SEAM_BROKEN",
+    "NOT_NORMAL_LENGTH_ERROR",
+    "SAMPLE_SIDE",
+    "Finding",
+    "NormalMapReport",
+    "srgb_to_linear",
+    "linear_to_srgb",
+    "inspect_normal_map",
+    "curl_terms",
+    "curl_energies",
+    "repair_normal_map",
+    "energy_options",
+    "program_variants",
+]
+
 #: The srgb verdicts → the transfer that repairs the stored values.
 SRGB_VERDICTS = {
     "none": "no sRGB transfer was applied",

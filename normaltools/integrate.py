@@ -31,6 +31,18 @@ from .errors import UsageError
 from .fields import check_y, finite_number, normal_field
 from .runtime import aligned_empty, fetch_outputs, zero_copy_device
 
+__all__ = [
+    "DEFAULT_STRENGTH",
+    "MIN_Z",
+    "MIN_GAIN_SQUARED",
+    "IntegrationReport",
+    "check_integration_options",
+    "normal_to_height",
+    "division_options",
+    "slope_options",
+    "program_variants",
+]
+
 log = logging.getLogger("normaltools")
 
 #: Default strength: the same as height → normal's, so a round trip needs no option.

@@ -19,7 +19,12 @@ from .errors import InvalidDataError, UsageError
 from .frames import Mesh, TangentFrames, _float_array, _index_array
 from .reference import mikktspace as reference
 
-__all__ = ["mikktspace_tangents", "split_vertices", "mikktspace_mesh"]
+__all__ = [
+    "mikktspace_tangents",
+    "split_vertices",
+    "mikktspace_mesh",
+    "program_variants",
+]
 
 
 def mikktspace_tangents(positions, normals, uv, indices, *, backend=None, queue=None) -> TangentFrames:

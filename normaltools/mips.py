@@ -222,5 +222,18 @@ def _opencl_chain(queue, level0, sizes, border, filter):
     return chain
 
 
-__all__ = ["BORDERS", "MIP_FILTERS", "downsample_taps", "mip_chain", "mip_level_count", "mip_sizes",
-           "normal_mip_chain", "spread_lengths"]
+__all__ = [
+    "BORDERS",
+    "MIP_FILTERS",
+    "downsample_taps",
+    "mip_chain",
+    "mip_level_count",
+    "mip_sizes",
+    "normal_mip_chain",
+    "spread_lengths",
+    "KAISER_RADIUS",
+    "KAISER_BETA",
+    "tap_count",
+    "kernel_options",
+    "program_variants",
+]

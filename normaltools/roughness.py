@@ -21,6 +21,16 @@ import numpy as np
 
 from .errors import InvalidDataError, UsageError
 
+__all__ = [
+    "ROUGHNESS_RULES",
+    "FILAMENT_CAP",
+    "inverse_concentration",
+    "spread_roughness",
+    "toksvig_exponent",
+    "roughness_mip_chain",
+    "encode_roughness",
+]
+
 ROUGHNESS_RULES = {
     "vmf": "α'² = α² + 2/κ, κ = (3r − r³)/(1 − r²) (docs/conventions.md; moment matching)",
     "filament": "α'² = α² + min(1/(2κ), 0.04), as Filament's roughness-prefilter",

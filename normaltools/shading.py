@@ -21,8 +21,23 @@ from . import runtime
 from .errors import InvalidDataError, UsageError
 from .reference import shading as reference
 
-__all__ = ["LIGHTING", "NORMALIZE", "Light", "Material", "Surface", "Shaded", "interpolate_surface",
-           "shade", "light_vectors"]
+__all__ = [
+    "LIGHTING",
+    "NORMALIZE",
+    "Light",
+    "Material",
+    "Surface",
+    "Shaded",
+    "interpolate_surface",
+    "shade",
+    "light_vectors",
+    "interpolate_options",
+    "shade_options",
+    "MAX_MIP_LEVELS",
+    "program_variants",
+    "shading_options",
+    "shade_kernel_inputs",
+]
 
 #: Where the lighting is computed.
 LIGHTING = {

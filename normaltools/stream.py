@@ -25,6 +25,11 @@ from .borders import border_index
 from .errors import UsageError
 from .height import filter_radius, height_band_to_normal_map
 
+__all__ = [
+    "BAND_BYTES",
+    "stream_height_to_normal_map",
+]
+
 log = logging.getLogger("normaltools")
 
 #: Bytes of output per band by default: large enough that per-band costs vanish, small enough

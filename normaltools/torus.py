@@ -23,6 +23,23 @@ from .runtime import aligned_empty, fetch_outputs, zero_copy_device
 from .reference import torus as reference
 from .torus_distance import distance_to_torus
 
+__all__ = [
+    "MAX_VERTICES",
+    "MIN_SEGMENTS",
+    "TorusSurface",
+    "check_torus_radii",
+    "torus_surface",
+    "surface_options",
+    "grid_options",
+    "program_variants",
+    "torus_segments_for_tolerance",
+    "TorusMesh",
+    "torus_grid_indices",
+    "tessellate_torus",
+    "TorusMeshError",
+    "measure_torus_error",
+]
+
 #: The most vertices ``tessellate_torus`` builds: ≈ 8 GB of mesh (float32 attributes 48 B, int32
 #: indices 24 B and parameters 8 B per vertex); the ``torus`` command peaks at ≈ 110-120 B per
 #: vertex above its baseline whatever the format (benchmarks/bench_torus_memory.py), ≈ 12 GB here.

@@ -8,6 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = [
+    "unitize",
+    "angle_degrees",
+]
+
 
 def unitize(vectors, *, threshold: float = 1e-12):
     """Unit vectors along the last axis and a mask of which had a direction.

@@ -16,6 +16,23 @@ import numpy as np
 from .. import runtime
 from ..errors import InvalidDataError, UsageError
 
+__all__ = [
+    "QUALITIES",
+    "check_normals",
+    "check_scalars",
+    "check_quality",
+    "block_grid",
+    "encode_bc5",
+    "encode_bc4",
+    "encode_bc3n",
+    "encode_bc1",
+    "encode_external",
+    "decode_reference",
+    "decode_external",
+    "kernel_options",
+    "program_variants",
+]
+
 #: Encoder qualities.
 QUALITIES = {
     "fast": "range endpoints and one weighted least-squares refit; each channel's nearest indices",

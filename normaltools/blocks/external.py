@@ -18,6 +18,14 @@ import numpy as np
 
 from ..errors import NormaltoolsError
 
+__all__ = [
+    "EXTRA",
+    "NEEDS",
+    "FormatUnavailableError",
+    "encode",
+    "decode",
+]
+
 #: The optional packages each format needs, and the extra that installs them.
 EXTRA = "formats"
 NEEDS = {"bc7": ("etcpak", "texture2ddecoder"), "eac-rg11": ("etcpak", "texture2ddecoder"),

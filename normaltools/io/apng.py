@@ -18,6 +18,11 @@ from ..errors import ImageFileError, UsageError
 from .images import check_output_path
 from .publish import publication
 
+__all__ = [
+    "encode_apng",
+    "write_apng",
+]
+
 
 def encode_apng(frames, *, duration_ms=80, loop=0) -> bytes:
     """The bytes of an animated PNG of ``frames`` ((H, W, 3) uint8 each, one size), ``duration_ms``

@@ -45,6 +45,27 @@ from ..cubemap import FACE_NAMES  # face file suffixes, in face order
 from .images import WRITABLE_DTYPES, check_output_path, write_image
 from .publish import publication
 
+__all__ = [
+    "LAYOUTS",
+    "LAYOUT_BY_EXTENSION",
+    "KTX_IDENTIFIER",
+    "cubemap_strip",
+    "cubemap_sheet",
+    "cubemap_cross",
+    "cube_from_strip",
+    "cube_from_sheet",
+    "cube_from_cross",
+    "infer_layout",
+    "check_cubemap_output",
+    "face_paths",
+    "write_cubemap",
+    "write_dds_cubemap",
+    "write_ktx2_cubemap",
+    "ktx_cubemap_bytes",
+    "write_ktx_cubemap",
+    "read_ktx_cubemap",
+]
+
 
 #: Layout name -> what it writes.
 LAYOUTS = {

@@ -23,6 +23,35 @@ from ..blocks.textures import TEXTURE_FORMATS, Texture, texture_format
 from ..errors import ImageFileError, UsageError
 from .chunks import check_finite_levels, check_texture_pixels, read_bytes, read_head, write_chunks
 
+__all__ = [
+    "MAGIC",
+    "HEADER_SIZE",
+    "PIXEL_FORMAT_SIZE",
+    "DDSD_CAPS",
+    "DDSD_HEIGHT",
+    "DDSD_WIDTH",
+    "DDSD_PITCH",
+    "DDSD_PIXELFORMAT",
+    "DDSD_MIPMAPCOUNT",
+    "DDSD_LINEARSIZE",
+    "DDPF_ALPHAPIXELS",
+    "DDPF_FOURCC",
+    "DDPF_RGB",
+    "DDSCAPS_COMPLEX",
+    "DDSCAPS_TEXTURE",
+    "DDSCAPS_MIPMAP",
+    "DDSCAPS2_CUBEMAP",
+    "DDSCAPS2_CUBEMAP_ALLFACES",
+    "D3D10_RESOURCE_DIMENSION_TEXTURE2D",
+    "DDS_RESOURCE_MISC_TEXTURECUBE",
+    "DDS_ALPHA_MODE_UNKNOWN",
+    "LEGACY_MASKS",
+    "check_dds_format",
+    "dds_header",
+    "write_dds",
+    "read_dds",
+]
+
 MAGIC = b"DDS "
 HEADER_SIZE = 124
 PIXEL_FORMAT_SIZE = 32

@@ -32,6 +32,26 @@ from . import png
 from .native import captured_native_stderr, oiio_error, one_line
 from .publish import publication
 
+__all__ = [
+    "WRITABLE_DTYPES",
+    "READABLE_EXTENSIONS",
+    "DEFAULT_ATTRIBUTES",
+    "read_image",
+    "MAX_PIXELS",
+    "MAX_PIXELS_VARIABLE",
+    "WHOLE_IMAGE_BYTES_PER_PIXEL",
+    "max_image_pixels",
+    "available_memory",
+    "check_output_path",
+    "atomic_output",
+    "write_image",
+    "stage_image",
+    "JPEG_QUALITY",
+    "reads_back_exactly",
+    "read_back",
+    "same_file",
+]
+
 #: What each extension can store, by NumPy dtype (first = the natural choice).
 WRITABLE_DTYPES = {
     ".png": ("uint8", "uint16"),

@@ -29,6 +29,24 @@ from ..blocks.textures import TEXTURE_FORMATS, Texture, texture_format
 from ..errors import ImageFileError, UsageError
 from .chunks import check_finite_levels, check_texture_pixels, read_bytes, read_head, write_chunks
 
+__all__ = [
+    "IDENTIFIER",
+    "SUPERCOMPRESSION_NONE",
+    "KHR_DF_VENDORID_KHRONOS",
+    "KHR_DF_KHR_DESCRIPTORTYPE_BASICFORMAT",
+    "KHR_DF_VERSIONNUMBER_1_3",
+    "KHR_DF_PRIMARIES_BT709",
+    "KHR_DF_TRANSFER_LINEAR",
+    "KHR_DF_FLAG_ALPHA_STRAIGHT",
+    "data_format_descriptor",
+    "key_value_data",
+    "level_alignment",
+    "ktx2_layout",
+    "check_ktx2_format",
+    "write_ktx2",
+    "read_ktx2",
+]
+
 IDENTIFIER = bytes([0xAB, 0x4B, 0x54, 0x58, 0x20, 0x32, 0x30, 0xBB, 0x0D, 0x0A, 0x1A, 0x0A])
 SUPERCOMPRESSION_NONE = 0
 _FORMAT_BY_VK = {spec.vk_format: name for name, spec in TEXTURE_FORMATS.items()}

@@ -42,6 +42,18 @@ from ..frames import Mesh
 from .images import check_output_path, read_image, write_image
 from .publish import publication
 
+__all__ = [
+    "MESH_FORMATS",
+    "TEXTURE_MIME_TYPES",
+    "CHUNK_ROWS",
+    "OBJ_CHUNK_ROWS",
+    "MeshFile",
+    "write_mesh",
+    "read_mesh",
+    "EXTERNAL_URI_POLICY",
+    "gltf_json",
+]
+
 #: Extension → format name.
 MESH_FORMATS = {".glb": "glTF binary", ".gltf": "glTF JSON", ".obj": "Wavefront OBJ", ".ply": "PLY"}
 #: What a normal texture file may be in glTF.

@@ -19,6 +19,14 @@ import sys
 import tempfile
 import threading
 
+__all__ = [
+    "CapturedText",
+    "captured_native_stderr",
+    "exclusive_stderr",
+    "oiio_error",
+    "one_line",
+]
+
 # File descriptor 2 belongs to the whole process, so one capture at a time: a re-entrant lock
 # (a capture nested in the same thread reads its own part of the shared file), one temporary
 # file for the whole process, reused and emptied by the outermost capture.

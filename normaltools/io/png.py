@@ -388,4 +388,20 @@ def png_chunks(pixels, *, level: int = DEFAULT_LEVEL, backend: str | None = None
     yield from writer.write(pixels)
 
 
-__all__ = ["DEFAULT_LEVEL", "PngWriter", "own_png_level", "paeth_filter", "png_chunks"]
+__all__ = [
+    "DEFAULT_LEVEL",
+    "PngWriter",
+    "own_png_level",
+    "paeth_filter",
+    "png_chunks",
+    "SIGNATURE",
+    "SEGMENT_BYTES",
+    "FILTER_BYTES",
+    "WINDOW_BYTES",
+    "PNG_FILTER_PAETH",
+    "kernel_options",
+    "program_variants",
+    "zlib_header",
+    "adler32_combine",
+    "chunk",
+]

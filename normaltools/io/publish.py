@@ -40,6 +40,17 @@ from pathlib import Path
 
 from ..errors import ImageFileError, NormaltoolsError
 
+__all__ = [
+    "TEMPORARY_PREFIX",
+    "USE_O_TMPFILE",
+    "OutputExistsError",
+    "is_temporary_name",
+    "StagedFile",
+    "Transaction",
+    "publication",
+    "staged_folder",
+]
+
 #: The start of every temporary name (hidden on POSIX; short, so long target names still fit).
 TEMPORARY_PREFIX = ".nt~"
 #: Whether to try ``O_TMPFILE`` (Linux) before named temporaries; tests turn it off to exercise

@@ -30,6 +30,26 @@ import numpy as np
 
 from ..errors import InvalidDataError, UsageError
 
+__all__ = [
+    "BINS",
+    "LEAF_SIZE",
+    "MAX_LEAF_SIZE",
+    "TRAVERSAL_COST",
+    "INTERSECTION_COST",
+    "MAX_DEPTH",
+    "EMPTY",
+    "BVH",
+    "stack_size",
+    "stack_sizes",
+    "check_mesh_arrays",
+    "METHODS",
+    "build",
+    "collapse_to_wide",
+    "collapse_tree",
+    "morton_keys",
+    "build_lbvh",
+]
+
 #: Bins per axis of the SAH split search.
 BINS = 16
 #: A node with at most this many triangles is a leaf.

@@ -18,6 +18,10 @@ import numpy as np
 
 from ..errors import UsageError
 
+__all__ = [
+    "Camera",
+]
+
 
 def _vector(name, value):
     try:

@@ -15,6 +15,20 @@ from ..errors import InvalidDataError, UsageError
 from ..reference import raycast as reference
 from .bvh import BVH
 
+__all__ = [
+    "Hits",
+    "cast",
+    "occluded",
+    "cast_camera",
+    "CAMERA_TILE",
+    "camera_parameters",
+    "enqueue_cast_camera",
+    "cast_options",
+    "camera_options",
+    "LISTED_SUPERSAMPLES",
+    "program_variants",
+]
+
 
 class Hits(NamedTuple):
     """Nearest hits of a batch of rays; misses have ``triangle = -1``, ``t = -1``, barycentrics 0."""

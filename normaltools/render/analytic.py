@@ -15,6 +15,14 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = [
+    "TRACE_TOLERANCE",
+    "MAX_STEPS",
+    "NEWTON_STEPS",
+    "cast_torus",
+    "torus_parameters",
+]
+
 #: Sphere tracing stops this close to the surface, relative to M + N.
 TRACE_TOLERANCE = 1e-7
 #: Most sphere-tracing steps per ray (grazing rays creep along the surface).

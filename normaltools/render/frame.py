@@ -21,6 +21,12 @@ from .. import runtime
 from ..raycast.cast import CAMERA_TILE, LISTED_SUPERSAMPLES, enqueue_cast_camera
 from ..shading import interpolate_options, shade_kernel_inputs, shade_options, shading_options
 
+__all__ = [
+    "kernel_options",
+    "program_variants",
+    "render_frame",
+]
+
 
 def kernel_options(supersample: int) -> tuple[str, ...]:
     """The build options of ``kernels/render.cl`` for N×N samples per pixel."""

@@ -20,6 +20,19 @@ from ..raycast import Camera
 from ..shading import LIGHTING, Light, Material, Surface, shade
 from .analytic import cast_torus, torus_parameters
 
+__all__ = [
+    "SHADOW_OFFSET",
+    "AnalyticTorus",
+    "Scene",
+    "Render",
+    "analytic_surface",
+    "TEXTURE_FILTERS",
+    "mip_lod",
+    "render",
+    "encode_srgb",
+    "side_by_side",
+]
+
 #: Shadow rays start this far off the surface, relative to the scene's size.
 SHADOW_OFFSET = 1e-4
 

@@ -19,6 +19,31 @@ from ..raycast import Camera
 from ..shading import Light, Material
 from .renderer import AnalyticTorus, Scene
 
+__all__ = [
+    "TORUS",
+    "SCENES",
+    "brick_height",
+    "brick_normal_map",
+    "quad",
+    "merge",
+    "wall_scene",
+    "two_planes_meshes",
+    "two_planes_scenes",
+    "torus_camera",
+    "torus_segments_for_camera",
+    "torus_mesh",
+    "torus_scene",
+    "bump_vs_displaced_scenes",
+    "mirrored_mesh",
+    "mirrored_scenes",
+    "prepare_mesh",
+    "mesh_scene",
+    "uv_sphere",
+    "preview_scenes",
+    "TessellationCheck",
+    "verify_torus_tessellation",
+]
+
 #: The notes' torus scene: radii, uv repeats, camera and light.
 TORUS = {"major": 6.0, "minor": 2.0, "uv_scale": (6.0, 2.0), "eye": (0.0, -18.0, 10.0),
          "target": (0.0, 0.0, 0.0), "up": (0.0, 0.0, 1.0), "fov": 45.0, "light": (10.0, -10.0, 15.0)}
