@@ -28,6 +28,7 @@ __all__ = [
     "MAX_BAND_BYTES",
     "MAX_SLOPE",
     "MAX_HEIGHT",
+    "ROWS_PER_ITEM",
     "height_from_image",
     "height_to_normal",
     "height_to_normal_map",
@@ -40,6 +41,7 @@ __all__ = [
     "kernel_defines",
     "program_variants",
     "kernel_build",
+    "local_size",
 ]
 
 log = logging.getLogger("normaltools")
@@ -67,7 +69,8 @@ _OUTPUTS = {  # (encoding bits) → (kernel define, dtype)
     8: ("OUTPUT_UNORM8", np.uint8),
     16: ("OUTPUT_UNORM16", np.uint16),
 }
-_ROWS_PER_ITEM = 8  # 8 beat 16 and 4 in every same-run A/B on PoCL (≈ 10–15%)
+#: Output rows each work item of the height kernel computes (its ``ROWS_PER_ITEM`` define).
+ROWS_PER_ITEM = 8  # 8 beat 16 and 4 in every same-run A/B on PoCL (≈ 10–15%)
 
 
 def height_from_image(image, *, channel: str = "luminance") -> np.ndarray:
@@ -490,7 +493,7 @@ def kernel_defines(filter: str, height_type: str, bits, channels: int) -> dict:
     "float" normals or 8/16-bit unorm) and its channels (3, or 4 for unorm RGBA)."""
     define, _ = _OUTPUTS[bits]
     return {f"FILTER_{filter.upper()}": None, "HEIGHT_T": _KERNEL_HEIGHT_TYPES[height_type][0], define: None,
-            "CHANNELS": 3 if bits == "float" else channels, "ROWS_PER_ITEM": _ROWS_PER_ITEM,
+            "CHANNELS": 3 if bits == "float" else channels, "ROWS_PER_ITEM": ROWS_PER_ITEM,
             "MAX_SLOPE_SQUARED": f"{MAX_SLOPE ** 2:.9g}f"}
 
 
@@ -517,7 +520,7 @@ def kernel_build(queue, options: dict) -> tuple[int, tuple[str, ...]]:
     return runtime.choose_vector_width(queue.context, "height", options)
 
 
-def _local_size(global_size):
+def local_size(global_size):
     """Work groups of up to 64 strips along a row (measured best on PoCL); any width divides."""
     return (math.gcd(global_size[0], 64), 1)
 
@@ -593,10 +596,10 @@ def _opencl_height_to_normal(queue, values, *, filter, border, sx, sy, bits, cha
         else:  # a GPU: one transfer each way
             source_buffer = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=source)
             output_buffer = cl.Buffer(context, mf.WRITE_ONLY, target.nbytes)
-        global_size = (-(-width // vector_width), -(-(r1 - r0) // _ROWS_PER_ITEM))
+        global_size = (-(-width // vector_width), -(-(r1 - r0) // ROWS_PER_ITEM))
         with np.errstate(over="ignore"):  # a scale beyond float32 is inf: the kernel flags it
             scale_x, scale_y = np.float32(sx), np.float32(sy)
-        kernel(queue, global_size, _local_size(global_size), source_buffer, row_buffer, col_buffer, np.int32(width),
+        kernel(queue, global_size, local_size(global_size), source_buffer, row_buffer, col_buffer, np.int32(width),
                np.int32(r1 - r0), scale_x, scale_y, output_buffer, flag_buffer)
         targets.append(target)
         output_buffers.append(output_buffer)

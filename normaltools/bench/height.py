@@ -235,7 +235,7 @@ def kernel_alone(heights, queue, strength):
     context = queue.context
     source = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=heights)
     target = cl.Buffer(context, mf.WRITE_ONLY, rows * width * 4)
-    per_item = height_module._ROWS_PER_ITEM
+    per_item = height_module.ROWS_PER_ITEM
     vw, build = height_module.kernel_build(queue, height_module.kernel_defines("sobel3", "float32", 8, 4))
     kernel = runtime.get_kernel(context, "height", "height_to_normal", build)
     row_table = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR,
@@ -243,7 +243,7 @@ def kernel_alone(heights, queue, strength):
     col_table = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR,
                           hostbuf=height_module.column_table(width, 1, "wrap", vw))
     global_size = (-(-width // vw), -(-rows // per_item))
-    local_size = height_module._local_size(global_size)
+    local_size = height_module.local_size(global_size)
     flag = cl.Buffer(context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=np.zeros(1, np.int32))
 
     def run():
