@@ -195,8 +195,6 @@ def _png_maps(n, result):
 def _png_contenders(folder, result):
     """Name → (pixels → PNG bytes): the package's writer, OpenImageIO's, and PyPI writers where
     installed (libdeflate, fpng, OpenCV)."""
-    from concurrent.futures import ThreadPoolExecutor
-
     from normaltools.io import png
 
     target = folder / "e.png"
@@ -211,12 +209,8 @@ def _png_contenders(folder, result):
         def run(pixels):
             if threads is None:
                 return b"".join(png.png_chunks(pixels, level=level))
-            shared, png._pool = png._pool, ThreadPoolExecutor(threads)
-            try:
+            with png.deflate_threads(threads):
                 return b"".join(png.png_chunks(pixels, level=level))
-            finally:
-                png._pool.shutdown()
-                png._pool = shared
         return run
 
     cores = len(os.sched_getaffinity(0))

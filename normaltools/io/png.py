@@ -29,6 +29,7 @@ streaming band writer (``normaltools.io.bands.write_bands``) are this one writer
 from __future__ import annotations
 
 import collections
+import contextlib
 import os
 import struct
 import sys
@@ -228,6 +229,26 @@ def _deflate_pool():
         return _pool
 
 
+@contextlib.contextmanager
+def deflate_threads(count: int):
+    """Deflate with a pool of ``count`` threads inside the ``with`` block, then with the shared
+    pool again (the benchmarks compare thread counts with it).
+
+    Parameters
+    ----------
+    count : int
+        Threads that deflate segments while the block runs.
+    """
+    global _pool
+    from concurrent.futures import ThreadPoolExecutor
+
+    shared, _pool = _pool, ThreadPoolExecutor(count)
+    try:
+        yield
+    finally:
+        _pool.shutdown()
+        _pool = shared
+
 def _deflate_segment(data, dictionary, level, prefix, final):
     """One segment as an IDAT chunk: (the chunk's bytes as a list, Adler-32 and length of
     ``data``, and when ``final`` the running CRC of the chunk so far, else None).
@@ -404,4 +425,5 @@ __all__ = [
     "zlib_header",
     "adler32_combine",
     "chunk",
+    "deflate_threads",
 ]
