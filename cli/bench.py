@@ -143,7 +143,7 @@ def run(args) -> int:
             raise UsageError(f"{args.compare}: not a normaltools bench document ({error})") from None
     if args.charts:
         try:
-            charts._pyplot()
+            charts.pyplot()
         except charts.MatplotlibMissing as error:
             raise NormaltoolsError(f"{error} — or run with --no-charts") from None
     queue = None

@@ -24,7 +24,9 @@ class MatplotlibMissing(ImportError):
     pass
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot on the Agg backend, set for small, stable SVGs; raises `MatplotlibMissing` when
+    matplotlib is not installed (the command line checks this before any work)."""
     try:
         import matplotlib
     except ImportError as error:
@@ -116,7 +118,7 @@ def _plain_ticks(ax):
 
 def figure(chart):
     """A matplotlib figure of one chart."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=SIZE_INCHES, layout="constrained")
     (_tradeoff if chart["kind"] == "tradeoff" else _curves)(ax, chart)
     ax.set_title(chart["title"], fontsize=9)
@@ -137,7 +139,7 @@ def figure(chart):
 
 def render(chart) -> dict:
     """``{".png": bytes, ".svg": bytes}`` of one chart."""
-    plt = _pyplot()
+    plt = pyplot()
     fig = figure(chart)
     out = {}
     try:
@@ -155,7 +157,7 @@ def write_charts(document, folder) -> list:
     atomically through ``normaltools.io``); returns the paths written."""
     from normaltools.io import atomic_output
 
-    _pyplot()  # fail before any work when matplotlib is missing
+    pyplot()  # fail before any work when matplotlib is missing
     folder = Path(folder)
     written = []
     for workload in document["workloads"].values():
