@@ -120,7 +120,7 @@ def test_a_failed_write_leaves_the_old_file_and_no_temporary(tmp_path, rng, monk
     # A TIFF: OpenImageIO writes it (PNGs are the package's own writer, tests/test_png.py).
     target = write_image(tmp_path / "out.tif", _pixels(rng, "uint8", 3))
     before = target.read_bytes()
-    real = images._oiio()
+    real = images.oiio_module()
 
     class FailingOutput:
         def __init__(self, output):
@@ -147,7 +147,7 @@ def test_a_failed_write_leaves_the_old_file_and_no_temporary(tmp_path, rng, monk
             def create(name):
                 return FailingOutput(real.ImageOutput.create(name))
 
-    monkeypatch.setattr(images, "_oiio", lambda: FakeOIIO())
+    monkeypatch.setattr(images, "oiio_module", lambda: FakeOIIO())
     with pytest.raises(ImageFileError, match="disk full"):
         write_image(target, _pixels(rng, "uint8", 3))
     assert target.read_bytes() == before

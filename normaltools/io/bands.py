@@ -28,7 +28,7 @@ import os
 import numpy as np
 
 from ..errors import ImageFileError, InvalidDataError
-from .images import (DEFAULT_ATTRIBUTES, _OIIO_TYPES, _oiio, _openable_name, check_output_path, read_back,
+from .images import (DEFAULT_ATTRIBUTES, OIIO_TYPES, oiio_module, openable_name, check_output_path, read_back,
                      reads_back_exactly)
 from .png import PngWriter, own_png_level
 from .publish import publication
@@ -72,7 +72,7 @@ class BandReader:
     """
 
     def __init__(self, path, *, max_pixels=None):
-        oiio = _oiio()
+        oiio = oiio_module()
         path = os.fsdecode(os.fspath(path))
         self.path = path
         if not os.path.isfile(path):
@@ -84,7 +84,7 @@ class BandReader:
         # A name that is not UTF-8 is read through a descriptor held as long as the reader (a
         # sequential format reopens it to decode again from the top).
         self._name = contextlib.ExitStack()
-        name = self._name.enter_context(_openable_name(path))
+        name = self._name.enter_context(openable_name(path))
         with captured_native_stderr() as chatter:
             self._input = oiio.ImageInput.open(name, config)
         if self._input is None:
@@ -100,7 +100,7 @@ class BandReader:
             raise ImageFileError(f"{path}: {self.width}x{self.height} is more than the {limit:,} pixels "
                                  "the streaming reader takes")
         native = str(spec.format)
-        self._format = native if native in (*_OIIO_TYPES.values(), "double") else "float"
+        self._format = native if native in (*OIIO_TYPES.values(), "double") else "float"
         self.dtype = np.dtype({"half": "float16", "float": "float32", "double": "float64"}.get(
             self._format, self._format))
         self._tile_height = spec.tile_height if spec.tile_width > 0 else 0
@@ -242,8 +242,8 @@ def _write_png_bands(staged, bands, width, height, channels, dtype, level):
 def _write_oiio_bands(staged, bands, width, height, channels, dtype, extension, attributes):
     """Scanline writes through OpenImageIO into the staged file; returns the last row written."""
     path = staged.target
-    oiio = _oiio()
-    spec = oiio.ImageSpec(width, height, channels, _OIIO_TYPES[dtype.name])
+    oiio = oiio_module()
+    spec = oiio.ImageSpec(width, height, channels, OIIO_TYPES[dtype.name])
     spec.attribute("oiio:ColorSpace", "Raw")
     spec.attribute("oiio:UnassociatedAlpha", 1)
     for key, value in {**DEFAULT_ATTRIBUTES.get(extension, {}), **(attributes or {})}.items():

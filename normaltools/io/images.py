@@ -50,6 +50,9 @@ __all__ = [
     "reads_back_exactly",
     "read_back",
     "same_file",
+    "OIIO_TYPES",
+    "oiio_module",
+    "openable_name",
 ]
 
 #: What each extension can store, by NumPy dtype (first = the natural choice).
@@ -77,9 +80,11 @@ READABLE_EXTENSIONS = (
 #: the same settings when it writes a PNG (attributes the package's writer does not follow).
 DEFAULT_ATTRIBUTES = {".png": {"png:compressionLevel": png.DEFAULT_LEVEL, "png:filter": png.PNG_FILTER_PAETH}}
 
-_OIIO_TYPES = {"uint8": "uint8", "uint16": "uint16", "float16": "half", "float32": "float"}
+#: NumPy dtype name → OpenImageIO pixel type, for the dtypes the writers take.
+OIIO_TYPES = {"uint8": "uint8", "uint16": "uint16", "float16": "half", "float32": "float"}
 
-def _oiio():
+def oiio_module():
+    """The OpenImageIO module, imported on first use (``import normaltools.io`` stays fast)."""
     import OpenImageIO
 
     return OpenImageIO
@@ -113,7 +118,7 @@ def read_image(path, *, max_pixels=None) -> np.ndarray:
     InvalidDataError
         The image has no pixels.
     """
-    oiio = _oiio()
+    oiio = oiio_module()
     path = os.fsdecode(os.fspath(path))
     if not os.path.exists(path):
         raise ImageFileError(f"{path}: file not found")
@@ -130,7 +135,7 @@ def read_image(path, *, max_pixels=None) -> np.ndarray:
     # stored, not premultiplied into the colour channels.
     config = oiio.ImageSpec()
     config.attribute("oiio:UnassociatedAlpha", 1)
-    with _openable_name(path) as name:
+    with openable_name(path) as name:
         chatter = None
         try:
             with captured_native_stderr() as chatter:
@@ -169,7 +174,7 @@ def _read_pixels(image_input, path, limit, *, explicit):
             f"${MAX_PIXELS_VARIABLE}=N if the memory is there"
         )
     native = str(spec.format)
-    requested = native if native in (*_OIIO_TYPES.values(), "double") else "float"  # float64 stays
+    requested = native if native in (*OIIO_TYPES.values(), "double") else "float"  # float64 stays
     try:
         pixels = image_input.read_image(0, 0, 0, spec.nchannels, requested)
     except MemoryError:
@@ -183,7 +188,7 @@ def _read_pixels(image_input, path, limit, *, explicit):
 
 
 @contextlib.contextmanager
-def _openable_name(path: str):
+def openable_name(path: str):
     """A name OpenImageIO can open for ``path``. OpenImageIO's Python API takes only UTF-8
     ``str``; a name that is not UTF-8 is opened here with ``os.open`` and handed over as
     ``/proc/self/fd/N`` (Linux), which OpenImageIO opens like any file, finding the format from
@@ -400,9 +405,9 @@ def stage_image(staged, pixels, *, attributes=None) -> None:
         for data in png.png_chunks(pixels, level=level):
             staged.write(data)
         return
-    oiio = _oiio()
+    oiio = oiio_module()
     height, width, channels = pixels.shape
-    spec = oiio.ImageSpec(width, height, channels, _OIIO_TYPES[pixels.dtype.name])
+    spec = oiio.ImageSpec(width, height, channels, OIIO_TYPES[pixels.dtype.name])
     spec.attribute("oiio:ColorSpace", "Raw")
     spec.attribute("oiio:UnassociatedAlpha", 1)  # alpha is stored as given, colour untouched
     for key, value in settings.items():
@@ -470,7 +475,7 @@ def read_back(staged, shape, dtype, last_row=None) -> None:
     """Reopen a staged image written by OpenImageIO (whose PNG writer reports no full disk): its
     header must say ``shape`` (H, W, C) and its last scanline decode, and equal ``last_row``
     when given (lossless formats). Used by ``write_image`` and the band writer."""
-    oiio = _oiio()
+    oiio = oiio_module()
     path = staged.target
     height, width, channels = shape
     with captured_native_stderr():
@@ -486,7 +491,7 @@ def read_back(staged, shape, dtype, last_row=None) -> None:
                 raise ImageFileError(
                     f"{path}: writing failed (read back as {spec.width}x{spec.height}x{spec.nchannels})"
                 )
-            kind = _OIIO_TYPES[np.dtype(dtype).name]
+            kind = OIIO_TYPES[np.dtype(dtype).name]
             if spec.tile_width > 0:  # tiled (a GeoTIFF of the band writer): the last row of tiles
                 first = (height - 1) // spec.tile_height * spec.tile_height
                 last = image_input.read_tiles(0, 0, 0, width, first, height, 0, 1, 0, channels, kind)

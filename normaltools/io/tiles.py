@@ -96,7 +96,7 @@ def read_tiles(path, *, tile: int = DEFAULT_TILE, max_pixels=None) -> TileSource
     import dask.array as da
 
     from .bands import MAX_STREAM_PIXELS, read_geotiff_tags, _nodata
-    from .images import _oiio, _openable_name
+    from .images import oiio_module, openable_name
     from .native import captured_native_stderr, oiio_error
 
     limit = MAX_STREAM_PIXELS if max_pixels is None else int(max_pixels)
@@ -108,8 +108,8 @@ def read_tiles(path, *, tile: int = DEFAULT_TILE, max_pixels=None) -> TileSource
     if not os.path.isfile(path):
         raise ImageFileError(f"{path}: file not found" if not os.path.exists(path) else
                              f"{path}: not a regular file or zarr store")
-    oiio = _oiio()
-    with captured_native_stderr() as chatter, _openable_name(path) as name:
+    oiio = oiio_module()
+    with captured_native_stderr() as chatter, openable_name(path) as name:
         image_input = oiio.ImageInput.open(name)
     if image_input is None:
         raise ImageFileError(f"{path}: not a readable image ({oiio_error() or chatter.text or 'unknown format'})")
@@ -189,7 +189,7 @@ class _RegionReader:
         self.ndim = len(self.shape)
 
     def __getitem__(self, key):
-        from .images import _oiio, _openable_name
+        from .images import oiio_module, openable_name
         from .native import captured_native_stderr, oiio_error
 
         key = key if isinstance(key, tuple) else (key,)
@@ -198,10 +198,10 @@ class _RegionReader:
         channels = self.channels
         if r1 <= r0 or c1 <= c0:
             return np.empty((max(0, r1 - r0), max(0, c1 - c0), channels)[:self.ndim], self.dtype)
-        oiio = _oiio()
+        oiio = oiio_module()
         config = oiio.ImageSpec()
         config.attribute("oiio:UnassociatedAlpha", 1)
-        with captured_native_stderr() as chatter, _openable_name(self.path) as name:
+        with captured_native_stderr() as chatter, openable_name(self.path) as name:
             image_input = oiio.ImageInput.open(name, config)
             if image_input is None:
                 raise ImageFileError(f"{self.path}: not a readable image ({oiio_error() or chatter.text})")
