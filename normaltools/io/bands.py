@@ -109,7 +109,7 @@ class BandReader:
         self.geotiff, self.nodata = ({}, None)
         if os.path.splitext(path)[1].lower() in _TIFF:
             self.geotiff = read_geotiff_tags(path)
-            self.nodata = _nodata(self.geotiff.get(42113))
+            self.nodata = nodata_value(self.geotiff.get(42113))
 
     def read_rows(self, begin: int, end: int) -> np.ndarray:
         """Rows ``begin`` to ``end`` (exclusive) as an ``(end − begin, W, C)`` array."""
@@ -190,7 +190,9 @@ def read_geotiff_tags(path) -> dict:
         return {}
 
 
-def _nodata(entry):
+def nodata_value(entry):
+    """The finite nodata value of a GDAL_NODATA TIFF tag (42113) entry, else None (no tag, not
+    a number, or NaN, which is non-finite already)."""
     if entry is None:
         return None
     try:
@@ -314,4 +316,4 @@ def _write_tiff_bands(temporary, bands, width, height, channels, dtype, geotiff)
     return last[0] if last else None
 
 
-__all__ = ["BandReader", "GEOTIFF_TAGS", "MAX_STREAM_PIXELS", "image_size", "read_geotiff_tags", "write_bands"]
+__all__ = ["BandReader", "GEOTIFF_TAGS", "MAX_STREAM_PIXELS", "image_size", "read_geotiff_tags", "write_bands", "nodata_value"]
