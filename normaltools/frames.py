@@ -41,6 +41,8 @@ __all__ = [
     "frame_errors",
     "kernel_options",
     "program_variants",
+    "check_vertex_array",
+    "check_indices",
 ]
 
 #: The two forms of the notes' fixed "tangent = up" rule; both give the same T.
@@ -118,7 +120,10 @@ class TangentFrames(NamedTuple):
         return int(np.count_nonzero(self.status & int(flag)))
 
 
-def _float_array(name, values, columns):
+def check_vertex_array(name, values, columns):
+    """``values`` as an ``(n, columns)`` floating array (integers become float64); raises
+    `UsageError` for another shape and `InvalidDataError` for NaN or infinite values, naming
+    ``name``."""
     array = np.asarray(values)
     if array.ndim != 2 or array.shape[1] != columns:
         raise UsageError(f"{name} must have shape (n, {columns}), not {array.shape}")
@@ -129,7 +134,9 @@ def _float_array(name, values, columns):
     return array
 
 
-def _index_array(indices, vertex_count):
+def check_indices(indices, vertex_count):
+    """``indices`` as an ``(F, 3)`` integer array; raises `UsageError` for another shape or dtype
+    and `InvalidDataError` for an index outside ``0 .. vertex_count - 1``."""
     indices = np.asarray(indices)
     if indices.ndim != 2 or indices.shape[1] != 3 or not np.issubdtype(indices.dtype, np.integer):
         raise UsageError(f"indices must be an (F, 3) integer array, not {indices.dtype} {indices.shape}")
@@ -222,19 +229,19 @@ def lengyel_tangents(positions, normals, uv, indices, *, weld=None, backend=None
     vertex's own N, ``w = sign(dot(cross(N, T'), ΣB))``. Without ``weld``, seam vertices of a mesh
     with duplicated seams see the triangles of one side only.
     """
-    positions = _float_array("positions", positions, 3)
+    positions = check_vertex_array("positions", positions, 3)
     dtype = _compute_dtype(positions)
     positions = positions.astype(dtype, copy=False)
     vertex_count = len(positions)
-    normals = _float_array("normals", normals, 3)
-    uv = _float_array("uv", uv, 2).astype(dtype, copy=False)
+    normals = check_vertex_array("normals", normals, 3)
+    uv = check_vertex_array("uv", uv, 2).astype(dtype, copy=False)
     if len(normals) != vertex_count or len(uv) != vertex_count:
         raise UsageError(
             f"positions, normals and uv need one row per vertex ({vertex_count}), "
             f"not {len(normals)} normals and {len(uv)} uv"
         )
     normals = _unit_normals(normals, dtype)
-    indices = _index_array(indices, vertex_count)
+    indices = check_indices(indices, vertex_count)
     weld = _check_weld(weld, vertex_count)
 
     def numpy():
@@ -427,7 +434,7 @@ def fixed_up_tangents(normals, *, up=(0.0, 1.0, 0.0), method="gram-schmidt", bac
     """
     if not isinstance(method, str) or method not in FIXED_UP_METHODS:
         raise UsageError(f"method must be one of {', '.join(FIXED_UP_METHODS)}, not {method!r}")
-    normals = _float_array("normals", normals, 3)
+    normals = check_vertex_array("normals", normals, 3)
     dtype = _compute_dtype(normals)
     normals = _unit_normals(normals, dtype)
     try:
@@ -515,11 +522,11 @@ def vertex_normals(positions, indices, *, weld=None, backend=None, queue=None):
     normals : (V, 3) ndarray, the dtype of ``positions``; (0, 0, 1) where there is no area
     valid : (V,) bool, False where there was no area (unused or degenerate-only vertices)
     """
-    positions = _float_array("positions", positions, 3)
+    positions = check_vertex_array("positions", positions, 3)
     dtype = _compute_dtype(positions)
     positions = _within_cross_product_range(positions.astype(dtype, copy=False))
     vertex_count = len(positions)
-    indices = _index_array(indices, vertex_count)
+    indices = check_indices(indices, vertex_count)
     weld = _check_weld(weld, vertex_count)
 
     def numpy():

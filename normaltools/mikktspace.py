@@ -16,7 +16,7 @@ import numpy as np
 
 from . import mikktspace_topology, runtime
 from .errors import InvalidDataError, UsageError
-from .frames import Mesh, TangentFrames, _float_array, _index_array
+from .frames import Mesh, TangentFrames, check_vertex_array, check_indices
 from .reference import mikktspace as reference
 
 __all__ = [
@@ -57,16 +57,16 @@ def mikktspace_tangents(positions, normals, uv, indices, *, backend=None, queue=
     basis: MikkTSpace" has the summary. Agreement with the original C (tests/test_mikktspace.py):
     identical w and splits, tangents within 0.005° on well-shaped meshes.
     """
-    positions = _float_array("positions", positions, 3)
+    positions = check_vertex_array("positions", positions, 3)
     vertex_count = len(positions)
-    normals = _float_array("normals", normals, 3)
-    uv = _float_array("uv", uv, 2)
+    normals = check_vertex_array("normals", normals, 3)
+    uv = check_vertex_array("uv", uv, 2)
     if len(normals) != vertex_count or len(uv) != vertex_count:
         raise UsageError(
             f"positions, normals and uv need one row per vertex ({vertex_count}), "
             f"not {len(normals)} normals and {len(uv)} uv"
         )
-    indices = _index_array(indices, vertex_count)
+    indices = check_indices(indices, vertex_count)
     with np.errstate(over="ignore"):
         too_large = (np.abs(positions) > 1e18).any() or (np.abs(uv) > 1e18).any()
     if too_large:
