@@ -20,6 +20,7 @@ __all__ = [
 
 
 def check_border(border: str) -> str:
+    """``border`` when it is one of `BORDERS`; raises `UsageError` otherwise."""
     if not isinstance(border, str) or border not in BORDERS:
         raise UsageError(f"border must be one of {', '.join(BORDERS)}, not {border!r}")
     return border

@@ -54,6 +54,7 @@ def _check_count(count):
 
 
 def check_encoding(encoding: str, bits) -> None:
+    """Raise `UsageError` unless ``encoding`` is one of `ENCODINGS` and ``bits`` a storage it has."""
     if not isinstance(encoding, str) or encoding not in ENCODINGS:
         raise UsageError(f"encoding must be one of {', '.join(ENCODINGS)}, not {encoding!r}")
     try:

@@ -36,12 +36,14 @@ def normal_field(normals, *, what: str = "normals") -> np.ndarray:
 
 
 def check_y(y: str, *, name: str = "y") -> str:
+    """``y`` when it is ``"opengl"`` or ``"directx"``; raises `UsageError` naming ``name`` otherwise."""
     if y not in Y_CONVENTIONS:
         raise UsageError(f"{name} must be 'opengl' or 'directx', not {y!r}")
     return y
 
 
 def finite_number(value, *, name: str) -> float:
+    """``value`` as a finite float; raises `UsageError` naming ``name`` otherwise."""
     try:
         value = float(value)
     except (TypeError, ValueError):

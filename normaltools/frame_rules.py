@@ -41,6 +41,7 @@ class FrameStatus(enum.IntFlag):
     UP_PARALLEL = 8
 
 
+#: The status bits whose vertices get a fallback frame (no usable computed tangent).
 FALLBACK = FrameStatus.NO_CONTRIBUTION | FrameStatus.TANGENT_PARALLEL | FrameStatus.UP_PARALLEL
 
 

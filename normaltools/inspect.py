@@ -122,11 +122,13 @@ class NormalMapReport:
 
 
 def srgb_to_linear(c):
+    """The sRGB transfer function undone: encoded values in [0, 1] to linear, as float32."""
     c = np.asarray(c, dtype=np.float32)
     return np.where(c <= 0.04045, c / 12.92, ((np.maximum(c, 0.04045) + 0.055) / 1.055) ** 2.4).astype(np.float32)
 
 
 def linear_to_srgb(v):
+    """The sRGB transfer function: linear values in [0, 1] to encoded, as float32."""
     v = np.asarray(v, dtype=np.float32)
     return np.where(v <= 0.0031308, v * 12.92, 1.055 * np.maximum(v, 0.0031308) ** (1 / 2.4) - 0.055).astype(np.float32)
 

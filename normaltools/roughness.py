@@ -31,6 +31,7 @@ __all__ = [
     "encode_roughness",
 ]
 
+#: Roughness prefilter rules: how each widens α from the mean normal length.
 ROUGHNESS_RULES = {
     "vmf": "α'² = α² + 2/κ, κ = (3r − r³)/(1 − r²) (docs/conventions.md; moment matching)",
     "filament": "α'² = α² + min(1/(2κ), 0.04), as Filament's roughness-prefilter",

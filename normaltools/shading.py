@@ -115,6 +115,8 @@ class Surface(NamedTuple):
 
 
 class Shaded(NamedTuple):
+    """What `shade` returns for each shaded point."""
+
     #: (P, 3) float32 linear colour (the background where nothing was hit).
     color: np.ndarray
     #: (P, 3) float32 world shading normal (zero where nothing was hit).

@@ -73,6 +73,7 @@ def check_scalars(values):
 
 
 def check_quality(quality: str) -> None:
+    """Raise `UsageError` unless ``quality`` is one of `QUALITIES`."""
     if quality not in QUALITIES:
         raise UsageError(f"quality must be one of {', '.join(QUALITIES)}, not {quality!r}")
 

@@ -27,10 +27,12 @@ from .encoder import QUALITIES, block_grid, check_normals, check_quality, check_
 
 # --- Khronos Data Format Specification 1.3 (khr_df.h): the KTX2 descriptor of each format -------
 
+#: Colour models, sample data types and channel ids of khr_df.h.
 KHR_DF_MODEL_RGBSDA, KHR_DF_MODEL_BC1A, KHR_DF_MODEL_BC3, KHR_DF_MODEL_BC4 = 1, 128, 130, 131
 KHR_DF_MODEL_BC5, KHR_DF_MODEL_BC7, KHR_DF_MODEL_ETC2, KHR_DF_MODEL_ASTC = 132, 134, 161, 162
 KHR_DF_SAMPLE_DATATYPE_SIGNED, KHR_DF_SAMPLE_DATATYPE_FLOAT = 0x40, 0x80
 CHANNEL_RED, CHANNEL_GREEN, CHANNEL_BLUE, CHANNEL_ALPHA = 0, 1, 2, 15  # also BC4/BC5/ETC2 red, green; BCn colour = 0
+#: Sample lower and upper bounds: unsigned and signed normalized blocks, float samples.
 UNORM_BLOCK = (0, 0xFFFFFFFF)
 SNORM_BLOCK = (0x80000000, 0x7FFFFFFF)
 FLOAT_RANGE = (0xBF800000, 0x3F800000)  # -1.0f, 1.0f

@@ -34,6 +34,7 @@ def write_chunks(path, chunks, *, inputs=(), overwrite=True, transaction=None) -
 
 
 def read_bytes(path) -> bytes:
+    """The whole file at ``path``; an `OSError` becomes an `ImageFileError` naming it."""
     try:
         return Path(path).read_bytes()
     except OSError as error:

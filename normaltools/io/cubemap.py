@@ -102,6 +102,7 @@ _CUBE_ATTRIBUTES = {"textureformat": "CubeFace Environment"}
 _KTX2_FORMATS = {np.dtype(np.uint8): "rgba8", np.dtype(np.float16): "rgba16f"}
 
 # --- KTX 1.1 (Khronos) -------------------------------------------------------------------------
+#: The KTX 1.1 file identifier (its first 12 bytes).
 KTX_IDENTIFIER = bytes([0xAB, 0x4B, 0x54, 0x58, 0x20, 0x31, 0x31, 0xBB, 0x0D, 0x0A, 0x1A, 0x0A])
 _KTX_ENDIANNESS = 0x04030201
 _GL_RGB, _GL_RGBA = 0x1907, 0x1908

@@ -52,19 +52,20 @@ __all__ = [
     "read_dds",
 ]
 
+#: The file's first four bytes, then the sizes of DDS_HEADER and DDS_PIXELFORMAT (ddraw.h).
 MAGIC = b"DDS "
 HEADER_SIZE = 124
 PIXEL_FORMAT_SIZE = 32
-# dwFlags
+#: DDS_HEADER.dwFlags bits.
 DDSD_CAPS, DDSD_HEIGHT, DDSD_WIDTH, DDSD_PITCH = 0x1, 0x2, 0x4, 0x8
 DDSD_PIXELFORMAT, DDSD_MIPMAPCOUNT, DDSD_LINEARSIZE = 0x1000, 0x20000, 0x80000
-# DDS_PIXELFORMAT.dwFlags
+#: DDS_PIXELFORMAT.dwFlags bits.
 DDPF_ALPHAPIXELS, DDPF_FOURCC, DDPF_RGB = 0x1, 0x4, 0x40
-# dwCaps, dwCaps2
+#: DDS_HEADER.dwCaps and dwCaps2 bits.
 DDSCAPS_COMPLEX, DDSCAPS_TEXTURE, DDSCAPS_MIPMAP = 0x8, 0x1000, 0x400000
 DDSCAPS2_CUBEMAP = 0x200
 DDSCAPS2_CUBEMAP_ALLFACES = 0x400 | 0x800 | 0x1000 | 0x2000 | 0x4000 | 0x8000
-# DDS_HEADER_DXT10
+#: DDS_HEADER_DXT10 values: resource dimension, misc flag, alpha mode.
 D3D10_RESOURCE_DIMENSION_TEXTURE2D = 3
 DDS_RESOURCE_MISC_TEXTURECUBE = 0x4
 DDS_ALPHA_MODE_UNKNOWN = 0
@@ -80,6 +81,7 @@ LEGACY_MASKS = {
 
 
 def check_dds_format(path, format: str, *, legacy: bool) -> None:
+    """Raise `UsageError` unless a DDS file can hold ``format`` (with a legacy header when ``legacy``)."""
     if texture_format(format).dxgi is None:
         raise UsageError(f"{path}: DDS has no DXGI format for {format}; write a .ktx2 file instead")
     if legacy and TEXTURE_FORMATS[format].fourcc is None and format not in LEGACY_MASKS:

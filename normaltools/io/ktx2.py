@@ -47,12 +47,13 @@ __all__ = [
     "read_ktx2",
 ]
 
+#: The KTX2 file identifier (its first 12 bytes), and supercompression scheme 0 (none).
 IDENTIFIER = bytes([0xAB, 0x4B, 0x54, 0x58, 0x20, 0x32, 0x30, 0xBB, 0x0D, 0x0A, 0x1A, 0x0A])
 SUPERCOMPRESSION_NONE = 0
 _FORMAT_BY_VK = {spec.vk_format: name for name, spec in TEXTURE_FORMATS.items()}
 
-# Khronos Data Format Specification 1.3 (khr_df.h); each format's model and samples are its
-# registry row's (dfd_model, samples: bit offset, bit length, channel with qualifiers, lower, upper).
+#: Khronos Data Format Specification 1.3 (khr_df.h); each format's model and samples are its
+#: registry row's (dfd_model, samples: bit offset, bit length, channel with qualifiers, lower, upper).
 KHR_DF_VENDORID_KHRONOS = 0
 KHR_DF_KHR_DESCRIPTORTYPE_BASICFORMAT = 0
 KHR_DF_VERSIONNUMBER_1_3 = 2
@@ -119,6 +120,7 @@ def ktx2_layout(texture: Texture):
 
 
 def check_ktx2_format(path, format: str) -> None:
+    """Raise `UsageError` unless a KTX2 file can hold ``format`` (a `TEXTURE_FORMATS` name)."""
     if format not in TEXTURE_FORMATS:
         raise UsageError(f"{path}: KTX2 output holds {', '.join(TEXTURE_FORMATS)}, not {format}")
 

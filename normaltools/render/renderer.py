@@ -91,6 +91,8 @@ class Scene:
 
 
 class Render(NamedTuple):
+    """What `render` returns: the picture and, per pixel, what the rays found."""
+
     #: (H, W, 3) float32 linear colour.
     image: np.ndarray
     #: (H, W) float32 fraction of each pixel's samples that hit the surface.

@@ -151,6 +151,7 @@ def two_planes_scenes(*, size=(256, 256), normal_map=None, light=None, material=
 
 
 def torus_camera(size, *, eye=TORUS["eye"], target=TORUS["target"], up=TORUS["up"], fov=TORUS["fov"]):
+    """The torus scenes' camera for a ``(width, height)`` picture (`TORUS`'s view unless given)."""
     return Camera(eye=eye, target=target, up=up, fov=fov, width=size[0], height=size[1])
 
 
