@@ -202,7 +202,7 @@ def _run_batch(args, jobs, bits) -> int:
         from tqdm import tqdm
 
         progress = tqdm(total=len(jobs), unit="file", file=sys.stderr, leave=False)
-    from normaltools.io.native import exclusive_stderr
+    from normaltools.native import exclusive_stderr
 
     failures = 0
     started = time.perf_counter()
@@ -234,7 +234,7 @@ def _log_records_uncaptured():
     standard error between other threads' captures of it, as ``exclusive_stderr`` lines do."""
     import contextlib
 
-    from normaltools.io.native import exclusive_stderr
+    from normaltools.native import exclusive_stderr
 
     class Handler(logging.StreamHandler):
         def emit(self, record):

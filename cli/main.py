@@ -185,7 +185,7 @@ def _log_to_stderr(debug: bool):
     configured the ``normaltools`` logger."""
     import logging
 
-    from normaltools.io.native import exclusive_stderr
+    from normaltools.native import exclusive_stderr
 
     class Handler(logging.StreamHandler):
         def emit(self, record):

@@ -112,7 +112,7 @@ _EXPORTS = {
     "image_size": "io.bands",
     "read_geotiff_tags": "io.bands",
     "is_zarr_store": "io.tiles",
-    "exclusive_stderr": "io.native",
+    "exclusive_stderr": "native",
     "NormaltoolsError": "errors",
     "UsageError": "errors",
     "InvalidDataError": "errors",

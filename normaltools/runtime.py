@@ -548,8 +548,8 @@ def _interruptible(work):
 def _stderr_to_debug_log(what: str):
     """Send what native code writes to file descriptor 2 during the block to the debug log:
     clang inside the OpenCL driver prints its diagnostics ("16 warnings generated.") straight to
-    the process's standard error, past Python (``io.native.captured_native_stderr``)."""
-    from .io.native import captured_native_stderr
+    the process's standard error, past Python (``native.captured_native_stderr``)."""
+    from .native import captured_native_stderr
 
     with captured_native_stderr() as captured:
         yield

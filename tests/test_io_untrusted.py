@@ -28,7 +28,7 @@ from normaltools.errors import ImageFileError, InvalidDataError, UsageError
 from normaltools.io import read_image, read_ktx_cubemap, read_mesh, write_image
 from normaltools.io import cubemap as cube_files
 from normaltools.io import mesh as mesh_io
-from normaltools.io.native import captured_native_stderr, oiio_error
+from normaltools.native import captured_native_stderr, oiio_error
 from normaltools.torus import tessellate_torus
 
 from comparison import assert_equal

@@ -37,11 +37,8 @@ NOT_AT_TOP_LEVEL = {
 #: Private names one module may take from another, and why. None today.
 ALLOWED_CROSSINGS: dict[tuple[str, str, str], str] = {}
 
-#: Imports (importer, imported) left out of the cycle check, and why: each closes a cycle.
-ALLOWED_CYCLE_EDGES: dict[tuple[str, str], str] = {
-    ("normaltools.runtime", "normaltools.io"):
-        "runtime's lazy `from .io.native import` runs io/__init__, which imports the runtime",
-}
+#: Imports (importer, imported) left out of the cycle check, and why: each closes a cycle. None today.
+ALLOWED_CYCLE_EDGES: dict[tuple[str, str], str] = {}
 
 
 def _module_name(path: Path) -> str:

@@ -3,8 +3,9 @@
 ``images`` reads and writes pixels through OpenImageIO; the cube map containers, the mesh
 formats and animated PNGs (``apng``, encoded by Pillow) have modules of their own. Every writer
 publishes through ``publish`` (staged in the target folder, verified, then linked or renamed into
-place; several outputs as one transaction);
-``native`` keeps native libraries' stderr lines and undecodable error strings out of the user's way.
+place; several outputs as one transaction). ``normaltools.native`` (outside the package: the
+runtime uses it too) keeps native libraries' stderr lines and undecodable error strings out of the
+user's way.
 """
 
 from .images import (

@@ -32,7 +32,7 @@ from .images import (DEFAULT_ATTRIBUTES, OIIO_TYPES, oiio_module, openable_name,
                      reads_back_exactly)
 from .png import PngWriter, own_png_level
 from .publish import publication
-from .native import captured_native_stderr, oiio_error
+from ..native import captured_native_stderr, oiio_error
 
 #: Pixels the streaming reader accepts (its own bound, not ``max_image_pixels()``, since it never
 #: holds the image): 2^36, a 262144² heightfield. One band of rows must still fit in memory.

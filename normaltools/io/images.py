@@ -29,7 +29,7 @@ import numpy as np
 
 from ..errors import ImageFileError, InvalidDataError, UsageError
 from . import png
-from .native import captured_native_stderr, oiio_error, one_line
+from ..native import captured_native_stderr, oiio_error, one_line
 from .publish import publication
 
 __all__ = [

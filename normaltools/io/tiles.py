@@ -97,7 +97,7 @@ def read_tiles(path, *, tile: int = DEFAULT_TILE, max_pixels=None) -> TileSource
 
     from .bands import MAX_STREAM_PIXELS, read_geotiff_tags, nodata_value
     from .images import oiio_module, openable_name
-    from .native import captured_native_stderr, oiio_error
+    from ..native import captured_native_stderr, oiio_error
 
     limit = MAX_STREAM_PIXELS if max_pixels is None else int(max_pixels)
     path = os.fsdecode(os.fspath(path))
@@ -190,7 +190,7 @@ class _RegionReader:
 
     def __getitem__(self, key):
         from .images import oiio_module, openable_name
-        from .native import captured_native_stderr, oiio_error
+        from ..native import captured_native_stderr, oiio_error
 
         key = key if isinstance(key, tuple) else (key,)
         rows, cols = (k.indices(n) for k, n in zip(key[:2], self.shape[:2]))

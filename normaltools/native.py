@@ -9,6 +9,9 @@ its own message when the call fails and drops it when the call succeeds.
 OpenImageIO's ``geterror()`` decodes the library's message as UTF-8 and raises
 ``UnicodeDecodeError`` when the message quotes bytes of a corrupt file; ``oiio_error`` returns
 the message with such bytes escaped instead.
+
+A module of the package, not of ``normaltools.io``: the OpenCL runtime captures the compiler's
+stderr with it, and importing it must not run ``io/__init__`` (which imports the runtime).
 """
 
 from __future__ import annotations
