@@ -25,7 +25,31 @@ __all__ = [
 
 
 def check_blend_options(*, method="rnm", strength=1.0, tile=(1, 1), y="opengl", detail_y=None):
-    """Validate blend options without data; returns (strength, (tile_x, tile_y))."""
+    """Validate blend options without data (``blend_normals`` runs the same checks).
+
+    Parameters
+    ----------
+    method : str
+        One of ``BLEND_METHODS``.
+    strength : float
+        Finite detail strength.
+    tile : (float, float)
+        Positive, finite repeats of the detail map along x and y.
+    y : {"opengl", "directx"}
+        Green convention of the base map.
+    detail_y : {"opengl", "directx"}, optional
+        The detail's convention when it differs from ``y``.
+
+    Returns
+    -------
+    strength : float
+    tile : (float, float)
+
+    Raises
+    ------
+    UsageError
+        An option outside its choices or range.
+    """
     if method not in BLEND_METHODS:
         raise UsageError(f"method must be one of {', '.join(BLEND_METHODS)}, not {method!r}")
     strength = finite_number(strength, name="strength")

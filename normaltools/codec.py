@@ -54,7 +54,15 @@ def _check_count(count):
 
 
 def check_encoding(encoding: str, bits) -> None:
-    """Raise `UsageError` unless ``encoding`` is one of `ENCODINGS` and ``bits`` a storage it has."""
+    """Raise `UsageError` unless ``encoding`` is one of `ENCODINGS` and ``bits`` a storage it has.
+
+    Parameters
+    ----------
+    encoding : str
+        One of ``ENCODINGS``.
+    bits : {8, 16, "half", "float"}
+        The storage (``STORAGE``).
+    """
     if not isinstance(encoding, str) or encoding not in ENCODINGS:
         raise UsageError(f"encoding must be one of {', '.join(ENCODINGS)}, not {encoding!r}")
     try:

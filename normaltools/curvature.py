@@ -30,7 +30,21 @@ CURVATURE_BORDERS = ("wrap", "reflect")
 
 
 def check_curvature_options(*, scales=(1.0,), y="opengl", border="wrap"):
-    """Validate the options; returns the scales as a tuple of floats."""
+    """Validate curvature options without data (``normal_curvature`` runs the same checks).
+
+    Parameters
+    ----------
+    scales : sequence of float
+        Gaussian scales in texels.
+    y : {"opengl", "directx"}
+    border : str
+        One of ``CURVATURE_BORDERS``.
+
+    Returns
+    -------
+    tuple of float
+        The scales.
+    """
     check_y(y)
     if border not in CURVATURE_BORDERS:
         raise UsageError(f"border must be one of {', '.join(CURVATURE_BORDERS)}, not {border!r}")
@@ -90,6 +104,13 @@ def normal_curvature(normals, *, scales=(1.0,), y: str = "opengl", border: str =
 
 def curvature_mask(curvature, *, gain: float = 1.0) -> np.ndarray:
     """The grey mask ``0.5 + 0.5·clip(gain·κ, −1, 1)``: convex light, concave dark, flat 0.5.
+
+    Parameters
+    ----------
+    curvature : (H, W) array_like
+        Curvature κ, as ``normal_curvature`` returns it.
+    gain : float
+        Scale of κ before clipping.
 
     Returns
     -------

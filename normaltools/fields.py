@@ -43,7 +43,19 @@ def check_y(y: str, *, name: str = "y") -> str:
 
 
 def finite_number(value, *, name: str) -> float:
-    """``value`` as a finite float; raises `UsageError` naming ``name`` otherwise."""
+    """``value`` as a finite float; raises `UsageError` naming ``name`` otherwise.
+
+    Parameters
+    ----------
+    value : object
+        Anything ``float()`` takes.
+    name : str
+        The option's name, for the message.
+
+    Returns
+    -------
+    float
+    """
     try:
         value = float(value)
     except (TypeError, ValueError):
@@ -54,10 +66,23 @@ def finite_number(value, *, name: str) -> float:
 
 
 def normals_from_image(image, *, encoding: str = "rgb", backend: str | None = None, queue=None) -> np.ndarray:
-    """Decoded (H, W, 3) float32 normals of a stored map as ``read_image`` returns it.
+    """Decoded normals of a stored map as ``read_image`` returns it.
 
     rgb takes the first three channels (alpha is ignored); xy and oct the first two (a third
     channel, B = 0 as two-channel maps are written, is ignored).
+
+    Parameters
+    ----------
+    image : (H, W, C) ndarray
+        Stored texels, any dtype ``decode_normals`` takes.
+    encoding : {"rgb", "xy", "oct"}
+        One of ``ENCODINGS``.
+    backend : {"auto", "opencl", "numpy"}, optional
+    queue : pyopencl.CommandQueue, optional
+
+    Returns
+    -------
+    normals : (H, W, 3) float32
     """
     from .choices import ENCODINGS
     from .codec import decode_normals

@@ -457,6 +457,18 @@ def unit_heights(array, *, keep_float64: bool = False) -> np.ndarray:
     """The dtype policy for heights, written once: integers map to [0, 1] as float32 (unsigned
     from 0 to their maximum, uint8 / 255 and uint16 / 65535; signed from their minimum to their
     maximum); floats are used as they are, in float32 (float64 too with ``keep_float64``).
+
+    Parameters
+    ----------
+    array : array_like
+        Heights of any real dtype.
+    keep_float64 : bool
+        Keep float64 input as float64.
+
+    Returns
+    -------
+    ndarray
+        float32 (or float64), of ``array``'s shape.
     """
     array = np.asarray(array)
     if array.dtype.kind == "b":

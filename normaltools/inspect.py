@@ -422,12 +422,30 @@ def _statistics(image, values, layout):
 def repair_normal_map(image, report: NormalMapReport, *, y: str = "opengl", bits=None, backend: str | None = None,
                       queue=None) -> np.ndarray:
     """The map with its findings repaired: sRGB undone, green flipped to ``y`` (when the report's
-    convention is the other one), vectors renormalized; same channel layout, stored as ``bits``
-    (8, 16, "half", "float"; default the input's storage; other channels such as alpha keep their
-    unit value).
+    convention is the other one), vectors renormalized; same channel layout.
 
-    Raises ``InvalidDataError`` for a map the report calls not a normal map, or whose two-channel
-    encoding it could not decide.
+    Parameters
+    ----------
+    image : (H, W, C) ndarray
+        The stored map, as ``read_image`` returns it.
+    report : NormalMapReport
+        ``inspect_normal_map``'s report on ``image``.
+    y : {"opengl", "directx"}
+        The convention wanted.
+    bits : {8, 16, "half", "float"}, optional
+        Storage of the result; default the input's. Other channels such as alpha keep their unit
+        value.
+    backend : {"auto", "opencl", "numpy"}, optional
+    queue : pyopencl.CommandQueue, optional
+
+    Returns
+    -------
+    (H, W, C) ndarray
+
+    Raises
+    ------
+    InvalidDataError
+        The report calls the map not a normal map, or could not decide its two-channel encoding.
     """
     if y not in Y_CONVENTIONS:
         raise UsageError(f"y must be 'opengl' or 'directx', not {y!r}")

@@ -76,7 +76,23 @@ class IntegrationReport:
 
 
 def check_integration_options(*, strength=DEFAULT_STRENGTH, y="opengl", border="wrap", filter=None):
-    """Validate the options without data; returns the strength as a float."""
+    """Validate integration options without data (``normal_to_height`` runs the same checks).
+
+    Parameters
+    ----------
+    strength : float
+        Finite, non-zero height of the range [0, 1] in texels.
+    y : {"opengl", "directx"}
+    border : str
+        One of ``INTEGRATION_BORDERS``.
+    filter : str, optional
+        The height filter whose response to undo (one of ``FILTERS``).
+
+    Returns
+    -------
+    float
+        The strength.
+    """
     strength = finite_number(strength, name="strength")
     if strength == 0:
         raise UsageError("strength must not be 0 (it divides the slopes)")

@@ -187,7 +187,21 @@ def split_vertices(mesh: Mesh, corner_tangents) -> tuple[Mesh, np.ndarray]:
 def mikktspace_mesh(mesh: Mesh, *, backend=None, queue=None) -> tuple[Mesh, np.ndarray, TangentFrames]:
     """MikkTSpace tangents for ``mesh`` and the split mesh carrying them per vertex.
 
-    Returns ``(split mesh, new → old map, per-corner TangentFrames)``.
+    Parameters
+    ----------
+    mesh : Mesh
+        With normals and uv.
+    backend : {"auto", "opencl", "numpy"}, optional
+    queue : pyopencl.CommandQueue, optional
+
+    Returns
+    -------
+    split : Mesh
+        ``mesh`` with vertices split where corners' tangents differ, tangents per vertex.
+    new_to_old : (V',) int ndarray
+        The vertex of ``mesh`` each vertex of ``split`` comes from.
+    frames : TangentFrames
+        Per-corner tangents (``mikktspace_tangents``).
     """
     if mesh.normals is None or mesh.uv is None:
         raise UsageError("MikkTSpace tangents need vertex normals and uv")

@@ -107,6 +107,10 @@ def exclusive_stderr():
     A thread that prints while another thread's ``captured_native_stderr`` block runs would have
     its line captured (and dropped) instead of shown; front ends that convert in threads print
     their error lines, progress bars and log records inside this block.
+
+    Yields
+    ------
+    None
     """
     with _lock:
         yield

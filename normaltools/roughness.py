@@ -82,7 +82,20 @@ def spread_roughness(lengths, roughness, *, rule: str = "vmf") -> np.ndarray:
 
 
 def toksvig_exponent(lengths, exponent) -> np.ndarray:
-    """Toksvig's Blinn–Phong exponent ``s' = s·r/(r + s(1 − r))`` for mean lengths ``r``."""
+    """Toksvig's Blinn–Phong exponent ``s' = s·r/(r + s(1 − r))`` for mean lengths ``r``.
+
+    Parameters
+    ----------
+    lengths : array_like
+        Mean normal lengths ``r`` in [0, 1] (a mip chain's, ``spread_lengths``).
+    exponent : float
+        The Blinn–Phong exponent ``s`` at full length.
+
+    Returns
+    -------
+    ndarray
+        ``s'``, of ``lengths``' shape.
+    """
     r = _lengths(lengths)
     s = np.asarray(exponent, dtype=np.float64)
     denominator = r + s * (1.0 - r)

@@ -300,9 +300,21 @@ def chosen_device():
 
 
 def default_queue():
-    """The shared command queue, created on first use on the chosen device (``chosen_device``);
-    raises ``OpenCLUnavailableError``, or ``UsageError`` where ``NORMALTOOLS_DEVICE`` names no
-    device. One queue per choice: a changed ``NORMALTOOLS_DEVICE`` gets its own."""
+    """The shared command queue, created on first use on the chosen device (``chosen_device``).
+
+    One queue per choice: a changed ``NORMALTOOLS_DEVICE`` gets its own.
+
+    Returns
+    -------
+    pyopencl.CommandQueue
+
+    Raises
+    ------
+    OpenCLUnavailableError
+        No OpenCL device works.
+    UsageError
+        ``NORMALTOOLS_DEVICE`` names no device.
+    """
     preparing = _preparing
     if preparing is not None and preparing is not threading.current_thread():
         preparing.join()  # prepare_default_queue's thread makes it (or meets the error)
@@ -1075,9 +1087,22 @@ def _llvm_major(device) -> int:
 
 
 def device_info(queue=None, *, device=None) -> dict:
-    """Platform, device, driver, compute units, memory and float vector widths of ``queue``'s
-    device (or ``device``; default the shared queue's), for ``normaltools info`` and benchmark
-    reports. ``vector_widths`` are those the kernels try, best first (``vector_widths``)."""
+    """Platform, device, driver, compute units, memory and float vector widths of a device, for
+    ``normaltools info`` and benchmark reports.
+
+    Parameters
+    ----------
+    queue : pyopencl.CommandQueue, optional
+        Its device (default the shared queue's).
+    device : pyopencl.Device, optional
+        This device instead.
+
+    Returns
+    -------
+    dict
+        Names to values; ``vector_widths`` are those the kernels try, best first
+        (``vector_widths``).
+    """
     if device is None:
         device = (queue if queue is not None else default_queue()).device
     return {

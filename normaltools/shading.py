@@ -124,7 +124,22 @@ class Shaded(NamedTuple):
 
 
 def interpolate_surface(mesh, hits, *, backend=None, queue=None) -> Surface:
-    """Attributes of ``mesh`` (a ``Mesh`` with normals, tangents and uv) at ``hits`` (``raycast.Hits``)."""
+    """Attributes of a mesh at ray hits.
+
+    Parameters
+    ----------
+    mesh : Mesh
+        With normals, tangents and uv.
+    hits : normaltools.raycast.Hits
+        Where rays hit ``mesh`` (``raycast.cast``).
+    backend : {"auto", "opencl", "numpy"}, optional
+    queue : pyopencl.CommandQueue, optional
+
+    Returns
+    -------
+    Surface
+        Position, frame and uv at each hit, and which rays hit.
+    """
     if mesh.normals is None or mesh.tangents is None or mesh.uv is None:
         raise UsageError("shading needs a mesh with normals, tangents and uv")
     triangle = np.ascontiguousarray(np.asarray(hits.triangle, np.int32).reshape(-1))

@@ -202,6 +202,18 @@ def torus_segments_for_tolerance(major, minor, tolerance) -> tuple[int, int]:
     ``r (1 − cos(π/n))`` below the arc, so ``n = ceil(π / acos(1 − (ε/2)/r))`` with r = M + N
     around the ring (the outer equator sags most) and r = N around the tube. Inside a quad the two
     sags add up, to ≈ ε at most. Never fewer than ``MIN_SEGMENTS``.
+
+    Parameters
+    ----------
+    major, minor : float
+        Radii M (centre to tube centre) and N (tube).
+    tolerance : float
+        Largest distance ε of the grid from the surface.
+
+    Returns
+    -------
+    (int, int)
+        Segments around the ring and around the tube.
     """
     major, minor = check_torus_radii(major, minor)
     try:

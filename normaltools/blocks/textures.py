@@ -207,7 +207,22 @@ BLOCK_FORMATS = {name: (spec.unit_bytes, spec.description) for name, spec in TEX
 
 
 def texture_format(name: str) -> TextureFormat:
-    """The ``TextureFormat`` called ``name``; ``UsageError`` naming the choices otherwise."""
+    """The ``TextureFormat`` called ``name``.
+
+    Parameters
+    ----------
+    name : str
+        One of ``TEXTURE_FORMATS``.
+
+    Returns
+    -------
+    TextureFormat
+
+    Raises
+    ------
+    UsageError
+        No such format (the message names the choices).
+    """
     try:
         return TEXTURE_FORMATS[name]
     except (KeyError, TypeError):
@@ -298,6 +313,11 @@ def encode_texture(values, *, format: str, quality: str = "normal", backend: str
         Unit normals, or one channel (``TextureFormat.value_range``; clamped to it).
     format : str
         One of ``TEXTURE_FORMATS``.
+
+    Returns
+    -------
+    ndarray
+        (BH, BW, bytes) uint8 blocks, or (H, W, C) texels for an uncompressed format.
     """
     spec = texture_format(format)
     if spec.block:
@@ -312,8 +332,21 @@ def encode_texture(values, *, format: str, quality: str = "normal", backend: str
 
 
 def decode_texture(data, *, format: str, height: int, width: int) -> np.ndarray:
-    """The inverse of ``encode_texture``: (height, width, 3) float32 unit normals, or (height, width)
-    float32 values for a scalar format."""
+    """The inverse of ``encode_texture``.
+
+    Parameters
+    ----------
+    data : ndarray
+        One level's stored form, as ``encode_texture`` returns it.
+    format : str
+        One of ``TEXTURE_FORMATS``.
+    height, width : int
+        The level's size in texels.
+
+    Returns
+    -------
+    (height, width, 3) float32 unit normals, or (height, width) float32 values for a scalar format
+    """
     spec = texture_format(format)
     if spec.block:
         return decode_blocks(data, format=format, height=height, width=width)
@@ -348,6 +381,25 @@ def renormalized(level) -> np.ndarray:
 def encode_mip_chain(values, *, format: str, quality: str = "normal", mips: bool = True, border: str = "wrap",
                      filter: str = "box", levels: int | None = None, backend: str | None = None, queue=None):
     """Encode a normal map (or one scalar channel) and, with ``mips``, its full mip chain, level 0 first.
+
+    Parameters
+    ----------
+    values : (H, W, 3) array_like, or (H, W) for a scalar format
+        Unit normals, or one channel, as for ``encode_texture``.
+    format : str
+        One of ``TEXTURE_FORMATS``.
+    quality : str
+        One of ``QUALITIES``.
+    mips : bool
+        The full chain; else level 0 only.
+    border : str
+        One of ``borders.BORDERS``, for the mip filter's taps.
+    filter : str
+        One of ``MIP_FILTERS``.
+    levels : int, optional
+        Levels to build with ``mips`` (default all, down to 1 × 1).
+    backend : {"auto", "opencl", "numpy"}, optional
+    queue : pyopencl.CommandQueue, optional
 
     Returns
     -------

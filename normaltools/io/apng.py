@@ -25,8 +25,21 @@ __all__ = [
 
 
 def encode_apng(frames, *, duration_ms=80, loop=0) -> bytes:
-    """The bytes of an animated PNG of ``frames`` ((H, W, 3) uint8 each, one size), ``duration_ms``
-    per frame, played ``loop`` times (0: forever)."""
+    """The bytes of an animated PNG.
+
+    Parameters
+    ----------
+    frames : sequence of (H, W, 3) uint8 ndarray
+        The frames, all of one size.
+    duration_ms : int
+        Milliseconds each frame shows.
+    loop : int
+        Times the animation plays (0: forever).
+
+    Returns
+    -------
+    bytes
+    """
     from PIL import Image, PngImagePlugin
 
     frames = [np.ascontiguousarray(frame) for frame in frames]
@@ -51,8 +64,29 @@ def encode_apng(frames, *, duration_ms=80, loop=0) -> bytes:
 
 
 def write_apng(path, frames, *, duration_ms=80, loop=0, inputs=(), overwrite=True, transaction=None) -> Path:
-    """Write ``frames`` as one animated PNG at ``path`` (see ``encode_apng``), all or nothing;
-    ``inputs``, ``overwrite`` and ``transaction`` as for ``write_image``."""
+    """Write ``frames`` as one animated PNG at ``path``, all or nothing.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    frames : sequence of (H, W, 3) uint8 ndarray
+        As for ``encode_apng``.
+    duration_ms : int
+        As for ``encode_apng``.
+    loop : int
+        As for ``encode_apng``.
+    inputs : sequence of paths
+        As for ``write_image``.
+    overwrite : bool
+        As for ``write_image``.
+    transaction : Transaction, optional
+        As for ``write_image``.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
     path = check_output_path(path, inputs=inputs)
     if path.suffix.lower() != ".png":
         raise UsageError(f"{path}: an animated PNG is written to a .png name")

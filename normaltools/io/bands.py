@@ -165,7 +165,17 @@ class BandReader:
 
 
 def image_size(path):
-    """(width, height) from the header of an image file, or None if it cannot be opened."""
+    """The size of an image from its file's header.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    (int, int) or None
+        (width, height), or None if the file cannot be opened.
+    """
     try:
         with BandReader(path, max_pixels=2**62) as reader:
             return reader.width, reader.height
@@ -174,7 +184,17 @@ def image_size(path):
 
 
 def read_geotiff_tags(path) -> dict:
-    """GeoTIFF tags (``GEOTIFF_TAGS``) of a TIFF file by code, as (dtype code, count, value)."""
+    """GeoTIFF tags (``GEOTIFF_TAGS``) of a TIFF file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    dict
+        Tag code → (dtype code, count, value); empty for a file without them.
+    """
     try:
         import tifffile
 

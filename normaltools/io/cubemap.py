@@ -285,6 +285,11 @@ def write_cubemap(path, cube, *, layout=None, inputs=(), overwrite=True, transac
         appears while the cube is written, is left as it is and nothing is written.
     transaction : normaltools.io.publish.Transaction, optional
         Stage the files in this transaction, published when its owner commits it.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written (one, or six faces for a face-per-file layout).
     """
     cube = _native(_check_cube(cube))
     if cube.shape[3] not in (3, 4):
@@ -402,6 +407,10 @@ def _ktx_parts(cube):
 
 def read_ktx_cubemap(path) -> np.ndarray:
     """Read a KTX 1.1 cube map written by any tool (level 0, uncompressed, either endianness).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
 
     Returns
     -------

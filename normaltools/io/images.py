@@ -238,9 +238,14 @@ WHOLE_IMAGE_BYTES_PER_PIXEL = 112
 
 
 def max_image_pixels() -> int:
-    """The pixel count ``read_image`` accepts by default: $NORMALTOOLS_MAX_PIXELS if set, else
-    ``MAX_PIXELS`` if set, else the memory available (``available_memory``) divided by
-    ``WHOLE_IMAGE_BYTES_PER_PIXEL``."""
+    """The pixel count ``read_image`` accepts by default.
+
+    Returns
+    -------
+    int
+        $NORMALTOOLS_MAX_PIXELS if set, else ``MAX_PIXELS`` if set, else the memory available
+        (``available_memory``) divided by ``WHOLE_IMAGE_BYTES_PER_PIXEL``.
+    """
     value = os.environ.get(MAX_PIXELS_VARIABLE)
     if value:
         try:
@@ -295,6 +300,22 @@ def check_output_path(path, *, inputs=(), dtype=None, overwrite=True) -> Path:
     """Refuse an output before any work is done: wrong extension for the data, missing folder,
     a folder in the way, the output being one of the inputs, or (with ``overwrite=False``) an
     existing file. Publication checks existence again, atomically (``normaltools.io.publish``).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The output.
+    inputs : sequence of paths
+        Files the output must not be.
+    dtype : numpy.dtype, optional
+        The data to be written, checked against the extension (``WRITABLE_DTYPES``).
+    overwrite : bool
+        Whether an existing ``path`` may be replaced.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
     """
     path = Path(path)
     extension = path.suffix.lower()
@@ -329,6 +350,20 @@ def atomic_output(path, *, inputs=(), overwrite=True):
     For writers that open a file by name; the package's own writers stage through
     ``publication`` directly so that their bytes are counted and verified. Operating system
     errors (no space, no permission) become ``ImageFileError``.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file to publish.
+    inputs : sequence of paths
+        Files the output must not overwrite.
+    overwrite : bool
+        Replace an existing ``path`` (default); with False an existing one is left as it is.
+
+    Yields
+    ------
+    pathlib.Path
+        The temporary file to write, in ``path``'s folder.
     """
     path = check_output_path(path, inputs=inputs, overwrite=overwrite)
     with publication() as transaction:
@@ -369,6 +404,11 @@ def write_image(path, pixels, *, inputs=(), attributes=None, overwrite=True, tra
         appears while the image is written, is left as it is and ``OutputExistsError`` raised.
     transaction : normaltools.io.publish.Transaction, optional
         Stage the image in this transaction, published when its owner commits it.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
     """
     pixels = np.asarray(pixels)
     if pixels.ndim == 2:
@@ -511,7 +551,16 @@ def read_back(staged, shape, dtype, last_row=None) -> None:
 
 def same_file(a, b) -> bool:
     """Whether two paths name the same file: the same resolved path (even if it does not exist
-    yet), or the same existing file by another name (a hard or symbolic link)."""
+    yet), or the same existing file by another name (a hard or symbolic link).
+
+    Parameters
+    ----------
+    a, b : str or os.PathLike
+
+    Returns
+    -------
+    bool
+    """
     a, b = Path(a), Path(b)
     try:
         return a.resolve() == b.resolve() or (a.exists() and b.exists() and os.path.samefile(a, b))

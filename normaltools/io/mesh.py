@@ -201,6 +201,11 @@ def read_mesh(path) -> MeshFile:
     the vertices, attributes as long as the positions. A ``.gltf`` may refer only to data URIs
     and to files inside its own folder (``EXTERNAL_URI_POLICY``).
 
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A ``.gltf``, ``.glb``, ``.obj`` or ``.ply`` file.
+
     Returns
     -------
     MeshFile

@@ -66,7 +66,17 @@ class OutputExistsError(ImageFileError):
 
 
 def is_temporary_name(name) -> bool:
-    """Whether a file name is one of this module's temporaries (folder scans skip these)."""
+    """Whether a file name is one of this module's temporaries (folder scans skip these).
+
+    Parameters
+    ----------
+    name : str
+        A file name (no folder).
+
+    Returns
+    -------
+    bool
+    """
     return os.fsdecode(os.path.basename(os.fspath(name))).startswith(TEMPORARY_PREFIX)
 
 
@@ -267,6 +277,15 @@ def publication(transaction: Transaction | None = None):
 
     With ``transaction`` given (a writer called inside a larger transaction), that transaction is
     yielded as it is and its owner commits it.
+
+    Parameters
+    ----------
+    transaction : Transaction, optional
+        The larger transaction.
+
+    Yields
+    ------
+    Transaction
     """
     if transaction is not None:
         yield transaction

@@ -34,7 +34,24 @@ def container_of(path) -> str:
 
 
 def check_texture_output(path, *, format: str, cube: bool = False, legacy_dds: bool = False) -> str:
-    """Refuse a texture output that its container cannot hold, before any work; returns the container."""
+    """Refuse a texture output that its container cannot hold, before any work.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A ``.dds`` or ``.ktx2`` file.
+    format : str
+        One of ``TEXTURE_FORMATS``.
+    cube : bool
+        A cube map.
+    legacy_dds : bool
+        A DDS file with the legacy header (no DX10 extension).
+
+    Returns
+    -------
+    str
+        The container (``CONTAINERS``).
+    """
     container = container_of(path)
     texture_format(format)
     if container == ".dds":
@@ -48,8 +65,28 @@ def check_texture_output(path, *, format: str, cube: bool = False, legacy_dds: b
 
 def write_texture(path, texture: Texture, *, legacy_dds: bool = False, inputs=(), overwrite=True,
                   transaction=None) -> Path:
-    """Write ``texture`` as DDS or KTX2, by ``path``'s extension (``overwrite`` and ``transaction``
-    as for ``write_image``)."""
+    """Write ``texture`` as DDS or KTX2, by ``path``'s extension.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A ``.dds`` or ``.ktx2`` file.
+    texture : Texture
+        The levels (or cube faces) and their format.
+    legacy_dds : bool
+        A DDS file with the legacy header (no DX10 extension).
+    inputs : sequence of paths
+        As for ``write_image``.
+    overwrite : bool
+        As for ``write_image``.
+    transaction : Transaction, optional
+        As for ``write_image``.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
     container = check_texture_output(path, format=texture.format, cube=texture.cube, legacy_dds=legacy_dds)
     if container == ".dds":
         return write_dds(path, texture, legacy=legacy_dds, inputs=inputs, overwrite=overwrite,
@@ -65,6 +102,10 @@ def read_texture(path, *, max_pixels=None) -> Texture:
     max_pixels : int, optional
         Refuse a texture of more level-0 texels (all faces) than this, from its header, before
         its data is read (default ``max_image_pixels()``, as for ``read_image``).
+
+    Returns
+    -------
+    Texture
 
     Raises
     ------
@@ -91,7 +132,17 @@ class TextureOutput:
 
 
 def default_roughness_path(path) -> Path:
-    """``NAME_roughness.EXT`` beside ``NAME.EXT``: where the roughness chain goes by default."""
+    """Where the roughness chain goes by default: ``NAME_roughness.EXT`` beside ``NAME.EXT``.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The normal texture.
+
+    Returns
+    -------
+    pathlib.Path
+    """
     path = Path(path)
     return path.with_name(f"{path.stem}_roughness{path.suffix}")
 
@@ -120,6 +171,11 @@ def write_normal_texture(path, normals, *, format: str = "bc5", quality: str = "
     inputs, overwrite
         As for ``write_image``: the files that must not be replaced, and whether ``path`` and the
         roughness file (named or not) may be; an existing one is refused before either is written.
+
+    Returns
+    -------
+    TextureOutput
+        The texture's path, format and level count, and the roughness file's path if one was written.
     """
     from ..roughness import encode_roughness, roughness_mip_chain
 
@@ -159,6 +215,10 @@ def write_scalar_texture(path, values, *, format: str = "bc4", quality: str = "n
         In [0, 1] (bc4, r8) or [−1, 1] (bc4s); values outside are refused (rescale them first).
     format : str
         One of ``SCALAR_FORMATS``.
+
+    Returns
+    -------
+    TextureOutput
 
     Notes
     -----

@@ -77,7 +77,16 @@ class TileSource:
 
 
 def is_zarr_store(path) -> bool:
-    """Whether ``path`` is a zarr store (a folder with zarr v3 or v2 metadata)."""
+    """Whether ``path`` is a zarr store (a folder with zarr v3 or v2 metadata).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    bool
+    """
     path = Path(path)
     return path.is_dir() and any((path / name).is_file() for name in ("zarr.json", ".zarray"))
 

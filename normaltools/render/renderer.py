@@ -326,14 +326,37 @@ def _render_steps(scene, *, supersample, lighting, normalize, cubemap, cubemap_f
 
 
 def encode_srgb(linear) -> np.ndarray:
-    """Linear RGB in [0, 1] (clipped) → 8-bit sRGB (IEC 61966-2-1 transfer), rounded to nearest."""
+    """Linear RGB to 8-bit sRGB (IEC 61966-2-1 transfer), rounded to nearest.
+
+    Parameters
+    ----------
+    linear : (..., 3) array_like
+        Linear colour, clipped to [0, 1].
+
+    Returns
+    -------
+    (..., 3) uint8 ndarray
+    """
     x = np.clip(np.nan_to_num(np.asarray(linear, np.float64), nan=0.0), 0.0, 1.0)
     srgb = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
     return np.rint(srgb * 255).astype(np.uint8)
 
 
 def side_by_side(images, *, gap=0, fill=0.0) -> np.ndarray:
-    """Images of one height placed left to right with ``gap`` pixels of ``fill`` between them."""
+    """Images of one height placed left to right.
+
+    Parameters
+    ----------
+    images : sequence of (H, W_i, C) ndarray
+    gap : int
+        Pixels between neighbours.
+    fill : float
+        The gap's value.
+
+    Returns
+    -------
+    (H, sum(W_i) + gap·(n − 1), C) ndarray
+    """
     parts = []
     for index, image in enumerate(images):
         if index and gap:

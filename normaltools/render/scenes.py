@@ -321,7 +321,23 @@ def uv_sphere(segments=(64, 32), *, uv_scale=(2.0, 1.0)) -> Mesh:
 
 
 def preview_scenes(normal_map, *, size=192, light=None, material=Material()):
-    """(plane, sphere, torus) scenes carrying ``normal_map``, each ``size`` × ``size``."""
+    """Three scenes carrying ``normal_map``: a plane, a sphere and a torus.
+
+    Parameters
+    ----------
+    normal_map : (H, W, 3) array_like
+        Tangent-space unit normals.
+    size : int
+        Width and height of each picture.
+    light : Light, optional
+        Default a point light up, right and in front.
+    material : Material
+
+    Returns
+    -------
+    (Scene, Scene, Scene)
+        Plane, sphere, torus.
+    """
     from ..torus import tessellate_torus
 
     light = light or Light((2.5, -4.0, 3.0))
