@@ -236,8 +236,9 @@ def bake_normals(low: Mesh, high: Mesh, size, *, tangents="mikktspace", front=No
         Texels of dilation around the islands (Chebyshev distance); 0 for none.
     progress : callable, optional
         ``progress(done, total)`` after each batch of rays.
-    backend, queue
+    backend : {"auto", "opencl", "numpy"}, optional
         Where rays are cast and the per-texel frame change runs.
+    queue : pyopencl.CommandQueue, optional
 
     Returns
     -------

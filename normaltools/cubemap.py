@@ -319,8 +319,9 @@ def cubemap_error(
     ----------
     cube : (6, N, N, C) ndarray
         As for ``cubemap_lookup``.
-    filter, seamless
+    filter : str
         As for ``cubemap_lookup``.
+    seamless : bool
     samples : int
         Uniformly random directions (normalized Gaussian vectors, seeded with ``seed``).
     lattice : bool
@@ -330,8 +331,9 @@ def cubemap_error(
         so that ``max`` is the true maximum rather than a sample of it.
     seed : int
         Whole number >= 0 (NumPy's ``default_rng``).
-    backend, queue
+    backend : {"auto", "opencl", "numpy"}, optional
         As for ``cubemap_lookup``.
+    queue : pyopencl.CommandQueue, optional
 
     Returns
     -------
@@ -421,16 +423,19 @@ def choose_cubemap(
     ----------
     max_error : float
         Degrees.
-    filter, seamless
+    filter : str
         The filtering the shader will use (as for ``cubemap_lookup``).
+    seamless : bool
     encodings : sequence of str, optional
         Candidates; default ``CHOICE_ENCODINGS`` (unorm8, unorm16, half, float).
     max_size : int
         Largest face size to consider.
-    samples, seed
+    samples : int
         Random directions per measurement (the lattice is always used).
-    backend, queue
+    seed : int
+    backend : {"auto", "opencl", "numpy"}, optional
         As for ``cubemap_lookup``.
+    queue : pyopencl.CommandQueue, optional
 
     Returns
     -------

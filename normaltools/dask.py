@@ -51,8 +51,17 @@ def height_to_normal(array, *, strength: float = DEFAULT_STRENGTH, filter: str =
     chunks : optional
         Rechunk the input first (``dask.array.rechunk`` syntax); default: its own chunks, or
         ``"auto"`` for a NumPy array.
-    strength, filter, border, y, invert_height, channel, replace_nonfinite, backend, queue
-        As ``normaltools.height_to_normal``; ``filter="spectral"`` is refused.
+    strength : float
+        As for ``normaltools.height_to_normal``, as are the options below.
+    filter : str
+        As for ``normaltools.height_to_normal``, but ``"spectral"`` is refused.
+    border : str
+    y : str
+    invert_height : bool
+    channel : str
+    replace_nonfinite : float, optional
+    backend : {"auto", "opencl", "numpy"}, optional
+    queue : pyopencl.CommandQueue, optional
     """
     options = dict(strength=strength, filter=filter, border=border, y=y, invert_height=invert_height,
                    replace_nonfinite=replace_nonfinite, backend=backend, queue=queue)

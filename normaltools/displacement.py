@@ -268,8 +268,10 @@ def bump_and_displacement(mesh: TorusMesh, height, *, scale, filter="sobel3", pr
         Displacement k; the normal map gets ``bump_strength(mesh, height.shape, scale)``.
     filter : str
         Derivative filter of ``height_to_normal``.
-    prefilter, backend, queue
+    prefilter : bool
         As for ``displace_torus``.
+    backend : {"auto", "opencl", "numpy"}, optional
+    queue : pyopencl.CommandQueue, optional
 
     Returns
     -------

@@ -416,8 +416,9 @@ def fixed_up_tangents(normals, *, up=(0.0, 1.0, 0.0), method="gram-schmidt", bac
         The chosen "up" (normalized here); the notes use (0, 1, 0).
     method : {"gram-schmidt", "cross"}
         The notes' two forms (``FIXED_UP_METHODS``); they give the same T.
-    backend, queue
+    backend : {"auto", "opencl", "numpy"}, optional
         As for every compute function.
+    queue : pyopencl.CommandQueue, optional
 
     Returns
     -------
@@ -514,8 +515,9 @@ def vertex_normals(positions, indices, *, weld=None, backend=None, queue=None):
     weld : (V,) integer array_like, optional
         For each vertex, the vertex it duplicates (itself if none; e.g. ``TorusMesh.weld``).
         Duplicates pool their triangles and get bit-identical normals, so a seam does not crack.
-    backend, queue
+    backend : {"auto", "opencl", "numpy"}, optional
         As for every compute function.
+    queue : pyopencl.CommandQueue, optional
 
     Returns
     -------

@@ -159,8 +159,12 @@ def normal_mip_chain(normals, *, border: str = "wrap", filter: str = "box", leve
     ----------
     normals : (H, W, 3) array_like
         Level 0: unit normals (floats; returned as float32, as given).
-    border, filter, levels, backend, queue
+    border : str
         As for ``mip_chain``.
+    filter : str
+    levels : int, optional
+    backend : {"auto", "opencl", "numpy"}, optional
+    queue : pyopencl.CommandQueue, optional
 
     Returns
     -------

@@ -232,8 +232,9 @@ def shade(surface: Surface, *, eye, light: Light = Light(), material: Material =
     background : (3,) colour of pixels with no hit.
     lod : (P,) array_like, optional
         Mip level per pixel, log₂ of the texel footprint in level-0 texels (with a chain only).
-    backend, queue
+    backend : {"auto", "opencl", "numpy"}, optional
         As everywhere.
+    queue : pyopencl.CommandQueue, optional
 
     Returns
     -------

@@ -438,8 +438,9 @@ def tessellate_torus(
         Negative values mirror the texture; the handedness is w = sign(a·b).
     dtype : {float32, float64}
         Of positions, normals, tangents, uv and parameters.
-    backend, queue
+    backend : {"auto", "opencl", "numpy"}, optional
         Where the surface points are evaluated (``torus_surface``).
+    queue : pyopencl.CommandQueue, optional
 
     Returns
     -------

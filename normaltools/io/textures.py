@@ -160,17 +160,21 @@ def write_normal_texture(path, normals, *, format: str = "bc5", quality: str = "
         Unit normals.
     format : str
         One of ``NORMAL_FORMATS`` (the registry's normal formats).
-    mips, border, filter, quality
+    mips : bool
         The chain (``encode_mip_chain``): each level renormalized and encoded.
+    border : str
+    filter : str
+    quality : str
     roughness : float, optional
         Base GGX α: also write the roughness chain (``roughness_mip_chain``) as ``r8``.
     roughness_map : (H, W) array_like, optional
         Base α per texel, in [0, 1], instead of ``roughness``.
     roughness_path : path, optional
         Where the roughness chain goes; default ``NAME_roughness.EXT`` (``default_roughness_path``).
-    inputs, overwrite
+    inputs : sequence of paths
         As for ``write_image``: the files that must not be replaced, and whether ``path`` and the
         roughness file (named or not) may be; an existing one is refused before either is written.
+    overwrite : bool
 
     Returns
     -------

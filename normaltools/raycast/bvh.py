@@ -196,8 +196,9 @@ def build(positions, indices, *, method="lbvh", backend=None, queue=None) -> BVH
     method : {"lbvh", "sah"}
         See ``METHODS`` (measured by ``normaltools bench --only rendering``: on the 50k-triangle
         torus the two trees trace 1024² rays equally fast within the noise, and the LBVH builds ≈ 5× faster).
-    backend, queue
+    backend : {"auto", "opencl", "numpy"}, optional
         Where the LBVH hierarchy is built (the SAH build is NumPy).
+    queue : pyopencl.CommandQueue, optional
 
     Returns
     -------

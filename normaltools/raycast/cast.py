@@ -81,8 +81,9 @@ def cast(bvh: BVH, origins, directions, *, tmin=0.0, tmax=np.inf, backend=None, 
         Smallest accepted t (an offset for secondary rays).
     tmax : float or (...) array_like
         Largest accepted t (default: unbounded).
-    backend, queue
+    backend : {"auto", "opencl", "numpy"}, optional
         ``"opencl"`` traverses the BVH; ``"numpy"`` tests all triangles (small scenes only).
+    queue : pyopencl.CommandQueue, optional
 
     Returns
     -------
@@ -132,8 +133,9 @@ def cast_camera(bvh: BVH, camera, *, supersample=1, backend=None, queue=None) ->
     camera : Camera
     supersample : int
         N: N×N samples per pixel (``Camera.rays``).
-    backend, queue
+    backend : {"auto", "opencl", "numpy"}, optional
         As for ``cast``.
+    queue : pyopencl.CommandQueue, optional
 
     Returns
     -------

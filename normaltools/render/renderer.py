@@ -200,9 +200,12 @@ def render(scene: Scene, *, supersample=1, lighting="world", normalize="math", c
     scene : Scene
     supersample : int
         N: N×N samples per pixel on a regular grid, averaged (box filter).
-    lighting, normalize, cubemap, cubemap_filter
+    lighting : str
         As for ``shading.shade``; ``normalize="cubemap"`` without a cube map builds a 64² unorm8
         ``normalization_cubemap``.
+    normalize : str
+    cubemap : (6, N, N, 3) ndarray, optional
+    cubemap_filter : str
     shadows : bool
         Cast shadow rays towards the light.
     texture_filter : {"trilinear", "bilinear"}
@@ -214,9 +217,10 @@ def render(scene: Scene, *, supersample=1, lighting="world", normalize="math", c
         between the stages, buffers reused by the next frame, one read of the image); False takes
         the step-by-step path (host arrays between the stages) that every other case takes. The
         two give the same image.
-    backend, queue
+    backend : {"auto", "opencl", "numpy"}, optional
         Ray casting and shading; the analytic torus is always cast in NumPy (float64), its frame
         at the hits evaluated on ``backend``.
+    queue : pyopencl.CommandQueue, optional
 
     Returns
     -------
