@@ -10,6 +10,8 @@ included), so a new module, a new command or a new lazy import is checked withou
   and class it imports is also reachable as ``normaltools.<name>``.
 * No module imports another module's underscore name, nor reads one off an imported module.
 * ``normaltools.__all__`` and ``dir(normaltools)`` are the lazy ``_EXPORTS`` table.
+* Every library module is on a page of the API reference (docs/api/), and the reference's index
+  names every top-level name.
 * No import cycle: none when modules load, and none through the imports inside functions either.
 """
 
@@ -217,6 +219,24 @@ def test_the_top_level_exports_are_the_table():
     assert listed == set(normaltools._EXPORTS)
     with pytest.raises(AttributeError):
         normaltools.no_such_name  # noqa: B018
+
+
+def _api_pages() -> dict[str, str]:
+    return {path.name: path.read_text(encoding="utf-8") for path in sorted((ROOT / "docs" / "api").glob("*.md"))}
+
+
+def test_every_library_module_is_on_an_api_page():
+    import re
+
+    documented = {name for text in _api_pages().values() for name in re.findall(r"^::: (\S+)", text, re.M)}
+    assert not sorted(set(LIBRARY) - documented), "modules on no page of docs/api/"
+    index = _api_pages()["index.md"]
+    assert not [name for name in documented if f"`{name}`" not in index], "docs/api/index.md's table misses a module"
+
+
+def test_the_api_index_lists_every_top_level_name():
+    index = _api_pages()["index.md"]
+    assert not [name for name in normaltools._EXPORTS if f"`{name}`" not in index]
 
 
 def _crossings():
