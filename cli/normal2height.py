@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import argparse
 
-from normaltools.choices import ENCODINGS, FILTERS, INTEGRATION_BORDERS, Y_CONVENTIONS
+from normaltools.choices import ENCODINGS, FILTERS, HEIGHT_BITS, INTEGRATION_BORDERS, Y_CONVENTIONS
 
 from .options import add_common_options, output_bits
 
@@ -34,7 +34,7 @@ def add_parser(subparsers):
     parser.add_argument("--filter", choices=tuple(FILTERS), default=None,
                         help="the derivative filter that made the map (default: the ideal derivative)")
     parser.add_argument("--encoding", choices=tuple(ENCODINGS), default="rgb", help="how the map is stored (default rgb)")
-    parser.add_argument("--bits", choices=("16", "float"), default=None,
+    parser.add_argument("--bits", choices=tuple(HEIGHT_BITS), default=None,
                         help="output storage (default float where the format has it, else 16)")
     add_common_options(parser)
     parser.set_defaults(run=run)
@@ -49,7 +49,7 @@ def run(args) -> int:
     from normaltools import normal_to_height, read_image, write_image
     from normaltools.errors import UsageError
     from normaltools.fields import normals_from_image
-    from normaltools.integrate import check_integration_options
+    from normaltools.integrate import check_integration_options, quantize_height
     from normaltools.io import WRITABLE_DTYPES
 
     check_integration_options(strength=args.strength, y=args.y, border=args.border, filter=args.filter)
@@ -68,14 +68,10 @@ def run(args) -> int:
     if bits == "float":
         pixels = height
     else:
-        low, high = float(height.min()), float(height.max())
-        scale = high - low
-        pixels = np.rint((height - low) / scale * 65535).astype(np.uint16) if scale > 0 else \
-            np.zeros(height.shape, np.uint16)
-        description = f"normaltools height: h = {low!r} + {scale!r} * code / 65535"
-        attributes.update({"ImageDescription": description, "normaltools:height_offset": low,
-                           "normaltools:height_scale": scale})
-        note = f"; h = {low:.6g} + {scale:.6g} × code/65535"
+        quantized = quantize_height(height)
+        pixels = quantized.codes
+        attributes.update(quantized.attributes())
+        note = f"; h = {quantized.offset:.6g} + {quantized.scale:.6g} × code/65535"
     write_image(args.output, pixels, inputs=[args.input], attributes=attributes, overwrite=args.overwrite)
     if not args.quiet:
         print(f"{args.input} → {args.output} ({height.shape[1]}×{height.shape[0]}, {args.border}, "

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import logging
 import math
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -22,6 +23,7 @@ from .runtime import aligned_empty, fetch_outputs, zero_copy_device  # noqa: F40
 from .borders import border_index, check_border
 from .choices import BORDERS, CHANNELS, FILTERS, Y_CONVENTIONS  # noqa: F401 (re-exported)
 from .errors import InvalidDataError, UsageError
+from .height_filters import DEFAULT_FILTER, HEIGHT_FILTERS, LOCAL_FILTERS, height_filter, is_global_filter
 
 __all__ = [
     "DEFAULT_STRENGTH",
@@ -42,6 +44,7 @@ __all__ = [
     "program_variants",
     "kernel_build",
     "local_size",
+    "HeightOptions",
 ]
 
 log = logging.getLogger("normaltools")
@@ -71,6 +74,47 @@ _OUTPUTS = {  # (encoding bits) → (kernel define, dtype)
 }
 #: Output rows each work item of the height kernel computes (its ``ROWS_PER_ITEM`` define).
 ROWS_PER_ITEM = 8  # 8 beat 16 and 4 in every same-run A/B on PoCL (≈ 10–15%)
+
+
+@dataclass(frozen=True)
+class HeightOptions:
+    """The options of height → normal, checked together once (a ``UsageError`` names the first
+    bad one) and passed as a whole: ``height_to_normal(h, **options.keywords())``.
+
+    Attributes
+    ----------
+    strength : float
+        Height of the range [0, 1] in texels (a float once checked).
+    filter : str
+        One of ``FILTERS`` (``height_filters.HEIGHT_FILTERS``).
+    border : str
+        One of ``BORDERS``.
+    y : {"opengl", "directx"}
+    channel : str
+        One of ``CHANNELS``, for images with several channels.
+    invert_height : bool
+        Treat dark as high.
+    replace_nonfinite : float, optional
+        Replace NaN and infinite heights by this value instead of failing.
+    """
+
+    strength: float = DEFAULT_STRENGTH
+    filter: str = DEFAULT_FILTER
+    border: str = "wrap"
+    y: str = "opengl"
+    channel: str = "luminance"
+    invert_height: bool = False
+    replace_nonfinite: float | None = None
+
+    def __post_init__(self):
+        strength = check_options(strength=self.strength, filter=self.filter, border=self.border, y=self.y,
+                                 channel=self.channel, replace_nonfinite=self.replace_nonfinite)
+        object.__setattr__(self, "strength", strength)
+        object.__setattr__(self, "invert_height", bool(self.invert_height))
+
+    def keywords(self) -> dict:
+        """The options as the keyword arguments of ``height_to_normal`` and its relatives."""
+        return {field.name: getattr(self, field.name) for field in fields(self)}
 
 
 def height_from_image(image, *, channel: str = "luminance") -> np.ndarray:
@@ -200,7 +244,7 @@ def height_to_normal_map(height, *, encoding: str = "rgb", bits=8, alpha: bool =
                    (4 if alpha else 3) if encoding == "rgb" else 2, codec.STORAGE[bits][0])
 
     def compute(kind, queue):
-        if kind == "opencl" and encoding == "rgb" and bits in (8, 16) and filter != "spectral":
+        if kind == "opencl" and encoding == "rgb" and bits in (8, 16) and not is_global_filter(filter):
             return _bake(height, bits=bits, channels=4 if alpha else 3, backend="opencl", queue=queue,
                          out=out, **options)
         normals = _bake(height, bits="float", channels=3, backend=kind, queue=queue, **options)
@@ -270,7 +314,7 @@ def height_band_to_normal(band, *, halo: int, strength: float = DEFAULT_STRENGTH
 
 
 def _check_band(band, halo, filter):
-    if filter == "spectral":
+    if is_global_filter(filter):
         raise UsageError("the spectral filter is global (an FFT of the whole image); it cannot run by "
                          "bands or chunks: choose a local filter")
     if not isinstance(filter, str) or filter not in FILTERS:
@@ -305,7 +349,7 @@ def check_options(*, strength=DEFAULT_STRENGTH, filter="sobel3", border="wrap", 
         raise UsageError(f"y must be 'opengl' or 'directx', not {y!r}")
     if not isinstance(channel, str) or channel not in CHANNELS:
         raise UsageError(f"channel must be one of {', '.join(CHANNELS)}, not {channel!r}")
-    if filter == "spectral" and border != "wrap":
+    if is_global_filter(filter) and border != "wrap":
         raise UsageError("the spectral filter assumes a periodic height field; use border='wrap' "
                          "or another filter")
     try:
@@ -340,7 +384,7 @@ def _bake(height, *, bits, channels, strength, filter, border, y, invert_height,
         return _reference_normals(checked_values(), scale, strength, filter, border, y, invert_height, halo)
 
     def opencl(queue):
-        if filter == "spectral":
+        if is_global_filter(filter):
             log.info("the spectral filter runs in NumPy (FFT)")
             return numpy()
         if replace_nonfinite is None:
@@ -486,8 +530,8 @@ def unit_heights(array, *, keep_float64: bool = False) -> np.ndarray:
 
 
 def filter_radius(filter: str) -> int:
-    """How many texels past its own a filter reads (the halo of a band)."""
-    return 2 if filter == "sobel5" else 1
+    """How many texels past its own a local filter reads (the halo of a band)."""
+    return height_filter(filter).radius
 
 
 def column_table(width: int, radius: int, border: str, vector_width: int) -> np.ndarray:
@@ -504,8 +548,8 @@ def kernel_defines(filter: str, height_type: str, bits, channels: int) -> dict:
     (not spectral), the heights' dtype name (uint8, uint16, float32), the output (``bits``:
     "float" normals or 8/16-bit unorm) and its channels (3, or 4 for unorm RGBA)."""
     define, _ = _OUTPUTS[bits]
-    return {f"FILTER_{filter.upper()}": None, "HEIGHT_T": _KERNEL_HEIGHT_TYPES[height_type][0], define: None,
-            "CHANNELS": 3 if bits == "float" else channels, "ROWS_PER_ITEM": ROWS_PER_ITEM,
+    return {**HEIGHT_FILTERS[filter].kernel_defines(), "HEIGHT_T": _KERNEL_HEIGHT_TYPES[height_type][0],
+            define: None, "CHANNELS": 3 if bits == "float" else channels, "ROWS_PER_ITEM": ROWS_PER_ITEM,
             "MAX_SLOPE_SQUARED": f"{MAX_SLOPE ** 2:.9g}f"}
 
 
@@ -513,9 +557,7 @@ def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
     """Every program variant this module can build on ``device``: filters × height types ×
     outputs × channels × the vector widths tried there (``runtime.program_variants``)."""
     variants = {}
-    for filter in FILTERS:
-        if filter == "spectral":  # NumPy's FFT
-            continue
+    for filter in LOCAL_FILTERS:  # (not spectral: NumPy's FFT)
         for height_type in _KERNEL_HEIGHT_TYPES:
             for bits in _OUTPUTS:
                 for channels in (3, 4):

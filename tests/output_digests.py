@@ -9,6 +9,9 @@ of every file it wrote and of what it printed on stdout.
     python tests/output_digests.py > after.txt       # on the new one
     diff before.txt after.txt                        # nothing: bit-identical
 
+What varies between runs of the same code is left out: the date OpenEXR and TIFF headers record
+(blanked in the bytes hashed), and in printed lines durations and the checkout's own path.
+
 ``--only SUBSTRING`` runs the cases whose name holds it; ``--backend numpy`` runs them all on the
 NumPy references as well (by default: the default device's OpenCL kernels).
 """
@@ -41,6 +44,8 @@ CASES = [
     ("h2n-invert-max", ["height2normal", "{brick}", "o.png", "--invert-height", "--channel", "max"]),
     ("h2n-stream", ["height2normal", "{brick}", "o.png", "--stream"]),
     ("h2n-tiff", ["height2normal", "{brick}", "o.tif", "--bits", "16"]),
+    ("h2n-tiles-zarr", ["height2normal", "{brick}", "o.zarr", "--filter", "sobel5", "--border", "mirror"]),
+    ("h2n-tiles-zarr-xy", ["height2normal", "{bump}", "o.zarr", "--encoding", "xy", "--bits", "16"]),
     *[(f"h2n-dds-{fmt}", ["height2normal", "{brick}", "o.dds", "--format", fmt, "--mips"])
       for fmt in ("bc5", "bc5s", "bc3n", "bc1", "rgba8", "rg8", "rg16", "rgba16f")],
     ("h2n-dds-bc5-fast-legacy", ["height2normal", "{brick}", "o.dds", "--quality", "fast", "--dds-header", "legacy"]),
@@ -67,6 +72,9 @@ CASES = [
     ("normal2height-wrap", ["normal2height", "{n}", "o.exr"]),
     ("normal2height-reflect", ["normal2height", "{n}", "o.exr", "--border", "reflect", "--strength", "4"]),
     ("normal2height-png16", ["normal2height", "{n}", "o.png", "--filter", "sobel3"]),
+    *[(f"normal2height-{f}-{b}", ["normal2height", "{n}", "o.exr", "--filter", f, "--border", b])
+      for f in ("forward", "central", "sobel3", "scharr", "prewitt", "sobel5", "spectral")
+      for b in ("wrap", "reflect") if (f, b) != ("forward", "reflect")],
     *[(f"blend-{m}", ["blend", "{n}", "{n2}", "o.png", "--method", m, "--tile", "2", "2"])
       for m in ("rnm", "udn", "whiteout", "partial-derivative", "linear")],
     ("curvature", ["curvature", "{n}", "o.png"]),
@@ -80,6 +88,11 @@ CASES = [
     ("cubemap-ktx-snorm8", ["cubemap", "o.ktx", "--size", "8", "--encoding", "snorm8", "--filter", "nearest"]),
     ("cubemap-strip-float", ["cubemap", "o.exr", "--size", "8", "--layout", "strip", "--encoding", "float"]),
     ("cubemap-ktx2-half", ["cubemap", "o.ktx2", "--size", "8", "--encoding", "half"]),
+    # --storage is --encoding's new name (the old one stays for a release): the same bytes either way
+    ("cubemap-faces-half-storage", ["cubemap", "o.exr", "--size", "8", "--layout", "faces", "--storage", "half"]),
+    ("cubemap-ktx-snorm8-storage", ["cubemap", "o.ktx", "--size", "8", "--storage", "snorm8", "--filter", "nearest"]),
+    ("cubemap-strip-float-storage", ["cubemap", "o.exr", "--size", "8", "--layout", "strip", "--storage", "float"]),
+    ("cubemap-ktx2-half-storage", ["cubemap", "o.ktx2", "--size", "8", "--storage", "half"]),
     ("torus-glb", ["torus", "o.glb", "--segments", "24", "12"]),
     ("torus-obj-lengyel", ["torus", "o.obj", "--segments", "20", "10", "--tangents", "lengyel"]),
     ("torus-ply-averaged", ["torus", "o.ply", "--segments", "16", "8", "--normals", "averaged"]),
@@ -92,6 +105,19 @@ CASES = [
                                       "--normalize", "cubemap", "--lighting", "tangent"]),
     ("render-torus-lengyel", ["render", "torus", "o.png", "--size", "64", "48", "--tangents", "lengyel"]),
     ("render-mesh", ["render", "{mesh}", "o.png", "--size", "64", "48", "--normal-map", "{n}"]),
+    ("render-torus-displaced", ["render", "torus", "o.png", "--size", "64", "48", "--height", "{bump}", "--displace",
+                                "0.2", "--segments", "48", "16"]),
+    ("render-torus-auto-displaced", ["render", "torus", "o.png", "--size", "48", "32", "--height", "{bump}",
+                                     "--displace", "0.1", "--tangents", "mikktspace"]),
+    ("render-torus-exact-light", ["render", "torus", "o.png", "--size", "64", "48", "--segments", "exact", "--light",
+                                  "5", "5", "5", "--directional"]),
+    ("render-wall-camera", ["render", "wall", "o.png", "--size", "64", "48", "--eye", "0", "1", "5", "--fov", "30",
+                            "--directional", "--normal-map", "{n}"]),
+    ("render-two-planes-light", ["render", "two-planes", "o.png", "--size", "48", "32", "--light", "1", "2", "3"]),
+    ("render-bump-height", ["render", "bump-vs-displaced", "o.png", "--size", "48", "32", "--height", "{bump}",
+                            "--displace", "0.1", "--segments", "96", "32"]),
+    ("render-mesh-camera", ["render", "{mesh}", "o.png", "--size", "48", "32", "--eye", "0", "3", "3", "--target",
+                            "0", "0", "0", "--up", "0", "0", "1", "--light", "0", "5", "5"]),
     ("preview", ["preview", "{n}", "o.png", "--size", "64"]),
     ("preview-height", ["preview", "{bump}", "o.png", "--height", "--size", "48", "--y", "opengl"]),
     ("bake", ["bake", "{mesh}", "{mesh_hi}", "o.png", "--size", "64", "--front", "0.1", "--rear", "0.1"]),
@@ -157,14 +183,15 @@ def run_cases(only: str | None, backend: str | None) -> list[str]:
             work.mkdir()
             args = [a.format(**names) for a in argv]
             args = [str(work / a) if a in ("o.png", "o.exr", "o.tif", "o.dds", "o.ktx2", "o.ktx", "o.glb",
-                                             "o.obj", "o.ply", "b.glb", "h.exr") else a for a in args]
+                                             "o.obj", "o.ply", "b.glb", "h.exr", "o.zarr") else a for a in args]
             if backend and args[0] not in ("torus", "render", "preview", "bake-torus"):
                 args += ["--backend", backend]
             out = io.StringIO()
             with contextlib.redirect_stdout(out):
                 status = main(args)
             # the folder's own path varies from run to run: printed paths are made relative to it
-            printed = _untimed(out.getvalue().replace(str(work) + os.sep, "").replace(str(root) + os.sep, ""))
+            printed = out.getvalue().replace(str(work) + os.sep, "").replace(str(root) + os.sep, "")
+            printed = _untimed(printed.replace(str(SAMPLES), "samples"))
             files = sorted(p for p in work.rglob("*") if p.is_file())
             digests = " ".join(f"{p.relative_to(work)}={_digest(p)}" for p in files)
             stdout = hashlib.sha256(printed.encode()).hexdigest()[:16]

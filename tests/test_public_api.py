@@ -32,8 +32,6 @@ ROOT = Path(__file__).resolve().parent.parent
 NOT_AT_TOP_LEVEL = {
     # ``normaltools.render`` is the rendering subpackage; the function is ``normaltools.render.render``.
     "render": "the name is the subpackage's",
-    # The seven height options checked as a set; generic at the top level, so it stays in height.
-    "check_options": "generic at the top level (normaltools.height.check_options)",
 }
 
 #: Private names one module may take from another, and why. None today.
@@ -210,6 +208,10 @@ def test_every_function_and_class_the_command_line_imports_is_at_the_top_level()
 
 
 def test_the_top_level_exports_are_the_table():
+    table = next(node.value for node in TREES["normaltools"].body
+                 if isinstance(node, ast.AnnAssign | ast.Assign) and "_EXPORTS" in ast.unparse(node).split("=")[0])
+    keys = [key.value for key in table.keys]
+    assert len(keys) == len(set(keys)), "a name is in _EXPORTS twice (the dict keeps the last)"
     assert normaltools.__all__ == sorted(normaltools._EXPORTS)
     for name, module in normaltools._EXPORTS.items():
         assert name in (_module_all(f"normaltools.{module}") or []), f"{name} is not in normaltools.{module}.__all__"
