@@ -118,6 +118,7 @@ OTHER_DEFINES = {
 
 @pytest.mark.kernels
 @pytest.mark.parametrize("kernel", list(OTHER_DEFINES))
+@pytest.mark.filterwarnings("ignore:Non-empty compiler output")  # the builds' notes (the #error's, warnings)
 def test_a_build_without_a_known_filter_is_an_error(queue, kernel):
     """No fallback: the taps missing, or a filter named the old way (FILTER_SOBEL3), or a misspelt
     one, fail the build with the kernel's #error; the table's own defines build."""
@@ -128,10 +129,8 @@ def test_a_build_without_a_known_filter_is_an_error(queue, kernel):
     other = dict(OTHER_DEFINES[kernel])
     if kernel == "integrate":
         other = dict(runtime.device_real_type(queue.device, np.float64)[0])
-    try:
-        _build(queue, kernel, {**other, **HEIGHT_FILTERS["sobel5"].kernel_defines()})
-    except cl.RuntimeError as error:  # a device that builds nothing here (PoCL on a CPU its LLVM lacks)
-        pytest.skip(f"{queue.device.name.strip()} does not build kernels/{kernel}.cl at all: {str(error)[:200]}")
+    # (a device that builds nothing here, PoCL on a CPU its LLVM lacks, is left out by conftest.py)
+    _build(queue, kernel, {**other, **HEIGHT_FILTERS["sobel5"].kernel_defines()})
     if kernel == "integrate":
         _build(queue, kernel, {**other, "FILTER_IDEAL": None})
         assert "-DFILTER_IDEAL" in integrate.division_options(queue.device, None)

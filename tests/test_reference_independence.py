@@ -212,7 +212,7 @@ def _run(queue, name):
         cubemap._floors.pop("unorm16", None)
         return cubemap.storage_floor("unorm16", **compute)
     if name == "choose_cubemap":
-        return cubemap.choose_cubemap(2.0, encodings=("unorm8",), samples=1000, **compute)
+        return cubemap.choose_cubemap(2.0, storages=("unorm8",), samples=1000, **compute)
     if name == "lengyel_tangents":
         return frames.lengyel_tangents(mesh.positions, mesh.normals, mesh.uv, mesh.indices, **compute)
     if name == "fixed_up_tangents":
