@@ -46,8 +46,7 @@ def test_a_device_is_found_by_its_indices_and_its_platform_name(entry):
 
 def test_pocl_is_found_by_the_name_users_know():
     pocl = [device for _, _, device in DEVICES if "PoCL" in device.platform.version]
-    if not pocl:
-        pytest.skip("PoCL is not installed here")
+    assert pocl, "PoCL is a dependency of the package: it must be found"
     assert runtime.find_device("pocl") == pocl[0]
 
 

@@ -151,10 +151,7 @@ def test_the_kernel_evaluates_the_tables_response(queue, name):
 
     _, real = runtime.device_real_type(queue.device, np.float64)
     options = integrate.division_options(queue.device, name)
-    try:
-        kernel = runtime.get_kernel(queue.context, "integrate", "axis_responses", options)
-    except Exception as error:  # noqa: BLE001 - a device that builds nothing here (PoCL on a CPU its LLVM lacks)
-        pytest.skip(f"{queue.device.name.strip()} does not build kernels/integrate.cl: {str(error)[:200]}")
+    kernel = runtime.get_kernel(queue.context, "integrate", "axis_responses", options)
     count, bins = 17, 32  # ω from 0 to π; the ideal derivative's Nyquist bin is k = 16 of 32
     table = np.empty((count, 4), real)
     buffer = cl.Buffer(queue.context, cl.mem_flags.WRITE_ONLY, table.nbytes)
