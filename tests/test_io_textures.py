@@ -355,9 +355,9 @@ def _every_ktx2_we_write(folder):
     heights = write_image(folder / "h.png", np.rint(np.random.default_rng(1).random((12, 20)) * 65535).astype(np.uint16))
     assert main(["height2normal", str(heights), str(folder / "h.ktx2"), "--mips", "--roughness", "0.3", "-q"]) == 0
     paths += [folder / "h.ktx2", folder / "h_roughness.ktx2"]
-    for encoding in ("unorm8", "half"):
-        assert main(["cubemap", str(folder / f"cube_{encoding}.ktx2"), "--size", "8", "--encoding", encoding]) == 0
-        paths.append(folder / f"cube_{encoding}.ktx2")
+    for storage in ("unorm8", "half"):
+        assert main(["cubemap", str(folder / f"cube_{storage}.ktx2"), "--size", "8", "--storage", storage]) == 0
+        paths.append(folder / f"cube_{storage}.ktx2")
     return paths
 
 
