@@ -42,6 +42,10 @@ __all__ = [
     "rasterize_uv",
     "object_to_tangent_map",
     "tangent_to_object_map",
+    "DEFAULT_DISTANCE",
+    "BATCH",
+    "change_frame_options",
+    "program_variants",
 ]
 
 #: Default front and rear distances, as a fraction of the low mesh's bounding-box diagonal.
@@ -231,8 +235,9 @@ def bake_normals(low: Mesh, high: Mesh, size, *, tangents="mikktspace", front=No
         Texels of dilation around the islands (Chebyshev distance); 0 for none.
     progress : callable, optional
         ``progress(done, total)`` after each batch of rays.
-    backend, queue
+    backend : {"auto", "opencl", "numpy"}, optional
         Where rays are cast and the per-texel frame change runs.
+    queue : pyopencl.CommandQueue, optional
 
     Returns
     -------

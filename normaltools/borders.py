@@ -12,9 +12,15 @@ import numpy as np
 from .choices import BORDERS  # noqa: F401 (re-exported)
 from .errors import UsageError
 
+__all__ = [
+    "check_border",
+    "border_index",
+]
+
 
 
 def check_border(border: str) -> str:
+    """``border`` when it is one of `BORDERS`; raises `UsageError` otherwise."""
     if not isinstance(border, str) or border not in BORDERS:
         raise UsageError(f"border must be one of {', '.join(BORDERS)}, not {border!r}")
     return border

@@ -6,6 +6,37 @@ builds its ``choices`` and help from them, so a new filter or border appears in 
 
 from .height_filters import HEIGHT_FILTERS
 
+__all__ = [
+    "FILTERS",
+    "BORDERS",
+    "Y_CONVENTIONS",
+    "CHANNELS",
+    "ENCODINGS",
+    "BITS",
+    "BACKENDS",
+    "BLEND_METHODS",
+    "INTEGRATION_BORDERS",
+    "BENCH_WORKLOADS",
+    "CURVATURE_BORDERS",
+    "HEIGHT_BITS",
+    "CURVATURE_BITS",
+    "TANGENT_FRAMES",
+    "BAKE_TANGENTS",
+    "BAKE_SPACES",
+    "TORUS_NORMALS",
+    "LIGHTING_SPACES",
+    "NORMALIZATIONS",
+    "SCENES",
+    "PREVIEW_READINGS",
+    "CUBEMAP_STORAGES",
+    "CUBEMAP_CHOICE_STORAGES",
+    "CUBEMAP_FILTERS",
+    "CUBEMAP_LAYOUTS",
+    "BLOCK_QUALITIES",
+    "MIP_FILTERS",
+    "DDS_HEADERS",
+]
+
 #: Height → normal filters: name → what it is. The taps, radius and response of each are rows of
 #: ``height_filters.HEIGHT_FILTERS``; all have unit gain on a ramp (h = column gives ∂h/∂col = 1).
 FILTERS = {name: row.description for name, row in HEIGHT_FILTERS.items()}

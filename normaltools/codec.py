@@ -17,6 +17,19 @@ from . import runtime
 from .choices import ENCODINGS  # noqa: F401 (re-exported)
 from .errors import InvalidDataError, UsageError
 
+__all__ = [
+    "STORAGE",
+    "STORED_FLOAT_RANGE",
+    "MAX_UNIT_COMPONENT",
+    "MAX_VECTORS",
+    "check_encoding",
+    "opaque_value",
+    "encode_normals",
+    "decode_normals",
+    "kernel_options",
+    "program_variants",
+]
+
 
 #: bits → (NumPy dtype, kernel define).
 STORAGE = {
@@ -42,6 +55,15 @@ def _check_count(count):
 
 
 def check_encoding(encoding: str, bits) -> None:
+    """Raise `UsageError` unless ``encoding`` is one of `ENCODINGS` and ``bits`` a storage it has.
+
+    Parameters
+    ----------
+    encoding : str
+        One of ``ENCODINGS``.
+    bits : {8, 16, "half", "float"}
+        The storage (``STORAGE``).
+    """
     if not isinstance(encoding, str) or encoding not in ENCODINGS:
         raise UsageError(f"encoding must be one of {', '.join(ENCODINGS)}, not {encoding!r}")
     try:

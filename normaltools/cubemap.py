@@ -26,6 +26,28 @@ from .errors import InvalidDataError, UsageError
 from .reference import cubemap as reference
 from .vectors import angle_degrees
 
+__all__ = [
+    "FACE_NAMES",
+    "FILTERS",
+    "MAX_FACE_SIZE",
+    "MAX_CHOSEN_SIZE",
+    "CubemapError",
+    "CubemapChoice",
+    "check_face_size",
+    "storage_dtype",
+    "normalization_cubemap",
+    "cubemap_lookup",
+    "cubemap_error",
+    "storage_floor",
+    "choose_cubemap",
+    "build_variant",
+    "build_variants",
+    "lookup_options",
+    "program_variants",
+    "STORAGES",
+    "CHOICE_STORAGES",
+]
+
 #: Face order of every cube in normaltools, and the names of the face files.
 FACE_NAMES = ("posx", "negx", "posy", "negy", "posz", "negz")
 
@@ -311,8 +333,9 @@ def cubemap_error(
     ----------
     cube : (6, N, N, C) ndarray
         As for ``cubemap_lookup``.
-    filter, seamless
+    filter : str
         As for ``cubemap_lookup``.
+    seamless : bool
     samples : int
         Uniformly random directions (normalized Gaussian vectors, seeded with ``seed``).
     lattice : bool
@@ -322,8 +345,9 @@ def cubemap_error(
         so that ``max`` is the true maximum rather than a sample of it.
     seed : int
         Whole number >= 0 (NumPy's ``default_rng``).
-    backend, queue
+    backend : {"auto", "opencl", "numpy"}, optional
         As for ``cubemap_lookup``.
+    queue : pyopencl.CommandQueue, optional
 
     Returns
     -------
@@ -414,17 +438,20 @@ def choose_cubemap(
     ----------
     max_error : float
         Degrees.
-    filter, seamless
+    filter : str
         The filtering the shader will use (as for ``cubemap_lookup``).
+    seamless : bool
     storages : sequence of str, optional
         Candidates; default ``CHOICE_STORAGES`` (unorm8, unorm16, half, float). (``encodings=``
         is its deprecated name, for one release.)
     max_size : int
         Largest face size to consider.
-    samples, seed
+    samples : int
         Random directions per measurement (the lattice is always used).
-    backend, queue
+    seed : int
+    backend : {"auto", "opencl", "numpy"}, optional
         As for ``cubemap_lookup``.
+    queue : pyopencl.CommandQueue, optional
 
     Returns
     -------

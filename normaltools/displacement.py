@@ -24,6 +24,20 @@ from .height_prefilter import prefilter_height
 from .reference import displacement as reference
 from .torus import TorusMesh
 
+__all__ = [
+    "FOLDED",
+    "DEGENERATE_NORMAL",
+    "DisplacedTorus",
+    "height_values",
+    "vertex_spacing",
+    "displace_torus",
+    "kernel_options",
+    "program_variants",
+    "bump_strength",
+    "BumpDisplacementPair",
+    "bump_and_displacement",
+]
+
 log = logging.getLogger("normaltools")
 
 #: Bits of ``DisplacedTorus.flags``.
@@ -255,8 +269,10 @@ def bump_and_displacement(mesh: TorusMesh, height, *, scale, filter="sobel3", pr
         Displacement k; the normal map gets ``bump_strength(mesh, height.shape, scale)``.
     filter : str
         Derivative filter of ``height_to_normal``.
-    prefilter, backend, queue
+    prefilter : bool
         As for ``displace_torus``.
+    backend : {"auto", "opencl", "numpy"}, optional
+    queue : pyopencl.CommandQueue, optional
 
     Returns
     -------

@@ -28,6 +28,17 @@ from .errors import ImageFileError, NormaltoolsError, UsageError
 from .height import HeightOptions
 from .height_filters import height_filter
 
+__all__ = [
+    "STREAM_ABOVE_PIXELS",
+    "CONVERSION_MODES",
+    "TEXTURE_EXTENSIONS",
+    "HeightFileConversion",
+    "conversion_mode",
+    "converts_by_tiles",
+    "convert_height_file",
+    "file_errors",
+]
+
 #: Images of more pixels than this stream by bands unless a pixel limit is given (8192²: the
 #: whole-image path's peak memory passes ≈ 0.5 GB there).
 STREAM_ABOVE_PIXELS = 8192 * 8192
@@ -65,6 +76,10 @@ def conversion_mode(source, target, *, filter: str = "sobel3", stream: bool = Fa
         The work goes to a dask cluster: a TIFF output then goes by tiles too.
     tiles : bool
         False: never by tiles (the files of a batch each convert in one task).
+
+    Returns
+    -------
+    {"tiles", "bands", "whole"}
     """
     if height_filter(filter).is_global:
         return "whole"
@@ -75,7 +90,21 @@ def conversion_mode(source, target, *, filter: str = "sobel3", stream: bool = Fa
 
 def converts_by_tiles(source, target, *, filter: str = "sobel3", distributed: bool = False) -> bool:
     """Whether ``conversion_mode`` says "tiles": a local filter, not a GPU texture, and a zarr
-    store in or out or (``distributed``) a TIFF output. Reads no image."""
+    store in or out or (``distributed``) a TIFF output. Reads no image.
+
+    Parameters
+    ----------
+    source, target : str or os.PathLike
+        The height file and the output.
+    filter : str
+        One of ``FILTERS``.
+    distributed : bool
+        The work goes to a dask cluster.
+
+    Returns
+    -------
+    bool
+    """
     from .io.tiles import is_zarr_store
 
     suffix = Path(target).suffix.lower()
@@ -110,8 +139,9 @@ def convert_height_file(source, target, *, options: HeightOptions | None = None,
     options : HeightOptions, optional
         Strength, filter, border, y, channel, invert_height, replace_nonfinite (default
         ``HeightOptions()``).
-    encoding, bits
+    encoding : str
         As ``height_to_normal_map``.
+    bits : {8, 16, "half", "float"}
     blue_channel : bool
         Write two-channel encodings (xy, oct) as R, G with B = 0 (default, as the command does).
     mode : {"whole", "bands", "tiles"}, optional
@@ -171,7 +201,17 @@ def _named(source, *, unless=()):
 @contextlib.contextmanager
 def file_errors(source):
     """What the system refuses while ``source`` converts (memory, a file operation) becomes an
-    ``ImageFileError`` naming it; the library's own errors pass as they are."""
+    ``ImageFileError`` naming it; the library's own errors pass as they are.
+
+    Parameters
+    ----------
+    source : str or os.PathLike
+        The file named in the message.
+
+    Yields
+    ------
+    None
+    """
     try:
         yield
     except NormaltoolsError:

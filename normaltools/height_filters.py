@@ -18,6 +18,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+__all__ = [
+    "HeightFilter",
+    "HEIGHT_FILTERS",
+    "DEFAULT_FILTER",
+    "LOCAL_FILTERS",
+    "is_global_filter",
+    "height_filter",
+]
+
 
 @dataclass(frozen=True)
 class HeightFilter:
@@ -160,8 +169,19 @@ LOCAL_FILTERS = tuple(name for name, row in HEIGHT_FILTERS.items() if not row.is
 
 
 def is_global_filter(name) -> bool:
-    """True for a filter that reads the whole image (spectral): no bands, tiles, chunks or
-    OpenCL; False for the local ones and for names that are not filters (checked elsewhere)."""
+    """Whether a filter reads the whole image (spectral): no bands, tiles, chunks or OpenCL.
+
+    Parameters
+    ----------
+    name : str
+        A filter's name.
+
+    Returns
+    -------
+    bool
+        True for a global filter; False for the local ones and for names that are not filters
+        (checked elsewhere).
+    """
     row = HEIGHT_FILTERS.get(name) if isinstance(name, str) else None
     return row is not None and row.is_global
 

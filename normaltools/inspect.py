@@ -33,6 +33,26 @@ from . import runtime
 from .choices import Y_CONVENTIONS
 from .errors import InvalidDataError, UsageError
 
+__all__ = [
+    "SRGB_VERDICTS",
+    "CONVENTION_THRESHOLD",
+    "ENCODING_THRESHOLD",
+    "SEAM_TILES",
+    "SEAM_BROKEN",
+    "NOT_NORMAL_LENGTH_ERROR",
+    "SAMPLE_SIDE",
+    "Finding",
+    "NormalMapReport",
+    "srgb_to_linear",
+    "linear_to_srgb",
+    "inspect_normal_map",
+    "curl_terms",
+    "curl_energies",
+    "repair_normal_map",
+    "energy_options",
+    "program_variants",
+]
+
 #: The srgb verdicts → the transfer that repairs the stored values.
 SRGB_VERDICTS = {
     "none": "no sRGB transfer was applied",
@@ -102,11 +122,13 @@ class NormalMapReport:
 
 
 def srgb_to_linear(c):
+    """The sRGB transfer function undone: encoded values in [0, 1] to linear, as float32."""
     c = np.asarray(c, dtype=np.float32)
     return np.where(c <= 0.04045, c / 12.92, ((np.maximum(c, 0.04045) + 0.055) / 1.055) ** 2.4).astype(np.float32)
 
 
 def linear_to_srgb(v):
+    """The sRGB transfer function: linear values in [0, 1] to encoded, as float32."""
     v = np.asarray(v, dtype=np.float32)
     return np.where(v <= 0.0031308, v * 12.92, 1.055 * np.maximum(v, 0.0031308) ** (1 / 2.4) - 0.055).astype(np.float32)
 
@@ -401,12 +423,30 @@ def _statistics(image, values, layout):
 def repair_normal_map(image, report: NormalMapReport, *, y: str = "opengl", bits=None, backend: str | None = None,
                       queue=None) -> np.ndarray:
     """The map with its findings repaired: sRGB undone, green flipped to ``y`` (when the report's
-    convention is the other one), vectors renormalized; same channel layout, stored as ``bits``
-    (8, 16, "half", "float"; default the input's storage; other channels such as alpha keep their
-    unit value).
+    convention is the other one), vectors renormalized; same channel layout.
 
-    Raises ``InvalidDataError`` for a map the report calls not a normal map, or whose two-channel
-    encoding it could not decide.
+    Parameters
+    ----------
+    image : (H, W, C) ndarray
+        The stored map, as ``read_image`` returns it.
+    report : NormalMapReport
+        ``inspect_normal_map``'s report on ``image``.
+    y : {"opengl", "directx"}
+        The convention wanted.
+    bits : {8, 16, "half", "float"}, optional
+        Storage of the result; default the input's. Other channels such as alpha keep their unit
+        value.
+    backend : {"auto", "opencl", "numpy"}, optional
+    queue : pyopencl.CommandQueue, optional
+
+    Returns
+    -------
+    (H, W, C) ndarray
+
+    Raises
+    ------
+    InvalidDataError
+        The report calls the map not a normal map, or could not decide its two-channel encoding.
     """
     if y not in Y_CONVENTIONS:
         raise UsageError(f"y must be 'opengl' or 'directx', not {y!r}")

@@ -33,6 +33,21 @@ from .fields import check_y, finite_number, normal_field
 from .height_filters import HEIGHT_FILTERS
 from .runtime import aligned_empty, fetch_outputs, zero_copy_device
 
+__all__ = [
+    "DEFAULT_STRENGTH",
+    "MIN_Z",
+    "MIN_GAIN_SQUARED",
+    "IntegrationReport",
+    "check_integration_options",
+    "normal_to_height",
+    "division_options",
+    "slope_options",
+    "program_variants",
+    "HEIGHT_CODE_MAX",
+    "QuantizedHeight",
+    "quantize_height",
+]
+
 log = logging.getLogger("normaltools")
 
 #: Default strength: the same as height → normal's, so a round trip needs no option.
@@ -116,7 +131,23 @@ def quantize_height(height) -> QuantizedHeight:
 
 
 def check_integration_options(*, strength=DEFAULT_STRENGTH, y="opengl", border="wrap", filter=None):
-    """Validate the options without data; returns the strength as a float."""
+    """Validate integration options without data (``normal_to_height`` runs the same checks).
+
+    Parameters
+    ----------
+    strength : float
+        Finite, non-zero height of the range [0, 1] in texels.
+    y : {"opengl", "directx"}
+    border : str
+        One of ``INTEGRATION_BORDERS``.
+    filter : str, optional
+        The height filter whose response to undo (one of ``FILTERS``).
+
+    Returns
+    -------
+    float
+        The strength.
+    """
     strength = finite_number(strength, name="strength")
     if strength == 0:
         raise UsageError("strength must not be 0 (it divides the slopes)")

@@ -16,10 +16,15 @@ import numpy as np
 
 from . import mikktspace_topology, runtime
 from .errors import InvalidDataError, UsageError
-from .frames import Mesh, TangentFrames, _float_array, _index_array
+from .frames import Mesh, TangentFrames, check_vertex_array, check_indices
 from .reference import mikktspace as reference
 
-__all__ = ["mikktspace_tangents", "split_vertices", "mikktspace_mesh"]
+__all__ = [
+    "mikktspace_tangents",
+    "split_vertices",
+    "mikktspace_mesh",
+    "program_variants",
+]
 
 
 def mikktspace_tangents(positions, normals, uv, indices, *, backend=None, queue=None) -> TangentFrames:
@@ -52,16 +57,16 @@ def mikktspace_tangents(positions, normals, uv, indices, *, backend=None, queue=
     basis: MikkTSpace" has the summary. Agreement with the original C (tests/test_mikktspace.py):
     identical w and splits, tangents within 0.005° on well-shaped meshes.
     """
-    positions = _float_array("positions", positions, 3)
+    positions = check_vertex_array("positions", positions, 3)
     vertex_count = len(positions)
-    normals = _float_array("normals", normals, 3)
-    uv = _float_array("uv", uv, 2)
+    normals = check_vertex_array("normals", normals, 3)
+    uv = check_vertex_array("uv", uv, 2)
     if len(normals) != vertex_count or len(uv) != vertex_count:
         raise UsageError(
             f"positions, normals and uv need one row per vertex ({vertex_count}), "
             f"not {len(normals)} normals and {len(uv)} uv"
         )
-    indices = _index_array(indices, vertex_count)
+    indices = check_indices(indices, vertex_count)
     with np.errstate(over="ignore"):
         too_large = (np.abs(positions) > 1e18).any() or (np.abs(uv) > 1e18).any()
     if too_large:
@@ -182,7 +187,21 @@ def split_vertices(mesh: Mesh, corner_tangents) -> tuple[Mesh, np.ndarray]:
 def mikktspace_mesh(mesh: Mesh, *, backend=None, queue=None) -> tuple[Mesh, np.ndarray, TangentFrames]:
     """MikkTSpace tangents for ``mesh`` and the split mesh carrying them per vertex.
 
-    Returns ``(split mesh, new → old map, per-corner TangentFrames)``.
+    Parameters
+    ----------
+    mesh : Mesh
+        With normals and uv.
+    backend : {"auto", "opencl", "numpy"}, optional
+    queue : pyopencl.CommandQueue, optional
+
+    Returns
+    -------
+    split : Mesh
+        ``mesh`` with vertices split where corners' tangents differ, tangents per vertex.
+    new_to_old : (V',) int ndarray
+        The vertex of ``mesh`` each vertex of ``split`` comes from.
+    frames : TangentFrames
+        Per-corner tangents (``mikktspace_tangents``).
     """
     if mesh.normals is None or mesh.uv is None:
         raise UsageError("MikkTSpace tangents need vertex normals and uv")

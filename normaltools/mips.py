@@ -159,8 +159,12 @@ def normal_mip_chain(normals, *, border: str = "wrap", filter: str = "box", leve
     ----------
     normals : (H, W, 3) array_like
         Level 0: unit normals (floats; returned as float32, as given).
-    border, filter, levels, backend, queue
+    border : str
         As for ``mip_chain``.
+    filter : str
+    levels : int, optional
+    backend : {"auto", "opencl", "numpy"}, optional
+    queue : pyopencl.CommandQueue, optional
 
     Returns
     -------
@@ -222,5 +226,18 @@ def _opencl_chain(queue, level0, sizes, border, filter):
     return chain
 
 
-__all__ = ["BORDERS", "MIP_FILTERS", "downsample_taps", "mip_chain", "mip_level_count", "mip_sizes",
-           "normal_mip_chain", "spread_lengths"]
+__all__ = [
+    "BORDERS",
+    "MIP_FILTERS",
+    "downsample_taps",
+    "mip_chain",
+    "mip_level_count",
+    "mip_sizes",
+    "normal_mip_chain",
+    "spread_lengths",
+    "KAISER_RADIUS",
+    "KAISER_BETA",
+    "tap_count",
+    "kernel_options",
+    "program_variants",
+]

@@ -21,6 +21,17 @@ import numpy as np
 
 from .errors import InvalidDataError, UsageError
 
+__all__ = [
+    "ROUGHNESS_RULES",
+    "FILAMENT_CAP",
+    "inverse_concentration",
+    "spread_roughness",
+    "toksvig_exponent",
+    "roughness_mip_chain",
+    "encode_roughness",
+]
+
+#: Roughness prefilter rules: how each widens α from the mean normal length.
 ROUGHNESS_RULES = {
     "vmf": "α'² = α² + 2/κ, κ = (3r − r³)/(1 − r²) (docs/conventions.md; moment matching)",
     "filament": "α'² = α² + min(1/(2κ), 0.04), as Filament's roughness-prefilter",
@@ -71,7 +82,20 @@ def spread_roughness(lengths, roughness, *, rule: str = "vmf") -> np.ndarray:
 
 
 def toksvig_exponent(lengths, exponent) -> np.ndarray:
-    """Toksvig's Blinn–Phong exponent ``s' = s·r/(r + s(1 − r))`` for mean lengths ``r``."""
+    """Toksvig's Blinn–Phong exponent ``s' = s·r/(r + s(1 − r))`` for mean lengths ``r``.
+
+    Parameters
+    ----------
+    lengths : array_like
+        Mean normal lengths ``r`` in [0, 1] (a mip chain's, ``spread_lengths``).
+    exponent : float
+        The Blinn–Phong exponent ``s`` at full length.
+
+    Returns
+    -------
+    ndarray
+        ``s'``, of ``lengths``' shape.
+    """
     r = _lengths(lengths)
     s = np.asarray(exponent, dtype=np.float64)
     denominator = r + s * (1.0 - r)

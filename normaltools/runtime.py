@@ -54,6 +54,69 @@ if TYPE_CHECKING:
 from .choices import BACKENDS
 from .errors import KernelUnavailableError, OpenCLUnavailableError, UsageError
 
+__all__ = [
+    "BACKEND_ENV",
+    "DEVICE_ENV",
+    "core_count",
+    "kernels_dir",
+    "kernel_source",
+    "ICD_FILENAMES_ENV",
+    "ICD_VENDORS_ENV",
+    "INTEL_LIBRARY",
+    "INTEL_PLATFORM",
+    "intel_library",
+    "registered_by_normaltools",
+    "opencl_devices",
+    "device_label",
+    "find_device",
+    "default_device",
+    "CANARY_PROGRAM",
+    "compiler_works",
+    "chosen_device",
+    "default_queue",
+    "prepare_default_queue",
+    "opencl_available",
+    "backend_name",
+    "resolve_backend",
+    "dispatch",
+    "FALLBACK_ENV",
+    "FALLBACK_POLICIES",
+    "fallback_policy",
+    "build_options",
+    "get_program",
+    "CACHE_ENV",
+    "PROOF_TIMEOUT_ENV",
+    "DEFAULT_PROOF_TIMEOUT",
+    "PROOF_ENV",
+    "PROOF_CRASH_ENV",
+    "PROOF_HANG_ENV",
+    "Verdict",
+    "cache_dir",
+    "verdict_key",
+    "cached_verdict",
+    "prove_program",
+    "choose_variant",
+    "choose_vector_width",
+    "prover_command",
+    "known_verdicts",
+    "get_kernel",
+    "clear_program_cache",
+    "real_type",
+    "device_real_type",
+    "VECTOR_WIDTH_ENV",
+    "VECTOR_WIDTHS",
+    "vector_widths",
+    "vector_width_variants",
+    "PROGRAM_MODULES",
+    "program_variants",
+    "prove_variants",
+    "device_info",
+    "zero_copy_device",
+    "aligned_empty",
+    "aligned_host_array",
+    "fetch_outputs",
+]
+
 log = logging.getLogger("normaltools")
 
 #: Environment variable that sets the default backend (``auto`` when unset).
@@ -256,9 +319,21 @@ def chosen_device():
 
 
 def default_queue():
-    """The shared command queue, created on first use on the chosen device (``chosen_device``);
-    raises ``OpenCLUnavailableError``, or ``UsageError`` where ``NORMALTOOLS_DEVICE`` names no
-    device. One queue per choice: a changed ``NORMALTOOLS_DEVICE`` gets its own."""
+    """The shared command queue, created on first use on the chosen device (``chosen_device``).
+
+    One queue per choice: a changed ``NORMALTOOLS_DEVICE`` gets its own.
+
+    Returns
+    -------
+    pyopencl.CommandQueue
+
+    Raises
+    ------
+    OpenCLUnavailableError
+        No OpenCL device works.
+    UsageError
+        ``NORMALTOOLS_DEVICE`` names no device.
+    """
     preparing = _preparing
     if preparing is not None and preparing is not threading.current_thread():
         preparing.join()  # prepare_default_queue's thread makes it (or meets the error)
@@ -505,8 +580,8 @@ def _interruptible(work):
 def _stderr_to_debug_log(what: str):
     """Send what native code writes to file descriptor 2 during the block to the debug log:
     clang inside the OpenCL driver prints its diagnostics ("16 warnings generated.") straight to
-    the process's standard error, past Python (``io.native.captured_native_stderr``)."""
-    from .io.native import captured_native_stderr
+    the process's standard error, past Python (``native.captured_native_stderr``)."""
+    from .native import captured_native_stderr
 
     with captured_native_stderr() as captured:
         yield
@@ -1036,9 +1111,22 @@ def _llvm_major(device) -> int:
 
 
 def device_info(queue=None, *, device=None) -> dict:
-    """Platform, device, driver, compute units, memory and float vector widths of ``queue``'s
-    device (or ``device``; default the shared queue's), for ``normaltools info`` and benchmark
-    reports. ``vector_widths`` are those the kernels try, best first (``vector_widths``)."""
+    """Platform, device, driver, compute units, memory and float vector widths of a device, for
+    ``normaltools info`` and benchmark reports.
+
+    Parameters
+    ----------
+    queue : pyopencl.CommandQueue, optional
+        Its device (default the shared queue's).
+    device : pyopencl.Device, optional
+        This device instead.
+
+    Returns
+    -------
+    dict
+        Names to values; ``vector_widths`` are those the kernels try, best first
+        (``vector_widths``).
+    """
     if device is None:
         device = (queue if queue is not None else default_queue()).device
     return {

@@ -22,8 +22,23 @@ from .choices import LIGHTING_SPACES, NORMALIZATIONS
 from .errors import InvalidDataError, UsageError
 from .reference import shading as reference
 
-__all__ = ["LIGHTING", "NORMALIZE", "Light", "Material", "Surface", "Shaded", "interpolate_surface",
-           "shade", "light_vectors"]
+__all__ = [
+    "LIGHTING",
+    "NORMALIZE",
+    "Light",
+    "Material",
+    "Surface",
+    "Shaded",
+    "interpolate_surface",
+    "shade",
+    "light_vectors",
+    "interpolate_options",
+    "shade_options",
+    "MAX_MIP_LEVELS",
+    "program_variants",
+    "shading_options",
+    "shade_kernel_inputs",
+]
 
 #: Where the lighting is computed, and how l and h are normalized (names in ``choices``).
 LIGHTING = LIGHTING_SPACES
@@ -93,6 +108,8 @@ class Surface(NamedTuple):
 
 
 class Shaded(NamedTuple):
+    """What `shade` returns for each shaded point."""
+
     #: (P, 3) float32 linear colour (the background where nothing was hit).
     color: np.ndarray
     #: (P, 3) float32 world shading normal (zero where nothing was hit).
@@ -100,7 +117,22 @@ class Shaded(NamedTuple):
 
 
 def interpolate_surface(mesh, hits, *, backend=None, queue=None) -> Surface:
-    """Attributes of ``mesh`` (a ``Mesh`` with normals, tangents and uv) at ``hits`` (``raycast.Hits``)."""
+    """Attributes of a mesh at ray hits.
+
+    Parameters
+    ----------
+    mesh : Mesh
+        With normals, tangents and uv.
+    hits : normaltools.raycast.Hits
+        Where rays hit ``mesh`` (``raycast.cast``).
+    backend : {"auto", "opencl", "numpy"}, optional
+    queue : pyopencl.CommandQueue, optional
+
+    Returns
+    -------
+    Surface
+        Position, frame and uv at each hit, and which rays hit.
+    """
     if mesh.normals is None or mesh.tangents is None or mesh.uv is None:
         raise UsageError("shading needs a mesh with normals, tangents and uv")
     triangle = np.ascontiguousarray(np.asarray(hits.triangle, np.int32).reshape(-1))
@@ -193,8 +225,9 @@ def shade(surface: Surface, *, eye, light: Light = Light(), material: Material =
     background : (3,) colour of pixels with no hit.
     lod : (P,) array_like, optional
         Mip level per pixel, log₂ of the texel footprint in level-0 texels (with a chain only).
-    backend, queue
+    backend : {"auto", "opencl", "numpy"}, optional
         As everywhere.
+    queue : pyopencl.CommandQueue, optional
 
     Returns
     -------

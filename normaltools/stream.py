@@ -26,6 +26,11 @@ from .errors import UsageError
 from .height import filter_radius, height_band_to_normal_map
 from .height_filters import is_global_filter
 
+__all__ = [
+    "BAND_BYTES",
+    "stream_height_to_normal_map",
+]
+
 log = logging.getLogger("normaltools")
 
 #: Bytes of output per band by default: large enough that per-band costs vanish, small enough

@@ -23,6 +23,23 @@ from .runtime import aligned_empty, fetch_outputs, zero_copy_device
 from .reference import torus as reference
 from .torus_distance import distance_to_torus
 
+__all__ = [
+    "MAX_VERTICES",
+    "MIN_SEGMENTS",
+    "TorusSurface",
+    "check_torus_radii",
+    "torus_surface",
+    "surface_options",
+    "grid_options",
+    "program_variants",
+    "torus_segments_for_tolerance",
+    "TorusMesh",
+    "torus_grid_indices",
+    "tessellate_torus",
+    "TorusMeshError",
+    "measure_torus_error",
+]
+
 #: The most vertices ``tessellate_torus`` builds: ≈ 8 GB of mesh (float32 attributes 48 B, int32
 #: indices 24 B and parameters 8 B per vertex); the ``torus`` command peaks at ≈ 110-120 B per
 #: vertex above its baseline whatever the format (benchmarks/bench_torus_memory.py), ≈ 12 GB here.
@@ -185,6 +202,18 @@ def torus_segments_for_tolerance(major, minor, tolerance) -> tuple[int, int]:
     ``r (1 − cos(π/n))`` below the arc, so ``n = ceil(π / acos(1 − (ε/2)/r))`` with r = M + N
     around the ring (the outer equator sags most) and r = N around the tube. Inside a quad the two
     sags add up, to ≈ ε at most. Never fewer than ``MIN_SEGMENTS``.
+
+    Parameters
+    ----------
+    major, minor : float
+        Radii M (centre to tube centre) and N (tube).
+    tolerance : float
+        Largest distance ε of the grid from the surface.
+
+    Returns
+    -------
+    (int, int)
+        Segments around the ring and around the tube.
     """
     major, minor = check_torus_radii(major, minor)
     try:
@@ -409,8 +438,9 @@ def tessellate_torus(
         Negative values mirror the texture; the handedness is w = sign(a·b).
     dtype : {float32, float64}
         Of positions, normals, tangents, uv and parameters.
-    backend, queue
+    backend : {"auto", "opencl", "numpy"}, optional
         Where the surface points are evaluated (``torus_surface``).
+    queue : pyopencl.CommandQueue, optional
 
     Returns
     -------

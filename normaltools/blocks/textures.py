@@ -27,10 +27,12 @@ from .encoder import QUALITIES, block_grid, check_normals, check_quality, check_
 
 # --- Khronos Data Format Specification 1.3 (khr_df.h): the KTX2 descriptor of each format -------
 
+#: Colour models, sample data types and channel ids of khr_df.h.
 KHR_DF_MODEL_RGBSDA, KHR_DF_MODEL_BC1A, KHR_DF_MODEL_BC3, KHR_DF_MODEL_BC4 = 1, 128, 130, 131
 KHR_DF_MODEL_BC5, KHR_DF_MODEL_BC7, KHR_DF_MODEL_ETC2, KHR_DF_MODEL_ASTC = 132, 134, 161, 162
 KHR_DF_SAMPLE_DATATYPE_SIGNED, KHR_DF_SAMPLE_DATATYPE_FLOAT = 0x40, 0x80
 CHANNEL_RED, CHANNEL_GREEN, CHANNEL_BLUE, CHANNEL_ALPHA = 0, 1, 2, 15  # also BC4/BC5/ETC2 red, green; BCn colour = 0
+#: Sample lower and upper bounds: unsigned and signed normalized blocks, float samples.
 UNORM_BLOCK = (0, 0xFFFFFFFF)
 SNORM_BLOCK = (0x80000000, 0x7FFFFFFF)
 FLOAT_RANGE = (0xBF800000, 0x3F800000)  # -1.0f, 1.0f
@@ -205,7 +207,22 @@ BLOCK_FORMATS = {name: (spec.unit_bytes, spec.description) for name, spec in TEX
 
 
 def texture_format(name: str) -> TextureFormat:
-    """The ``TextureFormat`` called ``name``; ``UsageError`` naming the choices otherwise."""
+    """The ``TextureFormat`` called ``name``.
+
+    Parameters
+    ----------
+    name : str
+        One of ``TEXTURE_FORMATS``.
+
+    Returns
+    -------
+    TextureFormat
+
+    Raises
+    ------
+    UsageError
+        No such format (the message names the choices).
+    """
     try:
         return TEXTURE_FORMATS[name]
     except (KeyError, TypeError):
@@ -303,6 +320,11 @@ def encode_texture(values, *, format: str, quality: str = "normal", backend: str
         Unit normals, or one channel (``TextureFormat.value_range``; clamped to it).
     format : str
         One of ``TEXTURE_FORMATS``.
+
+    Returns
+    -------
+    ndarray
+        (BH, BW, bytes) uint8 blocks, or (H, W, C) texels for an uncompressed format.
     """
     spec = texture_format(format)
     if spec.block:
@@ -317,8 +339,21 @@ def encode_texture(values, *, format: str, quality: str = "normal", backend: str
 
 
 def decode_texture(data, *, format: str, height: int, width: int) -> np.ndarray:
-    """The inverse of ``encode_texture``: (height, width, 3) float32 unit normals, or (height, width)
-    float32 values for a scalar format."""
+    """The inverse of ``encode_texture``.
+
+    Parameters
+    ----------
+    data : ndarray
+        One level's stored form, as ``encode_texture`` returns it.
+    format : str
+        One of ``TEXTURE_FORMATS``.
+    height, width : int
+        The level's size in texels.
+
+    Returns
+    -------
+    (height, width, 3) float32 unit normals, or (height, width) float32 values for a scalar format
+    """
     spec = texture_format(format)
     if spec.block:
         return decode_blocks(data, format=format, height=height, width=width)
@@ -353,6 +388,25 @@ def renormalized(level) -> np.ndarray:
 def encode_mip_chain(values, *, format: str, quality: str = "normal", mips: bool = True, border: str = "wrap",
                      filter: str = "box", levels: int | None = None, backend: str | None = None, queue=None):
     """Encode a normal map (or one scalar channel) and, with ``mips``, its full mip chain, level 0 first.
+
+    Parameters
+    ----------
+    values : (H, W, 3) array_like, or (H, W) for a scalar format
+        Unit normals, or one channel, as for ``encode_texture``.
+    format : str
+        One of ``TEXTURE_FORMATS``.
+    quality : str
+        One of ``QUALITIES``.
+    mips : bool
+        The full chain; else level 0 only.
+    border : str
+        One of ``borders.BORDERS``, for the mip filter's taps.
+    filter : str
+        One of ``MIP_FILTERS``.
+    levels : int, optional
+        Levels to build with ``mips`` (default all, down to 1 × 1).
+    backend : {"auto", "opencl", "numpy"}, optional
+    queue : pyopencl.CommandQueue, optional
 
     Returns
     -------
@@ -438,6 +492,38 @@ class Texture:
         return np.ascontiguousarray(data, dtype=little).tobytes()
 
 
-__all__ = ["BLOCK_FORMATS", "NORMAL_FORMATS", "QUALITIES", "SCALAR_FORMATS", "TEXTURE_FORMATS", "Texture",
-           "TextureFormat", "block_format", "decode_blocks", "decode_texture", "encode_blocks", "encode_mip_chain",
-           "encode_texture", "level_bytes", "texture_format"]
+__all__ = [
+    "BLOCK_FORMATS",
+    "NORMAL_FORMATS",
+    "QUALITIES",
+    "SCALAR_FORMATS",
+    "TEXTURE_FORMATS",
+    "Texture",
+    "TextureFormat",
+    "block_format",
+    "decode_blocks",
+    "decode_texture",
+    "encode_blocks",
+    "encode_mip_chain",
+    "encode_texture",
+    "level_bytes",
+    "texture_format",
+    "KHR_DF_MODEL_RGBSDA",
+    "KHR_DF_MODEL_BC1A",
+    "KHR_DF_MODEL_BC3",
+    "KHR_DF_MODEL_BC4",
+    "KHR_DF_MODEL_BC5",
+    "KHR_DF_MODEL_BC7",
+    "KHR_DF_MODEL_ETC2",
+    "KHR_DF_MODEL_ASTC",
+    "KHR_DF_SAMPLE_DATATYPE_SIGNED",
+    "KHR_DF_SAMPLE_DATATYPE_FLOAT",
+    "CHANNEL_RED",
+    "CHANNEL_GREEN",
+    "CHANNEL_BLUE",
+    "CHANNEL_ALPHA",
+    "UNORM_BLOCK",
+    "SNORM_BLOCK",
+    "FLOAT_RANGE",
+    "renormalized",
+]

@@ -28,11 +28,11 @@ import os
 import numpy as np
 
 from ..errors import ImageFileError, InvalidDataError
-from .images import (DEFAULT_ATTRIBUTES, _OIIO_TYPES, _oiio, _openable_name, check_output_path, read_back,
+from .images import (DEFAULT_ATTRIBUTES, OIIO_TYPES, oiio_module, openable_name, check_output_path, read_back,
                      reads_back_exactly)
 from .png import PngWriter, own_png_level
 from .publish import publication
-from .native import captured_native_stderr, oiio_error
+from ..native import captured_native_stderr, oiio_error
 
 #: Pixels the streaming reader accepts (its own bound, not ``max_image_pixels()``, since it never
 #: holds the image): 2^36, a 262144² heightfield. One band of rows must still fit in memory.
@@ -72,7 +72,7 @@ class BandReader:
     """
 
     def __init__(self, path, *, max_pixels=None):
-        oiio = _oiio()
+        oiio = oiio_module()
         path = os.fsdecode(os.fspath(path))
         self.path = path
         if not os.path.isfile(path):
@@ -84,7 +84,7 @@ class BandReader:
         # A name that is not UTF-8 is read through a descriptor held as long as the reader (a
         # sequential format reopens it to decode again from the top).
         self._name = contextlib.ExitStack()
-        name = self._name.enter_context(_openable_name(path))
+        name = self._name.enter_context(openable_name(path))
         with captured_native_stderr() as chatter:
             self._input = oiio.ImageInput.open(name, config)
         if self._input is None:
@@ -100,7 +100,7 @@ class BandReader:
             raise ImageFileError(f"{path}: {self.width}x{self.height} is more than the {limit:,} pixels "
                                  "the streaming reader takes")
         native = str(spec.format)
-        self._format = native if native in (*_OIIO_TYPES.values(), "double") else "float"
+        self._format = native if native in (*OIIO_TYPES.values(), "double") else "float"
         self.dtype = np.dtype({"half": "float16", "float": "float32", "double": "float64"}.get(
             self._format, self._format))
         self._tile_height = spec.tile_height if spec.tile_width > 0 else 0
@@ -109,7 +109,7 @@ class BandReader:
         self.geotiff, self.nodata = ({}, None)
         if os.path.splitext(path)[1].lower() in _TIFF:
             self.geotiff = read_geotiff_tags(path)
-            self.nodata = _nodata(self.geotiff.get(42113))
+            self.nodata = nodata_value(self.geotiff.get(42113))
 
     def read_rows(self, begin: int, end: int) -> np.ndarray:
         """Rows ``begin`` to ``end`` (exclusive) as an ``(end − begin, W, C)`` array."""
@@ -167,7 +167,17 @@ class BandReader:
 
 
 def image_size(path):
-    """(width, height) from the header of an image file, or None if it cannot be opened."""
+    """The size of an image from its file's header.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    (int, int) or None
+        (width, height), or None if the file cannot be opened.
+    """
     try:
         with BandReader(path, max_pixels=2**62) as reader:
             return reader.width, reader.height
@@ -176,7 +186,17 @@ def image_size(path):
 
 
 def read_geotiff_tags(path) -> dict:
-    """GeoTIFF tags (``GEOTIFF_TAGS``) of a TIFF file by code, as (dtype code, count, value)."""
+    """GeoTIFF tags (``GEOTIFF_TAGS``) of a TIFF file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    dict
+        Tag code → (dtype code, count, value); empty for a file without them.
+    """
     try:
         import tifffile
 
@@ -193,7 +213,9 @@ def read_geotiff_tags(path) -> dict:
         return {}
 
 
-def _nodata(entry):
+def nodata_value(entry):
+    """The finite nodata value of a GDAL_NODATA TIFF tag (42113) entry, else None (no tag, not
+    a number, or NaN, which is non-finite already)."""
     if entry is None:
         return None
     try:
@@ -245,8 +267,8 @@ def _write_png_bands(staged, bands, width, height, channels, dtype, level):
 def _write_oiio_bands(staged, bands, width, height, channels, dtype, extension, attributes):
     """Scanline writes through OpenImageIO into the staged file; returns the last row written."""
     path = staged.target
-    oiio = _oiio()
-    spec = oiio.ImageSpec(width, height, channels, _OIIO_TYPES[dtype.name])
+    oiio = oiio_module()
+    spec = oiio.ImageSpec(width, height, channels, OIIO_TYPES[dtype.name])
     spec.attribute("oiio:ColorSpace", "Raw")
     spec.attribute("oiio:UnassociatedAlpha", 1)
     for key, value in {**DEFAULT_ATTRIBUTES.get(extension, {}), **(attributes or {})}.items():
@@ -317,4 +339,4 @@ def _write_tiff_bands(temporary, bands, width, height, channels, dtype, geotiff)
     return last[0] if last else None
 
 
-__all__ = ["BandReader", "GEOTIFF_TAGS", "MAX_STREAM_PIXELS", "image_size", "read_geotiff_tags", "write_bands"]
+__all__ = ["BandReader", "GEOTIFF_TAGS", "MAX_STREAM_PIXELS", "image_size", "read_geotiff_tags", "write_bands", "nodata_value"]

@@ -46,6 +46,27 @@ from ..cubemap import FACE_NAMES  # face file suffixes, in face order
 from .images import WRITABLE_DTYPES, check_output_path, write_image
 from .publish import publication
 
+__all__ = [
+    "LAYOUTS",
+    "LAYOUT_BY_EXTENSION",
+    "KTX_IDENTIFIER",
+    "cubemap_strip",
+    "cubemap_sheet",
+    "cubemap_cross",
+    "cube_from_strip",
+    "cube_from_sheet",
+    "cube_from_cross",
+    "infer_layout",
+    "check_cubemap_output",
+    "face_paths",
+    "write_cubemap",
+    "write_dds_cubemap",
+    "write_ktx2_cubemap",
+    "ktx_cubemap_bytes",
+    "write_ktx_cubemap",
+    "read_ktx_cubemap",
+]
+
 
 #: Layout name -> what it writes.
 LAYOUTS = CUBEMAP_LAYOUTS
@@ -74,6 +95,7 @@ _CUBE_ATTRIBUTES = {"textureformat": "CubeFace Environment"}
 _KTX2_FORMATS = {np.dtype(np.uint8): "rgba8", np.dtype(np.float16): "rgba16f"}
 
 # --- KTX 1.1 (Khronos) -------------------------------------------------------------------------
+#: The KTX 1.1 file identifier (its first 12 bytes).
 KTX_IDENTIFIER = bytes([0xAB, 0x4B, 0x54, 0x58, 0x20, 0x31, 0x31, 0xBB, 0x0D, 0x0A, 0x1A, 0x0A])
 _KTX_ENDIANNESS = 0x04030201
 _GL_RGB, _GL_RGBA = 0x1907, 0x1908
@@ -256,6 +278,11 @@ def write_cubemap(path, cube, *, layout=None, inputs=(), overwrite=True, transac
         appears while the cube is written, is left as it is and nothing is written.
     transaction : normaltools.io.publish.Transaction, optional
         Stage the files in this transaction, published when its owner commits it.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written (one, or six faces for a face-per-file layout).
     """
     cube = _native(_check_cube(cube))
     if cube.shape[3] not in (3, 4):
@@ -373,6 +400,10 @@ def _ktx_parts(cube):
 
 def read_ktx_cubemap(path) -> np.ndarray:
     """Read a KTX 1.1 cube map written by any tool (level 0, uncompressed, either endianness).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
 
     Returns
     -------

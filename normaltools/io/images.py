@@ -29,8 +29,31 @@ import numpy as np
 
 from ..errors import ImageFileError, InvalidDataError, UsageError
 from . import png
-from .native import captured_native_stderr, oiio_error, one_line
+from ..native import captured_native_stderr, oiio_error, one_line
 from .publish import publication
+
+__all__ = [
+    "WRITABLE_DTYPES",
+    "READABLE_EXTENSIONS",
+    "DEFAULT_ATTRIBUTES",
+    "read_image",
+    "MAX_PIXELS",
+    "MAX_PIXELS_VARIABLE",
+    "WHOLE_IMAGE_BYTES_PER_PIXEL",
+    "max_image_pixels",
+    "available_memory",
+    "check_output_path",
+    "atomic_output",
+    "write_image",
+    "stage_image",
+    "JPEG_QUALITY",
+    "reads_back_exactly",
+    "read_back",
+    "same_file",
+    "OIIO_TYPES",
+    "oiio_module",
+    "openable_name",
+]
 
 #: What each extension can store, by NumPy dtype (first = the natural choice).
 WRITABLE_DTYPES = {
@@ -57,9 +80,11 @@ READABLE_EXTENSIONS = (
 #: the same settings when it writes a PNG (attributes the package's writer does not follow).
 DEFAULT_ATTRIBUTES = {".png": {"png:compressionLevel": png.DEFAULT_LEVEL, "png:filter": png.PNG_FILTER_PAETH}}
 
-_OIIO_TYPES = {"uint8": "uint8", "uint16": "uint16", "float16": "half", "float32": "float"}
+#: NumPy dtype name → OpenImageIO pixel type, for the dtypes the writers take.
+OIIO_TYPES = {"uint8": "uint8", "uint16": "uint16", "float16": "half", "float32": "float"}
 
-def _oiio():
+def oiio_module():
+    """The OpenImageIO module, imported on first use (``import normaltools.io`` stays fast)."""
     import OpenImageIO
 
     return OpenImageIO
@@ -93,7 +118,7 @@ def read_image(path, *, max_pixels=None) -> np.ndarray:
     InvalidDataError
         The image has no pixels.
     """
-    oiio = _oiio()
+    oiio = oiio_module()
     path = os.fsdecode(os.fspath(path))
     if not os.path.exists(path):
         raise ImageFileError(f"{path}: file not found")
@@ -110,7 +135,7 @@ def read_image(path, *, max_pixels=None) -> np.ndarray:
     # stored, not premultiplied into the colour channels.
     config = oiio.ImageSpec()
     config.attribute("oiio:UnassociatedAlpha", 1)
-    with _openable_name(path) as name:
+    with openable_name(path) as name:
         chatter = None
         try:
             with captured_native_stderr() as chatter:
@@ -149,7 +174,7 @@ def _read_pixels(image_input, path, limit, *, explicit):
             f"${MAX_PIXELS_VARIABLE}=N if the memory is there"
         )
     native = str(spec.format)
-    requested = native if native in (*_OIIO_TYPES.values(), "double") else "float"  # float64 stays
+    requested = native if native in (*OIIO_TYPES.values(), "double") else "float"  # float64 stays
     try:
         pixels = image_input.read_image(0, 0, 0, spec.nchannels, requested)
     except MemoryError:
@@ -163,7 +188,7 @@ def _read_pixels(image_input, path, limit, *, explicit):
 
 
 @contextlib.contextmanager
-def _openable_name(path: str):
+def openable_name(path: str):
     """A name OpenImageIO can open for ``path``. OpenImageIO's Python API takes only UTF-8
     ``str``; a name that is not UTF-8 is opened here with ``os.open`` and handed over as
     ``/proc/self/fd/N`` (Linux), which OpenImageIO opens like any file, finding the format from
@@ -213,9 +238,14 @@ WHOLE_IMAGE_BYTES_PER_PIXEL = 112
 
 
 def max_image_pixels() -> int:
-    """The pixel count ``read_image`` accepts by default: $NORMALTOOLS_MAX_PIXELS if set, else
-    ``MAX_PIXELS`` if set, else the memory available (``available_memory``) divided by
-    ``WHOLE_IMAGE_BYTES_PER_PIXEL``."""
+    """The pixel count ``read_image`` accepts by default.
+
+    Returns
+    -------
+    int
+        $NORMALTOOLS_MAX_PIXELS if set, else ``MAX_PIXELS`` if set, else the memory available
+        (``available_memory``) divided by ``WHOLE_IMAGE_BYTES_PER_PIXEL``.
+    """
     value = os.environ.get(MAX_PIXELS_VARIABLE)
     if value:
         try:
@@ -270,6 +300,22 @@ def check_output_path(path, *, inputs=(), dtype=None, overwrite=True) -> Path:
     """Refuse an output before any work is done: wrong extension for the data, missing folder,
     a folder in the way, the output being one of the inputs, or (with ``overwrite=False``) an
     existing file. Publication checks existence again, atomically (``normaltools.io.publish``).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The output.
+    inputs : sequence of paths
+        Files the output must not be.
+    dtype : numpy.dtype, optional
+        The data to be written, checked against the extension (``WRITABLE_DTYPES``).
+    overwrite : bool
+        Whether an existing ``path`` may be replaced.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
     """
     path = Path(path)
     extension = path.suffix.lower()
@@ -304,6 +350,20 @@ def atomic_output(path, *, inputs=(), overwrite=True):
     For writers that open a file by name; the package's own writers stage through
     ``publication`` directly so that their bytes are counted and verified. Operating system
     errors (no space, no permission) become ``ImageFileError``.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file to publish.
+    inputs : sequence of paths
+        Files the output must not overwrite.
+    overwrite : bool
+        Replace an existing ``path`` (default); with False an existing one is left as it is.
+
+    Yields
+    ------
+    pathlib.Path
+        The temporary file to write, in ``path``'s folder.
     """
     path = check_output_path(path, inputs=inputs, overwrite=overwrite)
     with publication() as transaction:
@@ -344,6 +404,11 @@ def write_image(path, pixels, *, inputs=(), attributes=None, overwrite=True, tra
         appears while the image is written, is left as it is and ``OutputExistsError`` raised.
     transaction : normaltools.io.publish.Transaction, optional
         Stage the image in this transaction, published when its owner commits it.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
     """
     pixels = np.asarray(pixels)
     if pixels.ndim == 2:
@@ -380,9 +445,9 @@ def stage_image(staged, pixels, *, attributes=None) -> None:
         for data in png.png_chunks(pixels, level=level):
             staged.write(data)
         return
-    oiio = _oiio()
+    oiio = oiio_module()
     height, width, channels = pixels.shape
-    spec = oiio.ImageSpec(width, height, channels, _OIIO_TYPES[pixels.dtype.name])
+    spec = oiio.ImageSpec(width, height, channels, OIIO_TYPES[pixels.dtype.name])
     spec.attribute("oiio:ColorSpace", "Raw")
     spec.attribute("oiio:UnassociatedAlpha", 1)  # alpha is stored as given, colour untouched
     for key, value in settings.items():
@@ -450,7 +515,7 @@ def read_back(staged, shape, dtype, last_row=None) -> None:
     """Reopen a staged image written by OpenImageIO (whose PNG writer reports no full disk): its
     header must say ``shape`` (H, W, C) and its last scanline decode, and equal ``last_row``
     when given (lossless formats). Used by ``write_image`` and the band writer."""
-    oiio = _oiio()
+    oiio = oiio_module()
     path = staged.target
     height, width, channels = shape
     with captured_native_stderr():
@@ -466,7 +531,7 @@ def read_back(staged, shape, dtype, last_row=None) -> None:
                 raise ImageFileError(
                     f"{path}: writing failed (read back as {spec.width}x{spec.height}x{spec.nchannels})"
                 )
-            kind = _OIIO_TYPES[np.dtype(dtype).name]
+            kind = OIIO_TYPES[np.dtype(dtype).name]
             if spec.tile_width > 0:  # tiled (a GeoTIFF of the band writer): the last row of tiles
                 first = (height - 1) // spec.tile_height * spec.tile_height
                 last = image_input.read_tiles(0, 0, 0, width, first, height, 0, 1, 0, channels, kind)
@@ -486,7 +551,16 @@ def read_back(staged, shape, dtype, last_row=None) -> None:
 
 def same_file(a, b) -> bool:
     """Whether two paths name the same file: the same resolved path (even if it does not exist
-    yet), or the same existing file by another name (a hard or symbolic link)."""
+    yet), or the same existing file by another name (a hard or symbolic link).
+
+    Parameters
+    ----------
+    a, b : str or os.PathLike
+
+    Returns
+    -------
+    bool
+    """
     a, b = Path(a), Path(b)
     try:
         return a.resolve() == b.resolve() or (a.exists() and b.exists() and os.path.samefile(a, b))

@@ -81,7 +81,16 @@ class TileSource:
 
 
 def is_zarr_store(path) -> bool:
-    """Whether ``path`` is a zarr store (a folder with zarr v3 or v2 metadata)."""
+    """Whether ``path`` is a zarr store (a folder with zarr v3 or v2 metadata).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    bool
+    """
     path = Path(path)
     return path.is_dir() and any((path / name).is_file() for name in ("zarr.json", ".zarray"))
 
@@ -99,9 +108,9 @@ def read_tiles(path, *, tile: int = DEFAULT_TILE, max_pixels=None) -> TileSource
     """
     import dask.array as da
 
-    from .bands import MAX_STREAM_PIXELS, read_geotiff_tags, _nodata
-    from .images import _oiio, _openable_name
-    from .native import captured_native_stderr, oiio_error
+    from .bands import MAX_STREAM_PIXELS, read_geotiff_tags, nodata_value
+    from .images import oiio_module, openable_name
+    from ..native import captured_native_stderr, oiio_error
 
     limit = MAX_STREAM_PIXELS if max_pixels is None else int(max_pixels)
     path = os.fsdecode(os.fspath(path))
@@ -112,8 +121,8 @@ def read_tiles(path, *, tile: int = DEFAULT_TILE, max_pixels=None) -> TileSource
     if not os.path.isfile(path):
         raise ImageFileError(f"{path}: file not found" if not os.path.exists(path) else
                              f"{path}: not a regular file or zarr store")
-    oiio = _oiio()
-    with captured_native_stderr() as chatter, _openable_name(path) as name:
+    oiio = oiio_module()
+    with captured_native_stderr() as chatter, openable_name(path) as name:
         image_input = oiio.ImageInput.open(name)
     if image_input is None:
         raise ImageFileError(f"{path}: not a readable image ({oiio_error() or chatter.text or 'unknown format'})")
@@ -149,7 +158,7 @@ def read_tiles(path, *, tile: int = DEFAULT_TILE, max_pixels=None) -> TileSource
     geotiff, nodata = {}, None
     if os.path.splitext(path)[1].lower() in _TIFF:
         geotiff = read_geotiff_tags(path)
-        nodata = _nodata(geotiff.get(42113))
+        nodata = nodata_value(geotiff.get(42113))
     return TileSource(array, parallelism, geotiff, nodata)
 
 
@@ -195,8 +204,8 @@ class _RegionReader:
         self.ndim = len(self.shape)
 
     def __getitem__(self, key):
-        from .images import _oiio, _openable_name
-        from .native import captured_native_stderr, oiio_error
+        from .images import oiio_module, openable_name
+        from ..native import captured_native_stderr, oiio_error
 
         key = key if isinstance(key, tuple) else (key,)
         rows, cols = (k.indices(n) for k, n in zip(key[:2], self.shape[:2]))
@@ -204,10 +213,10 @@ class _RegionReader:
         channels = self.channels
         if r1 <= r0 or c1 <= c0:
             return np.empty((max(0, r1 - r0), max(0, c1 - c0), channels)[:self.ndim], self.dtype)
-        oiio = _oiio()
+        oiio = oiio_module()
         config = oiio.ImageSpec()
         config.attribute("oiio:UnassociatedAlpha", 1)
-        with captured_native_stderr() as chatter, _openable_name(self.path) as name:
+        with captured_native_stderr() as chatter, openable_name(self.path) as name:
             image_input = oiio.ImageInput.open(name, config)
             if image_input is None:
                 raise ImageFileError(f"{self.path}: not a readable image ({oiio_error() or chatter.text})")

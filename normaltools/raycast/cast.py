@@ -15,6 +15,20 @@ from ..errors import InvalidDataError, UsageError
 from ..reference import raycast as reference
 from .bvh import BVH
 
+__all__ = [
+    "Hits",
+    "cast",
+    "occluded",
+    "cast_camera",
+    "CAMERA_TILE",
+    "camera_parameters",
+    "enqueue_cast_camera",
+    "cast_options",
+    "camera_options",
+    "LISTED_SUPERSAMPLES",
+    "program_variants",
+]
+
 
 class Hits(NamedTuple):
     """Nearest hits of a batch of rays; misses have ``triangle = -1``, ``t = -1``, barycentrics 0."""
@@ -68,8 +82,9 @@ def cast(bvh: BVH, origins, directions, *, tmin=0.0, tmax: float | np.ndarray = 
         Smallest accepted t (an offset for secondary rays).
     tmax : float or (...) array_like
         Largest accepted t (default: unbounded).
-    backend, queue
+    backend : {"auto", "opencl", "numpy"}, optional
         ``"opencl"`` traverses the BVH; ``"numpy"`` tests all triangles (small scenes only).
+    queue : pyopencl.CommandQueue, optional
 
     Returns
     -------
@@ -120,8 +135,9 @@ def cast_camera(bvh: BVH, camera, *, supersample=1, backend=None, queue=None) ->
     camera : Camera
     supersample : int
         N: N×N samples per pixel (``Camera.rays``).
-    backend, queue
+    backend : {"auto", "opencl", "numpy"}, optional
         As for ``cast``.
+    queue : pyopencl.CommandQueue, optional
 
     Returns
     -------

@@ -20,6 +20,19 @@ from ..raycast import Camera
 from ..shading import LIGHTING, Light, Material, Surface, shade
 from .analytic import cast_torus, torus_parameters
 
+__all__ = [
+    "SHADOW_OFFSET",
+    "AnalyticTorus",
+    "Scene",
+    "Render",
+    "analytic_surface",
+    "TEXTURE_FILTERS",
+    "mip_lod",
+    "render",
+    "encode_srgb",
+    "side_by_side",
+]
+
 #: Shadow rays start this far off the surface, relative to the scene's size.
 SHADOW_OFFSET = 1e-4
 
@@ -79,6 +92,8 @@ class Scene:
 
 
 class Render(NamedTuple):
+    """What `render` returns: the picture and, per pixel, what the rays found."""
+
     #: (H, W, 3) float32 linear colour.
     image: np.ndarray
     #: (H, W) float32 fraction of each pixel's samples that hit the surface.
@@ -186,9 +201,12 @@ def render(scene: Scene, *, supersample=1, lighting="world", normalize="math", c
     scene : Scene
     supersample : int
         N: N×N samples per pixel on a regular grid, averaged (box filter).
-    lighting, normalize, cubemap, cubemap_filter
+    lighting : str
         As for ``shading.shade``; ``normalize="cubemap"`` without a cube map builds a 64² unorm8
         ``normalization_cubemap``.
+    normalize : str
+    cubemap : (6, N, N, 3) ndarray, optional
+    cubemap_filter : str
     shadows : bool
         Cast shadow rays towards the light.
     texture_filter : {"trilinear", "bilinear"}
@@ -200,9 +218,10 @@ def render(scene: Scene, *, supersample=1, lighting="world", normalize="math", c
         between the stages, buffers reused by the next frame, one read of the image); False takes
         the step-by-step path (host arrays between the stages) that every other case takes. The
         two give the same image.
-    backend, queue
+    backend : {"auto", "opencl", "numpy"}, optional
         Ray casting and shading; the analytic torus is always cast in NumPy (float64), its frame
         at the hits evaluated on ``backend``.
+    queue : pyopencl.CommandQueue, optional
 
     Returns
     -------
@@ -312,14 +331,37 @@ def _render_steps(scene, *, supersample, lighting, normalize, cubemap, cubemap_f
 
 
 def encode_srgb(linear) -> np.ndarray:
-    """Linear RGB in [0, 1] (clipped) → 8-bit sRGB (IEC 61966-2-1 transfer), rounded to nearest."""
+    """Linear RGB to 8-bit sRGB (IEC 61966-2-1 transfer), rounded to nearest.
+
+    Parameters
+    ----------
+    linear : (..., 3) array_like
+        Linear colour, clipped to [0, 1].
+
+    Returns
+    -------
+    (..., 3) uint8 ndarray
+    """
     x = np.clip(np.nan_to_num(np.asarray(linear, np.float64), nan=0.0), 0.0, 1.0)
     srgb = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
     return np.rint(srgb * 255).astype(np.uint8)
 
 
 def side_by_side(images, *, gap=0, fill=0.0) -> np.ndarray:
-    """Images of one height placed left to right with ``gap`` pixels of ``fill`` between them."""
+    """Images of one height placed left to right.
+
+    Parameters
+    ----------
+    images : sequence of (H, W_i, C) ndarray
+    gap : int
+        Pixels between neighbours.
+    fill : float
+        The gap's value.
+
+    Returns
+    -------
+    (H, sum(W_i) + gap·(n − 1), C) ndarray
+    """
     parts = []
     for index, image in enumerate(images):
         if index and gap:

@@ -20,6 +20,34 @@ from ..raycast import Camera
 from ..shading import Light, Material
 from .renderer import AnalyticTorus, Scene
 
+__all__ = [
+    "TORUS",
+    "SCENES",
+    "brick_height",
+    "brick_normal_map",
+    "quad",
+    "merge",
+    "wall_scene",
+    "two_planes_meshes",
+    "two_planes_scenes",
+    "torus_camera",
+    "torus_segments_for_camera",
+    "torus_mesh",
+    "torus_scene",
+    "bump_vs_displaced_scenes",
+    "mirrored_mesh",
+    "mirrored_scenes",
+    "prepare_mesh",
+    "mesh_scene",
+    "uv_sphere",
+    "preview_scenes",
+    "TessellationCheck",
+    "verify_torus_tessellation",
+    "AutoTessellation",
+    "BuiltScene",
+    "build_scene",
+]
+
 #: The notes' torus scene: radii, uv repeats, camera and light.
 TORUS = {"major": 6.0, "minor": 2.0, "uv_scale": (6.0, 2.0), "eye": (0.0, -18.0, 10.0),
          "target": (0.0, 0.0, 0.0), "up": (0.0, 0.0, 1.0), "fov": 45.0, "light": (10.0, -10.0, 15.0)}
@@ -119,6 +147,7 @@ def two_planes_scenes(*, size=(256, 256), normal_map=None, light=None, material=
 
 
 def torus_camera(size, *, eye=TORUS["eye"], target=TORUS["target"], up=TORUS["up"], fov=TORUS["fov"]):
+    """The torus scenes' camera for a ``(width, height)`` picture (`TORUS`'s view unless given)."""
     return Camera(eye=eye, target=target, up=up, fov=fov, width=size[0], height=size[1])
 
 
@@ -290,7 +319,23 @@ def uv_sphere(segments=(64, 32), *, uv_scale=(2.0, 1.0)) -> Mesh:
 
 
 def preview_scenes(normal_map, *, size=192, light=None, material=Material()):
-    """(plane, sphere, torus) scenes carrying ``normal_map``, each ``size`` × ``size``."""
+    """Three scenes carrying ``normal_map``: a plane, a sphere and a torus.
+
+    Parameters
+    ----------
+    normal_map : (H, W, 3) array_like
+        Tangent-space unit normals.
+    size : int
+        Width and height of each picture.
+    light : Light, optional
+        Default a point light up, right and in front.
+    material : Material
+
+    Returns
+    -------
+    (Scene, Scene, Scene)
+        Plane, sphere, torus.
+    """
     from ..torus import tessellate_torus
 
     light = light or Light((2.5, -4.0, 3.0))
@@ -374,8 +419,14 @@ def build_scene(name, *, size=(256, 256), normal_map=None, material=Material(), 
     normal_map : (H, W, 3) array_like, optional
         Decoded tangent-space normals; default: each scene's own (the brick map; none on a mesh).
     material : Material
-    eye, target, up : 3 floats, optional; fov : float, optional
-        Override the scene's camera (vertical field of view in degrees).
+    eye : 3 floats, optional
+        The camera's position (default the scene's camera's, as for the three below).
+    target : 3 floats, optional
+        The point the camera looks at.
+    up : 3 floats, optional
+        The camera's up direction.
+    fov : float, optional
+        The vertical field of view in degrees.
     light : 3 floats, optional
         A point light there (with ``directional``, the direction towards the light).
     directional : bool
@@ -385,10 +436,18 @@ def build_scene(name, *, size=(256, 256), normal_map=None, material=Material(), 
     segments : "auto", "exact" or (n_s, n_t)
         The torus's tessellation: half a pixel of chord error (checked against the exact ray
         cast), the analytic ray-cast torus, or fixed.
-    height : (H, W) array_like, optional; displace : float, optional
+    height : (H, W) array_like, optional
         Torus and bump-vs-displaced: the height map, displaced by ``displace`` (given together).
-    backend, queue
+    displace : float, optional
+        The displacement's ``scale`` (``displace_torus``).
+    backend : {"auto", "opencl", "numpy"}, optional
         As everywhere.
+    queue : pyopencl.CommandQueue, optional
+
+    Returns
+    -------
+    BuiltScene
+        The scenes, left to right, and what building them found (folds, the tessellation chosen).
     """
     from pathlib import Path
 

@@ -9,6 +9,9 @@ its own message when the call fails and drops it when the call succeeds.
 OpenImageIO's ``geterror()`` decodes the library's message as UTF-8 and raises
 ``UnicodeDecodeError`` when the message quotes bytes of a corrupt file; ``oiio_error`` returns
 the message with such bytes escaped instead.
+
+A module of the package, not of ``normaltools.io``: the OpenCL runtime captures the compiler's
+stderr with it, and importing it must not run ``io/__init__`` (which imports the runtime).
 """
 
 from __future__ import annotations
@@ -18,6 +21,14 @@ import os
 import sys
 import tempfile
 import threading
+
+__all__ = [
+    "CapturedText",
+    "captured_native_stderr",
+    "exclusive_stderr",
+    "oiio_error",
+    "one_line",
+]
 
 # File descriptor 2 belongs to the whole process, so one capture at a time: a re-entrant lock
 # (a capture nested in the same thread reads its own part of the shared file), one temporary
@@ -98,6 +109,10 @@ def exclusive_stderr():
     A thread that prints while another thread's ``captured_native_stderr`` block runs would have
     its line captured (and dropped) instead of shown; front ends that convert in threads print
     their error lines, progress bars and log records inside this block.
+
+    Yields
+    ------
+    None
     """
     with _lock:
         yield
