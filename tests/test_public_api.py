@@ -105,7 +105,8 @@ def _definitions(module: str) -> dict[str, ast.stmt]:
     defined = {}
     for statement in _top_level_statements(TREES[module].body):
         if isinstance(statement, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
-            defined.setdefault(statement.name, statement)
+            if not any(isinstance(d, ast.Name) and d.id == "overload" for d in statement.decorator_list):
+                defined.setdefault(statement.name, statement)  # the implementation, not its @overload signatures
         elif isinstance(statement, ast.Assign) and not _is_logger(statement.value):
             for target in statement.targets:
                 for node in ast.walk(target):
