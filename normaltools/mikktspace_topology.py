@@ -17,7 +17,7 @@ import numpy as np
 
 from .frame_rules import FrameStatus
 
-__all__ = ["Topology", "assemble", "corner_arrays", "groups", "neighbours", "topology", "weld"]
+__all__ = ["Topology", "assemble", "corner_arrays", "groups", "neighbours", "topology", "weld", "weld_indexed"]
 
 
 class Topology(NamedTuple):
@@ -74,16 +74,87 @@ def weld(positions, normals, uv):
     return vertex
 
 
+def _vertex_arrays(positions, normals, uv):
+    """The per-vertex float32 arrays, −0 turned to +0 (``corner_arrays`` before the gather)."""
+    convert = lambda a: np.asarray(a, dtype=np.float32) + np.float32(0.0)  # noqa: E731
+    return convert(positions), convert(normals), convert(uv)
+
+
+def _sort_with_index(keys, bits):
+    """``(sorted keys, order)`` of non-negative int64 ``keys`` below ``2**bits``, ties in index
+    order — ``np.argsort(keys, kind="stable")`` — or None when key and index do not fit in 63 bits.
+
+    The index is packed into the low bits and the values sorted (NumPy's vectorized sort of plain
+    integers is several times faster than its argsort).
+    """
+    index_bits = max(1, int(len(keys) - 1).bit_length())
+    if bits + index_bits > 63:
+        return None
+    packed = np.sort((keys << np.int64(index_bits)) | np.arange(len(keys), dtype=np.int64))
+    return packed >> np.int64(index_bits), packed & np.int64((1 << index_bits) - 1)
+
+
+def _row_classes(words):
+    """(R,) class id of every row of the (R, W) uint64 array ``words``: rows with the same bits share
+    one, numbered 0, 1, … in no particular order; and the number of classes.
+
+    Sort-based as ``weld``: a 64-bit hash of each row, its top bits sorted with the row index
+    beneath (``_sort_with_index``), equal neighbours checked word for word; should two different
+    rows fall together (never seen), the exact lexicographic sort is used instead.
+    """
+    count = len(words)
+    if count == 0:
+        return np.zeros(0, np.int64), 0
+    with np.errstate(over="ignore"):
+        mix = np.uint64(0x9E3779B97F4A7C15)
+        hashed = words[:, 0] * mix
+        for column in range(1, words.shape[1]):
+            hashed = (hashed ^ (hashed >> np.uint64(29)) ^ words[:, column]) * mix
+    index_bits = max(1, int(count - 1).bit_length())
+    top = (hashed >> np.uint64(index_bits + 1)).view(np.int64)  # non-negative, 63 − index_bits bits
+    truncated, order = _sort_with_index(top, 63 - index_bits)
+    ordered = words[order]
+    same_key = (ordered[1:] == ordered[:-1]).all(axis=1)
+    if (truncated[1:] == truncated[:-1])[~same_key].any():  # a collision: the exact sort
+        order = np.lexsort(words.T[::-1])
+        ordered = words[order]
+        same_key = (ordered[1:] == ordered[:-1]).all(axis=1)
+    starts = np.ones(count, bool)
+    starts[1:] = ~same_key
+    classes = np.empty(count, np.int64)
+    classes[order] = np.cumsum(starts) - 1
+    return classes, int(starts.sum())
+
+
+def weld_indexed(positions, normals, uv, indices):
+    """``weld`` of the corners of an indexed mesh, without building the (F·3, 8) corner keys:
+    ``(vertex (F·3,) int64, same_position (F·3,) int64)``.
+
+    Corners naming one input vertex are equal, so the vertices are classed (``_row_classes``, V
+    rows instead of F·3) and each class takes the lowest corner index naming one of its vertices.
+    ``same_position`` numbers the classes of positions alone (for the degenerate test). ``vertex``
+    equals ``weld(*corner_arrays(positions, normals, uv, indices))``.
+    """
+    p, n, t = _vertex_arrays(positions, normals, uv)
+    corners = np.asarray(indices).reshape(-1).astype(np.int64)
+    corner_count = len(corners)
+    if corner_count == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    as_words = lambda a: np.ascontiguousarray(a).view(np.uint32).astype(np.uint64)  # noqa: E731
+    full, class_count = _row_classes(np.ascontiguousarray(np.concatenate([p, n, t], axis=1)).view(np.uint64))
+    position_class, _ = _row_classes(as_words(p))
+    corner_class = full[corners]
+    lowest = np.full(class_count, corner_count, np.int64)
+    np.minimum.at(lowest, corner_class, np.arange(corner_count, dtype=np.int64))
+    return lowest[corner_class], position_class[corners]
+
+
 def topology(positions, normals, uv, indices) -> Topology:
     """Corner arrays, welding and degenerate triangles (steps 1 and 2)."""
     p, n, t = corner_arrays(positions, normals, uv, indices)
-    vertex = weld(p, n, t)
-    tri = p.reshape(-1, 3, 3)
-    degenerate = (
-        (tri[:, 0] == tri[:, 1]).all(axis=1)
-        | (tri[:, 0] == tri[:, 2]).all(axis=1)
-        | (tri[:, 1] == tri[:, 2]).all(axis=1)
-    )
+    vertex, same_position = weld_indexed(positions, normals, uv, indices)
+    corner = same_position.reshape(-1, 3)
+    degenerate = (corner[:, 0] == corner[:, 1]) | (corner[:, 0] == corner[:, 2]) | (corner[:, 1] == corner[:, 2])
     return Topology(p, n, t, vertex, degenerate)
 
 

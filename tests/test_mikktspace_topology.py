@@ -74,3 +74,66 @@ def test_degenerate_triangles_are_those_with_two_equal_positions():
     uv = np.array([[0, 0], [1, 0], [0, 1], [0.5, 0.5]], np.float32)
     topo = mikktspace_topology.topology(positions, normals, uv, np.array([[0, 1, 2], [0, 1, 3], [2, 2, 0]]))
     np.testing.assert_array_equal(topo.degenerate, [False, True, True])
+
+
+# --- the vectorized steps against straightforward versions ---------------------------------------
+
+
+def _hostile_mesh(rng, rows=5, cols=7):
+    """A grid with what welding and neighbours must survive: seam duplicates (equal bits, other
+    indices), −0 beside +0, one ulp apart, degenerate and zero-uv-area triangles, repeated and
+    flipped faces (edges of three or four triangles)."""
+    positions, normals, uv, indices = grid_mesh(rows, cols, rng)
+    positions, normals, uv = (np.asarray(a, np.float32) for a in (positions, normals, uv))
+    vertex_count = len(positions)
+    copies = rng.choice(vertex_count, vertex_count // 3, replace=False)
+    positions, normals, uv = (np.concatenate([a, a[copies]]) for a in (positions, normals, uv))
+    remap = np.arange(len(positions))
+    remap[copies] = vertex_count + np.arange(len(copies))
+    picked = rng.random(indices.shape) < 0.5
+    indices = np.where(picked, remap[indices], indices)
+    positions[1] = (0.0, -0.0, positions[1, 2])
+    positions[2, 0] = np.nextafter(positions[3, 0], np.float32(np.inf))
+    positions[2, 1:] = positions[3, 1:]
+    positions[rng.choice(len(positions), 3, replace=False)] = positions[0]  # collapsed edges
+    uv[rng.choice(len(uv), 3, replace=False)] = uv[4]  # zero uv area
+    extra = np.array([[0, 0, 5], [7, 8, 7]])
+    indices = np.concatenate([indices, extra, indices[:4, ::-1], indices[4:6]]).astype(np.int32)
+    return positions, normals, uv, indices
+
+
+def _cases():
+    rng = np.random.default_rng(21)
+    yield "grid", grid_mesh(6, 9, rng)
+    yield "mirrored", grid_mesh(6, 10, rng, jitter=0.0, mirror=True, flip=False)
+    yield "hostile", _hostile_mesh(rng)
+    yield "hostile-larger", _hostile_mesh(rng, 17, 23)
+    p = rng.random((3, 3)).astype(np.float32)
+    yield "one-triangle", (p, np.tile(np.float32([0, 0, 1]), (3, 1)), p[:, :2].copy(), np.array([[0, 1, 2]], np.int32))
+    # random triangles over few distinct vertices: many welds, many non-manifold edges
+    p = rng.integers(0, 3, (40, 3)).astype(np.float32)
+    n = rng.integers(0, 2, (40, 3)).astype(np.float32)
+    t = rng.integers(0, 2, (40, 2)).astype(np.float32)
+    yield "random", (p, n, t, rng.integers(0, 40, (300, 3)).astype(np.int32))
+
+
+CASES = list(_cases())
+
+
+def _straightforward_weld(positions, normals, uv):
+    """The lowest corner index with the same 32 bytes, by a dictionary."""
+    lowest = {}
+    keys = np.concatenate([positions, normals, uv], axis=1)
+    return np.array([lowest.setdefault(row.tobytes(), corner) for corner, row in enumerate(keys)], np.int64)
+
+
+@pytest.mark.parametrize("name, mesh", CASES, ids=[name for name, _ in CASES])
+def test_weld_indexed_is_the_straightforward_weld(name, mesh):
+    corners = mikktspace_topology.corner_arrays(*mesh)
+    vertex, same_position = mikktspace_topology.weld_indexed(*mesh)
+    np.testing.assert_array_equal(vertex, _straightforward_weld(*corners))
+    np.testing.assert_array_equal(vertex, mikktspace_topology.weld(*corners))
+    positions = corners[0]
+    same = (positions[:, None, :] == positions[None, :, :]).all(axis=2)
+    np.testing.assert_array_equal(same_position[:, None] == same_position[None, :], same)
+    assert vertex.dtype == np.int64
