@@ -162,43 +162,50 @@ def neighbours(vertex, good):
     """Step 4: (F, 3) int64 neighbour across edge i (corner i → i+1) of each good triangle, or −1,
     and (F, 3) the number of that edge in the neighbour."""
     face_count = len(good)
-    result = np.full((face_count, 3), -1, np.int64)
-    result_edge = np.full((face_count, 3), -1, np.int64)
-    v = vertex.reshape(-1, 3)
-    faces = np.repeat(np.flatnonzero(good), 3)
-    edge = np.tile(np.arange(3), int(good.sum()))
-    a = v[faces, edge]
-    b = v[faces, (edge + 1) % 3]
-    low, high = np.minimum(a, b), np.maximum(a, b)
-    # one int64 key (low, high); the stable sort keeps the faces ascending within a key
-    order = np.argsort(low * np.int64(len(vertex)) + high, kind="stable")
-    low, high, a, faces, edge = low[order], high[order], a[order], faces[order], edge[order]
-    starts = np.ones(len(low), bool)
-    starts[1:] = (low[1:] != low[:-1]) | (high[1:] != high[:-1])
-    group = np.cumsum(starts) - 1
-    sizes = np.bincount(group) if len(group) else np.zeros(0, np.int64)
-    size = sizes[group] if len(group) else np.zeros(0, np.int64)
+    # flat views: entry 3·f + i is edge i of triangle f, the directed edge leaving corner 3·f + i
+    result = np.full(3 * face_count, -1, np.int64)
+    result_edge = np.full(3 * face_count, -1, np.int64)
+    corner = np.flatnonzero(np.repeat(good, 3))
+    following = corner + 1
+    following[corner % 3 == 2] -= 3
+    # the welded vertices numbered densely, so that the edge key and its index fit one int64
+    used = np.zeros(len(vertex), bool)
+    used[vertex] = True
+    dense = np.cumsum(used) - 1
+    a = dense[vertex[corner]]
+    b = dense[vertex[following]]
+    # one int64 key (low, high); the stable sort keeps the corners ascending within a key
+    span = np.int64(max(1, int(used.sum())))
+    key = np.minimum(a, b) * span + np.maximum(a, b)
+    packed = _sort_with_index(key, int(span * span - 1).bit_length())
+    if packed is None:
+        order = np.argsort(key, kind="stable")
+        key = key[order]
+    else:
+        key, order = packed
+    a, corner = a[order], corner[order]
+    starts = np.ones(len(key), bool)
+    starts[1:] = key[1:] != key[:-1]
+    start_index = np.flatnonzero(starts)
+    sizes = np.diff(np.append(start_index, len(key)))
     # the common case: an edge used by exactly two triangles in opposite directions
-    pair = np.flatnonzero(starts & (size == 2))
+    pair = start_index[sizes == 2]
     opposite = pair[a[pair] != a[pair + 1]]
-    result[faces[opposite], edge[opposite]] = faces[opposite + 1]
-    result[faces[opposite + 1], edge[opposite + 1]] = faces[opposite]
-    result_edge[faces[opposite], edge[opposite]] = edge[opposite + 1]
-    result_edge[faces[opposite + 1], edge[opposite + 1]] = edge[opposite]
+    first, second = corner[opposite], corner[opposite + 1]
+    result[first], result[second] = second // 3, first // 3
+    result_edge[first], result_edge[second] = second % 3, first % 3
     # butterflies: greedy pairing in ascending triangle order, as the original
-    for start in np.flatnonzero(starts & (size > 2)):
-        members = range(start, start + int(size[start]))
+    for start, size in zip(start_index[sizes > 2].tolist(), sizes[sizes > 2].tolist()):
+        members = range(start, start + size)
         for i in members:
-            if result[faces[i], edge[i]] != -1:
+            if result[corner[i]] != -1:
                 continue
             for j in members:
-                if j > i and a[j] != a[i] and result[faces[j], edge[j]] == -1:
-                    result[faces[i], edge[i]] = faces[j]
-                    result[faces[j], edge[j]] = faces[i]
-                    result_edge[faces[i], edge[i]] = edge[j]
-                    result_edge[faces[j], edge[j]] = edge[i]
+                if j > i and a[j] != a[i] and result[corner[j]] == -1:
+                    result[corner[i]], result[corner[j]] = corner[j] // 3, corner[i] // 3
+                    result_edge[corner[i]], result_edge[corner[j]] = corner[j] % 3, corner[i] % 3
                     break
-    return result, result_edge
+    return result.reshape(-1, 3), result_edge.reshape(-1, 3)
 
 
 def _components(count, left, right):

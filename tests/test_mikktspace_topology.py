@@ -137,3 +137,37 @@ def test_weld_indexed_is_the_straightforward_weld(name, mesh):
     same = (positions[:, None, :] == positions[None, :, :]).all(axis=2)
     np.testing.assert_array_equal(same_position[:, None] == same_position[None, :], same)
     assert vertex.dtype == np.int64
+
+
+def _straightforward_neighbours(vertex, good):
+    """Every directed edge of a good triangle, in ascending (triangle, edge) order, paired with the
+    first later unpaired edge running the other way between the same two welded vertices."""
+    v = vertex.reshape(-1, 3)
+    by_edge = {}
+    for f in np.flatnonzero(good):
+        for i in range(3):
+            a, b = v[f, i], v[f, (i + 1) % 3]
+            by_edge.setdefault((min(a, b), max(a, b)), []).append((f, i, a))
+    neighbour = np.full((len(good), 3), -1, np.int64)
+    neighbour_edge = np.full((len(good), 3), -1, np.int64)
+    for members in by_edge.values():
+        for k, (f, i, a) in enumerate(members):
+            if neighbour[f, i] != -1:
+                continue
+            for g, j, b in members[k + 1:]:
+                if b != a and neighbour[g, j] == -1:
+                    neighbour[f, i], neighbour_edge[f, i] = g, j
+                    neighbour[g, j], neighbour_edge[g, j] = f, i
+                    break
+    return neighbour, neighbour_edge
+
+
+@pytest.mark.parametrize("name, mesh", CASES, ids=[name for name, _ in CASES])
+def test_neighbours_are_the_straightforward_pairing(name, mesh):
+    topo = mikktspace_topology.topology(*mesh)
+    good = ~topo.degenerate
+    neighbour, neighbour_edge = mikktspace_topology.neighbours(topo.vertex, good)
+    expected, expected_edge = _straightforward_neighbours(topo.vertex, good)
+    np.testing.assert_array_equal(neighbour, expected)
+    np.testing.assert_array_equal(neighbour_edge, expected_edge)
+    assert neighbour.dtype == np.int64 and neighbour.shape == (len(good), 3)
