@@ -217,6 +217,36 @@ def _components(count, left, right):
     return connected_components(graph, directed=False)[1]
 
 
+#: Rounds of label propagation ``_fan_components`` tries before it hands over to ``_components``.
+FAN_ROUNDS = 24
+
+
+def _fan_components(count, left, right, left_slot):
+    """``_components`` where every node has at most two partners, one per slot: pair k holds
+    ``left[k]`` at slot ``left_slot[k]`` and ``right[k]`` at the other (a corner meets the fan once
+    across each of its triangle's two edges through it). Returns a label per node that is the
+    lowest node of its component.
+
+    Each round gives every node the lowest label of itself and its two partners, then the label
+    of its label (pointer jumping, so a fan of k corners takes about log k rounds); the labels
+    only decrease, stay inside the component, and stop changing exactly when each component
+    carries its lowest node. A component too long to settle in ``FAN_ROUNDS`` rounds (a vertex
+    with thousands of triangles) is left to SciPy's connected components.
+    """
+    partner = np.tile(np.arange(count, dtype=np.int64), 2)  # [slot 0 | slot 1]; alone: itself
+    partner[left_slot * count + left] = right
+    partner[(1 - left_slot) * count + right] = left
+    first, second = partner[:count], partner[count:]
+    label = np.arange(count, dtype=np.int64)
+    for _ in range(FAN_ROUNDS):
+        lower = np.minimum(label, np.minimum(label[first], label[second]))
+        lower = lower[lower]
+        if np.array_equal(lower, label):
+            return label
+        label = lower
+    return _components(count, left, right)
+
+
 def groups(vertex, neighbour, preserving, contributes, good):
     """Step 5: (C,) group id per corner (−1 for corners no group reaches) and the final per-triangle
     orientation (non-contributing triangles adopt theirs).
@@ -238,11 +268,13 @@ def groups(vertex, neighbour, preserving, contributes, good):
     j = neighbour_edge[f, i]
     left = np.concatenate([3 * f + i, 3 * f + (i + 1) % 3])
     right = np.concatenate([3 * g + (j + 1) % 3, 3 * g + j])
+    # slot 0: the edge leaving the corner, slot 1: the edge arriving at it
+    left_slot = np.repeat(np.int64([0, 1]), len(f))
     corner_face = left // 3
     other_face = right // 3
     while True:
         same = (orientation[corner_face] >= 0) & (orientation[corner_face] == orientation[other_face])
-        label = _components(corner_count, left[same], right[same])
+        label = _fan_components(corner_count, left[same], right[same], left_slot[same])
         seeded = np.flatnonzero(np.repeat(contributes & good, 3))
         big = np.int64(corner_count)
         seed = np.full(corner_count, big)

@@ -171,3 +171,34 @@ def test_neighbours_are_the_straightforward_pairing(name, mesh):
     np.testing.assert_array_equal(neighbour, expected)
     np.testing.assert_array_equal(neighbour_edge, expected_edge)
     assert neighbour.dtype == np.int64 and neighbour.shape == (len(good), 3)
+
+
+def _fan_pairs(mesh):
+    """The corner pairs ``groups`` links, as it builds them, with their slots."""
+    topo = mikktspace_topology.topology(*mesh)
+    neighbour, neighbour_edge = mikktspace_topology.neighbours(topo.vertex, ~topo.degenerate)
+    f, i = np.nonzero(neighbour >= 0)
+    g = neighbour[f, i]
+    once = f < g
+    f, i, g = f[once], i[once], g[once]
+    j = neighbour_edge[f, i]
+    left = np.concatenate([3 * f + i, 3 * f + (i + 1) % 3])
+    right = np.concatenate([3 * g + (j + 1) % 3, 3 * g + j])
+    return len(topo.vertex), left, right, np.repeat(np.int64([0, 1]), len(f))
+
+
+@pytest.mark.parametrize("rounds", [mikktspace_topology.FAN_ROUNDS, 1], ids=["propagation", "scipy-fallback"])
+@pytest.mark.parametrize("name, mesh", CASES, ids=[name for name, _ in CASES])
+def test_fan_components_are_connected_components(name, mesh, rounds, monkeypatch):
+    monkeypatch.setattr(mikktspace_topology, "FAN_ROUNDS", rounds)
+    count, left, right, slot = _fan_pairs(mesh)
+    keep = np.random.default_rng(len(left)).random(len(left)) < 0.8  # as groups does: a subset
+    label = mikktspace_topology._fan_components(count, left[keep], right[keep], slot[keep])
+    expected = mikktspace_topology._components(count, left[keep], right[keep])
+    # the same partition
+    together = np.unique(np.stack([label, expected]), axis=1).shape[1]
+    assert together == len(np.unique(label)) == len(np.unique(expected))
+    if rounds > 1:  # settled: each component labelled by its lowest node
+        lowest = np.full(count, count)
+        np.minimum.at(lowest, expected, np.arange(count))
+        np.testing.assert_array_equal(label, lowest[expected])
