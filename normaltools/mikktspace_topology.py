@@ -299,25 +299,33 @@ def assemble(topo, group, orientation, weighted, contributes, finish):
     Returns ``(tangents (C, 4) float32, status (C,) uint8)``.
     """
     corner_count = len(topo.vertex)
-    member = (group >= 0) & np.repeat(contributes, 3)
-    sums = np.zeros((corner_count, 3), np.float32)
-    np.add.at(sums, group[member], weighted[member])  # float32, in corner order, as the original
-    tangents = np.zeros((corner_count, 4), np.float32)
-    tangents[:, 0] = 1.0
-    tangents[:, 3] = -1.0
-    status = np.full(corner_count, int(FrameStatus.NO_CONTRIBUTION), np.uint8)
     reached = group >= 0
-    # normalize once per group (a group's id is its seed corner), then hand out to the corners
+    everywhere = bool(reached.all())
+    pick = (lambda a: a) if everywhere else (lambda a: a[reached])  # noqa: E731
+    # the groups numbered densely (a group's id is its seed corner) before anything is summed
     is_group = np.zeros(corner_count, bool)
     is_group[group[reached]] = True
-    ids = np.flatnonzero(is_group)
-    unit, nonzero = finish(sums[ids])
-    slot = np.zeros(corner_count, np.int64)
-    slot[ids] = np.arange(len(ids))
-    which = slot[group[reached]]
-    tangents[reached, :3] = unit[which]
-    tangents[reached, 3] = np.where(np.repeat(orientation, 3)[reached] == 1, 1.0, -1.0)
-    status[reached] = np.where(nonzero[which], 0, int(FrameStatus.TANGENT_PARALLEL))
+    which = (np.cumsum(is_group) - 1)[pick(group)]  # the reached corners' group numbers
+    member = pick(np.repeat(contributes, 3))
+    sums = np.zeros((3, int(is_group.sum())), np.float32)
+    for axis in range(3):  # float32, in corner order, as the original (one component at a time)
+        np.add.at(sums[axis], which[member], pick(weighted[:, axis])[member])
+    unit, nonzero = finish(np.ascontiguousarray(sums.T))
+    tangents = np.empty((corner_count, 4), np.float32)
+    status = np.empty(corner_count, np.uint8)
+    if not everywhere:
+        tangents[:] = (1.0, 0.0, 0.0, -1.0)
+        status[:] = int(FrameStatus.NO_CONTRIBUTION)
+    sign = np.where(pick(np.repeat(orientation, 3)) == 1, np.float32(1.0), np.float32(-1.0))
+    corner_status = np.where(nonzero[which], np.uint8(0), np.uint8(FrameStatus.TANGENT_PARALLEL))
+    if everywhere:
+        tangents[:, :3] = unit[which]
+        tangents[:, 3] = sign
+        status[:] = corner_status
+    else:
+        tangents[reached, :3] = unit[which]
+        tangents[reached, 3] = sign
+        status[reached] = corner_status
     # degenerate triangles: copy from the first good corner with the same welded vertex
     good_corner = np.repeat(~topo.degenerate, 3)
     if not good_corner.all():
