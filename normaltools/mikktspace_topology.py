@@ -221,11 +221,10 @@ def _components(count, left, right):
 FAN_ROUNDS = 24
 
 
-def _fan_components(count, left, right, left_slot):
-    """``_components`` where every node has at most two partners, one per slot: pair k holds
-    ``left[k]`` at slot ``left_slot[k]`` and ``right[k]`` at the other (a corner meets the fan once
-    across each of its triangle's two edges through it). Returns a label per node that is the
-    lowest node of its component.
+def _fan_components(first, second):
+    """``_components`` of nodes with at most two partners each: node k is joined to ``first[k]``
+    and ``second[k]`` (itself where it has none; every join listed at both ends). Returns a label
+    per node that is the lowest node of its component.
 
     Each round gives every node the lowest label of itself and its two partners, then the label
     of its label (pointer jumping, so a fan of k corners takes about log k rounds); the labels
@@ -233,18 +232,17 @@ def _fan_components(count, left, right, left_slot):
     carries its lowest node. A component too long to settle in ``FAN_ROUNDS`` rounds (a vertex
     with thousands of triangles) is left to SciPy's connected components.
     """
-    partner = np.tile(np.arange(count, dtype=np.int64), 2)  # [slot 0 | slot 1]; alone: itself
-    partner[left_slot * count + left] = right
-    partner[(1 - left_slot) * count + right] = left
-    first, second = partner[:count], partner[count:]
-    label = np.arange(count, dtype=np.int64)
+    count = len(first)
+    label = np.arange(count, dtype=first.dtype)
     for _ in range(FAN_ROUNDS):
         lower = np.minimum(label, np.minimum(label[first], label[second]))
         lower = lower[lower]
         if np.array_equal(lower, label):
             return label
         label = lower
-    return _components(count, left, right)
+    node = np.arange(count)
+    joined = np.concatenate([first != node, second != node])
+    return _components(count, np.tile(node, 2)[joined], np.concatenate([first, second])[joined])
 
 
 def groups(vertex, neighbour, preserving, contributes, good):
@@ -254,40 +252,45 @@ def groups(vertex, neighbour, preserving, contributes, good):
     ``neighbour`` is ``neighbours``'s pair. Two triangles f, g sharing edge i of f (corners
     i → i+1) and edge j of g (j → j+1, the reverse) link the corners at both ends: (f, i) with
     (g, j+1) and (f, i+1) with (g, j); these are exactly the fan neighbours of the original's
-    traversal around each vertex.
+    traversal around each vertex. So corner c = 3f + i has two partners at most: across the edge
+    leaving it (edge i) and across the edge arriving at it (edge i − 1).
     """
-    neighbour, neighbour_edge = neighbour
+    neighbour, neighbour_edge = (np.asarray(a).reshape(-1) for a in neighbour)
     face_count = len(good)
     corner_count = 3 * face_count
     orientation = np.where(contributes, preserving.astype(np.int8), np.int8(-1))  # −1: not yet known
     orientation[~good] = -1
-    f, i = np.nonzero(neighbour >= 0)
-    g = neighbour[f, i]
-    once = f < g
-    f, i, g = f[once], i[once], g[once]
-    j = neighbour_edge[f, i]
-    left = np.concatenate([3 * f + i, 3 * f + (i + 1) % 3])
-    right = np.concatenate([3 * g + (j + 1) % 3, 3 * g + j])
-    # slot 0: the edge leaving the corner, slot 1: the edge arriving at it
-    left_slot = np.repeat(np.int64([0, 1]), len(f))
-    corner_face = left // 3
-    other_face = right // 3
+    corner = np.arange(corner_count, dtype=np.int64)
+    face = corner // 3
+    arriving = corner + 2
+    arriving[corner % 3 != 0] -= 3  # edge i − 1 of the same triangle
+    # (face across, partner corner) through the edge leaving each corner and the edge arriving at it
+    across = (neighbour, neighbour[arriving])
+    partner = (np.where(neighbour >= 0, 3 * neighbour + (neighbour_edge + 1) % 3, corner),
+               np.where(across[1] >= 0, 3 * across[1] + neighbour_edge[arriving], corner))
+    undecided = good & (orientation < 0)
+    seeded = np.flatnonzero(np.repeat(contributes & good, 3))
+    big = np.int64(corner_count)
     while True:
-        same = (orientation[corner_face] >= 0) & (orientation[corner_face] == orientation[other_face])
-        label = _fan_components(corner_count, left[same], right[same], left_slot[same])
-        seeded = np.flatnonzero(np.repeat(contributes & good, 3))
-        big = np.int64(corner_count)
+        own = orientation[face]
+        linked = [np.where((own >= 0) & (own == orientation[np.maximum(other, 0)]) & (other >= 0), mate, corner)
+                  for other, mate in zip(across, partner)]
+        label = _fan_components(*linked)
         seed = np.full(corner_count, big)
         np.minimum.at(seed, label[seeded], seeded)
-        # undecided triangles next to a seeded group adopt the orientation of the lowest seed
-        pending = (orientation[other_face] < 0) & (orientation[corner_face] >= 0) & (seed[label[left]] < big)
-        if not pending.any():
+        if not undecided.any():
             break
+        # undecided triangles next to a seeded group adopt the orientation of the lowest seed
+        # (through the joins from the lower-numbered triangle, as the pairs are listed)
         best = np.full(face_count, big)
-        np.minimum.at(best, other_face[pending], seed[label[left[pending]]])
+        for other in across:
+            pending = (other > face) & (orientation[np.maximum(other, 0)] < 0) & (own >= 0) & (seed[label] < big)
+            np.minimum.at(best, other[pending], seed[label[pending]])
         decided = np.flatnonzero(best < big)
-        seed_face = best[decided] // 3
-        orientation[decided] = orientation[seed_face]
+        if not len(decided):
+            break
+        orientation[decided] = orientation[best[decided] // 3]
+        undecided[decided] = False
     group = np.where(seed[label] < big, seed[label], -1)
     group[~np.repeat(good, 3)] = -1
     return group, orientation
@@ -305,27 +308,24 @@ def assemble(topo, group, orientation, weighted, contributes, finish):
     # the groups numbered densely (a group's id is its seed corner) before anything is summed
     is_group = np.zeros(corner_count, bool)
     is_group[group[reached]] = True
-    which = (np.cumsum(is_group) - 1)[pick(group)]  # the reached corners' group numbers
+    ids = np.flatnonzero(is_group)
+    row = np.full(corner_count, len(ids), np.int64)  # a corner's group number; unreached: the last row
+    row[reached] = (np.cumsum(is_group) - 1)[pick(group)]
     member = pick(np.repeat(contributes, 3))
-    sums = np.zeros((3, int(is_group.sum())), np.float32)
+    sums = np.zeros((3, len(ids)), np.float32)
     for axis in range(3):  # float32, in corner order, as the original (one component at a time)
-        np.add.at(sums[axis], which[member], pick(weighted[:, axis])[member])
+        np.add.at(sums[axis], pick(row)[member], pick(weighted[:, axis])[member])
     unit, nonzero = finish(np.ascontiguousarray(sums.T))
-    tangents = np.empty((corner_count, 4), np.float32)
-    status = np.empty(corner_count, np.uint8)
-    if not everywhere:
-        tangents[:] = (1.0, 0.0, 0.0, -1.0)
-        status[:] = int(FrameStatus.NO_CONTRIBUTION)
-    sign = np.where(pick(np.repeat(orientation, 3)) == 1, np.float32(1.0), np.float32(-1.0))
-    corner_status = np.where(nonzero[which], np.uint8(0), np.uint8(FrameStatus.TANGENT_PARALLEL))
-    if everywhere:
-        tangents[:, :3] = unit[which]
-        tangents[:, 3] = sign
-        status[:] = corner_status
-    else:
-        tangents[reached, :3] = unit[which]
-        tangents[reached, 3] = sign
-        status[reached] = corner_status
+    # one row per group and one for the corners no group reaches, handed out in one gather; a
+    # group joins only triangles of one orientation, so its sign is its seed's
+    table = np.empty((len(ids) + 1, 4), np.float32)
+    table[:-1, :3] = unit
+    table[:-1, 3] = np.where(orientation[ids // 3] == 1, np.float32(1.0), np.float32(-1.0))
+    table[-1] = (1.0, 0.0, 0.0, -1.0)
+    status_table = np.append(np.where(nonzero, np.uint8(0), np.uint8(FrameStatus.TANGENT_PARALLEL)),
+                             np.uint8(FrameStatus.NO_CONTRIBUTION))
+    tangents = table[row]
+    status = status_table[row]
     # degenerate triangles: copy from the first good corner with the same welded vertex
     good_corner = np.repeat(~topo.degenerate, 3)
     if not good_corner.all():
@@ -341,9 +341,10 @@ def assemble(topo, group, orientation, weighted, contributes, finish):
         tangents[bad[~found]] = (1.0, 0.0, 0.0, -1.0)
         status[bad[~found]] = int(FrameStatus.NO_CONTRIBUTION)
     # mirrored uv: report the corners whose welded vertex carries both signs (they are split)
-    signs = np.zeros((corner_count, 2), bool)
-    signs[topo.vertex[tangents[:, 3] > 0], 0] = True
-    signs[topo.vertex[tangents[:, 3] < 0], 1] = True
-    mirrored = signs[topo.vertex].all(axis=1)
-    status[mirrored] |= int(FrameStatus.MIRRORED_UV)
+    positive, negative = np.zeros(corner_count, bool), np.zeros(corner_count, bool)
+    positive[topo.vertex[tangents[:, 3] > 0]] = True
+    negative[topo.vertex[tangents[:, 3] < 0]] = True
+    mirrored = positive & negative
+    if mirrored.any():
+        status[mirrored[topo.vertex]] |= np.uint8(FrameStatus.MIRRORED_UV)
     return tangents, status

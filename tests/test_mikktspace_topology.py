@@ -96,7 +96,8 @@ def _hostile_mesh(rng, rows=5, cols=7):
     positions[2, 0] = np.nextafter(positions[3, 0], np.float32(np.inf))
     positions[2, 1:] = positions[3, 1:]
     positions[rng.choice(len(positions), 3, replace=False)] = positions[0]  # collapsed edges
-    uv[rng.choice(len(uv), 3, replace=False)] = uv[4]  # zero uv area
+    uv[indices[10:12].ravel()] = uv[indices[10, 0]]  # zero uv area: a quad's two triangles
+    uv[indices[30, :2]] = uv[indices[30, 2]]
     extra = np.array([[0, 0, 5], [7, 8, 7]])
     indices = np.concatenate([indices, extra, indices[:4, ::-1], indices[4:6]]).astype(np.int32)
     return positions, normals, uv, indices
@@ -187,13 +188,21 @@ def _fan_pairs(mesh):
     return len(topo.vertex), left, right, np.repeat(np.int64([0, 1]), len(f))
 
 
+def _partners(count, left, right, slot):
+    """Each node's partner at slot 0 and slot 1 (itself where it has none)."""
+    partner = np.tile(np.arange(count), 2)
+    partner[slot * count + left] = right
+    partner[(1 - slot) * count + right] = left
+    return partner[:count], partner[count:]
+
+
 @pytest.mark.parametrize("rounds", [mikktspace_topology.FAN_ROUNDS, 1], ids=["propagation", "scipy-fallback"])
 @pytest.mark.parametrize("name, mesh", CASES, ids=[name for name, _ in CASES])
 def test_fan_components_are_connected_components(name, mesh, rounds, monkeypatch):
     monkeypatch.setattr(mikktspace_topology, "FAN_ROUNDS", rounds)
     count, left, right, slot = _fan_pairs(mesh)
     keep = np.random.default_rng(len(left)).random(len(left)) < 0.8  # as groups does: a subset
-    label = mikktspace_topology._fan_components(count, left[keep], right[keep], slot[keep])
+    label = mikktspace_topology._fan_components(*_partners(count, left[keep], right[keep], slot[keep]))
     expected = mikktspace_topology._components(count, left[keep], right[keep])
     # the same partition
     together = np.unique(np.stack([label, expected]), axis=1).shape[1]
@@ -202,3 +211,50 @@ def test_fan_components_are_connected_components(name, mesh, rounds, monkeypatch
         lowest = np.full(count, count)
         np.minimum.at(lowest, expected, np.arange(count))
         np.testing.assert_array_equal(label, lowest[expected])
+
+
+def _groups_by_pairs(neighbour, preserving, contributes, good):
+    """``groups`` as first written: the list of joined corner pairs, SciPy's components, the
+    adoption repeated until no undecided triangle borders a seeded group."""
+    neighbour, neighbour_edge = neighbour
+    face_count = len(good)
+    corner_count = 3 * face_count
+    orientation = np.where(contributes, preserving.astype(np.int8), np.int8(-1))
+    orientation[~good] = -1
+    f, i = np.nonzero(neighbour >= 0)
+    g = neighbour[f, i]
+    once = f < g
+    f, i, g = f[once], i[once], g[once]
+    j = neighbour_edge[f, i]
+    left = np.concatenate([3 * f + i, 3 * f + (i + 1) % 3])
+    right = np.concatenate([3 * g + (j + 1) % 3, 3 * g + j])
+    corner_face, other_face = left // 3, right // 3
+    big = corner_count
+    seeded = np.flatnonzero(np.repeat(contributes & good, 3))
+    while True:
+        same = (orientation[corner_face] >= 0) & (orientation[corner_face] == orientation[other_face])
+        label = mikktspace_topology._components(corner_count, left[same], right[same])
+        seed = np.full(corner_count, big)
+        np.minimum.at(seed, label[seeded], seeded)
+        pending = (orientation[other_face] < 0) & (orientation[corner_face] >= 0) & (seed[label[left]] < big)
+        if not pending.any():
+            break
+        best = np.full(face_count, big)
+        np.minimum.at(best, other_face[pending], seed[label[left[pending]]])
+        decided = np.flatnonzero(best < big)
+        orientation[decided] = orientation[best[decided] // 3]
+    group = np.where(seed[label] < big, seed[label], -1)
+    group[~np.repeat(good, 3)] = -1
+    return group, orientation
+
+
+@pytest.mark.parametrize("name, mesh", CASES, ids=[name for name, _ in CASES])
+def test_groups_are_the_pairwise_groups(name, mesh):
+    topo, group, orientation = _host_steps(*mesh)
+    good = ~topo.degenerate
+    t = topo.uv.reshape(-1, 3, 2).astype(np.float64)
+    area = (t[:, 1, 0] - t[:, 0, 0]) * (t[:, 2, 1] - t[:, 0, 1]) - (t[:, 1, 1] - t[:, 0, 1]) * (t[:, 2, 0] - t[:, 0, 0])
+    neighbour = mikktspace_topology.neighbours(topo.vertex, good)
+    expected_group, expected_orientation = _groups_by_pairs(neighbour, area > 0, (area != 0) & good, good)
+    np.testing.assert_array_equal(group, expected_group)
+    np.testing.assert_array_equal(orientation, expected_orientation)
