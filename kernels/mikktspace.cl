@@ -14,6 +14,10 @@
  *     and normalized (if not zero).
  *   finish_groups, one work-item per corner: the group's sum (gathered on the host) normalized
  *     where one component exceeds FLT_MIN; zero stays zero (flag 0).
+ *
+ * Positions, normals and uv come per vertex with the corners' vertex indices, and each work-item
+ * gathers its corners: the same floats as per-corner copies, without the host making them (three
+ * arrays of F·3 rows) and sending them over.
  */
 
 #include "common.h"
@@ -34,20 +38,22 @@ static inline float3 normalize_if_not_zero(float3 v)
     return v * (1.0f / sqrt(v.x * v.x + v.y * v.y + v.z * v.z));
 }
 
-__kernel void triangle_terms(__global const float *positions, /* (F·3, 3) corner positions */
-                             __global const float *uv,        /* (F·3, 2) */
+__kernel void triangle_terms(__global const float *positions, /* (V, 3) vertex positions */
+                             __global const float *uv,        /* (V, 2) */
+                             __global const int *corners,     /* (F·3,) vertex of each corner */
                              const uint triangle_count,
                              __global float *os_out,          /* (F, 3) */
                              __global uchar *flags)           /* (F,) */
 {
     const uint f = get_global_id(0);
     if (f >= triangle_count) return;
-    const float3 p0 = vload3(3 * f + 0, positions);
-    const float3 p1 = vload3(3 * f + 1, positions);
-    const float3 p2 = vload3(3 * f + 2, positions);
-    const float2 u0 = vload2(3 * f + 0, uv);
-    const float2 u1 = vload2(3 * f + 1, uv);
-    const float2 u2 = vload2(3 * f + 2, uv);
+    const int v0 = corners[3 * f + 0], v1 = corners[3 * f + 1], v2 = corners[3 * f + 2];
+    const float3 p0 = vload3(v0, positions);
+    const float3 p1 = vload3(v1, positions);
+    const float3 p2 = vload3(v2, positions);
+    const float2 u0 = vload2(v0, uv);
+    const float2 u1 = vload2(v1, uv);
+    const float2 u2 = vload2(v2, uv);
     const float2 e1 = u1 - u0;
     const float2 e2 = u2 - u0;
     const float3 d1 = p1 - p0;
@@ -71,8 +77,9 @@ __kernel void triangle_terms(__global const float *positions, /* (F·3, 3) corne
     flags[f] = (uchar)(preserving | (contributes << 1));
 }
 
-__kernel void corner_terms(__global const float *positions, /* (F·3, 3) */
-                           __global const float *normals,   /* (F·3, 3) */
+__kernel void corner_terms(__global const float *positions, /* (V, 3) */
+                           __global const float *normals,   /* (V, 3) */
+                           __global const int *corners,     /* (F·3,) vertex of each corner */
                            __global const float *os_in,     /* (F, 3) from triangle_terms */
                            __global const uchar *flags,     /* (F,) bit 1: contributes */
                            const uint corner_count,
@@ -86,12 +93,12 @@ __kernel void corner_terms(__global const float *positions, /* (F·3, 3) */
         vstore3((float3)(0.0f), c, weighted);
         return;
     }
-    const float3 n = vload3(c, normals);
+    const float3 n = vload3(corners[c], normals);
     const float3 os = vload3(f, os_in);
     const float3 tangent = normalize_if_not_zero(os - dot(n, os) * n);
-    const float3 here = vload3(c, positions);
-    const float3 previous = vload3(3 * f + (i == 0 ? 2 : i - 1), positions);
-    const float3 following = vload3(3 * f + (i == 2 ? 0 : i + 1), positions);
+    const float3 here = vload3(corners[c], positions);
+    const float3 previous = vload3(corners[3 * f + (i == 0 ? 2 : i - 1)], positions);
+    const float3 following = vload3(corners[3 * f + (i == 2 ? 0 : i + 1)], positions);
     float3 v1 = previous - here;
     float3 v2 = following - here;
     v1 = normalize_if_not_zero(v1 - dot(n, v1) * n);

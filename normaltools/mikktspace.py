@@ -88,16 +88,16 @@ def _kernel(queue, name):
 def _mikktspace_opencl(queue, positions, normals, uv, indices) -> TangentFrames:
     import pyopencl.array as cl_array
 
-    topo = mikktspace_topology.topology(positions, normals, uv, indices)
+    topo = mikktspace_topology.indexed_topology(positions, normals, uv, indices)
     face_count = len(indices)
     corner_count = 3 * face_count
-    d_positions = cl_array.to_device(queue, np.ascontiguousarray(topo.positions).ravel())
+    d_positions = cl_array.to_device(queue, topo.positions.ravel())
+    d_corners = cl_array.to_device(queue, topo.indices)
     d_os = cl_array.empty(queue, 3 * face_count, np.float32)
     d_flags = cl_array.empty(queue, face_count, np.uint8)
     _kernel(queue, "triangle_terms")(
-        queue, (face_count,), None, d_positions.data,
-        cl_array.to_device(queue, np.ascontiguousarray(topo.uv).ravel()).data,
-        np.uint32(face_count), d_os.data, d_flags.data,
+        queue, (face_count,), None, d_positions.data, cl_array.to_device(queue, topo.uv.ravel()).data,
+        d_corners.data, np.uint32(face_count), d_os.data, d_flags.data,
     )
     flags = d_flags.get()
     good = ~topo.degenerate
@@ -106,9 +106,8 @@ def _mikktspace_opencl(queue, positions, normals, uv, indices) -> TangentFrames:
     d_flags = cl_array.to_device(queue, np.where(contributes, flags, flags & 1).astype(np.uint8))
     d_weighted = cl_array.empty(queue, 3 * corner_count, np.float32)
     _kernel(queue, "corner_terms")(
-        queue, (corner_count,), None, d_positions.data,
-        cl_array.to_device(queue, np.ascontiguousarray(topo.normals).ravel()).data,
-        d_os.data, d_flags.data, np.uint32(corner_count), d_weighted.data,
+        queue, (corner_count,), None, d_positions.data, cl_array.to_device(queue, topo.normals.ravel()).data,
+        d_corners.data, d_os.data, d_flags.data, np.uint32(corner_count), d_weighted.data,
     )
     neighbour = mikktspace_topology.neighbours(topo.vertex, good)
     group, orientation = mikktspace_topology.groups(topo.vertex, neighbour, preserving, contributes, good)

@@ -17,7 +17,8 @@ import numpy as np
 
 from .frame_rules import FrameStatus
 
-__all__ = ["Topology", "assemble", "corner_arrays", "groups", "neighbours", "topology", "weld", "weld_indexed"]
+__all__ = ["IndexedTopology", "Topology", "assemble", "corner_arrays", "degenerate_triangles", "groups", "indexed_topology",
+           "neighbours", "topology", "vertex_arrays", "weld", "weld_indexed"]
 
 
 class Topology(NamedTuple):
@@ -74,7 +75,7 @@ def weld(positions, normals, uv):
     return vertex
 
 
-def _vertex_arrays(positions, normals, uv):
+def vertex_arrays(positions, normals, uv):
     """The per-vertex float32 arrays, −0 turned to +0 (``corner_arrays`` before the gather)."""
     convert = lambda a: np.asarray(a, dtype=np.float32) + np.float32(0.0)  # noqa: E731
     return convert(positions), convert(normals), convert(uv)
@@ -135,7 +136,7 @@ def weld_indexed(positions, normals, uv, indices):
     ``same_position`` numbers the classes of positions alone (for the degenerate test). ``vertex``
     equals ``weld(*corner_arrays(positions, normals, uv, indices))``.
     """
-    p, n, t = _vertex_arrays(positions, normals, uv)
+    p, n, t = vertex_arrays(positions, normals, uv)
     corners = np.asarray(indices).reshape(-1).astype(np.int64)
     corner_count = len(corners)
     if corner_count == 0:
@@ -149,13 +150,39 @@ def weld_indexed(positions, normals, uv, indices):
     return lowest[corner_class], position_class[corners]
 
 
+def degenerate_triangles(same_position):
+    """(F,) bool: two corners of the triangle in one class of ``weld_indexed``'s ``same_position``."""
+    corner = same_position.reshape(-1, 3)
+    return (corner[:, 0] == corner[:, 1]) | (corner[:, 0] == corner[:, 2]) | (corner[:, 1] == corner[:, 2])
+
+
 def topology(positions, normals, uv, indices) -> Topology:
     """Corner arrays, welding and degenerate triangles (steps 1 and 2)."""
     p, n, t = corner_arrays(positions, normals, uv, indices)
     vertex, same_position = weld_indexed(positions, normals, uv, indices)
-    corner = same_position.reshape(-1, 3)
-    degenerate = (corner[:, 0] == corner[:, 1]) | (corner[:, 0] == corner[:, 2]) | (corner[:, 1] == corner[:, 2])
-    return Topology(p, n, t, vertex, degenerate)
+    return Topology(p, n, t, vertex, degenerate_triangles(same_position))
+
+
+class IndexedTopology(NamedTuple):
+    """``Topology`` with the float32 arrays kept per vertex, for a backend that gathers the
+    corners itself (``kernels/mikktspace.cl``): corner c is vertex ``indices[c]``."""
+
+    #: (V, 3), (V, 3), (V, 2) float32, −0 turned to +0.
+    positions: np.ndarray
+    normals: np.ndarray
+    uv: np.ndarray
+    #: (F·3,) int32 vertex of every corner.
+    indices: np.ndarray
+    vertex: np.ndarray
+    degenerate: np.ndarray
+
+
+def indexed_topology(positions, normals, uv, indices) -> IndexedTopology:
+    """Welding and degenerate triangles (steps 1 and 2) without the per-corner arrays."""
+    p, n, t = vertex_arrays(positions, normals, uv)
+    vertex, same_position = weld_indexed(p, n, t, indices)
+    corners = np.ascontiguousarray(np.asarray(indices).reshape(-1), dtype=np.int32)
+    return IndexedTopology(p, n, t, corners, vertex, degenerate_triangles(same_position))
 
 
 def neighbours(vertex, good):
@@ -298,6 +325,7 @@ def groups(vertex, neighbour, preserving, contributes, good):
 
 def assemble(topo, group, orientation, weighted, contributes, finish):
     """Steps 7 and 2: group sums (``finish`` normalizes: reference or kernel), degenerate copies.
+    ``topo`` is a ``Topology`` or an ``IndexedTopology`` (its ``vertex`` and ``degenerate``).
 
     Returns ``(tangents (C, 4) float32, status (C,) uint8)``.
     """
