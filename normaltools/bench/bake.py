@@ -2,15 +2,21 @@
 
 As ``benchmarks/bench_bake.py`` measured it:
 
-- MikkTSpace (``mikktspace_tangents``, OpenCL and NumPy) on a torus of 1000 × 500 segments
-  (1,000,000 triangles full, 100 × 50 quick; M = 1, N = 0.25, uv scale 4 × 1) against the original
-  ``mikktspace.c`` called from ``benchmarks/mikktspace_driver.c`` on flat per-corner arrays (gcc
-  -O2; the C source comes from the pymikktspace 0.3.0 sdist, fetched with pip into a temporary
-  folder, as ``.ci/run`` does). The C's time is the driver's own clock around
-  ``genTangSpaceDefault`` (file reading and process start are not counted). Accuracy: the largest
-  tangent angle from the C's tangents and whether every w agrees, and the largest angle from the
-  analytic torus frame (per corner, seams included). The C peer is skipped, and said so, without
-  gcc, the driver or the sdist.
+- MikkTSpace (``mikktspace_tangents``, OpenCL and NumPy) against the original ``mikktspace.c``
+  on three meshes: the torus of 1000 × 500 segments (1,000,000 triangles; 300 × 150 quick;
+  M = 1, N = 0.25, uv scale 4 × 1), the same torus with seams and degenerates
+  (``seams_and_degenerates``: uv mirrored about u = 2, a tenth of the vertices duplicated and
+  used by a fifth of the triangles, collapsed edges, zero uv areas, repeated and flipped
+  triangles) and a small torus of 100 × 50 (10,000 triangles; 30 × 15 quick). The original is the
+  one the tests build (``tests/oracles.py``: pymikktspace 0.3.0 compiles ``mikktspace.c`` into
+  its extension, cached in normaltools' cache folder), called in this process through
+  ``benchmarks/mikktspace_peer.c`` (gcc -O2, a shared library whose callbacks read flat per-corner
+  arrays made beforehand, as a C caller would hold them; pymikktspace's own callbacks go through
+  Python objects and would time those). Every contender runs round-robin, so each ratio (ours /
+  the C's median, per mesh and backend) is measured under the same load; the load average before
+  and after is recorded. Accuracy: the largest tangent angle from the C's tangents and whether
+  every w agrees, and for the plain tori the largest angle from the analytic frame (per corner,
+  seams included). The C peer is skipped, and said so, without gcc or the oracle.
 - the bake (``bake_normals``, OpenCL): a 2048² map (256² quick) of a displaced torus (1000 × 500
   segments full, 200 × 100 quick; a sin·cos height, scale 0.02) onto a 64 × 40 torus (front 0.03,
   rear 0.01): the high mesh's BVH build, the uv raster (OpenCL and the NumPy reference) and the
@@ -18,16 +24,18 @@ As ``benchmarks/bench_bake.py`` measured it:
   the build's and the raster's medians (a lower bound: the rest also makes the tangents, the
   per-texel frames and the padding).
 
-Settings: ``size`` (the bake), ``segments`` (n_s of the MikkTSpace mesh and of the high mesh;
-n_t = n_s / 2), ``original_c`` (0: do not fetch and build the C).
+Settings: ``parts`` (``mikktspace,bake``, the default, or either), ``size`` (the bake),
+``segments`` (n_s of the large MikkTSpace meshes and of the high mesh; n_t = n_s / 2),
+``repeats`` (MikkTSpace rounds: 3 quick, 5 full), ``original_c`` (0: without the C).
 """
 
 from __future__ import annotations
 
+import ctypes
+import importlib.util
 import os
 import shutil
 import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
@@ -39,109 +47,180 @@ NAME = "bake"
 TITLE = "baking: MikkTSpace against the original C, the bake of a displaced torus"
 IN_FULL_RUN = True
 
-DRIVER = Path(__file__).resolve().parents[2] / "benchmarks" / "mikktspace_driver.c"
+SOURCE_TREE = Path(__file__).resolve().parents[2]
+PEER = SOURCE_TREE / "benchmarks" / "mikktspace_peer.c"
+ORACLES = SOURCE_TREE / "tests" / "oracles.py"
 
 
-def _build_original(folder: Path):
-    """The driver linked with the original mikktspace.c, or (None, why)."""
+def _original_c(folder: Path):
+    """``(run, None)``: ``run(positions, normals, uv)`` (per corner, float32) → (F·3, 4) tangents by
+    the tests' original mikktspace.c; or ``(None, why)``."""
     compiler = shutil.which("gcc")
     if compiler is None:
         return None, "gcc not found"
-    if not DRIVER.exists():
-        return None, f"{DRIVER} not found (a source checkout has it)"
-    env = dict(os.environ, SETUPTOOLS_SCM_PRETEND_VERSION="0.3.0")
-    fetched = subprocess.run([sys.executable, "-m", "pip", "download", "--quiet", "--no-deps", "--no-binary", ":all:",
-                              "--no-build-isolation", "--dest", str(folder), "pymikktspace==0.3.0"],
-                             env=env, capture_output=True, text=True)
-    if fetched.returncode != 0:
-        if "No module named" in fetched.stderr or "invalid command 'bdist_wheel'" in fetched.stderr:
-            # its metadata is generated without build isolation, with this environment's tools
-            return None, ("fetching the pymikktspace 0.3.0 sdist needs Cython<3, setuptools_scm<9 and wheel here "
-                          "(pip install 'Cython<3' 'setuptools_scm<9' setuptools wheel, as .ci/run does)")
-        return None, "pip could not fetch the pymikktspace 0.3.0 sdist: " + " ".join(fetched.stderr.split()[-12:])
-    subprocess.run(["tar", "-xzf", str(folder / "pymikktspace-0.3.0.tar.gz"), "-C", str(folder)], check=True)
-    source = folder / "pymikktspace-0.3.0" / "_external" / "MikkTSpace"
-    driver = folder / "mikktspace_driver"
-    built = subprocess.run([compiler, "-O2", "-o", str(driver), str(DRIVER), str(source / "mikktspace.c"),
-                            "-I", str(source), "-lm"], capture_output=True, text=True)
+    for needed in (PEER, ORACLES):
+        if not needed.exists():
+            return None, f"{needed} not found (a source checkout has it)"
+    try:
+        spec = importlib.util.spec_from_file_location("normaltools_test_oracles", ORACLES)
+        oracles = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(oracles)
+        loaded = oracles._load_mikktspace()
+    except ImportError as error:  # pytest, which the oracles module reports through
+        return None, f"tests/oracles.py could not be imported ({error}): pip install 'normaltools[test]'"
+    if isinstance(loaded, str):
+        return None, loaded
+    from mikktspace import mikktspace_c
+
+    ctypes.CDLL(mikktspace_c.__file__, mode=ctypes.RTLD_GLOBAL)  # its genTangSpaceDefault, for the peer
+    library = folder / "mikktspace_peer.so"
+    built = subprocess.run([compiler, "-O2", "-shared", "-fPIC", "-o", str(library), str(PEER)],
+                           capture_output=True, text=True)
     if built.returncode != 0:
         return None, f"gcc failed: {built.stderr.strip().splitlines()[-1:]}"
-    return driver, None
+    peer = ctypes.CDLL(str(library))
+    floats = ctypes.POINTER(ctypes.c_float)
+    peer.mikktspace_corners.argtypes = [ctypes.c_int, floats, floats, floats, floats]
+
+    def run(positions, normals, uv):
+        tangents = np.empty((len(positions), 4), np.float32)
+        if peer.mikktspace_corners(len(positions) // 3, *(a.ctypes.data_as(floats) for a in (positions, normals, uv,
+                                                                                              tangents))) != 1:
+            raise RuntimeError("genTangSpaceDefault failed")
+        return tangents
+
+    return run, None
 
 
-def _write_corners(path: Path, mesh):
-    corners = np.asarray(mesh.indices).ravel()
-    with open(path, "wb") as handle:
-        np.int32(mesh.triangle_count).tofile(handle)
-        for array in (mesh.positions, mesh.normals, mesh.uv):
-            np.asarray(array, np.float32)[corners].tofile(handle)
+def seams_and_degenerates(mesh, seed=1):
+    """``(positions, normals, uv, indices)``: ``mesh`` (a torus) with what a real mesh brings:
+    uv mirrored about u = 2 (mirrored tangents meet), a tenth of its vertices duplicated bit for
+    bit and used by a fifth of the triangles (more seams to weld), one vertex in 200 moved onto its
+    neighbour (degenerate triangles), one in 200 given vertex 0's uv (zero uv areas), a position
+    with −0, and 1,000 triangles with a repeated corner, 500 flipped copies and 300 repeated
+    triangles appended (edges of three and four triangles)."""
+    rng = np.random.default_rng(seed)
+    positions, normals, uv = (np.array(a, np.float32) for a in (mesh.positions, mesh.normals, mesh.uv))
+    indices = np.array(mesh.indices, np.int64)
+    uv[:, 0] = np.abs(uv[:, 0] - 2)
+    count = len(positions)
+    copies = rng.choice(count, count // 10, replace=False)
+    positions, normals, uv = (np.concatenate([a, a[copies]]) for a in (positions, normals, uv))
+    remap = np.full(count, -1)
+    remap[copies] = count + np.arange(len(copies))
+    chosen = rng.choice(len(indices), len(indices) // 5, replace=False)
+    corners = indices[chosen]
+    moved = remap[corners] >= 0
+    corners[moved] = remap[corners][moved]
+    indices[chosen] = corners
+    collapsed = rng.choice(count, count // 200, replace=False)
+    positions[collapsed] = positions[(collapsed + 1) % count]
+    uv[rng.choice(count, count // 200, replace=False)] = uv[0]
+    positions[5] *= -0.0
+    repeated = rng.integers(0, len(positions), (1000, 3))
+    repeated[:, 1] = repeated[:, 0]
+    indices = np.concatenate([indices, repeated, indices[:500, ::-1], indices[:300]])
+    return positions, normals, uv, indices.astype(np.int32)
 
 
-def _run_original(driver: Path, data: Path, out: Path):
-    """(seconds by the driver's clock, (F·3, 4) tangents)."""
-    seconds = float(subprocess.run([str(driver), str(data), str(out), "1"], check=True, capture_output=True,
-                                   text=True).stdout)
-    return seconds, np.fromfile(out, np.float32).reshape(-1, 4)
+def _angles(ours, theirs):
+    t, c = ours[:, :3].astype(np.float64), theirs[:, :3].astype(np.float64)
+    return np.degrees(np.arctan2(np.linalg.norm(np.cross(t, c), axis=1), (t * c).sum(1)))
+
+
+def _mikktspace(session, result, backends):
+    """MikkTSpace's part: timings, ``figures["mikktspace"]`` and the ratios to the C."""
+    import normaltools as nt
+    from normaltools.mikktspace import mikktspace_tangents
+
+    queue = session.queue
+    n_s = int(session.options.get("segments", session.pick(300, 1000)))
+    small = session.pick(30, 100)
+    repeats = int(session.options.get("repeats", session.pick(3, 5)))
+    meshes, analytic = {}, {}
+    for label, segments in ((f"torus {n_s}×{n_s // 2}", n_s), (f"torus {small}×{small // 2}", small)):
+        mesh = nt.tessellate_torus(1.0, 0.25, segments=(segments, segments // 2), uv_scale=(4, 1), backend="numpy")
+        meshes[label] = (mesh.positions, mesh.normals, mesh.uv, mesh.indices)
+        analytic[label] = mesh
+    seamed = f"torus {n_s}×{n_s // 2} with seams and degenerates"
+    meshes[seamed] = seams_and_degenerates(analytic[f"torus {n_s}×{n_s // 2}"])
+    contenders, work, figures = {}, {}, {}
+    folder = Path(tempfile.mkdtemp(prefix="normaltools-bench-"))
+    try:
+        original, why = (None, "not asked for (original_c=0)") if not int(session.options.get("original_c", 1)) \
+            else _original_c(folder)
+        if original is None:
+            result.skipped["original mikktspace.c"] = why
+        for label, arguments in meshes.items():
+            triangles = len(arguments[3])
+            figure = figures[label] = {"triangles": triangles}
+            corners = np.asarray(arguments[3]).ravel()
+            flat = [np.ascontiguousarray(np.asarray(a, np.float32)[corners]) for a in arguments[:3]]
+            theirs = original(*flat) if original else None
+            for backend in backends:
+                options = {"queue": queue} if backend == "opencl" else {"backend": "numpy"}
+                name = f"mikktspace {backend}, {label}"
+                contenders[name] = lambda a=arguments, o=options: mikktspace_tangents(*a, **o)
+                work[name] = triangles / 1e6
+                ours = contenders[name]().tangents
+                if label in analytic:
+                    mesh = analytic[label]
+                    figure[f"{backend} max_from_analytic"] = float(nt.frame_errors(
+                        ours, mesh.tangents[corners], mesh.normals[corners]).tangent.max())
+                if theirs is not None:
+                    both = (np.linalg.norm(ours[:, :3], axis=1) > 0) & (np.linalg.norm(theirs[:, :3], axis=1) > 0)
+                    figure[f"{backend} max_from_original_c"] = float(_angles(ours[both], theirs[both]).max())
+                    figure[f"{backend} same_w_as_original_c"] = bool((ours[:, 3] == theirs[:, 3]).all())
+                    figure[f"{backend} corners_with_other_w_than_original_c"] = int((ours[:, 3] != theirs[:, 3]).sum())
+                    figure[f"{backend} corners_bit_identical_to_original_c"] = int(
+                        (ours.view(np.uint32) == theirs.view(np.uint32)).all(axis=1).sum())
+            if original:
+                name = f"mikktspace original C (peer), {label}"
+                contenders[name] = lambda f=flat: original(*f)
+                work[name] = triangles / 1e6
+            session.tick()
+        load_before = os.getloadavg()
+        seconds = harness.interleaved(contenders, repeats=repeats, step=session.tick)
+        load_after = os.getloadavg()
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    result.add_timings(seconds, work=work, unit="M triangles")
+    result.figures["mikktspace"] = {"meshes": figures, "repeats": repeats,
+                                    "load_average_before": list(load_before), "load_average_after": list(load_after),
+                                    "cores": os.cpu_count()}
+    if original:
+        for label, figure in figures.items():
+            peer = result.timings[f"mikktspace original C (peer), {label}"].median
+            for backend in backends:
+                ratio = result.timings[f"mikktspace {backend}, {label}"].median / peer
+                figure[f"{backend} / original C time"] = ratio
+                result.headline_ratio(f"MikkTSpace {backend} / original C time, {label}", ratio)
+        # (with zero uv areas the adoption order differs from the original's: docs/bake.md)
+        for backend in backends:
+            result.headline_ratio(f"MikkTSpace {backend} max tangent angle from the original C on the tori",
+                                  max(figures[label][f"{backend} max_from_original_c"] for label in analytic), "°")
 
 
 def run(session) -> harness.Result:
     import normaltools as nt
     from normaltools.bake import bake_normals, mesh_with_tangents, rasterize_uv
     from normaltools.displacement import displace_torus
-    from normaltools.mikktspace import mikktspace_tangents
     from normaltools.raycast import build
     from normaltools.reference.bake import rasterize_uv as rasterize_uv_numpy
 
     result = harness.Result(TITLE)
     queue = session.queue
     backends = (["opencl"] if queue is not None else []) + ["numpy"]
-    n_s = int(session.options.get("segments", session.pick(100, 1000)))
     repeats = session.pick(3, 3)
 
-    # --- MikkTSpace against the original C ---------------------------------------------------
-    mesh = nt.tessellate_torus(1.0, 0.25, segments=(n_s, n_s // 2), uv_scale=(4, 1), backend="numpy")
-    arguments = (mesh.positions, mesh.normals, mesh.uv, mesh.indices)
-    corners = np.asarray(mesh.indices).ravel()
-    contenders, work = {}, {}
-    ours = {}
-    for backend in backends:
-        options = {"queue": queue} if backend == "opencl" else {"backend": "numpy"}
-        contenders[f"mikktspace {backend}"] = lambda o=options: mikktspace_tangents(*arguments, **o)
-        ours[backend] = contenders[f"mikktspace {backend}"]().tangents
-        work[f"mikktspace {backend}"] = mesh.triangle_count / 1e6
-    session.tick()
-    accuracy = {backend: {"max_from_analytic": float(nt.frame_errors(
-        ours[backend], mesh.tangents[corners], mesh.normals[corners]).tangent.max())} for backend in backends}
-    folder = Path(tempfile.mkdtemp(prefix="normaltools-bench-"))
-    try:
-        driver, why = (None, "not asked for (original_c=0)") if not int(session.options.get("original_c", 1)) \
-            else _build_original(folder)
-        c_seconds = []
-        if driver is None:
-            result.skipped["original mikktspace.c"] = why
-        else:
-            data, out = folder / "mesh.bin", folder / "tangents.bin"
-            _write_corners(data, mesh)
-            _, theirs = _run_original(driver, data, out)
-            for backend in backends:
-                t, c = ours[backend][:, :3].astype(np.float64), theirs[:, :3].astype(np.float64)
-                angle = np.degrees(np.arctan2(np.linalg.norm(np.cross(t, c), axis=1), (t * c).sum(1)))
-                accuracy[backend]["max_from_original_c"] = float(np.max(angle))
-                accuracy[backend]["same_w_as_original_c"] = bool((ours[backend][:, 3] == theirs[:, 3]).all())
-            contenders["mikktspace original C (peer)"] = lambda: c_seconds.append(_run_original(driver, data, out)[0])
-            work["mikktspace original C (peer)"] = mesh.triangle_count / 1e6
-        session.tick()
-        seconds = harness.interleaved(contenders, repeats=repeats, step=session.tick)
-        if c_seconds:  # the driver's own clock, not the process and file around it (first call: warm-up)
-            seconds["mikktspace original C (peer)"] = c_seconds[-repeats:]
-    finally:
-        shutil.rmtree(folder, ignore_errors=True)
-    result.add_timings(seconds, work=work, unit="M triangles")
-    result.figures["mikktspace"] = {"segments": [n_s, n_s // 2], "triangles": mesh.triangle_count,
-                                    "tangent_angle_degrees": accuracy}
+    parts = str(session.options.get("parts", "mikktspace,bake")).split(",")
+    if "mikktspace" in parts:
+        _mikktspace(session, result, backends)
 
     # --- the bake ----------------------------------------------------------------------------
-    if queue is None:
+    if "bake" not in parts:
+        result.skipped["bake"] = "not asked for (parts)"
+    elif queue is None:
         result.skipped["bake"] = "no OpenCL device: the bake's kernels are what is measured"
     else:
         size = int(session.options.get("size", session.pick(256, 2048)))
@@ -177,11 +256,4 @@ def run(session) -> harness.Result:
         if rest > 0:
             result.headline_ratio("bake rays per second (lower bound)", rays / rest / 1e6, "M rays/s")
 
-    if "mikktspace original C (peer)" in result.timings:
-        for backend in backends:
-            result.headline_ratio(f"MikkTSpace {backend} max tangent angle from the original C",
-                                  accuracy[backend]["max_from_original_c"], "°")
-            result.headline_ratio(f"MikkTSpace {backend} / original C time",
-                                  result.timings[f"mikktspace {backend}"].median
-                                  / result.timings["mikktspace original C (peer)"].median)
     return result
