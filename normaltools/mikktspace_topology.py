@@ -248,7 +248,7 @@ def _components(count, left, right):
 FAN_ROUNDS = 24
 
 
-def _fan_components(first, second):
+def _fan_components(first, second, start=None):
     """``_components`` of nodes with at most two partners each: node k is joined to ``first[k]``
     and ``second[k]`` (itself where it has none; every join listed at both ends). Returns a label
     per node that is the lowest node of its component.
@@ -256,11 +256,13 @@ def _fan_components(first, second):
     Each round gives every node the lowest label of itself and its two partners, then the label
     of its label (pointer jumping, so a fan of k corners takes about log k rounds); the labels
     only decrease, stay inside the component, and stop changing exactly when each component
-    carries its lowest node. A component too long to settle in ``FAN_ROUNDS`` rounds (a vertex
+    carries its lowest node. ``start`` may be this function's labels for a subset of the joins
+    (a finer partition: each label a node of the component at or below its node), which then
+    settle in fewer rounds. A component too long to settle in ``FAN_ROUNDS`` rounds (a vertex
     with thousands of triangles) is left to SciPy's connected components.
     """
     count = len(first)
-    label = np.arange(count, dtype=first.dtype)
+    label = np.arange(count, dtype=first.dtype) if start is None else start
     for _ in range(FAN_ROUNDS):
         lower = np.minimum(label, np.minimum(label[first], label[second]))
         lower = lower[lower]
@@ -269,7 +271,10 @@ def _fan_components(first, second):
         label = lower
     node = np.arange(count)
     joined = np.concatenate([first != node, second != node])
-    return _components(count, np.tile(node, 2)[joined], np.concatenate([first, second])[joined])
+    component = _components(count, np.tile(node, 2)[joined], np.concatenate([first, second])[joined])
+    lowest = np.full(count, count, first.dtype)
+    np.minimum.at(lowest, component, node.astype(first.dtype))
+    return lowest[component]
 
 
 def groups(vertex, neighbour, preserving, contributes, good):
@@ -298,21 +303,26 @@ def groups(vertex, neighbour, preserving, contributes, good):
     undecided = good & (orientation < 0)
     seeded = np.flatnonzero(np.repeat(contributes & good, 3))
     big = np.int64(corner_count)
+    label = candidates = None
     while True:
         own = orientation[face]
         linked = [np.where((own >= 0) & (own == orientation[np.maximum(other, 0)]) & (other >= 0), mate, corner)
                   for other, mate in zip(across, partner)]
-        label = _fan_components(*linked)
+        # a round of adoption only adds joins: the last round's labels are a finer partition
+        label = _fan_components(*linked, start=label)
         seed = np.full(corner_count, big)
         np.minimum.at(seed, label[seeded], seeded)
         if not undecided.any():
             break
         # undecided triangles next to a seeded group adopt the orientation of the lowest seed
         # (through the joins from the lower-numbered triangle, as the pairs are listed)
+        if candidates is None:  # the corners facing an undecided triangle of a higher number
+            candidates = [np.flatnonzero((other > face) & undecided[np.maximum(other, 0)]) for other in across]
         best = np.full(face_count, big)
-        for other in across:
-            pending = (other > face) & (orientation[np.maximum(other, 0)] < 0) & (own >= 0) & (seed[label] < big)
-            np.minimum.at(best, other[pending], seed[label[pending]])
+        for other, near in zip(across, candidates):
+            facing = other[near]
+            pending = (orientation[facing] < 0) & (own[near] >= 0) & (seed[label[near]] < big)
+            np.minimum.at(best, facing[pending], seed[label[near[pending]]])
         decided = np.flatnonzero(best < big)
         if not len(decided):
             break

@@ -204,13 +204,16 @@ def test_fan_components_are_connected_components(name, mesh, rounds, monkeypatch
     keep = np.random.default_rng(len(left)).random(len(left)) < 0.8  # as groups does: a subset
     label = mikktspace_topology._fan_components(*_partners(count, left[keep], right[keep], slot[keep]))
     expected = mikktspace_topology._components(count, left[keep], right[keep])
-    # the same partition
-    together = np.unique(np.stack([label, expected]), axis=1).shape[1]
-    assert together == len(np.unique(label)) == len(np.unique(expected))
-    if rounds > 1:  # settled: each component labelled by its lowest node
-        lowest = np.full(count, count)
-        np.minimum.at(lowest, expected, np.arange(count))
-        np.testing.assert_array_equal(label, lowest[expected])
+    # the same partition, each component labelled by its lowest node
+    lowest = np.full(count, count)
+    np.minimum.at(lowest, expected, np.arange(count))
+    np.testing.assert_array_equal(label, lowest[expected])
+    # started from the labels of a subset of the joins: the same
+    fewer = keep & (np.arange(len(left)) % 2 == 0)
+    start = mikktspace_topology._fan_components(*_partners(count, left[fewer], right[fewer], slot[fewer]))
+    np.testing.assert_array_equal(
+        mikktspace_topology._fan_components(*_partners(count, left[keep], right[keep], slot[keep]), start=start),
+        lowest[expected])
 
 
 def _groups_by_pairs(neighbour, preserving, contributes, good):
