@@ -3,11 +3,12 @@ per face corner, in OpenCL and NumPy; and the vertex split that lets a mesh carr
 
 What runs where: the welding of corners by exact equality, the degenerate-triangle test, the
 edge neighbours and the groups around each vertex are exact integer work done on the host with
-sort-based, vectorized NumPy (``normaltools.mikktspace_topology``: ``topology``, ``neighbours``,
-``groups``; SciPy's connected components). The floating-point arithmetic — per-triangle tangent
-directions and orientation, per-corner projection and angle weight, per-group normalization — runs
-in ``kernels/mikktspace.cl`` on the OpenCL backend and in the NumPy reference otherwise; the group
-sums are added on the host (``np.add.at`` in float32, in corner order, as the original adds).
+sort-based, vectorized NumPy (``normaltools.mikktspace_topology``: ``indexed_topology``,
+``neighbours``, ``groups``). The floating-point arithmetic — per-triangle tangent directions and
+orientation, per-corner projection and angle weight, per-group normalization — runs in
+``kernels/mikktspace.cl`` on the OpenCL backend (gathering each corner from the per-vertex arrays)
+and in the NumPy reference otherwise; the group sums are added on the host (``np.add.at`` in
+float32, in corner order, as the original adds).
 """
 
 from __future__ import annotations

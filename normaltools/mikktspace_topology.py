@@ -6,7 +6,15 @@ Integer and sort work, plus the float32 group sums added in corner order as the 
 them; no OpenCL (the floating-point steps 3 and 6 run in ``kernels/mikktspace.cl`` or in the
 reference). Both backends share this module, so the kernel-vs-reference tests cannot see a bug
 in it: tests/test_mikktspace.py holds the whole result of both against the original C
-(tests/oracles.py), and tests/test_mikktspace_topology.py this module's steps on their own.
+(tests/oracles.py), and tests/test_mikktspace_topology.py this module's steps on their own,
+each against a straightforward version (a dictionary weld, a loop pairing the edges, the pair
+list and SciPy's components).
+
+Written for speed at a million triangles, since the host steps are most of the time: the
+vertices are welded rather than the corners (``weld_indexed``), sort keys carry their index in
+their low bits so that NumPy sorts plain integers (``_sort_with_index``), and the groups are
+label propagation over each corner's two partners (``_fan_components``). ``weld`` is the
+corner-level weld the tests compare with.
 """
 
 from __future__ import annotations
