@@ -99,7 +99,9 @@ def _sort_with_index(keys, bits):
     index_bits = max(1, int(len(keys) - 1).bit_length())
     if bits + index_bits > 63:
         return None
-    packed = np.sort((keys << np.int64(index_bits)) | np.arange(len(keys), dtype=np.int64))
+    packed = keys << np.int64(index_bits)
+    packed |= np.arange(len(keys), dtype=np.int64)
+    packed.sort()
     return packed >> np.int64(index_bits), packed & np.int64((1 << index_bits) - 1)
 
 
