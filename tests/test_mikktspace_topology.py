@@ -261,3 +261,21 @@ def test_groups_are_the_pairwise_groups(name, mesh):
     expected_group, expected_orientation = _groups_by_pairs(neighbour, area > 0, (area != 0) & good, good)
     np.testing.assert_array_equal(group, expected_group)
     np.testing.assert_array_equal(orientation, expected_orientation)
+
+
+@pytest.mark.parametrize("name, mesh", CASES, ids=[name for name, _ in CASES])
+def test_the_exact_fallbacks_give_the_same(name, mesh, monkeypatch):
+    """A hash collision in the weld (the exact lexicographic sort takes over) and edge keys too
+    wide to pack (the stable argsort), forced by standing in for the packed sort."""
+    corners = mikktspace_topology.corner_arrays(*mesh)
+    topo = mikktspace_topology.topology(*mesh)
+    good = ~topo.degenerate
+    expected = mikktspace_topology.neighbours(topo.vertex, good)
+    # every row's hash made equal: each pair of different neighbours looks like a collision
+    monkeypatch.setattr(mikktspace_topology, "_sort_with_index",
+                        lambda keys, bits: (np.zeros_like(keys), np.arange(len(keys))[::-1]))
+    vertex, _ = mikktspace_topology.weld_indexed(*mesh)
+    np.testing.assert_array_equal(vertex, _straightforward_weld(*corners))
+    monkeypatch.setattr(mikktspace_topology, "_sort_with_index", lambda keys, bits: None)
+    for got, want in zip(mikktspace_topology.neighbours(topo.vertex, good), expected):
+        np.testing.assert_array_equal(got, want)
