@@ -25,7 +25,7 @@ import numpy as np
 
 from .frame_rules import FrameStatus
 
-__all__ = ["IndexedTopology", "Topology", "assemble", "corner_arrays", "degenerate_triangles", "groups", "indexed_topology",
+__all__ = ["FAN_ROUNDS", "IndexedTopology", "Topology", "assemble", "corner_arrays", "degenerate_triangles", "groups", "indexed_topology",
            "neighbours", "topology", "vertex_arrays", "weld", "weld_indexed"]
 
 
