@@ -10,7 +10,7 @@ import argparse
 
 from normaltools.choices import BLEND_METHODS, Y_CONVENTIONS
 
-from .options import add_common_options, output_bits
+from .options import add_common_options, add_strict_option, output_bits
 
 
 def add_parser(subparsers):
@@ -36,6 +36,7 @@ def add_parser(subparsers):
     parser.add_argument("--detail-y", choices=tuple(Y_CONVENTIONS), default=None,
                         help="the detail's convention when it differs from --y")
     add_common_options(parser)
+    add_strict_option(parser)
     parser.set_defaults(run=run)
     return parser
 
@@ -46,15 +47,21 @@ def run(args) -> int:
     from normaltools import blend_normals, encode_normals, read_image, write_image
     from normaltools.blend import check_blend_options
     from normaltools.fields import normals_from_image
+    from normaltools.kinds import check_kind, check_normal_map_output
 
     check_blend_options(method=args.method, strength=args.strength, tile=args.tile, y=args.y,
                         detail_y=args.detail_y)
     inputs = [args.base, args.detail] + ([args.mask] if args.mask else [])
     bits = output_bits(args.output, None, inputs=inputs, overwrite=args.overwrite)
+    check_normal_map_output(args.output, strict=args.strict)
     started = time.perf_counter()
     base_image = read_image(args.base)
+    detail_image = read_image(args.detail)
+    for name, image in ((args.base, base_image), (args.detail, detail_image)):
+        if image.ndim == 3 and image.shape[2] >= 3:  # fewer channels: refused as a height map below
+            check_kind(image, "normal map", name=name, strict=args.strict)
     base = normals_from_image(base_image, backend=args.backend)
-    detail = normals_from_image(read_image(args.detail), backend=args.backend)
+    detail = normals_from_image(detail_image, backend=args.backend)
     mask = read_image(args.mask)[:, :, 0] if args.mask else None
     blended = blend_normals(base, detail, method=args.method, strength=args.strength, mask=mask,
                             tile=args.tile, y=args.y, detail_y=args.detail_y, backend=args.backend)

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from normaltools.choices import BACKENDS, BITS, BORDERS, CHANNELS, ENCODINGS, FILTERS, Y_CONVENTIONS
 
-from .options import positive_int
+from .options import add_strict_option, positive_int
 from .texture_output import add_texture_options, is_texture_path, resolve_texture_args, write_texture_output
 
 SUFFIX = "_normal"
@@ -84,6 +84,7 @@ def add_parser(subparsers):
                         "extra; the workers must see the same paths); one image with a .tif or "
                         ".zarr OUT goes by tiles: each worker reads, computes and encodes its own")
     parser.add_argument("-q", "--quiet", action="store_true", help="print only errors")
+    add_strict_option(parser)
     add_texture_options(parser)  # OUT.dds / OUT.ktx2: --format, --mips, --quality, roughness
     parser.set_defaults(run=run)
     return parser
@@ -94,6 +95,7 @@ def run(args) -> int:
     from normaltools.codec import check_encoding
     from normaltools.height import check_options
     from normaltools.io import max_image_pixels
+    from normaltools.kinds import check_normal_map_output
 
     typed_encoding, typed_bits = args.encoding, args.bits  # a texture format must agree with these
     args.encoding, args.bits = args.encoding or "rgb", args.bits or "8"
@@ -115,6 +117,8 @@ def run(args) -> int:
     if args.jobs is None:
         args.jobs = runtime.core_count()
     jobs = _plan(args, bits)
+    for _, target in jobs:  # a lossy normal map is said (or refused) before anything is read
+        check_normal_map_output(target, strict=args.strict)
     resolve_texture_args(args, jobs[0][1], explicit_encoding=typed_encoding, explicit_bits=typed_bits,
                          inputs=[source for source, _ in jobs], batch=len(jobs) > 1)
     explicit = len(args.paths) == 2  # OUT named on the command line, not NAME_normal.*
@@ -477,10 +481,12 @@ def _convert_file(source, target, args, bits, *, explicit=False):
     from normaltools.codec import STORAGE
     from normaltools.errors import NormaltoolsError
     from normaltools.io import check_output_path
+    from normaltools.kinds import check_kind
 
     texture = is_texture_path(target)
     check_output_path(target, inputs=[source], dtype=None if texture else STORAGE[bits][0])
     image = read_image(source, max_pixels=args.max_pixels)
+    check_kind(image, "height", name=source, strict=getattr(args, "strict", False))
     options = {} if args.strength is None else {"strength": args.strength}
     if texture:  # GPU texture: float normals → mips → blocks (cli/texture_output.py)
         from normaltools import height_to_normal

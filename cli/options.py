@@ -26,6 +26,14 @@ def add_common_options(parser, *, overwrite_help: str = "replace an existing OUT
         parser.add_argument("-q", "--quiet", action="store_true", help="print only errors")
 
 
+def add_strict_option(parser) -> None:
+    """``--strict``: an input or output of the wrong kind (a colour image as a height map, a
+    normal map written as JPEG) is an error, not a warning (``normaltools.kinds``)."""
+    parser.add_argument("--strict", action="store_true",
+                        help="refuse inputs and outputs of the wrong kind (a colour or normal map as "
+                        "a height map, a lossy JPEG normal map) instead of warning")
+
+
 def positive_int(text: str) -> int:
     """argparse type: a whole number > 0."""
     try:

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import argparse
 
-from .options import add_common_options
+from .options import add_common_options, add_strict_option
 
 
 def add_parser(subparsers):
@@ -43,6 +43,7 @@ def add_parser(subparsers):
     parser.add_argument("--frame-ms", type=int, default=80, metavar="MS",
                         help="with --apng: how long each frame shows, in milliseconds (default 80)")
     add_common_options(parser, overwrite_help="replace an existing OUT named on the command line")
+    add_strict_option(parser)
     parser.set_defaults(run=run)
     return parser
 
@@ -105,7 +106,9 @@ def run(args) -> int:
         what = "height map"
     else:
         from normaltools.cli.render import read_normal_map
+        from normaltools.kinds import check_kind
 
+        check_kind(pixels, "normal map", name=source, strict=args.strict)
         normal_map = read_normal_map(source, **compute)
         what = "normal map"
     readings = ("opengl", "directx") if args.y == "both" else (args.y,)
