@@ -205,8 +205,13 @@ def run(args) -> int:
     else:
         from normaltools.io import read_mesh
 
+        from normaltools.errors import InvalidDataError
+
         mesh = read_mesh(args.scene).mesh
-        scene = library.mesh_scene(mesh, normal_map=normal_map, **kwargs, **compute)
+        try:
+            scene = library.mesh_scene(mesh, normal_map=normal_map, **kwargs, **compute)
+        except InvalidDataError as error:  # name the file the problem is in
+            raise InvalidDataError(f"{args.scene}: {error}") from None
         scenes = [scene.replace(camera=camera_for(scene.camera))]
     if args.light is not None:
         light = Light(tuple(args.light), directional=args.directional)

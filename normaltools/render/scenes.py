@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..errors import UsageError
+from ..errors import InvalidDataError, UsageError
 from ..frames import Mesh
 from ..raycast import Camera
 from ..shading import Light, Material
@@ -238,12 +238,19 @@ def mirrored_scenes(*, size=(256, 256), normal_map=None, light=None, material=Ma
 
 
 def prepare_mesh(mesh: Mesh, *, backend=None, queue=None) -> Mesh:
-    """A mesh ready to shade: vertex normals if missing, Lengyel tangents if missing (uv needed),
-    otherwise zero uv and Duff's orthonormal frame (no map can be applied meaningfully)."""
+    """A mesh ready to shade: vertex normals where missing or of zero length (area-weighted, as
+    the bake computes them), Lengyel tangents if missing (uv needed), otherwise zero uv and Duff's
+    orthonormal frame (no map can be applied meaningfully)."""
     from ..frames import lengyel_tangents, orthonormal_basis, vertex_normals
+    from ..vectors import unitize
 
     if mesh.normals is None:
-        mesh = mesh.replace(normals=vertex_normals(mesh.positions, mesh.indices, backend=backend, queue=queue))
+        mesh = mesh.replace(normals=vertex_normals(mesh.positions, mesh.indices, backend=backend, queue=queue)[0])
+    else:
+        _, valid = unitize(mesh.normals)
+        if not valid.all():  # a file's (0, 0, 0) normals: the computed ones there
+            computed = vertex_normals(mesh.positions, mesh.indices, backend=backend, queue=queue)[0]
+            mesh = mesh.replace(normals=np.where(valid[:, None], mesh.normals, computed).astype(mesh.normals.dtype))
     if mesh.tangents is None:
         if mesh.uv is not None:
             frames = lengyel_tangents(mesh.positions, mesh.normals, mesh.uv, mesh.indices, backend=backend,
@@ -256,13 +263,49 @@ def prepare_mesh(mesh: Mesh, *, backend=None, queue=None) -> Mesh:
     return mesh
 
 
+#: Largest |coordinate| of a mesh to render (MikkTSpace's and the bake's bound): the ray cast's
+#: float32 squared distances and cross products stay finite below it.
+MAX_COORDINATE = 1e18
+#: Smallest extent (the bounding box's largest side) of a mesh to render: the ray cast's float32
+#: products of coordinates underflow below ≈ 1e-15 (a unit triangle scaled to 1e-16 showed
+#: nothing), so smaller meshes are refused, with three orders of magnitude to spare.
+MIN_EXTENT = 1e-12
+
+
+def check_renderable(mesh: Mesh) -> None:
+    """``InvalidDataError`` for a mesh that shows nothing or cannot be ray cast: no triangles,
+    coordinates beyond ±``MAX_COORDINATE``, no triangle with an area, or less than ``MIN_EXTENT``
+    across."""
+    positions = np.asarray(mesh.positions, np.float64)
+    indices = np.asarray(mesh.indices)
+    if indices.size == 0 or len(positions) == 0:
+        raise InvalidDataError("the mesh has no triangles: there is nothing to render")
+    if np.abs(positions).max() > MAX_COORDINATE:
+        raise InvalidDataError(f"the mesh has coordinates beyond ±{MAX_COORDINATE:g}, which overflow the ray "
+                               "cast's float32 arithmetic; scale it down")
+    if indices.ndim == 2 and indices.shape[1] == 3 and np.issubdtype(indices.dtype, np.integer) \
+            and 0 <= indices.min() and indices.max() < len(positions):
+        corners = positions[indices]
+        areas = np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
+        if not np.any(areas > 0):
+            raise InvalidDataError(f"every one of the mesh's {len(indices):,} triangles has zero area: there is "
+                                   "nothing to render")
+    extent = float(np.max(positions.max(axis=0) - positions.min(axis=0)))
+    if extent < MIN_EXTENT:
+        raise InvalidDataError(f"the mesh is {extent:.3g} across, smaller than the {MIN_EXTENT:g} a float32 ray "
+                               "cast resolves; scale it up")
+
+
 def mesh_scene(mesh: Mesh, *, size=(256, 256), normal_map=None, camera=None, light=None,
                material=Material(), backend=None, queue=None) -> Scene:
-    """Any mesh, framed from +Z (y up, glTF's front) unless a camera is given; no map by default."""
+    """Any mesh, framed from +Z (y up, glTF's front) unless a camera is given; no map by default.
+    Missing normals and tangents are computed as ``prepare_mesh`` says; a mesh with nothing to
+    render is refused (``check_renderable``)."""
+    check_renderable(mesh)
     mesh = prepare_mesh(mesh, backend=backend, queue=queue)
-    low, high = mesh.positions.min(axis=0), mesh.positions.max(axis=0)
+    low, high = mesh.positions.min(axis=0).astype(np.float64), mesh.positions.max(axis=0).astype(np.float64)
     centre = (low + high) / 2
-    radius = max(float(np.linalg.norm(high - low)) / 2, 1e-6)
+    radius = float(np.linalg.norm(high - low)) / 2
     if camera is None:
         distance = radius / math.sin(math.radians(45) / 2) * 1.05
         camera = Camera(eye=centre + distance * np.array([0.25, 0.35, 0.9]) / np.linalg.norm([0.25, 0.35, 0.9]),
