@@ -80,3 +80,114 @@ def test_render_refuses_a_mesh_with_nothing_to_draw_in_one_line(tmp_path, monkey
     (tmp_path / "m.obj").write_text(text)
     line = refused(tmp_path, capsys, ["render", "m.obj", "out.png", "--size", "24", "24"], expect=expect)
     assert line.startswith("normaltools render: error: m.obj: ")
+
+
+@pytest.mark.parametrize("arguments, expect", [
+    (["torus", "out.png", "--segments", "40", "40"], "a torus of 40 × 40 segments: 3,200 triangles"),
+    (["bump-vs-displaced", "out.png", "--segments", "40", "40"], "2 tori of 40 × 40 segments: 6,400 triangles"),
+    (["m.obj", "out.png"], "m.obj: the mesh: 1 triangles"),
+])
+def test_render_refuses_more_triangles_than_memory_holds_before_building_them(tmp_path, monkeypatch, capsys,
+                                                                              arguments, expect):
+    """The issue's case was --segments 3000 3000 (18 M triangles, ≈ 19 GB); here a machine of
+    2 MiB, so that the code before the check renders a small torus instead of filling memory."""
+    import normaltools.io.images as images
+    from normaltools.render import scenes
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "m.obj").write_text(MESHES_THAT_RENDER["one triangle"])
+    monkeypatch.setattr(images, "available_memory", lambda: 2 * 2**20)
+    if arguments[0] == "m.obj":
+        monkeypatch.setattr(scenes, "RENDER_BYTES_PER_TRIANGLE", 4 * 2**20)
+    status = 1 if arguments[0] == "m.obj" else 2
+    refused(tmp_path, capsys, ["render", "--size", "24", "24", *arguments], expect=expect, status=status)
+
+
+# ---------------------------------------------------------------------------------------------
+# What is not a regular file is refused before it is opened (a FIFO would block, /dev/zero never end)
+
+import contextlib  # noqa: E402
+import json  # noqa: E402
+import os  # noqa: E402
+import signal  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import textwrap  # noqa: E402
+
+
+@contextlib.contextmanager
+def _alarm(seconds):
+    """Turn a hang into an exception (the test fails instead of blocking the suite)."""
+    def ring(signum, frame):
+        raise TimeoutError(f"still blocked after {seconds} s")
+
+    previous = signal.signal(signal.SIGALRM, ring)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+@pytest.mark.parametrize("arguments", [
+    ["convert", "in.png", "out.png"], ["convert", "in.dds", "out.png"], ["convert", "in.ktx2", "out.png"],
+    ["height2normal", "in.png", "out.png"], ["height2normal", "in.dds", "out.png"],
+    ["inspect", "in.png"], ["preview", "in.png", "out.png"], ["blend", "in.png", "in.png", "out.png"],
+    ["normal2height", "in.png", "out.exr"], ["curvature", "in.png", "out.png"],
+    ["render", "in.obj", "out.png"], ["render", "in.glb", "out.png"], ["render", "in.ply", "out.png"],
+    ["bake", "in.obj", "in.obj", "out.png"],
+], ids=lambda arguments: "-".join(arguments[:2]))
+def test_a_fifo_is_refused_by_every_reader_of_the_command_line(tmp_path, monkeypatch, capsys, arguments):
+    monkeypatch.chdir(tmp_path)
+    name = arguments[1]
+    os.mkfifo(tmp_path / name)
+    with _alarm(20):
+        refused(tmp_path, capsys, arguments, expect=f"{name}: not a regular file")
+
+
+READERS = {
+    "read_image": ("normaltools.io", "read_image", ".png"),
+    "read_texture dds": ("normaltools.io", "read_texture", ".dds"),
+    "read_texture ktx2": ("normaltools.io", "read_texture", ".ktx2"),
+    "read_ktx_cubemap": ("normaltools.io", "read_ktx_cubemap", ".ktx"),
+    "read_mesh obj": ("normaltools.io", "read_mesh", ".obj"),
+    "read_mesh glb": ("normaltools.io", "read_mesh", ".glb"),
+    "read_mesh ply": ("normaltools.io", "read_mesh", ".ply"),
+}
+
+
+def test_links_to_devices_and_fifos_are_refused_by_every_reader(tmp_path):
+    """Every library reader on a FIFO and on links to /dev/zero and /dev/urandom, in a child
+    bounded in time (an alarm per read) and memory (RLIMIT_AS), which reports what each raised."""
+    cases = []
+    for label, (module, function, extension) in READERS.items():
+        for kind, target in (("fifo", None), ("zero", "/dev/zero"), ("urandom", "/dev/urandom")):
+            path = tmp_path / f"{kind}_{function}{extension}"
+            if not path.exists() and not path.is_symlink():
+                os.mkfifo(path) if target is None else os.symlink(target, path)
+            cases.append((f"{label} {kind}", module, function, str(path)))
+    script = textwrap.dedent("""
+        import importlib, json, resource, signal, sys
+        resource.setrlimit(resource.RLIMIT_AS, (3 * 2**30, 3 * 2**30))
+        def ring(signum, frame):
+            raise TimeoutError("blocked")
+        signal.signal(signal.SIGALRM, ring)
+        results = {}
+        for label, module, function, path in json.loads(sys.argv[1]):
+            signal.alarm(5)
+            try:
+                getattr(importlib.import_module(module), function)(path)
+                results[label] = "read"
+            except BaseException as error:
+                results[label] = f"{type(error).__name__}: {error}"
+            finally:
+                signal.alarm(0)
+        print(json.dumps(results))
+    """)
+    done = subprocess.run([sys.executable, "-c", script, json.dumps(cases)], capture_output=True, text=True,
+                          timeout=300, env={**os.environ, "NORMALTOOLS_TEST_NO_OPENCL": "1"})
+    assert done.returncode == 0, done.stderr
+    results = json.loads(done.stdout)
+    expected = {label: f"ImageFileError: {path}: not a regular file" for label, _, _, path in cases}
+    assert results == expected

@@ -283,7 +283,7 @@ def test_bad_ktx_files_are_refused(tmp_path):
         path.write_bytes(data)
         with pytest.raises(ImageFileError):
             files.read_ktx_cubemap(path)
-    with pytest.raises(ImageFileError, match="cannot read"):
+    with pytest.raises(ImageFileError, match="missing.ktx: file not found"):
         files.read_ktx_cubemap(tmp_path / "missing.ktx")
 
 

@@ -42,6 +42,7 @@ import numpy as np
 
 from ..errors import ImageFileError, InvalidDataError, UsageError
 from ..cubemap import FACE_NAMES  # face file suffixes, in face order
+from .files import check_input_file
 from .images import WRITABLE_DTYPES, check_output_path, write_image
 from .publish import publication
 
@@ -392,7 +393,7 @@ def read_ktx_cubemap(path) -> np.ndarray:
         Not a KTX 1.1 file, not a six-face cube map, compressed, truncated, inconsistent header
         fields, or float texels that are NaN or infinite.
     """
-    path = Path(os.fsdecode(os.fspath(path)))
+    path = Path(check_input_file(path))  # a FIFO or a device would block or never end
     try:
         data = path.read_bytes()
     except OSError as error:

@@ -29,6 +29,7 @@ import numpy as np
 
 from ..errors import ImageFileError, InvalidDataError, UsageError
 from . import png
+from .files import check_input_file
 from .native import captured_native_stderr, oiio_error, one_line
 from .publish import publication
 
@@ -94,15 +95,7 @@ def read_image(path, *, max_pixels=None) -> np.ndarray:
         The image has no pixels.
     """
     oiio = _oiio()
-    path = os.fsdecode(os.fspath(path))
-    if not os.path.exists(path):
-        raise ImageFileError(f"{path}: file not found")
-    if os.path.isdir(path):
-        raise ImageFileError(f"{path}: is a folder, not an image file")
-    if not os.path.isfile(path):  # a FIFO or a device could block or never end
-        raise ImageFileError(f"{path}: not a regular file")
-    if not os.access(path, os.R_OK):
-        raise ImageFileError(f"{path}: not readable (check its permissions)")
+    path = check_input_file(path, what="image file")  # a FIFO or a device would block or never end
     limit = max_image_pixels() if max_pixels is None else int(max_pixels)
     if limit <= 0:
         raise UsageError(f"max_pixels must be a positive number of pixels, not {max_pixels!r}")

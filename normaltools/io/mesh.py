@@ -39,6 +39,7 @@ import numpy as np
 
 from ..errors import ImageFileError, InvalidDataError, UsageError
 from ..frames import Mesh
+from .files import check_input_file
 from .images import check_output_path, read_image, write_image
 from .publish import publication
 
@@ -208,8 +209,7 @@ def read_mesh(path) -> MeshFile:
     extension = path.suffix.lower()
     if extension not in MESH_FORMATS:
         raise UsageError(f"{path}: cannot read {extension or 'files without an extension'} meshes")
-    if not path.is_file():
-        raise ImageFileError(f"{path}: no such file")
+    check_input_file(path, what="mesh file")  # a FIFO or a device would block or never end
     try:
         # Casts of signalling NaNs and of values beyond float32 stay quiet: the check refuses them.
         with np.errstate(over="ignore", invalid="ignore"):

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..blocks.textures import TEXTURE_FORMATS, level_bytes, texture_format
 from ..errors import ImageFileError, InvalidDataError, UsageError
+from .files import check_input_file
 from .images import check_output_path
 from .publish import publication
 
@@ -98,6 +99,7 @@ def write_chunks(path, chunks, *, inputs=(), overwrite=True, transaction=None) -
 
 
 def read_bytes(path) -> bytes:
+    path = check_input_file(path)  # a FIFO or a device (a link to /dev/zero) would block or never end
     try:
         return Path(path).read_bytes()
     except OSError as error:

@@ -149,11 +149,39 @@ def torus_segments_for_camera(camera: Camera, major, minor, *, pixels=0.5):
     return torus_segments_for_tolerance(major, minor, epsilon), epsilon
 
 
+#: Peak bytes a render holds per triangle (the mesh and its frames, the BVH, the kernels' copies):
+#: ``render torus --segments 1200 1200`` (2.88 M triangles) peaked at 3.2 GB on OpenCL, 600 600
+#: at 0.93 GB (``/usr/bin/time -f %M``), ≈ 1050 B per triangle above the interpreter.
+RENDER_BYTES_PER_TRIANGLE = 1100
+
+
+def check_render_size(triangles: int, *, what: str = "the mesh", error=InvalidDataError) -> None:
+    """Refuse (``error``) a render of more triangles than the memory available holds
+    (``RENDER_BYTES_PER_TRIANGLE`` each), before anything is built."""
+    from ..io.images import available_memory
+
+    needed, available = int(triangles) * RENDER_BYTES_PER_TRIANGLE, available_memory()
+    if needed > available:
+        raise error(f"{what}: {int(triangles):,} triangles take about {needed / 2**30:.1f} GiB to render, "
+                    f"more than the {available / 2**30:.1f} GiB of memory available")
+
+
+def _check_torus_segments(segments, *, tori=1) -> None:
+    """``check_render_size`` for ``tori`` tori of ``segments`` (n_s, n_t), as a usage error
+    (segments that are not two whole numbers are the tessellation's to refuse)."""
+    if isinstance(segments, (tuple, list)) and len(segments) == 2 and \
+            all(isinstance(n, (int, np.integer)) for n in segments):
+        what = f"a torus of {segments[0]} × {segments[1]} segments" if tori == 1 else \
+            f"{tori} tori of {segments[0]} × {segments[1]} segments"
+        check_render_size(2 * tori * int(segments[0]) * int(segments[1]), what=what, error=UsageError)
+
+
 def torus_mesh(segments, *, major=TORUS["major"], minor=TORUS["minor"], uv_scale=TORUS["uv_scale"],
                tangents="analytic", backend=None, queue=None):
     """The tessellated torus with analytic vertex frames, Lengyel's welded across the seams, or MikkTSpace's."""
     from ..torus import tessellate_torus
 
+    _check_torus_segments(segments)
     mesh = tessellate_torus(major, minor, segments=segments, uv_scale=uv_scale, backend=backend, queue=queue)
     if tangents == "lengyel":
         mesh, _ = mesh.with_lengyel_tangents(weld=mesh.weld, backend=backend, queue=queue)
@@ -205,6 +233,7 @@ def bump_vs_displaced_scenes(*, size=(256, 256), height=None, scale=0.25, segmen
     from ..torus import tessellate_torus
 
     height = brick_height(128) if height is None else height
+    _check_torus_segments(segments, tori=2)
     mesh = tessellate_torus(TORUS["major"], TORUS["minor"], segments=segments, uv_scale=TORUS["uv_scale"],
                             backend=backend, queue=queue)
     pair = bump_and_displacement(mesh, height, scale=scale, backend=backend, queue=queue)
@@ -302,6 +331,7 @@ def mesh_scene(mesh: Mesh, *, size=(256, 256), normal_map=None, camera=None, lig
     Missing normals and tangents are computed as ``prepare_mesh`` says; a mesh with nothing to
     render is refused (``check_renderable``)."""
     check_renderable(mesh)
+    check_render_size(len(mesh.indices))
     mesh = prepare_mesh(mesh, backend=backend, queue=queue)
     low, high = mesh.positions.min(axis=0).astype(np.float64), mesh.positions.max(axis=0).astype(np.float64)
     centre = (low + high) / 2
