@@ -150,9 +150,17 @@ def run(args) -> int:
         raise UsageError("give --cage or --front, not both (--rear applies to both)")
     inputs = [path for path in (args.low, args.high, args.cage) if path is not None]
     bits = check_outputs(args, inputs)
-    low = read_mesh(args.low).mesh
-    high = read_mesh(args.high).mesh
-    cage = read_mesh(args.cage).mesh if args.cage is not None else None
+    from normaltools.bake import check_bake_mesh
+
+    from .options import naming
+
+    meshes = {}
+    for role, path in (("low", args.low), ("high", args.high), ("cage", args.cage)):
+        if path is not None:
+            meshes[role] = read_mesh(path).mesh
+            with naming(path):  # what makes a mesh unbakeable, said with its file's name
+                check_bake_mesh(meshes[role], role)
+    low, high, cage = meshes["low"], meshes["high"], meshes.get("cage")
     report = [f"low {low.triangle_count:,} triangles, high {high.triangle_count:,} triangles"]
     return bake_and_write(args, low, high, cage=cage, front=args.front, rear=args.rear, inputs=inputs,
                           bits=bits, report=report)

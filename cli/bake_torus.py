@@ -61,7 +61,11 @@ def run(args) -> int:
             raise UsageError(f"{name} needs at least 3 segments each way, not {pair[0]} {pair[1]}")
     inputs = [args.height]
     bits = check_outputs(args, inputs)
-    height = height_from_image(read_image(args.height), channel=args.channel)
+    from .options import naming
+
+    image = read_image(args.height)
+    with naming(args.height):
+        height = height_from_image(image, channel=args.channel)
     compute = {"backend": args.backend}
     low = tessellate_torus(args.major, args.minor, segments=tuple(args.segments), uv_scale=tuple(args.uv_scale),
                            **compute)
@@ -70,7 +74,14 @@ def run(args) -> int:
     high_segments = (int(min(args.max_high_segments[0], max(args.segments[0], round(cols * max(a, 1))))),
                      int(min(args.max_high_segments[1], max(args.segments[1], round(rows * max(b, 1))))))
     plain = tessellate_torus(args.major, args.minor, segments=high_segments, uv_scale=tuple(args.uv_scale), **compute)
-    displaced = displace_torus(plain, height, scale=args.displace, **compute)
+    from normaltools.bake import MAX_COORDINATE
+
+    peak = float(np.max(np.abs(height))) if height.dtype.kind == "f" else 1.0  # integers map to [0, 1]
+    if abs(args.displace) * peak > MAX_COORDINATE:  # before the displacement, which would warn of folds
+        raise UsageError(f"--displace {args.displace:g}: the displaced torus would reach beyond "
+                         f"±{MAX_COORDINATE:g}, which overflows the bake's float32 arithmetic")
+    with naming(args.height):
+        displaced = displace_torus(plain, height, scale=args.displace, **compute)
     chord = float(measure_torus_error(low).max_distance)
     outward = max(float(displaced.displacement.max()), 0.0)
     inward = max(float(-displaced.displacement.min()), 0.0)

@@ -10,7 +10,7 @@ import argparse
 
 from normaltools.choices import BLEND_METHODS, Y_CONVENTIONS
 
-from .options import add_common_options, add_strict_option, output_bits
+from .options import add_common_options, add_strict_option, naming, output_bits
 
 
 def add_parser(subparsers):
@@ -60,8 +60,10 @@ def run(args) -> int:
     for name, image in ((args.base, base_image), (args.detail, detail_image)):
         if image.ndim == 3 and image.shape[2] >= 3:  # fewer channels: refused as a height map below
             check_kind(image, "normal map", name=name, strict=args.strict)
-    base = normals_from_image(base_image, backend=args.backend)
-    detail = normals_from_image(detail_image, backend=args.backend)
+    with naming(args.base):
+        base = normals_from_image(base_image, backend=args.backend)
+    with naming(args.detail):
+        detail = normals_from_image(detail_image, backend=args.backend)
     mask = read_image(args.mask)[:, :, 0] if args.mask else None
     blended = blend_normals(base, detail, method=args.method, strength=args.strength, mask=mask,
                             tile=args.tile, y=args.y, detail_y=args.detail_y, backend=args.backend)

@@ -11,7 +11,7 @@ import argparse
 
 from normaltools.choices import ENCODINGS, Y_CONVENTIONS
 
-from .options import add_common_options, output_bits
+from .options import add_common_options, naming, output_bits
 
 
 def add_parser(subparsers):
@@ -55,8 +55,10 @@ def run(args) -> int:
         from normaltools.errors import UsageError
 
         raise UsageError(f"{args.output}: this format cannot store --bits {args.bits}")
-    normals = normals_from_image(read_image(args.input), encoding=args.encoding, backend=args.backend)
-    curvature = normal_curvature(normals, scales=args.scales, y=args.y, border=args.border, backend=args.backend)
+    image = read_image(args.input)
+    with naming(args.input):
+        normals = normals_from_image(image, encoding=args.encoding, backend=args.backend)
+        curvature = normal_curvature(normals, scales=args.scales, y=args.y, border=args.border, backend=args.backend)
     if bits in ("float", "half"):
         pixels = curvature.astype(np.float32 if bits == "float" else np.float16)
     else:

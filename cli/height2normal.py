@@ -360,10 +360,11 @@ def _cluster(address):
             raise UsageError(f"--scheduler {address}: give local or local:N with N workers (N > 0)")
         # Worker processes (started by spawning, so no OpenCL state is forked), one thread each
         # (the kernels use every core of the process), on the loopback interface only.
-        # Their log lines stay below errors (a tile cancelled after another failed is no news:
-        # the failure is the one line the command prints).
+        # Their log lines stay below critical: a task's failure ("Compute Failed" and its
+        # traceback, logged as an error by the worker) comes back to this process and is the one
+        # line the command prints, and a tile cancelled after another failed is no news.
         cluster = LocalCluster(n_workers=int(count), threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None, silence_logs=logging.ERROR)
+                               dashboard_address=None, silence_logs=logging.CRITICAL)
         client = Client(cluster)
         client.close = lambda close=client.close: (close(), cluster.close())
         return client

@@ -10,7 +10,7 @@ import argparse
 
 from normaltools.choices import Y_CONVENTIONS
 
-from .options import add_common_options, output_bits
+from .options import add_common_options, naming, output_bits
 
 
 def add_parser(subparsers):
@@ -39,12 +39,14 @@ def run(args) -> int:
 
         output_bits(args.fix, None, inputs=[args.map], overwrite=args.overwrite)
     image = read_image(args.map)
-    report = inspect_normal_map(image, backend=args.backend)
+    with naming(args.map):
+        report = inspect_normal_map(image, backend=args.backend)
     if args.fix:
 
         bits = output_bits(args.fix, image.dtype, inputs=[args.map], overwrite=True)
-        write_image(args.fix, repair_normal_map(image, report, y=args.fix_y, bits=bits, backend=args.backend),
-                    inputs=[args.map], overwrite=args.overwrite)
+        with naming(args.map):
+            repaired = repair_normal_map(image, report, y=args.fix_y, bits=bits, backend=args.backend)
+        write_image(args.fix, repaired, inputs=[args.map], overwrite=args.overwrite)
     if args.json:
         print(report.to_json(indent=2))
     else:

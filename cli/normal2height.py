@@ -13,7 +13,7 @@ import argparse
 
 from normaltools.choices import ENCODINGS, FILTERS, INTEGRATION_BORDERS, Y_CONVENTIONS
 
-from .options import add_common_options, output_bits
+from .options import add_common_options, naming, output_bits
 
 
 def add_parser(subparsers):
@@ -60,9 +60,11 @@ def run(args) -> int:
         raise UsageError(f"{args.output}: this format cannot store {bits}-bit heights; use .exr or .tif for "
                          "float, .png or .tif for 16")
     output_bits(args.output, dtype, inputs=[args.input], overwrite=args.overwrite)
-    normals = normals_from_image(read_image(args.input), encoding=args.encoding, backend=args.backend)
-    height, report = normal_to_height(normals, strength=args.strength, y=args.y, border=args.border,
-                                      filter=args.filter, return_report=True, backend=args.backend)
+    image = read_image(args.input)
+    with naming(args.input):
+        normals = normals_from_image(image, encoding=args.encoding, backend=args.backend)
+        height, report = normal_to_height(normals, strength=args.strength, y=args.y, border=args.border,
+                                          filter=args.filter, return_report=True, backend=args.backend)
     attributes = {"normaltools:residual": float(report.residual)}
     note = ""
     if bits == "float":

@@ -9,6 +9,7 @@ says that in its own words.
 from __future__ import annotations
 
 import argparse
+import contextlib
 
 from normaltools.choices import BACKENDS
 
@@ -24,6 +25,21 @@ def add_common_options(parser, *, overwrite_help: str = "replace an existing OUT
     parser.add_argument("--overwrite", action="store_true", help=overwrite_help)
     if quiet:
         parser.add_argument("-q", "--quiet", action="store_true", help="print only errors")
+
+
+@contextlib.contextmanager
+def naming(path):
+    """An ``InvalidDataError`` raised in the block (the library's functions take arrays, not
+    files) starts with ``path``, the file the data came from, unless it names it already."""
+    from normaltools.errors import InvalidDataError
+
+    try:
+        yield
+    except InvalidDataError as error:
+        message = str(error)
+        if message.startswith(f"{path}:"):
+            raise
+        raise InvalidDataError(f"{path}: {message}") from None
 
 
 def add_strict_option(parser) -> None:

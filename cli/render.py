@@ -85,10 +85,13 @@ def read_normal_map(path, **compute):
     from normaltools.errors import InvalidDataError
     from normaltools.io import read_image
 
+    from .options import naming
+
     pixels = read_image(path)
     if pixels.shape[2] < 3:
         raise InvalidDataError(f"{path}: a normal map needs three channels, this image has {pixels.shape[2]}")
-    return decode_normals(pixels[:, :, :3], **compute)
+    with naming(path):
+        return decode_normals(pixels[:, :, :3], **compute)
 
 
 def write_picture(path, image, *, inputs=(), overwrite=True, transaction=None):

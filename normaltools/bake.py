@@ -71,6 +71,19 @@ class BakeResult(NamedTuple):
         return int(np.count_nonzero(self.missed))
 
 
+#: Largest |position| or |uv| of a bake's meshes: MikkTSpace's and the ray cast's float32 products
+#: overflow beyond it.
+MAX_COORDINATE = 1e18
+
+
+def check_bake_mesh(mesh, role: str) -> None:
+    """``InvalidDataError`` (or ``UsageError`` for what is no mesh) for a mesh that cannot take
+    ``role`` ("low", "high" or "cage") in a bake: positions and (F, 3) triangles within them,
+    finite attributes, coordinates and uv within ±``MAX_COORDINATE``, uv on the low mesh, a
+    triangle with an area on the low and high meshes, and one with an area in uv on the low mesh. The command line names the file."""
+    _check_mesh(role, mesh, need_uv=role == "low")
+
+
 def _check_mesh(name, mesh, *, need_uv):
     if not isinstance(mesh, Mesh):
         raise UsageError(f"{name} must be a Mesh, not {type(mesh).__name__}")
@@ -90,6 +103,25 @@ def _check_mesh(name, mesh, *, need_uv):
         values = getattr(mesh, attribute)
         if values is not None and not np.isfinite(np.asarray(values, np.float64)).all():
             raise InvalidDataError(f"the {name} mesh's {attribute} contain NaN or infinite values")
+    for attribute in ("positions", "uv"):
+        values = getattr(mesh, attribute)
+        if values is not None and np.abs(np.asarray(values, np.float64)).max(initial=0) > MAX_COORDINATE:
+            raise InvalidDataError(f"the {name} mesh's {attribute} reach beyond ±{MAX_COORDINATE:g}, which "
+                                   "overflows the bake's float32 arithmetic; scale the mesh down")
+    if name in ("low", "high"):
+        corners = positions.astype(np.float64)[indices]
+        areas = np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
+        if not np.any(areas > 0):
+            purpose = "to bake from" if name == "low" else "for the rays to hit"
+            raise InvalidDataError(f"every one of the {name} mesh's {len(indices):,} triangles has zero area: "
+                                   f"there is no surface {purpose}")
+    if need_uv:
+        uv = np.asarray(mesh.uv, np.float64)[indices]
+        uv_areas = np.abs((uv[:, 1, 0] - uv[:, 0, 0]) * (uv[:, 2, 1] - uv[:, 0, 1])
+                          - (uv[:, 2, 0] - uv[:, 0, 0]) * (uv[:, 1, 1] - uv[:, 0, 1]))
+        if not np.any(uv_areas > 0):
+            raise InvalidDataError(f"every one of the {name} mesh's {len(indices):,} triangles has zero area in "
+                                   "uv: no texel is covered, there is nothing to bake")
 
 
 def mesh_with_tangents(mesh: Mesh, tangents="mikktspace", *, backend=None, queue=None) -> tuple[Mesh, np.ndarray]:

@@ -52,6 +52,9 @@ SEAM_TILES, SEAM_BROKEN = 1.5, 2.0
 NOT_NORMAL_LENGTH_ERROR = 0.1
 #: The sRGB test reads at most this many texels per axis (strided).
 SAMPLE_SIDE = 256
+#: Float values beyond ± this are read as ± this: no stored normal map holds them (its codes lie
+#: in [0, 1]), and the squares of larger ones (1e30) overflow float32.
+FLOAT_LIMIT = 1e6
 
 
 @dataclass(frozen=True)
@@ -132,6 +135,8 @@ def _stored_image(image):
         raise InvalidDataError(f"stored maps are uint8, uint16 or float, not {image.dtype}")
     if image.dtype.kind == "f" and not np.isfinite(image).all():
         raise InvalidDataError("the map contains NaN or infinite values")
+    if image.dtype.kind == "f" and float(np.max(np.abs(image))) > FLOAT_LIMIT:
+        image = np.clip(image, -FLOAT_LIMIT, FLOAT_LIMIT)
     return image
 
 

@@ -27,7 +27,7 @@ import numpy as np
 
 from . import runtime
 from .choices import FILTERS, INTEGRATION_BORDERS  # noqa: F401 (re-exported)
-from .errors import UsageError
+from .errors import InvalidDataError, UsageError
 from .fields import check_y, finite_number, normal_field
 from .runtime import aligned_empty, fetch_outputs, zero_copy_device
 
@@ -68,6 +68,9 @@ def check_integration_options(*, strength=DEFAULT_STRENGTH, y="opengl", border="
     strength = finite_number(strength, name="strength")
     if strength == 0:
         raise UsageError("strength must not be 0 (it divides the slopes)")
+    if abs(strength) < np.finfo(np.float32).tiny:  # the slopes are float32: 1/s would be infinite
+        raise UsageError(f"strength {strength:g} is too small: it divides the slopes, which are float32; "
+                         f"give at least {np.finfo(np.float32).tiny:.3g} in magnitude")
     check_y(y)
     if border not in INTEGRATION_BORDERS:
         raise UsageError(f"border must be one of {', '.join(INTEGRATION_BORDERS)}, not {border!r}")
@@ -128,6 +131,11 @@ def normal_to_height(normals, *, strength: float = DEFAULT_STRENGTH, y: str = "o
     height, residual, undetermined, invalid = runtime.dispatch(backend, queue, opencl=opencl, numpy=numpy)
     if undetermined:
         log.info("%d frequencies are not determined by this derivative; their height is 0", undetermined)
+    with np.errstate(over="ignore", invalid="ignore"):
+        finite = np.isfinite(height).all() and float(np.max(np.abs(height), initial=0)) <= np.finfo(np.float32).max
+    if not finite:  # slopes over a tiny strength: no NaN or infinity leaves the library
+        raise InvalidDataError(f"the heights overflow float32 (strength {strength:g} makes the slopes too steep); "
+                               "give a larger strength")
     height = height.astype(np.float32)
     if not return_report:
         return height

@@ -28,8 +28,8 @@ from .errors import InvalidDataError
 
 log = logging.getLogger("normaltools")
 
-#: The kinds ``image_kind`` tells apart.
-KINDS = ("height", "normal map", "colour")
+#: The kinds ``image_kind`` tells apart ("unknown": NaN or infinite texels).
+KINDS = ("height", "normal map", "colour", "unknown")
 
 #: B = 0 images whose |median x| + |median y| (codes mapped to [−1, 1]) is below this are taken
 #: as two-channel normal maps: a height-derived map's slopes centre on 0.
@@ -71,8 +71,10 @@ def image_kind(image) -> str:
     if image.ndim == 2 or image.shape[2] < 3 or 0 in image.shape:
         return "height"
     sample = _sample(image[:, :, :3])
+    if sample.dtype.kind == "f" and not np.isfinite(sample).all():
+        return "unknown"  # NaN or infinite texels: the command's own check refuses them
     if sample.dtype.kind == "f":
-        sample = np.nan_to_num(sample.astype(np.float32), nan=0.0, posinf=1.0, neginf=0.0)
+        sample = np.clip(sample, -1.0, 2.0)  # beyond this no reading gives unit lengths anyway
     if np.all(sample[:, :, 0] == sample[:, :, 1]) and np.all(sample[:, :, 1] == sample[:, :, 2]):
         return "height"
     unit = _unit_values(sample)

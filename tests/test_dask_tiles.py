@@ -75,7 +75,8 @@ def test_zarr_in_chunks_smaller_than_the_halo_and_zarr_out(tmp_path, rng, border
     store = tmp_path / "h.zarr"
     zarr.create_array(store=str(store), shape=heights.shape, chunks=(1, 3), dtype=heights.dtype)[:] = heights
     source = read_tiles(store)
-    assert source.parallelism == "tiles" and source.array.chunks[1][0] == 3
+    # read in regions of whole store chunks at least a tile wide (1 × 3 chunks would be 156 tasks)
+    assert source.parallelism == "tiles" and source.array.chunks == ((26,), (17,))
     expected = nt.height_to_normal_map(heights, border=border, bits=bits, encoding=encoding, filter="sobel5",
                                        **NUMPY)
     out = tmp_path / "n.zarr"

@@ -191,3 +191,139 @@ def test_links_to_devices_and_fifos_are_refused_by_every_reader(tmp_path):
     results = json.loads(done.stdout)
     expected = {label: f"ImageFileError: {path}: not a regular file" for label, _, _, path in cases}
     assert results == expected
+
+
+# ---------------------------------------------------------------------------------------------
+# Internal errors where a clean line belongs
+
+@pytest.fixture
+def stores(tmp_path):
+    """A good zarr store of heights, one whose first chunk is truncated, and a lone zarr.json
+    declaring 4000² float32 in 1 × 1 chunks."""
+    zarr = pytest.importorskip("zarr")
+    rows, cols = np.mgrid[0:128, 0:128]
+    good = zarr.create_array(str(tmp_path / "good.zarr"), shape=(128, 128), chunks=(64, 64), dtype="float32")
+    good[:] = (0.5 + 0.25 * np.sin(cols / 9.0) * np.cos(rows / 7.0)).astype(np.float32)
+    import shutil
+
+    shutil.copytree(tmp_path / "good.zarr", tmp_path / "bad.zarr")
+    chunk = tmp_path / "bad.zarr" / "c" / "0" / "0"
+    chunk.write_bytes(chunk.read_bytes()[: len(chunk.read_bytes()) // 2])
+    metadata = json.loads((tmp_path / "good.zarr" / "zarr.json").read_text())
+    metadata["shape"] = [4000, 4000]
+    metadata["chunk_grid"]["configuration"]["chunk_shape"] = [1, 1]
+    (tmp_path / "absurd.zarr").mkdir()
+    (tmp_path / "absurd.zarr" / "zarr.json").write_text(json.dumps(metadata))
+    return tmp_path
+
+
+@pytest.mark.parametrize("store, target, expect", [
+    ("bad.zarr", "out.zarr", "bad.zarr: cannot read rows 0..128, columns 0..128 of the zarr array (RuntimeError"),
+    ("bad.zarr", "out.tif", "bad.zarr: cannot read rows 0..128"),
+    ("absurd.zarr", "out.zarr", "absurd.zarr: 4000 × 4000 in chunks of 1 × 1 is 16,000,000 chunks"),
+])
+def test_a_corrupt_or_absurd_zarr_store_is_one_line(stores, monkeypatch, capsys, store, target, expect):
+    monkeypatch.chdir(stores)
+    with _alarm(60):
+        line = refused(stores, capsys, ["height2normal", store, target], expect=expect)
+    assert line.startswith("normaltools height2normal: error: ")
+
+
+def test_a_corrupt_zarr_chunk_on_local_workers_is_one_line(stores, monkeypatch, capfd):
+    """The workers' own 'Compute Failed' tracebacks stay off the terminal too."""
+    pytest.importorskip("distributed")
+    monkeypatch.chdir(stores)
+    before = _folder_state(stores)
+    with _alarm(120):
+        status = main(["height2normal", "bad.zarr", "out.tif", "--scheduler", "local:2"])
+    out, err = capfd.readouterr()
+    assert status == 1
+    assert [line for line in err.splitlines() if line] == [
+        "normaltools height2normal: error: bad.zarr: cannot read rows 0..128, columns 0..128 of the zarr array "
+        "(RuntimeError: Zstd decompression error: invalid input data)"], err
+    assert _folder_state(stores) == before
+
+
+def test_the_zarr_reader_reads_what_zarr_holds(stores):
+    from normaltools.io.tiles import read_tiles
+
+    zarr = pytest.importorskip("zarr")
+    source = read_tiles(stores / "good.zarr", tile=32)
+    assert source.array.chunks == ((64, 64), (64, 64))  # whole store chunks, at least the tile
+    assert np.array_equal(source.array.compute(), zarr.open_array(str(stores / "good.zarr"), mode="r")[:])
+
+
+@pytest.fixture
+def maps(tmp_path):
+    from normaltools import encode_normals, height_to_normal
+    from normaltools.io import write_image
+
+    rows, cols = np.mgrid[0:32, 0:32]
+    heights = (0.5 + 0.25 * np.sin(cols / 3.0) * np.cos(rows / 5.0)).astype(np.float32)
+    write_image(tmp_path / "n.png", encode_normals(height_to_normal(heights, backend="numpy"), bits=8,
+                                                    backend="numpy"))
+    write_image(tmp_path / "nan.exr", np.full((16, 16, 3), np.nan, np.float32))
+    write_image(tmp_path / "nan_height.exr", np.full((16, 16), np.nan, np.float32))
+    write_image(tmp_path / "huge.exr", np.full((16, 16, 3), 1e30, np.float32))
+    return tmp_path
+
+
+@pytest.mark.parametrize("arguments, status, expect", [
+    (["normal2height", "n.png", "out.exr", "--strength=1e-40"], 2, "strength 1e-40 is too small"),
+    (["blend", "nan.exr", "n.png", "out.exr"], 1, "nan.exr: stored normals contain NaN"),
+    (["blend", "n.png", "nan.exr", "out.exr"], 1, "nan.exr: stored normals contain NaN"),
+    (["normal2height", "nan.exr", "out.exr"], 1, "nan.exr: stored normals contain NaN"),
+    (["curvature", "nan.exr", "out.exr"], 1, "nan.exr: stored normals contain NaN"),
+    (["inspect", "nan.exr"], 1, "nan.exr: the map contains NaN"),
+    (["preview", "nan.exr", "out.png"], 1, "nan.exr: stored normals contain NaN"),
+    (["render", "wall", "out.png", "--normal-map", "nan.exr", "--size", "8", "8"], 1, "nan.exr: stored normals"),
+    (["convert", "nan.exr", "out.png"], 1, "nan.exr: stored normals contain NaN"),
+    (["bake-torus", "out.png", "--height", "nan_height.exr", "--displace", "0.1", "--size", "8"], 1,
+     "nan_height.exr: height contains NaN"),
+    (["bake-torus", "out.png", "--height", "n.png", "--displace", "1e30", "--size", "8"], 2,
+     "--displace 1e+30: the displaced torus would reach beyond ±1e+18"),
+], ids=["normal2height-tiny-strength", "blend-base", "blend-detail", "normal2height", "curvature", "inspect",
+        "preview", "render-normal-map", "convert", "bake-torus-nan", "bake-torus-huge"])
+def test_bad_data_is_one_line_naming_its_file(maps, monkeypatch, capsys, arguments, status, expect):
+    monkeypatch.chdir(maps)
+    refused(maps, capsys, arguments, expect=expect, status=status)
+
+
+def test_inspect_of_huge_components_says_not_a_normal_map_quietly(maps, monkeypatch, capfd):
+    import warnings
+
+    monkeypatch.chdir(maps)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # NumPy's overflow RuntimeWarning was printed
+        assert main(["inspect", "huge.exr", "--json"]) == 0
+    out, err = capfd.readouterr()
+    assert err == ""
+    report = json.loads(out)
+    assert report["encoding"]["verdict"] == "not a normal map"
+
+
+BAKE_MESHES = {
+    "big.obj": "v 0 0 0\nv 1e19 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\n",
+    "big_uv.obj": TRIANGLE + "vt 0 0\nvt 1e19 0\nvt 0 1\nf 1/1 2/2 3/3\n",
+    "point.obj": "v 0 0 0\nv 0 0 0\nv 0 0 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\n",
+    "uv_point.obj": TRIANGLE + "vt 0 0\nvt 0 0\nvt 0 0\nf 1/1 2/2 3/3\n",
+    "line.obj": "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n",
+    "good.obj": TRIANGLE + "vt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\n",
+}
+
+
+@pytest.mark.parametrize("low, high, expect", [
+    ("big.obj", "good.obj", "big.obj: the low mesh's positions reach beyond ±1e+18"),
+    ("big_uv.obj", "good.obj", "big_uv.obj: the low mesh's uv reach beyond ±1e+18"),
+    ("point.obj", "good.obj", "point.obj: every one of the low mesh's 1 triangles has zero area"),
+    ("uv_point.obj", "good.obj", "uv_point.obj: every one of the low mesh's 1 triangles has zero area in uv"),
+    ("good.obj", "line.obj", "line.obj: every one of the high mesh's 1 triangles has zero area"),
+    ("good.obj", "big.obj", "big.obj: the high mesh's positions reach beyond ±1e+18"),
+])
+def test_bake_names_the_mesh_it_cannot_bake(tmp_path, monkeypatch, capsys, low, high, expect):
+    """The low mesh at one point got 'front + rear must be positive' though neither was given."""
+    monkeypatch.chdir(tmp_path)
+    for name, text in BAKE_MESHES.items():
+        (tmp_path / name).write_text(text)
+    line = refused(tmp_path, capsys, ["bake", low, high, "out.png", "--size", "8"], expect=expect)
+    assert "front + rear" not in line

@@ -102,7 +102,7 @@ def read_tiles(path, *, tile: int = DEFAULT_TILE, max_pixels=None) -> TileSource
     limit = MAX_STREAM_PIXELS if max_pixels is None else int(max_pixels)
     path = os.fsdecode(os.fspath(path))
     if is_zarr_store(path):
-        array = _open_zarr(path)
+        array = _open_zarr(path, tile)
         _check_size(path, array.shape[1], array.shape[0], limit)
         return TileSource(array, "tiles")
     if not os.path.isfile(path):
@@ -164,18 +164,73 @@ def _token(path) -> str:
     return tokenize(os.path.realpath(path), stat.st_mtime_ns, stat.st_size)
 
 
-def _open_zarr(path):
+#: Most chunks a zarr store read here may have: each is a task (a file and a decode), so more make
+#: the task graph, not the pixels, the cost (a lone ``zarr.json`` declaring 4000² float32 in 1 × 1
+#: chunks is 16 M of them, and grew past 2.4 GB). 2¹⁸ is a 131072² image in 256² chunks.
+MAX_ZARR_CHUNKS = 2**18
+#: Largest zarr chunk read here, in bytes (each is decoded whole by one task).
+MAX_ZARR_CHUNK_BYTES = 2**30
+
+
+def _open_zarr(path, tile=DEFAULT_TILE):
+    """The store's array as a dask array of tasks that each read a region of whole chunks through
+    ``_ZarrRegionReader`` (a corrupt chunk is the file's error, on any worker); absurd chunkings
+    refused from the metadata."""
     import dask.array as da
 
     try:
-        array = da.from_zarr(path)
+        import zarr
     except ImportError:
         raise UsageError("reading a zarr store needs zarr: pip install 'normaltools[dask]'") from None
+    try:
+        array = zarr.open_array(store=path, mode="r")
+        shape, chunks, dtype = tuple(array.shape), tuple(array.chunks), np.dtype(array.dtype)
     except Exception as error:  # zarr reports a bad store in its own words
         raise ImageFileError(f"{path}: not a readable zarr array ({' '.join(str(error).split())})") from None
-    if array.ndim not in (2, 3):
-        raise ImageFileError(f"{path}: a height field is (H, W) or (H, W, C); the zarr array is {array.shape}")
-    return array
+    if len(shape) not in (2, 3):
+        raise ImageFileError(f"{path}: a height field is (H, W) or (H, W, C); the zarr array is {shape}")
+    if 0 in shape:
+        raise ImageFileError(f"{path}: the zarr array has no pixels (shape {shape})")
+    count = math.prod(math.ceil(n / c) for n, c in zip(shape, chunks))
+    if count > MAX_ZARR_CHUNKS:
+        raise ImageFileError(f"{path}: {' × '.join(map(str, shape))} in chunks of {' × '.join(map(str, chunks))} is "
+                             f"{count:,} chunks, more than the {MAX_ZARR_CHUNKS:,} read here; rechunk the store")
+    chunk_bytes = math.prod(chunks) * dtype.itemsize
+    if chunk_bytes > MAX_ZARR_CHUNK_BYTES:
+        raise ImageFileError(f"{path}: chunks of {' × '.join(map(str, chunks))} {dtype} are {chunk_bytes:,} bytes "
+                             f"each, more than the {MAX_ZARR_CHUNK_BYTES:,} read here; rechunk the store")
+    regions = tuple(_multiple(tile, c, n) for c, n in zip(chunks[:2], shape[:2])) + tuple(shape[2:])
+    return da.from_array(_ZarrRegionReader(path, shape, dtype), chunks=regions, lock=False, asarray=True,
+                         meta=np.empty((0,) * len(shape), dtype), name=f"read-zarr-{_token_of_store(path)}")
+
+
+def _token_of_store(path) -> str:
+    from dask.base import tokenize
+
+    stats = [(name, os.stat(os.path.join(folder, name)).st_mtime_ns) for folder, _, names in os.walk(path)
+             for name in names[:64]][:4096]
+    return tokenize(os.path.realpath(path), stats)
+
+
+class _ZarrRegionReader:
+    """A zarr store's array-like for ``dask.array.from_array``: ``[rows, cols]`` opens the store
+    where the task runs and reads that region; what zarr raises on a chunk it cannot decode
+    (a corrupt or truncated file: ``RuntimeError: Zstd decompression error``) becomes an
+    ``ImageFileError`` naming the store and the region."""
+
+    def __init__(self, path, shape, dtype):
+        self.path, self.shape, self.dtype, self.ndim = path, tuple(shape), np.dtype(dtype), len(shape)
+
+    def __getitem__(self, key):
+        import zarr
+
+        key = key if isinstance(key, tuple) else (key,)
+        (r0, r1, _), (c0, c1, _) = (k.indices(n) for k, n in zip(key[:2], self.shape[:2]))
+        try:
+            return np.asarray(zarr.open_array(store=self.path, mode="r")[key], dtype=self.dtype)
+        except Exception as error:  # a chunk zarr cannot decode: the store's fault, said in one line
+            raise ImageFileError(f"{self.path}: cannot read rows {r0}..{r1}, columns {c0}..{c1} of the zarr "
+                                 f"array ({type(error).__name__}: {' '.join(str(error).split())})") from None
 
 
 class _RegionReader:
