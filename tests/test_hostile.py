@@ -327,3 +327,39 @@ def test_bake_names_the_mesh_it_cannot_bake(tmp_path, monkeypatch, capsys, low, 
         (tmp_path / name).write_text(text)
     line = refused(tmp_path, capsys, ["bake", low, high, "out.png", "--size", "8"], expect=expect)
     assert "front + rear" not in line
+
+
+# ---------------------------------------------------------------------------------------------
+# Open files, pictures, messages
+
+def test_a_light_orbit_holds_no_open_file_per_frame(maps):
+    """preview --light-orbit N kept two descriptors per frame until the end: 'Too many open
+    files' at 24 frames under ulimit -n 40. A child under that limit writes 30."""
+    script = ("import resource, sys; resource.setrlimit(resource.RLIMIT_NOFILE, (40, 40)); "
+              "from normaltools.cli.main import main; sys.exit(main(sys.argv[1:]))")
+    done = subprocess.run([sys.executable, "-c", script, "preview", str(maps / "n.png"), str(maps / "f.png"),
+                           "--light-orbit", "30", "--size", "16", "-q"], capture_output=True, text=True,
+                          timeout=300, cwd=maps.parent)
+    assert done.returncode == 0, done.stderr
+    assert sorted(p.name for p in maps.glob("f_*.png")) == [f"f_{k:04d}.png" for k in range(30)]
+    assert not [p for p in maps.iterdir() if p.name.startswith(".")]  # no temporary left
+
+
+def test_parked_outputs_publish_together_or_not_at_all(tmp_path):
+    from normaltools.io import publication, write_image
+
+    descriptors = len(os.listdir("/proc/self/fd"))
+    with pytest.raises(KeyboardInterrupt):
+        with publication() as transaction:
+            for k in range(50):
+                write_image(tmp_path / f"a{k}.png", np.full((2, 2), k, np.uint8), transaction=transaction)
+            assert len(os.listdir("/proc/self/fd")) <= descriptors + 2  # one for the folder
+            raise KeyboardInterrupt
+    assert list(tmp_path.iterdir()) == []  # nothing published, no temporary left
+    (tmp_path / "a3.png").write_bytes(b"old")
+    with publication() as transaction:
+        for k in range(50):
+            write_image(tmp_path / f"a{k}.png", np.full((2, 2), k, np.uint8), transaction=transaction)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f"a{k}.png" for k in range(50))
+    assert read_image(tmp_path / "a3.png")[0, 0, 0] == 3
+    assert len(os.listdir("/proc/self/fd")) == descriptors

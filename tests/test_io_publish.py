@@ -148,6 +148,15 @@ def _render_case(extension):
     return run
 
 
+def _preview_case(*extra, big="768"):
+    """preview of the noise normal map: one picture, or frames of a light orbit (issue 22: onto a
+    2 MiB tmpfs it hung)."""
+    def run(heights, folder, size):
+        source = str(heights["normals" if size == "big" else "small_normals"])
+        return ["preview", source, str(folder / "p.png"), "--size", big if size == "big" else "16", *extra, "-q"]
+    return run
+
+
 def _mesh_case(name):
     def command(heights, folder, size):
         segments = ["400", "200"] if size == "big" else ["8", "8"]
@@ -175,11 +184,19 @@ FULL_DISK_CASES = {
     "normal2height exr": _normal_map_case("normal2height", ".exr"),
     "curvature exr": _normal_map_case("curvature", ".exr"),
     "render exr": _render_case(".exr"),
+    "preview": _preview_case(),
+    "preview frames": _preview_case("--light-orbit", "8", big="320"),
+    "preview apng": _preview_case("--light-orbit", "8", "--apng", big="320"),
     "glb": _mesh_case("t.glb"),
     "gltf": _mesh_case("t.gltf"),
     "obj": _mesh_case("t.obj"),
     "ply": _mesh_case("t.ply"),
 }
+
+
+def _without_lossy_warning(err):
+    """stderr less the warning a JPEG normal map gets (normaltools.kinds), which is no error."""
+    return "".join(line for line in err.splitlines(keepends=True) if "JPEG is lossy" not in line)
 
 
 @pytest.mark.stability
@@ -195,6 +212,7 @@ def test_a_full_disk_publishes_nothing_and_keeps_the_old_file(case, small_disk, 
 
     status, out, err = _run(capfd, command(heights, small_disk, "big") + ["--overwrite"], isolated=isolated)
     assert status == 1
+    err = _without_lossy_warning(err)
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "No space left on device" in lines[0], err
     assert TEMPORARY_PREFIX not in lines[0] and "/proc/self/fd" not in lines[0]
@@ -204,6 +222,7 @@ def test_a_full_disk_publishes_nothing_and_keeps_the_old_file(case, small_disk, 
     for entry in small_disk.iterdir():
         shutil.rmtree(entry) if entry.is_dir() else entry.unlink()
     status, out, err = _run(capfd, command(heights, small_disk, "big"), isolated=isolated)
+    err = _without_lossy_warning(err)
     assert status == 1 and len(err.strip().splitlines()) == 1, err
     assert "wrote" not in out and _listing(small_disk) == []
 

@@ -350,6 +350,8 @@ def write_image(path, pixels, *, inputs=(), attributes=None, overwrite=True, tra
         staged = joined.stage(path, overwrite=overwrite)
         try:
             stage_image(staged, pixels, attributes=attributes)
+            if transaction is not None:  # one of many outputs: checked now, its descriptor closed
+                staged.park()
         except ImageFileError:
             raise
         except OSError as error:

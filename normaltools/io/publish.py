@@ -81,6 +81,7 @@ class StagedFile:
         self._name = name  # the temporary's name in the folder, None while anonymous
         self._published = False
         self._backup = None  # the replaced file's hard link, kept until the transaction ends
+        self._parked_inode = None  # set once parked: checked, named, its descriptor closed
 
     @property
     def path(self) -> str:
@@ -123,9 +124,25 @@ class StagedFile:
             self.produced += count
             view = view[count:]
 
+    def park(self) -> None:
+        """The file is complete: check it now (as the commit would) and close its descriptor,
+        keeping it under a hidden temporary name until the transaction publishes or discards it.
+        A transaction of many outputs (preview's frames, cube faces) then holds no descriptor
+        per file; they kept two each ("Too many open files" at 24 frames under ``ulimit -n 40``)."""
+        if self._parked_inode is not None or self._fd < 0:
+            return
+        self._check()
+        if self._name is None:
+            self._name = _link_anonymous(self._fd, self._folder_fd)
+        self._parked_inode = os.fstat(self._fd).st_ino
+        os.close(self._fd)
+        self._fd = -1
+
     # --- the steps of a transaction -------------------------------------------------------------
 
     def _check(self) -> None:
+        if self._parked_inode is not None:  # checked when it was parked
+            return
         os.fsync(self._fd)
         size = os.fstat(self._fd).st_size
         if self.produced is not None and size != self.produced:
@@ -161,19 +178,24 @@ class StagedFile:
             if self._backup is not None:
                 os.replace(self._backup, name, src_dir_fd=self._folder_fd, dst_dir_fd=self._folder_fd)
                 self._backup = None
-            elif os.stat(name, dir_fd=self._folder_fd, follow_symlinks=False).st_ino == os.fstat(self._fd).st_ino:
+            elif os.stat(name, dir_fd=self._folder_fd, follow_symlinks=False).st_ino == self._inode():
                 os.unlink(name, dir_fd=self._folder_fd)
         self._published = False
 
+    def _inode(self) -> int:
+        return self._parked_inode if self._parked_inode is not None else os.fstat(self._fd).st_ino
+
     def _close(self) -> None:
+        """Remove what is left of the temporary and its backup, close the file's descriptor (the
+        folder's belongs to the transaction)."""
         for name in (self._name, self._backup):
             if name is not None:
                 with contextlib.suppress(OSError):
                     os.unlink(name, dir_fd=self._folder_fd)
         self._name = self._backup = None
-        for fd in (self._fd, self._folder_fd):
+        if self._fd >= 0:
             with contextlib.suppress(OSError):
-                os.close(fd)
+                os.close(self._fd)
         self._fd = self._folder_fd = -1
 
 
@@ -182,6 +204,7 @@ class Transaction:
 
     def __init__(self):
         self._staged: list[StagedFile] = []
+        self._folders: dict[str, int] = {}  # one descriptor per target folder, shared by its files
         self._finished = False
 
     def stage(self, target, *, overwrite: bool = True) -> StagedFile:
@@ -198,11 +221,12 @@ class Transaction:
             raise RuntimeError("this transaction is already finished")
         target = Path(target)
         folder = os.fspath(target.parent) or "."
-        folder_fd = _open_folder(target)
+        folder_fd = self._folders.get(folder)
+        if folder_fd is None:
+            folder_fd = self._folders[folder] = _open_folder(target)
         try:
             fd, name = _open_temporary(folder, folder_fd)
         except OSError as error:
-            os.close(folder_fd)
             raise ImageFileError(f"{target}: cannot write ({_message(error)})") from error
         staged = StagedFile(target, overwrite=overwrite, folder_fd=folder_fd, fd=fd, name=name)
         self._staged.append(staged)
@@ -247,6 +271,10 @@ class Transaction:
     def _finish(self) -> None:
         for staged in self._staged:
             staged._close()
+        for folder_fd in self._folders.values():
+            with contextlib.suppress(OSError):
+                os.close(folder_fd)
+        self._folders.clear()
         self._finished = True
 
 
