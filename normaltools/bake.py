@@ -21,6 +21,7 @@ The chain (docs/conventions.md "Ray casting" bake rays, "Shading (tangent space)
 
 from __future__ import annotations
 
+import logging
 import math
 from typing import NamedTuple
 
@@ -31,7 +32,10 @@ from .errors import InvalidDataError, UsageError
 from .frames import Mesh, vertex_normals
 from .reference import bake as reference
 
+log = logging.getLogger("normaltools")
+
 __all__ = [
+    "miss_hint",
     "BakeResult",
     "BAKE_TANGENTS",
     "BAKE_SPACES",
@@ -364,8 +368,38 @@ def bake_normals(low: Mesh, high: Mesh, size, *, tangents="mikktspace", front=No
         height, _ = reference.dilate(height, covered, padding, np.float32(0))
         return BakeResult(normals.astype(np.float32), covered, missed, height.astype(np.float32))
 
-    return runtime.dispatch(backend, queue, opencl=lambda queue: bake("opencl", queue),
-                            numpy=lambda: bake("numpy", None))
+    result = runtime.dispatch(backend, queue, opencl=lambda queue: bake("opencl", queue),
+                              numpy=lambda: bake("numpy", None))
+    if result.missed_count:
+        log.warning("%s", miss_hint(result, front=None if cage is not None else front, rear=rear))
+    return result
+
+
+def miss_hint(result: BakeResult, *, front, rear) -> str:
+    """One line on a bake's misses: how many, the distances their rays covered, the range of
+    the hits' heights (``result.height``) and which distance to raise when the hits reach it
+    (3/4 of the way or more: the high surface likely goes on past it). ``front`` None: the rays
+    started on a cage."""
+    missed, covered = result.missed_count, int(np.count_nonzero(result.covered))
+    start = "the cage" if front is None else f"{front:.4g} above"
+    line = (f"{missed:,} of {covered:,} covered texels missed the high mesh (rays from {start} to {rear:.4g} "
+            "below the low surface)")
+    heights = result.height[result.covered & ~result.missed]
+    if heights.size == 0:
+        wider = f"--rear {4 * rear:.4g}" + ("" if front is None else f" --front {4 * front:.4g}")
+        return f"{line}; no ray hit: is the high mesh where the low one is? try {wider}"
+    low, high = float(heights.min()), float(heights.max())
+    line += f"; the hits lie {low:+.4g} … {high:+.4g} from it"
+    raise_ = []
+    if front is not None and high >= 0.75 * front:
+        raise_.append(f"--front {2 * max(front, high):.4g}")
+    if -low >= 0.75 * rear:
+        raise_.append(f"--rear {2 * max(rear, -low):.4g}")
+    if front is None and not raise_ and high >= 0:
+        return f"{line}: the misses may lie outside the cage; give a larger cage or a larger --rear"
+    if raise_:
+        return f"{line}, up to the limit: try {' '.join(raise_)}"
+    return f"{line}, well inside both distances: the misses look like holes in the high mesh"
 
 
 def _reduce(covered, normals, missed, height, size, s):

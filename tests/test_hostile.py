@@ -363,3 +363,26 @@ def test_parked_outputs_publish_together_or_not_at_all(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f"a{k}.png" for k in range(50))
     assert read_image(tmp_path / "a3.png")[0, 0, 0] == 3
     assert len(os.listdir("/proc/self/fd")) == descriptors
+
+
+def test_a_bake_with_misses_says_how_many_and_which_distance_to_raise(tmp_path, monkeypatch, capsys):
+    """bake --front 0.02 --rear 0.02 onto a displaced torus missed 145,244 texels with no hint."""
+    import re
+
+    monkeypatch.chdir(tmp_path)
+    bump = str(__import__("pathlib").Path(__file__).resolve().parent.parent / "samples" / "bump.png")
+    assert main(["torus", "low.obj", "--segments", "24", "12", "-q"]) == 0
+    assert main(["torus", "high.glb", "--segments", "96", "48", "--height", bump, "--displace", "0.1", "-q"]) == 0
+    assert main(["bake", "low.obj", "high.glb", "a.png", "--size", "32", "--front", "0.01", "--rear", "0.01",
+                 "-q"]) == 0
+    lines = [line for line in capsys.readouterr().err.splitlines() if line]
+    assert len(lines) == 1, lines
+    found = re.fullmatch(r"([\d,]+) of 1,024 covered texels missed the high mesh \(rays from 0.01 above to 0.01 "
+                         r"below the low surface\); the hits lie \+[\d.]+ … \+([\d.]+) from it, up to the limit: "
+                         r"try --front ([\d.]+)", lines[0])
+    assert found, lines[0]
+    missed, highest, front = int(found[1].replace(",", "")), float(found[2]), float(found[3])
+    assert missed > 0 and highest <= 0.01 and front == pytest.approx(2 * 0.01, rel=1e-3)
+    assert main(["bake", "low.obj", "high.glb", "b.png", "--size", "32", "--front", "0.2", "--rear", "0.01",
+                 "-q"]) == 0
+    assert capsys.readouterr().err == ""  # the displacement (≤ 0.1) is covered: no miss, no line
