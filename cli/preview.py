@@ -1,7 +1,8 @@
 """``normaltools preview MAP [OUT]``: a normal map lit on a plane, a sphere and a torus, one picture.
 
 By default the picture has two columns, the map read as OpenGL (green up, left) and as DirectX
-(green down, right), each with the plane, the sphere and the torus from top to bottom: the
+(green down, right), each captioned so in its top corner, with the plane, the sphere and the
+torus from top to bottom: the
 reading whose bumps look raised under the light (upper right) is the map's convention.
 ``--y`` shows one reading. A one-channel image is taken as a height map and converted on the fly
 (``--height`` forces that reading of any image). OUT defaults to MAP_preview.png (replaced if it
@@ -48,17 +49,25 @@ def add_parser(subparsers):
     return parser
 
 
+#: The caption of each reading's column in a picture of both.
+READING_CAPTIONS = {"opengl": "OpenGL (green up)", "directx": "DirectX (green down)"}
+
+
 def preview_picture(normal_map, *, readings, size, light=None, **compute):
-    """The linear preview image: one column per reading, plane / sphere / torus from the top."""
+    """The linear preview image: one column per reading, plane / sphere / torus from the top;
+    with both readings each column is captioned with its own."""
     import numpy as np
 
     from normaltools.render import preview_scenes, render
+    from normaltools.render.captions import caption
 
     columns = []
     for reading in readings:
         flipped = normal_map * np.float32([1, -1, 1]) if reading == "directx" else normal_map
         scenes = preview_scenes(flipped, size=size, light=light)
-        columns.append(np.concatenate([render(s, **compute).image for s in scenes], axis=0))
+        column = np.concatenate([render(s, **compute).image for s in scenes], axis=0)
+        columns.append(caption(column[:size], READING_CAPTIONS[reading]) if len(readings) > 1 else column[:size])
+        columns[-1] = np.concatenate([columns[-1], column[size:]], axis=0)
     gap = np.full((columns[0].shape[0], max(2, size // 48), 3), 0.25, np.float32)
     parts = []
     for index, column in enumerate(columns):

@@ -386,3 +386,31 @@ def test_a_bake_with_misses_says_how_many_and_which_distance_to_raise(tmp_path, 
     assert main(["bake", "low.obj", "high.glb", "b.png", "--size", "32", "--front", "0.2", "--rear", "0.01",
                  "-q"]) == 0
     assert capsys.readouterr().err == ""  # the displacement (≤ 0.1) is covered: no miss, no line
+
+
+def test_caption_writes_white_text_on_a_dark_box_and_nothing_else():
+    from normaltools.render.captions import BOX_SHADE, caption
+
+    image = np.full((64, 160, 3), 0.5, np.float32)
+    captioned = caption(image, "OpenGL (green up)")
+    assert captioned.dtype == np.float32 and captioned.shape == image.shape
+    changed = np.any(captioned != image, axis=2)
+    rows, cols = np.nonzero(changed)
+    assert rows.max() < 20 and cols.max() < 140  # the top left corner only
+    assert captioned.max() > 0.9 and captioned.min() == pytest.approx(0.5 * BOX_SHADE)  # antialiased glyphs
+    assert np.any(caption(image, "DirectX (green down)") != captioned)
+
+
+def test_preview_labels_its_opengl_and_directx_columns(maps, monkeypatch):
+    monkeypatch.chdir(maps)
+    size = 96
+    assert main(["preview", "n.png", "both.png", "--size", str(size), "-q"]) == 0
+    assert main(["preview", "n.png", "gl.png", "--size", str(size), "--y", "opengl", "-q"]) == 0
+    assert main(["preview", "n.png", "dx.png", "--size", str(size), "--y", "directx", "-q"]) == 0
+    both, gl, dx = (read_image(maps / name) for name in ("both.png", "gl.png", "dx.png"))
+    right = both.shape[1] - size
+    for column, single in ((both[:, :size], gl), (both[:, right:], dx)):
+        assert np.array_equal(column[size:], single[size:])  # below the caption, the same picture
+        top = column[:size // 4, :size] != single[:size // 4, :size]
+        assert np.count_nonzero(top) > 50  # the caption, in the top panel's corner
+    assert not np.array_equal(both[:size // 4, :size], both[:size // 4, right:])  # two different captions
