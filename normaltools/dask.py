@@ -179,16 +179,13 @@ def convert_tiled(source, target, *, client=None, tile=None, encoding: str = "rg
 
 
 def _nodata_as_nan(heights, nodata):
-    """GDAL's nodata heights as NaN (non-finite: refused, or replaced by ``replace_nonfinite``); an
-    integer field becomes float32 first, by the heights' dtype policy (``height.unit_heights``)."""
-    from .height import unit_heights
+    """``height.nodata_to_nan`` on every chunk of a single-band field (several bands keep their
+    values)."""
+    from .height import nodata_to_nan
 
-    def replace(block):
-        return np.where(block == nodata, np.float32(np.nan), unit_heights(block, keep_float64=True))
-
-    if heights.ndim != 2:  # georeferenced rasters are single-band; several bands keep their values
+    if heights.ndim != 2:
         return heights
-    return heights.map_blocks(replace, dtype=np.float64 if heights.dtype == np.float64 else np.float32)
+    return heights.map_blocks(nodata_to_nan, nodata, dtype=np.float64 if heights.dtype == np.float64 else np.float32)
 
 
 def _overlapped(array, chunks, filter, border, channel, channels, dtype, compute):

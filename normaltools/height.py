@@ -451,6 +451,24 @@ def unit_heights(array, *, keep_float64: bool = False) -> np.ndarray:
     return array.astype(np.float32)
 
 
+def nodata_to_nan(heights, nodata) -> np.ndarray:
+    """``unit_heights(heights)`` with GDAL's nodata texels NaN (non-finite heights: refused, or
+    replaced by ``replace_nonfinite``). The stored values are compared with ``nodata`` before the
+    scaling (an integer DEM's nodata 1000 is the stored 1000, not 1000/65535); every block of
+    one image goes through here whether or not it holds a nodata texel, so all are scaled alike
+    (the streaming and the tiled conversions, ``stream.py`` and ``dask.py``). Images of several
+    channels are returned as they are: georeferenced rasters with nodata are single-band (H, W)
+    or (H, W, 1)."""
+    heights = np.asarray(heights)
+    if heights.ndim != 2 and not (heights.ndim == 3 and heights.shape[2] == 1):
+        return heights
+    scaled = unit_heights(heights, keep_float64=True)
+    missing = heights == nodata
+    if np.any(missing):
+        scaled = np.where(missing, scaled.dtype.type(np.nan), scaled)
+    return scaled
+
+
 def filter_radius(filter: str) -> int:
     """How many texels past its own a filter reads (the halo of a band)."""
     return 2 if filter == "sobel5" else 1

@@ -23,7 +23,7 @@ import numpy as np
 
 from .borders import border_index
 from .errors import UsageError
-from .height import filter_radius, height_band_to_normal_map
+from .height import filter_radius, height_band_to_normal_map, nodata_to_nan
 
 log = logging.getLogger("normaltools")
 
@@ -89,8 +89,8 @@ def stream_height_to_normal_map(source, target, *, band_rows: int | None = None,
             for r0 in range(0, height, band_rows):
                 r1 = min(height, r0 + band_rows)
                 block = rows.block(r0, r1)
-                if nodata is not None:
-                    block = _nodata_to_nan(block, nodata)
+                if nodata is not None:  # every band scaled alike, nodata compared before the scaling
+                    block = nodata_to_nan(block, nodata)
                 band = height_band_to_normal_map(block, halo=radius, encoding=encoding, bits=bits, alpha=alpha,
                                                  backend=backend, queue=queue, **options)
                 if band.shape[2] < channels:
@@ -149,16 +149,6 @@ def _offer(items, stop, entry) -> bool:
         except queue.Full:
             continue
     return False
-
-
-def _nodata_to_nan(block, nodata):
-    """GDAL's nodata heights as NaN (non-finite heights: refused or replaced downstream)."""
-    if block.dtype.kind != "f":
-        block = block.astype(np.float32) if np.any(block == nodata) else block
-    missing = block == nodata
-    if np.any(missing):
-        block = np.where(missing, np.nan, block).astype(block.dtype)
-    return block
 
 
 class _HaloRows:

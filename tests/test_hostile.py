@@ -414,3 +414,36 @@ def test_preview_labels_its_opengl_and_directx_columns(maps, monkeypatch):
         top = column[:size // 4, :size] != single[:size // 4, :size]
         assert np.count_nonzero(top) > 50  # the caption, in the top panel's corner
     assert not np.array_equal(both[:size // 4, :size], both[:size // 4, right:])  # two different captions
+
+
+@pytest.mark.parametrize("dtype, nodata", [(np.uint16, 1000), (np.uint8, 0)])
+def test_integer_dem_nodata_streams_and_tiles_alike(tmp_path, dtype, nodata):
+    """stream.py turned a band holding a nodata texel into raw float32 (1000.0) while bands
+    without stayed integers, scaled by 1/65535: one image mixed the two; dask.py scaled all."""
+    tifffile = pytest.importorskip("tifffile")
+    pytest.importorskip("dask")
+    from normaltools import height_to_normal_map
+    from normaltools.dask import convert_tiled
+    from normaltools.height import nodata_to_nan, unit_heights
+    from normaltools.stream import stream_height_to_normal_map
+
+    rng = np.random.default_rng(3)
+    info = np.iinfo(dtype)
+    raw = rng.integers(max(info.min, -2000), min(info.max, 3000), (48, 40)).astype(dtype)
+    raw[raw == nodata] = nodata + 1
+    raw[20:23, 5:9] = nodata  # in one band of 16 rows only
+    geo = [(33550, "d", 3, (30.0, 30.0, 0.0)), (33922, "d", 6, (0.0, 0.0, 0.0, 440720.0, 3751320.0, 0.0)),
+           (34735, "H", 16, (1, 1, 0, 3, 1024, 0, 1, 1, 1025, 0, 1, 1, 3072, 0, 1, 32611)),
+           (42113, "s", 0, str(nodata))]
+    path = tmp_path / "dem.tif"
+    tifffile.imwrite(path, raw, extratags=[(*tag, False) for tag in geo], photometric="minisblack", metadata=None)
+
+    scaled = nodata_to_nan(raw, nodata)
+    assert scaled.dtype == np.float32 and np.count_nonzero(np.isnan(scaled)) == 12
+    assert np.array_equal(scaled[~np.isnan(scaled)], unit_heights(raw)[raw != nodata])
+    options = {"strength": 4.0, "replace_nonfinite": 0.0, "bits": 16, "backend": "numpy"}
+    expected = height_to_normal_map(np.where(raw == nodata, np.float32(0), unit_heights(raw)), **options)
+    stream_height_to_normal_map(path, tmp_path / "streamed.tif", band_rows=16, **options)
+    convert_tiled(path, tmp_path / "tiled.tif", tile=(16, 16), **options)
+    for name in ("streamed.tif", "tiled.tif"):
+        assert np.array_equal(read_image(tmp_path / name)[:, :, :3], expected), name
