@@ -417,7 +417,8 @@ def _plan(args, bits):
         if explicit_output is not None:
             target = explicit_output
         else:
-            target = (out_dir or source.parent) / _default_name(source, extension, args.keep_extension)
+            own = ".zarr" if is_zarr_store(source) and not args.format else extension  # a store → a store
+            target = (out_dir or source.parent) / _default_name(source, own, args.keep_extension)
         jobs.append((source, target))
     _check_distinct(jobs, args.keep_extension)
     sources = [source for source, _ in jobs]
@@ -556,8 +557,9 @@ def _stream_file(source, target, args, bits, *, explicit=False):
     from normaltools.codec import STORAGE
     from normaltools.errors import NormaltoolsError
     from normaltools.io import check_output_path
-    from normaltools.stream import stream_height_to_normal_map
+    from normaltools.stream import check_stream_target, stream_height_to_normal_map
 
+    check_stream_target(target)
     check_output_path(target, inputs=[source], dtype=STORAGE[bits][0])
     options = {} if args.strength is None else {"strength": args.strength}
     try:

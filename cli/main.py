@@ -22,10 +22,18 @@ COMMANDS = ("height2normal", "convert", "normal2height", "blend", "curvature", "
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
 
 
+class _Parser(argparse.ArgumentParser):
+    """A usage error is one line naming the command and where its usage is (argparse printed
+    the whole usage block before each error); subcommands' parsers are of this class too."""
+
+    def error(self, message):
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (usage: {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from normaltools import __version__
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="normaltools",
         description="Texture baking and conversion for normal maps: height fields to normal maps, "
         "codecs and GPU block formats, cube maps, tangent frames, rendering, baking and normal-map "

@@ -57,7 +57,8 @@ def run(args) -> int:
     bits = args.bits or ("float" if "float32" in allowed else "16")
     dtype = np.float32 if bits == "float" else np.uint16
     if np.dtype(dtype).name not in allowed and allowed:
-        raise UsageError(f"{args.output}: this format cannot store {bits}-bit heights; use .exr or .tif for "
+        stored = "float" if bits == "float" else f"{bits}-bit"
+        raise UsageError(f"{args.output}: this format cannot store {stored} heights; use .exr or .tif for "
                          "float, .png or .tif for 16")
     output_bits(args.output, dtype, inputs=[args.input], overwrite=args.overwrite)
     image = read_image(args.input)

@@ -18,6 +18,8 @@ GeoTIFF inputs: the GDAL_NODATA value counts as a non-finite height (an error, o
 from __future__ import annotations
 
 import logging
+import os
+from pathlib import Path
 
 import numpy as np
 
@@ -30,6 +32,15 @@ log = logging.getLogger("normaltools")
 #: Bytes of output per band by default: large enough that per-band costs vanish, small enough
 #: that a 32768-wide row band stays far below a gigabyte with everything else it needs.
 BAND_BYTES = 48 * 2**20
+
+
+def check_stream_target(target) -> None:
+    """``UsageError`` for an output that cannot be written by bands: a GPU texture, whose mip
+    chain and blocks are made from the whole image (its extension alone said "cannot write")."""
+    target = os.fsdecode(os.fspath(target))
+    if Path(target).suffix.lower() in (".dds", ".ktx2"):
+        raise UsageError(f"{target}: a GPU texture (.dds, .ktx2) is made from the whole image (its mip chain "
+                         "and blocks), not by bands; convert it without --stream")
 
 
 def stream_height_to_normal_map(source, target, *, band_rows: int | None = None, encoding: str = "rgb",
@@ -67,6 +78,7 @@ def stream_height_to_normal_map(source, target, *, band_rows: int | None = None,
     from . import codec
     from .io.bands import BandReader, write_bands
 
+    check_stream_target(target)
     filter = options.get("filter", "sobel3")
     border = options.get("border", "wrap")
     if filter == "spectral":

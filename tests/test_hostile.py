@@ -262,6 +262,7 @@ def maps(tmp_path):
     heights = (0.5 + 0.25 * np.sin(cols / 3.0) * np.cos(rows / 5.0)).astype(np.float32)
     write_image(tmp_path / "n.png", encode_normals(height_to_normal(heights, backend="numpy"), bits=8,
                                                     backend="numpy"))
+    write_image(tmp_path / "h.png", np.rint(heights * 65535).astype(np.uint16))
     write_image(tmp_path / "nan.exr", np.full((16, 16, 3), np.nan, np.float32))
     write_image(tmp_path / "nan_height.exr", np.full((16, 16), np.nan, np.float32))
     write_image(tmp_path / "huge.exr", np.full((16, 16, 3), 1e30, np.float32))
@@ -447,3 +448,46 @@ def test_integer_dem_nodata_streams_and_tiles_alike(tmp_path, dtype, nodata):
     convert_tiled(path, tmp_path / "tiled.tif", tile=(16, 16), **options)
     for name in ("streamed.tif", "tiled.tif"):
         assert np.array_equal(read_image(tmp_path / name)[:, :, :3], expected), name
+
+
+@pytest.mark.parametrize("metadata, expect", [
+    ('{"zarr_format": 3, "node_type": "array"}', "not a readable zarr array (its metadata has no 'data_type')"),
+    ("{", "not a readable zarr array (Expecting property name"),
+])
+def test_a_broken_zarr_store_says_what_is_wrong(tmp_path, monkeypatch, capsys, metadata, expect):
+    pytest.importorskip("zarr")
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "g.zarr").mkdir()
+    (tmp_path / "g.zarr" / "zarr.json").write_text(metadata)
+    refused(tmp_path, capsys, ["height2normal", "g.zarr", "out.zarr"], expect=f"g.zarr: {expect}")
+
+
+@pytest.mark.parametrize("arguments, status, expect", [
+    (["height2normal", "h.png", "out.ktx2", "--stream"], 2,
+     "out.ktx2: a GPU texture (.dds, .ktx2) is made from the whole image"),
+    (["height2normal", "good.zarr", "out.dds"], 1, "good.zarr: is a zarr store, which only the tiled conversion reads"),
+    (["normal2height", "n.png", "out.png", "--bits", "float"], 2, "out.png: this format cannot store float heights"),
+    (["height2normal", "h.png", "--strenght", "3"], 2,
+     "error: unrecognized arguments: --strenght 3 (did you mean --strength?) (usage: normaltools height2normal --help)"),
+    (["height2normal"], 2, "error: the following arguments are required: IN [OUT] (usage: normaltools height2normal"),
+], ids=["stream-to-ktx2", "zarr-to-dds", "float-heights", "misspelt-option", "missing-argument"])
+def test_messages_say_what_is_wrong_in_one_line(stores, maps, monkeypatch, capsys, arguments, status, expect):
+    assert stores == maps  # one folder: the stores and the maps
+    monkeypatch.chdir(stores)
+    refused(stores, capsys, arguments, expect=expect, status=status)
+
+
+def test_a_zarr_store_defaults_to_a_zarr_output(stores, monkeypatch, capsys):
+    """height2normal STORE picked STORE_normal.png, which the tiled conversion then refused."""
+    monkeypatch.chdir(stores)
+    assert main(["height2normal", "good.zarr", "-q"]) == 0, capsys.readouterr().err
+    assert (stores / "good_normal.zarr" / "zarr.json").is_file()
+
+
+def test_local_workers_writing_a_texture_print_nothing_on_stderr(maps, monkeypatch, capfd):
+    """--scheduler local:1 writing a .dds printed a distributed heartbeat traceback (exit 0)."""
+    pytest.importorskip("distributed")
+    monkeypatch.chdir(maps)
+    with _alarm(120):
+        assert main(["height2normal", "h.png", "out.dds", "--scheduler", "local:1", "-q"]) == 0
+    assert capfd.readouterr().err == ""

@@ -186,7 +186,10 @@ def _open_zarr(path, tile=DEFAULT_TILE):
         array = zarr.open_array(store=path, mode="r")
         shape, chunks, dtype = tuple(array.shape), tuple(array.chunks), np.dtype(array.dtype)
     except Exception as error:  # zarr reports a bad store in its own words
-        raise ImageFileError(f"{path}: not a readable zarr array ({' '.join(str(error).split())})") from None
+        reason = " ".join(str(error).split()) or type(error).__name__  # some of zarr's errors say nothing
+        if isinstance(error, KeyError):  # zarr's metadata parser: the key alone ("('data_type')")
+            reason = f"its metadata has no {reason}"
+        raise ImageFileError(f"{path}: not a readable zarr array ({reason})") from None
     if len(shape) not in (2, 3):
         raise ImageFileError(f"{path}: a height field is (H, W) or (H, W, C); the zarr array is {shape}")
     if 0 in shape:
