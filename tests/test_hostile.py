@@ -491,3 +491,14 @@ def test_local_workers_writing_a_texture_print_nothing_on_stderr(maps, monkeypat
     with _alarm(120):
         assert main(["height2normal", "h.png", "out.dds", "--scheduler", "local:1", "-q"]) == 0
     assert capfd.readouterr().err == ""
+
+
+@pytest.mark.parametrize("arguments", [
+    ["preview", "n.png", "{long}.png", "--light-orbit", "2", "--size", "16"],
+    ["cubemap", "{long}.png", "--layout", "faces", "--size", "8"],
+], ids=["preview-frames", "cube-faces"])
+def test_derived_names_past_255_bytes_are_one_line(maps, monkeypatch, capsys, arguments):
+    """OUT_0000.png and OUT_posx.png of a 250-byte OUT ended in an internal error."""
+    monkeypatch.chdir(maps)
+    arguments = [a.format(long="a" * 250) for a in arguments]
+    refused(maps, capsys, arguments, expect="File name too long".lower()[1:])
