@@ -169,13 +169,17 @@ def _mutate_gltf(data: bytes, rng: random.Random) -> bytes | None:
             + text + rest)
 
 
-def read_and_check(path: Path) -> str:
+def read_and_check(path: Path, *, render: bool = False) -> str:
     """Read ``path`` with the reader for its extension; returns "ok" or "refused", raises
-    ``AssertionError`` describing a finding."""
+    ``AssertionError`` describing a finding. ``render``: a mesh that reads is also made into a
+    scene and rendered (8 × 8, NumPy), as ``normaltools render MESH`` does, whose errors the
+    command line prefixes with the file's name."""
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error")  # a warning printed to the user is a finding too
-            _read_and_check(path)
+            contents = _read_and_check(path)
+            if render and contents is not None:
+                _render_mesh(path, contents.mesh)
     except NormaltoolsError as error:
         assert str(path) in str(error), f"the error does not name the file: {error}"
         assert "\n" not in str(error), f"the error is not one line: {error!r}"
@@ -192,7 +196,9 @@ def _read_and_check(path: Path) -> None:
 
     extension = path.suffix.lower()
     if extension in (".glb", ".gltf", ".obj", ".ply"):
-        _check_mesh(read_mesh(path))
+        contents = read_mesh(path)
+        _check_mesh(contents)
+        return contents
     elif extension == ".ktx":
         cube = read_ktx_cubemap(path)
         assert cube.ndim == 4 and cube.shape[0] == 6 and cube.shape[1] == cube.shape[2] > 0, cube.shape
@@ -201,6 +207,17 @@ def _read_and_check(path: Path) -> None:
         pixels = read_image(path, max_pixels=MAX_PIXELS)
         assert pixels.ndim == 3 and min(pixels.shape) > 0, f"image shape {pixels.shape}"
         assert pixels.dtype in IMAGE_DTYPES, f"image dtype {pixels.dtype}"
+
+
+def _render_mesh(path, mesh):
+    from normaltools.errors import InvalidDataError
+    from normaltools.render import mesh_scene, render
+
+    try:
+        picture = render(mesh_scene(mesh, size=(8, 8), backend="numpy"), backend="numpy").image
+    except InvalidDataError as error:  # named by the command line, as cli/render.py does
+        raise InvalidDataError(f"{path}: {error}") from None
+    assert picture.shape == (8, 8, 3) and np.isfinite(picture).all(), "the render is not a finite 8 × 8 picture"
 
 
 def _check_mesh(contents):
@@ -219,7 +236,7 @@ def _check_mesh(contents):
         assert contents.normal_texture_mime in ("image/png", "image/jpeg"), contents.normal_texture_mime
 
 
-def fuzz(count: int, seed: int, folder: Path):
+def fuzz(count: int, seed: int, folder: Path, *, render: bool = False):
     """Mutate and read ``count`` files (spread over the seed files); returns (counts, findings)."""
     rng = random.Random(seed)
     seeds = [(path, path.read_bytes()) for path in seed_files(folder)]
@@ -230,7 +247,7 @@ def fuzz(count: int, seed: int, folder: Path):
         mutant = folder / f"fuzz{number}{original.suffix}"
         mutant.write_bytes(mutate(data, original.suffix.lower(), rng))
         try:
-            outcome = read_and_check(mutant)
+            outcome = read_and_check(mutant, render=render)
         except AssertionError as finding:
             outcome = "finding"
             findings.append(f"{mutant.name} (from {original.name}): {finding}")
@@ -244,12 +261,14 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--count", type=int, default=1000, help="files to mutate and read (default 1000)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument("--render", action="store_true",
+                        help="also render every mesh that reads (8 × 8, NumPy), as `normaltools render MESH` does")
     parser.add_argument("--keep", metavar="DIR", help="write the files into DIR (kept) instead of a temporary folder")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory() as temporary:
         folder = Path(args.keep or temporary)
         folder.mkdir(parents=True, exist_ok=True)
-        counts, findings = fuzz(args.count, args.seed, folder)
+        counts, findings = fuzz(args.count, args.seed, folder, render=args.render)
     for finding in findings:
         print(finding)
     for extension in sorted({e for e, _ in counts}):

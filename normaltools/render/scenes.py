@@ -266,20 +266,43 @@ def mirrored_scenes(*, size=(256, 256), normal_map=None, light=None, material=Ma
                  for label, honour in (("w honoured", True), ("w ignored", False)))
 
 
+def _unit_where_far(vectors, unit, valid):
+    """``vectors`` with the rows far from unit length (|length − 1| > 1e-3; a file's 4.5e23
+    overflows the shading's squares) replaced by ``unit``'s; rows near it are kept bit for bit."""
+    length = np.linalg.norm(np.asarray(vectors, np.float64), axis=1)
+    far = valid & (np.abs(length - 1) > 1e-3)
+    return np.where(far[:, None], unit, vectors).astype(vectors.dtype) if far.any() else vectors
+
+
 def prepare_mesh(mesh: Mesh, *, backend=None, queue=None) -> Mesh:
     """A mesh ready to shade: vertex normals where missing or of zero length (area-weighted, as
-    the bake computes them), Lengyel tangents if missing (uv needed), otherwise zero uv and Duff's
-    orthonormal frame (no map can be applied meaningfully)."""
+    the bake computes them) and made unit where far from it; Lengyel tangents if missing or of
+    zero length (uv needed), otherwise zero uv and Duff's orthonormal frame (no map can be
+    applied meaningfully); a tangent's w is taken as its sign, tangents without uv get zero uv."""
     from ..frames import lengyel_tangents, orthonormal_basis, vertex_normals
     from ..vectors import unitize
 
     if mesh.normals is None:
         mesh = mesh.replace(normals=vertex_normals(mesh.positions, mesh.indices, backend=backend, queue=queue)[0])
     else:
-        _, valid = unitize(mesh.normals)
+        normals = np.asarray(mesh.normals)
+        unit, valid = unitize(normals)
         if not valid.all():  # a file's (0, 0, 0) normals: the computed ones there
             computed = vertex_normals(mesh.positions, mesh.indices, backend=backend, queue=queue)[0]
-            mesh = mesh.replace(normals=np.where(valid[:, None], mesh.normals, computed).astype(mesh.normals.dtype))
+            normals = np.where(valid[:, None], normals, computed).astype(normals.dtype)
+        mesh = mesh.replace(normals=_unit_where_far(normals, unit, valid))
+    if mesh.tangents is not None:
+        tangents = np.asarray(mesh.tangents)
+        if not unitize(tangents[:, :3])[1].all():  # a file's (0, 0, 0) tangents: computed instead
+            mesh = mesh.replace(tangents=None)
+        else:  # w is a sign (B = w·cross(N, T)): a file's 1e38 is +1
+            unit, valid = unitize(tangents[:, :3])
+            signs = np.where(tangents[:, 3] < 0, -1, 1).astype(tangents.dtype)[:, None]
+            fixed = np.concatenate([_unit_where_far(tangents[:, :3], unit, valid), signs], axis=1)
+            if not np.array_equal(fixed, tangents):
+                mesh = mesh.replace(tangents=fixed)
+    if mesh.tangents is not None and mesh.uv is None:  # tangents without uv: no map applies
+        mesh = mesh.replace(uv=np.zeros((mesh.vertex_count, 2), np.float32))
     if mesh.tangents is None:
         if mesh.uv is not None:
             frames = lengyel_tangents(mesh.positions, mesh.normals, mesh.uv, mesh.indices, backend=backend,
