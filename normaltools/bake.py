@@ -78,6 +78,9 @@ class BakeResult(NamedTuple):
 #: Largest |position| or |uv| of a bake's meshes: MikkTSpace's and the ray cast's float32 products
 #: overflow beyond it.
 MAX_COORDINATE = 1e18
+#: Smallest extent of a bake's low and high meshes (the render's bound, render.scenes.MIN_EXTENT):
+#: float32 products of smaller coordinates underflow (a mesh scaled by 1e-37 missed every ray).
+MIN_EXTENT = 1e-12
 
 
 def check_bake_mesh(mesh, role: str) -> None:
@@ -119,6 +122,12 @@ def _check_mesh(name, mesh, *, need_uv):
             purpose = "to bake from" if name == "low" else "for the rays to hit"
             raise InvalidDataError(f"every one of the {name} mesh's {len(indices):,} triangles has zero area: "
                                    f"there is no surface {purpose}")
+    if name in ("low", "high"):
+        used = positions.astype(np.float64)[np.unique(indices)]
+        extent = float(np.max(used.max(axis=0) - used.min(axis=0)))
+        if extent < MIN_EXTENT:
+            raise InvalidDataError(f"the {name} mesh is {extent:.3g} across, smaller than the {MIN_EXTENT:g} the "
+                                   "bake's float32 ray cast resolves; scale the meshes up")
     if need_uv:
         uv = np.asarray(mesh.uv, np.float64)[indices]
         uv_areas = np.abs((uv[:, 1, 0] - uv[:, 0, 0]) * (uv[:, 2, 1] - uv[:, 0, 1])

@@ -448,7 +448,8 @@ def unit_heights(array, *, keep_float64: bool = False) -> np.ndarray:
         raise InvalidDataError(f"heights must be real numbers, not {array.dtype}")
     if keep_float64 and array.dtype == np.float64:
         return array
-    return array.astype(np.float32)
+    with np.errstate(over="ignore"):  # beyond float32 is infinite, which the callers refuse as such
+        return array.astype(np.float32)
 
 
 def nodata_to_nan(heights, nodata) -> np.ndarray:

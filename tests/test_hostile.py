@@ -502,3 +502,27 @@ def test_derived_names_past_255_bytes_are_one_line(maps, monkeypatch, capsys, ar
     monkeypatch.chdir(maps)
     arguments = [a.format(long="a" * 250) for a in arguments]
     refused(maps, capsys, arguments, expect="File name too long".lower()[1:])
+
+
+def test_noise_on_stderr_is_gone(tmp_path, monkeypatch, capfd):
+    """float64 heights of 1e300 printed NumPy's cast warning before their one line; a GDAL_NODATA
+    that is no number printed tifffile's 'parsing GDAL_NODATA tag raised ValueError' twice; a
+    bake of meshes scaled by 1e-37 missed every ray and suggested distances of 1e-38."""
+    tifffile = pytest.importorskip("tifffile")
+    import warnings
+
+    monkeypatch.chdir(tmp_path)
+    tifffile.imwrite(tmp_path / "big.tif", np.full((16, 16, 3), 1e300, np.float64), photometric="rgb")
+    geo = [(33550, "d", 3, (30.0, 30.0, 0.0)), (33922, "d", 6, (0.0, 0.0, 0.0, 440720.0, 3751320.0, 0.0)),
+           (34735, "H", 16, (1, 1, 0, 3, 1024, 0, 1, 1, 1025, 0, 1, 1, 3072, 0, 1, 32611)), (42113, "s", 0, "abc")]
+    rows, cols = np.mgrid[0:16, 0:16]
+    tifffile.imwrite(tmp_path / "dem.tif", (np.sin(rows / 3.0) * np.cos(cols / 4.0)).astype(np.float32),
+                     extratags=[(*tag, False) for tag in geo], photometric="minisblack", metadata=None)
+    (tmp_path / "tiny.obj").write_text("v 0 0 0\nv 1e-37 0 0\nv 0 1e-37 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        refused(tmp_path, capfd, ["height2normal", "big.tif", "out.png"], expect="big.tif: 256 of 256 heights")
+        refused(tmp_path, capfd, ["bake", "tiny.obj", "tiny.obj", "out.png", "--size", "8"],
+                expect="tiny.obj: the low mesh is 1e-37 across")
+        assert main(["height2normal", "dem.tif", "n.tif", "-q"]) == 0
+    assert capfd.readouterr().err == ""

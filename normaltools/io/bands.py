@@ -174,7 +174,21 @@ def image_size(path):
 
 
 def read_geotiff_tags(path) -> dict:
-    """GeoTIFF tags (``GEOTIFF_TAGS``) of a TIFF file by code, as (dtype code, count, value)."""
+    """GeoTIFF tags (``GEOTIFF_TAGS``) of a TIFF file by code, as (dtype code, count, value).
+    tifffile's own log lines (a GDAL_NODATA that is no number: "parsing GDAL_NODATA tag raised
+    ValueError") stay off the terminal; such a nodata is ignored (``_nodata``)."""
+    import logging
+
+    quiet = logging.getLogger("tifffile")
+    level = quiet.level
+    quiet.setLevel(logging.CRITICAL)
+    try:
+        return _geotiff_tags(path)
+    finally:
+        quiet.setLevel(level)
+
+
+def _geotiff_tags(path) -> dict:
     try:
         import tifffile
 
