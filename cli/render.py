@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import argparse
 
+from normaltools.choices import LIGHTING_SPACES, NORMALIZATIONS, SCENES, TANGENT_FRAMES
+
 from .options import add_common_options, field_of_view
 
-SCENE_NAMES = ("wall", "two-planes", "torus", "bump-vs-displaced", "mirrored")
 RENDER_FORMATS = (".png", ".exr")
 
 
@@ -50,11 +51,11 @@ def add_parser(subparsers):
     parser.add_argument("--diffuse", type=float, default=0.8, help="diffuse weight (default 0.8)")
     parser.add_argument("--specular", type=float, default=0.5, help="specular weight (default 0.5)")
     parser.add_argument("--shininess", type=float, default=32.0, metavar="K", help="Blinn exponent (default 32)")
-    parser.add_argument("--tangents", choices=("analytic", "lengyel", "mikktspace"), default="analytic",
+    parser.add_argument("--tangents", choices=tuple(TANGENT_FRAMES), default="analytic",
                         help="torus vertex frames (default analytic)")
-    parser.add_argument("--normalize", choices=("math", "cubemap"), default="math",
+    parser.add_argument("--normalize", choices=tuple(NORMALIZATIONS), default="math",
                         help="normalize l and h by normalize() (default) or a 64² normalization cube map")
-    parser.add_argument("--lighting", choices=("world", "tangent"), default="world",
+    parser.add_argument("--lighting", choices=tuple(LIGHTING_SPACES), default="world",
                         help="light in world space (default, exact) or in tangent space (the notes' way)")
     parser.add_argument("--supersample", type=int, default=1, metavar="N", help="N×N samples per pixel")
     parser.add_argument("--shadows", action="store_true", help="cast shadow rays")
@@ -115,9 +116,9 @@ def run(args) -> int:
     from normaltools.errors import UsageError
 
     if args.list:
-        from normaltools.render import SCENES
+        from normaltools.render import SCENES as listed  # with the line for mesh files
 
-        for name, text in SCENES.items():
+        for name, text in listed.items():
             print(f"{name:20s} {text}")
         return 0
     if args.scene is None or args.out is None:
@@ -128,8 +129,8 @@ def run(args) -> int:
     from normaltools.io.mesh import MESH_FORMATS
 
     mesh_file = Path(args.scene).suffix.lower() in MESH_FORMATS
-    if not mesh_file and args.scene not in SCENE_NAMES:
-        raise UsageError(f"unknown scene {args.scene!r}; choose one of {', '.join(SCENE_NAMES)} or a mesh file "
+    if not mesh_file and args.scene not in SCENES:
+        raise UsageError(f"unknown scene {args.scene!r}; choose one of {', '.join(SCENES)} or a mesh file "
                          "(--list describes them)")
     if (args.height is None) != (args.displace is None):
         raise UsageError("--height and --displace go together: give both, or neither")
@@ -145,84 +146,35 @@ def run(args) -> int:
     if out.is_file() and not args.overwrite:
         raise UsageError(f"{out} exists; add --overwrite to replace it")
 
-    from normaltools.raycast import Camera
-    from normaltools.render import scenes as library
-    from normaltools.render import render, side_by_side
-    from normaltools.shading import Light, Material
+    from normaltools.render import build_scene, render, side_by_side
+    from normaltools.shading import Material
 
     compute = {"backend": args.backend}
-    size = tuple(args.size)
+    if segments == "exact" and args.height is not None and args.scene == "torus":
+        raise UsageError("--segments exact draws the undisplaced analytic torus; give NS NT or auto")
     material = Material(ambient=args.ambient, diffuse=args.diffuse, specular=args.specular, shininess=args.shininess)
     normal_map = read_normal_map(args.normal_map, **compute) if args.normal_map else None
+    height = None
+    if args.height is not None:
+        from normaltools.height import height_from_image
+        from normaltools.io import read_image
+
+        height = height_from_image(read_image(args.height))
+    built = build_scene(args.scene, size=tuple(args.size), material=material, normal_map=normal_map,
+                        eye=args.eye, target=args.target, up=args.up, fov=args.fov, light=args.light,
+                        directional=args.directional, tangents=args.tangents, segments=segments, height=height,
+                        displace=args.displace, **compute)
+    scenes = built.scenes
     report = []
-    kwargs = {"size": size, "material": material}
-
-    def camera_for(default: Camera) -> Camera:
-        return Camera(eye=args.eye or default.eye, target=args.target or default.target, up=args.up or default.up,
-                      fov=default.fov if args.fov is None else args.fov, width=size[0], height=size[1])
-
-    if args.scene == "wall":
-        scenes = [library.wall_scene(normal_map=normal_map, **kwargs)]
-    elif args.scene == "two-planes":
-        scenes = list(library.two_planes_scenes(normal_map=normal_map, **kwargs))
-    elif args.scene == "mirrored":
-        scenes = list(library.mirrored_scenes(normal_map=normal_map, **kwargs))
-    elif args.scene == "torus":
-        camera = camera_for(library.torus_camera(size))
-        scene = library.torus_scene(segments=segments, tangents=args.tangents, normal_map=normal_map,
-                                    camera=camera, **kwargs, **compute)
-        if args.height is not None:
-            from normaltools.displacement import displace_torus
-            from normaltools.height import height_from_image
-            from normaltools.io import read_image
-
-            if segments == "exact":
-                raise UsageError("--segments exact draws the undisplaced analytic torus; give NS NT or auto")
-            displaced = displace_torus(scene.surface, height_from_image(read_image(args.height)),
-                                       scale=args.displace, **compute)
-            scene = scene.replace(surface=displaced.mesh)
-            report.append(f"displaced by {args.displace:g}·h ({displaced.folded_count} folded vertices)")
-        if segments == "auto":
-            from normaltools.torus import torus_segments_for_tolerance
-
-            chosen, epsilon = library.torus_segments_for_camera(camera, library.TORUS["major"], library.TORUS["minor"])
-            fine = torus_segments_for_tolerance(library.TORUS["major"], library.TORUS["minor"], 0.001)
-            check = library.verify_torus_tessellation(library.torus_mesh(chosen, **compute), camera, **compute)
-            report.append(
-                f"segments auto: {chosen[0]} × {chosen[1]} ({2 * chosen[0] * chosen[1]:,} triangles, chord error "
-                f"≤ {epsilon:.3g} = ½ pixel; {2 * fine[0] * fine[1] / (2 * chosen[0] * chosen[1]):.0f}× fewer than "
-                f"{2 * fine[0] * fine[1]:,} at tolerance 0.001); checked against the exact torus: "
-                f"≤ {check.max_pixels:.2f} px off, {check.off_silhouette} pixels differ away from the silhouette")
-        scenes = [scene]
-    elif args.scene == "bump-vs-displaced":
-        height = None
-        if args.height is not None:
-            from normaltools.height import height_from_image
-            from normaltools.io import read_image
-
-            height = height_from_image(read_image(args.height))
-        extra = {} if segments in ("auto", "exact") else {"segments": segments}
-        scenes = list(library.bump_vs_displaced_scenes(height=height, scale=args.displace or 0.25,
-                                                       camera=camera_for(library.torus_camera(size)),
-                                                       **extra, **kwargs, **compute))
-    else:
-        from normaltools.io import read_mesh
-
-        from normaltools.errors import InvalidDataError
-
-        mesh = read_mesh(args.scene).mesh
-        try:
-            scene = library.mesh_scene(mesh, normal_map=normal_map, **kwargs, **compute)
-        except InvalidDataError as error:  # name the file the problem is in
-            raise InvalidDataError(f"{args.scene}: {error}") from None
-        scenes = [scene.replace(camera=camera_for(scene.camera))]
-    if args.light is not None:
-        light = Light(tuple(args.light), directional=args.directional)
-        scenes = [s.replace(light=light) for s in scenes]
-    elif args.directional:
-        scenes = [s.replace(light=Light(s.light.position, directional=True)) for s in scenes]
-    if args.scene != "torus" and not mesh_file and args.scene != "bump-vs-displaced":
-        scenes = [s.replace(camera=camera_for(s.camera)) for s in scenes]
+    if built.folded_vertices is not None:
+        report.append(f"displaced by {args.displace:g}·h ({built.folded_vertices} folded vertices)")
+    if built.tessellation is not None:
+        chosen, epsilon, fine, check = built.tessellation
+        report.append(
+            f"segments auto: {chosen[0]} × {chosen[1]} ({2 * chosen[0] * chosen[1]:,} triangles, chord error "
+            f"≤ {epsilon:.3g} = ½ pixel; {2 * fine[0] * fine[1] / (2 * chosen[0] * chosen[1]):.0f}× fewer than "
+            f"{2 * fine[0] * fine[1]:,} at tolerance 0.001); checked against the exact torus: "
+            f"≤ {check.max_pixels:.2f} px off, {check.off_silhouette} pixels differ away from the silhouette")
 
     renders = [render(s, supersample=args.supersample, lighting=args.lighting, normalize=args.normalize,
                       shadows=args.shadows, **compute) for s in scenes]

@@ -16,7 +16,7 @@ The chain (docs/conventions.md "Ray casting" bake rays, "Shading (tangent space)
    exact inverse of the shading rule (``kernels/bake.cl``, or the NumPy reference), or kept in
    object space;
 5. padding: uncovered texels within ``padding`` texels (Chebyshev) of a covered one take its
-   value (host NumPy, SciPy's chessboard distance transform).
+   value (host NumPy, SciPy's chessboard distance transform: ``normaltools.dilation``).
 """
 
 from __future__ import annotations
@@ -28,6 +28,8 @@ from typing import NamedTuple
 import numpy as np
 
 from . import runtime
+from .choices import BAKE_SPACES, BAKE_TANGENTS  # the bases and spaces a bake offers (re-exported)
+from .dilation import dilate
 from .errors import InvalidDataError, UsageError
 from .frames import Mesh, vertex_normals
 from .reference import bake as reference
@@ -46,10 +48,6 @@ __all__ = [
     "tangent_to_object_map",
 ]
 
-#: Tangent bases a bake (and the conversions) can use.
-BAKE_TANGENTS = ("mikktspace", "lengyel")
-#: Spaces a baked map can be in.
-BAKE_SPACES = ("tangent", "object")
 #: Default front and rear distances, as a fraction of the low mesh's bounding-box diagonal.
 DEFAULT_DISTANCE = 0.02
 #: Samples cast per batch (the progress callback is called after each).
@@ -373,8 +371,8 @@ def bake_normals(low: Mesh, high: Mesh, size, *, tangents="mikktspace", front=No
         covered, normals, missed, height = _reduce(fine_covered, fine_normals, fine_missed, fine_height, size,
                                                    supersample)
         flat = np.float32([0, 0, 1])
-        normals, _ = reference.dilate(normals, covered, padding, flat)
-        height, _ = reference.dilate(height, covered, padding, np.float32(0))
+        normals, _ = dilate(normals, covered, padding, flat)
+        height, _ = dilate(height, covered, padding, np.float32(0))
         return BakeResult(normals.astype(np.float32), covered, missed, height.astype(np.float32))
 
     result = runtime.dispatch(backend, queue, opencl=lambda queue: bake("opencl", queue),

@@ -9,6 +9,9 @@ of every file it wrote and of what it printed on stdout.
     python tests/output_digests.py > after.txt       # on the new one
     diff before.txt after.txt                        # nothing: bit-identical
 
+What varies between runs of the same code is left out: the date OpenEXR and TIFF headers record
+(blanked in the bytes hashed), and in printed lines durations and the checkout's own path.
+
 ``--only SUBSTRING`` runs the cases whose name holds it; ``--backend numpy`` runs them all on the
 NumPy references as well (by default: the default device's OpenCL kernels).
 """
@@ -20,6 +23,7 @@ import contextlib
 import hashlib
 import io
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -40,6 +44,8 @@ CASES = [
     ("h2n-invert-max", ["height2normal", "{brick}", "o.png", "--invert-height", "--channel", "max"]),
     ("h2n-stream", ["height2normal", "{brick}", "o.png", "--stream"]),
     ("h2n-tiff", ["height2normal", "{brick}", "o.tif", "--bits", "16"]),
+    ("h2n-tiles-zarr", ["height2normal", "{brick}", "o.zarr", "--filter", "sobel5", "--border", "mirror"]),
+    ("h2n-tiles-zarr-xy", ["height2normal", "{bump}", "o.zarr", "--encoding", "xy", "--bits", "16"]),
     *[(f"h2n-dds-{fmt}", ["height2normal", "{brick}", "o.dds", "--format", fmt, "--mips"])
       for fmt in ("bc5", "bc5s", "bc3n", "bc1", "rgba8", "rg8", "rg16", "rgba16f")],
     ("h2n-dds-bc5-fast-legacy", ["height2normal", "{brick}", "o.dds", "--quality", "fast", "--dds-header", "legacy"]),
@@ -47,15 +53,28 @@ CASES = [
                                   "--border", "clamp"]),
     ("h2n-ktx2-bc5-roughness", ["height2normal", "{brick}", "o.ktx2", "--mips", "--roughness", "0.3"]),
     ("h2n-dds-roughness", ["height2normal", "{brick}", "o.dds", "--mips", "--roughness", "0.5"]),
+    ("h2n-dds-roughness-map", ["height2normal", "{bump}", "o.dds", "--mips", "--roughness-map", "{sinusoid}"]),
+    ("h2n-ktx2-roughness-map-kaiser", ["height2normal", "{sinusoid}", "o.ktx2", "--mips", "--mip-filter", "kaiser",
+                                       "--border", "mirror", "--roughness-map", "{bump}"]),
     *[(f"h2n-ktx2-{fmt}", ["height2normal", "{bump}", "o.ktx2", "--format", fmt, "--mips"])
       for fmt in ("bc5", "bc1", "rgba8", "rg16", "rgba16f")],
     ("convert-bc5-mips", ["convert", "{n}", "o.dds", "--mips"]),
     ("convert-ktx2-flip", ["convert", "{n}", "o.ktx2", "--format", "bc5", "--mips", "--flip-y"]),
+    *[(f"convert-{fmt}-{ext}", ["convert", "{brick}", f"o.{ext}", "--format", fmt, "--mips"])
+      for fmt in ("bc4", "bc4s", "r8") for ext in ("dds", "ktx2")],
+    ("convert-bc4-best-legacy", ["convert", "{bump}", "o.dds", "--format", "bc4", "--quality", "best",
+                                 "--dds-header", "legacy"]),
+    ("convert-bc4-fast-kaiser", ["convert", "{sinusoid}", "o.ktx2", "--format", "bc4", "--quality", "fast", "--mips",
+                                 "--mip-filter", "kaiser", "--border", "mirror"]),
+    ("convert-bc4-back", ["convert", "{h_bc4}", "o.png"]),
     ("convert-xy16", ["convert", "{n}", "o.png", "--encoding", "xy", "--bits", "16"]),
     ("convert-renormalize-oct", ["convert", "{n}", "o.exr", "--encoding", "oct", "--bits", "float", "--renormalize"]),
     ("normal2height-wrap", ["normal2height", "{n}", "o.exr"]),
     ("normal2height-reflect", ["normal2height", "{n}", "o.exr", "--border", "reflect", "--strength", "4"]),
     ("normal2height-png16", ["normal2height", "{n}", "o.png", "--filter", "sobel3"]),
+    *[(f"normal2height-{f}-{b}", ["normal2height", "{n}", "o.exr", "--filter", f, "--border", b])
+      for f in ("forward", "central", "sobel3", "scharr", "prewitt", "sobel5", "spectral")
+      for b in ("wrap", "reflect") if (f, b) != ("forward", "reflect")],
     *[(f"blend-{m}", ["blend", "{n}", "{n2}", "o.png", "--method", m, "--tile", "2", "2"])
       for m in ("rnm", "udn", "whiteout", "partial-derivative", "linear")],
     ("curvature", ["curvature", "{n}", "o.png"]),
@@ -69,6 +88,11 @@ CASES = [
     ("cubemap-ktx-snorm8", ["cubemap", "o.ktx", "--size", "8", "--encoding", "snorm8", "--filter", "nearest"]),
     ("cubemap-strip-float", ["cubemap", "o.exr", "--size", "8", "--layout", "strip", "--encoding", "float"]),
     ("cubemap-ktx2-half", ["cubemap", "o.ktx2", "--size", "8", "--encoding", "half"]),
+    # --storage is --encoding's new name (the old one stays for a release): the same bytes either way
+    ("cubemap-faces-half-storage", ["cubemap", "o.exr", "--size", "8", "--layout", "faces", "--storage", "half"]),
+    ("cubemap-ktx-snorm8-storage", ["cubemap", "o.ktx", "--size", "8", "--storage", "snorm8", "--filter", "nearest"]),
+    ("cubemap-strip-float-storage", ["cubemap", "o.exr", "--size", "8", "--layout", "strip", "--storage", "float"]),
+    ("cubemap-ktx2-half-storage", ["cubemap", "o.ktx2", "--size", "8", "--storage", "half"]),
     ("torus-glb", ["torus", "o.glb", "--segments", "24", "12"]),
     ("torus-obj-lengyel", ["torus", "o.obj", "--segments", "20", "10", "--tangents", "lengyel"]),
     ("torus-ply-averaged", ["torus", "o.ply", "--segments", "16", "8", "--normals", "averaged"]),
@@ -81,6 +105,19 @@ CASES = [
                                       "--normalize", "cubemap", "--lighting", "tangent"]),
     ("render-torus-lengyel", ["render", "torus", "o.png", "--size", "64", "48", "--tangents", "lengyel"]),
     ("render-mesh", ["render", "{mesh}", "o.png", "--size", "64", "48", "--normal-map", "{n}"]),
+    ("render-torus-displaced", ["render", "torus", "o.png", "--size", "64", "48", "--height", "{bump}", "--displace",
+                                "0.2", "--segments", "48", "16"]),
+    ("render-torus-auto-displaced", ["render", "torus", "o.png", "--size", "48", "32", "--height", "{bump}",
+                                     "--displace", "0.1", "--tangents", "mikktspace"]),
+    ("render-torus-exact-light", ["render", "torus", "o.png", "--size", "64", "48", "--segments", "exact", "--light",
+                                  "5", "5", "5", "--directional"]),
+    ("render-wall-camera", ["render", "wall", "o.png", "--size", "64", "48", "--eye", "0", "1", "5", "--fov", "30",
+                            "--directional", "--normal-map", "{n}"]),
+    ("render-two-planes-light", ["render", "two-planes", "o.png", "--size", "48", "32", "--light", "1", "2", "3"]),
+    ("render-bump-height", ["render", "bump-vs-displaced", "o.png", "--size", "48", "32", "--height", "{bump}",
+                            "--displace", "0.1", "--segments", "96", "32"]),
+    ("render-mesh-camera", ["render", "{mesh}", "o.png", "--size", "48", "32", "--eye", "0", "3", "3", "--target",
+                            "0", "0", "0", "--up", "0", "0", "1", "--light", "0", "5", "5"]),
     ("preview", ["preview", "{n}", "o.png", "--size", "64"]),
     ("preview-height", ["preview", "{bump}", "o.png", "--height", "--size", "48", "--y", "opengl"]),
     ("bake", ["bake", "{mesh}", "{mesh_hi}", "o.png", "--size", "64", "--front", "0.1", "--rear", "0.1"]),
@@ -91,17 +128,33 @@ CASES = [
 ]
 
 
+#: Containers whose bytes vary from run to run of the same code (a write time in the header,
+#: OpenEXR's threaded compression): digested by their pixels, dtype and shape instead.
+PIXEL_DIGESTS = (".exr", ".tif")
+
+
 def _digest(path: Path) -> str:
+    if path.suffix in PIXEL_DIGESTS:
+        from normaltools import read_image
+
+        pixels = read_image(path)
+        return "px:" + hashlib.sha256(f"{pixels.dtype}{pixels.shape}".encode() + pixels.tobytes()).hexdigest()[:16]
     return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
 
 
+def _untimed(printed: str) -> str:
+    """What a command printed, its elapsed times ("1.23 s") masked: they vary from run to run."""
+    return re.sub(r"\b\d+(\.\d+)? s\b", "T s", printed)
+
+
 def _inputs(folder: Path) -> dict[str, str]:
-    """The samples, plus a normal map and two meshes made with the installed code once per run."""
+    """The samples, plus a normal map, two meshes and a BC4 texture made with the installed code
+    once per run."""
     from normaltools.cli.main import main
 
     names = {"brick": str(SAMPLES / "brick.png"), "bump": str(SAMPLES / "bump.png"),
              "sinusoid": str(SAMPLES / "sinusoid.png"), "n": str(folder / "n.png"), "n2": str(folder / "n2.png"),
-             "mesh": str(folder / "low.obj"), "mesh_hi": str(folder / "high.glb")}
+             "mesh": str(folder / "low.obj"), "mesh_hi": str(folder / "high.glb"), "h_bc4": str(folder / "h.dds")}
     quiet = ["-q"]
     for argv in (["height2normal", names["brick"], names["n"]], ["height2normal", names["bump"], names["n2"]],
                  ["torus", names["mesh"], "--segments", "24", "12"],
@@ -110,6 +163,9 @@ def _inputs(folder: Path) -> dict[str, str]:
         with contextlib.redirect_stdout(io.StringIO()):
             if main(argv + quiet) != 0:
                 raise SystemExit(f"making the inputs failed: {' '.join(argv)}")
+    # a BC4 texture (made by the code under test; a commit before BC4 fails the one case using it)
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        main(["convert", names["bump"], names["h_bc4"], "--format", "bc4"] + quiet)
     return names
 
 
@@ -127,7 +183,7 @@ def run_cases(only: str | None, backend: str | None) -> list[str]:
             work.mkdir()
             args = [a.format(**names) for a in argv]
             args = [str(work / a) if a in ("o.png", "o.exr", "o.tif", "o.dds", "o.ktx2", "o.ktx", "o.glb",
-                                             "o.obj", "o.ply", "b.glb", "h.exr") else a for a in args]
+                                             "o.obj", "o.ply", "b.glb", "h.exr", "o.zarr") else a for a in args]
             if backend and args[0] not in ("torus", "render", "preview", "bake-torus"):
                 args += ["--backend", backend]
             out = io.StringIO()
@@ -135,6 +191,7 @@ def run_cases(only: str | None, backend: str | None) -> list[str]:
                 status = main(args)
             # the folder's own path varies from run to run: printed paths are made relative to it
             printed = out.getvalue().replace(str(work) + os.sep, "").replace(str(root) + os.sep, "")
+            printed = _untimed(printed.replace(str(SAMPLES), "samples"))
             files = sorted(p for p in work.rglob("*") if p.is_file())
             digests = " ".join(f"{p.relative_to(work)}={_digest(p)}" for p in files)
             stdout = hashlib.sha256(printed.encode()).hexdigest()[:16]
