@@ -417,10 +417,11 @@ def test_preview_labels_its_opengl_and_directx_columns(maps, monkeypatch):
     assert not np.array_equal(both[:size // 4, :size], both[:size // 4, right:])  # two different captions
 
 
-@pytest.mark.parametrize("dtype, nodata", [(np.uint16, 1000), (np.uint8, 0)])
+@pytest.mark.parametrize("dtype, nodata", [(np.uint16, 1000), (np.uint8, 0), (np.int16, -9999)])
 def test_integer_dem_nodata_streams_and_tiles_alike(tmp_path, dtype, nodata):
     """stream.py turned a band holding a nodata texel into raw float32 (1000.0) while bands
-    without stayed integers, scaled by 1/65535: one image mixed the two; dask.py scaled all."""
+    without stayed integers, scaled by 1/65535: one image mixed the two; dask.py scaled all.
+    An int16 DEM's nodata matched nothing on either path: OpenImageIO reads int16 as x / 32767."""
     tifffile = pytest.importorskip("tifffile")
     pytest.importorskip("dask")
     from normaltools import height_to_normal_map
@@ -439,11 +440,14 @@ def test_integer_dem_nodata_streams_and_tiles_alike(tmp_path, dtype, nodata):
     path = tmp_path / "dem.tif"
     tifffile.imwrite(path, raw, extratags=[(*tag, False) for tag in geo], photometric="minisblack", metadata=None)
 
-    scaled = nodata_to_nan(raw, nodata)
-    assert scaled.dtype == np.float32 and np.count_nonzero(np.isnan(scaled)) == 12
-    assert np.array_equal(scaled[~np.isnan(scaled)], unit_heights(raw)[raw != nodata])
+    if dtype != np.int16:
+        scaled = nodata_to_nan(raw, nodata)
+        assert scaled.dtype == np.float32 and np.count_nonzero(np.isnan(scaled)) == 12
+        assert np.array_equal(scaled[~np.isnan(scaled)], unit_heights(raw)[raw != nodata])
     options = {"strength": 4.0, "replace_nonfinite": 0.0, "bits": 16, "backend": "numpy"}
-    expected = height_to_normal_map(np.where(raw == nodata, np.float32(0), unit_heights(raw)), **options)
+    # as the whole-image reader reads the file (signed integers: float32 x / 32767, OpenImageIO's)
+    read = unit_heights(read_image(path)[:, :, 0])
+    expected = height_to_normal_map(np.where(raw == nodata, np.float32(0), read), **options)
     stream_height_to_normal_map(path, tmp_path / "streamed.tif", band_rows=16, **options)
     convert_tiled(path, tmp_path / "tiled.tif", tile=(16, 16), **options)
     for name in ("streamed.tif", "tiled.tif"):

@@ -109,7 +109,7 @@ class BandReader:
         self.geotiff, self.nodata = ({}, None)
         if os.path.splitext(path)[1].lower() in _TIFF:
             self.geotiff = read_geotiff_tags(path)
-            self.nodata = _nodata(self.geotiff.get(42113))
+            self.nodata = nodata_as_read(_nodata(self.geotiff.get(42113)), native)
 
     def read_rows(self, begin: int, end: int) -> np.ndarray:
         """Rows ``begin`` to ``end`` (exclusive) as an ``(end − begin, W, C)`` array."""
@@ -202,6 +202,19 @@ def _geotiff_tags(path) -> dict:
             return found
     except Exception:  # not a TIFF tifffile can parse: no georeferencing to keep
         return {}
+
+
+#: Signed integer types OpenImageIO reads as float32 x / max (int16 −9999 as −0.30515…), exactly.
+_SIGNED_AS_FLOAT = {"int8": 127, "int16": 32767}
+
+
+def nodata_as_read(nodata, native: str):
+    """GDAL's nodata (a stored value) as the readers return it from a file of ``native`` type:
+    the stored value itself, except for signed integers, which OpenImageIO returns as
+    ``float32(x) / float32(max)`` (an int16 DEM's nodata −9999 never matched its −0.30515…)."""
+    if nodata is None or native not in _SIGNED_AS_FLOAT:
+        return nodata
+    return float(np.float32(nodata) / np.float32(_SIGNED_AS_FLOAT[native]))
 
 
 def _nodata(entry):

@@ -95,7 +95,7 @@ def read_tiles(path, *, tile: int = DEFAULT_TILE, max_pixels=None) -> TileSource
     """
     import dask.array as da
 
-    from .bands import MAX_STREAM_PIXELS, read_geotiff_tags, _nodata
+    from .bands import MAX_STREAM_PIXELS, _nodata, nodata_as_read, read_geotiff_tags
     from .images import _oiio, _openable_name
     from .native import captured_native_stderr, oiio_error
 
@@ -143,7 +143,7 @@ def read_tiles(path, *, tile: int = DEFAULT_TILE, max_pixels=None) -> TileSource
     geotiff, nodata = {}, None
     if os.path.splitext(path)[1].lower() in _TIFF:
         geotiff = read_geotiff_tags(path)
-        nodata = _nodata(geotiff.get(42113))
+        nodata = nodata_as_read(_nodata(geotiff.get(42113)), native)
     return TileSource(array, parallelism, geotiff, nodata)
 
 
