@@ -210,14 +210,23 @@ def _convert_whole(source, target, *, options, encoding, bits, blue_channel, max
     return encoded.shape
 
 
+#: Rows a streamed conversion reads first to tell the image's kind (``kinds.check_kind``).
+KIND_SAMPLE_ROWS = 256
+
+
 def _convert_bands(source, target, *, options, encoding, bits, blue_channel, max_pixels, attributes,
                    overwrite, backend, client, strict=False):
     from .codec import STORAGE
     from .io import check_output_path
+    from .io.bands import BandReader
+    from .kinds import check_kind
     from .stream import check_stream_target, stream_height_to_normal_map
 
     check_stream_target(target)
     check_output_path(target, inputs=[source], dtype=STORAGE[bits][0], overwrite=overwrite)
+    with BandReader(source, max_pixels=max_pixels) as reader:  # the kind, from the top rows
+        top = reader.read_rows(0, min(reader.height, KIND_SAMPLE_ROWS))
+    check_kind(top, "height", name=source, strict=strict)
     with _named(source, unless=(source,)):
         return stream_height_to_normal_map(source, target, encoding=encoding, bits=bits, blue_channel=blue_channel,
                                            max_pixels=max_pixels, backend=backend, attributes=attributes,

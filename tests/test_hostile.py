@@ -530,3 +530,19 @@ def test_noise_on_stderr_is_gone(tmp_path, monkeypatch, capfd):
                 expect="tiny.obj: the low mesh is 1e-37 across")
         assert main(["height2normal", "dem.tif", "n.tif", "-q"]) == 0
     assert capfd.readouterr().err == ""
+
+
+def test_a_streamed_colour_image_warns_too(tmp_path, monkeypatch, capsys):
+    """The kind is told from the top rows when the image converts by bands (--stream, or sizes
+    the whole-image reader does not hold)."""
+    from normaltools.io import write_image
+
+    from test_kinds import _albedo
+
+    monkeypatch.chdir(tmp_path)
+    write_image(tmp_path / "albedo.png", _albedo())
+    assert main(["height2normal", "albedo.png", "a.png", "--stream", "-q"]) == 0
+    lines = [line for line in capsys.readouterr().err.splitlines() if line]
+    assert len(lines) == 1 and lines[0].startswith("albedo.png: looks like a colour image"), lines
+    refused(tmp_path, capsys, ["height2normal", "albedo.png", "b.png", "--stream", "--strict"],
+            expect="albedo.png: looks like a colour image, not a grey height map; refused (strict)")
