@@ -17,7 +17,7 @@ from pathlib import Path
 
 from normaltools.choices import BACKENDS, BITS, BORDERS, CHANNELS, ENCODINGS, FILTERS, Y_CONVENTIONS
 
-from .options import positive_int
+from .options import add_strict_option, positive_int
 from .texture_output import add_texture_options, is_texture_path, resolve_texture_args, write_texture_output
 
 SUFFIX = "_normal"
@@ -84,6 +84,7 @@ def add_parser(subparsers):
                         "extra; the workers must see the same paths); one image with a .tif or "
                         ".zarr OUT goes by tiles: each worker reads, computes and encodes its own")
     parser.add_argument("-q", "--quiet", action="store_true", help="print only errors")
+    add_strict_option(parser)
     add_texture_options(parser)  # OUT.dds / OUT.ktx2: --format, --mips, --quality, roughness
     parser.set_defaults(run=run)
     return parser
@@ -96,6 +97,7 @@ def run(args) -> int:
     from normaltools.height_files import converts_by_tiles
     from normaltools.height_filters import is_global_filter
     from normaltools.io import max_image_pixels
+    from normaltools.kinds import check_normal_map_output
 
     typed_encoding, typed_bits = args.encoding, args.bits  # a texture format must agree with these
     args.encoding, args.bits = args.encoding or "rgb", args.bits or "8"
@@ -117,6 +119,8 @@ def run(args) -> int:
     if args.jobs is None:
         args.jobs = runtime.core_count()
     jobs = _plan(args, bits)
+    for _, target in jobs:  # a lossy normal map is said (or refused) before anything is read
+        check_normal_map_output(target, strict=args.strict)
     resolve_texture_args(args, jobs[0][1], explicit_encoding=typed_encoding, explicit_bits=typed_bits,
                          inputs=[source for source, _ in jobs], batch=len(jobs) > 1)
     explicit = len(args.paths) == 2  # OUT named on the command line, not NAME_normal.*
@@ -331,10 +335,11 @@ def _cluster(address):
             raise UsageError(f"--scheduler {address}: give local or local:N with N workers (N > 0)")
         # Worker processes (started by spawning, so no OpenCL state is forked), one thread each
         # (the kernels use every core of the process), on the loopback interface only.
-        # Their log lines stay below errors (a tile cancelled after another failed is no news:
-        # the failure is the one line the command prints).
+        # Their log lines stay below critical: a task's failure ("Compute Failed" and its
+        # traceback, logged as an error by the worker) comes back to this process and is the one
+        # line the command prints, and a tile cancelled after another failed is no news.
         cluster = LocalCluster(n_workers=int(count), threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None, silence_logs=logging.ERROR)
+                               dashboard_address=None, silence_logs=logging.CRITICAL)
         client = Client(cluster)
         client.close = lambda close=client.close: (close(), cluster.close())
         return client
@@ -387,7 +392,8 @@ def _plan(args, bits):
         if explicit_output is not None:
             target = explicit_output
         else:
-            target = (out_dir or source.parent) / _default_name(source, extension, args.keep_extension)
+            own = ".zarr" if is_zarr_store(source) and not args.format else extension  # a store → a store
+            target = (out_dir or source.parent) / _default_name(source, own, args.keep_extension)
         jobs.append((source, target))
     _check_distinct(jobs, args.keep_extension)
     sources = [source for source, _ in jobs]
@@ -443,7 +449,7 @@ def _convert(source, target, args, bits, *, explicit=False):
             return _write_texture(source, target, args, overwrite=overwrite)
     return convert_height_file(source, target, options=args.height_options, encoding=args.encoding, bits=bits,
                                mode=mode, max_pixels=args.max_pixels, attributes=_writer_settings(args, target),
-                               overwrite=overwrite, backend=args.backend).shape
+                               overwrite=overwrite, strict=getattr(args, "strict", False), backend=args.backend).shape
 
 
 def _write_texture(source, target, args, *, overwrite):
@@ -451,9 +457,11 @@ def _write_texture(source, target, args, *, overwrite):
     from normaltools import height_to_normal, read_image
     from normaltools.errors import NormaltoolsError
     from normaltools.io import check_output_path
+    from normaltools.kinds import check_kind
 
     check_output_path(target, inputs=[source], dtype=None)
     image = read_image(source, max_pixels=args.max_pixels)
+    check_kind(image, "height", name=source, strict=getattr(args, "strict", False))
     try:
         normals = height_to_normal(image, backend=args.backend, **args.height_options.keywords())
     except NormaltoolsError as error:

@@ -21,6 +21,7 @@ The chain (docs/conventions.md "Ray casting" bake rays, "Shading (tangent space)
 
 from __future__ import annotations
 
+import logging
 import math
 from typing import NamedTuple
 
@@ -33,7 +34,10 @@ from .errors import InvalidDataError, UsageError
 from .frames import Mesh, vertex_normals
 from .reference import bake as reference
 
+log = logging.getLogger("normaltools")
+
 __all__ = [
+    "miss_hint",
     "BakeResult",
     "BAKE_TANGENTS",
     "BAKE_SPACES",
@@ -73,6 +77,22 @@ class BakeResult(NamedTuple):
         return int(np.count_nonzero(self.missed))
 
 
+#: Largest |position| or |uv| of a bake's meshes: MikkTSpace's and the ray cast's float32 products
+#: overflow beyond it.
+MAX_COORDINATE = 1e18
+#: Smallest extent of a bake's low and high meshes (the render's bound, render.scenes.MIN_EXTENT):
+#: float32 products of smaller coordinates underflow (a mesh scaled by 1e-37 missed every ray).
+MIN_EXTENT = 1e-12
+
+
+def check_bake_mesh(mesh, role: str) -> None:
+    """``InvalidDataError`` (or ``UsageError`` for what is no mesh) for a mesh that cannot take
+    ``role`` ("low", "high" or "cage") in a bake: positions and (F, 3) triangles within them,
+    finite attributes, coordinates and uv within ±``MAX_COORDINATE``, uv on the low mesh, a
+    triangle with an area on the low and high meshes, and one with an area in uv on the low mesh. The command line names the file."""
+    _check_mesh(role, mesh, need_uv=role == "low")
+
+
 def _check_mesh(name, mesh, *, need_uv):
     if not isinstance(mesh, Mesh):
         raise UsageError(f"{name} must be a Mesh, not {type(mesh).__name__}")
@@ -92,6 +112,31 @@ def _check_mesh(name, mesh, *, need_uv):
         values = getattr(mesh, attribute)
         if values is not None and not np.isfinite(np.asarray(values, np.float64)).all():
             raise InvalidDataError(f"the {name} mesh's {attribute} contain NaN or infinite values")
+    for attribute in ("positions", "uv"):
+        values = getattr(mesh, attribute)
+        if values is not None and np.abs(np.asarray(values, np.float64)).max(initial=0) > MAX_COORDINATE:
+            raise InvalidDataError(f"the {name} mesh's {attribute} reach beyond ±{MAX_COORDINATE:g}, which "
+                                   "overflows the bake's float32 arithmetic; scale the mesh down")
+    if name in ("low", "high"):
+        corners = positions.astype(np.float64)[indices]
+        areas = np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
+        if not np.any(areas > 0):
+            purpose = "to bake from" if name == "low" else "for the rays to hit"
+            raise InvalidDataError(f"every one of the {name} mesh's {len(indices):,} triangles has zero area: "
+                                   f"there is no surface {purpose}")
+    if name in ("low", "high"):
+        used = positions.astype(np.float64)[np.unique(indices)]
+        extent = float(np.max(used.max(axis=0) - used.min(axis=0)))
+        if extent < MIN_EXTENT:
+            raise InvalidDataError(f"the {name} mesh is {extent:.3g} across, smaller than the {MIN_EXTENT:g} the "
+                                   "bake's float32 ray cast resolves; scale the meshes up")
+    if need_uv:
+        uv = np.asarray(mesh.uv, np.float64)[indices]
+        uv_areas = np.abs((uv[:, 1, 0] - uv[:, 0, 0]) * (uv[:, 2, 1] - uv[:, 0, 1])
+                          - (uv[:, 2, 0] - uv[:, 0, 0]) * (uv[:, 1, 1] - uv[:, 0, 1]))
+        if not np.any(uv_areas > 0):
+            raise InvalidDataError(f"every one of the {name} mesh's {len(indices):,} triangles has zero area in "
+                                   "uv: no texel is covered, there is nothing to bake")
 
 
 def mesh_with_tangents(mesh: Mesh, tangents="mikktspace", *, backend=None, queue=None) -> tuple[Mesh, np.ndarray]:
@@ -335,8 +380,38 @@ def bake_normals(low: Mesh, high: Mesh, size, *, tangents="mikktspace", front=No
         height, _ = dilate(height, covered, padding, np.float32(0))
         return BakeResult(normals.astype(np.float32), covered, missed, height.astype(np.float32))
 
-    return runtime.dispatch(backend, queue, opencl=lambda queue: bake("opencl", queue),
-                            numpy=lambda: bake("numpy", None))
+    result = runtime.dispatch(backend, queue, opencl=lambda queue: bake("opencl", queue),
+                              numpy=lambda: bake("numpy", None))
+    if result.missed_count:
+        log.warning("%s", miss_hint(result, front=None if cage is not None else front, rear=rear))
+    return result
+
+
+def miss_hint(result: BakeResult, *, front, rear) -> str:
+    """One line on a bake's misses: how many, the distances their rays covered, the range of
+    the hits' heights (``result.height``) and which distance to raise when the hits reach it
+    (3/4 of the way or more: the high surface likely goes on past it). ``front`` None: the rays
+    started on a cage."""
+    missed, covered = result.missed_count, int(np.count_nonzero(result.covered))
+    start = "the cage" if front is None else f"{front:.4g} above"
+    line = (f"{missed:,} of {covered:,} covered texels missed the high mesh (rays from {start} to {rear:.4g} "
+            "below the low surface)")
+    heights = result.height[result.covered & ~result.missed]
+    if heights.size == 0:
+        wider = f"--rear {4 * rear:.4g}" + ("" if front is None else f" --front {4 * front:.4g}")
+        return f"{line}; no ray hit: is the high mesh where the low one is? try {wider}"
+    low, high = float(heights.min()), float(heights.max())
+    line += f"; the hits lie {low:+.4g} … {high:+.4g} from it"
+    raise_ = []
+    if front is not None and high >= 0.75 * front:
+        raise_.append(f"--front {2 * max(front, high):.4g}")
+    if -low >= 0.75 * rear:
+        raise_.append(f"--rear {2 * max(rear, -low):.4g}")
+    if front is None and not raise_ and high >= 0:
+        return f"{line}: the misses may lie outside the cage; give a larger cage or a larger --rear"
+    if raise_:
+        return f"{line}, up to the limit: try {' '.join(raise_)}"
+    return f"{line}, well inside both distances: the misses look like holes in the high mesh"
 
 
 def _reduce(covered, normals, missed, height, size, s):

@@ -18,12 +18,14 @@ GeoTIFF inputs: the GDAL_NODATA value counts as a non-finite height (an error, o
 from __future__ import annotations
 
 import logging
+import os
+from pathlib import Path
 
 import numpy as np
 
 from .borders import border_index
 from .errors import UsageError
-from .height import filter_radius, height_band_to_normal_map
+from .height import filter_radius, height_band_to_normal_map, nodata_to_nan
 from .height_filters import is_global_filter
 
 __all__ = [
@@ -36,6 +38,15 @@ log = logging.getLogger("normaltools")
 #: Bytes of output per band by default: large enough that per-band costs vanish, small enough
 #: that a 32768-wide row band stays far below a gigabyte with everything else it needs.
 BAND_BYTES = 48 * 2**20
+
+
+def check_stream_target(target) -> None:
+    """``UsageError`` for an output that cannot be written by bands: a GPU texture, whose mip
+    chain and blocks are made from the whole image (its extension alone said "cannot write")."""
+    target = os.fsdecode(os.fspath(target))
+    if Path(target).suffix.lower() in (".dds", ".ktx2"):
+        raise UsageError(f"{target}: a GPU texture (.dds, .ktx2) is made from the whole image (its mip chain "
+                         "and blocks), not by bands; convert it without --stream")
 
 
 def stream_height_to_normal_map(source, target, *, band_rows: int | None = None, encoding: str = "rgb",
@@ -73,6 +84,7 @@ def stream_height_to_normal_map(source, target, *, band_rows: int | None = None,
     from . import codec
     from .io.bands import BandReader, write_bands
 
+    check_stream_target(target)
     filter = options.get("filter", "sobel3")
     border = options.get("border", "wrap")
     if is_global_filter(filter):
@@ -95,8 +107,8 @@ def stream_height_to_normal_map(source, target, *, band_rows: int | None = None,
             for r0 in range(0, height, band_rows):
                 r1 = min(height, r0 + band_rows)
                 block = rows.block(r0, r1)
-                if nodata is not None:
-                    block = _nodata_to_nan(block, nodata)
+                if nodata is not None:  # every band scaled alike, nodata compared before the scaling
+                    block = nodata_to_nan(block, nodata)
                 band = height_band_to_normal_map(block, halo=radius, encoding=encoding, bits=bits, alpha=alpha,
                                                  backend=backend, queue=queue, **options)
                 if band.shape[2] < channels:
@@ -155,16 +167,6 @@ def _offer(items, stop, entry) -> bool:
         except queue.Full:
             continue
     return False
-
-
-def _nodata_to_nan(block, nodata):
-    """GDAL's nodata heights as NaN (non-finite heights: refused or replaced downstream)."""
-    if block.dtype.kind != "f":
-        block = block.astype(np.float32) if np.any(block == nodata) else block
-    missing = block == nodata
-    if np.any(missing):
-        block = np.where(missing, np.nan, block).astype(block.dtype)
-    return block
 
 
 class _HaloRows:

@@ -13,6 +13,7 @@ import os
 from pathlib import Path
 
 from ..errors import ImageFileError, UsageError
+from .files import check_input_file
 from .images import MAX_PIXELS_VARIABLE, check_output_path, max_image_pixels
 from .publish import publication
 
@@ -35,6 +36,7 @@ def write_chunks(path, chunks, *, inputs=(), overwrite=True, transaction=None) -
 
 def read_bytes(path) -> bytes:
     """The whole file at ``path``; an `OSError` becomes an `ImageFileError` naming it."""
+    path = check_input_file(path)  # a FIFO or a device (a link to /dev/zero) would block or never end
     try:
         return Path(path).read_bytes()
     except OSError as error:
@@ -43,6 +45,7 @@ def read_bytes(path) -> bytes:
 
 def read_head(path, count: int) -> bytes:
     """The first ``count`` bytes of ``path`` (fewer if the file is shorter)."""
+    path = check_input_file(path)  # a FIFO would block the open, a device never end
     try:
         with open(path, "rb") as file:
             return file.read(count)

@@ -30,6 +30,7 @@ import numpy as np
 from ..errors import ImageFileError, InvalidDataError, UsageError
 from . import png
 from ..native import captured_native_stderr, oiio_error, one_line
+from .files import check_input_file
 from .publish import publication
 
 __all__ = [
@@ -119,15 +120,7 @@ def read_image(path, *, max_pixels=None) -> np.ndarray:
         The image has no pixels.
     """
     oiio = oiio_module()
-    path = os.fsdecode(os.fspath(path))
-    if not os.path.exists(path):
-        raise ImageFileError(f"{path}: file not found")
-    if os.path.isdir(path):
-        raise ImageFileError(f"{path}: is a folder, not an image file")
-    if not os.path.isfile(path):  # a FIFO or a device could block or never end
-        raise ImageFileError(f"{path}: not a regular file")
-    if not os.access(path, os.R_OK):
-        raise ImageFileError(f"{path}: not readable (check its permissions)")
+    path = check_input_file(path, what="image file")  # a FIFO or a device would block or never end
     limit = max_image_pixels() if max_pixels is None else int(max_pixels)
     if limit <= 0:
         raise UsageError(f"max_pixels must be a positive number of pixels, not {max_pixels!r}")
@@ -422,6 +415,8 @@ def write_image(path, pixels, *, inputs=(), attributes=None, overwrite=True, tra
         staged = joined.stage(path, overwrite=overwrite)
         try:
             stage_image(staged, pixels, attributes=attributes)
+            if transaction is not None:  # one of many outputs: checked now, its descriptor closed
+                staged.park()
         except ImageFileError:
             raise
         except OSError as error:

@@ -14,7 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..choices import SCENES as SCENE_NAMES
-from ..errors import UsageError
+from ..errors import InvalidDataError, UsageError
 from ..frames import Mesh
 from ..raycast import Camera
 from ..shading import Light, Material
@@ -171,11 +171,39 @@ def torus_segments_for_camera(camera: Camera, major, minor, *, pixels=0.5):
     return torus_segments_for_tolerance(major, minor, epsilon), epsilon
 
 
+#: Peak bytes a render holds per triangle (the mesh and its frames, the BVH, the kernels' copies):
+#: ``render torus --segments 1200 1200`` (2.88 M triangles) peaked at 3.2 GB on OpenCL, 600 600
+#: at 0.93 GB (``/usr/bin/time -f %M``), ≈ 1050 B per triangle above the interpreter.
+RENDER_BYTES_PER_TRIANGLE = 1100
+
+
+def check_render_size(triangles: int, *, what: str = "the mesh", error=InvalidDataError) -> None:
+    """Refuse (``error``) a render of more triangles than the memory available holds
+    (``RENDER_BYTES_PER_TRIANGLE`` each), before anything is built."""
+    from ..io.images import available_memory
+
+    needed, available = int(triangles) * RENDER_BYTES_PER_TRIANGLE, available_memory()
+    if needed > available:
+        raise error(f"{what}: {int(triangles):,} triangles take about {needed / 2**30:.1f} GiB to render, "
+                    f"more than the {available / 2**30:.1f} GiB of memory available")
+
+
+def _check_torus_segments(segments, *, tori=1) -> None:
+    """``check_render_size`` for ``tori`` tori of ``segments`` (n_s, n_t), as a usage error
+    (segments that are not two whole numbers are the tessellation's to refuse)."""
+    if isinstance(segments, (tuple, list)) and len(segments) == 2 and \
+            all(isinstance(n, (int, np.integer)) for n in segments):
+        what = f"a torus of {segments[0]} × {segments[1]} segments" if tori == 1 else \
+            f"{tori} tori of {segments[0]} × {segments[1]} segments"
+        check_render_size(2 * tori * int(segments[0]) * int(segments[1]), what=what, error=UsageError)
+
+
 def torus_mesh(segments, *, major=TORUS["major"], minor=TORUS["minor"], uv_scale=TORUS["uv_scale"],
                tangents="analytic", backend=None, queue=None):
     """The tessellated torus with analytic vertex frames, Lengyel's welded across the seams, or MikkTSpace's."""
     from ..torus import tessellate_torus
 
+    _check_torus_segments(segments)
     mesh = tessellate_torus(major, minor, segments=segments, uv_scale=uv_scale, backend=backend, queue=queue)
     if tangents == "lengyel":
         mesh, _ = mesh.with_lengyel_tangents(weld=mesh.weld, backend=backend, queue=queue)
@@ -227,6 +255,7 @@ def bump_vs_displaced_scenes(*, size=(256, 256), height=None, scale=0.25, segmen
     from ..torus import tessellate_torus
 
     height = brick_height(128) if height is None else height
+    _check_torus_segments(segments, tori=2)
     mesh = tessellate_torus(TORUS["major"], TORUS["minor"], segments=segments, uv_scale=TORUS["uv_scale"],
                             backend=backend, queue=queue)
     pair = bump_and_displacement(mesh, height, scale=scale, backend=backend, queue=queue)
@@ -259,13 +288,43 @@ def mirrored_scenes(*, size=(256, 256), normal_map=None, light=None, material=Ma
                  for label, honour in (("w honoured", True), ("w ignored", False)))
 
 
+def _unit_where_far(vectors, unit, valid):
+    """``vectors`` with the rows far from unit length (|length − 1| > 1e-3; a file's 4.5e23
+    overflows the shading's squares) replaced by ``unit``'s; rows near it are kept bit for bit."""
+    length = np.linalg.norm(np.asarray(vectors, np.float64), axis=1)
+    far = valid & (np.abs(length - 1) > 1e-3)
+    return np.where(far[:, None], unit, vectors).astype(vectors.dtype) if far.any() else vectors
+
+
 def prepare_mesh(mesh: Mesh, *, backend=None, queue=None) -> Mesh:
-    """A mesh ready to shade: vertex normals if missing, Lengyel tangents if missing (uv needed),
-    otherwise zero uv and Duff's orthonormal frame (no map can be applied meaningfully)."""
+    """A mesh ready to shade: vertex normals where missing or of zero length (area-weighted, as
+    the bake computes them) and made unit where far from it; Lengyel tangents if missing or of
+    zero length (uv needed), otherwise zero uv and Duff's orthonormal frame (no map can be
+    applied meaningfully); a tangent's w is taken as its sign, tangents without uv get zero uv."""
     from ..frames import lengyel_tangents, orthonormal_basis, vertex_normals
+    from ..vectors import unitize
 
     if mesh.normals is None:
-        mesh = mesh.replace(normals=vertex_normals(mesh.positions, mesh.indices, backend=backend, queue=queue))
+        mesh = mesh.replace(normals=vertex_normals(mesh.positions, mesh.indices, backend=backend, queue=queue)[0])
+    else:
+        normals = np.asarray(mesh.normals)
+        unit, valid = unitize(normals)
+        if not valid.all():  # a file's (0, 0, 0) normals: the computed ones there
+            computed = vertex_normals(mesh.positions, mesh.indices, backend=backend, queue=queue)[0]
+            normals = np.where(valid[:, None], normals, computed).astype(normals.dtype)
+        mesh = mesh.replace(normals=_unit_where_far(normals, unit, valid))
+    if mesh.tangents is not None:
+        tangents = np.asarray(mesh.tangents)
+        if not unitize(tangents[:, :3])[1].all():  # a file's (0, 0, 0) tangents: computed instead
+            mesh = mesh.replace(tangents=None)
+        else:  # w is a sign (B = w·cross(N, T)): a file's 1e38 is +1
+            unit, valid = unitize(tangents[:, :3])
+            signs = np.where(tangents[:, 3] < 0, -1, 1).astype(tangents.dtype)[:, None]
+            fixed = np.concatenate([_unit_where_far(tangents[:, :3], unit, valid), signs], axis=1)
+            if not np.array_equal(fixed, tangents):
+                mesh = mesh.replace(tangents=fixed)
+    if mesh.tangents is not None and mesh.uv is None:  # tangents without uv: no map applies
+        mesh = mesh.replace(uv=np.zeros((mesh.vertex_count, 2), np.float32))
     if mesh.tangents is None:
         if mesh.uv is not None:
             frames = lengyel_tangents(mesh.positions, mesh.normals, mesh.uv, mesh.indices, backend=backend,
@@ -278,13 +337,50 @@ def prepare_mesh(mesh: Mesh, *, backend=None, queue=None) -> Mesh:
     return mesh
 
 
+#: Largest |coordinate| of a mesh to render (MikkTSpace's and the bake's bound): the ray cast's
+#: float32 squared distances and cross products stay finite below it.
+MAX_COORDINATE = 1e18
+#: Smallest extent (the bounding box's largest side) of a mesh to render: the ray cast's float32
+#: products of coordinates underflow below ≈ 1e-15 (a unit triangle scaled to 1e-16 showed
+#: nothing), so smaller meshes are refused, with three orders of magnitude to spare.
+MIN_EXTENT = 1e-12
+
+
+def check_renderable(mesh: Mesh) -> None:
+    """``InvalidDataError`` for a mesh that shows nothing or cannot be ray cast: no triangles,
+    coordinates beyond ±``MAX_COORDINATE``, no triangle with an area, or less than ``MIN_EXTENT``
+    across."""
+    positions = np.asarray(mesh.positions, np.float64)
+    indices = np.asarray(mesh.indices)
+    if indices.size == 0 or len(positions) == 0:
+        raise InvalidDataError("the mesh has no triangles: there is nothing to render")
+    if np.abs(positions).max() > MAX_COORDINATE:
+        raise InvalidDataError(f"the mesh has coordinates beyond ±{MAX_COORDINATE:g}, which overflow the ray "
+                               "cast's float32 arithmetic; scale it down")
+    if indices.ndim == 2 and indices.shape[1] == 3 and np.issubdtype(indices.dtype, np.integer) \
+            and 0 <= indices.min() and indices.max() < len(positions):
+        corners = positions[indices]
+        areas = np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
+        if not np.any(areas > 0):
+            raise InvalidDataError(f"every one of the mesh's {len(indices):,} triangles has zero area: there is "
+                                   "nothing to render")
+    extent = float(np.max(positions.max(axis=0) - positions.min(axis=0)))
+    if extent < MIN_EXTENT:
+        raise InvalidDataError(f"the mesh is {extent:.3g} across, smaller than the {MIN_EXTENT:g} a float32 ray "
+                               "cast resolves; scale it up")
+
+
 def mesh_scene(mesh: Mesh, *, size=(256, 256), normal_map=None, camera=None, light=None,
                material=Material(), backend=None, queue=None) -> Scene:
-    """Any mesh, framed from +Z (y up, glTF's front) unless a camera is given; no map by default."""
+    """Any mesh, framed from +Z (y up, glTF's front) unless a camera is given; no map by default.
+    Missing normals and tangents are computed as ``prepare_mesh`` says; a mesh with nothing to
+    render is refused (``check_renderable``)."""
+    check_renderable(mesh)
+    check_render_size(len(mesh.indices))
     mesh = prepare_mesh(mesh, backend=backend, queue=queue)
-    low, high = mesh.positions.min(axis=0), mesh.positions.max(axis=0)
+    low, high = mesh.positions.min(axis=0).astype(np.float64), mesh.positions.max(axis=0).astype(np.float64)
     centre = (low + high) / 2
-    radius = max(float(np.linalg.norm(high - low)) / 2, 1e-6)
+    radius = float(np.linalg.norm(high - low)) / 2
     if camera is None:
         distance = radius / math.sin(math.radians(45) / 2) * 1.05
         camera = Camera(eye=centre + distance * np.array([0.25, 0.35, 0.9]) / np.linalg.norm([0.25, 0.35, 0.9]),
@@ -501,7 +597,11 @@ def build_scene(name, *, size=(256, 256), normal_map=None, material=Material(), 
     else:
         from ..io import read_mesh
 
-        scene = mesh_scene(read_mesh(name).mesh, normal_map=normal_map, **kwargs, **compute)
+        mesh = read_mesh(name).mesh
+        try:
+            scene = mesh_scene(mesh, normal_map=normal_map, **kwargs, **compute)
+        except InvalidDataError as error:  # a mesh with nothing to render: said with its file's name
+            raise InvalidDataError(f"{name}: {error}") from None
         scenes = [scene.replace(camera=camera_for(scene.camera))]
     if light is not None:
         scenes = [s.replace(light=Light(tuple(light), directional=directional)) for s in scenes]
