@@ -50,6 +50,9 @@ __all__ = [
     "BATCH",
     "change_frame_options",
     "program_variants",
+    "MAX_COORDINATE",
+    "MIN_EXTENT",
+    "check_bake_mesh",
 ]
 
 #: Default front and rear distances, as a fraction of the low mesh's bounding-box diagonal.

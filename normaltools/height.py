@@ -45,6 +45,7 @@ __all__ = [
     "kernel_build",
     "local_size",
     "HeightOptions",
+    "nodata_to_nan",
 ]
 
 log = logging.getLogger("normaltools")

@@ -37,6 +37,7 @@ __all__ = [
     "converts_by_tiles",
     "convert_height_file",
     "file_errors",
+    "KIND_SAMPLE_ROWS",
 ]
 
 #: Images of more pixels than this stream by bands unless a pixel limit is given (8192²: the

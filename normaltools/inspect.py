@@ -51,6 +51,10 @@ __all__ = [
     "repair_normal_map",
     "energy_options",
     "program_variants",
+    "FLOAT_LIMIT",
+    "unit_values",
+    "strided_sample",
+    "srgb_scores",
 ]
 
 #: The srgb verdicts → the transfer that repairs the stored values.
@@ -140,7 +144,8 @@ def linear_to_srgb(v):
 _REPAIRS = {"none": lambda c: np.asarray(c, np.float32), "decoded": linear_to_srgb, "encoded": srgb_to_linear}
 
 
-def _unit_values(image):
+def unit_values(image):
+    """An image's values as float32 in [0, 1] for unsigned integers (code / max), else as stored."""
     image = np.asarray(image)
     if image.dtype.kind == "u":
         return image.astype(np.float32) / np.float32(np.iinfo(image.dtype).max)
@@ -217,7 +222,7 @@ def _inspect(image, backend, queue) -> NormalMapReport:
         return NormalMapReport(nothing, Finding("unknown", 0.0, {"reason": "one channel"}),
                                Finding("not a normal map", 1.0, {"channels": 1}), nothing,
                                Finding(statistics.pop("verdict"), 1.0, statistics))
-    unit = _unit_values(values)
+    unit = unit_values(values)
     srgb = _srgb_finding(unit, layout)
     repaired = _REPAIRS[srgb.verdict](unit)
     # without an sRGB repair the codec decodes the stored codes themselves (fewer bytes to read)
@@ -229,13 +234,16 @@ def _inspect(image, backend, queue) -> NormalMapReport:
     return NormalMapReport(convention, srgb, encoding, tiling, Finding(statistics.pop("verdict"), 1.0, statistics))
 
 
-def _sample(unit):
+def strided_sample(unit):
+    """Every k-th row and column of ``unit``, so at most about ``SAMPLE_SIDE``² texels."""
     rows, cols = unit.shape[:2]
     return unit[:: max(1, rows // SAMPLE_SIDE), :: max(1, cols // SAMPLE_SIDE)]
 
 
-def _srgb_scores(unit, layout):
-    sample = _sample(unit).reshape(-1, unit.shape[2])
+def srgb_scores(unit, layout):
+    """Per sRGB reading (``SRGB_VERDICTS``' repairs): how far the strided sample's vectors are
+    from unit length read that way (median |length − 1|; ``layout`` "two": x, y only)."""
+    sample = strided_sample(unit).reshape(-1, unit.shape[2])
     scores = {}
     for verdict, repair in _REPAIRS.items():
         c = repair(sample) * 2 - 1
@@ -247,7 +255,7 @@ def _srgb_scores(unit, layout):
 
 
 def _srgb_finding(unit, layout):
-    scores = _srgb_scores(unit, layout)
+    scores = srgb_scores(unit, layout)
     ranked = sorted(scores, key=scores.get)
     best, second = ranked[0], ranked[1]
     confidence = 1.0 - scores[best] / scores[second] if scores[second] > 0 else 0.0
@@ -401,7 +409,7 @@ def _statistics(image, values, layout):
         stats.update(verdict="not normalized", median_length_error=1.0, fraction_z_negative=0.0,
                      steepest_degrees=0.0, length_histogram={"edges": [], "counts": []})
         return stats
-    c = _unit_values(values) * np.float32(2) - np.float32(1)
+    c = unit_values(values) * np.float32(2) - np.float32(1)
     x, y = c[..., 0], c[..., 1]
     if layout == "three":
         z = c[..., 2]
@@ -461,7 +469,7 @@ def repair_normal_map(image, report: NormalMapReport, *, y: str = "opengl", bits
     if encoding not in ("rgb", "xy", "oct"):
         raise InvalidDataError(f"cannot repair: the encoding is {encoding!r}")
     values, layout = _colour_channels(image)
-    repaired = _REPAIRS[report.srgb.verdict](_unit_values(values))
+    repaired = _REPAIRS[report.srgb.verdict](unit_values(values))
     if bits is None:
         bits = {"uint8": 8, "uint16": 16, "float16": "half"}.get(image.dtype.name, "float")
     elif bits not in STORAGE:
@@ -479,9 +487,9 @@ def repair_normal_map(image, report: NormalMapReport, *, y: str = "opengl", bits
     if image.dtype == dtype:
         out = image.copy()
     elif dtype.kind == "u":  # the other channels (alpha) keep their unit value
-        out = np.rint(np.clip(_unit_values(image), 0, 1) * np.iinfo(dtype).max).astype(dtype)
+        out = np.rint(np.clip(unit_values(image), 0, 1) * np.iinfo(dtype).max).astype(dtype)
     else:
-        out = _unit_values(image).astype(dtype)
+        out = unit_values(image).astype(dtype)
     out[:, :, : encoded.shape[2]] = encoded
     return out
 

@@ -26,6 +26,8 @@ import numpy as np
 
 from .errors import InvalidDataError
 
+__all__ = ["KINDS", "TWO_CHANNEL_CENTRE", "LOSSY_OUTPUTS", "image_kind", "check_kind", "check_normal_map_output"]
+
 log = logging.getLogger("normaltools")
 
 #: The kinds ``image_kind`` tells apart ("unknown": NaN or infinite texels).
@@ -65,23 +67,23 @@ def image_kind(image) -> str:
     str
         One of ``KINDS`` (the module docstring gives the rules).
     """
-    from .inspect import NOT_NORMAL_LENGTH_ERROR, _sample, _srgb_scores, _unit_values
+    from .inspect import NOT_NORMAL_LENGTH_ERROR, strided_sample, srgb_scores, unit_values
 
     image = np.asarray(image)
     if image.ndim == 2 or image.shape[2] < 3 or 0 in image.shape:
         return "height"
-    sample = _sample(image[:, :, :3])
+    sample = strided_sample(image[:, :, :3])
     if sample.dtype.kind == "f" and not np.isfinite(sample).all():
         return "unknown"  # NaN or infinite texels: the command's own check refuses them
     if sample.dtype.kind == "f":
         sample = np.clip(sample, -1.0, 2.0)  # beyond this no reading gives unit lengths anyway
     if np.all(sample[:, :, 0] == sample[:, :, 1]) and np.all(sample[:, :, 1] == sample[:, :, 2]):
         return "height"
-    unit = _unit_values(sample)
+    unit = unit_values(sample)
     if not np.any(sample[:, :, 2]):
-        scores = _srgb_scores(unit[:, :, :2], "two")
+        scores = srgb_scores(unit[:, :, :2], "two")
         return "normal map" if min(scores.values()) < TWO_CHANNEL_CENTRE else "colour"
-    scores = _srgb_scores(unit, "three")
+    scores = srgb_scores(unit, "three")
     return "normal map" if min(scores.values()) <= NOT_NORMAL_LENGTH_ERROR else "colour"
 
 

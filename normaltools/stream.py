@@ -31,6 +31,7 @@ from .height_filters import is_global_filter
 __all__ = [
     "BAND_BYTES",
     "stream_height_to_normal_map",
+    "check_stream_target",
 ]
 
 log = logging.getLogger("normaltools")

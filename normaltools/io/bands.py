@@ -364,4 +364,13 @@ def _write_tiff_bands(temporary, bands, width, height, channels, dtype, geotiff)
     return last[0] if last else None
 
 
-__all__ = ["BandReader", "GEOTIFF_TAGS", "MAX_STREAM_PIXELS", "image_size", "read_geotiff_tags", "write_bands", "nodata_value"]
+__all__ = [
+    "BandReader",
+    "GEOTIFF_TAGS",
+    "MAX_STREAM_PIXELS",
+    "image_size",
+    "read_geotiff_tags",
+    "write_bands",
+    "nodata_value",
+    "nodata_as_read",
+]

@@ -9,6 +9,8 @@ import os
 
 from ..errors import ImageFileError
 
+__all__ = ["check_input_file"]
+
 
 def check_input_file(path, *, what: str = "file") -> str:
     """``path`` as a ``str`` (names that are not UTF-8 surrogate-escaped), or ``ImageFileError``:

@@ -490,5 +490,16 @@ def _wait_until_idle(client, keys, *, timeout: float = 60.0) -> None:
         time.sleep(0.05)
 
 
-__all__ = ["DEFAULT_TILE", "SEQUENTIAL_FORMATS", "TileSource", "check_tile", "encode_tile", "is_zarr_store",
-           "read_tiles", "write_tiled_tiff", "write_zarr"]
+__all__ = [
+    "DEFAULT_TILE",
+    "SEQUENTIAL_FORMATS",
+    "TileSource",
+    "check_tile",
+    "encode_tile",
+    "is_zarr_store",
+    "read_tiles",
+    "write_tiled_tiff",
+    "write_zarr",
+    "MAX_ZARR_CHUNKS",
+    "MAX_ZARR_CHUNK_BYTES",
+]

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = ["BOX_SHADE", "caption"]
+
 #: Darkening of the box behind a caption (the picture's values are multiplied by this).
 BOX_SHADE = 0.3
 

@@ -46,6 +46,11 @@ __all__ = [
     "AutoTessellation",
     "BuiltScene",
     "build_scene",
+    "MAX_COORDINATE",
+    "MIN_EXTENT",
+    "RENDER_BYTES_PER_TRIANGLE",
+    "check_render_size",
+    "check_renderable",
 ]
 
 #: The notes' torus scene: radii, uv repeats, camera and light.
