@@ -13,7 +13,7 @@ import argparse
 
 from normaltools.choices import ENCODINGS, FILTERS, HEIGHT_BITS, INTEGRATION_BORDERS, Y_CONVENTIONS
 
-from .options import add_common_options, output_bits
+from .options import add_common_options, naming, output_bits
 
 
 def add_parser(subparsers):
@@ -57,12 +57,15 @@ def run(args) -> int:
     bits = args.bits or ("float" if "float32" in allowed else "16")
     dtype = np.float32 if bits == "float" else np.uint16
     if np.dtype(dtype).name not in allowed and allowed:
-        raise UsageError(f"{args.output}: this format cannot store {bits}-bit heights; use .exr or .tif for "
+        stored = "float" if bits == "float" else f"{bits}-bit"
+        raise UsageError(f"{args.output}: this format cannot store {stored} heights; use .exr or .tif for "
                          "float, .png or .tif for 16")
     output_bits(args.output, dtype, inputs=[args.input], overwrite=args.overwrite)
-    normals = normals_from_image(read_image(args.input), encoding=args.encoding, backend=args.backend)
-    height, report = normal_to_height(normals, strength=args.strength, y=args.y, border=args.border,
-                                      filter=args.filter, return_report=True, backend=args.backend)
+    image = read_image(args.input)
+    with naming(args.input):
+        normals = normals_from_image(image, encoding=args.encoding, backend=args.backend)
+        height, report = normal_to_height(normals, strength=args.strength, y=args.y, border=args.border,
+                                          filter=args.filter, return_report=True, backend=args.backend)
     attributes = {"normaltools:residual": float(report.residual)}
     note = ""
     if bits == "float":

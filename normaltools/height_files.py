@@ -37,6 +37,7 @@ __all__ = [
     "converts_by_tiles",
     "convert_height_file",
     "file_errors",
+    "KIND_SAMPLE_ROWS",
 ]
 
 #: Images of more pixels than this stream by bands unless a pixel limit is given (8192²: the
@@ -128,7 +129,7 @@ def _large_or_georeferenced(source, max_pixels) -> bool:
 def convert_height_file(source, target, *, options: HeightOptions | None = None, encoding: str = "rgb",
                         bits=8, blue_channel: bool = True, mode: str | None = None, stream: bool = False,
                         client=None, max_pixels=None, attributes=None, overwrite: bool = False,
-                        backend: str | None = None) -> HeightFileConversion:
+                        strict: bool = False, backend: str | None = None) -> HeightFileConversion:
     """Convert the height map file ``source`` into the normal map file ``target``.
 
     Parameters
@@ -156,6 +157,9 @@ def convert_height_file(source, target, *, options: HeightOptions | None = None,
     overwrite : bool
         Replace an existing ``target``; without it a file of that name, even one that appears
         meanwhile, is kept and the conversion fails.
+    strict : bool
+        A whole image that looks like a colour picture or a normal map (``kinds.check_kind``) is
+        an error, not a warning.
 
     Returns
     -------
@@ -171,6 +175,10 @@ def convert_height_file(source, target, *, options: HeightOptions | None = None,
     if not isinstance(options, HeightOptions):
         raise UsageError(f"options must be a HeightOptions, not {type(options).__name__}")
     if Path(target).suffix.lower() in TEXTURE_EXTENSIONS:
+        if mode == "bands" or stream:
+            from .stream import check_stream_target
+
+            check_stream_target(target)  # says why a texture cannot stream
         raise UsageError(f"{target}: GPU textures are written from height_to_normal's normals by the texture "
                          "writer, not by convert_height_file")
     if mode is None:
@@ -182,7 +190,7 @@ def convert_height_file(source, target, *, options: HeightOptions | None = None,
     with file_errors(source):
         shape = convert(source, target, options=options, encoding=encoding, bits=bits,
                         blue_channel=blue_channel, client=client, max_pixels=max_pixels, attributes=attributes,
-                        overwrite=overwrite, backend=backend)
+                        overwrite=overwrite, strict=strict, backend=backend)
     return HeightFileConversion(tuple(shape), mode)
 
 
@@ -224,15 +232,17 @@ def file_errors(source):
 
 
 def _convert_whole(source, target, *, options, encoding, bits, blue_channel, max_pixels, attributes,
-                   overwrite, backend, client):
+                   overwrite, backend, client, strict=False):
     import numpy as np
 
     from .codec import STORAGE
     from .height import height_to_normal_map
     from .io import check_output_path, read_image, write_image
+    from .kinds import check_kind
 
     check_output_path(target, inputs=[source], dtype=STORAGE[bits][0], overwrite=overwrite)
     image = read_image(source, max_pixels=max_pixels)
+    check_kind(image, "height", name=source, strict=strict)
     with _named(source):
         encoded = height_to_normal_map(image, encoding=encoding, bits=bits, backend=backend, **options.keywords())
     if blue_channel and encoded.shape[2] == 2:  # two-channel encodings go in R and G, B = 0
@@ -241,13 +251,23 @@ def _convert_whole(source, target, *, options, encoding, bits, blue_channel, max
     return encoded.shape
 
 
+#: Rows a streamed conversion reads first to tell the image's kind (``kinds.check_kind``).
+KIND_SAMPLE_ROWS = 256
+
+
 def _convert_bands(source, target, *, options, encoding, bits, blue_channel, max_pixels, attributes,
-                   overwrite, backend, client):
+                   overwrite, backend, client, strict=False):
     from .codec import STORAGE
     from .io import check_output_path
-    from .stream import stream_height_to_normal_map
+    from .io.bands import BandReader
+    from .kinds import check_kind
+    from .stream import check_stream_target, stream_height_to_normal_map
 
+    check_stream_target(target)
     check_output_path(target, inputs=[source], dtype=STORAGE[bits][0], overwrite=overwrite)
+    with BandReader(source, max_pixels=max_pixels) as reader:  # the kind, from the top rows
+        top = reader.read_rows(0, min(reader.height, KIND_SAMPLE_ROWS))
+    check_kind(top, "height", name=source, strict=strict)
     with _named(source, unless=(source,)):
         return stream_height_to_normal_map(source, target, encoding=encoding, bits=bits, blue_channel=blue_channel,
                                            max_pixels=max_pixels, backend=backend, attributes=attributes,
@@ -255,7 +275,7 @@ def _convert_bands(source, target, *, options, encoding, bits, blue_channel, max
 
 
 def _convert_tiles(source, target, *, options, encoding, bits, blue_channel, max_pixels, attributes,
-                   overwrite, backend, client):
+                   overwrite, backend, client, strict=False):
     try:
         from .dask import convert_tiled
     except ImportError as error:  # the [dask] extra, named in the message

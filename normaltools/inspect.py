@@ -51,6 +51,10 @@ __all__ = [
     "repair_normal_map",
     "energy_options",
     "program_variants",
+    "FLOAT_LIMIT",
+    "unit_values",
+    "strided_sample",
+    "srgb_scores",
 ]
 
 #: The srgb verdicts → the transfer that repairs the stored values.
@@ -72,6 +76,9 @@ SEAM_TILES, SEAM_BROKEN = 1.5, 2.0
 NOT_NORMAL_LENGTH_ERROR = 0.1
 #: The sRGB test reads at most this many texels per axis (strided).
 SAMPLE_SIDE = 256
+#: Float values beyond ± this are read as ± this: no stored normal map holds them (its codes lie
+#: in [0, 1]), and the squares of larger ones (1e30) overflow float32.
+FLOAT_LIMIT = 1e6
 
 
 @dataclass(frozen=True)
@@ -137,7 +144,8 @@ def linear_to_srgb(v):
 _REPAIRS = {"none": lambda c: np.asarray(c, np.float32), "decoded": linear_to_srgb, "encoded": srgb_to_linear}
 
 
-def _unit_values(image):
+def unit_values(image):
+    """An image's values as float32 in [0, 1] for unsigned integers (code / max), else as stored."""
     image = np.asarray(image)
     if image.dtype.kind == "u":
         return image.astype(np.float32) / np.float32(np.iinfo(image.dtype).max)
@@ -154,6 +162,8 @@ def _stored_image(image):
         raise InvalidDataError(f"stored maps are uint8, uint16 or float, not {image.dtype}")
     if image.dtype.kind == "f" and not np.isfinite(image).all():
         raise InvalidDataError("the map contains NaN or infinite values")
+    if image.dtype.kind == "f" and float(np.max(np.abs(image))) > FLOAT_LIMIT:
+        image = np.clip(image, -FLOAT_LIMIT, FLOAT_LIMIT)
     return image
 
 
@@ -213,7 +223,7 @@ def _inspect(image, backend, queue) -> NormalMapReport:
                                Finding("not a normal map", 1.0, {"channels": 1}), nothing,
                                Finding(statistics.pop("verdict"), 1.0, statistics))
     assert values is not None  # only a grey image has none (returned above)
-    unit = _unit_values(values)
+    unit = unit_values(values)
     srgb = _srgb_finding(unit, layout)
     repaired = _REPAIRS[srgb.verdict](unit)
     # without an sRGB repair the codec decodes the stored codes themselves (fewer bytes to read)
@@ -225,13 +235,16 @@ def _inspect(image, backend, queue) -> NormalMapReport:
     return NormalMapReport(convention, srgb, encoding, tiling, Finding(statistics.pop("verdict"), 1.0, statistics))
 
 
-def _sample(unit):
+def strided_sample(unit):
+    """Every k-th row and column of ``unit``, so at most about ``SAMPLE_SIDE``² texels."""
     rows, cols = unit.shape[:2]
     return unit[:: max(1, rows // SAMPLE_SIDE), :: max(1, cols // SAMPLE_SIDE)]
 
 
-def _srgb_scores(unit, layout):
-    sample = _sample(unit).reshape(-1, unit.shape[2])
+def srgb_scores(unit, layout):
+    """Per sRGB reading (``SRGB_VERDICTS``' repairs): how far the strided sample's vectors are
+    from unit length read that way (median |length − 1|; ``layout`` "two": x, y only)."""
+    sample = strided_sample(unit).reshape(-1, unit.shape[2])
     scores = {}
     for verdict, repair in _REPAIRS.items():
         c = repair(sample) * 2 - 1
@@ -243,7 +256,7 @@ def _srgb_scores(unit, layout):
 
 
 def _srgb_finding(unit, layout):
-    scores = _srgb_scores(unit, layout)
+    scores = srgb_scores(unit, layout)
     ranked = sorted(scores, key=scores.__getitem__)
     best, second = ranked[0], ranked[1]
     confidence = 1.0 - scores[best] / scores[second] if scores[second] > 0 else 0.0
@@ -397,7 +410,7 @@ def _statistics(image, values, layout):
         stats.update(verdict="not normalized", median_length_error=1.0, fraction_z_negative=0.0,
                      steepest_degrees=0.0, length_histogram={"edges": [], "counts": []})
         return stats
-    c = _unit_values(values) * np.float32(2) - np.float32(1)
+    c = unit_values(values) * np.float32(2) - np.float32(1)
     x, y = c[..., 0], c[..., 1]
     if layout == "three":
         z = c[..., 2]
@@ -457,7 +470,7 @@ def repair_normal_map(image, report: NormalMapReport, *, y: str = "opengl", bits
     if encoding not in ("rgb", "xy", "oct"):
         raise InvalidDataError(f"cannot repair: the encoding is {encoding!r}")
     values, layout = _colour_channels(image)
-    repaired = _REPAIRS[report.srgb.verdict](_unit_values(values))
+    repaired = _REPAIRS[report.srgb.verdict](unit_values(values))
     if bits is None:
         bits = {"uint8": 8, "uint16": 16, "float16": "half"}.get(image.dtype.name, "float")
     elif bits not in STORAGE:
@@ -475,9 +488,9 @@ def repair_normal_map(image, report: NormalMapReport, *, y: str = "opengl", bits
     if image.dtype == dtype:
         out = image.copy()
     elif dtype.kind == "u":  # the other channels (alpha) keep their unit value
-        out = np.rint(np.clip(_unit_values(image), 0, 1) * np.iinfo(dtype).max).astype(dtype)
+        out = np.rint(np.clip(unit_values(image), 0, 1) * np.iinfo(dtype).max).astype(dtype)
     else:
-        out = _unit_values(image).astype(dtype)
+        out = unit_values(image).astype(dtype)
     out[:, :, : encoded.shape[2]] = encoded
     return out
 

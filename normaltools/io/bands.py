@@ -109,7 +109,7 @@ class BandReader:
         self.geotiff, self.nodata = ({}, None)
         if os.path.splitext(path)[1].lower() in _TIFF:
             self.geotiff = read_geotiff_tags(path)
-            self.nodata = nodata_value(self.geotiff.get(42113))
+            self.nodata = nodata_as_read(nodata_value(self.geotiff.get(42113)), native)
 
     def read_rows(self, begin: int, end: int) -> np.ndarray:
         """Rows ``begin`` to ``end`` (exclusive) as an ``(end − begin, W, C)`` array."""
@@ -188,6 +188,9 @@ def image_size(path):
 def read_geotiff_tags(path) -> dict:
     """GeoTIFF tags (``GEOTIFF_TAGS``) of a TIFF file.
 
+    tifffile's own log lines (a GDAL_NODATA that is no number: "parsing GDAL_NODATA tag raised
+    ValueError") stay off the terminal; such a nodata is ignored (``nodata_value``).
+
     Parameters
     ----------
     path : str or os.PathLike
@@ -197,6 +200,18 @@ def read_geotiff_tags(path) -> dict:
     dict
         Tag code → (dtype code, count, value); empty for a file without them.
     """
+    import logging
+
+    quiet = logging.getLogger("tifffile")
+    level = quiet.level
+    quiet.setLevel(logging.CRITICAL)
+    try:
+        return _geotiff_tags(path)
+    finally:
+        quiet.setLevel(level)
+
+
+def _geotiff_tags(path) -> dict:
     try:
         import tifffile
 
@@ -211,6 +226,19 @@ def read_geotiff_tags(path) -> dict:
             return found
     except Exception:  # not a TIFF tifffile can parse: no georeferencing to keep
         return {}
+
+
+#: Signed integer types OpenImageIO reads as float32 x / max (int16 −9999 as −0.30515…), exactly.
+_SIGNED_AS_FLOAT = {"int8": 127, "int16": 32767}
+
+
+def nodata_as_read(nodata, native: str):
+    """GDAL's nodata (a stored value) as the readers return it from a file of ``native`` type:
+    the stored value itself, except for signed integers, which OpenImageIO returns as
+    ``float32(x) / float32(max)`` (an int16 DEM's nodata −9999 never matched its −0.30515…)."""
+    if nodata is None or native not in _SIGNED_AS_FLOAT:
+        return nodata
+    return float(np.float32(nodata) / np.float32(_SIGNED_AS_FLOAT[native]))
 
 
 def nodata_value(entry):
@@ -339,4 +367,13 @@ def _write_tiff_bands(temporary, bands, width, height, channels, dtype, geotiff)
     return last[0] if last else None
 
 
-__all__ = ["BandReader", "GEOTIFF_TAGS", "MAX_STREAM_PIXELS", "image_size", "read_geotiff_tags", "write_bands", "nodata_value"]
+__all__ = [
+    "BandReader",
+    "GEOTIFF_TAGS",
+    "MAX_STREAM_PIXELS",
+    "image_size",
+    "read_geotiff_tags",
+    "write_bands",
+    "nodata_value",
+    "nodata_as_read",
+]
