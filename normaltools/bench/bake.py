@@ -63,6 +63,7 @@ def _original_c(folder: Path):
             return None, f"{needed} not found (a source checkout has it)"
     try:
         spec = importlib.util.spec_from_file_location("normaltools_test_oracles", ORACLES)
+        assert spec is not None and spec.loader is not None  # a .py file that exists (checked above)
         oracles = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(oracles)
         loaded = oracles._load_mikktspace()
@@ -70,7 +71,8 @@ def _original_c(folder: Path):
         return None, f"tests/oracles.py could not be imported ({error}): pip install 'normaltools[test]'"
     if isinstance(loaded, str):
         return None, loaded
-    from mikktspace import mikktspace_c
+    # the oracles' build of the original C (pymikktspace), a compiled module the checker cannot read
+    from mikktspace import mikktspace_c  # pyright: ignore[reportAttributeAccessIssue]
 
     ctypes.CDLL(mikktspace_c.__file__, mode=ctypes.RTLD_GLOBAL)  # its genTangSpaceDefault, for the peer
     library = folder / "mikktspace_peer.so"
@@ -153,7 +155,8 @@ def _mikktspace(session, result, backends):
             result.skipped["original mikktspace.c"] = why
         for label, arguments in meshes.items():
             triangles = len(arguments[3])
-            figure = figures[label] = {"triangles": triangles}
+            figure: dict[str, object] = {"triangles": triangles}
+            figures[label] = figure
             corners = np.asarray(arguments[3]).ravel()
             flat = [np.ascontiguousarray(np.asarray(a, np.float32)[corners]) for a in arguments[:3]]
             theirs = original(*flat) if original else None
