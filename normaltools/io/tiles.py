@@ -218,7 +218,9 @@ def _open_zarr(path, tile=DEFAULT_TILE):
         raise ImageFileError(f"{path}: chunks of {' × '.join(map(str, chunks))} {dtype} are {chunk_bytes:,} bytes "
                              f"each, more than the {MAX_ZARR_CHUNK_BYTES:,} read here; rechunk the store")
     regions = tuple(_multiple(tile, c, n) for c, n in zip(chunks[:2], shape[:2])) + tuple(shape[2:])
-    return da.from_array(_ZarrRegionReader(path, shape, dtype), chunks=regions, lock=False, asarray=True,
+    # dask's from_array is unannotated: the checker takes its default, "auto", for chunks' type
+    return da.from_array(_ZarrRegionReader(path, shape, dtype), lock=False, asarray=True,
+                         chunks=regions,  # pyright: ignore[reportArgumentType]
                          meta=np.empty((0,) * len(shape), dtype), name=f"read-zarr-{_token_of_store(path)}")
 
 
