@@ -123,7 +123,9 @@ def _row_classes(words):
             hashed = (hashed ^ (hashed >> np.uint64(29)) ^ words[:, column]) * mix
     index_bits = max(1, int(count - 1).bit_length())
     top = (hashed >> np.uint64(index_bits + 1)).view(np.int64)  # non-negative, 63 − index_bits bits
-    truncated, order = _sort_with_index(top, 63 - index_bits)
+    sorted_with_index = _sort_with_index(top, 63 - index_bits)
+    assert sorted_with_index is not None  # key and index bits make 63: they fit
+    truncated, order = sorted_with_index
     ordered = words[order]
     same_key = (ordered[1:] == ordered[:-1]).all(axis=1)
     if (truncated[1:] == truncated[:-1])[~same_key].any():  # a collision: the exact sort

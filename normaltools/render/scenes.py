@@ -182,7 +182,8 @@ def torus_segments_for_camera(camera: Camera, major, minor, *, pixels=0.5):
 RENDER_BYTES_PER_TRIANGLE = 1100
 
 
-def check_render_size(triangles: int, *, what: str = "the mesh", error=InvalidDataError) -> None:
+def check_render_size(triangles: int, *, what: str = "the mesh",
+                      error: type[Exception] = InvalidDataError) -> None:
     """Refuse (``error``) a render of more triangles than the memory available holds
     (``RENDER_BYTES_PER_TRIANGLE`` each), before anything is built."""
     from ..io.images import available_memory
