@@ -18,19 +18,25 @@
 
 #pragma OPENCL FP_CONTRACT OFF
 
+#include "common.h" /* unit_or, FLAT_NORMAL */
+
 #define SINGULAR_FRAME 1e-12f
 #define FLAT_SNAP 1.9073486328125e-06f /* 2^-19 relative to the largest component: float noise -> 0 */
+/* The bake's threshold: only a zero (or NaN) length has no direction, the rule of the reference
+ * (normaltools/reference/bake.py tests length > 0). Kept apart from common.h's
+ * UNIT_OR_FLAT_MIN_LENGTH (1e-6), which would flag and flatten the shortest results instead. */
+#define BAKE_MIN_LENGTH 0.0f
 #define MISSED 1
 #define SINGULAR 2
 
-static inline float3 unit_or(float3 v, float3 fallback, uchar *flag)
+/* unit_or with BAKE_MIN_LENGTH, raising SINGULAR in *flag where v has no direction. */
+static inline float3 unit_or_singular(float3 v, float3 fallback, uchar *flag)
 {
-    const float length = sqrt(dot(v, v));
-    if (!(length > 0.0f)) {
+    int had_direction;
+    const float3 unit = unit_or(v, BAKE_MIN_LENGTH, fallback, &had_direction);
+    if (!had_direction)
         *flag |= SINGULAR;
-        return fallback;
-    }
-    return v / length;
+    return unit;
 }
 
 static inline float3 to_tangent(float3 n, float3 vn, float3 vt, float w, uchar *flag)
@@ -47,7 +53,7 @@ static inline float3 to_tangent(float3 n, float3 vn, float3 vt, float w, uchar *
     float3 solved = (det > 0.0f ? 1.0f : -1.0f) * (float3)(dot(r0, n), dot(r1, n), dot(r2, n));
     const float scale = fmax(fabs(solved.x), fmax(fabs(solved.y), fabs(solved.z)));
     solved = select(solved, (float3)(0.0f), isless(fabs(solved), FLAT_SNAP * scale));
-    return unit_or(solved, (float3)(0.0f, 0.0f, 1.0f), flag);
+    return unit_or_singular(solved, FLAT_NORMAL, flag);
 }
 
 static inline float3 to_object(float3 nt, float3 vn, float3 vt, float w, uchar *flag)
@@ -55,7 +61,7 @@ static inline float3 to_object(float3 nt, float3 vn, float3 vt, float w, uchar *
     const float3 b = w * cross(vn, vt);
     const float3 world = nt.x * vt + nt.y * b + nt.z * vn;
     uchar ignored = 0;
-    return unit_or(world, unit_or(vn, (float3)(0.0f, 0.0f, 1.0f), &ignored), flag);
+    return unit_or_singular(world, unit_or_singular(vn, FLAT_NORMAL, &ignored), flag);
 }
 
 __kernel void bake_texels(__global const float *low_normal,   /* (R, 3) interpolated vN */
@@ -80,13 +86,13 @@ __kernel void bake_texels(__global const float *low_normal,   /* (R, 3) interpol
     if (f < 0) {
         flag = MISSED;
         uchar ignored = 0;
-        result = object_space ? unit_or(vn, (float3)(0.0f, 0.0f, 1.0f), &ignored) : (float3)(0.0f, 0.0f, 1.0f);
+        result = object_space ? unit_or_singular(vn, FLAT_NORMAL, &ignored) : FLAT_NORMAL;
     } else {
         const float b1 = barycentric[2 * r], b2 = barycentric[2 * r + 1];
         const float3 n0 = vload3(high_indices[3 * f], high_normals);
         const float3 n1 = vload3(high_indices[3 * f + 1], high_normals);
         const float3 n2 = vload3(high_indices[3 * f + 2], high_normals);
-        const float3 nh = unit_or((1.0f - b1 - b2) * n0 + b1 * n1 + b2 * n2, vn, &flag);
+        const float3 nh = unit_or_singular((1.0f - b1 - b2) * n0 + b1 * n1 + b2 * n2, vn, &flag);
         result = object_space ? nh : to_tangent(nh, vn, vt, tangent.w, &flag);
     }
     vstore3(result, r, out);

@@ -20,26 +20,12 @@
  * covers the base, scale = 1): every sample falls on a texel centre, where the bilinear weights
  * are exactly 0, so the kernel reads that one texel (row % h, col % w) instead of four.
  */
-#include "common.h"
-
-#define MIN_LENGTH 1e-6f
-
-inline float3 unit_or_flat(float3 v)
-{
-    const float length = sqrt(dot(v, v));
-    return length > MIN_LENGTH ? v / length : (float3)(0.0f, 0.0f, 1.0f);
-}
+#include "common.h" /* unit_or_flat (no direction: |v| <= UNIT_OR_FLAT_MIN_LENGTH), wrap_index */
 
 inline float3 upper_hemisphere(float3 v)
 {
     v.z = fmax(v.z, 0.0f);
     return unit_or_flat(v);
-}
-
-inline int wrap_index(int i, int n)
-{
-    const int m = i % n;
-    return m < 0 ? m + n : m;
 }
 
 __kernel void blend_normals(__global const float *base, const int width, const int height,

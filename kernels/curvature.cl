@@ -11,14 +11,14 @@
  *   divergence     central differences through the same tables, accumulated into `total` with
  *                  weight `scale_weight` (1 / number of scales): κ for several σ averaged.
  */
+#include "common.h" /* unit_or_flat: no direction where |n| <= UNIT_OR_FLAT_MIN_LENGTH */
+
 __kernel void unit_xy(__global const float *normals, const int count, __global float2 *xy)
 {
     const int i = get_global_id(0);
     if (i >= count)
         return;
-    const float3 n = vload3(i, normals);
-    const float length = sqrt(dot(n, n));
-    xy[i] = length > 1e-6f ? n.xy / length : (float2)(0.0f, 0.0f);
+    xy[i] = unit_or_flat(vload3(i, normals)).xy; /* flat: xy = 0 */
 }
 
 /* along a row: out(r, c) = Σ_t w[t]·in(r, col_table[c + t]); col_table has width + 2·radius entries */

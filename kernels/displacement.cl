@@ -21,10 +21,9 @@
  * wrapped modulo the map size (repeat). ∂h/∂u = W ∂h/∂x, ∂h/∂v = −H ∂h/∂y. The map arrives
  * prefiltered to the vertex spacing (host side, a periodic Gaussian).
  */
-#define TORUS_HELPERS_ONLY
-#include "torus.cl"
-#define FRAMES_HELPERS_ONLY
-#include "frames.cl"
+#include "common.h" /* real, wrap_index */
+#include "frames.h"  /* PARALLEL_TOLERANCE, duff_first_vector */
+#include "torus.h"   /* torus_at */
 
 #define FLAG_FOLDED 1
 #define FLAG_DEGENERATE_NORMAL 2
@@ -43,12 +42,6 @@ inline void bspline_weights(const real f, real *w, real *d)
     d[1] = ((real)3 * f * f - (real)4 * f) / (real)2;
     d[2] = ((real)-3 * f * f + (real)2 * f + (real)1) / (real)2;
     d[3] = f * f / (real)2;
-}
-
-inline int wrap_index(const int i, const int size)
-{
-    const int r = i % size;
-    return r < 0 ? r + size : r;
 }
 
 __kernel void displace_torus(__global const real *parameters, __global const real *height,

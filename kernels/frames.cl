@@ -29,35 +29,12 @@
  * face_normals + gather_normals: area-weighted vertex normals, the same gather over a CSR
  * adjacency whose vertex ids may be welded (seam duplicates mapped to one vertex).
  *
- * The FrameStatus values below must match normaltools.reference.frames.FrameStatus.
- * REAL is float, or double with -DREAL_IS_DOUBLE. Built with -DFRAMES_HELPERS_ONLY the file
- * provides only the constants and duff_first_vector (displacement.cl includes it that way).
+ * The tolerances, the FrameStatus flags (normaltools.frame_rules.FrameStatus) and the Duff fallback
+ * are in frames.h, which displacement.cl includes too. REAL is float, or double with
+ * -DREAL_IS_DOUBLE.
  */
 
-#ifndef NORMALTOOLS_FRAMES_CL
-#define NORMALTOOLS_FRAMES_CL
-
-#include "common.h" /* real, real2, real3, real4, REAL_PI */
-
-#define DETERMINANT_TOLERANCE ((real)9.5367431640625e-07) /* 2^-20 */
-#define PARALLEL_TOLERANCE ((real)1e-3)
-
-#define STATUS_NO_CONTRIBUTION 1
-#define STATUS_TANGENT_PARALLEL 2
-#define STATUS_MIRRORED_UV 4
-#define STATUS_UP_PARALLEL 8
-
-/* Duff et al. 2017: b1, b2 with (b1, b2, n) right-handed orthonormal, branch-free. copysign, not
- * sign(): sign(0) = 0 would divide by zero for n_z = 0. Only b1 is needed (w = +1, B = n × b1). */
-inline real3 duff_first_vector(const real3 n)
-{
-    const real sign = copysign((real)1, n.z);
-    const real a = (real)-1 / (sign + n.z);
-    const real b = n.x * n.y * a;
-    return (real3)((real)1 + sign * n.x * n.x * a, sign * b, -sign * n.x);
-}
-
-#ifndef FRAMES_HELPERS_ONLY
+#include "frames.h"
 
 __kernel void triangle_tangents(__global const real *positions, __global const real *uv,
                                 __global const int *indices, const uint triangle_count,
@@ -249,5 +226,3 @@ __kernel void gather_normals(__global const int *offsets, __global const int *tr
     valid[v] = ok;
 }
 
-#endif /* FRAMES_HELPERS_ONLY */
-#endif /* NORMALTOOLS_FRAMES_CL */

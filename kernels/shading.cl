@@ -41,10 +41,19 @@
 #define MIP_LEVELS 1
 #endif
 
+#include "common.h" /* wrap_index_long, FLAT_NORMAL */
+
+/* The shading's threshold: every vector with a positive squared length keeps its direction, and
+ * only a zero one (a light at the shaded point, l = −v, a map average that cancels exactly) has
+ * none — the rule of the reference (normaltools/reference/shading.py, safe_normalize). Kept
+ * apart from common.h's unit_or, whose threshold (1e-6) and length (sqrt(dot(v, v)), not this
+ * sum of squares) would move rendered pixels. */
+#define SHADING_MIN_LENGTH_SQUARED 0.0f
+
 static float3 safe_normalize(float3 x)
 {
     float length2 = x.x * x.x + x.y * x.y + x.z * x.z;
-    return length2 > 0.0f ? x / sqrt(length2) : (float3)(0.0f);
+    return length2 > SHADING_MIN_LENGTH_SQUARED ? x / sqrt(length2) : (float3)(0.0f);
 }
 
 __kernel void interpolate(__global const float *positions, __global const float *normals,
@@ -87,9 +96,7 @@ static float3 bilinear(__global const float *map, int offset, int width, int hei
     float x0 = floor(x), y0 = floor(y);
     float fx = x - x0, fy = y - y0;
     /* repeat wrapping of possibly large or negative texel indices */
-    long c0 = (long)x0 % width, r0 = (long)y0 % height;
-    if (c0 < 0) c0 += width;
-    if (r0 < 0) r0 += height;
+    long c0 = wrap_index_long((long)x0, width), r0 = wrap_index_long((long)y0, height);
     int c1 = (int)((c0 + 1) % width), r1 = (int)((r0 + 1) % height);
     __global const float *level = map + 3 * (long)offset;
     float3 a = vload3(r0 * width + c0, level), b = vload3(r0 * width + c1, level);
@@ -99,10 +106,12 @@ static float3 bilinear(__global const float *map, int offset, int width, int hei
     return top + (bottom - top) * fy;
 }
 
-static float3 unit_or_flat(float3 v)
+/* safe_normalize, and the flat normal where that leaves the zero vector: the shading's own
+ * unit-or-flat rule (SHADING_MIN_LENGTH_SQUARED), not common.h's unit_or_flat. */
+static float3 safe_unit_or_flat(float3 v)
 {
     float3 n = safe_normalize(v);
-    return (n.x == 0.0f && n.y == 0.0f && n.z == 0.0f) ? (float3)(0.0f, 0.0f, 1.0f) : n;
+    return (n.x == 0.0f && n.y == 0.0f && n.z == 0.0f) ? FLAT_NORMAL : n;
 }
 
 /* Level table: (offset in texels, width, height) per level, level 0 first. MIP_LEVELS > 1 samples
@@ -117,9 +126,9 @@ static float3 sample_normal_map(__global const float *map, __constant int *level
     float f = lod - (float)k0;
     float3 s0 = bilinear(map, levels[3 * k0], levels[3 * k0 + 1], levels[3 * k0 + 2], uv);
     float3 s1 = bilinear(map, levels[3 * k1], levels[3 * k1 + 1], levels[3 * k1 + 2], uv);
-    return unit_or_flat(s0 + (s1 - s0) * f);
+    return safe_unit_or_flat(s0 + (s1 - s0) * f);
 #else
-    return unit_or_flat(bilinear(map, 0, levels[1], levels[2], uv));
+    return safe_unit_or_flat(bilinear(map, 0, levels[1], levels[2], uv));
 #endif
 }
 #endif
