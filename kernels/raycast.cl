@@ -207,7 +207,7 @@ __kernel void cast_nearest(__global const float *nodes, __global const float *ve
  * camera (doubles): eye xyz, forward xyz, right xyz, true_up xyz, k; n is the build option
  * SUPERSAMPLE (a constant: the index arithmetic divides by a constant). The work-items form the
  * (W·n) × (H·n) grid of samples; sample (i, j) of pixel (col, row) is written at
- * ((row·W + col)·n + j)·n + i, the order of Camera.rays. */
+ * ((row·W + col)·n + j)·n + i, the order of Camera.rays (samples.h, which render.cl shares). */
 #ifdef HAVE_DOUBLE
 typedef double camera_real;
 #define CAMERA_REAL3 double3
@@ -216,9 +216,7 @@ typedef float camera_real;
 #define CAMERA_REAL3 float3
 #endif
 
-#ifndef SUPERSAMPLE
-#define SUPERSAMPLE 1
-#endif
+#include "samples.h" /* SUPERSAMPLE, sample_index */
 
 static float3 camera_direction(__constant camera_real *camera, int width, int height, int gx, int gy)
 {
@@ -250,7 +248,7 @@ __kernel void cast_camera(__global const float *nodes, __global const float *ver
     int gx = get_global_id(0), gy = get_global_id(1);
     if (gx >= width * n || gy >= height * n)
         return;
-    int i = (((gy / n) * width + gx / n) * n + gy % n) * n + gx % n;
+    int i = sample_index(gx, gy, width);
     float3 origin = (float3)((float)camera[0], (float)camera[1], (float)camera[2]);
     ray_t ray = make_ray(origin, camera_direction(camera, width, height, gx, gy));
     float t = -1.0f, b1 = 0.0f, b2 = 0.0f;

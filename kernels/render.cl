@@ -3,7 +3,7 @@
  *
  * Samples are stored in Camera.rays order: sample (i, j) of pixel (col, row) at
  * ((row·W + col)·n + j)·n + i, n×n per pixel; the fine grid of samples is (W·n) × (H·n).
- * n is the build option SUPERSAMPLE (a constant, so the index arithmetic divides by a constant).
+ * n is the build option SUPERSAMPLE (samples.h, which raycast.cl's cast_camera shares).
  *
  * sample_lod: per sample, hit = triangle >= 0 (as uchar) and, with a mip chain, the mip level
  *   λ = ½·log₂(footprint²) clamped to [-64, 64], footprint² = max over the two grid axes of the
@@ -15,15 +15,7 @@
  */
 #pragma OPENCL FP_CONTRACT OFF
 
-#ifndef SUPERSAMPLE
-#define SUPERSAMPLE 1
-#endif
-
-static int sample_index(int gx, int gy, int width)
-{
-    const int n = SUPERSAMPLE;
-    return (((gy / n) * width + gx / n) * n + gy % n) * n + gx % n;
-}
+#include "samples.h" /* SUPERSAMPLE, sample_index */
 
 /* Squared texel step from sample a to sample b, +inf unless both hit. */
 static float step2(__global const float *uvs, __global const int *triangle, int a, int b, float2 scale)
