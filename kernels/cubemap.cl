@@ -188,18 +188,17 @@ inline float3 load_texel(__global const texel_t *cube, size_t texel)
 #endif
 #if STORAGE == STORAGE_UNORM8 || STORAGE == STORAGE_CG
     const float3 q = convert_float3((uchar3)(cube[base], cube[base + 1], cube[base + 2]));
-    return q / 255.0f * 2.0f - 1.0f;
+    return RANGE_EXPAND(q / 255.0f);
 #elif STORAGE == STORAGE_SNORM8
     const float3 q = convert_float3((char3)(cube[base], cube[base + 1], cube[base + 2]));
     return fmax(q / 127.0f, -1.0f);
 #elif STORAGE == STORAGE_UNORM16
     const float3 q = convert_float3((ushort3)(cube[base], cube[base + 1], cube[base + 2]));
-    return q / 65535.0f * 2.0f - 1.0f;
+    return RANGE_EXPAND(q / 65535.0f);
 #elif STORAGE == STORAGE_HALF
-    return (float3)(vload_half(base, cube), vload_half(base + 1, cube), vload_half(base + 2, cube))
-               * 2.0f - 1.0f;
+    return RANGE_EXPAND((float3)(vload_half(base, cube), vload_half(base + 1, cube), vload_half(base + 2, cube)));
 #else
-    return (float3)(cube[base], cube[base + 1], cube[base + 2]) * 2.0f - 1.0f;
+    return RANGE_EXPAND((float3)(cube[base], cube[base + 1], cube[base + 2]));
 #endif
 }
 

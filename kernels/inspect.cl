@@ -16,7 +16,7 @@
 #define MIN_Z 0.1f
 #define JUMP_COSINE 0.70710678f
 
-inline float3 load(__global const float *normals, int row, int col, int width)
+inline float3 load_normal(__global const float *normals, int row, int col, int width)
 {
     return vload3(row * width + col, normals);
 }
@@ -30,8 +30,8 @@ inline int curl_at(__global const float *normals, int row, int col, int width, i
     *b = 0.0f;
     if (row == 0 || col == 0 || row == height - 1 || col == width - 1)
         return 0;
-    const float3 up = load(normals, row - 1, col, width), down = load(normals, row + 1, col, width);
-    const float3 left = load(normals, row, col - 1, width), right = load(normals, row, col + 1, width);
+    const float3 up = load_normal(normals, row - 1, col, width), down = load_normal(normals, row + 1, col, width);
+    const float3 left = load_normal(normals, row, col - 1, width), right = load_normal(normals, row, col + 1, width);
     if (steep(up) || steep(down) || steep(left) || steep(right))
         return 0;
     if (dot(normalize(up), normalize(down)) < JUMP_COSINE || dot(normalize(left), normalize(right)) < JUMP_COSINE)

@@ -63,7 +63,7 @@ __constant real SMOOTHING[2 * FILTER_RADIUS + 1] = {FILTER_SMOOTHING}; /* offset
 #endif
 
 /* d(ω) as (real, imaginary); `index` of `n` bins tells the ideal derivative's Nyquist bin */
-inline real2 derivative(real w, int index, int n)
+inline real2 derivative_response(real w, int index, int n)
 {
 #if defined(FILTER_IDEAL)
     return (real2)(0, 2 * index == n ? (real)0 : w);
@@ -88,7 +88,7 @@ inline real2 derivative(real w, int index, int n)
 #endif
 }
 
-inline real smoothing(real w)
+inline real smoothing_response(real w)
 {
 #if defined(FILTER_IDEAL)
     return 1;
@@ -114,8 +114,8 @@ __kernel void axis_responses(const int count, const int n, const real step, __gl
     if (k >= count)
         return;
     const real w = (real)k * step;
-    const real2 d = derivative(w, k, n);
-    table[k] = (real4)(d.x, d.y, smoothing(w), w);
+    const real2 d = derivative_response(w, k, n);
+    table[k] = (real4)(d.x, d.y, smoothing_response(w), w);
 }
 
 /* Periodic (wrap): P and Q are the rfft2 half spectra, (height, width/2 + 1) complex; P is
@@ -132,8 +132,8 @@ __kernel void periodic_division(__global real2 *P, __global const real2 *Q, cons
     const int spectrum_width = width / 2 + 1;
     const int signed_l = 2 * l < height ? l : l - height; /* numpy.fft.fftfreq order */
     const real wr = 2 * REAL_PI * (real)signed_l / (real)height;
-    const real2 d_row = derivative(wr, l, height);
-    const real r_row = smoothing(wr);
+    const real2 d_row = derivative_response(wr, l, height);
+    const real r_row = smoothing_response(wr);
     real row_misfit = 0, row_total = 0;
     int row_undetermined = 0;
     for (int k = 0; k < spectrum_width; ++k) {
@@ -174,7 +174,7 @@ __kernel void cosine_division(__global real *P, __global const real *Q, const in
     if (l >= height)
         return;
     const real wr = REAL_PI * (real)l / (real)height;
-    const real s_row = derivative(wr, l, 2 * height).y, r_row = smoothing(wr);
+    const real s_row = derivative_response(wr, l, 2 * height).y, r_row = smoothing_response(wr);
     real row_misfit = 0, row_total = 0;
     int row_undetermined = 0;
     for (int k = 0; k < width; ++k) {

@@ -25,7 +25,7 @@ static inline double edge_term(double2 a, double2 b, double2 c)
     return (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x);
 }
 
-static inline void load(__global const double *pixel, int f, double2 p[3])
+static inline void load_corners(__global const double *pixel, int f, double2 p[3])
 {
     for (int i = 0; i < 3; i++) p[i] = (double2)(pixel[6 * f + 2 * i], pixel[6 * f + 2 * i + 1]);
 }
@@ -90,7 +90,7 @@ __kernel void raster_distance(__global const double *pixel, const int count, con
     const int f = get_global_id(0);
     if (f >= count) return;
     double2 p[3];
-    load(pixel, f, p);
+    load_corners(pixel, f, p);
     const double area = edge_term(p[0], p[1], p[2]);
     if (!(fabs(area) > 1e-18)) return;
     const int4 b = box(p, width, height);
@@ -108,7 +108,7 @@ __kernel void raster_owner(__global const double *pixel, const int count, const 
     const int f = get_global_id(0);
     if (f >= count) return;
     double2 p[3];
-    load(pixel, f, p);
+    load_corners(pixel, f, p);
     const double area = edge_term(p[0], p[1], p[2]);
     if (!(fabs(area) > 1e-18)) return;
     const int4 b = box(p, width, height);
@@ -130,7 +130,7 @@ __kernel void raster_sample(__global const double *pixel, const int width, const
     double b1 = 0.0, b2 = 0.0;
     if (f != NO_TRIANGLE) {
         double2 p[3];
-        load(pixel, f, p);
+        load_corners(pixel, f, p);
         double distance;
         sample(p, edge_term(p[0], p[1], p[2]), col, row, &b1, &b2, &distance);
     }
