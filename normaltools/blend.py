@@ -153,29 +153,19 @@ def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
 
 
 def _opencl_blend(queue, base, detail, *, method, strength, mask, tile, flip):
-    import pyopencl as cl
-
     rows, cols = base.shape[:2]
     dh, dw = detail.shape[:2]
     aligned = (tile[0] * dw == cols and tile[1] * dh == rows and float(tile[0]).is_integer()
                and float(tile[1]).is_integer())
     kernel = runtime.get_kernel(queue.context, "blend", "blend_normals",
                                 kernel_options(method, masked=mask is not None, aligned=aligned))
-    context, mf = queue.context, cl.mem_flags
     # On a CPU device the host arrays are the buffers (USE_HOST_PTR); elsewhere one copy each way.
     in_place = zero_copy_device(queue)
     mask_array = mask if mask is not None else np.ones((1, 1), np.float32)
-    host_memory = mf.USE_HOST_PTR if in_place else mf.COPY_HOST_PTR
-    if in_place:
-        base, detail, mask_array = (runtime.aligned_host_array(queue, x) for x in (base, detail, mask_array))
-    base_buffer, detail_buffer, mask_buffer = (cl.Buffer(context, mf.READ_ONLY | host_memory, hostbuf=x)
-                                               for x in (base, detail, mask_array))
-    if in_place:
-        output = aligned_empty((rows, cols, 3), np.float32)
-        out_buffer = cl.Buffer(context, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=output)
-    else:
-        output = np.empty((rows, cols, 3), np.float32)
-        out_buffer = cl.Buffer(context, mf.WRITE_ONLY, output.nbytes)
+    (base, base_buffer), (detail, detail_buffer), (mask_array, mask_buffer) = (
+        runtime.host_buffer(queue, x, access="read", in_place=in_place) for x in (base, detail, mask_array))
+    output, out_buffer = runtime.host_buffer(queue, aligned_empty((rows, cols, 3), np.float32), access="write",
+                                             in_place=in_place)
     mh, mw = mask_array.shape
     kernel(queue, (cols, rows), None, base_buffer, np.int32(cols), np.int32(rows),
            detail_buffer, np.int32(dw), np.int32(dh), np.float32(tile[0] * dw / cols),

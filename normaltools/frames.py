@@ -274,18 +274,12 @@ def _input_buffer(queue, array, dtype):
     """A read-only buffer of ``array``: the host array itself on a CPU device
     (``runtime.zero_copy_device``, ``USE_HOST_PTR``, no copy), else one transfer. The caller keeps
     the returned host array alive until the kernels are done."""
-    import pyopencl as cl
-
     from .runtime import zero_copy_device
 
     host = np.ascontiguousarray(array, dtype=dtype).ravel()
     if not host.size:
         host = np.zeros(1, dtype)
-    mf = cl.mem_flags
-    if zero_copy_device(queue):
-        host = runtime.aligned_host_array(queue, host)
-        return host, cl.Buffer(queue.context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=host)
-    return host, cl.Buffer(queue.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=host)
+    return runtime.host_buffer(queue, host, access="read", in_place=zero_copy_device(queue))
 
 
 def kernel_options(device, dtype=None, *, welded: bool = False, cross: bool = False) -> tuple[str, ...]:

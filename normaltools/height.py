@@ -643,13 +643,10 @@ def _opencl_height_to_normal(queue, values, *, filter, border, sx, sy, bits, cha
             source, row_table = np.ascontiguousarray(values[needed]), np.arange(len(needed))
         row_buffer = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=row_table.astype(np.int32))
         target = output[r0:r1]
-        if in_place:  # CPU device: the arrays are the buffers (the kernel makes the first touch)
-            source = runtime.aligned_host_array(queue, source)
-            source_buffer = cl.Buffer(context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=source)
-            output_buffer = cl.Buffer(context, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=target)
-        else:  # a GPU: one transfer each way
-            source_buffer = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=source)
-            output_buffer = cl.Buffer(context, mf.WRITE_ONLY, target.nbytes)
+        # CPU device: the arrays are the buffers (the kernel makes the first touch); a GPU: one
+        # transfer each way
+        source, source_buffer = runtime.host_buffer(queue, source, access="read", in_place=in_place)
+        _, output_buffer = runtime.host_buffer(queue, target, access="write", in_place=in_place)
         global_size = (-(-width // vector_width), -(-(r1 - r0) // ROWS_PER_ITEM))
         with np.errstate(over="ignore"):  # a scale beyond float32 is inf: the kernel flags it
             scale_x, scale_y = np.float32(sx), np.float32(sy)

@@ -263,11 +263,8 @@ def _run_division(queue, name, P, Q, filter, width):
     # On a CPU device P and Q are the buffers (USE_HOST_PTR; the solution overwrites P in place);
     # elsewhere one copy each way.
     in_place = zero_copy_device(queue)
-    host_memory = mf.USE_HOST_PTR if in_place else mf.COPY_HOST_PTR
-    if in_place:  # the solution is then in the copy, where one was made
-        P, Q = runtime.aligned_host_array(queue, P), runtime.aligned_host_array(queue, Q)
-    p_buffer = cl.Buffer(queue.context, mf.READ_WRITE | host_memory, hostbuf=P)
-    q_buffer = cl.Buffer(queue.context, mf.READ_ONLY | host_memory, hostbuf=Q)
+    P, p_buffer = runtime.host_buffer(queue, P, access="read_write", in_place=in_place)  # P: the solution
+    Q, q_buffer = runtime.host_buffer(queue, Q, access="read", in_place=in_place)
     sums = [np.empty(rows, real), np.empty(rows, real), np.empty(rows, np.int32)]  # misfit, total, count
     sum_buffers = [cl.Buffer(queue.context, mf.WRITE_ONLY, array.nbytes) for array in sums]
     # the column responses once: ω = 2πk/W on the half spectrum, πk/W in the cosine basis
@@ -323,25 +320,16 @@ def _ratio(misfit, total):
 
 
 def _opencl_slopes(queue, normals, *, strength, y):
-    import pyopencl as cl
-
     _, real = runtime.real_type(queue, np.float64)
     kernel = runtime.get_kernel(queue.context, "integrate", "slopes", slope_options(queue.device))
     rows, cols = normals.shape[:2]
     count = rows * cols
-    context, mf = queue.context, cl.mem_flags
     # On a CPU device the kernel reads the normals and writes page-aligned p, q and the invalid
     # flags in place (USE_HOST_PTR); elsewhere one copy each way.
     in_place = zero_copy_device(queue)
-    empty = aligned_empty if in_place else np.empty
-    slopes = [empty((rows, cols), real), empty((rows, cols), real), empty((rows, cols), np.uint8)]
-    if in_place:
-        normals = runtime.aligned_host_array(queue, normals)
-        source = cl.Buffer(context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=normals)
-        slope_buffers = [cl.Buffer(context, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=x) for x in slopes]
-    else:
-        source = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=normals)
-        slope_buffers = [cl.Buffer(context, mf.WRITE_ONLY, x.nbytes) for x in slopes]
+    slopes = [aligned_empty((rows, cols), real), aligned_empty((rows, cols), real), aligned_empty((rows, cols), np.uint8)]
+    normals, source = runtime.host_buffer(queue, normals, access="read", in_place=in_place)
+    slope_buffers = [runtime.host_buffer(queue, x, access="write", in_place=in_place)[1] for x in slopes]
     kernel(queue, (count,), None, source, np.int32(count), real.type(1 / strength),
            real.type(1 if y == "opengl" else -1), *slope_buffers)
     fetch_outputs(queue, slopes, slope_buffers, in_place=in_place)

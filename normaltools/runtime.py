@@ -95,6 +95,7 @@ __all__ = [
     "zero_copy_device",
     "aligned_empty",
     "aligned_host_array",
+    "host_buffer",
     "fetch_outputs",
 ]
 
@@ -1170,6 +1171,29 @@ def aligned_host_array(queue, array):
     copy = aligned_empty(array.shape, array.dtype)
     np.copyto(copy, array)
     return copy
+
+
+def host_buffer(queue, array, *, access: str, in_place: bool):
+    """``(host, buffer)``: the buffer a kernel on ``queue`` uses for the host ``array``, and the
+    host array that then holds its data.
+
+    ``access`` is ``"read"``, ``"read_write"`` or ``"write"`` (the kernel only writes: nothing is
+    copied in). ``in_place`` (``zero_copy_device``: a CPU device) makes the buffer the host memory
+    itself (``USE_HOST_PTR``), through ``aligned_host_array`` for an input, so ``host`` may be an
+    aligned copy of ``array``; an output is used as it is. Otherwise an input is copied to the
+    device (``COPY_HOST_PTR``) and an output gets a device buffer of its size. Keep ``host``
+    alive until the kernels finish; ``fetch_outputs(..., in_place=in_place)`` brings what they
+    wrote into it."""
+    import pyopencl as cl
+
+    mf = cl.mem_flags
+    flags = {"read": mf.READ_ONLY, "read_write": mf.READ_WRITE, "write": mf.WRITE_ONLY}[access]
+    if in_place:
+        host = array if access == "write" else aligned_host_array(queue, array)
+        return host, cl.Buffer(queue.context, flags | mf.USE_HOST_PTR, hostbuf=host)
+    if access == "write":
+        return array, cl.Buffer(queue.context, flags, array.nbytes)
+    return array, cl.Buffer(queue.context, flags | mf.COPY_HOST_PTR, hostbuf=array)
 
 
 def fetch_outputs(queue, hosts, buffers, *, in_place: bool) -> None:

@@ -166,27 +166,18 @@ def _torus_surface_opencl(queue, s, t, major, minor, *, largest_turns) -> TorusS
     reads s and t and writes the six page-aligned outputs in place (``USE_HOST_PTR``): no
     transfer and no staging copy; elsewhere one copy each way. ``largest_turns`` (the largest
     |s| or |t|) past ``_FAST_TURNS`` builds the kernel that also reduces such turns."""
-    import pyopencl as cl
-
     shape = s.shape
     _, real = runtime.real_type(queue, s.dtype)
     options = surface_options(queue.device, s.dtype, large_turns=largest_turns >= _FAST_TURNS[real])
     count = s.size
     in_place = zero_copy_device(queue)
-    outputs = [aligned_empty(shape + (3,), real) if in_place else np.empty(shape + (3,), real)
-               for _ in TorusSurface._fields]
+    outputs = [aligned_empty(shape + (3,), real) for _ in TorusSurface._fields]
     if count == 0:
         return TorusSurface(*outputs)
     kernel = runtime.get_kernel(queue.context, "torus", "torus_surface", options)
-    context, mf = queue.context, cl.mem_flags
-    inputs = [np.ascontiguousarray(x, real).ravel() for x in (s, t)]
-    if in_place:
-        inputs = [runtime.aligned_host_array(queue, x) for x in inputs]
-        input_buffers = [cl.Buffer(context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=x) for x in inputs]
-        output_buffers = [cl.Buffer(context, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=x) for x in outputs]
-    else:
-        input_buffers = [cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=x) for x in inputs]
-        output_buffers = [cl.Buffer(context, mf.WRITE_ONLY, x.nbytes) for x in outputs]
+    inputs, input_buffers = zip(*(runtime.host_buffer(queue, np.ascontiguousarray(x, real).ravel(), access="read",
+                                                      in_place=in_place) for x in (s, t)))
+    output_buffers = [runtime.host_buffer(queue, x, access="write", in_place=in_place)[1] for x in outputs]
     groups = -(-count // 4)  # four points per work-item
     kernel(queue, (groups,), None, *input_buffers, real.type(major), real.type(minor), np.uint32(count),
            *output_buffers)
@@ -382,18 +373,12 @@ def _torus_grid_opencl(queue, major, minor, n_s, n_t, a, b, dtype):
     _, real = runtime.real_type(queue, dtype)
     rows, columns = n_t + 1, n_s + 1
     in_place = zero_copy_device(queue)
-    empty = aligned_empty if in_place else np.empty
-    outputs = [empty((rows, columns, 3), real), empty((rows, columns, 3), real), empty((rows, columns, 4), real),
-               empty((2 * n_s * n_t, 3), np.int32)]
-    inputs = [(np.arange(n_s) / n_s).astype(real), (np.arange(n_t) / n_t).astype(real)]
+    outputs = [aligned_empty((rows, columns, 3), real), aligned_empty((rows, columns, 3), real),
+               aligned_empty((rows, columns, 4), real), aligned_empty((2 * n_s * n_t, 3), np.int32)]
+    inputs, input_buffers = zip(*(runtime.host_buffer(queue, (np.arange(n) / n).astype(real), access="read",
+                                                      in_place=in_place) for n in (n_s, n_t)))
+    output_buffers = [runtime.host_buffer(queue, x, access="write", in_place=in_place)[1] for x in outputs]
     context, mf = queue.context, cl.mem_flags
-    if in_place:
-        inputs = [runtime.aligned_host_array(queue, x) for x in inputs]
-        input_buffers = [cl.Buffer(context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=x) for x in inputs]
-        output_buffers = [cl.Buffer(context, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=x) for x in outputs]
-    else:
-        input_buffers = [cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=x) for x in inputs]
-        output_buffers = [cl.Buffer(context, mf.WRITE_ONLY, x.nbytes) for x in outputs]
     options = grid_options(queue.device, dtype)
     angles = []  # sin, cos of 2πs (n_s), then of 2πt (n_t), on the device
     for values, turns in zip(inputs, input_buffers):

@@ -243,3 +243,28 @@ def test_host_arrays_are_used_in_place_where_the_device_would_not_copy_them(entr
         assert offset % (device.mem_base_addr_align // 8) == 0 or "PoCL" in device.platform.version
     else:
         assert used.ctypes.data % 4096 == 0
+
+
+@pytest.mark.parametrize("entry", DEVICES, ids=_spec)
+@pytest.mark.parametrize("in_place", [True, False], ids=["in-place", "copied"])
+def test_host_buffers_carry_inputs_in_and_outputs_back(entry, in_place):
+    # runtime.host_buffer both ways: an input's buffer holds its values, and what the device writes
+    # to a write or read-write buffer is in the returned host array after fetch_outputs.
+    import numpy as np
+
+    device = entry[2]
+    context = cl.Context([device])
+    queue = cl.CommandQueue(context)
+    values = np.arange(1000, dtype=np.float32)
+    source, source_buffer = runtime.host_buffer(queue, values.copy(), access="read", in_place=in_place)
+    output = np.zeros_like(values)
+    written, output_buffer = runtime.host_buffer(queue, output, access="write", in_place=in_place)
+    updated, updated_buffer = runtime.host_buffer(queue, np.zeros_like(values), access="read_write",
+                                                  in_place=in_place)
+    assert written is output
+    for buffer in (output_buffer, updated_buffer):
+        assert bool(buffer.flags & cl.mem_flags.USE_HOST_PTR) == in_place
+        cl.enqueue_copy(queue, buffer, source_buffer)  # the device writes the values
+    runtime.fetch_outputs(queue, [written, updated], [output_buffer, updated_buffer], in_place=in_place)
+    for array in (source, written, updated):
+        np.testing.assert_array_equal(array, values)

@@ -172,13 +172,9 @@ def _opencl_filter(queue, rows, previous, bpp):
     raw = rows.view(np.uint8).reshape(height, row_bytes)
     above = np.zeros(row_bytes, np.uint8) if previous is None else np.ascontiguousarray(
         previous, dtype=rows.dtype).view(np.uint8).reshape(-1)
-    if in_place:  # CPU device: the arrays are the buffers
-        raw = runtime.aligned_host_array(queue, raw)
-        raw_buffer = cl.Buffer(context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=raw)
-        output_buffer = cl.Buffer(context, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=output)
-    else:  # a GPU: one transfer each way
-        raw_buffer = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=raw)
-        output_buffer = cl.Buffer(context, mf.WRITE_ONLY, output.nbytes)
+    # CPU device: the arrays are the buffers; a GPU: one transfer each way
+    raw, raw_buffer = runtime.host_buffer(queue, raw, access="read", in_place=in_place)
+    _, output_buffer = runtime.host_buffer(queue, output, access="write", in_place=in_place)
     above_buffer = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=above)
     kernel(queue, (-(-row_bytes // _VECTOR_BYTES), height), None, raw_buffer, above_buffer,
            np.int32(previous is not None), np.int32(row_bytes), np.int32(height), output_buffer)
