@@ -48,7 +48,7 @@ static inline float3 to_tangent(float3 n, float3 vn, float3 vt, float w, uchar *
     const float det = dot(vt, r0);
     if (!(fabs(det) > SINGULAR_FRAME)) {
         *flag |= SINGULAR;
-        return (float3)(0.0f, 0.0f, 1.0f);
+        return FLAT_NORMAL;
     }
     float3 solved = (det > 0.0f ? 1.0f : -1.0f) * (float3)(dot(r0, n), dot(r1, n), dot(r2, n));
     const float scale = fmax(fabs(solved.x), fmax(fabs(solved.y), fabs(solved.z)));

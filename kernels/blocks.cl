@@ -45,7 +45,7 @@
 #define CODE_HIGH 255.0f
 #define CODE_SCALE 127.5f
 #define CODE_OFFSET 127.5f
-#define DECODE(p) ((p) / 255.0f * 2.0f - 1.0f)
+#define DECODE(p) RANGE_EXPAND((p) / 255.0f)
 #endif
 
 /* NumPy's pairwise sum of 16 floats: r[j] = a[j] + a[j + 8], then ((r0+r1)+(r2+r3))+((r4+r5)+(r6+r7)). */

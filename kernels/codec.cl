@@ -175,7 +175,7 @@ __kernel void decode_normals(__global const void *in, const int count, const int
 #endif
     const float length_ = length(v);
     if (length_ < MIN_LENGTH) {
-        v = (float3)(0.0f, 0.0f, 1.0f);
+        v = FLAT_NORMAL;
         bad = 1;
     } else if (renormalize) {
         v = v / length_;

@@ -176,7 +176,7 @@ __kernel void shade(__global const float *positions, __global const float *norma
 #if NORMAL_MAP
     float3 nt = sample_normal_map(map, levels, MIP_LEVELS > 1 ? lods[i] : 0.0f, vload2(i, uvs));
 #else
-    float3 nt = (float3)(0.0f, 0.0f, 1.0f);
+    float3 nt = FLAT_NORMAL;
 #endif
     float3 n_world = safe_normalize(nt.x * vt + nt.y * b + nt.z * vn);
     float3 eye = (float3)(params[0], params[1], params[2]);

@@ -7,7 +7,7 @@ programs here, PoCL before Intel's CPU runtime (``default_device``). Importing t
 registers Intel's runtime (a dependency on Linux x86-64) with the loader, before pyopencl first
 lists platforms (``_register_intel_runtime``).
 Kernels are the ``.cl`` files of the ``normaltools.kernels`` package, built with ``-I`` pointing
-at that folder (for the shared ``common.h``) plus ``-D`` options, and cached per (context, kernel
+at that folder (for the shared headers, ``common.h`` and the others) plus ``-D`` options, and cached per (context, kernel
 file, options) in memory and, as binaries, on disk through pyopencl's cache (``_built_program``: PoCL's own cache costs a clang pass per program on every start).
 """
 
@@ -130,7 +130,7 @@ def core_count() -> int:
 
 
 def kernels_dir() -> str:
-    """The folder holding the installed ``.cl`` files and ``common.h``."""
+    """The folder holding the installed ``.cl`` files and their headers (``common.h``, …)."""
     return str(importlib.resources.files("normaltools.kernels"))
 
 
