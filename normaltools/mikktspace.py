@@ -3,11 +3,12 @@ per face corner, in OpenCL and NumPy; and the vertex split that lets a mesh carr
 
 What runs where: the welding of corners by exact equality, the degenerate-triangle test, the
 edge neighbours and the groups around each vertex are exact integer work done on the host with
-sort-based, vectorized NumPy (``normaltools.mikktspace_topology``: ``topology``, ``neighbours``,
-``groups``; SciPy's connected components). The floating-point arithmetic — per-triangle tangent
-directions and orientation, per-corner projection and angle weight, per-group normalization — runs
-in ``kernels/mikktspace.cl`` on the OpenCL backend and in the NumPy reference otherwise; the group
-sums are added on the host (``np.add.at`` in float32, in corner order, as the original adds).
+sort-based, vectorized NumPy (``normaltools.mikktspace_topology``: ``indexed_topology``,
+``neighbours``, ``groups``). The floating-point arithmetic — per-triangle tangent directions and
+orientation, per-corner projection and angle weight, per-group normalization — runs in
+``kernels/mikktspace.cl`` on the OpenCL backend (gathering each corner from the per-vertex arrays)
+and in the NumPy reference otherwise; the group sums are added on the host (``np.add.at`` in
+float32, in corner order, as the original adds).
 """
 
 from __future__ import annotations
@@ -93,16 +94,16 @@ def _kernel(queue, name):
 def _mikktspace_opencl(queue, positions, normals, uv, indices) -> TangentFrames:
     import pyopencl.array as cl_array
 
-    topo = mikktspace_topology.topology(positions, normals, uv, indices)
+    topo = mikktspace_topology.indexed_topology(positions, normals, uv, indices)
     face_count = len(indices)
     corner_count = 3 * face_count
-    d_positions = cl_array.to_device(queue, np.ascontiguousarray(topo.positions).ravel())
+    d_positions = cl_array.to_device(queue, topo.positions.ravel())
+    d_corners = cl_array.to_device(queue, topo.indices)
     d_os = cl_array.empty(queue, 3 * face_count, np.float32)
     d_flags = cl_array.empty(queue, face_count, np.uint8)
     _kernel(queue, "triangle_terms")(
-        queue, (face_count,), None, d_positions.data,
-        cl_array.to_device(queue, np.ascontiguousarray(topo.uv).ravel()).data,
-        np.uint32(face_count), d_os.data, d_flags.data,
+        queue, (face_count,), None, d_positions.data, cl_array.to_device(queue, topo.uv.ravel()).data,
+        d_corners.data, np.uint32(face_count), d_os.data, d_flags.data,
     )
     flags = d_flags.get()
     good = ~topo.degenerate
@@ -111,9 +112,8 @@ def _mikktspace_opencl(queue, positions, normals, uv, indices) -> TangentFrames:
     d_flags = cl_array.to_device(queue, np.where(contributes, flags, flags & 1).astype(np.uint8))
     d_weighted = cl_array.empty(queue, 3 * corner_count, np.float32)
     _kernel(queue, "corner_terms")(
-        queue, (corner_count,), None, d_positions.data,
-        cl_array.to_device(queue, np.ascontiguousarray(topo.normals).ravel()).data,
-        d_os.data, d_flags.data, np.uint32(corner_count), d_weighted.data,
+        queue, (corner_count,), None, d_positions.data, cl_array.to_device(queue, topo.normals.ravel()).data,
+        d_corners.data, d_os.data, d_flags.data, np.uint32(corner_count), d_weighted.data,
     )
     neighbour = mikktspace_topology.neighbours(topo.vertex, good)
     group, orientation = mikktspace_topology.groups(topo.vertex, neighbour, preserving, contributes, good)
