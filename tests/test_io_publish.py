@@ -15,6 +15,7 @@ import subprocess
 import sys
 import tempfile
 import textwrap
+import time
 from pathlib import Path
 
 import numpy as np
@@ -755,3 +756,61 @@ def test_a_staged_folder_is_fsynced_inside_and_its_parent_after_its_name(tmp_pat
     assert any(not is_folder for _, is_folder, _ in fsynced_before)  # the chunk, before the rename
     assert any(is_folder for _, is_folder, _ in fsynced_before)  # the store's own folder
     assert _folder_synced_after_naming(events, target)
+
+
+def _staged_folder_then_wait(target, ready):
+    """A child that opens a staged folder beside ``target``, says so, and waits to be killed."""
+    with publish.staged_folder(target) as staged:
+        (staged / "chunk").write_bytes(b"half")
+        ready.set()
+        time.sleep(600)
+
+
+def _start_holder(target):
+    import multiprocessing
+
+    context = multiprocessing.get_context("fork")
+    ready = context.Event()
+    child = context.Process(target=_staged_folder_then_wait, args=(target, ready))
+    child.start()
+    assert ready.wait(60), "the child did not open its staged folder"
+    return child
+
+
+def _hidden(folder):
+    return sorted(path.name for path in folder.iterdir() if publish.is_temporary_name(path.name))
+
+
+def test_a_folder_left_by_a_killed_writer_is_removed_by_the_next_one(tmp_path):
+    """SIGKILL cannot be caught: the staged folder stays, unheld; the next staged_folder in that
+    folder removes it (once older than ORPHAN_AGE), while a live writer's folder is kept."""
+    killed = _start_holder(tmp_path / "a.zarr")
+    os.kill(killed.pid, signal.SIGKILL)
+    killed.join(30)
+    [orphan] = _hidden(tmp_path)
+    alive = _start_holder(tmp_path / "b.zarr")
+    try:
+        [live] = [name for name in _hidden(tmp_path) if name != orphan]
+        past = time.time() - publish.ORPHAN_AGE - 5
+        for name in (orphan, live):
+            os.utime(tmp_path / name, (past, past))
+        with publish.staged_folder(tmp_path / "c.zarr") as staged:
+            (staged / "chunk").write_bytes(b"whole")
+            assert set(_hidden(tmp_path)) == {live, staged.name}  # the killed writer's is gone
+        assert (tmp_path / live / "chunk").read_bytes() == b"half"
+        assert (tmp_path / "c.zarr" / "chunk").read_bytes() == b"whole"
+    finally:
+        alive.kill()
+        alive.join(30)
+
+
+def test_a_young_unheld_folder_is_kept(tmp_path):
+    """Between a writer's mkdir and its lock the folder is unheld: one younger than ORPHAN_AGE stays."""
+    (tmp_path / (publish.TEMPORARY_PREFIX + "0badc0de")).mkdir()
+    folder_fd = os.open(tmp_path, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        assert publish.remove_orphaned_folders(folder_fd) == []
+        assert publish.remove_orphaned_folders(folder_fd, age=0) == [publish.TEMPORARY_PREFIX + "0badc0de"]
+    finally:
+        os.close(folder_fd)
+    assert _hidden(tmp_path) == []

@@ -24,8 +24,12 @@ link kept until the transaction ends), so a command writes all of its outputs or
 
 A folder output (a zarr store, whose chunks a cluster's workers write as files of their own) goes
 through ``staged_folder``: the same three steps on a hidden folder named like a temporary file,
-beside the target. It cannot be anonymous, so a process killed mid-way leaves that hidden folder
-(``is_temporary_name`` says so); the target name never shows a partial store.
+beside the target. It cannot be anonymous, so a process killed mid-way (SIGKILL, a power cut)
+leaves that hidden folder (``is_temporary_name`` says so); the target name never shows a partial
+store. Its writer holds an ``flock`` on it while it lives (the kernel drops the lock when the
+process dies, however it dies), so the next ``staged_folder`` in that folder removes every hidden
+folder of ours that nobody holds and that is older than ``ORPHAN_AGE`` seconds (younger ones may
+belong to a writer between its ``mkdir`` and its lock).
 """
 
 from __future__ import annotations
@@ -33,6 +37,8 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import errno
+import fcntl
+import time
 import os
 import secrets
 import sys
@@ -49,10 +55,14 @@ __all__ = [
     "Transaction",
     "publication",
     "staged_folder",
+    "ORPHAN_AGE",
+    "remove_orphaned_folders",
 ]
 
 #: The start of every temporary name (hidden on POSIX; short, so long target names still fit).
 TEMPORARY_PREFIX = ".nt~"
+#: Seconds after which a staged folder that no live process holds is an orphan (module docstring).
+ORPHAN_AGE = 60.0
 #: Whether to try ``O_TMPFILE`` (Linux) before named temporaries; tests turn it off to exercise
 #: the named path.
 USE_O_TMPFILE = True
@@ -469,9 +479,13 @@ def staged_folder(target, *, overwrite: bool = True):
     target = Path(target)
     folder_fd = _open_folder(target)
     name = None
+    held = -1
     try:
+        remove_orphaned_folders(folder_fd)
         try:
             name = _make_folder(folder_fd)
+            held = os.open(name, os.O_RDONLY | os.O_DIRECTORY, dir_fd=folder_fd)
+            fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)  # ours until we publish or die
         except OSError as error:
             raise ImageFileError(f"{target}: cannot write ({_message(error)})") from error
         staged = target.parent / name
@@ -490,7 +504,40 @@ def staged_folder(target, *, overwrite: bool = True):
     finally:
         if name is not None:
             shutil.rmtree(name, dir_fd=folder_fd, ignore_errors=True)
+        if held >= 0:
+            os.close(held)
         os.close(folder_fd)
+
+
+def remove_orphaned_folders(folder_fd: int, *, age: float | None = None) -> list[str]:
+    """Remove the staged folders (``TEMPORARY_PREFIX`` names) in the folder ``folder_fd`` that no
+    process holds (their writer died: a lock on a folder ends with its process) and that are older
+    than ``age`` seconds (``ORPHAN_AGE``); returns their names. Failures are ignored: an orphan
+    left is only a hidden folder, as before."""
+    import shutil
+
+    age = ORPHAN_AGE if age is None else age
+    removed = []
+    try:
+        names = [entry for entry in os.listdir(folder_fd) if is_temporary_name(entry)]
+    except OSError:
+        return removed
+    for name in names:
+        try:
+            fd = os.open(name, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW, dir_fd=folder_fd)
+        except OSError:
+            continue  # a temporary file, a link, or gone meanwhile
+        try:
+            if time.time() - os.fstat(fd).st_mtime < age:
+                continue
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # BlockingIOError: a live writer holds it
+            shutil.rmtree(name, dir_fd=folder_fd, ignore_errors=True)
+            removed.append(name)
+        except OSError:
+            continue
+        finally:
+            os.close(fd)
+    return removed
 
 
 def _make_folder(folder_fd: int) -> str:
