@@ -500,9 +500,11 @@ def test_local_workers_writing_a_texture_print_nothing_on_stderr(maps, monkeypat
 @pytest.mark.parametrize("arguments", [
     ["preview", "n.png", "{long}.png", "--light-orbit", "2", "--size", "16"],
     ["cubemap", "{long}.png", "--layout", "faces", "--size", "8"],
-], ids=["preview-frames", "cube-faces"])
+    ["height2normal", "h.png", "{long}.dds", "--mips", "--roughness", "0.3"],
+], ids=["preview-frames", "cube-faces", "roughness-beside"])
 def test_derived_names_past_255_bytes_are_one_line(maps, monkeypatch, capsys, arguments):
-    """OUT_0000.png and OUT_posx.png of a 250-byte OUT ended in an internal error."""
+    """OUT_0000.png and OUT_posx.png of a 250-byte OUT ended in an internal error (OUT_roughness.dds
+    beside a 250-byte OUT is refused the same way, and nothing is written)."""
     monkeypatch.chdir(maps)
     arguments = [a.format(long="a" * 250) for a in arguments]
     refused(maps, capsys, arguments, expect="File name too long".lower()[1:])
