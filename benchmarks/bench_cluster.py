@@ -24,5 +24,6 @@ if __name__ == "__main__":
     parser.add_argument("--sample", type=int)
     args, rest = parser.parse_known_args()
     settings = [f"cluster.{key}={value}" for key, value in vars(args).items() if value is not None]
-    sys.exit(main(["bench", "--only", "cluster", *(item for setting in settings for item in ("--set", setting)),
-                   *rest]))
+    sys.exit(
+        main(["bench", "--only", "cluster", *(item for setting in settings for item in ("--set", setting)), *rest])
+    )

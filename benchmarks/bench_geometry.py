@@ -51,7 +51,8 @@ def main():
         "torus_surface": lambda **o: nt.torus_surface(s, t, major=1.0, minor=0.25, **o),
         "tessellate_torus": lambda **o: nt.tessellate_torus(1.0, 0.25, segments=SEGMENTS, uv_scale=(4, 1), **o),
         "lengyel_tangents (weld)": lambda **o: nt.lengyel_tangents(
-            mesh.positions, mesh.normals, mesh.uv, mesh.indices, weld=weld, **o),
+            mesh.positions, mesh.normals, mesh.uv, mesh.indices, weld=weld, **o
+        ),
     }
     events = []
     original = cl.Kernel.__call__

@@ -40,8 +40,13 @@ if __name__ == "__main__":
     if parts or args.stream:
         only.append("scale")
         settings.append(f"scale.parts={','.join(parts + ['stream'] * bool(args.stream))}")
-        for key, value in (("stream", args.stream), ("stream_png_level", args.png_level), ("folder", args.folder),
-                           ("size", args.size), ("repeat", args.repeat)):
+        for key, value in (
+            ("stream", args.stream),
+            ("stream_png_level", args.png_level),
+            ("folder", args.folder),
+            ("size", args.size),
+            ("repeat", args.repeat),
+        ):
             if value is not None:
                 settings.append(f"scale.{key}={value}")
     if args.end_to_end:

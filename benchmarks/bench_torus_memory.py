@@ -41,21 +41,25 @@ def main() -> None:
     vertices = (ns + 1) * (nt + 1)
     mesh_bytes = vertices * (12 + 12 + 8 + 16) + 2 * ns * nt * 3 * 4
     with tempfile.TemporaryDirectory() as folder:
-        base, _ = peak_rss(["torus", os.path.join(folder, "b.glb"), "--segments", "8", "8",
-                            "--backend", args.backend, "-q"])
-        print(f"{vertices:,} vertices, mesh {mesh_bytes / 1e6:.0f} MB ({mesh_bytes / vertices:.0f} B/vertex), "
-              f"baseline RSS {base / 1e6:.0f} MB, backend {args.backend}; "
-              f"budget 3 x mesh + 100 MB = {(3 * mesh_bytes + 100e6) / 1e6:.0f} MB\n")
+        base, _ = peak_rss(
+            ["torus", os.path.join(folder, "b.glb"), "--segments", "8", "8", "--backend", args.backend, "-q"]
+        )
+        print(
+            f"{vertices:,} vertices, mesh {mesh_bytes / 1e6:.0f} MB ({mesh_bytes / vertices:.0f} B/vertex), "
+            f"baseline RSS {base / 1e6:.0f} MB, backend {args.backend}; "
+            f"budget 3 x mesh + 100 MB = {(3 * mesh_bytes + 100e6) / 1e6:.0f} MB\n"
+        )
         print("| format | peak above baseline | per vertex | × mesh | time |")
         print("|---|---|---|---|---|")
         for extension in args.formats:
             target = os.path.join(folder, "t" + extension)
-            peak, seconds = peak_rss(["torus", target, "--segments", str(ns), str(nt),
-                                      "--backend", args.backend, "-q"])
+            peak, seconds = peak_rss(["torus", target, "--segments", str(ns), str(nt), "--backend", args.backend, "-q"])
             os.unlink(target)
             extra = peak - base
-            print(f"| {extension} | {extra / 1e6:.0f} MB | {extra / vertices:.0f} B | "
-                  f"{extra / mesh_bytes:.2f} | {seconds:.1f} s |")
+            print(
+                f"| {extension} | {extra / 1e6:.0f} MB | {extra / vertices:.0f} B | "
+                f"{extra / mesh_bytes:.2f} | {seconds:.1f} s |"
+            )
 
 
 if __name__ == "__main__":

@@ -19,27 +19,54 @@ from .options import add_common_options, output_bits, positive_int
 
 def add_options(parser):
     """The options ``bake`` and ``bake-torus`` share."""
-    parser.add_argument("--size", type=positive_int, default=1024, metavar="N", help="map width and height (default 1024)")
-    parser.add_argument("--tangents", choices=tuple(BAKE_TANGENTS), default="mikktspace",
-                        help="tangent basis of the map (default mikktspace; render with the same)")
-    parser.add_argument("--space", choices=tuple(BAKE_SPACES), default="tangent",
-                        help="tangent-space (default) or object-space normals")
-    parser.add_argument("--supersample", type=positive_int, default=1, metavar="N",
-                        help="N×N rays per texel, averaged (default 1)")
-    parser.add_argument("--padding", type=int, default=4, metavar="P",
-                        help="texels of dilation around the uv islands (default 4; 0 for none)")
-    parser.add_argument("--y", choices=tuple(Y_CONVENTIONS), default="opengl",
-                        help="green convention of a tangent-space map (default opengl)")
-    parser.add_argument("--bits", choices=tuple(BITS), default=None,
-                        help="storage of OUT (default 8 for PNG/JPEG, else what the format holds)")
-    parser.add_argument("--height-out", metavar="H", default=None,
-                        help="also write the signed hit distance as a float image (.exr or .tif)")
+    parser.add_argument(
+        "--size", type=positive_int, default=1024, metavar="N", help="map width and height (default 1024)"
+    )
+    parser.add_argument(
+        "--tangents",
+        choices=tuple(BAKE_TANGENTS),
+        default="mikktspace",
+        help="tangent basis of the map (default mikktspace; render with the same)",
+    )
+    parser.add_argument(
+        "--space", choices=tuple(BAKE_SPACES), default="tangent", help="tangent-space (default) or object-space normals"
+    )
+    parser.add_argument(
+        "--supersample", type=positive_int, default=1, metavar="N", help="N×N rays per texel, averaged (default 1)"
+    )
+    parser.add_argument(
+        "--padding",
+        type=int,
+        default=4,
+        metavar="P",
+        help="texels of dilation around the uv islands (default 4; 0 for none)",
+    )
+    parser.add_argument(
+        "--y",
+        choices=tuple(Y_CONVENTIONS),
+        default="opengl",
+        help="green convention of a tangent-space map (default opengl)",
+    )
+    parser.add_argument(
+        "--bits",
+        choices=tuple(BITS),
+        default=None,
+        help="storage of OUT (default 8 for PNG/JPEG, else what the format holds)",
+    )
+    parser.add_argument(
+        "--height-out",
+        metavar="H",
+        default=None,
+        help="also write the signed hit distance as a float image (.exr or .tif)",
+    )
     add_common_options(parser, overwrite_help="replace existing outputs (without it an existing file is an error)")
 
 
 def add_parser(subparsers):
     parser = subparsers.add_parser(
-        "bake", help="bake a high mesh's normals into a low mesh's normal map", description=__doc__,
+        "bake",
+        help="bake a high mesh's normals into a low mesh's normal map",
+        description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="examples:\n"
         "  normaltools bake low.glb high.glb normal.png --size 2048 --front 0.02 --rear 0.02\n"
@@ -52,8 +79,12 @@ def add_parser(subparsers):
     distance = parser.add_argument_group("ray distances (default: 2% of LOW's bounding-box diagonal each)")
     distance.add_argument("--front", type=float, default=None, metavar="D", help="rays start D above LOW")
     distance.add_argument("--rear", type=float, default=None, metavar="D", help="rays end D below LOW")
-    distance.add_argument("--cage", metavar="CAGE", default=None,
-                          help="rays start on this mesh (LOW's vertices pushed out; not with --front)")
+    distance.add_argument(
+        "--cage",
+        metavar="CAGE",
+        default=None,
+        help="rays start on this mesh (LOW's vertices pushed out; not with --front)",
+    )
     add_options(parser)
     parser.set_defaults(run=run)
     return parser
@@ -68,7 +99,6 @@ def check_outputs(args, inputs):
     from normaltools.errors import UsageError
     from normaltools.io import WRITABLE_DTYPES, check_output_path, same_file
 
-
     if args.padding < 0:
         raise UsageError(f"--padding must be 0 or more, not {args.padding}")
     if args.space == "object" and args.y != "opengl":
@@ -76,8 +106,7 @@ def check_outputs(args, inputs):
     allowed = WRITABLE_DTYPES.get(Path(args.output).suffix.lower(), ())
     wanted = {"8": np.uint8, "16": np.uint16, "half": np.float16, "float": np.float32}[args.bits or "8"]
     if args.bits is not None and allowed and np.dtype(wanted).name not in allowed:
-        raise UsageError(f"{args.output}: this format cannot store --bits {args.bits}; "
-                         f"it holds {', '.join(allowed)}")
+        raise UsageError(f"{args.output}: this format cannot store --bits {args.bits}; it holds {', '.join(allowed)}")
     bits = output_bits(args.output, wanted, inputs=inputs, overwrite=args.overwrite)
     if args.height_out is not None:
         height_allowed = WRITABLE_DTYPES.get(Path(args.height_out).suffix.lower(), ())
@@ -116,9 +145,20 @@ def bake_and_write(args, low, high, *, cage=None, front=None, rear=None, inputs,
 
     update, bar = progress_bar(args, (args.size * args.supersample) ** 2)
     try:
-        result = bake_normals(low, high, args.size, tangents=args.tangents, front=front, rear=rear, cage=cage,
-                              space=args.space, supersample=args.supersample, padding=args.padding,
-                              progress=update, backend=args.backend)
+        result = bake_normals(
+            low,
+            high,
+            args.size,
+            tangents=args.tangents,
+            front=front,
+            rear=rear,
+            cage=cage,
+            space=args.space,
+            supersample=args.supersample,
+            padding=args.padding,
+            progress=update,
+            backend=args.backend,
+        )
     finally:
         if bar is not None:
             bar.close()
@@ -130,13 +170,20 @@ def bake_and_write(args, low, high, *, cage=None, front=None, rear=None, inputs,
     with publication() as transaction:
         write_image(args.output, pixels, inputs=inputs, overwrite=args.overwrite, transaction=transaction)
         if args.height_out is not None:
-            write_image(args.height_out, result.height, inputs=inputs + [args.output], overwrite=args.overwrite,
-                        transaction=transaction)
+            write_image(
+                args.height_out,
+                result.height,
+                inputs=inputs + [args.output],
+                overwrite=args.overwrite,
+                transaction=transaction,
+            )
             written.append(f"{args.height_out} (hit distance)")
     if not args.quiet:
         covered = int(result.covered.sum())
-        report.append(f"{args.size}×{args.size} {args.space}-space ({args.tangents}), "
-                      f"{covered:,} covered texels, {result.missed_count:,} missed")
+        report.append(
+            f"{args.size}×{args.size} {args.space}-space ({args.tangents}), "
+            f"{covered:,} covered texels, {result.missed_count:,} missed"
+        )
         print("; ".join(report))
         print("wrote " + ", ".join(written))
     return 0
@@ -162,5 +209,6 @@ def run(args) -> int:
                 check_bake_mesh(meshes[role], role)
     low, high, cage = meshes["low"], meshes["high"], meshes.get("cage")
     report = [f"low {low.triangle_count:,} triangles, high {high.triangle_count:,} triangles"]
-    return bake_and_write(args, low, high, cage=cage, front=args.front, rear=args.rear, inputs=inputs,
-                          bits=bits, report=report)
+    return bake_and_write(
+        args, low, high, cage=cage, front=args.front, rear=args.rear, inputs=inputs, bits=bits, report=report
+    )

@@ -18,7 +18,9 @@ from .bake import add_options
 
 def add_parser(subparsers):
     parser = subparsers.add_parser(
-        "bake-torus", help="bake the displaced sample torus onto the plain one", description=__doc__,
+        "bake-torus",
+        help="bake the displaced sample torus onto the plain one",
+        description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="examples:\n"
         "  normaltools bake-torus torus_normal.png --height rock.png --displace 0.02\n"
@@ -26,18 +28,45 @@ def add_parser(subparsers):
     )
     parser.add_argument("output", metavar="OUT", help="the normal map")
     parser.add_argument("--height", metavar="H", required=True, help="height map the high torus is displaced by")
-    parser.add_argument("--displace", type=float, required=True, metavar="K",
-                        help="displacement of height 1 along the normal, in mesh units")
-    parser.add_argument("--channel", choices=tuple(CHANNELS), default="luminance",
-                        help="which channel of a colour height map is the height (default luminance)")
+    parser.add_argument(
+        "--displace",
+        type=float,
+        required=True,
+        metavar="K",
+        help="displacement of height 1 along the normal, in mesh units",
+    )
+    parser.add_argument(
+        "--channel",
+        choices=tuple(CHANNELS),
+        default="luminance",
+        help="which channel of a colour height map is the height (default luminance)",
+    )
     parser.add_argument("--major", type=float, default=1.0, metavar="M", help="ring radius (default 1)")
     parser.add_argument("--minor", type=float, default=0.25, metavar="N", help="tube radius (default 0.25)")
-    parser.add_argument("--uv-scale", type=float, nargs=2, default=(1.0, 1.0), metavar=("A", "B"),
-                        help="uv = (A·s, B·t) on both meshes (default 1 1; whole numbers tile)")
-    parser.add_argument("--segments", type=int, nargs=2, default=(64, 40), metavar=("NS", "NT"),
-                        help="the low torus's segments (default 64 40: 5,120 triangles)")
-    parser.add_argument("--max-high-segments", type=int, nargs=2, default=(1024, 512), metavar=("NS", "NT"),
-                        help="cap of the high torus's segments (default 1024 512: 1M triangles)")
+    parser.add_argument(
+        "--uv-scale",
+        type=float,
+        nargs=2,
+        default=(1.0, 1.0),
+        metavar=("A", "B"),
+        help="uv = (A·s, B·t) on both meshes (default 1 1; whole numbers tile)",
+    )
+    parser.add_argument(
+        "--segments",
+        type=int,
+        nargs=2,
+        default=(64, 40),
+        metavar=("NS", "NT"),
+        help="the low torus's segments (default 64 40: 5,120 triangles)",
+    )
+    parser.add_argument(
+        "--max-high-segments",
+        type=int,
+        nargs=2,
+        default=(1024, 512),
+        metavar=("NS", "NT"),
+        help="cap of the high torus's segments (default 1024 512: 1M triangles)",
+    )
     add_options(parser)
     parser.set_defaults(run=run)
     return parser
@@ -67,19 +96,24 @@ def run(args) -> int:
     with naming(args.height):
         height = height_from_image(image, channel=args.channel)
     compute = {"backend": args.backend}
-    low = tessellate_torus(args.major, args.minor, segments=tuple(args.segments), uv_scale=tuple(args.uv_scale),
-                           **compute)
+    low = tessellate_torus(
+        args.major, args.minor, segments=tuple(args.segments), uv_scale=tuple(args.uv_scale), **compute
+    )
     rows, cols = height.shape
     a, b = (abs(x) for x in args.uv_scale)
-    high_segments = (int(min(args.max_high_segments[0], max(args.segments[0], round(cols * max(a, 1))))),
-                     int(min(args.max_high_segments[1], max(args.segments[1], round(rows * max(b, 1))))))
+    high_segments = (
+        int(min(args.max_high_segments[0], max(args.segments[0], round(cols * max(a, 1))))),
+        int(min(args.max_high_segments[1], max(args.segments[1], round(rows * max(b, 1))))),
+    )
     plain = tessellate_torus(args.major, args.minor, segments=high_segments, uv_scale=tuple(args.uv_scale), **compute)
     from normaltools.bake import MAX_COORDINATE
 
     peak = float(np.max(np.abs(height))) if height.dtype.kind == "f" else 1.0  # integers map to [0, 1]
     if abs(args.displace) * peak > MAX_COORDINATE:  # before the displacement, which would warn of folds
-        raise UsageError(f"--displace {args.displace:g}: the displaced torus would reach beyond "
-                         f"±{MAX_COORDINATE:g}, which overflows the bake's float32 arithmetic")
+        raise UsageError(
+            f"--displace {args.displace:g}: the displaced torus would reach beyond "
+            f"±{MAX_COORDINATE:g}, which overflows the bake's float32 arithmetic"
+        )
     with naming(args.height):
         displaced = displace_torus(plain, height, scale=args.displace, **compute)
     chord = float(measure_torus_error(low).max_distance)

@@ -22,7 +22,9 @@ DOCUMENT_NAME = "bench.json"
 
 def add_parser(subparsers):
     parser = subparsers.add_parser(
-        "bench", help="measure speed against accuracy; write JSON and charts", description=__doc__,
+        "bench",
+        help="measure speed against accuracy; write JSON and charts",
+        description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="examples:\n"
         "  normaltools bench --quick                    # about a minute; ./normaltools-bench/\n"
@@ -31,17 +33,35 @@ def add_parser(subparsers):
         "  normaltools bench --only end_to_end          # the CLI against oiiotool (not in the full run)",
     )
     parser.add_argument("--quick", action="store_true", help="smaller sizes and fewer repeats (about a minute)")
-    parser.add_argument("--only", nargs="+", choices=WORKLOAD_NAMES, metavar="NAME",
-                        help=f"run only these workloads ({', '.join(WORKLOAD_NAMES)})")
-    parser.add_argument("--out", metavar="DIR", default=DEFAULT_OUT,
-                        help=f"folder for {DOCUMENT_NAME} and the charts, replaced on each run (default ./{DEFAULT_OUT})")
+    parser.add_argument(
+        "--only",
+        nargs="+",
+        choices=WORKLOAD_NAMES,
+        metavar="NAME",
+        help=f"run only these workloads ({', '.join(WORKLOAD_NAMES)})",
+    )
+    parser.add_argument(
+        "--out",
+        metavar="DIR",
+        default=DEFAULT_OUT,
+        help=f"folder for {DOCUMENT_NAME} and the charts, replaced on each run (default ./{DEFAULT_OUT})",
+    )
     parser.add_argument("--compare", metavar="OLD.json", help="print what got faster or slower than OLD.json")
-    parser.add_argument("--set", action="append", default=[], metavar="NAME.KEY=VALUE",
-                        help="a workload's own setting, e.g. height.size=4096 or end_to_end.memory_size=0 "
-                        "(each workload module's docstring lists its keys)")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME.KEY=VALUE",
+        help="a workload's own setting, e.g. height.size=4096 or end_to_end.memory_size=0 "
+        "(each workload module's docstring lists its keys)",
+    )
     parser.add_argument("--no-charts", dest="charts", action="store_false", help="write the JSON only")
-    parser.add_argument("--backend", choices=BACKENDS, default="auto",
-                        help="numpy: time the NumPy paths only (default auto: OpenCL when a device exists)")
+    parser.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default="auto",
+        help="numpy: time the NumPy paths only (default auto: OpenCL when a device exists)",
+    )
     parser.set_defaults(run=run)
     return parser
 
@@ -74,13 +94,18 @@ def print_workload(name, workload, out=None):
     timings = workload["timings"]
     if timings:
         width = max(len(contender) for contender in timings)
-        print(f"  {'contender':{width}s} {'median ms':>10s} {'min–p90 ms':>17s} {'per second':>14s} {'× floor':>8s}",
-              file=out)
+        print(
+            f"  {'contender':{width}s} {'median ms':>10s} {'min–p90 ms':>17s} {'per second':>14s} {'× floor':>8s}",
+            file=out,
+        )
         for contender, timing in timings.items():
             spread = f"{timing['min_s'] * 1e3:.3g}–{timing['p90_s'] * 1e3:.3g}"
             rate = f"{timing['per_second']:.4g} {timing['unit']}"
-            print(f"  {contender:{width}s} {timing['median_s'] * 1e3:10.3g} {spread:>17s} {rate:>14s} "
-                  f"{_number(timing['floor_ratio']):>8s}", file=out)
+            print(
+                f"  {contender:{width}s} {timing['median_s'] * 1e3:10.3g} {spread:>17s} {rate:>14s} "
+                f"{_number(timing['floor_ratio']):>8s}",
+                file=out,
+            )
     for line in workload["headline"]:
         print(f"  → {line['what']}: {line['value']:.3g}{line['unit']}", file=out)
     for peer, why in workload["skipped"].items():
@@ -100,8 +125,11 @@ def print_comparison(old, new, out=None):
         return rows
     width = max(len(f"{workload}: {contender}") for workload, contender, *_ in rows)
     for workload, contender, before, after, speedup in rows:
-        print(f"  {workload + ': ' + contender:{width}s} {before * 1e3:10.3g} ms → {after * 1e3:10.3g} ms  "
-              f"{harness.verdict(speedup)}", file=out)
+        print(
+            f"  {workload + ': ' + contender:{width}s} {before * 1e3:10.3g} ms → {after * 1e3:10.3g} ms  "
+            f"{harness.verdict(speedup)}",
+            file=out,
+        )
     return rows
 
 
@@ -157,18 +185,22 @@ def run(args) -> int:
             print("no OpenCL device: timing the NumPy paths only", file=sys.stderr)
     out.mkdir(parents=True, exist_ok=True)
     target = check_output_path(out / DOCUMENT_NAME)
-    document = run_suite(args.only, quick=args.quick, queue=queue, progress=_progress_factory(),
-                         options=options)
+    document = run_suite(args.only, quick=args.quick, queue=queue, progress=_progress_factory(), options=options)
     machine = document["machine"]
     opencl = machine["opencl"]
-    print(f"# normaltools bench{' --quick' if args.quick else ''}: {machine['cpu']}, {machine['cores']} cores; "
-          + (f"OpenCL {opencl['platform_version']}, {opencl['device'].strip()}" if opencl else "no OpenCL"))
+    print(
+        f"# normaltools bench{' --quick' if args.quick else ''}: {machine['cpu']}, {machine['cores']} cores; "
+        + (f"OpenCL {opencl['platform_version']}, {opencl['device'].strip()}" if opencl else "no OpenCL")
+    )
     for name, workload in document["workloads"].items():
         print_workload(name, workload)
     if old is not None:
         print_comparison(old, document)
     harness.write_document(target, document)
     written = charts.write_charts(document, out) if args.charts else []
-    print(f"\nwrote {target}" + (f" and {len(written)} chart files in {out}" if written else "")
-          + f" ({document['seconds']:.0f} s)")
+    print(
+        f"\nwrote {target}"
+        + (f" and {len(written)} chart files in {out}" if written else "")
+        + f" ({document['seconds']:.0f} s)"
+    )
     return 0

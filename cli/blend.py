@@ -15,7 +15,9 @@ from .options import add_common_options, add_strict_option, naming, output_bits
 
 def add_parser(subparsers):
     parser = subparsers.add_parser(
-        "blend", help="blend a detail normal map into a base", description=__doc__,
+        "blend",
+        help="blend a detail normal map into a base",
+        description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="examples:\n"
         "  normaltools blend wall_n.png pores_n.png out.png --tile 4 4\n"
@@ -26,15 +28,30 @@ def add_parser(subparsers):
     parser.add_argument("detail", metavar="DETAIL", help="detail normal map (rgb), any size")
     parser.add_argument("output", metavar="OUT", help="output normal map")
     parser.add_argument("--method", choices=tuple(BLEND_METHODS), default="rnm", help="blend method (default rnm)")
-    parser.add_argument("--strength", type=float, default=1.0, metavar="K",
-                        help="scale of the detail's slopes (default 1)")
+    parser.add_argument(
+        "--strength", type=float, default=1.0, metavar="K", help="scale of the detail's slopes (default 1)"
+    )
     parser.add_argument("--mask", metavar="M", help="grey image scaling the strength per texel (resampled bilinearly)")
-    parser.add_argument("--tile", type=float, nargs=2, default=(1.0, 1.0), metavar=("X", "Y"),
-                        help="repeat the detail X × Y times across the base (default 1 1)")
-    parser.add_argument("--y", choices=tuple(Y_CONVENTIONS), default="opengl",
-                        help="green convention of the base and the output (default opengl)")
-    parser.add_argument("--detail-y", choices=tuple(Y_CONVENTIONS), default=None,
-                        help="the detail's convention when it differs from --y")
+    parser.add_argument(
+        "--tile",
+        type=float,
+        nargs=2,
+        default=(1.0, 1.0),
+        metavar=("X", "Y"),
+        help="repeat the detail X × Y times across the base (default 1 1)",
+    )
+    parser.add_argument(
+        "--y",
+        choices=tuple(Y_CONVENTIONS),
+        default="opengl",
+        help="green convention of the base and the output (default opengl)",
+    )
+    parser.add_argument(
+        "--detail-y",
+        choices=tuple(Y_CONVENTIONS),
+        default=None,
+        help="the detail's convention when it differs from --y",
+    )
     add_common_options(parser)
     add_strict_option(parser)
     parser.set_defaults(run=run)
@@ -49,8 +66,7 @@ def run(args) -> int:
     from normaltools.fields import normals_from_image
     from normaltools.kinds import check_kind, check_normal_map_output
 
-    check_blend_options(method=args.method, strength=args.strength, tile=args.tile, y=args.y,
-                        detail_y=args.detail_y)
+    check_blend_options(method=args.method, strength=args.strength, tile=args.tile, y=args.y, detail_y=args.detail_y)
     inputs = [args.base, args.detail] + ([args.mask] if args.mask else [])
     bits = output_bits(args.output, None, inputs=inputs, overwrite=args.overwrite)
     check_normal_map_output(args.output, strict=args.strict)
@@ -65,14 +81,24 @@ def run(args) -> int:
     with naming(args.detail):
         detail = normals_from_image(detail_image, backend=args.backend)
     mask = read_image(args.mask)[:, :, 0] if args.mask else None
-    blended = blend_normals(base, detail, method=args.method, strength=args.strength, mask=mask,
-                            tile=args.tile, y=args.y, detail_y=args.detail_y, backend=args.backend)
+    blended = blend_normals(
+        base,
+        detail,
+        method=args.method,
+        strength=args.strength,
+        mask=mask,
+        tile=args.tile,
+        y=args.y,
+        detail_y=args.detail_y,
+        backend=args.backend,
+    )
     bits = output_bits(args.output, base_image.dtype, inputs=inputs, overwrite=True)
-    write_image(args.output, encode_normals(blended, bits=bits, backend=args.backend), inputs=inputs,
-                overwrite=args.overwrite)  # an OUT that appeared meanwhile is kept
+    write_image(
+        args.output, encode_normals(blended, bits=bits, backend=args.backend), inputs=inputs, overwrite=args.overwrite
+    )  # an OUT that appeared meanwhile is kept
     if not args.quiet:
-        print(f"{args.base} + {args.detail} → {args.output} ({blended.shape[1]}×{blended.shape[0]}, "
-              f"{args.method}, strength {args.strength:g}, {time.perf_counter() - started:.2f} s)")
+        print(
+            f"{args.base} + {args.detail} → {args.output} ({blended.shape[1]}×{blended.shape[0]}, "
+            f"{args.method}, strength {args.strength:g}, {time.perf_counter() - started:.2f} s)"
+        )
     return 0
-
-

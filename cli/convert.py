@@ -22,8 +22,14 @@ import time
 from normaltools.choices import BITS, ENCODINGS
 
 from .options import add_common_options, positive_int
-from .texture_output import (add_texture_options, is_texture_path, resolve_texture_args, roughness_path,
-                             write_scalar_output, write_texture_output)
+from .texture_output import (
+    add_texture_options,
+    is_texture_path,
+    resolve_texture_args,
+    roughness_path,
+    write_scalar_output,
+    write_texture_output,
+)
 
 
 def add_parser(subparsers):
@@ -41,17 +47,33 @@ def add_parser(subparsers):
     )
     parser.add_argument("input", metavar="IN", help="normal map: an image, or a .dds/.ktx2 this toolkit wrote")
     parser.add_argument("output", metavar="OUT", help="output: an image, or .dds / .ktx2")
-    parser.add_argument("--encoding", choices=tuple(ENCODINGS), default=None,
-                        help="image outputs: rgb (default), xy or oct; texture outputs: implied by --format")
+    parser.add_argument(
+        "--encoding",
+        choices=tuple(ENCODINGS),
+        default=None,
+        help="image outputs: rgb (default), xy or oct; texture outputs: implied by --format",
+    )
     parser.add_argument("--bits", choices=tuple(BITS), default=None, help="image outputs: storage (default 8)")
-    parser.add_argument("--input-encoding", choices=tuple(ENCODINGS), default=None,
-                        help="how IN stores the normals when it is an image (default rgb)")
+    parser.add_argument(
+        "--input-encoding",
+        choices=tuple(ENCODINGS),
+        default=None,
+        help="how IN stores the normals when it is an image (default rgb)",
+    )
     parser.add_argument("--flip-y", action="store_true", help="negate y: OpenGL ↔ DirectX convention")
-    parser.add_argument("--max-pixels", type=positive_int, default=None, metavar="N",
-                        help="refuse inputs (images, or DDS/KTX2 by their header) of more than N pixels "
-                        "(default: what the memory available holds, or $NORMALTOOLS_MAX_PIXELS)")
-    parser.add_argument("--renormalize", action="store_true",
-                        help="rescale the decoded input vectors to unit length (texture outputs always do)")
+    parser.add_argument(
+        "--max-pixels",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="refuse inputs (images, or DDS/KTX2 by their header) of more than N pixels "
+        "(default: what the memory available holds, or $NORMALTOOLS_MAX_PIXELS)",
+    )
+    parser.add_argument(
+        "--renormalize",
+        action="store_true",
+        help="rescale the decoded input vectors to unit length (texture outputs always do)",
+    )
     add_texture_options(parser, border=True)
     add_common_options(parser)
     parser.set_defaults(run=run)
@@ -70,8 +92,9 @@ def run(args) -> int:
     if target.exists() and not args.overwrite:
         raise UsageError(f"{target} exists; add --overwrite to replace it")
     texture_out = is_texture_path(target)
-    resolve_texture_args(args, target, explicit_encoding=args.encoding, explicit_bits=args.bits, inputs=[source],
-                         scalar=True)
+    resolve_texture_args(
+        args, target, explicit_encoding=args.encoding, explicit_bits=args.bits, inputs=[source], scalar=True
+    )
     if texture_out and args.roughness_wanted and not args.overwrite:
         beside = roughness_path(args, target)  # OUT_roughness.EXT is as much an output as OUT
         if beside.exists():
@@ -95,14 +118,17 @@ def run(args) -> int:
     if args.flip_y:
         normals[:, :, 1] = -normals[:, :, 1]
     if texture_out:
-        summary = write_texture_output(normals, target, args, border=args.border, inputs=[source],
-                                       backend=args.backend, overwrite=args.overwrite)
+        summary = write_texture_output(
+            normals, target, args, border=args.border, inputs=[source], backend=args.backend, overwrite=args.overwrite
+        )
     else:
         _write_image(normals, target, encoding, bits, source, args)
         summary = f"{encoding} {bits}{'-bit' if isinstance(bits, int) else ''}"
     if not args.quiet:
-        print(f"{source} → {target} ({normals.shape[1]}×{normals.shape[0]}, {summary}, "
-              f"{time.perf_counter() - started:.2f} s)")
+        print(
+            f"{source} → {target} ({normals.shape[1]}×{normals.shape[0]}, {summary}, "
+            f"{time.perf_counter() - started:.2f} s)"
+        )
     return 0
 
 
@@ -128,13 +154,21 @@ def _convert_scalar(source, target, args, *, texture=None) -> int:
     from normaltools.errors import UsageError
 
     what = f"--format {args.format}" if texture is None else f"{source} ({texture.format})"
-    typed = [name for name, value in (("--input-encoding", args.input_encoding), ("--flip-y", args.flip_y or None),
-                                      ("--renormalize", args.renormalize or None),
-                                      ("--encoding", args.encoding if texture is not None else None))
-             if value is not None]
+    typed = [
+        name
+        for name, value in (
+            ("--input-encoding", args.input_encoding),
+            ("--flip-y", args.flip_y or None),
+            ("--renormalize", args.renormalize or None),
+            ("--encoding", args.encoding if texture is not None else None),
+        )
+        if value is not None
+    ]
     if typed:
-        raise UsageError(f"{what} stores one channel, not normals; {', '.join(typed)} "
-                         f"{'applies' if len(typed) == 1 else 'apply'} to normal maps only")
+        raise UsageError(
+            f"{what} stores one channel, not normals; {', '.join(typed)} "
+            f"{'applies' if len(typed) == 1 else 'apply'} to normal maps only"
+        )
     bits = None  # an image's, when the source is a texture
     if texture is not None:
         bits = BITS[args.bits or "16"]
@@ -145,13 +179,16 @@ def _convert_scalar(source, target, args, *, texture=None) -> int:
     started = time.perf_counter()
     values = _read_scalar(source, args, texture)
     if texture is None:
-        summary = write_scalar_output(values, target, args, inputs=[source], backend=args.backend,
-                                      overwrite=args.overwrite)
+        summary = write_scalar_output(
+            values, target, args, inputs=[source], backend=args.backend, overwrite=args.overwrite
+        )
     else:
         summary = _write_scalar_image(values, target, bits, source, args)
     if not args.quiet:
-        print(f"{source} → {target} ({values.shape[1]}×{values.shape[0]}, {summary}, "
-              f"{time.perf_counter() - started:.2f} s)")
+        print(
+            f"{source} → {target} ({values.shape[1]}×{values.shape[0]}, {summary}, "
+            f"{time.perf_counter() - started:.2f} s)"
+        )
     return 0
 
 
@@ -169,8 +206,9 @@ def _read_scalar(source, args, texture=None):
             raise InvalidDataError(f"{source}: a {texture.format} normal map, not one channel")
         return decode_texture(texture.levels[0], format=texture.format, height=texture.height, width=texture.width)
     try:
-        return np.asarray(unit_heights(height_from_image(read_image(source, max_pixels=args.max_pixels))),
-                          dtype=np.float32)
+        return np.asarray(
+            unit_heights(height_from_image(read_image(source, max_pixels=args.max_pixels))), dtype=np.float32
+        )
     except InvalidDataError as error:
         raise InvalidDataError(f"{source}: {error}") from None
 
@@ -184,8 +222,10 @@ def _write_scalar_image(values, target, bits, source, args) -> str:
 
     if isinstance(bits, int):
         if values.min() < 0:
-            raise UsageError(f"{source}: signed values (down to {values.min():g}); an integer image stores [0, 1]: "
-                             "write --bits half or float (an EXR)")
+            raise UsageError(
+                f"{source}: signed values (down to {values.min():g}); an integer image stores [0, 1]: "
+                "write --bits half or float (an EXR)"
+            )
         dtype = np.uint8 if bits == 8 else np.uint16
         stored = np.rint(np.clip(values.astype(np.float64), 0, 1) * np.iinfo(dtype).max).astype(dtype)
     else:
@@ -203,19 +243,23 @@ def _read_normals(source, args):
     if is_texture_path(source):
         texture = _read_texture(source, args)
         if not _stores_normals(texture.format):
-            raise InvalidDataError(f"{source}: a one-channel {texture.format} texture (heights, roughness?), "
-                                   "not a normal map; convert it with --format bc4, bc4s or r8")
+            raise InvalidDataError(
+                f"{source}: a one-channel {texture.format} texture (heights, roughness?), "
+                "not a normal map; convert it with --format bc4, bc4s or r8"
+            )
         normals = decode_texture(texture.levels[0], format=texture.format, height=texture.height, width=texture.width)
         return np.array(normals, dtype=np.float32)
     image = read_image(source, max_pixels=args.max_pixels)
     channels = ENCODINGS[args.input_encoding][0]
     if image.shape[2] < channels:
-        raise InvalidDataError(f"{source}: {image.shape[2]} channel(s); the {args.input_encoding} encoding "
-                               f"needs {channels}")
+        raise InvalidDataError(
+            f"{source}: {image.shape[2]} channel(s); the {args.input_encoding} encoding needs {channels}"
+        )
     stored = image[:, :, :channels]
     try:
-        normals = decode_normals(stored, encoding=args.input_encoding, renormalize=args.renormalize,
-                                 backend=args.backend)
+        normals = decode_normals(
+            stored, encoding=args.input_encoding, renormalize=args.renormalize, backend=args.backend
+        )
     except InvalidDataError as error:
         raise InvalidDataError(f"{source}: {error}") from None
     return np.array(normals, dtype=np.float32)

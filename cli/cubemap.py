@@ -32,41 +32,58 @@ def add_parser(subparsers):
         description=__doc__,
     )
     parser.add_argument(
-        "output", metavar="OUT",
+        "output",
+        metavar="OUT",
         help="output file; .dds, .ktx, .ktx2, .png (cross), .exr/.tif (strip) choose the layout, "
         "and for --layout faces NAME.EXT becomes NAME_posx.EXT ... NAME_negz.EXT",
     )
     size = parser.add_mutually_exclusive_group()
     size.add_argument("--size", type=int, metavar="N", help=f"face size in texels (default {DEFAULT_SIZE})")
     size.add_argument(
-        "--max-error", type=float, metavar="DEG",
+        "--max-error",
+        type=float,
+        metavar="DEG",
         help="largest lookup error in degrees: picks the smallest face size and storage that meet it",
     )
     parser.add_argument(
-        "--max-size", type=int, default=None, metavar="N",
+        "--max-size",
+        type=int,
+        default=None,
+        metavar="N",
         help="with --max-error: the largest face size to consider (default 2048)",
     )
     storage = parser.add_mutually_exclusive_group()
     storage.add_argument(
-        "--storage", choices=tuple(CUBEMAP_STORAGES),
+        "--storage",
+        choices=tuple(CUBEMAP_STORAGES),
         help="texel storage (default with --size: unorm8, or the smallest the layout can hold, "
         "half for EXR; with --max-error the smallest storage that meets the target among those "
         "the layout can hold)",
     )
-    storage.add_argument("--encoding", dest="storage", choices=tuple(CUBEMAP_STORAGES), metavar="STORAGE",
-                         action=_DeprecatedEncoding,
-                         help="deprecated name of --storage (removed in the next release)")
+    storage.add_argument(
+        "--encoding",
+        dest="storage",
+        choices=tuple(CUBEMAP_STORAGES),
+        metavar="STORAGE",
+        action=_DeprecatedEncoding,
+        help="deprecated name of --storage (removed in the next release)",
+    )
     parser.add_argument(
-        "--filter", choices=tuple(CUBEMAP_FILTERS), default="bilinear",
+        "--filter",
+        choices=tuple(CUBEMAP_FILTERS),
+        default="bilinear",
         help="the filtering the shader will use, for --max-error and the reported error (default bilinear)",
     )
     parser.add_argument(
-        "--no-seamless", dest="seamless", action="store_false",
+        "--no-seamless",
+        dest="seamless",
+        action="store_false",
         help="bilinear without seamless cube map filtering (clamped to each face's edge)",
     )
     parser.add_argument("--layout", choices=tuple(CUBEMAP_LAYOUTS), help="default: from OUT's extension")
     add_common_options(
-        parser, quiet=False,
+        parser,
+        quiet=False,
         overwrite_help="replace existing output files (without it an existing OUT, or face file, is an error)",
     )
     parser.set_defaults(run=run)
@@ -82,8 +99,11 @@ def run(args) -> int:
     from normaltools.io import cubemap as cubemap_files
 
     if getattr(args, "deprecated_encoding", False):
-        print("normaltools cubemap: warning: --encoding is deprecated and will be removed in the next "
-              "release; use --storage (the same values)", file=sys.stderr)
+        print(
+            "normaltools cubemap: warning: --encoding is deprecated and will be removed in the next "
+            "release; use --storage (the same values)",
+            file=sys.stderr,
+        )
     if args.max_size is not None and args.max_error is None:
         raise_usage("--max-size applies only with --max-error (it bounds the size search)")
     layout = args.layout or cubemap_files.infer_layout(args.output)
@@ -93,8 +113,7 @@ def run(args) -> int:
     for path in cubemap_files.face_paths(args.output) if layout == "faces" else [args.output]:
         check_output_path(path, overwrite=args.overwrite)
     storable = [
-        name for name in cubemap.STORAGES
-        if _storable(cubemap_files, args.output, layout, cubemap.storage_dtype(name))
+        name for name in cubemap.STORAGES if _storable(cubemap_files, args.output, layout, cubemap.storage_dtype(name))
     ]
     if args.storage is not None and args.storage not in storable:
         # Let the check say, in its own words, why this format cannot hold this storage.
@@ -108,16 +127,25 @@ def run(args) -> int:
         else:
             candidates = [name for name in cubemap.CHOICE_STORAGES if name in storable]
         if not candidates:
-            raise_usage(f"{args.output}: the {layout} layout stores none of {', '.join(cubemap.CHOICE_STORAGES)}; "
-                        "name a --storage")
+            raise_usage(
+                f"{args.output}: the {layout} layout stores none of {', '.join(cubemap.CHOICE_STORAGES)}; "
+                "name a --storage"
+            )
         limits = {} if args.max_size is None else {"max_size": cubemap.check_face_size(args.max_size)}
         choice = cubemap.choose_cubemap(
-            args.max_error, filter=args.filter, seamless=args.seamless, storages=candidates,
-            backend=args.backend, **limits,
+            args.max_error,
+            filter=args.filter,
+            seamless=args.seamless,
+            storages=candidates,
+            backend=args.backend,
+            **limits,
         )
         size, storage, error = choice.size, choice.storage, choice.error
         cubemap_files.check_cubemap_output(
-            args.output, layout=layout, dtype=cubemap.storage_dtype(storage), size=size,
+            args.output,
+            layout=layout,
+            dtype=cubemap.storage_dtype(storage),
+            size=size,
             overwrite=args.overwrite,
         )
         cube = cubemap.normalization_cubemap(size, storage=storage, backend=args.backend)
@@ -126,24 +154,29 @@ def run(args) -> int:
         size = DEFAULT_SIZE if args.size is None else args.size
         # The default storage is unorm8 where the container holds it, else the smallest it holds
         # (half for EXR), as --max-error chooses.
-        storage = args.storage or next(
-            (name for name in cubemap.CHOICE_STORAGES if name in storable), "unorm8")
+        storage = args.storage or next((name for name in cubemap.CHOICE_STORAGES if name in storable), "unorm8")
         cubemap.check_face_size(size)
         cubemap_files.check_cubemap_output(
-            args.output, layout=layout, dtype=cubemap.storage_dtype(storage), size=size,
+            args.output,
+            layout=layout,
+            dtype=cubemap.storage_dtype(storage),
+            size=size,
             overwrite=args.overwrite,
         )
         cube = cubemap.normalization_cubemap(size, storage=storage, backend=args.backend)
         # The lattice makes the maximum exact; above 1024 it would cost more than the build.
         error = cubemap.cubemap_error(
-            cube, filter=args.filter, seamless=args.seamless, lattice=size <= 1024,
+            cube,
+            filter=args.filter,
+            seamless=args.seamless,
+            lattice=size <= 1024,
             backend=args.backend,
         )
         verdict = "as asked"
 
     paths = cubemap_files.write_cubemap(args.output, cube, layout=layout, overwrite=args.overwrite)
-    filtering = args.filter if args.filter == "nearest" else (
-        "seamless bilinear" if args.seamless else "clamped bilinear"
+    filtering = (
+        args.filter if args.filter == "nearest" else ("seamless bilinear" if args.seamless else "clamped bilinear")
     )
     where = "" if error.lattice_points else f" over {error.samples:,} random directions"
     written = paths[0] if len(paths) == 1 else f"{paths[0]} ... {paths[-1].name}"

@@ -13,8 +13,8 @@ import logging
 import os
 import sys
 import time
-from typing import Any
 from pathlib import Path
+from typing import Any
 
 from normaltools.choices import BACKENDS, BITS, BORDERS, CHANNELS, ENCODINGS, FILTERS, Y_CONVENTIONS
 
@@ -36,54 +36,112 @@ def add_parser(subparsers):
         "  normaltools height2normal heights/ --out-dir normals/ --y directx --bits 16\n"
         "  normaltools height2normal brick.png brick.dds --mips          # BC5, full mip chain",
     )
-    parser.add_argument("paths", nargs="+", metavar="IN [OUT]",
-                        help="input height map(s) or folders; with one input, an optional output name")
-    parser.add_argument("--out-dir", metavar="DIR",
-                        help="write every output into DIR (batches); a missing DIR is created")
-    parser.add_argument("--keep-extension", action="store_true",
-                        help="put the input's extension in default output names (NAME_EXT_normal.*: "
-                        "good.png and good.jpg become good_png_normal.png and good_jpg_normal.png)")
-    parser.add_argument("--strength", type=float, default=None, metavar="S",
-                        help="height of the full range [0, 1] in texels (default 8)")
+    parser.add_argument(
+        "paths",
+        nargs="+",
+        metavar="IN [OUT]",
+        help="input height map(s) or folders; with one input, an optional output name",
+    )
+    parser.add_argument(
+        "--out-dir", metavar="DIR", help="write every output into DIR (batches); a missing DIR is created"
+    )
+    parser.add_argument(
+        "--keep-extension",
+        action="store_true",
+        help="put the input's extension in default output names (NAME_EXT_normal.*: "
+        "good.png and good.jpg become good_png_normal.png and good_jpg_normal.png)",
+    )
+    parser.add_argument(
+        "--strength",
+        type=float,
+        default=None,
+        metavar="S",
+        help="height of the full range [0, 1] in texels (default 8)",
+    )
     parser.add_argument("--filter", choices=tuple(FILTERS), default="sobel3", help="derivative filter (default sobel3)")
-    parser.add_argument("--border", choices=tuple(BORDERS), default="wrap",
-                        help="what filters read past the edge (default wrap: tileable)")
-    parser.add_argument("--y", choices=tuple(Y_CONVENTIONS), default="opengl",
-                        help="green up (opengl, default) or down (directx)")
+    parser.add_argument(
+        "--border",
+        choices=tuple(BORDERS),
+        default="wrap",
+        help="what filters read past the edge (default wrap: tileable)",
+    )
+    parser.add_argument(
+        "--y", choices=tuple(Y_CONVENTIONS), default="opengl", help="green up (opengl, default) or down (directx)"
+    )
     parser.add_argument("--bits", choices=tuple(BITS), default=None, help="storage (default 8)")
-    parser.add_argument("--encoding", choices=tuple(ENCODINGS), default=None,
-                        help="rgb (default), xy (two channels, z rebuilt) or oct (octahedral); "
-                        "two-channel encodings are written as R, G with B = 0")
-    parser.add_argument("--channel", choices=tuple(CHANNELS), default="luminance",
-                        help="which channel of a colour image is the height (default luminance)")
+    parser.add_argument(
+        "--encoding",
+        choices=tuple(ENCODINGS),
+        default=None,
+        help="rgb (default), xy (two channels, z rebuilt) or oct (octahedral); "
+        "two-channel encodings are written as R, G with B = 0",
+    )
+    parser.add_argument(
+        "--channel",
+        choices=tuple(CHANNELS),
+        default="luminance",
+        help="which channel of a colour image is the height (default luminance)",
+    )
     parser.add_argument("--invert-height", action="store_true", help="treat dark as high")
-    parser.add_argument("--replace-nonfinite", type=float, default=None, metavar="VALUE",
-                        help="replace NaN/infinite heights by VALUE instead of failing")
-    parser.add_argument("--backend", choices=BACKENDS, default=None,
-                        help="compute backend (default auto: OpenCL, else NumPy)")
-    parser.add_argument("--max-pixels", type=positive_int, default=None, metavar="N",
-                        help="refuse inputs of more than N pixels (default: what the memory "
-                        "available holds, or $NORMALTOOLS_MAX_PIXELS)")
-    parser.add_argument("--png-level", type=int, choices=range(10), default=None, metavar="0-9",
-                        help="zlib level of PNG outputs, 0 (stored) to 9 (default 4; 1 encodes ≈ 1.5-1.8× "
-                        "faster for files 1.4-1.8× as large, 9 the smallest files, slowly; docs/scale.md)")
-    parser.add_argument("--stream", action="store_true",
-                        help="convert by bands of rows, never holding the image (automatic, unless "
-                        "--max-pixels or $NORMALTOOLS_MAX_PIXELS is set, for images above 8192² pixels "
-                        "or above what memory holds; always for GeoTIFFs, whose georeferencing a TIFF "
-                        "output keeps and whose nodata counts as non-finite)")
-    parser.add_argument("--overwrite", action="store_true",
-                        help="replace an existing OUT named on the command line (default outputs, "
-                        "NAME_normal.*, are always replaced)")
-    parser.add_argument("--jobs", "-j", type=positive_int, default=None, metavar="N",
-                        help="convert N files at a time (default: the number of cores); reading, "
-                        "computing and writing of different files overlap, and at most N images "
-                        "are in memory at once")
-    parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
-                        help="send the files to the workers of a dask.distributed scheduler "
-                        "(tcp://host:8786; local:N starts N local worker processes; the [dask] "
-                        "extra; the workers must see the same paths); one image with a .tif or "
-                        ".zarr OUT goes by tiles: each worker reads, computes and encodes its own")
+    parser.add_argument(
+        "--replace-nonfinite",
+        type=float,
+        default=None,
+        metavar="VALUE",
+        help="replace NaN/infinite heights by VALUE instead of failing",
+    )
+    parser.add_argument(
+        "--backend", choices=BACKENDS, default=None, help="compute backend (default auto: OpenCL, else NumPy)"
+    )
+    parser.add_argument(
+        "--max-pixels",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="refuse inputs of more than N pixels (default: what the memory "
+        "available holds, or $NORMALTOOLS_MAX_PIXELS)",
+    )
+    parser.add_argument(
+        "--png-level",
+        type=int,
+        choices=range(10),
+        default=None,
+        metavar="0-9",
+        help="zlib level of PNG outputs, 0 (stored) to 9 (default 4; 1 encodes ≈ 1.5-1.8× "
+        "faster for files 1.4-1.8× as large, 9 the smallest files, slowly; docs/scale.md)",
+    )
+    parser.add_argument(
+        "--stream",
+        action="store_true",
+        help="convert by bands of rows, never holding the image (automatic, unless "
+        "--max-pixels or $NORMALTOOLS_MAX_PIXELS is set, for images above 8192² pixels "
+        "or above what memory holds; always for GeoTIFFs, whose georeferencing a TIFF "
+        "output keeps and whose nodata counts as non-finite)",
+    )
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an existing OUT named on the command line (default outputs, NAME_normal.*, are always replaced)",
+    )
+    parser.add_argument(
+        "--jobs",
+        "-j",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="convert N files at a time (default: the number of cores); reading, "
+        "computing and writing of different files overlap, and at most N images "
+        "are in memory at once",
+    )
+    parser.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="send the files to the workers of a dask.distributed scheduler "
+        "(tcp://host:8786; local:N starts N local worker processes; the [dask] "
+        "extra; the workers must see the same paths); one image with a .tif or "
+        ".zarr OUT goes by tiles: each worker reads, computes and encodes its own",
+    )
     parser.add_argument("-q", "--quiet", action="store_true", help="print only errors")
     add_strict_option(parser)
     add_texture_options(parser)  # OUT.dds / OUT.ktx2: --format, --mips, --quality, roughness
@@ -112,21 +170,34 @@ def run(args) -> int:
     if args.stream and is_global_filter(args.filter):
         from normaltools.errors import UsageError
 
-        raise UsageError("--stream: the spectral filter is global (an FFT of the whole image) and "
-                         "cannot stream; choose a local filter")
+        raise UsageError(
+            "--stream: the spectral filter is global (an FFT of the whole image) and "
+            "cannot stream; choose a local filter"
+        )
     args.height_options = HeightOptions(
-        filter=args.filter, border=args.border, y=args.y, channel=args.channel, invert_height=args.invert_height,
-        replace_nonfinite=args.replace_nonfinite, **({} if args.strength is None else {"strength": args.strength}))
+        filter=args.filter,
+        border=args.border,
+        y=args.y,
+        channel=args.channel,
+        invert_height=args.invert_height,
+        replace_nonfinite=args.replace_nonfinite,
+        **({} if args.strength is None else {"strength": args.strength}),
+    )
     if args.jobs is None:
         args.jobs = runtime.core_count()
     jobs = _plan(args, bits)
     for _, target in jobs:  # a lossy normal map is said (or refused) before anything is read
         check_normal_map_output(target, strict=args.strict)
-    resolve_texture_args(args, jobs[0][1], explicit_encoding=typed_encoding, explicit_bits=typed_bits,
-                         inputs=[source for source, _ in jobs], batch=len(jobs) > 1)
+    resolve_texture_args(
+        args,
+        jobs[0][1],
+        explicit_encoding=typed_encoding,
+        explicit_bits=typed_bits,
+        inputs=[source for source, _ in jobs],
+        batch=len(jobs) > 1,
+    )
     explicit = len(args.paths) == 2  # OUT named on the command line, not NAME_normal.*
-    tiled = len(jobs) == 1 and converts_by_tiles(*jobs[0], filter=args.filter,
-                                                  distributed=args.scheduler is not None)
+    tiled = len(jobs) == 1 and converts_by_tiles(*jobs[0], filter=args.filter, distributed=args.scheduler is not None)
     if backend == "opencl" or tiled or len(jobs) > 1 or args.out_dir or args.scheduler:
         runtime.resolve_backend(args.backend)  # a missing device is a usage error, before any file
     elif backend == "auto":  # one file: PoCL starts while its input decodes (or falls back then)
@@ -143,8 +214,10 @@ def run(args) -> int:
     started = time.perf_counter()
     shape = _convert(source, target, args, bits, explicit=explicit)
     if not args.quiet:
-        print(f"{source} → {target} ({shape[1]}×{shape[0]}, {_describe(args, bits)}, "
-              f"{time.perf_counter() - started:.2f} s)")
+        print(
+            f"{source} → {target} ({shape[1]}×{shape[0]}, {_describe(args, bits)}, "
+            f"{time.perf_counter() - started:.2f} s)"
+        )
     return 0
 
 
@@ -158,19 +231,33 @@ def _run_tiled(source, target, args, bits, *, explicit):
     client = _cluster(args.scheduler) if args.scheduler is not None else None
     workers = 0  # counted before the client closes
     try:
-        shape = convert_height_file(source, target, options=args.height_options, encoding=args.encoding, bits=bits,
-                                    mode="tiles", client=client, max_pixels=args.max_pixels, backend=args.backend,
-                                    overwrite=args.overwrite or not explicit).shape
+        shape = convert_height_file(
+            source,
+            target,
+            options=args.height_options,
+            encoding=args.encoding,
+            bits=bits,
+            mode="tiles",
+            client=client,
+            max_pixels=args.max_pixels,
+            backend=args.backend,
+            overwrite=args.overwrite or not explicit,
+        ).shape
     finally:
         if client is not None:
             # typed as an asynchronous client's coroutine too; this client is synchronous
             workers = len(client.nthreads())  # pyright: ignore[reportArgumentType]
             client.close()
     if not args.quiet:
-        where = f"by tiles on {workers} worker{'s' * (workers != 1)}" if client is not None else \
-            f"by tiles on {os.cpu_count() or 1} threads"
-        print(f"{source} → {target} ({shape[1]}×{shape[0]}, {_describe(args, bits)}, {where}, "
-              f"{time.perf_counter() - started:.2f} s)")
+        where = (
+            f"by tiles on {workers} worker{'s' * (workers != 1)}"
+            if client is not None
+            else f"by tiles on {os.cpu_count() or 1} threads"
+        )
+        print(
+            f"{source} → {target} ({shape[1]}×{shape[0]}, {_describe(args, bits)}, {where}, "
+            f"{time.perf_counter() - started:.2f} s)"
+        )
     return 0
 
 
@@ -205,9 +292,12 @@ def _run_batch(args, jobs, bits) -> int:
         progress.close()
     if not args.quiet or failures:
         done = len(jobs) - failures
-        print(f"converted {done} of {len(jobs)} files" + (f" ({failures} failed)" if failures else "")
-              + f" in {time.perf_counter() - started:.1f} s ({_describe(args, bits)})",
-              file=sys.stderr if failures else sys.stdout)
+        print(
+            f"converted {done} of {len(jobs)} files"
+            + (f" ({failures} failed)" if failures else "")
+            + f" in {time.perf_counter() - started:.1f} s ({_describe(args, bits)})",
+            file=sys.stderr if failures else sys.stdout,
+        )
     return 1 if failures else 0
 
 
@@ -262,11 +352,15 @@ def _results(args, jobs, bits):
     finished = queue_module.Queue()
     futures, reported, submitted = {}, 0, 0
     try:
+
         def submit():
             nonlocal submitted
             source, target = jobs[submitted]
-            future = executor.submit(_convert_one, source, target, args, bits, pure=False) \
-                if scheduler is not None else executor.submit(_convert_one, source, target, args, bits)
+            future = (
+                executor.submit(_convert_one, source, target, args, bits, pure=False)
+                if scheduler is not None
+                else executor.submit(_convert_one, source, target, args, bits)
+            )
             index = submitted
             future.add_done_callback(lambda _, index=index: finished.put(index))
             futures[index] = future
@@ -298,8 +392,10 @@ def _outcome(future, source, args):
         return future.result()
     if getattr(args, "debug", False):
         raise error
-    return (f"normaltools height2normal: internal error: {source}: {type(error).__name__}: "
-            f"{_one_line(error)} (rerun with --debug for the traceback)")
+    return (
+        f"normaltools height2normal: internal error: {source}: {type(error).__name__}: "
+        f"{_one_line(error)} (rerun with --debug for the traceback)"
+    )
 
 
 def _convert_one(source, target, args, bits):
@@ -314,8 +410,10 @@ def _convert_one(source, target, args, bits):
     except Exception as error:  # a bug met on this file: say so, go on with the others
         if getattr(args, "debug", False):
             raise
-        return (f"normaltools height2normal: internal error: {source}: {type(error).__name__}: "
-                f"{_one_line(error)} (rerun with --debug for the traceback)")
+        return (
+            f"normaltools height2normal: internal error: {source}: {type(error).__name__}: "
+            f"{_one_line(error)} (rerun with --debug for the traceback)"
+        )
     return None
 
 
@@ -342,9 +440,14 @@ def _cluster(address):
         # Their log lines stay below critical: a task's failure ("Compute Failed" and its
         # traceback, logged as an error by the worker) comes back to this process and is the one
         # line the command prints, and a tile cancelled after another failed is no news.
-        cluster = LocalCluster(n_workers=int(count), threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None,  # pyright: ignore[reportArgumentType] (None: no dashboard)
-                               silence_logs=logging.CRITICAL)
+        cluster = LocalCluster(
+            n_workers=int(count),
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,  # pyright: ignore[reportArgumentType] (None: no dashboard)
+            silence_logs=logging.CRITICAL,
+        )
         client = Client(cluster)
         # closing the client closes its local cluster too
         client.close = lambda close=client.close: (close(), cluster.close())  # pyright: ignore[reportAttributeAccessIssue, reportCallIssue]
@@ -354,15 +457,16 @@ def _cluster(address):
     except (OSError, TimeoutError) as error:
         raise UsageError(f"--scheduler {address}: cannot reach the scheduler ({_one_line(error)})") from None
     except ValueError as error:  # not an address at all ("missing port number")
-        raise UsageError(f"--scheduler {address}: not a scheduler address ({_one_line(error)}); give "
-                         "HOST:PORT, tcp://HOST:PORT, local or local:N") from None
+        raise UsageError(
+            f"--scheduler {address}: not a scheduler address ({_one_line(error)}); give "
+            "HOST:PORT, tcp://HOST:PORT, local or local:N"
+        ) from None
 
 
 def _plan(args, bits):
     """(input, output) pairs, checked for usage errors before anything is read or written."""
     from normaltools.errors import UsageError
     from normaltools.io import READABLE_EXTENSIONS, is_temporary_name, same_file
-
     from normaltools.io.tiles import is_zarr_store
 
     paths = [Path(p) for p in args.paths]
@@ -374,9 +478,15 @@ def _plan(args, bits):
             explicit_output = paths.pop()
             if explicit_output.suffix == "":
                 raise UsageError(f"{explicit_output}: give the output an extension (.png, .tif, .exr, ...)")
-            if (explicit_output.is_file() or is_zarr_store(explicit_output)) and not args.overwrite and not same_file(explicit_output, paths[0]):
-                raise UsageError(f"{explicit_output} exists; add --overwrite to replace it (to convert "
-                                 "both files, use --out-dir DIR)")
+            if (
+                (explicit_output.is_file() or is_zarr_store(explicit_output))
+                and not args.overwrite
+                and not same_file(explicit_output, paths[0])
+            ):
+                raise UsageError(
+                    f"{explicit_output} exists; add --overwrite to replace it (to convert "
+                    "both files, use --out-dir DIR)"
+                )
     out_dir = Path(args.out_dir) if args.out_dir else None
     if out_dir is not None and os.path.lexists(out_dir) and not out_dir.is_dir():
         raise UsageError(f"--out-dir {out_dir}: not a folder")
@@ -384,9 +494,15 @@ def _plan(args, bits):
     for path in paths:
         if path.is_dir() and not is_zarr_store(path):
             # Hidden files (and the temporaries of an interrupted write, hidden too) are not inputs.
-            found = sorted(p for p in path.iterdir() if p.is_file() and not p.name.startswith(".")
-                           and not is_temporary_name(p.name)
-                           and p.suffix.lower() in READABLE_EXTENSIONS and not p.stem.endswith(SUFFIX))
+            found = sorted(
+                p
+                for p in path.iterdir()
+                if p.is_file()
+                and not p.name.startswith(".")
+                and not is_temporary_name(p.name)
+                and p.suffix.lower() in READABLE_EXTENSIONS
+                and not p.stem.endswith(SUFFIX)
+            )
             if not found:
                 raise UsageError(f"{path}: no height maps in this folder ({', '.join(READABLE_EXTENSIONS)})")
             inputs.extend(found)
@@ -406,10 +522,10 @@ def _plan(args, bits):
     for _, target in jobs:  # no output may replace any input of the run, not only its own
         for source in sources:
             if same_file(target, source):
-                raise UsageError(f"{target}: the output would overwrite the input {source}; "
-                                 "choose another name or --out-dir")
+                raise UsageError(
+                    f"{target}: the output would overwrite the input {source}; choose another name or --out-dir"
+                )
     return jobs
-
 
 
 def _default_name(source, extension, keep_extension) -> str:
@@ -433,9 +549,11 @@ def _check_distinct(jobs, keep_extension) -> None:
         output = os.path.realpath(target)
         if output in seen_targets:
             other = seen_targets[output]
-            advice = ("convert them into different --out-dir folders" if keep_extension or
-                      other.suffix.lower() == source.suffix.lower() else
-                      "add --keep-extension (NAME_EXT_normal.*) or convert them into different --out-dir folders")
+            advice = (
+                "convert them into different --out-dir folders"
+                if keep_extension or other.suffix.lower() == source.suffix.lower()
+                else "add --keep-extension (NAME_EXT_normal.*) or convert them into different --out-dir folders"
+            )
             raise UsageError(f"{other} and {source} would both write {target}; {advice}")
         seen_targets[output] = source
 
@@ -445,17 +563,33 @@ def _convert(source, target, args, bits, *, explicit=False):
     tiles); a GPU texture is written from the float normals."""
     from normaltools.height_files import conversion_mode, convert_height_file, file_errors
 
-    mode = conversion_mode(source, target, filter=args.filter, stream=getattr(args, "stream", False),
-                           max_pixels=args.max_pixels, tiles=False)
+    mode = conversion_mode(
+        source,
+        target,
+        filter=args.filter,
+        stream=getattr(args, "stream", False),
+        max_pixels=args.max_pixels,
+        tiles=False,
+    )
     # A named OUT is replaced only with --overwrite, checked again when publishing (a file that
     # appeared meanwhile is kept); default names (NAME_normal.*) are replaced, as documented.
     overwrite = args.overwrite or not explicit
     if mode == "whole" and is_texture_path(target):
         with file_errors(source):
             return _write_texture(source, target, args, overwrite=overwrite)
-    return convert_height_file(source, target, options=args.height_options, encoding=args.encoding, bits=bits,
-                               mode=mode, max_pixels=args.max_pixels, attributes=_writer_settings(args, target),
-                               overwrite=overwrite, strict=getattr(args, "strict", False), backend=args.backend).shape
+    return convert_height_file(
+        source,
+        target,
+        options=args.height_options,
+        encoding=args.encoding,
+        bits=bits,
+        mode=mode,
+        max_pixels=args.max_pixels,
+        attributes=_writer_settings(args, target),
+        overwrite=overwrite,
+        strict=getattr(args, "strict", False),
+        backend=args.backend,
+    ).shape
 
 
 def _write_texture(source, target, args, *, overwrite):
@@ -472,8 +606,9 @@ def _write_texture(source, target, args, *, overwrite):
         normals = height_to_normal(image, backend=args.backend, **args.height_options.keywords())
     except NormaltoolsError as error:
         raise type(error)(f"{source}: {error}") from None
-    write_texture_output(normals, target, args, border=args.border, inputs=[source], backend=args.backend,
-                         overwrite=overwrite)
+    write_texture_output(
+        normals, target, args, border=args.border, inputs=[source], backend=args.backend, overwrite=overwrite
+    )
     return normals.shape
 
 

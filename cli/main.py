@@ -16,8 +16,22 @@ import sys
 import threading
 
 #: Command name → module in this package, in the order ``--help`` lists them.
-COMMANDS = ("height2normal", "convert", "normal2height", "blend", "curvature", "inspect", "cubemap", "torus",
-            "render", "preview", "bake", "bake_torus", "bench", "info")
+COMMANDS = (
+    "height2normal",
+    "convert",
+    "normal2height",
+    "blend",
+    "curvature",
+    "inspect",
+    "cubemap",
+    "torus",
+    "render",
+    "preview",
+    "bake",
+    "bake_torus",
+    "bench",
+    "info",
+)
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
 
@@ -40,11 +54,10 @@ def build_parser() -> argparse.ArgumentParser:
         "tools, on OpenCL (PoCL) with NumPy references.",
     )
     parser.add_argument("--version", action="version", version=f"normaltools {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show the full traceback when something fails")
     parser.add_argument(
-        "--debug", action="store_true", help="show the full traceback when something fails"
-    )
-    parser.add_argument(
-        "--device", metavar="NAME",
+        "--device",
+        metavar="NAME",
         help="the OpenCL device: P:D as `normaltools info` lists them, or a platform's name (pocl, "
         "intel), optionally :D; accepted before or after the command. Precedence: --device, then "
         "the NORMALTOOLS_DEVICE environment variable, then pyopencl's PYOPENCL_CTX, then the first "
@@ -80,7 +93,7 @@ def _print_file_names(error):
     surrogate-escaped ``str`` (argv, folder listings) and is printed back as the bytes it was;
     any other unencodable character is backslash-escaped. Printing never raises."""
     if isinstance(error, UnicodeEncodeError):
-        chunk = error.object[error.start:error.end]
+        chunk = error.object[error.start : error.end]
         if all(0xDC80 <= ord(c) <= 0xDCFF for c in chunk):
             return bytes(ord(c) - 0xDC00 for c in chunk), error.end
     return codecs.backslashreplace_errors(error)
@@ -231,8 +244,10 @@ def _raise_terminated(signum, frame):
 def _terminate_as_exception():
     """Turn SIGTERM into ``_Terminated`` for the block, where this process still has the default
     handler (an embedding program's own handler is left alone)."""
-    if threading.current_thread() is not threading.main_thread() or \
-            signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+    if (
+        threading.current_thread() is not threading.main_thread()
+        or signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL
+    ):
         yield
         return
     signal.signal(signal.SIGTERM, _raise_terminated)

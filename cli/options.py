@@ -20,8 +20,12 @@ def add_common_options(parser, *, overwrite_help: str = "replace an existing OUT
     ``args.backend`` is None unless given: the runtime then reads ``$NORMALTOOLS_BACKEND``, else
     uses ``auto``.
     """
-    parser.add_argument("--backend", choices=BACKENDS, default=None,
-                        help="compute backend (default $NORMALTOOLS_BACKEND or auto: OpenCL, else NumPy)")
+    parser.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default=None,
+        help="compute backend (default $NORMALTOOLS_BACKEND or auto: OpenCL, else NumPy)",
+    )
     parser.add_argument("--overwrite", action="store_true", help=overwrite_help)
     if quiet:
         parser.add_argument("-q", "--quiet", action="store_true", help="print only errors")
@@ -45,9 +49,12 @@ def naming(path):
 def add_strict_option(parser) -> None:
     """``--strict``: an input or output of the wrong kind (a colour image as a height map, a
     normal map written as JPEG) is an error, not a warning (``normaltools.kinds``)."""
-    parser.add_argument("--strict", action="store_true",
-                        help="refuse inputs and outputs of the wrong kind (a colour or normal map as "
-                        "a height map, a lossy JPEG normal map) instead of warning")
+    parser.add_argument(
+        "--strict",
+        action="store_true",
+        help="refuse inputs and outputs of the wrong kind (a colour or normal map as "
+        "a height map, a lossy JPEG normal map) instead of warning",
+    )
 
 
 def positive_int(text: str) -> int:
@@ -88,8 +95,10 @@ def output_bits(path, like_dtype, *, inputs, overwrite):
     path = Path(path)
     allowed = WRITABLE_DTYPES.get(path.suffix.lower())
     if allowed is None:
-        raise UsageError(f"{path}: cannot write {path.suffix or 'files without an extension'}; "
-                         f"use one of {', '.join(sorted(WRITABLE_DTYPES))}")
+        raise UsageError(
+            f"{path}: cannot write {path.suffix or 'files without an extension'}; "
+            f"use one of {', '.join(sorted(WRITABLE_DTYPES))}"
+        )
     from normaltools.io import same_file
 
     for source in inputs:

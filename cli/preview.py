@@ -34,17 +34,33 @@ def add_parser(subparsers):
     )
     parser.add_argument("map", metavar="MAP", help="normal map (or height map) image")
     parser.add_argument("out", metavar="OUT", nargs="?", help="output PNG (default MAP_preview.png)")
-    parser.add_argument("--y", choices=tuple(PREVIEW_READINGS), default="both",
-                        help="which reading of the green channel to show (default both, side by side)")
+    parser.add_argument(
+        "--y",
+        choices=tuple(PREVIEW_READINGS),
+        default="both",
+        help="which reading of the green channel to show (default both, side by side)",
+    )
     parser.add_argument("--height", action="store_true", help="read MAP as a height map")
-    parser.add_argument("--strength", type=float, default=2.0,
-                        help="height-map strength for the conversion (default 2; see height2normal)")
+    parser.add_argument(
+        "--strength",
+        type=float,
+        default=2.0,
+        help="height-map strength for the conversion (default 2; see height2normal)",
+    )
     parser.add_argument("--size", type=int, default=192, metavar="S", help="size of each object's panel (default 192)")
     parser.add_argument("--light-orbit", type=int, default=0, metavar="N", help="write N frames, the light orbiting")
-    parser.add_argument("--apng", action="store_true",
-                        help="with --light-orbit: write the frames as one animated PNG OUT (not OUT_0000.png …)")
-    parser.add_argument("--frame-ms", type=int, default=80, metavar="MS",
-                        help="with --apng: how long each frame shows, in milliseconds (default 80)")
+    parser.add_argument(
+        "--apng",
+        action="store_true",
+        help="with --light-orbit: write the frames as one animated PNG OUT (not OUT_0000.png …)",
+    )
+    parser.add_argument(
+        "--frame-ms",
+        type=int,
+        default=80,
+        metavar="MS",
+        help="with --apng: how long each frame shows, in milliseconds (default 80)",
+    )
     add_common_options(parser, overwrite_help="replace an existing OUT named on the command line")
     add_strict_option(parser)
     parser.set_defaults(run=run)
@@ -102,8 +118,11 @@ def run(args) -> int:
     if not 1 <= args.frame_ms <= 65535:
         raise UsageError(f"--frame-ms must lie in 1..65535, not {args.frame_ms}")
     count = max(1, args.light_orbit)
-    frames = ([out] if args.light_orbit == 0 or args.apng else
-              [out.with_name(f"{out.stem}_{k:04d}{out.suffix}") for k in range(count)])
+    frames = (
+        [out]
+        if args.light_orbit == 0 or args.apng
+        else [out.with_name(f"{out.stem}_{k:04d}{out.suffix}") for k in range(count)]
+    )
     for frame in frames:
         check_output_path(frame, inputs=[source])
         if explicit and frame.is_file() and not args.overwrite:
@@ -133,18 +152,25 @@ def run(args) -> int:
     # The frames are one transaction: all of them appear, or none (a full disk, Ctrl-C).
     with publication() as transaction:
         if args.apng:
-            _write_animation(out, count, normal_map, readings, base, args, compute, source, explicit, transaction,
-                             progress)
+            _write_animation(
+                out, count, normal_map, readings, base, args, compute, source, explicit, transaction, progress
+            )
         else:
-            _write_frames(frames, normal_map, readings, base, args, compute, source, explicit, transaction,
-                          progress)
+            _write_frames(frames, normal_map, readings, base, args, compute, source, explicit, transaction, progress)
     if progress is not None:
         progress.close()
     if not args.quiet:
         shown = " and ".join(readings)
-        print(f"{source} read as a {what}, shown as {shown}; wrote "
-              + (f"{out} ({count} frames, animated PNG)" if args.apng else
-                 str(out) if len(frames) == 1 else f"{len(frames)} frames {frames[0]} … {frames[-1]}"))
+        print(
+            f"{source} read as a {what}, shown as {shown}; wrote "
+            + (
+                f"{out} ({count} frames, animated PNG)"
+                if args.apng
+                else str(out)
+                if len(frames) == 1
+                else f"{len(frames)} frames {frames[0]} … {frames[-1]}"
+            )
+        )
     return 0
 
 
@@ -168,13 +194,20 @@ def _write_animation(out, count, normal_map, readings, base, args, compute, sour
 
     pictures = []
     for k in range(count):
-        image = preview_picture(normal_map, readings=readings, size=args.size, light=_orbit_light(base, k, count),
-                                **compute)
+        image = preview_picture(
+            normal_map, readings=readings, size=args.size, light=_orbit_light(base, k, count), **compute
+        )
         pictures.append(encode_srgb(image))
         if progress is not None:
             progress.update()
-    write_apng(out, pictures, duration_ms=args.frame_ms, inputs=[source], overwrite=args.overwrite or not explicit,
-               transaction=transaction)
+    write_apng(
+        out,
+        pictures,
+        duration_ms=args.frame_ms,
+        inputs=[source],
+        overwrite=args.overwrite or not explicit,
+        transaction=transaction,
+    )
 
 
 def _write_frames(frames, normal_map, readings, base, args, compute, source, explicit, transaction, progress):
@@ -186,7 +219,6 @@ def _write_frames(frames, normal_map, readings, base, args, compute, source, exp
         image = preview_picture(normal_map, readings=readings, size=args.size, light=light, **compute)
         # A named OUT is replaced only with --overwrite (checked again when publishing); the
         # default name MAP_preview.png is replaced, as default outputs are.
-        write_picture(frame, image, inputs=[source], overwrite=args.overwrite or not explicit,
-                      transaction=transaction)
+        write_picture(frame, image, inputs=[source], overwrite=args.overwrite or not explicit, transaction=transaction)
         if progress is not None:
             progress.update()

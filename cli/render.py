@@ -34,15 +34,27 @@ def add_parser(subparsers):
     parser.add_argument("scene", metavar="SCENE", nargs="?", help="a scene name or a mesh file")
     parser.add_argument("out", metavar="OUT", nargs="?", help="output picture: .png (sRGB) or .exr (linear)")
     parser.add_argument("--list", action="store_true", help="list the scenes and exit")
-    parser.add_argument("--size", type=int, nargs=2, default=(512, 512), metavar=("W", "H"),
-                        help="image size in pixels (default 512 512; side-by-side scenes are W wide each)")
+    parser.add_argument(
+        "--size",
+        type=int,
+        nargs=2,
+        default=(512, 512),
+        metavar=("W", "H"),
+        help="image size in pixels (default 512 512; side-by-side scenes are W wide each)",
+    )
     parser.add_argument("--eye", type=float, nargs=3, metavar=("X", "Y", "Z"), help="camera position")
     parser.add_argument("--target", type=float, nargs=3, metavar=("X", "Y", "Z"), help="point looked at")
     parser.add_argument("--up", type=float, nargs=3, metavar=("X", "Y", "Z"), help="up direction")
-    parser.add_argument("--fov", type=field_of_view, metavar="DEG",
-                        help="vertical field of view in degrees, between 0 and 180")
-    parser.add_argument("--light", type=float, nargs=3, metavar=("X", "Y", "Z"),
-                        help="point light position (or, with --directional, the direction towards the light)")
+    parser.add_argument(
+        "--fov", type=field_of_view, metavar="DEG", help="vertical field of view in degrees, between 0 and 180"
+    )
+    parser.add_argument(
+        "--light",
+        type=float,
+        nargs=3,
+        metavar=("X", "Y", "Z"),
+        help="point light position (or, with --directional, the direction towards the light)",
+    )
     parser.add_argument("--directional", action="store_true", help="the light is directional")
     parser.add_argument("--normal-map", metavar="F", help="tangent-space normal map (OpenGL reading, v up)")
     parser.add_argument("--height", metavar="F", help="height map: displaces the torus (with --displace)")
@@ -51,16 +63,30 @@ def add_parser(subparsers):
     parser.add_argument("--diffuse", type=float, default=0.8, help="diffuse weight (default 0.8)")
     parser.add_argument("--specular", type=float, default=0.5, help="specular weight (default 0.5)")
     parser.add_argument("--shininess", type=float, default=32.0, metavar="K", help="Blinn exponent (default 32)")
-    parser.add_argument("--tangents", choices=tuple(TANGENT_FRAMES), default="analytic",
-                        help="torus vertex frames (default analytic)")
-    parser.add_argument("--normalize", choices=tuple(NORMALIZATIONS), default="math",
-                        help="normalize l and h by normalize() (default) or a 64² normalization cube map")
-    parser.add_argument("--lighting", choices=tuple(LIGHTING_SPACES), default="world",
-                        help="light in world space (default, exact) or in tangent space (the notes' way)")
+    parser.add_argument(
+        "--tangents", choices=tuple(TANGENT_FRAMES), default="analytic", help="torus vertex frames (default analytic)"
+    )
+    parser.add_argument(
+        "--normalize",
+        choices=tuple(NORMALIZATIONS),
+        default="math",
+        help="normalize l and h by normalize() (default) or a 64² normalization cube map",
+    )
+    parser.add_argument(
+        "--lighting",
+        choices=tuple(LIGHTING_SPACES),
+        default="world",
+        help="light in world space (default, exact) or in tangent space (the notes' way)",
+    )
     parser.add_argument("--supersample", type=int, default=1, metavar="N", help="N×N samples per pixel")
     parser.add_argument("--shadows", action="store_true", help="cast shadow rays")
-    parser.add_argument("--segments", nargs="+", default=["auto"], metavar="auto|exact|NS NT",
-                        help="torus tessellation: auto (default), exact (analytic ray cast) or NS NT")
+    parser.add_argument(
+        "--segments",
+        nargs="+",
+        default=["auto"],
+        metavar="auto|exact|NS NT",
+        help="torus tessellation: auto (default), exact (analytic ray cast) or NS NT",
+    )
     add_common_options(parser)
     parser.set_defaults(run=run)
     return parser
@@ -104,10 +130,15 @@ def write_picture(path, image, *, inputs=(), overwrite=True, transaction=None):
     from normaltools.render import encode_srgb
 
     if str(path).lower().endswith(".png"):
-        return write_image(path, encode_srgb(image), inputs=inputs, attributes={"oiio:ColorSpace": "sRGB"},
-                           overwrite=overwrite, transaction=transaction)
-    return write_image(path, np.asarray(image, np.float32), inputs=inputs, overwrite=overwrite,
-                       transaction=transaction)
+        return write_image(
+            path,
+            encode_srgb(image),
+            inputs=inputs,
+            attributes={"oiio:ColorSpace": "sRGB"},
+            overwrite=overwrite,
+            transaction=transaction,
+        )
+    return write_image(path, np.asarray(image, np.float32), inputs=inputs, overwrite=overwrite, transaction=transaction)
 
 
 def run(args) -> int:
@@ -130,8 +161,9 @@ def run(args) -> int:
 
     mesh_file = Path(args.scene).suffix.lower() in MESH_FORMATS
     if not mesh_file and args.scene not in SCENES:
-        raise UsageError(f"unknown scene {args.scene!r}; choose one of {', '.join(SCENES)} or a mesh file "
-                         "(--list describes them)")
+        raise UsageError(
+            f"unknown scene {args.scene!r}; choose one of {', '.join(SCENES)} or a mesh file (--list describes them)"
+        )
     if (args.height is None) != (args.displace is None):
         raise UsageError("--height and --displace go together: give both, or neither")
     if args.height is not None and args.scene not in ("torus", "bump-vs-displaced"):
@@ -160,10 +192,23 @@ def run(args) -> int:
         from normaltools.io import read_image
 
         height = height_from_image(read_image(args.height))
-    built = build_scene(args.scene, size=tuple(args.size), material=material, normal_map=normal_map,
-                        eye=args.eye, target=args.target, up=args.up, fov=args.fov, light=args.light,
-                        directional=args.directional, tangents=args.tangents, segments=segments, height=height,
-                        displace=args.displace, **compute)
+    built = build_scene(
+        args.scene,
+        size=tuple(args.size),
+        material=material,
+        normal_map=normal_map,
+        eye=args.eye,
+        target=args.target,
+        up=args.up,
+        fov=args.fov,
+        light=args.light,
+        directional=args.directional,
+        tangents=args.tangents,
+        segments=segments,
+        height=height,
+        displace=args.displace,
+        **compute,
+    )
     scenes = built.scenes
     report = []
     if built.folded_vertices is not None:
@@ -174,16 +219,28 @@ def run(args) -> int:
             f"segments auto: {chosen[0]} × {chosen[1]} ({2 * chosen[0] * chosen[1]:,} triangles, chord error "
             f"≤ {epsilon:.3g} = ½ pixel; {2 * fine[0] * fine[1] / (2 * chosen[0] * chosen[1]):.0f}× fewer than "
             f"{2 * fine[0] * fine[1]:,} at tolerance 0.001); checked against the exact torus: "
-            f"≤ {check.max_pixels:.2f} px off, {check.off_silhouette} pixels differ away from the silhouette")
+            f"≤ {check.max_pixels:.2f} px off, {check.off_silhouette} pixels differ away from the silhouette"
+        )
 
-    renders = [render(s, supersample=args.supersample, lighting=args.lighting, normalize=args.normalize,
-                      shadows=args.shadows, **compute) for s in scenes]
+    renders = [
+        render(
+            s,
+            supersample=args.supersample,
+            lighting=args.lighting,
+            normalize=args.normalize,
+            shadows=args.shadows,
+            **compute,
+        )
+        for s in scenes
+    ]
     image = side_by_side([r.image for r in renders])
     write_picture(out, image, inputs=inputs, overwrite=args.overwrite)  # checked again when publishing
     if not args.quiet:
         triangles = sum(s.triangle_count for s in scenes)
-        report.append(f"{image.shape[1]}×{image.shape[0]}, {triangles:,} triangles"
-                      + (" (exact torus)" if segments == "exact" and args.scene == "torus" else ""))
+        report.append(
+            f"{image.shape[1]}×{image.shape[0]}, {triangles:,} triangles"
+            + (" (exact torus)" if segments == "exact" and args.scene == "torus" else "")
+        )
         for line in report:
             print(line)
         print(f"wrote {out}")

@@ -14,8 +14,22 @@ from normaltools.choices import BITS, BORDERS
 TEXTURE_EXTENSIONS = (".dds", ".ktx2")
 #: Mirrors the registry, normaltools.blocks.TEXTURE_FORMATS (kept here so that --help needs no
 #: NumPy); tests/test_convert.py checks they agree.
-FORMAT_NAMES = ("bc5", "bc5s", "bc3n", "bc1", "bc7", "eac-rg11", "astc4x4", "bc4", "bc4s", "rgba8", "rg8", "rg16",
-                "rgba16f", "r8")
+FORMAT_NAMES = (
+    "bc5",
+    "bc5s",
+    "bc3n",
+    "bc1",
+    "bc7",
+    "eac-rg11",
+    "astc4x4",
+    "bc4",
+    "bc4s",
+    "rgba8",
+    "rg8",
+    "rg16",
+    "rgba16f",
+    "r8",
+)
 QUALITY_NAMES = ("fast", "normal", "best")
 MIP_FILTER_NAMES = ("box", "kaiser")
 DEFAULT_FORMAT = "bc5"
@@ -26,28 +40,59 @@ _IMPLIED_BITS = {"uint8": "8", "uint16": "16", "float16": "half"}
 def add_texture_options(parser, *, border: bool = False) -> None:
     """Add --format, --mips, --quality, --mip-filter, --dds-header and the roughness options."""
     group = parser.add_argument_group("GPU texture outputs (.dds, .ktx2)")
-    group.add_argument("--format", choices=FORMAT_NAMES, default=None,
-                       help=f"texture format of a .dds/.ktx2 output (default {DEFAULT_FORMAT}); bc5s is "
-                       "BC5 SNORM, bc3n DXT5nm; bc7, eac-rg11 and astc4x4 need the [formats] extra; "
-                       "bc4 (BC4 UNORM, [0, 1]), bc4s (SNORM, [-1, 1]) and r8 store one channel "
-                       "(heights, roughness, AO: convert only)")
-    group.add_argument("--mips", action="store_true",
-                       help="write the full mip chain (averages of the unnormalized normals, each level "
-                       "renormalized and encoded)")
-    group.add_argument("--quality", choices=QUALITY_NAMES, default="normal",
-                       help="block encoder effort (default normal; best takes minutes at 4096²)")
+    group.add_argument(
+        "--format",
+        choices=FORMAT_NAMES,
+        default=None,
+        help=f"texture format of a .dds/.ktx2 output (default {DEFAULT_FORMAT}); bc5s is "
+        "BC5 SNORM, bc3n DXT5nm; bc7, eac-rg11 and astc4x4 need the [formats] extra; "
+        "bc4 (BC4 UNORM, [0, 1]), bc4s (SNORM, [-1, 1]) and r8 store one channel "
+        "(heights, roughness, AO: convert only)",
+    )
+    group.add_argument(
+        "--mips",
+        action="store_true",
+        help="write the full mip chain (averages of the unnormalized normals, each level renormalized and encoded)",
+    )
+    group.add_argument(
+        "--quality",
+        choices=QUALITY_NAMES,
+        default="normal",
+        help="block encoder effort (default normal; best takes minutes at 4096²)",
+    )
     group.add_argument("--mip-filter", choices=MIP_FILTER_NAMES, default="box", help="mip filter (default box)")
     if border:
-        group.add_argument("--border", choices=tuple(BORDERS), default="wrap",
-                           help="mip filter taps past the edge (default wrap: tileable)")
-    group.add_argument("--dds-header", choices=("dx10", "legacy"), default="dx10",
-                       help="DDS header: dx10 (default) or the legacy FourCC (ATI2, DXT5, DXT1) for old readers")
-    group.add_argument("--roughness", type=float, default=None, metavar="R",
-                       help="base GGX roughness (alpha): write a roughness mip chain from the normals' spread")
-    group.add_argument("--roughness-map", metavar="FILE", default=None,
-                       help="base GGX roughness per texel (one-channel image, the normal map's size)")
-    group.add_argument("--roughness-out", metavar="FILE", default=None,
-                       help="where the roughness chain goes (same container as OUT; default OUT_roughness.EXT)")
+        group.add_argument(
+            "--border",
+            choices=tuple(BORDERS),
+            default="wrap",
+            help="mip filter taps past the edge (default wrap: tileable)",
+        )
+    group.add_argument(
+        "--dds-header",
+        choices=("dx10", "legacy"),
+        default="dx10",
+        help="DDS header: dx10 (default) or the legacy FourCC (ATI2, DXT5, DXT1) for old readers",
+    )
+    group.add_argument(
+        "--roughness",
+        type=float,
+        default=None,
+        metavar="R",
+        help="base GGX roughness (alpha): write a roughness mip chain from the normals' spread",
+    )
+    group.add_argument(
+        "--roughness-map",
+        metavar="FILE",
+        default=None,
+        help="base GGX roughness per texel (one-channel image, the normal map's size)",
+    )
+    group.add_argument(
+        "--roughness-out",
+        metavar="FILE",
+        default=None,
+        help="where the roughness chain goes (same container as OUT; default OUT_roughness.EXT)",
+    )
 
 
 def is_texture_path(path) -> bool:
@@ -61,8 +106,9 @@ def roughness_path(args, output) -> Path:
     return Path(args.roughness_out) if args.roughness_out else default_roughness_path(output)
 
 
-def resolve_texture_args(args, output, *, explicit_encoding, explicit_bits, inputs=(), batch=False,
-                         scalar=False) -> None:
+def resolve_texture_args(
+    args, output, *, explicit_encoding, explicit_bits, inputs=(), batch=False, scalar=False
+) -> None:
     """Check the texture options against OUT before any work; set ``args.format``.
 
     ``explicit_encoding`` / ``explicit_bits`` are what the user typed (None when not given): with a
@@ -75,9 +121,17 @@ def resolve_texture_args(args, output, *, explicit_encoding, explicit_bits, inpu
 
     roughness_wanted = args.roughness is not None or args.roughness_map is not None
     if not is_texture_path(output):
-        given = [name for name, value in (("--format", args.format), ("--mips", args.mips or None),
-                                          ("--roughness", args.roughness), ("--roughness-map", args.roughness_map),
-                                          ("--roughness-out", args.roughness_out)) if value is not None]
+        given = [
+            name
+            for name, value in (
+                ("--format", args.format),
+                ("--mips", args.mips or None),
+                ("--roughness", args.roughness),
+                ("--roughness-map", args.roughness_map),
+                ("--roughness-out", args.roughness_out),
+            )
+            if value is not None
+        ]
         if given:
             verb = "applies" if len(given) == 1 else "apply"
             raise UsageError(f"{output}: {', '.join(given)} {verb} to .dds and .ktx2 outputs only")
@@ -86,23 +140,36 @@ def resolve_texture_args(args, output, *, explicit_encoding, explicit_bits, inpu
     spec = TEXTURE_FORMATS[args.format]
     if not spec.normals:
         if not scalar:
-            raise UsageError(f"--format {args.format} stores one channel, not normals; this command writes normal "
-                             f"maps ({', '.join(NORMAL_FORMATS)}). To store the heights themselves: "
-                             f"normaltools convert HEIGHT OUT --format {args.format}")
-        typed = [name for name, value in (("--encoding", explicit_encoding), ("--bits", explicit_bits),
-                                          ("--roughness", args.roughness), ("--roughness-map", args.roughness_map),
-                                          ("--roughness-out", args.roughness_out)) if value is not None]
+            raise UsageError(
+                f"--format {args.format} stores one channel, not normals; this command writes normal "
+                f"maps ({', '.join(NORMAL_FORMATS)}). To store the heights themselves: "
+                f"normaltools convert HEIGHT OUT --format {args.format}"
+            )
+        typed = [
+            name
+            for name, value in (
+                ("--encoding", explicit_encoding),
+                ("--bits", explicit_bits),
+                ("--roughness", args.roughness),
+                ("--roughness-map", args.roughness_map),
+                ("--roughness-out", args.roughness_out),
+            )
+            if value is not None
+        ]
         if typed:
-            raise UsageError(f"--format {args.format} stores one channel (heights, roughness, AO), not normals; "
-                             f"{', '.join(typed)} {'applies' if len(typed) == 1 else 'apply'} to normal maps only")
+            raise UsageError(
+                f"--format {args.format} stores one channel (heights, roughness, AO), not normals; "
+                f"{', '.join(typed)} {'applies' if len(typed) == 1 else 'apply'} to normal maps only"
+            )
     elif explicit_encoding is not None and explicit_encoding != spec.encoding:
-        raise UsageError(f"--format {args.format} stores the {spec.encoding} encoding; "
-                         f"--encoding {explicit_encoding} contradicts it (drop --encoding)")
+        raise UsageError(
+            f"--format {args.format} stores the {spec.encoding} encoding; "
+            f"--encoding {explicit_encoding} contradicts it (drop --encoding)"
+        )
     implied = None if spec.block else _IMPLIED_BITS[spec.dtype]
     if spec.normals and explicit_bits is not None and explicit_bits != implied:
         fixed = f"{implied} bits" if implied else "its own precision (a block format)"
-        raise UsageError(f"--format {args.format} stores {fixed}; --bits {explicit_bits} contradicts it "
-                         "(drop --bits)")
+        raise UsageError(f"--format {args.format} stores {fixed}; --bits {explicit_bits} contradicts it (drop --bits)")
     legacy = args.dds_header == "legacy"
     check_texture_output(output, format=args.format, legacy_dds=legacy)
     check_output_path(output, inputs=inputs)
@@ -152,10 +219,21 @@ def write_texture_output(normals, output, args, *, border: str, inputs=(), backe
     if args.roughness_wanted:
         inputs = [*inputs, *([args.roughness_map] if args.roughness_map else [])]
     written = write_normal_texture(
-        output, normals, format=args.format, quality=args.quality, mips=args.mips, border=border,
-        filter=args.mip_filter, legacy_dds=args.dds_header == "legacy",
-        roughness=args.roughness, roughness_map=roughness_map,
-        roughness_path=args.roughness_out, inputs=inputs, overwrite=overwrite, backend=backend)
+        output,
+        normals,
+        format=args.format,
+        quality=args.quality,
+        mips=args.mips,
+        border=border,
+        filter=args.mip_filter,
+        legacy_dds=args.dds_header == "legacy",
+        roughness=args.roughness,
+        roughness_map=roughness_map,
+        roughness_path=args.roughness_out,
+        inputs=inputs,
+        overwrite=overwrite,
+        backend=backend,
+    )
     return written.summary()
 
 
@@ -163,12 +241,29 @@ def write_scalar_output(values, output, args, *, inputs=(), backend=None, overwr
     """Write one channel ``values`` (H, W) to ``output`` (``write_scalar_texture``); a summary."""
     from normaltools.io import write_scalar_texture
 
-    written = write_scalar_texture(output, values, format=args.format, quality=args.quality, mips=args.mips,
-                                   border=args.border, filter=args.mip_filter,
-                                   legacy_dds=args.dds_header == "legacy", inputs=inputs, overwrite=overwrite,
-                                   backend=backend)
+    written = write_scalar_texture(
+        output,
+        values,
+        format=args.format,
+        quality=args.quality,
+        mips=args.mips,
+        border=args.border,
+        filter=args.mip_filter,
+        legacy_dds=args.dds_header == "legacy",
+        inputs=inputs,
+        overwrite=overwrite,
+        backend=backend,
+    )
     return written.summary()
 
 
-__all__ = ["BITS", "FORMAT_NAMES", "add_texture_options", "is_texture_path", "read_roughness_map",
-           "resolve_texture_args", "write_scalar_output", "write_texture_output"]
+__all__ = [
+    "BITS",
+    "FORMAT_NAMES",
+    "add_texture_options",
+    "is_texture_path",
+    "read_roughness_map",
+    "resolve_texture_args",
+    "write_scalar_output",
+    "write_texture_output",
+]

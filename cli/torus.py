@@ -28,39 +28,87 @@ def add_parser(subparsers):
         "  normaltools torus rock.glb --height rock.png --displace 0.02 --uv-scale 4 1 --bump-out rock_bump.glb",
     )
     parser.add_argument("out", metavar="OUT", help="output mesh: .glb, .gltf, .obj or .ply")
-    parser.add_argument("--major", type=float, default=1.0, metavar="M",
-                        help="distance from the centre of the hole to the centre of the tube (default 1)")
+    parser.add_argument(
+        "--major",
+        type=float,
+        default=1.0,
+        metavar="M",
+        help="distance from the centre of the hole to the centre of the tube (default 1)",
+    )
     parser.add_argument("--minor", type=float, default=0.25, metavar="N", help="tube radius (default 0.25)")
     size = parser.add_mutually_exclusive_group()
-    size.add_argument("--tolerance", type=float, default=None, metavar="EPS",
-                      help="largest distance from the mesh to the true torus (default 0.001)")
-    size.add_argument("--segments", type=int, nargs=2, default=None, metavar=("NS", "NT"),
-                      help="segments around the ring and around the tube")
-    parser.add_argument("--uv-scale", type=float, nargs=2, default=(1.0, 1.0), metavar=("A", "B"),
-                        help="uv = (A·s, B·t): the texture repeats A times around, B times across "
-                        "(default 1 1; negative mirrors)")
+    size.add_argument(
+        "--tolerance",
+        type=float,
+        default=None,
+        metavar="EPS",
+        help="largest distance from the mesh to the true torus (default 0.001)",
+    )
+    size.add_argument(
+        "--segments",
+        type=int,
+        nargs=2,
+        default=None,
+        metavar=("NS", "NT"),
+        help="segments around the ring and around the tube",
+    )
+    parser.add_argument(
+        "--uv-scale",
+        type=float,
+        nargs=2,
+        default=(1.0, 1.0),
+        metavar=("A", "B"),
+        help="uv = (A·s, B·t): the texture repeats A times around, B times across (default 1 1; negative mirrors)",
+    )
     parser.add_argument("--height", metavar="H", help="height map to displace the surface with")
-    parser.add_argument("--displace", type=float, default=None, metavar="K",
-                        help="displacement of height 1 along the normal, in mesh units (needs --height)")
-    parser.add_argument("--channel", choices=tuple(CHANNELS), default="luminance",
-                        help="which channel of a colour height map is the height (default luminance)")
-    parser.add_argument("--no-prefilter", action="store_true",
-                        help="sample the height map without blurring it to the vertex spacing")
-    parser.add_argument("--normals", choices=tuple(TORUS_NORMALS), default="exact",
-                        help="displaced normals: the closed form (default) or face averages")
+    parser.add_argument(
+        "--displace",
+        type=float,
+        default=None,
+        metavar="K",
+        help="displacement of height 1 along the normal, in mesh units (needs --height)",
+    )
+    parser.add_argument(
+        "--channel",
+        choices=tuple(CHANNELS),
+        default="luminance",
+        help="which channel of a colour height map is the height (default luminance)",
+    )
+    parser.add_argument(
+        "--no-prefilter", action="store_true", help="sample the height map without blurring it to the vertex spacing"
+    )
+    parser.add_argument(
+        "--normals",
+        choices=tuple(TORUS_NORMALS),
+        default="exact",
+        help="displaced normals: the closed form (default) or face averages",
+    )
     parser.add_argument("--normal-map", metavar="NM", help="PNG/JPEG normal map to attach (glTF normalTexture)")
-    parser.add_argument("--bump-out", metavar="BUMP",
-                        help="also write the undisplaced torus with the height map as a normal map "
-                        "(glTF; needs --height and --displace)")
-    parser.add_argument("--tangents", choices=tuple(TANGENT_FRAMES), default="analytic",
-                        help="analytic frame of the (displaced) torus (default), Lengyel's method "
-                        "on the mesh, welded across the seams, or MikkTSpace (vertices split where "
-                        "corners get different tangents)")
-    parser.add_argument("--max-pixels", type=positive_int, default=None, metavar="N",
-                        help="refuse a --height or --normal-map image of more than N pixels (default: "
-                        "what the memory available holds, or $NORMALTOOLS_MAX_PIXELS)")
-    add_common_options(parser,
-                       overwrite_help="replace an existing OUT or BUMP (without it an existing file is an error)")
+    parser.add_argument(
+        "--bump-out",
+        metavar="BUMP",
+        help="also write the undisplaced torus with the height map as a normal map "
+        "(glTF; needs --height and --displace)",
+    )
+    parser.add_argument(
+        "--tangents",
+        choices=tuple(TANGENT_FRAMES),
+        default="analytic",
+        help="analytic frame of the (displaced) torus (default), Lengyel's method "
+        "on the mesh, welded across the seams, or MikkTSpace (vertices split where "
+        "corners get different tangents)",
+    )
+    parser.add_argument(
+        "--max-pixels",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="refuse a --height or --normal-map image of more than N pixels (default: "
+        "what the memory available holds, or $NORMALTOOLS_MAX_PIXELS)",
+    )
+    add_common_options(
+        parser, overwrite_help="replace an existing OUT or BUMP (without it an existing file is an error)"
+    )
     parser.set_defaults(run=run)
     return parser
 
@@ -88,16 +136,18 @@ def run(args) -> int:
     check_output_path(out, inputs=inputs, overwrite=args.overwrite)
     if args.bump_out is not None:
         if Path(args.bump_out).resolve() == out.resolve():
-            raise UsageError(f"{args.bump_out}: --bump-out is the same file as OUT; "
-                             "give the undisplaced twin another name")
+            raise UsageError(
+                f"{args.bump_out}: --bump-out is the same file as OUT; give the undisplaced twin another name"
+            )
         check_output_path(args.bump_out, inputs=inputs + [out], overwrite=args.overwrite)
     tolerance = args.tolerance if args.segments is None and args.tolerance is not None else None
     if args.segments is None and tolerance is None:
         tolerance = 0.001
     compute = {"backend": args.backend}
 
-    mesh = tessellate_torus(args.major, args.minor, tolerance=tolerance, segments=args.segments,
-                            uv_scale=args.uv_scale, **compute)
+    mesh = tessellate_torus(
+        args.major, args.minor, tolerance=tolerance, segments=args.segments, uv_scale=args.uv_scale, **compute
+    )
     error = measure_torus_error(mesh)
     report = [
         f"segments {mesh.segments[0]} × {mesh.segments[1]} (around the ring × around the tube)",
@@ -112,12 +162,10 @@ def run(args) -> int:
 
         height = height_from_image(read_image(args.height, max_pixels=args.max_pixels), channel=args.channel)
         if args.bump_out is not None:
-            pair = bump_and_displacement(mesh, height, scale=args.displace,
-                                         prefilter=not args.no_prefilter, **compute)
+            pair = bump_and_displacement(mesh, height, scale=args.displace, prefilter=not args.no_prefilter, **compute)
             displaced = pair.displaced
         else:
-            displaced = displace_torus(mesh, height, scale=args.displace,
-                                       prefilter=not args.no_prefilter, **compute)
+            displaced = displace_torus(mesh, height, scale=args.displace, prefilter=not args.no_prefilter, **compute)
         output_mesh = displaced.mesh
         if args.normals == "averaged":
             from normaltools.frames import orthogonalize_tangents
@@ -130,27 +178,43 @@ def run(args) -> int:
         )
     if args.tangents == "lengyel":
         output_mesh, frames = output_mesh.with_lengyel_tangents(weld=output_mesh.weld, **compute)
-        report.append(f"Lengyel tangents: {frames.fallback_count} fallback frames, "
-                      f"{frames.mirrored_count} mirrored-uv vertices")
+        report.append(
+            f"Lengyel tangents: {frames.fallback_count} fallback frames, {frames.mirrored_count} mirrored-uv vertices"
+        )
     elif args.tangents == "mikktspace":
         from normaltools.mikktspace import mikktspace_mesh
 
         before = output_mesh.vertex_count
         output_mesh, _, frames = mikktspace_mesh(output_mesh, **compute)
-        report.append(f"MikkTSpace tangents: {output_mesh.vertex_count - before} vertices split, "
-                      f"{frames.count(1)} corners without contribution")
+        report.append(
+            f"MikkTSpace tangents: {output_mesh.vertex_count - before} vertices split, "
+            f"{frames.count(1)} corners without contribution"
+        )
 
     written = [str(out)]
     # Both outputs are one transaction: published together once both are written and verified.
     with publication() as transaction:
-        write_mesh(out, output_mesh, normal_texture=args.normal_map, inputs=inputs,
-                   max_pixels=args.max_pixels, overwrite=args.overwrite, transaction=transaction)
+        write_mesh(
+            out,
+            output_mesh,
+            normal_texture=args.normal_map,
+            inputs=inputs,
+            max_pixels=args.max_pixels,
+            overwrite=args.overwrite,
+            transaction=transaction,
+        )
         if pair is not None:
             from normaltools.codec import encode_normals
 
             encoded = encode_normals(pair.normal_map, encoding="rgb", bits=8, **compute)
-            write_mesh(args.bump_out, pair.bump_mesh, normal_texture=encoded, inputs=inputs + [out],
-                       overwrite=args.overwrite, transaction=transaction)
+            write_mesh(
+                args.bump_out,
+                pair.bump_mesh,
+                normal_texture=encoded,
+                inputs=inputs + [out],
+                overwrite=args.overwrite,
+                transaction=transaction,
+            )
             written.append(f"{args.bump_out} (undisplaced, with the height map as its normal map)")
     if not args.quiet:
         print("; ".join(report))

@@ -118,28 +118,38 @@ def _check_mesh(name, mesh, *, need_uv):
     for attribute in ("positions", "uv"):
         values = getattr(mesh, attribute)
         if values is not None and np.abs(np.asarray(values, np.float64)).max(initial=0) > MAX_COORDINATE:
-            raise InvalidDataError(f"the {name} mesh's {attribute} reach beyond ±{MAX_COORDINATE:g}, which "
-                                   "overflows the bake's float32 arithmetic; scale the mesh down")
+            raise InvalidDataError(
+                f"the {name} mesh's {attribute} reach beyond ±{MAX_COORDINATE:g}, which "
+                "overflows the bake's float32 arithmetic; scale the mesh down"
+            )
     if name in ("low", "high"):
         corners = positions.astype(np.float64)[indices]
         areas = np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
         if not np.any(areas > 0):
             purpose = "to bake from" if name == "low" else "for the rays to hit"
-            raise InvalidDataError(f"every one of the {name} mesh's {len(indices):,} triangles has zero area: "
-                                   f"there is no surface {purpose}")
+            raise InvalidDataError(
+                f"every one of the {name} mesh's {len(indices):,} triangles has zero area: "
+                f"there is no surface {purpose}"
+            )
     if name in ("low", "high"):
         used = positions.astype(np.float64)[np.unique(indices)]
         extent = float(np.max(used.max(axis=0) - used.min(axis=0)))
         if extent < MIN_EXTENT:
-            raise InvalidDataError(f"the {name} mesh is {extent:.3g} across, smaller than the {MIN_EXTENT:g} the "
-                                   "bake's float32 ray cast resolves; scale the meshes up")
+            raise InvalidDataError(
+                f"the {name} mesh is {extent:.3g} across, smaller than the {MIN_EXTENT:g} the "
+                "bake's float32 ray cast resolves; scale the meshes up"
+            )
     if need_uv:
         uv = np.asarray(mesh.uv, np.float64)[indices]
-        uv_areas = np.abs((uv[:, 1, 0] - uv[:, 0, 0]) * (uv[:, 2, 1] - uv[:, 0, 1])
-                          - (uv[:, 2, 0] - uv[:, 0, 0]) * (uv[:, 1, 1] - uv[:, 0, 1]))
+        uv_areas = np.abs(
+            (uv[:, 1, 0] - uv[:, 0, 0]) * (uv[:, 2, 1] - uv[:, 0, 1])
+            - (uv[:, 2, 0] - uv[:, 0, 0]) * (uv[:, 1, 1] - uv[:, 0, 1])
+        )
         if not np.any(uv_areas > 0):
-            raise InvalidDataError(f"every one of the {name} mesh's {len(indices):,} triangles has zero area in "
-                                   "uv: no texel is covered, there is nothing to bake")
+            raise InvalidDataError(
+                f"every one of the {name} mesh's {len(indices):,} triangles has zero area in "
+                "uv: no texel is covered, there is nothing to bake"
+            )
 
 
 def mesh_with_tangents(mesh: Mesh, tangents="mikktspace", *, backend=None, queue=None) -> tuple[Mesh, np.ndarray]:
@@ -178,8 +188,9 @@ def rasterize_uv(uv, indices, width, height, *, backend=None, queue=None):
             return reference.rasterize_uv(uv, indices, width, height)
         return _rasterize_opencl(queue, uv, indices, width, height)
 
-    return runtime.dispatch(backend, queue, opencl=opencl,
-                            numpy=lambda: reference.rasterize_uv(uv, indices, width, height))
+    return runtime.dispatch(
+        backend, queue, opencl=opencl, numpy=lambda: reference.rasterize_uv(uv, indices, width, height)
+    )
 
 
 def _rasterize_opencl(queue, uv, indices, width, height):
@@ -193,14 +204,33 @@ def _rasterize_opencl(queue, uv, indices, width, height):
     owner = cl_array.to_device(queue, np.full(width * height, np.iinfo(np.int32).max, np.int32))
     kernel = lambda name: runtime.get_kernel(queue.context, "raster", name, ())  # noqa: E731
     if count:
-        kernel("raster_distance")(queue, (count,), None, d_pixel.data, np.int32(count), np.int32(width),
-                                  np.int32(height), best.data)
-        kernel("raster_owner")(queue, (count,), None, d_pixel.data, np.int32(count), np.int32(width),
-                               np.int32(height), best.data, owner.data)
+        kernel("raster_distance")(
+            queue, (count,), None, d_pixel.data, np.int32(count), np.int32(width), np.int32(height), best.data
+        )
+        kernel("raster_owner")(
+            queue,
+            (count,),
+            None,
+            d_pixel.data,
+            np.int32(count),
+            np.int32(width),
+            np.int32(height),
+            best.data,
+            owner.data,
+        )
     triangle = cl_array.empty(queue, width * height, np.int32)
     barycentric = cl_array.empty(queue, 2 * width * height, np.float64)
-    kernel("raster_sample")(queue, (width, height), None, d_pixel.data, np.int32(width), np.int32(height),
-                            owner.data, triangle.data, barycentric.data)
+    kernel("raster_sample")(
+        queue,
+        (width, height),
+        None,
+        d_pixel.data,
+        np.int32(width),
+        np.int32(height),
+        owner.data,
+        triangle.data,
+        barycentric.data,
+    )
     return triangle.get().reshape(height, width), barycentric.get().reshape(height, width, 2)
 
 
@@ -211,8 +241,7 @@ def _samples(mesh, size, supersample, backend, queue):
     fine = size * supersample
     triangle, barycentric = rasterize_uv(mesh.uv, mesh.indices, fine, fine, backend=backend, queue=queue)
     flat_triangle = triangle.reshape(-1)
-    hits = Hits(np.zeros(flat_triangle.shape, np.float32), flat_triangle,
-                barycentric.reshape(-1, 2).astype(np.float32))
+    hits = Hits(np.zeros(flat_triangle.shape, np.float32), flat_triangle, barycentric.reshape(-1, 2).astype(np.float32))
     return triangle, barycentric, hits
 
 
@@ -223,16 +252,28 @@ def _per_texel(queue, low_normal, low_tangent, hits, high, object_space):
     count = len(low_normal)
     if count == 0:
         return np.zeros((0, 3), np.float32), np.zeros(0, np.uint8)
+
     def put(a, dtype: type = np.float32):
         return cl_array.to_device(queue, np.ascontiguousarray(a, dtype=dtype).ravel())
 
     out = cl_array.empty(queue, 3 * count, np.float32)
     flags = cl_array.empty(queue, count, np.uint8)
     kernel = runtime.get_kernel(queue.context, "bake", "bake_texels", ())
-    kernel(queue, (count,), None, put(low_normal).data, put(low_tangent).data,
-           put(hits.triangle, np.int32).data, put(hits.barycentric).data,
-           put(high.normals).data, put(high.indices, np.int32).data, np.uint32(count),
-           np.int32(1 if object_space else 0), out.data, flags.data)
+    kernel(
+        queue,
+        (count,),
+        None,
+        put(low_normal).data,
+        put(low_tangent).data,
+        put(hits.triangle, np.int32).data,
+        put(hits.barycentric).data,
+        put(high.normals).data,
+        put(high.indices, np.int32).data,
+        np.uint32(count),
+        np.int32(1 if object_space else 0),
+        out.data,
+        flags.data,
+    )
     return out.get().reshape(-1, 3), flags.get()
 
 
@@ -254,8 +295,22 @@ def _per_texel_reference(low_normal, low_tangent, hits, high, object_space):
     return result.reshape(count, 3).astype(np.float32), flags
 
 
-def bake_normals(low: Mesh, high: Mesh, size, *, tangents="mikktspace", front=None, rear=None, cage=None,
-                 space="tangent", supersample=1, padding=4, progress=None, backend=None, queue=None) -> BakeResult:
+def bake_normals(
+    low: Mesh,
+    high: Mesh,
+    size,
+    *,
+    tangents="mikktspace",
+    front=None,
+    rear=None,
+    cage=None,
+    space="tangent",
+    supersample=1,
+    padding=4,
+    progress=None,
+    backend=None,
+    queue=None,
+) -> BakeResult:
     """Bake ``high``'s normals into a ``size × size`` normal map of ``low``.
 
     Parameters
@@ -304,7 +359,8 @@ def bake_normals(low: Mesh, high: Mesh, size, *, tangents="mikktspace", front=No
     if cage is not None:
         _check_mesh("cage", cage, need_uv=False)
         if np.asarray(cage.positions).shape != np.asarray(low.positions).shape or not np.array_equal(
-                np.asarray(cage.indices), np.asarray(low.indices)):
+            np.asarray(cage.indices), np.asarray(low.indices)
+        ):
             raise InvalidDataError("the cage must have the low mesh's vertices and triangles")
         if front is not None:
             raise UsageError("give either a cage or front (rear applies to both)")
@@ -328,13 +384,18 @@ def bake_normals(low: Mesh, high: Mesh, size, *, tangents="mikktspace", front=No
         low_frames, new_to_old = mesh_with_tangents(low, tangents, **compute)
         if detailed.normals is None:
             detailed = detailed.replace(normals=vertex_normals(detailed.positions, detailed.indices, **compute)[0])
-        detailed = detailed.replace(normals=np.asarray(detailed.normals, np.float32),
-                                    indices=np.asarray(detailed.indices, np.int32))
+        detailed = detailed.replace(
+            normals=np.asarray(detailed.normals, np.float32), indices=np.asarray(detailed.indices, np.int32)
+        )
         triangle, _, samples = _samples(low_frames, size, supersample, kind, queue)
         selected = np.flatnonzero(samples.triangle >= 0)
-        surface = interpolate_surface(low_frames, samples._replace(
-            t=samples.t[selected], triangle=samples.triangle[selected], barycentric=samples.barycentric[selected]),
-            **compute)
+        surface = interpolate_surface(
+            low_frames,
+            samples._replace(
+                t=samples.t[selected], triangle=samples.triangle[selected], barycentric=samples.barycentric[selected]
+            ),
+            **compute,
+        )
         normal = np.asarray(surface.normal, np.float32)
         unit = normal / np.maximum(np.linalg.norm(normal, axis=1), 1e-30)[:, None]
         point = np.asarray(surface.position, np.float32)
@@ -344,10 +405,18 @@ def bake_normals(low: Mesh, high: Mesh, size, *, tangents="mikktspace", front=No
             start = np.full(len(point), front, np.float32)
         else:
             cage_mesh = low_frames.replace(positions=np.asarray(cage.positions, np.float32)[new_to_old])
-            cage_point = np.asarray(interpolate_surface(
-                cage_mesh.replace(normals=low_frames.normals), samples._replace(
-                    triangle=samples.triangle[selected], barycentric=samples.barycentric[selected],
-                    t=samples.t[selected]), **compute).position, np.float32)
+            cage_point = np.asarray(
+                interpolate_surface(
+                    cage_mesh.replace(normals=low_frames.normals),
+                    samples._replace(
+                        triangle=samples.triangle[selected],
+                        barycentric=samples.barycentric[selected],
+                        t=samples.t[selected],
+                    ),
+                    **compute,
+                ).position,
+                np.float32,
+            )
             inward = point - cage_point
             start = np.linalg.norm(inward, axis=1).astype(np.float32)
             directions = np.where((start > 0)[:, None], inward / np.maximum(start, 1e-30)[:, None], -unit)
@@ -363,10 +432,12 @@ def bake_normals(low: Mesh, high: Mesh, size, *, tangents="mikktspace", front=No
             hits = cast(bvh, origins[part], directions[part], tmax=tmax[part], **compute)
             if kind == "numpy":
                 values[part], flags[part] = _per_texel_reference(
-                    surface.normal[part], surface.tangent[part], hits, detailed, space == "object")
+                    surface.normal[part], surface.tangent[part], hits, detailed, space == "object"
+                )
             else:
                 values[part], flags[part] = _per_texel(
-                    queue, surface.normal[part], surface.tangent[part], hits, detailed, space == "object")
+                    queue, surface.normal[part], surface.tangent[part], hits, detailed, space == "object"
+                )
             distance[part] = np.where(hits.triangle >= 0, start[part] - hits.t, 0)
             if progress is not None:
                 progress(part.stop, count)
@@ -378,15 +449,17 @@ def bake_normals(low: Mesh, high: Mesh, size, *, tangents="mikktspace", front=No
         fine_height = np.zeros(fine * fine, np.float32)
         fine_height[selected] = distance
         fine_covered = (triangle >= 0).reshape(-1)
-        covered, normals, missed, height = _reduce(fine_covered, fine_normals, fine_missed, fine_height, size,
-                                                   supersample)
+        covered, normals, missed, height = _reduce(
+            fine_covered, fine_normals, fine_missed, fine_height, size, supersample
+        )
         flat = np.array([0, 0, 1], np.float32)
         normals, _ = dilate(normals, covered, padding, flat)
         height, _ = dilate(height, covered, padding, np.float32(0))
         return BakeResult(normals.astype(np.float32), covered, missed, height.astype(np.float32))
 
-    result = runtime.dispatch(backend, queue, opencl=lambda queue: bake("opencl", queue),
-                              numpy=lambda: bake("numpy", None))
+    result = runtime.dispatch(
+        backend, queue, opencl=lambda queue: bake("opencl", queue), numpy=lambda: bake("numpy", None)
+    )
     if result.missed_count:
         log.warning("%s", miss_hint(result, front=None if cage is not None else front, rear=rear))
     return result
@@ -399,8 +472,10 @@ def miss_hint(result: BakeResult, *, front, rear) -> str:
     started on a cage."""
     missed, covered = result.missed_count, int(np.count_nonzero(result.covered))
     start = "the cage" if front is None else f"{front:.4g} above"
-    line = (f"{missed:,} of {covered:,} covered texels missed the high mesh (rays from {start} to {rear:.4g} "
-            "below the low surface)")
+    line = (
+        f"{missed:,} of {covered:,} covered texels missed the high mesh (rays from {start} to {rear:.4g} "
+        "below the low surface)"
+    )
     heights = result.height[result.covered & ~result.missed]
     if heights.size == 0:
         wider = f"--rear {4 * rear:.4g}" + ("" if front is None else f" --front {4 * front:.4g}")
@@ -449,8 +524,11 @@ def _checked_map(normal_map, mesh):
 def _change_frame(normal_map, mesh, tangents, to_object, backend, queue):
     normal_map = _checked_map(normal_map, mesh)
     return runtime.dispatch(
-        backend, queue, numpy=lambda: _changed_frame(normal_map, mesh, tangents, to_object, "numpy", None),
-        opencl=lambda queue: _changed_frame(normal_map, mesh, tangents, to_object, "opencl", queue))
+        backend,
+        queue,
+        numpy=lambda: _changed_frame(normal_map, mesh, tangents, to_object, "numpy", None),
+        opencl=lambda queue: _changed_frame(normal_map, mesh, tangents, to_object, "opencl", queue),
+    )
 
 
 def _changed_frame(normal_map, mesh, tangents, to_object, kind, queue):
@@ -461,8 +539,11 @@ def _changed_frame(normal_map, mesh, tangents, to_object, kind, queue):
     height, width = normal_map.shape[:2]
     triangle, barycentric = rasterize_uv(framed.uv, framed.indices, width, height, backend=kind, queue=queue)
     selected = np.flatnonzero(triangle.reshape(-1) >= 0)
-    hits = Hits(np.zeros(len(selected), np.float32), triangle.reshape(-1)[selected],
-                barycentric.reshape(-1, 2)[selected].astype(np.float32))
+    hits = Hits(
+        np.zeros(len(selected), np.float32),
+        triangle.reshape(-1)[selected],
+        barycentric.reshape(-1, 2)[selected].astype(np.float32),
+    )
     surface = interpolate_surface(framed, hits, backend=kind, queue=queue)
     covered = triangle >= 0
     values = normal_map.reshape(-1, 3)[selected]
@@ -479,9 +560,17 @@ def _changed_frame(normal_map, mesh, tangents, to_object, kind, queue):
         options = change_frame_options(to_object)
         if count:
             runtime.get_kernel(queue.context, "bake", "change_frame", options)(
-                queue, (count,), None, put(values).data, put(surface.normal).data, put(surface.tangent).data,
-                np.uint32(count), out.data, flags.data)
-        converted = out.get()[:3 * count].reshape(-1, 3)
+                queue,
+                (count,),
+                None,
+                put(values).data,
+                put(surface.normal).data,
+                put(surface.tangent).data,
+                np.uint32(count),
+                out.data,
+                flags.data,
+            )
+        converted = out.get()[: 3 * count].reshape(-1, 3)
     result = normal_map.copy().reshape(-1, 3)
     result[selected] = converted
     return result.reshape(normal_map.shape), covered
@@ -495,8 +584,13 @@ def change_frame_options(to_object: bool) -> tuple[str, ...]:
 
 def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
     """Every program variant this module can build: the rasterizer's and the bake's."""
-    return [("raster", ()), *[("bake", options) for options in
-                              dict.fromkeys(change_frame_options(to_object) for to_object in (False, True))]]
+    return [
+        ("raster", ()),
+        *[
+            ("bake", options)
+            for options in dict.fromkeys(change_frame_options(to_object) for to_object in (False, True))
+        ],
+    ]
 
 
 def object_to_tangent_map(normal_map, mesh: Mesh, *, tangents="mikktspace", backend=None, queue=None):

@@ -65,9 +65,19 @@ def check_blend_options(*, method="rnm", strength=1.0, tile=(1, 1), y="opengl", 
     return strength, (tile_x, tile_y)
 
 
-def blend_normals(base, detail, *, method: str = "rnm", strength: float = 1.0, mask=None,
-                  tile=(1, 1), y: str = "opengl", detail_y: str | None = None,
-                  backend: str | None = None, queue=None) -> np.ndarray:
+def blend_normals(
+    base,
+    detail,
+    *,
+    method: str = "rnm",
+    strength: float = 1.0,
+    mask=None,
+    tile=(1, 1),
+    y: str = "opengl",
+    detail_y: str | None = None,
+    backend: str | None = None,
+    queue=None,
+) -> np.ndarray:
     """Blend ``detail`` into ``base``.
 
     Parameters
@@ -114,11 +124,18 @@ def blend_normals(base, detail, *, method: str = "rnm", strength: float = 1.0, m
     def numpy():
         from .reference import blend as reference
 
-        return reference.blend_normals(base, detail, method=method, strength=strength, mask=mask,
-                                       tile=tile, flip_detail_y=flip)
+        return reference.blend_normals(
+            base, detail, method=method, strength=strength, mask=mask, tile=tile, flip_detail_y=flip
+        )
 
-    return runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: _opencl_blend(
-        queue, base, detail, method=method, strength=strength, mask=mask, tile=tile, flip=flip))
+    return runtime.dispatch(
+        backend,
+        queue,
+        numpy=numpy,
+        opencl=lambda queue: _opencl_blend(
+            queue, base, detail, method=method, strength=strength, mask=mask, tile=tile, flip=flip
+        ),
+    )
 
 
 def _mask_field(mask):
@@ -148,29 +165,53 @@ def kernel_options(method: str, *, masked: bool, aligned: bool) -> tuple[str, ..
 
 def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
     """Every program variant this module can build: methods × mask × aligned detail."""
-    return [("blend", kernel_options(method, masked=masked, aligned=aligned))
-            for method in BLEND_METHODS for masked in (False, True) for aligned in (False, True)]
+    return [
+        ("blend", kernel_options(method, masked=masked, aligned=aligned))
+        for method in BLEND_METHODS
+        for masked in (False, True)
+        for aligned in (False, True)
+    ]
 
 
 def _opencl_blend(queue, base, detail, *, method, strength, mask, tile, flip):
     rows, cols = base.shape[:2]
     dh, dw = detail.shape[:2]
-    aligned = (tile[0] * dw == cols and tile[1] * dh == rows and float(tile[0]).is_integer()
-               and float(tile[1]).is_integer())
-    kernel = runtime.get_kernel(queue.context, "blend", "blend_normals",
-                                kernel_options(method, masked=mask is not None, aligned=aligned))
+    aligned = (
+        tile[0] * dw == cols and tile[1] * dh == rows and float(tile[0]).is_integer() and float(tile[1]).is_integer()
+    )
+    kernel = runtime.get_kernel(
+        queue.context, "blend", "blend_normals", kernel_options(method, masked=mask is not None, aligned=aligned)
+    )
     # On a CPU device the host arrays are the buffers (USE_HOST_PTR); elsewhere one copy each way.
     in_place = zero_copy_device(queue)
     mask_array = mask if mask is not None else np.ones((1, 1), np.float32)
     (base, base_buffer), (detail, detail_buffer), (mask_array, mask_buffer) = (
-        runtime.host_buffer(queue, x, access="read", in_place=in_place) for x in (base, detail, mask_array))
-    output, out_buffer = runtime.host_buffer(queue, aligned_empty((rows, cols, 3), np.float32), access="write",
-                                             in_place=in_place)
+        runtime.host_buffer(queue, x, access="read", in_place=in_place) for x in (base, detail, mask_array)
+    )
+    output, out_buffer = runtime.host_buffer(
+        queue, aligned_empty((rows, cols, 3), np.float32), access="write", in_place=in_place
+    )
     mh, mw = mask_array.shape
-    kernel(queue, (cols, rows), None, base_buffer, np.int32(cols), np.int32(rows),
-           detail_buffer, np.int32(dw), np.int32(dh), np.float32(tile[0] * dw / cols),
-           np.float32(tile[1] * dh / rows), np.float32(-1.0 if flip else 1.0),
-           mask_buffer, np.int32(mw), np.int32(mh), np.float32(mw / cols), np.float32(mh / rows),
-           np.float32(strength), out_buffer)
+    kernel(
+        queue,
+        (cols, rows),
+        None,
+        base_buffer,
+        np.int32(cols),
+        np.int32(rows),
+        detail_buffer,
+        np.int32(dw),
+        np.int32(dh),
+        np.float32(tile[0] * dw / cols),
+        np.float32(tile[1] * dh / rows),
+        np.float32(-1.0 if flip else 1.0),
+        mask_buffer,
+        np.int32(mw),
+        np.int32(mh),
+        np.float32(mw / cols),
+        np.float32(mh / rows),
+        np.float32(strength),
+        out_buffer,
+    )
     fetch_outputs(queue, [output], [out_buffer], in_place=in_place)
     return output

@@ -18,7 +18,6 @@ __all__ = [
 ]
 
 
-
 def check_border(border: str) -> str:
     """``border`` when it is one of `BORDERS`; raises `UsageError` otherwise."""
     if not isinstance(border, str) or border not in BORDERS:

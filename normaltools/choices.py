@@ -84,8 +84,22 @@ BITS = {"8": 8, "16": 16, "half": "half", "float": "float"}
 BACKENDS = ("auto", "opencl", "numpy")
 
 #: Benchmark workloads (normaltools.bench, one module each), in the order the suite runs them.
-BENCH_WORKLOADS = ("height", "devices", "codec", "blocks", "cubemap", "frames", "tessellation", "displacement",
-                   "normalmaps", "rendering", "bake", "end_to_end", "scale", "cluster")
+BENCH_WORKLOADS = (
+    "height",
+    "devices",
+    "codec",
+    "blocks",
+    "cubemap",
+    "frames",
+    "tessellation",
+    "displacement",
+    "normalmaps",
+    "rendering",
+    "bake",
+    "end_to_end",
+    "scale",
+    "cluster",
+)
 
 #: Ways to blend a detail normal map into a base (docs/conventions.md, "Blending normal maps").
 BLEND_METHODS = {
@@ -141,7 +155,7 @@ TORUS_NORMALS = {
 LIGHTING_SPACES = {
     "world": "n taken out of the per-pixel frame into world space (exact for any frame; default)",
     "tangent": "L and V rotated into tangent space by the rows T, B, N (the notes' way; equal for "
-               "orthonormal frames only)",
+    "orthonormal frames only)",
 }
 
 #: How a render normalizes l and h.
@@ -154,7 +168,7 @@ NORMALIZATIONS = {
 SCENES = {
     "wall": "the notes' brick wall: the XY plane, +Z normal, brick normal map",
     "two-planes": "wall and floor with correct per-surface frames (left) and with the map's normal "
-                  "used as the world normal (right): the floor comes out wrong",
+    "used as the world normal (right): the floor comes out wrong",
     "torus": "the notes' torus (M = 6, N = 2, brick map repeated 6 × 2)",
     "bump-vs-displaced": "the bump-mapped torus (left) beside the displaced torus (right), one height map",
     "mirrored": "a plane whose uv mirrors across x = 0: w honoured (left) and ignored (right)",

@@ -50,8 +50,9 @@ _STORAGE_BY_DTYPE = {np.dtype(dtype).name: bits for bits, (dtype, _) in STORAGE.
 
 def _check_count(count):
     if count > MAX_VECTORS:
-        raise UsageError(f"{count:,} normals in one call is more than the {MAX_VECTORS:,} the kernels "
-                         "index; split the array")
+        raise UsageError(
+            f"{count:,} normals in one call is more than the {MAX_VECTORS:,} the kernels index; split the array"
+        )
 
 
 def check_encoding(encoding: str, bits) -> None:
@@ -80,8 +81,7 @@ def opaque_value(dtype):
     return np.iinfo(dtype).max if dtype.kind == "u" else dtype.type(1)
 
 
-def encode_normals(normals, *, encoding: str = "rgb", bits=8, backend: str | None = None,
-                   queue=None) -> np.ndarray:
+def encode_normals(normals, *, encoding: str = "rgb", bits=8, backend: str | None = None, queue=None) -> np.ndarray:
     """Store unit normals.
 
     Parameters
@@ -115,7 +115,8 @@ def encode_normals(normals, *, encoding: str = "rgb", bits=8, backend: str | Non
         if largest > MAX_UNIT_COMPONENT:
             raise InvalidDataError(
                 f"{encoding} stores unit normals as they are, but a component is {largest:.3g} (outside "
-                "[-1, 1]); normalize the normals first, or use the oct encoding, which takes any direction")
+                "[-1, 1]); normalize the normals first, or use the oct encoding, which takes any direction"
+            )
 
     def numpy():
         from .reference import codec as reference
@@ -123,18 +124,42 @@ def encode_normals(normals, *, encoding: str = "rgb", bits=8, backend: str | Non
         return reference.encode_normals(normals, encoding=encoding, bits=bits)
 
     return runtime.dispatch(
-        backend, queue, numpy=numpy,
-        opencl=lambda queue: _opencl_encode(queue, normals, encoding, bits) if normals.size else numpy())
+        backend,
+        queue,
+        numpy=numpy,
+        opencl=lambda queue: _opencl_encode(queue, normals, encoding, bits) if normals.size else numpy(),
+    )
 
 
 @overload
-def decode_normals(encoded, *, encoding: str = ..., renormalize: bool = ..., return_invalid: Literal[False] = ...,
-                   backend: str | None = ..., queue=...) -> np.ndarray: ...
+def decode_normals(
+    encoded,
+    *,
+    encoding: str = ...,
+    renormalize: bool = ...,
+    return_invalid: Literal[False] = ...,
+    backend: str | None = ...,
+    queue=...,
+) -> np.ndarray: ...
 @overload
-def decode_normals(encoded, *, encoding: str = ..., renormalize: bool = ..., return_invalid: Literal[True],
-                   backend: str | None = ..., queue=...) -> tuple[np.ndarray, np.ndarray]: ...
-def decode_normals(encoded, *, encoding: str = "rgb", renormalize: bool = True,
-                   return_invalid: bool = False, backend: str | None = None, queue=None):
+def decode_normals(
+    encoded,
+    *,
+    encoding: str = ...,
+    renormalize: bool = ...,
+    return_invalid: Literal[True],
+    backend: str | None = ...,
+    queue=...,
+) -> tuple[np.ndarray, np.ndarray]: ...
+def decode_normals(
+    encoded,
+    *,
+    encoding: str = "rgb",
+    renormalize: bool = True,
+    return_invalid: bool = False,
+    backend: str | None = None,
+    queue=None,
+):
     """Expand stored normals back to vectors.
 
     Parameters
@@ -171,7 +196,8 @@ def decode_normals(encoded, *, encoding: str = "rgb", renormalize: bool = True,
         if low < STORED_FLOAT_RANGE[0] or high > STORED_FLOAT_RANGE[1]:
             raise InvalidDataError(
                 f"stored normals range from {low:.3g} to {high:.3g}; range-compressed normals lie in "
-                f"[0, 1] (values outside {list(STORED_FLOAT_RANGE)} are not normals)")
+                f"[0, 1] (values outside {list(STORED_FLOAT_RANGE)} are not normals)"
+            )
     _check_count(encoded.size // channels)
 
     def numpy():
@@ -180,9 +206,15 @@ def decode_normals(encoded, *, encoding: str = "rgb", renormalize: bool = True,
         return reference.decode_normals(encoded, encoding=encoding, renormalize=renormalize)
 
     normals, invalid = runtime.dispatch(
-        backend, queue, numpy=numpy,
-        opencl=lambda queue: (_opencl_decode(queue, np.ascontiguousarray(encoded), encoding, bits, renormalize)
-                              if encoded.size else numpy()))
+        backend,
+        queue,
+        numpy=numpy,
+        opencl=lambda queue: (
+            _opencl_decode(queue, np.ascontiguousarray(encoded), encoding, bits, renormalize)
+            if encoded.size
+            else numpy()
+        ),
+    )
     return (normals, invalid) if return_invalid else normals
 
 
@@ -219,7 +251,8 @@ def _opencl_decode(queue, encoded, encoding, bits, renormalize):
     source = cl_array.to_device(queue, encoded.reshape(-1))
     normals = cl_array.empty(queue, count * 3, np.float32)
     invalid = cl_array.empty(queue, count, np.uint8)
-    _kernel(queue, encoding, bits, "decode_normals")(queue, (count,), None, source.data, np.int32(count),
-                                                   np.int32(bool(renormalize)), normals.data, invalid.data)
+    _kernel(queue, encoding, bits, "decode_normals")(
+        queue, (count,), None, source.data, np.int32(count), np.int32(bool(renormalize)), normals.data, invalid.data
+    )
     shape = encoded.shape[:-1]
     return normals.get().reshape(shape + (3,)), invalid.get().reshape(shape).astype(bool)

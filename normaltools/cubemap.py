@@ -19,8 +19,8 @@ from typing import NamedTuple
 import numpy as np
 
 from . import runtime
-from .codec import STORED_FLOAT_RANGE
 from .choices import CUBEMAP_CHOICE_STORAGES, CUBEMAP_FILTERS, CUBEMAP_STORAGES
+from .codec import STORED_FLOAT_RANGE
 from .cube_texels import STORAGE_DTYPES, decode_texels, face_direction, texel_directions
 from .errors import InvalidDataError, UsageError
 from .reference import cubemap as reference
@@ -129,8 +129,12 @@ class CubemapChoice(NamedTuple):
 def _deprecated(old: str, new: str) -> None:
     import warnings
 
-    warnings.warn(f"{old} is deprecated (a cube map's texel format is its storage, not an encoding, "
-                  f"which is the codec's word); use {new}", DeprecationWarning, stacklevel=3)
+    warnings.warn(
+        f"{old} is deprecated (a cube map's texel format is its storage, not an encoding, "
+        f"which is the codec's word); use {new}",
+        DeprecationWarning,
+        stacklevel=3,
+    )
 
 
 def _renamed(old_keywords: dict, function: str, old: str, new: str, value):
@@ -184,9 +188,7 @@ def _check_filter(filter, seamless) -> tuple[str, bool]:
 def _check_cube(cube) -> np.ndarray:
     cube = np.asarray(cube)
     if cube.ndim != 4 or cube.shape[0] != 6 or cube.shape[1] != cube.shape[2] or cube.shape[3] not in (3, 4):
-        raise InvalidDataError(
-            f"a cube map is an array of shape (6, N, N, 3) or (6, N, N, 4), not {cube.shape}"
-        )
+        raise InvalidDataError(f"a cube map is an array of shape (6, N, N, 3) or (6, N, N, 4), not {cube.shape}")
     if cube.shape[1] == 0:
         raise InvalidDataError("the cube map has no texels (N = 0)")
     if cube.dtype not in _DECODING_DEFINES:
@@ -200,7 +202,8 @@ def _check_cube(cube) -> np.ndarray:
             raise InvalidDataError(
                 f"float cube map texels range from {low:.3g} to {high:.3g}; range-compressed vectors "
                 f"lie in [0, 1] (values outside {list(STORED_FLOAT_RANGE)} are not normalization "
-                "cube map texels)")
+                "cube map texels)"
+            )
     return np.ascontiguousarray(cube)
 
 
@@ -267,8 +270,12 @@ def normalization_cubemap(size, *, storage="unorm8", backend=None, queue=None, *
     """
     size = check_face_size(size)
     storage = _check_storage(_renamed(deprecated, "normalization_cubemap", "encoding", "storage", storage))
-    return runtime.dispatch(backend, queue, opencl=lambda queue: _build_opencl(queue, size, storage),
-                            numpy=lambda: reference.normalization_cubemap(size, storage))
+    return runtime.dispatch(
+        backend,
+        queue,
+        opencl=lambda queue: _build_opencl(queue, size, storage),
+        numpy=lambda: reference.normalization_cubemap(size, storage),
+    )
 
 
 def cubemap_lookup(cube, directions, *, filter="bilinear", seamless=True, backend=None, queue=None):
@@ -311,8 +318,12 @@ def cubemap_lookup(cube, directions, *, filter="bilinear", seamless=True, backen
     filter, seamless = _check_filter(filter, seamless)
     shape = directions.shape
     flat = directions.reshape(-1, 3)
-    vectors = runtime.dispatch(backend, queue, numpy=lambda: reference.cubemap_lookup(cube, flat, filter, seamless),
-                               opencl=lambda queue: _lookup_opencl(queue, cube, flat, filter, seamless))
+    vectors = runtime.dispatch(
+        backend,
+        queue,
+        numpy=lambda: reference.cubemap_lookup(cube, flat, filter, seamless),
+        opencl=lambda queue: _lookup_opencl(queue, cube, flat, filter, seamless),
+    )
     return vectors.reshape(shape)
 
 
@@ -362,8 +373,11 @@ def cubemap_error(
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise UsageError(f"seed must be a whole number >= 0, not {seed!r}")
     return runtime.dispatch(
-        backend, queue, numpy=lambda: _cubemap_error(cube, filter, seamless, samples, lattice, seed, None),
-        opencl=lambda queue: _cubemap_error(cube, filter, seamless, samples, lattice, seed, queue))
+        backend,
+        queue,
+        numpy=lambda: _cubemap_error(cube, filter, seamless, samples, lattice, seed, None),
+        opencl=lambda queue: _cubemap_error(cube, filter, seamless, samples, lattice, seed, queue),
+    )
 
 
 def _cubemap_error(cube, filter, seamless, samples, lattice, seed, queue) -> CubemapError:
@@ -476,8 +490,9 @@ def choose_cubemap(
     def choose(backend, queue):
         return _choose(target, filter, seamless, candidates, max_size, samples, seed, backend, queue)
 
-    return runtime.dispatch(backend, queue, opencl=lambda queue: choose("opencl", queue),
-                            numpy=lambda: choose("numpy", None))
+    return runtime.dispatch(
+        backend, queue, opencl=lambda queue: choose("opencl", queue), numpy=lambda: choose("numpy", None)
+    )
 
 
 def _choose(target, filter, seamless, candidates, max_size, samples, seed, backend, queue) -> CubemapChoice:
@@ -496,14 +511,19 @@ def _choose(target, filter, seamless, candidates, max_size, samples, seed, backe
     def measure(size, storage):
         cube = normalization_cubemap(size, storage=storage, backend=backend, queue=queue)
         return cubemap_error(
-            cube, filter=filter, seamless=seamless, samples=samples, seed=seed,
-            backend=backend, queue=queue,
+            cube,
+            filter=filter,
+            seamless=seamless,
+            samples=samples,
+            seed=seed,
+            backend=backend,
+            queue=queue,
         )
 
     best = None
     for storage in reachable:
         found = _smallest_size(
-            lambda size: measure(size, storage), target, floors[storage], filter, seamless, max_size
+            lambda size, storage=storage: measure(size, storage), target, floors[storage], filter, seamless, max_size
         )
         if found is None:
             continue
@@ -626,8 +646,14 @@ def build_variants(device, storage: str, *, span: bool) -> dict[int, tuple[str, 
 
 def lookup_options(dtype, filter: str, seamless: bool, channels: int) -> tuple[str, ...]:
     """The build options of the lookup program for a cube of ``dtype`` and ``channels``."""
-    return runtime.build_options({"STORAGE": _DECODING_DEFINES[np.dtype(dtype)], "FILTER": _FILTER_DEFINES[filter],
-                                  "SEAMLESS": int(seamless), "CHANNELS": channels})
+    return runtime.build_options(
+        {
+            "STORAGE": _DECODING_DEFINES[np.dtype(dtype)],
+            "FILTER": _FILTER_DEFINES[filter],
+            "SEAMLESS": int(seamless),
+            "CHANNELS": channels,
+        }
+    )
 
 
 def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
@@ -665,8 +691,14 @@ def _lookup_opencl(queue, cube, directions, filter, seamless):
     # a good work-group size whatever the count's factors are.
     global_size = -(-count // 256) * 256
     kernel(
-        queue, (global_size,), None,
-        cube_buffer, np.int32(cube.shape[1]), direction_buffer, vector_buffer, np.int32(count),
+        queue,
+        (global_size,),
+        None,
+        cube_buffer,
+        np.int32(cube.shape[1]),
+        direction_buffer,
+        vector_buffer,
+        np.int32(count),
     )
     cl.enqueue_copy(queue, vectors, vector_buffer)
     return vectors

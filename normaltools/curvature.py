@@ -8,7 +8,6 @@ differences); several scales are averaged. ``kernels/curvature.cl`` does the wor
 
 from __future__ import annotations
 
-
 import numpy as np
 
 from . import runtime
@@ -66,8 +65,9 @@ def gaussian_taps(sigma: float) -> np.ndarray:
     return (taps / taps.sum()).astype(np.float32)
 
 
-def normal_curvature(normals, *, scales=(1.0,), y: str = "opengl", border: str = "wrap",
-                     backend: str | None = None, queue=None) -> np.ndarray:
+def normal_curvature(
+    normals, *, scales=(1.0,), y: str = "opengl", border: str = "wrap", backend: str | None = None, queue=None
+) -> np.ndarray:
     """Mean curvature of the height surface a normal map describes.
 
     Parameters
@@ -96,8 +96,12 @@ def normal_curvature(normals, *, scales=(1.0,), y: str = "opengl", border: str =
 
         return reference.normal_curvature(normals, scales=scales, y=y, border=border)
 
-    return runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: _opencl_curvature(
-        queue, normals, scales=scales, y=y, border=border))
+    return runtime.dispatch(
+        backend,
+        queue,
+        numpy=numpy,
+        opencl=lambda queue: _opencl_curvature(queue, normals, scales=scales, y=y, border=border),
+    )
 
 
 def curvature_mask(curvature, *, gain: float = 1.0) -> np.ndarray:
@@ -129,8 +133,10 @@ def _opencl_curvature(queue, normals, *, scales, y, border):
 
     rows, cols = normals.shape[:2]
     count = rows * cols
-    program = {name: runtime.get_kernel(queue.context, "curvature", name)
-               for name in ("unit_xy", "gaussian_rows", "gaussian_columns", "divergence")}
+    program = {
+        name: runtime.get_kernel(queue.context, "curvature", name)
+        for name in ("unit_xy", "gaussian_rows", "gaussian_columns", "divergence")
+    }
     mf = cl.mem_flags
     context = queue.context
     source = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=normals)
@@ -154,14 +160,24 @@ def _opencl_curvature(queue, normals, *, scales, y, border):
             taps = gaussian_taps(sigma)
             radius = (len(taps) - 1) // 2
             weights = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=taps)
-            program["gaussian_rows"](queue, shape, None, xy, *size, weights, np.int32(radius),
-                                     table(cols, radius), work)
-            program["gaussian_columns"](queue, shape, None, work, *size, weights, np.int32(radius),
-                                        table(rows, radius), smooth)
+            program["gaussian_rows"](
+                queue, shape, None, xy, *size, weights, np.int32(radius), table(cols, radius), work
+            )
+            program["gaussian_columns"](
+                queue, shape, None, work, *size, weights, np.int32(radius), table(rows, radius), smooth
+            )
             planes = smooth
-        program["divergence"](queue, shape, None, planes, *size, table(cols, 1), table(rows, 1), y_sign,
-                              np.float32(1 / len(scales)), total_buffer)
+        program["divergence"](
+            queue,
+            shape,
+            None,
+            planes,
+            *size,
+            table(cols, 1),
+            table(rows, 1),
+            y_sign,
+            np.float32(1 / len(scales)),
+            total_buffer,
+        )
     cl.enqueue_copy(queue, total, total_buffer)
     return total
-
-

@@ -30,20 +30,34 @@ from .errors import ImageFileError, UsageError
 try:  # the [dask] extra: name it here rather than fail later on a bare import inside a function
     import dask.array  # noqa: F401
 except ImportError as error:
-    raise ModuleNotFoundError(f"normaltools.dask needs the [dask] extra ({error}): pip install 'normaltools[dask]'",
-                              name=error.name) from None
-from .height import (DEFAULT_STRENGTH, filter_radius, height_band_to_normal, height_band_to_normal_map,
-                     height_from_image)
+    raise ModuleNotFoundError(
+        f"normaltools.dask needs the [dask] extra ({error}): pip install 'normaltools[dask]'", name=error.name
+    ) from None
+from .height import DEFAULT_STRENGTH, filter_radius, height_band_to_normal, height_band_to_normal_map, height_from_image
 
 #: Border rule → numpy.pad mode (what dask.array.pad implements).
 PAD_MODES: dict[str, Literal["wrap", "edge", "reflect", "symmetric"]] = {
-    "wrap": "wrap", "clamp": "edge", "reflect": "symmetric", "mirror": "reflect"}
+    "wrap": "wrap",
+    "clamp": "edge",
+    "reflect": "symmetric",
+    "mirror": "reflect",
+}
 
 
-def height_to_normal(array, *, strength: float = DEFAULT_STRENGTH, filter: str = "sobel3",
-                     border: str = "wrap", y: str = "opengl", invert_height: bool = False,
-                     channel: str = "luminance", replace_nonfinite: float | None = None,
-                     chunks=None, backend: str | None = None, queue=None):
+def height_to_normal(
+    array,
+    *,
+    strength: float = DEFAULT_STRENGTH,
+    filter: str = "sobel3",
+    border: str = "wrap",
+    y: str = "opengl",
+    invert_height: bool = False,
+    channel: str = "luminance",
+    replace_nonfinite: float | None = None,
+    chunks=None,
+    backend: str | None = None,
+    queue=None,
+):
     """``normaltools.height_to_normal`` of a dask array: an ``(H, W, 3)`` float32 dask array.
 
     Parameters
@@ -65,17 +79,45 @@ def height_to_normal(array, *, strength: float = DEFAULT_STRENGTH, filter: str =
     backend : {"auto", "opencl", "numpy"}, optional
     queue : pyopencl.CommandQueue, optional
     """
-    options = dict(strength=strength, filter=filter, border=border, y=y, invert_height=invert_height,
-                   replace_nonfinite=replace_nonfinite, backend=backend, queue=queue)
-    return _overlapped(array, chunks, filter, border, channel, 3, np.float32,
-                       lambda block, halo: height_band_to_normal(block, halo=halo, **{**options, "border": "clamp"}))
+    options = dict(
+        strength=strength,
+        filter=filter,
+        border=border,
+        y=y,
+        invert_height=invert_height,
+        replace_nonfinite=replace_nonfinite,
+        backend=backend,
+        queue=queue,
+    )
+    return _overlapped(
+        array,
+        chunks,
+        filter,
+        border,
+        channel,
+        3,
+        np.float32,
+        lambda block, halo: height_band_to_normal(block, halo=halo, **{**options, "border": "clamp"}),
+    )
 
 
-def height_to_normal_map(array, *, encoding: str = "rgb", bits=8, alpha: bool = False,
-                         strength: float = DEFAULT_STRENGTH, filter: str = "sobel3", border: str = "wrap",
-                         y: str = "opengl", invert_height: bool = False, channel: str = "luminance",
-                         replace_nonfinite: float | None = None, chunks=None, backend: str | None = None,
-                         queue=None):
+def height_to_normal_map(
+    array,
+    *,
+    encoding: str = "rgb",
+    bits=8,
+    alpha: bool = False,
+    strength: float = DEFAULT_STRENGTH,
+    filter: str = "sobel3",
+    border: str = "wrap",
+    y: str = "opengl",
+    invert_height: bool = False,
+    channel: str = "luminance",
+    replace_nonfinite: float | None = None,
+    chunks=None,
+    backend: str | None = None,
+    queue=None,
+):
     """``normaltools.height_to_normal_map`` of a dask array: an ``(H, W, C)`` dask array of the
     encoded map (C = 3 or 4 for rgb, 2 for xy/oct). Parameters as ``height_to_normal``."""
     from . import codec
@@ -84,16 +126,45 @@ def height_to_normal_map(array, *, encoding: str = "rgb", bits=8, alpha: bool = 
     if alpha and encoding != "rgb":
         raise UsageError("alpha is only added to rgb encodings")
     channels = (4 if alpha else 3) if encoding == "rgb" else 2
-    options: dict[str, Any] = dict(encoding=encoding, bits=bits, alpha=alpha, strength=strength, filter=filter,
-                                   y=y, invert_height=invert_height, replace_nonfinite=replace_nonfinite,
-                                   backend=backend, queue=queue)
-    return _overlapped(array, chunks, filter, border, channel, channels, codec.STORAGE[bits][0],
-                       lambda block, halo: height_band_to_normal_map(block, halo=halo, border="clamp", **options))
+    options: dict[str, Any] = dict(
+        encoding=encoding,
+        bits=bits,
+        alpha=alpha,
+        strength=strength,
+        filter=filter,
+        y=y,
+        invert_height=invert_height,
+        replace_nonfinite=replace_nonfinite,
+        backend=backend,
+        queue=queue,
+    )
+    return _overlapped(
+        array,
+        chunks,
+        filter,
+        border,
+        channel,
+        channels,
+        codec.STORAGE[bits][0],
+        lambda block, halo: height_band_to_normal_map(block, halo=halo, border="clamp", **options),
+    )
 
 
-def convert_tiled(source, target, *, client=None, tile=None, encoding: str = "rgb", bits=8,
-                  alpha: bool = False, blue_channel: bool = False, overwrite: bool = True, max_pixels=None,
-                  backend: str | None = None, **options):
+def convert_tiled(
+    source,
+    target,
+    *,
+    client=None,
+    tile=None,
+    encoding: str = "rgb",
+    bits=8,
+    alpha: bool = False,
+    blue_channel: bool = False,
+    overwrite: bool = True,
+    max_pixels=None,
+    backend: str | None = None,
+    **options,
+):
     """Convert the height file (or zarr store) ``source`` into the normal map ``target`` by tiles.
 
     Every task runs in a worker: it reads its region of ``source`` (with the filter's halo, from
@@ -146,9 +217,11 @@ def convert_tiled(source, target, *, client=None, tile=None, encoding: str = "rg
     dtype = np.dtype(codec.STORAGE[bits][0])
     tile = check_tile(DEFAULT_TILE if tile is None else tile)
     if extension not in (".tif", ".tiff", ".zarr"):
-        raise UsageError(f"{target}: the tiled conversion writes .tif, .tiff or .zarr (PNG has no tiles; "
-                         "EXR tiles are compressed by the process that writes the file, so workers cannot "
-                         "encode them); for other formats convert on one machine (--stream)")
+        raise UsageError(
+            f"{target}: the tiled conversion writes .tif, .tiff or .zarr (PNG has no tiles; "
+            "EXR tiles are compressed by the process that writes the file, so workers cannot "
+            "encode them); for other formats convert on one machine (--stream)"
+        )
     if extension == ".zarr":
         folder = target.parent if str(target.parent) else Path(".")
         if not folder.is_dir():
@@ -166,7 +239,8 @@ def convert_tiled(source, target, *, client=None, tile=None, encoding: str = "rg
         logging.getLogger("normaltools").info(  # a note, not a problem: shown with --debug
             "%s: this format decodes from the top only, so one worker reads the whole image (no parallel "
             "reads; compute and encoding still spread); larger than a worker's memory: --stream on one machine",
-            source)
+            source,
+        )
     heights = opened.array
     # compute in the output's tiles: the one chunk of a sequential file and the bands of a striped
     # one spread over the workers, tiny store chunks merge; a tile smaller than the halo at the
@@ -181,12 +255,18 @@ def convert_tiled(source, target, *, client=None, tile=None, encoding: str = "rg
 
         normals = da.concatenate([normals, da.zeros_like(normals[:, :, :1])], axis=2)
     if extension == ".zarr":
-        write_zarr(target, normals, tile=tile, client=client, overwrite=overwrite,
-                   attributes={"normaltools": {"encoding": encoding, "bits": str(bits),
-                                               "y": options.get("y", "opengl")}})
+        write_zarr(
+            target,
+            normals,
+            tile=tile,
+            client=client,
+            overwrite=overwrite,
+            attributes={"normaltools": {"encoding": encoding, "bits": str(bits), "y": options.get("y", "opengl")}},
+        )
     else:
-        write_tiled_tiff(target, normals, tile=tile, client=client, geotiff=opened.geotiff, overwrite=overwrite,
-                         sources=heights)
+        write_tiled_tiff(
+            target, normals, tile=tile, client=client, geotiff=opened.geotiff, overwrite=overwrite, sources=heights
+        )
     return normals.shape
 
 
@@ -210,8 +290,10 @@ def _overlapped(array, chunks, filter, border, channel, channels, dtype, compute
     from .height_filters import is_global_filter
 
     if is_global_filter(filter):
-        raise UsageError("the spectral filter is global (an FFT of the whole array) and cannot run on "
-                         "dask chunks; choose a local filter")
+        raise UsageError(
+            "the spectral filter is global (an FFT of the whole array) and cannot run on "
+            "dask chunks; choose a local filter"
+        )
     check_options(filter=filter, border=border, channel=channel)
     check_border(border)
     x = array if isinstance(array, da.Array) else da.from_array(np.asarray(array), chunks=chunks or "auto")
@@ -220,8 +302,10 @@ def _overlapped(array, chunks, filter, border, channel, channels, dtype, compute
     if x.ndim == 3:  # the height channel first, per pixel, on chunks that hold every channel
         # dask's rechunk is unannotated: the checker takes its default, "auto", for chunks' type
         x = x.rechunk({2: -1}).map_blocks(  # pyright: ignore[reportArgumentType]
-            lambda b: height_from_image(b, channel=channel), drop_axis=2,
-            dtype=np.float32 if x.shape[2] > 2 and channel not in "rgba" else x.dtype)
+            lambda b: height_from_image(b, channel=channel),
+            drop_axis=2,
+            dtype=np.float32 if x.shape[2] > 2 and channel not in "rgba" else x.dtype,
+        )
     elif x.ndim != 2:
         raise UsageError(f"a height field is (H, W) or (H, W, C); got a dask array of shape {x.shape}")
     else:
@@ -243,15 +327,15 @@ def _overlapped(array, chunks, filter, border, channel, channels, dtype, compute
     original = x.chunks
     padded = da.pad(x, radius, mode=PAD_MODES[border])
     # the pad joins the first and last chunk of each axis, so each chunk has its halo on both sides
-    padded = padded.rechunk(tuple((c[0] + radius, *c[1:-1], c[-1] + radius) if len(c) > 1 else
-                                  (c[0] + 2 * radius,) for c in original))
+    padded = padded.rechunk(
+        tuple((c[0] + radius, *c[1:-1], c[-1] + radius) if len(c) > 1 else (c[0] + 2 * radius,) for c in original)
+    )
     overlapped = da.overlap.overlap(padded, depth={0: radius, 1: radius}, boundary="none")
 
     def block_normals(block):
         return compute(block, radius)[:, radius:-radius]
 
-    return overlapped.map_blocks(block_normals, new_axis=2, chunks=(original[0], original[1], (channels,)),
-                                 dtype=dtype)
+    return overlapped.map_blocks(block_normals, new_axis=2, chunks=(original[0], original[1], (channels,)), dtype=dtype)
 
 
 __all__ = ["PAD_MODES", "convert_tiled", "height_to_normal", "height_to_normal_map"]

@@ -27,7 +27,8 @@ def dilate(values, covered, padding, fill):
         return values, np.zeros(covered.shape, bool)
     # scipy's return type adds the None it returns when every output was given to fill (not here)
     distance, (rows, cols) = ndimage.distance_transform_cdt(  # pyright: ignore[reportGeneralTypeIssues]
-        ~covered, metric="chessboard", return_indices=True)
+        ~covered, metric="chessboard", return_indices=True
+    )
     filled = (~covered) & (distance <= padding)
     values[filled] = values[rows[filled], cols[filled]]
     values[~covered & ~filled] = fill

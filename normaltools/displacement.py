@@ -153,8 +153,10 @@ def displace_torus(mesh: Mesh, height, *, scale, prefilter: bool = True, backend
     values = height_values(height).astype(dtype, copy=False)
     reach = mesh.major + mesh.minor + abs(scale) * float(np.abs(values).max(initial=0))
     if 8 * math.pi * reach > float(np.finfo(dtype).max):  # positions and partials must stay finite
-        raise UsageError(f"a displacement of {scale:g}·h moves vertices beyond what {dtype.name} holds "
-                         f"(up to {reach:.3g} from the centre); use a smaller scale")
+        raise UsageError(
+            f"a displacement of {scale:g}·h moves vertices beyond what {dtype.name} holds "
+            f"(up to {reach:.3g} from the centre); use a smaller scale"
+        )
     if any(float(x) != round(float(x)) for x in mesh.uv_scale):
         log.warning("uv_scale %s is not whole: the height map will not join at the torus seams", mesh.uv_scale)
     if prefilter:
@@ -180,18 +182,18 @@ def displace_torus(mesh: Mesh, height, *, scale, prefilter: bool = True, backend
         full_tangents[:, :3] = tangents[slot]
         assert mesh.tangents is not None  # tessellate_torus makes them
         full_tangents[:, 3] = mesh.tangents[:, 3]
-        displaced = dataclasses.replace(
-            mesh, positions=positions[slot], normals=normals[slot], tangents=full_tangents
-        )
+        displaced = dataclasses.replace(mesh, positions=positions[slot], normals=normals[slot], tangents=full_tangents)
         averaged, _ = vertex_normals(displaced.positions, mesh.indices, weld=weld, backend=backend, queue=queue)
         return DisplacedTorus(displaced, averaged, moved[slot], flags[slot])
 
-    result = runtime.dispatch(backend, queue, opencl=lambda queue: displace("opencl", queue),
-                              numpy=lambda: displace("numpy", None))
+    result = runtime.dispatch(
+        backend, queue, opencl=lambda queue: displace("opencl", queue), numpy=lambda: displace("numpy", None)
+    )
     if result.folded_count:
         log.warning(
-            "displacement folds the surface at %d vertices (1 + k h κ <= 0): keep |scale·h| below "
-            "min(N, M − N) = %g", result.folded_count, min(mesh.minor, mesh.major - mesh.minor)
+            "displacement folds the surface at %d vertices (1 + k h κ <= 0): keep |scale·h| below min(N, M − N) = %g",
+            result.folded_count,
+            min(mesh.minor, mesh.major - mesh.minor),
         )
     return result
 
@@ -203,8 +205,10 @@ def kernel_options(device, dtype) -> tuple[str, ...]:
 
 def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
     """Every program variant this module can build: float32 and float64 meshes."""
-    return [("displacement", options) for options in
-            dict.fromkeys(kernel_options(device, dtype) for dtype in (np.float32, np.float64))]
+    return [
+        ("displacement", options)
+        for options in dict.fromkeys(kernel_options(device, dtype) for dtype in (np.float32, np.float64))
+    ]
 
 
 def _displace_opencl(queue, parameters, values, mesh, scale):
@@ -217,14 +221,22 @@ def _displace_opencl(queue, parameters, values, mesh, scale):
     outputs = [cl_array.empty(queue, 3 * count, real) for _ in range(3)]
     moved = cl_array.empty(queue, count, real)
     flags = cl_array.empty(queue, count, np.uint8)
-    kernel = runtime.get_kernel(queue.context, "displacement", "displace_torus",
-                                kernel_options(queue.device, parameters.dtype))
+    kernel = runtime.get_kernel(
+        queue.context, "displacement", "displace_torus", kernel_options(queue.device, parameters.dtype)
+    )
     kernel(
-        queue, (count,), None,
+        queue,
+        (count,),
+        None,
         cl_array.to_device(queue, np.ascontiguousarray(parameters, real).ravel()).data,
         cl_array.to_device(queue, np.ascontiguousarray(values, real).ravel()).data,
-        np.int32(rows), np.int32(columns), *(real.type(x) for x in (mesh.major, mesh.minor, scale, a, b)),
-        np.uint32(count), *(array.data for array in outputs), moved.data, flags.data,
+        np.int32(rows),
+        np.int32(columns),
+        *(real.type(x) for x in (mesh.major, mesh.minor, scale, a, b)),
+        np.uint32(count),
+        *(array.data for array in outputs),
+        moved.data,
+        flags.data,
     )
     dtype = parameters.dtype
     positions, normals, tangents = (array.get().reshape(count, 3).astype(dtype, copy=False) for array in outputs)
@@ -257,8 +269,9 @@ class BumpDisplacementPair(NamedTuple):
     displaced: DisplacedTorus
 
 
-def bump_and_displacement(mesh: TorusMesh, height, *, scale, filter="sobel3", prefilter=True,
-                          backend=None, queue=None) -> BumpDisplacementPair:
+def bump_and_displacement(
+    mesh: TorusMesh, height, *, scale, filter="sobel3", prefilter=True, backend=None, queue=None
+) -> BumpDisplacementPair:
     """Bump mapping vs displacement: one height map as a normal map and as moved geometry.
 
     Parameters
@@ -282,7 +295,8 @@ def bump_and_displacement(mesh: TorusMesh, height, *, scale, filter="sobel3", pr
 
     values = height_values(height)
     strength = bump_strength(mesh, values.shape, scale)
-    normal_map = height_to_normal(values, strength=strength, filter=filter, border="wrap", y="opengl",
-                                  backend=backend, queue=queue)
+    normal_map = height_to_normal(
+        values, strength=strength, filter=filter, border="wrap", y="opengl", backend=backend, queue=queue
+    )
     displaced = displace_torus(mesh, values, scale=scale, prefilter=prefilter, backend=backend, queue=queue)
     return BumpDisplacementPair(mesh, normal_map, displaced)

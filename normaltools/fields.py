@@ -21,13 +21,16 @@ def normal_field(normals, *, what: str = "normals") -> np.ndarray:
     """``normals`` as a C-contiguous float32 (H, W, 3) array, or ``InvalidDataError``."""
     normals = np.asarray(normals)
     if normals.ndim != 3 or normals.shape[2] != 3:
-        raise InvalidDataError(f"{what} are (H, W, 3) arrays of vectors; got shape {normals.shape} "
-                               "(decode a stored map with decode_normals first)")
+        raise InvalidDataError(
+            f"{what} are (H, W, 3) arrays of vectors; got shape {normals.shape} "
+            "(decode a stored map with decode_normals first)"
+        )
     if 0 in normals.shape:
         raise InvalidDataError(f"{what} are empty (shape {normals.shape})")
     if normals.dtype.kind != "f":
-        raise InvalidDataError(f"{what} are float vectors, not {normals.dtype} (stored codes? decode them "
-                               "with decode_normals first)")
+        raise InvalidDataError(
+            f"{what} are float vectors, not {normals.dtype} (stored codes? decode them with decode_normals first)"
+        )
     normals = np.ascontiguousarray(normals, dtype=np.float32)
     if not np.isfinite(normals).all():
         bad = int(np.count_nonzero(~np.isfinite(normals).all(axis=2)))
@@ -94,8 +97,10 @@ def normals_from_image(image, *, encoding: str = "rgb", backend: str | None = No
         image = image[:, :, np.newaxis]
     channels = ENCODINGS[encoding][0]
     if image.ndim != 3 or image.shape[2] < channels:
-        raise InvalidDataError(f"an {encoding} normal map has at least {channels} channels; this image has "
-                               f"{image.shape[2] if image.ndim == 3 else 'no'} (is it a height map?)")
+        raise InvalidDataError(
+            f"an {encoding} normal map has at least {channels} channels; this image has "
+            f"{image.shape[2] if image.ndim == 3 else 'no'} (is it a height map?)"
+        )
     stored = np.ascontiguousarray(image[:, :, :channels])
     if stored.dtype == np.float64:
         stored = stored.astype(np.float32)

@@ -142,8 +142,7 @@ def check_indices(indices, vertex_count):
         raise UsageError(f"indices must be an (F, 3) integer array, not {indices.dtype} {indices.shape}")
     if indices.size and (indices.min() < 0 or indices.max() >= vertex_count):
         raise InvalidDataError(
-            f"indices refer to vertices outside 0..{vertex_count - 1} "
-            f"(found {indices.min()}..{indices.max()})"
+            f"indices refer to vertices outside 0..{vertex_count - 1} (found {indices.min()}..{indices.max()})"
         )
     if vertex_count >= 2**31:
         raise UsageError("meshes of 2**31 vertices or more are not supported")
@@ -247,8 +246,12 @@ def lengyel_tangents(positions, normals, uv, indices, *, weld=None, backend=None
     def numpy():
         return TangentFrames(*reference.lengyel_tangents(positions, normals, uv, indices, weld=weld))
 
-    return runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: (
-        _lengyel_opencl(queue, positions, normals, uv, indices, weld) if vertex_count else numpy()))
+    return runtime.dispatch(
+        backend,
+        queue,
+        numpy=numpy,
+        opencl=lambda queue: _lengyel_opencl(queue, positions, normals, uv, indices, weld) if vertex_count else numpy(),
+    )
 
 
 def _check_weld(weld, vertex_count):
@@ -299,8 +302,11 @@ def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
     float32 and float64, the plain, welded and cross-product builds."""
     variants = [kernel_options(device, welded=welded) for welded in (False, True)]
     for dtype in (np.float32, np.float64):
-        variants += [kernel_options(device, dtype), kernel_options(device, dtype, welded=True),
-                     kernel_options(device, dtype, cross=True)]
+        variants += [
+            kernel_options(device, dtype),
+            kernel_options(device, dtype, welded=True),
+            kernel_options(device, dtype, cross=True),
+        ]
     return [("frames", options) for options in dict.fromkeys(variants)]
 
 
@@ -326,14 +332,17 @@ def _device_adjacency(queue, index_buffer, weld_buffer, triangle_count, vertex_c
     counts = cl_array.zeros(queue, max(1, vertex_count), np.int32)
     if corner_count:
         _kernel(queue, "count_corners", options)(
-            queue, (corner_count,), None, index_buffer, weld_buffer, np.uint32(corner_count), counts.data)
+            queue, (corner_count,), None, index_buffer, weld_buffer, np.uint32(corner_count), counts.data
+        )
     counts_host = counts.get()[:vertex_count]
     if counts_host.size and counts_host.max() > _DEVICE_ADJACENCY_MAX_CORNERS:
         index_host = np.empty((triangle_count, 3), np.int32)
         cl.enqueue_copy(queue, index_host, index_buffer)
         offsets, triangles = vertex_triangle_adjacency(index_host, vertex_count, weld=weld)
-        return (cl_array.to_device(queue, offsets).data,
-                cl_array.to_device(queue, triangles if triangles.size else np.zeros(1, np.int32)).data)
+        return (
+            cl_array.to_device(queue, offsets).data,
+            cl_array.to_device(queue, triangles if triangles.size else np.zeros(1, np.int32)).data,
+        )
     offsets = np.zeros(vertex_count + 1, np.int32)
     np.cumsum(counts_host, out=offsets[1:])
     offsets_device = cl_array.to_device(queue, offsets)
@@ -345,10 +354,19 @@ def _device_adjacency(queue, index_buffer, weld_buffer, triangle_count, vertex_c
         # have the buffer protocol, which their stubs do not say
         cl.enqueue_fill_buffer(queue, counts.data, np.int32(0), 0, counts.nbytes)  # pyright: ignore[reportArgumentType]
         _kernel(queue, "fill_corners", options)(
-            queue, (corner_count,), None, index_buffer, weld_buffer, np.uint32(corner_count),
-            offsets_device.data, counts.data, slots.data)
-        _kernel(queue, "sort_corners", kernel_options(queue.device))(queue, (vertex_count,), None, offsets_device.data,
-                                           np.uint32(vertex_count), slots.data)
+            queue,
+            (corner_count,),
+            None,
+            index_buffer,
+            weld_buffer,
+            np.uint32(corner_count),
+            offsets_device.data,
+            counts.data,
+            slots.data,
+        )
+        _kernel(queue, "sort_corners", kernel_options(queue.device))(
+            queue, (vertex_count,), None, offsets_device.data, np.uint32(vertex_count), slots.data
+        )
     return offsets_device.data, slots.data
 
 
@@ -380,28 +398,41 @@ def _lengyel_opencl(queue, positions, normals, uv, indices, weld) -> TangentFram
     orientation = cl_array.zeros(queue, max(1, triangle_count), np.int8)
     if triangle_count:
         _kernel(queue, "triangle_tangents", kernel_options(queue.device, positions.dtype))(
-            queue, (triangle_count,), None,
-            buffer(positions, real), buffer(uv, real), index_buffer, np.uint32(triangle_count),
-            tangent.data, bitangent.data, orientation.data,
+            queue,
+            (triangle_count,),
+            None,
+            buffer(positions, real),
+            buffer(uv, real),
+            index_buffer,
+            np.uint32(triangle_count),
+            tangent.data,
+            bitangent.data,
+            orientation.data,
         )
     tangents = cl_array.empty(queue, 4 * vertex_count, real)
     status = cl_array.empty(queue, vertex_count, np.uint8)
     _kernel(queue, "gather_tangents", kernel_options(queue.device, positions.dtype, welded=weld is not None))(
-        queue, (vertex_count,), None,
-        buffer(normals, real), weld_buffer, offsets, triangles,
-        tangent.data, bitangent.data, orientation.data, np.uint32(vertex_count),
-        tangents.data, status.data,
+        queue,
+        (vertex_count,),
+        None,
+        buffer(normals, real),
+        weld_buffer,
+        offsets,
+        triangles,
+        tangent.data,
+        bitangent.data,
+        orientation.data,
+        np.uint32(vertex_count),
+        tangents.data,
+        status.data,
     )
-    result = TangentFrames(
-        tangents.get().reshape(vertex_count, 4).astype(positions.dtype, copy=False), status.get()
-    )
+    result = TangentFrames(tangents.get().reshape(vertex_count, 4).astype(positions.dtype, copy=False), status.get())
     queue.finish()
     keep.clear()
     return result
 
 
-def fixed_up_tangents(normals, *, up=(0.0, 1.0, 0.0), method="gram-schmidt", backend=None,
-                      queue=None) -> TangentFrames:
+def fixed_up_tangents(normals, *, up=(0.0, 1.0, 0.0), method="gram-schmidt", backend=None, queue=None) -> TangentFrames:
     """The lecture notes' fixed "tangent = up" rule, with failure detection where N ∥ up.
 
     Parameters
@@ -446,8 +477,12 @@ def fixed_up_tangents(normals, *, up=(0.0, 1.0, 0.0), method="gram-schmidt", bac
     def numpy():
         return TangentFrames(*reference.fixed_up_tangents(normals, up=up_unit, method=method))
 
-    return runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: (
-        _fixed_up_opencl(queue, normals, up_unit, method, dtype) if len(normals) else numpy()))
+    return runtime.dispatch(
+        backend,
+        queue,
+        numpy=numpy,
+        opencl=lambda queue: _fixed_up_opencl(queue, normals, up_unit, method, dtype) if len(normals) else numpy(),
+    )
 
 
 def _fixed_up_opencl(queue, normals, up_unit, method, dtype) -> TangentFrames:
@@ -458,9 +493,14 @@ def _fixed_up_opencl(queue, normals, up_unit, method, dtype) -> TangentFrames:
     tangents = cl_array.empty(queue, 4 * count, real)
     status = cl_array.empty(queue, count, np.uint8)
     _kernel(queue, "fixed_up_tangents", kernel_options(queue.device, dtype, cross=method == "cross"))(
-        queue, (count,), None, _to_device(queue, normals, real).data,
-        *(real.type(component) for component in up_unit), np.uint32(count),
-        tangents.data, status.data,
+        queue,
+        (count,),
+        None,
+        _to_device(queue, normals, real).data,
+        *(real.type(component) for component in up_unit),
+        np.uint32(count),
+        tangents.data,
+        status.data,
     )
     return TangentFrames(tangents.get().reshape(count, 4).astype(dtype, copy=False), status.get())
 
@@ -530,8 +570,14 @@ def vertex_normals(positions, indices, *, weld=None, backend=None, queue=None):
     def numpy():
         return reference.vertex_normals(positions, indices, weld=weld)
 
-    return runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: (
-        _vertex_normals_opencl(queue, positions, indices, weld, dtype) if vertex_count else numpy()))
+    return runtime.dispatch(
+        backend,
+        queue,
+        numpy=numpy,
+        opencl=lambda queue: (
+            _vertex_normals_opencl(queue, positions, indices, weld, dtype) if vertex_count else numpy()
+        ),
+    )
 
 
 def _vertex_normals_opencl(queue, positions, indices, weld, dtype):
@@ -545,15 +591,26 @@ def _vertex_normals_opencl(queue, positions, indices, weld, dtype):
     face = cl_array.zeros(queue, max(1, 3 * triangle_count), real)
     if triangle_count:
         _kernel(queue, "face_normals", options)(
-            queue, (triangle_count,), None, _to_device(queue, positions, real).data,
-            _to_device(queue, indices, np.int32).data, np.uint32(triangle_count), face.data,
+            queue,
+            (triangle_count,),
+            None,
+            _to_device(queue, positions, real).data,
+            _to_device(queue, indices, np.int32).data,
+            np.uint32(triangle_count),
+            face.data,
         )
     normals = cl_array.empty(queue, 3 * vertex_count, real)
     valid = cl_array.empty(queue, vertex_count, np.uint8)
     _kernel(queue, "gather_normals", options)(
-        queue, (vertex_count,), None, _to_device(queue, offsets, np.int32).data,
+        queue,
+        (vertex_count,),
+        None,
+        _to_device(queue, offsets, np.int32).data,
         _to_device(queue, triangles if triangles.size else np.zeros(1), np.int32).data,
-        face.data, np.uint32(vertex_count), normals.data, valid.data,
+        face.data,
+        np.uint32(vertex_count),
+        normals.data,
+        valid.data,
     )
     normals = normals.get().reshape(vertex_count, 3).astype(dtype, copy=False)
     valid = valid.get().astype(bool)
@@ -596,8 +653,10 @@ def _finite(name, values):
     if np.issubdtype(array.dtype, np.floating):
         finite = np.isfinite(array)
         if not finite.all():
-            raise InvalidDataError(f"{name} contain {array.size - np.count_nonzero(finite)} NaN or "
-                                   "infinite values; fix or drop those vertices first")
+            raise InvalidDataError(
+                f"{name} contain {array.size - np.count_nonzero(finite)} NaN or "
+                "infinite values; fix or drop those vertices first"
+            )
     return array
 
 

@@ -20,11 +20,11 @@ from typing import Any
 import numpy as np
 
 from . import runtime
-from .runtime import aligned_empty, fetch_outputs, zero_copy_device  # noqa: F401 (tests patch zero_copy_device)
 from .borders import border_index, check_border
 from .choices import BORDERS, CHANNELS, FILTERS, Y_CONVENTIONS  # noqa: F401 (re-exported)
 from .errors import InvalidDataError, UsageError
 from .height_filters import DEFAULT_FILTER, HEIGHT_FILTERS, LOCAL_FILTERS, height_filter, is_global_filter
+from .runtime import aligned_empty, fetch_outputs, zero_copy_device  # noqa: F401 (tests patch zero_copy_device)
 
 __all__ = [
     "DEFAULT_STRENGTH",
@@ -109,8 +109,14 @@ class HeightOptions:
     replace_nonfinite: float | None = None
 
     def __post_init__(self):
-        strength = check_options(strength=self.strength, filter=self.filter, border=self.border, y=self.y,
-                                 channel=self.channel, replace_nonfinite=self.replace_nonfinite)
+        strength = check_options(
+            strength=self.strength,
+            filter=self.filter,
+            border=self.border,
+            y=self.y,
+            channel=self.channel,
+            replace_nonfinite=self.replace_nonfinite,
+        )
         object.__setattr__(self, "strength", strength)
         object.__setattr__(self, "invert_height", bool(self.invert_height))
 
@@ -146,8 +152,10 @@ def height_from_image(image, *, channel: str = "luminance") -> np.ndarray:
         raise InvalidDataError(f"a height field is (H, W) or (H, W, C); got an array of shape {image.shape}")
     count = image.shape[2]
     if count not in (1, 2, 3, 4):
-        raise InvalidDataError(f"a height image has 1 to 4 channels (grey, grey + alpha, RGB, RGBA); "
-                               f"this one has {count} (shape {image.shape})")
+        raise InvalidDataError(
+            f"a height image has 1 to 4 channels (grey, grey + alpha, RGB, RGBA); "
+            f"this one has {count} (shape {image.shape})"
+        )
     color = [0] if count in (1, 2) else [0, 1, 2]
     alpha = {2: 1, 4: 3}.get(count)
     if channel == "a":
@@ -165,10 +173,19 @@ def height_from_image(image, *, channel: str = "luminance") -> np.ndarray:
     return rgb.max(axis=2)
 
 
-def height_to_normal(height, *, strength: float = DEFAULT_STRENGTH, filter: str = "sobel3",
-                     border: str = "wrap", y: str = "opengl", invert_height: bool = False,
-                     channel: str = "luminance", replace_nonfinite: float | None = None,
-                     backend: str | None = None, queue=None) -> np.ndarray:
+def height_to_normal(
+    height,
+    *,
+    strength: float = DEFAULT_STRENGTH,
+    filter: str = "sobel3",
+    border: str = "wrap",
+    y: str = "opengl",
+    invert_height: bool = False,
+    channel: str = "luminance",
+    replace_nonfinite: float | None = None,
+    backend: str | None = None,
+    queue=None,
+) -> np.ndarray:
     """Tangent-space unit normals of a height field.
 
     Parameters
@@ -202,17 +219,39 @@ def height_to_normal(height, *, strength: float = DEFAULT_STRENGTH, filter: str 
     -----
     The spectral filter always runs in NumPy (an FFT); it needs ``border="wrap"``.
     """
-    return _bake(height, bits="float", channels=3, strength=strength, filter=filter, border=border,
-                 y=y, invert_height=invert_height, channel=channel,
-                 replace_nonfinite=replace_nonfinite, backend=backend, queue=queue)
+    return _bake(
+        height,
+        bits="float",
+        channels=3,
+        strength=strength,
+        filter=filter,
+        border=border,
+        y=y,
+        invert_height=invert_height,
+        channel=channel,
+        replace_nonfinite=replace_nonfinite,
+        backend=backend,
+        queue=queue,
+    )
 
 
-def height_to_normal_map(height, *, encoding: str = "rgb", bits=8, alpha: bool = False,
-                         strength: float = DEFAULT_STRENGTH, filter: str = "sobel3",
-                         border: str = "wrap", y: str = "opengl", invert_height: bool = False,
-                         channel: str = "luminance", replace_nonfinite: float | None = None,
-                         out: np.ndarray | None = None, backend: str | None = None,
-                         queue=None) -> np.ndarray:
+def height_to_normal_map(
+    height,
+    *,
+    encoding: str = "rgb",
+    bits=8,
+    alpha: bool = False,
+    strength: float = DEFAULT_STRENGTH,
+    filter: str = "sobel3",
+    border: str = "wrap",
+    y: str = "opengl",
+    invert_height: bool = False,
+    channel: str = "luminance",
+    replace_nonfinite: float | None = None,
+    out: np.ndarray | None = None,
+    backend: str | None = None,
+    queue=None,
+) -> np.ndarray:
     """Height field → encoded normal map, ready to write: ``encode_normals(height_to_normal(...))``.
 
     RGB at 8 or 16 bits runs as one fused OpenCL kernel (no float image in between); other
@@ -239,16 +278,23 @@ def height_to_normal_map(height, *, encoding: str = "rgb", bits=8, alpha: bool =
     codec.check_encoding(encoding, bits)
     if alpha and encoding != "rgb":
         raise UsageError("alpha is only added to rgb encodings")
-    options: dict[str, Any] = dict(strength=strength, filter=filter, border=border, y=y,
-                                   invert_height=invert_height, channel=channel, replace_nonfinite=replace_nonfinite)
+    options: dict[str, Any] = dict(
+        strength=strength,
+        filter=filter,
+        border=border,
+        y=y,
+        invert_height=invert_height,
+        channel=channel,
+        replace_nonfinite=replace_nonfinite,
+    )
     if out is not None:
-        _check_out(out, np.shape(height)[:2],
-                   (4 if alpha else 3) if encoding == "rgb" else 2, codec.STORAGE[bits][0])
+        _check_out(out, np.shape(height)[:2], (4 if alpha else 3) if encoding == "rgb" else 2, codec.STORAGE[bits][0])
 
     def compute(kind, queue):
         if kind == "opencl" and encoding == "rgb" and bits in (8, 16) and not is_global_filter(filter):
-            return _bake(height, bits=bits, channels=4 if alpha else 3, backend="opencl", queue=queue,
-                         out=out, **options)
+            return _bake(
+                height, bits=bits, channels=4 if alpha else 3, backend="opencl", queue=queue, out=out, **options
+            )
         normals = _bake(height, bits="float", channels=3, backend=kind, queue=queue, **options)
         encoded = _encoded(normals, encoding, bits, alpha, kind, queue)
         if out is not None:
@@ -256,8 +302,9 @@ def height_to_normal_map(height, *, encoding: str = "rgb", bits=8, alpha: bool =
             return out
         return encoded
 
-    return runtime.dispatch(backend, queue, opencl=lambda queue: compute("opencl", queue),
-                            numpy=lambda: compute("numpy", None))
+    return runtime.dispatch(
+        backend, queue, opencl=lambda queue: compute("opencl", queue), numpy=lambda: compute("numpy", None)
+    )
 
 
 def _encoded(normals, encoding, bits, alpha, kind, queue):
@@ -271,11 +318,23 @@ def _encoded(normals, encoding, bits, alpha, kind, queue):
     return encoded
 
 
-def height_band_to_normal_map(band, *, halo: int, encoding: str = "rgb", bits=8, alpha: bool = False,
-                              strength: float = DEFAULT_STRENGTH, filter: str = "sobel3",
-                              border: str = "wrap", y: str = "opengl", invert_height: bool = False,
-                              channel: str = "luminance", replace_nonfinite: float | None = None,
-                              backend: str | None = None, queue=None) -> np.ndarray:
+def height_band_to_normal_map(
+    band,
+    *,
+    halo: int,
+    encoding: str = "rgb",
+    bits=8,
+    alpha: bool = False,
+    strength: float = DEFAULT_STRENGTH,
+    filter: str = "sobel3",
+    border: str = "wrap",
+    y: str = "opengl",
+    invert_height: bool = False,
+    channel: str = "luminance",
+    replace_nonfinite: float | None = None,
+    backend: str | None = None,
+    queue=None,
+) -> np.ndarray:
     """``height_to_normal_map`` of a band of rows that carries its halo: the streaming step.
 
     ``band`` holds the rows to convert plus ``halo`` (``filter_radius(filter)``) rows above and
@@ -290,9 +349,16 @@ def height_band_to_normal_map(band, *, halo: int, encoding: str = "rgb", bits=8,
     if alpha and encoding != "rgb":
         raise UsageError("alpha is only added to rgb encodings")
     _check_band(band, halo, filter)
-    options: dict[str, Any] = dict(strength=strength, filter=filter, border=border, y=y,
-                                   invert_height=invert_height, channel=channel, replace_nonfinite=replace_nonfinite,
-                                   halo=halo)
+    options: dict[str, Any] = dict(
+        strength=strength,
+        filter=filter,
+        border=border,
+        y=y,
+        invert_height=invert_height,
+        channel=channel,
+        replace_nonfinite=replace_nonfinite,
+        halo=halo,
+    )
 
     def compute(kind, queue):
         if kind == "opencl" and encoding == "rgb" and bits in (8, 16):
@@ -300,26 +366,51 @@ def height_band_to_normal_map(band, *, halo: int, encoding: str = "rgb", bits=8,
         normals = _bake(band, bits="float", channels=3, backend=kind, queue=queue, **options)
         return _encoded(normals, encoding, bits, alpha, kind, queue)
 
-    return runtime.dispatch(backend, queue, opencl=lambda queue: compute("opencl", queue),
-                            numpy=lambda: compute("numpy", None))
+    return runtime.dispatch(
+        backend, queue, opencl=lambda queue: compute("opencl", queue), numpy=lambda: compute("numpy", None)
+    )
 
 
-def height_band_to_normal(band, *, halo: int, strength: float = DEFAULT_STRENGTH, filter: str = "sobel3",
-                          border: str = "wrap", y: str = "opengl", invert_height: bool = False,
-                          channel: str = "luminance", replace_nonfinite: float | None = None,
-                          backend: str | None = None, queue=None) -> np.ndarray:
+def height_band_to_normal(
+    band,
+    *,
+    halo: int,
+    strength: float = DEFAULT_STRENGTH,
+    filter: str = "sobel3",
+    border: str = "wrap",
+    y: str = "opengl",
+    invert_height: bool = False,
+    channel: str = "luminance",
+    replace_nonfinite: float | None = None,
+    backend: str | None = None,
+    queue=None,
+) -> np.ndarray:
     """``height_to_normal`` (float unit normals) of a band that carries its halo of rows; see
     ``height_band_to_normal_map``."""
     _check_band(band, halo, filter)
-    return _bake(band, bits="float", channels=3, strength=strength, filter=filter, border=border, y=y,
-                 invert_height=invert_height, channel=channel, replace_nonfinite=replace_nonfinite,
-                 backend=backend, queue=queue, halo=halo)
+    return _bake(
+        band,
+        bits="float",
+        channels=3,
+        strength=strength,
+        filter=filter,
+        border=border,
+        y=y,
+        invert_height=invert_height,
+        channel=channel,
+        replace_nonfinite=replace_nonfinite,
+        backend=backend,
+        queue=queue,
+        halo=halo,
+    )
 
 
 def _check_band(band, halo, filter):
     if is_global_filter(filter):
-        raise UsageError("the spectral filter is global (an FFT of the whole image); it cannot run by "
-                         "bands or chunks: choose a local filter")
+        raise UsageError(
+            "the spectral filter is global (an FFT of the whole image); it cannot run by "
+            "bands or chunks: choose a local filter"
+        )
     if not isinstance(filter, str) or filter not in FILTERS:
         raise UsageError(f"filter must be one of {', '.join(FILTERS)}, not {filter!r}")
     if halo != filter_radius(filter):
@@ -341,8 +432,15 @@ def _check_out(out, shape, channels, dtype) -> None:
         raise UsageError("out must be a C-contiguous, writeable array (np.empty of the shape and dtype)")
 
 
-def check_options(*, strength=DEFAULT_STRENGTH, filter="sobel3", border="wrap", y="opengl",
-                  channel="luminance", replace_nonfinite=None) -> float:
+def check_options(
+    *,
+    strength=DEFAULT_STRENGTH,
+    filter="sobel3",
+    border="wrap",
+    y="opengl",
+    channel="luminance",
+    replace_nonfinite=None,
+) -> float:
     """Validate height → normal options without any data (``UsageError`` on the first bad one);
     returns the strength as a float. Batch front ends call it once before the first file."""
     if not isinstance(filter, str) or filter not in FILTERS:
@@ -353,8 +451,7 @@ def check_options(*, strength=DEFAULT_STRENGTH, filter="sobel3", border="wrap", 
     if not isinstance(channel, str) or channel not in CHANNELS:
         raise UsageError(f"channel must be one of {', '.join(CHANNELS)}, not {channel!r}")
     if is_global_filter(filter) and border != "wrap":
-        raise UsageError("the spectral filter assumes a periodic height field; use border='wrap' "
-                         "or another filter")
+        raise UsageError("the spectral filter assumes a periodic height field; use border='wrap' or another filter")
     try:
         strength = float(strength)
     except (TypeError, ValueError):
@@ -366,11 +463,27 @@ def check_options(*, strength=DEFAULT_STRENGTH, filter="sobel3", border="wrap", 
     return strength
 
 
-def _bake(height, *, bits, channels, strength, filter, border, y, invert_height, channel,
-          replace_nonfinite, backend, queue, out=None, halo=0):
+def _bake(
+    height,
+    *,
+    bits,
+    channels,
+    strength,
+    filter,
+    border,
+    y,
+    invert_height,
+    channel,
+    replace_nonfinite,
+    backend,
+    queue,
+    out=None,
+    halo=0,
+):
     """Float normals (``bits="float"``, either backend) or fused unorm RGB (OpenCL only)."""
-    strength = check_options(strength=strength, filter=filter, border=border, y=y, channel=channel,
-                             replace_nonfinite=replace_nonfinite)
+    strength = check_options(
+        strength=strength, filter=filter, border=border, y=y, channel=channel, replace_nonfinite=replace_nonfinite
+    )
     values, scale = _kernel_values(height_from_image(height, channel=channel))
     s = -strength * scale if invert_height else strength * scale
     sx, sy = -s, (s if y == "opengl" else -s)
@@ -395,16 +508,18 @@ def _bake(height, *, bits, channels, strength, filter, border, y, invert_height,
         else:  # the program first: one that does not run fails before the heights are replaced
             kernel_build(queue, kernel_defines(filter, values.dtype.name, bits, channels))  # (and said so)
             heights = checked_values()
-        result, finite = _opencl_height_to_normal(queue, heights, filter=filter, border=border, sx=sx,
-                                                  sy=sy, bits=bits, channels=channels, out=out, halo=halo)
+        result, finite = _opencl_height_to_normal(
+            queue, heights, filter=filter, border=border, sx=sx, sy=sy, bits=bits, channels=channels, out=out, halo=halo
+        )
         if finite:
             return result
         # A slope was NaN or beyond MAX_SLOPE: NaN heights (counted here), a slope that is too
         # steep, or float32 arithmetic that overflowed on heights or a strength the float64
         # reference holds (±3.4e38 with strength 1e-30; a flat field with strength 1e300). The
         # reference decides, so both backends accept and refuse the same inputs.
-        normals = _reference_normals(_checked_values(heights, None), scale, strength, filter, border, y,
-                                     invert_height, halo)
+        normals = _reference_normals(
+            _checked_values(heights, None), scale, strength, filter, border, y, invert_height, halo
+        )
         if bits == "float":
             return normals
         encoded = _encoded(normals, "rgb", bits, channels == 4, "numpy", None)
@@ -425,9 +540,14 @@ def _reference_normals(values, scale, strength, filter, border, y, invert_height
     from .reference import height as reference
 
     with np.errstate(over="ignore", invalid="ignore"):  # judged below, never returned
-        normals = reference.height_to_normal(values.astype(np.float64) * scale, strength=strength,
-                                             filter=filter, border=border, y=y,
-                                             invert_height=invert_height)
+        normals = reference.height_to_normal(
+            values.astype(np.float64) * scale,
+            strength=strength,
+            filter=filter,
+            border=border,
+            y=y,
+            invert_height=invert_height,
+        )
     if halo:
         normals = np.ascontiguousarray(normals[halo:-halo])
     if not float(normals[..., 2].min()) >= 1 / MAX_SLOPE:  # n.z = 1/sqrt(1 + slope²); NaN too
@@ -436,8 +556,10 @@ def _reference_normals(values, scale, strength, filter, border, y, invert_height
 
 
 def _steep(strength):
-    return InvalidDataError(f"slopes exceed {MAX_SLOPE:g} (strength {strength:g} × the height step per "
-                            "texel); rescale the heights or lower the strength")
+    return InvalidDataError(
+        f"slopes exceed {MAX_SLOPE:g} (strength {strength:g} × the height step per "
+        "texel); rescale the heights or lower the strength"
+    )
 
 
 def _kernel_values(height):
@@ -474,7 +596,8 @@ def _checked_values(values, replace_nonfinite):
         if replace_nonfinite is None:
             raise InvalidDataError(
                 f"{bad} of {values.size} heights are NaN or infinite; fix the input or ask to "
-                "replace them (replace_nonfinite=value, --replace-nonfinite VALUE)")
+                "replace them (replace_nonfinite=value, --replace-nonfinite VALUE)"
+            )
         values = np.where(finite, values, _replacement(replace_nonfinite))
         log.warning("replaced %d non-finite heights by %s", bad, replace_nonfinite)
         low, high = float(values.min()), float(values.max())
@@ -484,7 +607,8 @@ def _checked_values(values, replace_nonfinite):
 def _beyond(largest, size, count):
     return InvalidDataError(
         f"{count} of {size} heights are beyond float32 (up to {largest:.3g}; the computation is "
-        f"float32, whose largest value is {MAX_HEIGHT:.3g}); rescale them (and raise strength instead)")
+        f"float32, whose largest value is {MAX_HEIGHT:.3g}); rescale them (and raise strength instead)"
+    )
 
 
 def _replacement(replace_nonfinite):
@@ -495,8 +619,10 @@ def _replacement(replace_nonfinite):
     if not math.isfinite(replacement):
         raise UsageError(f"replace_nonfinite must be finite, not {replace_nonfinite}")
     if abs(replacement) > MAX_HEIGHT:
-        raise UsageError(f"replace_nonfinite {replacement:g} is beyond float32 (the heights' type, "
-                         f"largest value {MAX_HEIGHT:.3g}); choose a smaller value")
+        raise UsageError(
+            f"replace_nonfinite {replacement:g} is beyond float32 (the heights' type, "
+            f"largest value {MAX_HEIGHT:.3g}); choose a smaller value"
+        )
     return np.float32(replacement)
 
 
@@ -570,9 +696,14 @@ def kernel_defines(filter: str, height_type: str, bits, channels: int) -> dict:
     (not spectral), the heights' dtype name (uint8, uint16, float32), the output (``bits``:
     "float" normals or 8/16-bit unorm) and its channels (3, or 4 for unorm RGBA)."""
     define, _ = _OUTPUTS[bits]
-    return {**HEIGHT_FILTERS[filter].kernel_defines(), "HEIGHT_T": _KERNEL_HEIGHT_TYPES[height_type][0],
-            define: None, "CHANNELS": 3 if bits == "float" else channels, "ROWS_PER_ITEM": ROWS_PER_ITEM,
-            "MAX_SLOPE_SQUARED": f"{MAX_SLOPE ** 2:.9g}f"}
+    return {
+        **HEIGHT_FILTERS[filter].kernel_defines(),
+        "HEIGHT_T": _KERNEL_HEIGHT_TYPES[height_type][0],
+        define: None,
+        "CHANNELS": 3 if bits == "float" else channels,
+        "ROWS_PER_ITEM": ROWS_PER_ITEM,
+        "MAX_SLOPE_SQUARED": f"{MAX_SLOPE**2:.9g}f",
+    }
 
 
 def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
@@ -617,8 +748,7 @@ def _table_buffer(context, key, make):
     return buffer
 
 
-def _opencl_height_to_normal(queue, values, *, filter, border, sx, sy, bits, channels, out=None,
-                             halo=0):
+def _opencl_height_to_normal(queue, values, *, filter, border, sx, sy, bits, channels, out=None, halo=0):
     """Dispatch: tables, bands, buffers and the launch of ``kernels/height.cl``.
 
     ``halo`` > 0: ``values`` holds the output rows plus ``halo`` rows above and below, already
@@ -639,8 +769,11 @@ def _opencl_height_to_normal(queue, values, *, filter, border, sx, sy, bits, cha
     kernel = runtime.get_kernel(context, "height", "height_to_normal", build)
     in_place = zero_copy_device(queue)
 
-    col_buffer = _table_buffer(context, ("columns", width, radius, border, vector_width),
-                               lambda: column_table(width, radius, border, vector_width))
+    col_buffer = _table_buffer(
+        context,
+        ("columns", width, radius, border, vector_width),
+        lambda: column_table(width, radius, border, vector_width),
+    )
     mf = cl.mem_flags
     # The kernel raises this flag where a slope is not finite (NaN or infinite heights, or an
     # overflowing strength), which saves a pass over the heights on the host.
@@ -672,8 +805,20 @@ def _opencl_height_to_normal(queue, values, *, filter, border, sx, sy, bits, cha
         global_size = (-(-width // vector_width), -(-(r1 - r0) // ROWS_PER_ITEM))
         with np.errstate(over="ignore"):  # a scale beyond float32 is inf: the kernel flags it
             scale_x, scale_y = np.float32(sx), np.float32(sy)
-        kernel(queue, global_size, local_size(global_size), source_buffer, row_buffer, col_buffer, np.int32(width),
-               np.int32(r1 - r0), scale_x, scale_y, output_buffer, flag_buffer)
+        kernel(
+            queue,
+            global_size,
+            local_size(global_size),
+            source_buffer,
+            row_buffer,
+            col_buffer,
+            np.int32(width),
+            np.int32(r1 - r0),
+            scale_x,
+            scale_y,
+            output_buffer,
+            flag_buffer,
+        )
         targets.append(target)
         output_buffers.append(output_buffer)
         keep.append((source, source_buffer))

@@ -62,8 +62,16 @@ class HeightFileConversion(NamedTuple):
     mode: str  #: "whole", "bands" or "tiles" (``CONVERSION_MODES``)
 
 
-def conversion_mode(source, target, *, filter: str = "sobel3", stream: bool = False, max_pixels=None,
-                    distributed: bool = False, tiles: bool = True) -> str:
+def conversion_mode(
+    source,
+    target,
+    *,
+    filter: str = "sobel3",
+    stream: bool = False,
+    max_pixels=None,
+    distributed: bool = False,
+    tiles: bool = True,
+) -> str:
     """How ``convert_height_file`` converts ``source`` into ``target``: "tiles", "bands" or
     "whole" (the rules are the module docstring's).
 
@@ -126,10 +134,23 @@ def _large_or_georeferenced(source, max_pixels) -> bool:
     return size is not None and size[0] * size[1] > min(STREAM_ABOVE_PIXELS, max_image_pixels())
 
 
-def convert_height_file(source, target, *, options: HeightOptions | None = None, encoding: str = "rgb",
-                        bits=8, blue_channel: bool = True, mode: str | None = None, stream: bool = False,
-                        client=None, max_pixels=None, attributes=None, overwrite: bool = False,
-                        strict: bool = False, backend: str | None = None) -> HeightFileConversion:
+def convert_height_file(
+    source,
+    target,
+    *,
+    options: HeightOptions | None = None,
+    encoding: str = "rgb",
+    bits=8,
+    blue_channel: bool = True,
+    mode: str | None = None,
+    stream: bool = False,
+    client=None,
+    max_pixels=None,
+    attributes=None,
+    overwrite: bool = False,
+    strict: bool = False,
+    backend: str | None = None,
+) -> HeightFileConversion:
     """Convert the height map file ``source`` into the normal map file ``target``.
 
     Parameters
@@ -179,18 +200,32 @@ def convert_height_file(source, target, *, options: HeightOptions | None = None,
             from .stream import check_stream_target
 
             check_stream_target(target)  # says why a texture cannot stream
-        raise UsageError(f"{target}: GPU textures are written from height_to_normal's normals by the texture "
-                         "writer, not by convert_height_file")
+        raise UsageError(
+            f"{target}: GPU textures are written from height_to_normal's normals by the texture "
+            "writer, not by convert_height_file"
+        )
     if mode is None:
-        mode = conversion_mode(source, target, filter=options.filter, stream=stream, max_pixels=max_pixels,
-                               distributed=client is not None)
+        mode = conversion_mode(
+            source, target, filter=options.filter, stream=stream, max_pixels=max_pixels, distributed=client is not None
+        )
     if mode not in CONVERSION_MODES:
         raise UsageError(f"mode must be one of {', '.join(CONVERSION_MODES)}, not {mode!r}")
     convert = {"whole": _convert_whole, "bands": _convert_bands, "tiles": _convert_tiles}[mode]
     with file_errors(source):
-        shape = convert(source, target, options=options, encoding=encoding, bits=bits,
-                        blue_channel=blue_channel, client=client, max_pixels=max_pixels, attributes=attributes,
-                        overwrite=overwrite, strict=strict, backend=backend)
+        shape = convert(
+            source,
+            target,
+            options=options,
+            encoding=encoding,
+            bits=bits,
+            blue_channel=blue_channel,
+            client=client,
+            max_pixels=max_pixels,
+            attributes=attributes,
+            overwrite=overwrite,
+            strict=strict,
+            backend=backend,
+        )
     return HeightFileConversion(tuple(shape), mode)
 
 
@@ -225,14 +260,28 @@ def file_errors(source):
     except NormaltoolsError:
         raise
     except MemoryError:
-        raise ImageFileError(f"{source}: not enough memory to convert it (try --max-pixels to refuse "
-                             "such sizes up front)") from None
+        raise ImageFileError(
+            f"{source}: not enough memory to convert it (try --max-pixels to refuse such sizes up front)"
+        ) from None
     except OSError as error:
         raise ImageFileError(f"{source}: {' '.join(str(error.strerror or error).split())}") from None
 
 
-def _convert_whole(source, target, *, options, encoding, bits, blue_channel, max_pixels, attributes,
-                   overwrite, backend, client, strict=False):
+def _convert_whole(
+    source,
+    target,
+    *,
+    options,
+    encoding,
+    bits,
+    blue_channel,
+    max_pixels,
+    attributes,
+    overwrite,
+    backend,
+    client,
+    strict=False,
+):
     import numpy as np
 
     from .codec import STORAGE
@@ -255,8 +304,21 @@ def _convert_whole(source, target, *, options, encoding, bits, blue_channel, max
 KIND_SAMPLE_ROWS = 256
 
 
-def _convert_bands(source, target, *, options, encoding, bits, blue_channel, max_pixels, attributes,
-                   overwrite, backend, client, strict=False):
+def _convert_bands(
+    source,
+    target,
+    *,
+    options,
+    encoding,
+    bits,
+    blue_channel,
+    max_pixels,
+    attributes,
+    overwrite,
+    backend,
+    client,
+    strict=False,
+):
     from .codec import STORAGE
     from .io import check_output_path
     from .io.bands import BandReader
@@ -269,21 +331,52 @@ def _convert_bands(source, target, *, options, encoding, bits, blue_channel, max
         top = reader.read_rows(0, min(reader.height, KIND_SAMPLE_ROWS))
     check_kind(top, "height", name=source, strict=strict)
     with _named(source, unless=(source,)):
-        return stream_height_to_normal_map(source, target, encoding=encoding, bits=bits, blue_channel=blue_channel,
-                                           max_pixels=max_pixels, backend=backend, attributes=attributes,
-                                           overwrite=overwrite, **options.keywords())
+        return stream_height_to_normal_map(
+            source,
+            target,
+            encoding=encoding,
+            bits=bits,
+            blue_channel=blue_channel,
+            max_pixels=max_pixels,
+            backend=backend,
+            attributes=attributes,
+            overwrite=overwrite,
+            **options.keywords(),
+        )
 
 
-def _convert_tiles(source, target, *, options, encoding, bits, blue_channel, max_pixels, attributes,
-                   overwrite, backend, client, strict=False):
+def _convert_tiles(
+    source,
+    target,
+    *,
+    options,
+    encoding,
+    bits,
+    blue_channel,
+    max_pixels,
+    attributes,
+    overwrite,
+    backend,
+    client,
+    strict=False,
+):
     try:
         from .dask import convert_tiled
     except ImportError as error:  # the [dask] extra, named in the message
         raise UsageError(f"{source}: converting by tiles {error.msg.removeprefix('normaltools.dask ')}") from None
     try:
         with _named(source, unless=(source, target)):
-            return convert_tiled(source, target, client=client, encoding=encoding, bits=bits,
-                                 blue_channel=blue_channel, max_pixels=max_pixels, backend=backend,
-                                 overwrite=overwrite, **options.keywords())
+            return convert_tiled(
+                source,
+                target,
+                client=client,
+                encoding=encoding,
+                bits=bits,
+                blue_channel=blue_channel,
+                max_pixels=max_pixels,
+                backend=backend,
+                overwrite=overwrite,
+                **options.keywords(),
+            )
     except MemoryError:
         raise ImageFileError(f"{source}: not enough memory for a tile (give the workers more memory)") from None

@@ -113,8 +113,10 @@ class HeightFilter:
     def frequency_response(self, omega_col, omega_row):
         """(Dc, Dr): the responses of ∂/∂col and ∂/∂row at angular frequencies (ωc, ωr) per
         texel, ``Dc = d(ωc)·R(ωr)`` and ``Dr = d(ωr)·R(ωc)``; what ``normal_to_height`` inverts."""
-        return (self.derivative_response(omega_col) * self.smoothing_response(omega_row),
-                self.derivative_response(omega_row) * self.smoothing_response(omega_col))
+        return (
+            self.derivative_response(omega_col) * self.smoothing_response(omega_row),
+            self.derivative_response(omega_row) * self.smoothing_response(omega_col),
+        )
 
     def kernel_defines(self) -> dict:
         """The ``-D`` defines that give ``kernels/height.cl`` and ``kernels/integrate.cl`` this
@@ -143,20 +145,21 @@ class HeightFilter:
 #: ``DEFAULT_FILTER`` is).
 HEIGHT_FILTERS = {
     # h[c+1] − h[c]: one-sided, so the result sits half a texel right of (and below) the texel
-    "forward": HeightFilter("forward difference h[c+1] − h[c]; cheapest, shifted half a texel",
-                            ((1, 1, 0),)),
+    "forward": HeightFilter("forward difference h[c+1] − h[c]; cheapest, shifted half a texel", ((1, 1, 0),)),
     # (h[c+1] − h[c−1]) / 2
     "central": HeightFilter("central difference (h[c+1] − h[c−1]) / 2; no smoothing", ((1, 1, 1),)),
     # [−1 0 1] ⊗ [1 2 1] / 8
     "sobel3": HeightFilter("Sobel 3×3: [−1 0 1] ⊗ [1 2 1] / 8 (the default)", ((1, 1, 1),), (1, 2, 1)),
     # [−1 0 1] ⊗ [3 10 3] / 32
-    "scharr": HeightFilter("Scharr 3×3: [−1 0 1] ⊗ [3 10 3] / 32; the most rotation-invariant 3×3",
-                           ((1, 1, 1),), (3, 10, 3)),
+    "scharr": HeightFilter(
+        "Scharr 3×3: [−1 0 1] ⊗ [3 10 3] / 32; the most rotation-invariant 3×3", ((1, 1, 1),), (3, 10, 3)
+    ),
     # [−1 0 1] ⊗ [1 1 1] / 6
     "prewitt": HeightFilter("Prewitt 3×3: [−1 0 1] ⊗ [1 1 1] / 6", ((1, 1, 1),), (1, 1, 1)),
     # [−1 −2 0 2 1] ⊗ [1 4 6 4 1] / 128: differences 2·(h[c+1] − h[c−1]) + (h[c+2] − h[c−2])
-    "sobel5": HeightFilter("Sobel 5×5: [−1 −2 0 2 1] ⊗ [1 4 6 4 1] / 128; smoothest",
-                           ((2, 1, 1), (1, 2, 2)), (1, 4, 6, 4, 1)),
+    "sobel5": HeightFilter(
+        "Sobel 5×5: [−1 −2 0 2 1] ⊗ [1 4 6 4 1] / 128; smoothest", ((2, 1, 1), (1, 2, 2)), (1, 4, 6, 4, 1)
+    ),
     # i·ω on the FFT of the whole image
     "spectral": HeightFilter("FFT derivative, exact for band-limited periodic heights (wrap only; NumPy)", None),
 }

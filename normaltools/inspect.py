@@ -114,17 +114,21 @@ class NormalMapReport:
             lines.append(f"{name:<11} {finding.verdict} (confidence {finding.confidence:.2f})")
         c, s, t, st = self.convention.figures, self.srgb.figures, self.tiling.figures, self.statistics.figures
         if "energy_ratio" in c:
-            lines.append(f"  curl energy OpenGL {c['curl_energy_opengl']:.3g}, DirectX "
-                         f"{c['curl_energy_directx']:.3g} (ratio {c['energy_ratio']:.3g}), "
-                         f"{c['texels_used']} texels used")
+            lines.append(
+                f"  curl energy OpenGL {c['curl_energy_opengl']:.3g}, DirectX "
+                f"{c['curl_energy_directx']:.3g} (ratio {c['energy_ratio']:.3g}), "
+                f"{c['texels_used']} texels used"
+            )
         if "repair" in s:
             lines.append(f"  sRGB: {s['repair']}")
         if "seam_ratio_columns" in t:
             lines.append(f"  seam ratio columns {t['seam_ratio_columns']:.2f}, rows {t['seam_ratio_rows']:.2f}")
         if st:
-            lines.append(f"  {st['width']}×{st['height']}, {st['stored']}, {st['effective_bits']} bits in use; "
-                         f"z < 0: {100 * st['fraction_z_negative']:.2f}%, steepest "
-                         f"{st['steepest_degrees']:.1f}°, median |length − 1| {st['median_length_error']:.4f}")
+            lines.append(
+                f"  {st['width']}×{st['height']}, {st['stored']}, {st['effective_bits']} bits in use; "
+                f"z < 0: {100 * st['fraction_z_negative']:.2f}%, steepest "
+                f"{st['steepest_degrees']:.1f}°, median |length − 1| {st['median_length_error']:.4f}"
+            )
         return "\n".join(lines)
 
 
@@ -209,8 +213,12 @@ def inspect_normal_map(image, *, backend: str | None = None, queue=None) -> Norm
         "not normalized"); each with a confidence and its figures (docs/normalmaps.md).
     """
     image = _stored_image(image)
-    return runtime.dispatch(backend, queue, opencl=lambda queue: _inspect(image, "opencl", queue),
-                            numpy=lambda: _inspect(image, "numpy", None))
+    return runtime.dispatch(
+        backend,
+        queue,
+        opencl=lambda queue: _inspect(image, "opencl", queue),
+        numpy=lambda: _inspect(image, "numpy", None),
+    )
 
 
 def _inspect(image, backend, queue) -> NormalMapReport:
@@ -219,9 +227,13 @@ def _inspect(image, backend, queue) -> NormalMapReport:
     statistics = _statistics(image, values, layout)
     if layout == "grey":
         nothing = Finding("unknown", 0.0, {"reason": "one channel: a grey image, not a normal map"})
-        return NormalMapReport(nothing, Finding("unknown", 0.0, {"reason": "one channel"}),
-                               Finding("not a normal map", 1.0, {"channels": 1}), nothing,
-                               Finding(statistics.pop("verdict"), 1.0, statistics))
+        return NormalMapReport(
+            nothing,
+            Finding("unknown", 0.0, {"reason": "one channel"}),
+            Finding("not a normal map", 1.0, {"channels": 1}),
+            nothing,
+            Finding(statistics.pop("verdict"), 1.0, statistics),
+        )
     assert values is not None  # only a grey image has none (returned above)
     unit = unit_values(values)
     srgb = _srgb_finding(unit, layout)
@@ -229,8 +241,11 @@ def _inspect(image, backend, queue) -> NormalMapReport:
     # without an sRGB repair the codec decodes the stored codes themselves (fewer bytes to read)
     stored = values if srgb.verdict == "none" and values.dtype.name in ("uint8", "uint16", "float32") else None
     encoding, normals = _encoding_finding(repaired, layout, srgb, backend, queue, stored=stored)
-    convention = _convention_finding(normals, backend, queue) if normals is not None else \
-        Finding("unknown", 0.0, {"reason": "not a normal map"})
+    convention = (
+        _convention_finding(normals, backend, queue)
+        if normals is not None
+        else Finding("unknown", 0.0, {"reason": "not a normal map"})
+    )
     tiling = _tiling_finding(normals if normals is not None else repaired)
     return NormalMapReport(convention, srgb, encoding, tiling, Finding(statistics.pop("verdict"), 1.0, statistics))
 
@@ -261,16 +276,22 @@ def _srgb_finding(unit, layout):
     best, second = ranked[0], ranked[1]
     confidence = 1.0 - scores[best] / scores[second] if scores[second] > 0 else 0.0
     criterion = "median |length − 1|" if layout == "three" else "|median x| + |median y|"
-    return Finding(best, float(np.clip(confidence, 0, 1)),
-                   {"criterion": criterion, "scores": scores, "repair": SRGB_VERDICTS[best]})
+    return Finding(
+        best,
+        float(np.clip(confidence, 0, 1)),
+        {"criterion": criterion, "scores": scores, "repair": SRGB_VERDICTS[best]},
+    )
 
 
 def _encoding_finding(repaired, layout, srgb, backend, queue, stored=None):
     if layout == "three":
         error = srgb.figures["scores"][srgb.verdict]
         if error > NOT_NORMAL_LENGTH_ERROR:
-            return Finding("not a normal map", float(min(1.0, error / (2 * NOT_NORMAL_LENGTH_ERROR))),
-                           {"median_length_error": error, "limit": NOT_NORMAL_LENGTH_ERROR}), None
+            return Finding(
+                "not a normal map",
+                float(min(1.0, error / (2 * NOT_NORMAL_LENGTH_ERROR))),
+                {"median_length_error": error, "limit": NOT_NORMAL_LENGTH_ERROR},
+            ), None
         confidence = float(np.clip(1 - error / NOT_NORMAL_LENGTH_ERROR, 0, 1))
         normals = _decode(repaired, "rgb", backend, queue, stored)
         return Finding("rgb", confidence, {"median_length_error": error}), normals
@@ -278,8 +299,9 @@ def _encoding_finding(repaired, layout, srgb, backend, queue, stored=None):
     tolerance = 4.0 / 255  # two 8-bit steps per coordinate
     radius2 = c[..., 0] ** 2 + c[..., 1] ** 2
     outside_disc = float(np.mean(radius2 > (1 + tolerance) ** 2))
-    outside_diamond = float(np.mean((np.abs(c[..., 0]) + np.abs(c[..., 1]) > 1 + tolerance)
-                                    & (radius2 <= (1 + tolerance) ** 2)))
+    outside_diamond = float(
+        np.mean((np.abs(c[..., 0]) + np.abs(c[..., 1]) > 1 + tolerance) & (radius2 <= (1 + tolerance) ** 2))
+    )
     figures: dict[str, object] = {"outside_disc": outside_disc, "outside_diamond_inside_disc": outside_diamond}
     if outside_disc > 1e-3:
         normals = _decode(repaired, "oct", backend, queue, stored)
@@ -291,7 +313,9 @@ def _encoding_finding(repaired, layout, srgb, backend, queue, stored=None):
     fractions = {}
     for name, normals in decoded.items():
         e_gl, e_dx, total, _ = _curl_energies(normals, backend, queue)
-        fractions[name] = min(e_gl, e_dx) / total if total > _MIXED_FLOOR * normals.shape[0] * normals.shape[1] else None
+        fractions[name] = (
+            min(e_gl, e_dx) / total if total > _MIXED_FLOOR * normals.shape[0] * normals.shape[1] else None
+        )
     figures["curl_fraction"] = fractions
     if fractions["xy"] is None or fractions["oct"] is None:
         figures["reason"] = "every code is inside the diamond and the map has no mixed-derivative content"
@@ -341,11 +365,16 @@ def _curl_energies(normals, backend, queue):
 
 def _convention_finding(normals, backend, queue):
     e_gl, e_dx, total, used = _curl_energies(normals, backend, queue)
-    figures = {"curl_energy_opengl": e_gl, "curl_energy_directx": e_dx, "texels_used": used,
-               "texels_masked": int(normals.shape[0] * normals.shape[1] - used)}
+    figures = {
+        "curl_energy_opengl": e_gl,
+        "curl_energy_directx": e_dx,
+        "texels_used": used,
+        "texels_masked": int(normals.shape[0] * normals.shape[1] - used),
+    }
     if used == 0 or total <= _MIXED_FLOOR * used:
-        figures.update(energy_ratio=1.0, asymmetry=0.0,
-                       reason="no mixed-derivative content (e.g. purely axis-aligned features)")
+        figures.update(
+            energy_ratio=1.0, asymmetry=0.0, reason="no mixed-derivative content (e.g. purely axis-aligned features)"
+        )
         return Finding("unknown", 0.0, figures)
     asymmetry = (e_dx - e_gl) / (e_dx + e_gl)
     ratio = max(e_gl, e_dx) / max(min(e_gl, e_dx), 1e-300)
@@ -369,7 +398,7 @@ def _tiling_finding(normals):
         # the seam against the neighbour differences beside it, on either side
         inside_first = np.take(normals, 1, axis=axis) - first
         inside_last = last - np.take(normals, n - 2, axis=axis)
-        interior = float(np.sqrt(0.5 * np.mean(np.sum(inside_first ** 2 + inside_last ** 2, axis=-1))))
+        interior = float(np.sqrt(0.5 * np.mean(np.sum(inside_first**2 + inside_last**2, axis=-1))))
         seam = float(np.sqrt(np.mean(np.sum((first - last) ** 2, axis=-1))))
         ratio = seam / interior if interior > 0 else (1.0 if seam == 0 else math.inf)
         figures[f"seam_ratio_{name}"] = float(min(ratio, 1e300))
@@ -404,11 +433,21 @@ def _effective_bits(image):
 
 def _statistics(image, values, layout):
     rows, cols, channels = image.shape
-    stats = {"width": int(cols), "height": int(rows), "channels": int(channels), "stored": image.dtype.name,
-             "effective_bits": _effective_bits(image[:, :, : (2 if layout == "two" else 3)])}
+    stats = {
+        "width": int(cols),
+        "height": int(rows),
+        "channels": int(channels),
+        "stored": image.dtype.name,
+        "effective_bits": _effective_bits(image[:, :, : (2 if layout == "two" else 3)]),
+    }
     if layout == "grey":
-        stats.update(verdict="not normalized", median_length_error=1.0, fraction_z_negative=0.0,
-                     steepest_degrees=0.0, length_histogram={"edges": [], "counts": []})
+        stats.update(
+            verdict="not normalized",
+            median_length_error=1.0,
+            fraction_z_negative=0.0,
+            steepest_degrees=0.0,
+            length_histogram={"edges": [], "counts": []},
+        )
         return stats
     c = unit_values(values) * np.float32(2) - np.float32(1)
     x, y = c[..., 0], c[..., 1]
@@ -433,8 +472,9 @@ def _statistics(image, values, layout):
     return stats
 
 
-def repair_normal_map(image, report: NormalMapReport, *, y: str = "opengl", bits=None, backend: str | None = None,
-                      queue=None) -> np.ndarray:
+def repair_normal_map(
+    image, report: NormalMapReport, *, y: str = "opengl", bits=None, backend: str | None = None, queue=None
+) -> np.ndarray:
     """The map with its findings repaired: sRGB undone, green flipped to ``y`` (when the report's
     convention is the other one), vectors renormalized; same channel layout.
 
@@ -482,8 +522,9 @@ def repair_normal_map(image, report: NormalMapReport, *, y: str = "opengl", bits
             normals[..., 1] = -normals[..., 1]
         return encode_normals(normals, encoding=encoding, bits=bits, backend=backend, queue=queue)
 
-    encoded = runtime.dispatch(backend, queue, opencl=lambda queue: recode("opencl", queue),
-                               numpy=lambda: recode("numpy", None))
+    encoded = runtime.dispatch(
+        backend, queue, opencl=lambda queue: recode("opencl", queue), numpy=lambda: recode("numpy", None)
+    )
     dtype = np.dtype(STORAGE[bits][0])
     if image.dtype == dtype:
         out = image.copy()

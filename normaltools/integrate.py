@@ -99,9 +99,11 @@ class QuantizedHeight(NamedTuple):
     def attributes(self) -> dict:
         """The metadata that lets a reader restore the heights: a TIFF ImageDescription (PNG
         text) in words, and the offset and scale as numbers."""
-        return {"ImageDescription": f"normaltools height: h = {self.offset!r} + {self.scale!r} * code / "
-                                    f"{HEIGHT_CODE_MAX}",
-                "normaltools:height_offset": self.offset, "normaltools:height_scale": self.scale}
+        return {
+            "ImageDescription": f"normaltools height: h = {self.offset!r} + {self.scale!r} * code / {HEIGHT_CODE_MAX}",
+            "normaltools:height_offset": self.offset,
+            "normaltools:height_scale": self.scale,
+        }
 
 
 def quantize_height(height) -> QuantizedHeight:
@@ -125,8 +127,11 @@ def quantize_height(height) -> QuantizedHeight:
     if not (np.isfinite(low) and np.isfinite(high)):
         raise InvalidDataError("the heights are not all finite; they cannot be quantized")
     scale = high - low
-    codes = np.rint((height - low) / scale * HEIGHT_CODE_MAX).astype(np.uint16) if scale > 0 else \
-        np.zeros(height.shape, np.uint16)
+    codes = (
+        np.rint((height - low) / scale * HEIGHT_CODE_MAX).astype(np.uint16)
+        if scale > 0
+        else np.zeros(height.shape, np.uint16)
+    )
     return QuantizedHeight(codes, low, scale)
 
 
@@ -152,22 +157,34 @@ def check_integration_options(*, strength=DEFAULT_STRENGTH, y="opengl", border="
     if strength == 0:
         raise UsageError("strength must not be 0 (it divides the slopes)")
     if abs(strength) < np.finfo(np.float32).tiny:  # the slopes are float32: 1/s would be infinite
-        raise UsageError(f"strength {strength:g} is too small: it divides the slopes, which are float32; "
-                         f"give at least {np.finfo(np.float32).tiny:.3g} in magnitude")
+        raise UsageError(
+            f"strength {strength:g} is too small: it divides the slopes, which are float32; "
+            f"give at least {np.finfo(np.float32).tiny:.3g} in magnitude"
+        )
     check_y(y)
     if border not in INTEGRATION_BORDERS:
         raise UsageError(f"border must be one of {', '.join(INTEGRATION_BORDERS)}, not {border!r}")
     if filter is not None and filter not in FILTERS:
         raise UsageError(f"filter must be None or one of {', '.join(FILTERS)}, not {filter!r}")
     if filter == "forward" and border == "reflect":
-        raise UsageError("the forward difference is not symmetric, so the even (reflect) extension "
-                         "cannot invert it; use border='wrap' or another filter")
+        raise UsageError(
+            "the forward difference is not symmetric, so the even (reflect) extension "
+            "cannot invert it; use border='wrap' or another filter"
+        )
     return strength
 
 
-def normal_to_height(normals, *, strength: float = DEFAULT_STRENGTH, y: str = "opengl",
-                     border: str = "wrap", filter: str | None = None, return_report: bool = False,
-                     backend: str | None = None, queue=None):
+def normal_to_height(
+    normals,
+    *,
+    strength: float = DEFAULT_STRENGTH,
+    y: str = "opengl",
+    border: str = "wrap",
+    filter: str | None = None,
+    return_report: bool = False,
+    backend: str | None = None,
+    queue=None,
+):
     """Integrate a normal map back to the height field it describes.
 
     Parameters
@@ -217,8 +234,9 @@ def normal_to_height(normals, *, strength: float = DEFAULT_STRENGTH, y: str = "o
     with np.errstate(over="ignore", invalid="ignore"):
         finite = np.isfinite(height).all() and float(np.max(np.abs(height), initial=0)) <= np.finfo(np.float32).max
     if not finite:  # slopes over a tiny strength: no NaN or infinity leaves the library
-        raise InvalidDataError(f"the heights overflow float32 (strength {strength:g} makes the slopes too steep); "
-                               "give a larger strength")
+        raise InvalidDataError(
+            f"the heights overflow float32 (strength {strength:g} makes the slopes too steep); give a larger strength"
+        )
     height = height.astype(np.float32)
     if not return_report:
         return height
@@ -249,7 +267,8 @@ def slope_options(device) -> tuple[str, ...]:
 def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
     """Every program variant this module can build: the slopes' and each filter's division."""
     return [("integrate", slope_options(device))] + [
-        ("integrate", division_options(device, filter)) for filter in (None, *FILTERS)]
+        ("integrate", division_options(device, filter)) for filter in (None, *FILTERS)
+    ]
 
 
 def _run_division(queue, name, P, Q, filter, width):
@@ -276,8 +295,9 @@ def _run_division(queue, name, P, Q, filter, width):
     sums = [np.empty(rows, real), np.empty(rows, real), np.empty(rows, np.int32)]  # misfit, total, count
     sum_buffers = [cl.Buffer(queue.context, mf.WRITE_ONLY, array.nbytes) for array in sums]
     # the column responses once: ω = 2πk/W on the half spectrum, πk/W in the cosine basis
-    count, nyquist_n, step = ((width // 2 + 1, width, 2 * np.pi / width) if name == "periodic_division"
-                              else (width, 2 * width, np.pi / width))
+    count, nyquist_n, step = (
+        (width // 2 + 1, width, 2 * np.pi / width) if name == "periodic_division" else (width, 2 * width, np.pi / width)
+    )
     columns = cl.Buffer(queue.context, mf.READ_WRITE, count * 4 * real.itemsize)
     table_kernel = runtime.get_kernel(queue.context, "integrate", "axis_responses", options)
     table_kernel(queue, (count,), None, np.int32(count), np.int32(nyquist_n), real.type(step), columns)
@@ -311,18 +331,38 @@ def _cosine(queue, p, q, filter):
     rows, cols = p.shape
     workers = _workers()
     # np.asarray (no copy): as in _periodic
-    p_hat = np.asarray(scipy.fft.dst(scipy.fft.dct(p, type=2, axis=0, norm="ortho", workers=workers),
-                                     type=2, axis=1, norm="ortho", workers=workers))
-    q_hat = np.asarray(scipy.fft.dst(scipy.fft.dct(q, type=2, axis=1, norm="ortho", workers=workers),
-                                     type=2, axis=0, norm="ortho", workers=workers))
+    p_hat = np.asarray(
+        scipy.fft.dst(
+            scipy.fft.dct(p, type=2, axis=0, norm="ortho", workers=workers),
+            type=2,
+            axis=1,
+            norm="ortho",
+            workers=workers,
+        )
+    )
+    q_hat = np.asarray(
+        scipy.fft.dst(
+            scipy.fft.dct(q, type=2, axis=1, norm="ortho", workers=workers),
+            type=2,
+            axis=0,
+            norm="ortho",
+            workers=workers,
+        )
+    )
     P = np.zeros((rows, cols))
     Q = np.zeros((rows, cols))
     P[:, 1:] = p_hat[:, :-1]  # DST index j is frequency j + 1; the last (k = W) has no height term
     Q[1:, :] = q_hat[:-1, :]
     A, misfit, total, undetermined = _run_division(queue, "cosine_division", P, Q, filter, cols)
-    height = np.asarray(scipy.fft.idct(scipy.fft.idct(A.astype(np.float64, copy=False), type=2, axis=0,
-                                                      norm="ortho", workers=workers),
-                                       type=2, axis=1, norm="ortho", workers=workers))
+    height = np.asarray(
+        scipy.fft.idct(
+            scipy.fft.idct(A.astype(np.float64, copy=False), type=2, axis=0, norm="ortho", workers=workers),
+            type=2,
+            axis=1,
+            norm="ortho",
+            workers=workers,
+        )
+    )
     dropped = float(np.sum(p_hat[:, -1] ** 2) + np.sum(q_hat[-1, :] ** 2))
     return height - height.mean(), _ratio(misfit + dropped, total + dropped), undetermined - 1
 
@@ -339,11 +379,23 @@ def _opencl_slopes(queue, normals, *, strength, y):
     # On a CPU device the kernel reads the normals and writes page-aligned p, q and the invalid
     # flags in place (USE_HOST_PTR); elsewhere one copy each way.
     in_place = zero_copy_device(queue)
-    slopes = [aligned_empty((rows, cols), real), aligned_empty((rows, cols), real), aligned_empty((rows, cols), np.uint8)]
+    slopes = [
+        aligned_empty((rows, cols), real),
+        aligned_empty((rows, cols), real),
+        aligned_empty((rows, cols), np.uint8),
+    ]
     normals, source = runtime.host_buffer(queue, normals, access="read", in_place=in_place)
     slope_buffers = [runtime.host_buffer(queue, x, access="write", in_place=in_place)[1] for x in slopes]
-    kernel(queue, (count,), None, source, np.int32(count), real.type(1 / strength),
-           real.type(1 if y == "opengl" else -1), *slope_buffers)
+    kernel(
+        queue,
+        (count,),
+        None,
+        source,
+        np.int32(count),
+        real.type(1 / strength),
+        real.type(1 if y == "opengl" else -1),
+        *slope_buffers,
+    )
     fetch_outputs(queue, slopes, slope_buffers, in_place=in_place)
     p, q, invalid = slopes
     return p.astype(np.float64, copy=False), q.astype(np.float64, copy=False), int(np.count_nonzero(invalid))

@@ -46,10 +46,14 @@ LOSSY_OUTPUTS = {
 #: (expected, found) → (what the image looks like, what the command does with it anyway).
 _MISMATCHES = {
     ("height", "colour"): ("a colour image, not a grey height map", "its luminance is taken as the height"),
-    ("height", "normal map"): ("a normal map, not a height map (its texels have unit length)",
-                               "its luminance is taken as the height, which makes nonsense of the relief"),
-    ("normal map", "colour"): ("a colour image, not a normal map (its texels are far from unit length)",
-                               "it is read as a normal map anyway"),
+    ("height", "normal map"): (
+        "a normal map, not a height map (its texels have unit length)",
+        "its luminance is taken as the height, which makes nonsense of the relief",
+    ),
+    ("normal map", "colour"): (
+        "a colour image, not a normal map (its texels are far from unit length)",
+        "it is read as a normal map anyway",
+    ),
     ("normal map", "height"): ("a grey image (a height map?), not a normal map", "it is read as a normal map anyway"),
 }
 
@@ -67,7 +71,7 @@ def image_kind(image) -> str:
     str
         One of ``KINDS`` (the module docstring gives the rules).
     """
-    from .inspect import NOT_NORMAL_LENGTH_ERROR, strided_sample, srgb_scores, unit_values
+    from .inspect import NOT_NORMAL_LENGTH_ERROR, srgb_scores, strided_sample, unit_values
 
     image = np.asarray(image)
     if image.ndim == 2 or image.shape[2] < 3 or 0 in image.shape:

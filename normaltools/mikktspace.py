@@ -17,7 +17,7 @@ import numpy as np
 
 from . import mikktspace_topology, runtime
 from .errors import InvalidDataError, UsageError
-from .frames import Mesh, TangentFrames, check_vertex_array, check_indices
+from .frames import Mesh, TangentFrames, check_indices, check_vertex_array
 from .reference import mikktspace as reference
 
 __all__ = [
@@ -78,8 +78,12 @@ def mikktspace_tangents(positions, normals, uv, indices, *, backend=None, queue=
             return TangentFrames(np.zeros((0, 4), np.float32), np.zeros(0, np.uint8))
         return TangentFrames(*reference.mikktspace_tangents(positions, normals, uv, indices))
 
-    return runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: (
-        _mikktspace_opencl(queue, positions, normals, uv, indices) if len(indices) else numpy()))
+    return runtime.dispatch(
+        backend,
+        queue,
+        numpy=numpy,
+        opencl=lambda queue: _mikktspace_opencl(queue, positions, normals, uv, indices) if len(indices) else numpy(),
+    )
 
 
 def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
@@ -102,8 +106,15 @@ def _mikktspace_opencl(queue, positions, normals, uv, indices) -> TangentFrames:
     d_os = cl_array.empty(queue, 3 * face_count, np.float32)
     d_flags = cl_array.empty(queue, face_count, np.uint8)
     _kernel(queue, "triangle_terms")(
-        queue, (face_count,), None, d_positions.data, cl_array.to_device(queue, topo.uv.ravel()).data,
-        d_corners.data, np.uint32(face_count), d_os.data, d_flags.data,
+        queue,
+        (face_count,),
+        None,
+        d_positions.data,
+        cl_array.to_device(queue, topo.uv.ravel()).data,
+        d_corners.data,
+        np.uint32(face_count),
+        d_os.data,
+        d_flags.data,
     )
     flags = d_flags.get()
     good = ~topo.degenerate
@@ -112,8 +123,16 @@ def _mikktspace_opencl(queue, positions, normals, uv, indices) -> TangentFrames:
     d_flags = cl_array.to_device(queue, np.where(contributes, flags, flags & 1).astype(np.uint8))
     d_weighted = cl_array.empty(queue, 3 * corner_count, np.float32)
     _kernel(queue, "corner_terms")(
-        queue, (corner_count,), None, d_positions.data, cl_array.to_device(queue, topo.normals.ravel()).data,
-        d_corners.data, d_os.data, d_flags.data, np.uint32(corner_count), d_weighted.data,
+        queue,
+        (corner_count,),
+        None,
+        d_positions.data,
+        cl_array.to_device(queue, topo.normals.ravel()).data,
+        d_corners.data,
+        d_os.data,
+        d_flags.data,
+        np.uint32(corner_count),
+        d_weighted.data,
     )
     neighbour = mikktspace_topology.neighbours(topo.vertex, good)
     group, orientation = mikktspace_topology.groups(topo.vertex, neighbour, preserving, contributes, good)
@@ -126,8 +145,13 @@ def _mikktspace_opencl(queue, positions, normals, uv, indices) -> TangentFrames:
         d_unit = cl_array.empty(queue, 3 * count, np.float32)
         d_nonzero = cl_array.empty(queue, count, np.uint8)
         _kernel(queue, "finish_groups")(
-            queue, (count,), None, cl_array.to_device(queue, np.ascontiguousarray(sums).ravel()).data,
-            np.uint32(count), d_unit.data, d_nonzero.data,
+            queue,
+            (count,),
+            None,
+            cl_array.to_device(queue, np.ascontiguousarray(sums).ravel()).data,
+            np.uint32(count),
+            d_unit.data,
+            d_nonzero.data,
         )
         return d_unit.get().reshape(-1, 3), d_nonzero.get().astype(bool)
 
@@ -178,8 +202,11 @@ def split_vertices(mesh: Mesh, corner_tangents) -> tuple[Mesh, np.ndarray]:
         return None if values is None else np.asarray(values)[new_to_old]
 
     split = Mesh(
-        positions=np.asarray(mesh.positions)[new_to_old], indices=new_indices, normals=pick(mesh.normals),
-        tangents=tangents, uv=pick(mesh.uv),
+        positions=np.asarray(mesh.positions)[new_to_old],
+        indices=new_indices,
+        normals=pick(mesh.normals),
+        tangents=tangents,
+        uv=pick(mesh.uv),
     )
     return split, new_to_old
 

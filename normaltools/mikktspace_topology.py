@@ -25,8 +25,21 @@ import numpy as np
 
 from .frame_rules import FrameStatus
 
-__all__ = ["FAN_ROUNDS", "IndexedTopology", "Topology", "assemble", "corner_arrays", "degenerate_triangles", "groups", "indexed_topology",
-           "neighbours", "topology", "vertex_arrays", "weld", "weld_indexed"]
+__all__ = [
+    "FAN_ROUNDS",
+    "IndexedTopology",
+    "Topology",
+    "assemble",
+    "corner_arrays",
+    "degenerate_triangles",
+    "groups",
+    "indexed_topology",
+    "neighbours",
+    "topology",
+    "vertex_arrays",
+    "weld",
+    "weld_indexed",
+]
 
 
 class Topology(NamedTuple):
@@ -310,16 +323,20 @@ def groups(vertex, neighbour, preserving, contributes, good):
     arriving[corner % 3 != 0] -= 3  # edge i − 1 of the same triangle
     # (face across, partner corner) through the edge leaving each corner and the edge arriving at it
     across = (neighbour, neighbour[arriving])
-    partner = (np.where(neighbour >= 0, 3 * neighbour + (neighbour_edge + 1) % 3, corner),
-               np.where(across[1] >= 0, 3 * across[1] + neighbour_edge[arriving], corner))
+    partner = (
+        np.where(neighbour >= 0, 3 * neighbour + (neighbour_edge + 1) % 3, corner),
+        np.where(across[1] >= 0, 3 * across[1] + neighbour_edge[arriving], corner),
+    )
     undecided = good & (orientation < 0)
     seeded = np.flatnonzero(np.repeat(contributes & good, 3))
     big = np.int64(corner_count)
     label = candidates = None
     while True:
         own = orientation[face]
-        linked = [np.where((own >= 0) & (own == orientation[np.maximum(other, 0)]) & (other >= 0), mate, corner)
-                  for other, mate in zip(across, partner)]
+        linked = [
+            np.where((own >= 0) & (own == orientation[np.maximum(other, 0)]) & (other >= 0), mate, corner)
+            for other, mate in zip(across, partner)
+        ]
         # a round of adoption only adds joins: the last round's labels are a finer partition
         label = _fan_components(*linked, start=label)
         seed = np.full(corner_count, big)
@@ -372,8 +389,9 @@ def assemble(topo, group, orientation, weighted, contributes, finish):
     table[:-1, :3] = unit
     table[:-1, 3] = np.where(orientation[ids // 3] == 1, np.float32(1.0), np.float32(-1.0))
     table[-1] = (1.0, 0.0, 0.0, -1.0)
-    status_table = np.append(np.where(nonzero, np.uint8(0), np.uint8(FrameStatus.TANGENT_PARALLEL)),
-                             np.uint8(FrameStatus.NO_CONTRIBUTION))
+    status_table = np.append(
+        np.where(nonzero, np.uint8(0), np.uint8(FrameStatus.TANGENT_PARALLEL)), np.uint8(FrameStatus.NO_CONTRIBUTION)
+    )
     tangents = table[row]
     status = status_table[row]
     # degenerate triangles: copy from the first good corner with the same welded vertex

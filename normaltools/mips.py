@@ -98,8 +98,15 @@ def downsample_taps(n: int, *, filter: str = "box", border: str = "wrap"):
     return border_index(positions, n, border).astype(np.int32), weights
 
 
-def mip_chain(values, *, border: str = "wrap", filter: str = "box", levels: int | None = None,
-              backend: str | None = None, queue=None) -> list[np.ndarray]:
+def mip_chain(
+    values,
+    *,
+    border: str = "wrap",
+    filter: str = "box",
+    levels: int | None = None,
+    backend: str | None = None,
+    queue=None,
+) -> list[np.ndarray]:
     """The mip chain of any field of values: a scalar (H, W) or vectors (H, W, C).
 
     Parameters
@@ -147,12 +154,23 @@ def _chain(values, border, filter, levels, backend, queue, *, what):
 
         return reference.mip_chain(level0, border=border, filter=filter, levels=len(sizes))
 
-    return runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: (
-        _opencl_chain(queue, level0, sizes, border, filter) if len(sizes) > 1 else [level0]))
+    return runtime.dispatch(
+        backend,
+        queue,
+        numpy=numpy,
+        opencl=lambda queue: _opencl_chain(queue, level0, sizes, border, filter) if len(sizes) > 1 else [level0],
+    )
 
 
-def normal_mip_chain(normals, *, border: str = "wrap", filter: str = "box", levels: int | None = None,
-                     backend: str | None = None, queue=None) -> list[np.ndarray]:
+def normal_mip_chain(
+    normals,
+    *,
+    border: str = "wrap",
+    filter: str = "box",
+    levels: int | None = None,
+    backend: str | None = None,
+    queue=None,
+) -> list[np.ndarray]:
     """The mip chain of a normal map, as unnormalized float vectors (``mip_chain`` of (H, W, 3)).
 
     Parameters
@@ -214,13 +232,27 @@ def _opencl_chain(queue, level0, sizes, border, filter):
         row_index, row_weight = downsample_taps(h, filter=filter, border=border)
         col_index, col_weight = downsample_taps(w, filter=filter, border=border)
         options = kernel_options(row_index.shape[1], col_index.shape[1])
-        tables = [cl_array.to_device(queue, np.ascontiguousarray(a, dtype))
-                  for a, dtype in ((row_index, np.int32), (row_weight, np.float32),
-                                   (col_index, np.int32), (col_weight, np.float32))]
+        tables = [
+            cl_array.to_device(queue, np.ascontiguousarray(a, dtype))
+            for a, dtype in (
+                (row_index, np.int32),
+                (row_weight, np.float32),
+                (col_index, np.int32),
+                (col_weight, np.float32),
+            )
+        ]
         target = cl_array.empty(queue, out_h * out_w * channels, np.float32)
         kernel = runtime.get_kernel(queue.context, "mips", "downsample", options)
-        kernel(queue, (out_w, out_h), None, source.data, np.int32(w), np.int32(channels), *[t.data for t in tables],
-               target.data)
+        kernel(
+            queue,
+            (out_w, out_h),
+            None,
+            source.data,
+            np.int32(w),
+            np.int32(channels),
+            *[t.data for t in tables],
+            target.data,
+        )
         chain.append(target.get().reshape((out_h, out_w) + trailing))
         source = target
     return chain

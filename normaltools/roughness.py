@@ -51,7 +51,7 @@ def inverse_concentration(lengths) -> np.ndarray:
     """``1/κ`` of the vMF fit to mean lengths ``r`` in [0, 1]: 0 at r = 1, +inf at r = 0."""
     r = _lengths(lengths)
     numerator = 1.0 - r * r
-    denominator = 3.0 * r - r ** 3
+    denominator = 3.0 * r - r**3
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(denominator > 0, numerator / np.where(denominator > 0, denominator, 1.0), np.inf)
 
@@ -102,8 +102,17 @@ def toksvig_exponent(lengths, exponent) -> np.ndarray:
     return np.where(denominator > 0, s * r / np.where(denominator > 0, denominator, 1.0), 0.0)
 
 
-def roughness_mip_chain(chain, *, roughness=0.0, roughness_map=None, rule: str = "vmf", border: str = "wrap",
-                        filter: str = "box", backend=None, queue=None) -> list[np.ndarray]:
+def roughness_mip_chain(
+    chain,
+    *,
+    roughness=0.0,
+    roughness_map=None,
+    rule: str = "vmf",
+    border: str = "wrap",
+    filter: str = "box",
+    backend=None,
+    queue=None,
+) -> list[np.ndarray]:
     """The roughness of every level of a normal mip chain.
 
     Parameters
@@ -129,12 +138,13 @@ def roughness_mip_chain(chain, *, roughness=0.0, roughness_map=None, rule: str =
         if alpha.ndim == 3 and alpha.shape[2] >= 1:
             alpha = alpha[:, :, 0]
         if alpha.shape != chain[0].shape[:2]:
-            raise InvalidDataError(f"the roughness map is {alpha.shape[1]}×{alpha.shape[0]}; the normal map is "
-                                   f"{chain[0].shape[1]}×{chain[0].shape[0]}")
+            raise InvalidDataError(
+                f"the roughness map is {alpha.shape[1]}×{alpha.shape[0]}; the normal map is "
+                f"{chain[0].shape[1]}×{chain[0].shape[0]}"
+            )
         if not np.isfinite(alpha).all() or alpha.min() < 0 or alpha.max() > 1:
             raise InvalidDataError("roughness map values must lie in [0, 1]")
-        levels = mip_chain(alpha * alpha, border=border, filter=filter, levels=len(chain), backend=backend,
-                           queue=queue)
+        levels = mip_chain(alpha * alpha, border=border, filter=filter, levels=len(chain), backend=backend, queue=queue)
         base = [np.sqrt(np.clip(level, 0, 1)) for level in levels]
     out = []
     for k, (level, alpha) in enumerate(zip(chain, base)):

@@ -46,10 +46,18 @@ if TYPE_CHECKING:
         array.data)`` fails them. Which arguments a kernel takes is its ``.cl`` file's to say.
         """
 
-        def __call__(self, queue: cl.CommandQueue, global_work_size: tuple[int, ...],
-                     local_work_size: tuple[int, ...] | None, *args: object, wait_for: WaitList = None,
-                     g_times_l: bool = False, allow_empty_ndrange: bool = False,
-                     global_offset: tuple[int, ...] | None = None) -> cl.Event: ...
+        def __call__(
+            self,
+            queue: cl.CommandQueue,
+            global_work_size: tuple[int, ...],
+            local_work_size: tuple[int, ...] | None,
+            *args: object,
+            wait_for: WaitList = None,
+            g_times_l: bool = False,
+            allow_empty_ndrange: bool = False,
+            global_offset: tuple[int, ...] | None = None,
+        ) -> cl.Event: ...
+
 
 from .choices import BACKENDS
 from .errors import KernelUnavailableError, OpenCLUnavailableError, UsageError
@@ -197,8 +205,7 @@ def _vendor_folder_names_intel() -> bool:
     """Whether the loader's vendor folder already names Intel's runtime (a system install)."""
     folder = Path(os.environ.get("OPENCL_VENDOR_PATH") or "/etc/OpenCL/vendors")
     try:
-        return any(INTEL_LIBRARY in entry.read_text(errors="replace")
-                   for entry in folder.glob("*.icd"))
+        return any(INTEL_LIBRARY in entry.read_text(errors="replace") for entry in folder.glob("*.icd"))
     except OSError:
         return False
 
@@ -223,8 +230,11 @@ def registered_by_normaltools(platform) -> bool:
     """Whether ``platform`` is Intel's CPU runtime as this module registered it (in this process
     or its parent): such a platform comes after the others in the default choice (``default_device``)."""
     library = intel_library()
-    return (library is not None and os.environ.get(ICD_FILENAMES_ENV) == str(library)
-            and platform.name.strip() == INTEL_PLATFORM)
+    return (
+        library is not None
+        and os.environ.get(ICD_FILENAMES_ENV) == str(library)
+        and platform.name.strip() == INTEL_PLATFORM
+    )
 
 
 def opencl_devices() -> list:
@@ -293,8 +303,9 @@ def default_device():
             if reasons:
                 log.debug("using %s: %s", device.name.strip(), "; ".join(reasons))
             return device
-        reasons.append(f"{device.platform.name.strip()} ({device.name.strip()}) cannot build programs here: "
-                       f"{verdict.reason}")
+        reasons.append(
+            f"{device.platform.name.strip()} ({device.name.strip()}) cannot build programs here: {verdict.reason}"
+        )
     raise OpenCLUnavailableError("no OpenCL device builds programs here: " + "; ".join(reasons))
 
 
@@ -364,7 +375,8 @@ def _new_default_queue():
     except Exception as exc:  # any failure to find a platform or device means "unavailable"
         return OpenCLUnavailableError(
             f"no OpenCL device could be created ({type(exc).__name__}: {exc}); "
-            f"install pocl-binary-distribution, or name a device with {DEVICE_ENV}")
+            f"install pocl-binary-distribution, or name a device with {DEVICE_ENV}"
+        )
 
 
 def _default_context():
@@ -510,7 +522,10 @@ def get_program(context, name: str, options: tuple[str, ...] = ()):
         if not verdict.ok:
             raise KernelUnavailableError(
                 f"kernels/{name}.cl ({' '.join(options) or 'no options'}) does not run on "
-                f"{device.name.strip()}: {verdict.reason}", program=name, reasons=(verdict.reason,))
+                f"{device.name.strip()}: {verdict.reason}",
+                program=name,
+                reasons=(verdict.reason,),
+            )
     # One build at a time: warnings.catch_warnings below swaps process-wide state, so two
     # threads' builds (a threaded batch, dask's threads) must not overlap, or a note escapes.
     with _build_lock:
@@ -534,8 +549,7 @@ def _build_quietly(context, name: str, options: tuple[str, ...]):
     # shown as a warning on every command; a failed build still raises with its log.
     with warnings.catch_warnings(record=True) as notes, _stderr_to_debug_log(f"building kernels/{name}.cl"):
         warnings.simplefilter("always", cl.CompilerWarning)
-        program = cl.Program(_interruptible(
-            lambda: _built_program(context, source, _full_options(options), include)))
+        program = cl.Program(_interruptible(lambda: _built_program(context, source, _full_options(options), include)))
     for note in notes:
         if not issubclass(note.category, cl.CompilerWarning):
             warnings.warn_explicit(note.message, note.category, note.filename, note.lineno)
@@ -604,8 +618,12 @@ def _built_program(context, source: str, options: list[str], include: str):
     os.environ.setdefault("PYOPENCL_CACHE_FAILURE_FATAL", "")
 
     program, _ = create_built_program_from_source_cached(
-        context, source, " ".join(options).encode(), cache_dir=False if _PYOPENCL_NO_CACHE else None,
-        include_path=[include])
+        context,
+        source,
+        " ".join(options).encode(),
+        cache_dir=False if _PYOPENCL_NO_CACHE else None,
+        include_path=[include],
+    )
     return program
 
 
@@ -656,15 +674,22 @@ def cache_dir() -> Path:
 
 
 def _device_identity(device) -> dict:
-    return {"platform": device.platform.name.strip(), "platform_version": device.platform.version.strip(),
-            "device": device.name.strip(), "device_version": device.version.strip(),
-            "driver": device.driver_version.strip()}
+    return {
+        "platform": device.platform.name.strip(),
+        "platform_version": device.platform.version.strip(),
+        "device": device.name.strip(),
+        "device_version": device.version.strip(),
+        "driver": device.driver_version.strip(),
+    }
 
 
 def _headers_text() -> str:
     folder = importlib.resources.files("normaltools.kernels")
-    return "".join(f"{entry.name}\n{entry.read_text(encoding='utf-8')}"
-                   for entry in sorted(folder.iterdir(), key=lambda e: e.name) if entry.name.endswith(".h"))
+    return "".join(
+        f"{entry.name}\n{entry.read_text(encoding='utf-8')}"
+        for entry in sorted(folder.iterdir(), key=lambda e: e.name)
+        if entry.name.endswith(".h")
+    )
 
 
 def verdict_key(device, name: str, options) -> str:
@@ -701,13 +726,20 @@ def _store_verdict(device, name: str, options, verdict: Verdict) -> None:
     key = verdict_key(device, name, options)
     _verdicts[key] = verdict
     path = _verdict_path(key)
-    record = {"ok": verdict.ok, "reason": verdict.reason, "seconds": round(verdict.seconds, 3),
-              "program": name, "options": list(options), **_device_identity(device),
-              "when": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+    record = {
+        "ok": verdict.ok,
+        "reason": verdict.reason,
+        "seconds": round(verdict.seconds, 3),
+        "program": name,
+        "options": list(options),
+        **_device_identity(device),
+        "when": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
     try:  # written whole, then renamed: a reader sees a complete verdict or none
         path.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile("w", dir=path.parent, prefix=".", suffix=".tmp", delete=False,
-                                         encoding="utf-8") as staged:
+        with tempfile.NamedTemporaryFile(
+            "w", dir=path.parent, prefix=".", suffix=".tmp", delete=False, encoding="utf-8"
+        ) as staged:
             json.dump(record, staged)
         os.replace(staged.name, path)
     except OSError as exc:  # an unwritable cache costs a proof per process, nothing more
@@ -745,18 +777,24 @@ def choose_variant(context, name: str, variants: dict):
     every device of ``context``: returns ``(key, options)``. A variant passed over is said once
     in a warning; ``KernelUnavailableError`` when none is proven."""
     reasons = []
-    for index, (key, options) in enumerate(variants.items()):
+    for key, options in variants.items():
         failures = [(device, prove_program(device, name, options)) for device in context.devices]
         failures = [(device, verdict) for device, verdict in failures if not verdict.ok]
         if not failures:
             if reasons:
-                _warn_once(("variant", name, tuple(options)),
-                           "kernels/%s.cl: %s; using %s instead", name, "; ".join(reasons), _describe(options))
+                _warn_once(
+                    ("variant", name, tuple(options)),
+                    "kernels/%s.cl: %s; using %s instead",
+                    name,
+                    "; ".join(reasons),
+                    _describe(options),
+                )
             return key, options
         device, verdict = failures[0]
         reasons.append(f"{_describe(options)} does not run on {device.name.strip()} ({verdict.reason})")
-    raise KernelUnavailableError(f"kernels/{name}.cl: no variant runs here: " + "; ".join(reasons),
-                                 program=name, reasons=tuple(reasons))
+    raise KernelUnavailableError(
+        f"kernels/{name}.cl: no variant runs here: " + "; ".join(reasons), program=name, reasons=tuple(reasons)
+    )
 
 
 def choose_vector_width(context, name: str, options: dict | None = None) -> tuple[int, tuple[str, ...]]:
@@ -812,9 +850,13 @@ class _Prover:
         environment = dict(os.environ, PYTHONUNBUFFERED="1", NORMALTOOLS_PROVER_KERNELS=kernels_dir())
         try:
             self._child = subprocess.Popen(
-                prover_command(), stdin=subprocess.PIPE,
-                stdout=subprocess.PIPE, stderr=self._errors, env=environment,
-                preexec_fn=_child_ignores_interrupts)
+                prover_command(),
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
+                stderr=self._errors,
+                env=environment,
+                preexec_fn=_child_ignores_interrupts,
+            )
         except OSError as exc:
             log.debug("no prover process (%s): programs are built unproven", exc)
             self._child = None
@@ -825,8 +867,12 @@ class _Prover:
         if self._child is None or self._child.poll() is not None:
             if not self._start():
                 return None
-        request = {"device": _device_identity(device), "index": _device_index(device),
-                   "name": name, "options": list(options)}
+        request = {
+            "device": _device_identity(device),
+            "index": _device_index(device),
+            "name": name,
+            "options": list(options),
+        }
         started = time.monotonic()
         timeout = float(os.environ.get(PROOF_TIMEOUT_ENV) or DEFAULT_PROOF_TIMEOUT)
         assert self._child is not None and self._child.stdin is not None  # started, with pipes
@@ -949,8 +995,9 @@ def _serve_proofs() -> int:
     for line in sys.stdin:
         request = json.loads(line)
         if expected and os.path.realpath(kernels_dir()) != os.path.realpath(expected):
-            print(json.dumps({"internal": f"the prover reads the kernels of {kernels_dir()}, not {expected}"}),
-                  flush=True)
+            print(
+                json.dumps({"internal": f"the prover reads the kernels of {kernels_dir()}, not {expected}"}), flush=True
+            )
             continue
         platform_index, device_index = request["index"]
         try:
@@ -1052,8 +1099,7 @@ def vector_widths(device) -> tuple[int, ...]:
     forced = os.environ.get(VECTOR_WIDTH_ENV)
     if forced:
         if forced not in {str(w) for w in VECTOR_WIDTHS}:
-            raise UsageError(f"{VECTOR_WIDTH_ENV} must be one of {', '.join(map(str, VECTOR_WIDTHS))}, "
-                             f"not {forced!r}")
+            raise UsageError(f"{VECTOR_WIDTH_ENV} must be one of {', '.join(map(str, VECTOR_WIDTHS))}, not {forced!r}")
         return (int(forced),)
     if device.native_vector_width_float >= 16 and _llvm_major(device) in range(1, 15):
         return (8,)
@@ -1063,8 +1109,11 @@ def vector_widths(device) -> tuple[int, ...]:
 def vector_width_variants(device, options: dict | None = None) -> dict[int, tuple[str, ...]]:
     """The build options of a program with ``options`` plus each ``VECTOR_WIDTH`` that
     ``choose_vector_width`` tries on ``device``, best first (width → options)."""
-    return {width: build_options({**(options or {}), "VECTOR_WIDTH": width})
-            for width in VECTOR_WIDTHS if width in vector_widths(device)}
+    return {
+        width: build_options({**(options or {}), "VECTOR_WIDTH": width})
+        for width in VECTOR_WIDTHS
+        if width in vector_widths(device)
+    }
 
 
 #: The modules whose kernels the library builds; each has ``program_variants(device)``, the
@@ -1072,11 +1121,25 @@ def vector_width_variants(device, options: dict | None = None) -> dict[int, tupl
 #: Named here rather than imported (they import this module); tests/test_fallback.py checks that
 #: every program the library builds is among them.
 PROGRAM_MODULES = (
-    "normaltools.height", "normaltools.codec", "normaltools.blend", "normaltools.cubemap",
-    "normaltools.curvature", "normaltools.integrate", "normaltools.inspect", "normaltools.frames",
-    "normaltools.mikktspace", "normaltools.torus", "normaltools.displacement", "normaltools.mips",
-    "normaltools.bake", "normaltools.shading", "normaltools.raycast.cast", "normaltools.render.frame",
-    "normaltools.blocks.encoder", "normaltools.io.png", "normaltools.bench.harness",
+    "normaltools.height",
+    "normaltools.codec",
+    "normaltools.blend",
+    "normaltools.cubemap",
+    "normaltools.curvature",
+    "normaltools.integrate",
+    "normaltools.inspect",
+    "normaltools.frames",
+    "normaltools.mikktspace",
+    "normaltools.torus",
+    "normaltools.displacement",
+    "normaltools.mips",
+    "normaltools.bake",
+    "normaltools.shading",
+    "normaltools.raycast.cast",
+    "normaltools.render.frame",
+    "normaltools.blocks.encoder",
+    "normaltools.io.png",
+    "normaltools.bench.harness",
 )
 
 
@@ -1172,7 +1235,7 @@ def aligned_empty(shape, dtype):
     nbytes = math.prod(shape) * dtype.itemsize
     raw = np.empty(nbytes + _ALIGNMENT, np.uint8)
     offset = (-raw.ctypes.data) % _ALIGNMENT
-    return raw[offset:offset + nbytes].view(dtype).reshape(shape)
+    return raw[offset : offset + nbytes].view(dtype).reshape(shape)
 
 
 def aligned_host_array(queue, array):

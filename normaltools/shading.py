@@ -137,15 +137,22 @@ def interpolate_surface(mesh, hits, *, backend=None, queue=None) -> Surface:
         raise UsageError("shading needs a mesh with normals, tangents and uv")
     triangle = np.ascontiguousarray(np.asarray(hits.triangle, np.int32).reshape(-1))
     barycentric = np.ascontiguousarray(np.asarray(hits.barycentric, np.float32).reshape(-1, 2))
-    arrays = [np.ascontiguousarray(np.asarray(a, np.float32))
-              for a in (mesh.positions, mesh.normals, mesh.tangents, mesh.uv)]
+    arrays = [
+        np.ascontiguousarray(np.asarray(a, np.float32)) for a in (mesh.positions, mesh.normals, mesh.tangents, mesh.uv)
+    ]
     indices = np.ascontiguousarray(np.asarray(mesh.indices, np.int32))
 
     def numpy():
         return reference.interpolate_surface(*arrays, indices=indices, triangle=triangle, barycentric=barycentric)
 
-    parts = runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: (
-        _interpolate_opencl(queue, arrays, indices, triangle, barycentric) if len(triangle) else numpy()))
+    parts = runtime.dispatch(
+        backend,
+        queue,
+        numpy=numpy,
+        opencl=lambda queue: (
+            _interpolate_opencl(queue, arrays, indices, triangle, barycentric) if len(triangle) else numpy()
+        ),
+    )
     return Surface(*parts, hit=triangle >= 0)
 
 
@@ -153,8 +160,11 @@ def light_vectors(surface: Surface, *, eye, light: Light, lighting="world"):
     """Unnormalized (L, V) per pixel, towards the light and the eye, in world or tangent space."""
     eye = np.asarray(_triple("eye", eye), np.float32)
     position = surface.position
-    big_l = (np.broadcast_to(np.asarray(light.position, np.float32), position.shape) if light.directional
-             else np.asarray(light.position, np.float32) - position)
+    big_l = (
+        np.broadcast_to(np.asarray(light.position, np.float32), position.shape)
+        if light.directional
+        else np.asarray(light.position, np.float32) - position
+    )
     big_v = eye - position
     if lighting == "tangent":
         vn, vt, w = surface.normal, surface.tangent[:, :3], surface.tangent[:, 3:4]
@@ -197,9 +207,23 @@ def _check_surface(surface):
     return Surface(*parts, hit=hit)
 
 
-def shade(surface: Surface, *, eye, light: Light = Light(), material: Material = Material(),
-          normal_map=None, lighting="world", normalize="math", cubemap=None, cubemap_filter="bilinear",
-          shadow=None, background=(0.0, 0.0, 0.0), lod=None, backend=None, queue=None) -> Shaded:
+def shade(
+    surface: Surface,
+    *,
+    eye,
+    light: Light = Light(),
+    material: Material = Material(),
+    normal_map=None,
+    lighting="world",
+    normalize="math",
+    cubemap=None,
+    cubemap_filter="bilinear",
+    shadow=None,
+    background=(0.0, 0.0, 0.0),
+    lod=None,
+    backend=None,
+    queue=None,
+) -> Shaded:
     """Shade surface points.
 
     Parameters
@@ -258,8 +282,7 @@ def shade(surface: Surface, *, eye, light: Light = Light(), material: Material =
     eye = _triple("eye", eye)
     background = _triple("background", background)
     count = len(surface.position)
-    shadow = (np.zeros(count, bool) if shadow is None
-              else np.asarray(shadow, bool).reshape(-1))
+    shadow = np.zeros(count, bool) if shadow is None else np.asarray(shadow, bool).reshape(-1)
     if len(shadow) != count:
         raise UsageError(f"shadow has {len(shadow)} entries for {count} pixels")
     if normalize == "cubemap" and cubemap is None:
@@ -279,15 +302,23 @@ def shade(surface: Surface, *, eye, light: Light = Light(), material: Material =
         if count == 0:
             return Shaded(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32))
         if backend == "numpy":
-            color, normal = reference.shade(*surface, **options, normal_map=normal_map, lighting=lighting,
-                                            shadow=shadow, given_lh=given_lh, mip_chain=chain, lod=lod)
+            color, normal = reference.shade(
+                *surface,
+                **options,
+                normal_map=normal_map,
+                lighting=lighting,
+                shadow=shadow,
+                given_lh=given_lh,
+                mip_chain=chain,
+                lod=lod,
+            )
         else:
-            color, normal = _shade_opencl(queue, surface, options, chain or normal_map, lighting, shadow,
-                                          given_lh, lod)
+            color, normal = _shade_opencl(queue, surface, options, chain or normal_map, lighting, shadow, given_lh, lod)
         return Shaded(color, normal)
 
-    return runtime.dispatch(backend, queue, opencl=lambda queue: compute("opencl", queue),
-                            numpy=lambda: compute("numpy", None))
+    return runtime.dispatch(
+        backend, queue, opencl=lambda queue: compute("opencl", queue), numpy=lambda: compute("numpy", None)
+    )
 
 
 def _buffer(queue, array):
@@ -322,12 +353,26 @@ def _shade_opencl(queue, surface, options, normal_map, lighting, shadow, given_l
 
     count = len(surface.position)
     defines, params, texture, table, levels = shade_kernel_inputs(options, normal_map, lighting, given_lh is not None)
-    lh = (np.stack([np.asarray(given_lh[0], np.float32), np.asarray(given_lh[1], np.float32)], axis=1)
-          if given_lh is not None else np.zeros(1, np.float32))
+    lh = (
+        np.stack([np.asarray(given_lh[0], np.float32), np.asarray(given_lh[1], np.float32)], axis=1)
+        if given_lh is not None
+        else np.zeros(1, np.float32)
+    )
     lods = lod if len(levels) > 1 else np.zeros(1, np.float32)
-    inputs = [_buffer(queue, a) for a in (surface.position, surface.normal, surface.tangent, surface.uv,
-                                          surface.hit.astype(np.uint8), shadow.astype(np.uint8), texture, table,
-                                          lods)]
+    inputs = [
+        _buffer(queue, a)
+        for a in (
+            surface.position,
+            surface.normal,
+            surface.tangent,
+            surface.uv,
+            surface.hit.astype(np.uint8),
+            shadow.astype(np.uint8),
+            texture,
+            table,
+            lods,
+        )
+    ]
     extra = [_buffer(queue, params), _buffer(queue, lh)]
     color = np.empty((count, 3), np.float32)
     normal = np.empty((count, 3), np.float32)
@@ -367,8 +412,9 @@ def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
         normal_map = [texel] * levels if levels else None
         for lighting in LIGHTING:
             for directional in (False, True):
-                options = shading_options(eye=(0, 0, 1), light=Light(directional=directional),
-                                          material=Material(), background=(0, 0, 0))
+                options = shading_options(
+                    eye=(0, 0, 1), light=Light(directional=directional), material=Material(), background=(0, 0, 0)
+                )
                 for given_lh in (False, True):
                     defines = shade_kernel_inputs(options, normal_map, lighting, given_lh)[0]
                     variants.append(shade_options(defines))
@@ -377,10 +423,19 @@ def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
 
 def shading_options(*, eye, light: Light, material: Material, background):
     """The ``shade`` kernel's scalar options (checked), as ``shade`` passes them."""
-    return dict(eye=_triple("eye", eye), light=light.position, directional=light.directional,
-                light_color=light.color, albedo=material.albedo, specular_color=material.specular_color,
-                ambient=material.ambient, diffuse=material.diffuse, specular=material.specular,
-                shininess=material.shininess, background=_triple("background", background))
+    return dict(
+        eye=_triple("eye", eye),
+        light=light.position,
+        directional=light.directional,
+        light_color=light.color,
+        albedo=material.albedo,
+        specular_color=material.specular_color,
+        ambient=material.ambient,
+        diffuse=material.diffuse,
+        specular=material.specular,
+        shininess=material.shininess,
+        background=_triple("background", background),
+    )
 
 
 def shade_kernel_inputs(options, normal_map, lighting, given_lh=False):
@@ -394,9 +449,21 @@ def shade_kernel_inputs(options, normal_map, lighting, given_lh=False):
         "DIRECTIONAL": int(options["directional"]),
         "GIVEN_LH": int(bool(given_lh)),
     }
-    params = np.array([*options["eye"], *options["light"], *options["light_color"], *options["albedo"],
-                       *options["specular_color"], options["ambient"], options["diffuse"],
-                       options["specular"], options["shininess"], *options["background"]], np.float32)
+    params = np.array(
+        [
+            *options["eye"],
+            *options["light"],
+            *options["light_color"],
+            *options["albedo"],
+            *options["specular_color"],
+            options["ambient"],
+            options["diffuse"],
+            options["specular"],
+            options["shininess"],
+            *options["background"],
+        ],
+        np.float32,
+    )
     given = levels
     levels = levels or [np.zeros((1, 1, 3), np.float32)]
     texture = np.concatenate([level.reshape(-1, 3) for level in levels])

@@ -46,15 +46,29 @@ def check_stream_target(target) -> None:
     chain and blocks are made from the whole image (its extension alone said "cannot write")."""
     target = os.fsdecode(os.fspath(target))
     if Path(target).suffix.lower() in (".dds", ".ktx2"):
-        raise UsageError(f"{target}: a GPU texture (.dds, .ktx2) is made from the whole image (its mip chain "
-                         "and blocks), not by bands; convert it without --stream")
+        raise UsageError(
+            f"{target}: a GPU texture (.dds, .ktx2) is made from the whole image (its mip chain "
+            "and blocks), not by bands; convert it without --stream"
+        )
 
 
-def stream_height_to_normal_map(source, target, *, band_rows: int | None = None, encoding: str = "rgb",
-                                bits=8, alpha: bool = False, blue_channel: bool = False, inputs=(),
-                                max_pixels=None, attributes=None, overwrite=True, backend: str | None = None,
-                                queue=None,
-                                **options):
+def stream_height_to_normal_map(
+    source,
+    target,
+    *,
+    band_rows: int | None = None,
+    encoding: str = "rgb",
+    bits=8,
+    alpha: bool = False,
+    blue_channel: bool = False,
+    inputs=(),
+    max_pixels=None,
+    attributes=None,
+    overwrite=True,
+    backend: str | None = None,
+    queue=None,
+    **options,
+):
     """Convert the height file ``source`` into the normal map file ``target`` by bands of rows.
 
     Parameters
@@ -89,8 +103,9 @@ def stream_height_to_normal_map(source, target, *, band_rows: int | None = None,
     filter = options.get("filter", "sobel3")
     border = options.get("border", "wrap")
     if is_global_filter(filter):
-        raise UsageError("the spectral filter is global (an FFT of the whole image) and cannot stream; "
-                         "choose a local filter")
+        raise UsageError(
+            "the spectral filter is global (an FFT of the whole image) and cannot stream; choose a local filter"
+        )
     codec.check_encoding(encoding, bits)
     if band_rows is not None and (not isinstance(band_rows, int) or band_rows <= 0):
         raise UsageError(f"band_rows must be a positive whole number, not {band_rows!r}")
@@ -110,14 +125,32 @@ def stream_height_to_normal_map(source, target, *, band_rows: int | None = None,
                 block = rows.block(r0, r1)
                 if nodata is not None:  # every band scaled alike, nodata compared before the scaling
                     block = nodata_to_nan(block, nodata)
-                band = height_band_to_normal_map(block, halo=radius, encoding=encoding, bits=bits, alpha=alpha,
-                                                 backend=backend, queue=queue, **options)
+                band = height_band_to_normal_map(
+                    block,
+                    halo=radius,
+                    encoding=encoding,
+                    bits=bits,
+                    alpha=alpha,
+                    backend=backend,
+                    queue=queue,
+                    **options,
+                )
                 if band.shape[2] < channels:
                     band = np.concatenate([band, np.zeros_like(band[:, :, :1])], axis=2)
                 yield band
 
-        write_bands(target, _prefetched(bands()), width=width, height=height, channels=channels, dtype=dtype,
-                    inputs=(source, *inputs), geotiff=reader.geotiff, attributes=attributes, overwrite=overwrite)
+        write_bands(
+            target,
+            _prefetched(bands()),
+            width=width,
+            height=height,
+            channels=channels,
+            dtype=dtype,
+            inputs=(source, *inputs),
+            geotiff=reader.geotiff,
+            attributes=attributes,
+            overwrite=overwrite,
+        )
     return height, width, channels
 
 
@@ -194,14 +227,14 @@ class _HaloRows:
             new = self.reader.read_rows(have_end, end)
             self.window = new if self.window is None else np.concatenate([self.window, new])
             if self.top is None:
-                self.top = self.window[:min(len(self.window), 2 * self.radius + 1)].copy()
+                self.top = self.window[: min(len(self.window), 2 * self.radius + 1)].copy()
         assert self.window is not None  # the first band read it
         # keep only what a later band can still read
         drop = begin - self.window_start
         if drop > 0:
             self.window = self.window[drop:]
             self.window_start = begin
-        return self.window[begin - self.window_start:end - self.window_start]
+        return self.window[begin - self.window_start : end - self.window_start]
 
     def block(self, r0, r1):
         height, radius = self.reader.height, self.radius

@@ -19,8 +19,8 @@ import numpy as np
 from . import runtime
 from .errors import InvalidDataError, UsageError
 from .frames import Mesh
-from .runtime import aligned_empty, fetch_outputs, zero_copy_device
 from .reference import torus as reference
+from .runtime import aligned_empty, fetch_outputs, zero_copy_device
 from .torus_distance import distance_to_torus
 
 __all__ = [
@@ -71,9 +71,7 @@ def check_torus_radii(major, minor) -> tuple[float, float]:
     except (TypeError, ValueError):
         raise UsageError(f"torus radii must be numbers, not {major!r} and {minor!r}") from None
     if not (math.isfinite(major) and math.isfinite(minor)) or minor <= 0:
-        raise UsageError(
-            f"torus radii must be finite with minor radius N > 0 (got M={major:g}, N={minor:g})"
-        )
+        raise UsageError(f"torus radii must be finite with minor radius N > 0 (got M={major:g}, N={minor:g})")
     if major <= minor:
         if major == minor:
             why = "a horn torus (M = N): P_s = 0 on its inner circle, where no tangent frame exists"
@@ -89,11 +87,15 @@ def _check_radii_range(major, minor, dtype) -> None:
     info = np.finfo(dtype)
     name = np.dtype(dtype).name
     if 8 * math.pi * (major + minor) > float(info.max):
-        raise UsageError(f"torus radii M={major:g}, N={minor:g} overflow {name} (its largest value is "
-                         f"{float(info.max):.3g}); scale the torus down" + (" or use float64" if name == "float32" else ""))
+        raise UsageError(
+            f"torus radii M={major:g}, N={minor:g} overflow {name} (its largest value is "
+            f"{float(info.max):.3g}); scale the torus down" + (" or use float64" if name == "float32" else "")
+        )
     if minor < float(info.tiny) / float(info.eps) or minor < 4 * float(info.eps) * major:
-        raise UsageError(f"the tube radius N={minor:g} is below what {name} resolves at M={major:g}; "
-                         "scale the torus up or choose a larger N" + (" (or use float64)" if name == "float32" else ""))
+        raise UsageError(
+            f"the tube radius N={minor:g} is below what {name} resolves at M={major:g}; "
+            "scale the torus up or choose a larger N" + (" (or use float64)" if name == "float32" else "")
+        )
 
 
 def torus_surface(s, t, *, major, minor, backend=None, queue=None) -> TorusSurface:
@@ -133,8 +135,11 @@ def torus_surface(s, t, *, major, minor, backend=None, queue=None) -> TorusSurfa
     if not np.isfinite(largest):
         raise InvalidDataError("torus parameters s and t must be finite")
     return runtime.dispatch(
-        backend, queue, numpy=lambda: TorusSurface(*reference.torus_surface(s, t, major=major, minor=minor)),
-        opencl=lambda queue: _torus_surface_opencl(queue, s, t, major, minor, largest_turns=float(largest)))
+        backend,
+        queue,
+        numpy=lambda: TorusSurface(*reference.torus_surface(s, t, major=major, minor=minor)),
+        opencl=lambda queue: _torus_surface_opencl(queue, s, t, major, minor, largest_turns=float(largest)),
+    )
 
 
 def surface_options(device, dtype, *, large_turns: bool) -> tuple[str, ...]:
@@ -156,8 +161,11 @@ def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
     large turns or without (the grid's are the surface's without it)."""
     variants = []
     for dtype in (np.float32, np.float64):
-        variants += [grid_options(device, dtype), surface_options(device, dtype, large_turns=False),
-                     surface_options(device, dtype, large_turns=True)]
+        variants += [
+            grid_options(device, dtype),
+            surface_options(device, dtype, large_turns=False),
+            surface_options(device, dtype, large_turns=True),
+        ]
     return [("torus", options) for options in dict.fromkeys(variants)]
 
 
@@ -175,12 +183,17 @@ def _torus_surface_opencl(queue, s, t, major, minor, *, largest_turns) -> TorusS
     if count == 0:
         return TorusSurface(*outputs)
     kernel = runtime.get_kernel(queue.context, "torus", "torus_surface", options)
-    inputs, input_buffers = zip(*(runtime.host_buffer(queue, np.ascontiguousarray(x, real).ravel(), access="read",
-                                                      in_place=in_place) for x in (s, t)))
+    inputs, input_buffers = zip(
+        *(
+            runtime.host_buffer(queue, np.ascontiguousarray(x, real).ravel(), access="read", in_place=in_place)
+            for x in (s, t)
+        )
+    )
     output_buffers = [runtime.host_buffer(queue, x, access="write", in_place=in_place)[1] for x in outputs]
     groups = -(-count // 4)  # four points per work-item
-    kernel(queue, (groups,), None, *input_buffers, real.type(major), real.type(minor), np.uint32(count),
-           *output_buffers)
+    kernel(
+        queue, (groups,), None, *input_buffers, real.type(major), real.type(minor), np.uint32(count), *output_buffers
+    )
     fetch_outputs(queue, outputs, output_buffers, in_place=in_place)
     # float64 on a device without cl_khr_fp64 computed in float: converted back here.
     return TorusSurface(*(x.astype(s.dtype, copy=False) for x in outputs))
@@ -226,7 +239,8 @@ def torus_segments_for_tolerance(major, minor, tolerance) -> tuple[int, int]:
             raise UsageError(
                 f"tolerance {tolerance:g} is too small for radius {radius:g}: it needs more than "
                 f"{MAX_VERTICES:,} segments (more than {MAX_VERTICES:,} vertices); "
-                "use a larger tolerance")
+                "use a larger tolerance"
+            )
         # Guard ceil against a quotient that lands a rounding error above an integer.
         return max(MIN_SEGMENTS, math.ceil(count * (1 - 1e-12)))
 
@@ -304,8 +318,10 @@ def _check_uv_scale(uv_scale, dtype) -> tuple[float, float]:
         raise UsageError(f"uv_scale must be two finite non-zero numbers, not ({a:g}, {b:g})")
     info = np.finfo(dtype)
     if max(abs(a), abs(b)) > float(info.max) or min(abs(a), abs(b)) < float(info.tiny):
-        raise UsageError(f"uv_scale ({a:g}, {b:g}) is outside the range {np.dtype(dtype).name} uv can "
-                         f"hold ({float(info.tiny):.3g} to {float(info.max):.3g} in magnitude)")
+        raise UsageError(
+            f"uv_scale ({a:g}, {b:g}) is outside the range {np.dtype(dtype).name} uv can "
+            f"hold ({float(info.tiny):.3g} to {float(info.max):.3g} in magnitude)"
+        )
     return a, b
 
 
@@ -316,7 +332,8 @@ def _check_tolerance_resolvable(tolerance, major, minor, dtype) -> None:
         raise UsageError(
             f"tolerance {tolerance:g} is finer than {np.dtype(dtype).name} positions resolve on a torus "
             f"of radius {major + minor:g} (rounding up to {rounding:.3g}); use a larger tolerance"
-            + (" or float64" if np.dtype(dtype) == np.float32 else ""))
+            + (" or float64" if np.dtype(dtype) == np.float32 else "")
+        )
 
 
 def torus_grid_indices(segments) -> np.ndarray:
@@ -373,10 +390,18 @@ def _torus_grid_opencl(queue, major, minor, n_s, n_t, a, b, dtype):
     _, real = runtime.real_type(queue, dtype)
     rows, columns = n_t + 1, n_s + 1
     in_place = zero_copy_device(queue)
-    outputs = [aligned_empty((rows, columns, 3), real), aligned_empty((rows, columns, 3), real),
-               aligned_empty((rows, columns, 4), real), aligned_empty((2 * n_s * n_t, 3), np.int32)]
-    inputs, input_buffers = zip(*(runtime.host_buffer(queue, (np.arange(n) / n).astype(real), access="read",
-                                                      in_place=in_place) for n in (n_s, n_t)))
+    outputs = [
+        aligned_empty((rows, columns, 3), real),
+        aligned_empty((rows, columns, 3), real),
+        aligned_empty((rows, columns, 4), real),
+        aligned_empty((2 * n_s * n_t, 3), np.int32),
+    ]
+    inputs, input_buffers = zip(
+        *(
+            runtime.host_buffer(queue, (np.arange(n) / n).astype(real), access="read", in_place=in_place)
+            for n in (n_s, n_t)
+        )
+    )
     output_buffers = [runtime.host_buffer(queue, x, access="write", in_place=in_place)[1] for x in outputs]
     context, mf = queue.context, cl.mem_flags
     options = grid_options(queue.device, dtype)
@@ -384,13 +409,25 @@ def _torus_grid_opencl(queue, major, minor, n_s, n_t, a, b, dtype):
     for values, turns in zip(inputs, input_buffers):
         table = [cl.Buffer(context, mf.READ_WRITE, values.nbytes) for _ in range(2)]
         runtime.get_kernel(context, "torus", "turn_angles", options)(
-            queue, (-(-values.size // 4),), None, turns, np.uint32(values.size), *table)
+            queue, (-(-values.size // 4),), None, turns, np.uint32(values.size), *table
+        )
         angles += table
     runtime.get_kernel(context, "torus", "torus_grid", options)(
-        queue, (columns, rows), None, *angles, real.type(major), real.type(minor), np.uint32(n_s),
-        np.uint32(n_t), real.type(math.copysign(1.0, a)), real.type(math.copysign(1.0, a * b)), *output_buffers[:3])
+        queue,
+        (columns, rows),
+        None,
+        *angles,
+        real.type(major),
+        real.type(minor),
+        np.uint32(n_s),
+        np.uint32(n_t),
+        real.type(math.copysign(1.0, a)),
+        real.type(math.copysign(1.0, a * b)),
+        *output_buffers[:3],
+    )
     runtime.get_kernel(context, "torus", "torus_grid_indices", options)(
-        queue, (n_s, n_t), None, np.uint32(n_s), np.uint32(n_t), output_buffers[3])
+        queue, (n_s, n_t), None, np.uint32(n_s), np.uint32(n_t), output_buffers[3]
+    )
     fetch_outputs(queue, outputs, output_buffers, in_place=in_place)
     return outputs
 
@@ -461,11 +498,11 @@ def tessellate_torus(
     def grid(backend, queue):
         if backend == "opencl" and (dtype == np.float32 or runtime.real_type(queue, dtype)[1] == dtype):
             return _torus_grid_opencl(queue, major, minor, n_s, n_t, a, b, dtype)
-        return (*_torus_grid_host(major, minor, n_s, n_t, a, b, dtype, backend, queue),
-                torus_grid_indices((n_s, n_t)))
+        return (*_torus_grid_host(major, minor, n_s, n_t, a, b, dtype, backend, queue), torus_grid_indices((n_s, n_t)))
 
     positions, normals, tangents, indices = runtime.dispatch(
-        backend, queue, opencl=lambda queue: grid("opencl", queue), numpy=lambda: grid("numpy", None))
+        backend, queue, opencl=lambda queue: grid("opencl", queue), numpy=lambda: grid("numpy", None)
+    )
     s_all, t_all = np.arange(columns) / n_s, np.arange(rows) / n_t  # float64, cast once below
     parameters = np.empty((rows, columns, 2), dtype)
     parameters[:, :, 0], parameters[:, :, 1] = s_all, t_all[:, None]

@@ -55,8 +55,10 @@ def _devices():
     left_out = [(device, verdict.reason) for device, verdict in verdicts if not verdict.ok]
     devices = [device for device, verdict in verdicts if verdict.ok]
     if not devices:
-        raise RuntimeError("no OpenCL device builds programs here: " + "; ".join(
-            f"{_device_id(device)}: {reason}" for device, reason in left_out))
+        raise RuntimeError(
+            "no OpenCL device builds programs here: "
+            + "; ".join(f"{_device_id(device)}: {reason}" for device, reason in left_out)
+        )
     chosen = runtime.chosen_device()  # NORMALTOOLS_DEVICE's, else the default
     if chosen not in devices:
         raise RuntimeError(f"the chosen device {_device_id(chosen)} builds no program here")
@@ -72,11 +74,16 @@ _QUEUES = {}  # device → (context, queue): Intel's runtime ties a queue's cont
 
 
 def pytest_report_header(config):
-    lines = [f"OpenCL devices under test: {', '.join(map(_device_id, _DEVICES)) or 'none'}"
-             + (f" (default {_device_id(_DEFAULT_DEVICE)})" if _DEFAULT_DEVICE is not None else "")]
-    lines += [f"left out: {_device_id(device)}: its compiler builds nothing here ({reason})"
-              for device, reason in _LEFT_OUT]
+    lines = [
+        f"OpenCL devices under test: {', '.join(map(_device_id, _DEVICES)) or 'none'}"
+        + (f" (default {_device_id(_DEFAULT_DEVICE)})" if _DEFAULT_DEVICE is not None else "")
+    ]
+    lines += [
+        f"left out: {_device_id(device)}: its compiler builds nothing here ({reason})" for device, reason in _LEFT_OUT
+    ]
     return lines
+
+
 def pytest_collection_modifyitems(config, items):
     """Leave the tests of unmarked modules, and the NumPy cases of every module, to the default
     device (module docstring)."""

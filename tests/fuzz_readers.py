@@ -44,15 +44,31 @@ MAX_PIXELS = 1 << 20
 
 _EDGE_INTEGERS = (0, 1, 2, 3, 0x7F, 0xFF, 0x7FFF, 0xFFFF, 0x7FFFFFFF, 0x80000000, 0xFFFFFFFF)
 _EDGE_TOKENS = ("nan", "inf", "-inf", "-1", "0", "1e39", "-1e39", "4294967296", "99999999999", "1.5", "")
-_EDGE_JSON = (-1, 0, 1, 3, 2**31, 2**32 + 4, 10**30, 1.5, True, None, "x", [], {}, "../../etc/passwd",
-              "/etc/passwd", "data:application/octet-stream;base64,AAAA")
+_EDGE_JSON = (
+    -1,
+    0,
+    1,
+    3,
+    2**31,
+    2**32 + 4,
+    10**30,
+    1.5,
+    True,
+    None,
+    "x",
+    [],
+    {},
+    "../../etc/passwd",
+    "/etc/passwd",
+    "data:application/octet-stream;base64,AAAA",
+)
 
 
 def seed_files(folder: Path) -> list[Path]:
     """Valid files of every readable format, small enough to fuzz quickly."""
-    from normaltools.io import write_image
     from normaltools.io import cubemap as cube_files
     from normaltools.io import mesh as mesh_files
+    from normaltools.io import write_image
     from normaltools.torus import tessellate_torus
 
     rng = np.random.default_rng(0)
@@ -77,8 +93,11 @@ def seed_files(folder: Path) -> list[Path]:
     dds.write_bytes(header + pixel_format + struct.pack("<5I", 0x1000, 0, 0, 0, 0) + bytes(range(32)))
     paths.append(dds)
     for dtype in (np.uint8, np.float16, np.float32):
-        cube = rng.random((6, 3, 3, 3)).astype(dtype) if dtype != np.uint8 else \
-            rng.integers(0, 256, (6, 3, 3, 3), dtype=np.uint8)
+        cube = (
+            rng.random((6, 3, 3, 3)).astype(dtype)
+            if dtype != np.uint8
+            else rng.integers(0, 256, (6, 3, 3, 3), dtype=np.uint8)
+        )
         path = folder / f"cube_{np.dtype(dtype).name}.ktx"
         path.write_bytes(cube_files.ktx_cubemap_bytes(cube))
         paths.append(path)
@@ -105,16 +124,16 @@ def mutate(data: bytes, extension: str, rng: random.Random) -> bytes:
         for _ in range(rng.randint(1, 8)):
             buffer[rng.randrange(len(buffer))] ^= 1 << rng.randrange(8)
     elif kind == "truncate":
-        del buffer[rng.randrange(len(buffer) + 1):]
+        del buffer[rng.randrange(len(buffer) + 1) :]
     elif kind == "insert":
         at = rng.randrange(len(buffer) + 1)
         buffer[at:at] = bytes(rng.randrange(256) for _ in range(rng.randint(1, 16)))
     elif kind == "delete" and buffer:
         at = rng.randrange(len(buffer))
-        del buffer[at:at + rng.randint(1, 16)]
+        del buffer[at : at + rng.randint(1, 16)]
     elif len(buffer) >= 4:  # a 32-bit header field, either byte order, set to an edge value
         at = rng.randrange(0, min(len(buffer), 128) - 3)
-        buffer[at:at + 4] = struct.pack(rng.choice("<>") + "I", rng.choice(_EDGE_INTEGERS))
+        buffer[at : at + 4] = struct.pack(rng.choice("<>") + "I", rng.choice(_EDGE_INTEGERS))
     return bytes(buffer)
 
 
@@ -125,7 +144,7 @@ def _mutate_tokens(data: bytes, rng: random.Random) -> bytes:
         return data
     for _ in range(rng.randint(1, 3)):
         match = rng.choice(numbers)
-        text = text[:match.start()] + rng.choice(_EDGE_TOKENS) + text[match.end():]
+        text = text[: match.start()] + rng.choice(_EDGE_TOKENS) + text[match.end() :]
         numbers = list(re.finditer(r"-?\d+(\.\d+)?(e-?\d+)?", text))
         if not numbers:
             break
@@ -137,7 +156,7 @@ def _mutate_gltf(data: bytes, rng: random.Random) -> bytes | None:
     binary = data[:4] == b"glTF"
     if binary:
         (json_length,) = struct.unpack_from("<I", data, 12)
-        document, rest = json.loads(data[20:20 + json_length]), data[20 + json_length:]
+        document, rest = json.loads(data[20 : 20 + json_length]), data[20 + json_length :]
     else:
         document = json.loads(data)
     slots = []
@@ -165,8 +184,12 @@ def _mutate_gltf(data: bytes, rng: random.Random) -> bytes | None:
     if not binary:
         return text
     text += b" " * (-len(text) % 4)
-    return (struct.pack("<4sII", b"glTF", 2, 20 + len(text) + len(rest)) + struct.pack("<II", len(text), 0x4E4F534A)
-            + text + rest)
+    return (
+        struct.pack("<4sII", b"glTF", 2, 20 + len(text) + len(rest))
+        + struct.pack("<II", len(text), 0x4E4F534A)
+        + text
+        + rest
+    )
 
 
 def read_and_check(path: Path, *, render: bool = False) -> str:
@@ -261,8 +284,11 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--count", type=int, default=1000, help="files to mutate and read (default 1000)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    parser.add_argument("--render", action="store_true",
-                        help="also render every mesh that reads (8 × 8, NumPy), as `normaltools render MESH` does")
+    parser.add_argument(
+        "--render",
+        action="store_true",
+        help="also render every mesh that reads (8 × 8, NumPy), as `normaltools render MESH` does",
+    )
     parser.add_argument("--keep", metavar="DIR", help="write the files into DIR (kept) instead of a temporary folder")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory() as temporary:

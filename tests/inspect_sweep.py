@@ -21,7 +21,7 @@ def _smooth(rng, shape, width):
     rows, cols = shape
     spectrum = np.fft.fft2(rng.normal(size=shape))
     ky, kx = np.fft.fftfreq(rows)[:, None], np.fft.fftfreq(cols)[None, :]
-    h = np.fft.ifft2(spectrum * np.exp(-(kx ** 2 + ky ** 2) * (np.pi * width) ** 2)).real
+    h = np.fft.ifft2(spectrum * np.exp(-(kx**2 + ky**2) * (np.pi * width) ** 2)).real
     return (h - h.min()) / (h.max() - h.min())
 
 
@@ -40,7 +40,7 @@ def height_fields(seed=0):
         r0, c0 = rng.uniform(0, SHAPE[0]), rng.uniform(0, SHAPE[1])
         dr = np.minimum(np.abs(rows - r0), SHAPE[0] - np.abs(rows - r0))
         dc = np.minimum(np.abs(cols - c0), SHAPE[1] - np.abs(cols - c0))
-        bumps += np.exp(-(dr ** 2 + dc ** 2) / (2 * 4.0 ** 2))
+        bumps += np.exp(-(dr**2 + dc**2) / (2 * 4.0**2))
     fields.append(("bumps", bumps / bumps.max(), True, True))
     axis = (np.sin(2 * np.pi * 3 * cols / SHAPE[1]) + np.cos(2 * np.pi * 2 * rows / SHAPE[0]) + 2) / 4
     fields.append(("axis-aligned", axis, True, False))
@@ -66,10 +66,18 @@ def sweep(*, seed=0, backend=None):
     fields = height_fields(seed)
     filters = {name: FILTERS[i % len(FILTERS)] for i, (name, *_) in enumerate(fields)}
     for (name, h, tiles, mixed), y, srgb, encoding in itertools.product(
-            fields, ("opengl", "directx"), ("none", "decoded", "encoded"), ("rgb", "xy", "oct")):
+        fields, ("opengl", "directx"), ("none", "decoded", "encoded"), ("rgb", "xy", "oct")
+    ):
         border = "wrap" if tiles else "reflect"
-        encoded = height_to_normal_map(h.astype(np.float32), strength=6, encoding=encoding, y=y,
-                                       border=border, filter=filters[name], backend=backend)
+        encoded = height_to_normal_map(
+            h.astype(np.float32),
+            strength=6,
+            encoding=encoding,
+            y=y,
+            border=border,
+            filter=filters[name],
+            backend=backend,
+        )
         if encoded.shape[2] == 2:  # written as R, G with B = 0
             encoded = np.concatenate([encoded, np.zeros_like(encoded[:, :, :1])], axis=2)
         report = inspect_normal_map(_damage(encoded, srgb), backend=backend)

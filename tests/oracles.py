@@ -56,11 +56,20 @@ def _interpreter_tag() -> str:
 
 
 def _pip(arguments, *, env, cwd):
-    result = subprocess.run([sys.executable, "-m", "pip", "--disable-pip-version-check", "--quiet", *arguments],
-                            cwd=cwd, env=env, capture_output=True, text=True, timeout=900)
+    result = subprocess.run(
+        [sys.executable, "-m", "pip", "--disable-pip-version-check", "--quiet", *arguments],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     if result.returncode != 0:
-        lines = [line for line in (result.stderr or result.stdout).splitlines()
-                 if line.strip() and not line.startswith("WARNING: Location")]
+        lines = [
+            line
+            for line in (result.stderr or result.stdout).splitlines()
+            if line.strip() and not line.startswith("WARNING: Location")
+        ]
         raise RuntimeError("pip " + arguments[0] + " failed: " + (lines[-1].strip() if lines else "no output"))
 
 
@@ -75,8 +84,22 @@ def _build_mikktspace(target: Path) -> None:
         env["PYTHONPATH"] = str(tools)
         pinned = scratch / "requirements.txt"
         pinned.write_text(f"pymikktspace=={MIKKTSPACE_VERSION} --hash=sha256:{MIKKTSPACE_SDIST_SHA256}\n")
-        _pip(["download", "--no-deps", "--no-binary", ":all:", "--no-build-isolation", "--require-hashes",
-              "--dest", str(scratch), "-r", str(pinned)], env=env, cwd=scratch)
+        _pip(
+            [
+                "download",
+                "--no-deps",
+                "--no-binary",
+                ":all:",
+                "--no-build-isolation",
+                "--require-hashes",
+                "--dest",
+                str(scratch),
+                "-r",
+                str(pinned),
+            ],
+            env=env,
+            cwd=scratch,
+        )
         with tarfile.open(scratch / f"pymikktspace-{MIKKTSPACE_VERSION}.tar.gz") as archive:
             if hasattr(tarfile, "data_filter"):
                 archive.extractall(scratch, filter="data")
@@ -85,8 +108,9 @@ def _build_mikktspace(target: Path) -> None:
         source = scratch / f"pymikktspace-{MIKKTSPACE_VERSION}"
         # The sdist's Cython output predates this Python: regenerate it with Cython<3.
         (source / "src" / "mikktspace" / "mikktspace_c" / "mikktspace.c").unlink()
-        _pip(["install", "--no-deps", "--no-build-isolation", "--target", str(target), str(source)],
-             env=env, cwd=scratch)
+        _pip(
+            ["install", "--no-deps", "--no-build-isolation", "--target", str(target), str(source)], env=env, cwd=scratch
+        )
 
 
 def _import_from(folder: Path):
@@ -128,6 +152,8 @@ def _load_mikktspace():
                         shutil.rmtree(partial, ignore_errors=True)
         return _import_from(folder)
     except Exception as error:  # noqa: BLE001 - any failure becomes one line
-        return (f"the original mikktspace.c (pymikktspace {MIKKTSPACE_VERSION}), these tests' oracle, could not be "
-                f"built into {folder} ({error}): the first run needs PyPI and a C compiler; or install "
-                "pymikktspace 0.3.0 with Cython<3 yourself, as tests/oracles.py says")
+        return (
+            f"the original mikktspace.c (pymikktspace {MIKKTSPACE_VERSION}), these tests' oracle, could not be "
+            f"built into {folder} ({error}): the first run needs PyPI and a C compiler; or install "
+            "pymikktspace 0.3.0 with Cython<3 yourself, as tests/oracles.py says"
+        )

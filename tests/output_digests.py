@@ -33,9 +33,11 @@ SAMPLES = Path(__file__).resolve().parent.parent / "samples"
 
 #: (name, argv) with {brick}, {bump}, {sinusoid} for the samples and {n} for a normal map made first.
 CASES = [
-    *[(f"h2n-{f}-{b}", ["height2normal", "{brick}", "o.png", "--filter", f, "--border", b])
-      for f in ("forward", "central", "sobel3", "scharr", "prewitt", "sobel5")
-      for b in ("wrap", "clamp", "mirror", "reflect")],
+    *[
+        (f"h2n-{f}-{b}", ["height2normal", "{brick}", "o.png", "--filter", f, "--border", b])
+        for f in ("forward", "central", "sobel3", "scharr", "prewitt", "sobel5")
+        for b in ("wrap", "clamp", "mirror", "reflect")
+    ],
     ("h2n-spectral", ["height2normal", "{sinusoid}", "o.png", "--filter", "spectral"]),
     ("h2n-directx-16", ["height2normal", "{bump}", "o.png", "--y", "directx", "--bits", "16", "--strength", "3"]),
     ("h2n-half", ["height2normal", "{bump}", "o.exr", "--bits", "half"]),
@@ -46,37 +48,81 @@ CASES = [
     ("h2n-tiff", ["height2normal", "{brick}", "o.tif", "--bits", "16"]),
     ("h2n-tiles-zarr", ["height2normal", "{brick}", "o.zarr", "--filter", "sobel5", "--border", "mirror"]),
     ("h2n-tiles-zarr-xy", ["height2normal", "{bump}", "o.zarr", "--encoding", "xy", "--bits", "16"]),
-    *[(f"h2n-dds-{fmt}", ["height2normal", "{brick}", "o.dds", "--format", fmt, "--mips"])
-      for fmt in ("bc5", "bc5s", "bc3n", "bc1", "rgba8", "rg8", "rg16", "rgba16f")],
+    *[
+        (f"h2n-dds-{fmt}", ["height2normal", "{brick}", "o.dds", "--format", fmt, "--mips"])
+        for fmt in ("bc5", "bc5s", "bc3n", "bc1", "rgba8", "rg8", "rg16", "rgba16f")
+    ],
     ("h2n-dds-bc5-fast-legacy", ["height2normal", "{brick}", "o.dds", "--quality", "fast", "--dds-header", "legacy"]),
-    ("h2n-dds-bc5-kaiser-clamp", ["height2normal", "{bump}", "o.dds", "--mips", "--mip-filter", "kaiser",
-                                  "--border", "clamp"]),
+    (
+        "h2n-dds-bc5-kaiser-clamp",
+        ["height2normal", "{bump}", "o.dds", "--mips", "--mip-filter", "kaiser", "--border", "clamp"],
+    ),
     ("h2n-ktx2-bc5-roughness", ["height2normal", "{brick}", "o.ktx2", "--mips", "--roughness", "0.3"]),
     ("h2n-dds-roughness", ["height2normal", "{brick}", "o.dds", "--mips", "--roughness", "0.5"]),
     ("h2n-dds-roughness-map", ["height2normal", "{bump}", "o.dds", "--mips", "--roughness-map", "{sinusoid}"]),
-    ("h2n-ktx2-roughness-map-kaiser", ["height2normal", "{sinusoid}", "o.ktx2", "--mips", "--mip-filter", "kaiser",
-                                       "--border", "mirror", "--roughness-map", "{bump}"]),
-    *[(f"h2n-ktx2-{fmt}", ["height2normal", "{bump}", "o.ktx2", "--format", fmt, "--mips"])
-      for fmt in ("bc5", "bc1", "rgba8", "rg16", "rgba16f")],
+    (
+        "h2n-ktx2-roughness-map-kaiser",
+        [
+            "height2normal",
+            "{sinusoid}",
+            "o.ktx2",
+            "--mips",
+            "--mip-filter",
+            "kaiser",
+            "--border",
+            "mirror",
+            "--roughness-map",
+            "{bump}",
+        ],
+    ),
+    *[
+        (f"h2n-ktx2-{fmt}", ["height2normal", "{bump}", "o.ktx2", "--format", fmt, "--mips"])
+        for fmt in ("bc5", "bc1", "rgba8", "rg16", "rgba16f")
+    ],
     ("convert-bc5-mips", ["convert", "{n}", "o.dds", "--mips"]),
     ("convert-ktx2-flip", ["convert", "{n}", "o.ktx2", "--format", "bc5", "--mips", "--flip-y"]),
-    *[(f"convert-{fmt}-{ext}", ["convert", "{brick}", f"o.{ext}", "--format", fmt, "--mips"])
-      for fmt in ("bc4", "bc4s", "r8") for ext in ("dds", "ktx2")],
-    ("convert-bc4-best-legacy", ["convert", "{bump}", "o.dds", "--format", "bc4", "--quality", "best",
-                                 "--dds-header", "legacy"]),
-    ("convert-bc4-fast-kaiser", ["convert", "{sinusoid}", "o.ktx2", "--format", "bc4", "--quality", "fast", "--mips",
-                                 "--mip-filter", "kaiser", "--border", "mirror"]),
+    *[
+        (f"convert-{fmt}-{ext}", ["convert", "{brick}", f"o.{ext}", "--format", fmt, "--mips"])
+        for fmt in ("bc4", "bc4s", "r8")
+        for ext in ("dds", "ktx2")
+    ],
+    (
+        "convert-bc4-best-legacy",
+        ["convert", "{bump}", "o.dds", "--format", "bc4", "--quality", "best", "--dds-header", "legacy"],
+    ),
+    (
+        "convert-bc4-fast-kaiser",
+        [
+            "convert",
+            "{sinusoid}",
+            "o.ktx2",
+            "--format",
+            "bc4",
+            "--quality",
+            "fast",
+            "--mips",
+            "--mip-filter",
+            "kaiser",
+            "--border",
+            "mirror",
+        ],
+    ),
     ("convert-bc4-back", ["convert", "{h_bc4}", "o.png"]),
     ("convert-xy16", ["convert", "{n}", "o.png", "--encoding", "xy", "--bits", "16"]),
     ("convert-renormalize-oct", ["convert", "{n}", "o.exr", "--encoding", "oct", "--bits", "float", "--renormalize"]),
     ("normal2height-wrap", ["normal2height", "{n}", "o.exr"]),
     ("normal2height-reflect", ["normal2height", "{n}", "o.exr", "--border", "reflect", "--strength", "4"]),
     ("normal2height-png16", ["normal2height", "{n}", "o.png", "--filter", "sobel3"]),
-    *[(f"normal2height-{f}-{b}", ["normal2height", "{n}", "o.exr", "--filter", f, "--border", b])
-      for f in ("forward", "central", "sobel3", "scharr", "prewitt", "sobel5", "spectral")
-      for b in ("wrap", "reflect") if (f, b) != ("forward", "reflect")],
-    *[(f"blend-{m}", ["blend", "{n}", "{n2}", "o.png", "--method", m, "--tile", "2", "2"])
-      for m in ("rnm", "udn", "whiteout", "partial-derivative", "linear")],
+    *[
+        (f"normal2height-{f}-{b}", ["normal2height", "{n}", "o.exr", "--filter", f, "--border", b])
+        for f in ("forward", "central", "sobel3", "scharr", "prewitt", "sobel5", "spectral")
+        for b in ("wrap", "reflect")
+        if (f, b) != ("forward", "reflect")
+    ],
+    *[
+        (f"blend-{m}", ["blend", "{n}", "{n2}", "o.png", "--method", m, "--tile", "2", "2"])
+        for m in ("rnm", "udn", "whiteout", "partial-derivative", "linear")
+    ],
     ("curvature", ["curvature", "{n}", "o.png"]),
     ("curvature-scales-float", ["curvature", "{n}", "o.exr", "--scales", "1", "4", "--bits", "float"]),
     ("inspect-text", ["inspect", "{n}"]),
@@ -97,33 +143,177 @@ CASES = [
     ("torus-obj-lengyel", ["torus", "o.obj", "--segments", "20", "10", "--tangents", "lengyel"]),
     ("torus-ply-averaged", ["torus", "o.ply", "--segments", "16", "8", "--normals", "averaged"]),
     ("torus-tolerance", ["torus", "o.glb", "--tolerance", "0.01", "--uv-scale", "4", "1"]),
-    ("torus-displaced", ["torus", "o.glb", "--segments", "32", "16", "--height", "{bump}", "--displace", "0.05",
-                         "--bump-out", "b.glb"]),
-    *[(f"render-{s}", ["render", s, "o.png", "--size", "96", "64"])
-      for s in ("wall", "two-planes", "torus", "bump-vs-displaced", "mirrored")],
-    ("render-torus-shadows-cubemap", ["render", "torus", "o.png", "--size", "64", "48", "--shadows",
-                                      "--normalize", "cubemap", "--lighting", "tangent"]),
+    (
+        "torus-displaced",
+        ["torus", "o.glb", "--segments", "32", "16", "--height", "{bump}", "--displace", "0.05", "--bump-out", "b.glb"],
+    ),
+    *[
+        (f"render-{s}", ["render", s, "o.png", "--size", "96", "64"])
+        for s in ("wall", "two-planes", "torus", "bump-vs-displaced", "mirrored")
+    ],
+    (
+        "render-torus-shadows-cubemap",
+        [
+            "render",
+            "torus",
+            "o.png",
+            "--size",
+            "64",
+            "48",
+            "--shadows",
+            "--normalize",
+            "cubemap",
+            "--lighting",
+            "tangent",
+        ],
+    ),
     ("render-torus-lengyel", ["render", "torus", "o.png", "--size", "64", "48", "--tangents", "lengyel"]),
     ("render-mesh", ["render", "{mesh}", "o.png", "--size", "64", "48", "--normal-map", "{n}"]),
-    ("render-torus-displaced", ["render", "torus", "o.png", "--size", "64", "48", "--height", "{bump}", "--displace",
-                                "0.2", "--segments", "48", "16"]),
-    ("render-torus-auto-displaced", ["render", "torus", "o.png", "--size", "48", "32", "--height", "{bump}",
-                                     "--displace", "0.1", "--tangents", "mikktspace"]),
-    ("render-torus-exact-light", ["render", "torus", "o.png", "--size", "64", "48", "--segments", "exact", "--light",
-                                  "5", "5", "5", "--directional"]),
-    ("render-wall-camera", ["render", "wall", "o.png", "--size", "64", "48", "--eye", "0", "1", "5", "--fov", "30",
-                            "--directional", "--normal-map", "{n}"]),
+    (
+        "render-torus-displaced",
+        [
+            "render",
+            "torus",
+            "o.png",
+            "--size",
+            "64",
+            "48",
+            "--height",
+            "{bump}",
+            "--displace",
+            "0.2",
+            "--segments",
+            "48",
+            "16",
+        ],
+    ),
+    (
+        "render-torus-auto-displaced",
+        [
+            "render",
+            "torus",
+            "o.png",
+            "--size",
+            "48",
+            "32",
+            "--height",
+            "{bump}",
+            "--displace",
+            "0.1",
+            "--tangents",
+            "mikktspace",
+        ],
+    ),
+    (
+        "render-torus-exact-light",
+        [
+            "render",
+            "torus",
+            "o.png",
+            "--size",
+            "64",
+            "48",
+            "--segments",
+            "exact",
+            "--light",
+            "5",
+            "5",
+            "5",
+            "--directional",
+        ],
+    ),
+    (
+        "render-wall-camera",
+        [
+            "render",
+            "wall",
+            "o.png",
+            "--size",
+            "64",
+            "48",
+            "--eye",
+            "0",
+            "1",
+            "5",
+            "--fov",
+            "30",
+            "--directional",
+            "--normal-map",
+            "{n}",
+        ],
+    ),
     ("render-two-planes-light", ["render", "two-planes", "o.png", "--size", "48", "32", "--light", "1", "2", "3"]),
-    ("render-bump-height", ["render", "bump-vs-displaced", "o.png", "--size", "48", "32", "--height", "{bump}",
-                            "--displace", "0.1", "--segments", "96", "32"]),
-    ("render-mesh-camera", ["render", "{mesh}", "o.png", "--size", "48", "32", "--eye", "0", "3", "3", "--target",
-                            "0", "0", "0", "--up", "0", "0", "1", "--light", "0", "5", "5"]),
+    (
+        "render-bump-height",
+        [
+            "render",
+            "bump-vs-displaced",
+            "o.png",
+            "--size",
+            "48",
+            "32",
+            "--height",
+            "{bump}",
+            "--displace",
+            "0.1",
+            "--segments",
+            "96",
+            "32",
+        ],
+    ),
+    (
+        "render-mesh-camera",
+        [
+            "render",
+            "{mesh}",
+            "o.png",
+            "--size",
+            "48",
+            "32",
+            "--eye",
+            "0",
+            "3",
+            "3",
+            "--target",
+            "0",
+            "0",
+            "0",
+            "--up",
+            "0",
+            "0",
+            "1",
+            "--light",
+            "0",
+            "5",
+            "5",
+        ],
+    ),
     ("preview", ["preview", "{n}", "o.png", "--size", "64"]),
     ("preview-height", ["preview", "{bump}", "o.png", "--height", "--size", "48", "--y", "opengl"]),
     ("bake", ["bake", "{mesh}", "{mesh_hi}", "o.png", "--size", "64", "--front", "0.1", "--rear", "0.1"]),
-    ("bake-object-16-height", ["bake", "{mesh}", "{mesh_hi}", "o.png", "--size", "48", "--space", "object",
-                               "--bits", "16", "--front", "0.1", "--rear", "0.1", "--height-out", "h.exr",
-                               "--tangents", "lengyel"]),
+    (
+        "bake-object-16-height",
+        [
+            "bake",
+            "{mesh}",
+            "{mesh_hi}",
+            "o.png",
+            "--size",
+            "48",
+            "--space",
+            "object",
+            "--bits",
+            "16",
+            "--front",
+            "0.1",
+            "--rear",
+            "0.1",
+            "--height-out",
+            "h.exr",
+            "--tangents",
+            "lengyel",
+        ],
+    ),
     ("bake-torus", ["bake-torus", "o.png", "--height", "{bump}", "--displace", "0.05", "--size", "64"]),
 ]
 
@@ -152,14 +342,23 @@ def _inputs(folder: Path) -> dict[str, str]:
     once per run."""
     from normaltools.cli.main import main
 
-    names = {"brick": str(SAMPLES / "brick.png"), "bump": str(SAMPLES / "bump.png"),
-             "sinusoid": str(SAMPLES / "sinusoid.png"), "n": str(folder / "n.png"), "n2": str(folder / "n2.png"),
-             "mesh": str(folder / "low.obj"), "mesh_hi": str(folder / "high.glb"), "h_bc4": str(folder / "h.dds")}
+    names = {
+        "brick": str(SAMPLES / "brick.png"),
+        "bump": str(SAMPLES / "bump.png"),
+        "sinusoid": str(SAMPLES / "sinusoid.png"),
+        "n": str(folder / "n.png"),
+        "n2": str(folder / "n2.png"),
+        "mesh": str(folder / "low.obj"),
+        "mesh_hi": str(folder / "high.glb"),
+        "h_bc4": str(folder / "h.dds"),
+    }
     quiet = ["-q"]
-    for argv in (["height2normal", names["brick"], names["n"]], ["height2normal", names["bump"], names["n2"]],
-                 ["torus", names["mesh"], "--segments", "24", "12"],
-                 ["torus", names["mesh_hi"], "--segments", "96", "48", "--height", names["bump"],
-                  "--displace", "0.03"]):
+    for argv in (
+        ["height2normal", names["brick"], names["n"]],
+        ["height2normal", names["bump"], names["n2"]],
+        ["torus", names["mesh"], "--segments", "24", "12"],
+        ["torus", names["mesh_hi"], "--segments", "96", "48", "--height", names["bump"], "--displace", "0.03"],
+    ):
         with contextlib.redirect_stdout(io.StringIO()):
             if main(argv + quiet) != 0:
                 raise SystemExit(f"making the inputs failed: {' '.join(argv)}")
@@ -182,8 +381,26 @@ def run_cases(only: str | None, backend: str | None) -> list[str]:
             work = root / name
             work.mkdir()
             args = [a.format(**names) for a in argv]
-            args = [str(work / a) if a in ("o.png", "o.exr", "o.tif", "o.dds", "o.ktx2", "o.ktx", "o.glb",
-                                             "o.obj", "o.ply", "b.glb", "h.exr", "o.zarr") else a for a in args]
+            args = [
+                str(work / a)
+                if a
+                in (
+                    "o.png",
+                    "o.exr",
+                    "o.tif",
+                    "o.dds",
+                    "o.ktx2",
+                    "o.ktx",
+                    "o.glb",
+                    "o.obj",
+                    "o.ply",
+                    "b.glb",
+                    "h.exr",
+                    "o.zarr",
+                )
+                else a
+                for a in args
+            ]
             if backend and args[0] not in ("torus", "render", "preview", "bake-torus"):
                 args += ["--backend", backend]
             out = io.StringIO()

@@ -22,8 +22,16 @@ def wave(s, t, mirrored=False):
     under s → 1 − s, for the mirrored layout)."""
     a, b = 2 * np.pi * 3 * s, 2 * np.pi * 2 * t
     if mirrored:
-        return 0.5 * np.cos(a) * np.cos(b), -0.5 * 6 * np.pi * np.sin(a) * np.cos(b), -0.5 * 4 * np.pi * np.cos(a) * np.sin(b)
-    return 0.5 * np.sin(a) * np.cos(b), 0.5 * 6 * np.pi * np.cos(a) * np.cos(b), -0.5 * 4 * np.pi * np.sin(a) * np.sin(b)
+        return (
+            0.5 * np.cos(a) * np.cos(b),
+            -0.5 * 6 * np.pi * np.sin(a) * np.cos(b),
+            -0.5 * 4 * np.pi * np.cos(a) * np.sin(b),
+        )
+    return (
+        0.5 * np.sin(a) * np.cos(b),
+        0.5 * 6 * np.pi * np.cos(a) * np.cos(b),
+        -0.5 * 4 * np.pi * np.sin(a) * np.sin(b),
+    )
 
 
 def displaced_torus(segments, mirrored=False):
@@ -31,9 +39,13 @@ def displaced_torus(segments, mirrored=False):
     mesh = tessellate_torus(M, N, segments=segments, dtype=np.float64)
     s, t = mesh.parameters.T
     positions, normals = closed_form(s, t, mirrored)
-    return Mesh(positions=positions.astype(np.float32), indices=mesh.indices,
-                normals=normals.astype(np.float32), uv=mesh.uv.astype(np.float32),
-                tangents=np.asarray(mesh.tangents, np.float32))
+    return Mesh(
+        positions=positions.astype(np.float32),
+        indices=mesh.indices,
+        normals=normals.astype(np.float32),
+        uv=mesh.uv.astype(np.float32),
+        tangents=np.asarray(mesh.tangents, np.float32),
+    )
 
 
 def closed_form(s, t, mirrored=False):
@@ -46,8 +58,11 @@ def closed_form(s, t, mirrored=False):
     height, d_s, d_t = wave(s, t, mirrored)
     kh, h_s, h_t = K * height, K * d_s, K * d_t
     kappa_s, kappa_t = np.cos(b) / r, 1 / N
-    normal = (n - (h_s / (2 * np.pi * r * (1 + kh * kappa_s)))[:, None] * tangent
-              - (h_t / (2 * np.pi * N * (1 + kh * kappa_t)))[:, None] * bitangent)
+    normal = (
+        n
+        - (h_s / (2 * np.pi * r * (1 + kh * kappa_s)))[:, None] * tangent
+        - (h_t / (2 * np.pi * N * (1 + kh * kappa_t)))[:, None] * bitangent
+    )
     return p + kh[:, None] * n, normal / np.linalg.norm(normal, axis=1, keepdims=True)
 
 
@@ -58,7 +73,7 @@ def locate(uv, indices, points):
     found = np.full(len(points), -1)
     bary = np.zeros((len(points), 3))
     for start in range(0, len(points), 512):
-        q = points[start:start + 512, None, :]
+        q = points[start : start + 512, None, :]
         d = (b[:, 1] - c[:, 1]) * (a[:, 0] - c[:, 0]) + (c[:, 0] - b[:, 0]) * (a[:, 1] - c[:, 1])
         w0 = ((b[:, 1] - c[:, 1]) * (q[..., 0] - c[:, 0]) + (c[:, 0] - b[:, 0]) * (q[..., 1] - c[:, 1])) / d
         w1 = ((c[:, 1] - a[:, 1]) * (q[..., 0] - c[:, 0]) + (a[:, 0] - c[:, 0]) * (q[..., 1] - c[:, 1])) / d
@@ -67,8 +82,8 @@ def locate(uv, indices, points):
         first = np.argmax(inside, axis=1)
         rows = np.arange(len(first))
         ok = inside[rows, first]
-        found[start:start + 512][ok] = first[ok]
-        bary[start:start + 512][ok] = np.stack([w0[rows, first], w1[rows, first], w2[rows, first]], -1)[ok]
+        found[start : start + 512][ok] = first[ok]
+        bary[start : start + 512][ok] = np.stack([w0[rows, first], w1[rows, first], w2[rows, first]], -1)[ok]
     return found, bary
 
 
@@ -84,7 +99,7 @@ def test_displaced_torus_matches_closed_form():
     result = bake_normals(low, high, size, front=0.05, rear=0.05, backend="opencl")
     assert result.covered.all() and not result.missed.any()
     assert np.isfinite(result.normals).all()
-    rows, cols = np.mgrid[1:size - 1, 1:size - 1]  # away from the island's border
+    rows, cols = np.mgrid[1 : size - 1, 1 : size - 1]  # away from the island's border
     uv = np.stack([(cols + 0.5) / size, 1 - (rows + 0.5) / size], -1).reshape(-1, 2)
     indices = np.asarray(low.indices)
     triangle, bary = locate(np.asarray(low.uv, np.float64), indices, uv)
@@ -118,7 +133,7 @@ def test_displaced_torus_matches_closed_form():
 
 def flat_plane(n=4, *, uv_offset=0.0, uv_scale=1.0):
     """A unit square grid in z = 0 facing +z, uv = offset + scale·(x, y)."""
-    y, x = np.mgrid[0:n + 1, 0:n + 1] / n
+    y, x = np.mgrid[0 : n + 1, 0 : n + 1] / n
     positions = np.stack([x, y, np.zeros_like(x)], -1).reshape(-1, 3).astype(np.float32)
     uv = (uv_offset + uv_scale * np.stack([x, y], -1).reshape(-1, 2)).astype(np.float32)
     faces = []
@@ -151,8 +166,14 @@ def test_object_space_flat_bake_is_the_low_normal(backend):
     result = bake_normals(low, low, 32, space="object", front=0.01, rear=0.01, backend=backend)
     rows, cols = np.mgrid[0:32, 0:32]
     s, t = (cols + 0.5) / 32, 1 - (rows + 0.5) / 32
-    exact = np.stack([np.cos(2 * np.pi * s) * np.cos(2 * np.pi * t), np.sin(2 * np.pi * s) * np.cos(2 * np.pi * t),
-                      np.sin(2 * np.pi * t)], -1)
+    exact = np.stack(
+        [
+            np.cos(2 * np.pi * s) * np.cos(2 * np.pi * t),
+            np.sin(2 * np.pi * s) * np.cos(2 * np.pi * t),
+            np.sin(2 * np.pi * t),
+        ],
+        -1,
+    )
     # the mesh's interpolated vertex normal vs the true torus normal: the 24 × 12 facet error
     assert angles(result.normals, exact).max() < 8
 
@@ -168,7 +189,9 @@ def test_rays_that_miss_are_reported_flat_and_finite(backend):
     x = ((cols + 0.5) / 40 - 0.1) / 0.8
     assert result.missed[result.covered & (x > 0.55)].all()
     assert not result.missed[result.covered & (x < 0.45)].any()
-    np.testing.assert_array_equal(result.normals[result.missed], np.tile(np.float32([0, 0, 1]), (result.missed.sum(), 1)))
+    np.testing.assert_array_equal(
+        result.normals[result.missed], np.tile(np.float32([0, 0, 1]), (result.missed.sum(), 1))
+    )
     assert (result.height[result.missed] == 0).all()
     np.testing.assert_allclose(result.height[result.covered & ~result.missed], 0.01, atol=1e-6)
     assert np.isfinite(result.normals).all() and np.isfinite(result.height).all()
@@ -182,14 +205,16 @@ def test_padding_fills_exactly_the_texels_within_p(padding):
     high = low.replace(normals=np.tile(np.float32([0.6, 0, 0.8]), (low.vertex_count, 1)))
     result = bake_normals(low, high, 37, front=0.01, rear=0.01, padding=padding, backend="numpy")
     covered = result.covered
-    reach = ndimage.binary_dilation(covered, structure=np.ones((3, 3), bool), iterations=padding) if padding else covered
+    reach = (
+        ndimage.binary_dilation(covered, structure=np.ones((3, 3), bool), iterations=padding) if padding else covered
+    )
     tilted = np.isclose(result.normals[..., 0], 0.6, atol=1e-5)
     np.testing.assert_array_equal(tilted, reach)
     np.testing.assert_array_equal(result.normals[~reach], np.tile(np.float32([0, 0, 1]), ((~reach).sum(), 1)))
     # conservative coverage: every texel the island's square [0.3, 0.7]² touches with area
     edges = np.floor(np.array([0.3, 0.7]) * 37).astype(int)
     expected = np.zeros((37, 37), bool)
-    expected[37 - 1 - edges[1]:37 - edges[0], edges[0]:edges[1] + 1] = True
+    expected[37 - 1 - edges[1] : 37 - edges[0], edges[0] : edges[1] + 1] = True
     np.testing.assert_array_equal(covered, expected)
 
 
@@ -227,8 +252,10 @@ def test_kernel_matches_reference(space):
 def test_cage_rays_start_on_the_cage(backend):
     low = flat_plane(2)
     cage = low.replace(positions=low.positions + np.float32([0, 0, 0.2]))
-    high = low.replace(positions=low.positions + np.float32([0, 0, 0.05]),
-                       normals=np.tile(np.float32([0, 0.6, 0.8]), (low.vertex_count, 1)))
+    high = low.replace(
+        positions=low.positions + np.float32([0, 0, 0.05]),
+        normals=np.tile(np.float32([0, 0.6, 0.8]), (low.vertex_count, 1)),
+    )
     result = bake_normals(low, high, 8, cage=cage, rear=0.01, backend=backend)
     assert not result.missed.any()
     np.testing.assert_allclose(result.height[result.covered], 0.05, atol=1e-5)
@@ -270,7 +297,9 @@ def _render_pair(low_mesh, high, normal_map, size=(120, 90), reference_map=None,
     if high is not None:
         reference = render(Scene("high", camera, high, None, light, material), **options)
     else:
-        reference = render(Scene("exact", camera, reference_mesh or low_mesh, reference_map, light, material), **options)
+        reference = render(
+            Scene("exact", camera, reference_mesh or low_mesh, reference_map, light, material), **options
+        )
     baked = render(Scene("low", camera, low_mesh, normal_map, light, material), **options)
     inside = ndimage.binary_erosion((reference.coverage == 1) & (baked.coverage == 1), iterations=2)
     return np.abs(reference.image - baked.image).max(axis=2), inside, camera
@@ -280,8 +309,9 @@ def _hit_parameters(mesh, camera):
     from normaltools.raycast import build, cast
 
     origins, directions = camera.rays()
-    hits = cast(build(mesh.positions, mesh.indices, backend="opencl"), origins[:, :, 0], directions[:, :, 0],
-                backend="opencl")
+    hits = cast(
+        build(mesh.positions, mesh.indices, backend="opencl"), origins[:, :, 0], directions[:, :, 0], backend="opencl"
+    )
     x = origins[:, :, 0] + hits.t[..., None] * directions[:, :, 0]
     return np.arctan2(x[..., 1], x[..., 0]) / (2 * np.pi) % 1.0
 
@@ -345,10 +375,13 @@ def test_mirrored_uv_bakes_and_renders_without_a_seam():
     # no seam: along the mirror lines the baked map renders as the exact one does, as elsewhere
     assert error[mirror].max() < 0.01 and error[elsewhere].max() < 0.01
     low_lengyel, _ = mesh_with_tangents(low, "lengyel", backend="opencl")
-    error_l, inside_l, _ = _render_pair(low_lengyel, None, result.normals, reference_map=exact_map,
-                                        reference_mesh=low_mikk)
+    error_l, inside_l, _ = _render_pair(
+        low_lengyel, None, result.normals, reference_map=exact_map, reference_mesh=low_mikk
+    )
     line = mirror & inside_l
-    print("mirror line, Lengyel frames at render time: max", error_l[line].max(), "p95", np.percentile(error_l[line], 95))
+    print(
+        "mirror line, Lengyel frames at render time: max", error_l[line].max(), "p95", np.percentile(error_l[line], 95)
+    )
     assert error_l[line].max() > 0.05
 
 
@@ -361,8 +394,21 @@ def test_cli_bake_writes_the_map_and_height_in_one_transaction(tmp_path):
     write_mesh(tmp_path / "low.glb", low)
     write_mesh(tmp_path / "high.ply", high)
     out, height = tmp_path / "n.png", tmp_path / "h.exr"
-    argv = ["bake", str(tmp_path / "low.glb"), str(tmp_path / "high.ply"), str(out), "--size", "32",
-            "--front", "0.06", "--rear", "0.06", "--height-out", str(height), "-q"]
+    argv = [
+        "bake",
+        str(tmp_path / "low.glb"),
+        str(tmp_path / "high.ply"),
+        str(out),
+        "--size",
+        "32",
+        "--front",
+        "0.06",
+        "--rear",
+        "0.06",
+        "--height-out",
+        str(height),
+        "-q",
+    ]
     assert main(argv) == 0
     pixels = read_image(out)
     assert pixels.shape[:2] == (32, 32) and pixels.dtype == np.uint8
@@ -384,15 +430,60 @@ def test_cli_bake_torus_and_bad_input(tmp_path):
     rows, cols = np.mgrid[0:32, 0:64]
     write_image(tmp_path / "h.png", (32768 + 20000 * np.sin(cols / 64 * 2 * np.pi * 2)).astype(np.uint16))
     out = tmp_path / "n.png"
-    assert main(["bake-torus", str(out), "--height", str(tmp_path / "h.png"), "--displace", "0.02",
-                 "--size", "48", "--segments", "24", "12", "-q"]) == 0
+    assert (
+        main(
+            [
+                "bake-torus",
+                str(out),
+                "--height",
+                str(tmp_path / "h.png"),
+                "--displace",
+                "0.02",
+                "--size",
+                "48",
+                "--segments",
+                "24",
+                "12",
+                "-q",
+            ]
+        )
+        == 0
+    )
     assert read_image(out).shape[:2] == (48, 48)
     bad = tmp_path / "bad.png"
     assert main(["bake-torus", str(bad), "--height", str(tmp_path / "missing.png"), "--displace", "0.02"]) == 1
-    assert main(["bake-torus", str(bad), "--height", str(tmp_path / "h.png"), "--displace", "0.02",
-                 "--space", "object", "--y", "directx"]) == 2
-    assert main(["bake-torus", str(bad), "--height", str(tmp_path / "h.png"), "--displace", "0.02",
-                 "--height-out", str(tmp_path / "x.png")]) == 2
+    assert (
+        main(
+            [
+                "bake-torus",
+                str(bad),
+                "--height",
+                str(tmp_path / "h.png"),
+                "--displace",
+                "0.02",
+                "--space",
+                "object",
+                "--y",
+                "directx",
+            ]
+        )
+        == 2
+    )
+    assert (
+        main(
+            [
+                "bake-torus",
+                str(bad),
+                "--height",
+                str(tmp_path / "h.png"),
+                "--displace",
+                "0.02",
+                "--height-out",
+                str(tmp_path / "x.png"),
+            ]
+        )
+        == 2
+    )
     assert not bad.exists()
 
 
@@ -418,8 +509,10 @@ def test_raster_kernel_matches_reference(size):
 
     rng = np.random.default_rng(8)
     mesh = tessellate_torus(M, N, segments=(12, 6))
-    cases = [np.asarray(mesh.uv) * 0.8 + 0.1,  # an island sharing edges
-             rng.random((60, 2)) * 1.2 - 0.1]   # random overlapping triangles, some off the map
+    cases = [
+        np.asarray(mesh.uv) * 0.8 + 0.1,  # an island sharing edges
+        rng.random((60, 2)) * 1.2 - 0.1,
+    ]  # random overlapping triangles, some off the map
     faces = [np.asarray(mesh.indices), rng.integers(0, 60, (40, 3))]
     for uv, indices in zip(cases, faces):
         a = reference.rasterize_uv(uv, indices, *size)

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from comparison import assert_equal
 
 from normaltools import height_to_normal_map, read_image, write_image
 from normaltools.cli.main import main
-
-from comparison import assert_equal
 
 
 @pytest.fixture
@@ -17,8 +16,8 @@ def folder(tmp_path, rng):
     source.mkdir()
     for i in range(5):
         write_image(source / f"h{i}.png", rng.integers(0, 65536, size=(30 + i, 41), dtype=np.uint16))
-    (source / "h2b.png").write_bytes(b"\x89PNG\r\n\x1a\nbroken")   # fails in the middle of the batch
-    (source / "h4b.png").write_bytes(b"")                           # and near the end
+    (source / "h2b.png").write_bytes(b"\x89PNG\r\n\x1a\nbroken")  # fails in the middle of the batch
+    (source / "h4b.png").write_bytes(b"")  # and near the end
     return source
 
 

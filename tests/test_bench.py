@@ -58,8 +58,12 @@ def test_check_document_names_what_breaks_the_schema():
         (lambda d: d["workloads"]["w"].pop("charts"), "workloads.w: missing 'charts'"),
         (lambda d: d["workloads"]["w"]["timings"]["a"].pop("p90_s"), "timings.a: missing 'p90_s'"),
         (lambda d: d["workloads"]["w"]["timings"]["a"].update(median_s=0.0), "no positive time"),
-        (lambda d: d["workloads"]["w"]["charts"].append({"name": "x", "kind": "pie", "title": "", "x_label": "",
-                                                          "y_label": ""}), "unknown kind"),
+        (
+            lambda d: d["workloads"]["w"]["charts"].append(
+                {"name": "x", "kind": "pie", "title": "", "x_label": "", "y_label": ""}
+            ),
+            "unknown kind",
+        ),
     ):
         broken = copy.deepcopy(good)
         breaking(broken)
@@ -78,8 +82,7 @@ def test_timing_spread_is_min_median_and_p90_of_the_repeats():
 
 def test_interleaved_runs_contenders_round_robin_after_a_warm_up():
     calls = []
-    timed = harness.interleaved({"a": lambda: calls.append("a"), "b": lambda: calls.append("b")},
-                                repeats=3, warmup=1)
+    timed = harness.interleaved({"a": lambda: calls.append("a"), "b": lambda: calls.append("b")}, repeats=3, warmup=1)
     assert calls == ["a", "b"] * 4
     assert {name: len(samples) for name, samples in timed.items()} == {"a": 3, "b": 3}  # counts, not times
 
@@ -109,9 +112,18 @@ def test_pareto_front_of_a_closed_form_set():
 
 
 def test_tradeoff_chart_carries_its_front_and_drops_missing_points():
-    chart = harness.tradeoff_chart("n", "t", "x", "y", [
-        {"label": "fast", "x": 10.0, "y": 5.0}, {"label": "exact", "x": 1.0, "y": 0.1},
-        {"label": "worse", "x": 1.0, "y": 6.0}, {"label": "unmeasured", "x": None, "y": 1.0}])
+    chart = harness.tradeoff_chart(
+        "n",
+        "t",
+        "x",
+        "y",
+        [
+            {"label": "fast", "x": 10.0, "y": 5.0},
+            {"label": "exact", "x": 1.0, "y": 0.1},
+            {"label": "worse", "x": 1.0, "y": 6.0},
+            {"label": "unmeasured", "x": None, "y": 1.0},
+        ],
+    )
     assert chart["pareto"] == ["exact", "fast"]
     assert [p["label"] for p in chart["points"]] == ["fast", "exact", "worse"]
 
@@ -156,8 +168,24 @@ def test_quick_run_of_one_workload_writes_a_valid_document_and_charts(tmp_path, 
         assert (out / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert b"<svg" in (out / f"{name}.svg").read_bytes()[:1000]
     # --compare against itself: every contender "same"
-    assert main(["bench", "--quick", "--only", "tessellation", "--out", str(out), "--backend", "numpy",
-                 "--no-charts", "--compare", str(out / "bench.json")]) == 0
+    assert (
+        main(
+            [
+                "bench",
+                "--quick",
+                "--only",
+                "tessellation",
+                "--out",
+                str(out),
+                "--backend",
+                "numpy",
+                "--no-charts",
+                "--compare",
+                str(out / "bench.json"),
+            ]
+        )
+        == 0
+    )
     assert "compared with the run of" in capsys.readouterr().out
 
 
@@ -180,9 +208,9 @@ def test_missing_matplotlib_is_asked_for_by_name(tmp_path, capsys, monkeypatch):
 
 
 def test_settings_parse_numbers():
-    assert bench_cli.parse_settings(["height.size=64", "end_to_end.memory_size=0", "height.x=1.5",
-                                     "codec.name=abc"]) == {
-        "height": {"size": 64, "x": 1.5}, "end_to_end": {"memory_size": 0}, "codec": {"name": "abc"}}
+    assert bench_cli.parse_settings(
+        ["height.size=64", "end_to_end.memory_size=0", "height.x=1.5", "codec.name=abc"]
+    ) == {"height": {"size": 64, "x": 1.5}, "end_to_end": {"memory_size": 0}, "codec": {"name": "abc"}}
 
 
 def test_package_imports_without_matplotlib():
@@ -194,14 +222,64 @@ def test_scale_parts_are_chosen_by_settings_and_the_png_writers_agree(tmp_path, 
     """``--set scale.parts`` picks the parts (an unknown one, or ``stream`` without its size, is a
     usage error); the PNG part times every writer on each map, records its bytes, and has checked
     that every writer's file decodes to the map's pixels."""
-    assert main(["bench", "--only", "scale", "--set", "scale.parts=library,nothing", "--out", str(tmp_path),
-                 "--no-charts", "--backend", "numpy"]) == 2
+    assert (
+        main(
+            [
+                "bench",
+                "--only",
+                "scale",
+                "--set",
+                "scale.parts=library,nothing",
+                "--out",
+                str(tmp_path),
+                "--no-charts",
+                "--backend",
+                "numpy",
+            ]
+        )
+        == 2
+    )
     assert "unknown part nothing" in capsys.readouterr().err
-    assert main(["bench", "--only", "scale", "--set", "scale.parts=stream", "--out", str(tmp_path), "--no-charts",
-                 "--backend", "numpy"]) == 2
+    assert (
+        main(
+            [
+                "bench",
+                "--only",
+                "scale",
+                "--set",
+                "scale.parts=stream",
+                "--out",
+                str(tmp_path),
+                "--no-charts",
+                "--backend",
+                "numpy",
+            ]
+        )
+        == 2
+    )
     assert "scale.stream=SIZE" in capsys.readouterr().err
-    assert main(["bench", "--quick", "--only", "scale", "--set", "scale.parts=png", "--set", "scale.size=32",
-                 "--set", "scale.repeat=1", "--out", str(tmp_path), "--no-charts", "--backend", "numpy"]) == 0
+    assert (
+        main(
+            [
+                "bench",
+                "--quick",
+                "--only",
+                "scale",
+                "--set",
+                "scale.parts=png",
+                "--set",
+                "scale.size=32",
+                "--set",
+                "scale.repeat=1",
+                "--out",
+                str(tmp_path),
+                "--no-charts",
+                "--backend",
+                "numpy",
+            ]
+        )
+        == 0
+    )
     workload = harness.read_document((tmp_path / "bench.json").read_text(encoding="utf-8"))["workloads"]["scale"]
     maps = workload["figures"]["png"]["bytes"]
     assert {"grainy", "smooth"} <= set(maps)

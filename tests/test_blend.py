@@ -6,13 +6,12 @@ import os
 
 import numpy as np
 import pytest
+from comparison import assert_angles_below, assert_close, assert_equal
 
 import normaltools.blend as blend_module
 from normaltools import BLEND_METHODS, blend_normals, height_to_normal
 from normaltools.errors import InvalidDataError, UsageError
 from normaltools.vectors import angle_degrees
-
-from comparison import assert_angles_below, assert_close, assert_equal
 
 pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
 
@@ -37,10 +36,18 @@ def _flat(shape):
 
 
 @pytest.mark.parametrize("method", METHODS)
-@pytest.mark.parametrize("shape,detail_shape,tile", [
-    ((37, 53), (37, 53), (1, 1)), ((1, 1), (1, 1), (1, 1)), ((1, 9), (3, 2), (2, 1)),
-    ((8, 1), (5, 5), (1, 3)), ((24, 40), (7, 11), (2.5, 1.5)), ((12, 20), (4, 5), (4, 3)),
-], ids=["odd", "1x1", "1xN", "Nx1", "tiled-fractional", "tiled-aligned"])
+@pytest.mark.parametrize(
+    "shape,detail_shape,tile",
+    [
+        ((37, 53), (37, 53), (1, 1)),
+        ((1, 1), (1, 1), (1, 1)),
+        ((1, 9), (3, 2), (2, 1)),
+        ((8, 1), (5, 5), (1, 3)),
+        ((24, 40), (7, 11), (2.5, 1.5)),
+        ((12, 20), (4, 5), (4, 3)),
+    ],
+    ids=["odd", "1x1", "1xN", "Nx1", "tiled-fractional", "tiled-aligned"],
+)
 def test_kernel_matches_reference(queue, rng, method, shape, detail_shape, tile):
     base = rng.normal(size=shape + (3,)).astype(np.float32)  # any vectors: z < 0, unnormalized
     detail = rng.normal(size=detail_shape + (3,)).astype(np.float32)
@@ -176,9 +183,12 @@ def test_degenerate_texels_give_documented_results(backend, method):
     got = blend_normals(base, detail, method=method, backend=backend)
     assert np.isfinite(got).all()
     assert_close(np.linalg.norm(got, axis=-1), np.ones((1, 4)), atol=1e-6)
-    expected = blend_normals(np.array([[[0, 0, 1], [0, 0, 1], [1, 0, 0], [0, 0, 1]]], np.float32),
-                             np.array([[[0, 0, 1], [0, 0, 1], [0, 1, 0], [-1, 0, 0]]], np.float32),
-                             method=method, backend="numpy")
+    expected = blend_normals(
+        np.array([[[0, 0, 1], [0, 0, 1], [1, 0, 0], [0, 0, 1]]], np.float32),
+        np.array([[[0, 0, 1], [0, 0, 1], [0, 1, 0], [-1, 0, 0]]], np.float32),
+        method=method,
+        backend="numpy",
+    )
     assert_close(got, expected, atol=1e-6)
 
 

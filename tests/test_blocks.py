@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from comparison import assert_equal
 
 from normaltools.blocks import BLOCK_FORMATS, QUALITIES, decode_blocks, encode_blocks
 from normaltools.errors import InvalidDataError, UsageError
@@ -13,8 +14,6 @@ from normaltools.io.dds import write_dds
 from normaltools.io.textures import Texture
 from normaltools.reference import blocks as reference
 from normaltools.vectors import angle_degrees
-
-from comparison import assert_equal
 
 pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
 
@@ -30,9 +29,11 @@ def _random_field(rng, shape, spread=1.0):
 
 
 def _smooth_field(shape, amplitude=0.5):
-    r, c = np.mgrid[0:shape[0], 0:shape[1]]
-    v = np.stack([amplitude * np.sin(c / 9.0) * np.cos(r / 13.0), amplitude * np.cos(r / 7.0 + c / 31.0),
-                  np.ones(shape)], axis=-1)
+    r, c = np.mgrid[0 : shape[0], 0 : shape[1]]
+    v = np.stack(
+        [amplitude * np.sin(c / 9.0) * np.cos(r / 13.0), amplitude * np.cos(r / 7.0 + c / 31.0), np.ones(shape)],
+        axis=-1,
+    )
     return (v / np.linalg.norm(v, axis=-1, keepdims=True)).astype(np.float32)
 
 
@@ -102,8 +103,11 @@ def test_decoder_agrees_with_texture2ddecoder_within_one_code(rng, format):
     blocks = encode_blocks(_random_field(rng, shape), format=format, quality="normal", backend="numpy")
     data = blocks.tobytes()
     ours = reference.decode_channels(blocks, format=format, height=shape[0], width=shape[1])
-    decode = {"bc5": texture2ddecoder.decode_bc5, "bc3n": texture2ddecoder.decode_bc3,
-              "bc1": texture2ddecoder.decode_bc1}[format]
+    decode = {
+        "bc5": texture2ddecoder.decode_bc5,
+        "bc3n": texture2ddecoder.decode_bc3,
+        "bc1": texture2ddecoder.decode_bc1,
+    }[format]
     bgra = np.frombuffer(decode(data, shape[1], shape[0]), np.uint8).reshape(shape + (4,)).astype(np.float64)
     if format == "bc5":
         ours_codes, theirs = (ours + 1) * 127.5, bgra[:, :, [2, 1]]
@@ -118,14 +122,18 @@ def test_bc4_palettes_follow_the_d3d_rule():
     # r0 > r1: six exact interpolants; r0 <= r1: four, then the lowest and highest values.
     from normaltools.reference.blocks import bc4
 
-    assert np.allclose(bc4.palette(np.array([200]), np.array([60]), signed=False)[0],
-                       [200, 60, 180, 160, 140, 120, 100, 80])
-    assert np.allclose(bc4.palette(np.array([60]), np.array([200]), signed=False)[0],
-                       [60, 200, 88, 116, 144, 172, 0, 255])
-    assert np.allclose(bc4.palette(np.array([-128]), np.array([-127]), signed=True)[0],
-                       [-127, -127, -127, -127, -127, -127, -127, 127])  # −128 reads as −127
-    assert np.allclose(bc4.palette(np.array([70]), np.array([-70]), signed=True)[0],
-                       [70, -70, 50, 30, 10, -10, -30, -50])
+    assert np.allclose(
+        bc4.palette(np.array([200]), np.array([60]), signed=False)[0], [200, 60, 180, 160, 140, 120, 100, 80]
+    )
+    assert np.allclose(
+        bc4.palette(np.array([60]), np.array([200]), signed=False)[0], [60, 200, 88, 116, 144, 172, 0, 255]
+    )
+    assert np.allclose(
+        bc4.palette(np.array([-128]), np.array([-127]), signed=True)[0], [-127, -127, -127, -127, -127, -127, -127, 127]
+    )  # −128 reads as −127
+    assert np.allclose(
+        bc4.palette(np.array([70]), np.array([-70]), signed=True)[0], [70, -70, 50, 30, 10, -10, -30, -50]
+    )
 
 
 # --- exact blocks ---------------------------------------------------------------------------------
@@ -200,7 +208,9 @@ def _range_encoding_error(normals, format):
         t = n[:, :, axis] * scale + offset
         hi, lo = np.ceil(t.max(axis=1)), np.floor(t.min(axis=1))
         k = np.arange(8)
-        pal = np.where(k == 0, hi[:, None], np.where(k == 1, lo[:, None], ((8 - k) * hi[:, None] + (k - 1) * lo[:, None]) / 7))
+        pal = np.where(
+            k == 0, hi[:, None], np.where(k == 1, lo[:, None], ((8 - k) * hi[:, None] + (k - 1) * lo[:, None]) / 7)
+        )
         nearest = np.take_along_axis(pal, np.argmin(np.abs(t[:, :, None] - pal[:, None, :]), axis=2), axis=1)
         decoded.append(nearest / denominator if format == "bc5s" else nearest / denominator * 2 - 1)
     rebuilt = reference.rebuild_z(np.stack(decoded, axis=-1))
@@ -216,24 +226,33 @@ def test_every_block_at_normal_and_best_is_no_worse_than_the_range_encoding(queu
         for quality in ("normal", "best"):
             blocks = encode_blocks(normals, format=format, quality=quality, queue=queue)
             rebuilt = decode_blocks(blocks, format=format, height=64, width=64).astype(np.float64)
-            error = np.sum((reference.blocks_of(normals.astype(np.float64) - rebuilt).reshape(-1, 16, 3)) ** 2,
-                           axis=(1, 2))
+            error = np.sum(
+                (reference.blocks_of(normals.astype(np.float64) - rebuilt).reshape(-1, 16, 3)) ** 2, axis=(1, 2)
+            )
             worse = error > baseline * 1.02 + 1e-7
-            assert worse.mean() <= 0.02, f"{quality}: {worse.sum()} of {worse.size} blocks worse than the range encoding"
+            assert worse.mean() <= 0.02, (
+                f"{quality}: {worse.sum()} of {worse.size} blocks worse than the range encoding"
+            )
 
 
 # Measured angular error (mean, p99, max in degrees) of each format and quality on the test's
 # fields, with ≈ 10% room (asserted as the codec tests do; docs/blocks.md has the measurements).
 # The bump's rim is a crease (65° to flat within a texel): blocks across it carry the maxima.
 FIELD_BOUNDS = {
-    ("bc5", "fast", "smooth"): (0.46, 1.09, 1.25), ("bc5", "fast", "bump"): (0.43, 4.2, 6.8),
-    ("bc5", "normal", "smooth"): (0.39, 0.91, 1.03), ("bc5", "normal", "bump"): (0.30, 4.4, 5.3),
-    ("bc5", "best", "smooth"): (0.39, 0.91, 1.03), ("bc5", "best", "bump"): (0.28, 4.0, 5.2),
-    ("bc5s", "fast", "smooth"): (0.46, 1.07, 1.3), ("bc5s", "normal", "smooth"): (0.39, 0.89, 1.12),
+    ("bc5", "fast", "smooth"): (0.46, 1.09, 1.25),
+    ("bc5", "fast", "bump"): (0.43, 4.2, 6.8),
+    ("bc5", "normal", "smooth"): (0.39, 0.91, 1.03),
+    ("bc5", "normal", "bump"): (0.30, 4.4, 5.3),
+    ("bc5", "best", "smooth"): (0.39, 0.91, 1.03),
+    ("bc5", "best", "bump"): (0.28, 4.0, 5.2),
+    ("bc5s", "fast", "smooth"): (0.46, 1.07, 1.3),
+    ("bc5s", "normal", "smooth"): (0.39, 0.89, 1.12),
     ("bc5s", "best", "bump"): (0.24, 4.0, 5.2),
-    ("bc3n", "fast", "smooth"): (0.88, 2.3, 2.7), ("bc3n", "normal", "smooth"): (0.72, 2.1, 2.6),
+    ("bc3n", "fast", "smooth"): (0.88, 2.3, 2.7),
+    ("bc3n", "normal", "smooth"): (0.72, 2.1, 2.6),
     ("bc3n", "best", "bump"): (0.66, 5.0, 6.6),
-    ("bc1", "normal", "smooth"): (1.75, 5.5, 7.8), ("bc1", "normal", "bump"): (2.5, 7.9, 10.7),
+    ("bc1", "normal", "smooth"): (1.75, 5.5, 7.8),
+    ("bc1", "normal", "bump"): (2.5, 7.9, 10.7),
 }
 
 
@@ -241,11 +260,13 @@ FIELD_BOUNDS = {
 def test_angular_error_bounds_on_structured_fields(queue, format, quality, field):
     normals = _smooth_field((64, 60)) if field == "smooth" else _bump_field(64)
     blocks = encode_blocks(normals, format=format, quality=quality, queue=queue)
-    error = angle_degrees(normals, decode_blocks(blocks, format=format, height=normals.shape[0],
-                                                 width=normals.shape[1]))
+    error = angle_degrees(
+        normals, decode_blocks(blocks, format=format, height=normals.shape[0], width=normals.shape[1])
+    )
     mean, p99, largest = FIELD_BOUNDS[(format, quality, field)]
-    assert error.mean() <= mean and np.percentile(error, 99) <= p99 and error.max() <= largest, \
+    assert error.mean() <= mean and np.percentile(error, 99) <= p99 and error.max() <= largest, (
         f"mean {error.mean():.3f} p99 {np.percentile(error, 99):.3f} max {error.max():.3f}"
+    )
 
 
 def test_random_field_quality_order(queue, rng):
@@ -255,7 +276,7 @@ def test_random_field_quality_order(queue, rng):
     for quality in QUALITIES:
         blocks = encode_blocks(normals, format="bc5", quality=quality, queue=queue)
         error = angle_degrees(normals, decode_blocks(blocks, format="bc5", height=64, width=64))
-        rms[quality] = np.sqrt(np.mean(error ** 2))
+        rms[quality] = np.sqrt(np.mean(error**2))
     assert rms["best"] <= rms["normal"] <= rms["fast"], rms
     assert rms["normal"] <= 4.6, rms  # measured 4.2° on this noise field
 
@@ -269,8 +290,9 @@ def test_library_formats_round_trip_within_measured_bounds(format):
     assert error.mean() <= {"bc7": 1.0, "eac-rg11": 0.7, "astc4x4": 0.5}[format]
 
 
-@pytest.mark.parametrize("format,module", [("bc7", "etcpak"), ("astc4x4", "astc_encoder"),
-                                           ("eac-rg11", "texture2ddecoder")])
+@pytest.mark.parametrize(
+    "format,module", [("bc7", "etcpak"), ("astc4x4", "astc_encoder"), ("eac-rg11", "texture2ddecoder")]
+)
 def test_a_missing_library_names_the_extra(monkeypatch, format, module):
     import sys
 
@@ -288,8 +310,10 @@ def test_a_missing_library_names_the_extra(monkeypatch, format, module):
 @pytest.mark.parametrize("format", ["bc5", "bc5s", "bc3n", "bc1"])
 def test_degenerate_normals_give_finite_blocks(queue, format):
     # grazing (z = 0), below the plane (z < 0), zero vectors and over-long vectors
-    special = np.array([[1, 0, 0], [0, -1, 0], [0.6, 0.8, 0], [0.3, 0.3, -0.9], [0, 0, 0], [3, 4, 0],
-                        [0, 0, -1], [-1, -1, 1]], np.float32)
+    special = np.array(
+        [[1, 0, 0], [0, -1, 0], [0.6, 0.8, 0], [0.3, 0.3, -0.9], [0, 0, 0], [3, 4, 0], [0, 0, -1], [-1, -1, 1]],
+        np.float32,
+    )
     image = np.resize(special, (8, 8, 3))
     for quality in QUALITIES:
         blocks = encode_blocks(image, format=format, quality=quality, queue=queue)
@@ -319,7 +343,7 @@ BC4_FORMATS = ["bc4", "bc4s"]
 
 def _scalar_fields(rng, shape, signed):
     """Random, smooth and a near-constant field, in [0, 1] (UNORM) or [−1, 1] (SNORM)."""
-    r, c = np.mgrid[0:shape[0], 0:shape[1]]
+    r, c = np.mgrid[0 : shape[0], 0 : shape[1]]
     smooth = 0.5 + 0.45 * np.sin(c / 5.0) * np.cos(r / 7.0)
     fields = [rng.random(shape), smooth, 0.5 + 1e-3 * rng.standard_normal(shape)]
     return [(2 * f - 1 if signed else f).astype(np.float32) for f in fields]
@@ -377,8 +401,9 @@ def test_bc4_flat_two_value_and_extreme_blocks_are_exact(queue, rng, format, qua
     # encoder never writes −128, which would read as −127 too).
     signed = format == "bc4s"
     low, high = (-127, 127) if signed else (0, 255)
-    codes = [(low, low), (high, high), (low, high), (0, 0)] + [tuple(rng.integers(low, high, 2, endpoint=True))
-                                                            for _ in range(20)]
+    codes = [(low, low), (high, high), (low, high), (0, 0)] + [
+        tuple(rng.integers(low, high, 2, endpoint=True)) for _ in range(20)
+    ]
     checker = np.indices((4, 4)).sum(axis=0) % 2
     scale = 127.0 if signed else 255.0
     constant = np.concatenate([np.full((4, 4), a / scale) for a, _ in codes], axis=1).astype(np.float32)
@@ -399,8 +424,12 @@ def test_bc4_constant_off_grid_block_is_within_one_fourteenth_of_a_code(rng, for
     signed = format == "bc4s"
     values = rng.uniform(-0.99 if signed else 0.01, 0.99, size=40)
     image = np.concatenate([np.full((4, 4), v) for v in values], axis=1).astype(np.float32)
-    decoded = decode_blocks(encode_blocks(image, format=format, quality=quality, backend="numpy"), format=format,
-                            height=4, width=image.shape[1])
+    decoded = decode_blocks(
+        encode_blocks(image, format=format, quality=quality, backend="numpy"),
+        format=format,
+        height=4,
+        width=image.shape[1],
+    )
     assert np.abs(_bc4_codes(decoded, format) - _bc4_codes(image, format)).max() <= 1 / 14 + 1e-4
 
 
@@ -419,8 +448,12 @@ def test_bc4_block_of_palette_entries_is_reproduced(rng, format, quality):
         picks = np.concatenate([[0, 1], rng.integers(0, 8, 14)])
         blocks.append(entries[rng.permutation(picks)].reshape(4, 4) / scale)
     image = np.concatenate(blocks, axis=1).astype(np.float32)
-    decoded = decode_blocks(encode_blocks(image, format=format, quality=quality, backend="numpy"), format=format,
-                            height=4, width=image.shape[1])
+    decoded = decode_blocks(
+        encode_blocks(image, format=format, quality=quality, backend="numpy"),
+        format=format,
+        height=4,
+        width=image.shape[1],
+    )
     assert np.abs(decoded.astype(np.float64) - image).max() <= 2e-7
 
 
@@ -428,12 +461,14 @@ def _bc4_range_encoding_error(values, format):
     """Σ (v − v̂)² per block, in code units, of the plain encoding the test builds itself: endpoints
     at the codes just outside the block's range, each texel's nearest entry (docs/conventions.md)."""
     low, high = (-127, 127) if format == "bc4s" else (0, 255)
-    t = np.clip(_bc4_codes(reference.blocks_of(values[:, :, None].astype(np.float64)).reshape(-1, 16), format),
-                low, high)
+    t = np.clip(
+        _bc4_codes(reference.blocks_of(values[:, :, None].astype(np.float64)).reshape(-1, 16), format), low, high
+    )
     hi, lo = np.ceil(t.max(axis=1)), np.floor(t.min(axis=1))
     k = np.arange(8)
-    pal = np.where(k == 0, hi[:, None],
-                   np.where(k == 1, lo[:, None], ((8 - k) * hi[:, None] + (k - 1) * lo[:, None]) / 7))
+    pal = np.where(
+        k == 0, hi[:, None], np.where(k == 1, lo[:, None], ((8 - k) * hi[:, None] + (k - 1) * lo[:, None]) / 7)
+    )
     nearest = np.take_along_axis(pal, np.argmin(np.abs(t[:, :, None] - pal[:, None, :]), axis=2), axis=1)
     return np.sum((t - nearest) ** 2, axis=1)
 
@@ -448,7 +483,7 @@ def test_bc4_qualities_are_ordered_and_no_worse_than_the_range_encoding(queue, r
             blocks = encode_blocks(values, format=format, quality=quality, queue=queue)
             decoded = decode_blocks(blocks, format=format, height=64, width=64).astype(np.float64)
             difference = _bc4_codes(reference.blocks_of((decoded - values)[:, :, None]).reshape(-1, 16), format)
-            errors[quality] = np.sum(difference ** 2, axis=1)
+            errors[quality] = np.sum(difference**2, axis=1)
         slack = 1e-3  # float32 code arithmetic
         assert (errors["fast"] <= _bc4_range_encoding_error(values, format) + slack).all()
         assert (errors["normal"] <= errors["fast"] + slack).all()
@@ -465,8 +500,9 @@ BC4_SMOOTH_RMS = {"bc4": (1.94, 1.80, 1.77), "bc4s": (1.93, 1.79, 1.76)}
 def test_bc4_error_on_a_smooth_field_within_measured_bounds(queue, rng, format):
     values = _scalar_fields(rng, (64, 60), format == "bc4s")[1]
     for quality, bound in zip(QUALITIES, BC4_SMOOTH_RMS[format]):
-        decoded = decode_blocks(encode_blocks(values, format=format, quality=quality, queue=queue), format=format,
-                                height=64, width=60)
+        decoded = decode_blocks(
+            encode_blocks(values, format=format, quality=quality, queue=queue), format=format, height=64, width=60
+        )
         rms = np.sqrt(np.mean((_bc4_codes(decoded, format) - _bc4_codes(values, format)) ** 2))
         assert rms <= bound, f"{quality}: {rms:.3f} codes"
 
@@ -476,10 +512,12 @@ def test_bc4_refuses_normals_nan_and_clamps_the_range():
         encode_blocks(np.zeros((4, 4, 3)), format="bc4", backend="numpy")
     with pytest.raises(InvalidDataError, match="NaN"):
         encode_blocks(np.full((4, 4), np.nan), format="bc4s", backend="numpy")
-    high = decode_blocks(encode_blocks(np.full((4, 4), 3.0), format="bc4", backend="numpy"), format="bc4", height=4,
-                         width=4)
-    low = decode_blocks(encode_blocks(np.full((4, 4), -3.0), format="bc4s", backend="numpy"), format="bc4s",
-                        height=4, width=4)
+    high = decode_blocks(
+        encode_blocks(np.full((4, 4), 3.0), format="bc4", backend="numpy"), format="bc4", height=4, width=4
+    )
+    low = decode_blocks(
+        encode_blocks(np.full((4, 4), -3.0), format="bc4s", backend="numpy"), format="bc4s", height=4, width=4
+    )
     assert (high == 1).all() and (low == -1).all()
     with pytest.raises(InvalidDataError, match=r"\(H, W, 3\)"):
         encode_blocks(np.zeros((4, 4)), format="bc5", backend="numpy")

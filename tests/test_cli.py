@@ -13,12 +13,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from comparison import assert_angles_below, assert_close, assert_equal
 
 from normaltools import decode_normals, height_to_normal_map, read_image, write_image
 from normaltools.cli.main import main
 from normaltools.height_filters import HEIGHT_FILTERS
-
-from comparison import assert_angles_below, assert_close, assert_equal
 
 
 @pytest.fixture
@@ -43,12 +42,15 @@ def test_converts_with_default_name_and_options(height_png, capsys):
     assert "bump_normal.png" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("arguments,name,dtype,channels", [
-    (["--bits", "16"], "bump_normal.png", np.uint16, 3),
-    (["--bits", "half"], "bump_normal.exr", np.float16, 3),
-    (["--bits", "float", "--y", "directx"], "bump_normal.exr", np.float32, 3),
-    (["--encoding", "oct", "--bits", "16"], "bump_normal.png", np.uint16, 3),
-])
+@pytest.mark.parametrize(
+    "arguments,name,dtype,channels",
+    [
+        (["--bits", "16"], "bump_normal.png", np.uint16, 3),
+        (["--bits", "half"], "bump_normal.exr", np.float16, 3),
+        (["--bits", "float", "--y", "directx"], "bump_normal.exr", np.float32, 3),
+        (["--encoding", "oct", "--bits", "16"], "bump_normal.png", np.uint16, 3),
+    ],
+)
 def test_storage_choices(height_png, arguments, name, dtype, channels):
     assert main(["height2normal", str(height_png), *arguments, "-q"]) == 0
     written = read_image(height_png.with_name(name))
@@ -57,12 +59,33 @@ def test_storage_choices(height_png, arguments, name, dtype, channels):
 
 def test_every_option_reaches_the_library(height_png, tmp_path):
     out = tmp_path / "n.tif"
-    arguments = ["--strength", "3.5", "--filter", "scharr", "--border", "mirror", "--y", "directx",
-                 "--invert-height", "--backend", "numpy", "--encoding", "xy"]
+    arguments = [
+        "--strength",
+        "3.5",
+        "--filter",
+        "scharr",
+        "--border",
+        "mirror",
+        "--y",
+        "directx",
+        "--invert-height",
+        "--backend",
+        "numpy",
+        "--encoding",
+        "xy",
+    ]
     assert main(["height2normal", str(height_png), str(out), *arguments]) == 0
     written = read_image(out)
-    expected = height_to_normal_map(read_image(height_png), strength=3.5, filter="scharr", border="mirror",
-                                    y="directx", invert_height=True, encoding="xy", backend="numpy")
+    expected = height_to_normal_map(
+        read_image(height_png),
+        strength=3.5,
+        filter="scharr",
+        border="mirror",
+        y="directx",
+        invert_height=True,
+        encoding="xy",
+        backend="numpy",
+    )
     assert_equal(written[:, :, :2], expected)
     assert (written[:, :, 2] == 0).all()  # two-channel encodings: B = 0
     decoded = decode_normals(written[:, :, :2], encoding="xy")
@@ -93,15 +116,18 @@ def test_folder_input_skips_earlier_outputs(tmp_path, height_png):
     assert sorted(p.name for p in out_dir.iterdir()) == ["bump_normal.png", "second_normal.png"]
 
 
-@pytest.mark.parametrize("arguments,message", [
-    (["--strength", "nan"], "strength must be finite"),
-    (["{tmp}/out.png", "--bits", "half"], "cannot store half"),
-    (["{input}"], "overwrite the input"),
-    (["{tmp}/extra.png", "{tmp}/more.png"], "--out-dir"),
-    (["--out-dir", "{input}"], "not a folder"),
-    (["--out-dir", "{tmp}/nowhere", "--bits", "half", "--format", "bc5"], "--bits"),
-    (["{tmp}/out"], "give the output an extension"),
-])
+@pytest.mark.parametrize(
+    "arguments,message",
+    [
+        (["--strength", "nan"], "strength must be finite"),
+        (["{tmp}/out.png", "--bits", "half"], "cannot store half"),
+        (["{input}"], "overwrite the input"),
+        (["{tmp}/extra.png", "{tmp}/more.png"], "--out-dir"),
+        (["--out-dir", "{input}"], "not a folder"),
+        (["--out-dir", "{tmp}/nowhere", "--bits", "half", "--format", "bc5"], "--bits"),
+        (["{tmp}/out"], "give the output an extension"),
+    ],
+)
 def test_usage_errors_exit_2_and_write_nothing(tmp_path, height_png, capsys, arguments, message):
     arguments = [a.format(tmp=tmp_path, input=height_png) for a in arguments]
     before = sorted(p.name for p in tmp_path.iterdir())
@@ -230,8 +256,9 @@ def test_installed_script_and_module(height_png, tmp_path):
     bad = subprocess.run([script, "height2normal", str(tmp_path / "missing.png")], capture_output=True, text=True)
     assert bad.returncode == 1 and "file not found" in bad.stderr and "Traceback" not in bad.stderr
     # from a folder outside the checkout, so that ``-m`` finds the installed package
-    helped = subprocess.run([sys.executable, "-m", "normaltools", "--help"], capture_output=True, text=True,
-                            cwd=tmp_path)
+    helped = subprocess.run(
+        [sys.executable, "-m", "normaltools", "--help"], capture_output=True, text=True, cwd=tmp_path
+    )
     assert helped.returncode == 0 and "height2normal" in helped.stdout
 
 
@@ -316,8 +343,11 @@ def _angles(a, b):
         ([], {}, "rgb", "8"),
         (["--strength", "2.5", "--bits", "16"], {"strength": 2.5}, "rgb", "16"),
         (["--strength=-3", "--bits", "16"], {"strength": -3.0}, "rgb", "16"),
-        *[(["--filter", name, "--bits", "16"], {"filter": name}, "rgb", "16")
-          for name in HEIGHT_FILTERS if name != "sobel3"],  # sobel3: the default, the first case
+        *[
+            (["--filter", name, "--bits", "16"], {"filter": name}, "rgb", "16")
+            for name in HEIGHT_FILTERS
+            if name != "sobel3"
+        ],  # sobel3: the default, the first case
         (["--y", "directx", "--bits", "16"], {"y": "directx"}, "rgb", "16"),
         (["--invert-height", "--bits", "16"], {"invert": True}, "rgb", "16"),
         (["--bits", "half"], {}, "rgb", "half"),
@@ -329,8 +359,24 @@ def _angles(a, b):
         (["--encoding", "xy", "--bits", "half"], {}, "xy", "half"),
         (["--backend", "numpy", "--bits", "16"], {}, "rgb", "16"),
         (["--backend", "opencl", "--bits", "16", "--filter", "sobel5"], {"filter": "sobel5"}, "rgb", "16"),
-        (["--strength", "1", "--filter", "prewitt", "--y", "directx", "--invert-height", "--encoding", "oct",
-          "--bits", "float"], {"strength": 1.0, "filter": "prewitt", "y": "directx", "invert": True}, "oct", "float"),
+        (
+            [
+                "--strength",
+                "1",
+                "--filter",
+                "prewitt",
+                "--y",
+                "directx",
+                "--invert-height",
+                "--encoding",
+                "oct",
+                "--bits",
+                "float",
+            ],
+            {"strength": 1.0, "filter": "prewitt", "y": "directx", "invert": True},
+            "oct",
+            "float",
+        ),
     ],
     ids=lambda v: " ".join(v) if isinstance(v, list) else None,
 )
@@ -359,12 +405,31 @@ def test_border_option_decides_the_edge_texels(tmp_path, border, slope_at_column
     ramp = np.broadcast_to((np.arange(WIDTH) * k).astype(np.float32), (HEIGHT, WIDTH)).copy()
     source = write_image(tmp_path / "ramp.tif", ramp)
     out = tmp_path / "n.exr"
-    assert main(["height2normal", str(source), str(out), "-q", "--filter", "sobel5", "--border", border,
-                 "--strength", "4", "--bits", "float"]) == 0
+    assert (
+        main(
+            [
+                "height2normal",
+                str(source),
+                str(out),
+                "-q",
+                "--filter",
+                "sobel5",
+                "--border",
+                border,
+                "--strength",
+                "4",
+                "--bits",
+                "float",
+            ]
+        )
+        == 0
+    )
     n = decode_written(read_image(out), "rgb")
+
     def normal(slope):
         v = np.array([-4 * slope, 0.0, 1.0])
         return v / np.linalg.norm(v)
+
     assert _angles(n[:, 0], np.broadcast_to(normal(slope_at_column_0 * k), (HEIGHT, 3))).max() < 1e-4
     assert _angles(n[:, 2:-2], np.broadcast_to(normal(k), (HEIGHT, WIDTH - 4, 3))).max() < 1e-4
 
@@ -372,17 +437,32 @@ def test_border_option_decides_the_edge_texels(tmp_path, border, slope_at_column
 @pytest.mark.parametrize(
     "channel,a,b",
     # R holds sin(w c) only, G sin(v r) only, B 0.25, alpha 0.5 sin(w c) + 0.5 sin(v r)
-    [("r", 1.0, 0.0), ("g", 0.0, 1.0), ("b", 0.0, 0.0), ("a", 0.5, 0.5),
-     ("luminance", 0.2126, 0.7152), ("average", 1 / 3, 1 / 3)],
+    [
+        ("r", 1.0, 0.0),
+        ("g", 0.0, 1.0),
+        ("b", 0.0, 0.0),
+        ("a", 0.5, 0.5),
+        ("luminance", 0.2126, 0.7152),
+        ("average", 1 / 3, 1 / 3),
+    ],
 )
 def test_channel_option_picks_the_height(tmp_path, channel, a, b):
     rows, cols = np.mgrid[0:HEIGHT, 0:WIDTH].astype(np.float64)
-    image = np.stack([np.sin(W * cols), np.sin(V * rows), np.full(cols.shape, 0.25),
-                      0.5 * np.sin(W * cols) + 0.5 * np.sin(V * rows)], axis=-1).astype(np.float32)
+    image = np.stack(
+        [
+            np.sin(W * cols),
+            np.sin(V * rows),
+            np.full(cols.shape, 0.25),
+            0.5 * np.sin(W * cols) + 0.5 * np.sin(V * rows),
+        ],
+        axis=-1,
+    ).astype(np.float32)
     source = write_image(tmp_path / "rgba.tif", image)
     out = tmp_path / "n.exr"
-    assert main(["height2normal", str(source), str(out), "-q", "--channel", channel, "--bits", "float",
-                 "--strength", "2"]) == 0
+    assert (
+        main(["height2normal", str(source), str(out), "-q", "--channel", channel, "--bits", "float", "--strength", "2"])
+        == 0
+    )
     expected = expected_normals(strength=2.0, a=a, b=b)
     assert _angles(decode_written(read_image(out), "rgb"), expected).max() < 1e-3
 
@@ -404,14 +484,35 @@ def test_replace_nonfinite_uses_the_value(tmp_path, value):
     heights[10, 12] = np.nan
     source = write_image(tmp_path / "hole.tif", heights)
     out = tmp_path / "n.exr"
-    assert main(["height2normal", str(source), str(out), "-q", "--replace-nonfinite", str(value),
-                 "--filter", "central", "--strength", "1", "--bits", "float"]) == 0
+    assert (
+        main(
+            [
+                "height2normal",
+                str(source),
+                str(out),
+                "-q",
+                "--replace-nonfinite",
+                str(value),
+                "--filter",
+                "central",
+                "--strength",
+                "1",
+                "--bits",
+                "float",
+            ]
+        )
+        == 0
+    )
     n = decode_written(read_image(out), "rgb")
     expected = np.zeros((HEIGHT, WIDTH, 3))
     expected[..., 2] = 1
     # n.x = −∂h/∂col: left of the spike +value/2 uphill → −value/2; right of it +value/2
-    for (r, c), (nx, ny) in {(10, 11): (-value / 2, 0), (10, 13): (value / 2, 0),
-                              (9, 12): (0, value / 2), (11, 12): (0, -value / 2)}.items():
+    for (r, c), (nx, ny) in {
+        (10, 11): (-value / 2, 0),
+        (10, 13): (value / 2, 0),
+        (9, 12): (0, value / 2),
+        (11, 12): (0, -value / 2),
+    }.items():
         v = np.array([nx, ny, 1.0])
         expected[r, c] = v / np.linalg.norm(v)
     assert _angles(n, expected).max() < 1e-4
@@ -430,8 +531,7 @@ def test_quiet_prints_nothing_and_keep_extension_names_outputs(tmp_path, capsys)
     second = write_image(tmp_path / "good.jpg", (sinusoid_heights() * 100 + 128).astype(np.uint8))
     out_dir = tmp_path / "out"
     out_dir.mkdir()
-    assert main(["height2normal", str(first), str(second), "--out-dir", str(out_dir), "--keep-extension",
-                 "-q"]) == 0
+    assert main(["height2normal", str(first), str(second), "--out-dir", str(out_dir), "--keep-extension", "-q"]) == 0
     assert capsys.readouterr() == ("", "")
     assert sorted(p.name for p in out_dir.iterdir()) == ["good_jpg_normal.png", "good_png_normal.png"]
     assert_equal(read_image(out_dir / "good_png_normal.png"), height_to_normal_map(read_image(first)))
@@ -526,8 +626,7 @@ def test_progress_bar_on_a_terminal_only(tmp_path, height_png):
     # A terminal has a size (a fresh pty is 0 × 0, where tqdm draws nothing): 24 rows, 80 columns.
     fcntl.ioctl(secondary, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 80, 0, 0))
     try:
-        process = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                   stderr=secondary)
+        process = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=secondary)
         os.close(secondary)
         secondary = None
         drawn = b""
@@ -554,9 +653,12 @@ def test_progress_bar_on_a_terminal_only(tmp_path, height_png):
 
 #: docs/conventions.md's face table, written here again: direction through (sc, tc) of each face.
 CUBE_FACES = [
-    lambda sc, tc: (np.ones_like(sc), -tc, -sc), lambda sc, tc: (-np.ones_like(sc), -tc, sc),
-    lambda sc, tc: (sc, np.ones_like(sc), tc), lambda sc, tc: (sc, -np.ones_like(sc), -tc),
-    lambda sc, tc: (sc, -tc, np.ones_like(sc)), lambda sc, tc: (-sc, -tc, -np.ones_like(sc)),
+    lambda sc, tc: (np.ones_like(sc), -tc, -sc),
+    lambda sc, tc: (-np.ones_like(sc), -tc, sc),
+    lambda sc, tc: (sc, np.ones_like(sc), tc),
+    lambda sc, tc: (sc, -np.ones_like(sc), -tc),
+    lambda sc, tc: (sc, -tc, np.ones_like(sc)),
+    lambda sc, tc: (-sc, -tc, -np.ones_like(sc)),
 ]
 
 
@@ -572,7 +674,8 @@ def _reported_max(printed):
 
 
 @pytest.mark.parametrize(  # NumPy measures the reported error slowly (10^6 lookups): one case
-    "backend,storage", [("numpy", "unorm8"), ("opencl", "unorm8"), ("opencl", "unorm16"), ("opencl", "float")])
+    "backend,storage", [("numpy", "unorm8"), ("opencl", "unorm8"), ("opencl", "unorm16"), ("opencl", "float")]
+)
 def test_cubemap_size_storage_and_backend_give_the_closed_form_texels(tmp_path, capsys, backend, storage):
     if backend == "opencl" and os.environ.get("NORMALTOOLS_TEST_NO_OPENCL") == "1":
         pytest.skip("NORMALTOOLS_TEST_NO_OPENCL=1: OpenCL tests not run")
@@ -601,8 +704,10 @@ def test_cubemap_encoding_is_a_deprecated_alias_of_storage(tmp_path, capsys):
     new, old = tmp_path / "new.ktx", tmp_path / "old.ktx"
     assert main(["cubemap", str(new), "--size", "4", "--storage", "half", "--backend", "numpy"]) == 0
     assert "deprecated" not in capsys.readouterr().err
-    assert main(["cubemap", str(old), "--size", "4", "--encoding", "snorm8", "--encoding", "half",
-                 "--backend", "numpy"]) == 0
+    assert (
+        main(["cubemap", str(old), "--size", "4", "--encoding", "snorm8", "--encoding", "half", "--backend", "numpy"])
+        == 0
+    )
     printed = capsys.readouterr()
     assert old.read_bytes() == new.read_bytes()
     assert printed.err.count("--encoding is deprecated") == 1 and "use --storage" in printed.err
@@ -678,14 +783,31 @@ def test_cubemap_layout_option_arranges_the_faces(tmp_path):
 def test_cubemap_max_error_and_max_size(tmp_path, capsys):
     from normaltools.io.cubemap import read_ktx_cubemap
 
-    assert main(["cubemap", str(tmp_path / "a.ktx"), "--max-error", "4", "--filter", "nearest",
-                 "--encoding", "float"]) == 0
+    assert (
+        main(["cubemap", str(tmp_path / "a.ktx"), "--max-error", "4", "--filter", "nearest", "--encoding", "float"])
+        == 0
+    )
     printed = capsys.readouterr().out
     size = read_ktx_cubemap(tmp_path / "a.ktx").shape[1]
     # nearest: max = atan(sqrt(2)/N) <= 4° first at N = ceil(sqrt(2)/tan 4°) = 21
     assert size == math.ceil(math.sqrt(2) / math.tan(math.radians(4))) and _reported_max(printed) <= 4
-    assert main(["cubemap", str(tmp_path / "b.ktx"), "--max-error", "4", "--filter", "nearest",
-                 "--encoding", "float", "--max-size", str(size - 1)]) == 2
+    assert (
+        main(
+            [
+                "cubemap",
+                str(tmp_path / "b.ktx"),
+                "--max-error",
+                "4",
+                "--filter",
+                "nearest",
+                "--encoding",
+                "float",
+                "--max-size",
+                str(size - 1),
+            ]
+        )
+        == 2
+    )
     assert f"no face size up to {size - 1}" in capsys.readouterr().err
 
 
@@ -718,8 +840,22 @@ def _run_torus(tmp_path, *arguments, name="t.glb"):
 def test_torus_radii_segments_uv_and_backend(tmp_path, capsys, backend):
     if backend == "opencl" and os.environ.get("NORMALTOOLS_TEST_NO_OPENCL") == "1":
         pytest.skip("NORMALTOOLS_TEST_NO_OPENCL=1: OpenCL tests not run")
-    mesh = _run_torus(tmp_path, "--major", "2", "--minor", "0.5", "--segments", "12", "6",
-                      "--uv-scale", "-3", "2", "--backend", backend, "-q").mesh
+    mesh = _run_torus(
+        tmp_path,
+        "--major",
+        "2",
+        "--minor",
+        "0.5",
+        "--segments",
+        "12",
+        "6",
+        "--uv-scale",
+        "-3",
+        "2",
+        "--backend",
+        backend,
+        "-q",
+    ).mesh
     assert capsys.readouterr().out == ""  # -q
     assert mesh.vertex_count == 13 * 7 and mesh.triangle_count == 2 * 12 * 6
     assert _torus_distance(mesh.positions, 2.0, 0.5).max() < 1e-6
@@ -749,8 +885,9 @@ def test_torus_height_displace_and_channel(tmp_path, capsys, channel, fraction):
     image = np.zeros((16, 32, 3), np.uint8)
     image[..., 0] = 255
     height = write_image(tmp_path / "red.png", image)
-    mesh = _run_torus(tmp_path, "--segments", "16", "8", "--height", str(height), "--displace", "0.1",
-                      "--channel", channel, "-q").mesh
+    mesh = _run_torus(
+        tmp_path, "--segments", "16", "8", "--height", str(height), "--displace", "0.1", "--channel", channel, "-q"
+    ).mesh
     assert _torus_distance(mesh.positions, 1.0, 0.25 + 0.1 * fraction).max() < 2e-6
     normal, _ = _torus_frame(mesh.uv[:, 0], mesh.uv[:, 1])
     assert_close(mesh.normals, normal, atol=2e-6)  # --normals exact: the closed form
@@ -765,10 +902,23 @@ def test_torus_no_prefilter_samples_what_prefiltering_blurs(tmp_path):
     height = write_image(tmp_path / "checker.png", (((rows + cols) % 2) * 255).astype(np.uint8))
     deviation = {}
     for flag in ([], ["--no-prefilter"]):
-        mesh = _run_torus(tmp_path, "--segments", "16", "8", "--uv-scale", "0.625", "0.625", "--height",
-                          str(height), "--displace", "0.1", "-q", *flag, name=f"t{len(flag)}.glb").mesh
-        displacement = np.hypot(np.hypot(mesh.positions[:, 0], mesh.positions[:, 1]) - 1.0,
-                                mesh.positions[:, 2]) - 0.25
+        mesh = _run_torus(
+            tmp_path,
+            "--segments",
+            "16",
+            "8",
+            "--uv-scale",
+            "0.625",
+            "0.625",
+            "--height",
+            str(height),
+            "--displace",
+            "0.1",
+            "-q",
+            *flag,
+            name=f"t{len(flag)}.glb",
+        ).mesh
+        displacement = np.hypot(np.hypot(mesh.positions[:, 0], mesh.positions[:, 1]) - 1.0, mesh.positions[:, 2]) - 0.25
         deviation[bool(flag)] = float(np.abs(displacement / 0.1 - 0.5).max())
     assert deviation[False] < 0.01
     assert deviation[True] == pytest.approx(1 / 18, rel=1e-3)
@@ -802,8 +952,22 @@ def test_torus_normal_map_bump_out_and_lengyel_tangents(tmp_path, capsys):
     flat = write_image(tmp_path / "flat.png", np.full((8, 8), 200, np.uint8))
     texture = write_image(tmp_path / "nm.png", np.full((8, 8, 3), (128, 128, 255), np.uint8))
     bump = tmp_path / "bump.glb"
-    result = _run_torus(tmp_path, "--segments", "64", "32", "--height", str(flat), "--displace", "0.05",
-                        "--normal-map", str(texture), "--bump-out", str(bump), "--tangents", "lengyel")
+    result = _run_torus(
+        tmp_path,
+        "--segments",
+        "64",
+        "32",
+        "--height",
+        str(flat),
+        "--displace",
+        "0.05",
+        "--normal-map",
+        str(texture),
+        "--bump-out",
+        str(bump),
+        "--tangents",
+        "lengyel",
+    )
     printed = capsys.readouterr().out
     assert "Lengyel tangents" in printed and str(bump) in printed
     assert result.normal_texture == texture.read_bytes() and result.normal_texture_mime == "image/png"
@@ -844,9 +1008,22 @@ def test_torus_peak_memory_stays_within_three_meshes(tmp_path):
     child = "import sys; from normaltools.cli.main import main; sys.exit(main(sys.argv[1:]))"
 
     def peak(segments):
-        run = subprocess.Popen([sys.executable, "-c", child, "torus", str(tmp_path / "t.ply"), "--overwrite",
-                                "--segments", *map(str, segments), "--backend", "numpy", "-q"],
-                               cwd=tmp_path)  # outside the checkout: the installed package
+        run = subprocess.Popen(
+            [
+                sys.executable,
+                "-c",
+                child,
+                "torus",
+                str(tmp_path / "t.ply"),
+                "--overwrite",
+                "--segments",
+                *map(str, segments),
+                "--backend",
+                "numpy",
+                "-q",
+            ],
+            cwd=tmp_path,
+        )  # outside the checkout: the installed package
         _, status, usage = os.wait4(run.pid, 0)
         assert os.waitstatus_to_exitcode(status) == 0
         return usage.ru_maxrss * 1024

@@ -9,11 +9,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from comparison import assert_close
 
 from normaltools import blend_normals, decode_normals, height_to_normal_map, read_image, write_image
 from normaltools.cli.main import main
-
-from comparison import assert_close
 
 
 @pytest.fixture
@@ -21,8 +20,10 @@ def maps(tmp_path):
     rows, cols = np.mgrid[0:40, 0:56]
     h = (np.sin(2 * np.pi * cols / 28) * np.sin(2 * np.pi * rows / 20) + 1) / 2
     base = write_image(tmp_path / "base.png", height_to_normal_map(h.astype(np.float32), strength=4))
-    detail = write_image(tmp_path / "detail.png",
-                         height_to_normal_map(np.random.default_rng(0).random((8, 8)).astype(np.float32), strength=2))
+    detail = write_image(
+        tmp_path / "detail.png",
+        height_to_normal_map(np.random.default_rng(0).random((8, 8)).astype(np.float32), strength=2),
+    )
     directx = write_image(tmp_path / "dx.png", height_to_normal_map(h.astype(np.float32), strength=4, y="directx"))
     return tmp_path, base, detail, directx, h
 
@@ -110,8 +111,23 @@ def test_commands_read_every_encoding(tmp_path, encoding):
     if stored.shape[2] == 2:
         stored = np.concatenate([stored, np.zeros_like(stored[:, :, :1])], axis=2)
     path = write_image(tmp_path / "n.png", stored)
-    assert main(["normal2height", str(path), str(tmp_path / "h.exr"), "--encoding", encoding,
-                 "--strength", "4", "--filter", "sobel3", "-q"]) == 0
+    assert (
+        main(
+            [
+                "normal2height",
+                str(path),
+                str(tmp_path / "h.exr"),
+                "--encoding",
+                encoding,
+                "--strength",
+                "4",
+                "--filter",
+                "sobel3",
+                "-q",
+            ]
+        )
+        == 0
+    )
     heights = read_image(tmp_path / "h.exr")[:, :, 0]
     assert_close(heights, h - h.mean(), atol=2e-3)
     assert main(["curvature", str(path), str(tmp_path / "k.exr"), "--encoding", encoding, "-q"]) == 0

@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from comparison import assert_angles_below, assert_close, assert_equal
 
 from normaltools import decode_normals, encode_normals
 from normaltools.errors import InvalidDataError, UsageError
 from normaltools.vectors import angle_degrees
-
-from comparison import assert_angles_below, assert_close, assert_equal
 
 pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
 
@@ -42,8 +41,14 @@ def _special_directions():
 # rgb and oct cover the sphere; xy the upper hemisphere (tangent space), split by z since its
 # error grows at grazing angles.
 BOUNDS = {
-    ("rgb", 8): (0.40, 0.18), ("rgb", 16): (0.002, 0.001), ("rgb", "half"): (0.06, 0.02), ("rgb", "float"): (1e-4, 1e-5),
-    ("oct", 8): (0.65, 0.33), ("oct", 16): (0.003, 0.0013), ("oct", "half"): (0.15, 0.035), ("oct", "float"): (1e-4, 1e-5),
+    ("rgb", 8): (0.40, 0.18),
+    ("rgb", 16): (0.002, 0.001),
+    ("rgb", "half"): (0.06, 0.02),
+    ("rgb", "float"): (1e-4, 1e-5),
+    ("oct", 8): (0.65, 0.33),
+    ("oct", 16): (0.003, 0.0013),
+    ("oct", "half"): (0.15, 0.035),
+    ("oct", "float"): (1e-4, 1e-5),
 }
 
 
@@ -60,8 +65,9 @@ def test_round_trip_error_bounds(compute, rng, encoding, bits):
     assert error.mean() <= mean, f"mean error {error.mean():.4f}°"
 
 
-@pytest.mark.parametrize("bits,bounds", [(8, [(0.5, 0.7), (0.2, 1.7), (0.0, 6.5)]),
-                                         (16, [(0.5, 0.003), (0.2, 0.01), (0.0, 0.4)])])
+@pytest.mark.parametrize(
+    "bits,bounds", [(8, [(0.5, 0.7), (0.2, 1.7), (0.0, 6.5)]), (16, [(0.5, 0.003), (0.2, 0.01), (0.0, 0.4)])]
+)
 def test_xy_error_grows_at_grazing_angles(compute, rng, bits, bounds):
     normals = _sphere(rng, 200_000, hemisphere=True)
     decoded = decode_normals(encode_normals(normals, encoding="xy", bits=bits, **compute), encoding="xy", **compute)
@@ -193,7 +199,9 @@ def test_octahedral_folds_and_axes(queue, backend):
     kwargs = dict(queue=queue) if backend == "opencl" else dict(backend="numpy")
     directions = _special_directions()
     for bits in (8, 16):
-        decoded = decode_normals(encode_normals(directions, encoding="oct", bits=bits, **kwargs), encoding="oct", **kwargs)
+        decoded = decode_normals(
+            encode_normals(directions, encoding="oct", bits=bits, **kwargs), encoding="oct", **kwargs
+        )
         assert angle_degrees(directions, decoded).max() < (0.65 if bits == 8 else 0.003)
     down = encode_normals(np.float32([[0, 0, -1]]), encoding="oct", bits="float", **kwargs)
     assert_close(decode_normals(down, encoding="oct", **kwargs), np.float32([[0, 0, -1]]), atol=1e-6)
@@ -243,11 +251,11 @@ def test_byte_order_of_stored_normals(queue, rng, encoding, dtype):
 @pytest.mark.parametrize(
     "normals,encoding,bits",
     [
-        ([[7e4, 0, 1]], "rgb", "half"),     # 7e4·0.5 + 0.5 stored as given; 1.4e5 overflows half
+        ([[7e4, 0, 1]], "rgb", "half"),  # 7e4·0.5 + 0.5 stored as given; 1.4e5 overflows half
         ([[1.4e5, 0, 1]], "rgb", "half"),
         ([[1.4e5, 0, 1]], "xy", "half"),
-        ([[3e38, 0, 0]], "rgb", "float"),   # 3e38·0.5 + 0.5 fine, but not a normal
-        ([[2.0, 0, 0]], "xy", 8),           # no unit vector has a component of 2
+        ([[3e38, 0, 0]], "rgb", "float"),  # 3e38·0.5 + 0.5 fine, but not a normal
+        ([[2.0, 0, 0]], "xy", 8),  # no unit vector has a component of 2
     ],
     ids=["rgb-half-7e4", "rgb-half-1.4e5", "xy-half-1.4e5", "rgb-float-3e38", "xy-8-2"],
 )

@@ -8,8 +8,15 @@ import hashlib
 import numpy as np
 import pytest
 
-from normaltools import (decode_normals, decode_texture, encode_normals, height_to_normal, read_image,
-                         read_texture, write_image)
+from normaltools import (
+    decode_normals,
+    decode_texture,
+    encode_normals,
+    height_to_normal,
+    read_image,
+    read_texture,
+    write_image,
+)
 from normaltools.blocks import QUALITIES, TEXTURE_FORMATS
 from normaltools.cli import texture_output
 from normaltools.cli.main import main
@@ -17,9 +24,10 @@ from normaltools.vectors import angle_degrees
 
 
 def _tiling_normals(shape=(48, 40)):
-    r, c = np.mgrid[0:shape[0], 0:shape[1]]
-    v = np.stack([0.4 * np.sin(2 * np.pi * c / shape[1]), 0.3 * np.cos(2 * np.pi * 2 * r / shape[0]),
-                  np.ones(shape)], axis=-1)
+    r, c = np.mgrid[0 : shape[0], 0 : shape[1]]
+    v = np.stack(
+        [0.4 * np.sin(2 * np.pi * c / shape[1]), 0.3 * np.cos(2 * np.pi * 2 * r / shape[0]), np.ones(shape)], axis=-1
+    )
     return (v / np.linalg.norm(v, axis=-1, keepdims=True)).astype(np.float32)
 
 
@@ -41,8 +49,10 @@ def test_cli_names_agree_with_the_library():
 
 
 @pytest.mark.parametrize("extension", [".dds", ".ktx2"])
-@pytest.mark.parametrize("format,bound", [("bc5", 1.0), ("bc5s", 1.0), ("bc3n", 2.0), ("bc1", 6.0), ("rgba8", 0.5),
-                                          ("rg16", 0.01), ("rgba16f", 0.1)])
+@pytest.mark.parametrize(
+    "format,bound",
+    [("bc5", 1.0), ("bc5s", 1.0), ("bc3n", 2.0), ("bc1", 6.0), ("rgba8", 0.5), ("rg16", 0.01), ("rgba16f", 0.1)],
+)
 def test_image_to_texture_to_image_round_trip(tmp_path, normal_png, format, bound, extension):
     before = _digest(normal_png)
     texture = tmp_path / f"t{extension}"
@@ -81,8 +91,10 @@ def test_mips_are_unit_seamless_and_renormalized(tmp_path, normal_png):
 
 def test_flip_y_and_input_encoding(tmp_path):
     n = _tiling_normals((16, 12))
-    xy = write_image(tmp_path / "xy.png", np.concatenate([encode_normals(n, encoding="xy", bits=16),
-                                                          np.zeros((16, 12, 1), np.uint16)], axis=2))
+    xy = write_image(
+        tmp_path / "xy.png",
+        np.concatenate([encode_normals(n, encoding="xy", bits=16), np.zeros((16, 12, 1), np.uint16)], axis=2),
+    )
     out = tmp_path / "flipped.png"
     assert main(["convert", str(xy), str(out), "--input-encoding", "xy", "--flip-y", "--bits", "16", "-q"]) == 0
     flipped = decode_normals(read_image(out))
@@ -104,8 +116,24 @@ def test_height2normal_writes_textures_with_roughness(tmp_path):
     rows, cols = np.mgrid[0:32, 0:32]
     heights = write_image(tmp_path / "h.png", np.rint((np.sin(cols / 3.0) * 0.5 + 0.5) * 65535).astype(np.uint16))
     out = tmp_path / "h.dds"
-    assert main(["height2normal", str(heights), str(out), "--mips", "--quality", "fast", "--roughness", "0.2",
-                 "--strength", "2", "-q"]) == 0
+    assert (
+        main(
+            [
+                "height2normal",
+                str(heights),
+                str(out),
+                "--mips",
+                "--quality",
+                "fast",
+                "--roughness",
+                "0.2",
+                "--strength",
+                "2",
+                "-q",
+            ]
+        )
+        == 0
+    )
     texture = read_texture(out)
     assert texture.format == "bc5" and len(texture.levels) == 6
     expected = height_to_normal(read_image(heights), strength=2)
@@ -124,15 +152,18 @@ def test_height2normal_writes_textures_with_roughness(tmp_path):
         assert np.abs(roughness.levels[k][..., 0].astype(int) - truth).max() <= 1
 
 
-@pytest.mark.parametrize("arguments,message", [
-    (["--format", "bc5", "--encoding", "rgb"], "contradicts"),
-    (["--format", "rgba8", "--bits", "16"], "contradicts"),
-    (["--bits", "8"], "contradicts"),  # bc5 by default: a block format fixes its precision
-    (["--format", "astc4x4"], "ktx2"),
-    (["--roughness", "2"], "[0, 1]"),
-    (["--roughness-out", "x_r.dds"], "needs --roughness"),
-    (["--roughness", "0.3", "--roughness-out", "r.ktx2"], "same container"),
-])
+@pytest.mark.parametrize(
+    "arguments,message",
+    [
+        (["--format", "bc5", "--encoding", "rgb"], "contradicts"),
+        (["--format", "rgba8", "--bits", "16"], "contradicts"),
+        (["--bits", "8"], "contradicts"),  # bc5 by default: a block format fixes its precision
+        (["--format", "astc4x4"], "ktx2"),
+        (["--roughness", "2"], "[0, 1]"),
+        (["--roughness-out", "x_r.dds"], "needs --roughness"),
+        (["--roughness", "0.3", "--roughness-out", "r.ktx2"], "same container"),
+    ],
+)
 def test_texture_usage_errors_before_any_work(tmp_path, normal_png, capsys, arguments, message):
     out = tmp_path / "o.dds"
     assert main(["convert", str(normal_png), str(out), *arguments]) == 2
@@ -177,7 +208,7 @@ def _within_block_bound(decoded, truth, scale):
 
 
 def _smooth_heights(shape=(32, 32)):
-    r, c = np.mgrid[0:shape[0], 0:shape[1]]
+    r, c = np.mgrid[0 : shape[0], 0 : shape[1]]
     return 0.5 + 0.3 * np.sin(2 * np.pi * c / shape[1]) * np.cos(2 * np.pi * r / shape[0])
 
 
@@ -208,8 +239,10 @@ def test_bc4_levels_agree_with_texture2ddecoder(tmp_path):
     import texture2ddecoder
 
     png = write_image(tmp_path / "h.png", np.rint(_smooth_heights((64, 48)) * 255).astype(np.uint8))
-    assert main(["convert", str(png), str(tmp_path / "h.dds"), "--format", "bc4", "--mips", "--quality", "best",
-                 "-q"]) == 0
+    assert (
+        main(["convert", str(png), str(tmp_path / "h.dds"), "--format", "bc4", "--mips", "--quality", "best", "-q"])
+        == 0
+    )
     texture = read_texture(tmp_path / "h.dds")
     for k, level in enumerate(texture.levels[:4]):  # whole blocks: 64×48 … 8×6 (padded)
         rows, columns = level.shape[:2]
@@ -236,14 +269,17 @@ def test_one_channel_round_trip_and_signed_values(tmp_path):
     assert decoded.min() < -0.5 and _within_block_bound(decoded, (2 * heights - 1).astype(np.float32), 127.0)
 
 
-@pytest.mark.parametrize("command,message", [
-    (["height2normal", "{png}", "{out}", "--format", "bc4"], "stores one channel, not normals"),
-    (["height2normal", "{png}", "{out}", "--format", "bc4s", "--mips"], "convert HEIGHT OUT --format bc4s"),
-    (["convert", "{png}", "{out}", "--format", "bc4", "--flip-y"], "--flip-y applies to normal maps only"),
-    (["convert", "{png}", "{out}", "--format", "bc4", "--roughness", "0.3"], "--roughness applies"),
-    (["convert", "{png}", "{out}", "--format", "r8", "--encoding", "xy"], "--encoding applies"),
-    (["convert", "{png}", "{out}", "--format", "bc4", "--input-encoding", "rgb"], "--input-encoding applies"),
-])
+@pytest.mark.parametrize(
+    "command,message",
+    [
+        (["height2normal", "{png}", "{out}", "--format", "bc4"], "stores one channel, not normals"),
+        (["height2normal", "{png}", "{out}", "--format", "bc4s", "--mips"], "convert HEIGHT OUT --format bc4s"),
+        (["convert", "{png}", "{out}", "--format", "bc4", "--flip-y"], "--flip-y applies to normal maps only"),
+        (["convert", "{png}", "{out}", "--format", "bc4", "--roughness", "0.3"], "--roughness applies"),
+        (["convert", "{png}", "{out}", "--format", "r8", "--encoding", "xy"], "--encoding applies"),
+        (["convert", "{png}", "{out}", "--format", "bc4", "--input-encoding", "rgb"], "--input-encoding applies"),
+    ],
+)
 def test_one_channel_usage_errors_before_any_work(tmp_path, capsys, command, message):
     png = write_image(tmp_path / "h.png", np.zeros((8, 8), np.uint8))
     out = tmp_path / "o.dds"

@@ -7,8 +7,8 @@ import os
 
 import numpy as np
 import pytest
-
 from comparison import assert_close, assert_equal
+
 from normaltools import cubemap
 from normaltools.errors import InvalidDataError, UsageError
 from normaltools.reference import cubemap as reference
@@ -101,8 +101,15 @@ def structured_directions():
             sign_combinations([1, 1e-40, 3e-39]),  # denormal minor components of a normal major
             np.array(
                 [
-                    [0, 0, 0], [-0.0, 0, -0.0], [1e-40, 0, 0], [1e-30, 0, 0], [3e38, 3e38, 1],
-                    [np.nan, 0, 0], [np.inf, 1, 1], [0, -np.inf, 0], [1, 1, np.nan],
+                    [0, 0, 0],
+                    [-0.0, 0, -0.0],
+                    [1e-40, 0, 0],
+                    [1e-30, 0, 0],
+                    [3e38, 3e38, 1],
+                    [np.nan, 0, 0],
+                    [np.inf, 1, 1],
+                    [0, -np.inf, 0],
+                    [1, 1, np.nan],
                 ],
                 np.float32,
             ),
@@ -288,7 +295,9 @@ def test_cg_encoding_truncates_128_plus_127v(backend):
     assert_equal(cg16[clear], np.floor(exact[clear]).astype(np.uint8))
     assert (np.floor(exact[clear]) != np.rint(exact[clear])).sum() > 1000  # the probe tells them apart
     # the Cg bias: decoded vectors come back short, by about 1/255 on average
-    shortfall = 1 - np.linalg.norm(reference.decode_texels(cubemap.normalization_cubemap(32, storage="cg", backend=backend)), axis=-1)
+    shortfall = 1 - np.linalg.norm(
+        reference.decode_texels(cubemap.normalization_cubemap(32, storage="cg", backend=backend)), axis=-1
+    )
     assert 0.5 / 255 < shortfall.mean() < 1.5 / 255
 
 
@@ -417,8 +426,12 @@ def test_seamless_neighbours_are_the_adjacent_texels(size):
     # picks the wrong texel near the corners.
     index = np.arange(size)
     for face in range(6):
-        for column, row in [(np.full(size, -1), index), (np.full(size, size), index),
-                            (index, np.full(size, -1)), (index, np.full(size, size))]:
+        for column, row in [
+            (np.full(size, -1), index),
+            (np.full(size, size), index),
+            (index, np.full(size, -1)),
+            (index, np.full(size, size)),
+        ]:
             other, other_column, other_row = reference.neighbour_texel(np.full(size, face), column, row, size)
             sc = np.clip(2 * (column + 0.5) / size - 1, -1, 1)
             tc = np.clip(2 * (row + 0.5) / size - 1, -1, 1)
@@ -440,7 +453,9 @@ def test_float64_directions_of_any_magnitude(backend):
     with np.errstate(all="raise"):
         result = cubemap.cubemap_lookup(cube, huge, filter="nearest", backend=backend)
     assert_close(result[:2], AXES[[0, 3]], atol=1e-6)  # not overflowed to inf, not flushed to 0
-    assert_equal(result[2], cubemap.cubemap_lookup(cube, np.float32([[1, 1, 1e-8]]), filter="nearest", backend=backend)[0])
+    assert_equal(
+        result[2], cubemap.cubemap_lookup(cube, np.float32([[1, 1, 1e-8]]), filter="nearest", backend=backend)[0]
+    )
     assert_equal(result[3:], np.zeros((2, 3), np.float32))
 
 
@@ -573,7 +588,9 @@ def test_8bit_storage_floor(compute):
     # perpendicular to the vector: RMS sqrt(2) * (2/255)/sqrt(12) rad, max below sqrt(3)/255 rad.
     cube = cubemap.normalization_cubemap(64, **compute)
     angles = angle_degrees(reference.decode_texels(cube), reference.texel_directions(64))
-    assert np.sqrt(np.mean(angles**2)) == pytest.approx(math.degrees(math.sqrt(2) * (2 / 255) / math.sqrt(12)), rel=0.05)
+    assert np.sqrt(np.mean(angles**2)) == pytest.approx(
+        math.degrees(math.sqrt(2) * (2 / 255) / math.sqrt(12)), rel=0.05
+    )
     bound = math.degrees(math.sqrt(3) / 255)
     assert 0.8 * bound < cubemap.storage_floor("unorm8", **compute) <= bound
 

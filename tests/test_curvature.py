@@ -6,11 +6,10 @@ import os
 
 import numpy as np
 import pytest
+from comparison import assert_close
 
 from normaltools import curvature_mask, height_to_normal, normal_curvature
 from normaltools.errors import InvalidDataError, UsageError
-
-from comparison import assert_close
 
 pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
 
@@ -18,8 +17,9 @@ pytestmark = pytest.mark.kernels  # kernels against references: run on every dev
 BACKENDS = ["numpy"] + ([] if os.environ.get("NORMALTOOLS_TEST_NO_OPENCL") == "1" else ["opencl"])
 
 
-@pytest.mark.parametrize("shape", [(33, 45), (1, 1), (1, 9), (7, 1), (20, 64)],
-                         ids=["odd", "1x1", "1xN", "Nx1", "non-square"])
+@pytest.mark.parametrize(
+    "shape", [(33, 45), (1, 1), (1, 9), (7, 1), (20, 64)], ids=["odd", "1x1", "1xN", "Nx1", "non-square"]
+)
 @pytest.mark.parametrize("scales", [(0,), (1,), (0.7, 2.5)], ids=["none", "one", "two"])
 @pytest.mark.parametrize("border", ["wrap", "reflect"])
 @pytest.mark.parametrize("y", ["opengl", "directx"])
@@ -57,8 +57,11 @@ def test_sphere_cap_has_curvature_one_over_r(backend, y, scales):
     assert got[distance > np.sqrt(0.8) * radius + reach + 1].max() < 1e-7  # flat outside: 0
     # a dish (concave) is negative
     dish = normals * np.array([-1, -1, 1])
-    assert_close(normal_curvature(dish, scales=scales, y=y, backend=backend)[interior],
-                 np.full(int(interior.sum()), -1 / radius), atol=1e-6)
+    assert_close(
+        normal_curvature(dish, scales=scales, y=y, backend=backend)[interior],
+        np.full(int(interior.sum()), -1 / radius),
+        atol=1e-6,
+    )
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -73,9 +76,17 @@ def test_sinusoid_curvature_closed_form(backend, sigma):
     n = np.stack([-slope, np.zeros_like(slope), np.ones_like(slope)], axis=-1)
     n = np.broadcast_to(n / np.linalg.norm(n, axis=-1, keepdims=True), (5, 96, 3))
     got = normal_curvature(n, scales=(sigma,), backend=backend)
-    expected = (0.5 * strength * amplitude * omega ** 2 * np.sin(omega * cols)
-                * np.sin(omega) / omega * np.exp(-0.5 * (sigma * omega) ** 2))
-    peak = 0.5 * strength * amplitude * omega ** 2
+    expected = (
+        0.5
+        * strength
+        * amplitude
+        * omega**2
+        * np.sin(omega * cols)
+        * np.sin(omega)
+        / omega
+        * np.exp(-0.5 * (sigma * omega) ** 2)
+    )
+    peak = 0.5 * strength * amplitude * omega**2
     assert_close(got, np.broadcast_to(expected, (5, 96)), atol=1e-4 * peak + 1e-9)
 
 
@@ -141,7 +152,7 @@ def test_impulse_response_is_the_truncated_gaussian_in_closed_form(queue, backen
     t = np.arange(size) - centre
     g = np.where(np.abs(t) <= radius, np.exp(-0.5 * (t / sigma) ** 2), 0.0)
     g /= g.sum()
-    nx = epsilon / np.sqrt(1 + epsilon ** 2)  # the tilted texel, normalized
+    nx = epsilon / np.sqrt(1 + epsilon**2)  # the tilted texel, normalized
     smoothed = nx * np.outer(g, g)
     expected = 0.5 * (np.roll(smoothed, -1, axis=1) - np.roll(smoothed, 1, axis=1)) / 2
     assert got.dtype == np.float32

@@ -7,12 +7,12 @@ import pytest
 
 da = pytest.importorskip("dask.array", reason="the [dask] extra (part of [test]) is not installed")
 
+from comparison import assert_equal  # noqa: E402
+
 import normaltools as nt  # noqa: E402
 import normaltools.dask as ndask  # noqa: E402
 from normaltools.errors import UsageError  # noqa: E402
 from normaltools.height_filters import LOCAL_FILTERS  # noqa: E402
-
-from comparison import assert_equal  # noqa: E402
 
 FILTERS = list(LOCAL_FILTERS)
 BORDERS = ["wrap", "clamp", "mirror", "reflect"]
@@ -26,8 +26,9 @@ def test_every_local_filter_and_border_is_bit_identical_in_every_chunking(queue,
     heights = rng.random((23, 19), dtype=np.float32)
     expected = nt.height_to_normal_map(heights, filter=filter, border=border, alpha=True, queue=queue)
     for chunks in CHUNKINGS:
-        result = ndask.height_to_normal_map(da.from_array(heights, chunks=chunks), filter=filter, border=border,
-                                            alpha=True, queue=queue)
+        result = ndask.height_to_normal_map(
+            da.from_array(heights, chunks=chunks), filter=filter, border=border, alpha=True, queue=queue
+        )
         assert result.shape == expected.shape and result.dtype == expected.dtype
         assert_equal(result.compute(scheduler="threads"), expected)
 
@@ -37,23 +38,31 @@ def test_float_normals_and_other_encodings_match_on_both_backends(compute, rng, 
     heights = rng.integers(0, 65536, size=(33, 29), dtype=np.uint16)
     for chunks in ((7, 5), (2, 29)):
         x = da.from_array(heights, chunks=chunks)
-        assert_equal(ndask.height_to_normal(x, border=border, filter="sobel5", **compute).compute(),
-                     nt.height_to_normal(heights, border=border, filter="sobel5", **compute))
-        assert_equal(ndask.height_to_normal_map(x, border=border, encoding="oct", bits=16, **compute).compute(),
-                     nt.height_to_normal_map(heights, border=border, encoding="oct", bits=16, **compute))
+        assert_equal(
+            ndask.height_to_normal(x, border=border, filter="sobel5", **compute).compute(),
+            nt.height_to_normal(heights, border=border, filter="sobel5", **compute),
+        )
+        assert_equal(
+            ndask.height_to_normal_map(x, border=border, encoding="oct", bits=16, **compute).compute(),
+            nt.height_to_normal_map(heights, border=border, encoding="oct", bits=16, **compute),
+        )
 
 
 def test_colour_chunks_smaller_than_the_halo_and_tiny_arrays(queue, rng):
     rgb = rng.integers(0, 256, size=(20, 17, 3), dtype=np.uint8)
     x = da.from_array(rgb, chunks=(3, 4, 1))
     for channel in ("luminance", "g"):
-        assert_equal(ndask.height_to_normal_map(x, channel=channel, queue=queue).compute(),
-                     nt.height_to_normal_map(rgb, channel=channel, queue=queue))
+        assert_equal(
+            ndask.height_to_normal_map(x, channel=channel, queue=queue).compute(),
+            nt.height_to_normal_map(rgb, channel=channel, queue=queue),
+        )
     for shape in ((1, 1), (2, 7), (4, 3)):  # smaller than 2R + 1 on an axis: one chunk
         tiny = rng.random(shape, dtype=np.float32)
         for border in BORDERS:
-            assert_equal(ndask.height_to_normal_map(tiny, filter="sobel5", border=border, queue=queue).compute(),
-                         nt.height_to_normal_map(tiny, filter="sobel5", border=border, queue=queue))
+            assert_equal(
+                ndask.height_to_normal_map(tiny, filter="sobel5", border=border, queue=queue).compute(),
+                nt.height_to_normal_map(tiny, filter="sobel5", border=border, queue=queue),
+            )
 
 
 def test_spectral_is_refused_with_a_clear_message(rng):
@@ -69,8 +78,10 @@ def test_nonfinite_heights_fail_at_compute_or_are_replaced(queue):
 
     with pytest.raises(InvalidDataError, match="NaN or infinite"):
         ndask.height_to_normal_map(x, queue=queue).compute()
-    assert_equal(ndask.height_to_normal_map(x, replace_nonfinite=0.0, queue=queue).compute(),
-                 nt.height_to_normal_map(np.zeros((20, 20), np.float32), queue=queue))
+    assert_equal(
+        ndask.height_to_normal_map(x, replace_nonfinite=0.0, queue=queue).compute(),
+        nt.height_to_normal_map(np.zeros((20, 20), np.float32), queue=queue),
+    )
 
 
 def test_a_batch_on_a_local_cluster_gathers_results_and_errors(tmp_path, rng, capsys):
@@ -78,16 +89,32 @@ def test_a_batch_on_a_local_cluster_gathers_results_and_errors(tmp_path, rng, ca
     from normaltools import read_image, write_image
     from normaltools.cli.main import main
 
-    good = [write_image(tmp_path / f"h{i}.png", rng.integers(0, 65536, size=(24, 31), dtype=np.uint16))
-            for i in range(3)]
+    good = [
+        write_image(tmp_path / f"h{i}.png", rng.integers(0, 65536, size=(24, 31), dtype=np.uint16)) for i in range(3)
+    ]
     broken = tmp_path / "broken.png"
     broken.write_bytes(b"not a png")
     out = tmp_path / "out"
     out.mkdir()
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None, worker_dashboard_address=None) as cluster:
-        status = main(["height2normal", *map(str, good), str(broken), "--out-dir", str(out),
-                       "--scheduler", cluster.scheduler_address])
+    with distributed.LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+        worker_dashboard_address=None,
+    ) as cluster:
+        status = main(
+            [
+                "height2normal",
+                *map(str, good),
+                str(broken),
+                "--out-dir",
+                str(out),
+                "--scheduler",
+                cluster.scheduler_address,
+            ]
+        )
     err = capsys.readouterr().err
     assert status == 1
     assert f"{broken}: not a readable image" in err and "converted 3 of 4 files (1 failed)" in err

@@ -18,12 +18,12 @@ distributed = pytest.importorskip("distributed")
 tifffile = pytest.importorskip("tifffile")
 zarr = pytest.importorskip("zarr")
 
+from comparison import assert_equal  # noqa: E402
+
 import normaltools as nt  # noqa: E402
 from normaltools.dask import convert_tiled  # noqa: E402
 from normaltools.errors import ImageFileError, InvalidDataError, UsageError  # noqa: E402
 from normaltools.io.tiles import read_tiles  # noqa: E402
-
-from comparison import assert_equal  # noqa: E402
 
 BORDERS = ["wrap", "clamp", "mirror", "reflect"]
 NUMPY = {"backend": "numpy"}
@@ -31,15 +31,22 @@ NUMPY = {"backend": "numpy"}
 
 @pytest.fixture(scope="module")
 def client():
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None, worker_dashboard_address=None) as cluster, \
-            distributed.Client(cluster) as client:
+    with (
+        distributed.LocalCluster(
+            n_workers=2,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+            worker_dashboard_address=None,
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
         yield client
 
 
 def _tiled_tiff(path, heights, tile=(32, 48), **options):
-    tifffile.imwrite(path, heights, tile=tile, compression="zlib", photometric="minisblack", metadata=None,
-                     **options)
+    tifffile.imwrite(path, heights, tile=tile, compression="zlib", photometric="minisblack", metadata=None, **options)
     return path
 
 
@@ -49,6 +56,7 @@ def _folder(tmp_path):
 
 # --- bit identity, threads --------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("border, bits", [("wrap", 8), ("clamp", 16), ("mirror", 8), ("reflect", 16)])
 def test_tiled_tiff_output_is_bit_identical_for_every_tile_shape(tmp_path, rng, border, bits):
     heights = rng.integers(0, 65536, size=(101, 77), dtype=np.uint16)  # odd, non-square
@@ -57,8 +65,9 @@ def test_tiled_tiff_output_is_bit_identical_for_every_tile_shape(tmp_path, rng, 
     # tiles smaller than the file's, non-square both ways, one tile larger than the image
     for tile in ((16, 16), (48, 16), (16, 80), (512, 512)):
         out = tmp_path / f"n{tile[0]}x{tile[1]}.tif"
-        assert convert_tiled(source, out, tile=tile, border=border, bits=bits, filter="sobel5", **NUMPY) == \
-            expected.shape
+        assert (
+            convert_tiled(source, out, tile=tile, border=border, bits=bits, filter="sobel5", **NUMPY) == expected.shape
+        )
         with tifffile.TiffFile(out) as written:
             page = written.pages[0]
             assert (page.tilelength, page.tilewidth) == tile and page.compression == 8  # deflate
@@ -68,8 +77,9 @@ def test_tiled_tiff_output_is_bit_identical_for_every_tile_shape(tmp_path, rng, 
     assert_equal(nt.read_image(out), expected)  # OpenImageIO decodes it too
 
 
-@pytest.mark.parametrize("border, bits, encoding", [("wrap", 8, "rgb"), ("clamp", 16, "oct"), ("mirror", 16, "rgb"),
-                                                    ("reflect", 8, "xy")])
+@pytest.mark.parametrize(
+    "border, bits, encoding", [("wrap", 8, "rgb"), ("clamp", 16, "oct"), ("mirror", 16, "rgb"), ("reflect", 8, "xy")]
+)
 def test_zarr_in_chunks_smaller_than_the_halo_and_zarr_out(tmp_path, rng, border, bits, encoding):
     heights = rng.random((26, 17), dtype=np.float32)  # the last column of 16² tiles is 1 wide
     store = tmp_path / "h.zarr"
@@ -77,8 +87,7 @@ def test_zarr_in_chunks_smaller_than_the_halo_and_zarr_out(tmp_path, rng, border
     source = read_tiles(store)
     # read in regions of whole store chunks at least a tile wide (1 × 3 chunks would be 156 tasks)
     assert source.parallelism == "tiles" and source.array.chunks == ((26,), (17,))
-    expected = nt.height_to_normal_map(heights, border=border, bits=bits, encoding=encoding, filter="sobel5",
-                                       **NUMPY)
+    expected = nt.height_to_normal_map(heights, border=border, bits=bits, encoding=encoding, filter="sobel5", **NUMPY)
     out = tmp_path / "n.zarr"
     convert_tiled(store, out, tile=(16, 16), border=border, bits=bits, encoding=encoding, filter="sobel5", **NUMPY)
     written = zarr.open_array(str(out), mode="r")
@@ -140,8 +149,13 @@ def test_a_zarr_output_replaces_an_old_one_whole(tmp_path, rng, monkeypatch, exc
 
     if not exchange:  # a system without RENAME_EXCHANGE: the old store is renamed aside, then removed
         real = publish._renameat2
-        monkeypatch.setattr(publish, "_renameat2", lambda *a, flags=publish._RENAME_NOREPLACE, **k:
-                            False if flags == publish._RENAME_EXCHANGE else real(*a, flags=flags, **k))
+        monkeypatch.setattr(
+            publish,
+            "_renameat2",
+            lambda *a, flags=publish._RENAME_NOREPLACE, **k: (
+                False if flags == publish._RENAME_EXCHANGE else real(*a, flags=flags, **k)
+            ),
+        )
     heights = rng.random((40, 33), dtype=np.float32)
     source = _tiled_tiff(tmp_path / "h.tif", heights, tile=(16, 16))
     old = tmp_path / "n.zarr"
@@ -155,6 +169,7 @@ def test_a_zarr_output_replaces_an_old_one_whole(tmp_path, rng, monkeypatch, exc
 
 
 # --- on the cluster ---------------------------------------------------------------------------
+
 
 def test_the_read_tasks_carry_a_path_not_pixels(tmp_path, rng):
     import cloudpickle
@@ -177,13 +192,18 @@ def test_the_client_window_reads_each_tile_once(tmp_path, rng, monkeypatch):
 
     reads = collections.Counter()
     real = tiles._RegionReader.__getitem__
-    monkeypatch.setattr(tiles._RegionReader, "__getitem__",
-                        lambda self, key: reads.update([str(key)]) or real(self, key))
+    monkeypatch.setattr(
+        tiles._RegionReader, "__getitem__", lambda self, key: reads.update([str(key)]) or real(self, key)
+    )
     heights = rng.integers(0, 65536, size=(80, 64), dtype=np.uint16)
     source = read_tiles(_tiled_tiff(tmp_path / "h.tif", heights, tile=(16, 16)), tile=16).array
     normals = height_to_normal_map(source, **NUMPY)
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None,
-                                  silence_logs=logging.ERROR) as cluster, distributed.Client(cluster) as client:
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None, silence_logs=logging.ERROR
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
         tiles.write_tiled_tiff(tmp_path / "n.tif", normals, tile=(16, 16), client=client, ahead=2, sources=source)
     assert len(reads) == 20 and set(reads.values()) == {1}
     assert_equal(tifffile.imread(tmp_path / "n.tif"), nt.height_to_normal_map(heights, **NUMPY))
@@ -195,10 +215,12 @@ def test_on_worker_processes_both_outputs_are_bit_identical(client, tmp_path, rn
     source = tmp_path / "h.tif"
     tifffile.imwrite(source, heights, tile=(32, 32), compression="zlib", photometric="rgb", metadata=None)
     expected = nt.height_to_normal_map(heights, border=border, channel="g", alpha=True, **NUMPY)
-    convert_tiled(source, tmp_path / "n.tif", client=client, tile=(48, 32), border=border, channel="g",
-                  alpha=True, **NUMPY)
-    convert_tiled(source, tmp_path / "n.zarr", client=client, tile=(48, 32), border=border, channel="g",
-                  alpha=True, **NUMPY)
+    convert_tiled(
+        source, tmp_path / "n.tif", client=client, tile=(48, 32), border=border, channel="g", alpha=True, **NUMPY
+    )
+    convert_tiled(
+        source, tmp_path / "n.zarr", client=client, tile=(48, 32), border=border, channel="g", alpha=True, **NUMPY
+    )
     assert_equal(tifffile.imread(tmp_path / "n.tif"), expected)
     assert_equal(zarr.open_array(str(tmp_path / "n.zarr"), mode="r")[:], expected)
 
@@ -225,9 +247,12 @@ def test_a_tile_that_fails_mid_way_publishes_nothing(client, tmp_path, rng):
     assert _folder(tmp_path) == ["h.tif", "n.zarr"]
 
 
-GEO_TAGS = [(33550, "d", 3, (30.0, 30.0, 0.0)), (33922, "d", 6, (0.0, 0.0, 0.0, 440720.0, 3751320.0, 0.0)),
-            (34735, "H", 16, (1, 1, 0, 3, 1024, 0, 1, 1, 1025, 0, 1, 1, 3072, 0, 1, 32611)),
-            (42113, "s", 0, "-9999")]
+GEO_TAGS = [
+    (33550, "d", 3, (30.0, 30.0, 0.0)),
+    (33922, "d", 6, (0.0, 0.0, 0.0, 440720.0, 3751320.0, 0.0)),
+    (34735, "H", 16, (1, 1, 0, 3, 1024, 0, 1, 1, 1025, 0, 1, 1, 3072, 0, 1, 32611)),
+    (42113, "s", 0, "-9999"),
+]
 
 
 def test_geotiff_tags_are_kept_and_nodata_is_a_nonfinite_height(client, tmp_path, rng):
@@ -237,10 +262,12 @@ def test_geotiff_tags_are_kept_and_nodata_is_a_nonfinite_height(client, tmp_path
     with pytest.raises(InvalidDataError, match="NaN or infinite"):
         convert_tiled(source, tmp_path / "n.tif", client=client, tile=(32, 32), strength=0.01, **NUMPY)
     assert _folder(tmp_path) == ["dem.tif"]
-    convert_tiled(source, tmp_path / "n.tif", client=client, tile=(32, 32), strength=0.01, replace_nonfinite=0.0,
-                  bits=16, **NUMPY)
-    expected = nt.height_to_normal_map(np.where(heights == -9999.0, 0, heights).astype(np.float32),
-                                       strength=0.01, bits=16, **NUMPY)
+    convert_tiled(
+        source, tmp_path / "n.tif", client=client, tile=(32, 32), strength=0.01, replace_nonfinite=0.0, bits=16, **NUMPY
+    )
+    expected = nt.height_to_normal_map(
+        np.where(heights == -9999.0, 0, heights).astype(np.float32), strength=0.01, bits=16, **NUMPY
+    )
     with tifffile.TiffFile(tmp_path / "n.tif") as written:
         assert_equal(written.pages[0].asarray(), expected)
         tags = written.pages[0].tags
@@ -255,11 +282,28 @@ def test_cli_converts_one_image_by_tiles_on_the_scheduler(client, tmp_path, rng,
     heights = rng.integers(0, 65536, size=(90, 75), dtype=np.uint16)
     source = _tiled_tiff(tmp_path / "h.tif", heights)
     address = client.scheduler.address
-    assert main(["height2normal", str(source), str(tmp_path / "n.tif"), "--scheduler", address, "--bits", "16",
-                 "--filter", "scharr", "--border", "clamp"]) == 0
+    assert (
+        main(
+            [
+                "height2normal",
+                str(source),
+                str(tmp_path / "n.tif"),
+                "--scheduler",
+                address,
+                "--bits",
+                "16",
+                "--filter",
+                "scharr",
+                "--border",
+                "clamp",
+            ]
+        )
+        == 0
+    )
     assert "by tiles on 2 workers" in capsys.readouterr().out
-    assert_equal(tifffile.imread(tmp_path / "n.tif"),
-                 nt.height_to_normal_map(heights, bits=16, filter="scharr", border="clamp"))
+    assert_equal(
+        tifffile.imread(tmp_path / "n.tif"), nt.height_to_normal_map(heights, bits=16, filter="scharr", border="clamp")
+    )
     # a named OUT is kept without --overwrite; a broken input is one line, status 1, no output
     assert main(["height2normal", str(source), str(tmp_path / "n.tif"), "--scheduler", address]) == 2
     assert "exists; add --overwrite" in capsys.readouterr().err

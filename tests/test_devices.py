@@ -38,8 +38,12 @@ def test_a_device_is_found_by_its_indices_and_its_platform_name(entry):
     first_of_platform = next(found for found in DEVICES if found[0] == p)[2]
     assert runtime.find_device(str(p)) == first_of_platform
     word = device.platform.name.split()[0].upper()  # any case: "PORTABLE", "INTEL(R)"
-    matches = [found for found in DEVICES if word.casefold() in " ".join(
-        (found[2].platform.name, found[2].platform.vendor, found[2].platform.version)).casefold()]
+    matches = [
+        found
+        for found in DEVICES
+        if word.casefold()
+        in " ".join((found[2].platform.name, found[2].platform.vendor, found[2].platform.version)).casefold()
+    ]
     assert runtime.find_device(word) == matches[0][2]  # the first match in the loader's order
     assert runtime.find_device(f"{p}:{device.name.strip().lower()}") == device
 
@@ -94,7 +98,8 @@ def test_without_a_choice_the_default_device_is_used(no_device_choice):
     # the registered platform (Intel's) only where no other device's compiler builds here
     others = [device for _, _, device in DEVICES if not runtime.registered_by_normaltools(device.platform)]
     assert not runtime.registered_by_normaltools(default.platform) or not any(
-        runtime.compiler_works(device).ok for device in others)
+        runtime.compiler_works(device).ok for device in others
+    )
 
 
 def test_the_default_passes_over_the_registered_platform(monkeypatch):
@@ -118,8 +123,11 @@ def test_an_unknown_name_in_the_environment_is_a_usage_error_even_for_auto(no_de
 @pytest.mark.parametrize("where", ["before", "after", "equals"])
 def test_device_option_before_or_after_the_command(where, no_device_choice, capsys):
     chosen = DEVICES[-1]
-    argv = {"before": ["--device", _spec(chosen), "info"], "after": ["info", "--device", _spec(chosen)],
-            "equals": ["info", f"--device={_spec(chosen)}"]}[where]
+    argv = {
+        "before": ["--device", _spec(chosen), "info"],
+        "after": ["info", "--device", _spec(chosen)],
+        "equals": ["info", f"--device={_spec(chosen)}"],
+    }[where]
     assert main(argv) == 0
     out = capsys.readouterr().out
     assert f"* {runtime.device_label(*chosen)} " in out
@@ -150,7 +158,7 @@ def test_info_lists_driver_and_vector_widths(no_device_choice, capsys):
     assert out.startswith("platform: ") and "compute units: " in out and "global memory: " in out
     listed = [line for line in out.splitlines() if line[:2] in ("* ", "  ")]
     assert len(listed) == len(DEVICES) and sum(line.startswith("*") for line in listed) == 1
-    for line, (p, d, device) in zip(listed, DEVICES):
+    for line, (_, _, device) in zip(listed, DEVICES):
         widths = ", ".join(map(str, runtime.vector_widths(device)))
         assert f"driver {device.driver_version}" in line and f"kernels try {widths})" in line
         assert f"native {device.native_vector_width_float}" in line
@@ -167,8 +175,10 @@ def test_help_states_the_precedence(capsys):
 
 def test_a_child_process_sees_the_same_devices_in_the_same_order():
     # The prover and a cluster's workers find devices by (platform, device) index.
-    listing = ("import json; from normaltools import runtime; "
-               "print(json.dumps([runtime.device_label(*e) for e in runtime.opencl_devices()]))")
+    listing = (
+        "import json; from normaltools import runtime; "
+        "print(json.dumps([runtime.device_label(*e) for e in runtime.opencl_devices()]))"
+    )
     child = subprocess.run([sys.executable, "-c", listing], capture_output=True, text=True, check=True)
     assert json.loads(child.stdout) == [runtime.device_label(*entry) for entry in DEVICES]
 
@@ -229,7 +239,7 @@ def test_host_arrays_are_used_in_place_where_the_device_would_not_copy_them(entr
     context = cl.Context([device])
     queue = cl.CommandQueue(context)
     raw = runtime.aligned_empty((1024 + 64,), np.float32)
-    array = raw[offset // 4:offset // 4 + 1024]
+    array = raw[offset // 4 : offset // 4 + 1024]
     array[:] = np.arange(1024, dtype=np.float32)
     used = runtime.aligned_host_array(queue, array)
     np.testing.assert_array_equal(used, array)
@@ -259,8 +269,7 @@ def test_host_buffers_carry_inputs_in_and_outputs_back(entry, in_place):
     source, source_buffer = runtime.host_buffer(queue, values.copy(), access="read", in_place=in_place)
     output = np.zeros_like(values)
     written, output_buffer = runtime.host_buffer(queue, output, access="write", in_place=in_place)
-    updated, updated_buffer = runtime.host_buffer(queue, np.zeros_like(values), access="read_write",
-                                                  in_place=in_place)
+    updated, updated_buffer = runtime.host_buffer(queue, np.zeros_like(values), access="read_write", in_place=in_place)
     assert written is output
     for buffer in (output_buffer, updated_buffer):
         assert bool(buffer.flags & cl.mem_flags.USE_HOST_PTR) == in_place

@@ -8,11 +8,10 @@ import math
 
 import numpy as np
 import pytest
-
 from comparison import assert_angles_below, assert_close, assert_equal
+
 from normaltools.displacement import (
     DEGENERATE_NORMAL,
-    FOLDED,
     bump_and_displacement,
     bump_strength,
     displace_torus,
@@ -67,8 +66,18 @@ def test_bspline_derivatives_match_finite_differences(rng):
     u, v = rng.uniform(-1, 2, (2, 200))
     h, h_u, h_v = reference.sample_height(height, u, v)
     step = 1e-6
-    assert_close(h_u, (reference.sample_height(height, u + step, v)[0] - reference.sample_height(height, u - step, v)[0]) / (2 * step), atol=1e-5)
-    assert_close(h_v, (reference.sample_height(height, u, v + step)[0] - reference.sample_height(height, u, v - step)[0]) / (2 * step), atol=1e-5)
+    assert_close(
+        h_u,
+        (reference.sample_height(height, u + step, v)[0] - reference.sample_height(height, u - step, v)[0])
+        / (2 * step),
+        atol=1e-5,
+    )
+    assert_close(
+        h_v,
+        (reference.sample_height(height, u, v + step)[0] - reference.sample_height(height, u, v - step)[0])
+        / (2 * step),
+        atol=1e-5,
+    )
     # Partition of unity: a constant map samples to that constant, with zero derivatives.
     constant = reference.sample_height(np.full((5, 7), 0.25), u, v)
     assert_close(constant[0], np.full(200, 0.25), atol=1e-15)
@@ -266,8 +275,9 @@ def test_bump_map_imitates_the_displacement_where_texels_are_square(backend):
     value = across(across(h, spline, 0), spline, 1)[row, column]
     a_t = 1 + scale * value / minor
     p = strength * np.stack([-across(d_column, sobel, 0), across(d_row, sobel, 1)], -1)[row, column]
-    q = strength * np.stack([-across(d_column, spline, 0)[row, column],
-                             across(d_row, spline, 1)[row, column] / a_t], -1)
+    q = strength * np.stack(
+        [-across(d_column, spline, 0)[row, column], across(d_row, spline, 1)[row, column] / a_t], -1
+    )
     difference = np.linalg.norm(p - q, axis=-1)
     r = np.maximum(np.linalg.norm(p, axis=-1), np.linalg.norm(q, axis=-1))
     noise = 3e-6  # radians: float32 normals, frames and slopes

@@ -19,11 +19,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from comparison import assert_equal
 
 from normaltools import runtime
 from normaltools.errors import KernelUnavailableError, OpenCLUnavailableError, UsageError
-
-from comparison import assert_equal
 
 
 @pytest.fixture
@@ -150,7 +149,7 @@ def _png_by_bands(**compute):
 
     pixels = np.rint(65535 * (_normals(6, (12, 11)) * 0.5 + 0.5)).astype(np.uint16)
     writer = PngWriter(11, 12, 3, np.uint16, **compute)
-    data = b"".join(b"".join(writer.write(pixels[start:start + 5])) for start in range(0, 12, 5))
+    data = b"".join(b"".join(writer.write(pixels[start : start + 5])) for start in range(0, 12, 5))
     assert writer.complete
     return data
 
@@ -243,8 +242,11 @@ def test_a_device_whose_compiler_builds_nothing_is_passed_over(crash, no_device_
     first = sorted(devices, key=lambda device: runtime.registered_by_normaltools(device.platform))[0]
     # The canary fails on the first device only: its proof is made to fail through the verdict cache.
     real = runtime.compiler_works
-    monkeypatch.setattr(runtime, "compiler_works", lambda device: runtime.Verdict(False, "unknown target CPU")
-                        if device == first else real(device))
+    monkeypatch.setattr(
+        runtime,
+        "compiler_works",
+        lambda device: runtime.Verdict(False, "unknown target CPU") if device == first else real(device),
+    )
     chosen = runtime.default_device()
     assert chosen != first and runtime.compiler_works(chosen).ok
     assert runtime.default_queue().device == chosen
@@ -293,8 +295,7 @@ def test_the_vector_width_ladder_takes_8_lanes_where_16_crash(queue, crash, monk
     assert len(said) == 1, said
     assert said[0].startswith("kernels/height.cl: ") and "VECTOR_WIDTH=16" in said[0]
     assert said[0].endswith("VECTOR_WIDTH=8 instead")
-    assert not runtime.prove_program(queue.device, "height", runtime.build_options(
-        {**defines, "VECTOR_WIDTH": 16})).ok
+    assert not runtime.prove_program(queue.device, "height", runtime.build_options({**defines, "VECTOR_WIDTH": 16})).ok
 
 
 # --- the command line ---------------------------------------------------------------------------
@@ -336,8 +337,14 @@ def test_installed_script_uses_numpy_with_one_warning_line(height_png, tmp_path)
     environment.pop(runtime.BACKEND_ENV, None)
     environment.pop(runtime.FALLBACK_ENV, None)
     out = tmp_path / "out.png"
-    done = subprocess.run([*command, "height2normal", str(height_png), str(out)], capture_output=True, text=True,
-                          env=environment, timeout=300, cwd=tmp_path)
+    done = subprocess.run(
+        [*command, "height2normal", str(height_png), str(out)],
+        capture_output=True,
+        text=True,
+        env=environment,
+        timeout=300,
+        cwd=tmp_path,
+    )
     assert done.returncode == 0, done.stderr
     lines = done.stderr.splitlines()
     assert len(lines) == 1, lines
@@ -371,14 +378,26 @@ def built(monkeypatch):
 def _sweep(queue):
     """Each public function that runs a kernel, with each value of each option that changes a
     program's build options, once, on tiny inputs."""
-    from normaltools import (decode_normals, encode_blocks, encode_normals, fixed_up_tangents,
-                             height_to_normal, height_to_normal_map, lengyel_tangents, normal_mip_chain,
-                             raycast, tessellate_torus, torus_surface, vertex_normals)
+    from normaltools import (
+        decode_normals,
+        encode_blocks,
+        encode_normals,
+        fixed_up_tangents,
+        height_to_normal,
+        height_to_normal_map,
+        lengyel_tangents,
+        normal_mip_chain,
+        raycast,
+        tessellate_torus,
+        torus_surface,
+        vertex_normals,
+    )
     from normaltools.bake import bake_normals, object_to_tangent_map, tangent_to_object_map
     from normaltools.bench.harness import copy_floor
     from normaltools.blend import BLEND_METHODS, blend_normals
     from normaltools.codec import ENCODINGS, STORAGE
-    from normaltools.cubemap import FILTERS as CUBE_FILTERS, STORAGES as CUBE_STORAGES
+    from normaltools.cubemap import FILTERS as CUBE_FILTERS
+    from normaltools.cubemap import STORAGES as CUBE_STORAGES
     from normaltools.cubemap import cubemap_lookup, normalization_cubemap
     from normaltools.curvature import normal_curvature
     from normaltools.displacement import displace_torus
@@ -406,8 +425,9 @@ def _sweep(queue):
     normals = _normals()
     for encoding in ENCODINGS:
         for bits in STORAGE:
-            decode_normals(encode_normals(normals, encoding=encoding, bits=bits, **compute), encoding=encoding,
-                           **compute)
+            decode_normals(
+                encode_normals(normals, encoding=encoding, bits=bits, **compute), encoding=encoding, **compute
+            )
 
     for method in BLEND_METHODS:
         blend_normals(normals, _normals(2, (5, 7)), method=method, **compute)
@@ -470,8 +490,17 @@ def _sweep(queue):
     for lighting in LIGHTING:
         for light in (Light(), Light((0, 0, 1), directional=True)):
             shade(surface, eye=(0, 0, 3), light=light, lighting=lighting, **compute)
-            shade(surface, eye=(0, 0, 3), light=light, lighting=lighting, normal_map=chain,
-                  lod=np.zeros(len(hits.t)), normalize="cubemap", cubemap=cube, **compute)
+            shade(
+                surface,
+                eye=(0, 0, 3),
+                light=light,
+                lighting=lighting,
+                normal_map=chain,
+                lod=np.zeros(len(hits.t)),
+                normalize="cubemap",
+                cubemap=cube,
+                **compute,
+            )
     for supersample in (1, 2):
         render(wall_scene(size=(8, 6), normal_map=chain[0]), supersample=supersample, **compute)
         raycast.cast_camera(bvh, wall_scene(size=(8, 6)).camera, supersample=supersample, **compute)

@@ -8,8 +8,8 @@ import math
 
 import numpy as np
 import pytest
-
 from comparison import assert_angles_below, assert_close, assert_equal
+
 from normaltools.errors import InvalidDataError, UsageError
 from normaltools.frames import (
     FrameStatus,
@@ -70,8 +70,11 @@ def jittered_grid(rng, rows=7, columns=9):
 
 
 @pytest.mark.parametrize("dtype", DTYPES, ids=["float32", "float64"])
-@pytest.mark.parametrize("uv_map", [[[1, 0], [0, 1]], [[2, 0.5], [-0.3, 1.2]], [[-1, 0.2], [0.1, 0.7]],
-                                    [[0.5, 2], [1, 0.1]]], ids=["identity", "sheared", "mirrored", "swapped"])
+@pytest.mark.parametrize(
+    "uv_map",
+    [[[1, 0], [0, 1]], [[2, 0.5], [-0.3, 1.2]], [[-1, 0.2], [0.1, 0.7]], [[0.5, 2], [1, 0.1]]],
+    ids=["identity", "sheared", "mirrored", "swapped"],
+)
 def test_lengyel_is_exact_for_affine_uv_on_a_plane(rng, backend, dtype, uv_map):
     """uv = L·(x, y): the exact T is ∂P/∂u = first column of L⁻¹, w = sign(det L), at every vertex."""
     positions, indices = jittered_grid(rng)
@@ -263,19 +266,24 @@ def test_mesh_object_adds_tangents():
     ids=["zero-normal", "nan", "index-range", "float-indices", "uv-shape", "uv-count"],
 )
 def test_lengyel_input_errors(change, error, match):
-    arguments = {"positions": np.eye(3), "normals": np.tile([0, 0, 1.0], (3, 1)), "uv": np.eye(3)[:, :2],
-                 "indices": [[0, 1, 2]]}
+    arguments = {
+        "positions": np.eye(3),
+        "normals": np.tile([0, 0, 1.0], (3, 1)),
+        "uv": np.eye(3)[:, :2],
+        "indices": [[0, 1, 2]],
+    }
     arguments.update(change)
     with pytest.raises(error, match=match):
-        lengyel_tangents(arguments["positions"], arguments["normals"], arguments["uv"],
-                         arguments["indices"], backend="numpy")
+        lengyel_tangents(
+            arguments["positions"], arguments["normals"], arguments["uv"], arguments["indices"], backend="numpy"
+        )
 
 
 def test_adjacency_lists_every_corner_in_ascending_triangle_order():
     indices = np.array([[0, 1, 2], [2, 1, 3], [3, 3, 0]])
     offsets, triangles = vertex_triangle_adjacency(indices, 5)
     assert offsets.dtype == triangles.dtype == np.int32
-    lists = [triangles[offsets[v]:offsets[v + 1]].tolist() for v in range(5)]
+    lists = [triangles[offsets[v] : offsets[v + 1]].tolist() for v in range(5)]
     assert lists == [[0, 2], [0, 1], [0, 1], [1, 2, 2], []]
 
 
@@ -284,8 +292,17 @@ def test_adjacency_lists_every_corner_in_ascending_triangle_order():
 
 @pytest.mark.parametrize("dtype", DTYPES, ids=["float32", "float64"])
 def test_duff_basis_is_orthonormal_and_right_handed_everywhere(rng, dtype):
-    special = [[0, 0, 1], [0, 0, -1], [0, 0, 0.0], [1, 0, 0], [0, 1, 0], [-1, 0, 0],
-               [1e-4, 0, -1], [0, 1e-7, -1], [0.6, 0, -0.8]]
+    special = [
+        [0, 0, 1],
+        [0, 0, -1],
+        [0, 0, 0.0],
+        [1, 0, 0],
+        [0, 1, 0],
+        [-1, 0, 0],
+        [1e-4, 0, -1],
+        [0, 1e-7, -1],
+        [0.6, 0, -0.8],
+    ]
     normals = np.concatenate([special, rng.normal(size=(200, 3))])
     normals[2] = [1, 0, -0.0]  # n_z = −0: copysign gives −1, still a valid basis
     normals = (normals / np.linalg.norm(normals, axis=-1, keepdims=True)).astype(dtype)
@@ -448,7 +465,9 @@ def test_world_and_tangent_are_exact_inverses(rng, dtype):
     assert local.dtype == dtype
     limit = 2e-6 if dtype == np.float32 else 1e-14
     assert_close(tangent_to_world(local, tangents, normals), vectors, atol=limit * 4)
-    assert_close(world_to_tangent(tangent_to_world(vectors, tangents, normals), tangents, normals), vectors, atol=limit * 4)
+    assert_close(
+        world_to_tangent(tangent_to_world(vectors, tangents, normals), tangents, normals), vectors, atol=limit * 4
+    )
     # Lengths are kept (orthonormal frames), and N maps to +Z.
     assert_close(np.linalg.norm(local, axis=-1), np.linalg.norm(vectors, axis=-1), atol=limit * 4)
     assert_close(world_to_tangent(normals, tangents, normals), np.tile(np.eye(3, dtype=dtype)[2], (300, 1)), atol=limit)
@@ -497,10 +516,14 @@ def test_vertex_normals_of_a_huge_mesh_are_those_of_the_mesh(backend, dtype, sca
     "call",
     [
         lambda bad: world_to_tangent(bad, np.float32([[1, 0, 0, 1]]), np.float32([[0, 0, 1]])),
-        lambda bad: world_to_tangent(np.float32([[1, 0, 0]]), np.float32([[bad[0, 0], 0, 0, 1]]), np.float32([[0, 0, 1]])),
+        lambda bad: world_to_tangent(
+            np.float32([[1, 0, 0]]), np.float32([[bad[0, 0], 0, 0, 1]]), np.float32([[0, 0, 1]])
+        ),
         lambda bad: tangent_to_world(np.float32([[1, 0, 0]]), np.float32([[1, 0, 0, 1]]), bad),
         lambda bad: tangent_to_world(bad, np.float32([[1, 0, 0, 1]]), np.float32([[0, 0, 1]])),
-        lambda bad: frame_errors(np.float32([[1, 0, 0, 1]]), np.float32([[bad[0, 0], 0, 0, 1]]), np.float32([[0, 0, 1]])),
+        lambda bad: frame_errors(
+            np.float32([[1, 0, 0, 1]]), np.float32([[bad[0, 0], 0, 0, 1]]), np.float32([[0, 0, 1]])
+        ),
         lambda bad: frame_errors(np.float32([[1, 0, 0, 1]]), np.float32([[1, 0, 0, 1]]), bad),
     ],
     ids=["w2t-vectors", "w2t-tangents", "t2w-normals", "t2w-vectors", "errors-expected", "errors-normals"],
@@ -532,7 +555,7 @@ def _device_adjacency_lists(queue, indices, vertex_count, weld):
     cl.enqueue_copy(queue, offsets_host, offsets)
     triangles_host = np.empty(max(1, 3 * len(indices)), np.int32)
     cl.enqueue_copy(queue, triangles_host, triangles)
-    return offsets_host, triangles_host[:3 * len(indices)]
+    return offsets_host, triangles_host[: 3 * len(indices)]
 
 
 @pytest.mark.parametrize("mesh", ["random", "torus welded", "torus", "fan (host fallback)"])

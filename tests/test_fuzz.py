@@ -4,16 +4,26 @@ package's errors naming it, and nothing reaches standard error."""
 
 from __future__ import annotations
 
-import pytest
-
 import fuzz_readers
+import pytest
 
 
 def test_every_seed_file_is_read(tmp_path, capfd):
     """The fuzzer's valid files of every format are read: the checks refuse only corruption."""
     seeds = fuzz_readers.seed_files(tmp_path)
-    assert {path.suffix for path in seeds} >= {".png", ".jpg", ".tif", ".exr", ".tga", ".dds", ".ktx", ".glb",
-                                              ".gltf", ".obj", ".ply"}
+    assert {path.suffix for path in seeds} >= {
+        ".png",
+        ".jpg",
+        ".tif",
+        ".exr",
+        ".tga",
+        ".dds",
+        ".ktx",
+        ".glb",
+        ".gltf",
+        ".obj",
+        ".ply",
+    }
     assert [fuzz_readers.read_and_check(path) for path in seeds] == ["ok"] * len(seeds)
     assert capfd.readouterr().err == ""
 
@@ -49,10 +59,12 @@ def test_fuzzed_meshes_that_read_also_render(tmp_path, capfd):
     cases = {
         "tangents without uv": Mesh(positions, indices, normals=normals, tangents=tangents),
         "normals of length 3e38": Mesh(positions, indices, normals=normals * np.float32(3e38), uv=uv),
-        "tangent w of 1e38": Mesh(positions, indices, normals=normals, tangents=tangents * np.float32([1, 1, 1, 1e38]),
-                                  uv=uv),
-        "tangents of length 4e23": Mesh(positions, indices, normals=normals,
-                                        tangents=tangents * np.float32([4e23, 1, 1, 1]), uv=uv),
+        "tangent w of 1e38": Mesh(
+            positions, indices, normals=normals, tangents=tangents * np.float32([1, 1, 1, 1e38]), uv=uv
+        ),
+        "tangents of length 4e23": Mesh(
+            positions, indices, normals=normals, tangents=tangents * np.float32([4e23, 1, 1, 1]), uv=uv
+        ),
         "zero tangents": Mesh(positions, indices, normals=normals, tangents=tangents * 0, uv=uv),
     }
     import warnings

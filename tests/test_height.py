@@ -8,14 +8,13 @@ import warnings
 
 import numpy as np
 import pytest
+from comparison import assert_angles_below, assert_close, assert_equal
 
 import normaltools.height as height_module
 from normaltools import decode_normals, encode_normals, height_to_normal, height_to_normal_map
 from normaltools.errors import InvalidDataError, UsageError
 from normaltools.height_filters import HEIGHT_FILTERS, LOCAL_FILTERS
 from normaltools.vectors import angle_degrees
-
-from comparison import assert_angles_below, assert_close, assert_equal
 
 pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
 
@@ -29,6 +28,7 @@ def _shape_id(shape):
 
 
 # --- kernel against reference ---------------------------------------------------------------
+
 
 @pytest.mark.parametrize("shape", SHAPES, ids=_shape_id)
 @pytest.mark.parametrize("border", BORDERS)
@@ -166,16 +166,24 @@ def _sinusoid(shape, periods, amplitude=0.2):
 def _filter_response(filter, w):
     """(derivative gain of sin(w·x)'s cosine term, smoothing gain of a cosine/sine across)."""
     derivative = {
-        "central": np.sin(w), "sobel3": np.sin(w), "scharr": np.sin(w), "prewitt": np.sin(w),
-        "sobel5": (np.sin(2 * w) + 2 * np.sin(w)) / 4, "spectral": w,
+        "central": np.sin(w),
+        "sobel3": np.sin(w),
+        "scharr": np.sin(w),
+        "prewitt": np.sin(w),
+        "sobel5": (np.sin(2 * w) + 2 * np.sin(w)) / 4,
+        "spectral": w,
     }[filter]
     return derivative
 
 
 def _smoothing(filter, w):
     return {
-        "central": 1.0, "spectral": 1.0, "sobel3": (1 + np.cos(w)) / 2, "scharr": (10 + 6 * np.cos(w)) / 16,
-        "prewitt": (1 + 2 * np.cos(w)) / 3, "sobel5": (6 + 8 * np.cos(w) + 2 * np.cos(2 * w)) / 16,
+        "central": 1.0,
+        "spectral": 1.0,
+        "sobel3": (1 + np.cos(w)) / 2,
+        "scharr": (10 + 6 * np.cos(w)) / 16,
+        "prewitt": (1 + 2 * np.cos(w)) / 3,
+        "sobel5": (6 + 8 * np.cos(w) + 2 * np.cos(2 * w)) / 16,
     }[filter]
 
 
@@ -189,8 +197,20 @@ def test_sinusoid_response_matches_the_closed_form(run, filter):
     shape = (48, 60)
     amplitude, w_col, w_row, rows, cols = _sinusoid(shape, periods=(16, 12))
     heights = amplitude * np.sin(w_col * cols) * np.sin(w_row * rows)
-    d_col = amplitude * _filter_response(filter, w_col) * np.cos(w_col * cols) * _smoothing(filter, w_row) * np.sin(w_row * rows)
-    d_row = amplitude * _filter_response(filter, w_row) * np.cos(w_row * rows) * _smoothing(filter, w_col) * np.sin(w_col * cols)
+    d_col = (
+        amplitude
+        * _filter_response(filter, w_col)
+        * np.cos(w_col * cols)
+        * _smoothing(filter, w_row)
+        * np.sin(w_row * rows)
+    )
+    d_row = (
+        amplitude
+        * _filter_response(filter, w_row)
+        * np.cos(w_row * rows)
+        * _smoothing(filter, w_col)
+        * np.sin(w_col * cols)
+    )
     strength = 4.0
     expected = np.stack([-strength * d_col, strength * d_row, np.ones(shape)], axis=-1)
     normals = run(heights, filter=filter, border="wrap", strength=strength)
@@ -237,8 +257,14 @@ def test_spectral_is_exact_where_finite_differences_are_not(compute):
     shape = (32, 40)
     amplitude, w_col, w_row, rows, cols = _sinusoid(shape, periods=(8, 5))
     heights = amplitude * np.sin(w_col * cols) * np.sin(w_row * rows)
-    exact = np.stack([-2 * amplitude * w_col * np.cos(w_col * cols) * np.sin(w_row * rows),
-                      2 * amplitude * w_row * np.cos(w_row * rows) * np.sin(w_col * cols), np.ones(shape)], axis=-1)
+    exact = np.stack(
+        [
+            -2 * amplitude * w_col * np.cos(w_col * cols) * np.sin(w_row * rows),
+            2 * amplitude * w_row * np.cos(w_row * rows) * np.sin(w_col * cols),
+            np.ones(shape),
+        ],
+        axis=-1,
+    )
     spectral = angle_degrees(height_to_normal(heights, filter="spectral", strength=2.0, **compute), exact)
     central = angle_degrees(height_to_normal(heights, filter="central", strength=2.0, **compute), exact)
     assert spectral.max() < 1e-4
@@ -290,13 +316,18 @@ def test_normals_are_unit_length(run, rng):
 
 # --- channels --------------------------------------------------------------------------------
 
+
 def test_channels_of_an_rgba_image(compute, rng):
     image = rng.integers(0, 256, size=(8, 9, 4), dtype=np.uint8)
     unit = image.astype(np.float64) / 255
     expected_heights = {
-        "r": unit[..., 0], "g": unit[..., 1], "b": unit[..., 2], "a": unit[..., 3],
+        "r": unit[..., 0],
+        "g": unit[..., 1],
+        "b": unit[..., 2],
+        "a": unit[..., 3],
         "luminance": unit[..., :3] @ np.array([0.2126, 0.7152, 0.0722]),
-        "average": unit[..., :3].mean(axis=2), "max": unit[..., :3].max(axis=2),
+        "average": unit[..., :3].mean(axis=2),
+        "max": unit[..., :3].max(axis=2),
     }
     for channel, heights in expected_heights.items():
         normals = height_to_normal(image, channel=channel, **compute, strength=20.0)
@@ -362,6 +393,7 @@ def test_spectral_derivative_of_non_periodic_input_rings_but_stays_finite(queue)
 
 # --- bad input -------------------------------------------------------------------------------
 
+
 @pytest.mark.stability
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_non_finite_heights_are_counted(queue, backend):
@@ -377,18 +409,21 @@ def test_non_finite_heights_are_counted(queue, backend):
     assert_equal(replaced, height_to_normal(np.zeros((6, 6), np.float32), **kwargs))
 
 
-@pytest.mark.parametrize("kwargs,message", [
-    (dict(strength=float("nan")), "strength must be finite"),
-    (dict(strength=float("inf")), "strength must be finite"),
-    (dict(strength="strong"), "strength must be a number"),
-    (dict(filter="gauss"), "filter must be one of"),
-    (dict(border="repeat"), "border must be one of"),
-    (dict(y="up"), "y must be"),
-    (dict(filter="spectral", border="clamp"), "periodic"),
-    (dict(channel="red"), "channel must be one of"),
-    (dict(backend="cuda"), "backend must be one of"),
-    (dict(replace_nonfinite=float("nan")), None),
-])
+@pytest.mark.parametrize(
+    "kwargs,message",
+    [
+        (dict(strength=float("nan")), "strength must be finite"),
+        (dict(strength=float("inf")), "strength must be finite"),
+        (dict(strength="strong"), "strength must be a number"),
+        (dict(filter="gauss"), "filter must be one of"),
+        (dict(border="repeat"), "border must be one of"),
+        (dict(y="up"), "y must be"),
+        (dict(filter="spectral", border="clamp"), "periodic"),
+        (dict(channel="red"), "channel must be one of"),
+        (dict(backend="cuda"), "backend must be one of"),
+        (dict(replace_nonfinite=float("nan")), None),
+    ],
+)
 def test_bad_options_are_usage_errors(kwargs, message):
     heights = np.zeros((4, 4), np.float32)
     if message is None:  # a NaN replacement only matters when something needs replacing
@@ -399,13 +434,16 @@ def test_bad_options_are_usage_errors(kwargs, message):
 
 
 @pytest.mark.stability
-@pytest.mark.parametrize("heights,message", [
-    (np.zeros((0, 5), np.float32), "empty"),
-    (np.zeros((5, 0), np.uint8), "empty"),
-    (np.zeros((2, 3, 4, 5)), "shape"),
-    (np.zeros(7), "shape"),
-    (np.array([["a", "b"]]), "real numbers"),
-])
+@pytest.mark.parametrize(
+    "heights,message",
+    [
+        (np.zeros((0, 5), np.float32), "empty"),
+        (np.zeros((5, 0), np.uint8), "empty"),
+        (np.zeros((2, 3, 4, 5)), "shape"),
+        (np.zeros(7), "shape"),
+        (np.array([["a", "b"]]), "real numbers"),
+    ],
+)
 def test_unusable_height_fields(heights, message):
     with pytest.raises(InvalidDataError, match=message):
         height_to_normal(heights)
@@ -453,7 +491,7 @@ def _ramp_beyond_float32_sums():
 @pytest.mark.parametrize(
     "heights,strength,slope",
     [
-        (np.zeros((6, 8), np.float32), 1e300, 0.0),   # OpenCL: float32(1e300) = inf, inf·0 = NaN
+        (np.zeros((6, 8), np.float32), 1e300, 0.0),  # OpenCL: float32(1e300) = inf, inf·0 = NaN
         (np.full((6, 8), 3e37, np.float32), 1e300, 0.0),
         (_ramp_beyond_float32_sums(), 1e-30, 9.7e7),  # OpenCL: the filter sum overflows
         (_ramp_beyond_float32_sums(), -1e-30, -9.7e7),
@@ -496,12 +534,27 @@ def test_random_heights_of_plus_minus_float32_max_agree_between_backends(queue, 
         (lambda: height_to_normal_map(np.zeros((4, 4)), bits=[8]), UsageError, "bits must be"),
         (lambda: encode_normals(np.float32([[0, 0, 1]]), encoding={"rgb"}), UsageError, "encoding must be one of"),
         (lambda: decode_normals(np.uint8([[0, 0, 1]]), encoding=["rgb"]), UsageError, "encoding must be one of"),
-        (lambda: height_to_normal(np.full((4, 4), np.nan, np.float32), replace_nonfinite=1e39), UsageError,
-         "beyond float32"),
+        (
+            lambda: height_to_normal(np.full((4, 4), np.nan, np.float32), replace_nonfinite=1e39),
+            UsageError,
+            "beyond float32",
+        ),
         (lambda: height_to_normal(np.zeros((4, 4)), replace_nonfinite=[0]), UsageError, "must be a number"),
     ],
-    ids=["0-channels", "5-channels", "filter-list", "border-list", "channel-list", "y-list", "encoding-list",
-         "bits-list", "encode-set", "decode-list", "replace-1e39", "replace-list"],
+    ids=[
+        "0-channels",
+        "5-channels",
+        "filter-list",
+        "border-list",
+        "channel-list",
+        "y-list",
+        "encoding-list",
+        "bits-list",
+        "encode-set",
+        "decode-list",
+        "replace-1e39",
+        "replace-list",
+    ],
 )
 def test_bad_arguments_raise_the_package_errors(call, error, match):
     with warnings.catch_warnings():
@@ -522,11 +575,20 @@ def test_finite_float64_beyond_float32_is_not_called_non_finite(replace):
 
 # --- out=: the caller's array as the output ------------------------------------------------
 
-@pytest.mark.parametrize("options", [
-    dict(), dict(alpha=True), dict(bits=16, border="mirror", filter="sobel5"),
-    dict(encoding="oct", bits=16), dict(bits="float", filter="scharr"), dict(filter="spectral"),
-    dict(encoding="xy", bits=8, border="reflect"),
-], ids=lambda o: ",".join(f"{k}={v}" for k, v in o.items()) or "default")
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        dict(),
+        dict(alpha=True),
+        dict(bits=16, border="mirror", filter="sobel5"),
+        dict(encoding="oct", bits=16),
+        dict(bits="float", filter="scharr"),
+        dict(filter="spectral"),
+        dict(encoding="xy", bits=8, border="reflect"),
+    ],
+    ids=lambda o: ",".join(f"{k}={v}" for k, v in o.items()) or "default",
+)
 def test_out_gives_the_same_bits_as_a_fresh_output(compute, rng, monkeypatch, options):
     heights = rng.random((37, 61), dtype=np.float32)
     flipped = heights[::-1].copy()
@@ -560,14 +622,18 @@ def test_zero_copy_is_decided_by_the_device_type(queue):
     assert height_module.zero_copy_device(queue) == bool(queue.device.type & cl.device_type.CPU)
 
 
-@pytest.mark.parametrize("bad, message", [
-    (lambda: np.empty((37, 61, 4), np.uint8), "shape"),          # alpha not asked for
-    (lambda: np.empty((61, 37, 3), np.uint8), "shape"),          # transposed
-    (lambda: np.empty((37, 61, 3), np.uint16), "dtype"),
-    (lambda: np.empty((37, 61, 6), np.uint8)[:, :, ::2], "C-contiguous"),
-    (lambda: np.empty((37, 122, 3), np.uint8)[:, ::2], "C-contiguous"),
-    (lambda: np.empty((37, 61, 3), np.uint8).tolist(), "NumPy array"),
-], ids=["channels", "transposed", "dtype", "strided-channels", "strided-columns", "list"])
+@pytest.mark.parametrize(
+    "bad, message",
+    [
+        (lambda: np.empty((37, 61, 4), np.uint8), "shape"),  # alpha not asked for
+        (lambda: np.empty((61, 37, 3), np.uint8), "shape"),  # transposed
+        (lambda: np.empty((37, 61, 3), np.uint16), "dtype"),
+        (lambda: np.empty((37, 61, 6), np.uint8)[:, :, ::2], "C-contiguous"),
+        (lambda: np.empty((37, 122, 3), np.uint8)[:, ::2], "C-contiguous"),
+        (lambda: np.empty((37, 61, 3), np.uint8).tolist(), "NumPy array"),
+    ],
+    ids=["channels", "transposed", "dtype", "strided-channels", "strided-columns", "list"],
+)
 def test_out_of_the_wrong_kind_is_refused(compute, rng, bad, message):
     heights = rng.random((37, 61), dtype=np.float32)
     with pytest.raises(UsageError, match=message):
@@ -583,8 +649,11 @@ def test_float32_heights_are_not_copied(queue, rng, monkeypatch):
     heights = rng.random((16, 48), dtype=np.float32)
     seen = []
     real = height_module._opencl_height_to_normal
-    monkeypatch.setattr(height_module, "_opencl_height_to_normal",
-                        lambda queue, values, **kw: seen.append(values) or real(queue, values, **kw))
+    monkeypatch.setattr(
+        height_module,
+        "_opencl_height_to_normal",
+        lambda queue, values, **kw: seen.append(values) or real(queue, values, **kw),
+    )
     height_to_normal_map(heights, queue=queue)
     assert seen and np.shares_memory(seen[0], heights)
 

@@ -6,14 +6,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from comparison import assert_angles_below
 
 from normaltools import height_files
 from normaltools.errors import InvalidDataError, UsageError
 from normaltools.height import HeightOptions
 from normaltools.height_files import conversion_mode, convert_height_file
 from normaltools.io import read_image, write_image
-
-from comparison import assert_angles_below
 
 NUMPY = {"backend": "numpy"}
 WIDTH, HEIGHT = 48, 40
@@ -64,13 +63,35 @@ def test_the_modes_agree_byte_for_byte_with_each_other_and_the_command(tmp_path,
     outputs = {}
     for mode in height_files.CONVERSION_MODES:
         outputs[mode] = tmp_path / f"{mode}.tif"
-        convert_height_file(source, outputs[mode], options=options, encoding=encoding, bits=bits, mode=mode,
-                            **NUMPY)
+        convert_height_file(source, outputs[mode], options=options, encoding=encoding, bits=bits, mode=mode, **NUMPY)
     command = tmp_path / "command.tif"
     bits_option = {8: "8", 16: "16", "float": "float"}[bits]
-    assert main(["height2normal", str(source), str(command), "-q", "--strength", "5", "--filter", "sobel5",
-                 "--border", "mirror", "--y", "directx", "--invert-height", "--encoding", encoding,
-                 "--bits", bits_option, "--backend", "numpy"]) == 0
+    assert (
+        main(
+            [
+                "height2normal",
+                str(source),
+                str(command),
+                "-q",
+                "--strength",
+                "5",
+                "--filter",
+                "sobel5",
+                "--border",
+                "mirror",
+                "--y",
+                "directx",
+                "--invert-height",
+                "--encoding",
+                encoding,
+                "--bits",
+                bits_option,
+                "--backend",
+                "numpy",
+            ]
+        )
+        == 0
+    )
     expected = read_image(command)
     assert expected.shape[2] == 3  # two-channel encodings get B = 0, as the command writes them
     for mode, path in outputs.items():
@@ -101,11 +122,23 @@ def test_conversion_mode_is_the_documented_policy(tmp_path, source, monkeypatch)
 def test_options_are_checked_once_and_named(tmp_path, source):
     options = HeightOptions(strength=2, filter="scharr")
     assert options.strength == 2.0 and isinstance(options.strength, float)
-    assert options.keywords() == {"strength": 2.0, "filter": "scharr", "border": "wrap", "y": "opengl",
-                                  "channel": "luminance", "invert_height": False, "replace_nonfinite": None}
-    for bad, word in [({"filter": "sobel"}, "filter"), ({"border": "tile"}, "border"), ({"y": "up"}, "y"),
-                      ({"channel": "z"}, "channel"), ({"strength": float("nan")}, "strength"),
-                      ({"filter": "spectral", "border": "clamp"}, "periodic")]:
+    assert options.keywords() == {
+        "strength": 2.0,
+        "filter": "scharr",
+        "border": "wrap",
+        "y": "opengl",
+        "channel": "luminance",
+        "invert_height": False,
+        "replace_nonfinite": None,
+    }
+    for bad, word in [
+        ({"filter": "sobel"}, "filter"),
+        ({"border": "tile"}, "border"),
+        ({"y": "up"}, "y"),
+        ({"channel": "z"}, "channel"),
+        ({"strength": float("nan")}, "strength"),
+        ({"filter": "spectral", "border": "clamp"}, "periodic"),
+    ]:
         with pytest.raises(UsageError, match=word):
             HeightOptions(**bad)
     with pytest.raises(UsageError, match="HeightOptions"):

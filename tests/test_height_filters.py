@@ -22,8 +22,10 @@ ANALYTIC = {
     "sobel3": (lambda w: 1j * np.sin(w), lambda w: (1 + np.cos(w)) / 2),
     "scharr": (lambda w: 1j * np.sin(w), lambda w: (10 + 6 * np.cos(w)) / 16),
     "prewitt": (lambda w: 1j * np.sin(w), lambda w: (1 + 2 * np.cos(w)) / 3),
-    "sobel5": (lambda w: 1j * (np.sin(w) / 2 + np.sin(2 * w) / 4),
-               lambda w: (6 + 8 * np.cos(w) + 2 * np.cos(2 * w)) / 16),
+    "sobel5": (
+        lambda w: 1j * (np.sin(w) / 2 + np.sin(2 * w) / 4),
+        lambda w: (6 + 8 * np.cos(w) + 2 * np.cos(2 * w)) / 16,
+    ),
     "spectral": (lambda w: 1j * np.where(np.abs(w) == np.pi, 0, w), lambda w: np.ones_like(w)),
 }
 
@@ -79,8 +81,9 @@ def test_response_is_what_the_reference_measures(name):
 
     shape = (12, 10)
     d_col, d_row = reference.derivative_response(shape, name)
-    w_row, w_col = np.meshgrid(2 * np.pi * np.fft.fftfreq(shape[0]), 2 * np.pi * np.fft.fftfreq(shape[1]),
-                               indexing="ij")
+    w_row, w_col = np.meshgrid(
+        2 * np.pi * np.fft.fftfreq(shape[0]), 2 * np.pi * np.fft.fftfreq(shape[1]), indexing="ij"
+    )
     expected_col, expected_row = HEIGHT_FILTERS[name].frequency_response(w_col, w_row)
     np.testing.assert_allclose(d_col, expected_col, atol=1e-12)
     np.testing.assert_allclose(d_row, expected_row, atol=1e-12)
@@ -91,9 +94,16 @@ def test_kernel_defines_come_from_the_table():
 
     defines = height.kernel_defines("sobel5", "float32", "float", 3)
     assert {key: defines[key] for key in HEIGHT_FILTERS["sobel5"].kernel_defines()} == {
-        "FILTER_RADIUS": 2, "FILTER_DERIVATIVE": "-1,-2,0,2,1", "FILTER_DIFFERENCES": 2, "FILTER_WEIGHTS": "2,1",
-        "FILTER_AHEAD": "1,2", "FILTER_BEHIND": "1,2", "FILTER_DERIVATIVE_DIVISOR": 8,
-        "FILTER_SMOOTHING": "1,4,6,4,1", "FILTER_SMOOTHING_DIVISOR": 16}
+        "FILTER_RADIUS": 2,
+        "FILTER_DERIVATIVE": "-1,-2,0,2,1",
+        "FILTER_DIFFERENCES": 2,
+        "FILTER_WEIGHTS": "2,1",
+        "FILTER_AHEAD": "1,2",
+        "FILTER_BEHIND": "1,2",
+        "FILTER_DERIVATIVE_DIVISOR": 8,
+        "FILTER_SMOOTHING": "1,4,6,4,1",
+        "FILTER_SMOOTHING_DIVISOR": 16,
+    }
     assert HEIGHT_FILTERS["forward"].kernel_defines()["FILTER_SMOOTHING"] == "0,1,0"
     assert HEIGHT_FILTERS["spectral"].kernel_defines() == {"FILTER_IDEAL": None}
     assert [height.filter_radius(name) for name in LOCAL_FILTERS] == [1, 1, 1, 1, 1, 2]
@@ -110,8 +120,14 @@ def _build(queue, name, defines):
 
 #: Each kernel that takes a filter, with the defines it needs besides the filter's.
 OTHER_DEFINES = {
-    "height": {"HEIGHT_T": "float", "OUTPUT_FLOAT3": None, "CHANNELS": 3, "ROWS_PER_ITEM": 8,
-               "MAX_SLOPE_SQUARED": "1e36f", "VECTOR_WIDTH": 8},
+    "height": {
+        "HEIGHT_T": "float",
+        "OUTPUT_FLOAT3": None,
+        "CHANNELS": 3,
+        "ROWS_PER_ITEM": 8,
+        "MAX_SLOPE_SQUARED": "1e36f",
+        "VECTOR_WIDTH": 8,
+    },
     "integrate": {"REAL_IS_DOUBLE": None},
 }
 

@@ -82,13 +82,17 @@ def test_render_refuses_a_mesh_with_nothing_to_draw_in_one_line(tmp_path, monkey
     assert line.startswith("normaltools render: error: m.obj: ")
 
 
-@pytest.mark.parametrize("arguments, expect", [
-    (["torus", "out.png", "--segments", "40", "40"], "a torus of 40 × 40 segments: 3,200 triangles"),
-    (["bump-vs-displaced", "out.png", "--segments", "40", "40"], "2 tori of 40 × 40 segments: 6,400 triangles"),
-    (["m.obj", "out.png"], "m.obj: the mesh: 1 triangles"),
-])
-def test_render_refuses_more_triangles_than_memory_holds_before_building_them(tmp_path, monkeypatch, capsys,
-                                                                              arguments, expect):
+@pytest.mark.parametrize(
+    "arguments, expect",
+    [
+        (["torus", "out.png", "--segments", "40", "40"], "a torus of 40 × 40 segments: 3,200 triangles"),
+        (["bump-vs-displaced", "out.png", "--segments", "40", "40"], "2 tori of 40 × 40 segments: 6,400 triangles"),
+        (["m.obj", "out.png"], "m.obj: the mesh: 1 triangles"),
+    ],
+)
+def test_render_refuses_more_triangles_than_memory_holds_before_building_them(
+    tmp_path, monkeypatch, capsys, arguments, expect
+):
     """The issue's case was --segments 3000 3000 (18 M triangles, ≈ 19 GB); here a machine of
     2 MiB, so that the code before the check renders a small torus instead of filling memory."""
     import normaltools.io.images as images
@@ -118,6 +122,7 @@ import textwrap  # noqa: E402
 @contextlib.contextmanager
 def _alarm(seconds):
     """Turn a hang into an exception (the test fails instead of blocking the suite)."""
+
     def ring(signum, frame):
         raise TimeoutError(f"still blocked after {seconds} s")
 
@@ -130,14 +135,26 @@ def _alarm(seconds):
         signal.signal(signal.SIGALRM, previous)
 
 
-@pytest.mark.parametrize("arguments", [
-    ["convert", "in.png", "out.png"], ["convert", "in.dds", "out.png"], ["convert", "in.ktx2", "out.png"],
-    ["height2normal", "in.png", "out.png"], ["height2normal", "in.dds", "out.png"],
-    ["inspect", "in.png"], ["preview", "in.png", "out.png"], ["blend", "in.png", "in.png", "out.png"],
-    ["normal2height", "in.png", "out.exr"], ["curvature", "in.png", "out.png"],
-    ["render", "in.obj", "out.png"], ["render", "in.glb", "out.png"], ["render", "in.ply", "out.png"],
-    ["bake", "in.obj", "in.obj", "out.png"],
-], ids=lambda arguments: "-".join(arguments[:2]))
+@pytest.mark.parametrize(
+    "arguments",
+    [
+        ["convert", "in.png", "out.png"],
+        ["convert", "in.dds", "out.png"],
+        ["convert", "in.ktx2", "out.png"],
+        ["height2normal", "in.png", "out.png"],
+        ["height2normal", "in.dds", "out.png"],
+        ["inspect", "in.png"],
+        ["preview", "in.png", "out.png"],
+        ["blend", "in.png", "in.png", "out.png"],
+        ["normal2height", "in.png", "out.exr"],
+        ["curvature", "in.png", "out.png"],
+        ["render", "in.obj", "out.png"],
+        ["render", "in.glb", "out.png"],
+        ["render", "in.ply", "out.png"],
+        ["bake", "in.obj", "in.obj", "out.png"],
+    ],
+    ids=lambda arguments: "-".join(arguments[:2]),
+)
 def test_a_fifo_is_refused_by_every_reader_of_the_command_line(tmp_path, monkeypatch, capsys, arguments):
     monkeypatch.chdir(tmp_path)
     name = arguments[1]
@@ -185,8 +202,13 @@ def test_links_to_devices_and_fifos_are_refused_by_every_reader(tmp_path):
                 signal.alarm(0)
         print(json.dumps(results))
     """)
-    done = subprocess.run([sys.executable, "-c", script, json.dumps(cases)], capture_output=True, text=True,
-                          timeout=300, env={**os.environ, "NORMALTOOLS_TEST_NO_OPENCL": "1"})
+    done = subprocess.run(
+        [sys.executable, "-c", script, json.dumps(cases)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**os.environ, "NORMALTOOLS_TEST_NO_OPENCL": "1"},
+    )
     assert done.returncode == 0, done.stderr
     results = json.loads(done.stdout)
     expected = {label: f"ImageFileError: {path}: not a regular file" for label, _, _, path in cases}
@@ -195,6 +217,7 @@ def test_links_to_devices_and_fifos_are_refused_by_every_reader(tmp_path):
 
 # ---------------------------------------------------------------------------------------------
 # Internal errors where a clean line belongs
+
 
 @pytest.fixture
 def stores(tmp_path):
@@ -217,11 +240,14 @@ def stores(tmp_path):
     return tmp_path
 
 
-@pytest.mark.parametrize("store, target, expect", [
-    ("bad.zarr", "out.zarr", "bad.zarr: cannot read rows 0..128, columns 0..128 of the zarr array (RuntimeError"),
-    ("bad.zarr", "out.tif", "bad.zarr: cannot read rows 0..128"),
-    ("absurd.zarr", "out.zarr", "absurd.zarr: 4000 × 4000 in chunks of 1 × 1 is 16,000,000 chunks"),
-])
+@pytest.mark.parametrize(
+    "store, target, expect",
+    [
+        ("bad.zarr", "out.zarr", "bad.zarr: cannot read rows 0..128, columns 0..128 of the zarr array (RuntimeError"),
+        ("bad.zarr", "out.tif", "bad.zarr: cannot read rows 0..128"),
+        ("absurd.zarr", "out.zarr", "absurd.zarr: 4000 × 4000 in chunks of 1 × 1 is 16,000,000 chunks"),
+    ],
+)
 def test_a_corrupt_or_absurd_zarr_store_is_one_line(stores, monkeypatch, capsys, store, target, expect):
     monkeypatch.chdir(stores)
     with _alarm(60):
@@ -240,7 +266,8 @@ def test_a_corrupt_zarr_chunk_on_local_workers_is_one_line(stores, monkeypatch, 
     assert status == 1
     assert [line for line in err.splitlines() if line] == [
         "normaltools height2normal: error: bad.zarr: cannot read rows 0..128, columns 0..128 of the zarr array "
-        "(RuntimeError: Zstd decompression error: invalid input data)"], err
+        "(RuntimeError: Zstd decompression error: invalid input data)"
+    ], err
     assert _folder_state(stores) == before
 
 
@@ -260,8 +287,7 @@ def maps(tmp_path):
 
     rows, cols = np.mgrid[0:32, 0:32]
     heights = (0.5 + 0.25 * np.sin(cols / 3.0) * np.cos(rows / 5.0)).astype(np.float32)
-    write_image(tmp_path / "n.png", encode_normals(height_to_normal(heights, backend="numpy"), bits=8,
-                                                    backend="numpy"))
+    write_image(tmp_path / "n.png", encode_normals(height_to_normal(heights, backend="numpy"), bits=8, backend="numpy"))
     write_image(tmp_path / "h.png", np.rint(heights * 65535).astype(np.uint16))
     write_image(tmp_path / "nan.exr", np.full((16, 16, 3), np.nan, np.float32))
     write_image(tmp_path / "nan_height.exr", np.full((16, 16), np.nan, np.float32))
@@ -269,22 +295,43 @@ def maps(tmp_path):
     return tmp_path
 
 
-@pytest.mark.parametrize("arguments, status, expect", [
-    (["normal2height", "n.png", "out.exr", "--strength=1e-40"], 2, "strength 1e-40 is too small"),
-    (["blend", "nan.exr", "n.png", "out.exr"], 1, "nan.exr: stored normals contain NaN"),
-    (["blend", "n.png", "nan.exr", "out.exr"], 1, "nan.exr: stored normals contain NaN"),
-    (["normal2height", "nan.exr", "out.exr"], 1, "nan.exr: stored normals contain NaN"),
-    (["curvature", "nan.exr", "out.exr"], 1, "nan.exr: stored normals contain NaN"),
-    (["inspect", "nan.exr"], 1, "nan.exr: the map contains NaN"),
-    (["preview", "nan.exr", "out.png"], 1, "nan.exr: stored normals contain NaN"),
-    (["render", "wall", "out.png", "--normal-map", "nan.exr", "--size", "8", "8"], 1, "nan.exr: stored normals"),
-    (["convert", "nan.exr", "out.png"], 1, "nan.exr: stored normals contain NaN"),
-    (["bake-torus", "out.png", "--height", "nan_height.exr", "--displace", "0.1", "--size", "8"], 1,
-     "nan_height.exr: height contains NaN"),
-    (["bake-torus", "out.png", "--height", "n.png", "--displace", "1e30", "--size", "8"], 2,
-     "--displace 1e+30: the displaced torus would reach beyond ±1e+18"),
-], ids=["normal2height-tiny-strength", "blend-base", "blend-detail", "normal2height", "curvature", "inspect",
-        "preview", "render-normal-map", "convert", "bake-torus-nan", "bake-torus-huge"])
+@pytest.mark.parametrize(
+    "arguments, status, expect",
+    [
+        (["normal2height", "n.png", "out.exr", "--strength=1e-40"], 2, "strength 1e-40 is too small"),
+        (["blend", "nan.exr", "n.png", "out.exr"], 1, "nan.exr: stored normals contain NaN"),
+        (["blend", "n.png", "nan.exr", "out.exr"], 1, "nan.exr: stored normals contain NaN"),
+        (["normal2height", "nan.exr", "out.exr"], 1, "nan.exr: stored normals contain NaN"),
+        (["curvature", "nan.exr", "out.exr"], 1, "nan.exr: stored normals contain NaN"),
+        (["inspect", "nan.exr"], 1, "nan.exr: the map contains NaN"),
+        (["preview", "nan.exr", "out.png"], 1, "nan.exr: stored normals contain NaN"),
+        (["render", "wall", "out.png", "--normal-map", "nan.exr", "--size", "8", "8"], 1, "nan.exr: stored normals"),
+        (["convert", "nan.exr", "out.png"], 1, "nan.exr: stored normals contain NaN"),
+        (
+            ["bake-torus", "out.png", "--height", "nan_height.exr", "--displace", "0.1", "--size", "8"],
+            1,
+            "nan_height.exr: height contains NaN",
+        ),
+        (
+            ["bake-torus", "out.png", "--height", "n.png", "--displace", "1e30", "--size", "8"],
+            2,
+            "--displace 1e+30: the displaced torus would reach beyond ±1e+18",
+        ),
+    ],
+    ids=[
+        "normal2height-tiny-strength",
+        "blend-base",
+        "blend-detail",
+        "normal2height",
+        "curvature",
+        "inspect",
+        "preview",
+        "render-normal-map",
+        "convert",
+        "bake-torus-nan",
+        "bake-torus-huge",
+    ],
+)
 def test_bad_data_is_one_line_naming_its_file(maps, monkeypatch, capsys, arguments, status, expect):
     monkeypatch.chdir(maps)
     refused(maps, capsys, arguments, expect=expect, status=status)
@@ -313,14 +360,17 @@ BAKE_MESHES = {
 }
 
 
-@pytest.mark.parametrize("low, high, expect", [
-    ("big.obj", "good.obj", "big.obj: the low mesh's positions reach beyond ±1e+18"),
-    ("big_uv.obj", "good.obj", "big_uv.obj: the low mesh's uv reach beyond ±1e+18"),
-    ("point.obj", "good.obj", "point.obj: every one of the low mesh's 1 triangles has zero area"),
-    ("uv_point.obj", "good.obj", "uv_point.obj: every one of the low mesh's 1 triangles has zero area in uv"),
-    ("good.obj", "line.obj", "line.obj: every one of the high mesh's 1 triangles has zero area"),
-    ("good.obj", "big.obj", "big.obj: the high mesh's positions reach beyond ±1e+18"),
-])
+@pytest.mark.parametrize(
+    "low, high, expect",
+    [
+        ("big.obj", "good.obj", "big.obj: the low mesh's positions reach beyond ±1e+18"),
+        ("big_uv.obj", "good.obj", "big_uv.obj: the low mesh's uv reach beyond ±1e+18"),
+        ("point.obj", "good.obj", "point.obj: every one of the low mesh's 1 triangles has zero area"),
+        ("uv_point.obj", "good.obj", "uv_point.obj: every one of the low mesh's 1 triangles has zero area in uv"),
+        ("good.obj", "line.obj", "line.obj: every one of the high mesh's 1 triangles has zero area"),
+        ("good.obj", "big.obj", "big.obj: the high mesh's positions reach beyond ±1e+18"),
+    ],
+)
 def test_bake_names_the_mesh_it_cannot_bake(tmp_path, monkeypatch, capsys, low, high, expect):
     """The low mesh at one point got 'front + rear must be positive' though neither was given."""
     monkeypatch.chdir(tmp_path)
@@ -333,14 +383,33 @@ def test_bake_names_the_mesh_it_cannot_bake(tmp_path, monkeypatch, capsys, low, 
 # ---------------------------------------------------------------------------------------------
 # Open files, pictures, messages
 
+
 def test_a_light_orbit_holds_no_open_file_per_frame(maps):
     """preview --light-orbit N kept two descriptors per frame until the end: 'Too many open
     files' at 24 frames under ulimit -n 40. A child under that limit writes 30."""
-    script = ("import resource, sys; resource.setrlimit(resource.RLIMIT_NOFILE, (40, 40)); "
-              "from normaltools.cli.main import main; sys.exit(main(sys.argv[1:]))")
-    done = subprocess.run([sys.executable, "-c", script, "preview", str(maps / "n.png"), str(maps / "f.png"),
-                           "--light-orbit", "30", "--size", "16", "-q"], capture_output=True, text=True,
-                          timeout=300, cwd=maps.parent)
+    script = (
+        "import resource, sys; resource.setrlimit(resource.RLIMIT_NOFILE, (40, 40)); "
+        "from normaltools.cli.main import main; sys.exit(main(sys.argv[1:]))"
+    )
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            script,
+            "preview",
+            str(maps / "n.png"),
+            str(maps / "f.png"),
+            "--light-orbit",
+            "30",
+            "--size",
+            "16",
+            "-q",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=maps.parent,
+    )
     assert done.returncode == 0, done.stderr
     assert sorted(p.name for p in maps.glob("f_*.png")) == [f"f_{k:04d}.png" for k in range(30)]
     assert not [p for p in maps.iterdir() if p.name.startswith(".")]  # no temporary left
@@ -374,18 +443,21 @@ def test_a_bake_with_misses_says_how_many_and_which_distance_to_raise(tmp_path, 
     bump = str(__import__("pathlib").Path(__file__).resolve().parent.parent / "samples" / "bump.png")
     assert main(["torus", "low.obj", "--segments", "24", "12", "-q"]) == 0
     assert main(["torus", "high.glb", "--segments", "96", "48", "--height", bump, "--displace", "0.1", "-q"]) == 0
-    assert main(["bake", "low.obj", "high.glb", "a.png", "--size", "32", "--front", "0.01", "--rear", "0.01",
-                 "-q"]) == 0
+    assert (
+        main(["bake", "low.obj", "high.glb", "a.png", "--size", "32", "--front", "0.01", "--rear", "0.01", "-q"]) == 0
+    )
     lines = [line for line in capsys.readouterr().err.splitlines() if line]
     assert len(lines) == 1, lines
-    found = re.fullmatch(r"([\d,]+) of 1,024 covered texels missed the high mesh \(rays from 0.01 above to 0.01 "
-                         r"below the low surface\); the hits lie \+[\d.]+ … \+([\d.]+) from it, up to the limit: "
-                         r"try --front ([\d.]+)", lines[0])
+    found = re.fullmatch(
+        r"([\d,]+) of 1,024 covered texels missed the high mesh \(rays from 0.01 above to 0.01 "
+        r"below the low surface\); the hits lie \+[\d.]+ … \+([\d.]+) from it, up to the limit: "
+        r"try --front ([\d.]+)",
+        lines[0],
+    )
     assert found, lines[0]
     missed, highest, front = int(found[1].replace(",", "")), float(found[2]), float(found[3])
     assert missed > 0 and highest <= 0.01 and front == pytest.approx(2 * 0.01, rel=1e-3)
-    assert main(["bake", "low.obj", "high.glb", "b.png", "--size", "32", "--front", "0.2", "--rear", "0.01",
-                 "-q"]) == 0
+    assert main(["bake", "low.obj", "high.glb", "b.png", "--size", "32", "--front", "0.2", "--rear", "0.01", "-q"]) == 0
     assert capsys.readouterr().err == ""  # the displacement (≤ 0.1) is covered: no miss, no line
 
 
@@ -412,9 +484,9 @@ def test_preview_labels_its_opengl_and_directx_columns(maps, monkeypatch):
     right = both.shape[1] - size
     for column, single in ((both[:, :size], gl), (both[:, right:], dx)):
         assert np.array_equal(column[size:], single[size:])  # below the caption, the same picture
-        top = column[:size // 4, :size] != single[:size // 4, :size]
+        top = column[: size // 4, :size] != single[: size // 4, :size]
         assert np.count_nonzero(top) > 50  # the caption, in the top panel's corner
-    assert not np.array_equal(both[:size // 4, :size], both[:size // 4, right:])  # two different captions
+    assert not np.array_equal(both[: size // 4, :size], both[: size // 4, right:])  # two different captions
 
 
 @pytest.mark.parametrize("dtype, nodata", [(np.uint16, 1000), (np.uint8, 0), (np.int16, -9999)])
@@ -434,9 +506,12 @@ def test_integer_dem_nodata_streams_and_tiles_alike(tmp_path, dtype, nodata):
     raw = rng.integers(max(info.min, -2000), min(info.max, 3000), (48, 40)).astype(dtype)
     raw[raw == nodata] = nodata + 1
     raw[20:23, 5:9] = nodata  # in one band of 16 rows only
-    geo = [(33550, "d", 3, (30.0, 30.0, 0.0)), (33922, "d", 6, (0.0, 0.0, 0.0, 440720.0, 3751320.0, 0.0)),
-           (34735, "H", 16, (1, 1, 0, 3, 1024, 0, 1, 1, 1025, 0, 1, 1, 3072, 0, 1, 32611)),
-           (42113, "s", 0, str(nodata))]
+    geo = [
+        (33550, "d", 3, (30.0, 30.0, 0.0)),
+        (33922, "d", 6, (0.0, 0.0, 0.0, 440720.0, 3751320.0, 0.0)),
+        (34735, "H", 16, (1, 1, 0, 3, 1024, 0, 1, 1, 1025, 0, 1, 1, 3072, 0, 1, 32611)),
+        (42113, "s", 0, str(nodata)),
+    ]
     path = tmp_path / "dem.tif"
     tifffile.imwrite(path, raw, extratags=[(*tag, False) for tag in geo], photometric="minisblack", metadata=None)
 
@@ -454,10 +529,13 @@ def test_integer_dem_nodata_streams_and_tiles_alike(tmp_path, dtype, nodata):
         assert np.array_equal(read_image(tmp_path / name)[:, :, :3], expected), name
 
 
-@pytest.mark.parametrize("metadata, expect", [
-    ('{"zarr_format": 3, "node_type": "array"}', "not a readable zarr array (its metadata has no 'data_type')"),
-    ("{", "not a readable zarr array (Expecting property name"),
-])
+@pytest.mark.parametrize(
+    "metadata, expect",
+    [
+        ('{"zarr_format": 3, "node_type": "array"}', "not a readable zarr array (its metadata has no 'data_type')"),
+        ("{", "not a readable zarr array (Expecting property name"),
+    ],
+)
 def test_a_broken_zarr_store_says_what_is_wrong(tmp_path, monkeypatch, capsys, metadata, expect):
     pytest.importorskip("zarr")
     monkeypatch.chdir(tmp_path)
@@ -466,15 +544,37 @@ def test_a_broken_zarr_store_says_what_is_wrong(tmp_path, monkeypatch, capsys, m
     refused(tmp_path, capsys, ["height2normal", "g.zarr", "out.zarr"], expect=f"g.zarr: {expect}")
 
 
-@pytest.mark.parametrize("arguments, status, expect", [
-    (["height2normal", "h.png", "out.ktx2", "--stream"], 2,
-     "out.ktx2: a GPU texture (.dds, .ktx2) is made from the whole image"),
-    (["height2normal", "good.zarr", "out.dds"], 1, "good.zarr: is a zarr store, which only the tiled conversion reads"),
-    (["normal2height", "n.png", "out.png", "--bits", "float"], 2, "out.png: this format cannot store float heights"),
-    (["height2normal", "h.png", "--strenght", "3"], 2,
-     "error: unrecognized arguments: --strenght 3 (did you mean --strength?) (usage: normaltools height2normal --help)"),
-    (["height2normal"], 2, "error: the following arguments are required: IN [OUT] (usage: normaltools height2normal"),
-], ids=["stream-to-ktx2", "zarr-to-dds", "float-heights", "misspelt-option", "missing-argument"])
+@pytest.mark.parametrize(
+    "arguments, status, expect",
+    [
+        (
+            ["height2normal", "h.png", "out.ktx2", "--stream"],
+            2,
+            "out.ktx2: a GPU texture (.dds, .ktx2) is made from the whole image",
+        ),
+        (
+            ["height2normal", "good.zarr", "out.dds"],
+            1,
+            "good.zarr: is a zarr store, which only the tiled conversion reads",
+        ),
+        (
+            ["normal2height", "n.png", "out.png", "--bits", "float"],
+            2,
+            "out.png: this format cannot store float heights",
+        ),
+        (
+            ["height2normal", "h.png", "--strenght", "3"],
+            2,
+            "error: unrecognized arguments: --strenght 3 (did you mean --strength?) (usage: normaltools height2normal --help)",
+        ),
+        (
+            ["height2normal"],
+            2,
+            "error: the following arguments are required: IN [OUT] (usage: normaltools height2normal",
+        ),
+    ],
+    ids=["stream-to-ktx2", "zarr-to-dds", "float-heights", "misspelt-option", "missing-argument"],
+)
 def test_messages_say_what_is_wrong_in_one_line(stores, maps, monkeypatch, capsys, arguments, status, expect):
     assert stores == maps  # one folder: the stores and the maps
     monkeypatch.chdir(stores)
@@ -497,11 +597,15 @@ def test_local_workers_writing_a_texture_print_nothing_on_stderr(maps, monkeypat
     assert capfd.readouterr().err == ""
 
 
-@pytest.mark.parametrize("arguments", [
-    ["preview", "n.png", "{long}.png", "--light-orbit", "2", "--size", "16"],
-    ["cubemap", "{long}.png", "--layout", "faces", "--size", "8"],
-    ["height2normal", "h.png", "{long}.dds", "--mips", "--roughness", "0.3"],
-], ids=["preview-frames", "cube-faces", "roughness-beside"])
+@pytest.mark.parametrize(
+    "arguments",
+    [
+        ["preview", "n.png", "{long}.png", "--light-orbit", "2", "--size", "16"],
+        ["cubemap", "{long}.png", "--layout", "faces", "--size", "8"],
+        ["height2normal", "h.png", "{long}.dds", "--mips", "--roughness", "0.3"],
+    ],
+    ids=["preview-frames", "cube-faces", "roughness-beside"],
+)
 def test_derived_names_past_255_bytes_are_one_line(maps, monkeypatch, capsys, arguments):
     """OUT_0000.png and OUT_posx.png of a 250-byte OUT ended in an internal error (OUT_roughness.dds
     beside a 250-byte OUT is refused the same way, and nothing is written)."""
@@ -519,17 +623,30 @@ def test_noise_on_stderr_is_gone(tmp_path, monkeypatch, capfd):
 
     monkeypatch.chdir(tmp_path)
     tifffile.imwrite(tmp_path / "big.tif", np.full((16, 16, 3), 1e300, np.float64), photometric="rgb")
-    geo = [(33550, "d", 3, (30.0, 30.0, 0.0)), (33922, "d", 6, (0.0, 0.0, 0.0, 440720.0, 3751320.0, 0.0)),
-           (34735, "H", 16, (1, 1, 0, 3, 1024, 0, 1, 1, 1025, 0, 1, 1, 3072, 0, 1, 32611)), (42113, "s", 0, "abc")]
+    geo = [
+        (33550, "d", 3, (30.0, 30.0, 0.0)),
+        (33922, "d", 6, (0.0, 0.0, 0.0, 440720.0, 3751320.0, 0.0)),
+        (34735, "H", 16, (1, 1, 0, 3, 1024, 0, 1, 1, 1025, 0, 1, 1, 3072, 0, 1, 32611)),
+        (42113, "s", 0, "abc"),
+    ]
     rows, cols = np.mgrid[0:16, 0:16]
-    tifffile.imwrite(tmp_path / "dem.tif", (np.sin(rows / 3.0) * np.cos(cols / 4.0)).astype(np.float32),
-                     extratags=[(*tag, False) for tag in geo], photometric="minisblack", metadata=None)
+    tifffile.imwrite(
+        tmp_path / "dem.tif",
+        (np.sin(rows / 3.0) * np.cos(cols / 4.0)).astype(np.float32),
+        extratags=[(*tag, False) for tag in geo],
+        photometric="minisblack",
+        metadata=None,
+    )
     (tmp_path / "tiny.obj").write_text("v 0 0 0\nv 1e-37 0 0\nv 0 1e-37 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\n")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         refused(tmp_path, capfd, ["height2normal", "big.tif", "out.png"], expect="big.tif: 256 of 256 heights")
-        refused(tmp_path, capfd, ["bake", "tiny.obj", "tiny.obj", "out.png", "--size", "8"],
-                expect="tiny.obj: the low mesh is 1e-37 across")
+        refused(
+            tmp_path,
+            capfd,
+            ["bake", "tiny.obj", "tiny.obj", "out.png", "--size", "8"],
+            expect="tiny.obj: the low mesh is 1e-37 across",
+        )
         assert main(["height2normal", "dem.tif", "n.tif", "-q"]) == 0
     assert capfd.readouterr().err == ""
 
@@ -537,14 +654,18 @@ def test_noise_on_stderr_is_gone(tmp_path, monkeypatch, capfd):
 def test_a_streamed_colour_image_warns_too(tmp_path, monkeypatch, capsys):
     """The kind is told from the top rows when the image converts by bands (--stream, or sizes
     the whole-image reader does not hold)."""
-    from normaltools.io import write_image
-
     from test_kinds import _albedo
+
+    from normaltools.io import write_image
 
     monkeypatch.chdir(tmp_path)
     write_image(tmp_path / "albedo.png", _albedo())
     assert main(["height2normal", "albedo.png", "a.png", "--stream", "-q"]) == 0
     lines = [line for line in capsys.readouterr().err.splitlines() if line]
     assert len(lines) == 1 and lines[0].startswith("albedo.png: looks like a colour image"), lines
-    refused(tmp_path, capsys, ["height2normal", "albedo.png", "b.png", "--stream", "--strict"],
-            expect="albedo.png: looks like a colour image, not a grey height map; refused (strict)")
+    refused(
+        tmp_path,
+        capsys,
+        ["height2normal", "albedo.png", "b.png", "--stream", "--strict"],
+        expect="albedo.png: looks like a colour image, not a grey height map; refused (strict)",
+    )

@@ -7,12 +7,11 @@ import json
 
 import numpy as np
 import pytest
+from comparison import assert_close
+from inspect_sweep import height_fields, rates, sweep
 
 from normaltools import height_to_normal_map, inspect_normal_map, repair_normal_map
 from normaltools.inspect import curl_energies, curl_terms, linear_to_srgb, srgb_to_linear
-
-from comparison import assert_close
-from inspect_sweep import height_fields, rates, sweep
 
 pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
 
@@ -21,7 +20,7 @@ pytestmark = pytest.mark.kernels  # kernels against references: run on every dev
 def test_curl_kernel_matches_reference(queue, rng, shape):
     normals = rng.normal(size=shape + (3,)).astype(np.float32)
     normals[..., 2] = np.abs(normals[..., 2]) + 0.3
-    normals.reshape(-1, 3)[:: 7] = (0.3, 0.1, -0.2)  # some steep texels, masked
+    normals.reshape(-1, 3)[::7] = (0.3, 0.1, -0.2)  # some steep texels, masked
     a, b, valid = curl_terms(normals, queue=queue)
     ra, rb, rvalid = curl_terms(normals, backend="numpy")
     assert (valid == rvalid).all()

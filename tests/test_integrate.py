@@ -7,14 +7,13 @@ import os
 
 import numpy as np
 import pytest
+from comparison import assert_close, assert_equal
 
 import normaltools.integrate as integrate_module
 from normaltools import height_to_normal, height_to_normal_map, normal_to_height
 from normaltools.errors import InvalidDataError, UsageError
 from normaltools.height_filters import HEIGHT_FILTERS, LOCAL_FILTERS
 from normaltools.reference import integrate as reference
-
-from comparison import assert_close, assert_equal
 
 pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
 
@@ -26,8 +25,7 @@ SHAPES = [(33, 45), (32, 48), (1, 1), (1, 16), (9, 1), (20, 7)]
 SHAPE_IDS = ["odd", "even", "1x1", "1xN", "Nx1", "non-square"]
 #: (border, filter): every filter with wrap; with reflect, the symmetric ones height_to_normal
 #: offers there (forward is refused, tested below; the ideal reflect case is a closed form below).
-ROUND_TRIPS = [("wrap", f) for f in FILTERS] + [
-    ("reflect", f) for f in LOCAL_FILTERS if f != "forward"]
+ROUND_TRIPS = [("wrap", f) for f in FILTERS] + [("reflect", f) for f in LOCAL_FILTERS if f != "forward"]
 
 
 def _determined_height(rng, shape, filter, border):
@@ -57,10 +55,12 @@ def test_round_trip_and_backends_agree(queue, rng, shape, filter, border):
     normals = _normals(h, filter, border)
     for y in ("opengl", "directx"):
         n = normals if y == "opengl" else normals * np.array([1, -1, 1], np.float32)
-        got, got_report = normal_to_height(n, strength=4.0, y=y, filter=filter, border=border,
-                                           return_report=True, queue=queue)
-        expected, expected_report = normal_to_height(n, strength=4.0, y=y, filter=filter, border=border,
-                                                     return_report=True, backend="numpy")
+        got, got_report = normal_to_height(
+            n, strength=4.0, y=y, filter=filter, border=border, return_report=True, queue=queue
+        )
+        expected, expected_report = normal_to_height(
+            n, strength=4.0, y=y, filter=filter, border=border, return_report=True, backend="numpy"
+        )
         assert got.dtype == np.float32 and expected.dtype == np.float32 and got.shape == shape
         assert_close(got, expected, atol=1e-6)
         assert got_report.undetermined_frequencies == expected_report.undetermined_frequencies
@@ -70,8 +70,9 @@ def test_round_trip_and_backends_agree(queue, rng, shape, filter, border):
         assert expected_report.residual < 1e-5
 
 
-@pytest.mark.parametrize("border,filter", [("wrap", None), ("wrap", "sobel3"), ("reflect", "sobel5")],
-                         ids=lambda v: str(v or "ideal"))
+@pytest.mark.parametrize(
+    "border,filter", [("wrap", None), ("wrap", "sobel3"), ("reflect", "sobel5")], ids=lambda v: str(v or "ideal")
+)
 def test_copying_path_matches_the_reference(queue, rng, monkeypatch, border, filter):
     """The GPU path (device buffers, one copy each way), forced on this CPU device: the slopes, the
     invalid flags and the division come back as the reference computes them and, bit for bit, as
@@ -157,10 +158,12 @@ def test_undetermined_frequencies_get_height_zero_and_are_counted(backend):
     rows, cols = np.mgrid[0:16, 0:20]
     checkerboard = 0.3 * (-1.0) ** (rows + cols)
     sine = 0.2 * np.sin(2 * np.pi * 3 * cols / 20) * np.cos(2 * np.pi * 2 * rows / 16)
-    normals = height_to_normal((checkerboard + sine).astype(np.float32), strength=2, filter="central",
-                               border="wrap", backend="numpy")
-    height, report = normal_to_height(normals, strength=2, filter="central", border="wrap", return_report=True,
-                                      backend=backend)
+    normals = height_to_normal(
+        (checkerboard + sine).astype(np.float32), strength=2, filter="central", border="wrap", backend="numpy"
+    )
+    height, report = normal_to_height(
+        normals, strength=2, filter="central", border="wrap", return_report=True, backend=backend
+    )
     assert np.isfinite(height).all()
     assert report.undetermined_frequencies == 3
     assert_close(height, sine - sine.mean(), atol=1e-6)
@@ -181,6 +184,7 @@ def test_options_are_checked():
 
 
 # --- 16-bit storage of integrated heights ------------------------------------------------------
+
 
 def test_quantized_heights_span_the_codes_and_dequantize_within_half_a_code(rng):
     from normaltools.integrate import QuantizedHeight, quantize_height

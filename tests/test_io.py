@@ -7,12 +7,11 @@ import struct
 
 import numpy as np
 import pytest
+from comparison import assert_close, assert_equal
 
 import normaltools.io.images as images
 from normaltools.errors import ImageFileError, InvalidDataError, UsageError
 from normaltools.io import read_image, write_image
-
-from comparison import assert_close, assert_equal
 
 
 def _pixels(rng, dtype, channels, shape=(13, 17)):
@@ -22,10 +21,22 @@ def _pixels(rng, dtype, channels, shape=(13, 17)):
 
 
 LOSSLESS = [
-    ("png", "uint8", 1), ("png", "uint8", 3), ("png", "uint8", 4), ("png", "uint16", 1), ("png", "uint16", 3),
-    ("tif", "uint8", 3), ("tif", "uint16", 1), ("tif", "float32", 1), ("tif", "float32", 4),
-    ("exr", "float16", 3), ("exr", "float32", 1), ("exr", "float32", 4),
-    ("tga", "uint8", 3), ("tga", "uint8", 4), ("pgm", "uint8", 1), ("ppm", "uint16", 3),
+    ("png", "uint8", 1),
+    ("png", "uint8", 3),
+    ("png", "uint8", 4),
+    ("png", "uint16", 1),
+    ("png", "uint16", 3),
+    ("tif", "uint8", 3),
+    ("tif", "uint16", 1),
+    ("tif", "float32", 1),
+    ("tif", "float32", 4),
+    ("exr", "float16", 3),
+    ("exr", "float32", 1),
+    ("exr", "float32", 4),
+    ("tga", "uint8", 3),
+    ("tga", "uint8", 4),
+    ("pgm", "uint8", 1),
+    ("ppm", "uint16", 3),
 ]
 
 
@@ -65,7 +76,7 @@ def test_dds_is_read(tmp_path):
 
 
 def test_png_carries_no_colour_space_chunks(tmp_path, rng):
-    data = (tmp_path / "n.png")
+    data = tmp_path / "n.png"
     write_image(data, _pixels(rng, "uint8", 3))
     content = data.read_bytes()
     for chunk in (b"sRGB", b"gAMA", b"iCCP", b"cHRM"):
@@ -84,14 +95,17 @@ def test_two_dimensional_arrays_become_one_channel(tmp_path, rng):
     assert back.shape == grey.shape + (1,)
 
 
-@pytest.mark.parametrize("name,dtype,message", [
-    ("a.png", "float32", "cannot store float"),
-    ("a.png", "float16", "cannot store half"),
-    ("a.tif", "float16", "cannot store half"),  # OpenImageIO would widen it to float
-    ("a.exr", "uint8", "cannot store 8-bit"),
-    ("a.bmpx", "uint8", "cannot write .bmpx"),
-    ("noextension", "uint8", "cannot write files without an extension"),
-])
+@pytest.mark.parametrize(
+    "name,dtype,message",
+    [
+        ("a.png", "float32", "cannot store float"),
+        ("a.png", "float16", "cannot store half"),
+        ("a.tif", "float16", "cannot store half"),  # OpenImageIO would widen it to float
+        ("a.exr", "uint8", "cannot store 8-bit"),
+        ("a.bmpx", "uint8", "cannot write .bmpx"),
+        ("noextension", "uint8", "cannot write files without an extension"),
+    ],
+)
 def test_format_refusals(tmp_path, name, dtype, message):
     with pytest.raises(UsageError, match=message):
         write_image(tmp_path / name, np.zeros((2, 2, 3), dtype))
@@ -208,8 +222,14 @@ def test_reading_leaves_the_file_untouched(tmp_path, rng):
 
 # --- arrays in any byte order, JPEG through OpenCV ---------------------------------------------------
 
-BIG_ENDIAN = [("png", ">u2", 3), ("png", ">u2", 1), ("tif", ">f4", 1), ("tif", ">u2", 4), ("exr", ">f2", 3),
-              ("ppm", ">u2", 3)]
+BIG_ENDIAN = [
+    ("png", ">u2", 3),
+    ("png", ">u2", 1),
+    ("tif", ">f4", 1),
+    ("tif", ">u2", 4),
+    ("exr", ">f2", 3),
+    ("ppm", ">u2", 3),
+]
 
 
 @pytest.mark.parametrize("extension,dtype,channels", BIG_ENDIAN, ids=[f"{e}-{d}-{c}" for e, d, c in BIG_ENDIAN])

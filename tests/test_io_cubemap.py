@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from comparison import assert_equal
+
 from normaltools.cli.main import main
 from normaltools.errors import ImageFileError, UsageError
 from normaltools.io import cubemap as files
@@ -240,9 +240,7 @@ def test_ktx_round_trip_and_header(tmp_path, dtype, size):
     assert len(data) == 64 + 4 + 6 * image_size
     # each row: its texels little endian, then zeros up to the 4-byte row alignment
     little = np.dtype(dtype).newbyteorder("<")
-    rows = b"".join(
-        cube[f, r].astype(little).tobytes() + bytes(padded - row) for f in range(6) for r in range(size)
-    )
+    rows = b"".join(cube[f, r].astype(little).tobytes() + bytes(padded - row) for f in range(6) for r in range(size))
     assert data[68:] == rows
 
 
@@ -276,7 +274,7 @@ def test_bad_ktx_files_are_refused(tmp_path):
     cases = {
         "identifier": b"\x00" + good[1:],
         "truncated": good[:-10],
-        "not a cube": good[:12 + 40] + struct.pack("<I", 1) + good[12 + 44 :],
+        "not a cube": good[: 12 + 40] + struct.pack("<I", 1) + good[12 + 44 :],
     }
     for name, data in cases.items():
         path = tmp_path / f"{name}.ktx"
@@ -318,7 +316,9 @@ def test_cli_writes_each_layout(tmp_path, capsys):
 
 
 def test_cli_max_error_picks_and_reports(tmp_path, capsys):
-    assert main(["cubemap", str(tmp_path / "a.ktx"), "--max-error", "3", "--filter", "nearest", "--storage", "float"]) == 0
+    assert (
+        main(["cubemap", str(tmp_path / "a.ktx"), "--max-error", "3", "--filter", "nearest", "--storage", "float"]) == 0
+    )
     out = capsys.readouterr().out
     assert "the smallest that meets 3°" in out and "nearest" in out
     size = files.read_ktx_cubemap(tmp_path / "a.ktx").shape[1]
@@ -365,8 +365,13 @@ def test_installed_script(tmp_path):
 
 @pytest.mark.parametrize(
     ("name", "layout", "dtype"),
-    [("c.ktx", "ktx", ">u2"), ("c.ktx", "ktx", ">f4"), ("c.ktx", "ktx", ">f2"), ("c.exr", "strip", ">f2"),
-     ("c.png", "faces", ">u2")],
+    [
+        ("c.ktx", "ktx", ">u2"),
+        ("c.ktx", "ktx", ">f4"),
+        ("c.ktx", "ktx", ">f2"),
+        ("c.exr", "strip", ">f2"),
+        ("c.png", "faces", ">u2"),
+    ],
 )
 def test_big_endian_cubes_are_written_as_their_values(tmp_path, name, layout, dtype):
     """Once "KTX cannot store 16-bit texels": the writer converts to native order at its door."""

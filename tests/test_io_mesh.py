@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from comparison import assert_close, assert_equal
+
 from normaltools.errors import ImageFileError, InvalidDataError, UsageError
 from normaltools.frames import Mesh
-from normaltools.io import read_image, write_image
 from normaltools.io import mesh as mesh_io
+from normaltools.io import read_image, write_image
 from normaltools.torus import tessellate_torus
 
 
@@ -161,10 +161,15 @@ def test_reader_errors(tmp_path):
         mesh_io.read_mesh(bad)
 
 
-@pytest.mark.parametrize(("extension", "segments", "blocks"), [
-    (".glb", (1000, 1000), 16e6), (".gltf", (1000, 1000), 16e6), (".ply", (1000, 1000), 16e6),
-    (".obj", (150, 80), 3e6),  # OBJ's blocks are smaller (Python numbers); tracemalloc slows it
-])
+@pytest.mark.parametrize(
+    ("extension", "segments", "blocks"),
+    [
+        (".glb", (1000, 1000), 16e6),
+        (".gltf", (1000, 1000), 16e6),
+        (".ply", (1000, 1000), 16e6),
+        (".obj", (150, 80), 3e6),  # OBJ's blocks are smaller (Python numbers); tracemalloc slows it
+    ],
+)
 def test_writers_stream_in_bounded_memory(tmp_path, extension, segments, blocks):
     """The writers once copied the mesh two or three times (GLB, PLY) or built Python lists of
     every face (OBJ, ≈ 250 B per vertex): what they allocate beyond the mesh must stay a few
@@ -180,7 +185,9 @@ def test_writers_stream_in_bounded_memory(tmp_path, extension, segments, blocks)
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
-    assert peak - before < 0.1 * mesh_bytes + blocks, f"{(peak - before) / 1e6:.0f} MB for a {mesh_bytes / 1e6:.0f} MB mesh"
+    assert peak - before < 0.1 * mesh_bytes + blocks, (
+        f"{(peak - before) / 1e6:.0f} MB for a {mesh_bytes / 1e6:.0f} MB mesh"
+    )
     back = mesh_io.read_mesh(path).mesh
     assert_equal(back.positions[-1000:], mesh.positions[-1000:])
     assert_equal(back.indices[-1000:], mesh.indices[-1000:])

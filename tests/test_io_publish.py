@@ -28,7 +28,6 @@ from normaltools.io import publish
 from normaltools.io.mesh import read_mesh
 from normaltools.io.publish import TEMPORARY_PREFIX, OutputExistsError, Transaction, is_temporary_name
 
-
 # --- fixtures ---------------------------------------------------------------------------------------
 
 
@@ -39,8 +38,11 @@ def quick_cube_error(monkeypatch):
     (tests/test_cubemap.py and tests/test_io_cubemap.py test the real one)."""
     from normaltools import cubemap
 
-    monkeypatch.setattr(cubemap, "cubemap_error", lambda cube, **options: cubemap.CubemapError(
-        max=0.0, p99=0.0, rms=0.0, samples=0, lattice_points=1))
+    monkeypatch.setattr(
+        cubemap,
+        "cubemap_error",
+        lambda cube, **options: cubemap.CubemapError(max=0.0, p99=0.0, rms=0.0, samples=0, lattice_points=1),
+    )
 
 
 @pytest.fixture
@@ -50,8 +52,9 @@ def small_disk(tmp_path):
     folder.mkdir()
     if os.geteuid() != 0:
         pytest.skip("mounting a 2 MiB tmpfs for the full-disk tests needs root")
-    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(folder)],
-                             capture_output=True, text=True)
+    mounted = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(folder)], capture_output=True, text=True
+    )
     if mounted.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here: {mounted.stderr.strip()}")
     yield folder
@@ -64,8 +67,12 @@ def heights(tmp_path_factory):
     folder = tmp_path_factory.mktemp("heights")
     rng = np.random.default_rng(7)
     paths = {}
-    for name, shape, dtype in (("big16", (1024, 1024), np.uint16), ("small16", (32, 32), np.uint16),
-                               ("big8", (1536, 1536), np.uint8), ("small8", (32, 32), np.uint8)):
+    for name, shape, dtype in (
+        ("big16", (1024, 1024), np.uint16),
+        ("small16", (32, 32), np.uint16),
+        ("big8", (1536, 1536), np.uint8),
+        ("small8", (32, 32), np.uint8),
+    ):
         top = np.iinfo(dtype).max
         paths[name] = write_image(folder / f"{name}.png", rng.integers(0, top, shape, endpoint=True).astype(dtype))
     # A noise normal map (8-bit rgb, outside any small disk) for the normal-map commands.
@@ -73,8 +80,9 @@ def heights(tmp_path_factory):
     noise[..., 2] = np.abs(noise[..., 2]) + 0.5
     noise /= np.linalg.norm(noise, axis=-1, keepdims=True)
     paths["normals"] = write_image(folder / "normals.png", np.rint((noise * 0.5 + 0.5) * 255).astype(np.uint8))
-    paths["small_normals"] = write_image(folder / "small_normals.png",
-                                         np.rint((noise[:16, :16] * 0.5 + 0.5) * 255).astype(np.uint8))
+    paths["small_normals"] = write_image(
+        folder / "small_normals.png", np.rint((noise[:16, :16] * 0.5 + 0.5) * 255).astype(np.uint8)
+    )
     return paths
 
 
@@ -92,8 +100,9 @@ def _run(capfd, argv, *, isolated=False):
     """
     if isolated:
         capfd.readouterr()
-        result = subprocess.run([sys.executable, "-c", CLI, *argv], capture_output=True, text=True, timeout=300,
-                                cwd=CHILD_FOLDER)
+        result = subprocess.run(
+            [sys.executable, "-c", CLI, *argv], capture_output=True, text=True, timeout=300, cwd=CHILD_FOLDER
+        )
         return result.returncode, result.stdout, result.stderr
     status = main(argv)
     out, err = capfd.readouterr()
@@ -115,30 +124,47 @@ def _contents(folder):
 
 def _image_case(extension, bits, big, small):
     def command(heights, folder, size):
-        return ["height2normal", str(heights[big if size == "big" else small]), str(folder / f"x{extension}"),
-                "--bits", bits, "--backend", "numpy"]
+        return [
+            "height2normal",
+            str(heights[big if size == "big" else small]),
+            str(folder / f"x{extension}"),
+            "--bits",
+            bits,
+            "--backend",
+            "numpy",
+        ]
+
     return command
 
 
 def _cube_case(name, *extra):
     def command(heights, folder, size):
-        return ["cubemap", str(folder / name), "--size", "512" if size == "big" else "8", *extra,
-                "--backend", "numpy"]
+        return ["cubemap", str(folder / name), "--size", "512" if size == "big" else "8", *extra, "--backend", "numpy"]
+
     return command
 
 
 def _texture_case(extension, *extra):
     def command(heights, folder, size):
-        return ["height2normal", str(heights["big16" if size == "big" else "small16"]), str(folder / f"x{extension}"),
-                *extra, "--backend", "numpy"]
+        return [
+            "height2normal",
+            str(heights["big16" if size == "big" else "small16"]),
+            str(folder / f"x{extension}"),
+            *extra,
+            "--backend",
+            "numpy",
+        ]
+
     return command
 
 
 def _normal_map_case(command, extension, *extra):
     """A command of this session that reads a normal map: big input → big output, or small."""
+
     def run(heights, folder, size):
         source = str(heights["normals" if size == "big" else "small_normals"])
         return [command, source, *([source] if command == "blend" else []), str(folder / f"o{extension}"), *extra]
+
     return run
 
 
@@ -146,15 +172,18 @@ def _render_case(extension):
     def run(heights, folder, size):
         side = "1024" if size == "big" else "16"
         return ["render", "wall", str(folder / f"r{extension}"), "--size", side, side, "-q"]
+
     return run
 
 
 def _preview_case(*extra, big="768"):
     """preview of the noise normal map: one picture, or frames of a light orbit (issue 22: onto a
     2 MiB tmpfs it hung)."""
+
     def run(heights, folder, size):
         source = str(heights["normals" if size == "big" else "small_normals"])
         return ["preview", source, str(folder / "p.png"), "--size", big if size == "big" else "16", *extra, "-q"]
+
     return run
 
 
@@ -162,6 +191,7 @@ def _mesh_case(name):
     def command(heights, folder, size):
         segments = ["400", "200"] if size == "big" else ["8", "8"]
         return ["torus", str(folder / name), "--segments", *segments, "--backend", "numpy"]
+
     return command
 
 
@@ -229,8 +259,21 @@ def test_a_full_disk_publishes_nothing_and_keeps_the_old_file(case, small_disk, 
 
 
 def test_faces_on_a_full_disk_name_the_face_not_the_temporary(small_disk, capfd):
-    status, out, err = _run(capfd, ["cubemap", str(small_disk / "c.png"), "--size", "512", "--layout", "faces",
-                                    "--storage", "unorm16", "--backend", "numpy"])
+    status, out, err = _run(
+        capfd,
+        [
+            "cubemap",
+            str(small_disk / "c.png"),
+            "--size",
+            "512",
+            "--layout",
+            "faces",
+            "--storage",
+            "unorm16",
+            "--backend",
+            "numpy",
+        ],
+    )
     assert status == 1 and "wrote" not in out
     assert str(small_disk / "c_") in err and TEMPORARY_PREFIX not in err and "/proc/self" not in err
     assert _listing(small_disk) == []
@@ -242,8 +285,9 @@ def test_a_batch_on_a_full_disk_counts_only_complete_files(small_disk, heights, 
     batch.mkdir()
     (batch / "a.png").write_bytes(heights["small16"].read_bytes())
     (batch / "b.png").write_bytes(heights["big16"].read_bytes())
-    status, out, err = _run(capfd, ["height2normal", str(batch), "--out-dir", str(small_disk), "--bits", "16",
-                                    "--backend", "numpy"])
+    status, out, err = _run(
+        capfd, ["height2normal", str(batch), "--out-dir", str(small_disk), "--bits", "16", "--backend", "numpy"]
+    )
     assert status == 1
     assert "converted 1 of 2 files (1 failed)" in err and "converted 2 of 2" not in out + err
     assert "b.png" in err or "b_normal.png" in err
@@ -253,8 +297,19 @@ def test_a_batch_on_a_full_disk_counts_only_complete_files(small_disk, heights, 
 
 def test_torus_with_bump_out_on_a_full_disk_writes_neither(small_disk, heights, capfd):
     out = small_disk / "t.ply"
-    command = ["torus", str(out), "--segments", "200", "100", "--backend", "numpy",
-               "--height", str(heights["small8"]), "--displace", "0.01"]
+    command = [
+        "torus",
+        str(out),
+        "--segments",
+        "200",
+        "100",
+        "--backend",
+        "numpy",
+        "--height",
+        str(heights["small8"]),
+        "--displace",
+        "0.01",
+    ]
     status, _, err = _run(capfd, command)  # OUT alone fits ...
     assert status == 0, err
     out.unlink()
@@ -269,14 +324,15 @@ def test_jpeg_on_a_full_disk_raises_instead_of_ending_python(small_disk):
         import numpy as np, normaltools as nt
         pixels = np.random.default_rng(1).integers(0, 256, (1536, 1536, 3), dtype=np.uint8)
         try:
-            nt.write_image({str(small_disk / 'lib.jpg')!r}, pixels)
+            nt.write_image({str(small_disk / "lib.jpg")!r}, pixels)
         except nt.ImageFileError as error:
             print("raised:", error)
         finally:
             print("finally ran")
     """)
-    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120,
-                            cwd=CHILD_FOLDER)
+    result = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=120, cwd=CHILD_FOLDER
+    )
     assert result.returncode == 0, result.stderr
     assert "raised:" in result.stdout and "finally ran" in result.stdout
     assert _listing(small_disk) == []
@@ -334,8 +390,21 @@ def _race_torus_bump(tmp_path, monkeypatch, heights):
 
     target = tmp_path / "b.glb"
     _appear_while_computing(monkeypatch, torus, "tessellate_torus", target)
-    return ["torus", str(tmp_path / "t.glb"), "--segments", "8", "8", "--backend", "numpy",
-            "--height", str(heights["small8"]), "--displace", "0.01", "--bump-out", str(target)], [target]
+    return [
+        "torus",
+        str(tmp_path / "t.glb"),
+        "--segments",
+        "8",
+        "8",
+        "--backend",
+        "numpy",
+        "--height",
+        str(heights["small8"]),
+        "--displace",
+        "0.01",
+        "--bump-out",
+        str(target),
+    ], [target]
 
 
 def _existing(argv_tail):
@@ -343,6 +412,7 @@ def _existing(argv_tail):
         target = tmp_path / argv_tail[1]
         target.write_bytes(b"precious")
         return [argv_tail[0], str(target), *argv_tail[2:]], [target]
+
     return setup
 
 
@@ -355,6 +425,7 @@ def _existing_face(tmp_path, monkeypatch, heights):
 def _appears_when_staged(command):
     """The named OUT appears once the command has computed its output and staged it (the
     latest moment before publication): for the commands whose compute function differs."""
+
     def setup(tmp_path, monkeypatch, heights):
         from normaltools.io import publish
 
@@ -373,6 +444,7 @@ def _appears_when_staged(command):
 
         monkeypatch.setattr(publish.Transaction, "stage", stage)
         return argv, [target]
+
     return setup
 
 
@@ -409,13 +481,13 @@ def test_a_named_output_is_not_replaced_without_overwrite(case, tmp_path, monkey
     for path in kept:
         assert path.read_bytes() == b"precious"
     # Nothing else of the command was published (the other faces, OUT beside BUMP), no temporary.
-    assert sorted(p.name for p in tmp_path.iterdir() if p.suffix in (".png", ".ktx", ".glb", ".obj", ".exr", ".dds")) == \
-        sorted(p.name for p in kept)
+    assert sorted(
+        p.name for p in tmp_path.iterdir() if p.suffix in (".png", ".ktx", ".glb", ".obj", ".exr", ".dds")
+    ) == sorted(p.name for p in kept)
     assert not any(is_temporary_name(p) for p in os.listdir(tmp_path))
 
 
-@pytest.mark.parametrize("argv_tail", [["cubemap", "c.png", "--size", "8"],
-                                       ["torus", "t.obj", "--segments", "8", "8"]])
+@pytest.mark.parametrize("argv_tail", [["cubemap", "c.png", "--size", "8"], ["torus", "t.obj", "--segments", "8", "8"]])
 def test_overwrite_replaces_a_named_output(argv_tail, tmp_path, capfd):
     target = tmp_path / argv_tail[1]
     target.write_bytes(b"precious")
@@ -438,9 +510,22 @@ def test_default_output_names_are_replaced(tmp_path, heights, capfd):
 @pytest.mark.stability
 def test_two_concurrent_runs_to_one_output_one_fails(tmp_path, heights):
     target = tmp_path / "o.png"
-    command = [sys.executable, "-c", CLI, "height2normal", str(heights["big16"]), str(target), "--bits", "16", "--backend", "numpy"]
-    runs = [subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=CHILD_FOLDER)
-            for _ in range(2)]
+    command = [
+        sys.executable,
+        "-c",
+        CLI,
+        "height2normal",
+        str(heights["big16"]),
+        str(target),
+        "--bits",
+        "16",
+        "--backend",
+        "numpy",
+    ]
+    runs = [
+        subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=CHILD_FOLDER)
+        for _ in range(2)
+    ]
     results = [run.communicate(timeout=300) + (run.returncode,) for run in runs]
     statuses = sorted(status for _, _, status in results)
     assert statuses[0] == 0 and statuses[1] != 0, results
@@ -500,10 +585,12 @@ LONG_NAME_WRITES = {
     "png": lambda folder, name: write_image(folder / (name + ".png"), np.zeros((4, 4, 3), np.uint8)),
     "jpeg": lambda folder, name: write_image(folder / (name + ".jpg"), np.zeros((4, 4, 3), np.uint8)),
     "ktx": lambda folder, name: main(["cubemap", str(folder / (name + ".ktx")), "--size", "4", "--backend", "numpy"]),
-    "faces": lambda folder, name: main(["cubemap", str(folder / (name[:-5] + ".png")), "--size", "4",
-                                        "--layout", "faces", "--backend", "numpy"]),
-    "glb": lambda folder, name: main(["torus", str(folder / (name + ".glb")), "--segments", "4", "4",
-                                      "--backend", "numpy"]),
+    "faces": lambda folder, name: main(
+        ["cubemap", str(folder / (name[:-5] + ".png")), "--size", "4", "--layout", "faces", "--backend", "numpy"]
+    ),
+    "glb": lambda folder, name: main(
+        ["torus", str(folder / (name + ".glb")), "--segments", "4", "4", "--backend", "numpy"]
+    ),
 }
 
 
@@ -563,9 +650,21 @@ def _signal_mid_write(tmp_path, heights, mode, signum):
     target = tmp_path / "out" / "o.png"
     target.parent.mkdir()
     child = subprocess.Popen(
-        [sys.executable, "-c", SIGNAL_CHILD, mode, "height2normal", str(heights["small16"]), str(target),
-         "--backend", "numpy"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=CHILD_FOLDER,
+        [
+            sys.executable,
+            "-c",
+            SIGNAL_CHILD,
+            mode,
+            "height2normal",
+            str(heights["small16"]),
+            str(target),
+            "--backend",
+            "numpy",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=CHILD_FOLDER,
     )
     try:
         assert child.stdout.readline() == "staged\n"
@@ -604,8 +703,13 @@ def test_folder_scans_skip_hidden_files_and_temporaries(tmp_path, heights, capfd
     folder = tmp_path / "k"
     folder.mkdir()
     data = heights["small16"].read_bytes()
-    for name in ("good.png", ".big_n.png.thkkqmav.tmp.png", ".hidden.png", TEMPORARY_PREFIX + "1a2b3c4d",
-                 TEMPORARY_PREFIX + "5e6f7a8b.png"):
+    for name in (
+        "good.png",
+        ".big_n.png.thkkqmav.tmp.png",
+        ".hidden.png",
+        TEMPORARY_PREFIX + "1a2b3c4d",
+        TEMPORARY_PREFIX + "5e6f7a8b.png",
+    ):
         (folder / name).write_bytes(data[: len(data) // 2] if name != "good.png" else data)
     out = tmp_path / "k2"
     out.mkdir()
@@ -653,9 +757,22 @@ ZARR_SIGNAL_CHILD = textwrap.dedent("""
 def test_a_signal_during_a_zarr_write_removes_its_hidden_folder(tmp_path, heights):
     target = tmp_path / "out" / "o.zarr"
     target.parent.mkdir()
-    child = subprocess.Popen([sys.executable, "-c", ZARR_SIGNAL_CHILD, "height2normal", str(heights["small16"]),
-                              str(target), "--backend", "numpy"],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=CHILD_FOLDER)
+    child = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            ZARR_SIGNAL_CHILD,
+            "height2normal",
+            str(heights["small16"]),
+            str(target),
+            "--backend",
+            "numpy",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=CHILD_FOLDER,
+    )
     try:
         assert child.stdout.readline() == "staged\n"
         assert any(is_temporary_name(n) for n in os.listdir(target.parent))  # the chunks are there
@@ -690,6 +807,7 @@ def _observe_publication(monkeypatch):
             result = real[name](source, destination, *args, **kwargs)
             events.append(("name", os.path.basename(os.fsdecode(destination))))
             return result
+
         return call
 
     monkeypatch.setattr(os, "fsync", fsync)
@@ -711,7 +829,7 @@ def _folder_synced_after_naming(events, target: Path) -> bool:
     named = [i for i, event in enumerate(events) if event == ("name", target.name)]
     assert named, f"{target.name} was never given its name: {events}"
     folder = os.stat(target.parent).st_ino
-    return ("fsync", True, folder) in events[named[-1] + 1:]
+    return ("fsync", True, folder) in events[named[-1] + 1 :]
 
 
 @pytest.mark.parametrize("overwrite", [False, True], ids=["new name (link)", "over a file (replace)"])
@@ -736,7 +854,7 @@ def test_a_transaction_fsyncs_each_folder_after_the_last_name(tmp_path, monkeypa
             write_image(target, np.zeros((2, 2), np.uint8), overwrite=False, transaction=transaction)
     last_name = max(i for i, event in enumerate(events) if event[0] == "name")
     for folder in (tmp_path / "a", tmp_path / "b"):
-        assert ("fsync", True, os.stat(folder).st_ino) in events[last_name + 1:], folder
+        assert ("fsync", True, os.stat(folder).st_ino) in events[last_name + 1 :], folder
     for target in targets:
         assert _folder_synced_after_naming(events, target)
 

@@ -41,8 +41,9 @@ def _texture(format, shape=(20, 12), mips=True):
 
 
 def _cube(format, size=8):
-    faces = [encode_mip_chain(_values(format, (size, size), seed=f), format=format, backend="numpy")[0]
-             for f in range(6)]
+    faces = [
+        encode_mip_chain(_values(format, (size, size), seed=f), format=format, backend="numpy")[0] for f in range(6)
+    ]
     return Texture(format, size, size, [np.stack([face[k] for face in faces]) for k in range(len(faces[0]))], cube=True)
 
 
@@ -50,8 +51,19 @@ def _cube(format, size=8):
 
 
 # DXGI_FORMAT values from dxgiformat.h, written out here independently of normaltools.io.dds.
-DXGI = {"bc1": 71, "bc3n": 77, "bc5": 83, "bc5s": 84, "bc7": 98, "rgba8": 28, "rg8": 49, "rg16": 35, "rgba16f": 10,
-        "bc4": 80, "bc4s": 81}  # DXGI_FORMAT_BC4_UNORM, DXGI_FORMAT_BC4_SNORM
+DXGI = {
+    "bc1": 71,
+    "bc3n": 77,
+    "bc5": 83,
+    "bc5s": 84,
+    "bc7": 98,
+    "rgba8": 28,
+    "rg8": 49,
+    "rg16": 35,
+    "rgba16f": 10,
+    "bc4": 80,
+    "bc4s": 81,
+}  # DXGI_FORMAT_BC4_UNORM, DXGI_FORMAT_BC4_SNORM
 BLOCK_BYTES = {"bc1": 8, "bc3n": 16, "bc5": 16, "bc5s": 16, "bc7": 16, "bc4": 8, "bc4s": 8}
 TEXEL_BYTES = {"rgba8": 4, "rg8": 2, "rg16": 4, "rgba16f": 8}
 
@@ -73,7 +85,7 @@ def test_dds_dx10_header_fields(tmp_path, format):
     # CAPS | HEIGHT | WIDTH | PIXELFORMAT | MIPMAPCOUNT, and LINEARSIZE or PITCH
     assert flags == 0x1 | 0x2 | 0x4 | 0x1000 | 0x20000 | (0x80000 if compressed else 0x8)
     assert pitch == (_level_bytes(format, 20, 12) if compressed else 12 * TEXEL_BYTES[format])
-    assert data[4 + 28:4 + 72] == bytes(44)
+    assert data[4 + 28 : 4 + 72] == bytes(44)
     pf = struct.unpack_from("<2I4s5I", data, 76)
     assert pf == (32, 0x4, b"DX10", 0, 0, 0, 0, 0)
     caps, caps2, caps3, caps4 = struct.unpack_from("<4I", data, 108)
@@ -85,7 +97,7 @@ def test_dds_dx10_header_fields(tmp_path, format):
     offset = 148
     for level, (h, w) in zip(texture.levels, sizes):  # level 0 first, tightly packed
         n = _level_bytes(format, h, w)
-        assert data[offset:offset + n] == np.ascontiguousarray(level).astype(level.dtype.newbyteorder("<")).tobytes()
+        assert data[offset : offset + n] == np.ascontiguousarray(level).astype(level.dtype.newbyteorder("<")).tobytes()
         offset += n
 
 
@@ -118,7 +130,7 @@ def test_dds_cube_with_mips_face_major(tmp_path):
     # each face carries its whole chain (8×8: 4 blocks, 4×4, 2×2, 1×1: 1 block each) before the next face
     per_face = (4 + 1 + 1 + 1) * 16
     assert len(data) == 148 + 6 * per_face
-    face2 = data[148 + 2 * per_face:148 + 3 * per_face]
+    face2 = data[148 + 2 * per_face : 148 + 3 * per_face]
     assert face2[:64] == texture.levels[0][2].tobytes() and face2[64:80] == texture.levels[1][2].tobytes()
 
 
@@ -143,14 +155,52 @@ def test_openimageio_reads_our_dds(tmp_path, format, legacy):
 
 
 # VkFormat values from vulkan_core.h, written out independently of normaltools.io.ktx2.
-VK = {"bc1": 131, "bc3n": 137, "bc5": 141, "bc5s": 142, "bc7": 145, "eac-rg11": 155, "astc4x4": 157,
-      "rgba8": 37, "rg8": 16, "rg16": 77, "rgba16f": 97,
-      "bc4": 139, "bc4s": 140}  # VK_FORMAT_BC4_UNORM_BLOCK, VK_FORMAT_BC4_SNORM_BLOCK
+VK = {
+    "bc1": 131,
+    "bc3n": 137,
+    "bc5": 141,
+    "bc5s": 142,
+    "bc7": 145,
+    "eac-rg11": 155,
+    "astc4x4": 157,
+    "rgba8": 37,
+    "rg8": 16,
+    "rg16": 77,
+    "rgba16f": 97,
+    "bc4": 139,
+    "bc4s": 140,
+}  # VK_FORMAT_BC4_UNORM_BLOCK, VK_FORMAT_BC4_SNORM_BLOCK
 # Khronos Data Format 1.3 colour models (KHR_DF_MODEL_BC4 = 131).
-MODEL = {"bc1": 128, "bc3n": 130, "bc5": 132, "bc5s": 132, "bc7": 134, "eac-rg11": 161, "astc4x4": 162,
-         "rgba8": 1, "rg8": 1, "rg16": 1, "rgba16f": 1, "bc4": 131, "bc4s": 131}
-SAMPLES = {"bc1": 1, "bc3n": 2, "bc5": 2, "bc5s": 2, "bc7": 1, "eac-rg11": 2, "astc4x4": 1,
-           "rgba8": 4, "rg8": 2, "rg16": 2, "rgba16f": 4, "bc4": 1, "bc4s": 1}
+MODEL = {
+    "bc1": 128,
+    "bc3n": 130,
+    "bc5": 132,
+    "bc5s": 132,
+    "bc7": 134,
+    "eac-rg11": 161,
+    "astc4x4": 162,
+    "rgba8": 1,
+    "rg8": 1,
+    "rg16": 1,
+    "rgba16f": 1,
+    "bc4": 131,
+    "bc4s": 131,
+}
+SAMPLES = {
+    "bc1": 1,
+    "bc3n": 2,
+    "bc5": 2,
+    "bc5s": 2,
+    "bc7": 1,
+    "eac-rg11": 2,
+    "astc4x4": 1,
+    "rgba8": 4,
+    "rg8": 2,
+    "rg16": 2,
+    "rgba16f": 4,
+    "bc4": 1,
+    "bc4s": 1,
+}
 KTX2_IDENTIFIER = b"\xabKTX 20\xbb\r\n\x1a\n"
 
 
@@ -193,9 +243,9 @@ def test_ktx2_header_index_dfd_and_levels(tmp_path, format):
         elif format == "rgba16f":
             assert (lower, upper) == (0xBF800000, 0x3F800000)  # -1.0f, 1.0f
         else:
-            assert lower == 0 and upper == (0xFFFFFFFF if block else 2 ** sample_bits - 1)
+            assert lower == 0 and upper == (0xFFFFFFFF if block else 2**sample_bits - 1)
     # key/value data: KTXwriter
-    assert kvd_offset == dfd_offset + dfd_length and data[kvd_offset + 4:kvd_offset + 14] == b"KTXwriter\0"
+    assert kvd_offset == dfd_offset + dfd_length and data[kvd_offset + 4 : kvd_offset + 14] == b"KTXwriter\0"
     # level index: level 0 first in the index, stored smallest first and aligned
     index = [struct.unpack_from("<3Q", data, 80 + 24 * k) for k in range(5)]
     sizes = [(20, 12), (10, 6), (5, 3), (2, 1), (1, 1)]
@@ -204,7 +254,7 @@ def test_ktx2_header_index_dfd_and_levels(tmp_path, format):
         expected = (-(-h // 4) * -(-wd // 4) * unit) if block else h * wd * unit
         assert length == uncompressed == expected and offset % alignment == 0
         level = np.ascontiguousarray(texture.levels[k])
-        assert data[offset:offset + length] == level.astype(level.dtype.newbyteorder("<")).tobytes()
+        assert data[offset : offset + length] == level.astype(level.dtype.newbyteorder("<")).tobytes()
     offsets = [offset for offset, _, _ in index]
     assert offsets == sorted(offsets, reverse=True)  # smallest level at the lowest offset
     assert offsets[-1] >= kvd_offset + kvd_length
@@ -217,7 +267,7 @@ def test_ktx2_cube_has_six_faces_per_level(tmp_path):
     assert struct.unpack_from("<9I", data, 12)[6] == 6
     offset, length, _ = struct.unpack_from("<3Q", data, 80)
     assert length == 6 * 4 * 4 * 4
-    assert data[offset + 3 * 64:offset + 4 * 64] == texture.levels[0][3].tobytes()  # face −Y
+    assert data[offset + 3 * 64 : offset + 4 * 64] == texture.levels[0][3].tobytes()  # face −Y
 
 
 # --- round trips and refusals -----------------------------------------------------------------------
@@ -232,7 +282,12 @@ def test_round_trip_through_the_readers(tmp_path, format, extension):
         return
     for texture in (_texture(format), _cube(format, 4)):
         back = read_texture(write_texture(tmp_path / f"t{texture.cube}{extension}", texture))
-        assert (back.format, back.height, back.width, back.cube) == (format, texture.height, texture.width, texture.cube)
+        assert (back.format, back.height, back.width, back.cube) == (
+            format,
+            texture.height,
+            texture.width,
+            texture.cube,
+        )
         assert len(back.levels) == len(texture.levels)
         for a, b in zip(back.levels, texture.levels):
             assert a.dtype == b.dtype and np.array_equal(a, b)
@@ -296,8 +351,22 @@ def test_roughness_chains_headers_field_by_field(tmp_path):
     heights = write_image(tmp_path / "h.png", np.rint((np.sin(cols / 2.0) * 0.5 + 0.5) * 65535).astype(np.uint16))
     sizes = [(16, 24), (8, 12), (4, 6), (2, 3), (1, 1)]
     for extension in (".dds", ".ktx2"):
-        assert main(["height2normal", str(heights), str(tmp_path / f"n{extension}"), "--mips", "--quality", "fast",
-                     "--roughness", "0.25", "-q"]) == 0
+        assert (
+            main(
+                [
+                    "height2normal",
+                    str(heights),
+                    str(tmp_path / f"n{extension}"),
+                    "--mips",
+                    "--quality",
+                    "fast",
+                    "--roughness",
+                    "0.25",
+                    "-q",
+                ]
+            )
+            == 0
+        )
     data = (tmp_path / "n_roughness.dds").read_bytes()
     assert data[:4] == b"DDS "
     size, flags, height, width, pitch, depth, mips = struct.unpack_from("<7I", data, 4)
@@ -352,7 +421,9 @@ def _every_ktx2_we_write(folder):
         paths.append(write_texture(folder / f"{format}.ktx2", _texture(format)))
     paths.append(write_texture(folder / "bc5_cube.ktx2", _cube("bc5", 8)))
     paths.append(write_texture(folder / "rgba16f_cube.ktx2", _cube("rgba16f", 4)))
-    heights = write_image(folder / "h.png", np.rint(np.random.default_rng(1).random((12, 20)) * 65535).astype(np.uint16))
+    heights = write_image(
+        folder / "h.png", np.rint(np.random.default_rng(1).random((12, 20)) * 65535).astype(np.uint16)
+    )
     assert main(["height2normal", str(heights), str(folder / "h.ktx2"), "--mips", "--roughness", "0.3", "-q"]) == 0
     paths += [folder / "h.ktx2", folder / "h_roughness.ktx2"]
     for storage in ("unorm8", "half"):
@@ -361,15 +432,18 @@ def _every_ktx2_we_write(folder):
     return paths
 
 
-@pytest.mark.skipif(shutil.which("ktx") is None,
-                    reason="KTX-Software's ktx tool is not installed (no package ships it: build it from "
-                           "https://github.com/KhronosGroup/KTX-Software with -DKTX_FEATURE_TOOLS=ON)")
+@pytest.mark.skipif(
+    shutil.which("ktx") is None,
+    reason="KTX-Software's ktx tool is not installed (no package ships it: build it from "
+    "https://github.com/KhronosGroup/KTX-Software with -DKTX_FEATURE_TOOLS=ON)",
+)
 def test_ktx_validate_accepts_every_ktx2_we_write(tmp_path):
     """Khronos' own validator (``ktx validate``, KTX-Software), warnings counted as errors."""
     failures = []
     for path in _every_ktx2_we_write(tmp_path):
-        result = subprocess.run(["ktx", "validate", "--warnings-as-errors", str(path)],
-                                capture_output=True, text=True, timeout=120)
+        result = subprocess.run(
+            ["ktx", "validate", "--warnings-as-errors", str(path)], capture_output=True, text=True, timeout=120
+        )
         if result.returncode != 0:
             failures.append(f"{path.name}: {(result.stdout + result.stderr).strip()}")
     assert not failures, "\n".join(failures)
@@ -433,7 +507,7 @@ def test_nan_and_infinite_half_texels_are_refused_naming_the_file(tmp_path, exte
     data = bytearray(good.read_bytes())
     one = np.float16(1.0).tobytes()
     at = data.rfind(one)  # the last texel's alpha
-    data[at:at + 2] = np.float16(bad).tobytes()
+    data[at : at + 2] = np.float16(bad).tobytes()
     (tmp_path / f"bad{extension}").write_bytes(bytes(data))
     with pytest.raises(ImageFileError, match=r"bad\.\w+: level 0 of the rgba16f texture holds NaN or infinite"):
         read_texture(tmp_path / f"bad{extension}")

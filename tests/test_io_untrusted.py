@@ -20,18 +20,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from comparison import assert_equal
 
 import normaltools.io.images as images
 from normaltools import height_to_normal_map
 from normaltools.cli.main import main
 from normaltools.errors import ImageFileError, InvalidDataError, UsageError
-from normaltools.io import read_image, read_ktx_cubemap, read_mesh, write_image
 from normaltools.io import cubemap as cube_files
 from normaltools.io import mesh as mesh_io
+from normaltools.io import read_image, read_ktx_cubemap, read_mesh, write_image
 from normaltools.native import captured_native_stderr, oiio_error
 from normaltools.torus import tessellate_torus
-
-from comparison import assert_equal
 
 
 def _chunk(kind: bytes, data: bytes) -> bytes:
@@ -57,7 +56,7 @@ def _bad_exr(tmp_path, rng) -> Path:
     (tmp_path / "src.exr").unlink()
     i = data.index(b"chlist\x00") + 6
     path = tmp_path / "bad.exr"
-    path.write_bytes(data[:i] + b"\xf8" + data[i + 1:])
+    path.write_bytes(data[:i] + b"\xf8" + data[i + 1 :])
     return path
 
 
@@ -178,8 +177,13 @@ def _failing_conversion(monkeypatch, error):
     monkeypatch.setattr(height, "height_to_normal_map", convert)  # what normaltools.height_files calls
 
 
-BATCH_FAILURES = ["exr header not utf8", "folder name not utf8", "bug on one file", "memory on one file",
-                  "libpng chatter"]
+BATCH_FAILURES = [
+    "exr header not utf8",
+    "folder name not utf8",
+    "bug on one file",
+    "memory on one file",
+    "libpng chatter",
+]
 
 
 @pytest.mark.stability
@@ -291,7 +295,7 @@ def _external_gltf(folder: Path, torus, *, buffer_uri=None, image_uri=None) -> P
     image = document["images"][0]
     if image_uri is not None:
         start, length = (document["bufferViews"][image["bufferView"]][k] for k in ("byteOffset", "byteLength"))
-        (folder / "texture.png").write_bytes(data[start:start + length])
+        (folder / "texture.png").write_bytes(data[start : start + length])
         del image["bufferView"]
         image["uri"] = image_uri
     (folder / "mesh.bin").write_bytes(data)
@@ -308,8 +312,14 @@ def test_relative_references_inside_the_folder_are_read(tmp_path, small_torus):
     assert contents.normal_texture_mime == "image/png"
 
 
-URI_ESCAPES = ["absolute buffer", "dot-dot buffer", "percent-encoded dot-dot", "symlink out of the folder",
-               "absolute image", "file scheme"]
+URI_ESCAPES = [
+    "absolute buffer",
+    "dot-dot buffer",
+    "percent-encoded dot-dot",
+    "symlink out of the folder",
+    "absolute image",
+    "file scheme",
+]
 
 
 @pytest.mark.stability
@@ -368,10 +378,12 @@ def _obj(text: str):
 
 def _ply(vertices: np.ndarray, faces, *, extra=b"", count=None):
     faces = np.asarray(faces)
-    header = (f"ply\nformat binary_little_endian 1.0\nelement vertex {len(vertices)}\n"
-              "property float x\nproperty float y\nproperty float z\n"
-              f"element face {len(faces) if count is None else count}\n"
-              "property list uchar int vertex_indices\nend_header\n").encode()
+    header = (
+        f"ply\nformat binary_little_endian 1.0\nelement vertex {len(vertices)}\n"
+        "property float x\nproperty float y\nproperty float z\n"
+        f"element face {len(faces) if count is None else count}\n"
+        "property list uchar int vertex_indices\nend_header\n"
+    ).encode()
     records = np.zeros(len(faces), dtype=[("n", "u1"), ("i", "<i4", (3,))])
     records["n"], records["i"] = 3, faces
     return ".ply", header + np.asarray(vertices, "<f4").tobytes() + records.tobytes() + extra
@@ -385,10 +397,14 @@ def _gltf(edit):
     document = {
         "asset": {"version": "2.0"},
         "buffers": [{"byteLength": len(blob)}],
-        "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 36},
-                        {"buffer": 0, "byteOffset": 36, "byteLength": 12}],
-        "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3"},
-                      {"bufferView": 1, "componentType": 5125, "count": 3, "type": "SCALAR"}],
+        "bufferViews": [
+            {"buffer": 0, "byteOffset": 0, "byteLength": 36},
+            {"buffer": 0, "byteOffset": 36, "byteLength": 12},
+        ],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3"},
+            {"bufferView": 1, "componentType": 5125, "count": 3, "type": "SCALAR"},
+        ],
         "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1, "mode": 4}]}],
     }
     edit(document, blob)
@@ -412,8 +428,10 @@ CORRUPT_MESHES = {
     "ply negative index": _ply(np.eye(3), [[0, -1, 2]]),
     "ply nan": _ply(np.array([[np.nan, 0, 0], [1, 0, 0], [0, 1, 0]]), [[0, 1, 2]]),
     "ply truncated faces": _ply(np.eye(3), [[0, 1, 2]], count=5),
-    "ply no vertices": (".ply", b"ply\nformat binary_little_endian 1.0\nelement face 0\n"
-                                b"property list uchar int vertex_indices\nend_header\n"),
+    "ply no vertices": (
+        ".ply",
+        b"ply\nformat binary_little_endian 1.0\nelement face 0\nproperty list uchar int vertex_indices\nend_header\n",
+    ),
     "ply header not ascii": (".ply", b"ply\nformat binary_little_endian 1.0\ncomment \xff\nend_header\n"),
     "gltf nan position": _gltf(_nan_position),
     "gltf index out of range": _gltf(lambda d, b: b.__setitem__(slice(44, 48), struct.pack("<I", 7))),
@@ -448,8 +466,11 @@ def test_corrupt_meshes_raise_the_package_errors_naming_the_file(tmp_path, case)
 @pytest.mark.parametrize("extension", [".obj", ".ply", ".gltf"])
 def test_the_hand_made_meshes_are_valid_before_corruption(tmp_path, extension):
     """The corrupt cases' builders make readable files when nothing is corrupted."""
-    data = {".obj": _obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 -1/-1\n")[1],
-            ".ply": _ply(np.eye(3), [[0, 1, 2]])[1], ".gltf": _gltf(lambda d, b: None)[1]}[extension]
+    data = {
+        ".obj": _obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 -1/-1\n")[1],
+        ".ply": _ply(np.eye(3), [[0, 1, 2]])[1],
+        ".gltf": _gltf(lambda d, b: None)[1],
+    }[extension]
     path = tmp_path / f"valid{extension}"
     path.write_bytes(data)
     mesh = read_mesh(path).mesh
@@ -468,15 +489,18 @@ def _ktx_with(dtype, edit):
 
 
 def _texel(value, dtype):
-    return lambda data: data.__setitem__(slice(68, 68 + np.dtype(dtype).itemsize),
-                                         np.array([value], dtype).tobytes())
+    return lambda data: data.__setitem__(slice(68, 68 + np.dtype(dtype).itemsize), np.array([value], dtype).tobytes())
 
 
 CORRUPT_KTX = {
     "nan float32 texel": _ktx_with(np.float32, _texel(np.nan, np.float32)),
     "inf half texel": _ktx_with(np.float16, _texel(np.inf, np.float16)),
-    "base format not the format": _ktx_with(np.float32, lambda d: d.__setitem__(slice(32, 36), struct.pack("<I", 0x1908))),
-    "key/value bytes not a multiple of 4": _ktx_with(np.uint8, lambda d: d.__setitem__(slice(60, 64), struct.pack("<I", 3))),
+    "base format not the format": _ktx_with(
+        np.float32, lambda d: d.__setitem__(slice(32, 36), struct.pack("<I", 0x1908))
+    ),
+    "key/value bytes not a multiple of 4": _ktx_with(
+        np.uint8, lambda d: d.__setitem__(slice(60, 64), struct.pack("<I", 3))
+    ),
 }
 
 
@@ -557,8 +581,10 @@ def test_an_image_too_big_for_the_memory_is_refused_from_its_header(huge_png, mo
     with pytest.raises(ImageFileError) as raised:
         read_image(huge_png)
     message = str(raised.value)
-    assert message.startswith(f"{huge_png}: 20000x20000 is 400,000,000 pixels, more than the "
-                              f"{8 * 2**30 // images.WHOLE_IMAGE_BYTES_PER_PIXEL:,}")
+    assert message.startswith(
+        f"{huge_png}: 20000x20000 is 400,000,000 pixels, more than the "
+        f"{8 * 2**30 // images.WHOLE_IMAGE_BYTES_PER_PIXEL:,}"
+    )
     assert "--max-pixels" in message and "NORMALTOOLS_MAX_PIXELS" in message
     # The command line streams such an image by bands (issue 13, tests/test_stream.py) unless a
     # limit is given, which then refuses it from its header as the library does.

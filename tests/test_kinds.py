@@ -45,9 +45,16 @@ KINDS = {
     "albedo rgba": (lambda: np.dstack([_albedo(), np.full((64, 64), 255, np.uint8)]), "colour"),
     "rgb normal map": (_normal_map, "normal map"),
     "xy normal map": (lambda: _normal_map("xy"), "normal map"),
-    "red to yellow, no blue": (lambda: np.dstack([np.full((64, 64), 220, np.uint8),
-                                                  np.tile(np.arange(64, dtype=np.uint8) * 4, (64, 1)),
-                                                  np.zeros((64, 64), np.uint8)]), "colour"),
+    "red to yellow, no blue": (
+        lambda: np.dstack(
+            [
+                np.full((64, 64), 220, np.uint8),
+                np.tile(np.arange(64, dtype=np.uint8) * 4, (64, 1)),
+                np.zeros((64, 64), np.uint8),
+            ]
+        ),
+        "colour",
+    ),
 }
 
 
@@ -62,7 +69,8 @@ def test_check_kind_warns_once_or_raises_when_strict(caplog):
         assert check_kind(_albedo(), "height", name="wall.png") == "colour"
         assert check_kind(_heights(), "height", name="h.exr") == "height"
     assert [r.getMessage() for r in caplog.records] == [
-        "wall.png: looks like a colour image, not a grey height map; its luminance is taken as the height"]
+        "wall.png: looks like a colour image, not a grey height map; its luminance is taken as the height"
+    ]
     with pytest.raises(InvalidDataError, match=r"^n\.png: looks like a normal map, not a height map .*refused"):
         check_kind(_normal_map(), "height", name="n.png", strict=True)
     with pytest.raises(InvalidDataError, match=r"^a\.png: looks like a colour image, not a normal map"):
@@ -92,17 +100,31 @@ def _stderr_lines(capsys):
     return [line for line in capsys.readouterr().err.splitlines() if line]
 
 
-@pytest.mark.parametrize("arguments, expected", [
-    (["height2normal", "albedo.png", "out.png"], "albedo.png: looks like a colour image"),
-    (["height2normal", "normal.png", "out.png"], "normal.png: looks like a normal map, not a height map"),
-    (["height2normal", "height.png", "out.jpg"], "out.jpg: JPEG is lossy"),
-    (["preview", "--size", "16", "albedo.png", "out.png"], "albedo.png: looks like a colour image, not a normal map"),
-    (["blend", "normal.png", "albedo.png", "out.png"], "albedo.png: looks like a colour image, not a normal map"),
-    (["blend", "normal.png", "normal.png", "out.jpg"], "out.jpg: JPEG is lossy"),
-], ids=["height2normal-albedo", "height2normal-normal-map", "height2normal-jpeg", "preview-albedo",
-        "blend-albedo", "blend-jpeg"])
-def test_wrong_kinds_warn_in_one_line_and_run_or_are_refused_when_strict(files, capsys, monkeypatch,
-                                                                         arguments, expected):
+@pytest.mark.parametrize(
+    "arguments, expected",
+    [
+        (["height2normal", "albedo.png", "out.png"], "albedo.png: looks like a colour image"),
+        (["height2normal", "normal.png", "out.png"], "normal.png: looks like a normal map, not a height map"),
+        (["height2normal", "height.png", "out.jpg"], "out.jpg: JPEG is lossy"),
+        (
+            ["preview", "--size", "16", "albedo.png", "out.png"],
+            "albedo.png: looks like a colour image, not a normal map",
+        ),
+        (["blend", "normal.png", "albedo.png", "out.png"], "albedo.png: looks like a colour image, not a normal map"),
+        (["blend", "normal.png", "normal.png", "out.jpg"], "out.jpg: JPEG is lossy"),
+    ],
+    ids=[
+        "height2normal-albedo",
+        "height2normal-normal-map",
+        "height2normal-jpeg",
+        "preview-albedo",
+        "blend-albedo",
+        "blend-jpeg",
+    ],
+)
+def test_wrong_kinds_warn_in_one_line_and_run_or_are_refused_when_strict(
+    files, capsys, monkeypatch, arguments, expected
+):
     monkeypatch.chdir(files)
     assert main([*arguments, "-q"]) == 0
     lines = _stderr_lines(capsys)

@@ -3,12 +3,12 @@
 
 import numpy as np
 import pytest
+from oracles import mikktspace_original
 
 from normaltools import runtime
 from normaltools.frames import FrameStatus, Mesh
 from normaltools.mikktspace import mikktspace_mesh, mikktspace_tangents, split_vertices
 from normaltools.torus import tessellate_torus
-from oracles import mikktspace_original
 
 BACKENDS = ["numpy"] + (["opencl"] if runtime.opencl_available() else [])
 
@@ -30,7 +30,7 @@ def angles(a, b):
 
 def grid_mesh(rows, cols, rng, *, jitter=0.2, flip=None, mirror=False):
     """A bumpy grid, quads split along either diagonal, normals from a smooth height."""
-    y, x = np.mgrid[0:rows + 1, 0:cols + 1].astype(np.float64)
+    y, x = np.mgrid[0 : rows + 1, 0 : cols + 1].astype(np.float64)
     x += rng.uniform(-jitter, jitter, x.shape)
     y += rng.uniform(-jitter, jitter, y.shape)
     z = 0.3 * np.sin(0.7 * x) * np.cos(0.5 * y)
@@ -47,7 +47,12 @@ def grid_mesh(rows, cols, rng, *, jitter=0.2, flip=None, mirror=False):
     flip = rng.random((rows, cols)) < 0.5 if flip is None else np.full((rows, cols), flip)
     for r in range(rows):
         for c in range(cols):
-            a, b, cc, d = r * (cols + 1) + c, r * (cols + 1) + c + 1, (r + 1) * (cols + 1) + c + 1, (r + 1) * (cols + 1) + c
+            a, b, cc, d = (
+                r * (cols + 1) + c,
+                r * (cols + 1) + c + 1,
+                (r + 1) * (cols + 1) + c + 1,
+                (r + 1) * (cols + 1) + c,
+            )
             faces += [(a, b, cc), (a, cc, d)] if not flip[r, c] else [(a, b, d), (b, cc, d)]
     return positions, normals, uv, np.array(faces, np.int32)
 
@@ -92,7 +97,9 @@ def test_mirrored_uv_splits_like_original(backend):
     frames = check_against_original(positions, normals, uv, indices, backend, 0.005)
     assert (frames.tangents[:, 3] == 1).any() and (frames.tangents[:, 3] == -1).any()
     assert frames.count(FrameStatus.MIRRORED_UV) > 0
-    split, new_to_old = split_vertices(Mesh(positions=positions, indices=indices, normals=normals, uv=uv), frames.tangents)
+    split, new_to_old = split_vertices(
+        Mesh(positions=positions, indices=indices, normals=normals, uv=uv), frames.tangents
+    )
     # the mirror line x = 5 (column 5: 7 rows of vertices) is split in two, nothing else
     assert split.vertex_count == len(positions) + 7
     assert set(np.flatnonzero(np.bincount(new_to_old) == 2) % 11) == {5}
@@ -200,7 +207,10 @@ def test_torus_and_render_offer_mikktspace(tmp_path):
     from normaltools.render.scenes import torus_mesh
 
     out = tmp_path / "t.glb"
-    assert main(["torus", str(out), "--segments", "12", "6", "--uv-scale", "-1", "1", "--tangents", "mikktspace", "-q"]) == 0
+    assert (
+        main(["torus", str(out), "--segments", "12", "6", "--uv-scale", "-1", "1", "--tangents", "mikktspace", "-q"])
+        == 0
+    )
     mesh = read_mesh(out).mesh
     frames = mikktspace_tangents(mesh.positions, mesh.normals, mesh.uv, mesh.indices, backend="numpy")
     written = np.asarray(mesh.tangents)[np.asarray(mesh.indices).ravel()]

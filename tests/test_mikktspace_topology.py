@@ -155,7 +155,7 @@ def _straightforward_neighbours(vertex, good):
         for k, (f, i, a) in enumerate(members):
             if neighbour[f, i] != -1:
                 continue
-            for g, j, b in members[k + 1:]:
+            for g, j, b in members[k + 1 :]:
                 if b != a and neighbour[g, j] == -1:
                     neighbour[f, i], neighbour_edge[f, i] = g, j
                     neighbour[g, j], neighbour_edge[g, j] = f, i
@@ -213,7 +213,8 @@ def test_fan_components_are_connected_components(name, mesh, rounds, monkeypatch
     start = mikktspace_topology._fan_components(*_partners(count, left[fewer], right[fewer], slot[fewer]))
     np.testing.assert_array_equal(
         mikktspace_topology._fan_components(*_partners(count, left[keep], right[keep], slot[keep]), start=start),
-        lowest[expected])
+        lowest[expected],
+    )
 
 
 def _groups_by_pairs(neighbour, preserving, contributes, good):
@@ -272,8 +273,9 @@ def test_the_exact_fallbacks_give_the_same(name, mesh, monkeypatch):
     good = ~topo.degenerate
     expected = mikktspace_topology.neighbours(topo.vertex, good)
     # every row's hash made equal: each pair of different neighbours looks like a collision
-    monkeypatch.setattr(mikktspace_topology, "_sort_with_index",
-                        lambda keys, bits: (np.zeros_like(keys), np.arange(len(keys))[::-1]))
+    monkeypatch.setattr(
+        mikktspace_topology, "_sort_with_index", lambda keys, bits: (np.zeros_like(keys), np.arange(len(keys))[::-1])
+    )
     vertex, _ = mikktspace_topology.weld_indexed(*mesh)
     np.testing.assert_array_equal(vertex, _straightforward_weld(*corners))
     monkeypatch.setattr(mikktspace_topology, "_sort_with_index", lambda keys, bits: None)

@@ -5,13 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from comparison import assert_close
 
 from normaltools import normal_mip_chain
 from normaltools.errors import InvalidDataError, UsageError
 from normaltools.mips import BORDERS, MIP_FILTERS, downsample_taps, mip_chain, mip_sizes, spread_lengths
 from normaltools.reference import mips as reference
-
-from comparison import assert_close
 
 pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
 
@@ -77,8 +76,9 @@ def test_box_levels_are_exact_footprint_means(queue, rng, backend, shape):
 @pytest.mark.parametrize("shape", [(16, 16), (7, 5), (1, 6), (2, 3)], ids=str)
 def test_constant_map_stays_constant(queue, backend, filter, border, shape):
     n = np.array([0.36, -0.48, 0.8], np.float32)
-    chain = normal_mip_chain(np.broadcast_to(n, shape + (3,)), filter=filter, border=border,
-                             **_backends(queue)[backend])
+    chain = normal_mip_chain(
+        np.broadcast_to(n, shape + (3,)), filter=filter, border=border, **_backends(queue)[backend]
+    )
     for level in chain:
         assert_close(level, np.broadcast_to(n, level.shape), atol=1e-6, what="texels")
 
@@ -86,8 +86,9 @@ def test_constant_map_stays_constant(queue, backend, filter, border, shape):
 def _tiling_field(shape):
     rows, cols = np.meshgrid(np.arange(shape[0]), np.arange(shape[1]), indexing="ij")
     h, w = shape
-    v = np.stack([0.6 * np.sin(2 * np.pi * (cols / w + rows / h)), 0.5 * np.cos(2 * np.pi * rows / h),
-                  np.ones(shape)], axis=-1)
+    v = np.stack(
+        [0.6 * np.sin(2 * np.pi * (cols / w + rows / h)), 0.5 * np.cos(2 * np.pi * rows / h), np.ones(shape)], axis=-1
+    )
     return (v / np.linalg.norm(v, axis=-1, keepdims=True)).astype(np.float32)
 
 
@@ -177,15 +178,19 @@ def test_levels_limit_and_level_zero_is_the_input(rng):
     assert len(normal_mip_chain(normals, levels=99, backend="numpy")) == 5  # 20 → 10 → 5 → 2 → 1
 
 
-@pytest.mark.parametrize("bad,error", [
-    (dict(normals=np.zeros((4, 4))), InvalidDataError),
-    (dict(normals=np.zeros((0, 4, 3))), InvalidDataError),
-    (dict(normals=np.full((4, 4, 3), np.nan)), InvalidDataError),
-    (dict(levels=0), UsageError),
-    (dict(levels=True), UsageError),
-    (dict(filter="lanczos"), UsageError),
-    (dict(border="repeat"), UsageError),
-], ids=["2d", "empty", "nan", "levels0", "levelsbool", "filter", "border"])
+@pytest.mark.parametrize(
+    "bad,error",
+    [
+        (dict(normals=np.zeros((4, 4))), InvalidDataError),
+        (dict(normals=np.zeros((0, 4, 3))), InvalidDataError),
+        (dict(normals=np.full((4, 4, 3), np.nan)), InvalidDataError),
+        (dict(levels=0), UsageError),
+        (dict(levels=True), UsageError),
+        (dict(filter="lanczos"), UsageError),
+        (dict(border="repeat"), UsageError),
+    ],
+    ids=["2d", "empty", "nan", "levels0", "levelsbool", "filter", "border"],
+)
 def test_bad_input_is_refused(bad, error):
     arguments = dict(normals=np.zeros((4, 4, 3), np.float32))
     arguments.update(bad)
@@ -264,19 +269,31 @@ def test_a_channel_filters_alone(queue, rng, backend):
     normals = _unit_field(rng, (24, 20))
     for filter in MIP_FILTERS:
         vectors = normal_mip_chain(normals, filter=filter, border="clamp", **_backends(queue)[backend])
-        scalars = mip_chain(np.ascontiguousarray(normals[:, :, 0]), filter=filter, border="clamp",
-                            **_backends(queue)[backend])
-        packed = mip_chain(np.stack([normals[:, :, 0], 0 * normals[:, :, 0], 0 * normals[:, :, 0]], axis=-1),
-                           filter=filter, border="clamp", **_backends(queue)[backend])
+        scalars = mip_chain(
+            np.ascontiguousarray(normals[:, :, 0]), filter=filter, border="clamp", **_backends(queue)[backend]
+        )
+        packed = mip_chain(
+            np.stack([normals[:, :, 0], 0 * normals[:, :, 0], 0 * normals[:, :, 0]], axis=-1),
+            filter=filter,
+            border="clamp",
+            **_backends(queue)[backend],
+        )
         for vector, scalar, pack in zip(vectors, scalars, packed):
             assert np.array_equal(pack[:, :, 0], scalar)
             assert_close(vector[:, :, 0], scalar, atol=1e-6, what="x")
 
 
-@pytest.mark.parametrize("bad,error", [
-    (np.zeros(4), InvalidDataError), (np.zeros((4, 4, 0)), InvalidDataError), (np.zeros((4, 4, 2, 2)), InvalidDataError),
-    (np.full((4, 4), np.inf), InvalidDataError), (np.zeros((4, 4), bool), InvalidDataError),
-], ids=["1d", "no-channels", "4d", "inf", "bool"])
+@pytest.mark.parametrize(
+    "bad,error",
+    [
+        (np.zeros(4), InvalidDataError),
+        (np.zeros((4, 4, 0)), InvalidDataError),
+        (np.zeros((4, 4, 2, 2)), InvalidDataError),
+        (np.full((4, 4), np.inf), InvalidDataError),
+        (np.zeros((4, 4), bool), InvalidDataError),
+    ],
+    ids=["1d", "no-channels", "4d", "inf", "bool"],
+)
 def test_bad_fields_are_refused(bad, error):
     with pytest.raises(error):
         mip_chain(bad, backend="numpy")

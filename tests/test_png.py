@@ -11,14 +11,13 @@ import zlib
 
 import numpy as np
 import pytest
+from comparison import assert_equal
 
 from normaltools.errors import ImageFileError, InvalidDataError, UsageError
 from normaltools.io import png
 from normaltools.io.bands import write_bands
 from normaltools.io.images import read_image, write_image
 from normaltools.reference import png as reference
-
-from comparison import assert_equal
 
 pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
 
@@ -55,9 +54,9 @@ FILTER_CASES = [
     (1, 1, 1, np.uint8, "random"),
     (1, 1, 4, np.uint16, "random"),
     (2, 3, 3, np.uint8, "ramp"),
-    (5, 6, 2, np.uint16, "random"),       # 24-byte rows: one vector, then a short one
-    (7, 37, 3, np.uint8, "random"),       # 111-byte rows: vectors and a tail of 15
-    (9, 64, 4, np.uint16, "extremes"),    # 512-byte rows: whole vectors only
+    (5, 6, 2, np.uint16, "random"),  # 24-byte rows: one vector, then a short one
+    (7, 37, 3, np.uint8, "random"),  # 111-byte rows: vectors and a tail of 15
+    (9, 64, 4, np.uint16, "extremes"),  # 512-byte rows: whole vectors only
     (33, 17, 1, np.uint8, "ramp"),
     (16, 21, 3, np.uint16, "ramp"),
     (11, 40, 2, np.uint8, "extremes"),
@@ -66,12 +65,14 @@ FILTER_CASES = [
 ]
 
 
-@pytest.mark.parametrize("height,width,channels,dtype,kind", FILTER_CASES,
-                         ids=[f"{h}x{w}x{c}-{np.dtype(d).name}-{k}" for h, w, c, d, k in FILTER_CASES])
+@pytest.mark.parametrize(
+    "height,width,channels,dtype,kind",
+    FILTER_CASES,
+    ids=[f"{h}x{w}x{c}-{np.dtype(d).name}-{k}" for h, w, c, d, k in FILTER_CASES],
+)
 @pytest.mark.parametrize("byte_order", ["native", "big"])
 @pytest.mark.parametrize("with_previous", [False, True], ids=["first-band", "later-band"])
-def test_kernel_filter_equals_reference(queue, rng, height, width, channels, dtype, kind, byte_order,
-                                        with_previous):
+def test_kernel_filter_equals_reference(queue, rng, height, width, channels, dtype, kind, byte_order, with_previous):
     pixels = _structured(kind, (height + 1, width, channels), dtype, rng)
     if byte_order == "big":
         pixels = pixels.astype(pixels.dtype.newbyteorder(">"))
@@ -88,8 +89,10 @@ def test_bands_of_the_kernel_join_into_the_whole_filter(queue, rng):
     """A band filtered with the previous band's last row gives the same lines as the whole."""
     pixels = rng.integers(0, 65536, (23, 19, 3), dtype=np.uint16)
     whole = png.paeth_filter(pixels, queue=queue)
-    bands = [png.paeth_filter(pixels[a:b], previous=pixels[a - 1] if a else None, queue=queue)
-             for a, b in ((0, 1), (1, 8), (8, 9), (9, 23))]
+    bands = [
+        png.paeth_filter(pixels[a:b], previous=pixels[a - 1] if a else None, queue=queue)
+        for a, b in ((0, 1), (1, 8), (8, 9), (9, 23))
+    ]
     assert_equal(np.concatenate(bands), whole, what="filtered bytes")
 
 
@@ -104,8 +107,13 @@ def test_paeth_predictor_follows_the_specification():
         expected.append((x, y, z)[distances.index(min(distances))])
     assert reference.paeth_predictor(a, b, c).tolist() == expected
     # By hand: c when p = c exactly, a on an a-b tie, b when p = b, a when p is below 0.
-    assert reference.paeth_predictor([10, 20, 10, 100, 0], [20, 10, 10, 50, 0], [15, 15, 20, 100, 255]).tolist() == \
-        [15, 15, 10, 50, 0]
+    assert reference.paeth_predictor([10, 20, 10, 100, 0], [20, 10, 10, 50, 0], [15, 15, 20, 100, 255]).tolist() == [
+        15,
+        15,
+        10,
+        50,
+        0,
+    ]
 
 
 # --- files ---------------------------------------------------------------------------------------
@@ -117,10 +125,10 @@ def _chunks(data: bytes):
     found = []
     offset = 8
     while offset < len(data):
-        (length,) = struct.unpack(">I", data[offset:offset + 4])
-        kind = data[offset + 4:offset + 8]
-        body = data[offset + 8:offset + 8 + length]
-        (crc,) = struct.unpack(">I", data[offset + 8 + length:offset + 12 + length])
+        (length,) = struct.unpack(">I", data[offset : offset + 4])
+        kind = data[offset + 4 : offset + 8]
+        body = data[offset + 8 : offset + 8 + length]
+        (crc,) = struct.unpack(">I", data[offset + 8 + length : offset + 12 + length])
         assert len(body) == length, f"{kind} chunk cut short"
         assert crc == zlib.crc32(kind + body), f"bad CRC in a {kind} chunk"
         found.append((kind, body))
@@ -250,20 +258,29 @@ def test_adler32_combine_matches_one_pass(rng):
         first, second = data[:cut], data[cut:]
         combined = png.adler32_combine(zlib.adler32(first), zlib.adler32(second), len(second))
         assert combined == zlib.adler32(data), cut
-    assert png.adler32_combine(zlib.adler32(b"\xff" * 70000), zlib.adler32(b"\xff" * 70000), 70000) == \
-        zlib.adler32(b"\xff" * 140000)
+    assert png.adler32_combine(zlib.adler32(b"\xff" * 70000), zlib.adler32(b"\xff" * 70000), 70000) == zlib.adler32(
+        b"\xff" * 140000
+    )
 
 
 def test_streamed_png_equals_the_whole_image_png(tmp_path, rng, monkeypatch):
     monkeypatch.setattr(png, "SEGMENT_BYTES", 700)
     pixels = rng.integers(0, 65536, (50, 21, 3), dtype=np.uint16)
     whole = write_image(tmp_path / "w.png", pixels)
-    write_bands(tmp_path / "s.png", (pixels[a:a + 7] for a in range(0, 50, 7)), width=21, height=50, channels=3,
-                dtype=np.uint16)
+    write_bands(
+        tmp_path / "s.png",
+        (pixels[a : a + 7] for a in range(0, 50, 7)),
+        width=21,
+        height=50,
+        channels=3,
+        dtype=np.uint16,
+    )
     assert_equal(read_image(tmp_path / "s.png"), read_image(whole))
     assert_equal(read_image(tmp_path / "s.png"), pixels)
-    assert _reference_decode((tmp_path / "s.png").read_bytes())[1].tobytes() == \
-        _reference_decode(whole.read_bytes())[1].tobytes()  # the same filtered lines
+    assert (
+        _reference_decode((tmp_path / "s.png").read_bytes())[1].tobytes()
+        == _reference_decode(whole.read_bytes())[1].tobytes()
+    )  # the same filtered lines
 
 
 def test_streamed_png_with_missing_rows_publishes_nothing(tmp_path, rng):
@@ -385,8 +402,11 @@ def _maps():
     smooth = 0.5 + 0.3 * np.sin(rows / 40.0) * np.cos(cols / 33.0)
     grainy = smooth + 0.02 * np.random.default_rng(3).standard_normal(smooth.shape).astype(np.float32)
     brick = read_image(Path(__file__).parents[1] / "samples" / "brick.png")
-    return {"grainy": nt.height_to_normal_map(grainy), "smooth": nt.height_to_normal_map(smooth),
-            "brick": nt.height_to_normal_map(brick)}
+    return {
+        "grainy": nt.height_to_normal_map(grainy),
+        "smooth": nt.height_to_normal_map(smooth),
+        "brick": nt.height_to_normal_map(brick),
+    }
 
 
 @pytest.mark.parametrize("name", ["grainy", "smooth", "brick"])
@@ -395,8 +415,11 @@ def test_default_files_are_no_larger_than_openimageios(tmp_path, name):
     ours = write_image(tmp_path / "ours.png", pixels).stat().st_size
     # OpenImageIO's writer at the settings it had as the default (level 4, Paeth), forced by an
     # attribute only it follows.
-    theirs = write_image(tmp_path / "oiio.png", pixels, attributes={"png:compressionLevel": 4, "png:filter": 128,
-                                                                    "ImageDescription": "a normal map"})
+    theirs = write_image(
+        tmp_path / "oiio.png",
+        pixels,
+        attributes={"png:compressionLevel": 4, "png:filter": 128, "ImageDescription": "a normal map"},
+    )
     assert_equal(read_image(theirs), read_image(tmp_path / "ours.png"))
     assert ours <= theirs.stat().st_size, (ours, theirs.stat().st_size)
 
@@ -409,7 +432,7 @@ def _de_bruijn_pairs():
     def extend(t, p):
         if t > 2:
             if 2 % p == 0:
-                sequence.extend(a[1:p + 1])
+                sequence.extend(a[1 : p + 1])
             return
         a[t] = a[t - p]
         extend(t + 1, p)
@@ -439,8 +462,11 @@ def test_the_predictor_on_every_triple_is_the_specifications(queue):
     a = np.arange(256, dtype=np.int16)[:, None]
     b, c = pairs[None, 1:].astype(np.int16), pairs[None, :-1].astype(np.int16)
     expected = _specified_predictor(a, b, c)
-    assert_equal(reference.paeth_predictor(*np.broadcast_arrays(a, b, c)).astype(np.int16), expected,
-                 what="the reference's Paeth predictions")
+    assert_equal(
+        reference.paeth_predictor(*np.broadcast_arrays(a, b, c)).astype(np.int16),
+        expected,
+        what="the reference's Paeth predictions",
+    )
     rows = np.empty((512, pairs.size, 1), np.uint8)
     rows[0::2, :, 0] = pairs
     rows[1::2, :, 0] = np.arange(256, dtype=np.uint8)[:, None]

@@ -50,15 +50,19 @@ def _module_name(path: Path) -> str:
     return ".".join(parts)
 
 
-SOURCES = {_module_name(path): path
-           for path in sorted([*(ROOT / "normaltools").rglob("*.py"), *(ROOT / "cli").rglob("*.py")])}
+SOURCES = {
+    _module_name(path): path for path in sorted([*(ROOT / "normaltools").rglob("*.py"), *(ROOT / "cli").rglob("*.py")])
+}
 PACKAGES = {name for name, path in SOURCES.items() if path.name == "__init__.py"}
 TREES = {name: ast.parse(path.read_text(encoding="utf-8"), str(path)) for name, path in SOURCES.items()}
 
 #: The library's public modules: every module but the benchmarks, the references and ``__main__``.
-LIBRARY = sorted(name for name in SOURCES
-                 if not name.startswith(("normaltools.cli", "normaltools.bench", "normaltools.reference"))
-                 and name not in ("normaltools", "normaltools.__main__"))
+LIBRARY = sorted(
+    name
+    for name in SOURCES
+    if not name.startswith(("normaltools.cli", "normaltools.bench", "normaltools.reference"))
+    and name not in ("normaltools", "normaltools.__main__")
+)
 
 
 def _source_module(importer: str, node: ast.ImportFrom) -> str:
@@ -66,7 +70,7 @@ def _source_module(importer: str, node: ast.ImportFrom) -> str:
     if node.level == 0:
         return node.module or ""
     package = importer.split(".") if importer in PACKAGES else importer.split(".")[:-1]
-    package = package[:len(package) - node.level + 1]
+    package = package[: len(package) - node.level + 1]
     return ".".join([*package, *([node.module] if node.module else [])])
 
 
@@ -77,7 +81,8 @@ def _is_private(name: str) -> bool:
 def _module_all(module: str) -> list[str] | None:
     for statement in TREES[module].body:
         if isinstance(statement, ast.Assign) and any(
-                isinstance(target, ast.Name) and target.id == "__all__" for target in statement.targets):
+            isinstance(target, ast.Name) and target.id == "__all__" for target in statement.targets
+        ):
             return list(ast.literal_eval(statement.value))
     return None
 
@@ -95,8 +100,7 @@ def _top_level_statements(body):
 
 
 def _is_logger(value) -> bool:
-    return (isinstance(value, ast.Call) and isinstance(value.func, ast.Attribute)
-            and value.func.attr == "getLogger")
+    return isinstance(value, ast.Call) and isinstance(value.func, ast.Attribute) and value.func.attr == "getLogger"
 
 
 def _definitions(module: str) -> dict[str, ast.stmt]:
@@ -146,9 +150,13 @@ def _is_documented(module: str, name: str) -> bool:
     if above >= 0 and lines[above].lstrip().startswith("#:"):
         return True
     body = list(_top_level_statements(TREES[module].body))
-    following = body[body.index(definition) + 1:body.index(definition) + 2]
-    return bool(following) and isinstance(following[0], ast.Expr) and isinstance(following[0].value, ast.Constant) \
+    following = body[body.index(definition) + 1 : body.index(definition) + 2]
+    return (
+        bool(following)
+        and isinstance(following[0], ast.Expr)
+        and isinstance(following[0].value, ast.Constant)
         and isinstance(following[0].value.value, str)
+    )
 
 
 @pytest.mark.parametrize("module", LIBRARY)
@@ -209,16 +217,22 @@ def test_every_function_and_class_the_command_line_imports_is_at_the_top_level()
 
 
 def test_the_top_level_exports_are_the_table():
-    table = next(node.value for node in TREES["normaltools"].body
-                 if isinstance(node, ast.AnnAssign | ast.Assign) and "_EXPORTS" in ast.unparse(node).split("=")[0])
+    table = next(
+        node.value
+        for node in TREES["normaltools"].body
+        if isinstance(node, ast.AnnAssign | ast.Assign) and "_EXPORTS" in ast.unparse(node).split("=")[0]
+    )
     keys = [key.value for key in table.keys]
     assert len(keys) == len(set(keys)), "a name is in _EXPORTS twice (the dict keeps the last)"
     assert normaltools.__all__ == sorted(normaltools._EXPORTS)
     for name, module in normaltools._EXPORTS.items():
         assert name in (_module_all(f"normaltools.{module}") or []), f"{name} is not in normaltools.{module}.__all__"
         assert getattr(normaltools, name) is getattr(importlib.import_module(f"normaltools.{module}"), name)
-    listed = {name for name in dir(normaltools) if not name.startswith("_")
-              and not isinstance(getattr(normaltools, name), types.ModuleType)}
+    listed = {
+        name
+        for name in dir(normaltools)
+        if not name.startswith("_") and not isinstance(getattr(normaltools, name), types.ModuleType)
+    }
     assert listed == set(normaltools._EXPORTS)
     with pytest.raises(AttributeError):
         normaltools.no_such_name  # noqa: B018
@@ -273,12 +287,14 @@ def _crossings():
 def test_no_module_uses_another_modules_private_names():
     crossings = sorted(_crossings() - set(ALLOWED_CROSSINGS))
     assert not crossings, "private names crossing modules:\n" + "\n".join(
-        f"{importer} takes {source}.{name}" for importer, source, name in crossings)
+        f"{importer} takes {source}.{name}" for importer, source, name in crossings
+    )
 
 
 def _import_graph(*, inside_functions: bool) -> dict[str, set[str]]:
     """Module → the package modules importing it runs: each imported module and every package
     above it that is not above the importer (those have run already)."""
+
     def imports_in(module, body):
         for statement in body:
             if isinstance(statement, (ast.Import, ast.ImportFrom)):
@@ -302,8 +318,9 @@ def _import_graph(*, inside_functions: bool) -> dict[str, set[str]]:
             else:
                 source = _source_module(module, statement)
                 targets.add(source)
-                targets.update(f"{source}.{alias.name}" for alias in statement.names
-                               if f"{source}.{alias.name}" in SOURCES)
+                targets.update(
+                    f"{source}.{alias.name}" for alias in statement.names if f"{source}.{alias.name}" in SOURCES
+                )
         above = {".".join(module.split(".")[:i]) for i in range(1, module.count(".") + 2)}
         runs = set()
         for target in targets:
@@ -351,7 +368,8 @@ def test_no_import_cycle(inside_functions):
         graph[importer].discard(imported)
     cycles = _cycles(graph)
     assert not cycles, "import cycles:\n" + "\n".join(
-        " ".join(f"{a}->{b}" for a in cycle for b in sorted(graph[a] & set(cycle))) for cycle in cycles)
+        " ".join(f"{a}->{b}" for a in cycle for b in sorted(graph[a] & set(cycle))) for cycle in cycles
+    )
 
 
 def test_every_allowed_exception_is_still_needed():

@@ -62,7 +62,7 @@ def test_wide_nodes_hold_every_triangle_once_inside_their_parents_boxes(method):
     bvh = build(mesh.positions, mesh.indices, method=method, backend="numpy")
     wide = bvh.wide_nodes
     items = wide[:, 24:28].view(np.int32)
-    lower = np.stack([wide[:, 0:4], wide[:, 4:8], wide[:, 8:12]], -1)   # (K, 4 slots, 3)
+    lower = np.stack([wide[:, 0:4], wide[:, 4:8], wide[:, 8:12]], -1)  # (K, 4 slots, 3)
     upper = np.stack([wide[:, 12:16], wide[:, 16:20], wide[:, 20:24]], -1)
     covered = np.zeros(mesh.triangle_count, int)
     referenced = np.zeros(len(wide), int)
@@ -79,8 +79,8 @@ def test_wide_nodes_hold_every_triangle_once_inside_their_parents_boxes(method):
             else:
                 code = -1 - item
                 first, count = code >> 5, code & 31
-                covered[first:first + count] += 1
-                tri = bvh.triangles[first:first + count].reshape(-1, 3, 3)
+                covered[first : first + count] += 1
+                tri = bvh.triangles[first : first + count].reshape(-1, 3, 3)
                 assert (tri >= lower[node, slot]).all() and (tri <= upper[node, slot]).all()
     assert (covered == 1).all()
     assert referenced[0] == 0 and (referenced[1:] == 1).all()
@@ -161,12 +161,17 @@ def test_kernel_matches_embree(queue, rng):
 
 def _grid(columns, rows):
     """A z = 0 grid of unit squares, vertices at whole coordinates, split on alternating diagonals."""
-    y, x = np.mgrid[0:rows + 1, 0:columns + 1]
+    y, x = np.mgrid[0 : rows + 1, 0 : columns + 1]
     positions = np.stack([x, y, np.zeros_like(x)], axis=-1).reshape(-1, 3).astype(np.float32)
     triangles = []
     for j in range(rows):
         for i in range(columns):
-            a, b, c, d = j * (columns + 1) + i, j * (columns + 1) + i + 1, (j + 1) * (columns + 1) + i, (j + 1) * (columns + 1) + i + 1
+            a, b, c, d = (
+                j * (columns + 1) + i,
+                j * (columns + 1) + i + 1,
+                (j + 1) * (columns + 1) + i,
+                (j + 1) * (columns + 1) + i + 1,
+            )
             triangles += [[a, b, d], [a, d, c]] if (i + j) % 2 else [[a, b, c], [b, d, c]]
     return positions, np.array(triangles, np.int32)
 
@@ -178,10 +183,14 @@ def test_rays_through_shared_edges_and_vertices_never_miss(queue, backend):
     bvh = build(positions, indices)
     # Interior vertices, edge midpoints (exact in float32) and diagonal midpoints.
     y, x = np.mgrid[1:5, 1:7].reshape(2, -1).astype(np.float32)
-    points = np.concatenate([
-        np.stack([x, y], -1), np.stack([x + 0.5, y], -1), np.stack([x, y + 0.5], -1),
-        np.stack([x - 0.5, y - 0.5], -1),
-    ])
+    points = np.concatenate(
+        [
+            np.stack([x, y], -1),
+            np.stack([x + 0.5, y], -1),
+            np.stack([x, y + 0.5], -1),
+            np.stack([x - 0.5, y - 0.5], -1),
+        ]
+    )
     points = np.concatenate([points, np.zeros((len(points), 1), np.float32)], axis=1)
     straight = np.tile([0, 0, -1], (len(points), 1)).astype(np.float32)
     # Slanted rays whose direction is exact: start at a whole offset, aim at the point.
@@ -206,8 +215,9 @@ def test_rays_from_inside_the_closed_torus_always_hit(queue, rng):
     origins = np.stack([6 * np.cos(ring), 6 * np.sin(ring), np.zeros_like(ring)], -1)
     origins = (origins + rng.uniform(-0.5, 0.5, size=origins.shape)).astype(np.float32)
     random_directions = rng.normal(size=origins.shape).astype(np.float32)
-    hits = cast(bvh, np.concatenate([origins, origins]),
-                np.concatenate([targets - origins, random_directions]), queue=queue)
+    hits = cast(
+        bvh, np.concatenate([origins, origins]), np.concatenate([targets - origins, random_directions]), queue=queue
+    )
     assert hits.hit.all(), f"{np.count_nonzero(~hits.hit)} rays escaped the closed torus"
 
 
@@ -297,8 +307,9 @@ def test_grazing_rays_hit_at_the_right_t_and_rays_in_the_plane_miss(queue, backe
     in_plane_origins = np.float32([[-3, 0.1, 0], [-3, 0, 0], [0, -3, 0]])
     in_plane_directions = np.float32([[1, 0, 0], [1, 0, 0], [0, 1, 0]])
     compute = {"queue": queue} if backend == "opencl" else {"backend": "numpy"}
-    hits = cast(bvh, np.concatenate([origins, in_plane_origins]), np.concatenate([directions, in_plane_directions]),
-                **compute)
+    hits = cast(
+        bvh, np.concatenate([origins, in_plane_origins]), np.concatenate([directions, in_plane_directions]), **compute
+    )
     assert np.isfinite(hits.t).all() and np.isfinite(hits.barycentric).all()
     assert hits.hit[:4].all()
     np.testing.assert_allclose(hits.t[:4], 2.0, rtol=1e-5)

@@ -57,7 +57,7 @@ def smaller(words):
     for option, values in SMALLER.get(words[1] if len(words) > 1 else "", []):
         if option in words:
             at = words.index(option)
-            words[at + 1:at + 1 + len(values)] = values
+            words[at + 1 : at + 1 + len(values)] = values
         elif option == "--size":
             words += [option, *values]
     return words
@@ -67,7 +67,7 @@ def blocks(page):
     """(language, text, line) of each fenced block of a page, in order."""
     text = (ROOT / page).read_text(encoding="utf-8")
     for match in re.finditer(r"^```(\w*)\n(.*?)^```", text, flags=re.S | re.M):
-        yield match.group(1), match.group(2), text[:match.start()].count("\n") + 2
+        yield match.group(1), match.group(2), text[: match.start()].count("\n") + 2
 
 
 def commands(language, text):
@@ -156,9 +156,14 @@ def reader_files(tmp_path_factory):
             nt.write_image(folder / batch / f"h{index}.png", np.rint(heights * 255).astype(np.uint8))
     albedo = np.dstack([np.full((64, 64, 3), 140, np.uint8), np.rint(smooth * 255).astype(np.uint8)])
     nt.write_image(folder / "albedo_bump.png", albedo)
-    for name, heights, y in [("wall_n.png", smooth, "opengl"), ("pores_n.png", grainy, "opengl"),
-                             ("mystery_n.png", grainy, "directx"), ("old_n.png", smooth, "directx"),
-                             ("unreal_n.png", grainy, "directx"), ("model_normal.png", grainy, "opengl")]:
+    for name, heights, y in [
+        ("wall_n.png", smooth, "opengl"),
+        ("pores_n.png", grainy, "opengl"),
+        ("mystery_n.png", grainy, "directx"),
+        ("old_n.png", smooth, "directx"),
+        ("unreal_n.png", grainy, "directx"),
+        ("model_normal.png", grainy, "opengl"),
+    ]:
         nt.write_image(folder / name, _normal_map(heights, y=y))
     nt.write_image(folder / "wear.png", np.rint(smooth * 255).astype(np.uint8))
     nt.write_image(folder / "brick_normal.png", nt.height_to_normal_map(nt.read_image(folder / "brick.png")))
@@ -250,8 +255,9 @@ def _anchor(heading):
 
 
 def _headings(path):
-    return [line.lstrip("#").strip() for line in path.read_text(encoding="utf-8").splitlines()
-            if re.match(r"#{1,6} ", line)]
+    return [
+        line.lstrip("#").strip() for line in path.read_text(encoding="utf-8").splitlines() if re.match(r"#{1,6} ", line)
+    ]
 
 
 def test_links_between_pages_resolve():

@@ -32,8 +32,14 @@ import pytest
 import normaltools
 
 #: The NumPy-only library modules that hold the host steps both backends share.
-HOST_STEP_MODULES = ["frame_rules", "mikktspace_topology", "cube_texels", "torus_distance", "height_prefilter",
-                     "dilation"]
+HOST_STEP_MODULES = [
+    "frame_rules",
+    "mikktspace_topology",
+    "cube_texels",
+    "torus_distance",
+    "height_prefilter",
+    "dilation",
+]
 
 #: What a case reports when it touched the reference: ``(module, attribute)``.
 _touched: list[tuple[str, str]] = []
@@ -73,11 +79,13 @@ def forbid_reference(monkeypatch):
     """From here on, ``normaltools.reference`` and its submodules raise, through ``sys.modules`` and
     through every library module's own binding; ``monkeypatch.undo()`` restores them."""
     modules = _library_modules()
-    for info in pkgutil.walk_packages(importlib.import_module("normaltools.reference").__path__,
-                                      "normaltools.reference."):
+    for info in pkgutil.walk_packages(
+        importlib.import_module("normaltools.reference").__path__, "normaltools.reference."
+    ):
         importlib.import_module(info.name)
-    for name in [name for name in sys.modules if name == "normaltools.reference"
-                 or name.startswith("normaltools.reference.")]:
+    for name in [
+        name for name in sys.modules if name == "normaltools.reference" or name.startswith("normaltools.reference.")
+    ]:
         monkeypatch.setitem(sys.modules, name, _ForbiddenModule(name))
     for module in [normaltools, *modules]:
         for attribute, value in list(vars(module).items()):
@@ -106,8 +114,9 @@ def _height(size=(24, 20)):
 
 def _normals(size=(24, 20)):
     rows, columns = np.mgrid[: size[0], : size[1]]
-    n = np.stack([0.3 * np.sin(2 * np.pi * columns / size[1]), 0.2 * np.cos(2 * np.pi * rows / size[0]),
-                  np.ones(size)], axis=-1)
+    n = np.stack(
+        [0.3 * np.sin(2 * np.pi * columns / size[1]), 0.2 * np.cos(2 * np.pi * rows / size[0]), np.ones(size)], axis=-1
+    )
     return (n / np.linalg.norm(n, axis=-1, keepdims=True)).astype(np.float32)
 
 
@@ -120,8 +129,11 @@ def _grid_mesh(segments=8, mirrored=False):
     positions = np.stack([u, v, z], axis=-1).reshape(-1, 3).astype(np.float32)
     uv = np.stack([np.where(u > 0.5, 1 - u, u) if mirrored else u, v], axis=-1).reshape(-1, 2).astype(np.float32)
     rows = segments + 1
-    quads = [(j * rows + i, j * rows + i + 1, (j + 1) * rows + i + 1, (j + 1) * rows + i)
-             for j in range(segments) for i in range(segments)]
+    quads = [
+        (j * rows + i, j * rows + i + 1, (j + 1) * rows + i + 1, (j + 1) * rows + i)
+        for j in range(segments)
+        for i in range(segments)
+    ]
     indices = np.array([(a, b, c) for a, b, c, _ in quads] + [(a, c, d) for a, _, c, d in quads], np.int32)
     normals = np.tile(np.float32([0, 0, 1]), (len(positions), 1))
     return Mesh(positions=positions, indices=indices, normals=normals, uv=uv)
@@ -226,8 +238,9 @@ def _run(queue, name):
         return frames.orthogonalize_tangents(tangents, np.tile(np.float32([0, 0, 1]), (16, 1)))
     if name == "mikktspace_tangents":
         mirrored = _grid_mesh(mirrored=True)
-        return mikktspace.mikktspace_tangents(mirrored.positions, mirrored.normals, mirrored.uv, mirrored.indices,
-                                              **compute)
+        return mikktspace.mikktspace_tangents(
+            mirrored.positions, mirrored.normals, mirrored.uv, mirrored.indices, **compute
+        )
     if name == "mikktspace_mesh":
         return mikktspace.mikktspace_mesh(mesh, **compute)
     if name == "torus_surface":
@@ -238,11 +251,13 @@ def _run(queue, name):
     if name == "measure_torus_error":
         return torus.measure_torus_error(torus.tessellate_torus(1.0, 0.25, segments=(16, 8), **compute))
     if name == "displace_torus":
-        return displacement.displace_torus(torus.tessellate_torus(1.0, 0.25, segments=(32, 16), **compute),
-                                           _height(), scale=0.05, **compute)
+        return displacement.displace_torus(
+            torus.tessellate_torus(1.0, 0.25, segments=(32, 16), **compute), _height(), scale=0.05, **compute
+        )
     if name == "bump_and_displacement":
-        return displacement.bump_and_displacement(torus.tessellate_torus(1.0, 0.25, segments=(32, 16), **compute),
-                                                  _height(), scale=0.05, **compute)
+        return displacement.bump_and_displacement(
+            torus.tessellate_torus(1.0, 0.25, segments=(32, 16), **compute), _height(), scale=0.05, **compute
+        )
     if name in ("build_lbvh", "build_sah"):
         return raycast.build(mesh.positions, mesh.indices, method=name[6:], **compute)
     if name == "cast":
@@ -250,8 +265,9 @@ def _run(queue, name):
     if name == "occluded":
         return raycast.occluded(raycast.build(mesh.positions, mesh.indices, **compute), *_rays(), **compute)
     if name == "cast_camera":
-        camera = raycast.Camera(eye=(0.5, 0.5, 2.0), target=(0.5, 0.5, 0.0), up=(0, 1, 0), fov=45.0,
-                                width=16, height=12)
+        camera = raycast.Camera(
+            eye=(0.5, 0.5, 2.0), target=(0.5, 0.5, 0.0), up=(0, 1, 0), fov=45.0, width=16, height=12
+        )
         return raycast.cast_camera(raycast.build(mesh.positions, mesh.indices, **compute), camera, **compute)
     if name == "interpolate_surface":
         bvh = raycast.build(mesh.positions, mesh.indices, **compute)
@@ -263,38 +279,48 @@ def _run(queue, name):
         surface = shading.interpolate_surface(framed, raycast.cast(bvh, *_rays(), **compute), **compute)
         return shading.shade(surface, eye=(0.5, 0.5, 2.0), normal_map=_normals(), **compute)
     if name.startswith("render_"):
-        scene = name[len("render_"):]
+        scene = name[len("render_") :]
         if scene == "torus":
             built = render.torus_scene(size=(24, 16), segments="auto", tangents="mikktspace", **compute)
         elif scene == "torus_exact":
             built = render.torus_scene(size=(24, 16), segments="exact")
         elif scene == "bump_vs_displaced":
-            built = render.bump_vs_displaced_scenes(size=(24, 16), height=_height(), segments=(48, 16),
-                                                    **compute)[1]
+            built = render.bump_vs_displaced_scenes(size=(24, 16), height=_height(), segments=(48, 16), **compute)[1]
         elif scene == "mirrored":
             built = render.mirrored_scenes(size=(24, 16))[0]
         elif scene == "two_planes":
             built = render.two_planes_scenes(size=(24, 16))[0]
         elif scene == "mesh":
-            built = render.mesh_scene(render.scenes.prepare_mesh(render.uv_sphere((16, 8)), **compute),
-                                      size=(24, 16), normal_map=_normals())
+            built = render.mesh_scene(
+                render.scenes.prepare_mesh(render.uv_sphere((16, 8)), **compute), size=(24, 16), normal_map=_normals()
+            )
         else:
             built = render.wall_scene(size=(24, 16), normal_map=_normals())
         cube = cubemap.normalization_cubemap(8, **compute) if scene == "wall" else None
-        return render.render(built, shadows=True, normalize="cubemap" if cube is not None else "math",
-                             cubemap=cube, **compute)
+        return render.render(
+            built, shadows=True, normalize="cubemap" if cube is not None else "math", cubemap=cube, **compute
+        )
     if name == "verify_torus_tessellation":
         camera = render.scenes.torus_camera((24, 16))
         segments, _ = render.torus_segments_for_camera(camera, 6.0, 2.0)
-        return render.verify_torus_tessellation(torus.tessellate_torus(6.0, 2.0, segments=segments, **compute),
-                                                camera, **compute)
+        return render.verify_torus_tessellation(
+            torus.tessellate_torus(6.0, 2.0, segments=segments, **compute), camera, **compute
+        )
     if name == "rasterize_uv":
         return bake.rasterize_uv(mesh.uv, mesh.indices, 16, 16, **compute)
     if name in ("bake_normals", "bake_normals_object", "bake_normals_lengyel"):
         high = _grid_mesh(24)
-        return bake.bake_normals(mesh, high, 16, front=0.1, rear=0.1, padding=2,
-                                 space="object" if name.endswith("object") else "tangent",
-                                 tangents="lengyel" if name.endswith("lengyel") else "mikktspace", **compute)
+        return bake.bake_normals(
+            mesh,
+            high,
+            16,
+            front=0.1,
+            rear=0.1,
+            padding=2,
+            space="object" if name.endswith("object") else "tangent",
+            tangents="lengyel" if name.endswith("lengyel") else "mikktspace",
+            **compute,
+        )
     if name == "object_to_tangent_map":
         return bake.object_to_tangent_map(_normals((16, 16)), mesh, **compute)
     if name == "tangent_to_object_map":
@@ -315,19 +341,68 @@ def _run(queue, name):
 
 #: One per public function with an OpenCL path (and the variants that take another path).
 CASES = [
-    "height_to_normal", "height_to_normal_map", "encode_normals", "decode_normals", "normals_from_image",
-    "blend_normals", "normal_curvature", "normal_to_height", "normal_to_height_reflect", "normal_mip_chain",
-    "normal_mip_chain_one_level", "encode_blocks", "encode_blocks_bc5s", "encode_blocks_bc4", "encode_blocks_bc4s",
-    "mip_chain_scalar", "encode_texture_rgba8",
-    "roughness_mip_chain", "encode_mip_chain", "normalization_cubemap", "cubemap_lookup", "cubemap_error",
-    "storage_floor", "choose_cubemap", "lengyel_tangents", "fixed_up_tangents", "vertex_normals",
-    "orthonormal_basis", "orthogonalize_tangents", "mikktspace_tangents", "mikktspace_mesh", "torus_surface",
-    "tessellate_torus", "measure_torus_error", "displace_torus", "bump_and_displacement", "build_lbvh",
-    "build_sah", "cast", "occluded", "cast_camera", "interpolate_surface", "shade", "render_wall",
-    "render_two_planes", "render_torus", "render_torus_exact", "render_bump_vs_displaced", "render_mirrored",
-    "render_mesh", "verify_torus_tessellation", "rasterize_uv", "bake_normals", "bake_normals_object",
-    "bake_normals_lengyel", "object_to_tangent_map", "tangent_to_object_map", "inspect_normal_map",
-    "repair_normal_map", "curl_energies", "paeth_filter", "png_chunks",
+    "height_to_normal",
+    "height_to_normal_map",
+    "encode_normals",
+    "decode_normals",
+    "normals_from_image",
+    "blend_normals",
+    "normal_curvature",
+    "normal_to_height",
+    "normal_to_height_reflect",
+    "normal_mip_chain",
+    "normal_mip_chain_one_level",
+    "encode_blocks",
+    "encode_blocks_bc5s",
+    "encode_blocks_bc4",
+    "encode_blocks_bc4s",
+    "mip_chain_scalar",
+    "encode_texture_rgba8",
+    "roughness_mip_chain",
+    "encode_mip_chain",
+    "normalization_cubemap",
+    "cubemap_lookup",
+    "cubemap_error",
+    "storage_floor",
+    "choose_cubemap",
+    "lengyel_tangents",
+    "fixed_up_tangents",
+    "vertex_normals",
+    "orthonormal_basis",
+    "orthogonalize_tangents",
+    "mikktspace_tangents",
+    "mikktspace_mesh",
+    "torus_surface",
+    "tessellate_torus",
+    "measure_torus_error",
+    "displace_torus",
+    "bump_and_displacement",
+    "build_lbvh",
+    "build_sah",
+    "cast",
+    "occluded",
+    "cast_camera",
+    "interpolate_surface",
+    "shade",
+    "render_wall",
+    "render_two_planes",
+    "render_torus",
+    "render_torus_exact",
+    "render_bump_vs_displaced",
+    "render_mirrored",
+    "render_mesh",
+    "verify_torus_tessellation",
+    "rasterize_uv",
+    "bake_normals",
+    "bake_normals_object",
+    "bake_normals_lengyel",
+    "object_to_tangent_map",
+    "tangent_to_object_map",
+    "inspect_normal_map",
+    "repair_normal_map",
+    "curl_energies",
+    "paeth_filter",
+    "png_chunks",
 ]
 
 

@@ -15,9 +15,21 @@ import pytest
 from normaltools.cli.main import main
 from normaltools.height import height_to_normal
 from normaltools.raycast import Camera, Hits
-from normaltools.render import (Scene, brick_height, cast_torus, encode_srgb, mirrored_mesh, quad,
-                                render, torus_mesh, torus_scene, torus_segments_for_camera, two_planes_meshes,
-                                verify_torus_tessellation, wall_scene)
+from normaltools.render import (
+    Scene,
+    brick_height,
+    cast_torus,
+    encode_srgb,
+    mirrored_mesh,
+    quad,
+    render,
+    torus_mesh,
+    torus_scene,
+    torus_segments_for_camera,
+    two_planes_meshes,
+    verify_torus_tessellation,
+    wall_scene,
+)
 from normaltools.render.scenes import torus_camera
 from normaltools.shading import Light, Material, interpolate_surface, shade
 
@@ -25,7 +37,7 @@ pytestmark = pytest.mark.kernels  # kernels against references: run on every dev
 
 
 def _smooth_map(shape=(32, 48)):
-    rows, cols = np.mgrid[0:shape[0], 0:shape[1]]
+    rows, cols = np.mgrid[0 : shape[0], 0 : shape[1]]
     height = 0.5 + 0.5 * np.sin(2 * np.pi * cols / shape[1]) * np.sin(2 * np.pi * rows / shape[0])
     return height_to_normal(height.astype(np.float32), strength=4, backend="numpy")
 
@@ -64,6 +76,7 @@ def test_exact_torus_cast_against_closed_form():
 
 def test_floor_with_correct_frames_equals_the_wall_rotated_onto_it(queue):
     normal_map = _brick()
+
     # R: −90° about x, (x, y, z) → (x, z, −y): +Z → +Y, +Y → −Z (docs/conventions.md's floor:
     # B = (0, 0, −1)).
     def rotate(v):
@@ -78,8 +91,9 @@ def test_floor_with_correct_frames_equals_the_wall_rotated_onto_it(queue):
     np.testing.assert_allclose(bitangent, [0, 0, -1], atol=1e-7)
     eye, target, up, light = (0.3, 0.4, 2.5), (0, 0, 0), (0, 1, 0), (0.7, 0.9, 1.3)
     wall_scene_ = Scene("wall", Camera(eye, target, up, 45, 48, 40), wall, normal_map, Light(light))
-    floor_scene = Scene("floor", Camera(rotate(eye), rotate(target), rotate(up), 45, 48, 40), floor, normal_map,
-                        Light(rotate(light)))
+    floor_scene = Scene(
+        "floor", Camera(rotate(eye), rotate(target), rotate(up), 45, 48, 40), floor, normal_map, Light(rotate(light))
+    )
     a = render(wall_scene_, queue=queue).image
     b = render(floor_scene, queue=queue).image
     assert np.abs(a - b).max() < 1e-4
@@ -181,15 +195,16 @@ def test_exact_torus_cast_near_and_at_grazing_hits():
     major, minor = 6.0, 2.0
     for rho in (8 - 1e-3, 8 - 1e-6, 4 + 1e-3, 4 + 1e-6):
         t = cast_torus([[rho, 0, 10]], [[0, 0, -1]], major=major, minor=minor)
-        np.testing.assert_allclose(t, 10 - math.sqrt(minor ** 2 - (rho - major) ** 2), atol=1e-6)
+        np.testing.assert_allclose(t, 10 - math.sqrt(minor**2 - (rho - major) ** 2), atol=1e-6)
     bound = math.sqrt(2 * minor * 1e-7 * (major + minor))
     for rho in (8.0, 4.0):  # exact tangency: a double root
         t = cast_torus([[rho, 0, 10]], [[0, 0, -1]], major=major, minor=minor)
         assert abs(t[0] - 10) <= bound
     assert (cast_torus([[8 + 1e-6, 0, 10], [4 - 1e-6, 0, 10]], [[0, 0, -1]] * 2, major=major, minor=minor) == -1).all()
     depth = np.float64([1e-6, 1e-4])
-    skimming = cast_torus(np.stack([np.full(2, -20.0), np.full(2, 6.0), minor - depth], -1), [[1, 0, 0]] * 2,
-                          major=major, minor=minor)
+    skimming = cast_torus(
+        np.stack([np.full(2, -20.0), np.full(2, 6.0), minor - depth], -1), [[1, 0, 0]] * 2, major=major, minor=minor
+    )
     assert np.isfinite(skimming).all()
     half_chord = np.sqrt(2 * major * np.sqrt(2 * minor * depth))  # where the ray is inside the tube
     # (a trace that does stop there stops up to ≈ 0.03 early: within 1e-7·(M + N) of a skimmed surface)
@@ -199,8 +214,14 @@ def test_exact_torus_cast_near_and_at_grazing_hits():
 @pytest.mark.stability
 @pytest.mark.parametrize("segments", ["exact", (32, 16)])
 def test_no_nan_for_lights_behind_grazing_or_inside_the_torus(queue, segments):
-    lights = [Light((6, 0, 0)), Light((0, 0, 0)), Light((0, 0, -15)), Light((1, 0, 0), directional=True),
-              Light((0, 0, -1), directional=True), Light((8, 0, 0))]  # inside the tube, hole, below, side, on it
+    lights = [
+        Light((6, 0, 0)),
+        Light((0, 0, 0)),
+        Light((0, 0, -15)),
+        Light((1, 0, 0), directional=True),
+        Light((0, 0, -1), directional=True),
+        Light((8, 0, 0)),
+    ]  # inside the tube, hole, below, side, on it
     for light in lights:
         scene = torus_scene(size=(24, 20), segments=segments, normal_map=_brick(32), light=light)
         result = render(scene, shadows=True, queue=queue)
@@ -294,8 +315,23 @@ def test_preview_cli(tmp_path, capsys):
     assert np.abs(left - right).mean() > 1  # the two readings differ
     height = tmp_path / "bricks.png"
     write_image(height, (brick_height(32) * 65535).astype(np.uint16))
-    assert main(["preview", str(height), str(tmp_path / "orbit.png"), "--size", "16", "--light-orbit", "3",
-                 "--y", "opengl", "-q"]) == 0
+    assert (
+        main(
+            [
+                "preview",
+                str(height),
+                str(tmp_path / "orbit.png"),
+                "--size",
+                "16",
+                "--light-orbit",
+                "3",
+                "--y",
+                "opengl",
+                "-q",
+            ]
+        )
+        == 0
+    )
     frames = sorted(p.name for p in tmp_path.glob("orbit_*.png"))
     assert frames == ["orbit_0000.png", "orbit_0001.png", "orbit_0002.png"]
     assert main(["preview", str(tmp_path / "missing.png")]) == 1
@@ -305,8 +341,13 @@ def test_installed_script_renders(tmp_path):
     script = shutil.which("normaltools", path=os.path.dirname(sys.executable))
     assert script is not None, "the normaltools script is not installed beside this Python"
     out = tmp_path / "wall.png"
-    result = subprocess.run([script, "render", "wall", str(out), "--size", "16", "16"], capture_output=True,
-                            text=True, cwd=tmp_path, timeout=300)
+    result = subprocess.run(
+        [script, "render", "wall", str(out), "--size", "16", "16"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=300,
+    )
     assert result.returncode == 0, result.stderr
     assert out.is_file()
 
@@ -319,8 +360,9 @@ def test_trilinear_filtering_removes_the_aliasing_of_a_distant_map(queue, rng):
     normal_map = rng.normal(size=(256, 256, 3)).astype(np.float32)
     normal_map[..., 2] = 4.0
     normal_map /= np.linalg.norm(normal_map, axis=-1, keepdims=True)
-    scene = wall_scene(size=(32, 32), normal_map=normal_map, light=Light((0.5, 0.5, 1.5)),
-                       material=Material(specular=0.0))
+    scene = wall_scene(
+        size=(32, 32), normal_map=normal_map, light=Light((0.5, 0.5, 1.5)), material=Material(specular=0.0)
+    )
     reference_image = render(scene, supersample=8, texture_filter="bilinear", queue=queue).image
     bilinear = render(scene, texture_filter="bilinear", queue=queue).image
     trilinear = render(scene, queue=queue).image
@@ -347,15 +389,22 @@ def test_mip_level_is_the_log_of_the_texel_footprint():
     assert abs(lod[size // 2, size // 2] - expected) < 0.02
     # A uv seam (a jump by a whole repeat) on one side does not count.
     jumped = uv.copy()
-    jumped[:, size // 2:, 0] += 6
+    jumped[:, size // 2 :, 0] += 6
     assert abs(mip_lod(jumped, hit, (256, 256, 3))[size // 2, size // 2] - expected) < 0.02
 
 
-@pytest.mark.parametrize("size, supersample, texture_filter, lighting, mapped", [
-    ((41, 29), 1, "trilinear", "world", True), ((20, 15), 3, "trilinear", "tangent", True),
-    ((33, 17), 2, "bilinear", "world", True), ((16, 9), 1, "trilinear", "world", False)])
-def test_device_resident_frame_equals_the_step_by_step_render(queue, size, supersample, texture_filter, lighting,
-                                                              mapped):
+@pytest.mark.parametrize(
+    "size, supersample, texture_filter, lighting, mapped",
+    [
+        ((41, 29), 1, "trilinear", "world", True),
+        ((20, 15), 3, "trilinear", "tangent", True),
+        ((33, 17), 2, "bilinear", "world", True),
+        ((16, 9), 1, "trilinear", "world", False),
+    ],
+)
+def test_device_resident_frame_equals_the_step_by_step_render(
+    queue, size, supersample, texture_filter, lighting, mapped
+):
     """The frame chained on the device (rays made in the cast kernel, no host round trips) gives the
     image of the step-by-step path (host arrays between the stages) and the reference's coverage."""
     scene = torus_scene(size=size, segments=(24, 12), normal_map=_brick() if mapped else None)
@@ -381,8 +430,11 @@ def test_device_frame_buffers_are_reused_and_follow_scene_changes(queue):
     fresh = torus_scene(size=(24, 18), segments=(24, 12), normal_map=_brick(), light=Light(position=(-10, -5, 8)))
     assert np.array_equal(second.image, render(fresh, queue=queue).image)
     # another frame size, another map, another surface: never a stale buffer
-    for changed in (moved.replace(camera=torus_camera((13, 11))), moved.replace(normal_map=_brick(32)[::-1].copy()),
-                    moved.replace(surface=torus_scene(size=(24, 18), segments=(30, 10)).surface)):
+    for changed in (
+        moved.replace(camera=torus_camera((13, 11))),
+        moved.replace(normal_map=_brick(32)[::-1].copy()),
+        moved.replace(surface=torus_scene(size=(24, 18), segments=(30, 10)).surface),
+    ):
         expected = render(changed, resident=False, queue=queue)
         got = render(changed, queue=queue)
         assert np.abs(got.image - expected.image).max() < 1e-5
@@ -417,8 +469,10 @@ def test_preview_light_orbit_as_animated_png(tmp_path, capsys):
     before = out.read_bytes()
     assert main(["preview", str(source), str(out), *common, "--apng"]) == 2
     assert out.read_bytes() == before
-    assert main(["preview", str(source), str(out), "--size", "16", "--light-orbit", "2", "--apng", "--overwrite",
-                 "-q"]) == 0
+    assert (
+        main(["preview", str(source), str(out), "--size", "16", "--light-orbit", "2", "--apng", "--overwrite", "-q"])
+        == 0
+    )
     with Image.open(out) as image:
         assert image.n_frames == 2 and image.size == (16 + 2 + 16, 3 * 16)  # both readings, a 2-pixel gap
     assert main(["preview", str(source), str(tmp_path / "still.png"), "--apng", "-q"]) == 2  # no orbit to animate
@@ -427,14 +481,24 @@ def test_preview_light_orbit_as_animated_png(tmp_path, capsys):
 
 # --- build_scene: what `render SCENE` draws, from the library ------------------------------------
 
-@pytest.mark.parametrize("name,count", [("wall", 1), ("two-planes", 2), ("torus", 1), ("bump-vs-displaced", 2),
-                                        ("mirrored", 2)])
+
+@pytest.mark.parametrize(
+    "name,count", [("wall", 1), ("two-planes", 2), ("torus", 1), ("bump-vs-displaced", 2), ("mirrored", 2)]
+)
 def test_build_scene_gives_the_scenes_of_each_name_with_the_camera_and_light_asked(name, count):
     from normaltools.render import build_scene
 
     segments = (24, 8) if name in ("torus", "bump-vs-displaced") else "auto"
-    built = build_scene(name, size=(40, 30), eye=(1.0, 2.0, 9.0), fov=33.0, light=(0.0, 0.0, 1.0),
-                        directional=True, segments=segments, backend="numpy")
+    built = build_scene(
+        name,
+        size=(40, 30),
+        eye=(1.0, 2.0, 9.0),
+        fov=33.0,
+        light=(0.0, 0.0, 1.0),
+        directional=True,
+        segments=segments,
+        backend="numpy",
+    )
     assert len(built.scenes) == count and built.folded_vertices is None and built.tessellation is None
     for scene in built.scenes:
         assert tuple(scene.camera.eye) == (1.0, 2.0, 9.0) and scene.camera.fov == 33.0
@@ -463,9 +527,12 @@ def test_build_scene_refuses_what_it_cannot_draw(tmp_path):
     from normaltools.render import build_scene
 
     flat = np.zeros((4, 4), np.float32)
-    for kwargs, words in [({"name": "cube"}, "unknown scene"), ({"name": "torus", "height": flat}, "go together"),
-                          ({"name": "wall", "height": flat, "displace": 0.1}, "apply to the torus"),
-                          ({"name": "torus", "height": flat, "displace": 0.1, "segments": "exact"}, "undisplaced")]:
+    for kwargs, words in [
+        ({"name": "cube"}, "unknown scene"),
+        ({"name": "torus", "height": flat}, "go together"),
+        ({"name": "wall", "height": flat, "displace": 0.1}, "apply to the torus"),
+        ({"name": "torus", "height": flat, "displace": 0.1, "segments": "exact"}, "undisplaced"),
+    ]:
         with pytest.raises(UsageError, match=words):
             build_scene(**kwargs, size=(8, 8), backend="numpy")
 
@@ -475,8 +542,26 @@ def test_the_command_draws_build_scenes_scenes(tmp_path):
     from normaltools.render import build_scene, render, side_by_side
 
     out = tmp_path / "planes.exr"
-    assert main(["render", "two-planes", str(out), "--size", "32", "24", "--light", "1", "2", "3", "-q",
-                 "--backend", "numpy"]) == 0
+    assert (
+        main(
+            [
+                "render",
+                "two-planes",
+                str(out),
+                "--size",
+                "32",
+                "24",
+                "--light",
+                "1",
+                "2",
+                "3",
+                "-q",
+                "--backend",
+                "numpy",
+            ]
+        )
+        == 0
+    )
     built = build_scene("two-planes", size=(32, 24), light=(1.0, 2.0, 3.0), backend="numpy")
     expected = side_by_side([render(scene, backend="numpy").image for scene in built.scenes])
     np.testing.assert_array_equal(read_image(out)[:, :, :3], np.asarray(expected, np.float32))

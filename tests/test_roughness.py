@@ -31,7 +31,7 @@ def test_vmf_rule_on_a_checkerboard_in_closed_form(degrees, alpha):
     levels = roughness_mip_chain(chain, roughness=alpha, backend="numpy")
     # κ = (3r − r³)/(1 − r²) with r = cos θ; α'² = α² + 2/κ = α² + 2 sin²θ / (3 cos θ − cos³θ)
     c = np.cos(theta)
-    expected = np.sqrt(min(1.0, alpha ** 2 + 2 * np.sin(theta) ** 2 / (3 * c - c ** 3)))
+    expected = np.sqrt(min(1.0, alpha**2 + 2 * np.sin(theta) ** 2 / (3 * c - c**3)))
     assert levels[0].dtype == np.float32 and np.allclose(levels[0], alpha)
     for level in levels[1:]:
         assert np.allclose(level, expected, atol=2e-6), (level.ravel()[0], expected)
@@ -75,8 +75,10 @@ def _read_r32_dds(path):
     return np.frombuffer(data, np.float32, offset=offset)
 
 
-@pytest.mark.skipif(shutil.which("roughness-prefilter") is None,
-                    reason="Filament's roughness-prefilter (Debian libfilament-tools) is not installed")
+@pytest.mark.skipif(
+    shutil.which("roughness-prefilter") is None,
+    reason="Filament's roughness-prefilter (Debian libfilament-tools) is not installed",
+)
 @pytest.mark.parametrize("degrees", [5, 20])
 @pytest.mark.parametrize("alpha", [0.0, 0.5])
 def test_filament_rule_matches_roughness_prefilter(tmp_path, degrees, alpha):
@@ -84,8 +86,21 @@ def test_filament_rule_matches_roughness_prefilter(tmp_path, degrees, alpha):
 
     normals = _checkerboard(np.radians(degrees))
     write_image(tmp_path / "n.exr", normals * 0.5 + 0.5)
-    subprocess.run(["roughness-prefilter", "-r", str(alpha), "-f", "dds", "-c", "32", str(tmp_path / "n.exr"),
-                    str(tmp_path / "r.dds")], check=True, capture_output=True)
+    subprocess.run(
+        [
+            "roughness-prefilter",
+            "-r",
+            str(alpha),
+            "-f",
+            "dds",
+            "-c",
+            "32",
+            str(tmp_path / "n.exr"),
+            str(tmp_path / "r.dds"),
+        ],
+        check=True,
+        capture_output=True,
+    )
     chain = normal_mip_chain(normals, backend="numpy")
     ours = roughness_mip_chain(chain, roughness=alpha, rule="filament", backend="numpy")
     vmf = roughness_mip_chain(chain, roughness=alpha, backend="numpy")

@@ -26,14 +26,26 @@ _SAMPLES = Path(__file__).resolve().parent.parent / "samples"
 
 
 def test_program_cache_is_keyed_by_context_file_and_options(queue):
-    a = runtime.get_program(queue.context, "codec", runtime.build_options({"ENCODING_RGB": None, "STORAGE_FLOAT": None}))
-    b = runtime.get_program(queue.context, "codec", runtime.build_options({"STORAGE_FLOAT": None, "ENCODING_RGB": None}))
+    a = runtime.get_program(
+        queue.context, "codec", runtime.build_options({"ENCODING_RGB": None, "STORAGE_FLOAT": None})
+    )
+    b = runtime.get_program(
+        queue.context, "codec", runtime.build_options({"STORAGE_FLOAT": None, "ENCODING_RGB": None})
+    )
     c = runtime.get_program(queue.context, "codec", runtime.build_options({"ENCODING_XY": None, "STORAGE_FLOAT": None}))
     assert a is b and a is not c
     other = cl.Context([queue.device])
-    assert runtime.get_program(other, "codec", runtime.build_options({"ENCODING_RGB": None, "STORAGE_FLOAT": None})) is not a
+    assert (
+        runtime.get_program(other, "codec", runtime.build_options({"ENCODING_RGB": None, "STORAGE_FLOAT": None}))
+        is not a
+    )
     runtime.clear_program_cache()
-    assert runtime.get_program(queue.context, "codec", runtime.build_options({"ENCODING_RGB": None, "STORAGE_FLOAT": None})) is not a
+    assert (
+        runtime.get_program(
+            queue.context, "codec", runtime.build_options({"ENCODING_RGB": None, "STORAGE_FLOAT": None})
+        )
+        is not a
+    )
 
 
 def test_build_options_are_stable():
@@ -83,8 +95,11 @@ def test_backend_choice(queue, monkeypatch):
 
 
 def test_without_a_device_auto_falls_back_once_and_opencl_fails(monkeypatch, caplog):
-    monkeypatch.setattr(runtime, "_default_queues", {
-        runtime._device_choice(): OpenCLUnavailableError("no OpenCL device could be created (simulated)")})
+    monkeypatch.setattr(
+        runtime,
+        "_default_queues",
+        {runtime._device_choice(): OpenCLUnavailableError("no OpenCL device could be created (simulated)")},
+    )
     monkeypatch.setattr(runtime, "_warned_fallback", False)
     with caplog.at_level(logging.WARNING, logger="normaltools"):
         assert runtime.resolve_backend("auto") == ("numpy", None)
@@ -106,8 +121,9 @@ def test_kernels_are_cached_per_thread(queue):
     here = runtime.get_kernel(queue.context, "codec", "encode_normals", options)
     assert runtime.get_kernel(queue.context, "codec", "encode_normals", options) is here
     elsewhere = []
-    thread = threading.Thread(target=lambda: elsewhere.append(
-        runtime.get_kernel(queue.context, "codec", "encode_normals", options)))
+    thread = threading.Thread(
+        target=lambda: elsewhere.append(runtime.get_kernel(queue.context, "codec", "encode_normals", options))
+    )
     thread.start()
     thread.join()
     assert elsewhere[0] is not here
@@ -124,8 +140,9 @@ def test_a_build_log_of_a_good_build_is_logged_not_warned(queue, monkeypatch, ca
     import warnings
 
     # A source of its own each run: a build from a cached binary has nothing to say.
-    source = (f'#warning "a note from the build"\n// {uuid.uuid4()}\n'
-              '__kernel void k(__global float *x) { x[0] = 1.0f; }\n')
+    source = (
+        f'#warning "a note from the build"\n// {uuid.uuid4()}\n__kernel void k(__global float *x) {{ x[0] = 1.0f; }}\n'
+    )
     monkeypatch.setattr(runtime, "kernel_source", lambda name: source)
     monkeypatch.setenv(runtime.PROOF_ENV, "off")  # the prover child reads the real kernels
     runtime.clear_program_cache()
@@ -146,8 +163,11 @@ def test_a_cached_program_follows_a_changed_header(queue, monkeypatch, tmp_path)
     monkeypatch.setattr(runtime, "kernels_dir", lambda: str(tmp_path))
     monkeypatch.setenv(runtime.PROOF_ENV, "off")  # the prover child reads the real kernels
     tag = uuid.uuid4().hex
-    monkeypatch.setattr(runtime, "kernel_source", lambda name: (
-        f'#include "value_{tag}.h"\n__kernel void k(__global float *x) {{ x[0] = VALUE; }}\n'))
+    monkeypatch.setattr(
+        runtime,
+        "kernel_source",
+        lambda name: f'#include "value_{tag}.h"\n__kernel void k(__global float *x) {{ x[0] = VALUE; }}\n',
+    )
 
     def value_built():
         runtime.clear_program_cache()
@@ -224,8 +244,13 @@ def test_builds_in_several_threads_keep_their_notes_to_the_log(queue, monkeypatc
 
     run = uuid.uuid4().hex
     monkeypatch.setenv(runtime.PROOF_ENV, "off")  # the prover child reads the real kernels
-    monkeypatch.setattr(runtime, "kernel_source", lambda name: (
-        f'#warning "a note from {name}"\n// {run}\n__kernel void k(__global float *x) {{ x[0] = 1.0f; }}\n'))
+    monkeypatch.setattr(
+        runtime,
+        "kernel_source",
+        lambda name: (
+            f'#warning "a note from {name}"\n// {run}\n__kernel void k(__global float *x) {{ x[0] = 1.0f; }}\n'
+        ),
+    )
     built_program = runtime._built_program
     inside, most = [], []
 
@@ -324,8 +349,10 @@ def test_when_every_variant_fails_the_error_names_each(queue, private_verdicts, 
     with pytest.raises(KernelUnavailableError) as caught:
         runtime.choose_vector_width(queue.context, "copy")
     assert caught.value.program == "copy"
-    assert [reason.split(" does not run")[0] for reason in caught.value.reasons] == ["-DVECTOR_WIDTH=16",
-                                                                                    "-DVECTOR_WIDTH=8"]
+    assert [reason.split(" does not run")[0] for reason in caught.value.reasons] == [
+        "-DVECTOR_WIDTH=16",
+        "-DVECTOR_WIDTH=8",
+    ]
 
 
 @pytest.mark.stability
@@ -397,8 +424,9 @@ def _prover_of(pid: int, within: float = 60.0) -> int:
 
 
 @pytest.mark.stability
-@pytest.mark.parametrize("signum, status, word", [(signal.SIGTERM, 143, "terminated"),
-                                                  (signal.SIGINT, 130, "interrupted")])
+@pytest.mark.parametrize(
+    "signum, status, word", [(signal.SIGTERM, 143, "terminated"), (signal.SIGINT, 130, "interrupted")]
+)
 def test_a_signal_during_a_kernel_proof_ends_the_command_at_once(tmp_path, signum, status, word):
     # A compile that never ends (as PoCL's LLVM 14 runs away on some 16-lane code): the command
     # must still end within a second or two of SIGTERM or Ctrl-C, with its one line, no output
@@ -406,11 +434,19 @@ def test_a_signal_during_a_kernel_proof_ends_the_command_at_once(tmp_path, signu
     heights = tmp_path / "h.png"
     output = tmp_path / "n.png"
     shutil.copy(_SAMPLES / "brick.png", heights)
-    environment = dict(os.environ, NORMALTOOLS_CACHE_DIR=str(tmp_path / "cache"),
-                       NORMALTOOLS_PROOF_HANG="height", NORMALTOOLS_BACKEND="auto")
-    process = subprocess.Popen([sys.executable, "-m", "normaltools", "height2normal", str(heights), str(output)],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=environment,
-                               cwd=tmp_path)  # not the checkout, whose normaltools/ is not installed
+    environment = dict(
+        os.environ,
+        NORMALTOOLS_CACHE_DIR=str(tmp_path / "cache"),
+        NORMALTOOLS_PROOF_HANG="height",
+        NORMALTOOLS_BACKEND="auto",
+    )
+    process = subprocess.Popen(
+        [sys.executable, "-m", "normaltools", "height2normal", str(heights), str(output)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=environment,
+        cwd=tmp_path,
+    )  # not the checkout, whose normaltools/ is not installed
     try:
         prover = _prover_of(process.pid)
         time.sleep(0.5)  # inside the proof
@@ -437,12 +473,28 @@ def test_the_compilers_chatter_on_a_first_build_goes_to_the_debug_log_only(tmp_p
 
     def first_run(*extra):
         cold = tmp_path / f"cold{len(extra)}"  # every cache empty: PoCL's, pyopencl's, the verdicts
-        environment = dict(os.environ, NORMALTOOLS_CACHE_DIR=str(cold / "normaltools"),
-                           XDG_CACHE_HOME=str(cold), POCL_CACHE_DIR=str(cold / "pocl"))
+        environment = dict(
+            os.environ,
+            NORMALTOOLS_CACHE_DIR=str(cold / "normaltools"),
+            XDG_CACHE_HOME=str(cold),
+            POCL_CACHE_DIR=str(cold / "pocl"),
+        )
         environment.pop("NORMALTOOLS_BACKEND", None)
-        done = subprocess.run([sys.executable, "-m", "normaltools", *extra, "height2normal", str(tmp_path / "h.png"),
-                               str(tmp_path / f"n{len(extra)}.png")], capture_output=True, env=environment,
-                              timeout=300, cwd=tmp_path)
+        done = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "normaltools",
+                *extra,
+                "height2normal",
+                str(tmp_path / "h.png"),
+                str(tmp_path / f"n{len(extra)}.png"),
+            ],
+            capture_output=True,
+            env=environment,
+            timeout=300,
+            cwd=tmp_path,
+        )
         assert done.returncode == 0, done.stderr
         return done.stderr.decode()
 
@@ -454,12 +506,16 @@ def test_what_the_prover_prints_goes_to_the_debug_log(queue, private_verdicts, m
     # The compiler's notes ("16 warnings generated.", on hosts whose builds have any) reach the
     # prover's standard error; a stand-in prover prints such a line and answers.
     stand_in = tmp_path / "prover.py"
-    stand_in.write_text("import json, sys\n"
-                        "for line in sys.stdin:\n"
-                        "    print('16 warnings generated.', file=sys.stderr, flush=True)\n"
-                        "    print(json.dumps({'ok': True}), flush=True)\n")
+    stand_in.write_text(
+        "import json, sys\n"
+        "for line in sys.stdin:\n"
+        "    print('16 warnings generated.', file=sys.stderr, flush=True)\n"
+        "    print(json.dumps({'ok': True}), flush=True)\n"
+    )
     monkeypatch.setattr(runtime, "prover_command", lambda: [sys.executable, str(stand_in)])
     with caplog.at_level(logging.DEBUG, logger="normaltools"):
         assert runtime.prove_program(queue.device, "copy", ("-DVECTOR_WIDTH=8",)).ok
-    assert any(r.levelno == logging.DEBUG and "proving kernels/copy.cl: 16 warnings generated." in r.getMessage()
-               for r in caplog.records)
+    assert any(
+        r.levelno == logging.DEBUG and "proving kernels/copy.cl: 16 warnings generated." in r.getMessage()
+        for r in caplog.records
+    )

@@ -7,10 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from comparison import assert_equal
 
 from normaltools import read_image
-
-from comparison import assert_equal
 
 SAMPLES = Path(__file__).resolve().parent.parent / "samples"
 

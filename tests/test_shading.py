@@ -8,8 +8,8 @@ import math
 
 import numpy as np
 import pytest
-
 from comparison import assert_close
+
 from normaltools.codec import decode_normals, encode_normals
 from normaltools.cubemap import normalization_cubemap
 from normaltools.errors import InvalidDataError, UsageError
@@ -33,8 +33,13 @@ def _random_surface(rng, count, *, orthonormal=False):
     w = rng.choice([-1.0, 1.0], size=(count, 1))
     uv = rng.uniform(-3, 5, size=(count, 2))
     hit = rng.uniform(size=count) > 0.1
-    return Surface(position, normal.astype(np.float32), np.concatenate([tangent, w], 1).astype(np.float32),
-                   uv.astype(np.float32), hit)
+    return Surface(
+        position,
+        normal.astype(np.float32),
+        np.concatenate([tangent, w], 1).astype(np.float32),
+        uv.astype(np.float32),
+        hit,
+    )
 
 
 def _random_map(rng, shape=(7, 5)):
@@ -46,16 +51,24 @@ def _random_map(rng, shape=(7, 5)):
 CASES = list(itertools.product(["world", "tangent"], ["math", "cubemap"], [False, True], [False, True]))
 
 
-@pytest.mark.parametrize("lighting, normalize, directional, with_map", CASES,
-                         ids=["-".join(map(str, case)) for case in CASES])
+@pytest.mark.parametrize(
+    "lighting, normalize, directional, with_map", CASES, ids=["-".join(map(str, case)) for case in CASES]
+)
 def test_kernel_matches_reference(queue, rng, lighting, normalize, directional, with_map):
     surface = _random_surface(rng, 3001)
-    light = Light((0.3, -0.5, 0.8) if directional else (3.0, -2.0, 4.0), directional=directional,
-                  color=(1.0, 0.9, 0.7))
+    light = Light((0.3, -0.5, 0.8) if directional else (3.0, -2.0, 4.0), directional=directional, color=(1.0, 0.9, 0.7))
     material = Material(ambient=0.05, diffuse=0.7, specular=0.6, shininess=20, albedo=(0.8, 0.5, 0.3))
-    options = dict(eye=(0.5, -6, 3), light=light, material=material, lighting=lighting, normalize=normalize,
-                   cubemap=normalization_cubemap(16, backend="numpy"), normal_map=_random_map(rng) if with_map else None,
-                   shadow=rng.uniform(size=3001) > 0.7, background=(0.2, 0.3, 0.4))
+    options = dict(
+        eye=(0.5, -6, 3),
+        light=light,
+        material=material,
+        lighting=lighting,
+        normalize=normalize,
+        cubemap=normalization_cubemap(16, backend="numpy"),
+        normal_map=_random_map(rng) if with_map else None,
+        shadow=rng.uniform(size=3001) > 0.7,
+        background=(0.2, 0.3, 0.4),
+    )
     kernel = shade(surface, **options, queue=queue)
     expected = shade(surface, **options, backend="numpy")
     assert kernel.color.dtype == np.float32 and kernel.normal.dtype == np.float32
@@ -67,8 +80,13 @@ def test_kernel_matches_reference(queue, rng, lighting, normalize, directional, 
 @pytest.mark.parametrize("backend", ["opencl", "numpy"])
 def test_closed_form_lambert_and_blinn(queue, backend):
     # N = +Z at the origin; the light 60° from N in the XZ plane (directional), the eye along N.
-    surface = Surface(np.zeros((1, 3), np.float32), np.float32([[0, 0, 1]]), np.float32([[1, 0, 0, 1]]),
-                      np.zeros((1, 2), np.float32), np.array([True]))
+    surface = Surface(
+        np.zeros((1, 3), np.float32),
+        np.float32([[0, 0, 1]]),
+        np.float32([[1, 0, 0, 1]]),
+        np.zeros((1, 2), np.float32),
+        np.array([True]),
+    )
     light = Light((math.sin(math.pi / 3), 0, math.cos(math.pi / 3)), directional=True)
     compute = {"queue": queue} if backend == "opencl" else {"backend": "numpy"}
     result = shade(surface, eye=(0, 0, 5), light=light, **compute)
@@ -122,10 +140,21 @@ def test_world_and_tangent_lighting_agree_for_orthonormal_frames_only(queue, rng
 def test_cube_map_normalization_costs_what_the_cube_map_is_worth(queue, rng):
     surface = _random_surface(rng, 2000, orthonormal=True)
     exact = shade(surface, eye=(0, -5, 2), queue=queue)
-    fine = shade(surface, eye=(0, -5, 2), normalize="cubemap",
-                 cubemap=normalization_cubemap(256, storage="float", queue=queue), queue=queue)
-    coarse = shade(surface, eye=(0, -5, 2), normalize="cubemap", cubemap_filter="nearest",
-                   cubemap=normalization_cubemap(8, queue=queue), queue=queue)
+    fine = shade(
+        surface,
+        eye=(0, -5, 2),
+        normalize="cubemap",
+        cubemap=normalization_cubemap(256, storage="float", queue=queue),
+        queue=queue,
+    )
+    coarse = shade(
+        surface,
+        eye=(0, -5, 2),
+        normalize="cubemap",
+        cubemap_filter="nearest",
+        cubemap=normalization_cubemap(8, queue=queue),
+        queue=queue,
+    )
     fine_error = np.abs(fine.color - exact.color).max()
     coarse_error = np.abs(coarse.color - exact.color).max()
     assert fine_error < 2e-3 < 0.05 < coarse_error
@@ -140,13 +169,24 @@ def test_no_nan_at_the_edge_cases(queue, backend):
     tangent = np.float32([[1, 0, 0, 1], [1, 0, 0, 1], [0, 0, 0, 1], [1, 0, 0, 1], [0, 0, 0, 1], [0, 0, 1, -1]])
     surface = Surface(position, normal, tangent, np.zeros((6, 2), np.float32), np.ones(6, bool))
     zero_map = np.zeros((2, 2, 3), np.float32)  # no direction anywhere: the flat normal
-    for light in (Light((0, 0, -3)), Light((1, 0, 0), directional=True), Light((1, 1, 1)),
-                  Light((0, 0, -1), directional=True)):
+    for light in (
+        Light((0, 0, -3)),
+        Light((1, 0, 0), directional=True),
+        Light((1, 1, 1)),
+        Light((0, 0, -1), directional=True),
+    ):
         for lighting in ("world", "tangent"):
             for eye in ((0, 0, 5), (1, 1, 1), (0, 0, -5)):
                 for normal_map in (None, zero_map):
-                    result = shade(surface, eye=eye, light=light, normal_map=normal_map, lighting=lighting,
-                                   material=Material(shininess=0.0), **compute)
+                    result = shade(
+                        surface,
+                        eye=eye,
+                        light=light,
+                        normal_map=normal_map,
+                        lighting=lighting,
+                        material=Material(shininess=0.0),
+                        **compute,
+                    )
                     assert np.isfinite(result.color).all() and np.isfinite(result.normal).all()
     # A light exactly behind the surface leaves the ambient term alone.
     behind = shade(surface, eye=(0, 0, 5), light=Light((0, 0, -1), directional=True), **compute)
@@ -204,12 +244,19 @@ def test_trilinear_levels(rng):
     chain = normal_mip_chain(normal_map, backend="numpy")
     uv = rng.uniform(-1, 2, size=(500, 2)).astype(np.float32)
     # λ <= 0 is level 0's bilinear sample exactly; a whole λ = k is level k's, renormalized.
-    assert np.array_equal(reference.sample_mip_chain(chain, uv, np.full(500, -3.0)),
-                          reference.sample_normal_map(normal_map, uv))
+    assert np.array_equal(
+        reference.sample_mip_chain(chain, uv, np.full(500, -3.0)), reference.sample_normal_map(normal_map, uv)
+    )
     for k in range(1, len(chain)):
-        assert_close(reference.sample_mip_chain(chain, uv, np.full(500, float(k))),
-                     reference.sample_normal_map(chain[k], uv), atol=1e-6)
+        assert_close(
+            reference.sample_mip_chain(chain, uv, np.full(500, float(k))),
+            reference.sample_normal_map(chain[k], uv),
+            atol=1e-6,
+        )
     # The coarsest level is the renormalized mean of the whole map.
     mean = normal_map.reshape(-1, 3).mean(axis=0)
-    assert_close(reference.sample_mip_chain(chain, uv[:3], np.full(3, 99.0)),
-                 np.tile(mean / np.linalg.norm(mean), (3, 1)), atol=1e-5)
+    assert_close(
+        reference.sample_mip_chain(chain, uv[:3], np.full(3, 99.0)),
+        np.tile(mean / np.linalg.norm(mean), (3, 1)),
+        atol=1e-5,
+    )

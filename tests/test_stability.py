@@ -58,8 +58,12 @@ def test_every_row_names_an_existing_test_and_every_stability_test_has_a_row():
         assert name in functions, f"row {method} / {condition}: {file} has no {name}"
         assert functions[name], f"{file}::{name} is in the catalogue but not marked @pytest.mark.stability"
         named.add((file, name))
-    marked = {(f"tests/{path.name}", name) for path in sorted((ROOT / "tests").glob("test_*.py"))
-              for name, is_marked in defined_tests(path).items() if is_marked}
+    marked = {
+        (f"tests/{path.name}", name)
+        for path in sorted((ROOT / "tests").glob("test_*.py"))
+        for name, is_marked in defined_tests(path).items()
+        if is_marked
+    }
     missing = sorted(marked - named)
     assert not missing, f"marked @pytest.mark.stability but in no row of docs/stability.md: {missing}"
 

@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from comparison import assert_equal
 
 from normaltools import height_to_normal_map, read_image, write_image
 from normaltools.errors import InvalidDataError, UsageError
 from normaltools.io.bands import BandReader, read_geotiff_tags
 from normaltools.stream import stream_height_to_normal_map
-
-from comparison import assert_equal
 
 BORDERS = ["wrap", "clamp", "mirror", "reflect"]
 SHAPE = (300, 517)  # rows, columns: odd, not a multiple of the band or of a tile
@@ -31,8 +30,12 @@ def _write_tiff(path, pixels, *, tiled):
     import OpenImageIO as oiio
 
     pixels = pixels[:, :, np.newaxis] if pixels.ndim == 2 else pixels
-    spec = oiio.ImageSpec(pixels.shape[1], pixels.shape[0], pixels.shape[2],
-                          {"uint16": "uint16", "uint8": "uint8", "float32": "float"}[pixels.dtype.name])
+    spec = oiio.ImageSpec(
+        pixels.shape[1],
+        pixels.shape[0],
+        pixels.shape[2],
+        {"uint16": "uint16", "uint8": "uint8", "float32": "float"}[pixels.dtype.name],
+    )
     if tiled:
         spec.tile_width, spec.tile_height = 64, 48
     else:
@@ -59,8 +62,9 @@ def test_bands_of_64_rows_are_bit_identical_to_one_pass(compute, tmp_path, heigh
     assert_equal(read_image(path)[:, :, 0], heights)  # the file holds what was written
     expected = height_to_normal_map(heights, filter=filter, border=border, bits=bits, strength=6.0, **compute)
     out = tmp_path / "n.png"
-    shape = stream_height_to_normal_map(path, out, band_rows=64, filter=filter, border=border, bits=bits,
-                                        strength=6.0, **compute)
+    shape = stream_height_to_normal_map(
+        path, out, band_rows=64, filter=filter, border=border, bits=bits, strength=6.0, **compute
+    )
     assert shape == expected.shape
     assert_equal(read_image(out), expected)
 
@@ -73,8 +77,9 @@ def test_any_band_height_is_bit_identical(queue, tmp_path, rng, border, band_row
     write_image(path, heights)
     for filter in ("sobel5", "central"):
         expected = height_to_normal_map(heights, filter=filter, border=border, alpha=True, queue=queue)
-        stream_height_to_normal_map(path, tmp_path / "n.png", band_rows=band_rows, filter=filter,
-                                    border=border, alpha=True, queue=queue)
+        stream_height_to_normal_map(
+            path, tmp_path / "n.png", band_rows=band_rows, filter=filter, border=border, alpha=True, queue=queue
+        )
         assert_equal(read_image(tmp_path / "n.png"), expected)
 
 
@@ -85,8 +90,7 @@ def test_images_smaller_than_the_halo_stream_too(queue, tmp_path, rng, shape):
     write_image(path, heights)
     for border in BORDERS:
         expected = height_to_normal_map(heights, filter="sobel5", border=border, queue=queue)
-        stream_height_to_normal_map(path, tmp_path / "n.png", band_rows=1, filter="sobel5", border=border,
-                                    queue=queue)
+        stream_height_to_normal_map(path, tmp_path / "n.png", band_rows=1, filter="sobel5", border=border, queue=queue)
         assert_equal(read_image(tmp_path / "n.png"), expected)
 
 
@@ -105,8 +109,10 @@ def test_a_lossy_output_streams_and_is_checked_without_comparing_bytes(compute, 
     assert np.abs(decoded - expected).mean() < 12
 
 
-@pytest.mark.parametrize("encoding,bits,extension", [("oct", 16, ".png"), ("rgb", "half", ".exr"),
-                                                     ("xy", 8, ".tif"), ("rgb", "float", ".tif")])
+@pytest.mark.parametrize(
+    "encoding,bits,extension",
+    [("oct", 16, ".png"), ("rgb", "half", ".exr"), ("xy", 8, ".tif"), ("rgb", "float", ".tif")],
+)
 def test_other_encodings_and_formats_stream(compute, tmp_path, rng, encoding, bits, extension):
     heights = _heights(rng, (61, 45), dtype=np.float32)
     path = tmp_path / "h.tif"
@@ -160,17 +166,21 @@ def test_the_streaming_reader_is_not_bound_by_the_whole_image_limit(tmp_path, rn
         stream_height_to_normal_map(path, tmp_path / "m.png", max_pixels=1000)
 
 
-GEO_TAGS = [(33550, "d", 3, (30.0, 30.0, 0.0)), (33922, "d", 6, (0.0, 0.0, 0.0, 440720.0, 3751320.0, 0.0)),
-            (34735, "H", 16, (1, 1, 0, 3, 1024, 0, 1, 1, 1025, 0, 1, 1, 3072, 0, 1, 32611)),
-            (42113, "s", 0, "-9999")]
+GEO_TAGS = [
+    (33550, "d", 3, (30.0, 30.0, 0.0)),
+    (33922, "d", 6, (0.0, 0.0, 0.0, 440720.0, 3751320.0, 0.0)),
+    (34735, "H", 16, (1, 1, 0, 3, 1024, 0, 1, 1, 1025, 0, 1, 1, 3072, 0, 1, 32611)),
+    (42113, "s", 0, "-9999"),
+]
 
 
 def _geotiff(path, heights, *, tile=None):
     """A float32 GeoTIFF as GDAL writes them (tifffile: a writer independent of OpenImageIO)."""
     import tifffile
 
-    tifffile.imwrite(path, heights, tile=tile, extratags=[(*tag, False) for tag in GEO_TAGS],
-                     photometric="minisblack", metadata=None)
+    tifffile.imwrite(
+        path, heights, tile=tile, extratags=[(*tag, False) for tag in GEO_TAGS], photometric="minisblack", metadata=None
+    )
 
 
 @pytest.mark.parametrize("tile", [None, (32, 48)], ids=["striped", "tiled"])
@@ -188,8 +198,9 @@ def test_geotiff_nodata_is_a_nonfinite_height_and_the_georeferencing_stays(compu
         stream_height_to_normal_map(path, tmp_path / "n.tif", band_rows=16, strength=0.01, **compute)
     out = tmp_path / "n.tif"
     stream_height_to_normal_map(path, out, band_rows=16, strength=0.01, replace_nonfinite=0.0, bits=16, **compute)
-    expected = height_to_normal_map(np.where(heights == -9999.0, 0.0, heights).astype(np.float32),
-                                    strength=0.01, bits=16, **compute)
+    expected = height_to_normal_map(
+        np.where(heights == -9999.0, 0.0, heights).astype(np.float32), strength=0.01, bits=16, **compute
+    )
     assert_equal(read_image(out), expected)
     with tifffile.TiffFile(out) as written:
         tags = written.pages[0].tags
@@ -198,12 +209,14 @@ def test_geotiff_nodata_is_a_nonfinite_height_and_the_georeferencing_stays(compu
             assert (kept == value) if isinstance(value, str) else tuple(kept) == value, code
     assert read_geotiff_tags(tmp_path / "n.tif")[33922][2] == GEO_TAGS[1][3]
     # a PNG cannot hold the tags: the pixels are the same, nothing else is promised
-    stream_height_to_normal_map(path, tmp_path / "n.png", band_rows=16, strength=0.01, replace_nonfinite=0.0,
-                                bits=16, **compute)
+    stream_height_to_normal_map(
+        path, tmp_path / "n.png", band_rows=16, strength=0.01, replace_nonfinite=0.0, bits=16, **compute
+    )
     assert_equal(read_image(tmp_path / "n.png"), expected)
 
 
 # --- the command line -----------------------------------------------------------------------
+
 
 def test_stream_option_and_automatic_streaming_write_the_same_file(tmp_path, rng, monkeypatch, capsys):
     from normaltools import height_files, stream
@@ -239,12 +252,27 @@ def test_cli_streams_a_geotiff_and_keeps_its_georeferencing(tmp_path, rng, capsy
     _geotiff(path, heights)
     assert main(["height2normal", str(path), str(tmp_path / "n.tif"), "-q"]) == 1
     assert "dem.tif" in capsys.readouterr().err
-    assert main(["height2normal", str(path), str(tmp_path / "n.tif"), "-q", "--replace-nonfinite", "0",
-                 "--strength", "0.05"]) == 0
+    assert (
+        main(
+            [
+                "height2normal",
+                str(path),
+                str(tmp_path / "n.tif"),
+                "-q",
+                "--replace-nonfinite",
+                "0",
+                "--strength",
+                "0.05",
+            ]
+        )
+        == 0
+    )
     with tifffile.TiffFile(tmp_path / "n.tif") as written:
         assert tuple(written.pages[0].tags[33922].value) == GEO_TAGS[1][3]
-    assert_equal(read_image(tmp_path / "n.tif"),
-                 height_to_normal_map(np.where(heights == -9999.0, 0, heights).astype(np.float32), strength=0.05))
+    assert_equal(
+        read_image(tmp_path / "n.tif"),
+        height_to_normal_map(np.where(heights == -9999.0, 0, heights).astype(np.float32), strength=0.05),
+    )
 
 
 def test_prefetching_keeps_order_raises_in_place_and_stops_with_the_consumer():

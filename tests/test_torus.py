@@ -8,11 +8,10 @@ import warnings
 
 import numpy as np
 import pytest
-
 from comparison import assert_angles_below, assert_close, assert_equal
+
 from normaltools.errors import UsageError
 from normaltools.reference import torus as reference
-from normaltools.torus_distance import distance_to_torus
 from normaltools.torus import (
     TorusMesh,
     measure_torus_error,
@@ -21,6 +20,7 @@ from normaltools.torus import (
     torus_segments_for_tolerance,
     torus_surface,
 )
+from normaltools.torus_distance import distance_to_torus
 
 pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
 
@@ -69,16 +69,20 @@ def test_finite_differences_catch_the_notes_typos(rng):
     notes_normal = np.stack([np.cos(s) * np.cos(t), np.sin(s) * np.cos(t), np.sin(t)], axis=-1)
     ours_normal = reference.torus_surface(s, t, major=major, minor=minor)[3]
     assert_angles_below(ours_normal, normal_fd, 1e-5, what="normals")
-    assert np.degrees(np.arctan2(np.linalg.norm(np.cross(notes_normal, normal_fd), axis=-1),
-                                 np.sum(notes_normal * normal_fd, axis=-1))).max() > 10
+    assert (
+        np.degrees(
+            np.arctan2(
+                np.linalg.norm(np.cross(notes_normal, normal_fd), axis=-1), np.sum(notes_normal * normal_fd, axis=-1)
+            )
+        ).max()
+        > 10
+    )
 
 
 @pytest.mark.parametrize("major,minor", RADII, ids=lambda v: f"{v:g}")
 def test_frame_is_orthonormal_right_handed_and_follows_the_partials(rng, major, minor):
     s, t = random_parameters(rng)
-    position, partial_s, partial_t, normal, tangent, bitangent = reference.torus_surface(
-        s, t, major=major, minor=minor
-    )
+    position, partial_s, partial_t, normal, tangent, bitangent = reference.torus_surface(s, t, major=major, minor=minor)
     for vector in (normal, tangent, bitangent):
         assert_close(np.linalg.norm(vector, axis=-1), np.ones(len(s)), atol=1e-14, what="lengths")
     assert_close(np.linalg.det(np.stack([tangent, bitangent, normal], axis=-1)), np.ones(len(s)), atol=1e-14)
@@ -194,7 +198,7 @@ def test_large_outputs_are_separate_aligned_and_right(queue, rng):
         assert actual.ctypes.data % 4096 == 0, name
         assert_close(actual, wanted, atol=4e-6 * np.abs(wanted).max(), what=name)
     for index, array in enumerate(surface):
-        for other in surface[index + 1:]:
+        for other in surface[index + 1 :]:
             assert not np.shares_memory(array, other)
     surface.normal[-1] = 7.0  # the last bytes belong to the array
     assert (surface.tangent[-1] != 7.0).all()
@@ -211,8 +215,7 @@ def test_quarter_turns_and_seam_are_exact(backend, queue):
     assert surface.normal[3].tolist() == [0.0, 0.0, -1.0]
     for field in surface:
         assert_equal(field[4], field[0], what="t = 1 against t = 0")
-    seam = torus_surface(np.array([0.0, 1.0]), np.array([0.4, 0.4]), major=2.0, minor=0.5,
-                         backend=backend, queue=queue)
+    seam = torus_surface(np.array([0.0, 1.0]), np.array([0.4, 0.4]), major=2.0, minor=0.5, backend=backend, queue=queue)
     for field in seam:
         assert field.dtype == np.float64
         assert_equal(field[1], field[0], what="s = 1 against s = 0")
@@ -221,8 +224,14 @@ def test_quarter_turns_and_seam_are_exact(backend, queue):
 @pytest.mark.stability
 @pytest.mark.parametrize(
     "major,minor,match",
-    [(1.0, 1.0, "horn"), (0.5, 1.0, "spindle"), (1.0, 0.0, "N > 0"), (1.0, -0.1, "N > 0"),
-     (float("nan"), 0.1, "finite"), ("one", 0.1, "numbers")],
+    [
+        (1.0, 1.0, "horn"),
+        (0.5, 1.0, "spindle"),
+        (1.0, 0.0, "N > 0"),
+        (1.0, -0.1, "N > 0"),
+        (float("nan"), 0.1, "finite"),
+        ("one", 0.1, "numbers"),
+    ],
 )
 def test_horn_spindle_and_bad_radii_are_rejected(major, minor, match):
     with pytest.raises(UsageError, match=match):
@@ -235,8 +244,14 @@ def test_horn_spindle_and_bad_radii_are_rejected(major, minor, match):
 @pytest.mark.parametrize("backend", ["numpy", "opencl"])
 @pytest.mark.parametrize(
     "s,t",
-    [([0.1, np.nan], [0.2, 0.3]), ([np.nan, 0.1], [0.2, 0.3]), ([0.1, 0.2], [np.nan, 0.3]),
-     ([0.1, 0.2], [0.3, np.nan]), ([np.inf, 0.1], [0.2, 0.3]), ([0.1, 0.2], [0.3, -np.inf])],
+    [
+        ([0.1, np.nan], [0.2, 0.3]),
+        ([np.nan, 0.1], [0.2, 0.3]),
+        ([0.1, 0.2], [np.nan, 0.3]),
+        ([0.1, 0.2], [0.3, np.nan]),
+        ([np.inf, 0.1], [0.2, 0.3]),
+        ([0.1, 0.2], [0.3, -np.inf]),
+    ],
     ids=["nan-s-last", "nan-s-first", "nan-t-first", "nan-t-last", "inf-s", "minus-inf-t"],
 )
 def test_non_finite_parameters_are_rejected(backend, queue, s, t):
@@ -405,9 +420,26 @@ def test_cli_displaces_and_writes_the_bump_twin(tmp_path, capsys):
     height = (127.5 + 127.5 * np.sin(2 * np.pi * c / 64) * np.sin(2 * np.pi * r / 32)).astype(np.uint8)
     write_image(tmp_path / "height.png", height)
     out, bump = tmp_path / "displaced.gltf", tmp_path / "bump.glb"
-    status = main(["torus", str(out), "--segments", "48", "24", "--uv-scale", "2", "1",
-                   "--height", str(tmp_path / "height.png"), "--displace", "0.02",
-                   "--bump-out", str(bump), "--tangents", "lengyel"])
+    status = main(
+        [
+            "torus",
+            str(out),
+            "--segments",
+            "48",
+            "24",
+            "--uv-scale",
+            "2",
+            "1",
+            "--height",
+            str(tmp_path / "height.png"),
+            "--displace",
+            "0.02",
+            "--bump-out",
+            str(bump),
+            "--tangents",
+            "lengyel",
+        ]
+    )
     assert status == 0, capsys.readouterr().err
     printed = capsys.readouterr().out
     assert "0 folded vertices" in printed and "Lengyel tangents" in printed
@@ -468,8 +500,26 @@ def test_cli_checks_both_outputs_before_writing_either(tmp_path, capsys, height_
 
     out, bump = (str(tmp_path / name) for name in outputs)
     before = height_png.read_bytes()
-    assert main(["torus", out, "--segments", "8", "4", "--height", str(height_png), "--displace", "0.01",
-                 "--bump-out", bump, "--backend", "numpy"]) == status
+    assert (
+        main(
+            [
+                "torus",
+                out,
+                "--segments",
+                "8",
+                "4",
+                "--height",
+                str(height_png),
+                "--displace",
+                "0.01",
+                "--bump-out",
+                bump,
+                "--backend",
+                "numpy",
+            ]
+        )
+        == status
+    )
     error = capsys.readouterr().err
     assert message in error and error.count("\n") == 1 and "Traceback" not in error
     assert [path.name for path in tmp_path.iterdir()] == ["height.png"]  # nothing written
@@ -479,8 +529,12 @@ def test_cli_checks_both_outputs_before_writing_either(tmp_path, capsys, height_
 def test_cli_refuses_an_unknown_channel_before_any_work(tmp_path, capsys, height_png):
     from normaltools.cli.main import main
 
-    assert main(["torus", str(tmp_path / "t.glb"), "--height", str(height_png), "--displace", "0.01",
-                 "--channel", "green"]) == 2
+    assert (
+        main(
+            ["torus", str(tmp_path / "t.glb"), "--height", str(height_png), "--displace", "0.01", "--channel", "green"]
+        )
+        == 2
+    )
     assert "invalid choice: 'green'" in capsys.readouterr().err
     assert [path.name for path in tmp_path.iterdir()] == ["height.png"]
 
@@ -493,12 +547,22 @@ def test_installed_script_runs(tmp_path):
 
     script = shutil.which("normaltools", path=str(Path(sys.executable).parent))
     assert script is not None, "the console script is not installed beside this Python"
-    result = subprocess.run([script, "torus", "t.ply", "--segments", "8", "4", "--backend", "numpy"],
-                            capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    result = subprocess.run(
+        [script, "torus", "t.ply", "--segments", "8", "4", "--backend", "numpy"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=tmp_path,
+    )
     assert result.returncode == 0, result.stderr
     assert "segments 8 × 4" in result.stdout and (tmp_path / "t.ply").exists()
-    refused = subprocess.run([script, "torus", "t.glb", "--height", "h.png", "--displace", "0.1", "--channel", "x"],
-                             capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    refused = subprocess.run(
+        [script, "torus", "t.glb", "--height", "h.png", "--displace", "0.1", "--channel", "x"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=tmp_path,
+    )
     assert refused.returncode == 2 and "invalid choice" in refused.stderr and "Traceback" not in refused.stderr
     assert not (tmp_path / "t.glb").exists()
 
@@ -511,8 +575,26 @@ def test_cli_attaches_a_normal_map_and_averaged_normals(tmp_path, capsys, rng):
     write_image(tmp_path / "nm.png", rng.integers(0, 256, (8, 8, 3), dtype=np.uint8))
     write_image(tmp_path / "h.png", rng.integers(0, 256, (8, 8), dtype=np.uint8))
     out = tmp_path / "t.glb"
-    assert main(["torus", str(out), "--segments", "16", "8", "--normal-map", str(tmp_path / "nm.png"),
-                 "--height", str(tmp_path / "h.png"), "--displace", "0.01", "--normals", "averaged"]) == 0
+    assert (
+        main(
+            [
+                "torus",
+                str(out),
+                "--segments",
+                "16",
+                "8",
+                "--normal-map",
+                str(tmp_path / "nm.png"),
+                "--height",
+                str(tmp_path / "h.png"),
+                "--displace",
+                "0.01",
+                "--normals",
+                "averaged",
+            ]
+        )
+        == 0
+    )
     contents = read_mesh(out)
     assert contents.normal_texture == (tmp_path / "nm.png").read_bytes()
     tangents, normals = contents.mesh.tangents, contents.mesh.normals
@@ -535,12 +617,16 @@ def test_cli_attaches_a_normal_map_and_averaged_normals(tmp_path, capsys, rng):
         (lambda: tessellate_torus(1e30, 1.0, tolerance=1e-3, dtype=np.float64, backend="numpy"), "below what float64"),
         # float32 underflow: every position was 0
         (lambda: tessellate_torus(1e-300, 1e-301, tolerance=1e-302, backend="numpy"), "below what float32"),
-        (lambda: torus_surface(np.float32([0.1]), np.float32([0.2]), major=1e-300, minor=1e-301, backend="numpy"),
-         "below what float32"),
+        (
+            lambda: torus_surface(np.float32([0.1]), np.float32([0.2]), major=1e-300, minor=1e-301, backend="numpy"),
+            "below what float32",
+        ),
         # float32 overflow of the positions and partials
         (lambda: tessellate_torus(3e38, 1e38, segments=(8, 8), backend="numpy"), "overflow float32"),
-        (lambda: tessellate_torus(1e308, 1e307, segments=(8, 8), dtype=np.float64, backend="numpy"),
-         "overflow float64"),
+        (
+            lambda: tessellate_torus(1e308, 1e307, segments=(8, 8), dtype=np.float64, backend="numpy"),
+            "overflow float64",
+        ),
         # the tube is lost against the ring in float32
         (lambda: tessellate_torus(1e30, 1.0, segments=(8, 8), backend="numpy"), "below what float32"),
         # uv beyond float32
@@ -548,8 +634,19 @@ def test_cli_attaches_a_normal_map_and_averaged_normals(tmp_path, capsys, rng):
         # a tolerance finer than float32 positions round
         (lambda: tessellate_torus(1.0, 0.1, tolerance=1e-7, backend="numpy"), "finer than float32"),
     ],
-    ids=["tol-1e-17", "major-1e30", "tess-tol-1e-17", "tess-major-1e30", "underflow", "surface-underflow",
-         "overflow32", "overflow64", "tube-lost", "uv-1e39", "tol-below-rounding"],
+    ids=[
+        "tol-1e-17",
+        "major-1e30",
+        "tess-tol-1e-17",
+        "tess-major-1e30",
+        "underflow",
+        "surface-underflow",
+        "overflow32",
+        "overflow64",
+        "tube-lost",
+        "uv-1e39",
+        "tol-below-rounding",
+    ],
 )
 def test_radii_and_tolerances_the_dtype_cannot_hold_are_refused(call, match):
     with pytest.raises(UsageError, match=match):

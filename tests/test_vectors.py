@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from comparison import assert_close, assert_equal
 
 from normaltools.vectors import angle_degrees, unitize
-
-from comparison import assert_close, assert_equal
 
 
 @pytest.mark.stability
@@ -16,8 +15,9 @@ def test_unitize_lengths_beyond_the_float_range(dtype):
     """|v|² overflows for components near the float limit: those vectors still have a direction
     (found by scaling with a power of two first); zero, NaN and infinite ones are invalid zeros."""
     big = np.finfo(dtype).max / 2
-    vectors = np.array([[big, big, 0], [-big, big, big], [0, 0, big], [0, 0, 0], [np.inf, 0, 0],
-                        [np.nan, 1, 1], [3, 4, 0]], dtype)
+    vectors = np.array(
+        [[big, big, 0], [-big, big, big], [0, 0, big], [0, 0, 0], [np.inf, 0, 0], [np.nan, 1, 1], [3, 4, 0]], dtype
+    )
     with np.errstate(all="raise"):  # no overflow on the way
         unit, valid = unitize(vectors)
     assert unit.dtype == dtype
@@ -37,5 +37,8 @@ def test_unitize_threshold_and_ordinary_vectors_are_unchanged(rng):
 
 
 def test_angle_is_atan2_of_cross_and_dot():
-    assert_close(angle_degrees([[1, 0, 0], [1, 0, 0], [1, 0, 0]], [[0, 2, 0], [-3, 0, 0], [1, 1e-9, 0]]),
-                 np.array([90.0, 180.0, np.degrees(1e-9)]), atol=1e-12)
+    assert_close(
+        angle_degrees([[1, 0, 0], [1, 0, 0], [1, 0, 0]], [[0, 2, 0], [-3, 0, 0], [1, 1e-9, 0]]),
+        np.array([90.0, 180.0, np.degrees(1e-9)]),
+        atol=1e-12,
+    )

@@ -76,8 +76,9 @@ def _original_c(folder: Path):
 
     ctypes.CDLL(mikktspace_c.__file__, mode=ctypes.RTLD_GLOBAL)  # its genTangSpaceDefault, for the peer
     library = folder / "mikktspace_peer.so"
-    built = subprocess.run([compiler, "-O2", "-shared", "-fPIC", "-o", str(library), str(PEER)],
-                           capture_output=True, text=True)
+    built = subprocess.run(
+        [compiler, "-O2", "-shared", "-fPIC", "-o", str(library), str(PEER)], capture_output=True, text=True
+    )
     if built.returncode != 0:
         return None, f"gcc failed: {built.stderr.strip().splitlines()[-1:]}"
     peer = ctypes.CDLL(str(library))
@@ -86,8 +87,12 @@ def _original_c(folder: Path):
 
     def run(positions, normals, uv):
         tangents = np.empty((len(positions), 4), np.float32)
-        if peer.mikktspace_corners(len(positions) // 3, *(a.ctypes.data_as(floats) for a in (positions, normals, uv,
-                                                                                              tangents))) != 1:
+        if (
+            peer.mikktspace_corners(
+                len(positions) // 3, *(a.ctypes.data_as(floats) for a in (positions, normals, uv, tangents))
+            )
+            != 1
+        ):
             raise RuntimeError("genTangSpaceDefault failed")
         return tangents
 
@@ -149,8 +154,11 @@ def _mikktspace(session, result, backends):
     contenders, work, figures = {}, {}, {}
     folder = Path(tempfile.mkdtemp(prefix="normaltools-bench-"))
     try:
-        original, why = (None, "not asked for (original_c=0)") if not int(session.options.get("original_c", 1)) \
+        original, why = (
+            (None, "not asked for (original_c=0)")
+            if not int(session.options.get("original_c", 1))
             else _original_c(folder)
+        )
         if original is None:
             result.skipped["original mikktspace.c"] = why
         for label, arguments in meshes.items():
@@ -168,15 +176,17 @@ def _mikktspace(session, result, backends):
                 ours = contenders[name]().tangents
                 if label in analytic:
                     mesh = analytic[label]
-                    figure[f"{backend} max_from_analytic"] = float(nt.frame_errors(
-                        ours, mesh.tangents[corners], mesh.normals[corners]).tangent.max())
+                    figure[f"{backend} max_from_analytic"] = float(
+                        nt.frame_errors(ours, mesh.tangents[corners], mesh.normals[corners]).tangent.max()
+                    )
                 if theirs is not None:
                     both = (np.linalg.norm(ours[:, :3], axis=1) > 0) & (np.linalg.norm(theirs[:, :3], axis=1) > 0)
                     figure[f"{backend} max_from_original_c"] = float(_angles(ours[both], theirs[both]).max())
                     figure[f"{backend} same_w_as_original_c"] = bool((ours[:, 3] == theirs[:, 3]).all())
                     figure[f"{backend} corners_with_other_w_than_original_c"] = int((ours[:, 3] != theirs[:, 3]).sum())
                     figure[f"{backend} corners_bit_identical_to_original_c"] = int(
-                        (ours.view(np.uint32) == theirs.view(np.uint32)).all(axis=1).sum())
+                        (ours.view(np.uint32) == theirs.view(np.uint32)).all(axis=1).sum()
+                    )
             if original:
                 name = f"mikktspace original C (peer), {label}"
                 contenders[name] = lambda f=flat: original(*f)
@@ -188,9 +198,13 @@ def _mikktspace(session, result, backends):
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     result.add_timings(seconds, work=work, unit="M triangles")
-    result.figures["mikktspace"] = {"meshes": figures, "repeats": repeats,
-                                    "load_average_before": list(load_before), "load_average_after": list(load_after),
-                                    "cores": os.cpu_count()}
+    result.figures["mikktspace"] = {
+        "meshes": figures,
+        "repeats": repeats,
+        "load_average_before": list(load_before),
+        "load_average_after": list(load_after),
+        "cores": os.cpu_count(),
+    }
     if original:
         for label, figure in figures.items():
             peer = result.timings[f"mikktspace original C (peer), {label}"].median
@@ -200,8 +214,11 @@ def _mikktspace(session, result, backends):
                 result.headline_ratio(f"MikkTSpace {backend} / original C time, {label}", ratio)
         # (with zero uv areas the adoption order differs from the original's: docs/bake.md)
         for backend in backends:
-            result.headline_ratio(f"MikkTSpace {backend} max tangent angle from the original C on the tori",
-                                  max(figures[label][f"{backend} max_from_original_c"] for label in analytic), "°")
+            result.headline_ratio(
+                f"MikkTSpace {backend} max tangent angle from the original C on the tori",
+                max(figures[label][f"{backend} max_from_original_c"] for label in analytic),
+                "°",
+            )
 
 
 def run(session) -> harness.Result:
@@ -229,7 +246,9 @@ def run(session) -> harness.Result:
         size = int(session.options.get("size", session.pick(256, 2048)))
         high_s = int(session.options.get("segments", session.pick(200, 1000)))
         rows, cols = np.mgrid[0:512, 0:1024]
-        height = (0.5 + 0.5 * np.sin(cols / 1024 * 2 * np.pi * 8) * np.cos(rows / 512 * 2 * np.pi * 4)).astype(np.float32)
+        height = (0.5 + 0.5 * np.sin(cols / 1024 * 2 * np.pi * 8) * np.cos(rows / 512 * 2 * np.pi * 4)).astype(
+            np.float32
+        )
         high = displace_torus(nt.tessellate_torus(1.0, 0.25, segments=(high_s, high_s // 2)), height, scale=0.02).mesh
         low = nt.tessellate_torus(1.0, 0.25, segments=(64, 40))
         framed, _ = mesh_with_tangents(low, "mikktspace", queue=queue)
@@ -243,17 +262,30 @@ def run(session) -> harness.Result:
             "bake total opencl": lambda: bake_normals(low, high, size, front=0.03, rear=0.01, queue=queue),
         }
         bake_seconds = harness.interleaved(bake_contenders, repeats=repeats, step=session.tick)
-        result.add_timings({"BVH build (high mesh)": bake_seconds["BVH build (high mesh)"]},
-                           work=high.triangle_count / 1e6, unit="M triangles")
-        result.add_timings({name: bake_seconds[name] for name in bake_contenders if name != "BVH build (high mesh)"},
-                           work=size * size / 1e6, unit="M texels")
+        result.add_timings(
+            {"BVH build (high mesh)": bake_seconds["BVH build (high mesh)"]},
+            work=high.triangle_count / 1e6,
+            unit="M triangles",
+        )
+        result.add_timings(
+            {name: bake_seconds[name] for name in bake_contenders if name != "BVH build (high mesh)"},
+            work=size * size / 1e6,
+            unit="M texels",
+        )
         timings = result.timings
-        rest = timings["bake total opencl"].median - timings["BVH build (high mesh)"].median \
+        rest = (
+            timings["bake total opencl"].median
+            - timings["BVH build (high mesh)"].median
             - timings["uv raster opencl"].median
-        result.figures["bake"] = {"size": size, "high_triangles": high.triangle_count,
-                                  "low_triangles": low.triangle_count, "rays": rays,
-                                  "missed": baked.missed_count,
-                                  "rays_per_second_lower_bound": rays / rest if rest > 0 else None}
+        )
+        result.figures["bake"] = {
+            "size": size,
+            "high_triangles": high.triangle_count,
+            "low_triangles": low.triangle_count,
+            "rays": rays,
+            "missed": baked.missed_count,
+            "rays_per_second_lower_bound": rays / rest if rest > 0 else None,
+        }
         result.headline_ratio(f"bake {size}² total", timings["bake total opencl"].median, "s")
         result.headline_ratio("bake BVH build", timings["BVH build (high mesh)"].median, "s")
         if rest > 0:

@@ -33,10 +33,19 @@ TITLE = "GPU block formats: error against bits per texel, encode/decode throughp
 IN_FULL_RUN = True
 
 #: (label, format, quality) of the encoders measured; library formats join when installed.
-ENCODERS = (("bc5 fast", "bc5", "fast"), ("bc5 normal", "bc5", "normal"), ("bc5s normal", "bc5s", "normal"),
-            ("bc3n fast", "bc3n", "fast"), ("bc3n normal", "bc3n", "normal"), ("bc1", "bc1", "normal"))
-LIBRARY = (("bc7 (etcpak)", "bc7", "normal"), ("eac-rg11 (etcpak)", "eac-rg11", "normal"),
-           ("astc4x4 medium (astcenc)", "astc4x4", "normal"))
+ENCODERS = (
+    ("bc5 fast", "bc5", "fast"),
+    ("bc5 normal", "bc5", "normal"),
+    ("bc5s normal", "bc5s", "normal"),
+    ("bc3n fast", "bc3n", "fast"),
+    ("bc3n normal", "bc3n", "normal"),
+    ("bc1", "bc1", "normal"),
+)
+LIBRARY = (
+    ("bc7 (etcpak)", "bc7", "normal"),
+    ("eac-rg11 (etcpak)", "eac-rg11", "normal"),
+    ("astc4x4 medium (astcenc)", "astc4x4", "normal"),
+)
 DEFAULT = "bc5 normal"
 
 
@@ -65,16 +74,31 @@ def error_chart(errors, size):
     (0.3 apart, in order of mean error, centred on 8) so that their labels can be read."""
     rows = sorted(errors.items(), key=lambda item: (item[1]["bits_per_texel"], item[1]["mean"]))
     eight = [label for label, row in rows if row["bits_per_texel"] == 8]
-    x = [row["bits_per_texel"] + (0.3 * (eight.index(label) - (len(eight) - 1) / 2) if label in eight else 0)
-         for label, row in rows]
-    series = [{"label": "mean", "group": "mean", "style": "markers", "x": x, "y": [row["mean"] for _, row in rows],
-               "labels": [label for label, _ in rows]},
-              {"label": "p99", "group": "p99", "style": "markers", "x": x, "y": [row["p99"] for _, row in rows]}]
+    x = [
+        row["bits_per_texel"] + (0.3 * (eight.index(label) - (len(eight) - 1) / 2) if label in eight else 0)
+        for label, row in rows
+    ]
+    series = [
+        {
+            "label": "mean",
+            "group": "mean",
+            "style": "markers",
+            "x": x,
+            "y": [row["mean"] for _, row in rows],
+            "labels": [label for label, _ in rows],
+        },
+        {"label": "p99", "group": "p99", "style": "markers", "x": x, "y": [row["p99"] for _, row in rows]},
+    ]
     return harness.curves_chart(
-        "blocks_error_vs_bits", f"Block formats and texel encodings: angular error against bits per texel ({size}² map)",
-        "bits per texel", "angle (°)", series, x_scale="linear",
+        "blocks_error_vs_bits",
+        f"Block formats and texel encodings: angular error against bits per texel ({size}² map)",
+        "bits per texel",
+        "angle (°)",
+        series,
+        x_scale="linear",
         note="4 bits: bc1; 8: bc5, bc3n, bc7, eac, astc 4×4 and the peers, side by side around 8 in order of "
-             "mean error; 16: xy 8-bit; 24: rgb 8-bit (uncompressed)")
+        "mean error; 16: xy 8-bit; 24: rgb 8-bit (uncompressed)",
+    )
 
 
 def run(session) -> harness.Result:
@@ -99,27 +123,38 @@ def run(session) -> harness.Result:
     for label, format, quality in encoders:
         blocks[label] = nt.encode_blocks(normals, format=format, quality=quality, **compute)
         back = nt.decode_blocks(blocks[label], format=format, height=size, width=size)
-        errors[label] = dict(harness.error_stats(angle_degrees(back, normals)), bits_per_texel=bits_per_texel(format),
-                             format=format, quality=quality)
+        errors[label] = dict(
+            harness.error_stats(angle_degrees(back, normals)),
+            bits_per_texel=bits_per_texel(format),
+            format=format,
+            quality=quality,
+        )
         session.tick()
-    for label, encoding, bits, per_texel in (("xy 8-bit (uncompressed)", "xy", 8, 16),
-                                             ("rgb 8-bit (uncompressed)", "rgb", 8, 24)):
-        back = nt.decode_normals(nt.encode_normals(normals, encoding=encoding, bits=bits, backend="numpy"),
-                                 encoding=encoding, backend="numpy")
+    for label, encoding, bits, per_texel in (
+        ("xy 8-bit (uncompressed)", "xy", 8, 16),
+        ("rgb 8-bit (uncompressed)", "rgb", 8, 24),
+    ):
+        back = nt.decode_normals(
+            nt.encode_normals(normals, encoding=encoding, bits=bits, backend="numpy"),
+            encoding=encoding,
+            backend="numpy",
+        )
         errors[label] = dict(harness.error_stats(angle_degrees(back, normals)), bits_per_texel=per_texel)
     result.figures["error"] = errors
     result.figures["size"] = size
 
     # Peers take the 8-bit x, y (what a PNG holds); our encoder is fed the same for a fair error.
     xy8 = np.rint((normals[:, :, :2] * 0.5 + 0.5) * 255).astype(np.uint8)
-    rgba = np.ascontiguousarray(np.concatenate(
-        [xy8, np.zeros((size, size, 1), np.uint8), np.full((size, size, 1), 255, np.uint8)], axis=2))
+    rgba = np.ascontiguousarray(
+        np.concatenate([xy8, np.zeros((size, size, 1), np.uint8), np.full((size, size, 1), 255, np.uint8)], axis=2)
+    )
     peers = {}
     try:
         import etcpak
 
         peers["etcpak compress_bc5 (peer)"] = lambda: np.frombuffer(
-            etcpak.compress_bc5(rgba.tobytes(), size, size), np.uint8).reshape(size // 4, size // 4, 16)
+            etcpak.compress_bc5(rgba.tobytes(), size, size), np.uint8
+        ).reshape(size // 4, size // 4, 16)
     except ImportError:
         result.skipped["etcpak"] = "not installed (pip install etcpak)"
     try:
@@ -128,8 +163,9 @@ def run(session) -> harness.Result:
         from quicktex.s3tc.bc5 import BC5Encoder  # pyright: ignore[reportMissingImports]
 
         encoder, raw = BC5Encoder(0, 1), RawTexture.frombytes(rgba.tobytes(), size, size)
-        peers["quicktex BC5Encoder (peer)"] = lambda: np.frombuffer(
-            encoder.encode(raw).tobytes(), np.uint8).reshape(size // 4, size // 4, 16)
+        peers["quicktex BC5Encoder (peer)"] = lambda: np.frombuffer(encoder.encode(raw).tobytes(), np.uint8).reshape(
+            size // 4, size // 4, 16
+        )
     except ImportError:
         result.skipped["quicktex"] = "not installed (pip install quicktex)"
     for label, encode in peers.items():
@@ -138,21 +174,29 @@ def run(session) -> harness.Result:
 
     # Our encoder fed the same 8-bit x, y: how much of a peer's error is its input's.
     quantized = xy8.astype(np.float32) / 255 * 2 - 1
-    quantized = np.concatenate([quantized, np.sqrt(np.maximum(0, 1 - np.sum(quantized ** 2, -1, keepdims=True)))], -1)
-    back = nt.decode_blocks(nt.encode_blocks(quantized, format="bc5", quality="normal", **compute), format="bc5",
-                            height=size, width=size)
+    quantized = np.concatenate([quantized, np.sqrt(np.maximum(0, 1 - np.sum(quantized**2, -1, keepdims=True)))], -1)
+    back = nt.decode_blocks(
+        nt.encode_blocks(quantized, format="bc5", quality="normal", **compute), format="bc5", height=size, width=size
+    )
     result.figures["bc5 normal fed 8-bit x, y"] = harness.error_stats(angle_degrees(back, normals))
     folder = None
     if shutil.which("nvcompress"):
         folder = Path(tempfile.mkdtemp(prefix="normaltools-bench-"))
         png = nt.write_image(folder / "n.png", nt.encode_normals(normals))
-        for label, extra in (("nvcompress -bc5 -normal (peer, a process)", []),
-                             ("nvcompress -bc5 -normal -fast (peer, a process)", ["-fast"])):
+        for label, extra in (
+            ("nvcompress -bc5 -normal (peer, a process)", []),
+            ("nvcompress -bc5 -normal -fast (peer, a process)", ["-fast"]),
+        ):
+
             def nvcompress(extra=extra, out=folder / f"nv{len(extra)}.dds"):
                 out.unlink(missing_ok=True)
-                subprocess.run(["nvcompress", "-bc5", "-normal", "-nomips", *extra, str(png), str(out)],
-                               check=True, capture_output=True)
+                subprocess.run(
+                    ["nvcompress", "-bc5", "-normal", "-nomips", *extra, str(png), str(out)],
+                    check=True,
+                    capture_output=True,
+                )
                 return nt.read_texture(out).levels[0]
+
             peers[label] = nvcompress
             back = nt.decode_blocks(nvcompress(), format="bc5", height=size, width=size)
             errors[label] = dict(harness.error_stats(angle_degrees(back, normals)), bits_per_texel=8.0, format="bc5")
@@ -161,18 +205,23 @@ def run(session) -> harness.Result:
 
     megapixels = size * size / 1e6
     contenders: dict[str, Callable[[], object]]
-    contenders = {f"{label} encode": (lambda f=format, q=quality: nt.encode_blocks(normals, format=f, quality=q,
-                                                                                  **compute))
-                  for label, format, quality in encoders if quality != "best"}
+    contenders = {
+        f"{label} encode": (lambda f=format, q=quality: nt.encode_blocks(normals, format=f, quality=q, **compute))
+        for label, format, quality in encoders
+        if quality != "best"
+    }
     contenders.update({f"{label} encode": run for label, run in peers.items()})
     corner = normals[:32, :32]
     contenders["bc5 fast encode, NumPy reference (32² corner)"] = lambda: nt.encode_blocks(
-        corner, format="bc5", quality="fast", backend="numpy")
-    contenders["bc5 fast mip chain (encode_mip_chain)"] = lambda: nt.encode_mip_chain(normals, format="bc5",
-                                                                                      quality="fast", **compute)
-    for label, format, quality in encoders:
-        contenders[f"{label} decode"] = (lambda b=blocks[label], f=format: nt.decode_blocks(b, format=f, height=size,
-                                                                                          width=size))
+        corner, format="bc5", quality="fast", backend="numpy"
+    )
+    contenders["bc5 fast mip chain (encode_mip_chain)"] = lambda: nt.encode_mip_chain(
+        normals, format="bc5", quality="fast", **compute
+    )
+    for label, format, _quality in encoders:
+        contenders[f"{label} decode"] = lambda b=blocks[label], f=format: nt.decode_blocks(
+            b, format=f, height=size, width=size
+        )
     work = {name: (32 * 32 / 1e6 if "corner" in name else megapixels) for name in contenders}
     try:
         seconds = harness.interleaved(contenders, repeats=session.pick(3, 5), step=session.tick)
@@ -186,28 +235,65 @@ def run(session) -> harness.Result:
         timing = result.timings.get(f"{label} encode")
         if timing is None:
             continue
-        points.append({"label": label, "x": timing.per_second, "y": row["mean"], "group": row.get("format", label),
-                       "default": label == DEFAULT, "bits": row["bits_per_texel"]})
-    result.charts.append(harness.tradeoff_chart(
-        "blocks_encode", f"Block formats: mean angular error against encode throughput ({size}² map)",
-        "megapixels encoded per second (median)", "mean angle to the float normals (°)", points,
-        note="★: bc5 normal, the default; peers fed 8-bit x, y"))
-    points = [{"label": label, "x": result.timings[f"{label} decode"].per_second, "y": errors[label]["mean"],
-               "group": errors[label]["format"], "default": label == DEFAULT} for label, _, _ in encoders]
-    result.charts.append(harness.tradeoff_chart(
-        "blocks_decode", f"Block formats: mean angular error against decode throughput ({size}² map, NumPy decoder)",
-        "megapixels decoded per second (median)", "mean angle to the float normals (°)", points))
+        points.append(
+            {
+                "label": label,
+                "x": timing.per_second,
+                "y": row["mean"],
+                "group": row.get("format", label),
+                "default": label == DEFAULT,
+                "bits": row["bits_per_texel"],
+            }
+        )
+    result.charts.append(
+        harness.tradeoff_chart(
+            "blocks_encode",
+            f"Block formats: mean angular error against encode throughput ({size}² map)",
+            "megapixels encoded per second (median)",
+            "mean angle to the float normals (°)",
+            points,
+            note="★: bc5 normal, the default; peers fed 8-bit x, y",
+        )
+    )
+    points = [
+        {
+            "label": label,
+            "x": result.timings[f"{label} decode"].per_second,
+            "y": errors[label]["mean"],
+            "group": errors[label]["format"],
+            "default": label == DEFAULT,
+        }
+        for label, _, _ in encoders
+    ]
+    result.charts.append(
+        harness.tradeoff_chart(
+            "blocks_decode",
+            f"Block formats: mean angular error against decode throughput ({size}² map, NumPy decoder)",
+            "megapixels decoded per second (median)",
+            "mean angle to the float normals (°)",
+            points,
+        )
+    )
     result.charts.append(error_chart(errors, size))
     result.headline_ratio("bc5 normal mean error", errors["bc5 normal"]["mean"], "°")
     result.headline_ratio("bc5 normal p99 error", errors["bc5 normal"]["p99"], "°")
-    result.headline_ratio("bc5 fast / bc5 normal encode rate",
-                          result.timings["bc5 fast encode"].per_second / result.timings["bc5 normal encode"].per_second)
-    result.headline_ratio("bc5 fast: full mip chain / level 0 alone", result.timings[
-        "bc5 fast mip chain (encode_mip_chain)"].median / result.timings["bc5 fast encode"].median)
+    result.headline_ratio(
+        "bc5 fast / bc5 normal encode rate",
+        result.timings["bc5 fast encode"].per_second / result.timings["bc5 normal encode"].per_second,
+    )
+    result.headline_ratio(
+        "bc5 fast: full mip chain / level 0 alone",
+        result.timings["bc5 fast mip chain (encode_mip_chain)"].median / result.timings["bc5 fast encode"].median,
+    )
     if "nvcompress -bc5 -normal (peer, a process) encode" in result.timings:
-        result.headline_ratio("nvcompress (a process) / bc5 normal encode time", result.timings[
-            "nvcompress -bc5 -normal (peer, a process) encode"].median / result.timings["bc5 normal encode"].median)
+        result.headline_ratio(
+            "nvcompress (a process) / bc5 normal encode time",
+            result.timings["nvcompress -bc5 -normal (peer, a process) encode"].median
+            / result.timings["bc5 normal encode"].median,
+        )
     if "etcpak compress_bc5 (peer) encode" in result.timings:
-        result.headline_ratio("bc5 fast / etcpak BC5 encode time", result.timings["bc5 fast encode"].median
-                              / result.timings["etcpak compress_bc5 (peer) encode"].median)
+        result.headline_ratio(
+            "bc5 fast / etcpak BC5 encode time",
+            result.timings["bc5 fast encode"].median / result.timings["etcpak compress_bc5 (peer) encode"].median,
+        )
     return result

@@ -32,7 +32,8 @@ def pyplot():
         import matplotlib
     except ImportError as error:
         raise MatplotlibMissing(
-            "the charts need matplotlib: pip install 'normaltools[bench]' (or pip install matplotlib)") from error
+            "the charts need matplotlib: pip install 'normaltools[bench]' (or pip install matplotlib)"
+        ) from error
     matplotlib.use("Agg")
     matplotlib.rcParams["svg.fonttype"] = "none"  # text as text: small SVGs
     matplotlib.rcParams["svg.hashsalt"] = "normaltools"  # stable ids: regenerated SVGs diff cleanly
@@ -59,25 +60,54 @@ def _tradeoff(ax, chart):
     colours = _colours(point.get("group", "") for point in points)
     for group, colour in colours.items():
         members = [p for p in points if p.get("group", "") == group]
-        ax.scatter([p["x"] for p in members], [y_of(p) for p in members], s=28, color=colour, label=group or None,
-                   zorder=3)
+        ax.scatter(
+            [p["x"] for p in members], [y_of(p) for p in members], s=28, color=colour, label=group or None, zorder=3
+        )
     by_label = {point["label"]: point for point in points}
     front = [by_label[label] for label in chart["pareto"] if label in by_label]
     if front:
-        ax.plot([p["x"] for p in front], [y_of(p) for p in front], color="0.35", linewidth=1, linestyle="-",
-                zorder=2, label="Pareto front")
+        ax.plot(
+            [p["x"] for p in front],
+            [y_of(p) for p in front],
+            color="0.35",
+            linewidth=1,
+            linestyle="-",
+            zorder=2,
+            label="Pareto front",
+        )
     for point in points:
         if point.get("default"):
-            ax.scatter([point["x"]], [y_of(point)], marker="*", s=220, facecolor="none", edgecolor="black",
-                       linewidth=1.2, zorder=4, label=f"default: {point['label']}")
+            ax.scatter(
+                [point["x"]],
+                [y_of(point)],
+                marker="*",
+                s=220,
+                facecolor="none",
+                edgecolor="black",
+                linewidth=1.2,
+                zorder=4,
+                label=f"default: {point['label']}",
+            )
     if len(points) <= 30:
         for point in points:
-            ax.annotate(point["label"], (point["x"], y_of(point)), textcoords="offset points", xytext=(4, 3),
-                        fontsize=6, color="0.25")
+            ax.annotate(
+                point["label"],
+                (point["x"], y_of(point)),
+                textcoords="offset points",
+                xytext=(4, 3),
+                fontsize=6,
+                color="0.25",
+            )
     else:
         for point in front:
-            ax.annotate(point["label"], (point["x"], y_of(point)), textcoords="offset points", xytext=(4, 3),
-                        fontsize=6, color="0.25")
+            ax.annotate(
+                point["label"],
+                (point["x"], y_of(point)),
+                textcoords="offset points",
+                xytext=(4, 3),
+                fontsize=6,
+                color="0.25",
+            )
     reference = chart.get("reference")
     if reference:
         ax.axvline(reference["x"], color="black", linestyle=":", linewidth=1, label=reference["label"])
@@ -96,14 +126,22 @@ def _curves(ax, chart):
         style = series.get("style", "solid")
         colour = colours[group] if any(s.get("group") for s in chart["series"]) else None
         if style == "markers":
-            ax.scatter(series["x"], series["y"], marker="*", s=160, color=colour or "black", zorder=4,
-                       label=series["label"])
+            ax.scatter(
+                series["x"], series["y"], marker="*", s=160, color=colour or "black", zorder=4, label=series["label"]
+            )
             for x, y, text in zip(series["x"], series["y"], series.get("labels", [])):
                 ax.annotate(text, (x, y), textcoords="offset points", xytext=(6, 4), fontsize=7)
         else:
-            ax.plot(series["x"], series["y"], linestyle="-" if style == "solid" else "--",
-                    marker="o" if style == "solid" else None, markersize=3, linewidth=1.2, color=colour,
-                    label=series["label"])
+            ax.plot(
+                series["x"],
+                series["y"],
+                linestyle="-" if style == "solid" else "--",
+                marker="o" if style == "solid" else None,
+                markersize=3,
+                linewidth=1.2,
+                color=colour,
+                label=series["label"],
+            )
     ax.set_xscale(chart.get("x_scale", "log"))
     ax.set_yscale(chart.get("y_scale", "log"))
 
@@ -131,11 +169,25 @@ def figure(chart):
     ax.grid(True, which="major", color="0.9", linewidth=0.6)
     handles, labels = ax.get_legend_handles_labels()
     if handles:
-        ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0,
-                  ncol=2 if len(handles) > 16 else 1, frameon=False)
+        ax.legend(
+            fontsize=6,
+            loc="upper left",
+            bbox_to_anchor=(1.01, 1.0),
+            borderaxespad=0,
+            ncol=2 if len(handles) > 16 else 1,
+            frameon=False,
+        )
     if chart.get("note"):
-        ax.text(0.01, 0.99, chart["note"], transform=ax.transAxes, fontsize=6, color="0.3", va="top",
-                bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8, "pad": 1})
+        ax.text(
+            0.01,
+            0.99,
+            chart["note"],
+            transform=ax.transAxes,
+            fontsize=6,
+            color="0.3",
+            va="top",
+            bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8, "pad": 1},
+        )
     return fig
 
 
@@ -145,8 +197,10 @@ def render(chart) -> dict:
     fig = figure(chart)
     out = {}
     try:
-        formats: tuple[tuple[str, dict[str, Any]], ...] = ((".png", {"dpi": PNG_DPI}),
-                                                          (".svg", {"metadata": {"Date": None}}))
+        formats: tuple[tuple[str, dict[str, Any]], ...] = (
+            (".png", {"dpi": PNG_DPI}),
+            (".svg", {"metadata": {"Date": None}}),
+        )
         for suffix, options in formats:
             buffer = io.BytesIO()
             fig.savefig(buffer, format=suffix[1:], **options)

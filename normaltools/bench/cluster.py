@@ -42,8 +42,14 @@ TITLE = "one image by tiles on a LocalCluster: 1 and 2 workers against streaming
 IN_FULL_RUN = False
 
 #: Worker processes of one thread on the loopback interface, without dashboards or INFO logs.
-CLUSTER: dict[str, Any] = dict(threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None,
-                               worker_dashboard_address=None, silence_logs=logging.ERROR)
+CLUSTER: dict[str, Any] = dict(
+    threads_per_worker=1,
+    processes=True,
+    host="127.0.0.1",
+    dashboard_address=None,
+    worker_dashboard_address=None,
+    silence_logs=logging.ERROR,
+)
 
 
 def write_input(path, size, tile):
@@ -56,10 +62,18 @@ def write_input(path, size, tile):
         for r in range(0, size, tile):
             band = relief(min(tile, size - r), size, rng, seed_row=r)
             for c in range(0, size, tile):
-                yield band[:, c:c + tile]
+                yield band[:, c : c + tile]
 
-    tifffile.imwrite(path, tiles(), shape=(size, size), dtype=np.uint16, tile=(tile, tile), compression="zlib",
-                     photometric="minisblack", metadata=None)
+    tifffile.imwrite(
+        path,
+        tiles(),
+        shape=(size, size),
+        dtype=np.uint16,
+        tile=(tile, tile),
+        compression="zlib",
+        photometric="minisblack",
+        metadata=None,
+    )
 
 
 def per_tile(source, tile, backend, sample):
@@ -95,9 +109,16 @@ def per_tile(source, tile, backend, sample):
         count = 64
         started = time.perf_counter()
         with open(Path(folder) / "w.tif", "wb") as file:
-            tifffile.imwrite(file, data=(encoded[k % len(encoded)] for k in range(count)),
-                             shape=(tile * 8, tile * 8, 3), dtype=np.uint8, tile=(tile, tile), compression="zlib",
-                             photometric="rgb", metadata=None)
+            tifffile.imwrite(
+                file,
+                data=(encoded[k % len(encoded)] for k in range(count)),
+                shape=(tile * 8, tile * 8, 3),
+                dtype=np.uint8,
+                tile=(tile, tile),
+                compression="zlib",
+                photometric="rgb",
+                metadata=None,
+            )
             file.flush()
             os.fsync(file.fileno())
         costs["write"] = [(time.perf_counter() - started) / count]
@@ -121,8 +142,11 @@ def per_tile(source, tile, backend, sample):
             costs["schedule"] = [(client.run_on_scheduler(time.thread_time) - before) / 16]  # pyright: ignore[reportOperatorIssue]
     graph = nt_dask.height_to_normal_map(read_tiles(source, tile=tile).array, backend=backend).__dask_graph__()
     tasks = (len(graph) + rows * cols) / (rows * cols)  # and one encode per tile
-    return ({name: float(np.median(values)) * 1e3 for name, values in costs.items()}, tasks,
-            float(np.mean([len(d) for d in encoded])))
+    return (
+        {name: float(np.median(values)) * 1e3 for name, values in costs.items()},
+        tasks,
+        float(np.mean([len(d) for d in encoded])),
+    )
 
 
 def run(session) -> harness.Result:
@@ -141,8 +165,9 @@ def run(session) -> harness.Result:
     backend = str(session.options.get("backend", "numpy"))
     sample = int(session.options.get("sample", session.pick(4, 12)))
     tiles = (-(-size // tile)) ** 2
-    result.figures.update({"size": size, "tile": tile, "tiles": tiles, "backend": backend,
-                           "load_average_before": os.getloadavg()[0]})
+    result.figures.update(
+        {"size": size, "tile": tile, "tiles": tiles, "backend": backend, "load_average_before": os.getloadavg()[0]}
+    )
     with tempfile.TemporaryDirectory(dir=os.environ.get("TMPDIR")) as folder:
         folder = Path(folder)
         source = folder / "height.tif"
@@ -157,15 +182,18 @@ def run(session) -> harness.Result:
                 convert_tiled(warm, folder / "warm_n.tif", client=client, tile=tile, backend=backend)
 
             def on(n):
-                return lambda: convert_tiled(source, folder / f"n{n}.tif", client=clients[n], tile=tile, backend=backend)
+                return lambda: convert_tiled(
+                    source, folder / f"n{n}.tif", client=clients[n], tile=tile, backend=backend
+                )
 
             contenders = {
                 "stream, 1 process": lambda: stream_height_to_normal_map(source, folder / "s.tif", backend=backend),
                 "tiles, 1 worker": on(1),
                 "tiles, 2 workers": on(2),
             }
-            result.add_timings(harness.interleaved(contenders, repeats=repeats, warmup=0, step=session.tick),
-                               work=tiles, unit="tiles")
+            result.add_timings(
+                harness.interleaved(contenders, repeats=repeats, warmup=0, step=session.tick), work=tiles, unit="tiles"
+            )
         finally:
             for n in clients:
                 clients[n].close()
@@ -177,10 +205,17 @@ def run(session) -> harness.Result:
         session.tick()
     parallel = costs["read"] + costs["compute"] + costs["encode"]
     serial = costs["fetch"] + costs["write"]
-    result.figures.update({
-        "per_tile_ms": costs, "tasks_per_tile": tasks, "encoded_bytes_per_tile": encoded,
-        "workers_share_ms": parallel, "client_serial_share_ms": serial,
-        "client_bound_s": tiles * serial / 1e3, "load_average_after": os.getloadavg()[0]})
+    result.figures.update(
+        {
+            "per_tile_ms": costs,
+            "tasks_per_tile": tasks,
+            "encoded_bytes_per_tile": encoded,
+            "workers_share_ms": parallel,
+            "client_serial_share_ms": serial,
+            "client_bound_s": tiles * serial / 1e3,
+            "load_average_after": os.getloadavg()[0],
+        }
+    )
     result.headline_ratio("worker threads from which the client's fetch + write bound it", parallel / serial, "")
     result.headline_ratio("worker threads from which the scheduler bounds it", parallel / costs["schedule"], "")
     return result

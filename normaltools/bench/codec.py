@@ -58,8 +58,11 @@ def run(session) -> harness.Result:
 
     count = session.pick(1 << 18, 1 << 21)
     normals = hemisphere(count, seed=1)
-    stored = {(encoding, bits): nt.encode_normals(normals, encoding=encoding, bits=bits, backend="numpy")
-              for encoding in ENCODINGS for bits in BITS}
+    stored = {
+        (encoding, bits): nt.encode_normals(normals, encoding=encoding, bits=bits, backend="numpy")
+        for encoding in ENCODINGS
+        for bits in BITS
+    }
     contenders, nbytes = {}, {}
     moved = 0  # the copy floor's bytes, with a device
     if queue is not None:
@@ -70,14 +73,18 @@ def run(session) -> harness.Result:
         for kind in (["opencl"] if queue is not None else []) + ["numpy"]:
             options = {"queue": queue} if kind == "opencl" else {"backend": "numpy"}
             name = f"{label(encoding, bits)} encode {kind}"
-            contenders[name] = (lambda e=encoding, b=bits, o=options: nt.encode_normals(normals, encoding=e, bits=b, **o))
+            contenders[name] = lambda e=encoding, b=bits, o=options: nt.encode_normals(normals, encoding=e, bits=b, **o)
             nbytes[name] = moved_bytes
             name = f"{label(encoding, bits)} decode {kind}"
-            contenders[name] = (lambda e=encoding, c=codes, o=options: nt.decode_normals(c, encoding=e, **o))
+            contenders[name] = lambda e=encoding, c=codes, o=options: nt.decode_normals(c, encoding=e, **o)
             nbytes[name] = moved_bytes + count  # and the invalid mask
     seconds = harness.interleaved(contenders, repeats=session.pick(3, 5), step=session.tick)
-    result.add_timings(seconds, work=count / 1e6, unit="M normals",
-                       nbytes={name: value for name, value in nbytes.items() if name.endswith("opencl")})
+    result.add_timings(
+        seconds,
+        work=count / 1e6,
+        unit="M normals",
+        nbytes={name: value for name, value in nbytes.items() if name.endswith("opencl")},
+    )
     if queue is not None:
         result.set_floor("copy floor", moved)
     result.figures["speed_count"] = count
@@ -88,24 +95,60 @@ def run(session) -> harness.Result:
             for bits in BITS:
                 name = label(encoding, bits)
                 timing = result.timings[f"{name} {direction} {backend}"]
-                points.append({"label": name, "x": timing.per_second, "y": errors[name]["max"], "group": encoding,
-                               "default": (encoding, bits) == DEFAULT, "bits": errors[name]["bits_per_texel"]})
-        result.charts.append(harness.tradeoff_chart(
-            f"encodings_{direction}", f"Encodings: round-trip error against {direction} throughput ({backend})",
-            f"million normals {direction}d per second (median)", "max round-trip angle, z ≥ 0 hemisphere (°)", points))
+                points.append(
+                    {
+                        "label": name,
+                        "x": timing.per_second,
+                        "y": errors[name]["max"],
+                        "group": encoding,
+                        "default": (encoding, bits) == DEFAULT,
+                        "bits": errors[name]["bits_per_texel"],
+                    }
+                )
+        result.charts.append(
+            harness.tradeoff_chart(
+                f"encodings_{direction}",
+                f"Encodings: round-trip error against {direction} throughput ({backend})",
+                f"million normals {direction}d per second (median)",
+                "max round-trip angle, z ≥ 0 hemisphere (°)",
+                points,
+            )
+        )
     series = []
     for encoding in ENCODINGS:
         unorm = [errors[label(encoding, bits)] for bits in (8, 16)]
         for statistic, style in (("max", "solid"), ("mean", "dashed")):
-            series.append({"label": f"{encoding} unorm 8 → 16 bits, {statistic}", "group": encoding, "style": style,
-                           "x": [row["bits_per_texel"] for row in unorm], "y": [row[statistic] for row in unorm]})
+            series.append(
+                {
+                    "label": f"{encoding} unorm 8 → 16 bits, {statistic}",
+                    "group": encoding,
+                    "style": style,
+                    "x": [row["bits_per_texel"] for row in unorm],
+                    "y": [row[statistic] for row in unorm],
+                }
+            )
         half = errors[label(encoding, "half")]
-        series.append({"label": f"{encoding} half, max", "group": encoding, "style": "markers",
-                       "x": [half["bits_per_texel"]], "y": [half["max"]], "labels": [f"{encoding} half"]})
-    result.charts.append(harness.curves_chart(
-        "encodings_error_vs_bits", "Encodings: round-trip error against bits per texel (unorm max solid, mean dashed; half ★)",
-        "bits per texel", "angle (°)", series, x_scale="linear",
-        note="16 bits per texel: xy/oct 8-bit; 32: xy/oct 16-bit and half; 24: rgb 8-bit; 48: rgb 16-bit and half"))
+        series.append(
+            {
+                "label": f"{encoding} half, max",
+                "group": encoding,
+                "style": "markers",
+                "x": [half["bits_per_texel"]],
+                "y": [half["max"]],
+                "labels": [f"{encoding} half"],
+            }
+        )
+    result.charts.append(
+        harness.curves_chart(
+            "encodings_error_vs_bits",
+            "Encodings: round-trip error against bits per texel (unorm max solid, mean dashed; half ★)",
+            "bits per texel",
+            "angle (°)",
+            series,
+            x_scale="linear",
+            note="16 bits per texel: xy/oct 8-bit; 32: xy/oct 16-bit and half; 24: rgb 8-bit; 48: rgb 16-bit and half",
+        )
+    )
     oct16, rgb8 = errors["oct 16-bit"], errors["rgb 8-bit"]
     result.headline_ratio("rgb 8-bit max round-trip error", rgb8["max"], "°")
     result.headline_ratio("oct 16-bit (32 bits) max round-trip error", oct16["max"], "°")

@@ -20,8 +20,11 @@ NAME = "cubemap"
 TITLE = "normalization cube map: lookup error against lookups/s, build against its floor"
 IN_FULL_RUN = True
 
-FILTERS = {"nearest": ("nearest", True), "bilinear clamped": ("bilinear", False),
-           "bilinear seamless": ("bilinear", True)}
+FILTERS = {
+    "nearest": ("nearest", True),
+    "bilinear clamped": ("bilinear", False),
+    "bilinear seamless": ("bilinear", True),
+}
 DEFAULT_TARGET = 0.5
 
 
@@ -43,8 +46,7 @@ def _lookup_runs(queue, cube, size, directions, filters):
         kernel = runtime.get_kernel(queue.context, "cubemap", "lookup_cubemap", options)
 
         def lookup(kernel=kernel):
-            kernel(queue, (count,), None, cube_buffer, np.int32(size), direction_buffer, vector_buffer,
-                   np.int32(count))
+            kernel(queue, (count,), None, cube_buffer, np.int32(size), direction_buffer, vector_buffer, np.int32(count))
             queue.finish()
 
         runs[name] = lookup
@@ -61,8 +63,9 @@ def _normalize_run(queue, directions):
     source = cl.Buffer(queue.context, flags.READ_ONLY | flags.COPY_HOST_PTR, hostbuf=directions)
     target = cl.Buffer(queue.context, flags.WRITE_ONLY, directions.nbytes)
     # the float build's program (its normalize_vectors kernel is the benchmark's reference point)
-    kernel = runtime.get_kernel(queue.context, "cubemap", "normalize_vectors",
-                                cubemap.build_variants(queue.device, "float", span=False)[0])
+    kernel = runtime.get_kernel(
+        queue.context, "cubemap", "normalize_vectors", cubemap.build_variants(queue.device, "float", span=False)[0]
+    )
 
     def run():
         kernel(queue, (count,), None, source, target, np.int32(count))
@@ -86,8 +89,14 @@ def build(session, result, size):
     span, options = cubemap.build_variant(queue, "unorm8", span=True)
     program = runtime.get_program(queue.context, "cubemap", options)
     buffer = cl.Buffer(queue.context, cl.mem_flags.WRITE_ONLY, 6 * size * size * 3)
-    kernels = {SPAN_BUILD: ("build_cubemap_unorm8_span16", (size // 16, size // 2)),
-               SPAN_FLOOR: ("fill_cubemap_span16", (size // 16, size, 6))} if span else {}
+    kernels = (
+        {
+            SPAN_BUILD: ("build_cubemap_unorm8_span16", (size // 16, size // 2)),
+            SPAN_FLOOR: ("fill_cubemap_span16", (size // 16, size, 6)),
+        }
+        if span
+        else {}
+    )
     texel_floor = "write-only, one texel per work item"
     texel_build = "build, one texel position per work item (other storages)"
     kernels.update({texel_floor: ("fill_cubemap", (size, size, 6)), texel_build: ("build_cubemap", (size, size))})
@@ -107,13 +116,28 @@ def build(session, result, size):
     # slows the one after it (up to 2x measured), which would flatter a ratio.
     pair = {label: runs.pop(label) for label in (build_label, floor_label)}
     megatexels = 6 * size * size / 1e6
-    result.add_timings(harness.interleaved(pair, repeats=session.pick(5, 10), step=session.tick),
-                       work=megatexels, unit="M texels", nbytes=6 * size * size * 3)
-    result.add_timings(harness.interleaved(runs, repeats=session.pick(3, 5), step=session.tick),
-                       work=megatexels, unit="M texels", nbytes=6 * size * size * 3)
-    result.add_timings(harness.interleaved({"build: numpy reference": lambda: reference.normalization_cubemap(size)},
-                                           repeats=session.pick(1, 3), warmup=0, step=session.tick),
-                       work=megatexels, unit="M texels")
+    result.add_timings(
+        harness.interleaved(pair, repeats=session.pick(5, 10), step=session.tick),
+        work=megatexels,
+        unit="M texels",
+        nbytes=6 * size * size * 3,
+    )
+    result.add_timings(
+        harness.interleaved(runs, repeats=session.pick(3, 5), step=session.tick),
+        work=megatexels,
+        unit="M texels",
+        nbytes=6 * size * size * 3,
+    )
+    result.add_timings(
+        harness.interleaved(
+            {"build: numpy reference": lambda: reference.normalization_cubemap(size)},
+            repeats=session.pick(1, 3),
+            warmup=0,
+            step=session.tick,
+        ),
+        work=megatexels,
+        unit="M texels",
+    )
     result.set_floor(floor_label, 6 * size * size * 3)
     result.headline_ratio(f"build 6 × {size}² unorm8 / write-only floor", result.timings[build_label].floor_ratio)
 
@@ -132,8 +156,12 @@ def run(session) -> harness.Result:
     for target in targets:
         try:
             choice = cubemap.choose_cubemap(target, filter="bilinear", seamless=True, backend=backend, queue=queue)
-            choices[f"{target:g}"] = {"size": choice.size, "storage": choice.storage, "nbytes": choice.nbytes,
-                                      "max": choice.error.max}
+            choices[f"{target:g}"] = {
+                "size": choice.size,
+                "storage": choice.storage,
+                "nbytes": choice.nbytes,
+                "max": choice.error.max,
+            }
         except Exception as error:  # a refusal is an answer too  # noqa: BLE001
             choices[f"{target:g}"] = {"refused": str(error)}
         session.tick()
@@ -146,10 +174,10 @@ def run(session) -> harness.Result:
     for size, storage in configurations:
         cube = cubemap.normalization_cubemap(size, storage=storage, backend=backend, queue=queue)
         for name, (filter, seamless) in FILTERS.items():
-            error = cubemap.cubemap_error(cube, filter=filter, seamless=seamless, samples=samples,
-                                          backend=backend, queue=queue)
-            errors[f"{name} {storage} {size}"] = {"size": size, "storage": storage, "filter": name,
-                                                   **error._asdict()}
+            error = cubemap.cubemap_error(
+                cube, filter=filter, seamless=seamless, samples=samples, backend=backend, queue=queue
+            )
+            errors[f"{name} {storage} {size}"] = {"size": size, "storage": storage, "filter": name, **error._asdict()}
         session.tick()
     result.figures["lookup_error"] = errors
     if queue is None:
@@ -171,14 +199,30 @@ def run(session) -> harness.Result:
     normalize = result.timings["normalize()"]
     points = []
     for name, error in errors.items():
-        points.append({"label": name, "x": result.timings[name].per_second, "y": error["max"], "group": error["filter"],
-                       "default": (error["filter"] == "bilinear seamless" and error["size"] == chosen.get("size")
-                                   and error["storage"] == chosen.get("storage"))})
-    result.charts.append(harness.tradeoff_chart(
-        "cubemap_speed_accuracy", "Normalization cube map: lookup error against lookups per second",
-        "million lookups per second (kernel alone, median)", "max angle to normalize(v) (°)", points,
-        reference={"label": "normalize(): exact", "x": normalize.per_second},
-        note=f"★: choose_cubemap({DEFAULT_TARGET}) for seamless bilinear; labels: filter storage face size"))
+        points.append(
+            {
+                "label": name,
+                "x": result.timings[name].per_second,
+                "y": error["max"],
+                "group": error["filter"],
+                "default": (
+                    error["filter"] == "bilinear seamless"
+                    and error["size"] == chosen.get("size")
+                    and error["storage"] == chosen.get("storage")
+                ),
+            }
+        )
+    result.charts.append(
+        harness.tradeoff_chart(
+            "cubemap_speed_accuracy",
+            "Normalization cube map: lookup error against lookups per second",
+            "million lookups per second (kernel alone, median)",
+            "max angle to normalize(v) (°)",
+            points,
+            reference={"label": "normalize(): exact", "x": normalize.per_second},
+            note=f"★: choose_cubemap({DEFAULT_TARGET}) for seamless bilinear; labels: filter storage face size",
+        )
+    )
     slowest = max(result.timings[name].median for name in errors)
     fastest = min(result.timings[name].median for name in errors)
     result.headline_ratio("fastest lookup / normalize()", fastest / normalize.median)

@@ -63,8 +63,9 @@ def run(session) -> harness.Result:
             continue
         contenders[f"{label}: copy floor"] = floor
         contenders[f"{label}: rgba8 kernel alone"] = kernel
-        contenders[f"{label}: rgba8 library"] = (
-            lambda queue=queue: nt.height_to_normal_map(heights, alpha=True, strength=STRENGTH, queue=queue))
+        contenders[f"{label}: rgba8 library"] = lambda queue=queue: nt.height_to_normal_map(
+            heights, alpha=True, strength=STRENGTH, queue=queue
+        )
         session.tick()
     seconds = harness.interleaved(contenders, repeats=session.pick(3, 7), step=session.tick)
     result.add_timings(seconds, work=n * n / 1e6, unit="Mpx", nbytes=dict.fromkeys(contenders, n * n * 8))
@@ -88,5 +89,15 @@ def _describe(queue) -> dict:
     from normaltools import runtime
 
     info = runtime.device_info(queue)
-    return {key: info[key] for key in ("platform", "platform_version", "device", "driver_version", "compute_units",
-                                       "native_vector_width_float", "vector_widths")}
+    return {
+        key: info[key]
+        for key in (
+            "platform",
+            "platform_version",
+            "device",
+            "driver_version",
+            "compute_units",
+            "native_vector_width_float",
+            "vector_widths",
+        )
+    }

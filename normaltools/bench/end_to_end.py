@@ -76,6 +76,7 @@ def process_contenders(commands):
             cpu, peak = process_usage(command)
             usage[name]["cpu_s"].append(cpu)
             usage[name]["peak_bytes"].append(peak)
+
         return run
 
     return {name: runner(name, command) for name, command in commands.items()}, usage
@@ -87,8 +88,9 @@ def normaltools_script():
 
 
 def run(session) -> harness.Result:
-    import normaltools as nt
     from scipy.ndimage import gaussian_filter
+
+    import normaltools as nt
 
     result = harness.Result(TITLE)
     n = session.options.get("size", session.pick(1024, 4096))
@@ -105,8 +107,11 @@ def run(session) -> harness.Result:
         if script is None:
             result.skipped["normaltools height2normal"] = "the normaltools script is not installed beside Python"
         else:
-            for name, extra, out in ((CLI, [], "out.png"), (f"{CLI} --png-level 1", ["--png-level", "1"], "out1.png"),
-                                     (f"{CLI} --stream", ["--stream"], "outs.png")):
+            for name, extra, out in (
+                (CLI, [], "out.png"),
+                (f"{CLI} --png-level 1", ["--png-level", "1"], "out1.png"),
+                (f"{CLI} --stream", ["--stream"], "outs.png"),
+            ):
                 commands[name] = [script, "height2normal", str(source), str(folder / out), "-q", "--overwrite", *extra]
                 outputs[name] = folder / out
         if oiiotool is None:
@@ -141,14 +146,18 @@ def run(session) -> harness.Result:
             base_cpu = float(np.median(usage[OIIOTOOL]["cpu_s"]))
             for name in commands:
                 if name != OIIOTOOL:
-                    result.headline_ratio(f"{name} / oiiotool copy ({n}² 16-bit PNG → 8-bit PNG)",
-                                          result.timings[name].median / base)
-                    result.headline_ratio(f"{name} CPU time / oiiotool copy's",
-                                          float(np.median(usage[name]["cpu_s"])) / base_cpu)
+                    result.headline_ratio(
+                        f"{name} / oiiotool copy ({n}² 16-bit PNG → 8-bit PNG)", result.timings[name].median / base
+                    )
+                    result.headline_ratio(
+                        f"{name} CPU time / oiiotool copy's", float(np.median(usage[name]["cpu_s"])) / base_cpu
+                    )
             for name in STEPS:
                 result.headline_ratio(f"{name} / oiiotool copy", result.timings[name].median / base)
         if memory_size and script is not None:
-            big = nt.write_image(folder / "big.png", np.tile(heights, (-(-memory_size // n),) * 2)[:memory_size, :memory_size])
+            big = nt.write_image(
+                folder / "big.png", np.tile(heights, (-(-memory_size // n),) * 2)[:memory_size, :memory_size]
+            )
             peak = peak_memory([script, "height2normal", str(big), str(folder / "big_out.png"), "-q"])
             budget = 3 * 4 * memory_size**2 + 300 * 2**20
             result.figures["peak_memory"] = {"size": memory_size, "bytes": peak, "budget_bytes": budget}

@@ -38,8 +38,9 @@ def run(session) -> harness.Result:
     contenders, work = {}, {}
     for n in levels:
         mesh = nt.tessellate_torus(MAJOR, MINOR, segments=(2 * n, n), uv_scale=UV_SCALE, backend="numpy")
-        t, s = np.meshgrid(np.arange(n, dtype=np.float32) / n, np.arange(2 * n, dtype=np.float32) / (2 * n),
-                           indexing="ij")
+        t, s = np.meshgrid(
+            np.arange(n, dtype=np.float32) / n, np.arange(2 * n, dtype=np.float32) / (2 * n), indexing="ij"
+        )
         arguments = (mesh.positions, mesh.normals, mesh.uv, mesh.indices)
         corners = np.asarray(mesh.indices).ravel()
         for backend in backends:
@@ -67,9 +68,14 @@ def run(session) -> harness.Result:
                         frames = run_method()
                         angles = nt.frame_errors(frames.tangents, mesh.tangents, mesh.normals).tangent
                         fallbacks = frames.fallback_count
-                    errors[f"{method} {2 * n}×{n}"] = {"method": method, "segments": [2 * n, n],
-                                                       "vertices": mesh.vertex_count, "max": float(angles.max()),
-                                                       "mean": float(angles.mean()), "fallbacks": fallbacks}
+                    errors[f"{method} {2 * n}×{n}"] = {
+                        "method": method,
+                        "segments": [2 * n, n],
+                        "vertices": mesh.vertex_count,
+                        "max": float(angles.max()),
+                        "mean": float(angles.mean()),
+                        "fallbacks": fallbacks,
+                    }
         session.tick()
     result.figures["tangent_error"] = errors
     seconds = harness.interleaved(contenders, repeats=session.pick(3, 5), step=session.tick)
@@ -79,32 +85,62 @@ def run(session) -> harness.Result:
         method_backend, level = name.rsplit(" ", 1)
         method, backend = method_backend.rsplit(" ", 1)
         error = errors[f"{method} {level}"]
-        points.append({"label": name, "x": timing.per_second, "y": max(error["max"], 1e-4), "on_front": method != "analytic",
-                       "group": f"{method} ({backend})", "default": method == DEFAULT and backend == backends[0]
-                       and level == f"{2 * levels[-1]}×{levels[-1]}"})
-    result.charts.append(harness.tradeoff_chart(
-        "frames_speed_accuracy", "Tangent frames on the torus: error against the analytic frame versus speed",
-        "million vertices per second (median)", "max tangent angle to the analytic frame, seams included (°)",
-        points, y_floor=1e-4,
-        note="analytic: exact, the torus only (drawn at 1e-4°, not on the front: meshes have no closed form); "
-        "fixed-up +z ignores uv (its frame is rotated against the map's)"))
+        points.append(
+            {
+                "label": name,
+                "x": timing.per_second,
+                "y": max(error["max"], 1e-4),
+                "on_front": method != "analytic",
+                "group": f"{method} ({backend})",
+                "default": method == DEFAULT and backend == backends[0] and level == f"{2 * levels[-1]}×{levels[-1]}",
+            }
+        )
+    result.charts.append(
+        harness.tradeoff_chart(
+            "frames_speed_accuracy",
+            "Tangent frames on the torus: error against the analytic frame versus speed",
+            "million vertices per second (median)",
+            "max tangent angle to the analytic frame, seams included (°)",
+            points,
+            y_floor=1e-4,
+            note="analytic: exact, the torus only (drawn at 1e-4°, not on the front: meshes have no closed form); "
+            "fixed-up +z ignores uv (its frame is rotated against the map's)",
+        )
+    )
     series = []
     for method in METHODS[1:]:
         rows = [errors[f"{method} {2 * n}×{n}"] for n in levels]
-        series.append({"label": method, "x": [row["vertices"] for row in rows], "y": [row["max"] for row in rows],
-                       "style": "solid", "group": method})
-    result.charts.append(harness.curves_chart(
-        "frames_error_vs_vertices", "Tangent frames: max error against the analytic frame by tessellation",
-        "vertices", "max tangent angle (°)", series))
+        series.append(
+            {
+                "label": method,
+                "x": [row["vertices"] for row in rows],
+                "y": [row["max"] for row in rows],
+                "style": "solid",
+                "group": method,
+            }
+        )
+    result.charts.append(
+        harness.curves_chart(
+            "frames_error_vs_vertices",
+            "Tangent frames: max error against the analytic frame by tessellation",
+            "vertices",
+            "max tangent angle (°)",
+            series,
+        )
+    )
     finest = f"{2 * levels[-1]}×{levels[-1]}"
     result.headline_ratio(f"Lengyel welded max error at {finest}", errors[f"lengyel welded {finest}"]["max"], "°")
     result.headline_ratio(f"Lengyel unwelded max error at {finest} (seams)", errors[f"lengyel {finest}"]["max"], "°")
     result.headline_ratio(f"MikkTSpace max error at {finest}", errors[f"mikktspace {finest}"]["max"], "°")
-    result.headline_ratio(f"MikkTSpace / Lengyel welded time at {finest} ({backends[0]})",
-                          result.timings[f"mikktspace {backends[0]} {finest}"].median
-                          / result.timings[f"lengyel welded {backends[0]} {finest}"].median)
+    result.headline_ratio(
+        f"MikkTSpace / Lengyel welded time at {finest} ({backends[0]})",
+        result.timings[f"mikktspace {backends[0]} {finest}"].median
+        / result.timings[f"lengyel welded {backends[0]} {finest}"].median,
+    )
     if queue is not None:
-        result.headline_ratio(f"Lengyel welded numpy / opencl at {finest}",
-                              result.timings[f"lengyel welded numpy {finest}"].median
-                              / result.timings[f"lengyel welded opencl {finest}"].median)
+        result.headline_ratio(
+            f"Lengyel welded numpy / opencl at {finest}",
+            result.timings[f"lengyel welded numpy {finest}"].median
+            / result.timings[f"lengyel welded opencl {finest}"].median,
+        )
     return result

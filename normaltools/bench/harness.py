@@ -43,8 +43,18 @@ import numpy as np
 SCHEMA = "normaltools-bench/1"
 
 #: Packages whose versions the machine record names (absent ones are recorded as absent).
-VERSIONED = ("normaltools", "numpy", "scipy", "pyopencl", "pocl-binary-distribution", "intel-opencl-rt", "scikit-image",
-             "opencv-contrib-python-headless", "matplotlib", "OpenImageIO")
+VERSIONED = (
+    "normaltools",
+    "numpy",
+    "scipy",
+    "pyopencl",
+    "pocl-binary-distribution",
+    "intel-opencl-rt",
+    "scikit-image",
+    "opencv-contrib-python-headless",
+    "matplotlib",
+    "OpenImageIO",
+)
 
 #: Relative change below which ``compare`` calls two medians the same.
 SAME_WITHIN = 0.05
@@ -81,9 +91,17 @@ class Timing:
         return self.work / self.median
 
     def to_json(self) -> dict:
-        return {"min_s": self.min, "median_s": self.median, "p90_s": self.p90, "repeats": len(self.seconds),
-                "work": self.work, "unit": self.unit, "per_second": self.per_second, "bytes": self.bytes,
-                "floor_ratio": self.floor_ratio}
+        return {
+            "min_s": self.min,
+            "median_s": self.median,
+            "p90_s": self.p90,
+            "repeats": len(self.seconds),
+            "work": self.work,
+            "unit": self.unit,
+            "per_second": self.per_second,
+            "bytes": self.bytes,
+            "floor_ratio": self.floor_ratio,
+        }
 
 
 def interleaved(contenders, *, repeats, warmup=1, step=None) -> dict:
@@ -189,12 +207,26 @@ def machine_info(queue=None) -> dict:
 
 
 def new_document(*, quick: bool, machine: dict) -> dict:
-    return {"schema": SCHEMA, "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-            "quick": bool(quick), "seconds": 0.0, "machine": machine, "workloads": {}}
+    return {
+        "schema": SCHEMA,
+        "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "quick": bool(quick),
+        "seconds": 0.0,
+        "machine": machine,
+        "workloads": {},
+    }
 
 
-_WORKLOAD_KEYS = {"title": str, "seconds": (int, float), "timings": dict, "floor": (dict, type(None)),
-                  "skipped": dict, "figures": dict, "charts": list, "headline": list}
+_WORKLOAD_KEYS = {
+    "title": str,
+    "seconds": (int, float),
+    "timings": dict,
+    "floor": (dict, type(None)),
+    "skipped": dict,
+    "figures": dict,
+    "charts": list,
+    "headline": list,
+}
 _TIMING_KEYS = ("min_s", "median_s", "p90_s", "repeats", "work", "unit", "per_second", "bytes", "floor_ratio")
 _CHART_KEYS = ("name", "kind", "title", "x_label", "y_label")
 
@@ -205,6 +237,7 @@ class DocumentError(ValueError):
 
 def check_document(document) -> dict:
     """Raise ``DocumentError`` naming the first key that breaks the schema; return ``document``."""
+
     def need(mapping, key, kind, where):
         if not isinstance(mapping, dict) or key not in mapping:
             raise DocumentError(f"{where}: missing {key!r}")
@@ -214,8 +247,13 @@ def check_document(document) -> dict:
 
     if need(document, "schema", str, "document") != SCHEMA:
         raise DocumentError(f"document: schema is {document['schema']!r}, not {SCHEMA!r}")
-    for key, kind in (("created", str), ("quick", bool), ("seconds", (int, float)), ("machine", dict),
-                      ("workloads", dict)):
+    for key, kind in (
+        ("created", str),
+        ("quick", bool),
+        ("seconds", (int, float)),
+        ("machine", dict),
+        ("workloads", dict),
+    ):
         need(document, key, kind, "document")
     for key in ("cpu", "cores", "versions", "opencl"):
         if key not in document["machine"]:
@@ -291,8 +329,9 @@ def compare(old, new) -> list:
             previous = before["timings"].get(contender)
             if previous is None:
                 continue
-            rows.append((name, contender, previous["median_s"], timing["median_s"],
-                         previous["median_s"] / timing["median_s"]))
+            rows.append(
+                (name, contender, previous["median_s"], timing["median_s"], previous["median_s"] / timing["median_s"])
+            )
     return rows
 
 
@@ -321,8 +360,11 @@ class Result:
         """Record ``interleaved``'s output; ``work`` and ``nbytes`` may be per-contender dicts."""
         for name, samples in seconds.items():
             self.timings[name] = Timing(
-                samples, work=work.get(name, 1.0) if isinstance(work, dict) else work, unit=unit,
-                bytes=nbytes.get(name) if isinstance(nbytes, dict) else nbytes)
+                samples,
+                work=work.get(name, 1.0) if isinstance(work, dict) else work,
+                unit=unit,
+                bytes=nbytes.get(name) if isinstance(nbytes, dict) else nbytes,
+            )
 
     def set_floor(self, name, moved):
         """Make contender ``name`` (a ``copy_floor`` run moving ``moved`` bytes) the floor and give
@@ -339,10 +381,16 @@ class Result:
         self.headline.append({"what": what, "value": float(value), "unit": unit})
 
     def to_json(self, seconds) -> dict:
-        return {"title": self.title, "seconds": float(seconds),
-                "timings": {name: timing.to_json() for name, timing in self.timings.items()},
-                "floor": self.floor, "skipped": self.skipped, "figures": self.figures,
-                "charts": self.charts, "headline": self.headline}
+        return {
+            "title": self.title,
+            "seconds": float(seconds),
+            "timings": {name: timing.to_json() for name, timing in self.timings.items()},
+            "floor": self.floor,
+            "skipped": self.skipped,
+            "figures": self.figures,
+            "charts": self.charts,
+            "headline": self.headline,
+        }
 
 
 def pareto_front(xs, ys, *, higher_x_is_better=True) -> list:
@@ -363,8 +411,9 @@ def pareto_front(xs, ys, *, higher_x_is_better=True) -> list:
     return sorted(front, key=lambda i: xs[i])
 
 
-def tradeoff_chart(name, title, x_label, y_label, points, *, higher_x_is_better=True, reference=None,
-                   y_floor=None, note=None) -> dict:
+def tradeoff_chart(
+    name, title, x_label, y_label, points, *, higher_x_is_better=True, reference=None, y_floor=None, note=None
+) -> dict:
     """A chart of error (y) against throughput or cost (x) with its Pareto front.
 
     ``points``: dicts with ``label``, ``x``, ``y``, optional ``group`` (one colour each) and
@@ -374,20 +423,44 @@ def tradeoff_chart(name, title, x_label, y_label, points, *, higher_x_is_better=
     """
     points = [dict(point) for point in points if point["x"] is not None and point["y"] is not None]
     candidates = [i for i, point in enumerate(points) if point.get("on_front", True)]
-    front = [candidates[i] for i in pareto_front([points[i]["x"] for i in candidates], [points[i]["y"] for i in candidates],
-                                                 higher_x_is_better=higher_x_is_better)]
-    return {"name": name, "kind": "tradeoff", "title": title, "x_label": x_label, "y_label": y_label,
-            "higher_x_is_better": higher_x_is_better, "points": points,
-            "pareto": [points[i]["label"] for i in front], "reference": reference, "y_floor": y_floor,
-            "note": note}
+    front = [
+        candidates[i]
+        for i in pareto_front(
+            [points[i]["x"] for i in candidates],
+            [points[i]["y"] for i in candidates],
+            higher_x_is_better=higher_x_is_better,
+        )
+    ]
+    return {
+        "name": name,
+        "kind": "tradeoff",
+        "title": title,
+        "x_label": x_label,
+        "y_label": y_label,
+        "higher_x_is_better": higher_x_is_better,
+        "points": points,
+        "pareto": [points[i]["label"] for i in front],
+        "reference": reference,
+        "y_floor": y_floor,
+        "note": note,
+    }
 
 
 def curves_chart(name, title, x_label, y_label, series, *, x_scale="log", y_scale="log", note=None) -> dict:
     """Lines of y against x: ``series`` dicts with ``label``, ``x``, ``y``, ``style`` (``"solid"``:
     markers on a solid line, e.g. measured; ``"dashed"``: a dashed line, e.g. theory; ``"markers"``:
     markers only, e.g. chosen points) and optional ``group`` (series of one group share a colour)."""
-    return {"name": name, "kind": "curves", "title": title, "x_label": x_label, "y_label": y_label,
-            "series": series, "x_scale": x_scale, "y_scale": y_scale, "note": note}
+    return {
+        "name": name,
+        "kind": "curves",
+        "title": title,
+        "x_label": x_label,
+        "y_label": y_label,
+        "series": series,
+        "x_scale": x_scale,
+        "y_scale": y_scale,
+        "note": note,
+    }
 
 
 def error_stats(angles) -> dict:

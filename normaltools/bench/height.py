@@ -47,12 +47,22 @@ def stencil_response(filter, omega):
     w = np.asarray(omega, dtype=np.float64)
     if filter == "forward":
         return np.sin(w / 2) / (w / 2), np.ones_like(w), 0.5
-    gain = {"central": np.sin(w) / w, "sobel3": np.sin(w) / w, "scharr": np.sin(w) / w,
-            "prewitt": np.sin(w) / w, "sobel5": (2 * np.sin(w) + np.sin(2 * w)) / (4 * w),
-            "spectral": np.ones_like(w)}[filter]
-    smoothing = {"central": np.ones_like(w), "spectral": np.ones_like(w), "sobel3": (1 + np.cos(w)) / 2,
-                 "scharr": (5 + 3 * np.cos(w)) / 8, "prewitt": (1 + 2 * np.cos(w)) / 3,
-                 "sobel5": (6 + 8 * np.cos(w) + 2 * np.cos(2 * w)) / 16}[filter]
+    gain = {
+        "central": np.sin(w) / w,
+        "sobel3": np.sin(w) / w,
+        "scharr": np.sin(w) / w,
+        "prewitt": np.sin(w) / w,
+        "sobel5": (2 * np.sin(w) + np.sin(2 * w)) / (4 * w),
+        "spectral": np.ones_like(w),
+    }[filter]
+    smoothing = {
+        "central": np.ones_like(w),
+        "spectral": np.ones_like(w),
+        "sobel3": (1 + np.cos(w)) / 2,
+        "scharr": (5 + 3 * np.cos(w)) / 8,
+        "prewitt": (1 + 2 * np.cos(w)) / 3,
+        "sobel5": (6 + 8 * np.cos(w) + 2 * np.cos(2 * w)) / 16,
+    }[filter]
     return gain, smoothing, 0.0
 
 
@@ -62,8 +72,10 @@ def sinusoid(period, size=FIELD):
     amplitude = 1.0 / (STRENGTH * w)
     rows, cols = np.mgrid[0:size, 0:size].astype(np.float64)
     heights = amplitude * np.sin(w * cols) * np.sin(w * rows)
-    return heights, _normals(STRENGTH * amplitude * w * np.cos(w * cols) * np.sin(w * rows),
-                             STRENGTH * amplitude * w * np.sin(w * cols) * np.cos(w * rows))
+    return heights, _normals(
+        STRENGTH * amplitude * w * np.cos(w * cols) * np.sin(w * rows),
+        STRENGTH * amplitude * w * np.sin(w * cols) * np.cos(w * rows),
+    )
 
 
 def theoretical_normals(filter, period, size=FIELD):
@@ -75,8 +87,9 @@ def theoretical_normals(filter, period, size=FIELD):
     rows, cols = np.mgrid[0:size, 0:size].astype(np.float64)
     slope = STRENGTH * amplitude * w * gain * smoothing
     if shift:  # the forward difference: no smoothing, each derivative half a texel ahead
-        return _normals(slope * np.cos(w * (cols + shift)) * np.sin(w * rows),
-                        slope * np.sin(w * cols) * np.cos(w * (rows + shift)))
+        return _normals(
+            slope * np.cos(w * (cols + shift)) * np.sin(w * rows), slope * np.sin(w * cols) * np.cos(w * (rows + shift))
+        )
     return _normals(slope * np.cos(w * cols) * np.sin(w * rows), slope * np.sin(w * cols) * np.cos(w * rows))
 
 
@@ -205,8 +218,23 @@ def native_c_contender(heights, strength):
     with tempfile.TemporaryDirectory(prefix="normaltools-bench-") as folder:
         source, library = Path(folder) / "bake.c", Path(folder) / "bake.so"
         source.write_text(NATIVE_SOURCE)
-        built = subprocess.run([compiler, "-O3", "-march=native", "-ffast-math", "-fopenmp", "-shared", "-fPIC",
-                                str(source), "-o", str(library), "-lm"], capture_output=True, text=True)
+        built = subprocess.run(
+            [
+                compiler,
+                "-O3",
+                "-march=native",
+                "-ffast-math",
+                "-fopenmp",
+                "-shared",
+                "-fPIC",
+                str(source),
+                "-o",
+                str(library),
+                "-lm",
+            ],
+            capture_output=True,
+            text=True,
+        )
         if built.returncode != 0:
             return None, f"gcc failed: {built.stderr.strip().splitlines()[-1:]}"
         bake = ctypes.CDLL(str(library)).bake  # stays loaded after the file is gone
@@ -215,8 +243,13 @@ def native_c_contender(heights, strength):
     pointer = ctypes.c_void_p
 
     def run():
-        bake(pointer(heights.ctypes.data), pointer(out.ctypes.data), ctypes.c_int(rows), ctypes.c_int(cols),
-             ctypes.c_float(strength))
+        bake(
+            pointer(heights.ctypes.data),
+            pointer(out.ctypes.data),
+            ctypes.c_int(rows),
+            ctypes.c_int(cols),
+            ctypes.c_float(strength),
+        )
 
     return run, None
 
@@ -238,17 +271,33 @@ def kernel_alone(heights, queue, strength):
     per_item = height_module.ROWS_PER_ITEM
     vw, build = height_module.kernel_build(queue, height_module.kernel_defines("sobel3", "float32", 8, 4))
     kernel = runtime.get_kernel(context, "height", "height_to_normal", build)
-    row_table = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR,
-                          hostbuf=border_index(np.arange(-1, rows + 1), rows, "wrap").astype(np.int32))
-    col_table = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR,
-                          hostbuf=height_module.column_table(width, 1, "wrap", vw))
+    row_table = cl.Buffer(
+        context,
+        mf.READ_ONLY | mf.COPY_HOST_PTR,
+        hostbuf=border_index(np.arange(-1, rows + 1), rows, "wrap").astype(np.int32),
+    )
+    col_table = cl.Buffer(
+        context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=height_module.column_table(width, 1, "wrap", vw)
+    )
     global_size = (-(-width // vw), -(-rows // per_item))
     local_size = height_module.local_size(global_size)
     flag = cl.Buffer(context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=np.zeros(1, np.int32))
 
     def run():
-        kernel(queue, global_size, local_size, source, row_table, col_table, np.int32(width),
-               np.int32(rows), np.float32(-strength), np.float32(strength), target, flag)
+        kernel(
+            queue,
+            global_size,
+            local_size,
+            source,
+            row_table,
+            col_table,
+            np.int32(width),
+            np.int32(rows),
+            np.float32(-strength),
+            np.float32(strength),
+            target,
+            flag,
+        )
         queue.finish()
 
     return run
@@ -269,17 +318,21 @@ def accuracy(session, result):
         heights, exact = sinusoid(period)
         heights32 = heights.astype(np.float32)
         for filter in FILTERS:
-            normals = nt.height_to_normal(heights32, filter=filter, strength=STRENGTH,
-                                          backend=backend, queue=queue)
+            normals = nt.height_to_normal(heights32, filter=filter, strength=STRENGTH, backend=backend, queue=queue)
             measured.setdefault(filter, []).append(harness.error_stats(_angles(normals, exact)))
-            theory.setdefault(filter, []).append(harness.error_stats(
-                _angles(theoretical_normals(filter, period), exact)))
+            theory.setdefault(filter, []).append(
+                harness.error_stats(_angles(theoretical_normals(filter, period), exact))
+            )
         for name, normals in peer_normals.items():
             peers.setdefault(name, []).append(harness.error_stats(_angles(normals(heights32), exact, INTERIOR)))
         session.tick()
     result.figures["periods"] = list(PERIODS)
-    result.figures["field"] = {"size": FIELD, "strength": STRENGTH, "steepest_slope_degrees": 45.0,
-                               "summary_periods_from": SUMMARY_PERIOD}
+    result.figures["field"] = {
+        "size": FIELD,
+        "strength": STRENGTH,
+        "steepest_slope_degrees": 45.0,
+        "summary_periods_from": SUMMARY_PERIOD,
+    }
     result.figures["error_measured"] = measured
     result.figures["error_theory"] = theory
     result.figures["error_peers"] = peers
@@ -306,14 +359,16 @@ def speed(session, result):
         contenders["copy floor"] = floor
     for filter in FILTERS:
         if queue is not None and filter != "spectral":
-            contenders[f"{filter} opencl"] = (
-                lambda filter=filter: nt.height_to_normal(heights, filter=filter, queue=queue))
+            contenders[f"{filter} opencl"] = lambda filter=filter: nt.height_to_normal(
+                heights, filter=filter, queue=queue
+            )
             filter_of[f"{filter} opencl"] = filter
-        contenders[f"{filter} numpy"] = lambda filter=filter: nt.height_to_normal(heights, filter=filter,
-                                                                                backend="numpy")
+        contenders[f"{filter} numpy"] = lambda filter=filter: nt.height_to_normal(
+            heights, filter=filter, backend="numpy"
+        )
         filter_of[f"{filter} numpy"] = filter
     for name, (filter, factory) in PEERS.items():
-        contenders[name] = (lambda normals=calibrated(factory()): normals(heights))
+        contenders[name] = lambda normals=calibrated(factory()): normals(heights)
         filter_of[name] = filter
     seconds = harness.interleaved(contenders, repeats=repeats, step=session.tick)
     nbytes = {name: n * n * 16 for name in contenders if name.endswith("opencl")}
@@ -339,16 +394,18 @@ def fused(session, result):
         floor, moved = harness.copy_floor(queue, n * n * 4)
         contenders["rgba8: copy floor"] = floor
         contenders["rgba8: kernel alone"] = kernel_alone(heights, queue, strength)
-        contenders["rgba8: library"] = lambda: nt.height_to_normal_map(heights, alpha=True, strength=strength,
-                                                                       queue=queue)
+        contenders["rgba8: library"] = lambda: nt.height_to_normal_map(
+            heights, alpha=True, strength=strength, queue=queue
+        )
     native, why = native_c_contender(heights, strength)
     if native is None:
         result.skipped["native C (gcc -O3, OpenMP)"] = why
     else:
         contenders["rgba8: native C (gcc -O3, OpenMP)"] = native
     contenders["rgba8: OpenCV pipeline"] = lambda: opencv_pipeline(heights, strength)
-    contenders["rgba8: numpy reference"] = lambda: nt.height_to_normal_map(heights, alpha=True, strength=strength,
-                                                                           backend="numpy")
+    contenders["rgba8: numpy reference"] = lambda: nt.height_to_normal_map(
+        heights, alpha=True, strength=strength, backend="numpy"
+    )
     seconds = harness.interleaved(contenders, repeats=repeats, step=session.tick)
     result.add_timings(seconds, work=n * n / 1e6, unit="Mpx", nbytes=dict.fromkeys(contenders, n * n * 8))
     result.figures["fused_size"] = n
@@ -360,11 +417,14 @@ def fused(session, result):
             timing.floor_ratio = timing.median / (timing.bytes / bandwidth)
         result.timings["rgba8: copy floor"].bytes = moved
         kernel = result.timings["rgba8: kernel alone"].median
-        result.headline_ratio(f"fused rgba8 kernel / copy floor ({n}²)", result.timings["rgba8: kernel alone"].floor_ratio)
+        result.headline_ratio(
+            f"fused rgba8 kernel / copy floor ({n}²)", result.timings["rgba8: kernel alone"].floor_ratio
+        )
         result.headline_ratio("library (array → array) / copy floor", result.timings["rgba8: library"].floor_ratio)
         if native is not None:
-            result.headline_ratio("kernel / native C",
-                                  kernel / result.timings["rgba8: native C (gcc -O3, OpenMP)"].median)
+            result.headline_ratio(
+                "kernel / native C", kernel / result.timings["rgba8: native C (gcc -O3, OpenMP)"].median
+            )
         result.headline_ratio("OpenCV pipeline / kernel", result.timings["rgba8: OpenCV pipeline"].median / kernel)
         result.headline_ratio("NumPy reference / kernel", result.timings["rgba8: numpy reference"].median / kernel)
 
@@ -378,27 +438,62 @@ def run(session) -> harness.Result:
     for name, filter in filter_of.items():
         backend = name.rsplit(" ", 1)[-1] if name.endswith(("opencl", "numpy")) else "peers"
         error = summary[filter if backend != "peers" else name]["max"]
-        points.append({"label": name, "x": result.timings[name].per_second, "y": error, "group": backend,
-                       "default": name == f"{DEFAULT_FILTER} {'opencl' if session.queue is not None else 'numpy'}"})
+        points.append(
+            {
+                "label": name,
+                "x": result.timings[name].per_second,
+                "y": error,
+                "group": backend,
+                "default": name == f"{DEFAULT_FILTER} {'opencl' if session.queue is not None else 'numpy'}",
+            }
+        )
     n = result.figures["speed_size"]
-    result.charts.append(harness.tradeoff_chart(
-        "filters_speed_accuracy", f"Height → normal: speed against accuracy ({n}² float32 → float normals)",
-        "megapixels per second (median of the repeats)",
-        f"max angle to the exact normal, periods ≥ {SUMMARY_PERIOD} texels (°)", points, y_floor=1e-5,
-        note="spectral: exact for band-limited periodic fields (errors below 1e-5° drawn at 1e-5°)"))
+    result.charts.append(
+        harness.tradeoff_chart(
+            "filters_speed_accuracy",
+            f"Height → normal: speed against accuracy ({n}² float32 → float normals)",
+            "megapixels per second (median of the repeats)",
+            f"max angle to the exact normal, periods ≥ {SUMMARY_PERIOD} texels (°)",
+            points,
+            y_floor=1e-5,
+            note="spectral: exact for band-limited periodic fields (errors below 1e-5° drawn at 1e-5°)",
+        )
+    )
     frequencies = [1 / p for p in PERIODS]
     series = []
     for filter in FILTERS:
-        series.append({"label": f"{filter} measured", "x": frequencies, "style": "solid", "group": filter,
-                       "y": [max(row["max"], 1e-6) for row in result.figures["error_measured"][filter]]})
-        series.append({"label": f"{filter} theory", "x": frequencies, "style": "dashed", "group": filter,
-                       "y": [max(row["max"], 1e-6) for row in result.figures["error_theory"][filter]]})
-    result.charts.append(harness.curves_chart(
-        "filters_error_vs_frequency", "Each stencil's error against frequency: measured (solid) and its closed "
-        "form (dashed)", "frequency (cycles per texel)", "max angle to the exact normal (°)", series,
-        note="45°-steepest h = A sin(2πc/P) sin(2πr/P); theory: the stencil's response D(ω)·S(ω) on the exact gradient; "
-        "errors below 1e-6° (spectral: exact) drawn at 1e-6°"))
+        series.append(
+            {
+                "label": f"{filter} measured",
+                "x": frequencies,
+                "style": "solid",
+                "group": filter,
+                "y": [max(row["max"], 1e-6) for row in result.figures["error_measured"][filter]],
+            }
+        )
+        series.append(
+            {
+                "label": f"{filter} theory",
+                "x": frequencies,
+                "style": "dashed",
+                "group": filter,
+                "y": [max(row["max"], 1e-6) for row in result.figures["error_theory"][filter]],
+            }
+        )
+    result.charts.append(
+        harness.curves_chart(
+            "filters_error_vs_frequency",
+            "Each stencil's error against frequency: measured (solid) and its closed form (dashed)",
+            "frequency (cycles per texel)",
+            "max angle to the exact normal (°)",
+            series,
+            note="45°-steepest h = A sin(2πc/P) sin(2πr/P); theory: the stencil's response D(ω)·S(ω) on the exact gradient; "
+            "errors below 1e-6° (spectral: exact) drawn at 1e-6°",
+        )
+    )
     best = min(summary, key=lambda name: summary[name]["max"] if name in FILTERS and name != "spectral" else np.inf)
-    result.headline_ratio(f"max error of {DEFAULT_FILTER} for periods ≥ {SUMMARY_PERIOD}", summary[DEFAULT_FILTER]["max"], "°")
+    result.headline_ratio(
+        f"max error of {DEFAULT_FILTER} for periods ≥ {SUMMARY_PERIOD}", summary[DEFAULT_FILTER]["max"], "°"
+    )
     result.headline_ratio(f"most accurate finite difference: {best}", summary[best]["max"], "°")
     return result

@@ -57,8 +57,9 @@ def blend_fields(size):
     sine = np.linalg.norm(axis, axis=-1, keepdims=True)
     cosine = base[..., 2:3]
     k = axis / np.where(sine > 0, sine, 1)
-    rotated = (detail * cosine + np.cross(k, detail) * sine
-               + k * np.sum(k * detail, axis=-1, keepdims=True) * (1 - cosine))
+    rotated = (
+        detail * cosine + np.cross(k, detail) * sine + k * np.sum(k * detail, axis=-1, keepdims=True) * (1 - cosine)
+    )
     return base.astype(np.float32), detail.astype(np.float32), summed, rotated
 
 
@@ -81,41 +82,62 @@ def run(session) -> harness.Result:
     blend_errors = {}
     for method in BLEND_METHODS:
         got = nt.blend_normals(base, detail, method=method, **options(kinds[0]))
-        blend_errors[method] = dict(harness.error_stats(angle_degrees(got, summed)),
-                                    rnm_closed_form_max=float(angle_degrees(got, rotated).max()))
+        blend_errors[method] = dict(
+            harness.error_stats(angle_degrees(got, summed)),
+            rnm_closed_form_max=float(angle_degrees(got, rotated).max()),
+        )
     session.tick()
     result.figures["blend_angle_to_summed_heights"] = blend_errors
     contenders = {}
     for method in BLEND_METHODS:
         for kind in kinds:
-            contenders[f"blend {method} {kind}"] = (
-                lambda m=method, o=options(kind): nt.blend_normals(base, detail, method=m, **o))
+            contenders[f"blend {method} {kind}"] = lambda m=method, o=options(kind): nt.blend_normals(
+                base, detail, method=m, **o
+            )
 
     # --- normal → height ----------------------------------------------------------------------
     rows, cols = np.mgrid[0:size, 0:size].astype(np.float64)
     amplitude, strength = 0.05 * size / 16, 4.0
     w = 2 * np.pi * 3 / size
     sine = amplitude * np.sin(w * cols) * np.cos(2 * w * rows)
-    sine_normals = _unit(np.stack([-strength * amplitude * w * np.cos(w * cols) * np.cos(2 * w * rows),
-                                   -strength * amplitude * 2 * w * np.sin(w * cols) * np.sin(2 * w * rows),
-                                   np.ones_like(sine)], -1)).astype(np.float32)
+    sine_normals = _unit(
+        np.stack(
+            [
+                -strength * amplitude * w * np.cos(w * cols) * np.cos(2 * w * rows),
+                -strength * amplitude * 2 * w * np.sin(w * cols) * np.sin(2 * w * rows),
+                np.ones_like(sine),
+            ],
+            -1,
+        )
+    ).astype(np.float32)
     wc = np.pi * 5 / size
     cosine = amplitude * np.cos(wc * (cols + 0.5)) * np.cos(wc * (rows + 0.5))
-    cosine_normals = _unit(np.stack([-strength * -amplitude * wc * np.sin(wc * (cols + 0.5)) * np.cos(wc * (rows + 0.5)),
-                                     strength * -amplitude * wc * np.cos(wc * (cols + 0.5)) * np.sin(wc * (rows + 0.5)),
-                                     np.ones_like(cosine)], -1)).astype(np.float32)
-    sobel_normals = nt.height_to_normal(sine.astype(np.float32), strength=strength, filter="sobel3", border="wrap",
-                                        backend="numpy")
-    cases = {"ideal, wrap": (sine_normals, None, "wrap", sine), "ideal, reflect": (cosine_normals, None, "reflect", cosine),
-             "sobel3, wrap": (sobel_normals, "sobel3", "wrap", sine)}
+    cosine_normals = _unit(
+        np.stack(
+            [
+                -strength * -amplitude * wc * np.sin(wc * (cols + 0.5)) * np.cos(wc * (rows + 0.5)),
+                strength * -amplitude * wc * np.cos(wc * (cols + 0.5)) * np.sin(wc * (rows + 0.5)),
+                np.ones_like(cosine),
+            ],
+            -1,
+        )
+    ).astype(np.float32)
+    sobel_normals = nt.height_to_normal(
+        sine.astype(np.float32), strength=strength, filter="sobel3", border="wrap", backend="numpy"
+    )
+    cases = {
+        "ideal, wrap": (sine_normals, None, "wrap", sine),
+        "ideal, reflect": (cosine_normals, None, "reflect", cosine),
+        "sobel3, wrap": (sobel_normals, "sobel3", "wrap", sine),
+    }
     integrate_errors = {}
     for case, (normals, filter, border, truth) in cases.items():
         for kind in kinds:
             got = nt.normal_to_height(normals, strength=strength, filter=filter, border=border, **options(kind))
             integrate_errors[f"{case} {kind}"] = float(np.abs(got - (truth - truth.mean())).max() / amplitude)
-            contenders[f"normal2height {case} {kind}"] = (
-                lambda n=normals, f=filter, b=border, o=options(kind): nt.normal_to_height(
-                    n, strength=strength, filter=f, border=b, **o))
+            contenders[f"normal2height {case} {kind}"] = lambda n=normals, f=filter, b=border, o=options(kind): (
+                nt.normal_to_height(n, strength=strength, filter=f, border=b, **o)
+            )
     session.tick()
     result.figures["normal2height_max_error_over_amplitude"] = integrate_errors
 
@@ -171,7 +193,9 @@ def run(session) -> harness.Result:
         if peer:
             contenders["blend rnm file → file (Filament normal-blending, peer)"] = lambda: subprocess.run(
                 [peer, str(folder / "base.png"), str(folder / "detail.png"), str(folder / "peer.png")],
-                check=True, capture_output=True)
+                check=True,
+                capture_output=True,
+            )
         else:
             result.skipped["filament normal-blending"] = "not installed (apt-get install libfilament-tools)"
         seconds = harness.interleaved(contenders, repeats=session.pick(3, 5), step=session.tick)
@@ -179,42 +203,92 @@ def run(session) -> harness.Result:
             from normaltools.inspect import srgb_to_linear
 
             # normal-blending writes its PNG through linear → sRGB: undone before comparing
-            peer_out = nt.decode_normals(srgb_to_linear(nt.read_image(folder / "peer.png")[:, :, :3].astype(np.float32) / 255))
+            peer_out = nt.decode_normals(
+                srgb_to_linear(nt.read_image(folder / "peer.png")[:, :, :3].astype(np.float32) / 255)
+            )
             ours_out = nt.decode_normals(nt.read_image(folder / "ours.png"))
             result.figures["peer_blend"] = {
                 "angle_to_summed_heights": harness.error_stats(angle_degrees(peer_out, summed)),
                 "ours_8bit_angle_to_summed_heights": harness.error_stats(angle_degrees(ours_out, summed)),
-                "agreement_with_ours": harness.error_stats(angle_degrees(peer_out, ours_out))}
+                "agreement_with_ours": harness.error_stats(angle_degrees(peer_out, ours_out)),
+            }
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     result.add_timings(seconds, work=megapixels, unit="Mpx")
 
     backend = kinds[0]
-    points = [{"label": f"{method} {kind}", "x": result.timings[f"blend {method} {kind}"].per_second,
-               "y": blend_errors[method]["max"], "group": method,
-               "default": method == DEFAULT_BLEND and kind == backend} for method in BLEND_METHODS for kind in kinds]
-    result.charts.append(harness.tradeoff_chart(
-        "normalmaps_blend", f"Blending: max angle to the summed-heights normal against throughput ({size}²)",
-        "megapixels per second (median)", "max angle to normalize(−(p₁+p₂), −(q₁+q₂), 1) (°)", points,
-        y_floor=1e-4, note="errors against the partial-derivative closed form; RNM matches its own (rotation) closed form"))
-    points = [{"label": name, "x": result.timings[f"normal2height {name}"].per_second, "y": error,
-               "group": name.rsplit(" ", 1)[0], "default": name == f"ideal, wrap {backend}"}
-              for name, error in integrate_errors.items()]
-    result.charts.append(harness.tradeoff_chart(
-        "normalmaps_normal2height", f"Normal → height: height error against throughput ({size}²)",
-        "megapixels per second (median)", "max |h − h_exact| / amplitude", points, y_floor=1e-9))
-    points = [{"label": name.replace("curvature ", ""), "x": result.timings[name].per_second, "y": error,
-               "group": name.rsplit(" ", 1)[1], "default": name == f"curvature σ=1 {backend}"}
-              for name, error in curvature_errors.items()]
-    result.charts.append(harness.tradeoff_chart(
-        "normalmaps_curvature", f"Curvature of a sphere cap (R = {radius:.0f} texels): error against throughput ({size}²)",
-        "megapixels per second (median)", "max |κ·R − 1| inside the cap", points, y_floor=1e-7))
+    points = [
+        {
+            "label": f"{method} {kind}",
+            "x": result.timings[f"blend {method} {kind}"].per_second,
+            "y": blend_errors[method]["max"],
+            "group": method,
+            "default": method == DEFAULT_BLEND and kind == backend,
+        }
+        for method in BLEND_METHODS
+        for kind in kinds
+    ]
+    result.charts.append(
+        harness.tradeoff_chart(
+            "normalmaps_blend",
+            f"Blending: max angle to the summed-heights normal against throughput ({size}²)",
+            "megapixels per second (median)",
+            "max angle to normalize(−(p₁+p₂), −(q₁+q₂), 1) (°)",
+            points,
+            y_floor=1e-4,
+            note="errors against the partial-derivative closed form; RNM matches its own (rotation) closed form",
+        )
+    )
+    points = [
+        {
+            "label": name,
+            "x": result.timings[f"normal2height {name}"].per_second,
+            "y": error,
+            "group": name.rsplit(" ", 1)[0],
+            "default": name == f"ideal, wrap {backend}",
+        }
+        for name, error in integrate_errors.items()
+    ]
+    result.charts.append(
+        harness.tradeoff_chart(
+            "normalmaps_normal2height",
+            f"Normal → height: height error against throughput ({size}²)",
+            "megapixels per second (median)",
+            "max |h − h_exact| / amplitude",
+            points,
+            y_floor=1e-9,
+        )
+    )
+    points = [
+        {
+            "label": name.replace("curvature ", ""),
+            "x": result.timings[name].per_second,
+            "y": error,
+            "group": name.rsplit(" ", 1)[1],
+            "default": name == f"curvature σ=1 {backend}",
+        }
+        for name, error in curvature_errors.items()
+    ]
+    result.charts.append(
+        harness.tradeoff_chart(
+            "normalmaps_curvature",
+            f"Curvature of a sphere cap (R = {radius:.0f} texels): error against throughput ({size}²)",
+            "megapixels per second (median)",
+            "max |κ·R − 1| inside the cap",
+            points,
+            y_floor=1e-7,
+        )
+    )
     if queue is not None:
         for what in ("blend rnm", "curvature σ=1", "inspect", "normal2height ideal, wrap"):
-            result.headline_ratio(f"{what}: NumPy / OpenCL time",
-                                  result.timings[f"{what} numpy"].median / result.timings[f"{what} opencl"].median)
+            result.headline_ratio(
+                f"{what}: NumPy / OpenCL time",
+                result.timings[f"{what} numpy"].median / result.timings[f"{what} opencl"].median,
+            )
     if peer:
-        result.headline_ratio("blend file → file: Filament normal-blending / normaltools time",
-                              result.timings["blend rnm file → file (Filament normal-blending, peer)"].median
-                              / result.timings["blend rnm file → file (normaltools)"].median)
+        result.headline_ratio(
+            "blend file → file: Filament normal-blending / normaltools time",
+            result.timings["blend rnm file → file (Filament normal-blending, peer)"].median
+            / result.timings["blend rnm file → file (normaltools)"].median,
+        )
     return result

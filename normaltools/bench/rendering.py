@@ -35,8 +35,8 @@ IN_FULL_RUN = True
 
 def run(session) -> harness.Result:
     from normaltools import raycast
-    from normaltools.reference import raycast as reference_raycast
     from normaltools.frames import Mesh
+    from normaltools.reference import raycast as reference_raycast
     from normaltools.render import brick_normal_map, render, torus_scene
     from normaltools.render.scenes import torus_camera
     from normaltools.shading import interpolate_surface, shade
@@ -65,9 +65,11 @@ def run(session) -> harness.Result:
     reference = reference_raycast.cast_nearest(corners, origins[sample], directions[sample])
     reference_hit = np.asarray(reference[0]) >= 0  # (t, triangle, barycentric): t = −1 on a miss
     hits = raycast.cast(lbvh, origins, directions, queue=queue)
-    accuracy = {"lbvh": float(np.mean(hits.hit[sample] != reference_hit)),
-                "sah": float(np.mean(raycast.cast(sah, origins, directions, queue=queue).hit[sample] != reference_hit)),
-                "reference": 0.0}
+    accuracy = {
+        "lbvh": float(np.mean(hits.hit[sample] != reference_hit)),
+        "sah": float(np.mean(raycast.cast(sah, origins, directions, queue=queue).hit[sample] != reference_hit)),
+        "reference": 0.0,
+    }
     camera_hits = raycast.cast_camera(scene.bvh(queue=queue), camera, queue=queue)
     accuracy["cast_camera"] = float(np.mean(camera_hits.hit.reshape(-1)[sample] != reference_hit))
 
@@ -89,15 +91,22 @@ def run(session) -> harness.Result:
         "primary rays lbvh": lambda: raycast.cast(lbvh, origins, directions, queue=queue),
         "primary rays sah": lambda: raycast.cast(sah, origins, directions, queue=queue),
         "primary rays NumPy reference (sample)": lambda: reference_raycast.cast_nearest(
-            corners, origins[sample], directions[sample]),
+            corners, origins[sample], directions[sample]
+        ),
         "shading (interpolate + shade) opencl": lambda: shade(
-            interpolate_surface(mesh, hits, queue=queue), eye=camera.eye, light=scene.light,
-            normal_map=scene.normal_map, queue=queue),
-        "shade NumPy reference (sample)": lambda: shade(part, eye=camera.eye, light=scene.light,
-                                                        normal_map=scene.normal_map, backend="numpy"),
+            interpolate_surface(mesh, hits, queue=queue),
+            eye=camera.eye,
+            light=scene.light,
+            normal_map=scene.normal_map,
+            queue=queue,
+        ),
+        "shade NumPy reference (sample)": lambda: shade(
+            part, eye=camera.eye, light=scene.light, normal_map=scene.normal_map, backend="numpy"
+        ),
         "shadow rays lbvh": lambda: raycast.occluded(lbvh, shadow_origins, towards, tmin=1e-6, tmax=1.0, queue=queue),
-        "primary rays lbvh cast_camera (rays made in the kernel)":
-            lambda: raycast.cast_camera(scene.bvh(queue=queue), camera, queue=queue),
+        "primary rays lbvh cast_camera (rays made in the kernel)": lambda: raycast.cast_camera(
+            scene.bvh(queue=queue), camera, queue=queue
+        ),
         "frame (render, no shadows)": lambda: render(scene, queue=queue),
         "frame step by step (render resident=False, no shadows)": lambda: render(scene, resident=False, queue=queue),
     }
@@ -122,7 +131,8 @@ def run(session) -> harness.Result:
         contenders["BVH build Embree (peer)"] = embree_build
         contenders["primary rays Embree (peer)"] = lambda: embree.run(origins, directions, output=1)
         contenders["shadow rays Embree (peer)"] = lambda: embree.run(
-            shadow_origins, towards, dists=np.ones(len(towards), np.float32), query="OCCLUDED")
+            shadow_origins, towards, dists=np.ones(len(towards), np.float32), query="OCCLUDED"
+        )
         work["BVH build Embree (peer)"] = mesh.triangle_count / 1e6
         work["primary rays Embree (peer)"] = count / 1e6
         work["shadow rays Embree (peer)"] = len(shadow_origins) / 1e6
@@ -132,48 +142,108 @@ def run(session) -> harness.Result:
     seconds = harness.interleaved(contenders, repeats=session.pick(3, 5), step=session.tick)
 
     def unit(name):
-        return "M triangles" if name.startswith("BVH") else "M pixels" if name.startswith(("shad", "frame")) \
-            and not name.startswith("shadow") else "M rays"
+        return (
+            "M triangles"
+            if name.startswith("BVH")
+            else "M pixels"
+            if name.startswith(("shad", "frame")) and not name.startswith("shadow")
+            else "M rays"
+        )
 
     for kind in ("M triangles", "M pixels", "M rays"):
-        result.add_timings({name: samples for name, samples in seconds.items() if unit(name) == kind},
-                           work=work, unit=kind)
-    result.figures["scene"] = {"size": size, "triangles": mesh.triangle_count, "rays": count,
-                               "reference_sample": len(sample), "shading_sample": len(picked)}
+        result.add_timings(
+            {name: samples for name, samples in seconds.items() if unit(name) == kind}, work=work, unit=kind
+        )
+    result.figures["scene"] = {
+        "size": size,
+        "triangles": mesh.triangle_count,
+        "rays": count,
+        "reference_sample": len(sample),
+        "shading_sample": len(picked),
+    }
     result.figures["hit_miss_disagreement_with_reference"] = accuracy
 
-    labels = {"lbvh": "primary rays lbvh", "sah": "primary rays sah", "embree": "primary rays Embree (peer)",
-              "cast_camera": "primary rays lbvh cast_camera (rays made in the kernel)",
-              "reference": "primary rays NumPy reference (sample)"}
-    points = [{"label": name, "x": result.timings[labels[name]].per_second, "y": accuracy[name],
-               "group": "peer" if name == "embree" else name, "default": name == "lbvh", "on_front": name != "reference"}
-              for name in accuracy if labels[name] in result.timings]
-    result.charts.append(harness.tradeoff_chart(
-        "rendering_primary_rays", f"Primary rays ({size}², {mesh.triangle_count:,} triangles): hit/miss disagreement "
-        "with the float64 brute force against rays per second", "million rays per second (median)",
-        "fraction of sampled rays disagreeing with the reference", points, y_floor=1e-4,
-        note=f"{len(sample)} sampled rays; 0 drawn at the floor; ★ LBVH, the default"))
+    labels = {
+        "lbvh": "primary rays lbvh",
+        "sah": "primary rays sah",
+        "embree": "primary rays Embree (peer)",
+        "cast_camera": "primary rays lbvh cast_camera (rays made in the kernel)",
+        "reference": "primary rays NumPy reference (sample)",
+    }
+    points = [
+        {
+            "label": name,
+            "x": result.timings[labels[name]].per_second,
+            "y": accuracy[name],
+            "group": "peer" if name == "embree" else name,
+            "default": name == "lbvh",
+            "on_front": name != "reference",
+        }
+        for name in accuracy
+        if labels[name] in result.timings
+    ]
+    result.charts.append(
+        harness.tradeoff_chart(
+            "rendering_primary_rays",
+            f"Primary rays ({size}², {mesh.triangle_count:,} triangles): hit/miss disagreement "
+            "with the float64 brute force against rays per second",
+            "million rays per second (median)",
+            "fraction of sampled rays disagreeing with the reference",
+            points,
+            y_floor=1e-4,
+            note=f"{len(sample)} sampled rays; 0 drawn at the floor; ★ LBVH, the default",
+        )
+    )
     shading_points = [
-        {"label": "interpolate + shade (OpenCL)", "x": result.timings["shading (interpolate + shade) opencl"].per_second,
-         "y": max(result.figures["shading_max_difference_from_reference"], 1e-8), "group": "opencl", "default": True},
-        {"label": "shade (NumPy reference)", "x": result.timings["shade NumPy reference (sample)"].per_second,
-         "y": 1e-8, "group": "numpy", "on_front": False}]
-    result.charts.append(harness.tradeoff_chart(
-        "rendering_shading", "Shading: largest colour difference from the NumPy reference against pixels per second",
-        "million pixels per second (median)", "max |colour − reference|", shading_points, y_floor=1e-8,
-        note="the reference is the truth here (drawn at the floor)"))
+        {
+            "label": "interpolate + shade (OpenCL)",
+            "x": result.timings["shading (interpolate + shade) opencl"].per_second,
+            "y": max(result.figures["shading_max_difference_from_reference"], 1e-8),
+            "group": "opencl",
+            "default": True,
+        },
+        {
+            "label": "shade (NumPy reference)",
+            "x": result.timings["shade NumPy reference (sample)"].per_second,
+            "y": 1e-8,
+            "group": "numpy",
+            "on_front": False,
+        },
+    ]
+    result.charts.append(
+        harness.tradeoff_chart(
+            "rendering_shading",
+            "Shading: largest colour difference from the NumPy reference against pixels per second",
+            "million pixels per second (median)",
+            "max |colour − reference|",
+            shading_points,
+            y_floor=1e-8,
+            note="the reference is the truth here (drawn at the floor)",
+        )
+    )
     if "primary rays Embree (peer)" in result.timings:
-        result.headline_ratio("primary rays: ours (LBVH) / Embree rate",
-                              result.timings["primary rays Embree (peer)"].median / result.timings["primary rays lbvh"].median)
-        result.headline_ratio("primary rays: ours (cast_camera, LBVH) / Embree rate",
-                              result.timings["primary rays Embree (peer)"].median
-                              / result.timings["primary rays lbvh cast_camera (rays made in the kernel)"].median)
-        result.headline_ratio("shadow rays: ours / Embree rate",
-                              result.timings["shadow rays Embree (peer)"].median / result.timings["shadow rays lbvh"].median)
+        result.headline_ratio(
+            "primary rays: ours (LBVH) / Embree rate",
+            result.timings["primary rays Embree (peer)"].median / result.timings["primary rays lbvh"].median,
+        )
+        result.headline_ratio(
+            "primary rays: ours (cast_camera, LBVH) / Embree rate",
+            result.timings["primary rays Embree (peer)"].median
+            / result.timings["primary rays lbvh cast_camera (rays made in the kernel)"].median,
+        )
+        result.headline_ratio(
+            "shadow rays: ours / Embree rate",
+            result.timings["shadow rays Embree (peer)"].median / result.timings["shadow rays lbvh"].median,
+        )
     result.headline_ratio("frame time", result.timings["frame (render, no shadows)"].median * 1e3, "ms")
-    result.headline_ratio("frame time, step by step (resident=False)",
-                          result.timings["frame step by step (render resident=False, no shadows)"].median * 1e3, "ms")
-    result.headline_ratio("frame: device-resident / step-by-step time",
-                          result.timings["frame (render, no shadows)"].median
-                          / result.timings["frame step by step (render resident=False, no shadows)"].median)
+    result.headline_ratio(
+        "frame time, step by step (resident=False)",
+        result.timings["frame step by step (render resident=False, no shadows)"].median * 1e3,
+        "ms",
+    )
+    result.headline_ratio(
+        "frame: device-resident / step-by-step time",
+        result.timings["frame (render, no shadows)"].median
+        / result.timings["frame step by step (render resident=False, no shadows)"].median,
+    )
     return result

@@ -104,16 +104,19 @@ def library(session, result):
     contenders = {
         "library: kernel alone": kernel_alone(heights, queue, 8.0),
         "library: height_to_normal_map": lambda: nt.height_to_normal_map(heights, alpha=True, queue=queue),
-        "library: height_to_normal_map(out=)": lambda: nt.height_to_normal_map(heights, alpha=True, queue=queue,
-                                                                                out=out),
+        "library: height_to_normal_map(out=)": lambda: nt.height_to_normal_map(
+            heights, alpha=True, queue=queue, out=out
+        ),
     }
-    result.add_timings(harness.interleaved(contenders, repeats=_repeats(session), step=session.tick),
-                       work=n * n / 1e6, unit="Mpx")
+    result.add_timings(
+        harness.interleaved(contenders, repeats=_repeats(session), step=session.tick), work=n * n / 1e6, unit="Mpx"
+    )
     result.figures["library"] = {"size": n}
     kernel = result.timings["library: kernel alone"].median
     for name in ("height_to_normal_map", "height_to_normal_map(out=)"):
-        result.headline_ratio(f"{name} / the kernel alone ({n}² float32 → RGBA8)",
-                              result.timings[f"library: {name}"].median / kernel)
+        result.headline_ratio(
+            f"{name} / the kernel alone ({n}² float32 → RGBA8)", result.timings[f"library: {name}"].median / kernel
+        )
 
 
 def batch(session, result):
@@ -139,19 +142,27 @@ def batch(session, result):
         commands = {
             "batch: --jobs 1": [*command, "--jobs", "1"],
             "batch: --jobs 2": [*command, "--jobs", "2"],
-            "batch: xargs -P2": ["sh", "-c", f"printf '%s\\n' {' '.join(files)} | xargs -P2 -n1 {tool} height2normal "
-                                 f"-q --out-dir {out}"],
+            "batch: xargs -P2": [
+                "sh",
+                "-c",
+                f"printf '%s\\n' {' '.join(files)} | xargs -P2 -n1 {tool} height2normal -q --out-dir {out}",
+            ],
             "batch: --jobs 2 --png-level 1": [*command, "--jobs", "2", "--png-level", "1"],
         }
         contenders, usage = process_contenders(commands)
-        result.add_timings(harness.interleaved(contenders, repeats=_repeats(session), warmup=0, step=session.tick),
-                           work=count * n * n / 1e6, unit="Mpx")
+        result.add_timings(
+            harness.interleaved(contenders, repeats=_repeats(session), warmup=0, step=session.tick),
+            work=count * n * n / 1e6,
+            unit="Mpx",
+        )
         result.figures["batch"] = {"files": count, "size": n, "processes": usage}
         single = result.timings["batch: --jobs 1"].median
         for name in commands:
             if name != "batch: --jobs 1":
-                result.headline_ratio(f"{name[7:]} throughput / --jobs 1's ({count} × {n}² 16-bit PNG)",
-                                      single / result.timings[name].median)
+                result.headline_ratio(
+                    f"{name[7:]} throughput / --jobs 1's ({count} × {n}² 16-bit PNG)",
+                    single / result.timings[name].median,
+                )
     finally:
         shutil.rmtree(folder, ignore_errors=True)
 
@@ -178,12 +189,15 @@ def _png_maps(n, result):
     brick sample's normal map as ``normaltools height2normal samples/brick.png`` writes it."""
     from normaltools import height_to_normal_map, read_image
 
-    maps = {"grainy": height_to_normal_map(relief(n, n, np.random.default_rng(3))),
-            "smooth": height_to_normal_map(relief(n, n, None, noise=0))}
+    maps = {
+        "grainy": height_to_normal_map(relief(n, n, np.random.default_rng(3))),
+        "smooth": height_to_normal_map(relief(n, n, None, noise=0)),
+    }
     brick, tool = Path(__file__).parents[2] / "samples" / "brick.png", normaltools_script()
     if not brick.exists() or tool is None:
-        result.skipped["png: brick map"] = ("samples/brick.png or the normaltools script is not here "
-                                            "(a source checkout has them)")
+        result.skipped["png: brick map"] = (
+            "samples/brick.png or the normaltools script is not here (a source checkout has them)"
+        )
         return maps
     folder = Path(tempfile.mkdtemp(prefix="normaltools-scale-brick-"))
     try:
@@ -205,6 +219,7 @@ def _png_contenders(folder, result):
         def run(pixels):
             _oiio_png(target, pixels, level, filter_code)
             return target.read_bytes()
+
         return run
 
     def ours(level, threads=None):
@@ -213,6 +228,7 @@ def _png_contenders(folder, result):
                 return b"".join(png.png_chunks(pixels, level=level))
             with png.deflate_threads(threads):
                 return b"".join(png.png_chunks(pixels, level=level))
+
         return run
 
     cores = len(os.sched_getaffinity(0))
@@ -220,13 +236,24 @@ def _png_contenders(folder, result):
     try:
         import OpenImageIO  # noqa: F401
 
-        contenders.update({BASE_PNG: oiio(4, 128), "OpenImageIO level 1 Paeth": oiio(1, 128),
-                           "OpenImageIO level 6 adaptive": oiio(6, 0)})
+        contenders.update(
+            {
+                BASE_PNG: oiio(4, 128),
+                "OpenImageIO level 1 Paeth": oiio(1, 128),
+                "OpenImageIO level 6 adaptive": oiio(6, 0),
+            }
+        )
     except ImportError:
         result.skipped["png: OpenImageIO"] = "OpenImageIO is not installed (pip install OpenImageIO)"
-    contenders.update({f"normaltools level 4 (default), {cores} threads": ours(4),
-                       "normaltools level 4, 1 thread": ours(4, 1), "normaltools level 1": ours(1),
-                       "normaltools level 2": ours(2), "normaltools level 9": ours(9)})
+    contenders.update(
+        {
+            f"normaltools level 4 (default), {cores} threads": ours(4),
+            "normaltools level 4, 1 thread": ours(4, 1),
+            "normaltools level 1": ours(1),
+            "normaltools level 2": ours(2),
+            "normaltools level 9": ours(9),
+        }
+    )
     try:
         import deflate  # pyright: ignore[reportMissingImports] (an optional peer, in no extra)
 
@@ -239,8 +266,13 @@ def _png_contenders(folder, result):
                 raw[0, 1:] = rows[0]
                 np.subtract(rows[1:], rows[:-1], out=raw[1:, 1:])
                 header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
-                return (png.SIGNATURE + png.chunk(b"IHDR", header)
-                        + png.chunk(b"IDAT", deflate.zlib_compress(raw.tobytes(), level)) + png.chunk(b"IEND", b""))
+                return (
+                    png.SIGNATURE
+                    + png.chunk(b"IHDR", header)
+                    + png.chunk(b"IDAT", deflate.zlib_compress(raw.tobytes(), level))
+                    + png.chunk(b"IEND", b"")
+                )
+
             return run
 
         contenders["libdeflate level 1, Up filter"] = libdeflate_up(1)
@@ -257,7 +289,8 @@ def _png_contenders(folder, result):
         import cv2
 
         contenders["OpenCV level 4"] = lambda pixels: cv2.imencode(
-            ".png", pixels[:, :, ::-1], [cv2.IMWRITE_PNG_COMPRESSION, 4])[1].tobytes()
+            ".png", pixels[:, :, ::-1], [cv2.IMWRITE_PNG_COMPRESSION, 4]
+        )[1].tobytes()
     except ImportError:
         result.skipped["png: OpenCV"] = "OpenCV is not installed"
     return contenders
@@ -295,8 +328,10 @@ def png_writers(session, result):
                 cores = len(os.sched_getaffinity(0))
                 ours = f"normaltools level 4 (default), {cores} threads"
                 base = result.timings[f"png {map_name}: {BASE_PNG}"].median
-                result.headline_ratio(f"png {map_name}: {ours} time / {BASE_PNG}'s",
-                                      result.timings[f"png {map_name}: {ours}"].median / base)
+                result.headline_ratio(
+                    f"png {map_name}: {ours} time / {BASE_PNG}'s",
+                    result.timings[f"png {map_name}: {ours}"].median / base,
+                )
                 result.headline_ratio(f"png {map_name}: {ours} size / {BASE_PNG}'s", sizes[ours] / sizes[BASE_PNG])
     finally:
         shutil.rmtree(folder, ignore_errors=True)
@@ -331,9 +366,13 @@ def stream(session, result):
             if not (keep and path.exists()):  # folder= keeps them for the next run
                 write_bands(path, bands(), width=n, height=n, channels=1, dtype=np.uint16)
         figures = result.figures["stream"] = {
-            "size": n, "png_level": level, "inputs_written_s": time.perf_counter() - started,
-            "input_bytes": {name: path.stat().st_size for name, path in sources.items()}, "processes": {},
-            "output_bytes": {}}
+            "size": n,
+            "png_level": level,
+            "inputs_written_s": time.perf_counter() - started,
+            "input_bytes": {name: path.stat().st_size for name, path in sources.items()},
+            "processes": {},
+            "output_bytes": {},
+        }
         runs = {
             "stream: TIFF → 8-bit PNG, wrap": [str(sources["tif"]), "--border", "wrap"],
             "stream: PNG → 8-bit PNG, clamp (one decoding pass)": [str(sources["png"]), "--border", "clamp"],
@@ -344,10 +383,25 @@ def stream(session, result):
             runs = dict(list(runs.items())[:3])
         out = folder / "n.png"
         for name, arguments in runs.items():
-            contenders, usage = process_contenders({name: [tool, "height2normal", arguments[0], str(out), *arguments[1:],
-                                                           "--overwrite", "-q", "--stream", "--png-level", str(level)]})
-            result.add_timings(harness.interleaved(contenders, repeats=1, warmup=0, step=session.tick),
-                               work=n * n / 1e6, unit="Mpx")
+            contenders, usage = process_contenders(
+                {
+                    name: [
+                        tool,
+                        "height2normal",
+                        arguments[0],
+                        str(out),
+                        *arguments[1:],
+                        "--overwrite",
+                        "-q",
+                        "--stream",
+                        "--png-level",
+                        str(level),
+                    ]
+                }
+            )
+            result.add_timings(
+                harness.interleaved(contenders, repeats=1, warmup=0, step=session.tick), work=n * n / 1e6, unit="Mpx"
+            )
             figures["processes"].update(usage)
             figures["output_bytes"][name] = out.stat().st_size
             out.unlink()

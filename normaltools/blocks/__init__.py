@@ -9,10 +9,36 @@ BC3n, BC1; BC7, EAC RG11 and ASTC 4×4 through maintained libraries, the ``[form
 """
 
 from .encoder import QUALITIES, block_grid
-from .textures import (BLOCK_FORMATS, NORMAL_FORMATS, SCALAR_FORMATS, TEXTURE_FORMATS, Texture, TextureFormat,
-                       block_format, decode_blocks, decode_texture, encode_blocks, encode_mip_chain, encode_texture,
-                       texture_format)
+from .textures import (
+    BLOCK_FORMATS,
+    NORMAL_FORMATS,
+    SCALAR_FORMATS,
+    TEXTURE_FORMATS,
+    Texture,
+    TextureFormat,
+    block_format,
+    decode_blocks,
+    decode_texture,
+    encode_blocks,
+    encode_mip_chain,
+    encode_texture,
+    texture_format,
+)
 
-__all__ = ["BLOCK_FORMATS", "NORMAL_FORMATS", "QUALITIES", "SCALAR_FORMATS", "TEXTURE_FORMATS", "Texture",
-           "TextureFormat", "block_format", "block_grid", "decode_blocks", "decode_texture", "encode_blocks",
-           "encode_mip_chain", "encode_texture", "texture_format"]
+__all__ = [
+    "BLOCK_FORMATS",
+    "NORMAL_FORMATS",
+    "QUALITIES",
+    "SCALAR_FORMATS",
+    "TEXTURE_FORMATS",
+    "Texture",
+    "TextureFormat",
+    "block_format",
+    "block_grid",
+    "decode_blocks",
+    "decode_texture",
+    "encode_blocks",
+    "encode_mip_chain",
+    "encode_texture",
+    "texture_format",
+]

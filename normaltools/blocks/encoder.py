@@ -39,8 +39,11 @@ QUALITIES = {
     "normal": "endpoints searched within ±2 codes of the range; indices chosen jointly for the angle",
     "best": "±4 codes, then descent on the rebuilt normal's error; minutes at 4096² on 2 cores",
 }
-_KERNEL_QUALITY = {"fast": {"RADIUS": 0}, "normal": {"RADIUS": 2, "JOINT": None},
-                   "best": {"RADIUS": 4, "JOINT": None, "DESCENT": None}}
+_KERNEL_QUALITY = {
+    "fast": {"RADIUS": 0},
+    "normal": {"RADIUS": 2, "JOINT": None},
+    "best": {"RADIUS": 4, "JOINT": None, "DESCENT": None},
+}
 #: The kernel's signedness per variant: UNORM, SNORM.
 _SIGNEDNESS = (False, True)
 
@@ -95,8 +98,14 @@ def encode_bc5(normals, *, signed: bool, quality: str = "normal", backend=None, 
 
         return reference.encode_two_channel(normals, format=format, quality=quality)
 
-    return runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: _opencl_encode(
-        queue, "encode_bc5", normals.reshape(-1), normals.shape[:2], 16, signed, quality))
+    return runtime.dispatch(
+        backend,
+        queue,
+        numpy=numpy,
+        opencl=lambda queue: _opencl_encode(
+            queue, "encode_bc5", normals.reshape(-1), normals.shape[:2], 16, signed, quality
+        ),
+    )
 
 
 def encode_bc4(values, *, signed: bool, quality: str = "normal", backend=None, queue=None) -> np.ndarray:
@@ -109,8 +118,14 @@ def encode_bc4(values, *, signed: bool, quality: str = "normal", backend=None, q
 
         return reference.encode_bc4(values, signed=signed, quality=quality)
 
-    return runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: _opencl_encode(
-        queue, "encode_bc4", values.reshape(-1), values.shape[:2], 8, signed, quality))
+    return runtime.dispatch(
+        backend,
+        queue,
+        numpy=numpy,
+        opencl=lambda queue: _opencl_encode(
+            queue, "encode_bc4", values.reshape(-1), values.shape[:2], 8, signed, quality
+        ),
+    )
 
 
 def encode_bc3n(normals, *, quality: str = "normal", backend=None, queue=None) -> np.ndarray:

@@ -28,8 +28,11 @@ __all__ = [
 
 #: The optional packages each format needs, and the extra that installs them.
 EXTRA = "formats"
-NEEDS = {"bc7": ("etcpak", "texture2ddecoder"), "eac-rg11": ("etcpak", "texture2ddecoder"),
-         "astc4x4": ("astc_encoder", "texture2ddecoder")}
+NEEDS = {
+    "bc7": ("etcpak", "texture2ddecoder"),
+    "eac-rg11": ("etcpak", "texture2ddecoder"),
+    "astc4x4": ("astc_encoder", "texture2ddecoder"),
+}
 _ASTC_PRESETS = {"fast": "FAST", "normal": "MEDIUM", "best": "THOROUGH"}
 
 
@@ -45,7 +48,8 @@ def _module(name, format):
     except ImportError:
         package = {"astc_encoder": "astc-encoder-py"}.get(name, name)
         raise FormatUnavailableError(
-            f"{format} needs the optional package {package}: pip install 'normaltools[{EXTRA}]'") from None
+            f"{format} needs the optional package {package}: pip install 'normaltools[{EXTRA}]'"
+        ) from None
 
 
 def _padded_unorm8(channels):
@@ -80,8 +84,9 @@ def encode(normals, *, format, quality="normal"):
         preset = getattr(astc.ASTCQualityPreset, _ASTC_PRESETS[quality])
         config = astc.ASTCConfig(astc.ASTCProfile.LDR, 4, 4, 1, preset, astc.ASTCConfigFlags.MAP_NORMAL)
         context = astc.ASTCContext(config)
-        data = context.compress(astc.ASTCImage(astc.ASTCType.U8, width, height, 1, image.tobytes()),
-                                astc.ASTCSwizzle.from_str("RRRG"))
+        data = context.compress(
+            astc.ASTCImage(astc.ASTCType.U8, width, height, 1, image.tobytes()), astc.ASTCSwizzle.from_str("RRRG")
+        )
     else:
         raise ValueError(format)
     return np.frombuffer(data, dtype=np.uint8).reshape(rows, columns, 16).copy()

@@ -15,9 +15,10 @@ averaged. A ``Texture`` is what a container holds: a format, a size, 2-D or cube
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
-from typing import Callable, Literal, overload
+from typing import Literal, overload
 
 import numpy as np
 
@@ -81,8 +82,9 @@ def _encode_texels(normals, *, encoding, bits, alpha, quality="normal", backend=
 
     stored = encode_normals(normals, encoding=encoding, bits=bits, backend=backend, queue=queue)
     if alpha:
-        stored = np.concatenate([stored, np.full(stored.shape[:2] + (1,), opaque_value(stored.dtype), stored.dtype)],
-                                axis=2)
+        stored = np.concatenate(
+            [stored, np.full(stored.shape[:2] + (1,), opaque_value(stored.dtype), stored.dtype)], axis=2
+        )
     return np.ascontiguousarray(stored)
 
 
@@ -121,12 +123,41 @@ def _decode_block_format(blocks, *, channels, encoding, height, width):
     return _FROM_CHANNELS[encoding](channels(blocks, height=height, width=width)).astype(np.float32)
 
 
-def _block_format(name, description, unit_bytes, channels, encoding, *, dxgi, fourcc, vk_format, dfd_model,
-                  samples, encode, decode_channels, signed=False):
-    return TextureFormat(name, description, True, unit_bytes, channels, encoding, "uint8", dxgi, fourcc, vk_format,
-                         dfd_model, 1, samples, encode,
-                         partial(_decode_block_format, channels=decode_channels, encoding=encoding),
-                         decode_channels, signed)
+def _block_format(
+    name,
+    description,
+    unit_bytes,
+    channels,
+    encoding,
+    *,
+    dxgi,
+    fourcc,
+    vk_format,
+    dfd_model,
+    samples,
+    encode,
+    decode_channels,
+    signed=False,
+):
+    return TextureFormat(
+        name,
+        description,
+        True,
+        unit_bytes,
+        channels,
+        encoding,
+        "uint8",
+        dxgi,
+        fourcc,
+        vk_format,
+        dfd_model,
+        1,
+        samples,
+        encode,
+        partial(_decode_block_format, channels=decode_channels, encoding=encoding),
+        decode_channels,
+        signed,
+    )
 
 
 def _reference(format):
@@ -139,65 +170,217 @@ def _external(format):
 
 def _bc4(name, signed):
     return _block_format(
-        name, f"BC4 {'SNORM: one signed channel in [−1, 1]' if signed else 'UNORM: one channel in [0, 1]'} "
-        "(heights, roughness, AO)", 8, 1, "scalar", dxgi=81 if signed else 80, fourcc=None if signed else b"ATI1",
-        vk_format=140 if signed else 139, dfd_model=KHR_DF_MODEL_BC4,
+        name,
+        f"BC4 {'SNORM: one signed channel in [−1, 1]' if signed else 'UNORM: one channel in [0, 1]'} "
+        "(heights, roughness, AO)",
+        8,
+        1,
+        "scalar",
+        dxgi=81 if signed else 80,
+        fourcc=None if signed else b"ATI1",
+        vk_format=140 if signed else 139,
+        dfd_model=KHR_DF_MODEL_BC4,
         samples=((0, 64, CHANNEL_RED | (_SIGNED if signed else 0), *(SNORM_BLOCK if signed else UNORM_BLOCK)),),
-        encode=partial(encoder.encode_bc4, signed=signed), decode_channels=_reference(name), signed=signed)
+        encode=partial(encoder.encode_bc4, signed=signed),
+        decode_channels=_reference(name),
+        signed=signed,
+    )
 
 
 _BC7, _EAC, _ASTC = _external("bc7"), _external("eac-rg11"), _external("astc4x4")
 
 #: Every format a DDS or KTX2 output can hold, by the command line's name. DXGI codes from
 #: dxgiformat.h, VkFormats from vulkan_core.h, models from khr_df.h.
-TEXTURE_FORMATS = {spec.name: spec for spec in (
-    _block_format("bc5", "BC5 UNORM: x in R, y in G (two BC4 blocks); z rebuilt", 16, 2, "xy",
-                  dxgi=83, fourcc=b"ATI2", vk_format=141, dfd_model=KHR_DF_MODEL_BC5,
-                  samples=((0, 64, CHANNEL_RED, *UNORM_BLOCK), (64, 64, CHANNEL_GREEN, *UNORM_BLOCK)),
-                  encode=partial(encoder.encode_bc5, signed=False), decode_channels=_reference("bc5")),
-    _block_format("bc5s", "BC5 SNORM: as bc5, signed (stores 0 exactly)", 16, 2, "xy",
-                  dxgi=84, fourcc=None, vk_format=142, dfd_model=KHR_DF_MODEL_BC5,
-                  samples=((0, 64, CHANNEL_RED | _SIGNED, *SNORM_BLOCK),
-                           (64, 64, CHANNEL_GREEN | _SIGNED, *SNORM_BLOCK)),
-                  encode=partial(encoder.encode_bc5, signed=True), decode_channels=_reference("bc5s")),
-    _block_format("bc3n", "BC3n / DXT5nm: x in alpha, y in the colour block's green (R = 1, B = 0)", 16, 2, "xy",
-                  dxgi=77, fourcc=b"DXT5", vk_format=137, dfd_model=KHR_DF_MODEL_BC3,
-                  samples=((0, 64, CHANNEL_ALPHA, *UNORM_BLOCK), (64, 64, 0, *UNORM_BLOCK)),
-                  encode=encoder.encode_bc3n, decode_channels=_reference("bc3n")),
-    _block_format("bc1", "BC1: rgb = n·0.5 + 0.5 at 5:6:5, for comparison and old targets", 8, 3, "rgb",
-                  dxgi=71, fourcc=b"DXT1", vk_format=131, dfd_model=KHR_DF_MODEL_BC1A,
-                  samples=((0, 64, 0, *UNORM_BLOCK),), encode=encoder.encode_bc1, decode_channels=_reference("bc1")),
-    _block_format("bc7", "BC7 (etcpak): rgb = n·0.5 + 0.5, alpha 1", 16, 3, "rgb",
-                  dxgi=98, fourcc=None, vk_format=145, dfd_model=KHR_DF_MODEL_BC7,
-                  samples=((0, 128, 0, *UNORM_BLOCK),), encode=_BC7[0], decode_channels=_BC7[1]),
-    _block_format("eac-rg11", "EAC RG11 (etcpak): x in R, y in G at 11 bits; z rebuilt", 16, 2, "xy",
-                  dxgi=None, fourcc=None, vk_format=155, dfd_model=KHR_DF_MODEL_ETC2,
-                  samples=((0, 64, CHANNEL_RED, *UNORM_BLOCK), (64, 64, CHANNEL_GREEN, *UNORM_BLOCK)),
-                  encode=_EAC[0], decode_channels=_EAC[1]),
-    _block_format("astc4x4", "ASTC 4×4 LDR (astcenc, normal mode): x in RGB, y in A; z rebuilt", 16, 2, "xy",
-                  dxgi=None, fourcc=None, vk_format=157, dfd_model=KHR_DF_MODEL_ASTC,
-                  samples=((0, 128, 0, *UNORM_BLOCK),), encode=_ASTC[0], decode_channels=_ASTC[1]),
-    _bc4("bc4", False),
-    _bc4("bc4s", True),
-    TextureFormat("rgba8", "rgb = n·0.5 + 0.5 at 8 bits, alpha 255", False, 4, 4, "rgb", "uint8", 28, None, 37,
-                  KHR_DF_MODEL_RGBSDA, 1, tuple((8 * i, 8, c, 0, 255) for i, c in enumerate(_RGBA)),
-                  partial(_encode_texels, encoding="rgb", bits=8, alpha=True),
-                  partial(_decode_texels, encoding="rgb")),
-    TextureFormat("rg8", "x, y at 8 bits; z rebuilt", False, 2, 2, "xy", "uint8", 49, None, 16,
-                  KHR_DF_MODEL_RGBSDA, 1, ((0, 8, CHANNEL_RED, 0, 255), (8, 8, CHANNEL_GREEN, 0, 255)),
-                  partial(_encode_texels, encoding="xy", bits=8, alpha=False), partial(_decode_texels, encoding="xy")),
-    TextureFormat("rg16", "x, y at 16 bits; z rebuilt", False, 4, 2, "xy", "uint16", 35, None, 77,
-                  KHR_DF_MODEL_RGBSDA, 2, ((0, 16, CHANNEL_RED, 0, 65535), (16, 16, CHANNEL_GREEN, 0, 65535)),
-                  partial(_encode_texels, encoding="xy", bits=16, alpha=False), partial(_decode_texels, encoding="xy")),
-    TextureFormat("rgba16f", "rgb = n·0.5 + 0.5 as half floats, alpha 1", False, 8, 4, "rgb", "float16", 10, None, 97,
-                  KHR_DF_MODEL_RGBSDA, 2,
-                  tuple((16 * i, 16, c | KHR_DF_SAMPLE_DATATYPE_FLOAT | _SIGNED, *FLOAT_RANGE)
-                        for i, c in enumerate(_RGBA)),
-                  partial(_encode_texels, encoding="rgb", bits="half", alpha=True),
-                  partial(_decode_texels, encoding="rgb")),
-    TextureFormat("r8", "one channel at 8 bits (roughness, heights)", False, 1, 1, "scalar", "uint8", 61, None, 9,
-                  KHR_DF_MODEL_RGBSDA, 1, ((0, 8, CHANNEL_RED, 0, 255),), _encode_unorm8, _decode_unorm8),
-)}
+TEXTURE_FORMATS = {
+    spec.name: spec
+    for spec in (
+        _block_format(
+            "bc5",
+            "BC5 UNORM: x in R, y in G (two BC4 blocks); z rebuilt",
+            16,
+            2,
+            "xy",
+            dxgi=83,
+            fourcc=b"ATI2",
+            vk_format=141,
+            dfd_model=KHR_DF_MODEL_BC5,
+            samples=((0, 64, CHANNEL_RED, *UNORM_BLOCK), (64, 64, CHANNEL_GREEN, *UNORM_BLOCK)),
+            encode=partial(encoder.encode_bc5, signed=False),
+            decode_channels=_reference("bc5"),
+        ),
+        _block_format(
+            "bc5s",
+            "BC5 SNORM: as bc5, signed (stores 0 exactly)",
+            16,
+            2,
+            "xy",
+            dxgi=84,
+            fourcc=None,
+            vk_format=142,
+            dfd_model=KHR_DF_MODEL_BC5,
+            samples=((0, 64, CHANNEL_RED | _SIGNED, *SNORM_BLOCK), (64, 64, CHANNEL_GREEN | _SIGNED, *SNORM_BLOCK)),
+            encode=partial(encoder.encode_bc5, signed=True),
+            decode_channels=_reference("bc5s"),
+        ),
+        _block_format(
+            "bc3n",
+            "BC3n / DXT5nm: x in alpha, y in the colour block's green (R = 1, B = 0)",
+            16,
+            2,
+            "xy",
+            dxgi=77,
+            fourcc=b"DXT5",
+            vk_format=137,
+            dfd_model=KHR_DF_MODEL_BC3,
+            samples=((0, 64, CHANNEL_ALPHA, *UNORM_BLOCK), (64, 64, 0, *UNORM_BLOCK)),
+            encode=encoder.encode_bc3n,
+            decode_channels=_reference("bc3n"),
+        ),
+        _block_format(
+            "bc1",
+            "BC1: rgb = n·0.5 + 0.5 at 5:6:5, for comparison and old targets",
+            8,
+            3,
+            "rgb",
+            dxgi=71,
+            fourcc=b"DXT1",
+            vk_format=131,
+            dfd_model=KHR_DF_MODEL_BC1A,
+            samples=((0, 64, 0, *UNORM_BLOCK),),
+            encode=encoder.encode_bc1,
+            decode_channels=_reference("bc1"),
+        ),
+        _block_format(
+            "bc7",
+            "BC7 (etcpak): rgb = n·0.5 + 0.5, alpha 1",
+            16,
+            3,
+            "rgb",
+            dxgi=98,
+            fourcc=None,
+            vk_format=145,
+            dfd_model=KHR_DF_MODEL_BC7,
+            samples=((0, 128, 0, *UNORM_BLOCK),),
+            encode=_BC7[0],
+            decode_channels=_BC7[1],
+        ),
+        _block_format(
+            "eac-rg11",
+            "EAC RG11 (etcpak): x in R, y in G at 11 bits; z rebuilt",
+            16,
+            2,
+            "xy",
+            dxgi=None,
+            fourcc=None,
+            vk_format=155,
+            dfd_model=KHR_DF_MODEL_ETC2,
+            samples=((0, 64, CHANNEL_RED, *UNORM_BLOCK), (64, 64, CHANNEL_GREEN, *UNORM_BLOCK)),
+            encode=_EAC[0],
+            decode_channels=_EAC[1],
+        ),
+        _block_format(
+            "astc4x4",
+            "ASTC 4×4 LDR (astcenc, normal mode): x in RGB, y in A; z rebuilt",
+            16,
+            2,
+            "xy",
+            dxgi=None,
+            fourcc=None,
+            vk_format=157,
+            dfd_model=KHR_DF_MODEL_ASTC,
+            samples=((0, 128, 0, *UNORM_BLOCK),),
+            encode=_ASTC[0],
+            decode_channels=_ASTC[1],
+        ),
+        _bc4("bc4", False),
+        _bc4("bc4s", True),
+        TextureFormat(
+            "rgba8",
+            "rgb = n·0.5 + 0.5 at 8 bits, alpha 255",
+            False,
+            4,
+            4,
+            "rgb",
+            "uint8",
+            28,
+            None,
+            37,
+            KHR_DF_MODEL_RGBSDA,
+            1,
+            tuple((8 * i, 8, c, 0, 255) for i, c in enumerate(_RGBA)),
+            partial(_encode_texels, encoding="rgb", bits=8, alpha=True),
+            partial(_decode_texels, encoding="rgb"),
+        ),
+        TextureFormat(
+            "rg8",
+            "x, y at 8 bits; z rebuilt",
+            False,
+            2,
+            2,
+            "xy",
+            "uint8",
+            49,
+            None,
+            16,
+            KHR_DF_MODEL_RGBSDA,
+            1,
+            ((0, 8, CHANNEL_RED, 0, 255), (8, 8, CHANNEL_GREEN, 0, 255)),
+            partial(_encode_texels, encoding="xy", bits=8, alpha=False),
+            partial(_decode_texels, encoding="xy"),
+        ),
+        TextureFormat(
+            "rg16",
+            "x, y at 16 bits; z rebuilt",
+            False,
+            4,
+            2,
+            "xy",
+            "uint16",
+            35,
+            None,
+            77,
+            KHR_DF_MODEL_RGBSDA,
+            2,
+            ((0, 16, CHANNEL_RED, 0, 65535), (16, 16, CHANNEL_GREEN, 0, 65535)),
+            partial(_encode_texels, encoding="xy", bits=16, alpha=False),
+            partial(_decode_texels, encoding="xy"),
+        ),
+        TextureFormat(
+            "rgba16f",
+            "rgb = n·0.5 + 0.5 as half floats, alpha 1",
+            False,
+            8,
+            4,
+            "rgb",
+            "float16",
+            10,
+            None,
+            97,
+            KHR_DF_MODEL_RGBSDA,
+            2,
+            tuple((16 * i, 16, c | KHR_DF_SAMPLE_DATATYPE_FLOAT | _SIGNED, *FLOAT_RANGE) for i, c in enumerate(_RGBA)),
+            partial(_encode_texels, encoding="rgb", bits="half", alpha=True),
+            partial(_decode_texels, encoding="rgb"),
+        ),
+        TextureFormat(
+            "r8",
+            "one channel at 8 bits (roughness, heights)",
+            False,
+            1,
+            1,
+            "scalar",
+            "uint8",
+            61,
+            None,
+            9,
+            KHR_DF_MODEL_RGBSDA,
+            1,
+            ((0, 8, CHANNEL_RED, 0, 255),),
+            _encode_unorm8,
+            _decode_unorm8,
+        ),
+    )
+}
 #: The formats that store normals (height2normal's --format choices).
 NORMAL_FORMATS = tuple(name for name, spec in TEXTURE_FORMATS.items() if spec.normals)
 #: The formats that store one scalar channel (convert's other --format choices).
@@ -241,8 +424,9 @@ def _checked_values(values, spec):
     return check_normals(values) if spec.normals else check_scalars(values)
 
 
-def encode_blocks(values, *, format: str = "bc5", quality: str = "normal", backend: str | None = None,
-                  queue=None) -> np.ndarray:
+def encode_blocks(
+    values, *, format: str = "bc5", quality: str = "normal", backend: str | None = None, queue=None
+) -> np.ndarray:
     """Compress a normal map (or, for bc4 and bc4s, one scalar channel) into GPU blocks.
 
     Parameters
@@ -273,11 +457,13 @@ def encode_blocks(values, *, format: str = "bc5", quality: str = "normal", backe
 
 
 @overload
-def decode_blocks(blocks, *, format: str, height: int, width: int,
-                  return_channels: Literal[False] = ...) -> np.ndarray: ...
+def decode_blocks(
+    blocks, *, format: str, height: int, width: int, return_channels: Literal[False] = ...
+) -> np.ndarray: ...
 @overload
-def decode_blocks(blocks, *, format: str, height: int, width: int,
-                  return_channels: Literal[True]) -> tuple[np.ndarray, np.ndarray]: ...
+def decode_blocks(
+    blocks, *, format: str, height: int, width: int, return_channels: Literal[True]
+) -> tuple[np.ndarray, np.ndarray]: ...
 def decode_blocks(blocks, *, format: str, height: int, width: int, return_channels: bool = False):
     """Decompress blocks as a shader reads them.
 
@@ -301,8 +487,10 @@ def decode_blocks(blocks, *, format: str, height: int, width: int, return_channe
     blocks = np.asarray(blocks)
     expected = block_grid(height, width) + (spec.unit_bytes,)
     if blocks.dtype != np.uint8 or blocks.shape != expected:
-        raise InvalidDataError(f"{format} blocks of a {height}×{width} image are a {expected} uint8 array, "
-                               f"not {blocks.shape} {blocks.dtype}")
+        raise InvalidDataError(
+            f"{format} blocks of a {height}×{width} image are a {expected} uint8 array, "
+            f"not {blocks.shape} {blocks.dtype}"
+        )
     if not return_channels:
         return spec.decode(blocks, height=height, width=width)
     assert spec.decode_channels is not None  # every block format has one
@@ -310,8 +498,9 @@ def decode_blocks(blocks, *, format: str, height: int, width: int, return_channe
     return _FROM_CHANNELS[spec.encoding](channels).astype(np.float32), channels
 
 
-def encode_texture(values, *, format: str, quality: str = "normal", backend: str | None = None,
-                   queue=None) -> np.ndarray:
+def encode_texture(
+    values, *, format: str, quality: str = "normal", backend: str | None = None, queue=None
+) -> np.ndarray:
     """One level's stored form: (BH, BW, bytes) uint8 blocks, or (H, W, C) texels.
 
     Parameters
@@ -359,8 +548,10 @@ def decode_texture(data, *, format: str, height: int, width: int) -> np.ndarray:
         return decode_blocks(data, format=format, height=height, width=width)
     data = np.asarray(data)
     if data.shape != (height, width, spec.channels) or data.dtype != np.dtype(spec.dtype):
-        raise InvalidDataError(f"{format} texels of a {height}×{width} image are ({height}, {width}, "
-                               f"{spec.channels}) {spec.dtype}, not {data.shape} {data.dtype}")
+        raise InvalidDataError(
+            f"{format} texels of a {height}×{width} image are ({height}, {width}, "
+            f"{spec.channels}) {spec.dtype}, not {data.shape} {data.dtype}"
+        )
     return spec.decode(data, height=height, width=width)
 
 
@@ -385,8 +576,18 @@ def renormalized(level) -> np.ndarray:
     return unit
 
 
-def encode_mip_chain(values, *, format: str, quality: str = "normal", mips: bool = True, border: str = "wrap",
-                     filter: str = "box", levels: int | None = None, backend: str | None = None, queue=None):
+def encode_mip_chain(
+    values,
+    *,
+    format: str,
+    quality: str = "normal",
+    mips: bool = True,
+    border: str = "wrap",
+    filter: str = "box",
+    levels: int | None = None,
+    backend: str | None = None,
+    queue=None,
+):
     """Encode a normal map (or one scalar channel) and, with ``mips``, its full mip chain, level 0 first.
 
     Parameters
@@ -423,11 +624,11 @@ def encode_mip_chain(values, *, format: str, quality: str = "normal", mips: bool
         chain = normal_mip_chain(values, border=border, filter=filter, levels=count, backend=backend, queue=queue)
         stored = [renormalized(level) for level in chain]
     else:
-        chain = mip_chain(check_scalars(values), border=border, filter=filter, levels=count, backend=backend,
-                          queue=queue)
+        chain = mip_chain(
+            check_scalars(values), border=border, filter=filter, levels=count, backend=backend, queue=queue
+        )
         stored = chain
-    encoded = [encode_texture(level, format=format, quality=quality, backend=backend, queue=queue)
-               for level in stored]
+    encoded = [encode_texture(level, format=format, quality=quality, backend=backend, queue=queue) for level in stored]
     return encoded, chain
 
 
@@ -459,7 +660,7 @@ class Texture:
         h, w = self.level_size(k)
         return level_bytes(self.format, h, w)
 
-    def check(self, path=None) -> "Texture":
+    def check(self, path=None) -> Texture:
         """Raise ``InvalidDataError`` unless every level has the shape and dtype its format needs
         and float texels are finite (``path``, if given, begins the message)."""
         try:
@@ -467,20 +668,24 @@ class Texture:
         except InvalidDataError as error:
             raise InvalidDataError(f"{path}: {error}" if path is not None else str(error)) from None
 
-    def _check(self) -> "Texture":
+    def _check(self) -> Texture:
         texture_format(self.format)
         if self.height < 1 or self.width < 1:
             raise InvalidDataError(f"a texture is at least 1×1, not {self.height}×{self.width}")
         if self.cube and self.height != self.width:
             raise InvalidDataError(f"cube map faces are square, not {self.height}×{self.width}")
         if not 1 <= len(self.levels) <= max(self.height, self.width).bit_length():
-            raise InvalidDataError(f"a {self.height}×{self.width} texture has 1 to "
-                                   f"{max(self.height, self.width).bit_length()} levels, not {len(self.levels)}")
+            raise InvalidDataError(
+                f"a {self.height}×{self.width} texture has 1 to "
+                f"{max(self.height, self.width).bit_length()} levels, not {len(self.levels)}"
+            )
         for k, level in enumerate(self.levels):
             level = np.asarray(level)
             if level.shape != self.level_shape(k) or level.dtype != self.level_dtype():
-                raise InvalidDataError(f"{self.format} level {k} must be a {self.level_shape(k)} "
-                                       f"{self.level_dtype()} array, not {level.shape} {level.dtype}")
+                raise InvalidDataError(
+                    f"{self.format} level {k} must be a {self.level_shape(k)} "
+                    f"{self.level_dtype()} array, not {level.shape} {level.dtype}"
+                )
             if level.dtype.kind == "f" and not np.isfinite(level).all():
                 raise InvalidDataError(f"{self.format} level {k} holds NaN or infinite texels")
         return self

@@ -8,6 +8,8 @@ runtime uses it too) keeps native libraries' stderr lines and undecodable error 
 user's way.
 """
 
+from .apng import encode_apng, write_apng
+from .cubemap import read_ktx_cubemap, write_cubemap
 from .images import (
     READABLE_EXTENSIONS,
     WRITABLE_DTYPES,
@@ -18,12 +20,18 @@ from .images import (
     same_file,
     write_image,
 )
-from .publish import OutputExistsError, Transaction, is_temporary_name, publication
-from .apng import encode_apng, write_apng
-from .cubemap import read_ktx_cubemap, write_cubemap
 from .mesh import MESH_FORMATS, read_mesh, write_mesh
-from .textures import (Texture, TextureOutput, check_texture_output, default_roughness_path, read_texture,
-                       write_normal_texture, write_scalar_texture, write_texture)
+from .publish import OutputExistsError, Transaction, is_temporary_name, publication
+from .textures import (
+    Texture,
+    TextureOutput,
+    check_texture_output,
+    default_roughness_path,
+    read_texture,
+    write_normal_texture,
+    write_scalar_texture,
+    write_texture,
+)
 
 __all__ = [
     "MESH_FORMATS",

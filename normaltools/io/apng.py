@@ -48,7 +48,9 @@ def encode_apng(frames, *, duration_ms=80, loop=0) -> bytes:
     shape = frames[0].shape
     for frame in frames:
         if frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] != 3 or frame.shape != shape:
-            raise UsageError(f"animated PNG frames must be (H, W, 3) uint8 of one size, not {frame.dtype} {frame.shape}")
+            raise UsageError(
+                f"animated PNG frames must be (H, W, 3) uint8 of one size, not {frame.dtype} {frame.shape}"
+            )
     duration_ms = int(duration_ms)
     if not 1 <= duration_ms <= 65535:
         raise UsageError(f"the frame duration must lie in 1..65535 ms, not {duration_ms}")
@@ -58,8 +60,18 @@ def encode_apng(frames, *, duration_ms=80, loop=0) -> bytes:
     buffer = io.BytesIO()
     # default_image=False: the first frame is part of the animation; disposal and blend: each
     # frame replaces the whole canvas, so a decoder needs no state between frames.
-    images[0].save(buffer, format="PNG", save_all=True, append_images=images[1:], duration=duration_ms,
-                   loop=int(loop), disposal=0, blend=0, pnginfo=info, optimize=False)
+    images[0].save(
+        buffer,
+        format="PNG",
+        save_all=True,
+        append_images=images[1:],
+        duration=duration_ms,
+        loop=int(loop),
+        disposal=0,
+        blend=0,
+        pnginfo=info,
+        optimize=False,
+    )
     return buffer.getvalue()
 
 

@@ -28,11 +28,18 @@ import os
 import numpy as np
 
 from ..errors import ImageFileError, InvalidDataError
-from .images import (DEFAULT_ATTRIBUTES, OIIO_TYPES, oiio_module, openable_name, check_output_path, read_back,
-                     reads_back_exactly)
+from ..native import captured_native_stderr, oiio_error
+from .images import (
+    DEFAULT_ATTRIBUTES,
+    OIIO_TYPES,
+    check_output_path,
+    oiio_module,
+    openable_name,
+    read_back,
+    reads_back_exactly,
+)
 from .png import PngWriter, own_png_level
 from .publish import publication
-from ..native import captured_native_stderr, oiio_error
 
 #: Pixels the streaming reader accepts (its own bound, not ``max_image_pixels()``, since it never
 #: holds the image): 2^36, a 262144² heightfield. One band of rows must still fit in memory.
@@ -41,9 +48,16 @@ MAX_STREAM_PIXELS = 2**36
 #: TIFF tags that georeference an image, by code: ModelPixelScale, ModelTiepoint,
 #: ModelTransformation, GeoKeyDirectory, GeoDoubleParams, GeoAsciiParams, GDAL_METADATA,
 #: GDAL_NODATA.
-GEOTIFF_TAGS = {33550: "ModelPixelScaleTag", 33922: "ModelTiepointTag", 34264: "ModelTransformationTag",
-                34735: "GeoKeyDirectoryTag", 34736: "GeoDoubleParamsTag", 34737: "GeoAsciiParamsTag",
-                42112: "GDAL_METADATA", 42113: "GDAL_NODATA"}
+GEOTIFF_TAGS = {
+    33550: "ModelPixelScaleTag",
+    33922: "ModelTiepointTag",
+    34264: "ModelTransformationTag",
+    34735: "GeoKeyDirectoryTag",
+    34736: "GeoDoubleParamsTag",
+    34737: "GeoAsciiParamsTag",
+    42112: "GDAL_METADATA",
+    42113: "GDAL_NODATA",
+}
 
 _TIFF = (".tif", ".tiff")
 
@@ -76,8 +90,9 @@ class BandReader:
         path = os.fsdecode(os.fspath(path))
         self.path = path
         if not os.path.isfile(path):
-            raise ImageFileError(f"{path}: file not found" if not os.path.exists(path) else
-                                 f"{path}: not a regular file")
+            raise ImageFileError(
+                f"{path}: file not found" if not os.path.exists(path) else f"{path}: not a regular file"
+            )
         limit = MAX_STREAM_PIXELS if max_pixels is None else int(max_pixels)
         config = oiio.ImageSpec()
         config.attribute("oiio:UnassociatedAlpha", 1)
@@ -97,12 +112,14 @@ class BandReader:
             raise InvalidDataError(f"{path}: the image has no pixels ({spec.width}x{spec.height})")
         if self.width * self.height > limit:
             self.close()
-            raise ImageFileError(f"{path}: {self.width}x{self.height} is more than the {limit:,} pixels "
-                                 "the streaming reader takes")
+            raise ImageFileError(
+                f"{path}: {self.width}x{self.height} is more than the {limit:,} pixels the streaming reader takes"
+            )
         native = str(spec.format)
         self._format = native if native in (*OIIO_TYPES.values(), "double") else "float"
-        self.dtype = np.dtype({"half": "float16", "float": "float32", "double": "float64"}.get(
-            self._format, self._format))
+        self.dtype = np.dtype(
+            {"half": "float16", "float": "float32", "double": "float64"}.get(self._format, self._format)
+        )
         self._tile_height = spec.tile_height if spec.tile_width > 0 else 0
         self._tiles = None  # (first row, rows) of the last tile row read
         self.sequential = self._input.format_name() in ("png", "jpeg", "gif", "pnm", "targa", "hdr")
@@ -131,12 +148,13 @@ class BandReader:
                 first = row - row % self._tile_height
                 last = min(self.height, first + self._tile_height)
                 with captured_native_stderr() as chatter:
-                    pixels = self._input.read_tiles(0, 0, 0, self.width, first, last, 0, 1, 0, self.channels,
-                                                    self._format)
+                    pixels = self._input.read_tiles(
+                        0, 0, 0, self.width, first, last, 0, 1, 0, self.channels, self._format
+                    )
                 self._tiles = (first, self._checked(pixels, last - first, chatter))
             first, block = self._tiles
             stop = min(end, first + len(block))
-            parts.append(block[row - first:stop - first])
+            parts.append(block[row - first : stop - first])
             row = stop
         return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
@@ -253,8 +271,19 @@ def nodata_value(entry):
     return value if math.isfinite(value) else None  # nan nodata is already non-finite
 
 
-def write_bands(path, bands, *, width: int, height: int, channels: int, dtype, inputs=(),
-                geotiff=None, attributes=None, overwrite=True) -> None:
+def write_bands(
+    path,
+    bands,
+    *,
+    width: int,
+    height: int,
+    channels: int,
+    dtype,
+    inputs=(),
+    geotiff=None,
+    attributes=None,
+    overwrite=True,
+) -> None:
     """Write ``bands`` (an iterable of ``(rows, width, channels)`` arrays, top to bottom) as one
     image, all or nothing: staged in ``path``'s folder, verified (the size on disk; for files
     written by a library, the header and the last row read back) and published once the last row
@@ -277,8 +306,7 @@ def write_bands(path, bands, *, width: int, height: int, channels: int, dtype, i
         else:
             last_row = _write_oiio_bands(staged, bands, width, height, channels, dtype, extension, attributes)
         lossless = reads_back_exactly(extension, attributes)
-        staged.written_by_name(lambda s: read_back(s, (height, width, channels), dtype,
-                                                   last_row if lossless else None))
+        staged.written_by_name(lambda s: read_back(s, (height, width, channels), dtype, last_row if lossless else None))
 
 
 def _write_png_bands(staged, bands, width, height, channels, dtype, level):
@@ -354,16 +382,23 @@ def _write_tiff_bands(temporary, bands, width, height, channels, dtype, geotiff)
 
     def _row_of_tiles(rows):
         for x in range(0, width, tile_width):
-            yield rows[:, x:x + tile_width]
+            yield rows[:, x : x + tile_width]
 
     extratags = [(code, dtype_code, count, value, True) for code, (dtype_code, count, value) in sorted(geotiff.items())]
     # Through an open file: tifffile resolves a name, and the staged file's /proc/self/fd name
     # resolves to "#inode (deleted)", a new file beside it.
     with open(temporary, "r+b") as file:
-        tifffile.imwrite(file, data=tiles(), shape=(height, width, channels), dtype=dtype,
-                         tile=(tile, tile_width), compression="zlib",
-                         photometric="rgb" if channels >= 3 else "minisblack", extratags=extratags,
-                         metadata=None)
+        tifffile.imwrite(
+            file,
+            data=tiles(),
+            shape=(height, width, channels),
+            dtype=dtype,
+            tile=(tile, tile_width),
+            compression="zlib",
+            photometric="rgb" if channels >= 3 else "minisblack",
+            extratags=extratags,
+            metadata=None,
+        )
     return last[0] if last else None
 
 

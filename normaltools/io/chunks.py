@@ -63,11 +63,18 @@ def check_texture_pixels(path, width: int, height: int, faces: int = 1, *, max_p
     count = int(width) * int(height) * int(faces)
     if count > limit:
         size = f"{width}x{height}" + (f", {faces} faces" if faces > 1 else "")
-        origin = ("the limit asked for" if max_pixels is not None else f"${MAX_PIXELS_VARIABLE}"
-                  if os.environ.get(MAX_PIXELS_VARIABLE) else "the default, from the memory available")
-        raise ImageFileError(f"{path}: the header says {size}, {count:,} texels, more than the {limit:,} this reader "
-                             f"takes ({origin}); raise the limit with --max-pixels N or ${MAX_PIXELS_VARIABLE}=N "
-                             "if the memory is there")
+        origin = (
+            "the limit asked for"
+            if max_pixels is not None
+            else f"${MAX_PIXELS_VARIABLE}"
+            if os.environ.get(MAX_PIXELS_VARIABLE)
+            else "the default, from the memory available"
+        )
+        raise ImageFileError(
+            f"{path}: the header says {size}, {count:,} texels, more than the {limit:,} this reader "
+            f"takes ({origin}); raise the limit with --max-pixels N or ${MAX_PIXELS_VARIABLE}=N "
+            "if the memory is there"
+        )
 
 
 def check_finite_levels(path, texture) -> None:

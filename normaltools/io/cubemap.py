@@ -34,15 +34,14 @@ are one transaction, published only once all six have been written and verified.
 from __future__ import annotations
 
 import itertools
-import os
 import struct
 from pathlib import Path
 
 import numpy as np
 
 from ..choices import CUBEMAP_LAYOUTS
-from ..errors import ImageFileError, InvalidDataError, UsageError
 from ..cubemap import FACE_NAMES  # face file suffixes, in face order
+from ..errors import ImageFileError, InvalidDataError, UsageError
 from .files import check_input_file
 from .images import WRITABLE_DTYPES, check_output_path, write_image
 from .publish import publication
@@ -165,8 +164,12 @@ def _arrange(cube, cells, *, rows, columns):
 
 
 def _gather(image, cells, *, rows, columns):
-    if (image.ndim != 3 or image.shape[0] == 0 or image.shape[0] * columns != image.shape[1] * rows
-            or image.shape[0] % rows):
+    if (
+        image.ndim != 3
+        or image.shape[0] == 0
+        or image.shape[0] * columns != image.shape[1] * rows
+        or image.shape[0] % rows
+    ):
         raise InvalidDataError(
             f"a {columns}x{rows} cube map image is {columns}N wide and {rows}N high, not {image.shape[1]}x{image.shape[0]}"
         )
@@ -216,8 +219,10 @@ def check_cubemap_output(path, *, layout, dtype, size, channels=3, inputs=(), ov
         if path.suffix.lower() != ".ktx2":
             raise UsageError(f"{path}: a KTX2 cube map needs the .ktx2 extension")
         if dtype not in _KTX2_FORMATS:
-            raise UsageError(f"{path}: the KTX2 cube map is written as RGBA8 or RGBA16F, which cannot store "
-                             f"{_describe(dtype)} texels; use the unorm8 or half storage, or the ktx layout")
+            raise UsageError(
+                f"{path}: the KTX2 cube map is written as RGBA8 or RGBA16F, which cannot store "
+                f"{_describe(dtype)} texels; use the unorm8 or half storage, or the ktx layout"
+            )
         return [check_output_path(path, inputs=inputs, overwrite=overwrite)]
     if layout == "ktx":
         if path.suffix.lower() != ".ktx":
@@ -322,10 +327,18 @@ def write_dds_cubemap(path, cube, *, inputs=(), overwrite=True, transaction=None
 
     cube = _check_cube(cube)
     if cube.dtype not in _KTX2_FORMATS or cube.shape[3] not in (3, 4):
-        raise InvalidDataError(f"a DDS cube map needs uint8 or float16 texels with 3 or 4 channels, not {cube.dtype} x {cube.shape[3]}")
+        raise InvalidDataError(
+            f"a DDS cube map needs uint8 or float16 texels with 3 or 4 channels, not {cube.dtype} x {cube.shape[3]}"
+        )
     legacy = cube.dtype == np.uint8  # the legacy RGBA8 form every DDS reader knows
-    return write_dds(path, _rgba_texture(cube, _KTX2_FORMATS[cube.dtype]), legacy=legacy, inputs=inputs,
-                     overwrite=overwrite, transaction=transaction)
+    return write_dds(
+        path,
+        _rgba_texture(cube, _KTX2_FORMATS[cube.dtype]),
+        legacy=legacy,
+        inputs=inputs,
+        overwrite=overwrite,
+        transaction=transaction,
+    )
 
 
 def write_ktx2_cubemap(path, cube, *, inputs=(), overwrite=True, transaction=None) -> Path:
@@ -335,8 +348,13 @@ def write_ktx2_cubemap(path, cube, *, inputs=(), overwrite=True, transaction=Non
     cube = _check_cube(cube)
     if cube.dtype not in _KTX2_FORMATS or cube.shape[3] not in (3, 4):
         raise InvalidDataError(f"a KTX2 cube map here holds 3 or 4 channels of uint8 or float16, not {cube.dtype}")
-    return write_ktx2(path, _rgba_texture(cube, _KTX2_FORMATS[cube.dtype]), inputs=inputs, overwrite=overwrite,
-                      transaction=transaction)
+    return write_ktx2(
+        path,
+        _rgba_texture(cube, _KTX2_FORMATS[cube.dtype]),
+        inputs=inputs,
+        overwrite=overwrite,
+        transaction=transaction,
+    )
 
 
 def _rgba_texture(cube, format):
@@ -360,8 +378,9 @@ def write_ktx_cubemap(path, cube, *, inputs=(), overwrite=True, transaction=None
     from .textures import write_chunks
 
     header, faces = _ktx_parts(_native(_check_cube(cube)))
-    return write_chunks(path, itertools.chain((header,), faces), inputs=inputs, overwrite=overwrite,
-                        transaction=transaction)
+    return write_chunks(
+        path, itertools.chain((header,), faces), inputs=inputs, overwrite=overwrite, transaction=transaction
+    )
 
 
 def _ktx_parts(cube):
@@ -374,9 +393,20 @@ def _ktx_parts(cube):
     gl_format = _GL_RGB if channels == 3 else _GL_RGBA
     size = cube.shape[1]
     header = KTX_IDENTIFIER + struct.pack(
-        "<13I", _KTX_ENDIANNESS, gl_type, type_size, gl_format,
-        internal_rgb if channels == 3 else internal_rgba, gl_format,
-        size, size, 0, 0, 6, 1, 0,
+        "<13I",
+        _KTX_ENDIANNESS,
+        gl_type,
+        type_size,
+        gl_format,
+        internal_rgb if channels == 3 else internal_rgba,
+        gl_format,
+        size,
+        size,
+        0,
+        0,
+        6,
+        1,
+        0,
     )
     row_bytes = size * channels * type_size
     padded_row = -(-row_bytes // 4) * 4  # GL_UNPACK_ALIGNMENT 4
@@ -431,8 +461,20 @@ def read_ktx_cubemap(path) -> np.ndarray:
         order = ">"
     else:
         raise ImageFileError(f"{path}: corrupt KTX header (endianness field {endianness:#010x})")
-    (gl_type, type_size, gl_format, _internal, base_format, width, height, depth, elements, faces, _levels,
-     key_value_bytes) = struct.unpack_from(order + "12I", data, 16)
+    (
+        gl_type,
+        type_size,
+        gl_format,
+        _internal,
+        base_format,
+        width,
+        height,
+        depth,
+        elements,
+        faces,
+        _levels,
+        key_value_bytes,
+    ) = struct.unpack_from(order + "12I", data, 16)
     if gl_type == 0:
         raise ImageFileError(f"{path}: compressed KTX textures are not supported here")
     if faces != 6 or elements != 0 or depth != 0 or width != height or width == 0:
@@ -472,6 +514,9 @@ def read_ktx_cubemap(path) -> np.ndarray:
 
 def _describe(dtype) -> str:
     return {
-        "uint8": "8-bit unorm", "int8": "8-bit snorm", "uint16": "16-bit",
-        "float16": "half", "float32": "float",
+        "uint8": "8-bit unorm",
+        "int8": "8-bit snorm",
+        "uint16": "16-bit",
+        "float16": "half",
+        "float32": "float",
     }.get(np.dtype(dtype).name, np.dtype(dtype).name)

@@ -73,8 +73,11 @@ DDS_ALPHA_MODE_UNKNOWN = 0
 
 _FORMAT_BY_DXGI = {spec.dxgi: name for name, spec in TEXTURE_FORMATS.items() if spec.dxgi is not None}
 #: Legacy FourCC → format: the registry's, and what other writers use for the same formats.
-_FORMAT_BY_FOURCC = {**{spec.fourcc: name for name, spec in TEXTURE_FORMATS.items() if spec.fourcc is not None},
-                     b"BC5U": "bc5", b"BC4U": "bc4"}
+_FORMAT_BY_FOURCC = {
+    **{spec.fourcc: name for name, spec in TEXTURE_FORMATS.items() if spec.fourcc is not None},
+    b"BC5U": "bc5",
+    b"BC4U": "bc4",
+}
 #: Legacy uncompressed forms: format → (flags, bit count, R, G, B, A masks).
 LEGACY_MASKS = {
     "rgba8": (DDPF_RGB | DDPF_ALPHAPIXELS, 32, 0x000000FF, 0x0000FF00, 0x00FF0000, 0xFF000000),
@@ -87,8 +90,10 @@ def check_dds_format(path, format: str, *, legacy: bool) -> None:
         raise UsageError(f"{path}: DDS has no DXGI format for {format}; write a .ktx2 file instead")
     if legacy and TEXTURE_FORMATS[format].fourcc is None and format not in LEGACY_MASKS:
         legacy_formats = [name for name, spec in TEXTURE_FORMATS.items() if spec.fourcc is not None]
-        raise UsageError(f"{path}: the legacy DDS header cannot hold {format} (it holds "
-                         f"{', '.join([*legacy_formats, *LEGACY_MASKS])}); drop the legacy header")
+        raise UsageError(
+            f"{path}: the legacy DDS header cannot hold {format} (it holds "
+            f"{', '.join([*legacy_formats, *LEGACY_MASKS])}); drop the legacy header"
+        )
 
 
 def dds_header(texture: Texture, *, legacy: bool = False) -> bytes:
@@ -117,13 +122,20 @@ def dds_header(texture: Texture, *, legacy: bool = False) -> bytes:
     else:
         fourcc = spec.fourcc if legacy else b"DX10"
         pixel_format = struct.pack("<2I4s5I", PIXEL_FORMAT_SIZE, DDPF_FOURCC, fourcc, 0, 0, 0, 0, 0)
-    header = struct.pack("<7I44x", HEADER_SIZE, flags, texture.height, texture.width, pitch_or_size, 0,
-                         levels if levels > 1 else 0)
+    header = struct.pack(
+        "<7I44x", HEADER_SIZE, flags, texture.height, texture.width, pitch_or_size, 0, levels if levels > 1 else 0
+    )
     header += pixel_format + struct.pack("<4I4x", caps, caps2, 0, 0)
     assert len(header) == HEADER_SIZE
     if not legacy:
-        header += struct.pack("<5I", spec.dxgi, D3D10_RESOURCE_DIMENSION_TEXTURE2D,
-                              DDS_RESOURCE_MISC_TEXTURECUBE if texture.cube else 0, 1, DDS_ALPHA_MODE_UNKNOWN)
+        header += struct.pack(
+            "<5I",
+            spec.dxgi,
+            D3D10_RESOURCE_DIMENSION_TEXTURE2D,
+            DDS_RESOURCE_MISC_TEXTURECUBE if texture.cube else 0,
+            1,
+            DDS_ALPHA_MODE_UNKNOWN,
+        )
     return MAGIC + header
 
 
@@ -157,7 +169,7 @@ def read_dds(path, *, max_pixels=None) -> Texture:
         raise ImageFileError(f"{path}: not a DDS file")
     _, _, height, width = struct.unpack_from("<4I", head, 4)
     cube = bool(struct.unpack_from("<I", head, 4 + 108)[0] & DDSCAPS2_CUBEMAP)
-    if len(head) >= 4 + HEADER_SIZE + 20 and head[4 + 84:4 + 88] == b"DX10":
+    if len(head) >= 4 + HEADER_SIZE + 20 and head[4 + 84 : 4 + 88] == b"DX10":
         cube = cube or bool(struct.unpack_from("<I", head, 4 + HEADER_SIZE + 8)[0] & DDS_RESOURCE_MISC_TEXTURECUBE)
     check_texture_pixels(path, width, height, 6 if cube else 1, max_pixels=max_pixels)
     data = read_bytes(path)
@@ -177,16 +189,23 @@ def read_dds(path, *, max_pixels=None) -> Texture:
         offset += 20
         format = _FORMAT_BY_DXGI.get(dxgi)
         if format is None or dimension != D3D10_RESOURCE_DIMENSION_TEXTURE2D or array_size != 1:
-            raise ImageFileError(f"{path}: unsupported DDS texture (DXGI format {dxgi}, dimension {dimension}, "
-                                 f"array size {array_size})")
+            raise ImageFileError(
+                f"{path}: unsupported DDS texture (DXGI format {dxgi}, dimension {dimension}, array size {array_size})"
+            )
         cube = bool(misc & DDS_RESOURCE_MISC_TEXTURECUBE)
     elif pf_flags & DDPF_FOURCC:
         format = _FORMAT_BY_FOURCC.get(fourcc)
         if format is None:
             raise ImageFileError(f"{path}: unsupported DDS FourCC {fourcc!r}")
     else:
-        format = next((name for name, (f, b, *m) in LEGACY_MASKS.items()
-                       if (pf_flags & f) == f and b == bits and list(m) == masks), None)
+        format = next(
+            (
+                name
+                for name, (f, b, *m) in LEGACY_MASKS.items()
+                if (pf_flags & f) == f and b == bits and list(m) == masks
+            ),
+            None,
+        )
         if format is None:
             raise ImageFileError(f"{path}: unsupported uncompressed DDS pixel format")
     levels = mip_count if (flags & DDSD_MIPMAPCOUNT) and mip_count > 0 else 1
@@ -203,8 +222,11 @@ def read_dds(path, *, max_pixels=None) -> Texture:
             count = texture.face_bytes(k)
             shape = texture.level_shape(k)[1:] if cube else texture.level_shape(k)
             dtype = texture.level_dtype().newbyteorder("<")
-            per_face[k][face] = np.frombuffer(data, dtype=dtype, count=count // dtype.itemsize,
-                                              offset=offset).reshape(shape).astype(dtype.newbyteorder("="))
+            per_face[k][face] = (
+                np.frombuffer(data, dtype=dtype, count=count // dtype.itemsize, offset=offset)
+                .reshape(shape)
+                .astype(dtype.newbyteorder("="))
+            )
             offset += count
     texture.levels = [np.stack(faces_k) if cube else faces_k[0] for faces_k in per_face]
     check_finite_levels(path, texture)

@@ -22,8 +22,10 @@ def check_input_file(path, *, what: str = "file") -> str:
         raise ImageFileError(f"{path}: a symbolic link to nothing")
     if os.path.isdir(path):
         if any(os.path.isfile(os.path.join(path, name)) for name in ("zarr.json", ".zarray")):
-            raise ImageFileError(f"{path}: is a zarr store, which only the tiled conversion reads (height2normal "
-                                 "to a .tif, .tiff or .zarr OUT)")
+            raise ImageFileError(
+                f"{path}: is a zarr store, which only the tiled conversion reads (height2normal "
+                "to a .tif, .tiff or .zarr OUT)"
+            )
         article = "an" if what[:1] in "aeiou" else "a"
         raise ImageFileError(f"{path}: is a folder, not {article} {what}")
     if not os.path.isfile(path):  # a FIFO or a device could block or never end

@@ -28,8 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ImageFileError, InvalidDataError, UsageError
-from . import png
 from ..native import captured_native_stderr, oiio_error, one_line
+from . import png
 from .files import check_input_file
 from .publish import publication
 
@@ -73,7 +73,18 @@ WRITABLE_DTYPES = {
 
 #: Extensions read through OpenImageIO (any format it knows is tried; these are the tested ones).
 READABLE_EXTENSIONS = (
-    ".png", ".tif", ".tiff", ".exr", ".tga", ".jpg", ".jpeg", ".hdr", ".dds", ".pnm", ".ppm", ".pgm",
+    ".png",
+    ".tif",
+    ".tiff",
+    ".exr",
+    ".tga",
+    ".jpg",
+    ".jpeg",
+    ".hdr",
+    ".dds",
+    ".pnm",
+    ".ppm",
+    ".pgm",
 )
 
 #: Writer settings per extension, before the caller's attributes. PNG: zlib level 4 with the Paeth
@@ -83,6 +94,7 @@ DEFAULT_ATTRIBUTES = {".png": {"png:compressionLevel": png.DEFAULT_LEVEL, "png:f
 
 #: NumPy dtype name → OpenImageIO pixel type, for the dtypes the writers take.
 OIIO_TYPES = {"uint8": "uint8", "uint16": "uint16", "float16": "half", "float32": "float"}
+
 
 def oiio_module():
     """The OpenImageIO module, imported on first use (``import normaltools.io`` stays fast)."""
@@ -174,9 +186,7 @@ def _read_pixels(image_input, path, limit, *, explicit):
         raise ImageFileError(f"{path}: not enough memory to read {count:,} pixels") from None
     error = oiio_error(image_input)
     if pixels is None or error:
-        raise ImageFileError(
-            f"{path}: could not read the pixels ({error or 'truncated or corrupt'})"
-        )
+        raise ImageFileError(f"{path}: could not read the pixels ({error or 'truncated or corrupt'})")
     return pixels
 
 
@@ -194,8 +204,9 @@ def openable_name(path: str):
         yield path
         return
     if not os.path.isdir("/proc/self/fd"):
-        raise ImageFileError(f"{path}: the file name is not UTF-8, which OpenImageIO cannot open "
-                             "on this system; rename the file")
+        raise ImageFileError(
+            f"{path}: the file name is not UTF-8, which OpenImageIO cannot open on this system; rename the file"
+        )
     try:
         descriptor = os.open(path, os.O_RDONLY | getattr(os, "O_CLOEXEC", 0))
     except OSError as error:
@@ -260,8 +271,7 @@ def _limit_origin(explicit: bool) -> str:
         return f"${MAX_PIXELS_VARIABLE}"
     if MAX_PIXELS is not None:
         return "normaltools.io.images.MAX_PIXELS"
-    return (f"{available_memory() / 2**30:.1f} GiB of memory available at "
-            f"{WHOLE_IMAGE_BYTES_PER_PIXEL} bytes per pixel")
+    return f"{available_memory() / 2**30:.1f} GiB of memory available at {WHOLE_IMAGE_BYTES_PER_PIXEL} bytes per pixel"
 
 
 def available_memory() -> int:
@@ -539,8 +549,7 @@ def read_back(staged, shape, dtype, last_row=None) -> None:
             oiio_error()
     if failed:
         raise ImageFileError(f"{path}: writing failed ({staged.reason('the file written is incomplete')})")
-    if last_row is not None and not np.array_equal(np.asarray(last).reshape(width, channels), last_row,
-                                                   equal_nan=True):
+    if last_row is not None and not np.array_equal(np.asarray(last).reshape(width, channels), last_row, equal_nan=True):
         raise ImageFileError(f"{path}: writing failed (the last row read back differs)")
 
 

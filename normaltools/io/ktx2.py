@@ -112,8 +112,8 @@ def ktx2_layout(texture: Texture):
         end += length
     spec = texture_format(texture.format)
     header = IDENTIFIER + struct.pack(
-        "<9I", spec.vk_format, spec.type_size, texture.width, texture.height, 0, 0, faces, levels,
-        SUPERCOMPRESSION_NONE)
+        "<9I", spec.vk_format, spec.type_size, texture.width, texture.height, 0, 0, faces, levels, SUPERCOMPRESSION_NONE
+    )
     header += struct.pack("<4I2Q", dfd_offset, len(dfd), kvd_offset, len(kvd), 0, 0)
     for offset, length in placed:
         header += struct.pack("<3Q", offset, length, length)
@@ -163,8 +163,10 @@ def read_ktx2(path, *, max_pixels=None) -> Texture:
     if format is None:
         raise ImageFileError(f"{path}: unsupported vkFormat {vk}")
     if scheme != SUPERCOMPRESSION_NONE or depth != 0 or layers != 0 or faces not in (1, 6):
-        raise ImageFileError(f"{path}: unsupported KTX2 texture (supercompression {scheme}, depth {depth}, "
-                             f"{layers} layers, {faces} faces)")
+        raise ImageFileError(
+            f"{path}: unsupported KTX2 texture (supercompression {scheme}, depth {depth}, "
+            f"{layers} layers, {faces} faces)"
+        )
     levels = max(levels, 1)
     if width < 1 or height < 1 or levels > max(width, height).bit_length() or len(data) < 80 + 24 * levels:
         raise ImageFileError(f"{path}: corrupt KTX2 header ({width}×{height}, {levels} levels)")
@@ -174,8 +176,9 @@ def read_ktx2(path, *, max_pixels=None) -> Texture:
         offset, length, _ = struct.unpack_from("<3Q", data, 80 + 24 * k)
         expected = faces * texture.face_bytes(k)
         if length != expected or offset + length > len(data):
-            raise ImageFileError(f"{path}: level {k} is {length} bytes at {offset}; expected {expected} "
-                                 f"within the file's {len(data)}")
+            raise ImageFileError(
+                f"{path}: level {k} is {length} bytes at {offset}; expected {expected} within the file's {len(data)}"
+            )
         dtype = texture.level_dtype().newbyteorder("<")
         level = np.frombuffer(data, dtype=dtype, count=length // dtype.itemsize, offset=offset)
         arrays.append(level.reshape(texture.level_shape(k)).astype(dtype.newbyteorder("=")))

@@ -136,8 +136,9 @@ def _texture_bytes(normal_texture, *, max_pixels=None) -> tuple[bytes, str, tupl
         return path.read_bytes(), "image/png", ()
 
 
-def write_mesh(path, mesh, *, normal_texture=None, inputs=(), max_pixels=None, overwrite=True,
-               transaction=None) -> Path:
+def write_mesh(
+    path, mesh, *, normal_texture=None, inputs=(), max_pixels=None, overwrite=True, transaction=None
+) -> Path:
     """Write a mesh in the format named by ``path``'s extension (``MESH_FORMATS``), all or nothing.
 
     Parameters
@@ -165,8 +166,10 @@ def write_mesh(path, mesh, *, normal_texture=None, inputs=(), max_pixels=None, o
     path = Path(path)
     extension = path.suffix.lower()
     if extension not in MESH_FORMATS:
-        raise UsageError(f"{path}: cannot write {extension or 'files without an extension'} meshes; "
-                         f"use one of {', '.join(MESH_FORMATS)}")
+        raise UsageError(
+            f"{path}: cannot write {extension or 'files without an extension'} meshes; "
+            f"use one of {', '.join(MESH_FORMATS)}"
+        )
     if normal_texture is not None and extension not in (".glb", ".gltf"):
         raise UsageError(f"{path}: only glTF (.glb, .gltf) stores a normal texture; {extension} cannot")
     arrays = _checked_mesh(mesh)
@@ -191,7 +194,7 @@ def write_mesh(path, mesh, *, normal_texture=None, inputs=(), max_pixels=None, o
 
 def _chunks(values: np.ndarray, rows: int = CHUNK_ROWS):
     for start in range(0, len(values), rows):
-        yield values[start:start + rows]
+        yield values[start : start + rows]
 
 
 def read_mesh(path) -> MeshFile:
@@ -245,8 +248,13 @@ def read_mesh(path) -> MeshFile:
     except (ValueError, KeyError, IndexError, TypeError, struct.error, RecursionError, MemoryError) as error:
         # What the checks below do not name (e.g. json's own syntax errors): still the file's fault.
         raise InvalidDataError(f"{path}: not a mesh this reader understands ({_one_line(error)})") from None
-    mesh = Mesh(positions=arrays["positions"], indices=arrays["indices"].astype(np.int32),
-                normals=arrays["normals"], tangents=arrays["tangents"], uv=arrays["uv"])
+    mesh = Mesh(
+        positions=arrays["positions"],
+        indices=arrays["indices"].astype(np.int32),
+        normals=arrays["normals"],
+        tangents=arrays["tangents"],
+        uv=arrays["uv"],
+    )
     return contents._replace(mesh=mesh)
 
 
@@ -269,9 +277,7 @@ def _write_gltf(staged, arrays, texture, *, binary: bool) -> None:
     def add_view(length: int, blocks, target_kind=None) -> int:
         nonlocal blob_length
         offset = -(-blob_length // 4) * 4
-        document.bufferViews.append(
-            gltf.BufferView(buffer=0, byteOffset=offset, byteLength=length, target=target_kind)
-        )
+        document.bufferViews.append(gltf.BufferView(buffer=0, byteOffset=offset, byteLength=length, target=target_kind))
         views.append((offset, length, blocks))
         blob_length = offset + length
         return len(document.bufferViews) - 1
@@ -298,9 +304,7 @@ def _write_gltf(staged, arrays, texture, *, binary: bool) -> None:
         block[:, 1] = 1 - block[:, 1]
         return block
 
-    attributes = gltf.Attributes(
-        POSITION=add_accessor(arrays["positions"], "VEC3", _FLOAT, _ARRAY_BUFFER, bounds=True)
-    )
+    attributes = gltf.Attributes(POSITION=add_accessor(arrays["positions"], "VEC3", _FLOAT, _ARRAY_BUFFER, bounds=True))
     if arrays["normals"] is not None:
         attributes.NORMAL = add_accessor(arrays["normals"], "VEC3", _FLOAT, _ARRAY_BUFFER)
     if arrays["tangents"] is not None:
@@ -316,14 +320,15 @@ def _write_gltf(staged, arrays, texture, *, binary: bool) -> None:
     if texture is not None:
         data, mime, _ = texture
         document.images.append(gltf.Image(bufferView=add_view(len(data), lambda: iter((data,))), mimeType=mime))
-        document.samplers.append(gltf.Sampler(magFilter=_LINEAR, minFilter=_LINEAR_MIPMAP_LINEAR,
-                                              wrapS=_REPEAT, wrapT=_REPEAT))
+        document.samplers.append(
+            gltf.Sampler(magFilter=_LINEAR, minFilter=_LINEAR_MIPMAP_LINEAR, wrapS=_REPEAT, wrapT=_REPEAT)
+        )
         document.textures.append(gltf.Texture(sampler=0, source=0))
         material.normalTexture = gltf.NormalMaterialTexture(index=0, scale=1.0)
     document.materials.append(material)
-    document.meshes.append(gltf.Mesh(primitives=[
-        gltf.Primitive(attributes=attributes, indices=indices, material=0, mode=4)
-    ]))
+    document.meshes.append(
+        gltf.Mesh(primitives=[gltf.Primitive(attributes=attributes, indices=indices, material=0, mode=4)])
+    )
     document.nodes.append(gltf.Node(mesh=0, name="torus"))
     document.scenes.append(gltf.Scene(nodes=[0]))
     document.scene = 0
@@ -334,8 +339,7 @@ def _write_gltf(staged, arrays, texture, *, binary: bool) -> None:
         for offset, length, blocks in views:
             if offset > position:
                 yield bytes(offset - position)
-            for block in blocks():
-                yield block
+            yield from blocks()
             position = offset + length
         if blob_length > position:
             yield bytes(blob_length - position)
@@ -352,8 +356,9 @@ def _write_gltf(staged, arrays, texture, *, binary: bool) -> None:
             staged.write(block)
     else:
         marker = "normaltools-buffer-data"
-        document.buffers.append(gltf.Buffer(byteLength=blob_length,
-                                            uri="data:application/octet-stream;base64," + marker))
+        document.buffers.append(
+            gltf.Buffer(byteLength=blob_length, uri="data:application/octet-stream;base64," + marker)
+        )
         before, after = document.gltf_to_json().split(marker)
         staged.write(before.encode("utf-8"))
         pending = b""
@@ -391,8 +396,9 @@ def _read_gltf(path: Path) -> MeshFile:
     version = _get(document, "asset", dict, "the document").get("version")
     if not isinstance(version, str) or not version.startswith("2."):
         raise InvalidDataError(f"not glTF 2 (asset.version {version!r})")
-    buffers = [_buffer_bytes(path, buffer, index, binary_chunk)
-               for index, buffer in enumerate(_list(document, "buffers"))]
+    buffers = [
+        _buffer_bytes(path, buffer, index, binary_chunk) for index, buffer in enumerate(_list(document, "buffers"))
+    ]
     views = _list(document, "bufferViews")
     accessors = _list(document, "accessors")
 
@@ -403,11 +409,12 @@ def _read_gltf(path: Path) -> MeshFile:
         length = _get(view, "byteLength", int, "a bufferView")
         stride = _get(view, "byteStride", int, "a bufferView", default=None)
         if offset < 0 or length < 0 or offset + length > len(buffer):
-            raise InvalidDataError(f"bufferView {index} ({offset} + {length} bytes) is outside its "
-                                   f"buffer of {len(buffer)} bytes")
+            raise InvalidDataError(
+                f"bufferView {index} ({offset} + {length} bytes) is outside its buffer of {len(buffer)} bytes"
+            )
         if stride is not None and not (4 <= stride <= 252 and stride % 4 == 0):
             raise InvalidDataError(f"bufferView {index}: byteStride {stride} is not a multiple of 4 in 4..252")
-        return buffer[offset:offset + length], stride
+        return buffer[offset : offset + length], stride
 
     def accessor_values(index, name, kind, components):
         accessor = _item(accessors, index, "accessor")
@@ -429,14 +436,14 @@ def _read_gltf(path: Path) -> MeshFile:
         element = dtype.itemsize * width
         stride = element if stride is None else stride
         if offset < 0 or offset % dtype.itemsize or stride < element:
-            raise InvalidDataError(f"{what}: byteOffset {offset} / byteStride {stride} do not fit "
-                                   f"{kind} of {dtype.itemsize}-byte components")
+            raise InvalidDataError(
+                f"{what}: byteOffset {offset} / byteStride {stride} do not fit "
+                f"{kind} of {dtype.itemsize}-byte components"
+            )
         needed = offset + (stride * (count - 1) + element if count else 0)
         if needed > len(data):
-            raise InvalidDataError(f"{what}: {count} elements need {needed} bytes of a "
-                                   f"{len(data)}-byte bufferView")
-        values = np.ndarray((count, width), dtype=dtype, buffer=data, offset=offset,
-                            strides=(stride, dtype.itemsize))
+            raise InvalidDataError(f"{what}: {count} elements need {needed} bytes of a {len(data)}-byte bufferView")
+        values = np.ndarray((count, width), dtype=dtype, buffer=data, offset=offset, strides=(stride, dtype.itemsize))
         return values.astype(dtype.newbyteorder("="))
 
     meshes = _list(document, "meshes")
@@ -454,29 +461,37 @@ def _read_gltf(path: Path) -> MeshFile:
         if name in attributes:
             arrays[name] = accessor_values(_get(attributes, name, int, "attributes"), name, kind, (_FLOAT,))
     if "indices" in primitive:
-        indices = accessor_values(_get(primitive, "indices", int, "primitive 0"), "indices", "SCALAR",
-                                  _INDEX_COMPONENTS).ravel()
+        indices = accessor_values(
+            _get(primitive, "indices", int, "primitive 0"), "indices", "SCALAR", _INDEX_COMPONENTS
+        ).ravel()
     else:  # non-indexed triangles: vertices 0, 1, 2, 3, ...
         indices = np.arange(len(arrays["POSITION"]), dtype=np.int64)
     if len(indices) % 3:
         raise InvalidDataError(f"{len(indices)} indices are not whole triangles")
     if len(indices) and int(indices.max()) >= len(arrays["POSITION"]):
-        raise InvalidDataError(f"index {int(indices.max())} refers to a vertex that does not exist "
-                               f"({len(arrays['POSITION'])} vertices)")
+        raise InvalidDataError(
+            f"index {int(indices.max())} refers to a vertex that does not exist ({len(arrays['POSITION'])} vertices)"
+        )
     uv = arrays.get("TEXCOORD_0")
     if uv is not None:
         uv = uv.copy()
         uv[:, 1] = 1 - uv[:, 1]
-    mesh = Mesh(positions=arrays["POSITION"], indices=indices.reshape(-1, 3).astype(np.int32),
-                normals=arrays.get("NORMAL"), tangents=arrays.get("TANGENT"), uv=uv)
+    mesh = Mesh(
+        positions=arrays["POSITION"],
+        indices=indices.reshape(-1, 3).astype(np.int32),
+        normals=arrays.get("NORMAL"),
+        tangents=arrays.get("TANGENT"),
+        uv=uv,
+    )
     texture = mime = None
     material_index = _get(primitive, "material", int, "primitive 0", default=None)
     if material_index is not None:
         material = _item(_list(document, "materials"), material_index, "material")
         normal_texture = _get(material, "normalTexture", dict, "material", default=None)
         if normal_texture is not None:
-            texture_info = _item(_list(document, "textures"), _get(normal_texture, "index", int, "normalTexture"),
-                                 "texture")
+            texture_info = _item(
+                _list(document, "textures"), _get(normal_texture, "index", int, "normalTexture"), "texture"
+            )
             image = _item(_list(document, "images"), _get(texture_info, "source", int, "texture"), "image")
             if "bufferView" in image:
                 texture = bytes(view_bytes(_get(image, "bufferView", int, "image"))[0])
@@ -500,7 +515,7 @@ def _glb_chunks(data: bytes):
     json_length, json_type = struct.unpack_from("<II", data, 12)
     if json_type != _GLB_JSON or 20 + json_length > length:
         raise InvalidDataError("the first GLB chunk is not a complete JSON chunk")
-    document = json.loads(data[20:20 + json_length].decode("utf-8"))
+    document = json.loads(data[20 : 20 + json_length].decode("utf-8"))
     offset = 20 + json_length + (-json_length % 4)
     binary = None
     if offset + 8 <= length:
@@ -508,7 +523,7 @@ def _glb_chunks(data: bytes):
         if binary_type == _GLB_BIN:
             if offset + 8 + binary_length > length:
                 raise InvalidDataError("the GLB binary chunk is truncated")
-            binary = memoryview(data)[offset + 8:offset + 8 + binary_length]
+            binary = memoryview(data)[offset + 8 : offset + 8 + binary_length]
     return document, binary
 
 
@@ -517,8 +532,9 @@ def _buffer_bytes(path: Path, buffer, index: int, binary_chunk) -> memoryview:
         raise InvalidDataError(f"buffer {index} is not an object")
     length = _get(buffer, "byteLength", int, f"buffer {index}")
     if "uri" in buffer:
-        data = memoryview(_uri_bytes(path, _get(buffer, "uri", str, f"buffer {index}"), f"buffer {index}",
-                                     limit=length))
+        data = memoryview(
+            _uri_bytes(path, _get(buffer, "uri", str, f"buffer {index}"), f"buffer {index}", limit=length)
+        )
     elif index == 0 and binary_chunk is not None:
         data = binary_chunk
     else:
@@ -542,8 +558,9 @@ def _uri_bytes(path: Path, uri: str, what: str, *, limit=None) -> bytes:
         raise ImageFileError(f"{path}: {what} refers to {uri!r}; only {EXTERNAL_URI_POLICY} are read")
     target = (folder / relative).resolve()
     if not target.is_relative_to(folder) or target == folder:
-        raise ImageFileError(f"{path}: {what} refers to {uri!r}, outside the glTF's folder; only "
-                             f"{EXTERNAL_URI_POLICY} are read")
+        raise ImageFileError(
+            f"{path}: {what} refers to {uri!r}, outside the glTF's folder; only {EXTERNAL_URI_POLICY} are read"
+        )
     if not target.is_file():
         raise ImageFileError(f"{path}: {what} refers to {uri!r}, which is not a file there")
     with open(target, "rb") as stream:
@@ -643,7 +660,7 @@ def _read_obj(path: Path) -> Mesh:
                 if len(fields) - 1 not in _OBJ_WIDTHS[fields[0]]:
                     raise InvalidDataError(f"line {number}: {fields[0]} with {len(fields) - 1} values")
                 values = [float(x) for x in fields[1:]]
-                records[fields[0]].append((values + [0.0, 0.0])[:{"v": 3, "vt": 2, "vn": 3}[fields[0]]])
+                records[fields[0]].append((values + [0.0, 0.0])[: {"v": 3, "vt": 2, "vn": 3}[fields[0]]])
             elif fields[0] == "f":
                 if len(fields) != 4:
                     raise InvalidDataError(f"line {number}: only triangles are supported")
@@ -654,11 +671,14 @@ def _read_obj(path: Path) -> Mesh:
     arrays = {}
     for key in ("vt", "vn"):
         if records[key] and len(records[key]) != len(positions):
-            raise InvalidDataError(f"{len(records[key])} {key} records for {len(positions)} vertices "
-                                   "(corners must use one index for v, vt and vn)")
+            raise InvalidDataError(
+                f"{len(records[key])} {key} records for {len(positions)} vertices "
+                "(corners must use one index for v, vt and vn)"
+            )
         arrays[key] = np.array(records[key], np.float64) if records[key] else None
-    return Mesh(positions=positions, indices=np.array(faces, np.int64).reshape(-1, 3),
-                normals=arrays["vn"], uv=arrays["vt"])
+    return Mesh(
+        positions=positions, indices=np.array(faces, np.int64).reshape(-1, 3), normals=arrays["vn"], uv=arrays["vt"]
+    )
 
 
 def _obj_corner(field: str, records, number: int) -> int:
@@ -684,9 +704,22 @@ def _obj_corner(field: str, records, number: int) -> int:
 # --- PLY ------------------------------------------------------------------------------------------
 
 _PLY_PROPERTIES = {"normals": ("nx", "ny", "nz"), "tangents": ("tx", "ty", "tz", "tw"), "uv": ("u", "v")}
-_PLY_TYPES = {"char": "i1", "uchar": "u1", "short": "<i2", "ushort": "<u2", "int": "<i4", "uint": "<u4",
-              "float": "<f4", "double": "<f8", "int8": "i1", "uint8": "u1", "int32": "<i4",
-              "uint32": "<u4", "float32": "<f4", "float64": "<f8"}
+_PLY_TYPES = {
+    "char": "i1",
+    "uchar": "u1",
+    "short": "<i2",
+    "ushort": "<u2",
+    "int": "<i4",
+    "uint": "<u4",
+    "float": "<f4",
+    "double": "<f8",
+    "int8": "i1",
+    "uint8": "u1",
+    "int32": "<i4",
+    "uint32": "<u4",
+    "float32": "<f4",
+    "float64": "<f8",
+}
 
 
 def _write_ply(staged, arrays) -> None:
@@ -697,12 +730,19 @@ def _write_ply(staged, arrays) -> None:
             names += properties
             columns.append(arrays[key])
     count = len(arrays["positions"])
-    header = ["ply", "format binary_little_endian 1.0", "comment written by normaltools",
-              f"element vertex {count}", *(f"property float {name}" for name in names),
-              f"element face {len(arrays['indices'])}", "property list uchar int vertex_indices", "end_header"]
+    header = [
+        "ply",
+        "format binary_little_endian 1.0",
+        "comment written by normaltools",
+        f"element vertex {count}",
+        *(f"property float {name}" for name in names),
+        f"element face {len(arrays['indices'])}",
+        "property list uchar int vertex_indices",
+        "end_header",
+    ]
     staged.write(("\n".join(header) + "\n").encode("ascii"))
     for start in range(0, count, CHUNK_ROWS):
-        block = np.concatenate([c[start:start + CHUNK_ROWS] for c in columns], axis=1)
+        block = np.concatenate([c[start : start + CHUNK_ROWS] for c in columns], axis=1)
         staged.write(np.ascontiguousarray(block, dtype="<f4"))
     face_type = np.dtype([("count", "u1"), ("indices", "<i4", (3,))])
     for block in _chunks(arrays["indices"]):
@@ -719,8 +759,10 @@ def _read_ply(path: Path) -> Mesh:
         raise InvalidDataError("not a PLY file (no ply ... end_header)")
     end += len(b"end_header\n")
     header = data[:end].decode("ascii").splitlines()
-    if len(header) < 3 or header[1].split() not in (["format", "binary_little_endian", "1.0"],
-                                                    ["format", "binary_big_endian", "1.0"]):
+    if len(header) < 3 or header[1].split() not in (
+        ["format", "binary_little_endian", "1.0"],
+        ["format", "binary_big_endian", "1.0"],
+    ):
         raise InvalidDataError("only binary little-endian or big-endian PLY 1.0 is supported")
     order = "<" if "little" in header[1] else ">"
     elements = []
@@ -742,18 +784,27 @@ def _read_ply(path: Path) -> Mesh:
                 raise InvalidDataError("vertex properties must be scalars of PLY types")
             dtype = np.dtype([(p[1], _PLY_TYPES[p[0]].replace("<", order)) for p in properties])
         elif name == "face" and faces is None:
-            if (len(properties) != 1 or len(properties[0]) != 4 or properties[0][0] != "list"
-                    or _PLY_TYPES.get(properties[0][1], "f")[-2] not in "iu"
-                    or _PLY_TYPES.get(properties[0][2], "f")[-2] not in "iu"):
+            if (
+                len(properties) != 1
+                or len(properties[0]) != 4
+                or properties[0][0] != "list"
+                or _PLY_TYPES.get(properties[0][1], "f")[-2] not in "iu"
+                or _PLY_TYPES.get(properties[0][2], "f")[-2] not in "iu"
+            ):
                 raise InvalidDataError("faces must be one list of integer vertex indices")
             _, count_type, index_type, _ = properties[0]
-            dtype = np.dtype([("count", _PLY_TYPES[count_type].replace("<", order)),
-                              ("indices", _PLY_TYPES[index_type].replace("<", order), (3,))])
+            dtype = np.dtype(
+                [
+                    ("count", _PLY_TYPES[count_type].replace("<", order)),
+                    ("indices", _PLY_TYPES[index_type].replace("<", order), (3,)),
+                ]
+            )
         else:
             raise InvalidDataError(f"unexpected element {name!r}")
         if offset + dtype.itemsize * count > len(data):
-            raise InvalidDataError(f"truncated: {count} {name} records need "
-                                   f"{dtype.itemsize * count} bytes, {len(data) - offset} are left")
+            raise InvalidDataError(
+                f"truncated: {count} {name} records need {dtype.itemsize * count} bytes, {len(data) - offset} are left"
+            )
         records = np.frombuffer(data, dtype=dtype, count=count, offset=offset)
         if name == "vertex":
             vertices = records
@@ -787,5 +838,5 @@ def gltf_json(path) -> dict:
     data = Path(path).read_bytes()
     if data[:4] == b"glTF":
         length = struct.unpack_from("<I", data, 12)[0]
-        return json.loads(data[20:20 + length])
+        return json.loads(data[20 : 20 + length])
     return json.loads(data)

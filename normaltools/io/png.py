@@ -73,8 +73,11 @@ def own_png_level(settings) -> int | None:
     """
     settings = dict(settings or {})
     level = settings.pop("png:compressionLevel", DEFAULT_LEVEL)
-    if (settings.pop("png:filter", PNG_FILTER_PAETH) != PNG_FILTER_PAETH
-            or settings.pop("oiio:ColorSpace", "Raw") != "Raw" or settings):
+    if (
+        settings.pop("png:filter", PNG_FILTER_PAETH) != PNG_FILTER_PAETH
+        or settings.pop("oiio:ColorSpace", "Raw") != "Raw"
+        or settings
+    ):
         return None
     if isinstance(level, bool) or not isinstance(level, (int, np.integer)) or not 0 <= level <= 9:
         raise UsageError(f"png:compressionLevel is a zlib level from 0 (stored) to 9, not {level!r}")
@@ -107,8 +110,9 @@ def paeth_filter(rows, *, previous=None, backend: str | None = None, queue=None)
     if previous is not None:
         previous = np.asarray(previous)
         if previous.shape != rows.shape[1:] or previous.dtype != rows.dtype:
-            raise InvalidDataError(f"the previous row must be {rows.shape[1:]} {rows.dtype}, "
-                                   f"not {previous.shape} {previous.dtype}")
+            raise InvalidDataError(
+                f"the previous row must be {rows.shape[1:]} {rows.dtype}, not {previous.shape} {previous.dtype}"
+            )
     return _filter(backend, queue, rows, previous)
 
 
@@ -134,8 +138,12 @@ def _filter(backend, queue, rows, previous):
         above = None if previous is None else np.ascontiguousarray(previous, dtype=big).view(np.uint8).reshape(-1)
         return reference.paeth_filter(scanlines, bpp, above)
 
-    return runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: (
-        _opencl_filter(queue, np.ascontiguousarray(rows), previous, bpp) if rows.size else numpy()))
+    return runtime.dispatch(
+        backend,
+        queue,
+        numpy=numpy,
+        opencl=lambda queue: _opencl_filter(queue, np.ascontiguousarray(rows), previous, bpp) if rows.size else numpy(),
+    )
 
 
 def _little_endian(dtype) -> bool:
@@ -155,8 +163,12 @@ def kernel_options(dtype, channels: int) -> tuple[str, ...]:
 def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
     """Every program variant this module can build: 8-bit and 16-bit samples of either byte
     order × 1 to 4 channels."""
-    return [("png", options) for options in dict.fromkeys(
-        kernel_options(dtype, channels) for dtype in ("u1", "<u2", ">u2") for channels in _COLOUR_TYPES)]
+    return [
+        ("png", options)
+        for options in dict.fromkeys(
+            kernel_options(dtype, channels) for dtype in ("u1", "<u2", ">u2") for channels in _COLOUR_TYPES
+        )
+    ]
 
 
 def _opencl_filter(queue, rows, previous, bpp):
@@ -170,14 +182,26 @@ def _opencl_filter(queue, rows, previous, bpp):
     in_place = runtime.zero_copy_device(queue)
     output = runtime.aligned_empty((height, row_bytes + 1), np.uint8)
     raw = rows.view(np.uint8).reshape(height, row_bytes)
-    above = np.zeros(row_bytes, np.uint8) if previous is None else np.ascontiguousarray(
-        previous, dtype=rows.dtype).view(np.uint8).reshape(-1)
+    above = (
+        np.zeros(row_bytes, np.uint8)
+        if previous is None
+        else np.ascontiguousarray(previous, dtype=rows.dtype).view(np.uint8).reshape(-1)
+    )
     # CPU device: the arrays are the buffers; a GPU: one transfer each way
     raw, raw_buffer = runtime.host_buffer(queue, raw, access="read", in_place=in_place)
     _, output_buffer = runtime.host_buffer(queue, output, access="write", in_place=in_place)
     above_buffer = cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=above)
-    kernel(queue, (-(-row_bytes // _VECTOR_BYTES), height), None, raw_buffer, above_buffer,
-           np.int32(previous is not None), np.int32(row_bytes), np.int32(height), output_buffer)
+    kernel(
+        queue,
+        (-(-row_bytes // _VECTOR_BYTES), height),
+        None,
+        raw_buffer,
+        above_buffer,
+        np.int32(previous is not None),
+        np.int32(row_bytes),
+        np.int32(height),
+        output_buffer,
+    )
     runtime.fetch_outputs(queue, [output], [output_buffer], in_place=in_place)
     return output
 
@@ -245,6 +269,7 @@ def deflate_threads(count: int):
         _pool.shutdown()
         _pool = shared
 
+
 def _deflate_segment(data, dictionary, level, prefix, final):
     """One segment as an IDAT chunk: (the chunk's bytes as a list, Adler-32 and length of
     ``data``, and when ``final`` the running CRC of the chunk so far, else None).
@@ -290,8 +315,17 @@ class PngWriter:
     True
     """
 
-    def __init__(self, width: int, height: int, channels: int, dtype, *, level: int = DEFAULT_LEVEL,
-                 backend: str | None = None, queue=None):
+    def __init__(
+        self,
+        width: int,
+        height: int,
+        channels: int,
+        dtype,
+        *,
+        level: int = DEFAULT_LEVEL,
+        backend: str | None = None,
+        queue=None,
+    ):
         dtype = np.dtype(dtype)
         if dtype.kind != "u" or dtype.itemsize not in (1, 2):
             raise InvalidDataError(f"PNG stores 8- or 16-bit unsigned samples, not {dtype}")
@@ -325,8 +359,9 @@ class PngWriter:
 
     def header(self) -> bytes:
         """The signature and IHDR chunk: the first bytes of the file."""
-        ihdr = struct.pack(">IIBBBBB", self.width, self.height, 8 * self.dtype.itemsize,
-                           _COLOUR_TYPES[self.channels], 0, 0, 0)
+        ihdr = struct.pack(
+            ">IIBBBBB", self.width, self.height, 8 * self.dtype.itemsize, _COLOUR_TYPES[self.channels], 0, 0, 0
+        )
         return SIGNATURE + chunk(b"IHDR", ihdr)
 
     def write(self, rows):
@@ -341,8 +376,10 @@ class PngWriter:
         """
         rows = _checked_rows(rows)
         if rows.shape[1:] != (self.width, self.channels) or rows.dtype.itemsize != self.dtype.itemsize:
-            raise InvalidDataError(f"PNG rows of this image are (rows, {self.width}, {self.channels}) "
-                                   f"{self.dtype}, not {rows.shape} {rows.dtype}")
+            raise InvalidDataError(
+                f"PNG rows of this image are (rows, {self.width}, {self.channels}) "
+                f"{self.dtype}, not {rows.shape} {rows.dtype}"
+            )
         if self._rows_written + len(rows) > self.height:
             raise InvalidDataError(f"{self._rows_written + len(rows)} rows given for an image of {self.height}")
         pool = _deflate_pool()
@@ -353,20 +390,21 @@ class PngWriter:
         in_flight = rows_per_launch // rows_per_segment + 1  # about one launch, deflated while the next is filtered
         try:
             for start in range(0, len(rows), rows_per_launch):
-                piece = rows[start:start + rows_per_launch]
+                piece = rows[start : start + rows_per_launch]
                 lines = _filter(self._backend, self._queue, piece, self._previous).reshape(-1)
                 self._previous = piece[-1].copy()  # the caller may reuse its band's memory
                 for first in range(0, len(piece), rows_per_segment):
                     count = min(rows_per_segment, len(piece) - first)
                     begin, end = first * self._line_bytes, (first + count) * self._line_bytes
-                    dictionary = (self._tail + lines[max(0, begin - WINDOW_BYTES):begin].tobytes())[-WINDOW_BYTES:]
+                    dictionary = (self._tail + lines[max(0, begin - WINDOW_BYTES) : begin].tobytes())[-WINDOW_BYTES:]
                     prefix = b""
                     if self._rows_written == 0:  # the file's first bytes, then the zlib stream's
                         yield self.header()
                         prefix = zlib_header(self.level)
                     self._rows_written += count
-                    pending.append(pool.submit(_deflate_segment, lines[begin:end], dictionary, self.level, prefix,
-                                               self.complete))
+                    pending.append(
+                        pool.submit(_deflate_segment, lines[begin:end], dictionary, self.level, prefix, self.complete)
+                    )
                     while len(pending) > in_flight:
                         yield from self._finished(pending.popleft())
                 self._tail = (self._tail + lines[-WINDOW_BYTES:].tobytes())[-WINDOW_BYTES:]

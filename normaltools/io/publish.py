@@ -38,10 +38,10 @@ import contextlib
 import ctypes
 import errno
 import fcntl
-import time
 import os
 import secrets
 import sys
+import time
 from pathlib import Path
 
 from ..errors import ImageFileError, NormaltoolsError
@@ -439,8 +439,9 @@ def _rename_no_replace(source: str, target: str, folder_fd: int) -> None:
     os.unlink(source, dir_fd=folder_fd)
 
 
-def _renameat2(source: str, target: str, folder_fd: int, cause: OSError | None = None,
-               flags: int = _RENAME_NOREPLACE) -> bool:
+def _renameat2(
+    source: str, target: str, folder_fd: int, cause: OSError | None = None, flags: int = _RENAME_NOREPLACE
+) -> bool:
     """``renameat2(flags)`` through libc (RENAME_NOREPLACE by default); False where it does not exist."""
     if not sys.platform.startswith("linux"):
         return False
@@ -498,8 +499,10 @@ def staged_folder(target, *, overwrite: bool = True):
             with contextlib.suppress(OSError):
                 os.fsync(folder_fd)
         except FileExistsError:
-            raise OutputExistsError(f"{target}: a file of this name appeared while the output was being "
-                                    "written; it was left as it is (add --overwrite to replace it)") from None
+            raise OutputExistsError(
+                f"{target}: a file of this name appeared while the output was being "
+                "written; it was left as it is (add --overwrite to replace it)"
+            ) from None
         except OSError as error:
             raise ImageFileError(f"{target}: writing failed ({_message(error)})") from error
     finally:

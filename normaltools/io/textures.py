@@ -16,10 +16,10 @@ import numpy as np
 
 from ..blocks.textures import SCALAR_FORMATS, Texture, encode_mip_chain, texture_format
 from ..errors import InvalidDataError, UsageError
-from .publish import publication
 from .chunks import read_bytes, write_chunks
 from .dds import check_dds_format, read_dds, write_dds
 from .ktx2 import check_ktx2_format, read_ktx2, write_ktx2
+from .publish import publication
 
 #: Texture containers by extension.
 CONTAINERS = {".dds": "DirectDraw Surface (DX10 header, or legacy FourCC)", ".ktx2": "KTX 2.0 (Khronos)"}
@@ -63,8 +63,9 @@ def check_texture_output(path, *, format: str, cube: bool = False, legacy_dds: b
     return container
 
 
-def write_texture(path, texture: Texture, *, legacy_dds: bool = False, inputs=(), overwrite=True,
-                  transaction=None) -> Path:
+def write_texture(
+    path, texture: Texture, *, legacy_dds: bool = False, inputs=(), overwrite=True, transaction=None
+) -> Path:
     """Write ``texture`` as DDS or KTX2, by ``path``'s extension.
 
     Parameters
@@ -89,8 +90,7 @@ def write_texture(path, texture: Texture, *, legacy_dds: bool = False, inputs=()
     """
     container = check_texture_output(path, format=texture.format, cube=texture.cube, legacy_dds=legacy_dds)
     if container == ".dds":
-        return write_dds(path, texture, legacy=legacy_dds, inputs=inputs, overwrite=overwrite,
-                         transaction=transaction)
+        return write_dds(path, texture, legacy=legacy_dds, inputs=inputs, overwrite=overwrite, transaction=transaction)
     return write_ktx2(path, texture, inputs=inputs, overwrite=overwrite, transaction=transaction)
 
 
@@ -147,10 +147,24 @@ def default_roughness_path(path) -> Path:
     return path.with_name(f"{path.stem}_roughness{path.suffix}")
 
 
-def write_normal_texture(path, normals, *, format: str = "bc5", quality: str = "normal", mips: bool = False,
-                         border: str = "wrap", filter: str = "box", legacy_dds: bool = False, roughness=None,
-                         roughness_map=None, roughness_path=None, inputs=(), overwrite=True, backend=None,
-                         queue=None) -> TextureOutput:
+def write_normal_texture(
+    path,
+    normals,
+    *,
+    format: str = "bc5",
+    quality: str = "normal",
+    mips: bool = False,
+    border: str = "wrap",
+    filter: str = "box",
+    legacy_dds: bool = False,
+    roughness=None,
+    roughness_map=None,
+    roughness_path=None,
+    inputs=(),
+    overwrite=True,
+    backend=None,
+    queue=None,
+) -> TextureOutput:
     """Encode a normal map (and its mip chain) into ``path`` (.dds or .ktx2), with the roughness
     chain of its spread beside it; both are published together or not at all.
 
@@ -189,28 +203,53 @@ def write_normal_texture(path, normals, *, format: str = "bc5", quality: str = "
     if roughness is not None and roughness_map is not None:
         raise UsageError("give roughness or roughness_map, not both")
     path = Path(path)
-    levels, chain = encode_mip_chain(normals, format=format, quality=quality, mips=mips, border=border,
-                                     filter=filter, backend=backend, queue=queue)
+    levels, chain = encode_mip_chain(
+        normals, format=format, quality=quality, mips=mips, border=border, filter=filter, backend=backend, queue=queue
+    )
     height, width = np.asarray(normals).shape[:2]
     target, rough = None, None
     if roughness is not None or roughness_map is not None:
         # computed (and so validated) before anything is written
         target = Path(roughness_path) if roughness_path is not None else default_roughness_path(path)
-        alphas = roughness_mip_chain(chain, roughness=roughness or 0.0, roughness_map=roughness_map, border=border,
-                                     filter=filter, backend=backend, queue=queue)
+        alphas = roughness_mip_chain(
+            chain,
+            roughness=roughness or 0.0,
+            roughness_map=roughness_map,
+            border=border,
+            filter=filter,
+            backend=backend,
+            queue=queue,
+        )
         rough = Texture("r8", height, width, encode_roughness(alphas))
     with publication() as transaction:
-        write_texture(path, Texture(format, height, width, levels),
-                      legacy_dds=legacy_dds and container_of(path) == ".dds", inputs=inputs, overwrite=overwrite,
-                      transaction=transaction)
+        write_texture(
+            path,
+            Texture(format, height, width, levels),
+            legacy_dds=legacy_dds and container_of(path) == ".dds",
+            inputs=inputs,
+            overwrite=overwrite,
+            transaction=transaction,
+        )
         if target is not None and rough is not None:  # both or neither
             write_texture(target, rough, inputs=[*inputs, path], overwrite=overwrite, transaction=transaction)
     return TextureOutput(path, format, len(levels), target)
 
 
-def write_scalar_texture(path, values, *, format: str = "bc4", quality: str = "normal", mips: bool = False,
-                         border: str = "wrap", filter: str = "box", legacy_dds: bool = False, inputs=(),
-                         overwrite=True, backend=None, queue=None) -> TextureOutput:
+def write_scalar_texture(
+    path,
+    values,
+    *,
+    format: str = "bc4",
+    quality: str = "normal",
+    mips: bool = False,
+    border: str = "wrap",
+    filter: str = "box",
+    legacy_dds: bool = False,
+    inputs=(),
+    overwrite=True,
+    backend=None,
+    queue=None,
+) -> TextureOutput:
     """Encode one scalar channel — heights, roughness, AO — (and its mip chain) into ``path``.
 
     Parameters
@@ -231,8 +270,7 @@ def write_scalar_texture(path, values, *, format: str = "bc4", quality: str = "n
     """
     spec = texture_format(format)
     if spec.normals:
-        raise UsageError(f"{format} stores normals; write one channel as one of "
-                         f"{', '.join(SCALAR_FORMATS)}")
+        raise UsageError(f"{format} stores normals; write one channel as one of {', '.join(SCALAR_FORMATS)}")
     values = np.asarray(values)
     if values.ndim == 3 and values.shape[2] == 1:
         values = values[:, :, 0]
@@ -242,16 +280,36 @@ def write_scalar_texture(path, values, *, format: str = "bc4", quality: str = "n
         raise InvalidDataError("the values contain NaN or infinite values")
     low, high = spec.value_range
     if values.size and (values.min() < low or values.max() > high):
-        raise InvalidDataError(f"the values span [{values.min():g}, {values.max():g}]; {format} stores "
-                               f"[{low:g}, {high:g}]: rescale them first")
-    levels, _ = encode_mip_chain(values, format=format, quality=quality, mips=mips, border=border, filter=filter,
-                                 backend=backend, queue=queue)
+        raise InvalidDataError(
+            f"the values span [{values.min():g}, {values.max():g}]; {format} stores "
+            f"[{low:g}, {high:g}]: rescale them first"
+        )
+    levels, _ = encode_mip_chain(
+        values, format=format, quality=quality, mips=mips, border=border, filter=filter, backend=backend, queue=queue
+    )
     height, width = values.shape
     path = Path(path)
-    write_texture(path, Texture(format, height, width, levels),
-                  legacy_dds=legacy_dds and container_of(path) == ".dds", inputs=inputs, overwrite=overwrite)
+    write_texture(
+        path,
+        Texture(format, height, width, levels),
+        legacy_dds=legacy_dds and container_of(path) == ".dds",
+        inputs=inputs,
+        overwrite=overwrite,
+    )
     return TextureOutput(path, format, len(levels))
 
 
-__all__ = ["CONTAINERS", "Texture", "TextureOutput", "check_texture_output", "container_of", "default_roughness_path",
-           "read_bytes", "read_texture", "write_chunks", "write_normal_texture", "write_scalar_texture", "write_texture"]
+__all__ = [
+    "CONTAINERS",
+    "Texture",
+    "TextureOutput",
+    "check_texture_output",
+    "container_of",
+    "default_roughness_path",
+    "read_bytes",
+    "read_texture",
+    "write_chunks",
+    "write_normal_texture",
+    "write_scalar_texture",
+    "write_texture",
+]

@@ -119,8 +119,9 @@ def read_tiles(path, *, tile: int = DEFAULT_TILE, max_pixels=None) -> TileSource
         _check_size(path, array.shape[1], array.shape[0], limit)
         return TileSource(array, "tiles")
     if not os.path.isfile(path):
-        raise ImageFileError(f"{path}: file not found" if not os.path.exists(path) else
-                             f"{path}: not a regular file or zarr store")
+        raise ImageFileError(
+            f"{path}: file not found" if not os.path.exists(path) else f"{path}: not a regular file or zarr store"
+        )
     oiio = oiio_module()
     with captured_native_stderr() as chatter, openable_name(path) as name:
         image_input = oiio.ImageInput.open(name)
@@ -152,9 +153,14 @@ def read_tiles(path, *, tile: int = DEFAULT_TILE, max_pixels=None) -> TileSource
     lazy = _RegionReader(path, (height, width, channels), dtype, kind, spec.tile_width > 0)
     chunks = (rows, cols) if channels == 1 else (rows, cols, channels)
     # dask's from_array is unannotated: the checker takes its default, "auto", for chunks' type
-    array = da.from_array(lazy, lock=False, asarray=True, meta=np.empty((0,) * lazy.ndim, dtype),
-                          chunks=chunks,  # pyright: ignore[reportArgumentType]
-                          name=f"read-tiles-{_token(path)}")
+    array = da.from_array(
+        lazy,
+        lock=False,
+        asarray=True,
+        meta=np.empty((0,) * lazy.ndim, dtype),
+        chunks=chunks,  # pyright: ignore[reportArgumentType]
+        name=f"read-tiles-{_token(path)}",
+    )
     geotiff, nodata = {}, None
     if os.path.splitext(path)[1].lower() in _TIFF:
         geotiff = read_geotiff_tags(path)
@@ -211,24 +217,36 @@ def _open_zarr(path, tile=DEFAULT_TILE):
         raise ImageFileError(f"{path}: the zarr array has no pixels (shape {shape})")
     count = math.prod(math.ceil(n / c) for n, c in zip(shape, chunks))
     if count > MAX_ZARR_CHUNKS:
-        raise ImageFileError(f"{path}: {' × '.join(map(str, shape))} in chunks of {' × '.join(map(str, chunks))} is "
-                             f"{count:,} chunks, more than the {MAX_ZARR_CHUNKS:,} read here; rechunk the store")
+        raise ImageFileError(
+            f"{path}: {' × '.join(map(str, shape))} in chunks of {' × '.join(map(str, chunks))} is "
+            f"{count:,} chunks, more than the {MAX_ZARR_CHUNKS:,} read here; rechunk the store"
+        )
     chunk_bytes = math.prod(chunks) * dtype.itemsize
     if chunk_bytes > MAX_ZARR_CHUNK_BYTES:
-        raise ImageFileError(f"{path}: chunks of {' × '.join(map(str, chunks))} {dtype} are {chunk_bytes:,} bytes "
-                             f"each, more than the {MAX_ZARR_CHUNK_BYTES:,} read here; rechunk the store")
+        raise ImageFileError(
+            f"{path}: chunks of {' × '.join(map(str, chunks))} {dtype} are {chunk_bytes:,} bytes "
+            f"each, more than the {MAX_ZARR_CHUNK_BYTES:,} read here; rechunk the store"
+        )
     regions = tuple(_multiple(tile, c, n) for c, n in zip(chunks[:2], shape[:2])) + tuple(shape[2:])
     # dask's from_array is unannotated: the checker takes its default, "auto", for chunks' type
-    return da.from_array(_ZarrRegionReader(path, shape, dtype), lock=False, asarray=True,
-                         chunks=regions,  # pyright: ignore[reportArgumentType]
-                         meta=np.empty((0,) * len(shape), dtype), name=f"read-zarr-{_token_of_store(path)}")
+    return da.from_array(
+        _ZarrRegionReader(path, shape, dtype),
+        lock=False,
+        asarray=True,
+        chunks=regions,  # pyright: ignore[reportArgumentType]
+        meta=np.empty((0,) * len(shape), dtype),
+        name=f"read-zarr-{_token_of_store(path)}",
+    )
 
 
 def _token_of_store(path) -> str:
     from dask.base import tokenize
 
-    stats = [(name, os.stat(os.path.join(folder, name)).st_mtime_ns) for folder, _, names in os.walk(path)
-             for name in names[:64]][:4096]
+    stats = [
+        (name, os.stat(os.path.join(folder, name)).st_mtime_ns)
+        for folder, _, names in os.walk(path)
+        for name in names[:64]
+    ][:4096]
     return tokenize(os.path.realpath(path), stats)
 
 
@@ -249,8 +267,10 @@ class _ZarrRegionReader:
         try:
             return np.asarray(zarr.open_array(store=self.path, mode="r")[key], dtype=self.dtype)
         except Exception as error:  # a chunk zarr cannot decode: the store's fault, said in one line
-            raise ImageFileError(f"{self.path}: cannot read rows {r0}..{r1}, columns {c0}..{c1} of the zarr "
-                                 f"array ({type(error).__name__}: {' '.join(str(error).split())})") from None
+            raise ImageFileError(
+                f"{self.path}: cannot read rows {r0}..{r1}, columns {c0}..{c1} of the zarr "
+                f"array ({type(error).__name__}: {' '.join(str(error).split())})"
+            ) from None
 
 
 class _RegionReader:
@@ -264,15 +284,15 @@ class _RegionReader:
         self.ndim = len(self.shape)
 
     def __getitem__(self, key):
-        from .images import oiio_module, openable_name
         from ..native import captured_native_stderr, oiio_error
+        from .images import oiio_module, openable_name
 
         key = key if isinstance(key, tuple) else (key,)
         rows, cols = (k.indices(n) for k, n in zip(key[:2], self.shape[:2]))
         (r0, r1, _), (c0, c1, _) = rows, cols
         channels = self.channels
         if r1 <= r0 or c1 <= c0:
-            return np.empty((max(0, r1 - r0), max(0, c1 - c0), channels)[:self.ndim], self.dtype)
+            return np.empty((max(0, r1 - r0), max(0, c1 - c0), channels)[: self.ndim], self.dtype)
         oiio = oiio_module()
         config = oiio.ImageSpec()
         config.attribute("oiio:UnassociatedAlpha", 1)
@@ -290,8 +310,10 @@ class _RegionReader:
                 image_input.close()
                 oiio_error()
         if pixels is None or error:
-            raise ImageFileError(f"{self.path}: could not read rows {r0}..{r1}, columns {c0}..{c1} "
-                                 f"({error or chatter.text or 'truncated or corrupt'})")
+            raise ImageFileError(
+                f"{self.path}: could not read rows {r0}..{r1}, columns {c0}..{c1} "
+                f"({error or chatter.text or 'truncated or corrupt'})"
+            )
         pixels = np.asarray(pixels).reshape(r1 - r0, -1, channels)
         if not self.tiled:
             pixels = pixels[:, c0:c1]
@@ -310,8 +332,9 @@ def check_tile(tile) -> tuple[int, int]:
     return int(pair[0]), int(pair[1])
 
 
-def write_tiled_tiff(path, normals, *, tile, client=None, geotiff=None, overwrite=True, ahead=None,
-                     sources=None) -> None:
+def write_tiled_tiff(
+    path, normals, *, tile, client=None, geotiff=None, overwrite=True, ahead=None, sources=None
+) -> None:
     """Write the ``(H, W, C)`` dask array ``normals`` as a deflate-compressed tiled TIFF, all or nothing.
 
     The workers (``client``) compute and encode each tile; the client writes the encoded tiles in
@@ -333,8 +356,9 @@ def write_tiled_tiff(path, normals, *, tile, client=None, geotiff=None, overwrit
     normals = normals.rechunk((rows, cols, -1))
     graph, keys, held = _tile_graph(normals, rows, cols, sources)
     last = []
-    extratags = [(code, dtype_code, count, value, True)
-                 for code, (dtype_code, count, value) in sorted((geotiff or {}).items())]
+    extratags = [
+        (code, dtype_code, count, value, True) for code, (dtype_code, count, value) in sorted((geotiff or {}).items())
+    ]
 
     def encoded():
         # Closed here, not left to the garbage collector: after a failure its cancellations
@@ -349,10 +373,18 @@ def write_tiled_tiff(path, normals, *, tile, client=None, geotiff=None, overwrit
         staged = transaction.stage(path, overwrite=overwrite)
         # Through an open file: the staged file's /proc/self/fd name resolves to "#inode (deleted)".
         with open(staged.path, "r+b") as file, contextlib.closing(encoded()) as tiles:
-            tifffile.imwrite(file, data=tiles, shape=(height, width, channels), dtype=dtype,
-                             tile=(rows, cols), compression="zlib", planarconfig="contig",
-                             photometric="rgb" if channels >= 3 else "minisblack", extratags=extratags,
-                             metadata=None)
+            tifffile.imwrite(
+                file,
+                data=tiles,
+                shape=(height, width, channels),
+                dtype=dtype,
+                tile=(rows, cols),
+                compression="zlib",
+                planarconfig="contig",
+                photometric="rgb" if channels >= 3 else "minisblack",
+                extratags=extratags,
+                metadata=None,
+            )
         last_row = np.concatenate(last, axis=0) if len(last) == len(keys[0]) else None
         if last_row is None:
             raise ImageFileError(f"{path}: writing failed (the last row of tiles was not written)")
@@ -367,7 +399,7 @@ def encode_tile(block, rows: int, cols: int, keep_last_row: bool):
     block = np.asarray(block)
     if block.shape[:2] != (rows, cols):
         padded = np.zeros((rows, cols, block.shape[2]), block.dtype)
-        padded[:block.shape[0], :block.shape[1]] = block
+        padded[: block.shape[0], : block.shape[1]] = block
     else:
         padded = block
     data = np.ascontiguousarray(padded, padded.dtype.newbyteorder("<")).tobytes()
@@ -401,8 +433,10 @@ def _keys_by_row(array):
     import itertools
 
     counts = array.numblocks
-    return [[(array.name, i, *rest) for rest in itertools.product(*(range(n) for n in counts[1:]))]
-            for i in range(counts[0])]
+    return [
+        [(array.name, i, *rest) for rest in itertools.product(*(range(n) for n in counts[1:]))]
+        for i in range(counts[0])
+    ]
 
 
 def _in_order(graph, keys, client, ahead, held=None):
@@ -458,9 +492,15 @@ def write_zarr(path, normals, *, tile, client=None, overwrite=True, attributes=N
     height, width, channels = normals.shape
     normals = normals.rechunk((rows, cols, -1))
     with staged_folder(path, overwrite=overwrite) as folder:
-        array = zarr.create_array(store=os.fspath(folder), shape=normals.shape, chunks=(rows, cols, channels),
-                                  dtype=normals.dtype, fill_value=0, config={"write_empty_chunks": True},
-                                  attributes=attributes or {})
+        array = zarr.create_array(
+            store=os.fspath(folder),
+            shape=normals.shape,
+            chunks=(rows, cols, channels),
+            dtype=normals.dtype,
+            fill_value=0,
+            config={"write_empty_chunks": True},
+            attributes=attributes or {},
+        )
         stored = da.store(normals, array, lock=False, compute=False)
         # On a failure every chunk write still running must end before the folder is removed,
         # or it would make the folder again (zarr creates the folders it writes into).

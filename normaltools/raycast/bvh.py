@@ -160,8 +160,7 @@ def check_mesh_arrays(positions, indices):
 
 def _surface_area(lower, upper):
     extent = np.maximum(upper - lower, 0)
-    return 2 * (extent[..., 0] * extent[..., 1] + extent[..., 1] * extent[..., 2]
-                + extent[..., 2] * extent[..., 0])
+    return 2 * (extent[..., 0] * extent[..., 1] + extent[..., 1] * extent[..., 2] + extent[..., 2] * extent[..., 0])
 
 
 def _prefix_boxes(counts, lower, upper, reverse):
@@ -180,7 +179,7 @@ def _prefix_boxes(counts, lower, upper, reverse):
 METHODS = {
     "lbvh": "linear BVH (Karras 2012): Morton order, hierarchy kernel; ≈ 5× faster to build (default)",
     "sah": "binned surface area heuristic on the host (NumPy): traversal as fast as the LBVH's on the "
-           "torus (measured), slower to build; may traverse faster on irregular meshes",
+    "torus (measured), slower to build; may traverse faster on irregular meshes",
 }
 
 
@@ -265,9 +264,11 @@ def _build_sah(positions, indices) -> BVH:
             left_n, left_lo, left_hi = _prefix_boxes(bin_count, bin_lower, bin_upper, False)
             right_n, right_lo, right_hi = _prefix_boxes(bin_count, bin_lower, bin_upper, True)
             left_n, right_n = left_n[:, :-1], right_n[:, 1:]
-            cost = (_surface_area(left_lo[:, :-1], left_hi[:, :-1]) * left_n
-                    + _surface_area(right_lo[:, 1:], right_hi[:, 1:]) * right_n)
-            valid = (left_n > 0) & (right_n > 0) & (extent[:, axis:axis + 1] > 0)
+            cost = (
+                _surface_area(left_lo[:, :-1], left_hi[:, :-1]) * left_n
+                + _surface_area(right_lo[:, 1:], right_hi[:, 1:]) * right_n
+            )
+            valid = (left_n > 0) & (right_n > 0) & (extent[:, axis : axis + 1] > 0)
             costs[:, axis] = np.where(valid, cost, np.inf)
         flat = costs.reshape(nodes, -1)
         best = np.argmin(flat, axis=1)
@@ -277,9 +278,7 @@ def _build_sah(positions, indices) -> BVH:
         split_cost = TRAVERSAL_COST + INTERSECTION_COST * best_cost / area
         leaf_cost = INTERSECTION_COST * open_count
         has_split = np.isfinite(best_cost)
-        make_leaf = (open_count <= LEAF_SIZE) | (
-            (split_cost >= leaf_cost) & (open_count <= MAX_LEAF_SIZE)
-        )
+        make_leaf = (open_count <= LEAF_SIZE) | ((split_cost >= leaf_cost) & (open_count <= MAX_LEAF_SIZE))
         if depth >= MAX_DEPTH - 1 and not make_leaf.all():
             raise InvalidDataError("the BVH grew deeper than the traversal stack allows")
         # Leaves keep their range.
@@ -305,9 +304,7 @@ def _build_sah(positions, indices) -> BVH:
         count[open_ids[splitting]] = 0
         node_total += 2 * len(splitting)
         open_ids = np.stack([children, children + 1], axis=1).ravel()
-        open_start = np.stack(
-            [open_start[splitting], open_start[splitting] + left_counts[splitting]], axis=1
-        ).ravel()
+        open_start = np.stack([open_start[splitting], open_start[splitting] + left_counts[splitting]], axis=1).ravel()
         open_count = np.stack([left_counts[splitting], right_counts[splitting]], axis=1).ravel()
 
     nodes = np.empty((node_total, 8), np.float32)
@@ -395,8 +392,8 @@ def collapse_tree(lower, upper, left, right, first, count):
         is_inner = valid & ~is_leaf
         record = np.zeros((n, 32), np.float32)
         for axis in range(3):
-            record[:, axis * 4:axis * 4 + 4] = np.where(valid, lower[safe, axis], 0)
-            record[:, 12 + axis * 4:12 + axis * 4 + 4] = np.where(valid, upper[safe, axis], 0)
+            record[:, axis * 4 : axis * 4 + 4] = np.where(valid, lower[safe, axis], 0)
+            record[:, 12 + axis * 4 : 12 + axis * 4 + 4] = np.where(valid, upper[safe, axis], 0)
         inner_order = np.cumsum(is_inner.ravel()).reshape(n, 4) - 1 + next_index
         leaf_item = -1 - (first[safe].astype(np.int64) * 32 + count[safe].astype(np.int64))
         items = np.where(is_leaf, leaf_item, np.where(is_inner, inner_order, EMPTY)).astype(np.int32)
@@ -478,8 +475,9 @@ def build_lbvh(positions, indices, *, backend=None, queue=None) -> BVH:
         nodes[0, 0:3], nodes[0, 4:7] = tri_lower[0], tri_upper[0]
         nodes.view(np.int32)[0, 3], nodes.view(np.int32)[0, 7] = 0, 1
         return BVH(nodes=nodes, triangles=triangles, triangle_ids=order.astype(np.int32), depth=1)
-    left, right, first, last = runtime.dispatch(backend, queue, opencl=lambda queue: _karras_opencl(queue, keys),
-                                                numpy=numpy)
+    left, right, first, last = runtime.dispatch(
+        backend, queue, opencl=lambda queue: _karras_opencl(queue, keys), numpy=numpy
+    )
     # Generic nodes: internal 0 .. n−2, then leaves n−1 .. 2n−2 (one triangle each).
     inner = count_all - 1
     sorted_lower, sorted_upper = tri_lower[order], tri_upper[order]
@@ -493,12 +491,23 @@ def build_lbvh(positions, indices, *, backend=None, queue=None) -> BVH:
     node_last = node_first + size - 1
     lower = _range_query(low_tables, np.minimum, node_first, node_last)
     upper = _range_query(high_tables, np.maximum, node_first, node_last)
-    wide, wide_depth = collapse_tree(lower, upper, np.concatenate([child_left, -np.ones(count_all, np.int64)]),
-                                     np.concatenate([child_right, -np.ones(count_all, np.int64)]),
-                                     node_first, node_count)
+    wide, wide_depth = collapse_tree(
+        lower,
+        upper,
+        np.concatenate([child_left, -np.ones(count_all, np.int64)]),
+        np.concatenate([child_right, -np.ones(count_all, np.int64)]),
+        node_first,
+        node_count,
+    )
     nodes = np.zeros((0, 8), np.float32)  # the binary layout is not kept for an LBVH
-    return BVH(nodes=nodes, triangles=triangles, triangle_ids=order.astype(np.int32), depth=wide_depth,
-               wide_nodes=wide, wide_depth=wide_depth)
+    return BVH(
+        nodes=nodes,
+        triangles=triangles,
+        triangle_ids=order.astype(np.int32),
+        depth=wide_depth,
+        wide_nodes=wide,
+        wide_depth=wide_depth,
+    )
 
 
 def _karras_opencl(queue, keys):

@@ -107,8 +107,8 @@ class Camera:
         x = (np.arange(self.width)[:, None] + offsets[None, :]).reshape(-1)
         sx = k * (2 * x / self.width - 1) * (self.width / self.height)
         sy = k * (1 - 2 * y / self.height)
-        column_part = (forward + sx[:, None] * right).astype(np.float32)   # (W·n, 3)
-        row_part = (sy[:, None] * true_up).astype(np.float32)             # (H·n, 3)
+        column_part = (forward + sx[:, None] * right).astype(np.float32)  # (W·n, 3)
+        row_part = (sy[:, None] * true_up).astype(np.float32)  # (H·n, 3)
         directions = row_part.reshape(self.height, n, 1, 1, 3) + column_part.reshape(1, 1, self.width, n, 3)
         directions = directions.transpose(0, 2, 1, 3, 4).reshape(self.height, self.width, n * n, 3)
         directions /= np.sqrt(np.einsum("...i,...i->...", directions, directions))[..., None]

@@ -51,8 +51,7 @@ def _check_rays(origins, directions, tmin, tmax):
     directions = np.asarray(directions, dtype=np.float32)
     if origins.shape != directions.shape or origins.ndim < 1 or origins.shape[-1] != 3:
         raise UsageError(
-            f"origins and directions must be (..., 3) arrays of one shape, not {origins.shape} "
-            f"and {directions.shape}"
+            f"origins and directions must be (..., 3) arrays of one shape, not {origins.shape} and {directions.shape}"
         )
     shape = origins.shape[:-1]
     origins = np.ascontiguousarray(origins.reshape(-1, 3))
@@ -68,8 +67,9 @@ def _check_rays(origins, directions, tmin, tmax):
     return shape, origins, directions, tmin, np.ascontiguousarray(tmax)
 
 
-def cast(bvh: BVH, origins, directions, *, tmin=0.0, tmax: float | np.ndarray = np.inf, backend=None,
-         queue=None) -> Hits:
+def cast(
+    bvh: BVH, origins, directions, *, tmin=0.0, tmax: float | np.ndarray = np.inf, backend=None, queue=None
+) -> Hits:
     """Nearest hit of each ray ``origin + t·direction``, ``tmin < t < tmax``.
 
     Parameters
@@ -98,13 +98,18 @@ def cast(bvh: BVH, origins, directions, *, tmin=0.0, tmax: float | np.ndarray = 
             return np.zeros(0, np.float32), np.zeros(0, np.int32), np.zeros((0, 2), np.float32)
         return reference.cast_nearest(_original_triangles(bvh), origins, directions, tmin=tmin, tmax=tmax)
 
-    t, triangle, barycentric = runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: (
-        _cast_opencl(queue, bvh, origins, directions, tmin, tmax) if len(origins) else numpy()))
+    t, triangle, barycentric = runtime.dispatch(
+        backend,
+        queue,
+        numpy=numpy,
+        opencl=lambda queue: _cast_opencl(queue, bvh, origins, directions, tmin, tmax) if len(origins) else numpy(),
+    )
     return Hits(t.reshape(shape), triangle.reshape(shape), barycentric.reshape(*shape, 2))
 
 
-def occluded(bvh: BVH, origins, directions, *, tmin=0.0, tmax: float | np.ndarray = np.inf, backend=None,
-             queue=None) -> np.ndarray:
+def occluded(
+    bvh: BVH, origins, directions, *, tmin=0.0, tmax: float | np.ndarray = np.inf, backend=None, queue=None
+) -> np.ndarray:
     """Whether any triangle lies on each ray within ``tmin < t < tmax`` (shadow rays).
 
     Parameters are those of ``cast``. Returns a bool array shaped like the rays.
@@ -117,9 +122,14 @@ def occluded(bvh: BVH, origins, directions, *, tmin=0.0, tmax: float | np.ndarra
         t, _, _ = reference.cast_nearest(_original_triangles(bvh), origins, directions, tmin=tmin, tmax=tmax)
         return (t >= 0).reshape(shape)
 
-    return runtime.dispatch(backend, queue, numpy=numpy, opencl=lambda queue: (
-        _occluded_opencl(queue, bvh, origins, directions, tmin, tmax).reshape(shape) if len(origins)
-        else numpy()))
+    return runtime.dispatch(
+        backend,
+        queue,
+        numpy=numpy,
+        opencl=lambda queue: (
+            _occluded_opencl(queue, bvh, origins, directions, tmin, tmax).reshape(shape) if len(origins) else numpy()
+        ),
+    )
 
 
 def cast_camera(bvh: BVH, camera, *, supersample=1, backend=None, queue=None) -> Hits:
@@ -149,8 +159,12 @@ def cast_camera(bvh: BVH, camera, *, supersample=1, backend=None, queue=None) ->
     if not isinstance(camera, Camera):
         raise UsageError(f"camera must be a raycast.Camera, not {type(camera).__name__}")
     n = _supersample(supersample)
-    return runtime.dispatch(backend, queue, opencl=lambda queue: _cast_camera_opencl(queue, bvh, camera, n),
-                            numpy=lambda: cast(bvh, *camera.rays(n), backend="numpy"))
+    return runtime.dispatch(
+        backend,
+        queue,
+        opencl=lambda queue: _cast_camera_opencl(queue, bvh, camera, n),
+        numpy=lambda: cast(bvh, *camera.rays(n), backend="numpy"),
+    )
 
 
 def _cast_camera_opencl(queue, bvh, camera, n):
@@ -191,8 +205,7 @@ def camera_parameters(camera) -> np.ndarray:
     return np.array([*camera.eye, *forward, *right, *true_up, k], np.float64)
 
 
-def enqueue_cast_camera(queue, bvh, camera, supersample, out_t, out_triangle, out_barycentric,
-                        *, tile=None):
+def enqueue_cast_camera(queue, bvh, camera, supersample, out_t, out_triangle, out_barycentric, *, tile=None):
     """Enqueue the camera cast into device buffers (t, triangle, barycentric), sample order of
     ``Camera.rays``; nothing is waited for. Returns what must stay alive until the queue finishes."""
     import pyopencl as cl
@@ -204,8 +217,17 @@ def enqueue_cast_camera(queue, bvh, camera, supersample, out_t, out_triangle, ou
         parameters = parameters.astype(np.float32)
     params = _device(queue, parameters)
     kernel = runtime.get_kernel(queue.context, "raycast", "cast_camera", camera_options(bvh.stack_size, n))
-    kernel.set_args(nodes, vertices, ids, params, np.int32(camera.width), np.int32(camera.height),
-                    out_t, out_triangle, out_barycentric)
+    kernel.set_args(
+        nodes,
+        vertices,
+        ids,
+        params,
+        np.int32(camera.width),
+        np.int32(camera.height),
+        out_t,
+        out_triangle,
+        out_barycentric,
+    )
     tile = tuple(tile or CAMERA_TILE)
     size = (_round_up(camera.width * n, tile[0]), _round_up(camera.height * n, tile[1]))
     cl.enqueue_nd_range_kernel(queue, kernel, size, tile)
@@ -233,8 +255,11 @@ def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
     camera cast's for those × ``LISTED_SUPERSAMPLES``."""
     from .bvh import stack_sizes
 
-    return [("raycast", ()), *[("raycast", cast_options(size)) for size in stack_sizes()],
-            *[("raycast", camera_options(size, n)) for size in stack_sizes() for n in LISTED_SUPERSAMPLES]]
+    return [
+        ("raycast", ()),
+        *[("raycast", cast_options(size)) for size in stack_sizes()],
+        *[("raycast", camera_options(size, n)) for size in stack_sizes() for n in LISTED_SUPERSAMPLES],
+    ]
 
 
 def _original_triangles(bvh: BVH) -> np.ndarray:

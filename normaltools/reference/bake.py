@@ -19,7 +19,7 @@ RASTER_CHUNK = 1 << 22
 #: Tangent-space components smaller than this (2^-19, float32 noise of the frame solve, far
 #: below one 16-bit step) are set to 0 before normalizing, so that a flat result encodes as
 #: (128, 128, 255) rather than flickering to 127 on the sign of the noise.
-FLAT_SNAP = 2.0 ** -19
+FLAT_SNAP = 2.0**-19
 
 
 def _edge_terms(a, b, c):
@@ -65,8 +65,8 @@ def rasterize_uv(uv, indices, width, height):
     faces_all = np.repeat(np.arange(len(tri)), counts)
     offsets = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
     for start in range(0, total, chunk):
-        f = faces_all[start:start + chunk]
-        k = offsets[start:start + chunk]
+        f = faces_all[start : start + chunk]
+        k = offsets[start : start + chunk]
         col = col0[f] + k % ncols[f]
         row = row0[f] + k // ncols[f]
         p = pixel[f]
@@ -93,7 +93,9 @@ def rasterize_uv(uv, indices, width, height):
         np.minimum.at(flat_best, key, distance)
         at_best = distance == flat_best[key]
         # a texel keeps its owner from an earlier chunk only if no nearer triangle came now
-        candidate = np.where((flat_tri >= 0) & (flat_best == old_best), flat_tri, np.iinfo(np.int32).max).astype(np.int64)
+        candidate = np.where((flat_tri >= 0) & (flat_best == old_best), flat_tri, np.iinfo(np.int32).max).astype(
+            np.int64
+        )
         previous = candidate.copy()
         np.minimum.at(candidate, key[at_best], f[at_best])
         winner = at_best & (f == candidate[key]) & (f < previous[key])

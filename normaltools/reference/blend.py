@@ -64,8 +64,7 @@ def sample_positions(out_size, in_size, repeats):
     return (np.arange(out_size) + 0.5) * (repeats * in_size / out_size) - 0.5
 
 
-def blend_normals(base, detail, *, method="rnm", strength=1.0, mask=None, tile=(1, 1),
-                  flip_detail_y=False):
+def blend_normals(base, detail, *, method="rnm", strength=1.0, mask=None, tile=(1, 1), flip_detail_y=False):
     """(H, W, 3) base, (h, w, 3) detail, optional (h', w') mask in [0, 1] → (H, W, 3) float32."""
     n1 = upper_hemisphere(base)
     rows, cols = n1.shape[:2]
@@ -73,14 +72,14 @@ def blend_normals(base, detail, *, method="rnm", strength=1.0, mask=None, tile=(
     if flip_detail_y:
         d[..., 1] = -d[..., 1]
     tile_x, tile_y = tile
-    n2 = _bilinear(d, sample_positions(rows, d.shape[0], tile_y), sample_positions(cols, d.shape[1], tile_x),
-                   wrap=True)
+    n2 = _bilinear(d, sample_positions(rows, d.shape[0], tile_y), sample_positions(cols, d.shape[1], tile_x), wrap=True)
     n2 = _unit_or_flat(n2)
     k = np.full((rows, cols), float(strength))
     if mask is not None:
         m = np.asarray(mask, dtype=np.float64)[..., None]
-        m = _bilinear(m, sample_positions(rows, m.shape[0], 1), sample_positions(cols, m.shape[1], 1),
-                      wrap=False)[..., 0]
+        m = _bilinear(m, sample_positions(rows, m.shape[0], 1), sample_positions(cols, m.shape[1], 1), wrap=False)[
+            ..., 0
+        ]
         k = k * m
     n2 = _unit_or_flat(np.stack([k * n2[..., 0], k * n2[..., 1], n2[..., 2]], axis=-1))
     x1, y1, z1 = n1[..., 0], n1[..., 1], n1[..., 2]

@@ -28,8 +28,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..cube_texels import FACE_AXES, decode_texels, face_direction, texel_coordinate
-from ..cube_texels import texel_directions  # noqa: F401  (the reference's face table, as tests read it)
+from ..cube_texels import (
+    FACE_AXES,
+    decode_texels,
+    face_direction,
+    texel_coordinate,
+    texel_directions,  # noqa: F401  (the reference's face table, as tests read it)
+)
 
 _F = np.float32
 _SMALLEST_NORMAL = np.finfo(np.float32).tiny
@@ -78,6 +83,7 @@ def face_coordinates(face, r, magnitude):
 
 
 # --- texel storage ----------------------------------------------------------------------------------
+
 
 def encode_texels(unit, storage):
     """Store unit vectors ``(..., 3)`` float32 as texels of ``storage`` (see ``STORAGE_DTYPES``)."""

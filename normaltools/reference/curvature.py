@@ -20,7 +20,9 @@ from scipy.ndimage import gaussian_filter1d
 
 #: Our border names → scipy.ndimage / numpy.pad modes.
 MODES: dict[str, tuple[str, Literal["wrap", "symmetric"]]] = {
-    "wrap": ("wrap", "wrap"), "reflect": ("reflect", "symmetric")}
+    "wrap": ("wrap", "wrap"),
+    "reflect": ("reflect", "symmetric"),
+}
 
 
 def normal_curvature(normals, *, scales=(1.0,), y="opengl", border="wrap"):

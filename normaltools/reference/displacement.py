@@ -36,7 +36,6 @@ import numpy as np
 from . import frames as reference_frames
 from . import torus as reference_torus
 
-
 #: The product form measures the displaced area element against the undisplaced one; below this
 #: the surface has collapsed (to a curve or a point) and N' is round-off: use N instead.
 COLLAPSE_TOLERANCE = 1e-6
@@ -150,5 +149,11 @@ def displace_torus_points(parameters, height, *, major, minor, scale, uv_scale):
     tangents = np.where(collapsed[:, None], fallback, candidate / np.where(collapsed, 1, candidate_length)[:, None])
 
     positions = position + displacement[:, None] * normal
-    return (positions.astype(dtype), normals.astype(dtype), tangents.astype(dtype),
-            displacement.astype(dtype), folded, degenerate_normal)
+    return (
+        positions.astype(dtype),
+        normals.astype(dtype),
+        tangents.astype(dtype),
+        displacement.astype(dtype),
+        folded,
+        degenerate_normal,
+    )

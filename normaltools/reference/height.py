@@ -23,14 +23,21 @@ from ..height_filters import HEIGHT_FILTERS
 #: Each is normalized so that h = column gives ∂h/∂col = 1 exactly; written as differences, a flat
 #: field gives exactly zero.
 FILTER_TAPS = {
-    name: ([(weight / row.derivative_divisor, ahead, behind) for weight, ahead, behind in row.differences or ()],
-           np.array(row.smoothing, dtype=np.float64) / row.smoothing_divisor)
-    for name, row in HEIGHT_FILTERS.items() if not row.is_global
+    name: (
+        [(weight / row.derivative_divisor, ahead, behind) for weight, ahead, behind in row.differences or ()],
+        np.array(row.smoothing, dtype=np.float64) / row.smoothing_divisor,
+    )
+    for name, row in HEIGHT_FILTERS.items()
+    if not row.is_global
 }
 
 #: Our border names → numpy.pad modes.
 PAD_MODES: dict[str, Literal["wrap", "edge", "reflect", "symmetric"]] = {
-    "wrap": "wrap", "clamp": "edge", "mirror": "reflect", "reflect": "symmetric"}
+    "wrap": "wrap",
+    "clamp": "edge",
+    "mirror": "reflect",
+    "reflect": "symmetric",
+}
 
 PAD = max(row.radius for row in HEIGHT_FILTERS.values())  # enough for every filter above
 
@@ -56,10 +63,16 @@ def gradient(height, *, filter="sobel3", border="wrap"):
     for j, s in enumerate(smoothing):
         across = smooth_first + j
         for weight, ahead, behind in differences:
-            d_col += s * weight * (_shifted(padded, across, ahead, height.shape)
-                                   - _shifted(padded, across, -behind, height.shape))
-            d_row += s * weight * (_shifted(padded, ahead, across, height.shape)
-                                   - _shifted(padded, -behind, across, height.shape))
+            d_col += (
+                s
+                * weight
+                * (_shifted(padded, across, ahead, height.shape) - _shifted(padded, across, -behind, height.shape))
+            )
+            d_row += (
+                s
+                * weight
+                * (_shifted(padded, ahead, across, height.shape) - _shifted(padded, -behind, across, height.shape))
+            )
     return d_col, d_row
 
 
@@ -84,8 +97,7 @@ def spectral_gradient(height):
     return along(1), along(0)
 
 
-def height_to_normal(height, *, strength=1.0, filter="sobel3", border="wrap", y="opengl",
-                     invert_height=False):
+def height_to_normal(height, *, strength=1.0, filter="sobel3", border="wrap", y="opengl", invert_height=False):
     """(H, W) heights in [0, 1] (or any float units) → (H, W, 3) float32 unit normals."""
     d_col, d_row = gradient(height, filter=filter, border=border)
     s = -strength if invert_height else strength

@@ -50,5 +50,12 @@ def curl_energies(normals):
     """Per-row sums of (a − b)², (a + b)², a² + b² and of the texels used: an (H, 4) float64
     array (columns: OpenGL curl, DirectX curl, mixed energy, count)."""
     a, b, valid = curl_terms(normals)
-    return np.stack([np.sum((a - b) ** 2, axis=1), np.sum((a + b) ** 2, axis=1),
-                     np.sum(a * a + b * b, axis=1), np.sum(valid, axis=1).astype(np.float64)], axis=1)
+    return np.stack(
+        [
+            np.sum((a - b) ** 2, axis=1),
+            np.sum((a + b) ** 2, axis=1),
+            np.sum(a * a + b * b, axis=1),
+            np.sum(valid, axis=1).astype(np.float64),
+        ],
+        axis=1,
+    )

@@ -78,7 +78,7 @@ def normal_to_height(normals, *, strength=1.0, y="opengl", border="wrap", filter
     denominator = np.abs(Dc) ** 2 + np.abs(Dr) ** 2
     w_row = 2 * np.pi * np.fft.fftfreq(p.shape[0])[:, None]
     w_col = 2 * np.pi * np.fft.fftfreq(p.shape[1])[None, :]
-    determined = denominator >= MIN_GAIN_SQUARED * (w_col ** 2 + w_row ** 2)
+    determined = denominator >= MIN_GAIN_SQUARED * (w_col**2 + w_row**2)
     determined &= denominator > 0
     determined[0, 0] = False  # the mean: H(0) = 0
     H = np.where(determined, (np.conj(Dc) * P + np.conj(Dr) * Q) / np.where(determined, denominator, 1.0), 0)

@@ -23,7 +23,11 @@ KAISER_BETA = 4.0
 
 #: The project's border names → numpy.pad modes.
 PAD_MODES: dict[str, Literal["wrap", "edge", "reflect", "symmetric"]] = {
-    "wrap": "wrap", "clamp": "edge", "reflect": "symmetric", "mirror": "reflect"}
+    "wrap": "wrap",
+    "clamp": "edge",
+    "reflect": "symmetric",
+    "mirror": "reflect",
+}
 
 
 def _box_axis(a):
@@ -32,7 +36,7 @@ def _box_axis(a):
     if n % 2 == 0:
         return 0.5 * (a[0::2] + a[1::2])
     i = np.arange(m, dtype=np.float64).reshape((m,) + (1,) * (a.ndim - 1))
-    return ((m - i) * a[0:2 * m:2] + m * a[1:2 * m + 1:2] + (i + 1) * a[2::2]) / n
+    return ((m - i) * a[0 : 2 * m : 2] + m * a[1 : 2 * m + 1 : 2] + (i + 1) * a[2::2]) / n
 
 
 def _kaiser_axis(a, border):

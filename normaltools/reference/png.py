@@ -91,8 +91,8 @@ def unfilter(lines, bpp: int) -> np.ndarray:
             # Left to right one pixel at a time: byte x needs the reconstructed byte x − bpp.
             for x0 in range(0, length, bpp):
                 x = slice(x0, x0 + bpp)
-                a = row[x0 - bpp:x0] if x0 else np.zeros(bpp, np.int32)
-                c = above[x0 - bpp:x0] if x0 else np.zeros(bpp, np.int32)
+                a = row[x0 - bpp : x0] if x0 else np.zeros(bpp, np.int32)
+                c = above[x0 - bpp : x0] if x0 else np.zeros(bpp, np.int32)
                 b = above[x]
                 if kind == FILTER_SUB:
                     prediction = a

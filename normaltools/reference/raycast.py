@@ -88,8 +88,11 @@ def cast_nearest(triangles, origins, directions, *, tmin=0.0, tmax: float | np.n
         best_b[sel, 0] = (v / safe)[rows, nearest][found]
         best_b[sel, 1] = (w / safe)[rows, nearest][found]
     hit = best_triangle >= 0
-    return (np.where(hit, best_t, -1).astype(np.float32), best_triangle.astype(np.int32),
-            np.where(hit[:, None], best_b, 0).astype(np.float32))
+    return (
+        np.where(hit, best_t, -1).astype(np.float32),
+        best_triangle.astype(np.int32),
+        np.where(hit[:, None], best_b, 0).astype(np.float32),
+    )
 
 
 def _clz64(x):

@@ -51,8 +51,12 @@ def interpolate_surface(positions, normals, tangents, uv, indices, triangle, bar
     tangent = np.concatenate([blend(tangents[:, :3]), tangents[corners[:, 0], 3:4]], axis=1)
     coords = blend(uv)
     mask = hit[:, None]
-    return (np.where(mask, position, 0), np.where(mask, normal, 0), np.where(mask, tangent, 0),
-            np.where(mask, coords, 0))
+    return (
+        np.where(mask, position, 0),
+        np.where(mask, normal, 0),
+        np.where(mask, tangent, 0),
+        np.where(mask, coords, 0),
+    )
 
 
 def bilinear(texture, uv):
@@ -108,9 +112,31 @@ def _dot(a, b):
     return np.sum(a * b, axis=-1)
 
 
-def shade(position, normal, tangent, uv, hit, *, eye, light, directional, light_color, albedo,
-          specular_color, ambient, diffuse, specular, shininess, background, normal_map=None,
-          lighting="world", shadow=None, given_lh=None, mip_chain=None, lod=None):
+def shade(
+    position,
+    normal,
+    tangent,
+    uv,
+    hit,
+    *,
+    eye,
+    light,
+    directional,
+    light_color,
+    albedo,
+    specular_color,
+    ambient,
+    diffuse,
+    specular,
+    shininess,
+    background,
+    normal_map=None,
+    lighting="world",
+    shadow=None,
+    given_lh=None,
+    mip_chain=None,
+    lod=None,
+):
     """Linear colours (P, 3) and world shading normals (P, 3) of the pixels; see the module notes.
 
     ``given_lh`` is an optional pair (l, h) of (P, 3) vectors that replaces ``normalize()`` (the
@@ -127,10 +153,12 @@ def shade(position, normal, tangent, uv, hit, *, eye, light, directional, light_
     else:
         n_t = np.tile(np.array([0, 0, 1], f32), (len(position), 1))
     n_world = safe_normalize(n_t[:, 0:1] * vt + n_t[:, 1:2] * b + n_t[:, 2:3] * vn)
-    big_l = (np.broadcast_to(np.asarray(light, f32), position.shape) if directional
-             else np.asarray(light, f32) - position)
+    big_l = (
+        np.broadcast_to(np.asarray(light, f32), position.shape) if directional else np.asarray(light, f32) - position
+    )
     big_v = np.asarray(eye, f32) - position
     if lighting == "tangent":
+
         def rotate(x):
             return np.stack([_dot(x, vt), _dot(x, b), _dot(x, vn)], axis=-1)
 
@@ -149,9 +177,10 @@ def shade(position, normal, tangent, uv, hit, *, eye, light, directional, light_
     specular_term = np.where(lit_specular, np.power(np.where(lit_specular, n_dot_h, 1), f32(shininess)), 0)
     lit = np.ones(len(position), f32) if shadow is None else (~np.asarray(shadow, bool)).astype(f32)
     albedo, specular_color, light_color = (np.asarray(c, f32) for c in (albedo, specular_color, light_color))
-    color = (f32(ambient) * albedo
-             + lit[:, None] * light_color * (f32(diffuse) * diffuse_term[:, None] * albedo
-                                             + f32(specular) * specular_term[:, None].astype(f32) * specular_color))
+    color = f32(ambient) * albedo + lit[:, None] * light_color * (
+        f32(diffuse) * diffuse_term[:, None] * albedo
+        + f32(specular) * specular_term[:, None].astype(f32) * specular_color
+    )
     hit = np.asarray(hit, bool)[:, None]
     color = np.where(hit, color, np.asarray(background, f32)).astype(f32)
     return color, np.where(hit, n_world, 0).astype(f32)

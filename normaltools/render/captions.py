@@ -32,8 +32,10 @@ def caption(image, text: str, *, points: int | None = None) -> np.ndarray:
     mask = Image.new("L", (cols, rows), 0)
     draw = ImageDraw.Draw(mask)
     left, top, right, bottom = draw.textbbox((margin, margin), text, font=font)
-    box = (slice(max(0, top - margin // 2), min(rows, bottom + margin // 2)),
-           slice(max(0, left - margin // 2), min(cols, right + margin // 2)))
+    box = (
+        slice(max(0, top - margin // 2), min(rows, bottom + margin // 2)),
+        slice(max(0, left - margin // 2), min(cols, right + margin // 2)),
+    )
     draw.text((margin, margin), text, fill=255, font=font)
     coverage = np.asarray(mask, np.float32)[:, :, None] / 255
     image[box] *= np.float32(BOX_SHADE)

@@ -53,8 +53,10 @@ class _Buffers:
 
         self.context = queue.context
         flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
-        arrays: list[np.ndarray] = [np.ascontiguousarray(np.asarray(a, np.float32))
-                                    for a in (mesh.positions, mesh.normals, mesh.tangents, mesh.uv)]
+        arrays: list[np.ndarray] = [
+            np.ascontiguousarray(np.asarray(a, np.float32))
+            for a in (mesh.positions, mesh.normals, mesh.tangents, mesh.uv)
+        ]
         arrays.append(np.ascontiguousarray(np.asarray(mesh.indices, np.int32)))
         self.mesh = [cl.Buffer(self.context, flags, hostbuf=a) for a in arrays]
         self.count = None
@@ -65,8 +67,10 @@ class _Buffers:
             import pyopencl as cl
 
             flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
-            self.textures[key] = (cl.Buffer(self.context, flags, hostbuf=np.ascontiguousarray(texture)),
-                                  cl.Buffer(self.context, flags, hostbuf=np.ascontiguousarray(table)))
+            self.textures[key] = (
+                cl.Buffer(self.context, flags, hostbuf=np.ascontiguousarray(texture)),
+                cl.Buffer(self.context, flags, hostbuf=np.ascontiguousarray(table)),
+            )
         return self.textures[key]
 
     def samples(self, count, pixels):
@@ -74,11 +78,23 @@ class _Buffers:
             import pyopencl as cl
 
             rw = cl.mem_flags.READ_WRITE
-            sizes = {"t": 4, "triangle": 4, "barycentric": 8, "position": 12, "normal": 12, "tangent": 16,
-                     "uv": 8, "hit": 1, "lod": 4, "color": 12, "shading_normal": 12}
+            sizes = {
+                "t": 4,
+                "triangle": 4,
+                "barycentric": 8,
+                "position": 12,
+                "normal": 12,
+                "tangent": 16,
+                "uv": 8,
+                "hit": 1,
+                "lod": 4,
+                "color": 12,
+                "shading_normal": 12,
+            }
             self.per_sample = {name: cl.Buffer(self.context, rw, size * count) for name, size in sizes.items()}
-            self.shadow = cl.Buffer(self.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
-                                    hostbuf=np.zeros(count, np.uint8))
+            self.shadow = cl.Buffer(
+                self.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=np.zeros(count, np.uint8)
+            )
             self.pixels = cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, 16 * pixels)
             self.count = (count, pixels)
         return self.per_sample
@@ -112,8 +128,16 @@ def render_frame(scene, *, supersample, lighting, texture_filter, queue):
     clock = time.perf_counter()
 
     interpolate = runtime.get_kernel(queue.context, "shading", "interpolate", interpolate_options())
-    interpolate.set_args(*buffers.mesh, b["triangle"], b["barycentric"], np.int32(count),
-                         b["position"], b["normal"], b["tangent"], b["uv"])
+    interpolate.set_args(
+        *buffers.mesh,
+        b["triangle"],
+        b["barycentric"],
+        np.int32(count),
+        b["position"],
+        b["normal"],
+        b["tangent"],
+        b["uv"],
+    )
     cl.enqueue_nd_range_kernel(queue, interpolate, (_round_up(count, 64),), None)
 
     normal_map = scene.normal_map
@@ -121,8 +145,9 @@ def render_frame(scene, *, supersample, lighting, texture_filter, queue):
         if "mips" not in scene._cache:
             from ..mips import normal_mip_chain
 
-            scene._cache["mips"] = normal_mip_chain(np.asarray(normal_map, np.float32), border="wrap",
-                                                    filter="box", queue=queue)
+            scene._cache["mips"] = normal_mip_chain(
+                np.asarray(normal_map, np.float32), border="wrap", filter="box", queue=queue
+            )
         levels = [np.ascontiguousarray(level, np.float32) for level in scene._cache["mips"]]
         key = "mips"
     elif normal_map is not None:
@@ -130,27 +155,46 @@ def render_frame(scene, *, supersample, lighting, texture_filter, queue):
         key = "map"
     else:
         levels, key = None, "none"
-    options = shading_options(eye=camera.eye, light=scene.light, material=scene.material,
-                              background=scene.background)
+    options = shading_options(eye=camera.eye, light=scene.light, material=scene.material, background=scene.background)
     defines, params, texture, table, given = shade_kernel_inputs(options, levels, lighting)
     with_lod = len(given) > 1
     texture_buffer, table_buffer = buffers.texture(key, texture, table)
     tile = CAMERA_TILE
     per_axis = kernel_options(n)
     lod = runtime.get_kernel(queue.context, "render", "sample_lod", per_axis)
-    lod.set_args(b["triangle"], b["uv"], np.int32(width), np.int32(height),
-                 np.float32(normal_map.shape[1] if normal_map is not None else 1),
-                 np.float32(normal_map.shape[0] if normal_map is not None else 1),
-                 np.int32(with_lod), b["hit"], b["lod"])
+    lod.set_args(
+        b["triangle"],
+        b["uv"],
+        np.int32(width),
+        np.int32(height),
+        np.float32(normal_map.shape[1] if normal_map is not None else 1),
+        np.float32(normal_map.shape[0] if normal_map is not None else 1),
+        np.int32(with_lod),
+        b["hit"],
+        b["lod"],
+    )
     cl.enqueue_nd_range_kernel(queue, lod, (_round_up(width * n, tile[0]), _round_up(height * n, tile[1])), tile)
 
     flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
     params_buffer = cl.Buffer(queue.context, flags, hostbuf=params)
     no_lh = cl.Buffer(queue.context, flags, hostbuf=np.zeros(1, np.float32))
     shade = runtime.get_kernel(queue.context, "shading", "shade", shade_options(defines))
-    shade.set_args(b["position"], b["normal"], b["tangent"], b["uv"], b["hit"], buffers.shadow,
-                   texture_buffer, table_buffer, b["lod"], params_buffer, no_lh, np.int32(count),
-                   b["color"], b["shading_normal"])
+    shade.set_args(
+        b["position"],
+        b["normal"],
+        b["tangent"],
+        b["uv"],
+        b["hit"],
+        buffers.shadow,
+        texture_buffer,
+        table_buffer,
+        b["lod"],
+        params_buffer,
+        no_lh,
+        np.int32(count),
+        b["color"],
+        b["shading_normal"],
+    )
     cl.enqueue_nd_range_kernel(queue, shade, (_round_up(count, 64),), None)
 
     resolve = runtime.get_kernel(queue.context, "render", "resolve", per_axis)

@@ -73,9 +73,13 @@ class Scene:
 
     def replace(self, **changes):
         """A copy with some fields changed; it keeps the BVH, mip chain and device buffers that still apply."""
-        cache = {key: value for key, value in self._cache.items()
-                 if not (key == "bvh" and "surface" in changes) and not (key == "mips" and "normal_map" in changes)
-                 and not (key == "frame" and ("surface" in changes or "normal_map" in changes))}
+        cache = {
+            key: value
+            for key, value in self._cache.items()
+            if not (key == "bvh" and "surface" in changes)
+            and not (key == "mips" and "normal_map" in changes)
+            and not (key == "frame" and ("surface" in changes or "normal_map" in changes))
+        }
         return dataclasses.replace(self, _cache=cache, **changes)
 
     @property
@@ -86,8 +90,9 @@ class Scene:
         """The BVH of a mesh surface (``raycast.build``'s default), built once per scene."""
         if "bvh" not in self._cache:
             assert isinstance(self.surface, Mesh), "an analytic torus has no BVH"
-            self._cache["bvh"] = raycast.build(self.surface.positions, self.surface.indices,
-                                               backend=backend, queue=queue)
+            self._cache["bvh"] = raycast.build(
+                self.surface.positions, self.surface.indices, backend=backend, queue=queue
+            )
         return self._cache["bvh"]
 
 
@@ -125,10 +130,13 @@ def analytic_surface(torus: AnalyticTorus, origins, directions, t, *, backend=No
     tangent[:, 3] = math.copysign(1.0, a * b)
     uv = np.stack([a * s, b * tt], axis=-1)
     mask = hit[:, None]
-    return Surface(np.where(mask, points, 0).astype(np.float32),
-                   np.where(mask, geometry.normal, 0).astype(np.float32),
-                   np.where(mask, tangent, 0).astype(np.float32),
-                   np.where(mask, uv, 0).astype(np.float32), hit)
+    return Surface(
+        np.where(mask, points, 0).astype(np.float32),
+        np.where(mask, geometry.normal, 0).astype(np.float32),
+        np.where(mask, tangent, 0).astype(np.float32),
+        np.where(mask, uv, 0).astype(np.float32),
+        hit,
+    )
 
 
 def _shadows(scene, surface, directions, occluded, scale):
@@ -149,8 +157,9 @@ def _shadows(scene, surface, directions, occluded, scale):
     blocked = np.zeros(len(hit), bool)
     live = np.any(towards != 0, axis=1)
     index = np.flatnonzero(hit)[live]
-    blocked[index] = occluded(origins[live].astype(np.float32), np.asarray(towards)[live].astype(np.float32),
-                              SHADOW_OFFSET * 0.01, tmax)
+    blocked[index] = occluded(
+        origins[live].astype(np.float32), np.asarray(towards)[live].astype(np.float32), SHADOW_OFFSET * 0.01, tmax
+    )
     return blocked
 
 
@@ -191,9 +200,20 @@ def mip_lod(uv, hit, texture_shape):
     return (0.5 * np.log2(np.maximum(footprint2, np.float32(1e-30)))).clip(-64, 64).astype(np.float32)
 
 
-def render(scene: Scene, *, supersample=1, lighting="world", normalize="math", cubemap=None,
-           cubemap_filter="bilinear", shadows=False, texture_filter="trilinear", resident=True,
-           backend=None, queue=None) -> Render:
+def render(
+    scene: Scene,
+    *,
+    supersample=1,
+    lighting="world",
+    normalize="math",
+    cubemap=None,
+    cubemap_filter="bilinear",
+    shadows=False,
+    texture_filter="trilinear",
+    resident=True,
+    backend=None,
+    queue=None,
+) -> Render:
     """Render a scene to a linear image.
 
     Parameters
@@ -227,7 +247,6 @@ def render(scene: Scene, *, supersample=1, lighting="world", normalize="math", c
     -------
     Render
     """
-    camera = scene.camera
     if texture_filter not in TEXTURE_FILTERS:
         raise UsageError(f"texture_filter must be one of {', '.join(TEXTURE_FILTERS)}, not {texture_filter!r}")
     if lighting not in LIGHTING:
@@ -236,17 +255,32 @@ def render(scene: Scene, *, supersample=1, lighting="world", normalize="math", c
     if n != supersample or n < 1:
         raise UsageError(f"supersample must be a whole number >= 1, not {supersample}")
     surface = scene.surface
-    steps = dict(supersample=supersample, lighting=lighting, normalize=normalize, cubemap=cubemap,
-                 cubemap_filter=cubemap_filter, shadows=shadows, texture_filter=texture_filter)
+    steps = dict(
+        supersample=supersample,
+        lighting=lighting,
+        normalize=normalize,
+        cubemap=cubemap,
+        cubemap_filter=cubemap_filter,
+        shadows=shadows,
+        texture_filter=texture_filter,
+    )
     cached = set(scene._cache)
 
     def opencl(queue):
-        if (resident and isinstance(surface, Mesh) and not shadows and normalize == "math"
-                and surface.normals is not None and surface.tangents is not None and surface.uv is not None):
+        if (
+            resident
+            and isinstance(surface, Mesh)
+            and not shadows
+            and normalize == "math"
+            and surface.normals is not None
+            and surface.tangents is not None
+            and surface.uv is not None
+        ):
             from .frame import render_frame
 
-            image, coverage, seconds = render_frame(scene, supersample=n, lighting=lighting,
-                                                    texture_filter=texture_filter, queue=queue)
+            image, coverage, seconds = render_frame(
+                scene, supersample=n, lighting=lighting, texture_filter=texture_filter, queue=queue
+            )
             return Render(image, coverage, seconds)
         return _render_steps(scene, **steps, backend="opencl", queue=queue)
 
@@ -258,8 +292,9 @@ def render(scene: Scene, *, supersample=1, lighting="world", normalize="math", c
     return runtime.dispatch(backend, queue, opencl=opencl, numpy=numpy)
 
 
-def _render_steps(scene, *, supersample, lighting, normalize, cubemap, cubemap_filter, shadows, texture_filter,
-                  backend, queue) -> Render:
+def _render_steps(
+    scene, *, supersample, lighting, normalize, cubemap, cubemap_filter, shadows, texture_filter, backend, queue
+) -> Render:
     """``render`` step by step on ``backend``: host arrays between the stages."""
     camera = scene.camera
     seconds = {}
@@ -311,8 +346,9 @@ def _render_steps(scene, *, supersample, lighting, normalize, cubemap, cubemap_f
         if "mips" not in scene._cache:
             from ..mips import normal_mip_chain
 
-            scene._cache["mips"] = normal_mip_chain(np.asarray(normal_map, np.float32), border="wrap",
-                                                    filter="box", **compute)
+            scene._cache["mips"] = normal_mip_chain(
+                np.asarray(normal_map, np.float32), border="wrap", filter="box", **compute
+            )
         normal_map = scene._cache["mips"]
         n = int(round(math.sqrt(samples)))
 
@@ -321,9 +357,21 @@ def _render_steps(scene, *, supersample, lighting, normalize, cubemap, cubemap_f
 
         lod = mip_lod(grid(surface.uv), grid(surface.hit[:, None])[..., 0], scene.normal_map.shape)
         lod = lod.reshape(height, n, width, n).transpose(0, 2, 1, 3).reshape(-1)
-    shaded = shade(surface, eye=camera.eye, light=scene.light, material=scene.material,
-                   normal_map=normal_map, lod=lod, lighting=lighting, normalize=normalize, cubemap=cubemap,
-                   cubemap_filter=cubemap_filter, shadow=shadow, background=scene.background, **compute)
+    shaded = shade(
+        surface,
+        eye=camera.eye,
+        light=scene.light,
+        material=scene.material,
+        normal_map=normal_map,
+        lod=lod,
+        lighting=lighting,
+        normalize=normalize,
+        cubemap=cubemap,
+        cubemap_filter=cubemap_filter,
+        shadow=shadow,
+        background=scene.background,
+        **compute,
+    )
     image = shaded.color.reshape(height, width, samples, 3).mean(axis=2, dtype=np.float32)
     coverage = surface.hit.reshape(height, width, samples).mean(axis=2, dtype=np.float32)
     seconds["shading"] = time.perf_counter() - clock

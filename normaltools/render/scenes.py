@@ -54,8 +54,16 @@ __all__ = [
 ]
 
 #: The notes' torus scene: radii, uv repeats, camera and light.
-TORUS = {"major": 6.0, "minor": 2.0, "uv_scale": (6.0, 2.0), "eye": (0.0, -18.0, 10.0),
-         "target": (0.0, 0.0, 0.0), "up": (0.0, 0.0, 1.0), "fov": 45.0, "light": (10.0, -10.0, 15.0)}
+TORUS = {
+    "major": 6.0,
+    "minor": 2.0,
+    "uv_scale": (6.0, 2.0),
+    "eye": (0.0, -18.0, 10.0),
+    "target": (0.0, 0.0, 0.0),
+    "up": (0.0, 0.0, 1.0),
+    "fov": 45.0,
+    "light": (10.0, -10.0, 15.0),
+}
 #: What ``normaltools render --list`` prints: the scene names (``choices.SCENES``) and mesh files.
 SCENES = {**SCENE_NAMES, "MESH FILE": "any .glb/.gltf/.obj/.ply mesh, with an optional normal map"}
 
@@ -79,8 +87,9 @@ def brick_normal_map(size=256, *, strength=3.0, backend=None, queue=None) -> np.
     """The brick height field as decoded tangent-space normals (Sobel, wrap, OpenGL), (size, size, 3)."""
     from ..height import height_to_normal
 
-    return height_to_normal(brick_height(size), strength=strength * size / 256, filter="sobel3",
-                            border="wrap", backend=backend, queue=queue)
+    return height_to_normal(
+        brick_height(size), strength=strength * size / 256, filter="sobel3", border="wrap", backend=backend, queue=queue
+    )
 
 
 def quad(corner, edge_u, edge_v, *, uv_scale=(1.0, 1.0), segments=(1, 1)) -> Mesh:
@@ -100,22 +109,28 @@ def quad(corner, edge_u, edge_v, *, uv_scale=(1.0, 1.0), segments=(1, 1)) -> Mes
     count = (nu + 1) * (nv + 1)
     j, i = np.mgrid[0:nv, 0:nu]
     v00 = j * (nu + 1) + i
-    indices = np.stack([np.stack([v00, v00 + 1, v00 + nu + 2], -1),
-                        np.stack([v00, v00 + nu + 2, v00 + nu + 1], -1)], axis=2).reshape(-1, 3)
-    return Mesh(positions=positions.reshape(-1, 3).astype(np.float32), indices=indices.astype(np.int32),
-                normals=np.tile(normal, (count, 1)).astype(np.float32),
-                tangents=np.tile([*tangent, w], (count, 1)).astype(np.float32),
-                uv=(np.stack([a, b], -1).reshape(-1, 2) * uv_scale).astype(np.float32))
+    indices = np.stack(
+        [np.stack([v00, v00 + 1, v00 + nu + 2], -1), np.stack([v00, v00 + nu + 2, v00 + nu + 1], -1)], axis=2
+    ).reshape(-1, 3)
+    return Mesh(
+        positions=positions.reshape(-1, 3).astype(np.float32),
+        indices=indices.astype(np.int32),
+        normals=np.tile(normal, (count, 1)).astype(np.float32),
+        tangents=np.tile([*tangent, w], (count, 1)).astype(np.float32),
+        uv=(np.stack([a, b], -1).reshape(-1, 2) * uv_scale).astype(np.float32),
+    )
 
 
 def merge(meshes) -> Mesh:
     """One mesh from several (indices offset)."""
     offsets = np.cumsum([0] + [m.vertex_count for m in meshes[:-1]])
-    return Mesh(positions=np.concatenate([m.positions for m in meshes]),
-                indices=np.concatenate([m.indices + o for m, o in zip(meshes, offsets)]).astype(np.int32),
-                normals=np.concatenate([m.normals for m in meshes]),
-                tangents=np.concatenate([m.tangents for m in meshes]),
-                uv=np.concatenate([m.uv for m in meshes]))
+    return Mesh(
+        positions=np.concatenate([m.positions for m in meshes]),
+        indices=np.concatenate([m.indices + o for m, o in zip(meshes, offsets)]).astype(np.int32),
+        normals=np.concatenate([m.normals for m in meshes]),
+        tangents=np.concatenate([m.tangents for m in meshes]),
+        uv=np.concatenate([m.uv for m in meshes]),
+    )
 
 
 def _map(normal_map):
@@ -136,19 +151,22 @@ def two_planes_meshes(*, correct=True):
     wall = quad((-1, 0, -1), (2, 0, 0), (0, 2, 0), uv_scale=(1, 1))
     floor = quad((-1, 0, 1), (2, 0, 0), (0, 0, -2), uv_scale=(1, 1))
     if not correct:
-        floor = floor.replace(normals=np.tile(np.array([0, 0, 1], np.float32), (floor.vertex_count, 1)),
-                              tangents=np.tile(np.array([1, 0, 0, 1], np.float32), (floor.vertex_count, 1)))
+        floor = floor.replace(
+            normals=np.tile(np.array([0, 0, 1], np.float32), (floor.vertex_count, 1)),
+            tangents=np.tile(np.array([1, 0, 0, 1], np.float32), (floor.vertex_count, 1)),
+        )
     return merge([wall, floor])
 
 
 def two_planes_scenes(*, size=(256, 256), normal_map=None, light=None, material=Material()):
     """(correct frames, the notes' mistake): wall and floor seen from the front and above."""
-    camera = Camera(eye=(0, 1.6, 3.2), target=(0, 0.55, -0.2), up=(0, 1, 0), fov=45,
-                    width=size[0], height=size[1])
+    camera = Camera(eye=(0, 1.6, 3.2), target=(0, 0.55, -0.2), up=(0, 1, 0), fov=45, width=size[0], height=size[1])
     light = light or Light((0.3, 1.4, 1.2))
     normal_map = _map(normal_map)
-    return tuple(Scene(f"two-planes ({label})", camera, two_planes_meshes(correct=correct), normal_map,
-                       light, material) for label, correct in (("correct frames", True), ("map as world normal", False)))
+    return tuple(
+        Scene(f"two-planes ({label})", camera, two_planes_meshes(correct=correct), normal_map, light, material)
+        for label, correct in (("correct frames", True), ("map as world normal", False))
+    )
 
 
 def torus_camera(size, *, eye=TORUS["eye"], target=TORUS["target"], up=TORUS["up"], fov=TORUS["fov"]):
@@ -163,8 +181,8 @@ def torus_segments_for_camera(camera: Camera, major, minor, *, pixels=0.5):
     depth ≥ d·cos(α) (α the half diagonal field of view) covers at most ε / footprint pixels, so
     ε = pixels · footprint(d·cos α), and ``torus_segments_for_tolerance`` keeps the mesh within ε.
     """
-    from ..torus_distance import distance_to_torus
     from ..torus import torus_segments_for_tolerance
+    from ..torus_distance import distance_to_torus
 
     eye = np.asarray(camera.eye)
     distance = float(distance_to_torus(eye, major=major, minor=minor))
@@ -182,30 +200,45 @@ def torus_segments_for_camera(camera: Camera, major, minor, *, pixels=0.5):
 RENDER_BYTES_PER_TRIANGLE = 1100
 
 
-def check_render_size(triangles: int, *, what: str = "the mesh",
-                      error: type[Exception] = InvalidDataError) -> None:
+def check_render_size(triangles: int, *, what: str = "the mesh", error: type[Exception] = InvalidDataError) -> None:
     """Refuse (``error``) a render of more triangles than the memory available holds
     (``RENDER_BYTES_PER_TRIANGLE`` each), before anything is built."""
     from ..io.images import available_memory
 
     needed, available = int(triangles) * RENDER_BYTES_PER_TRIANGLE, available_memory()
     if needed > available:
-        raise error(f"{what}: {int(triangles):,} triangles take about {needed / 2**30:.1f} GiB to render, "
-                    f"more than the {available / 2**30:.1f} GiB of memory available")
+        raise error(
+            f"{what}: {int(triangles):,} triangles take about {needed / 2**30:.1f} GiB to render, "
+            f"more than the {available / 2**30:.1f} GiB of memory available"
+        )
 
 
 def _check_torus_segments(segments, *, tori=1) -> None:
     """``check_render_size`` for ``tori`` tori of ``segments`` (n_s, n_t), as a usage error
     (segments that are not two whole numbers are the tessellation's to refuse)."""
-    if isinstance(segments, (tuple, list)) and len(segments) == 2 and \
-            all(isinstance(n, (int, np.integer)) for n in segments):
-        what = f"a torus of {segments[0]} × {segments[1]} segments" if tori == 1 else \
-            f"{tori} tori of {segments[0]} × {segments[1]} segments"
+    if (
+        isinstance(segments, (tuple, list))
+        and len(segments) == 2
+        and all(isinstance(n, (int, np.integer)) for n in segments)
+    ):
+        what = (
+            f"a torus of {segments[0]} × {segments[1]} segments"
+            if tori == 1
+            else f"{tori} tori of {segments[0]} × {segments[1]} segments"
+        )
         check_render_size(2 * tori * int(segments[0]) * int(segments[1]), what=what, error=UsageError)
 
 
-def torus_mesh(segments, *, major=TORUS["major"], minor=TORUS["minor"], uv_scale=TORUS["uv_scale"],
-               tangents="analytic", backend=None, queue=None):
+def torus_mesh(
+    segments,
+    *,
+    major=TORUS["major"],
+    minor=TORUS["minor"],
+    uv_scale=TORUS["uv_scale"],
+    tangents="analytic",
+    backend=None,
+    queue=None,
+):
     """The tessellated torus with analytic vertex frames, Lengyel's welded across the seams, or MikkTSpace's."""
     from ..torus import tessellate_torus
 
@@ -228,8 +261,18 @@ def torus_mesh(segments, *, major=TORUS["major"], minor=TORUS["minor"], uv_scale
     return mesh
 
 
-def torus_scene(*, size=(256, 256), segments: str | tuple[int, ...] = "auto", tangents="analytic", normal_map=None,
-                camera=None, light=None, material=Material(), backend=None, queue=None) -> Scene:
+def torus_scene(
+    *,
+    size=(256, 256),
+    segments: str | tuple[int, ...] = "auto",
+    tangents="analytic",
+    normal_map=None,
+    camera=None,
+    light=None,
+    material=Material(),
+    backend=None,
+    queue=None,
+) -> Scene:
     """The notes' torus: M = 6, N = 2 in the z = 0 plane, the map repeated 6 × 2, eye (0, −18, 10),
     up +z, fov 45°, point light (10, −10, 15).
 
@@ -250,8 +293,18 @@ def torus_scene(*, size=(256, 256), segments: str | tuple[int, ...] = "auto", ta
     return Scene("torus", camera, surface, _map(normal_map), light, material)
 
 
-def bump_vs_displaced_scenes(*, size=(256, 256), height=None, scale=0.25, segments=(384, 128), camera=None,
-                             light=None, material=Material(), backend=None, queue=None):
+def bump_vs_displaced_scenes(
+    *,
+    size=(256, 256),
+    height=None,
+    scale=0.25,
+    segments=(384, 128),
+    camera=None,
+    light=None,
+    material=Material(),
+    backend=None,
+    queue=None,
+):
     """(bump-mapped torus, displaced torus) from one height map (``bump_and_displacement``).
 
     The default height is ``brick_height(128)`` repeated 6 × 2, so 384 × 128 segments give one
@@ -262,13 +315,16 @@ def bump_vs_displaced_scenes(*, size=(256, 256), height=None, scale=0.25, segmen
 
     height = brick_height(128) if height is None else height
     _check_torus_segments(segments, tori=2)
-    mesh = tessellate_torus(TORUS["major"], TORUS["minor"], segments=segments, uv_scale=TORUS["uv_scale"],
-                            backend=backend, queue=queue)
+    mesh = tessellate_torus(
+        TORUS["major"], TORUS["minor"], segments=segments, uv_scale=TORUS["uv_scale"], backend=backend, queue=queue
+    )
     pair = bump_and_displacement(mesh, height, scale=scale, backend=backend, queue=queue)
     camera = camera or torus_camera(size)
     light = light or Light(TORUS["light"])
-    return (Scene("bump-mapped", camera, pair.bump_mesh, pair.normal_map, light, material),
-            Scene("displaced", camera, pair.displaced.mesh, None, light, material))
+    return (
+        Scene("bump-mapped", camera, pair.bump_mesh, pair.normal_map, light, material),
+        Scene("displaced", camera, pair.displaced.mesh, None, light, material),
+    )
 
 
 def mirrored_mesh(*, honour_w=True) -> Mesh:
@@ -292,8 +348,10 @@ def mirrored_scenes(*, size=(256, 256), normal_map=None, light=None, material=Ma
     camera = Camera(eye=(0, 0, 2.6), target=(0, 0, 0), up=(0, 1, 0), fov=45, width=size[0], height=size[1])
     light = light or Light((0.0, 1.2, 1.0))
     normal_map = _map(normal_map)
-    return tuple(Scene(f"mirrored ({label})", camera, mirrored_mesh(honour_w=honour), normal_map, light, material)
-                 for label, honour in (("w honoured", True), ("w ignored", False)))
+    return tuple(
+        Scene(f"mirrored ({label})", camera, mirrored_mesh(honour_w=honour), normal_map, light, material)
+        for label, honour in (("w honoured", True), ("w ignored", False))
+    )
 
 
 def _unit_where_far(vectors, unit, valid):
@@ -335,8 +393,7 @@ def prepare_mesh(mesh: Mesh, *, backend=None, queue=None) -> Mesh:
         mesh = mesh.replace(uv=np.zeros((mesh.vertex_count, 2), np.float32))
     if mesh.tangents is None:
         if mesh.uv is not None:
-            frames = lengyel_tangents(mesh.positions, mesh.normals, mesh.uv, mesh.indices, backend=backend,
-                                      queue=queue)
+            frames = lengyel_tangents(mesh.positions, mesh.normals, mesh.uv, mesh.indices, backend=backend, queue=queue)
             mesh = mesh.replace(tangents=frames.tangents)
         else:
             b1, _ = orthonormal_basis(mesh.normals)
@@ -363,23 +420,41 @@ def check_renderable(mesh: Mesh) -> None:
     if indices.size == 0 or len(positions) == 0:
         raise InvalidDataError("the mesh has no triangles: there is nothing to render")
     if np.abs(positions).max() > MAX_COORDINATE:
-        raise InvalidDataError(f"the mesh has coordinates beyond ±{MAX_COORDINATE:g}, which overflow the ray "
-                               "cast's float32 arithmetic; scale it down")
-    if indices.ndim == 2 and indices.shape[1] == 3 and np.issubdtype(indices.dtype, np.integer) \
-            and 0 <= indices.min() and indices.max() < len(positions):
+        raise InvalidDataError(
+            f"the mesh has coordinates beyond ±{MAX_COORDINATE:g}, which overflow the ray "
+            "cast's float32 arithmetic; scale it down"
+        )
+    if (
+        indices.ndim == 2
+        and indices.shape[1] == 3
+        and np.issubdtype(indices.dtype, np.integer)
+        and 0 <= indices.min()
+        and indices.max() < len(positions)
+    ):
         corners = positions[indices]
         areas = np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
         if not np.any(areas > 0):
-            raise InvalidDataError(f"every one of the mesh's {len(indices):,} triangles has zero area: there is "
-                                   "nothing to render")
+            raise InvalidDataError(
+                f"every one of the mesh's {len(indices):,} triangles has zero area: there is nothing to render"
+            )
     extent = float(np.max(positions.max(axis=0) - positions.min(axis=0)))
     if extent < MIN_EXTENT:
-        raise InvalidDataError(f"the mesh is {extent:.3g} across, smaller than the {MIN_EXTENT:g} a float32 ray "
-                               "cast resolves; scale it up")
+        raise InvalidDataError(
+            f"the mesh is {extent:.3g} across, smaller than the {MIN_EXTENT:g} a float32 ray cast resolves; scale it up"
+        )
 
 
-def mesh_scene(mesh: Mesh, *, size=(256, 256), normal_map=None, camera=None, light=None,
-               material=Material(), backend=None, queue=None) -> Scene:
+def mesh_scene(
+    mesh: Mesh,
+    *,
+    size=(256, 256),
+    normal_map=None,
+    camera=None,
+    light=None,
+    material=Material(),
+    backend=None,
+    queue=None,
+) -> Scene:
     """Any mesh, framed from +Z (y up, glTF's front) unless a camera is given; no map by default.
     Missing normals and tangents are computed as ``prepare_mesh`` says; a mesh with nothing to
     render is refused (``check_renderable``)."""
@@ -391,8 +466,14 @@ def mesh_scene(mesh: Mesh, *, size=(256, 256), normal_map=None, camera=None, lig
     radius = float(np.linalg.norm(high - low)) / 2
     if camera is None:
         distance = radius / math.sin(math.radians(45) / 2) * 1.05
-        camera = Camera(eye=centre + distance * np.array([0.25, 0.35, 0.9]) / np.linalg.norm([0.25, 0.35, 0.9]),
-                        target=centre, up=(0, 1, 0), fov=45, width=size[0], height=size[1])
+        camera = Camera(
+            eye=centre + distance * np.array([0.25, 0.35, 0.9]) / np.linalg.norm([0.25, 0.35, 0.9]),
+            target=centre,
+            up=(0, 1, 0),
+            fov=45,
+            width=size[0],
+            height=size[1],
+        )
     light = light or Light(tuple(np.asarray(camera.eye) + radius * np.array([2.0, 2.0, 0.0])))
     return Scene("mesh", camera, mesh, normal_map, light, material)
 
@@ -408,16 +489,20 @@ def uv_sphere(segments=(64, 32), *, uv_scale=(2.0, 1.0)) -> Mesh:
     count = (ns + 1) * (nt + 1)
     j, i = np.mgrid[0:nt, 0:ns]
     v00 = j * (ns + 1) + i
-    indices = np.stack([np.stack([v00, v00 + 1, v00 + ns + 2], -1),
-                        np.stack([v00, v00 + ns + 2, v00 + ns + 1], -1)], axis=2).reshape(-1, 3)
+    indices = np.stack(
+        [np.stack([v00, v00 + 1, v00 + ns + 2], -1), np.stack([v00, v00 + ns + 2, v00 + ns + 1], -1)], axis=2
+    ).reshape(-1, 3)
     # Drop the zero-area triangles at the poles.
     corners = normal.reshape(-1, 3)[indices]
     area = np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
     indices = indices[area > 1e-12]
-    return Mesh(positions=normal.reshape(-1, 3).astype(np.float32), indices=indices.astype(np.int32),
-                normals=normal.reshape(-1, 3).astype(np.float32),
-                tangents=np.concatenate([tangent.reshape(-1, 3), np.ones((count, 1))], 1).astype(np.float32),
-                uv=(np.stack([s, t], -1).reshape(-1, 2) * uv_scale).astype(np.float32))
+    return Mesh(
+        positions=normal.reshape(-1, 3).astype(np.float32),
+        indices=indices.astype(np.int32),
+        normals=normal.reshape(-1, 3).astype(np.float32),
+        tangents=np.concatenate([tangent.reshape(-1, 3), np.ones((count, 1))], 1).astype(np.float32),
+        uv=(np.stack([s, t], -1).reshape(-1, 2) * uv_scale).astype(np.float32),
+    )
 
 
 def preview_scenes(normal_map, *, size=192, light=None, material=Material()):
@@ -446,9 +531,11 @@ def preview_scenes(normal_map, *, size=192, light=None, material=Material()):
     plane = quad((-1, 0, -1), (2, 0, 0), (0, 0, 2))  # N = X × Z = −Y, towards the eye; B = +Z
     sphere = uv_sphere()
     torus = tessellate_torus(1.0, 0.42, segments=(96, 48), uv_scale=(3.0, 1.0))
-    return (Scene("plane", front, plane, normal_map, light, material),
-            Scene("sphere", front, sphere, normal_map, light, material),
-            Scene("torus", above, torus, normal_map, light, material))
+    return (
+        Scene("plane", front, plane, normal_map, light, material),
+        Scene("sphere", front, sphere, normal_map, light, material),
+        Scene("torus", above, torus, normal_map, light, material),
+    )
 
 
 class TessellationCheck(NamedTuple):
@@ -470,8 +557,7 @@ def verify_torus_tessellation(mesh, camera: Camera, *, backend=None, queue=None)
 
     origins, directions = camera.rays()
     origins, directions = origins.reshape(-1, 3), directions.reshape(-1, 3)
-    hits = raycast.cast(raycast.build(mesh.positions, mesh.indices), origins, directions,
-                        backend=backend, queue=queue)
+    hits = raycast.cast(raycast.build(mesh.positions, mesh.indices), origins, directions, backend=backend, queue=queue)
     exact = cast_torus(origins, directions, major=mesh.major, minor=mesh.minor) >= 0
     points = origins[hits.hit].astype(np.float64) + hits.t[hits.hit, None] * directions[hits.hit]
     forward = camera.basis()[0]
@@ -480,14 +566,18 @@ def verify_torus_tessellation(mesh, camera: Camera, *, backend=None, queue=None)
     mismatch = (hits.hit != exact).reshape(camera.height, camera.width)
     mask = exact.reshape(camera.height, camera.width)
     padded = np.pad(mask, 1, mode="edge")
-    windows = [padded[1 + dy:1 + dy + camera.height, 1 + dx:1 + dx + camera.width]
-               for dy in (-1, 0, 1) for dx in (-1, 0, 1)]
+    windows = [
+        padded[1 + dy : 1 + dy + camera.height, 1 + dx : 1 + dx + camera.width]
+        for dy in (-1, 0, 1)
+        for dx in (-1, 0, 1)
+    ]
     band = np.any(windows, axis=0) & ~np.all(windows, axis=0)
     # The silhouette may lie just outside the frame: border pixels count as on it.
     band[[0, -1], :] = True
     band[:, [0, -1]] = True
-    return TessellationCheck(float(pixels.max()) if len(pixels) else 0.0, int(mismatch.sum()),
-                             int((mismatch & ~band).sum()))
+    return TessellationCheck(
+        float(pixels.max()) if len(pixels) else 0.0, int(mismatch.sum()), int((mismatch & ~band).sum())
+    )
 
 
 class AutoTessellation(NamedTuple):
@@ -507,9 +597,25 @@ class BuiltScene(NamedTuple):
     tessellation: AutoTessellation | None  #: the torus's automatic tessellation (None: not chosen)
 
 
-def build_scene(name, *, size=(256, 256), normal_map=None, material=Material(), eye=None, target=None, up=None,
-                fov=None, light=None, directional=False, tangents="analytic", segments: str | tuple[int, ...] = "auto",
-                height=None, displace=None, backend=None, queue=None) -> BuiltScene:
+def build_scene(
+    name,
+    *,
+    size=(256, 256),
+    normal_map=None,
+    material=Material(),
+    eye=None,
+    target=None,
+    up=None,
+    fov=None,
+    light=None,
+    directional=False,
+    tangents="analytic",
+    segments: str | tuple[int, ...] = "auto",
+    height=None,
+    displace=None,
+    backend=None,
+    queue=None,
+) -> BuiltScene:
     """The scene ``normaltools render NAME`` draws: a name of ``choices.SCENES`` or a mesh file.
 
     Parameters
@@ -568,9 +674,14 @@ def build_scene(name, *, size=(256, 256), normal_map=None, material=Material(), 
     folded, tessellation = None, None
 
     def camera_for(default: Camera) -> Camera:
-        return Camera(eye=default.eye if eye is None else eye, target=default.target if target is None else target,
-                      up=default.up if up is None else up, fov=default.fov if fov is None else fov,
-                      width=size[0], height=size[1])
+        return Camera(
+            eye=default.eye if eye is None else eye,
+            target=default.target if target is None else target,
+            up=default.up if up is None else up,
+            fov=default.fov if fov is None else fov,
+            width=size[0],
+            height=size[1],
+        )
 
     if name == "wall":
         scenes = [wall_scene(normal_map=normal_map, **kwargs)]
@@ -580,8 +691,9 @@ def build_scene(name, *, size=(256, 256), normal_map=None, material=Material(), 
         scenes = list(mirrored_scenes(normal_map=normal_map, **kwargs))
     elif name == "torus":
         camera = camera_for(torus_camera(size))
-        scene = torus_scene(segments=segments, tangents=tangents, normal_map=normal_map, camera=camera, **kwargs,
-                            **compute)
+        scene = torus_scene(
+            segments=segments, tangents=tangents, normal_map=normal_map, camera=camera, **kwargs, **compute
+        )
         if height is not None:
             from ..displacement import displace_torus
 
@@ -601,8 +713,16 @@ def build_scene(name, *, size=(256, 256), normal_map=None, material=Material(), 
         scenes = [scene]
     elif name == "bump-vs-displaced":
         extra = {} if isinstance(segments, str) and segments in ("auto", "exact") else {"segments": segments}
-        scenes = list(bump_vs_displaced_scenes(height=height, scale=displace or 0.25,
-                                               camera=camera_for(torus_camera(size)), **extra, **kwargs, **compute))
+        scenes = list(
+            bump_vs_displaced_scenes(
+                height=height,
+                scale=displace or 0.25,
+                camera=camera_for(torus_camera(size)),
+                **extra,
+                **kwargs,
+                **compute,
+            )
+        )
     else:
         from ..io import read_mesh
 

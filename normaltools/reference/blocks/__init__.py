@@ -7,5 +7,13 @@ kernels are tested against. Imports NumPy only.
 from .decode import decode_channels, decode_normals, rebuild_z
 from .encode import blocks_of, encode_bc1, encode_bc4, encode_two_channel, image_of
 
-__all__ = ["blocks_of", "decode_channels", "decode_normals", "encode_bc1", "encode_bc4", "encode_two_channel",
-           "image_of", "rebuild_z"]
+__all__ = [
+    "blocks_of",
+    "decode_channels",
+    "decode_normals",
+    "encode_bc1",
+    "encode_bc4",
+    "encode_two_channel",
+    "image_of",
+    "rebuild_z",
+]

@@ -40,9 +40,12 @@ def bc1_channels(flat):
 
 #: Format → its per-block decoder, (B, bytes) → (B, 16, C).
 CHANNEL_DECODERS = {
-    "bc4": lambda flat: bc4_channels(flat, signed=False), "bc4s": lambda flat: bc4_channels(flat, signed=True),
-    "bc5": lambda flat: bc5_channels(flat, signed=False), "bc5s": lambda flat: bc5_channels(flat, signed=True),
-    "bc3n": bc3n_channels, "bc1": bc1_channels,
+    "bc4": lambda flat: bc4_channels(flat, signed=False),
+    "bc4s": lambda flat: bc4_channels(flat, signed=True),
+    "bc5": lambda flat: bc5_channels(flat, signed=False),
+    "bc5s": lambda flat: bc5_channels(flat, signed=True),
+    "bc3n": bc3n_channels,
+    "bc1": bc1_channels,
 }
 
 

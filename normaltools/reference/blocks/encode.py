@@ -169,7 +169,7 @@ CANDIDATES = 3
 def _candidates(v, pal):
     """(B, 16) values, (B, E) palette → (B, 16, K) indices of the K nearest entries, ties to the lower index."""
     d = (v[:, :, None] - pal[:, None, :]) ** 2
-    return np.argsort(d, axis=2, kind="stable")[:, :, :min(CANDIDATES, pal.shape[1])]
+    return np.argsort(d, axis=2, kind="stable")[:, :, : min(CANDIDATES, pal.shape[1])]
 
 
 def _joint(n, px, py):
@@ -256,8 +256,11 @@ def encode_two_channel(normals, *, format="bc5", quality="normal"):
         best = np.full(n.shape[0], np.inf, dtype=F32)
         chosen = [e.copy() for e in (ax, bx, ay, by)]
         for use_x, use_y in ((ends[0], ends[1]), (ranges[0], ends[1]), (ends[0], ranges[1]), (ranges[0], ranges[1])):
-            cost = _joint_cost(n, decoded(palette_f32(*use_x, entries=CHANNELS[kinds[0]]["entries"]), kinds[0]),
-                               decoded(palette_f32(*use_y, entries=CHANNELS[kinds[1]]["entries"]), kinds[1]))
+            cost = _joint_cost(
+                n,
+                decoded(palette_f32(*use_x, entries=CHANNELS[kinds[0]]["entries"]), kinds[0]),
+                decoded(palette_f32(*use_y, entries=CHANNELS[kinds[1]]["entries"]), kinds[1]),
+            )
             better = cost < best
             best = np.where(better, cost, best)
             chosen = [np.where(better, new, old) for new, old in zip((*use_x, *use_y), chosen)]
@@ -290,8 +293,9 @@ def _pack(format, ax, bx, ix, ay, by, iy):
     ax, bx, ay, by = (np.asarray(e).astype(np.int64) for e in (ax, bx, ay, by))
     if format in ("bc5", "bc5s"):
         signed = format == "bc5s"
-        return np.concatenate([bc4.pack_bc4(ax, bx, ix, signed=signed), bc4.pack_bc4(ay, by, iy, signed=signed)],
-                              axis=1)
+        return np.concatenate(
+            [bc4.pack_bc4(ax, bx, ix, signed=signed), bc4.pack_bc4(ay, by, iy, signed=signed)], axis=1
+        )
     # BC3n: x in the alpha block, y in BC1 green (R = 31: Unity's a·r unpacking reads x), B = 0.
     c0 = (31 << 11) | (ay << 5)
     c1 = (31 << 11) | (by << 5)
