@@ -247,7 +247,12 @@ def _read_normals(source, args):
                 f"{source}: a one-channel {texture.format} texture (heights, roughness?), "
                 "not a normal map; convert it with --format bc4, bc4s or r8"
             )
-        normals = decode_texture(texture.levels[0], format=texture.format, height=texture.height, width=texture.width)
+        try:
+            normals = decode_texture(
+                texture.levels[0], format=texture.format, height=texture.height, width=texture.width
+            )
+        except InvalidDataError as error:  # blocks a decoder refuses (ASTC's may crash it: in a child)
+            raise InvalidDataError(f"{source}: {error}") from error
         return np.array(normals, dtype=np.float32)
     image = read_image(source, max_pixels=args.max_pixels)
     channels = ENCODINGS[args.input_encoding][0]

@@ -521,3 +521,33 @@ def test_bc4_refuses_normals_nan_and_clamps_the_range():
     assert (high == 1).all() and (low == -1).all()
     with pytest.raises(InvalidDataError, match=r"\(H, W, 3\)"):
         encode_blocks(np.zeros((4, 4)), format="bc5", backend="numpy")
+
+
+@pytest.mark.stability
+def test_an_astc_decoder_crash_is_one_error_not_the_end_of_the_process(monkeypatch, tmp_path, capsys):
+    """texture2ddecoder's ASTC decoder ends the process with SIGSEGV on some invalid blocks, at
+    random (memory-dependent: the same 32x32 image crashed once and decoded three times after);
+    the blocks are decoded in a child, and a child that dies is InvalidDataError, naming the file
+    on the command line. Here the child is made to die of SIGSEGV every time."""
+    pytest.importorskip("texture2ddecoder")
+    from normaltools.blocks import external
+    from normaltools.cli.main import main
+    from normaltools.errors import InvalidDataError
+
+    normals = np.dstack([np.zeros((8, 8)), np.zeros((8, 8)), np.ones((8, 8))])
+    blocks = external.encode(normals, format="astc4x4", quality="fast")
+    decoded = external.decode(blocks, format="astc4x4", height=8, width=8)  # the real child decodes
+    assert np.abs(decoded).max() <= 1 / 255 + 1e-12  # x, y of the flat normal: 0 within one code
+    monkeypatch.setattr(external, "_ASTC_CHILD", "import os, signal; os.kill(os.getpid(), signal.SIGSEGV)")
+    with pytest.raises(
+        InvalidDataError, match=r"not valid ASTC 4x4: the decoder \(texture2ddecoder\) failed on them \(signal 11\)"
+    ):
+        external.decode(blocks, format="astc4x4", height=8, width=8)
+    from normaltools import write_texture
+    from normaltools.blocks import Texture
+
+    path = write_texture(tmp_path / "n.ktx2", Texture("astc4x4", 8, 8, [blocks]))
+    assert main(["convert", str(path), str(tmp_path / "n.png")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "n.ktx2" in err[0] and "not valid ASTC 4x4" in err[0], err
+    assert not (tmp_path / "n.png").exists()

@@ -52,6 +52,35 @@ def _module(name, format):
         ) from None
 
 
+#: The child that decodes ASTC: texture2ddecoder's ASTC decoder reads past its tables on some
+#: invalid blocks and ends the process with SIGSEGV (random 4x4 blocks did, in 6 of 8 runs of 200
+#: 32x32 images), so untrusted blocks are decoded where a crash cannot take the command with it.
+_ASTC_CHILD = """
+import sys, texture2ddecoder
+width, height = (int(v) for v in sys.argv[1:3])
+sys.stdout.buffer.write(texture2ddecoder.decode_astc(sys.stdin.buffer.read(), width, height, 4, 4))
+"""
+
+
+def _decode_astc_in_a_child(data: bytes, width: int, height: int) -> bytes:
+    """texture2ddecoder's ASTC 4x4 decode of ``data`` (BGRA8, ``width`` × ``height``), run in a
+    child Python (``_ASTC_CHILD``); ``InvalidDataError`` where the decoder crashes or fails."""
+    import subprocess
+    import sys
+
+    from ..errors import InvalidDataError
+
+    done = subprocess.run(
+        [sys.executable, "-I", "-c", _ASTC_CHILD, str(width), str(height)], input=data, capture_output=True, timeout=600
+    )
+    if done.returncode != 0 or len(done.stdout) != width * height * 4:
+        how = f"signal {-done.returncode}" if done.returncode < 0 else f"exit {done.returncode}"
+        raise InvalidDataError(
+            f"its ASTC blocks are not valid ASTC 4x4: the decoder (texture2ddecoder) failed on them ({how})"
+        )
+    return done.stdout
+
+
 def _padded_unorm8(channels):
     from ..reference.blocks import blocks_of, image_of
 
@@ -102,7 +131,7 @@ def decode(blocks, *, format, height, width):
     elif format == "eac-rg11":
         raw = decoder.decode_eacrg(data, columns * 4, rows * 4)
     else:
-        raw = decoder.decode_astc(data, columns * 4, rows * 4, 4, 4)
+        raw = _decode_astc_in_a_child(data, columns * 4, rows * 4)
     bgra = np.frombuffer(raw, dtype=np.uint8).reshape(rows * 4, columns * 4, 4)[:height, :width] / 255.0
     if format == "bc7":
         return bgra[:, :, [2, 1, 0]]
