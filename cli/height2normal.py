@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from normaltools.choices import BACKENDS, BITS, BORDERS, CHANNELS, ENCODINGS, FILTERS, Y_CONVENTIONS
+from normaltools.native import one_line
 
 from .options import add_strict_option, positive_int
 from .texture_output import add_texture_options, is_texture_path, resolve_texture_args, write_texture_output
@@ -394,7 +395,7 @@ def _outcome(future, source, args):
         raise error
     return (
         f"normaltools height2normal: internal error: {source}: {type(error).__name__}: "
-        f"{_one_line(error)} (rerun with --debug for the traceback)"
+        f"{one_line(error)} (rerun with --debug for the traceback)"
     )
 
 
@@ -412,7 +413,7 @@ def _convert_one(source, target, args, bits):
             raise
         return (
             f"normaltools height2normal: internal error: {source}: {type(error).__name__}: "
-            f"{_one_line(error)} (rerun with --debug for the traceback)"
+            f"{one_line(error)} (rerun with --debug for the traceback)"
         )
     return None
 
@@ -455,10 +456,10 @@ def _cluster(address):
     try:
         return Client(address, timeout=SCHEDULER_TIMEOUT_S)
     except (OSError, TimeoutError) as error:
-        raise UsageError(f"--scheduler {address}: cannot reach the scheduler ({_one_line(error)})") from None
+        raise UsageError(f"--scheduler {address}: cannot reach the scheduler ({one_line(error)})") from None
     except ValueError as error:  # not an address at all ("missing port number")
         raise UsageError(
-            f"--scheduler {address}: not a scheduler address ({_one_line(error)}); give "
+            f"--scheduler {address}: not a scheduler address ({one_line(error)}); give "
             "HOST:PORT, tcp://HOST:PORT, local or local:N"
         ) from None
 
@@ -618,10 +619,6 @@ def _writer_settings(args, target):
     if level is None or Path(target).suffix.lower() != ".png":
         return None
     return {"png:compressionLevel": level}
-
-
-def _one_line(error) -> str:
-    return " ".join(str(error).split())
 
 
 def _describe(args, bits):

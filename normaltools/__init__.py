@@ -117,6 +117,7 @@ _EXPORTS = {
     "read_geotiff_tags": "io.bands",
     "is_zarr_store": "io.tiles",
     "exclusive_stderr": "native",
+    "one_line": "native",
     "HeightOptions": "height",
     "convert_height_file": "height_files",
     "conversion_mode": "height_files",

@@ -39,6 +39,7 @@ import numpy as np
 
 from ..errors import ImageFileError, InvalidDataError, UsageError
 from ..frames import Mesh
+from ..native import one_line
 from .files import check_input_file
 from .images import check_output_path, read_image, write_image
 from .publish import publication
@@ -247,7 +248,7 @@ def read_mesh(path) -> MeshFile:
         raise ImageFileError(f"{path}: cannot read ({error.strerror or error})") from None
     except (ValueError, KeyError, IndexError, TypeError, struct.error, RecursionError, MemoryError) as error:
         # What the checks below do not name (e.g. json's own syntax errors): still the file's fault.
-        raise InvalidDataError(f"{path}: not a mesh this reader understands ({_one_line(error)})") from None
+        raise InvalidDataError(f"{path}: not a mesh this reader understands ({one_line(error)})") from None
     mesh = Mesh(
         positions=arrays["positions"],
         indices=arrays["indices"].astype(np.int32),
@@ -256,10 +257,6 @@ def read_mesh(path) -> MeshFile:
         uv=arrays["uv"],
     )
     return contents._replace(mesh=mesh)
-
-
-def _one_line(error) -> str:
-    return " ".join(str(error).split())
 
 
 # --- glTF -----------------------------------------------------------------------------------------
