@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parent.parent
 def test_pyright_is_clean():
     # this Python's environment: its installed packages are what the imports resolve to
     run = subprocess.run(
-        [sys.executable, "-m", "pyright", "--outputjson", "--pythonpath", sys.executable],
+        [sys.executable, "-m", "pyright", "--outputjson", "--project", str(ROOT), "--pythonpath", sys.executable],
         cwd=ROOT,
         capture_output=True,
         text=True,
