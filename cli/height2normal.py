@@ -449,12 +449,15 @@ def _cluster(address):
             dashboard_address=None,  # pyright: ignore[reportArgumentType] (None: no dashboard)
             silence_logs=logging.CRITICAL,
         )
-        client = Client(cluster)
+        # Not the process's default scheduler: every computation is handed this client, and a
+        # default left set (a close that had not finished) sent the next plain dask.compute of
+        # the process to a closed cluster ("no Client active").
+        client = Client(cluster, set_as_default=False)
         # closing the client closes its local cluster too
         client.close = lambda close=client.close: (close(), cluster.close())  # pyright: ignore[reportAttributeAccessIssue, reportCallIssue]
         return client
     try:
-        return Client(address, timeout=SCHEDULER_TIMEOUT_S)
+        return Client(address, timeout=SCHEDULER_TIMEOUT_S, set_as_default=False)
     except (OSError, TimeoutError) as error:
         raise UsageError(f"--scheduler {address}: cannot reach the scheduler ({one_line(error)})") from None
     except ValueError as error:  # not an address at all ("missing port number")

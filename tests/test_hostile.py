@@ -595,6 +595,11 @@ def test_local_workers_writing_a_texture_print_nothing_on_stderr(maps, monkeypat
     with _alarm(120):
         assert main(["height2normal", "h.png", "out.dds", "--scheduler", "local:1", "-q"]) == 0
     assert capfd.readouterr().err == ""
+    import dask
+
+    # the command's client is handed to its computations, never made the process's default
+    # scheduler (a default left behind sent later dask computations to a closed cluster)
+    assert dask.config.get("scheduler", None) != "dask.distributed"
 
 
 @pytest.mark.parametrize(
