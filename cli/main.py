@@ -166,6 +166,7 @@ def _device_named(device):
 
 def _run(args) -> int:
     from normaltools.errors import NormaltoolsError, UsageError
+    from normaltools.native import one_line
 
     try:
         with _terminate_as_exception(), _log_to_stderr(args.debug):
@@ -185,13 +186,13 @@ def _run(args) -> int:
         if args.debug:
             raise
         where = f"{error.filename}: " if error.filename is not None else ""
-        reason = error.strerror or " ".join(str(error).split())
+        reason = error.strerror or one_line(error)
         print(f"normaltools {args.command}: error: {where}{reason[:1].lower()}{reason[1:]}", file=sys.stderr)
         return EXIT_FAILURE
     except Exception as error:  # a bug: one line unless --debug
         if args.debug:
             raise
-        message = " ".join(str(error).split())
+        message = one_line(error)
         print(
             f"normaltools {args.command}: internal error: {type(error).__name__}: {message} "
             "(rerun with --debug for the traceback)",

@@ -27,6 +27,7 @@ from typing import NamedTuple
 from .errors import ImageFileError, NormaltoolsError, UsageError
 from .height import HeightOptions
 from .height_filters import height_filter
+from .native import one_line
 
 __all__ = [
     "STREAM_ABOVE_PIXELS",
@@ -264,7 +265,7 @@ def file_errors(source):
             f"{source}: not enough memory to convert it (try --max-pixels to refuse such sizes up front)"
         ) from None
     except OSError as error:
-        raise ImageFileError(f"{source}: {' '.join(str(error.strerror or error).split())}") from None
+        raise ImageFileError(f"{source}: {one_line(error.strerror or error)}") from None
 
 
 def _convert_whole(

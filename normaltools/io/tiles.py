@@ -42,6 +42,7 @@ import numpy as np
 
 from .. import runtime
 from ..errors import ImageFileError, UsageError
+from ..native import one_line
 
 if TYPE_CHECKING:
     import dask.array
@@ -207,7 +208,7 @@ def _open_zarr(path, tile=DEFAULT_TILE):
         array = zarr.open_array(store=path, mode="r")
         shape, chunks, dtype = tuple(array.shape), tuple(array.chunks), np.dtype(array.dtype)
     except Exception as error:  # zarr reports a bad store in its own words
-        reason = " ".join(str(error).split()) or type(error).__name__  # some of zarr's errors say nothing
+        reason = one_line(error) or type(error).__name__  # some of zarr's errors say nothing
         if isinstance(error, KeyError):  # zarr's metadata parser: the key alone ("('data_type')")
             reason = f"its metadata has no {reason}"
         raise ImageFileError(f"{path}: not a readable zarr array ({reason})") from None
@@ -269,7 +270,7 @@ class _ZarrRegionReader:
         except Exception as error:  # a chunk zarr cannot decode: the store's fault, said in one line
             raise ImageFileError(
                 f"{self.path}: cannot read rows {r0}..{r1}, columns {c0}..{c1} of the zarr "
-                f"array ({type(error).__name__}: {' '.join(str(error).split())})"
+                f"array ({type(error).__name__}: {one_line(error)})"
             ) from None
 
 
