@@ -253,7 +253,7 @@ def _read_normals(source, args):
             )
         except InvalidDataError as error:  # blocks a decoder refuses (ASTC's may crash it: in a child)
             raise InvalidDataError(f"{source}: {error}") from error
-        return np.array(normals, dtype=np.float32)
+        return np.asarray(normals, dtype=np.float32)
     image = read_image(source, max_pixels=args.max_pixels)
     channels = ENCODINGS[args.input_encoding][0]
     if image.shape[2] < channels:
@@ -267,7 +267,7 @@ def _read_normals(source, args):
         )
     except InvalidDataError as error:
         raise InvalidDataError(f"{source}: {error}") from None
-    return np.array(normals, dtype=np.float32)
+    return np.asarray(normals, dtype=np.float32)
 
 
 def _write_image(normals, target, encoding, bits, source, args):

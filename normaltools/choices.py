@@ -97,6 +97,7 @@ BENCH_WORKLOADS = (
     "rendering",
     "bake",
     "end_to_end",
+    "startup",
     "scale",
     "cluster",
 )
