@@ -194,23 +194,28 @@ static void nearest3(float v, const float *p, int *c)
     }
 }
 
-/* Per texel the (x index, y index) pair among the candidates minimizing d^2; returns Σ d^2. */
-static float joint_indices(const float3 *n, const float *px, const float *py, int *ix, int *iy)
+/* Each texel's three nearest entries of one channel's palette (nearest3 of the clamped value). */
+static void candidates(const float3 *n, bool x, const float *p, int *c)
+{
+    for (int i = 0; i < 16; ++i)
+        nearest3(clamp(x ? n[i].x : n[i].y, -1.0f, 1.0f), p, c + 3 * i);
+}
+
+/* Per texel the (x index, y index) pair among the candidates (cx, cy: candidates()) minimizing
+ * d^2; returns Σ d^2. */
+static float joint_choice(const float3 *n, const float *px, const float *py, const int *cx, const int *cy, int *ix, int *iy)
 {
     float e[16];
     for (int i = 0; i < 16; ++i) {
-        int cx[3], cy[3];
-        nearest3(clamp(n[i].x, -1.0f, 1.0f), px, cx);
-        nearest3(clamp(n[i].y, -1.0f, 1.0f), py, cy);
         float best = INFINITY;
-        int bx = cx[0], by = cy[0];
+        int bx = cx[3 * i], by = cy[3 * i];
         for (int a = 0; a < 3; ++a)
             for (int b = 0; b < 3; ++b) {
-                const float d = distance2(n[i], px[cx[a]], py[cy[b]]);
+                const float d = distance2(n[i], px[cx[3 * i + a]], py[cy[3 * i + b]]);
                 if (d < best) {
                     best = d;
-                    bx = cx[a];
-                    by = cy[b];
+                    bx = cx[3 * i + a];
+                    by = cy[3 * i + b];
                 }
             }
         ix[i] = bx;
@@ -218,6 +223,16 @@ static float joint_indices(const float3 *n, const float *px, const float *py, in
         e[i] = best;
     }
     return sum16(e);
+}
+
+/* Per texel the (x index, y index) pair among each channel's three nearest entries minimizing
+ * d^2; returns Σ d^2. */
+static float joint_indices(const float3 *n, const float *px, const float *py, int *ix, int *iy)
+{
+    int cx[48], cy[48];
+    candidates(n, true, px, cx);
+    candidates(n, false, py, cy);
+    return joint_choice(n, px, py, cx, cy, ix, iy);
 }
 
 #ifdef DESCENT
@@ -300,28 +315,50 @@ __kernel void encode_bc5(__global const float *normals, int height, int width, _
     float px[8], py[8];
     int ix[16], iy[16];
 #ifdef JOINT
-    /* Finalists: each channel's searched pair or its range pair (hi, lo), by the joint d^2. */
+    /* Finalists: each channel's searched pair or its range pair (hi, lo), by the joint d^2. A
+     * channel's palettes and candidates are made once per option; an option equal to the first is
+     * not tried again (its cost would tie, and ties go to the first); the winner's indices are
+     * the finalist loop's own. */
     {
         const float xa[2] = {ax, hx}, xb[2] = {bx_, lx}, ya[2] = {ay, hy}, yb[2] = {by_, ly};
+        const int nx = (hx == ax && lx == bx_) ? 1 : 2, ny = (hy == ay && ly == by_) ? 1 : 2;
+        float pxs[2][8], pys[2][8];
+        int cxs[2][48], cys[2][48];
+        for (int s = 0; s < nx; ++s) {
+            decoded_palette(xa[s], xb[s], pxs[s]);
+            candidates(n, true, pxs[s], cxs[s]);
+        }
+        for (int s = 0; s < ny; ++s) {
+            decoded_palette(ya[s], yb[s], pys[s]);
+            candidates(n, false, pys[s], cys[s]);
+        }
         float best = INFINITY;
+        int wx = 0, wy = 0;
         for (int f = 0; f < 4; ++f) {
             const int sx = f & 1, sy = f >> 1;
-            decoded_palette(xa[sx], xb[sx], px);
-            decoded_palette(ya[sy], yb[sy], py);
+            if (sx >= nx || sy >= ny)
+                continue;
             int jx[16], jy[16];
-            const float cost = joint_indices(n, px, py, jx, jy);
+            const float cost = joint_choice(n, pxs[sx], pys[sy], cxs[sx], cys[sy], jx, jy);
             if (cost < best) {
                 best = cost;
-                ax = xa[sx];
-                bx_ = xb[sx];
-                ay = ya[sy];
-                by_ = yb[sy];
+                wx = sx;
+                wy = sy;
+                for (int i = 0; i < 16; ++i) {
+                    ix[i] = jx[i];
+                    iy[i] = jy[i];
+                }
             }
         }
+        ax = xa[wx];
+        bx_ = xb[wx];
+        ay = ya[wy];
+        by_ = yb[wy];
+        for (int k = 0; k < 8; ++k) {
+            px[k] = pxs[wx][k];
+            py[k] = pys[wy][k];
+        }
     }
-    decoded_palette(ax, bx_, px);
-    decoded_palette(ay, by_, py);
-    joint_indices(n, px, py, ix, iy);
 #ifdef DESCENT
     float other[16];
     for (int round = 0; round < 2; ++round) {
