@@ -13,7 +13,7 @@
  *   combinations has the lower total d^2 = |n - rebuild(x, y)|^2 over the block, then each
  *   texel's (x index, y index) pair minimizing d^2 among each channel's three nearest entries;
  *   DESCENT (best): each channel's endpoints move by +-1 towards a lower total d^2 with the other
- *   channel's indices fixed, at most 8 steps, two rounds.
+ *   channel's indices fixed, at most 8 steps (ending at the first step without a move), two rounds.
  *
  * Ties go to the first candidate in loop order, as NumPy's argmin and the reference's strict <.
  * Sums over a block's 16 texels use NumPy's pairwise order (8 partial sums, then a tree) and
@@ -254,8 +254,9 @@ static float channel_cost(const float3 *n, float a, float b, const float *other,
 
 static void descend(const float3 *n, float *a, float *b, const float *other, bool moving_is_x)
 {
+    float current = channel_cost(n, *a, *b, other, moving_is_x); /* after a move: the mover's cost */
     for (int step = 0; step < 8; ++step) {
-        float best = channel_cost(n, *a, *b, other, moving_is_x), best_a = *a, best_b = *b;
+        float best = current, best_a = *a, best_b = *b;
         for (int i = -1; i <= 1; ++i)
             for (int j = -1; j <= 1; ++j) {
                 if (i == 0 && j == 0)
@@ -269,8 +270,11 @@ static void descend(const float3 *n, float *a, float *b, const float *other, boo
                     best_b = nb;
                 }
             }
+        if (best_a == *a && best_b == *b)
+            break; /* no move: every later step would find the same */
         *a = best_a;
         *b = best_b;
+        current = best;
     }
 }
 #endif

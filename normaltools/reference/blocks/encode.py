@@ -223,6 +223,8 @@ def _descend(n, a, b, kind, other_values, moving_is_x, steps=8):
             best = np.where(better, cost, best)
             best_a = np.where(better, na, best_a)
             best_b = np.where(better, nb, best_b)
+        if np.array_equal(best_a, a) and np.array_equal(best_b, b):
+            break  # no block moves: every later step would find the same
         a, b = best_a, best_b
     return a, b
 
