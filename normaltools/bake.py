@@ -33,6 +33,7 @@ from .dilation import dilate
 from .errors import InvalidDataError, UsageError
 from .frames import Mesh, vertex_normals
 from .reference import bake as reference
+from .vectors import LENGTH_FLOOR, LENGTH_FLOOR_FLOAT64, unit_or
 
 log = logging.getLogger("normaltools")
 
@@ -281,7 +282,7 @@ def _per_texel_reference(low_normal, low_tangent, hits, high, object_space):
     count = len(low_normal)
     hit = hits.triangle >= 0
     vn = np.asarray(low_normal, np.float64)
-    unit_vn = vn / np.maximum(np.linalg.norm(vn, axis=1), 1e-300)[:, None]
+    unit_vn = unit_or(vn, floor=LENGTH_FLOOR_FLOAT64)
     nh, bad = reference.high_normals_at(high.normals, high.indices, hits.triangle, hits.barycentric)
     nh[bad] = unit_vn[bad]
     flags = np.where(hit, 0, 1).astype(np.uint8)
@@ -397,7 +398,7 @@ def bake_normals(
             **compute,
         )
         normal = np.asarray(surface.normal, np.float32)
-        unit = normal / np.maximum(np.linalg.norm(normal, axis=1), 1e-30)[:, None]
+        unit = unit_or(normal, floor=LENGTH_FLOOR)
         point = np.asarray(surface.position, np.float32)
         if cage is None:
             origins = point + np.float32(front) * unit
@@ -419,7 +420,7 @@ def bake_normals(
             )
             inward = point - cage_point
             start = np.linalg.norm(inward, axis=1).astype(np.float32)
-            directions = np.where((start > 0)[:, None], inward / np.maximum(start, 1e-30)[:, None], -unit)
+            directions = unit_or(inward, -unit, min_length=0.0, floor=LENGTH_FLOOR)
             origins = cage_point
         tmax = start + np.float32(rear)
         bvh = build(detailed.positions, detailed.indices, **compute)
@@ -501,8 +502,7 @@ def _reduce(covered, normals, missed, height, size, s):
     count = c.sum(axis=(1, 3))
     covered_out = count > 0
     n = (normals.reshape(*shape, 3) * c[..., None]).sum(axis=(1, 3))
-    length = np.linalg.norm(n, axis=-1)
-    n = np.where((length > 0)[..., None], n / np.maximum(length, 1e-30)[..., None], np.array([0, 0, 1], np.float32))
+    n = unit_or(n, np.array([0, 0, 1], np.float32), min_length=0.0, floor=LENGTH_FLOOR)
     hit = c & ~missed.reshape(shape)
     hits = hit.sum(axis=(1, 3))
     missed_out = covered_out & (hits == 0)

@@ -24,7 +24,7 @@ from .codec import STORED_FLOAT_RANGE
 from .cube_texels import STORAGE_DTYPES, decode_texels, face_direction, texel_directions
 from .errors import InvalidDataError, UsageError
 from .reference import cubemap as reference
-from .vectors import angle_degrees
+from .vectors import angle_degrees, unit_or
 
 __all__ = [
     "FACE_NAMES",
@@ -395,7 +395,7 @@ def _cubemap_error(cube, filter, seamless, samples, lattice, seed, queue) -> Cub
     for start in range(0, int(samples), _CHUNK):
         count = min(_CHUNK, int(samples) - start)
         directions = rng.standard_normal((count, 3))
-        directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+        directions = unit_or(directions)
         random_errors.append(errors(directions.astype(np.float32)))
     random_errors = np.concatenate(random_errors)
     worst = float(random_errors.max())

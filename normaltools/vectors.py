@@ -1,4 +1,16 @@
-"""Small vector helpers shared by every module: unit vectors with a validity mask, and angles.
+"""Small vector helpers shared by every module: unit vectors, and angles.
+
+Two ways to make vectors unit length, because they round differently and each caller's outputs
+must keep their bits:
+
+- `unitize` scales each vector by a power of two before squaring it, so any finite length has a
+  direction, and returns a validity mask; for meshes read from files (any magnitude).
+- `unit_or` is the plain ``v / |v|`` with ``|v| = sqrt(Σ v²)`` (`numpy.linalg.norm`'s
+  arithmetic), the host twin of ``unit_or`` in ``kernels/common.h``: a vector no longer than
+  ``min_length`` gets ``fallback``, and ``floor`` keeps the divisor from reaching zero.
+
+The thresholds are the named constants below, one per purpose; a NumPy reference may import this
+module (it imports NumPy only).
 
 Angles between unit vectors are measured as ``atan2(|a × b|, a · b)``: ``arccos(a · b)`` has
 ≈ 0.02° of float32 noise near zero, more than the tolerances this project tests.
@@ -9,12 +21,45 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
+    "UNITIZE_THRESHOLD",
+    "UNIT_OR_FLAT_MIN_LENGTH",
+    "DECODED_MIN_LENGTH",
+    "LENGTH_FLOOR",
+    "LENGTH_FLOOR_FLOAT64",
     "unitize",
+    "unit_or",
     "angle_degrees",
 ]
 
+#: `unitize`'s default: a vector no longer than this has no direction. Lengths are measured
+#: without overflow or underflow there, so this is a true length; 1e-12 is far below any
+#: coordinate difference a mesh file stores that means a direction.
+UNITIZE_THRESHOLD = 1e-12
 
-def unitize(vectors, *, threshold: float = 1e-12):
+#: A vector this short has no direction and becomes (0, 0, 1): normals arrive near unit length,
+#: so this is round-off of cancelling components (≈ 8 float32 ulps of 1), far below the shortest
+#: vector an integer code decodes to (≈ 2.6e-5 at 16 bits). The same value as
+#: ``UNIT_OR_FLAT_MIN_LENGTH`` in ``kernels/common.h`` (used by blend, curvature and the mip
+#: levels' renormalization).
+UNIT_OR_FLAT_MIN_LENGTH = 1e-6
+
+#: A decoded stored normal this short has no direction and becomes (0, 0, 1): the codec's rule
+#: (``MIN_LENGTH`` in ``kernels/codec.cl`` and ``reference/codec.py``); an 8-bit code's
+#: quantization alone moves a vector by ≈ 0.007, so a shorter one carries no direction.
+DECODED_MIN_LENGTH = 0.01
+
+#: The divisor's floor for float32 data (and float64 data where a float32 result follows): a
+#: zero vector divided by it stays zero instead of NaN, and a vector shorter than it (no float32
+#: geometry is) comes out shorter than 1 instead of overflowing.
+LENGTH_FLOOR = 1e-30
+
+#: The same floor for float64 data, near float64's smallest normal number (2.2e-308). Given to
+#: float32 data it rounds to 0 (NumPy casts a Python float to the array's dtype), so it is for
+#: float64 arrays only.
+LENGTH_FLOOR_FLOAT64 = 1e-300
+
+
+def unitize(vectors, *, threshold: float = UNITIZE_THRESHOLD):
     """Unit vectors along the last axis and a mask of which had a direction.
 
     Parameters
@@ -49,6 +94,51 @@ def unitize(vectors, *, threshold: float = 1e-12):
     safe = np.where(valid, scaled_length, 1).astype(dtype)
     unit = np.where(valid[..., np.newaxis], scaled / safe[..., np.newaxis], 0).astype(dtype)
     return unit, valid
+
+
+def unit_or(vectors, fallback=None, *, min_length: float | None = None, floor: float | None = None):
+    """Vectors along the last axis divided by their length, with a fallback where it is too short.
+
+    Parameters
+    ----------
+    vectors : (..., D) ndarray
+        Floats; the result has their dtype (or the promotion with ``fallback``'s).
+    fallback : (D,) or (..., D) array_like, optional
+        What a vector no longer than ``min_length`` becomes; omitted, such vectors come back as
+        they are. Needs ``min_length``.
+    min_length : float, optional
+        Vectors no longer than this (and those of NaN length) have no direction. Omitted, every
+        vector is divided by its length (a zero one gives NaN unless ``floor`` is set). One of
+        `UNIT_OR_FLAT_MIN_LENGTH`, `DECODED_MIN_LENGTH`, or 0 (any non-zero length is a direction).
+    floor : float, optional
+        Divide by ``max(|v|, floor)``: `LENGTH_FLOOR` or `LENGTH_FLOOR_FLOAT64`. A Python float,
+        so NumPy casts it to the vectors' dtype.
+
+    Returns
+    -------
+    (..., D) ndarray
+
+    Notes
+    -----
+    With ``|v| = sqrt(Σ v²)`` (the arithmetic of ``numpy.linalg.norm(v, axis=-1)``) and
+    ``d = max(|v|, floor)`` (``d = |v|`` without a floor)::
+
+        no min_length:  v / d
+        otherwise:      v / d where |v| > min_length, else fallback (or v itself)
+
+    The divisor is 1 where a vector has no direction, so nothing divides by zero and no
+    floating-point warning is raised for the vectors that take the fallback.
+    """
+    if fallback is not None and min_length is None:
+        raise TypeError("unit_or: a fallback needs min_length")
+    vectors = np.asarray(vectors)
+    length = np.linalg.norm(vectors, axis=-1, keepdims=True)
+    divisor = length if floor is None else np.maximum(length, floor)
+    if min_length is None:
+        return vectors / divisor
+    valid = length > min_length
+    unit = vectors / np.where(valid, divisor, 1)
+    return unit if fallback is None else np.where(valid, unit, fallback)
 
 
 def angle_degrees(a, b):

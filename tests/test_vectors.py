@@ -6,7 +6,16 @@ import numpy as np
 import pytest
 from comparison import assert_close, assert_equal
 
-from normaltools.vectors import angle_degrees, unitize
+from normaltools.vectors import (
+    DECODED_MIN_LENGTH,
+    LENGTH_FLOOR,
+    LENGTH_FLOOR_FLOAT64,
+    UNIT_OR_FLAT_MIN_LENGTH,
+    UNITIZE_THRESHOLD,
+    angle_degrees,
+    unit_or,
+    unitize,
+)
 
 
 @pytest.mark.stability
@@ -42,3 +51,85 @@ def test_angle_is_atan2_of_cross_and_dot():
         np.array([90.0, 180.0, np.degrees(1e-9)]),
         atol=1e-12,
     )
+
+
+# --- unit_or: the plain v / |v| with a named threshold and fallback --------------------------------
+
+FLAT = np.array([0.0, 0.0, 1.0])
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_unit_or_axes_and_pythagorean_vectors_are_exact(dtype):
+    vectors = np.array([[2, 0, 0], [0, -0.5, 0], [0, 0, 7], [3, 4, 0], [0, -12, 5]], dtype)
+    expected = np.array([[1, 0, 0], [0, -1, 0], [0, 0, 1], [0.6, 0.8, 0], [0, -12 / 13, 5 / 13]]).astype(dtype)
+    for unit in (
+        unit_or(vectors),
+        unit_or(vectors, floor=LENGTH_FLOOR),
+        unit_or(vectors, FLAT.astype(dtype), min_length=UNIT_OR_FLAT_MIN_LENGTH),
+    ):
+        assert unit.dtype == dtype
+        assert_equal(unit, vectors / np.linalg.norm(vectors, axis=-1, keepdims=True))  # the plain formula's bits
+        assert_close(unit, expected, atol=np.finfo(dtype).eps)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_unit_or_keeps_the_plain_formulas_bits(rng, dtype):
+    vectors = (rng.normal(size=(1000, 3)) * 2.0 ** rng.integers(-40, 40, (1000, 1))).astype(dtype)
+    length = np.linalg.norm(vectors, axis=-1, keepdims=True)
+    assert_equal(unit_or(vectors), vectors / length)
+    assert_equal(unit_or(vectors, floor=LENGTH_FLOOR), vectors / np.maximum(length, LENGTH_FLOOR))
+    assert_equal(unit_or(vectors, FLAT, min_length=DECODED_MIN_LENGTH), np.where(length > 0.01, vectors / length, FLAT))
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("min_length", [UNIT_OR_FLAT_MIN_LENGTH, DECODED_MIN_LENGTH], ids=["unit-or-flat", "decoded"])
+def test_unit_or_threshold_is_exclusive(dtype, min_length):
+    """|v| = min_length has no direction (``length > min_length`` gives one), nor has a shorter v;
+    the next longer one has. ``sqrt(t²) = t`` exactly, so (t, 0, 0) is that length."""
+    t = dtype(min_length)
+    above = np.nextafter(t, dtype(1))
+    below = np.nextafter(t, dtype(0))
+    vectors = np.array([[t, 0, 0], [below, 0, 0], [0, above, 0], [0, 0, 0]], dtype)
+    fallback = np.array([0, 0, 1], dtype)
+    with np.errstate(all="raise"):  # no 0/0 on the way, for the vectors that take the fallback
+        unit = unit_or(vectors, fallback, min_length=min_length)
+        unchanged = unit_or(vectors, min_length=min_length)
+    assert unit.dtype == dtype
+    assert_equal(unit, np.array([[0, 0, 1], [0, 0, 1], [0, 1, 0], [0, 0, 1]], dtype))
+    assert_equal(unchanged, np.array([[t, 0, 0], [below, 0, 0], [0, 1, 0], [0, 0, 0]], dtype))
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_unit_or_zero_length_and_floor(dtype):
+    """min_length 0: any non-zero length is a direction, however short, but a vector whose square
+    underflows has length 0 (unit_or does not rescale; `unitize` does); a floor divides a vector
+    shorter than it by the floor instead (a zero vector stays zero, never NaN)."""
+    short, tiny, floor = (1e-15, 1e-35, LENGTH_FLOOR) if dtype == np.float32 else (1e-150, 1e-305, LENGTH_FLOOR_FLOAT64)
+    vectors = np.array([[0, 0, 0], [short, 0, 0], [tiny, 0, 0], [-4, 0, 0]], dtype)
+    with np.errstate(all="ignore"):  # tiny² underflows
+        any_length = unit_or(vectors, np.array([9, 9, 9], dtype), min_length=0.0)
+        floored = unit_or(vectors, floor=floor)
+    assert_equal(any_length, np.array([[9, 9, 9], [1, 0, 0], [9, 9, 9], [-1, 0, 0]], dtype))
+    assert_equal(floored, np.array([[0, 0, 0], [1, 0, 0], [dtype(tiny) / dtype(floor), 0, 0], [-1, 0, 0]], dtype))
+    assert 0 < floored[2, 0] < 1
+
+
+def test_unit_or_nan_has_no_direction():
+    vectors = np.float32([[np.nan, 0, 1], [0, 0, 2]])
+    assert_equal(unit_or(vectors, np.float32([0, 0, 1]), min_length=0.0), np.float32([[0, 0, 1], [0, 0, 1]]))
+    floored = unit_or(vectors, floor=LENGTH_FLOOR)  # no threshold: a NaN length spreads to the vector
+    assert np.isnan(floored[0]).all() and floored[1].tolist() == [0, 0, 1]
+
+
+def test_unit_or_fallback_dtype_promotes_and_needs_a_threshold():
+    """The result is NumPy's promotion of the vectors and the fallback (the callers' dtypes stay)."""
+    assert unit_or(np.float32([[0, 0, 3]]), FLAT, min_length=DECODED_MIN_LENGTH).dtype == np.float64
+    assert unit_or(np.float32([[0, 0, 3]]), FLAT.astype(np.float32), min_length=DECODED_MIN_LENGTH).dtype == np.float32
+    with pytest.raises(TypeError, match="needs min_length"):
+        unit_or(np.float32([[0, 0, 3]]), FLAT)
+
+
+def test_named_thresholds():
+    assert (UNITIZE_THRESHOLD, UNIT_OR_FLAT_MIN_LENGTH, DECODED_MIN_LENGTH) == (1e-12, 1e-6, 0.01)
+    assert (LENGTH_FLOOR, LENGTH_FLOOR_FLOAT64) == (1e-30, 1e-300)
+    assert np.float32(LENGTH_FLOOR) > 0 and np.float32(LENGTH_FLOOR_FLOAT64) == 0  # hence float64 only

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..vectors import unit_or
 from . import harness
 
 NAME = "codec"
@@ -29,7 +30,7 @@ def hemisphere(count, seed=0):
     """``count`` uniformly distributed unit vectors with z ≥ 0, float32."""
     vectors = np.random.default_rng(seed).standard_normal((count, 3))
     vectors[:, 2] = np.abs(vectors[:, 2])
-    return (vectors / np.linalg.norm(vectors, axis=1, keepdims=True)).astype(np.float32)
+    return unit_or(vectors).astype(np.float32)
 
 
 def label(encoding, bits):

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..vectors import unit_or
 from . import harness
 
 NAME = "height"
@@ -96,7 +97,7 @@ def theoretical_normals(filter, period, size=FIELD):
 def _normals(d_col, d_row):
     """n = (−d_col, +d_row, 1) normalized (OpenGL), from slopes already times the strength."""
     n = np.stack([-d_col, d_row, np.ones_like(d_col)], axis=-1)
-    return n / np.linalg.norm(n, axis=-1, keepdims=True)
+    return unit_or(n)
 
 
 def _angles(normals, exact, interior=0):

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..vectors import unit_or
 from . import harness
 
 NAME = "normalmaps"
@@ -39,7 +40,7 @@ DEFAULT_BLEND = "rnm"
 
 
 def _unit(v):
-    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+    return unit_or(v)
 
 
 def blend_fields(size):
@@ -56,7 +57,7 @@ def blend_fields(size):
     axis = np.cross(z, base)
     sine = np.linalg.norm(axis, axis=-1, keepdims=True)
     cosine = base[..., 2:3]
-    k = axis / np.where(sine > 0, sine, 1)
+    k = unit_or(axis, min_length=0.0)
     rotated = (
         detail * cosine + np.cross(k, detail) * sine + k * np.sum(k * detail, axis=-1, keepdims=True) * (1 - cosine)
     )

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..vectors import unit_or
 from . import harness
 
 NAME = "rendering"
@@ -81,7 +82,7 @@ def run(session) -> harness.Result:
     result.figures["shading_max_difference_from_reference"] = float(np.abs(ours - expected).max())
 
     hit = surface.hit
-    normal = surface.normal[hit] / np.linalg.norm(surface.normal[hit], axis=1, keepdims=True)
+    normal = unit_or(surface.normal[hit])
     shadow_origins = (surface.position[hit] + 1e-3 * normal).astype(np.float32)
     towards = (np.asarray(scene.light.position, np.float32) - shadow_origins).astype(np.float32)
 

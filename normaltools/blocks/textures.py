@@ -23,6 +23,7 @@ from typing import Literal, overload
 import numpy as np
 
 from ..errors import InvalidDataError, UsageError
+from ..vectors import DECODED_MIN_LENGTH, UNIT_OR_FLAT_MIN_LENGTH, unit_or
 from . import encoder
 from .encoder import QUALITIES, block_grid, check_normals, check_quality, check_scalars
 
@@ -111,8 +112,7 @@ def _xy_normals(channels):
 
 def _rgb_normals(channels):
     n = channels * 2 - 1
-    length = np.linalg.norm(n, axis=-1, keepdims=True)
-    return np.where(length > 0.01, n / np.maximum(length, 1e-12), np.array([0.0, 0.0, 1.0]))
+    return unit_or(n, np.array([0.0, 0.0, 1.0]), min_length=DECODED_MIN_LENGTH)
 
 
 #: What a block format's decoded channels mean, by encoding.
@@ -565,11 +565,13 @@ def level_bytes(format: str, height: int, width: int) -> int:
 
 
 def renormalized(level) -> np.ndarray:
-    """Unit vectors of an unnormalized mip level; a texel with no direction (|n̄| ≤ 1e-6, the
-    average of opposite normals) becomes (0, 0, 1)."""
+    """Unit vectors of an unnormalized mip level; a texel with no direction (|n̄| ≤
+    ``UNIT_OR_FLAT_MIN_LENGTH``, 1e-6: the average of opposite normals) becomes (0, 0, 1)."""
     level = np.asarray(level, dtype=np.float32)
+    # The length by einsum, not unit_or's linalg.norm: the two round differently in float64 (and
+    # may in float32 on another NumPy build), and the stored mip levels keep their bits.
     length = np.sqrt(np.einsum("...i,...i->...", level, level))
-    valid = length > 1e-6
+    valid = length > UNIT_OR_FLAT_MIN_LENGTH
     unit = level / np.where(valid, length, np.float32(1))[..., None]
     if not valid.all():
         unit[~valid] = (0.0, 0.0, 1.0)

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..vectors import unit_or
+
 __all__ = [
     "TRACE_TOLERANCE",
     "MAX_STEPS",
@@ -63,7 +65,7 @@ def cast_torus(origins, directions, *, major, minor, tmin=0.0, tmax=np.inf):
     d = np.asarray(directions, np.float64).reshape(-1, 3)
     count = len(o)
     length = np.linalg.norm(d, axis=1)
-    unit = d / np.where(length > 0, length, 1)[:, None]
+    unit = unit_or(d, min_length=0.0)
     tmin = np.broadcast_to(np.asarray(tmin, np.float64), (count,)) * length
     tmax = np.broadcast_to(np.asarray(tmax, np.float64), (count,)) * length
     radius = major + minor

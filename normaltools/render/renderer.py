@@ -18,6 +18,7 @@ from ..errors import UsageError
 from ..frames import Mesh
 from ..raycast import Camera
 from ..shading import LIGHTING, Light, Material, Surface, shade
+from ..vectors import LENGTH_FLOOR, unit_or
 from .analytic import cast_torus, torus_parameters
 
 __all__ = [
@@ -144,7 +145,7 @@ def _shadows(scene, surface, directions, occluded, scale):
     light = scene.light
     hit = surface.hit
     normal = surface.normal[hit].astype(np.float64)
-    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-30)
+    normal = unit_or(normal, floor=LENGTH_FLOOR)
     facing = np.sign(np.sum(normal * -directions[hit], axis=1))
     facing[facing == 0] = 1
     origins = surface.position[hit] + (SHADOW_OFFSET * scale) * facing[:, None] * normal
