@@ -33,7 +33,7 @@ from .dilation import dilate
 from .errors import InvalidDataError, UsageError
 from .frames import Mesh, vertex_normals
 from .reference import bake as reference
-from .vectors import LENGTH_FLOOR, LENGTH_FLOOR_FLOAT64, unit_or
+from .vectors import LENGTH_FLOOR, LENGTH_FLOOR_FLOAT64, normal_field, unit_or
 
 log = logging.getLogger("normaltools")
 
@@ -512,11 +512,7 @@ def _reduce(covered, normals, missed, height, size, s):
 
 
 def _checked_map(normal_map, mesh):
-    normal_map = np.asarray(normal_map, np.float32)
-    if normal_map.ndim != 3 or normal_map.shape[2] != 3:
-        raise UsageError(f"a normal map must be (H, W, 3) unit vectors, not {normal_map.shape}")
-    if not np.isfinite(normal_map).all():
-        raise InvalidDataError("the normal map contains NaN or infinite values")
+    normal_map = normal_field(normal_map, floats_only=False)
     _check_mesh("mesh", mesh, need_uv=True)
     return normal_map
 

@@ -13,8 +13,9 @@ import numpy as np
 from . import runtime
 from .choices import BLEND_METHODS  # noqa: F401 (re-exported)
 from .errors import InvalidDataError, UsageError
-from .fields import check_y, finite_number, normal_field
+from .fields import check_y, finite_number
 from .runtime import aligned_empty, fetch_outputs, zero_copy_device
+from .vectors import normal_field
 
 __all__ = [
     "check_blend_options",

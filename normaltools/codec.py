@@ -16,6 +16,7 @@ import numpy as np
 from . import runtime
 from .choices import ENCODINGS  # noqa: F401 (re-exported)
 from .errors import InvalidDataError, UsageError
+from .vectors import normal_field
 
 __all__ = [
     "STORAGE",
@@ -100,13 +101,7 @@ def encode_normals(normals, *, encoding: str = "rgb", bits=8, backend: str | Non
     encoded : (..., 3) for rgb, (..., 2) for xy and oct; dtype from ``bits``.
     """
     check_encoding(encoding, bits)
-    normals = np.asarray(normals)
-    if normals.ndim < 1 or normals.shape[-1] != 3:
-        raise InvalidDataError(f"normals are (..., 3) arrays; got shape {normals.shape}")
-    normals = np.ascontiguousarray(normals, dtype=np.float32)
-    finite = np.isfinite(normals).all(axis=-1)
-    if not finite.all():
-        raise InvalidDataError(f"{int(finite.size - finite.sum())} normals are NaN or infinite")
+    normals = normal_field(normals, image=False, floats_only=False)
     _check_count(normals.size // 3)
     if encoding == "oct" and not np.abs(normals).max(axis=-1, initial=0).all():
         raise InvalidDataError("octahedral encoding needs non-zero vectors; found zero-length normals")

@@ -14,7 +14,8 @@ from . import runtime
 from .borders import border_index
 from .choices import CURVATURE_BORDERS  # noqa: F401 (re-exported): where the Gaussian and the differences read past the edge
 from .errors import UsageError
-from .fields import check_y, finite_number, normal_field
+from .fields import check_y, finite_number
+from .vectors import normal_field
 
 __all__ = [
     "CURVATURE_BORDERS",

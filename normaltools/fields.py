@@ -1,5 +1,6 @@
-"""Checks shared by the operations on normal maps (blend, normal → height, curvature, inspect):
-a normal field is an ``(H, W, 3)`` array of finite real vectors; the library computes in float32.
+"""Checks shared by the operations on normal maps (blend, normal → height, curvature, inspect),
+and their decoding from a stored image. The check of the normal field itself (an ``(H, W, 3)``
+array of finite real vectors, computed in float32) is ``vectors.normal_field``.
 """
 
 from __future__ import annotations
@@ -10,32 +11,10 @@ from .choices import Y_CONVENTIONS
 from .errors import InvalidDataError, UsageError
 
 __all__ = [
-    "normal_field",
     "check_y",
     "finite_number",
     "normals_from_image",
 ]
-
-
-def normal_field(normals, *, what: str = "normals") -> np.ndarray:
-    """``normals`` as a C-contiguous float32 (H, W, 3) array, or ``InvalidDataError``."""
-    normals = np.asarray(normals)
-    if normals.ndim != 3 or normals.shape[2] != 3:
-        raise InvalidDataError(
-            f"{what} are (H, W, 3) arrays of vectors; got shape {normals.shape} "
-            "(decode a stored map with decode_normals first)"
-        )
-    if 0 in normals.shape:
-        raise InvalidDataError(f"{what} are empty (shape {normals.shape})")
-    if normals.dtype.kind != "f":
-        raise InvalidDataError(
-            f"{what} are float vectors, not {normals.dtype} (stored codes? decode them with decode_normals first)"
-        )
-    normals = np.ascontiguousarray(normals, dtype=np.float32)
-    if not np.isfinite(normals).all():
-        bad = int(np.count_nonzero(~np.isfinite(normals).all(axis=2)))
-        raise InvalidDataError(f"{bad} of {normals.shape[0] * normals.shape[1]} {what} are NaN or infinite")
-    return normals
 
 
 def check_y(y: str, *, name: str = "y") -> str:

@@ -334,7 +334,7 @@ _MIXED_FLOOR = 1e-10
 
 def curl_terms(normals, *, backend=None, queue=None):
     """The per-texel curl terms (a, b, valid) of ``reference/inspect.py``, on either backend."""
-    from .fields import normal_field
+    from .vectors import normal_field
 
     def numpy():
         from .reference import inspect as reference
@@ -347,7 +347,7 @@ def curl_terms(normals, *, backend=None, queue=None):
 
 def curl_energies(normals, *, backend=None, queue=None):
     """Per-row sums of (a − b)², (a + b)², a² + b² and texels used: (H, 4) float64."""
-    from .fields import normal_field
+    from .vectors import normal_field
 
     def numpy():
         from .reference import inspect as reference

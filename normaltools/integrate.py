@@ -29,9 +29,10 @@ import numpy as np
 from . import runtime
 from .choices import FILTERS, INTEGRATION_BORDERS  # noqa: F401 (re-exported)
 from .errors import InvalidDataError, UsageError
-from .fields import check_y, finite_number, normal_field
+from .fields import check_y, finite_number
 from .height_filters import HEIGHT_FILTERS
 from .runtime import aligned_empty, fetch_outputs, zero_copy_device
+from .vectors import normal_field
 
 __all__ = [
     "DEFAULT_STRENGTH",

@@ -21,6 +21,7 @@ from . import runtime
 from .choices import LIGHTING_SPACES, NORMALIZATIONS
 from .errors import InvalidDataError, UsageError
 from .reference import shading as reference
+from .vectors import normal_field
 
 __all__ = [
     "LIGHTING",
@@ -180,13 +181,7 @@ def light_vectors(surface: Surface, *, eye, light: Light, lighting="world"):
 def _check_normal_map(normal_map):
     if normal_map is None:
         return None
-    normal_map = np.asarray(normal_map)
-    if normal_map.ndim != 3 or normal_map.shape[2] != 3 or 0 in normal_map.shape:
-        raise UsageError(f"the normal map must be decoded vectors of shape (H, W, 3), not {normal_map.shape}")
-    normal_map = np.ascontiguousarray(normal_map, dtype=np.float32)
-    if not np.isfinite(normal_map).all():
-        raise InvalidDataError("the normal map contains NaN or infinite vectors")
-    return normal_map
+    return normal_field(normal_map, floats_only=False)
 
 
 def _check_surface(surface):

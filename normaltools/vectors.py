@@ -9,8 +9,9 @@ must keep their bits:
   arithmetic), the host twin of ``unit_or`` in ``kernels/common.h``: a vector no longer than
   ``min_length`` gets ``fallback``, and ``floor`` keeps the divisor from reaching zero.
 
-The thresholds are the named constants below, one per purpose; a NumPy reference may import this
-module (it imports NumPy only).
+The thresholds are the named constants below, one per purpose. `normal_field` is the one check
+of an array of normal vectors that every function taking one makes (shape, dtype, finite). A
+NumPy reference may import this module (it imports NumPy and ``errors`` only).
 
 Angles between unit vectors are measured as ``atan2(|a × b|, a · b)``: ``arccos(a · b)`` has
 ≈ 0.02° of float32 noise near zero, more than the tolerances this project tests.
@@ -19,6 +20,8 @@ Angles between unit vectors are measured as ``atan2(|a × b|, a · b)``: ``arcco
 from __future__ import annotations
 
 import numpy as np
+
+from .errors import InvalidDataError
 
 __all__ = [
     "UNITIZE_THRESHOLD",
@@ -29,6 +32,7 @@ __all__ = [
     "unitize",
     "unit_or",
     "angle_degrees",
+    "normal_field",
 ]
 
 #: `unitize`'s default: a vector no longer than this has no direction. Lengths are measured
@@ -148,3 +152,42 @@ def angle_degrees(a, b):
     cross = np.linalg.norm(np.cross(a, b), axis=-1)
     dot = np.sum(a * b, axis=-1)
     return np.degrees(np.arctan2(cross, dot))
+
+
+def normal_field(normals, *, what: str = "normals", image: bool = True, floats_only: bool = True) -> np.ndarray:
+    """``normals`` as a C-contiguous float32 array of finite 3-vectors, or ``InvalidDataError``.
+
+    Parameters
+    ----------
+    normals : (H, W, 3) or (..., 3) array_like
+    what : str
+        What the message calls them ("normals", "base normals", ...).
+    image : bool
+        True: an (H, W, 3) map with at least one texel. False: any (..., 3) array, empty ones too.
+    floats_only : bool
+        True: refuse integer (or other non-float) arrays, which are stored codes, not vectors.
+        False: take anything NumPy converts to float32 (a list of integers, for one).
+
+    Returns
+    -------
+    (H, W, 3) or (..., 3) float32 ndarray
+    """
+    normals = np.asarray(normals)
+    layout = "(H, W, 3)" if image else "(..., 3)"
+    wrong_rank = normals.ndim != 3 if image else normals.ndim < 1
+    if wrong_rank or normals.shape[-1] != 3:
+        raise InvalidDataError(
+            f"{what} are {layout} arrays of vectors; got shape {normals.shape} "
+            "(decode a stored map with decode_normals first)"
+        )
+    if image and 0 in normals.shape:
+        raise InvalidDataError(f"{what} are empty (shape {normals.shape})")
+    if floats_only and normals.dtype.kind != "f":
+        raise InvalidDataError(
+            f"{what} are float vectors, not {normals.dtype} (stored codes? decode them with decode_normals first)"
+        )
+    normals = np.ascontiguousarray(normals, dtype=np.float32)
+    if not np.isfinite(normals).all():
+        bad = int(np.count_nonzero(~np.isfinite(normals).all(axis=-1)))
+        raise InvalidDataError(f"{bad} of {normals.size // 3} {what} are NaN or infinite")
+    return normals

@@ -212,7 +212,7 @@ def test_bad_input():
         encode_normals(np.zeros((1, 3)), encoding="bc5")
     with pytest.raises(UsageError, match="bits must be"):
         encode_normals(np.zeros((1, 3)), bits=10)
-    with pytest.raises(InvalidDataError, match="2 normals are NaN"):
+    with pytest.raises(InvalidDataError, match="2 of 3 normals are NaN"):
         encode_normals(np.float32([[np.nan, 0, 1], [0, np.inf, 0], [0, 0, 1]]))
     with pytest.raises(InvalidDataError, match="zero-length"):
         encode_normals(np.zeros((2, 3)), encoding="oct")

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from comparison import assert_close, assert_equal
 
+from normaltools.errors import InvalidDataError
 from normaltools.vectors import (
     DECODED_MIN_LENGTH,
     LENGTH_FLOOR,
@@ -13,6 +14,7 @@ from normaltools.vectors import (
     UNIT_OR_FLAT_MIN_LENGTH,
     UNITIZE_THRESHOLD,
     angle_degrees,
+    normal_field,
     unit_or,
     unitize,
 )
@@ -133,3 +135,35 @@ def test_named_thresholds():
     assert (UNITIZE_THRESHOLD, UNIT_OR_FLAT_MIN_LENGTH, DECODED_MIN_LENGTH) == (1e-12, 1e-6, 0.01)
     assert (LENGTH_FLOOR, LENGTH_FLOOR_FLOAT64) == (1e-30, 1e-300)
     assert np.float32(LENGTH_FLOOR) > 0 and np.float32(LENGTH_FLOOR_FLOAT64) == 0  # hence float64 only
+
+
+# --- normal_field: the one check of an array of normals ------------------------------------------
+
+
+def test_normal_field_returns_contiguous_float32():
+    field = np.zeros((3, 4, 3))[:, ::-1]  # float64, not contiguous
+    checked = normal_field(field)
+    assert checked.dtype == np.float32 and checked.flags.c_contiguous and checked.shape == (3, 4, 3)
+    assert normal_field([[0, 0, 1]], image=False, floats_only=False).dtype == np.float32  # a list of ints
+    assert normal_field(np.zeros((0, 3)), image=False).shape == (0, 3)  # (..., 3): empty is fine
+    assert normal_field(np.zeros((2, 1, 2, 3)), image=False).shape == (2, 1, 2, 3)
+
+
+@pytest.mark.parametrize(
+    ("normals", "options", "message"),
+    [
+        (np.zeros((4, 3)), {}, r"^normals are \(H, W, 3\) arrays of vectors; got shape \(4, 3\) \(decode"),
+        (np.zeros((2, 2, 4)), {"what": "base normals"}, r"^base normals are \(H, W, 3\) arrays"),
+        (np.zeros((4, 2)), {"image": False}, r"^normals are \(\.\.\., 3\) arrays of vectors; got shape \(4, 2\)"),
+        (np.zeros(()), {"image": False}, r"got shape \(\)"),
+        (np.zeros((0, 2, 3)), {}, r"^normals are empty \(shape \(0, 2, 3\)\)"),
+        (np.zeros((2, 2, 3), np.uint8), {}, r"^normals are float vectors, not uint8 \(stored codes\?"),
+        (np.float32([[[np.nan, 0, 1], [0, np.inf, 0], [0, 0, 1]]] * 2), {}, r"^4 of 6 normals are NaN or infinite$"),
+        (np.float64([[np.nan, 0, 1], [0, 1e39, 0], [0, 0, 1]]), {"image": False}, r"^2 of 3 normals are NaN"),
+    ],
+    ids=["rank", "channels", "any-leading", "scalar", "empty", "codes", "nan", "float32-overflow"],
+)
+def test_normal_field_refuses(normals, options, message):
+    """Float64 beyond float32's range is infinite once cast, and refused as such."""
+    with pytest.raises(InvalidDataError, match=message), np.errstate(over="ignore"):
+        normal_field(normals, **options)

@@ -18,7 +18,6 @@ from ..errors import InvalidDataError, UsageError
 
 __all__ = [
     "QUALITIES",
-    "check_normals",
     "check_scalars",
     "check_quality",
     "block_grid",
@@ -46,17 +45,6 @@ _KERNEL_QUALITY = {
 }
 #: The kernel's signedness per variant: UNORM, SNORM.
 _SIGNEDNESS = (False, True)
-
-
-def check_normals(normals):
-    """(H, W, 3) finite float32, contiguous; ``InvalidDataError`` otherwise."""
-    normals = np.asarray(normals)
-    if normals.ndim != 3 or normals.shape[2] != 3 or 0 in normals.shape:
-        raise InvalidDataError(f"a normal map is an (H, W, 3) array; got shape {normals.shape}")
-    normals = np.ascontiguousarray(normals, dtype=np.float32)
-    if not np.isfinite(normals).all():
-        raise InvalidDataError("the normal map contains NaN or infinite values")
-    return normals
 
 
 def check_scalars(values):

@@ -23,9 +23,9 @@ from typing import Literal, overload
 import numpy as np
 
 from ..errors import InvalidDataError, UsageError
-from ..vectors import DECODED_MIN_LENGTH, UNIT_OR_FLAT_MIN_LENGTH, unit_or
+from ..vectors import DECODED_MIN_LENGTH, UNIT_OR_FLAT_MIN_LENGTH, normal_field, unit_or
 from . import encoder
-from .encoder import QUALITIES, block_grid, check_normals, check_quality, check_scalars
+from .encoder import QUALITIES, block_grid, check_quality, check_scalars
 
 # --- Khronos Data Format Specification 1.3 (khr_df.h): the KTX2 descriptor of each format -------
 
@@ -421,7 +421,7 @@ def block_format(name: str) -> TextureFormat:
 
 
 def _checked_values(values, spec):
-    return check_normals(values) if spec.normals else check_scalars(values)
+    return normal_field(values, floats_only=False) if spec.normals else check_scalars(values)
 
 
 def encode_blocks(
