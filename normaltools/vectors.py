@@ -35,26 +35,28 @@ __all__ = [
     "normal_field",
 ]
 
-#: `unitize`'s default: a vector no longer than this has no direction. Lengths are measured
-#: without overflow or underflow there, so this is a true length; 1e-12 is far below any
-#: coordinate difference a mesh file stores that means a direction.
+#: `unitize`'s default: a vector no longer than this has no direction. `unitize` measures true
+#: lengths (each vector is scaled by a power of two first), so this is a length, not a guard
+#: against underflow: a zero vector written with round-off (frames, meshes read from files).
 UNITIZE_THRESHOLD = 1e-12
 
 #: A vector this short has no direction and becomes (0, 0, 1): normals arrive near unit length,
 #: so this is round-off of cancelling components (≈ 8 float32 ulps of 1), far below the shortest
 #: vector an integer code decodes to (≈ 2.6e-5 at 16 bits). The same value as
-#: ``UNIT_OR_FLAT_MIN_LENGTH`` in ``kernels/common.h`` (used by blend, curvature and the mip
-#: levels' renormalization).
+#: ``UNIT_OR_FLAT_MIN_LENGTH`` in ``kernels/common.h`` (the blend and curvature kernels'
+#: ``unit_or_flat``); on the host, ``blocks.textures.renormalized`` (mip levels) uses it.
 UNIT_OR_FLAT_MIN_LENGTH = 1e-6
 
-#: A decoded stored normal this short has no direction and becomes (0, 0, 1): the codec's rule
-#: (``MIN_LENGTH`` in ``kernels/codec.cl`` and ``reference/codec.py``); an 8-bit code's
-#: quantization alone moves a vector by ≈ 0.007, so a shorter one carries no direction.
+#: A decoded stored normal this short has no direction and becomes (0, 0, 1): the codec's value
+#: (``MIN_LENGTH`` in ``kernels/codec.cl`` and ``reference/codec.py``). One 8-bit code step is
+#: 2/255 ≈ 0.008 per component, so a vector about one step long carries no direction. (The codec
+#: tests ``length < MIN_LENGTH``, so exactly 0.01 keeps its direction there; ``unit_or`` tests
+#: ``length > min_length`` as the block decoders always did: the bits of both are kept.)
 DECODED_MIN_LENGTH = 0.01
 
-#: The divisor's floor for float32 data (and float64 data where a float32 result follows): a
-#: zero vector divided by it stays zero instead of NaN, and a vector shorter than it (no float32
-#: geometry is) comes out shorter than 1 instead of overflowing.
+#: The divisor's floor for float32 data (the renderer gives it to float64 normals too): a zero
+#: vector divided by it stays zero instead of 0/0 = NaN, and a vector shorter than it comes out
+#: shorter than unit length (no float32 geometry is that short).
 LENGTH_FLOOR = 1e-30
 
 #: The same floor for float64 data, near float64's smallest normal number (2.2e-308). Given to
