@@ -82,7 +82,7 @@ def _process(command, env):
 
 
 def _in_process(argv):
-    from normaltools.cli.main import main
+    from normaltools.cli.main import main  # pyright: ignore[reportMissingImports] (cli/ installs as normaltools.cli)
 
     def run():
         if main(argv) != 0:
