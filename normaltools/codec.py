@@ -24,6 +24,7 @@ __all__ = [
     "MAX_VECTORS",
     "check_encoding",
     "opaque_value",
+    "with_opaque_alpha",
     "encode_normals",
     "decode_normals",
     "kernel_options",
@@ -55,7 +56,7 @@ def _check_count(count):
         )
 
 
-def check_encoding(encoding: str, bits) -> None:
+def check_encoding(encoding: str, bits, *, alpha: bool = False) -> None:
     """Raise `UsageError` unless ``encoding`` is one of `ENCODINGS` and ``bits`` a storage it has.
 
     Parameters
@@ -64,6 +65,8 @@ def check_encoding(encoding: str, bits) -> None:
         One of ``ENCODINGS``.
     bits : {8, 16, "half", "float"}
         The storage (``STORAGE``).
+    alpha : bool
+        An opaque alpha channel is asked for too: only rgb has one.
     """
     if not isinstance(encoding, str) or encoding not in ENCODINGS:
         raise UsageError(f"encoding must be one of {', '.join(ENCODINGS)}, not {encoding!r}")
@@ -73,12 +76,31 @@ def check_encoding(encoding: str, bits) -> None:
         known = False
     if not known:
         raise UsageError(f"bits must be 8, 16, 'half' or 'float', not {bits!r}")
+    if alpha and encoding != "rgb":
+        raise UsageError("alpha is only added to rgb encodings")
 
 
 def opaque_value(dtype):
     """The alpha value of an opaque texel in this storage."""
     dtype = np.dtype(dtype)
     return np.iinfo(dtype).max if dtype.kind == "u" else dtype.type(1)
+
+
+def with_opaque_alpha(encoded) -> np.ndarray:
+    """Encoded rgb texels with an opaque alpha channel appended.
+
+    Parameters
+    ----------
+    encoded : (H, W, 3) ndarray
+        Stored texels, of any ``STORAGE`` dtype.
+
+    Returns
+    -------
+    (H, W, 4) ndarray
+        ``encoded``'s dtype; alpha is ``opaque_value`` of it.
+    """
+    opaque = np.full(encoded.shape[:2] + (1,), opaque_value(encoded.dtype), encoded.dtype)
+    return np.concatenate([encoded, opaque], axis=2)
 
 
 def encode_normals(normals, *, encoding: str = "rgb", bits=8, backend: str | None = None, queue=None) -> np.ndarray:

@@ -122,9 +122,7 @@ def height_to_normal_map(
     encoded map (C = 3 or 4 for rgb, 2 for xy/oct). Parameters as ``height_to_normal``."""
     from . import codec
 
-    codec.check_encoding(encoding, bits)
-    if alpha and encoding != "rgb":
-        raise UsageError("alpha is only added to rgb encodings")
+    codec.check_encoding(encoding, bits, alpha=alpha)
     channels = (4 if alpha else 3) if encoding == "rgb" else 2
     options: dict[str, Any] = dict(
         encoding=encoding,

@@ -275,9 +275,7 @@ def height_to_normal_map(
     """
     from . import codec
 
-    codec.check_encoding(encoding, bits)
-    if alpha and encoding != "rgb":
-        raise UsageError("alpha is only added to rgb encodings")
+    codec.check_encoding(encoding, bits, alpha=alpha)
     options: dict[str, Any] = dict(
         strength=strength,
         filter=filter,
@@ -289,18 +287,20 @@ def height_to_normal_map(
     )
     if out is not None:
         _check_out(out, np.shape(height)[:2], (4 if alpha else 3) if encoding == "rgb" else 2, codec.STORAGE[bits][0])
+    return _normal_map(height, encoding, bits, alpha, options, out, backend, queue)
+
+
+def _normal_map(height, encoding, bits, alpha, options, out, backend, queue):
+    """The encoded map of a whole image or a band (``options`` are ``_bake``'s): the fused kernel
+    for rgb at 8 or 16 bits with a local filter on OpenCL, else float normals, then encoded."""
 
     def compute(kind, queue):
-        if kind == "opencl" and encoding == "rgb" and bits in (8, 16) and not is_global_filter(filter):
+        if kind == "opencl" and encoding == "rgb" and bits in (8, 16) and not is_global_filter(options["filter"]):
             return _bake(
                 height, bits=bits, channels=4 if alpha else 3, backend="opencl", queue=queue, out=out, **options
             )
         normals = _bake(height, bits="float", channels=3, backend=kind, queue=queue, **options)
-        encoded = _encoded(normals, encoding, bits, alpha, kind, queue)
-        if out is not None:
-            out[...] = encoded
-            return out
-        return encoded
+        return _into(out, _encoded(normals, encoding, bits, alpha, kind, queue))
 
     return runtime.dispatch(
         backend, queue, opencl=lambda queue: compute("opencl", queue), numpy=lambda: compute("numpy", None)
@@ -312,10 +312,15 @@ def _encoded(normals, encoding, bits, alpha, kind, queue):
     from . import codec
 
     encoded = codec.encode_normals(normals, encoding=encoding, bits=bits, backend=kind, queue=queue)
-    if alpha:
-        opaque = np.full(encoded.shape[:2] + (1,), codec.opaque_value(encoded.dtype), encoded.dtype)
-        encoded = np.concatenate([encoded, opaque], axis=2)
-    return encoded
+    return codec.with_opaque_alpha(encoded) if alpha else encoded
+
+
+def _into(out, encoded):
+    """``encoded``, or ``out`` holding it when the caller gave one."""
+    if out is None:
+        return encoded
+    out[...] = encoded
+    return out
 
 
 def height_band_to_normal_map(
@@ -345,10 +350,8 @@ def height_band_to_normal_map(
     """
     from . import codec
 
-    codec.check_encoding(encoding, bits)
-    if alpha and encoding != "rgb":
-        raise UsageError("alpha is only added to rgb encodings")
-    _check_band(band, halo, filter)
+    codec.check_encoding(encoding, bits, alpha=alpha)
+    _check_band(band, halo, filter)  # (refuses the spectral filter)
     options: dict[str, Any] = dict(
         strength=strength,
         filter=filter,
@@ -359,16 +362,7 @@ def height_band_to_normal_map(
         replace_nonfinite=replace_nonfinite,
         halo=halo,
     )
-
-    def compute(kind, queue):
-        if kind == "opencl" and encoding == "rgb" and bits in (8, 16):
-            return _bake(band, bits=bits, channels=4 if alpha else 3, backend="opencl", queue=queue, **options)
-        normals = _bake(band, bits="float", channels=3, backend=kind, queue=queue, **options)
-        return _encoded(normals, encoding, bits, alpha, kind, queue)
-
-    return runtime.dispatch(
-        backend, queue, opencl=lambda queue: compute("opencl", queue), numpy=lambda: compute("numpy", None)
-    )
+    return _normal_map(band, encoding, bits, alpha, options, None, backend, queue)
 
 
 def height_band_to_normal(
@@ -522,11 +516,7 @@ def _bake(
         )
         if bits == "float":
             return normals
-        encoded = _encoded(normals, "rgb", bits, channels == 4, "numpy", None)
-        if out is not None:
-            out[...] = encoded
-            return out
-        return encoded
+        return _into(out, _encoded(normals, "rgb", bits, channels == 4, "numpy", None))
 
     return runtime.dispatch(backend, queue, opencl=opencl, numpy=numpy)
 

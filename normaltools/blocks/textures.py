@@ -78,14 +78,10 @@ class TextureFormat:
 
 
 def _encode_texels(normals, *, encoding, bits, alpha, quality="normal", backend=None, queue=None):
-    from ..codec import encode_normals, opaque_value
+    from ..codec import encode_normals, with_opaque_alpha
 
     stored = encode_normals(normals, encoding=encoding, bits=bits, backend=backend, queue=queue)
-    if alpha:
-        stored = np.concatenate(
-            [stored, np.full(stored.shape[:2] + (1,), opaque_value(stored.dtype), stored.dtype)], axis=2
-        )
-    return np.ascontiguousarray(stored)
+    return np.ascontiguousarray(with_opaque_alpha(stored) if alpha else stored)
 
 
 def _decode_texels(data, *, encoding, height, width):
