@@ -88,26 +88,15 @@ def _tradeoff(ax, chart):
                 zorder=4,
                 label=f"default: {point['label']}",
             )
-    if len(points) <= 30:
-        for point in points:
-            ax.annotate(
-                point["label"],
-                (point["x"], y_of(point)),
-                textcoords="offset points",
-                xytext=(4, 3),
-                fontsize=6,
-                color="0.25",
-            )
-    else:
-        for point in front:
-            ax.annotate(
-                point["label"],
-                (point["x"], y_of(point)),
-                textcoords="offset points",
-                xytext=(4, 3),
-                fontsize=6,
-                color="0.25",
-            )
+    for point in points if len(points) <= 30 else front:  # a crowded chart labels its front only
+        ax.annotate(
+            point["label"],
+            (point["x"], y_of(point)),
+            textcoords="offset points",
+            xytext=(4, 3),
+            fontsize=6,
+            color="0.25",
+        )
     reference = chart.get("reference")
     if reference:
         ax.axvline(reference["x"], color="black", linestyle=":", linewidth=1, label=reference["label"])
