@@ -141,14 +141,6 @@ def run(args) -> int:
             **limits,
         )
         size, storage, error = choice.size, choice.storage, choice.error
-        cubemap_files.check_cubemap_output(
-            args.output,
-            layout=layout,
-            dtype=cubemap.storage_dtype(storage),
-            size=size,
-            overwrite=args.overwrite,
-        )
-        cube = cubemap.normalization_cubemap(size, storage=storage, backend=args.backend)
         verdict = f"the smallest that meets {args.max_error:g}°"
     else:
         size = DEFAULT_SIZE if args.size is None else args.size
@@ -156,14 +148,17 @@ def run(args) -> int:
         # (half for EXR), as --max-error chooses.
         storage = args.storage or next((name for name in cubemap.CHOICE_STORAGES if name in storable), "unorm8")
         cubemap.check_face_size(size)
-        cubemap_files.check_cubemap_output(
-            args.output,
-            layout=layout,
-            dtype=cubemap.storage_dtype(storage),
-            size=size,
-            overwrite=args.overwrite,
-        )
-        cube = cubemap.normalization_cubemap(size, storage=storage, backend=args.backend)
+        error = None  # measured on the cube below
+        verdict = "as asked"
+    cubemap_files.check_cubemap_output(
+        args.output,
+        layout=layout,
+        dtype=cubemap.storage_dtype(storage),
+        size=size,
+        overwrite=args.overwrite,
+    )
+    cube = cubemap.normalization_cubemap(size, storage=storage, backend=args.backend)
+    if error is None:
         # The lattice makes the maximum exact; above 1024 it would cost more than the build.
         error = cubemap.cubemap_error(
             cube,
@@ -172,7 +167,6 @@ def run(args) -> int:
             lattice=size <= 1024,
             backend=args.backend,
         )
-        verdict = "as asked"
 
     paths = cubemap_files.write_cubemap(args.output, cube, layout=layout, overwrite=args.overwrite)
     filtering = (
