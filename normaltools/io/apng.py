@@ -1,9 +1,9 @@
 """Animated PNG (APNG) output: 8-bit RGB frames encoded by Pillow, published all or nothing.
 
 OpenImageIO writes still PNGs only; Pillow's PNG plugin writes the APNG chunks (acTL, fcTL,
-fdAT) with ``save_all=True``. The file is encoded in memory and staged through
-``publish.publication`` like every other output (the ``overwrite`` policy and transactions of
-``write_image``). Frames are tagged sRGB (an ``sRGB`` chunk, perceptual intent), as the still
+fdAT) with ``save_all=True``. The file is encoded in memory and written by
+``chunks.write_chunks``, staged through ``publish.publication`` like every other output (the
+``overwrite`` policy and transactions of ``write_image``). Frames are tagged sRGB (an ``sRGB`` chunk, perceptual intent), as the still
 pictures of ``render`` and ``preview`` are.
 """
 
@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ImageFileError, UsageError
+from ..errors import UsageError
+from .chunks import write_chunks
 from .images import check_output_path
-from .publish import publication
 
 __all__ = [
     "encode_apng",
@@ -103,12 +103,4 @@ def write_apng(path, frames, *, duration_ms=80, loop=0, inputs=(), overwrite=Tru
     if path.suffix.lower() != ".png":
         raise UsageError(f"{path}: an animated PNG is written to a .png name")
     data = encode_apng(frames, duration_ms=duration_ms, loop=loop)
-    with publication(transaction) as joined:
-        staged = joined.stage(path, overwrite=overwrite)
-        try:
-            staged.write(data)
-        except ImageFileError:
-            raise
-        except OSError as error:
-            raise ImageFileError(f"{path}: writing failed ({error.strerror or error})") from error
-    return path
+    return write_chunks(path, [data], inputs=inputs, overwrite=overwrite, transaction=transaction)

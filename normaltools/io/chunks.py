@@ -1,4 +1,4 @@
-"""Byte-level file access of the containers built from bytes (DDS, KTX2, KTX 1.1 cube maps).
+"""Byte-level file access of the containers built from bytes (DDS, KTX2, KTX 1.1 cube maps, APNG).
 
 ``write_chunks`` streams byte strings into a file published all or nothing (``publish``);
 ``read_head`` reads a header, ``check_texture_pixels`` refuses a texture larger than the image
@@ -20,7 +20,7 @@ from .publish import publication
 
 def write_chunks(path, chunks, *, inputs=(), overwrite=True, transaction=None) -> Path:
     """Stream byte strings one after another into ``path``, published all or nothing (the one
-    writer of every container built from bytes: DDS, KTX2, KTX 1.1 cube maps)."""
+    writer of every container built from bytes: DDS, KTX2, KTX 1.1 cube maps, animated PNG)."""
     path = check_output_path(path, inputs=inputs)  # an existing name: found when publishing
     with publication(transaction) as joined:
         staged = joined.stage(path, overwrite=overwrite)
