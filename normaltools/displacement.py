@@ -18,6 +18,7 @@ import numpy as np
 
 from . import runtime
 from .errors import InvalidDataError, UsageError
+from .fields import finite_number
 from .frames import Mesh, vertex_normals
 from .height import unit_heights
 from .height_prefilter import prefilter_height
@@ -143,12 +144,7 @@ def displace_torus(mesh: Mesh, height, *, scale, prefilter: bool = True, backend
     """
     if not isinstance(mesh, TorusMesh):
         raise UsageError("displace_torus needs the TorusMesh that tessellate_torus returns")
-    try:
-        scale = float(scale)
-    except (TypeError, ValueError):
-        raise UsageError(f"scale must be a number, not {scale!r}") from None
-    if not math.isfinite(scale):
-        raise UsageError(f"scale must be finite, not {scale}")
+    scale = finite_number(scale, name="scale")
     dtype = np.dtype(mesh.positions.dtype)
     values = height_values(height).astype(dtype, copy=False)
     reach = mesh.major + mesh.minor + abs(scale) * float(np.abs(values).max(initial=0))

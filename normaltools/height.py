@@ -23,6 +23,7 @@ from . import runtime
 from .borders import border_index, check_border
 from .choices import BORDERS, CHANNELS, FILTERS, Y_CONVENTIONS  # noqa: F401 (re-exported)
 from .errors import InvalidDataError, UsageError
+from .fields import finite_number
 from .height_filters import DEFAULT_FILTER, HEIGHT_FILTERS, LOCAL_FILTERS, height_filter, is_global_filter
 from .runtime import aligned_empty, fetch_outputs, zero_copy_device  # noqa: F401 (tests patch zero_copy_device)
 
@@ -446,12 +447,7 @@ def check_options(
         raise UsageError(f"channel must be one of {', '.join(CHANNELS)}, not {channel!r}")
     if is_global_filter(filter) and border != "wrap":
         raise UsageError("the spectral filter assumes a periodic height field; use border='wrap' or another filter")
-    try:
-        strength = float(strength)
-    except (TypeError, ValueError):
-        raise UsageError(f"strength must be a number, not {strength!r}") from None
-    if not math.isfinite(strength):
-        raise UsageError(f"strength must be finite, not {strength}")
+    strength = finite_number(strength, name="strength")
     if replace_nonfinite is not None:
         _replacement(replace_nonfinite)
     return strength
