@@ -174,10 +174,9 @@ def test_neighbours_are_the_straightforward_pairing(name, mesh):
     assert neighbour.dtype == np.int64 and neighbour.shape == (len(good), 3)
 
 
-def _fan_pairs(mesh):
-    """The corner pairs ``groups`` links, as it builds them, with their slots."""
-    topo = mikktspace_topology.topology(*mesh)
-    neighbour, neighbour_edge = mikktspace_topology.neighbours(topo.vertex, ~topo.degenerate)
+def _corner_pairs(neighbour, neighbour_edge):
+    """The corner pairs ``groups`` joins, as it builds them: each shared edge once, its two ends
+    (left[k], right[k]) for the edges' first corners, then their second; and the edge count."""
     f, i = np.nonzero(neighbour >= 0)
     g = neighbour[f, i]
     once = f < g
@@ -185,7 +184,14 @@ def _fan_pairs(mesh):
     j = neighbour_edge[f, i]
     left = np.concatenate([3 * f + i, 3 * f + (i + 1) % 3])
     right = np.concatenate([3 * g + (j + 1) % 3, 3 * g + j])
-    return len(topo.vertex), left, right, np.repeat(np.int64([0, 1]), len(f))
+    return left, right, len(f)
+
+
+def _fan_pairs(mesh):
+    """The corner pairs ``groups`` links, as it builds them, with their slots."""
+    topo = mikktspace_topology.topology(*mesh)
+    left, right, edges = _corner_pairs(*mikktspace_topology.neighbours(topo.vertex, ~topo.degenerate))
+    return len(topo.vertex), left, right, np.repeat(np.int64([0, 1]), edges)
 
 
 def _partners(count, left, right, slot):
@@ -225,13 +231,7 @@ def _groups_by_pairs(neighbour, preserving, contributes, good):
     corner_count = 3 * face_count
     orientation = np.where(contributes, preserving.astype(np.int8), np.int8(-1))
     orientation[~good] = -1
-    f, i = np.nonzero(neighbour >= 0)
-    g = neighbour[f, i]
-    once = f < g
-    f, i, g = f[once], i[once], g[once]
-    j = neighbour_edge[f, i]
-    left = np.concatenate([3 * f + i, 3 * f + (i + 1) % 3])
-    right = np.concatenate([3 * g + (j + 1) % 3, 3 * g + j])
+    left, right, _ = _corner_pairs(neighbour, neighbour_edge)
     corner_face, other_face = left // 3, right // 3
     big = corner_count
     seeded = np.flatnonzero(np.repeat(contributes & good, 3))
