@@ -646,14 +646,17 @@ SIGNAL_CHILD = textwrap.dedent("""
 """)
 
 
-def _signal_mid_write(tmp_path, heights, mode, signum):
-    target = tmp_path / "out" / "o.png"
+def _signal_mid_write(tmp_path, heights, mode, signum, *, child_code=SIGNAL_CHILD, name="o.png"):
+    """Run ``height2normal`` into ``out/NAME`` in a child (``child_code``: stopped once staged,
+    with the temporaries named or anonymous as ``mode`` says), signal it, return (status, stderr,
+    target)."""
+    target = tmp_path / "out" / name
     target.parent.mkdir()
     child = subprocess.Popen(
         [
             sys.executable,
             "-c",
-            SIGNAL_CHILD,
+            child_code,
             mode,
             "height2normal",
             str(heights["small16"]),
@@ -749,40 +752,17 @@ ZARR_SIGNAL_CHILD = textwrap.dedent("""
 
     publish._fsync_tree = slow_fsync_tree
     from normaltools.cli.main import main
-    sys.exit(main(sys.argv[1:]))
+    sys.exit(main(sys.argv[2:]))  # argv[1], the temporaries' mode: a store is a hidden folder either way
 """)
 
 
 @pytest.mark.stability
 def test_a_signal_during_a_zarr_write_removes_its_hidden_folder(tmp_path, heights):
-    target = tmp_path / "out" / "o.zarr"
-    target.parent.mkdir()
-    child = subprocess.Popen(
-        [
-            sys.executable,
-            "-c",
-            ZARR_SIGNAL_CHILD,
-            "height2normal",
-            str(heights["small16"]),
-            str(target),
-            "--backend",
-            "numpy",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        cwd=CHILD_FOLDER,
+    # "named": the hidden folder of chunks is there when the signal comes
+    status, err, target = _signal_mid_write(
+        tmp_path, heights, "named", signal.SIGTERM, child_code=ZARR_SIGNAL_CHILD, name="o.zarr"
     )
-    try:
-        assert child.stdout.readline() == "staged\n"
-        assert any(is_temporary_name(n) for n in os.listdir(target.parent))  # the chunks are there
-        child.send_signal(signal.SIGTERM)
-        _, err = child.communicate(timeout=60)
-    finally:
-        if child.poll() is None:
-            child.kill()
-            child.wait()
-    assert child.returncode == 143 and "terminated" in err, err
+    assert status == 143 and "terminated" in err, err
     assert _listing(target.parent) == []
 
 
