@@ -12,15 +12,27 @@ encoders (in-process, fed the 8-bit x, y they take), NVIDIA Texture Tools' ``nvc
 -normal -nomips`` (Debian libnvtt-bin, timed as a process: its PNG read and DDS write are included,
 so its time is an upper bound of its encoder's), each when installed; our encoder fed the same
 8-bit x, y (the figures); the NumPy reference of the BC5 encoder on a corner of the map; and the
-cost of a full mip chain (``encode_mip_chain``) against level 0 alone. Settings: ``size``
-(default 128 quick, 512 full; 4096 as docs/blocks.md measured), ``best``.
+cost of a full mip chain (``encode_mip_chain``) against level 0 alone.
+
+The ``photos`` part (issue 20's maps; in the full run, ``--set blocks.photos=1`` with
+``--quick``): scikit-image's brick, grass, gravel, camera, moon, astronaut's luminance and a seeded
+uniform-noise field (512² each), each through ``height_to_normal`` at strength 8, sobel3, wrap,
+encoded by our BC5 ``fast``, ``normal``, ``best`` and the same peers (nvcompress given the 8-bit RGB
+PNG of the map), decoded by the project's decoder: mean, p99, max angle per map per encoder, with
+each encode's median wall and CPU time (``photos``).
+
+Settings: ``size`` (default 128 quick, 512 full; 4096 as docs/blocks.md measured), ``best``,
+``photos`` (0 or 1; default 0 quick, 1 full), ``photo_repeats`` (timed rounds per photo map,
+default 1 quick, 3 full).
 """
 
 from __future__ import annotations
 
+import resource
 import shutil
 import subprocess
 import tempfile
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -101,6 +113,172 @@ def error_chart(errors, size):
     )
 
 
+def xy8_of(normals):
+    """The 8-bit x, y of a normal map, (H, W, 2) uint8: what a PNG holds and the peers read."""
+    return np.rint((normals[:, :, :2] * 0.5 + 0.5) * 255).astype(np.uint8)
+
+
+def peer_encoders(normals, folder, skipped, *, nvcompress_fast=False) -> dict[str, Callable[[], np.ndarray]]:
+    """label → a call returning the peer's (H/4, W/4, 16) BC5 blocks of ``normals``, for each
+    installed peer (``skipped`` gets why the others are not): etcpak and quicktex in-process on
+    the 8-bit x, y; ``nvcompress -bc5 -normal -nomips`` (and with ``-fast``) as a process on the
+    8-bit RGB PNG of ``encode_normals(normals)`` written into ``folder``, its DDS read back."""
+    import normaltools as nt
+
+    height, width = normals.shape[:2]
+    xy8 = xy8_of(normals)
+    rgba = np.ascontiguousarray(
+        np.concatenate(
+            [xy8, np.zeros((height, width, 1), np.uint8), np.full((height, width, 1), 255, np.uint8)], axis=2
+        )
+    )
+    peers = {}
+    try:
+        import etcpak
+
+        peers["etcpak compress_bc5 (peer)"] = lambda: np.frombuffer(
+            etcpak.compress_bc5(rgba.tobytes(), width, height), np.uint8
+        ).reshape(height // 4, width // 4, 16)
+    except ImportError:
+        skipped["etcpak"] = "not installed (pip install etcpak)"
+    try:
+        # an optional peer, in no extra: measured where installed
+        from quicktex import RawTexture  # pyright: ignore[reportMissingImports]
+        from quicktex.s3tc.bc5 import BC5Encoder  # pyright: ignore[reportMissingImports]
+
+        encoder, raw = BC5Encoder(0, 1), RawTexture.frombytes(rgba.tobytes(), width, height)
+        peers["quicktex BC5Encoder (peer)"] = lambda: np.frombuffer(encoder.encode(raw).tobytes(), np.uint8).reshape(
+            height // 4, width // 4, 16
+        )
+    except ImportError:
+        skipped["quicktex"] = "not installed (pip install quicktex)"
+    if shutil.which("nvcompress"):
+        png = nt.write_image(folder / "n.png", nt.encode_normals(normals))
+        variants = [("nvcompress -bc5 -normal (peer, a process)", [])]
+        if nvcompress_fast:
+            variants.append(("nvcompress -bc5 -normal -fast (peer, a process)", ["-fast"]))
+        for label, extra in variants:
+
+            def nvcompress(extra=extra, out=folder / f"nv{len(extra)}.dds"):
+                out.unlink(missing_ok=True)
+                subprocess.run(
+                    ["nvcompress", "-bc5", "-normal", "-nomips", *extra, str(png), str(out)],
+                    check=True,
+                    capture_output=True,
+                )
+                return nt.read_texture(out).levels[0]
+
+            peers[label] = nvcompress
+    else:
+        skipped["nvcompress"] = "not installed (apt-get install libnvtt-bin)"
+    return peers
+
+
+#: The photo-derived maps of issue 20 (the ``photos`` part): scikit-image's samples (astronaut by
+#: its Rec. 709 luminance, as ``height2normal`` reads an RGB image) and a seeded uniform-noise field.
+PHOTO_MAPS = ("brick", "grass", "gravel", "camera", "moon", "astronaut", "noise")
+#: The seed and size of the ``noise`` map's uniform heights in [0, 1).
+PHOTO_NOISE_SEED, PHOTO_NOISE_SIZE = 20, 512
+#: How every photo map becomes normals (``height2normal``'s options).
+PHOTO_OPTIONS = {"strength": 8.0, "filter": "sobel3", "border": "wrap"}
+#: Our encoders on the photo maps.
+PHOTO_QUALITIES = ("fast", "normal", "best")
+
+
+def photo_normals(name):
+    """(512, 512, 3) float32 normals of one of ``PHOTO_MAPS``: its heights (the sample's 8-bit
+    values, or the noise) through ``height_to_normal`` with ``PHOTO_OPTIONS`` (NumPy reference)."""
+    from normaltools import height_to_normal
+
+    if name == "noise":
+        rng = np.random.default_rng(PHOTO_NOISE_SEED)
+        heights = rng.uniform(size=(PHOTO_NOISE_SIZE, PHOTO_NOISE_SIZE)).astype(np.float32)
+    else:
+        from skimage import data
+
+        heights = getattr(data, name)()
+    return height_to_normal(heights, **PHOTO_OPTIONS, backend="numpy")
+
+
+def cpu_seconds() -> float:
+    """CPU time of this process (every thread, the OpenCL runtime's included) and its finished
+    children (a peer run as a process)."""
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + children.ru_utime + children.ru_stime
+
+
+def photos(session, result, compute) -> None:
+    """The ``photos`` part: every map of ``PHOTO_MAPS`` encoded by our BC5 ``fast``, ``normal``,
+    ``best`` and each installed peer, decoded by the project's decoder; figures ``photos``
+    (map → encoder → mean, p99, max angle against the float normals, median wall and CPU seconds
+    per encode), ``photos fast against nvcompress`` (where ``fast`` is worse in mean or p99) and
+    timings ``photos MAP: ENCODER encode``. CPU seconds count the runtime's threads and, for
+    nvcompress, its process."""
+    import normaltools as nt
+    from normaltools.vectors import angle_degrees
+
+    repeats = int(session.options.get("photo_repeats", session.pick(1, 3)))
+    folder = Path(tempfile.mkdtemp(prefix="normaltools-bench-photos-"))
+    table = {}
+    try:
+        for name in PHOTO_MAPS:
+            normals = photo_normals(name)
+            height, width = normals.shape[:2]
+            encoders: dict[str, Callable[[], np.ndarray]] = {
+                f"bc5 {quality}": (
+                    lambda quality=quality, normals=normals: nt.encode_blocks(
+                        normals, format="bc5", quality=quality, **compute
+                    )
+                )
+                for quality in PHOTO_QUALITIES
+            }
+            (folder / name).mkdir()
+            encoders.update(peer_encoders(normals, folder / name, result.skipped))
+            rows = {}
+            for label, encode in encoders.items():  # also the warm-up round of the timing below
+                back = nt.decode_blocks(encode(), format="bc5", height=height, width=width)
+                rows[label] = harness.error_stats(angle_degrees(back, normals))
+            cpu = {label: [] for label in encoders}
+
+            def timed(encode, samples):
+                def call():
+                    start = cpu_seconds()
+                    encode()
+                    samples.append(cpu_seconds() - start)
+
+                return call
+
+            seconds = harness.interleaved(
+                {label: timed(encode, cpu[label]) for label, encode in encoders.items()},
+                repeats=repeats,
+                warmup=0,
+                step=session.tick,
+            )
+            for label in encoders:
+                rows[label].update(median_s=float(np.median(seconds[label])), cpu_s=float(np.median(cpu[label])))
+            result.add_timings(
+                {f"photos {name}: {label} encode": samples for label, samples in seconds.items()},
+                work=height * width / 1e6,
+                unit="Mpx",
+            )
+            table[name] = rows
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    result.figures["photos"] = table
+    result.figures["photos options"] = dict(PHOTO_OPTIONS, noise_seed=PHOTO_NOISE_SEED, maps=list(PHOTO_MAPS))
+    nvcompress = "nvcompress -bc5 -normal (peer, a process)"
+    if all(nvcompress in rows for rows in table.values()):
+        result.figures["photos fast against nvcompress"] = {
+            name: [stat for stat in ("mean", "p99") if rows["bc5 fast"][stat] > rows[nvcompress][stat]]
+            for name, rows in table.items()
+        }
+    for quality in ("fast", "best"):
+        result.headline_ratio(
+            f"photos: bc5 {quality} / bc5 normal CPU time (median over the maps)",
+            np.median([rows[f"bc5 {quality}"]["cpu_s"] / rows["bc5 normal"]["cpu_s"] for rows in table.values()]),
+        )
+
+
 def run(session) -> harness.Result:
     import normaltools as nt
     from normaltools.vectors import angle_degrees
@@ -144,64 +322,19 @@ def run(session) -> harness.Result:
     result.figures["size"] = size
 
     # Peers take the 8-bit x, y (what a PNG holds); our encoder is fed the same for a fair error.
-    xy8 = np.rint((normals[:, :, :2] * 0.5 + 0.5) * 255).astype(np.uint8)
-    rgba = np.ascontiguousarray(
-        np.concatenate([xy8, np.zeros((size, size, 1), np.uint8), np.full((size, size, 1), 255, np.uint8)], axis=2)
-    )
-    peers = {}
-    try:
-        import etcpak
-
-        peers["etcpak compress_bc5 (peer)"] = lambda: np.frombuffer(
-            etcpak.compress_bc5(rgba.tobytes(), size, size), np.uint8
-        ).reshape(size // 4, size // 4, 16)
-    except ImportError:
-        result.skipped["etcpak"] = "not installed (pip install etcpak)"
-    try:
-        # an optional peer, in no extra: measured where installed
-        from quicktex import RawTexture  # pyright: ignore[reportMissingImports]
-        from quicktex.s3tc.bc5 import BC5Encoder  # pyright: ignore[reportMissingImports]
-
-        encoder, raw = BC5Encoder(0, 1), RawTexture.frombytes(rgba.tobytes(), size, size)
-        peers["quicktex BC5Encoder (peer)"] = lambda: np.frombuffer(encoder.encode(raw).tobytes(), np.uint8).reshape(
-            size // 4, size // 4, 16
-        )
-    except ImportError:
-        result.skipped["quicktex"] = "not installed (pip install quicktex)"
+    folder = Path(tempfile.mkdtemp(prefix="normaltools-bench-"))
+    peers = peer_encoders(normals, folder, result.skipped, nvcompress_fast=True)
     for label, encode in peers.items():
         back = nt.decode_blocks(encode(), format="bc5", height=size, width=size)
         errors[label] = dict(harness.error_stats(angle_degrees(back, normals)), bits_per_texel=8.0, format="bc5")
 
     # Our encoder fed the same 8-bit x, y: how much of a peer's error is its input's.
-    quantized = xy8.astype(np.float32) / 255 * 2 - 1
+    quantized = xy8_of(normals).astype(np.float32) / 255 * 2 - 1
     quantized = np.concatenate([quantized, np.sqrt(np.maximum(0, 1 - np.sum(quantized**2, -1, keepdims=True)))], -1)
     back = nt.decode_blocks(
         nt.encode_blocks(quantized, format="bc5", quality="normal", **compute), format="bc5", height=size, width=size
     )
     result.figures["bc5 normal fed 8-bit x, y"] = harness.error_stats(angle_degrees(back, normals))
-    folder = None
-    if shutil.which("nvcompress"):
-        folder = Path(tempfile.mkdtemp(prefix="normaltools-bench-"))
-        png = nt.write_image(folder / "n.png", nt.encode_normals(normals))
-        for label, extra in (
-            ("nvcompress -bc5 -normal (peer, a process)", []),
-            ("nvcompress -bc5 -normal -fast (peer, a process)", ["-fast"]),
-        ):
-
-            def nvcompress(extra=extra, out=folder / f"nv{len(extra)}.dds"):
-                out.unlink(missing_ok=True)
-                subprocess.run(
-                    ["nvcompress", "-bc5", "-normal", "-nomips", *extra, str(png), str(out)],
-                    check=True,
-                    capture_output=True,
-                )
-                return nt.read_texture(out).levels[0]
-
-            peers[label] = nvcompress
-            back = nt.decode_blocks(nvcompress(), format="bc5", height=size, width=size)
-            errors[label] = dict(harness.error_stats(angle_degrees(back, normals)), bits_per_texel=8.0, format="bc5")
-    else:
-        result.skipped["nvcompress"] = "not installed (apt-get install libnvtt-bin)"
 
     megapixels = size * size / 1e6
     contenders: dict[str, Callable[[], object]]
@@ -226,8 +359,7 @@ def run(session) -> harness.Result:
     try:
         seconds = harness.interleaved(contenders, repeats=session.pick(3, 5), step=session.tick)
     finally:
-        if folder is not None:
-            shutil.rmtree(folder, ignore_errors=True)
+        shutil.rmtree(folder, ignore_errors=True)
     result.add_timings(seconds, work=work, unit="Mpx")
 
     points = []
@@ -275,6 +407,8 @@ def run(session) -> harness.Result:
         )
     )
     result.charts.append(error_chart(errors, size))
+    if int(session.options.get("photos", session.pick(0, 1))):
+        photos(session, result, compute)
     result.headline_ratio("bc5 normal mean error", errors["bc5 normal"]["mean"], "°")
     result.headline_ratio("bc5 normal p99 error", errors["bc5 normal"]["p99"], "°")
     result.headline_ratio(
