@@ -58,7 +58,7 @@ def add_texture_options(parser, *, border: bool = False) -> None:
         "--quality",
         choices=QUALITY_NAMES,
         default="normal",
-        help="block encoder effort (default normal; best takes minutes at 4096²)",
+        help="block encoder effort (default normal; best takes about twice normal's time)",
     )
     group.add_argument("--mip-filter", choices=MIP_FILTER_NAMES, default="box", help="mip filter (default box)")
     if border:

@@ -6,14 +6,16 @@
  *   weights w = 1 + v^2 / max(z, 0.1)^2, the first-order growth of the rebuilt normal's error;
  *   hi = ceil(max t), lo = floor(min t); endpoints a >= b (r0 = a, r1 = b: the 8-value palette
  *   a, b, ((7-k) a + k b) / 7, or a constant when a = b);
- *   the centre: (hi, lo) or its weighted least-squares refit, whichever is better (RADIUS 0, fast,
- *   stops here); RADIUS r: the best of every (centre + i, centre + j), |i|, |j| <= r, by the
- *   separable weighted error;
+ *   the centre: (hi, lo) or its weighted least-squares refit, whichever is better;
+ *   SECOND_REFIT (fast, RADIUS 0): the centre's own refit, kept if better, and no search;
+ *   RADIUS r: the best of every (centre + i, centre + j), |i|, |j| <= r, by the separable
+ *   weighted error;
  *   JOINT: per channel the searched pair or the range pair (hi, lo), whichever of the four
- *   combinations has the lower total d^2 = |n - rebuild(x, y)|^2 over the block, then each
- *   texel's (x index, y index) pair minimizing d^2 among each channel's three nearest entries;
- *   DESCENT (best): each channel's endpoints move by +-1 towards a lower total d^2 with the other
- *   channel's indices fixed, at most 8 steps (ending at the first step without a move), two rounds.
+ *   combinations has the lower total d^2 = |n - rebuild(x, y)|^2 over the block;
+ *   every quality then takes each texel's (x index, y index) pair minimizing d^2 among each
+ *   channel's three nearest entries (fast: for its twice refitted centre);
+ *   POLISH (best): one step per channel, x then y: of the four moves of one endpoint by +-1, the
+ *   one with the lowest total d^2 below the current, with the other channel's indices fixed.
  *
  * Ties go to the first candidate in loop order, as NumPy's argmin and the reference's strict <.
  * Sums over a block's 16 texels use NumPy's pairwise order (8 partial sums, then a tree) and
@@ -24,11 +26,16 @@
  *
  * encode_bc4 is one such channel alone, for heights, roughness, AO (encode.py's encode_bc4): the
  * value v (UNORM in [0, 1], SNORM in [-1, 1], clamped) has target t = 255 v (SNORM 127 v), every
- * weight is 1 (the value's own error, no angle), endpoints() at RADIUS, each texel's nearest entry.
+ * weight is 1 (the value's own error, no angle), endpoints() at SCALAR_RADIUS (its own: BC4 has
+ * no polish to follow its search), each texel's nearest entry.
  * Input: one float per texel, row-major; output: 8 bytes per block.
  */
 #pragma OPENCL FP_CONTRACT OFF
 #include "common.h"
+
+#if !defined(RADIUS) || !defined(SCALAR_RADIUS)
+#error "blocks.cl needs RADIUS (BC5's search) and SCALAR_RADIUS (BC4's): encoder.kernel_options"
+#endif
 
 #ifdef SIGNED
 #define SCALAR_LOW (-1.0f)
@@ -117,20 +124,12 @@ static float distance2(float3 n, float X, float Y)
     return dx * dx + dy * dy + dz * dz;
 }
 
-static void endpoints(const float *t, const float *w, float *a_out, float *b_out, float *hi_out, float *lo_out)
+/* One weighted least-squares refit of (a, b) for the nearest indices of (a, b), rounded and clamped;
+ * kept where its weighted error is lower. */
+static void refit(const float *t, const float *w, float *a, float *b)
 {
-    float high = t[0], low = t[0];
-    for (int i = 1; i < 16; ++i) {
-        high = fmax(high, t[i]);
-        low = fmin(low, t[i]);
-    }
-    const float hi = clamp(ceil(high), CODE_LOW, CODE_HIGH);
-    const float lo = clamp(floor(low), CODE_LOW, CODE_HIGH);
-    *hi_out = hi;
-    *lo_out = lo;
-    /* One weighted least-squares refit of (a, b) for the nearest indices of (hi, lo): the centre. */
     float p[8], d, saa[16], sab[16], sbb[16], sat[16], sbt[16];
-    palette(hi, lo, p);
+    palette(*a, *b, p);
     for (int i = 0; i < 16; ++i) {
         const int index = nearest(t[i], p, &d);
         const float frac = index == 0 ? 0.0f : (index == 1 ? 1.0f : (float)(index - 1) / 7.0f);
@@ -148,18 +147,34 @@ static void endpoints(const float *t, const float *w, float *a_out, float *b_out
     const float fa = clamp(rint((Sbb * Sat - Sab * Sbt) / safe), CODE_LOW, CODE_HIGH);
     const float fb = clamp(rint((Saa * Sbt - Sab * Sat) / safe), CODE_LOW, CODE_HIGH);
     ok = ok && fa >= fb;
-    float centre_a = hi, centre_b = lo;
-    if (ok && weighted_error(t, w, fa, fb) < weighted_error(t, w, hi, lo)) {
-        centre_a = fa;
-        centre_b = fb;
+    if (ok && weighted_error(t, w, fa, fb) < weighted_error(t, w, *a, *b)) {
+        *a = fa;
+        *b = fb;
     }
-#if RADIUS == 0
+}
+
+/* The search of step 2 at radius (RADIUS for BC5, SCALAR_RADIUS for BC4: a constant at each call,
+ * so the loops unroll as before). */
+static void endpoints(const float *t, const float *w, int radius, float *a_out, float *b_out, float *hi_out, float *lo_out)
+{
+    float high = t[0], low = t[0];
+    for (int i = 1; i < 16; ++i) {
+        high = fmax(high, t[i]);
+        low = fmin(low, t[i]);
+    }
+    const float hi = clamp(ceil(high), CODE_LOW, CODE_HIGH);
+    const float lo = clamp(floor(low), CODE_LOW, CODE_HIGH);
+    *hi_out = hi;
+    *lo_out = lo;
+    float centre_a = hi, centre_b = lo; /* the centre: (hi, lo) or its refit */
+    refit(t, w, &centre_a, &centre_b);
     *a_out = centre_a;
     *b_out = centre_b;
-#else
+    if (radius == 0)
+        return; /* fast: the centre */
     float best = INFINITY, best_a = centre_a, best_b = centre_b;
-    for (int i = -RADIUS; i <= RADIUS; ++i)
-        for (int j = -RADIUS; j <= RADIUS; ++j) {
+    for (int i = -radius; i <= radius; ++i)
+        for (int j = -radius; j <= radius; ++j) {
             const float a = clamp(centre_a + (float)i, CODE_LOW, CODE_HIGH);
             const float b = clamp(centre_b + (float)j, CODE_LOW, CODE_HIGH);
             const float error = a >= b ? weighted_error(t, w, a, b) : INFINITY;
@@ -171,7 +186,6 @@ static void endpoints(const float *t, const float *w, float *a_out, float *b_out
         }
     *a_out = best_a;
     *b_out = best_b;
-#endif
 }
 
 /* The three nearest palette entries to v, nearest first, ties to the lower index (NumPy's stable
@@ -235,7 +249,7 @@ static float joint_indices(const float3 *n, const float *px, const float *py, in
     return joint_choice(n, px, py, cx, cy, ix, iy);
 }
 
-#ifdef DESCENT
+#ifdef POLISH
 /* Σ_i min over the moving channel's entries of d^2, the other channel's values fixed per texel. */
 static float channel_cost(const float3 *n, float a, float b, const float *other, bool moving_is_x)
 {
@@ -252,30 +266,26 @@ static float channel_cost(const float3 *n, float a, float b, const float *other,
     return sum16(e);
 }
 
-static void descend(const float3 *n, float *a, float *b, const float *other, bool moving_is_x)
+/* One step of a channel's endpoints: of the moves a - 1, b - 1, b + 1, a + 1 (clamped to the codes,
+ * a >= b kept), the one whose channel_cost is lowest and below the current pair's. Against the full
+ * descent it replaced (eight moves, repeated until none helps, two rounds, after a +-4 search) it
+ * keeps about 60% of the gain over normal at half the time (docs/blocks.md, "The best decision"). */
+static void polish(const float3 *n, float *a, float *b, const float *other, bool moving_is_x)
 {
-    float current = channel_cost(n, *a, *b, other, moving_is_x); /* after a move: the mover's cost */
-    for (int step = 0; step < 8; ++step) {
-        float best = current, best_a = *a, best_b = *b;
-        for (int i = -1; i <= 1; ++i)
-            for (int j = -1; j <= 1; ++j) {
-                if (i == 0 && j == 0)
-                    continue;
-                const float na = clamp(*a + (float)i, CODE_LOW, CODE_HIGH);
-                const float nb = clamp(*b + (float)j, CODE_LOW, CODE_HIGH);
-                const float cost = channel_cost(n, na, nb, other, moving_is_x);
-                if (na >= nb && cost < best) {
-                    best = cost;
-                    best_a = na;
-                    best_b = nb;
-                }
-            }
-        if (best_a == *a && best_b == *b)
-            break; /* no move: every later step would find the same */
-        *a = best_a;
-        *b = best_b;
-        current = best;
+    const float moves[4][2] = {{-1.0f, 0.0f}, {0.0f, -1.0f}, {0.0f, 1.0f}, {1.0f, 0.0f}};
+    float best = channel_cost(n, *a, *b, other, moving_is_x), best_a = *a, best_b = *b;
+    for (int m = 0; m < 4; ++m) {
+        const float na = clamp(*a + moves[m][0], CODE_LOW, CODE_HIGH);
+        const float nb = clamp(*b + moves[m][1], CODE_LOW, CODE_HIGH);
+        const float cost = channel_cost(n, na, nb, other, moving_is_x);
+        if (na >= nb && cost < best) {
+            best = cost;
+            best_a = na;
+            best_b = nb;
+        }
     }
+    *a = best_a;
+    *b = best_b;
 }
 #endif
 
@@ -314,8 +324,14 @@ __kernel void encode_bc5(__global const float *normals, int height, int width, _
         }
     }
     float ax, bx_, ay, by_, hx, lx, hy, ly;
-    endpoints(t[0], w[0], &ax, &bx_, &hx, &lx);
-    endpoints(t[1], w[1], &ay, &by_, &hy, &ly);
+    endpoints(t[0], w[0], RADIUS, &ax, &bx_, &hx, &lx);
+    endpoints(t[1], w[1], RADIUS, &ay, &by_, &hy, &ly);
+#ifdef SECOND_REFIT
+    /* fast: the centre refitted once more (for its own nearest indices), which moves the
+     * endpoints of a block whose first refit changed them; the indices are chosen jointly below. */
+    refit(t[0], w[0], &ax, &bx_);
+    refit(t[1], w[1], &ay, &by_);
+#endif
     float px[8], py[8];
     int ix[16], iy[16];
 #ifdef JOINT
@@ -363,29 +379,25 @@ __kernel void encode_bc5(__global const float *normals, int height, int width, _
             py[k] = pys[wy][k];
         }
     }
-#ifdef DESCENT
+#ifdef POLISH
     float other[16];
-    for (int round = 0; round < 2; ++round) {
-        for (int i = 0; i < 16; ++i)
-            other[i] = py[iy[i]];
-        descend(n, &ax, &bx_, other, true);
-        decoded_palette(ax, bx_, px);
-        joint_indices(n, px, py, ix, iy);
-        for (int i = 0; i < 16; ++i)
-            other[i] = px[ix[i]];
-        descend(n, &ay, &by_, other, false);
-        decoded_palette(ay, by_, py);
-        joint_indices(n, px, py, ix, iy);
-    }
+    for (int i = 0; i < 16; ++i)
+        other[i] = py[iy[i]];
+    polish(n, &ax, &bx_, other, true);
+    decoded_palette(ax, bx_, px);
+    joint_indices(n, px, py, ix, iy);
+    for (int i = 0; i < 16; ++i)
+        other[i] = px[ix[i]];
+    polish(n, &ay, &by_, other, false);
+    decoded_palette(ay, by_, py);
+    joint_indices(n, px, py, ix, iy);
 #endif
 #else
+    /* fast: the centre pair, each texel's indices chosen jointly (never farther than the
+     * per-channel nearest pair, which is among the nine). */
     decoded_palette(ax, bx_, px);
     decoded_palette(ay, by_, py);
-    float d;
-    for (int i = 0; i < 16; ++i) {
-        ix[i] = nearest(v[0][i], px, &d);
-        iy[i] = nearest(v[1][i], py, &d);
-    }
+    joint_indices(n, px, py, ix, iy);
 #endif
     __global uchar *out = blocks + ((size_t)by * blocks_wide + bx) * 16;
     store_bc4(out, ax, bx_, ix);
@@ -403,7 +415,7 @@ __kernel void encode_bc4(__global const float *values, int height, int width, __
         w[i] = 1.0f;
     }
     float a, b, hi, lo, p[8], d;
-    endpoints(t, w, &a, &b, &hi, &lo);
+    endpoints(t, w, SCALAR_RADIUS, &a, &b, &hi, &lo);
     palette(a, b, p);
     int index[16];
     for (int i = 0; i < 16; ++i)

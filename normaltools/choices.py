@@ -211,9 +211,9 @@ CUBEMAP_LAYOUTS = {
 #: Block encoder efforts (--quality). The encoder (normaltools.blocks.encoder.QUALITIES) and the
 #: texture options (cli/texture_output.py) name the same three; tests/test_choices.py checks it.
 BLOCK_QUALITIES = {
-    "fast": "range endpoints and one weighted least-squares refit; each channel's nearest indices",
+    "fast": "range endpoints and two weighted least-squares refits; indices chosen jointly for the angle",
     "normal": "endpoints searched within ±2 codes of the range; indices chosen jointly for the angle",
-    "best": "±4 codes, then descent on the rebuilt normal's error; minutes at 4096² on 2 cores",
+    "best": "±3 codes, then one ±1 step of each endpoint on the rebuilt normal's error (BC4: ±4 codes)",
 }
 
 #: Mip filters (--mip-filter), as normaltools.mips.MIP_FILTERS names them (tests/test_choices.py).

@@ -167,22 +167,19 @@ def test_constant_and_two_value_blocks_are_exact(rng, format, quality):
 
 @pytest.mark.parametrize("quality", list(QUALITIES))
 @pytest.mark.parametrize("format", ["bc5", "bc5s"])
-def test_constant_off_grid_block_is_within_one_fourteenth_of_a_code(rng, format, quality):
+def test_constant_off_grid_block_is_no_farther_than_its_nearest_codes(rng, format, quality):
     # Between codes c and c + 1 the eight-value palette has steps of 1/7: each channel's nearest
-    # entry is within 1/14 of a code (fast). normal and best trade the channels for the angle:
-    # their rebuilt normal is no farther than that per-channel encoding's.
-    scale = 127.0 if format == "bc5s" else 127.5
+    # entry of the range pair (c + 1, c) is within 1/14 of a code. Every quality trades the
+    # channels for the angle (fast keeps the range pair of a constant block, whose refit is
+    # singular, and chooses its indices jointly): the rebuilt normal is no farther than that
+    # per-channel encoding's.
     xy = rng.uniform(-0.65, 0.65, size=(30, 2))
     n = np.concatenate([xy, np.sqrt(1 - np.sum(xy * xy, axis=1, keepdims=True))], axis=1).astype(np.float32)
     image = np.concatenate([np.broadcast_to(v, (4, 4, 3)) for v in n], axis=1)
     blocks = encode_blocks(image, format=format, quality=quality, backend="numpy")
-    rebuilt, channels = decode_blocks(blocks, format=format, height=4, width=image.shape[1], return_channels=True)
-    if quality == "fast":
-        error_codes = np.abs(channels - image[..., :2].astype(np.float64)) * scale
-        assert error_codes.max() <= 1 / 14 + 1e-4
-    else:
-        ours = np.sum((reference.blocks_of(rebuilt.astype(np.float64) - image).reshape(-1, 16, 3)) ** 2, axis=(1, 2))
-        assert (ours <= _range_encoding_error(image, format) + 1e-6).all()
+    rebuilt = decode_blocks(blocks, format=format, height=4, width=image.shape[1])
+    ours = np.sum((reference.blocks_of(rebuilt.astype(np.float64) - image).reshape(-1, 16, 3)) ** 2, axis=(1, 2))
+    assert (ours <= _range_encoding_error(image, format) + 1e-6).all()
 
 
 @pytest.mark.stability
@@ -238,6 +235,8 @@ def test_every_block_at_normal_and_best_is_no_worse_than_the_range_encoding(queu
 # Measured angular error (mean, p99, max in degrees) of each format and quality on the test's
 # fields, with ≈ 10% room (asserted as the codec tests do; docs/blocks.md has the measurements).
 # The bump's rim is a crease (65° to flat within a texel): blocks across it carry the maxima.
+# bc3n best's max is that of best's one polish step (±3 codes, then one ±1 move per channel):
+# 6.61° on one rim block (the full descent it replaced reached 5.91°; bc3n normal has 6.72°).
 FIELD_BOUNDS = {
     ("bc5", "fast", "smooth"): (0.46, 1.09, 1.25),
     ("bc5", "fast", "bump"): (0.43, 4.2, 6.8),
@@ -250,7 +249,7 @@ FIELD_BOUNDS = {
     ("bc5s", "best", "bump"): (0.24, 4.0, 5.2),
     ("bc3n", "fast", "smooth"): (0.88, 2.3, 2.7),
     ("bc3n", "normal", "smooth"): (0.72, 2.1, 2.6),
-    ("bc3n", "best", "bump"): (0.66, 5.0, 6.6),
+    ("bc3n", "best", "bump"): (0.66, 5.0, 7.3),
     ("bc1", "normal", "smooth"): (1.75, 5.5, 7.8),
     ("bc1", "normal", "bump"): (2.5, 7.9, 10.7),
 }

@@ -34,14 +34,16 @@ __all__ = [
 
 #: Encoder qualities.
 QUALITIES = {
-    "fast": "range endpoints and one weighted least-squares refit; each channel's nearest indices",
+    "fast": "range endpoints and two weighted least-squares refits; indices chosen jointly for the angle",
     "normal": "endpoints searched within ±2 codes of the range; indices chosen jointly for the angle",
-    "best": "±4 codes, then descent on the rebuilt normal's error; minutes at 4096² on 2 cores",
+    "best": "±3 codes, then one ±1 step of each endpoint on the rebuilt normal's error (BC4: ±4 codes)",
 }
+#: The kernel's defines per quality: RADIUS is BC5's search, SCALAR_RADIUS BC4's (which has no
+#: polish step to follow it, so its best searches farther).
 _KERNEL_QUALITY = {
-    "fast": {"RADIUS": 0},
-    "normal": {"RADIUS": 2, "JOINT": None},
-    "best": {"RADIUS": 4, "JOINT": None, "DESCENT": None},
+    "fast": {"RADIUS": 0, "SCALAR_RADIUS": 0, "SECOND_REFIT": None},
+    "normal": {"RADIUS": 2, "SCALAR_RADIUS": 2, "JOINT": None},
+    "best": {"RADIUS": 3, "SCALAR_RADIUS": 4, "JOINT": None, "POLISH": None},
 }
 #: The kernel's signedness per variant: UNORM, SNORM.
 _SIGNEDNESS = (False, True)

@@ -14,22 +14,25 @@ it keeps its precision at small angles), with ``n̂`` the rebuilt normal, normal
 2. Endpoints (a ≥ b, written r0 = a, r1 = b: the 8-value palette, or a constant when a = b):
    separable weighted error ``Σ w (t − p)²`` with the first-order angular weights
    ``w = 1 + v²/max(z, 0.1)²`` (``|∂n̂/∂x|²``) and each texel's nearest palette entry.
-   - ``fast``: (hi, lo), then one weighted least-squares refit of the two endpoints for the
-     chosen indices (rounded, clamped; kept if better): the centre (ca, cb);
+   - the centre (ca, cb): (hi, lo), then one weighted least-squares refit of the two endpoints
+     for the chosen indices (rounded, clamped; kept if better);
+   - ``fast``: the centre refitted once more the same way (kept if better);
    - ``normal``: the best of every (ca + i, cb + j), ``|i|, |j| ≤ 2``;
-   - ``best``: ``|i|, |j| ≤ 4``, then (after step 3's finalists) coordinate descent on the true
-     ``Σ d²``: each channel's endpoints move by ±1 (8 neighbours, the best strict improvement, at
-     most 8 steps) with the other channel's indices fixed; two rounds. It never increases ``Σ d²``.
-3. Indices: ``fast`` takes each channel's nearest entry; ``normal`` and ``best`` choose the pair
-   (x index, y index) of each texel that minimizes ``d²`` jointly among each channel's three
-   nearest entries (9 pairs; the per-channel nearest pair is one of them), after
-   choosing per channel between the searched pair and the range pair (hi, lo) by that joint
-   ``Σ d²`` (four finalists) — so no block is worse than the plain range encoding.
+   - ``best``: ``|i|, |j| ≤ 3``, then (after step 3's finalists) one polish step on the true
+     ``Σ d²`` per channel, x then y: of the four moves of one endpoint by ±1, the one with the
+     lowest ``Σ d²`` below the current pair's, with the other channel's indices fixed.
+3. Indices: every quality chooses the pair (x index, y index) of each texel that minimizes ``d²``
+   jointly among each channel's three nearest entries (9 pairs; the per-channel nearest pair is
+   one of them, so no texel is farther than with nearest indices). ``fast`` does so for its twice
+   refitted centre; ``normal`` and ``best`` first choose per channel between the searched pair and
+   the range pair (hi, lo) by that joint ``Σ d²`` (four finalists) — so no block is worse than
+   the plain range encoding.
 
 BC4 (``encode_bc4``) is one such channel on its own, a scalar rather than a normal's component:
 targets UNORM ``t = 255·v`` for v in [0, 1], SNORM ``t = 127·v`` for v in [−1, 1] (clamped), unit
 weights (the error is the value's, not an angle's), step 2's search at the quality's radius, and
-each texel's nearest entry. ``best`` searches ±4 codes; there is no normal to descend on.
+each texel's nearest entry. ``best`` searches ±4 codes (``SCALAR_SEARCH_RADIUS``); there is no
+normal to polish on.
 
 Ties go to the first candidate in the order written (i then j ascending; indices ascending): the
 kernel follows the same order. Arithmetic is float32 as in the kernel.
@@ -51,8 +54,10 @@ CHANNELS = {
 SCALAR_CHANNELS = {False: dict(kind="unorm8", scale=255.0, low=0.0), True: dict(kind="snorm8", scale=127.0, low=-1.0)}
 #: Two-channel formats → (x channel, y channel).
 FORMAT_CHANNELS = {"bc5": ("unorm8", "unorm8"), "bc5s": ("snorm8", "snorm8"), "bc3n": ("unorm8", "unorm6")}
-#: Endpoint search radius per quality.
-SEARCH_RADIUS = {"fast": 0, "normal": 2, "best": 4}
+#: Endpoint search radius per quality (two-channel formats; ``best`` then polishes).
+SEARCH_RADIUS = {"fast": 0, "normal": 2, "best": 3}
+#: BC4's endpoint search radius per quality (no polish follows it).
+SCALAR_SEARCH_RADIUS = {"fast": 0, "normal": 2, "best": 4}
 MIN_Z = np.float32(0.1)
 F32 = np.float32
 
@@ -207,26 +212,24 @@ def _channel_cost(n, pal_moving, other_values, moving_is_x):
     return np.sum(d.min(axis=2), axis=1, dtype=F32)
 
 
-NEIGHBOURS = [(i, j) for i in (-1, 0, 1) for j in (-1, 0, 1) if (i, j) != (0, 0)]
+#: The polish step's moves (Δa, Δb): one endpoint by ±1, in the kernel's order.
+MOVES = [(-1, 0), (0, -1), (0, 1), (1, 0)]
 
 
-def _descend(n, a, b, kind, other_values, moving_is_x, steps=8):
+def _polish(n, a, b, kind, other_values, moving_is_x):
+    """One step per block: the move of ``MOVES`` with the lowest channel cost below the current."""
     c = CHANNELS[kind]
-    for _ in range(steps):
-        current = _channel_cost(n, decoded(palette_f32(a, b, c["entries"]), kind), other_values, moving_is_x)
-        best, best_a, best_b = current, a, b
-        for i, j in NEIGHBOURS:
-            na = np.clip(a + F32(i), c["low"], c["high"]).astype(F32)
-            nb = np.clip(b + F32(j), c["low"], c["high"]).astype(F32)
-            cost = _channel_cost(n, decoded(palette_f32(na, nb, c["entries"]), kind), other_values, moving_is_x)
-            better = (na >= nb) & (cost < best)
-            best = np.where(better, cost, best)
-            best_a = np.where(better, na, best_a)
-            best_b = np.where(better, nb, best_b)
-        if np.array_equal(best_a, a) and np.array_equal(best_b, b):
-            break  # no block moves: every later step would find the same
-        a, b = best_a, best_b
-    return a, b
+    best = _channel_cost(n, decoded(palette_f32(a, b, c["entries"]), kind), other_values, moving_is_x)
+    best_a, best_b = a, b
+    for i, j in MOVES:
+        na = np.clip(a + F32(i), c["low"], c["high"]).astype(F32)
+        nb = np.clip(b + F32(j), c["low"], c["high"]).astype(F32)
+        cost = _channel_cost(n, decoded(palette_f32(na, nb, c["entries"]), kind), other_values, moving_is_x)
+        better = (na >= nb) & (cost < best)
+        best = np.where(better, cost, best)
+        best_a = np.where(better, na, best_a)
+        best_b = np.where(better, nb, best_b)
+    return best_a, best_b
 
 
 def encode_two_channel(normals, *, format="bc5", quality="normal"):
@@ -243,14 +246,15 @@ def encode_two_channel(normals, *, format="bc5", quality="normal"):
         t = (v[:, :, axis] * F32(c["scale"]) + F32(c["offset"])).astype(F32)
         w = (F32(1) + v[:, :, axis] ** 2 / zz).astype(F32)
         a, b, hi, lo = _search(t, w, kind, SEARCH_RADIUS[quality])
+        if quality == "fast":
+            a, b = _refit(t, w, a, b, kind)
         ends.append((a, b))
         ranges.append((hi, lo))
     (ax, bx), (ay, by) = ends
     px = lambda: decoded(palette_f32(ax, bx, CHANNELS[kinds[0]]["entries"]), kinds[0])  # noqa: E731
     py = lambda: decoded(palette_f32(ay, by, CHANNELS[kinds[1]]["entries"]), kinds[1])  # noqa: E731
     if quality == "fast":
-        ix, _ = _nearest(v[:, :, 0], px())
-        iy, _ = _nearest(v[:, :, 1], py())
+        ix, iy = _joint_indices(n, px(), py())
     else:
         # Finalists: each channel's searched pair or its range pair (hi, lo), by the joint d².
         # The range pair with joint indices is never worse than the range pair with nearest
@@ -269,11 +273,10 @@ def encode_two_channel(normals, *, format="bc5", quality="normal"):
         ax, bx, ay, by = chosen
         ix, iy = _joint_indices(n, px(), py())
         if quality == "best":
-            for _ in range(2):
-                ax, bx = _descend(n, ax, bx, kinds[0], np.take_along_axis(py(), iy, axis=1), True)
-                ix, iy = _joint_indices(n, px(), py())
-                ay, by = _descend(n, ay, by, kinds[1], np.take_along_axis(px(), ix, axis=1), False)
-                ix, iy = _joint_indices(n, px(), py())
+            ax, bx = _polish(n, ax, bx, kinds[0], np.take_along_axis(py(), iy, axis=1), True)
+            ix, iy = _joint_indices(n, px(), py())
+            ay, by = _polish(n, ay, by, kinds[1], np.take_along_axis(px(), ix, axis=1), False)
+            ix, iy = _joint_indices(n, px(), py())
     out = _pack(format, ax, bx, ix, ay, by, iy)
     return out.reshape(bh, bw, 16)
 
@@ -286,7 +289,7 @@ def encode_bc4(values, *, signed=False, quality="normal"):
     v = np.clip(v.reshape(-1, 16), F32(scalar["low"]), F32(1))
     t = (v * F32(scalar["scale"])).astype(F32)
     w = np.ones_like(t)
-    a, b, _, _ = _search(t, w, scalar["kind"], SEARCH_RADIUS[quality])
+    a, b, _, _ = _search(t, w, scalar["kind"], SCALAR_SEARCH_RADIUS[quality])
     index, _ = _nearest(t, palette_f32(a, b, 8))
     return bc4.pack_bc4(a.astype(np.int64), b.astype(np.int64), index, signed=signed).reshape(bh, bw, 8)
 
