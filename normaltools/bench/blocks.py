@@ -3,7 +3,7 @@
 The map: heights of band-limited noise (seeded) through ``height_to_normal`` (Sobel), so it has
 flat areas, slopes and creases like a baked map (``benchmarks/bench_blocks.py`` used the same).
 Every block format of ``normaltools.blocks`` — BC5 (``fast`` and ``normal``; ``best`` only with
-``--set blocks.best=1``, it runs at ≈ 0.03 MP/s), BC5 SNORM, BC3n, BC1 and, where the
+``--set blocks.best=1``: its errors, not its time, which the ``photos`` part has), BC5 SNORM, BC3n, BC1 and, where the
 ``[formats]`` extra is installed, BC7 and EAC RG11 (etcpak) and ASTC 4×4 (astcenc) — is encoded,
 decoded by the project's D3D-rule decoder and measured as the angle to the float normals (mean,
 p99, max). The texel encodings of ``normaltools.codec`` on the same map (xy 8-bit: 16 bits per
@@ -143,8 +143,8 @@ def peer_encoders(normals, folder, skipped, *, nvcompress_fast=False) -> dict[st
         skipped["etcpak"] = "not installed (pip install etcpak)"
     try:
         # an optional peer, in no extra: measured where installed
-        from quicktex import RawTexture  # pyright: ignore[reportMissingImports]
-        from quicktex.s3tc.bc5 import BC5Encoder  # pyright: ignore[reportMissingImports]
+        from quicktex import RawTexture  # pyright: ignore[reportMissingImports, reportAttributeAccessIssue]
+        from quicktex.s3tc.bc5 import BC5Encoder  # pyright: ignore[reportMissingImports, reportAttributeAccessIssue]
 
         encoder, raw = BC5Encoder(0, 1), RawTexture.frombytes(rgba.tobytes(), width, height)
         peers["quicktex BC5Encoder (peer)"] = lambda: np.frombuffer(encoder.encode(raw).tobytes(), np.uint8).reshape(
