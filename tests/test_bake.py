@@ -520,3 +520,21 @@ def test_raster_kernel_matches_reference(size):
         np.testing.assert_array_equal(a[0], b[0])
         np.testing.assert_array_equal(a[1], b[1])
         assert (a[0] >= 0).any()
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_default_front_and_rear_are_two_percent_of_the_low_meshs_diagonal(backend):
+    """The documented default (2 % of the low mesh's bounding-box diagonal, before and behind):
+    the unit square's diagonal is √2, so 0.0283. A high surface 0.025 above or below is reached
+    from every covered texel; one 0.031 away is missed by every ray (1.77 % and 2.19 %)."""
+    low = flat_plane(4)
+    for offset, reached in ((0.025, True), (-0.025, True), (0.031, False), (-0.031, False)):
+        high = flat_plane(2)
+        high = high.replace(positions=high.positions + np.float32([0, 0, offset]))
+        result = bake_normals(low, high, 16, padding=0, backend=backend)
+        assert result.covered.all()
+        if reached:
+            assert not result.missed.any(), offset
+            np.testing.assert_allclose(result.height, offset, atol=1e-6)
+        else:
+            assert result.missed.all(), offset

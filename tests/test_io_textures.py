@@ -151,6 +151,32 @@ def test_openimageio_reads_our_dds(tmp_path, format, legacy):
     assert levels == 5
 
 
+@pytest.mark.parametrize("legacy", [False, True])
+def test_openimageio_reads_our_rgba8_dds_pixels_in_channel_order(tmp_path, legacy):
+    """RGBA8 texels read back by OpenImageIO are the codes round(255·(n/2 + 1/2)) in R, G, B order
+    and alpha 255, with the DX10 header and with the legacy bit masks; the legacy DDS_PIXELFORMAT
+    is the DDSPF_A8B8G8R8 of DirectXTex's DDS.h, field by field (R in the low byte: masks
+    0x000000FF, 0x0000FF00, 0x00FF0000, 0xFF000000). A writer that gave the BGRA masks would
+    leave every round trip through our own reader green and swap red and blue everywhere else."""
+    import OpenImageIO as oiio
+
+    normals = _normals((20, 12))
+    path = write_texture(tmp_path / "t.dds", _texture("rgba8", mips=False), legacy_dds=legacy)
+    data = path.read_bytes()
+    if legacy:
+        pixel_format = struct.unpack_from("<2I4s5I", data, 76)
+        assert pixel_format == (32, 0x40 | 0x1, bytes(4), 32, 0x000000FF, 0x0000FF00, 0x00FF0000, 0xFF000000)
+    image = oiio.ImageInput.open(str(path))
+    assert image is not None, oiio.geterror()
+    pixels = image.read_image(format=oiio.UINT8)
+    image.close()
+    expected = np.floor(normals.astype(np.float64) * 127.5 + 128.0).astype(np.uint8)  # round half up
+    assert pixels.shape == (20, 12, 4)
+    assert np.abs(pixels[..., :3].astype(int) - expected).max() <= 1  # a tie may round either way
+    assert np.mean(pixels[..., :3] == expected) > 0.99
+    assert (pixels[..., 3] == 255).all()
+
+
 # --- KTX2 ----------------------------------------------------------------------------------------
 
 
