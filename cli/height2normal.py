@@ -243,6 +243,7 @@ def _run_tiled(source, target, args, bits, *, explicit):
             max_pixels=args.max_pixels,
             backend=args.backend,
             overwrite=args.overwrite or not explicit,
+            strict=args.strict,
         ).shape
     finally:
         if client is not None:

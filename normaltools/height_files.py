@@ -39,6 +39,7 @@ __all__ = [
     "convert_height_file",
     "file_errors",
     "KIND_SAMPLE_ROWS",
+    "KIND_SAMPLE_COLUMNS",
 ]
 
 #: Images of more pixels than this stream by bands unless a pixel limit is given (8192²: the
@@ -180,8 +181,9 @@ def convert_height_file(
         Replace an existing ``target``; without it a file of that name, even one that appears
         meanwhile, is kept and the conversion fails.
     strict : bool
-        A whole image that looks like a colour picture or a normal map (``kinds.check_kind``) is
-        an error, not a warning.
+        An image that looks like a colour picture or a normal map (``kinds.check_kind``: of the
+        whole image, of its top ``KIND_SAMPLE_ROWS`` rows by bands, of its top-left
+        ``KIND_SAMPLE_ROWS`` × ``KIND_SAMPLE_COLUMNS`` texels by tiles) is an error, not a warning.
 
     Returns
     -------
@@ -303,6 +305,9 @@ def _convert_whole(
 
 #: Rows a streamed conversion reads first to tell the image's kind (``kinds.check_kind``).
 KIND_SAMPLE_ROWS = 256
+#: Columns of those rows a tiled conversion reads (its first tiles: a wide store is not read
+#: across its whole width just to tell its kind).
+KIND_SAMPLE_COLUMNS = 1024
 
 
 def _convert_bands(
@@ -365,8 +370,15 @@ def _convert_tiles(
         from .dask import convert_tiled
     except ImportError as error:  # the [dask] extra, named in the message
         raise UsageError(f"{source}: converting by tiles {error.msg.removeprefix('normaltools.dask ')}") from None
+    from .io.tiles import read_tiles
+    from .kinds import check_kind
+
     try:
         with _named(source, unless=(source, target)):
+            # the kind, from the top-left tiles only, read here (not on the workers) before any task
+            heights = read_tiles(source, max_pixels=max_pixels).array
+            top_left = heights[:KIND_SAMPLE_ROWS, :KIND_SAMPLE_COLUMNS].compute(scheduler="synchronous")
+            check_kind(top_left, "height", name=source, strict=strict)
             return convert_tiled(
                 source,
                 target,

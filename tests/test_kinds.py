@@ -145,3 +145,57 @@ def test_right_kinds_say_nothing(files, capsys, monkeypatch):
     assert main(["preview", "normal.png", "p.png", "--size", "16", "-q", "--strict"]) == 0
     assert main(["blend", "normal.png", "n2.png", "b.png", "-q", "--strict"]) == 0
     assert _stderr_lines(capsys) == []
+
+
+def _zarr_store(path, image, chunks):
+    import zarr
+
+    array = zarr.create_array(store=str(path), shape=image.shape, chunks=chunks, dtype=image.dtype)
+    array[...] = image
+    return path
+
+
+@pytest.mark.parametrize(
+    "source, target",
+    [("albedo.png", "out.zarr"), ("albedo.zarr", "out.zarr"), ("normal.zarr", "out.tif")],
+    ids=["png-to-zarr", "zarr-to-zarr", "normal-map-zarr-to-tiff"],
+)
+def test_a_tiled_conversion_warns_or_refuses_the_wrong_kind_too(files, capsys, monkeypatch, source, target):
+    """A conversion by tiles (a zarr store in or out) tells the input's kind from its first tiles,
+    as the whole and the banded conversions do from the image and its top rows."""
+    monkeypatch.chdir(files)
+    _zarr_store(files / "albedo.zarr", _albedo(), (32, 32, 3))
+    _zarr_store(files / "normal.zarr", _normal_map(), (32, 32, 3))
+    looks = "a normal map, not a height map" if source.startswith("normal") else "a colour image"
+    assert main(["height2normal", source, target, "-q"]) == 0
+    lines = _stderr_lines(capsys)
+    assert len(lines) == 1 and lines[0].startswith(f"{source}: looks like {looks}"), lines
+    assert (files / target).exists()
+    assert main(["height2normal", source, "again" + target[3:], "-q", "--strict"]) == 1
+    lines = _stderr_lines(capsys)
+    assert len(lines) == 1 and lines[0].endswith("refused (strict)"), lines
+    assert not (files / ("again" + target[3:])).exists()
+
+
+def test_a_tiled_kind_check_reads_only_the_first_tiles(files, capsys, monkeypatch):
+    """The kind comes from the store's top-left chunks: with a corrupt chunk at the far corner,
+    --strict refuses the colour image for its kind before any task reaches that chunk."""
+    monkeypatch.chdir(files)
+    image = np.tile(_albedo(), (8, 8, 1))  # 512 × 512
+    store = _zarr_store(files / "big.zarr", image, (64, 64, 3))
+    corner = [p for p in store.rglob("*") if p.is_file() and p.parts[-3:] == ("7", "7", "0")]
+    assert len(corner) == 1, sorted(p.relative_to(store) for p in store.rglob("*"))
+    corner[0].write_bytes(b"not a chunk")
+    assert main(["height2normal", "big.zarr", "out.zarr", "-q", "--strict"]) == 1
+    lines = _stderr_lines(capsys)
+    assert len(lines) == 1 and "looks like a colour image" in lines[0] and lines[0].endswith("refused (strict)")
+
+
+def test_a_tiled_conversion_on_a_scheduler_warns_too(files, capsys, monkeypatch):
+    """--scheduler sends a TIFF by tiles to the workers: the kind is told on the client first."""
+    monkeypatch.chdir(files)
+    write_image(files / "albedo.tif", _albedo())
+    assert main(["height2normal", "albedo.tif", "out.tif", "-q", "--strict", "--scheduler", "local:1"]) == 1
+    lines = [line for line in _stderr_lines(capsys) if "albedo.tif" in line]
+    assert len(lines) == 1 and "looks like a colour image" in lines[0] and lines[0].endswith("refused (strict)")
+    assert not (files / "out.tif").exists()
