@@ -169,3 +169,51 @@ def test_an_existing_target_is_kept_without_overwrite(tmp_path, source):
     assert read_image(target).shape == (2, 2, 3)
     convert_height_file(source, target, overwrite=True, **NUMPY)
     assert read_image(target).shape == (HEIGHT, WIDTH, 3)
+
+
+SIGNED = {np.int8: 4, np.int16: 1000, np.int32: 2**26}  # a ramp's step per column, in codes
+
+
+def _signed_ramp(dtype):
+    """h = min + step·col (the type's minimum at column 0), the same in every row."""
+    info = np.iinfo(dtype)
+    ramp = info.min + SIGNED[dtype] * np.arange(WIDTH, dtype=np.int64)
+    return np.tile(ramp, (HEIGHT, 1)).astype(dtype)
+
+
+@pytest.mark.parametrize("dtype", list(SIGNED), ids=lambda dtype: np.dtype(dtype).name)
+def test_signed_integer_files_read_from_their_minimum_to_their_maximum(tmp_path, dtype):
+    """A signed-integer TIFF reads as its array converts (docs/conventions.md): the type's minimum
+    at 0 and its maximum at 1, (x − min)/(max − min), by every reader (OpenImageIO alone gives
+    x / max, in [−1, 1]), and every conversion mode then writes the closed-form map of the ramp:
+    ∂h/∂col = step/(max − min), n = normalize(−s·step/(max − min), 0, 1)."""
+    tifffile = pytest.importorskip("tifffile")
+    pytest.importorskip("dask")
+    from normaltools.io.bands import BandReader
+    from normaltools.io.tiles import read_tiles
+
+    info = np.iinfo(dtype)
+    raw = _signed_ramp(dtype)
+    path = tmp_path / "ramp.tif"
+    tifffile.imwrite(path, raw, photometric="minisblack", metadata=None)
+    expected = ((raw.astype(np.float64) - info.min) / (float(info.max) - info.min)).astype(np.float32)
+    assert read_image(path).dtype == np.float32
+    assert np.array_equal(read_image(path)[:, :, 0], expected)
+    with BandReader(path) as reader:
+        assert np.array_equal(reader.read_rows(0, HEIGHT)[:, :, 0], expected)
+    assert np.array_equal(np.asarray(read_tiles(path, tile=16).array), expected)
+    strength = 8.0
+    slope = strength * SIGNED[dtype] / (float(info.max) - info.min)
+    exact = np.broadcast_to(np.array([-slope, 0.0, 1.0]) / np.hypot(slope, 1.0), (HEIGHT, WIDTH - 4, 3))
+    options = HeightOptions(strength=strength, filter="central", border="clamp")
+    for mode in height_files.CONVERSION_MODES:
+        target = tmp_path / f"{mode}.tif"
+        convert_height_file(path, target, options=options, bits="float", mode=mode, **NUMPY)
+        normals = read_image(target)[:, 2:-2, :3].astype(np.float64) * 2 - 1  # inside the clamped edges
+        np.testing.assert_allclose(normals, exact, atol=2e-6, err_msg=mode)
+    zarr = pytest.importorskip("zarr")
+    store = zarr.create_array(store=str(tmp_path / "ramp.zarr"), shape=raw.shape, chunks=(16, 16), dtype=raw.dtype)
+    store[...] = raw  # a zarr store keeps its integers; the conversion maps them by the same rule
+    convert_height_file(tmp_path / "ramp.zarr", tmp_path / "zarr.tif", options=options, bits="float", **NUMPY)
+    normals = read_image(tmp_path / "zarr.tif")[:, 2:-2, :3].astype(np.float64) * 2 - 1
+    np.testing.assert_allclose(normals, exact, atol=2e-6, err_msg="zarr")

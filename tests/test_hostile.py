@@ -520,7 +520,7 @@ def test_integer_dem_nodata_streams_and_tiles_alike(tmp_path, dtype, nodata):
         assert scaled.dtype == np.float32 and np.count_nonzero(np.isnan(scaled)) == 12
         assert np.array_equal(scaled[~np.isnan(scaled)], unit_heights(raw)[raw != nodata])
     options = {"strength": 4.0, "replace_nonfinite": 0.0, "bits": 16, "backend": "numpy"}
-    # as the whole-image reader reads the file (signed integers: float32 x / 32767, OpenImageIO's)
+    # as the whole-image reader reads the file (signed integers: (x − min) / (max − min), as arrays)
     read = unit_heights(read_image(path)[:, :, 0])
     expected = height_to_normal_map(np.where(raw == nodata, np.float32(0), read), **options)
     stream_height_to_normal_map(path, tmp_path / "streamed.tif", band_rows=16, **options)

@@ -32,11 +32,13 @@ from ..native import captured_native_stderr, oiio_error
 from .images import (
     DEFAULT_ATTRIBUTES,
     OIIO_TYPES,
+    SIGNED_TYPES,
     check_output_path,
     oiio_module,
     openable_name,
     read_back,
     reads_back_exactly,
+    signed_to_unit,
 )
 from .png import PngWriter, own_png_level
 from .publish import publication
@@ -116,9 +118,12 @@ class BandReader:
                 f"{path}: {self.width}x{self.height} is more than the {limit:,} pixels the streaming reader takes"
             )
         native = str(spec.format)
-        self._format = native if native in (*OIIO_TYPES.values(), "double") else "float"
+        self._format = native if native in (*OIIO_TYPES.values(), "double", *SIGNED_TYPES) else "float"
+        self._signed = native in SIGNED_TYPES  # read as stored, returned as signed_to_unit's [0, 1]
         self.dtype = np.dtype(
-            {"half": "float16", "float": "float32", "double": "float64"}.get(self._format, self._format)
+            "float32"
+            if self._signed
+            else {"half": "float16", "float": "float32", "double": "float64"}.get(self._format, self._format)
         )
         self._tile_height = spec.tile_height if spec.tile_width > 0 else 0
         self._tiles = None  # (first row, rows) of the last tile row read
@@ -168,7 +173,8 @@ class BandReader:
             pixels = pixels[:, :, np.newaxis]
         if pixels.ndim == 4:
             pixels = pixels[0]
-        return pixels.reshape(rows, self.width, self.channels)
+        pixels = pixels.reshape(rows, self.width, self.channels)
+        return signed_to_unit(pixels) if self._signed else pixels
 
     def close(self):
         if self._input is not None:
@@ -246,17 +252,21 @@ def _geotiff_tags(path) -> dict:
         return {}
 
 
-#: Signed integer types OpenImageIO reads as float32 x / max (int16 −9999 as −0.30515…), exactly.
-_SIGNED_AS_FLOAT = {"int8": 127, "int16": 32767}
+#: OpenImageIO's signed integer types → NumPy's (the readers map them with ``signed_to_unit``).
+_SIGNED_DTYPES = {"int8": np.int8, "int16": np.int16, "int": np.int32}
 
 
 def nodata_as_read(nodata, native: str):
     """GDAL's nodata (a stored value) as the readers return it from a file of ``native`` type:
-    the stored value itself, except for signed integers, which OpenImageIO returns as
-    ``float32(x) / float32(max)`` (an int16 DEM's nodata −9999 never matched its −0.30515…)."""
-    if nodata is None or native not in _SIGNED_AS_FLOAT:
+    the stored value itself, except for signed integers, which the readers map to [0, 1]
+    (``images.signed_to_unit``: an int16 DEM's nodata −9999 is ``float32(22769 / 65535)``); a
+    nodata the type cannot hold matches no texel (None)."""
+    if nodata is None or native not in _SIGNED_DTYPES:
         return nodata
-    return float(np.float32(nodata) / np.float32(_SIGNED_AS_FLOAT[native]))
+    info = np.iinfo(_SIGNED_DTYPES[native])
+    if nodata != math.floor(nodata) or not info.min <= nodata <= info.max:
+        return None
+    return float(signed_to_unit(np.array([nodata]).astype(_SIGNED_DTYPES[native]))[0])
 
 
 def nodata_value(entry):

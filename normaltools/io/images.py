@@ -52,6 +52,8 @@ __all__ = [
     "read_back",
     "same_file",
     "OIIO_TYPES",
+    "SIGNED_TYPES",
+    "signed_to_unit",
     "oiio_module",
     "openable_name",
 ]
@@ -94,6 +96,18 @@ DEFAULT_ATTRIBUTES = {".png": {"png:compressionLevel": png.DEFAULT_LEVEL, "png:f
 
 #: NumPy dtype name → OpenImageIO pixel type, for the dtypes the writers take.
 OIIO_TYPES = {"uint8": "uint8", "uint16": "uint16", "float16": "half", "float32": "float"}
+#: OpenImageIO's signed integer pixel types, read as stored and then mapped to [0, 1] by
+#: ``signed_to_unit`` (OpenImageIO's own float conversion gives x / max, in [−1, 1]).
+SIGNED_TYPES = ("int8", "int16", "int")
+
+
+def signed_to_unit(pixels) -> np.ndarray:
+    """Signed integer pixels → float32 in [0, 1], the type's minimum at 0 and its maximum at 1:
+    ``(x − min) / (max − min)`` (int16: ``(x + 32768) / 65535``), the dtype policy of
+    ``normaltools.unit_heights`` for signed arrays, so a file reads as its array would convert."""
+    from ..height import unit_heights
+
+    return unit_heights(pixels)
 
 
 def oiio_module():
@@ -121,8 +135,10 @@ def read_image(path, *, max_pixels=None) -> np.ndarray:
     Returns
     -------
     pixels : (H, W, C) ndarray
-        In the file's own type when it is uint8, uint16, float16, float32 or float64 (other
-        integer types are read as float32 in [0, 1]); channels last, row 0 is the top row.
+        In the file's own type when it is uint8, uint16, float16, float32 or float64; signed
+        integers (int8, int16, int32) as float32 in [0, 1] from the type's minimum to its maximum
+        (``signed_to_unit``: int16 ``(x + 32768) / 65535``), other integer types as float32
+        ``x / max`` in [0, 1]; channels last, row 0 is the top row.
 
     Raises
     ------
@@ -179,7 +195,7 @@ def _read_pixels(image_input, path, limit, *, explicit):
             f"${MAX_PIXELS_VARIABLE}=N if the memory is there"
         )
     native = str(spec.format)
-    requested = native if native in (*OIIO_TYPES.values(), "double") else "float"  # float64 stays
+    requested = native if native in (*OIIO_TYPES.values(), "double", *SIGNED_TYPES) else "float"  # float64 stays
     try:
         pixels = image_input.read_image(0, 0, 0, spec.nchannels, requested)
     except MemoryError:
@@ -187,7 +203,7 @@ def _read_pixels(image_input, path, limit, *, explicit):
     error = oiio_error(image_input)
     if pixels is None or error:
         raise ImageFileError(f"{path}: could not read the pixels ({error or 'truncated or corrupt'})")
-    return pixels
+    return signed_to_unit(pixels) if native in SIGNED_TYPES else pixels
 
 
 @contextlib.contextmanager

@@ -111,7 +111,7 @@ def read_tiles(path, *, tile: int = DEFAULT_TILE, max_pixels=None) -> TileSource
 
     from ..native import captured_native_stderr, oiio_error
     from .bands import MAX_STREAM_PIXELS, nodata_as_read, nodata_value, read_geotiff_tags
-    from .images import oiio_module, openable_name
+    from .images import SIGNED_TYPES, oiio_module, openable_name
 
     limit = MAX_STREAM_PIXELS if max_pixels is None else int(max_pixels)
     path = os.fsdecode(os.fspath(path))
@@ -139,8 +139,13 @@ def read_tiles(path, *, tile: int = DEFAULT_TILE, max_pixels=None) -> TileSource
         raise ImageFileError(f"{path}: the image has no pixels ({width}x{height})")
     _check_size(path, width, height, limit)
     native = str(spec.format)
-    kind = native if native in ("uint8", "uint16", "half", "float", "double") else "float"
-    dtype = np.dtype({"half": "float16", "float": "float32", "double": "float64"}.get(kind, kind))
+    kind = native if native in ("uint8", "uint16", "half", "float", "double", *SIGNED_TYPES) else "float"
+    # signed integers are read as stored and returned as signed_to_unit's [0, 1] float32
+    dtype = np.dtype(
+        "float32"
+        if kind in SIGNED_TYPES
+        else {"half": "float16", "float": "float32", "double": "float64"}.get(kind, kind)
+    )
     if spec.tile_width > 0:
         parallelism = "tiles"
         rows = _multiple(tile, spec.tile_height, height)
@@ -286,7 +291,7 @@ class _RegionReader:
 
     def __getitem__(self, key):
         from ..native import captured_native_stderr, oiio_error
-        from .images import oiio_module, openable_name
+        from .images import SIGNED_TYPES, oiio_module, openable_name, signed_to_unit
 
         key = key if isinstance(key, tuple) else (key,)
         rows, cols = (k.indices(n) for k, n in zip(key[:2], self.shape[:2]))
@@ -318,7 +323,7 @@ class _RegionReader:
         pixels = np.asarray(pixels).reshape(r1 - r0, -1, channels)
         if not self.tiled:
             pixels = pixels[:, c0:c1]
-        pixels = pixels.astype(self.dtype, copy=False)
+        pixels = signed_to_unit(pixels) if self.kind in SIGNED_TYPES else pixels.astype(self.dtype, copy=False)
         return pixels[:, :, 0] if self.ndim == 2 else pixels
 
 
