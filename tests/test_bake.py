@@ -197,13 +197,16 @@ def test_rays_that_miss_are_reported_flat_and_finite(backend):
     assert np.isfinite(result.normals).all() and np.isfinite(result.height).all()
 
 
-@pytest.mark.parametrize("padding", [0, 1, 3])
+@pytest.mark.parametrize("padding", [0, 1, 3, None])
 def test_padding_fills_exactly_the_texels_within_p(padding):
     """The island is inset in the map; dilation reaches exactly P texels (Chebyshev), copying
-    the nearest covered texel; beyond it the flat normal."""
+    the nearest covered texel; beyond it the flat normal. None: the documented default, 4
+    (docs/bake.md)."""
     low = flat_plane(3, uv_offset=0.3, uv_scale=0.4)
     high = low.replace(normals=np.tile(np.float32([0.6, 0, 0.8]), (low.vertex_count, 1)))
-    result = bake_normals(low, high, 37, front=0.01, rear=0.01, padding=padding, backend="numpy")
+    given = {} if padding is None else {"padding": padding}
+    result = bake_normals(low, high, 37, front=0.01, rear=0.01, backend="numpy", **given)
+    padding = 4 if padding is None else padding
     covered = result.covered
     reach = (
         ndimage.binary_dilation(covered, structure=np.ones((3, 3), bool), iterations=padding) if padding else covered

@@ -118,6 +118,38 @@ def test_decoder_agrees_with_texture2ddecoder_within_one_code(rng, format):
     assert np.abs(ours_codes - theirs).max() <= 1.0
 
 
+def test_bc1_decoder_reads_both_modes_as_openimageio_does(tmp_path):
+    """BC1 blocks of random bytes (so c0 <= c1, the three-colour mode our encoder never writes but
+    other writers' files hold, in about half of them) decoded by us and by OpenImageIO's DDS
+    reader: colours within one code, the 1-bit alpha exactly (index 3 of a three-colour block is
+    transparent black, D3D's rule); the third colour of that mode is (c0 + c1)/2."""
+    import OpenImageIO as oiio
+
+    from normaltools.reference.blocks import bc4
+
+    rng = np.random.default_rng(22)
+    blocks = rng.integers(0, 256, (4, 16, 8), dtype=np.uint8)
+    flat = blocks.reshape(-1, 8)
+    c0 = flat[:, 0].astype(int) | flat[:, 1].astype(int) << 8
+    c1 = flat[:, 2].astype(int) | flat[:, 3].astype(int) << 8
+    assert 16 < np.count_nonzero(c0 <= c1) < 48
+    path = write_dds(tmp_path / "bc1.dds", Texture("bc1", 16, 64, [blocks]))
+    image = oiio.ImageInput.open(str(path))
+    assert image is not None, oiio.geterror()
+    theirs = image.read_image(format=oiio.UINT8).astype(np.float64)
+    image.close()
+    ours = bc4.decode_bc1(flat).reshape(4, 16, 4, 4, 4).transpose(0, 2, 1, 3, 4).reshape(16, 64, 4) * 255
+    assert np.abs(ours[..., :3] - theirs[..., :3]).max() <= 1.0
+    assert np.array_equal(ours[..., 3], theirs[..., 3]) and 0 < np.count_nonzero(ours[..., 3] == 0)
+    three = c0 <= c1
+    middle = bc4.decode_bc1(
+        np.tile(flat[three][:, :4], (1, 2)) * np.uint8([1, 1, 1, 1, 0, 0, 0, 0])
+        + np.uint8([0, 0, 0, 0, 0xAA, 0xAA, 0xAA, 0xAA])
+    )  # every index 2
+    expected = (bc4.rgb565(c0[three]) + bc4.rgb565(c1[three])) / 2
+    assert np.allclose(middle[:, :, :3], expected[:, None, :]) and (middle[:, :, 3] == 1).all()
+
+
 def test_bc4_palettes_follow_the_d3d_rule():
     # r0 > r1: six exact interpolants; r0 <= r1: four, then the lowest and highest values.
     from normaltools.reference.blocks import bc4

@@ -133,3 +133,34 @@ def test_float_and_sixteen_bit_maps(rng):
         for y in ("opengl", "directx"):
             report = inspect_normal_map(height_to_normal_map(h, strength=6, bits=bits, y=y))
             assert (report.convention.verdict, report.encoding.verdict, report.srgb.verdict) == (y, "rgb", "none")
+
+
+def test_the_convention_is_unknown_below_an_energy_ratio_of_three():
+    """The documented rule (docs/normalmaps.md): the convention is decided only where one
+    reading's curl energy is at least 3 times the other's (|asymmetry| ≥ 0.5, since the ratio is
+    (1 + |d|)/(1 − |d|)). The maps add the slopes of an OpenGL map of h1 and a DirectX map of
+    a·h2 (exact: the sum of two height fields' slopes), so the ratio runs from about 5 to 1.2 as
+    a grows, through the band between 1.5 and 3 a looser threshold would decide."""
+    from scipy import ndimage
+
+    from normaltools import encode_normals, height_to_normal, inspect_normal_map
+
+    def field(seed):
+        noise = np.random.default_rng(seed).normal(size=(96, 96))
+        return (ndimage.gaussian_filter(noise, 4, mode="wrap") * 40).astype(np.float32)
+
+    base = height_to_normal(field(1), strength=1, backend="numpy")
+    ratios = []
+    for a in (0.4, 0.5, 0.6, 0.7, 1.0, 1.3):
+        other = height_to_normal(a * field(2), strength=1, y="directx", backend="numpy")
+        slopes = base[..., :2] / base[..., 2:] + other[..., :2] / other[..., 2:]
+        normals = np.concatenate([slopes, np.ones_like(slopes[..., :1])], axis=-1)
+        normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
+        image = encode_normals(normals.astype(np.float32), bits=16, backend="numpy")
+        finding = inspect_normal_map(image, backend="numpy").convention
+        ratio, asymmetry = finding.figures["energy_ratio"], finding.figures["asymmetry"]
+        assert ratio == pytest.approx((1 + abs(asymmetry)) / (1 - abs(asymmetry)), rel=1e-6)
+        expected = "unknown" if ratio < 3 else ("opengl" if asymmetry > 0 else "directx")
+        assert finding.verdict == expected, (a, ratio)
+        ratios.append(ratio)
+    assert max(ratios) > 3 and any(1.5 < ratio < 3 for ratio in ratios), ratios

@@ -134,6 +134,19 @@ def test_dds_cube_with_mips_face_major(tmp_path):
     assert face2[:64] == texture.levels[0][2].tobytes() and face2[64:80] == texture.levels[1][2].tobytes()
 
 
+@pytest.mark.parametrize("format", ["bc5", "rgba8"])
+def test_dds_cube_pitch_or_linear_size_is_one_faces_top_level(tmp_path, format):
+    """DDS_HEADER.dwPitchOrLinearSize of a cube map: the bytes of one face's level 0 (a compressed
+    format's top level; DDS's "the total number of bytes in the top level texture"), or an
+    uncompressed row's bytes; never the six faces'."""
+    data = write_texture(tmp_path / "c.dds", _cube(format, 8)).read_bytes()
+    flags, _, _, pitch = struct.unpack_from("<4I", data, 8)
+    if format in BLOCK_BYTES:
+        assert flags & 0x80000 and pitch == _level_bytes(format, 8, 8) == 4 * 16
+    else:
+        assert flags & 0x8 and pitch == 8 * TEXEL_BYTES[format]
+
+
 @pytest.mark.parametrize("legacy", [False, True])
 @pytest.mark.parametrize("format", ["bc5", "bc3n", "bc1", "rgba8", "bc4"])
 def test_openimageio_reads_our_dds(tmp_path, format, legacy):

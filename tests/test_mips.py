@@ -297,3 +297,20 @@ def test_a_channel_filters_alone(queue, rng, backend):
 def test_bad_fields_are_refused(bad, error):
     with pytest.raises(error):
         mip_chain(bad, backend="numpy")
+
+
+def test_a_stored_level_is_the_direction_of_the_average_however_spread():
+    """Each stored level is renormalized from the unnormalized average whatever its length: two
+    normals 152° apart, (±0.97, 0.2, 0.1) normalized, in a checkerboard average to length 0.22
+    and are stored as (0, 2, 1)/√5; only an average of (near) zero length, with no direction, is
+    stored flat."""
+    from normaltools.blocks import encode_mip_chain
+
+    spread = np.array([[0.97, 0.2, 0.1], [-0.97, 0.2, 0.1]])
+    spread /= np.linalg.norm(spread, axis=1, keepdims=True)
+    checker = (np.add.outer(np.arange(4), np.arange(4)) % 2).astype(int)
+    opposite = np.where(checker[..., None] == 0, [0.6, 0.0, 0.8], [-0.6, 0.0, -0.8])
+    for normals, expected in ((spread[checker], [0.0, 2 / 5**0.5, 1 / 5**0.5]), (opposite, [0.0, 0.0, 1.0])):
+        levels, _ = encode_mip_chain(normals.astype(np.float32), format="rgba16f", backend="numpy")
+        decoded = levels[1][..., :3].astype(np.float64) * 2 - 1
+        np.testing.assert_allclose(decoded, np.broadcast_to(expected, (2, 2, 3)), atol=2e-3)

@@ -473,3 +473,43 @@ def test_the_predictor_on_every_triple_is_the_specifications(queue):
     lines = png.paeth_filter(rows, queue=queue)
     predictor = (rows[1::2, 1:, 0].astype(np.int16) - lines[1::2, 2:]) % 256
     assert_equal(predictor, expected, what="the kernel's Paeth predictions")
+
+
+def test_animated_png_chunks_follow_the_apng_specification_and_decode_to_the_frames():
+    """The APNG (``preview --apng``) read chunk by chunk as the APNG specification lays it out,
+    without Pillow (which wrote it): the sRGB chunk every rendered picture carries (rendering
+    intent 0, docs/render.md), acTL (frames, plays), then per frame an fcTL (sequence number,
+    the whole canvas at (0, 0), delay duration/1000 s, dispose NONE = 0, blend SOURCE = 0: a frame
+    replaces the canvas) and its data (IDAT for the first frame, which is part of the animation;
+    fdAT with the next sequence number after), sequence numbers 0, 1, 2, … without a gap; each
+    frame's zlib stream unfiltered by the reference decodes to that frame."""
+    from normaltools.io.apng import encode_apng
+
+    rng = np.random.default_rng(4)
+    frames = [rng.integers(0, 256, (6, 5, 3), dtype=np.uint8) for _ in range(3)]
+    chunks = _chunks(encode_apng(frames, duration_ms=50, loop=2))
+    kinds = [kind for kind, _ in chunks]
+    assert kinds[0] == b"IHDR" and kinds[-1] == b"IEND"
+    assert struct.unpack(">IIBBBBB", chunks[0][1]) == (5, 6, 8, 2, 0, 0, 0)
+    assert (b"sRGB", b"\x00") in chunks and kinds.index(b"sRGB") < kinds.index(b"IDAT")
+    assert (b"acTL", struct.pack(">II", 3, 2)) in chunks and kinds.index(b"acTL") < kinds.index(b"IDAT")
+    sequence, decoded, data = 0, [], None
+    for kind, body in chunks:
+        if kind == b"fcTL":
+            if data is not None:
+                decoded.append(data)
+            fields = struct.unpack(">IIIIIHHBB", body)
+            assert fields[:5] == (sequence, 5, 6, 0, 0) and fields[5] * 1000 == 50 * fields[6]
+            assert fields[7:] == (0, 0), "dispose_op NONE and blend_op SOURCE"
+            sequence, data = sequence + 1, b""
+        elif kind == b"IDAT":
+            assert sequence == 1, "the default image is the first frame (its fcTL comes before IDAT)"
+            data += body
+        elif kind == b"fdAT":
+            assert struct.unpack(">I", body[:4])[0] == sequence
+            sequence, data = sequence + 1, data + body[4:]
+    decoded.append(data)
+    assert len(decoded) == 3
+    for frame, stream in zip(frames, decoded):
+        lines = np.frombuffer(zlib.decompress(stream), np.uint8).reshape(6, 1 + 5 * 3)
+        assert np.array_equal(reference.unfilter(lines, 3).reshape(6, 5, 3), frame)
