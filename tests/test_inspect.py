@@ -164,3 +164,23 @@ def test_the_convention_is_unknown_below_an_energy_ratio_of_three():
         assert finding.verdict == expected, (a, ratio)
         ratios.append(ratio)
     assert max(ratios) > 3 and any(1.5 < ratio < 3 for ratio in ratios), ratios
+
+
+@pytest.mark.parametrize("ratio, verdict", [(1.2, "tiles"), (1.7, "unknown"), (2.4, "does not tile")])
+def test_the_tiling_verdict_follows_the_seam_ratio_thresholds(ratio, verdict):
+    """docs/normalmaps.md: a seam ratio up to 1.5 tiles, from 2 does not, between is unknown. The
+    map tilts along the columns only (every row the same: the row seam is 0), angle 0 at column 0,
+    α at column 1, then up to (ratio + 1)·α at column W − 2 and back to ratio·α at W − 1: the
+    seam is a chord of ratio·α against neighbour chords of α, a ratio of
+    sin(ratio·α/2)/sin(α/2) in closed form."""
+    from normaltools import encode_normals
+
+    alpha, width = 0.05, 24
+    angles = np.concatenate([[0.0], np.linspace(alpha, (ratio + 1) * alpha, width - 2), [ratio * alpha]])
+    row = np.stack([np.sin(angles), np.zeros(width), np.cos(angles)], axis=-1)
+    image = encode_normals(np.tile(row, (16, 1, 1)).astype(np.float32), bits=16, backend="numpy")
+    finding = inspect_normal_map(image, backend="numpy").tiling
+    exact = np.sin(ratio * alpha / 2) / np.sin(alpha / 2)
+    assert finding.figures["seam_ratio_columns"] == pytest.approx(exact, rel=2e-3)
+    assert finding.figures["seam_ratio_rows"] == 1.0
+    assert finding.verdict == verdict
