@@ -150,6 +150,18 @@ def test_bc1_decoder_reads_both_modes_as_openimageio_does(tmp_path):
     assert np.allclose(middle[:, :, :3], expected[:, None, :]) and (middle[:, :, 3] == 1).all()
 
 
+def test_a_short_bc1_colour_keeps_its_direction():
+    """A BC1 colour near grey decodes to a short vector, 2·rgb − 1 of length about 0.1: it still
+    has a direction, the one a shader's normalize() gives it; only a (near) zero vector (below
+    0.01, the codec's rule) is the flat normal."""
+    colour = (17 << 11) | (32 << 5) | 16  # rgb = (17/31, 32/63, 16/31)
+    block = np.array([[[colour & 0xFF, colour >> 8, colour & 0xFF, colour >> 8, 0, 0, 0, 0]]], np.uint8)
+    vector = 2 * np.array([17 / 31, 32 / 63, 16 / 31]) - 1
+    assert 0.05 < np.linalg.norm(vector) < 0.2
+    decoded = decode_blocks(block, format="bc1", height=4, width=4)
+    np.testing.assert_allclose(decoded, np.broadcast_to(vector / np.linalg.norm(vector), (4, 4, 3)), atol=1e-6)
+
+
 def test_bc4_palettes_follow_the_d3d_rule():
     # r0 > r1: six exact interpolants; r0 <= r1: four, then the lowest and highest values.
     from normaltools.reference.blocks import bc4
