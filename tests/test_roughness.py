@@ -108,3 +108,18 @@ def test_filament_rule_matches_roughness_prefilter(tmp_path, degrees, alpha):
         theirs = _read_r32_dds(tmp_path / f"r_{k}.dds")
         assert np.allclose(theirs, ours[k].ravel()[0], atol=2e-5), (k, theirs[:3], ours[k].ravel()[0])
         assert vmf[k].ravel()[0] > theirs[0]  # the vMF rule adds four times the variance (uncapped)
+
+
+def test_filament_rule_in_closed_form_without_the_tool():
+    """The Filament rule as measured from libfilament-tools' roughness-prefilter (the module
+    docstring; the comparison with the tool itself runs only where it is installed): α'² =
+    α² + min(1/(2κ), 0.04), κ = (3r − r³)/(1 − r²), on both sides of the cap (1/(2κ) = 0.04 at
+    r ≈ 0.917) and at r = 0 (κ = 0: the cap)."""
+    r = np.array([1.0, 0.999, 0.99, 0.98, 0.95, 0.9, 0.5, 0.0])
+    kappa = (3 * r - r**3) / np.where(r < 1, 1 - r**2, 1.0)
+    added = np.where(r < 1, np.minimum(1 / (2 * np.where(kappa > 0, kappa, 1.0)), 0.04), 0.0)
+    added = np.where(r == 0, 0.04, added)
+    for alpha in (0.0, 0.3):
+        expected = np.sqrt(alpha**2 + added)
+        np.testing.assert_allclose(spread_roughness(r, alpha, rule="filament"), expected, rtol=1e-12, atol=1e-15)
+    assert (added[:5] < 0.04).all() and (added[5:] == 0.04).all()
