@@ -199,3 +199,15 @@ def test_a_tiled_conversion_on_a_scheduler_warns_too(files, capsys, monkeypatch)
     lines = [line for line in _stderr_lines(capsys) if "albedo.tif" in line]
     assert len(lines) == 1 and "looks like a colour image" in lines[0] and lines[0].endswith("refused (strict)")
     assert not (files / "out.tif").exists()
+
+
+def test_a_batch_on_a_scheduler_refuses_the_wrong_kind_per_file(files, capfd, monkeypatch):
+    """A batch on --scheduler converts each file whole in a worker, through the same check: with
+    --strict the colour image is refused (its line comes back to the client), the height map
+    converts."""
+    monkeypatch.chdir(files)
+    arguments = ["height2normal", "albedo.png", "height.png", "--out-dir", "out", "-q", "--strict"]
+    assert main([*arguments, "--scheduler", "local:1"]) == 1
+    err = capfd.readouterr().err
+    assert "albedo.png: looks like a colour image, not a grey height map; refused (strict)" in err
+    assert sorted(path.name for path in (files / "out").iterdir()) == ["height_normal.png"]
