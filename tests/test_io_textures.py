@@ -550,3 +550,13 @@ def test_nan_and_infinite_half_texels_are_refused_naming_the_file(tmp_path, exte
     (tmp_path / f"bad{extension}").write_bytes(bytes(data))
     with pytest.raises(ImageFileError, match=r"bad\.\w+: level 0 of the rgba16f texture holds NaN or infinite"):
         read_texture(tmp_path / f"bad{extension}")
+
+
+@pytest.mark.parametrize("suffix", [".dds", ".ktx2"])
+def test_a_cube_maps_pixel_limit_counts_its_six_faces(tmp_path, suffix):
+    """``max_pixels`` bounds the level-0 texels of all faces (read_texture's docstring): a cube
+    of 8×8 faces holds 384 of them, so 383 is refused from the header and 384 reads."""
+    path = write_texture(tmp_path / f"c{suffix}", _cube("bc5", 8))
+    with pytest.raises(ImageFileError, match="6 faces"):
+        read_texture(path, max_pixels=6 * 64 - 1)
+    assert read_texture(path, max_pixels=6 * 64).cube
