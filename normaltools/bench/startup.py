@@ -21,8 +21,13 @@ The children run with ``PYTHONDONTWRITEBYTECODE`` removed from their environment
 package has its bytecode compiled at install time, and a checkout that may not write it would be
 timed recompiling every module.
 
-Options (``Session.options``): ``repeat`` (interleaved rounds, default 7, 3 with --quick) and
-``cold`` (1: also time the cold runs, default; 0 skips them).
+The same ``convert`` of a large map (``large``², default 4096, 1024 with --quick) as a process
+against ``nvcompress -bc5 -normal -nomips`` on the same PNG, and the library's part of it
+(``read_image``, ``decode_normals``, ``write_normal_texture``) in process, in rounds of their own.
+
+Options (``Session.options``): ``repeat`` (interleaved rounds, default 7, 3 with --quick),
+``cold`` (1: also time the cold runs, default; 0 skips them), ``large`` (0 skips the large map)
+and ``large_repeat`` (default 3, 2 with --quick).
 """
 
 from __future__ import annotations
@@ -47,7 +52,7 @@ HEIGHT = "height2normal brick.png (256², 16-bit)"
 CONVERT = "convert n.png n.dds --format bc5 (512²)"
 PYTHON = "python -c pass"
 IMPORTS = "python -c 'import numpy, pyopencl, OpenImageIO'"
-NVCOMPRESS = "nvcompress -bc5 -normal n.png (peer, 512²)"
+NVCOMPRESS = "nvcompress -bc5 -normal -nomips n.png (peer, 512²)"
 
 
 def brick_sample(folder: Path) -> Path:
@@ -91,6 +96,44 @@ def _in_process(argv):
     return run
 
 
+def _large_map(session, result, folder, size, repeats, script, env, nvcompress) -> dict:
+    """``convert --format bc5`` of a size² map as a process, nvcompress on it, and the library's
+    steps in process (one interleaved group); returns the medians and ratios."""
+    from scipy.ndimage import gaussian_filter
+
+    import normaltools as nt
+
+    rng = np.random.default_rng(6)
+    heights = gaussian_filter(rng.random((size, size)), 3, mode="wrap")
+    source = nt.write_image(folder / "large.png", nt.height_to_normal_map(heights / np.ptp(heights), strength=8.0))
+    process = f"convert large.png --format bc5 ({size}²): process"
+    library = f"read_image + decode_normals + write_normal_texture bc5 ({size}², library, in process)"
+    peer = f"nvcompress -bc5 -normal -nomips large.png (peer, {size}²)"
+    contenders = {
+        process: _process(
+            [*script, "convert", str(source), str(folder / "large.dds"), "--format", "bc5", "-q", "--overwrite"], env
+        )
+    }
+
+    def in_process():
+        normals = nt.decode_normals(nt.read_image(source))
+        nt.write_normal_texture(folder / "lib.dds", normals, format="bc5", overwrite=True)
+
+    contenders[library] = in_process
+    if nvcompress:
+        contenders[peer] = _process(
+            [nvcompress, "-silent", "-nomips", "-bc5", "-normal", str(source), str(folder / "nvl.dds")], env
+        )
+    seconds = harness.interleaved(contenders, repeats=repeats, warmup=1, step=session.tick)
+    result.add_timings(seconds, work=size * size / 1e6, unit="Mpx")
+    figures = {"size": size, "process_s": result.timings[process].median, "library_s": result.timings[library].median}
+    if nvcompress:
+        figures["nvcompress_s"] = result.timings[peer].median
+        for name in (process, library):
+            result.headline_ratio(f"{name} / nvcompress's time", result.timings[name].median / figures["nvcompress_s"])
+    return figures
+
+
 def run(session) -> harness.Result:
     import normaltools as nt
 
@@ -121,7 +164,7 @@ def run(session) -> harness.Result:
         nvcompress = shutil.which("nvcompress")
         if nvcompress:
             contenders[NVCOMPRESS] = _process(
-                [nvcompress, "-silent", "-bc5", "-normal", str(normals), str(folder / "nv.dds")], env
+                [nvcompress, "-silent", "-nomips", "-bc5", "-normal", str(normals), str(folder / "nv.dds")], env
             )
         else:
             result.skipped[NVCOMPRESS] = "nvcompress not found (Debian's libnvtt-bin)"
@@ -149,6 +192,10 @@ def run(session) -> harness.Result:
                 f"{CONVERT} process / nvcompress's",
                 result.timings[f"{CONVERT}: process"].median / result.timings[NVCOMPRESS].median,
             )
+        large = int(session.options.get("large", session.pick(1024, 4096)))
+        if large:
+            large_repeats = int(session.options.get("large_repeat", session.pick(2, 3)))
+            startup["large"] = _large_map(session, result, folder, large, large_repeats, script, env, nvcompress)
         result.figures["startup"] = startup
         result.figures["load_average"] = {"before": load_before, "after": os.getloadavg()[0]}
         result.figures["bytecode_written"] = True
