@@ -91,6 +91,14 @@ def test_gltf_embeds_an_encoded_array_as_png(tmp_path, torus, rng):
     assert_equal(read_image(png), pixels)
 
 
+@pytest.mark.parametrize(("dtype", "channels"), [(np.uint8, 3), (np.uint16, 4)])
+def test_an_embedded_array_is_the_png_file_write_image_writes(tmp_path, torus, rng, dtype, channels):
+    """The PNG is encoded in memory, by the same writer and settings as a ``.png`` file."""
+    pixels = rng.integers(0, np.iinfo(dtype).max + 1, (37, 61, channels)).astype(dtype)
+    contents = mesh_io.read_mesh(mesh_io.write_mesh(tmp_path / "t.glb", torus, normal_texture=pixels))
+    assert contents.normal_texture == write_image(tmp_path / "n.png", pixels).read_bytes()
+
+
 def test_obj_round_trip(tmp_path, torus):
     contents = mesh_io.read_mesh(mesh_io.write_mesh(tmp_path / "torus.obj", torus))
     assert_same_mesh(contents.mesh, torus, tangents=False)
@@ -145,7 +153,8 @@ def test_a_failing_write_keeps_the_old_file(tmp_path, torus, monkeypatch):
         staged.write(b"partial")
         raise OSError(28, "disk full")
 
-    monkeypatch.setattr(mesh_io, "_write_obj", fail)
+    obj_format = mesh_io.MESH_FILE_FORMATS[".obj"]
+    monkeypatch.setitem(mesh_io.MESH_FILE_FORMATS, ".obj", obj_format._replace(write=fail))
     with pytest.raises(ImageFileError, match=r"t\.obj: writing failed \(.*disk full.*\)"):
         mesh_io.write_mesh(path, torus)
     assert path.read_bytes() == before

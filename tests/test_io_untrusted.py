@@ -27,6 +27,7 @@ from normaltools import height_to_normal_map
 from normaltools.cli.main import main
 from normaltools.errors import ImageFileError, InvalidDataError, UsageError
 from normaltools.io import cubemap as cube_files
+from normaltools.io import gltf as gltf_io
 from normaltools.io import mesh as mesh_io
 from normaltools.io import read_image, read_ktx_cubemap, read_mesh, write_image
 from normaltools.native import captured_native_stderr, oiio_error
@@ -364,7 +365,7 @@ def test_a_link_swapped_in_after_the_check_is_refused(tmp_path, small_torus, mon
             Path(name).symlink_to(secret)
         return open(name, *args, **kwargs)
 
-    monkeypatch.setattr(mesh_io, "open", swapping_open, raising=False)
+    monkeypatch.setattr(gltf_io, "open", swapping_open, raising=False)  # the glTF reader's open
     with pytest.raises(ImageFileError, match="changed to a file outside the glTF's folder"):
         read_mesh(gltf)
 

@@ -1,0 +1,488 @@
+"""glTF 2.0 meshes (``.glb``, ``.gltf``): the writer (the document from pygltflib, the buffer
+streamed view by view) and the reader of untrusted files (a checked walk of the JSON).
+
+What a file holds: POSITION, NORMAL, TANGENT (vec4, w = handedness, glTF's
+``bitangent = cross(normal, tangent.xyz) · w``, the convention used here), TEXCOORD_0 and, when
+given, the normal map as the material's ``normalTexture`` (PNG or JPEG bytes embedded). glTF puts
+the uv origin at the image's top-left, so TEXCOORD_0 = (u, 1 − v) of our v-up uv; the tangent
+frame is unchanged (glTF's normal textures are green-up, +Y = towards the image top). ``.glb``
+holds everything in one binary file; ``.gltf`` is JSON with the buffer embedded as a base64 data
+URI, so it is one self-contained file too. Floats are float32, indices 32-bit unsigned.
+
+A normal texture given as an array is encoded to PNG in memory by the package's PNG writer
+(``normaltools.io.png``, the bytes ``write_image`` would write to a ``.png``). Reading, a
+``.gltf`` refers to no file outside its folder (``EXTERNAL_URI_POLICY``). ``normaltools.io.mesh``
+chooses this module by extension and checks the arrays on either side.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import struct
+import urllib.parse
+from pathlib import Path
+from typing import TypeVar, overload
+
+import numpy as np
+
+from ..errors import ImageFileError, InvalidDataError, UsageError
+from ..frames import Mesh
+from .images import read_image
+from .mesh_arrays import MeshFile, row_blocks
+from .png import png_chunks
+
+__all__ = [
+    "TEXTURE_MIME_TYPES",
+    "EXTERNAL_URI_POLICY",
+    "normal_texture_bytes",
+    "write_gltf",
+    "read_gltf",
+    "gltf_json",
+]
+
+#: What a normal texture file may be in glTF.
+TEXTURE_MIME_TYPES = {".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image/jpeg"}
+
+_FLOAT, _UNSIGNED_INT = 5126, 5125
+_ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
+_REPEAT, _LINEAR, _LINEAR_MIPMAP_LINEAR = 10497, 9729, 9987
+_COMPONENT_DTYPES = {5126: np.float32, 5125: np.uint32, 5123: np.uint16, 5121: np.uint8}
+_TYPE_WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}
+
+
+def normal_texture_bytes(normal_texture, *, max_pixels=None) -> tuple[bytes, str, tuple]:
+    """The bytes to embed of a normal texture given as a PNG/JPEG path or a uint8/uint16 array.
+
+    A file is decoded first (``read_image``): what is not a whole PNG or JPEG image is refused,
+    and the MIME type comes from the bytes' signature, not from the name. An array is encoded to
+    PNG in memory, by the writer and with the settings ``write_image`` uses for a ``.png``
+    (``normaltools.io.png``, zlib level ``DEFAULT_LEVEL``, Paeth filter), so the bytes are those
+    of the file it would write.
+
+    Parameters
+    ----------
+    normal_texture : str, os.PathLike or (H, W, 3 or 4) uint8 or uint16 ndarray
+    max_pixels : int, optional
+        The largest texture file accepted (``read_image``'s limit).
+
+    Returns
+    -------
+    tuple of (bytes, str, tuple of Path)
+        The bytes, their MIME type, and the file read (none for an array): an input the mesh
+        must not overwrite.
+    """
+    if isinstance(normal_texture, (str, os.PathLike)):
+        path = Path(os.fsdecode(os.fspath(normal_texture)))
+        if path.suffix.lower() not in TEXTURE_MIME_TYPES:
+            raise UsageError(f"{path}: glTF normal textures must be PNG or JPEG files")
+        try:
+            data = path.read_bytes()
+        except OSError as error:
+            raise ImageFileError(f"{path}: cannot read the normal texture ({error.strerror})") from None
+        mime = _image_mime(data)
+        if mime is None:
+            raise ImageFileError(f"{path}: not a PNG or JPEG image (its bytes start with {data[:8]!r})")
+        read_image(path, max_pixels=max_pixels)  # the whole image decodes, or this raises
+        return data, mime, (path,)
+    pixels = np.asarray(normal_texture)
+    if pixels.dtype not in (np.uint8, np.uint16) or pixels.ndim != 3 or pixels.shape[2] not in (3, 4):
+        raise UsageError(
+            "a normal texture array must be an encoded (H, W, 3 or 4) uint8 or uint16 image "
+            f"(see encode_normals), not {pixels.dtype} {pixels.shape}"
+        )
+    return b"".join(png_chunks(pixels)), "image/png", ()
+
+
+def write_gltf(staged, arrays, texture=None, *, binary: bool) -> None:
+    """Write the checked mesh arrays as glTF into a staged file: the document from pygltflib,
+    the buffer streamed view by view (GLB: as its BIN chunk; .gltf: base64-encoded into the data
+    URI of the JSON text).
+
+    Parameters
+    ----------
+    staged : normaltools.io.publish.StagedFile
+        Where the bytes go (``write``).
+    arrays : dict of str to ndarray or None
+        ``positions``, ``indices`` and ``normals``, ``tangents``, ``uv`` (or None), as
+        ``write_mesh`` checked them.
+    texture : tuple, optional
+        ``normal_texture_bytes``'s (bytes, MIME type, inputs): embedded as the material's
+        ``normalTexture``.
+    binary : bool
+        GLB (True) or JSON ``.gltf`` (False).
+    """
+    import pygltflib as gltf
+
+    document = gltf.GLTF2(asset=gltf.Asset(generator="normaltools", version="2.0"))
+    views = []  # (byteOffset, byteLength, function yielding the view's bytes in blocks)
+    blob_length = 0
+
+    def add_view(length: int, blocks, target_kind=None) -> int:
+        nonlocal blob_length
+        offset = -(-blob_length // 4) * 4
+        document.bufferViews.append(gltf.BufferView(buffer=0, byteOffset=offset, byteLength=length, target=target_kind))
+        views.append((offset, length, blocks))
+        blob_length = offset + length
+        return len(document.bufferViews) - 1
+
+    def add_accessor(values, kind, component, target_kind, *, convert=None, bounds=False) -> int:
+        dtype = np.dtype("<u4" if component == _UNSIGNED_INT else "<f4")
+        count = values.size // _TYPE_WIDTHS[kind]
+
+        def blocks():
+            for block in row_blocks(values):
+                block = block if convert is None else convert(block)
+                yield np.ascontiguousarray(block, dtype=dtype)
+
+        view = add_view(values.size * dtype.itemsize, blocks, target_kind)
+        accessor = gltf.Accessor(bufferView=view, componentType=component, count=count, type=kind)
+        if bounds:
+            accessor.min = values.min(axis=0).tolist()
+            accessor.max = values.max(axis=0).tolist()
+        document.accessors.append(accessor)
+        return len(document.accessors) - 1
+
+    def flip_v(block):  # glTF: origin at the image's top-left
+        block = block.copy()
+        block[:, 1] = 1 - block[:, 1]
+        return block
+
+    attributes = gltf.Attributes(POSITION=add_accessor(arrays["positions"], "VEC3", _FLOAT, _ARRAY_BUFFER, bounds=True))
+    if arrays["normals"] is not None:
+        attributes.NORMAL = add_accessor(arrays["normals"], "VEC3", _FLOAT, _ARRAY_BUFFER)
+    if arrays["tangents"] is not None:
+        attributes.TANGENT = add_accessor(arrays["tangents"], "VEC4", _FLOAT, _ARRAY_BUFFER)
+    if arrays["uv"] is not None:
+        attributes.TEXCOORD_0 = add_accessor(arrays["uv"], "VEC2", _FLOAT, _ARRAY_BUFFER, convert=flip_v)
+    indices = add_accessor(arrays["indices"], "SCALAR", _UNSIGNED_INT, _ELEMENT_ARRAY_BUFFER)
+
+    material = gltf.Material(
+        name="normaltools",
+        pbrMetallicRoughness=gltf.PbrMetallicRoughness(metallicFactor=0.0, roughnessFactor=0.5),
+    )
+    if texture is not None:
+        data, mime, _ = texture
+        document.images.append(gltf.Image(bufferView=add_view(len(data), lambda: iter((data,))), mimeType=mime))
+        document.samplers.append(
+            gltf.Sampler(magFilter=_LINEAR, minFilter=_LINEAR_MIPMAP_LINEAR, wrapS=_REPEAT, wrapT=_REPEAT)
+        )
+        document.textures.append(gltf.Texture(sampler=0, source=0))
+        material.normalTexture = gltf.NormalMaterialTexture(index=0, scale=1.0)
+    document.materials.append(material)
+    document.meshes.append(
+        gltf.Mesh(primitives=[gltf.Primitive(attributes=attributes, indices=indices, material=0, mode=4)])
+    )
+    document.nodes.append(gltf.Node(mesh=0, name="torus"))
+    document.scenes.append(gltf.Scene(nodes=[0]))
+    document.scene = 0
+    blob_length = -(-blob_length // 4) * 4
+
+    def blob():
+        position = 0
+        for offset, length, blocks in views:
+            if offset > position:
+                yield bytes(offset - position)
+            yield from blocks()
+            position = offset + length
+        if blob_length > position:
+            yield bytes(blob_length - position)
+
+    if binary:
+        document.buffers.append(gltf.Buffer(byteLength=blob_length))
+        # pygltflib types indent as str; json.dumps takes None (no newlines)
+        text = document.gltf_to_json(separators=(",", ":"), indent=None).encode("utf-8")  # pyright: ignore[reportArgumentType]
+        text += b" " * (-len(text) % 4)
+        staged.write(struct.pack("<4sII", b"glTF", 2, 12 + 8 + len(text) + 8 + blob_length))
+        staged.write(struct.pack("<I4s", len(text), b"JSON") + text)
+        staged.write(struct.pack("<I4s", blob_length, b"BIN\x00"))
+        for block in blob():
+            staged.write(block)
+    else:
+        marker = "normaltools-buffer-data"
+        document.buffers.append(
+            gltf.Buffer(byteLength=blob_length, uri="data:application/octet-stream;base64," + marker)
+        )
+        before, after = document.gltf_to_json().split(marker)
+        staged.write(before.encode("utf-8"))
+        pending = b""
+        for block in blob():
+            pending += memoryview(block).cast("B").tobytes()
+            whole = len(pending) - len(pending) % 3
+            staged.write(base64.b64encode(pending[:whole]))
+            pending = pending[whole:]
+        staged.write(base64.b64encode(pending) + after.encode("utf-8"))
+
+
+#: How a ``.gltf`` may refer to other files: data URIs, and relative references that resolve
+#: (symbolic links included) inside the folder of the ``.gltf``. Anything else (absolute paths,
+#: ``../``, other schemes) is refused, so that reading an untrusted glTF reads no other file.
+EXTERNAL_URI_POLICY = "data URIs and relative paths inside the glTF file's folder"
+
+_GLB_MAGIC, _GLB_JSON, _GLB_BIN = b"glTF", 0x4E4F534A, 0x004E4942
+#: Accessor types and component types each attribute may have here.
+_ATTRIBUTE_LAYOUT = {"POSITION": "VEC3", "NORMAL": "VEC3", "TANGENT": "VEC4", "TEXCOORD_0": "VEC2"}
+_INDEX_COMPONENTS = (5121, 5123, 5125)
+_TRIANGLES = 4
+
+
+def read_gltf(path: Path) -> MeshFile:
+    """The first triangle primitive of a ``.glb`` or ``.gltf`` file and its normal texture, the
+    JSON walked with every field checked (pygltflib writes; reading untrusted files needs the
+    checks more than an object model, so the JSON is read directly). ``read_mesh`` then checks
+    the arrays.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+
+    Returns
+    -------
+    MeshFile
+        The mesh (uv with v up) and the normal texture's bytes and MIME type, or None.
+    """
+    data = path.read_bytes()
+    binary_chunk = None
+    if data[:4] == _GLB_MAGIC:
+        document, binary_chunk = _glb_chunks(data)
+    else:
+        document = json.loads(data.decode("utf-8"))
+    if not isinstance(document, dict):
+        raise InvalidDataError("the glTF JSON is not an object")
+    version = _get(document, "asset", dict, "the document").get("version")
+    if not isinstance(version, str) or not version.startswith("2."):
+        raise InvalidDataError(f"not glTF 2 (asset.version {version!r})")
+    buffers = [
+        _buffer_bytes(path, buffer, index, binary_chunk) for index, buffer in enumerate(_list(document, "buffers"))
+    ]
+    views = _list(document, "bufferViews")
+    accessors = _list(document, "accessors")
+
+    def view_bytes(index) -> tuple[memoryview, int | None]:
+        view = _item(views, index, "bufferView")
+        buffer = _item(buffers, _get(view, "buffer", int, "a bufferView"), "buffer")
+        offset = _get(view, "byteOffset", int, "a bufferView", default=0)
+        length = _get(view, "byteLength", int, "a bufferView")
+        stride = _get(view, "byteStride", int, "a bufferView", default=None)
+        if offset < 0 or length < 0 or offset + length > len(buffer):
+            raise InvalidDataError(
+                f"bufferView {index} ({offset} + {length} bytes) is outside its buffer of {len(buffer)} bytes"
+            )
+        if stride is not None and not (4 <= stride <= 252 and stride % 4 == 0):
+            raise InvalidDataError(f"bufferView {index}: byteStride {stride} is not a multiple of 4 in 4..252")
+        return buffer[offset : offset + length], stride
+
+    def accessor_values(index, name, kind, components):
+        accessor = _item(accessors, index, "accessor")
+        what = f"accessor {index} ({name})"
+        if "sparse" in accessor:
+            raise InvalidDataError(f"{what}: sparse accessors are not supported")
+        component = _get(accessor, "componentType", int, what)
+        if component not in components:
+            raise InvalidDataError(f"{what}: componentType {component} is not one of {components}")
+        if accessor.get("type") != kind:
+            raise InvalidDataError(f"{what}: type {accessor.get('type')!r}, expected {kind!r}")
+        count = _get(accessor, "count", int, what)
+        if count < 0:
+            raise InvalidDataError(f"{what}: count {count} is negative")
+        data, stride = view_bytes(_get(accessor, "bufferView", int, what))
+        offset = _get(accessor, "byteOffset", int, what, default=0)
+        dtype = np.dtype(_COMPONENT_DTYPES[component]).newbyteorder("<")
+        width = _TYPE_WIDTHS[kind]
+        element = dtype.itemsize * width
+        stride = element if stride is None else stride
+        if offset < 0 or offset % dtype.itemsize or stride < element:
+            raise InvalidDataError(
+                f"{what}: byteOffset {offset} / byteStride {stride} do not fit "
+                f"{kind} of {dtype.itemsize}-byte components"
+            )
+        needed = offset + (stride * (count - 1) + element if count else 0)
+        if needed > len(data):
+            raise InvalidDataError(f"{what}: {count} elements need {needed} bytes of a {len(data)}-byte bufferView")
+        values = np.ndarray((count, width), dtype=dtype, buffer=data, offset=offset, strides=(stride, dtype.itemsize))
+        return values.astype(dtype.newbyteorder("="))
+
+    meshes = _list(document, "meshes")
+    if not meshes:
+        raise InvalidDataError("the glTF has no mesh")
+    primitives = _get(_item(meshes, 0, "mesh"), "primitives", list, "mesh 0")
+    primitive = _item(primitives, 0, "primitive")
+    if _get(primitive, "mode", int, "primitive 0", default=_TRIANGLES) != _TRIANGLES:
+        raise InvalidDataError("only triangle primitives (mode 4) are supported")
+    attributes = _get(primitive, "attributes", dict, "primitive 0")
+    if "POSITION" not in attributes:
+        raise InvalidDataError("the primitive has no POSITION")
+    arrays = {}
+    for name, kind in _ATTRIBUTE_LAYOUT.items():
+        if name in attributes:
+            arrays[name] = accessor_values(_get(attributes, name, int, "attributes"), name, kind, (_FLOAT,))
+    if "indices" in primitive:
+        indices = accessor_values(
+            _get(primitive, "indices", int, "primitive 0"), "indices", "SCALAR", _INDEX_COMPONENTS
+        ).ravel()
+    else:  # non-indexed triangles: vertices 0, 1, 2, 3, ...
+        indices = np.arange(len(arrays["POSITION"]), dtype=np.int64)
+    if len(indices) % 3:
+        raise InvalidDataError(f"{len(indices)} indices are not whole triangles")
+    if len(indices) and int(indices.max()) >= len(arrays["POSITION"]):
+        raise InvalidDataError(
+            f"index {int(indices.max())} refers to a vertex that does not exist ({len(arrays['POSITION'])} vertices)"
+        )
+    uv = arrays.get("TEXCOORD_0")
+    if uv is not None:
+        uv = uv.copy()
+        uv[:, 1] = 1 - uv[:, 1]
+    mesh = Mesh(
+        positions=arrays["POSITION"],
+        indices=indices.reshape(-1, 3).astype(np.int32),
+        normals=arrays.get("NORMAL"),
+        tangents=arrays.get("TANGENT"),
+        uv=uv,
+    )
+    texture = mime = None
+    material_index = _get(primitive, "material", int, "primitive 0", default=None)
+    if material_index is not None:
+        material = _item(_list(document, "materials"), material_index, "material")
+        normal_texture = _get(material, "normalTexture", dict, "material", default=None)
+        if normal_texture is not None:
+            texture_info = _item(
+                _list(document, "textures"), _get(normal_texture, "index", int, "normalTexture"), "texture"
+            )
+            image = _item(_list(document, "images"), _get(texture_info, "source", int, "texture"), "image")
+            if "bufferView" in image:
+                texture = bytes(view_bytes(_get(image, "bufferView", int, "image"))[0])
+            else:
+                texture = _uri_bytes(path, _get(image, "uri", str, "image"), "image")
+            mime = _image_mime(texture)
+            if mime is None:
+                raise InvalidDataError("the normal texture is neither PNG nor JPEG")
+    return MeshFile(mesh, texture, mime)
+
+
+def _glb_chunks(data: bytes):
+    """The JSON document and the BIN chunk (or None) of a GLB container, checked."""
+    if len(data) < 20:
+        raise InvalidDataError("truncated GLB header")
+    _, version, length = struct.unpack_from("<4sII", data, 0)
+    if version != 2:
+        raise InvalidDataError(f"GLB version {version}, not 2")
+    if length > len(data) or length < 20:
+        raise InvalidDataError(f"the GLB header says {length} bytes, the file has {len(data)}")
+    json_length, json_type = struct.unpack_from("<II", data, 12)
+    if json_type != _GLB_JSON or 20 + json_length > length:
+        raise InvalidDataError("the first GLB chunk is not a complete JSON chunk")
+    document = json.loads(data[20 : 20 + json_length].decode("utf-8"))
+    offset = 20 + json_length + (-json_length % 4)
+    binary = None
+    if offset + 8 <= length:
+        binary_length, binary_type = struct.unpack_from("<II", data, offset)
+        if binary_type == _GLB_BIN:
+            if offset + 8 + binary_length > length:
+                raise InvalidDataError("the GLB binary chunk is truncated")
+            binary = memoryview(data)[offset + 8 : offset + 8 + binary_length]
+    return document, binary
+
+
+def _buffer_bytes(path: Path, buffer, index: int, binary_chunk) -> memoryview:
+    if not isinstance(buffer, dict):
+        raise InvalidDataError(f"buffer {index} is not an object")
+    length = _get(buffer, "byteLength", int, f"buffer {index}")
+    if "uri" in buffer:
+        data = memoryview(
+            _uri_bytes(path, _get(buffer, "uri", str, f"buffer {index}"), f"buffer {index}", limit=length)
+        )
+    elif index == 0 and binary_chunk is not None:
+        data = binary_chunk
+    else:
+        raise InvalidDataError(f"buffer {index} has no uri and there is no GLB binary chunk")
+    if length < 0 or len(data) < length:
+        raise InvalidDataError(f"buffer {index} has {len(data)} bytes, fewer than its byteLength {length}")
+    return data[:length]
+
+
+def _uri_bytes(path: Path, uri: str, what: str, *, limit=None) -> bytes:
+    """The bytes a glTF URI refers to, under ``EXTERNAL_URI_POLICY``."""
+    if uri.startswith("data:"):
+        header, comma, payload = uri.partition(",")
+        if not comma or not header.endswith(";base64"):
+            raise InvalidDataError(f"{what}: only base64 data URIs are supported")
+        return base64.b64decode(payload, validate=True)
+    parsed = urllib.parse.urlsplit(uri)
+    relative = urllib.parse.unquote(parsed.path)
+    folder = path.resolve().parent
+    if parsed.scheme or parsed.netloc or not relative or os.path.isabs(relative) or "\0" in relative:
+        raise ImageFileError(f"{path}: {what} refers to {uri!r}; only {EXTERNAL_URI_POLICY} are read")
+    target = (folder / relative).resolve()
+    if not target.is_relative_to(folder) or target == folder:
+        raise ImageFileError(
+            f"{path}: {what} refers to {uri!r}, outside the glTF's folder; only {EXTERNAL_URI_POLICY} are read"
+        )
+    if not target.is_file():
+        raise ImageFileError(f"{path}: {what} refers to {uri!r}, which is not a file there")
+    with open(target, "rb") as stream:
+        # What was opened, checked again (Linux): a link swapped in since the check is refused.
+        try:
+            opened = Path(os.readlink(f"/proc/self/fd/{stream.fileno()}"))
+        except OSError:  # no /proc: the check above stands alone
+            opened = target
+        if not opened.is_relative_to(folder):
+            raise ImageFileError(f"{path}: {what} {uri!r} changed to a file outside the glTF's folder")
+        return stream.read() if limit is None else stream.read(max(limit, 0))
+
+
+def _image_mime(data: bytes) -> str | None:
+    """The MIME type from an image's signature: PNG or JPEG, else None."""
+    if data.startswith(b"\x89PNG\r\n\x1a\n"):
+        return "image/png"
+    if data.startswith(b"\xff\xd8\xff"):
+        return "image/jpeg"
+    return None
+
+
+def _list(document: dict, key: str) -> list:
+    value = document.get(key, [])
+    if not isinstance(value, list):
+        raise InvalidDataError(f"glTF {key} is not an array")
+    return value
+
+
+_T = TypeVar("_T")
+_D = TypeVar("_D")
+
+
+def _item(items: list[_T], index, what: str) -> _T:
+    if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < len(items):
+        raise InvalidDataError(f"{what} {index!r} does not exist ({len(items)} in the file)")
+    item = items[index]
+    if not isinstance(item, (dict, memoryview)):
+        raise InvalidDataError(f"{what} {index} is not an object")
+    return item
+
+
+_MISSING = object()
+
+
+@overload
+def _get(obj: dict, key: str, kind: type[_T], what: str) -> _T: ...
+@overload
+def _get(obj: dict, key: str, kind: type[_T], what: str, default: _D) -> _T | _D: ...
+def _get(obj: dict, key: str, kind, what: str, default=_MISSING):
+    """``obj[key]`` if it is a ``kind`` (bool is no int here), else ``default`` when absent."""
+    if key not in obj:
+        if default is _MISSING:
+            raise InvalidDataError(f"{what} has no {key}")
+        return default
+    value = obj[key]
+    if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
+        raise InvalidDataError(f"{what}: {key} is {type(value).__name__}, not {kind.__name__}")
+    return value
+
+
+def gltf_json(path) -> dict:
+    """The JSON part of a ``.gltf`` or ``.glb`` file, for inspection."""
+    data = Path(path).read_bytes()
+    if data[:4] == b"glTF":
+        length = struct.unpack_from("<I", data, 12)[0]
+        return json.loads(data[20 : 20 + length])
+    return json.loads(data)
