@@ -1,14 +1,19 @@
-"""Shared fixtures: one command queue per OpenCL device, seeded random generators.
+"""Shared fixtures: one command queue per OpenCL device, the backends under test, seeded random
+generators.
 
-Every test that takes the ``queue`` fixture (or ``compute``, ``session_queue``) is parametrized
-over the OpenCL devices found (ids are the platform's first word and the device's name). The
-device used when none is named (``runtime.default_device()``: PoCL where its compiler builds, else Intel's)
-runs all of them; every other device (Intel's CPU runtime, a dependency on Linux x86-64; a GPU) runs
-only the kernel-vs-reference tests, the modules marked ``kernels`` (``pytestmark``), which compare
-each kernel with its NumPy reference and closed forms: what a second implementation can get
-wrong. The rest (the CLI, streaming, dask, the runtime's caches) exercise host code that is the
-same on every device and would double the suite's time. ``NORMALTOOLS_TEST_DEVICES=all`` runs
-every test on every device.
+Every test that takes the ``queue`` fixture (or ``session_queue``) is parametrized over the OpenCL
+devices found (ids are the platform's first word and the device's name). A test that holds for
+either backend takes the ``backend`` fixture instead: a ``Backend`` whose ``options`` are the
+library's keyword arguments, ``{"backend": "numpy"}`` once (no device needed) and
+``{"queue": queue}`` on every device (ids ``numpy`` and ``opencl-<device>``).
+
+The device used when none is named (``runtime.default_device()``: PoCL where its compiler builds,
+else Intel's) runs all of them; every other device (Intel's CPU runtime, a dependency on Linux
+x86-64; a GPU) runs only the OpenCL cases of the kernel-vs-reference tests, the modules marked
+``kernels`` (``pytestmark``), which compare each kernel with its NumPy reference and closed forms:
+what a second implementation can get wrong. The rest (the CLI, streaming, dask, the runtime's
+caches) exercise host code that is the same on every device and would double the suite's time.
+``NORMALTOOLS_TEST_DEVICES=all`` runs every test on every device.
 
 A device whose compiler builds nothing on this machine (``runtime.compiler_works``: PoCL's LLVM 14
 on a CPU newer than it, such as AMD's Zen 5) is left out, and the session's header says so and
@@ -17,13 +22,15 @@ a kernel that does not run on the device under test fails its test instead of be
 its NumPy reference, so a kernel test never compares the reference with itself.
 
 Finding no OpenCL device that builds is an error here, not a skip: the package installs PoCL (and
-Intel's runtime on Linux x86-64), so a missing device means a broken install. Set ``NORMALTOOLS_TEST_NO_OPENCL=1`` to run only the NumPy tests on
-a machine without one.
+Intel's runtime on Linux x86-64), so a missing device means a broken install. Set
+``NORMALTOOLS_TEST_NO_OPENCL=1`` to run only the NumPy tests on a machine without one: every
+``queue`` test and ``backend`` OpenCL case is then skipped, every NumPy case runs.
 """
 
 from __future__ import annotations
 
 import os
+from typing import NamedTuple
 
 import numpy as np
 import pytest
@@ -84,6 +91,35 @@ def pytest_report_header(config):
     return lines
 
 
+class BackendCase(NamedTuple):
+    """One parameter of the ``backend`` fixture: a backend and, for OpenCL, its device."""
+
+    name: str
+    device: object = None
+
+
+_BACKEND_CASES = [BackendCase("numpy")] + [BackendCase("opencl", device) for device in _DEVICES or [None]]
+
+
+def _backend_case_id(case: BackendCase) -> str:
+    return (
+        case.name
+        if case.name == "numpy"
+        else f"opencl-{_device_id(case.device) if case.device is not None else 'no-opencl'}"
+    )
+
+
+def _device_and_backend(item):
+    """The devices an item runs on (the ``device`` fixture's, the ``backend`` fixture's) and its
+    ``backend`` case, from the fixtures' own parameters (a test's own parameter of either name
+    is neither)."""
+    params = item.callspec.params if hasattr(item, "callspec") else {}
+    case = params.get("backend") if "backend" in item.fixturenames else None
+    case = case if any(case is candidate for candidate in _BACKEND_CASES) else None
+    devices = [params.get("device") if "device" in item.fixturenames else None, case.device if case else None]
+    return [device for device in devices if any(device is candidate for candidate in _DEVICES)], case
+
+
 def pytest_collection_modifyitems(config, items):
     """Leave the tests of unmarked modules, and the NumPy cases of every module, to the default
     device (module docstring)."""
@@ -91,11 +127,10 @@ def pytest_collection_modifyitems(config, items):
         return
     kept, left = [], []
     for item in items:
-        params = item.callspec.params if hasattr(item, "callspec") else {}
-        device = params.get("device")
-        if not any(device is candidate for candidate in _DEVICES) or device is _DEFAULT_DEVICE:
-            kept.append(item)  # no device parameter (or a test's own parameter of that name)
-        elif item.get_closest_marker("kernels") and not _is_numpy_case(params):
+        devices, case = _device_and_backend(item)
+        if all(device is _DEFAULT_DEVICE for device in devices):
+            kept.append(item)  # the default device, or none
+        elif item.get_closest_marker("kernels") and not (case is not None and case.name == "numpy"):
             kept.append(item)
         else:
             left.append(item)
@@ -121,26 +156,9 @@ def _queue_on(device):
     return _QUEUES[device][1]
 
 
-#: Parameters naming a test's backend; their "numpy" case needs no device.
-_BACKEND_PARAMETERS = ("backend", "run", "compute")
-
-
-def _is_numpy_case(params) -> bool:
-    return any(params.get(name) == "numpy" for name in _BACKEND_PARAMETERS)
-
-
 @pytest.fixture
-def queue(request, device):
-    """A command queue on one OpenCL device, shared by the whole session.
-
-    The NumPy case of a test parametrized by backend (a ``backend``, ``run`` or ``compute``
-    parameter or fixture equal to "numpy") gets None instead of a skip, so every NumPy test runs
-    without a device.
-    """
-    callspec = getattr(request.node, "callspec", None)
-    params = callspec.params if callspec is not None else {}
-    if _is_numpy_case(params):
-        return None
+def queue(device):
+    """A command queue on one OpenCL device, shared by the whole session (skips without a device)."""
     return _queue_on(device)
 
 
@@ -157,10 +175,25 @@ def rng(request):
     return np.random.default_rng(seed)
 
 
-@pytest.fixture(params=["numpy", "opencl"])
-def compute(request, device):
-    """Both backends as keyword arguments: ``{"backend": "numpy"}`` (no device needed) or
-    ``{"queue": queue}`` on every device, for closed-form tests that hold for either."""
-    if request.param == "numpy":
-        return {"backend": "numpy"}
-    return {"queue": _queue_on(device)}
+class Backend(NamedTuple):
+    """The backend a ``backend`` test runs on, as the library's keyword arguments choose it."""
+
+    #: "numpy" or "opencl".
+    name: str
+    #: The command queue on the device under test; None for NumPy.
+    queue: object = None
+
+    @property
+    def options(self) -> dict:
+        """``{"backend": "numpy"}`` or ``{"queue": queue}``: what to pass a library function."""
+        return {"backend": "numpy"} if self.name == "numpy" else {"queue": self.queue}
+
+
+@pytest.fixture(params=_BACKEND_CASES, ids=_backend_case_id)
+def backend(request) -> Backend:
+    """NumPy once, needing no device, and OpenCL on every device (module docstring), for tests
+    that hold for either backend: call the library with ``**backend.options``."""
+    case = request.param
+    if case.name == "numpy":
+        return Backend("numpy")
+    return Backend("opencl", _queue_on(case.device))

@@ -145,25 +145,20 @@ def flat_plane(n=4, *, uv_offset=0.0, uv_scale=1.0):
     return Mesh(positions=positions, indices=np.array(faces, np.int32), normals=normals, uv=uv)
 
 
-BACKENDS = ["numpy"] + (["opencl"] if OPENCL else [])
-
-
 @pytest.mark.stability
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("tangents", ["mikktspace", "lengyel"])
 def test_flat_high_equal_low_encodes_flat_everywhere_covered(backend, tangents):
     low = tessellate_torus(M, N, segments=(24, 12))
-    result = bake_normals(low, low, 48, tangents=tangents, front=0.01, rear=0.01, backend=backend)
+    result = bake_normals(low, low, 48, tangents=tangents, front=0.01, rear=0.01, **backend.options)
     assert result.covered.all() and not result.missed.any()
     code = np.rint((result.normals * 0.5 + 0.5) * 255)
     np.testing.assert_array_equal(code[result.covered], np.tile([128, 128, 255], (result.covered.sum(), 1)))
     assert np.abs(result.height).max() < 1e-5
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_object_space_flat_bake_is_the_low_normal(backend):
     low = tessellate_torus(M, N, segments=(24, 12))
-    result = bake_normals(low, low, 32, space="object", front=0.01, rear=0.01, backend=backend)
+    result = bake_normals(low, low, 32, space="object", front=0.01, rear=0.01, **backend.options)
     rows, cols = np.mgrid[0:32, 0:32]
     s, t = (cols + 0.5) / 32, 1 - (rows + 0.5) / 32
     exact = np.stack(
@@ -179,12 +174,11 @@ def test_object_space_flat_bake_is_the_low_normal(backend):
 
 
 @pytest.mark.stability
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_rays_that_miss_are_reported_flat_and_finite(backend):
     low = flat_plane(4, uv_offset=0.1, uv_scale=0.8)
     high = flat_plane(2)
     high = high.replace(positions=high.positions * np.float32([0.5, 1, 1]) + np.float32([0, 0, 0.01]))  # x < 0.5 only
-    result = bake_normals(low, high, 40, front=0.05, rear=0.05, padding=0, backend=backend)
+    result = bake_normals(low, high, 40, front=0.05, rear=0.05, padding=0, **backend.options)
     rows, cols = np.mgrid[0:40, 0:40]
     x = ((cols + 0.5) / 40 - 0.1) / 0.8
     assert result.missed[result.covered & (x > 0.55)].all()
@@ -218,15 +212,14 @@ def test_padding_fills_exactly_the_texels_within_p(padding):
     np.testing.assert_array_equal(covered, expected)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("tangents", ["mikktspace", "lengyel"])
 def test_object_tangent_round_trip(backend, tangents):
     low = tessellate_torus(M, N, segments=(16, 8), uv_scale=(2, 1))
     rng = np.random.default_rng(1)
     tangent_map = rng.normal(size=(40, 56, 3)) * [0.4, 0.4, 0.2] + [0, 0, 1]
     tangent_map = (tangent_map / np.linalg.norm(tangent_map, axis=2, keepdims=True)).astype(np.float32)
-    obj, covered = tangent_to_object_map(tangent_map, low, tangents=tangents, backend=backend)
-    back, covered2 = object_to_tangent_map(obj, low, tangents=tangents, backend=backend)
+    obj, covered = tangent_to_object_map(tangent_map, low, tangents=tangents, **backend.options)
+    back, covered2 = object_to_tangent_map(obj, low, tangents=tangents, **backend.options)
     np.testing.assert_array_equal(covered, covered2)
     assert angles(back[covered], tangent_map[covered]).max() < 1e-3
     code = lambda n: np.rint((n * 0.5 + 0.5) * 255)  # noqa: E731
@@ -248,7 +241,6 @@ def test_kernel_matches_reference(space):
     np.testing.assert_allclose(a.height, b.height, atol=1e-5)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_cage_rays_start_on_the_cage(backend):
     low = flat_plane(2)
     cage = low.replace(positions=low.positions + np.float32([0, 0, 0.2]))
@@ -256,12 +248,12 @@ def test_cage_rays_start_on_the_cage(backend):
         positions=low.positions + np.float32([0, 0, 0.05]),
         normals=np.tile(np.float32([0, 0.6, 0.8]), (low.vertex_count, 1)),
     )
-    result = bake_normals(low, high, 8, cage=cage, rear=0.01, backend=backend)
+    result = bake_normals(low, high, 8, cage=cage, rear=0.01, **backend.options)
     assert not result.missed.any()
     np.testing.assert_allclose(result.height[result.covered], 0.05, atol=1e-5)
     np.testing.assert_allclose(result.normals[result.covered], np.tile([0, 0.6, 0.8], (64, 1)), atol=1e-5)
     # without the cage and with front below the high surface, every ray misses
-    assert bake_normals(low, high, 8, front=0.01, rear=0.01, backend=backend).missed.all()
+    assert bake_normals(low, high, 8, front=0.01, rear=0.01, **backend.options).missed.all()
 
 
 def test_bad_input_is_refused():

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import pytest
 from comparison import assert_angles_below, assert_close, assert_equal
@@ -15,8 +13,6 @@ from normaltools.vectors import angle_degrees
 
 pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
 
-#: Both backends, or NumPy alone when NORMALTOOLS_TEST_NO_OPENCL=1 (conftest.py).
-BACKENDS = ["numpy"] + ([] if os.environ.get("NORMALTOOLS_TEST_NO_OPENCL") == "1" else ["opencl"])
 
 METHODS = tuple(BLEND_METHODS)
 FLAT_DETAIL_KEEPS_BASE = ("rnm", "whiteout", "udn", "partial-derivative")
@@ -79,34 +75,30 @@ def test_copying_path_matches_the_reference(queue, rng, monkeypatch, method):
     assert_equal(copied, in_place)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("method", FLAT_DETAIL_KEEPS_BASE)
 def test_flat_detail_returns_base(rng, backend, method):
     base = _unit(rng, (17, 23))
-    got = blend_normals(base, _flat((4, 4)), method=method, backend=backend)
-    assert_close(got, base, atol=2e-7 if backend == "numpy" else 1e-6)
+    got = blend_normals(base, _flat((4, 4)), method=method, **backend.options)
+    assert_close(got, base, atol=2e-7 if backend.name == "numpy" else 1e-6)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("method", FLAT_BASE_GIVES_DETAIL)
 def test_flat_base_returns_detail(rng, backend, method):
     detail = _unit(rng, (17, 23))
-    got = blend_normals(_flat((17, 23)), detail, method=method, backend=backend)
+    got = blend_normals(_flat((17, 23)), detail, method=method, **backend.options)
     assert_close(got, detail, atol=1e-6)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_udn_on_flat_base_keeps_base_z(rng, backend):
     """UDN keeps the base's z = 1: the result is normalize(n2.x, n2.y, 1), flatter than n2."""
     detail = _unit(rng, (9, 13))
-    got = blend_normals(_flat((9, 13)), detail, method="udn", backend=backend)
+    got = blend_normals(_flat((9, 13)), detail, method="udn", **backend.options)
     expected = np.concatenate([detail[..., :2], np.ones((9, 13, 1), np.float32)], axis=-1)
     expected /= np.linalg.norm(expected, axis=-1, keepdims=True)
     assert_close(got, expected, atol=1e-6)
     assert (angle_degrees(got, [0, 0, 1]) <= angle_degrees(detail, [0, 0, 1]) + 1e-4).all()
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("filter", ["sobel3", "central", "spectral"])
 def test_partial_derivative_equals_summed_heights(rng, backend, filter):
     rows, cols = np.mgrid[0:32, 0:48]
@@ -115,72 +107,66 @@ def test_partial_derivative_equals_summed_heights(rng, backend, filter):
     n1 = height_to_normal(h1, strength=3, filter=filter, backend="numpy")
     n2 = height_to_normal(h2, strength=3, filter=filter, backend="numpy")
     summed = height_to_normal(h1 + h2, strength=3, filter=filter, backend="numpy")
-    got = blend_normals(n1, n2, method="partial-derivative", backend=backend)
+    got = blend_normals(n1, n2, method="partial-derivative", **backend.options)
     assert_angles_below(got, summed, 1e-4)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_rnm_rotates_the_detail_exactly(rng, backend):
     base = _unit(rng, (21, 19))
     detail = _unit(rng, (21, 19))
-    got = blend_normals(base, detail, method="rnm", backend=backend)
+    got = blend_normals(base, detail, method="rnm", **backend.options)
     assert_close(angle_degrees(got, base), angle_degrees(detail, [0, 0, 1]), atol=2e-3)
     # and it is a rotation: the angle between two details is kept
     other = _unit(rng, (21, 19))
-    got_other = blend_normals(base, other, method="rnm", backend=backend)
+    got_other = blend_normals(base, other, method="rnm", **backend.options)
     assert_close(angle_degrees(got, got_other), angle_degrees(detail, other), atol=3e-3)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("method", FLAT_DETAIL_KEEPS_BASE)
 def test_zero_strength_and_zero_mask_return_base(rng, backend, method):
     base = _unit(rng, (10, 14))
     detail = _unit(rng, (10, 14))
-    assert_close(blend_normals(base, detail, method=method, strength=0, backend=backend), base, atol=1e-6)
+    assert_close(blend_normals(base, detail, method=method, strength=0, **backend.options), base, atol=1e-6)
     mask = np.zeros((3, 3), np.uint8)
-    assert_close(blend_normals(base, detail, method=method, mask=mask, backend=backend), base, atol=1e-6)
-    full = blend_normals(base, detail, method=method, backend=backend)
-    ones = blend_normals(base, detail, method=method, mask=np.full((2, 5), 255, np.uint8), backend=backend)
+    assert_close(blend_normals(base, detail, method=method, mask=mask, **backend.options), base, atol=1e-6)
+    full = blend_normals(base, detail, method=method, **backend.options)
+    ones = blend_normals(base, detail, method=method, mask=np.full((2, 5), 255, np.uint8), **backend.options)
     assert_close(ones, full, atol=1e-6)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_strength_scales_detail_slopes(rng, backend):
     detail = _unit(rng, (6, 7))
-    got = blend_normals(_flat((6, 7)), detail, method="partial-derivative", strength=2.5, backend=backend)
+    got = blend_normals(_flat((6, 7)), detail, method="partial-derivative", strength=2.5, **backend.options)
     slopes = got[..., :2] / got[..., 2:]
     assert_close(slopes, 2.5 * detail[..., :2] / detail[..., 2:], rtol=1e-4, atol=1e-5)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_tile_repeats_the_detail(rng, backend):
     base = _unit(rng, (12, 20))
     detail = _unit(rng, (4, 5))
-    got = blend_normals(base, detail, tile=(4, 3), backend=backend)
-    expected = blend_normals(base, np.tile(detail, (3, 4, 1)), backend=backend)
+    got = blend_normals(base, detail, tile=(4, 3), **backend.options)
+    expected = blend_normals(base, np.tile(detail, (3, 4, 1)), **backend.options)
     assert_close(got, expected, atol=1e-6)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_detail_y_flips_the_detail_green(rng, backend):
     base, detail = _unit(rng, (5, 6)), _unit(rng, (5, 6))
     flipped = detail * np.array([1, -1, 1], np.float32)
-    got = blend_normals(base, flipped, detail_y="directx", backend=backend)
-    assert_close(got, blend_normals(base, detail, backend=backend), atol=1e-6)
+    got = blend_normals(base, flipped, detail_y="directx", **backend.options)
+    assert_close(got, blend_normals(base, detail, **backend.options), atol=1e-6)
     # both in DirectX = the OpenGL blend, mirrored
     mirror = np.array([1, -1, 1], np.float32)
-    dx = blend_normals(base * mirror, detail * mirror, y="directx", detail_y="directx", backend=backend)
-    assert_close(dx * mirror, blend_normals(base, detail, backend=backend), atol=1e-6)
+    dx = blend_normals(base * mirror, detail * mirror, y="directx", detail_y="directx", **backend.options)
+    assert_close(dx * mirror, blend_normals(base, detail, **backend.options), atol=1e-6)
 
 
 @pytest.mark.stability
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("method", METHODS)
 def test_degenerate_texels_give_documented_results(backend, method):
     """z < 0 counts as z = 0, zero length as flat; (0, 0, −1) has no upper direction: flat."""
     base = np.array([[[0, 0, -1], [0, 0, 0], [1, 0, -0.5], [0, 0, 1]]], np.float32)
     detail = np.array([[[0, 0, 0], [0, 0, -1], [0, 1, -1], [-1, 0, 0]]], np.float32)
-    got = blend_normals(base, detail, method=method, backend=backend)
+    got = blend_normals(base, detail, method=method, **backend.options)
     assert np.isfinite(got).all()
     assert_close(np.linalg.norm(got, axis=-1), np.ones((1, 4)), atol=1e-6)
     expected = blend_normals(

@@ -836,10 +836,7 @@ def _run_torus(tmp_path, *arguments, name="t.glb"):
     return read_mesh(out)
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
 def test_torus_radii_segments_uv_and_backend(tmp_path, capsys, backend):
-    if backend == "opencl" and os.environ.get("NORMALTOOLS_TEST_NO_OPENCL") == "1":
-        pytest.skip("NORMALTOOLS_TEST_NO_OPENCL=1: OpenCL tests not run")
     mesh = _run_torus(
         tmp_path,
         "--major",
@@ -853,7 +850,7 @@ def test_torus_radii_segments_uv_and_backend(tmp_path, capsys, backend):
         "-3",
         "2",
         "--backend",
-        backend,
+        backend.name,  # the command's OpenCL runs on the default device: the only one this test keeps
         "-q",
     ).mesh
     assert capsys.readouterr().out == ""  # -q

@@ -53,11 +53,11 @@ BOUNDS = {
 
 
 @pytest.mark.parametrize("encoding,bits", list(BOUNDS), ids=[f"{e}-{b}" for e, b in BOUNDS])
-def test_round_trip_error_bounds(compute, rng, encoding, bits):
+def test_round_trip_error_bounds(backend, rng, encoding, bits):
     normals = _sphere(rng, 200_000)
-    encoded = encode_normals(normals, encoding=encoding, bits=bits, **compute)
+    encoded = encode_normals(normals, encoding=encoding, bits=bits, **backend.options)
     assert encoded.dtype == DTYPES[bits] and encoded.shape == (200_000, 3 if encoding == "rgb" else 2)
-    decoded = decode_normals(encoded, encoding=encoding, **compute)
+    decoded = decode_normals(encoded, encoding=encoding, **backend.options)
     assert decoded.dtype == np.float32
     error = angle_degrees(normals, decoded)
     largest, mean = BOUNDS[(encoding, bits)]
@@ -68,9 +68,11 @@ def test_round_trip_error_bounds(compute, rng, encoding, bits):
 @pytest.mark.parametrize(
     "bits,bounds", [(8, [(0.5, 0.7), (0.2, 1.7), (0.0, 6.5)]), (16, [(0.5, 0.003), (0.2, 0.01), (0.0, 0.4)])]
 )
-def test_xy_error_grows_at_grazing_angles(compute, rng, bits, bounds):
+def test_xy_error_grows_at_grazing_angles(backend, rng, bits, bounds):
     normals = _sphere(rng, 200_000, hemisphere=True)
-    decoded = decode_normals(encode_normals(normals, encoding="xy", bits=bits, **compute), encoding="xy", **compute)
+    decoded = decode_normals(
+        encode_normals(normals, encoding="xy", bits=bits, **backend.options), encoding="xy", **backend.options
+    )
     error = angle_degrees(normals, decoded)
     for z_min, largest in bounds:
         band = normals[:, 2] >= z_min
@@ -102,16 +104,15 @@ def test_kernel_matches_reference(queue, rng, encoding, bits):
         assert_close(np.linalg.norm(decoded, axis=-1), np.linalg.norm(expected, axis=-1), atol=2e-6)
 
 
-def test_any_leading_shape(compute, rng):
+def test_any_leading_shape(backend, rng):
     normals = _sphere(rng, 6 * 5 * 7).reshape(6, 5, 7, 3)
-    encoded = encode_normals(normals, **compute)
+    encoded = encode_normals(normals, **backend.options)
     assert encoded.shape == (6, 5, 7, 3)
-    assert decode_normals(encoded, **compute).shape == (6, 5, 7, 3)
+    assert decode_normals(encoded, **backend.options).shape == (6, 5, 7, 3)
 
 
-@pytest.mark.parametrize("backend", ["opencl", "numpy"])
-def test_flat_normal_codes(queue, backend):
-    kwargs = dict(queue=queue) if backend == "opencl" else dict(backend="numpy")
+def test_flat_normal_codes(backend):
+    kwargs = backend.options
     flat = np.float32([[0, 0, 1]])
     assert_equal(encode_normals(flat, **kwargs), np.uint8([[128, 128, 255]]))  # never (127, 127, 255)
     assert_equal(encode_normals(flat, bits=16, **kwargs), np.uint16([[32768, 32768, 65535]]))
@@ -124,19 +125,18 @@ def test_flat_normal_codes(queue, backend):
     assert angle_degrees(decoded, np.float32([[0, 0, 1]]))[0] < 0.32
 
 
-def test_the_notes_encoding_of_a_direction(compute):
+def test_the_notes_encoding_of_a_direction(backend):
     """rgb = n·0.5 + 0.5: (3, 1.5, 0.9) normalized is (0.864, 0.432, 0.259) → (0.93, 0.72, 0.63)."""
     n = np.float32([3, 1.5, 0.9])
     n /= np.linalg.norm(n)
-    stored = encode_normals(n[np.newaxis], bits="float", **compute)[0]
+    stored = encode_normals(n[np.newaxis], bits="float", **backend.options)[0]
     assert_close(stored, np.float32([0.932, 0.716, 0.630]), atol=1e-3)
-    assert_close(decode_normals(stored[np.newaxis], **compute)[0], n, atol=1e-6)
+    assert_close(decode_normals(stored[np.newaxis], **backend.options)[0], n, atol=1e-6)
 
 
 @pytest.mark.stability
-@pytest.mark.parametrize("backend", ["opencl", "numpy"])
-def test_zero_length_decodes_to_flat_and_is_counted(queue, backend):
-    kwargs = dict(queue=queue) if backend == "opencl" else dict(backend="numpy")
+def test_zero_length_decodes_to_flat_and_is_counted(backend):
+    kwargs = backend.options
     stored = np.uint8([[128, 128, 128], [127, 127, 127], [128, 128, 255], [255, 128, 128]])
     normals, invalid = decode_normals(stored, return_invalid=True, **kwargs)
     assert normals.dtype == np.float32 and invalid.dtype == bool
@@ -151,9 +151,8 @@ def test_zero_length_decodes_to_flat_and_is_counted(queue, backend):
 
 
 @pytest.mark.stability
-@pytest.mark.parametrize("backend", ["opencl", "numpy"])
-def test_xy_outside_the_unit_disc_stays_finite(queue, backend):
-    kwargs = dict(queue=queue) if backend == "opencl" else dict(backend="numpy")
+def test_xy_outside_the_unit_disc_stays_finite(backend):
+    kwargs = backend.options
     stored = np.uint8([[255, 255], [0, 0], [255, 0]])  # x² + y² = 2 > 1: z clamps to 0
     normals = decode_normals(stored, encoding="xy", **kwargs)
     assert np.isfinite(normals).all()
@@ -162,11 +161,10 @@ def test_xy_outside_the_unit_disc_stays_finite(queue, backend):
 
 
 @pytest.mark.stability
-@pytest.mark.parametrize("backend", ["opencl", "numpy"])
-def test_octahedral_encodes_vectors_near_the_float_limit(queue, backend):
+def test_octahedral_encodes_vectors_near_the_float_limit(backend):
     """Octahedral encoding keeps only the direction; |x| + |y| + |z| of these overflows float32,
     so they are scaled by a power of two first and encode like their unit directions."""
-    kwargs = dict(queue=queue) if backend == "opencl" else dict(backend="numpy")
+    kwargs = backend.options
     huge = np.float32([[3e38, 3e38, 3e38], [-3e38, 1, -3e38], [0, -3.4e38, 1e30], [3e38, -2e38, -1e38]])
     unit = (huge / np.linalg.norm(huge.astype(np.float64), axis=1, keepdims=True)).astype(np.float32)
     for bits in (16, "float"):
@@ -177,11 +175,10 @@ def test_octahedral_encodes_vectors_near_the_float_limit(queue, backend):
 
 
 @pytest.mark.stability
-@pytest.mark.parametrize("backend", ["opencl", "numpy"])
-def test_texels_below_the_horizon_decode_as_stored(queue, backend):
+def test_texels_below_the_horizon_decode_as_stored(backend):
     """z ≤ 0 texels (blue ≤ 128 in rgb, the lower half of the octahedron) are directions, not
     errors: they decode to the unit vector stored, unflagged and unclamped."""
-    kwargs = dict(queue=queue) if backend == "opencl" else dict(backend="numpy")
+    kwargs = backend.options
     codes = np.uint8([[128, 128, 0], [255, 128, 64], [0, 128, 127]])  # z from −1 to just below 0
     normals, invalid = decode_normals(codes, return_invalid=True, **kwargs)
     expected = codes.astype(np.float64) / 255 * 2 - 1
@@ -194,9 +191,8 @@ def test_texels_below_the_horizon_decode_as_stored(queue, backend):
 
 
 @pytest.mark.stability
-@pytest.mark.parametrize("backend", ["opencl", "numpy"])
-def test_octahedral_folds_and_axes(queue, backend):
-    kwargs = dict(queue=queue) if backend == "opencl" else dict(backend="numpy")
+def test_octahedral_folds_and_axes(backend):
+    kwargs = backend.options
     directions = _special_directions()
     for bits in (8, 16):
         decoded = decode_normals(
@@ -259,9 +255,9 @@ def test_byte_order_of_stored_normals(queue, rng, encoding, dtype):
     ],
     ids=["rgb-half-7e4", "rgb-half-1.4e5", "xy-half-1.4e5", "rgb-float-3e38", "xy-8-2"],
 )
-def test_non_unit_vectors_are_refused_by_rgb_and_xy(compute, normals, encoding, bits):
+def test_non_unit_vectors_are_refused_by_rgb_and_xy(backend, normals, encoding, bits):
     with pytest.raises(InvalidDataError, match="normalize the normals first"):
-        encode_normals(np.float32(normals), encoding=encoding, bits=bits, **compute)
+        encode_normals(np.float32(normals), encoding=encoding, bits=bits, **backend.options)
 
 
 @pytest.mark.stability
@@ -270,14 +266,14 @@ def test_non_unit_vectors_are_refused_by_rgb_and_xy(compute, normals, encoding, 
     [[3e38, -3e38, 0], [3e38, 3e38, -3e38], [-3.4e38, 1e38, 2e38], [1e-40, 0, -1e-41], [1e-45, 1e-45, 1e-45]],
     ids=["overflowing-l1", "three-huge-lower", "mixed-huge", "subnormal-lower", "smallest-subnormal"],
 )
-def test_octahedral_encodes_the_direction_of_any_finite_vector(compute, vector):
+def test_octahedral_encodes_the_direction_of_any_finite_vector(backend, vector):
     """The L1 norm of [3e38, −3e38, 0] overflowed to inf, which mapped it to +Z; the direction
     (closed form, float64) must come back within the storage's bound."""
     v = np.float32([vector])
     exact = v[0].astype(np.float64)  # the float32 input itself (subnormals are coarse)
     direction = exact / np.linalg.norm(exact)
     for bits, limit in ((8, 0.65), (16, 0.003), ("float", 1e-4)):
-        stored = encode_normals(v, encoding="oct", bits=bits, **compute)
-        decoded = decode_normals(stored, encoding="oct", **compute)
+        stored = encode_normals(v, encoding="oct", bits=bits, **backend.options)
+        decoded = decode_normals(stored, encoding="oct", **backend.options)
         assert np.isfinite(decoded).all()
         assert angle_degrees(decoded, direction[np.newaxis])[0] < limit, bits

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 import pytest
@@ -17,8 +16,6 @@ from normaltools.vectors import angle_degrees
 pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
 
 STORAGES = tuple(cubemap.STORAGES)
-#: Backends for tests that run both through the public functions (OpenCL unless switched off).
-BACKENDS = ["numpy"] + ([] if os.environ.get("NORMALTOOLS_TEST_NO_OPENCL") == "1" else ["opencl"])
 LOOKUP_MODES = [("nearest", True), ("bilinear", False), ("bilinear", True)]
 LOOKUP_IDS = ["nearest", "bilinear-clamped", "bilinear-seamless"]
 
@@ -141,19 +138,17 @@ def test_build_kernel_matches_reference(queue, storage, size):
         assert_equal(actual, expected)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_backends_agree_through_the_public_function(backend):
     """The public function on this backend against docs/conventions.md's closed form (float64, rounded), and
-    against the other backend's public function where there is one."""
-    cube = cubemap.normalization_cubemap(32, backend=backend)
+    against NumPy's public function."""
+    cube = cubemap.normalization_cubemap(32, **backend.options)
     assert cube.dtype == np.uint8
     exact = (design_texel_units(32) / 2 + 0.5) * 255
     on_a_boundary = np.abs(exact - np.floor(exact) - 0.5) < 1e-4
     differs = (cube != np.rint(exact)) & ~on_a_boundary
     assert not differs.any(), f"{int(differs.sum())} texels differ from round(255 (u/2 + 1/2))"
-    for other in BACKENDS:
-        if other != backend:
-            assert_equal(cube, cubemap.normalization_cubemap(32, backend=other))
+    if backend.name == "opencl":
+        assert_equal(cube, cubemap.normalization_cubemap(32, backend="numpy"))
 
 
 def test_face_table_round_trip(rng):
@@ -209,13 +204,12 @@ CLOSED_FORM_STORAGE = {
 }
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("storage", STORAGES)
 @pytest.mark.parametrize("size", [5, 32])
 def test_build_is_the_closed_form_quantization(backend, storage, size):
     # Truth: docs/conventions.md's table and normalization in float64, then each storage's formula.
     unit = design_texel_units(size)
-    cube = cubemap.normalization_cubemap(size, storage=storage, backend=backend)
+    cube = cubemap.normalization_cubemap(size, storage=storage, **backend.options)
     assert cube.dtype == cubemap.storage_dtype(storage)
     if storage in CLOSED_FORM_STORAGE:
         scale, quantize, margin = CLOSED_FORM_STORAGE[storage]
@@ -237,16 +231,16 @@ def test_build_is_the_closed_form_quantization(backend, storage, size):
 
 
 @pytest.mark.parametrize("storage", STORAGES)
-def test_texels_are_unit_length_within_their_quantization(compute, storage):
-    cube = cubemap.normalization_cubemap(24, storage=storage, **compute)
+def test_texels_are_unit_length_within_their_quantization(backend, storage):
+    cube = cubemap.normalization_cubemap(24, storage=storage, **backend.options)
     length = np.linalg.norm(reference.decode_texels(cube).astype(np.float64), axis=-1)
     bound = math.sqrt(3) * COMPONENT_ERROR[storage]
     assert np.abs(length - 1).max() <= bound
 
 
 @pytest.mark.parametrize("storage", ["unorm8", "float"])
-def test_every_texels_major_axis_is_its_face(compute, storage):
-    cube = cubemap.normalization_cubemap(16, storage=storage, **compute)
+def test_every_texels_major_axis_is_its_face(backend, storage):
+    cube = cubemap.normalization_cubemap(16, storage=storage, **backend.options)
     face, _, _, valid = reference.select_face(reference.decode_texels(cube))
     assert valid.all()
     assert_equal(face, np.broadcast_to(np.arange(6)[:, None, None], face.shape).astype(face.dtype))
@@ -257,52 +251,50 @@ def unorm8(component):
     return int(np.rint((component / 2 + 0.5) * 255))
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_hand_computed_corner_texels(backend):
     # N = 2: the top-left texel of +Z has sc = tc = -1/2, direction (-1/2, 1/2, 1).
-    cube = cubemap.normalization_cubemap(2, backend=backend)
+    cube = cubemap.normalization_cubemap(2, **backend.options)
     length = math.sqrt(0.25 + 0.25 + 1)
     expected = [unorm8(-0.5 / length), unorm8(0.5 / length), unorm8(1 / length)]
     assert expected == [75, 180, 232]
     assert cube[4, 0, 0].tolist() == expected
     # N = 4, +X, row 0, column 0: sc = tc = -3/4, direction (1, 3/4, 3/4).
-    cube = cubemap.normalization_cubemap(4, backend=backend, storage="float")
+    cube = cubemap.normalization_cubemap(4, **backend.options, storage="float")
     length = math.sqrt(1 + 2 * 0.5625)
     assert_close(cube[0, 0, 0], np.array([1, 0.75, 0.75]) / length * 0.5 + 0.5, atol=1e-7)
     # -Y, last row, last column: sc = tc = 3/4, direction (3/4, -1, -3/4).
     assert_close(cube[3, 3, 3], np.array([0.75, -1, -0.75]) / length * 0.5 + 0.5, atol=1e-7)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_cg_encoding_truncates_128_plus_127v(backend):
     # N = 3: each face's centre texel is its axis exactly.
-    cg = cubemap.normalization_cubemap(3, storage="cg", backend=backend)
-    rounded = cubemap.normalization_cubemap(3, storage="unorm8", backend=backend)
+    cg = cubemap.normalization_cubemap(3, storage="cg", **backend.options)
+    rounded = cubemap.normalization_cubemap(3, storage="unorm8", **backend.options)
     assert cg.dtype == rounded.dtype == np.uint8
     assert cg[0, 1, 1].tolist() == [255, 128, 128]  # 128 + 127 = 255; 0 -> 128
     assert cg[1, 1, 1].tolist() == [1, 128, 128]  # 128 - 127 = 1, not 0
     assert rounded[1, 1, 1].tolist() == [0, 128, 128]  # round(0) = 0, round(127.5) = 128 (even)
     # Where truncation and rounding part: N = 2, +Z, texel (0, 0) is (-1/2, 1/2, 1)/sqrt(3/2);
     # 128 + 127 v = (76.15, 179.85, 231.69) truncates to (76, 179, 231) (rounding: 76, 180, 232).
-    cg2 = cubemap.normalization_cubemap(2, storage="cg", backend=backend)
+    cg2 = cubemap.normalization_cubemap(2, storage="cg", **backend.options)
     v = np.array([-0.5, 0.5, 1]) / math.sqrt(1.5)
     assert np.floor(128 + 127 * v).tolist() == [76, 179, 231] != np.rint(128 + 127 * v).tolist()
     assert cg2[4, 0, 0].tolist() == [76, 179, 231]
     # and over a whole cube, against the closed form away from integer boundaries
     exact = 128 + 127 * design_texel_units(16)
-    cg16 = cubemap.normalization_cubemap(16, storage="cg", backend=backend)
+    cg16 = cubemap.normalization_cubemap(16, storage="cg", **backend.options)
     clear = np.abs(exact - np.rint(exact)) > 1e-4
     assert_equal(cg16[clear], np.floor(exact[clear]).astype(np.uint8))
     assert (np.floor(exact[clear]) != np.rint(exact[clear])).sum() > 1000  # the probe tells them apart
     # the Cg bias: decoded vectors come back short, by about 1/255 on average
     shortfall = 1 - np.linalg.norm(
-        reference.decode_texels(cubemap.normalization_cubemap(32, storage="cg", backend=backend)), axis=-1
+        reference.decode_texels(cubemap.normalization_cubemap(32, storage="cg", **backend.options)), axis=-1
     )
     assert 0.5 / 255 < shortfall.mean() < 1.5 / 255
 
 
-def test_snorm8_stores_signed_vectors(compute):
-    cube = cubemap.normalization_cubemap(3, storage="snorm8", **compute)
+def test_snorm8_stores_signed_vectors(backend):
+    cube = cubemap.normalization_cubemap(3, storage="snorm8", **backend.options)
     assert cube.dtype == np.int8
     assert cube[1, 1, 1].tolist() == [-127, 0, 0]
     assert cube[4, 1, 1].tolist() == [0, 0, 127]
@@ -361,7 +353,7 @@ def test_lookup_reads_four_channel_cubes_and_any_shape(queue, rng, filter, seaml
 
 
 @pytest.mark.stability
-def test_ties_follow_the_rule_x_then_y_then_z(compute):
+def test_ties_follow_the_rule_x_then_y_then_z(backend):
     ties = np.concatenate([sign_combinations([1, 1, 0]), sign_combinations([0, 1, 1]), sign_combinations([1, 1, 1])])
     face, _, _, _ = reference.select_face(ties)
     x_before_y = np.where(ties[:, 0] > 0, 0, 1)
@@ -371,7 +363,7 @@ def test_ties_follow_the_rule_x_then_y_then_z(compute):
     # nearest lookups on a cube whose faces are told apart by their texels: the kernel picks
     # the same face as the rule (each face is filled with its own index)
     labelled = np.broadcast_to(np.arange(6, dtype=np.float32)[:, None, None, None] / 8, (6, 4, 4, 3)).copy()
-    looked_up = cubemap.cubemap_lookup(labelled, ties, filter="nearest", **compute)
+    looked_up = cubemap.cubemap_lookup(labelled, ties, filter="nearest", **backend.options)
     assert_close((looked_up[:, 0] + 1) / 2 * 8, expected.astype(np.float32), atol=1e-5)
 
 
@@ -392,18 +384,16 @@ def labelled_cube(size):
     return decoded / 2 + np.float32(0.5)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_nearest_takes_texel_floor_s_n(backend, rng):
     size = 8
     directions = random_directions(rng, 5000)
     face, s, t = design_lookup(directions)
     away = (np.abs(s * size - np.round(s * size)) > 1e-4) & (np.abs(t * size - np.round(t * size)) > 1e-4)
-    result = cubemap.cubemap_lookup(labelled_cube(size), directions[away], filter="nearest", backend=backend) * 8
+    result = cubemap.cubemap_lookup(labelled_cube(size), directions[away], filter="nearest", **backend.options) * 8
     expected = np.stack([face, np.floor(s * size), np.floor(t * size)], axis=-1)[away]
     assert_close(result, expected, atol=1e-5)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("seamless", [False, True])
 def test_bilinear_interpolates_between_texel_centres(backend, seamless, rng):
     # The labels are linear in (column, row), so inside a face bilinear filtering returns them
@@ -412,7 +402,7 @@ def test_bilinear_interpolates_between_texel_centres(backend, seamless, rng):
     directions = random_directions(rng, 5000)
     face, s, t = design_lookup(directions)
     inner = (np.minimum(s, t) > 0.5 / size) & (np.maximum(s, t) < 1 - 0.5 / size)
-    result = cubemap.cubemap_lookup(labelled_cube(size), directions[inner], seamless=seamless, backend=backend) * 8
+    result = cubemap.cubemap_lookup(labelled_cube(size), directions[inner], seamless=seamless, **backend.options) * 8
     expected = np.stack([face, s * size - 0.5, t * size - 0.5], axis=-1)[inner]
     assert_close(result, expected, atol=1e-4)
 
@@ -446,21 +436,19 @@ def test_seamless_neighbours_are_the_adjacent_texels(size):
 
 
 @pytest.mark.stability
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_float64_directions_of_any_magnitude(backend):
     cube = reference.normalization_cubemap(5, "float")
     huge = np.array([[1e300, 0, 0], [0, -1e-300, 0], [3e38, 3e38, 1e30], [0, 0, 0], [np.nan, 1, 1]])
     with np.errstate(all="raise"):
-        result = cubemap.cubemap_lookup(cube, huge, filter="nearest", backend=backend)
+        result = cubemap.cubemap_lookup(cube, huge, filter="nearest", **backend.options)
     assert_close(result[:2], AXES[[0, 3]], atol=1e-6)  # not overflowed to inf, not flushed to 0
     assert_equal(
-        result[2], cubemap.cubemap_lookup(cube, np.float32([[1, 1, 1e-8]]), filter="nearest", backend=backend)[0]
+        result[2], cubemap.cubemap_lookup(cube, np.float32([[1, 1, 1e-8]]), filter="nearest", **backend.options)[0]
     )
     assert_equal(result[3:], np.zeros((2, 3), np.float32))
 
 
 @pytest.mark.stability
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize(("filter", "seamless"), LOOKUP_MODES, ids=LOOKUP_IDS)
 def test_directions_without_direction_give_zero(backend, filter, seamless):
     cube = reference.normalization_cubemap(5)
@@ -468,28 +456,26 @@ def test_directions_without_direction_give_zero(backend, filter, seamless):
         [[0, 0, 0], [-0.0, -0.0, 0], [1e-40, -1e-39, 0], [np.nan, 1, 1], [1, np.inf, 0], [-np.inf, -np.inf, -np.inf]],
         np.float32,
     )
-    result = cubemap.cubemap_lookup(cube, nothing, filter=filter, seamless=seamless, backend=backend)
+    result = cubemap.cubemap_lookup(cube, nothing, filter=filter, seamless=seamless, **backend.options)
     assert result.dtype == np.float32
     assert_equal(result, np.zeros_like(nothing))
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("filter", ["nearest", "bilinear"])
 def test_axes_land_on_face_centres(backend, filter):
     # Odd N: the axis goes through the centre texel, which stores the axis exactly.
     cube = reference.normalization_cubemap(5, "float")
-    assert_close(cubemap.cubemap_lookup(cube, AXES * 3, filter=filter, backend=backend), AXES, atol=1e-7)
+    assert_close(cubemap.cubemap_lookup(cube, AXES * 3, filter=filter, **backend.options), AXES, atol=1e-7)
     _, sc, tc, _ = reference.select_face(AXES)
     assert_equal(sc, np.zeros(6, np.float32))
     assert_equal(tc, np.zeros(6, np.float32))
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("size", [32, 64, 256])
 def test_the_notes_example(backend, size):
     # (3, 1.5, 0.9) -> rgb (0.93, 0.72, 0.63) -> bias -0.5, scale 2 -> (0.86, 0.43, 0.26)
-    cube = cubemap.normalization_cubemap(size, backend=backend)
-    vector = cubemap.cubemap_lookup(cube, [3, 1.5, 0.9], backend=backend)
+    cube = cubemap.normalization_cubemap(size, **backend.options)
+    vector = cubemap.cubemap_lookup(cube, [3, 1.5, 0.9], **backend.options)
     assert vector.shape == (3,) and vector.dtype == np.float32
     rgb = (vector.astype(np.float64) + 1) / 2
     assert np.round(rgb, 2).tolist() == [0.93, 0.72, 0.63]
@@ -497,7 +483,6 @@ def test_the_notes_example(backend, size):
 
 
 @pytest.mark.stability
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_seamless_bilinear_is_continuous_across_every_edge_and_corner(backend, rng):
     size, step = 8, np.float32(1e-4)
     cube = reference.normalization_cubemap(size, "float")
@@ -515,8 +500,8 @@ def test_seamless_bilinear_is_continuous_across_every_edge_and_corner(backend, r
                 b = reference.face_direction(np.full(50, face), along, np.full(50, outside))
             assert (reference.select_face(b)[0] != face).all()  # b is on the neighbouring face
             for seamless in (True, False):
-                va = cubemap.cubemap_lookup(cube, a, seamless=seamless, backend=backend)
-                vb = cubemap.cubemap_lookup(cube, b, seamless=seamless, backend=backend)
+                va = cubemap.cubemap_lookup(cube, a, seamless=seamless, **backend.options)
+                vb = cubemap.cubemap_lookup(cube, b, seamless=seamless, **backend.options)
                 jumps[seamless].append(np.abs(va - vb).max())
     assert max(jumps[True]) < 1e-3  # moving 2e-4 of a face changes the result by about that
     assert max(jumps[False]) > 2e-2  # clamped filtering jumps at the edges (the test can tell)
@@ -524,7 +509,7 @@ def test_seamless_bilinear_is_continuous_across_every_edge_and_corner(backend, r
     for corner in sign_combinations([1, 1, 1]):
         near = np.repeat(corner[None], 3, axis=0) * np.float32(1 - step)
         near[np.arange(3), np.arange(3)] = corner  # the major axis of face k is axis k
-        values = cubemap.cubemap_lookup(cube, near, seamless=True, backend=backend)
+        values = cubemap.cubemap_lookup(cube, near, seamless=True, **backend.options)
         assert np.abs(values - values[0]).max() < 1e-3
 
 
@@ -583,46 +568,46 @@ def test_error_measurement_agrees_between_backends(queue):
     assert a.lattice_points == 6 * 17**2
 
 
-def test_8bit_storage_floor(compute):
+def test_8bit_storage_floor(backend):
     # Per component the rounding error is uniform in +-1/255; the angle sees the two components
     # perpendicular to the vector: RMS sqrt(2) * (2/255)/sqrt(12) rad, max below sqrt(3)/255 rad.
-    cube = cubemap.normalization_cubemap(64, **compute)
+    cube = cubemap.normalization_cubemap(64, **backend.options)
     angles = angle_degrees(reference.decode_texels(cube), reference.texel_directions(64))
     assert np.sqrt(np.mean(angles**2)) == pytest.approx(
         math.degrees(math.sqrt(2) * (2 / 255) / math.sqrt(12)), rel=0.05
     )
     bound = math.degrees(math.sqrt(3) / 255)
-    assert 0.8 * bound < cubemap.storage_floor("unorm8", **compute) <= bound
+    assert 0.8 * bound < cubemap.storage_floor("unorm8", **backend.options) <= bound
 
 
 # --- choosing a size -------------------------------------------------------------------------------------
 
 
-def test_choose_finds_the_smallest_size_that_meets_the_target(compute):
-    choice = cubemap.choose_cubemap(2.0, filter="nearest", storages=["float"], samples=20_000, **compute)
+def test_choose_finds_the_smallest_size_that_meets_the_target(backend):
+    choice = cubemap.choose_cubemap(2.0, filter="nearest", storages=["float"], samples=20_000, **backend.options)
     assert choice.storage == "float" and choice.error.max <= 2.0
     assert choice.nbytes == 6 * choice.size**2 * 12
     # nearest: max ~ atan(sqrt(2)/N), so the answer is about 41 (not necessarily exactly: measured)
     assert abs(choice.size - 81.03 / 2.0) <= 2
-    smaller = cubemap.normalization_cubemap(choice.size - 1, storage="float", **compute)
-    assert cubemap.cubemap_error(smaller, filter="nearest", samples=20_000, **compute).max > 2.0
+    smaller = cubemap.normalization_cubemap(choice.size - 1, storage="float", **backend.options)
+    assert cubemap.cubemap_error(smaller, filter="nearest", samples=20_000, **backend.options).max > 2.0
 
 
-def test_choose_prefers_fewer_bytes(compute):
-    choice = cubemap.choose_cubemap(1.0, filter="bilinear", seamless=True, samples=20_000, **compute)
+def test_choose_prefers_fewer_bytes(backend):
+    choice = cubemap.choose_cubemap(1.0, filter="bilinear", seamless=True, samples=20_000, **backend.options)
     assert choice.storage == "unorm8"  # the 8-bit floor (0.39°) leaves room: 3 bytes a texel win
     assert choice.error.max <= 1.0
 
 
 @pytest.mark.stability
-def test_choose_refuses_a_target_below_the_storage_floor(compute):
-    floor = cubemap.storage_floor("unorm8", **compute)
+def test_choose_refuses_a_target_below_the_storage_floor(backend):
+    floor = cubemap.storage_floor("unorm8", **backend.options)
     with pytest.raises(UsageError, match=f"storage floor of unorm8 \\({floor:.3g}°"):
-        cubemap.choose_cubemap(0.2, storages=["unorm8"], **compute)
+        cubemap.choose_cubemap(0.2, storages=["unorm8"], **backend.options)
     with pytest.raises(UsageError, match="positive"):
-        cubemap.choose_cubemap(0, **compute)
+        cubemap.choose_cubemap(0, **backend.options)
     with pytest.raises(UsageError, match="no face size up to 64"):
-        cubemap.choose_cubemap(0.5, filter="nearest", storages=["float"], max_size=64, **compute)
+        cubemap.choose_cubemap(0.5, filter="nearest", storages=["float"], max_size=64, **backend.options)
 
 
 # --- inputs where a cube map method used to break ----------------------------------------------------
@@ -630,14 +615,13 @@ def test_choose_refuses_a_target_below_the_storage_floor(compute):
 
 @pytest.mark.stability
 @pytest.mark.parametrize("value", [1e38, 3.4e38, -1e38, 2.5, -1.5], ids=["1e38", "3.4e38", "-1e38", "2.5", "-1.5"])
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_lookups_refuse_float_texels_that_are_no_compressed_vectors(backend, value):
     """A cube of 1e38 texels looked up to inf (2c − 1 and the bilinear sums overflow) or NaN."""
     cube = np.full((6, 4, 4, 3), value, np.float32)
     with pytest.raises(InvalidDataError, match="range-compressed vectors lie in"):
-        cubemap.cubemap_lookup(cube, np.float32([[1, 0.2, 0.1]]), backend=backend)
+        cubemap.cubemap_lookup(cube, np.float32([[1, 0.2, 0.1]]), **backend.options)
     with pytest.raises(InvalidDataError, match="range-compressed vectors lie in"):
-        cubemap.cubemap_error(cube, samples=10, lattice=False, backend=backend)
+        cubemap.cubemap_error(cube, samples=10, lattice=False, **backend.options)
 
 
 @pytest.mark.stability

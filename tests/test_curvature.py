@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import pytest
 from comparison import assert_close
@@ -12,9 +10,6 @@ from normaltools import curvature_mask, height_to_normal, normal_curvature
 from normaltools.errors import InvalidDataError, UsageError
 
 pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
-
-#: Both backends, or NumPy alone when NORMALTOOLS_TEST_NO_OPENCL=1 (conftest.py).
-BACKENDS = ["numpy"] + ([] if os.environ.get("NORMALTOOLS_TEST_NO_OPENCL") == "1" else ["opencl"])
 
 
 @pytest.mark.parametrize(
@@ -44,13 +39,12 @@ def _sphere_cap(radius, size=128, y="opengl"):
     return n, np.sqrt(x * x + v * v)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("y", ["opengl", "directx"])
 @pytest.mark.parametrize("scales", [(0,), (2,), (1, 3)])
 def test_sphere_cap_has_curvature_one_over_r(backend, y, scales):
     radius = 40.0
     normals, distance = _sphere_cap(radius, y=y)
-    got = normal_curvature(normals, scales=scales, y=y, backend=backend)
+    got = normal_curvature(normals, scales=scales, y=y, **backend.options)
     reach = int(4 * max(scales) + 0.5) + 1  # the Gaussian and the difference stay inside the cap
     interior = distance < np.sqrt(0.8) * radius - reach - 1
     assert_close(got[interior], np.full(int(interior.sum()), 1 / radius), atol=1e-6)
@@ -58,13 +52,12 @@ def test_sphere_cap_has_curvature_one_over_r(backend, y, scales):
     # a dish (concave) is negative
     dish = normals * np.array([-1, -1, 1])
     assert_close(
-        normal_curvature(dish, scales=scales, y=y, backend=backend)[interior],
+        normal_curvature(dish, scales=scales, y=y, **backend.options)[interior],
         np.full(int(interior.sum()), -1 / radius),
         atol=1e-6,
     )
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("sigma", [0.0, 1.5])
 def test_sinusoid_curvature_closed_form(backend, sigma):
     """h = A·sin(ωc) with a small slope: κ ≈ ½·s·A·ω²·sin(ωc) times the central difference's
@@ -75,7 +68,7 @@ def test_sinusoid_curvature_closed_form(backend, sigma):
     slope = strength * amplitude * omega * np.cos(omega * cols)
     n = np.stack([-slope, np.zeros_like(slope), np.ones_like(slope)], axis=-1)
     n = np.broadcast_to(n / np.linalg.norm(n, axis=-1, keepdims=True), (5, 96, 3))
-    got = normal_curvature(n, scales=(sigma,), backend=backend)
+    got = normal_curvature(n, scales=(sigma,), **backend.options)
     expected = (
         0.5
         * strength
@@ -104,7 +97,6 @@ def test_mask_maps_convex_light_concave_dark():
 
 
 @pytest.mark.stability
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("shape", [(1, 1), (1, 5), (4, 1), (2, 2)], ids=["1x1", "1xN", "Nx1", "2x2"])
 def test_tiny_maps_and_texels_without_direction_stay_finite(rng, backend, shape):
     """A 1×1 map has no neighbour (κ = 0); zero-length texels count as flat (0, 0, 1), exactly;
@@ -114,16 +106,16 @@ def test_tiny_maps_and_texels_without_direction_stay_finite(rng, backend, shape)
     flat_instead = normals.copy()
     flat_instead.reshape(-1, 3)[0] = (0, 0, 1)
     for border in ("wrap", "reflect"):
-        got = normal_curvature(normals, scales=(0, 1), border=border, backend=backend)
+        got = normal_curvature(normals, scales=(0, 1), border=border, **backend.options)
         assert got.shape == shape and np.isfinite(got).all()
-        assert_close(got, normal_curvature(flat_instead, scales=(0, 1), border=border, backend=backend), atol=1e-7)
+        assert_close(got, normal_curvature(flat_instead, scales=(0, 1), border=border, **backend.options), atol=1e-7)
         if shape == (1, 1):
             assert (got == 0).all()
     grazing = np.zeros((6, 7, 3), np.float32)
     grazing[..., 2] = 1
     grazing[1, 1] = (1, 0, 0)
     grazing[4, 4] = (1, 0, -1)
-    assert np.isfinite(normal_curvature(grazing, backend=backend)).all()
+    assert np.isfinite(normal_curvature(grazing, **backend.options)).all()
 
 
 def test_options_are_checked():
@@ -135,9 +127,8 @@ def test_options_are_checked():
         normal_curvature(flat[..., :2])
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("sigma", [1.0, 2.0])
-def test_impulse_response_is_the_truncated_gaussian_in_closed_form(queue, backend, sigma):
+def test_impulse_response_is_the_truncated_gaussian_in_closed_form(backend, sigma):
     """One tilted texel (n.x = ε) in a flat map: the curvature is ½ of the central difference
     along the columns of ε·g(row)·g(col), g the Gaussian exp(−t²/2σ²) over |t| ≤ round(4σ)
     (scipy.ndimage's truncation), normalized; zero beyond that reach. A Gaussian truncated at 3σ
@@ -146,8 +137,7 @@ def test_impulse_response_is_the_truncated_gaussian_in_closed_form(queue, backen
     normals = np.zeros((size, size, 3), np.float32)
     normals[..., 2] = 1
     normals[centre, centre, 0] = epsilon
-    compute = {"backend": "numpy"} if backend == "numpy" else {"queue": queue}
-    got = normal_curvature(normals, scales=(sigma,), border="wrap", **compute)
+    got = normal_curvature(normals, scales=(sigma,), border="wrap", **backend.options)
     radius = int(4 * sigma + 0.5)
     t = np.arange(size) - centre
     g = np.where(np.abs(t) <= radius, np.exp(-0.5 * (t / sigma) ** 2), 0.0)

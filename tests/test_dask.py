@@ -34,17 +34,17 @@ def test_every_local_filter_and_border_is_bit_identical_in_every_chunking(queue,
 
 
 @pytest.mark.parametrize("border", BORDERS)
-def test_float_normals_and_other_encodings_match_on_both_backends(compute, rng, border):
+def test_float_normals_and_other_encodings_match_on_both_backends(backend, rng, border):
     heights = rng.integers(0, 65536, size=(33, 29), dtype=np.uint16)
     for chunks in ((7, 5), (2, 29)):
         x = da.from_array(heights, chunks=chunks)
         assert_equal(
-            ndask.height_to_normal(x, border=border, filter="sobel5", **compute).compute(),
-            nt.height_to_normal(heights, border=border, filter="sobel5", **compute),
+            ndask.height_to_normal(x, border=border, filter="sobel5", **backend.options).compute(),
+            nt.height_to_normal(heights, border=border, filter="sobel5", **backend.options),
         )
         assert_equal(
-            ndask.height_to_normal_map(x, border=border, encoding="oct", bits=16, **compute).compute(),
-            nt.height_to_normal_map(heights, border=border, encoding="oct", bits=16, **compute),
+            ndask.height_to_normal_map(x, border=border, encoding="oct", bits=16, **backend.options).compute(),
+            nt.height_to_normal_map(heights, border=border, encoding="oct", bits=16, **backend.options),
         )
 
 

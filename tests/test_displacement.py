@@ -29,12 +29,6 @@ from normaltools.vectors import angle_degrees
 pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
 
 
-@pytest.fixture(params=["numpy", "opencl"])
-def backend(request, queue):
-    """Both backends; the OpenCL one on every device of the ``queue`` fixture."""
-    return {"backend": "numpy"} if request.param == "numpy" else {"queue": queue}
-
-
 def smooth_height(rows=16, columns=32, dtype=np.float32):
     """A periodic map with a few low frequencies (texel centres), values in [0, 1]."""
     r, c = np.mgrid[0:rows, 0:columns] + 0.5
@@ -88,8 +82,8 @@ def test_averaged_normals_converge_to_the_exact_normal_at_second_order(backend):
     height = smooth_height()
     errors = []
     for n in (16, 32, 64, 128):
-        mesh = tessellate_torus(1.0, 0.3, segments=(2 * n, n), **backend)
-        displaced = displace_torus(mesh, height, scale=0.05, prefilter=False, **backend)
+        mesh = tessellate_torus(1.0, 0.3, segments=(2 * n, n), **backend.options)
+        displaced = displace_torus(mesh, height, scale=0.05, prefilter=False, **backend.options)
         assert displaced.averaged_normals.dtype == np.float32
         errors.append(angle_degrees(displaced.averaged_normals, displaced.mesh.normals).max())
     orders = [math.log2(coarse / fine) for coarse, fine in zip(errors, errors[1:])]
@@ -99,9 +93,9 @@ def test_averaged_normals_converge_to_the_exact_normal_at_second_order(backend):
 @pytest.mark.stability
 @pytest.mark.parametrize("uv_scale", [(1, 1), (3, 2), (-2, 1)], ids=str)
 def test_seams_are_bit_identical_and_heights_repeat(backend, uv_scale):
-    mesh = tessellate_torus(1.0, 0.3, segments=(13, 7), uv_scale=uv_scale, **backend)
+    mesh = tessellate_torus(1.0, 0.3, segments=(13, 7), uv_scale=uv_scale, **backend.options)
     height = smooth_height(11, 17)
-    displaced = displace_torus(mesh, height, scale=0.05, prefilter=False, **backend)
+    displaced = displace_torus(mesh, height, scale=0.05, prefilter=False, **backend.options)
     weld = mesh.weld
     for name in ("positions", "normals", "tangents"):
         field = getattr(displaced.mesh, name)
@@ -118,8 +112,8 @@ def test_seams_are_bit_identical_and_heights_repeat(backend, uv_scale):
 
 
 def test_displaced_frames_are_orthonormal_and_keep_handedness(backend):
-    mesh = tessellate_torus(1.0, 0.3, segments=(20, 10), uv_scale=(1, -1), **backend)
-    displaced = displace_torus(mesh, smooth_height(), scale=0.1, **backend)
+    mesh = tessellate_torus(1.0, 0.3, segments=(20, 10), uv_scale=(1, -1), **backend.options)
+    displaced = displace_torus(mesh, smooth_height(), scale=0.1, **backend.options)
     normals, tangents = displaced.mesh.normals, displaced.mesh.tangents
     ones = np.ones(len(normals))
     assert_close(np.linalg.norm(normals, axis=-1), ones, atol=2e-6)
@@ -154,12 +148,12 @@ def test_kernel_matches_reference(queue, rng, dtype, uv_scale, prefilter):
 def test_folding_is_detected_where_the_closed_form_predicts(backend):
     """Constant height 1 with k = 1.1 (M − N): the inner side folds (1 + k κ_s <= 0 near t = 1/2)."""
     major, minor = 1.0, 0.3
-    mesh = tessellate_torus(major, minor, segments=(24, 16), **backend)
+    mesh = tessellate_torus(major, minor, segments=(24, 16), **backend.options)
     scale = -1.1 * minor  # inward by more than the tube radius: 1 + k/N < 0 everywhere
-    everywhere = displace_torus(mesh, np.ones((4, 4), np.float32), scale=scale, **backend)
+    everywhere = displace_torus(mesh, np.ones((4, 4), np.float32), scale=scale, **backend.options)
     assert everywhere.folded.all() and everywhere.folded_count == mesh.vertex_count
     scale = 1.1 * (major - minor)  # outward: κ_s = cos 2πt/(M + N cos 2πt) < −1/k on the inner side
-    inner = displace_torus(mesh, np.ones((4, 4), np.float32), scale=scale, **backend)
+    inner = displace_torus(mesh, np.ones((4, 4), np.float32), scale=scale, **backend.options)
     kappa_s, _ = reference_torus.torus_curvatures(mesh.parameters[:, 1].astype(np.float64), major=major, minor=minor)
     assert_equal(inner.folded, 1 + scale * kappa_s <= 0)
     assert 0 < inner.folded_count < mesh.vertex_count
@@ -171,8 +165,8 @@ def test_folding_is_detected_where_the_closed_form_predicts(backend):
 @pytest.mark.stability
 def test_a_normal_without_length_falls_back_to_the_undisplaced_normal(backend):
     """k h = −N on a constant map collapses the tube to its centre circle: A_t = 0, N' = 0."""
-    mesh = tessellate_torus(1.0, 0.25, segments=(8, 4), **backend)
-    collapsed = displace_torus(mesh, np.ones((2, 2), np.float32), scale=-0.25, **backend)
+    mesh = tessellate_torus(1.0, 0.25, segments=(8, 4), **backend.options)
+    collapsed = displace_torus(mesh, np.ones((2, 2), np.float32), scale=-0.25, **backend.options)
     assert (collapsed.flags & DEGENERATE_NORMAL).all()  # FOLDED too, or not: A_t is ±round-off
     assert_equal(collapsed.mesh.normals, mesh.normals)
     assert np.isfinite(collapsed.mesh.tangents).all()
@@ -233,10 +227,10 @@ def test_bump_map_imitates_the_displacement_where_texels_are_square(backend):
     # the centre line v = 1/4, 3/4 falls on texel-centre rows (y = (1 − v)·66 − 0.5 = 49, 16), and
     # n_s = 2·a·W = 528 puts every odd vertex column on a texel centre (x = i/2 − 0.5).
     height = smooth_height(size, size)
-    mesh = tessellate_torus(major, minor, segments=(2 * 4 * size, 64), uv_scale=(4, 1), **backend)
+    mesh = tessellate_torus(major, minor, segments=(2 * 4 * size, 64), uv_scale=(4, 1), **backend.options)
     strength = bump_strength(mesh, height.shape, scale)
     assert strength == pytest.approx(scale * 4 * size / (2 * math.pi))
-    pair = bump_and_displacement(mesh, height, scale=scale, prefilter=False, **backend)
+    pair = bump_and_displacement(mesh, height, scale=scale, prefilter=False, **backend.options)
     assert pair.normal_map.shape == (size, size, 3) and pair.normal_map.dtype == np.float32
     assert pair.bump_mesh is mesh
     assert_equal(pair.displaced.mesh.uv, pair.bump_mesh.uv)

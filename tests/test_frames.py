@@ -33,12 +33,6 @@ pytestmark = pytest.mark.kernels  # kernels against references: run on every dev
 DTYPES = [np.float32, np.float64]
 
 
-@pytest.fixture(params=["numpy", "opencl"])
-def backend(request, queue):
-    """Both backends; the OpenCL one on every device of the ``queue`` fixture."""
-    return {"backend": "numpy"} if request.param == "numpy" else {"queue": queue}
-
-
 def assert_frames_valid(tangents, normals, dtype):
     assert tangents.dtype == dtype
     assert np.isfinite(tangents).all()
@@ -81,7 +75,9 @@ def test_lengyel_is_exact_for_affine_uv_on_a_plane(rng, backend, dtype, uv_map):
     uv_map = np.array(uv_map, np.float64)
     uv = positions[:, :2] @ uv_map.T
     normals = np.tile([0.0, 0.0, 1.0], (len(positions), 1))
-    frames = lengyel_tangents(positions.astype(dtype), normals.astype(dtype), uv.astype(dtype), indices, **backend)
+    frames = lengyel_tangents(
+        positions.astype(dtype), normals.astype(dtype), uv.astype(dtype), indices, **backend.options
+    )
     assert_frames_valid(frames.tangents, normals, dtype)
     inverse = np.linalg.inv(uv_map)
     expected = np.tile(np.append(inverse[:, 0], 0.0), (len(positions), 1))
@@ -114,8 +110,8 @@ def test_lengyel_on_the_torus_converges_inside_and_is_first_order_on_seams(backe
     """Interior vertices see a centrally symmetric ring: error O(h²). Seam vertices one side: O(h)."""
     interior, seam = [], []
     for n in (16, 32, 64):
-        mesh = tessellate_torus(1.0, 0.25, segments=(2 * n, n), uv_scale=(2, 1), **backend)
-        frames = lengyel_tangents(mesh.positions, mesh.normals, mesh.uv, mesh.indices, **backend)
+        mesh = tessellate_torus(1.0, 0.25, segments=(2 * n, n), uv_scale=(2, 1), **backend.options)
+        frames = lengyel_tangents(mesh.positions, mesh.normals, mesh.uv, mesh.indices, **backend.options)
         assert_frames_valid(frames.tangents, mesh.normals, np.float32)
         assert frames.fallback_count == 0 and frames.mirrored_count == 0
         errors = frame_errors(frames.tangents, mesh.tangents, mesh.normals)
@@ -132,8 +128,8 @@ def test_lengyel_on_the_torus_converges_inside_and_is_first_order_on_seams(backe
 
 @pytest.mark.stability
 def test_welding_the_seams_gives_seam_vertices_the_interior_accuracy(backend):
-    mesh = tessellate_torus(1.0, 0.25, segments=(33, 16), uv_scale=(3, -1), **backend)
-    frames = lengyel_tangents(mesh.positions, mesh.normals, mesh.uv, mesh.indices, weld=mesh.weld, **backend)
+    mesh = tessellate_torus(1.0, 0.25, segments=(33, 16), uv_scale=(3, -1), **backend.options)
+    frames = lengyel_tangents(mesh.positions, mesh.normals, mesh.uv, mesh.indices, weld=mesh.weld, **backend.options)
     assert_frames_valid(frames.tangents, mesh.normals, np.float32)
     assert_equal(frames.tangents, frames.tangents[mesh.weld], what="seam duplicates")
     assert frames.fallback_count == 0 and frames.mirrored_count == 0
@@ -189,7 +185,7 @@ def test_welded_duplicates_with_different_normals_are_orthogonalized_against_the
 
     limit = 1e-4 if dtype == np.float32 else 1e-9
     arrays = [a.astype(dtype) for a in (positions, normals, uv)]
-    frames = lengyel_tangents(*arrays, indices, weld=weld, **backend)
+    frames = lengyel_tangents(*arrays, indices, weld=weld, **backend.options)
     assert_frames_valid(frames.tangents, normals, dtype)  # T ⟂ N at every vertex, copies too
     assert_equal(frames.status, expected_status, what="status")
     assert_angles_below(frames.tangents[:, :3], expected, limit, what="tangents")
@@ -205,7 +201,7 @@ def test_degenerate_uv_contributes_nothing_and_isolated_vertices_fall_back(backe
     uv_degenerate = positions[:, :2].copy()
     uv_degenerate[3] = uv_degenerate[1]
     indices = np.array([[0, 1, 2], [1, 3, 2]], np.int32)
-    frames = lengyel_tangents(positions, normals, uv_degenerate, indices, **backend)
+    frames = lengyel_tangents(positions, normals, uv_degenerate, indices, **backend.options)
     assert_frames_valid(frames.tangents, normals, np.float32)
     assert frames.status[0] == frames.status[1] == frames.status[2] == 0
     assert_angles_below(frames.tangents[:3, :3], np.tile([1.0, 0, 0], (3, 1)), 1e-5)
@@ -221,7 +217,7 @@ def test_tangent_parallel_to_the_normal_falls_back(backend):
     positions = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float64)
     uv = positions[:, :2]  # T = +x exactly
     normals = np.array([[1, 0, 0], [1, 0, 0], [0, 0, 1]], np.float64)  # two normals along T
-    frames = lengyel_tangents(positions, normals, uv, [[0, 1, 2]], **backend)
+    frames = lengyel_tangents(positions, normals, uv, [[0, 1, 2]], **backend.options)
     assert_frames_valid(frames.tangents, normals, np.float64)
     assert frames.status.tolist() == [FrameStatus.TANGENT_PARALLEL] * 2 + [0]
     assert frames.fallback_count == 2
@@ -234,7 +230,7 @@ def test_mirrored_uv_at_shared_vertices_is_reported(backend):
     uv = np.array([[0, 0], [0, 1], [1, 0], [1, 0]], np.float32)  # D gets C's uv
     normals = np.tile(np.float32([0, 0, 1]), (4, 1))
     indices = np.array([[0, 2, 1], [0, 1, 3]], np.int32)
-    frames = lengyel_tangents(positions, normals, uv, indices, **backend)
+    frames = lengyel_tangents(positions, normals, uv, indices, **backend.options)
     assert_frames_valid(frames.tangents, normals, np.float32)
     both = FrameStatus.MIRRORED_UV | FrameStatus.TANGENT_PARALLEL  # the two sides cancel at A, B
     assert frames.status.tolist() == [both, both, 0, 0]
@@ -338,7 +334,7 @@ def test_sign_zero_would_break_duff(backend, dtype):
     assert_close(np.cross(normals, b1), b2, atol=1e-6)
     # up = each normal itself: all parallel, so every frame is the Duff fallback
     for normal, expected in zip(normals, b1):
-        frames = fixed_up_tangents(normal[np.newaxis], up=normal.astype(np.float64), **backend)
+        frames = fixed_up_tangents(normal[np.newaxis], up=normal.astype(np.float64), **backend.options)
         assert frames.status[0] == FrameStatus.UP_PARALLEL
         assert_close(frames.tangents[0, :3], expected, atol=1e-6)
 
@@ -348,8 +344,8 @@ def test_sign_zero_would_break_duff(backend, dtype):
 def test_fixed_up_fails_exactly_on_the_circles_t_quarter_and_three_quarters(backend, method):
     """Torus with up = +z: N ∥ up on the whole circles t = 1/4 and 3/4 (rows j = n_t/4, 3n_t/4)."""
     n_s, n_t = 12, 8
-    mesh = tessellate_torus(1.0, 0.25, segments=(n_s, n_t), **backend)
-    frames = fixed_up_tangents(mesh.normals, up=(0, 0, 1), method=method, **backend)
+    mesh = tessellate_torus(1.0, 0.25, segments=(n_s, n_t), **backend.options)
+    frames = fixed_up_tangents(mesh.normals, up=(0, 0, 1), method=method, **backend.options)
     assert_frames_valid(frames.tangents, mesh.normals, np.float32)
     t = mesh.parameters[:, 1]
     on_circles = (t == 0.25) | (t == 0.75)
@@ -406,14 +402,14 @@ def test_orthogonalize_tangents_keeps_w_and_falls_back():
 def test_vertex_normals_welded_across_seams_converge_to_the_torus_normal(backend):
     errors = []
     for n in (16, 32, 64):
-        mesh = tessellate_torus(1.0, 0.25, segments=(2 * n, n), **backend)
-        normals, valid = vertex_normals(mesh.positions, mesh.indices, weld=mesh.weld, **backend)
+        mesh = tessellate_torus(1.0, 0.25, segments=(2 * n, n), **backend.options)
+        normals, valid = vertex_normals(mesh.positions, mesh.indices, weld=mesh.weld, **backend.options)
         assert normals.dtype == np.float32 and valid.all()
         assert_equal(normals, normals[mesh.weld], what="seam duplicates")
         errors.append(angle_degrees(normals, mesh.normals).max())
     for coarse, fine in zip(errors, errors[1:]):
         assert 3.5 < coarse / fine < 4.5  # second order, seams included (welded)
-    unwelded, _ = vertex_normals(mesh.positions, mesh.indices, **backend)
+    unwelded, _ = vertex_normals(mesh.positions, mesh.indices, **backend.options)
     assert angle_degrees(unwelded, mesh.normals)[mesh.seam].max() > 10 * errors[-1]
 
 
@@ -499,7 +495,7 @@ def test_vertex_normals_of_a_huge_mesh_are_those_of_the_mesh(backend, dtype, sca
     Area-weighted normals do not depend on the scale: compare with the unit mesh (closed form:
     the tetrahedron's vertex normals are sums of its axis-aligned and diagonal faces)."""
     positions, indices = _tetrahedron(dtype)
-    normals, valid = vertex_normals(positions * dtype(scale), indices, **backend)
+    normals, valid = vertex_normals(positions * dtype(scale), indices, **backend.options)
     assert normals.dtype == dtype and valid.all() and np.isfinite(normals).all()
     diagonal = np.ones(3) / math.sqrt(3)
     face = {0: -np.eye(3)[2], 1: -np.eye(3)[1], 2: -np.eye(3)[0], 3: diagonal}  # outward unit normals

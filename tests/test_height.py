@@ -59,7 +59,7 @@ def test_kernel_matches_reference_unorm(queue, rng, filter, border, shape):
 
 
 @pytest.mark.parametrize("dtype", ["uint8", "uint16", "float32", "float64", "int16", "float16"])
-def test_every_input_dtype_maps_to_unit_range(compute, rng, dtype):
+def test_every_input_dtype_maps_to_unit_range(backend, rng, dtype):
     info = np.iinfo(dtype) if np.dtype(dtype).kind in "ui" else None
     if info is not None:
         raw = rng.integers(info.min, int(info.max) + 1, size=(19, 23)).astype(dtype)
@@ -68,7 +68,7 @@ def test_every_input_dtype_maps_to_unit_range(compute, rng, dtype):
         raw = rng.random((19, 23)).astype(dtype)
         unit = raw.astype(np.float64)
     expected = height_to_normal(unit, backend="numpy", strength=30.0)
-    for kwargs in (dict(**compute), dict(backend="numpy")):
+    for kwargs in (backend.options, dict(backend="numpy")):
         normals = height_to_normal(raw, strength=30.0, **kwargs)
         assert normals.dtype == np.float32
         assert_angles_below(normals, expected, 0.01)
@@ -116,28 +116,24 @@ def test_normal_map_is_the_encoded_normals(queue, rng, encoding, bits):
 
 # --- closed-form truths (both backends) -------------------------------------------------------
 
-BACKENDS = ["opencl", "numpy"]
 
-
-@pytest.fixture(params=BACKENDS)
-def run(request, queue):
-    """height_to_normal on one backend (the OpenCL one on the fixture's device)."""
-    if request.param == "opencl":
-        return lambda h, **kw: height_to_normal(h, queue=queue, **kw)
-    return lambda h, **kw: height_to_normal(h, backend="numpy", **kw)
+@pytest.fixture
+def run(backend):
+    """height_to_normal on the backend under test (conftest.py's ``backend``)."""
+    return lambda h, **kw: height_to_normal(h, **backend.options, **kw)
 
 
 @pytest.mark.parametrize("filter,border", [(f, b) for f in FILTERS for b in BORDERS] + [("spectral", "wrap")])
-def test_flat_field_gives_the_flat_normal(compute, filter, border):
+def test_flat_field_gives_the_flat_normal(backend, filter, border):
     flat = np.full((9, 14), 0.37, dtype=np.float32)
-    normals = height_to_normal(flat, filter=filter, border=border, **compute, strength=100.0)
+    normals = height_to_normal(flat, filter=filter, border=border, **backend.options, strength=100.0)
     assert normals.dtype == np.float32
     up = np.broadcast_to(np.float32([0, 0, 1]), (9, 14, 3)).copy()
     if filter == "spectral":  # exact in arithmetic; the FFT's round-off is ~1e-15
         assert_close(normals, up, atol=1e-12)
     else:  # differences of equal heights are exactly zero
         assert_equal(normals, up)
-    encoded = height_to_normal_map(flat, filter=filter, border=border, **compute)
+    encoded = height_to_normal_map(flat, filter=filter, border=border, **backend.options)
     assert_equal(encoded, np.broadcast_to(np.uint8([128, 128, 255]), (9, 14, 3)).copy())
 
 
@@ -232,17 +228,20 @@ def test_forward_difference_is_shifted_half_a_texel(run):
     assert_angles_below(normals, expected, 2e-5)
 
 
-def test_boolean_and_byte_swapped_heights(compute, rng):
+def test_boolean_and_byte_swapped_heights(backend, rng):
     mask = rng.random((12, 15)) > 0.5
-    as_float = height_to_normal(mask.astype(np.float32), **compute)  # True is height 1.0
-    assert_equal(height_to_normal(mask, **compute), as_float)
-    assert_equal(height_to_normal(np.repeat(mask[..., None], 3, axis=2), **compute, channel="r"), as_float)
+    as_float = height_to_normal(mask.astype(np.float32), **backend.options)  # True is height 1.0
+    assert_equal(height_to_normal(mask, **backend.options), as_float)
+    assert_equal(height_to_normal(np.repeat(mask[..., None], 3, axis=2), **backend.options, channel="r"), as_float)
     assert_equal(height_to_normal(mask, backend="numpy"), height_to_normal(mask.astype(np.float32), backend="numpy"))
     for dtype in (">u2", ">f4", ">f8", ">i2"):
         native = rng.integers(0, 1000, size=(9, 11)).astype(np.dtype(dtype).newbyteorder("="))
-        for kwargs in (dict(**compute), dict(backend="numpy")):
+        for kwargs in (backend.options, dict(backend="numpy")):
             assert_equal(height_to_normal(native.astype(dtype), **kwargs), height_to_normal(native, **kwargs))
-        assert_equal(height_to_normal_map(native.astype(dtype), **compute), height_to_normal_map(native, **compute))
+        assert_equal(
+            height_to_normal_map(native.astype(dtype), **backend.options),
+            height_to_normal_map(native, **backend.options),
+        )
 
 
 @pytest.mark.stability
@@ -253,7 +252,7 @@ def test_float64_beyond_float32_is_refused_with_its_reason():
         height_to_normal(heights)
 
 
-def test_spectral_is_exact_where_finite_differences_are_not(compute):
+def test_spectral_is_exact_where_finite_differences_are_not(backend):
     shape = (32, 40)
     amplitude, w_col, w_row, rows, cols = _sinusoid(shape, periods=(8, 5))
     heights = amplitude * np.sin(w_col * cols) * np.sin(w_row * rows)
@@ -265,8 +264,8 @@ def test_spectral_is_exact_where_finite_differences_are_not(compute):
         ],
         axis=-1,
     )
-    spectral = angle_degrees(height_to_normal(heights, filter="spectral", strength=2.0, **compute), exact)
-    central = angle_degrees(height_to_normal(heights, filter="central", strength=2.0, **compute), exact)
+    spectral = angle_degrees(height_to_normal(heights, filter="spectral", strength=2.0, **backend.options), exact)
+    central = angle_degrees(height_to_normal(heights, filter="central", strength=2.0, **backend.options), exact)
     assert spectral.max() < 1e-4
     assert central.max() > 1.0  # sin(ω)/ω at 5 texels per period is 0.94: degrees off
 
@@ -317,7 +316,7 @@ def test_normals_are_unit_length(run, rng):
 # --- channels --------------------------------------------------------------------------------
 
 
-def test_channels_of_an_rgba_image(compute, rng):
+def test_channels_of_an_rgba_image(backend, rng):
     image = rng.integers(0, 256, size=(8, 9, 4), dtype=np.uint8)
     unit = image.astype(np.float64) / 255
     expected_heights = {
@@ -330,18 +329,20 @@ def test_channels_of_an_rgba_image(compute, rng):
         "max": unit[..., :3].max(axis=2),
     }
     for channel, heights in expected_heights.items():
-        normals = height_to_normal(image, channel=channel, **compute, strength=20.0)
+        normals = height_to_normal(image, channel=channel, **backend.options, strength=20.0)
         expected = height_to_normal(heights, backend="numpy", strength=20.0)
         assert normals.dtype == np.float32
         assert_angles_below(normals, expected, 0.01, what=f"normals from channel {channel}")
 
 
-def test_grey_and_alpha_image(compute, rng):
+def test_grey_and_alpha_image(backend, rng):
     image = rng.integers(0, 65536, size=(6, 7, 2), dtype=np.uint16)
-    grey = height_to_normal(image[..., 0], **compute)
+    grey = height_to_normal(image[..., 0], **backend.options)
     for channel in ("luminance", "r", "average"):
-        assert_equal(height_to_normal(image, channel=channel, **compute), grey)
-    assert_equal(height_to_normal(image, channel="a", **compute), height_to_normal(image[..., 1], **compute))
+        assert_equal(height_to_normal(image, channel=channel, **backend.options), grey)
+    assert_equal(
+        height_to_normal(image, channel="a", **backend.options), height_to_normal(image[..., 1], **backend.options)
+    )
 
 
 @pytest.mark.parametrize("shape", [(5, 5), (5, 5, 1), (5, 5, 3)])
@@ -395,13 +396,12 @@ def test_spectral_derivative_of_non_periodic_input_rings_but_stays_finite(queue)
 
 
 @pytest.mark.stability
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_non_finite_heights_are_counted(queue, backend):
+def test_non_finite_heights_are_counted(backend):
     heights = np.zeros((6, 6), np.float32)
     heights[1, 2] = np.nan
     heights[4, 4] = np.inf
     heights[0, 0] = -np.inf
-    kwargs = dict(queue=queue) if backend == "opencl" else dict(backend="numpy")
+    kwargs = backend.options
     with pytest.raises(InvalidDataError, match="3 of 36 heights are NaN or infinite"):
         height_to_normal(heights, **kwargs)
     replaced = height_to_normal(heights, replace_nonfinite=0.0, **kwargs)
@@ -450,9 +450,8 @@ def test_unusable_height_fields(heights, message):
 
 
 @pytest.mark.stability
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_slopes_beyond_float_range_are_refused_alike(queue, backend):
-    kwargs = dict(queue=queue) if backend == "opencl" else dict(backend="numpy")
+def test_slopes_beyond_float_range_are_refused_alike(backend):
+    kwargs = backend.options
     columns = np.arange(8, dtype=np.float32)[np.newaxis, :].repeat(5, axis=0)
     huge_but_flat = np.full((5, 8), 3e37, np.float32)
     assert_equal(height_to_normal(huge_but_flat, **kwargs), np.broadcast_to(np.float32([0, 0, 1]), (5, 8, 3)).copy())
@@ -469,10 +468,12 @@ def test_spectral_on_opencl_says_it_runs_in_numpy(queue, caplog):
     assert "NumPy" in caplog.text
 
 
-def test_decoding_a_baked_map_gives_back_the_normals(compute, rng):
+def test_decoding_a_baked_map_gives_back_the_normals(backend, rng):
     heights = rng.random((30, 31), dtype=np.float32)
-    normals = height_to_normal(heights, **compute, strength=10.0)
-    decoded = decode_normals(height_to_normal_map(heights, **compute, strength=10.0, bits=16), **compute)
+    normals = height_to_normal(heights, **backend.options, strength=10.0)
+    decoded = decode_normals(
+        height_to_normal_map(heights, **backend.options, strength=10.0, bits=16), **backend.options
+    )
     assert decoded.dtype == np.float32
     assert_angles_below(decoded, normals, 0.003)
 
@@ -498,14 +499,14 @@ def _ramp_beyond_float32_sums():
     ],
     ids=["flat-1e300", "flat-3e37-1e300", "ramp-3.4e38-1e-30", "ramp-inverted"],
 )
-def test_both_backends_accept_what_the_float64_reference_holds(compute, heights, strength, slope):
+def test_both_backends_accept_what_the_float64_reference_holds(backend, heights, strength, slope):
     """The backends must accept and refuse the same inputs: these have finite, small slopes in
     exact arithmetic, so both give the closed-form normal normalize(−slope, 0, 1) inside."""
-    normals = height_to_normal(heights, strength=strength, border="clamp", **compute)
+    normals = height_to_normal(heights, strength=strength, border="clamp", **backend.options)
     assert normals.dtype == np.float32 and np.isfinite(normals).all()
     expected = np.array([-slope, 0.0, 1.0]) / math.hypot(slope, 1.0)
     assert_close(normals[:, 1:-1], np.broadcast_to(expected, normals[:, 1:-1].shape), atol=1e-7)
-    fused = height_to_normal_map(heights, strength=strength, border="clamp", bits=16, alpha=True, **compute)
+    fused = height_to_normal_map(heights, strength=strength, border="clamp", bits=16, alpha=True, **backend.options)
     assert_equal(fused[..., :3], encode_normals(normals, bits=16, backend="numpy"))
     assert (fused[..., 3] == 65535).all()
 
@@ -589,21 +590,21 @@ def test_finite_float64_beyond_float32_is_not_called_non_finite(replace):
     ],
     ids=lambda o: ",".join(f"{k}={v}" for k, v in o.items()) or "default",
 )
-def test_out_gives_the_same_bits_as_a_fresh_output(compute, rng, monkeypatch, options):
+def test_out_gives_the_same_bits_as_a_fresh_output(backend, rng, monkeypatch, options):
     heights = rng.random((37, 61), dtype=np.float32)
     flipped = heights[::-1].copy()
-    expected = height_to_normal_map(heights, strength=12.0, **compute, **options)
-    expected_flipped = height_to_normal_map(flipped, strength=12.0, **compute, **options)
+    expected = height_to_normal_map(heights, strength=12.0, **backend.options, **options)
+    expected_flipped = height_to_normal_map(flipped, strength=12.0, **backend.options, **options)
     # OpenCL: the in-place path, then the copying path a GPU takes (device buffers, one transfer
     # each way) forced on this CPU device.
-    for copying in (False, True) if "queue" in compute else (False,):
+    for copying in (False, True) if backend.name == "opencl" else (False,):
         if copying:
             monkeypatch.setattr(height_module, "zero_copy_device", lambda queue: False)
         out = np.full_like(expected, 7)  # garbage that must all be overwritten
-        result = height_to_normal_map(heights, strength=12.0, out=out, **compute, **options)
+        result = height_to_normal_map(heights, strength=12.0, out=out, **backend.options, **options)
         assert result is out
         assert_equal(out, expected)
-        again = height_to_normal_map(flipped, strength=12.0, out=out, **compute, **options)  # reused
+        again = height_to_normal_map(flipped, strength=12.0, out=out, **backend.options, **options)  # reused
         assert_equal(again, expected_flipped)
 
 
@@ -634,14 +635,14 @@ def test_zero_copy_is_decided_by_the_device_type(queue):
     ],
     ids=["channels", "transposed", "dtype", "strided-channels", "strided-columns", "list"],
 )
-def test_out_of_the_wrong_kind_is_refused(compute, rng, bad, message):
+def test_out_of_the_wrong_kind_is_refused(backend, rng, bad, message):
     heights = rng.random((37, 61), dtype=np.float32)
     with pytest.raises(UsageError, match=message):
-        height_to_normal_map(heights, out=bad(), **compute)
+        height_to_normal_map(heights, out=bad(), **backend.options)
     frozen = np.empty((37, 61, 3), np.uint8)
     frozen.flags.writeable = False
     with pytest.raises(UsageError, match="writeable"):
-        height_to_normal_map(heights, out=frozen, **compute)
+        height_to_normal_map(heights, out=frozen, **backend.options)
 
 
 def test_float32_heights_are_not_copied(queue, rng, monkeypatch):

@@ -3,8 +3,6 @@ filter's own response, closed forms, degenerate texels."""
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import pytest
 from comparison import assert_close, assert_equal
@@ -17,8 +15,6 @@ from normaltools.reference import integrate as reference
 
 pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
 
-#: Both backends, or NumPy alone when NORMALTOOLS_TEST_NO_OPENCL=1 (conftest.py).
-BACKENDS = ["numpy"] + ([] if os.environ.get("NORMALTOOLS_TEST_NO_OPENCL") == "1" else ["opencl"])
 
 FILTERS = (*HEIGHT_FILTERS, None)  # every row of the table, and None (the ideal derivative)
 SHAPES = [(33, 45), (32, 48), (1, 1), (1, 16), (9, 1), (20, 7)]
@@ -94,7 +90,6 @@ def test_copying_path_matches_the_reference(queue, rng, monkeypatch, border, fil
     assert report == in_place_report
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_ideal_derivative_recovers_a_band_limited_sinusoid(backend):
     rows, cols = np.mgrid[0:48, 0:64]
     h = 0.3 * np.sin(2 * np.pi * 3 * cols / 64) * np.cos(2 * np.pi * 2 * rows / 48)
@@ -103,11 +98,10 @@ def test_ideal_derivative_recovers_a_band_limited_sinusoid(backend):
     d_row = -0.3 * 2 * np.pi * 2 / 48 * np.sin(2 * np.pi * 3 * cols / 64) * np.sin(2 * np.pi * 2 * rows / 48)
     s = 5.0
     n = np.stack([-s * d_col, s * d_row, np.ones_like(h)], axis=-1)
-    got = normal_to_height(n / np.linalg.norm(n, axis=-1, keepdims=True), strength=s, backend=backend)
+    got = normal_to_height(n / np.linalg.norm(n, axis=-1, keepdims=True), strength=s, **backend.options)
     assert_close(got, h, atol=2e-6)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_reflect_ideal_recovers_a_cosine_field_that_does_not_tile(backend):
     """h = cos(πk(c+½)/W)·cos(πl(r+½)/H) is a DCT-II basis function: exact under reflect."""
     rows, cols = np.mgrid[0:30, 0:44].astype(np.float64)
@@ -116,26 +110,24 @@ def test_reflect_ideal_recovers_a_cosine_field_that_does_not_tile(backend):
     d_col = -0.2 * wc * np.sin(wc * (cols + 0.5)) * np.cos(wr * (rows + 0.5))
     d_row = -0.2 * wr * np.cos(wc * (cols + 0.5)) * np.sin(wr * (rows + 0.5))
     n = np.stack([-2 * d_col, 2 * d_row, np.ones_like(h)], axis=-1)
-    got, report = normal_to_height(n, strength=2, border="reflect", return_report=True, backend=backend)
+    got, report = normal_to_height(n, strength=2, border="reflect", return_report=True, **backend.options)
     assert_close(got, h, atol=2e-6)
     assert report.residual < 1e-5
 
 
 @pytest.mark.stability
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_residual_of_a_curl_field_is_large(rng, backend):
     """p = −r, q = c (a rotation) is no height field: the least squares keep nothing of it."""
     rows, cols = np.mgrid[0:32, 0:32].astype(np.float64)
     p = np.sin(2 * np.pi * rows / 32)
     q = -np.sin(2 * np.pi * cols / 32)  # ∂p/∂row − ∂q/∂col ≠ 0 everywhere
     n = np.stack([-p, q, np.ones_like(p)], axis=-1)
-    height, report = normal_to_height(n, strength=1, return_report=True, backend=backend)
+    height, report = normal_to_height(n, strength=1, return_report=True, **backend.options)
     assert report.residual > 0.99
     assert np.isfinite(height).all()
 
 
 @pytest.mark.stability
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("border", ["wrap", "reflect"])
 def test_degenerate_texels_give_slope_zero(backend, border):
     n = np.zeros((5, 6, 3), np.float32)
@@ -143,14 +135,13 @@ def test_degenerate_texels_give_slope_zero(backend, border):
     n[1, 2] = (0, 0, 0)
     n[3, 4] = (0.5, 0, -1)
     n[2, 2] = (1, 0, 0)
-    height, report = normal_to_height(n, border=border, return_report=True, backend=backend)
+    height, report = normal_to_height(n, border=border, return_report=True, **backend.options)
     assert np.isfinite(height).all()
     assert report.invalid_texels == 3
     assert_close(height, np.zeros((5, 6)), atol=1e-7)  # every remaining slope is 0
 
 
 @pytest.mark.stability
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_undetermined_frequencies_get_height_zero_and_are_counted(backend):
     """Central differences have no response at (0, W/2), (H/2, 0) and (H/2, W/2): the Nyquist
     checkerboard has slope 0 everywhere, so its height cannot be recovered. It must come back as
@@ -162,7 +153,7 @@ def test_undetermined_frequencies_get_height_zero_and_are_counted(backend):
         (checkerboard + sine).astype(np.float32), strength=2, filter="central", border="wrap", backend="numpy"
     )
     height, report = normal_to_height(
-        normals, strength=2, filter="central", border="wrap", return_report=True, backend=backend
+        normals, strength=2, filter="central", border="wrap", return_report=True, **backend.options
     )
     assert np.isfinite(height).all()
     assert report.undetermined_frequencies == 3

@@ -5,12 +5,9 @@ import numpy as np
 import pytest
 from oracles import mikktspace_original
 
-from normaltools import runtime
 from normaltools.frames import FrameStatus, Mesh
 from normaltools.mikktspace import mikktspace_mesh, mikktspace_tangents, split_vertices
 from normaltools.torus import tessellate_torus
-
-BACKENDS = ["numpy"] + (["opencl"] if runtime.opencl_available() else [])
 
 
 def original_tangents(positions, normals, uv, indices):
@@ -58,7 +55,7 @@ def grid_mesh(rows, cols, rng, *, jitter=0.2, flip=None, mirror=False):
 
 
 def check_against_original(positions, normals, uv, indices, backend, tolerance):
-    ours = mikktspace_tangents(positions, normals, uv, indices, backend=backend)
+    ours = mikktspace_tangents(positions, normals, uv, indices, **backend.options)
     theirs = original_tangents(positions, normals, uv, indices)
     assert np.isfinite(ours.tangents).all()
     np.testing.assert_array_equal(ours.tangents[:, 3], theirs[:, 3])
@@ -73,7 +70,6 @@ def check_against_original(positions, normals, uv, indices, backend, tolerance):
     return ours
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("segments,uv_scale", [((16, 8), (4, 1)), ((24, 12), (1, 1)), ((12, 6), (-2, 1))])
 def test_torus_matches_original(backend, segments, uv_scale):
     m = tessellate_torus(1.0, 0.25, segments=segments, uv_scale=uv_scale)
@@ -82,7 +78,6 @@ def test_torus_matches_original(backend, segments, uv_scale):
     assert (frames.status == 0).all()
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("flip", [False, True, None])
 def test_grid_matches_original_quads_split_either_way(backend, flip):
     rng = np.random.default_rng(3)
@@ -90,7 +85,6 @@ def test_grid_matches_original_quads_split_either_way(backend, flip):
 
 
 @pytest.mark.stability
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_mirrored_uv_splits_like_original(backend):
     rng = np.random.default_rng(4)
     positions, normals, uv, indices = grid_mesh(6, 10, rng, jitter=0.0, mirror=True, flip=False)
@@ -105,7 +99,6 @@ def test_mirrored_uv_splits_like_original(backend):
     assert set(np.flatnonzero(np.bincount(new_to_old) == 2) % 11) == {5}
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_hard_edges_match_original(backend):
     """A cube: shared positions, per-face normals and uv (24 vertices)."""
     positions, normals, uv, faces = [], [], [], []
@@ -131,7 +124,6 @@ def test_hard_edges_match_original(backend):
 
 
 @pytest.mark.stability
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_degenerate_triangles_and_slivers_match_original(backend):
     rng = np.random.default_rng(5)
     positions, normals, uv, indices = grid_mesh(7, 9, rng)
@@ -149,26 +141,23 @@ def test_degenerate_triangles_and_slivers_match_original(backend):
 
 
 @pytest.mark.stability
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_isolated_degenerate_gets_original_default(backend):
     """A lone degenerate triangle: no good corner to copy from, the default (1, 0, 0), w = −1."""
     p = np.array([[0, 0, 0], [0, 0, 0], [1, 0, 0]], np.float32)
     n = np.array([[0, 0, 1]] * 3, np.float32)
     uv = np.array([[0, 0], [0, 1], [1, 0]], np.float32)
     idx = np.array([[0, 1, 2]], np.int32)
-    frames = mikktspace_tangents(p, n, uv, idx, backend=backend)
+    frames = mikktspace_tangents(p, n, uv, idx, **backend.options)
     np.testing.assert_array_equal(frames.tangents, original_tangents(p, n, uv, idx))
     np.testing.assert_array_equal(frames.tangents, [[1, 0, 0, -1]] * 3)
     assert (frames.status == FrameStatus.NO_CONTRIBUTION).all()
 
 
-def test_kernel_matches_reference():
-    if "opencl" not in BACKENDS:
-        pytest.fail("no OpenCL device: the kernel cannot be compared")
+def test_kernel_matches_reference(queue):
     rng = np.random.default_rng(6)
     args = grid_mesh(11, 17, rng)
     a = mikktspace_tangents(*args, backend="numpy")
-    b = mikktspace_tangents(*args, backend="opencl")
+    b = mikktspace_tangents(*args, queue=queue)
     np.testing.assert_array_equal(a.tangents[:, 3], b.tangents[:, 3])
     np.testing.assert_array_equal(a.status, b.status)
     assert angles(a.tangents, b.tangents).max() < 1e-3

@@ -46,16 +46,11 @@ def _footprint_weights(sizes):
     return weights
 
 
-def _backends(queue):
-    return {"numpy": {"backend": "numpy"}, "opencl": {"queue": queue}}
-
-
 @pytest.mark.stability
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
 @pytest.mark.parametrize("shape", [(32, 32), (64, 16), (7, 5), (13, 22), (25, 9), (1, 11)], ids=str)
-def test_box_levels_are_exact_footprint_means(queue, rng, backend, shape):
+def test_box_levels_are_exact_footprint_means(rng, backend, shape):
     normals = _unit_field(rng, shape)
-    chain = normal_mip_chain(normals, **_backends(queue)[backend])
+    chain = normal_mip_chain(normals, **backend.options)
     assert [level.shape[:2] for level in chain] == mip_sizes(*shape)
     assert chain[-1].shape == (1, 1, 3)
     rows = _footprint_weights([size[0] for size in mip_sizes(*shape)])
@@ -70,15 +65,12 @@ def test_box_levels_are_exact_footprint_means(queue, rng, backend, shape):
             assert_close(level, block, atol=2e-6, what=f"level {k} texels")
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
 @pytest.mark.parametrize("filter", list(MIP_FILTERS))
 @pytest.mark.parametrize("border", list(BORDERS))
 @pytest.mark.parametrize("shape", [(16, 16), (7, 5), (1, 6), (2, 3)], ids=str)
-def test_constant_map_stays_constant(queue, backend, filter, border, shape):
+def test_constant_map_stays_constant(backend, filter, border, shape):
     n = np.array([0.36, -0.48, 0.8], np.float32)
-    chain = normal_mip_chain(
-        np.broadcast_to(n, shape + (3,)), filter=filter, border=border, **_backends(queue)[backend]
-    )
+    chain = normal_mip_chain(np.broadcast_to(n, shape + (3,)), filter=filter, border=border, **backend.options)
     for level in chain:
         assert_close(level, np.broadcast_to(n, level.shape), atol=1e-6, what="texels")
 
@@ -92,26 +84,24 @@ def _tiling_field(shape):
     return (v / np.linalg.norm(v, axis=-1, keepdims=True)).astype(np.float32)
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
 @pytest.mark.parametrize("filter", list(MIP_FILTERS))
-def test_wrap_chain_of_a_shifted_tile_is_the_shifted_chain(queue, backend, filter):
+def test_wrap_chain_of_a_shifted_tile_is_the_shifted_chain(backend, filter):
     # With wrap, the seam is an ordinary place: shifting the tile by 8 texels shifts level k by
     # 8 / 2^k texels exactly, so no level can treat the edges differently from the interior.
     normals = _tiling_field((64, 32))
     shifted = np.roll(normals, (8, -8), axis=(0, 1))
-    chain = normal_mip_chain(normals, filter=filter, border="wrap", levels=4, **_backends(queue)[backend])
-    moved = normal_mip_chain(shifted, filter=filter, border="wrap", levels=4, **_backends(queue)[backend])
+    chain = normal_mip_chain(normals, filter=filter, border="wrap", levels=4, **backend.options)
+    moved = normal_mip_chain(shifted, filter=filter, border="wrap", levels=4, **backend.options)
     for k, (level, other) in enumerate(zip(chain, moved)):
         s = 8 >> k
         assert_close(other, np.roll(level, (s, -s), axis=(0, 1)), atol=2e-6, what=f"level {k} texels")
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
 @pytest.mark.parametrize("filter", list(MIP_FILTERS))
 @pytest.mark.parametrize("shape", [(64, 32), (48, 40), (27, 35)], ids=str)
-def test_wrap_keeps_a_tiling_map_seamless_at_every_level(queue, backend, filter, shape):
+def test_wrap_keeps_a_tiling_map_seamless_at_every_level(backend, filter, shape):
     # The step across the wrap seam is no larger than the largest step inside the level.
-    chain = normal_mip_chain(_tiling_field(shape), filter=filter, border="wrap", **_backends(queue)[backend])
+    chain = normal_mip_chain(_tiling_field(shape), filter=filter, border="wrap", **backend.options)
     for k, level in enumerate(chain):
         for axis in (0, 1):
             if level.shape[axis] < 4:
@@ -216,13 +206,12 @@ def _kaiser_matrix(n):
     return matrix / matrix.sum(axis=1, keepdims=True)
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
 @pytest.mark.parametrize("shape", [(24, 24), (23, 26)], ids=str)
-def test_kaiser_level_is_the_filter_in_closed_form(queue, rng, backend, shape):
+def test_kaiser_level_is_the_filter_in_closed_form(rng, backend, shape):
     """Level 1 of the Kaiser chain is the separable closed-form filter applied to level 0 (wrap):
     a changed window shape (β), radius or normalization moves every texel."""
     normals = _unit_field(rng, shape)
-    chain = normal_mip_chain(normals, filter="kaiser", border="wrap", levels=2, **_backends(queue)[backend])
+    chain = normal_mip_chain(normals, filter="kaiser", border="wrap", levels=2, **backend.options)
     rows, cols = _kaiser_matrix(shape[0]), _kaiser_matrix(shape[1])
     expected = np.einsum("ij,jkc,lk->ilc", rows, normals.astype(np.float64), cols)
     assert chain[1].dtype == np.float32
@@ -232,13 +221,12 @@ def test_kaiser_level_is_the_filter_in_closed_form(queue, rng, backend, shape):
 # --- scalar and C-channel fields (heights, roughness, AO): mip_chain ----------------------------
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
 @pytest.mark.parametrize("channels", [None, 1, 2, 4], ids=["scalar", "c1", "c2", "c4"])
 @pytest.mark.parametrize("shape", [(32, 32), (13, 22), (1, 11), (7, 5)], ids=str)
-def test_scalar_and_channel_box_levels_are_exact_footprint_means(queue, rng, backend, channels, shape):
+def test_scalar_and_channel_box_levels_are_exact_footprint_means(rng, backend, channels, shape):
     # The same closed form as for normals: each channel is its own area average; nothing renormalized.
     values = rng.random(shape + (() if channels is None else (channels,))).astype(np.float32)
-    chain = mip_chain(values, **_backends(queue)[backend])
+    chain = mip_chain(values, **backend.options)
     rows = _footprint_weights([size[0] for size in mip_sizes(*shape)])
     cols = _footprint_weights([size[1] for size in mip_sizes(*shape)])
     field = values.reshape(shape + (-1,)).astype(np.float64)
@@ -262,21 +250,18 @@ def test_scalar_kernel_matches_reference(queue, rng, filter, border, channels, s
         assert_close(level, truth, atol=3e-6, what="values")
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
-def test_a_channel_filters_alone(queue, rng, backend):
+def test_a_channel_filters_alone(rng, backend):
     # Each channel's levels do not depend on the other channels: the scalar chain of a normal
     # map's x is the x of its vector chain, bit for bit (roughness was packed as (α², 0, 0) before).
     normals = _unit_field(rng, (24, 20))
     for filter in MIP_FILTERS:
-        vectors = normal_mip_chain(normals, filter=filter, border="clamp", **_backends(queue)[backend])
-        scalars = mip_chain(
-            np.ascontiguousarray(normals[:, :, 0]), filter=filter, border="clamp", **_backends(queue)[backend]
-        )
+        vectors = normal_mip_chain(normals, filter=filter, border="clamp", **backend.options)
+        scalars = mip_chain(np.ascontiguousarray(normals[:, :, 0]), filter=filter, border="clamp", **backend.options)
         packed = mip_chain(
             np.stack([normals[:, :, 0], 0 * normals[:, :, 0], 0 * normals[:, :, 0]], axis=-1),
             filter=filter,
             border="clamp",
-            **_backends(queue)[backend],
+            **backend.options,
         )
         for vector, scalar, pack in zip(vectors, scalars, packed):
             assert np.array_equal(pack[:, :, 0], scalar)

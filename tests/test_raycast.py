@@ -177,8 +177,7 @@ def _grid(columns, rows):
 
 
 @pytest.mark.stability
-@pytest.mark.parametrize("backend", ["opencl", "numpy"])
-def test_rays_through_shared_edges_and_vertices_never_miss(queue, backend):
+def test_rays_through_shared_edges_and_vertices_never_miss(backend):
     positions, indices = _grid(7, 5)
     bvh = build(positions, indices)
     # Interior vertices, edge midpoints (exact in float32) and diagonal midpoints.
@@ -197,7 +196,7 @@ def test_rays_through_shared_edges_and_vertices_never_miss(queue, backend):
     offsets = np.array([[1, 2, 3], [-2, 1, 4], [0.5, -0.25, 1]], np.float32)
     origins = np.concatenate([points + [0, 0, 1]] + [points + o for o in offsets]).astype(np.float32)
     directions = np.concatenate([straight] + [np.tile(-o, (len(points), 1)) for o in offsets]).astype(np.float32)
-    compute = {"queue": queue} if backend == "opencl" else {"backend": "numpy"}
+    compute = backend.options
     hits = cast(bvh, origins, directions, **compute)
     assert hits.hit.all(), f"{np.count_nonzero(~hits.hit)} of {len(origins)} rays slipped through"
     # Every ray meets z = 0 at t = 1.
@@ -294,8 +293,7 @@ def test_rays_onto_a_diagonal_from_a_perspective_eye_never_miss(queue, rng):
 
 
 @pytest.mark.stability
-@pytest.mark.parametrize("backend", ["opencl", "numpy"])
-def test_grazing_rays_hit_at_the_right_t_and_rays_in_the_plane_miss(queue, backend):
+def test_grazing_rays_hit_at_the_right_t_and_rays_in_the_plane_miss(backend):
     """Rays 1e-3 and 1e-6 off a triangle's plane hit it where the closed form says; a ray lying
     in the plane (the watertight test's determinant is 0) is a miss (t = −1), never NaN."""
     positions = np.float32([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]])
@@ -306,7 +304,7 @@ def test_grazing_rays_hit_at_the_right_t_and_rays_in_the_plane_miss(queue, backe
     directions = np.stack([np.ones(4), np.zeros(4), -slopes], -1).astype(np.float32)
     in_plane_origins = np.float32([[-3, 0.1, 0], [-3, 0, 0], [0, -3, 0]])
     in_plane_directions = np.float32([[1, 0, 0], [1, 0, 0], [0, 1, 0]])
-    compute = {"queue": queue} if backend == "opencl" else {"backend": "numpy"}
+    compute = backend.options
     hits = cast(
         bvh, np.concatenate([origins, in_plane_origins]), np.concatenate([directions, in_plane_directions]), **compute
     )

@@ -77,8 +77,7 @@ def test_kernel_matches_reference(queue, rng, lighting, normalize, directional, 
     assert np.all(kernel.color[~surface.hit] == np.float32([0.2, 0.3, 0.4]))
 
 
-@pytest.mark.parametrize("backend", ["opencl", "numpy"])
-def test_closed_form_lambert_and_blinn(queue, backend):
+def test_closed_form_lambert_and_blinn(backend):
     # N = +Z at the origin; the light 60° from N in the XZ plane (directional), the eye along N.
     surface = Surface(
         np.zeros((1, 3), np.float32),
@@ -88,16 +87,15 @@ def test_closed_form_lambert_and_blinn(queue, backend):
         np.array([True]),
     )
     light = Light((math.sin(math.pi / 3), 0, math.cos(math.pi / 3)), directional=True)
-    compute = {"queue": queue} if backend == "opencl" else {"backend": "numpy"}
+    compute = backend.options
     result = shade(surface, eye=(0, 0, 5), light=light, **compute)
     expected = 0.1 + 0.8 * 0.5 + 0.5 * math.cos(math.pi / 6) ** 32  # h is 30° from N
     np.testing.assert_allclose(result.color[0], expected, rtol=2e-6)
 
 
-@pytest.mark.parametrize("backend", ["opencl", "numpy"])
-def test_flat_float_map_reproduces_unperturbed_shading_exactly(queue, rng, backend):
+def test_flat_float_map_reproduces_unperturbed_shading_exactly(rng, backend):
     surface = _random_surface(rng, 2000)
-    compute = {"queue": queue} if backend == "opencl" else {"backend": "numpy"}
+    compute = backend.options
     flat = np.zeros((9, 6, 3), np.float32)
     flat[..., 2] = 1
     for lighting in ("world", "tangent"):
@@ -161,9 +159,8 @@ def test_cube_map_normalization_costs_what_the_cube_map_is_worth(queue, rng):
 
 
 @pytest.mark.stability
-@pytest.mark.parametrize("backend", ["opencl", "numpy"])
-def test_no_nan_at_the_edge_cases(queue, backend):
-    compute = {"queue": queue} if backend == "opencl" else {"backend": "numpy"}
+def test_no_nan_at_the_edge_cases(backend):
+    compute = backend.options
     position = np.float32([[0, 0, 0], [0, 0, 0], [0, 0, 0], [1, 1, 1], [0, 0, 0], [0, 0, 0]])
     normal = np.float32([[0, 0, 1], [0, 0, 1], [0, 0, 1], [0, 0, 1], [0, 0, 0], [0, 0, 1]])
     tangent = np.float32([[1, 0, 0, 1], [1, 0, 0, 1], [0, 0, 0, 1], [1, 0, 0, 1], [0, 0, 0, 1], [0, 0, 1, -1]])

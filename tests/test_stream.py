@@ -57,13 +57,13 @@ def height_file(request, tmp_path, rng):
 
 @pytest.mark.parametrize("border", BORDERS)
 @pytest.mark.parametrize("filter,bits", [("sobel3", 8), ("sobel5", 16), ("forward", 8)])
-def test_bands_of_64_rows_are_bit_identical_to_one_pass(compute, tmp_path, height_file, filter, border, bits):
+def test_bands_of_64_rows_are_bit_identical_to_one_pass(backend, tmp_path, height_file, filter, border, bits):
     path, heights = height_file
     assert_equal(read_image(path)[:, :, 0], heights)  # the file holds what was written
-    expected = height_to_normal_map(heights, filter=filter, border=border, bits=bits, strength=6.0, **compute)
+    expected = height_to_normal_map(heights, filter=filter, border=border, bits=bits, strength=6.0, **backend.options)
     out = tmp_path / "n.png"
     shape = stream_height_to_normal_map(
-        path, out, band_rows=64, filter=filter, border=border, bits=bits, strength=6.0, **compute
+        path, out, band_rows=64, filter=filter, border=border, bits=bits, strength=6.0, **backend.options
     )
     assert shape == expected.shape
     assert_equal(read_image(out), expected)
@@ -94,15 +94,15 @@ def test_images_smaller_than_the_halo_stream_too(queue, tmp_path, rng, shape):
         assert_equal(read_image(tmp_path / "n.png"), expected)
 
 
-def test_a_lossy_output_streams_and_is_checked_without_comparing_bytes(compute, tmp_path, rng):
+def test_a_lossy_output_streams_and_is_checked_without_comparing_bytes(backend, tmp_path, rng):
     # JPEG changes the pixels by design: the read-back of the last row used to compare them byte
     # for byte and failed every streamed JPEG ("the last row read back differs").
     heights = _heights(rng, (61, 45), dtype=np.float32)
     path = tmp_path / "h.tif"
     _write_tiff(path, heights, tiled=False)
-    expected = height_to_normal_map(heights, border="mirror", **compute)
+    expected = height_to_normal_map(heights, border="mirror", **backend.options)
     out = tmp_path / "n.jpg"
-    stream_height_to_normal_map(path, out, band_rows=8, border="mirror", **compute)
+    stream_height_to_normal_map(path, out, band_rows=8, border="mirror", **backend.options)
     decoded = read_image(out).astype(np.int32)
     assert decoded.shape == expected.shape
     # JPEG's loss on random heights (chroma subsampled), far below the ≈ 60 of unrelated pixels
@@ -113,13 +113,15 @@ def test_a_lossy_output_streams_and_is_checked_without_comparing_bytes(compute, 
     "encoding,bits,extension",
     [("oct", 16, ".png"), ("rgb", "half", ".exr"), ("xy", 8, ".tif"), ("rgb", "float", ".tif")],
 )
-def test_other_encodings_and_formats_stream(compute, tmp_path, rng, encoding, bits, extension):
+def test_other_encodings_and_formats_stream(backend, tmp_path, rng, encoding, bits, extension):
     heights = _heights(rng, (61, 45), dtype=np.float32)
     path = tmp_path / "h.tif"
     _write_tiff(path, heights, tiled=False)
-    expected = height_to_normal_map(heights, encoding=encoding, bits=bits, border="mirror", **compute)
+    expected = height_to_normal_map(heights, encoding=encoding, bits=bits, border="mirror", **backend.options)
     out = tmp_path / f"n{extension}"
-    stream_height_to_normal_map(path, out, band_rows=8, encoding=encoding, bits=bits, border="mirror", **compute)
+    stream_height_to_normal_map(
+        path, out, band_rows=8, encoding=encoding, bits=bits, border="mirror", **backend.options
+    )
     assert_equal(read_image(out), expected)
 
 
@@ -184,7 +186,7 @@ def _geotiff(path, heights, *, tile=None):
 
 
 @pytest.mark.parametrize("tile", [None, (32, 48)], ids=["striped", "tiled"])
-def test_geotiff_nodata_is_a_nonfinite_height_and_the_georeferencing_stays(compute, tmp_path, rng, tile):
+def test_geotiff_nodata_is_a_nonfinite_height_and_the_georeferencing_stays(backend, tmp_path, rng, tile):
     import tifffile
 
     heights = _heights(rng, (70, 90), np.float32) * 500.0
@@ -195,11 +197,13 @@ def test_geotiff_nodata_is_a_nonfinite_height_and_the_georeferencing_stays(compu
     with BandReader(path) as reader:
         assert reader.nodata == -9999.0 and set(reader.geotiff) == {33550, 33922, 34735, 42113}
     with pytest.raises(InvalidDataError, match="NaN or infinite"):
-        stream_height_to_normal_map(path, tmp_path / "n.tif", band_rows=16, strength=0.01, **compute)
+        stream_height_to_normal_map(path, tmp_path / "n.tif", band_rows=16, strength=0.01, **backend.options)
     out = tmp_path / "n.tif"
-    stream_height_to_normal_map(path, out, band_rows=16, strength=0.01, replace_nonfinite=0.0, bits=16, **compute)
+    stream_height_to_normal_map(
+        path, out, band_rows=16, strength=0.01, replace_nonfinite=0.0, bits=16, **backend.options
+    )
     expected = height_to_normal_map(
-        np.where(heights == -9999.0, 0.0, heights).astype(np.float32), strength=0.01, bits=16, **compute
+        np.where(heights == -9999.0, 0.0, heights).astype(np.float32), strength=0.01, bits=16, **backend.options
     )
     assert_equal(read_image(out), expected)
     with tifffile.TiffFile(out) as written:
@@ -210,7 +214,7 @@ def test_geotiff_nodata_is_a_nonfinite_height_and_the_georeferencing_stays(compu
     assert read_geotiff_tags(tmp_path / "n.tif")[33922][2] == GEO_TAGS[1][3]
     # a PNG cannot hold the tags: the pixels are the same, nothing else is promised
     stream_height_to_normal_map(
-        path, tmp_path / "n.png", band_rows=16, strength=0.01, replace_nonfinite=0.0, bits=16, **compute
+        path, tmp_path / "n.png", band_rows=16, strength=0.01, replace_nonfinite=0.0, bits=16, **backend.options
     )
     assert_equal(read_image(tmp_path / "n.png"), expected)
 

@@ -204,18 +204,16 @@ def test_large_outputs_are_separate_aligned_and_right(queue, rng):
     assert (surface.tangent[-1] != 7.0).all()
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
-def test_quarter_turns_and_seam_are_exact(backend, queue):
-    queue = queue if backend == "opencl" else None
+def test_quarter_turns_and_seam_are_exact(backend):
     t = np.array([0.0, 0.25, 0.5, 0.75, 1.0], np.float32)
     s = np.full_like(t, 0.3)
-    surface = torus_surface(s, t, major=2.0, minor=0.5, backend=backend, queue=queue)
+    surface = torus_surface(s, t, major=2.0, minor=0.5, **backend.options)
     assert surface.normal.dtype == np.float32
     assert surface.normal[1].tolist() == [0.0, 0.0, 1.0]  # (-0.0 compares equal to 0.0)
     assert surface.normal[3].tolist() == [0.0, 0.0, -1.0]
     for field in surface:
         assert_equal(field[4], field[0], what="t = 1 against t = 0")
-    seam = torus_surface(np.array([0.0, 1.0]), np.array([0.4, 0.4]), major=2.0, minor=0.5, backend=backend, queue=queue)
+    seam = torus_surface(np.array([0.0, 1.0]), np.array([0.4, 0.4]), major=2.0, minor=0.5, **backend.options)
     for field in seam:
         assert field.dtype == np.float64
         assert_equal(field[1], field[0], what="s = 1 against s = 0")
@@ -241,7 +239,6 @@ def test_horn_spindle_and_bad_radii_are_rejected(major, minor, match):
 
 
 @pytest.mark.stability
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
 @pytest.mark.parametrize(
     "s,t",
     [
@@ -254,12 +251,12 @@ def test_horn_spindle_and_bad_radii_are_rejected(major, minor, match):
     ],
     ids=["nan-s-last", "nan-s-first", "nan-t-first", "nan-t-last", "inf-s", "minus-inf-t"],
 )
-def test_non_finite_parameters_are_rejected(backend, queue, s, t):
+def test_non_finite_parameters_are_rejected(backend, s, t):
     from normaltools.errors import InvalidDataError
 
     for dtype in (np.float32, np.float64):
         with pytest.raises(InvalidDataError, match="finite"):
-            torus_surface(np.array(s, dtype), np.array(t, dtype), major=1, minor=0.2, backend=backend, queue=queue)
+            torus_surface(np.array(s, dtype), np.array(t, dtype), major=1, minor=0.2, **backend.options)
 
 
 # --- tessellation ---------------------------------------------------------------------------------
