@@ -23,8 +23,9 @@ from typing import Literal, overload
 import numpy as np
 
 from ..errors import InvalidDataError, UsageError
+from ..vectors import DECODED_MIN_LENGTH, UNIT_OR_FLAT_MIN_LENGTH, normal_field, unit_or
 from . import encoder
-from .encoder import QUALITIES, block_grid, check_normals, check_quality, check_scalars
+from .encoder import QUALITIES, block_grid, check_quality, check_scalars
 
 # --- Khronos Data Format Specification 1.3 (khr_df.h): the KTX2 descriptor of each format -------
 
@@ -78,14 +79,10 @@ class TextureFormat:
 
 
 def _encode_texels(normals, *, encoding, bits, alpha, quality="normal", backend=None, queue=None):
-    from ..codec import encode_normals, opaque_value
+    from ..codec import encode_normals, with_opaque_alpha
 
     stored = encode_normals(normals, encoding=encoding, bits=bits, backend=backend, queue=queue)
-    if alpha:
-        stored = np.concatenate(
-            [stored, np.full(stored.shape[:2] + (1,), opaque_value(stored.dtype), stored.dtype)], axis=2
-        )
-    return np.ascontiguousarray(stored)
+    return np.ascontiguousarray(with_opaque_alpha(stored) if alpha else stored)
 
 
 def _decode_texels(data, *, encoding, height, width):
@@ -111,8 +108,7 @@ def _xy_normals(channels):
 
 def _rgb_normals(channels):
     n = channels * 2 - 1
-    length = np.linalg.norm(n, axis=-1, keepdims=True)
-    return np.where(length > 0.01, n / np.maximum(length, 1e-12), np.array([0.0, 0.0, 1.0]))
+    return unit_or(n, np.array([0.0, 0.0, 1.0]), min_length=DECODED_MIN_LENGTH)
 
 
 #: What a block format's decoded channels mean, by encoding.
@@ -421,7 +417,7 @@ def block_format(name: str) -> TextureFormat:
 
 
 def _checked_values(values, spec):
-    return check_normals(values) if spec.normals else check_scalars(values)
+    return normal_field(values, floats_only=False) if spec.normals else check_scalars(values)
 
 
 def encode_blocks(
@@ -565,11 +561,13 @@ def level_bytes(format: str, height: int, width: int) -> int:
 
 
 def renormalized(level) -> np.ndarray:
-    """Unit vectors of an unnormalized mip level; a texel with no direction (|n̄| ≤ 1e-6, the
-    average of opposite normals) becomes (0, 0, 1)."""
+    """Unit vectors of an unnormalized mip level; a texel with no direction (|n̄| ≤
+    ``UNIT_OR_FLAT_MIN_LENGTH``, 1e-6: the average of opposite normals) becomes (0, 0, 1)."""
     level = np.asarray(level, dtype=np.float32)
+    # The length by einsum, not unit_or's linalg.norm: the two round differently in float64 (and
+    # may in float32 on another NumPy build), and the stored mip levels keep their bits.
     length = np.sqrt(np.einsum("...i,...i->...", level, level))
-    valid = length > 1e-6
+    valid = length > UNIT_OR_FLAT_MIN_LENGTH
     unit = level / np.where(valid, length, np.float32(1))[..., None]
     if not valid.all():
         unit[~valid] = (0.0, 0.0, 1.0)
