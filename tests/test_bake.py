@@ -517,7 +517,6 @@ def test_raster_kernel_matches_reference(size):
         assert (a[0] >= 0).any()
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_default_front_and_rear_are_two_percent_of_the_low_meshs_diagonal(backend):
     """The documented default (2 % of the low mesh's bounding-box diagonal, before and behind):
     the unit square's diagonal is √2, so 0.0283. A high surface 0.025 above or below is reached
@@ -526,7 +525,7 @@ def test_default_front_and_rear_are_two_percent_of_the_low_meshs_diagonal(backen
     for offset, reached in ((0.025, True), (-0.025, True), (0.031, False), (-0.031, False)):
         high = flat_plane(2)
         high = high.replace(positions=high.positions + np.float32([0, 0, offset]))
-        result = bake_normals(low, high, 16, padding=0, backend=backend)
+        result = bake_normals(low, high, 16, padding=0, **backend.options)
         assert result.covered.all()
         if reached:
             assert not result.missed.any(), offset

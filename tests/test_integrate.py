@@ -226,7 +226,6 @@ def test_normal2height_writes_the_library_quantization(tmp_path):
     assert_equal(written.reshape(expected.shape), expected)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_only_texels_within_a_thousandth_of_the_horizon_are_invalid(backend):
     """The documented threshold (IntegrationReport.invalid_texels): n.z ≤ 0.001·|n| has no slope.
     Texels at 89.97° (z = 0.0005·|n|) are counted; steep but valid ones at 87° and 84.3°
@@ -234,5 +233,5 @@ def test_only_texels_within_a_thousandth_of_the_horizon_are_invalid(backend):
     n = np.tile(np.float32([0, 0, 1]), (16, 16, 1))
     for (row, col), z in {(2, 3): 0.0005, (5, 9): 0.0005, (8, 4): 0.05, (11, 12): 0.1, (13, 1): 0.1}.items():
         n[row, col] = (np.sqrt(1 - z * z), 0, z)
-    _, report = normal_to_height(n, strength=4.0, return_report=True, backend=backend)
+    _, report = normal_to_height(n, strength=4.0, return_report=True, **backend.options)
     assert report.invalid_texels == 2

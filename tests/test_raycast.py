@@ -338,8 +338,7 @@ def test_camera_cast_equals_casting_the_cameras_rays(queue, size, supersample):
             cast_camera(bvh, (0, 0, 0), queue=queue)
 
 
-@pytest.mark.parametrize("backend", ["numpy", "opencl"])
-def test_the_ray_interval_is_open_at_both_ends(queue, backend):
+def test_the_ray_interval_is_open_at_both_ends(backend):
     """kernels/raycast.cl's contract: a hit counts for tmin < t < tmax, strictly. Rays aimed
     straight down at the grid z = 0 from z = 1 (t = 1 exactly in float32) hit with tmin < 1 < tmax
     and miss when the hit sits on either end (tmin = 1 or tmax = 1), nearest and any-hit alike."""
@@ -347,7 +346,7 @@ def test_the_ray_interval_is_open_at_both_ends(queue, backend):
     bvh = build(positions, indices)
     origins = np.array([[0.25, 0.5, 1.0], [1.5, 1.25, 1.0], [2.75, 2.5, 1.0]], np.float32)
     directions = np.tile(np.float32([0, 0, -1]), (3, 1))
-    compute = {"queue": queue} if backend == "opencl" else {"backend": "numpy"}
+    compute = backend.options
     for tmin, tmax, hit in ((0.5, 2.0, True), (1.0, 2.0, False), (0.0, 1.0, False)):
         hits = cast(bvh, origins, directions, tmin=tmin, tmax=tmax, **compute)
         assert (hits.hit == hit).all(), (tmin, tmax)
