@@ -69,16 +69,31 @@ def _narrow_tradeoff():
 CHARTS = [*_documented_charts(), _crowded_tradeoff(), _narrow_tradeoff()]
 
 
-@pytest.fixture(params=CHARTS, ids=[chart["name"] for chart in CHARTS])
-def drawn(request):
+#: The charts with a default contender (the tradeoff charts; a curves chart has none).
+WITH_DEFAULT = [chart for chart in CHARTS if any(point.get("default") for point in chart.get("points", []))]
+
+
+def _drawn(chart):
     """(chart, figure, axes, renderer) with the figure drawn as it is saved."""
     plt = charts.pyplot()
-    fig = charts.figure(request.param)
+    fig = charts.figure(chart)
     fig.canvas.draw()
     try:
-        yield request.param, fig, fig.axes[0], fig.canvas.get_renderer()  # pyright: ignore[reportAttributeAccessIssue]
+        yield chart, fig, fig.axes[0], fig.canvas.get_renderer()  # pyright: ignore[reportAttributeAccessIssue]
     finally:
         plt.close(fig)
+
+
+@pytest.fixture(params=CHARTS, ids=[chart["name"] for chart in CHARTS])
+def drawn(request):
+    """Every chart, drawn (``_drawn``)."""
+    yield from _drawn(request.param)
+
+
+@pytest.fixture(params=WITH_DEFAULT, ids=[chart["name"] for chart in WITH_DEFAULT])
+def drawn_with_default(request):
+    """Every chart with a default contender, drawn (``_drawn``)."""
+    yield from _drawn(request.param)
 
 
 def _overlap(a, b):
@@ -196,11 +211,9 @@ def test_log_axes_have_three_labelled_ticks_that_do_not_overlap(drawn):
             assert not _overlap(box_a, box_b), f"{axis.axis_name} tick labels {a!r} and {b!r} overlap"
 
 
-def test_the_default_is_marked_and_named_in_the_legend(drawn):
-    chart, fig, ax, _ = drawn
+def test_the_default_is_marked_and_named_in_the_legend(drawn_with_default):
+    chart, fig, ax, _ = drawn_with_default
     defaults = [point for point in chart.get("points", []) if point.get("default")]
-    if not defaults:
-        pytest.skip("no default contender in this chart")
     floor = chart.get("y_floor")
     legend_texts = [text.get_text() for legend in _legends(ax, fig) for text in legend.get_texts()]
     for point in defaults:
