@@ -185,7 +185,17 @@ def run(args) -> int:
             print("no OpenCL device: timing the NumPy paths only", file=sys.stderr)
     out.mkdir(parents=True, exist_ok=True)
     target = check_output_path(out / DOCUMENT_NAME)
-    document = run_suite(args.only, quick=args.quick, queue=queue, progress=_progress_factory(), options=options)
+    try:
+        document = run_suite(args.only, quick=args.quick, queue=queue, progress=_progress_factory(), options=options)
+    except (TypeError, ValueError) as error:
+        if not options:
+            raise
+        # a workload reads its settings as it runs: a value of the wrong kind fails there
+        settings = " ".join(args.set)
+        raise UsageError(
+            f"--set {settings}: a value does not suit its workload ({type(error).__name__}: {error}); "
+            "each workload module's docstring lists its keys and what they take"
+        ) from error
     machine = document["machine"]
     opencl = machine["opencl"]
     print(

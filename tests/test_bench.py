@@ -200,6 +200,14 @@ def test_usage_errors(tmp_path, capsys):
     assert not (tmp_path / "bench.json").exists()
 
 
+def test_a_setting_of_the_wrong_kind_is_a_usage_error(tmp_path, capsys):
+    assert main(["bench", "--only", "startup", "--set", "startup.repeat=x", "--no-charts", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "--set startup.repeat=x: a value does not suit its workload" in err and "internal error" not in err
+    assert len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "bench.json").exists()
+
+
 def test_missing_matplotlib_is_asked_for_by_name(tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib now raises ImportError
     assert main(["bench", "--quick", "--only", "tessellation", "--out", str(tmp_path)]) == 1
