@@ -26,6 +26,15 @@
  * (a small stack is measurably faster on PoCL: the host sizes it to the tree);
  * popped entries farther than the best hit so far are skipped. Any-hit stops at the first hit.
  *
+ * One ray per work-item, run as scalar code: the casts carry vec_type_hint(float4) (the node test's
+ * width), which tells Intel's CPU compiler not to pack work-items into SIMD lanes. Packed 16 wide
+ * (its choice for a local size that is a multiple of 16), the lanes walk divergent paths in
+ * lockstep and the private stacks become gathers and scatters: 1024² primary rays on the 50k torus
+ * took 335-350 ms of CPU time packed and 180-185 ms scalar, shadow rays 210-225 against 125, bake
+ * rays 165-170 against 100-105 (CPU time of the runtime's threads, load 5.7 on 2 cores; sub-groups
+ * of 4 or 8 lanes: 320-350 ms; cast_camera's 8×8 tiles already ran scalar, 8 being no multiple of
+ * 16, and 16×16 tiles took 325 ms packed). PoCL ignores the hint.
+ *
  * Contraction into fma is off: fma(a, b, -c*d) is not the exact negative of fma(c, d, -a*b), and
  * the shared-edge argument above needs the two triangles' edge functions to be exact negatives.
  */
@@ -40,6 +49,9 @@
 #define STACK_SIZE 192 /* 3 waiting siblings per level of a tree at most 60 deep, + 1; the host
                           passes 3·depth + 1 of the actual tree (BVH.stack_size) */
 #endif
+
+/* The casts' attribute: scalar code per work-item (the header comment, "One ray per work-item"). */
+#define SCALAR_WORK_ITEMS __attribute__((vec_type_hint(float4)))
 
 #define BOX_SLACK 1.00000036f /* 1 + 2·γ₃, γ₃ = 3ε/(1 − 3ε), ε = 2⁻²⁴ */
 #define EMPTY_SLOT (-2147483647 - 1) /* bvh.EMPTY: an unused child slot */
@@ -181,7 +193,7 @@ static int traverse(const ray_t *ray, __global const float *nodes, __global cons
 }
 
 /* Nearest hit per ray: t (-1 on a miss), caller's triangle index (-1), barycentrics (b1, b2). */
-__kernel void cast_nearest(__global const float *nodes, __global const float *vertices,
+__kernel SCALAR_WORK_ITEMS void cast_nearest(__global const float *nodes, __global const float *vertices,
                            __global const int *triangle_ids, __global const float *origins,
                            __global const float *directions, __global const float *tmax_per_ray,
                            const float tmin, const int count,
@@ -238,7 +250,7 @@ static float3 camera_direction(__constant camera_real *camera, int width, int he
     return d / length;
 }
 
-__kernel void cast_camera(__global const float *nodes, __global const float *vertices,
+__kernel SCALAR_WORK_ITEMS void cast_camera(__global const float *nodes, __global const float *vertices,
                           __global const int *triangle_ids, __constant camera_real *camera,
                           const int width, const int height,
                           __global float *out_t, __global int *out_triangle,
@@ -259,7 +271,7 @@ __kernel void cast_camera(__global const float *nodes, __global const float *ver
 }
 
 /* Whether anything lies on each ray within (tmin, tmax): 1 occluded, 0 free. */
-__kernel void cast_any(__global const float *nodes, __global const float *vertices,
+__kernel SCALAR_WORK_ITEMS void cast_any(__global const float *nodes, __global const float *vertices,
                        __global const float *origins, __global const float *directions,
                        __global const float *tmax_per_ray, const float tmin, const int count,
                        __global uchar *out_occluded)
