@@ -277,39 +277,48 @@ def _device(queue, array):
 
 
 def _cast_opencl(queue, bvh, origins, directions, tmin, tmax):
-    import pyopencl as cl
-
     nodes, vertices, ids = bvh.device_buffers(queue)
     count = len(origins)
-    t = np.empty(count, np.float32)
-    triangle = np.empty(count, np.int32)
-    barycentric = np.empty((count, 2), np.float32)
-    flags = cl.mem_flags.WRITE_ONLY
-    out = [cl.Buffer(queue.context, flags, a.nbytes) for a in (t, triangle, barycentric)]
+    in_place = runtime.zero_copy_device(queue)
+    outputs = [
+        runtime.host_buffer(queue, runtime.aligned_empty(shape, dtype), access="write", in_place=in_place)
+        for shape, dtype in (((count,), np.float32), ((count,), np.int32), ((count, 2), np.float32))
+    ]
+    inputs = [runtime.host_buffer(queue, a, access="read", in_place=in_place) for a in (origins, directions, tmax)]
     kernel = runtime.get_kernel(queue.context, "raycast", "cast_nearest", cast_options(bvh.stack_size))
-    inputs = [_device(queue, a) for a in (origins, directions, tmax)]  # alive until finish()
-    kernel.set_args(nodes, vertices, ids, *inputs, np.float32(tmin), np.int32(count), *out)
-    cl.enqueue_nd_range_kernel(queue, kernel, (_round_up(count),), None)
-    for host, buffer in zip((t, triangle, barycentric), out):
-        cl.enqueue_copy(queue, host, buffer)
-    queue.finish()
+    kernel.set_args(
+        nodes, vertices, ids, *(b for _, b in inputs), np.float32(tmin), np.int32(count), *(b for _, b in outputs)
+    )
+    _enqueue_rays(queue, kernel, count)
+    runtime.fetch_outputs(queue, *zip(*outputs), in_place=in_place)
+    t, triangle, barycentric = (host for host, _ in outputs)
     return t, triangle, barycentric
 
 
 def _occluded_opencl(queue, bvh, origins, directions, tmin, tmax):
-    import pyopencl as cl
-
     nodes, vertices, _ = bvh.device_buffers(queue)
     count = len(origins)
-    result = np.empty(count, np.uint8)
-    out = cl.Buffer(queue.context, cl.mem_flags.WRITE_ONLY, result.nbytes)
+    in_place = runtime.zero_copy_device(queue)
+    result, out = runtime.host_buffer(
+        queue, runtime.aligned_empty((count,), np.uint8), access="write", in_place=in_place
+    )
+    inputs = [runtime.host_buffer(queue, a, access="read", in_place=in_place) for a in (origins, directions, tmax)]
     kernel = runtime.get_kernel(queue.context, "raycast", "cast_any", cast_options(bvh.stack_size))
-    inputs = [_device(queue, a) for a in (origins, directions, tmax)]  # alive until finish()
-    kernel.set_args(nodes, vertices, *inputs, np.float32(tmin), np.int32(count), out)
-    cl.enqueue_nd_range_kernel(queue, kernel, (_round_up(count),), None)
-    cl.enqueue_copy(queue, result, out)
-    queue.finish()
+    kernel.set_args(nodes, vertices, *(b for _, b in inputs), np.float32(tmin), np.int32(count), out)
+    _enqueue_rays(queue, kernel, count)
+    runtime.fetch_outputs(queue, [result], [out], in_place=in_place)
     return result.astype(bool)
+
+
+# Work-group size of the casts of given rays: consecutive rays (neighbouring pixels or texels, as
+# the callers order them) share a group; the kernels run each work-item as scalar code.
+_RAY_GROUP = 64
+
+
+def _enqueue_rays(queue, kernel, count):
+    import pyopencl as cl
+
+    cl.enqueue_nd_range_kernel(queue, kernel, (_round_up(count, _RAY_GROUP),), (_RAY_GROUP,))
 
 
 def _round_up(count, multiple=64):
