@@ -18,8 +18,17 @@ frame (512² full, 128² quick), as ``benchmarks/bench_render.py`` measured it:
   the device-resident frame (the default, ``render.frame``) and the step-by-step path
   (``resident=False``: host arrays between the stages), interleaved in the same rounds.
 
+- ray casting on the three meshes of issue 20 (``RAY_MESHES``: torus 50k, torus 1M, icosphere
+  1.3M; 1024² primary rays full, the 50k torus at 256² quick): primary rays (``cast`` and
+  ``cast_camera``), shadow rays (any hit, towards ``RAY_LIGHT``) and bake-like rays (short, back
+  along the normal) against Embree, wall and process CPU time (the runtime's threads count in it),
+  ours also on a one-compute-unit sub-device (one worker thread, as Embree's one thread per call);
+  on the first mesh every other round runs beside a CPU-bound process in its own session, and the
+  JSON gives each contender's rate beside it over its rate alone (``figures.ray_meshes``).
+
 Embree is the compute-bound peer (skipped, and said so, without embreex). Settings: ``size``,
-``segments`` (n_s, as "224"; n_t = n_s / 2), ``reference_rays``.
+``segments`` (n_s, as "224"; n_t = n_s / 2), ``reference_rays``; ``meshes`` (comma-separated names
+of ``RAY_MESHES``, empty to skip the part), ``ray_size``.
 """
 
 from __future__ import annotations
@@ -236,6 +245,8 @@ def run(session) -> harness.Result:
             "shadow rays: ours / Embree rate",
             result.timings["shadow rays Embree (peer)"].median / result.timings["shadow rays lbvh"].median,
         )
+    if session.options.get("meshes", True) != "":
+        _ray_meshes(session, result, raycast)
     result.headline_ratio("frame time", result.timings["frame (render, no shadows)"].median * 1e3, "ms")
     result.headline_ratio(
         "frame time, step by step (resident=False)",
@@ -248,3 +259,248 @@ def run(session) -> harness.Result:
         / result.timings["frame step by step (render resident=False, no shadows)"].median,
     )
     return result
+
+
+# --- ray casting on the three meshes (issue 20) -------------------------------------------------
+
+#: The meshes of the ray-casting comparison: name → (what, triangles).
+RAY_MESHES = {
+    "torus 50k": "the notes' torus, 224 × 112 segments (50,176 triangles)",
+    "torus 1M": "the notes' torus, 1000 × 500 segments (1,000,000 triangles)",
+    "icosphere 1.3M": "an icosahedron subdivided 8 times, radius 5 (1,310,720 triangles)",
+}
+#: Where the light of the shadow rays stands (the torus scene's).
+RAY_LIGHT = (10.0, -10.0, 15.0)
+
+
+def _icosphere(level):
+    """An icosahedron subdivided ``level`` times (each triangle into four, new vertices pushed onto
+    the sphere), radius 5: 20·4^level triangles."""
+    golden = (1 + 5**0.5) / 2
+    positions = np.array(
+        [[-1, golden, 0], [1, golden, 0], [-1, -golden, 0], [1, -golden, 0], [0, -1, golden], [0, 1, golden],
+         [0, -1, -golden], [0, 1, -golden], [golden, 0, -1], [golden, 0, 1], [-golden, 0, -1], [-golden, 0, 1]],
+        np.float64,
+    )  # fmt: skip
+    faces = np.array(
+        [[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2], [10, 7, 6],
+         [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10],
+         [8, 6, 7], [9, 8, 1]],
+    )  # fmt: skip
+    positions /= np.linalg.norm(positions, axis=1, keepdims=True)
+    for _ in range(level):
+        edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+        unique, inverse = np.unique(edges, axis=0, return_inverse=True)
+        middle = positions[unique].mean(axis=1)
+        middle /= np.linalg.norm(middle, axis=1, keepdims=True)
+        ab, bc, ca = (inverse.reshape(3, -1) + len(positions)).astype(np.int64)
+        positions = np.concatenate([positions, middle])
+        a, b, c = faces.T
+        faces = np.concatenate(
+            [np.stack(corners, 1) for corners in ((a, ab, ca), (b, bc, ab), (c, ca, bc), (ab, bc, ca))]
+        )
+    return (5 * positions).astype(np.float32), faces.astype(np.int32)
+
+
+def _ray_mesh(name, size):
+    from normaltools.raycast import Camera
+    from normaltools.render.scenes import torus_camera
+    from normaltools.torus import tessellate_torus
+
+    if name == "icosphere 1.3M":
+        positions, indices = _icosphere(8)
+        return (
+            positions,
+            indices,
+            Camera(eye=(0, -14, 6), target=(0, 0, 0), up=(0, 0, 1), fov=45, width=size, height=size),
+        )
+    mesh = tessellate_torus(6, 2, segments=(224, 112) if name == "torus 50k" else (1000, 500))
+    return np.asarray(mesh.positions, np.float32), np.asarray(mesh.indices, np.int32), torus_camera((size, size))
+
+
+def _secondary_rays(positions, indices, origins, directions, hits):
+    """Shadow rays (from 1e-3 above each primary hit towards ``RAY_LIGHT``, tmax 1) and bake-like
+    rays (from 0.05 above each hit back along the face normal, tmax 0.1), in pixel order."""
+    hit = hits.hit
+    corners = positions[indices[hits.triangle[hit]]]
+    normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    normal *= -np.sign((normal * directions[hit]).sum(axis=1, keepdims=True))  # towards the eye
+    point = origins[hit] + hits.t[hit, None] * directions[hit]
+    shadow_origins = (point + 1e-3 * normal).astype(np.float32)
+    towards = (np.asarray(RAY_LIGHT, np.float32) - shadow_origins).astype(np.float32)
+    bake_origins = (point + 0.05 * normal).astype(np.float32)
+    return shadow_origins, towards, bake_origins, (-normal).astype(np.float32)
+
+
+def _one_compute_unit_queue(queue):
+    """A queue on a one-compute-unit sub-device of ``queue``'s device (one worker thread on a CPU
+    runtime, as Embree's one thread per call), and the sub-devices and context, which must outlive
+    it (Intel's runtime invalidates the context once they are released); None where the device
+    cannot be partitioned."""
+    import pyopencl as cl
+
+    try:
+        devices = queue.device.create_sub_devices([cl.device_partition_property.EQUALLY, 1])
+        context = cl.Context(devices[:1])
+        return cl.CommandQueue(context), (devices, context)
+    except cl.Error:
+        return None, None
+
+
+def _timed_rounds(contenders, *, repeats, step, spinner_rounds=False):
+    """Round-robin timings with wall and process CPU time (the runtime's threads count in it):
+    ``{(name, loaded): [(wall, cpu), ...]}``; with ``spinner_rounds``, every other round runs
+    beside one CPU-bound process in its own session (``python -c 'while True: pass'``: as another
+    user's job, a scheduling group of its own)."""
+    import subprocess
+    import sys
+    import time
+
+    for run in contenders.values():
+        run()
+    samples = {}
+    for round_index in range(repeats * (2 if spinner_rounds else 1)):
+        loaded = spinner_rounds and round_index % 2 == 1
+        spinner = (
+            subprocess.Popen([sys.executable, "-c", "while True: pass"], start_new_session=True) if loaded else None
+        )
+        try:
+            if spinner is not None:
+                time.sleep(0.3)  # let it reach the scheduler's steady state
+            for name, run in contenders.items():
+                cpu, wall = time.process_time(), time.perf_counter()
+                run()
+                samples.setdefault((name, loaded), []).append((time.perf_counter() - wall, time.process_time() - cpu))
+                step()
+        finally:
+            if spinner is not None:
+                spinner.kill()
+                spinner.wait()
+    return samples
+
+
+def _median(values):
+    return float(np.median(values))
+
+
+def _ray_contenders(raycast, bvh, camera, rays, queue, single, embree):
+    """The casts of one mesh: ours on every compute unit and on one, Embree's, by ray kind."""
+    (origins, directions), (shadow_origins, towards), (bake_origins, inward) = rays
+    ones, bake_tmax = np.ones(len(towards), np.float32), np.full(len(inward), 0.1, np.float32)
+    contenders = {
+        "primary, ours (cast)": lambda: raycast.cast(bvh, origins, directions, queue=queue),
+        "primary, ours (cast_camera)": lambda: raycast.cast_camera(bvh, camera, queue=queue),
+        "shadow, ours": lambda: raycast.occluded(bvh, shadow_origins, towards, tmin=1e-6, tmax=1.0, queue=queue),
+        "bake, ours": lambda: raycast.cast(bvh, bake_origins, inward, tmax=bake_tmax, queue=queue),
+    }
+    if single is not None:
+        contenders |= {
+            "primary, ours one compute unit (cast_camera)": lambda: raycast.cast_camera(bvh, camera, queue=single),
+            "shadow, ours one compute unit": lambda: raycast.occluded(
+                bvh, shadow_origins, towards, tmin=1e-6, tmax=1.0, queue=single
+            ),
+            "bake, ours one compute unit": lambda: raycast.cast(
+                bvh, bake_origins, inward, tmax=bake_tmax, queue=single
+            ),
+        }
+    if embree is not None:
+        contenders |= {
+            "primary, Embree (peer)": lambda: embree.run(origins, directions, output=1),
+            "shadow, Embree (peer)": lambda: embree.run(shadow_origins, towards, dists=ones, query="OCCLUDED"),
+            "bake, Embree (peer)": lambda: embree.run(bake_origins, inward, dists=bake_tmax, output=1),
+        }
+    return contenders
+
+
+def _ray_meshes(session, result, raycast):
+    """Primary, shadow and bake rays on ``RAY_MESHES`` (1024² primary rays full, 256² quick) against
+    Embree, wall and CPU time; on the first mesh also beside a second CPU-bound process."""
+    import os
+
+    queue = session.queue
+    size = int(session.options.get("ray_size", session.pick(256, 1024)))
+    names = str(session.options.get("meshes", session.pick("torus 50k", ",".join(RAY_MESHES)))).split(",")
+    single, _alive = _one_compute_unit_queue(queue)
+    if single is None:
+        result.skipped["one compute unit"] = "the device cannot be partitioned into one-unit sub-devices"
+    try:
+        from embreex import rtcore_scene
+        from embreex.mesh_construction import TriangleMesh
+    except ImportError:
+        rtcore_scene = TriangleMesh = None
+    figures = {"primary_rays": f"{size}²", "load_average_before": os.getloadavg()[0]}
+    for index, name in enumerate(names):
+        positions, indices, camera = _ray_mesh(name, size)
+        bvh = raycast.build(positions, indices, queue=queue)
+        origins, directions = (a.reshape(-1, 3).copy() for a in camera.rays())
+        hits = raycast.cast(bvh, origins, directions, queue=queue)
+        shadow_origins, towards, bake_origins, inward = _secondary_rays(positions, indices, origins, directions, hits)
+        embree = None
+        agreement = {}
+        if rtcore_scene is not None and TriangleMesh is not None:
+            embree = rtcore_scene.EmbreeScene()  # pyright: ignore[reportAttributeAccessIssue] (compiled, no stubs)
+            TriangleMesh(embree, positions[indices])
+            embree_hit = embree.run(origins, directions, output=1)["primID"] >= 0
+            blocked = raycast.occluded(bvh, shadow_origins, towards, tmin=1e-6, tmax=1.0, queue=queue)
+            embree_blocked = (
+                embree.run(shadow_origins, towards, dists=np.ones(len(towards), np.float32), query="OCCLUDED") == 0
+            )
+            agreement = {
+                "primary_hit_miss_differences": int(np.count_nonzero(hits.hit != embree_hit)),
+                "shadow_occluded_differences": int(np.count_nonzero(blocked != embree_blocked)),
+            }
+        rays = ((origins, directions), (shadow_origins, towards), (bake_origins, inward))
+        contenders = _ray_contenders(raycast, bvh, camera, rays, queue, single, embree)
+        count = {"primary": len(origins), "shadow": len(towards), "bake": len(inward)}
+        session.tick()
+        samples = _timed_rounds(contenders, repeats=session.pick(3, 5), step=session.tick, spinner_rounds=index == 0)
+        load = os.getloadavg()[0]
+        timings = {}
+        for (contender, loaded), values in samples.items():
+            timings.setdefault(contender, {})["loaded" if loaded else "alone"] = {
+                "wall_seconds": _median([wall for wall, _ in values]),
+                "cpu_seconds": _median([cpu for _, cpu in values]),
+            }
+        alone = {}
+        for (contender, loaded), values in samples.items():
+            if not loaded:
+                alone[f"{name}: {contender} rays"] = [wall for wall, _ in values]
+        result.add_timings(
+            alone, work={f"{name}: {c} rays": count[c.split(",")[0]] / 1e6 for c in contenders}, unit="M rays"
+        )
+        ratios = {}
+        if embree is not None:
+            for kind in count:
+                peer = timings[f"{kind}, Embree (peer)"]
+                for contender in contenders:
+                    if contender.startswith(kind) and "Embree" not in contender:
+                        ours = timings[contender]
+                        ratios[contender] = {
+                            f"{clock}_{state}": peer[state][f"{clock}_seconds"] / ours[state][f"{clock}_seconds"]
+                            for state in ours
+                            for clock in ("wall", "cpu")
+                        }
+                        if "loaded" in ours:  # rate beside the spinner / rate without it
+                            ratios[contender]["drop"] = ours["alone"]["wall_seconds"] / ours["loaded"]["wall_seconds"]
+                            ratios[contender]["peer_drop"] = (
+                                peer["alone"]["wall_seconds"] / peer["loaded"]["wall_seconds"]
+                            )
+        figures[name] = {
+            "mesh": RAY_MESHES.get(name, name),
+            "triangles": len(indices),
+            "rays": count,
+            "wide_depth": bvh.wide_depth,
+            "load_average_after": load,
+            "agreement_with_embree": agreement,
+            "median_seconds": timings,
+            "ours_over_embree_rate": ratios,
+        }
+        for contender, ratio in ratios.items():
+            result.headline_ratio(f"{name} {contender} / Embree rate (wall)", ratio["wall_alone"])
+            if "drop" in ratio:
+                result.headline_ratio(
+                    f"{name} {contender}: rate beside a CPU-bound process / alone (Embree's: {ratio['peer_drop']:.2f})",
+                    ratio["drop"],
+                )
+    result.figures["ray_meshes"] = figures
