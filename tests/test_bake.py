@@ -191,13 +191,16 @@ def test_rays_that_miss_are_reported_flat_and_finite(backend):
     assert np.isfinite(result.normals).all() and np.isfinite(result.height).all()
 
 
-@pytest.mark.parametrize("padding", [0, 1, 3])
+@pytest.mark.parametrize("padding", [0, 1, 3, None])
 def test_padding_fills_exactly_the_texels_within_p(padding):
     """The island is inset in the map; dilation reaches exactly P texels (Chebyshev), copying
-    the nearest covered texel; beyond it the flat normal."""
+    the nearest covered texel; beyond it the flat normal. None: the documented default, 4
+    (docs/bake.md)."""
     low = flat_plane(3, uv_offset=0.3, uv_scale=0.4)
     high = low.replace(normals=np.tile(np.float32([0.6, 0, 0.8]), (low.vertex_count, 1)))
-    result = bake_normals(low, high, 37, front=0.01, rear=0.01, padding=padding, backend="numpy")
+    given = {} if padding is None else {"padding": padding}
+    result = bake_normals(low, high, 37, front=0.01, rear=0.01, backend="numpy", **given)
+    padding = 4 if padding is None else padding
     covered = result.covered
     reach = (
         ndimage.binary_dilation(covered, structure=np.ones((3, 3), bool), iterations=padding) if padding else covered
@@ -512,3 +515,20 @@ def test_raster_kernel_matches_reference(size):
         np.testing.assert_array_equal(a[0], b[0])
         np.testing.assert_array_equal(a[1], b[1])
         assert (a[0] >= 0).any()
+
+
+def test_default_front_and_rear_are_two_percent_of_the_low_meshs_diagonal(backend):
+    """The documented default (2 % of the low mesh's bounding-box diagonal, before and behind):
+    the unit square's diagonal is √2, so 0.0283. A high surface 0.025 above or below is reached
+    from every covered texel; one 0.031 away is missed by every ray (1.77 % and 2.19 %)."""
+    low = flat_plane(4)
+    for offset, reached in ((0.025, True), (-0.025, True), (0.031, False), (-0.031, False)):
+        high = flat_plane(2)
+        high = high.replace(positions=high.positions + np.float32([0, 0, offset]))
+        result = bake_normals(low, high, 16, padding=0, **backend.options)
+        assert result.covered.all()
+        if reached:
+            assert not result.missed.any(), offset
+            np.testing.assert_allclose(result.height, offset, atol=1e-6)
+        else:
+            assert result.missed.all(), offset

@@ -134,6 +134,19 @@ def test_dds_cube_with_mips_face_major(tmp_path):
     assert face2[:64] == texture.levels[0][2].tobytes() and face2[64:80] == texture.levels[1][2].tobytes()
 
 
+@pytest.mark.parametrize("format", ["bc5", "rgba8"])
+def test_dds_cube_pitch_or_linear_size_is_one_faces_top_level(tmp_path, format):
+    """DDS_HEADER.dwPitchOrLinearSize of a cube map: the bytes of one face's level 0 (a compressed
+    format's top level; DDS's "the total number of bytes in the top level texture"), or an
+    uncompressed row's bytes; never the six faces'."""
+    data = write_texture(tmp_path / "c.dds", _cube(format, 8)).read_bytes()
+    flags, _, _, pitch = struct.unpack_from("<4I", data, 8)
+    if format in BLOCK_BYTES:
+        assert flags & 0x80000 and pitch == _level_bytes(format, 8, 8) == 4 * 16
+    else:
+        assert flags & 0x8 and pitch == 8 * TEXEL_BYTES[format]
+
+
 @pytest.mark.parametrize("legacy", [False, True])
 @pytest.mark.parametrize("format", ["bc5", "bc3n", "bc1", "rgba8", "bc4"])
 def test_openimageio_reads_our_dds(tmp_path, format, legacy):
@@ -149,6 +162,32 @@ def test_openimageio_reads_our_dds(tmp_path, format, legacy):
         levels += 1
     image.close()
     assert levels == 5
+
+
+@pytest.mark.parametrize("legacy", [False, True])
+def test_openimageio_reads_our_rgba8_dds_pixels_in_channel_order(tmp_path, legacy):
+    """RGBA8 texels read back by OpenImageIO are the codes round(255·(n/2 + 1/2)) in R, G, B order
+    and alpha 255, with the DX10 header and with the legacy bit masks; the legacy DDS_PIXELFORMAT
+    is the DDSPF_A8B8G8R8 of DirectXTex's DDS.h, field by field (R in the low byte: masks
+    0x000000FF, 0x0000FF00, 0x00FF0000, 0xFF000000). A writer that gave the BGRA masks would
+    leave every round trip through our own reader green and swap red and blue everywhere else."""
+    import OpenImageIO as oiio
+
+    normals = _normals((20, 12))
+    path = write_texture(tmp_path / "t.dds", _texture("rgba8", mips=False), legacy_dds=legacy)
+    data = path.read_bytes()
+    if legacy:
+        pixel_format = struct.unpack_from("<2I4s5I", data, 76)
+        assert pixel_format == (32, 0x40 | 0x1, bytes(4), 32, 0x000000FF, 0x0000FF00, 0x00FF0000, 0xFF000000)
+    image = oiio.ImageInput.open(str(path))
+    assert image is not None, oiio.geterror()
+    pixels = image.read_image(format=oiio.UINT8)
+    image.close()
+    expected = np.floor(normals.astype(np.float64) * 127.5 + 128.0).astype(np.uint8)  # round half up
+    assert pixels.shape == (20, 12, 4)
+    assert np.abs(pixels[..., :3].astype(int) - expected).max() <= 1  # a tie may round either way
+    assert np.mean(pixels[..., :3] == expected) > 0.99
+    assert (pixels[..., 3] == 255).all()
 
 
 # --- KTX2 ----------------------------------------------------------------------------------------
@@ -511,3 +550,13 @@ def test_nan_and_infinite_half_texels_are_refused_naming_the_file(tmp_path, exte
     (tmp_path / f"bad{extension}").write_bytes(bytes(data))
     with pytest.raises(ImageFileError, match=r"bad\.\w+: level 0 of the rgba16f texture holds NaN or infinite"):
         read_texture(tmp_path / f"bad{extension}")
+
+
+@pytest.mark.parametrize("suffix", [".dds", ".ktx2"])
+def test_a_cube_maps_pixel_limit_counts_its_six_faces(tmp_path, suffix):
+    """``max_pixels`` bounds the level-0 texels of all faces (read_texture's docstring): a cube
+    of 8×8 faces holds 384 of them, so 383 is refused from the header and 384 reads."""
+    path = write_texture(tmp_path / f"c{suffix}", _cube("bc5", 8))
+    with pytest.raises(ImageFileError, match="6 faces"):
+        read_texture(path, max_pixels=6 * 64 - 1)
+    assert read_texture(path, max_pixels=6 * 64).cube
