@@ -171,12 +171,16 @@ def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
 
 
 def _opencl_encode(queue, kernel_name, values, shape, block_bytes, signed, quality):
-    import pyopencl.array as cl_array
 
     height, width = shape
     rows, columns = block_grid(height, width)
     kernel = runtime.get_kernel(queue.context, "blocks", kernel_name, kernel_options(signed, quality))
-    source = cl_array.to_device(queue, values)
-    target = cl_array.empty(queue, rows * columns * block_bytes, np.uint8)
-    kernel(queue, (columns, rows), None, source.data, np.int32(height), np.int32(width), target.data)
-    return target.get().reshape(rows, columns, block_bytes)
+    in_place = runtime.zero_copy_device(queue)  # a CPU device reads the values where they lie
+    host, source = runtime.host_buffer(queue, values, access="read", in_place=in_place)
+    blocks, target = runtime.host_buffer(
+        queue, runtime.aligned_empty((rows * columns * block_bytes,), np.uint8), access="write", in_place=in_place
+    )
+    kernel(queue, (columns, rows), None, source, np.int32(height), np.int32(width), target)
+    runtime.fetch_outputs(queue, [blocks], [target], in_place=in_place)
+    del host  # kept alive until the kernel finished
+    return blocks.reshape(rows, columns, block_bytes)

@@ -23,6 +23,7 @@ from typing import Literal, overload
 import numpy as np
 
 from ..errors import InvalidDataError, UsageError
+from ..runtime import aligned_empty
 from ..vectors import DECODED_MIN_LENGTH, UNIT_OR_FLAT_MIN_LENGTH, normal_field, unit_or
 from . import encoder
 from .encoder import QUALITIES, block_grid, check_quality, check_scalars
@@ -564,6 +565,23 @@ def renormalized(level) -> np.ndarray:
     """Unit vectors of an unnormalized mip level; a texel with no direction (|n̄| ≤
     ``UNIT_OR_FLAT_MIN_LENGTH``, 1e-6: the average of opposite normals) becomes (0, 0, 1)."""
     level = np.asarray(level, dtype=np.float32)
+    if level.ndim < 2:
+        return _renormalized(level)
+    # By bands of about RENORMALIZE_BAND texels: the temporaries stay in cache and are not
+    # allocated (and first touched) at the whole level's size. Each texel's arithmetic is its
+    # own, so the bits are those of one pass.
+    unit = aligned_empty(level.shape, np.float32)  # the encoder's kernel then reads it in place
+    rows = max(1, RENORMALIZE_BAND // max(1, int(np.prod(level.shape[1:-1]))))
+    for top in range(0, level.shape[0], rows):
+        unit[top : top + rows] = _renormalized(level[top : top + rows])
+    return unit
+
+
+#: Texels per band of ``renormalized`` (its temporaries: about 1 MB).
+RENORMALIZE_BAND = 65536
+
+
+def _renormalized(level) -> np.ndarray:
     # The length by einsum, not unit_or's linalg.norm: the two round differently in float64 (and
     # may in float32 on another NumPy build), and the stored mip levels keep their bits.
     length = np.sqrt(np.einsum("...i,...i->...", level, level))
@@ -729,4 +747,5 @@ __all__ = [
     "SNORM_BLOCK",
     "FLOAT_RANGE",
     "renormalized",
+    "RENORMALIZE_BAND",
 ]
