@@ -262,14 +262,18 @@ def _opencl_encode(queue, normals, encoding, bits):
 
 
 def _opencl_decode(queue, encoded, encoding, bits, renormalize):
-    import pyopencl.array as cl_array
-
     count = encoded.size // ENCODINGS[encoding][0]
-    source = cl_array.to_device(queue, encoded.reshape(-1))
-    normals = cl_array.empty(queue, count * 3, np.float32)
-    invalid = cl_array.empty(queue, count, np.uint8)
+    in_place = runtime.zero_copy_device(queue)  # a CPU device reads and writes the host arrays
+    host, source = runtime.host_buffer(queue, encoded.reshape(-1), access="read", in_place=in_place)
+    outputs = [
+        runtime.host_buffer(queue, runtime.aligned_empty((size,), dtype), access="write", in_place=in_place)
+        for size, dtype in ((count * 3, np.float32), (count, np.uint8))
+    ]
+    (normals, normals_buffer), (invalid, invalid_buffer) = outputs
     _kernel(queue, encoding, bits, "decode_normals")(
-        queue, (count,), None, source.data, np.int32(count), np.int32(bool(renormalize)), normals.data, invalid.data
+        queue, (count,), None, source, np.int32(count), np.int32(bool(renormalize)), normals_buffer, invalid_buffer
     )
+    runtime.fetch_outputs(queue, [normals, invalid], [normals_buffer, invalid_buffer], in_place=in_place)
+    del host  # kept alive until the kernel finished
     shape = encoded.shape[:-1]
-    return normals.get().reshape(shape + (3,)), invalid.get().reshape(shape).astype(bool)
+    return normals.reshape(shape + (3,)), invalid.reshape(shape).astype(bool)
