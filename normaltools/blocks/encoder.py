@@ -171,7 +171,6 @@ def program_variants(device) -> list[tuple[str, tuple[str, ...]]]:
 
 
 def _opencl_encode(queue, kernel_name, values, shape, block_bytes, signed, quality):
-
     height, width = shape
     rows, columns = block_grid(height, width)
     kernel = runtime.get_kernel(queue.context, "blocks", kernel_name, kernel_options(signed, quality))
