@@ -334,10 +334,13 @@ def _secondary_rays(positions, indices, origins, directions, hits):
 
 
 def _one_compute_unit_queue(queue):
-    """A queue on a one-compute-unit sub-device of ``queue``'s device (one worker thread on a CPU
-    runtime, as Embree's one thread per call), and the sub-devices and context, which must outlive
-    it (Intel's runtime invalidates the context once they are released); None where the device
-    cannot be partitioned."""
+    """A queue on a one-compute-unit sub-device of ``queue``'s device, and the sub-devices and
+    context, which must outlive it (Intel's runtime invalidates the context once they are
+    released); None where the device cannot be partitioned. Meant as one worker thread, as
+    Embree's one thread per call; but on Intel's CPU runtime (Zen 5, 2 cores) the calling thread
+    works beside the sub-device's worker: its casts took CPU time twice their wall time, as the
+    whole device's (docs/render.md). One thread is ``CL_CONFIG_CPU_TBB_NUM_WORKERS=1`` in the
+    environment of a process of its own."""
     import pyopencl as cl
 
     try:
