@@ -114,6 +114,39 @@ def test_obj_without_uv_or_normals(tmp_path):
     assert back.normals is None and back.uv is None
 
 
+def test_obj_corners_with_separate_v_vt_vn_indices_are_split_exactly(tmp_path):
+    """Blender's, Maya's and ZBrush's OBJ: a quad of four positions, a uv seam on its diagonal
+    (five vt) and a normal per triangle (two vn). Each corner must read back as exactly the
+    records it names, and corners naming the same triple share one vertex."""
+    v = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.5]]
+    vt = [[0.0, 0.0], [0.5, 0.0], [0.5, 0.5], [0.6, 0.5], [0.0, 0.5]]
+    vn = [[0.0, 0.0, 1.0], [0.0, -0.4472135954999579, 0.8944271909999159]]
+    faces = [[(1, 1, 1), (2, 2, 1), (3, 3, 1)], [(1, 1, 2), (3, 4, 2), (4, 5, 2)]]
+    lines = [f"v {' '.join(map(repr, p))}" for p in v] + [f"vt {' '.join(map(repr, t))}" for t in vt]
+    lines += [f"vn {' '.join(map(repr, n))}" for n in vn]
+    lines += ["f " + " ".join(f"{a}/{b}/{c}" for a, b, c in face) for face in faces]
+    path = tmp_path / "seams.obj"
+    path.write_text("\n".join(lines) + "\n")
+    mesh = mesh_io.read_mesh(path).mesh
+    assert mesh.indices.shape == (2, 3) and mesh.vertex_count == 6  # 1/1/1 and 1/1/2 differ in vn
+    for triangle, face in zip(mesh.indices, faces):
+        for vertex, (a, b, c) in zip(triangle, face):
+            assert_equal(mesh.positions[vertex], np.float32(v[a - 1]))
+            assert_equal(mesh.uv[vertex], np.float32(vt[b - 1]))
+            assert_equal(mesh.normals[vertex], np.float32(vn[c - 1]))
+    shared = path.with_name("shared.obj")
+    shared.write_text(path.read_text() + "f 3/3/1 2/2/1 1/1/1\n")  # the first triangle's triples again
+    again = mesh_io.read_mesh(shared).mesh
+    assert again.vertex_count == 6 and sorted(again.indices[2]) == sorted(again.indices[0])
+
+
+def test_obj_corners_that_name_vt_only_sometimes_are_refused(tmp_path):
+    path = tmp_path / "mixed.obj"
+    path.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3\n")
+    with pytest.raises(InvalidDataError, match="some face corners name a vt and others do not"):
+        mesh_io.read_mesh(path)
+
+
 def test_ply_round_trip(tmp_path, torus):
     path = mesh_io.write_mesh(tmp_path / "torus.ply", torus)
     assert path.read_bytes().startswith(b"ply\nformat binary_little_endian 1.0\n")

@@ -63,6 +63,11 @@ def read_obj(path: Path) -> MeshFile:
     """The triangles and ``v``/``vt``/``vn`` records of an OBJ file, each record checked
     (``read_mesh`` then checks the arrays).
 
+    Corners whose ``v``, ``vt`` and ``vn`` indices differ (``f 1/2/3``, as Blender, Maya and ZBrush
+    write them) are split: each distinct (v, vt, vn) triple becomes one vertex, in the order the
+    faces first use it. Where every corner uses one index for all three and there are as many
+    ``vt``/``vn`` records as ``v``, the vertices are the ``v`` records as they stand.
+
     Parameters
     ----------
     path : pathlib.Path
@@ -73,7 +78,7 @@ def read_obj(path: Path) -> MeshFile:
         Its mesh (float64 arrays, int64 indices, v up); no normal texture.
     """
     records = {"v": [], "vt": [], "vn": []}
-    faces = []
+    corners = []  # (v, vt, vn) of each face corner, 0-based, -1 where the corner names none
     with open(path, encoding="utf-8") as stream:
         for number, line in enumerate(stream, 1):
             fields = line.split()
@@ -87,43 +92,55 @@ def read_obj(path: Path) -> MeshFile:
             elif fields[0] == "f":
                 if len(fields) != 4:
                     raise InvalidDataError(f"line {number}: only triangles are supported")
-                faces.append([_obj_corner(field, records, number) for field in fields[1:]])
+                corners.extend(_obj_corner(field, records, number) for field in fields[1:])
     positions = np.array(records["v"], np.float64).reshape(-1, 3)
     if len(positions) == 0:
         raise InvalidDataError("no vertices")
-    arrays = {}
-    for key in ("vt", "vn"):
-        if records[key] and len(records[key]) != len(positions):
-            raise InvalidDataError(
-                f"{len(records[key])} {key} records for {len(positions)} vertices "
-                "(corners must use one index for v, vt and vn)"
-            )
-        arrays[key] = np.array(records[key], np.float64) if records[key] else None
-    return MeshFile(
-        Mesh(
-            positions=positions,
-            indices=np.array(faces, np.int64).reshape(-1, 3),
-            normals=arrays["vn"],
-            uv=arrays["vt"],
-        )
+    triples = np.array(corners, np.int64).reshape(-1, 3)
+    for column, key in ((1, "vt"), (2, "vn")):
+        named = triples[:, column] >= 0
+        if named.any() and not named.all():
+            raise InvalidDataError(f"some face corners name a {key} and others do not")
+    arrays = {key: np.array(records[key], np.float64) if records[key] else None for key in ("vt", "vn")}
+    used = [key for column, key in ((1, "vt"), (2, "vn")) if len(triples) and triples[0, column] >= 0]
+    one_index = all(
+        np.array_equal(triples[:, column], triples[:, 0]) and len(records[key]) == len(positions)
+        for column, key in ((1, "vt"), (2, "vn"))
+        if key in used
     )
+    if one_index:  # the v records are the vertices; vt and vn records, if any, one per vertex
+        for key in ("vt", "vn"):
+            if records[key] and len(records[key]) != len(positions):
+                raise InvalidDataError(
+                    f"{len(records[key])} {key} records for {len(positions)} vertices, and no face corner names one"
+                )
+        indices = triples[:, 0]
+        uv, normals = arrays["vt"], arrays["vn"]
+    else:  # split: one vertex per distinct (v, vt, vn) triple, in the order of first use
+        distinct, first, indices = np.unique(triples, axis=0, return_index=True, return_inverse=True)
+        order = np.argsort(first, kind="stable")
+        rank = np.empty_like(order)
+        rank[order] = np.arange(len(order))
+        distinct, indices = distinct[order], rank[indices.reshape(-1)]
+        positions = positions[distinct[:, 0]]
+        uv = arrays["vt"][distinct[:, 1]] if "vt" in used and arrays["vt"] is not None else None
+        normals = arrays["vn"][distinct[:, 2]] if "vn" in used and arrays["vn"] is not None else None
+    return MeshFile(Mesh(positions=positions, indices=indices.reshape(-1, 3), normals=normals, uv=uv))
 
 
-def _obj_corner(field: str, records, number: int) -> int:
-    """The 0-based vertex of one face corner ``v``, ``v/vt``, ``v//vn`` or ``v/vt/vn`` (1-based,
-    negative counting back from the last record read)."""
+def _obj_corner(field: str, records, number: int) -> tuple[int, int, int]:
+    """The 0-based (v, vt, vn) of one face corner ``v``, ``v/vt``, ``v//vn`` or ``v/vt/vn`` (1-based,
+    negative counting back from the last record read); -1 for an index the corner does not name."""
     parts = field.split("/")
     if len(parts) > 3 or parts[0] == "":
         raise InvalidDataError(f"line {number}: bad face corner {field!r}")
-    resolved = set()
-    for key, part in zip(("v", "vt", "vn"), parts):
+    resolved = [-1, -1, -1]
+    for slot, (key, part) in enumerate(zip(("v", "vt", "vn"), parts)):
         if part == "":
             continue
         index = int(part)
         count = len(records[key])
         if index == 0 or not -count <= index <= count:
             raise InvalidDataError(f"line {number}: {key} index {index} refers to no record ({count} so far)")
-        resolved.add(index - 1 if index > 0 else count + index)
-    if len(resolved) != 1:
-        raise InvalidDataError(f"line {number}: corners with different v/vt/vn indices are not supported")
-    return resolved.pop()
+        resolved[slot] = index - 1 if index > 0 else count + index
+    return resolved[0], resolved[1], resolved[2]
