@@ -31,7 +31,7 @@ from . import runtime
 from .choices import BAKE_SPACES, BAKE_TANGENTS  # the bases and spaces a bake offers (re-exported)
 from .dilation import dilate
 from .errors import InvalidDataError, UsageError
-from .frames import Mesh, vertex_normals
+from .frames import Mesh, smooth_normals
 from .reference import bake as reference
 from .vectors import LENGTH_FLOOR, LENGTH_FLOOR_FLOAT64, normal_field, unit_or
 
@@ -157,12 +157,12 @@ def mesh_with_tangents(mesh: Mesh, tangents="mikktspace", *, backend=None, queue
     """``mesh`` with the tangent basis a bake uses, and the map from its vertices to the input's.
 
     MikkTSpace splits vertices whose corners get different tangents; Lengyel's keeps them.
-    Missing normals are computed (area-weighted).
+    Missing normals are computed (area-weighted, welded by position: ``smooth_normals``).
     """
     if tangents not in BAKE_TANGENTS:
         raise UsageError(f"tangents must be one of {', '.join(BAKE_TANGENTS)}, not {tangents!r}")
     if mesh.normals is None:
-        mesh = mesh.replace(normals=vertex_normals(mesh.positions, mesh.indices, backend=backend, queue=queue)[0])
+        mesh = mesh.replace(normals=smooth_normals(mesh.positions, mesh.indices, backend=backend, queue=queue))
     if mesh.uv is None:
         raise InvalidDataError("tangents need uv")
     if tangents == "mikktspace":
@@ -384,7 +384,7 @@ def bake_normals(
         detailed = high
         low_frames, new_to_old = mesh_with_tangents(low, tangents, **compute)
         if detailed.normals is None:
-            detailed = detailed.replace(normals=vertex_normals(detailed.positions, detailed.indices, **compute)[0])
+            detailed = detailed.replace(normals=smooth_normals(detailed.positions, detailed.indices, **compute))
         detailed = detailed.replace(
             normals=np.asarray(detailed.normals, np.float32), indices=np.asarray(detailed.indices, np.int32)
         )

@@ -34,6 +34,8 @@ __all__ = [
     "fixed_up_tangents",
     "orthonormal_basis",
     "vertex_normals",
+    "position_weld",
+    "smooth_normals",
     "vertex_triangle_adjacency",
     "orthogonalize_tangents",
     "world_to_tangent",
@@ -539,6 +541,45 @@ def _within_cross_product_range(positions):
     if exponent <= limit:
         return positions
     return np.ldexp(positions, limit - exponent).astype(positions.dtype)
+
+
+def position_weld(positions) -> np.ndarray:
+    """For each vertex, the first vertex at the same position (bit for bit), itself if none: the
+    ``weld`` of ``vertex_normals`` that joins the copies a uv seam or a hard edge made.
+
+    Parameters
+    ----------
+    positions : (V, 3) array_like
+
+    Returns
+    -------
+    weld : (V,) int64
+    """
+    positions = np.ascontiguousarray(positions)
+    if len(positions) == 0:
+        return np.zeros(0, np.int64)
+    _, first, inverse = np.unique(positions, axis=0, return_index=True, return_inverse=True)
+    return first[inverse.reshape(-1)].astype(np.int64)
+
+
+def smooth_normals(positions, indices, *, backend=None, queue=None) -> np.ndarray:
+    """The normals a mesh without them gets for baking and rendering: area-weighted vertex
+    normals with the vertices at one position welded (``position_weld``), so the copies at a uv
+    seam share one normal and a bake does not crack along the seam.
+
+    Parameters
+    ----------
+    positions : (V, 3) array_like
+    indices : (F, 3) integer array_like
+    backend : {"auto", "opencl", "numpy"}, optional
+    queue : pyopencl.CommandQueue, optional
+
+    Returns
+    -------
+    normals : (V, 3) ndarray, as ``vertex_normals``'s
+    """
+    weld = position_weld(check_vertex_array("positions", positions, 3))
+    return vertex_normals(positions, indices, weld=weld, backend=backend, queue=queue)[0]
 
 
 def vertex_normals(positions, indices, *, weld=None, backend=None, queue=None):

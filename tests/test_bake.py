@@ -156,6 +156,33 @@ def test_flat_high_equal_low_encodes_flat_everywhere_covered(backend, tangents):
     assert np.abs(result.height).max() < 1e-5
 
 
+@pytest.mark.stability
+def test_a_low_mesh_without_normals_is_smooth_across_its_uv_seams(backend):
+    """The low torus has copies of its vertices along both uv seams; the high is the same surface
+    with one vertex per position (no seams, no uv). Computed without a weld, each copy's normal on
+    the low sees only its side's triangles, so the low's normals disagree with the high's along
+    the seams and the bake shows them (1,988 texels off flat by > 0.1°, up to 7.5°, before); welded by position
+    (``smooth_normals``), both get the same area-weighted normals and the map is flat."""
+    low = tessellate_torus(M, N, segments=(48, 24))
+    _, first, inverse = np.unique(low.positions, axis=0, return_index=True, return_inverse=True)
+    high = Mesh(positions=low.positions[first], indices=inverse.reshape(-1)[low.indices].astype(np.int32))
+    assert high.vertex_count < low.vertex_count  # the seams' copies are gone
+    bare = Mesh(positions=low.positions, indices=low.indices, uv=low.uv)
+    result = bake_normals(bare, high, 128, front=0.01, rear=0.01, **backend.options)
+    assert result.covered.any() and not result.missed[result.covered].any()
+    covered = result.normals[result.covered]
+    angles = np.degrees(np.arccos(np.clip(covered[:, 2] / np.linalg.norm(covered, axis=1), -1, 1)))
+    assert angles.max() < 0.01, f"{np.count_nonzero(angles > 0.1)} texels off flat by > 0.1°, up to {angles.max():.2f}°"
+
+
+def test_position_weld_joins_bitwise_equal_positions_only():
+    from normaltools.frames import position_weld
+
+    positions = np.array([[0, 0, 0], [1, 0, 0], [0, 0, 0], [1, 0, 1e-7], [1, 0, 0]], np.float32)
+    np.testing.assert_array_equal(position_weld(positions), [0, 1, 0, 3, 1])
+    assert position_weld(np.zeros((0, 3), np.float32)).shape == (0,)
+
+
 def test_object_space_flat_bake_is_the_low_normal(backend):
     low = tessellate_torus(M, N, segments=(24, 12))
     result = bake_normals(low, low, 32, space="object", front=0.01, rear=0.01, **backend.options)

@@ -363,20 +363,20 @@ def _unit_where_far(vectors, unit, valid):
 
 
 def prepare_mesh(mesh: Mesh, *, backend=None, queue=None) -> Mesh:
-    """A mesh ready to shade: vertex normals where missing or of zero length (area-weighted, as
+    """A mesh ready to shade: vertex normals where missing or of zero length (``smooth_normals``, as
     the bake computes them) and made unit where far from it; Lengyel tangents if missing or of
     zero length (uv needed), otherwise zero uv and Duff's orthonormal frame (no map can be
     applied meaningfully); a tangent's w is taken as its sign, tangents without uv get zero uv."""
-    from ..frames import lengyel_tangents, orthonormal_basis, vertex_normals
+    from ..frames import lengyel_tangents, orthonormal_basis, smooth_normals
     from ..vectors import unitize
 
     if mesh.normals is None:
-        mesh = mesh.replace(normals=vertex_normals(mesh.positions, mesh.indices, backend=backend, queue=queue)[0])
+        mesh = mesh.replace(normals=smooth_normals(mesh.positions, mesh.indices, backend=backend, queue=queue))
     else:
         normals = np.asarray(mesh.normals)
         unit, valid = unitize(normals)
         if not valid.all():  # a file's (0, 0, 0) normals: the computed ones there
-            computed = vertex_normals(mesh.positions, mesh.indices, backend=backend, queue=queue)[0]
+            computed = smooth_normals(mesh.positions, mesh.indices, backend=backend, queue=queue)
             normals = np.where(valid[:, None], normals, computed).astype(normals.dtype)
         mesh = mesh.replace(normals=_unit_where_far(normals, unit, valid))
     if mesh.tangents is not None:
