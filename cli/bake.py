@@ -73,8 +73,13 @@ def add_parser(subparsers):
         "  normaltools bake low.obj high.ply normal.exr --cage cage.obj --space object --bits float\n"
         "  normaltools bake low.glb high.glb normal.png --supersample 2 --height-out height.exr",
     )
-    parser.add_argument("low", metavar="LOW", help="the mesh the map is for (needs uv)")
-    parser.add_argument("high", metavar="HIGH", help="the detailed mesh")
+    parser.add_argument(
+        "low",
+        metavar="LOW",
+        help="the mesh the map is for (needs uv); without normals it gets smooth ones, area-weighted "
+        "with the vertices at one position welded (so uv seams do not crack)",
+    )
+    parser.add_argument("high", metavar="HIGH", help="the detailed mesh (its normals, if missing, as LOW's)")
     parser.add_argument("output", metavar="OUT", help="the normal map")
     distance = parser.add_argument_group("ray distances (default: 2% of LOW's bounding-box diagonal each)")
     distance.add_argument("--front", type=float, default=None, metavar="D", help="rays start D above LOW")
