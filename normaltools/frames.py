@@ -19,6 +19,7 @@ import numpy as np
 from . import frame_rules, runtime
 from .errors import InvalidDataError, UsageError
 from .frame_rules import DETERMINANT_TOLERANCE, FALLBACK, PARALLEL_TOLERANCE, FrameStatus
+from .mikktspace_topology import row_classes
 from .reference import frames as reference
 from .vectors import angle_degrees, unitize
 
@@ -544,8 +545,10 @@ def _within_cross_product_range(positions):
 
 
 def position_weld(positions) -> np.ndarray:
-    """For each vertex, the first vertex at the same position (bit for bit), itself if none: the
-    ``weld`` of ``vertex_normals`` that joins the copies a uv seam or a hard edge made.
+    """For each vertex, the first vertex at the same position (bit for bit, −0 as +0), itself if
+    none: the ``weld`` of ``vertex_normals`` that joins the copies a uv seam or a hard edge made.
+    The positions are classed as MikkTSpace's welding classes its vertices
+    (``mikktspace_topology.row_classes``: one sort of a hash, then exact).
 
     Parameters
     ----------
@@ -555,11 +558,16 @@ def position_weld(positions) -> np.ndarray:
     -------
     weld : (V,) int64
     """
-    positions = np.ascontiguousarray(positions)
-    if len(positions) == 0:
+    positions = np.asarray(positions)
+    count = len(positions)
+    if count == 0:
         return np.zeros(0, np.int64)
-    _, first, inverse = np.unique(positions, axis=0, return_index=True, return_inverse=True)
-    return first[inverse.reshape(-1)].astype(np.int64)
+    unsigned = np.uint64 if positions.dtype.itemsize == 8 else np.uint32
+    words = np.ascontiguousarray(positions + positions.dtype.type(0)).view(unsigned).astype(np.uint64)
+    classes, class_count = row_classes(words)
+    first = np.full(class_count, count, np.int64)
+    np.minimum.at(first, classes, np.arange(count, dtype=np.int64))
+    return first[classes]
 
 
 def smooth_normals(positions, indices, *, backend=None, queue=None) -> np.ndarray:

@@ -35,6 +35,7 @@ __all__ = [
     "groups",
     "indexed_topology",
     "neighbours",
+    "row_classes",
     "topology",
     "vertex_arrays",
     "weld",
@@ -118,13 +119,23 @@ def _sort_with_index(keys, bits):
     return packed >> np.int64(index_bits), packed & np.int64((1 << index_bits) - 1)
 
 
-def _row_classes(words):
+def row_classes(words):
     """(R,) class id of every row of the (R, W) uint64 array ``words``: rows with the same bits share
     one, numbered 0, 1, … in no particular order; and the number of classes.
 
     Sort-based as ``weld``: a 64-bit hash of each row, its top bits sorted with the row index
     beneath (``_sort_with_index``), equal neighbours checked word for word; should two different
     rows fall together (never seen), the exact lexicographic sort is used instead.
+
+    Parameters
+    ----------
+    words : (R, W) uint64 ndarray
+
+    Returns
+    -------
+    classes : (R,) int64
+    count : int
+        The number of classes.
     """
     count = len(words)
     if count == 0:
@@ -156,7 +167,7 @@ def weld_indexed(positions, normals, uv, indices):
     """``weld`` of the corners of an indexed mesh, without building the (F·3, 8) corner keys:
     ``(vertex (F·3,) int64, same_position (F·3,) int64)``.
 
-    Corners naming one input vertex are equal, so the vertices are classed (``_row_classes``, V
+    Corners naming one input vertex are equal, so the vertices are classed (``row_classes``, V
     rows instead of F·3) and each class takes the lowest corner index naming one of its vertices.
     ``same_position`` numbers the classes of positions alone (for the degenerate test). ``vertex``
     equals ``weld(*corner_arrays(positions, normals, uv, indices))``.
@@ -167,8 +178,8 @@ def weld_indexed(positions, normals, uv, indices):
     if corner_count == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     as_words = lambda a: np.ascontiguousarray(a).view(np.uint32).astype(np.uint64)  # noqa: E731
-    full, class_count = _row_classes(np.ascontiguousarray(np.concatenate([p, n, t], axis=1)).view(np.uint64))
-    position_class, _ = _row_classes(as_words(p))
+    full, class_count = row_classes(np.ascontiguousarray(np.concatenate([p, n, t], axis=1)).view(np.uint64))
+    position_class, _ = row_classes(as_words(p))
     corner_class = full[corners]
     lowest = np.full(class_count, corner_count, np.int64)
     np.minimum.at(lowest, corner_class, np.arange(corner_count, dtype=np.int64))
