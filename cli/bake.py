@@ -4,17 +4,34 @@ For every texel of LOW's uv islands a ray runs from --front above LOW's surface 
 below it (or from the --cage mesh inward); the first hit on HIGH gives the normal, expressed in
 LOW's per-pixel tangent frame (MikkTSpace by default: render the map with the same basis) or left
 in object space. Texels whose rays miss HIGH hold the flat normal and are counted; --padding
-texels around the islands copy their nearest covered texel. --height-out writes the signed hit
-distance (float: .exr or .tif). Meshes: glTF (.glb, .gltf), OBJ, PLY.
+texels around the islands copy their nearest covered texel. --maps bakes more of the texture set
+from the same rays (ao, bent, cavity, curvature, thickness, position, world-normal, height, id;
+docs/bake.md), each into NAME_<map>.EXT beside OUT; --height-out writes the signed hit distance
+(float: .exr or .tif). Meshes: glTF (.glb, .gltf), OBJ, PLY.
 """
 
 from __future__ import annotations
 
 import argparse
 
-from normaltools.choices import BAKE_SPACES, BAKE_TANGENTS, BITS, Y_CONVENTIONS
+from normaltools.choices import BAKE_MAPS, BAKE_SPACES, BAKE_TANGENTS, BITS, Y_CONVENTIONS
 
 from .options import add_common_options, output_bits, positive_int
+
+#: Maps written as float .exr whatever OUT is: their values are lengths or signed, or (position)
+#: need more than 16 bits of a box.
+FLOAT_MAPS = ("height", "curvature", "position")
+
+
+def map_list(text: str) -> tuple[str, ...]:
+    """argparse type: a comma-separated list of ``BAKE_MAPS`` names."""
+    names = tuple(name.strip() for name in text.split(",") if name.strip())
+    unknown = [name for name in names if name not in BAKE_MAPS]
+    if unknown or not names:
+        raise argparse.ArgumentTypeError(
+            f"unknown map {', '.join(unknown) or '(none)'}; choose from {', '.join(BAKE_MAPS)}"
+        )
+    return tuple(dict.fromkeys(names))
 
 
 def add_options(parser):
@@ -57,7 +74,42 @@ def add_options(parser):
         "--height-out",
         metavar="H",
         default=None,
-        help="also write the signed hit distance as a float image (.exr or .tif)",
+        help="also write the signed hit distance as a float image (.exr or .tif): --maps height, at H",
+    )
+    maps = parser.add_argument_group(
+        "the texture set (OUT is the normal map; each further map goes to NAME_<map>.EXT beside it, "
+        f"the float maps ({', '.join(FLOAT_MAPS)}) as .exr, the others in OUT's format and --bits)"
+    )
+    maps.add_argument(
+        "--maps",
+        type=map_list,
+        default=None,
+        metavar="LIST",
+        help=f"comma-separated maps to bake from one ray cast: {', '.join(BAKE_MAPS)} (default normal)",
+    )
+    maps.add_argument(
+        "--ao-rays",
+        type=positive_int,
+        default=64,
+        metavar="N",
+        help="rays per texel of ao, bent, thickness (default 64)",
+    )
+    maps.add_argument(
+        "--ao-distance",
+        type=float,
+        default=None,
+        metavar="D",
+        help="how far those rays look (default: 1/4 of HIGH's bounding-box diagonal, occlusion.default_distance)",
+    )
+    maps.add_argument(
+        "--ao-seed", type=int, default=0, metavar="S", help="seed of their directions (default 0: reproducible)"
+    )
+    maps.add_argument(
+        "--cavity-scale",
+        type=float,
+        default=None,
+        metavar="L",
+        help="the crease radius at which cavity saturates (default 1%% of HIGH's bounding-box diagonal)",
     )
     add_common_options(parser, overwrite_help="replace existing outputs (without it an existing file is an error)")
 
@@ -71,7 +123,8 @@ def add_parser(subparsers):
         epilog="examples:\n"
         "  normaltools bake low.glb high.glb normal.png --size 2048 --front 0.02 --rear 0.02\n"
         "  normaltools bake low.obj high.ply normal.exr --cage cage.obj --space object --bits float\n"
-        "  normaltools bake low.glb high.glb normal.png --supersample 2 --height-out height.exr",
+        "  normaltools bake low.glb high.glb normal.png --supersample 2 --height-out height.exr\n"
+        "  normaltools bake low.glb high.glb normal.png --maps normal,ao,bent,id --ao-rays 128",
     )
     parser.add_argument(
         "low",
@@ -113,6 +166,21 @@ def check_outputs(args, inputs):
     if args.bits is not None and allowed and np.dtype(wanted).name not in allowed:
         raise UsageError(f"{args.output}: this format cannot store --bits {args.bits}; it holds {', '.join(allowed)}")
     bits = output_bits(args.output, wanted, inputs=inputs, overwrite=args.overwrite)
+    if args.ao_distance is not None and not (np.isfinite(args.ao_distance) and args.ao_distance > 0):
+        raise UsageError(f"--ao-distance must be a positive length, not {args.ao_distance}")
+    if args.ao_seed < 0:
+        raise UsageError(f"--ao-seed must be 0 or more, not {args.ao_seed}")
+    if args.cavity_scale is not None and not (np.isfinite(args.cavity_scale) and args.cavity_scale > 0):
+        raise UsageError(f"--cavity-scale must be a positive length, not {args.cavity_scale}")
+    taken = [Path(args.output).resolve()] + ([Path(args.height_out).resolve()] if args.height_out else [])
+    for name, path in map_outputs(args).items():
+        if name == "height" and args.height_out is not None:
+            continue  # checked below as --height-out
+        if Path(path).resolve() in taken:
+            raise UsageError(f"{path}: the {name} map would overwrite another output; rename OUT")
+        taken.append(Path(path).resolve())
+        dtype = "float32" if name in FLOAT_MAPS else _MAP_DTYPES[bits]
+        output_bits(path, dtype, inputs=inputs + [args.output], overwrite=args.overwrite)
     if args.height_out is not None:
         height_allowed = WRITABLE_DTYPES.get(Path(args.height_out).suffix.lower(), ())
         if "float32" not in height_allowed:
@@ -121,6 +189,34 @@ def check_outputs(args, inputs):
             raise UsageError(f"{args.height_out}: --height-out is the same file as OUT")
         check_output_path(args.height_out, inputs=inputs + [args.output], overwrite=args.overwrite, dtype="float32")
     return bits
+
+
+#: --bits → the dtype of the maps that follow OUT's format.
+_MAP_DTYPES = {8: "uint8", 16: "uint16", "half": "float16", "float": "float32"}
+
+
+def asked_maps(args) -> tuple[str, ...]:
+    """The maps to bake: --maps (normal always: OUT), height where --height-out asks for it."""
+    maps = ("normal",) + tuple(name for name in (args.maps or ()) if name != "normal")
+    if args.height_out is not None and "height" not in maps:
+        maps += ("height",)
+    return maps
+
+
+def map_outputs(args) -> dict:
+    """Map name → its file, for every map but the normal map: ``NAME_<map>.EXT`` beside OUT (the
+    float maps .exr), --height-out for height when given."""
+    from pathlib import Path
+
+    out = Path(args.output)
+    paths = {}
+    for name in asked_maps(args)[1:]:
+        if name == "height" and args.height_out is not None:
+            paths[name] = Path(args.height_out)
+            continue
+        suffix = ".exr" if name in FLOAT_MAPS else out.suffix
+        paths[name] = out.with_name(f"{out.stem}_{name}{suffix}")
+    return paths
 
 
 def progress_bar(args, total_texels):
@@ -140,20 +236,33 @@ def progress_bar(args, total_texels):
     return update, bar
 
 
-def bake_and_write(args, low, high, *, cage=None, front=None, rear=None, inputs, bits, report):
-    """Bake, encode and write OUT (and --height-out) in one publication transaction."""
+def bake_and_write(args, low, high, *, cage=None, front=None, rear=None, inputs, bits, report, also=None):
+    """Bake the asked maps (``asked_maps``), encode them and write OUT and every map file in one
+    publication transaction. ``also(result, transaction, written)``, when given, stages further
+    outputs made from the ``BakedMaps`` in the same transaction (the --gltf file)."""
+    import time
+
     import numpy as np
 
-    from normaltools.bake import bake_normals
+    from normaltools.bake_maps import OCCLUSION_MAPS, bake_maps
     from normaltools.codec import encode_normals
     from normaltools.io import publication, write_image
 
-    update, bar = progress_bar(args, (args.size * args.supersample) ** 2)
+    maps = asked_maps(args)
+    paths = map_outputs(args)
+    passes = int(bool(set(maps) & {"ao", "bent"})) + int("thickness" in maps)
+    update, bar = progress_bar(args, (args.size * args.supersample) ** 2 * (1 + passes))
+    start = time.perf_counter()
     try:
-        result = bake_normals(
+        result = bake_maps(
             low,
             high,
             args.size,
+            maps=maps,
+            ao_rays=args.ao_rays,
+            ao_distance=args.ao_distance,
+            ao_seed=args.ao_seed,
+            cavity_scale=args.cavity_scale,
             tangents=args.tangents,
             front=front,
             rear=rear,
@@ -167,22 +276,39 @@ def bake_and_write(args, low, high, *, cage=None, front=None, rear=None, inputs,
     finally:
         if bar is not None:
             bar.close()
-    normals = result.normals
-    if args.space == "tangent" and args.y == "directx":
-        normals = normals * np.array([1, -1, 1], np.float32)
-    pixels = encode_normals(normals, encoding="rgb", bits=bits, backend=args.backend)
+    elapsed = time.perf_counter() - start
+    flip = args.space == "tangent" and args.y == "directx"
+
+    def unit_vectors(normals):  # the normal map's encoding: rgb, --bits, --y
+        normals = normals * np.array([1, -1, 1], np.float32) if flip else normals
+        return encode_normals(normals, encoding="rgb", bits=bits, backend=args.backend)
+
+    def encoded(name):
+        values = result.get(name)
+        if name in FLOAT_MAPS:
+            return values.astype(np.float32)
+        if name == "bent":
+            return unit_vectors(values)
+        if name == "world-normal":
+            return encode_normals(values, encoding="rgb", bits=bits, backend=args.backend)
+        return unit_interval(values, bits)
+
+    pixels = unit_vectors(result.normal)
     written = [str(args.output)]
     with publication() as transaction:
         write_image(args.output, pixels, inputs=inputs, overwrite=args.overwrite, transaction=transaction)
-        if args.height_out is not None:
+        for name, path in paths.items():
             write_image(
-                args.height_out,
-                result.height,
+                path,
+                encoded(name),
                 inputs=inputs + [args.output],
+                attributes=None if name == "height" and args.maps is None else map_attributes(name, result),
                 overwrite=args.overwrite,
                 transaction=transaction,
             )
-            written.append(f"{args.height_out} (hit distance)")
+            written.append(f"{path} (hit distance)" if name == "height" and args.maps is None else str(path))
+        if also is not None:
+            also(result, transaction, written)
     if not args.quiet:
         covered = int(result.covered.sum())
         report.append(
@@ -190,8 +316,52 @@ def bake_and_write(args, low, high, *, cage=None, front=None, rear=None, inputs,
             f"{covered:,} covered texels, {result.missed_count:,} missed"
         )
         print("; ".join(report))
+        if args.maps is not None:  # one line per map: what it covers and what it took
+            rays = result.seconds.get("rays", 0.0)
+            print(f"  rays: {rays:.2f} s shared by every map; {elapsed:.2f} s in all")
+            for name in maps:
+                extra = ""
+                if name in OCCLUSION_MAPS:
+                    extra = f", {result.ao_rays} rays to {result.ao_distance:.4g} (seed {result.ao_seed})"
+                print(
+                    f"  {name}: {covered:,} covered, {result.missed_count:,} missed{extra}, "
+                    f"{result.seconds.get(name, 0.0):.2f} s"
+                )
         print("wrote " + ", ".join(written))
     return 0
+
+
+def unit_interval(values, bits):
+    """Values in [0, 1] (a scalar map, or id's colours) stored as ``bits``: unorm integers
+    (round to nearest) or floats as they are."""
+    import numpy as np
+
+    values = np.clip(np.asarray(values, np.float32), 0.0, 1.0)
+    if bits in ("half", "float"):
+        return values.astype(np.float16 if bits == "half" else np.float32)
+    top = 255 if bits == 8 else 65535
+    return np.rint(values * top).astype(np.uint8 if bits == 8 else np.uint16)
+
+
+def map_attributes(name, result) -> dict:
+    """The file metadata of a map: what it is and what it needs to be read (position's box, the
+    AO distance, rays and seed, cavity's scale, id's group names)."""
+    attributes = {"normaltools:map": name, "normaltools:meaning": BAKE_MAPS[name]}
+    if name == "position":
+        lower, upper = result.position_box
+        attributes["normaltools:box_min"] = " ".join(f"{value!r}" for value in lower.tolist())
+        attributes["normaltools:box_max"] = " ".join(f"{value!r}" for value in upper.tolist())
+    if name in ("ao", "bent", "thickness"):
+        attributes["normaltools:ao_distance"] = repr(result.ao_distance)
+        attributes["normaltools:ao_rays"] = str(result.ao_rays)
+        attributes["normaltools:ao_seed"] = str(result.ao_seed)
+    if name == "cavity":
+        attributes["normaltools:cavity_scale"] = repr(result.cavity_scale)
+    if name == "curvature":
+        attributes["normaltools:units"] = "1/length, positive where convex (a sphere of radius R: +1/R)"
+    if name == "id" and result.group_names:
+        attributes["normaltools:groups"] = "; ".join(f"{g}={n}" for g, n in enumerate(result.group_names))
+    return attributes
 
 
 def run(args) -> int:

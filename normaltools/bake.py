@@ -347,6 +347,59 @@ def bake_normals(
     -------
     BakeResult
     """
+    front, rear = check_bake_options(
+        low, high, size, front=front, rear=rear, cage=cage, space=space, supersample=supersample, padding=padding
+    )
+
+    def bake(kind, queue):
+        rays = bake_rays(
+            low,
+            high,
+            size,
+            tangents=tangents,
+            front=front,
+            rear=rear,
+            cage=cage,
+            supersample=supersample,
+            backend=kind,
+            queue=queue,
+        )
+        count = len(rays.selected)
+        values = np.zeros((count, 3), np.float32)
+        flags = np.zeros(count, np.uint8)
+        distance = np.zeros(count, np.float32)
+        for part, hits in cast_bake_rays(rays, backend=kind, queue=queue):
+            values[part], flags[part] = normals_at_hits(rays, part, hits, space == "object", kind, queue)
+            distance[part] = np.where(hits.triangle >= 0, rays.start[part] - hits.t, 0)
+            if progress is not None:
+                progress(part.stop, count)
+        fine = size * supersample
+        fine_normals = np.zeros((fine * fine, 3), np.float32)
+        fine_normals[rays.selected] = values
+        fine_missed = np.zeros(fine * fine, bool)
+        fine_missed[rays.selected] = (flags & 1) != 0
+        fine_height = np.zeros(fine * fine, np.float32)
+        fine_height[rays.selected] = distance
+        fine_covered = (rays.triangle >= 0).reshape(-1)
+        covered, normals, missed, height = reduce_samples(
+            fine_covered, fine_normals, fine_missed, fine_height, size, supersample
+        )
+        flat = np.array([0, 0, 1], np.float32)
+        normals, _ = dilate(normals, covered, padding, flat)
+        height, _ = dilate(height, covered, padding, np.float32(0))
+        return BakeResult(normals.astype(np.float32), covered, missed, height.astype(np.float32))
+
+    result = runtime.dispatch(
+        backend, queue, opencl=lambda queue: bake("opencl", queue), numpy=lambda: bake("numpy", None)
+    )
+    if result.missed_count:
+        log.warning("%s", miss_hint(result, front=None if cage is not None else front, rear=rear))
+    return result
+
+
+def check_bake_options(low, high, size, *, front, rear, cage, space, supersample, padding) -> tuple[float, float]:
+    """Every check of a bake's meshes and options (``bake_normals``, ``bake_maps``), before any
+    work; returns ``(front, rear)`` with their defaults (``DEFAULT_DISTANCE``) filled in."""
     _check_mesh("low", low, need_uv=True)
     _check_mesh("high", high, need_uv=False)
     if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or not 1 <= size <= 16384:
@@ -375,95 +428,111 @@ def bake_normals(
             raise UsageError(f"{name} must be a finite distance >= 0, not {value!r}")
     if front + rear <= 0:
         raise UsageError("front + rear must be positive: the rays would have no length")
+    return front, rear
 
-    def bake(kind, queue):
-        from .raycast import build, cast
-        from .shading import interpolate_surface
 
-        compute = {"backend": kind, "queue": queue}
-        detailed = high
-        low_frames, new_to_old = mesh_with_tangents(low, tangents, **compute)
-        if detailed.normals is None:
-            detailed = detailed.replace(normals=smooth_normals(detailed.positions, detailed.indices, **compute))
-        detailed = detailed.replace(
-            normals=np.asarray(detailed.normals, np.float32), indices=np.asarray(detailed.indices, np.int32)
-        )
-        triangle, _, samples = _samples(low_frames, size, supersample, kind, queue)
-        selected = np.flatnonzero(samples.triangle >= 0)
-        surface = interpolate_surface(
-            low_frames,
-            samples._replace(
-                t=samples.t[selected], triangle=samples.triangle[selected], barycentric=samples.barycentric[selected]
-            ),
-            **compute,
-        )
-        normal = np.asarray(surface.normal, np.float32)
-        unit = unit_or(normal, floor=LENGTH_FLOOR)
-        point = np.asarray(surface.position, np.float32)
-        if cage is None:
-            origins = point + np.float32(front) * unit
-            directions = -unit
-            start = np.full(len(point), front, np.float32)
-        else:
-            cage_mesh = low_frames.replace(positions=np.asarray(cage.positions, np.float32)[new_to_old])
-            cage_point = np.asarray(
-                interpolate_surface(
-                    cage_mesh.replace(normals=low_frames.normals),
-                    samples._replace(
-                        triangle=samples.triangle[selected],
-                        barycentric=samples.barycentric[selected],
-                        t=samples.t[selected],
-                    ),
-                    **compute,
-                ).position,
-                np.float32,
-            )
-            inward = point - cage_point
-            start = np.linalg.norm(inward, axis=1).astype(np.float32)
-            directions = unit_or(inward, -unit, min_length=0.0, floor=LENGTH_FLOOR)
-            origins = cage_point
-        tmax = start + np.float32(rear)
-        bvh = build(detailed.positions, detailed.indices, **compute)
-        count = len(selected)
-        values = np.zeros((count, 3), np.float32)
-        flags = np.zeros(count, np.uint8)
-        distance = np.zeros(count, np.float32)
-        for begin in range(0, max(count, 1), BATCH):
-            part = slice(begin, min(count, begin + BATCH))
-            hits = cast(bvh, origins[part], directions[part], tmax=tmax[part], **compute)
-            if kind == "numpy":
-                values[part], flags[part] = _per_texel_reference(
-                    surface.normal[part], surface.tangent[part], hits, detailed, space == "object"
-                )
-            else:
-                values[part], flags[part] = _per_texel(
-                    queue, surface.normal[part], surface.tangent[part], hits, detailed, space == "object"
-                )
-            distance[part] = np.where(hits.triangle >= 0, start[part] - hits.t, 0)
-            if progress is not None:
-                progress(part.stop, count)
-        fine = size * supersample
-        fine_normals = np.zeros((fine * fine, 3), np.float32)
-        fine_normals[selected] = values
-        fine_missed = np.zeros(fine * fine, bool)
-        fine_missed[selected] = (flags & 1) != 0
-        fine_height = np.zeros(fine * fine, np.float32)
-        fine_height[selected] = distance
-        fine_covered = (triangle >= 0).reshape(-1)
-        covered, normals, missed, height = _reduce(
-            fine_covered, fine_normals, fine_missed, fine_height, size, supersample
-        )
-        flat = np.array([0, 0, 1], np.float32)
-        normals, _ = dilate(normals, covered, padding, flat)
-        height, _ = dilate(height, covered, padding, np.float32(0))
-        return BakeResult(normals.astype(np.float32), covered, missed, height.astype(np.float32))
+class BakeRays(NamedTuple):
+    """What every map of one bake shares: the low mesh in its frames, the raster, the low surface
+    at each covered sample and the bake ray from it (``bake_rays``; cast by ``cast_bake_rays``)."""
 
-    result = runtime.dispatch(
-        backend, queue, opencl=lambda queue: bake("opencl", queue), numpy=lambda: bake("numpy", None)
+    #: The low mesh with the tangents the maps are in (MikkTSpace-split) and its normals.
+    low: Mesh
+    #: The high mesh with float32 normals (computed when missing) and int32 indices.
+    high: Mesh
+    #: ``low``'s vertex → the input low mesh's vertex.
+    new_to_old: np.ndarray
+    #: (fine, fine) int32: the low triangle each sample lies in, −1 uncovered (fine = size · supersample).
+    triangle: np.ndarray
+    #: (R,) indices into the flattened raster of the covered samples, the rays' order.
+    selected: np.ndarray
+    #: The low surface (``shading.Surface``: position, normal, tangent) at each covered sample.
+    surface: object
+    #: (R, 3) float32 ray origins and unit directions; (R,) float32 start (the distance from the
+    #: origin to the low surface) and tmax.
+    origins: np.ndarray
+    directions: np.ndarray
+    start: np.ndarray
+    tmax: np.ndarray
+    #: The high mesh's BVH (``raycast.build``).
+    bvh: object
+
+
+def bake_rays(low, high, size, *, tangents, front, rear, cage, supersample, backend, queue) -> BakeRays:
+    """Steps 1–3 of the bake, up to the rays (not cast): checked options in, ``BakeRays`` out.
+    ``backend`` is "opencl" or "numpy" (``runtime.dispatch`` chose it)."""
+    from .raycast import build
+    from .shading import interpolate_surface
+
+    compute = {"backend": backend, "queue": queue}
+    detailed = high
+    low_frames, new_to_old = mesh_with_tangents(low, tangents, **compute)
+    if detailed.normals is None:
+        detailed = detailed.replace(normals=smooth_normals(detailed.positions, detailed.indices, **compute))
+    detailed = detailed.replace(
+        normals=np.asarray(detailed.normals, np.float32), indices=np.asarray(detailed.indices, np.int32)
     )
-    if result.missed_count:
-        log.warning("%s", miss_hint(result, front=None if cage is not None else front, rear=rear))
-    return result
+    triangle, _, samples = _samples(low_frames, size, supersample, backend, queue)
+    selected = np.flatnonzero(samples.triangle >= 0)
+    surface = interpolate_surface(
+        low_frames,
+        samples._replace(
+            t=samples.t[selected], triangle=samples.triangle[selected], barycentric=samples.barycentric[selected]
+        ),
+        **compute,
+    )
+    normal = np.asarray(surface.normal, np.float32)
+    unit = unit_or(normal, floor=LENGTH_FLOOR)
+    point = np.asarray(surface.position, np.float32)
+    if cage is None:
+        origins = point + np.float32(front) * unit
+        directions = -unit
+        start = np.full(len(point), front, np.float32)
+    else:
+        cage_mesh = low_frames.replace(positions=np.asarray(cage.positions, np.float32)[new_to_old])
+        cage_point = np.asarray(
+            interpolate_surface(
+                cage_mesh.replace(normals=low_frames.normals),
+                samples._replace(
+                    triangle=samples.triangle[selected],
+                    barycentric=samples.barycentric[selected],
+                    t=samples.t[selected],
+                ),
+                **compute,
+            ).position,
+            np.float32,
+        )
+        inward = point - cage_point
+        start = np.linalg.norm(inward, axis=1).astype(np.float32)
+        directions = unit_or(inward, -unit, min_length=0.0, floor=LENGTH_FLOOR)
+        origins = cage_point
+    tmax = start + np.float32(rear)
+    bvh = build(detailed.positions, detailed.indices, **compute)
+    return BakeRays(
+        low_frames, detailed, new_to_old, triangle, selected, surface, origins, directions, start, tmax, bvh
+    )
+
+
+def cast_bake_rays(rays: BakeRays, *, backend, queue):
+    """The nearest hits of the bake rays, ``BATCH`` at a time: yields ``(part, Hits)``, ``part``
+    a slice of the covered samples (one batch when there are none)."""
+    from .raycast import cast
+
+    count = len(rays.selected)
+    for begin in range(0, max(count, 1), BATCH):
+        part = slice(begin, min(count, begin + BATCH))
+        hits = cast(
+            rays.bvh, rays.origins[part], rays.directions[part], tmax=rays.tmax[part], backend=backend, queue=queue
+        )
+        yield part, hits
+
+
+def normals_at_hits(rays: BakeRays, part, hits, object_space, backend, queue):
+    """Step 4 for a batch: (R, 3) float32 normals (the low frame's, or object space) and (R,)
+    uint8 flags (1 missed, 2 singular), ``kernels/bake.cl`` or the NumPy reference."""
+    surface = rays.surface
+    if backend == "numpy":
+        return _per_texel_reference(surface.normal[part], surface.tangent[part], hits, rays.high, object_space)
+    return _per_texel(queue, surface.normal[part], surface.tangent[part], hits, rays.high, object_space)
 
 
 def miss_hint(result: BakeResult, *, front, rear) -> str:
@@ -495,7 +564,7 @@ def miss_hint(result: BakeResult, *, front, rear) -> str:
     return f"{line}, well inside both distances: the misses look like holes in the high mesh"
 
 
-def _reduce(covered, normals, missed, height, size, s):
+def reduce_samples(covered, normals, missed, height, size, s):
     """Average ``s × s`` blocks: covered where any sample is; normals renormalized."""
     shape = (size, s, size, s)
     c = covered.reshape(shape)
@@ -543,9 +612,19 @@ def _changed_frame(normal_map, mesh, tangents, to_object, kind, queue):
     surface = interpolate_surface(framed, hits, backend=kind, queue=queue)
     covered = triangle >= 0
     values = normal_map.reshape(-1, 3)[selected]
+    converted = convert_frame(values, surface.normal, surface.tangent, to_object, kind, queue)
+    result = normal_map.copy().reshape(-1, 3)
+    result[selected] = converted
+    return result.reshape(normal_map.shape), covered
+
+
+def convert_frame(values, normal, tangent, to_object, kind, queue) -> np.ndarray:
+    """(R, 3) vectors between object space and the low frame given by the interpolated ``normal``
+    (R, 3) and ``tangent`` (R, 4): ``kernels/bake.cl`` ``change_frame`` (the same ``to_tangent``
+    as the bake's own kernel) or the NumPy reference. Returns (R, 3) float32."""
     if kind == "numpy":
         convert = reference.tangent_to_object if to_object else reference.object_to_tangent
-        converted, _ = convert(values, surface.normal, surface.tangent[:, :3], surface.tangent[:, 3])
+        converted, _ = convert(values, normal, tangent[:, :3], tangent[:, 3])
     else:
         import pyopencl.array as cl_array
 
@@ -560,16 +639,14 @@ def _changed_frame(normal_map, mesh, tangents, to_object, kind, queue):
                 (count,),
                 None,
                 put(values).data,
-                put(surface.normal).data,
-                put(surface.tangent).data,
+                put(normal).data,
+                put(tangent).data,
                 np.uint32(count),
                 out.data,
                 flags.data,
             )
         converted = out.get()[: 3 * count].reshape(-1, 3)
-    result = normal_map.copy().reshape(-1, 3)
-    result[selected] = converted
-    return result.reshape(normal_map.shape), covered
+    return np.asarray(converted, np.float32)
 
 
 def change_frame_options(to_object: bool) -> tuple[str, ...]:

@@ -23,6 +23,7 @@ __all__ = [
     "TANGENT_FRAMES",
     "BAKE_TANGENTS",
     "BAKE_SPACES",
+    "BAKE_MAPS",
     "TORUS_NORMALS",
     "LIGHTING_SPACES",
     "NORMALIZATIONS",
@@ -144,6 +145,21 @@ BAKE_TANGENTS = {name: TANGENT_FRAMES[name] for name in ("mikktspace", "lengyel"
 BAKE_SPACES = {
     "tangent": "tangent space of the low mesh's frames (the usual normal map)",
     "object": "the high mesh's normals in object space",
+}
+
+#: Maps one bake makes from one high/low pair (``bake_maps``; docs/bake.md "The texture set"):
+#: name → what a texel holds. Each is written as ``NAME_<map>.EXT`` beside the normal map.
+BAKE_MAPS = {
+    "normal": "the high normal in the low frame (or object space): the normal map",
+    "ao": "ambient occlusion of HIGH at the hit: 1 open, 0 enclosed (cosine-weighted rays)",
+    "bent": "the mean unoccluded direction at the hit, encoded like the normal map",
+    "cavity": "0.5 flat, darker in concave creases, lighter on convex ridges (from curvature)",
+    "curvature": "HIGH's signed mean curvature at the hit, 1/length, + convex (float)",
+    "thickness": "mean distance of inward rays / the AO distance, in [0, 1]",
+    "position": "the hit point normalized per axis to HIGH's bounding box (float)",
+    "world-normal": "HIGH's object-space normal at the hit, encoded like a normal map",
+    "height": "the signed hit distance above the low surface (float)",
+    "id": "one colour per HIGH mesh part or material",
 }
 
 #: Normals of a tessellated torus.

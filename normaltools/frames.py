@@ -70,6 +70,11 @@ class Mesh:
         Unit tangent (along +u) and handedness w = ±1: ``B = w · cross(N, T)``.
     uv : (V, 2) ndarray or None
         Texture coordinates, v up (OpenGL convention; the glTF writer flips v).
+    groups : (F,) ndarray of int or None
+        The part or material each triangle belongs to, 0 … G − 1 (the readers fill it from glTF
+        primitives' materials, OBJ ``usemtl`` or ``o``/``g``); the bake's ``id`` map colours them.
+    group_names : tuple of str or None
+        The name of each group (``group_names[g]``), where the file gives one.
     """
 
     positions: np.ndarray
@@ -77,6 +82,8 @@ class Mesh:
     normals: np.ndarray | None = None
     tangents: np.ndarray | None = None
     uv: np.ndarray | None = None
+    groups: np.ndarray | None = None
+    group_names: tuple[str, ...] | None = None
 
     @property
     def vertex_count(self) -> int:

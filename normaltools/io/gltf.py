@@ -228,7 +228,8 @@ _TRIANGLES = 4
 
 
 def read_gltf(path: Path) -> MeshFile:
-    """The first triangle primitive of a ``.glb`` or ``.gltf`` file and its normal texture, the
+    """The triangle primitives of the first mesh of a ``.glb`` or ``.gltf`` file (joined; their
+    materials are the triangles' groups) and the first primitive's normal texture, the
     JSON walked with every field checked (pygltflib writes; reading untrusted files needs the
     checks more than an object model, so the JSON is read directly). ``read_mesh`` then checks
     the arrays.
@@ -307,39 +308,37 @@ def read_gltf(path: Path) -> MeshFile:
     if not meshes:
         raise InvalidDataError("the glTF has no mesh")
     primitives = _get(_item(meshes, 0, "mesh"), "primitives", list, "mesh 0")
-    primitive = _item(primitives, 0, "primitive")
-    if _get(primitive, "mode", int, "primitive 0", default=_TRIANGLES) != _TRIANGLES:
+    _item(primitives, 0, "primitive")
+    parts = []  # (arrays, indices, material) of each triangle primitive
+    for number, primitive in enumerate(primitives):
+        what = f"primitive {number}"
+        primitive = _item(primitives, number, "primitive")
+        if _get(primitive, "mode", int, what, default=_TRIANGLES) != _TRIANGLES:
+            continue  # lines and points have no surface to bake
+        attributes = _get(primitive, "attributes", dict, what)
+        if "POSITION" not in attributes:
+            raise InvalidDataError(f"{what} has no POSITION")
+        arrays = {}
+        for name, kind in _ATTRIBUTE_LAYOUT.items():
+            if name in attributes:
+                arrays[name] = accessor_values(_get(attributes, name, int, "attributes"), name, kind, (_FLOAT,))
+        if "indices" in primitive:
+            indices = accessor_values(
+                _get(primitive, "indices", int, what), "indices", "SCALAR", _INDEX_COMPONENTS
+            ).ravel()
+        else:  # non-indexed triangles: vertices 0, 1, 2, 3, ...
+            indices = np.arange(len(arrays["POSITION"]), dtype=np.int64)
+        if len(indices) % 3:
+            raise InvalidDataError(f"{len(indices)} indices are not whole triangles")
+        if len(indices) and int(indices.max()) >= len(arrays["POSITION"]):
+            raise InvalidDataError(
+                f"index {int(indices.max())} refers to a vertex that does not exist ({len(arrays['POSITION'])} vertices)"
+            )
+        parts.append((arrays, indices, _get(primitive, "material", int, what, default=None)))
+    if not parts:
         raise InvalidDataError("only triangle primitives (mode 4) are supported")
-    attributes = _get(primitive, "attributes", dict, "primitive 0")
-    if "POSITION" not in attributes:
-        raise InvalidDataError("the primitive has no POSITION")
-    arrays = {}
-    for name, kind in _ATTRIBUTE_LAYOUT.items():
-        if name in attributes:
-            arrays[name] = accessor_values(_get(attributes, name, int, "attributes"), name, kind, (_FLOAT,))
-    if "indices" in primitive:
-        indices = accessor_values(
-            _get(primitive, "indices", int, "primitive 0"), "indices", "SCALAR", _INDEX_COMPONENTS
-        ).ravel()
-    else:  # non-indexed triangles: vertices 0, 1, 2, 3, ...
-        indices = np.arange(len(arrays["POSITION"]), dtype=np.int64)
-    if len(indices) % 3:
-        raise InvalidDataError(f"{len(indices)} indices are not whole triangles")
-    if len(indices) and int(indices.max()) >= len(arrays["POSITION"]):
-        raise InvalidDataError(
-            f"index {int(indices.max())} refers to a vertex that does not exist ({len(arrays['POSITION'])} vertices)"
-        )
-    uv = arrays.get("TEXCOORD_0")
-    if uv is not None:
-        uv = uv.copy()
-        uv[:, 1] = 1 - uv[:, 1]
-    mesh = Mesh(
-        positions=arrays["POSITION"],
-        indices=indices.reshape(-1, 3).astype(np.int32),
-        normals=arrays.get("NORMAL"),
-        tangents=arrays.get("TANGENT"),
-        uv=uv,
-    )
+    mesh = _joined_primitives(parts, _list(document, "materials"))
+    primitive = _item(primitives, 0, "primitive")
     texture = mime = None
     material_index = _get(primitive, "material", int, "primitive 0", default=None)
     if material_index is not None:
@@ -358,6 +357,44 @@ def read_gltf(path: Path) -> MeshFile:
             if mime is None:
                 raise InvalidDataError("the normal texture is neither PNG nor JPEG")
     return MeshFile(mesh, texture, mime)
+
+
+def _joined_primitives(parts, materials) -> Mesh:
+    """One mesh of a glTF mesh's triangle primitives, their vertices one after another; the
+    attributes every primitive has (a NORMAL only some have is dropped: the bake computes them
+    all). With more than one primitive, each triangle's group is its primitive's material (the
+    primitives of one material share a group), named by the material's ``name``."""
+    names = [name for name in _ATTRIBUTE_LAYOUT if all(name in arrays for arrays, _, _ in parts)]
+    offsets = np.cumsum([0] + [len(arrays["POSITION"]) for arrays, _, _ in parts])
+    joined = {name: np.concatenate([arrays[name] for arrays, _, _ in parts]) for name in names}
+    indices = np.concatenate([indices.astype(np.int64) + offset for (_, indices, _), offset in zip(parts, offsets)])
+    uv = joined.get("TEXCOORD_0")
+    if uv is not None:
+        uv = uv.copy()
+        uv[:, 1] = 1 - uv[:, 1]
+    groups = group_names = None
+    if len(parts) > 1:
+        order = {}
+        per_part = [order.setdefault(material, len(order)) for _, _, material in parts]
+        groups = np.repeat(np.array(per_part, np.int32), [len(indices) // 3 for _, indices, _ in parts])
+
+        def name(material):
+            if material is None:
+                return "default"
+            entry = _item(materials, material, "material")
+            given = entry.get("name") if isinstance(entry, dict) else None
+            return given if isinstance(given, str) and given else f"material {material}"
+
+        group_names = tuple(name(material) for material in order)
+    return Mesh(
+        positions=joined["POSITION"],
+        indices=indices.reshape(-1, 3).astype(np.int32),
+        normals=joined.get("NORMAL"),
+        tangents=joined.get("TANGENT"),
+        uv=uv,
+        groups=groups,
+        group_names=group_names,
+    )
 
 
 def _glb_chunks(data: bytes):

@@ -216,5 +216,7 @@ def read_mesh(path) -> MeshFile:
         normals=arrays["normals"],
         tangents=arrays["tangents"],
         uv=arrays["uv"],
+        groups=contents.mesh.groups,
+        group_names=contents.mesh.group_names,
     )
     return contents._replace(mesh=mesh)

@@ -4,7 +4,8 @@ triangle ``f`` records, written and read.
 OBJ has no tangents or normal-map slot without a material file, so those are not written
 (importers recompute tangents). The reader takes what the writer writes and what other tools
 commonly write of it (``v`` with w or vertex colours, ``vt`` with one to three values, negative
-indices), as long as each corner uses one index for its v, vt and vn. ``normaltools.io.mesh``
+indices), and the faces' groups for the bake's id map: their ``usemtl`` material, or their
+``o``/``g`` part where no material is named. ``normaltools.io.mesh``
 chooses this module by extension and checks the arrays on either side.
 """
 
@@ -79,12 +80,19 @@ def read_obj(path: Path) -> MeshFile:
     """
     records = {"v": [], "vt": [], "vn": []}
     corners = []  # (v, vt, vn) of each face corner, 0-based, -1 where the corner names none
+    # The (usemtl, o/g) names in force at each face: the faces' groups (``_face_groups``).
+    current = {"usemtl": None, "part": None}
+    face_names = []
     with open(path, encoding="utf-8") as stream:
         for number, line in enumerate(stream, 1):
             fields = line.split()
             if not fields or fields[0].startswith("#"):
                 continue
-            if fields[0] in records:
+            if fields[0] == "usemtl":
+                current["usemtl"] = " ".join(fields[1:])
+            elif fields[0] in ("o", "g"):
+                current["part"] = " ".join(fields[1:])
+            elif fields[0] in records:
                 if len(fields) - 1 not in _OBJ_WIDTHS[fields[0]]:
                     raise InvalidDataError(f"line {number}: {fields[0]} with {len(fields) - 1} values")
                 values = [float(x) for x in fields[1:]]
@@ -93,6 +101,7 @@ def read_obj(path: Path) -> MeshFile:
                 if len(fields) != 4:
                     raise InvalidDataError(f"line {number}: only triangles are supported")
                 corners.extend(_obj_corner(field, records, number) for field in fields[1:])
+                face_names.append((current["usemtl"], current["part"]))
     positions = np.array(records["v"], np.float64).reshape(-1, 3)
     if len(positions) == 0:
         raise InvalidDataError("no vertices")
@@ -125,7 +134,22 @@ def read_obj(path: Path) -> MeshFile:
         positions = positions[distinct[:, 0]]
         uv = arrays["vt"][distinct[:, 1]] if "vt" in used and arrays["vt"] is not None else None
         normals = arrays["vn"][distinct[:, 2]] if "vn" in used and arrays["vn"] is not None else None
-    return MeshFile(Mesh(positions=positions, indices=indices.reshape(-1, 3), normals=normals, uv=uv))
+    groups, group_names = _face_groups(face_names)
+    mesh = Mesh(positions=positions, indices=indices.reshape(-1, 3), normals=normals, uv=uv)
+    return MeshFile(mesh.replace(groups=groups, group_names=group_names))
+
+
+def _face_groups(face_names):
+    """Each face's group and the groups' names, numbered in order of first use: by ``usemtl``
+    where the file names a material, else by ``o``/``g`` where it names a part, else None (one
+    group). Faces before the first name form the group ``"default"``."""
+    for column in (0, 1):
+        names = [pair[column] for pair in face_names]
+        if any(name is not None for name in names):
+            order = {}
+            groups = np.array([order.setdefault(name or "default", len(order)) for name in names], np.int32)
+            return groups, tuple(order)
+    return None, None
 
 
 def _obj_corner(field: str, records, number: int) -> tuple[int, int, int]:

@@ -2,7 +2,8 @@
 tangent as the extra properties tx ty tz tw, and uv as ``u v`` (v up), faces as
 ``vertex_indices`` lists of three signed 32-bit indices.
 
-The reader takes one vertex and one face element of any PLY scalar types, triangles only.
+The reader takes one vertex and one face element of any PLY scalar types, triangles only; integer
+face properties after the index list are allowed, and ``material_index`` gives the faces' groups.
 ``normaltools.io.mesh`` chooses this module by extension and checks the arrays on either side.
 """
 
@@ -16,7 +17,11 @@ from ..errors import InvalidDataError
 from ..frames import Mesh
 from .mesh_arrays import CHUNK_ROWS, MeshFile, row_blocks
 
-__all__ = ["write_ply", "read_ply"]
+__all__ = ["write_ply", "read_ply", "GROUP_PROPERTY"]
+
+#: The integer face property that names each triangle's group (the bake's id map); without it a
+#: PLY mesh is one group.
+GROUP_PROPERTY = "material_index"
 
 _PLY_PROPERTIES = {"normals": ("nx", "ny", "nz"), "tangents": ("tx", "ty", "tz", "tw"), "uv": ("u", "v")}
 _PLY_TYPES = {
@@ -122,8 +127,11 @@ def read_ply(path: Path) -> MeshFile:
                 raise InvalidDataError("vertex properties must be scalars of PLY types")
             dtype = np.dtype([(p[1], _PLY_TYPES[p[0]].replace("<", order)) for p in properties])
         elif name == "face" and faces is None:
+            extra = properties[1:]  # integer scalars after the index list (material_index: groups)
+            if any(len(p) != 2 or _PLY_TYPES.get(p[0], "f")[-2] not in "iu" for p in extra):
+                raise InvalidDataError("face properties after the index list must be integer scalars")
             if (
-                len(properties) != 1
+                len(properties) < 1
                 or len(properties[0]) != 4
                 or properties[0][0] != "list"
                 or _PLY_TYPES.get(properties[0][1], "f")[-2] not in "iu"
@@ -135,6 +143,7 @@ def read_ply(path: Path) -> MeshFile:
                 [
                     ("count", _PLY_TYPES[count_type].replace("<", order)),
                     ("indices", _PLY_TYPES[index_type].replace("<", order), (3,)),
+                    *[(p[1], _PLY_TYPES[p[0]].replace("<", order)) for p in extra],
                 ]
             )
         else:
@@ -169,4 +178,8 @@ def read_ply(path: Path) -> MeshFile:
         tangents=columns(_PLY_PROPERTIES["tangents"]),
         uv=columns(_PLY_PROPERTIES["uv"]),
     )
+    if GROUP_PROPERTY in (faces.dtype.names or ()):
+        values, groups = np.unique(faces[GROUP_PROPERTY].astype(np.int64), return_inverse=True)
+        names = tuple(f"{GROUP_PROPERTY} {value}" for value in values.tolist())
+        mesh = mesh.replace(groups=groups.reshape(-1).astype(np.int32), group_names=names)
     return MeshFile(mesh)
