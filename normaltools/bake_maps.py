@@ -54,7 +54,7 @@ from .vectors import LENGTH_FLOOR, unit_or
 
 log = logging.getLogger("normaltools")
 
-__all__ = ["BakedMaps", "bake_maps", "group_colours", "MISS_VALUES", "OCCLUSION_MAPS"]
+__all__ = ["BakedMaps", "bake_maps", "group_colours", "KELLY_COLOURS", "MISS_VALUES", "OCCLUSION_MAPS"]
 
 #: The maps that cast rays of their own from the hit points (``normaltools.occlusion``).
 OCCLUSION_MAPS = ("ao", "bent", "thickness")
@@ -130,18 +130,23 @@ class BakedMaps(NamedTuple):
         return getattr(self, name.replace("-", "_"))
 
 
+#: The first groups' colours: Kelly's colours of maximum contrast (Kelly 1965, "Twenty-two colors
+#: of maximum contrast"), less black and olive green (too near the miss colour), white last.
+KELLY_COLOURS = (
+    "F3C300 875692 F38400 A1CAF1 BE0032 C2B280 848482 008856 E68FAC 0067A5 "
+    "F99379 604E97 F6A600 B3446C DCD300 882D17 8DB600 654522 E25822 F2F3F4"
+).split()
+
+
 def group_colours(count: int) -> np.ndarray:
-    """(count, 3) float32 colours in [0, 1] for groups 0 … count − 1: hues stepped by the golden
-    ratio (each new hue lands in the largest gap the earlier ones leave), saturation and value
-    alternating between two levels so that neighbours in hue differ in brightness too; never black
-    (the miss colour) and the same for a group whatever the count."""
+    """(count, 3) float32 colours in [0, 1] for groups 0 … count − 1: ``KELLY_COLOURS`` for the
+    first 20 (any two of the first 12 at least 0.157 apart in RGB, 40 8-bit codes), then hues
+    stepped by the golden ratio at two levels of value; none black (the miss colour), and a
+    group's colour does not depend on the count."""
+    rows = [[int(code[i : i + 2], 16) / 255 for i in (0, 2, 4)] for code in KELLY_COLOURS[:count]]
     golden = (np.sqrt(5.0) - 1.0) / 2.0
-    rows = []
-    for group in range(count):
-        hue = (group * golden) % 1.0
-        saturation = (0.85, 0.55)[(group // 2) % 2]
-        value = (0.95, 0.7)[group % 2]
-        rows.append(colorsys.hsv_to_rgb(hue, saturation, value))
+    for group in range(len(rows), count):
+        rows.append(colorsys.hsv_to_rgb((group * golden) % 1.0, 0.7, (0.95, 0.7)[group % 2]))
     return np.array(rows, np.float32).reshape(count, 3)
 
 

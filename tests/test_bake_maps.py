@@ -1,0 +1,399 @@
+"""The texture set (``bake_maps``): each map against its closed form on small meshes, misses,
+supersampling and padding of each map, the id groups the readers give, and the command line."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from normaltools.bake import bake_normals
+from normaltools.bake_maps import BakedMaps, _majority, bake_maps, group_colours
+from normaltools.errors import UsageError
+from normaltools.frames import Mesh
+
+SIZE = 16
+
+
+def plane(x0=0.0, x1=1.0, y0=0.0, y1=1.0, z=lambda x, y: 0.0 * x, n=2, uv=True):
+    """A grid of (n+1)² vertices over [x0, x1] × [y0, y1] at height z(x, y); uv = (x, y) on [0, 1]²."""
+    xs, ys = np.meshgrid(np.linspace(x0, x1, n + 1), np.linspace(y0, y1, n + 1))
+    x, y = xs.ravel(), ys.ravel()
+    positions = np.stack([x, y, z(x, y)], axis=1)
+    quads = [
+        (j * (n + 1) + i, j * (n + 1) + i + 1, (j + 1) * (n + 1) + i + 1, (j + 1) * (n + 1) + i)
+        for j in range(n)
+        for i in range(n)
+    ]
+    indices = np.array([t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))], np.int32)
+    coordinates = np.stack([(x - x0) / (x1 - x0), (y - y0) / (y1 - y0)], axis=1) if uv else None
+    return Mesh(positions=positions, indices=indices, normals=None, uv=coordinates)
+
+
+def icosphere(radius, centre, subdivisions=3):
+    """An icosphere with radial unit normals (no uv)."""
+    t = (1 + 5**0.5) / 2
+    vertices = [(-1, t, 0), (1, t, 0), (-1, -t, 0), (1, -t, 0), (0, -1, t), (0, 1, t), (0, -1, -t), (0, 1, -t)]
+    vertices += [(t, 0, -1), (t, 0, 1), (-t, 0, -1), (-t, 0, 1)]
+    faces = [(0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9), (5, 11, 4), (11, 10, 2)]
+    faces += [(10, 7, 6), (7, 1, 8), (3, 9, 4), (3, 4, 2), (3, 2, 6), (3, 6, 8), (3, 8, 9), (4, 9, 5)]
+    faces += [(2, 4, 11), (6, 2, 10), (8, 6, 7), (9, 8, 1)]
+    points = [np.array(v, float) / np.linalg.norm(v) for v in vertices]
+    for _ in range(subdivisions):
+        middle: dict = {}
+
+        def mid(a, b, middle=middle):
+            key = (min(a, b), max(a, b))
+            if key not in middle:
+                m = points[a] + points[b]
+                points.append(m / np.linalg.norm(m))
+                middle[key] = len(points) - 1
+            return middle[key]
+
+        faces = [
+            f
+            for a, b, c in faces
+            for f in (
+                (a, mid(a, b), mid(a, c)),
+                (b, mid(b, c), mid(a, b)),
+                (c, mid(a, c), mid(b, c)),
+                (mid(a, b), mid(b, c), mid(a, c)),
+            )
+        ]
+    unit = np.array(points)
+    return Mesh(positions=centre + radius * unit, indices=np.array(faces, np.int32), normals=unit.astype(np.float32))
+
+
+def texel_centres(size):
+    """(size, size, 2) the (u, v) of each texel centre, row 0 at the top (v up)."""
+    rows, cols = np.mgrid[0:size, 0:size]
+    return np.stack([(cols + 0.5) / size, 1 - (rows + 0.5) / size], axis=-1)
+
+
+TILT = 0.1
+
+
+def tilted_high():
+    """z = 0.05 + TILT·x over [−0.2, 1.2] × [−0.3, 1.1], with its exact normal at every vertex."""
+    mesh = plane(-0.2, 1.2, -0.3, 1.1, z=lambda x, y: 0.05 + TILT * x, n=3, uv=False)
+    normal = np.array([-TILT, 0, 1]) / np.hypot(TILT, 1)
+    return mesh.replace(normals=np.tile(normal, (mesh.vertex_count, 1)).astype(np.float32))
+
+
+def test_position_and_world_normal_of_a_tilted_plane_are_the_normalized_hit_point_and_its_normal(backend):
+    """The ray of texel (u, v) on the plane z = 0 hits z = 0.05 + 0.1·x at (u, v, 0.05 + 0.1·u);
+    HIGH's box is [−0.2, 1.2] × [−0.3, 1.1] × [0.03, 0.17]."""
+    maps = bake_maps(
+        plane(),
+        tilted_high(),
+        SIZE,
+        maps=("position", "world-normal"),
+        front=0.5,
+        rear=0.5,
+        padding=0,
+        **backend.options,
+    )
+    assert isinstance(maps, BakedMaps) and maps.normal is None and maps.ao is None
+    lower, upper = maps.position_box
+    np.testing.assert_allclose(lower, (-0.2, -0.3, 0.05 - 0.2 * TILT), atol=1e-6)
+    np.testing.assert_allclose(upper, (1.2, 1.1, 0.05 + 1.2 * TILT), atol=1e-6)
+    uv = texel_centres(SIZE)
+    hit = np.stack([uv[..., 0], uv[..., 1], 0.05 + TILT * uv[..., 0]], axis=-1)
+    expected = (hit - lower) / (upper - lower)
+    assert maps.covered.all() and not maps.missed.any()
+    assert maps.position.dtype == np.float32 and maps.position.shape == (SIZE, SIZE, 3)
+    np.testing.assert_allclose(maps.position, expected, atol=2e-6)
+    normal = np.array([-TILT, 0, 1]) / np.hypot(TILT, 1)
+    np.testing.assert_allclose(maps.world_normal, np.broadcast_to(normal, (SIZE, SIZE, 3)), atol=1e-6)
+
+
+SPHERE_CENTRE = np.array([0.5, 0.5, -0.9])
+
+
+def test_world_normal_of_a_sphere_is_the_radial_direction_at_the_hit(backend):
+    high = icosphere(1.0, SPHERE_CENTRE, subdivisions=3)
+    maps = bake_maps(plane(), high, SIZE, maps=("position", "world-normal"), front=0.2, rear=0.4, **backend.options)
+    assert not maps.missed.any()
+    lower, upper = maps.position_box
+    point = lower + maps.position * (upper - lower)
+    radial = (point - SPHERE_CENTRE) / np.linalg.norm(point - SPHERE_CENTRE, axis=-1, keepdims=True)
+    # the hit lies on the sphere within the tessellation's sagitta (R·(1 − cos(half an edge)))
+    assert np.abs(np.linalg.norm(point - SPHERE_CENTRE, axis=-1) - 1.0).max() < 0.01
+    angles = np.degrees(np.arccos(np.clip((maps.world_normal * radial).sum(-1), -1, 1)))
+    assert angles.max() < 0.5
+
+
+def test_normal_and_height_are_bake_normals_bit_for_bit(backend):
+    low, high = plane(), icosphere(1.0, SPHERE_CENTRE, subdivisions=2)
+    options = {"front": 0.2, "rear": 0.4, "supersample": 2, "padding": 2, **backend.options}
+    expected = bake_normals(low, high, 12, **options)
+    maps = bake_maps(low, high, 12, maps=("normal", "height", "id"), **options)
+    for name in ("normals", "covered", "missed", "height"):
+        assert np.array_equal(getattr(expected, name), getattr(maps, "normal" if name == "normals" else name))
+    space = bake_maps(low, high, 12, maps=("normal", "world-normal"), **{**options, "space": "object"})
+    assert np.array_equal(space.normal, space.world_normal)  # the object-space normal map is world-normal
+
+
+def two_parts(split=0.5):
+    """Two planes at z = 0.05 side by side, x < split and x > split, as groups 0 and 1."""
+    left = plane(0.0, split, 0.0, 1.0, z=lambda x, y: 0.05 + 0 * x, n=1, uv=False)
+    right = plane(split, 1.0, 0.0, 1.0, z=lambda x, y: 0.05 + 0 * x, n=1, uv=False)
+    positions = np.concatenate([left.positions, right.positions])
+    indices = np.concatenate([left.indices, right.indices + left.vertex_count])
+    groups = np.repeat(np.array([0, 1], np.int32), [left.triangle_count, right.triangle_count])
+    return Mesh(positions=positions, indices=indices, groups=groups, group_names=("left", "right"))
+
+
+def test_id_gives_each_part_its_colour(backend):
+    maps = bake_maps(plane(), two_parts(), SIZE, maps=("id",), front=0.1, rear=0.1, padding=0, **backend.options)
+    palette = group_colours(2)
+    left = texel_centres(SIZE)[..., 0] < 0.5
+    assert np.array_equal(maps.id_groups, np.where(left, 0, 1))
+    assert np.array_equal(maps.id, np.where(left[..., None], palette[0], palette[1]))
+    assert maps.group_names == ("left", "right")
+
+
+def test_group_colours_are_distinct_stable_and_never_black():
+    colours = group_colours(12)
+    assert colours.dtype == np.float32 and colours.shape == (12, 3)
+    assert np.array_equal(group_colours(3), colours[:3])  # a group's colour does not depend on the count
+    gaps = np.linalg.norm(colours[:, None] - colours[None], axis=-1) + np.eye(12) * 9
+    assert gaps.min() > 0.15  # any two at least 38 8-bit codes apart
+    many = group_colours(40)
+    assert len(np.unique(np.rint(many * 255).astype(np.uint8), axis=0)) == 40
+    assert many.max(axis=1).min() >= 0.39  # far from the miss colour (black)
+
+
+def test_majority_takes_the_most_frequent_group_lowest_on_ties():
+    rng = np.random.default_rng(4)
+    for s in (1, 2, 3):
+        groups = rng.integers(-1, 3, size=(5 * s) * (5 * s)).astype(np.int32)
+        chosen = _majority(groups, 5, s)
+        blocks = groups.reshape(5, s, 5, s).transpose(0, 2, 1, 3).reshape(5, 5, -1)
+        for (r, c), _ in np.ndenumerate(blocks[..., 0]):
+            values = blocks[r, c][blocks[r, c] >= 0]
+            if values.size == 0:
+                assert chosen[r, c] == -1
+            else:
+                counts = np.bincount(values)
+                assert chosen[r, c] == int(np.argmax(counts))  # argmax: the lowest of the most frequent
+
+
+def test_supersampling_and_padding_of_each_map(backend):
+    """A square island in the middle of the map, supersampled 2×2: position is linear over the
+    plane, so each texel's mean is the texel centre's value; padding copies the nearest covered
+    texel within 2 texels and fills the rest with the map's miss value."""
+    low = plane(0.25, 0.75, 0.25, 0.75)
+    low = low.replace(uv=low.positions[:, :2].copy())  # the island [0.25, 0.75]²
+    high = tilted_high().replace(groups=np.zeros(tilted_high().triangle_count, np.int32))
+    names = ("normal", "position", "world-normal", "height", "id")
+    maps = bake_maps(low, high, SIZE, maps=names, front=0.5, rear=0.5, supersample=2, padding=2, **backend.options)
+    uv = texel_centres(SIZE)
+    inside = (np.abs(uv[..., 0] - 0.5) < 0.25) & (np.abs(uv[..., 1] - 0.5) < 0.25)
+    assert np.array_equal(maps.covered, inside)
+    lower, upper = maps.position_box
+    hit = np.stack([uv[..., 0], uv[..., 1], 0.05 + TILT * uv[..., 0]], axis=-1)
+    np.testing.assert_allclose(maps.position[inside], ((hit - lower) / (upper - lower))[inside], atol=2e-6)
+    from scipy import ndimage
+
+    reached = ndimage.binary_dilation(inside, np.ones((5, 5), bool)) & ~inside
+    _, (rows, cols) = ndimage.distance_transform_cdt(~inside, metric="chessboard", return_indices=True)
+    far = ~inside & ~reached
+    fills = {"normal": (0, 0, 1), "position": (0, 0, 0), "world-normal": (0, 0, 1), "height": 0, "id": (0, 0, 0)}
+    for name in names:
+        values = maps.get(name)
+        assert np.array_equal(values[reached], values[rows[reached], cols[reached]]), name
+        assert (values[far] == np.float32(fills[name])).all(), name
+        assert np.isfinite(values).all() and values.dtype == np.float32
+    assert (maps.id_groups[far] == -1).all() and (maps.id_groups[inside | reached] == 0).all()
+
+
+@pytest.mark.stability
+def test_every_map_is_finite_and_documented_where_the_rays_miss(backend):
+    """The high plane covers x < 0.5 only (one of its triangles collapsed to a point, zero area):
+    the right half's rays miss, and each map holds its documented miss value there."""
+    high = plane(-0.1, 0.5, -0.1, 1.1, z=lambda x, y: 0.05 + 0 * x, n=2, uv=False)
+    degenerate = np.concatenate([high.indices, [[0, 0, 0]]]).astype(np.int32)
+    high = high.replace(indices=degenerate)
+    low = plane()
+    names = ("normal", "position", "world-normal", "height", "id")
+    maps = bake_maps(low, high, SIZE, maps=names, front=0.1, rear=0.1, padding=0, **backend.options)
+    right = texel_centres(SIZE)[..., 0] > 0.5
+    assert np.array_equal(maps.missed, right)
+    for name in names:
+        assert np.isfinite(maps.get(name)).all(), name
+    assert (maps.normal[right] == (0, 0, 1)).all() and (maps.height[right] == 0).all()
+    assert (maps.world_normal[right] == (0, 0, 1)).all()  # the low plane's unit normal
+    assert (maps.id[right] == 0).all() and (maps.id_groups[right] == -1).all()
+    lower, upper = maps.position_box  # the low point, normalized to HIGH's box and clipped
+    uv = texel_centres(SIZE)
+    low_point = np.stack([uv[..., 0], uv[..., 1], np.zeros((SIZE, SIZE))], axis=-1)
+    expected = np.clip((low_point - lower) / np.where(upper > lower, upper - lower, 1), 0, 1)
+    expected[..., 2] = 0.5  # HIGH has no extent in z
+    np.testing.assert_allclose(maps.position[right], expected[right], atol=2e-6)
+
+
+def test_bad_options_are_refused_before_any_work():
+    low, high = plane(), tilted_high()
+    for options in (
+        {"maps": ("normal", "glow")},
+        {"maps": ()},
+        {"maps": ("ao",), "ao_rays": 0},
+        {"maps": ("ao",), "ao_distance": -1.0},
+        {"maps": ("ao",), "ao_seed": -1},
+        {"maps": ("cavity",), "cavity_scale": 0.0},
+    ):
+        with pytest.raises(UsageError):
+            bake_maps(low, high, 8, **options)
+    with pytest.raises(UsageError, match="groups"):
+        bake_maps(low, high.replace(groups=np.zeros(3, np.int32)), 8, maps=("id",))
+
+
+# ---- the readers' groups ------------------------------------------------------------------
+
+
+def test_obj_groups_come_from_usemtl_else_from_o_and_g(tmp_path):
+    from normaltools.io import read_mesh
+
+    body = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\n"
+    path = tmp_path / "m.obj"
+    path.write_text(body + "o a\nusemtl red\nf 1 2 3\no b\nusemtl blue\nf 2 4 3\nusemtl red\nf 1 3 4\n")
+    mesh = read_mesh(path).mesh
+    assert mesh.groups.tolist() == [0, 1, 0] and mesh.group_names == ("red", "blue")
+    path.write_text(body + "f 1 2 3\ng one\nf 2 4 3\ng two\nf 1 3 4\n")
+    mesh = read_mesh(path).mesh
+    assert mesh.groups.tolist() == [0, 1, 2] and mesh.group_names == ("default", "one", "two")
+    path.write_text(body + "f 1 2 3\nf 2 4 3\n")
+    assert read_mesh(path).mesh.groups is None
+
+
+def test_ply_groups_come_from_a_material_index_face_property(tmp_path):
+    from normaltools.io import read_mesh
+
+    header = (
+        "ply\nformat binary_little_endian 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
+        "property float z\nelement face 2\nproperty list uchar int vertex_indices\nproperty int material_index\nend_header\n"
+    )
+    vertices = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], "<f4").tobytes()
+    face = np.dtype([("n", "u1"), ("i", "<i4", 3), ("m", "<i4")])
+    faces = np.array([(3, (0, 1, 2), 7), (3, (1, 3, 2), 2)], face).tobytes()
+    path = tmp_path / "m.ply"
+    path.write_bytes(header.encode() + vertices + faces)
+    mesh = read_mesh(path).mesh
+    assert mesh.groups.tolist() == [1, 0] and mesh.group_names == ("material_index 2", "material_index 7")
+
+
+def test_gltf_primitives_are_joined_and_their_materials_are_the_groups(tmp_path):
+    import pygltflib as gltf
+
+    from normaltools.io import read_mesh
+
+    parts = two_parts()
+    halves = [(parts.indices[parts.groups == g]) for g in (0, 1)]
+    document = gltf.GLTF2(asset=gltf.Asset(version="2.0"))
+    blob = b""
+    primitives = []
+    for material, tris in enumerate(halves):
+        used = np.unique(tris)
+        remap = np.searchsorted(used, tris).astype("<u4")
+        positions = np.asarray(parts.positions[used], "<f4")
+        for data, kind, component in ((positions, "VEC3", 5126), (remap.ravel(), "SCALAR", 5125)):
+            document.bufferViews.append(gltf.BufferView(buffer=0, byteOffset=len(blob), byteLength=data.nbytes))
+            accessor = gltf.Accessor(
+                bufferView=len(document.bufferViews) - 1, componentType=component, count=len(data), type=kind
+            )
+            if kind == "VEC3":
+                accessor.min, accessor.max = positions.min(0).tolist(), positions.max(0).tolist()
+            document.accessors.append(accessor)
+            blob += data.tobytes()
+        primitives.append(
+            gltf.Primitive(
+                attributes=gltf.Attributes(POSITION=len(document.accessors) - 2),
+                indices=len(document.accessors) - 1,
+                material=1 - material,
+            )
+        )
+    document.materials = [gltf.Material(name="steel"), gltf.Material(name="wood")]
+    document.meshes.append(gltf.Mesh(primitives=primitives))
+    document.buffers.append(gltf.Buffer(byteLength=len(blob)))
+    document.set_binary_blob(blob)
+    path = tmp_path / "parts.glb"
+    document.save_binary(str(path))
+    mesh = read_mesh(path).mesh
+    assert mesh.triangle_count == parts.triangle_count
+    assert mesh.group_names == ("wood", "steel")  # in order of first use: primitive 0 is material 1
+    assert mesh.groups.tolist() == [0] * len(halves[0]) + [1] * len(halves[1])
+    # the joined mesh bakes like the one it was made from
+    maps = bake_maps(plane(), mesh, SIZE, maps=("id",), front=0.1, rear=0.1, padding=0, backend="numpy")
+    left = texel_centres(SIZE)[..., 0] < 0.5
+    assert np.array_equal(maps.id_groups, np.where(left, 0, 1))
+
+
+# ---- the command line ---------------------------------------------------------------------
+
+
+def write_pair(tmp_path):
+    from normaltools.io import write_mesh
+
+    low, high = tmp_path / "low.obj", tmp_path / "high.obj"
+    write_mesh(low, plane())
+    parts = two_parts()
+    lines = ["v {!r} {!r} {!r}".format(*p) for p in parts.positions.tolist()]
+    for group, name in enumerate(("left", "right")):
+        lines.append(f"usemtl {name}")
+        lines += ["f {} {} {}".format(*t) for t in (parts.indices[parts.groups == group] + 1).tolist()]
+    high.write_text("\n".join(lines) + "\n")
+    return low, high
+
+
+def test_the_cli_writes_every_map_beside_out_with_its_metadata(tmp_path, capsys):
+    from normaltools.cli.main import main
+    from normaltools.io import read_image
+    from normaltools.io.images import oiio_module
+
+    low, high = write_pair(tmp_path)
+    out = tmp_path / "n.png"
+    names = "normal,position,world-normal,height,id"
+    arguments = ["bake", str(low), str(high), str(out), "--size", str(SIZE), "--front", "0.1", "--rear", "0.1"]
+    assert main([*arguments, "--maps", names, "--padding", "0", "--backend", "numpy"]) == 0
+    printed = capsys.readouterr().out
+    expected = {
+        "position": "n_position.exr",
+        "world-normal": "n_world-normal.png",
+        "height": "n_height.exr",
+        "id": "n_id.png",
+    }
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["low.obj", "high.obj", "n.png", *expected.values()])
+    for name in names.split(","):
+        assert f"  {name}: {SIZE * SIZE:,} covered, 0 missed" in printed
+    oiio = oiio_module()
+    spec = oiio.ImageInput.open(str(tmp_path / "n_position.exr")).spec()
+    box_min = [float(x) for x in spec.getattribute("normaltools:box_min").split()]
+    np.testing.assert_allclose(box_min, (0, 0, 0.05), atol=1e-6)
+    assert spec.getattribute("normaltools:map") == "position"
+    id_spec = oiio.ImageInput.open(str(tmp_path / "n_id.png")).spec()
+    assert id_spec.getattribute("normaltools:groups") == "0=left; 1=right"
+    colours = read_image(tmp_path / "n_id.png")
+    assert colours.dtype == np.uint8 and colours.shape == (SIZE, SIZE, 3)
+    palette = np.rint(group_colours(2) * 255).astype(np.uint8)
+    left = texel_centres(SIZE)[..., 0] < 0.5
+    assert np.array_equal(colours, np.where(left[..., None], palette[0], palette[1]))
+    assert read_image(tmp_path / "n_position.exr").dtype == np.float32
+
+
+def test_the_cli_checks_every_map_output_before_any_work_and_writes_nothing_on_error(tmp_path, capsys):
+    from normaltools.cli.main import main
+
+    low, high = write_pair(tmp_path)
+    out = tmp_path / "n.png"
+    base = ["bake", str(low), str(high), str(out), "--size", "8", "--backend", "numpy"]
+    (tmp_path / "n_id.png").write_bytes(b"keep")
+    before = sorted(tmp_path.iterdir())
+    assert main([*base, "--maps", "normal,position,id"]) != 0  # n_id.png exists, no --overwrite
+    assert "n_id.png exists" in capsys.readouterr().err
+    assert sorted(tmp_path.iterdir()) == before and (tmp_path / "n_id.png").read_bytes() == b"keep"
+    for bad in (["--maps", "normal,glow"], ["--maps", "ao", "--ao-distance", "-1"], ["--maps", "position", "--ao-seed", "-2"]):
+        assert main([*base, *bad]) != 0
+        assert sorted(tmp_path.iterdir()) == before
+    err = capsys.readouterr().err
+    assert "unknown map glow" in err and "--ao-distance must be a positive length" in err
+    assert all(len(line) < 300 for line in err.strip().splitlines())
