@@ -10,6 +10,7 @@ user's way.
 
 from .apng import encode_apng, write_apng
 from .cubemap import read_ktx_cubemap, write_cubemap
+from .gltf import write_baked_gltf
 from .images import (
     READABLE_EXTENSIONS,
     WRITABLE_DTYPES,
@@ -58,6 +59,7 @@ __all__ = [
     "write_cubemap",
     "write_image",
     "write_mesh",
+    "write_baked_gltf",
     "write_normal_texture",
     "write_scalar_texture",
     "write_texture",

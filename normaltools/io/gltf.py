@@ -13,6 +13,9 @@ A normal texture given as an array is encoded to PNG in memory by the package's 
 (``normaltools.io.png``, the bytes ``write_image`` would write to a ``.png``). Reading, a
 ``.gltf`` refers to no file outside its folder (``EXTERNAL_URI_POLICY``). ``normaltools.io.mesh``
 chooses this module by extension and checks the arrays on either side.
+
+``write_baked_gltf`` writes a bake's texture set: the low mesh with its tangents and a material
+with ``normalTexture`` and ``occlusionTexture`` embedded, the other maps named in its ``extras``.
 """
 
 from __future__ import annotations
@@ -29,15 +32,18 @@ import numpy as np
 
 from ..errors import ImageFileError, InvalidDataError, UsageError
 from ..frames import Mesh
-from .images import read_image
-from .mesh_arrays import MeshFile, row_blocks
+from .images import check_output_path, read_image
+from .mesh_arrays import MeshFile, checked_mesh_arrays, row_blocks
 from .png import png_chunks
+from .publish import publication
 
 __all__ = [
     "TEXTURE_MIME_TYPES",
     "EXTERNAL_URI_POLICY",
     "normal_texture_bytes",
     "write_gltf",
+    "write_baked_gltf",
+    "BAKED_TEXTURES",
     "read_gltf",
     "gltf_json",
 ]
@@ -95,7 +101,7 @@ def normal_texture_bytes(normal_texture, *, max_pixels=None) -> tuple[bytes, str
     return b"".join(png_chunks(pixels)), "image/png", ()
 
 
-def write_gltf(staged, arrays, texture=None, *, binary: bool) -> None:
+def write_gltf(staged, arrays, texture=None, *, binary: bool, occlusion=None, material_extras=None) -> None:
     """Write the checked mesh arrays as glTF into a staged file: the document from pygltflib,
     the buffer streamed view by view (GLB: as its BIN chunk; .gltf: base64-encoded into the data
     URI of the JSON text).
@@ -112,6 +118,11 @@ def write_gltf(staged, arrays, texture=None, *, binary: bool) -> None:
         ``normalTexture``.
     binary : bool
         GLB (True) or JSON ``.gltf`` (False).
+    occlusion : tuple, optional
+        (bytes, MIME type, inputs) of the ambient occlusion texture (AO in its R channel, as glTF
+        reads it): embedded as the material's ``occlusionTexture`` (``write_baked_gltf``).
+    material_extras : dict, optional
+        JSON-serializable: the material's ``extras``.
     """
     import pygltflib as gltf
 
@@ -162,14 +173,23 @@ def write_gltf(staged, arrays, texture=None, *, binary: bool) -> None:
         name="normaltools",
         pbrMetallicRoughness=gltf.PbrMetallicRoughness(metallicFactor=0.0, roughnessFactor=0.5),
     )
-    if texture is not None:
-        data, mime, _ = texture
+
+    def add_texture(embedded) -> int:
+        data, mime, _ = embedded
+        if not document.samplers:
+            document.samplers.append(
+                gltf.Sampler(magFilter=_LINEAR, minFilter=_LINEAR_MIPMAP_LINEAR, wrapS=_REPEAT, wrapT=_REPEAT)
+            )
         document.images.append(gltf.Image(bufferView=add_view(len(data), lambda: iter((data,))), mimeType=mime))
-        document.samplers.append(
-            gltf.Sampler(magFilter=_LINEAR, minFilter=_LINEAR_MIPMAP_LINEAR, wrapS=_REPEAT, wrapT=_REPEAT)
-        )
-        document.textures.append(gltf.Texture(sampler=0, source=0))
-        material.normalTexture = gltf.NormalMaterialTexture(index=0, scale=1.0)
+        document.textures.append(gltf.Texture(sampler=0, source=len(document.images) - 1))
+        return len(document.textures) - 1
+
+    if texture is not None:
+        material.normalTexture = gltf.NormalMaterialTexture(index=add_texture(texture), scale=1.0)
+    if occlusion is not None:
+        material.occlusionTexture = gltf.OcclusionTextureInfo(index=add_texture(occlusion), strength=1.0)
+    if material_extras is not None:
+        material.extras = material_extras
     document.materials.append(material)
     document.meshes.append(
         gltf.Mesh(primitives=[gltf.Primitive(attributes=attributes, indices=indices, material=0, mode=4)])
@@ -213,6 +233,132 @@ def write_gltf(staged, arrays, texture=None, *, binary: bool) -> None:
             staged.write(base64.b64encode(pending[:whole]))
             pending = pending[whole:]
         staged.write(base64.b64encode(pending) + after.encode("utf-8"))
+
+
+#: The maps ``write_baked_gltf`` embeds, and the material slot each fills (the other maps are
+#: files beside the glTF, listed in the material's ``extras``).
+BAKED_TEXTURES = {"normal": "normalTexture", "ao": "occlusionTexture"}
+
+
+def _occlusion_pixels(ao) -> np.ndarray:
+    """AO as the pixels of a PNG whose R channel glTF reads: uint8/uint16 kept, floats in [0, 1]
+    rounded to uint8; (H, W) becomes a one-channel grey image (R = G = B = AO when decoded)."""
+    pixels = np.asarray(ao)
+    if pixels.ndim == 2:
+        pixels = pixels[:, :, None]
+    if pixels.ndim != 3 or pixels.shape[2] not in (1, 2, 3, 4) or 0 in pixels.shape:
+        raise UsageError(f"the ao texture must be an (H, W) or (H, W, C) image, not shape {pixels.shape}")
+    if np.issubdtype(pixels.dtype, np.floating):
+        if not np.isfinite(pixels).all() or pixels.min() < 0 or pixels.max() > 1:
+            raise UsageError("a float ao texture must hold finite values in [0, 1]")
+        pixels = np.round(pixels.astype(np.float64) * 255).astype(np.uint8)
+    elif pixels.dtype not in (np.uint8, np.uint16):
+        raise UsageError(f"the ao texture must be uint8, uint16 or float in [0, 1], not {pixels.dtype}")
+    return pixels
+
+
+def _checked_relative(name, reference) -> str:
+    if not isinstance(name, str) or not isinstance(reference, str) or not reference:
+        raise UsageError(f"files must map map names to relative file names (str), not {name!r}: {reference!r}")
+    parts = reference.replace("\\", "/").split("/")
+    if os.path.isabs(reference) or reference.startswith(("/", "\\")) or ":" in parts[0] or ".." in parts:
+        raise UsageError(f"files[{name!r}] = {reference!r}: give a path relative to the glTF, inside its folder")
+    return reference
+
+
+def write_baked_gltf(path, mesh, *, textures, files, extras, inputs=(), overwrite=False, transaction=None) -> Path:
+    """Write a baked low mesh and its texture set as a glTF 2.0 material, all or nothing.
+
+    The file holds the mesh's POSITION, NORMAL, TANGENT (xyz and w = handedness, the basis the
+    normal map was baked in: MikkTSpace is what glTF viewers assume), TEXCOORD_0 (v flipped as
+    glTF wants) and one material: ``normalTexture`` (``textures["normal"]``, an OpenGL (green up)
+    tangent-space map, glTF's convention) and, when given, ``occlusionTexture``
+    (``textures["ao"]``, read from the R channel), both embedded as PNG in the file's buffer.
+    The other maps stay files beside it: the material's ``extras`` is
+    ``{"maps": files, **extras}``.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        ``.glb`` or ``.gltf`` (JSON with the buffer embedded as a data URI).
+    mesh : Mesh
+        Positions, indices, normals, tangents (w = ±1) and uv (v up): the low mesh as baked,
+        e.g. ``bake.mesh_with_tangents(low)[0]``.
+    textures : dict of str to ndarray
+        ``"normal"``: (H, W, 3 or 4) uint8/uint16 encoded normals (``codec.encode_normals``);
+        ``"ao"`` (optional): (H, W) or (H, W, C) uint8/uint16, or float in [0, 1] (rounded to
+        8 bits).
+    files : dict of str to str
+        Map name → the map's file name relative to the glTF's folder (no ``..``, not absolute).
+    extras : dict
+        JSON values added to the material's ``extras`` (e.g. the position map's bounding box);
+        it may not use the key ``"maps"``.
+    inputs : sequence of paths
+        Files the output must not overwrite.
+    overwrite : bool
+        Replace an existing ``path``; without it an existing file is an error.
+    transaction : normaltools.io.publish.Transaction, optional
+        Stage the file in this transaction, published when its owner commits it.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    UsageError
+        Not ``.glb``/``.gltf``, a texture missing or of the wrong kind, a name not in
+        ``BAKED_TEXTURES``, file names that leave the folder, extras that are not JSON.
+    InvalidDataError
+        The mesh lacks normals, tangents or uv, or its arrays are malformed.
+    """
+    path = Path(path)
+    extension = path.suffix.lower()
+    if extension not in (".glb", ".gltf"):
+        raise UsageError(f"{path}: a baked texture set is written as glTF; use .glb or .gltf")
+    textures = dict(textures)
+    unknown = sorted(set(textures) - set(BAKED_TEXTURES))
+    if unknown:
+        raise UsageError(
+            f"write_baked_gltf embeds {', '.join(BAKED_TEXTURES)}; list {', '.join(unknown)} in files instead"
+        )
+    if "normal" not in textures:
+        raise UsageError("write_baked_gltf needs textures['normal'], the encoded normal map")
+    arrays = checked_mesh_arrays(mesh)
+    for name in ("normals", "tangents", "uv"):
+        if arrays[name] is None:
+            raise InvalidDataError(f"{path}: a baked glTF needs the mesh's {name}; nothing written")
+    if not np.all(np.abs(arrays["tangents"][:, 3]) == 1):
+        raise InvalidDataError(f"{path}: tangent w must be ±1 (the handedness); nothing written")
+    normal = normal_texture_bytes(textures["normal"])
+    occlusion = None
+    if textures.get("ao") is not None:
+        occlusion = (b"".join(png_chunks(_occlusion_pixels(textures["ao"]))), "image/png", ())
+    if not isinstance(files, dict) or not isinstance(extras, dict):
+        raise UsageError("files and extras must be dicts")
+    maps = {name: _checked_relative(name, reference) for name, reference in files.items()}
+    if "maps" in extras:
+        raise UsageError("extras may not use the key 'maps' (the map files go there)")
+    material_extras = {"maps": maps, **extras}
+    try:
+        json.dumps(material_extras, allow_nan=False)
+    except (TypeError, ValueError) as error:
+        raise UsageError(f"the material extras must be JSON values ({error})") from None
+    check_output_path(path, inputs=tuple(inputs), overwrite=overwrite)
+    with publication(transaction) as joined:
+        staged = joined.stage(path, overwrite=overwrite)
+        try:
+            write_gltf(
+                staged,
+                arrays,
+                normal,
+                binary=extension == ".glb",
+                occlusion=occlusion,
+                material_extras=material_extras,
+            )
+        except OSError as error:
+            raise ImageFileError(f"{path}: writing failed ({error.strerror or error})") from error
+    return path
 
 
 #: How a ``.gltf`` may refer to other files: data URIs, and relative references that resolve

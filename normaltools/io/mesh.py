@@ -39,7 +39,7 @@ from . import gltf, obj, ply
 from .files import check_input_file
 from .gltf import EXTERNAL_URI_POLICY, TEXTURE_MIME_TYPES, gltf_json
 from .images import check_output_path
-from .mesh_arrays import CHUNK_ROWS, MeshFile
+from .mesh_arrays import CHUNK_ROWS, MeshFile, checked_mesh_arrays
 from .obj import OBJ_CHUNK_ROWS
 from .publish import publication
 
@@ -83,30 +83,6 @@ MESH_FILE_FORMATS = {
 MESH_FORMATS = {extension: row.name for extension, row in MESH_FILE_FORMATS.items()}
 
 
-def _checked_mesh(mesh, *, consequence="; nothing written") -> dict:
-    """The mesh's arrays as float32 / int, validated; missing attributes are None."""
-    positions = np.asarray(mesh.positions, dtype=np.float32)
-    if positions.ndim != 2 or positions.shape[1] != 3 or len(positions) == 0:
-        raise InvalidDataError(f"a mesh needs (V, 3) positions, not shape {positions.shape}")
-    indices = np.asarray(mesh.indices)
-    if indices.ndim != 2 or indices.shape[1] != 3 or not np.issubdtype(indices.dtype, np.integer):
-        raise InvalidDataError(f"a mesh needs (F, 3) integer indices, not {indices.dtype} {indices.shape}")
-    if indices.size and (indices.min() < 0 or indices.max() >= len(positions)):
-        raise InvalidDataError("mesh indices refer to vertices that do not exist")
-    arrays = {"positions": positions, "indices": indices}
-    for name, width in (("normals", 3), ("tangents", 4), ("uv", 2)):
-        values = getattr(mesh, name, None)
-        if values is not None:
-            values = np.asarray(values, dtype=np.float32)
-            if values.shape != (len(positions), width):
-                raise InvalidDataError(f"mesh {name} must be ({len(positions)}, {width}), not {values.shape}")
-        arrays[name] = values
-    for name, values in arrays.items():
-        if values is not None and not np.isfinite(values).all():
-            raise InvalidDataError(f"mesh {name} contain NaN or infinite values{consequence}")
-    return arrays
-
-
 def write_mesh(
     path, mesh, *, normal_texture=None, inputs=(), max_pixels=None, overwrite=True, transaction=None
 ) -> Path:
@@ -144,7 +120,7 @@ def write_mesh(
     file_format = MESH_FILE_FORMATS[extension]
     if normal_texture is not None and not file_format.stores_normal_texture:
         raise UsageError(f"{path}: only glTF (.glb, .gltf) stores a normal texture; {extension} cannot")
-    arrays = _checked_mesh(mesh)
+    arrays = checked_mesh_arrays(mesh)
     texture = None
     if normal_texture is not None:
         texture = gltf.normal_texture_bytes(normal_texture, max_pixels=max_pixels)
@@ -201,7 +177,7 @@ def read_mesh(path) -> MeshFile:
         # Casts of signalling NaNs and of values beyond float32 stay quiet: the check refuses them.
         with np.errstate(over="ignore", invalid="ignore"):
             contents = MESH_FILE_FORMATS[extension].read(path)
-            arrays = _checked_mesh(contents.mesh, consequence=" (or values beyond float32)")
+            arrays = checked_mesh_arrays(contents.mesh, consequence=" (or values beyond float32)")
     except (InvalidDataError, ImageFileError) as error:
         message = str(error)
         raise type(error)(message if message.startswith(f"{path}:") else f"{path}: {message}") from None
