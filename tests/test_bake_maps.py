@@ -69,19 +69,23 @@ def texel_centres(size):
     return np.stack([(cols + 0.5) / size, 1 - (rows + 0.5) / size], axis=-1)
 
 
-TILT = 0.1
+TILT = (0.1, 0.05)
+TILT_NORMAL = np.array([-TILT[0], -TILT[1], 1]) / np.linalg.norm([TILT[0], TILT[1], 1])
+
+
+def tilted(x, y):
+    return 0.05 + TILT[0] * x + TILT[1] * y
 
 
 def tilted_high():
-    """z = 0.05 + TILT·x over [−0.2, 1.2] × [−0.3, 1.1], with its exact normal at every vertex."""
-    mesh = plane(-0.2, 1.2, -0.3, 1.1, z=lambda x, y: 0.05 + TILT * x, n=3, uv=False)
-    normal = np.array([-TILT, 0, 1]) / np.hypot(TILT, 1)
-    return mesh.replace(normals=np.tile(normal, (mesh.vertex_count, 1)).astype(np.float32))
+    """z = 0.05 + 0.1·x + 0.05·y over [−0.2, 1.2] × [−0.3, 1.1], its exact normal at every vertex."""
+    mesh = plane(-0.2, 1.2, -0.3, 1.1, z=tilted, n=3, uv=False)
+    return mesh.replace(normals=np.tile(TILT_NORMAL, (mesh.vertex_count, 1)).astype(np.float32))
 
 
 def test_position_and_world_normal_of_a_tilted_plane_are_the_normalized_hit_point_and_its_normal(backend):
-    """The ray of texel (u, v) on the plane z = 0 hits z = 0.05 + 0.1·x at (u, v, 0.05 + 0.1·u);
-    HIGH's box is [−0.2, 1.2] × [−0.3, 1.1] × [0.03, 0.17]."""
+    """The ray of texel (u, v) on the plane z = 0 hits z = 0.05 + 0.1·x + 0.05·y at
+    (u, v, 0.05 + 0.1·u + 0.05·v); HIGH's box is [−0.2, 1.2] × [−0.3, 1.1] × [0.015, 0.225]."""
     maps = bake_maps(
         plane(),
         tilted_high(),
@@ -94,16 +98,15 @@ def test_position_and_world_normal_of_a_tilted_plane_are_the_normalized_hit_poin
     )
     assert isinstance(maps, BakedMaps) and maps.normal is None and maps.ao is None
     lower, upper = maps.position_box
-    np.testing.assert_allclose(lower, (-0.2, -0.3, 0.05 - 0.2 * TILT), atol=1e-6)
-    np.testing.assert_allclose(upper, (1.2, 1.1, 0.05 + 1.2 * TILT), atol=1e-6)
+    np.testing.assert_allclose(lower, (-0.2, -0.3, tilted(-0.2, -0.3)), atol=1e-6)
+    np.testing.assert_allclose(upper, (1.2, 1.1, tilted(1.2, 1.1)), atol=1e-6)
     uv = texel_centres(SIZE)
-    hit = np.stack([uv[..., 0], uv[..., 1], 0.05 + TILT * uv[..., 0]], axis=-1)
+    hit = np.stack([uv[..., 0], uv[..., 1], tilted(uv[..., 0], uv[..., 1])], axis=-1)
     expected = (hit - lower) / (upper - lower)
     assert maps.covered.all() and not maps.missed.any()
     assert maps.position.dtype == np.float32 and maps.position.shape == (SIZE, SIZE, 3)
     np.testing.assert_allclose(maps.position, expected, atol=2e-6)
-    normal = np.array([-TILT, 0, 1]) / np.hypot(TILT, 1)
-    np.testing.assert_allclose(maps.world_normal, np.broadcast_to(normal, (SIZE, SIZE, 3)), atol=1e-6)
+    np.testing.assert_allclose(maps.world_normal, np.broadcast_to(TILT_NORMAL, (SIZE, SIZE, 3)), atol=1e-6)
 
 
 SPHERE_CENTRE = np.array([0.5, 0.5, -0.9])
@@ -191,7 +194,7 @@ def test_supersampling_and_padding_of_each_map(backend):
     inside = (np.abs(uv[..., 0] - 0.5) < 0.25) & (np.abs(uv[..., 1] - 0.5) < 0.25)
     assert np.array_equal(maps.covered, inside)
     lower, upper = maps.position_box
-    hit = np.stack([uv[..., 0], uv[..., 1], 0.05 + TILT * uv[..., 0]], axis=-1)
+    hit = np.stack([uv[..., 0], uv[..., 1], tilted(uv[..., 0], uv[..., 1])], axis=-1)
     np.testing.assert_allclose(maps.position[inside], ((hit - lower) / (upper - lower))[inside], atol=2e-6)
     from scipy import ndimage
 
@@ -391,9 +394,40 @@ def test_the_cli_checks_every_map_output_before_any_work_and_writes_nothing_on_e
     assert main([*base, "--maps", "normal,position,id"]) != 0  # n_id.png exists, no --overwrite
     assert "n_id.png exists" in capsys.readouterr().err
     assert sorted(tmp_path.iterdir()) == before and (tmp_path / "n_id.png").read_bytes() == b"keep"
-    for bad in (["--maps", "normal,glow"], ["--maps", "ao", "--ao-distance", "-1"], ["--maps", "position", "--ao-seed", "-2"]):
+    for bad in (
+        ["--maps", "normal,glow"],
+        ["--maps", "ao", "--ao-distance", "-1"],
+        ["--maps", "position", "--ao-seed", "-2"],
+    ):
         assert main([*base, *bad]) != 0
         assert sorted(tmp_path.iterdir()) == before
     err = capsys.readouterr().err
     assert "unknown map glow" in err and "--ao-distance must be a positive length" in err
     assert all(len(line) < 300 for line in err.strip().splitlines())
+
+
+@pytest.mark.parametrize("radius", [1.0, 2.0])
+def test_curvature_of_a_sphere_is_one_over_its_radius_and_cavity_follows_its_scale(backend, radius):
+    """An icosphere whose vertices lie on the sphere, with radial normals: H = +1/R at every hit;
+    cavity = clip(0.5 + ½·H·scale) = 0.5 + 0.25/R with scale 0.5."""
+    high = icosphere(radius, np.array([0.5, 0.5, 0.1 - radius]), subdivisions=3)
+    maps = bake_maps(
+        plane(), high, SIZE, maps=("curvature", "cavity"), front=0.2, rear=0.6, cavity_scale=0.5, **backend.options
+    )
+    assert not maps.missed.any() and maps.curvature.dtype == np.float32
+    np.testing.assert_allclose(maps.curvature, 1 / radius, rtol=1e-4)
+    np.testing.assert_allclose(maps.cavity, 0.5 + 0.25 / radius, atol=1e-5)
+    assert maps.cavity_scale == 0.5 and maps.normal is None
+
+
+def test_curvature_inside_a_sphere_is_negative(backend):
+    """The inside of a unit sphere seen from within (normals towards the centre, winding flipped):
+    a concave bowl, H = −1."""
+    sphere = icosphere(1.0, np.array([0.5, 0.5, 0.9]), subdivisions=3)
+    bowl = sphere.replace(indices=sphere.indices[:, ::-1].copy(), normals=-sphere.normals)
+    maps = bake_maps(
+        plane(0.3, 0.7, 0.3, 0.7), bowl, SIZE, maps=("curvature", "cavity"), front=0.05, rear=0.2, **backend.options
+    )
+    assert not maps.missed.any()
+    np.testing.assert_allclose(maps.curvature, -1.0, rtol=1e-4)
+    assert (maps.cavity < 0.5).all()
