@@ -99,7 +99,7 @@ def add_options(parser):
         type=float,
         default=None,
         metavar="D",
-        help="how far those rays look (default: 1/4 of HIGH's bounding-box diagonal, occlusion.default_distance)",
+        help="how far those rays look (default: a tenth of HIGH's bounding-box diagonal)",
     )
     maps.add_argument(
         "--ao-seed", type=int, default=0, metavar="S", help="seed of their directions (default 0: reproducible)"
