@@ -54,7 +54,7 @@ def test_the_scan_finds_the_shared_helpers_in_their_headers():
         "sample_index": "samples.h",
         "height_to_normal": "height.cl",
         "safe_normalize": "shading.cl",
-        "make_ray": "raycast.cl",
+        "make_ray": "raycast.h",
     }
     for name, file in expected.items():
         assert [where.split(":")[0] for where in definitions[name]] == [file], (name, definitions[name])
