@@ -1136,6 +1136,7 @@ PROGRAM_MODULES = (
     "normaltools.bake",
     "normaltools.shading",
     "normaltools.raycast.cast",
+    "normaltools.occlusion",
     "normaltools.render.frame",
     "normaltools.blocks.encoder",
     "normaltools.io.png",

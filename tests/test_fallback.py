@@ -387,6 +387,7 @@ def _sweep(queue):
         height_to_normal_map,
         lengyel_tangents,
         normal_mip_chain,
+        occlusion,
         raycast,
         tessellate_torus,
         torus_surface,
@@ -484,6 +485,8 @@ def _sweep(queue):
     rays = (origins, np.tile(np.float32([0.1, 0, -1]), (6, 1)))
     hits = raycast.cast(bvh, *rays, **compute)
     raycast.occluded(bvh, *rays, **compute)
+    occlusion.ambient_occlusion(bvh, rays[0], rays[1], rays=4, distance=1.0, **compute)
+    occlusion.thickness(bvh, rays[0], rays[1], rays=4, distance=1.0, **compute)
     cube = normalization_cubemap(16, **compute)
     surface = interpolate_surface(mesh, hits, **compute)
     chain = normal_mip_chain(_normals(6, (8, 8)), **compute)
