@@ -244,7 +244,7 @@ def bake_and_write(args, low, high, *, cage=None, front=None, rear=None, inputs,
 
     import numpy as np
 
-    from normaltools.bake_maps import OCCLUSION_MAPS, bake_maps
+    from normaltools.texture_set import OCCLUSION_MAPS, bake_maps
     from normaltools.codec import encode_normals
     from normaltools.io import publication, write_image
 
@@ -318,11 +318,12 @@ def bake_and_write(args, low, high, *, cage=None, front=None, rear=None, inputs,
         print("; ".join(report))
         if args.maps is not None:  # one line per map: what it covers and what it took
             rays = result.seconds.get("rays", 0.0)
-            print(f"  rays: {rays:.2f} s shared by every map; {elapsed:.2f} s in all")
+            print(f"  shared: {rays:.2f} s (tangents, raster, BVH, the bake rays); {elapsed:.2f} s in all")
             for name in maps:
                 extra = ""
                 if name in OCCLUSION_MAPS:
                     extra = f", {result.ao_rays} rays to {result.ao_distance:.4g} (seed {result.ao_seed})"
+                    extra += " cast with ao's" if name == "bent" and "ao" in maps else ""
                 print(
                     f"  {name}: {covered:,} covered, {result.missed_count:,} missed{extra}, "
                     f"{result.seconds.get(name, 0.0):.2f} s"

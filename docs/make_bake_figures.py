@@ -8,7 +8,7 @@ mesh), from
   along its normal (``displace_torus``, 512 × 256, exact normals), the ``bake-torus`` high mesh.
 
 HIGH's triangles are put in four groups by their quarter of the ring (s), so that ``id`` shows
-four colours. Shown as stored: normal, bent and world-normal (n + 1)/2, position as RGB, ao,
+four colours; AO and thickness rays reach ``AO_DISTANCE`` (1.5). Shown as stored: normal, bent and world-normal (n + 1)/2, position as RGB, ao,
 cavity and thickness grey, id its colours; height grey from its smallest to its largest value,
 curvature a diverging map symmetric about 0 (blue concave, red convex).
 """
@@ -23,6 +23,9 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 SIZE = 128
+#: Longer than the default (0.1 of the box diagonal, 0.36 here), so that the inner ring sees the
+#: other side of the tube (1.5 away across the hole) and the ao map shows it.
+AO_DISTANCE = 1.5
 
 
 def torus_pair(displace):
@@ -90,7 +93,7 @@ def figure(path, title, maps, result):
 
 
 def main(argv=None):
-    from normaltools.bake_maps import bake_maps
+    from normaltools.texture_set import bake_maps
     from normaltools.choices import BAKE_MAPS
 
     argv = sys.argv[1:] if argv is None else argv
@@ -102,7 +105,7 @@ def main(argv=None):
         (0.02, "bake_maps_displaced_torus.png", "the torus displaced by brick.png × 0.02 onto 64 × 40"),
     ):
         low, high, front, rear = torus_pair(displace)
-        result = bake_maps(low, high, SIZE, maps=maps, front=front, rear=rear, ao_rays=64)
+        result = bake_maps(low, high, SIZE, maps=maps, front=front, rear=rear, ao_rays=64, ao_distance=AO_DISTANCE)
         path = HERE / "images" / name
         figure(
             path, f"{title}, {SIZE}², {', '.join(maps) if len(maps) < len(BAKE_MAPS) else 'every map'}", maps, result

@@ -84,6 +84,8 @@ _EXPORTS = {
     "default_queue": "runtime",
     "device_info": "runtime",
     "bake_normals": "bake",
+    "bake_maps": "texture_set",
+    "BakedMaps": "texture_set",
     "check_bake_mesh": "bake",
     "vertex_mean_curvature": "surface_curvature",
     "cavity_from_curvature": "surface_curvature",

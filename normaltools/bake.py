@@ -54,6 +54,13 @@ __all__ = [
     "MAX_COORDINATE",
     "MIN_EXTENT",
     "check_bake_mesh",
+    "check_bake_options",
+    "BakeRays",
+    "bake_rays",
+    "cast_bake_rays",
+    "normals_at_hits",
+    "reduce_samples",
+    "convert_frame",
 ]
 
 #: Default front and rear distances, as a fraction of the low mesh's bounding-box diagonal.

@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 from normaltools.bake import bake_normals
-from normaltools.bake_maps import BakedMaps, _majority, bake_maps, group_colours
+from normaltools.choices import BAKE_MAPS
 from normaltools.errors import UsageError
 from normaltools.frames import Mesh
+from normaltools.texture_set import BakedMaps, _majority, bake_maps, group_colours
 
 SIZE = 16
 
@@ -218,13 +219,15 @@ def test_every_map_is_finite_and_documented_where_the_rays_miss(backend):
     degenerate = np.concatenate([high.indices, [[0, 0, 0]]]).astype(np.int32)
     high = high.replace(indices=degenerate)
     low = plane()
-    names = ("normal", "position", "world-normal", "height", "id")
-    maps = bake_maps(low, high, SIZE, maps=names, front=0.1, rear=0.1, padding=0, **backend.options)
+    names = tuple(BAKE_MAPS)
+    maps = bake_maps(low, high, SIZE, maps=names, front=0.1, rear=0.1, padding=0, ao_rays=4, **backend.options)
     right = texel_centres(SIZE)[..., 0] > 0.5
     assert np.array_equal(maps.missed, right)
     for name in names:
         assert np.isfinite(maps.get(name)).all(), name
     assert (maps.normal[right] == (0, 0, 1)).all() and (maps.height[right] == 0).all()
+    assert (maps.bent[right] == (0, 0, 1)).all() and (maps.ao[right] == 1).all() and (maps.thickness[right] == 1).all()
+    assert (maps.curvature[right] == 0).all() and (maps.cavity[right] == 0.5).all()
     assert (maps.world_normal[right] == (0, 0, 1)).all()  # the low plane's unit normal
     assert (maps.id[right] == 0).all() and (maps.id_groups[right] == -1).all()
     lower, upper = maps.position_box  # the low point, normalized to HIGH's box and clipped
@@ -355,16 +358,14 @@ def test_the_cli_writes_every_map_beside_out_with_its_metadata(tmp_path, capsys)
 
     low, high = write_pair(tmp_path)
     out = tmp_path / "n.png"
-    names = "normal,position,world-normal,height,id"
+    names = ",".join(BAKE_MAPS)
     arguments = ["bake", str(low), str(high), str(out), "--size", str(SIZE), "--front", "0.1", "--rear", "0.1"]
-    assert main([*arguments, "--maps", names, "--padding", "0", "--backend", "numpy"]) == 0
+    assert main([*arguments, "--maps", names, "--padding", "0", "--ao-rays", "4", "--backend", "numpy"]) == 0
     printed = capsys.readouterr().out
     expected = {
-        "position": "n_position.exr",
-        "world-normal": "n_world-normal.png",
-        "height": "n_height.exr",
-        "id": "n_id.png",
+        name: f"n_{name}.exr" if name in ("height", "curvature", "position") else f"n_{name}.png" for name in BAKE_MAPS
     }
+    del expected["normal"]
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["low.obj", "high.obj", "n.png", *expected.values()])
     for name in names.split(","):
         assert f"  {name}: {SIZE * SIZE:,} covered, 0 missed" in printed
@@ -381,6 +382,14 @@ def test_the_cli_writes_every_map_beside_out_with_its_metadata(tmp_path, capsys)
     left = texel_centres(SIZE)[..., 0] < 0.5
     assert np.array_equal(colours, np.where(left[..., None], palette[0], palette[1]))
     assert read_image(tmp_path / "n_position.exr").dtype == np.float32
+    ao_spec = oiio.ImageInput.open(str(tmp_path / "n_ao.png")).spec()
+    assert (
+        ao_spec.getattribute("normaltools:ao_rays") == "4"
+        and float(ao_spec.getattribute("normaltools:ao_distance")) > 0
+    )
+    ao = read_image(tmp_path / "n_ao.png")
+    assert ao.dtype == np.uint8 and ao.shape == (SIZE, SIZE, 1) and (ao == 255).all()  # an open floor
+    assert read_image(tmp_path / "n_bent.png").shape == (SIZE, SIZE, 3)
 
 
 def test_the_cli_checks_every_map_output_before_any_work_and_writes_nothing_on_error(tmp_path, capsys):
@@ -431,3 +440,108 @@ def test_curvature_inside_a_sphere_is_negative(backend):
     assert not maps.missed.any()
     np.testing.assert_allclose(maps.curvature, -1.0, rtol=1e-4)
     assert (maps.cavity < 0.5).all()
+
+
+# ---- ao, bent, thickness (normaltools.occlusion at the hits) ------------------------------
+
+
+def closed_box(floor, lower=(-1.0, -1.0, -0.5), upper=(2.0, 2.0, 0.5)):
+    """``floor`` inside the six faces of a box that every occlusion ray from it meets."""
+    (x0, y0, z0), (x1, y1, z1) = lower, upper
+    corners = np.array([[x, y, z] for z in (z0, z1) for y in (y0, y1) for x in (x0, x1)], float)
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    box = np.array([t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))], np.int32)
+    positions = np.concatenate([floor.positions, corners])
+    indices = np.concatenate([floor.indices, box + floor.vertex_count]).astype(np.int32)
+    normals = np.concatenate([floor.normals, np.tile([0, 0, 1], (8, 1))]).astype(np.float32)
+    return Mesh(positions=positions, indices=indices, normals=normals)
+
+
+def test_ao_of_an_open_plane_is_one_and_its_bent_normal_leans_little(backend):
+    maps = bake_maps(
+        plane(),
+        tilted_high(),
+        SIZE,
+        maps=("normal", "ao", "bent"),
+        front=0.5,
+        rear=0.5,
+        ao_rays=16,
+        ao_distance=0.5,
+        **backend.options,
+    )
+    assert maps.ao.dtype == np.float32 and (maps.ao == 1).all()
+    assert maps.ao_distance == 0.5 and maps.ao_rays == 16 and maps.ao_seed == 0
+    # the mean of 16 stratified cosine-weighted directions: within a few degrees of the normal
+    angles = np.degrees(np.arccos(np.clip((maps.bent * maps.normal).sum(-1), -1, 1)))
+    assert angles.max() < 6
+
+
+def test_a_fully_occluded_bent_normal_is_the_normal_map_bit_for_bit(backend):
+    """Inside a closed box every AO ray is occluded: AO 0, and the bent normal is n_h exactly,
+    expressed in the low frame by the bake's own conversion: the normal map, bit for bit, in
+    tangent and in object space."""
+    high = closed_box(tilted_high())
+    low = plane()
+    low = low.replace(uv=np.stack([low.positions[:, 1], 1 - low.positions[:, 0]], axis=1))  # T = +y: no identity frame
+    for space in ("tangent", "object"):
+        maps = bake_maps(
+            low, high, SIZE, maps=("normal", "ao", "bent"), front=0.3, rear=0.3, space=space,
+            ao_rays=8, ao_distance=10.0, supersample=2, **backend.options,
+        )  # fmt: skip
+        assert (maps.ao == 0).all()
+        assert np.array_equal(maps.bent, maps.normal), space
+        assert not np.array_equal(maps.normal, np.broadcast_to(np.float32([0, 0, 1]), maps.normal.shape))
+
+
+@pytest.mark.parametrize("t", [0.05, 0.1])
+def test_thickness_of_a_slab_is_its_closed_form_over_the_distance(backend, t):
+    """A slab of thickness t ≤ D, wide beside D: cosine-weighted inward rays meet the far face at
+    t/cos θ; the mean distance with misses counted as D is 2t − t²/D; the map stores it / D."""
+    top = plane(-2.0, 3.0, -2.0, 3.0, z=lambda x, y: 0 * x, n=1, uv=False)
+    bottom = top.replace(positions=top.positions - [0, 0, t], indices=top.indices[:, ::-1].copy())
+    slab = Mesh(
+        positions=np.concatenate([top.positions, bottom.positions]),
+        indices=np.concatenate([top.indices, bottom.indices + top.vertex_count]).astype(np.int32),
+        normals=np.concatenate([np.tile([0, 0, 1], (4, 1)), np.tile([0, 0, -1], (4, 1))]).astype(np.float32),
+    )
+    distance = 0.2
+    maps = bake_maps(
+        plane(),
+        slab,
+        8,
+        maps=("thickness",),
+        front=0.01,
+        rear=0.01,
+        ao_rays=256,
+        ao_distance=distance,
+        **backend.options,
+    )
+    expected = (2 * t - t * t / distance) / distance
+    assert abs(float(maps.thickness.mean()) - expected) < 0.01
+    assert np.abs(maps.thickness - expected).max() < 0.03
+
+
+def test_ao_is_reproducible_by_seed_and_padded_with_its_miss_value(backend):
+    low = plane(0.25, 0.75, 0.25, 0.75)
+    low = low.replace(uv=low.positions[:, :2].copy())
+    wall = plane(-1.0, 2.0, -1.0, 2.0, n=1, uv=False)
+    wall = wall.replace(positions=wall.positions[:, [2, 1, 0]] + [0.6, 0, 0])  # the plane x = 0.6 beside the island
+    floor = tilted_high()
+    high = Mesh(
+        positions=np.concatenate([floor.positions, wall.positions]),
+        indices=np.concatenate([floor.indices, wall.indices + floor.vertex_count]).astype(np.int32),
+        normals=np.concatenate([floor.normals, np.tile([-1, 0, 0], (4, 1))]).astype(np.float32),
+    )
+    options = {"maps": ("ao", "thickness"), "front": 0.5, "rear": 0.5, "ao_rays": 8, "ao_distance": 0.5}
+    first = bake_maps(low, high, SIZE, supersample=2, padding=2, **options, **backend.options)
+    again = bake_maps(low, high, SIZE, supersample=2, padding=2, **options, **backend.options)
+    other = bake_maps(low, high, SIZE, supersample=2, padding=2, ao_seed=7, **options, **backend.options)
+    assert np.array_equal(first.ao, again.ao) and not np.array_equal(first.ao, other.ao)
+    assert (first.ao[first.covered] < 1).any()  # the wall occludes the texels near it
+    from scipy import ndimage
+
+    reached = ndimage.binary_dilation(first.covered, np.ones((5, 5), bool)) & ~first.covered
+    far = ~first.covered & ~reached
+    assert (first.ao[far] == 1).all() and (first.thickness[far] == 1).all()
+    _, (rows, cols) = ndimage.distance_transform_cdt(~first.covered, metric="chessboard", return_indices=True)
+    assert np.array_equal(first.ao[reached], first.ao[rows[reached], cols[reached]])

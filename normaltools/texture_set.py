@@ -509,7 +509,9 @@ def _bake(low, high, options, kind, queue) -> tuple[BakedMaps, np.ndarray]:
 
                 def bent_map():
                     bent = samples["world-normal"].copy()  # misses: the object-space bake's low normal
-                    bent[hit] = occluded.bent
+                    # every ray occluded: n_h exactly, the bake's own (not renormalized by occlusion)
+                    enclosed = (occluded.ao == 0)[:, None]
+                    bent[hit] = np.where(enclosed, bent[hit], occluded.bent)
                     if not object_space:
                         surface = rays.surface
                         bent = convert_frame(bent, surface.normal, surface.tangent, False, kind, queue)
