@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import logging
 import math
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -34,6 +34,10 @@ from .errors import InvalidDataError, UsageError
 from .frames import Mesh, smooth_normals
 from .reference import bake as reference
 from .vectors import LENGTH_FLOOR, LENGTH_FLOOR_FLOAT64, normal_field, unit_or
+
+if TYPE_CHECKING:
+    from .raycast import BVH
+    from .shading import Surface
 
 log = logging.getLogger("normaltools")
 
@@ -453,7 +457,7 @@ class BakeRays(NamedTuple):
     #: (R,) indices into the flattened raster of the covered samples, the rays' order.
     selected: np.ndarray
     #: The low surface (``shading.Surface``: position, normal, tangent) at each covered sample.
-    surface: object
+    surface: Surface
     #: (R, 3) float32 ray origins and unit directions; (R,) float32 start (the distance from the
     #: origin to the low surface) and tmax.
     origins: np.ndarray
@@ -461,7 +465,7 @@ class BakeRays(NamedTuple):
     start: np.ndarray
     tmax: np.ndarray
     #: The high mesh's BVH (``raycast.build``).
-    bvh: object
+    bvh: BVH
 
 
 def bake_rays(low, high, size, *, tangents, front, rear, cage, supersample, backend, queue) -> BakeRays:

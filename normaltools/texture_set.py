@@ -143,7 +143,7 @@ def group_colours(count: int) -> np.ndarray:
     first 20 (any two of the first 12 at least 0.157 apart in RGB, 40 8-bit codes), then hues
     stepped by the golden ratio at two levels of value; none black (the miss colour), and a
     group's colour does not depend on the count."""
-    rows = [[int(code[i : i + 2], 16) / 255 for i in (0, 2, 4)] for code in KELLY_COLOURS[:count]]
+    rows: list = [[int(code[i : i + 2], 16) / 255 for i in (0, 2, 4)] for code in KELLY_COLOURS[:count]]
     golden = (np.sqrt(5.0) - 1.0) / 2.0
     for group in range(len(rows), count):
         rows.append(colorsys.hsv_to_rgb((group * golden) % 1.0, 0.7, (0.95, 0.7)[group % 2]))
@@ -412,8 +412,8 @@ def _bake(low, high, options, kind, queue) -> tuple[BakedMaps, np.ndarray]:
     covered = fine_covered.reshape(size, s, size, s).any(axis=(1, 3))
     missed = covered & ~fine_hit.reshape(size, s, size, s).any(axis=(1, 3))
     flat = np.array([0, 0, 1], np.float32)
-    result = dict.fromkeys(("normal", *OCCLUSION_MAPS, "cavity", "curvature", "position", "world_normal", "height"))
-    result.update(id=None, id_groups=None)
+    fields = ("normal", *OCCLUSION_MAPS, "cavity", "curvature", "position", "world_normal", "height", "id", "id_groups")
+    result: dict[str, np.ndarray | None] = dict.fromkeys(fields)
 
     def unit_map(values):
         """A unit-vector map as the normal map: covered samples averaged and renormalized, padded."""
@@ -449,7 +449,7 @@ def _bake(low, high, options, kind, queue) -> tuple[BakedMaps, np.ndarray]:
         return padded.astype(np.float32)
 
     timed("height", height_map)
-    height = result["height"]
+    height = np.asarray(result["height"])
     if "height" not in wants:
         result["height"] = None
         del seconds["height"]
@@ -533,8 +533,8 @@ def _bake(low, high, options, kind, queue) -> tuple[BakedMaps, np.ndarray]:
         progress(total, total)
     maps_out = BakedMaps(
         **result,
-        covered=covered,
-        missed=missed,
+        covered=np.asarray(covered),
+        missed=np.asarray(missed),
         mesh=rays.low,
         position_box=box,
         ao_distance=distance if wants & set(OCCLUSION_MAPS) else None,

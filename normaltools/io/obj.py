@@ -81,7 +81,7 @@ def read_obj(path: Path) -> MeshFile:
     records = {"v": [], "vt": [], "vn": []}
     corners = []  # (v, vt, vn) of each face corner, 0-based, -1 where the corner names none
     # The (usemtl, o/g) names in force at each face: the faces' groups (``_face_groups``).
-    current = {"usemtl": None, "part": None}
+    current: dict[str, str | None] = {"usemtl": None, "part": None}
     face_names = []
     with open(path, encoding="utf-8") as stream:
         for number, line in enumerate(stream, 1):
