@@ -476,6 +476,7 @@ def test_ao_of_an_open_plane_is_one_and_its_bent_normal_leans_little(backend):
     assert angles.max() < 6
 
 
+@pytest.mark.stability
 def test_a_fully_occluded_bent_normal_is_the_normal_map_bit_for_bit(backend):
     """Inside a closed box every AO ray is occluded: AO 0, and the bent normal is n_h exactly,
     expressed in the low frame by the bake's own conversion: the normal map, bit for bit, in
@@ -545,3 +546,27 @@ def test_ao_is_reproducible_by_seed_and_padded_with_its_miss_value(backend):
     assert (first.ao[far] == 1).all() and (first.thickness[far] == 1).all()
     _, (rows, cols) = ndimage.distance_transform_cdt(~first.covered, metric="chessboard", return_indices=True)
     assert np.array_equal(first.ao[reached], first.ao[rows[reached], cols[reached]])
+
+
+def test_every_map_of_the_kernels_matches_the_numpy_reference(queue):
+    """The bake on the device (raster, frames, bake_texels, change_frame, the occlusion kernels)
+    against the NumPy reference of each, every map, supersampled 2×2 at an odd size, on a sphere
+    cap inside reach of a wall (AO, bent, thickness not trivial), with groups."""
+    sphere = icosphere(1.0, SPHERE_CENTRE, subdivisions=2)
+    wall = plane(-1.0, 2.0, -1.0, 2.0, n=1, uv=False)
+    wall = wall.replace(positions=wall.positions[:, [2, 1, 0]] + [0.8, 0, -0.5])
+    high = Mesh(
+        positions=np.concatenate([sphere.positions, wall.positions]),
+        indices=np.concatenate([sphere.indices, wall.indices[:, ::-1] + sphere.vertex_count]).astype(np.int32),
+        normals=np.concatenate([sphere.normals, np.tile([-1, 0, 0], (4, 1))]).astype(np.float32),
+        groups=np.repeat(np.int32([0, 1]), [sphere.triangle_count, 2]),
+    )
+    options = {"maps": tuple(BAKE_MAPS), "front": 0.2, "rear": 0.4, "supersample": 2, "ao_rays": 8, "ao_distance": 1.0}
+    kernel = bake_maps(plane(), high, 11, queue=queue, **options)
+    reference = bake_maps(plane(), high, 11, backend="numpy", **options)
+    assert np.array_equal(kernel.covered, reference.covered) and np.array_equal(kernel.missed, reference.missed)
+    tolerances = {"normal": 1e-5, "bent": 1e-5, "world-normal": 1e-5, "position": 1e-6, "height": 1e-6}
+    tolerances.update({"curvature": 1e-5, "cavity": 1e-6, "ao": 1e-6, "thickness": 1e-5, "id": 0})
+    for name, tolerance in tolerances.items():
+        np.testing.assert_allclose(kernel.get(name), reference.get(name), atol=tolerance, rtol=0, err_msg=name)
+    assert (kernel.ao < 1).any() and np.array_equal(kernel.id_groups, reference.id_groups)
