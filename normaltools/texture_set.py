@@ -108,8 +108,9 @@ class BakedMaps(NamedTuple):
     missed: np.ndarray
     #: The low mesh with the tangents (and split vertices) the tangent-space maps are in.
     mesh: Mesh
-    #: ((3,), (3,)) float64: HIGH's axis-aligned bounding box (``position``'s 0 and 1).
-    position_box: tuple[np.ndarray, np.ndarray]
+    #: ((3,), (3,)) float64: HIGH's axis-aligned bounding box (``position``'s 0 and 1); None
+    #: when position was not asked.
+    position_box: tuple[np.ndarray, np.ndarray] | None
     #: The AO and thickness rays' distance, count and seed (None when neither was asked).
     ao_distance: float | None
     ao_rays: int
@@ -348,7 +349,7 @@ def _bake(low, high, options, kind, queue) -> tuple[BakedMaps, np.ndarray]:
     wants = set(maps)
     occlusion_passes = int(bool(wants & {"ao", "bent"})) + int("thickness" in wants)
     total = count * (1 + occlusion_passes)
-    box = _high_box(detailed)
+    box = _high_box(detailed) if "position" in wants else None
     need_point = bool(wants & {"position", *OCCLUSION_MAPS})
     need_world = bool(wants & {"world-normal", *OCCLUSION_MAPS})
     curvature_at_vertices = None
