@@ -37,6 +37,9 @@ __all__ = [
     "vertex_normals",
     "position_weld",
     "smooth_normals",
+    "flat_normals_mesh",
+    "with_missing_normals",
+    "MISSING_NORMAL_RULES",
     "vertex_triangle_adjacency",
     "orthogonalize_tangents",
     "world_to_tangent",
@@ -588,6 +591,47 @@ def smooth_normals(positions, indices, *, backend=None, queue=None) -> np.ndarra
     """
     weld = position_weld(check_vertex_array("positions", positions, 3))
     return vertex_normals(positions, indices, weld=weld, backend=backend, queue=queue)[0]
+
+
+#: What a mesh without normals gets, by the rule of its file format (``MeshFile.missing_normals``).
+MISSING_NORMAL_RULES = {
+    # OBJ, PLY and meshes made in memory: no format rule; smooth, welded across uv seams.
+    "smooth": "area-weighted vertex normals, the vertices at one position welded (smooth_normals)",
+    # glTF 2.0 (meshes): "When normals are not specified, client implementations MUST calculate
+    # flat normals".
+    "flat": "flat normals: every triangle gets its own three vertices and its face normal (glTF 2.0)",
+}
+
+
+def flat_normals_mesh(mesh: Mesh, *, backend=None, queue=None) -> Mesh:
+    """``mesh`` with flat normals: every triangle's corners become vertices of their own (uv and
+    tangents copied) and get the triangle's unit normal ((0, 0, 1) where it has no area), as
+    glTF requires of a primitive without NORMAL.
+
+    Returns
+    -------
+    Mesh
+        3·F vertices, vertex ``3f + k`` being corner k of triangle f.
+    """
+    corners = np.asarray(mesh.indices).reshape(-1)
+    positions = np.asarray(mesh.positions)[corners]
+    tangents = None if mesh.tangents is None else np.asarray(mesh.tangents)[corners]
+    uv = None if mesh.uv is None else np.asarray(mesh.uv)[corners]
+    indices = np.arange(len(corners), dtype=np.int32).reshape(-1, 3)
+    normals, _ = vertex_normals(positions, indices, backend=backend, queue=queue)
+    return Mesh(positions=positions, indices=indices, normals=normals, tangents=tangents, uv=uv)
+
+
+def with_missing_normals(mesh: Mesh, rule: str = "smooth", *, backend=None, queue=None) -> Mesh:
+    """``mesh`` as it is if it has normals, else with the normals ``rule`` gives
+    (``MISSING_NORMAL_RULES``: "smooth", welded, for OBJ/PLY; "flat", split per triangle, for glTF)."""
+    if rule not in MISSING_NORMAL_RULES:
+        raise UsageError(f"the rule for missing normals must be one of {', '.join(MISSING_NORMAL_RULES)}, not {rule!r}")
+    if mesh.normals is not None:
+        return mesh
+    if rule == "flat":
+        return flat_normals_mesh(mesh, backend=backend, queue=queue)
+    return mesh.replace(normals=smooth_normals(mesh.positions, mesh.indices, backend=backend, queue=queue))
 
 
 def vertex_normals(positions, indices, *, weld=None, backend=None, queue=None):

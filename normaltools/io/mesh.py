@@ -70,12 +70,18 @@ class MeshFileFormat(NamedTuple):
     read: Callable[[Path], MeshFile]
     #: Whether the format stores a normal texture.
     stores_normal_texture: bool = False
+    #: What a mesh of this format without normals gets (``frames.MISSING_NORMAL_RULES``).
+    missing_normals: str = "smooth"
 
 
 #: Extension → the format that writes and reads it (one row per format module's function).
 MESH_FILE_FORMATS = {
-    ".glb": MeshFileFormat("glTF binary", functools.partial(gltf.write_gltf, binary=True), gltf.read_gltf, True),
-    ".gltf": MeshFileFormat("glTF JSON", functools.partial(gltf.write_gltf, binary=False), gltf.read_gltf, True),
+    ".glb": MeshFileFormat(
+        "glTF binary", functools.partial(gltf.write_gltf, binary=True), gltf.read_gltf, True, missing_normals="flat"
+    ),
+    ".gltf": MeshFileFormat(
+        "glTF JSON", functools.partial(gltf.write_gltf, binary=False), gltf.read_gltf, True, missing_normals="flat"
+    ),
     ".obj": MeshFileFormat("Wavefront OBJ", obj.write_obj, obj.read_obj),
     ".ply": MeshFileFormat("PLY", ply.write_ply, ply.read_ply),
 }
@@ -157,7 +163,9 @@ def read_mesh(path) -> MeshFile:
     -------
     MeshFile
         The ``Mesh`` (float32 arrays, int32 indices, uv with v up) and, for glTF, the normal
-        texture's bytes and their MIME type (from the bytes' signature).
+        texture's bytes and their MIME type (from the bytes' signature). Missing normals stay
+        None; ``missing_normals`` says the format's rule for them ("flat" for glTF, "smooth" for
+        OBJ and PLY), which ``frames.with_missing_normals`` applies.
 
     Raises
     ------
@@ -193,4 +201,4 @@ def read_mesh(path) -> MeshFile:
         tangents=arrays["tangents"],
         uv=arrays["uv"],
     )
-    return contents._replace(mesh=mesh)
+    return contents._replace(mesh=mesh, missing_normals=MESH_FILE_FORMATS[extension].missing_normals)

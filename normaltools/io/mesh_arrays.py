@@ -28,6 +28,9 @@ class MeshFile(NamedTuple):
     normal_texture: bytes | None = None
     #: Its MIME type ("image/png" or "image/jpeg"), or None.
     normal_texture_mime: str | None = None
+    #: The format's rule for a mesh without normals (``frames.MISSING_NORMAL_RULES``): "flat"
+    #: for glTF (the spec's), "smooth" (welded) for OBJ and PLY; ``frames.with_missing_normals``.
+    missing_normals: str = "smooth"
 
 
 def row_blocks(values: np.ndarray, rows: int = CHUNK_ROWS):

@@ -724,9 +724,11 @@ def build_scene(
             )
         )
     else:
+        from ..frames import with_missing_normals
         from ..io import read_mesh
 
-        mesh = read_mesh(name).mesh
+        contents = read_mesh(name)  # a glTF without NORMAL is drawn flat, as the spec says
+        mesh = with_missing_normals(contents.mesh, contents.missing_normals, **compute)
         try:
             scene = mesh_scene(mesh, normal_map=normal_map, **kwargs, **compute)
         except InvalidDataError as error:  # a mesh with nothing to render: said with its file's name
