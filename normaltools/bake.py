@@ -45,6 +45,7 @@ __all__ = [
     "bake_normals",
     "mesh_with_tangents",
     "rasterize_uv",
+    "uv_overlaps",
     "object_to_tangent_map",
     "tangent_to_object_map",
     "DEFAULT_DISTANCE",
@@ -192,6 +193,76 @@ def rasterize_uv(uv, indices, width, height, *, backend=None, queue=None):
     return runtime.dispatch(
         backend, queue, opencl=opencl, numpy=lambda: reference.rasterize_uv(uv, indices, width, height)
     )
+
+
+def uv_overlaps(uv, indices, size, *, chunk=1 << 22) -> int:
+    """How many texels of a ``size × size`` map lie in two or more triangles of the uv layout.
+
+    A texel counts when its centre is inside two or more triangles with area in uv, by a
+    top-left fill rule: a centre on an edge two triangles share belongs to one of them only,
+    so a layout without overlaps counts 0 however its edges run through texel centres. Such a
+    texel samples one triangle in a bake (``rasterize_uv``: the lowest index holding the centre)
+    and the others' surface is lost there — mirrored halves that share the map on purpose
+    overlap wholly. Host NumPy, in blocks of ``chunk`` candidate texels.
+
+    Parameters
+    ----------
+    uv : (V, 2) array_like
+        v up (texel (row, col) has its centre at u = (col + ½)/size, v = 1 − (row + ½)/size).
+    indices : (F, 3) array_like of int
+    size : int
+
+    Returns
+    -------
+    int
+    """
+    uv = np.asarray(uv, np.float64)
+    indices = np.asarray(indices, np.int64).reshape(-1, 3)
+    if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1:
+        raise UsageError(f"size must be a whole number of texels >= 1, not {size!r}")
+    if indices.size and (indices.min() < 0 or indices.max() >= len(uv)):
+        raise InvalidDataError("indices refer to vertices that do not exist")
+    pixel = np.stack([uv[:, 0] * size, (1.0 - uv[:, 1]) * size], axis=-1)[indices]  # (F, 3, 2)
+    a, b, c = pixel[:, 0], pixel[:, 1], pixel[:, 2]
+    area = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+    keep = np.isfinite(area) & (area != 0)
+    pixel, area = pixel[keep], area[keep]
+    low = np.clip(np.ceil(pixel.min(axis=1) - 0.5), 0, size).astype(np.int64)  # first centre ≥ min
+    high = np.clip(np.floor(pixel.max(axis=1) - 0.5), -1, size - 1).astype(np.int64)
+    columns = np.maximum(high[:, 0] - low[:, 0] + 1, 0)
+    rows = np.maximum(high[:, 1] - low[:, 1] + 1, 0)
+    counts = columns * rows
+    hits = np.zeros(size * size, np.int64)
+    ends = np.cumsum(counts)
+    begin = 0
+    while begin < len(counts):
+        stop = int(np.searchsorted(ends, (ends[begin - 1] if begin else 0) + chunk, side="right"))
+        stop = max(stop, begin + 1)
+        part = slice(begin, stop)
+        triangle = np.repeat(np.arange(begin, stop), counts[part])
+        offset = np.arange(len(triangle)) - np.repeat(np.cumsum(counts[part]) - counts[part], counts[part])
+        row = low[triangle, 1] + offset // np.maximum(columns[triangle], 1)
+        col = low[triangle, 0] + offset % np.maximum(columns[triangle], 1)
+        point = np.stack([col + 0.5, row + 0.5], axis=-1)
+        inside = np.ones(len(triangle), bool)
+        orientation = np.sign(area[triangle])
+        for k in range(3):
+            start, end = pixel[triangle, k], pixel[triangle, (k + 1) % 3]
+            # The edge function from the endpoints in a fixed order, so that the two triangles
+            # that share an edge get exactly opposite values (no centre in both, none in neither).
+            swap = (start[:, 0] > end[:, 0]) | ((start[:, 0] == end[:, 0]) & (start[:, 1] > end[:, 1]))
+            first = np.where(swap[:, None], end, start)
+            second = np.where(swap[:, None], start, end)
+            d = second - first
+            value = d[:, 0] * (point[:, 1] - first[:, 1]) - d[:, 1] * (point[:, 0] - first[:, 0])
+            value = np.where(swap, -value, value) * orientation
+            direction = np.where(swap[:, None], -d, d) * orientation[:, None]
+            # Top-left rule: a centre on the edge belongs to the side the edge's direction picks.
+            owned = (direction[:, 1] > 0) | ((direction[:, 1] == 0) & (direction[:, 0] < 0))
+            inside &= (value > 0) | ((value == 0) & owned)
+        hits += np.bincount((row * size + col)[inside], minlength=size * size)
+        begin = stop
+    return int(np.count_nonzero(hits > 1))
 
 
 def _rasterize_opencl(queue, uv, indices, width, height):
