@@ -23,6 +23,7 @@ __all__ = [
     "TANGENT_FRAMES",
     "BAKE_TANGENTS",
     "BAKE_SPACES",
+    "DECIMATE_VIEW",
     "TORUS_NORMALS",
     "LIGHTING_SPACES",
     "NORMALIZATIONS",
@@ -190,6 +191,10 @@ CUBEMAP_STORAGES = {
 
 #: The storages ``choose_cubemap`` tries when none are named (cg and snorm8 only on request).
 CUBEMAP_CHOICE_STORAGES = ("unorm8", "unorm16", "half", "float")
+
+#: The view ``--decimate auto`` (``decimate.auto_triangle_count``) models when not told: vertical
+#: field of view in degrees, the error allowed in pixels, the image height in pixels.
+DECIMATE_VIEW = {"fov": 60.0, "pixel_error": 1.0, "size": 1080}
 
 #: Cube map lookup filters: name → what a lookup returns.
 CUBEMAP_FILTERS = {
