@@ -6,13 +6,21 @@ LOW's per-pixel tangent frame (MikkTSpace by default: render the map with the sa
 in object space. Texels whose rays miss HIGH hold the flat normal and are counted; --padding
 texels around the islands copy their nearest covered texel. --height-out writes the signed hit
 distance (float: .exr or .tif). Meshes: glTF (.glb, .gltf), OBJ, PLY.
+
+Meshes without normals: a glTF primitive without NORMAL gets flat normals (every triangle its
+own face normal, as glTF 2.0 requires); OBJ and PLY get smooth ones, area-weighted with the
+vertices at one position welded (so uv seams do not crack). A LOW without uv is unwrapped (xatlas,
+--padding texels around each chart), as is any LOW with --unwrap; with --decimate N|auto there is
+no LOW file (give HIGH OUT, or - for LOW): LOW is HIGH simplified to N triangles (or the count the
+view needs), then unwrapped. The summary counts texels where triangles overlap in uv (the lowest
+triangle index wins there). --gltf writes LOW with its tangents and the maps as a glTF material.
 """
 
 from __future__ import annotations
 
 import argparse
 
-from normaltools.choices import BAKE_SPACES, BAKE_TANGENTS, BITS, Y_CONVENTIONS
+from normaltools.choices import BAKE_SPACES, BAKE_TANGENTS, BITS, DECIMATE_VIEW, Y_CONVENTIONS
 
 from .options import add_common_options, output_bits, positive_int
 
@@ -71,15 +79,19 @@ def add_parser(subparsers):
         epilog="examples:\n"
         "  normaltools bake low.glb high.glb normal.png --size 2048 --front 0.02 --rear 0.02\n"
         "  normaltools bake low.obj high.ply normal.exr --cage cage.obj --space object --bits float\n"
-        "  normaltools bake low.glb high.glb normal.png --supersample 2 --height-out height.exr",
+        "  normaltools bake low.glb high.glb normal.png --supersample 2 --height-out height.exr\n"
+        "  normaltools bake low.obj high.obj normal.png --gltf low_baked.glb\n"
+        "  normaltools bake high.glb normal.png --decimate auto --view-distance 5 --gltf low.glb",
     )
     parser.add_argument(
         "low",
         metavar="LOW",
-        help="the mesh the map is for (needs uv); without normals it gets smooth ones, area-weighted "
-        "with the vertices at one position welded (so uv seams do not crack)",
+        nargs="?",
+        help="the mesh the map is for (unwrapped when it has no uv); without normals: flat for glTF "
+        "(the spec's rule), smooth with the vertices at one position welded for OBJ and PLY. "
+        "Left out (or -) with --decimate",
     )
-    parser.add_argument("high", metavar="HIGH", help="the detailed mesh (its normals, if missing, as LOW's)")
+    parser.add_argument("high", metavar="HIGH", help="the detailed mesh (its normals, if missing, by the same rule)")
     parser.add_argument("output", metavar="OUT", help="the normal map")
     distance = parser.add_argument_group("ray distances (default: 2% of LOW's bounding-box diagonal each)")
     distance.add_argument("--front", type=float, default=None, metavar="D", help="rays start D above LOW")
@@ -90,9 +102,203 @@ def add_parser(subparsers):
         default=None,
         help="rays start on this mesh (LOW's vertices pushed out; not with --front)",
     )
+    add_mesh_options(parser)
     add_options(parser)
     parser.set_defaults(run=run)
     return parser
+
+
+def add_mesh_options(parser):
+    """``bake``'s mesh preparation (--unwrap, --decimate and the view it is for) and --gltf."""
+    from .options import field_of_view
+
+    fov, pixel_error, view_size = DECIMATE_VIEW["fov"], DECIMATE_VIEW["pixel_error"], int(DECIMATE_VIEW["size"])
+
+    group = parser.add_argument_group("mesh preparation")
+    group.add_argument(
+        "--unwrap",
+        action="store_true",
+        help="give LOW new uv (xatlas, --padding texels around each chart) even if it has uv; "
+        "automatic when it has none",
+    )
+    group.add_argument(
+        "--decimate",
+        metavar="N|auto",
+        default=None,
+        help="no LOW file: make LOW from HIGH with N triangles (quadric collapses, fast-simplification), "
+        "or 'auto': the fewest whose error stays under --pixel-error at --view-distance; then unwrap it",
+    )
+    group.add_argument(
+        "--view-distance",
+        type=float,
+        default=None,
+        metavar="D",
+        help="--decimate auto: camera distance (default HIGH's bounding-box diagonal)",
+    )
+    group.add_argument(
+        "--fov",
+        type=field_of_view,
+        default=fov,
+        metavar="DEG",
+        help=f"--decimate auto: vertical field of view (default {fov:g}°)",
+    )
+    group.add_argument(
+        "--pixel-error",
+        type=float,
+        default=pixel_error,
+        metavar="PX",
+        help=f"--decimate auto: geometric error allowed on a {view_size}-pixel-high image (default {pixel_error:g})",
+    )
+    group.add_argument(
+        "--gltf",
+        metavar="OUT.glb",
+        default=None,
+        help="also write LOW (as baked: tangents, uv) with the maps as a glTF 2.0 material "
+        "(normalTexture, occlusionTexture; other maps listed in its extras), beside OUT",
+    )
+
+
+def check_mesh_options(args, inputs):
+    """The usage errors of the mesh preparation and of --gltf, before any work."""
+    from pathlib import Path
+
+    from normaltools.errors import UsageError
+    from normaltools.io import check_output_path, same_file
+
+    no_low = args.low in (None, "-")
+    if args.decimate is None and no_low:
+        raise UsageError("give LOW HIGH OUT (or --decimate N|auto to make LOW from HIGH: HIGH OUT)")
+    if args.decimate is not None:
+        if not no_low:
+            raise UsageError(f"--decimate makes LOW from HIGH: give HIGH OUT (or - for LOW), not LOW {args.low}")
+        if args.cage is not None:
+            raise UsageError("--cage needs LOW's vertices; it cannot go with --decimate")
+        if args.decimate != "auto":
+            try:
+                count = int(args.decimate)
+            except ValueError:
+                count = 0
+            if count <= 0:
+                raise UsageError(f"--decimate takes a triangle count > 0 or 'auto', not {args.decimate!r}")
+    elif args.view_distance is not None:
+        raise UsageError("--view-distance applies to --decimate auto")
+    for name in ("view_distance", "pixel_error"):
+        value = getattr(args, name)
+        if value is not None and not (value > 0 and value < float("inf")):
+            raise UsageError(f"--{name.replace('_', '-')} must be a positive number, not {value}")
+    if args.gltf is not None:
+        if Path(args.gltf).suffix.lower() not in (".glb", ".gltf"):
+            raise UsageError(f"{args.gltf}: --gltf writes glTF; use .glb or .gltf")
+        if args.space == "object":
+            raise UsageError(
+                "--gltf needs a tangent-space map: glTF's normalTexture is tangent space (not --space object)"
+            )
+        if args.y == "directx":
+            raise UsageError("--gltf needs --y opengl: glTF's normalTexture is green-up (OpenGL)")
+        if Path(args.gltf).resolve().parent != Path(args.output).resolve().parent:
+            raise UsageError(f"{args.gltf}: --gltf goes in OUT's folder, so that the map files it lists are beside it")
+        if same_file(args.gltf, args.output) or Path(args.gltf).resolve() == Path(args.output).resolve():
+            raise UsageError(f"{args.gltf}: --gltf is the same file as OUT")
+        check_output_path(args.gltf, inputs=inputs + [args.output], overwrite=args.overwrite)
+
+
+def prepare_meshes(args, report):
+    """Read LOW, HIGH and the cage; give meshes without normals their format's normals; make LOW
+    from HIGH (--decimate); unwrap LOW (--unwrap, or no uv); check each for the bake. Returns
+    (low, high, cage); what was done goes to ``report``."""
+    from normaltools.bake import check_bake_mesh, uv_overlaps
+    from normaltools.frames import with_missing_normals
+    from normaltools.io import read_mesh
+
+    from .options import naming
+
+    compute = {"backend": args.backend}
+    meshes = {}
+    for role, path in (("low", args.low), ("high", args.high), ("cage", args.cage)):
+        if path is not None and path != "-":
+            contents = read_mesh(path)
+            with naming(path):
+                meshes[role] = with_missing_normals(contents.mesh, contents.missing_normals, **compute)
+    high = meshes["high"]
+    if "low" in meshes and meshes["low"].uv is not None and not args.unwrap:
+        with naming(args.low):  # LOW first, as it is named first
+            check_bake_mesh(meshes["low"], "low")
+    with naming(args.high):
+        check_bake_mesh(high, "high")
+    if args.decimate is not None:
+        from normaltools.decimate import auto_triangle_count, decimate
+
+        with naming(args.high):
+            if args.decimate == "auto":
+                count = auto_triangle_count(
+                    high, view_distance=args.view_distance, fov=args.fov, pixel_error=args.pixel_error
+                )
+            else:
+                count = int(args.decimate)
+            low = decimate(high, count)
+        report.append(f"LOW: HIGH decimated to {low.triangle_count:,} triangles")
+        low_name = f"{args.high} (decimated)"
+    else:
+        low, low_name = meshes["low"], args.low
+    if args.unwrap or low.uv is None:
+        from normaltools.unwrap import unwrap
+
+        if low.uv is None and not args.quiet and args.decimate is None:
+            print(f"{args.low} has no uv: unwrapping it (xatlas, {args.padding} texels of padding)")
+        with naming(low_name):
+            low = unwrap(low, size=args.size, padding=args.padding)
+        report.append(f"LOW unwrapped (xatlas): {low.vertex_count:,} vertices")
+        low = with_missing_normals(low, "smooth", **compute)
+        with naming(low_name):
+            check_bake_mesh(low, "low")
+    cage = meshes.get("cage")
+    if cage is not None:
+        with naming(args.cage):
+            check_bake_mesh(cage, "cage")
+    overlaps = uv_overlaps(low.uv, low.indices, args.size)
+    report.append(
+        f"{overlaps:,} texels where LOW's triangles overlap in uv (the lowest index wins)"
+        if overlaps
+        else "no uv overlaps"
+    )
+    return low, high, cage
+
+
+def write_texture_set(args, low, result, *, transaction, inputs, written, files=None, extras=None):
+    """--gltf: LOW as baked (its tangents) with the normal map (and ``result.ao`` when the bake has
+    one) embedded, ``files`` (map name → path) listed relative to the glTF, staged in
+    ``transaction``. Nothing without --gltf."""
+    import os
+    from pathlib import Path
+
+    import numpy as np
+
+    from normaltools.bake import mesh_with_tangents
+    from normaltools.codec import encode_normals
+    from normaltools.io.gltf import write_baked_gltf
+
+    if getattr(args, "gltf", None) is None:  # bake-torus shares bake_and_write and has no --gltf
+        return
+    framed, _ = mesh_with_tangents(low, args.tangents, backend=args.backend)
+    bits = 16 if args.bits in ("16", "half", "float") else 8  # PNG in the glTF: 8 or 16 bits
+    normal = encode_normals(result.normals, encoding="rgb", bits=bits, backend=args.backend)
+    textures = {"normal": normal}
+    if getattr(result, "ao", None) is not None:
+        textures["ao"] = np.clip(np.asarray(result.ao, np.float32), 0, 1)
+    folder = Path(args.gltf).resolve().parent
+    listed = {name: os.path.relpath(Path(path).resolve(), folder) for name, path in (files or {}).items()}
+    listed.setdefault("normal", os.path.relpath(Path(args.output).resolve(), folder))
+    write_baked_gltf(
+        args.gltf,
+        framed,
+        textures=textures,
+        files=listed,
+        extras=dict(extras or {}),
+        inputs=tuple(inputs) + (args.output,),
+        overwrite=args.overwrite,
+        transaction=transaction,
+    )
+    written.append(f"{args.gltf} (glTF: LOW with the maps)")
 
 
 def check_outputs(args, inputs):
@@ -183,6 +389,7 @@ def bake_and_write(args, low, high, *, cage=None, front=None, rear=None, inputs,
                 transaction=transaction,
             )
             written.append(f"{args.height_out} (hit distance)")
+        write_texture_set(args, low, result, transaction=transaction, inputs=inputs, written=written)
     if not args.quiet:
         covered = int(result.covered.sum())
         report.append(
@@ -196,24 +403,15 @@ def bake_and_write(args, low, high, *, cage=None, front=None, rear=None, inputs,
 
 def run(args) -> int:
     from normaltools.errors import UsageError
-    from normaltools.io import read_mesh
 
     if args.cage is not None and args.front is not None:
         raise UsageError("give --cage or --front, not both (--rear applies to both)")
-    inputs = [path for path in (args.low, args.high, args.cage) if path is not None]
+    inputs = [path for path in (args.low, args.high, args.cage) if path not in (None, "-")]
+    check_mesh_options(args, inputs)
     bits = check_outputs(args, inputs)
-    from normaltools.bake import check_bake_mesh
-
-    from .options import naming
-
-    meshes = {}
-    for role, path in (("low", args.low), ("high", args.high), ("cage", args.cage)):
-        if path is not None:
-            meshes[role] = read_mesh(path).mesh
-            with naming(path):  # what makes a mesh unbakeable, said with its file's name
-                check_bake_mesh(meshes[role], role)
-    low, high, cage = meshes["low"], meshes["high"], meshes.get("cage")
-    report = [f"low {low.triangle_count:,} triangles, high {high.triangle_count:,} triangles"]
+    report = []
+    low, high, cage = prepare_meshes(args, report)
+    report.insert(0, f"low {low.triangle_count:,} triangles, high {high.triangle_count:,} triangles")
     return bake_and_write(
         args, low, high, cage=cage, front=args.front, rear=args.rear, inputs=inputs, bits=bits, report=report
     )

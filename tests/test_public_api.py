@@ -32,6 +32,9 @@ ROOT = Path(__file__).resolve().parent.parent
 NOT_AT_TOP_LEVEL = {
     # ``normaltools.render`` is the rendering subpackage; the function is ``normaltools.render.render``.
     "render": "the name is the subpackage's",
+    # ``normaltools.unwrap`` and ``normaltools.decimate`` are modules named for their one function.
+    "unwrap": "the name is the module's",
+    "decimate": "the name is the module's",
 }
 
 #: Private names one module may take from another, and why. None today.
