@@ -107,6 +107,15 @@ def test_a_mirrored_pair_overlaps_wholly_and_a_seamless_layout_not_at_all():
     assert 64 <= count <= 81 and count < island
     # Shifted by a texel fraction, the centres are generic: exactly the 8 × 8 inside.
     assert uv_overlaps(uv + 0.1 / size, mirrored, size) == 64
+    # A square cut along its diagonal u = v, which runs through the centres with row + col + 1 =
+    # size, with corners that are not binary fractions: the two triangles' edge functions must
+    # round alike (with the endpoints in each triangle's own order, 119 of 300 such layouts
+    # counted false overlaps).
+    rng = np.random.default_rng(7)
+    for _ in range(100):
+        low, high = rng.uniform(0.01, 0.3), rng.uniform(0.7, 0.99)
+        square = np.array([[low, low], [high, low], [high, high], [low, high]])
+        assert uv_overlaps(square, [[0, 1, 2], [0, 2, 3]], int(rng.integers(5, 64))) == 0
 
 
 # --- the command line -------------------------------------------------------------------------
