@@ -265,9 +265,10 @@ def prepare_meshes(args, report):
 
 
 def write_texture_set(args, low, result, *, transaction, inputs, written, files=None, extras=None):
-    """--gltf: LOW as baked (its tangents) with the normal map (and ``result.ao`` when the bake has
-    one) embedded, ``files`` (map name → path) listed relative to the glTF, staged in
-    ``transaction``. Nothing without --gltf."""
+    """--gltf: LOW as baked (its tangents) with the normal map (``result.normal``, or a
+    ``BakeResult``'s ``normals``) and ``result.ao`` when the bake has one embedded, ``files`` (map
+    name → path; OUT is always listed as "normal") relative to the glTF and ``extras`` in the
+    material, staged in ``transaction``. Nothing without --gltf."""
     import os
     from pathlib import Path
 
@@ -281,10 +282,12 @@ def write_texture_set(args, low, result, *, transaction, inputs, written, files=
         return
     framed, _ = mesh_with_tangents(low, args.tangents, backend=args.backend)
     bits = 16 if args.bits in ("16", "half", "float") else 8  # PNG in the glTF: 8 or 16 bits
-    normal = encode_normals(result.normals, encoding="rgb", bits=bits, backend=args.backend)
+    normals = getattr(result, "normal", None)
+    normals = result.normals if normals is None else normals
+    normal = encode_normals(normals, encoding="rgb", bits=bits, backend=args.backend)
     textures = {"normal": normal}
     if getattr(result, "ao", None) is not None:
-        textures["ao"] = np.clip(np.asarray(result.ao, np.float32), 0, 1)
+        textures["ao"] = np.clip(np.nan_to_num(np.asarray(result.ao, np.float32), nan=1.0), 0, 1)
     folder = Path(args.gltf).resolve().parent
     listed = {name: os.path.relpath(Path(path).resolve(), folder) for name, path in (files or {}).items()}
     listed.setdefault("normal", os.path.relpath(Path(args.output).resolve(), folder))
@@ -346,8 +349,10 @@ def progress_bar(args, total_texels):
     return update, bar
 
 
-def bake_and_write(args, low, high, *, cage=None, front=None, rear=None, inputs, bits, report):
-    """Bake, encode and write OUT (and --height-out) in one publication transaction."""
+def bake_and_write(args, low, high, *, cage=None, front=None, rear=None, inputs, bits, report, also=None):
+    """Bake, encode and write OUT (and --height-out) in one publication transaction.
+    ``also(result, transaction, written)``, when given, stages further outputs made from the
+    result in the same transaction (the --gltf file)."""
     import numpy as np
 
     from normaltools.bake import bake_normals
@@ -389,7 +394,8 @@ def bake_and_write(args, low, high, *, cage=None, front=None, rear=None, inputs,
                 transaction=transaction,
             )
             written.append(f"{args.height_out} (hit distance)")
-        write_texture_set(args, low, result, transaction=transaction, inputs=inputs, written=written)
+        if also is not None:
+            also(result, transaction, written)
     if not args.quiet:
         covered = int(result.covered.sum())
         report.append(
@@ -412,6 +418,19 @@ def run(args) -> int:
     report = []
     low, high, cage = prepare_meshes(args, report)
     report.insert(0, f"low {low.triangle_count:,} triangles, high {high.triangle_count:,} triangles")
+
+    def also(result, transaction, written):  # --gltf: staged with the maps
+        write_texture_set(args, low, result, transaction=transaction, inputs=inputs, written=written)
+
     return bake_and_write(
-        args, low, high, cage=cage, front=args.front, rear=args.rear, inputs=inputs, bits=bits, report=report
+        args,
+        low,
+        high,
+        cage=cage,
+        front=args.front,
+        rear=args.rear,
+        inputs=inputs,
+        bits=bits,
+        report=report,
+        also=also if args.gltf is not None else None,
     )

@@ -208,3 +208,44 @@ def test_flat_normals_of_a_triangle_without_area_are_finite():
     mesh = Mesh(positions=np.zeros((3, 3), np.float32), indices=np.array([[0, 1, 2]], np.int32))
     flat = flat_normals_mesh(mesh)
     assert np.array_equal(flat.normals, np.tile(np.float32([0, 0, 1]), (3, 1)))
+
+
+def test_the_gltf_hook_embeds_a_results_ao_and_lists_the_map_files(tmp_path, torus):
+    """What ``bake_and_write``'s ``also`` hook writes for a bake with AO (``result.normal`` and
+    ``result.ao``, as the texture set's result has them)."""
+    import argparse
+    from types import SimpleNamespace
+
+    from PIL import Image
+
+    from normaltools.cli.bake import write_texture_set
+    from normaltools.io import publication
+
+    rng = np.random.default_rng(3)
+    normal = rng.normal(size=(8, 8, 3)).astype(np.float32)
+    normal /= np.linalg.norm(normal, axis=2, keepdims=True)
+    ao = rng.uniform(0, 1, (8, 8)).astype(np.float32)
+    args = argparse.Namespace(
+        gltf=str(tmp_path / "set.glb"), output=str(tmp_path / "set.png"), tangents="mikktspace",
+        bits=None, backend="numpy", overwrite=False,
+    )  # fmt: skip
+    written = []
+    with publication() as transaction:
+        write_texture_set(
+            args, torus, SimpleNamespace(normal=normal, ao=ao), transaction=transaction, inputs=[], written=written,
+            files={"cavity": tmp_path / "set_cavity.png"}, extras={"box": [0, 1]},
+        )  # fmt: skip
+    document = gltf_json(tmp_path / "set.glb")
+    material = document["materials"][0]
+    assert material["extras"] == {"maps": {"cavity": "set_cavity.png", "normal": "set.png"}, "box": [0, 1]}
+    back = read_mesh(tmp_path / "set.glb")
+    assert back.mesh.tangents is not None and back.normal_texture is not None
+    assert "occlusionTexture" in material and len(written) == 1
+    # The occlusion image's pixels: AO rounded to 8 bits.
+    data = (tmp_path / "set.glb").read_bytes()
+    view = document["bufferViews"][
+        document["images"][document["textures"][material["occlusionTexture"]["index"]]["source"]]["bufferView"]
+    ]
+    start = 20 + int.from_bytes(data[12:16], "little") + 8 + view.get("byteOffset", 0)
+    pixels = np.asarray(Image.open(__import__("io").BytesIO(data[start : start + view["byteLength"]])))
+    assert np.array_equal(pixels, np.round(ao * 255).astype(np.uint8))
