@@ -453,9 +453,9 @@ def bake_and_write(args, low, high, *, cage=None, front=None, rear=None, inputs,
 
     import numpy as np
 
-    from normaltools.texture_set import OCCLUSION_MAPS, bake_maps
     from normaltools.codec import encode_normals
     from normaltools.io import publication, write_image
+    from normaltools.texture_set import OCCLUSION_MAPS, bake_maps
 
     maps = asked_maps(args)
     paths = map_outputs(args)

@@ -93,8 +93,8 @@ def figure(path, title, maps, result):
 
 
 def main(argv=None):
-    from normaltools.texture_set import bake_maps
     from normaltools.choices import BAKE_MAPS
+    from normaltools.texture_set import bake_maps
 
     argv = sys.argv[1:] if argv is None else argv
     maps = tuple(BAKE_MAPS)
