@@ -570,3 +570,25 @@ def test_every_map_of_the_kernels_matches_the_numpy_reference(queue):
     for name, tolerance in tolerances.items():
         np.testing.assert_allclose(kernel.get(name), reference.get(name), atol=tolerance, rtol=0, err_msg=name)
     assert (kernel.ao < 1).any() and np.array_equal(kernel.id_groups, reference.id_groups)
+
+
+def test_the_gltf_lists_every_map_and_their_metadata_in_its_extras(tmp_path):
+    from normaltools.cli.main import main
+    from normaltools.io.gltf import gltf_json
+
+    low, high = write_pair(tmp_path)
+    out, glb = tmp_path / "n.png", tmp_path / "n.glb"
+    arguments = ["bake", str(low), str(high), str(out), "--size", "8", "--front", "0.1", "--rear", "0.1", "-q"]
+    assert (
+        main(
+            [*arguments, "--maps", "normal,ao,position,id", "--ao-rays", "2", "--gltf", str(glb), "--backend", "numpy"]
+        )
+        == 0
+    )
+    (material,) = gltf_json(glb)["materials"]
+    extras = material["extras"]
+    assert extras["maps"] == {"normal": "n.png", "ao": "n_ao.png", "position": "n_position.exr", "id": "n_id.png"}
+    box = extras["position_box"]
+    assert box["min"] == pytest.approx([0, 0, 0.05]) and box["max"] == pytest.approx([1, 1, 0.05])
+    assert extras["ao"]["rays"] == 2 and extras["ao"]["seed"] == 0 and extras["id_groups"] == ["left", "right"]
+    assert "occlusionTexture" in material and "normalTexture" in material
