@@ -9,8 +9,8 @@ differential-geometry operators for triangulated 2-manifolds"), at vertex i with
 with α_ij, β_ij the angles opposite edge ij and A_mixed the mixed Voronoi area (the Voronoi
 region of i inside each non-obtuse triangle, half the area of a triangle obtuse at i, a quarter
 of one obtuse elsewhere). The signed mean curvature is ``H = ½ K·n̂`` with n̂ the vertex normal:
-positive where the surface is convex (a sphere of radius R seen from outside: +1/R), in 1/length
-(docs/conventions.md "Bake maps beyond normals").
+positive where the surface is convex (a sphere of radius R seen from outside: +1/R), in 1/length:
+the sign ``normaltools curvature`` gives a normal map (docs/conventions.md "Reading a normal map").
 
 The rules where the formula has no answer (docs/stability.md):
 
