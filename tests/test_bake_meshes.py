@@ -249,3 +249,18 @@ def test_the_gltf_hook_embeds_a_results_ao_and_lists_the_map_files(tmp_path, tor
     start = 20 + int.from_bytes(data[12:16], "little") + 8 + view.get("byteOffset", 0)
     pixels = np.asarray(Image.open(__import__("io").BytesIO(data[start : start + view["byteLength"]])))
     assert np.array_equal(pixels, np.round(ao * 255).astype(np.uint8))
+
+
+@pytest.mark.parametrize(("extension", "flat"), [(".glb", True), (".obj", False)])
+def test_render_reads_a_mesh_without_normals_by_its_formats_rule(tmp_path, torus, extension, flat):
+    from normaltools.render.scenes import build_scene
+
+    write_mesh(tmp_path / f"m{extension}", Mesh(positions=torus.positions, indices=torus.indices, uv=torus.uv))
+    (scene,) = build_scene(str(tmp_path / f"m{extension}"), size=(16, 12), backend="numpy").scenes
+    surface = scene.surface
+    assert surface.vertex_count == (3 * torus.triangle_count if flat else torus.vertex_count)
+    corners = surface.positions[surface.indices]
+    face = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    face /= np.linalg.norm(face, axis=1, keepdims=True)
+    deviation = np.abs(surface.normals[surface.indices] - face[:, None]).max()
+    assert (deviation < 1e-5) if flat else (deviation > 0.1)
