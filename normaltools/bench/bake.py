@@ -24,9 +24,24 @@ As ``benchmarks/bench_bake.py`` measured it:
   the build's and the raster's medians (a lower bound: the rest also makes the tangents, the
   per-texel frames and the padding).
 
-Settings: ``parts`` (``mikktspace,bake``, the default, or either), ``size`` (the bake),
+- ambient occlusion and thickness (``occlusion.ambient_occlusion``, ``occlusion.thickness``,
+  OpenCL) at points on the same displaced torus as the bake's high mesh (1,000,000 triangles;
+  40,000 quick): ``points`` (65,536; 4,096 quick) seeded uniform points on its surface, in
+  triangle (grid) order as a bake's texels meet them, with its interpolated vertex normals, ``rays`` (64) each, the default distance (0.1 of the diagonal) and
+  offset, against Embree (embreex) casting the same rays in the same run, interleaved: the
+  directions made beforehand by the NumPy reference's generator (``reference.occlusion.
+  directions``, untimed, in float32), ``occluded`` queries for AO and ``intersect`` for thickness
+  (the nearest hit's distance). Ours makes its rays in the kernel; Embree's time is its
+  ``run`` alone (embreex loops ``rtcOccluded1``/``rtcIntersect1`` on the calling thread; ours runs
+  on every core of the device: the process CPU time per call is recorded beside the wall time).
+  Also the BVH build the bake uses (``raycast.build``'s default, LBVH, on the device) against
+  Embree's scene build (scene, mesh and the commit the first query makes). Ratios: our rays per
+  second over Embree's, our build time over Embree's; the AO difference from Embree's rays.
+
+Settings: ``parts`` (``mikktspace,bake,ao``, the default, or any of them), ``size`` (the bake),
 ``segments`` (n_s of the large MikkTSpace meshes and of the high mesh; n_t = n_s / 2),
-``repeats`` (MikkTSpace rounds: 3 quick, 5 full), ``original_c`` (0: without the C).
+``repeats`` (MikkTSpace rounds: 3 quick, 5 full), ``original_c`` (0: without the C), ``points``
+and ``rays`` (the AO part).
 """
 
 from __future__ import annotations
@@ -221,10 +236,125 @@ def _mikktspace(session, result, backends):
             )
 
 
+def _displaced_torus(segments):
+    """The bake's high mesh: the torus (1, 0.25) of segments × segments/2, displaced by 0.02 of a
+    sin·cos height (8 × 4 periods)."""
+    import normaltools as nt
+    from normaltools.displacement import displace_torus
+
+    rows, cols = np.mgrid[0:512, 0:1024]
+    height = (0.5 + 0.5 * np.sin(cols / 1024 * 2 * np.pi * 8) * np.cos(rows / 512 * 2 * np.pi * 4)).astype(np.float32)
+    return displace_torus(nt.tessellate_torus(1.0, 0.25, segments=(segments, segments // 2)), height, scale=0.02).mesh
+
+
+def _surface_points(mesh, count, seed=2):
+    """``count`` seeded uniform points on ``mesh`` (triangles by area, uniform barycentrics), in
+    triangle order, and its vertex normals interpolated there, normalized: as the bake's hits and
+    normals."""
+    rng = np.random.default_rng(seed)
+    corners = np.asarray(mesh.positions, np.float64)[mesh.indices]
+    area = np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
+    # sorted: the tessellation's triangles are in grid order, so the points come in surface order,
+    # as a bake meets its hits texel by texel (neighbouring work-items then share the tree's nodes)
+    triangle = np.sort(rng.choice(len(area), size=count, p=area / area.sum()))
+    b = rng.random((count, 2))
+    b = np.where(b.sum(axis=1, keepdims=True) > 1, 1 - b, b)
+    weights = np.stack([1 - b[:, 0] - b[:, 1], b[:, 0], b[:, 1]], axis=1)
+    points = (weights[:, :, None] * corners[triangle]).sum(axis=1)
+    normals = (weights[:, :, None] * np.asarray(mesh.normals, np.float64)[mesh.indices[triangle]]).sum(axis=1)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    return points.astype(np.float32), normals.astype(np.float32)
+
+
+def _ambient_occlusion(session, result):
+    import time
+
+    from normaltools import occlusion
+    from normaltools.raycast import build
+    from normaltools.reference.occlusion import directions
+
+    queue = session.queue
+    high = _displaced_torus(int(session.options.get("segments", session.pick(200, 1000))))
+    count = int(session.options.get("points", session.pick(4096, 65536)))
+    rays = int(session.options.get("rays", occlusion.DEFAULT_RAYS))
+    points, normals = _surface_points(high, count)
+    bvh = build(high.positions, high.indices, queue=queue)
+    distance = occlusion.default_distance(high.positions)
+    offset = occlusion.default_offset(bvh)
+    total = count * rays
+    contenders = {
+        "BVH build (LBVH, the bake's)": lambda: build(high.positions, high.indices, queue=queue),
+        "AO rays ours": lambda: occlusion.ambient_occlusion(
+            bvh, points, normals, rays=rays, distance=distance, queue=queue
+        ),
+        "thickness rays ours": lambda: occlusion.thickness(
+            bvh, points, normals, rays=rays, distance=distance, queue=queue
+        ),
+    }
+    work = {name: total / 1e6 for name in contenders}
+    work["BVH build (LBVH, the bake's)"] = high.triangle_count / 1e6
+    figures = {"triangles": high.triangle_count, "points": count, "rays_per_point": rays, "distance": distance}
+    try:
+        from embreex import rtcore_scene
+        from embreex.mesh_construction import TriangleMesh
+    except ImportError:
+        result.skipped["embreex"] = "not installed (pip install embreex)"
+    else:
+        corners = np.ascontiguousarray(np.asarray(high.positions, np.float32)[high.indices])
+        up = directions(normals, rays, 0).astype(np.float32).reshape(-1, 3)
+        down = directions(-normals.astype(np.float64), rays, 0).astype(np.float32).reshape(-1, 3)
+        origin_up = np.repeat(points + np.float32(offset) * normals, rays, axis=0)
+        origin_down = np.repeat(points - np.float32(offset) * normals, rays, axis=0)
+        reach = np.full(total, distance, np.float32)
+
+        def embree_build():
+            scene = rtcore_scene.EmbreeScene()  # pyright: ignore[reportAttributeAccessIssue] (compiled, no stubs)
+            TriangleMesh(scene, corners)
+            scene.run(origin_up[:1], up[:1], output=1)  # the first query commits the scene
+            return scene
+
+        scene = embree_build()
+        contenders["BVH build Embree (peer)"] = embree_build
+        contenders["AO rays Embree (peer)"] = lambda: scene.run(origin_up, up, dists=reach, query="OCCLUDED")
+        contenders["thickness rays Embree (peer)"] = lambda: scene.run(origin_down, down, dists=reach, output=1)
+        work["BVH build Embree (peer)"] = high.triangle_count / 1e6
+        work["AO rays Embree (peer)"] = work["thickness rays Embree (peer)"] = total / 1e6
+        ours = contenders["AO rays ours"]().ao
+        theirs = (scene.run(origin_up, up, dists=reach, query="OCCLUDED") < 0).reshape(count, rays).mean(axis=1)
+        figures["ao_mean_abs_difference_from_embree"] = float(np.abs(ours - theirs).mean())
+        figures["ao_points_differing_from_embree"] = int(np.count_nonzero(np.abs(ours - theirs) > 1e-6))
+    session.tick()
+    seconds = harness.interleaved(contenders, repeats=session.pick(3, 3), step=session.tick)
+    cpu = {}
+    for name, call in contenders.items():  # process CPU time of one more call (the runtime's threads count)
+        start = time.process_time()
+        call()
+        cpu[name] = time.process_time() - start
+    figures["cpu_seconds_per_call"] = cpu
+    for unit in ("M triangles", "M rays"):
+        result.add_timings(
+            {name: value for name, value in seconds.items() if (name.startswith("BVH")) == (unit == "M triangles")},
+            work=work,
+            unit=unit,
+        )
+    result.figures["ao"] = figures
+    timings = result.timings
+    for kind in ("AO", "thickness"):
+        if f"{kind} rays Embree (peer)" in timings:
+            result.headline_ratio(
+                f"{kind} rays: ours / Embree rate",
+                timings[f"{kind} rays Embree (peer)"].median / timings[f"{kind} rays ours"].median,
+            )
+    if "BVH build Embree (peer)" in timings:
+        result.headline_ratio(
+            f"BVH build at {high.triangle_count:,} triangles: ours (LBVH) / Embree time",
+            timings["BVH build (LBVH, the bake's)"].median / timings["BVH build Embree (peer)"].median,
+        )
+
+
 def run(session) -> harness.Result:
     import normaltools as nt
     from normaltools.bake import bake_normals, mesh_with_tangents, rasterize_uv
-    from normaltools.displacement import displace_torus
     from normaltools.raycast import build
     from normaltools.reference.bake import rasterize_uv as rasterize_uv_numpy
 
@@ -233,9 +363,15 @@ def run(session) -> harness.Result:
     backends = (["opencl"] if queue is not None else []) + ["numpy"]
     repeats = session.pick(3, 3)
 
-    parts = str(session.options.get("parts", "mikktspace,bake")).split(",")
+    parts = str(session.options.get("parts", "mikktspace,bake,ao")).split(",")
     if "mikktspace" in parts:
         _mikktspace(session, result, backends)
+    if "ao" not in parts:
+        result.skipped["ao"] = "not asked for (parts)"
+    elif queue is None:
+        result.skipped["ao"] = "no OpenCL device: the occlusion kernels are what is measured"
+    else:
+        _ambient_occlusion(session, result)
 
     # --- the bake ----------------------------------------------------------------------------
     if "bake" not in parts:
@@ -245,11 +381,7 @@ def run(session) -> harness.Result:
     else:
         size = int(session.options.get("size", session.pick(256, 2048)))
         high_s = int(session.options.get("segments", session.pick(200, 1000)))
-        rows, cols = np.mgrid[0:512, 0:1024]
-        height = (0.5 + 0.5 * np.sin(cols / 1024 * 2 * np.pi * 8) * np.cos(rows / 512 * 2 * np.pi * 4)).astype(
-            np.float32
-        )
-        high = displace_torus(nt.tessellate_torus(1.0, 0.25, segments=(high_s, high_s // 2)), height, scale=0.02).mesh
+        high = _displaced_torus(high_s)
         low = nt.tessellate_torus(1.0, 0.25, segments=(64, 40))
         framed, _ = mesh_with_tangents(low, "mikktspace", queue=queue)
         baked = bake_normals(low, high, size, front=0.03, rear=0.01, queue=queue)
