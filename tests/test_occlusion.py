@@ -492,3 +492,24 @@ def test_downward_normals_and_the_duff_singularity(backend):
     assert (result.bent[:, 2] < -0.9).all()
     thick = occlusion.thickness(bvh, points, -normals, rays=64, distance=1.0, **backend.options)
     np.testing.assert_array_equal(thick, np.float32(1.0))  # n = +z: rays about (0, 0, −1), open below
+
+
+@pytest.mark.stability
+def test_a_point_on_the_concave_crease(backend):
+    """The point on the floor–wall edge. With the bisecting normal n = (1, 0, 1)/√2 (what
+    interpolated normals give there) the origin leaves both faces and the rays towards either are
+    occluded: two disjoint lunes of tilt 45°, each (1 − cos 45°)/2 (the grazing-normal closed form),
+    so AO = cos 45° = 1/√2. With the floor's own normal the origin lies in the wall's plane and
+    the rays into the wall start at t = 0 ≤ tmin: the wall does not occlude, AO = 1 (documented in
+    docs/bake.md, "Offset and tmin"); finite either way."""
+    positions, indices = _floor_and_wall(size=2.0, cells=4)
+    bvh = build(positions, indices)
+    count, rays = (8, 64) if backend.name == "numpy" else (64, 256)
+    points = np.stack([np.zeros(count), np.linspace(-0.5, 0.5, count), np.zeros(count)], 1).astype(np.float32)
+    bisecting = np.tile(np.float32([1, 0, 1]), (count, 1))
+    result = occlusion.ambient_occlusion(bvh, points, bisecting, rays=rays, distance=1.0, **backend.options)
+    exact = math.sqrt(0.5)
+    sigma = math.sqrt(exact * (1 - exact) / (count * rays))
+    assert abs(float(result.ao.mean()) - exact) <= MC_SIGMAS * sigma, result.ao.mean()
+    floor_normal = occlusion.ambient_occlusion(bvh, points, _up(count), rays=rays, distance=1.0, **backend.options)
+    np.testing.assert_array_equal(floor_normal.ao, 1.0)
