@@ -26,7 +26,8 @@
  *
  * Traversal: a private stack of STACK_SIZE (item, entry distance) pairs, nearest child first
  * (a small stack is measurably faster on PoCL: the host sizes it to the tree);
- * popped entries farther than the best hit so far are skipped. Any-hit stops at the first hit.
+ * popped entries farther than the best hit so far are skipped. Any-hit stops at the first hit
+ * and takes the children unsorted (traverse says why).
  *
  * Contraction into fma is off: fma(a, b, -c*d) is not the exact negative of fma(c, d, -a*b), and
  * the shared-edge argument above needs the two triangles' edge functions to be exact negatives.
@@ -174,14 +175,22 @@ static int traverse(const ray_t *ray, __global const float *nodes, __global cons
         int4 children = as_int4(vload4(6, node));
         int4 hit = (enter <= fmin(leave, (float4)(best))) & (children != (int4)(EMPTY_SLOT));
         /* Sort the four (entry, child) pairs by entry, misses as +inf, with a 5-comparator network
-         * in registers, then push the hits farthest first so that the nearest is popped next. */
+         * in registers, then push the hits farthest first so that the nearest is popped next.
+         * Any-hit rays skip the sort and take the children in slot order: any hit ends them, so
+         * the order changes only the work, and most of them (AO, shadow rays) find nothing and
+         * visit every box they cross whatever the order; the network's data-dependent branches
+         * are then pure cost. AO rays of 16,384 points on the 1M-triangle displaced torus, one
+         * worker thread of Intel's CPU runtime, three alternating pairs: 1.78-1.81 M rays per
+         * CPU second unsorted against 1.52-1.76 sorted (load 3.4-3.7). */
         float4 e = select((float4)(INFINITY), enter, hit);
         float e0 = e.x, e1 = e.y, e2 = e.z, e3 = e.w;
         int c0 = children.x, c1 = children.y, c2 = children.z, c3 = children.w;
+        if (!any) {
 #define SORT2(ea, ca, eb, cb) if (eb < ea) { float te = ea; ea = eb; eb = te; int tc = ca; ca = cb; cb = tc; }
-        SORT2(e0, c0, e1, c1) SORT2(e2, c2, e3, c3) SORT2(e0, c0, e2, c2) SORT2(e1, c1, e3, c3)
-        SORT2(e1, c1, e2, c2)
+            SORT2(e0, c0, e1, c1) SORT2(e2, c2, e3, c3) SORT2(e0, c0, e2, c2) SORT2(e1, c1, e3, c3)
+            SORT2(e1, c1, e2, c2)
 #undef SORT2
+        }
         /* at most 3 siblings wait per level: STACK_SIZE suffices */
         if (e3 != INFINITY) { stack_item[sp] = c3; stack_entry[sp] = e3; ++sp; }
         if (e2 != INFINITY) { stack_item[sp] = c2; stack_entry[sp] = e2; ++sp; }
