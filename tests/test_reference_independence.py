@@ -165,6 +165,7 @@ def _run(queue, name):
         integrate,
         mikktspace,
         mips,
+        occlusion,
         raycast,
         render,
         roughness,
@@ -264,6 +265,9 @@ def _run(queue, name):
         return raycast.cast(raycast.build(mesh.positions, mesh.indices, **compute), *_rays(), **compute)
     if name == "occluded":
         return raycast.occluded(raycast.build(mesh.positions, mesh.indices, **compute), *_rays(), **compute)
+    if name in ("ambient_occlusion", "thickness"):
+        bvh = raycast.build(mesh.positions, mesh.indices, **compute)
+        return getattr(occlusion, name)(bvh, *_rays(), rays=8, distance=0.5, **compute)
     if name == "cast_camera":
         camera = raycast.Camera(
             eye=(0.5, 0.5, 2.0), target=(0.5, 0.5, 0.0), up=(0, 1, 0), fov=45.0, width=16, height=12
@@ -381,6 +385,8 @@ CASES = [
     "build_sah",
     "cast",
     "occluded",
+    "ambient_occlusion",
+    "thickness",
     "cast_camera",
     "interpolate_surface",
     "shade",
