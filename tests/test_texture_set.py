@@ -592,3 +592,16 @@ def test_the_gltf_lists_every_map_and_their_metadata_in_its_extras(tmp_path):
     assert box["min"] == pytest.approx([0, 0, 0.05]) and box["max"] == pytest.approx([1, 1, 0.05])
     assert extras["ao"]["rays"] == 2 and extras["ao"]["seed"] == 0 and extras["id_groups"] == ["left", "right"]
     assert "occlusionTexture" in material and "normalTexture" in material
+
+
+def test_height_out_is_the_height_map_written_where_it_says(tmp_path, capsys):
+    from normaltools.cli.main import main
+    from normaltools.io import read_image
+
+    low, high = write_pair(tmp_path)
+    out, height = tmp_path / "n.png", tmp_path / "h.exr"
+    arguments = ["bake", str(low), str(high), str(out), "--size", "8", "--front", "0.1", "--rear", "0.1"]
+    assert main([*arguments, "--maps", "height,id", "--height-out", str(height), "--backend", "numpy"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["h.exr", "high.obj", "low.obj", "n.png", "n_id.png"]
+    np.testing.assert_allclose(read_image(height)[..., 0], 0.05, atol=1e-6)  # HIGH lies 0.05 above LOW
+    assert "  normal: 64 covered" in capsys.readouterr().out  # OUT is always the normal map
