@@ -605,3 +605,67 @@ def test_height_out_is_the_height_map_written_where_it_says(tmp_path, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["h.exr", "high.obj", "low.obj", "n.png", "n_id.png"]
     np.testing.assert_allclose(read_image(height)[..., 0], 0.05, atol=1e-6)  # HIGH lies 0.05 above LOW
     assert "  normal: 64 covered" in capsys.readouterr().out  # OUT is always the normal map
+
+
+def test_gltf_meshes_are_placed_by_their_nodes_and_grouped_by_node(tmp_path):
+    """Two nodes place one triangle mesh: one translated and turned 90° about z, one mirrored
+    (scale −1 in x, which flips the winding back to counter-clockwise); one material, so the
+    groups are the nodes."""
+    import pygltflib as gltf
+
+    from normaltools.io import read_mesh
+
+    positions = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], "<f4")
+    normals = np.array([[0, 0, 1]] * 3, "<f4")
+    indices = np.array([0, 1, 2], "<u4")
+    blob = positions.tobytes() + normals.tobytes() + indices.tobytes()
+    document = gltf.GLTF2(asset=gltf.Asset(version="2.0"))
+    document.bufferViews = [
+        gltf.BufferView(buffer=0, byteOffset=0, byteLength=36),
+        gltf.BufferView(buffer=0, byteOffset=36, byteLength=36),
+        gltf.BufferView(buffer=0, byteOffset=72, byteLength=12),
+    ]
+    document.accessors = [
+        gltf.Accessor(bufferView=0, componentType=5126, count=3, type="VEC3", min=[0, 0, 0], max=[1, 1, 0]),
+        gltf.Accessor(bufferView=1, componentType=5126, count=3, type="VEC3"),
+        gltf.Accessor(bufferView=2, componentType=5125, count=3, type="SCALAR"),
+    ]
+    primitive = gltf.Primitive(attributes=gltf.Attributes(POSITION=0, NORMAL=1), indices=2, material=0)
+    document.meshes = [gltf.Mesh(primitives=[primitive])]
+    document.materials = [gltf.Material(name="one")]
+    turn = [0, 0, np.sin(np.pi / 4), np.cos(np.pi / 4)]
+    document.nodes = [
+        gltf.Node(name="turned", mesh=0, translation=[5, 0, 0], rotation=turn),
+        gltf.Node(name="parent", translation=[0, 0, 2], children=[2]),
+        gltf.Node(name="mirrored", mesh=0, scale=[-1, 1, 1]),
+    ]
+    document.scenes = [gltf.Scene(nodes=[0, 1])]
+    document.scene = 0
+    document.buffers = [gltf.Buffer(byteLength=len(blob))]
+    document.set_binary_blob(blob)
+    path = tmp_path / "nodes.glb"
+    document.save_binary(str(path))
+    mesh = read_mesh(path).mesh
+    assert mesh.group_names == ("turned", "mirrored") and mesh.groups.tolist() == [0, 1]
+    np.testing.assert_allclose(mesh.positions[:3], [[5, 0, 0], [5, 1, 0], [4, 0, 0]], atol=1e-6)
+    np.testing.assert_allclose(mesh.positions[3:], [[0, 0, 2], [-1, 0, 2], [0, 1, 2]], atol=1e-6)
+    np.testing.assert_allclose(mesh.normals, np.tile([0, 0, 1], (6, 1)), atol=1e-6)
+    corners = mesh.positions[mesh.indices].astype(np.float64)
+    faces = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    assert (faces[:, 2] > 0).all()  # both counter-clockwise about their normals
+
+
+@pytest.mark.stability
+def test_a_gltf_node_cycle_is_one_clear_error(tmp_path):
+    import json
+
+    from normaltools.errors import InvalidDataError
+    from normaltools.io import read_mesh, write_mesh
+
+    path = tmp_path / "m.gltf"
+    write_mesh(path, plane())
+    document = json.loads(path.read_text())
+    document["nodes"][0]["children"] = [0]  # the node is its own child
+    path.write_text(json.dumps(document))
+    with pytest.raises(InvalidDataError, match="cycle"):
+        read_mesh(path)

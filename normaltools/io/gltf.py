@@ -374,8 +374,10 @@ _TRIANGLES = 4
 
 
 def read_gltf(path: Path) -> MeshFile:
-    """The triangle primitives of the first mesh of a ``.glb`` or ``.gltf`` file (joined; their
-    materials are the triangles' groups) and the first primitive's normal texture, the
+    """Every triangle primitive of the meshes the default scene places, in world space (each
+    node's transform applied; without a scene, the first mesh as it stands), joined into one mesh
+    whose groups are their materials (or nodes: ``_joined_primitives``), and the first
+    primitive's normal texture, the
     JSON walked with every field checked (pygltflib writes; reading untrusted files needs the
     checks more than an object model, so the JSON is read directly). ``read_mesh`` then checks
     the arrays.
@@ -453,36 +455,57 @@ def read_gltf(path: Path) -> MeshFile:
     meshes = _list(document, "meshes")
     if not meshes:
         raise InvalidDataError("the glTF has no mesh")
-    primitives = _get(_item(meshes, 0, "mesh"), "primitives", list, "mesh 0")
-    _item(primitives, 0, "primitive")
-    parts = []  # (arrays, indices, material) of each triangle primitive
-    for number, primitive in enumerate(primitives):
-        what = f"primitive {number}"
-        primitive = _item(primitives, number, "primitive")
-        if _get(primitive, "mode", int, what, default=_TRIANGLES) != _TRIANGLES:
-            continue  # lines and points have no surface to bake
-        attributes = _get(primitive, "attributes", dict, what)
-        if "POSITION" not in attributes:
-            raise InvalidDataError(f"{what} has no POSITION")
-        arrays = {}
-        for name, kind in _ATTRIBUTE_LAYOUT.items():
-            if name in attributes:
-                arrays[name] = accessor_values(_get(attributes, name, int, "attributes"), name, kind, (_FLOAT,))
-        if "indices" in primitive:
-            indices = accessor_values(
-                _get(primitive, "indices", int, what), "indices", "SCALAR", _INDEX_COMPONENTS
-            ).ravel()
-        else:  # non-indexed triangles: vertices 0, 1, 2, 3, ...
-            indices = np.arange(len(arrays["POSITION"]), dtype=np.int64)
-        if len(indices) % 3:
-            raise InvalidDataError(f"{len(indices)} indices are not whole triangles")
-        if len(indices) and int(indices.max()) >= len(arrays["POSITION"]):
-            raise InvalidDataError(
-                f"index {int(indices.max())} refers to a vertex that does not exist ({len(arrays['POSITION'])} vertices)"
-            )
-        parts.append((arrays, indices, _get(primitive, "material", int, what, default=None)))
+
+    def triangle_primitives(mesh_index):
+        """(arrays, indices, material) of each triangle primitive of a mesh."""
+        primitives = _get(_item(meshes, mesh_index, "mesh"), "primitives", list, f"mesh {mesh_index}")
+        _item(primitives, 0, "primitive")
+        found = []
+        for number in range(len(primitives)):
+            what = f"primitive {number}"
+            primitive = _item(primitives, number, "primitive")
+            if _get(primitive, "mode", int, what, default=_TRIANGLES) != _TRIANGLES:
+                continue  # lines and points have no surface to bake
+            attributes = _get(primitive, "attributes", dict, what)
+            if "POSITION" not in attributes:
+                raise InvalidDataError(f"{what} has no POSITION")
+            arrays = {}
+            for name, kind in _ATTRIBUTE_LAYOUT.items():
+                if name in attributes:
+                    arrays[name] = accessor_values(_get(attributes, name, int, "attributes"), name, kind, (_FLOAT,))
+            if "indices" in primitive:
+                indices = accessor_values(
+                    _get(primitive, "indices", int, what), "indices", "SCALAR", _INDEX_COMPONENTS
+                ).ravel()
+            else:  # non-indexed triangles: vertices 0, 1, 2, 3, ...
+                indices = np.arange(len(arrays["POSITION"]), dtype=np.int64)
+            if len(indices) % 3:
+                raise InvalidDataError(f"{len(indices)} indices are not whole triangles")
+            if len(indices) and int(indices.max()) >= len(arrays["POSITION"]):
+                raise InvalidDataError(
+                    f"index {int(indices.max())} refers to a vertex that does not exist ({len(arrays['POSITION'])} vertices)"
+                )
+            found.append((arrays, indices, _get(primitive, "material", int, what, default=None)))
+        return found
+
+    instances = _mesh_instances(document, len(meshes))
+    first_mesh = instances[0][0]
+    parts = []  # (arrays, indices, material, instance name) of each triangle primitive, placed
+    read = {}
+    for mesh_index, matrix, name in instances:
+        if mesh_index not in read:
+            read[mesh_index] = triangle_primitives(mesh_index)
+        for arrays, indices, material in read[mesh_index]:
+            arrays, indices = _placed(arrays, indices, matrix)
+            parts.append((arrays, indices, material, name))
     if not parts:
         raise InvalidDataError("only triangle primitives (mode 4) are supported")
+    placed_vertices = sum(len(arrays["POSITION"]) for arrays, *_ in parts)
+    if placed_vertices > MAX_PLACED_VERTICES:
+        raise InvalidDataError(
+            f"the scene places {placed_vertices:,} vertices, more than the {MAX_PLACED_VERTICES:,} read"
+        )
+    primitives = _get(_item(meshes, first_mesh, "mesh"), "primitives", list, f"mesh {first_mesh}")
     mesh = _joined_primitives(parts, _list(document, "materials"))
     primitive = _item(primitives, 0, "primitive")
     texture = mime = None
@@ -505,33 +528,142 @@ def read_gltf(path: Path) -> MeshFile:
     return MeshFile(mesh, texture, mime)
 
 
+#: The most node visits a scene walk makes: a node graph that reuses nodes could otherwise ask
+#: for exponentially many mesh instances.
+MAX_NODE_VISITS = 1 << 16
+#: The most vertices the placed meshes may hold together (a small file can place one mesh many
+#: times): 2²⁶, 0.8 GB of float32 positions.
+MAX_PLACED_VERTICES = 1 << 26
+
+
+def _mesh_instances(document: dict, mesh_count: int) -> list:
+    """(mesh index, 4 × 4 float64 world matrix or None for the identity, name) of every mesh the
+    default scene's node tree places (glTF 2.0: a node's matrix, or T · R · S, times its
+    parent's); without scenes or nodes placing a mesh, mesh 0 as it stands."""
+    nodes = _list(document, "nodes")
+    scenes = _list(document, "scenes")
+    instances = []
+    if scenes:
+        scene = _item(scenes, _get(document, "scene", int, "the document", default=0), "scene")
+        visits = 0
+
+        def walk(index, parent, path):
+            nonlocal visits
+            visits += 1
+            if visits > MAX_NODE_VISITS or index in path:
+                raise InvalidDataError("the glTF node tree has a cycle or more than 65,536 node visits")
+            node = _item(nodes, index, "node")
+            world = parent @ _node_matrix(node, index)
+            if "mesh" in node:
+                mesh = _get(node, "mesh", int, f"node {index}")
+                _item(_list(document, "meshes"), mesh, "mesh")
+                name = node.get("name") if isinstance(node.get("name"), str) else None
+                instances.append((mesh, None if np.array_equal(world, np.eye(4)) else world, name or f"node {index}"))
+            for child in _get(node, "children", list, f"node {index}", default=[]):
+                walk(child, world, path | {index})
+
+        for root in _get(scene, "nodes", list, "the scene", default=[]):
+            walk(root, np.eye(4), frozenset())
+    if not instances:
+        if mesh_count == 0:
+            raise InvalidDataError("the glTF has no mesh")
+        instances.append((0, None, "mesh 0"))
+    return instances
+
+
+def _node_matrix(node: dict, index: int) -> np.ndarray:
+    """A node's local transform: its ``matrix`` (column-major) or translation · rotation · scale."""
+    what = f"node {index}"
+
+    def numbers(key, count, default):
+        values = _get(node, key, list, what, default=None)
+        if values is None:
+            return np.array(default, np.float64)
+        if len(values) != count or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+            raise InvalidDataError(f"{what}: {key} must be {count} numbers")
+        values = np.array(values, np.float64)
+        if not np.isfinite(values).all():
+            raise InvalidDataError(f"{what}: {key} is not finite")
+        return values
+
+    if "matrix" in node:
+        return numbers("matrix", 16, np.eye(4).ravel()).reshape(4, 4).T
+    x, y, z, w = numbers("rotation", 4, (0, 0, 0, 1))
+    length = float(np.sqrt(x * x + y * y + z * z + w * w))
+    if not length > 0:
+        raise InvalidDataError(f"{what}: rotation is a zero quaternion")
+    x, y, z, w = x / length, y / length, z / length, w / length
+    rotation = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+    matrix = np.eye(4)
+    matrix[:3, :3] = rotation * numbers("scale", 3, (1, 1, 1))
+    matrix[:3, 3] = numbers("translation", 3, (0, 0, 0))
+    return matrix
+
+
+def _placed(arrays: dict, indices, matrix):
+    """A primitive's arrays in world space: positions by the matrix, normals by its inverse
+    transpose and tangents by it (both renormalized), w and the winding flipped where it mirrors."""
+    if matrix is None:
+        return arrays, indices
+    linear = matrix[:3, :3]
+    determinant = float(np.linalg.det(linear))
+    if not (np.isfinite(determinant) and determinant != 0):
+        raise InvalidDataError("a node's transform is singular: its mesh has no extent")
+    placed = dict(arrays)
+    placed["POSITION"] = arrays["POSITION"].astype(np.float64) @ linear.T + matrix[:3, 3]
+
+    def unit(vectors):
+        length = np.linalg.norm(vectors, axis=1, keepdims=True)
+        return vectors / np.where(length > 0, length, 1.0)
+
+    if "NORMAL" in arrays:
+        placed["NORMAL"] = unit(arrays["NORMAL"].astype(np.float64) @ np.linalg.inv(linear))
+    if "TANGENT" in arrays:
+        tangents = arrays["TANGENT"].astype(np.float64)
+        w = tangents[:, 3:] * (1.0 if determinant > 0 else -1.0)
+        placed["TANGENT"] = np.concatenate([unit(tangents[:, :3] @ linear.T), w], axis=1)
+    if determinant < 0:  # a mirror turns counter-clockwise triangles clockwise: turn them back
+        indices = indices.reshape(-1, 3)[:, ::-1].ravel()
+    return placed, indices
+
+
 def _joined_primitives(parts, materials) -> Mesh:
-    """One mesh of a glTF mesh's triangle primitives, their vertices one after another; the
+    """One mesh of the placed triangle primitives, their vertices one after another; the
     attributes every primitive has (a NORMAL only some have is dropped: the bake computes them
-    all). With more than one primitive, each triangle's group is its primitive's material (the
-    primitives of one material share a group), named by the material's ``name``."""
-    names = [name for name in _ATTRIBUTE_LAYOUT if all(name in arrays for arrays, _, _ in parts)]
-    offsets = np.cumsum([0] + [len(arrays["POSITION"]) for arrays, _, _ in parts])
-    joined = {name: np.concatenate([arrays[name] for arrays, _, _ in parts]) for name in names}
-    indices = np.concatenate([indices.astype(np.int64) + offset for (_, indices, _), offset in zip(parts, offsets)])
+    all). The triangles' groups: their primitive's material where the primitives name more than
+    one (those of one material share a group, named by the material's ``name``), else their
+    node where more than one node places a mesh, else none."""
+    names = [name for name in _ATTRIBUTE_LAYOUT if all(name in arrays for arrays, *_ in parts)]
+    offsets = np.cumsum([0] + [len(arrays["POSITION"]) for arrays, *_ in parts])
+    joined = {name: np.concatenate([arrays[name] for arrays, *_ in parts]) for name in names}
+    indices = np.concatenate([part[1].astype(np.int64) + offset for part, offset in zip(parts, offsets)])
     uv = joined.get("TEXCOORD_0")
     if uv is not None:
         uv = uv.copy()
         uv[:, 1] = 1 - uv[:, 1]
     groups = group_names = None
-    if len(parts) > 1:
+
+    def material_name(material):
+        if material is None:
+            return "default"
+        entry = _item(materials, material, "material")
+        given = entry.get("name") if isinstance(entry, dict) else None
+        return given if isinstance(given, str) and given else f"material {material}"
+
+    by_material = len({part[2] for part in parts}) > 1
+    by_node = not by_material and len({part[3] for part in parts}) > 1
+    if by_material or by_node:
         order = {}
-        per_part = [order.setdefault(material, len(order)) for _, _, material in parts]
-        groups = np.repeat(np.array(per_part, np.int32), [len(indices) // 3 for _, indices, _ in parts])
-
-        def name(material):
-            if material is None:
-                return "default"
-            entry = _item(materials, material, "material")
-            given = entry.get("name") if isinstance(entry, dict) else None
-            return given if isinstance(given, str) and given else f"material {material}"
-
-        group_names = tuple(name(material) for material in order)
+        keys = [part[2] if by_material else part[3] for part in parts]
+        per_part = [order.setdefault(key, len(order)) for key in keys]
+        groups = np.repeat(np.array(per_part, np.int32), [len(part[1]) // 3 for part in parts])
+        group_names = tuple(material_name(key) if by_material else key for key in order)
     return Mesh(
         positions=joined["POSITION"],
         indices=indices.reshape(-1, 3).astype(np.int32),
