@@ -85,8 +85,9 @@ def add_options(parser):
         help="also write the signed hit distance as a float image (.exr or .tif): --maps height, at H",
     )
     maps = parser.add_argument_group(
-        "the texture set (OUT is the normal map; each further map goes to NAME_<map>.EXT beside it, "
-        f"the float maps ({', '.join(FLOAT_MAPS)}) as .exr, the others in OUT's format and --bits)"
+        "the texture set",
+        "OUT is the normal map; each further map goes to NAME_<map>.EXT beside it, "
+        f"the float maps ({', '.join(FLOAT_MAPS)}) as .exr, the others in OUT's format and --bits",
     )
     maps.add_argument(
         "--maps",
