@@ -86,7 +86,7 @@ def add_options(parser):
     )
     maps = parser.add_argument_group(
         "the texture set",
-        "OUT is the normal map; each further map goes to NAME_<map>.EXT beside it, "
+        "OUT is the normal map; each further map goes to NAME_<map>.EXT beside it,\n"
         f"the float maps ({', '.join(FLOAT_MAPS)}) as .exr, the others in OUT's format and --bits",
     )
     maps.add_argument(
