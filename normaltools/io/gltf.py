@@ -46,6 +46,8 @@ __all__ = [
     "BAKED_TEXTURES",
     "read_gltf",
     "gltf_json",
+    "MAX_NODE_VISITS",
+    "MAX_PLACED_VERTICES",
 ]
 
 #: What a normal texture file may be in glTF.
