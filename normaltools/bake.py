@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import logging
 import math
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -35,6 +35,10 @@ from .frames import Mesh, smooth_normals
 from .reference import bake as reference
 from .vectors import LENGTH_FLOOR, LENGTH_FLOOR_FLOAT64, normal_field, unit_or
 
+if TYPE_CHECKING:
+    from .raycast import BVH
+    from .shading import Surface
+
 log = logging.getLogger("normaltools")
 
 __all__ = [
@@ -45,6 +49,7 @@ __all__ = [
     "bake_normals",
     "mesh_with_tangents",
     "rasterize_uv",
+    "uv_overlaps",
     "object_to_tangent_map",
     "tangent_to_object_map",
     "DEFAULT_DISTANCE",
@@ -54,6 +59,13 @@ __all__ = [
     "MAX_COORDINATE",
     "MIN_EXTENT",
     "check_bake_mesh",
+    "check_bake_options",
+    "BakeRays",
+    "bake_rays",
+    "cast_bake_rays",
+    "normals_at_hits",
+    "reduce_samples",
+    "convert_frame",
 ]
 
 #: Default front and rear distances, as a fraction of the low mesh's bounding-box diagonal.
@@ -192,6 +204,76 @@ def rasterize_uv(uv, indices, width, height, *, backend=None, queue=None):
     return runtime.dispatch(
         backend, queue, opencl=opencl, numpy=lambda: reference.rasterize_uv(uv, indices, width, height)
     )
+
+
+def uv_overlaps(uv, indices, size, *, chunk=1 << 22) -> int:
+    """How many texels of a ``size × size`` map lie in two or more triangles of the uv layout.
+
+    A texel counts when its centre is inside two or more triangles with area in uv, by a
+    top-left fill rule: a centre on an edge two triangles share belongs to one of them only,
+    so a layout without overlaps counts 0 however its edges run through texel centres. Such a
+    texel samples one triangle in a bake (``rasterize_uv``: the lowest index holding the centre)
+    and the others' surface is lost there — mirrored halves that share the map on purpose
+    overlap wholly. Host NumPy, in blocks of ``chunk`` candidate texels.
+
+    Parameters
+    ----------
+    uv : (V, 2) array_like
+        v up (texel (row, col) has its centre at u = (col + ½)/size, v = 1 − (row + ½)/size).
+    indices : (F, 3) array_like of int
+    size : int
+
+    Returns
+    -------
+    int
+    """
+    uv = np.asarray(uv, np.float64)
+    indices = np.asarray(indices, np.int64).reshape(-1, 3)
+    if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1:
+        raise UsageError(f"size must be a whole number of texels >= 1, not {size!r}")
+    if indices.size and (indices.min() < 0 or indices.max() >= len(uv)):
+        raise InvalidDataError("indices refer to vertices that do not exist")
+    pixel = np.stack([uv[:, 0] * size, (1.0 - uv[:, 1]) * size], axis=-1)[indices]  # (F, 3, 2)
+    a, b, c = pixel[:, 0], pixel[:, 1], pixel[:, 2]
+    area = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+    keep = np.isfinite(area) & (area != 0)
+    pixel, area = pixel[keep], area[keep]
+    low = np.clip(np.ceil(pixel.min(axis=1) - 0.5), 0, size).astype(np.int64)  # first centre ≥ min
+    high = np.clip(np.floor(pixel.max(axis=1) - 0.5), -1, size - 1).astype(np.int64)
+    columns = np.maximum(high[:, 0] - low[:, 0] + 1, 0)
+    rows = np.maximum(high[:, 1] - low[:, 1] + 1, 0)
+    counts = columns * rows
+    hits = np.zeros(size * size, np.int64)
+    ends = np.cumsum(counts)
+    begin = 0
+    while begin < len(counts):
+        stop = int(np.searchsorted(ends, (ends[begin - 1] if begin else 0) + chunk, side="right"))
+        stop = max(stop, begin + 1)
+        part = slice(begin, stop)
+        triangle = np.repeat(np.arange(begin, stop), counts[part])
+        offset = np.arange(len(triangle)) - np.repeat(np.cumsum(counts[part]) - counts[part], counts[part])
+        row = low[triangle, 1] + offset // np.maximum(columns[triangle], 1)
+        col = low[triangle, 0] + offset % np.maximum(columns[triangle], 1)
+        point = np.stack([col + 0.5, row + 0.5], axis=-1)
+        inside = np.ones(len(triangle), bool)
+        orientation = np.sign(area[triangle])
+        for k in range(3):
+            start, end = pixel[triangle, k], pixel[triangle, (k + 1) % 3]
+            # The edge function from the endpoints in a fixed order, so that the two triangles
+            # that share an edge get exactly opposite values (no centre in both, none in neither).
+            swap = (start[:, 0] > end[:, 0]) | ((start[:, 0] == end[:, 0]) & (start[:, 1] > end[:, 1]))
+            first = np.where(swap[:, None], end, start)
+            second = np.where(swap[:, None], start, end)
+            d = second - first
+            value = d[:, 0] * (point[:, 1] - first[:, 1]) - d[:, 1] * (point[:, 0] - first[:, 0])
+            value = np.where(swap, -value, value) * orientation
+            direction = np.where(swap[:, None], -d, d) * orientation[:, None]
+            # Top-left rule: a centre on the edge belongs to the side the edge's direction picks.
+            owned = (direction[:, 1] > 0) | ((direction[:, 1] == 0) & (direction[:, 0] < 0))
+            inside &= (value > 0) | ((value == 0) & owned)
+        hits += np.bincount((row * size + col)[inside], minlength=size * size)
+        begin = stop
+    return int(np.count_nonzero(hits > 1))
 
 
 def _rasterize_opencl(queue, uv, indices, width, height):
@@ -347,6 +429,59 @@ def bake_normals(
     -------
     BakeResult
     """
+    front, rear = check_bake_options(
+        low, high, size, front=front, rear=rear, cage=cage, space=space, supersample=supersample, padding=padding
+    )
+
+    def bake(kind, queue):
+        rays = bake_rays(
+            low,
+            high,
+            size,
+            tangents=tangents,
+            front=front,
+            rear=rear,
+            cage=cage,
+            supersample=supersample,
+            backend=kind,
+            queue=queue,
+        )
+        count = len(rays.selected)
+        values = np.zeros((count, 3), np.float32)
+        flags = np.zeros(count, np.uint8)
+        distance = np.zeros(count, np.float32)
+        for part, hits in cast_bake_rays(rays, backend=kind, queue=queue):
+            values[part], flags[part] = normals_at_hits(rays, part, hits, space == "object", kind, queue)
+            distance[part] = np.where(hits.triangle >= 0, rays.start[part] - hits.t, 0)
+            if progress is not None:
+                progress(part.stop, count)
+        fine = size * supersample
+        fine_normals = np.zeros((fine * fine, 3), np.float32)
+        fine_normals[rays.selected] = values
+        fine_missed = np.zeros(fine * fine, bool)
+        fine_missed[rays.selected] = (flags & 1) != 0
+        fine_height = np.zeros(fine * fine, np.float32)
+        fine_height[rays.selected] = distance
+        fine_covered = (rays.triangle >= 0).reshape(-1)
+        covered, normals, missed, height = reduce_samples(
+            fine_covered, fine_normals, fine_missed, fine_height, size, supersample
+        )
+        flat = np.array([0, 0, 1], np.float32)
+        normals, _ = dilate(normals, covered, padding, flat)
+        height, _ = dilate(height, covered, padding, np.float32(0))
+        return BakeResult(normals.astype(np.float32), covered, missed, height.astype(np.float32))
+
+    result = runtime.dispatch(
+        backend, queue, opencl=lambda queue: bake("opencl", queue), numpy=lambda: bake("numpy", None)
+    )
+    if result.missed_count:
+        log.warning("%s", miss_hint(result, front=None if cage is not None else front, rear=rear))
+    return result
+
+
+def check_bake_options(low, high, size, *, front, rear, cage, space, supersample, padding) -> tuple[float, float]:
+    """Every check of a bake's meshes and options (``bake_normals``, ``bake_maps``), before any
+    work; returns ``(front, rear)`` with their defaults (``DEFAULT_DISTANCE``) filled in."""
     _check_mesh("low", low, need_uv=True)
     _check_mesh("high", high, need_uv=False)
     if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or not 1 <= size <= 16384:
@@ -375,95 +510,111 @@ def bake_normals(
             raise UsageError(f"{name} must be a finite distance >= 0, not {value!r}")
     if front + rear <= 0:
         raise UsageError("front + rear must be positive: the rays would have no length")
+    return front, rear
 
-    def bake(kind, queue):
-        from .raycast import build, cast
-        from .shading import interpolate_surface
 
-        compute = {"backend": kind, "queue": queue}
-        detailed = high
-        low_frames, new_to_old = mesh_with_tangents(low, tangents, **compute)
-        if detailed.normals is None:
-            detailed = detailed.replace(normals=smooth_normals(detailed.positions, detailed.indices, **compute))
-        detailed = detailed.replace(
-            normals=np.asarray(detailed.normals, np.float32), indices=np.asarray(detailed.indices, np.int32)
-        )
-        triangle, _, samples = _samples(low_frames, size, supersample, kind, queue)
-        selected = np.flatnonzero(samples.triangle >= 0)
-        surface = interpolate_surface(
-            low_frames,
-            samples._replace(
-                t=samples.t[selected], triangle=samples.triangle[selected], barycentric=samples.barycentric[selected]
-            ),
-            **compute,
-        )
-        normal = np.asarray(surface.normal, np.float32)
-        unit = unit_or(normal, floor=LENGTH_FLOOR)
-        point = np.asarray(surface.position, np.float32)
-        if cage is None:
-            origins = point + np.float32(front) * unit
-            directions = -unit
-            start = np.full(len(point), front, np.float32)
-        else:
-            cage_mesh = low_frames.replace(positions=np.asarray(cage.positions, np.float32)[new_to_old])
-            cage_point = np.asarray(
-                interpolate_surface(
-                    cage_mesh.replace(normals=low_frames.normals),
-                    samples._replace(
-                        triangle=samples.triangle[selected],
-                        barycentric=samples.barycentric[selected],
-                        t=samples.t[selected],
-                    ),
-                    **compute,
-                ).position,
-                np.float32,
-            )
-            inward = point - cage_point
-            start = np.linalg.norm(inward, axis=1).astype(np.float32)
-            directions = unit_or(inward, -unit, min_length=0.0, floor=LENGTH_FLOOR)
-            origins = cage_point
-        tmax = start + np.float32(rear)
-        bvh = build(detailed.positions, detailed.indices, **compute)
-        count = len(selected)
-        values = np.zeros((count, 3), np.float32)
-        flags = np.zeros(count, np.uint8)
-        distance = np.zeros(count, np.float32)
-        for begin in range(0, max(count, 1), BATCH):
-            part = slice(begin, min(count, begin + BATCH))
-            hits = cast(bvh, origins[part], directions[part], tmax=tmax[part], **compute)
-            if kind == "numpy":
-                values[part], flags[part] = _per_texel_reference(
-                    surface.normal[part], surface.tangent[part], hits, detailed, space == "object"
-                )
-            else:
-                values[part], flags[part] = _per_texel(
-                    queue, surface.normal[part], surface.tangent[part], hits, detailed, space == "object"
-                )
-            distance[part] = np.where(hits.triangle >= 0, start[part] - hits.t, 0)
-            if progress is not None:
-                progress(part.stop, count)
-        fine = size * supersample
-        fine_normals = np.zeros((fine * fine, 3), np.float32)
-        fine_normals[selected] = values
-        fine_missed = np.zeros(fine * fine, bool)
-        fine_missed[selected] = (flags & 1) != 0
-        fine_height = np.zeros(fine * fine, np.float32)
-        fine_height[selected] = distance
-        fine_covered = (triangle >= 0).reshape(-1)
-        covered, normals, missed, height = _reduce(
-            fine_covered, fine_normals, fine_missed, fine_height, size, supersample
-        )
-        flat = np.array([0, 0, 1], np.float32)
-        normals, _ = dilate(normals, covered, padding, flat)
-        height, _ = dilate(height, covered, padding, np.float32(0))
-        return BakeResult(normals.astype(np.float32), covered, missed, height.astype(np.float32))
+class BakeRays(NamedTuple):
+    """What every map of one bake shares: the low mesh in its frames, the raster, the low surface
+    at each covered sample and the bake ray from it (``bake_rays``; cast by ``cast_bake_rays``)."""
 
-    result = runtime.dispatch(
-        backend, queue, opencl=lambda queue: bake("opencl", queue), numpy=lambda: bake("numpy", None)
+    #: The low mesh with the tangents the maps are in (MikkTSpace-split) and its normals.
+    low: Mesh
+    #: The high mesh with float32 normals (computed when missing) and int32 indices.
+    high: Mesh
+    #: ``low``'s vertex → the input low mesh's vertex.
+    new_to_old: np.ndarray
+    #: (fine, fine) int32: the low triangle each sample lies in, −1 uncovered (fine = size · supersample).
+    triangle: np.ndarray
+    #: (R,) indices into the flattened raster of the covered samples, the rays' order.
+    selected: np.ndarray
+    #: The low surface (``shading.Surface``: position, normal, tangent) at each covered sample.
+    surface: Surface
+    #: (R, 3) float32 ray origins and unit directions; (R,) float32 start (the distance from the
+    #: origin to the low surface) and tmax.
+    origins: np.ndarray
+    directions: np.ndarray
+    start: np.ndarray
+    tmax: np.ndarray
+    #: The high mesh's BVH (``raycast.build``).
+    bvh: BVH
+
+
+def bake_rays(low, high, size, *, tangents, front, rear, cage, supersample, backend, queue) -> BakeRays:
+    """Steps 1–3 of the bake, up to the rays (not cast): checked options in, ``BakeRays`` out.
+    ``backend`` is "opencl" or "numpy" (``runtime.dispatch`` chose it)."""
+    from .raycast import build
+    from .shading import interpolate_surface
+
+    compute = {"backend": backend, "queue": queue}
+    detailed = high
+    low_frames, new_to_old = mesh_with_tangents(low, tangents, **compute)
+    if detailed.normals is None:
+        detailed = detailed.replace(normals=smooth_normals(detailed.positions, detailed.indices, **compute))
+    detailed = detailed.replace(
+        normals=np.asarray(detailed.normals, np.float32), indices=np.asarray(detailed.indices, np.int32)
     )
-    if result.missed_count:
-        log.warning("%s", miss_hint(result, front=None if cage is not None else front, rear=rear))
-    return result
+    triangle, _, samples = _samples(low_frames, size, supersample, backend, queue)
+    selected = np.flatnonzero(samples.triangle >= 0)
+    surface = interpolate_surface(
+        low_frames,
+        samples._replace(
+            t=samples.t[selected], triangle=samples.triangle[selected], barycentric=samples.barycentric[selected]
+        ),
+        **compute,
+    )
+    normal = np.asarray(surface.normal, np.float32)
+    unit = unit_or(normal, floor=LENGTH_FLOOR)
+    point = np.asarray(surface.position, np.float32)
+    if cage is None:
+        origins = point + np.float32(front) * unit
+        directions = -unit
+        start = np.full(len(point), front, np.float32)
+    else:
+        cage_mesh = low_frames.replace(positions=np.asarray(cage.positions, np.float32)[new_to_old])
+        cage_point = np.asarray(
+            interpolate_surface(
+                cage_mesh.replace(normals=low_frames.normals),
+                samples._replace(
+                    triangle=samples.triangle[selected],
+                    barycentric=samples.barycentric[selected],
+                    t=samples.t[selected],
+                ),
+                **compute,
+            ).position,
+            np.float32,
+        )
+        inward = point - cage_point
+        start = np.linalg.norm(inward, axis=1).astype(np.float32)
+        directions = unit_or(inward, -unit, min_length=0.0, floor=LENGTH_FLOOR)
+        origins = cage_point
+    tmax = start + np.float32(rear)
+    bvh = build(detailed.positions, detailed.indices, **compute)
+    return BakeRays(
+        low_frames, detailed, new_to_old, triangle, selected, surface, origins, directions, start, tmax, bvh
+    )
+
+
+def cast_bake_rays(rays: BakeRays, *, backend, queue):
+    """The nearest hits of the bake rays, ``BATCH`` at a time: yields ``(part, Hits)``, ``part``
+    a slice of the covered samples (one batch when there are none)."""
+    from .raycast import cast
+
+    count = len(rays.selected)
+    for begin in range(0, max(count, 1), BATCH):
+        part = slice(begin, min(count, begin + BATCH))
+        hits = cast(
+            rays.bvh, rays.origins[part], rays.directions[part], tmax=rays.tmax[part], backend=backend, queue=queue
+        )
+        yield part, hits
+
+
+def normals_at_hits(rays: BakeRays, part, hits, object_space, backend, queue):
+    """Step 4 for a batch: (R, 3) float32 normals (the low frame's, or object space) and (R,)
+    uint8 flags (1 missed, 2 singular), ``kernels/bake.cl`` or the NumPy reference."""
+    surface = rays.surface
+    if backend == "numpy":
+        return _per_texel_reference(surface.normal[part], surface.tangent[part], hits, rays.high, object_space)
+    return _per_texel(queue, surface.normal[part], surface.tangent[part], hits, rays.high, object_space)
 
 
 def miss_hint(result: BakeResult, *, front, rear) -> str:
@@ -495,7 +646,7 @@ def miss_hint(result: BakeResult, *, front, rear) -> str:
     return f"{line}, well inside both distances: the misses look like holes in the high mesh"
 
 
-def _reduce(covered, normals, missed, height, size, s):
+def reduce_samples(covered, normals, missed, height, size, s):
     """Average ``s × s`` blocks: covered where any sample is; normals renormalized."""
     shape = (size, s, size, s)
     c = covered.reshape(shape)
@@ -543,9 +694,19 @@ def _changed_frame(normal_map, mesh, tangents, to_object, kind, queue):
     surface = interpolate_surface(framed, hits, backend=kind, queue=queue)
     covered = triangle >= 0
     values = normal_map.reshape(-1, 3)[selected]
+    converted = convert_frame(values, surface.normal, surface.tangent, to_object, kind, queue)
+    result = normal_map.copy().reshape(-1, 3)
+    result[selected] = converted
+    return result.reshape(normal_map.shape), covered
+
+
+def convert_frame(values, normal, tangent, to_object, kind, queue) -> np.ndarray:
+    """(R, 3) vectors between object space and the low frame given by the interpolated ``normal``
+    (R, 3) and ``tangent`` (R, 4): ``kernels/bake.cl`` ``change_frame`` (the same ``to_tangent``
+    as the bake's own kernel) or the NumPy reference. Returns (R, 3) float32."""
     if kind == "numpy":
         convert = reference.tangent_to_object if to_object else reference.object_to_tangent
-        converted, _ = convert(values, surface.normal, surface.tangent[:, :3], surface.tangent[:, 3])
+        converted, _ = convert(values, normal, tangent[:, :3], tangent[:, 3])
     else:
         import pyopencl.array as cl_array
 
@@ -560,16 +721,14 @@ def _changed_frame(normal_map, mesh, tangents, to_object, kind, queue):
                 (count,),
                 None,
                 put(values).data,
-                put(surface.normal).data,
-                put(surface.tangent).data,
+                put(normal).data,
+                put(tangent).data,
                 np.uint32(count),
                 out.data,
                 flags.data,
             )
         converted = out.get()[: 3 * count].reshape(-1, 3)
-    result = normal_map.copy().reshape(-1, 3)
-    result[selected] = converted
-    return result.reshape(normal_map.shape), covered
+    return np.asarray(converted, np.float32)
 
 
 def change_frame_options(to_object: bool) -> tuple[str, ...]:
