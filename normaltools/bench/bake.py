@@ -38,7 +38,17 @@ As ``benchmarks/bench_bake.py`` measured it:
   Embree's scene build (scene, mesh and the commit the first query makes). Ratios: our rays per
   second over Embree's, our build time over Embree's; the AO difference from Embree's rays.
 
-Settings: ``parts`` (``mikktspace,bake,ao``, the default, or any of them), ``size`` (the bake),
+- the whole normal + AO bake (``bake_maps(maps=("normal", "ao"))``, OpenCL; part ``bake_ao``): a
+  ``size``² map (2048²; 256² quick) of the 64 × 40 torus from the same 1M-triangle high mesh,
+  ``rays`` AO rays per hit texel (64; 16 quick), against Embree's ray time plus our non-ray time,
+  all in one run: the bake's own rays (``bake.bake_rays``) and the AO rays of its hit points cast by
+  ours (``raycast.cast``, ``occlusion.ambient_occlusion``) and by Embree (``intersect``, then
+  ``occluded`` with the reference generator's directions, made a chunk of points at a time,
+  untimed), interleaved. Our non-ray time is the whole bake's median less our two ray times'
+  medians; the ratio is the whole bake over (that + Embree's two ray times). Embree's AO answer
+  is compared with ours texel by texel.
+
+Settings: ``parts`` (``mikktspace,bake,ao``, the default, or any of them with ``bake_ao``), ``size`` (the bake),
 ``segments`` (n_s of the large MikkTSpace meshes and of the high mesh; n_t = n_s / 2),
 ``repeats`` (MikkTSpace rounds: 3 quick, 5 full), ``original_c`` (0: without the C), ``points``
 and ``rays`` (the AO part).
@@ -352,6 +362,141 @@ def _ambient_occlusion(session, result):
         )
 
 
+def _bake_with_ao(session, result):
+    """The whole normal + AO bake against Embree's ray time plus our non-ray time (module docstring)."""
+    import time
+
+    import normaltools as nt
+    from normaltools import occlusion
+    from normaltools.bake import bake_rays, cast_bake_rays, normals_at_hits
+    from normaltools.raycast import cast
+    from normaltools.reference.occlusion import directions
+    from normaltools.texture_set import _interpolate, bake_maps
+
+    queue = session.queue
+    size = int(session.options.get("size", session.pick(256, 2048)))
+    rays_per_point = int(session.options.get("rays", session.pick(16, occlusion.DEFAULT_RAYS)))
+    high = _displaced_torus(int(session.options.get("segments", session.pick(200, 1000))))
+    low = nt.tessellate_torus(1.0, 0.25, segments=(64, 40))
+    distances = {"front": 0.03, "rear": 0.01}
+    try:
+        from embreex import rtcore_scene
+        from embreex.mesh_construction import TriangleMesh
+    except ImportError:
+        result.skipped["bake_ao"] = "embreex is not installed (pip install embreex): nothing to compare with"
+        return
+
+    def whole():
+        return bake_maps(low, high, size, maps=("normal", "ao"), ao_rays=rays_per_point, queue=queue, **distances)
+
+    baked = whole()
+    shared = bake_rays(
+        low, high, size, tangents="mikktspace", cage=None, supersample=1, backend="opencl", queue=queue, **distances
+    )
+    detailed = shared.high
+    points, normals = [], []
+    for part, hits in cast_bake_rays(shared, backend="opencl", queue=queue):
+        hit = hits.triangle >= 0
+        points.append(_interpolate(detailed.positions, detailed.indices, hits.triangle, hits.barycentric)[hit])
+        world, _ = normals_at_hits(shared, part, hits, True, "opencl", queue)
+        normals.append(world[hit])
+    points = np.concatenate(points).astype(np.float32)
+    normals = np.concatenate(normals).astype(np.float32)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    distance = float(baked.ao_distance)
+    offset = occlusion.default_offset(shared.bvh)
+    corners = np.ascontiguousarray(np.asarray(high.positions, np.float32)[high.indices])
+    scene = rtcore_scene.EmbreeScene()  # pyright: ignore[reportAttributeAccessIssue] (compiled, no stubs)
+    TriangleMesh(scene, corners)
+    chunk = max(1, (1 << 22) // rays_per_point)  # points per Embree call: 4M rays of directions at a time
+    embree_ao = np.empty(len(points), np.float32)
+    ours_ao = [np.empty(0, np.float32)]  # the last AO of ours, to compare with Embree's
+
+    def embree_ao_rays():
+        seconds = 0.0
+        for begin in range(0, len(points), chunk):
+            end = min(len(points), begin + chunk)
+            up = directions(normals[begin:end], rays_per_point, 0, first=begin).astype(np.float32).reshape(-1, 3)
+            origin = np.repeat(points[begin:end] + np.float32(offset) * normals[begin:end], rays_per_point, axis=0)
+            reach = np.full(len(up), distance, np.float32)
+            start = time.perf_counter()
+            blocked = scene.run(origin, up, dists=reach, query="OCCLUDED")
+            seconds += time.perf_counter() - start
+            embree_ao[begin:end] = (blocked < 0).reshape(-1, rays_per_point).mean(axis=1)
+        return seconds
+
+    def timed(call):
+        start = time.perf_counter()
+        call()
+        return time.perf_counter() - start
+
+    contenders = {
+        "normal+AO bake ours": lambda: timed(whole),
+        "bake rays ours": lambda: timed(
+            lambda: cast(shared.bvh, shared.origins, shared.directions, tmax=shared.tmax, queue=queue)
+        ),
+        "AO rays ours": lambda: timed(
+            lambda: ours_ao.__setitem__(
+                0,
+                occlusion.ambient_occlusion(
+                    shared.bvh, points, normals, rays=rays_per_point, distance=distance, queue=queue
+                ).ao,
+            )
+        ),
+        "bake rays Embree (peer)": lambda: timed(
+            lambda: scene.run(shared.origins, shared.directions, dists=shared.tmax, output=1)
+        ),
+        "AO rays Embree (peer)": embree_ao_rays,
+    }
+    repeats = session.pick(2, 2)
+    seconds = {name: [] for name in contenders}
+    contenders["bake rays Embree (peer)"]()  # Embree's commit (our kernels were built by the first bake)
+    session.tick()
+    for _ in range(repeats):
+        for name, call in contenders.items():
+            seconds[name].append(call())  # each returns its own (ray) time: Embree's excludes the directions
+            session.tick()
+    ao_rays = len(points) * rays_per_point
+    result.add_timings(
+        {name: seconds[name] for name in ("normal+AO bake ours",)}, work=size * size / 1e6, unit="M texels"
+    )
+    result.add_timings(
+        {name: seconds[name] for name in ("bake rays ours", "bake rays Embree (peer)")},
+        work=len(shared.origins) / 1e6,
+        unit="M rays",
+    )
+    result.add_timings(
+        {name: seconds[name] for name in ("AO rays ours", "AO rays Embree (peer)")}, work=ao_rays / 1e6, unit="M rays"
+    )
+    median = {name: float(np.median(values)) for name, values in seconds.items()}
+    ours_rays = median["bake rays ours"] + median["AO rays ours"]
+    non_ray = median["normal+AO bake ours"] - ours_rays
+    embree_rays = median["bake rays Embree (peer)"] + median["AO rays Embree (peer)"]
+    ours = occlusion.ambient_occlusion(
+        shared.bvh, points, normals, rays=rays_per_point, distance=distance, queue=queue
+    ).ao
+    result.figures["bake_ao"] = {
+        "size": size,
+        "high_triangles": high.triangle_count,
+        "ao_rays_per_texel": rays_per_point,
+        "hit_texels": len(points),
+        "ao_rays": ao_rays,
+        "ao_distance": distance,
+        "seconds_median": median,
+        "non_ray_seconds": non_ray,
+        "bake_phases_seconds": dict(baked.seconds),
+        "ao_mean_abs_difference_from_embree": float(np.abs(ours - embree_ao).mean()),
+        "ao_points_differing_from_embree": int(np.count_nonzero(np.abs(ours - embree_ao) > 1e-6)),
+    }
+    result.headline_ratio(
+        f"normal+AO bake {size}², {rays_per_point} AO rays: ours / (Embree's rays + our non-ray time)",
+        median["normal+AO bake ours"] / (non_ray + embree_rays),
+    )
+    result.headline_ratio(
+        "AO rays in the bake: ours / Embree rate", median["AO rays Embree (peer)"] / median["AO rays ours"]
+    )
+
+
 def run(session) -> harness.Result:
     import normaltools as nt
     from normaltools.bake import bake_normals, mesh_with_tangents, rasterize_uv
@@ -372,6 +517,13 @@ def run(session) -> harness.Result:
         result.skipped["ao"] = "no OpenCL device: the occlusion kernels are what is measured"
     else:
         _ambient_occlusion(session, result)
+
+    if "bake_ao" not in parts:
+        result.skipped["bake_ao"] = "not asked for (parts)"
+    elif queue is None:
+        result.skipped["bake_ao"] = "no OpenCL device: the bake's kernels are what is measured"
+    else:
+        _bake_with_ao(session, result)
 
     # --- the bake ----------------------------------------------------------------------------
     if "bake" not in parts:
