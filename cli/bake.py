@@ -334,7 +334,9 @@ def write_texture_set(args, low, result, *, transaction, inputs, written, files=
 
     if getattr(args, "gltf", None) is None:  # bake-torus shares bake_and_write and has no --gltf
         return
-    framed, _ = mesh_with_tangents(low, args.tangents, backend=args.backend)
+    framed = getattr(result, "mesh", None)  # bake_maps' BakedMaps keeps the mesh its maps are in
+    if framed is None:
+        framed, _ = mesh_with_tangents(low, args.tangents, backend=args.backend)
     bits = 16 if args.bits in ("16", "half", "float") else 8  # PNG in the glTF: 8 or 16 bits
     normals = getattr(result, "normal", None)
     normals = result.normals if normals is None else normals

@@ -347,13 +347,16 @@ def collapse_tree(lower, upper, left, right, first, count):
     children become the next level's wide nodes in slot order, so wide nodes are numbered in
     breadth-first order.
     """
-    area = _surface_area(lower.astype(np.float64), upper.astype(np.float64))
     if first.max(initial=0) >= 2**26 or count.max(initial=0) >= 32:
         raise InvalidDataError("too many triangles for the four-wide node encoding")
     left = np.asarray(left, np.int64)
     right = np.asarray(right, np.int64)
     count = np.asarray(count)
     first = np.asarray(first)
+    # only inner nodes' areas are ever compared (leaves are never expanded): the rest stay 0
+    area = np.zeros(len(count), np.float64)
+    expandable = np.flatnonzero(count == 0)
+    area[expandable] = _surface_area(lower[expandable].astype(np.float64), upper[expandable].astype(np.float64))
     records = []
     level_nodes = np.zeros(1, np.int64)  # binary nodes that become this level's wide nodes
     next_index = 1  # wide index of the next level's first node
@@ -424,34 +427,49 @@ def morton_keys(centroids, lower, upper):
     return (code << np.uint64(32)) | np.arange(len(centroids), dtype=np.uint64)
 
 
-def _range_tables(values, reduce):
-    """Sparse table for range minimum/maximum queries over rows of ``values``."""
-    tables = [values]
-    width = 1
-    while 2 * width <= len(values):
-        previous = tables[-1]
-        tables.append(reduce(previous[:-width], previous[width:]))
-        width *= 2
-    return tables
+def _refit_boxes(leaf_lower, leaf_upper, child_left, child_right, node_first, node_size, leaf_size):
+    """The boxes of the nodes of a binary tree over sorted leaves that a collapse can reach.
 
-
-def _range_query(tables, reduce, first, last):
-    """reduce(values[first .. last]) per row pair (inclusive), by two overlapping power-of-two windows."""
-    length = last - first + 1
-    level = np.floor(np.log2(length)).astype(np.int64)
-    result = np.empty((len(first), tables[0].shape[1]), tables[0].dtype)
-    for k in np.unique(level):
-        pick = level == k
-        table = tables[k]
-        result[pick] = reduce(table[first[pick]], table[last[pick] - (1 << int(k)) + 1])
-    return result
+    Generic nodes are the ``len(child_left)`` inner nodes (root 0; children index this same
+    numbering) then one leaf per row of ``leaf_lower``; node k covers leaves ``node_first[k] ..
+    + node_size[k] − 1``. A node of at most ``leaf_size`` leaves takes the min/max of its leaves
+    directly (it becomes a leaf of the wide tree, and the nodes below it are never read: their
+    rows are left unset); every larger node is its two children's union, one tree level at a time
+    (vectorized), deepest first. Min and max are exact, so each box is its leaves' min/max whatever
+    the order. Returns ``(lower, upper)``, one row per node."""
+    inner = len(child_left)
+    lower = np.empty((inner + len(leaf_lower), 3), leaf_lower.dtype)
+    upper = np.empty_like(lower)
+    levels = []
+    small = []
+    level = np.zeros(1, np.int64)
+    while len(level):
+        large = node_size[level] > leaf_size
+        small.append(level[~large])
+        level = level[large]
+        if len(level):
+            levels.append(level)
+            level = np.concatenate([child_left[level], child_right[level]])
+    direct = np.concatenate(small)
+    start, count = node_first[direct], node_size[direct]
+    lower[direct], upper[direct] = leaf_lower[start], leaf_upper[start]
+    for offset in range(1, leaf_size):
+        more = np.flatnonzero(count > offset)
+        rows, leaves = direct[more], start[more] + offset
+        lower[rows] = np.minimum(lower[rows], leaf_lower[leaves])
+        upper[rows] = np.maximum(upper[rows], leaf_upper[leaves])
+    for level in reversed(levels):
+        left, right = child_left[level], child_right[level]
+        lower[level] = np.minimum(lower[left], lower[right])
+        upper[level] = np.maximum(upper[left], upper[right])
+    return lower, upper
 
 
 def build_lbvh(positions, indices, *, backend=None, queue=None) -> BVH:
     """A linear BVH (Karras 2012): triangles sorted by the Morton code of their centroid, the
     hierarchy from the sorted codes (``kernels/raycast.cl`` ``lbvh_hierarchy`` on OpenCL, the same
-    search in NumPy otherwise), subtrees of at most ``LEAF_SIZE`` triangles made leaves, boxes by
-    range-minimum tables over the sorted triangles, then collapsed four-wide like the SAH tree.
+    search in NumPy otherwise), subtrees of at most ``LEAF_SIZE`` triangles made leaves, boxes refitted bottom
+    up (``_refit_boxes``), then collapsed four-wide like the SAH tree.
     """
     from .. import runtime
 
@@ -462,8 +480,9 @@ def build_lbvh(positions, indices, *, backend=None, queue=None) -> BVH:
 
     positions, indices = check_mesh_arrays(positions, indices)
     corners = positions[indices]
-    tri_lower = corners.min(axis=1)
-    tri_upper = corners.max(axis=1)
+    # the corners' min and max pairwise (the same values as min(axis=1), without a strided reduce)
+    tri_lower = np.minimum(np.minimum(corners[:, 0], corners[:, 1]), corners[:, 2])
+    tri_upper = np.maximum(np.maximum(corners[:, 0], corners[:, 1]), corners[:, 2])
     centroids = (tri_lower.astype(np.float64) + tri_upper) * 0.5
     keys = morton_keys(centroids, centroids.min(axis=0), centroids.max(axis=0))
     order = np.argsort(keys)
@@ -486,11 +505,7 @@ def build_lbvh(positions, indices, *, backend=None, queue=None) -> BVH:
     node_first = np.concatenate([first, np.arange(count_all)])
     size = np.concatenate([last - first + 1, np.ones(count_all, np.int64)])
     node_count = np.where(size <= LEAF_SIZE, size, 0)
-    low_tables = _range_tables(sorted_lower, np.minimum)
-    high_tables = _range_tables(sorted_upper, np.maximum)
-    node_last = node_first + size - 1
-    lower = _range_query(low_tables, np.minimum, node_first, node_last)
-    upper = _range_query(high_tables, np.maximum, node_first, node_last)
+    lower, upper = _refit_boxes(sorted_lower, sorted_upper, child_left, child_right, node_first, size, LEAF_SIZE)
     wide, wide_depth = collapse_tree(
         lower,
         upper,
