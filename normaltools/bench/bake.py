@@ -371,14 +371,14 @@ def _bake_with_ao(session, result):
     from normaltools.bake import bake_rays, cast_bake_rays, normals_at_hits
     from normaltools.raycast import cast
     from normaltools.reference.occlusion import directions
-    from normaltools.texture_set import _interpolate, bake_maps
+    from normaltools.texture_set import bake_maps
 
     queue = session.queue
     size = int(session.options.get("size", session.pick(256, 2048)))
     rays_per_point = int(session.options.get("rays", session.pick(16, occlusion.DEFAULT_RAYS)))
     high = _displaced_torus(int(session.options.get("segments", session.pick(200, 1000))))
     low = nt.tessellate_torus(1.0, 0.25, segments=(64, 40))
-    distances = {"front": 0.03, "rear": 0.01}
+    front, rear = 0.03, 0.01
     try:
         from embreex import rtcore_scene
         from embreex.mesh_construction import TriangleMesh
@@ -387,22 +387,37 @@ def _bake_with_ao(session, result):
         return
 
     def whole():
-        return bake_maps(low, high, size, maps=("normal", "ao"), ao_rays=rays_per_point, queue=queue, **distances)
+        return bake_maps(
+            low, high, size, maps=("normal", "ao"), ao_rays=rays_per_point, front=front, rear=rear, queue=queue
+        )
 
     baked = whole()
     shared = bake_rays(
-        low, high, size, tangents="mikktspace", cage=None, supersample=1, backend="opencl", queue=queue, **distances
+        low,
+        high,
+        size,
+        tangents="mikktspace",
+        front=front,
+        rear=rear,
+        cage=None,
+        supersample=1,
+        backend="opencl",
+        queue=queue,
     )
     detailed = shared.high
     points, normals = [], []
     for part, hits in cast_bake_rays(shared, backend="opencl", queue=queue):
         hit = hits.triangle >= 0
-        points.append(_interpolate(detailed.positions, detailed.indices, hits.triangle, hits.barycentric)[hit])
+        b = hits.barycentric[hit].astype(np.float64)
+        corners = np.asarray(detailed.positions, np.float64)[detailed.indices[hits.triangle[hit]]]
+        weights = np.stack([1 - b[:, 0] - b[:, 1], b[:, 0], b[:, 1]], axis=1)  # the hit point, as the bake's
+        points.append((weights[:, :, None] * corners).sum(axis=1))
         world, _ = normals_at_hits(shared, part, hits, True, "opencl", queue)
         normals.append(world[hit])
     points = np.concatenate(points).astype(np.float32)
     normals = np.concatenate(normals).astype(np.float32)
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    assert baked.ao_distance is not None  # asked for "ao"
     distance = float(baked.ao_distance)
     offset = occlusion.default_offset(shared.bvh)
     corners = np.ascontiguousarray(np.asarray(high.positions, np.float32)[high.indices])
