@@ -20,6 +20,7 @@ from normaltools import occlusion
 from normaltools.errors import InvalidDataError, UsageError
 from normaltools.raycast import build
 from normaltools.reference import occlusion as reference
+from normaltools.render.scenes import icosphere
 
 pytestmark = pytest.mark.kernels  # kernels against references: run on every device (conftest.py)
 
@@ -51,29 +52,9 @@ def _merge(*meshes):
 
 
 def _icosphere(level, radius=1.0, centre=(0.0, 0.0, 0.0)):
-    """An icosahedron subdivided ``level`` times, vertices on the sphere: 20·4^level triangles."""
-    g = (1 + 5**0.5) / 2
-    positions = np.array(
-        [[-1, g, 0], [1, g, 0], [-1, -g, 0], [1, -g, 0], [0, -1, g], [0, 1, g],
-         [0, -1, -g], [0, 1, -g], [g, 0, -1], [g, 0, 1], [-g, 0, -1], [-g, 0, 1]],
-        np.float64,
-    )  # fmt: skip
-    faces = np.array(
-        [[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2], [10, 7, 6],
-         [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10],
-         [8, 6, 7], [9, 8, 1]],
-    )  # fmt: skip
-    positions /= np.linalg.norm(positions, axis=1, keepdims=True)
-    for _ in range(level):
-        edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
-        unique, inverse = np.unique(edges, axis=0, return_inverse=True)
-        middle = positions[unique].mean(axis=1)
-        middle /= np.linalg.norm(middle, axis=1, keepdims=True)
-        ab, bc, ca = inverse.reshape(3, -1) + len(positions)
-        positions = np.concatenate([positions, middle])
-        a, b, c = faces.T
-        faces = np.concatenate([np.stack(k, 1) for k in ((a, ab, ca), (b, bc, ab), (c, ca, bc), (ab, bc, ca))])
-    return radius * positions + np.asarray(centre), faces
+    """The library's icosphere (``render.scenes.icosphere``) as (positions, faces): 20·4^level triangles."""
+    sphere = icosphere(level, radius=radius, centre=centre)
+    return sphere.positions, sphere.indices
 
 
 def _inradius(positions, faces, centre):

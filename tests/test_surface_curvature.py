@@ -8,33 +8,15 @@ import numpy as np
 import pytest
 
 from normaltools.errors import UsageError
+from normaltools.render.scenes import icosphere
 from normaltools.surface_curvature import cavity_from_curvature, default_cavity_scale, vertex_mean_curvature
 from normaltools.torus import tessellate_torus
 
 
 def _icosphere(level, radius):
-    """An icosahedron subdivided ``level`` times, vertices on the sphere in float64."""
-    golden = (1 + 5**0.5) / 2
-    positions = np.array(
-        [[-1, golden, 0], [1, golden, 0], [-1, -golden, 0], [1, -golden, 0], [0, -1, golden], [0, 1, golden],
-         [0, -1, -golden], [0, 1, -golden], [golden, 0, -1], [golden, 0, 1], [-golden, 0, -1], [-golden, 0, 1]],
-    )  # fmt: skip
-    faces = np.array(
-        [[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2], [10, 7, 6],
-         [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10],
-         [8, 6, 7], [9, 8, 1]],
-    )  # fmt: skip
-    positions /= np.linalg.norm(positions, axis=1, keepdims=True)
-    for _ in range(level):
-        edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
-        unique, inverse = np.unique(edges, axis=0, return_inverse=True)
-        middle = positions[unique].mean(axis=1)
-        middle /= np.linalg.norm(middle, axis=1, keepdims=True)
-        ab, bc, ca = inverse.reshape(3, -1) + len(positions)
-        positions = np.concatenate([positions, middle])
-        a, b, c = faces.T
-        faces = np.concatenate([np.stack(k, 1) for k in ((a, ab, ca), (b, bc, ab), (c, ca, bc), (ab, bc, ca))])
-    return radius * positions, faces
+    """The library's icosphere (``render.scenes.icosphere``) as (positions, faces), vertices on the sphere."""
+    sphere = icosphere(level, radius=radius)
+    return sphere.positions, sphere.indices
 
 
 def _grid(rows, cols):

@@ -10,6 +10,7 @@ from normaltools.bake import bake_normals
 from normaltools.choices import BAKE_MAPS
 from normaltools.errors import UsageError
 from normaltools.frames import Mesh
+from normaltools.render import scenes
 from normaltools.texture_set import BakedMaps, _majority, bake_maps, group_colours
 
 SIZE = 16
@@ -31,37 +32,9 @@ def plane(x0=0.0, x1=1.0, y0=0.0, y1=1.0, z=lambda x, y: 0.0 * x, n=2, uv=True):
 
 
 def icosphere(radius, centre, subdivisions=3):
-    """An icosphere with radial unit normals (no uv)."""
-    t = (1 + 5**0.5) / 2
-    vertices = [(-1, t, 0), (1, t, 0), (-1, -t, 0), (1, -t, 0), (0, -1, t), (0, 1, t), (0, -1, -t), (0, 1, -t)]
-    vertices += [(t, 0, -1), (t, 0, 1), (-t, 0, -1), (-t, 0, 1)]
-    faces = [(0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9), (5, 11, 4), (11, 10, 2)]
-    faces += [(10, 7, 6), (7, 1, 8), (3, 9, 4), (3, 4, 2), (3, 2, 6), (3, 6, 8), (3, 8, 9), (4, 9, 5)]
-    faces += [(2, 4, 11), (6, 2, 10), (8, 6, 7), (9, 8, 1)]
-    points = [np.array(v, float) / np.linalg.norm(v) for v in vertices]
-    for _ in range(subdivisions):
-        middle: dict = {}
-
-        def mid(a, b, middle=middle):
-            key = (min(a, b), max(a, b))
-            if key not in middle:
-                m = points[a] + points[b]
-                points.append(m / np.linalg.norm(m))
-                middle[key] = len(points) - 1
-            return middle[key]
-
-        faces = [
-            f
-            for a, b, c in faces
-            for f in (
-                (a, mid(a, b), mid(a, c)),
-                (b, mid(b, c), mid(a, b)),
-                (c, mid(a, c), mid(b, c)),
-                (mid(a, b), mid(b, c), mid(a, c)),
-            )
-        ]
-    unit = np.array(points)
-    return Mesh(positions=centre + radius * unit, indices=np.array(faces, np.int32), normals=unit.astype(np.float32))
+    """The library's icosphere (``render.scenes.icosphere``): radial unit normals, no uv."""
+    sphere = scenes.icosphere(subdivisions, radius=radius, centre=centre)
+    return sphere.replace(normals=np.asarray(sphere.normals, np.float32))
 
 
 def texel_centres(size):

@@ -273,42 +273,14 @@ RAY_MESHES = {
 RAY_LIGHT = (10.0, -10.0, 15.0)
 
 
-def _icosphere(level):
-    """An icosahedron subdivided ``level`` times (each triangle into four, new vertices pushed onto
-    the sphere), radius 5: 20·4^level triangles."""
-    golden = (1 + 5**0.5) / 2
-    positions = np.array(
-        [[-1, golden, 0], [1, golden, 0], [-1, -golden, 0], [1, -golden, 0], [0, -1, golden], [0, 1, golden],
-         [0, -1, -golden], [0, 1, -golden], [golden, 0, -1], [golden, 0, 1], [-golden, 0, -1], [-golden, 0, 1]],
-        np.float64,
-    )  # fmt: skip
-    faces = np.array(
-        [[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2], [10, 7, 6],
-         [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10],
-         [8, 6, 7], [9, 8, 1]],
-    )  # fmt: skip
-    positions /= np.linalg.norm(positions, axis=1, keepdims=True)
-    for _ in range(level):
-        edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
-        unique, inverse = np.unique(edges, axis=0, return_inverse=True)
-        middle = positions[unique].mean(axis=1)
-        middle /= np.linalg.norm(middle, axis=1, keepdims=True)
-        ab, bc, ca = (inverse.reshape(3, -1) + len(positions)).astype(np.int64)
-        positions = np.concatenate([positions, middle])
-        a, b, c = faces.T
-        faces = np.concatenate(
-            [np.stack(corners, 1) for corners in ((a, ab, ca), (b, bc, ab), (c, ca, bc), (ab, bc, ca))]
-        )
-    return (5 * positions).astype(np.float32), faces.astype(np.int32)
-
-
 def _ray_mesh(name, size):
     from normaltools.raycast import Camera
-    from normaltools.render.scenes import torus_camera
+    from normaltools.render.scenes import icosphere, torus_camera
     from normaltools.torus import tessellate_torus
 
     if name == "icosphere 1.3M":
-        positions, indices = _icosphere(8)
+        sphere = icosphere(8, radius=5.0)
+        positions, indices = sphere.positions.astype(np.float32), sphere.indices
         return (
             positions,
             indices,

@@ -40,6 +40,7 @@ __all__ = [
     "prepare_mesh",
     "mesh_scene",
     "uv_sphere",
+    "icosphere",
     "preview_scenes",
     "TessellationCheck",
     "verify_torus_tessellation",
@@ -502,6 +503,43 @@ def uv_sphere(segments=(64, 32), *, uv_scale=(2.0, 1.0)) -> Mesh:
         normals=normal.reshape(-1, 3).astype(np.float32),
         tangents=np.concatenate([tangent.reshape(-1, 3), np.ones((count, 1))], 1).astype(np.float32),
         uv=(np.stack([s, t], -1).reshape(-1, 2) * uv_scale).astype(np.float32),
+    )
+
+
+def icosphere(level: int, *, radius=1.0, centre=(0.0, 0.0, 0.0)) -> Mesh:
+    """A sphere of ``radius`` about ``centre`` from the regular icosahedron, each triangle split
+    into four ``level`` times with the new (edge-midpoint) vertices pushed onto the sphere:
+    20·4^level triangles, counter-clockwise seen from outside, every vertex exactly on the sphere
+    (float64 positions), radial unit normals, no uv. The inscribed polyhedron: its faces lie
+    within the sphere, its smallest face distance from the centre being the tessellation's error."""
+    if isinstance(level, bool) or not isinstance(level, (int, np.integer)) or not 0 <= level <= 10:
+        raise UsageError(f"level must be a whole number in 0..10, not {level!r}")
+    golden = (1 + 5**0.5) / 2
+    unit = np.array(
+        [[-1, golden, 0], [1, golden, 0], [-1, -golden, 0], [1, -golden, 0], [0, -1, golden], [0, 1, golden],
+         [0, -1, -golden], [0, 1, -golden], [golden, 0, -1], [golden, 0, 1], [-golden, 0, -1], [-golden, 0, 1]],
+        np.float64,
+    )  # fmt: skip
+    faces = np.array(
+        [[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2], [10, 7, 6],
+         [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10],
+         [8, 6, 7], [9, 8, 1]],
+        np.int64,
+    )  # fmt: skip
+    unit /= np.linalg.norm(unit, axis=1, keepdims=True)
+    for _ in range(int(level)):
+        edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+        unique, inverse = np.unique(edges, axis=0, return_inverse=True)
+        middle = unit[unique].mean(axis=1)
+        middle /= np.linalg.norm(middle, axis=1, keepdims=True)
+        ab, bc, ca = inverse.reshape(3, -1) + len(unit)
+        unit = np.concatenate([unit, middle])
+        a, b, c = faces.T
+        faces = np.concatenate([np.stack(k, 1) for k in ((a, ab, ca), (b, bc, ab), (c, ca, bc), (ab, bc, ca))])
+    return Mesh(
+        positions=float(radius) * unit + np.asarray(centre, np.float64),
+        indices=faces.astype(np.int32),
+        normals=unit,
     )
 
 
