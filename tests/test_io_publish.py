@@ -83,6 +83,12 @@ def heights(tmp_path_factory):
     paths["small_normals"] = write_image(
         folder / "small_normals.png", np.rint((noise[:16, :16] * 0.5 + 0.5) * 255).astype(np.uint8)
     )
+    # A low and a high torus for the texture-set bake (outside any small disk).
+    from normaltools.io.mesh import write_mesh
+    from normaltools.torus import tessellate_torus
+
+    paths["low"] = write_mesh(folder / "low.glb", tessellate_torus(1.0, 0.25, segments=(16, 8)))
+    paths["high"] = write_mesh(folder / "high.glb", tessellate_torus(1.0, 0.25, segments=(64, 32)))
     return paths
 
 
@@ -187,6 +193,14 @@ def _preview_case(*extra, big="768"):
     return run
 
 
+def _bake_case(heights, folder, size):
+    """bake's texture set (float position and height maps among them) and its glTF: 8² fits, 1024² not."""
+    side = "1024" if size == "big" else "8"
+    out = str(folder / "b.png")
+    maps = ["--maps", "normal,ao,position,height,id", "--ao-rays", "4", "--gltf", str(folder / "b.glb")]
+    return ["bake", str(heights["low"]), str(heights["high"]), out, "--size", side, *maps, "-q"]
+
+
 def _mesh_case(name):
     def command(heights, folder, size):
         segments = ["400", "200"] if size == "big" else ["8", "8"]
@@ -222,6 +236,7 @@ FULL_DISK_CASES = {
     "gltf": _mesh_case("t.gltf"),
     "obj": _mesh_case("t.obj"),
     "ply": _mesh_case("t.ply"),
+    "bake texture set": _bake_case,
 }
 
 
@@ -416,6 +431,14 @@ def _existing(argv_tail):
     return setup
 
 
+def _existing_map(tmp_path, monkeypatch, heights):
+    """One of bake's further maps (OUT_ao.png) exists: nothing of the texture set is written."""
+    target = tmp_path / "b_ao.png"
+    target.write_bytes(b"precious")
+    argv = ["bake", str(heights["low"]), str(heights["high"]), str(tmp_path / "b.png"), "--size", "8"]
+    return [*argv, "--maps", "normal,ao,height", "--gltf", str(tmp_path / "b.glb")], [target]
+
+
 def _existing_face(tmp_path, monkeypatch, heights):
     target = tmp_path / "c_posy.png"
     target.write_bytes(b"precious")
@@ -467,6 +490,7 @@ NAMED_OUTPUT_CASES = {
     "cubemap-existing": (_existing(["cubemap", "precious.png", "--size", "8"]), 2),
     "cubemap-existing-face": (_existing_face, 2),
     "torus-existing": (_existing(["torus", "precious.obj", "--segments", "8", "8"]), 2),
+    "bake-existing-map": (_existing_map, 2),
 }
 
 
