@@ -29,6 +29,7 @@ COMMANDS = (
     "preview",
     "bake",
     "bake_torus",
+    "studio",
     "bench",
     "info",
 )
