@@ -1,6 +1,6 @@
 """A real browser for the studio's tests: Debian's chromium (``apt install chromium``; .ci/run
 installs it) driven by Playwright (the [test] extra), with WebGL on SwiftShader, the software GL
-every machine has.
+every machine has; launched by ``normaltools.studio.browser`` (the bench launches the same).
 
 ``studio_page(studio)`` opens a studio's page and yields the Playwright page; every console
 error and uncaught exception the page raised is in ``page.studio_errors`` (tests assert it empty).
@@ -12,49 +12,22 @@ from __future__ import annotations
 
 import contextlib
 import os
-import shutil
 
 import pytest
 
-#: Where Debian puts its chromium (Playwright cannot download a browser here).
-CHROMIUM_CANDIDATES = ("/usr/bin/chromium", "/usr/bin/chromium-browser")
+from normaltools.studio.browser import CHROMIUM_ARGS, CHROMIUM_CANDIDATES, browser_problem, chromium_path, launch
 
-#: WebGL 2 on SwiftShader (ANGLE's Vulkan back end), with no GPU and no sandbox-dependent GPU process.
-CHROMIUM_ARGS = (
-    "--use-angle=swiftshader",
-    "--enable-unsafe-swiftshader",
-    "--ignore-gpu-blocklist",
-    "--disable-gpu-vsync",
-    "--disable-frame-rate-limit",
-    "--force-color-profile=srgb",
-)
-
-
-def chromium_path() -> str | None:
-    override = os.environ.get("NORMALTOOLS_CHROMIUM")
-    if override:
-        return override
-    for candidate in CHROMIUM_CANDIDATES:
-        if shutil.which(candidate):
-            return candidate
-    return None
+__all__ = ["CHROMIUM_ARGS", "CHROMIUM_CANDIDATES", "browser", "chromium_path", "require_browser", "studio_page"]
 
 
 def require_browser() -> str:
     """chromium's path, after checking Playwright imports; skips (fails under CI) without them."""
-    path = chromium_path()
-    problem = None
-    if path is None:
-        problem = "chromium is not installed (apt install chromium)"
-    else:
-        try:
-            import playwright.sync_api  # noqa: F401
-        except ImportError:
-            problem = "playwright is not installed (pip install '.[test]')"
+    problem = browser_problem()
     if problem is not None:
         if os.environ.get("CI"):
             pytest.fail(f"the studio's browser tests need a browser under CI: {problem}")
         pytest.skip(problem)
+    path = chromium_path()
     assert path is not None
     return path
 
@@ -64,9 +37,9 @@ def browser():
     """A launched chromium (Playwright ``Browser``), closed at the end."""
     from playwright.sync_api import sync_playwright
 
-    path = require_browser()
+    require_browser()
     with sync_playwright() as playwright:
-        launched = playwright.chromium.launch(executable_path=path, args=list(CHROMIUM_ARGS))
+        launched = launch(playwright)
         try:
             yield launched
         finally:
@@ -79,7 +52,13 @@ def studio_page(studio, launched, *, width=1280, height=720):
     context = launched.new_context(viewport={"width": width, "height": height}, device_scale_factor=1)
     page = context.new_page()
     errors: list[str] = []
-    page.on("console", lambda message: errors.append(message.text) if message.type == "error" else None)
+
+    def console(message):
+        if message.type == "error":  # a failed request's line names its address
+            where = message.location.get("url", "") if message.text.startswith("Failed to load resource") else ""
+            errors.append(f"{message.text} ({where})" if where else message.text)
+
+    page.on("console", console)
     page.on("pageerror", lambda error: errors.append(f"uncaught: {error}"))
     page.studio_errors = errors  # pyright: ignore[reportAttributeAccessIssue]
     try:

@@ -1,0 +1,235 @@
+"""The studio's page in a real browser (chromium through Playwright, tests/studio_browser.py):
+height maps named on the command line and uploaded through the file input, the strength slider
+and the other height → normal options (the 2D view's pixels, read back from its canvas, equal
+the library's ``height_to_normal_map`` of the same settings), an API error in the status line,
+and a BC5 DDS with mips exported and downloaded from the page (equal to what ``normaltools
+convert`` writes of that map). No test may leave a console error or an uncaught exception.
+
+One browser for the module; each test has its own studio and page.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.ndimage import gaussian_filter
+from studio_browser import browser, studio_page
+
+import normaltools as nt
+from normaltools.studio import Studio
+from normaltools.studio.server import static_files
+
+
+@pytest.fixture(scope="module")
+def launched():
+    with browser() as running:
+        yield running
+
+
+@pytest.fixture(scope="module")
+def height_file(tmp_path_factory):
+    """A smooth 16-bit height map, odd and not square (37 × 52), with slopes in every direction."""
+    rng = np.random.default_rng(21)
+    heights = gaussian_filter(rng.random((37, 52)), 2.0, mode="wrap")
+    heights = (heights - heights.min()) / np.ptp(heights)
+    return nt.write_image(
+        tmp_path_factory.mktemp("studio-page") / "bumps.png", np.round(heights * 65535).astype(np.uint16)
+    )
+
+
+def console_errors(page) -> list[str]:
+    """The page's console errors and uncaught exceptions, less the one a missing viewer.js
+    causes while the 3D view is not in the package (the page guards its import)."""
+    missing_viewer = "viewer.js" not in static_files()
+    return [
+        error
+        for error in page.studio_errors
+        if not (missing_viewer and error.startswith("Failed to load resource") and "/static/viewer.js" in error)
+    ]
+
+
+def open_page(studio, launched):
+    context = studio_page(studio, launched)
+    page = context.__enter__()
+    page.wait_for_selector("body[data-ready=true]")
+    return context, page
+
+
+def wait_for_moves(page, count: int):
+    """Until ``count`` moves in all are on screen (each is timed once its map is drawn)."""
+    page.wait_for_function("(n) => window.studioTimings.length >= n", arg=count, timeout=20_000)
+
+
+def canvas_texels(page) -> np.ndarray:
+    """The 2D view's pixels, (H, W, 4) uint8, as the canvas holds them."""
+    width, height, data = page.evaluate(
+        """() => {
+            const canvas = document.getElementById("map2d");
+            const pixels = canvas.getContext("2d").getImageData(0, 0, canvas.width, canvas.height).data;
+            return [canvas.width, canvas.height, Array.from(pixels)];
+        }"""
+    )
+    return np.array(data, dtype=np.uint8).reshape(height, width, 4)
+
+
+def library_map(path, **options) -> np.ndarray:
+    return nt.height_to_normal_map(nt.read_image(path), alpha=True, bits=8, **options)
+
+
+def status(page) -> tuple[str, str | None]:
+    line = page.locator("#status")
+    return line.inner_text(), line.get_attribute("data-kind")
+
+
+def test_named_height_map_follows_the_slider_and_every_option(launched, height_file):
+    with Studio([height_file]).start() as studio:
+        context, page = open_page(studio, launched)
+        try:
+            wait_for_moves(page, 1)  # the map of the default settings, drawn on opening
+            np.testing.assert_array_equal(canvas_texels(page), library_map(height_file))
+            page.fill("#strength", "2.5")  # sets the range input and dispatches `input`
+            wait_for_moves(page, 2)
+            moved = canvas_texels(page)
+            assert not np.array_equal(moved, library_map(height_file))
+            np.testing.assert_array_equal(moved, library_map(height_file, strength=2.5))
+            # every other option, each a `change`, then the slider again
+            page.select_option("#filter", "scharr")
+            page.select_option("#border", "clamp")
+            page.select_option("#y", "directx")
+            page.select_option("#channel", "r")
+            page.check("#invert_height")
+            page.fill("#strength", "17")
+            wait_for_moves(page, 8)
+            expected = library_map(
+                height_file,
+                strength=17.0,
+                filter="scharr",
+                border="clamp",
+                y="directx",
+                channel="r",
+                invert_height=True,
+            )
+            np.testing.assert_array_equal(canvas_texels(page), expected)
+            assert page.evaluate("() => document.getElementById('map2d').dataset.document")
+            assert console_errors(page) == []
+        finally:
+            context.__exit__(None, None, None)
+
+
+def test_many_quick_moves_end_on_the_last_settings(launched, height_file):
+    """Moves made while a request is in flight keep only the latest settings: the map on screen
+    at the end is the last move's, and no move is left untimed."""
+    with Studio([height_file]).start() as studio:
+        context, page = open_page(studio, launched)
+        try:
+            wait_for_moves(page, 1)
+            page.evaluate(
+                """() => {
+                    const slider = document.getElementById("strength");
+                    for (const value of [1, 2, 3, 4, 5, 6, 7, 0.5]) {
+                        slider.value = String(value);
+                        slider.dispatchEvent(new Event("input", { bubbles: true }));
+                    }
+                }"""
+            )
+            wait_for_moves(page, 9)
+            np.testing.assert_array_equal(canvas_texels(page), library_map(height_file, strength=0.5))
+            sent = page.evaluate(
+                "() => performance.getEntriesByType('resource')"
+                ".filter((entry) => entry.name.endsWith('/api/height2normal')).length"
+            )
+            assert sent == 3  # on opening, the first move, then the seven made meanwhile as one
+            assert console_errors(page) == []
+        finally:
+            context.__exit__(None, None, None)
+
+
+def test_uploaded_height_map_through_the_file_input(launched, height_file):
+    with Studio().start() as studio:
+        context, page = open_page(studio, launched)
+        try:
+            assert studio.documents == {}
+            page.set_input_files("#open-file", str(height_file))
+            page.wait_for_selector("#documents button.selected")
+            wait_for_moves(page, 1)
+            assert "bumps.png" in page.locator("#documents button.selected").inner_text()
+            (uploaded,) = [d for d in studio.documents.values() if d.source == "upload"]
+            assert uploaded.kind == "height" and uploaded.name == "bumps.png"
+            np.testing.assert_array_equal(canvas_texels(page), library_map(height_file))
+            page.fill("#strength", "30")
+            wait_for_moves(page, 2)
+            np.testing.assert_array_equal(canvas_texels(page), library_map(height_file, strength=30.0))
+            assert console_errors(page) == []
+        finally:
+            context.__exit__(None, None, None)
+
+
+def test_an_api_error_shows_in_the_status_line(launched, tmp_path):
+    """A file the server cannot read: its one line is the status line; the page logs nothing and
+    throws nothing (the browser's own line for the failed request is all the console holds)."""
+    broken = tmp_path / "broken.png"
+    broken.write_bytes(b"\x89PNG\r\n\x1a\n but not really")
+    with Studio().start() as studio:
+        context, page = open_page(studio, launched)
+        try:
+            page.set_input_files("#open-file", str(broken))
+            page.wait_for_function("() => document.getElementById('status').dataset.kind === 'error'")
+            text, kind = status(page)
+            assert kind == "error" and text.startswith("broken.png: ")
+            assert studio.documents == {}
+            errors = console_errors(page)
+            assert len(errors) == 1 and "status of 400" in errors[0] and "/api/upload" in errors[0], errors
+        finally:
+            context.__exit__(None, None, None)
+
+
+def converted(tmp_path, map_path, name):
+    """``normaltools convert MAP OUT.dds --format bc5 --mips``'s texture."""
+    from normaltools.cli.main import main  # pyright: ignore[reportMissingImports]
+
+    out = tmp_path / name
+    assert main(["convert", str(map_path), str(out), "--format", "bc5", "--mips", "-q"]) == 0
+    return nt.read_texture(out)
+
+
+def assert_same_texture(texture, expected):
+    assert (texture.format, texture.width, texture.height) == (expected.format, expected.width, expected.height)
+    assert len(texture.levels) == len(expected.levels) > 1
+    for level, want in zip(texture.levels, expected.levels, strict=True):
+        np.testing.assert_array_equal(level, want)
+
+
+def test_export_and_download_a_bc5_dds_with_mips(launched, height_file, tmp_path):
+    with Studio([height_file]).start() as studio:
+        context, page = open_page(studio, launched)
+        try:
+            wait_for_moves(page, 1)
+            page.fill("#strength", "5")
+            wait_for_moves(page, 2)
+            map_path = nt.write_image(tmp_path / "map.png", library_map(height_file, strength=5.0)[..., :3])
+            expected = converted(tmp_path, map_path, "cli.dds")
+
+            target = tmp_path / "studio.dds"
+            page.fill("#export-path", str(target))
+            page.select_option("#export-format", "dds")
+            page.select_option("#export-block", "bc5")
+            page.check("#export-mips")
+            page.click("#export")
+            page.wait_for_function(
+                "() => { const s = document.getElementById('status');"
+                " return s.dataset.kind === 'error' || s.textContent.startsWith('exported'); }"
+            )
+            text, kind = status(page)
+            if "no such address: /api/export" in text:
+                pytest.skip("the server's /api/export is not on this branch yet")
+            assert kind != "error", text
+            assert_same_texture(nt.read_texture(target), expected)
+
+            with page.expect_download() as download:
+                page.click("#download")
+            saved = tmp_path / "downloaded.dds"
+            download.value.save_as(saved)
+            assert_same_texture(nt.read_texture(saved), expected)
+            assert console_errors(page) == []
+        finally:
+            context.__exit__(None, None, None)
