@@ -102,6 +102,7 @@ BENCH_WORKLOADS = (
     "startup",
     "scale",
     "cluster",
+    "studio",
 )
 
 #: Ways to blend a detail normal map into a base (docs/conventions.md, "Blending normal maps").

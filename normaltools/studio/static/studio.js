@@ -48,6 +48,7 @@ const state = {
   current: null, // the selected document
   shown: null, // the id of the map in the 2D view
   viewer: null,
+  sceneLoaded: false,
 };
 
 // --- the status line ------------------------------------------------------------------------
@@ -287,17 +288,19 @@ function sceneSettings() {
 async function loadScene() {
   if (!state.viewer) return;
   await state.viewer.load(sceneSettings());
+  state.sceneLoaded = true;
 }
 
-/** The new map to the 3D view, after the 2D view's frame (its time is not the 2D latency). */
+/** The new map to the 3D view, after the 2D view's frame (its time is not the 2D latency):
+ * the viewer's setNormalMap where it has one (the texels in hand), else a fresh load. */
 function giveToViewer(map) {
   const viewer = state.viewer;
   if (!viewer) return;
   attempt(async () => {
-    if (typeof viewer.setNormalMap === "function") {
+    if (state.sceneLoaded && typeof viewer.setNormalMap === "function") {
       await viewer.setNormalMap({ texels: map.bytes, width: map.width, height: map.height, id: map.id });
     } else {
-      await viewer.load(sceneSettings());
+      await loadScene();
     }
   });
 }
