@@ -35,6 +35,7 @@ NOT_RUN = {
     "pytest -m stability": "part of this test suite",
     "python tests/fuzz_readers.py": "fuzzing rounds from the repository; tests/test_fuzz.py runs a short one",
     "dask scheduler &": "starts servers in the background",
+    "normaltools studio": "serves the page until Ctrl-C; tests/test_studio_page.py drives it in a browser",
     "NORMALTOOLS_DEVICE=intel python my_script.py": "the reader's own script; tests/test_devices.py tests the variable",
     "normaltools height2normal heights/ --out-dir normals/ --scheduler tcp://": "needs a cluster of your own",
     "normaltools height2normal big.tif big_normal.zarr --scheduler tcp://": "needs a cluster of your own",

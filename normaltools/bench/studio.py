@@ -21,10 +21,13 @@ default Sobel 3×3, wrap, RGB8; the heights uploaded once), and its last map is 
 by byte in the page, with the server's map of the same settings (the exact reference).
 
 The 3D view's frame rate: ``window.studioViewer.measureFps(frames)`` (``static/viewer.js``)
-with its canvas at 1280×720 and the map on the default scene; target ≥ 30 fps. Skipped, and
-said so, where the viewer is not in the package or chromium / Playwright are not installed.
+with its canvas at 1280×720 and the map on each of ``scenes`` (default plane and torus; MikkTSpace
+tangents), the interactive frames (what orbiting shows) and the exact ones; target ≥ 30 fps.
+Skipped, and said so, where the viewer is not in the package or chromium / Playwright are not
+installed.
 
-Options (``Session.options``): ``size``, ``moves``, ``frames`` (default 120, 60 with --quick),
+Options (``Session.options``): ``size``, ``moves``, ``frames`` (default 30, 10 with --quick),
+``scenes`` (comma-separated: plane, sphere, torus, wall or a mesh document's id),
 ``webgl`` (-1 default: only when the server path misses 100 ms; 0 never; 1 always).
 Never part of the full run (``--only studio``): it drives a browser.
 """
@@ -113,7 +116,9 @@ _WEBGL_COMPARE = """async ([id, strength]) => {
     return { differing, largest, values: ours.length };
 }"""
 
-_FPS = """async ([width, height, frames]) => {
+# Each scene loaded at width × height with the map shown, then measureFps: the interactive frames
+# (what orbiting shows) and the exact ones (what the view settles on).
+_FPS = """async ([width, height, frames, scenes]) => {
     const viewer = window.studioViewer;
     if (!viewer || typeof viewer.measureFps !== "function") return null;
     const canvas = document.getElementById("view3d");
@@ -121,11 +126,19 @@ _FPS = """async ([width, height, frames]) => {
     canvas.style.height = `${height}px`;
     canvas.width = width;
     canvas.height = height;
-    if (typeof viewer.resize === "function") viewer.resize(width, height);
-    const measured = await viewer.measureFps(frames);
-    const fps = typeof measured === "number" ? measured : measured && measured.fps;
-    return { fps, measured, width: canvas.width, height: canvas.height };
+    const map = document.getElementById("map2d").dataset.document || null;
+    const measured = {};
+    for (const scene of scenes) {
+        await viewer.load({ scene, tangents: "mikktspace", normalMapId: map });
+        measured[scene] = {
+            interactive: await viewer.measureFps(frames),
+            exact: await viewer.measureFps(frames, { exact: true }),
+        };
+    }
+    return { scenes: measured, width: canvas.width, height: canvas.height };
 }"""
+
+SCENES = ("plane", "torus")
 
 
 def height_map(folder: Path, size: int) -> tuple[Path, np.ndarray]:
@@ -210,7 +223,8 @@ def run(session) -> harness.Result:
 
     size = int(session.options.get("size", session.pick(1024, 2048)))
     moves = int(session.options.get("moves", session.pick(8, 20)))
-    frames = int(session.options.get("frames", session.pick(60, 120)))
+    frames = int(session.options.get("frames", session.pick(10, 30)))
+    scenes = [name for name in str(session.options.get("scenes", ",".join(SCENES))).split(",") if name]
     webgl = int(session.options.get("webgl", -1))
     figures: dict = {"size": size, "moves": moves, "view": list(VIEW), "targets": {"ms": TARGET_MS, "fps": TARGET_FPS}}
     load_before = os.getloadavg()[0]
@@ -240,16 +254,19 @@ def run(session) -> harness.Result:
                 else:
                     result.skipped[WEBGL] = f"the server path met {TARGET_MS:g} ms (webgl=1 measures it anyway)"
                 if "viewer.js" in static_files():
-                    measured = page.evaluate(_FPS, [VIEW[0], VIEW[1], frames])
-                    if measured is None or measured.get("fps") is None:
+                    page.wait_for_timeout(1000)  # the page's own first 3D load, after the controls rest
+                    measured = page.evaluate(_FPS, [VIEW[0], VIEW[1], frames, scenes])
+                    if measured is None:
                         result.skipped["3D view fps"] = "the page has no window.studioViewer.measureFps"
                     else:
                         figures["fps"] = measured
-                        result.headline_ratio(
-                            f"3D view at {measured['width']}×{measured['height']}: frames per second",
-                            measured["fps"],
-                            unit="fps",
-                        )
+                        for scene, rates in measured["scenes"].items():
+                            for kind, rate in rates.items():
+                                result.headline_ratio(
+                                    f"3D view, {scene}, {kind} frames at {measured['width']}×{measured['height']}",
+                                    rate,
+                                    unit="fps",
+                                )
                 else:
                     result.skipped["3D view fps"] = "static/viewer.js is not in the package"
                 session.tick()

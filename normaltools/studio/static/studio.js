@@ -40,6 +40,7 @@ const FALLBACK = {
   blend_methods: ["rnm", "udn", "whiteout", "partial-derivative", "linear"],
   texture_formats: ["bc5", "bc5s", "bc3n", "bc1", "bc7", "eac-rg11", "astc4x4", "rgba8", "rg8", "rg16", "rgba16f"],
   scenes: ["plane", "sphere", "torus", "wall"],
+  tangents: ["mikktspace", "lengyel", "analytic"],
 };
 
 const state = {
@@ -49,6 +50,8 @@ const state = {
   shown: null, // the id of the map in the 2D view
   viewer: null,
   sceneLoaded: false,
+  shownVersion: 0, // counts the maps drawn in the 2D view (a result keeps its id as it changes)
+  viewerVersion: -1, // the 2D view's map the 3D view shows
 };
 
 // --- the status line ------------------------------------------------------------------------
@@ -108,7 +111,8 @@ async function refreshState() {
   const normals = state.documents.filter((d) => d.kind === "normal");
   fillSelect($("blend-detail"), normals.map((d) => ({ value: d.id, label: d.name })));
   const meshes = state.documents.filter((d) => d.kind === "mesh");
-  fillSelect($("scene"), [...state.choices.scenes, ...meshes.map((d) => ({ value: d.id, label: d.name }))]);
+  fillSelect($("scene"), [...state.choices.scenes, ...meshes.map((d) => ({ value: d.id, label: d.name }))], "plane");
+  fillSelect($("tangents"), state.choices.tangents, "mikktspace");
   renderDocuments();
 }
 
@@ -186,6 +190,7 @@ async function drawTexels(response, times = {}) {
   const known = state.documents.find((d) => d.id === id);
   if (!known && id) await refreshState();
   state.shown = id;
+  state.shownVersion += 1;
   const shownDocument = state.documents.find((d) => d.id === id);
   $("map-caption").textContent = shownDocument ? `${shownDocument.name} (${width}×${height})` : `${width}×${height}`;
   canvas.dataset.document = id || "";
@@ -246,12 +251,12 @@ async function sendHeight() {
       });
     }
     say(`${state.current.name} → normal: strength ${settings.strength}, ${settings.filter}, ${compute.toFixed(0)} ms`);
-    giveToViewer(map);
   } catch (error) {
     say(error.message, "error");
   } finally {
     inFlight = false;
     if (waiting.length) sendHeight();
+    else giveToViewer();
   }
 }
 
@@ -264,6 +269,12 @@ $("strength").addEventListener("input", (event) => {
 });
 
 // --- the 3D view ----------------------------------------------------------------------------
+//
+// viewer.js (the 3D view's engineer's): `new Viewer(canvas)`, `load({scene, tangents,
+// normalMapId})` fetches a scene (POST /api/scene) and the map's decoded mip chain (GET
+// /api/normalmap) and draws; `setNormalMap(pack)` replaces the map. The 3D view follows the 2D
+// one when the sliders rest: its pack is several times the texels' size, and fetching it on every
+// move would slow the 2D view, which is what a move waits for (VIEWER_REST_MS).
 
 async function startViewer() {
   let module;
@@ -274,39 +285,80 @@ async function startViewer() {
     return;
   }
   try {
-    state.viewer = new module.Viewer($("view3d"));
+    const canvas = $("view3d");
+    const frame = canvas.parentElement.getBoundingClientRect();
+    canvas.width = Math.max(64, Math.floor(frame.width));
+    canvas.height = Math.max(64, Math.floor(frame.height));
+    state.viewer = new module.Viewer(canvas);
     window.studioViewer = state.viewer;
   } catch (error) {
+    state.viewer = null;
     $("viewer-note").textContent = `(the 3D view failed: ${error.message})`;
   }
 }
 
 function sceneSettings() {
-  return { scene: $("scene").value, tangents: $("tangents").value, normalMapId: state.shown };
+  const shown = state.documents.find((d) => d.id === state.shown);
+  const normalMapId = shown && shown.kind === "normal" ? shown.id : null;
+  return { scene: $("scene").value, tangents: $("tangents").value, normalMapId };
 }
 
 async function loadScene() {
   if (!state.viewer) return;
+  const version = state.shownVersion;
   await state.viewer.load(sceneSettings());
   state.sceneLoaded = true;
+  state.viewerVersion = version;
+  applyViewOptions();
 }
 
-/** The new map to the 3D view, after the 2D view's frame (its time is not the 2D latency):
- * the viewer's setNormalMap where it has one (the texels in hand), else a fresh load. */
-function giveToViewer(map) {
+function applyViewOptions() {
   const viewer = state.viewer;
   if (!viewer) return;
+  if (typeof viewer.setConvention === "function") viewer.setConvention($("view-convention").value);
+  const tile = Math.max(1, Number($("view-tile").value) || 1);
+  if (typeof viewer.setTiling === "function") viewer.setTiling(tile, tile);
+}
+
+let viewerBusy = false;
+let viewerTimer = null;
+/** How long the controls must rest before the 3D view fetches the new map (ms). */
+const VIEWER_REST_MS = 250;
+
+/** Bring the 3D view up to the 2D view's map once the controls have rested (coalesced). */
+function giveToViewer() {
+  if (!state.viewer) return;
+  clearTimeout(viewerTimer);
+  viewerTimer = setTimeout(updateViewer, VIEWER_REST_MS);
+}
+
+function updateViewer() {
+  if (viewerBusy || inFlight || waiting.length) return; // the next answer calls giveToViewer again
+  const wanted = sceneSettings().normalMapId;
+  const version = state.shownVersion;
+  if (state.sceneLoaded && version === state.viewerVersion) return;
+  viewerBusy = true;
   attempt(async () => {
-    if (state.sceneLoaded && typeof viewer.setNormalMap === "function") {
-      await viewer.setNormalMap({ texels: map.bytes, width: map.width, height: map.height, id: map.id });
-    } else {
-      await loadScene();
+    try {
+      if (!state.sceneLoaded || wanted === null || typeof state.viewer.setNormalMap !== "function") {
+        await loadScene();
+      } else {
+        const pack = await (await api(`/api/normalmap?id=${encodeURIComponent(wanted)}`)).arrayBuffer();
+        state.viewer.setNormalMap(pack);
+        state.viewer.draw();
+        state.viewerVersion = version;
+      }
+    } finally {
+      viewerBusy = false;
     }
+    giveToViewer(); // a newer map may have come meanwhile
   });
 }
 
 $("scene").addEventListener("change", () => attempt(loadScene));
 $("tangents").addEventListener("change", () => attempt(loadScene));
+$("view-convention").addEventListener("change", applyViewOptions);
+$("view-tile").addEventListener("change", applyViewOptions);
 
 // --- the normal map's tools -----------------------------------------------------------------
 
@@ -369,8 +421,8 @@ async function applyFix(fix) {
 async function drawAnswer(response, message) {
   const type = response.headers.get("Content-Type") || "";
   if (type.startsWith("application/octet-stream")) {
-    const map = await drawTexels(response);
-    giveToViewer(map);
+    await drawTexels(response);
+    giveToViewer();
   } else {
     const answer = await response.json();
     await refreshState();

@@ -1,0 +1,74 @@
+"""Make docs/studio.md's screenshots (run: ``python docs/make_studio_figures.py``; needs chromium and
+Playwright, as the studio's browser tests do).
+
+``images/studio_page.png``: the page at 1280×720 with ``samples/brick.png`` open, its normal map
+at the default settings. ``images/studio_strength.png``: the 2D view's map at strength 2, 8 and
+24 side by side (the live loop: each made by moving the slider, read back from the canvas).
+Each is checked to stay under 200 KB.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+LIMIT = 200_000
+
+
+def canvas_texels(page) -> np.ndarray:
+    width, height, data = page.evaluate(
+        """() => {
+            const canvas = document.getElementById("map2d");
+            const pixels = canvas.getContext("2d").getImageData(0, 0, canvas.width, canvas.height).data;
+            return [canvas.width, canvas.height, Array.from(pixels)];
+        }"""
+    )
+    return np.array(data, dtype=np.uint8).reshape(height, width, 4)[:, :, :3]
+
+
+def move(page, strength: float, done: int) -> int:
+    page.fill("#strength", str(strength))
+    page.wait_for_function("(n) => window.studioTimings.length >= n", arg=done + 1, timeout=60_000)
+    return done + 1
+
+
+def main():
+    from playwright.sync_api import sync_playwright
+
+    import normaltools as nt
+    from normaltools.studio import Studio
+    from normaltools.studio.browser import launch
+
+    images = HERE / "images"
+    with Studio([ROOT / "samples" / "brick.png"]).start() as studio, sync_playwright() as playwright:
+        browser = launch(playwright)
+        try:
+            page = browser.new_page(viewport={"width": 1280, "height": 720}, device_scale_factor=1)
+            page.goto(studio.url)
+            page.wait_for_selector("body[data-ready=true]")
+            page.wait_for_function("() => window.studioTimings.length >= 1")
+            page.wait_for_timeout(500)  # the 3D view's first frames, where there is one
+            done = 1
+            written = [images / "studio_page.png"]
+            page.screenshot(path=str(written[0]))
+            strips = []
+            for strength in (2, 8, 24):
+                done = move(page, strength, done)
+                strips.append(canvas_texels(page))
+            gap = np.full((strips[0].shape[0], 8, 3), 255, np.uint8)
+            joined = np.concatenate([strips[0], gap, strips[1], gap, strips[2]], axis=1)
+            written.append(nt.write_image(images / "studio_strength.png", joined, overwrite=True))
+        finally:
+            browser.close()
+    for path in written:
+        size = path.stat().st_size
+        if size > LIMIT:
+            raise SystemExit(f"{path}: {size:,} bytes, more than the docs' {LIMIT:,}")
+        print(f"wrote {path} ({size:,} bytes)")
+
+
+if __name__ == "__main__":
+    main()
