@@ -370,18 +370,33 @@ function normalId() {
   throw new Error("open a normal map, or make one from a height map, first");
 }
 
-function showReport(report) {
+/** inspect's answer: {report: {encoding, convention, srgb, tiling, statistics: {verdict,
+ *  confidence, figures}}, summary: its text, fixes: [{fix, label}]} (a bare report reads too). */
+function showReport(answer) {
+  const report = answer.report || answer;
   const list = document.createElement("dl");
-  for (const [key, value] of Object.entries(report)) {
-    if (key === "fixes") continue;
+  for (const key of ["convention", "srgb", "encoding", "tiling"]) {
+    const finding = report[key];
+    if (finding === undefined) continue;
     const term = document.createElement("dt");
-    term.textContent = key.replaceAll("_", " ");
+    term.textContent = key === "srgb" ? "sRGB damage" : key;
     const detail = document.createElement("dd");
-    detail.textContent = typeof value === "object" && value !== null ? describe(value) : String(value);
+    detail.className = `finding-${key}`;
+    detail.textContent =
+      finding && typeof finding === "object" && "verdict" in finding
+        ? `${finding.verdict} (confidence ${Number(finding.confidence).toFixed(2)})`
+        : describe(finding);
     list.append(term, detail);
   }
-  $("report").replaceChildren(list);
-  const fixes = Array.isArray(report.fixes) ? report.fixes : [];
+  const parts = [list];
+  if (answer.summary) {
+    const text = document.createElement("pre");
+    text.className = "summary";
+    text.textContent = answer.summary;
+    parts.push(text);
+  }
+  $("report").replaceChildren(...parts);
+  const fixes = Array.isArray(answer.fixes) ? answer.fixes : Array.isArray(report.fixes) ? report.fixes : [];
   $("fixes").replaceChildren(
     ...fixes.map((fix) => {
       const name = typeof fix === "string" ? fix : fix.fix || fix.name;
@@ -389,7 +404,8 @@ function showReport(report) {
       button.type = "button";
       button.className = "fix";
       button.dataset.fix = name;
-      button.textContent = typeof fix === "string" ? `fix: ${fix}` : fix.label || `fix: ${name}`;
+      button.textContent = name;
+      if (typeof fix === "object" && fix.label) button.title = fix.label;
       button.addEventListener("click", () => attempt(() => applyFix(name)));
       return button;
     }),
@@ -397,17 +413,18 @@ function showReport(report) {
 }
 
 function describe(value) {
-  if (Array.isArray(value)) return value.map((v) => (typeof v === "object" ? describe(v) : String(v))).join(", ");
+  if (value === null || typeof value !== "object") return String(value);
+  if (Array.isArray(value)) return value.map(describe).join(", ");
   return Object.entries(value)
-    .map(([k, v]) => `${k}: ${typeof v === "object" && v !== null ? describe(v) : typeof v === "number" ? +v.toFixed(4) : v}`)
+    .map(([k, v]) => `${k}: ${typeof v === "number" ? +v.toFixed(4) : describe(v)}`)
     .join("; ");
 }
 
 async function inspect() {
   const id = normalId();
   say("inspecting…");
-  const report = await (await postJSON("/api/inspect", { id })).json();
-  showReport(report.report || report);
+  const answer = await (await postJSON("/api/inspect", { id })).json();
+  showReport(answer);
   say(`inspected ${state.documents.find((d) => d.id === id)?.name ?? id}`);
 }
 
