@@ -17,7 +17,7 @@ from studio_browser import browser, studio_page
 
 import normaltools as nt
 from normaltools.studio import Studio
-from normaltools.studio.server import static_files
+from normaltools.studio.server import ROUTES, static_files
 
 
 @pytest.fixture(scope="module")
@@ -183,12 +183,12 @@ def test_an_api_error_shows_in_the_status_line(launched, tmp_path):
             context.__exit__(None, None, None)
 
 
-def converted(tmp_path, map_path, name):
-    """``normaltools convert MAP OUT.dds --format bc5 --mips``'s texture."""
+def command_texture(tmp_path, command, source, *options):
+    """The texture ``normaltools COMMAND SOURCE OUT.dds --format bc5 --mips OPTIONS…`` writes."""
     from normaltools.cli.main import main  # pyright: ignore[reportMissingImports]
 
-    out = tmp_path / name
-    assert main(["convert", str(map_path), str(out), "--format", "bc5", "--mips", "-q"]) == 0
+    out = tmp_path / f"{command}.dds"
+    assert main([command, str(source), str(out), "--format", "bc5", "--mips", "-q", *options]) == 0
     return nt.read_texture(out)
 
 
@@ -199,37 +199,123 @@ def assert_same_texture(texture, expected):
         np.testing.assert_array_equal(level, want)
 
 
+def needs_routes(*routes):
+    """Skip while the server's routes the test drives are not on this branch (the API's
+    engineer adds them; the coordinator merges)."""
+    missing = [f"{method} {path}" for method, path in routes if (method, path) not in ROUTES]
+    if missing:
+        pytest.skip(f"the server does not have {', '.join(missing)} on this branch yet")
+
+
+def wait_for_status(page, starts: str):
+    page.wait_for_function(
+        "(starts) => { const s = document.getElementById('status');"
+        " return s.dataset.kind === 'error' || s.textContent.startsWith(starts); }",
+        arg=starts,
+    )
+    text, kind = status(page)
+    assert kind != "error", text
+
+
 def test_export_and_download_a_bc5_dds_with_mips(launched, height_file, tmp_path):
-    with Studio([height_file]).start() as studio:
+    """The height map's normal map exported as BC5 with mips is what ``height2normal`` writes of
+    the same settings; a normal map opened as a file, downloaded, is what ``convert`` writes."""
+    normal_file = nt.write_image(tmp_path / "given_n.png", library_map(height_file, strength=3.0)[..., :3])
+    with Studio([height_file, normal_file]).start() as studio:
+        needs_routes(("POST", "/api/export"), ("GET", "/api/download"), ("GET", "/api/texels"))
         context, page = open_page(studio, launched)
         try:
             wait_for_moves(page, 1)
             page.fill("#strength", "5")
             wait_for_moves(page, 2)
-            map_path = nt.write_image(tmp_path / "map.png", library_map(height_file, strength=5.0)[..., :3])
-            expected = converted(tmp_path, map_path, "cli.dds")
-
             target = tmp_path / "studio.dds"
             page.fill("#export-path", str(target))
             page.select_option("#export-format", "dds")
             page.select_option("#export-block", "bc5")
             page.check("#export-mips")
             page.click("#export")
-            page.wait_for_function(
-                "() => { const s = document.getElementById('status');"
-                " return s.dataset.kind === 'error' || s.textContent.startsWith('exported'); }"
-            )
-            text, kind = status(page)
-            if "no such address: /api/export" in text:
-                pytest.skip("the server's /api/export is not on this branch yet")
-            assert kind != "error", text
+            wait_for_status(page, "exported")
+            expected = command_texture(tmp_path, "height2normal", height_file, "--strength", "5")
             assert_same_texture(nt.read_texture(target), expected)
 
+            page.click("#documents button:has-text('given_n.png')")
+            page.wait_for_function("() => document.getElementById('map-caption').textContent.startsWith('given_n.png')")
             with page.expect_download() as download:
                 page.click("#download")
+            wait_for_status(page, "downloaded")
             saved = tmp_path / "downloaded.dds"
             download.value.save_as(saved)
+            expected = command_texture(tmp_path, "convert", normal_file)
             assert_same_texture(nt.read_texture(saved), expected)
+            assert console_errors(page) == []
+        finally:
+            context.__exit__(None, None, None)
+
+
+def cli(*argv):
+    from normaltools.cli.main import main  # pyright: ignore[reportMissingImports]
+
+    assert main([str(word) for word in argv]) == 0
+
+
+def shown_rgb(page, caption: str) -> np.ndarray:
+    """The 2D view's RGB once its caption names ``caption`` (a document's name)."""
+    page.wait_for_function("(name) => document.getElementById('map-caption').textContent.startsWith(name)", arg=caption)
+    texels = canvas_texels(page)
+    assert (texels[..., 3] == 255).all()
+    return texels[..., :3]
+
+
+def test_inspect_fix_blend_and_curvature_from_the_normal_map_panel(launched, height_file, tmp_path):
+    """A DirectX map: inspect's report says so; its repair, a blend of a detail map into the
+    repaired map and that blend's curvature are each drawn as the commands write them."""
+    heights = nt.read_image(height_file)
+    directx = nt.write_image(tmp_path / "wall_dx.png", library_map(height_file, strength=6.0, y="directx")[..., :3])
+    detail = nt.write_image(
+        tmp_path / "pores_n.png", nt.height_to_normal_map(np.ascontiguousarray(heights[::-1, ::-1]), strength=3.0)
+    )
+    with Studio([directx, detail]).start() as studio:
+        needs_routes(*(("POST", f"/api/{name}") for name in ("inspect", "fix", "blend", "curvature")))
+        needs_routes(("GET", "/api/texels"))
+        context, page = open_page(studio, launched)
+        try:
+            shown_rgb(page, "wall_dx.png")
+            page.click("#inspect")
+            page.wait_for_function("() => document.querySelector('#report .finding-convention')")
+            assert page.inner_text("#report .finding-convention").startswith("directx")
+
+            page.click("#fixes button[data-fix='repair']")
+            cli("inspect", directx, "--fix", tmp_path / "fixed.png")
+            np.testing.assert_array_equal(shown_rgb(page, "wall_dx_fixed.png"), nt.read_image(tmp_path / "fixed.png"))
+            page.wait_for_function(
+                "() => document.querySelector('#report .finding-convention')?.textContent.startsWith('opengl')"
+            )
+
+            page.select_option("#blend-detail", label="pores_n.png")
+            page.select_option("#blend-method", "whiteout")
+            page.fill("#blend-tile", "2")
+            page.click("#blend")
+            page.wait_for_function("() => document.getElementById('status').textContent.startsWith('blended')")
+            cli(
+                "blend",
+                tmp_path / "fixed.png",
+                detail,
+                tmp_path / "blend.png",
+                "--method",
+                "whiteout",
+                "--tile",
+                2,
+                2,
+                "-q",
+            )
+            blended = nt.read_image(tmp_path / "blend.png")
+            np.testing.assert_array_equal(canvas_texels(page)[..., :3], blended)
+
+            page.click("#curvature")
+            page.wait_for_function("() => document.getElementById('status').textContent.startsWith('curvature')")
+            cli("curvature", tmp_path / "blend.png", tmp_path / "curvature.png", "--bits", 8, "-q")
+            mask = nt.read_image(tmp_path / "curvature.png")[..., :1]
+            np.testing.assert_array_equal(canvas_texels(page)[..., :3], np.repeat(mask, 3, axis=2))
             assert console_errors(page) == []
         finally:
             context.__exit__(None, None, None)
