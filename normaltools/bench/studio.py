@@ -28,7 +28,8 @@ installed.
 
 Options (``Session.options``): ``size``, ``moves``, ``frames`` (default 30, 10 with --quick),
 ``scenes`` (comma-separated: plane, sphere, torus, wall or a mesh document's id),
-``webgl`` (-1 default: only when the server path misses 100 ms; 0 never; 1 always).
+``webgl`` (-1 default: only when the server path misses 100 ms; 0 never; 1 always),
+``backend`` (the studio's: auto, opencl, numpy).
 Never part of the full run (``--only studio``): it drives a browser.
 """
 
@@ -51,6 +52,10 @@ TARGET_MS = 100.0
 TARGET_FPS = 30.0
 VIEW = (1280, 720)
 WARMUP_MOVES = 2
+#: How often the bench looks for a move's end, in ms (the page times it itself). Not Playwright's
+#: default of every animation frame: under --disable-frame-rate-limit that polling spins the
+#: renderer and slows what it waits for.
+POLL_MS = 20
 
 SERVER = "slider → frame, server path"
 WEBGL = "slider → frame, WebGL in the page"
@@ -161,7 +166,7 @@ def strengths(count: int) -> list[float]:
 
 
 def _timings(page, count: int, key: str = "studioTimings") -> list:
-    page.wait_for_function(f"(n) => window.{key}.length >= n", arg=count, timeout=60_000)
+    page.wait_for_function(f"(n) => window.{key}.length >= n", arg=count, timeout=60_000, polling=POLL_MS)
     return page.evaluate(f"() => window.{key}")
 
 
@@ -226,11 +231,12 @@ def run(session) -> harness.Result:
     frames = int(session.options.get("frames", session.pick(10, 30)))
     scenes = [name for name in str(session.options.get("scenes", ",".join(SCENES))).split(",") if name]
     webgl = int(session.options.get("webgl", -1))
+    backend = session.options.get("backend") or None
     figures: dict = {"size": size, "moves": moves, "view": list(VIEW), "targets": {"ms": TARGET_MS, "fps": TARGET_FPS}}
     load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="normaltools-studio-bench-") as folder:
         path, heights = height_map(Path(folder), size)
-        with Studio([path]).start() as studio, sync_playwright() as playwright:
+        with Studio([path], backend=backend).start() as studio, sync_playwright() as playwright:
             browser = launch(playwright)
             try:
                 figures["browser"] = f"chromium {browser.version}"
@@ -251,6 +257,8 @@ def run(session) -> harness.Result:
                     figures["webgl"] = _webgl_path(page, result, heights, moves, height_document)
                     result.headline_ratio(f"{WEBGL}: median", figures["webgl"]["median_ms"], unit="ms")
                     session.tick()
+                elif webgl == 0:
+                    result.skipped[WEBGL] = "not asked for (webgl=0)"
                 else:
                     result.skipped[WEBGL] = f"the server path met {TARGET_MS:g} ms (webgl=1 measures it anyway)"
                 if "viewer.js" in static_files():

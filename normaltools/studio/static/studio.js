@@ -392,7 +392,12 @@ function showReport(answer) {
   if (answer.summary) {
     const text = document.createElement("pre");
     text.className = "summary";
-    text.textContent = answer.summary;
+    // the summary's indented lines: the figures behind the verdicts listed above
+    text.textContent = answer.summary
+      .split("\n")
+      .filter((line) => /^\s/.test(line))
+      .map((line) => line.trim())
+      .join("\n");
     parts.push(text);
   }
   $("report").replaceChildren(...parts);
