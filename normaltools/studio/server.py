@@ -201,6 +201,7 @@ class Studio:
         self.folder = Path(tempfile.mkdtemp(prefix="normaltools-studio-"))  # mode 0700
         self._httpd = None
         self._thread = None
+        self._warm: threading.Thread | None = None
         try:
             for path in files:
                 api.open_file(self, Path(path), source="named")
@@ -229,7 +230,30 @@ class Studio:
 
     def serve_forever(self):
         assert self._httpd is not None
+        self.warm_up()
         self._httpd.serve_forever(poll_interval=0.2)
+
+    def warm_up(self) -> threading.Thread:
+        """Compile the kernels the page uses first (height → normal's, for 8-bit, 16-bit and float
+        heights) in a background thread, under ``compute_lock``: the first slider move then does
+        not wait for the device compiler (≈ 1 s). A failure is logged, never raised: the request
+        that needs the kernel reports it."""
+        if self._warm is None:
+            self._warm = threading.Thread(target=self._compile, name="normaltools-studio-warm-up", daemon=True)
+            self._warm.start()
+        return self._warm
+
+    def _compile(self):
+        from ..height import height_to_normal_map
+
+        try:
+            for dtype in (np.uint8, np.uint16, np.float32):
+                with self.compute_lock:
+                    if self._httpd is None:  # closed meanwhile
+                        return
+                    height_to_normal_map(np.zeros((8, 8, 1), dtype), alpha=True, bits=8, backend=self.backend)
+        except Exception:  # noqa: BLE001 (the request that needs the kernel says why)
+            log.debug("studio: warming up the kernels failed", exc_info=True)
 
     def start(self) -> Studio:
         """Serve from a background thread (tests, notebooks); returns self."""
@@ -245,6 +269,8 @@ class Studio:
                 self._thread.join()
             self._httpd.server_close()
             self._httpd = None
+        if self._warm is not None and self._warm is not threading.current_thread():
+            self._warm.join(timeout=30)  # a device compile is not cut off at exit
         shutil.rmtree(self.folder, ignore_errors=True)
 
     def __enter__(self):
@@ -262,11 +288,14 @@ class Studio:
             self.documents[document.id] = document
             return document
 
-    def result_document(self, name: str, kind: str, pixels, source: Document, options: dict) -> Document:
-        """The result of an operation on ``source``: one document per (source, kind), replaced by
-        the next call (a slider's every move does not pile up documents)."""
+    def result_document(
+        self, name: str, kind: str, pixels, source: Document, options: dict, *, operation: str | None = None
+    ) -> Document:
+        """The result of an operation on ``source``: one document per (source, operation) (the
+        operation defaults to ``kind``), replaced by the next call (a slider's every move does not
+        pile up documents)."""
         with self.lock:
-            key = f"{source.id}:{kind}"
+            key = f"{source.id}:{operation or kind}"
             for document in self.documents.values():
                 if document.details.get("result_of") == key:
                     document.name, document.pixels = name, pixels
