@@ -46,20 +46,43 @@ def add_parser(subparsers):
     return parser
 
 
+class _Stop(BaseException):
+    """SIGTERM while serving: leave ``serve_forever`` as Ctrl-C does."""
+
+
+def _stop(signum, frame):
+    raise _Stop()
+
+
 def run(args) -> int:
+    """Serve until Ctrl-C or SIGTERM; either closes the server and removes the private folder,
+    then exits 0. A bad FILE or a port in use is an error before anything is served."""
+    import signal
     import sys
+    import threading
 
     from normaltools.studio import Studio
 
-    with Studio(args.files, port=args.port, max_upload=args.max_upload * 2**20, backend=args.backend) as studio:
+    studio = Studio(args.files, port=args.port, max_upload=args.max_upload * 2**20, backend=args.backend)
+    main = threading.current_thread() is threading.main_thread()
+    saved = signal.signal(signal.SIGTERM, _stop) if main else None
+    try:
         print(f"normaltools studio: {studio.url}", flush=True)
         print("press Ctrl-C to stop", file=sys.stderr, flush=True)
         if not args.no_browser:
             import webbrowser
 
             webbrowser.open(studio.url)
-        try:
-            studio.serve_forever()
-        except KeyboardInterrupt:
-            pass
+        studio.serve_forever()
+    except (KeyboardInterrupt, _Stop):
+        pass
+    finally:
+        if main:  # a second Ctrl-C or SIGTERM does not cut the clean-up short
+            interrupt = signal.signal(signal.SIGINT, signal.SIG_IGN)
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        studio.close()
+        if main:
+            signal.signal(signal.SIGINT, interrupt)
+            signal.signal(signal.SIGTERM, saved)
+    print("normaltools studio: stopped; the uploads and downloads it kept are removed", file=sys.stderr, flush=True)
     return 0
