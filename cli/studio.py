@@ -65,6 +65,7 @@ def run(args) -> int:
 
     studio = Studio(args.files, port=args.port, max_upload=args.max_upload * 2**20, backend=args.backend)
     main = threading.current_thread() is threading.main_thread()
+    interrupt = None
     saved = signal.signal(signal.SIGTERM, _stop) if main else None
     try:
         print(f"normaltools studio: {studio.url}", flush=True)
@@ -82,7 +83,7 @@ def run(args) -> int:
             signal.signal(signal.SIGTERM, signal.SIG_IGN)
         studio.close()
         if main:
-            signal.signal(signal.SIGINT, interrupt)
+            signal.signal(signal.SIGINT, interrupt if interrupt is not None else signal.default_int_handler)
             signal.signal(signal.SIGTERM, saved)
     print("normaltools studio: stopped; the uploads and downloads it kept are removed", file=sys.stderr, flush=True)
     return 0

@@ -99,6 +99,9 @@ def files(tmp_path_factory):
 @pytest.fixture(scope="module")
 def studio(files):
     with Studio([files["height"], files["normal"], files["detail"], files["directx"]]).start() as running:
+        # the kernels it compiles at start, done before a test runs: a build's notes are caught
+        # with warnings.catch_warnings, which is not thread-safe against pytest's own
+        running.warm_up().join()
         yield running
 
 

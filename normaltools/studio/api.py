@@ -112,6 +112,13 @@ def _inputs(studio: Studio) -> list[Path]:
         return [document.path for document in studio.documents.values() if document.path is not None]
 
 
+def _pixels(document: Document) -> np.ndarray:
+    """An image document's pixels (400 for a mesh)."""
+    if document.pixels is None:
+        raise StudioError(400, f"{document.name} is a {document.kind}, not an image")
+    return document.pixels
+
+
 def _operation(document: Document) -> str | None:
     return document.details.get("operation")
 
@@ -183,9 +190,7 @@ def texels_of(document: Document) -> np.ndarray:
     from ..height import height_from_image, unit_heights
     from ..integrate import quantize_height
 
-    if document.pixels is None:
-        raise StudioError(400, f"{document.name} is a {document.kind}, not an image")
-    pixels = document.pixels
+    pixels = _pixels(document)
     if document.kind == "normal":
         stored = pixels[:, :, :3] if pixels.shape[2] >= 3 else pixels[:, :, :2]
         return _rgba(_to8(stored))
@@ -225,9 +230,12 @@ def _texture_formats() -> dict:
     described = {}
     for name, spec in TEXTURE_FORMATS.items():
         containers = []
-        for container, check in (("dds", check_dds_format), ("ktx2", check_ktx2_format)):
+        for container in ("dds", "ktx2"):
             try:
-                check(f"x.{container}", name) if container == "ktx2" else check(f"x.{container}", name, legacy=False)
+                if container == "ktx2":
+                    check_ktx2_format("x.ktx2", name)
+                else:
+                    check_dds_format("x.dds", name, legacy=False)
             except NormaltoolsError:
                 continue
             containers.append(container)
@@ -340,7 +348,9 @@ def height2normal(studio: Studio, request) -> Response:
     checked = HeightOptions(**options)  # one UsageError naming the first bad option
     with studio.compute_lock:
         clock = time.perf_counter()
-        encoded = height_to_normal_map(source.pixels, alpha=True, bits=8, backend=studio.backend, **checked.keywords())
+        encoded = height_to_normal_map(
+            _pixels(source), alpha=True, bits=8, backend=studio.backend, **checked.keywords()
+        )
         seconds = time.perf_counter() - clock
     result = studio.result_document(
         f"{Path(source.name).stem}_normal.png", "normal", encoded, source, checked.keywords(), operation="height2normal"
@@ -380,7 +390,7 @@ def _report(studio: Studio, document: Document):
     report = document.details.get("report")
     if report is None:
         with studio.compute_lock:
-            report = inspect_normal_map(document.pixels, backend=studio.backend)
+            report = inspect_normal_map(_pixels(document), backend=studio.backend)
         document.details["report"] = report
     return report
 
@@ -445,7 +455,7 @@ def fix(studio: Studio, request) -> Response:
     report = _report(studio, document)
     with studio.compute_lock:
         clock = time.perf_counter()
-        repaired = _fixed(document.pixels, report, name, studio.backend)
+        repaired = _fixed(_pixels(document), report, name, studio.backend)
         seconds = time.perf_counter() - clock
     result = studio.result_document(
         f"{Path(document.name).stem}_fixed.png", "normal", repaired, document, {"fix": name}, operation="fix"
@@ -462,7 +472,7 @@ def _stored_normals(document: Document, encoding: str, backend):
     from ..fields import normals_from_image
 
     try:
-        return normals_from_image(document.pixels, encoding=encoding, backend=backend)
+        return normals_from_image(_pixels(document), encoding=encoding, backend=backend)
     except NormaltoolsError as error:
         raise type(error)(f"{document.name}: {error}") from None
 
@@ -488,11 +498,8 @@ def blend(studio: Studio, request) -> Response:
     )
     mask = None
     if options["mask"] is not None:
-        mask = studio.document(options["mask"]).pixels
-        if mask is None:
-            raise StudioError(400, "the mask must be an image")
-        mask = mask[:, :, 0]
-    bits = 16 if base.pixels.dtype == np.uint16 else 8  # the command's PNG: the base's storage
+        mask = _pixels(studio.document(options["mask"]))[:, :, 0]
+    bits = 16 if _pixels(base).dtype == np.uint16 else 8  # the command's PNG: the base's storage
     with studio.compute_lock:
         clock = time.perf_counter()
         blended = blend_normals(
@@ -641,7 +648,7 @@ def _bits(container: str, bits, default=None):
     from ..choices import BITS
 
     allowed = IMAGE_CONTAINERS[container]
-    chosen = str(bits) if bits is not None else (default if default in allowed else allowed[0])
+    chosen = str(bits) if bits is not None else (default if default in allowed else None) or allowed[0]
     if chosen not in allowed:
         raise StudioError(400, f"a .{container} file stores {', '.join(allowed)} bits, not {bits!r}")
     return BITS[chosen]
@@ -706,18 +713,18 @@ def _image_pixels(studio: Studio, document: Document, container: str, bits, enco
             source = studio.document(document.details["source"])
             chosen = _bits(container, bits, "half" if container == "exr" else "8")
             encoded = height_to_normal_map(
-                source.pixels, encoding=encoding, bits=chosen, backend=backend, **document.details["options"]
+                _pixels(source), encoding=encoding, bits=chosen, backend=backend, **document.details["options"]
             )
             return _blue(encoded), None
-        own = {"uint8": "8", "uint16": "16", "float16": "half", "float32": "float"}[document.pixels.dtype.name]
+        own = {"uint8": "8", "uint16": "16", "float16": "half", "float32": "float"}[_pixels(document).dtype.name]
         chosen = _bits(container, bits, own)
-        if encoding == "rgb" and str(chosen) == own and document.pixels.shape[2] >= 3:
-            return document.pixels, None  # what blend / inspect --fix wrote
+        if encoding == "rgb" and str(chosen) == own and _pixels(document).shape[2] >= 3:
+            return _pixels(document), None  # what blend / inspect --fix wrote
         return _blue(_convert_image(document, encoding, chosen, backend)), None
     if document.kind == "curvature":  # curvature IN OUT [--bits]
         from ..curvature import curvature_mask
 
-        kappa = document.pixels[:, :, 0]
+        kappa = _pixels(document)[:, :, 0]
         chosen = _bits(container, bits, "float")
         if chosen in ("float", "half"):
             return kappa.astype(np.float32 if chosen == "float" else np.float16)[:, :, None], None
@@ -727,7 +734,7 @@ def _image_pixels(studio: Studio, document: Document, container: str, bits, enco
     if operation == "normal2height":  # normal2height IN OUT [--bits]
         from ..integrate import quantize_height
 
-        height = document.pixels[:, :, 0]
+        height = _pixels(document)[:, :, 0]
         chosen = _bits(container, bits, "float" if "float" in IMAGE_CONTAINERS[container] else "16")
         attributes = {"normaltools:residual": float(document.details["residual"])}
         if chosen == 8:
@@ -750,7 +757,7 @@ def _image_pixels(studio: Studio, document: Document, container: str, bits, enco
 def _unit_heights(document: Document) -> np.ndarray:
     from ..height import height_from_image, unit_heights
 
-    return np.asarray(unit_heights(height_from_image(document.pixels)), dtype=np.float32)
+    return np.asarray(unit_heights(height_from_image(_pixels(document))), dtype=np.float32)
 
 
 def _blue(encoded):
@@ -777,7 +784,7 @@ def _decoded(document: Document, backend):
     from ..codec import decode_normals
     from ..errors import InvalidDataError
 
-    image = document.pixels
+    image = _pixels(document)
     if image.shape[2] < 3:
         raise InvalidDataError(f"{document.name}: {image.shape[2]} channel(s); the rgb encoding needs 3")
     try:
@@ -789,7 +796,12 @@ def _decoded(document: Document, backend):
 
 def _write_texture(studio: Studio, document: Document, target: Path, args, *, inputs, overwrite) -> str:
     from ..blocks import TEXTURE_FORMATS
-    from ..cli.texture_output import write_scalar_output, write_texture_output
+
+    # cli/ installs as normaltools.cli (pyproject.toml package-dir), which pyright of the source tree does not see
+    from ..cli.texture_output import (  # pyright: ignore[reportMissingImports]
+        write_scalar_output,
+        write_texture_output,
+    )
 
     spec = TEXTURE_FORMATS[args.format]
     backend = studio.backend
@@ -803,7 +815,7 @@ def _write_texture(studio: Studio, document: Document, target: Path, args, *, in
 
                 source = studio.document(document.details["source"])
                 options = document.details["options"]
-                normals = height_to_normal(source.pixels, backend=backend, **options)
+                normals = height_to_normal(_pixels(source), backend=backend, **options)
                 args.border = options["border"]  # the mip filter reads past the edge as the filter did
             else:  # convert MAP OUT.dds
                 normals = _decoded(document, backend)
@@ -816,9 +828,9 @@ def _write_texture(studio: Studio, document: Document, target: Path, args, *, in
         if document.kind == "curvature":
             from ..curvature import curvature_mask
 
-            values = curvature_mask(document.pixels[:, :, 0], gain=document.details["options"]["gain"])
+            values = curvature_mask(_pixels(document)[:, :, 0], gain=document.details["options"]["gain"])
         elif operation == "normal2height":
-            values = document.pixels[:, :, 0]
+            values = _pixels(document)[:, :, 0]
         else:
             values = _unit_heights(document)
         return write_scalar_output(

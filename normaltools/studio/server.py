@@ -21,7 +21,9 @@ import threading
 from collections.abc import Callable
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from importlib import resources
+from importlib.resources.abc import Traversable
 from pathlib import Path
+from typing import Any
 from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
@@ -152,11 +154,11 @@ class Document:
     source: str
     path: Path | None = None
     pixels: np.ndarray | None = None
-    mesh: object = None
+    mesh: Any = None  # a frames.Mesh
     details: dict = dataclasses.field(default_factory=dict)
 
     def describe(self) -> dict:
-        described = {"id": self.id, "name": self.name, "kind": self.kind, "source": self.source}
+        described: dict[str, object] = {"id": self.id, "name": self.name, "kind": self.kind, "source": self.source}
         if self.pixels is not None:
             described.update(width=int(self.pixels.shape[1]), height=int(self.pixels.shape[0]))
             described["channels"] = int(self.pixels.shape[2])
@@ -238,10 +240,12 @@ class Studio:
         heights) in a background thread, under ``compute_lock``: the first slider move then does
         not wait for the device compiler (≈ 1 s). A failure is logged, never raised: the request
         that needs the kernel reports it."""
-        if self._warm is None:
-            self._warm = threading.Thread(target=self._compile, name="normaltools-studio-warm-up", daemon=True)
-            self._warm.start()
-        return self._warm
+        with self.lock:
+            if self._warm is None:
+                warm = threading.Thread(target=self._compile, name="normaltools-studio-warm-up", daemon=True)
+                warm.start()
+                self._warm = warm
+            return self._warm
 
     def _compile(self):
         from ..height import height_to_normal_map
@@ -369,9 +373,9 @@ class _Server(ThreadingHTTPServer):
     studio: Studio
 
 
-def static_files() -> dict[str, object]:
+def static_files() -> dict[str, Traversable]:
     """The page's files: name → resource (the only names the server serves)."""
-    folder = resources.files(__package__) / "static"
+    folder = resources.files(__package__ or "normaltools.studio") / "static"
     return {entry.name: entry for entry in folder.iterdir() if entry.is_file() and not entry.name.startswith(".")}
 
 
