@@ -609,3 +609,33 @@ def test_a_height2normal_result_exports_what_the_command_writes(studio, files, t
         assert main(["height2normal", str(files["height"]), str(tmp_path / f"cli_{name}"), *flags, *more]) == 0
         call(studio, "/api/export", {"id": document, "path": str(tmp_path / name), **export})
         assert (tmp_path / name).read_bytes() == (tmp_path / f"cli_{name}").read_bytes(), name
+
+
+@pytest.mark.parametrize("container", ["dds", "ktx2"])
+def test_an_uploaded_texture_is_read_as_convert_reads_it(files, tmp_path, container):
+    texture = tmp_path / f"map.{container}"
+    assert main(["convert", str(files["normal"]), str(texture), "--format", "bc5", "-q"]) == 0
+    reference = tmp_path / "convert.png"
+    assert main(["convert", str(texture), str(reference), "-q"]) == 0
+    with Studio().start() as session:
+        _, data = call(session, f"/api/upload?name=map.{container}", texture.read_bytes())
+        document = json.loads(data)
+        assert document["kind"] == "normal" and (document["width"], document["height"]) == (45, 37)
+        shown = rgba(*call(session, f"/api/texels?id={document['id']}"))[:, :, :3].astype(int)
+        assert np.abs(shown - read_image(reference).astype(int)).max() <= 1  # 8-bit codes of its normals
+        call(session, "/api/export", {"id": document["id"], "path": str(tmp_path / "studio.png")})
+        np.testing.assert_array_equal(read_image(tmp_path / "studio.png"), read_image(reference))
+
+
+def test_a_height_map_exports_as_convert_writes_one_channel(studio, files, tmp_path):
+    reference = tmp_path / "convert.dds"
+    assert main(["convert", str(files["height"]), str(reference), "--format", "bc4", "--mips", "-q"]) == 0
+    height = ids(studio)["bump.png"]
+    call(studio, "/api/export", {"id": height, "path": str(tmp_path / "studio.dds"), "format": "bc4", "mips": True})
+    assert (tmp_path / "studio.dds").read_bytes() == reference.read_bytes()
+    # integrated heights (mean 0, in texels) lie outside bc4's [0, 1]: refused, nothing written
+    headers, _ = call(studio, "/api/normal2height", {"id": ids(studio)["bump_normal.png"]})
+    body = {"id": headers["X-Document"], "path": str(tmp_path / "h.dds"), "format": "bc4"}
+    status, _, data = request(studio, "POST", "/api/export", body)
+    one_line_error(status, data, 400)
+    assert not (tmp_path / "h.dds").exists()

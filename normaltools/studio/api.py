@@ -100,10 +100,33 @@ def open_file(studio: Studio, path: Path, *, source: str, name: str | None = Non
     suffix = Path(name).suffix.lower()
     if suffix in MESH_FORMATS:
         return studio.add_document(name, "mesh", source, path=path, mesh=read_mesh(path))
-    pixels = read_image(path)
     if kind not in (None, "height", "normal"):
         raise StudioError(400, f"kind must be height or normal, not {kind!r}")
+    if suffix in (".dds", ".ktx2"):
+        return _open_texture(studio, path, source=source, name=name)
+    pixels = read_image(path)
     return studio.add_document(name, kind or guess_kind(pixels), source, path=path, pixels=pixels)
+
+
+def _open_texture(studio: Studio, path: Path, *, source: str, name: str) -> Document:
+    """A DDS or KTX2 file as ``convert`` reads it: level 0 decoded. A normal texture is kept as
+    its float normals (exports start from them, as ``convert`` does) and float codes
+    n/2 + 1/2 (what the page shows); a one-channel texture as float heights."""
+    from ..blocks import decode_texture
+    from ..errors import InvalidDataError
+    from ..io import read_texture
+
+    texture = read_texture(path)
+    if texture.cube:
+        raise InvalidDataError(f"{name}: a cube map, not a normal map or one channel")
+    decoded = np.asarray(
+        decode_texture(texture.levels[0], format=texture.format, height=texture.height, width=texture.width),
+        dtype=np.float32,
+    )
+    if decoded.ndim == 2:
+        return studio.add_document(name, "height", source, path=path, pixels=decoded[:, :, None])
+    codes = (decoded * np.float32(0.5) + np.float32(0.5)).astype(np.float32)
+    return studio.add_document(name, "normal", source, path=path, pixels=codes, details={"normals": decoded})
 
 
 def _inputs(studio: Studio) -> list[Path]:
@@ -471,6 +494,8 @@ def fix(studio: Studio, request) -> Response:
 def _stored_normals(document: Document, encoding: str, backend):
     from ..fields import normals_from_image
 
+    if "normals" in document.details and encoding == "rgb":  # a texture's decoded normals
+        return document.details["normals"].copy()
     try:
         return normals_from_image(_pixels(document), encoding=encoding, backend=backend)
     except NormaltoolsError as error:
@@ -784,6 +809,8 @@ def _decoded(document: Document, backend):
     from ..codec import decode_normals
     from ..errors import InvalidDataError
 
+    if "normals" in document.details:  # a texture's decoded normals, as convert reads them
+        return document.details["normals"].copy()
     image = _pixels(document)
     if image.shape[2] < 3:
         raise InvalidDataError(f"{document.name}: {image.shape[2]} channel(s); the rgb encoding needs 3")
