@@ -375,10 +375,15 @@ def height2normal(studio: Studio, request) -> Response:
             _pixels(source), alpha=True, bits=8, backend=studio.backend, **checked.keywords()
         )
         seconds = time.perf_counter() - clock
-    result = studio.result_document(
-        f"{Path(source.name).stem}_normal.png", "normal", encoded, source, checked.keywords(), operation="height2normal"
-    )
-    result.details.update(operation="height2normal", source=source.id)
+        result = studio.result_document(
+            f"{Path(source.name).stem}_normal.png",
+            "normal",
+            encoded,
+            source,
+            checked.keywords(),
+            operation="height2normal",
+        )
+        result.details.update(operation="height2normal", source=source.id)
     return _texels(result, encoded, seconds)
 
 
@@ -480,10 +485,10 @@ def fix(studio: Studio, request) -> Response:
         clock = time.perf_counter()
         repaired = _fixed(_pixels(document), report, name, studio.backend)
         seconds = time.perf_counter() - clock
-    result = studio.result_document(
-        f"{Path(document.name).stem}_fixed.png", "normal", repaired, document, {"fix": name}, operation="fix"
-    )
-    result.details.update(operation="fix", source=document.id)
+        result = studio.result_document(
+            f"{Path(document.name).stem}_fixed.png", "normal", repaired, document, {"fix": name}, operation="fix"
+        )
+        result.details.update(operation="fix", source=document.id)
     result.details.pop("report", None)
     return _texels(result, texels_of(result), seconds)
 
@@ -540,11 +545,11 @@ def blend(studio: Studio, request) -> Response:
         )
         encoded = encode_normals(blended, bits=bits, backend=studio.backend)
         seconds = time.perf_counter() - clock
-    kept = {**options, "tile": list(tile), "strength": strength, "detail": detail.id}
-    result = studio.result_document(
-        f"{Path(base.name).stem}_blend.png", "normal", encoded, base, kept, operation="blend"
-    )
-    result.details.update(operation="blend", source=base.id)
+        kept = {**options, "tile": list(tile), "strength": strength, "detail": detail.id}
+        result = studio.result_document(
+            f"{Path(base.name).stem}_blend.png", "normal", encoded, base, kept, operation="blend"
+        )
+        result.details.update(operation="blend", source=base.id)
     return _texels(result, texels_of(result), seconds)
 
 
@@ -577,12 +582,12 @@ def normal2height(studio: Studio, request) -> Response:
             backend=studio.backend,
         )
         seconds = time.perf_counter() - clock
-    pixels = np.asarray(height, np.float32)[:, :, None]
-    kept = {**options, "strength": strength}
-    result = studio.result_document(
-        f"{Path(document.name).stem}_height.exr", "height", pixels, document, kept, operation="normal2height"
-    )
-    result.details.update(operation="normal2height", source=document.id, residual=float(report.residual))
+        pixels = np.asarray(height, np.float32)[:, :, None]
+        kept = {**options, "strength": strength}
+        result = studio.result_document(
+            f"{Path(document.name).stem}_height.exr", "height", pixels, document, kept, operation="normal2height"
+        )
+        result.details.update(operation="normal2height", source=document.id, residual=float(report.residual))
     response = _texels(result, texels_of(result), seconds)
     response.headers["X-Residual"] = f"{float(report.residual):.6g}"
     return response
@@ -611,12 +616,12 @@ def curvature(studio: Studio, request) -> Response:
             normals, scales=scales, y=options["y"], border=options["border"], backend=studio.backend
         )
         seconds = time.perf_counter() - clock
-    pixels = np.asarray(kappa, np.float32)[:, :, None]
-    kept = {**options, "scales": scales, "gain": gain}
-    result = studio.result_document(
-        f"{Path(document.name).stem}_curvature.png", "curvature", pixels, document, kept, operation="curvature"
-    )
-    result.details.update(operation="curvature", source=document.id)
+        pixels = np.asarray(kappa, np.float32)[:, :, None]
+        kept = {**options, "scales": scales, "gain": gain}
+        result = studio.result_document(
+            f"{Path(document.name).stem}_curvature.png", "curvature", pixels, document, kept, operation="curvature"
+        )
+        result.details.update(operation="curvature", source=document.id)
     return _texels(result, texels_of(result), seconds)
 
 
