@@ -196,11 +196,11 @@ MUTATIONS = [
     ),
 ]
 only = sys.argv[1:]
-for name, file, old, new, test, *more in MUTATIONS:
+for name, first_file, first_old, first_new, test, *more in MUTATIONS:
     if only and name not in only:
         continue
     originals = {}
-    for file, old, new in [(file, old, new), *more]:
+    for file, old, new in [(first_file, first_old, first_new), *more]:
         path = root / file
         original = originals.setdefault(path, path.read_text())
         text = path.read_text()
