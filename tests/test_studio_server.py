@@ -639,3 +639,22 @@ def test_a_height_map_exports_as_convert_writes_one_channel(studio, files, tmp_p
     status, _, data = request(studio, "POST", "/api/export", body)
     one_line_error(status, data, 400)
     assert not (tmp_path / "h.dds").exists()
+
+
+def test_a_float_height_with_holes_is_refused_or_replaced_as_the_command_does(files, tmp_path):
+    rows, cols = np.mgrid[0:21, 0:17]
+    height = (np.sin(cols / 3.0) * np.cos(rows / 4.0)).astype(np.float32)
+    height[5, 7], height[0, 0] = np.nan, np.inf
+    exr = write_image(tmp_path / "holes.exr", height[:, :, None])
+    out = tmp_path / "cli.png"
+    assert main(["height2normal", str(exr), str(out), "--replace-nonfinite", "0.25", "--border", "reflect", "-q"]) == 0
+    with Studio().start() as session:
+        _, data = call(session, "/api/upload?name=holes.exr", exr.read_bytes())
+        document = json.loads(data)["id"]
+        status, _, data = request(session, "POST", "/api/height2normal", {"id": document})
+        assert "finite" in one_line_error(status, data, 400).lower()
+        body = {"id": document, "replace_nonfinite": 0.25, "border": "reflect"}
+        np.testing.assert_array_equal(rgba(*call(session, "/api/height2normal", body))[:, :, :3], read_image(out))
+        grey = rgba(*call(session, f"/api/texels?id={document}"))[:, :, 0]  # floats clipped to [0, 1]
+        expected = np.rint(np.clip(np.nan_to_num(height, nan=0.0), 0, 1) * 255).astype(np.uint8)
+        np.testing.assert_array_equal(grey, expected)

@@ -106,7 +106,7 @@ class Request:
 @dataclasses.dataclass
 class Response:
     status: int = 200
-    body: bytes = b""
+    body: bytes | memoryview = b""
     content_type: str = "application/json"
     headers: dict = dataclasses.field(default_factory=dict)
 
@@ -121,10 +121,12 @@ class Response:
     @classmethod
     def binary(cls, data, **headers):
         """Raw bytes (an array's, C order); ``headers`` as ``X_Width=…`` → ``X-Width: …``."""
-        if isinstance(data, np.ndarray):
-            data = np.ascontiguousarray(data).tobytes()
+        if isinstance(data, np.ndarray):  # sent from the array's memory, not copied (16 MB at 2048²)
+            body = memoryview(np.ascontiguousarray(data)).cast("B")
+        else:
+            body = bytes(data)
         named = {key.replace("_", "-"): str(value) for key, value in headers.items()}
-        return cls(200, bytes(data), "application/octet-stream", named)
+        return cls(200, body, "application/octet-stream", named)
 
 
 #: (METHOD, PATH) → handler; filled by the modules imported in ``Studio.__init__``.
