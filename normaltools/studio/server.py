@@ -122,7 +122,7 @@ class Response:
     def binary(cls, data, **headers):
         """Raw bytes (an array's, C order); ``headers`` as ``X_Width=…`` → ``X-Width: …``."""
         if isinstance(data, np.ndarray):  # sent from the array's memory, not copied (16 MB at 2048²)
-            body = memoryview(np.ascontiguousarray(data)).cast("B")
+            body = np.ascontiguousarray(data).data.cast("B")
         else:
             body = bytes(data)
         named = {key.replace("_", "-"): str(value) for key, value in headers.items()}
