@@ -417,15 +417,22 @@ def test_inspect_reports_as_the_command_and_fixes_as_inspect_fix(studio, files, 
     for fix, flags in (("repair", []), ("repair-directx", ["--fix-y", "directx"])):
         out = tmp_path / f"{fix}.png"
         assert main(["inspect", str(files["directx"]), "--fix", str(out), *flags]) == 0
-        headers, data = call(studio, "/api/fix", {"id": directx, "fix": fix})
-        np.testing.assert_array_equal(rgba(headers, data)[:, :, :3], read_image(out))
+        fixed = fixed_texels(studio, directx, fix)
+        np.testing.assert_array_equal(fixed[:, :, :3], read_image(out))
     # flipping the DirectX map's green gives the OpenGL map (both from one height, 8-bit codes:
     # 255 − g and the OpenGL code differ by rounding at most)
-    headers, data = call(studio, "/api/fix", {"id": directx, "fix": "flip-green"})
-    flipped = rgba(headers, data)[:, :, :3].astype(int)
+    flipped = fixed_texels(studio, directx, "flip-green")[:, :, :3].astype(int)
     assert np.abs(flipped - read_image(files["normal"]).astype(int)).max() <= 1
     status, _, data = request(studio, "POST", "/api/fix", {"id": directx, "fix": "sharpen"})
     one_line_error(status, data, 400)
+
+
+def fixed_texels(studio, identifier, fix):
+    """/api/fix's new document (kind normal, its name), then its texels by /api/texels."""
+    _, data = call(studio, "/api/fix", {"id": identifier, "fix": fix})
+    document = json.loads(data)
+    assert document["kind"] == "normal" and document["fix"] == fix and document["id"] != identifier
+    return rgba(*call(studio, f"/api/texels?id={document['id']}"))
 
 
 def test_blend_normal2height_and_curvature_equal_their_commands(studio, files, tmp_path):

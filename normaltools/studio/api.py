@@ -46,6 +46,9 @@ from ..choices import (
     Y_CONVENTIONS,
 )
 from ..errors import NormaltoolsError, UsageError
+from ..height import DEFAULT_STRENGTH
+from ..height_filters import DEFAULT_FILTER
+from ..integrate import DEFAULT_STRENGTH as INTEGRATION_STRENGTH
 from .server import Document, Response, Studio, StudioError, route
 
 __all__ = ["open_file", "texels_of", "write_document", "IMAGE_CONTAINERS", "TEXTURE_CONTAINERS"]
@@ -61,8 +64,8 @@ QUALITIES = ("fast", "normal", "best")
 
 #: The options of each operation → its command's default (what the page shows first).
 HEIGHT2NORMAL_DEFAULTS = {
-    "strength": 8.0,
-    "filter": "sobel3",
+    "strength": DEFAULT_STRENGTH,
+    "filter": DEFAULT_FILTER,
     "border": "wrap",
     "y": "opengl",
     "channel": "luminance",
@@ -70,7 +73,13 @@ HEIGHT2NORMAL_DEFAULTS = {
     "replace_nonfinite": None,
 }
 BLEND_DEFAULTS = {"method": "rnm", "strength": 1.0, "tile": [1.0, 1.0], "y": "opengl", "detail_y": None, "mask": None}
-NORMAL2HEIGHT_DEFAULTS = {"strength": 8.0, "y": "opengl", "border": "wrap", "filter": None, "encoding": "rgb"}
+NORMAL2HEIGHT_DEFAULTS = {
+    "strength": INTEGRATION_STRENGTH,
+    "y": "opengl",
+    "border": "wrap",
+    "filter": None,
+    "encoding": "rgb",
+}
 CURVATURE_DEFAULTS = {"scales": [1.0], "gain": 4.0, "y": "opengl", "border": "wrap", "encoding": "rgb"}
 
 
@@ -326,10 +335,10 @@ def upload(studio: Studio, request) -> Response:
     name = Path(request.query.get("name") or "upload").name or "upload"
     kind = request.query.get("kind") or None
     path = studio.private_path(name)
-    descriptor = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0), 0o600)
-    with os.fdopen(descriptor, "wb") as file:
-        file.write(request.body)
     try:
+        descriptor = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0), 0o600)
+        with os.fdopen(descriptor, "wb") as file:
+            file.write(request.body)
         document = open_file(studio, path, source="upload", name=name, kind=kind)
     except StudioError:
         path.unlink(missing_ok=True)
@@ -339,8 +348,9 @@ def upload(studio: Studio, request) -> Response:
 
         path.unlink(missing_ok=True)
         message = str(error) if isinstance(error, NormaltoolsError) else one_line(error)
-        message = message.replace(str(path), name)
-        raise StudioError(400, f"{name}: {_first_line(message)}") from None
+        message = _first_line(message.replace(str(path), name))
+        message = message[len(name) + 2 :] if message.startswith(f"{name}: ") else message
+        raise StudioError(400, f"{name}: {message}") from None
     return Response.json(document.describe())
 
 
@@ -475,8 +485,9 @@ def _fixed(image, report, fix: str, backend):
 
 @route("POST", "/api/fix")
 def fix(studio: Studio, request) -> Response:
-    """Body: {"id", "fix"} → RGBA8 texels of the repaired map, kept as a new "normal" document
-    (its storage the input's, as ``inspect --fix`` writes it)."""
+    """Body: {"id", "fix"} → the new "normal" document holding the repaired map (its storage the
+    input's, as ``inspect --fix`` writes it; its texels by /api/texels), as /api/state lists
+    documents, with "fix" and "compute_ms"."""
     ids, options = _options(request, {"fix": "repair"})
     document = studio.document(ids["id"], kind="normal")
     name = _choice(options["fix"], tuple(FIXES), "fix")
@@ -489,8 +500,8 @@ def fix(studio: Studio, request) -> Response:
             f"{Path(document.name).stem}_fixed.png", "normal", repaired, document, {"fix": name}, operation="fix"
         )
         result.details.update(operation="fix", source=document.id)
-    result.details.pop("report", None)
-    return _texels(result, texels_of(result), seconds)
+    result.details.pop("report", None)  # the report was of the map the result replaces
+    return Response.json({**result.describe(), "fix": name, "compute_ms": round(seconds * 1e3, 2)})
 
 
 # blend
