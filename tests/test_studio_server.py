@@ -461,6 +461,9 @@ def test_blend_normal2height_and_curvature_equal_their_commands(studio, files, t
     )
     body = {"base": normal, "detail": detail, "method": "whiteout", "strength": 0.7, "tile": [3, 2]}
     np.testing.assert_array_equal(rgba(*call(studio, "/api/blend", body))[:, :, :3], read_image(out))
+    assert main(["blend", base_file, detail_file, str(out), "--tile", "4", "4", "--overwrite", "-q"]) == 0
+    body = {"base": normal, "detail": detail, "tile": 4}  # one number: both ways
+    np.testing.assert_array_equal(rgba(*call(studio, "/api/blend", body))[:, :, :3], read_image(out))
 
     exr, png = tmp_path / "height.exr", tmp_path / "height.png"
     flags = ["--strength", "3", "--border", "reflect", "--filter", "sobel3", "-q"]
@@ -525,6 +528,7 @@ def test_download_sends_the_bytes_export_writes(studio, tmp_path):
     call(studio, "/api/export", {"id": normal, "path": str(tmp_path / "a.ktx2"), "format": "bc5", "mips": True})
     headers, data = call(studio, f"/api/download?id={normal}&format=bc5&container=ktx2&mips=1")
     assert data == (tmp_path / "a.ktx2").read_bytes()
+    assert call(studio, f"/api/download?id={normal}&format=ktx2&block=bc5&mips=1")[1] == data
     assert headers["Content-Disposition"] == 'attachment; filename="bump_normal.ktx2"'
     call(studio, "/api/export", {"id": normal, "path": str(tmp_path / "b.png"), "bits": 16})
     _, data = call(studio, f"/api/download?id={normal}&format=png&bits=16")

@@ -284,6 +284,8 @@ def _texture_formats() -> dict:
 @route("GET", "/api/state")
 def state(studio: Studio, request) -> Response:
     """The documents and every choice the page offers (names → what they mean)."""
+    from ..blocks import TEXTURE_FORMATS
+
     with studio.lock:
         documents = [document.describe() for document in studio.documents.values()]
     return Response.json(
@@ -293,6 +295,7 @@ def state(studio: Studio, request) -> Response:
             "borders": list(BORDERS),
             "channels": list(CHANNELS),
             "conventions": list(Y_CONVENTIONS),
+            "y_conventions": list(Y_CONVENTIONS),
             "encodings": list(ENCODINGS),
             "blend_methods": list(BLEND_METHODS),
             "integration_borders": list(INTEGRATION_BORDERS),
@@ -322,6 +325,7 @@ def state(studio: Studio, request) -> Response:
                 "mip_filters": list(MIP_FILTERS),
                 "qualities": list(QUALITIES),
             },
+            "texture_formats": list(TEXTURE_FORMATS),
             "max_upload": studio.max_upload,
         }
     )
@@ -530,8 +534,10 @@ def blend(studio: Studio, request) -> Response:
     base = studio.document(ids["base"], kind="normal")
     detail = studio.document(ids["detail"], kind="normal")
     tile = options["tile"]
+    if isinstance(tile, (int, float)) and not isinstance(tile, bool):
+        tile = [tile, tile]  # one number: as many repeats across as down
     if not isinstance(tile, (list, tuple)) or len(tile) != 2:
-        raise StudioError(400, f"tile must be [u, v], not {tile!r}")
+        raise StudioError(400, f"tile must be [u, v] or one number, not {tile!r}")
     tile = tuple(_number(value, "tile") for value in tile)
     strength = _number(options["strength"], "strength")
     check_blend_options(
@@ -911,7 +917,7 @@ def export(studio: Studio, request) -> Response:
     target = Path(os.path.abspath(os.path.expanduser(raw)))
     options = _export_options(body)
     written = write_document(studio, document, target, options)
-    return Response.json({"path": str(target), "written": written})
+    return Response.json({"path": str(target), "written": written, "summary": written})
 
 
 _SAFE_NAME = re.compile(r"[^A-Za-z0-9._-]")
@@ -919,16 +925,21 @@ _SAFE_NAME = re.compile(r"[^A-Za-z0-9._-]")
 
 @route("GET", "/api/download")
 def download(studio: Studio, request) -> Response:
-    """``?id=&format=png|exr|tif|dds|ktx2|<texture format>&container=dds|ktx2&bits=&mips=1...`` →
+    """``?id=&format=png|exr|tif|dds|ktx2|<texture format>&container=dds|ktx2&bits=&mips=1...``
+    (or ``format=dds|ktx2&block=<texture format>``) →
     the bytes export would write, as an attachment; built in the private folder and removed
     once read."""
     query = dict(request.query)
     document = studio.document(query.pop("id", None))
     fmt = query.pop("format", None) or "png"
     container = query.pop("container", None)
+    block = query.pop("block", None)
     from ..blocks import TEXTURE_FORMATS
 
-    if fmt in TEXTURE_FORMATS:
+    if block is not None:  # format=dds|ktx2&block=bc5: the container, then the texture format
+        container = _choice(fmt, TEXTURE_CONTAINERS, "format")
+        fmt = _choice(block, tuple(TEXTURE_FORMATS), "block")
+    elif fmt in TEXTURE_FORMATS:
         container = _choice(container or "dds", TEXTURE_CONTAINERS, "container")
     else:
         container = _choice(fmt, (*IMAGE_CONTAINERS, *TEXTURE_CONTAINERS), "format")
