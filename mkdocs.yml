@@ -26,7 +26,7 @@ nav:
       - Tori: torus.md
       - Rendering: render.md
       - Baking: bake.md
-      - The studio: studio.md
+      - The studio (in a browser): studio.md
       - Large images and clusters: scale.md
   - Reliability:
       - Writing files: publishing.md
@@ -48,6 +48,7 @@ nav:
       - Surfaces, frames and rendering: api/surfaces.md
       - Baking and ray casting: api/bake.md
       - Files: api/io.md
+      - The studio: api/studio.md
       - Runtime: api/runtime.md
 plugins:
   - search

@@ -61,9 +61,9 @@ def run(args) -> int:
     import sys
     import threading
 
-    from normaltools.studio import Studio
+    from normaltools import studio as studio_package
 
-    studio = Studio(args.files, port=args.port, max_upload=args.max_upload * 2**20, backend=args.backend)
+    studio = studio_package.Studio(args.files, port=args.port, max_upload=args.max_upload * 2**20, backend=args.backend)
     main = threading.current_thread() is threading.main_thread()
     interrupt = None
     saved = signal.signal(signal.SIGTERM, _stop) if main else None

@@ -14,6 +14,7 @@ exit; files are read only when the user named them on the command line or upload
 written only where the user exports.
 """
 
+from . import api, scene_api  # noqa: F401  (their routes fill server.ROUTES; imported here, not by the server)
 from .server import Studio
 
 __all__ = ["Studio"]

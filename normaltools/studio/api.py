@@ -49,11 +49,32 @@ from ..errors import NormaltoolsError, UsageError
 from ..height import DEFAULT_STRENGTH
 from ..height_filters import DEFAULT_FILTER
 from ..integrate import DEFAULT_STRENGTH as INTEGRATION_STRENGTH
-from .server import Document, Response, Studio, StudioError, route
+from .server import Document, Response, Studio, StudioError, open_file, route
 
-__all__ = ["open_file", "texels_of", "write_document", "IMAGE_CONTAINERS", "TEXTURE_CONTAINERS"]
-
-IMAGE_SUFFIXES = (".png", ".exr", ".tif", ".tiff", ".tga", ".jpg", ".jpeg", ".hdr", ".pgm", ".ppm", ".dds", ".ktx2")
+__all__ = [
+    "BLEND_DEFAULTS",
+    "CURVATURE_DEFAULTS",
+    "EXPORT_DEFAULTS",
+    "FIXES",
+    "HEIGHT2NORMAL_DEFAULTS",
+    "IMAGE_CONTAINERS",
+    "NORMAL2HEIGHT_DEFAULTS",
+    "QUALITIES",
+    "TEXTURE_CONTAINERS",
+    "blend",
+    "curvature",
+    "download",
+    "export",
+    "fix",
+    "height2normal",
+    "inspect",
+    "normal2height",
+    "state",
+    "texels",
+    "texels_of",
+    "upload",
+    "write_document",
+]
 
 #: Image containers export writes → the storages each holds (``--bits``), the default first.
 IMAGE_CONTAINERS = {"png": ("8", "16"), "exr": ("half", "float"), "tif": ("8", "16", "float")}
@@ -84,58 +105,6 @@ CURVATURE_DEFAULTS = {"scales": [1.0], "gain": 4.0, "y": "opengl", "border": "wr
 
 
 # documents
-
-
-def guess_kind(pixels) -> str:
-    """ "height" for a grey image (one channel, or colour channels all equal), else "normal"."""
-    if pixels.shape[2] < 3:
-        return "height"
-    rgb = pixels[:, :, :3]
-    return (
-        "height"
-        if np.array_equal(rgb[:, :, 0], rgb[:, :, 1]) and np.array_equal(rgb[:, :, 1], rgb[:, :, 2])
-        else "normal"
-    )
-
-
-def open_file(studio: Studio, path: Path, *, source: str, name: str | None = None, kind: str | None = None) -> Document:
-    """Read a file the user named or uploaded into a document (an error names the file).
-
-    ``kind`` ("height" or "normal") overrides the guess for an image."""
-    from ..io import read_image
-    from ..io.mesh import MESH_FORMATS, read_mesh
-
-    name = name or path.name
-    suffix = Path(name).suffix.lower()
-    if suffix in MESH_FORMATS:
-        return studio.add_document(name, "mesh", source, path=path, mesh=read_mesh(path))
-    if kind not in (None, "height", "normal"):
-        raise StudioError(400, f"kind must be height or normal, not {kind!r}")
-    if suffix in (".dds", ".ktx2"):
-        return _open_texture(studio, path, source=source, name=name)
-    pixels = read_image(path)
-    return studio.add_document(name, kind or guess_kind(pixels), source, path=path, pixels=pixels)
-
-
-def _open_texture(studio: Studio, path: Path, *, source: str, name: str) -> Document:
-    """A DDS or KTX2 file as ``convert`` reads it: level 0 decoded. A normal texture is kept as
-    its float normals (exports start from them, as ``convert`` does) and float codes
-    n/2 + 1/2 (what the page shows); a one-channel texture as float heights."""
-    from ..blocks import decode_texture
-    from ..errors import InvalidDataError
-    from ..io import read_texture
-
-    texture = read_texture(path)
-    if texture.cube:
-        raise InvalidDataError(f"{name}: a cube map, not a normal map or one channel")
-    decoded = np.asarray(
-        decode_texture(texture.levels[0], format=texture.format, height=texture.height, width=texture.width),
-        dtype=np.float32,
-    )
-    if decoded.ndim == 2:
-        return studio.add_document(name, "height", source, path=path, pixels=decoded[:, :, None])
-    codes = (decoded * np.float32(0.5) + np.float32(0.5)).astype(np.float32)
-    return studio.add_document(name, "normal", source, path=path, pixels=codes, details={"normals": decoded})
 
 
 def _inputs(studio: Studio) -> list[Path]:
@@ -644,6 +613,9 @@ def curvature(studio: Studio, request) -> Response:
 
 # export and download
 
+#: The fields of an export (and a download's query) → their defaults: ``format`` None takes the
+#: path's extension (bc5 for .dds/.ktx2), ``bits`` None the document's own storage where the
+#: container holds it, ``border`` None the mip filter's wrap (a height → normal map: its border).
 EXPORT_DEFAULTS = {
     "format": None,
     "bits": None,

@@ -32,13 +32,19 @@ from ..errors import NormaltoolsError, UsageError
 
 __all__ = [
     "DEFAULT_MAX_UPLOAD",
+    "HOST",
+    "SECURITY_HEADERS",
+    "STATIC_TYPES",
     "Document",
     "Request",
     "Response",
     "ROUTES",
     "Studio",
     "StudioError",
+    "guess_kind",
+    "open_file",
     "route",
+    "static_files",
 ]
 
 log = logging.getLogger(__name__)
@@ -63,6 +69,7 @@ SECURITY_HEADERS = {
     ),
 }
 
+#: The static files' content types by extension (the page, its scripts, styles, images, fonts).
 STATIC_TYPES = {
     ".html": "text/html; charset=utf-8",
     ".js": "text/javascript; charset=utf-8",
@@ -85,6 +92,10 @@ class StudioError(Exception):
 
 @dataclasses.dataclass
 class Request:
+    """A request that passed the security checks, as a handler receives it: the method, the
+    path (no query), the query's parameters, the headers and the body (read in full; at most
+    ``Studio.max_upload`` bytes)."""
+
     method: str
     path: str
     #: The query string's parameters, first value of each.
@@ -105,6 +116,9 @@ class Request:
 
 @dataclasses.dataclass
 class Response:
+    """A handler's answer: status, body, content type and headers of its own (the security
+    headers are added to every answer). ``json``, ``error`` and ``binary`` make the usual ones."""
+
     status: int = 200
     body: bytes | memoryview = b""
     content_type: str = "application/json"
@@ -112,10 +126,12 @@ class Response:
 
     @classmethod
     def json(cls, value, status: int = 200, **headers):
+        """``value`` as JSON (NaN and infinities refused: they are not JSON)."""
         return cls(status, json.dumps(value, allow_nan=False).encode(), "application/json", dict(headers))
 
     @classmethod
     def error(cls, status: int, message: str):
+        """A refusal: ``{"error": message}`` with ``status``."""
         return cls.json({"error": message}, status)
 
     @classmethod
@@ -129,11 +145,14 @@ class Response:
         return cls(200, body, "application/octet-stream", named)
 
 
-#: (METHOD, PATH) → handler; filled by the modules imported in ``Studio.__init__``.
+#: (METHOD, PATH) → handler; filled by the API modules, which the package imports
+#: (``normaltools/studio/__init__.py``).
 ROUTES: dict[tuple[str, str], Callable[[Studio, Request], Response]] = {}
 
 
 def route(method: str, path: str):
+    """Decorator: ``handler(studio, request) -> Response`` answers ``METHOD PATH`` (HEAD as GET)."""
+
     def register(handler):
         ROUTES[(method, path)] = handler
         return handler
@@ -169,6 +188,58 @@ class Document:
         return described
 
 
+def guess_kind(pixels) -> str:
+    """ "height" for a grey image (one channel, or colour channels all equal), else "normal"."""
+    if pixels.shape[2] < 3:
+        return "height"
+    rgb = pixels[:, :, :3]
+    return (
+        "height"
+        if np.array_equal(rgb[:, :, 0], rgb[:, :, 1]) and np.array_equal(rgb[:, :, 1], rgb[:, :, 2])
+        else "normal"
+    )
+
+
+def open_file(studio: Studio, path: Path, *, source: str, name: str | None = None, kind: str | None = None) -> Document:
+    """Read a file the user named or uploaded into a document (an error names the file).
+
+    ``kind`` ("height" or "normal") overrides the guess for an image."""
+    from ..io import read_image
+    from ..io.mesh import MESH_FORMATS, read_mesh
+
+    name = name or path.name
+    suffix = Path(name).suffix.lower()
+    if suffix in MESH_FORMATS:
+        return studio.add_document(name, "mesh", source, path=path, mesh=read_mesh(path))
+    if kind not in (None, "height", "normal"):
+        raise StudioError(400, f"kind must be height or normal, not {kind!r}")
+    if suffix in (".dds", ".ktx2"):
+        return _open_texture(studio, path, source=source, name=name)
+    pixels = read_image(path)
+    return studio.add_document(name, kind or guess_kind(pixels), source, path=path, pixels=pixels)
+
+
+def _open_texture(studio: Studio, path: Path, *, source: str, name: str) -> Document:
+    """A DDS or KTX2 file as ``convert`` reads it: level 0 decoded. A normal texture is kept as
+    its float normals (exports start from them, as ``convert`` does) and float codes
+    n/2 + 1/2 (what the page shows); a one-channel texture as float heights."""
+    from ..blocks import decode_texture
+    from ..errors import InvalidDataError
+    from ..io import read_texture
+
+    texture = read_texture(path)
+    if texture.cube:
+        raise InvalidDataError(f"{name}: a cube map, not a normal map or one channel")
+    decoded = np.asarray(
+        decode_texture(texture.levels[0], format=texture.format, height=texture.height, width=texture.width),
+        dtype=np.float32,
+    )
+    if decoded.ndim == 2:
+        return studio.add_document(name, "height", source, path=path, pixels=decoded[:, :, None])
+    codes = (decoded * np.float32(0.5) + np.float32(0.5)).astype(np.float32)
+    return studio.add_document(name, "normal", source, path=path, pixels=codes, details={"normals": decoded})
+
+
 class Studio:
     """One studio session: the server on 127.0.0.1, its token, private folder and documents.
 
@@ -184,12 +255,14 @@ class Studio:
     backend : {"auto", "opencl", "numpy"}, optional
         For every computation.
 
+    Notes
+    -----
     Use as a context manager, or call ``close()``: it stops the server and removes the folder.
+    ``start()`` serves from a background thread; ``serve_forever()`` from the calling one. Both
+    compile the kernels the page uses first in the background (``warm_up``).
     """
 
     def __init__(self, files=(), *, port: int = 0, max_upload: int = DEFAULT_MAX_UPLOAD, backend=None):
-        from . import api, scene_api  # noqa: F401  (they fill ROUTES)
-
         if not 0 <= int(port) <= 65535:
             raise UsageError(f"--port must lie in 0..65535, not {port}")
         if int(max_upload) < 1:
@@ -208,7 +281,7 @@ class Studio:
         self._warm: threading.Thread | None = None
         try:
             for path in files:
-                api.open_file(self, Path(path), source="named")
+                open_file(self, Path(path), source="named")
             try:
                 self._httpd = _Server((HOST, int(port)), _Handler)
             except OSError as error:
