@@ -564,6 +564,10 @@ def test_the_command_closes_cleanly_on_sigterm_and_ctrl_c(files, tmp_path):
             stderr=subprocess.PIPE,
             text=True,
             env=environment,
+            # Ctrl-C as a terminal sends it, even where this test runs with SIGINT ignored (a
+            # background job of a non-interactive shell): Python turns it into KeyboardInterrupt
+            # only when it starts with the default action
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         )
         try:
             line = process.stdout.readline()
