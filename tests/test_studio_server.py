@@ -233,7 +233,13 @@ def test_an_upload_over_the_limit_is_refused_before_its_body_is_read(files):
 
 
 def test_uploads_stay_in_the_private_folder_removed_at_close(files, tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
+    import tempfile
+
+    work, temporary = tmp_path / "work", tmp_path / "tmp"
+    work.mkdir()
+    temporary.mkdir()
+    monkeypatch.chdir(work)
+    monkeypatch.setattr(tempfile, "tempdir", str(temporary))  # the private folder goes in here
     with Studio().start() as session:
         folder = Path(session.folder)
         assert stat.S_IMODE(folder.stat().st_mode) == 0o700
@@ -243,8 +249,8 @@ def test_uploads_stay_in_the_private_folder_removed_at_close(files, tmp_path, mo
         kept = list(folder.iterdir())
         assert len(kept) == 3 and all(path.parent == folder for path in kept)
         assert all(stat.S_IMODE(path.stat().st_mode) == 0o600 for path in kept)
-        assert not (tmp_path / "escape.png").exists() and list(tmp_path.iterdir()) == []
-    assert not folder.exists()
+        assert folder.parent == temporary and list(work.iterdir()) == []
+    assert not folder.exists() and list(temporary.iterdir()) == []
 
 
 def test_no_route_reads_a_path_the_user_did_not_name_or_upload(studio, files):
