@@ -48,6 +48,7 @@ nav:
       - Surfaces, frames and rendering: api/surfaces.md
       - Baking and ray casting: api/bake.md
       - Files: api/io.md
+      - The studio: api/studio.md
       - Runtime: api/runtime.md
 plugins:
   - search

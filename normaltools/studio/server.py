@@ -21,7 +21,9 @@ import threading
 from collections.abc import Callable
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from importlib import resources
+from importlib.resources.abc import Traversable
 from pathlib import Path
+from typing import Any
 from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
@@ -30,13 +32,19 @@ from ..errors import NormaltoolsError, UsageError
 
 __all__ = [
     "DEFAULT_MAX_UPLOAD",
+    "HOST",
+    "SECURITY_HEADERS",
+    "STATIC_TYPES",
     "Document",
     "Request",
     "Response",
     "ROUTES",
     "Studio",
     "StudioError",
+    "guess_kind",
+    "open_file",
     "route",
+    "static_files",
 ]
 
 log = logging.getLogger(__name__)
@@ -61,6 +69,7 @@ SECURITY_HEADERS = {
     ),
 }
 
+#: The static files' content types by extension (the page, its scripts, styles, images, fonts).
 STATIC_TYPES = {
     ".html": "text/html; charset=utf-8",
     ".js": "text/javascript; charset=utf-8",
@@ -83,6 +92,10 @@ class StudioError(Exception):
 
 @dataclasses.dataclass
 class Request:
+    """A request that passed the security checks, as a handler receives it: the method, the
+    path (no query), the query's parameters, the headers and the body (read in full; at most
+    ``Studio.max_upload`` bytes)."""
+
     method: str
     path: str
     #: The query string's parameters, first value of each.
@@ -103,33 +116,43 @@ class Request:
 
 @dataclasses.dataclass
 class Response:
+    """A handler's answer: status, body, content type and headers of its own (the security
+    headers are added to every answer). ``json``, ``error`` and ``binary`` make the usual ones."""
+
     status: int = 200
-    body: bytes = b""
+    body: bytes | memoryview = b""
     content_type: str = "application/json"
     headers: dict = dataclasses.field(default_factory=dict)
 
     @classmethod
     def json(cls, value, status: int = 200, **headers):
+        """``value`` as JSON (NaN and infinities refused: they are not JSON)."""
         return cls(status, json.dumps(value, allow_nan=False).encode(), "application/json", dict(headers))
 
     @classmethod
     def error(cls, status: int, message: str):
+        """A refusal: ``{"error": message}`` with ``status``."""
         return cls.json({"error": message}, status)
 
     @classmethod
     def binary(cls, data, **headers):
         """Raw bytes (an array's, C order); ``headers`` as ``X_Width=…`` → ``X-Width: …``."""
-        if isinstance(data, np.ndarray):
-            data = np.ascontiguousarray(data).tobytes()
+        if isinstance(data, np.ndarray):  # sent from the array's memory, not copied (16 MB at 2048²)
+            body = np.ascontiguousarray(data).data.cast("B")
+        else:
+            body = bytes(data)
         named = {key.replace("_", "-"): str(value) for key, value in headers.items()}
-        return cls(200, bytes(data), "application/octet-stream", named)
+        return cls(200, body, "application/octet-stream", named)
 
 
-#: (METHOD, PATH) → handler; filled by the modules imported in ``Studio.__init__``.
+#: (METHOD, PATH) → handler; filled by the API modules, which the package imports
+#: (``normaltools/studio/__init__.py``).
 ROUTES: dict[tuple[str, str], Callable[[Studio, Request], Response]] = {}
 
 
 def route(method: str, path: str):
+    """Decorator: ``handler(studio, request) -> Response`` answers ``METHOD PATH`` (HEAD as GET)."""
+
     def register(handler):
         ROUTES[(method, path)] = handler
         return handler
@@ -152,17 +175,69 @@ class Document:
     source: str
     path: Path | None = None
     pixels: np.ndarray | None = None
-    mesh: object = None
+    mesh: Any = None  # a frames.Mesh
     details: dict = dataclasses.field(default_factory=dict)
 
     def describe(self) -> dict:
-        described = {"id": self.id, "name": self.name, "kind": self.kind, "source": self.source}
+        described: dict[str, object] = {"id": self.id, "name": self.name, "kind": self.kind, "source": self.source}
         if self.pixels is not None:
             described.update(width=int(self.pixels.shape[1]), height=int(self.pixels.shape[0]))
             described["channels"] = int(self.pixels.shape[2])
         if self.mesh is not None:
             described["triangles"] = int(self.mesh.triangle_count)
         return described
+
+
+def guess_kind(pixels) -> str:
+    """ "height" for a grey image (one channel, or colour channels all equal), else "normal"."""
+    if pixels.shape[2] < 3:
+        return "height"
+    rgb = pixels[:, :, :3]
+    return (
+        "height"
+        if np.array_equal(rgb[:, :, 0], rgb[:, :, 1]) and np.array_equal(rgb[:, :, 1], rgb[:, :, 2])
+        else "normal"
+    )
+
+
+def open_file(studio: Studio, path: Path, *, source: str, name: str | None = None, kind: str | None = None) -> Document:
+    """Read a file the user named or uploaded into a document (an error names the file).
+
+    ``kind`` ("height" or "normal") overrides the guess for an image."""
+    from ..io import read_image
+    from ..io.mesh import MESH_FORMATS, read_mesh
+
+    name = name or path.name
+    suffix = Path(name).suffix.lower()
+    if suffix in MESH_FORMATS:
+        return studio.add_document(name, "mesh", source, path=path, mesh=read_mesh(path))
+    if kind not in (None, "height", "normal"):
+        raise StudioError(400, f"kind must be height or normal, not {kind!r}")
+    if suffix in (".dds", ".ktx2"):
+        return _open_texture(studio, path, source=source, name=name)
+    pixels = read_image(path)
+    return studio.add_document(name, kind or guess_kind(pixels), source, path=path, pixels=pixels)
+
+
+def _open_texture(studio: Studio, path: Path, *, source: str, name: str) -> Document:
+    """A DDS or KTX2 file as ``convert`` reads it: level 0 decoded. A normal texture is kept as
+    its float normals (exports start from them, as ``convert`` does) and float codes
+    n/2 + 1/2 (what the page shows); a one-channel texture as float heights."""
+    from ..blocks import decode_texture
+    from ..errors import InvalidDataError
+    from ..io import read_texture
+
+    texture = read_texture(path)
+    if texture.cube:
+        raise InvalidDataError(f"{name}: a cube map, not a normal map or one channel")
+    decoded = np.asarray(
+        decode_texture(texture.levels[0], format=texture.format, height=texture.height, width=texture.width),
+        dtype=np.float32,
+    )
+    if decoded.ndim == 2:
+        return studio.add_document(name, "height", source, path=path, pixels=decoded[:, :, None])
+    codes = (decoded * np.float32(0.5) + np.float32(0.5)).astype(np.float32)
+    return studio.add_document(name, "normal", source, path=path, pixels=codes, details={"normals": decoded})
 
 
 class Studio:
@@ -180,12 +255,14 @@ class Studio:
     backend : {"auto", "opencl", "numpy"}, optional
         For every computation.
 
+    Notes
+    -----
     Use as a context manager, or call ``close()``: it stops the server and removes the folder.
+    ``start()`` serves from a background thread; ``serve_forever()`` from the calling one. Both
+    compile the kernels the page uses first in the background (``warm_up``).
     """
 
     def __init__(self, files=(), *, port: int = 0, max_upload: int = DEFAULT_MAX_UPLOAD, backend=None):
-        from . import api, scene_api  # noqa: F401  (they fill ROUTES)
-
         if not 0 <= int(port) <= 65535:
             raise UsageError(f"--port must lie in 0..65535, not {port}")
         if int(max_upload) < 1:
@@ -201,9 +278,10 @@ class Studio:
         self.folder = Path(tempfile.mkdtemp(prefix="normaltools-studio-"))  # mode 0700
         self._httpd = None
         self._thread = None
+        self._warm: threading.Thread | None = None
         try:
             for path in files:
-                api.open_file(self, Path(path), source="named")
+                open_file(self, Path(path), source="named")
             try:
                 self._httpd = _Server((HOST, int(port)), _Handler)
             except OSError as error:
@@ -229,7 +307,32 @@ class Studio:
 
     def serve_forever(self):
         assert self._httpd is not None
+        self.warm_up()
         self._httpd.serve_forever(poll_interval=0.2)
+
+    def warm_up(self) -> threading.Thread:
+        """Compile the kernels the page uses first (height → normal's, for 8-bit, 16-bit and float
+        heights) in a background thread, under ``compute_lock``: the first slider move then does
+        not wait for the device compiler (≈ 1 s). A failure is logged, never raised: the request
+        that needs the kernel reports it."""
+        with self.lock:
+            if self._warm is None:
+                warm = threading.Thread(target=self._compile, name="normaltools-studio-warm-up", daemon=True)
+                warm.start()
+                self._warm = warm
+            return self._warm
+
+    def _compile(self):
+        from ..height import height_to_normal_map
+
+        try:
+            for dtype in (np.uint8, np.uint16, np.float32):
+                with self.compute_lock:
+                    if self._httpd is None:  # closed meanwhile
+                        return
+                    height_to_normal_map(np.zeros((8, 8, 1), dtype), alpha=True, bits=8, backend=self.backend)
+        except Exception:  # noqa: BLE001 (the request that needs the kernel says why)
+            log.debug("studio: warming up the kernels failed", exc_info=True)
 
     def start(self) -> Studio:
         """Serve from a background thread (tests, notebooks); returns self."""
@@ -245,6 +348,8 @@ class Studio:
                 self._thread.join()
             self._httpd.server_close()
             self._httpd = None
+        if self._warm is not None and self._warm is not threading.current_thread():
+            self._warm.join(timeout=30)  # a device compile is not cut off at exit
         shutil.rmtree(self.folder, ignore_errors=True)
 
     def __enter__(self):
@@ -262,11 +367,14 @@ class Studio:
             self.documents[document.id] = document
             return document
 
-    def result_document(self, name: str, kind: str, pixels, source: Document, options: dict) -> Document:
-        """The result of an operation on ``source``: one document per (source, kind), replaced by
-        the next call (a slider's every move does not pile up documents)."""
+    def result_document(
+        self, name: str, kind: str, pixels, source: Document, options: dict, *, operation: str | None = None
+    ) -> Document:
+        """The result of an operation on ``source``: one document per (source, operation) (the
+        operation defaults to ``kind``), replaced by the next call (a slider's every move does not
+        pile up documents)."""
         with self.lock:
-            key = f"{source.id}:{kind}"
+            key = f"{source.id}:{operation or kind}"
             for document in self.documents.values():
                 if document.details.get("result_of") == key:
                     document.name, document.pixels = name, pixels
@@ -340,9 +448,9 @@ class _Server(ThreadingHTTPServer):
     studio: Studio
 
 
-def static_files() -> dict[str, object]:
+def static_files() -> dict[str, Traversable]:
     """The page's files: name → resource (the only names the server serves)."""
-    folder = resources.files(__package__) / "static"
+    folder = resources.files(__package__ or "normaltools.studio") / "static"
     return {entry.name: entry for entry in folder.iterdir() if entry.is_file() and not entry.name.startswith(".")}
 
 
