@@ -1,0 +1,675 @@
+// The studio's lit 3D view: WebGL 2, the project's own code (no library).
+//
+// It draws what `normaltools render` draws, by docs/render.md's rules ("Camera", "Shading"):
+// the pinhole camera (vertical fov, pixel centres), the per-pixel frame from the *unnormalized*
+// interpolated vN and vT with B = w·cross(vN, vT) and w from the triangle's first corner, the
+// normal map bilinear with repeat wrapping at render's texel centres, trilinear over
+// mips.normal_mip_chain's levels at λ = log2 of the texel footprint measured between
+// neighbouring pixels as render.mip_lod measures it, world lighting, Lambert + Blinn, sRGB
+// encoding (IEC 61966-2-1) in the shader, black background.
+//
+//   const viewer = new Viewer(canvas);
+//   await viewer.load({ scene: "torus", tangents: "mikktspace", normalMapId: "brick" });
+//   viewer.setConvention("both");          // OpenGL left, DirectX (green flipped) right
+//   const fps = await viewer.measureFps(60);
+//
+// Drag orbits the camera about its target, the wheel zooms, shift-drag moves the light.
+
+const TOKEN = new URLSearchParams(location.search).get("token");
+
+async function request(path, options = {}) {
+  const headers = { "X-Studio-Token": TOKEN, ...(options.headers || {}) };
+  const response = await fetch(path, { ...options, headers });
+  if (!response.ok) {
+    let message = `${response.status} ${response.statusText}`;
+    try {
+      message = (await response.json()).error;
+    } catch (_) {
+      // not JSON: keep the status line
+    }
+    throw new Error(message);
+  }
+  return response.arrayBuffer();
+}
+
+/** A pack (scene_api.py): uint32 n, n bytes of JSON, then the arrays at 4 + n + offset. */
+export function unpack(buffer) {
+  const length = new DataView(buffer).getUint32(0, true);
+  const header = JSON.parse(new TextDecoder().decode(new Uint8Array(buffer, 4, length)));
+  const arrays = {};
+  for (const [name, entry] of Object.entries(header.arrays)) {
+    const count = entry.shape.reduce((a, b) => a * b, 1);
+    const Type = entry.dtype === "uint32" ? Uint32Array : Float32Array;
+    arrays[name] = { data: new Type(buffer, 4 + length + entry.offset, count), shape: entry.shape };
+  }
+  return { header, arrays };
+}
+
+const VERTEX = `#version 300 es
+precision highp float;
+layout(location = 0) in vec3 aPosition;
+layout(location = 1) in vec3 aNormal;
+layout(location = 2) in vec4 aTangent;
+layout(location = 3) in vec2 aUv;
+uniform vec3 uEye;
+uniform vec3 uRight;
+uniform vec3 uTrueUp;
+uniform vec3 uForward;
+uniform vec4 uProjection;  // f/aspect, f, A, B: clip = (f/a·x, f·y, A·z + B, −z)
+out vec3 vPosition;
+out vec3 vNormal;
+out vec3 vTangent;
+flat out float vSign;      // the provoking (last) vertex's: the triangle's first corner
+out vec2 vUv;
+invariant gl_Position;
+void main() {
+  vec3 relative = aPosition - uEye;
+  vec3 view = vec3(dot(relative, uRight), dot(relative, uTrueUp), -dot(relative, uForward));
+  gl_Position = vec4(uProjection.x * view.x, uProjection.y * view.y, uProjection.z * view.z + uProjection.w, -view.z);
+  vPosition = aPosition;
+  vNormal = aNormal;
+  vTangent = aTangent.xyz;
+  vSign = aTangent.w;
+  vUv = aUv;
+}`;
+
+// Pass 1: each pixel's uv (tiled) and a hit flag, for the footprint between neighbours.
+const UV_FRAGMENT = `#version 300 es
+precision highp float;
+in vec3 vPosition;
+in vec3 vNormal;
+in vec3 vTangent;
+flat in float vSign;
+in vec2 vUv;
+uniform vec2 uTiling;
+out vec4 outUv;
+void main() {
+  outUv = vec4(vUv * uTiling, 1.0, 0.0);
+}`;
+
+const SHADE_FRAGMENT = `#version 300 es
+precision highp float;
+precision highp int;
+precision highp sampler2D;
+in vec3 vPosition;
+in vec3 vNormal;
+in vec3 vTangent;
+flat in float vSign;
+in vec2 vUv;
+uniform sampler2D uMap;      // RGB32F, level k = normal_mip_chain's level k, fetched texel by texel
+uniform int uLevels;         // 0: no map
+uniform sampler2D uUvPass;   // pass 1's uv and hit flag (RGBA32F), same pixels as this pass
+uniform int uLodMode;        // 0: neighbours (render.mip_lod), 1: dFdx/dFdy (no float colour buffer)
+uniform ivec4 uViewport;     // x, y, width, height of this picture in the canvas
+uniform vec2 uTiling;
+uniform float uGreen;        // +1 OpenGL, −1 DirectX (the map's green flipped before use)
+uniform vec3 uEye;
+uniform vec3 uLight;
+uniform bool uDirectional;
+uniform vec3 uLightColor;
+uniform vec3 uAlbedo;
+uniform vec3 uSpecularColor;
+uniform float uAmbient;
+uniform float uDiffuse;
+uniform float uSpecular;
+uniform float uShininess;
+out vec4 outColor;
+
+vec3 safeNormalize(vec3 x) {
+  float length2 = dot(x, x);
+  return length2 > 0.0 ? x / sqrt(length2) : vec3(0.0);
+}
+
+vec3 unitOrFlat(vec3 n) {
+  n = safeNormalize(n);
+  return (n.x == 0.0 && n.y == 0.0 && n.z == 0.0) ? vec3(0.0, 0.0, 1.0) : n;
+}
+
+int wrapIndex(float i, int n) {
+  float fn = float(n);
+  float m = i - fn * floor(i / fn);
+  if (m < 0.0) m += fn;
+  if (m >= fn) m -= fn;
+  return int(m);
+}
+
+// reference.shading.bilinear: texel (row, col) at uv ((col + ½)/W, 1 − (row + ½)/H), repeat,
+// blended as a + (b − a)·f.
+vec3 bilinear(int level, vec2 uv) {
+  ivec2 size = textureSize(uMap, level);
+  float x = uv.x * float(size.x) - 0.5;
+  float y = (1.0 - uv.y) * float(size.y) - 0.5;
+  float x0 = floor(x);
+  float y0 = floor(y);
+  float fx = x - x0;
+  float fy = y - y0;
+  int c0 = wrapIndex(x0, size.x);
+  int r0 = wrapIndex(y0, size.y);
+  int c1 = c0 + 1 == size.x ? 0 : c0 + 1;
+  int r1 = r0 + 1 == size.y ? 0 : r0 + 1;
+  vec3 a = texelFetch(uMap, ivec2(c0, r0), level).xyz;
+  vec3 b = texelFetch(uMap, ivec2(c1, r0), level).xyz;
+  vec3 c = texelFetch(uMap, ivec2(c0, r1), level).xyz;
+  vec3 d = texelFetch(uMap, ivec2(c1, r1), level).xyz;
+  vec3 top = a + (b - a) * fx;
+  vec3 bottom = c + (d - c) * fx;
+  return top + (bottom - top) * fy;
+}
+
+// render.mip_lod: per axis the smaller squared step (forward, backward) to a neighbour that hit,
+// 0 with none; the longer axis; ½·log2 of it.
+float neighbourStep(ivec2 p, ivec2 d, vec2 texels, vec2 scale) {
+  float best = -1.0;
+  for (int side = 0; side < 2; side++) {
+    ivec2 q = side == 0 ? p + d : p - d;
+    if (q.x < uViewport.x || q.y < uViewport.y || q.x >= uViewport.x + uViewport.z || q.y >= uViewport.y + uViewport.w) continue;
+    vec4 other = texelFetch(uUvPass, q, 0);
+    if (other.z < 0.5) continue;
+    vec2 difference = other.xy * scale - texels;
+    float length2 = dot(difference, difference);
+    best = best < 0.0 ? length2 : min(best, length2);
+  }
+  return max(best, 0.0);
+}
+
+float mapLod() {
+  vec2 scale = vec2(textureSize(uMap, 0));
+  float footprint2;
+  if (uLodMode == 0) {
+    ivec2 p = ivec2(gl_FragCoord.xy);
+    vec2 texels = texelFetch(uUvPass, p, 0).xy * scale;
+    footprint2 = max(neighbourStep(p, ivec2(1, 0), texels, scale), neighbourStep(p, ivec2(0, 1), texels, scale));
+  } else {
+    vec2 du = dFdx(vUv * uTiling);
+    vec2 dv = dFdy(vUv * uTiling);
+    du = (du - round(du)) * scale;  // a seam's whole-tile jump is no footprint (the map repeats)
+    dv = (dv - round(dv)) * scale;
+    footprint2 = max(dot(du, du), dot(dv, dv));
+  }
+  return clamp(0.5 * log2(max(footprint2, 1e-30)), -64.0, 64.0);
+}
+
+vec3 sampleMap(vec2 uv) {
+  if (uLevels == 0) return vec3(0.0, 0.0, 1.0);
+  float lod = clamp(mapLod(), 0.0, float(uLevels - 1));
+  float k0 = floor(lod);
+  int level0 = int(k0);
+  int level1 = min(level0 + 1, uLevels - 1);
+  float f = lod - k0;
+  vec3 s0 = bilinear(level0, uv);
+  vec3 s1 = bilinear(level1, uv);
+  return unitOrFlat(s0 + (s1 - s0) * f);
+}
+
+vec3 encodeSrgb(vec3 linear) {
+  vec3 x = clamp(linear, 0.0, 1.0);
+  vec3 curve = 1.055 * pow(max(x, vec3(1e-30)), vec3(1.0 / 2.4)) - 0.055;
+  return mix(curve, 12.92 * x, lessThanEqual(x, vec3(0.0031308)));
+}
+
+void main() {
+  vec3 vn = vNormal;
+  vec3 vt = vTangent;
+  vec3 b = vSign * cross(vn, vt);
+  vec3 nt = sampleMap(vUv * uTiling);
+  nt.y *= uGreen;
+  vec3 n = safeNormalize(nt.x * vt + nt.y * b + nt.z * vn);
+  vec3 bigL = uDirectional ? uLight : uLight - vPosition;
+  vec3 bigV = uEye - vPosition;
+  vec3 l = safeNormalize(bigL);
+  vec3 h = safeNormalize(l + safeNormalize(bigV));
+  float nDotL = dot(n, l);
+  float nDotH = dot(n, h);
+  float diffuse = max(nDotL, 0.0);
+  float specular = (nDotL > 0.0 && nDotH > 0.0) ? pow(nDotH, uShininess) : 0.0;
+  vec3 color = uAmbient * uAlbedo
+    + uLightColor * (uDiffuse * diffuse * uAlbedo + uSpecular * specular * uSpecularColor);
+  outColor = vec4(encodeSrgb(color), 1.0);
+}`;
+
+function compile(gl, source, type) {
+  const shader = gl.createShader(type);
+  gl.shaderSource(shader, source);
+  gl.compileShader(shader);
+  if (!gl.getShaderParameter(shader, gl.COMPILE_STATUS)) {
+    throw new Error(`viewer: shader does not compile: ${gl.getShaderInfoLog(shader)}`);
+  }
+  return shader;
+}
+
+function program(gl, vertex, fragment) {
+  const linked = gl.createProgram();
+  gl.attachShader(linked, compile(gl, vertex, gl.VERTEX_SHADER));
+  gl.attachShader(linked, compile(gl, fragment, gl.FRAGMENT_SHADER));
+  gl.linkProgram(linked);
+  if (!gl.getProgramParameter(linked, gl.LINK_STATUS)) {
+    throw new Error(`viewer: program does not link: ${gl.getProgramInfoLog(linked)}`);
+  }
+  const uniforms = {};
+  const count = gl.getProgramParameter(linked, gl.ACTIVE_UNIFORMS);
+  for (let i = 0; i < count; i++) {
+    const name = gl.getActiveUniform(linked, i).name;
+    uniforms[name] = gl.getUniformLocation(linked, name);
+  }
+  return { program: linked, uniforms };
+}
+
+const sub = (a, b) => [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+const add = (a, b) => [a[0] + b[0], a[1] + b[1], a[2] + b[2]];
+const scale3 = (a, s) => [a[0] * s, a[1] * s, a[2] * s];
+const dot3 = (a, b) => a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+const cross3 = (a, b) => [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
+const norm3 = (a) => Math.sqrt(dot3(a, a));
+const unit3 = (a) => scale3(a, 1 / norm3(a));
+
+/** Rotate v about the unit axis k by angle (Rodrigues). */
+function rotate(v, k, angle) {
+  const c = Math.cos(angle);
+  const s = Math.sin(angle);
+  return add(add(scale3(v, c), scale3(cross3(k, v), s)), scale3(k, dot3(k, v) * (1 - c)));
+}
+
+export class Viewer {
+  /** @param {HTMLCanvasElement} canvas */
+  constructor(canvas, { interactive = true } = {}) {
+    this.canvas = canvas;
+    const gl = canvas.getContext("webgl2", {
+      antialias: false,
+      alpha: false,
+      depth: true,
+      premultipliedAlpha: false,
+      preserveDrawingBuffer: true,
+    });
+    if (!gl) throw new Error("viewer: this browser has no WebGL 2");
+    this.gl = gl;
+    this.floatTargets = !!gl.getExtension("EXT_color_buffer_float");
+    this.shadeProgram = program(gl, VERTEX, SHADE_FRAGMENT);
+    this.uvProgram = program(gl, VERTEX, UV_FRAGMENT);
+    this.convention = "opengl";
+    this.tiling = [1, 1];
+    this.scene = null;
+    this.levels = 0;
+    this.mapTexture = gl.createTexture();
+    this.pass = null;
+    this.vao = null;
+    if (interactive) this._listen();
+    if (typeof window !== "undefined") window.studioViewer = this;
+  }
+
+  /** Fetch a scene and a normal map from the studio and draw them. */
+  async load({ scene = "wall", tangents = "analytic", normalMapId = "brick", uvScale = null } = {}) {
+    const body = { scene, tangents, width: this.canvas.width, height: this.canvas.height };
+    if (uvScale) body.uv_scale = uvScale;
+    const [sceneBuffer, mapBuffer] = await Promise.all([
+      request("/api/scene", {
+        method: "POST",
+        headers: { "Content-Type": "application/json" },
+        body: JSON.stringify(body),
+      }),
+      normalMapId === null ? null : request(`/api/normalmap?id=${encodeURIComponent(normalMapId)}`),
+    ]);
+    this.setScene(sceneBuffer);
+    this.setNormalMap(mapBuffer);
+    this.draw();
+    return this.scene.header;
+  }
+
+  /** A scene pack from POST /api/scene: the mesh, and the camera, light and material to start from. */
+  setScene(buffer) {
+    const gl = this.gl;
+    const { header, arrays } = unpack(buffer);
+    if (this.vao) {
+      gl.deleteVertexArray(this.vao);
+      for (const b of this.buffers) gl.deleteBuffer(b);
+    }
+    this.vao = gl.createVertexArray();
+    gl.bindVertexArray(this.vao);
+    this.buffers = [];
+    const attributes = [
+      ["positions", 3],
+      ["normals", 3],
+      ["tangents", 4],
+      ["uv", 2],
+    ];
+    attributes.forEach(([name, size], location) => {
+      const b = gl.createBuffer();
+      gl.bindBuffer(gl.ARRAY_BUFFER, b);
+      gl.bufferData(gl.ARRAY_BUFFER, arrays[name].data, gl.STATIC_DRAW);
+      gl.enableVertexAttribArray(location);
+      gl.vertexAttribPointer(location, size, gl.FLOAT, false, 0, 0);
+      this.buffers.push(b);
+    });
+    // WebGL takes a flat varying from a triangle's last vertex; render takes w from the first
+    // corner: (a, b, c) → (b, c, a) keeps the winding and makes a the last.
+    const source = arrays.indices.data;
+    const rotated = new Uint32Array(source.length);
+    for (let i = 0; i < source.length; i += 3) {
+      rotated[i] = source[i + 1];
+      rotated[i + 1] = source[i + 2];
+      rotated[i + 2] = source[i];
+    }
+    const elements = gl.createBuffer();
+    gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, elements);
+    gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, rotated, gl.STATIC_DRAW);
+    this.buffers.push(elements);
+    gl.bindVertexArray(null);
+    this.indexCount = rotated.length;
+    const camera = header.camera;
+    this.camera = { eye: camera.eye.slice(), target: camera.target.slice(), up: camera.up.slice(), fov: camera.fov };
+    this.light = { ...header.light, position: header.light.position.slice() };
+    this.material = header.material;
+    this.background = header.background;
+    this.bounds = header.bounds;
+    this.scene = { header };
+  }
+
+  /** A normal map pack from GET /api/normalmap (its mip chain), or null for none. */
+  setNormalMap(buffer) {
+    const gl = this.gl;
+    if (buffer === null) {
+      this.levels = 0;
+      return;
+    }
+    const { header, arrays } = unpack(buffer);
+    gl.deleteTexture(this.mapTexture);
+    this.mapTexture = gl.createTexture();
+    gl.bindTexture(gl.TEXTURE_2D, this.mapTexture);
+    gl.pixelStorei(gl.UNPACK_ALIGNMENT, 4);
+    const levels = header.levels;
+    gl.texStorage2D(gl.TEXTURE_2D, levels, gl.RGB32F, header.width, header.height);
+    for (let k = 0; k < levels; k++) {
+      const { data, shape } = arrays[`level${k}`];
+      gl.texSubImage2D(gl.TEXTURE_2D, k, 0, 0, shape[1], shape[0], gl.RGB, gl.FLOAT, data);
+    }
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.NEAREST_MIPMAP_NEAREST);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.NEAREST);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAX_LEVEL, levels - 1);
+    gl.bindTexture(gl.TEXTURE_2D, null);
+    this.levels = levels;
+    this.map = header;
+  }
+
+  /** "opengl", "directx" (the map's green flipped before use) or "both" side by side. */
+  setConvention(convention) {
+    if (!["opengl", "directx", "both"].includes(convention)) {
+      throw new Error(`viewer: the convention is opengl, directx or both, not ${convention}`);
+    }
+    this.convention = convention;
+    this.draw();
+  }
+
+  /** The map repeated a × b more times (the uv scaled in the shader). */
+  setTiling(a, b = a) {
+    this.tiling = [Number(a), Number(b)];
+    this.draw();
+  }
+
+  setCamera(camera) {
+    this.camera = { ...this.camera, ...camera };
+    this.draw();
+  }
+
+  setLight(light) {
+    this.light = { ...this.light, ...light };
+    this.draw();
+  }
+
+  _pictures() {
+    const width = this.canvas.width;
+    const height = this.canvas.height;
+    if (this.convention !== "both") {
+      return [{ x: 0, width, green: this.convention === "directx" ? -1 : 1 }];
+    }
+    const half = Math.floor(width / 2);
+    return [
+      { x: 0, width: half, green: 1 },
+      { x: half, width: half, green: -1 },
+    ];
+  }
+
+  _ensurePass() {
+    const gl = this.gl;
+    const width = this.canvas.width;
+    const height = this.canvas.height;
+    if (!this.floatTargets) return null;
+    if (this.pass && this.pass.width === width && this.pass.height === height) return this.pass;
+    if (this.pass) {
+      gl.deleteFramebuffer(this.pass.framebuffer);
+      gl.deleteTexture(this.pass.texture);
+      gl.deleteRenderbuffer(this.pass.depth);
+    }
+    const texture = gl.createTexture();
+    gl.bindTexture(gl.TEXTURE_2D, texture);
+    gl.texStorage2D(gl.TEXTURE_2D, 1, gl.RGBA32F, width, height);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.NEAREST);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.NEAREST);
+    gl.bindTexture(gl.TEXTURE_2D, null);
+    const depth = gl.createRenderbuffer();
+    gl.bindRenderbuffer(gl.RENDERBUFFER, depth);
+    gl.renderbufferStorage(gl.RENDERBUFFER, gl.DEPTH_COMPONENT24, width, height);
+    const framebuffer = gl.createFramebuffer();
+    gl.bindFramebuffer(gl.FRAMEBUFFER, framebuffer);
+    gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, texture, 0);
+    gl.framebufferRenderbuffer(gl.FRAMEBUFFER, gl.DEPTH_ATTACHMENT, gl.RENDERBUFFER, depth);
+    const complete = gl.checkFramebufferStatus(gl.FRAMEBUFFER) === gl.FRAMEBUFFER_COMPLETE;
+    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+    if (!complete) {
+      this.floatTargets = false;
+      return null;
+    }
+    this.pass = { width, height, texture, depth, framebuffer };
+    return this.pass;
+  }
+
+  /** The camera basis and projection for a picture of width × height (raycast/camera.py). */
+  _view(width, height) {
+    const { eye, target, up, fov } = this.camera;
+    const forward = unit3(sub(target, eye));
+    const right = unit3(cross3(forward, up));
+    const trueUp = cross3(right, forward);
+    const k = Math.tan((fov * Math.PI) / 360);
+    const f = 1 / k;
+    const aspect = width / height;
+    const centre = this.bounds.centre;
+    const radius = Math.max(this.bounds.radius, 1e-30);
+    const depth = dot3(sub(centre, eye), forward);
+    const far = Math.max(depth + 1.01 * radius, 1e-20);
+    const near = Math.max(depth - 1.01 * radius, far * 1e-5);
+    const projection = [f / aspect, f, (far + near) / (near - far), (2 * far * near) / (near - far)];
+    return { eye, forward, right, trueUp, projection };
+  }
+
+  _uniforms(p, view) {
+    const gl = this.gl;
+    const u = p.uniforms;
+    gl.uniform3fv(u.uEye, view.eye);
+    gl.uniform3fv(u.uRight, view.right);
+    gl.uniform3fv(u.uTrueUp, view.trueUp);
+    gl.uniform3fv(u.uForward, view.forward);
+    gl.uniform4fv(u.uProjection, view.projection);
+    gl.uniform2fv(u.uTiling, this.tiling);
+  }
+
+  /** Draw one frame (both passes). */
+  draw() {
+    const gl = this.gl;
+    if (!this.scene) return;
+    const width = this.canvas.width;
+    const height = this.canvas.height;
+    const pass = this._ensurePass();
+    const pictures = this._pictures();
+    gl.bindVertexArray(this.vao);
+    gl.enable(gl.DEPTH_TEST);
+    gl.depthFunc(gl.LESS);
+    gl.disable(gl.CULL_FACE);
+    gl.disable(gl.BLEND);
+    if (pass) {
+      gl.bindFramebuffer(gl.FRAMEBUFFER, pass.framebuffer);
+      gl.viewport(0, 0, width, height);
+      gl.clearBufferfv(gl.COLOR, 0, [0, 0, 0, 0]);
+      gl.clear(gl.DEPTH_BUFFER_BIT);
+      gl.useProgram(this.uvProgram.program);
+      for (const picture of pictures) {
+        gl.viewport(picture.x, 0, picture.width, height);
+        this._uniforms(this.uvProgram, this._view(picture.width, height));
+        gl.drawElements(gl.TRIANGLES, this.indexCount, gl.UNSIGNED_INT, 0);
+      }
+      gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+    }
+    gl.viewport(0, 0, width, height);
+    const bg = this.background;
+    gl.clearColor(...this._encode(bg), 1);
+    gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
+    const p = this.shadeProgram;
+    const u = p.uniforms;
+    gl.useProgram(p.program);
+    gl.activeTexture(gl.TEXTURE0);
+    gl.bindTexture(gl.TEXTURE_2D, this.mapTexture);
+    gl.uniform1i(u.uMap, 0);
+    gl.activeTexture(gl.TEXTURE1);
+    gl.bindTexture(gl.TEXTURE_2D, pass ? pass.texture : null);
+    gl.uniform1i(u.uUvPass, 1);
+    gl.uniform1i(u.uLodMode, pass ? 0 : 1);
+    gl.uniform1i(u.uLevels, this.levels);
+    gl.uniform3fv(u.uLight, this.light.position);
+    gl.uniform1i(u.uDirectional, this.light.directional ? 1 : 0);
+    gl.uniform3fv(u.uLightColor, this.light.color);
+    const m = this.material;
+    gl.uniform3fv(u.uAlbedo, m.albedo);
+    gl.uniform3fv(u.uSpecularColor, m.specular_color);
+    gl.uniform1f(u.uAmbient, m.ambient);
+    gl.uniform1f(u.uDiffuse, m.diffuse);
+    gl.uniform1f(u.uSpecular, m.specular);
+    gl.uniform1f(u.uShininess, m.shininess);
+    for (const picture of pictures) {
+      gl.viewport(picture.x, 0, picture.width, height);
+      gl.uniform4i(u.uViewport, picture.x, 0, picture.width, height);
+      gl.uniform1f(u.uGreen, picture.green);
+      this._uniforms(p, this._view(picture.width, height));
+      gl.drawElements(gl.TRIANGLES, this.indexCount, gl.UNSIGNED_INT, 0);
+    }
+    gl.activeTexture(gl.TEXTURE1);
+    gl.bindTexture(gl.TEXTURE_2D, null);
+    gl.activeTexture(gl.TEXTURE0);
+    gl.bindVertexArray(null);
+  }
+
+  _encode(linear) {
+    return linear.map((c) => {
+      const x = Math.min(Math.max(c, 0), 1);
+      return x <= 0.0031308 ? 12.92 * x : 1.055 * Math.pow(x, 1 / 2.4) - 0.055;
+    });
+  }
+
+  /** The canvas's pixels after a fresh frame: RGBA8, row 0 at the top (like the image files). */
+  readPixels() {
+    const gl = this.gl;
+    this.draw();
+    const width = this.canvas.width;
+    const height = this.canvas.height;
+    const raw = new Uint8Array(width * height * 4);
+    gl.readPixels(0, 0, width, height, gl.RGBA, gl.UNSIGNED_BYTE, raw);
+    const flipped = new Uint8Array(raw.length);
+    const row = width * 4;
+    for (let y = 0; y < height; y++) flipped.set(raw.subarray((height - 1 - y) * row, (height - y) * row), y * row);
+    return flipped;
+  }
+
+  /** ``readPixels`` as base64 (a compact way out of the page for tests). */
+  pixelsBase64() {
+    const bytes = this.readPixels();
+    let text = "";
+    for (let i = 0; i < bytes.length; i += 0x8000) text += String.fromCharCode.apply(null, bytes.subarray(i, i + 0x8000));
+    return btoa(text);
+  }
+
+  /** Frames per second over ``frames`` redraws, one per animation frame, the GPU finished at the end. */
+  measureFps(frames = 60) {
+    const gl = this.gl;
+    const probe = new Uint8Array(4);
+    return new Promise((resolve) => {
+      let count = -1;
+      let start = 0;
+      const step = (now) => {
+        if (count === -1) {
+          this.draw();
+          gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, probe);
+          start = performance.now();
+          count = 0;
+          requestAnimationFrame(step);
+          return;
+        }
+        this.draw();
+        count += 1;
+        if (count < frames) {
+          requestAnimationFrame(step);
+          return;
+        }
+        gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, probe);
+        resolve((frames * 1000) / (performance.now() - start));
+      };
+      requestAnimationFrame(step);
+    });
+  }
+
+  // interaction: drag orbits, shift-drag moves the light, the wheel zooms
+
+  _listen() {
+    let last = null;
+    this.canvas.addEventListener("pointerdown", (event) => {
+      last = { x: event.clientX, y: event.clientY };
+      this.canvas.setPointerCapture(event.pointerId);
+    });
+    this.canvas.addEventListener("pointerup", (event) => {
+      last = null;
+      this.canvas.releasePointerCapture(event.pointerId);
+    });
+    this.canvas.addEventListener("pointermove", (event) => {
+      if (!last || !this.scene) return;
+      const dx = event.clientX - last.x;
+      const dy = event.clientY - last.y;
+      last = { x: event.clientX, y: event.clientY };
+      if (event.shiftKey) this.moveLight(dx * 0.01, dy * 0.01);
+      else this.orbit(dx * 0.01, dy * 0.01);
+    });
+    this.canvas.addEventListener(
+      "wheel",
+      (event) => {
+        if (!this.scene) return;
+        event.preventDefault();
+        this.zoom(Math.exp(event.deltaY * 0.001));
+      },
+      { passive: false },
+    );
+  }
+
+  /** Turn ``v`` (relative to ``centre``) by yaw about up and pitch about the camera's right, away from the poles. */
+  _turn(v, yaw, pitch) {
+    const up = unit3(this.camera.up);
+    let turned = rotate(v, up, -yaw);
+    const right = unit3(cross3(unit3(sub(this.camera.target, this.camera.eye)), up));
+    const pitched = rotate(turned, right, -pitch);
+    const cosine = dot3(unit3(pitched), up);
+    if (Math.abs(cosine) < 0.995) turned = pitched;
+    return turned;
+  }
+
+  orbit(yaw, pitch) {
+    const { eye, target } = this.camera;
+    this.setCamera({ eye: add(target, this._turn(sub(eye, target), yaw, pitch)) });
+  }
+
+  zoom(factor) {
+    const { eye, target } = this.camera;
+    this.setCamera({ eye: add(target, scale3(sub(eye, target), factor)) });
+  }
+
+  moveLight(yaw, pitch) {
+    if (this.light.directional) {
+      this.setLight({ position: this._turn(this.light.position, yaw, pitch) });
+    } else {
+      const centre = this.bounds.centre;
+      this.setLight({ position: add(centre, this._turn(sub(this.light.position, centre), yaw, pitch)) });
+    }
+  }
+}
