@@ -47,63 +47,112 @@ export function unpack(buffer) {
 
 const VERTEX = `#version 300 es
 precision highp float;
-layout(location = 0) in vec3 aPosition;
-layout(location = 1) in vec3 aNormal;
-layout(location = 2) in vec4 aTangent;
-layout(location = 3) in vec2 aUv;
+layout(location = 0) in vec3 aPosition;  // the triangle's corners, one vertex each (not indexed)
+layout(location = 1) in uint aTriangle;
 uniform vec3 uEye;
 uniform vec3 uRight;
 uniform vec3 uTrueUp;
 uniform vec3 uForward;
 uniform vec4 uProjection;  // f/aspect, f, A, B: clip = (f/a·x, f·y, A·z + B, −z)
-out vec3 vPosition;
-out vec3 vNormal;
-out vec3 vTangent;
-flat out float vSign;      // the provoking (last) vertex's: the triangle's first corner
-out vec2 vUv;
+flat out uint vTriangle;
 invariant gl_Position;
 void main() {
   vec3 relative = aPosition - uEye;
   vec3 view = vec3(dot(relative, uRight), dot(relative, uTrueUp), -dot(relative, uForward));
   gl_Position = vec4(uProjection.x * view.x, uProjection.y * view.y, uProjection.z * view.z + uProjection.w, -view.z);
-  vPosition = aPosition;
-  vNormal = aNormal;
-  vTangent = aTangent.xyz;
-  vSign = aTangent.w;
-  vUv = aUv;
+  vTriangle = aTriangle;
 }`;
 
-// Pass 1: each pixel's uv (tiled) and a hit flag, for the footprint between neighbours.
-const UV_FRAGMENT = `#version 300 es
-precision highp float;
-in vec3 vPosition;
-in vec3 vNormal;
-in vec3 vTangent;
-flat in float vSign;
-in vec2 vUv;
-uniform vec2 uTiling;
-out vec4 outUv;
-void main() {
-  outUv = vec4(vUv * uTiling, 1.0, 0.0);
-}`;
-
-const SHADE_FRAGMENT = `#version 300 es
+// The rasterizer only says which triangle a pixel sees (and so hides the others); the
+// attributes come from the pixel-centre ray of raycast/camera.py intersected with that triangle,
+// as render interpolates them at its ray hits (a rasterizer's snapped vertices and its own
+// interpolation would put uv off by a few hundredths of a pixel, which a minified brick map
+// shows as 3–7/255).
+const SURFACE = `
 precision highp float;
 precision highp int;
 precision highp sampler2D;
-in vec3 vPosition;
-in vec3 vNormal;
-in vec3 vTangent;
-flat in float vSign;
-in vec2 vUv;
+precision highp usampler2D;
+flat in uint vTriangle;
+uniform usampler2D uIndices;     // (a, b, c, 0) per triangle, texel i at (i % 2048, i / 2048)
+uniform sampler2D uPositions;    // (x, y, z, u) per vertex
+uniform sampler2D uNormals;      // (x, y, z, v) per vertex
+uniform sampler2D uTangents;     // (x, y, z, w) per vertex
+uniform ivec4 uViewport;         // x, y, width, height of this picture in the canvas
+uniform vec3 uEye;
+uniform vec3 uRight;
+uniform vec3 uTrueUp;
+uniform vec3 uForward;
+uniform float uTanHalfFov;
+uniform vec2 uTiling;
+
+ivec2 slot(uint i) {
+  return ivec2(int(i % 2048u), int(i / 2048u));
+}
+
+struct Hit {
+  vec3 position;
+  vec3 normal;
+  vec4 tangent;
+  vec2 uv;
+};
+
+// raycast/camera.py: pixel (col, row) looks along forward + k·(2x/W − 1)·(W/H)·right +
+// k·(1 − 2y/H)·true_up through its centre, row 0 at the top.
+Hit surfaceHit() {
+  float width = float(uViewport.z);
+  float height = float(uViewport.w);
+  float x = gl_FragCoord.x - float(uViewport.x);
+  float y = height - (gl_FragCoord.y - float(uViewport.y));
+  float sx = uTanHalfFov * (2.0 * x / width - 1.0) * (width / height);
+  float sy = uTanHalfFov * (1.0 - 2.0 * y / height);
+  vec3 d = uForward + sx * uRight + sy * uTrueUp;
+  uvec4 corner = texelFetch(uIndices, slot(vTriangle), 0);
+  vec4 p0 = texelFetch(uPositions, slot(corner.x), 0);
+  vec4 p1 = texelFetch(uPositions, slot(corner.y), 0);
+  vec4 p2 = texelFetch(uPositions, slot(corner.z), 0);
+  // Möller–Trumbore relative to the eye: (1 − b1 − b2, b1, b2) on corners (a, b, c)
+  vec3 q0 = p0.xyz - uEye;
+  vec3 e1 = p1.xyz - p0.xyz;
+  vec3 e2 = p2.xyz - p0.xyz;
+  vec3 pv = cross(d, e2);
+  float det = dot(e1, pv);
+  vec3 tv = -q0;
+  float b1 = dot(tv, pv) / det;
+  vec3 qv = cross(tv, e1);
+  float b2 = dot(d, qv) / det;
+  float b0 = 1.0 - b1 - b2;
+  vec4 n0 = texelFetch(uNormals, slot(corner.x), 0);
+  vec4 n1 = texelFetch(uNormals, slot(corner.y), 0);
+  vec4 n2 = texelFetch(uNormals, slot(corner.z), 0);
+  vec4 t0 = texelFetch(uTangents, slot(corner.x), 0);
+  vec4 t1 = texelFetch(uTangents, slot(corner.y), 0);
+  vec4 t2 = texelFetch(uTangents, slot(corner.z), 0);
+  Hit hit;
+  hit.position = b0 * p0.xyz + b1 * p1.xyz + b2 * p2.xyz;
+  hit.normal = b0 * n0.xyz + b1 * n1.xyz + b2 * n2.xyz;
+  // the sign w is the triangle's first corner's
+  hit.tangent = vec4(b0 * t0.xyz + b1 * t1.xyz + b2 * t2.xyz, t0.w);
+  hit.uv = (b0 * vec2(p0.w, n0.w) + b1 * vec2(p1.w, n1.w) + b2 * vec2(p2.w, n2.w)) * uTiling;
+  return hit;
+}
+`;
+
+// Pass 1: each pixel's uv (tiled) and a hit flag, for the footprint between neighbours.
+const UV_FRAGMENT = `#version 300 es
+${SURFACE}
+out vec4 outUv;
+void main() {
+  outUv = vec4(surfaceHit().uv, 1.0, 0.0);
+}`;
+
+const SHADE_FRAGMENT = `#version 300 es
+${SURFACE}
 uniform sampler2D uMap;      // RGB32F, level k = normal_mip_chain's level k, fetched texel by texel
 uniform int uLevels;         // 0: no map
 uniform sampler2D uUvPass;   // pass 1's uv and hit flag (RGBA32F), same pixels as this pass
 uniform int uLodMode;        // 0: neighbours (render.mip_lod), 1: dFdx/dFdy (no float colour buffer)
-uniform ivec4 uViewport;     // x, y, width, height of this picture in the canvas
-uniform vec2 uTiling;
 uniform float uGreen;        // +1 OpenGL, −1 DirectX (the map's green flipped before use)
-uniform vec3 uEye;
 uniform vec3 uLight;
 uniform bool uDirectional;
 uniform vec3 uLightColor;
@@ -172,7 +221,7 @@ float neighbourStep(ivec2 p, ivec2 d, vec2 texels, vec2 scale) {
   return max(best, 0.0);
 }
 
-float mapLod() {
+float mapLod(vec2 uv) {
   vec2 scale = vec2(textureSize(uMap, 0));
   float footprint2;
   if (uLodMode == 0) {
@@ -180,8 +229,8 @@ float mapLod() {
     vec2 texels = texelFetch(uUvPass, p, 0).xy * scale;
     footprint2 = max(neighbourStep(p, ivec2(1, 0), texels, scale), neighbourStep(p, ivec2(0, 1), texels, scale));
   } else {
-    vec2 du = dFdx(vUv * uTiling);
-    vec2 dv = dFdy(vUv * uTiling);
+    vec2 du = dFdx(uv);
+    vec2 dv = dFdy(uv);
     du = (du - round(du)) * scale;  // a seam's whole-tile jump is no footprint (the map repeats)
     dv = (dv - round(dv)) * scale;
     footprint2 = max(dot(du, du), dot(dv, dv));
@@ -191,7 +240,7 @@ float mapLod() {
 
 vec3 sampleMap(vec2 uv) {
   if (uLevels == 0) return vec3(0.0, 0.0, 1.0);
-  float lod = clamp(mapLod(), 0.0, float(uLevels - 1));
+  float lod = clamp(mapLod(uv), 0.0, float(uLevels - 1));
   float k0 = floor(lod);
   int level0 = int(k0);
   int level1 = min(level0 + 1, uLevels - 1);
@@ -208,14 +257,15 @@ vec3 encodeSrgb(vec3 linear) {
 }
 
 void main() {
-  vec3 vn = vNormal;
-  vec3 vt = vTangent;
-  vec3 b = vSign * cross(vn, vt);
-  vec3 nt = sampleMap(vUv * uTiling);
+  Hit hit = surfaceHit();
+  vec3 vn = hit.normal;
+  vec3 vt = hit.tangent.xyz;
+  vec3 b = hit.tangent.w * cross(vn, vt);
+  vec3 nt = sampleMap(hit.uv);
   nt.y *= uGreen;
   vec3 n = safeNormalize(nt.x * vt + nt.y * b + nt.z * vn);
-  vec3 bigL = uDirectional ? uLight : uLight - vPosition;
-  vec3 bigV = uEye - vPosition;
+  vec3 bigL = uDirectional ? uLight : uLight - hit.position;
+  vec3 bigV = uEye - hit.position;
   vec3 l = safeNormalize(bigL);
   vec3 h = safeNormalize(l + safeNormalize(bigV));
   float nDotL = dot(n, l);
@@ -287,6 +337,7 @@ export class Viewer {
     this.uvProgram = program(gl, VERTEX, UV_FRAGMENT);
     this.convention = "opengl";
     this.tiling = [1, 1];
+    this.textureFilter = "trilinear";
     this.scene = null;
     this.levels = 0;
     this.mapTexture = gl.createTexture();
@@ -322,38 +373,58 @@ export class Viewer {
       gl.deleteVertexArray(this.vao);
       for (const b of this.buffers) gl.deleteBuffer(b);
     }
+    for (const texture of this.sceneTextures || []) gl.deleteTexture(texture);
+    const vertexCount = arrays.positions.shape[0];
+    const indices = arrays.indices.data;
+    const triangles = indices.length / 3;
+    const positions = arrays.positions.data;
+    // the vertices as data textures, one texel each: (x, y, z, u), (nx, ny, nz, v), (tx, ty, tz, w)
+    const packed = (first, second, secondStride, secondOffset) => {
+      const out = new Float32Array(Math.ceil(vertexCount / 2048) * 2048 * 4);
+      for (let i = 0; i < vertexCount; i++) {
+        out[4 * i] = first[3 * i];
+        out[4 * i + 1] = first[3 * i + 1];
+        out[4 * i + 2] = first[3 * i + 2];
+        out[4 * i + 3] = second[secondStride * i + secondOffset];
+      }
+      return out;
+    };
+    const uv = arrays.uv.data;
+    const cornerTexels = new Uint32Array(Math.ceil(triangles / 2048) * 2048 * 4);
+    for (let t = 0; t < triangles; t++) cornerTexels.set(indices.subarray(3 * t, 3 * t + 3), 4 * t);
+    this.sceneTextures = [
+      this._dataTexture(gl.RGBA32UI, gl.RGBA_INTEGER, gl.UNSIGNED_INT, cornerTexels),
+      this._dataTexture(gl.RGBA32F, gl.RGBA, gl.FLOAT, packed(positions, uv, 2, 0)),
+      this._dataTexture(gl.RGBA32F, gl.RGBA, gl.FLOAT, packed(arrays.normals.data, uv, 2, 1)),
+      this._dataTexture(gl.RGBA32F, gl.RGBA, gl.FLOAT, arrays.tangents.data, vertexCount),
+    ];
+    // the rasterizer's input: each triangle's corners and its number
+    const corners = new Float32Array(triangles * 9);
+    const numbers = new Uint32Array(triangles * 3);
+    for (let t = 0; t < triangles; t++) {
+      for (let k = 0; k < 3; k++) {
+        const v = indices[3 * t + k];
+        corners[9 * t + 3 * k] = positions[3 * v];
+        corners[9 * t + 3 * k + 1] = positions[3 * v + 1];
+        corners[9 * t + 3 * k + 2] = positions[3 * v + 2];
+        numbers[3 * t + k] = t;
+      }
+    }
     this.vao = gl.createVertexArray();
     gl.bindVertexArray(this.vao);
-    this.buffers = [];
-    const attributes = [
-      ["positions", 3],
-      ["normals", 3],
-      ["tangents", 4],
-      ["uv", 2],
-    ];
-    attributes.forEach(([name, size], location) => {
-      const b = gl.createBuffer();
-      gl.bindBuffer(gl.ARRAY_BUFFER, b);
-      gl.bufferData(gl.ARRAY_BUFFER, arrays[name].data, gl.STATIC_DRAW);
-      gl.enableVertexAttribArray(location);
-      gl.vertexAttribPointer(location, size, gl.FLOAT, false, 0, 0);
-      this.buffers.push(b);
-    });
-    // WebGL takes a flat varying from a triangle's last vertex; render takes w from the first
-    // corner: (a, b, c) → (b, c, a) keeps the winding and makes a the last.
-    const source = arrays.indices.data;
-    const rotated = new Uint32Array(source.length);
-    for (let i = 0; i < source.length; i += 3) {
-      rotated[i] = source[i + 1];
-      rotated[i + 1] = source[i + 2];
-      rotated[i + 2] = source[i];
-    }
-    const elements = gl.createBuffer();
-    gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, elements);
-    gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, rotated, gl.STATIC_DRAW);
-    this.buffers.push(elements);
+    const cornerBuffer = gl.createBuffer();
+    gl.bindBuffer(gl.ARRAY_BUFFER, cornerBuffer);
+    gl.bufferData(gl.ARRAY_BUFFER, corners, gl.STATIC_DRAW);
+    gl.enableVertexAttribArray(0);
+    gl.vertexAttribPointer(0, 3, gl.FLOAT, false, 0, 0);
+    const numberBuffer = gl.createBuffer();
+    gl.bindBuffer(gl.ARRAY_BUFFER, numberBuffer);
+    gl.bufferData(gl.ARRAY_BUFFER, numbers, gl.STATIC_DRAW);
+    gl.enableVertexAttribArray(1);
+    gl.vertexAttribIPointer(1, 1, gl.UNSIGNED_INT, 0, 0);
     gl.bindVertexArray(null);
-    this.indexCount = rotated.length;
+    this.buffers = [cornerBuffer, numberBuffer];
+    this.vertexCount = triangles * 3;
     const camera = header.camera;
     this.camera = { eye: camera.eye.slice(), target: camera.target.slice(), up: camera.up.slice(), fov: camera.fov };
     this.light = { ...header.light, position: header.light.position.slice() };
@@ -361,6 +432,25 @@ export class Viewer {
     this.background = header.background;
     this.bounds = header.bounds;
     this.scene = { header };
+  }
+
+  _dataTexture(internal, format, type, data, count = null) {
+    const gl = this.gl;
+    const texels = count === null ? data.length / 4 : count;
+    const rows = Math.max(1, Math.ceil(texels / 2048));
+    let full = data;
+    if (full.length < rows * 2048 * 4) {
+      full = new data.constructor(rows * 2048 * 4);
+      full.set(data.subarray(0, texels * 4));
+    }
+    const texture = gl.createTexture();
+    gl.bindTexture(gl.TEXTURE_2D, texture);
+    gl.texStorage2D(gl.TEXTURE_2D, 1, internal, 2048, rows);
+    gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, 2048, rows, format, type, full);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.NEAREST);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.NEAREST);
+    gl.bindTexture(gl.TEXTURE_2D, null);
+    return texture;
   }
 
   /** A normal map pack from GET /api/normalmap (its mip chain), or null for none. */
@@ -395,6 +485,15 @@ export class Viewer {
       throw new Error(`viewer: the convention is opengl, directx or both, not ${convention}`);
     }
     this.convention = convention;
+    this.draw();
+  }
+
+  /** "trilinear" (render's default) or "bilinear" (level 0 only: render's texture_filter="bilinear"). */
+  setTextureFilter(filter) {
+    if (!["trilinear", "bilinear"].includes(filter)) {
+      throw new Error(`viewer: the texture filter is trilinear or bilinear, not ${filter}`);
+    }
+    this.textureFilter = filter;
     this.draw();
   }
 
@@ -476,12 +575,14 @@ export class Viewer {
     const far = Math.max(depth + 1.01 * radius, 1e-20);
     const near = Math.max(depth - 1.01 * radius, far * 1e-5);
     const projection = [f / aspect, f, (far + near) / (near - far), (2 * far * near) / (near - far)];
-    return { eye, forward, right, trueUp, projection };
+    return { eye, forward, right, trueUp, projection, k };
   }
 
-  _uniforms(p, view) {
+  _uniforms(p, view, picture, height) {
     const gl = this.gl;
     const u = p.uniforms;
+    gl.uniform4i(u.uViewport, picture.x, 0, picture.width, height);
+    gl.uniform1f(u.uTanHalfFov, view.k);
     gl.uniform3fv(u.uEye, view.eye);
     gl.uniform3fv(u.uRight, view.right);
     gl.uniform3fv(u.uTrueUp, view.trueUp);
@@ -503,16 +604,27 @@ export class Viewer {
     gl.depthFunc(gl.LESS);
     gl.disable(gl.CULL_FACE);
     gl.disable(gl.BLEND);
+    this.sceneTextures.forEach((texture, i) => {
+      gl.activeTexture(gl.TEXTURE2 + i);
+      gl.bindTexture(gl.TEXTURE_2D, texture);
+    });
+    const bindScene = (p) => {
+      gl.uniform1i(p.uniforms.uIndices, 2);
+      gl.uniform1i(p.uniforms.uPositions, 3);
+      gl.uniform1i(p.uniforms.uNormals, 4);
+      gl.uniform1i(p.uniforms.uTangents, 5);
+    };
     if (pass) {
       gl.bindFramebuffer(gl.FRAMEBUFFER, pass.framebuffer);
       gl.viewport(0, 0, width, height);
       gl.clearBufferfv(gl.COLOR, 0, [0, 0, 0, 0]);
       gl.clear(gl.DEPTH_BUFFER_BIT);
       gl.useProgram(this.uvProgram.program);
+      bindScene(this.uvProgram);
       for (const picture of pictures) {
         gl.viewport(picture.x, 0, picture.width, height);
-        this._uniforms(this.uvProgram, this._view(picture.width, height));
-        gl.drawElements(gl.TRIANGLES, this.indexCount, gl.UNSIGNED_INT, 0);
+        this._uniforms(this.uvProgram, this._view(picture.width, height), picture, height);
+        gl.drawArrays(gl.TRIANGLES, 0, this.vertexCount);
       }
       gl.bindFramebuffer(gl.FRAMEBUFFER, null);
     }
@@ -523,6 +635,7 @@ export class Viewer {
     const p = this.shadeProgram;
     const u = p.uniforms;
     gl.useProgram(p.program);
+    bindScene(p);
     gl.activeTexture(gl.TEXTURE0);
     gl.bindTexture(gl.TEXTURE_2D, this.mapTexture);
     gl.uniform1i(u.uMap, 0);
@@ -530,7 +643,7 @@ export class Viewer {
     gl.bindTexture(gl.TEXTURE_2D, pass ? pass.texture : null);
     gl.uniform1i(u.uUvPass, 1);
     gl.uniform1i(u.uLodMode, pass ? 0 : 1);
-    gl.uniform1i(u.uLevels, this.levels);
+    gl.uniform1i(u.uLevels, this.textureFilter === "bilinear" ? Math.min(this.levels, 1) : this.levels);
     gl.uniform3fv(u.uLight, this.light.position);
     gl.uniform1i(u.uDirectional, this.light.directional ? 1 : 0);
     gl.uniform3fv(u.uLightColor, this.light.color);
@@ -543,10 +656,9 @@ export class Viewer {
     gl.uniform1f(u.uShininess, m.shininess);
     for (const picture of pictures) {
       gl.viewport(picture.x, 0, picture.width, height);
-      gl.uniform4i(u.uViewport, picture.x, 0, picture.width, height);
       gl.uniform1f(u.uGreen, picture.green);
-      this._uniforms(p, this._view(picture.width, height));
-      gl.drawElements(gl.TRIANGLES, this.indexCount, gl.UNSIGNED_INT, 0);
+      this._uniforms(p, this._view(picture.width, height), picture, height);
+      gl.drawArrays(gl.TRIANGLES, 0, this.vertexCount);
     }
     gl.activeTexture(gl.TEXTURE1);
     gl.bindTexture(gl.TEXTURE_2D, null);
@@ -570,6 +682,24 @@ export class Viewer {
     const raw = new Uint8Array(width * height * 4);
     gl.readPixels(0, 0, width, height, gl.RGBA, gl.UNSIGNED_BYTE, raw);
     const flipped = new Uint8Array(raw.length);
+    const row = width * 4;
+    for (let y = 0; y < height; y++) flipped.set(raw.subarray((height - 1 - y) * row, (height - y) * row), y * row);
+    return flipped;
+  }
+
+  /** Pass 1's picture after a fresh frame: per pixel (u, v, hit, 0) as float32, row 0 at the top. */
+  readUv() {
+    const gl = this.gl;
+    this.draw();
+    const pass = this._ensurePass();
+    if (!pass) return null;
+    const width = this.canvas.width;
+    const height = this.canvas.height;
+    const raw = new Float32Array(width * height * 4);
+    gl.bindFramebuffer(gl.FRAMEBUFFER, pass.framebuffer);
+    gl.readPixels(0, 0, width, height, gl.RGBA, gl.FLOAT, raw);
+    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+    const flipped = new Float32Array(raw.length);
     const row = width * 4;
     for (let y = 0; y < height; y++) flipped.set(raw.subarray((height - 1 - y) * row, (height - y) * row), y * row);
     return flipped;
