@@ -1,0 +1,293 @@
+"""The studio's lit 3D view in a real browser (chromium, SwiftShader WebGL 2) against
+``normaltools render``: for the wall, the torus with MikkTSpace tangents and mesh files (one
+with MikkTSpace tangents computed, one with its own tangents whose sign w changes within
+triangles), the canvas's pixels equal ``encode_srgb(render(...).image)`` within 2/255 away from
+silhouettes (pixels whose 3 × 3 neighbourhood is partly covered in render's ``coverage`` are
+left out), with the brick map and a map made from a seeded height field, two light positions,
+and the DirectX convention (= render with the map's green flipped); the API's packs and
+refusals; no console errors. One browser and one studio for the module.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import math
+import urllib.error
+import urllib.request
+
+import numpy as np
+import pytest
+from studio_browser import browser, studio_page
+
+from normaltools.codec import decode_normals, encode_normals
+from normaltools.frames import Mesh, with_missing_normals
+from normaltools.height import height_to_normal
+from normaltools.io import read_image, read_mesh, write_image, write_mesh
+from normaltools.mikktspace import mikktspace_mesh
+from normaltools.render import build_scene, encode_srgb, mesh_scene, render
+from normaltools.shading import Light
+from normaltools.studio import Studio
+from normaltools.studio.scene_api import unpack_arrays
+
+pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
+
+#: Picture size: small (SwiftShader and the ray caster share two cores), not square, odd height.
+W, H = 160, 117
+#: The agreement asked for, in 8-bit sRGB steps.
+TOLERANCE = 2
+
+
+def _patch(n=14, *, tangents=False) -> Mesh:
+    """A curved, displaced patch z = f(x, y) over [−1, 1]² with uv = ((x + 1)/2, (y + 1)/2)·(2, 1.5);
+    with ``tangents``: T the normalized ∂P/∂x and w = ±1 in a checkerboard of the vertices, every
+    triangle turned (same winding) to start at a vertex of w = −1: w changes within each
+    triangle, and the first corner's is −1 everywhere (a mirrored frame, the shading continuous)."""
+    ys, xs = np.mgrid[0:n, 0:n] / (n - 1) * 2 - 1
+    zs = 0.35 * np.sin(1.7 * xs) * np.cos(1.3 * ys) - 0.25 * xs * xs
+    positions = np.stack([xs, ys, zs], -1).reshape(-1, 3)
+    uv = np.stack([(xs + 1) / 2 * 2.0, (ys + 1) / 2 * 1.5], -1).reshape(-1, 2)
+    j, i = np.mgrid[0 : n - 1, 0 : n - 1]
+    v = (j * n + i).reshape(-1)
+    indices = np.concatenate([np.stack([v, v + 1, v + n + 1], 1), np.stack([v, v + n + 1, v + n], 1)])
+    mesh = Mesh(positions=positions.astype(np.float32), indices=indices.astype(np.int32), uv=uv.astype(np.float32))
+    if tangents:
+        dzdx = 0.35 * 1.7 * np.cos(1.7 * xs) * np.cos(1.3 * ys) - 0.5 * xs
+        tangent = np.stack([np.ones_like(xs), np.zeros_like(xs), dzdx], -1).reshape(-1, 3)
+        tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+        even = (np.mgrid[0:n, 0:n].sum(axis=0) % 2 == 0).reshape(-1)
+        w = np.where(even, -1.0, 1.0)[:, None]
+        first = np.argmax(even[indices], axis=1)  # each triangle has both parities
+        turned = np.stack([np.roll(corners, -k) for corners, k in zip(indices, first)])
+        mesh = mesh.replace(
+            indices=turned.astype(np.int32), tangents=np.concatenate([tangent, w], 1).astype(np.float32)
+        )
+    return mesh
+
+
+def _seeded_height(shape=(48, 72), seed=21) -> np.ndarray:
+    """A smooth, tileable random height field (low frequencies of seeded noise)."""
+    rng = np.random.default_rng(seed)
+    spectrum = np.fft.fft2(rng.standard_normal(shape))
+    fy, fx = np.meshgrid(np.fft.fftfreq(shape[0]), np.fft.fftfreq(shape[1]), indexing="ij")
+    spectrum *= np.exp(-(fx * fx + fy * fy) / (2 * 0.06**2))
+    field = np.real(np.fft.ifft2(spectrum))
+    return ((field - field.min()) / np.ptp(field)).astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("viewer")
+    normals = height_to_normal(_seeded_height(), strength=6.0, filter="sobel3", border="wrap")
+    map_path = folder / "seeded_normal.png"
+    write_image(map_path, encode_normals(normals, bits=8))
+    obj_path = folder / "patch.obj"
+    write_mesh(obj_path, _patch())
+    glb_path = folder / "patch_tangents.glb"
+    write_mesh(glb_path, with_missing_normals(_patch(tangents=True), "smooth"))
+    with Studio([map_path, obj_path, glb_path]).start() as studio, browser() as launched:
+        with studio_page(studio, launched, width=W + 40, height=H + 40) as page:
+            errors: list[tuple[str, str]] = []  # (text, the resource it names), from here on
+
+            def console(message):
+                if message.type == "error":
+                    errors.append((message.text, message.location.get("url", "")))
+
+            page.on("console", console)
+            page.on("pageerror", lambda error: errors.append((f"uncaught: {error}", "")))
+            page.evaluate(
+                """async ([width, height]) => {
+                  const canvas = document.createElement("canvas");
+                  canvas.width = width;
+                  canvas.height = height;
+                  document.body.appendChild(canvas);
+                  const { Viewer } = await import("/static/viewer.js");
+                  window.testViewer = new Viewer(canvas);
+                }""",
+                [W, H],
+            )
+            ids = {document.name: document.id for document in studio.documents.values()}
+            yield {
+                "studio": studio,
+                "page": page,
+                "errors": errors,
+                "map_id": ids["seeded_normal.png"],
+                "map_path": map_path,
+                "obj_id": ids["patch.obj"],
+                "obj_path": obj_path,
+                "glb_id": ids["patch_tangents.glb"],
+                "glb_path": glb_path,
+            }
+
+
+def _view(page, *, scene, tangents="analytic", map_id="brick", light=None, convention="opengl") -> np.ndarray:
+    """The viewer's canvas (H, W, 3) uint8 after loading ``scene`` with ``map_id``."""
+    encoded = page.evaluate(
+        """async ([scene, tangents, mapId, light, convention]) => {
+          const viewer = window.testViewer;
+          await viewer.load({ scene, tangents, normalMapId: mapId });
+          if (light) viewer.setLight({ position: light });
+          viewer.setConvention(convention);
+          return viewer.pixelsBase64();
+        }""",
+        [scene, tangents, map_id, light, convention],
+    )
+    pixels = np.frombuffer(base64.b64decode(encoded), np.uint8)
+    return pixels.reshape(H, W, 4)[..., :3]
+
+
+def _interior(coverage) -> np.ndarray:
+    """Pixels whose 3 × 3 neighbourhood (edges repeated) is wholly covered or wholly empty."""
+    padded = np.pad(coverage, 1, mode="edge")
+    windows = np.stack([padded[dy : dy + H, dx : dx + W] for dy in range(3) for dx in range(3)])
+    return np.all(windows == 1, axis=0) | np.all(windows == 0, axis=0)
+
+
+def _compare(got, scene, *, normal_map):
+    result = render(scene.replace(normal_map=normal_map))
+    want = encode_srgb(result.image)
+    interior = _interior(result.coverage)
+    difference = np.abs(got.astype(np.int16) - want.astype(np.int16)).max(axis=2)
+    covered = result.coverage == 1
+    assert (covered & interior).sum() > 0.2 * W * H, "the scene hardly shows: a wrong camera?"
+    assert np.array_equal(got[~covered & interior], want[~covered & interior]), "the background is not black"
+    worst = int(difference[interior].max())
+    assert worst <= TOLERANCE, (
+        f"{scene.name}: {int((difference[interior] > TOLERANCE).sum())} pixels away from silhouettes differ "
+        f"from render by more than {TOLERANCE}/255 (at most {worst}/255)"
+    )
+    return worst
+
+
+def _file_map(path) -> np.ndarray:
+    """The map as ``normaltools render --normal-map`` reads it (cli/render.py)."""
+    return decode_normals(read_image(path)[:, :, :3])
+
+
+def _brick():
+    from normaltools.render import brick_normal_map
+
+    return brick_normal_map()
+
+
+def _flip_green(normals) -> np.ndarray:
+    return (np.asarray(normals, np.float32) * np.float32([1, -1, 1])).astype(np.float32)
+
+
+SECOND_LIGHT = {"wall": (-1.1, 0.4, 0.9), "torus": (-12.0, -6.0, 9.0)}
+
+
+@pytest.mark.parametrize(
+    "name, tangents",
+    [("wall", "analytic"), ("torus", "mikktspace")],
+)
+def test_view_equals_render_for_the_sample_scenes(session, name, tangents):
+    page = session["page"]
+    seeded = _file_map(session["map_path"])
+    for map_id, normal_map, light in (("brick", _brick(), None), (session["map_id"], seeded, SECOND_LIGHT[name])):
+        got = _view(page, scene=name, tangents=tangents, map_id=map_id, light=light)
+        scene = build_scene(name, size=(W, H), tangents=tangents, light=light).scenes[0]
+        _compare(got, scene, normal_map=normal_map)
+
+
+def _mesh_file_scene(path, *, light=None):
+    """What ``normaltools render FILE`` frames, with MikkTSpace tangents where the file has none."""
+    contents = read_mesh(path)
+    mesh = with_missing_normals(contents.mesh, contents.missing_normals)
+    if mesh.tangents is None:
+        mesh = mikktspace_mesh(mesh)[0]
+    scene = mesh_scene(mesh, size=(W, H))
+    return scene if light is None else scene.replace(light=Light(light))
+
+
+def test_view_equals_render_for_mesh_files(session):
+    page = session["page"]
+    got = _view(page, scene=session["obj_id"], map_id="brick")
+    _compare(got, _mesh_file_scene(session["obj_path"]), normal_map=_brick())
+    # its own tangents, w changing within triangles: w is each triangle's first corner's
+    light = (2.0, 3.0, 4.0)
+    got = _view(page, scene=session["glb_id"], map_id=session["map_id"], light=list(light))
+    _compare(got, _mesh_file_scene(session["glb_path"], light=light), normal_map=_file_map(session["map_path"]))
+
+
+def test_directx_convention_is_the_map_with_green_flipped(session):
+    page = session["page"]
+    got = _view(page, scene="torus", tangents="mikktspace", map_id="brick", convention="directx")
+    scene = build_scene("torus", size=(W, H), tangents="mikktspace").scenes[0]
+    _compare(got, scene, normal_map=_flip_green(_brick()))
+    opengl = _view(page, scene="torus", tangents="mikktspace", map_id="brick", convention="opengl")
+    assert np.abs(opengl.astype(int) - got.astype(int)).max() > 40, "the DirectX view looks like the OpenGL one"
+
+
+def test_both_conventions_side_by_side(session):
+    """ "both": OpenGL on the left half, DirectX on the right, each a (W/2) × H picture."""
+    page = session["page"]
+    got = _view(page, scene="wall", map_id=session["map_id"], convention="both")
+    half = W // 2
+    seeded = _file_map(session["map_path"])
+    for picture, normal_map in ((got[:, :half], seeded), (got[:, half : 2 * half], _flip_green(seeded))):
+        scene = build_scene("wall", size=(half, H)).scenes[0]
+        result = render(scene.replace(normal_map=normal_map))
+        want = encode_srgb(result.image)
+        padded = np.pad(result.coverage, 1, mode="edge")
+        windows = np.stack([padded[dy : dy + H, dx : dx + half] for dy in range(3) for dx in range(3)])
+        interior = np.all(windows == 1, axis=0) | np.all(windows == 0, axis=0)
+        difference = np.abs(picture.astype(int) - want.astype(int)).max(axis=2)
+        assert difference[interior].max() <= TOLERANCE
+
+
+def _post(studio, path, body):
+    request = urllib.request.Request(
+        f"http://127.0.0.1:{studio.port}{path}",
+        data=json.dumps(body).encode(),
+        headers={"X-Studio-Token": studio.token, "Content-Type": "application/json"},
+        method="POST",
+    )
+    return urllib.request.urlopen(request, timeout=30)
+
+
+def test_scene_pack_holds_renders_mesh(session):
+    """The pack's arrays are the scene render draws (the layout of scene_api's notes), 4-byte aligned."""
+    studio = session["studio"]
+    data = _post(studio, "/api/scene", {"scene": "wall", "width": W, "height": H, "uv_scale": [2, 3]}).read()
+    length = int(np.frombuffer(data[:4], "<u4")[0])
+    assert length % 4 == 0
+    header, arrays = unpack_arrays(data)
+    scene = build_scene("wall", size=(W, H)).scenes[0]
+    mesh = scene.surface
+    assert all((4 + length + entry["offset"]) % 4 == 0 for entry in header["arrays"].values())
+    assert np.array_equal(arrays["positions"], mesh.positions)
+    assert np.array_equal(arrays["tangents"], mesh.tangents)
+    assert np.array_equal(arrays["uv"], mesh.uv * np.float32([2, 3]))
+    assert np.array_equal(arrays["indices"], mesh.indices)
+    camera = header["camera"]
+    assert (tuple(camera["eye"]), camera["fov"], camera["width"], camera["height"]) == (scene.camera.eye, 45.0, W, H)
+    assert tuple(header["light"]["position"]) == scene.light.position
+    assert header["material"]["shininess"] == 32.0
+    assert math.isclose(header["bounds"]["radius"], math.sqrt(2))
+
+
+@pytest.mark.parametrize(
+    "body, status, words",
+    [
+        ({"scene": "teapot"}, 404, "no scene or mesh document"),
+        ({"scene": "torus", "tangents": "guess"}, 400, "tangents must be one of"),
+        ({"scene": "wall", "width": 0}, 400, "width must be a whole number"),
+        ({"scene": "wall", "uv_scale": [1, -2]}, 400, "uv_scale must be two positive numbers"),
+        ({"scene": "wall", "colour": 1}, 400, "unknown options colour"),
+    ],
+)
+def test_scene_route_refuses_bad_requests(session, body, status, words):
+    with pytest.raises(urllib.error.HTTPError) as refused:
+        _post(session["studio"], "/api/scene", body)
+    assert refused.value.code == status
+    assert words in json.loads(refused.value.read())["error"]
+
+
+def test_no_console_errors(session):
+    """Last in the module: nothing the page did raised an error, but for the browser's own request
+    for /favicon.ico (the page names no icon) that may fail."""
+    favicon = [text for text, url in session["errors"] if url.endswith("/favicon.ico")]
+    assert [text for text, url in session["errors"] if not url.endswith("/favicon.ico")] == []
+    assert len(favicon) <= 1
+    assert len(session["page"].studio_errors) == len(favicon), session["page"].studio_errors
