@@ -190,6 +190,49 @@ def test_view_equals_render_for_the_sample_scenes(session, name, tangents):
         _compare(got, scene, normal_map=normal_map)
 
 
+def test_view_equals_render_for_the_preview_plane_and_sphere(session):
+    """preview_scenes' plane and sphere (the sphere's poles and uv seam in view), under the page's camera size."""
+    from normaltools.raycast import Camera
+    from normaltools.render import preview_scenes
+
+    page = session["page"]
+    for index, name in ((0, "plane"), (1, "sphere")):
+        scene = preview_scenes(None, size=max(W, H))[index]
+        camera = scene.camera
+        scene = scene.replace(camera=Camera(camera.eye, camera.target, camera.up, camera.fov, W, H))
+        got = _view(page, scene=name, map_id=session["map_id"])
+        _compare(got, scene, normal_map=_file_map(session["map_path"]))
+
+
+def test_tiling_is_the_uv_scaled(session):
+    """setTiling(a, b) and the scene route's uv_scale both draw render's scene with uv·(a, b)."""
+    page = session["page"]
+    scene = build_scene("torus", size=(W, H), tangents="mikktspace").scenes[0]
+    tiled = scene.replace(surface=scene.surface.replace(uv=scene.surface.uv * np.float32([0.5, 1.5])))
+    encoded = page.evaluate(
+        """async () => {
+          const viewer = window.testViewer;
+          await viewer.load({ scene: "torus", tangents: "mikktspace", normalMapId: "brick" });
+          viewer.setConvention("opengl");
+          viewer.setTiling(0.5, 1.5);
+          const pixels = viewer.pixelsBase64();
+          viewer.setTiling(1, 1);
+          return pixels;
+        }"""
+    )
+    got = np.frombuffer(base64.b64decode(encoded), np.uint8).reshape(H, W, 4)[..., :3]
+    _compare(got, tiled, normal_map=_brick())
+    encoded = page.evaluate(
+        """async () => {
+          const viewer = window.testViewer;
+          await viewer.load({ scene: "torus", tangents: "mikktspace", normalMapId: "brick", uvScale: [0.5, 1.5] });
+          return viewer.pixelsBase64();
+        }"""
+    )
+    got = np.frombuffer(base64.b64decode(encoded), np.uint8).reshape(H, W, 4)[..., :3]
+    _compare(got, tiled, normal_map=_brick())
+
+
 def _mesh_file_scene(path, *, light=None):
     """What ``normaltools render FILE`` frames, with MikkTSpace tangents where the file has none."""
     contents = read_mesh(path)

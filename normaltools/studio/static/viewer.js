@@ -75,6 +75,7 @@ precision highp sampler2D;
 precision highp usampler2D;
 flat in uint vTriangle;
 uniform usampler2D uIndices;     // (a, b, c, 0) per triangle, texel i at (i % 2048, i / 2048)
+uniform usampler2D uNeighbours;  // the triangles across the edges opposite a, b, c (2^32 − 1: none)
 uniform sampler2D uPositions;    // (x, y, z, u) per vertex
 uniform sampler2D uNormals;      // (x, y, z, v) per vertex
 uniform sampler2D uTangents;     // (x, y, z, w) per vertex
@@ -107,21 +108,50 @@ Hit surfaceHit() {
   float sx = uTanHalfFov * (2.0 * x / width - 1.0) * (width / height);
   float sy = uTanHalfFov * (1.0 - 2.0 * y / height);
   vec3 d = uForward + sx * uRight + sy * uTrueUp;
-  uvec4 corner = texelFetch(uIndices, slot(vTriangle), 0);
-  vec4 p0 = texelFetch(uPositions, slot(corner.x), 0);
-  vec4 p1 = texelFetch(uPositions, slot(corner.y), 0);
-  vec4 p2 = texelFetch(uPositions, slot(corner.z), 0);
-  // Möller–Trumbore relative to the eye: (1 − b1 − b2, b1, b2) on corners (a, b, c)
-  vec3 q0 = p0.xyz - uEye;
-  vec3 e1 = p1.xyz - p0.xyz;
-  vec3 e2 = p2.xyz - p0.xyz;
-  vec3 pv = cross(d, e2);
-  float det = dot(e1, pv);
-  vec3 tv = -q0;
-  float b1 = dot(tv, pv) / det;
-  vec3 qv = cross(tv, e1);
-  float b2 = dot(d, qv) / det;
-  float b0 = 1.0 - b1 - b2;
+  // The ray's barycentrics on the rasterized triangle; where they fall outside it (a pixel
+  // centre within the rasterizer's sub-pixel snapping of an edge, or, at grazing angles, of a
+  // few squashed triangles), walk across the edge of the most negative one to the neighbour,
+  // up to 8 triangles, as point location by walking does: the triangle render's ray hits.
+  uint triangle = vTriangle;
+  uvec4 corner;
+  vec4 p0;
+  vec4 p1;
+  vec4 p2;
+  float b0;
+  float b1;
+  float b2;
+  for (int step = 0; step < 8; step++) {
+    corner = texelFetch(uIndices, slot(triangle), 0);
+    p0 = texelFetch(uPositions, slot(corner.x), 0);
+    p1 = texelFetch(uPositions, slot(corner.y), 0);
+    p2 = texelFetch(uPositions, slot(corner.z), 0);
+    // Möller–Trumbore relative to the eye: (1 − b1 − b2, b1, b2) on corners (a, b, c)
+    vec3 e1 = p1.xyz - p0.xyz;
+    vec3 e2 = p2.xyz - p0.xyz;
+    vec3 pv = cross(d, e2);
+    float det = dot(e1, pv);
+    vec3 tv = uEye - p0.xyz;
+    b1 = dot(tv, pv) / det;
+    vec3 qv = cross(tv, e1);
+    b2 = dot(d, qv) / det;
+    b0 = 1.0 - b1 - b2;
+    float least = min(b0, min(b1, b2));
+    if (least >= 0.0) break;
+    uvec4 neighbours = texelFetch(uNeighbours, slot(triangle), 0);
+    uint next = least == b0 ? neighbours.x : (least == b1 ? neighbours.y : neighbours.z);
+    if (next == 0xFFFFFFFFu || step == 7) break;
+    triangle = next;
+  }
+  if (min(b0, min(b1, b2)) < 0.0) {
+    // no neighbour to go on to (a border, a seam's split vertices): the nearby point on the edge
+    b0 = max(b0, 0.0);
+    b1 = max(b1, 0.0);
+    b2 = max(b2, 0.0);
+    float sum = b0 + b1 + b2;
+    b0 /= sum;
+    b1 /= sum;
+    b2 /= sum;
+  }
   vec4 n0 = texelFetch(uNormals, slot(corner.x), 0);
   vec4 n1 = texelFetch(uNormals, slot(corner.y), 0);
   vec4 n2 = texelFetch(uNormals, slot(corner.z), 0);
@@ -392,11 +422,30 @@ export class Viewer {
     const uv = arrays.uv.data;
     const cornerTexels = new Uint32Array(Math.ceil(triangles / 2048) * 2048 * 4);
     for (let t = 0; t < triangles; t++) cornerTexels.set(indices.subarray(3 * t, 3 * t + 3), 4 * t);
+    // each triangle's neighbours across the edges opposite its corners (shared vertex indices)
+    const neighbours = new Uint32Array(cornerTexels.length).fill(0xffffffff);
+    const open = new Map();
+    for (let t = 0; t < triangles; t++) {
+      for (let k = 0; k < 3; k++) {
+        const a = indices[3 * t + ((k + 1) % 3)];
+        const b = indices[3 * t + ((k + 2) % 3)];
+        const key = a < b ? a * vertexCount + b : b * vertexCount + a;
+        const other = open.get(key);
+        if (other === undefined) {
+          open.set(key, 4 * t + k);
+        } else {
+          neighbours[4 * t + k] = Math.floor(other / 4);
+          neighbours[other] = t;
+          open.delete(key);
+        }
+      }
+    }
     this.sceneTextures = [
       this._dataTexture(gl.RGBA32UI, gl.RGBA_INTEGER, gl.UNSIGNED_INT, cornerTexels),
       this._dataTexture(gl.RGBA32F, gl.RGBA, gl.FLOAT, packed(positions, uv, 2, 0)),
       this._dataTexture(gl.RGBA32F, gl.RGBA, gl.FLOAT, packed(arrays.normals.data, uv, 2, 1)),
       this._dataTexture(gl.RGBA32F, gl.RGBA, gl.FLOAT, arrays.tangents.data, vertexCount),
+      this._dataTexture(gl.RGBA32UI, gl.RGBA_INTEGER, gl.UNSIGNED_INT, neighbours),
     ];
     // the rasterizer's input: each triangle's corners and its number
     const corners = new Float32Array(triangles * 9);
@@ -613,6 +662,7 @@ export class Viewer {
       gl.uniform1i(p.uniforms.uPositions, 3);
       gl.uniform1i(p.uniforms.uNormals, 4);
       gl.uniform1i(p.uniforms.uTangents, 5);
+      gl.uniform1i(p.uniforms.uNeighbours, 6);
     };
     if (pass) {
       gl.bindFramebuffer(gl.FRAMEBUFFER, pass.framebuffer);
