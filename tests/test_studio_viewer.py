@@ -25,8 +25,8 @@ from normaltools.frames import Mesh, with_missing_normals
 from normaltools.height import height_to_normal
 from normaltools.io import read_image, read_mesh, write_image, write_mesh
 from normaltools.mikktspace import mikktspace_mesh
-from normaltools.render import build_scene, encode_srgb, mesh_scene, render
-from normaltools.shading import Light
+from normaltools.render import build_scene, encode_srgb, mesh_scene, render, uv_sphere
+from normaltools.shading import Light, Material
 from normaltools.studio import Studio
 from normaltools.studio.scene_api import unpack_arrays
 
@@ -85,7 +85,9 @@ def session(tmp_path_factory):
     write_mesh(obj_path, _patch())
     glb_path = folder / "patch_tangents.glb"
     write_mesh(glb_path, with_missing_normals(_patch(tangents=True), "smooth"))
-    with Studio([map_path, obj_path, glb_path]).start() as studio, browser() as launched:
+    ball_path = folder / "ball.glb"
+    write_mesh(ball_path, uv_sphere((10, 6), uv_scale=(3.0, 1.0)))
+    with Studio([map_path, obj_path, glb_path, ball_path]).start() as studio, browser() as launched:
         with studio_page(studio, launched, width=W + 40, height=H + 40) as page:
             errors: list[tuple[str, str]] = []  # (text, the resource it names), from here on
 
@@ -117,20 +119,25 @@ def session(tmp_path_factory):
                 "obj_path": obj_path,
                 "glb_id": ids["patch_tangents.glb"],
                 "glb_path": glb_path,
+                "ball_id": ids["ball.glb"],
+                "ball_path": ball_path,
             }
 
 
-def _view(page, *, scene, tangents="analytic", map_id="brick", light=None, convention="opengl") -> np.ndarray:
+def _view(
+    page, *, scene, tangents="analytic", map_id="brick", light=None, convention="opengl", material=None
+) -> np.ndarray:
     """The viewer's canvas (H, W, 3) uint8 after loading ``scene`` with ``map_id``."""
     encoded = page.evaluate(
-        """async ([scene, tangents, mapId, light, convention]) => {
+        """async ([scene, tangents, mapId, light, convention, material]) => {
           const viewer = window.testViewer;
           await viewer.load({ scene, tangents, normalMapId: mapId });
           if (light) viewer.setLight({ position: light });
+          if (material) viewer.setMaterial(material);
           viewer.setConvention(convention);
           return viewer.pixelsBase64();
         }""",
-        [scene, tangents, map_id, light, convention],
+        [scene, tangents, map_id, light, convention, material],
     )
     pixels = np.frombuffer(base64.b64decode(encoded), np.uint8)
     return pixels.reshape(H, W, 4)[..., :3]
@@ -143,15 +150,22 @@ def _interior(coverage) -> np.ndarray:
     return np.all(windows == 1, axis=0) | np.all(windows == 0, axis=0)
 
 
-def _compare(got, scene, *, normal_map):
+def _compare(got, scene, *, normal_map, least=0.2):
     result = render(scene.replace(normal_map=normal_map))
     want = encode_srgb(result.image)
     interior = _interior(result.coverage)
     difference = np.abs(got.astype(np.int16) - want.astype(np.int16)).max(axis=2)
     covered = result.coverage == 1
-    assert (covered & interior).sum() > 0.2 * W * H, "the scene hardly shows: a wrong camera?"
+    assert (covered & interior).sum() > least * W * H, "the scene hardly shows: a wrong camera?"
     assert np.array_equal(got[~covered & interior], want[~covered & interior]), "the background is not black"
     worst = int(difference[interior].max())
+    import os
+
+    if os.environ.get("VIEWER_DEBUG"):
+        print(
+            scene.name,
+            [(int(y), int(x), int(difference[y, x])) for y, x in np.argwhere(interior & (difference > TOLERANCE))],
+        )
     assert worst <= TOLERANCE, (
         f"{scene.name}: {int((difference[interior] > TOLERANCE).sum())} pixels away from silhouettes differ "
         f"from render by more than {TOLERANCE}/255 (at most {worst}/255)"
@@ -251,6 +265,54 @@ def test_view_equals_render_for_mesh_files(session):
     light = (2.0, 3.0, 4.0)
     got = _view(page, scene=session["glb_id"], map_id=session["map_id"], light=list(light))
     _compare(got, _mesh_file_scene(session["glb_path"], light=light), normal_map=_file_map(session["map_path"]))
+
+
+def test_view_keeps_the_interpolated_frame_unnormalized(session):
+    """A coarse sphere with its own smooth normals and tangents (36° between corners): the
+    interpolated vN and vT are up to ≈ 5 % short inside the triangles, and the frame is used so."""
+    got = _view(session["page"], scene=session["ball_id"], map_id=session["map_id"])
+    _compare(got, _mesh_file_scene(session["ball_path"]), normal_map=_file_map(session["map_path"]), least=0.1)
+
+
+def test_no_specular_where_the_light_is_behind_the_normal(session):
+    """A light grazing the wall from behind its plane and a broad highlight (shininess 1): specular
+    only where n·l > 0, as render says (n·h > 0 alone would light much of it)."""
+    light = [0.0, 2.0, -0.05]
+    material = {"shininess": 1.0, "specular": 1.0}
+    got = _view(session["page"], scene="wall", map_id="brick", light=light, material=material)
+    scene = build_scene("wall", size=(W, H), light=light, material=Material(shininess=1.0, specular=1.0)).scenes[0]
+    _compare(got, scene, normal_map=_brick())
+
+
+def test_view_uv_is_renders_at_the_ray_hits(session):
+    """The view's uv (its first pass) is render's at each pixel-centre ray hit (``interpolate_surface``),
+    to float precision, on the torus where the triangles are squashed at grazing angles."""
+    from normaltools import raycast
+    from normaltools.shading import interpolate_surface
+
+    page = session["page"]
+    encoded = page.evaluate(
+        """async () => {
+          const viewer = window.testViewer;
+          await viewer.load({ scene: "torus", tangents: "mikktspace", normalMapId: "brick" });
+          viewer.setConvention("opengl");
+          const values = new Uint8Array(viewer.readUv().buffer);
+          let text = "";
+          for (let i = 0; i < values.length; i += 0x8000) text += String.fromCharCode.apply(null, values.subarray(i, i + 0x8000));
+          return btoa(text);
+        }"""
+    )
+    view = np.frombuffer(base64.b64decode(encoded), np.float32).reshape(H, W, 4)
+    scene = build_scene("torus", size=(W, H), tangents="mikktspace").scenes[0]
+    origins, directions = scene.camera.rays()
+    hits = raycast.cast(scene.bvh(), origins.reshape(-1, 3), directions.reshape(-1, 3))
+    surface = interpolate_surface(scene.surface, hits)
+    hit = surface.hit.reshape(H, W)
+    interior = _interior(hit.astype(np.float32))
+    assert np.array_equal((view[..., 2] > 0.5)[interior], hit[interior])
+    both = interior & hit
+    error = np.abs(view[..., :2] - surface.uv.reshape(H, W, 2))[both].max()
+    assert error < 1e-4, f"the view's uv is {error:.3g} off render's"
 
 
 def test_directx_convention_is_the_map_with_green_flipped(session):

@@ -422,13 +422,25 @@ export class Viewer {
     const uv = arrays.uv.data;
     const cornerTexels = new Uint32Array(Math.ceil(triangles / 2048) * 2048 * 4);
     for (let t = 0; t < triangles; t++) cornerTexels.set(indices.subarray(3 * t, 3 * t + 3), 4 * t);
-    // each triangle's neighbours across the edges opposite its corners (shared vertex indices)
+    // each triangle's neighbours across the edges opposite its corners, the vertices welded by
+    // position to 2^-20 of the mesh's size (so that the walk crosses uv seams and poles, whose
+    // split vertices share a place up to rounding: a uv sphere's pole is at sin(π) ≈ 1e-16 off)
+    const welded = new Uint32Array(vertexCount);
+    const places = new Map();
+    const quantum = Math.max(header.bounds.radius, 1e-30) * 2 ** -20;
+    const snap = (value) => Math.round(value / quantum);
+    for (let i = 0; i < vertexCount; i++) {
+      const place = `${snap(positions[3 * i])},${snap(positions[3 * i + 1])},${snap(positions[3 * i + 2])}`;
+      const first = places.get(place);
+      if (first === undefined) places.set(place, i);
+      welded[i] = first === undefined ? i : first;
+    }
     const neighbours = new Uint32Array(cornerTexels.length).fill(0xffffffff);
     const open = new Map();
     for (let t = 0; t < triangles; t++) {
       for (let k = 0; k < 3; k++) {
-        const a = indices[3 * t + ((k + 1) % 3)];
-        const b = indices[3 * t + ((k + 2) % 3)];
+        const a = welded[indices[3 * t + ((k + 1) % 3)]];
+        const b = welded[indices[3 * t + ((k + 2) % 3)]];
         const key = a < b ? a * vertexCount + b : b * vertexCount + a;
         const other = open.get(key);
         if (other === undefined) {
@@ -554,6 +566,12 @@ export class Viewer {
 
   setCamera(camera) {
     this.camera = { ...this.camera, ...camera };
+    this.draw();
+  }
+
+  /** Any of ambient, diffuse, specular, shininess, albedo, specular_color (render's Material). */
+  setMaterial(material) {
+    this.material = { ...this.material, ...material };
     this.draw();
   }
 
