@@ -341,6 +341,83 @@ def test_both_conventions_side_by_side(session):
         assert difference[interior].max() <= TOLERANCE
 
 
+def _pixels(encoded) -> np.ndarray:
+    return np.frombuffer(base64.b64decode(encoded), np.uint8).reshape(H, W, 4)[..., :3]
+
+
+def test_orbit_zoom_and_light_drag_settle_to_renders_frame(session):
+    """Dragging orbits, the wheel zooms, shift-drag moves the light; the frames while they move are
+    the interactive ones, and the frame once they stop is render's for the camera and light reached."""
+    from normaltools.raycast import Camera
+
+    page = session["page"]
+    page.evaluate(
+        """async () => {
+          const viewer = window.testViewer;
+          await viewer.load({ scene: "torus", tangents: "mikktspace", normalMapId: "brick" });
+          viewer.setConvention("opengl");
+          viewer.draw();
+        }"""
+    )
+    box = page.locator("canvas").last.bounding_box()
+    assert box is not None
+    x, y = box["x"] + W / 2, box["y"] + H / 2
+    page.mouse.move(x, y)
+    page.mouse.down()
+    page.mouse.move(x + 25, y + 10, steps=3)
+    page.mouse.up()
+    page.mouse.wheel(0, 120)
+    page.keyboard.down("Shift")
+    page.mouse.move(x, y)
+    page.mouse.down()
+    page.mouse.move(x - 30, y - 5, steps=3)
+    page.mouse.up()
+    page.keyboard.up("Shift")
+    page.wait_for_timeout(400)  # the exact frame follows 150 ms after the last change
+    state = page.evaluate(
+        """() => {
+          const viewer = window.testViewer;
+          return { camera: viewer.camera, light: viewer.light.position, pixels: viewer.pixelsBase64({ draw: false }) };
+        }"""
+    )
+    camera = state["camera"]
+    start = build_scene("torus", size=(W, H), tangents="mikktspace").scenes[0]
+    assert np.linalg.norm(np.subtract(camera["eye"], start.camera.eye)) > 1, "the drag did not orbit"
+    assert np.linalg.norm(np.subtract(state["light"], start.light.position)) > 1, "shift-drag did not move the light"
+    assert np.linalg.norm(camera["eye"]) != pytest.approx(np.linalg.norm(start.camera.eye)), "the wheel did not zoom"
+    moved = start.replace(
+        camera=Camera(camera["eye"], camera["target"], camera["up"], camera["fov"], W, H), light=Light(state["light"])
+    )
+    _compare(_pixels(state["pixels"]), moved, normal_map=_brick())
+
+
+def test_interactive_frame_is_close_to_the_exact_one(session):
+    """The interactive frame (rasterizer interpolation, the texture unit's trilinear filter) at
+    full resolution stays near render's; measured, loosely bounded (docs/studio.md quotes it)."""
+    page = session["page"]
+    encoded = page.evaluate(
+        """async () => {
+          const viewer = window.testViewer;
+          await viewer.load({ scene: "torus", tangents: "mikktspace", normalMapId: "brick" });
+          viewer.setConvention("opengl");
+          viewer.interactiveScale = 1;
+          const pixels = viewer.pixelsBase64({ fast: true });
+          viewer.interactiveScale = 0.5;
+          viewer.draw();
+          return pixels;
+        }"""
+    )
+    scene = build_scene("torus", size=(W, H), tangents="mikktspace").scenes[0]
+    result = render(scene.replace(normal_map=_brick()))
+    interior = _interior(result.coverage)
+    difference = np.abs(_pixels(encoded).astype(int) - encode_srgb(result.image).astype(int)).max(axis=2)[interior]
+    import os
+
+    if os.environ.get("VIEWER_DEBUG"):
+        print("interactive: max", difference.max(), "p99", np.percentile(difference, 99), "mean", difference.mean())
+    assert np.percentile(difference, 99) <= 4 and difference.max() <= 32
+
+
 def _post(studio, path, body):
     request = urllib.request.Request(
         f"http://127.0.0.1:{studio.port}{path}",

@@ -168,6 +168,82 @@ Hit surfaceHit() {
 }
 `;
 
+// The interactive frames (while dragging; measureFps's default): the rasterizer's own
+// interpolation, the texture unit's trilinear filtering at its own λ and half the resolution
+// (docs/studio.md, "The 3D view"); the exact frame follows when the interaction stops.
+const FAST_VERTEX = `#version 300 es
+precision highp float;
+layout(location = 0) in vec3 aPosition;
+layout(location = 1) in vec3 aNormal;
+layout(location = 2) in vec4 aTangent;
+layout(location = 3) in vec2 aUv;
+uniform vec3 uEye;
+uniform vec3 uRight;
+uniform vec3 uTrueUp;
+uniform vec3 uForward;
+uniform vec4 uProjection;
+out vec3 vPosition;
+out vec3 vNormal;
+out vec3 vTangent;
+flat out float vSign;  // the provoking (last) vertex's: the triangle's first corner (indices turned)
+out vec2 vUv;
+void main() {
+  vec3 relative = aPosition - uEye;
+  vec3 view = vec3(dot(relative, uRight), dot(relative, uTrueUp), -dot(relative, uForward));
+  gl_Position = vec4(uProjection.x * view.x, uProjection.y * view.y, uProjection.z * view.z + uProjection.w, -view.z);
+  vPosition = aPosition;
+  vNormal = aNormal;
+  vTangent = aTangent.xyz;
+  vSign = aTangent.w;
+  vUv = aUv;
+}`;
+
+const FAST_SURFACE = `
+precision highp float;
+precision highp int;
+precision highp sampler2D;
+in vec3 vPosition;
+in vec3 vNormal;
+in vec3 vTangent;
+flat in float vSign;
+in vec2 vUv;
+uniform vec3 uEye;
+uniform vec2 uTiling;
+uniform sampler2D uMapLinear;  // the same levels, trilinear and repeating in the texture unit
+struct Hit {
+  vec3 position;
+  vec3 normal;
+  vec4 tangent;
+  vec2 uv;
+};
+Hit surfaceHit() {
+  Hit hit;
+  hit.position = vPosition;
+  hit.normal = vNormal;
+  hit.tangent = vec4(vTangent, vSign);
+  hit.uv = vUv * uTiling;
+  return hit;
+}
+`;
+
+// The interactive frame scaled up to the canvas (a full-screen triangle, bilinear).
+const UPSCALE_VERTEX = `#version 300 es
+out vec2 vTexel;
+void main() {
+  vec2 corner = vec2(float((gl_VertexID << 1) & 2), float(gl_VertexID & 2));
+  vTexel = corner;
+  gl_Position = vec4(corner * 2.0 - 1.0, 0.0, 1.0);
+}`;
+
+const UPSCALE_FRAGMENT = `#version 300 es
+precision mediump float;
+in vec2 vTexel;
+uniform sampler2D uFrame;
+out vec4 outColor;
+void main() {
+  outColor = texture(uFrame, vTexel);
+}`;
+
 // Pass 1: each pixel's uv (tiled) and a hit flag, for the footprint between neighbours.
 const UV_FRAGMENT = `#version 300 es
 ${SURFACE}
@@ -176,11 +252,13 @@ void main() {
   outUv = vec4(surfaceHit().uv, 1.0, 0.0);
 }`;
 
-const SHADE_FRAGMENT = `#version 300 es
-${SURFACE}
+const shadeFragment = (fast) => `#version 300 es
+${fast ? "#define FAST 1\n" + FAST_SURFACE : SURFACE}
 uniform sampler2D uMap;      // RGB32F, level k = normal_mip_chain's level k, fetched texel by texel
 uniform int uLevels;         // 0: no map
+#ifndef FAST
 uniform sampler2D uUvPass;   // pass 1's uv and hit flag (RGBA32F), same pixels as this pass
+#endif
 uniform int uLodMode;        // 0: neighbours (render.mip_lod), 1: dFdx/dFdy (no float colour buffer)
 uniform float uGreen;        // +1 OpenGL, −1 DirectX (the map's green flipped before use)
 uniform vec3 uLight;
@@ -235,6 +313,7 @@ vec3 bilinear(int level, vec2 uv) {
   return top + (bottom - top) * fy;
 }
 
+#ifndef FAST
 // render.mip_lod: per axis the smaller squared step (forward, backward) to a neighbour that hit,
 // 0 with none; the longer axis; ½·log2 of it.
 float neighbourStep(ivec2 p, ivec2 d, vec2 texels, vec2 scale) {
@@ -268,8 +347,13 @@ float mapLod(vec2 uv) {
   return clamp(0.5 * log2(max(footprint2, 1e-30)), -64.0, 64.0);
 }
 
+#endif
+
 vec3 sampleMap(vec2 uv) {
   if (uLevels == 0) return vec3(0.0, 0.0, 1.0);
+#ifdef FAST
+  return unitOrFlat(texture(uMapLinear, vec2(uv.x, 1.0 - uv.y)).xyz);
+#else
   float lod = clamp(mapLod(uv), 0.0, float(uLevels - 1));
   float k0 = floor(lod);
   int level0 = int(k0);
@@ -278,6 +362,7 @@ vec3 sampleMap(vec2 uv) {
   vec3 s0 = bilinear(level0, uv);
   vec3 s1 = bilinear(level1, uv);
   return unitOrFlat(s0 + (s1 - s0) * f);
+#endif
 }
 
 vec3 encodeSrgb(vec3 linear) {
@@ -363,7 +448,19 @@ export class Viewer {
     if (!gl) throw new Error("viewer: this browser has no WebGL 2");
     this.gl = gl;
     this.floatTargets = !!gl.getExtension("EXT_color_buffer_float");
-    this.shadeProgram = program(gl, VERTEX, SHADE_FRAGMENT);
+    this.shadeProgram = program(gl, VERTEX, shadeFragment(false));
+    this.fastProgram = program(gl, FAST_VERTEX, shadeFragment(true));
+    this.upscaleProgram = program(gl, UPSCALE_VERTEX, UPSCALE_FRAGMENT);
+    this.linearFloat = !!gl.getExtension("OES_texture_float_linear");
+    this.linearSampler = gl.createSampler();
+    const filter = this.linearFloat ? gl.LINEAR : gl.NEAREST;
+    gl.samplerParameteri(this.linearSampler, gl.TEXTURE_MIN_FILTER, this.linearFloat ? gl.LINEAR_MIPMAP_LINEAR : gl.NEAREST_MIPMAP_NEAREST);
+    gl.samplerParameteri(this.linearSampler, gl.TEXTURE_MAG_FILTER, filter);
+    gl.samplerParameteri(this.linearSampler, gl.TEXTURE_WRAP_S, gl.REPEAT);
+    gl.samplerParameteri(this.linearSampler, gl.TEXTURE_WRAP_T, gl.REPEAT);
+    /** The interactive frames' resolution, a fraction of the canvas's. */
+    this.interactiveScale = 0.5;
+    this._settle = null;
     this.uvProgram = program(gl, VERTEX, UV_FRAGMENT);
     this.convention = "opengl";
     this.tiling = [1, 1];
@@ -401,6 +498,7 @@ export class Viewer {
     const { header, arrays } = unpack(buffer);
     if (this.vao) {
       gl.deleteVertexArray(this.vao);
+      gl.deleteVertexArray(this.fastVao);
       for (const b of this.buffers) gl.deleteBuffer(b);
     }
     for (const texture of this.sceneTextures || []) gl.deleteTexture(texture);
@@ -486,6 +584,35 @@ export class Viewer {
     gl.bindVertexArray(null);
     this.buffers = [cornerBuffer, numberBuffer];
     this.vertexCount = triangles * 3;
+    // the interactive frames' mesh: indexed vertex attributes; WebGL takes a flat varying from a
+    // triangle's last vertex and render takes w from the first corner: (a, b, c) → (b, c, a)
+    // keeps the winding and makes a the last
+    this.fastVao = gl.createVertexArray();
+    gl.bindVertexArray(this.fastVao);
+    [
+      ["positions", 3],
+      ["normals", 3],
+      ["tangents", 4],
+      ["uv", 2],
+    ].forEach(([name, size], location) => {
+      const buffer = gl.createBuffer();
+      gl.bindBuffer(gl.ARRAY_BUFFER, buffer);
+      gl.bufferData(gl.ARRAY_BUFFER, arrays[name].data, gl.STATIC_DRAW);
+      gl.enableVertexAttribArray(location);
+      gl.vertexAttribPointer(location, size, gl.FLOAT, false, 0, 0);
+      this.buffers.push(buffer);
+    });
+    const turned = new Uint32Array(indices.length);
+    for (let i = 0; i < indices.length; i += 3) {
+      turned[i] = indices[i + 1];
+      turned[i + 1] = indices[i + 2];
+      turned[i + 2] = indices[i];
+    }
+    const elements = gl.createBuffer();
+    gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, elements);
+    gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, turned, gl.STATIC_DRAW);
+    this.buffers.push(elements);
+    gl.bindVertexArray(null);
     const camera = header.camera;
     this.camera = { eye: camera.eye.slice(), target: camera.target.slice(), up: camera.up.slice(), fov: camera.fov };
     this.light = { ...header.light, position: header.light.position.slice() };
@@ -546,7 +673,7 @@ export class Viewer {
       throw new Error(`viewer: the convention is opengl, directx or both, not ${convention}`);
     }
     this.convention = convention;
-    this.draw();
+    this.redraw();
   }
 
   /** "trilinear" (render's default) or "bilinear" (level 0 only: render's texture_filter="bilinear"). */
@@ -555,34 +682,32 @@ export class Viewer {
       throw new Error(`viewer: the texture filter is trilinear or bilinear, not ${filter}`);
     }
     this.textureFilter = filter;
-    this.draw();
+    this.redraw();
   }
 
   /** The map repeated a × b more times (the uv scaled in the shader). */
   setTiling(a, b = a) {
     this.tiling = [Number(a), Number(b)];
-    this.draw();
+    this.redraw();
   }
 
   setCamera(camera) {
     this.camera = { ...this.camera, ...camera };
-    this.draw();
+    this.redraw();
   }
 
   /** Any of ambient, diffuse, specular, shininess, albedo, specular_color (render's Material). */
   setMaterial(material) {
     this.material = { ...this.material, ...material };
-    this.draw();
+    this.redraw();
   }
 
   setLight(light) {
     this.light = { ...this.light, ...light };
-    this.draw();
+    this.redraw();
   }
 
-  _pictures() {
-    const width = this.canvas.width;
-    const height = this.canvas.height;
+  _pictures(width, height) {
     if (this.convention !== "both") {
       return [{ x: 0, width, green: this.convention === "directx" ? -1 : 1 }];
     }
@@ -658,14 +783,13 @@ export class Viewer {
     gl.uniform2fv(u.uTiling, this.tiling);
   }
 
-  /** Draw one frame (both passes). */
-  draw() {
+  /** Draw the exact frame now (the two passes at the canvas's resolution), or with ``fast`` an
+   *  interactive one (one pass at ``interactiveScale`` of it, scaled up). */
+  draw({ fast = false } = {}) {
     const gl = this.gl;
     if (!this.scene) return;
     const width = this.canvas.width;
     const height = this.canvas.height;
-    const pass = this._ensurePass();
-    const pictures = this._pictures();
     gl.bindVertexArray(this.vao);
     gl.enable(gl.DEPTH_TEST);
     gl.depthFunc(gl.LESS);
@@ -682,35 +806,66 @@ export class Viewer {
       gl.uniform1i(p.uniforms.uTangents, 5);
       gl.uniform1i(p.uniforms.uNeighbours, 6);
     };
-    if (pass) {
-      gl.bindFramebuffer(gl.FRAMEBUFFER, pass.framebuffer);
-      gl.viewport(0, 0, width, height);
-      gl.clearBufferfv(gl.COLOR, 0, [0, 0, 0, 0]);
-      gl.clear(gl.DEPTH_BUFFER_BIT);
-      gl.useProgram(this.uvProgram.program);
-      bindScene(this.uvProgram);
-      for (const picture of pictures) {
-        gl.viewport(picture.x, 0, picture.width, height);
-        this._uniforms(this.uvProgram, this._view(picture.width, height), picture, height);
-        gl.drawArrays(gl.TRIANGLES, 0, this.vertexCount);
-      }
+    if (fast) {
+      const target = this._ensureFastTarget();
+      gl.bindFramebuffer(gl.FRAMEBUFFER, target.framebuffer);
+      gl.bindVertexArray(this.fastVao);
+      this._shade(this.fastProgram, target.width, target.height, bindScene, "fast");
       gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+      gl.viewport(0, 0, width, height);
+      gl.disable(gl.DEPTH_TEST);
+      gl.useProgram(this.upscaleProgram.program);
+      gl.activeTexture(gl.TEXTURE1);
+      gl.bindTexture(gl.TEXTURE_2D, target.color);
+      gl.uniform1i(this.upscaleProgram.uniforms.uFrame, 1);
+      gl.drawArrays(gl.TRIANGLES, 0, 3);
+    } else {
+      const pass = this._ensurePass();
+      if (pass) {
+        gl.bindFramebuffer(gl.FRAMEBUFFER, pass.framebuffer);
+        gl.viewport(0, 0, width, height);
+        gl.clearBufferfv(gl.COLOR, 0, [0, 0, 0, 0]);
+        gl.clear(gl.DEPTH_BUFFER_BIT);
+        gl.useProgram(this.uvProgram.program);
+        bindScene(this.uvProgram);
+        for (const picture of this._pictures(width, height)) {
+          gl.viewport(picture.x, 0, picture.width, height);
+          this._uniforms(this.uvProgram, this._view(picture.width, height), picture, height);
+          gl.drawArrays(gl.TRIANGLES, 0, this.vertexCount);
+        }
+        gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+      }
+      this._shade(this.shadeProgram, width, height, bindScene, pass);
     }
-    gl.viewport(0, 0, width, height);
-    const bg = this.background;
-    gl.clearColor(...this._encode(bg), 1);
-    gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
-    const p = this.shadeProgram;
+    for (let unit = 1; unit < 8; unit++) {
+      gl.activeTexture(gl.TEXTURE0 + unit);
+      gl.bindTexture(gl.TEXTURE_2D, null);
+      gl.bindSampler(unit, null);
+    }
+    gl.activeTexture(gl.TEXTURE0);
+    gl.bindVertexArray(null);
+  }
+
+  _shade(p, width, height, bindScene, pass) {
+    const gl = this.gl;
     const u = p.uniforms;
+    gl.viewport(0, 0, width, height);
+    gl.clearColor(...this._encode(this.background), 1);
+    gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
     gl.useProgram(p.program);
     bindScene(p);
     gl.activeTexture(gl.TEXTURE0);
     gl.bindTexture(gl.TEXTURE_2D, this.mapTexture);
     gl.uniform1i(u.uMap, 0);
+    gl.activeTexture(gl.TEXTURE7);
+    gl.bindTexture(gl.TEXTURE_2D, this.mapTexture);
+    gl.bindSampler(7, this.linearSampler);
+    gl.uniform1i(u.uMapLinear, 7);
     gl.activeTexture(gl.TEXTURE1);
-    gl.bindTexture(gl.TEXTURE_2D, pass ? pass.texture : null);
+    const exactPass = pass && pass !== "fast" ? pass : null;
+    gl.bindTexture(gl.TEXTURE_2D, exactPass ? exactPass.texture : null);
     gl.uniform1i(u.uUvPass, 1);
-    gl.uniform1i(u.uLodMode, pass ? 0 : 1);
+    gl.uniform1i(u.uLodMode, exactPass ? 0 : 1);
     gl.uniform1i(u.uLevels, this.textureFilter === "bilinear" ? Math.min(this.levels, 1) : this.levels);
     gl.uniform3fv(u.uLight, this.light.position);
     gl.uniform1i(u.uDirectional, this.light.directional ? 1 : 0);
@@ -722,16 +877,55 @@ export class Viewer {
     gl.uniform1f(u.uDiffuse, m.diffuse);
     gl.uniform1f(u.uSpecular, m.specular);
     gl.uniform1f(u.uShininess, m.shininess);
-    for (const picture of pictures) {
+    for (const picture of this._pictures(width, height)) {
       gl.viewport(picture.x, 0, picture.width, height);
       gl.uniform1f(u.uGreen, picture.green);
       this._uniforms(p, this._view(picture.width, height), picture, height);
-      gl.drawArrays(gl.TRIANGLES, 0, this.vertexCount);
+      if (pass === "fast") gl.drawElements(gl.TRIANGLES, this.vertexCount, gl.UNSIGNED_INT, 0);
+      else gl.drawArrays(gl.TRIANGLES, 0, this.vertexCount);
     }
-    gl.activeTexture(gl.TEXTURE1);
+  }
+
+  _ensureFastTarget() {
+    const gl = this.gl;
+    const width = Math.max(1, Math.round(this.canvas.width * this.interactiveScale));
+    const height = Math.max(1, Math.round(this.canvas.height * this.interactiveScale));
+    const old = this.fastTarget;
+    if (old && old.width === width && old.height === height) return old;
+    if (old) {
+      gl.deleteFramebuffer(old.framebuffer);
+      gl.deleteTexture(old.color);
+      gl.deleteRenderbuffer(old.depth);
+    }
+    const color = gl.createTexture();
+    gl.bindTexture(gl.TEXTURE_2D, color);
+    gl.texStorage2D(gl.TEXTURE_2D, 1, gl.RGBA8, width, height);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.LINEAR);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.LINEAR);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE);
     gl.bindTexture(gl.TEXTURE_2D, null);
-    gl.activeTexture(gl.TEXTURE0);
-    gl.bindVertexArray(null);
+    const depth = gl.createRenderbuffer();
+    gl.bindRenderbuffer(gl.RENDERBUFFER, depth);
+    gl.renderbufferStorage(gl.RENDERBUFFER, gl.DEPTH_COMPONENT24, width, height);
+    const framebuffer = gl.createFramebuffer();
+    gl.bindFramebuffer(gl.FRAMEBUFFER, framebuffer);
+    gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, color, 0);
+    gl.framebufferRenderbuffer(gl.FRAMEBUFFER, gl.DEPTH_ATTACHMENT, gl.RENDERBUFFER, depth);
+    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+    this.fastTarget = { width, height, color, depth, framebuffer };
+    return this.fastTarget;
+  }
+
+  /** An interactive frame now and the exact one once nothing has changed for ``settleMs``. */
+  redraw(settleMs = 150) {
+    if (!this.scene) return;
+    this.draw({ fast: true });
+    clearTimeout(this._settle);
+    this._settle = setTimeout(() => {
+      this._settle = null;
+      this.draw();
+    }, settleMs);
   }
 
   _encode(linear) {
@@ -741,10 +935,11 @@ export class Viewer {
     });
   }
 
-  /** The canvas's pixels after a fresh frame: RGBA8, row 0 at the top (like the image files). */
-  readPixels() {
+  /** The canvas's pixels, RGBA8, row 0 at the top (like the image files), after a fresh exact
+   *  frame, an interactive one (``fast``), or as they are (``draw: false``). */
+  readPixels({ fast = false, draw = true } = {}) {
     const gl = this.gl;
-    this.draw();
+    if (draw) this.draw({ fast });
     const width = this.canvas.width;
     const height = this.canvas.height;
     const raw = new Uint8Array(width * height * 4);
@@ -774,37 +969,41 @@ export class Viewer {
   }
 
   /** ``readPixels`` as base64 (a compact way out of the page for tests). */
-  pixelsBase64() {
-    const bytes = this.readPixels();
+  pixelsBase64(options = {}) {
+    const bytes = this.readPixels(options);
     let text = "";
     for (let i = 0; i < bytes.length; i += 0x8000) text += String.fromCharCode.apply(null, bytes.subarray(i, i + 0x8000));
     return btoa(text);
   }
 
-  /** Frames per second over ``frames`` redraws, one per animation frame, the GPU finished at the end. */
-  measureFps(frames = 60) {
+  /** Frames per second over ``frames`` redraws, one per animation frame, the GPU finished at the
+   *  end: the interactive frames (what orbiting shows), or with ``exact`` the exact frames. */
+  measureFps(frames = 60, { exact = false } = {}) {
     const gl = this.gl;
     const probe = new Uint8Array(4);
+    const frame = () => this.draw({ fast: !exact });
     return new Promise((resolve) => {
       let count = -1;
       let start = 0;
-      const step = (now) => {
+      const step = () => {
         if (count === -1) {
-          this.draw();
+          frame();
           gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, probe);
           start = performance.now();
           count = 0;
           requestAnimationFrame(step);
           return;
         }
-        this.draw();
+        frame();
         count += 1;
         if (count < frames) {
           requestAnimationFrame(step);
           return;
         }
         gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, probe);
-        resolve((frames * 1000) / (performance.now() - start));
+        const fps = (frames * 1000) / (performance.now() - start);
+        if (!exact) this.redraw(0);
+        resolve(fps);
       };
       requestAnimationFrame(step);
     });
