@@ -13,6 +13,7 @@ from __future__ import annotations
 import base64
 import json
 import math
+import os
 import urllib.error
 import urllib.request
 
@@ -159,12 +160,9 @@ def _compare(got, scene, *, normal_map, least=0.2):
     assert (covered & interior).sum() > least * W * H, "the scene hardly shows: a wrong camera?"
     assert np.array_equal(got[~covered & interior], want[~covered & interior]), "the background is not black"
     worst = int(difference[interior].max())
-    import os
-
-    if os.environ.get("VIEWER_DEBUG"):
+    if os.environ.get("NORMALTOOLS_VIEWER_REPORT"):  # the figures docs/studio.md quotes (pytest -s)
         print(
-            scene.name,
-            [(int(y), int(x), int(difference[y, x])) for y, x in np.argwhere(interior & (difference > TOLERANCE))],
+            f"\n{scene.name}: at most {worst}/255 over {int(interior.sum())} pixels, {int((difference[interior] > 1).sum())} above 1/255"
         )
     assert worst <= TOLERANCE, (
         f"{scene.name}: {int((difference[interior] > TOLERANCE).sum())} pixels away from silhouettes differ "
@@ -185,7 +183,7 @@ def _brick():
 
 
 def _flip_green(normals) -> np.ndarray:
-    return (np.asarray(normals, np.float32) * np.float32([1, -1, 1])).astype(np.float32)
+    return (np.asarray(normals, np.float32) * np.array([1, -1, 1], np.float32)).astype(np.float32)
 
 
 SECOND_LIGHT = {"wall": (-1.1, 0.4, 0.9), "torus": (-12.0, -6.0, 9.0)}
@@ -222,7 +220,7 @@ def test_tiling_is_the_uv_scaled(session):
     """setTiling(a, b) and the scene route's uv_scale both draw render's scene with uv·(a, b)."""
     page = session["page"]
     scene = build_scene("torus", size=(W, H), tangents="mikktspace").scenes[0]
-    tiled = scene.replace(surface=scene.surface.replace(uv=scene.surface.uv * np.float32([0.5, 1.5])))
+    tiled = scene.replace(surface=scene.surface.replace(uv=scene.surface.uv * np.array([0.5, 1.5], np.float32)))
     encoded = page.evaluate(
         """async () => {
           const viewer = window.testViewer;
@@ -411,10 +409,8 @@ def test_interactive_frame_is_close_to_the_exact_one(session):
     result = render(scene.replace(normal_map=_brick()))
     interior = _interior(result.coverage)
     difference = np.abs(_pixels(encoded).astype(int) - encode_srgb(result.image).astype(int)).max(axis=2)[interior]
-    import os
-
-    if os.environ.get("VIEWER_DEBUG"):
-        print("interactive: max", difference.max(), "p99", np.percentile(difference, 99), "mean", difference.mean())
+    if os.environ.get("NORMALTOOLS_VIEWER_REPORT"):
+        print("\ninteractive: max", difference.max(), "p99", np.percentile(difference, 99), "mean", difference.mean())
     assert np.percentile(difference, 99) <= 4 and difference.max() <= 32
 
 
@@ -440,7 +436,7 @@ def test_scene_pack_holds_renders_mesh(session):
     assert all((4 + length + entry["offset"]) % 4 == 0 for entry in header["arrays"].values())
     assert np.array_equal(arrays["positions"], mesh.positions)
     assert np.array_equal(arrays["tangents"], mesh.tangents)
-    assert np.array_equal(arrays["uv"], mesh.uv * np.float32([2, 3]))
+    assert np.array_equal(arrays["uv"], mesh.uv * np.array([2, 3], np.float32))
     assert np.array_equal(arrays["indices"], mesh.indices)
     camera = header["camera"]
     assert (tuple(camera["eye"]), camera["fov"], camera["width"], camera["height"]) == (scene.camera.eye, 45.0, W, H)
