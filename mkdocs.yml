@@ -26,6 +26,7 @@ nav:
       - Tori: torus.md
       - Rendering: render.md
       - Baking: bake.md
+      - The studio (in a browser): studio.md
       - Large images and clusters: scale.md
   - Reliability:
       - Writing files: publishing.md

@@ -1,17 +1,26 @@
 // The studio's lit 3D view: WebGL 2, the project's own code (no library).
 //
-// It draws what `normaltools render` draws, by docs/render.md's rules ("Camera", "Shading"):
-// the pinhole camera (vertical fov, pixel centres), the per-pixel frame from the *unnormalized*
-// interpolated vN and vT with B = w·cross(vN, vT) and w from the triangle's first corner, the
-// normal map bilinear with repeat wrapping at render's texel centres, trilinear over
-// mips.normal_mip_chain's levels at λ = log2 of the texel footprint measured between
-// neighbouring pixels as render.mip_lod measures it, world lighting, Lambert + Blinn, sRGB
-// encoding (IEC 61966-2-1) in the shader, black background.
+// The exact frame is what `normaltools render` draws, by docs/render.md's rules ("Camera",
+// "Shading"); docs/studio.md, "The 3D view", says how and what was measured:
+// - the rasterizer only decides which triangle each pixel sees; the attributes come from the
+//   pixel-centre ray of raycast/camera.py (vertical fov, pixel centres, row 0 at the top)
+//   intersected with that triangle, walking to the neighbour where the ray misses it;
+// - the per-pixel frame from the *unnormalized* interpolated vN and vT, B = w·cross(vN, vT), w
+//   from the triangle's first corner;
+// - the map bilinear with repeat wrapping at render's texel centres, texel by texel, trilinear
+//   over mips.normal_mip_chain's levels at λ = log2 of the texel footprint measured between
+//   neighbouring pixels as render.mip_lod measures it (a first pass writes each pixel's uv);
+// - world lighting, Lambert + Blinn (pow of positive bases only), sRGB (IEC 61966-2-1) encoded in
+//   the shader, the scene's background (black).
+// While the view moves, interactive frames (the rasterizer's interpolation, the texture unit's
+// trilinear filter, half the resolution) stand in; the exact frame follows 150 ms after the last
+// change.
 //
 //   const viewer = new Viewer(canvas);
 //   await viewer.load({ scene: "torus", tangents: "mikktspace", normalMapId: "brick" });
 //   viewer.setConvention("both");          // OpenGL left, DirectX (green flipped) right
-//   const fps = await viewer.measureFps(60);
+//   const fps = await viewer.measureFps(60);                 // interactive frames
+//   const exactFps = await viewer.measureFps(5, { exact: true });
 //
 // Drag orbits the camera about its target, the wheel zooms, shift-drag moves the light.
 
@@ -471,7 +480,6 @@ export class Viewer {
     this.pass = null;
     this.vao = null;
     if (interactive) this._listen();
-    if (typeof window !== "undefined") window.studioViewer = this;
   }
 
   /** Fetch a scene and a normal map from the studio and draw them. */
