@@ -191,7 +191,7 @@ SECOND_LIGHT = {"wall": (-1.1, 0.4, 0.9), "torus": (-12.0, -6.0, 9.0)}
 
 @pytest.mark.parametrize(
     "name, tangents",
-    [("wall", "analytic"), ("torus", "mikktspace")],
+    [("wall", "analytic"), ("torus", "mikktspace"), ("torus", "lengyel"), ("torus", "analytic")],
 )
 def test_view_equals_render_for_the_sample_scenes(session, name, tangents):
     page = session["page"]
@@ -443,6 +443,34 @@ def test_scene_pack_holds_renders_mesh(session):
     assert tuple(header["light"]["position"]) == scene.light.position
     assert header["material"]["shininess"] == 32.0
     assert math.isclose(header["bounds"]["radius"], math.sqrt(2))
+
+
+def _get(studio, path):
+    request = urllib.request.Request(
+        f"http://127.0.0.1:{studio.port}{path}", headers={"X-Studio-Token": studio.token}, method="GET"
+    )
+    return urllib.request.urlopen(request, timeout=30)
+
+
+def test_normalmap_pack_is_renders_mip_chain(session):
+    """GET /api/normalmap: the decoded file (as ``render --normal-map`` reads it) and its box/wrap
+    mip chain, level by level, bit for bit; ``brick`` is render's default map's."""
+    from normaltools.mips import normal_mip_chain
+
+    studio = session["studio"]
+    for identifier, normals in ((session["map_id"], _file_map(session["map_path"])), ("brick", _brick())):
+        header, arrays = unpack_arrays(_get(studio, f"/api/normalmap?id={identifier}").read())
+        chain = normal_mip_chain(normals, border="wrap", filter="box")
+        assert header["levels"] == len(chain) and (header["width"], header["height"]) == normals.shape[1::-1]
+        for k, level in enumerate(chain):
+            assert np.array_equal(arrays[f"level{k}"], level)
+    for path, status in (("/api/normalmap?id=d999", 404), (f"/api/normalmap?id={session['obj_id']}", 400)):
+        with pytest.raises(urllib.error.HTTPError) as refused:
+            _get(studio, path)
+        assert refused.value.code == status
+    with pytest.raises(urllib.error.HTTPError) as refused:
+        _post(studio, "/api/scene", {"scene": session["map_id"]})
+    assert refused.value.code == 400 and "not a mesh" in json.loads(refused.value.read())["error"]
 
 
 @pytest.mark.parametrize(
