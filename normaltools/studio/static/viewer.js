@@ -445,14 +445,14 @@ function rotate(v, k, angle) {
 
 export class Viewer {
   /** @param {HTMLCanvasElement} canvas */
-  constructor(canvas, { interactive = true } = {}) {
+  constructor(canvas, { interactive = true, preserveDrawingBuffer = true } = {}) {
     this.canvas = canvas;
     const gl = canvas.getContext("webgl2", {
       antialias: false,
       alpha: false,
       depth: true,
       premultipliedAlpha: false,
-      preserveDrawingBuffer: true,
+      preserveDrawingBuffer,
     });
     if (!gl) throw new Error("viewer: this browser has no WebGL 2");
     this.gl = gl;
