@@ -33,7 +33,17 @@ from ..errors import UsageError
 from ..frames import Mesh
 from .server import Response, Studio, StudioError, route
 
-__all__ = ["SCENE_NAMES", "pack_arrays", "unpack_arrays", "studio_scene", "studio_normal_maps"]
+__all__ = [
+    "MAX_VIEW_SIZE",
+    "SCENE_NAMES",
+    "normalmap",
+    "pack_arrays",
+    "scene",
+    "scene_pack",
+    "studio_normal_maps",
+    "studio_scene",
+    "unpack_arrays",
+]
 
 #: Scenes the view draws besides a user's mesh: render's wall and torus, preview's plane and sphere.
 SCENE_NAMES = ("wall", "torus", "plane", "sphere")
@@ -168,6 +178,7 @@ def _size(options) -> tuple[int, int]:
 
 @route("POST", "/api/scene")
 def scene(studio: Studio, request) -> Response:
+    """``POST /api/scene``: the scene pack (the module notes) of a sample scene or a mesh document."""
     from ..choices import TANGENT_FRAMES
 
     options = request.json()
@@ -219,6 +230,7 @@ def studio_normal_maps(studio: Studio | None, identifier: str, *, compute=None) 
 
 @route("GET", "/api/normalmap")
 def normalmap(studio: Studio, request) -> Response:
+    """``GET /api/normalmap?id=``: the pack of a normal document's (or the brick map's) decoded mip chain."""
     identifier = request.query.get("id") or "brick"
     with studio.compute_lock:
         chain = studio_normal_maps(studio, identifier, compute={"backend": studio.backend})
