@@ -414,6 +414,33 @@ def test_interactive_frame_is_close_to_the_exact_one(session):
     assert np.percentile(difference, 99) <= 4 and difference.max() <= 32
 
 
+def test_the_latest_load_wins(session):
+    """Two loads in flight (a page's controls moved twice): the later one's scene is drawn, whichever answer comes last."""
+    header = session["page"].evaluate(
+        """async () => {
+          const viewer = window.testViewer;
+          const original = window.fetch;
+          let calls = 0;
+          // the first load's answers arrive last
+          window.fetch = async (...args) => {
+            const slow = calls++ < 2;
+            const response = await original(...args);
+            if (slow) await new Promise((resolve) => setTimeout(resolve, 1500));
+            return response;
+          };
+          try {
+            const first = viewer.load({ scene: "torus", tangents: "mikktspace", normalMapId: "brick" });
+            const second = viewer.load({ scene: "wall", normalMapId: "brick" });
+            await Promise.all([first, second]);
+          } finally {
+            window.fetch = original;
+          }
+          return viewer.scene.header;
+        }"""
+    )
+    assert header["name"] == "wall"
+
+
 def _post(studio, path, body):
     request = urllib.request.Request(
         f"http://127.0.0.1:{studio.port}{path}",

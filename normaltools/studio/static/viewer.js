@@ -484,6 +484,7 @@ export class Viewer {
 
   /** Fetch a scene and a normal map from the studio and draw them. */
   async load({ scene = "wall", tangents = "analytic", normalMapId = "brick", uvScale = null } = {}) {
+    const ticket = (this._loads = (this._loads || 0) + 1);
     const body = { scene, tangents, width: this.canvas.width, height: this.canvas.height };
     if (uvScale) body.uv_scale = uvScale;
     const [sceneBuffer, mapBuffer] = await Promise.all([
@@ -494,6 +495,7 @@ export class Viewer {
       }),
       normalMapId === null ? null : request(`/api/normalmap?id=${encodeURIComponent(normalMapId)}`),
     ]);
+    if (ticket !== this._loads) return this.scene ? this.scene.header : null; // a later load won
     this.setScene(sceneBuffer);
     this.setNormalMap(mapBuffer);
     this.draw();
