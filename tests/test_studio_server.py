@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from normaltools import decode_texture, height_to_normal_map, read_image, read_texture, write_image
+from normaltools import decode_texture, height_to_normal_map, read_image, read_texture, write_image, write_mesh
 from normaltools.cli.main import main
 from normaltools.studio import Studio
 from normaltools.studio import server as studio_server
@@ -354,6 +354,17 @@ def test_state_lists_every_choice(studio):
     assert set(state["export"]["texture_formats"]) == set(TEXTURE_FORMATS)
     assert state["export"]["texture_formats"]["bc5"]["containers"] == ["dds", "ktx2"]
     assert {document["name"] for document in state["documents"]} >= {"bump.png", "bump_normal.png"}
+
+
+def test_state_describes_a_mesh_document(files, tmp_path):
+    """A mesh named on the command line (read as an io.MeshFile) is listed with its triangles."""
+    from normaltools.render import quad
+
+    path = write_mesh(tmp_path / "quad.obj", quad((0, 0, 0), (1, 0, 0), (0, 1, 0)))
+    with Studio([path]).start() as running:
+        _, data = call(running, "/api/state")
+    (described,) = json.loads(data)["documents"]
+    assert (described["name"], described["kind"], described["triangles"]) == ("quad.obj", "mesh", 2)
 
 
 @pytest.mark.parametrize(

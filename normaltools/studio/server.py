@@ -184,7 +184,8 @@ class Document:
             described.update(width=int(self.pixels.shape[1]), height=int(self.pixels.shape[0]))
             described["channels"] = int(self.pixels.shape[2])
         if self.mesh is not None:
-            described["triangles"] = int(self.mesh.triangle_count)
+            mesh = getattr(self.mesh, "mesh", self.mesh)  # an io.MeshFile holds a frames.Mesh
+            described["triangles"] = int(mesh.triangle_count)
         return described
 
 
