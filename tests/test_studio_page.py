@@ -144,6 +144,41 @@ def test_many_quick_moves_end_on_the_last_settings(launched, height_file):
             context.__exit__(None, None, None)
 
 
+def wait_for_the_3d_view(page):
+    """Until the 3D view shows the 2D view's latest map (each view numbers the maps it drew)."""
+    page.wait_for_function(
+        "() => { const map = document.getElementById('map2d').dataset.version;"
+        " return map && document.getElementById('view3d').dataset.version === map; }",
+        timeout=20_000,
+    )
+
+
+def test_the_3d_view_follows_the_map_once_the_slider_rests(launched, height_file):
+    """Quick moves: one request for the 3D view's map, after the last; its frame changes."""
+    if "viewer.js" not in static_files():
+        pytest.skip("static/viewer.js is not in the package")
+    with Studio([height_file]).start() as studio:
+        context, page = open_page(studio, launched)
+        try:
+            wait_for_moves(page, 1)
+            wait_for_the_3d_view(page)
+            before = page.evaluate("() => window.studioViewer.pixelsBase64()")
+            for count, strength in enumerate(("12", "20", "28", "36"), start=2):
+                page.fill("#strength", strength)
+                wait_for_moves(page, count)
+            wait_for_the_3d_view(page)
+            after = page.evaluate("() => window.studioViewer.pixelsBase64()")
+            assert len(before) == len(after) and before != after
+            fetched = page.evaluate(
+                "() => performance.getEntriesByType('resource')"
+                ".filter((entry) => entry.name.includes('/api/normalmap')).length"
+            )
+            assert fetched == 2  # on opening, and once the moves stopped (not once per move)
+            assert console_errors(page) == []
+        finally:
+            context.__exit__(None, None, None)
+
+
 def test_uploaded_height_map_through_the_file_input(launched, height_file):
     with Studio().start() as studio:
         context, page = open_page(studio, launched)

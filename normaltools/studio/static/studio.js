@@ -191,6 +191,7 @@ async function drawTexels(response, times = {}) {
   if (!known && id) await refreshState();
   state.shown = id;
   state.shownVersion += 1;
+  canvas.dataset.version = String(state.shownVersion);
   const shownDocument = state.documents.find((d) => d.id === id);
   $("map-caption").textContent = shownDocument ? `${shownDocument.name} (${width}×${height})` : `${width}×${height}`;
   canvas.dataset.document = id || "";
@@ -309,6 +310,7 @@ async function loadScene() {
   await state.viewer.load(sceneSettings());
   state.sceneLoaded = true;
   state.viewerVersion = version;
+  $("view3d").dataset.version = String(version);
   applyViewOptions();
 }
 
@@ -347,6 +349,7 @@ function updateViewer() {
         state.viewer.setNormalMap(pack);
         state.viewer.draw();
         state.viewerVersion = version;
+        $("view3d").dataset.version = String(version);
       }
     } finally {
       viewerBusy = false;
