@@ -103,6 +103,8 @@ def session(tmp_path_factory):
                   const canvas = document.createElement("canvas");
                   canvas.width = width;
                   canvas.height = height;
+                  // above the page's own full-height layout, where the mouse tests drag it
+                  canvas.style.cssText = "position: fixed; left: 0; top: 0; z-index: 10";
                   document.body.appendChild(canvas);
                   const { Viewer } = await import("/static/viewer.js");
                   window.testViewer = new Viewer(canvas);
