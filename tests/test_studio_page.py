@@ -136,7 +136,7 @@ def test_many_quick_moves_end_on_the_last_settings(launched, height_file):
             np.testing.assert_array_equal(canvas_texels(page), library_map(height_file, strength=0.5))
             sent = page.evaluate(
                 "() => performance.getEntriesByType('resource')"
-                ".filter((entry) => entry.name.endsWith('/api/height2normal')).length"
+                ".filter((entry) => entry.name.includes('/api/height2normal?')).length"
             )
             assert sent == 3  # on opening, the first move, then the seven made meanwhile as one
             assert console_errors(page) == []
@@ -351,6 +351,34 @@ def test_inspect_fix_blend_and_curvature_from_the_normal_map_panel(launched, hei
             cli("curvature", tmp_path / "blend.png", tmp_path / "curvature.png", "--bits", 8, "-q")
             mask = nt.read_image(tmp_path / "curvature.png")[..., :1]
             np.testing.assert_array_equal(canvas_texels(page)[..., :3], np.repeat(mask, 3, axis=2))
+            assert console_errors(page) == []
+        finally:
+            context.__exit__(None, None, None)
+
+
+def test_a_map_larger_than_the_view_moves_reduced_then_shows_whole(launched, tmp_path):
+    """A height map larger than the 2D view: while the slider moves the server sends the map
+    shrunk to the view (a whole factor f > 1, ⌈W/f⌉ × ⌈H/f⌉ texels); once it rests the whole
+    map replaces it, equal to the library's."""
+    rng = np.random.default_rng(5)
+    heights = gaussian_filter(rng.random((330, 480)), 3.0, mode="wrap")  # the view: 219 × 151 px
+    path = nt.write_image(tmp_path / "large.png", np.round(heights / heights.max() * 65535).astype(np.uint16))
+    with Studio([path]).start() as studio:
+        context = studio_page(studio, launched, width=640, height=400)
+        page = context.__enter__()
+        try:
+            page.wait_for_selector("body[data-ready=true]")
+            wait_for_moves(page, 1)
+            page.fill("#strength", "3.5")
+            wait_for_moves(page, 2)
+            move = page.evaluate("() => window.studioTimings[1]")
+            factor = move["reduced"]
+            assert factor > 1, move
+            assert (move["width"], move["height"]) == (-(-480 // factor), -(-330 // factor))
+            page.wait_for_function(
+                "() => window.studioWholeMaps.length >= 1 && document.getElementById('map2d').dataset.reduced === '1'"
+            )
+            np.testing.assert_array_equal(canvas_texels(page), library_map(path, strength=3.5))
             assert console_errors(page) == []
         finally:
             context.__exit__(None, None, None)

@@ -690,3 +690,29 @@ def test_a_float_height_with_holes_is_refused_or_replaced_as_the_command_does(fi
         grey = rgba(*call(session, f"/api/texels?id={document}"))[:, :, 0]  # floats clipped to [0, 1]
         expected = np.rint(np.clip(np.nan_to_num(height, nan=0.0), 0, 1) * 255).astype(np.uint8)
         np.testing.assert_array_equal(grey, expected)
+
+
+def test_a_preview_is_the_map_shrunk_to_the_view_and_the_document_stays_whole(studio, files):
+    """``?preview=W,H``: the answer is the map reduced by f = ⌊max(width/W, height/H)⌋, each
+    texel the rounded mean of an f × f block (within one code of the exact mean: OpenCV's
+    fixed-point rounding; the ragged last row of blocks filled out by repeating the last row);
+    the document keeps the whole map, which /api/texels sends."""
+    height_id = ids(studio)["bump.png"]  # 45 × 37
+    whole = height_to_normal_map(read_image(files["height"]), alpha=True, bits=8)
+    headers, data = call(studio, "/api/height2normal?preview=20,12", {"id": height_id})
+    factor = 3  # max(45 / 20, 37 / 12) = 3.08
+    assert (headers["X-Reduced"], headers["X-Full-Width"], headers["X-Full-Height"]) == ("3", "45", "37")
+    shown = rgba(headers, data)
+    assert shown.shape == (13, 15, 4)  # ⌈37 / 3⌉ × ⌈45 / 3⌉
+    padded = np.concatenate([whole, whole[-1:].repeat(2, axis=0)])  # the last row repeated: 39 rows
+    blocks = padded.reshape(13, factor, 15, factor, 4).astype(np.float64).mean(axis=(1, 3))
+    assert np.abs(shown.astype(np.float64) - blocks).max() <= 1
+    texels_headers, texels_data = call(studio, f"/api/texels?id={headers['X-Document']}")
+    np.testing.assert_array_equal(rgba(texels_headers, texels_data), whole)
+    # a view as large as the map, or larger: the whole map, no reduction
+    headers, data = call(studio, "/api/height2normal?preview=45,37", {"id": height_id})
+    assert "X-Reduced" not in headers
+    np.testing.assert_array_equal(rgba(headers, data), whole)
+    for bad in ("0,10", "ten,10", "5"):
+        status, _, data = request(studio, "POST", f"/api/height2normal?preview={bad}", {"id": height_id})
+        assert "preview" in one_line_error(status, data, 400)

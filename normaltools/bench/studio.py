@@ -11,7 +11,11 @@ and splits it:
   RGBA8, OpenCL where there is a device);
 - **server and request**: the rest of the time until the answer's headers arrive (the
   request, JSON, the HTTP server, the result document);
-- **transfer**: the texels' body (size² × 4 bytes) into an ``ArrayBuffer``;
+- **transfer**: the texels' body into an ``ArrayBuffer``: while a slider moves the server sends
+  the map shrunk to the 2D view's size in device pixels (``?preview=W,H``: a whole factor, a
+  texel per displayed pixel kept, ``api.reduce_for_display``); the whole map (size² × 4 bytes)
+  replaces it once the slider rests, timed from the last move's event to its frame
+  (``whole_map_after_last_move_ms``);
 - **draw**: ``putImageData`` on the 2D view's canvas;
 - **frame**: from the draw to the next animation frame.
 
@@ -185,9 +189,19 @@ def _server_path(page, result, moves: int) -> dict:
     for key, name in PARTS.items():
         seconds[f"{SERVER}: {name}"] = [entry[key] / 1e3 for entry in recorded]
     result.add_timings(seconds)
+    reductions = sorted({int(entry.get("reduced", 1)) for entry in recorded})
+    shown = sorted({f"{entry['width']}×{entry['height']}" for entry in recorded})
+    # the whole map, drawn over the reduced one once the slider rests after the last move
+    whole = []
+    if reductions != [1]:
+        page.wait_for_function("() => window.studioWholeMaps.length >= 1", timeout=60_000, polling=POLL_MS)
+        whole = page.evaluate("() => window.studioWholeMaps")
     return {
         "median_ms": result.timings[SERVER].median * 1e3,
         "p90_ms": float(np.percentile([entry["total_ms"] for entry in recorded], 90)),
+        "reduced_by": reductions,
+        "shown_while_moving": shown,
+        "whole_map_after_last_move_ms": float(whole[-1]["after_move_ms"]) if whole else None,
         "parts_median_ms": {key: float(np.median([entry[key] for entry in recorded])) for key in PARTS},
         "queued_ms_max": float(max(entry["queued_ms"] for entry in recorded)),
         "last_strength": values[-1],
@@ -262,14 +276,23 @@ def run(session) -> harness.Result:
                 else:
                     result.skipped[WEBGL] = f"the server path met {TARGET_MS:g} ms (webgl=1 measures it anyway)"
                 if "viewer.js" in static_files():
-                    page.wait_for_timeout(1000)  # the page's own first 3D load, after the controls rest
+                    # the page's own 3D update after the controls rest (its map's mip chain, tens of
+                    # MB), finished before the frames are counted
+                    page.wait_for_function(
+                        "() => { const map = document.getElementById('map2d').dataset.version;"
+                        " return map && document.getElementById('view3d').dataset.version === map; }",
+                        timeout=120_000,
+                        polling=POLL_MS,
+                    )
+                    page.wait_for_timeout(500)
                     measured = page.evaluate(_FPS, [VIEW[0], VIEW[1], frames, scenes])
                     if measured is None:
                         result.skipped["3D view fps"] = "the page has no window.studioViewer.measureFps"
                     else:
                         figures["fps"] = measured
                         for scene, rates in measured["scenes"].items():
-                            for kind, rate in rates.items():
+                            for kind in ("interactive", "exact"):
+                                rate = rates[kind]
                                 result.headline_ratio(
                                     f"3D view, {scene}, {kind} frames at {measured['width']}×{measured['height']}",
                                     rate,

@@ -69,6 +69,7 @@ __all__ = [
     "height2normal",
     "inspect",
     "normal2height",
+    "reduce_for_display",
     "state",
     "texels",
     "texels_of",
@@ -367,7 +368,45 @@ def height2normal(studio: Studio, request) -> Response:
             operation="height2normal",
         )
         result.details.update(operation="height2normal", source=source.id)
-    return _texels(result, encoded, seconds)
+    reduction = _reduction(request, encoded.shape)
+    if reduction == 1:
+        return _texels(result, encoded, seconds)
+    response = _texels(result, reduce_for_display(encoded, reduction), seconds)
+    response.headers.update({"X-Reduced": str(reduction), "X-Full-Width": str(encoded.shape[1])})
+    response.headers["X-Full-Height"] = str(encoded.shape[0])
+    return response
+
+
+def _reduction(request, shape) -> int:
+    """``?preview=W,H`` (the 2D view's size in device pixels) → the whole factor f ≥ 1 by which
+    the map can shrink and still give every displayed pixel at least one texel of its own when
+    it is fitted into W × H (f = ⌊max(width/W, height/H)⌋); 1 without ``preview``."""
+    value = request.query.get("preview")
+    if value is None:
+        return 1
+    try:
+        width, height = (int(part) for part in value.split(","))
+    except ValueError:
+        raise StudioError(400, f"preview must be W,H in device pixels, not {value!r}") from None
+    if width < 1 or height < 1:
+        raise StudioError(400, f"preview must be W,H of at least 1 pixel each, not {value!r}")
+    return max(1, int(max(shape[1] / width, shape[0] / height)))
+
+
+def reduce_for_display(texels: np.ndarray, factor: int) -> np.ndarray:
+    """RGBA8 texels shrunk by ``factor`` for the 2D view while a slider moves: each displayed
+    texel the rounded mean of a factor × factor block (OpenCV's area resampling at a whole
+    factor); at a ragged right or bottom edge the last block is filled out by repeating the
+    last column or row. The map itself is never reduced: the page fetches it whole
+    (``/api/texels``) once the slider rests."""
+    import cv2
+
+    height, width = texels.shape[:2]
+    size = (-(-width // factor), -(-height // factor))
+    pad_rows, pad_columns = size[1] * factor - height, size[0] * factor - width
+    if pad_rows or pad_columns:
+        texels = cv2.copyMakeBorder(texels, 0, pad_rows, 0, pad_columns, cv2.BORDER_REPLICATE)
+    return cv2.resize(texels, size, interpolation=cv2.INTER_AREA)
 
 
 # inspect and repair

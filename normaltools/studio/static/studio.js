@@ -171,7 +171,7 @@ async function upload(files) {
 // --- the 2D view ----------------------------------------------------------------------------
 
 /** Draw an RGBA8 texels answer (X-Width, X-Height, X-Document); returns its timings in ms. */
-async function drawTexels(response, times = {}) {
+async function drawTexels(response, times = {}, { wholeOfShown = false } = {}) {
   const width = Number(response.headers.get("X-Width"));
   const height = Number(response.headers.get("X-Height"));
   const id = response.headers.get("X-Document");
@@ -190,12 +190,19 @@ async function drawTexels(response, times = {}) {
   const known = state.documents.find((d) => d.id === id);
   if (!known && id) await refreshState();
   state.shown = id;
-  state.shownVersion += 1;
+  if (!wholeOfShown) state.shownVersion += 1; // the whole map of a reduced one is the same map
   canvas.dataset.version = String(state.shownVersion);
   const shownDocument = state.documents.find((d) => d.id === id);
   $("map-caption").textContent = shownDocument ? `${shownDocument.name} (${width}×${height})` : `${width}×${height}`;
   canvas.dataset.document = id || "";
-  return { width, height, id, bytes };
+  // a reduced map (while a slider moves) until the whole one replaces it (fetchWholeMap)
+  const reduced = Number(response.headers.get("X-Reduced") || "1");
+  canvas.dataset.reduced = String(reduced);
+  if (reduced > 1) {
+    const full = `${response.headers.get("X-Full-Width")}×${response.headers.get("X-Full-Height")}`;
+    $("map-caption").textContent = `${shownDocument ? shownDocument.name : ""} (${full}, shown at 1/${reduced} while moving)`;
+  }
+  return { width, height, id, bytes, reduced };
 }
 
 const nextFrame = () => new Promise((resolve) => requestAnimationFrame(resolve));
@@ -205,6 +212,47 @@ const nextFrame = () => new Promise((resolve) => requestAnimationFrame(resolve))
 window.studioTimings = [];
 let inFlight = false;
 let waiting = []; // input-event times of moves not yet on screen
+
+/** The 2D view's size in device pixels: the server shrinks a larger map to it while a slider
+ * moves (a whole factor, keeping a texel per displayed pixel); the whole map follows at rest. */
+function previewSize() {
+  const frame = $("map2d").parentElement.getBoundingClientRect();
+  const scale = window.devicePixelRatio || 1;
+  return `${Math.max(1, Math.ceil(frame.width * scale))},${Math.max(1, Math.ceil(frame.height * scale))}`;
+}
+
+/** How long the controls rest before the whole map replaces a reduced one (ms). */
+const WHOLE_MAP_REST_MS = 150;
+let wholeMapTimer = null;
+let wholeMapFetch = null; // its AbortController while it runs
+let lastMoveAt = 0;
+/** Each whole map drawn over a reduced one: ms from the last move's event to its frame (the bench). */
+window.studioWholeMaps = [];
+
+function cancelWholeMap() {
+  clearTimeout(wholeMapTimer);
+  if (wholeMapFetch) wholeMapFetch.abort();
+  wholeMapFetch = null;
+}
+
+function fetchWholeMap(id) {
+  cancelWholeMap();
+  wholeMapTimer = setTimeout(async () => {
+    const controller = new AbortController();
+    wholeMapFetch = controller;
+    try {
+      const response = await api(`/api/texels?id=${encodeURIComponent(id)}`, { signal: controller.signal });
+      if (controller.signal.aborted) return;
+      await drawTexels(response, {}, { wholeOfShown: true });
+      await nextFrame();
+      window.studioWholeMaps.push({ after_move_ms: performance.now() - lastMoveAt, id });
+    } catch (error) {
+      if (error.name !== "AbortError") say(error.message, "error");
+    } finally {
+      if (wholeMapFetch === controller) wholeMapFetch = null;
+    }
+  }, WHOLE_MAP_REST_MS);
+}
 
 function heightSettings() {
   return {
@@ -221,6 +269,8 @@ function heightSettings() {
 /** A setting changed (at `when`, the event's time): send it now, or after the request in flight. */
 function moved(when = performance.now()) {
   if (!state.current || state.current.kind !== "height") return;
+  cancelWholeMap();
+  lastMoveAt = when;
   waiting.push(when);
   if (!inFlight) sendHeight();
 }
@@ -232,7 +282,7 @@ async function sendHeight() {
   const times = { sent: performance.now() };
   const settings = heightSettings();
   try {
-    const response = await postJSON("/api/height2normal", settings);
+    const response = await postJSON(`/api/height2normal?preview=${previewSize()}`, settings);
     times.answered = performance.now();
     const compute = Number(response.headers.get("X-Compute-Ms"));
     const map = await drawTexels(response, times);
@@ -249,8 +299,10 @@ async function sendHeight() {
         frame_ms: frame - times.drawn,
         width: map.width,
         height: map.height,
+        reduced: map.reduced,
       });
     }
+    if (map.reduced > 1 && !waiting.length) fetchWholeMap(map.id);
     say(`${state.current.name} → normal: strength ${settings.strength}, ${settings.filter}, ${compute.toFixed(0)} ms`);
   } catch (error) {
     say(error.message, "error");
