@@ -266,15 +266,6 @@ def run(session) -> harness.Result:
                 session.tick()
                 result.headline_ratio(f"{SERVER}: median", figures["server"]["median_ms"], unit="ms")
                 result.headline_ratio(f"{SERVER}: p90", figures["server"]["p90_ms"], unit="ms")
-                if webgl == 1 or (webgl == -1 and figures["server"]["median_ms"] > TARGET_MS):
-                    (height_document,) = [d.id for d in studio.documents.values() if d.source == "named"]
-                    figures["webgl"] = _webgl_path(page, result, heights, moves, height_document)
-                    result.headline_ratio(f"{WEBGL}: median", figures["webgl"]["median_ms"], unit="ms")
-                    session.tick()
-                elif webgl == 0:
-                    result.skipped[WEBGL] = "not asked for (webgl=0)"
-                else:
-                    result.skipped[WEBGL] = f"the server path met {TARGET_MS:g} ms (webgl=1 measures it anyway)"
                 if "viewer.js" in static_files():
                     # the page's own 3D update after the controls rest (its map's mip chain, tens of
                     # MB), finished before the frames are counted
@@ -300,6 +291,16 @@ def run(session) -> harness.Result:
                                 )
                 else:
                     result.skipped["3D view fps"] = "static/viewer.js is not in the package"
+                # the page-side path last: its own WebGL context and textures stay in the page
+                if webgl == 1 or (webgl == -1 and figures["server"]["median_ms"] > TARGET_MS):
+                    (height_document,) = [d.id for d in studio.documents.values() if d.source == "named"]
+                    figures["webgl"] = _webgl_path(page, result, heights, moves, height_document)
+                    result.headline_ratio(f"{WEBGL}: median", figures["webgl"]["median_ms"], unit="ms")
+                    session.tick()
+                elif webgl == 0:
+                    result.skipped[WEBGL] = "not asked for (webgl=0)"
+                else:
+                    result.skipped[WEBGL] = f"the server path met {TARGET_MS:g} ms (webgl=1 measures it anyway)"
                 session.tick()
                 figures["console_errors"] = errors
                 context.close()

@@ -992,6 +992,10 @@ export class Viewer {
     const gl = this.gl;
     const probe = new Uint8Array(4);
     const frame = () => this.draw({ fast: !exact });
+    // no exact frame from an earlier change (a load, a setter) inside the measured frames: while
+    // the view really moves, each change re-arms that timer, so none is drawn mid-drag either
+    clearTimeout(this._settle);
+    this._settle = null;
     return new Promise((resolve) => {
       let count = -1;
       let start = 0;
