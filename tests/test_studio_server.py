@@ -66,6 +66,17 @@ def rgba(headers, data) -> np.ndarray:
     return np.frombuffer(data, np.uint8).reshape(int(headers["X-Height"]), int(headers["X-Width"]), 4)
 
 
+def same_file(path, reference) -> bool:
+    """Byte for byte, but for an EXR's ``capDate``: OpenEXR stamps the time of writing (to the
+    second), so two writes a second apart differ there and nowhere else."""
+    stamp = re.compile(rb"(capDate\x00string\x00....)\d{4}:\d\d:\d\d \d\d:\d\d:\d\d", re.DOTALL)
+
+    def unstamped(data: bytes) -> bytes:
+        return stamp.sub(rb"\1YYYY:MM:DD hh:mm:ss", data, count=1)
+
+    return unstamped(Path(path).read_bytes()) == unstamped(Path(reference).read_bytes())
+
+
 def one_line_error(status, data, expected_status):
     assert status == expected_status, data
     message = json.loads(data)["error"]
@@ -640,7 +651,7 @@ def test_a_height2normal_result_exports_what_the_command_writes(studio, files, t
     ):
         assert main(["height2normal", str(files["height"]), str(tmp_path / f"cli_{name}"), *flags, *more]) == 0
         call(studio, "/api/export", {"id": document, "path": str(tmp_path / name), **export})
-        assert (tmp_path / name).read_bytes() == (tmp_path / f"cli_{name}").read_bytes(), name
+        assert same_file(tmp_path / name, tmp_path / f"cli_{name}"), name
 
 
 @pytest.mark.parametrize("container", ["dds", "ktx2"])
