@@ -592,6 +592,7 @@ def test_the_command_closes_cleanly_on_sigterm_and_ctrl_c(files, tmp_path):
             stderr=subprocess.PIPE,
             text=True,
             env=environment,
+            cwd=tmp_path,  # not the checkout, whose normaltools/ would shadow the installed package
             # Ctrl-C as a terminal sends it, even where this test runs with SIGINT ignored (a
             # background job of a non-interactive shell): Python turns it into KeyboardInterrupt
             # only when it starts with the default action
@@ -599,7 +600,11 @@ def test_the_command_closes_cleanly_on_sigterm_and_ctrl_c(files, tmp_path):
         )
         try:
             line = process.stdout.readline()
-            port, token = re.search(r"http://127\.0\.0\.1:(\d+)/\?token=([A-Za-z0-9_-]+)", line).groups()
+            address = re.search(r"http://127\.0\.0\.1:(\d+)/\?token=([A-Za-z0-9_-]+)", line)
+            if address is None:
+                process.kill()
+                pytest.fail(f"no address printed: {line!r}; stderr: {process.communicate()[1][-2000:]}")
+            port, token = address.groups()
             folders = [path for path in tmp_path.iterdir() if path.name.startswith("normaltools-studio-")]
             assert len(folders) == 1
             connection = http.client.HTTPConnection("127.0.0.1", int(port), timeout=10)
