@@ -732,3 +732,34 @@ def test_a_preview_is_the_map_shrunk_to_the_view_and_the_document_stays_whole(st
     for bad in ("0,10", "ten,10", "5"):
         status, _, data = request(studio, "POST", f"/api/height2normal?preview={bad}", {"id": height_id})
         assert "preview" in one_line_error(status, data, 400)
+
+
+def test_an_export_onto_a_full_disk_writes_nothing_and_says_so(tmp_path):
+    """Export onto a 2 MiB tmpfs of a map whose float EXR is larger: one line, no file, no
+    temporary left, the studio still answering (the publication transaction, as every command)."""
+    if os.geteuid() != 0:
+        pytest.skip("mounting a 2 MiB tmpfs for the full-disk test needs root")
+    small = tmp_path / "small"
+    small.mkdir()
+    mounted = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(small)], capture_output=True, text=True
+    )
+    if mounted.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {mounted.stderr.strip()}")
+    try:
+        heights = np.random.default_rng(3).random((640, 640)).astype(np.float32)
+        height_file = write_image(tmp_path / "noise.exr", heights[:, :, None])
+        with Studio([height_file]).start() as running:
+            headers, _ = call(running, "/api/height2normal", {"id": ids(running)["noise.exr"]})
+            status, _, data = request(
+                running,
+                "POST",
+                "/api/export",
+                {"id": headers["X-Document"], "path": str(small / "n.exr"), "bits": "float"},
+            )
+            message = one_line_error(status, data, status)
+            assert status >= 400 and "space" in message.lower(), (status, message)
+            assert os.listdir(small) == []
+            call(running, "/api/state")  # still serving
+    finally:
+        subprocess.run(["umount", "-l", str(small)], check=False)
