@@ -526,3 +526,65 @@ def test_no_console_errors(session):
     assert [text for text, url in session["errors"] if not url.endswith("/favicon.ico")] == []
     assert len(favicon) <= 1
     assert len(session["page"].studio_errors) == len(favicon), session["page"].studio_errors
+
+
+def test_closed_is_said_of_solids_wound_outward_only():
+    """``closed_outward``: the torus (every frame: its seams welded by position), a uv sphere and
+    a cube are closed and outward; the wall, a cube with a face missing or one triangle turned,
+    and a sphere turned inside out are not."""
+    from normaltools.studio.scene_api import closed_outward
+
+    for tangents in ("analytic", "lengyel", "mikktspace"):
+        torus = build_scene("torus", size=(96, 64), tangents=tangents).scenes[0].surface
+        assert closed_outward(torus.positions, torus.indices), tangents
+    ball = uv_sphere((10, 6))
+    assert closed_outward(ball.positions, ball.indices)
+    assert not closed_outward(ball.positions, ball.indices[:, ::-1])
+    wall = build_scene("wall", size=(96, 64)).scenes[0].surface
+    assert not closed_outward(wall.positions, wall.indices)
+    corners = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], np.float32)
+    faces = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    cube = np.array([t for a, b, c, d in faces for t in ((a, b, c), (a, c, d))], np.int64)
+    assert closed_outward(corners, cube)
+    assert not closed_outward(corners, cube[2:])
+    turned = cube.copy()
+    turned[0] = turned[0, ::-1]
+    assert not closed_outward(corners, turned)
+
+
+def test_culling_a_closed_meshs_back_faces_changes_no_pixel(session):
+    """The interactive frame of the torus and the sphere (closed, outward) culls back faces from
+    outside the bounding sphere: the same pixels as drawing every face, from the default camera,
+    from an orbit, and from an eye inside the bounds (where nothing is culled)."""
+    page = session["page"]
+    for scene in ("torus", "sphere"):
+        pictures = page.evaluate(
+            """async ([scene]) => {
+              const viewer = window.testViewer;
+              const header = await viewer.load({ scene, tangents: "mikktspace", normalMapId: "brick" });
+              viewer.setConvention("opengl");
+              const out = { closed: header.closed };
+              const eyes = [viewer.camera.eye.slice()];
+              const { centre, radius } = header.bounds;
+              eyes.push([centre[0] + 0.3 * radius, centre[1] - 1.7 * radius, centre[2] + 2.1 * radius]);
+              eyes.push([centre[0] + 0.2 * radius, centre[1] - 0.5 * radius, centre[2] + 0.6 * radius]);
+              for (const [k, eye] of eyes.entries()) {
+                viewer.setCamera({ eye });
+                viewer.cullClosed = true;
+                const culled = viewer.pixelsBase64({ fast: true });
+                viewer.cullClosed = false;
+                const every = viewer.pixelsBase64({ fast: true });
+                viewer.cullClosed = true;
+                out[k] = [culled, every, viewer._eyeOutsideBounds()];
+              }
+              viewer.draw();
+              return out;
+            }""",
+            [scene],
+        )
+        assert pictures["closed"] is True, scene
+        assert [pictures[str(k)][2] for k in range(3)] == [True, True, False], scene
+        for k in range(3):
+            culled, every, _ = pictures[str(k)]
+            assert np.array_equal(_pixels(culled), _pixels(every)), (scene, k)
+            assert _pixels(every).any(), (scene, k)

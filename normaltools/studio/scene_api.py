@@ -36,6 +36,7 @@ from .server import Response, Studio, StudioError, route
 __all__ = [
     "MAX_VIEW_SIZE",
     "SCENE_NAMES",
+    "closed_outward",
     "normalmap",
     "pack_arrays",
     "scene",
@@ -121,6 +122,32 @@ def studio_scene(studio: Studio | None, name: str, *, size=(512, 512), tangents=
     return scene.replace(name=document.name)
 
 
+def closed_outward(positions, indices) -> bool:
+    """Whether a mesh bounds a solid, wound outward: with its corners welded by position (to
+    2⁻²⁰ of its size, as the viewer welds them), every directed edge appears exactly once and its
+    reverse exactly once (closed and consistently oriented), and its signed volume is positive.
+    From an eye outside such a mesh no back face is ever the nearest surface, so the interactive
+    frames may cull back faces (the picture does not change; docs/studio.md, "The 3D view")."""
+    positions = np.asarray(positions, np.float64)
+    indices = np.asarray(indices, np.int64).reshape(-1, 3)
+    if len(indices) == 0:
+        return False
+    size = max(float(np.ptp(positions, axis=0).max()), 1e-30)
+    _, welded = np.unique(np.round(positions / (size * 2.0**-20)), axis=0, return_inverse=True)
+    corners = welded.reshape(-1)[indices]
+    edges = np.concatenate([corners[:, [0, 1]], corners[:, [1, 2]], corners[:, [2, 0]]])
+    if np.any(edges[:, 0] == edges[:, 1]):
+        return False
+    directed, counts = np.unique(edges, axis=0, return_counts=True)
+    if np.any(counts != 1):
+        return False
+    reverse = np.unique(edges[:, ::-1], axis=0)
+    if len(reverse) != len(directed) or not np.array_equal(directed, reverse):
+        return False
+    a, b, c = (positions[indices[:, k]] for k in range(3))
+    return bool(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() > 0)
+
+
 def scene_pack(scene, *, uv_scale=(1.0, 1.0)) -> bytes:
     """The pack of a scene's mesh, camera, light and material (``POST /api/scene``'s answer)."""
     mesh = scene.surface
@@ -155,6 +182,7 @@ def scene_pack(scene, *, uv_scale=(1.0, 1.0)) -> bytes:
         "background": [float(c) for c in scene.background],
         "bounds": {"centre": list((low + high) / 2), "radius": float(np.linalg.norm(high - low) / 2)},
         "uv_scale": [float(s) for s in uv_scale],
+        "closed": closed_outward(positions, mesh.indices),
     }
     arrays = {
         "positions": positions,

@@ -475,6 +475,9 @@ export class Viewer {
     this.tiling = [1, 1];
     this.textureFilter = "trilinear";
     this.scene = null;
+    /** Cull back faces in the interactive frames of closed meshes seen from outside (the scene
+     * pack's ``closed``); false draws them all (the tests compare the two). */
+    this.cullClosed = true;
     this.levels = 0;
     this.mapTexture = gl.createTexture();
     this.pass = null;
@@ -820,7 +823,14 @@ export class Viewer {
       const target = this._ensureFastTarget();
       gl.bindFramebuffer(gl.FRAMEBUFFER, target.framebuffer);
       gl.bindVertexArray(this.fastVao);
+      // A closed, outward-wound mesh seen from outside its bounding sphere: no back face is ever
+      // the nearest surface, so culling them changes no pixel and halves the torus's fragments.
+      if (this.cullClosed && this.scene.header.closed && this._eyeOutsideBounds()) {
+        gl.enable(gl.CULL_FACE);
+        gl.cullFace(gl.BACK);
+      }
       this._shade(this.fastProgram, target.width, target.height, bindScene, "fast");
+      gl.disable(gl.CULL_FACE);
       gl.bindFramebuffer(gl.FRAMEBUFFER, null);
       gl.viewport(0, 0, width, height);
       gl.disable(gl.DEPTH_TEST);
@@ -894,6 +904,12 @@ export class Viewer {
       if (pass === "fast") gl.drawElements(gl.TRIANGLES, this.vertexCount, gl.UNSIGNED_INT, 0);
       else gl.drawArrays(gl.TRIANGLES, 0, this.vertexCount);
     }
+  }
+
+  _eyeOutsideBounds() {
+    const { centre, radius } = this.bounds;
+    const d = this.camera.eye.map((e, i) => e - centre[i]);
+    return Math.hypot(...d) > radius;
   }
 
   _ensureFastTarget() {
