@@ -17,7 +17,6 @@ import socket
 import stat
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -230,12 +229,12 @@ def test_an_upload_over_the_limit_is_refused_before_its_body_is_read(files):
             f"POST /api/upload?name=big.png HTTP/1.1\r\nHost: 127.0.0.1:{small.port}\r\n"
             f"X-Studio-Token: {small.token}\r\nContent-Length: {10**9}\r\n\r\n"
         )
-        started = time.perf_counter()
-        connection.sendall(head.encode() + b"x" * 100)  # a server reading 1 GB would not answer
+        # 100 of the 10⁹ bytes announced: a server reading the body would never answer, and the
+        # socket's 10 s timeout would fail the test
+        connection.sendall(head.encode() + b"x" * 100)
         answer = connection.recv(65536).decode("latin-1")
         connection.close()
         assert answer.startswith("HTTP/1.1 413"), answer
-        assert time.perf_counter() - started < 5
         assert os.listdir(small.folder) == []
         body = files["height"].read_bytes()
         assert len(body) > 1000
