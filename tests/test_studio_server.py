@@ -762,3 +762,20 @@ def test_an_export_onto_a_full_disk_writes_nothing_and_says_so(tmp_path):
             call(running, "/api/state")  # still serving
     finally:
         subprocess.run(["umount", "-l", str(small)], check=False)
+
+
+def test_a_one_texel_height_an_empty_upload_and_a_non_utf8_name(tmp_path):
+    """A 1×1 height named by a non-UTF-8 file name opens and makes its 1×1 map (the flat normal,
+    the library's codes; a preview of a 1×1 view is the map itself); an empty upload is refused
+    in one line and nothing is kept."""
+    name = tmp_path / os.fsdecode(b"h\xff\xfe.png")
+    write_image(name, np.full((1, 1, 1), 128, np.uint8))
+    with Studio([name]).start() as running:
+        (described,) = json.loads(call(running, "/api/state")[1])["documents"]
+        assert (described["width"], described["height"]) == (1, 1)
+        headers, data = call(running, "/api/height2normal?preview=1,1", {"id": described["id"]})
+        np.testing.assert_array_equal(rgba(headers, data), height_to_normal_map(read_image(name), alpha=True, bits=8))
+        assert rgba(headers, data).tolist() == [[[128, 128, 255, 255]]]
+        status, _, data = request(running, "POST", "/api/upload?name=empty.png", b"")
+        assert "empty.png" in one_line_error(status, data, 400)
+        assert os.listdir(running.folder) == []
