@@ -553,9 +553,9 @@ def test_closed_is_said_of_solids_wound_outward_only():
 
 
 def test_culling_a_closed_meshs_back_faces_changes_no_pixel(session):
-    """The interactive frame of the torus and the sphere (closed, outward) culls back faces from
-    outside the bounding sphere: the same pixels as drawing every face, from the default camera,
-    from an orbit, and from an eye inside the bounds (where nothing is culled)."""
+    """The interactive and the exact frames of the torus and the sphere (closed, outward) cull
+    back faces from outside the bounding sphere: the same pixels as drawing every face, from the
+    default camera, from an orbit, and from an eye inside the bounds (where nothing is culled)."""
     page = session["page"]
     for scene in ("torus", "sphere"):
         pictures = page.evaluate(
@@ -570,12 +570,16 @@ def test_culling_a_closed_meshs_back_faces_changes_no_pixel(session):
               eyes.push([centre[0] + 0.2 * radius, centre[1] - 0.5 * radius, centre[2] + 0.6 * radius]);
               for (const [k, eye] of eyes.entries()) {
                 viewer.setCamera({ eye });
-                viewer.cullClosed = true;
-                const culled = viewer.pixelsBase64({ fast: true });
-                viewer.cullClosed = false;
-                const every = viewer.pixelsBase64({ fast: true });
-                viewer.cullClosed = true;
-                out[k] = [culled, every, viewer._eyeOutsideBounds()];
+                const frames = [];
+                for (const fast of [true, false]) {
+                  viewer.cullClosed = true;
+                  const culled = viewer.pixelsBase64({ fast });
+                  viewer.cullClosed = false;
+                  const every = viewer.pixelsBase64({ fast });
+                  viewer.cullClosed = true;
+                  frames.push([culled, every]);
+                }
+                out[k] = [frames, viewer._eyeOutsideBounds()];
               }
               viewer.draw();
               return out;
@@ -583,8 +587,8 @@ def test_culling_a_closed_meshs_back_faces_changes_no_pixel(session):
             [scene],
         )
         assert pictures["closed"] is True, scene
-        assert [pictures[str(k)][2] for k in range(3)] == [True, True, False], scene
+        assert [pictures[str(k)][1] for k in range(3)] == [True, True, False], scene
         for k in range(3):
-            culled, every, _ = pictures[str(k)]
-            assert np.array_equal(_pixels(culled), _pixels(every)), (scene, k)
-            assert _pixels(every).any(), (scene, k)
+            for kind, (culled, every) in zip(("interactive", "exact"), pictures[str(k)][0]):
+                assert np.array_equal(_pixels(culled), _pixels(every)), (scene, k, kind)
+                assert _pixels(every).any(), (scene, k, kind)

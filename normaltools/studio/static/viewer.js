@@ -808,6 +808,11 @@ export class Viewer {
     gl.depthFunc(gl.LESS);
     gl.disable(gl.CULL_FACE);
     gl.disable(gl.BLEND);
+    // A closed, outward-wound mesh seen from outside its bounding sphere: no back face is ever
+    // the nearest surface, so culling them changes no pixel (tested for both kinds of frame) and
+    // halves the torus's fragments.
+    const cull = this.cullClosed && this.scene.header.closed && this._eyeOutsideBounds();
+    gl.cullFace(gl.BACK);
     this.sceneTextures.forEach((texture, i) => {
       gl.activeTexture(gl.TEXTURE2 + i);
       gl.bindTexture(gl.TEXTURE_2D, texture);
@@ -823,12 +828,7 @@ export class Viewer {
       const target = this._ensureFastTarget();
       gl.bindFramebuffer(gl.FRAMEBUFFER, target.framebuffer);
       gl.bindVertexArray(this.fastVao);
-      // A closed, outward-wound mesh seen from outside its bounding sphere: no back face is ever
-      // the nearest surface, so culling them changes no pixel and halves the torus's fragments.
-      if (this.cullClosed && this.scene.header.closed && this._eyeOutsideBounds()) {
-        gl.enable(gl.CULL_FACE);
-        gl.cullFace(gl.BACK);
-      }
+      if (cull) gl.enable(gl.CULL_FACE);
       this._shade(this.fastProgram, target.width, target.height, bindScene, "fast");
       gl.disable(gl.CULL_FACE);
       gl.bindFramebuffer(gl.FRAMEBUFFER, null);
@@ -848,6 +848,7 @@ export class Viewer {
         gl.clear(gl.DEPTH_BUFFER_BIT);
         gl.useProgram(this.uvProgram.program);
         bindScene(this.uvProgram);
+        if (cull) gl.enable(gl.CULL_FACE);
         for (const picture of this._pictures(width, height)) {
           gl.viewport(picture.x, 0, picture.width, height);
           this._uniforms(this.uvProgram, this._view(picture.width, height), picture, height);
@@ -855,7 +856,9 @@ export class Viewer {
         }
         gl.bindFramebuffer(gl.FRAMEBUFFER, null);
       }
+      if (cull) gl.enable(gl.CULL_FACE);
       this._shade(this.shadeProgram, width, height, bindScene, pass);
+      gl.disable(gl.CULL_FACE);
     }
     for (let unit = 1; unit < 8; unit++) {
       gl.activeTexture(gl.TEXTURE0 + unit);
