@@ -1,8 +1,9 @@
 """The studio's page in a real browser (chromium through Playwright, tests/studio_browser.py):
 height maps named on the command line and uploaded through the file input, the strength slider
 and the other height → normal options (the 2D view's pixels, read back from its canvas, equal
-the library's ``height_to_normal_map`` of the same settings), an API error in the status line,
-and a BC5 DDS with mips exported and downloaded from the page (equal to what ``normaltools
+the library's ``height_to_normal_map`` of the same settings), a normal map dropped on the page
+and integrated back to height (as ``normaltools normal2height`` writes it), an API error in the
+status line, and a BC5 DDS with mips exported and downloaded from the page (equal to what ``normaltools
 convert`` writes of that map). No test may leave a console error or an uncaught exception.
 
 One browser for the module; each test has its own studio and page.
@@ -379,6 +380,49 @@ def test_a_map_larger_than_the_view_moves_reduced_then_shows_whole(launched, tmp
                 "() => window.studioWholeMaps.length >= 1 && document.getElementById('map2d').dataset.reduced === '1'"
             )
             np.testing.assert_array_equal(canvas_texels(page), library_map(path, strength=3.5))
+            assert console_errors(page) == []
+        finally:
+            context.__exit__(None, None, None)
+
+
+_DROP = """async ([name, encoded]) => {
+    const bytes = Uint8Array.from(atob(encoded), (c) => c.charCodeAt(0));
+    const transfer = new DataTransfer();
+    transfer.items.add(new File([bytes], name, { type: "image/png" }));
+    window.dispatchEvent(new DragEvent("dragenter", { dataTransfer: transfer, bubbles: true, cancelable: true }));
+    const shown = !document.getElementById("drop-overlay").hidden;
+    window.dispatchEvent(new DragEvent("drop", { dataTransfer: transfer, bubbles: true, cancelable: true }));
+    return { shown, hidden: document.getElementById("drop-overlay").hidden };
+}"""
+
+
+def test_a_dropped_normal_map_integrates_to_what_normal2height_writes(launched, height_file, tmp_path):
+    """A normal map dropped on the page is uploaded and shown as its stored codes; Normal → height
+    draws the integrated height as grey, the 16-bit PNG ``normaltools normal2height`` writes of
+    the same file divided by 257 and rounded (docs/studio.md, "API")."""
+    import base64
+
+    normals = library_map(height_file, strength=5.0)[..., :3]
+    dropped = nt.write_image(tmp_path / "dropped_n.png", normals)
+    with Studio().start() as studio:
+        needs_routes(("POST", "/api/normal2height"))
+        context, page = open_page(studio, launched)
+        try:
+            overlay = page.evaluate(_DROP, ["dropped_n.png", base64.b64encode(dropped.read_bytes()).decode()])
+            assert overlay == {"shown": True, "hidden": True}
+            np.testing.assert_array_equal(shown_rgb(page, "dropped_n.png"), normals)
+            (uploaded,) = [d for d in studio.documents.values() if d.source == "upload"]
+            assert uploaded.kind == "normal" and uploaded.name == "dropped_n.png"
+
+            page.click("#normal2height")
+            wait_for_status(page, "normal → height")
+            cli("normal2height", dropped, tmp_path / "height.png", "-q")
+            codes = nt.read_image(tmp_path / "height.png").astype(np.int64)[..., 0]
+            grey = (codes + 128) // 257  # rint(code / 257): exact halves never occur (257 is odd)
+            texels = canvas_texels(page)
+            assert texels.shape[:2] == codes.shape
+            for channel in range(3):
+                np.testing.assert_array_equal(texels[..., channel], grey)
             assert console_errors(page) == []
         finally:
             context.__exit__(None, None, None)
