@@ -125,9 +125,12 @@ _WEBGL_COMPARE = """async ([id, strength]) => {
     return { differing, largest, values: ours.length };
 }"""
 
-# Each scene loaded at width × height with the map shown, then measureFps: the interactive frames
-# (what orbiting shows) and the exact ones (what the view settles on).
-_FPS = """async ([width, height, frames, scenes]) => {
+# Each scene loaded at width × height with the map shown; a few untimed frames of each kind first
+# (SwiftShader compiles a pipeline on its first draw), then ``windows`` windows of measureFps: the
+# interactive frames (what orbiting shows) and the exact ones (what the view settles on); and the
+# drawing alone (``draws`` interactive frames back to back, each finished by a one-pixel
+# read-back, no animation frames: the GL work without the browser's frame pipeline).
+_FPS = """async ([width, height, frames, windows, scenes]) => {
     const viewer = window.studioViewer;
     if (!viewer || typeof viewer.measureFps !== "function") return null;
     const canvas = document.getElementById("view3d");
@@ -136,18 +139,37 @@ _FPS = """async ([width, height, frames, scenes]) => {
     canvas.width = width;
     canvas.height = height;
     const map = document.getElementById("map2d").dataset.document || null;
+    const gl = viewer.gl;
+    const probe = new Uint8Array(4);
+    const drawing = (count) => {
+        viewer.draw({ fast: true });
+        gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, probe);
+        const start = performance.now();
+        for (let k = 0; k < count; k += 1) {
+            viewer.draw({ fast: true });
+            gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, probe);
+        }
+        return (count * 1000) / (performance.now() - start);
+    };
     const measured = {};
     for (const scene of scenes) {
         await viewer.load({ scene, tangents: "mikktspace", normalMapId: map });
-        measured[scene] = {
-            interactive: await viewer.measureFps(frames),
-            exact: await viewer.measureFps(frames, { exact: true }),
-        };
+        await viewer.measureFps(5);
+        await viewer.measureFps(2, { exact: true });
+        const rates = { interactive: [], exact: [], drawing: [] };
+        for (let w = 0; w < windows; w += 1) {
+            rates.interactive.push(await viewer.measureFps(frames));
+            rates.exact.push(await viewer.measureFps(Math.max(2, Math.round(frames / 6)), { exact: true }));
+            rates.drawing.push(drawing(frames));
+        }
+        measured[scene] = rates;
     }
+    viewer.redraw(0);
     return { scenes: measured, width: canvas.width, height: canvas.height };
 }"""
 
 SCENES = ("plane", "torus")
+FPS_KINDS = {"interactive": "interactive frames", "exact": "exact frames", "drawing": "interactive drawing alone"}
 
 
 def height_map(folder: Path, size: int) -> tuple[Path, np.ndarray]:
@@ -243,6 +265,7 @@ def run(session) -> harness.Result:
     size = int(session.options.get("size", session.pick(1024, 2048)))
     moves = int(session.options.get("moves", session.pick(8, 20)))
     frames = int(session.options.get("frames", session.pick(10, 30)))
+    windows = int(session.options.get("windows", session.pick(1, 3)))
     scenes = [name for name in str(session.options.get("scenes", ",".join(SCENES))).split(",") if name]
     webgl = int(session.options.get("webgl", -1))
     backend = session.options.get("backend") or None
@@ -276,17 +299,23 @@ def run(session) -> harness.Result:
                         polling=POLL_MS,
                     )
                     page.wait_for_timeout(500)
-                    measured = page.evaluate(_FPS, [VIEW[0], VIEW[1], frames, scenes])
+                    measured = page.evaluate(_FPS, [VIEW[0], VIEW[1], frames, windows, scenes])
                     if measured is None:
                         result.skipped["3D view fps"] = "the page has no window.studioViewer.measureFps"
                     else:
                         figures["fps"] = measured
+                        size_text = f"{measured['width']}×{measured['height']}"
                         for scene, rates in measured["scenes"].items():
-                            for kind in ("interactive", "exact"):
-                                rate = rates[kind]
+                            for kind, what in FPS_KINDS.items():
+                                windowed = rates[kind]
                                 result.headline_ratio(
-                                    f"3D view, {scene}, {kind} frames at {measured['width']}×{measured['height']}",
-                                    rate,
+                                    f"3D view, {scene}, {what} at {size_text}: median",
+                                    float(np.median(windowed)),
+                                    unit="fps",
+                                )
+                                result.headline_ratio(
+                                    f"3D view, {scene}, {what} at {size_text}: slowest window",
+                                    float(min(windowed)),
                                     unit="fps",
                                 )
                 else:
