@@ -26,11 +26,16 @@ by byte in the page, with the server's map of the same settings (the exact refer
 
 The 3D view's frame rate: ``window.studioViewer.measureFps(frames)`` (``static/viewer.js``)
 with its canvas at 1280×720 and the map on each of ``scenes`` (default plane and torus; MikkTSpace
-tangents), the interactive frames (what orbiting shows) and the exact ones; target ≥ 30 fps.
+tangents), the interactive frames (what orbiting shows) and the exact ones; target ≥ 30 fps. A
+few untimed frames of each kind come first (SwiftShader compiles a pipeline at its first draw),
+then ``windows`` windows of each, reported as their median and their slowest window; beside them
+the drawing alone (interactive frames back to back, each finished by a one-pixel read-back,
+without animation frames), which shows how much of a frame the browser's frame pipeline takes.
 Skipped, and said so, where the viewer is not in the package or chromium / Playwright are not
 installed.
 
 Options (``Session.options``): ``size``, ``moves``, ``frames`` (default 30, 10 with --quick),
+``windows`` (default 3, 1 with --quick),
 ``scenes`` (comma-separated: plane, sphere, torus, wall or a mesh document's id),
 ``webgl`` (-1 default: only when the server path misses 100 ms; 0 never; 1 always),
 ``backend`` (the studio's: auto, opencl, numpy).
