@@ -341,8 +341,9 @@ def test_both_conventions_side_by_side(session):
         assert difference[interior].max() <= TOLERANCE
 
 
-def _pixels(encoded) -> np.ndarray:
-    return np.frombuffer(base64.b64decode(encoded), np.uint8).reshape(H, W, 4)[..., :3]
+def _pixels(encoded, size=(W, H)) -> np.ndarray:
+    width, height = size
+    return np.frombuffer(base64.b64decode(encoded), np.uint8).reshape(height, width, 4)[..., :3]
 
 
 def test_orbit_zoom_and_light_drag_settle_to_renders_frame(session):
@@ -577,7 +578,7 @@ def test_culling_a_closed_meshs_back_faces_changes_no_pixel(session):
                   viewer.cullClosed = false;
                   const every = viewer.pixelsBase64({ fast });
                   viewer.cullClosed = true;
-                  frames.push([culled, every]);
+                  frames.push([culled, every, [viewer.canvas.width, viewer.canvas.height]]);
                 }
                 out[k] = [frames, viewer._eyeOutsideBounds()];
               }
@@ -589,6 +590,65 @@ def test_culling_a_closed_meshs_back_faces_changes_no_pixel(session):
         assert pictures["closed"] is True, scene
         assert [pictures[str(k)][1] for k in range(3)] == [True, True, False], scene
         for k in range(3):
-            for kind, (culled, every) in zip(("interactive", "exact"), pictures[str(k)][0]):
-                assert np.array_equal(_pixels(culled), _pixels(every)), (scene, k, kind)
-                assert _pixels(every).any(), (scene, k, kind)
+            for kind, (culled, every, size) in zip(("interactive", "exact"), pictures[str(k)][0]):
+                # the interactive frames at half the size (the canvas shrunk), the exact ones whole
+                assert size == ([int(W / 2 + 0.5), int(H / 2 + 0.5)] if kind == "interactive" else [W, H]), (scene, kind)
+                assert np.array_equal(_pixels(culled, size), _pixels(every, size)), (scene, k, kind)
+                assert _pixels(every, size).any(), (scene, k, kind)
+
+
+def test_interactive_frames_shrink_the_drawing_buffer_not_the_canvas(session):
+    """An interactive frame is drawn into the canvas's drawing buffer shrunk to
+    ``interactiveScale``; the canvas keeps its place and size on the page and the browser scales
+    the frame up to it (a screenshot is W × H and near the exact frame); the exact frame restores
+    the full buffer and the canvas's own style; a page that resizes the canvas meanwhile has set
+    the new full size."""
+    import cv2
+
+    page = session["page"]
+    page.evaluate(
+        """async () => {
+          const viewer = window.testViewer;
+          viewer.canvas.id = "viewer-under-test";
+          await viewer.load({ scene: "torus", tangents: "mikktspace", normalMapId: "brick" });
+          viewer.setConvention("opengl");
+          viewer.draw();
+        }"""
+    )
+    box = "() => { const r = window.testViewer.canvas.getBoundingClientRect(); return [r.x, r.y, r.width, r.height]; }"
+    buffer = "() => [window.testViewer.canvas.width, window.testViewer.canvas.height, window.testViewer.canvas.style.width]"
+    before = page.evaluate(box)
+    exact = _pixels(page.evaluate("() => window.testViewer.pixelsBase64({ draw: false })"))
+    assert page.evaluate(buffer) == [W, H, ""]
+    page.evaluate("() => window.testViewer.draw({ fast: true })")
+    assert page.evaluate(buffer) == [int(W / 2 + 0.5), int(H / 2 + 0.5), f"{W}px"]
+    assert page.evaluate(box) == before
+    shot = cv2.imdecode(np.frombuffer(page.locator("#viewer-under-test").screenshot(), np.uint8), cv2.IMREAD_COLOR)
+    assert shot.shape[:2] == (H, W)
+    difference = np.abs(shot[..., ::-1].astype(int) - exact.astype(int)).max(axis=2)
+    if os.environ.get("NORMALTOOLS_VIEWER_REPORT"):
+        print("\nscaled-up interactive frame: p90", np.percentile(difference, 90), "mean", difference.mean())
+    # loose: half the pixels, scaled up (measured mean 3.9/255, p90 10/255); a blank or misplaced frame is far off
+    assert difference.mean() <= 6 and np.percentile(difference, 90) <= 20
+    page.evaluate("() => window.testViewer.draw()")
+    assert page.evaluate(buffer) == [W, H, ""]
+    assert page.evaluate(box) == before
+    # the page resizes the canvas while it is shrunk: the new size is the full one
+    resized = page.evaluate(
+        """([width, height]) => {
+          const viewer = window.testViewer;
+          viewer.draw({ fast: true });
+          viewer.canvas.width = width;
+          viewer.canvas.height = height;
+          viewer.draw();
+          const size = [viewer.canvas.width, viewer.canvas.height, viewer.canvas.style.width];
+          viewer.canvas.width = %d;
+          viewer.canvas.height = %d;
+          viewer.draw();
+          return size;
+        }"""
+        % (W, H),
+        [W - 10, H - 6],
+    )
+    assert resized == [W - 10, H - 6, ""]
+    assert page.evaluate(buffer) == [W, H, ""]

@@ -169,8 +169,10 @@ _FPS = """async ([width, height, frames, windows, scenes]) => {
         }
         measured[scene] = rates;
     }
-    viewer.redraw(0);
-    return { scenes: measured, width: canvas.width, height: canvas.height };
+    viewer.draw();
+    // the full size: an interactive frame shrinks the canvas's drawing buffer (viewer.js _shrink)
+    const full = typeof viewer.fullSize === "function" ? viewer.fullSize() : canvas;
+    return { scenes: measured, width: full.width, height: full.height };
 }"""
 
 SCENES = ("plane", "torus")

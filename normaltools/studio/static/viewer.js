@@ -13,8 +13,8 @@
 // - world lighting, Lambert + Blinn (pow of positive bases only), sRGB (IEC 61966-2-1) encoded in
 //   the shader, the scene's background (black).
 // While the view moves, interactive frames (the rasterizer's interpolation, the texture unit's
-// trilinear filter, half the resolution) stand in; the exact frame follows 150 ms after the last
-// change.
+// trilinear filter, the canvas's drawing buffer shrunk to half its size, which the browser scales
+// up as it composites the page) stand in; the exact frame follows 150 ms after the last change.
 //
 //   const viewer = new Viewer(canvas);
 //   await viewer.load({ scene: "torus", tangents: "mikktspace", normalMapId: "brick" });
@@ -179,7 +179,7 @@ Hit surfaceHit() {
 
 // The interactive frames (while dragging; measureFps's default): the rasterizer's own
 // interpolation, the texture unit's trilinear filtering at its own λ and half the resolution
-// (docs/studio.md, "The 3D view"); the exact frame follows when the interaction stops.
+// (Viewer._shrink; docs/studio.md, "The 3D view"); the exact frame follows when the interaction stops.
 const FAST_VERTEX = `#version 300 es
 precision highp float;
 layout(location = 0) in vec3 aPosition;
@@ -234,24 +234,6 @@ Hit surfaceHit() {
   return hit;
 }
 `;
-
-// The interactive frame scaled up to the canvas (a full-screen triangle, bilinear).
-const UPSCALE_VERTEX = `#version 300 es
-out vec2 vTexel;
-void main() {
-  vec2 corner = vec2(float((gl_VertexID << 1) & 2), float(gl_VertexID & 2));
-  vTexel = corner;
-  gl_Position = vec4(corner * 2.0 - 1.0, 0.0, 1.0);
-}`;
-
-const UPSCALE_FRAGMENT = `#version 300 es
-precision mediump float;
-in vec2 vTexel;
-uniform sampler2D uFrame;
-out vec4 outColor;
-void main() {
-  outColor = texture(uFrame, vTexel);
-}`;
 
 // Pass 1: each pixel's uv (tiled) and a hit flag, for the footprint between neighbours.
 const UV_FRAGMENT = `#version 300 es
@@ -459,7 +441,6 @@ export class Viewer {
     this.floatTargets = !!gl.getExtension("EXT_color_buffer_float");
     this.shadeProgram = program(gl, VERTEX, shadeFragment(false));
     this.fastProgram = program(gl, FAST_VERTEX, shadeFragment(true));
-    this.upscaleProgram = program(gl, UPSCALE_VERTEX, UPSCALE_FRAGMENT);
     this.linearFloat = !!gl.getExtension("OES_texture_float_linear");
     this.linearSampler = gl.createSampler();
     const filter = this.linearFloat ? gl.LINEAR : gl.NEAREST;
@@ -488,7 +469,8 @@ export class Viewer {
   /** Fetch a scene and a normal map from the studio and draw them. */
   async load({ scene = "wall", tangents = "analytic", normalMapId = "brick", uvScale = null } = {}) {
     const ticket = (this._loads = (this._loads || 0) + 1);
-    const body = { scene, tangents, width: this.canvas.width, height: this.canvas.height };
+    const { width, height } = this.fullSize();
+    const body = { scene, tangents, width, height };
     if (uvScale) body.uv_scale = uvScale;
     const [sceneBuffer, mapBuffer] = await Promise.all([
       request("/api/scene", {
@@ -797,10 +779,11 @@ export class Viewer {
   }
 
   /** Draw the exact frame now (the two passes at the canvas's resolution), or with ``fast`` an
-   *  interactive one (one pass at ``interactiveScale`` of it, scaled up). */
+   *  interactive one (one pass into the canvas shrunk to ``interactiveScale``, ``_shrink``). */
   draw({ fast = false } = {}) {
     const gl = this.gl;
     if (!this.scene) return;
+    this._shrink(fast);
     const width = this.canvas.width;
     const height = this.canvas.height;
     gl.bindVertexArray(this.vao);
@@ -825,20 +808,10 @@ export class Viewer {
       gl.uniform1i(p.uniforms.uNeighbours, 6);
     };
     if (fast) {
-      const target = this._ensureFastTarget();
-      gl.bindFramebuffer(gl.FRAMEBUFFER, target.framebuffer);
       gl.bindVertexArray(this.fastVao);
       if (cull) gl.enable(gl.CULL_FACE);
-      this._shade(this.fastProgram, target.width, target.height, bindScene, "fast");
+      this._shade(this.fastProgram, width, height, bindScene, "fast");
       gl.disable(gl.CULL_FACE);
-      gl.bindFramebuffer(gl.FRAMEBUFFER, null);
-      gl.viewport(0, 0, width, height);
-      gl.disable(gl.DEPTH_TEST);
-      gl.useProgram(this.upscaleProgram.program);
-      gl.activeTexture(gl.TEXTURE1);
-      gl.bindTexture(gl.TEXTURE_2D, target.color);
-      gl.uniform1i(this.upscaleProgram.uniforms.uFrame, 1);
-      gl.drawArrays(gl.TRIANGLES, 0, 3);
     } else {
       const pass = this._ensurePass();
       if (pass) {
@@ -915,35 +888,48 @@ export class Viewer {
     return Math.hypot(...d) > radius;
   }
 
-  _ensureFastTarget() {
-    const gl = this.gl;
-    const width = Math.max(1, Math.round(this.canvas.width * this.interactiveScale));
-    const height = Math.max(1, Math.round(this.canvas.height * this.interactiveScale));
-    const old = this.fastTarget;
-    if (old && old.width === width && old.height === height) return old;
-    if (old) {
-      gl.deleteFramebuffer(old.framebuffer);
-      gl.deleteTexture(old.color);
-      gl.deleteRenderbuffer(old.depth);
+  /** The canvas's full size: what its page (or a test) last gave it, whether or not an
+   *  interactive frame has shrunk it since. */
+  fullSize() {
+    const canvas = this.canvas;
+    const shrunk = this._shrunk;
+    if (shrunk && (canvas.width !== shrunk.width || canvas.height !== shrunk.height)) {
+      // resized by its page meanwhile: that size is the full one now
+      canvas.style.width = shrunk.style[0];
+      canvas.style.height = shrunk.style[1];
+      this._shrunk = null;
     }
-    const color = gl.createTexture();
-    gl.bindTexture(gl.TEXTURE_2D, color);
-    gl.texStorage2D(gl.TEXTURE_2D, 1, gl.RGBA8, width, height);
-    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.LINEAR);
-    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.LINEAR);
-    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE);
-    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE);
-    gl.bindTexture(gl.TEXTURE_2D, null);
-    const depth = gl.createRenderbuffer();
-    gl.bindRenderbuffer(gl.RENDERBUFFER, depth);
-    gl.renderbufferStorage(gl.RENDERBUFFER, gl.DEPTH_COMPONENT24, width, height);
-    const framebuffer = gl.createFramebuffer();
-    gl.bindFramebuffer(gl.FRAMEBUFFER, framebuffer);
-    gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, color, 0);
-    gl.framebufferRenderbuffer(gl.FRAMEBUFFER, gl.DEPTH_ATTACHMENT, gl.RENDERBUFFER, depth);
-    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
-    this.fastTarget = { width, height, color, depth, framebuffer };
-    return this.fastTarget;
+    return this._shrunk ? this._shrunk.full : { width: canvas.width, height: canvas.height };
+  }
+
+  /** Interactive frames draw straight into the canvas with its drawing buffer shrunk to
+   *  ``interactiveScale`` of the full size; the canvas keeps its size on the page (its CSS box
+   *  pinned while shrunk) and the browser scales it up, bilinear, as it composites the page.
+   *  A pass of our own to scale it up, into a full-size buffer, took about half of the torus's
+   *  drawing time (docs/studio.md, "The 3D view"). ``fast`` false restores the full size. */
+  _shrink(fast) {
+    const canvas = this.canvas;
+    const full = this.fullSize();
+    const scale = fast ? this.interactiveScale : 1;
+    const width = Math.max(1, Math.round(full.width * scale));
+    const height = Math.max(1, Math.round(full.height * scale));
+    if (width === canvas.width && height === canvas.height) return;
+    if (!this._shrunk) {
+      const box = canvas.getBoundingClientRect();
+      this._shrunk = { full, style: [canvas.style.width, canvas.style.height] };
+      canvas.style.width = `${box.width}px`;
+      canvas.style.height = `${box.height}px`;
+    }
+    canvas.width = width;
+    canvas.height = height;
+    if (width === full.width && height === full.height) {
+      canvas.style.width = this._shrunk.style[0];
+      canvas.style.height = this._shrunk.style[1];
+      this._shrunk = null;
+    } else {
+      this._shrunk.width = width;
+      this._shrunk.height = height;
+    }
   }
 
   /** An interactive frame now and the exact one once nothing has changed for ``settleMs``. */
@@ -965,7 +951,8 @@ export class Viewer {
   }
 
   /** The canvas's pixels, RGBA8, row 0 at the top (like the image files), after a fresh exact
-   *  frame, an interactive one (``fast``), or as they are (``draw: false``). */
+   *  frame, an interactive one (``fast``: at ``interactiveScale`` of the full size, as the
+   *  canvas then holds it), or as they are (``draw: false``). */
   readPixels({ fast = false, draw = true } = {}) {
     const gl = this.gl;
     if (draw) this.draw({ fast });
