@@ -635,20 +635,19 @@ def test_interactive_frames_shrink_the_drawing_buffer_not_the_canvas(session):
     assert page.evaluate(box) == before
     # the page resizes the canvas while it is shrunk: the new size is the full one
     resized = page.evaluate(
-        """([width, height]) => {
+        """([width, height, fullWidth, fullHeight]) => {
           const viewer = window.testViewer;
           viewer.draw({ fast: true });
           viewer.canvas.width = width;
           viewer.canvas.height = height;
           viewer.draw();
           const size = [viewer.canvas.width, viewer.canvas.height, viewer.canvas.style.width];
-          viewer.canvas.width = %d;
-          viewer.canvas.height = %d;
+          viewer.canvas.width = fullWidth;
+          viewer.canvas.height = fullHeight;
           viewer.draw();
           return size;
-        }"""
-        % (W, H),
-        [W - 10, H - 6],
+        }""",
+        [W - 10, H - 6, W, H],
     )
     assert resized == [W - 10, H - 6, ""]
     assert page.evaluate(buffer) == [W, H, ""]
