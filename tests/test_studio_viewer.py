@@ -592,7 +592,10 @@ def test_culling_a_closed_meshs_back_faces_changes_no_pixel(session):
         for k in range(3):
             for kind, (culled, every, size) in zip(("interactive", "exact"), pictures[str(k)][0]):
                 # the interactive frames at half the size (the canvas shrunk), the exact ones whole
-                assert size == ([int(W / 2 + 0.5), int(H / 2 + 0.5)] if kind == "interactive" else [W, H]), (scene, kind)
+                assert size == ([int(W / 2 + 0.5), int(H / 2 + 0.5)] if kind == "interactive" else [W, H]), (
+                    scene,
+                    kind,
+                )
                 assert np.array_equal(_pixels(culled, size), _pixels(every, size)), (scene, k, kind)
                 assert _pixels(every, size).any(), (scene, k, kind)
 
@@ -616,7 +619,9 @@ def test_interactive_frames_shrink_the_drawing_buffer_not_the_canvas(session):
         }"""
     )
     box = "() => { const r = window.testViewer.canvas.getBoundingClientRect(); return [r.x, r.y, r.width, r.height]; }"
-    buffer = "() => [window.testViewer.canvas.width, window.testViewer.canvas.height, window.testViewer.canvas.style.width]"
+    buffer = (
+        "() => [window.testViewer.canvas.width, window.testViewer.canvas.height, window.testViewer.canvas.style.width]"
+    )
     before = page.evaluate(box)
     exact = _pixels(page.evaluate("() => window.testViewer.pixelsBase64({ draw: false })"))
     assert page.evaluate(buffer) == [W, H, ""]
