@@ -73,7 +73,7 @@ static float2 point_rotation(uint index, uint seed)
     return (float2)((float)(h1 >> 8) * 0x1p-24f, (float)(h2 >> 8) * 0x1p-24f);
 }
 
-__kernel SCALAR_WORK_ITEMS void ambient_occlusion(__global const float *nodes, __global const float *vertices,
+__kernel SCALAR_WORK_ITEMS void ambient_occlusion(__global const float *nodes, __global const float *blocks,
                                                   __global const float *points, __global const float *normals,
                                                   const int count, const uint first, const int rays,
                                                   const uint seed, const float distance, const float offset,
@@ -94,7 +94,7 @@ __kernel SCALAR_WORK_ITEMS void ambient_occlusion(__global const float *nodes, _
         const float3 d = cosine_direction((uint)j, rays, r.x, r.y, b1, b2, n);
         ray_t ray = make_ray(origin, d);
         float t, u, v;
-        if (traverse(&ray, nodes, vertices, tmin, distance, 1, &t, &u, &v) < 0) {
+        if (traverse(&ray, nodes, blocks, tmin, distance, 1, &t, &u, &v) < 0) {
             bent += d;
             ++unoccluded;
         }
@@ -103,7 +103,7 @@ __kernel SCALAR_WORK_ITEMS void ambient_occlusion(__global const float *nodes, _
     vstore3(unoccluded > 0 ? normalize(bent) : n, i, out_bent);
 }
 
-__kernel SCALAR_WORK_ITEMS void thickness(__global const float *nodes, __global const float *vertices,
+__kernel SCALAR_WORK_ITEMS void thickness(__global const float *nodes, __global const float *blocks,
                                           __global const float *points, __global const float *normals,
                                           const int count, const uint first, const int rays,
                                           const uint seed, const float distance, const float offset,
@@ -121,7 +121,7 @@ __kernel SCALAR_WORK_ITEMS void thickness(__global const float *nodes, __global 
     for (int j = 0; j < rays; ++j) {
         ray_t ray = make_ray(origin, cosine_direction((uint)j, rays, r.x, r.y, b1, b2, m));
         float t = distance, u, v;
-        sum += traverse(&ray, nodes, vertices, tmin, distance, 0, &t, &u, &v) >= 0 ? t : distance;
+        sum += traverse(&ray, nodes, blocks, tmin, distance, 0, &t, &u, &v) >= 0 ? t : distance;
     }
     out_thickness[i] = sum / (float)rays;
 }

@@ -18,7 +18,7 @@
 #include "raycast.h" /* ray_t, make_ray, traverse, SCALAR_WORK_ITEMS */
 
 /* Nearest hit per ray: t (-1 on a miss), caller's triangle index (-1), barycentrics (b1, b2). */
-__kernel SCALAR_WORK_ITEMS void cast_nearest(__global const float *nodes, __global const float *vertices,
+__kernel SCALAR_WORK_ITEMS void cast_nearest(__global const float *nodes, __global const float *blocks,
                            __global const int *triangle_ids, __global const float *origins,
                            __global const float *directions, __global const float *tmax_per_ray,
                            const float tmin, const int count,
@@ -30,7 +30,7 @@ __kernel SCALAR_WORK_ITEMS void cast_nearest(__global const float *nodes, __glob
         return;
     ray_t ray = make_ray(vload3(i, origins), vload3(i, directions));
     float t = -1.0f, b1 = 0.0f, b2 = 0.0f;
-    int k = traverse(&ray, nodes, vertices, tmin, tmax_per_ray[i], 0, &t, &b1, &b2);
+    int k = traverse(&ray, nodes, blocks, tmin, tmax_per_ray[i], 0, &t, &b1, &b2);
     out_t[i] = k >= 0 ? t : -1.0f;
     out_triangle[i] = k >= 0 ? triangle_ids[k] : -1;
     vstore2(k >= 0 ? (float2)(b1, b2) : (float2)(0.0f, 0.0f), i, out_barycentric);
@@ -75,7 +75,7 @@ static float3 camera_direction(__constant camera_real *camera, int width, int he
     return d / length;
 }
 
-__kernel SCALAR_WORK_ITEMS void cast_camera(__global const float *nodes, __global const float *vertices,
+__kernel SCALAR_WORK_ITEMS void cast_camera(__global const float *nodes, __global const float *blocks,
                           __global const int *triangle_ids, __constant camera_real *camera,
                           const int width, const int height,
                           __global float *out_t, __global int *out_triangle,
@@ -89,14 +89,14 @@ __kernel SCALAR_WORK_ITEMS void cast_camera(__global const float *nodes, __globa
     float3 origin = (float3)((float)camera[0], (float)camera[1], (float)camera[2]);
     ray_t ray = make_ray(origin, camera_direction(camera, width, height, gx, gy));
     float t = -1.0f, b1 = 0.0f, b2 = 0.0f;
-    int k = traverse(&ray, nodes, vertices, 0.0f, INFINITY, 0, &t, &b1, &b2);
+    int k = traverse(&ray, nodes, blocks, 0.0f, INFINITY, 0, &t, &b1, &b2);
     out_t[i] = k >= 0 ? t : -1.0f;
     out_triangle[i] = k >= 0 ? triangle_ids[k] : -1;
     vstore2(k >= 0 ? (float2)(b1, b2) : (float2)(0.0f, 0.0f), i, out_barycentric);
 }
 
 /* Whether anything lies on each ray within (tmin, tmax): 1 occluded, 0 free. */
-__kernel SCALAR_WORK_ITEMS void cast_any(__global const float *nodes, __global const float *vertices,
+__kernel SCALAR_WORK_ITEMS void cast_any(__global const float *nodes, __global const float *blocks,
                        __global const float *origins, __global const float *directions,
                        __global const float *tmax_per_ray, const float tmin, const int count,
                        __global uchar *out_occluded)
@@ -106,7 +106,7 @@ __kernel SCALAR_WORK_ITEMS void cast_any(__global const float *nodes, __global c
         return;
     ray_t ray = make_ray(vload3(i, origins), vload3(i, directions));
     float t, b1, b2;
-    out_occluded[i] = traverse(&ray, nodes, vertices, tmin, tmax_per_ray[i], 1, &t, &b1, &b2) >= 0;
+    out_occluded[i] = traverse(&ray, nodes, blocks, tmin, tmax_per_ray[i], 1, &t, &b1, &b2) >= 0;
 }
 
 /* lbvh_hierarchy — Karras (HPG 2012, section 4): the binary radix tree over n sorted distinct

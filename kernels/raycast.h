@@ -6,17 +6,23 @@
  *   A ray is o + t·d with tmin < t < tmax (d need not be unit; t is in units of |d|).
  *   Wide node i: 32 floats, the boxes of its four children as float4 per coordinate (lower.x,
  *   lower.y, lower.z, upper.x, upper.y, upper.z), then four int32 items: >= 0 a wide node,
- *   EMPTY_SLOT unused, else a leaf -1 - (first*32 + count) of BVH-order triangles, each three
- *   vertices (9 floats); triangle_ids maps them back to the caller's indices.
+ *   EMPTY_SLOT unused, else a leaf -1 - (first*32 + count) of count <= 16 triangles held by the
+ *   Triangle4 blocks first, first + 1, .., four triangles a block (bvh.block_leaf_nodes).
+ *   Triangle4 block (BLOCK_FLOATS = 40 floats, Embree's layout): row 3·m + c (vertex m = 0..2,
+ *   axis c = x, y, z) holds that coordinate of the four triangles as a float4, then four int32
+ *   BVH-order triangle indices; the last block of a leaf is padded (lanes >= count are masked;
+ *   their index is -1). triangle_ids maps BVH-order indices back to the caller's.
  *
- * Ray-triangle: the watertight test of Woop, Benthin and Wald (JCGT 2013). The ray's dominant
+ * Ray-triangle: the watertight test of Woop, Benthin and Wald (JCGT 2013), four triangles at once
+ * (hit_block: the same operations lane by lane, so each lane's bits are those of the scalar
+ * test). The ray's dominant
  * axis kz becomes z, the other two (kx, ky, swapped when d[kz] < 0 to keep the winding) x and y;
  * a shear maps the ray onto the +z axis, and the 2-D edge functions U, V, W of the sheared
  * vertices decide the hit. Two triangles sharing an edge compute that edge's function from the
  * same two sheared vertices, in the same operation order, with opposite signs, so a ray through
  * the edge is inside at least one of them: no ray slips through. Exactly zero edge functions are
- * recomputed in double (the paper's fallback) so that a ray through a vertex or an edge decides
- * consistently. Both windings count (no back-face culling). Barycentrics: U, V, W weight
+ * recomputed in double (the paper's fallback; per lane, only where a lane needs it) so that a ray
+ * through a vertex or an edge decides consistently. Both windings count (no back-face culling). Barycentrics: U, V, W weight
  * vertices 0, 1, 2; we return (b1, b2) = (V, W)/(U+V+W), the point is (1-b1-b2)·v0 + b1·v1 + b2·v2
  * (Embree's u, v).
  *
@@ -26,8 +32,10 @@
  *
  * Traversal: a private stack of STACK_SIZE (item, entry distance) pairs, nearest child first
  * (a small stack is measurably faster on PoCL: the host sizes it to the tree);
- * popped entries farther than the best hit so far are skipped. Any-hit stops at the first hit
- * and takes the children unsorted (traverse says why).
+ * popped entries farther than the best hit so far are skipped; a leaf's blocks are tested in
+ * order, each keeping its nearest lane only when nearer than the best so far, so the nearest hit
+ * is the one a loop over the triangles in BVH order finds (ties to the first). Any-hit stops at
+ * the first block with a hit and takes the children unsorted (traverse says why).
  *
  * Contraction into fma is off: fma(a, b, -c*d) is not the exact negative of fma(c, d, -a*b), and
  * the shared-edge argument above needs the two triangles' edge functions to be exact negatives.
@@ -56,6 +64,7 @@
 
 #define BOX_SLACK 1.00000036f /* 1 + 2·γ₃, γ₃ = 3ε/(1 − 3ε), ε = 2⁻²⁴ */
 #define EMPTY_SLOT (-2147483647 - 1) /* bvh.EMPTY: an unused child slot */
+#define BLOCK_FLOATS 40 /* bvh.BLOCK_FLOATS: one Triangle4 block */
 
 typedef struct {
     float3 origin;
@@ -92,52 +101,67 @@ static ray_t make_ray(float3 origin, float3 direction)
     return ray;
 }
 
-/* Woop-Benthin-Wald: on a hit with tmin < t < *best_t, update *best_t and the barycentrics. */
-static bool hit_triangle(const ray_t *ray, __global const float *vertices, int k, float tmin,
-                         float *best_t, float *b1, float *b2)
+/* Woop-Benthin-Wald against the four triangles of one Triangle4 block (lanes 0 .. count-1 real,
+ * the rest padding): each lane runs the scalar test's IEEE operations in the same order (float4
+ * operations are lane-wise and contraction is off), so a lane decides and computes as the test of
+ * its triangle alone would, bit for bit. Returns the lane of the nearest hit with tmin < t <
+ * *best_t — the smallest t, on ties the lowest lane (the first in BVH order, as a loop over the
+ * triangles that keeps a hit only when t < best would) — updating *best_t and the barycentrics;
+ * -1 when no lane hits. */
+static int hit_block(const ray_t *ray, __global const float *block, int count, float tmin,
+                     float *best_t, float *b1, float *b2)
 {
-    /* the vertices' coordinates in the ray's permuted order, read straight from global memory */
-    __global const float *v = vertices + 9 * k;
+    /* the four triangles' coordinates in the ray's permuted order: row 3·vertex + axis */
     uint4 a = ray->axes;
-    float3 o = ray->permuted_origin;
-    float3 A = (float3)(v[a.x], v[a.y], v[a.z]) - o;
-    float3 B = (float3)(v[3 + a.x], v[3 + a.y], v[3 + a.z]) - o;
-    float3 C = (float3)(v[6 + a.x], v[6 + a.y], v[6 + a.z]) - o;
-    float3 S = ray->shear;
-    float Ax = A.x - S.x * A.z, Ay = A.y - S.y * A.z;
-    float Bx = B.x - S.x * B.z, By = B.y - S.y * B.z;
-    float Cx = C.x - S.x * C.z, Cy = C.y - S.y * C.z;
-    float U = Cx * By - Cy * Bx;
-    float V = Ax * Cy - Ay * Cx;
-    float W = Bx * Ay - By * Ax;
+    float4 ox = (float4)(ray->permuted_origin.x), oy = (float4)(ray->permuted_origin.y);
+    float4 oz = (float4)(ray->permuted_origin.z);
+    float4 Sx = (float4)(ray->shear.x), Sy = (float4)(ray->shear.y), Sz = (float4)(ray->shear.z);
+    float4 Az = vload4(a.z, block) - oz, Bz = vload4(3 + a.z, block) - oz, Cz = vload4(6 + a.z, block) - oz;
+    float4 Ax = (vload4(a.x, block) - ox) - Sx * Az, Ay = (vload4(a.y, block) - oy) - Sy * Az;
+    float4 Bx = (vload4(3 + a.x, block) - ox) - Sx * Bz, By = (vload4(3 + a.y, block) - oy) - Sy * Bz;
+    float4 Cx = (vload4(6 + a.x, block) - ox) - Sx * Cz, Cy = (vload4(6 + a.y, block) - oy) - Sy * Cz;
+    float4 U = Cx * By - Cy * Bx;
+    float4 V = Ax * Cy - Ay * Cx;
+    float4 W = Bx * Ay - By * Ax;
+    int4 real = (int4)(0, 1, 2, 3) < (int4)(count);
 #ifdef HAVE_DOUBLE
-    if (U == 0.0f || V == 0.0f || W == 0.0f) {
-        U = (float)((double)Cx * (double)By - (double)Cy * (double)Bx);
-        V = (float)((double)Ax * (double)Cy - (double)Ay * (double)Cx);
-        W = (float)((double)Bx * (double)Ay - (double)By * (double)Ax);
+    /* the paper's fallback, per lane: where an edge function is exactly zero, all three again in
+     * double (rare: only when some lane needs it) */
+    int4 redo = real & ((U == 0.0f) | (V == 0.0f) | (W == 0.0f));
+    if (any(redo)) {
+        double4 dAx = convert_double4(Ax), dAy = convert_double4(Ay), dBx = convert_double4(Bx);
+        double4 dBy = convert_double4(By), dCx = convert_double4(Cx), dCy = convert_double4(Cy);
+        U = select(U, convert_float4(dCx * dBy - dCy * dBx), redo);
+        V = select(V, convert_float4(dAx * dCy - dAy * dCx), redo);
+        W = select(W, convert_float4(dBx * dAy - dBy * dAx), redo);
     }
 #endif
-    if ((U < 0.0f || V < 0.0f || W < 0.0f) && (U > 0.0f || V > 0.0f || W > 0.0f))
-        return false;
-    float det = U + V + W;
-    if (det == 0.0f)
-        return false;
-    float T = U * (S.z * A.z) + V * (S.z * B.z) + W * (S.z * C.z);
-    float t = T / det;
-    if (!(t > tmin && t < *best_t))
-        return false;
-    *best_t = t;
-    *b1 = V / det;
-    *b2 = W / det;
-    return true;
+    int4 inside = !(((U < 0.0f) | (V < 0.0f) | (W < 0.0f)) & ((U > 0.0f) | (V > 0.0f) | (W > 0.0f)));
+    float4 det = U + V + W;
+    float4 T = U * (Sz * Az) + V * (Sz * Bz) + W * (Sz * Cz);
+    float4 t = T / det;
+    int4 hit = real & inside & (det != 0.0f) & (t > (float4)(tmin)) & (t < (float4)(*best_t));
+    if (!any(hit))
+        return -1;
+    float4 nearest = select((float4)(INFINITY), t, hit); /* a hit's t < *best_t: finite */
+    float m = fmin(fmin(nearest.x, nearest.y), fmin(nearest.z, nearest.w));
+    int lane = nearest.x == m ? 0 : (nearest.y == m ? 1 : (nearest.z == m ? 2 : 3));
+    float lanes_v[4], lanes_w[4], lanes_det[4];
+    vstore4(V, 0, lanes_v);
+    vstore4(W, 0, lanes_w);
+    vstore4(det, 0, lanes_det);
+    *best_t = m;
+    *b1 = lanes_v[lane] / lanes_det[lane];
+    *b2 = lanes_w[lane] / lanes_det[lane];
+    return lane;
 }
 
 /* Walk the four-wide tree; returns the BVH-order index of the nearest (or, ANY, some) hit, or -1.
  * A wide node holds its four children's boxes as float4 per coordinate, so one node visit is
  * one float4 slab test; hit children are pushed farthest first, so the nearest is popped next,
  * and popped entries farther than the best hit so far are skipped. Leaves go on the stack too
- * (item < 0) and are tested when popped. */
-static int traverse(const ray_t *ray, __global const float *nodes, __global const float *vertices,
+ * (item < 0) and are tested when popped, a Triangle4 block at a time. */
+static int traverse(const ray_t *ray, __global const float *nodes, __global const float *blocks,
                     float tmin, float tmax, int any, float *t, float *b1, float *b2)
 {
     int stack_item[STACK_SIZE];
@@ -156,11 +180,13 @@ static int traverse(const ray_t *ray, __global const float *nodes, __global cons
             continue;
         int item = stack_item[sp];
         if (item < 0) {
+            /* blocks first .. of the leaf's count triangles, four a block, in BVH order */
             int code = -1 - item;
-            int first = code >> 5, count = code & 31;
-            for (int k = first; k < first + count; ++k) {
-                if (hit_triangle(ray, vertices, k, tmin, &best, b1, b2)) {
-                    found = k;
+            __global const float *block = blocks + BLOCK_FLOATS * (code >> 5);
+            for (int count = code & 31; count > 0; count -= 4, block += BLOCK_FLOATS) {
+                int lane = hit_block(ray, block, count, tmin, &best, b1, b2);
+                if (lane >= 0) {
+                    found = as_int(block[36 + lane]);
                     if (any) { *t = best; return found; }
                 }
             }

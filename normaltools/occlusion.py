@@ -340,7 +340,7 @@ _POINT_GROUP = 64
 def _run(queue, kernel, bvh, points, normals, first, rays, seed, distance, offset, tmin, *, outputs):
     import pyopencl as cl
 
-    nodes, vertices, _ = bvh.device_buffers(queue)
+    nodes, blocks, _ = bvh.device_buffers(queue)
     count = len(points)
     in_place = runtime.zero_copy_device(queue)
     inputs = [runtime.host_buffer(queue, a, access="read", in_place=in_place) for a in (points, normals)]
@@ -350,7 +350,7 @@ def _run(queue, kernel, bvh, points, normals, first, rays, seed, distance, offse
     ]
     kernel.set_args(
         nodes,
-        vertices,
+        blocks,
         *(buffer for _, buffer in inputs),
         np.int32(count),
         np.uint32(first % 2**32),

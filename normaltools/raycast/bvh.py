@@ -20,6 +20,18 @@ surface area until four remain or all are leaves (Wald et al. 2008). Node ``i`` 
 four int32 child items (bit patterns): ``≥ 0`` a wide node, ``EMPTY`` an unused slot, otherwise a
 leaf ``−1 − (first·32 + count)``. Wide node 0 is the root (a tree of one leaf is one root with a
 single leaf child), so a box test of four children costs a few float4 operations.
+
+Leaves as Triangle4 blocks (``BVH.blocks``, Embree's layout), what the kernels test: a leaf's
+``count`` (≤ 16) triangles, consecutive in the BVH order, fill the lanes of ``⌈count/4⌉``
+consecutive blocks in that order, the last one padded. Block ``b`` is 40 float32: for vertex
+``m`` = 0, 1, 2 and axis ``c`` = x, y, z, the four triangles' coordinate at ``(3m + c)·4 + lane``,
+then the four lanes' BVH-order triangle indices (int32 bit patterns, ``−1`` in a padded lane; a
+padded lane repeats the leaf's last triangle, finite numbers the kernel computes with and then
+masks by ``count``). The leaves' blocks follow the order of their first triangles. So a ray meets
+four triangles with float4 operations on 16-byte loads (``kernels/raycast.h``, ``hit_block``).
+``BVH.wide_nodes`` keeps leaves as triangle ranges (``first`` a triangle index); the node array
+the kernels walk (``block_leaf_nodes``, made when the tree is uploaded) is the same but for its
+leaf items, ``−1 − (first block·32 + count)``.
 """
 
 from __future__ import annotations
@@ -46,6 +58,9 @@ __all__ = [
     "build",
     "collapse_to_wide",
     "collapse_tree",
+    "BLOCK_FLOATS",
+    "triangle_blocks",
+    "block_leaf_nodes",
     "morton_keys",
     "build_lbvh",
 ]
@@ -78,6 +93,10 @@ class BVH:
         Original index of each triangle of the BVH order.
     depth : int
         Levels of the tree (the root alone is depth 1).
+    wide_nodes : (W, 32) float32 ndarray
+        The four-wide tree, its leaves BVH-order triangle ranges (module docstring).
+    blocks : (B, 40) float32 ndarray
+        The leaves' triangles as Triangle4 blocks (module docstring).
     """
 
     nodes: np.ndarray
@@ -86,11 +105,14 @@ class BVH:
     depth: int
     wide_nodes: np.ndarray | None = None  # collapse_to_wide(nodes) when not given
     wide_depth: int = 0
+    blocks: np.ndarray | None = None  # triangle_blocks(wide_nodes, triangles) when not given
     _device: dict = dataclasses.field(default_factory=dict, repr=False)
 
     def __post_init__(self):
         if self.wide_nodes is None:
             self.wide_nodes, self.wide_depth = collapse_to_wide(self.nodes)
+        if self.blocks is None:
+            self.blocks = triangle_blocks(self.wide_nodes, self.triangles)
 
     @property
     def stack_size(self) -> int:
@@ -112,7 +134,8 @@ class BVH:
         return self.nodes[:, 0:3], self.nodes[:, 4:7], ints[:, 3], ints[:, 7]
 
     def device_buffers(self, queue):
-        """``(wide_nodes, triangles, triangle_ids)`` as pyopencl buffers on ``queue``'s context, cached."""
+        """``(block_leaf_nodes(wide_nodes), blocks, triangle_ids)`` as pyopencl buffers on
+        ``queue``'s context, cached: what the kernels walk."""
         buffers = self._device.get(queue.context)
         if buffers is None:
             import pyopencl as cl
@@ -120,7 +143,7 @@ class BVH:
             flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
             buffers = tuple(
                 cl.Buffer(queue.context, flags, hostbuf=np.ascontiguousarray(array))
-                for array in (self.wide_nodes, self.triangles, self.triangle_ids)
+                for array in (block_leaf_nodes(self.wide_nodes), self.blocks, self.triangle_ids)
             )
             self._device[queue.context] = buffers
         return buffers
@@ -405,6 +428,58 @@ def collapse_tree(lower, upper, left, right, first, count):
         level_nodes = children[is_inner]  # row-major: node order, then slot order
         next_index += len(level_nodes)
     return np.concatenate(records), depth
+
+
+#: float32 words of one Triangle4 block: 36 coordinates (3 vertices × 3 axes × 4 lanes), 4 indices.
+BLOCK_FLOATS = 40
+
+
+def _leaf_blocks(items):
+    """The leaves among wide-node ``items`` (int32, triangle-range leaves) and where their blocks
+    go: ``(is_leaf mask, first triangle, count, first block)``, the leaves' blocks consecutive in
+    the order of their first triangle (so consecutive leaves of the BVH order lie side by side)."""
+    is_leaf = (items < 0) & (items != EMPTY)
+    code = -1 - items[is_leaf].astype(np.int64)
+    first, count = code >> 5, code & 31
+    if len(code) and count.max() > 16:
+        raise InvalidDataError("a leaf holds more than 16 triangles (four Triangle4 blocks)")
+    order = np.argsort(first, kind="stable")
+    first_block = np.empty_like(first)
+    first_block[order] = np.concatenate([[0], np.cumsum((count[order] + 3) // 4)[:-1]])
+    return is_leaf, first, count, first_block
+
+
+def triangle_blocks(wide_nodes, triangles):
+    """The Triangle4 blocks of a four-wide tree's leaves (layout in the module docstring), (B, 40)
+    float32: ``wide_nodes`` with leaves of BVH-order triangle ranges, ``triangles`` (F, 9) in that
+    order. Lane l of a leaf's block j holds its triangle 4j + l, or (padding) its last one."""
+    _, first, count, first_block = _leaf_blocks(np.asarray(wide_nodes).view(np.int32)[:, 24:28])
+    leaf_blocks = (count + 3) // 4
+    total = int(leaf_blocks.sum())
+    owner = np.repeat(np.arange(len(first)), leaf_blocks)  # the leaf of each block, in item order
+    starts = np.concatenate([[0], np.cumsum(leaf_blocks)[:-1]])
+    within = np.arange(total) - starts[owner]  # block j of its leaf
+    row = first_block[owner] + within
+    offset = 4 * within[:, None] + np.arange(4)[None, :]  # (blocks, 4): the leaf's triangle
+    real = offset < count[owner][:, None]
+    tri = first[owner][:, None] + np.minimum(offset, count[owner][:, None] - 1)
+    blocks = np.empty((total, BLOCK_FLOATS), np.float32)
+    corners = np.asarray(triangles, np.float32).reshape(-1, 9)[tri]  # (blocks, 4 lanes, 9)
+    blocks[row, :36] = corners.transpose(0, 2, 1).reshape(total, 36)  # (vertex, axis) then lane
+    blocks.view(np.int32)[row, 36:40] = np.where(real, tri, -1)
+    return blocks
+
+
+def block_leaf_nodes(wide_nodes):
+    """What the kernels walk: a copy of ``wide_nodes`` whose leaf items name their Triangle4
+    blocks, ``−1 − (first block·32 + count)`` (module docstring)."""
+    nodes = np.array(wide_nodes, np.float32, copy=True)
+    items = nodes.view(np.int32)[:, 24:28]
+    is_leaf, _, count, first_block = _leaf_blocks(items)
+    if len(count) and first_block.max() >= 2**26:
+        raise InvalidDataError("too many triangles for the Triangle4 leaf encoding")
+    items[is_leaf] = (-1 - (first_block * 32 + count)).astype(np.int32)
+    return nodes
 
 
 # --- LBVH (Karras 2012) ---------------------------------------------------------------------------

@@ -211,7 +211,7 @@ def enqueue_cast_camera(queue, bvh, camera, supersample, out_t, out_triangle, ou
     import pyopencl as cl
 
     n = int(supersample)
-    nodes, vertices, ids = bvh.device_buffers(queue)
+    nodes, blocks, ids = bvh.device_buffers(queue)
     parameters = camera_parameters(camera)
     if "cl_khr_fp64" not in queue.device.extensions:  # the kernel then computes the camera in float
         parameters = parameters.astype(np.float32)
@@ -219,7 +219,7 @@ def enqueue_cast_camera(queue, bvh, camera, supersample, out_t, out_triangle, ou
     kernel = runtime.get_kernel(queue.context, "raycast", "cast_camera", camera_options(bvh.stack_size, n))
     kernel.set_args(
         nodes,
-        vertices,
+        blocks,
         ids,
         params,
         np.int32(camera.width),
@@ -277,7 +277,7 @@ def _device(queue, array):
 
 
 def _cast_opencl(queue, bvh, origins, directions, tmin, tmax):
-    nodes, vertices, ids = bvh.device_buffers(queue)
+    nodes, blocks, ids = bvh.device_buffers(queue)
     count = len(origins)
     in_place = runtime.zero_copy_device(queue)
     outputs = [
@@ -287,7 +287,7 @@ def _cast_opencl(queue, bvh, origins, directions, tmin, tmax):
     inputs = [runtime.host_buffer(queue, a, access="read", in_place=in_place) for a in (origins, directions, tmax)]
     kernel = runtime.get_kernel(queue.context, "raycast", "cast_nearest", cast_options(bvh.stack_size))
     kernel.set_args(
-        nodes, vertices, ids, *(b for _, b in inputs), np.float32(tmin), np.int32(count), *(b for _, b in outputs)
+        nodes, blocks, ids, *(b for _, b in inputs), np.float32(tmin), np.int32(count), *(b for _, b in outputs)
     )
     _enqueue_rays(queue, kernel, count)
     runtime.fetch_outputs(queue, *zip(*outputs), in_place=in_place)
@@ -296,7 +296,7 @@ def _cast_opencl(queue, bvh, origins, directions, tmin, tmax):
 
 
 def _occluded_opencl(queue, bvh, origins, directions, tmin, tmax):
-    nodes, vertices, _ = bvh.device_buffers(queue)
+    nodes, blocks, _ = bvh.device_buffers(queue)
     count = len(origins)
     in_place = runtime.zero_copy_device(queue)
     result, out = runtime.host_buffer(
@@ -304,7 +304,7 @@ def _occluded_opencl(queue, bvh, origins, directions, tmin, tmax):
     )
     inputs = [runtime.host_buffer(queue, a, access="read", in_place=in_place) for a in (origins, directions, tmax)]
     kernel = runtime.get_kernel(queue.context, "raycast", "cast_any", cast_options(bvh.stack_size))
-    kernel.set_args(nodes, vertices, *(b for _, b in inputs), np.float32(tmin), np.int32(count), out)
+    kernel.set_args(nodes, blocks, *(b for _, b in inputs), np.float32(tmin), np.int32(count), out)
     _enqueue_rays(queue, kernel, count)
     runtime.fetch_outputs(queue, [result], [out], in_place=in_place)
     return result.astype(bool)
