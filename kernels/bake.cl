@@ -18,7 +18,8 @@
 
 #pragma OPENCL FP_CONTRACT OFF
 
-#include "common.h" /* unit_or, FLAT_NORMAL */
+/* unit_or, FLAT_NORMAL */
+#include "common.h"
 
 #define SINGULAR_FRAME 1e-12f
 #define FLAT_SNAP 1.9073486328125e-06f /* 2^-19 relative to the largest component: float noise -> 0 */

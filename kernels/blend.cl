@@ -20,7 +20,8 @@
  * covers the base, scale = 1): every sample falls on a texel centre, where the bilinear weights
  * are exactly 0, so the kernel reads that one texel (row % h, col % w) instead of four.
  */
-#include "common.h" /* unit_or_flat (no direction: |v| <= UNIT_OR_FLAT_MIN_LENGTH), wrap_index */
+/* unit_or_flat (no direction: |v| <= UNIT_OR_FLAT_MIN_LENGTH), wrap_index */
+#include "common.h"
 
 inline float3 upper_hemisphere(float3 v)
 {

@@ -11,7 +11,8 @@
  *   divergence     central differences through the same tables, accumulated into `total` with
  *                  weight `scale_weight` (1 / number of scales): κ for several σ averaged.
  */
-#include "common.h" /* unit_or_flat: no direction where |n| <= UNIT_OR_FLAT_MIN_LENGTH */
+/* unit_or_flat: no direction where |n| <= UNIT_OR_FLAT_MIN_LENGTH */
+#include "common.h"
 
 __kernel void unit_xy(__global const float *normals, const int count, __global float2 *xy)
 {

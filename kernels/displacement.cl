@@ -21,9 +21,12 @@
  * wrapped modulo the map size (repeat). ∂h/∂u = W ∂h/∂x, ∂h/∂v = −H ∂h/∂y. The map arrives
  * prefiltered to the vertex spacing (host side, a periodic Gaussian).
  */
-#include "common.h" /* real, wrap_index */
-#include "frames.h"  /* PARALLEL_TOLERANCE, duff_first_vector */
-#include "torus.h"   /* torus_at */
+/* real, wrap_index */
+#include "common.h"
+/* PARALLEL_TOLERANCE, duff_first_vector */
+#include "frames.h"
+/* torus_at */
+#include "torus.h"
 
 #define FLAG_FOLDED 1
 #define FLAG_DEGENERATE_NORMAL 2

@@ -7,7 +7,8 @@
 #ifndef NORMALTOOLS_FRAMES_H
 #define NORMALTOOLS_FRAMES_H
 
-#include "common.h" /* real, real2, real3, real4, REAL_PI */
+/* real, real2, real3, real4, REAL_PI */
+#include "common.h"
 
 /* A uv determinant this small relative to its two products leaves T and B undetermined. */
 #define DETERMINANT_TOLERANCE ((real)9.5367431640625e-07) /* 2^-20 */

@@ -29,8 +29,10 @@
  */
 #pragma OPENCL FP_CONTRACT OFF
 
-#include "raycast.h" /* ray_t, make_ray, traverse, SCALAR_WORK_ITEMS */
-#include "frames.h"  /* duff_first_vector */
+/* ray_t, make_ray, traverse, SCALAR_WORK_ITEMS */
+#include "raycast.h"
+/* duff_first_vector */
+#include "frames.h"
 
 /* The PCG hash (Jarzynski and Olano 2020, "Hash Functions for GPU Rendering"): one LCG step and
  * PCG's RXS-M-XS output permutation; a bijection of 32-bit words. */

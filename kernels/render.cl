@@ -15,7 +15,8 @@
  */
 #pragma OPENCL FP_CONTRACT OFF
 
-#include "samples.h" /* SUPERSAMPLE, sample_index */
+/* SUPERSAMPLE, sample_index */
+#include "samples.h"
 
 /* Squared texel step from sample a to sample b, +inf unless both hit. */
 static float step2(__global const float *uvs, __global const int *triangle, int a, int b, float2 scale)

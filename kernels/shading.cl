@@ -41,7 +41,8 @@
 #define MIP_LEVELS 1
 #endif
 
-#include "common.h" /* wrap_index_long, FLAT_NORMAL */
+/* wrap_index_long, FLAT_NORMAL */
+#include "common.h"
 
 /* The shading's threshold: every vector with a positive squared length keeps its direction, and
  * only a zero one (a light at the shaded point, l = −v, a map average that cancels exactly) has

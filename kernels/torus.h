@@ -7,7 +7,8 @@
 #ifndef NORMALTOOLS_TORUS_H
 #define NORMALTOOLS_TORUS_H
 
-#include "common.h" /* real, real2, real3, real4, REAL_PI */
+/* real, real2, real3, real4, REAL_PI */
+#include "common.h"
 
 /* The helpers below are always inlined: PoCL otherwise keeps some of them as calls, passing the
  * four-point struct and the component arrays through memory (≈ 30 % of torus_surface's time). */

@@ -76,3 +76,18 @@ def test_kernels_include_only_headers():
     assert included and all(name.endswith(".h") for _, name in included), sorted(included)
     headers = {path.name for path in _sources() if path.suffix == ".h"}
     assert {name for _, name in included} <= headers
+
+
+def test_every_include_is_seen_by_pyopencls_binary_cache():
+    """pyopencl keys its binary cache on a program's own text and re-checks only the headers its
+    pattern finds (``pyopencl.cache.C_INCLUDE_RE``: the line must end after the closing quote), so
+    a header behind an ``#include`` with a trailing comment could change while the cache kept
+    serving the program built from its old text (it did: a changed raycast.h left occlusion.cl's
+    old binary walking the new node layout, which never returned)."""
+    from pyopencl.cache import C_INCLUDE_RE
+
+    for path in _sources():
+        text = path.read_text(encoding="utf-8")
+        lines = [line for line in text.splitlines() if re.match(r"\s*#\s*include\b", line)]
+        found = C_INCLUDE_RE.findall(text.encode())
+        assert len(found) == len(lines), (path.name, lines)
