@@ -3,7 +3,7 @@
  * layout of the nodes, the watertight test and why contraction is off) are in raycast.h, which
  * occlusion.cl includes too.
  *
- * One ray per work-item, run as scalar code: the casts carry vec_type_hint(float4) (the node test's
+ * One ray per work-item, run as scalar code: the casts carry vec_type_hint(float8) (the node test's
  * width), which tells Intel's CPU compiler not to pack work-items into SIMD lanes. Packed 16 wide
  * (its choice for a local size that is a multiple of 16), the lanes walk divergent paths in
  * lockstep and the private stacks become gathers and scatters: 1024² primary rays on the 50k torus
@@ -15,7 +15,8 @@
  */
 #pragma OPENCL FP_CONTRACT OFF
 
-#include "raycast.h" /* ray_t, make_ray, traverse, SCALAR_WORK_ITEMS */
+/* ray_t, make_ray, traverse, SCALAR_WORK_ITEMS */
+#include "raycast.h"
 
 /* Nearest hit per ray: t (-1 on a miss), caller's triangle index (-1), barycentrics (b1, b2). */
 __kernel SCALAR_WORK_ITEMS void cast_nearest(__global const float *nodes, __global const float *blocks,
@@ -53,7 +54,8 @@ typedef float camera_real;
 #define CAMERA_REAL3 float3
 #endif
 
-#include "samples.h" /* SUPERSAMPLE, sample_index */
+/* SUPERSAMPLE, sample_index */
+#include "samples.h"
 
 static float3 camera_direction(__constant camera_real *camera, int width, int height, int gx, int gy)
 {

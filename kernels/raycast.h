@@ -1,11 +1,12 @@
 /* raycast.h — the ray caster's traversal, written once: the ray set-up, the watertight triangle
- * test and the walk of the four-wide BVH. raycast.cl's casts and occlusion.cl's ambient-occlusion
+ * test and the walk of the eight-wide BVH. raycast.cl's casts and occlusion.cl's ambient-occlusion
  * and thickness rays include it (STYLE §14: one ray caster).
  *
  * Math and conventions (docs/conventions.md, "Ray casting"; normaltools/raycast/bvh.py for the layout):
  *   A ray is o + t·d with tmin < t < tmax (d need not be unit; t is in units of |d|).
- *   Wide node i: 32 floats, the boxes of its four children as float4 per coordinate (lower.x,
- *   lower.y, lower.z, upper.x, upper.y, upper.z), then four int32 items: >= 0 a wide node,
+ *   Wide node i: NODE_FLOATS = 64 floats, the boxes of its eight children as float8 per
+ *   coordinate (lower.x, lower.y, lower.z, upper.x, upper.y, upper.z), then eight int32 items
+ *   (and 8 unused floats): >= 0 a wide node,
  *   EMPTY_SLOT unused, else a leaf -1 - (first*32 + count) of count <= 16 triangles held by the
  *   Triangle4 blocks first, first + 1, .., four triangles a block (bvh.block_leaf_nodes).
  *   Triangle4 block (BLOCK_FLOATS = 40 floats, Embree's layout): row 3·m + c (vertex m = 0..2,
@@ -15,15 +16,15 @@
  *
  * Ray-triangle: the watertight test of Woop, Benthin and Wald (JCGT 2013), four triangles at once
  * (hit_block: the same operations lane by lane, so each lane's bits are those of the scalar
- * test). The ray's dominant
- * axis kz becomes z, the other two (kx, ky, swapped when d[kz] < 0 to keep the winding) x and y;
+ * test). The ray's dominant axis kz becomes z, the other two (kx, ky, swapped when d[kz] < 0 to
+ * keep the winding) x and y;
  * a shear maps the ray onto the +z axis, and the 2-D edge functions U, V, W of the sheared
  * vertices decide the hit. Two triangles sharing an edge compute that edge's function from the
  * same two sheared vertices, in the same operation order, with opposite signs, so a ray through
  * the edge is inside at least one of them: no ray slips through. Exactly zero edge functions are
  * recomputed in double (the paper's fallback; per lane, only where a lane needs it) so that a ray
- * through a vertex or an edge decides consistently. Both windings count (no back-face culling). Barycentrics: U, V, W weight
- * vertices 0, 1, 2; we return (b1, b2) = (V, W)/(U+V+W), the point is (1-b1-b2)·v0 + b1·v1 + b2·v2
+ * through a vertex or an edge decides consistently. Both windings count (no back-face culling).
+ * Barycentrics: U, V, W weight vertices 0, 1, 2; we return (b1, b2) = (V, W)/(U+V+W), the point is (1-b1-b2)·v0 + b1·v1 + b2·v2
  * (Embree's u, v).
  *
  * Ray-box: slabs with 1/d (a zero component uses 1e30, so a ray lying in a slab plane sees the
@@ -31,7 +32,7 @@
  * 1 + 2γ₃ (Ize 2013), so that rounding never culls a box whose triangles the ray hits.
  *
  * Traversal: a private stack of STACK_SIZE (item, entry distance) pairs, nearest child first
- * (a small stack is measurably faster on PoCL: the host sizes it to the tree);
+ * (a small stack is measurably faster: the host sizes it to the tree);
  * popped entries farther than the best hit so far are skipped; a leaf's blocks are tested in
  * order, each keeping its nearest lane only when nearer than the best so far, so the nearest hit
  * is the one a loop over the triangles in BVH order finds (ties to the first). Any-hit stops at
@@ -54,17 +55,18 @@
 #endif
 
 #ifndef STACK_SIZE
-#define STACK_SIZE 192 /* 3 waiting siblings per level of a tree at most 60 deep, + 1; the host
-                          passes 3·depth + 1 of the actual tree (BVH.stack_size) */
+#define STACK_SIZE 448 /* 7 waiting siblings per level of a tree at most 62 deep, + 1; the host
+                          passes 7·depth + 1 of the actual tree, rounded up (BVH.stack_size) */
 #endif
 
 /* The casts' attribute: scalar code per work-item (raycast.cl's header comment, "One ray per
  * work-item", says why and what it measured). */
-#define SCALAR_WORK_ITEMS __attribute__((vec_type_hint(float4)))
+#define SCALAR_WORK_ITEMS __attribute__((vec_type_hint(float8)))
 
 #define BOX_SLACK 1.00000036f /* 1 + 2·γ₃, γ₃ = 3ε/(1 − 3ε), ε = 2⁻²⁴ */
 #define EMPTY_SLOT (-2147483647 - 1) /* bvh.EMPTY: an unused child slot */
 #define BLOCK_FLOATS 40 /* bvh.BLOCK_FLOATS: one Triangle4 block */
+#define NODE_FLOATS 64  /* bvh.NODE_FLOATS: one eight-wide node */
 
 typedef struct {
     float3 origin;
@@ -156,9 +158,9 @@ static int hit_block(const ray_t *ray, __global const float *block, int count, f
     return lane;
 }
 
-/* Walk the four-wide tree; returns the BVH-order index of the nearest (or, ANY, some) hit, or -1.
- * A wide node holds its four children's boxes as float4 per coordinate, so one node visit is
- * one float4 slab test; hit children are pushed farthest first, so the nearest is popped next,
+/* Walk the eight-wide tree; returns the BVH-order index of the nearest (or, ANY, some) hit, or -1.
+ * A wide node holds its eight children's boxes as float8 per coordinate, so one node visit is
+ * one float8 slab test; hit children are pushed farthest first, so the nearest is popped next,
  * and popped entries farther than the best hit so far are skipped. Leaves go on the stack too
  * (item < 0) and are tested when popped, a Triangle4 block at a time. */
 static int traverse(const ray_t *ray, __global const float *nodes, __global const float *blocks,
@@ -169,8 +171,8 @@ static int traverse(const ray_t *ray, __global const float *nodes, __global cons
     int sp = 0;
     int found = -1;
     float best = tmax;
-    float4 ox = (float4)(ray->origin.x), oy = (float4)(ray->origin.y), oz = (float4)(ray->origin.z);
-    float4 ix = (float4)(ray->inv_dir.x), iy = (float4)(ray->inv_dir.y), iz = (float4)(ray->inv_dir.z);
+    float8 ox = (float8)(ray->origin.x), oy = (float8)(ray->origin.y), oz = (float8)(ray->origin.z);
+    float8 ix = (float8)(ray->inv_dir.x), iy = (float8)(ray->inv_dir.y), iz = (float8)(ray->inv_dir.z);
     stack_item[sp] = 0;
     stack_entry[sp] = tmin;
     ++sp;
@@ -192,36 +194,46 @@ static int traverse(const ray_t *ray, __global const float *nodes, __global cons
             }
             continue;
         }
-        __global const float *node = nodes + 32 * item;
-        float4 tx0 = (vload4(0, node) - ox) * ix, tx1 = (vload4(3, node) - ox) * ix;
-        float4 ty0 = (vload4(1, node) - oy) * iy, ty1 = (vload4(4, node) - oy) * iy;
-        float4 tz0 = (vload4(2, node) - oz) * iz, tz1 = (vload4(5, node) - oz) * iz;
-        float4 enter = fmax(fmax(fmin(tx0, tx1), fmin(ty0, ty1)), fmax(fmin(tz0, tz1), (float4)(tmin)));
-        float4 leave = fmin(fmin(fmax(tx0, tx1), fmax(ty0, ty1)), fmax(tz0, tz1)) * BOX_SLACK;
-        int4 children = as_int4(vload4(6, node));
-        int4 hit = (enter <= fmin(leave, (float4)(best))) & (children != (int4)(EMPTY_SLOT));
-        /* Sort the four (entry, child) pairs by entry, misses as +inf, with a 5-comparator network
-         * in registers, then push the hits farthest first so that the nearest is popped next.
-         * Any-hit rays skip the sort and take the children in slot order: any hit ends them, so
-         * the order changes only the work, and most of them (AO, shadow rays) find nothing and
-         * visit every box they cross whatever the order; the network's data-dependent branches
-         * are then pure cost. AO rays of 16,384 points on the 1M-triangle displaced torus, one
-         * worker thread of Intel's CPU runtime, three alternating pairs: 1.78-1.81 M rays per
-         * CPU second unsorted against 1.52-1.76 sorted (load 3.4-3.7). */
-        float4 e = select((float4)(INFINITY), enter, hit);
-        float e0 = e.x, e1 = e.y, e2 = e.z, e3 = e.w;
-        int c0 = children.x, c1 = children.y, c2 = children.z, c3 = children.w;
-        if (!any) {
-#define SORT2(ea, ca, eb, cb) if (eb < ea) { float te = ea; ea = eb; eb = te; int tc = ca; ca = cb; cb = tc; }
-            SORT2(e0, c0, e1, c1) SORT2(e2, c2, e3, c3) SORT2(e0, c0, e2, c2) SORT2(e1, c1, e3, c3)
-            SORT2(e1, c1, e2, c2)
-#undef SORT2
+        __global const float *node = nodes + NODE_FLOATS * item;
+        float8 tx0 = (vload8(0, node) - ox) * ix, tx1 = (vload8(3, node) - ox) * ix;
+        float8 ty0 = (vload8(1, node) - oy) * iy, ty1 = (vload8(4, node) - oy) * iy;
+        float8 tz0 = (vload8(2, node) - oz) * iz, tz1 = (vload8(5, node) - oz) * iz;
+        float8 enter = fmax(fmax(fmin(tx0, tx1), fmin(ty0, ty1)), fmax(fmin(tz0, tz1), (float8)(tmin)));
+        float8 leave = fmin(fmin(fmax(tx0, tx1), fmax(ty0, ty1)), fmax(tz0, tz1)) * BOX_SLACK;
+        int8 children = as_int8(vload8(6, node));
+        int8 hit = (enter <= fmin(leave, (float8)(best))) & (children != (int8)(EMPTY_SLOT));
+        float e[8];
+        int c[8];
+        vstore8(select((float8)(INFINITY), enter, hit), 0, e);
+        vstore8(children, 0, c);
+        /* at most 7 siblings wait per level: STACK_SIZE suffices. Any-hit rays push the hit
+         * children in slot order, unsorted: any hit ends them, so the order changes only the
+         * work, and most of them (AO, shadow rays) find nothing and visit every box they cross
+         * whatever the order. (Measured on the four-wide tree: AO rays of 16,384 points on the
+         * 1M-triangle displaced torus, one worker thread of Intel's CPU runtime, three alternating
+         * pairs: 1.78-1.81 M rays per CPU second unsorted against 1.52-1.76 sorted, load 3.4-3.7.) */
+        if (any) {
+            for (int k = 7; k >= 0; --k)
+                if (e[k] != INFINITY) { stack_item[sp] = c[k]; stack_entry[sp] = e[k]; ++sp; }
+            continue;
         }
-        /* at most 3 siblings wait per level: STACK_SIZE suffices */
-        if (e3 != INFINITY) { stack_item[sp] = c3; stack_entry[sp] = e3; ++sp; }
-        if (e2 != INFINITY) { stack_item[sp] = c2; stack_entry[sp] = e2; ++sp; }
-        if (e1 != INFINITY) { stack_item[sp] = c1; stack_entry[sp] = e1; ++sp; }
-        if (e0 != INFINITY) { stack_item[sp] = c0; stack_entry[sp] = e0; ++sp; }
+        /* Nearest hit: each hit child is inserted into the run of this node's entries on the
+         * stack, kept sorted farthest first, so the nearest is popped next. */
+        int base = sp;
+        for (int k = 0; k < 8; ++k) {
+            float ek = e[k];
+            if (ek == INFINITY)
+                continue;
+            int j = sp;
+            while (j > base && stack_entry[j - 1] < ek) {
+                stack_entry[j] = stack_entry[j - 1];
+                stack_item[j] = stack_item[j - 1];
+                --j;
+            }
+            stack_entry[j] = ek;
+            stack_item[j] = c[k];
+            ++sp;
+        }
     }
     *t = best;
     return found;

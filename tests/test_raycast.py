@@ -56,18 +56,18 @@ def test_bvh_structure_holds_every_triangle_once_inside_nested_boxes():
 
 @pytest.mark.parametrize("method", ["sah", "lbvh"])
 def test_wide_nodes_hold_every_triangle_once_inside_their_parents_boxes(method):
-    from normaltools.raycast.bvh import EMPTY
+    from normaltools.raycast.bvh import EMPTY, WIDTH
 
     mesh = _torus((40, 17))
     bvh = build(mesh.positions, mesh.indices, method=method, backend="numpy")
     wide = bvh.wide_nodes
-    items = wide[:, 24:28].view(np.int32)
-    lower = np.stack([wide[:, 0:4], wide[:, 4:8], wide[:, 8:12]], -1)  # (K, 4 slots, 3)
-    upper = np.stack([wide[:, 12:16], wide[:, 16:20], wide[:, 20:24]], -1)
+    items = wide[:, 6 * WIDTH : 7 * WIDTH].view(np.int32)
+    lower = np.stack([wide[:, a * WIDTH : (a + 1) * WIDTH] for a in range(3)], -1)  # (K, slots, 3)
+    upper = np.stack([wide[:, a * WIDTH : (a + 1) * WIDTH] for a in range(3, 6)], -1)
     covered = np.zeros(mesh.triangle_count, int)
     referenced = np.zeros(len(wide), int)
     for node in range(len(wide)):
-        for slot in range(4):
+        for slot in range(WIDTH):
             item = items[node, slot]
             if item == EMPTY:
                 continue

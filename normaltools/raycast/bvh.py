@@ -13,13 +13,15 @@ and its children at ``a`` and ``a + 1``; a leaf holds triangles ``a .. a + count
 order. Triangle ``k`` of that order is stored as its three vertices (9 float32) and its original
 index.
 
-Four-wide layout (``BVH.wide_nodes``, what ``kernels/raycast.cl`` walks): the binary tree
-collapsed so that each node holds up to four children, found by opening the child of largest
-surface area until four remain or all are leaves (Wald et al. 2008). Node ``i`` is 32 float32:
-``lower.x[4], lower.y[4], lower.z[4], upper.x[4], upper.y[4], upper.z[4]`` of the children, then
-four int32 child items (bit patterns): ``≥ 0`` a wide node, ``EMPTY`` an unused slot, otherwise a
-leaf ``−1 − (first·32 + count)``. Wide node 0 is the root (a tree of one leaf is one root with a
-single leaf child), so a box test of four children costs a few float4 operations.
+Eight-wide layout (``BVH.wide_nodes``, what ``kernels/raycast.cl`` walks): the binary tree
+collapsed so that each node holds up to ``WIDTH`` = 8 children, found by opening the child of
+largest surface area until eight remain or all are leaves (Wald et al. 2008; Embree's BVH8).
+Node ``i`` is ``NODE_FLOATS`` = 64 float32: ``lower.x[8], lower.y[8], lower.z[8], upper.x[8],
+upper.y[8], upper.z[8]`` of the children, then eight int32 child items (bit patterns): ``≥ 0`` a
+wide node, ``EMPTY`` an unused slot, otherwise a leaf ``−1 − (first·32 + count)``; the last 8
+floats are zero (a node is 256 bytes, four cache lines). Wide node 0 is the root (a tree of one
+leaf is one root with a single leaf child), so a box test of eight children costs a few float8
+operations.
 
 Leaves as Triangle4 blocks (``BVH.blocks``, Embree's layout), what the kernels test: a leaf's
 ``count`` (≤ 16) triangles, consecutive in the BVH order, fill the lanes of ``⌈count/4⌉``
@@ -57,6 +59,8 @@ __all__ = [
     "METHODS",
     "build",
     "collapse_to_wide",
+    "WIDTH",
+    "NODE_FLOATS",
     "collapse_tree",
     "BLOCK_FLOATS",
     "triangle_blocks",
@@ -75,6 +79,8 @@ MAX_LEAF_SIZE = 16
 TRAVERSAL_COST, INTERSECTION_COST = 1.0, 1.0
 #: Deepest tree the traversal stack can walk (kernels/raycast.cl STACK_SIZE bounds it).
 MAX_DEPTH = 60
+#: Children per wide node, and float32 words per wide node (boxes, items, padding).
+WIDTH, NODE_FLOATS = 8, 64
 #: An unused child slot of a wide node.
 EMPTY = -(2**31)
 
@@ -93,8 +99,8 @@ class BVH:
         Original index of each triangle of the BVH order.
     depth : int
         Levels of the tree (the root alone is depth 1).
-    wide_nodes : (W, 32) float32 ndarray
-        The four-wide tree, its leaves BVH-order triangle ranges (module docstring).
+    wide_nodes : (W, 64) float32 ndarray
+        The eight-wide tree, its leaves BVH-order triangle ranges (module docstring).
     blocks : (B, 40) float32 ndarray
         The leaves' triangles as Triangle4 blocks (module docstring).
     """
@@ -116,7 +122,7 @@ class BVH:
 
     @property
     def stack_size(self) -> int:
-        """Traversal stack entries this tree needs: 3 waiting siblings per wide level + 1, rounded
+        """Traversal stack entries this tree needs: 7 waiting siblings per wide level + 1, rounded
         up to a multiple of 16 (a small private stack is measurably faster on PoCL)."""
         return stack_size(self.wide_depth)
 
@@ -151,7 +157,7 @@ class BVH:
 
 def stack_size(wide_depth: int) -> int:
     """``BVH.stack_size`` of a tree of ``wide_depth`` levels of wide nodes."""
-    return (3 * wide_depth + 1 + 15) // 16 * 16
+    return ((WIDTH - 1) * wide_depth + 1 + 15) // 16 * 16
 
 
 def stack_sizes() -> list[int]:
@@ -207,7 +213,7 @@ METHODS = {
 
 
 def build(positions, indices, *, method="lbvh", backend=None, queue=None) -> BVH:
-    """A BVH over the triangles ``positions[indices]``, four-wide for the traversal kernel.
+    """A BVH over the triangles ``positions[indices]``, eight-wide for the traversal kernel.
 
     Parameters
     ----------
@@ -352,7 +358,7 @@ def _leaf_item(first, count):
 
 
 def collapse_to_wide(nodes):
-    """The four-wide node array of a binary node array (layout in the module docstring) and the
+    """The eight-wide node array of a binary node array (layout in the module docstring) and the
     wide tree's depth (levels of wide nodes)."""
     ints = nodes.view(np.int32)
     first, count = ints[:, 3], ints[:, 7]
@@ -360,18 +366,18 @@ def collapse_to_wide(nodes):
 
 
 def collapse_tree(lower, upper, left, right, first, count):
-    """Collapse any binary tree to the four-wide layout; node 0 is the root, node k is a leaf of
+    """Collapse any binary tree to the eight-wide layout; node 0 is the root, node k is a leaf of
     triangles ``first[k] .. first[k] + count[k] − 1`` where ``count[k] > 0``, else its children
     are ``left[k]`` and ``right[k]``. Returns ``(wide_nodes, wide_depth)``.
 
     Breadth first, one level of wide nodes at a time (vectorized): each wide node starts from its
-    binary node's children (or the leaf itself) and, while it has fewer than four, replaces its
+    binary node's children (or the leaf itself) and, while it has fewer than eight, replaces its
     inner child of largest surface area (the first on ties) by that child's two children; inner
     children become the next level's wide nodes in slot order, so wide nodes are numbered in
     breadth-first order.
     """
     if first.max(initial=0) >= 2**26 or count.max(initial=0) >= 32:
-        raise InvalidDataError("too many triangles for the four-wide node encoding")
+        raise InvalidDataError("too many triangles for the wide node encoding")
     left = np.asarray(left, np.int64)
     right = np.asarray(right, np.int64)
     count = np.asarray(count)
@@ -387,16 +393,16 @@ def collapse_tree(lower, upper, left, right, first, count):
     while len(level_nodes):
         depth += 1
         n = len(level_nodes)
-        children = np.full((n, 4), -1, np.int64)
+        children = np.full((n, WIDTH), -1, np.int64)
         leaf = count[level_nodes] > 0
         children[leaf, 0] = level_nodes[leaf]
         children[~leaf, 0] = left[level_nodes[~leaf]]
         children[~leaf, 1] = right[level_nodes[~leaf]]
         size = np.where(leaf, 1, 2)
-        for _ in range(2):
+        for _ in range(WIDTH - 2):
             valid = children >= 0
             inner = valid & (count[np.maximum(children, 0)] == 0)
-            grow = (size < 4) & inner.any(axis=1)
+            grow = (size < WIDTH) & inner.any(axis=1)
             if not grow.any():
                 break
             scores = np.where(inner, area[np.maximum(children, 0)], -np.inf)
@@ -404,7 +410,7 @@ def collapse_tree(lower, upper, left, right, first, count):
             rows = np.flatnonzero(grow)
             widest = children[rows, position[rows]]
             expanded = children[rows].copy()
-            slots = np.arange(4)
+            slots = np.arange(WIDTH)
             pos = position[rows][:, None]
             # [.. before, left, right, after ..]: entries after the position move right by one
             shifted = np.where(slots[None, :] > pos + 1, expanded[:, np.maximum(slots - 1, 0)], expanded)
@@ -416,19 +422,22 @@ def collapse_tree(lower, upper, left, right, first, count):
         safe = np.maximum(children, 0)
         is_leaf = valid & (count[safe] > 0)
         is_inner = valid & ~is_leaf
-        record = np.zeros((n, 32), np.float32)
+        record = np.zeros((n, NODE_FLOATS), np.float32)
         for axis in range(3):
-            record[:, axis * 4 : axis * 4 + 4] = np.where(valid, lower[safe, axis], 0)
-            record[:, 12 + axis * 4 : 12 + axis * 4 + 4] = np.where(valid, upper[safe, axis], 0)
-        inner_order = np.cumsum(is_inner.ravel()).reshape(n, 4) - 1 + next_index
+            record[:, axis * WIDTH : (axis + 1) * WIDTH] = np.where(valid, lower[safe, axis], 0)
+            record[:, (3 + axis) * WIDTH : (4 + axis) * WIDTH] = np.where(valid, upper[safe, axis], 0)
+        inner_order = np.cumsum(is_inner.ravel()).reshape(n, WIDTH) - 1 + next_index
         leaf_item = -1 - (first[safe].astype(np.int64) * 32 + count[safe].astype(np.int64))
         items = np.where(is_leaf, leaf_item, np.where(is_inner, inner_order, EMPTY)).astype(np.int32)
-        record.view(np.int32)[:, 24:28] = items
+        record.view(np.int32)[:, _ITEMS] = items
         records.append(record)
         level_nodes = children[is_inner]  # row-major: node order, then slot order
         next_index += len(level_nodes)
     return np.concatenate(records), depth
 
+
+#: Where a wide node's child items lie among its words.
+_ITEMS = slice(6 * WIDTH, 7 * WIDTH)
 
 #: float32 words of one Triangle4 block: 36 coordinates (3 vertices × 3 axes × 4 lanes), 4 indices.
 BLOCK_FLOATS = 40
@@ -450,10 +459,10 @@ def _leaf_blocks(items):
 
 
 def triangle_blocks(wide_nodes, triangles):
-    """The Triangle4 blocks of a four-wide tree's leaves (layout in the module docstring), (B, 40)
+    """The Triangle4 blocks of a wide tree's leaves (layout in the module docstring), (B, 40)
     float32: ``wide_nodes`` with leaves of BVH-order triangle ranges, ``triangles`` (F, 9) in that
     order. Lane l of a leaf's block j holds its triangle 4j + l, or (padding) its last one."""
-    _, first, count, first_block = _leaf_blocks(np.asarray(wide_nodes).view(np.int32)[:, 24:28])
+    _, first, count, first_block = _leaf_blocks(np.asarray(wide_nodes).view(np.int32)[:, _ITEMS])
     leaf_blocks = (count + 3) // 4
     total = int(leaf_blocks.sum())
     owner = np.repeat(np.arange(len(first)), leaf_blocks)  # the leaf of each block, in item order
@@ -474,7 +483,7 @@ def block_leaf_nodes(wide_nodes):
     """What the kernels walk: a copy of ``wide_nodes`` whose leaf items name their Triangle4
     blocks, ``−1 − (first block·32 + count)`` (module docstring)."""
     nodes = np.array(wide_nodes, np.float32, copy=True)
-    items = nodes.view(np.int32)[:, 24:28]
+    items = nodes.view(np.int32)[:, _ITEMS]
     is_leaf, _, count, first_block = _leaf_blocks(items)
     if len(count) and first_block.max() >= 2**26:
         raise InvalidDataError("too many triangles for the Triangle4 leaf encoding")
@@ -544,7 +553,7 @@ def build_lbvh(positions, indices, *, backend=None, queue=None) -> BVH:
     """A linear BVH (Karras 2012): triangles sorted by the Morton code of their centroid, the
     hierarchy from the sorted codes (``kernels/raycast.cl`` ``lbvh_hierarchy`` on OpenCL, the same
     search in NumPy otherwise), subtrees of at most ``LEAF_SIZE`` triangles made leaves, boxes refitted bottom
-    up (``_refit_boxes``), then collapsed four-wide like the SAH tree.
+    up (``_refit_boxes``), then collapsed eight-wide like the SAH tree.
     """
     from .. import runtime
 
