@@ -123,7 +123,8 @@ class BVH:
     @property
     def stack_size(self) -> int:
         """Traversal stack entries this tree needs: 7 waiting siblings per wide level + 1, rounded
-        up to a multiple of 16 (a small private stack is measurably faster on PoCL)."""
+        up to a multiple of 64 (a small private stack is measurably faster on PoCL; the rounding
+        keeps the program variants few: 64 serves trees up to 9 wide levels deep)."""
         return stack_size(self.wide_depth)
 
     @property
@@ -157,7 +158,7 @@ class BVH:
 
 def stack_size(wide_depth: int) -> int:
     """``BVH.stack_size`` of a tree of ``wide_depth`` levels of wide nodes."""
-    return ((WIDTH - 1) * wide_depth + 1 + 15) // 16 * 16
+    return ((WIDTH - 1) * wide_depth + 1 + 63) // 64 * 64
 
 
 def stack_sizes() -> list[int]:
