@@ -138,7 +138,8 @@ static int hit_block(const ray_t *ray, __global const float *block, int count, f
         W = select(W, convert_float4(dBx * dAy - dBy * dAx), redo);
     }
 #endif
-    int4 inside = !(((U < 0.0f) | (V < 0.0f) | (W < 0.0f)) & ((U > 0.0f) | (V > 0.0f) | (W > 0.0f)));
+    /* lane masks are -1 (true) or 0, so ~ is their negation */
+    int4 inside = ~(((U < 0.0f) | (V < 0.0f) | (W < 0.0f)) & ((U > 0.0f) | (V > 0.0f) | (W > 0.0f)));
     float4 det = U + V + W;
     float4 T = U * (Sz * Az) + V * (Sz * Bz) + W * (Sz * Cz);
     float4 t = T / det;
