@@ -4,7 +4,9 @@ nearest hit must follow the sequential rule (the smallest t, ties to the first t
 order). The truth here is an independent float32 emulation of that scalar test and rule in NumPy
 (IEEE single operations in the order kernels/raycast.h documents, the double fallback where an
 edge function is exactly zero), compared bit for bit, and the float64 brute force of
-``normaltools.reference.raycast``."""
+``normaltools.reference.raycast``. Bit for bit assumes the device divides as IEEE does (CPU
+runtimes: Intel's, PoCL); OpenCL lets other devices' single division be 2.5 ulp off by default,
+so there t and the barycentrics are compared within 4 ulp (``_same``), the decisions exactly."""
 
 from __future__ import annotations
 
@@ -63,8 +65,14 @@ def _sequential(triangles, origins, directions, tmin=0.0, tmax=np.inf):
     return np.where(row >= 0, best, F32(-1)), row, bary
 
 
-def _bits(hits):
-    return hits.t.view(np.int32), hits.triangle, hits.barycentric.view(np.int32)
+def _same(queue, got, want):
+    """Float arrays equal bit for bit on a CPU device, within 4 ulp elsewhere (module docstring)."""
+    import pyopencl as cl
+
+    got, want = np.asarray(got, F32), np.asarray(want, F32)
+    if queue.device.type & cl.device_type.CPU:
+        return np.array_equal(got.view(np.int32), want.view(np.int32))
+    return np.array_equal(got == 0, want == 0) and bool(np.all(np.abs(got - want) <= 4 * np.spacing(np.abs(want))))
 
 
 def _one_leaf(triangles, ids=None):
@@ -155,8 +163,8 @@ def test_a_leaf_of_n_triangles_is_the_sequential_test_bit_for_bit(queue, rng, co
     hits = cast(bvh, origins, directions, queue=queue)
     expected = _sequential(triangles, origins, directions)
     assert 50 < np.count_nonzero(expected[1] >= 0) < 4000
-    for got, want in zip(_bits(hits), (expected[0].view(np.int32), expected[1], expected[2].view(np.int32))):
-        assert np.array_equal(got, want)
+    assert np.array_equal(hits.triangle, expected[1])
+    assert _same(queue, hits.t, expected[0]) and _same(queue, hits.barycentric, expected[2])
     assert np.array_equal(occluded(bvh, origins, directions, queue=queue), expected[1] >= 0)
     t64, k64, b64 = reference.cast_nearest(triangles.reshape(-1, 3, 3), origins, directions)
     clear = (k64 >= 0) & (b64.min(1) > 1e-4) & (1 - b64.sum(1) > 1e-4)
@@ -194,7 +202,7 @@ def test_coincident_triangles_the_first_in_bvh_order_wins(queue, rng):
     hits = cast(bvh, origins, directions, queue=queue)
     t, row, b = _sequential(eight, origins, directions)
     assert np.array_equal(hits.triangle, row) and (row == 1).any() and not (row == 5).any()
-    assert np.array_equal(hits.t.view(np.int32), t.view(np.int32))
+    assert _same(queue, hits.t, t)
 
 
 def _fallback_case(rng):
@@ -233,8 +241,7 @@ def test_the_double_fallback_decides_per_lane(queue, rng):
             hits = cast(bvh, origin, direction, queue=queue)
             t, row, bary = _sequential(leaf[rows], origin, direction)
             assert rows[row[0]] == winner and hits.triangle[0] == row[0]
-            assert hits.t.view(np.int32)[0] == t.view(np.int32)[0]
-            assert np.array_equal(hits.barycentric.view(np.int32), bary.view(np.int32))
+            assert _same(queue, hits.t, t) and _same(queue, hits.barycentric, bary)
             t64, k64, _ = reference.cast_nearest(leaf[rows].reshape(-1, 3, 3), origin, direction)
             assert k64[0] == row[0] and abs(t64[0] - hits.t[0]) <= 1e-6
             assert occluded(bvh, origin, direction, queue=queue)[0]
@@ -253,8 +260,8 @@ def test_kernel_is_the_sequential_test_on_random_rays(queue, rng, method):
     hits = cast(bvh, origins, directions, queue=queue)
     t, row, bary = _sequential(bvh.triangles, origins, directions)
     assert 0.3 < (row >= 0).mean() < 0.9
-    assert np.array_equal(hits.t.view(np.int32), t.view(np.int32))
+    assert _same(queue, hits.t, t)
     same = hits.triangle == np.where(row >= 0, bvh.triangle_ids[row], -1)
     assert same.mean() > 0.999
-    assert np.array_equal(hits.barycentric[same].view(np.int32), bary[same].view(np.int32))
+    assert _same(queue, hits.barycentric[same], bary[same])
     assert np.array_equal(occluded(bvh, origins, directions, queue=queue), row >= 0)
