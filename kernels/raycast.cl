@@ -3,7 +3,7 @@
  * layout of the nodes, the watertight test and why contraction is off) are in raycast.h, which
  * occlusion.cl includes too.
  *
- * One ray per work-item, run as scalar code: the casts carry vec_type_hint(float4) (the node test's
+ * One ray per work-item, run as scalar code: the casts carry vec_type_hint(float8) (the node test's
  * width), which tells Intel's CPU compiler not to pack work-items into SIMD lanes. Packed 16 wide
  * (its choice for a local size that is a multiple of 16), the lanes walk divergent paths in
  * lockstep and the private stacks become gathers and scatters: 1024² primary rays on the 50k torus
@@ -15,10 +15,11 @@
  */
 #pragma OPENCL FP_CONTRACT OFF
 
-#include "raycast.h" /* ray_t, make_ray, traverse, SCALAR_WORK_ITEMS */
+/* ray_t, make_ray, traverse, SCALAR_WORK_ITEMS */
+#include "raycast.h"
 
 /* Nearest hit per ray: t (-1 on a miss), caller's triangle index (-1), barycentrics (b1, b2). */
-__kernel SCALAR_WORK_ITEMS void cast_nearest(__global const float *nodes, __global const float *vertices,
+__kernel SCALAR_WORK_ITEMS void cast_nearest(__global const float *nodes, __global const float *blocks,
                            __global const int *triangle_ids, __global const float *origins,
                            __global const float *directions, __global const float *tmax_per_ray,
                            const float tmin, const int count,
@@ -30,7 +31,7 @@ __kernel SCALAR_WORK_ITEMS void cast_nearest(__global const float *nodes, __glob
         return;
     ray_t ray = make_ray(vload3(i, origins), vload3(i, directions));
     float t = -1.0f, b1 = 0.0f, b2 = 0.0f;
-    int k = traverse(&ray, nodes, vertices, tmin, tmax_per_ray[i], 0, &t, &b1, &b2);
+    int k = traverse(&ray, nodes, blocks, tmin, tmax_per_ray[i], 0, &t, &b1, &b2);
     out_t[i] = k >= 0 ? t : -1.0f;
     out_triangle[i] = k >= 0 ? triangle_ids[k] : -1;
     vstore2(k >= 0 ? (float2)(b1, b2) : (float2)(0.0f, 0.0f), i, out_barycentric);
@@ -53,7 +54,8 @@ typedef float camera_real;
 #define CAMERA_REAL3 float3
 #endif
 
-#include "samples.h" /* SUPERSAMPLE, sample_index */
+/* SUPERSAMPLE, sample_index */
+#include "samples.h"
 
 static float3 camera_direction(__constant camera_real *camera, int width, int height, int gx, int gy)
 {
@@ -75,7 +77,7 @@ static float3 camera_direction(__constant camera_real *camera, int width, int he
     return d / length;
 }
 
-__kernel SCALAR_WORK_ITEMS void cast_camera(__global const float *nodes, __global const float *vertices,
+__kernel SCALAR_WORK_ITEMS void cast_camera(__global const float *nodes, __global const float *blocks,
                           __global const int *triangle_ids, __constant camera_real *camera,
                           const int width, const int height,
                           __global float *out_t, __global int *out_triangle,
@@ -89,14 +91,14 @@ __kernel SCALAR_WORK_ITEMS void cast_camera(__global const float *nodes, __globa
     float3 origin = (float3)((float)camera[0], (float)camera[1], (float)camera[2]);
     ray_t ray = make_ray(origin, camera_direction(camera, width, height, gx, gy));
     float t = -1.0f, b1 = 0.0f, b2 = 0.0f;
-    int k = traverse(&ray, nodes, vertices, 0.0f, INFINITY, 0, &t, &b1, &b2);
+    int k = traverse(&ray, nodes, blocks, 0.0f, INFINITY, 0, &t, &b1, &b2);
     out_t[i] = k >= 0 ? t : -1.0f;
     out_triangle[i] = k >= 0 ? triangle_ids[k] : -1;
     vstore2(k >= 0 ? (float2)(b1, b2) : (float2)(0.0f, 0.0f), i, out_barycentric);
 }
 
 /* Whether anything lies on each ray within (tmin, tmax): 1 occluded, 0 free. */
-__kernel SCALAR_WORK_ITEMS void cast_any(__global const float *nodes, __global const float *vertices,
+__kernel SCALAR_WORK_ITEMS void cast_any(__global const float *nodes, __global const float *blocks,
                        __global const float *origins, __global const float *directions,
                        __global const float *tmax_per_ray, const float tmin, const int count,
                        __global uchar *out_occluded)
@@ -106,7 +108,7 @@ __kernel SCALAR_WORK_ITEMS void cast_any(__global const float *nodes, __global c
         return;
     ray_t ray = make_ray(vload3(i, origins), vload3(i, directions));
     float t, b1, b2;
-    out_occluded[i] = traverse(&ray, nodes, vertices, tmin, tmax_per_ray[i], 1, &t, &b1, &b2) >= 0;
+    out_occluded[i] = traverse(&ray, nodes, blocks, tmin, tmax_per_ray[i], 1, &t, &b1, &b2) >= 0;
 }
 
 /* lbvh_hierarchy — Karras (HPG 2012, section 4): the binary radix tree over n sorted distinct
