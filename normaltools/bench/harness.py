@@ -31,7 +31,6 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import json
-import math
 import os
 import platform
 import sys
@@ -39,6 +38,8 @@ import time
 from importlib import metadata
 
 import numpy as np
+
+from ..json_values import json_ready
 
 SCHEMA = "normaltools-bench/1"
 
@@ -276,24 +277,8 @@ def check_document(document) -> dict:
     return document
 
 
-def _plain(value):
-    """JSON-ready: NumPy scalars and arrays become Python numbers and lists; NaN and Inf, null."""
-    if isinstance(value, dict):
-        return {str(key): _plain(item) for key, item in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(item) for item in value]
-    if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
-    if isinstance(value, (np.integer,)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        value = float(value)
-        return value if math.isfinite(value) else None
-    return value
-
-
 def document_text(document) -> str:
-    return json.dumps(_plain(document), indent=1, ensure_ascii=False, allow_nan=False) + "\n"
+    return json.dumps(json_ready(document), indent=1, ensure_ascii=False, allow_nan=False) + "\n"
 
 
 def write_document(path, document):

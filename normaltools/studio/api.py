@@ -49,6 +49,7 @@ from ..errors import NormaltoolsError, UsageError
 from ..height import DEFAULT_STRENGTH
 from ..height_filters import DEFAULT_FILTER
 from ..integrate import DEFAULT_STRENGTH as INTEGRATION_STRENGTH
+from ..json_values import json_ready
 from .server import Document, Response, Studio, StudioError, open_file, route
 
 __all__ = [
@@ -421,19 +422,6 @@ FIXES = {
 }
 
 
-def _plain(value):
-    """JSON-ready: NumPy scalars to Python, non-finite floats to None."""
-    if isinstance(value, dict):
-        return {str(key): _plain(item) for key, item in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(item) for item in value]
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
 def _report(studio: Studio, document: Document):
     from ..inspect import inspect_normal_map
 
@@ -469,7 +457,7 @@ def inspect(studio: Studio, request) -> Response:
     return Response.json(
         {
             "id": document.id,
-            "report": _plain(report.to_dict()),
+            "report": json_ready(report.to_dict()),
             "summary": report.summary(),
             "fixes": _applicable_fixes(report),
         }
