@@ -54,21 +54,36 @@ export function unpack(buffer) {
   return { header, arrays };
 }
 
-const VERTEX = `#version 300 es
-precision highp float;
-layout(location = 0) in vec3 aPosition;  // the triangle's corners, one vertex each (not indexed)
-layout(location = 1) in uint aTriangle;
-uniform vec3 uEye;
+// Both vertex shaders' camera: world to view (right, true up, −forward) and the projection.
+const CAMERA = `uniform vec3 uEye;
 uniform vec3 uRight;
 uniform vec3 uTrueUp;
 uniform vec3 uForward;
 uniform vec4 uProjection;  // f/aspect, f, A, B: clip = (f/a·x, f·y, A·z + B, −z)
-flat out uint vTriangle;
+vec4 clipPosition(vec3 position) {
+  vec3 relative = position - uEye;
+  vec3 view = vec3(dot(relative, uRight), dot(relative, uTrueUp), -dot(relative, uForward));
+  return vec4(uProjection.x * view.x, uProjection.y * view.y, uProjection.z * view.z + uProjection.w, -view.z);
+}
+`;
+
+// What both surfaces give the shading: the point, its interpolated frame and its uv.
+const HIT = `struct Hit {
+  vec3 position;
+  vec3 normal;
+  vec4 tangent;
+  vec2 uv;
+};
+`;
+
+const VERTEX = `#version 300 es
+precision highp float;
+layout(location = 0) in vec3 aPosition;  // the triangle's corners, one vertex each (not indexed)
+layout(location = 1) in uint aTriangle;
+${CAMERA}flat out uint vTriangle;
 invariant gl_Position;
 void main() {
-  vec3 relative = aPosition - uEye;
-  vec3 view = vec3(dot(relative, uRight), dot(relative, uTrueUp), -dot(relative, uForward));
-  gl_Position = vec4(uProjection.x * view.x, uProjection.y * view.y, uProjection.z * view.z + uProjection.w, -view.z);
+  gl_Position = clipPosition(aPosition);
   vTriangle = aTriangle;
 }`;
 
@@ -100,13 +115,7 @@ ivec2 slot(uint i) {
   return ivec2(int(i % 2048u), int(i / 2048u));
 }
 
-struct Hit {
-  vec3 position;
-  vec3 normal;
-  vec4 tangent;
-  vec2 uv;
-};
-
+${HIT}
 // raycast/camera.py: pixel (col, row) looks along forward + k·(2x/W − 1)·(W/H)·right +
 // k·(1 − 2y/H)·true_up through its centre, row 0 at the top.
 Hit surfaceHit() {
@@ -186,20 +195,13 @@ layout(location = 0) in vec3 aPosition;
 layout(location = 1) in vec3 aNormal;
 layout(location = 2) in vec4 aTangent;
 layout(location = 3) in vec2 aUv;
-uniform vec3 uEye;
-uniform vec3 uRight;
-uniform vec3 uTrueUp;
-uniform vec3 uForward;
-uniform vec4 uProjection;
-out vec3 vPosition;
+${CAMERA}out vec3 vPosition;
 out vec3 vNormal;
 out vec3 vTangent;
 flat out float vSign;  // the provoking (last) vertex's: the triangle's first corner (indices turned)
 out vec2 vUv;
 void main() {
-  vec3 relative = aPosition - uEye;
-  vec3 view = vec3(dot(relative, uRight), dot(relative, uTrueUp), -dot(relative, uForward));
-  gl_Position = vec4(uProjection.x * view.x, uProjection.y * view.y, uProjection.z * view.z + uProjection.w, -view.z);
+  gl_Position = clipPosition(aPosition);
   vPosition = aPosition;
   vNormal = aNormal;
   vTangent = aTangent.xyz;
@@ -219,13 +221,7 @@ in vec2 vUv;
 uniform vec3 uEye;
 uniform vec2 uTiling;
 uniform sampler2D uMapLinear;  // the same levels, trilinear and repeating in the texture unit
-struct Hit {
-  vec3 position;
-  vec3 normal;
-  vec4 tangent;
-  vec2 uv;
-};
-Hit surfaceHit() {
+${HIT}Hit surfaceHit() {
   Hit hit;
   hit.position = vPosition;
   hit.normal = vNormal;
