@@ -22,17 +22,6 @@ ROOT = HERE.parent
 LIMIT = 200_000
 
 
-def canvas_texels(page) -> np.ndarray:
-    width, height, data = page.evaluate(
-        """() => {
-            const canvas = document.getElementById("map2d");
-            const pixels = canvas.getContext("2d").getImageData(0, 0, canvas.width, canvas.height).data;
-            return [canvas.width, canvas.height, Array.from(pixels)];
-        }"""
-    )
-    return np.array(data, dtype=np.uint8).reshape(height, width, 4)[:, :, :3]
-
-
 def move(page, strength: float, done: int) -> int:
     page.fill("#strength", str(strength))
     page.wait_for_function("(n) => window.studioTimings.length >= n", arg=done + 1, timeout=60_000)
@@ -80,7 +69,7 @@ def main():
 
     import normaltools as nt
     from normaltools.studio import Studio
-    from normaltools.studio.browser import launch
+    from normaltools.studio.browser import canvas_texels, launch
 
     images = HERE / "images"
     with (
@@ -100,7 +89,7 @@ def main():
             strips = []
             for strength in (2, 8, 24):
                 done = move(page, strength, done)
-                strips.append(canvas_texels(page))
+                strips.append(canvas_texels(page)[:, :, :3])
             written.append(inspected(browser, Path(folder), images / "studio_inspect.png"))
             gap = np.full((strips[0].shape[0], 8, 3), 255, np.uint8)
             joined = np.concatenate([strips[0], gap, strips[1], gap, strips[2]], axis=1)

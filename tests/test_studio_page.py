@@ -18,6 +18,7 @@ from studio_browser import browser, studio_page
 
 import normaltools as nt
 from normaltools.studio import Studio
+from normaltools.studio.browser import canvas_texels
 from normaltools.studio.server import ROUTES, static_files
 
 
@@ -59,18 +60,6 @@ def open_page(studio, launched):
 def wait_for_moves(page, count: int):
     """Until ``count`` moves in all are on screen (each is timed once its map is drawn)."""
     page.wait_for_function("(n) => window.studioTimings.length >= n", arg=count, timeout=20_000)
-
-
-def canvas_texels(page) -> np.ndarray:
-    """The 2D view's pixels, (H, W, 4) uint8, as the canvas holds them."""
-    width, height, data = page.evaluate(
-        """() => {
-            const canvas = document.getElementById("map2d");
-            const pixels = canvas.getContext("2d").getImageData(0, 0, canvas.width, canvas.height).data;
-            return [canvas.width, canvas.height, Array.from(pixels)];
-        }"""
-    )
-    return np.array(data, dtype=np.uint8).reshape(height, width, 4)
 
 
 def library_map(path, **options) -> np.ndarray:

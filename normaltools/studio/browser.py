@@ -11,7 +11,7 @@ from __future__ import annotations
 import os
 import shutil
 
-__all__ = ["CHROMIUM_ARGS", "CHROMIUM_CANDIDATES", "browser_problem", "chromium_path", "launch"]
+__all__ = ["CHROMIUM_ARGS", "CHROMIUM_CANDIDATES", "browser_problem", "canvas_texels", "chromium_path", "launch"]
 
 #: Where Debian puts its chromium; ``NORMALTOOLS_CHROMIUM`` names another.
 CHROMIUM_CANDIDATES = ("/usr/bin/chromium", "/usr/bin/chromium-browser")
@@ -56,3 +56,18 @@ def launch(playwright):
     if path is None:
         raise RuntimeError(browser_problem())
     return playwright.chromium.launch(executable_path=path, args=list(CHROMIUM_ARGS))
+
+
+def canvas_texels(page, canvas_id: str = "map2d"):
+    """The pixels a 2D canvas of ``page`` holds (the studio's 2D view by default), (H, W, 4) uint8."""
+    import numpy as np
+
+    width, height, data = page.evaluate(
+        """(id) => {
+            const canvas = document.getElementById(id);
+            const pixels = canvas.getContext("2d").getImageData(0, 0, canvas.width, canvas.height).data;
+            return [canvas.width, canvas.height, Array.from(pixels)];
+        }""",
+        canvas_id,
+    )
+    return np.array(data, dtype=np.uint8).reshape(height, width, 4)
